@@ -1,0 +1,36 @@
+"""Namespacing of block parameters.
+
+``control.interconnect`` merges the ``params`` of every block into one flat
+dict, so two blocks that both used the key ``"kp"`` would silently share one
+value. Every robustpi block therefore stores its parameters under
+``"<block name>.<key>"`` (for example ``"ctrl.kp"`` or ``"plant.inv_J"``), and
+reads them back through :func:`local` inside its update and output functions.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+__all__ = ["namespaced", "local", "stack"]
+
+
+def namespaced(name: str, values: Mapping[str, Any]) -> dict[str, Any]:
+    """Return ``values`` with every key prefixed by ``name + "."``."""
+    return {f"{name}.{key}": value for key, value in values.items()}
+
+
+def local(params: Mapping[str, Any], name: str, keys: Iterable[str]) -> dict[str, Any]:
+    """Read the block's own ``keys`` from a (merged) params dict, unprefixed."""
+    prefix = name + "."
+    return {key: params[prefix + key] for key in keys}
+
+
+def stack(*components: Any) -> np.ndarray:
+    """Stack scalar or (N,) components into an (n,) or (n, N) array.
+
+    Components broadcast against one another, so a block may return a
+    constant component beside a sampled one.
+    """
+    return np.stack(np.broadcast_arrays(*[np.asarray(c, dtype=float) for c in components]))

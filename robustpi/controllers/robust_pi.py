@@ -1,0 +1,98 @@
+"""The first-order robust PI controller, (13), and its unbounded variant (19)."""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import control as ct
+
+from ..gains import RobustPIGains
+from ._pi_block import pi_block
+
+__all__ = ["robust_pi"]
+
+
+def robust_pi(
+    gains: RobustPIGains,
+    *,
+    rho_u: Callable[[Any], Any] | None = None,
+    reference: bool = False,
+    name: str = "ctrl",
+) -> ct.NonlinearIOSystem:
+    """Robust PI controller block for the first-order plant (1).
+
+    Implements (13) (Proposition 1)::
+
+        u     = -kp*S_M1[gamma(L*e)] + S_M2[z]
+        dz/dt = -kd*S_M1[gamma(L*e)]
+
+    and, when ``rho_u`` is given, (19) (Proposition 2), for perturbations
+    bounded by r_bar*rho_u(y) as in (18)::
+
+        u     = rho_u(y)*(-kp*S_M1[gamma(L*e)] + S_M2[z])
+        dz/dt = -kd*rho_u(y)*S_M1[gamma(L*e)]
+
+    Here e = y for regulation. With ``reference=True`` the block tracks a
+    reference r(t): e = y - r and the reference derivative dr is fed
+    forward, u <- u + dr, so that the error obeys de/dt = u_PI + rho exactly
+    as (1) does (the reading of Example 1 that gives r_bar = 1.5 and
+    satisfies (14), NOTES.md item 5). Compose it with
+    :func:`robustpi.reference.reference`.
+
+    Parameters
+    ----------
+    gains : RobustPIGains
+        kp, kd, L, M1, M2 and gamma.
+    rho_u : callable, optional
+        Strictly positive gain function rho_u(y) of (18)-(19); must broadcast
+        over arrays.
+    reference : bool, default False
+        Add inputs ``r`` and ``dr`` and track r.
+    name : str, default "ctrl"
+        Block name, and namespace of its params.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Inputs ``y`` (and ``r``, ``dr``), output ``u``, state ``z``.
+        ``params`` holds ``"<name>.kp"``, ``"<name>.kd"``, ``"<name>.L"``,
+        ``"<name>.M1"``, ``"<name>.M2"``, ``"<name>.beta0"``,
+        ``"<name>.beta1"`` and ``"<name>.kappa"``, any of which may be
+        overridden at simulation time (scalars, or (N,) arrays in an
+        ensemble). The sigmoid alpha is structural and cannot be overridden.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> g = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2,
+    ...                      gamma=rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))
+    >>> ctrl = rp.controllers.robust_pi(g)
+    >>> ctrl.input_labels, ctrl.output_labels, ctrl.state_labels
+    (['y'], ['u'], ['z'])
+    """
+    if rho_u is not None and not callable(rho_u):
+        raise ValueError(f"parameter 'rho_u' must be callable, got {rho_u!r}")
+    inputs = ["y", "r", "dr"] if reference else ["y"]
+
+    if reference:
+        def surface(sig, p):
+            return sig["y"] - sig["r"]
+
+        def feedforward(sig, p):
+            return sig["dr"]
+    else:
+        def surface(sig, p):
+            return sig["y"]
+
+        feedforward = None
+
+    gain = None if rho_u is None else (lambda sig, p: rho_u(sig["y"]))
+    return pi_block(
+        gains,
+        name=name,
+        inputs=inputs,
+        surface=surface,
+        rho_p=gain,
+        rho_z=gain,
+        feedforward=feedforward,
+    )

@@ -1,0 +1,98 @@
+"""The gain set of the robust PI controller (13)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+from ._validation import positive
+from .nonlinearities import Gamma
+
+__all__ = ["RobustPIGains", "GAIN_KEYS"]
+
+GAIN_KEYS = ("kp", "kd", "L", "M1", "M2", "beta0", "beta1", "kappa")
+"""Parameter keys that every robust PI block exposes in ``params``."""
+
+
+@dataclass(frozen=True)
+class RobustPIGains:
+    """Gains of u = -kp*S_M1[gamma(L*y)] + S_M2[z], dz/dt = -kd*S_M1[gamma(L*y)].
+
+    The gain set of (3)/(13); together with the perturbation bound r_bar it
+    determines the conditions (14), the coarse bound (15) and the ultimate
+    bound (16).
+
+    Parameters
+    ----------
+    kp : float
+        Proportional gain, > 0.
+    kd : float
+        Integral gain, > 0 (the paper calls it kd).
+    L : float
+        Argument scaling of gamma, > 0; larger L steepens the controller
+        towards sliding mode.
+    M1 : float
+        Saturation level of the proportional channel, > 0.
+    M2 : float
+        Saturation level of the integral state, > 0.
+    gamma : Gamma
+        The shaping function of (4).
+
+    Raises
+    ------
+    ValueError
+        If a gain is not a positive finite real number (the message names it),
+        or ``gamma`` is not a :class:`~robustpi.Gamma`.
+    """
+
+    kp: float
+    kd: float
+    L: float
+    M1: float
+    M2: float
+    gamma: Gamma
+
+    def __post_init__(self) -> None:
+        for key in ("kp", "kd", "L", "M1", "M2"):
+            object.__setattr__(self, key, positive(key, getattr(self, key)))
+        if not isinstance(self.gamma, Gamma):
+            raise ValueError(f"parameter 'gamma' must be a Gamma, got {self.gamma!r}")
+
+    @property
+    def k(self) -> float:
+        """k = kd/kp, the ratio in (8) and (14)."""
+        return self.kd / self.kp
+
+    def replace(self, **changes: Any) -> "RobustPIGains":
+        """Return a copy with some gains changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def as_params(self) -> dict[str, float]:
+        """Un-namespaced block parameters: the five gains and gamma's betas/kappa."""
+        return {
+            "kp": self.kp,
+            "kd": self.kd,
+            "L": self.L,
+            "M1": self.M1,
+            "M2": self.M2,
+            "beta0": self.gamma.beta0,
+            "beta1": self.gamma.beta1,
+            "kappa": self.gamma.kappa,
+        }
+
+    def __repr__(self) -> str:
+        return (
+            f"RobustPIGains(kp={self.kp:g}, kd={self.kd:g}, L={self.L:g}, "
+            f"M1={self.M1:g}, M2={self.M2:g}, gamma={self.gamma!r}; k={self.k:.4g})"
+        )
+
+    def _repr_html_(self) -> str:
+        rows = "".join(
+            f"<tr><td>{k}</td><td>{v:.6g}</td></tr>" for k, v in self.as_params().items()
+        )
+        return (
+            "<table><caption>RobustPIGains "
+            f"(alpha = {self.gamma.alpha.name}, k = {self.k:.4g})</caption>"
+            f"<tr><th>gain</th><th>value</th></tr>{rows}</table>"
+        )

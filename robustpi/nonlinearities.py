@@ -1,0 +1,254 @@
+"""The static nonlinearities of the paper: saturation, sigmoids and gamma (4).
+
+Notation section and eq. (4) of Aguilar-Ibañez et al. (2014):
+
+* ``sat(x, M)`` is the linear saturation S_M[x] = x if ``|x| < M`` else
+  ``M*sign(x)``;
+* a sigmoid alpha is smooth, odd-signed (``x*alpha(x) >= 0``), bounded by its
+  supremum alpha_bar, and ``alpha(L*x) -> alpha_bar*sign(x)`` as ``L`` grows;
+* gamma(s) = alpha(s) * (beta0 + beta1*s**2)**kappa, eq. (4) (the printed
+  "alpha(y)alpha(y)" is a typo, NOTES.md).
+
+Every function here accepts scalars or arrays of any shape, and the gamma
+parameters may themselves be arrays that broadcast against the argument, so
+the same code serves one simulation and an ensemble of N plants.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._validation import nonnegative, positive
+
+__all__ = [
+    "sat",
+    "Sigmoid",
+    "ARCTAN",
+    "TANH",
+    "ALGEBRAIC",
+    "Gamma",
+    "gamma_value",
+    "gamma_derivative",
+]
+
+
+def sat(x: ArrayLike, M: ArrayLike) -> np.ndarray:
+    """Linear saturation S_M[x] (paper, Notation).
+
+    Parameters
+    ----------
+    x : array_like
+        Argument, any shape.
+    M : array_like
+        Saturation level, positive; broadcasts against ``x``.
+
+    Returns
+    -------
+    ndarray
+        ``x`` clipped to ``[-M, M]``.
+    """
+    M = np.asarray(M, dtype=float)
+    return np.clip(x, -M, M)
+
+
+@dataclass(frozen=True, eq=False)
+class Sigmoid:
+    """A sigmoid alpha of the paper's Notation section.
+
+    Parameters
+    ----------
+    name : str
+        Short name used in reprs and reports.
+    function, inverse_function, derivative_function : callable
+        Vectorised ``alpha``, ``alpha^-1`` and ``alpha'``.
+    sup : float
+        The supremum alpha_bar of ``|alpha|``.
+    """
+
+    name: str
+    function: Callable[[np.ndarray], np.ndarray] = field(repr=False)
+    inverse_function: Callable[[np.ndarray], np.ndarray] = field(repr=False)
+    derivative_function: Callable[[np.ndarray], np.ndarray] = field(repr=False)
+    sup: float
+
+    def __call__(self, x: ArrayLike) -> np.ndarray:
+        """alpha(x)."""
+        return self.function(np.asarray(x, dtype=float))
+
+    def inverse(self, v: ArrayLike) -> np.ndarray:
+        """alpha^-1(v); raises ValueError unless ``-sup < v < sup``."""
+        v = np.asarray(v, dtype=float)
+        if not np.all(np.abs(v) < self.sup):
+            bad = v[~(np.abs(v) < self.sup)] if v.ndim else v
+            raise ValueError(
+                f"{self.name}.inverse(v) needs -{self.sup:.6g} < v < {self.sup:.6g} "
+                f"(the sigmoid's supremum alpha_bar); got v = {np.ravel(bad)[0]:.6g}"
+            )
+        return self.inverse_function(v)
+
+    def derivative(self, x: ArrayLike) -> np.ndarray:
+        """alpha'(x)."""
+        return self.derivative_function(np.asarray(x, dtype=float))
+
+    def __repr__(self) -> str:
+        return f"Sigmoid({self.name}, sup={self.sup:.6g})"
+
+
+ARCTAN = Sigmoid("arctan", np.arctan, np.tan, lambda x: 1.0 / (1.0 + x * x), np.pi / 2)
+"""alpha(x) = arctan(x), alpha_bar = pi/2."""
+
+TANH = Sigmoid("tanh", np.tanh, np.arctanh, lambda x: 1.0 / np.cosh(x) ** 2, 1.0)
+"""alpha(x) = tanh(x), alpha_bar = 1."""
+
+ALGEBRAIC = Sigmoid(
+    "algebraic",
+    lambda x: x / np.sqrt(1.0 + x * x),
+    lambda v: v / np.sqrt(1.0 - v * v),
+    lambda x: (1.0 + x * x) ** -1.5,
+    1.0,
+)
+"""alpha(x) = x / sqrt(1 + x^2), alpha_bar = 1."""
+
+
+def gamma_value(
+    alpha: Sigmoid, s: ArrayLike, beta0: ArrayLike, beta1: ArrayLike, kappa: ArrayLike
+) -> np.ndarray:
+    """gamma(s) = alpha(s) * (beta0 + beta1*s^2)^kappa, eq. (4).
+
+    The one definition of (4) in the package: :class:`Gamma` and every
+    controller block call it, so parameter arrays of shape (N,) broadcast.
+    """
+    s = np.asarray(s, dtype=float)
+    return alpha.function(s) * (beta0 + beta1 * s * s) ** kappa
+
+
+def gamma_derivative(
+    alpha: Sigmoid, s: ArrayLike, beta0: ArrayLike, beta1: ArrayLike, kappa: ArrayLike
+) -> np.ndarray:
+    """d gamma / ds for eq. (4), by the product rule."""
+    s = np.asarray(s, dtype=float)
+    base = beta0 + beta1 * s * s
+    return alpha.derivative_function(s) * base**kappa + alpha.function(
+        s
+    ) * kappa * base ** (kappa - 1.0) * 2.0 * beta1 * s
+
+
+@dataclass(frozen=True, eq=True)
+class Gamma:
+    """The shaping function gamma of eq. (4).
+
+    gamma(s) = alpha(s) * beta(s), beta(s) = (beta0 + beta1*s^2)^kappa, with
+    beta0 > 0, beta1 >= 0, kappa > 0. The controller applies it as
+    gamma(L*y). gamma is odd and strictly increasing, so it has an exact
+    inverse on (-sup, sup).
+
+    Parameters
+    ----------
+    alpha : Sigmoid
+        The sigmoid, e.g. :data:`ARCTAN`.
+    beta0 : float
+        Positive offset of beta.
+    beta1 : float, default 0
+        Nonnegative quadratic coefficient of beta. With ``beta1 > 0`` gamma is
+        unbounded.
+    kappa : float, default 1
+        Positive exponent of beta (not the growth bound kappa of (35), see
+        NOTES.md item 7).
+
+    Examples
+    --------
+    Example 1 of the paper, gamma(y) = sqrt(1 + y^2) * arctan(y):
+
+    >>> g = Gamma(ARCTAN, beta0=1.0, beta1=1.0, kappa=0.5)
+    >>> float(g.inverse(g(2.0)))
+    2.0
+    """
+
+    alpha: Sigmoid
+    beta0: float
+    beta1: float = 0.0
+    kappa: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.alpha, Sigmoid):
+            raise ValueError(
+                f"parameter 'alpha' must be a Sigmoid (ARCTAN, TANH, ALGEBRAIC), "
+                f"got {self.alpha!r}"
+            )
+        object.__setattr__(self, "beta0", positive("beta0", self.beta0))
+        object.__setattr__(self, "beta1", nonnegative("beta1", self.beta1))
+        object.__setattr__(self, "kappa", positive("kappa", self.kappa))
+
+    @property
+    def sup(self) -> float:
+        """Supremum of ``|gamma|``: alpha_bar*beta0^kappa if beta1 = 0, else inf."""
+        if self.beta1 > 0:
+            return float("inf")
+        return self.alpha.sup * self.beta0**self.kappa
+
+    def __call__(self, s: ArrayLike) -> np.ndarray:
+        """gamma(s), eq. (4)."""
+        return gamma_value(self.alpha, s, self.beta0, self.beta1, self.kappa)
+
+    def derivative(self, s: ArrayLike) -> np.ndarray:
+        """gamma'(s)."""
+        return gamma_derivative(self.alpha, s, self.beta0, self.beta1, self.kappa)
+
+    def inverse(self, v: ArrayLike) -> np.ndarray:
+        """Exact gamma^-1(v), vectorised over ``v`` of any shape.
+
+        gamma is odd and strictly increasing, so the inverse is the unique
+        root of gamma(s) = v. It is found by a safeguarded Newton iteration
+        inside a bracket that always contains the root, to full double
+        precision.
+
+        Raises
+        ------
+        ValueError
+            If some ``|v| >= sup`` (gamma bounded and ``v`` out of its range)
+            or ``v`` is not finite.
+        """
+        v = np.asarray(v, dtype=float)
+        if not np.all(np.isfinite(v)):
+            raise ValueError("Gamma.inverse(v) needs a finite v")
+        if not np.all(np.abs(v) < self.sup):
+            raise ValueError(
+                f"Gamma.inverse(v) needs |v| < sup gamma = {self.sup:.6g} "
+                f"(alpha_bar*beta0^kappa, since beta1 = 0); got "
+                f"|v| = {np.max(np.abs(v)):.6g}"
+            )
+        target = np.abs(v)
+        lo = np.zeros_like(target)
+        hi = np.ones_like(target)
+        # Grow the upper end of the bracket until gamma(hi) >= target.
+        for _ in range(2100):
+            short = self(hi) < target
+            if not np.any(short):
+                break
+            lo = np.where(short, hi, lo)
+            hi = np.where(short, 2.0 * hi, hi)
+        s = 0.5 * (lo + hi)
+        for _ in range(200):
+            f = self(s) - target
+            lo = np.where(f < 0, s, lo)
+            hi = np.where(f > 0, s, hi)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                newton = s - f / self.derivative(s)
+            inside = (newton > lo) & (newton < hi) & np.isfinite(newton)
+            s_new = np.where(inside, newton, 0.5 * (lo + hi))
+            s_new = np.where(f == 0, s, s_new)
+            if np.all(np.abs(s_new - s) <= 4 * np.finfo(float).eps * np.maximum(s, 1e-300)):
+                s = s_new
+                break
+            s = s_new
+        return np.sign(v) * s
+
+    def __repr__(self) -> str:
+        return (
+            f"Gamma({self.alpha.name}, beta0={self.beta0:g}, beta1={self.beta1:g}, "
+            f"kappa={self.kappa:g})"
+        )

@@ -1,0 +1,244 @@
+"""Bounds of Section 2 of the paper: y_M (7)/(15), y_bar (16), the z bound, (17).
+
+All bounds are computed from the exact inverse of gamma
+(:meth:`robustpi.Gamma.inverse`), so no bracketing or plotting is needed for
+Remark 1's root of g(y): y_bar = gamma^-1(r_bar/kp)/L exactly.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import numpy as np
+
+from .._validation import positive
+from ..gains import RobustPIGains
+from ..nonlinearities import sat
+from .report import Check, Report
+
+__all__ = [
+    "DEFAULT_DELTA",
+    "g_function",
+    "coarse_bound",
+    "ultimate_bound",
+    "z_bound",
+    "guaranteed_bound",
+    "check_vanishing",
+]
+
+DEFAULT_DELTA = 1e-3
+"""Default strictness margin delta of (14) and of the z bound.
+
+The paper only asks delta > 0; 1e-3 is small against the gains of both
+examples (their tightest margin, (14b) of Example 1 at r_bar = 2, is -0.03)
+yet keeps every inequality strict.
+"""
+
+
+def _gains(gains: Any) -> RobustPIGains:
+    if not isinstance(gains, RobustPIGains):
+        raise ValueError(f"parameter 'gains' must be a RobustPIGains, got {gains!r}")
+    return gains
+
+
+def g_function(gains: RobustPIGains, rbar: float) -> Callable[[Any], np.ndarray]:
+    """g(y) = kp*gamma(L*|y|) - r_bar of (12)/(16), vectorised (Remark 1)."""
+    gains = _gains(gains)
+    rbar = positive("rbar", rbar)
+    return lambda y: gains.kp * gains.gamma(gains.L * np.abs(np.asarray(y, dtype=float))) - rbar
+
+
+def coarse_bound(gains: RobustPIGains, method: str = "exact") -> float:
+    """Coarse ultimate bound y_M of (7)/(15) (sigma_M of (27)).
+
+    Parameters
+    ----------
+    gains : RobustPIGains
+    method : {"exact", "paper"}
+        ``"paper"`` is the printed formula y_M = alpha^-1(M1/beta0^kappa)/L,
+        which exists only when M1/beta0^kappa < alpha_bar. ``"exact"`` is
+        gamma^-1(M1)/L, the smallest y with gamma(L*y) = M1, which is what
+        (6) actually implies (gamma(s) >= alpha(s)*beta0^kappa, so the exact
+        bound is never larger; NOTES.md item 4).
+
+    Raises
+    ------
+    ValueError
+        For ``"paper"`` when alpha^-1(M1/beta0^kappa) does not exist; for
+        ``"exact"`` when gamma is bounded below M1.
+    """
+    gains = _gains(gains)
+    gam = gains.gamma
+    if method == "paper":
+        arg = gains.M1 / gam.beta0**gam.kappa
+        if arg >= gam.alpha.sup:
+            raise ValueError(
+                f"the paper's y_M = alpha^-1(M1/beta0^kappa)/L of (15) does not exist: "
+                f"M1/beta0^kappa = {arg:.6g} >= alpha_bar = {gam.alpha.sup:.6g} "
+                f"(sup of {gam.alpha.name}); use method='exact' (gamma^-1(M1)/L)"
+            )
+        return float(gam.alpha.inverse(arg) / gains.L)
+    if method == "exact":
+        if gains.M1 >= gam.sup:
+            raise ValueError(
+                f"gamma^-1(M1) does not exist: M1 = {gains.M1:.6g} >= sup gamma = "
+                f"{gam.sup:.6g}, so S_M1[gamma] never saturates"
+            )
+        return float(gam.inverse(gains.M1) / gains.L)
+    raise ValueError(f"parameter 'method' must be 'exact' or 'paper', got {method!r}")
+
+
+def ultimate_bound(gains: RobustPIGains, rbar: float) -> float:
+    """y_bar, the single positive root of g(y) = kp*gamma(L*|y|) - r_bar, (16).
+
+    Computed exactly as gamma^-1(r_bar/kp)/L (Remark 1 finds it by plotting).
+
+    Raises
+    ------
+    ValueError
+        If kp*M1 <= r_bar (the saturated controller cannot dominate r_bar, so
+        g has no root inside the linear region of S_M1).
+    """
+    gains = _gains(gains)
+    rbar = positive("rbar", rbar)
+    if gains.kp * gains.M1 <= rbar:
+        raise ValueError(
+            f"(16) has no root in the linear region of S_M1: kp*M1 = "
+            f"{gains.kp * gains.M1:.6g} <= r_bar = {rbar:.6g}"
+        )
+    return float(gains.gamma.inverse(rbar / gains.kp) / gains.L)
+
+
+def z_bound(
+    gains: RobustPIGains,
+    rbar: float,
+    delta: float = DEFAULT_DELTA,
+    method: str = "derived",
+    y_bound: str = "exact",
+) -> float:
+    """Ultimate bound on the integral state z (Sec. 2.1).
+
+    With w = y - z/k, (8) gives dw/dt = S_M2[k(y - w)] + rho, and once
+    |y| <= y_M, dV_w/dt < 0 for |w| > y_M + r_bar/k + delta (needs
+    M2 > r_bar). Then |z| = k|y - w| <= k(|y| + |w|), so::
+
+        |z| <= r_bar + 2*k*y_M + k*delta            (method="derived")
+
+    The paper prints |z| <= r_bar + k*y_M + delta (``method="paper"``): its
+    last step drops one k*y_M. The derived bound is the one that (14b),
+    M2 > r_bar + 2*k*y_M + delta, is built to keep inside the linear region
+    of S_M2, and it is the one the tests check against simulation.
+
+    Parameters
+    ----------
+    gains : RobustPIGains
+    rbar : float
+        Bound on |rho|.
+    delta : float
+        The margin delta > 0.
+    method : {"derived", "paper"}
+    y_bound : {"exact", "paper"}
+        Which y_M to use (see :func:`coarse_bound`).
+    """
+    gains = _gains(gains)
+    rbar = positive("rbar", rbar)
+    delta = positive("delta", delta)
+    y_m = coarse_bound(gains, y_bound)
+    if method == "derived":
+        return rbar + 2 * gains.k * y_m + gains.k * delta
+    if method == "paper":
+        return rbar + gains.k * y_m + delta
+    raise ValueError(f"parameter 'method' must be 'derived' or 'paper', got {method!r}")
+
+
+def guaranteed_bound(gains: RobustPIGains, rbar: float, delta: float = DEFAULT_DELTA) -> float:
+    """An ultimate bound on |y| that holds for every |rho| <= r_bar.
+
+    The paper's y_bar of (16) is reached when the integral state cancels the
+    perturbation, |S_M2[z] + rho| <= r_bar, which holds for constant rho (P1)
+    and for rho that changes slowly against the integral rate k. For an
+    arbitrary bounded rho it does not: after rho jumps from -r_bar to
+    +r_bar, z still holds about +r_bar... the sum reaches 2*r_bar and y
+    leaves the y_bar band until z catches up (see the test
+    ``test_y_bar_is_not_guaranteed_for_switching_rho``). What does hold, with
+    z bounded as in :func:`z_bound` (z_b) and the controller dominating
+    kp*S_M1[gamma(L*|y|)] > |S_M2[z] + rho| outside the bound, is::
+
+        |y| <= gamma^-1(min(z_b, M2) + r_bar) / kp) / L
+
+    Raises
+    ------
+    ValueError
+        If min(z_b, M2) + r_bar >= kp*M1, i.e. (14a) fails.
+    """
+    gains = _gains(gains)
+    z_b = min(z_bound(gains, rbar, delta), gains.M2)
+    level = (z_b + rbar) / gains.kp
+    if level >= gains.M1:
+        raise ValueError(
+            f"no guaranteed bound: kp*M1 = {gains.kp * gains.M1:.6g} must exceed "
+            f"min(z bound, M2) + r_bar = {z_b + rbar:.6g} ((14a) fails)"
+        )
+    return float(gains.gamma.inverse(level) / gains.L)
+
+
+def check_vanishing(
+    gains: RobustPIGains,
+    rho_b: Callable[[np.ndarray], Any],
+    y_range: tuple[float, float] | float,
+    *,
+    rbar_b: float | None = None,
+    delta: float = DEFAULT_DELTA,
+    n: int = 20001,
+) -> Report:
+    """Check (17) of P2: kp*|S_M1[gamma(L*|y|)]| > rho_b(y) for y != 0.
+
+    The inequality is evaluated on a grid of ``n`` points of ``y_range``
+    (symmetric ``(-Y, Y)`` if a single number), geometrically refined near
+    0 where both sides vanish; the check reports the worst ratio
+    rho_b(y) / (kp*S_M1[gamma(L*|y|)]) and where it occurs. When ``rbar_b``
+    (a bound on rho_b) is given, P2's second requirement
+    kp*M1 > M2 + rbar_b + delta is checked as well (the printed
+    "M1 > M2 + r_b + delta" lacks the kp that (14a) has).
+
+    Returns
+    -------
+    Report
+        ``.ok`` when (17) holds on the whole grid.
+    """
+    gains = _gains(gains)
+    if np.ndim(y_range) == 0:
+        hi = positive("y_range", y_range)
+        lo = -hi
+    else:
+        lo, hi = (float(v) for v in y_range)
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise ValueError(f"parameter 'y_range' must be (low, high) with low < high, got {y_range!r}")
+    span = max(abs(lo), abs(hi))
+    # geometric grid near zero plus a uniform grid, both sides of 0
+    mags = np.unique(np.concatenate([np.geomspace(span * 1e-9, span, n // 2), np.linspace(0, span, n // 2)[1:]]))
+    y = np.concatenate([-mags[::-1], mags])
+    y = y[(y >= lo) & (y <= hi)]
+    control = gains.kp * np.abs(sat(gains.gamma(gains.L * np.abs(y)), gains.M1))
+    pert = np.abs(np.broadcast_to(np.asarray(rho_b(y), dtype=float), y.shape))
+    ratio = pert / control
+    worst = int(np.argmax(ratio))
+    checks = [
+        Check(
+            f"(17) max rho_b(y)/(kp*S_M1[gamma(L|y|)]) on [{lo:g}, {hi:g}]",
+            float(ratio[worst]),
+            1.0,
+            "<",
+        )
+    ]
+    if rbar_b is not None:
+        rbar_b = positive("rbar_b", rbar_b)
+        checks.append(
+            Check("P2: kp*M1 > M2 + rbar_b + delta", gains.kp * gains.M1, gains.M2 + rbar_b + delta)
+        )
+    return Report(
+        "Vanishing perturbation condition (17), property P2",
+        checks,
+        {"worst y": float(y[worst]), "grid points": int(y.size)},
+        ["(17) is checked on a grid; it is a necessary check, not a proof between grid points."],
+    )

@@ -1,0 +1,66 @@
+"""The design conditions (14) of Proposition 1."""
+
+from __future__ import annotations
+
+from ..gains import RobustPIGains
+from .bounds import DEFAULT_DELTA, _gains, coarse_bound, ultimate_bound, z_bound
+from .report import Check, Report
+
+__all__ = ["check_conditions"]
+
+
+def check_conditions(
+    gains: RobustPIGains,
+    rbar: float,
+    delta: float = DEFAULT_DELTA,
+    *,
+    bound: str = "exact",
+) -> Report:
+    """Check the inequalities (14) of Proposition 1 and report the bounds.
+
+    (14a)  kp*M1 > M2 + r_bar + delta
+    (14b)  M2 > r_bar + 2*k*y_M + delta,   k = kd/kp,  y_M of (15)
+
+    Parameters
+    ----------
+    gains : RobustPIGains
+    rbar : float
+        Bound r_bar on |rho| (the lumped bound (26) for second-order plants).
+    delta : float, default :data:`~robustpi.tuning.DEFAULT_DELTA`
+        The strictness margin delta > 0.
+    bound : {"exact", "paper"}
+        Which coarse bound y_M to use (:func:`coarse_bound`). ``"paper"``
+        raises when the printed formula does not exist.
+
+    Returns
+    -------
+    Report
+        Two checks and the values y_M, k, y_bar (16) and the z bound.
+        ``.ok`` is True when (14) holds.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    >>> rp.tuning.check_conditions(g, 1.5).ok, rp.tuning.check_conditions(g, 2.0).ok
+    (True, False)
+    """
+    from .._validation import positive
+
+    gains = _gains(gains)
+    rbar = positive("rbar", rbar)
+    delta = positive("delta", delta)
+    y_m = coarse_bound(gains, bound)
+    checks = [
+        Check("(14a) kp*M1 > M2 + r_bar + delta", gains.kp * gains.M1, gains.M2 + rbar + delta),
+        Check("(14b) M2 > r_bar + 2*k*y_M + delta", gains.M2, rbar + 2 * gains.k * y_m + delta),
+    ]
+    values: dict[str, object] = {"r_bar": rbar, "delta": delta, "k = kd/kp": gains.k}
+    values[f"y_M (15), {bound}"] = y_m
+    try:
+        values["y_bar (16)"] = ultimate_bound(gains, rbar)
+    except ValueError as err:
+        values["y_bar (16)"] = f"none: {err}"
+    values["|z| bound (Sec. 2.1)"] = z_bound(gains, rbar, delta, y_bound=bound)
+    values["gains"] = repr(gains)
+    return Report(f"Conditions (14) of Proposition 1, r_bar = {rbar:g}", checks, values)

@@ -1,0 +1,154 @@
+"""Report objects shared by every design check of the toolbox.
+
+A :class:`Check` is one inequality ``lhs > rhs`` (or ``>=``, ``<``, ``<=``)
+with its margin; a :class:`Report` collects checks and computed values and
+renders as plain text (``str``) and as an HTML table in Jupyter
+(``_repr_html_``).
+"""
+
+from __future__ import annotations
+
+import html
+import operator
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+__all__ = ["Check", "Report"]
+
+_OPS = {">": operator.gt, ">=": operator.ge, "<": operator.lt, "<=": operator.le}
+
+
+@dataclass(frozen=True)
+class Check:
+    """One inequality of a design condition.
+
+    Parameters
+    ----------
+    name : str
+        What it is, e.g. ``"(14a) kp*M1 > M2 + r_bar + delta"``.
+    lhs, rhs : float
+        Its two sides, evaluated.
+    relation : {">", ">=", "<", "<="}
+        The relation that must hold.
+    """
+
+    name: str
+    lhs: float
+    rhs: float
+    relation: str = ">"
+
+    def __post_init__(self) -> None:
+        if self.relation not in _OPS:
+            raise ValueError(f"unknown relation {self.relation!r}")
+
+    @property
+    def margin(self) -> float:
+        """How far the inequality holds (positive) or fails (negative)."""
+        if self.relation in (">", ">="):
+            return self.lhs - self.rhs
+        return self.rhs - self.lhs
+
+    @property
+    def ok(self) -> bool:
+        """Whether the inequality holds."""
+        return bool(_OPS[self.relation](self.lhs, self.rhs))
+
+    def describe(self) -> str:
+        """One line: ``name: lhs rel rhs (margin m) PASS/FAIL``."""
+        verdict = "PASS" if self.ok else "FAIL"
+        return (
+            f"{self.name}: {self.lhs:.6g} {self.relation} {self.rhs:.6g} "
+            f"(margin {self.margin:+.4g}) {verdict}"
+        )
+
+
+@dataclass(frozen=True)
+class Report:
+    """A titled set of checks and computed values.
+
+    Truthiness and :attr:`ok` are True when every check passes.
+    """
+
+    title: str
+    checks: Sequence[Check] = ()
+    values: dict[str, Any] = field(default_factory=dict)
+    notes: Sequence[str] = ()
+
+    @property
+    def ok(self) -> bool:
+        """True when every check passes."""
+        return all(c.ok for c in self.checks)
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+    @property
+    def failed(self) -> list[Check]:
+        """The checks that fail."""
+        return [c for c in self.checks if not c.ok]
+
+    def __getitem__(self, key: str) -> Any:
+        return self.values[key]
+
+    def raise_if_failed(self) -> None:
+        """Raise ValueError naming each failing inequality and by how much."""
+        if not self.ok:
+            detail = "; ".join(
+                f"{c.name} fails by {-c.margin:.4g} ({c.lhs:.6g} {c.relation} {c.rhs:.6g} is false)"
+                for c in self.failed
+            )
+            raise ValueError(f"{self.title}: {detail}")
+
+    def __str__(self) -> str:
+        width = max([len(c.name) for c in self.checks] + [len(k) for k in self.values] + [10])
+        lines = [self.title, "=" * len(self.title)]
+        if self.checks:
+            lines.append(
+                f"{'condition':<{width}}  {'lhs':>12}    {'rhs':>12}  {'margin':>11}  result"
+            )
+            for c in self.checks:
+                lines.append(
+                    f"{c.name:<{width}}  {c.lhs:>12.6g} {c.relation:>2} {c.rhs:>12.6g}  "
+                    f"{c.margin:>+11.4g}  {'PASS' if c.ok else 'FAIL'}"
+                )
+        for key, value in self.values.items():
+            lines.append(f"{key:<{width}}  {_fmt(value)}")
+        lines.extend(f"note: {n}" for n in self.notes)
+        if self.checks:
+            lines.append(f"overall: {'PASS' if self.ok else 'FAIL'}")
+        return "\n".join(lines)
+
+    def _repr_html_(self) -> str:
+        esc = html.escape
+        out = [f"<table><caption><b>{esc(self.title)}</b></caption>"]
+        if self.checks:
+            out.append(
+                "<tr><th>condition</th><th>lhs</th><th></th><th>rhs</th>"
+                "<th>margin</th><th>result</th></tr>"
+            )
+            for c in self.checks:
+                mark = (
+                    '<span style="color:green">&#10004; pass</span>'
+                    if c.ok
+                    else '<span style="color:red">&#10008; fail</span>'
+                )
+                out.append(
+                    f"<tr><td>{esc(c.name)}</td><td>{c.lhs:.6g}</td>"
+                    f"<td>{esc(c.relation)}</td><td>{c.rhs:.6g}</td>"
+                    f"<td>{c.margin:+.4g}</td><td>{mark}</td></tr>"
+                )
+        for key, value in self.values.items():
+            out.append(f"<tr><td>{esc(key)}</td><td colspan='5'>{esc(_fmt(value))}</td></tr>")
+        for n in self.notes:
+            out.append(f"<tr><td colspan='6'><i>{esc(n)}</i></td></tr>")
+        out.append("</table>")
+        return "".join(out)
+
+    def __repr__(self) -> str:
+        return f"<Report {self.title!r}: {'PASS' if self.ok else 'FAIL'}, {len(self.checks)} checks>"
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)

@@ -1,0 +1,232 @@
+"""Uncertain real parameters and sets of them (like MATLAB's ``ureal``).
+
+A plant block accepts an :class:`UncertainReal` wherever it accepts a number.
+The block's ``params`` then hold the nominal value (so python-control
+simulates the nominal plant), and the block's ``uncertainty`` attribute holds
+an :class:`UncertainSet` keyed by the namespaced params names. The set yields
+its corners, random samples and grids as ``{param name: array}``, which is
+exactly the ``params`` override that python-control, a loop of simulations or
+the ensemble simulator takes.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any, Iterable, Iterator, Mapping
+
+import numpy as np
+
+from ._validation import finite
+
+__all__ = ["UncertainReal", "UncertainSet", "split_uncertain", "uncertain_parameters"]
+
+
+class UncertainReal:
+    """A real parameter known to lie in an interval around a nominal value.
+
+    Give exactly one of ``plusminus``, ``range`` or ``percent``.
+
+    Parameters
+    ----------
+    nominal : float
+        Nominal value.
+    plusminus : float or (float, float), optional
+        Symmetric deviation d (range nominal +- d), or (down, up).
+    range : (float, float), optional
+        Lower and upper limits; must contain ``nominal``.
+    percent : float, optional
+        Symmetric deviation in percent of ``|nominal|``.
+    name : str, optional
+        Label used in reports.
+
+    Examples
+    --------
+    >>> inv_J = UncertainReal(0.8, plusminus=0.2)
+    >>> inv_J.vertices()
+    array([0.6, 1. ])
+    """
+
+    __slots__ = ("_nominal", "_low", "_high", "name")
+
+    def __init__(
+        self,
+        nominal: float,
+        *,
+        plusminus: float | tuple[float, float] | None = None,
+        range: tuple[float, float] | None = None,  # noqa: A002 - mirrors ureal's 'Range'
+        percent: float | None = None,
+        name: str | None = None,
+    ) -> None:
+        label = name or "uncertain parameter"
+        nom = finite(f"{label}: nominal", nominal)
+        given = [v is not None for v in (plusminus, range, percent)]
+        if sum(given) != 1:
+            raise ValueError(
+                f"{label}: give exactly one of 'plusminus', 'range' or 'percent'"
+            )
+        if plusminus is not None:
+            if np.ndim(plusminus) == 0:
+                down = up = finite(f"{label}: plusminus", plusminus)
+            else:
+                down, up = (finite(f"{label}: plusminus", v) for v in plusminus)
+            if down < 0 or up < 0:
+                raise ValueError(f"{label}: 'plusminus' must be nonnegative")
+            low, high = nom - down, nom + up
+        elif range is not None:
+            if np.ndim(range) != 1 or len(range) != 2:
+                raise ValueError(f"{label}: 'range' must be a pair (low, high)")
+            low, high = (finite(f"{label}: range", v) for v in range)
+        else:
+            pct = finite(f"{label}: percent", percent)
+            if pct < 0:
+                raise ValueError(f"{label}: 'percent' must be nonnegative")
+            low, high = nom - abs(nom) * pct / 100, nom + abs(nom) * pct / 100
+        if not low <= nom <= high:
+            raise ValueError(
+                f"{label}: range [{low:g}, {high:g}] must contain the nominal value {nom:g}"
+            )
+        self._nominal, self._low, self._high, self.name = nom, low, high, name
+
+    @property
+    def low(self) -> float:
+        """Lower limit."""
+        return self._low
+
+    @property
+    def high(self) -> float:
+        """Upper limit."""
+        return self._high
+
+    def nominal(self) -> float:
+        """The nominal value."""
+        return self._nominal
+
+    def vertices(self) -> np.ndarray:
+        """The two end points (one if the interval is degenerate)."""
+        if self._low == self._high:
+            return np.array([self._low])
+        return np.array([self._low, self._high])
+
+    def sample(self, n: int, rng: np.random.Generator | int | None = None) -> np.ndarray:
+        """``n`` values drawn uniformly from the interval."""
+        return np.random.default_rng(rng).uniform(self._low, self._high, int(n))
+
+    def grid(self, n: int) -> np.ndarray:
+        """``n`` equally spaced values from low to high."""
+        return np.linspace(self._low, self._high, int(n))
+
+    def renamed(self, name: str) -> "UncertainReal":
+        """A copy labelled ``name``."""
+        return UncertainReal(self._nominal, range=(self._low, self._high), name=name)
+
+    def __repr__(self) -> str:
+        label = f"{self.name}: " if self.name else ""
+        return f"UncertainReal({label}{self._nominal:g} in [{self._low:g}, {self._high:g}])"
+
+
+class UncertainSet:
+    """A box of independent uncertain real parameters, keyed by params name.
+
+    Parameters
+    ----------
+    params : mapping of str to UncertainReal, or iterable of named UncertainReal
+        The uncertain parameters. Keys are the (namespaced) params names of
+        the blocks they belong to, e.g. ``"plant.inv_J"``.
+    """
+
+    def __init__(self, params: Mapping[str, UncertainReal] | Iterable[UncertainReal] = ()) -> None:
+        if isinstance(params, Mapping):
+            items = {k: v.renamed(k) for k, v in params.items()}
+        else:
+            items = {}
+            for v in params:
+                if not v.name:
+                    raise ValueError("UncertainSet: every UncertainReal needs a name")
+                items[v.name] = v
+        for k, v in items.items():
+            if not isinstance(v, UncertainReal):
+                raise ValueError(f"UncertainSet: '{k}' is not an UncertainReal")
+        self._params: dict[str, UncertainReal] = items
+
+    @property
+    def names(self) -> list[str]:
+        """Parameter names, in order."""
+        return list(self._params)
+
+    def __len__(self) -> int:
+        return len(self._params)
+
+    def __iter__(self) -> Iterator[UncertainReal]:
+        return iter(self._params.values())
+
+    def __getitem__(self, name: str) -> UncertainReal:
+        return self._params[name]
+
+    def __or__(self, other: "UncertainSet") -> "UncertainSet":
+        clash = set(self.names) & set(other.names)
+        if clash:
+            raise ValueError(f"UncertainSet: parameter(s) {sorted(clash)} appear twice")
+        return UncertainSet(self._params | other._params)
+
+    def nominal(self) -> dict[str, float]:
+        """The nominal point, ``{name: value}``."""
+        return {k: v.nominal() for k, v in self._params.items()}
+
+    def vertices(self) -> dict[str, np.ndarray]:
+        """All 2^n corners of the box, ``{name: array of 2^n values}``."""
+        names = self.names
+        corners = list(itertools.product(*(self._params[k].vertices() for k in names)))
+        return {k: np.array([c[i] for c in corners]) for i, k in enumerate(names)}
+
+    def sample(self, n: int, rng: np.random.Generator | int | None = None) -> dict[str, np.ndarray]:
+        """``n`` independent uniform samples of the box."""
+        rng = np.random.default_rng(rng)
+        return {k: v.sample(n, rng) for k, v in self._params.items()}
+
+    def grid(self, n: int) -> dict[str, np.ndarray]:
+        """A full tensor grid with ``n`` points per parameter (n^len points)."""
+        names = self.names
+        points = list(itertools.product(*(self._params[k].grid(n) for k in names)))
+        return {k: np.array([p[i] for p in points]) for i, k in enumerate(names)}
+
+    def contains(self, values: Mapping[str, Any]) -> np.ndarray:
+        """Boolean array: which points of ``values`` lie in the box."""
+        ok = np.array(True)
+        for k, v in self._params.items():
+            x = np.asarray(values[k])
+            ok = ok & (x >= v.low) & (x <= v.high)
+        return ok
+
+    def __repr__(self) -> str:
+        inner = ", ".join(repr(v) for v in self._params.values())
+        return f"UncertainSet({inner})"
+
+
+def split_uncertain(
+    name: str, values: Mapping[str, Any] | None
+) -> tuple[dict[str, Any], UncertainSet]:
+    """Split a block's params into nominal values and an uncertain set.
+
+    Returns the unprefixed nominal params and the :class:`UncertainSet` of
+    the uncertain ones keyed ``"<name>.<key>"``.
+    """
+    nominal: dict[str, Any] = {}
+    uncertain: dict[str, UncertainReal] = {}
+    for key, value in (values or {}).items():
+        if isinstance(value, UncertainReal):
+            nominal[key] = value.nominal()
+            uncertain[f"{name}.{key}"] = value
+        else:
+            nominal[key] = value
+    return nominal, UncertainSet(uncertain)
+
+
+def uncertain_parameters(*systems: Any) -> UncertainSet:
+    """Collect the uncertain parameters of blocks, or of interconnections of them."""
+    result = UncertainSet()
+    for sys in systems:
+        for sub in getattr(sys, "syslist", [sys]):
+            found = getattr(sub, "uncertainty", None)
+            if isinstance(found, UncertainSet):
+                result = result | found
+    return result
