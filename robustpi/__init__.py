@@ -4,7 +4,7 @@ Aguilar-Ibañez, Mendoza-Mendoza, Suarez-Castanon & Davila, "A nonlinear
 robust PI controller for an uncertain system", Int. J. Control 87(5), 2014.
 """
 
-from . import controllers, plants, reference, simulation, tuning, uncertainty
+from . import controllers, paper, plants, reference, simulation, tuning, uncertainty
 from .gains import RobustPIGains
 from .nonlinearities import ALGEBRAIC, ARCTAN, TANH, Gamma, Sigmoid, sat
 from .uncertainty import UncertainReal, UncertainSet
@@ -21,6 +21,7 @@ __all__ = [
     "UncertainReal",
     "UncertainSet",
     "controllers",
+    "paper",
     "plants",
     "reference",
     "sat",
