@@ -63,7 +63,6 @@ def reference(
         outfcn,
         inputs=0,
         outputs=list(REFERENCE_SIGNALS[: len(signals)]),
-        states=0,
         params=namespaced(name, values),
         name=name,
     )
