@@ -10,6 +10,7 @@ from .bounds import (
     z_bound,
 )
 from .conditions import check_conditions
+from .design import design_first_order
 from .report import Check, Report
 
 __all__ = [
@@ -19,6 +20,7 @@ __all__ = [
     "check_conditions",
     "check_vanishing",
     "coarse_bound",
+    "design_first_order",
     "g_function",
     "guaranteed_bound",
     "ultimate_bound",

@@ -1,0 +1,115 @@
+"""Gain design for the first-order robust PI controller (Proposition 1)."""
+
+from __future__ import annotations
+
+from .._validation import positive
+from ..gains import RobustPIGains
+from ..nonlinearities import ARCTAN, Gamma, Sigmoid
+from .bounds import DEFAULT_DELTA, coarse_bound, ultimate_bound
+from .conditions import check_conditions
+
+__all__ = ["design_first_order"]
+
+
+def design_first_order(
+    rbar: float,
+    ybar: float,
+    *,
+    alpha: Sigmoid = ARCTAN,
+    beta0: float = 1.0,
+    beta1: float = 1.0,
+    kappa: float = 0.5,
+    kp: float | None = None,
+    k: float = 1.0 / 3.0,
+    margin: float = 0.1,
+    delta: float = DEFAULT_DELTA,
+) -> RobustPIGains:
+    """Design gains that satisfy (14) and give the ultimate bound y_bar of (16).
+
+    The choices, in order:
+
+    1. **gamma** is fixed by the caller (default: Example 1's
+       sqrt(1 + s^2)*arctan(s), i.e. ARCTAN, beta0 = 1, beta1 = 1,
+       kappa = 1/2; beta1 > 0 makes gamma unbounded, so M1 is never limited
+       by sup gamma).
+    2. **kp** defaults to 2*r_bar (Example 1 has kp = 3 for r_bar = 1.5).
+       Then gamma(L*y_bar) = r_bar/kp = 1/2: at the bound the sigmoid still
+       works near its linear part, so y_bar is set by L alone and is not
+       sensitive to small errors in r_bar.
+    3. **L** solves (16) exactly for the requested bound:
+       kp*gamma(L*y_bar) = r_bar  =>  L = gamma^-1(r_bar/kp) / y_bar.
+    4. **kd = k*kp**, with the ratio k of (8) given (default 1/3 as in
+       Example 1). A larger k makes the integral state follow a varying
+       perturbation faster (which is what keeps |S_M2[z] + rho| small, see
+       :func:`~robustpi.tuning.guaranteed_bound`) but raises the M2 that
+       (14b) demands through 2*k*y_M.
+    5. **M2 and M1** meet (14) with a relative slack ``margin``::
+
+           M2 = (1 + margin) * (r_bar + 2*k*y_M + delta)          (14b)
+           M1 = (1 + margin) * (M2 + r_bar + delta) / kp          (14a)
+
+       where y_M = gamma^-1(M1)/L depends on M1; the two are iterated to a
+       fixed point (a contraction, since 2*k*y_M is small against r_bar).
+
+    Parameters
+    ----------
+    rbar : float
+        Bound on |rho| (> 0).
+    ybar : float
+        Requested ultimate bound y_bar of (16) (> 0).
+    alpha, beta0, beta1, kappa
+        The shaping function gamma of (4).
+    kp : float, optional
+        Proportional gain; default 2*r_bar.
+    k : float, default 1/3
+        Ratio kd/kp.
+    margin : float, default 0.1
+        Relative slack on both inequalities of (14).
+    delta : float
+        The delta of (14).
+
+    Returns
+    -------
+    RobustPIGains
+        Gains for which :func:`check_conditions` passes and
+        ``ultimate_bound(gains, rbar) == ybar``.
+
+    Raises
+    ------
+    ValueError
+        For a non-positive argument, or when no design exists (gamma bounded
+        below the M1 or r_bar/kp it needs); the message names the cause.
+    """
+    rbar = positive("rbar", rbar)
+    ybar = positive("ybar", ybar)
+    k = positive("k", k)
+    margin = positive("margin", margin)
+    delta = positive("delta", delta)
+    kp = 2.0 * rbar if kp is None else positive("kp", kp)
+    gamma = Gamma(alpha, beta0, beta1, kappa)
+    level = rbar / kp
+    if level >= gamma.sup:
+        raise ValueError(
+            f"infeasible: (16) needs gamma(L*y_bar) = r_bar/kp = {level:.6g} < sup gamma = "
+            f"{gamma.sup:.6g}; increase kp or use beta1 > 0"
+        )
+    L = float(gamma.inverse(level)) / ybar
+    y_m = 0.0
+    for _ in range(100):
+        M2 = (1 + margin) * (rbar + 2 * k * y_m + delta)
+        M1 = (1 + margin) * (M2 + rbar + delta) / kp
+        if M1 >= gamma.sup:
+            raise ValueError(
+                f"infeasible: (14a) needs M1 = {M1:.6g} but gamma is bounded by "
+                f"{gamma.sup:.6g}; increase kp or use beta1 > 0"
+            )
+        new = float(gamma.inverse(M1)) / L
+        if abs(new - y_m) <= 1e-14 * max(new, 1e-300):
+            y_m = new
+            break
+        y_m = new
+    gains = RobustPIGains(kp=kp, kd=k * kp, L=L, M1=M1, M2=M2, gamma=gamma)
+    check_conditions(gains, rbar, delta).raise_if_failed()
+    assert abs(ultimate_bound(gains, rbar) - ybar) <= 1e-9 * ybar
+    assert coarse_bound(gains) > ybar
+    return gains
