@@ -9,7 +9,8 @@ reads them back through :func:`local` inside its update and output functions.
 
 from __future__ import annotations
 
-from typing import Any, Iterable, Mapping
+from collections.abc import Iterable, Mapping
+from typing import Any
 
 import numpy as np
 

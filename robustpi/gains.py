@@ -64,7 +64,7 @@ class RobustPIGains:
         """k = kd/kp, the ratio in (8) and (14)."""
         return self.kd / self.kp
 
-    def replace(self, **changes: Any) -> "RobustPIGains":
+    def replace(self, **changes: Any) -> RobustPIGains:
         """Return a copy with some gains changed (validated again)."""
         return dataclasses.replace(self, **changes)
 

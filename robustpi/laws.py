@@ -15,7 +15,8 @@ NOTES.md item 6). The functions below broadcast over a trailing sample axis:
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -26,7 +27,8 @@ __all__ = ["proportional_term", "pi_output", "pi_rate"]
 
 def proportional_term(s: Any, g: Mapping[str, Any], alpha: Sigmoid) -> np.ndarray:
     """S_M1[gamma(L*s)], the saturated shaped error of (13)."""
-    return sat(gamma_value(alpha, g["L"] * np.asarray(s), g["beta0"], g["beta1"], g["kappa"]), g["M1"])
+    shaped = gamma_value(alpha, g["L"] * np.asarray(s), g["beta0"], g["beta1"], g["kappa"])
+    return sat(shaped, g["M1"])
 
 
 def pi_output(

@@ -16,8 +16,8 @@ the same code serves one simulation and an ensemble of N plants.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike

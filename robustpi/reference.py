@@ -9,7 +9,8 @@ dynamics the paper analyses (NOTES.md items 2 and 5).
 
 from __future__ import annotations
 
-from typing import Any, Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import control as ct
 import numpy as np

@@ -12,7 +12,8 @@ success with wrong results on them.
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import control as ct
 import numpy as np

@@ -12,7 +12,8 @@ the ensemble simulator takes.
 from __future__ import annotations
 
 import itertools
-from typing import Any, Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -115,7 +116,7 @@ class UncertainReal:
         """``n`` equally spaced values from low to high."""
         return np.linspace(self._low, self._high, int(n))
 
-    def renamed(self, name: str) -> "UncertainReal":
+    def renamed(self, name: str) -> UncertainReal:
         """A copy labelled ``name``."""
         return UncertainReal(self._nominal, range=(self._low, self._high), name=name)
 
@@ -162,7 +163,7 @@ class UncertainSet:
     def __getitem__(self, name: str) -> UncertainReal:
         return self._params[name]
 
-    def __or__(self, other: "UncertainSet") -> "UncertainSet":
+    def __or__(self, other: UncertainSet) -> UncertainSet:
         clash = set(self.names) & set(other.names)
         if clash:
             raise ValueError(f"UncertainSet: parameter(s) {sorted(clash)} appear twice")

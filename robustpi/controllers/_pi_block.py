@@ -10,7 +10,8 @@ sample axis.
 
 from __future__ import annotations
 
-from typing import Any, Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import control as ct
 import numpy as np

@@ -37,7 +37,7 @@ class PaperComparison:
     @classmethod
     def close(
         cls, quantity: str, paper: str, expected: float, value: float, rel: float
-    ) -> "PaperComparison":
+    ) -> PaperComparison:
         """Compare ``value`` with ``expected`` to relative tolerance ``rel``."""
         ok = math.isfinite(value) and abs(value - expected) <= rel * abs(expected)
         return cls(quantity, paper, value, ok, f"|rel. error| <= {rel:g}")

@@ -7,7 +7,8 @@ Remark 1's root of g(y): y_bar = gamma^-1(r_bar/kp)/L exactly.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -213,10 +214,14 @@ def check_vanishing(
     else:
         lo, hi = (float(v) for v in y_range)
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-            raise ValueError(f"parameter 'y_range' must be (low, high) with low < high, got {y_range!r}")
+            raise ValueError(
+                f"parameter 'y_range' must be (low, high) with low < high, got {y_range!r}"
+            )
     span = max(abs(lo), abs(hi))
     # geometric grid near zero plus a uniform grid, both sides of 0
-    mags = np.unique(np.concatenate([np.geomspace(span * 1e-9, span, n // 2), np.linspace(0, span, n // 2)[1:]]))
+    mags = np.unique(
+        np.concatenate([np.geomspace(span * 1e-9, span, n // 2), np.linspace(0, span, n // 2)[1:]])
+    )
     y = np.concatenate([-mags[::-1], mags])
     y = y[(y >= lo) & (y <= hi)]
     control = gains.kp * np.abs(sat(gains.gamma(gains.L * np.abs(y)), gains.M1))

@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import html
 import operator
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 __all__ = ["Check", "Report"]
 
@@ -145,7 +146,8 @@ class Report:
         return "".join(out)
 
     def __repr__(self) -> str:
-        return f"<Report {self.title!r}: {'PASS' if self.ok else 'FAIL'}, {len(self.checks)} checks>"
+        verdict = "PASS" if self.ok else "FAIL"
+        return f"<Report {self.title!r}: {verdict}, {len(self.checks)} checks>"
 
 
 def _fmt(value: Any) -> str:
