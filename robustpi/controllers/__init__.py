@@ -1,5 +1,6 @@
 """Controller blocks (``control.NonlinearIOSystem`` factories)."""
 
 from .robust_pi import robust_pi
+from .sliding_pi import example_rho_l, sliding_pi
 
-__all__ = ["robust_pi"]
+__all__ = ["example_rho_l", "robust_pi", "sliding_pi"]

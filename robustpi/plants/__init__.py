@@ -1,5 +1,7 @@
 """Uncertain plant blocks (``control.NonlinearIOSystem`` factories)."""
 
 from .first_order import first_order
+from .pendulum import pendulum_dc_motor
+from .second_order import second_order
 
-__all__ = ["first_order"]
+__all__ = ["first_order", "pendulum_dc_motor", "second_order"]

@@ -1,0 +1,177 @@
+"""The robust PI controller on a sliding variable, (23)-(24), and its Sec. 3.3 variant."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import control as ct
+import numpy as np
+
+from .._validation import finite, nonnegative, positive
+from ..gains import RobustPIGains
+from ._pi_block import pi_block
+
+__all__ = ["sliding_pi", "FORMS", "example_rho_l"]
+
+FORMS = ("paper23", "example")
+"""The two controller forms :func:`sliding_pi` builds."""
+
+RhoL = Callable[[Any, Any, Mapping[str, Any]], Any]
+"""rho_l(e1, e2, p): the state-dependent gain, broadcasting over samples."""
+
+
+def example_rho_l(e1: Any, e2: Any, p: Mapping[str, Any]) -> Any:
+    """rho_l(e1) = 1 + |e2| of the numerical example (Sec. 3.3), as printed."""
+    return 1.0 + np.abs(e2)
+
+
+def sliding_pi(
+    gains: RobustPIGains,
+    lam: float,
+    rho_l: RhoL | tuple[float, float],
+    *,
+    form: str = "paper23",
+    reference: bool = False,
+    params: Mapping[str, Any] | None = None,
+    name: str = "ctrl",
+) -> ct.NonlinearIOSystem:
+    """Robust PI controller for the second-order plant (21) on sigma = lam*e1 + e2.
+
+    With ``reference=False``, e1 = x1 and e2 = x2 and sigma is (24). With
+    ``reference=True`` the block tracks x_r(t): e1 = x1 - x_r,
+    e2 = x2 - dx_r/dt, sigma = lam*e1 + e2, and d^2x_r/dt^2 is fed forward.
+
+    ``form="paper23"`` is (23) (Proposition 3)::
+
+        u     = rho_l*(-kp*S_M1[gamma(L*sigma)] + S_M2[z]) + ddx_r
+        dz/dt = -kd*rho_l*S_M1[gamma(L*sigma)]
+
+    so that dsigma/dt = b*rho_l*(-kp*S_M1[.] + S_M2[z] + p), with the lumped
+    term p = (lam*e2 + rho(x, t) + (b - 1)*ddx_r)/(b*rho_l) of (25)-(26)
+    (ddx_r = 0 in regulation, where p is exactly the paper's).
+
+    ``form="example"`` is the controller printed in Sec. 3.3 (NOTES.md items
+    1-2), exactly::
+
+        u     = -kp*S_M1[gamma(L*sigma)]*rho_l + S_M2[z] + ddx_r
+        dz/dt = -kd*S_M1[gamma(L*sigma)]*rho_l,    rho_l = 1 + |e2|
+
+    It differs from (23) in one place: the integral term S_M2[z] is **not**
+    multiplied by rho_l. Then dsigma/dt = b*(-kp*rho_l*S_M1[.] + S_M2[z] + q)
+    with q = (lam*e2 + rho + (b - 1)*ddx_r)/b: the loop is the first-order
+    loop (13) with a state-dependent proportional gain kp*rho_l >= kp, and
+    the integral state has to cancel q itself (not q/rho_l). Use
+    ``lam=1`` and ``rho_l=example_rho_l`` for the paper's sigma = e1 + e2 and
+    rho_l = 1 + |e2|.
+
+    The feedforward of ddx_r is added unscaled, as printed in Sec. 3.3; with
+    b != 1 the residual (b - 1)*ddx_r is part of the lumped perturbation.
+
+    Parameters
+    ----------
+    gains : RobustPIGains
+        kp, kd, L, M1, M2 and gamma.
+    lam : float
+        Slope lam > 0 of the sliding variable (24); stored as param ``"lam"``.
+    rho_l : callable ``rho_l(e1, e2, p)`` or (k_b, k_a)
+        The gain rho_l. A callable gets the errors (scalars or (N,) arrays)
+        and the block's params ``p`` without namespace (the gains, ``lam``
+        and the keys of ``params``); it must be > 0 and broadcast. A pair
+        (k_b, k_a), k_b > 0, k_a >= 0, builds (23)'s
+        rho_l = k_b + lam*|e2| + k_a*||x|| (x the plant state; in regulation
+        e = x) with params ``"k_b"`` and ``"k_a"``. k_b > 0 keeps rho_l > 0,
+        so that p of (25) is defined at the origin.
+    form : {"paper23", "example"}, default "paper23"
+        Which controller (above).
+    reference : bool, default False
+        Add the inputs ``r``, ``dr`` and ``ddr`` (of a
+        :mod:`robustpi.reference` block with ``order=2``) and track r.
+    params : mapping, optional
+        Extra params for a custom ``rho_l`` (namespaced like the gains).
+    name : str, default "ctrl"
+        Block name and params namespace.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Inputs ``x1``, ``x2`` (and ``r``, ``dr``, ``ddr``), output ``u``,
+        state ``z``. Params ``"<name>.kp"``, ..., ``"<name>.lam"`` (and
+        ``k_b``, ``k_a``) can be overridden at simulation time.
+
+    Raises
+    ------
+    ValueError
+        If ``lam <= 0`` or is not finite, ``form`` is unknown, ``rho_l`` is
+        neither callable nor a valid (k_b, k_a), or rho_l(0, 0) <= 0.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> g = rp.RobustPIGains(kp=5, kd=1, L=60, M1=3, M2=2.78,
+    ...                      gamma=rp.Gamma(rp.ARCTAN, 60, 1 / 60**2, 0.5))
+    >>> ctrl = rp.controllers.sliding_pi(g, 1.0, rp.controllers.example_rho_l,
+    ...                                  form="example", reference=True)
+    >>> ctrl.input_labels
+    ['x1', 'x2', 'r', 'dr', 'ddr']
+    """
+    if not isinstance(gains, RobustPIGains):
+        raise ValueError(f"parameter 'gains' must be a RobustPIGains, got {gains!r}")
+    lam = positive("lam", lam)
+    if form not in FORMS:
+        raise ValueError(f"parameter 'form' must be one of {FORMS}, got {form!r}")
+    extra: dict[str, Any] = {"lam": lam}
+    for key, value in (params or {}).items():
+        if key in extra or key in gains.as_params():
+            raise ValueError(f"parameter 'params' must not redefine '{key}'")
+        extra[key] = finite(f"params['{key}']", value)
+
+    if callable(rho_l):
+        user_gain = rho_l
+
+        def gain(sig, p):
+            e1, e2 = _errors(sig, reference)
+            return user_gain(e1, e2, p)
+    else:
+        if np.ndim(rho_l) != 1 or len(rho_l) != 2:
+            raise ValueError(
+                f"parameter 'rho_l' must be callable rho_l(e1, e2, p) or a pair (k_b, k_a), "
+                f"got {rho_l!r}"
+            )
+        extra["k_b"] = positive("rho_l: k_b", rho_l[0])
+        extra["k_a"] = nonnegative("rho_l: k_a", rho_l[1])
+
+        def gain(sig, p):
+            e1, e2 = _errors(sig, reference)
+            return p["k_b"] + p["lam"] * np.abs(e2) + p["k_a"] * np.hypot(sig["x1"], sig["x2"])
+
+    probe = {"x1": 0.0, "x2": 0.0, "r": 0.0, "dr": 0.0, "ddr": 0.0}
+    rho0 = np.asarray(gain(probe, gains.as_params() | extra), dtype=float)
+    if not (np.all(np.isfinite(rho0)) and np.all(rho0 > 0)):
+        raise ValueError(f"parameter 'rho_l' must be > 0; rho_l(0, 0) = {rho0}")
+
+    def surface(sig, p):
+        e1, e2 = _errors(sig, reference)
+        return p["lam"] * e1 + e2
+
+    feedforward = (lambda sig, p: sig["ddr"]) if reference else None
+    inputs = ["x1", "x2", "r", "dr", "ddr"] if reference else ["x1", "x2"]
+    sys = pi_block(
+        gains,
+        name=name,
+        inputs=inputs,
+        surface=surface,
+        rho_p=gain,
+        rho_z=gain if form == "paper23" else None,
+        feedforward=feedforward,
+        extra_params=extra,
+    )
+    sys.form = form
+    return sys
+
+
+def _errors(sig: Mapping[str, Any], reference: bool) -> tuple[Any, Any]:
+    """(e1, e2) = (x1 - r, x2 - dr) when tracking, else (x1, x2)."""
+    if reference:
+        return sig["x1"] - sig["r"], sig["x2"] - sig["dr"]
+    return sig["x1"], sig["x2"]
