@@ -101,7 +101,13 @@ class Sigmoid:
 ARCTAN = Sigmoid("arctan", np.arctan, np.tan, lambda x: 1.0 / (1.0 + x * x), np.pi / 2)
 """alpha(x) = arctan(x), alpha_bar = pi/2."""
 
-TANH = Sigmoid("tanh", np.tanh, np.arctanh, lambda x: 1.0 / np.cosh(x) ** 2, 1.0)
+def _sech2(x: np.ndarray) -> np.ndarray:
+    """sech(x)^2 = 4 e^{-2|x|} / (1 + e^{-2|x|})^2, without overflow."""
+    e = np.exp(-2.0 * np.abs(x))
+    return 4.0 * e / (1.0 + e) ** 2
+
+
+TANH = Sigmoid("tanh", np.tanh, np.arctanh, _sech2, 1.0)
 """alpha(x) = tanh(x), alpha_bar = 1."""
 
 ALGEBRAIC = Sigmoid(
@@ -231,7 +237,10 @@ class Gamma:
                 break
             lo = np.where(short, hi, lo)
             hi = np.where(short, 2.0 * hi, hi)
-        s = 0.5 * (lo + hi)
+        # Start from the linearisation at 0 (exact for small |v|), kept in the bracket.
+        slope0 = self.derivative(0.0)
+        s = np.clip(target / slope0, lo, hi)
+        s = np.where((s > lo) & (s < hi), s, 0.5 * (lo + hi))
         for _ in range(200):
             f = self(s) - target
             lo = np.where(f < 0, s, lo)
@@ -241,7 +250,7 @@ class Gamma:
             inside = (newton > lo) & (newton < hi) & np.isfinite(newton)
             s_new = np.where(inside, newton, 0.5 * (lo + hi))
             s_new = np.where(f == 0, s, s_new)
-            if np.all(np.abs(s_new - s) <= 4 * np.finfo(float).eps * np.maximum(s, 1e-300)):
+            if np.all(np.abs(s_new - s) <= 4 * np.finfo(float).eps * s_new):
                 s = s_new
                 break
             s = s_new

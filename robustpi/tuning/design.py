@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from .._validation import positive
 from ..gains import RobustPIGains
 from ..nonlinearities import ARCTAN, Gamma, Sigmoid
@@ -94,20 +96,35 @@ def design_first_order(
             f"{gamma.sup:.6g}; increase kp or use beta1 > 0"
         )
     L = float(gamma.inverse(level)) / ybar
-    y_m = 0.0
-    for _ in range(100):
-        M2 = (1 + margin) * (rbar + 2 * k * y_m + delta)
-        M1 = (1 + margin) * (M2 + rbar + delta) / kp
-        if M1 >= gamma.sup:
+
+    def m1_after(m1: float) -> tuple[float, float]:
+        """One pass of (14b) then (14a): the M1 and M2 that the current M1 demands."""
+        y_m = float(gamma.inverse(m1)) / L if m1 > 0 else 0.0
+        m2 = (1 + margin) * (rbar + 2 * k * y_m + delta)
+        return (1 + margin) * (m2 + rbar + delta) / kp, m2
+
+    # The map M1 -> m1_after(M1) is increasing, so iterating from below
+    # climbs monotonically to its smallest fixed point, or diverges when
+    # (14) cannot be met with this margin.
+    M1, M2 = m1_after(0.0)
+    for _ in range(2000):
+        if M1 >= gamma.sup or M1 > 1e9 * (rbar / kp + 1):
             raise ValueError(
-                f"infeasible: (14a) needs M1 = {M1:.6g} but gamma is bounded by "
-                f"{gamma.sup:.6g}; increase kp or use beta1 > 0"
+                f"infeasible: (14a) and (14b) cannot both hold with margin {margin:g} "
+                f"(M1 grows without bound: the 2*k*y_M term of (14b) outgrows kp*M1); "
+                f"reduce k = {k:g} or margin, or increase kp = {kp:g}"
+                + (f" (gamma is bounded by {gamma.sup:.6g}; use beta1 > 0)"
+                   if np.isfinite(gamma.sup) else "")
             )
-        new = float(gamma.inverse(M1)) / L
-        if abs(new - y_m) <= 1e-14 * max(new, 1e-300):
-            y_m = new
+        new, M2 = m1_after(M1)
+        converged = new - M1 <= 1e-13 * M1
+        M1 = new
+        if converged:
             break
-        y_m = new
+    else:
+        raise ValueError(f"design did not converge for margin {margin:g}; reduce k or margin")
+    M2 = m1_after(M1)[1]
+    M1 = (1 + margin) * (M2 + rbar + delta) / kp
     gains = RobustPIGains(kp=kp, kd=k * kp, L=L, M1=M1, M2=M2, gamma=gamma)
     check_conditions(gains, rbar, delta).raise_if_failed()
     assert abs(ultimate_bound(gains, rbar) - ybar) <= 1e-9 * ybar
