@@ -11,9 +11,29 @@ from .bounds import (
 )
 from .conditions import check_conditions
 from .design import design_first_order
+from .lyapunov import (
+    CascadeRho,
+    cascade_rho,
+    companion,
+    design_lambdas,
+    hurwitz_check,
+    lyapunov_check,
+    perturbation_bounds,
+    reduced_ultimate_bound,
+    solve_lyapunov,
+)
 from .report import Check, Report
 
 __all__ = [
+    "CascadeRho",
+    "cascade_rho",
+    "companion",
+    "design_lambdas",
+    "hurwitz_check",
+    "lyapunov_check",
+    "perturbation_bounds",
+    "reduced_ultimate_bound",
+    "solve_lyapunov",
     "DEFAULT_DELTA",
     "Check",
     "Report",

@@ -1,0 +1,314 @@
+"""The fourth-order cascade of Sec. 3.2 (Proposition 4), simulated.
+
+The paper gives no numerical example for this section: no f, d_i, lam or
+gains, and no figure. This module makes one and checks the section's claims:
+
+* plant (30) with f(x) = kappa*(0.6 sin x1 + 0.8 sin x3), kappa = 0.02
+  (so |f| <= kappa*||x||), d1 = 0.02 sin(t/2) and d2 = 0.5(0.6 + 0.4 cos(0.3 t));
+* lam from :func:`robustpi.tuning.design_lambdas`, the largest (35) margin;
+* rho_l and r_bar = 0.5 from :func:`robustpi.tuning.cascade_rho` (cancelling
+  K_lam x, NOTES.md item 6), gains meeting (14) with that r_bar;
+* the bounds: sigma_bar (16), the guaranteed sigma bound (any admissible
+  disturbance), and the q bound of :func:`robustpi.tuning.reduced_ultimate_bound`.
+
+(35) certifies only small growth bounds: with Q = I no lam gives
+kappa_max above about 0.0328, hence kappa = 0.02 here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import control as ct
+import numpy as np
+
+from .. import controllers, plants, simulation, tuning
+from ..gains import RobustPIGains
+from ..nonlinearities import ARCTAN, Gamma
+from ..tuning.lyapunov import CascadeRho
+from ._result import ExampleResult, PaperComparison
+
+__all__ = [
+    "KAPPA",
+    "D1_BAR",
+    "D2_BAR",
+    "RBAR",
+    "GAINS",
+    "X0",
+    "T_END",
+    "CascadeDesign",
+    "design",
+    "system",
+    "simulate",
+    "sigma_of",
+    "figure",
+    "run",
+]
+
+KAPPA = 0.02
+"""Growth bound of the example f (default of :func:`robustpi.plants.cascade4`)."""
+
+D1_BAR = 0.02
+"""Bound on |d1| (d1 = 0.02 sin(t/2))."""
+
+D2_BAR = 0.5
+"""Bound on |d2| (d2 = 0.5(0.6 + 0.4 cos(0.3 t)))."""
+
+RBAR = 0.5
+"""The lumped bound r_bar of (31) (the paper's 1/k with k = 2)."""
+
+GAINS = RobustPIGains(kp=2.0, kd=0.4, L=50.0, M1=2.0, M2=1.2, gamma=Gamma(ARCTAN, 1.0, 1.0, 0.5))
+"""Robust PI gains; (14) holds with r_bar = 0.5 (margins 1.3 and 0.66)."""
+
+X0 = (3.0, -1.0, -2.0, 1.0)
+"""Initial state x(0); ||q(0)|| = 3.74 lies outside the q bound."""
+
+T_END = 60.0
+"""Horizon [s]: the slowest pole of the designed A_lam is about -0.48."""
+
+SETTLE = 40.0
+"""Start of the window in which the ultimate bounds are checked [s]."""
+
+
+@dataclass(frozen=True)
+class CascadeDesign:
+    """The designed sliding surface, gain rho_l and the bounds of Sec. 3.2.
+
+    Attributes
+    ----------
+    lams : ndarray (3,)
+    rho : CascadeRho
+    gains : RobustPIGains
+    lyapunov : Report
+        (35)/(35') of :func:`robustpi.tuning.lyapunov_check`.
+    conditions : Report
+        (14) at r_bar = rho.rbar.
+    sigma_bar : float
+        Root of (16) (holds when p settles, Proposition 1's P1 class).
+    sigma_guaranteed : float
+        :func:`robustpi.tuning.guaranteed_bound`, for any |p| <= r_bar.
+    q_bar : float
+        Ultimate bound on ||q|| with sigma_guaranteed in c0.
+    x_bar : float
+        sqrt(1 + ||lam||^2)*q_bar + sigma_guaranteed, the x_bar of Prop. 4.
+    """
+
+    lams: np.ndarray
+    rho: CascadeRho
+    gains: RobustPIGains
+    lyapunov: tuning.Report
+    conditions: tuning.Report
+    sigma_bar: float
+    sigma_guaranteed: float
+    q_bar: float
+    x_bar: float
+
+
+def design(
+    kappa: float = KAPPA,
+    d1_bar: float = D1_BAR,
+    d2_bar: float = D2_BAR,
+    gains: RobustPIGains = GAINS,
+    rbar: float = RBAR,
+    form: str = "cancel",
+) -> CascadeDesign:
+    """Design lam ((35), largest margin), rho_l ((31)) and compute the bounds."""
+    lams = tuning.design_lambdas(kappa)
+    rho = tuning.cascade_rho(lams, kappa, d1_bar, d2_bar, rbar=rbar, form=form)
+    lyap = tuning.lyapunov_check(lams, kappa)
+    cond = tuning.check_conditions(gains, rho.rbar)
+    sigma_bar = tuning.ultimate_bound(gains, rho.rbar)
+    sigma_g = tuning.guaranteed_bound(gains, rho.rbar)
+    q_bar = tuning.reduced_ultimate_bound(lams, kappa, d1_bar, sigma_g)
+    x_bar = float(np.sqrt(1.0 + lams @ lams)) * q_bar + sigma_g
+    return CascadeDesign(lams, rho, gains, lyap, cond, sigma_bar, sigma_g, q_bar, x_bar)
+
+
+def system(
+    des: CascadeDesign,
+    *,
+    f: Any = None,
+    d1: Any = None,
+    d2: Any = None,
+    params: dict[str, Any] | None = None,
+    form: str = "cancel",
+) -> ct.InterconnectedSystem:
+    """Closed loop of plant (30) and controller (32) (``form``, see cascade_pi).
+
+    Outputs ``x1``..``x4`` and ``u``; states ``plant_x1``..``plant_x4``, ``ctrl_z``.
+    """
+    values = {"kappa": KAPPA, "d1_amp": D1_BAR, "d2_amp": D2_BAR} | dict(params or {})
+    plant = plants.cascade4(f, d1, d2, params=values)
+    ctrl = controllers.cascade_pi(des.gains, des.lams, des.rho, form=form)
+    names = ["x1", "x2", "x3", "x4"]
+    return ct.interconnect(
+        [plant, ctrl],
+        inplist=[],
+        outlist=[f"plant.{n}" for n in names] + ["ctrl.u"],
+        outputs=names + ["u"],
+        name="cascade",
+    )
+
+
+def simulate(
+    sys: ct.InterconnectedSystem,
+    x0: Any = X0,
+    t_end: float = T_END,
+    n: int = 6001,
+    **solver: Any,
+) -> ct.TimeResponseData:
+    """Simulate from x(0) = ``x0``, z(0) = 0 (LSODA, rtol 1e-8 by default).
+
+    The sigma loop gain near sigma = 0 is kp*L*gamma'(0)*rho_l(x), 100/s and
+    more: stiff, so :func:`robustpi.simulation.simulate` with LSODA.
+    """
+    return simulation.simulate(
+        sys, np.linspace(0.0, t_end, n), list(x0) + [0.0], **solver
+    )
+
+
+def sigma_of(lams: Any, x: np.ndarray) -> np.ndarray:
+    """sigma = x4 + lam1 x1 + lam2 x2 + lam3 x3 for x of shape (4, N)."""
+    return x[3] + np.asarray(lams) @ x[:3]
+
+
+def figure(resp: ct.TimeResponseData, des: CascadeDesign):
+    """x1..x4; sigma with ±sigma_bar; u; ||q|| against the q bound (log scale).
+
+    Returns
+    -------
+    (matplotlib.figure.Figure, ndarray of Axes)
+    """
+    import matplotlib.pyplot as plt
+
+    t = resp.time
+    x = resp.outputs[:4]
+    u = resp.outputs[4]
+    sig = sigma_of(des.lams, x)
+    qn = np.linalg.norm(x[:3], axis=0)
+    fig, ax = plt.subplots(4, 1, figsize=(8.5, 10.5), sharex=True, constrained_layout=True)
+    for i in range(4):
+        ax[0].plot(t, x[i], lw=1.3, label=f"$x_{i + 1}$")
+    ax[0].set_ylabel("state $x$")
+    ax[0].legend(loc="upper right", ncol=4)
+    lam_txt = ", ".join(f"{v:.3g}" for v in des.lams)
+    ax[0].set_title(
+        "Cascade (30) with controller (32) + $K_\\lambda x$ cancellation; "
+        f"$\\kappa$ = {KAPPA:g}, $\\lambda$ = ({lam_txt})\n"
+        f"$k_p$={des.gains.kp:g}, $k_d$={des.gains.kd:g}, $L$={des.gains.L:g}, "
+        f"$M_1$={des.gains.M1:g}, $M_2$={des.gains.M2:g}, "
+        f"$\\bar r$={des.rho.rbar:g}, $\\rho_l$ = {des.rho.rho0:.3g} + "
+        f"{des.rho.rho1:.3g}$\\|x\\|$, $x(0)$ = {tuple(float(v) for v in x[:, 0])}",
+        fontsize=9.5,
+    )
+    sb, sg = des.sigma_bar, des.sigma_guaranteed
+    ax[1].axhspan(-sb, sb, color="C2", alpha=0.25, label=rf"$\pm\bar\sigma$ (16) = ±{sb:.3g}")
+    ax[1].axhline(sg, color="C3", ls="--", lw=1.0, label=f"guaranteed bound ±{sg:.3g}")
+    ax[1].axhline(-sg, color="C3", ls="--", lw=1.0)
+    ax[1].plot(t, sig, "C0", lw=1.0, label=r"$\sigma$")
+    ax[1].set_ylim(-1.6 * sg, 1.6 * sg)
+    ax[1].set_ylabel(r"$\sigma$ (zoom)")
+    ax[1].legend(loc="upper right", ncol=3, fontsize=8.5,
+                 title=rf"$\sigma(0)$ = {sig[0]:.2f}, off scale", title_fontsize=8.5)
+    ax[2].plot(t, u, "C3", lw=1.2)
+    ax[2].set_ylabel("control $u$")
+    ax[3].semilogy(t, qn, "C0", lw=1.3, label=r"$\|q\|$, $q = (x_1, x_2, x_3)$")
+    ax[3].axhline(des.q_bar, color="C3", ls="--", lw=1.2,
+                  label=f"ultimate bound {des.q_bar:.3g} (Lyapunov, Q = I)")
+    ax[3].axvspan(SETTLE, t[-1], color="gray", alpha=0.1, label="window checked")
+    ax[3].set_ylabel(r"$\|q\|$")
+    ax[3].set_xlabel("time [s]")
+    ax[3].legend(loc="upper right", fontsize=8.5)
+    for a in ax:
+        a.grid(True, alpha=0.3, which="both")
+    return fig, ax
+
+
+def run(out_dir: Path | str = "out") -> ExampleResult:
+    """Design, simulate, plot and check the Sec. 3.2 cascade (Proposition 4)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    des = design()
+    sys = system(des)
+    resp = simulate(sys)
+    tight = simulate(sys, rtol=1e-11, atol=1e-13)
+    deviation = float(np.max(np.abs(resp.states - tight.states)))
+    t = resp.time
+    x = resp.outputs[:4]
+    sig = sigma_of(des.lams, x)
+    qn = np.linalg.norm(x[:3], axis=0)
+    late = t >= SETTLE
+    sig_late = float(np.max(np.abs(sig[late])))
+    q_late = float(np.max(qn[late]))
+    x_late = float(np.max(np.linalg.norm(x[:, late], axis=0)))
+    u_max = float(np.max(np.abs(resp.outputs[4])))
+    fig, _ = figure(resp, des)
+    path = out / "cascade_prop4.png"
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    sup = tuning.lyapunov_check(tuning.design_lambdas(0.0), 0.0)
+    sup_kappa = min(sup["kappa_max"], sup["kappa_max (35')"])
+
+    margin = des.lyapunov["margin"]
+    comparisons = [
+        PaperComparison("(35) margin kappa_max - kappa for the designed lam",
+                        "must hold; no numbers given for this example", margin, margin > 0,
+                        "> 0 (both (35) and (35'))"),
+        PaperComparison("(14) with r_bar of (31)", "must hold; no numbers given",
+                        des.conditions.ok, des.conditions.ok, "both inequalities pass"),
+        PaperComparison("max |sigma| for t >= 40 s", "|sigma| <= sigma_bar, root of (16)",
+                        sig_late, sig_late <= des.sigma_bar, f"<= sigma_bar = {des.sigma_bar:.4g}"),
+        PaperComparison("max ||q|| for t >= 40 s", "'as small as needed' (bound omitted, Note 1)",
+                        q_late, q_late <= des.q_bar, f"<= q_bar = {des.q_bar:.4g}"),
+        PaperComparison("max ||x|| for t >= 40 s", "ultimately bounded (Prop. 4), no number",
+                        x_late, x_late <= des.x_bar, f"<= x_bar = {des.x_bar:.4g}"),
+        PaperComparison("LSODA rtol 1e-8 against rtol 1e-11, max state difference", "-",
+                        deviation, deviation < 1e-5, "< 1e-5"),
+    ]
+    c0, c1 = tuning.perturbation_bounds(des.lams, KAPPA, D1_BAR, des.sigma_guaranteed)
+    text = "\n".join(
+        [
+            "Fourth-order cascade (Sec. 3.2, Proposition 4)",
+            "The paper gives no numerical example for Sec. 3.2; the data below are the "
+            "toolbox's own.",
+            "",
+            str(des.lyapunov),
+            "",
+            str(des.conditions),
+            "",
+            f"rho_l(x) = {des.rho.rho0:.6g} + {des.rho.rho1:.6g}*||x||, r_bar = {des.rho.rbar:g}",
+            f"sigma_bar (16) = {des.sigma_bar:.6g}; guaranteed sigma bound = "
+            f"{des.sigma_guaranteed:.6g}",
+            f"||B|| <= c0 + c1*||q||: c0 = {c0:.6g}, c1 = {c1:.6g}",
+            f"q bound = {des.q_bar:.6g}; x bound = {des.x_bar:.6g}",
+            f"largest kappa (35) certifies for any lam (Q = I): {sup_kappa:.6g}",
+            "",
+            f"simulated, t >= {SETTLE:g} s: max|sigma| = {sig_late:.4g}, max||q|| = {q_late:.4g}, "
+            f"max||x|| = {x_late:.4g}; max|u| = {u_max:.4g}",
+            f"rtol 1e-8 vs 1e-11: max state difference {deviation:.3g}",
+        ]
+    )
+    return ExampleResult(
+        "Sec. 3.2: fourth-order cascade, Proposition 4",
+        [path],
+        text,
+        comparisons,
+        {
+            "lams": des.lams,
+            "sigma_late": sig_late,
+            "q_late": q_late,
+            "x_late": x_late,
+            "q_bar": des.q_bar,
+            "sigma_bar": des.sigma_bar,
+            "sigma_guaranteed": des.sigma_guaranteed,
+            "kappa_sup": sup_kappa,
+            "deviation": deviation,
+        },
+    )

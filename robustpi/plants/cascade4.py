@@ -1,0 +1,142 @@
+"""The fourth-order cascade (30) of Sec. 3.2.
+
+dx1 = x2,  dx2 = x3 + f(x) + d1(t),  dx3 = x4,  dx4 = u + d2(t),
+with |f(x)| <= kappa*||x|| and |d_i(t)| <= d_i_bar.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import control as ct
+import numpy as np
+
+from .._params import local, namespaced, stack
+from ..uncertainty import split_uncertain
+
+__all__ = [
+    "cascade4",
+    "default_f",
+    "default_d1",
+    "default_d2",
+    "DEFAULT_PARAMS",
+    "F_WEIGHTS",
+]
+
+StateFn = Callable[[np.ndarray, Mapping[str, Any]], Any]
+TimeFn = Callable[[float, Mapping[str, Any]], Any]
+
+F_WEIGHTS = (0.6, 0.8)
+"""Weights (w1, w3) of the default f; w1^2 + w3^2 = 1."""
+
+DEFAULT_PARAMS: dict[str, dict[str, float]] = {
+    "f": {"kappa": 0.02},
+    "d1": {"d1_amp": 0.02, "d1_omega": 0.5},
+    "d2": {"d2_amp": 0.5, "d2_omega": 0.3},
+}
+"""Parameters of the default f, d1 and d2, by function."""
+
+
+def default_f(x: np.ndarray, p: Mapping[str, Any]) -> Any:
+    """f(x) = kappa*(0.6*sin(x1) + 0.8*sin(x3)).
+
+    |f| <= kappa*(0.6|x1| + 0.8|x3|) <= kappa*||(x1, x3)|| <= kappa*||x||
+    (|sin s| <= |s| and Cauchy-Schwarz with 0.6^2 + 0.8^2 = 1). Near the
+    origin f ~ kappa*(0.6 x1 + 0.8 x3), which pushes x2 away from the origin
+    (destabilising through x1).
+    """
+    w1, w3 = F_WEIGHTS
+    return p["kappa"] * (w1 * np.sin(x[0]) + w3 * np.sin(x[2]))
+
+
+def default_d1(t: float, p: Mapping[str, Any]) -> Any:
+    """d1(t) = d1_amp*sin(d1_omega*t), |d1| <= d1_amp."""
+    return p["d1_amp"] * np.sin(p["d1_omega"] * t)
+
+
+def default_d2(t: float, p: Mapping[str, Any]) -> Any:
+    """d2(t) = d2_amp*(0.6 + 0.4*cos(d2_omega*t)), |d2| <= d2_amp (a biased load)."""
+    return p["d2_amp"] * (0.6 + 0.4 * np.cos(p["d2_omega"] * t))
+
+
+def cascade4(
+    f: StateFn | None = None,
+    d1: TimeFn | None = None,
+    d2: TimeFn | None = None,
+    *,
+    params: Mapping[str, Any] | None = None,
+    name: str = "plant",
+) -> ct.NonlinearIOSystem:
+    """The uncertain fourth-order cascade (30).
+
+    dx1 = x2,  dx2 = x3 + f(x) + d1(t),  dx3 = x4,  dx4 = u + d2(t),
+
+    with |f(x)| <= kappa*||x|| and |d_i(t)| <= d_i_bar (Sec. 3.2).
+
+    Parameters
+    ----------
+    f : callable ``f(x, p)``, optional
+        The unknown nonlinearity; ``x`` has shape (4,) or (4, N) (rows x1..x4)
+        and ``p`` holds the block's params without namespace. It must
+        broadcast over the sample axis. Default :func:`default_f`,
+        kappa*(0.6 sin x1 + 0.8 sin x3), with ``p["kappa"]``.
+    d1, d2 : callable ``d(t, p)``, optional
+        Bounded perturbations. Defaults :func:`default_d1`
+        (d1_amp*sin(d1_omega t)) and :func:`default_d2`
+        (d2_amp*(0.6 + 0.4 cos(d2_omega t))).
+    params : mapping, optional
+        Parameters of f, d1, d2; merged over :data:`DEFAULT_PARAMS` of the
+        default functions in use. A value may be an
+        :class:`~robustpi.uncertainty.UncertainReal` (then ``params`` holds
+        its nominal value and ``sys.uncertainty`` the set), e.g.
+        ``{"kappa": UncertainReal(0.02, range=(0, 0.02))}``.
+    name : str, default "plant"
+        Block name and params namespace.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Input ``u``; outputs and states ``x1``, ``x2``, ``x3``, ``x4``;
+        attribute ``uncertainty``.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> plant = rp.plants.cascade4()
+    >>> plant.input_labels, plant.output_labels
+    (['u'], ['x1', 'x2', 'x3', 'x4'])
+    >>> sorted(plant.params)[:2]
+    ['plant.d1_amp', 'plant.d1_omega']
+    """
+    values: dict[str, Any] = {}
+    for key, fn in (("f", f), ("d1", d1), ("d2", d2)):
+        if fn is None:
+            values.update(DEFAULT_PARAMS[key])
+        elif not callable(fn):
+            raise ValueError(f"parameter '{key}' must be callable, got {fn!r}")
+    values.update(params or {})
+    f = f or default_f
+    d1 = d1 or default_d1
+    d2 = d2 or default_d2
+    nominal, uncertain = split_uncertain(name, values)
+    keys = tuple(nominal)
+
+    def updfcn(t, x, u, params):
+        p = local(params, name, keys)
+        return stack(x[1], x[2] + f(x, p) + d1(t, p), x[3], u[0] + d2(t, p))
+
+    def outfcn(t, x, u, params):
+        return np.asarray(x, dtype=float)[0:4]
+
+    sys = ct.NonlinearIOSystem(
+        updfcn,
+        outfcn,
+        inputs=["u"],
+        outputs=["x1", "x2", "x3", "x4"],
+        states=["x1", "x2", "x3", "x4"],
+        params=namespaced(name, nominal),
+        name=name,
+    )
+    sys.uncertainty = uncertain
+    return sys
