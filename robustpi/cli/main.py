@@ -15,7 +15,6 @@ import time
 import traceback
 from collections.abc import Sequence
 from pathlib import Path
-from types import ModuleType
 
 from .. import __version__
 from .report import Section, paper_caption, write_report
@@ -49,27 +48,28 @@ def _say(quiet: bool, message: str) -> None:
         print(message, file=sys.stderr, flush=True)
 
 
-def _run_example(name: str, out: Path) -> tuple[Section, ModuleType | None]:
+def _run_example(name: str, out: Path) -> Section | None:
+    """Run one module's ``run(out/name)``; None when the module has no ``run``."""
     try:
         module = importlib.import_module(f"robustpi.paper.{name}")
     except Exception as err:  # an example that does not import is a failure, not a skip
         return Section(f"robustpi.paper.{name}", error=f"import failed: {err!r}",
-                       details=traceback.format_exc()), None
+                       details=traceback.format_exc())
     run = getattr(module, "run", None)
     if not callable(run):
-        return Section(name), None
+        return None
     try:
         result = run(out / name)
     except Exception as err:
         return Section(f"robustpi.paper.{name}", paper=_first_paragraph(module.__doc__),
-                       error=f"run() raised {err!r}", details=traceback.format_exc()), module
+                       error=f"run() raised {err!r}", details=traceback.format_exc())
     caption = paper_caption(result.title, module.__doc__ or "")
     paper = " ".join(p for p in (caption, _first_paragraph(module.__doc__)) if p)
     section = Section(
         result.title, paper=paper, figures=[Path(f) for f in result.figures],
         comparisons=list(result.comparisons), details=result.report,
     )
-    return section, module
+    return section
 
 
 def reproduce(out_dir: Path | str = "out", only: Sequence[str] | None = None,
@@ -102,8 +102,8 @@ def reproduce(out_dir: Path | str = "out", only: Sequence[str] | None = None,
     for i, name in enumerate(names, 1):
         _say(quiet, f"[{i}/{len(names)}] {name}: running")
         start = time.perf_counter()
-        section, module = _run_example(name, out)
-        if module is not None and not callable(getattr(module, "run", None)):
+        section = _run_example(name, out)
+        if section is None:
             _say(quiet, f"[{i}/{len(names)}] {name}: not a reproduction (no run()), skipped")
             continue
         verdict = "PASS" if section.passed else "FAIL"
