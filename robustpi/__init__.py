@@ -5,6 +5,7 @@ robust PI controller for an uncertain system", Int. J. Control 87(5), 2014.
 """
 
 from . import controllers, paper, plants, reference, simulation, tuning, uncertainty
+from . import display
 from .gains import RobustPIGains
 from .nonlinearities import ALGEBRAIC, ARCTAN, TANH, Gamma, Sigmoid, sat
 from .uncertainty import UncertainReal, UncertainSet
@@ -21,6 +22,7 @@ __all__ = [
     "UncertainReal",
     "UncertainSet",
     "controllers",
+    "display",
     "paper",
     "plants",
     "reference",

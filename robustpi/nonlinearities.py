@@ -97,6 +97,16 @@ class Sigmoid:
     def __repr__(self) -> str:
         return f"Sigmoid({self.name}, sup={self.sup:.6g})"
 
+    def _repr_html_(self) -> str:
+        """Jupyter display: name, supremum and sample values."""
+        x = np.array([0.5, 1.0, 2.0, 10.0])
+        vals = ", ".join(f"alpha({v:g}) = {a:.4g}" for v, a in zip(x, self(x), strict=True))
+        return (
+            f"<table><caption><b>Sigmoid {self.name}</b></caption>"
+            f"<tr><th>supremum alpha_bar</th><td>{self.sup:.6g}</td></tr>"
+            f"<tr><th>values</th><td>{vals}</td></tr></table>"
+        )
+
 
 ARCTAN = Sigmoid("arctan", np.arctan, np.tan, lambda x: 1.0 / (1.0 + x * x), np.pi / 2)
 """alpha(x) = arctan(x), alpha_bar = pi/2."""
@@ -260,4 +270,17 @@ class Gamma:
         return (
             f"Gamma({self.alpha.name}, beta0={self.beta0:g}, beta1={self.beta1:g}, "
             f"kappa={self.kappa:g})"
+        )
+
+    def _repr_html_(self) -> str:
+        """Jupyter display: the formula (4) with its coefficients, sup and slope at 0."""
+        formula = (
+            f"gamma(s) = {self.alpha.name}(s) &middot; ({self.beta0:g} + {self.beta1:g} s&sup2;)"
+            f"<sup>{self.kappa:g}</sup>"
+        )
+        return (
+            f"<table><caption><b>Gamma, eq. (4)</b></caption>"
+            f"<tr><th>formula</th><td>{formula}</td></tr>"
+            f"<tr><th>sup |gamma|</th><td>{self.sup:.6g}</td></tr>"
+            f"<tr><th>gamma'(0)</th><td>{float(self.derivative(0.0)):.6g}</td></tr></table>"
         )
