@@ -4,8 +4,7 @@ Aguilar-Ibañez, Mendoza-Mendoza, Suarez-Castanon & Davila, "A nonlinear
 robust PI controller for an uncertain system", Int. J. Control 87(5), 2014.
 """
 
-from . import controllers, paper, plants, reference, simulation, tuning, uncertainty
-from . import display
+from . import controllers, display, paper, plants, reference, simulation, tuning, uncertainty
 from .gains import RobustPIGains
 from .nonlinearities import ALGEBRAIC, ARCTAN, TANH, Gamma, Sigmoid, sat
 from .uncertainty import UncertainReal, UncertainSet
