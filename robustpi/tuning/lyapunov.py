@@ -27,6 +27,7 @@ of gamma in (4) (NOTES.md item 7).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -128,13 +129,34 @@ def solve_lyapunov(lams: Any, Q: Any = None) -> np.ndarray:
     Raises
     ------
     ValueError
-        If lams is not Hurwitz (then (36) has no positive definite solution)
-        or Q is not symmetric positive definite.
+        If lams is not Hurwitz (then (36) has no positive definite solution),
+        Q is not symmetric positive definite, or the solve is inaccurate
+        (relative residual above 1e-9: poles too close to the imaginary axis).
     """
     a = companion(hurwitz_check(lams))
     q = _q_matrix(Q)
-    p = scipy.linalg.solve_continuous_lyapunov(a.T, -q)
-    return 0.5 * (p + p.T)
+    p = _lyap(a, q)
+    if p is None:
+        raise ValueError(
+            "(36) is numerically singular for lams = "
+            f"{np.array2string(np.asarray(lams, dtype=float), precision=6)}: A_lam has "
+            "eigenvalues too close to the imaginary axis (or to -each other)"
+        )
+    return p
+
+
+def _lyap(a: np.ndarray, q: np.ndarray) -> np.ndarray | None:
+    """P with P a + a^T P = -q, or None if the solve is inaccurate or P is not > 0."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        p = scipy.linalg.solve_continuous_lyapunov(a.T, -q)
+    p = 0.5 * (p + p.T)
+    if not np.all(np.isfinite(p)):
+        return None
+    residual = np.linalg.norm(p @ a + a.T @ p + q) / np.linalg.norm(q)
+    if residual > 1e-9 or np.linalg.eigvalsh(p)[0] <= 0:
+        return None
+    return p
 
 
 def _ratio(P: np.ndarray, q: np.ndarray) -> tuple[float, np.ndarray]:
@@ -247,9 +269,10 @@ def _certified_kappa(lam: np.ndarray, q: np.ndarray) -> float:
     """min of the kappa_max of (35) and (35') for a Hurwitz lam (else 0)."""
     if not (np.all(lam > 0) and lam[2] * lam[1] > lam[0]) or not np.all(np.isfinite(lam)):
         return 0.0
-    a = companion(lam)
-    p = scipy.linalg.solve_continuous_lyapunov(a.T, -q)
-    ratio, _ = _ratio(0.5 * (p + p.T), q)
+    p = _lyap(companion(lam), q)
+    if p is None:
+        return 0.0
+    ratio, _ = _ratio(p, q)
     return ratio / max(1.0 + lam.max(), float(np.sqrt(1.0 + lam @ lam)))
 
 
@@ -324,10 +347,9 @@ def design_lambdas(
 
     def objective(v: np.ndarray) -> float:
         lam = _lams_from_factors(v)
-        value = _certified_kappa(lam, q)
         if cap is not None and lam.max() > cap:
-            value -= lam.max() - cap
-        return -value
+            return float(lam.max() - cap)  # infeasible: worse than any feasible lam
+        return -_certified_kappa(lam, q)
 
     rng = np.random.default_rng(seed)
     starts = np.vstack([np.log([0.6, 0.45, 1.1]), rng.normal(0.0, 1.0, (int(n_starts) - 1, 3))])
