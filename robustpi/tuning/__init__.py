@@ -23,6 +23,7 @@ from .lyapunov import (
     solve_lyapunov,
 )
 from .report import Check, Report
+from .second_order import estimate_rbar, lumped_bound, sliding_bounds
 
 __all__ = [
     "CascadeRho",
@@ -41,8 +42,11 @@ __all__ = [
     "check_vanishing",
     "coarse_bound",
     "design_first_order",
+    "estimate_rbar",
     "g_function",
     "guaranteed_bound",
+    "lumped_bound",
+    "sliding_bounds",
     "ultimate_bound",
     "z_bound",
 ]

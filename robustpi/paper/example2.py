@@ -1,0 +1,312 @@
+"""Example 2 of the paper (Sec. 3.3, Figure 2): the pendulum on a DC motor.
+
+Plant (:func:`robustpi.plants.pendulum_dc_motor`)::
+
+    dx1/dt = x2,  dx2/dt = (1/J)*u - (MgL/(2J))*sin(x1) + rho(t)
+    1/J = 0.8 +- 0.2,  MgL/(2J) = 1 +- 0.25,  rho(t) = 1 + 0.1*sin(t/5)
+
+Controller: the Sec. 3.3 variant of (23) exactly as printed
+(:func:`robustpi.controllers.sliding_pi` with ``form="example"``),
+sigma = e1 + e2, rho_l = 1 + |e2|, S_M2[z] not multiplied by rho_l and the
+reference's second derivative fed forward. Gains (NOTES.md item 1):
+L = 60, kp = 5, kd = 1 (k = 0.2), M1 = 3, M2 = 2.78 and
+gamma(s) = sqrt(L + s^2/L^2)*arctan(s), i.e. Gamma(ARCTAN, beta0=L,
+beta1=1/L^2, kappa=1/2), applied as gamma(L*sigma); r_bar = 2.7 as stated.
+
+Choices the paper leaves open (it gives neither):
+
+* **Reference** x_r(t) = sin(t) rad (:data:`REFERENCE`): smooth, with the
+  second derivative the controller feeds forward, a swing of +-1 rad in
+  which sin(x1) is far from linear, and a period (2*pi s) much shorter than
+  the integral state's time constant 1/k = 5 s, so the integral cannot
+  simply follow the perturbation.
+* **Initial state** x(0) = (0.5, 0), z(0) = 0 (:data:`X0`): the pendulum at
+  rest 0.5 rad away from x_r(0) = 0, so e1(0) = 0.5, e2(0) = -1. The offset
+  makes the transient visible: sigma reaches its band within a few
+  hundredths of a second, after which e1 decays like exp(-lam*t) on the
+  sliding surface (lam = 1), reaching 10 % of e1(0) after ln(10) = 2.3 s,
+  our reading of the paper's "close enough to the origin in about 2.25 s".
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import control as ct
+import numpy as np
+
+from .. import controllers, plants, reference, simulation, tuning
+from ..gains import RobustPIGains
+from ..nonlinearities import ARCTAN, Gamma
+from ._result import ExampleResult, PaperComparison
+
+__all__ = [
+    "GAINS",
+    "LAM",
+    "RBAR",
+    "X0",
+    "T_END",
+    "REFERENCE",
+    "system",
+    "plant_cases",
+    "simulate",
+    "metrics",
+    "figure",
+    "run",
+]
+
+_L = 60.0
+GAINS = RobustPIGains(
+    kp=5.0, kd=1.0, L=_L, M1=3.0, M2=2.78, gamma=Gamma(ARCTAN, beta0=_L, beta1=1 / _L**2, kappa=0.5)
+)
+"""The gains of Example 2 (L = 60 is not printed; NOTES.md item 1)."""
+
+LAM = 1.0
+"""sigma = e1 + e2."""
+
+RBAR = 2.7
+"""The paper's r_bar (stated, not derived; NOTES.md item 3)."""
+
+X0 = (0.5, 0.0)
+"""Initial pendulum state (angle [rad], velocity [rad/s]); z(0) = 0."""
+
+REFERENCE = {"amplitude": 1.0, "omega": 1.0}
+"""x_r(t) = sin(t)."""
+
+T_END = 20.0
+"""Horizon [s]: about three periods of x_r."""
+
+E1_SETTLE = 0.1
+"""Fraction of |e1(0)| used for the settling time compared with "about 2.25 s"."""
+
+
+def system(gains: RobustPIGains = GAINS, form: str = "example") -> ct.InterconnectedSystem:
+    """The closed loop: reference sin(t), pendulum, sliding_pi of Sec. 3.3.
+
+    Outputs ``x1``, ``x2``, ``r``, ``dr``, ``u``; states ``plant_x1``,
+    ``plant_x2``, ``ctrl_z``. ``form="paper23"`` swaps in (23).
+    """
+    plant = plants.pendulum_dc_motor()
+    ctrl = controllers.sliding_pi(
+        gains, LAM, controllers.example_rho_l, form=form, reference=True
+    )
+    ref = reference.sinusoid(REFERENCE["amplitude"], REFERENCE["omega"], order=2)
+    sys = ct.interconnect(
+        [ref, plant, ctrl],
+        inplist=[],
+        outlist=["plant.x1", "plant.x2", "ref.r", "ref.dr", "ctrl.u"],
+        outputs=["x1", "x2", "r", "dr", "u"],
+        name="example2",
+    )
+    sys.uncertainty = plant.uncertainty
+    return sys
+
+
+def plant_cases() -> dict[str, dict[str, float]]:
+    """Params overrides for the nominal plant and the four corners of the box."""
+    unc = plants.pendulum_dc_motor().uncertainty
+    cases: dict[str, dict[str, float]] = {"nominal": {}}
+    corners = unc.vertices()
+    for i in range(len(next(iter(corners.values())))):
+        point = {k: float(v[i]) for k, v in corners.items()}
+        label = f"1/J={point['plant.inv_J']:.2g}, MgL/2J={point['plant.mgl_2j']:.3g}"
+        cases[label] = point
+    return cases
+
+
+def simulate(
+    params: dict[str, float] | None = None,
+    *,
+    t_end: float = T_END,
+    n: int = 8001,
+    form: str = "example",
+    **solver: Any,
+) -> ct.TimeResponseData:
+    """Simulate the loop (LSODA, rtol 1e-8 unless ``solver`` says otherwise).
+
+    The loop gain near sigma = 0 is b*kp*L*gamma'(0)*rho_l = 0.8*5*60*sqrt(60)
+    ~ 1900 1/s (2300 at 1/J = 1), so RK45 defaults are useless here.
+    """
+    timepts = np.linspace(0.0, t_end, n)
+    return simulation.simulate(
+        system(form=form), timepts, [X0[0], X0[1], 0.0], params=params or {}, **solver
+    )
+
+
+def _last_exit(t: np.ndarray, inside: np.ndarray) -> float:
+    """First time after which ``inside`` stays True (inf if it ends outside)."""
+    if not inside[-1]:
+        return float("inf")
+    out = np.nonzero(~inside)[0]
+    return float(t[out[-1] + 1]) if out.size else float(t[0])
+
+
+def metrics(resp: ct.TimeResponseData, sigma_bar: float) -> dict[str, float]:
+    """Transient figures of one response.
+
+    ``t_sigma``: time after which |sigma| <= sigma_bar; ``max_e1_after``:
+    largest |e1| after it; ``t_e1_settle``: time after which
+    |e1| <= E1_SETTLE*|e1(0)|; ``t_e1_band``: time after which
+    |e1| <= sigma_bar/lam; ``max_sigma_tail`` and ``max_e1_tail``: max
+    |sigma| and max |e1| over the second half of the horizon.
+    """
+    t = resp.time
+    x1, x2, r, dr, _ = resp.outputs
+    e1, e2 = x1 - r, x2 - dr
+    sigma = LAM * e1 + e2
+    t_sigma = _last_exit(t, np.abs(sigma) <= sigma_bar)
+    after = t >= t_sigma
+    return {
+        "t_sigma": t_sigma,
+        "max_e1_after": float(np.max(np.abs(e1[after]))) if after.any() else float("nan"),
+        "t_e1_settle": _last_exit(t, np.abs(e1) <= E1_SETTLE * abs(e1[0])),
+        "t_e1_band": _last_exit(t, np.abs(e1) <= sigma_bar / LAM),
+        "max_sigma_tail": float(np.max(np.abs(sigma[t >= t[-1] / 2]))),
+        "max_e1_tail": float(np.max(np.abs(e1[t >= t[-1] / 2]))),
+    }
+
+
+def figure(responses: dict[str, ct.TimeResponseData], sigma_bar: float):
+    """Figure 2 with the bounds: e1, e2, sigma (zoom with +-sigma_bar) and u.
+
+    Returns
+    -------
+    (matplotlib.figure.Figure, ndarray of Axes)
+    """
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(4, 1, figsize=(8.5, 10.5), sharex=True, constrained_layout=True)
+    styles = ["k-", "C0--", "C1--", "C2-.", "C3:"]
+    for (label, resp), style in zip(responses.items(), styles, strict=False):
+        t = resp.time
+        x1, x2, r, dr, u = resp.outputs
+        e1, e2 = x1 - r, x2 - dr
+        lw = 1.8 if label == "nominal" else 1.2
+        ax[0].plot(t, e1, style, lw=lw, label=label)
+        ax[1].plot(t, e2, style, lw=lw)
+        ax[2].plot(t, LAM * e1 + e2, style, lw=lw)
+        ax[3].plot(t, u, style, lw=lw)
+    ax[0].set_ylabel(r"$e_1 = x_1 - x_r$ [rad]")
+    ax[0].legend(loc="upper right", fontsize=8, title="plant")
+    ax[0].set_title(
+        "Example 2 (Fig. 2): pendulum on a DC motor, $x_r=\\sin t$, $x(0)=(0.5, 0)$, $z(0)=0$\n"
+        r"controller of Sec. 3.3: $L=60,\ k_p=5,\ k_d=1,\ M_1=3,\ M_2=2.78,\ "
+        r"\sigma=e_1+e_2,\ \rho_l=1+|e_2|$",
+        fontsize=10,
+    )
+    inset = ax[0].inset_axes([0.35, 0.12, 0.38, 0.5])
+    for resp, style in zip(responses.values(), styles, strict=False):
+        t = resp.time
+        e1 = resp.outputs[0] - resp.outputs[2]
+        keep = t >= 8.0
+        inset.plot(t[keep], e1[keep], style, lw=1.0)
+    inset.axhspan(-sigma_bar / LAM, sigma_bar / LAM, color="C2", alpha=0.15)
+    inset.set_ylim(-1.6 * sigma_bar, 1.6 * sigma_bar)
+    inset.set_title(r"zoom, $t \geq 8$ s; band $\pm\bar\sigma/\lambda$", fontsize=8)
+    inset.tick_params(labelsize=7)
+    ax[1].set_ylabel(r"$e_2 = x_2 - \dot x_r$ [rad/s]")
+    ax[2].axhspan(-sigma_bar, sigma_bar, color="C2", alpha=0.2,
+                  label=rf"$\pm\bar\sigma$ = ±{sigma_bar:.4g} (16)")
+    ax[2].set_ylim(-1.6 * sigma_bar, 1.6 * sigma_bar)
+    ax[2].set_ylabel(r"$\sigma = e_1 + e_2$ (zoom)")
+    ax[2].legend(loc="upper right", fontsize=8, title=r"$\sigma(0) = -0.5$, off scale")
+    peak = max(float(np.max(np.abs(r.outputs[4]))) for r in responses.values())
+    ax[3].set_ylim(-3.0, 1.0)
+    ax[3].text(0.99, 0.95, f"initial peak |u| = {peak:.3g} (off scale)", transform=ax[3].transAxes,
+               ha="right", va="top", fontsize=8)
+    ax[3].set_ylabel("torque $u$")
+    ax[3].set_xlabel("time [s]")
+    for a in ax:
+        a.grid(True, alpha=0.3)
+    return fig, ax
+
+
+def run(out_dir: Path | str = "out") -> ExampleResult:
+    """Reproduce Example 2: bounds, five simulations, Figure 2, comparisons."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    bounds = tuning.sliding_bounds(GAINS, RBAR, LAM)
+    sigma_m = tuning.coarse_bound(GAINS, "paper")
+    sigma_bar = tuning.ultimate_bound(GAINS, RBAR)
+    responses = {label: simulate(p) for label, p in plant_cases().items()}
+    figs = {label: metrics(resp, sigma_bar) for label, resp in responses.items()}
+    tight = simulate({}, rtol=1e-10, atol=1e-12)
+    sig = lambda r: LAM * (r.outputs[0] - r.outputs[2]) + r.outputs[1] - r.outputs[3]  # noqa: E731
+    conv = float(np.max(np.abs(sig(tight) - sig(responses["nominal"]))))
+    region = {
+        "x1": (-1.0 - 2 * sigma_bar, 1.0 + 2 * sigma_bar),
+        "x2": (-1.0 - 2 * sigma_bar, 1.0 + 2 * sigma_bar),
+        "e1": (-sigma_bar, sigma_bar),
+        "e2": (-2 * sigma_bar, 2 * sigma_bar),
+        "ddr": (-1.0, 1.0),
+    }
+    rbar_est = tuning.estimate_rbar(
+        plants.pendulum_dc_motor(), LAM, controllers.example_rho_l, region,
+        form="example", times=(0.0, 10 * np.pi), rbar=RBAR,
+    )
+    est = rbar_est["r_bar estimate"]
+    cond_est = tuning.check_conditions(GAINS, est)
+
+    fig, _ = figure(responses, sigma_bar)
+    path = out / "example2_pendulum_dc_motor.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+    comparisons = [
+        PaperComparison.close("sigma_M (27), paper formula", "68e-4", 6.8e-3, sigma_m, 0.01),
+        PaperComparison.close("sigma_bar, root of (16) at r_bar = 2.7", "about 1.1e-3",
+                              1.1e-3, sigma_bar, 0.1),
+        PaperComparison("(14) at r_bar = 2.7", "holds", bounds.ok, bounds.ok,
+                        "both inequalities pass"),
+    ]
+    for label, m in figs.items():
+        comparisons.append(PaperComparison(
+            f"[{label}] time after which |sigma| <= sigma_bar", "about 2.25 s",
+            m["t_sigma"], m["t_sigma"] <= 2.25, "<= 2.25 s"))
+        comparisons.append(PaperComparison(
+            f"[{label}] time after which |e1| <= 10% of |e1(0)|", "about 2.25 s",
+            m["t_e1_settle"], abs(m["t_e1_settle"] - 2.25) <= 0.25 * 2.25,
+            "within 25% of 2.25 s (our reading of 'close enough')"))
+        comparisons.append(PaperComparison(
+            f"[{label}] max |e1| for t >= {T_END / 2:g} s", "|e1| <= sigma_bar",
+            m["max_e1_tail"], m["max_e1_tail"] <= sigma_bar / LAM, "<= sigma_bar/lam"))
+    comparisons.append(PaperComparison(
+        "(14b) with r_bar = sup|q| estimated over the sliding region", "not derived (2.7 stated)",
+        f"r_bar ~ {est:.3g}, (14b) margin {cond_est.checks[1].margin:+.3g}", not cond_est.ok,
+        "fails: 2.7 is not a bound of the lumped term (NOTES.md item 3)"))
+    rows = [
+        f"{label:<26} {m['t_sigma']:>8.3f} {m['max_e1_after']:>12.4g} {m['t_e1_settle']:>9.3f} "
+        f"{m['t_e1_band']:>9.3f} {m['max_sigma_tail']:>12.4g}"
+        for label, m in figs.items()
+    ]
+    text = "\n".join(
+        [
+            "Example 2 (Sec. 3.3, Figure 2): pendulum on a DC motor",
+            f"reference x_r = sin(t), x(0) = {X0}, z(0) = 0, horizon {T_END:g} s",
+            "",
+            str(bounds),
+            "",
+            f"{'plant':<26} {'t_sigma':>8} {'max|e1| aft':>12} {'t_e1 10%':>9} "
+            f"{'t_e1 band':>9} {'max|s| tail':>12}",
+            *rows,
+            "",
+            f"convergence: max |sigma(rtol 1e-8) - sigma(rtol 1e-10)| = {conv:.2e} "
+            f"({conv / sigma_bar:.1e} sigma_bar), nominal plant",
+            "",
+            str(rbar_est),
+        ]
+    )
+    return ExampleResult(
+        "Example 2: pendulum on a DC motor tracking sin(t) (Figure 2)",
+        [path],
+        text,
+        comparisons,
+        {"metrics": figs, "sigma_bar": sigma_bar, "sigma_M": sigma_m,
+         "convergence": conv, "rbar_estimate": est},
+    )

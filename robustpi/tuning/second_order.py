@@ -1,0 +1,269 @@
+"""Bounds for the second-order loop of Sec. 3.1: (26), (27), (16) on sigma, r_bar.
+
+The controller (23) turns plant (21) into (25),
+
+    dsigma/dt = b*rho_l*(-kp*S_M1[gamma(L*sigma)] + S_M2[z] + p),
+    dz/dt     = -kd*rho_l*S_M1[gamma(L*sigma)],
+
+which is the first-order loop (13) in the time scale b*rho_l, with the lumped
+perturbation p = (lam*x2 + rho(x, t))/(b*rho_l) of (25). Its bound r_bar (26)
+therefore enters the conditions (14) and the bounds (15)/(27) and (16)
+unchanged, and :func:`robustpi.tuning.check_conditions`,
+:func:`robustpi.tuning.coarse_bound` and :func:`robustpi.tuning.ultimate_bound`
+apply to sigma as they do to y.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import control as ct
+import numpy as np
+
+from .._validation import finite, positive
+from ..controllers.sliding_pi import FORMS
+from ..uncertainty import UncertainReal, UncertainSet
+from .bounds import DEFAULT_DELTA, _gains, coarse_bound, guaranteed_bound, ultimate_bound
+from .conditions import check_conditions
+from .report import Check, Report
+
+__all__ = ["lumped_bound", "sliding_bounds", "estimate_rbar"]
+
+
+def lumped_bound(b_low: float | UncertainReal) -> float:
+    """r_bar = 1/b_low, the bound (26) on the lumped perturbation p of (25).
+
+    It holds when rho_l dominates the numerator of p,
+    |lam*x2 + rho(x, t)| <= rho_l(x), which (22) guarantees for
+    rho_l = k_b + lam*|x2| + k_a*||x|| of (23): then
+    |p| <= rho_l/(b*rho_l) <= 1/b_low.
+
+    Parameters
+    ----------
+    b_low : float or UncertainReal
+        Lower bound of the input gain b (> 0); for an UncertainReal its
+        lower limit is used.
+
+    Raises
+    ------
+    ValueError
+        If b_low <= 0 (then (21) is not controllable for every admissible b).
+    """
+    value = b_low.low if isinstance(b_low, UncertainReal) else b_low
+    b = finite("b_low", value)
+    if b <= 0:
+        raise ValueError(f"parameter 'b_low' must be > 0 for (26) r_bar = 1/b_low, got {b:g}")
+    return 1.0 / b
+
+
+def sliding_bounds(
+    gains: Any, rbar: float, lam: float = 1.0, delta: float = DEFAULT_DELTA
+) -> Report:
+    """The bounds of Sec. 3.1 on sigma, and conditions (14), in one report.
+
+    Values: sigma_M of (27) by the printed formula (``coarse_bound(gains,
+    "paper")``, when it exists) and exactly (gamma^-1(M1)/L, NOTES.md item
+    4); sigma_bar, the root of (16) (Proposition 3); the bound that holds for
+    every admissible time-varying p (:func:`~robustpi.tuning.guaranteed_bound`);
+    and the bounds the sliding dynamics de1/dt = -lam*e1 + sigma then give:
+    |e1| -> sigma_bar/lam and |e2| -> 2*sigma_bar.
+
+    Parameters
+    ----------
+    gains : RobustPIGains
+    rbar : float
+        Bound on |p|, e.g. :func:`lumped_bound` or :func:`estimate_rbar`.
+    lam : float, default 1
+        Slope of sigma = lam*e1 + e2 (24).
+    delta : float
+        Margin delta of (14).
+
+    Returns
+    -------
+    Report
+        The checks of (14) and the values above; ``.ok`` when (14) holds.
+    """
+    gains = _gains(gains)
+    rbar = positive("rbar", rbar)
+    lam = positive("lam", lam)
+    cond = check_conditions(gains, rbar, delta)
+    sigma_bar = ultimate_bound(gains, rbar)
+    values: dict[str, Any] = {"r_bar": rbar, "lam": lam}
+    try:
+        values["sigma_M (27), paper formula"] = coarse_bound(gains, "paper")
+    except ValueError as err:
+        values["sigma_M (27), paper formula"] = f"none: {err}"
+    values["sigma_M, exact gamma^-1(M1)/L"] = coarse_bound(gains, "exact")
+    values["sigma_bar (16), Prop. 3"] = sigma_bar
+    try:
+        values["sigma bound for any admissible p(t)"] = guaranteed_bound(gains, rbar, delta)
+    except ValueError as err:
+        values["sigma bound for any admissible p(t)"] = f"none: {err}"
+    values["|e1| ultimate bound sigma_bar/lam"] = sigma_bar / lam
+    values["|e2| ultimate bound 2*sigma_bar"] = 2.0 * sigma_bar
+    notes = [
+        "sigma_bar (16) is reached when the integral state cancels p, |S_M2[z] + p| <= r_bar "
+        "(constant or slowly varying p); for arbitrary bounded time-varying p only the "
+        "'any admissible p(t)' bound is guaranteed (see tests/test_second_order.py).",
+    ]
+    return Report(
+        f"Second-order loop (25): conditions (14) and bounds on sigma, r_bar = {rbar:g}",
+        list(cond.checks),
+        values,
+        notes,
+    )
+
+
+def _box(region: Mapping[str, Sequence[float]], key: str) -> tuple[float, float]:
+    lo, hi = (float(v) for v in region[key])
+    if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+        raise ValueError(f"parameter 'region[{key!r}]' must be (low, high), low <= high")
+    return lo, hi
+
+
+def estimate_rbar(
+    plant: ct.NonlinearIOSystem,
+    lam: float,
+    rho_l: Any,
+    region: Mapping[str, Sequence[float]],
+    *,
+    form: str = "paper23",
+    times: Sequence[float] = (0.0, 10.0),
+    uncertainty: UncertainSet | None = None,
+    rbar: float | None = None,
+    n_samples: int = 20000,
+    n_times: int = 64,
+    seed: int = 0,
+) -> Report:
+    """Estimate r_bar = sup |p| for a plant block over an operating region.
+
+    For plant (21) under the controller :func:`robustpi.controllers.sliding_pi`
+    with reference feedforward, sigma = lam*e1 + e2 obeys::
+
+        paper23: dsigma/dt = b*rho_l*(-kp*S_M1[.] + S_M2[z] + p),
+                 p = (lam*e2 + f(x, t) + (b - 1)*ddx_r) / (b*rho_l)     (25)
+        example: dsigma/dt = b*(-kp*rho_l*S_M1[.] + S_M2[z] + q),
+                 q = (lam*e2 + f(x, t) + (b - 1)*ddx_r) / b
+
+    where dx2/dt = f(x, t) + b*u is read off the plant block itself. This
+    function evaluates |p| (or |q|) on all corners of the box spanned by the
+    region, the time window and the uncertain parameters, plus ``n_samples``
+    uniform random points in it, and reports the largest value and where it
+    occurs.
+
+    Assumptions (stated in the returned report):
+
+    1. The plant block has states (x1, x2) with dx1/dt = x2 and is affine in
+       u: f and b are obtained from its update function at u = 0 and u = 1,
+       and affinity is checked at u = -1 (raises otherwise).
+    2. The closed loop stays in ``region`` (x1, x2, e1, e2, ddr ranges): the
+       estimate says nothing about states outside it.
+    3. The sup is taken over a finite sample, so the result is a lower bound
+       of the true sup; it is exact when |p| is extremal at corners of the box
+       (e.g. affine in each parameter), otherwise add a margin.
+    4. Time enters only through f(x, t); the window ``times`` must cover its
+       variation (e.g. one period of a periodic disturbance).
+    5. For ``form="example"``, q is the perturbation the integral state has to
+       cancel in the first-order reading of (13) with proportional gain
+       kp*rho_l >= kp (Proposition 3's Lyapunov argument (28)-(29) does not
+       apply as printed, since S_M2[z] is not multiplied by rho_l).
+
+    Parameters
+    ----------
+    plant : control.NonlinearIOSystem
+        A second-order plant block, e.g. :func:`robustpi.plants.second_order`
+        or :func:`robustpi.plants.pendulum_dc_motor`.
+    lam : float
+        Slope of sigma (24), > 0.
+    rho_l : callable ``rho_l(e1, e2, p)`` or (k_b, k_a)
+        The gain of the controller (as for :func:`~robustpi.controllers.sliding_pi`;
+        the pair means k_b + lam*|e2| + k_a*||x||). ``p`` holds ``lam``.
+    region : mapping
+        ``{"x1": (lo, hi), "x2": (lo, hi)}``, optionally ``"e1"``, ``"e2"``
+        (default: e = x, regulation) and ``"ddr"`` (default 0).
+    form : {"paper23", "example"}
+        Which lumped term (above).
+    times : (t0, t1)
+        Time window for f(x, t).
+    uncertainty : UncertainSet, optional
+        Parameter box; default ``plant.uncertainty``.
+    rbar : float, optional
+        A claimed bound (e.g. the paper's 2.7) to check the estimate against.
+    n_samples, n_times, seed : int
+        Random sample size, number of time points, random seed.
+
+    Returns
+    -------
+    Report
+        Values ``"r_bar estimate"``, the worst point, and the assumptions as
+        notes; with ``rbar`` given, the check sup |p| <= rbar.
+    """
+    lam = positive("lam", lam)
+    if form not in FORMS:
+        raise ValueError(f"parameter 'form' must be one of {FORMS}, got {form!r}")
+    if not isinstance(plant, ct.NonlinearIOSystem) or plant.nstates != 2:
+        raise ValueError("parameter 'plant' must be a second-order NonlinearIOSystem block")
+    for key in ("x1", "x2"):
+        if key not in region:
+            raise ValueError(f"parameter 'region' must give a range for '{key}'")
+    unc = plant.uncertainty if uncertainty is None else uncertainty
+    dims = {k: _box(region, k) for k in ("x1", "x2", "e1", "e2", "ddr") if k in region}
+    for param in unc:
+        dims[param.name] = (param.low, param.high)
+    t0, t1 = (float(v) for v in times)
+    if not t0 <= t1:
+        raise ValueError("parameter 'times' must be (t0, t1) with t0 <= t1")
+    names = list(dims)
+    lows = np.array([dims[k][0] for k in names])
+    highs = np.array([dims[k][1] for k in names])
+    corners = np.array(np.meshgrid(*[[0.0, 1.0]] * len(names), indexing="ij")).reshape(
+        len(names), -1
+    )
+    rng = np.random.default_rng(seed)
+    unit = np.concatenate([corners, rng.uniform(size=(len(names), int(n_samples)))], axis=1)
+    pts = {k: lows[i] + (highs[i] - lows[i]) * unit[i] for i, k in enumerate(names)}
+    n = unit.shape[1]
+    x = np.stack([pts["x1"], pts["x2"]])
+    e1 = pts.get("e1", pts["x1"])
+    e2 = pts.get("e2", pts["x2"])
+    ddr = pts.get("ddr", np.zeros(n))
+    params = dict(plant.params) | {k: pts[k] for k in unc.names}
+    ones = np.ones((1, n))
+    if callable(rho_l):
+        gain = np.broadcast_to(np.asarray(rho_l(e1, e2, {"lam": lam}), dtype=float), (n,))
+    else:
+        k_b, k_a = (float(v) for v in rho_l)
+        gain = k_b + lam * np.abs(e2) + k_a * np.hypot(x[0], x[1])
+    if np.any(gain <= 0):
+        raise ValueError("rho_l must be > 0 on the region")
+    worst_val, worst_at = -np.inf, None
+    for t in np.linspace(t0, t1, int(n_times)):
+        f = np.asarray(plant.updfcn(t, x, 0.0 * ones, params))[1]
+        b = np.asarray(plant.updfcn(t, x, ones, params))[1] - f
+        f_neg = np.asarray(plant.updfcn(t, x, -ones, params))[1]
+        if not np.allclose(f_neg, f - b, rtol=1e-9, atol=1e-12):
+            raise ValueError("the plant is not affine in u (assumption 1 of estimate_rbar)")
+        if np.any(b <= 0):
+            raise ValueError("the plant's input gain b must be > 0 on the region")
+        num = lam * e2 + f + (b - 1.0) * ddr
+        val = np.abs(num / (b * gain) if form == "paper23" else num / b)
+        i = int(np.argmax(val))
+        if val[i] > worst_val:
+            worst_val = float(val[i])
+            worst_at = {"t": float(t)} | {k: float(pts[k][i]) for k in names}
+    what = "p of (25)" if form == "paper23" else "q (S_M2[z] not scaled by rho_l)"
+    notes = [
+        "assumption: the plant is affine in u, dx2/dt = f(x, t) + b*u (checked)",
+        "assumption: the closed loop stays inside the region " + repr(dict(dims)),
+        f"assumption: time window [{t0:g}, {t1:g}] covers the variation of f in t",
+        f"sampled sup over {n} points x {int(n_times)} times: a lower bound of the true sup; "
+        "add a margin unless |p| is extremal at the corners",
+    ]
+    return Report(
+        f"Estimated r_bar = sup |{what}| over the operating region",
+        [] if rbar is None else [Check(f"sampled sup |{what}| <= r_bar", worst_val,
+                                       positive("rbar", rbar), "<=")],
+        {"r_bar estimate": worst_val, "worst point": worst_at, "form": form},
+        notes,
+    )
