@@ -1,0 +1,77 @@
+"""Execute every examples/*.ipynb headless (issue 7).
+
+Each notebook runs in a fresh kernel of the interpreter running the tests: a
+kernel spec named ``python3`` pointing at ``sys.executable`` is written into a
+temporary JUPYTER_PATH, which takes precedence over any installed spec, so the
+notebooks import the robustpi under test. The notebooks assert the paper's
+claims themselves (conditions, bounds, band after the transient), so a
+notebook that runs but computes something wrong fails here too.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+nbformat = pytest.importorskip("nbformat", reason="the test extra installs nbformat")
+nbclient = pytest.importorskip("nbclient", reason="the test extra installs nbclient")
+
+ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOKS = sorted((ROOT / "examples").glob("*.ipynb"))
+
+
+@pytest.fixture(scope="module")
+def kernel_env(tmp_path_factory):
+    """A JUPYTER_PATH whose ``python3`` kernel is this interpreter."""
+    pytest.importorskip("ipykernel", reason="the test extra installs ipykernel")
+    base = tmp_path_factory.mktemp("jupyter")
+    spec_dir = base / "kernels" / "python3"
+    spec_dir.mkdir(parents=True)
+    spec = {
+        "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
+        "display_name": "Python 3 (robustpi tests)",
+        "language": "python",
+    }
+    (spec_dir / "kernel.json").write_text(json.dumps(spec))
+    return base
+
+
+def test_every_paper_example_has_a_notebook():
+    names = {p.stem for p in NOTEBOOKS}
+    assert {"tour", "tuning_interactive", "example1", "cascade"} <= names
+    from robustpi.cli import discover_examples
+
+    for example in discover_examples():
+        if example.startswith("example") and example != "example1":
+            assert any(n.startswith(example) for n in names), f"no notebook for {example}"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_notebook_is_committed_without_outputs(path):
+    nb = nbformat.read(path, as_version=4)
+    nbformat.validate(nb)
+    for cell in nb.cells:
+        if cell.cell_type == "code":
+            assert cell.outputs == [] and cell.execution_count is None, (
+                f"{path.name}: commit notebooks without outputs"
+            )
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_notebook_executes(path, kernel_env, tmp_path, monkeypatch):
+    monkeypatch.setenv("JUPYTER_PATH", str(kernel_env))
+    monkeypatch.delenv("MPLBACKEND", raising=False)  # the kernel's inline backend
+    nb = nbformat.read(path, as_version=4)
+    client = nbclient.NotebookClient(
+        nb, timeout=300, kernel_name="python3",
+        resources={"metadata": {"path": str(tmp_path)}},
+    )
+    client.execute()
+    errors = [o for c in nb.cells for o in c.get("outputs", []) if o.output_type == "error"]
+    assert not errors
+    images = [o for c in nb.cells for o in c.get("outputs", [])
+              if "image/png" in o.get("data", {})]
+    assert images, f"{path.name} should draw at least one figure"
