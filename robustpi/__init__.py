@@ -4,7 +4,17 @@ Aguilar-Ibañez, Mendoza-Mendoza, Suarez-Castanon & Davila, "A nonlinear
 robust PI controller for an uncertain system", Int. J. Control 87(5), 2014.
 """
 
-from . import controllers, display, paper, plants, reference, simulation, tuning, uncertainty
+from . import (
+    controllers,
+    display,
+    ensemble,
+    paper,
+    plants,
+    reference,
+    simulation,
+    tuning,
+    uncertainty,
+)
 from .gains import RobustPIGains
 from .nonlinearities import ALGEBRAIC, ARCTAN, TANH, Gamma, Sigmoid, sat
 from .uncertainty import UncertainReal, UncertainSet
@@ -22,6 +32,7 @@ __all__ = [
     "UncertainSet",
     "controllers",
     "display",
+    "ensemble",
     "paper",
     "plants",
     "reference",

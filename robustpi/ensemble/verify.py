@@ -1,0 +1,217 @@
+"""Robust verification of a bound over an uncertainty set, by ensemble simulation.
+
+For samples and vertices of an :class:`~robustpi.uncertainty.UncertainSet`,
+:func:`verify` simulates the system (:func:`robustpi.ensemble.simulate`,
+in chunks that keep only per-sample metrics) and checks that a signal stays
+inside a band ``|signal| <= bound`` after a given time, e.g. the ultimate
+bound (16) or the z bound of Sec. 2.1 of the paper.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from concurrent.futures import Executor
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..tuning.report import Check, Report
+from ..uncertainty import UncertainSet, uncertain_parameters
+from .engine import StackedSystem
+from .response import EnsembleResponse
+from .simulate import simulate
+
+__all__ = ["verify", "VerificationReport", "BandMetrics"]
+
+
+@dataclass(frozen=True)
+class BandMetrics:
+    """Per-sample band metrics of one signal (picklable, for process executors).
+
+    ``peak``: max |signal| for t >= after; ``entry``: the first grid time
+    after which |signal| stays <= bound (inf if it is outside at the end).
+    """
+
+    signal: str
+    bound: float
+    after: float
+
+    def __call__(self, resp: EnsembleResponse) -> dict[str, np.ndarray]:
+        a = np.abs(resp.signal(self.signal))
+        t = resp.time
+        late = t >= self.after
+        peak = a[:, late].max(axis=1)
+        outside = a > self.bound
+        rev = outside[:, ::-1]
+        any_out = rev.any(axis=1)
+        last_out = t.size - 1 - np.argmax(rev, axis=1)
+        entry = np.where(any_out, t[np.minimum(last_out + 1, t.size - 1)], t[0])
+        entry = np.where(any_out & (last_out == t.size - 1), np.inf, entry)
+        return {"peak": peak, "entry": entry}
+
+
+@dataclass(frozen=True, repr=False)
+class VerificationReport(Report):
+    """A :class:`~robustpi.tuning.report.Report` with the per-sample data behind it.
+
+    Attributes
+    ----------
+    samples : dict of str to ndarray (N,)
+        The simulated parameter points (random samples, then vertices).
+    peak : ndarray (N,)
+        max |signal| for t >= after, per sample.
+    entry_time : ndarray (N,)
+        First time after which |signal| stays within the bound (inf: never).
+    worst : int
+        Index of the sample with the largest ``peak``.
+    """
+
+    samples: dict[str, np.ndarray] = field(default_factory=dict, compare=False)
+    peak: np.ndarray = field(default_factory=lambda: np.zeros(0), compare=False)
+    entry_time: np.ndarray = field(default_factory=lambda: np.zeros(0), compare=False)
+    worst: int = -1
+
+    def worst_params(self) -> dict[str, float]:
+        """The parameters of the worst sample."""
+        return {k: float(v[self.worst]) for k, v in self.samples.items()}
+
+
+def _points(
+    uset: UncertainSet, n: int, include_vertices: bool, rng: Any
+) -> dict[str, np.ndarray]:
+    if not len(uset):
+        raise ValueError("parameter 'uncertain_set' is empty: nothing to verify over")
+    rand = uset.sample(n, rng) if n else {k: np.zeros(0) for k in uset.names}
+    if include_vertices:
+        vert = uset.vertices()
+        return {k: np.concatenate([rand[k], vert[k]]) for k in uset.names}
+    return rand
+
+
+def verify(
+    sys: Any,
+    uncertain_set: UncertainSet | None = None,
+    *,
+    bound: float,
+    signal: str,
+    after: float,
+    n: int,
+    timepts: Any,
+    initial_state: Any = 0.0,
+    include_vertices: bool = True,
+    required_share: float = 1.0,
+    rng: Any = 0,
+    params: Mapping[str, Any] | None = None,
+    chunk_size: int = 1000,
+    executor: Executor | None = None,
+    progress: bool | None = None,
+    **solver: Any,
+) -> VerificationReport:
+    """Check ``|signal(t)| <= bound`` for t >= ``after`` over an uncertainty set.
+
+    Parameters
+    ----------
+    sys : control.InterconnectedSystem or control.NonlinearIOSystem
+        The closed loop.
+    uncertain_set : UncertainSet, optional
+        The uncertainty; by default that of the system's blocks
+        (:func:`robustpi.uncertainty.uncertain_parameters`).
+    bound : float
+        Band half-width, > 0 (e.g. the ultimate bound (16)).
+    signal : str
+        Output (or state) name of ``sys``.
+    after : float
+        Time from which the signal must stay in the band.
+    n : int
+        Number of uniform random samples (>= 0).
+    timepts : array_like
+        Simulation output times; the band entry time is resolved to this grid.
+    initial_state : array_like
+        As in :func:`robustpi.ensemble.simulate`.
+    include_vertices : bool, default True
+        Also simulate all 2^p corners of the set.
+    required_share : float, default 1.0
+        Share of samples that must stay inside for the report to pass.
+    rng : seed or numpy Generator, default 0
+        Random samples (fixed seed: reproducible reports).
+    params : mapping, optional
+        Fixed parameter overrides.
+    chunk_size : int, default 1000
+        Samples per integration; only metrics are kept, so memory is bounded.
+    executor : concurrent.futures.Executor, optional
+        Spread chunks (see :func:`robustpi.ensemble.simulate`).
+    progress : bool, optional
+        tqdm progress bar; by default when there is more than one chunk.
+    **solver
+        ``method``, ``rtol``, ``atol``, ``max_step``, ``step``, ``error_norm``
+        of :func:`robustpi.ensemble.simulate`.
+
+    Returns
+    -------
+    VerificationReport
+        Checks: the share inside versus ``required_share``, and the worst
+        peak versus ``bound``; values: the worst sample and its params, the
+        worst-case and median time to enter the band.
+    """
+    if not (np.isfinite(bound) and bound > 0):
+        raise ValueError(f"parameter 'bound' must be positive and finite, got {bound!r}")
+    if int(n) != n or n < 0:
+        raise ValueError(f"parameter 'n' must be a nonnegative integer, got {n!r}")
+    if not 0 <= required_share <= 1:
+        raise ValueError(f"parameter 'required_share' must be in [0, 1], got {required_share!r}")
+    t = np.asarray(timepts, dtype=float)
+    if t.ndim != 1 or t.size < 2 or not t[0] <= after <= t[-1]:
+        raise ValueError(
+            f"parameter 'after' = {after!r} must lie within the simulated time span "
+            f"[{t[0] if t.size else '?'}, {t[-1] if t.size else '?'}]"
+        )
+    eng = sys if isinstance(sys, StackedSystem) else StackedSystem(sys)
+    if signal not in eng.output_labels and signal not in eng.state_labels:
+        raise ValueError(
+            f"parameter 'signal' = {signal!r} is neither an output {eng.output_labels} "
+            f"nor a state {eng.state_labels}"
+        )
+    uset = uncertain_parameters(sys) if uncertain_set is None else uncertain_set
+    points = _points(uset, int(n), include_vertices, rng)
+    metric = BandMetrics(signal, float(bound), float(after))
+    resp = simulate(
+        eng, t, points, initial_state=initial_state, params=params, keep="metrics",
+        metrics=metric, chunk_size=chunk_size, executor=executor, progress=progress, **solver,
+    )
+    peak, entry = resp.metrics["peak"], resp.metrics["entry"]
+    N = peak.size
+    inside = peak <= bound
+    share = float(inside.mean())
+    worst = int(np.argmax(peak))
+    nvert = N - int(n)
+    worst_kind = "vertex" if worst >= int(n) else "random sample"
+    values: dict[str, Any] = {
+        "samples": f"{int(n)} random + {nvert} vertices = {N}",
+        "inside": f"{int(inside.sum())} of {N}",
+        "worst sample": f"#{worst} ({worst_kind}), max |{signal}| = {peak[worst]:.6g}",
+        "worst params": ", ".join(f"{k} = {v[worst]:.6g}" for k, v in points.items()),
+        "worst-case entry time": float(entry.max()),
+        "median entry time": float(np.median(entry)),
+        "time grid step": float(np.max(np.diff(t))),
+    }
+    sig = f"|{signal}| <= {bound:.4g} for t >= {after:g}"
+    checks = [
+        Check(f"share of samples with {sig}", share, float(required_share), ">="),
+        Check(f"worst max |{signal}| for t >= {after:g}", float(peak[worst]), float(bound), "<="),
+    ]
+    notes = [
+        "entry time: first time-grid point after which |signal| stays within the bound "
+        "(inf: outside at the end)",
+        f"uncertain parameters: {', '.join(repr(p) for p in uset)}",
+    ]
+    return VerificationReport(
+        title=f"Robust verification of {eng.name}: {sig}",
+        checks=checks,
+        values=values,
+        notes=notes,
+        samples=points,
+        peak=peak,
+        entry_time=entry,
+        worst=worst,
+    )
