@@ -190,3 +190,27 @@ def test_run_writes_figure_and_passes(tmp_path):
     assert result.data["sigma_late"] <= result.data["sigma_bar"]
     assert result.data["q_late"] <= result.data["q_bar"]
     assert 0.032 < result.data["kappa_sup"] < 0.034
+    assert len(result.figures) == 2 and result.figures[1].exists()
+    assert (result.data["switching_sigma_bar"] < result.data["switching_peak"]
+            <= result.data["switching_sigma_guaranteed"])
+
+
+def test_constant_d1_sets_a_floor_that_L_cannot_remove():
+    """Prop. 4's 'x_bar as small as needed' needs d1 = 0.
+
+    At an equilibrium of (30), x3 = -(f(x) + d1), so ||x|| >= d1/(1 + kappa)
+    for every lam and L; with d1 = 0 the state shrinks with 1/L.
+    """
+    d1 = cascade.D1_BAR
+    floor = d1 / (1 + cascade.KAPPA)
+    _, resp = cascade.constant_d1_case(500.0, d1, t_end=50.0, n=1001)
+    x = resp.outputs[:4, resp.time >= WINDOW]
+    assert np.min(np.linalg.norm(x, axis=0)) >= floor
+    np.testing.assert_allclose(x[2], -d1, rtol=0.05)  # x3 -> -(f + d1), f small
+    peaks = []
+    for L in (50.0, 500.0):
+        des, resp = cascade.constant_d1_case(L, 0.0, t_end=50.0, n=1001)
+        x = resp.outputs[:4, resp.time >= WINDOW]
+        peaks.append(np.max(np.linalg.norm(x, axis=0)))
+        assert peaks[-1] <= des.x_bar
+    assert peaks[1] < 0.2 * peaks[0] and peaks[1] < 0.05 * floor

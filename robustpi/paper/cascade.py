@@ -44,6 +44,9 @@ __all__ = [
     "simulate",
     "sigma_of",
     "figure",
+    "switching_d2_case",
+    "constant_d1_case",
+    "claims_figure",
     "run",
 ]
 
@@ -208,7 +211,7 @@ def figure(resp: ct.TimeResponseData, des: CascadeDesign):
     ax[1].axhline(sg, color="C3", ls="--", lw=1.0, label=f"guaranteed bound ±{sg:.3g}")
     ax[1].axhline(-sg, color="C3", ls="--", lw=1.0)
     ax[1].plot(t, sig, "C0", lw=1.0, label=r"$\sigma$")
-    ax[1].set_ylim(-1.6 * sg, 1.6 * sg)
+    ax[1].set_ylim(-1.6 * sg, 2.5 * sg)
     ax[1].set_ylabel(r"$\sigma$ (zoom)")
     ax[1].legend(loc="upper right", ncol=3, fontsize=8.5,
                  title=rf"$\sigma(0)$ = {sig[0]:.2f}, off scale", title_fontsize=8.5)
@@ -220,7 +223,94 @@ def figure(resp: ct.TimeResponseData, des: CascadeDesign):
     ax[3].axvspan(SETTLE, t[-1], color="gray", alpha=0.1, label="window checked")
     ax[3].set_ylabel(r"$\|q\|$")
     ax[3].set_xlabel("time [s]")
-    ax[3].legend(loc="upper right", fontsize=8.5)
+    ax[3].legend(loc="center right", fontsize=8.5)
+    for a in ax:
+        a.grid(True, alpha=0.3, which="both")
+    return fig, ax
+
+SWITCH_SHARPNESS = 20.0
+"""d2 = d2_bar*tanh(20 sin(t/4)) in :func:`switching_d2_case`: a 0.2 s switch
+every 4*pi s."""
+
+
+def switching_d2_case(
+    t_end: float = T_END, n: int = 6001
+) -> tuple[CascadeDesign, ct.TimeResponseData]:
+    """d1 = 0 and d2 switching between -d2_bar and +d2_bar (admissible: |d2| <= d2_bar).
+
+    Between switches z converges to -p; right after a switch S_M2[z] + p is
+    about 2*r_bar, so sigma leaves the (16) band until z catches up (a few
+    1/(kd*rho_l) seconds) while staying inside the guaranteed bound.
+    """
+    des = design(d1_bar=0.0)
+    sys = system(
+        des,
+        d1=lambda t, p: 0.0,
+        d2=lambda t, p: p["d2_amp"] * np.tanh(SWITCH_SHARPNESS * np.sin(0.25 * t)),
+        params={"d1_amp": 0.0},
+    )
+    return des, simulate(sys, x0=(0.5, 0.0, 0.0, 0.0), t_end=t_end, n=n)
+
+
+def constant_d1_case(
+    L: float, d1: float, t_end: float = T_END, n: int = 3001
+) -> tuple[CascadeDesign, ct.TimeResponseData]:
+    """Constant d1 = ``d1`` (d2 the default), gains :data:`GAINS` with this L.
+
+    At any equilibrium of (30), x2 = x4 = 0 and x3 = -(f(x) + d1), so
+    ||x|| >= |x3| >= d1 - kappa*||x||: ||x|| >= d1/(1 + kappa) whatever lam
+    and L. Prop. 4's "x_bar as small as needed" therefore needs d1 = 0 (the
+    perturbation matched with u); then the bounds scale with sigma_bar ~ 1/L.
+    """
+    des = design(gains=GAINS.replace(L=L), d1_bar=d1)
+    sys = system(des, d1=lambda t, p: p["d1_amp"], params={"d1_amp": d1})
+    return des, simulate(sys, t_end=t_end, n=n)
+
+
+def claims_figure(switching, floors):
+    """Where Prop. 4's wording needs care: switching d2, and constant d1.
+
+    ``switching`` is the result of :func:`switching_d2_case`; ``floors`` maps
+    (L, d1) to a :func:`constant_d1_case` result.
+    """
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, 1, figsize=(8.5, 7.5), constrained_layout=True)
+    des, resp = switching
+    t = resp.time
+    sig = sigma_of(des.lams, resp.outputs[:4])
+    sb, sg = des.sigma_bar, des.sigma_guaranteed
+    ax[0].axhspan(-sb, sb, color="C2", alpha=0.25, label=rf"$\pm\bar\sigma$ (16) = ±{sb:.3g}")
+    ax[0].axhline(sg, color="C3", ls="--", lw=1.0, label=f"guaranteed bound ±{sg:.3g}")
+    ax[0].axhline(-sg, color="C3", ls="--", lw=1.0)
+    ax[0].plot(t, sig, "C0", lw=1.0, label=r"$\sigma$")
+    d2 = np.tanh(SWITCH_SHARPNESS * np.sin(0.25 * t))
+    ax[0].plot(t, 0.5 * sb * d2, "k:", lw=0.9, label=r"$d_2/\bar d_2$ (scaled)")
+    ax[0].set_ylim(-1.35 * sg, 1.35 * sg)
+    ax[0].set_xlim(5, t[-1])
+    ax[0].set_ylabel(r"$\sigma$")
+    ax[0].set_title(
+        r"$d_1 = 0$, $d_2 = \bar d_2\tanh(20\sin(t/4))$: (16) is exceeded after each switch",
+        fontsize=10,
+    )
+    ax[0].legend(loc="upper left", ncol=2, fontsize=8.5)
+    styles = {0: "-", 1: "--"}
+    for k, ((L, d1), (_, r)) in enumerate(sorted(floors.items(), key=lambda kv: kv[0])):
+        xn = np.linalg.norm(r.outputs[:4], axis=0)
+        ax[1].semilogy(r.time, xn, color=f"C{k}", ls=styles[int(d1 == 0)],
+                       lw=3.0 if (L < 100 and d1 > 0) else 1.3,
+                       label=f"L = {L:g}, $d_1$ = {d1:g}")
+    d1s = [d1 for (_, d1) in floors if d1 > 0]
+    if d1s:
+        floor = max(d1s) / (1.0 + KAPPA)
+        ax[1].axhline(floor, color="k", lw=1.0, ls=":",
+                      label=rf"$d_1/(1+\kappa)$ = {floor:.3g}: floor for any $\lambda$, $L$")
+    ax[1].set_ylim(bottom=3e-5)
+    ax[1].set_xlabel("time [s]")
+    ax[1].set_ylabel(r"$\|x\|$")
+    ax[1].set_title(r"constant $d_1$: $\|x\|$ cannot be made small by $L$ (nor $\lambda$); "
+                    r"the two $d_1 = 0.02$ curves coincide", fontsize=10)
+    ax[1].legend(loc="upper right", fontsize=8.5)
     for a in ax:
         a.grid(True, alpha=0.3, which="both")
     return fig, ax
@@ -256,6 +346,27 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
     sup = tuning.lyapunov_check(tuning.design_lambdas(0.0), 0.0)
     sup_kappa = min(sup["kappa_max"], sup["kappa_max (35')"])
 
+    switching = switching_d2_case()
+    s_des, s_resp = switching
+    s_sig = np.abs(sigma_of(s_des.lams, s_resp.outputs[:4]))[s_resp.time >= 10.0]
+    s_peak = float(np.max(s_sig))
+    floors = {(L, d1): constant_d1_case(L, d1) for L in (50.0, 500.0) for d1 in (D1_BAR, 0.0)}
+    floor_late = {
+        key: float(np.min(np.linalg.norm(r.outputs[:4, r.time >= SETTLE], axis=0)))
+        for key, (_, r) in floors.items()
+    }
+    peak_late = {
+        key: float(np.max(np.linalg.norm(r.outputs[:4, r.time >= SETTLE], axis=0)))
+        for key, (_, r) in floors.items()
+    }
+    fig2, _ = claims_figure(switching, floors)
+    path2 = out / "cascade_claims.png"
+    fig2.savefig(path2, dpi=130)
+    plt.close(fig2)
+    floor = D1_BAR / (1.0 + KAPPA)
+    floor_ok = all(floor_late[(L, D1_BAR)] >= floor for L in (50.0, 500.0))
+    scale = peak_late[(50.0, 0.0)] / peak_late[(500.0, 0.0)]
+
     margin = des.lyapunov["margin"]
     comparisons = [
         PaperComparison("(35) margin kappa_max - kappa for the designed lam",
@@ -269,6 +380,17 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
                         q_late, q_late <= des.q_bar, f"<= q_bar = {des.q_bar:.4g}"),
         PaperComparison("max ||x|| for t >= 40 s", "ultimately bounded (Prop. 4), no number",
                         x_late, x_late <= des.x_bar, f"<= x_bar = {des.x_bar:.4g}"),
+        PaperComparison("switching d2: max |sigma| for t >= 10 s", "|sigma| <= sigma_bar (16)",
+                        s_peak, s_sig.max() > s_des.sigma_bar and s_peak <= s_des.sigma_guaranteed,
+                        f"exceeds sigma_bar = {s_des.sigma_bar:.4g} (claim fails), within the "
+                        f"guaranteed {s_des.sigma_guaranteed:.4g}"),
+        PaperComparison("constant d1 = 0.02: min ||x|| for t >= 40 s, L = 50 and 500",
+                        "'x_bar as small as needed' by lam_bar and L",
+                        (floor_late[(50.0, D1_BAR)], floor_late[(500.0, D1_BAR)]), floor_ok,
+                        f">= d1/(1+kappa) = {floor:.4g} for any lam, L (claim needs d1 = 0)"),
+        PaperComparison("d1 = 0: max ||x|| for t >= 40 s, ratio L = 50 to L = 500",
+                        "'x_bar as small as needed' by L", scale, scale > 5.0,
+                        "shrinks about like 1/L (claim holds for d1 = 0)"),
         PaperComparison("LSODA rtol 1e-8 against rtol 1e-11, max state difference", "-",
                         deviation, deviation < 1e-5, "< 1e-5"),
     ]
@@ -293,11 +415,24 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
             f"simulated, t >= {SETTLE:g} s: max|sigma| = {sig_late:.4g}, max||q|| = {q_late:.4g}, "
             f"max||x|| = {x_late:.4g}; max|u| = {u_max:.4g}",
             f"rtol 1e-8 vs 1e-11: max state difference {deviation:.3g}",
+            "",
+            "Where Prop. 4 needs care (second figure):",
+            f"* d1 = 0, d2 = {D2_BAR:g}*tanh(20 sin(t/4)): max|sigma| (t >= 10 s) = {s_peak:.4g} "
+            f"> sigma_bar (16) = {s_des.sigma_bar:.4g}, <= guaranteed "
+            f"{s_des.sigma_guaranteed:.4g}. (16) holds when p settles to a constant (P1) and "
+            "was observed for slowly varying p; for arbitrary |p| <= r_bar only the "
+            "guaranteed bound holds.",
+            f"* constant d1 = {D1_BAR:g}: min||x|| (t >= 40 s) = "
+            f"{floor_late[(50.0, D1_BAR)]:.4g} (L = 50), {floor_late[(500.0, D1_BAR)]:.4g} "
+            f"(L = 500) >= d1/(1+kappa) = {floor:.4g}: x3 -> -(f + d1) at equilibrium, for any "
+            "lam and L. 'As small as needed' holds only for d1 = 0:",
+            f"  d1 = 0: max||x|| (t >= 40 s) = {peak_late[(50.0, 0.0)]:.3g} (L = 50), "
+            f"{peak_late[(500.0, 0.0)]:.3g} (L = 500).",
         ]
     )
     return ExampleResult(
         "Sec. 3.2: fourth-order cascade, Proposition 4",
-        [path],
+        [path, path2],
         text,
         comparisons,
         {
@@ -310,5 +445,10 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
             "sigma_guaranteed": des.sigma_guaranteed,
             "kappa_sup": sup_kappa,
             "deviation": deviation,
+            "switching_peak": s_peak,
+            "switching_sigma_bar": s_des.sigma_bar,
+            "switching_sigma_guaranteed": s_des.sigma_guaranteed,
+            "floor_late": floor_late,
+            "peak_late": peak_late,
         },
     )
