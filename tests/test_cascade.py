@@ -214,3 +214,36 @@ def test_constant_d1_sets_a_floor_that_L_cannot_remove():
         peaks.append(np.max(np.linalg.norm(x, axis=0)))
         assert peaks[-1] <= des.x_bar
     assert peaks[1] < 0.2 * peaks[0] and peaks[1] < 0.05 * floor
+
+
+def test_printed_32_without_dominating_rho_diverges_from_large_x0():
+    """NOTES.md item 6: (32) as printed needs K_lam x cancelled or dominated by rho_l.
+
+    With the rho_l of the cancelling design (which bounds only lam2 f + lam2 d1
+    + d2), the printed controller loses the loop from x(0) = (10, -5, -8, 4);
+    the cancelling form and the printed form with a dominating rho_l converge.
+    """
+    x0 = (10.0, -5.0, -8.0, 4.0)
+    des, des_p = _design(), _design("printed")
+    for d, form, bounded in ((des, "cancel", True), (des_p, "printed", True),
+                             (des, "printed", False)):
+        resp = cascade.simulate(cascade.system(d, form=form), x0=x0, t_end=30.0, n=1501)
+        sig_late, q_late = _late(resp, d, start=20.0)
+        if bounded:
+            assert sig_late <= d.sigma_bar and q_late <= d.q_bar
+        else:
+            assert sig_late > 1e3 and q_late > 1e3
+
+
+def test_callable_rho_l_equals_the_pair_form():
+    des = _design()
+    g = des.gains
+    pair = rp.controllers.cascade_pi(g, des.lams, (des.rho.rho0, des.rho.rho1))
+    call = rp.controllers.cascade_pi(g, des.lams, des.rho.__call__)
+    assert "ctrl.rho0" in pair.params and "ctrl.rho0" not in call.params
+    rng = np.random.default_rng(3)
+    x, z = rng.normal(size=(4, 50)), rng.normal(size=(1, 50))
+    np.testing.assert_allclose(call.outfcn(0.0, z, x, call.params),
+                               pair.outfcn(0.0, z, x, pair.params), rtol=1e-13)
+    np.testing.assert_allclose(call.updfcn(0.0, z, x, call.params),
+                               pair.updfcn(0.0, z, x, pair.params), rtol=1e-13)

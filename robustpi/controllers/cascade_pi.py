@@ -44,7 +44,10 @@ def cascade_pi(
     It reduces to (31) only if rho_l also dominates K_lam x (|p| <= r_bar
     with p = (K_lam x + lam2 f + lam2 d1 + d2)/rho_l), which the printed
     rho_l does not; :func:`robustpi.tuning.cascade_rho` with
-    ``form="printed"`` gives one that does.
+    ``form="printed"`` gives one that does. With a rho_l that bounds only
+    lam2 f + lam2 d1 + d2, the printed form converges from small initial
+    states but diverges from x(0) = (10, -5, -8, 4) in the Sec. 3.2 example
+    (tests/test_cascade.py), where the cancelling form converges.
 
     Multiplying both the sigma and the z equation by rho_l(x) >= rho_l(0) > 0
     is a time scaling, tau = int rho_l dt, under which (31)-(32) is exactly
