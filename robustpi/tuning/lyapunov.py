@@ -286,9 +286,7 @@ def design_lambdas(
 ) -> np.ndarray:
     """Hurwitz lams with the largest (35) margin kappa_max(lams) - kappa.
 
-    Objective
-    ---------
-    Maximise the certified growth bound
+    *Objective.* Maximise the certified growth bound
 
         kappa_cert(lam) = lambda_min(Q) / (2*lambda_max(P(lam)) * max(1 + lam_bar,
                           sqrt(1 + ||lam||^2)))
@@ -305,9 +303,7 @@ def design_lambdas(
     (0.84, 1.91, 1.61) (poles -0.66 and -0.48 +- 1.03j): (35) certifies no
     kappa above that, for any lam and any Q.
 
-    Why Q = I
-    ---------
-    kappa_max scales with lambda_min(Q)/lambda_max(P(Q)), which is invariant
+    *Why Q = I.* kappa_max scales with lambda_min(Q)/lambda_max(P(Q)), which is invariant
     to scaling Q and is largest at Q = I: with P_I the solution for Q = I,
     linearity of (36) and Q >= lambda_min(Q)*I give P(Q) >= lambda_min(Q)*P_I,
     so lambda_max(P(Q)) >= lambda_min(Q)*lambda_max(P_I), i.e.
@@ -415,9 +411,7 @@ def reduced_ultimate_bound(
     nonvanishing-perturbation argument (Khalil, Nonlinear Systems, 3rd ed.,
     Lemma 9.2).
 
-    Derivation
-    ----------
-    Take V = q^T P q with P from (36). Along (34), dq = A_lam q + B with
+    *Derivation.* Take V = q^T P q with P from (36). Along (34), dq = A_lam q + B with
     ||B|| <= c0 + c1*||q|| (:func:`perturbation_bounds`)::
 
         dV/dt = -q^T Q q + 2 q^T P B
