@@ -156,7 +156,7 @@ def estimate_rbar(
 
     1. The plant block has states (x1, x2) with dx1/dt = x2 and is affine in
        u: f and b are obtained from its update function at u = 0 and u = 1,
-       and affinity is checked at u = -1 (raises otherwise).
+       and affinity is checked at u = 2 (raises otherwise).
     2. The closed loop stays in ``region`` (x1, x2, e1, e2, ddr ranges): the
        estimate says nothing about states outside it.
     3. The sup is taken over a finite sample, so the result is a lower bound
@@ -241,8 +241,8 @@ def estimate_rbar(
     for t in np.linspace(t0, t1, int(n_times)):
         f = np.asarray(plant.updfcn(t, x, 0.0 * ones, params))[1]
         b = np.asarray(plant.updfcn(t, x, ones, params))[1] - f
-        f_neg = np.asarray(plant.updfcn(t, x, -ones, params))[1]
-        if not np.allclose(f_neg, f - b, rtol=1e-9, atol=1e-12):
+        f_two = np.asarray(plant.updfcn(t, x, 2.0 * ones, params))[1]
+        if not np.allclose(f_two, f + 2.0 * b, rtol=1e-9, atol=1e-12):
             raise ValueError("the plant is not affine in u (assumption 1 of estimate_rbar)")
         if np.any(b <= 0):
             raise ValueError("the plant's input gain b must be > 0 on the region")
