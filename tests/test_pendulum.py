@@ -114,3 +114,13 @@ def test_paper_rbar_is_not_a_bound_of_the_lumped_term():
     # worst case by hand: (1.25*sin(1) + 1.1 + 0.4*1)/0.6
     assert rep["r_bar estimate"] == pytest.approx((1.25 * np.sin(1) + 1.1 + 0.4) / 0.6, rel=1e-3)
     assert not rp.tuning.check_conditions(GAINS, rep["r_bar estimate"]).ok
+
+
+@pytest.mark.slow
+def test_example2_run_reproduces_figure2(tmp_path):
+    result = example2.run(tmp_path)
+    assert result.passed, [c for c in result.comparisons if not c.passed]
+    assert len(result.figures) == 1 and result.figures[0].stat().st_size > 50_000
+    assert len(result.comparisons) == 3 + 3 * 5 + 1
+    assert result.data["convergence"] < 1e-3 * result.data["sigma_bar"]
+    assert "t_sigma" in result.report

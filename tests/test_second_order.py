@@ -210,6 +210,19 @@ def test_prop3_sigma_ends_below_sigma_bar(theta, b, w, ph, x0):
     assert np.max(np.abs(sigma[t >= T_CHECK])) <= 1.01 * sigma_bar
 
 
+@settings(max_examples=5, deadline=None)
+@given(c=st.floats(1.0, 10.0), b=st.floats(B_LOW, B_HIGH), slack=st.floats(0.3, 0.95))
+def test_prop3_holds_for_slowly_varying_switching(c, b, slack):
+    """rho = k_b*tanh(c*sin(w*t)) with |dp/dt| <= c*w*r_bar < a*r_bar, a = k*k_b = 1 1/s:
+    the slow-variation class of the module docstring of robustpi.tuning.second_order."""
+    a = GAINS.k * K_B
+    w = slack * a / c
+    rho = lambda x1, x2, t, p: K_B * np.tanh(c * np.sin(w * t))  # noqa: E731
+    sigma_bar = rp.tuning.ultimate_bound(GAINS, rp.tuning.lumped_bound(B_LOW))
+    t, sigma = _sigma(_loop(rho, b), (0.0, 0.0), t_end=20.0)
+    assert np.max(np.abs(sigma[t >= T_CHECK])) <= 1.01 * sigma_bar
+
+
 def test_prop3_fails_for_a_switching_perturbation_but_the_guaranteed_bound_holds():
     """An admissible rho (|rho| <= k_b) that switches sign after the integral state has
     converged: S_M2[z] + p reaches about 2*r_bar and |sigma| leaves the sigma_bar band of

@@ -239,6 +239,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
     tight = simulate({}, rtol=1e-10, atol=1e-12)
     sig = lambda r: LAM * (r.outputs[0] - r.outputs[2]) + r.outputs[1] - r.outputs[3]  # noqa: E731
     conv = float(np.max(np.abs(sig(tight) - sig(responses["nominal"]))))
+    eq23 = metrics(simulate({}, form="paper23"), sigma_bar)
     region = {
         "x1": (-1.0 - 2 * sigma_bar, 1.0 + 2 * sigma_bar),
         "x2": (-1.0 - 2 * sigma_bar, 1.0 + 2 * sigma_bar),
@@ -298,6 +299,9 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
             "",
             f"convergence: max |sigma(rtol 1e-8) - sigma(rtol 1e-10)| = {conv:.2e} "
             f"({conv / sigma_bar:.1e} sigma_bar), nominal plant",
+            f"form (23) instead (S_M2[z] multiplied by rho_l), nominal plant: t_sigma = "
+            f"{eq23['t_sigma']:.3f} s, max |sigma| tail = {eq23['max_sigma_tail']:.4g} (the "
+            "forms differ only while e2 != 0, i.e. in the reaching phase)",
             "",
             str(rbar_est),
         ]
@@ -308,5 +312,5 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
         text,
         comparisons,
         {"metrics": figs, "sigma_bar": sigma_bar, "sigma_M": sigma_m,
-         "convergence": conv, "rbar_estimate": est},
+         "convergence": conv, "rbar_estimate": est, "metrics_form23": eq23},
     )

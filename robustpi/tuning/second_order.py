@@ -11,6 +11,25 @@ therefore enters the conditions (14) and the bounds (15)/(27) and (16)
 unchanged, and :func:`robustpi.tuning.check_conditions`,
 :func:`robustpi.tuning.coarse_bound` and :func:`robustpi.tuning.ultimate_bound`
 apply to sigma as they do to y.
+
+Proposition 3 and time-varying perturbations. The derivative of (28) along
+(25) is dV/dt = -b*rho_l*gamma*(kp*gamma - p): z cancels out, so V decreases
+outside the strip |sigma| <= sigma_bar, but V also contains z, and that alone
+does not put sigma inside the strip. What does: on the quasi-steady manifold
+kp*gamma(L*sigma) = w, w = S_M2[z] + p, the integral state obeys
+dw/dt = -k*rho_l*w + dp/dt (k = kd/kp), i.e. w is p through a first-order
+high-pass filter of corner a = k*rho_l, and |sigma| <= sigma_bar exactly when
+|w| <= r_bar. Hence (checked by simulation in tests/test_second_order.py):
+
+* p = p0 + p1*sin(omega*t + phi) with |p0| + |p1| <= r_bar (any omega):
+  ultimately |w| <= |p1|*omega/sqrt(omega^2 + a^2) < r_bar, so sigma_bar holds
+  after the integral transient (about exp(-a*t); before it, a few per cent of
+  overshoot are possible);
+* p slowly varying, |dp/dt| < a*r_bar: |w| <= r_bar is invariant;
+* p switching between -r_bar and +r_bar after z has converged (admissible
+  under (22)): w reaches about 2*r_bar and sigma leaves the sigma_bar strip by
+  up to gamma^-1(2*r_bar/kp)/L; only
+  :func:`~robustpi.tuning.guaranteed_bound` holds for every admissible p(t).
 """
 
 from __future__ import annotations
@@ -103,9 +122,10 @@ def sliding_bounds(
     values["|e1| ultimate bound sigma_bar/lam"] = sigma_bar / lam
     values["|e2| ultimate bound 2*sigma_bar"] = 2.0 * sigma_bar
     notes = [
-        "sigma_bar (16) is reached when the integral state cancels p, |S_M2[z] + p| <= r_bar "
-        "(constant or slowly varying p); for arbitrary bounded time-varying p only the "
-        "'any admissible p(t)' bound is guaranteed (see tests/test_second_order.py).",
+        "sigma_bar (16) is reached when the integral state cancels p, |S_M2[z] + p| <= r_bar: "
+        "p constant plus one sinusoid (any frequency) or slowly varying, |dp/dt| < "
+        "k*min(rho_l)*r_bar; for p switching between -r_bar and +r_bar only the "
+        "'any admissible p(t)' bound holds (module docstring, tests/test_second_order.py).",
     ]
     return Report(
         f"Second-order loop (25): conditions (14) and bounds on sigma, r_bar = {rbar:g}",
