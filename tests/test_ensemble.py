@@ -3,7 +3,6 @@ per-sample error control, failure reporting, chunking and executors."""
 
 from __future__ import annotations
 
-import warnings
 from concurrent.futures import ThreadPoolExecutor
 
 import control as ct
@@ -173,6 +172,34 @@ def test_linear_block_params_precedence_and_external_input():
         np.testing.assert_allclose(resp.outputs[0, k], ref.outputs[0], atol=2e-6)
 
 
+def test_nested_interconnection_matches_python_control():
+    """A loop nested in an outer interconnection, with params at both levels and an inner
+    output that is a subsystem input (a pure gain path), is reproduced exactly."""
+    plant = rp.plants.first_order(lambda y, t, p: p["a"] * np.sin(t / 4) + np.sin(y),
+                                  params={"a": 0.5})
+    ctrl = rp.controllers.robust_pi(EX1_GAINS, reference=True)
+    loop = ct.interconnect([plant, ctrl], inplist=["ctrl.r", "ctrl.dr"], inputs=["r", "dr"],
+                           outlist=["plant.y", "ctrl.r"], outputs=["y", "r_seen"],
+                           params={"ctrl.kd": 1.5}, name="loop")
+    ref = rp.reference.sinusoid(1.0, 0.5)
+    err = ct.summing_junction(["y", "-rs"], "e", name="err")
+    sys = ct.interconnect(
+        [loop, ref, err], inplist=[], outlist=["err.e", "loop.y"], outputs=["e", "y"],
+        connections=[["loop.r", "ref.r"], ["loop.dr", "ref.dr"], ["err.y", "loop.y"],
+                     ["err.rs", "loop.r_seen"]],
+        params={"ctrl.kp": 2.5}, name="outer",
+    )
+    eng = StackedSystem(sys)
+    assert [b.name for b in eng.leaves] == ["loop.plant", "loop.ctrl", "ref", "err"]
+    t = np.linspace(0, 3, 61)
+    samples = {"plant.a": np.array([0.3, 0.7])}
+    resp = simulate(sys, t, samples, initial_state=[0.2, 0.0], rtol=1e-9, atol=1e-11)
+    for k in range(2):
+        ref_run = reference_run(sys, t, [0.2, 0.0], {"plant.a": samples["plant.a"][k]})
+        np.testing.assert_allclose(resp.states[:, k], ref_run.states, atol=1e-6)
+        np.testing.assert_allclose(resp.outputs[:, k], ref_run.outputs, atol=1e-6)
+
+
 def _oscillators(n_easy: int, w_out: float):
     """Harmonic oscillators x'' = -w^2 x: many slow (easy) ones and one fast outlier."""
 
@@ -301,13 +328,8 @@ def test_bad_arguments_raise_named_errors():
         simulate(sys, t[::-1], {"plant.a": [1.0]}, initial_state=[0.2, 0])
     with pytest.raises(ValueError, match="keep"):
         simulate(sys, t, {"plant.a": [1.0]}, initial_state=[0.2, 0], keep="metrics")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        nested = ct.interconnect([sys, rp.controllers.robust_pi(EX1_GAINS, name="c2")],
-                                 inplist=[], outlist=["c2.u"], outputs=["v"],
-                                 connections=[["c2.y", "example1.y"]])
-    with pytest.raises(TypeError, match="nested"):
-        StackedSystem(nested)
+    with pytest.raises(TypeError, match="discrete"):
+        StackedSystem(ct.ss([[0.5]], [[1]], [[1]], [[0]], dt=0.1))
 
 
 def test_plot_band_and_response():

@@ -31,6 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._feedthrough import reads_input
+from ._flatten import flatten
 
 __all__ = ["StackedSystem", "EnsembleSimulationError"]
 
@@ -84,11 +85,6 @@ def _leaf(sys: Any, name: str, index: int, offsets: tuple[int, int, int], base: 
     if _is_linear(sys):
         mats = tuple(np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
         feed = bool(np.any(mats[3])) and sys.ninputs > 0
-    elif isinstance(sys, ct.InterconnectedSystem):
-        raise TypeError(
-            f"block '{name}' is itself a nonlinear interconnection; build one interconnect "
-            "from its blocks instead (nested interconnections are not supported)"
-        )
     elif isinstance(sys, ct.NonlinearIOSystem):
         mats = None
         declared = getattr(sys, "direct_feedthrough", None)
@@ -155,8 +151,7 @@ class StackedSystem:
     ValueError
         If the blocks with direct feedthrough form an algebraic loop.
     TypeError
-        If the system is discrete time or contains a nested nonlinear
-        interconnection.
+        If the system or one of its blocks is discrete time.
 
     Notes
     -----
@@ -171,24 +166,14 @@ class StackedSystem:
         if not isinstance(sys, (ct.NonlinearIOSystem, ct.StateSpace)):
             raise TypeError(f"parameter 'sys' must be a python-control I/O system, got {sys!r}")
         self.sys = sys
-        if isinstance(sys, ct.InterconnectedSystem) and not _is_linear(sys):
-            subs = list(sys.syslist)
-            names = {idx: nm for nm, idx in sys.syslist_index.items()}
-            self.connect_map = np.asarray(sys.connect_map, dtype=float)
-            self.input_map = np.asarray(sys.input_map, dtype=float)
-            self.output_map = np.asarray(sys.output_map, dtype=float)
-            leaves = []
-            for i, sub in enumerate(subs):
-                base = dict(sub.params) | dict(sys.params)
-                offs = (sys.state_offset[i], sys.input_offset[i], sys.output_offset[i])
-                leaves.append(_leaf(sub, names.get(i, sub.name), i, offs, base))
-        else:
-            m, p = sys.ninputs, sys.noutputs
-            self.connect_map = np.zeros((m, p))
-            self.input_map = np.eye(m)
-            self.output_map = np.hstack([np.eye(p), np.zeros((p, m))])
-            base = dict(getattr(sys, "params", {}) or {})
-            leaves = [_leaf(sys, sys.name, 0, (0, 0, 0), base)]
+        flat = flatten(sys)
+        self.connect_map, self.input_map = flat.A, flat.B
+        self._out_y, self._out_e = flat.C, flat.D
+        leaves = []
+        offs = [0, 0, 0]
+        for i, (sub, name, base) in enumerate(flat.leaves):
+            leaves.append(_leaf(sub, name, i, tuple(offs), base))
+            offs = [offs[0] + sub.nstates, offs[1] + sub.ninputs, offs[2] + sub.noutputs]
         self.leaves = leaves
         self.order = _order(leaves, self.connect_map)
         self.nstates = int(sys.nstates)
@@ -339,9 +324,13 @@ class StackedSystem:
         return flat
 
     def outputs(self, t: float, X: np.ndarray, e: np.ndarray | None = None) -> np.ndarray:
-        """System outputs (noutputs, N): ``output_map @ [Y; U]`` as python-control does."""
-        Y, U = self.signals(t, X, e)
-        return self.output_map @ np.vstack([Y, U])
+        """System outputs (noutputs, N), python-control's ``output_map @ [Y; U]`` composed
+        down to the leaves."""
+        Y, _ = self.signals(t, X, e)
+        y = self._out_y @ Y
+        if self.ninputs and e is not None:
+            y = y + self._out_e @ e
+        return y
 
     # -- stacked layout -------------------------------------------------------
     def unflatten(self, z: np.ndarray) -> np.ndarray:

@@ -238,12 +238,20 @@ def _parse_inputs(u: Any, ninputs: int, ntimes: int) -> np.ndarray:
 
 
 def _serialise(chunk: _Chunk, executor: Executor | None) -> _Chunk | bytes:
+    """Chunks for other processes travel as cloudpickle bytes (blocks are closures)."""
     if executor is None or isinstance(executor, ThreadPoolExecutor):
         return chunk
     try:
         import cloudpickle
-    except ImportError:  # plain pickle: fine for blocks defined at module level
-        return chunk
+    except ImportError:
+        try:
+            return pickle.dumps(chunk)
+        except (pickle.PicklingError, AttributeError, TypeError) as err:
+            raise TypeError(
+                f"cannot send the system to {type(executor).__name__}: {err}. Blocks built "
+                "by factory functions are closures, which need cloudpickle (pip install "
+                "'robustpi[dask]' brings it), or use a ThreadPoolExecutor"
+            ) from err
     return cloudpickle.dumps(chunk)
 
 
