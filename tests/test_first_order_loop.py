@@ -172,6 +172,7 @@ def test_prop2_unbounded_rho_stays_bounded():
     assert np.max(np.abs(z[late])) <= tuning.z_bound(g, rbar) * (1 + TOL)
 
 
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # the escape overflows, on purpose
 def test_prop2_without_rho_u_the_loop_escapes_and_the_failure_raises():
     rbar = 1.0
     g = tuning.design_first_order(rbar, 0.01)
