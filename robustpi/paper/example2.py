@@ -1,5 +1,10 @@
 """Example 2 of the paper (Sec. 3.3, Figure 2): the pendulum on a DC motor.
 
+The uncertain pendulum tracks x_r(t) = sin(t) from rest at x(0) = (0.5, 0)
+(our choices: the paper gives neither) under the controller printed in
+Sec. 3.3 with L = 60, kp = 5, kd = 1, M1 = 3, M2 = 2.78, for the nominal plant
+and the four corners of the uncertainty box.
+
 Plant (:func:`robustpi.plants.pendulum_dc_motor`)::
 
     dx1/dt = x2,  dx2/dt = (1/J)*u - (MgL/(2J))*sin(x1) + rho(t)
@@ -206,6 +211,9 @@ def figure(responses: dict[str, ct.TimeResponseData], sigma_bar: float):
     inset.set_title(r"zoom, $t \geq 8$ s; band $\pm\bar\sigma/\lambda$", fontsize=8)
     inset.tick_params(labelsize=7)
     ax[1].set_ylabel(r"$e_2 = x_2 - \dot x_r$ [rad/s]")
+    ax[1].text(0.99, 0.08, "the five plants overlap in e1 and e2: once sigma ~ 0, "
+               r"$\dot e_1 = -\lambda e_1 + \sigma$ does not depend on the plant",
+               transform=ax[1].transAxes, ha="right", va="bottom", fontsize=8)
     ax[2].axhspan(-sigma_bar, sigma_bar, color="C2", alpha=0.2,
                   label=rf"$\pm\bar\sigma$ = ±{sigma_bar:.4g} (16)")
     ax[2].set_ylim(-1.6 * sigma_bar, 1.6 * sigma_bar)
