@@ -6,8 +6,10 @@ robust PI controller for an uncertain system", Int. J. Control 87(5), 2014.
 
 from . import (
     controllers,
+    discontinuous,
     display,
     ensemble,
+    metrics,
     paper,
     plants,
     reference,
@@ -17,6 +19,7 @@ from . import (
 )
 from .gains import RobustPIGains
 from .nonlinearities import ALGEBRAIC, ARCTAN, TANH, Gamma, Sigmoid, sat
+from .sampled import SampledController, sampled, simulate_sampled
 from .uncertainty import UncertainReal, UncertainSet
 
 __version__ = "0.1.0"
@@ -27,16 +30,21 @@ __all__ = [
     "TANH",
     "Gamma",
     "RobustPIGains",
+    "SampledController",
     "Sigmoid",
     "UncertainReal",
     "UncertainSet",
     "controllers",
+    "discontinuous",
     "display",
     "ensemble",
+    "metrics",
     "paper",
     "plants",
     "reference",
+    "sampled",
     "sat",
+    "simulate_sampled",
     "simulation",
     "tuning",
     "uncertainty",

@@ -18,6 +18,8 @@ from typing import Any
 import control as ct
 import numpy as np
 
+from .discontinuous import check_solver
+
 __all__ = ["SOLVER_DEFAULTS", "simulate"]
 
 SOLVER_DEFAULTS: dict[str, Any] = {"method": "LSODA", "rtol": 1e-8, "atol": 1e-10}
@@ -64,7 +66,12 @@ def simulate(
     ------
     RuntimeError
         If the integration fails or returns non-finite values.
+    ValueError
+        If ``sys`` contains a block marked ``discontinuous`` (sign-based
+        baselines) and ``method`` is BDF, Radau or LSODA
+        (:func:`robustpi.discontinuous.check_solver`; other methods warn).
     """
+    check_solver(sys, method)  # refuses BDF/Radau/LSODA on sign() loops
     kwargs: dict[str, Any] = {"rtol": rtol, "atol": atol}
     if max_step is not None:
         kwargs["max_step"] = max_step

@@ -1,0 +1,579 @@
+"""Baseline controllers the robust PI is meant to replace: sliding modes and a linear PI.
+
+The paper motivates (3) as a smooth stand-in for the discontinuous law (2),
+u = -k*sign(y), "without chattering and without high gain". These blocks are
+the controllers it is compared with (``examples/comparison.py``):
+
+* :func:`sign_smc` -- first-order sliding mode, eq. (2);
+* :func:`boundary_layer_smc` -- (2) with sign replaced by sat(s/phi)
+  (Slotine & Li 1991, Sec. 7.3);
+* :func:`super_twisting` -- Levant (1993)'s continuous second-order sliding
+  mode, u = -k1*|s|^(1/2)*sign(s) + v, dv/dt = -k2*sign(s);
+* :func:`twisting` -- Levant (1993)'s twisting algorithm for relative degree
+  two, u = -r1*sign(s) - r2*sign(ds/dt);
+* :func:`linear_pi` -- u = -kp*s + z, dz/dt = -ki*s.
+
+Every block takes the controlled variable through the same inputs as the
+robust PI family (``variable``):
+
+``"y"``
+    Plant (1), like :func:`robustpi.controllers.robust_pi`: input ``y``
+    (with ``reference=True`` also ``r``, ``dr``; s = y - r and dr fed
+    forward).
+``"sigma"``
+    Plant (21), like :func:`robustpi.controllers.sliding_pi`: inputs ``x1``,
+    ``x2`` (with ``reference=True`` also ``r``, ``dr``, ``ddr``);
+    s = lam*e1 + e2, (24), with e = x - (r, dr) and ddr fed forward; param
+    ``"lam"``.
+``"cascade"``
+    Plant (30), like :func:`robustpi.controllers.cascade_pi` (form
+    ``"cancel"``): inputs ``x1``..``x4``; s = x4 + lam1*x1 + lam2*x2 + lam3*x3
+    and the known K_lam*x = lam1*x2 + lam2*x3 + lam3*x4 cancelled in u
+    (NOTES.md item 6); params ``"lam1"``, ``"lam2"``, ``"lam3"``.
+
+An optional ``gain(signals, p)`` multiplies the whole law (the rho_l(x) of
+(23)/(32) or rho_u(y) of (19)), so a baseline can dominate a state-dependent
+perturbation bound exactly as the robust PI does.
+
+All gains live in the block's ``params`` as ``"<name>.<key>"`` and may be
+overridden at simulation time; update and output functions are pure and
+broadcast over a trailing sample axis. Blocks whose right-hand side contains
+sign() carry ``sys.discontinuous = True``: simulate them with
+:func:`robustpi.discontinuous.simulate_fixed_step` or
+:func:`robustpi.sampled.simulate_sampled`, never with BDF/Radau
+(:func:`robustpi.simulation.simulate` refuses those).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import control as ct
+import numpy as np
+
+from .._params import local, namespaced, stack
+from .._validation import check_shape, nonnegative, positive, real_array
+from ..tuning.report import Check, Report
+
+__all__ = [
+    "VARIABLES",
+    "sign_smc",
+    "boundary_layer_smc",
+    "super_twisting",
+    "twisting",
+    "linear_pi",
+    "super_twisting_gains",
+    "check_super_twisting",
+    "twisting_gains",
+    "check_twisting",
+    "sign_smc_reaching_time",
+]
+
+VARIABLES = ("y", "sigma", "cascade")
+"""The controlled-variable conventions a baseline block accepts."""
+
+Gain = Callable[[Mapping[str, Any], Mapping[str, Any]], Any]
+"""gain(signals, p): state-dependent multiplier; signals are the inputs by name."""
+
+_X4 = ("x1", "x2", "x3", "x4")
+
+
+def _variable(
+    variable: str, reference: bool, lam: Any
+) -> tuple[list[str], Callable, Callable | None, dict[str, float]]:
+    """Inputs, surface s(sig, p), feedforward ff(sig, p) and params of a convention."""
+    if variable == "y":
+        if lam is not None:
+            raise ValueError("parameter 'lam' is only used with variable='sigma' or 'cascade'")
+        if reference:
+            return ["y", "r", "dr"], (lambda sig, p: sig["y"] - sig["r"]), (
+                lambda sig, p: sig["dr"]
+            ), {}
+        return ["y"], (lambda sig, p: sig["y"]), None, {}
+    if variable == "sigma":
+        if lam is None:
+            raise ValueError("parameter 'lam' is required with variable='sigma' (s = lam*e1 + e2)")
+        extra = {"lam": positive("lam", lam)}
+        if reference:
+            def surface(sig, p):
+                return p["lam"] * (sig["x1"] - sig["r"]) + sig["x2"] - sig["dr"]
+
+            return ["x1", "x2", "r", "dr", "ddr"], surface, (lambda sig, p: sig["ddr"]), extra
+        return ["x1", "x2"], (lambda sig, p: p["lam"] * sig["x1"] + sig["x2"]), None, extra
+    if variable == "cascade":
+        if reference:
+            raise ValueError("reference=True is not supported with variable='cascade'")
+        if lam is None:
+            raise ValueError(
+                "parameter 'lam' (lam1, lam2, lam3) is required with variable='cascade'"
+            )
+        lams = check_shape("lam", real_array("lam", lam), (3,))
+        for i, v in enumerate(lams, 1):
+            positive(f"lam{i}", v)
+        extra = {"lam1": float(lams[0]), "lam2": float(lams[1]), "lam3": float(lams[2])}
+
+        def surface(sig, p):
+            return sig["x4"] + p["lam1"] * sig["x1"] + p["lam2"] * sig["x2"] + p["lam3"] * sig["x3"]
+
+        def cancel(sig, p):
+            return -(p["lam1"] * sig["x2"] + p["lam2"] * sig["x3"] + p["lam3"] * sig["x4"])
+
+        return list(_X4), surface, cancel, extra
+    raise ValueError(f"parameter 'variable' must be one of {VARIABLES}, got {variable!r}")
+
+
+def _block(
+    *,
+    name: str,
+    inputs: Sequence[str],
+    surface: Callable,
+    feedforward: Callable | None,
+    gain: Gain | None,
+    law: Callable[[Any, Any, Mapping[str, Any], Mapping[str, Any]], Any],
+    rate: Callable[[Any, Mapping[str, Any], Mapping[str, Any]], Any] | None,
+    state: str | None,
+    values: Mapping[str, float],
+    discontinuous: bool,
+    kind: str,
+) -> ct.NonlinearIOSystem:
+    """Assemble a block: u = gain*law(s, x, sig, p) + ff, dx/dt = gain*rate(s, sig, p)."""
+    if gain is not None and not callable(gain):
+        raise ValueError(f"parameter 'gain' must be callable gain(signals, p), got {gain!r}")
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"parameter 'name' must be a non-empty string, got {name!r}")
+    inputs = list(inputs)
+    keys = tuple(values)
+
+    def parts(u):
+        sig = {n: u[i] for i, n in enumerate(inputs)}
+        return sig
+
+    def multiplier(sig, p):
+        return 1.0 if gain is None else gain(sig, p)
+
+    def outfcn(t, x, u, params):
+        p = local(params, name, keys)
+        sig = parts(u)
+        xs = x[0] if state is not None else None
+        out = multiplier(sig, p) * law(surface(sig, p), xs, sig, p)
+        if feedforward is not None:
+            out = out + feedforward(sig, p)
+        return stack(out)
+
+    updfcn = None
+    if rate is not None:
+        def updfcn(t, x, u, params):
+            p = local(params, name, keys)
+            sig = parts(u)
+            return stack(multiplier(sig, p) * rate(surface(sig, p), sig, p))
+
+    kwargs: dict[str, Any] = {"states": [state]} if state is not None else {}
+    sys = ct.NonlinearIOSystem(
+        updfcn,
+        outfcn,
+        inputs=inputs,
+        outputs=["u"],
+        params=namespaced(name, values),
+        name=name,
+        **kwargs,
+    )
+    sys.discontinuous = discontinuous
+    sys.kind = kind
+    return sys
+
+
+def sign_smc(
+    k: float,
+    *,
+    variable: str = "y",
+    lam: Any = None,
+    reference: bool = False,
+    gain: Gain | None = None,
+    name: str = "ctrl",
+) -> ct.NonlinearIOSystem:
+    """First-order sliding-mode controller u = -k*sign(s), eq. (2).
+
+    For ds/dt = u + rho with |rho| <= r_bar < k, s reaches 0 in finite time
+    no later than |s(0)|/(k - r_bar) (:func:`sign_smc_reaching_time`) and
+    stays there (paper, below (2); Utkin 1992). Its control switches at an
+    unbounded rate in the sliding mode: the chattering the paper avoids.
+
+    Parameters
+    ----------
+    k : float
+        Relay amplitude, > 0 (stored as ``"<name>.k"``).
+    variable : {"y", "sigma", "cascade"}, default "y"
+        Controlled variable and input names (module docstring).
+    lam : float or array_like (3,), optional
+        Sliding-variable slope(s) for ``"sigma"`` / ``"cascade"``.
+    reference : bool, default False
+        Track a reference (inputs r, dr[, ddr]), feeding its derivative forward.
+    gain : callable ``gain(signals, p)``, optional
+        State-dependent multiplier of the law (e.g. rho_l of (23)).
+    name : str, default "ctrl"
+        Block name and params namespace.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Stateless; output ``u``; ``sys.discontinuous`` is True.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> c = rp.controllers.sign_smc(2.0)
+    >>> c.input_labels, c.output_labels, c.params, c.discontinuous
+    (['y'], ['u'], {'ctrl.k': 2.0}, True)
+    """
+    inputs, surface, ff, extra = _variable(variable, reference, lam)
+    return _block(
+        name=name, inputs=inputs, surface=surface, feedforward=ff, gain=gain,
+        law=lambda s, x, sig, p: -p["k"] * np.sign(s), rate=None, state=None,
+        values={"k": positive("k", k)} | extra, discontinuous=True, kind="sign_smc",
+    )
+
+
+def boundary_layer_smc(
+    k: float,
+    phi: float,
+    *,
+    variable: str = "y",
+    lam: Any = None,
+    reference: bool = False,
+    gain: Gain | None = None,
+    name: str = "ctrl",
+) -> ct.NonlinearIOSystem:
+    """Boundary-layer sliding mode u = -k*S_1[s/phi] (Slotine & Li 1991, Sec. 7.3).
+
+    Outside the layer |s| > phi this is (2); inside it is the proportional
+    law -(k/phi)*s. For ds/dt = u + rho, |rho| <= r_bar < k, |s| enters the
+    layer in finite time and then stays below phi*r_bar/k: the price of a
+    continuous u is a nonzero ultimate bound, as for the robust PI.
+
+    Parameters
+    ----------
+    k : float
+        Amplitude, > 0 (``"<name>.k"``).
+    phi : float
+        Layer half-width, > 0 (``"<name>.phi"``).
+    variable, lam, reference, gain, name
+        As for :func:`sign_smc`.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Stateless, continuous (``sys.discontinuous`` is False).
+    """
+    inputs, surface, ff, extra = _variable(variable, reference, lam)
+    values = {"k": positive("k", k), "phi": positive("phi", phi)} | extra
+    return _block(
+        name=name, inputs=inputs, surface=surface, feedforward=ff, gain=gain,
+        law=lambda s, x, sig, p: -p["k"] * np.clip(s / p["phi"], -1.0, 1.0),
+        rate=None, state=None, values=values, discontinuous=False, kind="boundary_layer_smc",
+    )
+
+
+def super_twisting(
+    k1: float,
+    k2: float,
+    *,
+    variable: str = "y",
+    lam: Any = None,
+    reference: bool = False,
+    gain: Gain | None = None,
+    name: str = "ctrl",
+) -> ct.NonlinearIOSystem:
+    """Super-twisting controller (Levant 1993)::
+
+        u     = -k1*|s|^(1/2)*sign(s) + v
+        dv/dt = -k2*sign(s)
+
+    For ds/dt = u + rho(t) with |drho/dt| <= C the substitution w = v + rho
+    gives ds/dt = -k1|s|^(1/2) sign(s) + w, dw/dt = -k2 sign(s) + drho/dt,
+    which reaches s = ds/dt = 0 in finite time under the conditions of
+    :func:`check_super_twisting`. u is continuous; the discontinuity sits in
+    dv/dt, so the loop still needs a fixed-step or sampled simulation.
+
+    Parameters
+    ----------
+    k1, k2 : float
+        Gains, > 0 (``"<name>.k1"``, ``"<name>.k2"``); see
+        :func:`super_twisting_gains`.
+    variable, lam, reference, gain, name
+        As for :func:`sign_smc`.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        State ``v``, output ``u``; ``sys.discontinuous`` is True.
+    """
+    inputs, surface, ff, extra = _variable(variable, reference, lam)
+    values = {"k1": positive("k1", k1), "k2": positive("k2", k2)} | extra
+    return _block(
+        name=name, inputs=inputs, surface=surface, feedforward=ff, gain=gain,
+        law=lambda s, v, sig, p: -p["k1"] * np.sqrt(np.abs(s)) * np.sign(s) + v,
+        rate=lambda s, sig, p: -p["k2"] * np.sign(s),
+        state="v", values=values, discontinuous=True, kind="super_twisting",
+    )
+
+
+def twisting(
+    r1: float,
+    r2: float,
+    *,
+    reference: bool = False,
+    gain: Gain | None = None,
+    name: str = "ctrl",
+) -> ct.NonlinearIOSystem:
+    """Twisting controller for relative degree two (Levant 1993)::
+
+        u = -r1*sign(e1) - r2*sign(e2),   r1 > r2 > 0
+
+    on the plant (21), where s = e1 = x1 (- r) has relative degree two and
+    ds/dt = e2 = x2 (- dr). For d2s/dt2 = phi + g*u with |phi| <= C and
+    0 < Km <= g <= KM, e1 and e2 reach 0 in finite time under the conditions
+    of :func:`check_twisting`. It needs ds/dt, so it has no first-order or
+    cascade-sigma form (sigma there has relative degree one).
+
+    Parameters
+    ----------
+    r1, r2 : float
+        Gains, r1 > r2 > 0 (``"<name>.r1"``, ``"<name>.r2"``).
+    reference : bool, default False
+        Inputs ``x1``, ``x2`` (and ``r``, ``dr``, ``ddr``, ddr fed forward).
+    gain : callable, optional
+        Multiplier of the law.
+    name : str, default "ctrl"
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Stateless; ``sys.discontinuous`` is True.
+    """
+    r1 = positive("r1", r1)
+    r2 = positive("r2", r2)
+    if not r1 > r2:
+        raise ValueError(f"twisting needs r1 > r2 > 0: r1 = {r1:g} <= r2 = {r2:g}")
+    if reference:
+        inputs = ["x1", "x2", "r", "dr", "ddr"]
+
+        def errors(sig):
+            return sig["x1"] - sig["r"], sig["x2"] - sig["dr"]
+
+        ff = lambda sig, p: sig["ddr"]  # noqa: E731
+    else:
+        inputs = ["x1", "x2"]
+
+        def errors(sig):
+            return sig["x1"], sig["x2"]
+
+        ff = None
+
+    def law(s, x, sig, p):
+        e1, e2 = errors(sig)
+        return -p["r1"] * np.sign(e1) - p["r2"] * np.sign(e2)
+
+    return _block(
+        name=name, inputs=inputs, surface=lambda sig, p: 0.0, feedforward=ff, gain=gain,
+        law=law, rate=None, state=None, values={"r1": r1, "r2": r2},
+        discontinuous=True, kind="twisting",
+    )
+
+
+def linear_pi(
+    kp: float,
+    ki: float,
+    *,
+    variable: str = "y",
+    lam: Any = None,
+    reference: bool = False,
+    gain: Gain | None = None,
+    name: str = "ctrl",
+) -> ct.NonlinearIOSystem:
+    """Linear PI controller u = -kp*s + z, dz/dt = -ki*s.
+
+    The robust PI (3) without gamma and the saturations. On ds/dt = u + rho
+    it gives s'' + kp*s' + ki*s = drho/dt: a constant rho is rejected; a
+    bounded one is reduced by the gains only, |s| <= r_bar/kp for the
+    proportional part alone, so small bounds need high gain (the paper's
+    point, Sec. 1).
+
+    Parameters
+    ----------
+    kp, ki : float
+        Gains, > 0 (``"<name>.kp"``, ``"<name>.ki"``).
+    variable, lam, reference, gain, name
+        As for :func:`sign_smc`.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        State ``z``, output ``u``; ``sys.discontinuous`` is False.
+    """
+    inputs, surface, ff, extra = _variable(variable, reference, lam)
+    values = {"kp": positive("kp", kp), "ki": positive("ki", ki)} | extra
+    return _block(
+        name=name, inputs=inputs, surface=surface, feedforward=ff, gain=gain,
+        law=lambda s, z, sig, p: -p["kp"] * s + z,
+        rate=lambda s, sig, p: -p["ki"] * s,
+        state="z", values=values, discontinuous=False, kind="linear_pi",
+    )
+
+
+# --- gain conditions --------------------------------------------------------------------
+
+
+def sign_smc_reaching_time(s0: float, k: float, rbar: float) -> float:
+    """Upper bound |s0|/(k - r_bar) on the reaching time of (2).
+
+    From d|s|/dt = -k + sign(s)*rho <= -(k - r_bar) while s != 0.
+
+    Raises
+    ------
+    ValueError
+        If k <= r_bar (then (2) does not dominate the perturbation).
+    """
+    k = positive("k", k)
+    rbar = nonnegative("rbar", rbar)
+    if k <= rbar:
+        raise ValueError(f"(2) needs k > r_bar: k = {k:g} <= r_bar = {rbar:g}")
+    return abs(float(s0)) / (k - rbar)
+
+
+def check_super_twisting(k1: float, k2: float, C: float) -> Report:
+    """Sufficient conditions for the super-twisting algorithm with |drho/dt| <= C.
+
+    Levant (1993), and in this form Levant (1998), "Robust exact
+    differentiation via sliding mode technique", Automatica 34(3), 379-384
+    (the same algorithm written for the differentiation error), also
+    Shtessel, Edwards, Fridman & Levant, *Sliding Mode Control and
+    Observation* (Birkhäuser 2014), Sec. 4.3::
+
+        k2 > C,        k1^2 >= 4*C*(k2 + C)/(k2 - C)
+
+    Then s = ds/dt = 0 is reached in finite time. (The often quoted practical
+    choice k1 = 1.5*sqrt(C), k2 = 1.1*C does **not** satisfy these
+    sufficient conditions; it is an empirical recommendation.)
+
+    Parameters
+    ----------
+    k1, k2 : float
+        The gains.
+    C : float
+        Bound on |drho/dt| (C = 0 allowed: then any k1, k2 > 0 converge).
+
+    Returns
+    -------
+    Report
+    """
+    k1 = positive("k1", k1)
+    k2 = positive("k2", k2)
+    C = float(C)
+    if not np.isfinite(C) or C < 0:
+        raise ValueError(f"parameter 'C' must be finite and >= 0, got {C}")
+    checks = [Check("k2 > C", k2, C)]
+    if k2 > C:
+        bound = 4 * C * (k2 + C) / (k2 - C)
+        checks.append(Check("k1^2 >= 4C(k2 + C)/(k2 - C)", k1**2, bound, ">="))
+    return Report(
+        "Super-twisting conditions (Levant 1993/1998; Shtessel et al. 2014, Sec. 4.3)",
+        checks,
+        {"C = bound on |drho/dt|": C},
+    )
+
+
+def super_twisting_gains(
+    C: float, *, k2_ratio: float = 2.0, margin: float = 1.1
+) -> tuple[float, float]:
+    """Super-twisting gains from a bound C on the perturbation's derivative.
+
+    k2 = k2_ratio*C and k1 = margin*sqrt(4*C*(k2 + C)/(k2 - C)), so both
+    conditions of :func:`check_super_twisting` hold (the second with factor
+    margin^2). With the default k2 = 2C, k1 = 1.1*sqrt(12*C) = 3.81*sqrt(C).
+
+    Parameters
+    ----------
+    C : float
+        Bound on |drho/dt|, > 0.
+    k2_ratio : float, default 2
+        k2/C, > 1.
+    margin : float, default 1.1
+        Factor >= 1 on the k1 bound.
+
+    Returns
+    -------
+    (k1, k2)
+
+    Examples
+    --------
+    >>> k1, k2 = super_twisting_gains(1.0)
+    >>> round(k1, 4), k2
+    (3.8105, 2.0)
+    """
+    C = positive("C", C)
+    k2_ratio = positive("k2_ratio", k2_ratio)
+    margin = positive("margin", margin)
+    if k2_ratio <= 1:
+        raise ValueError(f"parameter 'k2_ratio' must exceed 1 (k2 > C), got {k2_ratio:g}")
+    if margin < 1:
+        raise ValueError(f"parameter 'margin' must be >= 1, got {margin:g}")
+    k2 = k2_ratio * C
+    k1 = margin * float(np.sqrt(4 * C * (k2 + C) / (k2 - C)))
+    return k1, k2
+
+
+def check_twisting(r1: float, r2: float, C: float, Km: float = 1.0, KM: float = 1.0) -> Report:
+    """Sufficient conditions of the twisting algorithm for d2s/dt2 = phi + g*u.
+
+    With |phi| <= C and 0 < Km <= g <= KM (Levant 1993; Shtessel et al.
+    2014, Sec. 4.2)::
+
+        r1 > r2 > 0,
+        (r1 - r2)*Km > C,
+        (r1 + r2)*Km - C > (r1 - r2)*KM + C.
+
+    Returns
+    -------
+    Report
+    """
+    r1 = positive("r1", r1)
+    r2 = positive("r2", r2)
+    Km = positive("Km", Km)
+    KM = positive("KM", KM)
+    if KM < Km:
+        raise ValueError(f"parameter 'KM' must be >= Km, got KM = {KM:g} < Km = {Km:g}")
+    C = float(C)
+    if not np.isfinite(C) or C < 0:
+        raise ValueError(f"parameter 'C' must be finite and >= 0, got {C}")
+    return Report(
+        "Twisting conditions (Levant 1993; Shtessel et al. 2014, Sec. 4.2)",
+        [
+            Check("r1 > r2", r1, r2),
+            Check("(r1 - r2)*Km > C", (r1 - r2) * Km, C),
+            Check("(r1 + r2)*Km - C > (r1 - r2)*KM + C", (r1 + r2) * Km - C, (r1 - r2) * KM + C),
+        ],
+        {"C": C, "Km": Km, "KM": KM},
+    )
+
+
+def twisting_gains(
+    C: float, Km: float = 1.0, KM: float = 1.0, *, margin: float = 1.2
+) -> tuple[float, float]:
+    """Twisting gains meeting :func:`check_twisting` with a margin.
+
+    r1 - r2 = margin*C/Km and r2 = margin*(2C + (r1 - r2)*(KM - Km))/(2*Km).
+
+    Returns
+    -------
+    (r1, r2)
+    """
+    C = positive("C", C)
+    Km = positive("Km", Km)
+    KM = positive("KM", KM)
+    margin = positive("margin", margin)
+    if margin <= 1:
+        raise ValueError(f"parameter 'margin' must exceed 1, got {margin:g}")
+    a = margin * C / Km
+    r2 = margin * (2 * C + a * (KM - Km)) / (2 * Km)
+    return r2 + a, r2

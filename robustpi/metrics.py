@@ -1,0 +1,247 @@
+"""Performance and chattering metrics of simulated responses.
+
+Every metric takes ``(t, x)`` in one of three forms:
+
+* arrays: ``t`` of shape (T,), ``x`` of shape (T,), or with extra axes, one
+  of which has length T (the time axis; found automatically, or given as
+  ``axis``); an ensemble's (N, T) traces give N values;
+* a :class:`control.TimeResponseData` and a signal name, ``metric(resp, "u")``
+  (outputs first, then states, then inputs; multi-trace responses give one
+  value per trace);
+* an ensemble result (:class:`robustpi.ensemble.EnsembleResponse`, or any
+  object with ``time`` and ``signal(name)`` returning (N, T) traces) and a
+  signal name.
+
+Integrals use the trapezoidal rule on the given samples, so they are exact
+for piecewise-linear signals; a zero-order-hold staircase sampled only at its
+hold instants is integrated to O(Ts).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import control as ct
+import numpy as np
+
+from ._validation import positive
+
+__all__ = [
+    "signal",
+    "chattering",
+    "high_frequency_share",
+    "reaching_time",
+    "control_effort",
+    "observed_bound",
+    "ise",
+    "iae",
+]
+
+
+def signal(t: Any, x: Any = None, *, axis: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Normalise ``(t, x)`` to a time vector and an array with time on the last axis.
+
+    Parameters
+    ----------
+    t : array_like, TimeResponseData or ensemble result
+        Times, or a response holding them.
+    x : array_like or str
+        The samples, or the signal's name when ``t`` is a response.
+    axis : int, optional
+        Time axis of an array ``x``; by default the one axis of length
+        len(t) (an error if there are several).
+
+    Returns
+    -------
+    (t, x) : ndarray (T,), ndarray (..., T)
+    """
+    if isinstance(t, ct.TimeResponseData):
+        if not isinstance(x, str):
+            raise ValueError(
+                f"with a TimeResponseData give the signal name as second argument, got {x!r}"
+            )
+        values = _from_response(t, x)
+        return np.asarray(t.time, dtype=float), values
+    if hasattr(t, "time") and hasattr(t, "signal"):
+        if not isinstance(x, str):
+            raise ValueError(f"with an ensemble result give the signal name, got {x!r}")
+        return np.asarray(t.time, dtype=float), np.asarray(t.signal(x), dtype=float)
+    tt = np.asarray(t, dtype=float)
+    if tt.ndim != 1 or tt.size < 2:
+        raise ValueError(f"parameter 't' must be a 1-D array of >= 2 times, got shape {tt.shape}")
+    if not (np.all(np.isfinite(tt)) and np.all(np.diff(tt) >= 0)):
+        raise ValueError("parameter 't' must be finite and nondecreasing")
+    xx = np.asarray(x, dtype=float)
+    if axis is None:
+        hits = [i for i, n in enumerate(xx.shape) if n == tt.size]
+        if len(hits) != 1:
+            raise ValueError(
+                f"cannot tell the time axis of x with shape {xx.shape} for {tt.size} times; "
+                "give axis="
+            )
+        axis = hits[0]
+    elif xx.shape[axis] != tt.size:
+        raise ValueError(f"x has {xx.shape[axis]} samples on axis {axis}, t has {tt.size}")
+    return tt, np.moveaxis(xx, axis, -1)
+
+
+def _from_response(resp: ct.TimeResponseData, name: str) -> np.ndarray:
+    for labels, data in (
+        (resp.output_labels, resp.y),
+        (resp.state_labels, resp.x),
+        (resp.input_labels, resp.u),
+    ):
+        if labels and name in labels and data is not None:
+            arr = np.asarray(data, dtype=float)
+            # python-control arrays are (n, T) or (n, ntraces, T)
+            return arr[list(labels).index(name)]
+    raise ValueError(
+        f"signal {name!r} is not among the outputs {resp.output_labels}, states "
+        f"{resp.state_labels} or inputs {resp.input_labels}"
+    )
+
+
+def _window(t: np.ndarray, x: np.ndarray, after: float | None) -> tuple[np.ndarray, np.ndarray]:
+    if after is None:
+        return t, x
+    keep = t >= after
+    if keep.sum() < 2:
+        raise ValueError(f"fewer than two samples at or after t = {after:g} (t ends at {t[-1]:g})")
+    return t[keep], x[..., keep]
+
+
+def _scalar(v: np.ndarray) -> Any:
+    return float(v) if np.ndim(v) == 0 else v
+
+
+def chattering(
+    t: Any, u: Any = None, *, after: float | None = None, axis: int | None = None
+) -> Any:
+    """Total variation of u per second, sum |u[i+1] - u[i]| / (t[-1] - t[0]).
+
+    A square wave of frequency f and amplitude A (values +-A) scores 4*A*f;
+    a smooth u scores the mean |du/dt|. For a relay in sliding mode the
+    value grows without bound as the time step shrinks (each step may switch
+    by 2k).
+
+    Parameters
+    ----------
+    t, u : see module docstring
+    after : float, optional
+        Only samples with t >= after (e.g. after the transient).
+    axis : int, optional
+        Time axis of an array ``u``.
+
+    Returns
+    -------
+    float or ndarray (one value per trace)
+    """
+    t, u = _window(*signal(t, u, axis=axis), after)
+    span = t[-1] - t[0]
+    if span <= 0:
+        raise ValueError("the time window has zero length")
+    return _scalar(np.sum(np.abs(np.diff(u, axis=-1)), axis=-1) / span)
+
+
+def high_frequency_share(
+    t: Any,
+    u: Any = None,
+    cutoff: float = 10.0,
+    *,
+    after: float | None = None,
+    axis: int | None = None,
+) -> Any:
+    """Share of u's power at frequencies above ``cutoff`` [Hz], in [0, 1].
+
+    u is resampled linearly on a uniform grid with the window's median step
+    (exact for the uniform grids of the simulators), and its periodogram is
+    summed above and over all frequencies (the mean, at 0 Hz, counts in the
+    total). ``cutoff`` must lie below the Nyquist frequency of that grid.
+
+    Returns
+    -------
+    float or ndarray
+        0 for u identically zero.
+    """
+    cutoff = positive("cutoff", cutoff)
+    t, u = _window(*signal(t, u, axis=axis), after)
+    dt = float(np.median(np.diff(t)))
+    if dt <= 0:
+        raise ValueError("the time samples must be increasing")
+    n = int(round((t[-1] - t[0]) / dt)) + 1
+    grid = t[0] + dt * np.arange(n)
+    flat = u.reshape(-1, u.shape[-1])
+    res = np.stack([np.interp(grid, t, row) for row in flat])
+    nyquist = 0.5 / dt
+    if cutoff >= nyquist:
+        raise ValueError(f"cutoff {cutoff:g} Hz must be below the Nyquist frequency {nyquist:g} Hz")
+    power = np.abs(np.fft.rfft(res, axis=-1)) ** 2
+    freq = np.fft.rfftfreq(n, dt)
+    total = power.sum(axis=-1)
+    high = power[:, freq > cutoff].sum(axis=-1)
+    share = np.divide(high, total, out=np.zeros_like(total), where=total > 0)
+    return _scalar(share.reshape(u.shape[:-1]))
+
+
+def reaching_time(t: Any, s: Any = None, band: float = 1e-2, *, axis: int | None = None) -> Any:
+    """First time after which |s| stays within ``band``.
+
+    The crossing between the last sample outside the band and the next one
+    is located by linear interpolation of |s| (so exp(-t) with band 0.01 on a
+    fine grid gives ln(100) to grid accuracy). Returns t[0] if |s| is within
+    the band throughout and inf if it ends outside.
+
+    Returns
+    -------
+    float or ndarray
+    """
+    band = positive("band", band)
+    t, s = signal(t, s, axis=axis)
+    mag = np.abs(s)
+    flat = mag.reshape(-1, mag.shape[-1])
+    out = np.empty(flat.shape[0])
+    for i, row in enumerate(flat):
+        outside = np.nonzero(row > band)[0]
+        if outside.size == 0:
+            out[i] = t[0]
+        elif outside[-1] == row.size - 1:
+            out[i] = np.inf
+        else:
+            j = outside[-1]
+            a, b = row[j], row[j + 1]
+            frac = (a - band) / (a - b) if a != b else 1.0
+            out[i] = t[j] + frac * (t[j + 1] - t[j])
+    return _scalar(out.reshape(mag.shape[:-1]))
+
+
+_trapezoid = np.trapezoid if hasattr(np, "trapezoid") else np.trapz  # noqa: NPY201 (numpy < 2)
+
+
+def _integral(t: np.ndarray, v: np.ndarray) -> Any:
+    return _scalar(_trapezoid(v, t, axis=-1))
+
+
+def control_effort(
+    t: Any, u: Any = None, *, after: float | None = None, axis: int | None = None
+) -> Any:
+    """Integral of u(t)^2 dt (trapezoidal rule). u = 2 on [0, 3] gives 12."""
+    t, u = _window(*signal(t, u, axis=axis), after)
+    return _integral(t, u**2)
+
+
+def observed_bound(t: Any, s: Any = None, after: float = 0.0, *, axis: int | None = None) -> Any:
+    """max |s(t)| over t >= ``after``: the ultimate bound a simulation shows."""
+    t, s = _window(*signal(t, s, axis=axis), after)
+    return _scalar(np.max(np.abs(s), axis=-1))
+
+
+def ise(t: Any, e: Any = None, *, after: float | None = None, axis: int | None = None) -> Any:
+    """Integral of squared error, int e^2 dt."""
+    t, e = _window(*signal(t, e, axis=axis), after)
+    return _integral(t, e**2)
+
+
+def iae(t: Any, e: Any = None, *, after: float | None = None, axis: int | None = None) -> Any:
+    """Integral of absolute error, int |e| dt."""
+    t, e = _window(*signal(t, e, axis=axis), after)
+    return _integral(t, np.abs(e))
