@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
+import re
 import sys
 import time
 import traceback
@@ -39,8 +40,11 @@ def discover_examples() -> list[str]:
 
 
 def _first_paragraph(doc: str | None) -> str:
+    """The first two paragraphs of a docstring as plain prose (roles, ``::`` removed)."""
     text = (doc or "").strip().split("\n\n")
-    return " ".join(" ".join(p.split()) for p in text[:2])
+    prose = " ".join(" ".join(p.split()) for p in text[:2])
+    prose = re.sub(r":\w+:`~?([^`]+)`", r"\1", prose).replace("``", "")
+    return re.sub(r"::$", ".", prose.replace(":: ", ": "))
 
 
 def _say(quiet: bool, message: str) -> None:
