@@ -20,11 +20,12 @@ from robustpi.cli.design import run_design
 from robustpi.cli.report import Section
 from robustpi.cli.spec import load_spec
 
+_RST_SPECIAL = str.maketrans({c: "\\" + c for c in "\\*`|_"})
+
 
 def _escape(text: str) -> str:
-    return str(text).replace("::", ":").replace("\\", "\\\\").replace("*", "\\*").replace("`", "\\`").replace(
-        "|", "\\|"
-    ).replace("_", "\\_")
+    """Plain text for rst: inline markup characters escaped, no literal blocks."""
+    return str(text).replace("::", ":").translate(_RST_SPECIAL)
 
 
 def _value(value: object) -> str:
