@@ -237,7 +237,7 @@ def test_design_meets_the_target_on_every_corner(tmp_path):
     assert rp.tuning.ultimate_bound(gains, spec.rbar) == pytest.approx(spec.ybar, rel=1e-9)
     assert rp.tuning.check_conditions(gains, spec.rbar).ok
     assert outcome.verification["plants simulated"] == "1 nominal, 4 corner"
-    # independent re-simulation of one corner with python-control
+    # the stacked ensemble run of one corner against python-control's own simulation
     import control as ct
 
     plant = rp.plants.first_order(lambda y, t, p: p["a"] * np.sin(t) + p["b"] * np.sin(y),
@@ -249,6 +249,8 @@ def test_design_meets_the_target_on_every_corner(tmp_path):
     t = np.linspace(0, 4, 401)
     resp = rp.simulation.simulate(loop, t, [0.3, 0.0])
     e = resp.outputs[0] - resp.outputs[1]
+    (run,) = [r for r in outcome.runs if r["params"] == {"plant.a": 0.5, "plant.b": 0.3}]
+    np.testing.assert_allclose(run["e"], e, atol=1e-5)
     assert np.max(np.abs(e[t >= 2.0])) <= spec.ybar
 
 

@@ -8,7 +8,8 @@ The steps, for the first-order plant (1):
    holds for any bounded rho (:func:`robustpi.tuning.guaranteed_bound`);
 3. simulation of the closed loop at the nominal plant, at every corner of the
    uncertainty box (:meth:`robustpi.UncertainSet.vertices`) and at
-   ``verify.samples`` random plants, with the tracking error held to the
+   ``verify.samples`` random plants, all in one stacked integration by
+   :func:`robustpi.ensemble.simulate`, with the tracking error held to the
    target bound after ``verify.after``; the perturbation is evaluated along
    every trajectory to confirm the spec's r_bar really bounds it;
 4. a figure and a Markdown/HTML report.
@@ -24,13 +25,12 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from .. import controllers, plants, reference, simulation, tuning
+from .. import controllers, ensemble, plants, reference, tuning
 from ..gains import RobustPIGains
 from ..nonlinearities import Gamma
 from ..paper import PaperComparison
 from ..tuning import Check, Report
 from ..uncertainty import UncertainReal, uncertain_parameters
-from .progress import progress
 from .report import Section, write_report
 from .spec import Spec
 
@@ -52,6 +52,8 @@ class DesignOutcome:
     figures: list[Path] = field(default_factory=list)
     markdown: Path | None = None
     html: Path | None = None
+    runs: list[dict[str, Any]] = field(default_factory=list)
+    """Per plant: time ``t``, error ``e``, control ``u``, max abs(rho), ``params``."""
 
     @property
     def ok(self) -> bool:
@@ -138,22 +140,34 @@ def _enter_time(t: np.ndarray, e: np.ndarray, band: float) -> float:
 
 
 def _simulate_all(spec: Spec, loop: Any, points: list[dict[str, float]], show: bool):
+    """Simulate every point in one stacked integration (:func:`robustpi.ensemble.simulate`).
+
+    BDF with the engine's block-diagonal Jacobian at rtol 1e-8, atol 1e-10 per
+    sample (the default per-sample error norm, so no plant hides behind the
+    others); the chunks give the progress display.
+    """
     timepts = np.linspace(0.0, spec.t_final, spec.n_points)
     x0 = {"plant_y": spec.initial["y"], "ctrl_z": 0.0}
     initial = [x0[s] for s in loop.state_labels]
+    samples = {k: np.array([p[k] for p in points]) for k in points[0]} or None
+    n = len(points)
+    chunk = max(8, -(-n // 20))
+    resp = ensemble.simulate(
+        loop, timepts, samples, initial_state=initial, method="BDF", rtol=1e-8, atol=1e-10,
+        chunk_size=chunk, progress=show and n > chunk,
+    )
     rho = _rho(spec)
     nominal = {k: (v.nominal() if isinstance(v, UncertainReal) else v)
                for k, v in spec.params.items()}
+    y_all = resp.signal("y")
+    r_all = resp.signal("r") if "r" in resp.output_labels else np.zeros_like(y_all)
+    u_all = resp.signal("u")
     runs = []
-    for point in progress(points, desc="simulating plants", enabled=show):
-        resp = simulation.simulate(loop, timepts, initial, params=point)
-        out = dict(zip(loop.output_labels, resp.outputs, strict=True))
-        r = out.get("r", np.zeros_like(resp.time))
-        e = out["y"] - r
-        p = nominal | {k.split(".", 1)[1]: v for k, v in point.items()}
-        rho_t = np.broadcast_to(rho(out["y"], resp.time, p), resp.time.shape)
-        runs.append({"t": resp.time, "e": e, "u": out["u"], "rho": np.max(np.abs(rho_t)),
-                     "params": point})
+    for k, point in enumerate(points):
+        p = nominal | {key.split(".", 1)[1]: v for key, v in point.items()}
+        rho_t = np.broadcast_to(rho(y_all[k], resp.time, p), resp.time.shape)
+        runs.append({"t": resp.time, "e": y_all[k] - r_all[k], "u": u_all[k],
+                     "rho": float(np.max(np.abs(rho_t))), "params": point})
     return runs
 
 
@@ -297,4 +311,4 @@ def run_design(spec: Spec, out_dir: Path | str, *, show_progress: bool = True) -
         + verification._repr_html_(),
     )
     md, page = write_report(f"robustpi design: {spec.title}", [section], out, stem)
-    return DesignOutcome(spec, gains, conditions, verification, [fig], md, page)
+    return DesignOutcome(spec, gains, conditions, verification, [fig], md, page, runs)
