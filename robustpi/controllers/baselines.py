@@ -519,7 +519,8 @@ def super_twisting_gains(
     if margin < 1:
         raise ValueError(f"parameter 'margin' must be >= 1, got {margin:g}")
     k2 = k2_ratio * C
-    k1 = margin * float(np.sqrt(4 * C * (k2 + C) / (k2 - C)))
+    # (1 + 1e-12) keeps k1^2 >= bound true in floating point when margin = 1
+    k1 = margin * float(np.sqrt(4 * C * (k2 + C) / (k2 - C))) * (1 + 1e-12)
     return k1, k2
 
 
