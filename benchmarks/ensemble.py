@@ -8,7 +8,8 @@ rtol 1e-6 and atol 1e-9 everywhere, it times in one run:
 (b) ``robustpi.ensemble.simulate`` at N = 1000 (BDF, default settings);
 (c) the same N samples stacked by hand into one numpy right-hand side, integrated by
     scipy's BDF with the block-diagonal ``jac_sparsity``, outputs computed vectorised;
-(d) one sample through the engine (BDF, and LSODA),
+(d) one sample through the engine (BDF, and LSODA), the same samples as (a), compared
+    sample by sample (the median of the per-sample time ratios),
 
 and the peak traced memory of chunked runs (keep="metrics") as N grows. It prints a table
 of median per-sample times and ratios and writes it to ``benchmarks/results/ensemble.json``.
@@ -155,22 +156,43 @@ def bench_system(name: str, build: Callable, hand: Callable, x0: list[float],
     t = np.linspace(0.0, T_END, NT)
     x0_full = list(x0) + [0.0]
 
-    loop_times, loop_out = [], []
-    for k in range(n_loop):
+    def one(k: int) -> dict[str, np.ndarray]:
+        return {key: v[k % n_loop:k % n_loop + 1] for key, v in samples.items()}
+
+    def loop(k: int) -> Any:
         params = {key: float(v[k]) for key, v in samples.items()}
-        dt, resp = timed(lambda p=params: ct.input_output_response(
-            sys, t, 0.0, x0_full, params=p, solve_ivp_method="LSODA",
-            solve_ivp_kwargs={"rtol": RTOL, "atol": ATOL}), 1)
-        loop_times += dt
-        loop_out.append(resp.outputs)
-    ens_times, ens = timed(lambda: simulate(sys, t, samples, initial_state=x0_full,
-                                            rtol=RTOL, atol=ATOL), repeat)
-    hand_times, hand_out = timed(lambda: hand_stacked(hand, samples, x0_full, t), repeat)
-    one = {key: v[:1] for key, v in samples.items()}
-    one_times, _ = timed(lambda: simulate(sys, t, one, initial_state=x0_full,
-                                          rtol=RTOL, atol=ATOL), max(repeat, 5))
-    one_lsoda, _ = timed(lambda: simulate(sys, t, one, initial_state=x0_full, method="LSODA",
-                                          rtol=RTOL, atol=ATOL), max(repeat, 5))
+        return ct.input_output_response(sys, t, 0.0, x0_full, params=params,
+                                        solve_ivp_method="LSODA",
+                                        solve_ivp_kwargs={"rtol": RTOL, "atol": ATOL})
+
+    # every alternative once per round, so that load from other processes on this shared
+    # machine hits all of them alike
+    runs: dict[str, Callable[[int], Any]] = {
+        "a": loop,
+        "b": lambda k: simulate(sys, t, samples, initial_state=x0_full, rtol=RTOL, atol=ATOL),
+        "b_stacked": lambda k: simulate(sys, t, samples, initial_state=x0_full, rtol=RTOL,
+                                        atol=ATOL, error_norm="stacked"),
+        "c": lambda k: hand_stacked(hand, samples, x0_full, t),
+        "d_bdf": lambda k: simulate(sys, t, one(k), initial_state=x0_full, rtol=RTOL,
+                                    atol=ATOL),
+        "d_lsoda": lambda k: simulate(sys, t, one(k), initial_state=x0_full, method="LSODA",
+                                      rtol=RTOL, atol=ATOL),
+    }
+    got: dict[str, list[float]] = {key: [] for key in runs}
+    loop_out: dict[int, np.ndarray] = {}
+    last: dict[str, Any] = {}
+    for r in range(max(repeat, n_loop)):
+        for key, fn in runs.items():
+            per_sample = key in ("a", "d_bdf", "d_lsoda")  # sample r, n_loop rounds
+            if r >= (n_loop if per_sample else repeat):
+                continue
+            dt, last[key] = timed(lambda fn=fn, r=r: fn(r), 1)
+            got[key] += dt
+            if key == "a":
+                loop_out[r] = last[key].outputs
+    ens, hand_out = last["b"], last["c"]
+    loop_times, ens_times, stacked_times = got["a"], got["b"], got["b_stacked"]
+    hand_times, one_times, one_lsoda = got["c"], got["d_bdf"], got["d_lsoda"]
 
     a = float(np.median(loop_times))
     b = float(np.median(ens_times)) / n_ens
@@ -185,15 +207,18 @@ def bench_system(name: str, build: Callable, hand: Callable, x0: list[float],
         "a_pycontrol_lsoda_s_per_sample": a,
         "b_engine_s_per_sample": b,
         "c_hand_stacked_bdf_s_per_sample": c,
+        "b_stacked_norm_s_per_sample": float(np.median(stacked_times)) / n_ens,
+        "ratio_b_stacked_norm_over_c": float(np.median(stacked_times)) / n_ens / c,
         "d_engine_one_sample_bdf_s": float(np.median(one_times)),
         "d_engine_one_sample_lsoda_s": float(np.median(one_lsoda)),
         "speedup_a_over_b": a / b,
         "ratio_b_over_c": b / c,
-        "ratio_one_sample_bdf_over_a": float(np.median(one_times)) / a,
-        "ratio_one_sample_lsoda_over_a": float(np.median(one_lsoda)) / a,
+        "ratio_one_sample_bdf_over_a": float(np.median(np.divide(one_times, loop_times))),
+        "ratio_one_sample_lsoda_over_a": float(np.median(np.divide(one_lsoda, loop_times))),
         "max_rel_output_dev_b_vs_a": dev_a,
         "max_rel_output_dev_b_vs_c": dev_c,
-        "raw_times_s": {"a": loop_times, "b": ens_times, "c": hand_times,
+        "raw_times_s": {"a": loop_times, "b": ens_times, "b_stacked": stacked_times,
+                        "c": hand_times,
                         "d_bdf": one_times, "d_lsoda": one_lsoda},
     }
 
@@ -221,10 +246,29 @@ def bench_memory(sizes: list[int], chunk: int) -> list[dict[str, Any]]:
     return rows
 
 
+def save_figures(prefix: Path) -> None:
+    """Envelope and quantile bands of 1000 samples of each system (EnsembleResponse.plot)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    t = np.linspace(0.0, T_END, 501)
+    for name, build, x0, band in (("first_order", first_order_system, [0.2, 0.0], "envelope"),
+                                  ("pendulum", pendulum_system, [0.3, 0.0, 0.0], "quantile")):
+        sys = build()
+        samples = rp.uncertainty.uncertain_parameters(sys).sample(1000, rng=7)
+        resp = simulate(sys, t, samples, initial_state=x0, rtol=RTOL, atol=ATOL)
+        fig, _ = resp.plot(band=band, quantiles=(0.05, 0.95), traces=20, highlight=0)
+        path = prefix.with_name(f"{prefix.name}{name}.png")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=110, bbox_inches="tight")
+        print(f"saved {path}")
+
+
 def table(rows: list[dict[str, Any]]) -> str:
     head = ("| system | (a) python-control LSODA | (b) engine N=1000 | (c) hand-stacked BDF "
-            "| a/b | b/c | 1 sample, engine BDF / LSODA | dev b-a | dev b-c |")
-    lines = [head, "|" + "---|" * 9]
+            "| a/b | b/c | b/c, stacked norm | 1 sample, engine BDF / LSODA | dev b-a "
+            "| dev b-c |")
+    lines = [head, "|" + "---|" * 10]
     for r in rows:
         lines.append(
             f"| {r['system']} ({r['nstates']} states) "
@@ -232,6 +276,7 @@ def table(rows: list[dict[str, Any]]) -> str:
             f"| {1e3 * r['b_engine_s_per_sample']:.3f} ms "
             f"| {1e3 * r['c_hand_stacked_bdf_s_per_sample']:.3f} ms "
             f"| {r['speedup_a_over_b']:.0f}x | {r['ratio_b_over_c']:.2f} "
+            f"| {r['ratio_b_stacked_norm_over_c']:.2f} "
             f"| {1e3 * r['d_engine_one_sample_bdf_s']:.1f} / "
             f"{1e3 * r['d_engine_one_sample_lsoda_s']:.1f} ms "
             f"| {r['max_rel_output_dev_b_vs_a']:.1e} | {r['max_rel_output_dev_b_vs_c']:.1e} |"
@@ -242,6 +287,7 @@ def table(rows: list[dict[str, Any]]) -> str:
 def memory_table(rows: list[dict[str, Any]]) -> str:
     lines = ["| N | chunked keep='metrics': peak MB | time s | unchunked keep='all': peak MB "
              "| time s |", "|---|---|---|---|---|"]
+    lines.insert(0, "memory: first-order loop, 2 s, 201 output times (times under tracemalloc)\n")
     for r in rows:
         lines.append(f"| {r['N']} | {r['chunked_metrics_peak_MB']:.1f} "
                      f"| {r['chunked_metrics_s']:.2f} | {r['unchunked_all_peak_MB']:.1f} "
@@ -253,9 +299,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n-loop", type=int, default=5, help="python-control runs (a)")
     ap.add_argument("--n-ensemble", type=int, default=1000, help="N of (b) and (c)")
-    ap.add_argument("--repeat", type=int, default=3, help="repeats of (b), (c) and (d)")
+    ap.add_argument("--repeat", type=int, default=5, help="repeats of (b), (c) and (d)")
     ap.add_argument("--memory-sizes", type=int, nargs="*", default=[1000, 4000, 16000])
-    ap.add_argument("--chunk", type=int, default=500)
+    ap.add_argument("--chunk", type=int, default=1000)
+    ap.add_argument("--figure", type=Path, default=None,
+                    help="also save ensemble band plots (PNG) with this path prefix")
     ap.add_argument("--out", type=Path,
                     default=Path(__file__).resolve().parent / "results" / "ensemble.json")
     args = ap.parse_args()
@@ -266,6 +314,8 @@ def main() -> None:
                      args.n_loop, args.n_ensemble, args.repeat),
     ]
     mem = bench_memory(args.memory_sizes, args.chunk)
+    if args.figure is not None:
+        save_figures(args.figure)
     print(f"per-sample medians, {T_END:g} s, {NT} output times, rtol {RTOL:g}, atol {ATOL:g}")
     print(table(rows))
     print()
