@@ -250,7 +250,7 @@ def test_design_meets_the_target_on_every_corner(tmp_path):
     resp = rp.simulation.simulate(loop, t, [0.3, 0.0])
     e = resp.outputs[0] - resp.outputs[1]
     (run,) = [r for r in outcome.runs if r["params"] == {"plant.a": 0.5, "plant.b": 0.3}]
-    np.testing.assert_allclose(run["e"], e, atol=1e-5)
+    np.testing.assert_allclose(run["s"], e, atol=1e-5)
     assert np.max(np.abs(e[t >= 2.0])) <= spec.ybar
 
 
@@ -282,6 +282,75 @@ def test_infeasible_design_exits_1_without_traceback(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 1
     assert "infeasible" in err and "Traceback" not in err
+
+
+SECOND = """
+title = "small second-order design"
+
+[plant]
+kind = "second_order"
+rho = "-c*sin(x1) + 0.5"
+b = [0.8, 1.2]
+x10 = 0.3
+
+[plant.params]
+c = [0.5, 1.0]
+
+[controller]
+lam = 2.0
+k_b = 1.5
+
+[requirements]
+ybar = 0.005
+
+[verify]
+t_final = 3.0
+after = 1.5
+n_points = 301
+"""
+
+
+def test_second_order_design_passes_and_matches_python_control(tmp_path):
+    spec = load_spec(write(tmp_path, SECOND))
+    assert spec.rbar == pytest.approx(1 / 0.8)  # (26): r_bar = 1/b_low by default
+    outcome = run_design(spec, tmp_path, show_progress=False)
+    assert outcome.ok, str(outcome.verification)
+    assert rp.tuning.ultimate_bound(outcome.gains, spec.rbar) == pytest.approx(0.005)
+    # corner b = 0.8, c = 1.0 re-simulated by python-control with the same blocks
+    import control as ct
+
+    point = {"plant.b": 0.8, "plant.c": 1.0}
+    plant = rp.plants.second_order(lambda x1, x2, t, p: -p["c"] * np.sin(x1) + 0.5,
+                                   0.8, params={"c": 1.0})
+    ctrl = rp.controllers.sliding_pi(outcome.gains, 2.0, (1.5, 0.0))
+    loop = ct.interconnect([plant, ctrl], inplist=[], outlist=["plant.x1", "plant.x2"],
+                           outputs=["x1", "x2"])
+    t = np.linspace(0, 3, 301)
+    resp = rp.simulation.simulate(loop, t, [0.3, 0.0, 0.0])
+    sigma = 2.0 * resp.outputs[0] + resp.outputs[1]
+    (run,) = [r for r in outcome.runs if r["params"] == point]
+    np.testing.assert_allclose(run["s"], sigma, atol=1e-5)
+    # the lumped term p of (25) really stays below r_bar = 1/b_low along the trajectory
+    assert run["perturbation"] <= spec.rbar
+
+
+@pytest.mark.parametrize(("edit", "key"), [
+    (("b = [0.8, 1.2]", "b = [-0.1, 1.2]"), "plant.b"),
+    (("k_b = 1.5", "k_b = -1.5"), "controller.k_b"),
+    (("k_b = 1.5", "k_b = 1.5\nk_c = 1.5"), "controller.k_c"),
+    (("lam = 2.0", "lam = 0.0"), "controller.lam"),
+    (("rho = \"-c*sin(x1) + 0.5\"", "rho = \"-c*sin(y)\""), "plant.rho"),
+])
+def test_second_order_bad_specs(edit, key, tmp_path, capsys):
+    path = write(tmp_path, SECOND.replace(*edit))
+    assert main(["design", str(path), "--out", str(tmp_path / "o"), "-q"]) == 2
+    assert f"'{key}'" in capsys.readouterr().err
+
+
+def test_controller_table_is_rejected_for_first_order(tmp_path):
+    with pytest.raises(SpecError) as err:
+        load_spec(write(tmp_path, SMALL + "\n[controller]\nlam = 1.0\n"))
+    assert err.value.key == "controller"
 
 
 def test_shipped_specs_are_valid():

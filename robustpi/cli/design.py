@@ -1,6 +1,8 @@
 """``robustpi design``: design gains for a spec, check them, verify by simulation.
 
-The steps, for the first-order plant (1):
+The steps, for the first-order plant (1) and, on sigma = lam*e1 + e2, for the
+second-order plant (21) (Proposition 3: the controller (23) makes sigma obey
+the first-order loop with the lumped perturbation p of (25), |p| <= r_bar):
 
 1. gains: :func:`robustpi.tuning.design_first_order` with the spec's design
    options (or the spec's fixed ``[gains]``);
@@ -10,8 +12,9 @@ The steps, for the first-order plant (1):
    uncertainty box (:meth:`robustpi.UncertainSet.vertices`) and at
    ``verify.samples`` random plants, all in one stacked integration by
    :func:`robustpi.ensemble.simulate`, with the tracking error held to the
-   target bound after ``verify.after``; the perturbation is evaluated along
-   every trajectory to confirm the spec's r_bar really bounds it;
+   target bound after ``verify.after``; the perturbation (rho of (1), p of
+   (25)) is evaluated along every trajectory to confirm the spec's r_bar
+   really bounds it;
 4. a figure and a Markdown/HTML report.
 """
 
@@ -81,8 +84,23 @@ def design_gains(spec: Spec) -> RobustPIGains:
         ) from None
 
 
-def _rho(spec: Spec) -> Callable[[Any, float, dict[str, Any]], Any]:
+def _nominal(spec: Spec) -> dict[str, Any]:
+    """The plant's params at their nominal values, unprefixed (``b`` included)."""
+    values = dict(spec.params)
+    if spec.b is not None:
+        values["b"] = spec.b
+    return {k: (v.nominal() if isinstance(v, UncertainReal) else v) for k, v in values.items()}
+
+
+def _rho(spec: Spec) -> Callable[..., Any]:
+    """rho(y, t, p) of (1) or rho(x1, x2, t, p) of (21), from the spec's expression."""
     expr = spec.rho
+    if spec.kind == "second_order":
+        def rho2(x1: Any, x2: Any, t: float, p: dict[str, Any]) -> Any:
+            return expr(x1=x1, x2=x2, t=t, **p)
+
+        rho2.__doc__ = f"rho(x1, x2, t) = {expr.text}"
+        return rho2
 
     def rho(y: Any, t: float, p: dict[str, Any]) -> Any:
         return expr(y=y, t=t, **p)
@@ -92,24 +110,38 @@ def _rho(spec: Spec) -> Callable[[Any, float, dict[str, Any]], Any]:
 
 
 def closed_loop(spec: Spec, gains: RobustPIGains) -> ct.InterconnectedSystem:
-    """The closed loop of the spec: plant (1), robust PI (13), optional reference.
+    """The closed loop of the spec, with an optional sinusoidal reference.
 
-    Outputs ``y``, ``r`` (0 without a reference) and ``u``; the plant's
+    ``first_order``: plant (1) and robust PI (13) (:func:`robustpi.controllers.robust_pi`);
+    outputs ``y``, ``u`` (and ``r``). ``second_order``: plant (21) and controller (23)
+    (:func:`robustpi.controllers.sliding_pi`, ``form="paper23"``, rho_l = k_b + lam*|e2| +
+    k_a*||x||); outputs ``x1``, ``x2``, ``u`` (and ``r``, ``dr``, ``ddr``). The plant's
     uncertain parameters are namespaced ``"plant.<name>"``.
     """
-    plant = plants.first_order(_rho(spec), params=dict(spec.params))
     tracking = spec.reference is not None
-    ctrl = controllers.robust_pi(gains, reference=tracking)
+    if spec.kind == "second_order":
+        plant = plants.second_order(_rho(spec), spec.b, params=dict(spec.params))
+        c = spec.controller
+        ctrl = controllers.sliding_pi(gains, c["lam"], (c["k_b"], c["k_a"]), form="paper23",
+                                      reference=tracking)
+        signals = ["x1", "x2"]
+        ref_signals = ["r", "dr", "ddr"]
+        order = 2
+    else:
+        plant = plants.first_order(_rho(spec), params=dict(spec.params))
+        ctrl = controllers.robust_pi(gains, reference=tracking)
+        signals = ["y"]
+        ref_signals = ["r"]
+        order = 1
+    blocks = [plant, ctrl]
+    outlist = [f"plant.{n}" for n in signals]
+    outputs = list(signals)
     if tracking:
-        ref = reference.sinusoid(**spec.reference)
-        return ct.interconnect(
-            [ref, plant, ctrl], inplist=[], outlist=["plant.y", "ref.r", "ctrl.u"],
-            outputs=["y", "r", "u"], name="design",
-        )
-    return ct.interconnect(
-        [plant, ctrl], inplist=[], outlist=["plant.y", "ctrl.u"], outputs=["y", "u"],
-        name="design",
-    )
+        blocks.insert(0, reference.sinusoid(**spec.reference, order=order))
+        outlist += [f"ref.{n}" for n in ref_signals]
+        outputs += ref_signals
+    return ct.interconnect(blocks, inplist=[], outlist=outlist + ["ctrl.u"],
+                           outputs=outputs + ["u"], name="design")
 
 
 def _points(loop: Any, spec: Spec) -> tuple[list[dict[str, float]], list[str]]:
@@ -144,11 +176,14 @@ def _simulate_all(spec: Spec, loop: Any, points: list[dict[str, float]], show: b
 
     BDF with the engine's block-diagonal Jacobian at rtol 1e-8, atol 1e-10 per
     sample (the default per-sample error norm, so no plant hides behind the
-    others); the chunks give the progress display.
+    others); the chunks give the progress display. For each plant the
+    controlled variable ``s`` (e = y - r, or sigma = lam*e1 + e2) and the
+    perturbation the conditions bound (|rho| of (1), or |p| of (25)) are
+    evaluated along the trajectory.
     """
     timepts = np.linspace(0.0, spec.t_final, spec.n_points)
-    x0 = {"plant_y": spec.initial["y"], "ctrl_z": 0.0}
-    initial = [x0[s] for s in loop.state_labels]
+    initial = [spec.initial[s[len("plant_"):]] if s.startswith("plant_") else 0.0
+               for s in loop.state_labels]
     samples = {k: np.array([p[k] for p in points]) for k in points[0]} or None
     n = len(points)
     chunk = max(8, -(-n // 20))
@@ -157,17 +192,33 @@ def _simulate_all(spec: Spec, loop: Any, points: list[dict[str, float]], show: b
         chunk_size=chunk, progress=show and n > chunk,
     )
     rho = _rho(spec)
-    nominal = {k: (v.nominal() if isinstance(v, UncertainReal) else v)
-               for k, v in spec.params.items()}
-    y_all = resp.signal("y")
-    r_all = resp.signal("r") if "r" in resp.output_labels else np.zeros_like(y_all)
+    nominal = _nominal(spec)
+    t = resp.time
+
+    def sig(name: str) -> np.ndarray:
+        return resp.signal(name) if name in resp.output_labels else np.zeros((n, t.size))
+
     u_all = resp.signal("u")
     runs = []
     for k, point in enumerate(points):
         p = nominal | {key.split(".", 1)[1]: v for key, v in point.items()}
-        rho_t = np.broadcast_to(rho(y_all[k], resp.time, p), resp.time.shape)
-        runs.append({"t": resp.time, "e": y_all[k] - r_all[k], "u": u_all[k],
-                     "rho": float(np.max(np.abs(rho_t))), "params": point})
+        if spec.kind == "second_order":
+            c = spec.controller
+            x1, x2 = sig("x1")[k], sig("x2")[k]
+            e1, e2 = x1 - sig("r")[k], x2 - sig("dr")[k]
+            s = c["lam"] * e1 + e2
+            rho_l = c["k_b"] + c["lam"] * np.abs(e2) + c["k_a"] * np.hypot(x1, x2)
+            lumped = (c["lam"] * e2 + rho(x1, x2, t, p) + (p["b"] - 1.0) * sig("ddr")[k]) / (
+                p["b"] * rho_l)
+            extra = {"e1": e1}
+        else:
+            y = sig("y")[k]
+            s = y - sig("r")[k]
+            lumped = rho(y, t, p)
+            extra = {}
+        pert = float(np.max(np.abs(np.broadcast_to(lumped, t.shape))))
+        runs.append({"t": t, "s": s, "u": u_all[k], "perturbation": pert, "params": point,
+                     **extra})
     return runs
 
 
@@ -187,7 +238,7 @@ def _figure(spec: Spec, runs: list[dict[str, Any]], labels: list[str], bands: di
         color, lw, a = style[lab]
         legend = None if lab in shown else lab
         shown.add(lab)
-        ax[0].semilogy(run["t"], np.maximum(np.abs(run["e"]), 1e-12), color=color, lw=lw,
+        ax[0].semilogy(run["t"], np.maximum(np.abs(run["s"]), 1e-12), color=color, lw=lw,
                        alpha=a, label=legend)
         ax[1].plot(run["t"], run["u"], color=color, lw=lw, alpha=a)
     for (name, value), ls in zip(bands.items(), ("-", "--", ":"), strict=False):
@@ -195,7 +246,7 @@ def _figure(spec: Spec, runs: list[dict[str, Any]], labels: list[str], bands: di
     ax[0].axvline(spec.after, color="0.3", lw=0.8, ls="-.", label=f"t = {spec.after:g} s")
     floor = min(bands.values()) * 1e-3
     ax[0].set_ylim(floor, None)
-    ax[0].set_ylabel("|e| = |y - r|")
+    ax[0].set_ylabel(_S_LABEL[spec.kind])
     ax[0].legend(loc="upper right", fontsize=8, ncol=2)
     ax[0].set_title(f"{spec.title}\nrho = {spec.rho.text}; {len(runs)} plants", fontsize=10)
     ax[1].set_ylabel("control u")
@@ -207,6 +258,11 @@ def _figure(spec: Spec, runs: list[dict[str, Any]], labels: list[str], bands: di
     return path
 
 
+_S_LABEL = {"first_order": "|e| = |y - r|", "second_order": "|sigma| = |lam*e1 + e2|"}
+_S_NAME = {"first_order": "e", "second_order": "sigma"}
+_P_NAME = {"first_order": "|rho|", "second_order": "|p| of (25)"}
+
+
 def _verify(spec: Spec, gains: RobustPIGains, runs: list[dict[str, Any]],
             labels: list[str]) -> tuple[Report, dict[str, float]]:
     ybar16 = tuning.ultimate_bound(gains, spec.rbar)
@@ -215,39 +271,46 @@ def _verify(spec: Spec, gains: RobustPIGains, runs: list[dict[str, Any]],
         guaranteed = tuning.guaranteed_bound(gains, spec.rbar, delta)
     except ValueError:
         guaranteed = float("nan")
+    name = _S_NAME[spec.kind]
     peaks = []
     for run in runs:
         after = run["t"] >= spec.after
-        peaks.append(float(np.max(np.abs(run["e"][after]))))
+        peaks.append(float(np.max(np.abs(run["s"][after]))))
     worst = int(np.argmax(peaks))
-    enter = [_enter_time(run["t"], run["e"], spec.ybar) for run in runs]
-    max_rho = max(run["rho"] for run in runs)
+    enter = [_enter_time(run["t"], run["s"], spec.ybar) for run in runs]
+    max_p = max(run["perturbation"] for run in runs)
     n = len(runs)
     checks = [
-        Check("y_bar (16) <= target y_bar", ybar16, spec.ybar * (1 + 1e-9), "<="),
-        Check(f"max |e| for t >= {spec.after:g} s, {n} plants <= target y_bar", peaks[worst],
+        Check(f"{name}_bar (16) <= target", ybar16, spec.ybar * (1 + 1e-9), "<="),
+        Check(f"max |{name}| for t >= {spec.after:g} s, {n} plants <= target", peaks[worst],
               spec.ybar, "<="),
-        Check("max |rho| along the trajectories <= r_bar", max_rho, spec.rbar, "<="),
+        Check(f"max {_P_NAME[spec.kind]} along the trajectories <= r_bar", max_p, spec.rbar,
+              "<="),
     ]
     if np.isfinite(guaranteed):
-        checks.insert(2, Check(f"max |e| for t >= {spec.after:g} s <= guaranteed bound",
+        checks.insert(2, Check(f"max |{name}| for t >= {spec.after:g} s <= guaranteed bound",
                                peaks[worst], guaranteed, "<="))
     counts = {lab: labels.count(lab) for lab in ("nominal", "corner", "sample")}
     values: dict[str, Any] = {
         "plants simulated": ", ".join(f"{v} {k}" for k, v in counts.items() if v),
-        "y_bar (16)": ybar16,
-        "guaranteed bound (any bounded rho)": guaranteed,
+        f"{name}_bar (16)": ybar16,
+        "guaranteed bound (any bounded perturbation)": guaranteed,
         "worst plant": labels[worst] + " " + ", ".join(
             f"{k} = {v:.6g}" for k, v in runs[worst]["params"].items()
         ),
-        "latest entry into |e| <= target": max(enter),
+        f"latest entry into |{name}| <= target": max(enter),
     }
+    if spec.kind == "second_order":
+        lam = spec.controller["lam"]
+        values["max |e1| over the last quarter"] = max(
+            float(np.max(np.abs(r["e1"][r["t"] >= 0.75 * spec.t_final]))) for r in runs)
+        values["|e1| ultimate bound sigma_bar/lam"] = ybar16 / lam
     notes = [
-        "y_bar of (16) is reached when the integral state cancels rho; for a time-varying "
-        "rho it is not guaranteed (see robustpi.tuning.guaranteed_bound), the guaranteed "
-        "bound is.",
+        "The bound of (16) is reached when the integral state cancels the perturbation; for a "
+        "time-varying perturbation it is not guaranteed (robustpi.tuning.guaranteed_bound), "
+        "the guaranteed bound is.",
     ]
-    bands = {"target y_bar": spec.ybar}
+    bands = {f"target bound on |{name}|": spec.ybar}
     if np.isfinite(guaranteed):
         bands["guaranteed bound"] = guaranteed
     report = Report(f"Verification by simulation: {spec.title}", checks, values, notes)
@@ -255,7 +318,18 @@ def _verify(spec: Spec, gains: RobustPIGains, runs: list[dict[str, Any]],
 
 
 def _describe(spec: Spec) -> str:
-    parts = [f"Plant (1): dy/dt = u + rho(y, t), rho = {spec.rho.text}."]
+    if spec.kind == "second_order":
+        c = spec.controller
+        b = spec.b
+        b_text = (f"b = {b.nominal():g} in [{b.low:g}, {b.high:g}]" if isinstance(b, UncertainReal)
+                  else f"b = {b:g}")
+        parts = [f"Plant (21): dx1/dt = x2, dx2/dt = rho(x, t) + b*u, rho = {spec.rho.text}, "
+                 f"{b_text}. Controller (23) on sigma = {c['lam']:g}*e1 + e2 with rho_l = "
+                 f"{c['k_b']:g} + {c['lam']:g}*|e2| + {c['k_a']:g}*||x||."]
+        what, pert = "sigma", "|p| of (25)"
+    else:
+        parts = [f"Plant (1): dy/dt = u + rho(y, t), rho = {spec.rho.text}."]
+        what, pert = "e = y - r", "|rho|"
     if spec.params:
         parts.append("Parameters: " + "; ".join(
             f"{k} = {v.nominal():g} in [{v.low:g}, {v.high:g}]" if isinstance(v, UncertainReal)
@@ -264,9 +338,9 @@ def _describe(spec: Spec) -> str:
     if spec.reference:
         r = spec.reference
         parts.append(f"Reference r(t) = {r['offset']:g} + {r['amplitude']:g}*sin("
-                     f"{r['omega']:g}*t + {r['phase']:g}), derivative fed forward.")
-    parts.append(f"Requirements: |rho| <= r_bar = {spec.rbar:g}, ultimate bound "
-                 f"y_bar = {spec.ybar:g} after t = {spec.after:g} s.")
+                     f"{r['omega']:g}*t + {r['phase']:g}), derivatives fed forward.")
+    parts.append(f"Requirements: {pert} <= r_bar = {spec.rbar:g}, ultimate bound on {what} "
+                 f"{spec.ybar:g} after t = {spec.after:g} s.")
     parts.append("Gains: " + ("fixed by the spec." if spec.gains else "designed by "
                  "robustpi.tuning.design_first_order."))
     return " ".join(parts)

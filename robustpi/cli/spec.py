@@ -39,6 +39,14 @@ An example, for the first-order plant (1) of the paper::
     after = 5.0                         # |e| must stay in the band after this time
     samples = 64                        # random plants besides the corners
 
+For the second-order plant (21), ``kind = "second_order"``, ``rho`` is an
+expression in ``x1``, ``x2`` and ``t``, the plant table also holds the input
+gain ``b`` (a number or a range, b_low > 0) and ``x10``, ``x20``, a
+``[controller]`` table gives ``lam``, ``k_b`` and ``k_a`` of (23)
+(sigma = lam*e1 + e2, rho_l = k_b + lam*|e2| + k_a*||x||), ``rbar`` defaults
+to 1/b_low of (26), and ``ybar`` is the target bound on sigma; see
+examples/specs/pendulum.toml.
+
 Expressions (``plant.rho``) may use the state names of the plant kind, ``t``,
 the names in ``plant.params``, ``pi``, ``e`` and the numpy functions listed in
 :data:`FUNCTIONS`; anything else is rejected when the spec is read.
@@ -104,6 +112,7 @@ CONSTANTS: dict[str, float] = {"pi": math.pi, "e": math.e}
 
 PLANT_KINDS: dict[str, tuple[str, ...]] = {
     "first_order": ("y",),
+    "second_order": ("x1", "x2"),
 }
 """Plant kinds a spec may name, with the state names their expressions see."""
 
@@ -350,9 +359,11 @@ class Spec:
     ----------
     title : str
     kind : str
-        Plant kind, a key of :data:`PLANT_KINDS`.
+        Plant kind, a key of :data:`PLANT_KINDS`: ``"first_order"`` (1) or
+        ``"second_order"`` (21).
     rho : Expression
-        The perturbation rho(state, t; params).
+        The perturbation rho(state, t; params): rho(y, t) of (1) or
+        rho(x1, x2, t) of (21).
     params : dict of str to float or UncertainReal
         The parameters of ``rho`` (uncertain ones become corners/samples).
     initial : dict of str to float
@@ -361,7 +372,10 @@ class Spec:
         ``{"amplitude", "omega", "phase", "offset"}`` of a sinusoid, or None
         for regulation to 0.
     rbar, ybar : float
-        Bound on |rho| and target ultimate bound.
+        Bound on the perturbation and target ultimate bound of the controlled
+        variable: |rho| and e = y - r for the first-order plant; the lumped
+        p of (25) (default (26), 1/b_low) and sigma = lam*e1 + e2 for the
+        second-order plant.
     design : DesignSpec
     gains : dict or None
         Fixed gains ``kp, kd, L, M1, M2`` to check instead of designing.
@@ -374,6 +388,11 @@ class Spec:
     seed : int
     source : Path or None
         The file the spec was read from.
+    b : float or UncertainReal or None
+        Input gain b of (21) (second-order plant only).
+    controller : dict
+        ``lam``, ``k_b``, ``k_a`` of the second-order controller (23):
+        sigma = lam*e1 + e2, rho_l = k_b + lam*|e2| + k_a*||x||.
     """
 
     title: str
@@ -392,6 +411,8 @@ class Spec:
     samples: int
     seed: int
     source: Path | None = None
+    b: float | UncertainReal | None = None
+    controller: dict[str, float] = field(default_factory=dict)
 
 
 _GAIN_NAMES = ("kp", "kd", "L", "M1", "M2")
@@ -443,7 +464,28 @@ def parse_spec(data: Mapping[str, Any], source: Path | None = None) -> Spec:
         params_t.finish()
     rho = compile_expression(plant.raw("rho"), {*states, "t", *params}, plant.key("rho"))
     initial = {s: plant.number(f"{s}0", 0.0) for s in states}
+    b = None
+    if kind == "second_order":
+        b = parse_uncertain(plant.key("b"), plant.raw("b"))
+        b_low = b.low if isinstance(b, UncertainReal) else b
+        if b_low <= 0:
+            raise SpecError(plant.key("b"), f"input gain must be positive (b_low > 0), "
+                            f"got b_low = {b_low:g}")
     plant.finish()
+
+    ctrl_t = top.table("controller")
+    controller: dict[str, float] = {}
+    if kind == "second_order":
+        ctrl_t = ctrl_t or _Table({}, "controller")
+        controller = {
+            "lam": ctrl_t.number("lam", 1.0, positive=True),
+            "k_b": ctrl_t.number("k_b", positive=True),
+            "k_a": ctrl_t.number("k_a", 0.0, nonnegative=True),
+        }
+        ctrl_t.finish()
+    elif ctrl_t is not None:
+        raise SpecError("controller", f"table is only for plant.kind = 'second_order' "
+                        f"(sigma = lam*e1 + e2, rho_l of (23)), not {kind!r}")
 
     ref_t = top.table("reference")
     reference = None
@@ -459,7 +501,11 @@ def parse_spec(data: Mapping[str, Any], source: Path | None = None) -> Spec:
         ref_t.finish()
 
     req = top.table("requirements", required=True)
-    rbar = req.number("rbar", positive=True)
+    if kind == "second_order":
+        b_low = b.low if isinstance(b, UncertainReal) else b
+        rbar = req.number("rbar", 1.0 / b_low, positive=True)  # (26)
+    else:
+        rbar = req.number("rbar", positive=True)
     ybar = req.number("ybar", positive=True)
     req.finish()
 
@@ -490,7 +536,7 @@ def parse_spec(data: Mapping[str, Any], source: Path | None = None) -> Spec:
         title=title, kind=kind, rho=rho, params=params, initial=initial,
         reference=reference, rbar=rbar, ybar=ybar, design=design, gains=gains,
         t_final=t_final, after=after, n_points=n_points, samples=samples, seed=seed,
-        source=source,
+        source=source, b=b, controller=controller,
     )
 
 
