@@ -6,7 +6,7 @@ from __future__ import annotations
 from concurrent.futures import ThreadPoolExecutor
 
 import control as ct
-import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -15,8 +15,6 @@ from hypothesis import strategies as st
 import robustpi as rp
 from robustpi.ensemble import EnsembleSimulationError, StackedSystem, simulate
 from robustpi.paper import cascade as paper_cascade
-
-matplotlib.use("Agg")
 
 TIGHT = {"rtol": 1e-10, "atol": 1e-12}
 
@@ -134,6 +132,21 @@ def test_evaluation_order_and_feedthrough():
     feed = {b.name: b.feedthrough for b in eng.leaves}
     assert feed == {"plant": False, "ctrl": True, "ref": False}
     assert eng.order[-1].name == "ctrl"
+
+
+def test_feedthrough_inspection_is_conservative():
+    """Only a Python function that never touches u is taken as free of feedthrough."""
+    import functools
+
+    from robustpi.ensemble._feedthrough import reads_input
+
+    assert not reads_input(lambda t, x, u, p: x[0:1])
+    assert not reads_input(None)
+    assert reads_input(lambda t, x, u, p: x[0] + u[0])
+    assert reads_input(lambda t, x, u, p: (lambda: u)())  # captured by a closure
+    assert reads_input(lambda t, x, u, p: locals()["u"])
+    assert reads_input(functools.partial(lambda t, x, u, p: x, p=None))
+    assert reads_input(np.add)
 
 
 def test_algebraic_loop_raises():
@@ -343,8 +356,8 @@ def test_plot_band_and_response():
     e = resp.signal("e")
     assert band.max() == pytest.approx(e.max()) and band.min() == pytest.approx(e.min())
     fig2, _ = resp.plot("y", band="quantile", quantiles=(0.1, 0.9))
-    matplotlib.pyplot.close(fig)
-    matplotlib.pyplot.close(fig2)
+    plt.close(fig)
+    plt.close(fig2)
     one = resp.response(4)
     assert one.params["plant.a"] == samples["plant.a"][4]
     with pytest.raises(IndexError):

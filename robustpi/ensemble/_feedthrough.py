@@ -11,7 +11,7 @@ The test is structural and conservative: an output function written in
 Python that never reads its ``u`` argument cannot depend on the block's
 inputs. Anything that cannot be inspected (builtins, ``functools.partial``,
 callable objects, functions that hand ``u`` to a nested closure or call
-``locals()``/``vars()``) counts as feedthrough.
+``locals()``, ``vars()``, ``eval`` or ``exec``) counts as feedthrough.
 """
 
 from __future__ import annotations
@@ -22,10 +22,10 @@ from typing import Any
 
 __all__ = ["reads_input"]
 
-_LOAD_OPS = frozenset(
-    {"LOAD_FAST", "LOAD_FAST_CHECK", "LOAD_FAST_AND_CLEAR", "LOAD_FAST_LOAD_FAST",
-     "LOAD_CLOSURE", "LOAD_DEREF", "DELETE_FAST"}
-)
+_LOCAL_OPS = ("FAST", "DEREF", "CLOSURE")
+"""Any opcode on a local or cell variable (LOAD_FAST, LOAD_FAST_CHECK, LOAD_FAST_LOAD_FAST,
+LOAD_FAST_BORROW, STORE_FAST_LOAD_FAST, LOAD_DEREF, ... across Python versions) that names
+``u`` counts as a read; stores count too, which only makes the test more conservative."""
 
 
 def reads_input(fn: Callable[..., Any] | None) -> bool:
@@ -48,10 +48,10 @@ def reads_input(fn: Callable[..., Any] | None) -> bool:
     if code is None or code.co_argcount < 3:
         return True
     name = code.co_varnames[2]
-    if name in code.co_cellvars or {"locals", "vars"} & set(code.co_names):
+    if name in code.co_cellvars or {"locals", "vars", "eval", "exec"} & set(code.co_names):
         return True
     for ins in dis.get_instructions(code):
-        if ins.opname in _LOAD_OPS:
+        if any(tag in ins.opname for tag in _LOCAL_OPS):
             arg = ins.argval
             if arg == name or (isinstance(arg, tuple) and name in arg):
                 return True

@@ -12,7 +12,7 @@ import numpy as np
 __all__ = ["EnsembleResponse"]
 
 
-@dataclass
+@dataclass(repr=False)
 class EnsembleResponse:
     """Time responses of N samples of one system.
 
@@ -60,6 +60,14 @@ class EnsembleResponse:
 
     def __len__(self) -> int:
         return self.nsamples
+
+    def __repr__(self) -> str:
+        kept = "metrics only" if self.outputs is None else f"{self.time.size} times"
+        return (
+            f"<EnsembleResponse {self.sysname}: {self.nsamples} samples, {kept}, "
+            f"outputs {self.output_labels}, sampled {list(self.samples)}, "
+            f"metrics {list(self.metrics)}>"
+        )
 
     def sample_params(self, k: int) -> dict[str, Any]:
         """The parameters of sample ``k``: fixed params and its sampled values."""
