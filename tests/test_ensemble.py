@@ -9,6 +9,7 @@ import control as ct
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+import scipy.sparse
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -147,6 +148,28 @@ def test_feedthrough_inspection_is_conservative():
     assert reads_input(lambda t, x, u, p: locals()["u"])
     assert reads_input(functools.partial(lambda t, x, u, p: x, p=None))
     assert reads_input(np.add)
+
+
+def test_block_inverse_and_engine_jacobian():
+    """The batched block inverse inverts each block; the engine's finite-difference Jacobian
+    is block diagonal and agrees with scipy's num_jac on the same stacked system."""
+    from scipy.integrate._ivp.common import num_jac
+
+    from robustpi.ensemble._block import block_inverse
+
+    rng = np.random.default_rng(0)
+    blocks = rng.normal(size=(5, 3, 3)) + 3 * np.eye(3)
+    A = scipy.sparse.block_diag(list(blocks), format="csc")
+    np.testing.assert_allclose(block_inverse(A, 5, 3), np.linalg.inv(blocks), rtol=1e-12)
+    with pytest.raises(ValueError, match="block diagonal"):
+        block_inverse(A + scipy.sparse.eye(15, k=3), 5, 3)
+    eng = StackedSystem(example1_system()).bind({"plant.a": np.linspace(0.3, 0.7, 4)}, 4)
+    z = np.tile([0.21, 0.3], 4) + 1e-3 * np.arange(8)
+    J = eng.jacobian(1.0, z).toarray()
+    f = lambda t, Z: np.stack([eng.flat_rhs(t, Z[:, i]) for i in range(Z.shape[1])], 1)  # noqa: E731
+    J_ref, _ = num_jac(f, 1.0, z, eng.flat_rhs(1.0, z), 1e-9, None)
+    np.testing.assert_allclose(J, J_ref, rtol=1e-4, atol=1e-4 * np.abs(J_ref).max())
+    assert np.all(J[eng.jac_sparsity().toarray() == 0] == 0)
 
 
 def test_algebraic_loop_raises():

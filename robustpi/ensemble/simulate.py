@@ -1,8 +1,8 @@
 """Ensemble simulation: N parameter samples of one system in one stacked integration.
 
 The stacked system (:mod:`robustpi.ensemble.engine`) is integrated by
-:func:`scipy.integrate.solve_ivp` (BDF and Radau with the block-diagonal
-``jac_sparsity``, LSODA with the equivalent band) or by the fixed-step
+:func:`scipy.integrate.solve_ivp` (BDF and Radau exploiting the block-diagonal
+Jacobian, LSODA with the equivalent band) or by the fixed-step
 :func:`robustpi.ensemble.rk4.rk4`. Large ensembles run in chunks, serially
 or on any :class:`concurrent.futures.Executor`, keeping full traces,
 decimated traces or only per-sample metrics.
@@ -20,6 +20,7 @@ import numpy as np
 import scipy.integrate
 
 from . import _norm
+from ._block import BlockBDF, BlockRadau
 from .engine import EnsembleSimulationError, StackedSystem
 from .response import EnsembleResponse
 from .rk4 import rk4
@@ -160,8 +161,11 @@ def _integrate(
     kwargs: dict[str, Any] = {"rtol": rtol, "atol": atol, "t_eval": t}
     if solver.max_step is not None:
         kwargs["max_step"] = solver.max_step
+    method: Any = solver.method
     if solver.method in _SPARSE_METHODS and solver.jacobian == "engine":
         kwargs["jac"] = lambda s, z: eng.jacobian(s, z, ufun(s))
+        kwargs["block_size"] = n
+        method = BlockBDF if solver.method == "BDF" else BlockRadau
     elif solver.method in _SPARSE_METHODS and N > 1:
         kwargs["jac_sparsity"] = eng.jac_sparsity()
     elif solver.method == "LSODA" and N > 1:
@@ -170,10 +174,10 @@ def _integrate(
     if per_sample:
         with _norm.per_sample_norm(tracker):
             sol = scipy.integrate.solve_ivp(fun, (t[0], t[-1]), eng.flatten(x0),
-                                            method=solver.method, **kwargs)
+                                            method=method, **kwargs)
     else:
         sol = scipy.integrate.solve_ivp(fun, (t[0], t[-1]), eng.flatten(x0),
-                                        method=solver.method, **kwargs)
+                                        method=method, **kwargs)
     if sol.status != 0 or sol.y.shape[1] != t.size:
         worst = tracker.worst()
         bad = [] if worst is None else [worst]
@@ -326,8 +330,10 @@ def simulate(
         all components, under which one outlier sample counts 1/sqrt(N).
     jacobian : {"engine", "sparsity"}, default "engine"
         For BDF and Radau: the engine's block-diagonal finite-difference
-        Jacobian (nstates + 1 stacked calls, :meth:`StackedSystem.jacobian`),
-        or scipy's ``num_jac`` with the block-diagonal ``jac_sparsity``.
+        Jacobian (nstates + 1 stacked calls, :meth:`StackedSystem.jacobian`)
+        with batched per-sample linear algebra (:mod:`robustpi.ensemble._block`),
+        or scipy's own ``num_jac`` and sparse LU with the block-diagonal
+        ``jac_sparsity``.
     chunk_size : int, optional
         Integrate at most this many samples at a time (default: all at once).
         Each chunk has its own step sequence, so the results agree with the
