@@ -72,7 +72,7 @@ def build_gallery(src: Path, out: Path) -> Path:
     out.mkdir(parents=True)
     sections, _, _ = reproduce(out / "reproduce", quiet=False)
     designs = []
-    for name in ("first_order", "pendulum"):
+    for name in ("first_order", "pendulum", "cascade"):
         spec = load_spec(src.parent / "examples" / "specs" / f"{name}.toml")
         outcome = run_design(spec, out / "design", show_progress=False)
         designs.append((name, Section(

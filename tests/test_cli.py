@@ -353,6 +353,58 @@ def test_controller_table_is_rejected_for_first_order(tmp_path):
     assert err.value.key == "controller"
 
 
+def _short_cascade(tmp_path: Path, *edits: tuple[str, str]) -> Path:
+    text = (SPECS / "cascade.toml").read_text()
+    text = text.replace("t_final = 60.0", "t_final = 24.0").replace("after = 40.0", "after = 16.0")
+    text = text.replace("samples = 40", "samples = 0").replace("n_points = 3001", "n_points = 481")
+    for old, new in edits:
+        assert old in text
+        text = text.replace(old, new)
+    return write(tmp_path, text, "cascade.toml")
+
+
+def test_cascade_design_checks_35_and_the_q_bound(tmp_path):
+    spec = load_spec(_short_cascade(tmp_path))
+    outcome = run_design(spec, tmp_path, show_progress=False)
+    assert outcome.ok, str(outcome.verification)
+    names = [c.name for c in outcome.conditions.checks]
+    assert any("(35)" in n for n in names) and any("(14a)" in n for n in names)
+    names = [c.name for c in outcome.verification.checks]
+    assert any("q bound" in n for n in names) and any("kappa" in n for n in names)
+    # sigma really is x4 + lam.(x1, x2, x3) of the designed lams, and it ends in the band
+    lams = rp.tuning.design_lambdas(spec.growth["kappa"])
+    run = outcome.runs[0]
+    assert np.max(np.abs(run["s"][run["t"] >= spec.after])) <= spec.ybar
+    assert rp.tuning.lyapunov_check(lams, spec.growth["kappa"]).ok
+
+
+def test_cascade_understated_growth_is_caught(tmp_path, capsys):
+    # f grows like 0.05*||x|| but the spec claims kappa = 0.02
+    path = _short_cascade(tmp_path, ('a = [0.0, 0.02]', 'a = [0.0, 0.05]'))
+    assert main(["design", str(path), "--out", str(tmp_path), "-q"]) == 1
+    assert re.search(r"max \|f\|/\|\|x\|\| along the trajectories <= kappa .* FAIL",
+                     capsys.readouterr().out)
+
+
+def test_cascade_without_a_surface_exits_1(tmp_path, capsys):
+    path = _short_cascade(tmp_path, ("kappa = 0.02 ", "kappa = 0.5 "))
+    assert main(["design", str(path), "--out", str(tmp_path), "-q"]) == 1
+    err = capsys.readouterr().err
+    assert "no sliding surface" in err and "(35)" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize(("edit", "key"), [
+    (('f = "a*(0.6*sin(x1) + 0.8*sin(x3))"', 'f = "a*sin(t)"'), "plant.f"),
+    (('d1 = "0.02*sin(t/2)"', 'd1 = "0.02*sin(x1)"'), "plant.d1"),
+    (("kappa = 0.02 ", "kappa = -0.02 "), "requirements.kappa"),
+    (("[requirements]", "[reference]\namplitude = 1.0\n\n[requirements]"), "reference"),
+])
+def test_cascade_bad_specs(edit, key, tmp_path, capsys):
+    path = _short_cascade(tmp_path, edit)
+    assert main(["design", str(path), "--out", str(tmp_path / "o"), "-q"]) == 2
+    assert f"'{key}'" in capsys.readouterr().err
+
+
 def test_shipped_specs_are_valid():
     specs = sorted(SPECS.glob("*.toml"))
     assert specs, "examples/specs/ must hold example specs"

@@ -109,16 +109,72 @@ def _rho(spec: Spec) -> Callable[..., Any]:
     return rho
 
 
-def closed_loop(spec: Spec, gains: RobustPIGains) -> ct.InterconnectedSystem:
+def cascade_parts(spec: Spec) -> dict[str, Any]:
+    """Sliding surface and gain of the cascade (30): lams, (35) report, rho_l of (31).
+
+    lams maximise the (35) margin (:func:`robustpi.tuning.design_lambdas`);
+    rho_l = rho0 + rho1*||x|| dominates lam2*f + lam2*d1 + d2 once the known
+    term K_lam x is cancelled (:func:`robustpi.tuning.cascade_rho`).
+
+    Raises
+    ------
+    DesignError
+        If no lams satisfy (35) for the spec's kappa.
+    """
+    g = spec.growth
+    try:
+        lams = tuning.design_lambdas(g["kappa"])
+    except ValueError as err:
+        raise DesignError(f"no sliding surface: {err}") from None
+    lyap = tuning.lyapunov_check(lams, g["kappa"])
+    if not lyap.ok:
+        raise DesignError(
+            f"no sliding surface: (35) fails for kappa = {g['kappa']:g} even at the lams with "
+            f"the largest margin ({lyap['kappa_max']:.4g} certified); reduce the growth bound"
+        )
+    rho_l = tuning.cascade_rho(lams, g["kappa"], g["d1_bar"], g["d2_bar"], rbar=spec.rbar)
+    return {"lams": lams, "lyapunov": lyap, "rho_l": rho_l}
+
+
+def _cascade_fns(spec: Spec) -> tuple[Callable[..., Any], ...]:
+    f_expr, d1_expr, d2_expr = spec.rho, spec.disturbances["d1"], spec.disturbances["d2"]
+
+    def f(x: Any, p: dict[str, Any]) -> Any:
+        return f_expr(x1=x[0], x2=x[1], x3=x[2], x4=x[3], **p)
+
+    def d1(t: float, p: dict[str, Any]) -> Any:
+        return d1_expr(t=t, **p)
+
+    def d2(t: float, p: dict[str, Any]) -> Any:
+        return d2_expr(t=t, **p)
+
+    return f, d1, d2
+
+
+def closed_loop(
+    spec: Spec, gains: RobustPIGains, parts: dict[str, Any] | None = None
+) -> ct.InterconnectedSystem:
     """The closed loop of the spec, with an optional sinusoidal reference.
 
     ``first_order``: plant (1) and robust PI (13) (:func:`robustpi.controllers.robust_pi`);
     outputs ``y``, ``u`` (and ``r``). ``second_order``: plant (21) and controller (23)
     (:func:`robustpi.controllers.sliding_pi`, ``form="paper23"``, rho_l = k_b + lam*|e2| +
-    k_a*||x||); outputs ``x1``, ``x2``, ``u`` (and ``r``, ``dr``, ``ddr``). The plant's
-    uncertain parameters are namespaced ``"plant.<name>"``.
+    k_a*||x||); outputs ``x1``, ``x2``, ``u`` (and ``r``, ``dr``, ``ddr``). ``cascade``:
+    plant (30) and controller (32) with K_lam x cancelled
+    (:func:`robustpi.controllers.cascade_pi`; ``parts`` from :func:`cascade_parts`);
+    outputs ``x1`` .. ``x4``, ``u``. The plant's uncertain parameters are namespaced
+    ``"plant.<name>"``.
     """
     tracking = spec.reference is not None
+    if spec.kind == "cascade":
+        parts = parts or cascade_parts(spec)
+        f, d1, d2 = _cascade_fns(spec)
+        plant = plants.cascade4(f, d1, d2, params=dict(spec.params))
+        ctrl = controllers.cascade_pi(gains, parts["lams"], parts["rho_l"])
+        names = ["x1", "x2", "x3", "x4"]
+        return ct.interconnect([plant, ctrl], inplist=[],
+                               outlist=[f"plant.{n}" for n in names] + ["ctrl.u"],
+                               outputs=names + ["u"], name="design")
     if spec.kind == "second_order":
         plant = plants.second_order(_rho(spec), spec.b, params=dict(spec.params))
         c = spec.controller
@@ -171,7 +227,8 @@ def _enter_time(t: np.ndarray, e: np.ndarray, band: float) -> float:
     return float(t[outside[-1] + 1])
 
 
-def _simulate_all(spec: Spec, loop: Any, points: list[dict[str, float]], show: bool):
+def _simulate_all(spec: Spec, loop: Any, points: list[dict[str, float]], show: bool,
+                  parts: dict[str, Any] | None = None):
     """Simulate every point in one stacked integration (:func:`robustpi.ensemble.simulate`).
 
     BDF with the engine's block-diagonal Jacobian at rtol 1e-8, atol 1e-10 per
@@ -202,7 +259,22 @@ def _simulate_all(spec: Spec, loop: Any, points: list[dict[str, float]], show: b
     runs = []
     for k, point in enumerate(points):
         p = nominal | {key.split(".", 1)[1]: v for key, v in point.items()}
-        if spec.kind == "second_order":
+        if spec.kind == "cascade":
+            lams, rho_l = parts["lams"], parts["rho_l"]
+            x = np.stack([sig(n)[k] for n in ("x1", "x2", "x3", "x4")])
+            f_fn, d1_fn, d2_fn = _cascade_fns(spec)
+            f_t = np.broadcast_to(f_fn(x, p), t.shape)
+            d1_t = np.broadcast_to(d1_fn(t, p), t.shape)
+            d2_t = np.broadcast_to(d2_fn(t, p), t.shape)
+            s = x[3] + lams @ x[:3]
+            lumped = (lams[1] * f_t + lams[1] * d1_t + d2_t) / rho_l(x)
+            norm_x = np.linalg.norm(x, axis=0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                growth = np.where(norm_x > 0, np.abs(f_t) / norm_x, 0.0)
+            extra = {"q": np.linalg.norm(x[:3], axis=0), "f_growth": float(np.max(growth)),
+                     "d1_max": float(np.max(np.abs(d1_t))),
+                     "d2_max": float(np.max(np.abs(d2_t)))}
+        elif spec.kind == "second_order":
             c = spec.controller
             x1, x2 = sig("x1")[k], sig("x2")[k]
             e1, e2 = x1 - sig("r")[k], x2 - sig("dr")[k]
@@ -229,7 +301,11 @@ def _figure(spec: Spec, runs: list[dict[str, Any]], labels: list[str], bands: di
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True, constrained_layout=True)
+    has_q = "q" in runs[0]
+    bands = dict(bands)
+    q_bound = bands.pop("q bound", None)
+    fig, ax = plt.subplots(3 if has_q else 2, 1, figsize=(8, 9 if has_q else 6.5), sharex=True,
+                           constrained_layout=True)
     style = {"nominal": ("k", 1.6, 1.0), "corner": ("C0", 1.0, 0.8), "sample": ("0.6", 0.6, 0.5)}
     shown: set[str] = set()
     order = sorted(range(len(runs)), key=lambda i: ["sample", "corner", "nominal"].index(labels[i]))
@@ -241,6 +317,8 @@ def _figure(spec: Spec, runs: list[dict[str, Any]], labels: list[str], bands: di
         ax[0].semilogy(run["t"], np.maximum(np.abs(run["s"]), 1e-12), color=color, lw=lw,
                        alpha=a, label=legend)
         ax[1].plot(run["t"], run["u"], color=color, lw=lw, alpha=a)
+        if has_q:
+            ax[2].semilogy(run["t"], run["q"], color=color, lw=lw, alpha=a)
     for (name, value), ls in zip(bands.items(), ("-", "--", ":"), strict=False):
         ax[0].axhline(value, color="C3", ls=ls, lw=1.0, label=f"{name} = {value:.3g}")
     ax[0].axvline(spec.after, color="0.3", lw=0.8, ls="-.", label=f"t = {spec.after:g} s")
@@ -248,9 +326,17 @@ def _figure(spec: Spec, runs: list[dict[str, Any]], labels: list[str], bands: di
     ax[0].set_ylim(floor, None)
     ax[0].set_ylabel(_S_LABEL[spec.kind])
     ax[0].legend(loc="upper right", fontsize=8, ncol=2)
-    ax[0].set_title(f"{spec.title}\nrho = {spec.rho.text}; {len(runs)} plants", fontsize=10)
+    what = "f" if spec.kind == "cascade" else "rho"
+    ax[0].set_title(f"{spec.title}\n{what} = {spec.rho.text}; {len(runs)} plants", fontsize=10)
     ax[1].set_ylabel("control u")
-    ax[1].set_xlabel("time [s]")
+    if has_q:
+        if q_bound is not None:
+            ax[2].axhline(q_bound, color="C3", ls="--", lw=1.0,
+                          label=f"q bound (Note 1, Lyapunov) = {q_bound:.3g}")
+        ax[2].axvline(spec.after, color="0.3", lw=0.8, ls="-.")
+        ax[2].set_ylabel("||q||, q = (x1, x2, x3)")
+        ax[2].legend(loc="upper right", fontsize=8)
+    ax[-1].set_xlabel("time [s]")
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
     fig.savefig(path, dpi=120)
@@ -258,13 +344,15 @@ def _figure(spec: Spec, runs: list[dict[str, Any]], labels: list[str], bands: di
     return path
 
 
-_S_LABEL = {"first_order": "|e| = |y - r|", "second_order": "|sigma| = |lam*e1 + e2|"}
-_S_NAME = {"first_order": "e", "second_order": "sigma"}
-_P_NAME = {"first_order": "|rho|", "second_order": "|p| of (25)"}
+_S_LABEL = {"first_order": "|e| = |y - r|", "second_order": "|sigma| = |lam*e1 + e2|",
+            "cascade": "|sigma| = |x4 + lam.(x1, x2, x3)|"}
+_S_NAME = {"first_order": "e", "second_order": "sigma", "cascade": "sigma"}
+_P_NAME = {"first_order": "|rho|", "second_order": "|p| of (25)", "cascade": "|p| of (31)"}
 
 
 def _verify(spec: Spec, gains: RobustPIGains, runs: list[dict[str, Any]],
-            labels: list[str]) -> tuple[Report, dict[str, float]]:
+            labels: list[str], parts: dict[str, Any] | None = None,
+            ) -> tuple[Report, dict[str, float]]:
     ybar16 = tuning.ultimate_bound(gains, spec.rbar)
     delta = spec.design.delta
     try:
@@ -290,6 +378,18 @@ def _verify(spec: Spec, gains: RobustPIGains, runs: list[dict[str, Any]],
     if np.isfinite(guaranteed):
         checks.insert(2, Check(f"max |{name}| for t >= {spec.after:g} s <= guaranteed bound",
                                peaks[worst], guaranteed, "<="))
+    if spec.kind == "cascade" and np.isfinite(guaranteed):
+        g = spec.growth
+        q_bar = tuning.reduced_ultimate_bound(parts["lams"], g["kappa"], g["d1_bar"], guaranteed)
+        q_peak = max(float(np.max(r["q"][r["t"] >= spec.after])) for r in runs)
+        checks += [
+            Check(f"max ||q|| for t >= {spec.after:g} s <= q bound (Note 1)", q_peak, q_bar,
+                  "<="),
+            Check("max |f|/||x|| along the trajectories <= kappa",
+                  max(r["f_growth"] for r in runs), g["kappa"], "<="),
+            Check("max |d1| <= d1_bar", max(r["d1_max"] for r in runs), g["d1_bar"], "<="),
+            Check("max |d2| <= d2_bar", max(r["d2_max"] for r in runs), g["d2_bar"], "<="),
+        ]
     counts = {lab: labels.count(lab) for lab in ("nominal", "corner", "sample")}
     values: dict[str, Any] = {
         "plants simulated": ", ".join(f"{v} {k}" for k, v in counts.items() if v),
@@ -313,12 +413,22 @@ def _verify(spec: Spec, gains: RobustPIGains, runs: list[dict[str, Any]],
     bands = {f"target bound on |{name}|": spec.ybar}
     if np.isfinite(guaranteed):
         bands["guaranteed bound"] = guaranteed
+    if spec.kind == "cascade" and np.isfinite(guaranteed):
+        bands["q bound"] = q_bar
     report = Report(f"Verification by simulation: {spec.title}", checks, values, notes)
     return report, bands
 
 
 def _describe(spec: Spec) -> str:
-    if spec.kind == "second_order":
+    if spec.kind == "cascade":
+        g = spec.growth
+        parts = [f"Cascade (30): dx1 = x2, dx2 = x3 + f(x) + d1, dx3 = x4, dx4 = u + d2 with "
+                 f"f = {spec.rho.text}, d1 = {spec.disturbances['d1'].text}, "
+                 f"d2 = {spec.disturbances['d2'].text}; |f| <= {g['kappa']:g}*||x||, "
+                 f"|d1| <= {g['d1_bar']:g}, |d2| <= {g['d2_bar']:g}. Controller (32) with "
+                 "K_lam x cancelled, lams of largest (35) margin."]
+        what, pert = "sigma", "|p| of (31)"
+    elif spec.kind == "second_order":
         c = spec.controller
         b = spec.b
         b_text = (f"b = {b.nominal():g} in [{b.low:g}, {b.high:g}]" if isinstance(b, UncertainReal)
@@ -367,12 +477,20 @@ def run_design(spec: Spec, out_dir: Path | str, *, show_progress: bool = True) -
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    parts = cascade_parts(spec) if spec.kind == "cascade" else None
     gains = design_gains(spec)
     conditions = tuning.check_conditions(gains, spec.rbar, spec.design.delta)
-    loop = closed_loop(spec, gains)
+    if parts is not None:
+        lyap = parts["lyapunov"]
+        conditions = Report(conditions.title + "; Lyapunov inequality (35)",
+                            [*conditions.checks, *lyap.checks],
+                            conditions.values | {"lams": repr(parts["lams"]),
+                                                 "rho_l": repr(parts["rho_l"])},
+                            [*conditions.notes, *lyap.notes])
+    loop = closed_loop(spec, gains, parts)
     points, labels = _points(loop, spec)
-    runs = _simulate_all(spec, loop, points, show_progress)
-    verification, bands = _verify(spec, gains, runs, labels)
+    runs = _simulate_all(spec, loop, points, show_progress, parts)
+    verification, bands = _verify(spec, gains, runs, labels, parts)
     stem = spec.source.stem if spec.source else "design"
     fig = _figure(spec, runs, labels, bands, out / f"{stem}.png")
     section = Section(

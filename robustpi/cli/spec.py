@@ -47,6 +47,13 @@ gain ``b`` (a number or a range, b_low > 0) and ``x10``, ``x20``, a
 to 1/b_low of (26), and ``ybar`` is the target bound on sigma; see
 examples/specs/pendulum.toml.
 
+For the cascade (30), ``kind = "cascade"``, the plant table holds ``f`` (an
+expression in ``x1`` .. ``x4``), ``d1`` and ``d2`` (expressions in ``t``) and
+``x10`` .. ``x40``; ``[requirements]`` adds ``kappa``, ``d1_bar`` and
+``d2_bar`` (|f| <= kappa*||x||, |d_i| <= d_i_bar), ``rbar`` (default 0.5, the
+paper's 1/k) and ``ybar``, the target bound on sigma; see
+examples/specs/cascade.toml.
+
 Expressions (``plant.rho``) may use the state names of the plant kind, ``t``,
 the names in ``plant.params``, ``pi``, ``e`` and the numpy functions listed in
 :data:`FUNCTIONS`; anything else is rejected when the spec is read.
@@ -113,6 +120,7 @@ CONSTANTS: dict[str, float] = {"pi": math.pi, "e": math.e}
 PLANT_KINDS: dict[str, tuple[str, ...]] = {
     "first_order": ("y",),
     "second_order": ("x1", "x2"),
+    "cascade": ("x1", "x2", "x3", "x4"),
 }
 """Plant kinds a spec may name, with the state names their expressions see."""
 
@@ -393,6 +401,12 @@ class Spec:
     controller : dict
         ``lam``, ``k_b``, ``k_a`` of the second-order controller (23):
         sigma = lam*e1 + e2, rho_l = k_b + lam*|e2| + k_a*||x||.
+    disturbances : dict of str to Expression
+        ``d1``, ``d2`` of the cascade (30), expressions in ``t`` (for the
+        cascade, ``rho`` is f(x)).
+    growth : dict
+        ``kappa``, ``d1_bar``, ``d2_bar`` of the cascade: |f| <= kappa*||x||,
+        |d_i| <= d_i_bar.
     """
 
     title: str
@@ -413,6 +427,8 @@ class Spec:
     source: Path | None = None
     b: float | UncertainReal | None = None
     controller: dict[str, float] = field(default_factory=dict)
+    disturbances: dict[str, Expression] = field(default_factory=dict)
+    growth: dict[str, float] = field(default_factory=dict)
 
 
 _GAIN_NAMES = ("kp", "kd", "L", "M1", "M2")
@@ -462,7 +478,13 @@ def parse_spec(data: Mapping[str, Any], source: Path | None = None) -> Spec:
                                 "(an identifier other than a state, t, pi, e or a function)")
             params[name] = parse_uncertain(params_t.key(name), params_t.raw(name))
         params_t.finish()
-    rho = compile_expression(plant.raw("rho"), {*states, "t", *params}, plant.key("rho"))
+    disturbances: dict[str, Expression] = {}
+    if kind == "cascade":
+        rho = compile_expression(plant.raw("f"), {*states, *params}, plant.key("f"))
+        disturbances = {d: compile_expression(plant.raw(d), {"t", *params}, plant.key(d))
+                        for d in ("d1", "d2")}
+    else:
+        rho = compile_expression(plant.raw("rho"), {*states, "t", *params}, plant.key("rho"))
     initial = {s: plant.number(f"{s}0", 0.0) for s in states}
     b = None
     if kind == "second_order":
@@ -489,6 +511,9 @@ def parse_spec(data: Mapping[str, Any], source: Path | None = None) -> Spec:
 
     ref_t = top.table("reference")
     reference = None
+    if ref_t is not None and kind == "cascade" and ref_t.data.get("kind") != "none":
+        raise SpecError("reference", "the cascade (30) is designed for regulation to 0; "
+                        "tracking is not supported (omit the table)")
     if ref_t is not None:
         rkind = ref_t.string("kind", "sinusoid", choices=("sinusoid", "none"))
         if rkind == "sinusoid":
@@ -501,9 +526,13 @@ def parse_spec(data: Mapping[str, Any], source: Path | None = None) -> Spec:
         ref_t.finish()
 
     req = top.table("requirements", required=True)
+    growth: dict[str, float] = {}
     if kind == "second_order":
         b_low = b.low if isinstance(b, UncertainReal) else b
         rbar = req.number("rbar", 1.0 / b_low, positive=True)  # (26)
+    elif kind == "cascade":
+        growth = {k: req.number(k, nonnegative=True) for k in ("kappa", "d1_bar", "d2_bar")}
+        rbar = req.number("rbar", 0.5, positive=True)  # the paper's 1/k of (31)
     else:
         rbar = req.number("rbar", positive=True)
     ybar = req.number("ybar", positive=True)
@@ -536,7 +565,7 @@ def parse_spec(data: Mapping[str, Any], source: Path | None = None) -> Spec:
         title=title, kind=kind, rho=rho, params=params, initial=initial,
         reference=reference, rbar=rbar, ybar=ybar, design=design, gains=gains,
         t_final=t_final, after=after, n_points=n_points, samples=samples, seed=seed,
-        source=source, b=b, controller=controller,
+        source=source, b=b, controller=controller, disturbances=disturbances, growth=growth,
     )
 
 
