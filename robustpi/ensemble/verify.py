@@ -103,7 +103,7 @@ def verify(
     required_share: float = 1.0,
     rng: Any = 0,
     params: Mapping[str, Any] | None = None,
-    chunk_size: int = 1000,
+    chunk_size: int = 2000,
     executor: Executor | None = None,
     progress: bool | None = None,
     **solver: Any,
@@ -137,8 +137,10 @@ def verify(
         Random samples (fixed seed: reproducible reports).
     params : mapping, optional
         Fixed parameter overrides.
-    chunk_size : int, default 1000
-        Samples per integration; only metrics are kept, so memory is bounded.
+    chunk_size : int, default 2000
+        Samples per integration; only metrics are kept, so memory is bounded
+        by one chunk's traces (about chunk_size * ntimes * (nstates + noutputs)
+        * 8 bytes). Larger chunks amortise the solver's per-step overhead.
     executor : concurrent.futures.Executor, optional
         Spread chunks (see :func:`robustpi.ensemble.simulate`).
     progress : bool, optional
