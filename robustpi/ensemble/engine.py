@@ -159,7 +159,9 @@ class StackedSystem:
     provably never reads ``u`` (:func:`robustpi.ensemble._feedthrough.reads_input`)
     or the block has an attribute ``direct_feedthrough = False``; a linear
     block when its D matrix is nonzero. python-control needs no such
-    knowledge because it iterates ``len(syslist) + 1`` passes per call.
+    knowledge because it iterates ``len(syslist) + 1`` passes per call. Blocks
+    without feedthrough are evaluated first and their output functions get
+    zeros for ``u`` (which they do not read).
     """
 
     def __init__(self, sys: Any) -> None:
