@@ -9,6 +9,7 @@ docs/gallery.rst includes.
 from __future__ import annotations
 
 import importlib
+import os
 import pkgutil
 import shutil
 import time
@@ -70,7 +71,8 @@ def build_gallery(src: Path, out: Path) -> Path:
     if out.exists():
         shutil.rmtree(out)
     out.mkdir(parents=True)
-    sections, _, _ = reproduce(out / "reproduce", quiet=False)
+    jobs = max(1, min(4, os.cpu_count() or 1))
+    sections, _, _ = reproduce(out / "reproduce", quiet=False, jobs=jobs)
     designs = []
     for name in ("first_order", "pendulum", "cascade"):
         spec = load_spec(src.parent / "examples" / "specs" / f"{name}.toml")

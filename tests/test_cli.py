@@ -486,6 +486,24 @@ def test_reproduce_passing_subset_exits_0(tmp_path, fake_paper):
     assert "data:image/png;base64," in (tmp_path / "report.html").read_text()
 
 
+def test_reproduce_in_parallel_keeps_paper_order(tmp_path, fake_paper, capsys):
+    fake_paper("zz_par_a", FAKE_OK.format(value=1.0).replace("fake example", "A"))
+    fake_paper("zz_par_b", FAKE_OK.format(value=2.0).replace("fake example", "B"))
+    fake_paper("zz_par_c", FAKE_OK.format(value=1.0).replace("fake example", "C"))
+    code = main(["reproduce", "--out", str(tmp_path), "-j", "2", "--only", "zz_par_c",
+                 "zz_par_a", "zz_par_b"])
+    out = capsys.readouterr().out
+    assert code == 1
+    assert out.index("PASS  A") < out.index("FAIL  B") < out.index("PASS  C")
+    md = (tmp_path / "report.md").read_text()
+    assert md.index("## A") < md.index("## B") < md.index("## C")
+
+
+def test_reproduce_bad_jobs_is_a_usage_error(tmp_path, capsys):
+    assert main(["reproduce", "--out", str(tmp_path), "-j", "0"]) == 2
+    assert "jobs must be a positive integer" in capsys.readouterr().err
+
+
 def test_reproduce_unknown_example_is_a_usage_error(tmp_path, capsys):
     assert main(["reproduce", "--out", str(tmp_path), "--only", "example99"]) == 2
     assert "unknown example(s) example99" in capsys.readouterr().err

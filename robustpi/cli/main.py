@@ -15,6 +15,7 @@ import sys
 import time
 import traceback
 from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from .. import __version__
@@ -76,8 +77,14 @@ def _run_example(name: str, out: Path) -> Section | None:
     return section
 
 
+def _timed(name: str, out: Path) -> tuple[Section | None, float]:
+    start = time.perf_counter()
+    section = _run_example(name, out)
+    return section, time.perf_counter() - start
+
+
 def reproduce(out_dir: Path | str = "out", only: Sequence[str] | None = None,
-              quiet: bool = False) -> tuple[list[Section], Path, Path]:
+              quiet: bool = False, jobs: int = 1) -> tuple[list[Section], Path, Path]:
     """Run the paper's reproductions and write ``report.md`` / ``report.html``.
 
     Parameters
@@ -88,10 +95,13 @@ def reproduce(out_dir: Path | str = "out", only: Sequence[str] | None = None,
         Run only these modules of :mod:`robustpi.paper`.
     quiet : bool
         Suppress the progress lines on stderr.
+    jobs : int, default 1
+        Run this many examples at once, in separate processes.
 
     Returns
     -------
     (sections, markdown path, html path)
+        The sections are in paper order, whatever order the runs finish in.
     """
     out = Path(out_dir)
     names = discover_examples()
@@ -102,19 +112,37 @@ def reproduce(out_dir: Path | str = "out", only: Sequence[str] | None = None,
                 f"unknown example(s) {', '.join(unknown)}; available: {', '.join(names)}"
             )
         names = [n for n in names if n in only]
-    sections: list[Section] = []
-    for i, name in enumerate(names, 1):
-        _say(quiet, f"[{i}/{len(names)}] {name}: running")
-        start = time.perf_counter()
-        section = _run_example(name, out)
+    if int(jobs) != jobs or jobs < 1:
+        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
+    total = len(names)
+    results: dict[str, Section | None] = {}
+
+    def done(i: int, name: str, section: Section | None, seconds: float) -> None:
+        results[name] = section
         if section is None:
-            _say(quiet, f"[{i}/{len(names)}] {name}: not a reproduction (no run()), skipped")
-            continue
+            _say(quiet, f"[{i}/{total}] {name}: not a reproduction (no run()), skipped")
+            return
         verdict = "PASS" if section.passed else "FAIL"
-        _say(quiet, f"[{i}/{len(names)}] {name}: {verdict} in "
-             f"{time.perf_counter() - start:.1f} s" + (f" ({section.error})" if section.error
-                                                       else ""))
-        sections.append(section)
+        _say(quiet, f"[{i}/{total}] {name}: {verdict} in {seconds:.1f} s"
+             + (f" ({section.error})" if section.error else ""))
+
+    if jobs > 1 and total > 1:
+        with ProcessPoolExecutor(max_workers=int(jobs)) as pool:
+            futures = {pool.submit(_timed, name, out): name for name in names}
+            _say(quiet, f"running {total} examples, {int(jobs)} at a time: {', '.join(names)}")
+            for i, fut in enumerate(as_completed(futures), 1):
+                name = futures[fut]
+                try:
+                    section, seconds = fut.result()
+                except Exception as err:  # a worker that died
+                    section, seconds = Section(f"robustpi.paper.{name}",
+                                               error=f"worker failed: {err!r}"), 0.0
+                done(i, name, section, seconds)
+    else:
+        for i, name in enumerate(names, 1):
+            _say(quiet, f"[{i}/{total}] {name}: running")
+            done(i, name, *_timed(name, out))
+    sections = [results[n] for n in names if results[n] is not None]
     md, page = write_report("robustpi reproduce: the paper's examples", sections, out)
     return sections, md, page
 
@@ -125,7 +153,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             print(name)
         return EXIT_OK
     try:
-        sections, md, page = reproduce(args.out, args.only, args.quiet)
+        sections, md, page = reproduce(args.out, args.only, args.quiet, args.jobs)
     except ValueError as err:
         print(f"robustpi reproduce: error: {err}", file=sys.stderr)
         return EXIT_USAGE
@@ -186,6 +214,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--only", nargs="+", metavar="NAME",
                      help="run only these examples (see --list)")
     rep.add_argument("--list", action="store_true", help="list the examples and exit")
+    rep.add_argument("-j", "--jobs", type=int, default=1, metavar="N",
+                     help="run N examples at once, in separate processes (default: 1)")
     rep.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     rep.set_defaults(func=_cmd_reproduce)
 
