@@ -92,7 +92,7 @@ def build_gallery(src: Path, out: Path) -> Path:
     ]
     for section in sections:
         lines += _section_rst(section, src)
-    lines += ["Designs from TOML specs", "======================", ""]
+    lines += ["Designs from TOML specs", "=======================", ""]
     for name, section in designs:
         lines += _section_rst(section, src)
         lines += [f"The spec, ``examples/specs/{name}.toml``:", "",
