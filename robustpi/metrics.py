@@ -154,9 +154,11 @@ def high_frequency_share(
     """Share of u's power at frequencies above ``cutoff`` [Hz], in [0, 1].
 
     u is resampled linearly on a uniform grid with the window's median step
-    (exact for the uniform grids of the simulators), and its periodogram is
-    summed above and over all frequencies (the mean, at 0 Hz, counts in the
-    total). ``cutoff`` must lie below the Nyquist frequency of that grid.
+    (exact for the uniform grids of the simulators), multiplied by a Hann
+    window (so that a smooth but non-periodic u does not leak power into high
+    frequencies through the window's edges), and its periodogram is summed
+    above and over all frequencies (the mean, at 0 Hz, counts in the total).
+    ``cutoff`` must lie below the Nyquist frequency of that grid.
 
     Returns
     -------
@@ -175,7 +177,7 @@ def high_frequency_share(
     nyquist = 0.5 / dt
     if cutoff >= nyquist:
         raise ValueError(f"cutoff {cutoff:g} Hz must be below the Nyquist frequency {nyquist:g} Hz")
-    power = np.abs(np.fft.rfft(res, axis=-1)) ** 2
+    power = np.abs(np.fft.rfft(res * np.hanning(n), axis=-1)) ** 2
     freq = np.fft.rfftfreq(n, dt)
     total = power.sum(axis=-1)
     high = power[:, freq > cutoff].sum(axis=-1)

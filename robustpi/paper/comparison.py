@@ -1,0 +1,440 @@
+"""The robust PI against the controllers it would replace, continuous and sampled.
+
+The paper's claim (Sec. 1-2): the robust PI (3) "approximately emulates a
+sliding mode controller" without chattering and without "dominating [the
+perturbation] by a high-gain controller". This module checks it side by side
+on the three plants of the paper, each with the robust PI of its example:
+
+* ``first_order``: plant (1) of Example 1 tracking sin(t/2)
+  (:mod:`robustpi.paper.example1`: r_bar = 1.5, y_bar = 9.67e-3);
+* ``pendulum``: the pendulum on a DC motor of Sec. 3.3 tracking sin(t)
+  (:mod:`robustpi.paper.example2`: L = 60, sigma_bar = 1.16e-3);
+* ``cascade``: the fourth-order cascade (30) with controller (32)
+  (:mod:`robustpi.paper.cascade`: r_bar = 0.5, sigma_bar = 4.95e-3).
+
+**Comparable ultimate bounds.** Every baseline acts on the same controlled
+variable s (e, sigma of (24), sigma of Sec. 3.2) through the same
+state-dependent gain rho_l as the robust PI (1; 1 + |e2|; rho0 + rho1*||x||)
+and is tuned from the same perturbation bound r of that loop, so that its
+*design* ultimate bound on |s| in continuous time is at most the robust PI's
+root of (16), s_bar:
+
+* sign SMC (2): k = 1.5*r (the textbook k > r with 50 % margin): bound 0;
+* boundary layer: the same k and phi = s_bar*k/r, so its bound phi*r/k = s_bar;
+* super-twisting: gains from :func:`robustpi.controllers.super_twisting_gains`
+  for C = twice the bound of |dp/dt| on the sliding set (stated per plant):
+  bound 0;
+* twisting (pendulum only; it needs relative degree two, so it acts on e1 with
+  ds/dt = e2): :func:`robustpi.controllers.twisting_gains` for the bound C
+  of the e1 dynamics and 0.6 <= 1/J <= 1: bound 0;
+* linear PI: kp = r/s_bar (the proportional bound r/kp equals s_bar) and
+  ki = kp^2/4 (critically damped s dynamics).
+
+For the pendulum, r is the bound that makes the baselines dominate the whole
+uncertainty box: b_low*k*(1 + |e2|) > |e2| + 2.35 + 0.4*max|ddx_r| gives
+r = 2.75/0.6 = 4.58 (the robust PI keeps the paper's r_bar = 2.7, NOTES.md
+item 3).
+
+**Settings.** "continuous": LSODA (rtol 1e-8) for the smooth controllers,
+fixed-step forward Euler with h = 1e-4 s (2e-4 s for the cascade) for the
+sign-based ones (:mod:`robustpi.discontinuous`); "1 kHz" and "100 Hz":
+:func:`robustpi.sampled.simulate_sampled` with a zero-order hold. All
+metrics are computed on a 1 kHz output grid, so total variations compare.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import control as ct
+import numpy as np
+
+from .. import controllers, metrics, plants, reference, simulation, tuning
+from ..controllers import baselines
+from ..discontinuous import closed_loop, simulate_fixed_step
+from ..gains import RobustPIGains
+from ..sampled import sampled, simulate_sampled
+from . import cascade as cascade_example
+from . import example1, example2
+from ._result import ExampleResult, PaperComparison
+
+__all__ = ["SETTINGS", "Case", "cases", "simulate_case", "table", "run"]
+
+SETTINGS = ("continuous", "1 kHz", "100 Hz")
+"""Implementations compared."""
+
+_TS = {"1 kHz": 1e-3, "100 Hz": 1e-2}
+RELAY_MARGIN = 1.5
+"""k = RELAY_MARGIN * r for the relay-based baselines."""
+HF_CUTOFF = 10.0
+"""Cutoff [Hz] of the high-frequency power share (below 100 Hz's Nyquist 50 Hz)."""
+DIVERGED = 1e6
+"""|s| beyond which a run counts as diverged."""
+
+
+@dataclass
+class Case:
+    """One plant with its robust PI and baselines.
+
+    Attributes
+    ----------
+    key, title : str
+    plant, ref : callables returning blocks (ref may return None)
+    x0 : tuple
+        Initial plant state (controller states start at 0).
+    controllers : dict of label -> (factory, design note)
+    surface : callable(resp) -> s(t)
+    error : callable(resp) -> tracking/regulation error whose IAE is reported
+    s_bar : float
+        The robust PI's root of (16), the design bound matched.
+    gains : RobustPIGains
+        The robust PI's gains.
+    r : float
+        Perturbation bound the baselines are designed for.
+    t_end, settle, h : float
+        Horizon, start of the steady-state window, continuous fixed step.
+    notes : list of str
+    """
+
+    key: str
+    title: str
+    plant: Callable[[], ct.NonlinearIOSystem]
+    ref: Callable[[], ct.NonlinearIOSystem | None]
+    x0: tuple
+    controllers: dict[str, tuple[Callable[[], ct.NonlinearIOSystem], str]]
+    surface: Callable[[Any], np.ndarray]
+    error: Callable[[Any], np.ndarray]
+    s_bar: float
+    t_end: float
+    settle: float
+    h: float
+    notes: list[str]
+    gains: RobustPIGains | None = None
+    r: float = 0.0
+
+
+def _first_order() -> Case:
+    g: RobustPIGains = example1.GAINS
+    r = example1.RBAR
+    s_bar = tuning.ultimate_bound(g, r)
+    k = RELAY_MARGIN * r
+    C = 2 * (0.125 + 0.5)  # d/dt(0.5 sin(t/4) + sin y) on e = 0, where dy/dt = dr/dt
+    k1, k2 = baselines.super_twisting_gains(C)
+    kp = r / s_bar
+    ctrls = {
+        "robust PI (13)": (lambda: controllers.robust_pi(g, reference=True),
+                           f"Example 1 gains; y_bar = {s_bar:.3g}"),
+        "sign SMC (2)": (lambda: controllers.sign_smc(k, reference=True), f"k = {k:.3g}"),
+        "boundary layer": (lambda: controllers.boundary_layer_smc(k, s_bar * k / r, reference=True),
+                           f"k = {k:.3g}, phi = {s_bar * k / r:.3g}"),
+        "super-twisting": (lambda: controllers.super_twisting(k1, k2, reference=True),
+                           f"C = {C:.3g}: k1 = {k1:.3g}, k2 = {k2:.3g}"),
+        "linear PI": (lambda: controllers.linear_pi(kp, kp**2 / 4, reference=True),
+                      f"kp = {kp:.4g}, ki = {kp**2 / 4:.4g}"),
+    }
+    return Case(
+        "first_order", "first-order plant (1), Example 1",
+        lambda: plants.first_order(example1.rho, params={"a": 0.5}),
+        lambda: reference.sinusoid(1.0, 0.5), (example1.Y0,), ctrls,
+        lambda resp: _sig(resp, "y") - _sig(resp, "r"),
+        lambda resp: _sig(resp, "y") - _sig(resp, "r"),
+        s_bar, 10.0, 5.0, 1e-4,
+        [f"r = r_bar = {r} (reference derivative fed forward); twisting: n/a "
+         "(e has relative degree one and de/dt is not measured)"],
+        g, r,
+    )
+
+
+def _pendulum() -> Case:
+    g = example2.GAINS
+    lam = example2.LAM
+    s_bar = tuning.ultimate_bound(g, example2.RBAR)
+    b_low, b_high = 0.6, 1.0
+    r = (2.35 + (b_high - b_low)) / b_low  # max over e2 of (|e2| + 2.75)/(0.6 (1 + |e2|))
+    k = RELAY_MARGIN * r
+    C = 2 * (1.25 + 0.02 + (b_high - b_low)) / b_low  # |dp/dt| on sigma = 0 near x = x_r
+    k1, k2 = baselines.super_twisting_gains(C)
+    C_tw = 2.35 + (b_high - b_low)  # |phi| in d2e1/dt2 = phi + b*u
+    r1, r2 = baselines.twisting_gains(C_tw, b_low, b_high)
+    kp = r / s_bar
+
+    def rho_l(sig, p):
+        return 1.0 + np.abs(sig["x2"] - sig["dr"])
+
+    kw = {"variable": "sigma", "lam": lam, "reference": True, "gain": rho_l}
+    ctrls = {
+        "robust PI (Sec. 3.3)": (
+            lambda: controllers.sliding_pi(g, lam, controllers.example_rho_l, form="example",
+                                           reference=True),
+            f"Example 2 gains (L = 60); sigma_bar = {s_bar:.3g}"),
+        "sign SMC (2)": (lambda: controllers.sign_smc(k, **kw), f"k = {k:.3g}, gain 1 + |e2|"),
+        "boundary layer": (lambda: controllers.boundary_layer_smc(k, s_bar * k / r, **kw),
+                           f"k = {k:.3g}, phi = {s_bar * k / r:.3g}"),
+        "super-twisting": (lambda: controllers.super_twisting(k1, k2, **kw),
+                           f"C = {C:.3g}: k1 = {k1:.3g}, k2 = {k2:.3g}"),
+        "twisting": (lambda: controllers.twisting(r1, r2, reference=True),
+                     f"C = {C_tw:.3g}, 0.6 <= b <= 1: r1 = {r1:.3g}, r2 = {r2:.3g}"),
+        "linear PI": (lambda: controllers.linear_pi(kp, kp**2 / 4, **kw),
+                      f"kp = {kp:.4g}, ki = {kp**2 / 4:.4g}"),
+    }
+
+    def sigma(resp):
+        return lam * (_sig(resp, "x1") - _sig(resp, "r")) + _sig(resp, "x2") - _sig(resp, "dr")
+
+    return Case(
+        "pendulum", "pendulum on a DC motor (Sec. 3.3), Example 2",
+        lambda: plants.pendulum_dc_motor(),
+        lambda: reference.sinusoid(1.0, 1.0, order=2), example2.X0, ctrls,
+        sigma, lambda resp: _sig(resp, "x1") - _sig(resp, "r"),
+        s_bar, 6.0, 3.0, 1e-4,
+        [f"nominal plant (1/J = 0.8, MgL/2J = 1); r = 2.75/0.6 = {r:.3g} for the baselines "
+         "(whole uncertainty box), the robust PI keeps the paper's r_bar = 2.7"],
+        g, r,
+    )
+
+
+def _cascade() -> Case:
+    des = cascade_example.design()
+    g, lams, rho = des.gains, des.lams, des.rho
+    r = rho.rbar
+    s_bar = des.sigma_bar
+    k = RELAY_MARGIN * r
+    # |dp/dt|, p = (lam2 f + lam2 d1 + d2)/rho_l: d2' <= 0.06, lam2 d1' <= 0.019,
+    # lam2 f' and p*rho_l'/rho_l small near the origin; doubled
+    C = 2 * (0.06 + 0.019 + 0.12) / rho.rho0 + 0.3
+    k1, k2 = baselines.super_twisting_gains(C)
+    kp = r / s_bar
+
+    def rho_l(sig, p, r0=rho.rho0, r1=rho.rho1):
+        return r0 + r1 * np.sqrt(sig["x1"] ** 2 + sig["x2"] ** 2 + sig["x3"] ** 2 + sig["x4"] ** 2)
+
+    kw = {"variable": "cascade", "lam": lams, "gain": rho_l}
+    ctrls = {
+        "robust PI (32)": (lambda: controllers.cascade_pi(g, lams, rho),
+                           f"Sec. 3.2 example gains; sigma_bar = {s_bar:.3g}"),
+        "sign SMC (2)": (lambda: controllers.sign_smc(k, **kw), f"k = {k:.3g}, gain rho_l"),
+        "boundary layer": (lambda: controllers.boundary_layer_smc(k, s_bar * k / r, **kw),
+                           f"k = {k:.3g}, phi = {s_bar * k / r:.3g}"),
+        "super-twisting": (lambda: controllers.super_twisting(k1, k2, **kw),
+                           f"C = {C:.3g}: k1 = {k1:.3g}, k2 = {k2:.3g}"),
+        "linear PI": (lambda: controllers.linear_pi(kp, kp**2 / 4, **kw),
+                      f"kp = {kp:.4g}, ki = {kp**2 / 4:.4g}"),
+    }
+
+    def sigma(resp):
+        x = np.stack([_sig(resp, n) for n in ("x1", "x2", "x3", "x4")])
+        return cascade_example.sigma_of(lams, x)
+
+    return Case(
+        "cascade", "fourth-order cascade (30), Sec. 3.2",
+        lambda: plants.cascade4(params={"kappa": cascade_example.KAPPA,
+                                        "d1_amp": cascade_example.D1_BAR,
+                                        "d2_amp": cascade_example.D2_BAR}),
+        lambda: None, cascade_example.X0, ctrls,
+        sigma, lambda resp: _sig(resp, "x1"),
+        s_bar, 20.0, 10.0, 2e-4,
+        [f"r = r_bar = {r} of (31); twisting: n/a (sigma has relative degree one)"],
+        g, r,
+    )
+
+
+def _pi_slope(case: Case) -> float:
+    """Small-signal gain of the robust PI's proportional path, kp*L*gamma'(0)."""
+    g = case.gains
+    eps = 1e-9
+    return float(g.kp * g.L * g.gamma(eps) / eps)
+
+
+def _sig(resp: ct.TimeResponseData, name: str) -> np.ndarray:
+    return resp.y[list(resp.output_labels).index(name)]
+
+
+def cases() -> dict[str, Case]:
+    """The three plants (module docstring)."""
+    return {c.key: c for c in (_first_order(), _pendulum(), _cascade())}
+
+
+def simulate_case(case: Case, label: str, setting: str) -> ct.TimeResponseData | None:
+    """One run; None if it diverged (|s| > :data:`DIVERGED` or non-finite)."""
+    factory, _ = case.controllers[label]
+    ctrl = factory()
+    plant, ref = case.plant(), case.ref()
+    with np.errstate(all="ignore"):
+        try:
+            if setting == "continuous":
+                loop = closed_loop(plant, ctrl, ref)
+                t = np.round(np.arange(0.0, case.t_end + 5e-4, 1e-3), 12)
+                x0 = list(case.x0) + [0.0] * ctrl.nstates
+                if loop.discontinuous:
+                    resp = simulate_fixed_step(loop, t, x0, dt=case.h, method="euler")
+                else:
+                    resp = simulation.simulate(loop, t, x0)
+            else:
+                resp = simulate_sampled(plant, sampled(ctrl, _TS[setting]), case.t_end,
+                                        case.x0, reference=ref, max_step=1e-3)
+        except RuntimeError:
+            return None
+    s = case.surface(resp)
+    if not np.all(np.isfinite(s)) or np.max(np.abs(s)) > DIVERGED:
+        return None
+    return resp
+
+
+def _metrics(case: Case, resp: ct.TimeResponseData | None) -> dict[str, float]:
+    if resp is None:
+        return {}
+    t = resp.time
+    s = case.surface(resp)
+    u = _sig(resp, "u")
+    return {
+        "bound": metrics.observed_bound(t, s, after=case.settle),
+        "reach": metrics.reaching_time(t, s, band=2 * case.s_bar),
+        "tv": metrics.chattering(t, u, after=case.settle),
+        "hf": metrics.high_frequency_share(t, u, HF_CUTOFF, after=case.settle),
+        "effort": metrics.control_effort(t, u),
+        "iae": metrics.iae(t, case.error(resp)),
+        "umax": float(np.max(np.abs(u))),
+    }
+
+
+def table(case: Case, results: dict[tuple[str, str], dict[str, float]]) -> str:
+    """Markdown table of one case's metrics."""
+    lines = [
+        f"| controller | setting | max abs(s), t >= {case.settle:g} s | reaching 2 s_bar [s] "
+        f"| TV(u) [1/s] | power > {HF_CUTOFF:g} Hz | int u^2 | IAE(e) | max abs(u) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for label in case.controllers:
+        for setting in SETTINGS:
+            m = results[(label, setting)]
+            if not m:
+                lines.append(f"| {label} | {setting} | diverged | | | | | | |")
+                continue
+            reach = "never" if m["reach"] > case.settle else f"{m['reach']:.3g}"
+            lines.append(
+                f"| {label} | {setting} | {m['bound']:.3g} | {reach} | {m['tv']:.3g} "
+                f"| {m['hf']:.2%} | {m['effort']:.4g} | {m['iae']:.3g} | {m['umax']:.3g} |"
+            )
+    return "\n".join(lines)
+
+
+def _figure(case: Case, runs: dict[tuple[str, str], ct.TimeResponseData | None], window: float):
+    import matplotlib.pyplot as plt
+
+    labels = list(case.controllers)
+    fig, axes = plt.subplots(len(labels), len(SETTINGS), figsize=(12, 1.9 * len(labels) + 0.8),
+                             sharex=True, sharey="row", constrained_layout=True,
+                             squeeze=False)
+    t0, t1 = case.settle, case.settle + window
+    for i, label in enumerate(labels):
+        for j, setting in enumerate(SETTINGS):
+            ax = axes[i, j]
+            resp = runs[(label, setting)]
+            if resp is None:
+                ax.text(0.5, 0.5, "diverged", ha="center", va="center", transform=ax.transAxes,
+                        color="C3", fontsize=12)
+            else:
+                keep = (resp.time >= t0) & (resp.time <= t1)
+                u = _sig(resp, "u")[keep]
+                ax.plot(resp.time[keep], u, color=f"C{i}", lw=0.8,
+                        drawstyle="steps-post" if setting != "continuous" else "default")
+                tv = metrics.chattering(resp.time[keep], u)
+                ax.text(0.99, 0.95, f"TV {tv:.3g}/s", ha="right", va="top",
+                        transform=ax.transAxes, fontsize=8,
+                        bbox={"facecolor": "white", "alpha": 0.7, "lw": 0})
+            if i == 0:
+                ax.set_title(setting)
+            if j == 0:
+                ax.set_ylabel(label, fontsize=8)
+            ax.grid(True, alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    fig.suptitle(f"u(t) in steady state, {case.title}", fontsize=11)
+    return fig
+
+
+def run(out_dir: Path | str = "out") -> ExampleResult:
+    """Simulate every case, controller and setting; write figures and out/comparison.md."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    sections = [
+        "# Robust PI versus sliding-mode and linear baselines",
+        "",
+        "Generated by `examples/comparison.py` (`robustpi.paper.comparison`). s is the "
+        "controlled variable (e, sigma of (24), sigma of Sec. 3.2); s_bar is the robust PI's "
+        "root of (16), the design ultimate bound every baseline is tuned to match or beat "
+        "(module docstring: relays k = 1.5 r; boundary layer phi = s_bar k / r; linear PI "
+        "kp = r / s_bar, ki = kp^2/4; super-twisting/twisting from their sufficient "
+        "conditions). TV(u) is the total variation of u per second and the power share is "
+        "that of u above 10 Hz, both over the steady-state window; the continuous "
+        "sign-based runs use fixed-step Euler (h = 1e-4 s, cascade 2e-4 s), so their TV "
+        "is ~2k/h and grows without bound as h -> 0.",
+        "",
+    ]
+    figures: list[Path] = []
+    data: dict[str, Any] = {}
+    comparisons: list[PaperComparison] = []
+    for case in cases().values():
+        runs = {(lab, st): simulate_case(case, lab, st)
+                for lab in case.controllers for st in SETTINGS}
+        results = {key: _metrics(case, resp) for key, resp in runs.items()}
+        data[case.key] = results
+        sections += [f"## {case.title}", "", f"s_bar = {case.s_bar:.4g}.", ""]
+        sections += [f"- {lab}: {note}" for lab, (_, note) in case.controllers.items()]
+        sections += [f"- {n}" for n in case.notes] + ["", table(case, results), ""]
+        fig = _figure(case, runs, window=0.5)
+        path = out / f"comparison_u_{case.key}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        figures.append(path)
+        sections += [f"![u(t), {case.title}]({path.name})", ""]
+
+        pi_label = next(iter(case.controllers))
+        pi = results[(pi_label, "continuous")]
+        relay = results[("sign SMC (2)", "continuous")]
+        if pi and relay:
+            comparisons.append(PaperComparison(
+                f"{case.key}: TV(u) robust PI / sign SMC, continuous",
+                "robust PI 'without chattering' (Sec. 1)", pi["tv"] / relay["tv"],
+                pi["tv"] / relay["tv"] < 1e-2, "< 1 %"))
+        slope = _pi_slope(case)
+        kp_lin = case.r / case.s_bar
+        lin = results[("linear PI", "continuous")]
+        if pi and lin:
+            comparisons.append(PaperComparison(
+                f"{case.key}: peak |u|, robust PI / linear PI of equal design bound",
+                "'without needing to dominate it by a high-gain controller' (Sec. 1)",
+                pi["umax"] / lin["umax"], pi["umax"] < lin["umax"], "< 1"))
+        if pi:
+            comparisons.append(PaperComparison(
+                f"{case.key}: robust PI max |s| after {case.settle:g} s, continuous",
+                f"|s| <= s_bar = {case.s_bar:.3g} (16)", pi["bound"],
+                pi["bound"] <= case.s_bar, "<= s_bar"))
+        sampled_bounds = ", ".join(
+            f"{st}: {results[(pi_label, st)]['bound']:.3g}" if results[(pi_label, st)]
+            else f"{st}: diverged" for st in SETTINGS[1:])
+        sections += [
+            f"Robust PI small-signal slope kp*L*gamma'(0) = {slope:.4g} 1/s against the "
+            f"linear PI's kp = r/s_bar = {kp_lin:.4g} for the same design bound: the robust "
+            "PI is bounded in amplitude (|u| <= kp*M1 + M2, times rho_l), but near s = 0 its "
+            "slope is of the same order as that of the high-gain linear law, so sampled at Ts "
+            "it needs about Ts*slope*b < 2 to stay in its linear region. Its max |s| when "
+            f"sampled: {sampled_bounds} (s_bar = {case.s_bar:.3g}).",
+            "",
+        ]
+        data[case.key + ".slope"] = slope
+    text = "\n".join(sections)
+    md = out / "comparison.md"
+    md.write_text(text + "\n", encoding="utf-8")
+    return ExampleResult(
+        "Robust PI vs sign SMC, boundary layer, super-twisting, twisting and linear PI",
+        figures, text, comparisons, data | {"markdown": md},
+    )
