@@ -25,8 +25,15 @@ _RST_SPECIAL = str.maketrans({c: "\\" + c for c in "\\*`|_"})
 
 
 def _escape(text: str) -> str:
-    """Plain text for rst: inline markup characters escaped, no literal blocks."""
-    return str(text).replace("::", ":").translate(_RST_SPECIAL)
+    """Plain text for rst: inline markup escaped, no literal blocks, no list markers.
+
+    A leading "(14)", "-" or "3." would start an enumerated or bullet list in a
+    table cell; an escaped space before it (which renders as nothing) stops that.
+    """
+    out = str(text).replace("::", ":").translate(_RST_SPECIAL)
+    if out and (out[0] in "(-+*#" or out[0].isdigit()):
+        out = "\\ " + out
+    return out
 
 
 def _value(value: object) -> str:
