@@ -133,3 +133,24 @@ def test_bad_arguments():
         rp.sampled(ctrl, 0.01, noise=-1.0)
     with pytest.raises(ValueError, match="shorter than one sample"):
         rp.simulate_sampled(plant, rp.sampled(ctrl, 0.1), 0.05, 0.0, reference=ref)
+
+
+def test_sampled_robust_pi_needs_Ts_times_its_slope_below_2():
+    # Example 1 gains: slope kp*L*gamma'(0) = 150 1/s. At Ts = 10 ms (Ts*slope = 1.5) the
+    # sampled loop keeps |e| within y_bar of (16); at 20 ms (3.0) it chatters like a relay
+    plant = rp.plants.first_order(
+        lambda y, t, p: p["a"] * np.sin(t / 4) + np.sin(y), params={"a": 0.5}
+    )
+    ref = rp.reference.sinusoid(1.0, 0.5)
+    gains = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    ctrl = rp.controllers.robust_pi(gains, reference=True)
+    ybar = rp.tuning.ultimate_bound(gains, 1.5)
+    out = {}
+    for Ts in (0.01, 0.02):
+        r = rp.simulate_sampled(plant, rp.sampled(ctrl, Ts), 6.0, 0.2, reference=ref,
+                                max_step=Ts / 2)
+        e = r.outputs[0] - r.outputs[1]
+        out[Ts] = (metrics.observed_bound(r.time, e, after=3.0),
+                   metrics.chattering(r, "u", after=3.0))
+    assert out[0.01][0] <= ybar and out[0.01][1] < 1.0
+    assert out[0.02][0] > ybar and out[0.02][1] > 100.0
