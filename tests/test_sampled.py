@@ -135,9 +135,11 @@ def test_bad_arguments():
         rp.simulate_sampled(plant, rp.sampled(ctrl, 0.1), 0.05, 0.0, reference=ref)
 
 
-def test_sampled_robust_pi_needs_Ts_times_its_slope_below_2():
+def test_sampled_robust_pi_needs_Ts_times_its_slope_below_about_2():
     # Example 1 gains: slope kp*L*gamma'(0) = 150 1/s. At Ts = 10 ms (Ts*slope = 1.5) the
-    # sampled loop keeps |e| within y_bar of (16); at 20 ms (3.0) it chatters like a relay
+    # sampled loop keeps |e| within y_bar of (16); at 20 ms (3.0) it chatters like a relay.
+    # (Ts*slope < 2 is necessary for the linearised loop, not sufficient: it already
+    # chatters at 12.5 ms, Ts*slope = 1.875.)
     plant = rp.plants.first_order(
         lambda y, t, p: p["a"] * np.sin(t / 4) + np.sin(y), params={"a": 0.5}
     )
