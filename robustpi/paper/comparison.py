@@ -181,6 +181,9 @@ def _pendulum() -> Case:
                       f"kp = {kp:.4g}, ki = {kp**2 / 4:.4g}"),
     }
 
+    slope = g.kp * g.L * float(g.gamma(1e-9) / 1e-9) * 0.8  # nominal b = 1/J = 0.8
+    e2_lim = 2 / (1e-3 * slope) - 1
+
     def sigma(resp):
         return lam * (_sig(resp, "x1") - _sig(resp, "r")) + _sig(resp, "x2") - _sig(resp, "dr")
 
@@ -191,7 +194,10 @@ def _pendulum() -> Case:
         sigma, lambda resp: _sig(resp, "x1") - _sig(resp, "r"),
         s_bar, 6.0, 3.0, 1e-4,
         [f"nominal plant (1/J = 0.8, MgL/2J = 1); r = 2.75/0.6 = {r:.3g} for the baselines "
-         "(whole uncertainty box), the robust PI keeps the paper's r_bar = 2.7"],
+         "(whole uncertainty box), the robust PI keeps the paper's r_bar = 2.7",
+         f"robust PI at 1 kHz: Ts*kp*L*gamma'(0)*b*rho_l = {1e-3 * slope:.3g}*(1 + |e2|) "
+         f"exceeds 2 while |e2| > {e2_lim:.3g}, so its transient chatters until e2 has "
+         "decayed (compare its int u^2 with the continuous run)"],
         g, r,
     )
 
@@ -426,8 +432,8 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
             f"linear PI's kp = r/s_bar = {kp_lin:.4g} for the same design bound: the robust "
             "PI is bounded in amplitude (|u| <= kp*M1 + M2, times rho_l), but near s = 0 its "
             "slope is of the same order as that of the high-gain linear law, so sampled at Ts "
-            "it needs about Ts*slope*b < 2 to stay in its linear region. Its max |s| when "
-            f"sampled: {sampled_bounds} (s_bar = {case.s_bar:.3g}).",
+            "it needs about Ts*slope*b < 2 (necessary, not sufficient) to stay in its linear "
+            f"region. Its max |s| when sampled: {sampled_bounds} (s_bar = {case.s_bar:.3g}).",
             "",
         ]
         data[case.key + ".slope"] = slope
