@@ -7,29 +7,8 @@ writes out/comparison.md (the metrics tables) and out/comparison_u_<plant>.png
 (u(t) in steady state), and prints the checks of the paper's claims.
 """
 
-from __future__ import annotations
-
-import argparse
-
 from robustpi.paper import comparison
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="out", help="output folder (default: out)")
-    args = parser.parse_args(argv)
-    result = comparison.run(args.out)
-    print(result.report)
-    print()
-    print("Paper vs toolbox:")
-    for c in result.comparisons:
-        print(f"  [{'PASS' if c.passed else 'FAIL'}] {c.quantity}: paper {c.paper!r}, "
-              f"toolbox {c.value!r} ({c.criterion})")
-    for path in result.figures:
-        print(f"figure: {path}")
-    print(f"table: {result.data['markdown']}")
-    return 0
-
+from robustpi.paper._script import script_main
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(script_main(comparison.run, __doc__.splitlines()[0]))

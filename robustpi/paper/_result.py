@@ -57,3 +57,16 @@ class ExampleResult:
     def passed(self) -> bool:
         """True when every comparison with the paper passes."""
         return all(c.passed for c in self.comparisons)
+
+    def summary(self) -> str:
+        """The report, each comparison with PASS/FAIL, and the files written."""
+        lines = [self.report, "", "Paper vs toolbox:"]
+        for c in self.comparisons:
+            value = f"{c.value:.6g}" if isinstance(c.value, float) else str(c.value)
+            lines.append(
+                f"  [{'PASS' if c.passed else 'FAIL'}] {c.quantity}: paper {c.paper!r}, "
+                f"toolbox {value} ({c.criterion})"
+            )
+        lines += [f"figure: {path}" for path in self.figures]
+        lines += [f"file: {v}" for v in self.data.values() if isinstance(v, Path)]
+        return "\n".join(lines)
