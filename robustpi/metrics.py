@@ -185,13 +185,22 @@ def high_frequency_share(
     return _scalar(share.reshape(u.shape[:-1]))
 
 
-def reaching_time(t: Any, s: Any = None, band: float = 1e-2, *, axis: int | None = None) -> Any:
+def reaching_time(
+    t: Any,
+    s: Any = None,
+    band: float = 1e-2,
+    *,
+    axis: int | None = None,
+    interpolate: bool = True,
+) -> Any:
     """First time after which |s| stays within ``band``.
 
-    The crossing between the last sample outside the band and the next one
-    is located by linear interpolation of |s| (so exp(-t) with band 0.01 on a
-    fine grid gives ln(100) to grid accuracy). Returns t[0] if |s| is within
-    the band throughout and inf if it ends outside.
+    With ``interpolate=True`` the crossing between the last sample outside
+    the band and the next one is located by linear interpolation of |s| (so
+    exp(-t) with band 0.01 on a fine grid gives ln(100) to grid accuracy);
+    with ``interpolate=False`` it is the first grid time after the last
+    sample outside. Returns t[0] if |s| is within the band throughout and
+    inf if it ends outside. Vectorised over leading (sample) axes.
 
     Returns
     -------
@@ -200,20 +209,22 @@ def reaching_time(t: Any, s: Any = None, band: float = 1e-2, *, axis: int | None
     band = positive("band", band)
     t, s = signal(t, s, axis=axis)
     mag = np.abs(s)
-    flat = mag.reshape(-1, mag.shape[-1])
-    out = np.empty(flat.shape[0])
-    for i, row in enumerate(flat):
-        outside = np.nonzero(row > band)[0]
-        if outside.size == 0:
-            out[i] = t[0]
-        elif outside[-1] == row.size - 1:
-            out[i] = np.inf
-        else:
-            j = outside[-1]
-            a, b = row[j], row[j + 1]
-            frac = (a - band) / (a - b) if a != b else 1.0
-            out[i] = t[j] + frac * (t[j + 1] - t[j])
-    return _scalar(out.reshape(mag.shape[:-1]))
+    outside = mag > band
+    rev = outside[..., ::-1]
+    any_out = rev.any(axis=-1)
+    last = t.size - 1 - np.argmax(rev, axis=-1)  # index of the last sample outside
+    nxt = np.minimum(last + 1, t.size - 1)
+    if interpolate:
+        a = np.take_along_axis(mag, last[..., None], -1)[..., 0]
+        b = np.take_along_axis(mag, nxt[..., None], -1)[..., 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = np.where(a != b, (a - band) / (a - b), 1.0)
+        entry = t[last] + frac * (t[nxt] - t[last])
+    else:
+        entry = t[nxt]
+    entry = np.where(any_out, entry, t[0])
+    entry = np.where(any_out & (last == t.size - 1), np.inf, entry)
+    return _scalar(np.asarray(entry, dtype=float))
 
 
 _trapezoid = np.trapezoid if hasattr(np, "trapezoid") else np.trapz  # noqa: NPY201 (numpy < 2)

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from ..metrics import reaching_time
 from ..tuning.report import Check, Report
 from ..uncertainty import UncertainSet, uncertain_parameters
 from .engine import StackedSystem
@@ -42,12 +43,7 @@ class BandMetrics:
         t = resp.time
         late = t >= self.after
         peak = a[:, late].max(axis=1)
-        outside = a > self.bound
-        rev = outside[:, ::-1]
-        any_out = rev.any(axis=1)
-        last_out = t.size - 1 - np.argmax(rev, axis=1)
-        entry = np.where(any_out, t[np.minimum(last_out + 1, t.size - 1)], t[0])
-        entry = np.where(any_out & (last_out == t.size - 1), np.inf, entry)
+        entry = np.atleast_1d(reaching_time(t, a, self.bound, axis=-1, interpolate=False))
         return {"peak": peak, "entry": entry}
 
 

@@ -20,6 +20,7 @@ import numpy as np
 
 from .. import controllers, plants, reference, simulation, tuning
 from ..gains import RobustPIGains
+from ..metrics import reaching_time
 from ..nonlinearities import ARCTAN, Gamma
 from ._result import ExampleResult, PaperComparison
 
@@ -133,9 +134,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
     t = resp.time
     e = resp.outputs[0] - resp.outputs[1]
     ybar = tuning.ultimate_bound(GAINS, RBAR)
-    # the first time after which |e| stays within y_bar
-    outside = np.nonzero(np.abs(e) > ybar)[0]
-    t_reach = float(t[outside[-1] + 1]) if outside.size else 0.0
+    t_reach = float(reaching_time(t, e, ybar))
     after = t >= 5.0
     peak_after = float(np.max(np.abs(e[after])))
     fig, _ = figure(resp)

@@ -43,6 +43,7 @@ import numpy as np
 
 from .. import controllers, plants, reference, simulation, tuning
 from ..gains import RobustPIGains
+from ..metrics import reaching_time
 from ..nonlinearities import ARCTAN, Gamma
 from ._result import ExampleResult, PaperComparison
 
@@ -139,14 +140,6 @@ def simulate(
     )
 
 
-def _last_exit(t: np.ndarray, inside: np.ndarray) -> float:
-    """First time after which ``inside`` stays True (inf if it ends outside)."""
-    if not inside[-1]:
-        return float("inf")
-    out = np.nonzero(~inside)[0]
-    return float(t[out[-1] + 1]) if out.size else float(t[0])
-
-
 def metrics(resp: ct.TimeResponseData, sigma_bar: float) -> dict[str, float]:
     """Transient figures of one response.
 
@@ -160,13 +153,13 @@ def metrics(resp: ct.TimeResponseData, sigma_bar: float) -> dict[str, float]:
     x1, x2, r, dr, _ = resp.outputs
     e1, e2 = x1 - r, x2 - dr
     sigma = LAM * e1 + e2
-    t_sigma = _last_exit(t, np.abs(sigma) <= sigma_bar)
+    t_sigma = reaching_time(t, sigma, sigma_bar, interpolate=False)
     after = t >= t_sigma
     return {
         "t_sigma": t_sigma,
         "max_e1_after": float(np.max(np.abs(e1[after]))) if after.any() else float("nan"),
-        "t_e1_settle": _last_exit(t, np.abs(e1) <= E1_SETTLE * abs(e1[0])),
-        "t_e1_band": _last_exit(t, np.abs(e1) <= sigma_bar / LAM),
+        "t_e1_settle": reaching_time(t, e1, E1_SETTLE * abs(e1[0]), interpolate=False),
+        "t_e1_band": reaching_time(t, e1, sigma_bar / LAM, interpolate=False),
         "max_sigma_tail": float(np.max(np.abs(sigma[t >= t[-1] / 2]))),
         "max_e1_tail": float(np.max(np.abs(e1[t >= t[-1] / 2]))),
     }
