@@ -33,6 +33,8 @@ from typing import Any
 import control as ct
 import numpy as np
 
+from .integrators import fixed_step
+
 __all__ = [
     "REFUSED_METHODS",
     "DiscontinuityWarning",
@@ -166,30 +168,16 @@ def simulate_fixed_step(
     sys._update_params(dict(params or {}))
     rhs, out = sys._rhs, sys._out
 
-    states = np.empty((n, t_out.size))
-    outputs = np.empty((sys.noutputs, t_out.size))
-    uu = np.empty((m, t_out.size))
-    for i, t in enumerate(t_out):
-        if i > 0:
-            t0 = t_out[i - 1]
-            steps = max(1, int(np.ceil((t - t0) / h_max - 1e-9)))
-            h = (t - t0) / steps
-            for j in range(steps):
-                tj = t0 + j * h
-                if method == "euler":
-                    x = x + h * rhs(tj, x, ufun(tj))
-                else:
-                    um, ue = ufun(tj + h / 2), ufun(tj + h)
-                    k1 = rhs(tj, x, ufun(tj))
-                    k2 = rhs(tj + h / 2, x + h / 2 * k1, um)
-                    k3 = rhs(tj + h / 2, x + h / 2 * k2, um)
-                    k4 = rhs(tj + h, x + h * k3, ue)
-                    x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            if not np.all(np.isfinite(x)):
-                raise RuntimeError(f"fixed-step simulation of {sys.name} diverged at t = {t:g}")
-        states[:, i] = x
-        uu[:, i] = ufun(t)
-        outputs[:, i] = out(t, x, uu[:, i])
+    states = fixed_step(lambda t, xs: rhs(t, xs, ufun(t)), t_out, x, h_max, method)
+    bad = np.flatnonzero(~np.all(np.isfinite(states), axis=0))
+    if bad.size:
+        raise RuntimeError(
+            f"fixed-step simulation of {sys.name} diverged at t = {t_out[bad[0]]:g}"
+        )
+    uu = np.stack([ufun(t) for t in t_out], axis=-1).reshape(m, t_out.size)
+    outputs = np.stack(
+        [out(t, states[:, i], uu[:, i]) for i, t in enumerate(t_out)], axis=-1
+    ).reshape(sys.noutputs, t_out.size)
     return ct.TimeResponseData(
         t_out,
         outputs,

@@ -36,6 +36,7 @@ from scipy.integrate import solve_ivp
 
 from ._validation import finite, positive
 from .discontinuous import connect_by_name
+from .integrators import fixed_step
 
 __all__ = ["SampledController", "sampled", "simulate_sampled"]
 
@@ -310,15 +311,11 @@ def simulate_sampled(
             break
         up = uc[u_index]
         if plant_method == "rk4":
-            for j in range(1, sub + 1):
-                t = tk + (j - 1) * h
-                k1 = f(t, x, up)
-                k2 = f(t + h / 2, x + h / 2 * k1, up)
-                k3 = f(t + h / 2, x + h / 2 * k2, up)
-                k4 = f(t + h, x + h * k3, up)
-                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-                if j < sub:
-                    record(i0 + j, t + h, x, uc, xc)
+            grid = tk + h * np.arange(sub + 1)
+            xs = fixed_step(lambda t, xs, up=up: f(t, xs, up), grid, x, h)
+            for j in range(1, sub):
+                record(i0 + j, grid[j], xs[:, j], uc, xc)
+            x = xs[:, -1]
         else:
             sol = solve_ivp(
                 lambda t, xs, up=up: f(t, xs, up), (tk, tk + Ts), x, method="LSODA",

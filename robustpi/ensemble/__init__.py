@@ -7,9 +7,9 @@ of an uncertainty set and reports the share inside, the worst sample and the
 worst-case time to enter the band.
 """
 
+from ..integrators import rk4
 from .engine import EnsembleSimulationError, StackedSystem
 from .response import EnsembleResponse
-from .rk4 import rk4
 from .simulate import simulate
 from .verify import VerificationReport, verify
 

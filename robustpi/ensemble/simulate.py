@@ -3,7 +3,7 @@
 The stacked system (:mod:`robustpi.ensemble.engine`) is integrated by
 :func:`scipy.integrate.solve_ivp` (BDF and Radau exploiting the block-diagonal
 Jacobian, LSODA with the equivalent band) or by the fixed-step
-:func:`robustpi.ensemble.rk4.rk4`. Large ensembles run in chunks, serially
+:func:`robustpi.integrators.rk4`. Large ensembles run in chunks, serially
 or on any :class:`concurrent.futures.Executor`, keeping full traces,
 decimated traces or only per-sample metrics.
 """
@@ -19,11 +19,11 @@ from typing import Any
 import numpy as np
 import scipy.integrate
 
+from ..integrators import rk4
 from . import _norm
 from ._block import BlockBDF, BlockRadau
 from .engine import EnsembleSimulationError, StackedSystem
 from .response import EnsembleResponse
-from .rk4 import rk4
 
 __all__ = ["simulate", "Metrics"]
 
@@ -314,7 +314,7 @@ def simulate(
     method : {"BDF", "Radau", "LSODA", "RK45", "RK23", "DOP853", "RK4"}, default "BDF"
         Integration method. BDF and Radau get the block-diagonal
         ``jac_sparsity``, LSODA the equivalent band. "RK4" is the fixed-step
-        :func:`~robustpi.ensemble.rk4.rk4` (needs ``step``), for
+        :func:`~robustpi.integrators.rk4` (needs ``step``), for
         discontinuous or sampled controllers.
     rtol, atol : float, default 1e-6 and 1e-9
         Tolerances, per sample (see ``error_norm``).
