@@ -435,8 +435,10 @@ def run(out_dir):
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(); ax.plot([0, 1], [0, 1]); path = out / "fake.png"
     fig.savefig(path); plt.close(fig)
+    table = out / "table.md"; table.write_text("| a |")
     return ExampleResult("fake example", [path], "text report",
-                         [PaperComparison.close("x", "1.0", 1.0, {value}, 1e-3)])
+                         [PaperComparison.close("x", "1.0", 1.0, {value}, 1e-3)],
+                         {{"table": table}})
 '''
 
 
@@ -476,6 +478,8 @@ def test_reproduce_runs_discovered_modules_and_reports_failures(tmp_path, fake_p
     md = (out / "report.md").read_text()
     assert md.count("## ") == 3
     assert "![fake.png](zz_fake_pass/fake.png)" in md
+    assert "Files: [table.md](zz_fake_pass/table.md)" in md
+    assert '<a href="zz_fake_pass/table.md">' in (out / "report.html").read_text()
     assert "Figure 1 of the paper" in md
     assert (out / "zz_fake_pass" / "fake.png").exists()
 

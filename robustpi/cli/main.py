@@ -73,6 +73,7 @@ def _run_example(name: str, out: Path) -> Section | None:
     section = Section(
         result.title, paper=paper, figures=[Path(f) for f in result.figures],
         comparisons=list(result.comparisons), details=result.report,
+        files=[Path(v) for v in result.data.values() if isinstance(v, Path)],
     )
     return section
 

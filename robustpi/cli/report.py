@@ -56,6 +56,8 @@ class Section:
         used by the HTML report instead of ``details``.
     error : str, optional
         Set when the section could not be produced; the section then fails.
+    files : list of Path
+        Other files the part wrote (tables, data), linked from the report.
     """
 
     title: str
@@ -65,6 +67,7 @@ class Section:
     details: str = ""
     details_html: str = ""
     error: str | None = None
+    files: list[Path] = field(default_factory=list)
 
     @property
     def passed(self) -> bool:
@@ -122,6 +125,9 @@ def render_markdown(title: str, sections: Sequence[Section], base: Path) -> str:
                     f"{_md_cell(_value(c.value))} | {_md_cell(c.criterion)} | "
                     f"{_PASS_MD if c.passed else _FAIL_MD} |"
                 )
+        if s.files:
+            out += ["", "Files: " + ", ".join(f"[{p.name}]({_relative(p, base)})"
+                                             for p in s.files)]
         if s.details:
             out += ["", "```text", s.details.rstrip(), "```"]
     return "\n".join(out) + "\n"
@@ -148,8 +154,8 @@ pre { background: #f6f6f6; padding: 0.6em; overflow-x: auto; }
 """
 
 
-def render_html(title: str, sections: Sequence[Section]) -> str:
-    """The report as one self-contained HTML page (figures embedded)."""
+def render_html(title: str, sections: Sequence[Section], base: Path | None = None) -> str:
+    """The report as one HTML page: figures embedded, other files linked from ``base``."""
     esc = html.escape
     ok = all(s.passed for s in sections)
     out = [
@@ -185,6 +191,12 @@ def render_html(title: str, sections: Sequence[Section]) -> str:
                     f"<td>{_PASS_HTML if c.passed else _FAIL_HTML}</td></tr>"
                 )
             out.append("</table>")
+        if s.files:
+            links = ", ".join(
+                f'<a href="{esc(_relative(p, base) if base else Path(p).as_posix())}">'
+                f"{esc(Path(p).name)}</a>" for p in s.files
+            )
+            out.append(f"<p>Files: {links}</p>")
         if s.details_html:
             out.append(s.details_html)
         elif s.details:
@@ -208,5 +220,5 @@ def write_report(
     md = out / f"{stem}.md"
     page = out / f"{stem}.html"
     md.write_text(render_markdown(title, sections, out), encoding="utf-8")
-    page.write_text(render_html(title, sections), encoding="utf-8")
+    page.write_text(render_html(title, sections, out), encoding="utf-8")
     return md, page
