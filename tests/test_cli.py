@@ -405,6 +405,31 @@ def test_cascade_bad_specs(edit, key, tmp_path, capsys):
     assert f"'{key}'" in capsys.readouterr().err
 
 
+def test_spec_without_uncertainty_simulates_the_nominal_plant(tmp_path):
+    text = """
+[plant]
+kind = "first_order"
+rho = "0.5*sin(t) + 0.3"
+[requirements]
+rbar = 0.8
+ybar = 0.01
+[verify]
+t_final = 4.0
+after = 2.0
+samples = 10
+"""
+    outcome = run_design(load_spec(write(tmp_path, text)), tmp_path, show_progress=False)
+    assert outcome.ok and len(outcome.runs) == 1
+    assert outcome.verification["plants simulated"] == "1 nominal"
+
+
+def test_shipped_first_order_spec_passes_end_to_end(tmp_path):
+    proc = run_cli("design", str(SPECS / "first_order.toml"), "--out", str(tmp_path), "-q")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "1 nominal, 4 corner, 200 sample" in proc.stdout
+    assert (tmp_path / "first_order.html").exists()
+
+
 def test_shipped_specs_are_valid():
     specs = sorted(SPECS.glob("*.toml"))
     assert specs, "examples/specs/ must hold example specs"
