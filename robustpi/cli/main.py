@@ -224,8 +224,10 @@ def build_parser() -> argparse.ArgumentParser:
         "design", help="design and verify gains for a plant described in a TOML spec",
         description="Design robust PI gains for the plant in SPEC.toml, check conditions "
         "(14), simulate the nominal plant, every corner of the uncertainty box and random "
-        "plants, and write SPEC.md / SPEC.html / SPEC.png. See examples/specs/ and "
-        "robustpi.cli.spec for the format.",
+        "plants, and write SPEC.md / SPEC.html / SPEC.png. Plant kinds: first_order (1); "
+        "second_order (21) with controller (23) on sigma; cascade (30) with controller (32) "
+        "and the Lyapunov tuning (35). See examples/specs/ and robustpi.cli.spec for the "
+        "format.",
     )
     des.add_argument("spec", type=Path, metavar="SPEC.toml", help="the design spec")
     des.add_argument("--out", default="out", type=Path, metavar="DIR",
