@@ -458,7 +458,8 @@ def _describe(spec: Spec) -> str:
 
 def _as_comparisons(*reports: Report) -> list[PaperComparison]:
     return [
-        PaperComparison(c.name, "required", c.lhs, c.ok, f"{c.relation} {c.rhs:.6g}")
+        PaperComparison(c.name, f"{c.relation} {c.rhs:.6g}", c.lhs, c.ok,
+                        f"margin {c.margin:+.4g}")
         for r in reports for c in r.checks
     ]
 
@@ -502,5 +503,6 @@ def run_design(spec: Spec, out_dir: Path | str, *, show_progress: bool = True) -
         details_html=gains._repr_html_() + conditions._repr_html_()
         + verification._repr_html_(),
     )
-    md, page = write_report(f"robustpi design: {spec.title}", [section], out, stem)
+    md, page = write_report(f"robustpi design: {spec.title}", [section], out, stem,
+                            source="the spec")
     return DesignOutcome(spec, gains, conditions, verification, [fig], md, page, runs)

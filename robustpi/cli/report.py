@@ -104,8 +104,12 @@ def _relative(path: Path, start: Path) -> str:
         return Path(path).resolve().as_posix()
 
 
-def render_markdown(title: str, sections: Sequence[Section], base: Path) -> str:
-    """The report as Markdown; figure links are relative to ``base``."""
+def render_markdown(title: str, sections: Sequence[Section], base: Path,
+                    source: str = "the paper") -> str:
+    """The report as Markdown; figure links are relative to ``base``.
+
+    ``source`` names what the toolbox is set beside: the paper, or a spec.
+    """
     ok = all(s.passed for s in sections)
     out = [f"# {title}", "", f"Overall: {_PASS_MD if ok else _FAIL_MD}", ""]
     out += ["| part | result |", "|---|---|"]
@@ -115,9 +119,10 @@ def render_markdown(title: str, sections: Sequence[Section], base: Path) -> str:
         if s.error:
             out += [f"**Error:** {_md_cell(s.error)}", ""]
         figs = " ".join(f"![{p.name}]({_relative(p, base)})" for p in s.figures) or "(none)"
-        out += ["| the paper | the toolbox |", "|---|---|", f"| {_md_cell(s.paper)} | {figs} |"]
+        out += [f"| {source} | the toolbox |", "|---|---|", f"| {_md_cell(s.paper)} | {figs} |"]
         if s.comparisons:
-            out += ["", "| quantity | paper | toolbox | criterion | result |",
+            short = source.removeprefix("the ")
+            out += ["", f"| quantity | {short} | toolbox | criterion | result |",
                     "|---|---|---|---|---|"]
             for c in s.comparisons:
                 out.append(
@@ -154,7 +159,8 @@ pre { background: #f6f6f6; padding: 0.6em; overflow-x: auto; }
 """
 
 
-def render_html(title: str, sections: Sequence[Section], base: Path | None = None) -> str:
+def render_html(title: str, sections: Sequence[Section], base: Path | None = None,
+                source: str = "the paper") -> str:
     """The report as one HTML page: figures embedded, other files linked from ``base``."""
     esc = html.escape
     ok = all(s.passed for s in sections)
@@ -176,12 +182,13 @@ def render_html(title: str, sections: Sequence[Section], base: Path | None = Non
             out.append(f'<p style="color:red"><b>Error:</b> {esc(s.error)}</p>')
         figs = "".join(_img(p) for p in s.figures) or "(none)"
         out.append(
-            "<table><tr><th>the paper</th><th>the toolbox</th></tr>"
+            f"<table><tr><th>{esc(source)}</th><th>the toolbox</th></tr>"
             f'<tr><td class="paper">{esc(s.paper)}</td><td>{figs}</td></tr></table>'
         )
         if s.comparisons:
             out.append(
-                "<table><tr><th>quantity</th><th>paper</th><th>toolbox</th>"
+                f"<table><tr><th>quantity</th><th>{esc(source.removeprefix('the '))}</th>"
+                "<th>toolbox</th>"
                 "<th>criterion</th><th>result</th></tr>"
             )
             for c in s.comparisons:
@@ -206,9 +213,13 @@ def render_html(title: str, sections: Sequence[Section], base: Path | None = Non
 
 
 def write_report(
-    title: str, sections: Sequence[Section], out_dir: Path | str, stem: str = "report"
+    title: str, sections: Sequence[Section], out_dir: Path | str, stem: str = "report",
+    source: str = "the paper",
 ) -> tuple[Path, Path]:
     """Write ``<stem>.md`` and ``<stem>.html`` into ``out_dir``.
+
+    ``source`` heads the column the toolbox's figures are set beside
+    (``"the paper"`` for reproductions, ``"the spec"`` for designs).
 
     Returns
     -------
@@ -219,6 +230,6 @@ def write_report(
     out.mkdir(parents=True, exist_ok=True)
     md = out / f"{stem}.md"
     page = out / f"{stem}.html"
-    md.write_text(render_markdown(title, sections, out), encoding="utf-8")
-    page.write_text(render_html(title, sections, out), encoding="utf-8")
+    md.write_text(render_markdown(title, sections, out, source), encoding="utf-8")
+    page.write_text(render_html(title, sections, out, source), encoding="utf-8")
     return md, page
