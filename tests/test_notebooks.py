@@ -75,3 +75,33 @@ def test_notebook_executes(path, kernel_env, tmp_path, monkeypatch):
     images = [o for c in nb.cells for o in c.get("outputs", [])
               if "image/png" in o.get("data", {})]
     assert images, f"{path.name} should draw at least one figure"
+
+
+def test_interactive_sliders_drive_the_update(kernel_env, tmp_path, monkeypatch):
+    """Moving a slider re-runs update() with the sliders' values (no browser needed)."""
+    monkeypatch.setenv("JUPYTER_PATH", str(kernel_env))
+    monkeypatch.delenv("MPLBACKEND", raising=False)
+    nb = nbformat.read(ROOT / "examples" / "tuning_interactive.ipynb", as_version=4)
+    probe = """
+calls = []
+_update = update
+
+
+def update(**values):
+    calls.append(values)
+    return _update(**values, show=False)
+
+
+sliders["kp"].value = 4.0
+sliders["M2"].value = 1.5
+assert [c["kp"] for c in calls] == [4.0, 4.0], calls
+last = _update(**calls[-1], show=False)
+assert calls[-1]["M2"] == 1.5 and not last["report"].ok  # (14b) fails at M2 = 1.5
+print("slider calls:", calls)
+"""
+    nb.cells.append(nbformat.v4.new_code_cell(probe))
+    client = nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
+                                     resources={"metadata": {"path": str(tmp_path)}})
+    client.execute()
+    text = "".join(o.get("text", "") for o in nb.cells[-1].outputs)
+    assert "slider calls:" in text and "'kp': 4.0" in text
