@@ -75,6 +75,14 @@ def test_notebook_executes(path, kernel_env, tmp_path, monkeypatch):
     images = [o for c in nb.cells for o in c.get("outputs", [])
               if "image/png" in o.get("data", {})]
     assert images, f"{path.name} should draw at least one figure"
+    if path.stem == "tour":
+        # rich display: reports as HTML tables with pass/fail marks, gains, gamma, blocks
+        pages = [o["data"]["text/html"] for c in nb.cells for o in c.get("outputs", [])
+                 if "text/html" in o.get("data", {})]
+        joined = "".join(pages)
+        assert "&#10004; pass" in joined and "&#10008; fail" in joined
+        assert "RobustPIGains" in joined and "Gamma, eq. (4)" in joined
+        assert "InterconnectedSystem 'loop'" in joined
 
 
 def test_interactive_sliders_drive_the_update(kernel_env, tmp_path, monkeypatch):
