@@ -30,6 +30,7 @@ import numpy as np
 
 from .. import controllers, ensemble, plants, reference, tuning
 from ..gains import RobustPIGains
+from ..metrics import reaching_time
 from ..nonlinearities import Gamma
 from ..paper import PaperComparison
 from ..tuning import Check, Report
@@ -218,15 +219,6 @@ def _points(loop: Any, spec: Spec) -> tuple[list[dict[str, float]], list[str]]:
     return points, labels
 
 
-def _enter_time(t: np.ndarray, e: np.ndarray, band: float) -> float:
-    outside = np.nonzero(np.abs(e) > band)[0]
-    if outside.size == 0:
-        return 0.0
-    if outside[-1] == e.size - 1:
-        return float("inf")
-    return float(t[outside[-1] + 1])
-
-
 def _simulate_all(spec: Spec, loop: Any, points: list[dict[str, float]], show: bool,
                   parts: dict[str, Any] | None = None):
     """Simulate every point in one stacked integration (:func:`robustpi.ensemble.simulate`).
@@ -365,7 +357,8 @@ def _verify(spec: Spec, gains: RobustPIGains, runs: list[dict[str, Any]],
         after = run["t"] >= spec.after
         peaks.append(float(np.max(np.abs(run["s"][after]))))
     worst = int(np.argmax(peaks))
-    enter = [_enter_time(run["t"], run["s"], spec.ybar) for run in runs]
+    enter = [float(reaching_time(run["t"], run["s"], spec.ybar, interpolate=False))
+             for run in runs]
     max_p = max(run["perturbation"] for run in runs)
     n = len(runs)
     checks = [
