@@ -1,5 +1,10 @@
-"""Controller blocks (``control.NonlinearIOSystem`` factories)."""
+"""Controller blocks (``control.NonlinearIOSystem`` factories).
 
+The controlled variables they act on are defined once in
+:mod:`robustpi.controllers.surfaces`.
+"""
+
+from . import surfaces
 from .baselines import (
     boundary_layer_smc,
     check_super_twisting,
@@ -16,6 +21,7 @@ from .robust_pi import robust_pi
 from .sliding_pi import example_rho_l, sliding_pi
 
 __all__ = [
+    "surfaces",
     "boundary_layer_smc",
     "check_super_twisting",
     "check_twisting",

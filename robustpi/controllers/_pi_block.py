@@ -1,47 +1,38 @@
 """Builder shared by every robust PI controller block.
 
-Each public controller factory (``robust_pi``, and the second-order and
-cascade controllers) differs only in how it computes the controlled variable
-``s`` from its inputs, its state-dependent gains and its feedforward. This
-module turns those three choices into a :class:`control.NonlinearIOSystem`
-whose update and output functions are pure and broadcast over a trailing
-sample axis.
+The controllers of the paper (``robust_pi``, ``sliding_pi``, ``cascade_pi``)
+differ only in their controlled variable (a
+:class:`~robustpi.controllers.surfaces.Surface`) and in the state-dependent
+gains of the proportional and integral paths; the law itself is
+:mod:`robustpi.laws`, and the block is assembled by
+:func:`~robustpi.controllers._block.controller_block`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import control as ct
-import numpy as np
 
-from .._params import local, namespaced, stack
-from ..gains import GAIN_KEYS, RobustPIGains
+from ..gains import RobustPIGains
 from ..laws import pi_output, pi_rate
+from ._block import controller_block
+from .surfaces import SignalFn, Surface
 
-__all__ = ["pi_block", "Signals"]
-
-Signals = Mapping[str, Any]
-"""Block inputs by name (each a scalar or an (N,) array) plus local params."""
-
-SignalFn = Callable[[Signals, Mapping[str, Any]], Any]
+__all__ = ["pi_block"]
 
 
 def pi_block(
     gains: RobustPIGains,
     *,
     name: str,
-    inputs: Sequence[str],
-    surface: SignalFn,
+    surface: Surface,
     rho_p: SignalFn | None = None,
     rho_z: SignalFn | None = None,
-    feedforward: SignalFn | None = None,
     extra_params: Mapping[str, Any] | None = None,
-    state: str = "z",
-    output: str = "u",
 ) -> ct.NonlinearIOSystem:
-    """Build a robust PI block around the law of :mod:`robustpi.laws`.
+    """Build a robust PI block: u = -kp*rho_p*S_M1[gamma(L*s)] + rho_z*S_M2[z] + ff.
 
     Parameters
     ----------
@@ -49,53 +40,32 @@ def pi_block(
         Nominal gains; stored in ``params`` as ``"<name>.kp"`` etc.
     name : str
         Block name, also the params namespace.
-    inputs : sequence of str
-        Input signal names.
-    surface, rho_p, rho_z, feedforward : callable ``(signals, p) -> array``
-        Controlled variable s, proportional-path gain, integral-path gain and
-        feedforward. ``signals`` maps input names to values; ``p`` holds the
-        block's params without namespace. ``None`` means 1 (gains) or 0
-        (feedforward).
+    surface : Surface
+        The controlled variable s, the inputs and the feedforward ff.
+    rho_p, rho_z : callable ``(signals, p) -> array``, optional
+        Proportional-path and integral-path gains (1 if None); dz/dt =
+        -kd*rho_p*S_M1[gamma(L*s)].
     extra_params : mapping, optional
         Additional block params (namespaced like the gains).
     """
     if not isinstance(gains, RobustPIGains):
         raise ValueError(f"parameter 'gains' must be a RobustPIGains, got {gains!r}")
     alpha = gains.gamma.alpha
-    extra = dict(extra_params or {})
-    keys = tuple(GAIN_KEYS) + tuple(extra)
-    inputs = list(inputs)
-    one = lambda sig, p: 1.0  # noqa: E731
-    zero = lambda sig, p: 0.0  # noqa: E731
-    rho_p = rho_p or one
-    rho_z = rho_z or one
-    feedforward = feedforward or zero
 
-    def signals(u: np.ndarray) -> dict[str, Any]:
-        return {n: u[i] for i, n in enumerate(inputs)}
+    def gp(sig, p):
+        return 1.0 if rho_p is None else rho_p(sig, p)
 
-    def updfcn(t: float, x: np.ndarray, u: np.ndarray, params: Mapping[str, Any]) -> np.ndarray:
-        p = local(params, name, keys)
-        sig = signals(u)
-        return stack(pi_rate(surface(sig, p), p, alpha, rho_p(sig, p)))
+    def gz(sig, p):
+        return 1.0 if rho_z is None else rho_z(sig, p)
 
-    def outfcn(t: float, x: np.ndarray, u: np.ndarray, params: Mapping[str, Any]) -> np.ndarray:
-        p = local(params, name, keys)
-        sig = signals(u)
-        return stack(
-            pi_output(
-                surface(sig, p), x[0], p, alpha, rho_p(sig, p), rho_z(sig, p), feedforward(sig, p)
-            )
-        )
-
-    sys = ct.NonlinearIOSystem(
-        updfcn,
-        outfcn,
-        inputs=inputs,
-        outputs=[output],
-        states=[state],
-        params=namespaced(name, gains.as_params() | extra),
+    sys = controller_block(
         name=name,
+        surface=surface,
+        law=lambda s, z, sig, p: pi_output(s, z, p, alpha, gp(sig, p), gz(sig, p)),
+        rate=lambda s, sig, p: pi_rate(s, p, alpha, gp(sig, p)),
+        state="z",
+        values=gains.as_params() | dict(extra_params or {}),
+        kind="robust_pi",
     )
     sys.gains = gains
     return sys

@@ -46,15 +46,22 @@ sign() carry ``sys.discontinuous = True``: simulate them with
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import control as ct
 import numpy as np
 
-from .._params import local, namespaced, stack
-from .._validation import check_shape, nonnegative, positive, real_array
+from .._validation import nonnegative, positive
 from ..tuning.report import Check, Report
+from ._block import controller_block
+from .surfaces import (
+    Surface,
+    cascade_variable,
+    output_error,
+    sliding_variable,
+    tracking_errors,
+)
 
 __all__ = [
     "VARIABLES",
@@ -76,31 +83,16 @@ VARIABLES = ("y", "sigma", "cascade")
 Gain = Callable[[Mapping[str, Any], Mapping[str, Any]], Any]
 """gain(signals, p): state-dependent multiplier; signals are the inputs by name."""
 
-_X4 = ("x1", "x2", "x3", "x4")
-
-
-def _variable(
-    variable: str, reference: bool, lam: Any
-) -> tuple[list[str], Callable, Callable | None, dict[str, float]]:
-    """Inputs, surface s(sig, p), feedforward ff(sig, p) and params of a convention."""
+def _variable(variable: str, reference: bool, lam: Any) -> Surface:
+    """The controlled variable of a convention (:mod:`robustpi.controllers.surfaces`)."""
     if variable == "y":
         if lam is not None:
             raise ValueError("parameter 'lam' is only used with variable='sigma' or 'cascade'")
-        if reference:
-            return ["y", "r", "dr"], (lambda sig, p: sig["y"] - sig["r"]), (
-                lambda sig, p: sig["dr"]
-            ), {}
-        return ["y"], (lambda sig, p: sig["y"]), None, {}
+        return output_error(reference)
     if variable == "sigma":
         if lam is None:
             raise ValueError("parameter 'lam' is required with variable='sigma' (s = lam*e1 + e2)")
-        extra = {"lam": positive("lam", lam)}
-        if reference:
-            def surface(sig, p):
-                return p["lam"] * (sig["x1"] - sig["r"]) + sig["x2"] - sig["dr"]
-
-            return ["x1", "x2", "r", "dr", "ddr"], surface, (lambda sig, p: sig["ddr"]), extra
-        return ["x1", "x2"], (lambda sig, p: p["lam"] * sig["x1"] + sig["x2"]), None, extra
+        return sliding_variable(lam, reference)
     if variable == "cascade":
         if reference:
             raise ValueError("reference=True is not supported with variable='cascade'")
@@ -108,79 +100,8 @@ def _variable(
             raise ValueError(
                 "parameter 'lam' (lam1, lam2, lam3) is required with variable='cascade'"
             )
-        lams = check_shape("lam", real_array("lam", lam), (3,))
-        for i, v in enumerate(lams, 1):
-            positive(f"lam{i}", v)
-        extra = {"lam1": float(lams[0]), "lam2": float(lams[1]), "lam3": float(lams[2])}
-
-        def surface(sig, p):
-            return sig["x4"] + p["lam1"] * sig["x1"] + p["lam2"] * sig["x2"] + p["lam3"] * sig["x3"]
-
-        def cancel(sig, p):
-            return -(p["lam1"] * sig["x2"] + p["lam2"] * sig["x3"] + p["lam3"] * sig["x4"])
-
-        return list(_X4), surface, cancel, extra
+        return cascade_variable(lam, cancel=True)
     raise ValueError(f"parameter 'variable' must be one of {VARIABLES}, got {variable!r}")
-
-
-def _block(
-    *,
-    name: str,
-    inputs: Sequence[str],
-    surface: Callable,
-    feedforward: Callable | None,
-    gain: Gain | None,
-    law: Callable[[Any, Any, Mapping[str, Any], Mapping[str, Any]], Any],
-    rate: Callable[[Any, Mapping[str, Any], Mapping[str, Any]], Any] | None,
-    state: str | None,
-    values: Mapping[str, float],
-    discontinuous: bool,
-    kind: str,
-) -> ct.NonlinearIOSystem:
-    """Assemble a block: u = gain*law(s, x, sig, p) + ff, dx/dt = gain*rate(s, sig, p)."""
-    if gain is not None and not callable(gain):
-        raise ValueError(f"parameter 'gain' must be callable gain(signals, p), got {gain!r}")
-    if not isinstance(name, str) or not name:
-        raise ValueError(f"parameter 'name' must be a non-empty string, got {name!r}")
-    inputs = list(inputs)
-    keys = tuple(values)
-
-    def parts(u):
-        sig = {n: u[i] for i, n in enumerate(inputs)}
-        return sig
-
-    def multiplier(sig, p):
-        return 1.0 if gain is None else gain(sig, p)
-
-    def outfcn(t, x, u, params):
-        p = local(params, name, keys)
-        sig = parts(u)
-        xs = x[0] if state is not None else None
-        out = multiplier(sig, p) * law(surface(sig, p), xs, sig, p)
-        if feedforward is not None:
-            out = out + feedforward(sig, p)
-        return stack(out)
-
-    updfcn = None
-    if rate is not None:
-        def updfcn(t, x, u, params):
-            p = local(params, name, keys)
-            sig = parts(u)
-            return stack(multiplier(sig, p) * rate(surface(sig, p), sig, p))
-
-    kwargs: dict[str, Any] = {"states": [state]} if state is not None else {}
-    sys = ct.NonlinearIOSystem(
-        updfcn,
-        outfcn,
-        inputs=inputs,
-        outputs=["u"],
-        params=namespaced(name, values),
-        name=name,
-        **kwargs,
-    )
-    sys.discontinuous = discontinuous
-    sys.kind = kind
-    return sys
 
 
 def sign_smc(
@@ -226,11 +147,11 @@ def sign_smc(
     >>> c.input_labels, c.output_labels, c.params, c.discontinuous
     (['y'], ['u'], {'ctrl.k': 2.0}, True)
     """
-    inputs, surface, ff, extra = _variable(variable, reference, lam)
-    return _block(
-        name=name, inputs=inputs, surface=surface, feedforward=ff, gain=gain,
+    surface = _variable(variable, reference, lam)
+    return controller_block(
+        name=name, surface=surface, gain=gain,
         law=lambda s, x, sig, p: -p["k"] * np.sign(s), rate=None, state=None,
-        values={"k": positive("k", k)} | extra, discontinuous=True, kind="sign_smc",
+        values={"k": positive("k", k)}, discontinuous=True, kind="sign_smc",
     )
 
 
@@ -265,10 +186,10 @@ def boundary_layer_smc(
     control.NonlinearIOSystem
         Stateless, continuous (``sys.discontinuous`` is False).
     """
-    inputs, surface, ff, extra = _variable(variable, reference, lam)
-    values = {"k": positive("k", k), "phi": positive("phi", phi)} | extra
-    return _block(
-        name=name, inputs=inputs, surface=surface, feedforward=ff, gain=gain,
+    surface = _variable(variable, reference, lam)
+    values = {"k": positive("k", k), "phi": positive("phi", phi)}
+    return controller_block(
+        name=name, surface=surface, gain=gain,
         law=lambda s, x, sig, p: -p["k"] * np.clip(s / p["phi"], -1.0, 1.0),
         rate=None, state=None, values=values, discontinuous=False, kind="boundary_layer_smc",
     )
@@ -308,10 +229,10 @@ def super_twisting(
     control.NonlinearIOSystem
         State ``v``, output ``u``; ``sys.discontinuous`` is True.
     """
-    inputs, surface, ff, extra = _variable(variable, reference, lam)
-    values = {"k1": positive("k1", k1), "k2": positive("k2", k2)} | extra
-    return _block(
-        name=name, inputs=inputs, surface=surface, feedforward=ff, gain=gain,
+    surface = _variable(variable, reference, lam)
+    values = {"k1": positive("k1", k1), "k2": positive("k2", k2)}
+    return controller_block(
+        name=name, surface=surface, gain=gain,
         law=lambda s, v, sig, p: -p["k1"] * np.sqrt(np.abs(s)) * np.sign(s) + v,
         rate=lambda s, sig, p: -p["k2"] * np.sign(s),
         state="v", values=values, discontinuous=True, kind="super_twisting",
@@ -355,27 +276,17 @@ def twisting(
     r2 = positive("r2", r2)
     if not r1 > r2:
         raise ValueError(f"twisting needs r1 > r2 > 0: r1 = {r1:g} <= r2 = {r2:g}")
-    if reference:
-        inputs = ["x1", "x2", "r", "dr", "ddr"]
-
-        def errors(sig):
-            return sig["x1"] - sig["r"], sig["x2"] - sig["dr"]
-
-        ff = lambda sig, p: sig["ddr"]  # noqa: E731
-    else:
-        inputs = ["x1", "x2"]
-
-        def errors(sig):
-            return sig["x1"], sig["x2"]
-
-        ff = None
+    # s = e1 (relative degree two); the inputs and the ddr feedforward are (24)'s
+    inputs = sliding_variable(1.0, reference)
+    surface = Surface(inputs.inputs, lambda sig, p: tracking_errors(sig, reference)[0],
+                      inputs.feedforward)
 
     def law(s, x, sig, p):
-        e1, e2 = errors(sig)
+        e1, e2 = tracking_errors(sig, reference)
         return -p["r1"] * np.sign(e1) - p["r2"] * np.sign(e2)
 
-    return _block(
-        name=name, inputs=inputs, surface=lambda sig, p: 0.0, feedforward=ff, gain=gain,
+    return controller_block(
+        name=name, surface=surface, gain=gain,
         law=law, rate=None, state=None, values={"r1": r1, "r2": r2},
         discontinuous=True, kind="twisting",
     )
@@ -411,10 +322,10 @@ def linear_pi(
     control.NonlinearIOSystem
         State ``z``, output ``u``; ``sys.discontinuous`` is False.
     """
-    inputs, surface, ff, extra = _variable(variable, reference, lam)
-    values = {"kp": positive("kp", kp), "ki": positive("ki", ki)} | extra
-    return _block(
-        name=name, inputs=inputs, surface=surface, feedforward=ff, gain=gain,
+    surface = _variable(variable, reference, lam)
+    values = {"kp": positive("kp", kp), "ki": positive("ki", ki)}
+    return controller_block(
+        name=name, surface=surface, gain=gain,
         law=lambda s, z, sig, p: -p["kp"] * s + z,
         rate=lambda s, sig, p: -p["ki"] * s,
         state="z", values=values, discontinuous=False, kind="linear_pi",

@@ -9,13 +9,13 @@ import control as ct
 import numpy as np
 
 from .._params import stack
-from .._validation import check_shape, nonnegative, real_array
+from .._validation import nonnegative
 from ..gains import RobustPIGains
 from ._pi_block import pi_block
+from .surfaces import CASCADE_STATES, cascade_variable, state_norm
 
 __all__ = ["cascade_pi"]
 
-_X = ("x1", "x2", "x3", "x4")
 
 
 def cascade_pi(
@@ -82,10 +82,10 @@ def cascade_pi(
     >>> ctrl.input_labels, ctrl.output_labels, ctrl.state_labels
     (['x1', 'x2', 'x3', 'x4'], ['u'], ['z'])
     """
-    lam = check_shape("lams", real_array("lams", lams), (3,))
     if form not in ("cancel", "printed"):
         raise ValueError(f"parameter 'form' must be 'cancel' or 'printed', got {form!r}")
-    extra: dict[str, Any] = {"lam1": lam[0], "lam2": lam[1], "lam3": lam[2]}
+    surface = cascade_variable(lams, cancel=form == "cancel")
+    extra: dict[str, Any] = {}
 
     gain: Callable[[Any, Any], Any]
     if hasattr(rho_l, "rho0") and hasattr(rho_l, "rho1"):
@@ -107,28 +107,14 @@ def cascade_pi(
         extra |= {"rho0": rho0, "rho1": rho1}
 
         def gain(sig, p):
-            norm = np.sqrt(sig["x1"] ** 2 + sig["x2"] ** 2 + sig["x3"] ** 2 + sig["x4"] ** 2)
-            return p["rho0"] + p["rho1"] * norm
+            return p["rho0"] + p["rho1"] * state_norm(sig, CASCADE_STATES)
     else:
         def gain(sig, p):
-            return rho_l(stack(*(sig[k] for k in _X)))
-
-    def surface(sig, p):
-        return sig["x4"] + p["lam1"] * sig["x1"] + p["lam2"] * sig["x2"] + p["lam3"] * sig["x3"]
-
-    def cancel(sig, p):
-        return -(p["lam1"] * sig["x2"] + p["lam2"] * sig["x3"] + p["lam3"] * sig["x4"])
+            return rho_l(stack(*(sig[k] for k in CASCADE_STATES)))
 
     sys = pi_block(
-        gains,
-        name=name,
-        inputs=list(_X),
-        surface=surface,
-        rho_p=gain,
-        rho_z=gain,
-        feedforward=cancel if form == "cancel" else None,
-        extra_params=extra,
+        gains, name=name, surface=surface, rho_p=gain, rho_z=gain, extra_params=extra
     )
-    sys.lams = lam
+    sys.lams = np.array([surface.params[f"lam{i}"] for i in (1, 2, 3)])
     sys.form = form
     return sys

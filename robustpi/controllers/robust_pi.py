@@ -9,6 +9,7 @@ import control as ct
 
 from ..gains import RobustPIGains
 from ._pi_block import pi_block
+from .surfaces import output_error
 
 __all__ = ["robust_pi"]
 
@@ -73,27 +74,5 @@ def robust_pi(
     """
     if rho_u is not None and not callable(rho_u):
         raise ValueError(f"parameter 'rho_u' must be callable, got {rho_u!r}")
-    inputs = ["y", "r", "dr"] if reference else ["y"]
-
-    if reference:
-        def surface(sig, p):
-            return sig["y"] - sig["r"]
-
-        def feedforward(sig, p):
-            return sig["dr"]
-    else:
-        def surface(sig, p):
-            return sig["y"]
-
-        feedforward = None
-
     gain = None if rho_u is None else (lambda sig, p: rho_u(sig["y"]))
-    return pi_block(
-        gains,
-        name=name,
-        inputs=inputs,
-        surface=surface,
-        rho_p=gain,
-        rho_z=gain,
-        feedforward=feedforward,
-    )
+    return pi_block(gains, name=name, surface=output_error(reference), rho_p=gain, rho_z=gain)

@@ -11,6 +11,7 @@ import numpy as np
 from .._validation import finite, nonnegative, positive
 from ..gains import RobustPIGains
 from ._pi_block import pi_block
+from .surfaces import sliding_variable, tracking_errors
 
 __all__ = ["sliding_pi", "FORMS", "example_rho_l"]
 
@@ -117,10 +118,10 @@ def sliding_pi(
     """
     if not isinstance(gains, RobustPIGains):
         raise ValueError(f"parameter 'gains' must be a RobustPIGains, got {gains!r}")
-    lam = positive("lam", lam)
+    surface = sliding_variable(lam, reference)
     if form not in FORMS:
         raise ValueError(f"parameter 'form' must be one of {FORMS}, got {form!r}")
-    extra: dict[str, Any] = {"lam": lam}
+    extra: dict[str, Any] = dict(surface.params)
     for key, value in (params or {}).items():
         if key in extra or key in gains.as_params():
             raise ValueError(f"parameter 'params' must not redefine '{key}'")
@@ -130,7 +131,7 @@ def sliding_pi(
         user_gain = rho_l
 
         def gain(sig, p):
-            e1, e2 = _errors(sig, reference)
+            e1, e2 = tracking_errors(sig, reference)
             return user_gain(e1, e2, p)
     else:
         if np.ndim(rho_l) != 1 or len(rho_l) != 2:
@@ -142,7 +143,7 @@ def sliding_pi(
         extra["k_a"] = nonnegative("rho_l: k_a", rho_l[1])
 
         def gain(sig, p):
-            e1, e2 = _errors(sig, reference)
+            e1, e2 = tracking_errors(sig, reference)
             return p["k_b"] + p["lam"] * np.abs(e2) + p["k_a"] * np.hypot(sig["x1"], sig["x2"])
 
     probe = {"x1": 0.0, "x2": 0.0, "r": 0.0, "dr": 0.0, "ddr": 0.0}
@@ -150,28 +151,13 @@ def sliding_pi(
     if not (np.all(np.isfinite(rho0)) and np.all(rho0 > 0)):
         raise ValueError(f"parameter 'rho_l' must be > 0; rho_l(0, 0) = {rho0}")
 
-    def surface(sig, p):
-        e1, e2 = _errors(sig, reference)
-        return p["lam"] * e1 + e2
-
-    feedforward = (lambda sig, p: sig["ddr"]) if reference else None
-    inputs = ["x1", "x2", "r", "dr", "ddr"] if reference else ["x1", "x2"]
     sys = pi_block(
         gains,
         name=name,
-        inputs=inputs,
         surface=surface,
         rho_p=gain,
         rho_z=gain if form == "paper23" else None,
-        feedforward=feedforward,
         extra_params=extra,
     )
     sys.form = form
     return sys
-
-
-def _errors(sig: Mapping[str, Any], reference: bool) -> tuple[Any, Any]:
-    """(e1, e2) = (x1 - r, x2 - dr) when tracking, else (x1, x2)."""
-    if reference:
-        return sig["x1"] - sig["r"], sig["x2"] - sig["dr"]
-    return sig["x1"], sig["x2"]
