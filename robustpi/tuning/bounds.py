@@ -158,9 +158,9 @@ def guaranteed_bound(gains: RobustPIGains, rbar: float, delta: float = DEFAULT_D
     The paper's y_bar of (16) is reached when the integral state cancels the
     perturbation, |S_M2[z] + rho| <= r_bar, which holds for constant rho (P1)
     and for rho that changes slowly against the integral rate k. For an
-    arbitrary bounded rho it does not: after rho jumps from -r_bar to
-    +r_bar, z still holds about +r_bar... the sum reaches 2*r_bar and y
-    leaves the y_bar band until z catches up (see the test
+    arbitrary bounded rho it does not: while rho = -r_bar the integral state
+    settles at z = +r_bar; when rho jumps to +r_bar the sum S_M2[z] + rho is
+    2*r_bar, and y leaves the y_bar band until z catches up (see the test
     ``test_y_bar_is_not_guaranteed_for_switching_rho``). What does hold, with
     z bounded as in :func:`z_bound` (z_b) and the controller dominating
     kp*S_M1[gamma(L*|y|)] > |S_M2[z] + rho| outside the bound, is::
