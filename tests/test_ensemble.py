@@ -385,3 +385,15 @@ def test_plot_band_and_response():
     assert one.params["plant.a"] == samples["plant.a"][4]
     with pytest.raises(IndexError):
         resp.response(30)
+
+
+def test_per_sample_norm_rejects_non_finite_errors():
+    """A NaN error would pass scipy's `error_norm > 1` test; the tracker reports inf instead."""
+    from robustpi.ensemble._norm import NormTracker
+
+    tracker = NormTracker(nsamples=3, nstates=2)
+    assert tracker(np.array([0.1, 0.2, 0.0, 0.0, 0.3, 0.1])) == pytest.approx(
+        np.sqrt((0.3**2 + 0.1**2) / 2))
+    err = np.array([0.1, 0.2, np.nan, 0.0, 0.3, 0.1])
+    assert tracker(err) == np.inf
+    assert tracker.worst() == 1

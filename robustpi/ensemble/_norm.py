@@ -41,7 +41,10 @@ class NormTracker:
         r = np.abs(x.reshape(self.nsamples, self.nstates))
         per = np.sqrt(np.einsum("ij,ij->i", r, r) / self.nstates)
         self.last = per
-        return float(per.max())
+        # A non-finite error (a trial step that overflowed) must fail the test:
+        # NaN > 1 is False, so scipy would accept the step. inf makes it
+        # shrink the step instead.
+        return float(per.max()) if np.all(np.isfinite(per)) else float("inf")
 
     def worst(self) -> int | None:
         """Index of the sample with the largest norm in the last test, if any."""
