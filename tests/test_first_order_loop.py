@@ -243,3 +243,47 @@ def test_bad_block_arguments():
         rp.controllers.robust_pi({"kp": 1})
     with pytest.raises(ValueError, match="omega"):
         rp.reference.sinusoid(1.0, -1.0)
+
+
+def test_same_named_blocks_would_share_params_and_are_refused():
+    """interconnect merges params by key: two default-named controllers would share kp."""
+    p1 = rp.plants.first_order(lambda y, t, p: 0 * y, name="p1")
+    p2 = rp.plants.first_order(lambda y, t, p: 0 * y, name="p2")
+    c1, c2 = rp.controllers.robust_pi(EX1), rp.controllers.robust_pi(EX1.replace(kp=6.0))
+    with pytest.warns(UserWarning, match="duplicate name"):
+        sys = ct.interconnect(
+            [p1, c1, p2, c2], connections=[[(0, 0), (1, 0)], [(1, 0), (0, 0)],
+                                           [(2, 0), (3, 0)], [(3, 0), (2, 0)]],
+            inplist=[], outlist=[(1, 0), (3, 0)])
+    with pytest.raises(ValueError, match="both define parameter 'ctrl.kp'"):
+        rp.simulation.simulate(sys, np.linspace(0, 1, 11), [1, 0, 1, 0])
+    with pytest.raises(ValueError, match="both define parameter"):
+        rp.ensemble.simulate(sys, np.linspace(0, 1, 11), initial_state=[1, 0, 1, 0])
+
+
+def test_simulation_overrides_are_checked():
+    sys = loop(EX1, lambda y, t, p: p["r"] + 0 * y, params={"r": 1.0})
+    t = np.linspace(0, 1, 11)
+    with pytest.raises(ValueError, match="'ctrl.KP' is not a parameter"):
+        rp.simulation.simulate(sys, t, [0, 0], params={"ctrl.KP": 1.0})
+    with pytest.raises(ValueError, match=r"params\['plant.r'\]"):
+        rp.simulation.simulate(sys, t, [0, 0], params={"plant.r": np.nan})
+    with pytest.raises(ValueError, match="initial_state"):
+        rp.simulation.simulate(sys, t, [np.nan, 0])
+    with pytest.raises(ValueError, match="timepts"):
+        rp.simulation.simulate(sys, t[::-1], [0, 0])
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_finite_escape_stops_with_a_clear_error():
+    """y' = y^2 escapes in finite time: the blow-up event stops LSODA instead of stalling."""
+    sys = loop(EX1, lambda y, t, p: y**2)
+    with pytest.raises(RuntimeError, match="diverged"):
+        rp.simulation.simulate(sys, np.linspace(0, 3, 31), [5.0, 0.0])
+
+
+def test_closed_loop_response_plots_without_arguments():
+    resp = rp.simulation.simulate(loop(EX1, lambda y, t, p: 0.5 + 0 * y), np.linspace(0, 1, 51),
+                                  [0.1, 0.0])
+    cplt = resp.plot()
+    assert cplt.lines.size >= 2

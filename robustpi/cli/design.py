@@ -78,11 +78,19 @@ def design_gains(spec: Spec) -> RobustPIGains:
         gamma = Gamma(d.alpha, d.beta0, d.beta1, d.kappa)
         return RobustPIGains(gamma=gamma, **spec.gains)
     try:
-        return tuning.design_first_order(spec.rbar, spec.ybar, **d.options())
+        return tuning.design_first_order(spec.rbar, spec.ybar, **d.options(),
+                                         b_low=_b_low(spec))
     except ValueError as err:
         raise DesignError(
             f"no design for r_bar = {spec.rbar:g}, y_bar = {spec.ybar:g}: {err}"
         ) from None
+
+
+def _b_low(spec: Spec) -> float:
+    """Lower bound of the input gain b of (21); 1 for the first-order plant and the cascade."""
+    if spec.b is None:
+        return 1.0
+    return spec.b.low if isinstance(spec.b, UncertainReal) else float(spec.b)
 
 
 def _nominal(spec: Spec) -> dict[str, Any]:
@@ -348,7 +356,7 @@ def _verify(spec: Spec, gains: RobustPIGains, runs: list[dict[str, Any]],
     ybar16 = tuning.ultimate_bound(gains, spec.rbar)
     delta = spec.design.delta
     try:
-        guaranteed = tuning.guaranteed_bound(gains, spec.rbar, delta)
+        guaranteed = tuning.guaranteed_bound(gains, spec.rbar, delta, b_low=_b_low(spec))
     except ValueError:
         guaranteed = float("nan")
     name = _S_NAME[spec.kind]
@@ -473,7 +481,7 @@ def run_design(spec: Spec, out_dir: Path | str, *, show_progress: bool = True) -
     out.mkdir(parents=True, exist_ok=True)
     parts = cascade_parts(spec) if spec.kind == "cascade" else None
     gains = design_gains(spec)
-    conditions = tuning.check_conditions(gains, spec.rbar, spec.design.delta)
+    conditions = tuning.check_conditions(gains, spec.rbar, spec.design.delta, b_low=_b_low(spec))
     if parts is not None:
         lyap = parts["lyapunov"]
         conditions = Report(conditions.title + "; Lyapunov inequality (35)",

@@ -30,6 +30,7 @@ import control as ct
 import numpy as np
 import scipy.sparse as sp
 
+from ..simulation import check_distinct_params
 from ._feedthrough import reads_input
 from ._flatten import flatten
 
@@ -167,6 +168,7 @@ class StackedSystem:
     def __init__(self, sys: Any) -> None:
         if not isinstance(sys, (ct.NonlinearIOSystem, ct.StateSpace)):
             raise TypeError(f"parameter 'sys' must be a python-control I/O system, got {sys!r}")
+        check_distinct_params(sys)  # same-named blocks would share their params
         self.sys = sys
         flat = flatten(sys)
         self.connect_map, self.input_map = flat.A, flat.B

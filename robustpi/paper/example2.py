@@ -51,6 +51,7 @@ __all__ = [
     "GAINS",
     "LAM",
     "RBAR",
+    "B_LOW",
     "X0",
     "T_END",
     "REFERENCE",
@@ -73,6 +74,10 @@ LAM = 1.0
 
 RBAR = 2.7
 """The paper's r_bar (stated, not derived; NOTES.md item 3)."""
+
+B_LOW = 0.6
+"""Lower bound of the input gain b = 1/J = 0.8 +- 0.2: in (25) the ratio of
+(14b) is kd/(b*kp) (:func:`robustpi.tuning.effective_k`)."""
 
 X0 = (0.5, 0.0)
 """Initial pendulum state (angle [rad], velocity [rad/s]); z(0) = 0."""
@@ -232,7 +237,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    bounds = tuning.sliding_bounds(GAINS, RBAR, LAM)
+    bounds = tuning.sliding_bounds(GAINS, RBAR, LAM, b_low=B_LOW)
     sigma_m = tuning.coarse_bound(GAINS, "paper")
     sigma_bar = tuning.ultimate_bound(GAINS, RBAR)
     responses = {label: simulate(p) for label, p in plant_cases().items()}
@@ -253,7 +258,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
         form="example", times=(0.0, 10 * np.pi), rbar=RBAR,
     )
     est = rbar_est["r_bar estimate"]
-    cond_est = tuning.check_conditions(GAINS, est)
+    cond_est = tuning.check_conditions(GAINS, est, b_low=B_LOW)
 
     fig, _ = figure(responses, sigma_bar)
     path = out / "example2_pendulum_dc_motor.png"

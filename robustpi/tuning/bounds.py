@@ -19,6 +19,7 @@ from .report import Check, Report
 
 __all__ = [
     "DEFAULT_DELTA",
+    "effective_k",
     "g_function",
     "coarse_bound",
     "ultimate_bound",
@@ -40,6 +41,16 @@ def _gains(gains: Any) -> RobustPIGains:
     if not isinstance(gains, RobustPIGains):
         raise ValueError(f"parameter 'gains' must be a RobustPIGains, got {gains!r}")
     return gains
+
+
+def effective_k(gains: RobustPIGains, b_low: float = 1.0) -> float:
+    """The ratio k of (8) and (14): kd/kp for plant (1), kd/(b_low*kp) for (25).
+
+    In the second-order loop (25) the sigma equation carries the factor b
+    and the z equation does not, so in the time scale b*rho_l the integral
+    gain is kd/b; the worst case over 0 < b_low <= b is k/b_low.
+    """
+    return _gains(gains).k / positive("b_low", b_low)
 
 
 def g_function(gains: RobustPIGains, rbar: float) -> Callable[[Any], np.ndarray]:
@@ -116,6 +127,8 @@ def z_bound(
     delta: float = DEFAULT_DELTA,
     method: str = "derived",
     y_bound: str = "exact",
+    *,
+    b_low: float = 1.0,
 ) -> float:
     """Ultimate bound on the integral state z (Sec. 2.1).
 
@@ -140,19 +153,38 @@ def z_bound(
     method : {"derived", "paper"}
     y_bound : {"exact", "paper"}
         Which y_M to use (see :func:`coarse_bound`).
+    b_low : float, default 1
+        Lower bound of the control gain b of a second-order loop (25). There
+        dsigma/dt = b*rho_l*(...) and dz/dt = -kd*rho_l*(...), so in the time
+        scale b*rho_l the integral gain is kd/b and k becomes kd/(b*kp); the
+        worst case is k/b_low. 1 for the first-order plant (1).
+
+    Raises
+    ------
+    ValueError
+        If M2 <= r_bar: the argument needs S_M2 to dominate rho, and z then
+        has no ultimate bound (it drifts for a constant rho = r_bar).
     """
     gains = _gains(gains)
     rbar = positive("rbar", rbar)
     delta = positive("delta", delta)
+    k = effective_k(gains, b_low)
+    if gains.M2 <= rbar:
+        raise ValueError(
+            f"z has no ultimate bound: M2 = {gains.M2:.6g} must exceed r_bar = {rbar:.6g} "
+            f"(by {rbar - gains.M2:.4g} it does not)"
+        )
     y_m = coarse_bound(gains, y_bound)
     if method == "derived":
-        return rbar + 2 * gains.k * y_m + gains.k * delta
+        return rbar + 2 * k * y_m + k * delta
     if method == "paper":
-        return rbar + gains.k * y_m + delta
+        return rbar + k * y_m + delta
     raise ValueError(f"parameter 'method' must be 'derived' or 'paper', got {method!r}")
 
 
-def guaranteed_bound(gains: RobustPIGains, rbar: float, delta: float = DEFAULT_DELTA) -> float:
+def guaranteed_bound(
+    gains: RobustPIGains, rbar: float, delta: float = DEFAULT_DELTA, *, b_low: float = 1.0
+) -> float:
     """An ultimate bound on |y| that holds for every |rho| <= r_bar.
 
     The paper's y_bar of (16) is reached when the integral state cancels the
@@ -167,13 +199,18 @@ def guaranteed_bound(gains: RobustPIGains, rbar: float, delta: float = DEFAULT_D
 
         |y| <= gamma^-1(min(z_b, M2) + r_bar) / kp) / L
 
+    (z_b = M2 when M2 <= r_bar, where z has no bound of its own; ``b_low``
+    as in :func:`z_bound` for a second-order loop).
+
     Raises
     ------
     ValueError
         If min(z_b, M2) + r_bar >= kp*M1, i.e. (14a) fails.
     """
     gains = _gains(gains)
-    z_b = min(z_bound(gains, rbar, delta), gains.M2)
+    rbar = positive("rbar", rbar)
+    # |S_M2[z]| <= M2 always; the z bound sharpens it when it exists (M2 > r_bar)
+    z_b = gains.M2 if gains.M2 <= rbar else min(z_bound(gains, rbar, delta, b_low=b_low), gains.M2)
     level = (z_b + rbar) / gains.kp
     if level >= gains.M1:
         raise ValueError(

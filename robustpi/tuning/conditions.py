@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..gains import RobustPIGains
-from .bounds import DEFAULT_DELTA, _gains, coarse_bound, ultimate_bound, z_bound
+from .bounds import DEFAULT_DELTA, _gains, coarse_bound, effective_k, ultimate_bound, z_bound
 from .report import Check, Report
 
 __all__ = ["check_conditions"]
@@ -15,11 +15,15 @@ def check_conditions(
     delta: float = DEFAULT_DELTA,
     *,
     bound: str = "exact",
+    b_low: float = 1.0,
 ) -> Report:
     """Check the inequalities (14) of Proposition 1 and report the bounds.
 
     (14a)  kp*M1 > M2 + r_bar + delta
     (14b)  M2 > r_bar + 2*k*y_M + delta,   k = kd/kp,  y_M of (15)
+
+    For the second-order loop (25) pass ``b_low``, the lower bound of the
+    control gain b: k is then kd/(b_low*kp) (:func:`effective_k`).
 
     Parameters
     ----------
@@ -31,6 +35,8 @@ def check_conditions(
     bound : {"exact", "paper"}
         Which coarse bound y_M to use (:func:`coarse_bound`). ``"paper"``
         raises when the printed formula does not exist.
+    b_low : float, default 1
+        Lower bound of the control gain b (second-order loop (25)).
 
     Returns
     -------
@@ -51,16 +57,21 @@ def check_conditions(
     rbar = positive("rbar", rbar)
     delta = positive("delta", delta)
     y_m = coarse_bound(gains, bound)
+    k = effective_k(gains, b_low)
     checks = [
         Check("(14a) kp*M1 > M2 + r_bar + delta", gains.kp * gains.M1, gains.M2 + rbar + delta),
-        Check("(14b) M2 > r_bar + 2*k*y_M + delta", gains.M2, rbar + 2 * gains.k * y_m + delta),
+        Check("(14b) M2 > r_bar + 2*k*y_M + delta", gains.M2, rbar + 2 * k * y_m + delta),
     ]
-    values: dict[str, object] = {"r_bar": rbar, "delta": delta, "k = kd/kp": gains.k}
+    label = "k = kd/kp" if b_low == 1.0 else f"k = kd/(b_low*kp), b_low = {b_low:g}"
+    values: dict[str, object] = {"r_bar": rbar, "delta": delta, label: k}
     values[f"y_M (15), {bound}"] = y_m
     try:
         values["y_bar (16)"] = ultimate_bound(gains, rbar)
     except ValueError as err:
         values["y_bar (16)"] = f"none: {err}"
-    values["|z| bound (Sec. 2.1)"] = z_bound(gains, rbar, delta, y_bound=bound)
+    try:
+        values["|z| bound (Sec. 2.1)"] = z_bound(gains, rbar, delta, y_bound=bound, b_low=b_low)
+    except ValueError as err:
+        values["|z| bound (Sec. 2.1)"] = f"none: {err}"
     values["gains"] = repr(gains)
     return Report(f"Conditions (14) of Proposition 1, r_bar = {rbar:g}", checks, values)

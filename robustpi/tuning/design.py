@@ -25,6 +25,7 @@ def design_first_order(
     k: float = 1.0 / 3.0,
     margin: float = 0.1,
     delta: float = DEFAULT_DELTA,
+    b_low: float = 1.0,
 ) -> RobustPIGains:
     """Design gains that satisfy (14) and give the ultimate bound y_bar of (16).
 
@@ -69,6 +70,11 @@ def design_first_order(
         Relative slack on both inequalities of (14).
     delta : float
         The delta of (14).
+    b_low : float, default 1
+        For the second-order loop (25): the lower bound of the control gain
+        b. There the ratio that enters (14b) is kd/(b*kp)
+        (:func:`~robustpi.tuning.effective_k`), so ``k`` is that effective
+        ratio and kd = k*b_low*kp.
 
     Returns
     -------
@@ -87,6 +93,7 @@ def design_first_order(
     k = positive("k", k)
     margin = positive("margin", margin)
     delta = positive("delta", delta)
+    b_low = positive("b_low", b_low)
     kp = 2.0 * rbar if kp is None else positive("kp", kp)
     gamma = Gamma(alpha, beta0, beta1, kappa)
     level = rbar / kp
@@ -125,8 +132,11 @@ def design_first_order(
         raise ValueError(f"design did not converge for margin {margin:g}; reduce k or margin")
     M2 = m1_after(M1)[1]
     M1 = (1 + margin) * (M2 + rbar + delta) / kp
-    gains = RobustPIGains(kp=kp, kd=k * kp, L=L, M1=M1, M2=M2, gamma=gamma)
-    check_conditions(gains, rbar, delta).raise_if_failed()
-    assert abs(ultimate_bound(gains, rbar) - ybar) <= 1e-9 * ybar
-    assert coarse_bound(gains) > ybar
+    gains = RobustPIGains(kp=kp, kd=k * b_low * kp, L=L, M1=M1, M2=M2, gamma=gamma)
+    check_conditions(gains, rbar, delta, b_low=b_low).raise_if_failed()
+    achieved = ultimate_bound(gains, rbar)
+    if not abs(achieved - ybar) <= 1e-9 * ybar or not coarse_bound(gains) > ybar:
+        raise RuntimeError(  # an internal error, not a user input error
+            f"design_first_order: y_bar = {achieved:.6g} for requested {ybar:.6g}"
+        )
     return gains

@@ -6,11 +6,12 @@ The controller (23) turns plant (21) into (25),
     dz/dt     = -kd*rho_l*S_M1[gamma(L*sigma)],
 
 which is the first-order loop (13) in the time scale b*rho_l, with the lumped
-perturbation p = (lam*x2 + rho(x, t))/(b*rho_l) of (25). Its bound r_bar (26)
-therefore enters the conditions (14) and the bounds (15)/(27) and (16)
-unchanged, and :func:`robustpi.tuning.check_conditions`,
-:func:`robustpi.tuning.coarse_bound` and :func:`robustpi.tuning.ultimate_bound`
-apply to sigma as they do to y.
+perturbation p = (lam*x2 + rho(x, t))/(b*rho_l) of (25) and the integral gain
+kd/b (the z equation carries no b; the paper's (28) has the matching b/kd).
+Its bound r_bar (26) enters (15)/(27) and (16) unchanged, and (14) and the z
+bound with k = kd/(b_low*kp) in place of kd/kp: pass ``b_low`` to
+:func:`robustpi.tuning.check_conditions`, :func:`~robustpi.tuning.z_bound`
+and :func:`~robustpi.tuning.guaranteed_bound` (:func:`sliding_bounds` does).
 
 Proposition 3 and time-varying perturbations. The derivative of (28) along
 (25) is dV/dt = -b*rho_l*gamma*(kp*gamma - p): z cancels out, so V decreases
@@ -77,7 +78,12 @@ def lumped_bound(b_low: float | UncertainReal) -> float:
 
 
 def sliding_bounds(
-    gains: Any, rbar: float, lam: float = 1.0, delta: float = DEFAULT_DELTA
+    gains: Any,
+    rbar: float,
+    lam: float = 1.0,
+    delta: float = DEFAULT_DELTA,
+    *,
+    b_low: float = 1.0,
 ) -> Report:
     """The bounds of Sec. 3.1 on sigma, and conditions (14), in one report.
 
@@ -97,6 +103,9 @@ def sliding_bounds(
         Slope of sigma = lam*e1 + e2 (24).
     delta : float
         Margin delta of (14).
+    b_low : float, default 1
+        Lower bound of the control gain b of (21): in (25) the ratio k of
+        (14b) and of the z bound is kd/(b*kp) (:func:`effective_k`).
 
     Returns
     -------
@@ -106,7 +115,7 @@ def sliding_bounds(
     gains = _gains(gains)
     rbar = positive("rbar", rbar)
     lam = positive("lam", lam)
-    cond = check_conditions(gains, rbar, delta)
+    cond = check_conditions(gains, rbar, delta, b_low=b_low)
     sigma_bar = ultimate_bound(gains, rbar)
     values: dict[str, Any] = {"r_bar": rbar, "lam": lam}
     try:
@@ -116,7 +125,9 @@ def sliding_bounds(
     values["sigma_M, exact gamma^-1(M1)/L"] = coarse_bound(gains, "exact")
     values["sigma_bar (16), Prop. 3"] = sigma_bar
     try:
-        values["sigma bound for any admissible p(t)"] = guaranteed_bound(gains, rbar, delta)
+        values["sigma bound for any admissible p(t)"] = guaranteed_bound(
+            gains, rbar, delta, b_low=b_low
+        )
     except ValueError as err:
         values["sigma bound for any admissible p(t)"] = f"none: {err}"
     values["|e1| ultimate bound sigma_bar/lam"] = sigma_bar / lam
