@@ -18,7 +18,15 @@ __all__ = ["namespaced", "local", "stack"]
 
 
 def namespaced(name: str, values: Mapping[str, Any]) -> dict[str, Any]:
-    """Return ``values`` with every key prefixed by ``name + "."``."""
+    """Return ``values`` with every key prefixed by ``name + "."``.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not a non-empty string (it is the block's namespace).
+    """
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"parameter 'name' must be a non-empty string, got {name!r}")
     return {f"{name}.{key}": value for key, value in values.items()}
 
 

@@ -190,6 +190,7 @@ def simulate_fixed_step(
         params=dict(params or {}),
         title=f"Fixed-step ({method}, h <= {h_max:g}) response of {sys.name}",
         issiso=sys.issiso(),
+        plot_inputs=m > 0,
     )
 
 

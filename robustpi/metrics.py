@@ -24,7 +24,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from ._validation import positive
+from ._validation import positive, real_array
 
 __all__ = [
     "signal",
@@ -71,7 +71,7 @@ def signal(t: Any, x: Any = None, *, axis: int | None = None) -> tuple[np.ndarra
         raise ValueError(f"parameter 't' must be a 1-D array of >= 2 times, got shape {tt.shape}")
     if not (np.all(np.isfinite(tt)) and np.all(np.diff(tt) >= 0)):
         raise ValueError("parameter 't' must be finite and nondecreasing")
-    xx = np.asarray(x, dtype=float)
+    xx = real_array("x", x)
     if axis is None:
         hits = [i for i, n in enumerate(xx.shape) if n == tt.size]
         if len(hits) != 1:
@@ -80,6 +80,8 @@ def signal(t: Any, x: Any = None, *, axis: int | None = None) -> tuple[np.ndarra
                 "give axis="
             )
         axis = hits[0]
+    elif not -xx.ndim <= axis < xx.ndim:
+        raise ValueError(f"parameter 'axis' = {axis} is out of range for x of shape {xx.shape}")
     elif xx.shape[axis] != tt.size:
         raise ValueError(f"x has {xx.shape[axis]} samples on axis {axis}, t has {tt.size}")
     return tt, np.moveaxis(xx, axis, -1)

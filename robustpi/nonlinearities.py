@@ -241,6 +241,13 @@ class Gamma:
         lo = np.zeros_like(target)
         hi = np.ones_like(target)
         # Grow the upper end of the bracket until gamma(hi) >= target.
+        with np.errstate(over="ignore", invalid="ignore"):
+            top = self(np.finfo(float).max ** 0.5 / max(1.0, self.beta1) ** 0.5)
+        if np.any(target > top):
+            raise ValueError(
+                f"Gamma.inverse(v): |v| = {np.max(target):.6g} is beyond what gamma reaches "
+                f"in double precision ({top:.6g})"
+            )
         for _ in range(2100):
             short = self(hi) < target
             if not np.any(short):

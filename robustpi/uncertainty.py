@@ -137,10 +137,15 @@ class UncertainSet:
 
     def __init__(self, params: Mapping[str, UncertainReal] | Iterable[UncertainReal] = ()) -> None:
         if isinstance(params, Mapping):
+            for k, v in params.items():
+                if not isinstance(v, UncertainReal):
+                    raise ValueError(f"UncertainSet: '{k}' is not an UncertainReal, got {v!r}")
             items = {k: v.renamed(k) for k, v in params.items()}
         else:
             items = {}
             for v in params:
+                if not isinstance(v, UncertainReal):
+                    raise ValueError(f"UncertainSet: {v!r} is not an UncertainReal")
                 if not v.name:
                     raise ValueError("UncertainSet: every UncertainReal needs a name")
                 items[v.name] = v

@@ -134,3 +134,52 @@ def test_design_reproduces_example1_L():
     g = tuning.design_first_order(1.5, 0.009666)
     assert (g.kp, g.kd) == (3.0, 1.0)
     assert g.L == pytest.approx(50.0, rel=1e-3)
+
+
+def test_z_bound_needs_m2_above_rbar_and_guaranteed_bound_falls_back_to_m2():
+    g = EX1.replace(M2=1.0)
+    with pytest.raises(ValueError, match="M2 = 1 must exceed r_bar = 1.5"):
+        tuning.z_bound(g, 1.5)
+    # |S_M2[z]| <= M2 always, so the y bound still exists
+    expected = g.gamma.inverse((1.0 + 1.5) / g.kp) / g.L
+    assert tuning.guaranteed_bound(g, 1.5) == pytest.approx(expected)
+
+
+def test_second_order_ratio_k_is_scaled_by_b_low():
+    """In (25) the z equation has no b: the (14b) ratio is kd/(b_low*kp)."""
+    L = 60.0
+    g = rp.RobustPIGains(5, 1, L, 3, 2.78, rp.Gamma(rp.ARCTAN, L, 1 / L**2, 0.5))
+    plain = tuning.check_conditions(g, 2.7)
+    scaled = tuning.check_conditions(g, 2.7, b_low=0.6)
+    y_m = tuning.coarse_bound(g)
+    extra = 2 * g.k * y_m * (1 / 0.6 - 1)
+    assert scaled.checks[1].rhs - plain.checks[1].rhs == pytest.approx(extra)
+    assert scaled.checks[1].margin == pytest.approx(0.0745, abs=5e-4)
+    assert tuning.effective_k(g, 0.6) == pytest.approx(0.2 / 0.6)
+    d = tuning.design_first_order(1.0, 0.01, b_low=0.5)
+    assert d.kd == pytest.approx(d.kp * (1 / 3) * 0.5)
+    assert tuning.check_conditions(d, 1.0, b_low=0.5).ok
+
+
+def test_more_bad_inputs():
+    with pytest.raises(ValueError, match="beyond what gamma reaches"):
+        EX1.gamma.inverse(1e300)
+    with pytest.raises(ValueError, match="rho_b"):
+        tuning.check_vanishing(EX1, 3.0, 1.0)
+    with pytest.raises(ValueError, match="delta"):
+        tuning.check_vanishing(EX1, np.abs, 1.0, delta=-1.0)
+    with pytest.raises(ValueError, match="'n'"):
+        tuning.check_vanishing(EX1, np.abs, 1.0, n=1)
+    with pytest.raises(ValueError, match="y_range"):
+        tuning.check_vanishing(EX1, np.abs, (1.0, 2.0, 3.0))
+    with pytest.raises(ValueError, match="not an UncertainReal"):
+        rp.UncertainSet({"a": 1.0})
+    with pytest.raises(ValueError, match="'name'"):
+        rp.plants.first_order(lambda y, t, p: 0 * y, name="")
+    with pytest.raises(ValueError, match="rho_u"):
+        rp.controllers.robust_pi(EX1, rho_u=lambda y: -1 + 0 * y)
+    t = np.linspace(0, 1, 11)
+    x = np.exp(-t)
+    x[-1] = np.nan
+    with pytest.raises(ValueError, match="'x'"):
+        rp.metrics.reaching_time(t, x, 0.01)

@@ -109,6 +109,10 @@ def cascade_pi(
         def gain(sig, p):
             return p["rho0"] + p["rho1"] * state_norm(sig, CASCADE_STATES)
     else:
+        at_zero = np.asarray(rho_l(np.zeros(4)), dtype=float)
+        if not (np.all(np.isfinite(at_zero)) and np.all(at_zero > 0)):
+            raise ValueError(f"parameter 'rho_l' must be > 0; rho_l(0) = {at_zero}")
+
         def gain(sig, p):
             return rho_l(stack(*(sig[k] for k in CASCADE_STATES)))
 

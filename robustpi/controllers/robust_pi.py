@@ -6,6 +6,7 @@ from collections.abc import Callable
 from typing import Any
 
 import control as ct
+import numpy as np
 
 from ..gains import RobustPIGains
 from ._pi_block import pi_block
@@ -74,5 +75,11 @@ def robust_pi(
     """
     if rho_u is not None and not callable(rho_u):
         raise ValueError(f"parameter 'rho_u' must be callable, got {rho_u!r}")
+    if rho_u is not None:
+        at_zero = np.asarray(rho_u(np.array(0.0)), dtype=float)
+        if not (np.all(np.isfinite(at_zero)) and np.all(at_zero > 0)):
+            raise ValueError(
+                f"parameter 'rho_u' must be strictly positive (18); rho_u(0) = {at_zero}"
+            )
     gain = None if rho_u is None else (lambda sig, p: rho_u(sig["y"]))
     return pi_block(gains, name=name, surface=output_error(reference), rho_p=gain, rho_z=gain)

@@ -110,6 +110,7 @@ class EnsembleResponse:
             sysname=self.sysname,
             title=f"Ensemble sample {k} of {self.sysname}",
             issiso=len(self.output_labels) == 1 and len(self.input_labels) == 1,
+            plot_inputs=len(self.input_labels) > 0,
         )
 
     def plot(

@@ -245,10 +245,17 @@ def check_vanishing(
         ``.ok`` when (17) holds on the whole grid.
     """
     gains = _gains(gains)
+    if not callable(rho_b):
+        raise ValueError(f"parameter 'rho_b' must be callable rho_b(y), got {rho_b!r}")
+    delta = positive("delta", delta)
+    if int(n) < 4:
+        raise ValueError(f"parameter 'n' must be >= 4 grid points, got {n!r}")
     if np.ndim(y_range) == 0:
         hi = positive("y_range", y_range)
         lo = -hi
     else:
+        if np.shape(y_range) != (2,):
+            raise ValueError(f"parameter 'y_range' must be Y or (low, high), got {y_range!r}")
         lo, hi = (float(v) for v in y_range)
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
             raise ValueError(

@@ -41,7 +41,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from .._validation import finite, positive
+from .._validation import finite, nonnegative, positive
 from ..controllers.sliding_pi import FORMS
 from ..uncertainty import UncertainReal, UncertainSet
 from .bounds import DEFAULT_DELTA, _gains, coarse_bound, guaranteed_bound, ultimate_bound
@@ -261,12 +261,16 @@ def estimate_rbar(
     ddr = pts.get("ddr", np.zeros(n))
     params = dict(plant.params) | {k: pts[k] for k in unc.names}
     ones = np.ones((1, n))
+    if int(n_times) < 1 or int(n_samples) < 0:
+        raise ValueError(
+            f"parameters 'n_times' >= 1 and 'n_samples' >= 0 needed, got {n_times}, {n_samples}"
+        )
     if callable(rho_l):
         gain = np.broadcast_to(np.asarray(rho_l(e1, e2, {"lam": lam}), dtype=float), (n,))
     else:
-        k_b, k_a = (float(v) for v in rho_l)
+        k_b, k_a = positive("rho_l: k_b", rho_l[0]), nonnegative("rho_l: k_a", rho_l[1])
         gain = k_b + lam * np.abs(e2) + k_a * np.hypot(x[0], x[1])
-    if np.any(gain <= 0):
+    if not np.all(np.isfinite(gain)) or np.any(gain <= 0):
         raise ValueError("rho_l must be > 0 on the region")
     worst_val, worst_at = -np.inf, None
     for t in np.linspace(t0, t1, int(n_times)):
@@ -283,6 +287,8 @@ def estimate_rbar(
         if val[i] > worst_val:
             worst_val = float(val[i])
             worst_at = {"t": float(t)} | {k: float(pts[k][i]) for k in names}
+    if worst_at is None or not np.isfinite(worst_val):
+        raise ValueError(f"the lumped term is not finite on the region (got {worst_val})")
     what = "p of (25)" if form == "paper23" else "q (S_M2[z] not scaled by rho_l)"
     notes = [
         "assumption: the plant is affine in u, dx2/dt = f(x, t) + b*u (checked)",
