@@ -63,7 +63,7 @@ RBAR = 0.5
 """The lumped bound r_bar of (31) (the paper's 1/k with k = 2)."""
 
 GAINS = RobustPIGains(kp=2.0, kd=0.4, L=50.0, M1=2.0, M2=1.2, gamma=Gamma(ARCTAN, 1.0, 1.0, 0.5))
-"""Robust PI gains; (14) holds with r_bar = 0.5 (margins 1.3 and 0.66)."""
+"""Robust PI gains; (14) holds with r_bar = 0.5 (margins +2.30 and +0.69)."""
 
 X0 = (3.0, -1.0, -2.0, 1.0)
 """Initial state x(0); ||q(0)|| = 3.74 lies outside the q bound."""

@@ -114,6 +114,25 @@ def system(gains: RobustPIGains = GAINS, form: str = "example") -> ct.Interconne
     return sys
 
 
+def lumped_along(resp: ct.TimeResponseData, params: dict[str, float]) -> np.ndarray:
+    """The lumped term q = (lam*e2 + f(x, t) + (b - 1)*ddx_r)/b along a simulated run.
+
+    q is what the integral state of the Sec. 3.3 controller has to cancel
+    (:func:`robustpi.tuning.estimate_rbar`, ``form="example"``); along a run,
+    x1 and ddx_r = -x_r are evaluated jointly, unlike a box of operating points.
+    """
+    plant = plants.pendulum_dc_motor()
+    p = dict(plant.params) | {k: v for k, v in params.items() if k in plant.params}
+    x1, x2, dr = (resp.outputs[resp.output_labels.index(s)] for s in ("x1", "x2", "dr"))
+    t = resp.time
+    ref = reference.sinusoid(**REFERENCE, order=2)
+    ddr = np.array([ref.outfcn(tk, [], [], ref.params)[2] for tk in t])
+    x = np.stack([x1, x2])
+    f = np.array([plant.updfcn(tk, x[:, k], [0.0], p)[1] for k, tk in enumerate(t)])
+    b = np.array([plant.updfcn(tk, x[:, k], [1.0], p)[1] for k, tk in enumerate(t)]) - f
+    return (LAM * (x2 - dr) + f + (b - 1.0) * ddr) / b
+
+
 def plant_cases() -> dict[str, dict[str, float]]:
     """Params overrides for the nominal plant and the four corners of the box."""
     unc = plants.pendulum_dc_motor().uncertainty
@@ -284,9 +303,17 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
             f"[{label}] max |e1| for t >= {T_END / 2:g} s", "|e1| <= sigma_bar",
             m["max_e1_tail"], m["max_e1_tail"] <= sigma_bar / LAM, "<= sigma_bar/lam"))
     comparisons.append(PaperComparison(
-        "(14b) with r_bar = sup|q| estimated over the sliding region", "not derived (2.7 stated)",
+        "(14b) with r_bar = sup|q| over an independent box of (x1, x2, ddx_r)",
+        "not derived (2.7 stated)",
         f"r_bar ~ {est:.3g}, (14b) margin {cond_est.checks[1].margin:+.3g}", not cond_est.ok,
-        "fails: 2.7 is not a bound of the lumped term (NOTES.md item 3)"))
+        "fails (an overestimate: on the trajectory x1 and ddx_r are not independent)"))
+    q_peak = max(float(np.max(np.abs(lumped_along(responses[label], prm))))
+                 for label, prm in plant_cases().items())
+    cond_run = tuning.check_conditions(GAINS, q_peak, b_low=B_LOW)
+    comparisons.append(PaperComparison(
+        "(14b) with r_bar = max |q| along the five simulated runs", "not derived (2.7 stated)",
+        f"r_bar ~ {q_peak:.3g}, (14b) margin {cond_run.checks[1].margin:+.3g}",
+        q_peak > RBAR, "> 2.7: the stated r_bar does not bound the lumped term (NOTES.md item 3)"))
     rows = [
         f"{label:<26} {m['t_sigma']:>8.3f} {m['max_e1_after']:>12.4g} {m['t_e1_settle']:>9.3f} "
         f"{m['t_e1_band']:>9.3f} {m['max_sigma_tail']:>12.4g}"

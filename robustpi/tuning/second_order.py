@@ -22,10 +22,13 @@ dw/dt = -k*rho_l*w + dp/dt (k = kd/kp), i.e. w is p through a first-order
 high-pass filter of corner a = k*rho_l, and |sigma| <= sigma_bar exactly when
 |w| <= r_bar. Hence (checked by simulation in tests/test_second_order.py):
 
-* p = p0 + p1*sin(omega*t + phi) with |p0| + |p1| <= r_bar (any omega):
+* p = p0 + p1*sin(omega*t + phi) with |p0| + |p1| <= r_bar:
   ultimately |w| <= |p1|*omega/sqrt(omega^2 + a^2) < r_bar, so sigma_bar holds
   after the integral transient (about exp(-a*t); before it, a few per cent of
-  overshoot are possible);
+  overshoot are possible) -- approximately: the quasi-steady argument ignores
+  the fast mode, and near omega0 = sqrt(kd*L*gamma'(0)) (linearised, the
+  transfer from p to sigma peaks at exactly 1/(kp*L*gamma'(0)) there) a
+  sinusoid of amplitude r_bar overshoots sigma_bar by up to about 0.5 %;
 * p slowly varying, |dp/dt| < a*r_bar: |w| <= r_bar is invariant;
 * p switching between -r_bar and +r_bar after z has converged (admissible
   under (22)): w reaches about 2*r_bar and sigma leaves the sigma_bar strip by
@@ -134,7 +137,7 @@ def sliding_bounds(
     values["|e2| ultimate bound 2*sigma_bar"] = 2.0 * sigma_bar
     notes = [
         "sigma_bar (16) is reached when the integral state cancels p, |S_M2[z] + p| <= r_bar: "
-        "p constant plus one sinusoid (any frequency) or slowly varying, |dp/dt| < "
+        "p constant plus one sinusoid (to within ~0.5 %) or slowly varying, |dp/dt| < "
         "k*min(rho_l)*r_bar; for p switching between -r_bar and +r_bar only the "
         "'any admissible p(t)' bound holds (module docstring, tests/test_second_order.py).",
     ]
