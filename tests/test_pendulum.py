@@ -121,6 +121,6 @@ def test_example2_run_reproduces_figure2(tmp_path):
     result = example2.run(tmp_path)
     assert result.passed, [c for c in result.comparisons if not c.passed]
     assert len(result.figures) == 1 and result.figures[0].stat().st_size > 50_000
-    assert len(result.comparisons) == 3 + 3 * 5 + 1
+    assert len(result.comparisons) == 3 + 3 * 5 + 2  # + the two r_bar estimates
     assert result.data["convergence"] < 1e-3 * result.data["sigma_bar"]
     assert "t_sigma" in result.report
