@@ -156,7 +156,7 @@ def test_second_order_ratio_k_is_scaled_by_b_low():
     assert scaled.checks[1].rhs - plain.checks[1].rhs == pytest.approx(extra)
     assert scaled.checks[1].margin == pytest.approx(0.0745, abs=5e-4)
     assert tuning.effective_k(g, 0.6) == pytest.approx(0.2 / 0.6)
-    d = tuning.design_first_order(1.0, 0.01, b_low=0.5)
+    d = tuning.design_first_order(1.0, 0.01, k=1 / 3, b_low=0.5)
     assert d.kd == pytest.approx(d.kp * (1 / 3) * 0.5)
     assert tuning.check_conditions(d, 1.0, b_low=0.5).ok
 
@@ -183,3 +183,10 @@ def test_more_bad_inputs():
     x[-1] = np.nan
     with pytest.raises(ValueError, match="'x'"):
         rp.metrics.reaching_time(t, x, 0.01)
+
+
+@pytest.mark.parametrize("rbar", [1e-3, 1.5, 1e3])
+def test_default_k_scales_with_rbar_so_small_and_large_designs_exist(rbar):
+    g = tuning.design_first_order(rbar, 0.01, delta=1e-6 * rbar)
+    assert g.k == pytest.approx(rbar / 4.5)
+    assert tuning.check_conditions(g, rbar, 1e-6 * rbar).ok

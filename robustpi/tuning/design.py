@@ -22,7 +22,7 @@ def design_first_order(
     beta1: float = 1.0,
     kappa: float = 0.5,
     kp: float | None = None,
-    k: float = 1.0 / 3.0,
+    k: float | None = None,
     margin: float = 0.1,
     delta: float = DEFAULT_DELTA,
     b_low: float = 1.0,
@@ -41,9 +41,14 @@ def design_first_order(
        sensitive to small errors in r_bar.
     3. **L** solves (16) exactly for the requested bound:
        kp*gamma(L*y_bar) = r_bar  =>  L = gamma^-1(r_bar/kp) / y_bar.
-    4. **kd = k*kp**, with the ratio k of (8) given (default 1/3 as in
-       Example 1). A larger k makes the integral state follow a varying
-       perturbation faster (which is what keeps |S_M2[z] + rho| small, see
+    4. **kd = k*kp**, with the ratio k of (8) given, by default
+       k = r_bar/4.5 (1/3 at Example 1's r_bar = 1.5). k has units of 1/s:
+       under a change of time scale t -> t/c the design maps onto itself
+       when r_bar, kp and k scale with c (kd with c^2), so k is chosen in
+       proportion to r_bar; a fixed k would make small-r_bar designs
+       infeasible through the 2*k*y_M term of (14b). A larger k makes the
+       integral state follow a varying perturbation faster (which is what
+       keeps |S_M2[z] + rho| small, see
        :func:`~robustpi.tuning.guaranteed_bound`) but raises the M2 that
        (14b) demands through 2*k*y_M.
     5. **M2 and M1** meet (14) with a relative slack ``margin``::
@@ -64,8 +69,8 @@ def design_first_order(
         The shaping function gamma of (4).
     kp : float, optional
         Proportional gain; default 2*r_bar.
-    k : float, default 1/3
-        Ratio kd/kp.
+    k : float, optional
+        Ratio kd/kp; default r_bar/4.5.
     margin : float, default 0.1
         Relative slack on both inequalities of (14).
     delta : float
@@ -90,7 +95,7 @@ def design_first_order(
     """
     rbar = positive("rbar", rbar)
     ybar = positive("ybar", ybar)
-    k = positive("k", k)
+    k = rbar / 4.5 if k is None else positive("k", k)
     margin = positive("margin", margin)
     delta = positive("delta", delta)
     b_low = positive("b_low", b_low)
