@@ -570,3 +570,33 @@ def test_report_marks_failures_and_escapes_html(tmp_path):
     html = page.read_text()
     assert "<script>" not in html and "&lt;script&gt;" in html
     assert "missing figure" in html
+
+
+@pytest.mark.parametrize(
+    "expression, message",
+    [
+        ('"sin(t, y, y)"', "fails at a nominal point"),
+        ('"a/0"', "ZeroDivisionError"),
+        ('"9**9**9**9"', "OverflowError"),
+    ],
+)
+def test_spec_expressions_that_cannot_be_evaluated_exit_2(tmp_path, expression, message):
+    spec = (SPECS / "first_order.toml").read_text(encoding="utf-8")
+    spec = "\n".join(
+        f"rho = {expression}" if line.startswith("rho =") else line for line in spec.splitlines()
+    )
+    path = tmp_path / "bad.toml"
+    path.write_text(spec, encoding="utf-8")
+    proc = subprocess.run([sys.executable, "-m", "robustpi.cli", "design", str(path), "--out",
+                           str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert "plant.rho" in proc.stderr and message in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_non_utf8_spec_exits_2(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_bytes(b"\xff\xfe")
+    proc = subprocess.run([sys.executable, "-m", "robustpi.cli", "design", str(path)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "UTF-8" in proc.stderr and "Traceback" not in proc.stderr

@@ -76,7 +76,14 @@ def design_gains(spec: Spec) -> RobustPIGains:
     d = spec.design
     if spec.gains is not None:
         gamma = Gamma(d.alpha, d.beta0, d.beta1, d.kappa)
-        return RobustPIGains(gamma=gamma, **spec.gains)
+        gains = RobustPIGains(gamma=gamma, **spec.gains)
+        try:
+            tuning.ultimate_bound(gains, spec.rbar)
+        except ValueError as err:
+            raise DesignError(
+                f"the [gains] table cannot meet r_bar = {spec.rbar:g}: {err}"
+            ) from None
+        return gains
     try:
         return tuning.design_first_order(spec.rbar, spec.ybar, **d.options(),
                                          b_low=_b_low(spec))

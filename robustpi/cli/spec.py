@@ -206,7 +206,24 @@ def compile_expression(text: Any, allowed: set[str], key: str) -> Expression:
             key, f"expression {text!r} uses a construct that is not allowed "
             f"({type(node).__name__}); only numbers, names, + - * / ** % and function calls"
         )
+    # integer literals become floats, so 9**9**9**9 overflows at once instead of
+    # computing a huge integer
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant) and type(node.value) is int:
+            node.value = float(node.value)
     return Expression(text, frozenset(used), compile(tree, f"<{key}>", "eval"))
+
+
+def _trial(expr: Expression, key: str, values: dict[str, Any]) -> None:
+    """Evaluate ``expr`` once at a nominal point; a failure is the spec's error."""
+    try:
+        with np.errstate(divide="raise", invalid="raise", over="raise"):
+            out = np.asarray(expr(**values), dtype=float)
+    except Exception as err:  # noqa: BLE001 - any failure of the user's expression
+        raise SpecError(key, f"expression {expr.text!r} fails at a nominal point "
+                        f"{values}: {type(err).__name__}: {err}") from None
+    if not np.all(np.isfinite(out)):
+        raise SpecError(key, f"expression {expr.text!r} is not finite at a nominal point {values}")
 
 
 _REQUIRED = object()
@@ -486,8 +503,18 @@ def parse_spec(data: Mapping[str, Any], source: Path | None = None) -> Spec:
     else:
         rho = compile_expression(plant.raw("rho"), {*states, "t", *params}, plant.key("rho"))
     initial = {s: plant.number(f"{s}0", 0.0) for s in states}
+    nominal = {k: (v.nominal() if isinstance(v, UncertainReal) else v) for k, v in params.items()}
+    point = {s: 0.1 for s in states} | {"t": 0.5} | nominal
+    if kind == "cascade":
+        _trial(rho, plant.key("f"), {k: v for k, v in point.items() if k in rho.names})
+        for d, expr in disturbances.items():
+            _trial(expr, plant.key(d), {k: v for k, v in point.items() if k in expr.names})
+    else:
+        _trial(rho, plant.key("rho"), {k: v for k, v in point.items() if k in rho.names})
     b = None
     if kind == "second_order":
+        if "b" in params:
+            raise SpecError(params_t.key("b"), "the input gain is plant.b, not a parameter of rho")
         b = parse_uncertain(plant.key("b"), plant.raw("b"))
         b_low = b.low if isinstance(b, UncertainReal) else b
         if b_low <= 0:
@@ -558,6 +585,8 @@ def parse_spec(data: Mapping[str, Any], source: Path | None = None) -> Spec:
     if n_points < 10:
         raise SpecError(ver.key("n_points"), f"must be at least 10, got {n_points}")
     samples = ver.number("samples", 0, integer=True, nonnegative=True)
+    if samples > 100_000:
+        raise SpecError(ver.key("samples"), f"at most 100000 random plants, got {samples:g}")
     seed = ver.number("seed", 0, integer=True, nonnegative=True)
     ver.finish()
     top.finish()
@@ -583,6 +612,8 @@ def load_spec(path: str | Path) -> Spec:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise SpecError("<file>", f"cannot read {path}: {err.strerror}") from None
+    except UnicodeDecodeError as err:
+        raise SpecError("<file>", f"{path} is not UTF-8 text: {err.reason}") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
