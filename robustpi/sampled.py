@@ -37,6 +37,7 @@ from scipy.integrate import solve_ivp
 from ._validation import finite, positive
 from .discontinuous import connect_by_name
 from .integrators import fixed_step
+from .simulation import BLOWUP
 
 __all__ = ["SampledController", "sampled", "simulate_sampled"]
 
@@ -301,6 +302,14 @@ def simulate_sampled(
         R[:, i] = [rv[k] for k in ref_labels]
         U[:, i] = uc
 
+    scale = BLOWUP * max(1.0, float(np.max(np.abs(x), initial=0.0)))
+
+    def blowup(t: float, xs: np.ndarray) -> float:
+        """Terminal event: a finite escape stops LSODA instead of stalling it."""
+        return scale - float(np.max(np.abs(xs)))
+
+    blowup.terminal = True  # type: ignore[attr-defined]
+
     uc = np.zeros(ctrl.noutputs)
     for k in range(K + 1):
         tk = k * Ts
@@ -320,11 +329,11 @@ def simulate_sampled(
             sol = solve_ivp(
                 lambda t, xs, up=up: f(t, xs, up), (tk, tk + Ts), x, method="LSODA",
                 t_eval=tk + h * np.arange(1, sub + 1), rtol=1e-10, atol=1e-12,
+                events=blowup,
             )
-            if not sol.success:
-                raise RuntimeError(
-                    f"plant integration failed on [{tk:g}, {tk + Ts:g}]: {sol.message}"
-                )
+            if not sol.success or sol.status == 1:
+                reason = "the state diverged" if sol.status == 1 else sol.message
+                raise RuntimeError(f"plant integration failed on [{tk:g}, {tk + Ts:g}]: {reason}")
             for j in range(1, sub):
                 record(i0 + j, tk + j * h, sol.y[:, j - 1], uc, xc)
             x = sol.y[:, -1].copy()

@@ -156,3 +156,14 @@ def test_sampled_robust_pi_needs_Ts_times_its_slope_below_about_2():
                    metrics.chattering(r, "u", after=3.0))
     assert out[0.01][0] <= ybar and out[0.01][1] < 1.0
     assert out[0.02][0] > ybar and out[0.02][1] > 100.0
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.parametrize("plant_method", ["rk4", "lsoda"])
+def test_finite_escape_raises_instead_of_stalling(plant_method):
+    """y' = u + y^2 from y = 5 escapes in finite time; both plant integrators must raise."""
+    gains = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    plant = rp.plants.first_order(lambda y, t, p: p["c"] * y**2, params={"c": 1.0})
+    ctrl = rp.controllers.robust_pi(gains)
+    with pytest.raises(RuntimeError, match="diverged"):
+        rp.simulate_sampled(plant, rp.sampled(ctrl, 0.01), 3.0, 5.0, plant_method=plant_method)
