@@ -38,7 +38,7 @@ from ..uncertainty import UncertainReal, uncertain_parameters
 from .report import Section, write_report
 from .spec import Spec
 
-__all__ = ["DesignError", "DesignOutcome", "run_design", "design_gains", "closed_loop"]
+__all__ = ["DesignError", "DesignOutcome", "run_design", "design_gains", "spec_loop"]
 
 
 class DesignError(RuntimeError):
@@ -167,7 +167,7 @@ def _cascade_fns(spec: Spec) -> tuple[Callable[..., Any], ...]:
     return f, d1, d2
 
 
-def closed_loop(
+def spec_loop(
     spec: Spec, gains: RobustPIGains, parts: dict[str, Any] | None = None
 ) -> ct.InterconnectedSystem:
     """The closed loop of the spec, with an optional sinusoidal reference.
@@ -303,9 +303,6 @@ def _simulate_all(spec: Spec, loop: Any, points: list[dict[str, float]], show: b
 
 def _figure(spec: Spec, runs: list[dict[str, Any]], labels: list[str], bands: dict[str, float],
             path: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
     has_q = "q" in runs[0]
@@ -496,7 +493,7 @@ def run_design(spec: Spec, out_dir: Path | str, *, show_progress: bool = True) -
                             conditions.values | {"lams": repr(parts["lams"]),
                                                  "rho_l": repr(parts["rho_l"])},
                             [*conditions.notes, *lyap.notes])
-    loop = closed_loop(spec, gains, parts)
+    loop = spec_loop(spec, gains, parts)
     points, labels = _points(loop, spec)
     runs = _simulate_all(spec, loop, points, show_progress, parts)
     verification, bands = _verify(spec, gains, runs, labels, parts)

@@ -239,6 +239,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``robustpi`` console script; returns the exit code."""
+    import matplotlib
+
+    matplotlib.use("Agg")  # the command writes files; it never opens a window
     args = build_parser().parse_args(argv)
     return args.func(args)
 

@@ -14,7 +14,10 @@ from ..gains import RobustPIGains
 from ._pi_block import pi_block
 from .surfaces import CASCADE_STATES, cascade_variable, state_norm
 
-__all__ = ["cascade_pi"]
+__all__ = ["cascade_pi", "CASCADE_FORMS"]
+
+CASCADE_FORMS = ("cancel", "printed")
+"""The two forms of (32) :func:`cascade_pi` builds."""
 
 
 
@@ -82,8 +85,8 @@ def cascade_pi(
     >>> ctrl.input_labels, ctrl.output_labels, ctrl.state_labels
     (['x1', 'x2', 'x3', 'x4'], ['u'], ['z'])
     """
-    if form not in ("cancel", "printed"):
-        raise ValueError(f"parameter 'form' must be 'cancel' or 'printed', got {form!r}")
+    if form not in CASCADE_FORMS:
+        raise ValueError(f"parameter 'form' must be one of {CASCADE_FORMS}, got {form!r}")
     surface = cascade_variable(lams, cancel=form == "cancel")
     extra: dict[str, Any] = {}
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["PaperComparison", "ExampleResult"]
+__all__ = ["PaperComparison", "ExampleResult", "output_dir", "save_figure"]
 
 
 @dataclass(frozen=True)
@@ -70,3 +70,19 @@ class ExampleResult:
         lines += [f"figure: {path}" for path in self.figures]
         lines += [f"file: {v}" for v in self.data.values() if isinstance(v, Path)]
         return "\n".join(lines)
+
+
+def output_dir(out_dir: Path | str) -> Path:
+    """The folder a reproduction writes to, created if needed."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def save_figure(fig: Any, path: Path, dpi: int = 130) -> Path:
+    """Save ``fig`` as PNG and close it (reproductions make many figures)."""
+    import matplotlib.pyplot as plt
+
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path

@@ -23,6 +23,9 @@ def script_main(
         "--out", type=Path, default=Path("out"), help="output folder (default: out)"
     )
     args = parser.parse_args(argv)
+    import matplotlib
+
+    matplotlib.use("Agg")  # the scripts write PNGs; they never open a window
     result = run(args.out)
     print(result.summary())
     return 0 if result.passed else 1

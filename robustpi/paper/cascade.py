@@ -28,7 +28,7 @@ from .. import controllers, plants, simulation, tuning
 from ..gains import RobustPIGains
 from ..nonlinearities import ARCTAN, Gamma
 from ..tuning.lyapunov import CascadeRho
-from ._result import ExampleResult, PaperComparison
+from ._result import ExampleResult, PaperComparison, output_dir, save_figure
 
 __all__ = [
     "KAPPA",
@@ -318,13 +318,7 @@ def claims_figure(switching, floors):
 
 def run(out_dir: Path | str = "out") -> ExampleResult:
     """Design, simulate, plot and check the Sec. 3.2 cascade (Proposition 4)."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(out_dir)
     des = design()
     sys = system(des)
     resp = simulate(sys)
@@ -341,8 +335,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
     u_max = float(np.max(np.abs(resp.outputs[4])))
     fig, _ = figure(resp, des)
     path = out / "cascade_prop4.png"
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    save_figure(fig, path, dpi=130)
     sup = tuning.lyapunov_check(tuning.design_lambdas(0.0), 0.0)
     sup_kappa = min(sup["kappa_max"], sup["kappa_max (35')"])
 
@@ -361,8 +354,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
     }
     fig2, _ = claims_figure(switching, floors)
     path2 = out / "cascade_claims.png"
-    fig2.savefig(path2, dpi=130)
-    plt.close(fig2)
+    save_figure(fig2, path2, dpi=130)
     floor = D1_BAR / (1.0 + KAPPA)
     floor_ok = all(floor_late[(L, D1_BAR)] >= floor for L in (50.0, 500.0))
     scale = peak_late[(50.0, 0.0)] / peak_late[(500.0, 0.0)]

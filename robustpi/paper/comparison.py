@@ -59,7 +59,7 @@ from ..gains import RobustPIGains
 from ..sampled import sampled, simulate_sampled
 from . import cascade as cascade_example
 from . import example1, example2
-from ._result import ExampleResult, PaperComparison
+from ._result import ExampleResult, PaperComparison, output_dir, save_figure
 
 __all__ = ["SETTINGS", "Case", "cases", "simulate_case", "table", "run"]
 
@@ -364,13 +364,7 @@ def _figure(case: Case, runs: dict[tuple[str, str], ct.TimeResponseData | None],
 
 def run(out_dir: Path | str = "out") -> ExampleResult:
     """Simulate every case, controller and setting; write figures and out/comparison.md."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(out_dir)
     sections = [
         "# Robust PI versus sliding-mode and linear baselines",
         "",
@@ -398,8 +392,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
         sections += [f"- {n}" for n in case.notes] + ["", table(case, results), ""]
         fig = _figure(case, runs, window=0.5)
         path = out / f"comparison_u_{case.key}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        save_figure(fig, path, dpi=110)
         figures.append(path)
         sections += [f"![u(t), {case.title}]({path.name})", ""]
 

@@ -22,7 +22,7 @@ from .. import controllers, plants, reference, simulation, tuning
 from ..gains import RobustPIGains
 from ..metrics import reaching_time
 from ..nonlinearities import ARCTAN, Gamma
-from ._result import ExampleResult, PaperComparison
+from ._result import ExampleResult, PaperComparison, output_dir, save_figure
 
 __all__ = ["GAINS", "RBAR", "Y0", "system", "simulate", "figure", "run", "rho"]
 
@@ -121,13 +121,7 @@ def figure(resp: ct.TimeResponseData, gains: RobustPIGains = GAINS, rbar: float 
 
 def run(out_dir: Path | str = "out") -> ExampleResult:
     """Reproduce Example 1: design report, simulation, Figure 1, comparisons."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(out_dir)
     report = tuning.check_conditions(GAINS, RBAR)
     lumped = tuning.check_conditions(GAINS, 2.0)
     resp = simulate()
@@ -139,8 +133,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
     peak_after = float(np.max(np.abs(e[after])))
     fig, _ = figure(resp)
     path = out / "example1_first_order.png"
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    save_figure(fig, path, dpi=130)
 
     try:
         tuning.coarse_bound(GAINS, "paper")

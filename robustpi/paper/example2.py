@@ -45,7 +45,7 @@ from .. import controllers, plants, reference, simulation, tuning
 from ..gains import RobustPIGains
 from ..metrics import reaching_time
 from ..nonlinearities import ARCTAN, Gamma
-from ._result import ExampleResult, PaperComparison
+from ._result import ExampleResult, PaperComparison, output_dir, save_figure
 
 __all__ = [
     "GAINS",
@@ -249,13 +249,7 @@ def figure(responses: dict[str, ct.TimeResponseData], sigma_bar: float):
 
 def run(out_dir: Path | str = "out") -> ExampleResult:
     """Reproduce Example 2: bounds, five simulations, Figure 2, comparisons."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(out_dir)
     bounds = tuning.sliding_bounds(GAINS, RBAR, LAM, b_low=B_LOW)
     sigma_m = tuning.coarse_bound(GAINS, "paper")
     sigma_bar = tuning.ultimate_bound(GAINS, RBAR)
@@ -281,8 +275,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
 
     fig, _ = figure(responses, sigma_bar)
     path = out / "example2_pendulum_dc_motor.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
 
     comparisons = [
         PaperComparison.close("sigma_M (27), paper formula", "68e-4", 6.8e-3, sigma_m, 0.01),

@@ -36,6 +36,7 @@ import scipy.linalg
 import scipy.optimize
 
 from .._validation import check_shape, finite, nonnegative, positive, real_array
+from ..controllers.cascade_pi import CASCADE_FORMS
 from .report import Check, Report
 
 __all__ = [
@@ -556,8 +557,8 @@ def cascade_rho(
     d2_bar = nonnegative("d2_bar", d2_bar)
     rbar = positive("rbar", rbar)
     rho0_min = nonnegative("rho0_min", rho0_min)
-    if form not in ("cancel", "printed"):
-        raise ValueError(f"parameter 'form' must be 'cancel' or 'printed', got {form!r}")
+    if form not in CASCADE_FORMS:
+        raise ValueError(f"parameter 'form' must be one of {CASCADE_FORMS}, got {form!r}")
     rho0 = max((d2_bar + lam[1] * d1_bar) / rbar, rho0_min)
     if rho0 <= 0:
         raise ValueError(
