@@ -19,6 +19,7 @@ from typing import Any
 import control as ct
 
 from .._params import local, namespaced, stack
+from .._validation import declare_domains
 from .surfaces import SignalFn, Surface
 
 __all__ = ["controller_block"]
@@ -41,6 +42,7 @@ def controller_block(
     gain: SignalFn | None = None,
     discontinuous: bool = False,
     kind: str = "",
+    domains: Mapping[str, str] | None = None,
 ) -> ct.NonlinearIOSystem:
     """Assemble u = gain*law(s, x, sig, p) + ff, dx/dt = gain*rate(s, sig, p).
 
@@ -64,6 +66,10 @@ def controller_block(
         ``sys.discontinuous`` for :func:`robustpi.simulation.simulate`.
     kind : str
         Short label stored as ``sys.kind``.
+    domains : mapping of str to str, optional
+        Domains (:data:`robustpi._validation.DOMAINS`) of some unprefixed
+        params; every other param is a gain and must be ``"positive"``. The
+        simulation front door checks overrides and samples against them.
     """
     if gain is not None and not callable(gain):
         raise ValueError(f"parameter 'gain' must be callable gain(signals, p), got {gain!r}")
@@ -102,4 +108,6 @@ def controller_block(
     )
     sys.discontinuous = discontinuous
     sys.kind = kind
+    doms = {key: "positive" for key in keys} | dict(domains or {})
+    declare_domains(sys, {f"{name}.{key}": dom for key, dom in doms.items()})
     return sys

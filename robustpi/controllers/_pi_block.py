@@ -31,6 +31,7 @@ def pi_block(
     rho_p: SignalFn | None = None,
     rho_z: SignalFn | None = None,
     extra_params: Mapping[str, Any] | None = None,
+    domains: Mapping[str, str] | None = None,
 ) -> ct.NonlinearIOSystem:
     """Build a robust PI block: u = -kp*rho_p*S_M1[gamma(L*s)] + rho_z*S_M2[z] + ff.
 
@@ -47,6 +48,10 @@ def pi_block(
         -kd*rho_p*S_M1[gamma(L*s)].
     extra_params : mapping, optional
         Additional block params (namespaced like the gains).
+    domains : mapping of str to str, optional
+        Domains of the extra params that are not positive gains (see
+        :func:`~robustpi.controllers._block.controller_block`); gamma's
+        ``beta1`` is nonnegative, every other gain positive.
     """
     if not isinstance(gains, RobustPIGains):
         raise ValueError(f"parameter 'gains' must be a RobustPIGains, got {gains!r}")
@@ -66,6 +71,7 @@ def pi_block(
         state="z",
         values=gains.as_params() | dict(extra_params or {}),
         kind="robust_pi",
+        domains={"beta1": "nonnegative"} | dict(domains or {}),
     )
     sys.gains = gains
     return sys

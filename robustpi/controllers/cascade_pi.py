@@ -9,7 +9,7 @@ import control as ct
 import numpy as np
 
 from .._params import stack
-from .._validation import nonnegative
+from .._validation import declare_constraint, nonnegative
 from ..gains import RobustPIGains
 from ._pi_block import pi_block
 from .surfaces import CASCADE_STATES, cascade_variable, state_norm
@@ -120,7 +120,13 @@ def cascade_pi(
             return rho_l(stack(*(sig[k] for k in CASCADE_STATES)))
 
     sys = pi_block(
-        gains, name=name, surface=surface, rho_p=gain, rho_z=gain, extra_params=extra
+        gains, name=name, surface=surface, rho_p=gain, rho_z=gain, extra_params=extra,
+        domains={"rho1": "nonnegative"},
+    )
+    keys = tuple(f"{name}.lam{i}" for i in (1, 2, 3))
+    declare_constraint(
+        sys, keys, lambda v: v[keys[1]] * v[keys[2]] > v[keys[0]],
+        "lam2*lam3 > lam1 (A_lam of (33)-(34) Hurwitz)",
     )
     sys.lams = np.array([surface.params[f"lam{i}"] for i in (1, 2, 3)])
     sys.form = form

@@ -158,6 +158,7 @@ def sliding_pi(
         rho_p=gain,
         rho_z=gain if form == "paper23" else None,
         extra_params=extra,
+        domains={key: "finite" for key in (params or {})} | {"k_a": "nonnegative"},
     )
     sys.form = form
     return sys
