@@ -18,8 +18,10 @@ from . import (
     uncertainty,
 )
 from .gains import RobustPIGains
+from .interconnection import interconnect
 from .nonlinearities import ALGEBRAIC, ARCTAN, TANH, Gamma, Sigmoid, sat
 from .sampled import SampledController, sampled, simulate_sampled
+from .simulation import simulate
 from .uncertainty import UncertainReal, UncertainSet
 
 __version__ = "0.1.0"
@@ -38,12 +40,14 @@ __all__ = [
     "discontinuous",
     "display",
     "ensemble",
+    "interconnect",
     "metrics",
     "paper",
     "plants",
     "reference",
     "sampled",
     "sat",
+    "simulate",
     "simulate_sampled",
     "simulation",
     "tuning",

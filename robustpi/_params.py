@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["namespaced", "local", "stack"]
+__all__ = ["BoundParams", "local", "namespaced", "stack"]
 
 
 def namespaced(name: str, values: Mapping[str, Any]) -> dict[str, Any]:
@@ -30,8 +30,29 @@ def namespaced(name: str, values: Mapping[str, Any]) -> dict[str, Any]:
     return {f"{name}.{key}": value for key, value in values.items()}
 
 
+class BoundParams(dict):
+    """A params dict that the simulation engine does not change during a run.
+
+    :func:`local` caches each block's un-namespaced view of it, so the block
+    functions do not rebuild a dict at every right-hand-side call.
+    """
+
+    __slots__ = ("views",)
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.views: dict[tuple[str, tuple[str, ...]], dict[str, Any]] = {}
+
+
 def local(params: Mapping[str, Any], name: str, keys: Iterable[str]) -> dict[str, Any]:
     """Read the block's own ``keys`` from a (merged) params dict, unprefixed."""
+    if type(params) is BoundParams:
+        key = (name, keys if isinstance(keys, tuple) else tuple(keys))
+        view = params.views.get(key)
+        if view is None:
+            prefix = name + "."
+            view = params.views[key] = {k: params[prefix + k] for k in key[1]}
+        return view
     prefix = name + "."
     return {key: params[prefix + key] for key in keys}
 
@@ -42,4 +63,7 @@ def stack(*components: Any) -> np.ndarray:
     Components broadcast against one another, so a block may return a
     constant component beside a sampled one.
     """
+    shapes = {np.shape(c) for c in components}
+    if len(shapes) == 1:  # the common case: no broadcasting needed
+        return np.array(components, dtype=float)
     return np.stack(np.broadcast_arrays(*[np.asarray(c, dtype=float) for c in components]))

@@ -168,5 +168,5 @@ def param_value(key: str, value: Any, domain: str, nsamples: int | None = None) 
 def _worst(vals: np.ndarray, bad: np.ndarray) -> str:
     idx = np.flatnonzero(bad)
     if vals.size == 1:
-        return f"{vals[0]!r}"
-    return f"{vals[idx[0]]!r} (sample {int(idx[0])}; {idx.size} of {vals.size} samples)"
+        return f"{float(vals[0]):g}"
+    return f"{float(vals[idx[0]]):g} (sample {int(idx[0])}; {idx.size} of {vals.size} samples)"

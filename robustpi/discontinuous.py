@@ -18,86 +18,25 @@ part is smooth). :func:`simulate_fixed_step` does this for any python-control
 system; :func:`robustpi.sampled.simulate_sampled` simulates the digital
 implementation instead.
 
-:func:`check_solver` is the guard used by :func:`robustpi.simulation.simulate`:
-blocks marked ``sys.discontinuous = True`` (the sign-based baselines of
-:mod:`robustpi.controllers.baselines`) are refused with BDF, Radau and LSODA
-and draw a warning with the explicit adaptive methods.
+:func:`robustpi.simulation.check_solver` is the guard used by
+:func:`robustpi.simulate`: loops with a block marked ``sys.discontinuous =
+True`` (the sign-based baselines of :mod:`robustpi.controllers.baselines`) are
+refused with every adaptive method. :func:`simulate_fixed_step` is the front
+door with ``method="RK4"`` and a step.
 """
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Mapping
 from typing import Any
 
 import control as ct
 import numpy as np
 
-from .integrators import fixed_step
+from .simulation import check_solver, is_discontinuous
 
-__all__ = [
-    "REFUSED_METHODS",
-    "DiscontinuityWarning",
-    "is_discontinuous",
-    "check_solver",
-    "simulate_fixed_step",
-    "closed_loop",
-    "connect_by_name",
-]
-
-REFUSED_METHODS = ("BDF", "Radau", "LSODA")
-"""Adaptive solvers that give wrong results, fail or stall on a sign() loop."""
-
-
-class DiscontinuityWarning(RuntimeWarning):
-    """An adaptive solver is used on a loop with a discontinuous block."""
-
-
-def is_discontinuous(sys: Any) -> bool:
-    """True if ``sys`` or any block inside it has ``discontinuous = True``."""
-    if getattr(sys, "discontinuous", False):
-        return True
-    return any(is_discontinuous(sub) for sub in getattr(sys, "syslist", ()) or ())
-
-
-def _discontinuous_names(sys: Any) -> list[str]:
-    names = [sys.name] if getattr(sys, "discontinuous", False) else []
-    for sub in getattr(sys, "syslist", ()) or ():
-        names += _discontinuous_names(sub)
-    return names
-
-
-def check_solver(sys: Any, method: str) -> None:
-    """Refuse or warn about an adaptive ``method`` on a discontinuous loop.
-
-    Raises
-    ------
-    ValueError
-        For BDF, Radau and LSODA (:data:`REFUSED_METHODS`).
-
-    Warns
-    -----
-    DiscontinuityWarning
-        For any other adaptive method.
-    """
-    if not is_discontinuous(sys):
-        return
-    blocks = ", ".join(_discontinuous_names(sys))
-    advice = (
-        "use robustpi.discontinuous.simulate_fixed_step (fixed-step RK4/Euler) or "
-        "robustpi.sampled.simulate_sampled"
-    )
-    if method in REFUSED_METHODS:
-        raise ValueError(
-            f"method={method!r} on a loop with discontinuous block(s) {blocks}: scipy's BDF and "
-            f"Radau report success with wrong results or fail on sign(), LSODA stalls; {advice}"
-        )
-    warnings.warn(
-        f"adaptive method {method!r} on a loop with discontinuous block(s) {blocks}: the step "
-        f"collapses at every switching and accuracy is not controlled; {advice}",
-        DiscontinuityWarning,
-        stacklevel=3,
-    )
+__all__ = ["check_solver", "closed_loop", "connect_by_name", "is_discontinuous",
+           "simulate_fixed_step"]
 
 
 def simulate_fixed_step(
@@ -110,24 +49,22 @@ def simulate_fixed_step(
     dt: float | None = None,
     method: str = "rk4",
 ) -> ct.TimeResponseData:
-    """Integrate a continuous-time system with a fixed step (RK4 or forward Euler).
+    """:func:`robustpi.simulate` with a fixed step: ``method="RK4"`` (or "Euler"), ``step=dt``.
 
     Parameters
     ----------
     sys : control.NonlinearIOSystem
-        A block or interconnection (continuous time).
+        A block or interconnection.
     timepts : array_like
-        Increasing output times; integration starts at timepts[0].
+        Increasing output times.
     initial_state : array_like
-        Initial state (a scalar is broadcast).
+        Initial state.
     inputs : array_like, default 0
-        External inputs: a scalar, an (m,) constant or an (m, len(timepts))
-        array interpolated linearly.
+        External inputs.
     params : mapping, optional
-        Parameter overrides.
+        Parameter overrides (checked as by :func:`robustpi.simulate`).
     dt : float, optional
-        Largest step; each output interval is split into equal steps no
-        longer than ``dt``. Default: the smallest output interval.
+        Largest step; default the smallest output interval.
     method : {"rk4", "euler"}
         Classical RK4 or forward Euler.
 
@@ -138,60 +75,29 @@ def simulate_fixed_step(
     Raises
     ------
     ValueError
-        For bad arguments; RuntimeError if the state becomes non-finite.
+        For bad arguments; EnsembleSimulationError (a RuntimeError) if the
+        state diverges.
+
+    Examples
+    --------
+    >>> import numpy as np, robustpi as rp
+    >>> plant = rp.plants.first_order(lambda y, t, p: 0 * y)
+    >>> loop = rp.interconnect([plant, rp.controllers.sign_smc(1.0)], inplist=[],
+    ...                        outlist=["plant.y"])
+    >>> resp = rp.discontinuous.simulate_fixed_step(loop, np.linspace(0, 1, 101), [0.5])
+    >>> bool(abs(resp.outputs[-1]) < 0.02)
+    True
     """
-    if method not in ("rk4", "euler"):
+    from .simulation import simulate
+
+    methods = {"rk4": "RK4", "euler": "Euler"}
+    if method not in methods:
         raise ValueError(f"parameter 'method' must be 'rk4' or 'euler', got {method!r}")
-    t_out = np.asarray(timepts, dtype=float)
-    if t_out.ndim != 1 or t_out.size < 2 or not np.all(np.diff(t_out) > 0):
-        raise ValueError("parameter 'timepts' must be an increasing 1-D array of >= 2 times")
-    if not sys.isctime():
-        raise ValueError(f"system {sys.name} is not continuous-time")
-    h_max = float(np.min(np.diff(t_out))) if dt is None else float(dt)
-    if not (np.isfinite(h_max) and h_max > 0):
-        raise ValueError(f"parameter 'dt' must be positive and finite, got {dt!r}")
-    n, m = sys.nstates, sys.ninputs
-    x = np.broadcast_to(np.asarray(initial_state, dtype=float), (n,)).astype(float).copy()
-    u_arr = np.asarray(inputs, dtype=float)
-    if u_arr.ndim == 2:
-        if u_arr.shape != (m, t_out.size):
-            raise ValueError(f"parameter 'inputs' must have shape ({m}, {t_out.size})")
-
-        def ufun(t):
-            return np.array([np.interp(t, t_out, row) for row in u_arr])
-    else:
-        const = np.broadcast_to(u_arr, (m,)).astype(float)
-
-        def ufun(t):
-            return const
-
-    sys._update_params(dict(params or {}))
-    rhs, out = sys._rhs, sys._out
-
-    states = fixed_step(lambda t, xs: rhs(t, xs, ufun(t)), t_out, x, h_max, method)
-    bad = np.flatnonzero(~np.all(np.isfinite(states), axis=0))
-    if bad.size:
-        raise RuntimeError(
-            f"fixed-step simulation of {sys.name} diverged at t = {t_out[bad[0]]:g}"
-        )
-    uu = np.stack([ufun(t) for t in t_out], axis=-1).reshape(m, t_out.size)
-    outputs = np.stack(
-        [out(t, states[:, i], uu[:, i]) for i, t in enumerate(t_out)], axis=-1
-    ).reshape(sys.noutputs, t_out.size)
-    return ct.TimeResponseData(
-        t_out,
-        outputs,
-        states,
-        uu,
-        output_labels=sys.output_labels,
-        state_labels=sys.state_labels,
-        input_labels=sys.input_labels,
-        sysname=sys.name,
-        params=dict(params or {}),
-        title=f"Fixed-step ({method}, h <= {h_max:g}) response of {sys.name}",
-        issiso=sys.issiso(),
-        plot_inputs=m > 0,
-    )
+    t = np.asarray(timepts, dtype=float)
+    if dt is None and t.ndim == 1 and t.size >= 2:
+        dt = float(np.min(np.diff(t)))
+    return simulate(sys, timepts, inputs, initial_state, params=params,
+                    method=methods[method], step=dt)
 
 
 def connect_by_name(
@@ -232,76 +138,53 @@ def closed_loop(
     reference: ct.NonlinearIOSystem | None = None,
     *,
     name: str = "loop",
-) -> ct.NonlinearIOSystem:
-    """The feedback loop of a strictly proper plant and a controller, as one block.
+) -> ct.InterconnectedSystem:
+    """The feedback loop of a plant and a controller, connected by signal name.
 
-    Equivalent to ``control.interconnect([reference, plant, controller],
-    inplist=[])`` with signals connected by name (:func:`connect_by_name`),
-    but evaluated directly: reference outputs, plant outputs (which must not
-    depend on u), controller output, then both update functions, once per
-    right-hand-side call. That makes fixed-step simulation of sign() loops
-    (:func:`simulate_fixed_step`) about ten times faster than through
-    ``interconnect``, whose static-I/O iteration evaluates every output
-    function several times per call.
+    ``control.interconnect([reference, plant, controller], inplist=[])`` with
+    the wiring checked first (:func:`connect_by_name`); the one engine
+    evaluates it as fast as a hand-built right-hand side.
+
+    Parameters
+    ----------
+    plant, controller : control.NonlinearIOSystem
+        The blocks; every controller input must be a plant or reference
+        output, every plant input a controller output.
+    reference : control.NonlinearIOSystem, optional
+        A stateless reference block.
+    name : str, default "loop"
+        Name of the interconnection.
 
     Returns
     -------
-    control.NonlinearIOSystem
-        No inputs; states ``<plant>_<state>`` then ``<ctrl>_<state>``;
-        outputs the plant outputs, the reference outputs and the controller
-        outputs; ``discontinuous`` copied from the controller; params of all
-        blocks merged (namespaced keys).
+    control.InterconnectedSystem
+        No inputs; outputs the plant outputs, the reference outputs and the
+        controller outputs; ``discontinuous`` copied from the controller.
+
+    Raises
+    ------
+    ValueError
+        Naming a signal without a source.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> plant = rp.plants.first_order(lambda y, t, p: 0 * y)
+    >>> loop = rp.discontinuous.closed_loop(plant, rp.controllers.sign_smc(1.0))
+    >>> loop.output_labels
+    ['y', 'u']
     """
-    u_index = connect_by_name(plant, controller, reference)
-    n, nc = plant.nstates, controller.nstates
-    ref_labels = list(reference.output_labels) if reference is not None else []
-    plant_out = list(plant.output_labels)
+    from .interconnection import interconnect
+
+    connect_by_name(plant, controller, reference)
     blocks = [plant, controller] + ([reference] if reference is not None else [])
-    merged: dict[str, Any] = {}
-    for b in blocks:
-        merged |= b.params
-    probe = np.zeros(n)
-    y0 = np.asarray(plant.outfcn(0.0, probe, np.zeros(plant.ninputs), merged), dtype=float)
-    y1 = np.asarray(plant.outfcn(0.0, probe, np.ones(plant.ninputs), merged), dtype=float)
-    if not np.array_equal(y0, y1):
-        raise ValueError(f"plant {plant.name} has direct feedthrough (its outputs depend on u)")
-    sources = []
-    for label in controller.input_labels:
-        sources.append(("y", plant_out.index(label)) if label in plant_out
-                       else ("r", ref_labels.index(label)))
-    empty = np.zeros(0)
-
-    def signals(t, x, params):
-        xp = x[:n]
-        yp = np.asarray(plant.outfcn(t, xp, empty, params), dtype=float)
-        rv = (np.asarray(reference.outfcn(t, empty, empty, params), dtype=float)
-              if reference is not None else empty)
-        uc_in = np.stack([yp[i] if kind == "y" else rv[i] for kind, i in sources])
-        xc = x[n:]
-        uc = np.asarray(controller.outfcn(t, xc, uc_in, params), dtype=float)
-        return xp, xc, yp, rv, uc_in, uc
-
-    def updfcn(t, x, u, params):
-        xp, xc, yp, rv, uc_in, uc = signals(t, x, params)
-        dxp = np.asarray(plant.updfcn(t, xp, uc[u_index], params), dtype=float)
-        if not nc:
-            return dxp
-        dxc = np.asarray(controller.updfcn(t, xc, uc_in, params), dtype=float)
-        return np.concatenate([dxp, dxc])
-
-    def outfcn(t, x, u, params):
-        xp, xc, yp, rv, uc_in, uc = signals(t, x, params)
-        return np.concatenate([yp, rv, uc])
-
-    sys = ct.NonlinearIOSystem(
-        updfcn,
-        outfcn,
-        inputs=0,
-        outputs=plant_out + ref_labels + list(controller.output_labels),
-        states=[f"{plant.name}_{s}" for s in plant.state_labels]
-        + [f"{controller.name}_{s}" for s in controller.state_labels],
-        params=merged,
-        name=name,
-    )
+    outlist = [f"{plant.name}.{s}" for s in plant.output_labels]
+    outputs = list(plant.output_labels)
+    if reference is not None:
+        outlist += [f"{reference.name}.{s}" for s in reference.output_labels]
+        outputs += list(reference.output_labels)
+    outlist += [f"{controller.name}.{s}" for s in controller.output_labels]
+    outputs += list(controller.output_labels)
+    sys = interconnect(blocks, inplist=[], outlist=outlist, outputs=outputs, name=name)
     sys.discontinuous = bool(getattr(controller, "discontinuous", False))
     return sys

@@ -36,8 +36,8 @@ from scipy.integrate import solve_ivp
 
 from ._validation import finite, positive
 from .discontinuous import connect_by_name
+from .ensemble.driver import BLOWUP
 from .integrators import fixed_step
-from .simulation import BLOWUP
 
 __all__ = ["SampledController", "sampled", "simulate_sampled"]
 

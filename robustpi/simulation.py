@@ -1,166 +1,579 @@
-"""Simulation with deliberately chosen solver settings.
+"""The one simulation front door: :func:`simulate`, with python-control's argument order.
 
-``control.input_output_response`` defaults to scipy's RK45 with rtol 1e-3,
-which gives visibly wrong trajectories for the steep gamma(L*y) of these
-controllers (the loop gain near the origin is kp*L*gamma'(0), 150 in
-Example 1 and about 2300 in Example 2). LSODA switches between a non-stiff
-Adams and a stiff BDF method by itself and is accurate for the smooth
-robust PI loops at rtol 1e-8. Discontinuous controllers (sign()) need a
-fixed-step or event-aware method instead; scipy's BDF and Radau report
-success with wrong results on them.
+Every simulation of the package goes through :func:`simulate`: a single run
+or N parameter samples, continuous loops with an adaptive method,
+discontinuous (sign-based) loops with a fixed step, and sampled-data loops
+(continuous plants with discrete-time controller blocks, connected by
+:func:`robustpi.interconnect`). It checks every argument in one place (this
+module), then integrates with the one stacked engine
+(:mod:`robustpi.ensemble.engine`, :mod:`robustpi.ensemble.driver`).
+
+Solver defaults, chosen deliberately (:data:`SOLVER_DEFAULTS`):
+
+==========================  ==========================================  ===========
+system                      method                                      tolerances
+==========================  ==========================================  ===========
+smooth, one run             LSODA (switches Adams/BDF itself)           rtol 1e-8, atol 1e-10
+smooth, N samples           BDF, engine block Jacobian, per-sample norm rtol 1e-6, atol 1e-9
+discontinuous (sign())      fixed-step RK4; ``step`` required           --
+sampled data (dt = Ts)      RK4 between instants, step Ts/ceil(Ts/1 ms) --
+==========================  ==========================================  ===========
+
+``control.input_output_response`` defaults to RK45 at rtol 1e-3, which gives
+visibly wrong trajectories for the steep gamma(L*y) of these controllers (the
+loop gain near the origin is kp*L*gamma'(0): 150 in Example 1, about 2300 in
+Example 2). scipy's BDF and Radau report success with wrong results on a
+sign() discontinuity, LSODA stalls, and the explicit adaptive pairs collapse
+their step at every switching, so adaptive methods are refused on loops with
+a block marked ``discontinuous``.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
+from concurrent.futures import Executor
 from typing import Any
 
 import control as ct
 import numpy as np
 
-from ._validation import finite, positive, real_array
-from .discontinuous import check_solver
+from ._validation import param_value
+from .ensemble.driver import (
+    ADAPTIVE_METHODS,
+    FIXED_METHODS,
+    METHODS,
+    Metrics,
+    Run,
+    Solver,
+    run,
+)
+from .ensemble.engine import StackedSystem
+from .ensemble.response import EnsembleResponse
 
-__all__ = ["SOLVER_DEFAULTS", "simulate"]
+__all__ = ["SOLVER_DEFAULTS", "check_solver", "is_discontinuous", "simulate"]
 
-SOLVER_DEFAULTS: dict[str, Any] = {"method": "LSODA", "rtol": 1e-8, "atol": 1e-10}
+SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
+    "single": {"method": "LSODA", "rtol": 1e-8, "atol": 1e-10},
+    "ensemble": {"method": "BDF", "rtol": 1e-6, "atol": 1e-9},
+    "sampled": {"method": "RK4", "max_step": 1e-3},
+}
+"""Default solver settings by kind of run (module docstring)."""
 
-BLOWUP = 1e12
-"""A state component beyond BLOWUP*max(1, |x0|) stops the run as diverged."""
-"""Solver settings used by :func:`simulate` and the examples."""
+MAX_EVALUATIONS = 5e8
+"""Default budget: sample evaluations of the right-hand side (calls x samples)."""
+
+
+def _default_memory() -> float:
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
+        total = 8 * 2**30
+    return min(4 * 2**30, total / 4)
 
 
 def simulate(
-    sys: ct.NonlinearIOSystem,
+    sys: Any,
     timepts: Any,
+    inputs: Any = 0.0,
     initial_state: Any = 0.0,
     *,
-    inputs: Any = 0.0,
     params: Mapping[str, Any] | None = None,
-    method: str = SOLVER_DEFAULTS["method"],
-    rtol: float = SOLVER_DEFAULTS["rtol"],
-    atol: float = SOLVER_DEFAULTS["atol"],
+    samples: Mapping[str, Any] | None = None,
+    method: str | None = None,
+    rtol: float | None = None,
+    atol: float | None = None,
     max_step: float | None = None,
-) -> ct.TimeResponseData:
-    """Simulate ``sys`` with ``control.input_output_response`` and check the result.
+    step: float | None = None,
+    error_norm: str = "sample",
+    jacobian: str = "engine",
+    chunk_size: int | None = None,
+    keep: str | int = "all",
+    metrics: Metrics | None = None,
+    executor: Executor | None = None,
+    progress: bool | None = None,
+    max_evaluations: float | None = None,
+    max_memory: float | None = None,
+    U: Any = None,
+    X0: Any = None,
+) -> ct.TimeResponseData | EnsembleResponse:
+    """Simulate a system, once or over N parameter samples, with the one engine.
+
+    The argument order and names are those of
+    ``control.input_output_response(sys, timepts, inputs, initial_state,
+    params=...)``, with python-control's aliases ``U`` and ``X0``. Sample k of
+    an ensemble equals the single run with ``params | {key: samples[key][k]}``
+    within the integration tolerance.
 
     Parameters
     ----------
-    sys : control.NonlinearIOSystem
-        A block or an interconnection.
+    sys : control.NonlinearIOSystem, control.InterconnectedSystem or StackedSystem
+        A block or an interconnection (from :func:`control.interconnect`, or
+        :func:`robustpi.interconnect` when it contains discrete-time blocks).
+        Nonlinear blocks must broadcast over a trailing sample axis when
+        ``samples`` are given (all robustpi blocks do).
     timepts : array_like
-        Output times (also the integration span).
-    initial_state : array_like, default 0
-        Initial state (python-control's ``initial_state``).
+        Strictly increasing, finite output times; the first is the initial
+        time.
     inputs : array_like, default 0
-        External inputs, as in python-control.
+        External inputs: a scalar, shape (ninputs,) or (ninputs, ntimes)
+        (or (ntimes,) for one input), interpolated linearly between output
+        times as python-control does. Any other shape raises.
+    initial_state : array_like, default 0
+        A scalar (every state), shape (nstates,), or (nstates, N) for one
+        initial state per sample.
     params : mapping, optional
-        Parameter overrides (namespaced keys such as ``"ctrl.kp"``).
-    method, rtol, atol : solver settings
-        Passed to :func:`scipy.integrate.solve_ivp`; LSODA, 1e-8 and 1e-10 by
-        default (module docstring).
+        Parameter overrides for every sample (namespaced keys, such as
+        ``"ctrl.kp"``). Checked against the domain each block declares.
+    samples : mapping of str to array (N,), optional
+        Sampled parameter values (``UncertainSet.sample``, ``.vertices()``,
+        ``.grid()``); with them the result is an :class:`EnsembleResponse`.
+    method : str, optional
+        ``"LSODA"``, ``"BDF"``, ``"Radau"``, ``"RK45"``, ``"RK23"``,
+        ``"DOP853"`` (adaptive) or ``"RK4"``, ``"Euler"`` (fixed step).
+        Default: :data:`SOLVER_DEFAULTS` for the kind of system.
+    rtol, atol : float, optional
+        Tolerances of the adaptive methods, per sample (``error_norm``).
     max_step : float, optional
-        Largest step; by default unlimited except by the tolerances.
+        Largest step of an adaptive method.
+    step : float, optional
+        Step of the fixed-step methods (each output interval, and each
+        sampling interval, is split into equal steps no longer than this).
+    error_norm : {"sample", "stacked"}, default "sample"
+        "sample" holds every sample to the error test a single run would
+        apply (the max over samples of each sample's RMS error); "stacked"
+        is scipy's RMS over all components, under which one outlier sample
+        counts 1/sqrt(N).
+    jacobian : {"engine", "sparsity"}, default "engine"
+        For BDF and Radau: the engine's block-diagonal Jacobian with batched
+        per-sample linear algebra, or scipy's ``num_jac`` with sparse LU.
+    chunk_size : int, optional
+        Integrate at most this many samples at a time; each chunk has its
+        own step sequence, so results agree exactly with any other run with
+        the same chunk size, serial or parallel.
+    keep : "all", "metrics" or int, default "all"
+        Keep full traces, only ``metrics`` (bounded memory), or traces
+        decimated by this stride.
+    metrics : callable, optional
+        ``metrics(response) -> {name: (N,) array}``, computed per chunk on
+        full traces; results in ``response.metrics``.
+    executor : concurrent.futures.Executor, optional
+        Runs the chunks (threads, processes or
+        ``dask.distributed.Client.get_executor()``).
+    progress : bool, optional
+        A tqdm progress bar counting samples, with rate and ETA; by default
+        for more than 200 samples.
+    max_evaluations : float, optional
+        Budget of right-hand-side evaluations times samples (default
+        :data:`MAX_EVALUATIONS`); checked before a fixed-step run starts and
+        counted during an adaptive one.
+    max_memory : float, optional
+        Largest memory of the kept traces in bytes (default: a quarter of
+        the machine's memory, at most 4 GiB).
+    U, X0 : array_like, optional
+        python-control's aliases of ``inputs`` and ``initial_state``.
 
     Returns
     -------
-    control.TimeResponseData
+    control.TimeResponseData or EnsembleResponse
+        A single-trace ``TimeResponseData`` for one run; with ``samples`` (or
+        an (nstates, N) initial state) an :class:`EnsembleResponse`, a
+        multi-trace ``TimeResponseData`` with outputs (noutputs, N, ntimes).
 
     Raises
     ------
-    RuntimeError
-        If the integration fails, the state diverges (exceeds
-        :data:`BLOWUP` times max(1, |x0|), caught by a terminal event so that
-        a finite escape cannot stall the solver) or returns non-finite values.
     ValueError
-        For an unknown or non-finite params override, two blocks that share a
-        params key (:func:`check_distinct_params`), a non-finite initial state
-        or non-increasing ``timepts``.
-    ValueError
-        If ``sys`` contains a block marked ``discontinuous`` (sign-based
-        baselines) and ``method`` is BDF, Radau or LSODA
-        (:func:`robustpi.discontinuous.check_solver`; other methods warn).
+        For a malformed argument (named), an unknown or out-of-domain
+        parameter or sample (a negative gain, a non-Hurwitz tuple), an
+        adaptive method on a discontinuous loop, or a run over budget.
+    robustpi.ensemble.EnsembleSimulationError
+        (a RuntimeError) if the integration fails, diverges or exhausts its
+        budget; it names the failing sample(s) and their parameters.
+
+    Examples
+    --------
+    >>> import numpy as np, robustpi as rp
+    >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    >>> plant = rp.plants.first_order(lambda y, t, p: 1.5 * np.sin(t) + 0 * y)
+    >>> loop = rp.interconnect([plant, rp.controllers.robust_pi(g)], inplist=[],
+    ...                        outlist=["plant.y", "ctrl.u"])
+    >>> resp = rp.simulate(loop, np.linspace(0, 5, 501), initial_state=[0.2, 0.0])
+    >>> bool(abs(resp.outputs[0, -1]) < rp.tuning.ultimate_bound(g, 1.5))
+    True
+    >>> ens = rp.simulate(loop, np.linspace(0, 5, 501), 0, [0.2, 0.0],
+    ...                   params={"ctrl.kp": 4.0}, samples={"ctrl.L": [40.0, 60.0]})
+    >>> ens.outputs.shape
+    (2, 2, 501)
     """
-    check_solver(sys, method)  # refuses BDF/Radau/LSODA on sign() loops
-    check_distinct_params(sys)
-    params = check_overrides(sys, params)
-    t = real_array("timepts", timepts)
-    if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
-        raise ValueError("parameter 'timepts' must be a strictly increasing 1-D array")
-    x0 = real_array("initial_state", initial_state)
-    for name, value in (("rtol", rtol), ("atol", atol)):
-        positive(name, value)
-    kwargs: dict[str, Any] = {"rtol": rtol, "atol": atol}
-    if max_step is not None:
-        kwargs["max_step"] = positive("max_step", max_step)
-    scale = BLOWUP * max(1.0, float(np.max(np.abs(x0), initial=0.0)))
-
-    def blowup(t: float, x: np.ndarray) -> float:
-        return scale - float(np.max(np.abs(x)))
-
-    blowup.terminal = True  # type: ignore[attr-defined]
-    kwargs["events"] = blowup
-    try:
-        resp = ct.input_output_response(
-            sys, t, inputs, x0, params=params, solve_ivp_method=method, solve_ivp_kwargs=kwargs
+    inputs = _alias("inputs", inputs, 0.0, "U", U)
+    initial_state = _alias("initial_state", initial_state, 0.0, "X0", X0)
+    eng = sys if isinstance(sys, StackedSystem) else _engine(sys)
+    t = _timepts(timepts)
+    samp, N_samp = _samples(samples)
+    x0 = _initial_state(initial_state, eng.nstates, N_samp)
+    single = samples is None and x0.ndim == 1
+    N = 1 if x0.ndim == 1 else x0.shape[1]
+    x0 = x0.reshape(eng.nstates, N)
+    fixed = check_params(eng, params, samp, N)
+    U_arr = _inputs(inputs, eng.ninputs, t.size)
+    solver = _solver(eng, method, rtol, atol, max_step, step, error_norm, jacobian,
+                     single, max_evaluations)
+    size_c = N if chunk_size is None else _count("chunk_size", chunk_size)
+    keep = _keep(keep, metrics)
+    _check_budget(eng, t, N, size_c, solver, keep, max_memory)
+    if executor is not None and not isinstance(executor, Executor):
+        raise ValueError(
+            f"parameter 'executor' must be a concurrent.futures.Executor, got {executor!r}"
         )
-    except RuntimeError as err:
-        # python-control reports NaN signals as "algebraic loop detected"
-        raise RuntimeError(
-            f"simulation of {sys.name} failed (method={method}): the state diverged or a "
-            f"signal became NaN ({err})"
-        ) from err
-    if resp.time[-1] < t[-1] - 1e-12 * max(1.0, abs(t[-1])):
-        raise RuntimeError(
-            f"simulation of {sys.name} diverged: |x| exceeded {scale:.3g} at "
-            f"t = {resp.time[-1]:.6g} (method={method})"
-        )
-    if not (np.all(np.isfinite(resp.states)) and np.all(np.isfinite(resp.outputs))):
-        raise RuntimeError(
-            f"simulation of {sys.name} returned non-finite values (method={method})"
-        )
-    resp.plot_inputs = sys.ninputs > 0  # a closed loop with no inputs plots its outputs
+    bounds = [(a, min(a + size_c, N)) for a in range(0, N, size_c)]
+    chunks = [
+        Run(eng, t, x0[:, a:b], {k: v[a:b] for k, v in samp.items()}, fixed, U_arr, solver,
+            keep, metrics, a)
+        for a, b in bounds
+    ]
+    resp = run(chunks, executor, progress, f"simulate {eng.name}", samp, fixed, N)
+    if single:
+        return _single(resp, eng)
     return resp
 
 
-def check_distinct_params(sys: ct.NonlinearIOSystem) -> None:
-    """Raise if two blocks of an interconnection define the same params key.
+def _single(resp: EnsembleResponse, eng: StackedSystem) -> ct.TimeResponseData:
+    """The one trace of an N = 1 run as python-control's ``TimeResponseData``."""
+    if not resp.kept_traces:
+        return resp
+    return ct.TimeResponseData(
+        resp.time, resp.y[:, 0, :], resp.x[:, 0, :],
+        None if resp.u is None else resp.u[:, 0, :],
+        output_labels=eng.output_labels, state_labels=eng.state_labels,
+        input_labels=eng.input_labels if eng.ninputs else None,
+        sysname=eng.name, params=dict(resp.params), issiso=eng.ninputs == 1 == eng.noutputs,
+        title=f"Response of {eng.name}", plot_inputs=eng.ninputs > 0,
+    )
 
-    ``control.interconnect`` merges every block's params into one dict, so
-    two blocks created with the same name (e.g. two default ``"ctrl"``
-    controllers) would silently share every value.
+
+# -- argument checks (the validation layer of every simulation) ----------------
+
+def _alias(name: str, value: Any, default: Any, alias: str, alias_value: Any) -> Any:
+    if alias_value is None:
+        return value
+    if value is not default:
+        raise ValueError(f"give either '{name}' or its alias '{alias}', not both")
+    return alias_value
+
+
+def _engine(sys: Any) -> StackedSystem:
+    if not isinstance(sys, (ct.NonlinearIOSystem, ct.StateSpace)):
+        raise ValueError(f"parameter 'sys' must be a python-control I/O system, got {sys!r}")
+    return StackedSystem(sys)
+
+
+def _timepts(timepts: Any) -> np.ndarray:
+    t = _real("timepts", timepts)
+    if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
+        raise ValueError(
+            "parameter 'timepts' must be a finite, strictly increasing 1-D array of at least "
+            f"2 times, got shape {t.shape}"
+        )
+    return t
+
+
+def _real(name: str, value: Any) -> np.ndarray:
+    if isinstance(value, (str, bytes)) or value is None:
+        raise ValueError(f"parameter '{name}' must be an array of real numbers, got {value!r}")
+    arr = np.asarray(value)
+    if arr.dtype == object or arr.dtype.kind not in "iuf":
+        kind = "complex" if arr.dtype.kind == "c" else arr.dtype.name
+        raise ValueError(f"parameter '{name}' must be an array of real numbers, got {kind}")
+    arr = arr.astype(float)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"parameter '{name}' must be finite (it contains NaN or inf)")
+    return arr
+
+
+def _samples(samples: Mapping[str, Any] | None) -> tuple[dict[str, np.ndarray], int | None]:
+    if samples is None:
+        return {}, None
+    if not isinstance(samples, Mapping):
+        raise ValueError(f"parameter 'samples' must be a mapping of str to arrays, got "
+                         f"{type(samples).__name__}")
+    out: dict[str, np.ndarray] = {}
+    size = None
+    for key, value in samples.items():
+        arr = _real(f"samples['{key}']", value)
+        if arr.ndim != 1 or arr.size < 1:
+            raise ValueError(
+                f"parameter samples['{key}'] must be a 1-D array of N >= 1 values, got shape "
+                f"{arr.shape}"
+            )
+        if size is not None and arr.size != size:
+            raise ValueError(f"parameter samples['{key}'] has {arr.size} values, the others "
+                             f"{size}")
+        size = arr.size
+        out[key] = arr
+    if not out:
+        raise ValueError("parameter 'samples' is empty; give at least one sampled parameter")
+    return out, size
+
+
+def _initial_state(x0: Any, nstates: int, N: int | None) -> np.ndarray:
+    arr = _real("initial_state", x0)
+    if arr.ndim == 0:
+        arr = np.full(nstates, float(arr))
+    if arr.ndim == 1 and arr.size == nstates:
+        return np.repeat(arr[:, None], N, axis=1) if N is not None else arr
+    if arr.ndim == 2 and arr.shape[0] == nstates and (N is None or arr.shape[1] == N):
+        return arr.copy()
+    want = f"({nstates},)" + ("" if N is None else f" or ({nstates}, {N})")
+    raise ValueError(
+        f"parameter 'initial_state' must be a scalar or have shape {want} (the system has "
+        f"{nstates} states), got shape {arr.shape}"
+    )
+
+
+def _inputs(u: Any, ninputs: int, ntimes: int) -> np.ndarray:
+    arr = _real("inputs", u)
+    if arr.ndim == 0:
+        return np.full((ninputs, ntimes), float(arr))
+    if arr.shape == (ninputs,):
+        return np.repeat(arr[:, None], ntimes, axis=1)
+    if arr.shape == (ninputs, ntimes):
+        return arr
+    if ninputs == 1 and arr.shape == (ntimes,):
+        return arr[None, :]
+    raise ValueError(
+        f"parameter 'inputs' must be a scalar or have shape ({ninputs},) or ({ninputs}, "
+        f"{ntimes}) (the system has {ninputs} inputs), got shape {arr.shape}"
+    )
+
+
+def _count(name: str, value: Any) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"parameter '{name}' must be an integer >= 1, got {value!r}")
+    if value < 1:
+        raise ValueError(f"parameter '{name}' must be an integer >= 1, got {value!r}")
+    return int(value)
+
+
+def _keep(keep: Any, metrics: Any) -> str | int:
+    if keep in ("all", "metrics"):
+        if keep == "metrics" and metrics is None:
+            raise ValueError("keep='metrics' needs parameter 'metrics'")
+        return keep
+    return _count("keep", keep)
+
+
+def _positive(name: str, value: Any) -> float:
+    v = param_value(name, value, "positive")
+    return float(v)
+
+
+def check_params(
+    eng: StackedSystem, params: Mapping[str, Any] | None, samples: dict[str, np.ndarray],
+    N: int,
+) -> dict[str, Any]:
+    """Check overrides and samples against the domains the blocks declare.
+
+    Every key must be a parameter of some block. A block's declared domain
+    (``block.param_domains``: "positive", "nonnegative", "finite", "any")
+    applies; an undeclared numeric parameter must stay finite and real. Joint
+    conditions (``block.param_constraints``, e.g. a Hurwitz tuple) are
+    evaluated on the merged values of every sample.
+
+    Parameters
+    ----------
+    eng : StackedSystem
+        The compiled system.
+    params : mapping or None
+        Overrides common to every sample.
+    samples : dict of str to ndarray (N,)
+        Sampled values.
+    N : int
+        Number of samples.
+
+    Returns
+    -------
+    dict
+        The overrides, as floats.
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter (and sample) that is out of its domain, or the
+        joint condition that fails.
     """
-    owner: dict[str, str] = {}
-    for leaf in _leaves(sys):
-        for key in getattr(leaf, "params", None) or {}:
-            if key in owner:
-                raise ValueError(
-                    f"blocks '{owner[key]}' and '{leaf.name}' both define parameter '{key}': "
-                    "give each block its own name (name=...) so their params stay apart"
-                )
-            owner[key] = leaf.name
-
-
-def check_overrides(sys: ct.NonlinearIOSystem, params: Mapping[str, Any] | None) -> dict:
-    """Validate simulation-time params: known keys, finite values."""
+    if params is not None and not isinstance(params, Mapping):
+        raise ValueError(f"parameter 'params' must be a mapping, got {type(params).__name__}")
     params = dict(params or {})
-    known = set(sys.params)
-    for leaf in _leaves(sys):
-        known |= set(getattr(leaf, "params", None) or {})
-    for key, value in params.items():
+    known: dict[str, Any] = {}
+    domains: dict[str, str] = {}
+    constraints: list[tuple[tuple[str, ...], Any, str]] = []
+    for b in eng.leaves:
+        known |= b.base_params
+        domains |= getattr(b.sys, "param_domains", None) or {}
+        constraints += getattr(b.sys, "param_constraints", None) or []
+    for key in list(params) + list(samples):
         if key not in known:
             raise ValueError(
-                f"parameter override '{key}' is not a parameter of {sys.name}; known: "
+                f"parameter override '{key}' is not a parameter of {eng.name}; known: "
                 f"{sorted(known)}"
             )
-        if np.ndim(value) == 0 and not callable(value):
-            finite(f"params['{key}']", value)
-    return params
+    both = sorted(set(params) & set(samples))
+    if both:
+        raise ValueError(f"parameter(s) {both} are given both in 'params' and in 'samples'")
+
+    def domain(key: str) -> str:
+        if key in domains:
+            return domains[key]
+        base = known[key]
+        numeric = isinstance(base, (int, float, np.integer, np.floating)) and not isinstance(
+            base, (bool, np.bool_))
+        return "finite" if numeric else "any"
+
+    fixed = {key: param_value(key, value, domain(key)) for key, value in params.items()}
+    for key, value in samples.items():
+        dom = domain(key)
+        if dom == "any":
+            raise ValueError(f"parameter '{key}' is not numeric and cannot be sampled")
+        param_value(key, value, dom, N)
+    for keys, test, description in constraints:
+        if not any(k in params or k in samples for k in keys):
+            continue
+        values = {k: samples.get(k, fixed.get(k, known.get(k))) for k in keys}
+        ok = np.broadcast_to(np.asarray(test(values), dtype=bool), (N,))
+        if not np.all(ok):
+            k = int(np.flatnonzero(~ok)[0])
+            at = {key: float(np.broadcast_to(v, (N,))[k]) for key, v in values.items()}
+            raise ValueError(
+                f"parameters {list(keys)} violate {description}: {at}"
+                + (f" (sample {k}; {int(np.sum(~ok))} of {N} samples)" if N > 1 else "")
+            )
+    return fixed
 
 
-def _leaves(sys: Any):
-    for sub in getattr(sys, "syslist", None) or [sys]:
-        if sub is sys:
-            yield sub
+def is_discontinuous(sys: Any) -> bool:
+    """True if ``sys`` or any block inside it has ``discontinuous = True``.
+
+    Parameters
+    ----------
+    sys : python-control I/O system or StackedSystem
+
+    Returns
+    -------
+    bool
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> rp.simulation.is_discontinuous(rp.controllers.sign_smc(2.0))
+    True
+    """
+    if isinstance(sys, StackedSystem):
+        return any(getattr(b.sys, "discontinuous", False) for b in sys.leaves)
+    if getattr(sys, "discontinuous", False):
+        return True
+    return any(is_discontinuous(sub) for sub in getattr(sys, "syslist", ()) or ())
+
+
+def check_solver(sys: Any, method: str) -> None:
+    """Refuse an adaptive ``method`` on a loop with a discontinuous (sign()) block.
+
+    Parameters
+    ----------
+    sys : python-control I/O system or StackedSystem
+    method : str
+
+    Raises
+    ------
+    ValueError
+        For every adaptive method on such a loop: scipy's BDF and Radau
+        report success with wrong results on sign(), LSODA stalls, and the
+        explicit pairs collapse their step at every switching (an ensemble
+        of them hangs). Use ``method="RK4", step=h``.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> rp.simulation.check_solver(rp.controllers.sign_smc(2.0), "RK4")
+    """
+    if method in ADAPTIVE_METHODS and is_discontinuous(sys):
+        leaves = sys.leaves if isinstance(sys, StackedSystem) else []
+        names = [b.name for b in leaves if getattr(b.sys, "discontinuous", False)]
+        raise ValueError(
+            f"method={method!r} on a loop with discontinuous block(s) {names or [sys.name]}: "
+            "adaptive solvers give wrong results (BDF, Radau), stall (LSODA) or collapse their "
+            "step at every switching (RK45, RK23, DOP853); use method='RK4' (or 'Euler') with "
+            "a fixed step=h"
+        )
+
+
+def _solver(
+    eng: StackedSystem, method: str | None, rtol: Any, atol: Any, max_step: Any, step: Any,
+    error_norm: str, jacobian: str, single: bool, max_evaluations: Any,
+) -> Solver:
+    disc = is_discontinuous(eng)
+    if method is None:
+        if step is not None or disc or eng.hybrid:
+            method = "RK4"
         else:
-            yield from _leaves(sub)
+            method = SOLVER_DEFAULTS["single" if single else "ensemble"]["method"]
+    if method not in METHODS:
+        raise ValueError(f"parameter 'method' must be one of {METHODS}, got {method!r}")
+    check_solver(eng, method)
+    defaults = SOLVER_DEFAULTS["single" if single else "ensemble"]
+    rtol = _positive("rtol", defaults["rtol"] if rtol is None else rtol)
+    atol = _positive("atol", defaults["atol"] if atol is None else atol)
+    if max_step is not None:
+        max_step = _positive("max_step", max_step)
+    if method in FIXED_METHODS:
+        if step is None:
+            if not eng.hybrid:
+                raise ValueError(
+                    f"method={method!r} needs parameter 'step' (the fixed step size)"
+                    + (" : this loop has a discontinuous block" if disc else "")
+                )
+            Ts = float(eng.Ts)
+            step = Ts / np.ceil(Ts / SOLVER_DEFAULTS["sampled"]["max_step"] - 1e-9)
+        step = _positive("step", step)
+    elif step is not None:
+        raise ValueError(f"parameter 'step' is for the fixed-step methods {FIXED_METHODS}, "
+                         f"not method={method!r}")
+    if error_norm not in ("sample", "stacked"):
+        raise ValueError(
+            f"parameter 'error_norm' must be 'sample' or 'stacked', got {error_norm!r}"
+        )
+    if jacobian not in ("engine", "sparsity"):
+        raise ValueError(f"parameter 'jacobian' must be 'engine' or 'sparsity', got {jacobian!r}")
+    budget = MAX_EVALUATIONS if max_evaluations is None else _positive(
+        "max_evaluations", max_evaluations)
+    return Solver(method, rtol, atol, max_step, step, error_norm, jacobian, budget)
+
+
+def _check_budget(
+    eng: StackedSystem, t: np.ndarray, N: int, chunk: int, solver: Solver, keep: str | int,
+    max_memory: Any,
+) -> None:
+    """Refuse a run whose work or kept traces exceed the budget, before it starts."""
+    if solver.method in FIXED_METHODS:
+        steps = float(np.sum(np.ceil(np.diff(t) / solver.step - 1e-9)))
+        if eng.hybrid:
+            steps += (t[-1] - t[0]) / float(eng.Ts)
+        evals = steps * (4 if solver.method == "RK4" else 1) * N
+        if evals > solver.max_evaluations:
+            raise ValueError(
+                f"the run needs about {evals:.3g} sample evaluations ({steps:.3g} steps of "
+                f"step = {solver.step:g} over [{t[0]:g}, {t[-1]:g}] x {N} samples), over the "
+                f"budget max_evaluations = {solver.max_evaluations:.3g}: use a larger 'step', "
+                "a shorter time span, fewer samples, or raise 'max_evaluations'"
+            )
+    limit = _default_memory() if max_memory is None else _positive("max_memory", max_memory)
+    width = eng.noutputs + eng.nstates + eng.ninputs
+    stride = keep if isinstance(keep, int) else 1
+    kept = 0 if keep == "metrics" else N
+    nbytes = 8.0 * width * t.size * (kept / stride + (chunk if keep != "all" else 0))
+    if nbytes > limit:
+        raise ValueError(
+            f"the kept traces need {nbytes / 2**20:.4g} MiB ({N} samples x {t.size} times x "
+            f"{width} signals), over max_memory = {limit / 2**20:.4g} MiB: use keep='metrics' "
+            "with chunk_size, a decimation stride keep=k, fewer output times, or raise "
+            "'max_memory'"
+        )

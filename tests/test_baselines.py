@@ -1,6 +1,5 @@
 """Baseline controllers meet their textbook guarantees; sign() loops simulate safely (issue 6)."""
 
-import warnings
 
 import control as ct
 import numpy as np
@@ -11,7 +10,7 @@ from hypothesis import strategies as st
 import robustpi as rp
 from robustpi import metrics
 from robustpi.controllers import baselines as bl
-from robustpi.discontinuous import DiscontinuityWarning, closed_loop, simulate_fixed_step
+from robustpi.discontinuous import closed_loop, simulate_fixed_step
 
 
 def first_order_loop(ctrl, rho):
@@ -50,7 +49,7 @@ def test_boundary_layer_ultimate_bound_phi_rbar_over_k():
     ctrl = rp.controllers.boundary_layer_smc(k, phi)
     loop = first_order_loop(ctrl, lambda y, t, p: rbar * np.sin(0.5 * t) * np.ones_like(y))
     t = np.linspace(0.0, 20.0, 4001)
-    resp = rp.simulation.simulate(loop, t, [1.0])  # continuous: LSODA is allowed
+    resp = rp.simulation.simulate(loop, t, initial_state=[1.0])  # continuous: LSODA is allowed
     observed = metrics.observed_bound(resp, "y", after=2.0)
     assert observed <= phi * rbar / k * (1 + 1e-6)
     assert observed >= 0.9 * phi * rbar / k  # the bound is attained (rho reaches +-rbar)
@@ -113,7 +112,7 @@ def test_twisting_drives_double_integrator_to_origin_in_finite_time():
 def test_linear_pi_rejects_constant_perturbation():
     ctrl = rp.controllers.linear_pi(4.0, 4.0)
     loop = first_order_loop(ctrl, lambda y, t, p: 0.7 + 0 * y)
-    resp = rp.simulation.simulate(loop, np.linspace(0, 15, 1501), [1.0, 0.0])
+    resp = rp.simulation.simulate(loop, np.linspace(0, 15, 1501), initial_state=[1.0, 0.0])
     assert abs(resp.outputs[0][-1]) < 1e-5
     assert resp.states[1][-1] == pytest.approx(-0.7, abs=1e-5)
 
@@ -177,7 +176,7 @@ def test_bad_arguments_name_the_parameter():
         bl.sign_smc(1.0, gain=3.0)
 
 
-def test_bdf_radau_lsoda_refused_on_sign_loops_and_others_warn():
+def test_every_adaptive_method_is_refused_on_sign_loops_single_and_ensemble():
     plant = rp.plants.first_order(lambda y, t, p: 0.5 * np.sin(t) + 0 * y)
     ctrl = rp.controllers.sign_smc(2.0)
     assert ctrl.discontinuous
@@ -187,17 +186,17 @@ def test_bdf_radau_lsoda_refused_on_sign_loops_and_others_warn():
     ]
     t = np.linspace(0.0, 1.0, 11)
     for loop in loops:
-        for method in ("BDF", "Radau", "LSODA"):
+        for method in ("BDF", "Radau", "LSODA", "RK45", "RK23", "DOP853"):
             with pytest.raises(ValueError, match="discontinuous"):
-                rp.simulation.simulate(loop, t, [1.0], method=method)
-    with pytest.warns(DiscontinuityWarning):
-        rp.simulation.simulate(loops[0], np.linspace(0.0, 1e-3, 3), [1.0], method="RK45",
-                               max_step=1e-4)
+                rp.simulate(loop, t, initial_state=[1.0], method=method)
+            with pytest.raises(ValueError, match="discontinuous"):
+                rp.simulate(loop, t, initial_state=[1.0], method=method,
+                            samples={"ctrl.k": [1.0, 2.0]})
+        with pytest.raises(ValueError, match="step"):
+            rp.simulate(loop, t, initial_state=[1.0])  # a sign loop needs a fixed step
     # smooth controllers are not affected
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", DiscontinuityWarning)
-        loop = closed_loop(plant, rp.controllers.boundary_layer_smc(2.0, 0.1))
-        rp.simulation.simulate(loop, t, [1.0], method="BDF")
+    loop = closed_loop(plant, rp.controllers.boundary_layer_smc(2.0, 0.1))
+    rp.simulate(loop, t, initial_state=[1.0], method="BDF")
 
 
 def test_fixed_step_matches_lsoda_on_smooth_loop_and_converges_on_sign_loop():
@@ -205,7 +204,7 @@ def test_fixed_step_matches_lsoda_on_smooth_loop_and_converges_on_sign_loop():
     plant = rp.plants.first_order(lambda y, t, p: 0.5 * np.sin(t) + 0.3 * np.sin(y))
     loop = closed_loop(plant, rp.controllers.robust_pi(g))
     t = np.linspace(0.0, 3.0, 301)
-    ref = rp.simulation.simulate(loop, t, [1.0, 0.0])
+    ref = rp.simulation.simulate(loop, t, initial_state=[1.0, 0.0])
     errs = [np.max(np.abs(simulate_fixed_step(loop, t, [1.0, 0.0], dt=h).states - ref.states))
             for h in (1e-2, 5e-3)]
     # (not fourth order: S_M1[gamma] has a kink where gamma(L*y) = M1)

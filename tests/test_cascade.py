@@ -173,7 +173,7 @@ def test_sigma_bar_16_fails_for_switching_d2_but_guaranteed_bound_holds():
     ctrl = rp.controllers.cascade_pi(g, lams, rho)
     sys = ct.interconnect([plant, ctrl], inplist=[],
                           outlist=["plant.x1", "plant.x2", "plant.x3", "plant.x4", "ctrl.u"])
-    resp = rp.simulation.simulate(sys, np.linspace(0, 60, 6001), [0.5, 0, 0, 0, 0])
+    resp = rp.simulation.simulate(sys, np.linspace(0, 60, 6001), initial_state=[0.5, 0, 0, 0, 0])
     x = resp.outputs[:4]
     sig = np.abs(x[3] + lams @ x[:3])[resp.time >= 10.0]
     assert sig.max() > 1.5 * sigma_bar

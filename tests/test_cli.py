@@ -247,7 +247,7 @@ def test_design_meets_the_target_on_every_corner(tmp_path):
         inplist=[], outlist=["plant.y", "ref.r"], outputs=["y", "r"],
     )
     t = np.linspace(0, 4, 401)
-    resp = rp.simulation.simulate(loop, t, [0.3, 0.0])
+    resp = rp.simulation.simulate(loop, t, initial_state=[0.3, 0.0])
     e = resp.outputs[0] - resp.outputs[1]
     (run,) = [r for r in outcome.runs if r["params"] == {"plant.a": 0.5, "plant.b": 0.3}]
     np.testing.assert_allclose(run["s"], e, atol=1e-5)
@@ -326,7 +326,7 @@ def test_second_order_design_passes_and_matches_python_control(tmp_path):
     loop = ct.interconnect([plant, ctrl], inplist=[], outlist=["plant.x1", "plant.x2"],
                            outputs=["x1", "x2"])
     t = np.linspace(0, 3, 301)
-    resp = rp.simulation.simulate(loop, t, [0.3, 0.0, 0.0])
+    resp = rp.simulation.simulate(loop, t, initial_state=[0.3, 0.0, 0.0])
     sigma = 2.0 * resp.outputs[0] + resp.outputs[1]
     (run,) = [r for r in outcome.runs if r["params"] == point]
     np.testing.assert_allclose(run["s"], sigma, atol=1e-5)

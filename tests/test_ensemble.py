@@ -300,7 +300,7 @@ def test_chunks_and_executors_equal_serial_run():
     np.testing.assert_allclose(serial.states, full.states, atol=1e-5)
     peak = lambda r: {"peak": np.abs(r.signal("e")).max(axis=1)}  # noqa: E731
     met = simulate(sys, t, samples, chunk_size=10, keep="metrics", metrics=peak, **opts)
-    assert met.outputs is None and met.states is None and len(met) == 24
+    assert not met.kept_traces and met.outputs.shape[-1] == 0 and len(met) == 24
     np.testing.assert_allclose(met.metrics["peak"], np.abs(full.signal("e")).max(axis=1),
                                rtol=1e-4)
     dec = simulate(sys, t, samples, keep=5, **opts)
@@ -373,14 +373,20 @@ def test_plot_band_and_response():
     samples = rp.uncertainty.uncertain_parameters(sys).sample(30, rng=1)
     t = np.linspace(0, 3, 61)
     resp = simulate(sys, t, samples, initial_state=[0.2, 0.0])
-    fig, axes = resp.plot(["e", "u"], band="envelope", traces=3, highlight=4)
+    cplt = resp.plot_band(["e", "u"], band="envelope", traces=3, highlight=4)
+    axes = cplt.axes[:, 0]
     assert len(axes) == 2 and axes[0].get_ylabel() == "e"
+    assert axes[-1].get_xlabel() == "time [s]"
     band = axes[0].collections[0].get_paths()[0].vertices[:, 1]
     e = resp.signal("e")
     assert band.max() == pytest.approx(e.max()) and band.min() == pytest.approx(e.min())
-    fig2, _ = resp.plot("y", band="quantile", quantiles=(0.1, 0.9))
-    plt.close(fig)
-    plt.close(fig2)
+    cplt2 = resp.plot_band("y", band="quantile", quantiles=(0.1, 0.9))
+    # python-control's own plot of every trace, and its multi-trace layout
+    cplt3 = resp.plot()
+    assert isinstance(cplt3, ct.ControlPlot) and resp.ntraces == 30
+    assert ct.time_response_plot(resp).figure is not None
+    for c in (cplt, cplt2, cplt3):
+        plt.close(c.figure)
     one = resp.response(4)
     assert one.params["plant.a"] == samples["plant.a"][4]
     with pytest.raises(IndexError):

@@ -25,7 +25,7 @@ def loop(gains, rho, params=None, rho_u=None):
 
 def run(sys, t_end, x0, n=4001, **kw):
     t = np.linspace(0, t_end, n)
-    resp = rp.simulation.simulate(sys, t, x0, **kw)
+    resp = rp.simulation.simulate(sys, t, initial_state=x0, **kw)
     return resp.time, resp.states[0], resp.states[1]
 
 
@@ -229,8 +229,8 @@ def test_tracking_feedforward_gives_regulation_dynamics():
         [ref, rp.plants.first_order(rho), rp.controllers.robust_pi(EX1, reference=True)],
         inplist=[], outlist=["plant.y", "ref.r"])
     t = np.linspace(0, 10, 2001)
-    tr = rp.simulation.simulate(track, t, [0.3, 0.0])
-    reg = rp.simulation.simulate(loop(EX1, rho), t, [0.3, 0.0])
+    tr = rp.simulation.simulate(track, t, initial_state=[0.3, 0.0])
+    reg = rp.simulation.simulate(loop(EX1, rho), t, initial_state=[0.3, 0.0])
     np.testing.assert_allclose(tr.outputs[0] - tr.outputs[1], reg.states[0], atol=1e-6)
 
 
@@ -256,7 +256,7 @@ def test_same_named_blocks_would_share_params_and_are_refused():
                                            [(2, 0), (3, 0)], [(3, 0), (2, 0)]],
             inplist=[], outlist=[(1, 0), (3, 0)])
     with pytest.raises(ValueError, match="both define parameter 'ctrl.kp'"):
-        rp.simulation.simulate(sys, np.linspace(0, 1, 11), [1, 0, 1, 0])
+        rp.simulation.simulate(sys, np.linspace(0, 1, 11), initial_state=[1, 0, 1, 0])
     with pytest.raises(ValueError, match="both define parameter"):
         rp.ensemble.simulate(sys, np.linspace(0, 1, 11), initial_state=[1, 0, 1, 0])
 
@@ -265,13 +265,13 @@ def test_simulation_overrides_are_checked():
     sys = loop(EX1, lambda y, t, p: p["r"] + 0 * y, params={"r": 1.0})
     t = np.linspace(0, 1, 11)
     with pytest.raises(ValueError, match="'ctrl.KP' is not a parameter"):
-        rp.simulation.simulate(sys, t, [0, 0], params={"ctrl.KP": 1.0})
+        rp.simulation.simulate(sys, t, initial_state=[0, 0], params={"ctrl.KP": 1.0})
     with pytest.raises(ValueError, match=r"params\['plant.r'\]"):
-        rp.simulation.simulate(sys, t, [0, 0], params={"plant.r": np.nan})
+        rp.simulation.simulate(sys, t, initial_state=[0, 0], params={"plant.r": np.nan})
     with pytest.raises(ValueError, match="initial_state"):
-        rp.simulation.simulate(sys, t, [np.nan, 0])
+        rp.simulation.simulate(sys, t, initial_state=[np.nan, 0])
     with pytest.raises(ValueError, match="timepts"):
-        rp.simulation.simulate(sys, t[::-1], [0, 0])
+        rp.simulation.simulate(sys, t[::-1], initial_state=[0, 0])
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
@@ -279,11 +279,11 @@ def test_finite_escape_stops_with_a_clear_error():
     """y' = y^2 escapes in finite time: the blow-up event stops LSODA instead of stalling."""
     sys = loop(EX1, lambda y, t, p: y**2)
     with pytest.raises(RuntimeError, match="diverged"):
-        rp.simulation.simulate(sys, np.linspace(0, 3, 31), [5.0, 0.0])
+        rp.simulation.simulate(sys, np.linspace(0, 3, 31), initial_state=[5.0, 0.0])
 
 
 def test_closed_loop_response_plots_without_arguments():
     resp = rp.simulation.simulate(loop(EX1, lambda y, t, p: 0.5 + 0 * y), np.linspace(0, 1, 51),
-                                  [0.1, 0.0])
+                                  initial_state=[0.1, 0.0])
     cplt = resp.plot()
     assert cplt.lines.size >= 2

@@ -23,7 +23,7 @@ def smooth_setup():
 def test_sampled_converges_to_continuous_as_Ts_shrinks_first_order():
     plant, ctrl, ref = smooth_setup()
     t = np.linspace(0.0, 4.0, 4001)
-    cont = rp.simulation.simulate(closed_loop(plant, ctrl, ref), t, [0.2, 0.0])
+    cont = rp.simulation.simulate(closed_loop(plant, ctrl, ref), t, initial_state=[0.2, 0.0])
     errors = []
     steps = (0.02, 0.01, 0.005, 0.0025)
     for Ts in steps:

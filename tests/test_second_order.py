@@ -44,7 +44,7 @@ def _loop(rho, b, params=None, form="paper23"):
 
 def _sigma(sys, x0, t_end=T_END):
     t = np.linspace(0.0, t_end, int(200 * t_end) + 1)
-    resp = rp.simulation.simulate(sys, t, [x0[0], x0[1], 0.0])
+    resp = rp.simulation.simulate(sys, t, initial_state=[x0[0], x0[1], 0.0])
     return t, LAM * resp.outputs[0] + resp.outputs[1]
 
 

@@ -114,7 +114,7 @@ def test_vertices_optional_and_progress_bar(capsys):
                  timepts=np.linspace(0, 2, 101), initial_state=[0.2, 0.0], chunk_size=2,
                  progress=True)
     assert len(rep.peak) == 6
-    assert "chunk" in capsys.readouterr().err
+    assert "sample" in capsys.readouterr().err
 
 
 def test_dask_executor_equals_serial():

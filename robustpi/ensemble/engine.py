@@ -30,11 +30,47 @@ import control as ct
 import numpy as np
 import scipy.sparse as sp
 
-from ..simulation import check_distinct_params
+from .._params import BoundParams
 from ._feedthrough import reads_input
 from ._flatten import flatten
 
-__all__ = ["StackedSystem", "EnsembleSimulationError"]
+__all__ = ["EnsembleSimulationError", "StackedSystem", "check_distinct_params", "discrete_part"]
+
+
+def check_distinct_params(sys: Any) -> None:
+    """Raise if two blocks of an interconnection define the same params key.
+
+    ``control.interconnect`` merges every block's params into one dict, so
+    two blocks created with the same name (e.g. two default ``"ctrl"``
+    controllers) would silently share every value.
+
+    Parameters
+    ----------
+    sys : python-control I/O system
+
+    Raises
+    ------
+    ValueError
+        Naming the two blocks and the shared key.
+    """
+    owner: dict[str, str] = {}
+    for leaf in _leaves(sys):
+        for key in getattr(leaf, "params", None) or {}:
+            if key in owner:
+                raise ValueError(
+                    f"blocks '{owner[key]}' and '{leaf.name}' both define parameter '{key}': "
+                    "give each block its own name (name=...) so their params stay apart"
+                )
+            owner[key] = leaf.name
+
+
+def _leaves(sys: Any):
+    subs = getattr(sys, "syslist", None)
+    if not subs or isinstance(sys, ct.StateSpace):
+        yield sys
+        return
+    for sub in subs:
+        yield from _leaves(sub)
 
 
 class EnsembleSimulationError(RuntimeError):
@@ -73,27 +109,61 @@ class _Leaf:
     index: int
     base_params: dict[str, Any] = field(default_factory=dict)
     linear: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+    discrete: bool = False
+    Ts: float = 0.0
+    updfcn: Any = None
+    outfcn: Any = None
+    reads_u_at_instant: bool = False
 
 
 def _is_linear(sys: Any) -> bool:
     return isinstance(sys, ct.StateSpace)
 
 
+def discrete_part(sys: Any) -> Any | None:
+    """The discrete-time block behind ``sys``, or None for a continuous block.
+
+    A block is discrete if it has ``dt > 0`` itself, or if it is the
+    continuous-time shell that :func:`robustpi.interconnect` puts in place of
+    a discrete block (attribute ``sampled_block``) so that python-control
+    accepts the mixed-timebase interconnection.
+    """
+    inner = getattr(sys, "sampled_block", None)
+    if inner is not None:
+        return inner
+    if ct.isdtime(sys, strict=True):
+        return sys
+    return None
+
+
 def _leaf(sys: Any, name: str, index: int, offsets: tuple[int, int, int], base: dict) -> _Leaf:
     xo, uo, yo = offsets
-    if ct.isdtime(sys, strict=True):
-        raise TypeError(f"block '{name}' is discrete time; the ensemble engine is continuous time")
+    disc = discrete_part(sys)
+    Ts = 0.0
+    if disc is not None:
+        if disc.dt is True or not (isinstance(disc.dt, (int, float)) and disc.dt > 0):
+            raise ValueError(
+                f"block '{name}' is discrete time with an unspecified sample time (dt=True); "
+                "give it dt = Ts > 0"
+            )
+        if _is_linear(disc) or not isinstance(disc, ct.NonlinearIOSystem):
+            raise TypeError(f"discrete block '{name}' must be a NonlinearIOSystem")
+        Ts = float(disc.dt)
     if _is_linear(sys):
         mats = tuple(np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
         feed = bool(np.any(mats[3])) and sys.ninputs > 0
+        reads = feed
     elif isinstance(sys, ct.NonlinearIOSystem):
         mats = None
+        fn = (disc if disc is not None else sys).outfcn
         declared = getattr(sys, "direct_feedthrough", None)
-        feed = sys.ninputs > 0 and sys.noutputs > 0 and (
-            reads_input(sys.outfcn) if declared is None else bool(declared)
+        reads = sys.ninputs > 0 and sys.noutputs > 0 and (
+            reads_input(fn) if declared is None else bool(declared)
         )
+        feed = reads and disc is None  # a discrete block's output is held between instants
     else:
         raise TypeError(f"block '{name}' of type {type(sys).__name__} is not an I/O system")
+    src = disc if disc is not None else sys
     return _Leaf(
         sys=sys,
         name=name,
@@ -107,13 +177,25 @@ def _leaf(sys: Any, name: str, index: int, offsets: tuple[int, int, int], base: 
         index=index,
         base_params=base,
         linear=mats,
+        discrete=disc is not None,
+        Ts=Ts,
+        updfcn=None if mats is not None else src.updfcn,
+        outfcn=None if mats is not None else src.outfcn,
+        reads_u_at_instant=reads,
     )
 
 
-def _order(leaves: list[_Leaf], connect_map: np.ndarray) -> list[_Leaf]:
-    """Blocks without feedthrough first, then feedthrough blocks topologically sorted."""
-    first = [b for b in leaves if not b.feedthrough]
-    pending = [b for b in leaves if b.feedthrough]
+def _order(leaves: list[_Leaf], connect_map: np.ndarray, instant: bool = False) -> list[_Leaf]:
+    """Blocks without feedthrough first, then feedthrough blocks topologically sorted.
+
+    At a sample instant (``instant=True``) discrete blocks whose output reads
+    their input count as feedthrough; between instants they hold their output.
+    """
+    def feeds_through(b: _Leaf) -> bool:
+        return b.reads_u_at_instant if (instant and b.discrete) else b.feedthrough
+
+    first = [b for b in leaves if not feeds_through(b)]
+    pending = [b for b in leaves if feeds_through(b)]
     feeds = {
         id(b): [a for a in pending if np.any(connect_map[b.us, a.ys])] for b in pending
     }
@@ -180,6 +262,19 @@ class StackedSystem:
             offs = [offs[0] + sub.nstates, offs[1] + sub.ninputs, offs[2] + sub.noutputs]
         self.leaves = leaves
         self.order = _order(leaves, self.connect_map)
+        self.discrete_leaves = [b for b in leaves if b.discrete]
+        periods = sorted({b.Ts for b in self.discrete_leaves})
+        if len(periods) > 1 and any(
+            abs(T / periods[0] - round(T / periods[0])) > 1e-9 for T in periods
+        ):
+            raise ValueError(
+                f"discrete blocks with sample times {periods} that are not multiples of the "
+                "shortest: one base period is needed"
+            )
+        self.Ts: float | None = periods[0] if periods else None
+        """Base sample period of the discrete blocks (None for a continuous system)."""
+        self._every = {b.index: int(round(b.Ts / self.Ts)) for b in self.discrete_leaves}
+        self.order_at_instant = _order(leaves, self.connect_map, instant=True)
         self.nstates = int(sys.nstates)
         self.ninputs = int(sys.ninputs)
         self.noutputs = int(sys.noutputs)
@@ -194,8 +289,18 @@ class StackedSystem:
         self.name = sys.name
         self.nsamples = 1
         self.params: dict[str, Any] = {}
-        self._local_of = [dict(b.base_params) for b in leaves]
+        self._local_of = [BoundParams(b.base_params) for b in leaves]
         self._csc_index: tuple[np.ndarray, np.ndarray] | None = None
+        self._held: dict[int, np.ndarray] = {}
+        self._stateful = [b for b in leaves if b.nstates and not b.discrete]
+        self.discrete_states = np.zeros(self.nstates, dtype=bool)
+        for b in self.discrete_leaves:
+            self.discrete_states[b.xs] = True
+
+    @property
+    def hybrid(self) -> bool:
+        """True when the system contains discrete-time blocks (a sampled-data loop)."""
+        return self.Ts is not None
 
     def _plan(self, rows: slice) -> tuple:
         """How to form the inputs ``rows``: a row selection if every row copies one output."""
@@ -212,7 +317,9 @@ class StackedSystem:
         Every block gets ``block.params | interconnection.params | params``,
         as python-control's ``InterconnectedSystem._update_params`` does. The
         compiled structure is shared; ``self`` is not changed, so bound
-        copies can run in parallel threads.
+        copies can run in parallel threads. The values are assumed checked
+        (:func:`robustpi.simulation.simulate` checks them against each
+        block's declared domains).
 
         Raises
         ------
@@ -240,42 +347,57 @@ class StackedSystem:
         bound = copy.copy(self)
         bound.nsamples = int(nsamples)
         bound.params = clean
-        bound._local_of = [b.base_params | clean for b in self.leaves]
+        bound._local_of = [BoundParams(b.base_params | clean) for b in self.leaves]
         bound._csc_index = None
+        bound._held = {}
         return bound
 
     # -- evaluation -----------------------------------------------------------
-    def _fit(self, value: Any, n: int, leaf: _Leaf, what: str) -> np.ndarray:
-        """A block result as an array that broadcasts to (n, N) ((n, N) or (n, 1))."""
+    def _fit(self, value: Any, n: int, leaf: _Leaf, what: str, X: np.ndarray) -> np.ndarray:
+        """A block result as an array of the state's layout ((n,) or (n, N))."""
         arr = value if isinstance(value, np.ndarray) else np.asarray(value, dtype=float)
-        N = self.nsamples
-        if arr.ndim == 2 and arr.shape[0] == n and arr.shape[1] in (N, 1):
-            return arr
-        if arr.ndim <= 1 and arr.size == n:
-            return arr.reshape(n, 1)
-        if n == 1 and arr.shape == (N,):
-            return arr.reshape(1, N)
+        if X.ndim == 1:  # one sample, python-control's own layout
+            if arr.shape == (n,):
+                return arr
+            if arr.size == n:
+                return arr.reshape(n)
+        else:
+            N = X.shape[1]
+            if arr.shape == (n, N):
+                return arr
+            if n == 1 and arr.shape == (N,):
+                return arr.reshape(1, N)
+            if arr.ndim <= 1 and arr.size == n and (what == "output" and not leaf.nstates):
+                return arr.reshape(n, 1)  # a stateless source (a reference) is sample-free
+            if arr.ndim == 2 and arr.shape == (n, 1) and N > 1 and what == "output" \
+                    and not leaf.nstates:
+                return arr
+        expect = f"({n},)" if X.ndim == 1 else f"({n}, {X.shape[1]})"
         raise ValueError(
-            f"block '{leaf.name}': {what} has shape {arr.shape}, expected ({n}, {N}) or ({n},); "
-            "its functions must broadcast over a trailing sample axis"
+            f"block '{leaf.name}': its {what} function returned shape {arr.shape} where "
+            f"{expect} is needed. Block functions must broadcast over a trailing sample axis: "
+            f"with x of shape (nstates, N) and (N,)-array params they must return "
+            f"(n, N), one column per sample (np.stack of per-component arrays does this)"
         )
 
-    def _output(self, b: _Leaf, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def _output(self, b: _Leaf, t: float, x: np.ndarray, u: np.ndarray,
+                X: np.ndarray) -> np.ndarray:
         if b.linear is not None:
             _, _, C, D = b.linear
             return C @ x + D @ u if b.feedthrough else C @ x
-        if b.sys.outfcn is None:
+        if b.outfcn is None:
             return x[: b.noutputs]
-        return self._fit(b.sys.outfcn(t, x, u, self._local_of[b.index]), b.noutputs, b, "output")
+        return self._fit(b.outfcn(t, x, u, self._local_of[b.index]), b.noutputs, b, "output", X)
 
-    def _update(self, b: _Leaf, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def _update(self, b: _Leaf, t: float, x: np.ndarray, u: np.ndarray,
+                X: np.ndarray) -> np.ndarray:
         if b.linear is not None:
             A, B, _, _ = b.linear
             return A @ x + B @ u
-        return self._fit(b.sys.updfcn(t, x, u, self._local_of[b.index]), b.nstates, b, "update")
+        return self._fit(b.updfcn(t, x, u, self._local_of[b.index]), b.nstates, b, "update", X)
 
     def signals(
-        self, t: float, X: np.ndarray, e: np.ndarray | None
+        self, t: float, X: np.ndarray, e: np.ndarray | None, instant: bool = False
     ) -> tuple[np.ndarray, np.ndarray]:
         """Block outputs Y (ny, N) and block inputs U (nu, N), each output evaluated once.
 
@@ -283,21 +405,31 @@ class StackedSystem:
         ----------
         t : float
             Time.
-        X : ndarray, shape (nstates, N)
+        X : ndarray, shape (nstates,) or (nstates, N)
             Stacked state.
-        e : ndarray, shape (ninputs, N) or (ninputs, 1), or None
+        e : ndarray, shape (ninputs,) or (ninputs, 1), or None
             External inputs of the system.
+        instant : bool, default False
+            At a sample instant, discrete blocks compute their outputs from
+            their inputs (and keep them until the next instant, see
+            :meth:`sample`); otherwise they give the held value.
         """
-        N = X.shape[1]
-        Y = np.zeros((self._ny, N))
-        U = np.zeros((self._nu, N))
-        ext = self.ninputs > 0 and e is not None
-        for b in self.order:
-            if b.feedthrough:
-                U[b.us] = self._gather(self._plans[b.index], Y, e if ext else None)
-            if b.noutputs:
-                Y[b.ys] = self._output(b, t, X[b.xs], U[b.us])
-        U = self._gather(self._plan_all, Y, e if ext else None)
+        tail = X.shape[1:]
+        Y = np.zeros((self._ny,) + tail)
+        U = np.zeros((self._nu,) + tail)
+        ext = e if (self.ninputs > 0 and e is not None) else None
+        if ext is not None and X.ndim == 1:
+            ext = ext.reshape(-1)
+        for b in (self.order_at_instant if instant else self.order):
+            if b.feedthrough or (instant and b.reads_u_at_instant):
+                U[b.us] = self._gather(self._plans[b.index], Y, ext)
+            if not b.noutputs:
+                continue
+            if b.discrete and not instant:
+                Y[b.ys] = self._held[b.index]
+            else:
+                Y[b.ys] = self._output(b, t, X[b.xs], U[b.us], X)
+        U = self._gather(self._plan_all, Y, ext)
         return Y, U
 
     @staticmethod
@@ -310,19 +442,48 @@ class StackedSystem:
             out += plan[2] @ e
         return out
 
+    def sample(self, t: float, X: np.ndarray, e: np.ndarray | None = None,
+               k: int = 0) -> np.ndarray:
+        """Run the discrete blocks at sample instant ``t`` (instant number ``k``).
+
+        Their outputs y_k = outfcn(t, x_k, u_k) are held until the next
+        instant, and the returned state holds x_{k+1} = updfcn(t, x_k, u_k)
+        in the rows of the discrete blocks (the continuous rows are those of
+        ``X``). Blocks whose period is m base periods run when k % m == 0.
+
+        Returns
+        -------
+        ndarray
+            The state after the instant, same shape as ``X``.
+        """
+        Y, U = self.signals(t, X, e, instant=True)
+        Xn = X.copy()
+        for b in self.discrete_leaves:
+            if k % self._every[b.index] == 0:
+                if b.noutputs:
+                    self._held[b.index] = Y[b.ys].copy()
+                if b.nstates:
+                    Xn[b.xs] = self._update(b, t, X[b.xs], U[b.us], X)
+            elif b.index not in self._held:
+                self._held[b.index] = Y[b.ys].copy()
+        return Xn
+
     def derivatives(
         self, t: float, X: np.ndarray, e: np.ndarray | None = None, out: np.ndarray | None = None
     ) -> np.ndarray:
-        """dX/dt, shape (nstates, N), written into ``out`` if given."""
+        """dX/dt, shape of ``X``, written into ``out`` if given (0 for discrete states)."""
         Y, U = self.signals(t, X, e)
         dX = np.empty(X.shape) if out is None else out
-        for b in self.leaves:
-            if b.nstates:
-                dX[b.xs] = self._update(b, t, X[b.xs], U[b.us])
+        if self.discrete_leaves:
+            dX[self.discrete_states] = 0.0
+        for b in self._stateful:
+            dX[b.xs] = self._update(b, t, X[b.xs], U[b.us], X)
         return dX
 
     def flat_rhs(self, t: float, z: np.ndarray, e: np.ndarray | None = None) -> np.ndarray:
         """Right-hand side on the flat sample-major state, for solve_ivp."""
+        if self.nsamples == 1:
+            return self.derivatives(t, z, e)
         flat = np.empty(self.nsamples * self.nstates)
         self.derivatives(t, self.unflatten(z), e, out=flat.reshape(self.nsamples, -1).T)
         return flat
@@ -333,16 +494,20 @@ class StackedSystem:
         Y, _ = self.signals(t, X, e)
         y = self._out_y @ Y
         if self.ninputs and e is not None:
-            y = y + self._out_e @ e
+            y = y + self._out_e @ (e.reshape(-1) if X.ndim == 1 else e)
         return y
 
     # -- stacked layout -------------------------------------------------------
     def unflatten(self, z: np.ndarray) -> np.ndarray:
-        """Flat sample-major state (N*nstates,) -> (nstates, N) view."""
+        """Flat sample-major state (N*nstates,) -> (nstates, N) view ((nstates,) if N = 1)."""
+        if self.nsamples == 1:
+            return z
         return z.reshape(self.nsamples, self.nstates).T
 
     def flatten(self, X: np.ndarray) -> np.ndarray:
-        """(nstates, N) -> flat sample-major state (N*nstates,)."""
+        """(nstates, N) or (nstates,) -> flat sample-major state (N*nstates,)."""
+        if X.ndim == 1:
+            return np.array(X, dtype=float)
         return np.ascontiguousarray(X.T).reshape(-1)
 
     def jacobian(self, t: float, z: np.ndarray, e: np.ndarray | None = None) -> sp.csc_matrix:
@@ -356,7 +521,7 @@ class StackedSystem:
         Newton iterations of BDF and Radau, which only need an approximation.
         """
         n, N = self.nstates, self.nsamples
-        X = self.unflatten(z)
+        X = z.reshape(N, n).T
         f0 = self.derivatives(t, X, e)
         blocks = np.empty((N, n, n))  # blocks[k, col, row]
         for i in range(n):

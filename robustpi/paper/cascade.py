@@ -168,7 +168,7 @@ def simulate(
     more: stiff, so :func:`robustpi.simulation.simulate` with LSODA.
     """
     return simulation.simulate(
-        sys, np.linspace(0.0, t_end, n), list(x0) + [0.0], **solver
+        sys, np.linspace(0.0, t_end, n), initial_state=list(x0) + [0.0], **solver
     )
 
 

@@ -277,7 +277,7 @@ def simulate_case(case: Case, label: str, setting: str) -> ct.TimeResponseData |
                 if loop.discontinuous:
                     resp = simulate_fixed_step(loop, t, x0, dt=case.h, method="euler")
                 else:
-                    resp = simulation.simulate(loop, t, x0)
+                    resp = simulation.simulate(loop, t, initial_state=x0)
             else:
                 resp = simulate_sampled(plant, sampled(ctrl, _TS[setting]), case.t_end,
                                         case.x0, reference=ref, max_step=1e-3)

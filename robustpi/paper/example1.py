@@ -70,7 +70,7 @@ def simulate(
     stiffness switching keeps it fast.
     """
     timepts = np.linspace(0.0, t_end, n)
-    return simulation.simulate(system(gains), timepts, [Y0, 0.0], **solver)
+    return simulation.simulate(system(gains), timepts, initial_state=[Y0, 0.0], **solver)
 
 
 def figure(resp: ct.TimeResponseData, gains: RobustPIGains = GAINS, rbar: float = RBAR):

@@ -160,7 +160,7 @@ def simulate(
     """
     timepts = np.linspace(0.0, t_end, n)
     return simulation.simulate(
-        system(form=form), timepts, [X0[0], X0[1], 0.0], params=params or {}, **solver
+        system(form=form), timepts, initial_state=[X0[0], X0[1], 0.0], params=params or {}, **solver
     )
 
 

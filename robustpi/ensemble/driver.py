@@ -1,0 +1,380 @@
+"""The integration driver of the one engine: chunks, methods, sample instants, budgets.
+
+:func:`robustpi.simulation.simulate` (the front door) checks the user's
+arguments and hands a :class:`Run` to :func:`run`, which integrates the
+stacked system (:mod:`robustpi.ensemble.engine`) chunk by chunk, serially or
+on an executor. Methods are strategies inside one loop:
+
+* adaptive: scipy's ``solve_ivp`` (BDF and Radau with the engine's
+  block-diagonal Jacobian and batched linear algebra, LSODA with the
+  equivalent band, the explicit Runge-Kutta pairs), with every sample held to
+  its own error tolerance;
+* fixed step: classical RK4 or forward Euler (:mod:`robustpi.integrators`),
+  for discontinuous (sign-based) loops;
+* sampled data: when the system contains discrete-time blocks, the
+  continuous part is integrated between sample instants with either of the
+  above, and at each instant the discrete blocks run once
+  (:meth:`StackedSystem.sample`), all N samples sharing the instants.
+
+Every run has a budget: the number of sample evaluations of the right-hand
+side (checked before a fixed-step run starts, and counted during an adaptive
+one) and the memory of the kept traces.
+"""
+
+from __future__ import annotations
+
+import pickle
+from collections.abc import Callable, Mapping
+from concurrent.futures import Executor, ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.integrate
+
+from ..integrators import fixed_step
+from . import _norm
+from ._block import BlockBDF, BlockRadau
+from .engine import EnsembleSimulationError, StackedSystem
+from .response import EnsembleResponse
+
+__all__ = ["ADAPTIVE_METHODS", "FIXED_METHODS", "METHODS", "Run", "Solver", "run"]
+
+Metrics = Callable[[EnsembleResponse], Mapping[str, np.ndarray]]
+
+SPARSE_METHODS = ("BDF", "Radau")
+NORM_METHODS = ("BDF", "Radau", "RK45", "RK23")
+ADAPTIVE_METHODS = NORM_METHODS + ("LSODA", "DOP853")
+FIXED_METHODS = ("RK4", "Euler")
+METHODS = ADAPTIVE_METHODS + FIXED_METHODS
+
+BLOWUP = 1e12
+"""A state beyond BLOWUP*max(1, |x0|) stops the run as diverged (a finite escape)."""
+
+
+@dataclass
+class Solver:
+    """Integration settings of one run (already checked by the front door)."""
+
+    method: str
+    rtol: float
+    atol: float
+    max_step: float | None
+    step: float | None
+    error_norm: str = "sample"
+    jacobian: str = "engine"
+    max_evaluations: float = 2e9
+
+
+@dataclass
+class Run:
+    """One chunk of a run: everything needed to integrate it anywhere."""
+
+    engine: StackedSystem
+    timepts: np.ndarray
+    x0: np.ndarray
+    samples: dict[str, np.ndarray]
+    params: dict[str, Any]
+    inputs: np.ndarray
+    solver: Solver
+    keep: str | int
+    metrics: Metrics | None
+    offset: int
+
+    def execute(self) -> EnsembleResponse:
+        """Integrate the chunk; an EnsembleResponse of its samples."""
+        n = self.x0.shape[1]
+        eng = self.engine.bind(self.params | self.samples, n)
+        t = self.timepts
+        ufun = _input_function(t, self.inputs) if eng.ninputs else (lambda s: None)
+        try:
+            states, outputs = integrate(eng, t, self.x0 if n > 1 else self.x0[:, 0], ufun,
+                                        self.solver)
+        except EnsembleSimulationError as err:
+            raise self._globalise(err) from None
+        if n == 1:
+            states, outputs = states[:, None, :], outputs[:, None, :]
+        full = EnsembleResponse(
+            t, outputs, states, self.inputs if eng.ninputs else None, dict(self.samples),
+            dict(self.params), eng.output_labels, eng.state_labels, eng.input_labels,
+            eng.name, nsamples=n,
+        )
+        if self.metrics is not None:
+            values = {k: np.asarray(v, dtype=float) for k, v in self.metrics(full).items()}
+            for k, v in values.items():
+                if v.shape != (n,):
+                    raise ValueError(f"metric {k!r} has shape {v.shape}, expected ({n},)")
+            full.metrics = values
+        if self.keep == "metrics":
+            return EnsembleResponse(
+                t, None, None, None, dict(self.samples), dict(self.params),
+                eng.output_labels, eng.state_labels, eng.input_labels, eng.name,
+                metrics=full.metrics, nsamples=n,
+            )
+        if isinstance(self.keep, int) and self.keep > 1:
+            d = self.keep
+            return EnsembleResponse(
+                t[::d], outputs[:, :, ::d].copy(), states[:, :, ::d].copy(),
+                self.inputs[:, ::d] if eng.ninputs else None, dict(self.samples),
+                dict(self.params), eng.output_labels, eng.state_labels, eng.input_labels,
+                eng.name, metrics=full.metrics, nsamples=n,
+            )
+        return full
+
+    def _globalise(self, err: EnsembleSimulationError) -> EnsembleSimulationError:
+        idx = [self.offset + k for k in err.samples]
+        params = [
+            {key: float(v[k]) for key, v in self.samples.items()} for k in err.samples
+        ]
+        where = f" (ensemble sample(s) {idx}, params {params})" if self.samples else ""
+        return EnsembleSimulationError(f"{err}{where}", idx, err.time, params)
+
+
+def _execute(chunk: Run | bytes) -> EnsembleResponse:
+    if isinstance(chunk, bytes):
+        chunk = pickle.loads(chunk)
+    return chunk.execute()
+
+
+def _input_function(t: np.ndarray, U: np.ndarray) -> Callable[[float], np.ndarray]:
+    """Linear interpolation of U (ninputs, ntimes) as python-control's ``ufun``."""
+
+    def ufun(s: float) -> np.ndarray:
+        idx = int(np.clip(np.searchsorted(t, s, side="left"), 1, len(t) - 1))
+        dt = (s - t[idx - 1]) / (t[idx] - t[idx - 1])
+        return (U[:, idx - 1] * (1.0 - dt) + U[:, idx] * dt)[:, None]
+
+    return ufun
+
+
+class _Guard:
+    """Checks every right-hand-side evaluation: finite, not diverging, within budget."""
+
+    def __init__(self, eng: StackedSystem, x0: np.ndarray, solver: Solver) -> None:
+        self.scale = BLOWUP * max(1.0, float(np.max(np.abs(x0), initial=0.0)))
+        self.per_call = eng.nsamples
+        self.limit = solver.max_evaluations
+        self.count = 0
+        self.method = solver.method
+        self.last_t = 0.0
+
+    def __call__(self, s: float, X: np.ndarray, dX: np.ndarray) -> None:
+        self.last_t = s
+        self.count += self.per_call
+        if self.count > self.limit:
+            raise EnsembleSimulationError(
+                f"{self.method} used its budget of {self.limit:.3g} sample evaluations of the "
+                f"right-hand side by t = {s:.6g} (the step collapsed, or the run is too long); "
+                "raise max_evaluations= if the run is meant to be this long",
+                [], s, [],
+            )
+        if not (np.all(np.isfinite(dX)) and np.all(np.abs(X) < self.scale)):
+            cols = X.reshape(X.shape[0], -1)
+            dcols = dX.reshape(dX.shape[0], -1)
+            bad = ~(np.all(np.isfinite(dcols), axis=0) & np.all(np.abs(cols) < self.scale, axis=0))
+            idx = np.flatnonzero(bad).tolist()
+            what = ("diverged: |x| exceeded "
+                    f"{self.scale:.3g}" if np.all(np.isfinite(dX)) else "non-finite derivative")
+            raise EnsembleSimulationError(
+                f"simulation {what} at t = {s:.6g} (method={self.method}) in local sample(s) "
+                f"{idx}", idx, s, [],
+            )
+
+
+def integrate(
+    eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable, solver: Solver
+) -> tuple[np.ndarray, np.ndarray]:
+    """Integrate the bound engine; (states, outputs), each (n, N, ntimes) or (n, ntimes)."""
+    guard = _Guard(eng, x0, solver)
+    if not eng.hybrid:
+        states = _segment(eng, t, x0, ufun, solver, guard)
+        outputs = np.empty((eng.noutputs,) + x0.shape[1:] + (t.size,))
+        for j, tj in enumerate(t):
+            outputs[..., j] = eng.outputs(tj, states[..., j], ufun(tj))
+        return states, outputs
+    return _hybrid(eng, t, x0, ufun, solver, guard)
+
+
+def _hybrid(
+    eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable, solver: Solver,
+    guard: _Guard,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sampled-data integration: discrete blocks at t0 + k*Ts, the rest in between.
+
+    On [t_k, t_k+1) the discrete blocks hold their outputs y_k and their
+    states x_k (zero-order hold); the continuous states are integrated; at
+    t_k+1 the discrete states take x_k+1 and the blocks run again.
+    """
+    Ts = float(eng.Ts)
+    t0, tf = float(t[0]), float(t[-1])
+    K = int(np.floor((tf - t0) / Ts + 1e-9))
+    states = np.empty(x0.shape + (t.size,))
+    outputs = np.empty((eng.noutputs,) + x0.shape[1:] + (t.size,))
+    X = np.array(x0, dtype=float)
+    tol = 1e-9 * Ts
+    j = 0
+    for k in range(K + 1):
+        tk = t0 + k * Ts
+        Xnext = eng.sample(tk, X, ufun(tk), k)
+        t_end = t0 + (k + 1) * Ts if k < K else tf
+        last = k == K
+        # output times in [tk, t_end) (and t_end itself on the last interval)
+        stop = np.searchsorted(t, t_end + tol if last else t_end - tol, side="left")
+        seg = t[j:stop]
+        if last and (seg.size == 0 or t_end - tk <= tol):
+            for i in range(j, stop):
+                states[..., i] = X
+                outputs[..., i] = eng.outputs(t[i], X, ufun(t[i]))
+            j = stop
+            break
+        grid = np.concatenate(([tk], seg[seg > tk + tol], [] if last else [t_end]))
+        if grid.size < 2:
+            grid = np.array([tk, t_end])
+        path = _segment(eng, grid, X, ufun, solver, guard)
+        for i in range(j, stop):
+            pos = 0 if t[i] <= tk + tol else int(np.searchsorted(grid, t[i] - tol))
+            states[..., i] = path[..., pos]
+            outputs[..., i] = eng.outputs(t[i], path[..., pos], ufun(t[i]))
+        j = stop
+        X = path[..., -1].copy()
+        X[eng.discrete_states] = Xnext[eng.discrete_states]
+        if not np.all(np.isfinite(X)):
+            raise EnsembleSimulationError(
+                f"sampled-data simulation became non-finite at t = {t_end:.6g} (Ts = {Ts:g})",
+                [], t_end, [],
+            )
+    if j < t.size:  # pragma: no cover - the loop above covers every output time
+        raise EnsembleSimulationError("internal error: output times not covered", [], tf, [])
+    return states, outputs
+
+
+def _segment(
+    eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable, solver: Solver,
+    guard: _Guard,
+) -> np.ndarray:
+    """Integrate the continuous states over the output times ``t``; states (n, [N,] nt)."""
+    if solver.method in FIXED_METHODS:
+        def fun_fixed(s: float, X: np.ndarray) -> np.ndarray:
+            dX = eng.derivatives(s, X, ufun(s))
+            guard(s, X, dX)
+            return dX
+
+        return fixed_step(fun_fixed, t, x0, solver.step, solver.method.lower())
+    n, N = eng.nstates, eng.nsamples
+
+    def fun(s: float, z: np.ndarray) -> np.ndarray:
+        dz = eng.flat_rhs(s, z, ufun(s))
+        guard(s, z, dz)
+        return dz
+
+    rtol, atol = solver.rtol, solver.atol
+    per_sample = solver.error_norm == "sample" and N > 1
+    if per_sample and (solver.method not in NORM_METHODS or not _norm.available()):
+        # The solver's own RMS norm over all N*n components: sqrt(N) tighter
+        # tolerances bound every single sample's RMS error by the requested one.
+        rtol, atol = rtol / np.sqrt(N), atol / np.sqrt(N)
+        per_sample = False
+    kwargs: dict[str, Any] = {"rtol": rtol, "atol": atol, "t_eval": t}
+    if solver.max_step is not None:
+        kwargs["max_step"] = solver.max_step
+    method: Any = solver.method
+    if solver.method in SPARSE_METHODS and solver.jacobian == "engine":
+        kwargs["jac"] = lambda s, z: eng.jacobian(s, z, ufun(s))
+        kwargs["block_size"] = n
+        method = BlockBDF if solver.method == "BDF" else BlockRadau
+    elif solver.method in SPARSE_METHODS and N > 1:
+        kwargs["jac_sparsity"] = eng.jac_sparsity()
+    elif solver.method == "LSODA" and N > 1:
+        kwargs["lband"] = kwargs["uband"] = n - 1
+    tracker = _norm.NormTracker(N, n)
+    z0 = eng.flatten(x0)
+    if per_sample:
+        with _norm.per_sample_norm(tracker):
+            sol = scipy.integrate.solve_ivp(fun, (t[0], t[-1]), z0, method=method, **kwargs)
+    else:
+        sol = scipy.integrate.solve_ivp(fun, (t[0], t[-1]), z0, method=method, **kwargs)
+    if sol.status != 0 or sol.y.shape[1] != t.size:
+        worst = tracker.worst()
+        bad = [] if worst is None else [worst]
+        raise EnsembleSimulationError(
+            f"solve_ivp ({solver.method}) failed near t = {guard.last_t:.6g}: {sol.message}; "
+            f"largest error estimate in local sample(s) {bad}",
+            bad, guard.last_t, [],
+        )
+    if N == 1:
+        return sol.y
+    return sol.y.reshape(N, n, t.size).transpose(1, 0, 2)
+
+
+def _serialise(chunk: Run, executor: Executor | None) -> Run | bytes:
+    """Chunks for other processes travel as cloudpickle bytes (blocks are closures)."""
+    if executor is None or isinstance(executor, ThreadPoolExecutor):
+        return chunk
+    try:
+        import cloudpickle
+    except ImportError:
+        try:
+            return pickle.dumps(chunk)
+        except (pickle.PicklingError, AttributeError, TypeError) as err:
+            raise TypeError(
+                f"cannot send the system to {type(executor).__name__}: {err}. Blocks built "
+                "by factory functions are closures, which need cloudpickle (pip install "
+                "'robustpi[dask]' brings it), or use a ThreadPoolExecutor"
+            ) from err
+    return cloudpickle.dumps(chunk)
+
+
+def _progress(total: int, show: bool | None, desc: str) -> Any:
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, disable=not (show if show is not None else total > 200),
+                desc=desc, unit="sample", leave=False, mininterval=0.5)
+
+
+def run(
+    chunks: list[Run], executor: Executor | None, progress: bool | None, desc: str,
+    samples: dict[str, np.ndarray], fixed: dict[str, Any], N: int,
+) -> EnsembleResponse:
+    """Integrate the chunks (serially or on ``executor``) and join them.
+
+    The progress bar counts samples (each chunk advances it by its size), with
+    tqdm's rate and ETA.
+    """
+    bar = _progress(N, progress, desc)
+    try:
+        parts = []
+        if executor is None:
+            for c in chunks:
+                parts.append(c.execute())
+                bar.update(c.x0.shape[1])
+        else:
+            futures = [executor.submit(_execute, _serialise(c, executor)) for c in chunks]
+            for c, f in zip(chunks, futures, strict=True):
+                parts.append(f.result())
+                bar.update(c.x0.shape[1])
+    finally:
+        bar.close()
+    return _combine(parts, samples, fixed, N)
+
+
+def _combine(
+    parts: list[EnsembleResponse], samples: dict[str, np.ndarray], fixed: dict, N: int
+) -> EnsembleResponse:
+    first = parts[0]
+    if len(parts) == 1:
+        first.samples = samples
+        return first
+    metrics = {k: np.concatenate([p.metrics[k] for p in parts]) for k in first.metrics}
+    if not first.kept_traces:
+        return EnsembleResponse(
+            first.time, None, None, None, samples, fixed, first.output_labels,
+            first.state_labels, first.input_labels, first.sysname, metrics=metrics, nsamples=N,
+        )
+    return EnsembleResponse(
+        first.time,
+        np.concatenate([p.y for p in parts], axis=1),
+        np.concatenate([p.x for p in parts], axis=1),
+        None if first.u is None else first.u[:, 0, :],
+        samples, fixed, first.output_labels, first.state_labels,
+        first.input_labels, first.sysname, metrics=metrics, nsamples=N,
+    )
