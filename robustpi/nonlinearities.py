@@ -52,7 +52,7 @@ def sat(x: ArrayLike, M: ArrayLike) -> np.ndarray:
         ``x`` clipped to ``[-M, M]``.
     """
     M = np.asarray(M, dtype=float)
-    return np.clip(x, -M, M)
+    return np.minimum(np.maximum(x, -M), M)  # np.clip's own overhead is 2x this
 
 
 @dataclass(frozen=True, eq=False)

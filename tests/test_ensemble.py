@@ -122,9 +122,24 @@ def test_each_block_output_evaluated_once_per_call():
     eng = StackedSystem(sys).bind({"plant.a": np.linspace(0.3, 0.7, 5)}, 5)
     calls.clear()
     eng.derivatives(0.1, np.full((2, 5), 0.1))
-    assert calls[("plant", "updfcn")] == 1 and calls[("ctrl", "updfcn")] == 1
-    assert calls[("ctrl", "outfcn")] == 1 and calls[("ref", "outfcn")] == 1
+    assert calls[("plant", "updfcn")] == 1 and calls[("ref", "outfcn")] == 1
     assert calls.get(("plant", "outfcn"), 0) == 1
+    # the controller computes output and update together, once (output_and_update)
+    assert calls.get(("ctrl", "outfcn"), 0) == calls.get(("ctrl", "updfcn"), 0) == 0
+
+
+def test_output_and_update_equals_the_two_python_control_functions():
+    """The engine's joint evaluation of a PI block equals python-control's outfcn and updfcn."""
+    g = rp.RobustPIGains(5, 1, 60, 3, 2.78, rp.Gamma(rp.ARCTAN, 60, 1 / 60**2, 0.5))
+    ctrl = rp.controllers.sliding_pi(g, 1.0, rp.controllers.example_rho_l, form="example",
+                                     reference=True)
+    rng = np.random.default_rng(3)
+    u = rng.normal(size=(5, 40))
+    x = rng.normal(size=(1, 40))
+    p = dict(ctrl.params) | {"ctrl.kp": rng.uniform(1, 5, 40)}
+    y, dx = ctrl.output_and_update(0.3, x, u, p)
+    np.testing.assert_allclose(y, ctrl.outfcn(0.3, x, u, p), rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(dx, ctrl.updfcn(0.3, x, u, p), rtol=1e-15, atol=1e-15)
 
 
 def test_evaluation_order_and_feedthrough():

@@ -43,6 +43,7 @@ def controller_block(
     discontinuous: bool = False,
     kind: str = "",
     domains: Mapping[str, str] | None = None,
+    joint: Callable[..., tuple[Any, Any]] | None = None,
 ) -> ct.NonlinearIOSystem:
     """Assemble u = gain*law(s, x, sig, p) + ff, dx/dt = gain*rate(s, sig, p).
 
@@ -70,6 +71,13 @@ def controller_block(
         Domains (:data:`robustpi._validation.DOMAINS`) of some unprefixed
         params; every other param is a gain and must be ``"positive"``. The
         simulation front door checks overrides and samples against them.
+    joint : callable ``joint(s, x, signals, p) -> (law, rate)``, optional
+        Both ``law`` and ``rate`` from one evaluation of their common terms
+        (the saturated shaped error of the PI law). The block then also gets
+        ``sys.output_and_update(t, x, u, params) -> (y, dx)``, which the
+        engine calls instead of the output and update functions separately.
+        It must equal ``(outfcn(...), updfcn(...))``; python-control itself
+        keeps using the two functions.
     """
     if gain is not None and not callable(gain):
         raise ValueError(f"parameter 'gain' must be callable gain(signals, p), got {gain!r}")
@@ -101,6 +109,19 @@ def controller_block(
             dx = rate(s_of(sig, p), sig, p)
             return stack(dx if gain is None else gain(sig, p) * dx)
 
+    output_and_update = None
+    if joint is not None and rate is not None:
+        def output_and_update(t, x, u, params):
+            p = local(params, name, keys)
+            sig = signals(u)
+            out, dx = joint(s_of(sig, p), x[0], sig, p)
+            if gain is not None:
+                g = gain(sig, p)
+                out, dx = g * out, g * dx
+            if ff is not None:
+                out = out + ff(sig, p)
+            return stack(out), stack(dx)
+
     kwargs: dict[str, Any] = {"states": [state]} if state is not None else {}
     sys = ct.NonlinearIOSystem(
         updfcn, outfcn, inputs=inputs, outputs=["u"], params=namespaced(name, params),
@@ -108,6 +129,7 @@ def controller_block(
     )
     sys.discontinuous = discontinuous
     sys.kind = kind
+    sys.output_and_update = output_and_update
     doms = {key: "positive" for key in keys} | dict(domains or {})
     declare_domains(sys, {f"{name}.{key}": dom for key, dom in doms.items()})
     return sys

@@ -16,7 +16,7 @@ from typing import Any
 import control as ct
 
 from ..gains import RobustPIGains
-from ..laws import pi_output, pi_rate
+from ..laws import pi_output, pi_output_and_rate, pi_rate
 from ._block import controller_block
 from .surfaces import SignalFn, Surface
 
@@ -72,6 +72,7 @@ def pi_block(
         values=gains.as_params() | dict(extra_params or {}),
         kind="robust_pi",
         domains={"beta1": "nonnegative"} | dict(domains or {}),
+        joint=lambda s, z, sig, p: pi_output_and_rate(s, z, p, alpha, gp(sig, p), gz(sig, p)),
     )
     sys.gains = gains
     return sys

@@ -32,7 +32,6 @@ from typing import Any
 import numpy as np
 import scipy.integrate
 
-from ..integrators import fixed_step
 from . import _norm
 from ._block import BlockBDF, BlockRadau
 from .engine import EnsembleSimulationError, StackedSystem
@@ -186,13 +185,159 @@ def integrate(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Integrate the bound engine; (states, outputs), each (n, N, ntimes) or (n, ntimes)."""
     guard = _Guard(eng, x0, solver)
+    if solver.method in FIXED_METHODS:
+        return _fixed_run(eng, t, x0, ufun, solver, guard)
     if not eng.hybrid:
         states = _segment(eng, t, x0, ufun, solver, guard)
-        outputs = np.empty((eng.noutputs,) + x0.shape[1:] + (t.size,))
-        for j, tj in enumerate(t):
-            outputs[..., j] = eng.outputs(tj, states[..., j], ufun(tj))
-        return states, outputs
+        return states, outputs_along(eng, t, states, ufun)
     return _hybrid(eng, t, x0, ufun, solver, guard)
+
+
+def outputs_along(
+    eng: StackedSystem, t: np.ndarray, states: np.ndarray, ufun: Callable
+) -> np.ndarray:
+    """System outputs at every output time, (noutputs, [N,] ntimes).
+
+    The output functions are evaluated once for all times, with time as one
+    more trailing sample axis (``t`` an array, the params repeated per time),
+    when the blocks broadcast over it; three times are checked against the
+    per-time evaluation. A block that cannot take an array ``t`` (it branches
+    on it, say) makes this fall back to one evaluation per time.
+    """
+    nt = t.size
+    single = states.ndim == 2
+    N = 1 if single else states.shape[1]
+
+    def per_time() -> np.ndarray:
+        out = np.empty((eng.noutputs,) + states.shape[1:-1] + (nt,))
+        for j in range(nt):
+            out[..., j] = eng.outputs(t[j], states[..., j], ufun(t[j]))
+        return out
+
+    if nt < 4 or eng.hybrid:
+        return per_time()
+    X = states.reshape(eng.nstates, N * nt)  # sample-major: column k*nt + j
+    tt = np.tile(t, N)
+    params = {k: (np.repeat(v, nt) if np.ndim(v) == 1 else v) for k, v in eng.params.items()}
+    E = None
+    if eng.ninputs:
+        E = np.tile(np.concatenate([ufun(tj) for tj in t], axis=1), (1, N))
+    try:
+        with np.errstate(all="ignore"):
+            veng = eng.bind(params, N * nt)
+            Y = np.asarray(veng.outputs(tt, X, E), dtype=float)
+        if Y.shape != (eng.noutputs, N * nt):
+            return per_time()
+        Y = Y.reshape(eng.noutputs, N, nt)
+        for j in (0, nt // 2, nt - 1):
+            ref = eng.outputs(t[j], states[..., j], ufun(t[j]))
+            got = Y[:, 0, j] if single else Y[:, :, j]
+            if not np.allclose(got, ref, rtol=1e-12, atol=1e-300, equal_nan=False):
+                return per_time()
+    except Exception:  # noqa: BLE001 - any block that cannot take an array t
+        return per_time()
+    return Y[:, 0, :] if single else Y
+
+
+def _event_grid(t: np.ndarray, Ts: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Output times merged with the sample instants t0 + k*Ts.
+
+    Returns the grid, the instant number at each grid point (-1 if none) and
+    the output index at each grid point (-1 if none). An instant within
+    1e-9*Ts of an output time is that output time.
+    """
+    if Ts is None:
+        return t, np.full(t.size, -1), np.arange(t.size)
+    t0, tf = float(t[0]), float(t[-1])
+    K = int(np.floor((tf - t0) / Ts + 1e-9))
+    inst = t0 + Ts * np.arange(K + 1)
+    tol = 1e-9 * Ts
+    pos = np.searchsorted(t, inst - tol)
+    near = (pos < t.size) & (np.abs(t[np.minimum(pos, t.size - 1)] - inst) <= tol)
+    grid = np.union1d(t, inst[~near])
+    instant = np.full(grid.size, -1)
+    instant[np.searchsorted(grid, np.where(near, t[np.minimum(pos, t.size - 1)], inst))] = \
+        np.arange(K + 1)
+    output = np.full(grid.size, -1)
+    output[np.searchsorted(grid, t)] = np.arange(t.size)
+    return grid, instant, output
+
+
+def _fixed_run(
+    eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable, solver: Solver,
+    guard: _Guard,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fixed-step RK4 or Euler over the output times (and the sample instants).
+
+    Each interval between grid points is split into equal steps no longer
+    than ``solver.step``. Outputs are read off the first stage of each step
+    (the block outputs the derivative evaluation computes anyway). At a
+    sample instant the discrete blocks run (:meth:`StackedSystem.sample`)
+    before the step; their new states take effect at the next instant.
+    """
+    grid, instant, output = _event_grid(t, eng.Ts)
+    states = np.empty(x0.shape + (t.size,))
+    outputs = np.empty((eng.noutputs,) + x0.shape[1:] + (t.size,))
+    X = np.array(x0, dtype=float)
+    disc = eng.discrete_states if eng.hybrid else None
+    pending = None
+    rk4 = solver.method == "RK4"
+    h_max = solver.step
+    scale = guard.scale
+    per_step = (4 if rk4 else 1) * eng.nsamples
+    out_y, out_e = eng._out_y, eng._out_e
+    has_e = eng.ninputs > 0
+
+    def record(i: int, s: float, Xs: np.ndarray, Y: np.ndarray, e: Any) -> None:
+        states[..., i] = Xs
+        y = out_y @ Y
+        if has_e and e is not None:
+            y = y + out_e @ (e.reshape(-1) if Xs.ndim == 1 else e)
+        outputs[..., i] = y
+
+    last = grid.size - 1
+    for g in range(grid.size):
+        tg = float(grid[g])
+        if instant[g] >= 0:
+            if pending is not None:
+                X[disc] = pending[disc]
+            pending = eng.sample(tg, X, ufun(tg), int(instant[g]))
+        if g == last:
+            if output[g] >= 0:
+                e = ufun(tg)
+                Y, _ = eng.signals(tg, X, e)
+                record(int(output[g]), tg, X, Y, e)
+            break
+        span = float(grid[g + 1]) - tg
+        nsub = max(1, int(np.ceil(span / h_max - 1e-9)))
+        h = span / nsub
+        guard.count += per_step * nsub
+        if guard.count > guard.limit:
+            guard(tg, X, X)  # raises the budget error
+        for j in range(nsub):
+            s = tg + j * h
+            e = ufun(s)
+            k1 = eng.derivatives(s, X, e)
+            if j == 0 and output[g] >= 0:
+                record(int(output[g]), s, X, eng.last_signals, e)
+            if rk4:
+                e2 = ufun(s + h / 2)
+                k2 = eng.derivatives(s + h / 2, X + (h / 2) * k1, e2)
+                k3 = eng.derivatives(s + h / 2, X + (h / 2) * k2, e2)
+                k4 = eng.derivatives(s + h, X + h * k3, ufun(s + h))
+                X = X + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+            else:
+                X = X + h * k1
+        if not np.all(np.abs(X) < scale):  # NaN fails this test too
+            cols = X.reshape(X.shape[0], -1)
+            bad = np.flatnonzero(~np.all(np.abs(cols) < scale, axis=0)).tolist()
+            what = "became non-finite" if not np.all(np.isfinite(X)) else \
+                f"diverged: |x| exceeded {scale:.3g}"
+            raise EnsembleSimulationError(
+                f"simulation {what} at t = {float(grid[g + 1]):.6g} ({solver.method}, step "
+                f"{h:.3g}) in local sample(s) {bad}", bad, float(grid[g + 1]), [],
+            )
+    return states, outputs
 
 
 def _hybrid(
@@ -253,13 +398,6 @@ def _segment(
     guard: _Guard,
 ) -> np.ndarray:
     """Integrate the continuous states over the output times ``t``; states (n, [N,] nt)."""
-    if solver.method in FIXED_METHODS:
-        def fun_fixed(s: float, X: np.ndarray) -> np.ndarray:
-            dX = eng.derivatives(s, X, ufun(s))
-            guard(s, X, dX)
-            return dX
-
-        return fixed_step(fun_fixed, t, x0, solver.step, solver.method.lower())
     n, N = eng.nstates, eng.nsamples
 
     def fun(s: float, z: np.ndarray) -> np.ndarray:

@@ -292,6 +292,8 @@ class StackedSystem:
         self._local_of = [BoundParams(b.base_params) for b in leaves]
         self._csc_index: tuple[np.ndarray, np.ndarray] | None = None
         self._held: dict[int, np.ndarray] = {}
+        self._plan_cache: dict[bool, list[tuple]] = {}
+        self.last_signals: np.ndarray | None = None
         self._stateful = [b for b in leaves if b.nstates and not b.discrete]
         self.discrete_states = np.zeros(self.nstates, dtype=bool)
         for b in self.discrete_leaves:
@@ -396,8 +398,31 @@ class StackedSystem:
             return A @ x + B @ u
         return self._fit(b.updfcn(t, x, u, self._local_of[b.index]), b.nstates, b, "update", X)
 
+    def _steps(self, instant: bool) -> list[tuple]:
+        """The evaluation plan: per block in order, what to gather and what to call."""
+        steps = []
+        for b in (self.order_at_instant if instant else self.order):
+            gather = self._plans[b.index] if (
+                b.feedthrough or (instant and b.reads_u_at_instant)) else None
+            if not b.noutputs:
+                mode = "none"
+            elif b.discrete and not instant:
+                mode = "held"
+            elif b.linear is not None:
+                mode = "linear"
+            elif b.outfcn is None:
+                mode = "state"
+            elif (not instant and b.feedthrough and b.nstates and not b.discrete
+                  and getattr(b.sys, "output_and_update", None) is not None):
+                mode = "joint"
+            else:
+                mode = "call"
+            steps.append((b, gather, mode))
+        return steps
+
     def signals(
-        self, t: float, X: np.ndarray, e: np.ndarray | None, instant: bool = False
+        self, t: float, X: np.ndarray, e: np.ndarray | None, instant: bool = False,
+        joint: dict[int, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Block outputs Y (ny, N) and block inputs U (nu, N), each output evaluated once.
 
@@ -413,21 +438,38 @@ class StackedSystem:
             At a sample instant, discrete blocks compute their outputs from
             their inputs (and keep them until the next instant, see
             :meth:`sample`); otherwise they give the held value.
+        joint : dict, optional
+            Filled with the state derivatives of blocks that compute output
+            and update together (``output_and_update``), by block index.
         """
+        steps = self._plan_cache.get(instant)
+        if steps is None:
+            steps = self._plan_cache[instant] = self._steps(instant)
         tail = X.shape[1:]
         Y = np.zeros((self._ny,) + tail)
         U = np.zeros((self._nu,) + tail)
         ext = e if (self.ninputs > 0 and e is not None) else None
         if ext is not None and X.ndim == 1:
             ext = ext.reshape(-1)
-        for b in (self.order_at_instant if instant else self.order):
-            if b.feedthrough or (instant and b.reads_u_at_instant):
-                U[b.us] = self._gather(self._plans[b.index], Y, ext)
-            if not b.noutputs:
-                continue
-            if b.discrete and not instant:
+        params = self._local_of
+        for b, gather, mode in steps:
+            if gather is not None:
+                U[b.us] = self._gather(gather, Y, ext)
+            if mode == "call":
+                r = b.outfcn(t, X[b.xs], U[b.us], params[b.index])
+                if type(r) is not np.ndarray or r.shape != (b.noutputs,) + tail:
+                    r = self._fit(r, b.noutputs, b, "output", X)
+                Y[b.ys] = r
+            elif mode == "joint":
+                r, dx = b.sys.output_and_update(t, X[b.xs], U[b.us], params[b.index])
+                if r.shape != (b.noutputs,) + tail:
+                    r = self._fit(r, b.noutputs, b, "output", X)
+                Y[b.ys] = r
+                if joint is not None:
+                    joint[b.index] = dx
+            elif mode == "held":
                 Y[b.ys] = self._held[b.index]
-            else:
+            elif mode != "none":
                 Y[b.ys] = self._output(b, t, X[b.xs], U[b.us], X)
         U = self._gather(self._plan_all, Y, ext)
         return Y, U
@@ -472,12 +514,24 @@ class StackedSystem:
         self, t: float, X: np.ndarray, e: np.ndarray | None = None, out: np.ndarray | None = None
     ) -> np.ndarray:
         """dX/dt, shape of ``X``, written into ``out`` if given (0 for discrete states)."""
-        Y, U = self.signals(t, X, e)
+        joint: dict[int, np.ndarray] = {}
+        Y, U = self.signals(t, X, e, joint=joint)
+        self.last_signals = Y
         dX = np.empty(X.shape) if out is None else out
         if self.discrete_leaves:
             dX[self.discrete_states] = 0.0
+        params = self._local_of
+        tail = X.shape[1:]
         for b in self._stateful:
-            dX[b.xs] = self._update(b, t, X[b.xs], U[b.us], X)
+            r = joint.get(b.index)
+            if r is None:
+                if b.linear is not None:
+                    r = self._update(b, t, X[b.xs], U[b.us], X)
+                else:
+                    r = b.updfcn(t, X[b.xs], U[b.us], params[b.index])
+            if type(r) is not np.ndarray or r.shape != (b.nstates,) + tail:
+                r = self._fit(r, b.nstates, b, "update", X)
+            dX[b.xs] = r
         return dX
 
     def flat_rhs(self, t: float, z: np.ndarray, e: np.ndarray | None = None) -> np.ndarray:
