@@ -41,7 +41,7 @@ def pi_output(
     ff: Any = 0.0,
 ) -> np.ndarray:
     """u = -kp*rho_p*S_M1[gamma(L*s)] + rho_z*S_M2[z] + ff ((13), (19), (23), (32))."""
-    return -g["kp"] * rho_p * proportional_term(s, g, alpha) + rho_z * sat(z, g["M2"]) + ff
+    return pi_output_and_rate(s, z, g, alpha, rho_p, rho_z, ff)[0]
 
 
 def pi_rate(s: Any, g: Mapping[str, Any], alpha: Sigmoid, rho_p: Any = 1.0) -> np.ndarray:
@@ -49,15 +49,8 @@ def pi_rate(s: Any, g: Mapping[str, Any], alpha: Sigmoid, rho_p: Any = 1.0) -> n
     return -g["kd"] * rho_p * proportional_term(s, g, alpha)
 
 
-def pi_output_and_rate(
-    s: Any,
-    z: Any,
-    g: Mapping[str, Any],
-    alpha: Sigmoid,
-    rho_p: Any = 1.0,
-    rho_z: Any = 1.0,
-    ff: Any = 0.0,
-) -> tuple[np.ndarray, np.ndarray]:
+def pi_output_and_rate(s: Any, z: Any, g: Mapping[str, Any], alpha: Sigmoid, rho_p: Any = 1.0,
+                       rho_z: Any = 1.0, ff: Any = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """(:func:`pi_output`, :func:`pi_rate`) with S_M1[gamma(L*s)] evaluated once.
 
     Parameters
