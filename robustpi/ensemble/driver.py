@@ -23,6 +23,7 @@ one) and the memory of the kept traces.
 
 from __future__ import annotations
 
+import math
 import pickle
 from collections.abc import Callable, Mapping
 from concurrent.futures import Executor, ThreadPoolExecutor
@@ -277,7 +278,7 @@ def _fixed_run(
     """
     grid, instant, output = _event_grid(t, eng.Ts)
     states = np.empty(x0.shape + (t.size,))
-    outputs = np.empty((eng.noutputs,) + x0.shape[1:] + (t.size,))
+    signals = np.empty((eng._ny,) + x0.shape[1:] + (t.size,))
     X = np.array(x0, dtype=float)
     disc = eng.discrete_states if eng.hybrid else None
     pending = None
@@ -285,58 +286,76 @@ def _fixed_run(
     h_max = solver.step
     scale = guard.scale
     per_step = (4 if rk4 else 1) * eng.nsamples
-    out_y, out_e = eng._out_y, eng._out_e
     has_e = eng.ninputs > 0
+    E = np.zeros((eng.ninputs,) + x0.shape[1:] + (t.size,)) if has_e else None
 
     def record(i: int, s: float, Xs: np.ndarray, Y: np.ndarray, e: Any) -> None:
         states[..., i] = Xs
-        y = out_y @ Y
+        signals[..., i] = Y
         if has_e and e is not None:
-            y = y + out_e @ (e.reshape(-1) if Xs.ndim == 1 else e)
-        outputs[..., i] = y
+            E[..., i] = e.reshape(-1) if Xs.ndim == 1 else e
 
-    last = grid.size - 1
-    for g in range(grid.size):
-        tg = float(grid[g])
-        if instant[g] >= 0:
-            if pending is not None:
-                X[disc] = pending[disc]
-            pending = eng.sample(tg, X, ufun(tg), int(instant[g]))
-        if g == last:
-            if output[g] >= 0:
-                e = ufun(tg)
-                Y, _ = eng.signals(tg, X, e)
-                record(int(output[g]), tg, X, Y, e)
-            break
-        span = float(grid[g + 1]) - tg
-        nsub = max(1, int(np.ceil(span / h_max - 1e-9)))
-        h = span / nsub
-        guard.count += per_step * nsub
-        if guard.count > guard.limit:
-            guard(tg, X, X)  # raises the budget error
-        for j in range(nsub):
-            s = tg + j * h
-            e = ufun(s)
-            k1 = eng.derivatives(s, X, e)
-            if j == 0 and output[g] >= 0:
-                record(int(output[g]), s, X, eng.last_signals, e)
-            if rk4:
-                e2 = ufun(s + h / 2)
-                k2 = eng.derivatives(s + h / 2, X + (h / 2) * k1, e2)
-                k3 = eng.derivatives(s + h / 2, X + (h / 2) * k2, e2)
-                k4 = eng.derivatives(s + h, X + h * k3, ufun(s + h))
-                X = X + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
-            else:
-                X = X + h * k1
+    def check(at: float, h: float) -> None:
         if not np.all(np.abs(X) < scale):  # NaN fails this test too
             cols = X.reshape(X.shape[0], -1)
             bad = np.flatnonzero(~np.all(np.abs(cols) < scale, axis=0)).tolist()
             what = "became non-finite" if not np.all(np.isfinite(X)) else \
                 f"diverged: |x| exceeded {scale:.3g}"
             raise EnsembleSimulationError(
-                f"simulation {what} at t = {float(grid[g + 1]):.6g} ({solver.method}, step "
-                f"{h:.3g}) in local sample(s) {bad}", bad, float(grid[g + 1]), [],
+                f"simulation {what} at t = {at:.6g} ({solver.method}, step {h:.3g}) in local "
+                f"sample(s) {bad}", bad, at, [],
             )
+
+    last = grid.size - 1
+    grid_l, instant_l, output_l = grid.tolist(), instant.tolist(), output.tolist()
+    no_inputs = not has_e
+    for g in range(grid.size):
+        tg = grid_l[g]
+        if instant_l[g] >= 0:
+            if pending is not None:
+                X[disc] = pending[disc]
+            pending = eng.sample(tg, X, ufun(tg), instant_l[g])
+        if g == last:
+            if output_l[g] >= 0:
+                e = ufun(tg)
+                Y, _ = eng.signals(tg, X, e)
+                record(output_l[g], tg, X, Y, e)
+            break
+        span = grid_l[g + 1] - tg
+        nsub = max(1, math.ceil(span / h_max - 1e-9))
+        h = span / nsub
+        h2, h6 = h / 2, h / 6
+        guard.count += per_step * nsub
+        if guard.count > guard.limit:
+            guard(tg, X, X)  # raises the budget error
+        i_out = output_l[g]
+        for j in range(nsub):
+            s = tg + j * h
+            if no_inputs:
+                e = e2 = e4 = None
+            else:
+                e, e2, e4 = ufun(s), ufun(s + h2), ufun(s + h)
+            k1 = eng.derivatives(s, X, e)
+            if j == 0 and i_out >= 0:
+                record(i_out, s, X, eng.last_signals, e)
+            if rk4:
+                k2 = eng.derivatives(s + h2, X + h2 * k1, e2)
+                k3 = eng.derivatives(s + h2, X + h2 * k2, e2)
+                k4 = eng.derivatives(s + h, X + h * k3, e4)
+                k2 += k3
+                k2 *= 2.0
+                k1 += k2
+                k1 += k4
+                k1 *= h6
+                X = X + k1
+            else:
+                X = X + h * k1
+        if g % 64 == 0 or nsub > 1:
+            check(grid_l[g + 1], h)
+    check(grid_l[-1], h_max)
+    outputs = np.einsum("ij,j...->i...", eng._out_y, signals)
+    if has_e:
+        outputs += np.einsum("ij,j...->i...", eng._out_e, E)
     return states, outputs
 
 

@@ -298,6 +298,7 @@ class StackedSystem:
         self.discrete_states = np.zeros(self.nstates, dtype=bool)
         for b in self.discrete_leaves:
             self.discrete_states[b.xs] = True
+        self._discrete_slices = [b.xs for b in self.discrete_leaves if b.nstates]
 
     @property
     def hybrid(self) -> bool:
@@ -352,6 +353,8 @@ class StackedSystem:
         bound._local_of = [BoundParams(b.base_params | clean) for b in self.leaves]
         bound._csc_index = None
         bound._held = {}
+        bound._plan_cache = {}  # plans hold the bound params
+        bound.last_signals = None
         return bound
 
     # -- evaluation -----------------------------------------------------------
@@ -444,33 +447,35 @@ class StackedSystem:
         """
         steps = self._plan_cache.get(instant)
         if steps is None:
-            steps = self._plan_cache[instant] = self._steps(instant)
+            steps = self._plan_cache[instant] = [
+                (b, b.xs, b.us, b.ys, b.noutputs, gather, mode, b.outfcn,
+                 self._local_of[b.index], b.index)
+                for b, gather, mode in self._steps(instant)]
         tail = X.shape[1:]
-        Y = np.zeros((self._ny,) + tail)
+        Y = np.empty((self._ny,) + tail)
         U = np.zeros((self._nu,) + tail)
         ext = e if (self.ninputs > 0 and e is not None) else None
         if ext is not None and X.ndim == 1:
             ext = ext.reshape(-1)
-        params = self._local_of
-        for b, gather, mode in steps:
+        for b, xs, us, ys, nout, gather, mode, fn, params, index in steps:
             if gather is not None:
-                U[b.us] = self._gather(gather, Y, ext)
+                U[us] = Y[gather[1]] if gather[0] == "take" else self._gather(gather, Y, ext)
             if mode == "call":
-                r = b.outfcn(t, X[b.xs], U[b.us], params[b.index])
-                if type(r) is not np.ndarray or r.shape != (b.noutputs,) + tail:
-                    r = self._fit(r, b.noutputs, b, "output", X)
-                Y[b.ys] = r
+                r = fn(t, X[xs], U[us], params)
+                if type(r) is not np.ndarray or r.shape[1:] != tail or r.shape[0] != nout:
+                    r = self._fit(r, nout, b, "output", X)
+                Y[ys] = r
             elif mode == "joint":
-                r, dx = b.sys.output_and_update(t, X[b.xs], U[b.us], params[b.index])
-                if r.shape != (b.noutputs,) + tail:
-                    r = self._fit(r, b.noutputs, b, "output", X)
-                Y[b.ys] = r
+                r, dx = b.sys.output_and_update(t, X[xs], U[us], params)
+                if r.shape[1:] != tail or r.shape[0] != nout:
+                    r = self._fit(r, nout, b, "output", X)
+                Y[ys] = r
                 if joint is not None:
-                    joint[b.index] = dx
+                    joint[index] = dx
             elif mode == "held":
-                Y[b.ys] = self._held[b.index]
+                Y[ys] = self._held[index]
             elif mode != "none":
-                Y[b.ys] = self._output(b, t, X[b.xs], U[b.us], X)
+                Y[ys] = self._output(b, t, X[xs], U[us], X)
         U = self._gather(self._plan_all, Y, ext)
         return Y, U
 
@@ -510,6 +515,14 @@ class StackedSystem:
                 self._held[b.index] = Y[b.ys].copy()
         return Xn
 
+    def _update_plan(self) -> list[tuple]:
+        plan = self._plan_cache.get("update")
+        if plan is None:
+            plan = self._plan_cache["update"] = [
+                (b, b.xs, b.us, (b.nstates,), b.linear is not None,
+                 b.updfcn, self._local_of[b.index]) for b in self._stateful]
+        return plan
+
     def derivatives(
         self, t: float, X: np.ndarray, e: np.ndarray | None = None, out: np.ndarray | None = None
     ) -> np.ndarray:
@@ -518,20 +531,17 @@ class StackedSystem:
         Y, U = self.signals(t, X, e, joint=joint)
         self.last_signals = Y
         dX = np.empty(X.shape) if out is None else out
-        if self.discrete_leaves:
-            dX[self.discrete_states] = 0.0
-        params = self._local_of
+        for xs in self._discrete_slices:
+            dX[xs] = 0.0
         tail = X.shape[1:]
-        for b in self._stateful:
+        for b, xs, us, shape, linear, fn, params in self._update_plan():
             r = joint.get(b.index)
             if r is None:
-                if b.linear is not None:
-                    r = self._update(b, t, X[b.xs], U[b.us], X)
-                else:
-                    r = b.updfcn(t, X[b.xs], U[b.us], params[b.index])
-            if type(r) is not np.ndarray or r.shape != (b.nstates,) + tail:
-                r = self._fit(r, b.nstates, b, "update", X)
-            dX[b.xs] = r
+                r = self._update(b, t, X[xs], U[us], X) if linear else fn(t, X[xs], U[us],
+                                                                          params)
+            if type(r) is not np.ndarray or r.shape[1:] != tail or r.shape[0] != shape[0]:
+                r = self._fit(r, shape[0], b, "update", X)
+            dX[xs] = r
         return dX
 
     def flat_rhs(self, t: float, z: np.ndarray, e: np.ndarray | None = None) -> np.ndarray:
