@@ -83,7 +83,8 @@ def hand_example1(sys: Any) -> tuple[Callable, Callable]:
         return [u + a * np.sin(t / 4) + np.sin(x[0]), -kd * s]
 
     def outputs(t: np.ndarray, X: np.ndarray) -> np.ndarray:
-        return np.array([[x[0], parts(tt, x)[2], parts(tt, x)[0]] for tt, x in zip(t, X.T)]).T
+        rows = [[x[0], parts(tt, x)[2], parts(tt, x)[0]] for tt, x in zip(t, X.T, strict=True)]
+        return np.array(rows).T
 
     return rhs, outputs
 
@@ -110,7 +111,7 @@ def hand_example2(sys: Any) -> tuple[Callable, Callable]:
 
     def outputs(t: np.ndarray, X: np.ndarray) -> np.ndarray:
         rows = []
-        for tt, x in zip(t, X.T):
+        for tt, x in zip(t, X.T, strict=True):
             u, _, r, dr = parts(tt, x)
             rows.append([x[0], x[1], r, dr, u])
         return np.array(rows).T

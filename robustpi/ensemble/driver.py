@@ -280,7 +280,7 @@ def _fixed_run(
     states = np.empty(x0.shape + (t.size,))
     signals = np.empty((eng._ny,) + x0.shape[1:] + (t.size,))
     X = np.array(x0, dtype=float)
-    disc = eng.discrete_states if eng.hybrid else None
+    disc = eng._discrete_slices
     pending = None
     rk4 = solver.method == "RK4"
     h_max = solver.step
@@ -306,6 +306,7 @@ def _fixed_run(
                 f"sample(s) {bad}", bad, at, [],
             )
 
+    rhs = eng.compiled_rhs(x0.ndim)
     last = grid.size - 1
     grid_l, instant_l, output_l = grid.tolist(), instant.tolist(), output.tolist()
     no_inputs = not has_e
@@ -313,7 +314,8 @@ def _fixed_run(
         tg = grid_l[g]
         if instant_l[g] >= 0:
             if pending is not None:
-                X[disc] = pending[disc]
+                for xs in disc:
+                    X[xs] = pending[xs]
             pending = eng.sample(tg, X, ufun(tg), instant_l[g])
         if g == last:
             if output_l[g] >= 0:
@@ -335,13 +337,16 @@ def _fixed_run(
                 e = e2 = e4 = None
             else:
                 e, e2, e4 = ufun(s), ufun(s + h2), ufun(s + h)
-            k1 = eng.derivatives(s, X, e)
+            k1, Y = rhs(s, X, e, None)
             if j == 0 and i_out >= 0:
-                record(i_out, s, X, eng.last_signals, e)
+                states[..., i_out] = X
+                signals[..., i_out] = Y
+                if has_e:
+                    E[..., i_out] = e.reshape(-1) if X.ndim == 1 else e
             if rk4:
-                k2 = eng.derivatives(s + h2, X + h2 * k1, e2)
-                k3 = eng.derivatives(s + h2, X + h2 * k2, e2)
-                k4 = eng.derivatives(s + h, X + h * k3, e4)
+                k2 = rhs(s + h2, X + h2 * k1, e2, None)[0]
+                k3 = rhs(s + h2, X + h2 * k2, e2, None)[0]
+                k4 = rhs(s + h, X + h * k3, e4, None)[0]
                 k2 += k3
                 k2 *= 2.0
                 k1 += k2

@@ -503,7 +503,10 @@ class StackedSystem:
         ndarray
             The state after the instant, same shape as ``X``.
         """
-        Y, U = self.signals(t, X, e, instant=True)
+        inst = self._plan_cache.get("instant")
+        if inst is None:
+            inst = self._plan_cache["instant"] = self._compile(instant=True)
+        Y, U = inst(t, X, e, None)
         Xn = X.copy()
         for b in self.discrete_leaves:
             if k % self._every[b.index] == 0:
@@ -515,34 +518,111 @@ class StackedSystem:
                 self._held[b.index] = Y[b.ys].copy()
         return Xn
 
-    def _update_plan(self) -> list[tuple]:
-        plan = self._plan_cache.get("update")
-        if plan is None:
-            plan = self._plan_cache["update"] = [
-                (b, b.xs, b.us, (b.nstates,), b.linear is not None,
-                 b.updfcn, self._local_of[b.index]) for b in self._stateful]
-        return plan
+    def _compile(self, instant: bool = False, single: bool = False) -> Any:
+        """Straight-line Python for one right-hand-side call of this bound system.
+
+        The evaluation plan (blocks in dependency order, their input
+        gathers, output and update calls) is unrolled into one generated
+        function, so a call pays for the block functions and a few numpy
+        slice assignments, not for interpreting the plan.
+        """
+        ns: dict[str, Any] = {"np": np, "_nd": np.ndarray, "_held": self._held,
+                              "_fit": self._fit, "_out": self._output, "_upd": self._update}
+        tail = "()" if single else "tail"
+        lines = ["def _rhs(t, X, e, out):", "    tail = X.shape[1:]",
+                 f"    Y = np.empty(({self._ny},) + {tail})",
+                 f"    U = np.zeros(({self._nu},) + {tail})",
+                 "    ext = None if e is None else (e.reshape(-1) if X.ndim == 1 else e)"]
+        if single:
+            lines[1] = "    pass"
+        if not self.ninputs:
+            lines[-1] = "    ext = None"
+
+        def gather(tag: str, plan: tuple, target: str) -> str:
+            if plan[0] == "take":
+                ns[f"_i{tag}"] = plan[1]
+                return f"    {target} = Y[_i{tag}]"
+            ns[f"_c{tag}"], ns[f"_m{tag}"] = plan[1], plan[2]
+            return (f"    {target} = _c{tag} @ Y + (_m{tag} @ ext if ext is not None "
+                    "else 0.0)")
+
+        def sl(s: slice) -> str:
+            return f"{s.start}:{s.stop}"
+
+        joint = set()
+        for b, plan, mode in self._steps(instant):
+            i = b.index
+            ns[f"_b{i}"], ns[f"_p{i}"] = b, self._local_of[i]
+            if plan is not None:
+                lines.append(gather(str(i), plan, f"U[{sl(b.us)}]"))
+            shape = f"({b.noutputs},)" if single else f"({b.noutputs},) + tail"
+            if mode == "call":
+                ns[f"_f{i}"] = b.outfcn
+                lines += [f"    r = _f{i}(t, X[{sl(b.xs)}], U[{sl(b.us)}], _p{i})",
+                          f"    if type(r) is not _nd or r.shape != {shape}:",
+                          f"        r = _fit(r, {b.noutputs}, _b{i}, 'output', X)",
+                          f"    Y[{sl(b.ys)}] = r"]
+            elif mode == "joint":
+                joint.add(i)
+                ns[f"_j{i}"] = b.sys.output_and_update
+                lines += [f"    r, d{i} = _j{i}(t, X[{sl(b.xs)}], U[{sl(b.us)}], _p{i})",
+                          f"    if type(r) is not _nd or r.shape != {shape}:",
+                          f"        r = _fit(r, {b.noutputs}, _b{i}, 'output', X)",
+                          f"    Y[{sl(b.ys)}] = r"]
+            elif mode == "held":
+                lines.append(f"    Y[{sl(b.ys)}] = _held[{i}]")
+            elif mode != "none":
+                lines.append(f"    Y[{sl(b.ys)}] = _out(_b{i}, t, X[{sl(b.xs)}], "
+                             f"U[{sl(b.us)}], X)")
+        lines.append(gather("all", self._plan_all, "U"))
+        if instant:
+            lines.append("    return Y, U")
+            code = compile("\n".join(lines), f"<robustpi instant of {self.name}>", "exec")
+            exec(code, ns)  # noqa: S102 - generated from the plan, no user text
+            return ns["_rhs"]
+        lines.append("    dX = np.empty(X.shape) if out is None else out")
+        for xs in self._discrete_slices:
+            lines.append(f"    dX[{sl(xs)}] = 0.0")
+        for b in self._stateful:
+            i = b.index
+            ns[f"_b{i}"], ns[f"_p{i}"] = b, self._local_of[i]
+            shape = f"({b.nstates},)" if single else f"({b.nstates},) + tail"
+            if i in joint:
+                lines.append(f"    r = d{i}")
+            elif b.linear is not None:
+                lines.append(f"    r = _upd(_b{i}, t, X[{sl(b.xs)}], U[{sl(b.us)}], X)")
+            else:
+                ns[f"_g{i}"] = b.updfcn
+                lines.append(f"    r = _g{i}(t, X[{sl(b.xs)}], U[{sl(b.us)}], _p{i})")
+            lines += [f"    if type(r) is not _nd or r.shape != {shape}:",
+                      f"        r = _fit(r, {b.nstates}, _b{i}, 'update', X)",
+                      f"    dX[{sl(b.xs)}] = r"]
+        lines.append("    return dX, Y")
+        code = compile("\n".join(lines), f"<robustpi rhs of {self.name}>", "exec")
+        exec(code, ns)  # noqa: S102 - generated from the plan above, no user text
+        return ns["_rhs"]
 
     def derivatives(
         self, t: float, X: np.ndarray, e: np.ndarray | None = None, out: np.ndarray | None = None
     ) -> np.ndarray:
-        """dX/dt, shape of ``X``, written into ``out`` if given (0 for discrete states)."""
-        joint: dict[int, np.ndarray] = {}
-        Y, U = self.signals(t, X, e, joint=joint)
-        self.last_signals = Y
-        dX = np.empty(X.shape) if out is None else out
-        for xs in self._discrete_slices:
-            dX[xs] = 0.0
-        tail = X.shape[1:]
-        for b, xs, us, shape, linear, fn, params in self._update_plan():
-            r = joint.get(b.index)
-            if r is None:
-                r = self._update(b, t, X[xs], U[us], X) if linear else fn(t, X[xs], U[us],
-                                                                          params)
-            if type(r) is not np.ndarray or r.shape[1:] != tail or r.shape[0] != shape[0]:
-                r = self._fit(r, shape[0], b, "update", X)
-            dX[xs] = r
+        """dX/dt, shape of ``X``, written into ``out`` if given (0 for discrete states).
+
+        The block outputs computed on the way are kept as ``last_signals``.
+        """
+        dX, self.last_signals = self.compiled_rhs(X.ndim)(t, X, e, out)
         return dX
+
+    def compiled_rhs(self, ndim: int = 2) -> Any:
+        """The generated ``rhs(t, X, e, out) -> (dX, Y)`` of :meth:`derivatives`.
+
+        ``ndim`` is that of the states it will get: 1 for one sample in
+        python-control's own layout (n,), 2 for (n, N).
+        """
+        key = ("rhs", ndim)
+        rhs = self._plan_cache.get(key)
+        if rhs is None:
+            rhs = self._plan_cache[key] = self._compile(single=ndim == 1)
+        return rhs
 
     def flat_rhs(self, t: float, z: np.ndarray, e: np.ndarray | None = None) -> np.ndarray:
         """Right-hand side on the flat sample-major state, for solve_ivp."""
