@@ -63,6 +63,10 @@ def pi_block(
     def gz(sig, p):
         return 1.0 if rho_z is None else rho_z(sig, p)
 
+    def joint(s, z, sig, p):
+        g = gp(sig, p)
+        return pi_output_and_rate(s, z, p, alpha, g, g if rho_z is rho_p else gz(sig, p))
+
     sys = controller_block(
         name=name,
         surface=surface,
@@ -72,7 +76,7 @@ def pi_block(
         values=gains.as_params() | dict(extra_params or {}),
         kind="robust_pi",
         domains={"beta1": "nonnegative"} | dict(domains or {}),
-        joint=lambda s, z, sig, p: pi_output_and_rate(s, z, p, alpha, gp(sig, p), gz(sig, p)),
+        joint=joint,
     )
     sys.gains = gains
     return sys
