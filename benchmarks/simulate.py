@@ -5,7 +5,8 @@ Measured in one run (medians of ``--repeat`` repeats, default 3), on the same eq
 1. **One adaptive run** (LSODA, rtol 1e-6, atol 1e-9, 10 s, 2001 output times) of Example 1
    (Sec. 2), Example 2 (the pendulum of Sec. 3.3) and the cascade of Sec. 3.2:
    (a) ``control.input_output_response``, (b) a hand-written scipy LSODA right-hand side in
-   plain numpy (the same formulas, written inline), (c) ``robustpi.simulate``.
+   plain numpy (the same formulas, written inline with scalar math, outputs vectorised over
+   time), (c) ``robustpi.simulate``.
 2. **One fixed-step run** (h = 1e-4, 10 s, a record at every step) of the double integrator
    x'' = u + 0.5 under OpenSMC's classical SMC (s = c*e + de, u = c*de + k*s + eta*sign(s))
    and its super-twisting law, both discretised as OpenSMC does (u computed once per step
@@ -58,12 +59,16 @@ def median_time(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
 
 
 # -- 1. adaptive single runs ------------------------------------------------------------
+def _sat(x: Any, m: float) -> Any:
+    """Scalar saturation in the right-hand side, numpy's over arrays for the outputs."""
+    return np.clip(x, -m, m) if isinstance(x, np.ndarray) else min(max(x, -m), m)
+
+
 def _shaped(s: float, p: dict, name: str = "ctrl") -> float:
     """S_M1[gamma(L*s)] with gamma = arctan(.)*(beta0 + beta1 .^2)^kappa, written inline."""
     v = p[f"{name}.L"] * s
     g = np.arctan(v) * (p[f"{name}.beta0"] + p[f"{name}.beta1"] * v * v) ** p[f"{name}.kappa"]
-    m = p[f"{name}.M1"]
-    return min(max(g, -m), m)
+    return _sat(g, p[f"{name}.M1"])
 
 
 def hand_example1(sys: Any) -> tuple[Callable, Callable]:
@@ -75,7 +80,7 @@ def hand_example1(sys: Any) -> tuple[Callable, Callable]:
         y, z = x
         r, dr = amp * np.sin(om * t), amp * om * np.cos(om * t)
         s = _shaped(y - r, p)
-        u = -kp * s + min(max(z, -m2), m2) + dr
+        u = -kp * s + _sat(z, m2) + dr
         return u, s, r
 
     def rhs(t: float, x: np.ndarray) -> list[float]:
@@ -83,8 +88,8 @@ def hand_example1(sys: Any) -> tuple[Callable, Callable]:
         return [u + a * np.sin(t / 4) + np.sin(x[0]), -kd * s]
 
     def outputs(t: np.ndarray, X: np.ndarray) -> np.ndarray:
-        rows = [[x[0], parts(tt, x)[2], parts(tt, x)[0]] for tt, x in zip(t, X.T, strict=True)]
-        return np.array(rows).T
+        u, _, r = parts(t, X)
+        return np.array([X[0], r, u])
 
     return rhs, outputs
 
@@ -100,9 +105,9 @@ def hand_example2(sys: Any) -> tuple[Callable, Callable]:
         x1, x2, z = x
         r, dr, ddr = amp * np.sin(om * t), amp * om * np.cos(om * t), -amp * om**2 * np.sin(om * t)
         e1, e2 = x1 - r, x2 - dr
-        rho_l = 1.0 + abs(e2)
+        rho_l = 1.0 + np.abs(e2)
         s = _shaped(lam * e1 + e2, p)
-        u = -kp * s * rho_l + min(max(z, -m2), m2) + ddr
+        u = -kp * s * rho_l + _sat(z, m2) + ddr
         return u, s * rho_l, r, dr
 
     def rhs(t: float, x: np.ndarray) -> list[float]:
@@ -110,11 +115,8 @@ def hand_example2(sys: Any) -> tuple[Callable, Callable]:
         return [x[1], b * u - mgl * np.sin(x[0]) + rm + ra * np.sin(rf * t), -kd * srho]
 
     def outputs(t: np.ndarray, X: np.ndarray) -> np.ndarray:
-        rows = []
-        for tt, x in zip(t, X.T, strict=True):
-            u, _, r, dr = parts(tt, x)
-            rows.append([x[0], x[1], r, dr, u])
-        return np.array(rows).T
+        u, _, r, dr = parts(t, X)
+        return np.array([X[0], X[1], r, dr, u])
 
     return rhs, outputs
 
@@ -131,7 +133,7 @@ def hand_cascade(sys: Any) -> tuple[Callable, Callable]:
         x1, x2, x3, x4, z = x
         s = _shaped(x4 + l1 * x1 + l2 * x2 + l3 * x3, p)
         rho = r0 + r1 * np.sqrt(x1 * x1 + x2 * x2 + x3 * x3 + x4 * x4)
-        u = -(l1 * x2 + l2 * x3 + l3 * x4) + rho * (-kp * s + min(max(z, -m2), m2))
+        u = -(l1 * x2 + l2 * x3 + l3 * x4) + rho * (-kp * s + _sat(z, m2))
         return u, rho * s
 
     def rhs(t: float, x: np.ndarray) -> list[float]:
@@ -141,7 +143,7 @@ def hand_cascade(sys: Any) -> tuple[Callable, Callable]:
                 -kd * rs]
 
     def outputs(t: np.ndarray, X: np.ndarray) -> np.ndarray:
-        return np.array([[*x[:4], control(x)[0]] for x in X.T]).T
+        return np.array([*X[:4], control(X)[0]])
 
     return rhs, outputs
 

@@ -63,6 +63,8 @@ def stack(*components: Any) -> np.ndarray:
     Components broadcast against one another, so a block may return a
     constant component beside a sampled one.
     """
+    if len(components) == 1:  # a controller's u, a first-order plant's dy/dt
+        return np.array(components, dtype=float)
     shapes = {np.shape(c) for c in components}
     if len(shapes) == 1:  # the common case: no broadcasting needed
         return np.array(components, dtype=float)

@@ -36,6 +36,9 @@ __all__ = [
 ]
 
 
+_SCALARS = (float, np.float64)
+
+
 def sat(x: ArrayLike, M: ArrayLike) -> np.ndarray:
     """Linear saturation S_M[x] (paper, Notation).
 
@@ -51,6 +54,8 @@ def sat(x: ArrayLike, M: ArrayLike) -> np.ndarray:
     ndarray
         ``x`` clipped to ``[-M, M]``.
     """
+    if type(x) in _SCALARS and type(M) in _SCALARS:  # one sample: no ufunc overhead
+        return np.float64(min(max(x, -M), M)) if x == x else np.float64(x)
     M = np.asarray(M, dtype=float)
     return np.minimum(np.maximum(x, -M), M)  # np.clip's own overhead is 2x this
 

@@ -168,7 +168,7 @@ class _Guard:
                 "raise max_evaluations= if the run is meant to be this long",
                 [], s, [],
             )
-        if not (np.all(np.isfinite(dX)) and np.all(np.abs(X) < self.scale)):
+        if not (np.isfinite(dX).all() and (np.abs(X) < self.scale).all()):
             cols = X.reshape(X.shape[0], -1)
             dcols = dX.reshape(dX.shape[0], -1)
             bad = ~(np.all(np.isfinite(dcols), axis=0) & np.all(np.abs(cols) < self.scale, axis=0))
@@ -424,10 +424,18 @@ def _segment(
     """Integrate the continuous states over the output times ``t``; states (n, [N,] nt)."""
     n, N = eng.nstates, eng.nsamples
 
-    def fun(s: float, z: np.ndarray) -> np.ndarray:
-        dz = eng.flat_rhs(s, z, ufun(s))
-        guard(s, z, dz)
-        return dz
+    if N == 1:
+        rhs = eng.compiled_rhs(1)
+
+        def fun(s: float, z: np.ndarray) -> np.ndarray:
+            dz = rhs(s, z, ufun(s), None)[0]
+            guard(s, z, dz)
+            return dz
+    else:
+        def fun(s: float, z: np.ndarray) -> np.ndarray:
+            dz = eng.flat_rhs(s, z, ufun(s))
+            guard(s, z, dz)
+            return dz
 
     rtol, atol = solver.rtol, solver.atol
     per_sample = solver.error_norm == "sample" and N > 1
