@@ -58,8 +58,12 @@ def test_gamma_inverse_is_exact(alpha, beta0, beta1, kappa, s):
         return
     s_back = g.inverse(v)
     assert g(s_back) == pytest.approx(v, rel=1e-12, abs=1e-300)
-    if g.derivative(s) > 1e-8:  # well conditioned: the argument is recovered too
-        assert s_back == pytest.approx(s, rel=1e-9, abs=1e-12)
+    # the argument is recovered up to the conditioning of gamma: a rounding of v by a few
+    # ulps moves s by ulps/gamma'(s) (5*tanh saturates at s = 10.5: gamma' = 1.5e-8)
+    slope = g.derivative(s)
+    if slope > 1e-8:
+        tol = 1e-9 * abs(s) + 1e-12 + 8 * np.spacing(abs(v)) / slope
+        assert abs(s_back - s) <= tol
 
 
 def test_gamma_matches_example_formulas():
