@@ -71,10 +71,9 @@ def _inverse_3(M: np.ndarray) -> np.ndarray:
     return out
 
 
-def _inverse_t(blocks: np.ndarray) -> np.ndarray:
-    """Inverses in the layout (n, n, N): each matrix entry a contiguous vector over samples."""
-    n = blocks.shape[1]
-    M = np.ascontiguousarray(blocks.transpose(1, 2, 0))
+def _inverse(M: np.ndarray) -> np.ndarray:
+    """Inverses of matrices in the layout (n, n, N) (entries contiguous over samples)."""
+    n = M.shape[0]
     if n == 1:
         return 1.0 / M
     if n == 2:
@@ -82,7 +81,41 @@ def _inverse_t(blocks: np.ndarray) -> np.ndarray:
         return np.stack([np.stack([M[1, 1], -M[0, 1]]), np.stack([-M[1, 0], M[0, 0]])]) / det
     if n == 3:
         return _inverse_3(M)
-    return np.ascontiguousarray(np.linalg.inv(blocks).transpose(1, 2, 0))
+    return np.ascontiguousarray(np.linalg.inv(M.transpose(2, 0, 1)).transpose(1, 2, 0))
+
+
+def _inverse_t(blocks: np.ndarray) -> np.ndarray:
+    """Inverses of (N, n, n) blocks, in the layout (n, n, N)."""
+    return _inverse(np.ascontiguousarray(blocks.transpose(1, 2, 0)))
+
+
+class BlockJacobian:
+    """A block-diagonal matrix kept as its blocks, layout (n, n, N).
+
+    It supports exactly what scipy's BDF does with its Jacobian J and
+    identity I, ``I - c*J``, so the Newton matrix never becomes a sparse
+    matrix.
+    """
+
+    __slots__ = ("blocks",)
+
+    def __init__(self, blocks: np.ndarray) -> None:
+        self.blocks = blocks
+
+    def __rmul__(self, c: Any) -> BlockJacobian:
+        return BlockJacobian(c * self.blocks)
+
+    __mul__ = __rmul__
+
+
+class _BlockIdentity:
+    __slots__ = ("eye",)
+
+    def __init__(self, size: int) -> None:
+        self.eye = np.eye(size)[:, :, None]
+
+    def __sub__(self, other: BlockJacobian) -> BlockJacobian:
+        return BlockJacobian(self.eye - other.blocks)
 
 
 def block_inverse(A: Any, nblocks: int, size: int) -> np.ndarray:
@@ -133,14 +166,33 @@ def _install(solver: Any, nblocks: int, size: int) -> None:
 class BlockBDF(BDF):
     """scipy's BDF with batched block-diagonal linear algebra.
 
-    Extra parameter ``block_size`` (n): the Jacobian must be block diagonal
-    with n-by-n blocks; pass a callable ``jac`` returning it.
+    Extra parameters: ``block_size`` (n), and ``block_jac(t, y)`` returning
+    the per-sample Jacobians in the layout (n, n, N). The Jacobian and the
+    Newton matrix ``I - c*J`` then stay blocks (:class:`BlockJacobian`),
+    inverted in one vectorised call and applied as one batched product;
+    ``jac`` (a csc matrix) is used once, at the start.
     """
 
     def __init__(self, fun: Any, t0: float, y0: np.ndarray, t_bound: float, *,
-                 block_size: int, **options: Any) -> None:
+                 block_size: int, block_jac: Any = None, **options: Any) -> None:
         super().__init__(fun, t0, y0, t_bound, **options)
-        _install(self, y0.size // block_size, block_size)
+        nblocks = y0.size // block_size
+        _install(self, nblocks, block_size)
+        if block_jac is None:
+            return
+        self.J = BlockJacobian(np.ascontiguousarray(
+            _blocks(self.J, nblocks, block_size).transpose(1, 2, 0)))
+        self.I = _BlockIdentity(block_size)
+
+        def jac(t: float, y: np.ndarray) -> BlockJacobian:
+            self.njev += 1
+            return BlockJacobian(block_jac(t, y))
+
+        def lu(A: Any) -> np.ndarray:
+            self.nlu += 1
+            return _inverse(A.blocks)
+
+        self.jac, self.lu = jac, lu
 
 
 class BlockRadau(Radau):

@@ -452,6 +452,8 @@ def _segment(
         kwargs["jac"] = lambda s, z: eng.jacobian(s, z, ufun(s))
         kwargs["block_size"] = n
         method = BlockBDF if solver.method == "BDF" else BlockRadau
+        if solver.method == "BDF":
+            kwargs["block_jac"] = lambda s, z: eng.jacobian_blocks(s, z, ufun(s))
     elif solver.method in SPARSE_METHODS and N > 1:
         kwargs["jac_sparsity"] = eng.jac_sparsity()
     elif solver.method == "LSODA" and N > 1:

@@ -665,21 +665,34 @@ class StackedSystem:
         Newton iterations of BDF and Radau, which only need an approximation.
         """
         n, N = self.nstates, self.nsamples
-        X = z.reshape(N, n).T
-        f0 = self.derivatives(t, X, e)
-        blocks = np.empty((N, n, n))  # blocks[k, col, row]
-        for i in range(n):
-            h = np.sqrt(np.finfo(float).eps) * np.maximum(1.0, np.abs(X[i]))
-            Xp = X.copy()
-            Xp[i] += h
-            blocks[:, i, :] = ((self.derivatives(t, Xp, e) - f0) / h).T
+        blocks = self.jacobian_blocks(t, z, e).transpose(2, 1, 0)  # [k, col, row]
         if self._csc_index is None or self._csc_index[0].size != N * n * n:
             rows = (np.arange(N)[:, None, None] * n + np.arange(n)[None, None, :])
             indices = np.broadcast_to(rows, (N, n, n)).reshape(-1)
             indptr = np.arange(0, N * n * n + 1, n)
             self._csc_index = (indices, indptr)
         indices, indptr = self._csc_index
-        return sp.csc_matrix((blocks.reshape(-1), indices, indptr), shape=(N * n, N * n))
+        return sp.csc_matrix((np.ascontiguousarray(blocks).reshape(-1), indices, indptr),
+                             shape=(N * n, N * n))
+
+    def jacobian_blocks(self, t: float, z: np.ndarray, e: np.ndarray | None = None
+                        ) -> np.ndarray:
+        """The per-sample Jacobians of :meth:`flat_rhs`, layout (n, n, N): J[row, col, k].
+
+        Forward differences, state i of every sample perturbed at once
+        (nstates + 1 stacked calls); see :meth:`jacobian`.
+        """
+        n, N = self.nstates, self.nsamples
+        X = z.reshape(N, n).T
+        f0 = self.derivatives(t, X, e)
+        J = np.empty((n, n, N))
+        eps = np.sqrt(np.finfo(float).eps)
+        for i in range(n):
+            h = eps * np.maximum(1.0, np.abs(X[i]))
+            Xp = X.copy()
+            Xp[i] += h
+            J[:, i, :] = (self.derivatives(t, Xp, e) - f0) / h
+        return J
 
     def jac_sparsity(self) -> sp.csr_matrix:
         """Block-diagonal Jacobian sparsity of the flat state, one full block per sample."""
