@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from collections.abc import Mapping
 from typing import Any
 
 from ._validation import positive
@@ -80,6 +81,65 @@ class RobustPIGains:
             "beta1": self.gamma.beta1,
             "kappa": self.gamma.kappa,
         }
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (floats, a sigmoid name) for TOML, JSON and saved designs.
+
+        Returns
+        -------
+        dict
+            ``kp``, ``kd``, ``L``, ``M1``, ``M2`` and ``gamma`` (see
+            :meth:`robustpi.Gamma.to_dict`). Floats are kept exactly: they
+            round-trip bit for bit through :meth:`from_dict`, TOML and JSON.
+
+        Examples
+        --------
+        >>> from robustpi import ARCTAN, Gamma
+        >>> g = RobustPIGains(3, 1, 50, 3, 2, Gamma(ARCTAN, 1, 1, 0.5))
+        >>> RobustPIGains.from_dict(g.to_dict()) == g
+        True
+        """
+        return {"kp": self.kp, "kd": self.kd, "L": self.L, "M1": self.M1, "M2": self.M2,
+                "gamma": self.gamma.to_dict()}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> RobustPIGains:
+        """The inverse of :meth:`to_dict`; validates every value again.
+
+        Parameters
+        ----------
+        data : mapping
+            ``kp``, ``kd``, ``L``, ``M1``, ``M2`` and ``gamma`` (a mapping
+            for :meth:`robustpi.Gamma.from_dict`).
+
+        Returns
+        -------
+        RobustPIGains
+
+        Raises
+        ------
+        ValueError
+            For a missing or unknown key or a bad value; the message names it.
+
+        Examples
+        --------
+        >>> RobustPIGains.from_dict({"kp": 3, "kd": 1, "L": 50, "M1": 3, "M2": 2,
+        ...                          "gamma": {"alpha": "arctan", "beta0": 1}}).k
+        0.3333333333333333
+        """
+        if not isinstance(data, Mapping):
+            raise ValueError(f"parameter 'gains' must be a mapping, got {data!r}")
+        keys = ("kp", "kd", "L", "M1", "M2", "gamma")
+        unknown = sorted(set(data) - set(keys))
+        if unknown:
+            raise ValueError(f"parameter '{unknown[0]}' is not a gain; known: {', '.join(keys)}")
+        missing = [k for k in keys if k not in data]
+        if missing:
+            raise ValueError(f"parameter '{missing[0]}' is required")
+        gamma = data["gamma"]
+        if not isinstance(gamma, Gamma):
+            gamma = Gamma.from_dict(gamma)
+        return cls(data["kp"], data["kd"], data["L"], data["M1"], data["M2"], gamma)
 
     def __repr__(self) -> str:
         return (

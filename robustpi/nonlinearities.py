@@ -16,8 +16,9 @@ the same code serves one simulation and an ensemble of N plants.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -30,9 +31,11 @@ __all__ = [
     "ARCTAN",
     "TANH",
     "ALGEBRAIC",
+    "SIGMOIDS",
     "Gamma",
     "gamma_value",
     "gamma_derivative",
+    "sigmoid",
 ]
 
 
@@ -79,6 +82,41 @@ class Sigmoid:
         """alpha(x)."""
         return self.function(np.asarray(x, dtype=float))
 
+    def __reduce__(self) -> tuple:
+        """Pickle a registered sigmoid by name, so gains travel to processes and Dask.
+
+        A sigmoid of :data:`SIGMOIDS` pickles as its name (and unpickles to
+        the same object); any other pickles its fields, which must then be
+        picklable functions.
+        """
+        if SIGMOIDS.get(self.name) is self:
+            return (sigmoid, (self.name,))
+        return (Sigmoid, (self.name, self.function, self.inverse_function,
+                          self.derivative_function, self.sup))
+
+    def to_dict(self) -> str:
+        """The name of a registered sigmoid (its serial form in saved designs).
+
+        Raises
+        ------
+        ValueError
+            For a sigmoid that is not in :data:`SIGMOIDS` (it has no name to
+            be loaded by).
+
+        Examples
+        --------
+        >>> ARCTAN.to_dict()
+        'arctan'
+        >>> sigmoid("arctan") is ARCTAN
+        True
+        """
+        if SIGMOIDS.get(self.name) is not self:
+            raise ValueError(
+                f"sigmoid {self.name!r} is not registered in SIGMOIDS "
+                f"({', '.join(SIGMOIDS)}); it cannot be saved by name"
+            )
+        return self.name
+
     def inverse(self, v: ArrayLike) -> np.ndarray:
         """alpha^-1(v); raises ValueError unless ``-sup < v < sup``."""
         v = np.asarray(v, dtype=float)
@@ -108,8 +146,14 @@ class Sigmoid:
         )
 
 
-ARCTAN = Sigmoid("arctan", np.arctan, np.tan, lambda x: 1.0 / (1.0 + x * x), np.pi / 2)
+def _arctan_derivative(x: np.ndarray) -> np.ndarray:
+    """d/dx arctan(x) = 1/(1 + x^2)."""
+    return 1.0 / (1.0 + x * x)
+
+
+ARCTAN = Sigmoid("arctan", np.arctan, np.tan, _arctan_derivative, np.pi / 2)
 """alpha(x) = arctan(x), alpha_bar = pi/2."""
+
 
 def _sech2(x: np.ndarray) -> np.ndarray:
     """sech(x)^2 = 4 e^{-2|x|} / (1 + e^{-2|x|})^2, without overflow."""
@@ -120,14 +164,55 @@ def _sech2(x: np.ndarray) -> np.ndarray:
 TANH = Sigmoid("tanh", np.tanh, np.arctanh, _sech2, 1.0)
 """alpha(x) = tanh(x), alpha_bar = 1."""
 
-ALGEBRAIC = Sigmoid(
-    "algebraic",
-    lambda x: x / np.sqrt(1.0 + x * x),
-    lambda v: v / np.sqrt(1.0 - v * v),
-    lambda x: (1.0 + x * x) ** -1.5,
-    1.0,
-)
+def _algebraic(x: np.ndarray) -> np.ndarray:
+    """x / sqrt(1 + x^2)."""
+    return x / np.sqrt(1.0 + x * x)
+
+
+def _algebraic_inverse(v: np.ndarray) -> np.ndarray:
+    """v / sqrt(1 - v^2), the inverse of :func:`_algebraic` on (-1, 1)."""
+    return v / np.sqrt(1.0 - v * v)
+
+
+def _algebraic_derivative(x: np.ndarray) -> np.ndarray:
+    """(1 + x^2)^(-3/2)."""
+    return (1.0 + x * x) ** -1.5
+
+
+ALGEBRAIC = Sigmoid("algebraic", _algebraic, _algebraic_inverse, _algebraic_derivative, 1.0)
 """alpha(x) = x / sqrt(1 + x^2), alpha_bar = 1."""
+
+SIGMOIDS: dict[str, Sigmoid] = {"arctan": ARCTAN, "tanh": TANH, "algebraic": ALGEBRAIC}
+"""The registered sigmoids by name: specs, saved designs and pickles name them."""
+
+
+def sigmoid(name: str) -> Sigmoid:
+    """The registered sigmoid called ``name`` (a key of :data:`SIGMOIDS`).
+
+    Parameters
+    ----------
+    name : str
+        ``"arctan"``, ``"tanh"`` or ``"algebraic"``.
+
+    Returns
+    -------
+    Sigmoid
+
+    Raises
+    ------
+    ValueError
+        For an unknown name; the message lists the known ones.
+
+    Examples
+    --------
+    >>> sigmoid("tanh").sup
+    1.0
+    """
+    if not isinstance(name, str) or name not in SIGMOIDS:
+        raise ValueError(
+            f"parameter 'alpha' must name a sigmoid ({', '.join(SIGMOIDS)}), got {name!r}"
+        )
+    return SIGMOIDS[name]
 
 
 def gamma_value(
@@ -272,6 +357,58 @@ class Gamma:
                 break
             s = s_new
         return np.sign(v) * s
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"alpha": name, "beta0", "beta1", "kappa"}``: plain data for TOML and JSON.
+
+        Examples
+        --------
+        >>> g = Gamma(ARCTAN, beta0=1.0, beta1=1.0, kappa=0.5)
+        >>> g.to_dict()
+        {'alpha': 'arctan', 'beta0': 1.0, 'beta1': 1.0, 'kappa': 0.5}
+        >>> Gamma.from_dict(g.to_dict()) == g
+        True
+        """
+        return {"alpha": self.alpha.to_dict(), "beta0": self.beta0, "beta1": self.beta1,
+                "kappa": self.kappa}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Gamma:
+        """The inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        data : mapping
+            ``alpha`` (a sigmoid name), ``beta0``, and optionally ``beta1``,
+            ``kappa``.
+
+        Returns
+        -------
+        Gamma
+
+        Raises
+        ------
+        ValueError
+            For a missing or unknown key, an unknown sigmoid or a bad value
+            (the message names the key).
+
+        Examples
+        --------
+        >>> Gamma.from_dict({"alpha": "tanh", "beta0": 2.0})
+        Gamma(tanh, beta0=2, beta1=0, kappa=1)
+        """
+        if not isinstance(data, Mapping):
+            raise ValueError(f"parameter 'gamma' must be a mapping, got {data!r}")
+        known = {"alpha", "beta0", "beta1", "kappa"}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"parameter 'gamma.{unknown[0]}' is unknown; known: "
+                             f"{', '.join(sorted(known))}")
+        for key in ("alpha", "beta0"):
+            if key not in data:
+                raise ValueError(f"parameter 'gamma.{key}' is required")
+        return cls(sigmoid(data["alpha"]), data["beta0"], data.get("beta1", 0.0),
+                   data.get("kappa", 1.0))
 
     def __repr__(self) -> str:
         return (

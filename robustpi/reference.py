@@ -18,7 +18,7 @@ import numpy as np
 from ._params import local, namespaced, stack
 from ._validation import finite, positive
 
-__all__ = ["reference", "sinusoid", "REFERENCE_SIGNALS"]
+__all__ = ["reference", "sinusoid", "step", "ramp", "REFERENCE_SIGNALS"]
 
 REFERENCE_SIGNALS = ("r", "dr", "ddr")
 """Output names of a reference block: r, dr/dt, d2r/dt2."""
@@ -92,8 +92,7 @@ def sinusoid(
     name : str, default "ref"
         Block name.
     """
-    if order not in (0, 1, 2):
-        raise ValueError(f"parameter 'order' must be 0, 1 or 2, got {order!r}")
+    order = _order(order)
     values = {
         "amplitude": finite("amplitude", amplitude),
         "omega": positive("omega", omega),
@@ -109,5 +108,162 @@ def sinusoid(
 
     def ddr(t, p):
         return -p["amplitude"] * p["omega"] ** 2 * np.sin(p["omega"] * t + p["phase"])
+
+    return reference([r, dr, ddr][: order + 1], params=values, name=name)
+
+
+def _order(order: Any) -> int:
+    if isinstance(order, bool) or order not in (0, 1, 2):
+        raise ValueError(f"parameter 'order' must be 0, 1 or 2, got {order!r}")
+    return int(order)
+
+
+def _smoothstep(t: Any, t0: Any, rise: Any) -> tuple[Any, Any, Any, Any]:
+    """tau, s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 and its t-derivatives, tau = (t - t0)/rise.
+
+    s rises from 0 to 1 on [t0, t0 + rise] with s' and s'' zero at both ends
+    (the minimum-jerk profile), so r, dr/dt and d2r/dt2 are continuous.
+    """
+    tau = np.clip((t - t0) / rise, 0.0, 1.0)
+    s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+    ds = 30.0 * tau**2 * (1.0 - tau) ** 2 / rise
+    dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / rise**2
+    return tau, s, ds, dds
+
+
+def step(
+    amplitude: float = 1.0,
+    *,
+    t0: float = 0.0,
+    rise: float = 1.0,
+    offset: float = 0.0,
+    order: int = 1,
+    name: str = "ref",
+) -> ct.NonlinearIOSystem:
+    """A smoothed step: r rises from ``offset`` to ``offset + amplitude`` over ``rise`` seconds.
+
+    r(t) = offset + amplitude*s((t - t0)/rise) with the quintic
+    s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 on [0, 1] (0 before, 1 after), so
+    r, dr/dt and d2r/dt2 are continuous and the feedforward of the
+    controllers (NOTES.md items 2 and 5) never sees an impulse. The peak
+    slope is 1.875*amplitude/rise.
+
+    Parameters
+    ----------
+    amplitude : float, default 1
+        Height of the step.
+    t0 : float, default 0
+        Start of the rise.
+    rise : float, default 1
+        Duration of the rise, > 0.
+    offset : float, default 0
+        Value before the step.
+    order : {0, 1, 2}, default 1
+        Highest derivative output.
+    name : str, default "ref"
+        Block name and params namespace.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        No inputs, no states, outputs ``r`` (``dr``, ``ddr``).
+
+    Raises
+    ------
+    ValueError
+        For a non-finite value, ``rise <= 0`` or a bad ``order`` (named).
+
+    Examples
+    --------
+    >>> ref = step(2.0, t0=1.0, rise=0.5)
+    >>> [float(ref.output(t, [], [])[0]) for t in (0.0, 1.25, 2.0)]
+    [0.0, 1.0, 2.0]
+    """
+    order = _order(order)
+    values = {
+        "amplitude": finite("amplitude", amplitude),
+        "t0": finite("t0", t0),
+        "rise": positive("rise", rise),
+        "offset": finite("offset", offset),
+    }
+
+    def r(t, p):
+        return p["offset"] + p["amplitude"] * _smoothstep(t, p["t0"], p["rise"])[1]
+
+    def dr(t, p):
+        return p["amplitude"] * _smoothstep(t, p["t0"], p["rise"])[2]
+
+    def ddr(t, p):
+        return p["amplitude"] * _smoothstep(t, p["t0"], p["rise"])[3]
+
+    return reference([r, dr, ddr][: order + 1], params=values, name=name)
+
+
+def ramp(
+    slope: float = 1.0,
+    *,
+    t0: float = 0.0,
+    rise: float = 1.0,
+    offset: float = 0.0,
+    order: int = 1,
+    name: str = "ref",
+) -> ct.NonlinearIOSystem:
+    """A ramp whose slope rises smoothly from 0 to ``slope`` over ``rise`` seconds from ``t0``.
+
+    dr/dt = slope*s((t - t0)/rise), the smoothed step of :func:`step`, so
+    r(t) = offset + slope*rise*(5/2 tau^4 - 3 tau^5 + tau^6) on the rise and
+    offset + slope*(t - t0 - rise/2) after it: r, dr/dt and d2r/dt2 are
+    continuous (a sharp ramp would put an impulse into d2r/dt2).
+
+    Parameters
+    ----------
+    slope : float, default 1
+        Final slope of r.
+    t0 : float, default 0
+        Start of the ramp.
+    rise : float, default 1
+        Time over which the slope builds up, > 0.
+    offset : float, default 0
+        Value before the ramp.
+    order : {0, 1, 2}, default 1
+        Highest derivative output.
+    name : str, default "ref"
+        Block name and params namespace.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        No inputs, no states, outputs ``r`` (``dr``, ``ddr``).
+
+    Raises
+    ------
+    ValueError
+        For a non-finite value, ``rise <= 0`` or a bad ``order`` (named).
+
+    Examples
+    --------
+    >>> ref = ramp(2.0, rise=1.0, order=1)
+    >>> [round(float(v), 6) for v in ref.output(3.0, [], [])]
+    [5.0, 2.0]
+    """
+    order = _order(order)
+    values = {
+        "slope": finite("slope", slope),
+        "t0": finite("t0", t0),
+        "rise": positive("rise", rise),
+        "offset": finite("offset", offset),
+    }
+
+    def r(t, p):
+        tau, _, _, _ = _smoothstep(t, p["t0"], p["rise"])
+        during = p["rise"] * tau**4 * (2.5 - 3.0 * tau + tau**2)
+        after = np.maximum(t - p["t0"] - p["rise"], 0.0)
+        return p["offset"] + p["slope"] * (during + after)
+
+    def dr(t, p):
+        return p["slope"] * _smoothstep(t, p["t0"], p["rise"])[1]
+
+    def ddr(t, p):
+        return p["slope"] * _smoothstep(t, p["t0"], p["rise"])[2]
 
     return reference([r, dr, ddr][: order + 1], params=values, name=name)

@@ -193,7 +193,7 @@ def test_ranges_become_uncertain_parameters(low, width):
     data = tomllib.loads(SMALL)
     data["plant"]["params"]["a"] = [low, low + width]
     spec = parse_spec(data)
-    a = spec.params["a"]
+    a = spec.plant.params["a"]
     assert isinstance(a, rp.UncertainReal)
     assert a.low == low and a.high == low + width
     assert a.nominal() == pytest.approx(low + width / 2)
@@ -205,7 +205,7 @@ def test_ranges_become_uncertain_parameters(low, width):
 def test_expression_evaluates_with_numpy_broadcasting(tmp_path):
     spec = load_spec(write(tmp_path, SMALL))
     y = np.linspace(-1, 1, 5)
-    got = spec.rho(y=y, t=2.0, a=0.4, b=np.full(5, 0.5))
+    got = spec.plant.expressions["rho"](y=y, t=2.0, a=0.4, b=np.full(5, 0.5))
     np.testing.assert_allclose(got, 0.4 * np.sin(2.0) + 0.5 * np.sin(y))
 
 
@@ -372,10 +372,10 @@ def test_cascade_design_checks_35_and_the_q_bound(tmp_path):
     names = [c.name for c in outcome.verification.checks]
     assert any("q bound" in n for n in names) and any("kappa" in n for n in names)
     # sigma really is x4 + lam.(x1, x2, x3) of the designed lams, and it ends in the band
-    lams = rp.tuning.design_lambdas(spec.growth["kappa"])
+    lams = rp.tuning.design_lambdas(spec.requirements.kappa)
     run = outcome.runs[0]
-    assert np.max(np.abs(run["s"][run["t"] >= spec.after])) <= spec.ybar
-    assert rp.tuning.lyapunov_check(lams, spec.growth["kappa"]).ok
+    assert np.max(np.abs(run["s"][run["t"] >= spec.verify.after])) <= spec.ybar
+    assert rp.tuning.lyapunov_check(lams, spec.requirements.kappa).ok
 
 
 def test_cascade_understated_growth_is_caught(tmp_path, capsys):
@@ -576,7 +576,7 @@ def test_report_marks_failures_and_escapes_html(tmp_path):
     "expression, message",
     [
         ('"sin(t, y, y)"', "fails at a nominal point"),
-        ('"a/0"', "ZeroDivisionError"),
+        ('"a/0"', "not finite"),
         ('"9**9**9**9"', "OverflowError"),
     ],
 )

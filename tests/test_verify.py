@@ -95,7 +95,9 @@ def test_report_matches_a_full_simulation_and_fails_when_too_tight():
     peak = e[:, T1 >= 4.0].max(axis=1)
     np.testing.assert_allclose(rep.peak, peak, rtol=1e-4)
     assert rep.worst == int(np.argmax(peak))
-    assert rep.worst_params() == {"plant.a": rep.samples["plant.a"][rep.worst]}
+    assert rep.worst_params == {"plant.a": rep.samples["plant.a"][rep.worst]}
+    with pytest.warns(DeprecationWarning):
+        assert rep.worst_params() == rep.worst_params
     assert rep.checks[0].lhs == pytest.approx(np.mean(peak <= tight_bound))
     for k in range(len(peak)):
         out = np.flatnonzero(e[k] > tight_bound)

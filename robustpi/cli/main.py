@@ -1,8 +1,10 @@
 """The ``robustpi`` command: ``robustpi reproduce`` and ``robustpi design SPEC.toml``.
 
 Exit codes: 0 when everything passes, 1 when a comparison with the paper or a
-design check fails (or an example could not run), 2 for a usage error or an
-invalid spec (the message names the offending key; no traceback).
+design check fails, an example could not run, or the design or its simulation
+failed; 2 for a usage error or an invalid spec (the message names the
+offending key). Every failure is one line on stderr, never a traceback
+(``--debug`` shows it).
 """
 
 from __future__ import annotations
@@ -78,6 +80,43 @@ def _run_example(name: str, out: Path) -> Section | None:
     return section
 
 
+class _Heartbeat:
+    """Prints, every ``every`` seconds, which examples are still running and for how long."""
+
+    def __init__(self, quiet: bool, every: float = 10.0) -> None:
+        import threading
+
+        self.quiet, self.every = quiet, every
+        self.running: dict[str, float] = {}
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._beat, daemon=True)
+
+    def start(self, name: str) -> None:
+        with self._lock:
+            self.running[name] = time.perf_counter()
+
+    def stop(self, name: str) -> None:
+        with self._lock:
+            self.running.pop(name, None)
+
+    def _beat(self) -> None:
+        while not self._stop.wait(self.every):
+            now = time.perf_counter()
+            with self._lock:
+                busy = ", ".join(f"{n} ({now - t0:.0f} s)" for n, t0 in self.running.items())
+            if busy:
+                _say(self.quiet, f"      not finished yet: {busy}")
+
+    def __enter__(self) -> _Heartbeat:
+        if not self.quiet:
+            self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+
+
 def _timed(name: str, out: Path) -> tuple[Section | None, float]:
     start = time.perf_counter()
     section = _run_example(name, out)
@@ -127,22 +166,30 @@ def reproduce(out_dir: Path | str = "out", only: Sequence[str] | None = None,
         _say(quiet, f"[{i}/{total}] {name}: {verdict} in {seconds:.1f} s"
              + (f" ({section.error})" if section.error else ""))
 
-    if jobs > 1 and total > 1:
-        with ProcessPoolExecutor(max_workers=int(jobs)) as pool:
-            futures = {pool.submit(_timed, name, out): name for name in names}
-            _say(quiet, f"running {total} examples, {int(jobs)} at a time: {', '.join(names)}")
-            for i, fut in enumerate(as_completed(futures), 1):
-                name = futures[fut]
-                try:
-                    section, seconds = fut.result()
-                except Exception as err:  # a worker that died
-                    section, seconds = Section(f"robustpi.paper.{name}",
-                                               error=f"worker failed: {err!r}"), 0.0
-                done(i, name, section, seconds)
-    else:
-        for i, name in enumerate(names, 1):
-            _say(quiet, f"[{i}/{total}] {name}: running")
-            done(i, name, *_timed(name, out))
+    with _Heartbeat(quiet) as beat:
+        if jobs > 1 and total > 1:
+            with ProcessPoolExecutor(max_workers=int(jobs)) as pool:
+                futures = {pool.submit(_timed, name, out): name for name in names}
+                _say(quiet, f"running {total} examples, {int(jobs)} at a time: "
+                     f"{', '.join(names)}")
+                for name in names:  # all queued; the pool runs jobs of them at once
+                    beat.start(name)
+                for i, fut in enumerate(as_completed(futures), 1):
+                    name = futures[fut]
+                    beat.stop(name)
+                    try:
+                        section, seconds = fut.result()
+                    except Exception as err:  # a worker that died
+                        section, seconds = Section(f"robustpi.paper.{name}",
+                                                   error=f"worker failed: {err!r}"), 0.0
+                    done(i, name, section, seconds)
+        else:
+            for i, name in enumerate(names, 1):
+                _say(quiet, f"[{i}/{total}] {name}: running")
+                beat.start(name)
+                result = _timed(name, out)
+                beat.stop(name)
+                done(i, name, *result)
     sections = [results[n] for n in names if results[n] is not None]
     md, page = write_report("robustpi reproduce: the paper's examples", sections, out)
     return sections, md, page
@@ -169,27 +216,90 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return EXIT_OK if sections and all(s.passed for s in sections) else EXIT_FAILED
 
 
-def _cmd_design(args: argparse.Namespace) -> int:
-    from .design import DesignError, run_design
-    from .spec import SpecError, load_spec
+def _check_out(out: Path) -> None:
+    """Refuse an output folder that is a file or cannot be written (a usage error)."""
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".robustpi-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        raise UsageError(f"--out {out}: cannot write there ({err.strerror or err})") from None
 
-    try:
-        spec = load_spec(args.spec)
-    except SpecError as err:
-        print(f"robustpi design: error in {args.spec}: {err}", file=sys.stderr)
-        return EXIT_USAGE
-    try:
-        outcome = run_design(spec, args.out, show_progress=not args.quiet)
-    except DesignError as err:
-        print(f"robustpi design: {err}", file=sys.stderr)
-        return EXIT_FAILED
+
+def _cmd_design(args: argparse.Namespace) -> int:
+    from ..design import DesignSpec, design
+
+    spec = DesignSpec.from_toml(args.spec)
+    _check_out(args.out)
+    d = design(spec)
+    verification = d.verify(progress=False if args.quiet else None, time_limit=args.time_limit)
+    outcome = d.report(args.out, verification=verification)
     print(repr(outcome.gains))
     print()
     print(outcome.conditions)
     print()
     print(outcome.verification)
-    print(f"\nreport: {outcome.markdown}\n        {outcome.html}")
+    print(f"\nreport: {outcome.markdown}\n        {outcome.html}\ndesign: {outcome.saved}")
     return EXIT_OK if outcome.ok else EXIT_FAILED
+
+
+class UsageError(ValueError):
+    """The command line is wrong (exit code 2)."""
+
+
+def _one_line(err: BaseException) -> str:
+    text = " ".join(str(err).split()) or type(err).__name__
+    return text if len(text) <= 600 else text[:597] + "..."
+
+
+def _run(args: argparse.Namespace) -> int:
+    """Run a command; every failure becomes one line on stderr and an exit code.
+
+    2: the spec or the command line is wrong (SpecError, UsageError); 1: the
+    design or its simulation failed (DesignError, a numerical error, running
+    out of memory, an OSError while writing). ``--debug`` re-raises, so the
+    traceback shows.
+    """
+    from ..design import DesignError, SpecError
+
+    import warnings
+
+    prog = f"robustpi {args.command}"
+    try:
+        with warnings.catch_warnings():
+            if not getattr(args, "debug", False):
+                # overflow and invalid-value warnings of a failing simulation: its error
+                # message says what happened, in one line
+                warnings.simplefilter("ignore", RuntimeWarning)
+            return args.func(args)
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as err:  # noqa: BLE001 - the command line shows no traceback, ever
+        if getattr(args, "debug", False):
+            raise
+        hint = " (run with --debug for the traceback)"
+        if isinstance(err, SpecError):
+            where = f" in {args.spec}" if getattr(args, "spec", None) else ""
+            print(f"{prog}: error{where}: {_one_line(err)}", file=sys.stderr)
+            return EXIT_USAGE
+        if isinstance(err, UsageError):
+            print(f"{prog}: error: {_one_line(err)}", file=sys.stderr)
+            return EXIT_USAGE
+        if isinstance(err, DesignError):
+            print(f"{prog}: {_one_line(err)}", file=sys.stderr)
+            return EXIT_FAILED
+        if isinstance(err, MemoryError):
+            print(f"{prog}: out of memory{hint}", file=sys.stderr)
+            return EXIT_FAILED
+        if isinstance(err, OSError):
+            print(f"{prog}: cannot write the output: {_one_line(err)}{hint}", file=sys.stderr)
+            return EXIT_FAILED
+        print(f"{prog}: failed: {type(err).__name__}: {_one_line(err)}{hint}", file=sys.stderr)
+        return EXIT_FAILED
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -198,7 +308,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="robustpi",
         description="Nonlinear robust PI controller toolbox (Aguilar-Ibanez et al., "
         "Int. J. Control 87(5), 2014): reproduce the paper, design gains.",
-        epilog="Exit codes: 0 all pass, 1 a check fails, 2 usage error or invalid spec.",
+        epilog="Exit codes: 0 all pass, 1 a check fails or the design/simulation failed, "
+        "2 usage error or invalid spec. Failures are one line; --debug shows the traceback.",
     )
     parser.add_argument("--version", action="version", version=f"robustpi {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -226,15 +337,32 @@ def build_parser() -> argparse.ArgumentParser:
         "(14), simulate the nominal plant, every corner of the uncertainty box and random "
         "plants, and write SPEC.md / SPEC.html / SPEC.png. Plant kinds: first_order (1); "
         "second_order (21) with controller (23) on sigma; cascade (30) with controller (32) "
-        "and the Lyapunov tuning (35). See examples/specs/ and robustpi.cli.spec for the "
-        "format.",
+        "and the Lyapunov tuning (35). Also writes DIR/design.toml, the saved design "
+        "(robustpi.design.load reads it). See examples/specs/ and robustpi.design.spec for "
+        "the format.",
     )
     des.add_argument("spec", type=Path, metavar="SPEC.toml", help="the design spec")
     des.add_argument("--out", default="out", type=Path, metavar="DIR",
                      help="output folder (default: out)")
     des.add_argument("-q", "--quiet", action="store_true", help="no progress display")
+    des.add_argument("--time-limit", type=_seconds, default=None, metavar="SECONDS",
+                     help="wall-clock budget of the simulation (default: the spec's "
+                     "verify.time_limit, 60 s)")
     des.set_defaults(func=_cmd_design)
+    for p in (rep, des):
+        p.add_argument("--debug", action="store_true",
+                       help="show the traceback of a failure (default: one line)")
     return parser
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0 < value <= 86400:
+        raise argparse.ArgumentTypeError(f"must be in (0, 86400] seconds, got {text}")
+    return value
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -243,7 +371,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     matplotlib.use("Agg")  # the command writes files; it never opens a window
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    return _run(args)
 
 
 if __name__ == "__main__":  # pragma: no cover

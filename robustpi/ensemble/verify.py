@@ -14,6 +14,8 @@ from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from typing import Any
 
+import warnings
+
 import numpy as np
 
 from ..metrics import reaching_time
@@ -23,7 +25,7 @@ from .engine import StackedSystem
 from .response import EnsembleResponse
 from .simulate import simulate
 
-__all__ = ["verify", "VerificationReport", "BandMetrics"]
+__all__ = ["verify", "VerificationReport", "BandMetrics", "WorstParams"]
 
 
 @dataclass(frozen=True)
@@ -61,6 +63,8 @@ class VerificationReport(Report):
         First time after which |signal| stays within the bound (inf: never).
     worst : int
         Index of the sample with the largest ``peak``.
+    worst_params : dict of str to float
+        The parameters of the worst sample (a property, like ``worst``).
     """
 
     samples: dict[str, np.ndarray] = field(default_factory=dict, compare=False)
@@ -68,9 +72,24 @@ class VerificationReport(Report):
     entry_time: np.ndarray = field(default_factory=lambda: np.zeros(0), compare=False)
     worst: int = -1
 
-    def worst_params(self) -> dict[str, float]:
-        """The parameters of the worst sample."""
-        return {k: float(v[self.worst]) for k, v in self.samples.items()}
+    @property
+    def worst_params(self) -> WorstParams:
+        """The parameters of the worst sample, ``{name: value}``.
+
+        A property, as ``worst`` is. Calling it, ``report.worst_params()``
+        (the form of robustpi 0.1), still works and returns the same dict,
+        with a DeprecationWarning.
+        """
+        return WorstParams({k: float(v[self.worst]) for k, v in self.samples.items()})
+
+
+class WorstParams(dict):
+    """A dict of the worst sample's parameters; calling it (the 0.1 API) returns a copy."""
+
+    def __call__(self) -> dict[str, float]:
+        warnings.warn("VerificationReport.worst_params is a property now; drop the ()",
+                      DeprecationWarning, stacklevel=2)
+        return dict(self)
 
 
 def _points(
@@ -93,7 +112,7 @@ def verify(
     signal: str,
     after: float,
     n: int,
-    timepts: Any,
+    timepts: Any = None,
     initial_state: Any = 0.0,
     include_vertices: bool = True,
     required_share: float = 1.0,
@@ -121,8 +140,11 @@ def verify(
         Time from which the signal must stay in the band.
     n : int
         Number of uniform random samples (>= 0).
-    timepts : array_like
-        Simulation output times; the band entry time is resolved to this grid.
+    timepts : array_like, optional
+        Simulation output times; the band entry time is resolved to this
+        grid. Default: 1001 points on [0, 2*after] (on [0, 1] when
+        ``after`` is 0), so the band is checked for as long as the transient
+        it allows.
     initial_state : array_like
         As in :func:`robustpi.ensemble.simulate`.
     include_vertices : bool, default True
@@ -151,6 +173,24 @@ def verify(
         Checks: the share inside versus ``required_share``, and the worst
         peak versus ``bound``; values: the worst sample and its params, the
         worst-case and median time to enter the band.
+
+    Raises
+    ------
+    ValueError
+        For a bad bound, sample count, share, time span or signal (named).
+
+    Examples
+    --------
+    >>> import control as ct, robustpi as rp
+    >>> gains = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    >>> plant = rp.plants.first_order(lambda y, t, p: p["a"] * np.sin(t),
+    ...                               params={"a": rp.UncertainReal(0.5, plusminus=0.1)})
+    >>> loop = ct.interconnect([plant, rp.controllers.robust_pi(gains)], inplist=[],
+    ...                        outlist=["plant.y"], outputs=["y"])
+    >>> report = rp.ensemble.verify(loop, bound=0.01, signal="y", after=5.0, n=4,
+    ...                             initial_state=[0.2, 0.0], progress=False)
+    >>> report.ok, sorted(report.worst_params)
+    (True, ['plant.a'])
     """
     if not (np.isfinite(bound) and bound > 0):
         raise ValueError(f"parameter 'bound' must be positive and finite, got {bound!r}")
@@ -158,6 +198,10 @@ def verify(
         raise ValueError(f"parameter 'n' must be a nonnegative integer, got {n!r}")
     if not 0 <= required_share <= 1:
         raise ValueError(f"parameter 'required_share' must be in [0, 1], got {required_share!r}")
+    if timepts is None:
+        if not (np.isfinite(after) and after >= 0):
+            raise ValueError(f"parameter 'after' must be finite and >= 0, got {after!r}")
+        timepts = np.linspace(0.0, 2.0 * after if after > 0 else 1.0, 1001)
     t = np.asarray(timepts, dtype=float)
     if t.ndim != 1 or t.size < 2 or not t[0] <= after <= t[-1]:
         raise ValueError(

@@ -1,0 +1,60 @@
+"""The exceptions and warnings of the design workflow.
+
+:class:`SpecError` is a :class:`ValueError` for a spec that is wrong (the
+command line exits 2); :class:`DesignError` is raised when a valid spec has
+no design or its simulation fails (exit 1). :class:`DesignTimeout` is the
+:class:`DesignError` of a simulation that ran out of its time budget.
+"""
+
+from __future__ import annotations
+
+__all__ = ["DesignCheckWarning", "DesignError", "DesignTimeout", "SpecError"]
+
+
+class SpecError(ValueError):
+    """A spec is invalid; ``key`` is the dotted path of the offending key.
+
+    Parameters
+    ----------
+    key : str
+        Dotted path of the key (``"plant.params.a"``, ``"design.kp"``), or
+        ``"<file>"`` for a file that cannot be read as TOML.
+    message : str
+        What is wrong with it.
+
+    Examples
+    --------
+    >>> str(SpecError("design.kp", "must be positive, got -3"))
+    "key 'design.kp': must be positive, got -3"
+    """
+
+    def __init__(self, key: str, message: str) -> None:
+        super().__init__(f"key '{key}': {message}")
+        self.key = key
+
+    def __reduce__(self) -> tuple:
+        return (_spec_error, (self.key, str(self)))
+
+
+def _spec_error(key: str, text: str) -> SpecError:
+    err = SpecError(key, "")
+    err.args = (text,)
+    return err
+
+
+class DesignError(RuntimeError):
+    """No design exists for a valid spec, or its verification cannot run.
+
+    Examples
+    --------
+    >>> isinstance(DesignTimeout("too slow"), DesignError)
+    True
+    """
+
+
+class DesignTimeout(DesignError):
+    """A simulation of the design exceeded its time budget (``verify.time_limit``)."""
+
+
+class DesignCheckWarning(UserWarning):
+    """A loaded design's checks no longer pass (or differ from the saved results)."""

@@ -1,0 +1,77 @@
+"""The figure of a design's verification: |s| on a log scale, u, and ||q|| for the cascade."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .spec import DesignSpec
+
+__all__ = ["MAX_PLOTTED", "verification_figure"]
+
+MAX_PLOTTED = 300
+"""At most this many runs are drawn (the nominal plant, then corners, then samples)."""
+
+_S_LABEL = {"first_order": "|e| = |y - r|", "second_order": "|sigma| = |lam*e1 + e2|",
+            "cascade": "|sigma| = |x4 + lam.(x1, x2, x3)|"}
+
+
+def verification_figure(spec: DesignSpec, runs: list[dict[str, Any]], labels: list[str],
+                        bands: dict[str, float], path: Path) -> Path:
+    """Draw the runs against their bands and save a PNG at ``path``.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    import matplotlib.pyplot as plt
+
+    has_q = "q" in runs[0]
+    bands = dict(bands)
+    q_bound = bands.pop("q bound", None)
+    fig, ax = plt.subplots(3 if has_q else 2, 1, figsize=(8, 9 if has_q else 6.5), sharex=True,
+                           constrained_layout=True)
+    style = {"nominal": ("k", 1.6, 1.0), "corner": ("C0", 1.0, 0.8), "sample": ("0.6", 0.6, 0.5)}
+    shown: set[str] = set()
+    rank = ["nominal", "corner", "sample"]
+    chosen = sorted(range(len(runs)), key=lambda i: (rank.index(labels[i]), i))[:MAX_PLOTTED]
+    order = sorted(chosen, key=lambda i: -rank.index(labels[i]))
+    for i in order:
+        run, lab = runs[i], labels[i]
+        color, lw, a = style[lab]
+        legend = None if lab in shown else lab
+        shown.add(lab)
+        ax[0].semilogy(run["t"], np.maximum(np.abs(run["s"]), 1e-12), color=color, lw=lw,
+                       alpha=a, label=legend)
+        ax[1].plot(run["t"], run["u"], color=color, lw=lw, alpha=a)
+        if has_q:
+            ax[2].semilogy(run["t"], run["q"], color=color, lw=lw, alpha=a)
+    after = spec.verify.after
+    for (name, value), ls in zip(bands.items(), ("-", "--", ":"), strict=False):
+        ax[0].axhline(value, color="C3", ls=ls, lw=1.0, label=f"{name} = {value:.3g}")
+    ax[0].axvline(after, color="0.3", lw=0.8, ls="-.", label=f"t = {after:g} s")
+    ax[0].set_ylim(min(bands.values()) * 1e-3, None)
+    ax[0].set_ylabel(_S_LABEL[spec.kind])
+    ax[0].legend(loc="upper right", fontsize=8, ncol=2)
+    what = "f" if spec.kind == "cascade" else "rho"
+    text = spec.plant.expressions[what].text
+    text = text if len(text) <= 70 else text[:67] + "..."
+    drawn = f"{len(chosen)} of {len(runs)}" if len(chosen) < len(runs) else f"{len(runs)}"
+    ax[0].set_title(f"{spec.title}\n{what} = {text}; {drawn} plants", fontsize=10)
+    ax[1].set_ylabel("control u")
+    if has_q:
+        if q_bound is not None:
+            ax[2].axhline(q_bound, color="C3", ls="--", lw=1.0,
+                          label=f"q bound (Note 1, Lyapunov) = {q_bound:.3g}")
+        ax[2].axvline(after, color="0.3", lw=0.8, ls="-.")
+        ax[2].set_ylabel("||q||, q = (x1, x2, x3)")
+        ax[2].legend(loc="upper right", fontsize=8)
+    ax[-1].set_xlabel("time [s]")
+    for a in ax:
+        a.grid(True, which="both", alpha=0.3)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

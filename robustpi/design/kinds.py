@@ -1,0 +1,100 @@
+"""The plant kinds a design spec may name, and what each one accepts.
+
+A :class:`PlantKind` says which states a kind has (the names its
+expressions see and whose initial values ``plant.<state>0`` give), which
+expressions its ``[plant]`` table holds, whether it takes an input gain
+``plant.b`` and a ``[controller]`` table, and its default r_bar. Adding a
+kind is adding an entry to :data:`PLANT_KINDS` (and a builder in
+:mod:`robustpi.design.loop`); the spec reader needs no other change.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["PLANT_KINDS", "PlantKind"]
+
+
+@dataclass(frozen=True)
+class PlantKind:
+    """What a plant kind of a spec accepts.
+
+    Parameters
+    ----------
+    name : str
+        The ``plant.kind`` value.
+    states : callable
+        ``states(n)``: the state names for the order ``n`` (``None`` unless
+        ``order`` is True).
+    expressions : dict of str to str
+        ``{key: "states" | "t" | "states+t"}``: the expression keys of the
+        ``[plant]`` table and the names each one may use (besides the
+        parameters).
+    input_gain : {"required", "optional", "none"}
+        Whether ``plant.b`` (the input gain, b_low > 0) is given.
+    controller : bool
+        Whether a ``[controller]`` table (lam, k_b, k_a of (23)) is read.
+    tracking : bool
+        Whether a ``[reference]`` may be tracked (else regulation to 0).
+    order : bool
+        Whether ``plant.n`` (the order of a chain of integrators) is read.
+    rbar_default : callable or None
+        ``rbar_default(b_low)``: r_bar when ``requirements.rbar`` is absent.
+    reference_order : int
+        How many derivatives of the reference the controller feeds forward.
+    variable : str
+        The name of the controlled variable in reports (``"e"``, ``"sigma"``).
+
+    Examples
+    --------
+    >>> PLANT_KINDS["second_order"].states(None)
+    ('x1', 'x2')
+    """
+
+    name: str
+    states: Callable[[int | None], tuple[str, ...]]
+    expressions: dict[str, str]
+    input_gain: str = "none"
+    controller: bool = False
+    tracking: bool = True
+    order: bool = False
+    rbar_default: Callable[[float], float] | None = None
+    reference_order: int = 1
+    variable: str = "e"
+
+    def names(self, key: str, n: int | None, params: Any) -> set[str]:
+        """The names the expression ``key`` may use."""
+        which = self.expressions[key]
+        names = set(params)
+        if "states" in which:
+            names |= set(self.states(n))
+        if "t" in which.split("+"):
+            names.add("t")
+        return names
+
+
+def _fixed(*names: str) -> Callable[[int | None], tuple[str, ...]]:
+    def states(n: int | None) -> tuple[str, ...]:
+        return names
+
+    return states
+
+
+PLANT_KINDS: dict[str, PlantKind] = {
+    "first_order": PlantKind(
+        "first_order", _fixed("y"), {"rho": "states+t"}, reference_order=1, variable="e",
+    ),
+    "second_order": PlantKind(
+        "second_order", _fixed("x1", "x2"), {"rho": "states+t"}, input_gain="required",
+        controller=True, rbar_default=lambda b_low: 1.0 / b_low, reference_order=2,
+        variable="sigma",
+    ),
+    "cascade": PlantKind(
+        "cascade", _fixed("x1", "x2", "x3", "x4"), {"f": "states", "d1": "t", "d2": "t"},
+        tracking=False, rbar_default=lambda b_low: 0.5, variable="sigma",
+    ),
+}
+"""The plant kinds: ``first_order`` (1) with the robust PI (13); ``second_order``
+(21) with (23) on sigma = lam*e1 + e2; ``cascade`` (30) with (32) and (35)."""

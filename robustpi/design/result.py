@@ -1,0 +1,610 @@
+"""A design as an object: :func:`design` makes it, :func:`load` reads it back.
+
+A :class:`Design` holds the spec, the gains (and for the cascade the sliding
+surface), builds the closed loop on demand, and runs the workflow's steps:
+:meth:`~Design.check` (the conditions (14), and (35) for the cascade),
+:meth:`~Design.verify` (the ensemble verification) and
+:meth:`~Design.report` (the figure and the Markdown/HTML report). It renders
+as HTML in Jupyter, pickles (the loop is rebuilt on demand), and saves to
+TOML with :meth:`~Design.save`.
+
+**The saved file** records the package version, the spec, the gains (exact
+floats), the cascade's lams and rho_l, and the results of the checks (and of
+the last verification, if one ran). :func:`load` uses the saved gains as
+they are (it does not design again) and recomputes the conditions: when a
+check that passed no longer passes, or the saved design already failed,
+it warns with :class:`~robustpi.design.DesignCheckWarning` (``strict=True``
+raises :class:`~robustpi.design.DesignError` instead). A warning, not an
+error, by default: the file stays loadable so that one can inspect what
+changed; code that must not run a failing design passes ``strict=True`` or
+tests ``design.check().ok``.
+"""
+
+from __future__ import annotations
+
+import html
+import os
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .. import tuning
+from ..gains import RobustPIGains
+from ..tuning import Report
+from .budget import Deadline
+from .document import Section, write_report
+from .errors import DesignCheckWarning, DesignError, SpecError
+from .figure import verification_figure
+from .loop import Loop, Surface, build_loop, cascade_surface
+from .spec import DesignSpec
+from .tomlio import dumps, read_toml
+from .verification import DesignVerification, _check_dict, run_verification
+
+__all__ = ["FORMAT", "Design", "DesignReport", "design", "load"]
+
+FORMAT = 1
+"""Version of the saved-design format."""
+
+
+def _version() -> str:
+    from .. import __version__
+
+    return __version__
+
+
+@dataclass
+class DesignReport:
+    """What :meth:`Design.report` wrote.
+
+    Attributes
+    ----------
+    design : Design
+    conditions : Report
+        The conditions (14) (and (35)).
+    verification : DesignVerification
+    figures : list of Path
+    markdown, html : Path
+        The report files.
+    saved : Path or None
+        The saved design (``design.toml``), if written.
+    """
+
+    design: Design
+    conditions: Report
+    verification: DesignVerification
+    figures: list[Path] = field(default_factory=list)
+    markdown: Path | None = None
+    html: Path | None = None
+    saved: Path | None = None
+
+    @property
+    def gains(self) -> RobustPIGains:
+        """The design's gains."""
+        return self.design.gains
+
+    @property
+    def runs(self) -> list[dict[str, Any]]:
+        """The simulated runs of the verification."""
+        return self.verification.runs
+
+    @property
+    def ok(self) -> bool:
+        """True when the conditions hold and every simulated plant meets the target."""
+        return self.conditions.ok and self.verification.ok
+
+
+class Design:
+    """A robust PI design: spec, gains, loop, checks, verification, report.
+
+    Build it with :func:`design` (or :func:`load`); the constructor takes the
+    parts as they are, without designing.
+
+    Parameters
+    ----------
+    spec : DesignSpec
+        The specification.
+    gains : RobustPIGains
+        The gains.
+    surface : Surface, optional
+        The cascade's sliding surface (lams, rho_l); made from the spec
+        when left out.
+    provenance : dict, optional
+        Where a loaded design came from (``version``, ``path``).
+
+    Examples
+    --------
+    >>> import robustpi.design as rd
+    >>> d = rd.design({"plant": {"kind": "first_order", "rho": "0.5*sin(t)"},
+    ...                "requirements": {"rbar": 0.5, "ybar": 0.01}})
+    >>> d.check().ok, round(d.gains.kp, 6)
+    (True, 1.0)
+    """
+
+    def __init__(self, spec: DesignSpec, gains: RobustPIGains, surface: Surface | None = None,
+                 *, provenance: dict[str, Any] | None = None) -> None:
+        if not isinstance(spec, DesignSpec):
+            raise ValueError(f"parameter 'spec' must be a DesignSpec, got {spec!r}"[:200])
+        if not isinstance(gains, RobustPIGains):
+            raise ValueError(f"parameter 'gains' must be RobustPIGains, got {gains!r}"[:200])
+        self.spec = spec
+        self.gains = gains
+        self.surface = surface if surface is not None or spec.kind != "cascade" else (
+            cascade_surface(spec))
+        self.provenance = dict(provenance or {"version": _version()})
+        self.verification: DesignVerification | None = None
+        self._deadline = Deadline()
+        self._loop: Loop | None = None
+        self._conditions: Report | None = None
+
+    # -- the loop ---------------------------------------------------------------------
+
+    def _built(self) -> Loop:
+        if self._loop is None:
+            self._loop = build_loop(self.spec, self.gains, self.surface, self._deadline)
+        return self._loop
+
+    @property
+    def loop(self):
+        """The closed loop, a ``control.InterconnectedSystem`` (built on first use)."""
+        return self._built().system
+
+    @property
+    def plant(self):
+        """The plant block (``control.NonlinearIOSystem``, params ``plant.<name>``)."""
+        return self._built().plant
+
+    @property
+    def controller(self):
+        """The controller block (``control.NonlinearIOSystem``, params ``ctrl.<name>``)."""
+        return self._built().controller
+
+    @property
+    def initial_state(self) -> list[float]:
+        """The loop's initial state: the spec's plant state, 0 for the controller."""
+        return [self.spec.plant.initial[s[len("plant_"):]] if s.startswith("plant_") else 0.0
+                for s in self.loop.state_labels]
+
+    # -- the steps --------------------------------------------------------------------
+
+    def check(self) -> Report:
+        """The conditions (14) at the spec's r_bar (with (35) for the cascade).
+
+        Returns
+        -------
+        Report
+            Renders as text and as HTML; ``.ok`` when every inequality holds.
+
+        Examples
+        --------
+        >>> import robustpi.design as rd
+        >>> d = rd.design({"plant": {"kind": "first_order", "rho": "0.5*sin(t)"},
+        ...                "requirements": {"rbar": 0.5, "ybar": 0.01}})
+        >>> [c.ok for c in d.check().checks]
+        [True, True]
+        """
+        if self._conditions is None:
+            spec = self.spec
+            delta = spec.design.options().get("delta", tuning.DEFAULT_DELTA)
+            rep = tuning.check_conditions(self.gains, spec.rbar, delta, b_low=spec.plant.b_low)
+            if self.surface is not None:
+                lyap = self.surface.lyapunov
+                rep = Report(rep.title + "; Lyapunov inequality (35)",
+                             [*rep.checks, *lyap.checks],
+                             rep.values | {"lams": repr(self.surface.lams),
+                                           "rho_l": repr(self.surface.rho_l)},
+                             [*rep.notes, *lyap.notes])
+            self._conditions = rep
+        return self._conditions
+
+    def verify(self, n: int | None = None, *, seed: int | None = None,
+               progress: bool | None = None, time_limit: float | None = None,
+               ) -> DesignVerification:
+        """Simulate the nominal plant, every corner and ``n`` random plants, and check them.
+
+        Parameters
+        ----------
+        n : int, optional
+            Random plants besides the corners; default ``spec.verify.samples``.
+        seed : int, optional
+            Their seed; default ``spec.verify.seed``.
+        progress : bool, optional
+            tqdm progress bar (default: when the run has several chunks).
+        time_limit : float, optional
+            Wall-clock budget in seconds; default ``spec.verify.time_limit``.
+
+        Returns
+        -------
+        DesignVerification
+            A :class:`~robustpi.tuning.Report` with the runs behind it; also
+            kept as ``design.verification``.
+
+        Raises
+        ------
+        SpecError
+            A ValueError, for a bad ``n``, ``seed`` or ``time_limit`` or when the
+            traces would not fit in memory.
+        DesignError
+            When the simulation fails or exceeds the time limit
+            (:class:`~robustpi.design.DesignTimeout`).
+
+        Examples
+        --------
+        >>> import robustpi.design as rd
+        >>> d = rd.design({"plant": {"kind": "first_order", "rho": "0.5*sin(t)"},
+        ...                "requirements": {"rbar": 0.5, "ybar": 0.01},
+        ...                "verify": {"t_final": 4.0, "n_points": 201}})
+        >>> d.verify(progress=False).ok
+        True
+        """
+        from .numbers import number
+
+        ver = self.spec.verify
+        n = ver.samples if n is None else number("n", n, integer=True, nonnegative=True,
+                                                 limit=1e7)
+        seed = ver.seed if seed is None else number("seed", seed, integer=True,
+                                                    nonnegative=True, limit=2**63 - 1)
+        if time_limit is not None:
+            time_limit = number("time_limit", time_limit, positive=True, limit=86400)
+        self.verification = run_verification(
+            self.spec, self.gains, self._built(), self.surface, self._deadline,
+            samples=n, seed=seed, progress=progress, time_limit=time_limit,
+        )
+        return self.verification
+
+    @property
+    def ok(self) -> bool:
+        """True when the conditions hold and the last verification (if any) passed."""
+        return self.check().ok and (self.verification is None or self.verification.ok)
+
+    def report(self, out_dir: str | os.PathLike[str], *, verification: DesignVerification | None
+               = None, progress: bool | None = None, save: bool = True) -> DesignReport:
+        """Write the figure, ``<stem>.md``, ``<stem>.html`` (and ``design.toml``) into ``out_dir``.
+
+        Parameters
+        ----------
+        out_dir : path
+            Output folder (created).
+        verification : DesignVerification, optional
+            Default: the last :meth:`verify`, or a new one with the spec's samples.
+        progress : bool, optional
+            Progress bar of a new verification.
+        save : bool, default True
+            Also write the saved design as ``out_dir/design.toml``.
+
+        Returns
+        -------
+        DesignReport
+
+        Raises
+        ------
+        OSError
+            When ``out_dir`` cannot be created or written.
+        DesignError, SpecError
+            As :meth:`verify`.
+        """
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        if verification is None:
+            verification = self.verification or self.verify(progress=progress)
+        conditions = self.check()
+        stem = self.spec.stem
+        fig = verification_figure(self.spec, verification.runs, verification.labels,
+                                  verification.bands, out / f"{stem}.png")
+        comparisons = [
+            _comparison(c) for r in (conditions, verification) for c in r.checks
+        ]
+        section = Section(
+            title=self.spec.title,
+            paper=describe(self.spec),
+            figures=[fig],
+            comparisons=comparisons,
+            details=f"{self.gains!r}\n\n{conditions}\n\n{verification}",
+            details_html=self.gains._repr_html_() + conditions._repr_html_()
+            + verification._repr_html_(),
+        )
+        md, page = write_report(f"robustpi design: {self.spec.title}", [section], out, stem,
+                                source="the spec")
+        saved = self.save(out / "design.toml") if save else None
+        return DesignReport(self, conditions, verification, [fig], md, page, saved)
+
+    # -- saving -----------------------------------------------------------------------
+
+    def to_dict(self) -> dict[str, Any]:
+        """The design as plain data: version, spec, gains, surface, check results.
+
+        Examples
+        --------
+        >>> import robustpi.design as rd
+        >>> d = rd.design({"plant": {"kind": "first_order", "rho": "0.5*sin(t)"},
+        ...                "requirements": {"rbar": 0.5, "ybar": 0.01}})
+        >>> sorted(d.to_dict())
+        ['checks', 'gains', 'robustpi', 'spec']
+        >>> rd.Design.from_dict(d.to_dict()).gains == d.gains
+        True
+        """
+        out: dict[str, Any] = {
+            "robustpi": {"version": _version(), "format": FORMAT},
+            "gains": self.gains.to_dict(),
+        }
+        if self.surface is not None:
+            out["surface"] = self.surface.to_dict()
+        cond = self.check()
+        out["checks"] = {"ok": cond.ok, "conditions": [_check_dict(c) for c in cond.checks]}
+        if self.verification is not None:
+            out["checks"]["verification"] = self.verification.summary()
+        out["spec"] = self.spec.to_dict()
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Any, *, strict: bool = False, path: str | None = None) -> Design:
+        """The inverse of :meth:`to_dict`; re-checks the conditions (see :func:`load`).
+
+        Raises
+        ------
+        SpecError
+            For a malformed saved design (the key named).
+        DesignError
+            With ``strict=True``, when the checks no longer pass.
+        """
+        from .numbers import Table
+
+        t = Table(data, "")
+        meta = Table(t.raw("robustpi"), "robustpi")
+        version = meta.string("version")
+        fmt = meta.number("format", FORMAT, integer=True)
+        meta.finish()
+        if fmt > FORMAT:
+            raise SpecError("robustpi.format", f"saved with format {fmt}, newer than this "
+                            f"robustpi ({_version()}, format {FORMAT}) reads")
+        spec = DesignSpec.from_dict(t.raw("spec"))
+        try:
+            gains = RobustPIGains.from_dict(t.raw("gains"))
+        except ValueError as err:
+            raise SpecError("gains", str(err)) from None
+        surface_data = t.raw("surface", None)
+        surface = None
+        if spec.kind == "cascade":
+            if surface_data is None:
+                raise SpecError("surface", "is required for a cascade design")
+            try:
+                surface = cascade_surface(spec, surface_data)
+            except (KeyError, TypeError, ValueError) as err:
+                raise SpecError("surface", f"malformed: {err}") from None
+        saved = t.raw("checks", {})
+        t.finish()
+        result = cls(spec, gains, surface, provenance={"version": version, "path": path})
+        result._compare(saved, strict)
+        return result
+
+    def _compare(self, saved: Any, strict: bool) -> None:
+        now = self.check()
+        was = {c.get("name"): bool(c.get("ok")) for c in (saved or {}).get("conditions", [])
+               if isinstance(c, dict)}
+        problems = []
+        for c in now.checks:
+            if c.name in was and was[c.name] and not c.ok:
+                problems.append(f"{c.name} passed when saved and fails now "
+                                f"(margin {c.margin:+.4g})")
+            elif not c.ok:
+                problems.append(f"{c.name} fails (margin {c.margin:+.4g})")
+        verification = (saved or {}).get("verification")
+        if isinstance(verification, dict) and verification.get("ok") is False:
+            problems.append("the verification by simulation failed when the design was saved")
+        if problems:
+            version = self.provenance.get("version")
+            where = self.provenance.get("path") or "the saved design"
+            msg = (f"{where} (saved by robustpi {version}, loaded by {_version()}): "
+                   + "; ".join(problems))
+            if strict:
+                raise DesignError(msg)
+            warnings.warn(msg, DesignCheckWarning, stacklevel=3)
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the design as TOML (:func:`load` reads it back).
+
+        Returns
+        -------
+        Path
+            ``path``.
+
+        Raises
+        ------
+        OSError
+            When the file cannot be written.
+
+        Examples
+        --------
+        >>> import pathlib, tempfile, robustpi.design as rd
+        >>> d = rd.design({"plant": {"kind": "first_order", "rho": "0.5*sin(t)"},
+        ...                "requirements": {"rbar": 0.5, "ybar": 0.01}})
+        >>> path = d.save(pathlib.Path(tempfile.mkdtemp()) / "design.toml")
+        >>> rd.load(path).gains == d.gains
+        True
+        """
+        path = Path(path)
+        header = (f"A robust PI design saved by robustpi {_version()}: "
+                  "robustpi.design.load(path) reads it.\n"
+                  "Aguilar-Ibanez et al., Int. J. Control 87(5), 2014.")
+        path.write_text(dumps(self.to_dict(), header=header), encoding="utf-8")
+        return path
+
+    # -- pickling and display ---------------------------------------------------------
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_loop"] = None  # closures: rebuilt on demand
+        state["_deadline"] = Deadline()
+        return state
+
+    def __repr__(self) -> str:
+        return (f"Design({self.spec.title!r}, kind={self.spec.kind!r}, {self.gains!r}, "
+                f"conditions {'PASS' if self.check().ok else 'FAIL'}"
+                + ("" if self.verification is None else
+                   f", verification {'PASS' if self.verification.ok else 'FAIL'}") + ")")
+
+    def _repr_html_(self) -> str:
+        esc = html.escape
+        parts = [f"<h4>Design: {esc(self.spec.title)}</h4>",
+                 f"<p>{esc(describe(self.spec))}</p>",
+                 self.gains._repr_html_(), self.check()._repr_html_()]
+        if self.verification is not None:
+            parts.append(self.verification._repr_html_())
+        else:
+            parts.append("<p><i>Not verified yet: call <code>.verify()</code>.</i></p>")
+        return "".join(parts)
+
+
+def _comparison(c: Any) -> Any:
+    from ..paper import PaperComparison
+
+    return PaperComparison(c.name, f"{c.relation} {c.rhs:.6g}", c.lhs, c.ok,
+                           f"margin {c.margin:+.4g}")
+
+
+def describe(spec: DesignSpec) -> str:
+    """One paragraph: the plant, the parameters, the reference, the requirements."""
+    from ..uncertainty import UncertainReal
+
+    ex = spec.plant.expressions
+    req = spec.requirements
+    if spec.kind == "cascade":
+        parts = [f"Cascade (30): dx1 = x2, dx2 = x3 + f(x) + d1, dx3 = x4, dx4 = u + d2 with "
+                 f"f = {ex['f'].text}, d1 = {ex['d1'].text}, d2 = {ex['d2'].text}; "
+                 f"|f| <= {req.kappa:g}*||x||, |d1| <= {req.d1_bar:g}, |d2| <= {req.d2_bar:g}. "
+                 "Controller (32) with K_lam x cancelled, lams of largest (35) margin."]
+        what, pert = "sigma", "|p| of (31)"
+    elif spec.kind == "second_order":
+        c = spec.controller
+        b = spec.plant.b
+        b_text = (f"b = {b.nominal():g} in [{b.low:g}, {b.high:g}]"
+                  if isinstance(b, UncertainReal) else f"b = {b:g}")
+        parts = [f"Plant (21): dx1/dt = x2, dx2/dt = rho(x, t) + b*u, rho = {ex['rho'].text}, "
+                 f"{b_text}. Controller (23) on sigma = {c.lam:g}*e1 + e2 with rho_l = "
+                 f"{c.k_b:g} + {c.lam:g}*|e2| + {c.k_a:g}*||x||."]
+        what, pert = "sigma", "|p| of (25)"
+    else:
+        parts = [f"Plant (1): dy/dt = u + rho(y, t), rho = {ex['rho'].text}."]
+        what, pert = "e = y - r", "|rho|"
+    if spec.plant.params:
+        parts.append("Parameters: " + "; ".join(
+            f"{k} = {v.nominal():g} in [{v.low:g}, {v.high:g}]" if isinstance(v, UncertainReal)
+            else f"{k} = {v:g}" for k, v in spec.plant.params.items()
+        ) + ".")
+    if spec.reference is not None:
+        r = spec.reference
+        o = r.options
+        if r.kind == "sinusoid":
+            text = (f"r(t) = {o['offset']:g} + {o['amplitude']:g}*sin({o['omega']:g}*t + "
+                    f"{o['phase']:g})")
+        elif r.kind == "step":
+            text = (f"a smoothed step from {o['offset']:g} by {o['amplitude']:g} over "
+                    f"[{o['t0']:g}, {o['t0'] + o['rise']:g}] s")
+        elif r.kind == "ramp":
+            text = (f"a ramp of slope {o['slope']:g} from t = {o['t0']:g} s (slope rising "
+                    f"over {o['rise']:g} s), offset {o['offset']:g}")
+        else:
+            text = f"r(t) = {o['r'].text}"
+        parts.append(f"Reference {text}, derivatives fed forward.")
+    parts.append(f"Requirements: {pert} <= r_bar = {spec.rbar:g}, ultimate bound on {what} "
+                 f"{spec.ybar:g} after t = {spec.verify.after:g} s.")
+    parts.append("Gains: " + ("fixed by the spec." if spec.gains else "designed by "
+                 "robustpi.tuning.design_first_order."))
+    return " ".join(parts)
+
+
+def _gains(spec: DesignSpec) -> RobustPIGains:
+    """The gains of the spec: designed, or the fixed ``[gains]`` table."""
+    if spec.gains is not None:
+        gains = RobustPIGains(gamma=spec.design.gamma(), **spec.gains)
+        try:
+            tuning.ultimate_bound(gains, spec.rbar)
+        except ValueError as err:
+            raise DesignError(f"the [gains] table cannot meet r_bar = {spec.rbar:g}: {err}"
+                              ) from None
+        return gains
+    try:
+        return tuning.design_first_order(spec.rbar, spec.ybar, **spec.design.options(),
+                                         b_low=spec.plant.b_low)
+    except ValueError as err:
+        raise DesignError(f"no design for r_bar = {spec.rbar:g}, y_bar = {spec.ybar:g}: {err}"
+                          ) from None
+
+
+def design(spec: DesignSpec | dict[str, Any] | str | os.PathLike[str]) -> Design:
+    """Design the gains of a spec: the first step of the workflow.
+
+    The gains come from :func:`robustpi.tuning.design_first_order` with the
+    spec's ``[design]`` options (its own defaults for the rest), or from the
+    spec's fixed ``[gains]``; the cascade also gets its sliding surface
+    (:func:`robustpi.tuning.design_lambdas`, :func:`robustpi.tuning.cascade_rho`).
+
+    Parameters
+    ----------
+    spec : DesignSpec, mapping or path
+        The spec, as an object, a dict (:meth:`DesignSpec.from_dict`) or a
+        TOML file (:meth:`DesignSpec.from_toml`).
+
+    Returns
+    -------
+    Design
+
+    Raises
+    ------
+    SpecError
+        A ValueError naming the key, for an invalid spec.
+    DesignError
+        When no gains satisfy the spec (e.g. (14) cannot hold).
+
+    Examples
+    --------
+    >>> import robustpi.design as rd, robustpi as rp
+    >>> d = rd.design({"plant": {"kind": "first_order", "rho": "1.5*sin(t)"},
+    ...                "requirements": {"rbar": 1.5, "ybar": 0.01}, "design": {"kp": 3.0}})
+    >>> d.gains == rp.tuning.design_first_order(1.5, 0.01, kp=3.0)
+    True
+    """
+    if isinstance(spec, (str, os.PathLike)):
+        spec = DesignSpec.from_toml(spec)
+    elif not isinstance(spec, DesignSpec):
+        spec = DesignSpec.from_dict(spec)
+    surface = cascade_surface(spec) if spec.kind == "cascade" else None
+    return Design(spec, _gains(spec), surface)
+
+
+def load(path: str | os.PathLike[str], *, strict: bool = False) -> Design:
+    """Read a design saved by :meth:`Design.save` (or ``robustpi design --out``).
+
+    The saved gains are used as they are. The conditions are checked again:
+    if one that passed when saved fails now, or the saved design had failed,
+    a :class:`~robustpi.design.DesignCheckWarning` says so (``strict=True``:
+    a :class:`~robustpi.design.DesignError`).
+
+    Parameters
+    ----------
+    path : path
+        The TOML file.
+    strict : bool, default False
+        Raise instead of warning when the checks do not pass.
+
+    Returns
+    -------
+    Design
+        ``design.provenance`` holds the version that saved it.
+
+    Raises
+    ------
+    SpecError
+        For an unreadable or malformed file (the key named).
+    DesignError
+        With ``strict=True``, when the checks do not pass.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile, robustpi.design as rd
+    >>> d = rd.design({"plant": {"kind": "first_order", "rho": "0.5*sin(t)"},
+    ...                "requirements": {"rbar": 0.5, "ybar": 0.01}})
+    >>> rd.load(d.save(pathlib.Path(tempfile.mkdtemp()) / "d.toml")).check().ok
+    True
+    """
+    return Design.from_dict(read_toml(path), strict=strict, path=str(path))

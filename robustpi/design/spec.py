@@ -1,0 +1,860 @@
+"""Design specifications: plain validated dataclasses, read from dicts or TOML.
+
+A :class:`DesignSpec` describes the plant (its kind, its perturbation and the
+ranges of its uncertain parameters), an optional reference, the bound r_bar
+on the perturbation and the target ultimate bound, the design options or
+fixed gains, and how to verify the design by simulation. It is built by
+keyword arguments (each table as a dataclass or a dict),
+:meth:`DesignSpec.from_dict` or :meth:`DesignSpec.from_toml`; every value is
+validated when it is built, and a mistake raises
+:class:`~robustpi.design.SpecError` (a ValueError) whose message names the
+offending key by its dotted path (``"plant.params.a"``). :meth:`~DesignSpec.to_dict`
+and :meth:`~DesignSpec.to_toml` give it back as data; the round trip is exact.
+
+The TOML form, for the first-order plant (1) of the paper::
+
+    title = "Example 1 of the paper"
+
+    [plant]
+    kind = "first_order"
+    rho = "a*sin(t/4) + b*sin(y)"       # rho(y, t), a numpy expression
+    y0 = 0.2
+
+    [plant.params]
+    a = 0.5                             # a number: known
+    b = [0.8, 1.0]                      # [low, high]: uncertain, nominal = midpoint
+    # b = {nominal = 1.0, plusminus = 0.1}   (or range = [..], percent = ..)
+
+    [reference]
+    kind = "sinusoid"                   # or "step", "ramp", "expression", "none"
+    amplitude = 1.0
+    omega = 0.5
+
+    [requirements]
+    rbar = 1.5                          # bound on |rho|
+    ybar = 0.01                         # target ultimate bound (16)
+
+    [design]                            # options of design_first_order
+    kp = 3.0
+
+    [verify]
+    t_final = 20.0
+    after = 5.0                         # |e| must stay in the band after this time
+    samples = 64                        # random plants besides the corners
+
+**Defaults.** Every option of ``[design]`` that a spec leaves out takes the
+default of :func:`robustpi.tuning.design_first_order`, read from its
+signature (so there is one set of defaults, documented there): kp = 2*r_bar,
+k = kd/kp = r_bar/4.5, margin 0.1, gamma of Example 1. ``[verify]``
+defaults are :data:`VERIFY_DEFAULTS`.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from collections.abc import Mapping
+from dataclasses import MISSING, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..nonlinearities import SIGMOIDS, Gamma, sigmoid
+from ..tuning import design_first_order
+from ..uncertainty import UncertainReal
+from .errors import SpecError
+from .expressions import CONSTANTS, FUNCTIONS, Expression, compile_expression
+from .kinds import PLANT_KINDS
+from .numbers import Table, number, uncertain, uncertain_to_dict
+from .tomlio import dumps, read_toml
+
+__all__ = [
+    "DESIGN_DEFAULTS",
+    "LIMITS",
+    "REFERENCE_KINDS",
+    "VERIFY_DEFAULTS",
+    "ControllerSpec",
+    "DesignOptions",
+    "DesignSpec",
+    "PlantSpec",
+    "ReferenceSpec",
+    "Requirements",
+    "VerifySpec",
+]
+
+DESIGN_DEFAULTS: dict[str, Any] = {
+    name: p.default for name, p in inspect.signature(design_first_order).parameters.items()
+    if p.default is not inspect.Parameter.empty and name != "b_low"
+}
+"""The defaults of :func:`robustpi.tuning.design_first_order` (read from its
+signature): a spec's ``[design]`` table and :class:`DesignOptions` leave out
+what they do not set, and the design function's default applies. ``kp`` and
+``k`` default to None there, meaning 2*r_bar and r_bar/4.5."""
+
+VERIFY_DEFAULTS: dict[str, Any] = {
+    "t_final": 20.0, "after": None, "n_points": 2001, "samples": 0, "seed": 0,
+    "time_limit": 30.0,
+}
+"""Defaults of ``[verify]``: after = t_final/2; time_limit in seconds of wall
+clock for the whole ensemble simulation."""
+
+LIMITS: dict[str, float] = {
+    "t_final": 1e6,
+    "periods": 1e4,
+    "n_points": 1e7,
+    "samples": 1e7,
+    "uncertain": 12,
+    "time_limit": 86400.0,
+}
+"""Range limits of a spec: the horizon, the number of reference periods in it
+(the solver resolves each), output points, random samples (the memory budget
+usually binds first, see :func:`robustpi.design.budget.check_memory`), uncertain
+parameters (2^12 corners) and the time limit."""
+
+REFERENCE_KINDS: dict[str, dict[str, float | None]] = {
+    "none": {},
+    "sinusoid": {"amplitude": 1.0, "omega": 1.0, "phase": 0.0, "offset": 0.0},
+    "step": {"amplitude": 1.0, "t0": 0.0, "rise": 1.0, "offset": 0.0},
+    "ramp": {"slope": 1.0, "t0": 0.0, "rise": 1.0, "offset": 0.0},
+    "expression": {},
+}
+"""Reference kinds and their numeric keys with defaults (see
+:mod:`robustpi.reference`); ``"expression"`` takes ``r`` and optionally
+``dr``, ``ddr`` as expressions in ``t``."""
+
+_GAIN_NAMES = ("kp", "kd", "L", "M1", "M2")
+_REF_EXPR = ("r", "dr", "ddr")
+
+
+def _table(value: Any, path: str) -> Table:
+    return Table(value, path)
+
+
+# --- plant ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class PlantSpec:
+    """The ``[plant]`` table: kind, perturbation expressions, params, initial state.
+
+    Parameters
+    ----------
+    kind : str
+        A key of :data:`robustpi.design.kinds.PLANT_KINDS`: ``"first_order"``
+        (1), ``"second_order"`` (21) or ``"cascade"`` (30).
+    expressions : dict of str to str or Expression
+        ``{"rho": ...}`` (rho(y, t) of (1), rho(x1, x2, t) of (21)) or, for
+        the cascade, ``{"f": ..., "d1": ..., "d2": ...}``.
+    params : dict of str to number, [low, high], mapping or UncertainReal
+        Parameters of the expressions; uncertain ones give corners and samples.
+    initial : dict of str to float
+        Initial state by state name (``{"y": 0.2}``); missing states start at 0.
+    b : number, [low, high] or UncertainReal, optional
+        Input gain (required for ``second_order``; b_low > 0).
+    n : int, optional
+        Order of a chain of integrators (for kinds that take one).
+
+    Raises
+    ------
+    SpecError
+        Naming the offending key (``plant.rho``, ``plant.params.a``, ...).
+
+    Examples
+    --------
+    >>> p = PlantSpec("first_order", {"rho": "a*sin(y)"}, {"a": [0.5, 1.0]}, {"y": 0.2})
+    >>> p.params["a"].nominal(), p.initial
+    (0.75, {'y': 0.2})
+    """
+
+    kind: str
+    expressions: dict[str, Any]
+    params: dict[str, Any] = field(default_factory=dict)
+    initial: dict[str, float] = field(default_factory=dict)
+    b: Any = None
+    n: int | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.kind, str) or self.kind not in PLANT_KINDS:
+            raise SpecError("plant.kind", f"must be one of {', '.join(map(repr, PLANT_KINDS))}, "
+                            f"got {self.kind!r}"[:200])
+        info = PLANT_KINDS[self.kind]
+        n = None
+        if info.order:
+            n = number("plant.n", self.n, integer=True, positive=True, limit=20)
+        elif self.n is not None:
+            raise SpecError("plant.n", f"is only for chain plants, not {self.kind!r}")
+        states = info.states(n)
+        params: dict[str, Any] = {}
+        for name, value in dict(self.params).items():
+            key = f"plant.params.{name}"
+            if not isinstance(name, str) or not name.isidentifier() or name in FUNCTIONS or (
+                name in CONSTANTS or name in (*states, "t") or name.startswith("_")
+            ):
+                raise SpecError(key, "is not a valid parameter name (an identifier other "
+                                "than a state, t, pi, e or a function)")
+            if name == "b" and info.input_gain != "none":
+                raise SpecError(key, "the input gain is plant.b, not a parameter of rho")
+            params[name] = uncertain(key, value)
+        n_unc = sum(isinstance(v, UncertainReal) for v in params.values())
+        if n_unc > LIMITS["uncertain"]:
+            raise SpecError("plant.params", f"{n_unc} uncertain parameters have 2^{n_unc} "
+                            f"corners; at most {LIMITS['uncertain']:g}")
+        exprs = dict(self.expressions)
+        for key in exprs:
+            if key not in info.expressions:
+                raise SpecError(f"plant.{key}", f"is not an expression of a {self.kind!r} "
+                                f"plant (it has {', '.join(info.expressions)})")
+        compiled: dict[str, Expression] = {}
+        for key in info.expressions:
+            if key not in exprs or exprs[key] is None:
+                raise SpecError(f"plant.{key}", "is required")
+            text = exprs[key].text if isinstance(exprs[key], Expression) else exprs[key]
+            compiled[key] = compile_expression(text, info.names(key, n, params), f"plant.{key}")
+        initial = {}
+        for s, v in dict(self.initial).items():
+            if s not in states:
+                raise SpecError(f"plant.{s}0", f"is not a state of a {self.kind!r} plant "
+                                f"({', '.join(states)})")
+            initial[s] = number(f"plant.{s}0", v)
+        initial = {s: initial.get(s, 0.0) for s in states}
+        b = self.b
+        if info.input_gain == "required" and b is None:
+            raise SpecError("plant.b", "is required")
+        if info.input_gain == "none" and b is not None:
+            raise SpecError("plant.b", f"a {self.kind!r} plant has no input gain here")
+        if b is not None:
+            b = uncertain("plant.b", b)
+            b_low = b.low if isinstance(b, UncertainReal) else b
+            if b_low <= 0:
+                raise SpecError("plant.b", f"input gain must be positive (b_low > 0), "
+                                f"got b_low = {b_low:g}")
+        object.__setattr__(self, "expressions", compiled)
+        object.__setattr__(self, "params", params)
+        object.__setattr__(self, "initial", initial)
+        object.__setattr__(self, "b", b)
+        object.__setattr__(self, "n", n)
+        self._trial()
+
+    @property
+    def states(self) -> tuple[str, ...]:
+        """The state names of the plant."""
+        return PLANT_KINDS[self.kind].states(self.n)
+
+    @property
+    def b_low(self) -> float:
+        """The lower bound of the input gain (1 when there is none)."""
+        if self.b is None:
+            return 1.0
+        return self.b.low if isinstance(self.b, UncertainReal) else float(self.b)
+
+    def nominal(self) -> dict[str, float]:
+        """The params (and ``b``) at their nominal values, unprefixed."""
+        values = dict(self.params)
+        if self.b is not None:
+            values["b"] = self.b
+        return {k: (v.nominal() if isinstance(v, UncertainReal) else v)
+                for k, v in values.items()}
+
+    def _trial(self) -> None:
+        """Evaluate each expression once at a nominal point; a failure is the spec's error."""
+        point = {s: 0.1 for s in self.states} | {"t": 0.5} | self.nominal()
+        for key, expr in self.expressions.items():
+            _trial(expr, {k: v for k, v in point.items() if k in expr.names})
+
+    @classmethod
+    def from_dict(cls, data: Any) -> PlantSpec:
+        """Build from the ``[plant]`` table (``y0``, ``x10``, ... for the initial state)."""
+        t = _table(data, "plant")
+        kind = t.string("kind", choices=tuple(PLANT_KINDS))
+        info = PLANT_KINDS[kind]
+        n = t.raw("n", None) if info.order else None
+        if not info.order and t.has("n"):
+            raise SpecError("plant.n", f"is only for chain plants, not {kind!r}")
+        if n is not None:
+            n = number("plant.n", n, integer=True, positive=True, limit=20)
+        states = info.states(n)
+        exprs = {key: t.raw(key) for key in info.expressions}
+        initial = {s: t.raw(f"{s}0") for s in states if t.has(f"{s}0")}
+        params = t.raw("params", {})
+        if not isinstance(params, Mapping):
+            raise SpecError("plant.params", f"must be a table, got {params!r}"[:200])
+        b = t.raw("b", None) if info.input_gain != "none" else None
+        t.finish()
+        return cls(kind, exprs, dict(params), initial, b, n)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``[plant]`` table (exact inverse of :meth:`from_dict`)."""
+        out: dict[str, Any] = {"kind": self.kind}
+        if self.n is not None:
+            out["n"] = self.n
+        out |= {k: e.text for k, e in self.expressions.items()}
+        if self.b is not None:
+            out["b"] = uncertain_to_dict(self.b)
+        out |= {f"{s}0": v for s, v in self.initial.items()}
+        if self.params:
+            out["params"] = {k: uncertain_to_dict(v) for k, v in self.params.items()}
+        return out
+
+
+def _trial(expr: Expression, values: dict[str, Any]) -> None:
+    try:
+        out = np.asarray(expr(**values), dtype=float)
+    except Exception as err:  # noqa: BLE001 - any failure of the user's expression
+        raise SpecError(expr.key, f"expression {expr.text[:60]!r} fails at a nominal point "
+                        f"{values}: {type(err).__name__}: {err}"[:300]) from None
+    if out.ndim > 1 or not np.all(np.isfinite(out)):
+        raise SpecError(expr.key, f"expression {expr.text[:60]!r} is not finite at a nominal "
+                        f"point {values}")
+
+
+# --- the other tables ----------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ReferenceSpec:
+    """The ``[reference]`` table: what the controlled output tracks.
+
+    Parameters
+    ----------
+    kind : str
+        A key of :data:`REFERENCE_KINDS`: ``"sinusoid"``, ``"step"`` (a
+        smoothed step), ``"ramp"`` (a ramp whose slope rises smoothly),
+        ``"expression"`` or ``"none"``.
+    options : dict
+        The kind's keys (:data:`REFERENCE_KINDS`); for ``"expression"``,
+        ``r`` and optionally ``dr``, ``ddr`` as expressions in ``t`` (when
+        left out, derivatives are taken by central differences).
+
+    Examples
+    --------
+    >>> ReferenceSpec("step", {"amplitude": 2.0}).options
+    {'amplitude': 2.0, 't0': 0.0, 'rise': 1.0, 'offset': 0.0}
+    """
+
+    kind: str = "sinusoid"
+    options: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.kind, str) or self.kind not in REFERENCE_KINDS:
+            raise SpecError("reference.kind", f"must be one of "
+                            f"{', '.join(map(repr, REFERENCE_KINDS))}, got {self.kind!r}"[:200])
+        t = _table(self.options, "reference")
+        opts: dict[str, Any] = {}
+        if self.kind == "expression":
+            for name in _REF_EXPR:
+                if name == "r" or t.has(name):
+                    text = t.raw(name)
+                    text = text.text if isinstance(text, Expression) else text
+                    opts[name] = compile_expression(text, {"t"}, f"reference.{name}")
+                    _trial(opts[name], {"t": 0.5} if "t" in opts[name].names else {})
+        else:
+            for name, default in REFERENCE_KINDS[self.kind].items():
+                opts[name] = t.number(name, default, positive=name in ("omega", "rise"))
+        t.finish()
+        object.__setattr__(self, "options", opts)
+
+    @classmethod
+    def from_dict(cls, data: Any) -> ReferenceSpec:
+        """Build from the ``[reference]`` table (``kind`` defaults to ``"sinusoid"``)."""
+        t = _table(data, "reference")
+        kind = t.string("kind", "sinusoid", choices=tuple(REFERENCE_KINDS))
+        return cls(kind, {k: v for k, v in t.data.items() if k != "kind"})
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``[reference]`` table."""
+        return {"kind": self.kind} | {
+            k: (v.text if isinstance(v, Expression) else v) for k, v in self.options.items()
+        }
+
+
+@dataclass(frozen=True)
+class Requirements:
+    """The ``[requirements]`` table.
+
+    Parameters
+    ----------
+    ybar : float
+        Target ultimate bound on the controlled variable (e = y - r, or sigma).
+    rbar : float, optional
+        Bound on the perturbation (|rho| of (1), |p| of (25) or (31)); the
+        plant kind's default when left out (1/b_low of (26), 0.5 for the cascade).
+    kappa, d1_bar, d2_bar : float, optional
+        The cascade's growth bound |f| <= kappa*||x|| and |d_i| <= d_i_bar.
+
+    Examples
+    --------
+    >>> Requirements(ybar=0.01, rbar=1.5)
+    Requirements(ybar=0.01, rbar=1.5, kappa=None, d1_bar=None, d2_bar=None)
+    """
+
+    ybar: float
+    rbar: float | None = None
+    kappa: float | None = None
+    d1_bar: float | None = None
+    d2_bar: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "ybar", number("requirements.ybar", self.ybar, positive=True))
+        if self.rbar is not None:
+            object.__setattr__(self, "rbar", number("requirements.rbar", self.rbar,
+                                                    positive=True))
+        for name in ("kappa", "d1_bar", "d2_bar"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, number(f"requirements.{name}", value,
+                                                      nonnegative=True))
+
+    @classmethod
+    def from_dict(cls, data: Any) -> Requirements:
+        """Build from the ``[requirements]`` table."""
+        return _from_table(cls, data, "requirements")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``[requirements]`` table."""
+        return _as_table(self)
+
+
+@dataclass(frozen=True)
+class DesignOptions:
+    """The ``[design]`` table: options of :func:`robustpi.tuning.design_first_order`.
+
+    Every option left as None takes the design function's default
+    (:data:`DESIGN_DEFAULTS`).
+
+    Parameters
+    ----------
+    alpha : str, optional
+        Sigmoid name (``"arctan"``, ``"tanh"``, ``"algebraic"``).
+    beta0, beta1, kappa : float, optional
+        The shaping function gamma of (4).
+    kp, k, margin, delta : float, optional
+        Proportional gain, ratio kd/kp, slack on (14), delta of (14).
+
+    Examples
+    --------
+    >>> DesignOptions(kp=3.0).options()
+    {'kp': 3.0}
+    >>> DesignOptions().gamma()
+    Gamma(arctan, beta0=1, beta1=1, kappa=0.5)
+    """
+
+    alpha: str | None = None
+    beta0: float | None = None
+    beta1: float | None = None
+    kappa: float | None = None
+    kp: float | None = None
+    k: float | None = None
+    margin: float | None = None
+    delta: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.alpha is not None:
+            name = self.alpha.name if hasattr(self.alpha, "name") else self.alpha
+            if not isinstance(name, str) or name not in SIGMOIDS:
+                raise SpecError("design.alpha", f"must be one of "
+                                f"{', '.join(map(repr, SIGMOIDS))}, got {name!r}"[:200])
+            object.__setattr__(self, "alpha", name)
+        for f in fields(self):
+            if f.name == "alpha" or getattr(self, f.name) is None:
+                continue
+            checks = {"nonnegative": True} if f.name == "beta1" else {"positive": True}
+            object.__setattr__(self, f.name, number(f"design.{f.name}", getattr(self, f.name),
+                                                    **checks))
+
+    def options(self) -> dict[str, Any]:
+        """Keyword arguments for the design function: only the options that are set."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)
+               if getattr(self, f.name) is not None}
+        if "alpha" in out:
+            out["alpha"] = sigmoid(out["alpha"])
+        return out
+
+    def gamma(self) -> Gamma:
+        """The shaping function gamma of (4) these options give."""
+        opts = DESIGN_DEFAULTS | self.options()
+        return Gamma(opts["alpha"], opts["beta0"], opts["beta1"], opts["kappa"])
+
+    @classmethod
+    def from_dict(cls, data: Any) -> DesignOptions:
+        """Build from the ``[design]`` table."""
+        return _from_table(cls, data, "design")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``[design]`` table (only the options that are set)."""
+        return _as_table(self)
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """The ``[controller]`` table of ``second_order``: (23) on sigma = lam*e1 + e2.
+
+    Parameters
+    ----------
+    k_b : float
+        Constant part of rho_l = k_b + lam*|e2| + k_a*||x||, > 0.
+    lam : float, default 1
+        Slope of the sliding surface, > 0.
+    k_a : float, default 0
+        State-proportional part of rho_l, >= 0.
+
+    Examples
+    --------
+    >>> ControllerSpec(k_b=2.75).lam
+    1.0
+    """
+
+    k_b: float
+    lam: float = 1.0
+    k_a: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "k_b", number("controller.k_b", self.k_b, positive=True))
+        object.__setattr__(self, "lam", number("controller.lam", self.lam, positive=True))
+        object.__setattr__(self, "k_a", number("controller.k_a", self.k_a, nonnegative=True))
+
+    @classmethod
+    def from_dict(cls, data: Any) -> ControllerSpec:
+        """Build from the ``[controller]`` table."""
+        return _from_table(cls, data, "controller")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``[controller]`` table."""
+        return _as_table(self)
+
+
+@dataclass(frozen=True)
+class VerifySpec:
+    """The ``[verify]`` table: how the design is simulated (:data:`VERIFY_DEFAULTS`).
+
+    Parameters
+    ----------
+    t_final : float, default 20
+        Simulated horizon [s].
+    after : float, optional
+        Time after which the band must hold; default t_final/2.
+    n_points : int, default 2001
+        Output points of each simulation.
+    samples : int, default 0
+        Random plants drawn from the uncertainty box besides its corners.
+    seed : int, default 0
+        Seed of the random plants.
+    time_limit : float, default 30
+        Wall-clock budget of the ensemble simulation [s]; beyond it the
+        verification stops with :class:`~robustpi.design.DesignTimeout`.
+
+    Examples
+    --------
+    >>> VerifySpec(t_final=4.0).after
+    2.0
+    """
+
+    t_final: float = VERIFY_DEFAULTS["t_final"]
+    after: float | None = None
+    n_points: int = VERIFY_DEFAULTS["n_points"]
+    samples: int = VERIFY_DEFAULTS["samples"]
+    seed: int = VERIFY_DEFAULTS["seed"]
+    time_limit: float = VERIFY_DEFAULTS["time_limit"]
+
+    def __post_init__(self) -> None:
+        t_final = number("verify.t_final", self.t_final, positive=True, limit=LIMITS["t_final"])
+        after = t_final / 2 if self.after is None else number("verify.after", self.after,
+                                                              nonnegative=True)
+        if after >= t_final:
+            raise SpecError("verify.after", f"must be below verify.t_final = {t_final:g}, "
+                            f"got {after:g}")
+        n_points = number("verify.n_points", self.n_points, integer=True, positive=True,
+                          limit=LIMITS["n_points"])
+        if n_points < 10:
+            raise SpecError("verify.n_points", f"must be at least 10, got {n_points}")
+        samples = number("verify.samples", self.samples, integer=True, nonnegative=True,
+                         limit=LIMITS["samples"])
+        seed = number("verify.seed", self.seed, integer=True, nonnegative=True,
+                      limit=2**63 - 1)
+        limit = number("verify.time_limit", self.time_limit, positive=True,
+                       limit=LIMITS["time_limit"])
+        for name, value in (("t_final", t_final), ("after", after), ("n_points", n_points),
+                            ("samples", samples), ("seed", seed), ("time_limit", limit)):
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def from_dict(cls, data: Any) -> VerifySpec:
+        """Build from the ``[verify]`` table."""
+        return _from_table(cls, data, "verify")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``[verify]`` table."""
+        return _as_table(self)
+
+
+def _from_table(cls: Any, data: Any, path: str) -> Any:
+    t = _table(data, path)
+    values = {f.name: t.raw(f.name, None) for f in fields(cls)}
+    t.finish()
+    for f in fields(cls):
+        if f.default is MISSING and f.default_factory is MISSING and values[f.name] is None:
+            raise SpecError(f"{path}.{f.name}", "is required")
+    return cls(**{k: v for k, v in values.items() if v is not None})
+
+
+def _as_table(obj: Any) -> dict[str, Any]:
+    return {f.name: getattr(obj, f.name) for f in fields(obj) if getattr(obj, f.name) is not None}
+
+
+def _sub(value: Any, cls: Any, path: str) -> Any:
+    if value is None or isinstance(value, cls):
+        return value
+    if isinstance(value, Mapping):
+        return cls.from_dict(value)
+    raise SpecError(path, f"must be a table or a {cls.__name__}, got {value!r}"[:200])
+
+
+# --- the spec ------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class DesignSpec:
+    """A validated design specification (the whole TOML spec).
+
+    Parameters
+    ----------
+    plant : PlantSpec or mapping
+        The ``[plant]`` table.
+    requirements : Requirements or mapping
+        The ``[requirements]`` table.
+    title : str, default "robustpi design"
+        Report title.
+    reference : ReferenceSpec or mapping, optional
+        What to track; None (or kind ``"none"``) regulates to 0.
+    design : DesignOptions or mapping, optional
+        Options of the gain design.
+    controller : ControllerSpec or mapping, optional
+        (23)'s lam, k_b, k_a; required for ``second_order``, refused otherwise.
+    gains : mapping, optional
+        Fixed ``kp, kd, L, M1, M2`` to check and verify instead of designing
+        (gamma from ``design``).
+    verify : VerifySpec or mapping, optional
+        How to verify by simulation.
+    source : Path, optional
+        The file the spec was read from (not part of the spec's data).
+
+    Raises
+    ------
+    SpecError
+        A ValueError naming the first offending key.
+
+    Examples
+    --------
+    >>> spec = DesignSpec(plant={"kind": "first_order", "rho": "0.5*sin(t)"},
+    ...                   requirements={"rbar": 0.5, "ybar": 0.01})
+    >>> spec.rbar, spec.verify.t_final
+    (0.5, 20.0)
+    >>> DesignSpec.from_dict(spec.to_dict()).to_dict() == spec.to_dict()
+    True
+    >>> DesignSpec.from_dict({"plant": {"kind": "first_order", "rho": "0"},
+    ...                       "requirements": {"rbar": 1, "ybar": -1}})
+    Traceback (most recent call last):
+    ...
+    robustpi.design.errors.SpecError: key 'requirements.ybar': must be positive, got -1
+    """
+
+    plant: PlantSpec
+    requirements: Requirements
+    title: str = "robustpi design"
+    reference: ReferenceSpec | None = None
+    design: DesignOptions = field(default_factory=DesignOptions)
+    controller: ControllerSpec | None = None
+    gains: dict[str, float] | None = None
+    verify: VerifySpec = field(default_factory=VerifySpec)
+    source: Path | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.title, str) or len(self.title) > 200:
+            raise SpecError("title", f"must be a string of at most 200 characters, "
+                            f"got {self.title!r}"[:200])
+        plant = _sub(self.plant, PlantSpec, "plant")
+        info = PLANT_KINDS[plant.kind]
+        req = _sub(self.requirements, Requirements, "requirements")
+        ref = _sub(self.reference, ReferenceSpec, "reference")
+        if ref is not None and ref.kind == "none":
+            ref = None
+        if ref is not None and not info.tracking:
+            raise SpecError("reference", f"the {plant.kind} plant is designed for regulation "
+                            "to 0; tracking is not supported (omit the table)")
+        if not info.controller and self.controller is not None:
+            raise SpecError("controller", "table is only for plant.kind = 'second_order' "
+                            f"(sigma = lam*e1 + e2, rho_l of (23)), not {plant.kind!r}")
+        ctrl = _sub(self.controller, ControllerSpec, "controller")
+        if info.controller and ctrl is None:
+            raise SpecError("controller.k_b", "is required")
+        if req.rbar is None and info.rbar_default is None:
+            raise SpecError("requirements.rbar", "is required")
+        if plant.kind == "cascade":
+            for name in ("kappa", "d1_bar", "d2_bar"):
+                if getattr(req, name) is None:
+                    raise SpecError(f"requirements.{name}", "is required")
+        else:
+            for name in ("kappa", "d1_bar", "d2_bar"):
+                if getattr(req, name) is not None:
+                    raise SpecError(f"requirements.{name}", f"is only for the cascade, "
+                                    f"not {plant.kind!r}")
+        design = _sub(self.design, DesignOptions, "design") or DesignOptions()
+        gains = self.gains
+        if gains is not None:
+            t = _table(gains, "gains")
+            gains = {n: t.number(n, positive=True) for n in _GAIN_NAMES}
+            t.finish()
+        ver = _sub(self.verify, VerifySpec, "verify") or VerifySpec()
+        if ref is not None and ref.kind == "sinusoid":
+            periods = ref.options["omega"] * ver.t_final / (2 * math.pi)
+            if periods > LIMITS["periods"]:
+                raise SpecError("reference.omega", f"{ref.options['omega']:g} rad/s over "
+                                f"verify.t_final = {ver.t_final:g} s is {periods:.3g} periods; "
+                                f"at most {LIMITS['periods']:g} (the solver resolves each)")
+        for name, value in (("plant", plant), ("requirements", req), ("reference", ref),
+                            ("controller", ctrl), ("design", design), ("gains", gains),
+                            ("verify", ver)):
+            object.__setattr__(self, name, value)
+        if self.source is not None:
+            object.__setattr__(self, "source", Path(self.source))
+
+    # -- derived values ---------------------------------------------------------------
+
+    @property
+    def kind(self) -> str:
+        """The plant kind."""
+        return self.plant.kind
+
+    @property
+    def rbar(self) -> float:
+        """r_bar: ``requirements.rbar`` or the kind's default (1/b_low of (26), 0.5)."""
+        if self.requirements.rbar is not None:
+            return self.requirements.rbar
+        return float(PLANT_KINDS[self.kind].rbar_default(self.plant.b_low))
+
+    @property
+    def ybar(self) -> float:
+        """The target ultimate bound."""
+        return self.requirements.ybar
+
+    @property
+    def stem(self) -> str:
+        """File stem of the report: the spec file's name, or ``"design"``."""
+        return self.source.stem if self.source else "design"
+
+    # -- conversions ------------------------------------------------------------------
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str | Path | None = None) -> DesignSpec:
+        """Validate a spec given as a dict (as read from TOML).
+
+        Parameters
+        ----------
+        data : mapping
+            The tables ``plant``, ``requirements`` and optionally ``title``,
+            ``reference``, ``design``, ``controller``, ``gains``, ``verify``.
+        source : path, optional
+            Where it was read from.
+
+        Returns
+        -------
+        DesignSpec
+
+        Raises
+        ------
+        SpecError
+            Naming the first offending key.
+
+        Examples
+        --------
+        >>> DesignSpec.from_dict({"colour": "red"})
+        Traceback (most recent call last):
+        ...
+        robustpi.design.errors.SpecError: key 'colour': unknown key (known keys here: controller, design, gains, plant, reference, requirements, title, verify)
+        """  # noqa: E501
+        t = _table(data, "")
+        names = ("title", "plant", "requirements", "reference", "design", "controller",
+                 "gains", "verify")
+        values = {n: t.raw(n, None) for n in names}
+        t.finish()
+        for name in ("plant", "requirements"):
+            if values[name] is None:
+                raise SpecError(name, "table is required")
+        values["title"] = values["title"] if values["title"] is not None else "robustpi design"
+        values = {k: v for k, v in values.items() if v is not None}
+        return cls(**values, source=Path(source) if source is not None else None)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> DesignSpec:
+        """Read and validate a TOML spec file.
+
+        Parameters
+        ----------
+        path : path
+            The spec file (a regular UTF-8 file of at most 1 MB).
+
+        Returns
+        -------
+        DesignSpec
+
+        Raises
+        ------
+        SpecError
+            For an unreadable file, invalid TOML (key ``"<file>"``) or an
+            invalid spec (the offending key).
+
+        Examples
+        --------
+        >>> import pathlib, tempfile
+        >>> path = pathlib.Path(tempfile.mkdtemp()) / "s.toml"
+        >>> _ = path.write_text('[plant]\\nkind = "first_order"\\nrho = "sin(t)"\\n'
+        ...                     '[requirements]\\nrbar = 1\\nybar = 0.01\\n')
+        >>> DesignSpec.from_toml(path).stem
+        's'
+        """
+        return cls.from_dict(read_toml(path), source=path)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The spec as plain data (the inverse of :meth:`from_dict`; ``source`` left out)."""
+        out: dict[str, Any] = {"title": self.title, "plant": self.plant.to_dict()}
+        if self.reference is not None:
+            out["reference"] = self.reference.to_dict()
+        out["requirements"] = self.requirements.to_dict()
+        design = self.design.to_dict()
+        if design:
+            out["design"] = design
+        if self.controller is not None:
+            out["controller"] = self.controller.to_dict()
+        if self.gains is not None:
+            out["gains"] = dict(self.gains)
+        out["verify"] = self.verify.to_dict()
+        return out
+
+    def to_toml(self) -> str:
+        """The spec as TOML text (:meth:`from_toml` reads it back exactly)."""
+        return dumps(self.to_dict())
+
+    def replace(self, **changes: Any) -> DesignSpec:
+        """A copy with some tables replaced (validated again).
+
+        Examples
+        --------
+        >>> spec = DesignSpec(plant={"kind": "first_order", "rho": "0.5*sin(t)"},
+        ...                   requirements={"rbar": 0.5, "ybar": 0.01})
+        >>> spec.replace(verify={"samples": 10}).verify.samples
+        10
+        """
+        values = {f.name: getattr(self, f.name) for f in fields(self)} | changes
+        return DesignSpec(**values)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, DesignSpec):
+            return NotImplemented
+        return self.to_dict() == other.to_dict()
+
+    def __hash__(self) -> int:
+        return hash(self.title)
+
+    def __repr__(self) -> str:
+        return (f"DesignSpec(title={self.title!r}, kind={self.kind!r}, rbar={self.rbar:g}, "
+                f"ybar={self.ybar:g})")

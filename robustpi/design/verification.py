@@ -1,0 +1,246 @@
+"""Verification of a design by simulation: nominal plant, corners and random plants.
+
+All plants run in one stacked integration (:func:`robustpi.ensemble.simulate`,
+BDF with the engine's block-diagonal Jacobian at rtol 1e-8, atol 1e-10 per
+sample). For each plant the controlled variable ``s`` (e = y - r, or
+sigma = lam*e1 + e2, or sigma = x4 + lam.(x1, x2, x3)) and the perturbation
+that the conditions bound (|rho| of (1), |p| of (25) or (31)) are evaluated
+along the trajectory, and the report checks: the bound (16) against the
+target, the worst |s| after ``verify.after`` against the target and against
+:func:`robustpi.tuning.guaranteed_bound`, the perturbation against r_bar,
+and for the cascade the q bound of Note 1 and the growth bounds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .. import ensemble, tuning
+from ..gains import RobustPIGains
+from ..metrics import reaching_time
+from ..tuning import Check, Report
+from ..uncertainty import uncertain_parameters
+from .budget import Deadline, check_memory
+from .errors import DesignError
+from .loop import Loop, Surface, perturbation
+from .spec import DesignSpec
+
+__all__ = ["DesignVerification", "plant_points", "run_verification"]
+
+_S_NAME = {"first_order": "e", "second_order": "sigma", "cascade": "sigma"}
+_P_NAME = {"first_order": "|rho|", "second_order": "|p| of (25)", "cascade": "|p| of (31)"}
+
+
+@dataclass(frozen=True, repr=False)
+class DesignVerification(Report):
+    """The verification report of a design, with the simulated runs behind it.
+
+    Attributes
+    ----------
+    runs : list of dict
+        Per plant: time ``t``, controlled variable ``s``, control ``u``, max
+        abs(perturbation) ``perturbation``, ``params`` (and ``q``, ``e1``).
+    labels : list of str
+        ``"nominal"``, ``"corner"`` or ``"sample"`` per run.
+    bands : dict of str to float
+        The bounds drawn in the figure.
+    """
+
+    runs: list[dict[str, Any]] = field(default_factory=list, compare=False)
+    labels: list[str] = field(default_factory=list, compare=False)
+    bands: dict[str, float] = field(default_factory=dict, compare=False)
+
+    def summary(self) -> dict[str, Any]:
+        """Plain data for saved designs: ok, the checks and the values."""
+        return {"ok": self.ok, "title": self.title,
+                "checks": [_check_dict(c) for c in self.checks],
+                "values": {k: (float(v) if isinstance(v, (int, float, np.floating)) else str(v))
+                           for k, v in self.values.items()}}
+
+
+def _check_dict(c: Check) -> dict[str, Any]:
+    return {"name": c.name, "lhs": float(c.lhs), "rhs": float(c.rhs), "relation": c.relation,
+            "ok": c.ok}
+
+
+def plant_points(loop: Any, samples: int, seed: int) -> tuple[list[dict[str, float]], list[str]]:
+    """Parameter overrides to simulate: nominal, corners, then ``samples`` random plants."""
+    box = uncertain_parameters(loop)
+    points: list[dict[str, float]] = [box.nominal()]
+    labels = ["nominal"]
+    if len(box):
+        corners = box.vertices()
+        for i in range(len(next(iter(corners.values())))):
+            points.append({k: float(v[i]) for k, v in corners.items()})
+            labels.append("corner")
+        if samples:
+            drawn = box.sample(samples, seed)
+            for i in range(samples):
+                points.append({k: float(v[i]) for k, v in drawn.items()})
+                labels.append("sample")
+    return points, labels
+
+
+def _simulate(spec: DesignSpec, loop: Loop, points: list[dict[str, float]],
+              progress: bool | None, surface: Surface | None) -> list[dict[str, Any]]:
+    sys = loop.system
+    v = spec.verify
+    timepts = np.linspace(0.0, v.t_final, v.n_points)
+    initial = [spec.plant.initial[s[len("plant_"):]] if s.startswith("plant_") else 0.0
+               for s in sys.state_labels]
+    samples = {k: np.array([p[k] for p in points]) for k in points[0]} or None
+    n = len(points)
+    chunk = max(8, -(-n // 20))
+    show = (n > chunk) if progress is None else bool(progress)
+    try:
+        resp = ensemble.simulate(
+            sys, timepts, samples, initial_state=initial, method="BDF", rtol=1e-8, atol=1e-10,
+            chunk_size=chunk, progress=show,
+        )
+    except ensemble.EnsembleSimulationError as err:
+        raise DesignError(f"the simulation failed: {_short(str(err))}") from None
+    fns = perturbation(spec)
+    nominal = spec.plant.nominal()
+    t = resp.time
+
+    def sig(name: str) -> np.ndarray:
+        return resp.signal(name) if name in resp.output_labels else np.zeros((n, t.size))
+
+    u_all = resp.signal("u")
+    runs = []
+    for k, point in enumerate(points):
+        p = nominal | {key.split(".", 1)[1]: val for key, val in point.items()}
+        if spec.kind == "cascade":
+            lams, rho_l = surface.lams, surface.rho_l
+            x = np.stack([sig(name)[k] for name in ("x1", "x2", "x3", "x4")])
+            f_t = np.broadcast_to(fns["f"](x, p), t.shape)
+            d1_t = np.broadcast_to(fns["d1"](t, p), t.shape)
+            d2_t = np.broadcast_to(fns["d2"](t, p), t.shape)
+            s = x[3] + lams @ x[:3]
+            lumped = (lams[1] * f_t + lams[1] * d1_t + d2_t) / rho_l(x)
+            norm_x = np.linalg.norm(x, axis=0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                growth = np.where(norm_x > 0, np.abs(f_t) / norm_x, 0.0)
+            extra = {"q": np.linalg.norm(x[:3], axis=0), "f_growth": float(np.max(growth)),
+                     "d1_max": float(np.max(np.abs(d1_t))),
+                     "d2_max": float(np.max(np.abs(d2_t)))}
+        elif spec.kind == "second_order":
+            c = spec.controller
+            x1, x2 = sig("x1")[k], sig("x2")[k]
+            e1, e2 = x1 - sig("r")[k], x2 - sig("dr")[k]
+            s = c.lam * e1 + e2
+            gain = c.k_b + c.lam * np.abs(e2) + c.k_a * np.hypot(x1, x2)
+            lumped = (c.lam * e2 + fns["rho"](x1, x2, t, p) + (p["b"] - 1.0) * sig("ddr")[k]) / (
+                p["b"] * gain)
+            extra = {"e1": e1}
+        else:
+            y = sig("y")[k]
+            s = y - sig("r")[k]
+            lumped = fns["rho"](y, t, p)
+            extra = {}
+        pert = float(np.max(np.abs(np.broadcast_to(lumped, t.shape))))
+        runs.append({"t": t, "s": s, "u": u_all[k], "perturbation": pert, "params": point,
+                     **extra})
+    return runs
+
+
+def _short(text: str, n: int = 400) -> str:
+    text = " ".join(text.split())
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def run_verification(
+    spec: DesignSpec, gains: RobustPIGains, loop: Loop, surface: Surface | None,
+    deadline: Deadline, *, samples: int | None = None, seed: int | None = None,
+    progress: bool | None = None, time_limit: float | None = None,
+) -> DesignVerification:
+    """Simulate the nominal plant, every corner and ``samples`` random plants; check them.
+
+    Raises
+    ------
+    SpecError
+        When the traces would not fit in memory (names ``verify.samples``).
+    DesignError
+        When the simulation fails (a non-finite derivative, the solver gives
+        up) or exceeds ``time_limit`` (:class:`~robustpi.design.DesignTimeout`).
+    """
+    v = spec.verify
+    samples = v.samples if samples is None else samples
+    seed = v.seed if seed is None else seed
+    limit = v.time_limit if time_limit is None else time_limit
+    sys = loop.system
+    n_unc = len(uncertain_parameters(sys))
+    n_plants = 1 + (2**n_unc + samples if n_unc else 0)
+    check_memory(n_plants, v.n_points, sys.nstates + sys.noutputs)
+    points, labels = plant_points(sys, samples if n_unc else 0, seed)
+    with deadline.armed(limit, "verify.time_limit"):
+        runs = _simulate(spec, loop, points, progress, surface)
+    return _report(spec, gains, runs, labels, surface)
+
+
+def _report(spec: DesignSpec, gains: RobustPIGains, runs: list[dict[str, Any]],
+            labels: list[str], surface: Surface | None) -> DesignVerification:
+    after, ybar, rbar = spec.verify.after, spec.ybar, spec.rbar
+    ybar16 = tuning.ultimate_bound(gains, rbar)
+    delta = spec.design.options().get("delta", tuning.DEFAULT_DELTA)
+    try:
+        guaranteed = tuning.guaranteed_bound(gains, rbar, delta, b_low=spec.plant.b_low)
+    except ValueError:
+        guaranteed = float("nan")
+    name = _S_NAME[spec.kind]
+    peaks = [float(np.max(np.abs(r["s"][r["t"] >= after]))) for r in runs]
+    worst = int(np.argmax(peaks))
+    enter = [float(reaching_time(r["t"], r["s"], ybar, interpolate=False)) for r in runs]
+    max_p = max(r["perturbation"] for r in runs)
+    n = len(runs)
+    checks = [
+        Check(f"{name}_bar (16) <= target", ybar16, ybar * (1 + 1e-9), "<="),
+        Check(f"max |{name}| for t >= {after:g} s, {n} plants <= target", peaks[worst], ybar,
+              "<="),
+        Check(f"max {_P_NAME[spec.kind]} along the trajectories <= r_bar", max_p, rbar, "<="),
+    ]
+    if np.isfinite(guaranteed):
+        checks.insert(2, Check(f"max |{name}| for t >= {after:g} s <= guaranteed bound",
+                               peaks[worst], guaranteed, "<="))
+    q_bar = None
+    if spec.kind == "cascade" and np.isfinite(guaranteed):
+        req = spec.requirements
+        q_bar = tuning.reduced_ultimate_bound(surface.lams, req.kappa, req.d1_bar, guaranteed)
+        q_peak = max(float(np.max(r["q"][r["t"] >= after])) for r in runs)
+        checks += [
+            Check(f"max ||q|| for t >= {after:g} s <= q bound (Note 1)", q_peak, q_bar, "<="),
+            Check("max |f|/||x|| along the trajectories <= kappa",
+                  max(r["f_growth"] for r in runs), req.kappa, "<="),
+            Check("max |d1| <= d1_bar", max(r["d1_max"] for r in runs), req.d1_bar, "<="),
+            Check("max |d2| <= d2_bar", max(r["d2_max"] for r in runs), req.d2_bar, "<="),
+        ]
+    counts = {lab: labels.count(lab) for lab in ("nominal", "corner", "sample")}
+    values: dict[str, Any] = {
+        "plants simulated": ", ".join(f"{v} {k}" for k, v in counts.items() if v),
+        f"{name}_bar (16)": ybar16,
+        "guaranteed bound (any bounded perturbation)": guaranteed,
+        "worst plant": labels[worst] + " " + ", ".join(
+            f"{k} = {v:.6g}" for k, v in runs[worst]["params"].items()
+        ),
+        f"latest entry into |{name}| <= target": max(enter),
+    }
+    if spec.kind == "second_order":
+        lam = spec.controller.lam
+        values["max |e1| over the last quarter"] = max(
+            float(np.max(np.abs(r["e1"][r["t"] >= 0.75 * spec.verify.t_final]))) for r in runs)
+        values["|e1| ultimate bound sigma_bar/lam"] = ybar16 / lam
+    notes = [
+        "The bound of (16) is reached when the integral state cancels the perturbation; for a "
+        "time-varying perturbation it is not guaranteed (robustpi.tuning.guaranteed_bound), "
+        "the guaranteed bound is.",
+    ]
+    bands = {f"target bound on |{name}|": ybar}
+    if np.isfinite(guaranteed):
+        bands["guaranteed bound"] = guaranteed
+    if q_bar is not None:
+        bands["q bound"] = q_bar
+    return DesignVerification(f"Verification by simulation: {spec.title}", checks, values,
+                              notes, runs=runs, labels=labels, bands=bands)
