@@ -226,6 +226,13 @@ def test_design_small_spec_passes_and_writes_the_report(tmp_path, capsys):
     assert "**FAIL**" not in md and "| (14a) kp*M1 > M2 + r_bar + delta |" in md
     assert "data:image/png;base64," in page and "&#10004; pass" in page
     assert "&#10008; fail" not in page
+    # the saved design beside the report: the same gains, the version, the check results
+    import robustpi.design as rd
+
+    saved = rd.load(out / "design.toml")
+    assert repr(saved.gains) in stdout and f"design: {out / 'design.toml'}" in stdout
+    text = (out / "design.toml").read_text()
+    assert f'version = "{rp.__version__}"' in text and "[[checks.conditions]]" in text
 
 
 def test_design_meets_the_target_on_every_corner(tmp_path):
@@ -536,6 +543,24 @@ def test_reproduce_bad_jobs_is_a_usage_error(tmp_path, capsys):
 def test_reproduce_unknown_example_is_a_usage_error(tmp_path, capsys):
     assert main(["reproduce", "--out", str(tmp_path), "--only", "example99"]) == 2
     assert "unknown example(s) example99" in capsys.readouterr().err
+
+
+def test_reproduce_heartbeat_names_the_examples_still_running(capsys):
+    import time
+
+    from robustpi.cli.main import _Heartbeat
+
+    with _Heartbeat(quiet=False, every=0.05) as beat:
+        beat.start("example2")
+        time.sleep(0.3)
+        beat.stop("example2")
+        time.sleep(0.1)
+        captured = capsys.readouterr().err
+    assert "not finished yet: example2 (0 s)" in captured
+    with _Heartbeat(quiet=True, every=0.05) as beat:
+        beat.start("x")
+        time.sleep(0.15)
+    assert capsys.readouterr().err == ""
 
 
 def test_reproduce_list(capsys):

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import ast
 import math
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -204,7 +205,9 @@ def compile_expression(text: Any, allowed: set[str] | frozenset[str], key: str) 
     if not text.strip():
         raise SpecError(key, "expression is empty")
     try:
-        tree = ast.parse(text, mode="eval")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SyntaxWarning)  # e.g. "1in": the error says it
+            tree = ast.parse(text, mode="eval")
     except SyntaxError as err:
         raise SpecError(key, f"cannot parse expression {text[:60]!r}: {err.msg}") from None
     except (RecursionError, MemoryError, ValueError):

@@ -10,6 +10,7 @@ from .bounds import (
     ultimate_bound,
     z_bound,
 )
+from .baseline import LinearPIGains, linear_pi_gains
 from .conditions import check_conditions
 from .design import design_first_order
 from .lyapunov import (
@@ -28,6 +29,8 @@ from .second_order import estimate_rbar, lumped_bound, sliding_bounds
 
 __all__ = [
     "CascadeRho",
+    "LinearPIGains",
+    "linear_pi_gains",
     "cascade_rho",
     "companion",
     "design_lambdas",
