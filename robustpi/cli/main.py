@@ -263,9 +263,9 @@ def _run(args: argparse.Namespace) -> int:
     out of memory, an OSError while writing). ``--debug`` re-raises, so the
     traceback shows.
     """
-    from ..design import DesignError, SpecError
-
     import warnings
+
+    from ..design import DesignError, SpecError
 
     prog = f"robustpi {args.command}"
     try:

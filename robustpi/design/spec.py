@@ -259,7 +259,7 @@ class PlantSpec:
     def _trial(self) -> None:
         """Evaluate each expression once at a nominal point; a failure is the spec's error."""
         point = {s: 0.1 for s in self.states} | {"t": 0.5} | self.nominal()
-        for key, expr in self.expressions.items():
+        for expr in self.expressions.values():
             _trial(expr, {k: v for k, v in point.items() if k in expr.names})
 
     @classmethod

@@ -9,12 +9,11 @@ bound (16) or the z bound of Sec. 2.1 of the paper.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from typing import Any
-
-import warnings
 
 import numpy as np
 

@@ -1,5 +1,6 @@
 """Design checks and bounds: conditions (14), bounds (15)-(17), design helpers."""
 
+from .baseline import LinearPIGains, linear_pi_gains
 from .bounds import (
     DEFAULT_DELTA,
     check_vanishing,
@@ -10,7 +11,6 @@ from .bounds import (
     ultimate_bound,
     z_bound,
 )
-from .baseline import LinearPIGains, linear_pi_gains
 from .conditions import check_conditions
 from .design import design_first_order
 from .lyapunov import (

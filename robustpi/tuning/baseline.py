@@ -14,6 +14,7 @@ for the same bound (README, "Findings").
 from __future__ import annotations
 
 from dataclasses import dataclass
+
 from .._validation import positive
 from ..gains import RobustPIGains
 from .bounds import ultimate_bound
