@@ -277,4 +277,4 @@ def test_expressions_compile_or_raise_spec_error(tokens):
     except SpecError as err:
         assert err.key == "plant.rho"
         return
-    assert expr.names <= {"a", "y", "t", "b"}
+    assert expr.names <= {"a", "y", "t", "b", "pi", "e"}

@@ -104,7 +104,8 @@ def test_the_design_object_runs_the_workflow(tmp_path):
     assert len(ver.runs) == 8 and d.verification is ver
     # one run against python-control's own simulation of the loop the design built
     corner = ver.runs[1]
-    resp = rp.simulation.simulate(d.loop, corner["t"], d.initial_state, params=corner["params"])
+    resp = rp.simulation.simulate(d.loop, corner["t"], initial_state=d.initial_state,
+                                  params=corner["params"])
     y = resp.outputs[list(resp.output_labels).index("y")]
     r = resp.outputs[list(resp.output_labels).index("r")]
     np.testing.assert_allclose(corner["s"], y - r, atol=2e-5)
