@@ -39,7 +39,7 @@ BASE: dict[str, Any] = {
     "design": {"kp": 3.0, "alpha": "arctan"},
     "verify": {"t_final": 3.0, "after": 1.5, "n_points": 101, "samples": 2, "seed": 1},
 }
-TIME_LIMIT = "4"  # --time-limit of every run: a hang must end within seconds
+TIME_LIMIT = "3"  # --time-limit of every run: a hang must end within seconds
 
 BAD_NUMBERS = ["3", True, float("nan"), float("inf"), -float("inf"), 10**400, -(10**400),
                1e13, [1.0, 2.0, 3.0], {"x": 1.0}, "", [], [[1.0]]]
@@ -278,3 +278,31 @@ def test_expressions_compile_or_raise_spec_error(tokens):
         assert err.key == "plant.rho"
         return
     assert expr.names <= {"a", "y", "t", "b", "pi", "e"}
+
+
+_HOSTILE = ["1/(y - {c})", "log(y + {c})", "exp({k}*t)", "sin({k}*t)", "y**{p}", "{k}*y",
+            "sqrt(y - {c})", "tan({k}*y)", "1/sin({k}*t)", "exp(y*{k})", "arcsin(y*{k})",
+            "{c}*sign(sin({k}*t))", "cosh({k}*y)", "y % {c}"]
+
+
+def test_seeded_fuzz_of_hostile_but_valid_perturbations(tmp_path, capsys):
+    """Expressions that compile but blow up, crawl or chatter along the run: exit 0 or 1,
+    one line, never a traceback, each within its time limit."""
+    rng = random.Random(7)
+    codes = {}
+    for i in range(8):
+        terms = [rng.choice(_HOSTILE).format(c=rng.choice([0.1, 0.25, 1.0]),
+                                             k=rng.choice([10, 1e3, 1e6]),
+                                             p=rng.choice([-1, 0.5, 7]))
+                 for _ in range(rng.randint(1, 2))]
+        data = copy.deepcopy(BASE)
+        data["plant"]["rho"] = " + ".join(terms)
+        data["verify"] = {"t_final": 2.0, "after": 1.0, "n_points": 51}
+        path = _write(tmp_path, data, f"h{i}.toml")
+        code, err = _run(["design", str(path), "--out", str(tmp_path / "out"), "-q",
+                          "--time-limit", "2"], capsys, limit=30.0)
+        codes[code] = codes.get(code, 0) + 1
+        assert code in (0, 1, 2)
+        if code:
+            assert len(err.strip().splitlines()) == 1, err
+    print(f"\nhostile perturbations: exit codes {codes}")

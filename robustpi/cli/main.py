@@ -243,6 +243,10 @@ def _cmd_design(args: argparse.Namespace) -> int:
     print()
     print(outcome.verification)
     print(f"\nreport: {outcome.markdown}\n        {outcome.html}\ndesign: {outcome.saved}")
+    if not outcome.ok:
+        failed = [c.name for r in (outcome.conditions, outcome.verification) for c in r.failed]
+        print(f"robustpi design: {len(failed)} check(s) fail: {'; '.join(failed)}"[:600],
+              file=sys.stderr)
     return EXIT_OK if outcome.ok else EXIT_FAILED
 
 
