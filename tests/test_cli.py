@@ -556,7 +556,7 @@ def test_reproduce_heartbeat_names_the_examples_still_running(capsys):
         beat.stop("example2")
         time.sleep(0.1)
         captured = capsys.readouterr().err
-    assert "not finished yet: example2 (0 s)" in captured
+    assert "0 s: waiting for example2" in captured
     with _Heartbeat(quiet=True, every=0.05) as beat:
         beat.start("x")
         time.sleep(0.15)

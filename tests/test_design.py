@@ -8,6 +8,8 @@ import warnings
 import control as ct
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import robustpi as rp
 import robustpi.design as rd
@@ -230,3 +232,25 @@ def test_spec_text_in_the_docs_example_is_valid():
     text = textwrap.dedent(rd.spec.__doc__.split("::", 1)[1].split("**Defaults", 1)[0])
     data = __import__("tomllib").loads(text)
     assert rd.DesignSpec.from_dict(data).rbar == 1.5
+
+
+@settings(max_examples=40, deadline=None)
+@given(rbar=st.floats(0.05, 20), ratio=st.floats(1e-3, 0.2), kp_factor=st.floats(1.0, 4.0),
+       alpha=st.sampled_from(["arctan", "tanh", "algebraic"]), b_low=st.floats(0.2, 2.0))
+def test_random_specs_give_the_design_functions_gains(rbar, ratio, kp_factor, alpha, b_low):
+    """For random admissible specs, design() is design_first_order with the spec's options."""
+    data = {"plant": {"kind": "second_order", "rho": "0.1*sin(t)", "b": [b_low, 2 * b_low]},
+            "controller": {"k_b": 1.0}, "requirements": {"rbar": rbar, "ybar": ratio * rbar},
+            "design": {"alpha": alpha, "kp": kp_factor * rbar}}
+    spec = rd.DesignSpec.from_dict(data)
+    try:
+        want = rp.tuning.design_first_order(
+            rbar, ratio * rbar, alpha=rp.nonlinearities.sigmoid(alpha), kp=kp_factor * rbar,
+            b_low=b_low)
+    except ValueError:
+        with pytest.raises(rd.DesignError):
+            rd.design(spec)
+        return
+    d = rd.design(spec)
+    assert d.gains == want and d.check().ok
+    assert rd.Design.from_dict(d.to_dict()).gains == want

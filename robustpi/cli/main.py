@@ -81,32 +81,34 @@ def _run_example(name: str, out: Path) -> Section | None:
 
 
 class _Heartbeat:
-    """Prints, every ``every`` seconds, which examples are still running and for how long."""
+    """Prints, every ``every`` seconds, the time since the start and the examples not done yet."""
 
     def __init__(self, quiet: bool, every: float = 10.0) -> None:
         import threading
 
         self.quiet, self.every = quiet, every
-        self.running: dict[str, float] = {}
+        self.running: list[str] = []
+        self._t0 = time.perf_counter()
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._beat, daemon=True)
 
     def start(self, name: str) -> None:
         with self._lock:
-            self.running[name] = time.perf_counter()
+            self.running.append(name)
 
     def stop(self, name: str) -> None:
         with self._lock:
-            self.running.pop(name, None)
+            if name in self.running:
+                self.running.remove(name)
 
     def _beat(self) -> None:
         while not self._stop.wait(self.every):
-            now = time.perf_counter()
             with self._lock:
-                busy = ", ".join(f"{n} ({now - t0:.0f} s)" for n, t0 in self.running.items())
+                busy = ", ".join(self.running)
             if busy:
-                _say(self.quiet, f"      not finished yet: {busy}")
+                _say(self.quiet, f"      {time.perf_counter() - self._t0:.0f} s: waiting for "
+                     f"{busy}")
 
     def __enter__(self) -> _Heartbeat:
         if not self.quiet:
