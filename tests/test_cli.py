@@ -18,7 +18,8 @@ import robustpi as rp
 from robustpi.cli import discover_examples, main
 from robustpi.cli.design import run_design
 from robustpi.cli.report import Section, write_report
-from robustpi.cli.spec import SpecError, load_spec, parse_spec
+from robustpi.cli.spec import load_spec, parse_spec
+from robustpi.design import SpecError
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = ROOT / "examples" / "specs"

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..design import DesignError, DesignReport, DesignSpec, design
+from ..design import DesignReport, DesignSpec, design
 
-__all__ = ["DesignError", "run_design"]
+__all__ = ["run_design"]
 
 
 def run_design(spec: DesignSpec, out_dir: Path | str, *, show_progress: bool = True,

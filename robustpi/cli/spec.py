@@ -10,9 +10,9 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from ..design import DesignSpec, SpecError
+from ..design import DesignSpec
 
-__all__ = ["SpecError", "load_spec", "parse_spec"]
+__all__ = ["load_spec", "parse_spec"]
 
 
 def load_spec(path: str | Path) -> DesignSpec:
