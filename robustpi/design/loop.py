@@ -26,9 +26,13 @@ from ..gains import RobustPIGains
 from .budget import Deadline
 from .errors import DesignError
 from .expressions import Expression
+from .kinds import PLANT_KINDS
 from .spec import DesignSpec, ReferenceSpec
 
-__all__ = ["Loop", "Surface", "build_loop", "cascade_surface", "perturbation"]
+__all__ = [
+    "LOOP_BUILDERS", "Loop", "Surface", "build_loop", "cascade_surface", "perturbation",
+    "reference_block",
+]
 
 
 @dataclass(frozen=True)
@@ -174,6 +178,66 @@ def reference_block(ref: ReferenceSpec, order: int, deadline: Deadline) -> ct.No
     return reference.reference(signals[: order + 1])
 
 
+def _cascade_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface | None,
+                  fns: dict[str, Callable], deadline: Deadline) -> Loop:
+    """Plant (30) and controller (32) with K_lam x cancelled; regulation to 0."""
+    surface = surface or cascade_surface(spec)
+    plant = plants.cascade4(fns["f"], fns["d1"], fns["d2"], params=dict(spec.plant.params))
+    ctrl = controllers.cascade_pi(gains, surface.lams, surface.rho_l)
+    names = list(spec.plant.states)
+    system = ct.interconnect([plant, ctrl], inplist=[],
+                             outlist=[f"plant.{n}" for n in names] + ["ctrl.u"],
+                             outputs=names + ["u"], name="design")
+    return Loop(system, plant, ctrl, None)
+
+
+def _tracking_loop(spec: DesignSpec, plant: ct.NonlinearIOSystem, ctrl: ct.NonlinearIOSystem,
+                   ref_signals: list[str], deadline: Deadline) -> Loop:
+    """Plant, controller and (when the spec tracks) the reference block, connected by name."""
+    signals = list(spec.plant.states)
+    blocks = [plant, ctrl]
+    outlist = [f"plant.{n}" for n in signals]
+    outputs = list(signals)
+    ref = None
+    if spec.reference is not None:
+        order = PLANT_KINDS[spec.kind].reference_order
+        ref = reference_block(spec.reference, order, deadline)
+        blocks.insert(0, ref)
+        outlist += [f"ref.{n}" for n in ref_signals]
+        outputs += ref_signals
+    system = ct.interconnect(blocks, inplist=[], outlist=outlist + ["ctrl.u"],
+                             outputs=outputs + ["u"], name="design")
+    return Loop(system, plant, ctrl, ref)
+
+
+def _second_order_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface | None,
+                       fns: dict[str, Callable], deadline: Deadline) -> Loop:
+    """Plant (21) and controller (23) on sigma = lam*e1 + e2."""
+    plant = plants.second_order(fns["rho"], spec.plant.b, params=dict(spec.plant.params))
+    c = spec.controller
+    ctrl = controllers.sliding_pi(gains, c.lam, (c.k_b, c.k_a), form="paper23",
+                                  reference=spec.reference is not None)
+    return _tracking_loop(spec, plant, ctrl, ["r", "dr", "ddr"], deadline)
+
+
+def _first_order_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface | None,
+                      fns: dict[str, Callable], deadline: Deadline) -> Loop:
+    """Plant (1) and the robust PI (13)."""
+    plant = plants.first_order(fns["rho"], params=dict(spec.plant.params))
+    ctrl = controllers.robust_pi(gains, reference=spec.reference is not None)
+    return _tracking_loop(spec, plant, ctrl, ["r"], deadline)
+
+
+LOOP_BUILDERS: dict[str, Callable[..., Loop]] = {
+    "first_order": _first_order_loop,
+    "second_order": _second_order_loop,
+    "cascade": _cascade_loop,
+}
+"""Per plant kind: ``builder(spec, gains, surface, fns, deadline) -> Loop``, where ``fns``
+are the plant's functions from :func:`perturbation`. A new kind registers its builder
+here (and its entry in :data:`robustpi.design.kinds.PLANT_KINDS`)."""
+
+
 def build_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface | None = None,
                deadline: Deadline | None = None) -> Loop:
     """The closed loop of ``spec`` with ``gains`` (see the module docstring).
@@ -181,7 +245,9 @@ def build_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface | None =
     Parameters
     ----------
     spec : DesignSpec
+        The spec.
     gains : RobustPIGains
+        The gains.
     surface : Surface, optional
         The cascade's lams and rho_l (:func:`cascade_surface`).
     deadline : Deadline, optional
@@ -190,41 +256,20 @@ def build_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface | None =
     Returns
     -------
     Loop
+        The interconnection and its blocks.
+
+    Raises
+    ------
+    DesignError
+        For the cascade, when no sliding surface satisfies (35).
+
+    Examples
+    --------
+    >>> import robustpi as rp, robustpi.design as rd
+    >>> spec = rd.DesignSpec(plant={"kind": "first_order", "rho": "0.5*sin(t)"},
+    ...                      requirements={"rbar": 0.5, "ybar": 0.01})
+    >>> build_loop(spec, rp.tuning.design_first_order(0.5, 0.01)).system.output_labels
+    ['y', 'u']
     """
     deadline = deadline or Deadline()
-    fns = perturbation(spec, deadline)
-    params = dict(spec.plant.params)
-    if spec.kind == "cascade":
-        surface = surface or cascade_surface(spec)
-        plant = plants.cascade4(fns["f"], fns["d1"], fns["d2"], params=params)
-        ctrl = controllers.cascade_pi(gains, surface.lams, surface.rho_l)
-        names = list(spec.plant.states)
-        system = ct.interconnect([plant, ctrl], inplist=[],
-                                 outlist=[f"plant.{n}" for n in names] + ["ctrl.u"],
-                                 outputs=names + ["u"], name="design")
-        return Loop(system, plant, ctrl, None)
-    tracking = spec.reference is not None
-    if spec.kind == "second_order":
-        plant = plants.second_order(fns["rho"], spec.plant.b, params=params)
-        c = spec.controller
-        ctrl = controllers.sliding_pi(gains, c.lam, (c.k_b, c.k_a), form="paper23",
-                                      reference=tracking)
-        ref_signals = ["r", "dr", "ddr"]
-    else:
-        plant = plants.first_order(fns["rho"], params=params)
-        ctrl = controllers.robust_pi(gains, reference=tracking)
-        ref_signals = ["r"]
-    signals = list(spec.plant.states)
-    blocks = [plant, ctrl]
-    outlist = [f"plant.{n}" for n in signals]
-    outputs = list(signals)
-    ref = None
-    if tracking:
-        order = 2 if spec.kind == "second_order" else 1
-        ref = reference_block(spec.reference, order, deadline)
-        blocks.insert(0, ref)
-        outlist += [f"ref.{n}" for n in ref_signals]
-        outputs += ref_signals
-    system = ct.interconnect(blocks, inplist=[], outlist=outlist + ["ctrl.u"],
-                             outputs=outputs + ["u"], name="design")
-    return Loop(system, plant, ctrl, ref)
+    return LOOP_BUILDERS[spec.kind](spec, gains, surface, perturbation(spec, deadline), deadline)

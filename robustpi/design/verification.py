@@ -13,6 +13,7 @@ and for the cascade the q bound of Note 1 and the growth bounds.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -28,7 +29,7 @@ from .errors import DesignError
 from .loop import Loop, Surface, perturbation
 from .spec import DesignSpec
 
-__all__ = ["DesignVerification", "plant_points", "run_verification"]
+__all__ = ["TRACES", "DesignVerification", "plant_points", "run_verification"]
 
 _S_NAME = {"first_order": "e", "second_order": "sigma", "cascade": "sigma"}
 _P_NAME = {"first_order": "|rho|", "second_order": "|p| of (25)", "cascade": "|p| of (31)"}
@@ -109,42 +110,65 @@ def _simulate(spec: DesignSpec, loop: Loop, points: list[dict[str, float]],
     def sig(name: str) -> np.ndarray:
         return resp.signal(name) if name in resp.output_labels else np.zeros((n, t.size))
 
+    traces = TRACES[spec.kind]
     u_all = resp.signal("u")
     runs = []
     for k, point in enumerate(points):
         p = nominal | {key.split(".", 1)[1]: val for key, val in point.items()}
-        if spec.kind == "cascade":
-            lams, rho_l = surface.lams, surface.rho_l
-            x = np.stack([sig(name)[k] for name in ("x1", "x2", "x3", "x4")])
-            f_t = np.broadcast_to(fns["f"](x, p), t.shape)
-            d1_t = np.broadcast_to(fns["d1"](t, p), t.shape)
-            d2_t = np.broadcast_to(fns["d2"](t, p), t.shape)
-            s = x[3] + lams @ x[:3]
-            lumped = (lams[1] * f_t + lams[1] * d1_t + d2_t) / rho_l(x)
-            norm_x = np.linalg.norm(x, axis=0)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                growth = np.where(norm_x > 0, np.abs(f_t) / norm_x, 0.0)
-            extra = {"q": np.linalg.norm(x[:3], axis=0), "f_growth": float(np.max(growth)),
-                     "d1_max": float(np.max(np.abs(d1_t))),
-                     "d2_max": float(np.max(np.abs(d2_t)))}
-        elif spec.kind == "second_order":
-            c = spec.controller
-            x1, x2 = sig("x1")[k], sig("x2")[k]
-            e1, e2 = x1 - sig("r")[k], x2 - sig("dr")[k]
-            s = c.lam * e1 + e2
-            gain = c.k_b + c.lam * np.abs(e2) + c.k_a * np.hypot(x1, x2)
-            lumped = (c.lam * e2 + fns["rho"](x1, x2, t, p) + (p["b"] - 1.0) * sig("ddr")[k]) / (
-                p["b"] * gain)
-            extra = {"e1": e1}
-        else:
-            y = sig("y")[k]
-            s = y - sig("r")[k]
-            lumped = fns["rho"](y, t, p)
-            extra = {}
+        s, lumped, extra = traces(spec, surface, fns, lambda name, k=k: sig(name)[k], t, p)
         pert = float(np.max(np.abs(np.broadcast_to(lumped, t.shape))))
         runs.append({"t": t, "s": s, "u": u_all[k], "perturbation": pert, "params": point,
                      **extra})
     return runs
+
+
+def _first_order_traces(spec: DesignSpec, surface: Surface | None, fns: dict[str, Callable],
+                        sig: Callable[[str], np.ndarray], t: np.ndarray, p: dict[str, Any],
+                        ) -> tuple[Any, Any, dict[str, Any]]:
+    """e = y - r and rho(y, t) of (1)."""
+    y = sig("y")
+    return y - sig("r"), fns["rho"](y, t, p), {}
+
+
+def _second_order_traces(spec: DesignSpec, surface: Surface | None, fns: dict[str, Callable],
+                         sig: Callable[[str], np.ndarray], t: np.ndarray, p: dict[str, Any],
+                         ) -> tuple[Any, Any, dict[str, Any]]:
+    """sigma = lam*e1 + e2 and the lumped p of (25), (lam*e2 + rho + (b - 1)*ddr)/(b*rho_l)."""
+    c = spec.controller
+    x1, x2 = sig("x1"), sig("x2")
+    e1, e2 = x1 - sig("r"), x2 - sig("dr")
+    gain = c.k_b + c.lam * np.abs(e2) + c.k_a * np.hypot(x1, x2)
+    lumped = (c.lam * e2 + fns["rho"](x1, x2, t, p) + (p["b"] - 1.0) * sig("ddr")) / (
+        p["b"] * gain)
+    return c.lam * e1 + e2, lumped, {"e1": e1}
+
+
+def _cascade_traces(spec: DesignSpec, surface: Surface | None, fns: dict[str, Callable],
+                    sig: Callable[[str], np.ndarray], t: np.ndarray, p: dict[str, Any],
+                    ) -> tuple[Any, Any, dict[str, Any]]:
+    """sigma = x4 + lam.(x1, x2, x3), p of (31), ||q||, the growth |f|/||x||, max |d_i|."""
+    lams, rho_l = surface.lams, surface.rho_l
+    x = np.stack([sig(name) for name in ("x1", "x2", "x3", "x4")])
+    f_t = np.broadcast_to(fns["f"](x, p), t.shape)
+    d1_t = np.broadcast_to(fns["d1"](t, p), t.shape)
+    d2_t = np.broadcast_to(fns["d2"](t, p), t.shape)
+    lumped = (lams[1] * f_t + lams[1] * d1_t + d2_t) / rho_l(x)
+    norm_x = np.linalg.norm(x, axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        growth = np.where(norm_x > 0, np.abs(f_t) / norm_x, 0.0)
+    extra = {"q": np.linalg.norm(x[:3], axis=0), "f_growth": float(np.max(growth)),
+             "d1_max": float(np.max(np.abs(d1_t))), "d2_max": float(np.max(np.abs(d2_t)))}
+    return x[3] + lams @ x[:3], lumped, extra
+
+
+TRACES: dict[str, Any] = {
+    "first_order": _first_order_traces,
+    "second_order": _second_order_traces,
+    "cascade": _cascade_traces,
+}
+"""Per plant kind: ``traces(spec, surface, fns, sig, t, p) -> (s, lumped, extra)``, the
+controlled variable, the perturbation the conditions bound (evaluated along the run) and
+extra per-run data, from one run's signals ``sig(name)``. A new kind registers here."""
 
 
 def _short(text: str, n: int = 400) -> str:
