@@ -117,6 +117,31 @@ class Sigmoid:
             )
         return self.name
 
+    @classmethod
+    def from_dict(cls, data: str) -> Sigmoid:
+        """The inverse of :meth:`to_dict`: the registered sigmoid of that name.
+
+        Parameters
+        ----------
+        data : str
+            A key of :data:`SIGMOIDS`.
+
+        Returns
+        -------
+        Sigmoid
+
+        Raises
+        ------
+        ValueError
+            For an unknown name.
+
+        Examples
+        --------
+        >>> Sigmoid.from_dict(TANH.to_dict()) is TANH
+        True
+        """
+        return sigmoid(data)
+
     def inverse(self, v: ArrayLike) -> np.ndarray:
         """alpha^-1(v); raises ValueError unless ``-sup < v < sup``."""
         v = np.asarray(v, dtype=float)

@@ -46,6 +46,8 @@ def test_sigmoids_pickle_by_name():
         assert name.encode() in data and len(data) < 120
         assert pickle.loads(data) is alpha
         assert rp.nonlinearities.sigmoid(name) is alpha
+        assert Sigmoid.from_dict(alpha.to_dict()) is alpha
+        assert loads(dumps({"a": alpha.to_dict()}))["a"] == name
 
 
 def test_an_unregistered_sigmoid_pickles_its_functions_or_says_why():
