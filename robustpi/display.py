@@ -115,13 +115,14 @@ class BlockSummary:
         return f"<BlockSummary {self.kind} '{self.name}'>"
 
 
-def describe(sys: ct.InputOutputSystem) -> BlockSummary:
+def describe(sys: ct.InputOutputSystem | Any) -> BlockSummary:
     """Summarise a block or an interconnection: signals, states, params, gains.
 
     Parameters
     ----------
-    sys : control.InputOutputSystem
-        A robustpi block, any python-control system, or an interconnection.
+    sys : control.InputOutputSystem or robustpi.design.Design
+        A robustpi block, any python-control system, an interconnection, or a
+        design (its closed loop ``design.loop`` is summarised).
 
     Returns
     -------
@@ -140,6 +141,10 @@ def describe(sys: ct.InputOutputSystem) -> BlockSummary:
     >>> print(rp.display.describe(rp.controllers.robust_pi(g)).inputs)
     ['y']
     """
+    if not isinstance(sys, ct.InputOutputSystem) and hasattr(sys, "spec") and isinstance(
+        getattr(sys, "loop", None), ct.InputOutputSystem
+    ):
+        sys = sys.loop  # a robustpi.design.Design
     if not isinstance(sys, ct.InputOutputSystem):
         raise ValueError(
             f"parameter 'sys' must be a control.InputOutputSystem, got {type(sys).__name__}"

@@ -110,3 +110,14 @@ def test_gains_and_reports_render_with_pass_fail_marks():
     well_formed_text(bad)
     assert "&#10004; pass" in good and "&#10008; fail" not in good
     assert bad.count("&#10008; fail") == 1  # (14b) fails at r_bar = 2
+
+
+def test_describe_a_design_summarises_its_loop():
+    import robustpi.design as rd
+
+    d = rd.design({"plant": {"kind": "first_order", "rho": "a*sin(t)",
+                             "params": {"a": [0.1, 0.3]}},
+                   "requirements": {"rbar": 0.3, "ybar": 0.01}})
+    summary = rp.display.describe(d)
+    assert summary.name == "design" and [s.name for s in summary.subsystems] == ["plant", "ctrl"]
+    assert summary.uncertain == {"plant.a": (0.1, 0.3)}
