@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from .kinds import PLANT_KINDS
 from .spec import DesignSpec
 
 __all__ = ["MAX_PLOTTED", "verification_figure"]
@@ -14,8 +15,6 @@ __all__ = ["MAX_PLOTTED", "verification_figure"]
 MAX_PLOTTED = 300
 """At most this many runs are drawn (the nominal plant, then corners, then samples)."""
 
-_S_LABEL = {"first_order": "|e| = |y - r|", "second_order": "|sigma| = |lam*e1 + e2|",
-            "cascade": "|sigma| = |x4 + lam.(x1, x2, x3)|"}
 
 
 def verification_figure(spec: DesignSpec, runs: list[dict[str, Any]], labels: list[str],
@@ -54,7 +53,7 @@ def verification_figure(spec: DesignSpec, runs: list[dict[str, Any]], labels: li
         ax[0].axhline(value, color="C3", ls=ls, lw=1.0, label=f"{name} = {value:.3g}")
     ax[0].axvline(after, color="0.3", lw=0.8, ls="-.", label=f"t = {after:g} s")
     ax[0].set_ylim(min(bands.values()) * 1e-3, None)
-    ax[0].set_ylabel(_S_LABEL[spec.kind])
+    ax[0].set_ylabel(PLANT_KINDS[spec.kind].variable_label)
     ax[0].legend(loc="upper right", fontsize=8, ncol=2)
     what = "f" if spec.kind == "cascade" else "rho"
     text = spec.plant.expressions[what].text

@@ -4,8 +4,11 @@ A :class:`PlantKind` says which states a kind has (the names its
 expressions see and whose initial values ``plant.<state>0`` give), which
 expressions its ``[plant]`` table holds, whether it takes an input gain
 ``plant.b`` and a ``[controller]`` table, and its default r_bar. Adding a
-kind is adding an entry to :data:`PLANT_KINDS` (and a builder in
-:mod:`robustpi.design.loop`); the spec reader needs no other change.
+kind is adding an entry to :data:`PLANT_KINDS`, a loop builder to
+:data:`robustpi.design.loop.LOOP_BUILDERS`, a branch of
+:func:`robustpi.design.loop.perturbation` (the plant factory's signature of
+rho) and the per-run traces to :data:`robustpi.design.verification.TRACES`;
+the spec reader, the checks, the figure and saving need no change.
 """
 
 from __future__ import annotations
@@ -46,6 +49,10 @@ class PlantKind:
         How many derivatives of the reference the controller feeds forward.
     variable : str
         The name of the controlled variable in reports (``"e"``, ``"sigma"``).
+    variable_label : str
+        Its definition, for the figure's axis (``"|e| = |y - r|"``).
+    perturbation : str
+        The perturbation the conditions bound, for reports (``"|rho|"``).
 
     Examples
     --------
@@ -63,6 +70,8 @@ class PlantKind:
     rbar_default: Callable[[float], float] | None = None
     reference_order: int = 1
     variable: str = "e"
+    variable_label: str = "|e| = |y - r|"
+    perturbation: str = "|rho|"
 
     def names(self, key: str, n: int | None, params: Any) -> set[str]:
         """The names the expression ``key`` may use."""
@@ -89,11 +98,12 @@ PLANT_KINDS: dict[str, PlantKind] = {
     "second_order": PlantKind(
         "second_order", _fixed("x1", "x2"), {"rho": "states+t"}, input_gain="required",
         controller=True, rbar_default=lambda b_low: 1.0 / b_low, reference_order=2,
-        variable="sigma",
+        variable="sigma", variable_label="|sigma| = |lam*e1 + e2|", perturbation="|p| of (25)",
     ),
     "cascade": PlantKind(
         "cascade", _fixed("x1", "x2", "x3", "x4"), {"f": "states", "d1": "t", "d2": "t"},
         tracking=False, rbar_default=lambda b_low: 0.5, variable="sigma",
+        variable_label="|sigma| = |x4 + lam.(x1, x2, x3)|", perturbation="|p| of (31)",
     ),
 }
 """The plant kinds: ``first_order`` (1) with the robust PI (13); ``second_order``

@@ -26,13 +26,12 @@ from ..tuning import Check, Report
 from ..uncertainty import uncertain_parameters
 from .budget import Deadline, check_memory
 from .errors import DesignError
+from .kinds import PLANT_KINDS
 from .loop import Loop, Surface, perturbation
 from .spec import DesignSpec
 
 __all__ = ["TRACES", "DesignVerification", "plant_points", "run_verification"]
 
-_S_NAME = {"first_order": "e", "second_order": "sigma", "cascade": "sigma"}
-_P_NAME = {"first_order": "|rho|", "second_order": "|p| of (25)", "cascade": "|p| of (31)"}
 
 
 @dataclass(frozen=True, repr=False)
@@ -214,7 +213,8 @@ def _report(spec: DesignSpec, gains: RobustPIGains, runs: list[dict[str, Any]],
         guaranteed = tuning.guaranteed_bound(gains, rbar, delta, b_low=spec.plant.b_low)
     except ValueError:
         guaranteed = float("nan")
-    name = _S_NAME[spec.kind]
+    kind = PLANT_KINDS[spec.kind]
+    name = kind.variable
     peaks = [float(np.max(np.abs(r["s"][r["t"] >= after]))) for r in runs]
     worst = int(np.argmax(peaks))
     enter = [float(reaching_time(r["t"], r["s"], ybar, interpolate=False)) for r in runs]
@@ -224,7 +224,7 @@ def _report(spec: DesignSpec, gains: RobustPIGains, runs: list[dict[str, Any]],
         Check(f"{name}_bar (16) <= target", ybar16, ybar * (1 + 1e-9), "<="),
         Check(f"max |{name}| for t >= {after:g} s, {n} plants <= target", peaks[worst], ybar,
               "<="),
-        Check(f"max {_P_NAME[spec.kind]} along the trajectories <= r_bar", max_p, rbar, "<="),
+        Check(f"max {kind.perturbation} along the trajectories <= r_bar", max_p, rbar, "<="),
     ]
     if np.isfinite(guaranteed):
         checks.insert(2, Check(f"max |{name}| for t >= {after:g} s <= guaranteed bound",
