@@ -1,7 +1,8 @@
 """The ``robustpi`` command line: ``robustpi reproduce`` and ``robustpi design SPEC.toml``.
 
-See :mod:`robustpi.cli.main` for the commands, :mod:`robustpi.cli.spec` for the
-TOML spec format and :mod:`robustpi.cli.report` for the reports they write.
+See :mod:`robustpi.cli.main` for the commands. ``robustpi design`` is a thin
+shell over :mod:`robustpi.design` (the spec format is
+:mod:`robustpi.design.spec`, the reports :mod:`robustpi.design.document`).
 """
 
 from .main import build_parser, discover_examples, main, reproduce

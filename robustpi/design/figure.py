@@ -15,6 +15,20 @@ __all__ = ["MAX_PLOTTED", "verification_figure"]
 MAX_PLOTTED = 300
 """At most this many runs are drawn (the nominal plant, then corners, then samples)."""
 
+MAX_POINTS = 4000
+"""Each trace is drawn with at most about this many points (peaks kept, see :func:`_thin`)."""
+
+
+def _thin(t: np.ndarray, y: np.ndarray, peak: bool) -> tuple[np.ndarray, np.ndarray]:
+    """At most ~MAX_POINTS points: per bin the max of ``y`` (``peak``) or its first value."""
+    stride = -(-t.size // MAX_POINTS)
+    if stride <= 1:
+        return t, y
+    n = t.size // stride * stride
+    tt = t[:n:stride]
+    yy = y[:n].reshape(-1, stride)
+    return tt, (yy.max(axis=1) if peak else yy[:, 0])
+
 
 
 def verification_figure(spec: DesignSpec, runs: list[dict[str, Any]], labels: list[str],
@@ -43,11 +57,11 @@ def verification_figure(spec: DesignSpec, runs: list[dict[str, Any]], labels: li
         color, lw, a = style[lab]
         legend = None if lab in shown else lab
         shown.add(lab)
-        ax[0].semilogy(run["t"], np.maximum(np.abs(run["s"]), 1e-12), color=color, lw=lw,
-                       alpha=a, label=legend)
-        ax[1].plot(run["t"], run["u"], color=color, lw=lw, alpha=a)
+        ax[0].semilogy(*_thin(run["t"], np.maximum(np.abs(run["s"]), 1e-12), True),
+                       color=color, lw=lw, alpha=a, label=legend)
+        ax[1].plot(*_thin(run["t"], run["u"], False), color=color, lw=lw, alpha=a)
         if has_q:
-            ax[2].semilogy(run["t"], run["q"], color=color, lw=lw, alpha=a)
+            ax[2].semilogy(*_thin(run["t"], run["q"], True), color=color, lw=lw, alpha=a)
     after = spec.verify.after
     for (name, value), ls in zip(bands.items(), ("-", "--", ":"), strict=False):
         ax[0].axhline(value, color="C3", ls=ls, lw=1.0, label=f"{name} = {value:.3g}")
@@ -59,7 +73,8 @@ def verification_figure(spec: DesignSpec, runs: list[dict[str, Any]], labels: li
     text = spec.plant.expressions[what].text
     text = text if len(text) <= 70 else text[:67] + "..."
     drawn = f"{len(chosen)} of {len(runs)}" if len(chosen) < len(runs) else f"{len(runs)}"
-    ax[0].set_title(f"{spec.title}\n{what} = {text}; {drawn} plants", fontsize=10)
+    plural = "plant" if len(runs) == 1 else "plants"
+    ax[0].set_title(f"{spec.title}\n{what} = {text}; {drawn} {plural}", fontsize=10)
     ax[1].set_ylabel("control u")
     if has_q:
         if q_bound is not None:

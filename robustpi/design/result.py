@@ -398,7 +398,7 @@ class Design:
                    + "; ".join(problems))
             if strict:
                 raise DesignError(msg)
-            warnings.warn(msg, DesignCheckWarning, stacklevel=3)
+            warnings.warn(msg, DesignCheckWarning, stacklevel=4)
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the design as TOML (:func:`load` reads it back).
