@@ -102,7 +102,7 @@ clock for the whole ensemble simulation."""
 LIMITS: dict[str, float] = {
     "t_final": 1e6,
     "periods": 1e4,
-    "n_points": 1e7,
+    "n_points": 1e6,
     "samples": 1e7,
     "uncertain": 12,
     "time_limit": 86400.0,

@@ -85,7 +85,8 @@ def plant_points(loop: Any, samples: int, seed: int) -> tuple[list[dict[str, flo
 
 
 def _simulate(spec: DesignSpec, loop: Loop, points: list[dict[str, float]],
-              progress: bool | None, surface: Surface | None) -> list[dict[str, Any]]:
+              progress: bool | None, surface: Surface | None, deadline: Deadline,
+              ) -> list[dict[str, Any]]:
     sys = loop.system
     v = spec.verify
     timepts = np.linspace(0.0, v.t_final, v.n_points)
@@ -102,7 +103,7 @@ def _simulate(spec: DesignSpec, loop: Loop, points: list[dict[str, float]],
         )
     except ensemble.EnsembleSimulationError as err:
         raise DesignError(f"the simulation failed: {_short(str(err))}") from None
-    fns = perturbation(spec)
+    fns = perturbation(spec, deadline)  # the budget covers the evaluation along the runs too
     nominal = spec.plant.nominal()
     t = resp.time
 
@@ -200,7 +201,7 @@ def run_verification(
     check_memory(n_plants, v.n_points, sys.nstates + sys.noutputs)
     points, labels = plant_points(sys, samples if n_unc else 0, seed)
     with deadline.armed(limit, "verify.time_limit"):
-        runs = _simulate(spec, loop, points, progress, surface)
+        runs = _simulate(spec, loop, points, progress, surface, deadline)
     return _report(spec, gains, runs, labels, surface)
 
 
