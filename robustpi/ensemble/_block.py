@@ -89,35 +89,6 @@ def _inverse_t(blocks: np.ndarray) -> np.ndarray:
     return _inverse(np.ascontiguousarray(blocks.transpose(1, 2, 0)))
 
 
-class BlockJacobian:
-    """A block-diagonal matrix kept as its blocks, layout (n, n, N).
-
-    It supports exactly what scipy's BDF does with its Jacobian J and
-    identity I, ``I - c*J``, so the Newton matrix never becomes a sparse
-    matrix.
-    """
-
-    __slots__ = ("blocks",)
-
-    def __init__(self, blocks: np.ndarray) -> None:
-        self.blocks = blocks
-
-    def __rmul__(self, c: Any) -> BlockJacobian:
-        return BlockJacobian(c * self.blocks)
-
-    __mul__ = __rmul__
-
-
-class _BlockIdentity:
-    __slots__ = ("eye",)
-
-    def __init__(self, size: int) -> None:
-        self.eye = np.eye(size)[:, :, None]
-
-    def __sub__(self, other: BlockJacobian) -> BlockJacobian:
-        return BlockJacobian(self.eye - other.blocks)
-
-
 def block_inverse(A: Any, nblocks: int, size: int) -> np.ndarray:
     """Inverses of the diagonal blocks of a block-diagonal matrix, shape (N, n, n).
 
@@ -166,33 +137,14 @@ def _install(solver: Any, nblocks: int, size: int) -> None:
 class BlockBDF(BDF):
     """scipy's BDF with batched block-diagonal linear algebra.
 
-    Extra parameters: ``block_size`` (n), and ``block_jac(t, y)`` returning
-    the per-sample Jacobians in the layout (n, n, N). The Jacobian and the
-    Newton matrix ``I - c*J`` then stay blocks (:class:`BlockJacobian`),
-    inverted in one vectorised call and applied as one batched product;
-    ``jac`` (a csc matrix) is used once, at the start.
+    Extra parameter ``block_size`` (n): the Jacobian must be block diagonal
+    with n-by-n blocks; pass a callable ``jac`` returning it.
     """
 
     def __init__(self, fun: Any, t0: float, y0: np.ndarray, t_bound: float, *,
-                 block_size: int, block_jac: Any = None, **options: Any) -> None:
+                 block_size: int, **options: Any) -> None:
         super().__init__(fun, t0, y0, t_bound, **options)
-        nblocks = y0.size // block_size
-        _install(self, nblocks, block_size)
-        if block_jac is None:
-            return
-        self.J = BlockJacobian(np.ascontiguousarray(
-            _blocks(self.J, nblocks, block_size).transpose(1, 2, 0)))
-        self.I = _BlockIdentity(block_size)
-
-        def jac(t: float, y: np.ndarray) -> BlockJacobian:
-            self.njev += 1
-            return BlockJacobian(block_jac(t, y))
-
-        def lu(A: Any) -> np.ndarray:
-            self.nlu += 1
-            return _inverse(A.blocks)
-
-        self.jac, self.lu = jac, lu
+        _install(self, y0.size // block_size, block_size)
 
 
 class BlockRadau(Radau):

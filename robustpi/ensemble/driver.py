@@ -159,15 +159,7 @@ class _Guard:
         self.last_t = 0.0
 
     def __call__(self, s: float, X: np.ndarray, dX: np.ndarray) -> None:
-        self.last_t = s
-        self.count += self.per_call
-        if self.count > self.limit:
-            raise EnsembleSimulationError(
-                f"{self.method} used its budget of {self.limit:.3g} sample evaluations of the "
-                f"right-hand side by t = {s:.6g} (the step collapsed, or the run is too long); "
-                "raise max_evaluations= if the run is meant to be this long",
-                [], s, [],
-            )
+        self.count_only(s)
         if not (np.isfinite(dX).all() and (np.abs(X) < self.scale).all()):
             cols = X.reshape(X.shape[0], -1)
             dcols = dX.reshape(dX.shape[0], -1)
@@ -178,6 +170,23 @@ class _Guard:
             raise EnsembleSimulationError(
                 f"simulation {what} at t = {s:.6g} (method={self.method}) in local sample(s) "
                 f"{idx}", idx, s, [],
+            )
+
+    def count_only(self, s: float) -> None:
+        """Count one call against the budget (adaptive methods: trial points may be wild).
+
+        An adaptive solver evaluates trial points (Newton iterates, rejected
+        stages) that need not be finite; scipy rejects those steps itself.
+        Divergence is caught on accepted steps by a terminal event instead.
+        """
+        self.last_t = s
+        self.count += self.per_call
+        if self.count > self.limit:
+            raise EnsembleSimulationError(
+                f"{self.method} used its budget of {self.limit:.3g} sample evaluations of the "
+                f"right-hand side by t = {s:.6g} (the step collapsed, or the run is too long); "
+                "raise max_evaluations= if the run is meant to be this long",
+                [], s, [],
             )
 
 
@@ -428,14 +437,20 @@ def _segment(
         rhs = eng.compiled_rhs(1)
 
         def fun(s: float, z: np.ndarray) -> np.ndarray:
-            dz = rhs(s, z, ufun(s), None)[0]
-            guard(s, z, dz)
-            return dz
+            guard.count_only(s)
+            return rhs(s, z, ufun(s), None)[0]
     else:
         def fun(s: float, z: np.ndarray) -> np.ndarray:
-            dz = eng.flat_rhs(s, z, ufun(s))
-            guard(s, z, dz)
-            return dz
+            guard.count_only(s)
+            return eng.flat_rhs(s, z, ufun(s))
+
+    scale = guard.scale
+
+    def blowup(s: float, z: np.ndarray) -> float:
+        """Terminal event on accepted steps: a finite escape stops the run."""
+        return scale - float(np.max(np.abs(z)))
+
+    blowup.terminal = True  # type: ignore[attr-defined]
 
     rtol, atol = solver.rtol, solver.atol
     per_sample = solver.error_norm == "sample" and N > 1
@@ -444,7 +459,7 @@ def _segment(
         # tolerances bound every single sample's RMS error by the requested one.
         rtol, atol = rtol / np.sqrt(N), atol / np.sqrt(N)
         per_sample = False
-    kwargs: dict[str, Any] = {"rtol": rtol, "atol": atol, "t_eval": t}
+    kwargs: dict[str, Any] = {"rtol": rtol, "atol": atol, "t_eval": t, "events": blowup}
     if solver.max_step is not None:
         kwargs["max_step"] = solver.max_step
     method: Any = solver.method
@@ -452,8 +467,6 @@ def _segment(
         kwargs["jac"] = lambda s, z: eng.jacobian(s, z, ufun(s))
         kwargs["block_size"] = n
         method = BlockBDF if solver.method == "BDF" else BlockRadau
-        if solver.method == "BDF":
-            kwargs["block_jac"] = lambda s, z: eng.jacobian_blocks(s, z, ufun(s))
     elif solver.method in SPARSE_METHODS and N > 1:
         kwargs["jac_sparsity"] = eng.jac_sparsity()
     elif solver.method == "LSODA" and N > 1:
@@ -465,6 +478,20 @@ def _segment(
             sol = scipy.integrate.solve_ivp(fun, (t[0], t[-1]), z0, method=method, **kwargs)
     else:
         sol = scipy.integrate.solve_ivp(fun, (t[0], t[-1]), z0, method=method, **kwargs)
+    if sol.status == 1:  # the blow-up event
+        zf = sol.y_events[0][-1].reshape(N, n)
+        bad = [int(np.argmax(np.max(np.abs(zf), axis=1)))]
+        raise EnsembleSimulationError(
+            f"simulation diverged: |x| exceeded {scale:.3g} at t = {sol.t_events[0][-1]:.6g} "
+            f"(method={solver.method}) in local sample(s) {bad}", bad, float(sol.t_events[0][-1]),
+            [],
+        )
+    if sol.status == 0 and not np.all(np.isfinite(sol.y)):
+        bad = np.flatnonzero(~np.all(np.isfinite(sol.y.reshape(N, n, -1)), axis=(1, 2))).tolist()
+        raise EnsembleSimulationError(
+            f"simulation became non-finite (method={solver.method}) in local sample(s) {bad}",
+            bad, float(t[-1]), [],
+        )
     if sol.status != 0 or sol.y.shape[1] != t.size:
         worst = tracker.worst()
         bad = [] if worst is None else [worst]
