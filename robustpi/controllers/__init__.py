@@ -17,6 +17,7 @@ from .baselines import (
     twisting_gains,
 )
 from .cascade_pi import cascade_pi
+from .chain_pi import chain_pi
 from .robust_pi import robust_pi
 from .sliding_pi import example_rho_l, sliding_pi
 
@@ -32,6 +33,7 @@ __all__ = [
     "twisting",
     "twisting_gains",
     "cascade_pi",
+    "chain_pi",
     "example_rho_l",
     "robust_pi",
     "sliding_pi",

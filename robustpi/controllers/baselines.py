@@ -30,6 +30,11 @@ robust PI family (``variable``):
     ``"cancel"``): inputs ``x1``..``x4``; s = x4 + lam1*x1 + lam2*x2 + lam3*x3
     and the known K_lam*x = lam1*x2 + lam2*x3 + lam3*x4 cancelled in u
     (NOTES.md item 6); params ``"lam1"``, ``"lam2"``, ``"lam3"``.
+``"chain"``
+    The chain of order n = len(lam) + 1 (:func:`robustpi.plants.chain`), like
+    :func:`robustpi.controllers.chain_pi` (form ``"cancel"``): inputs
+    ``x1``..``xn``; s = x_n + lam.(x_1, ..., x_(n-1)) with K_lam x cancelled;
+    params ``"lam1"``..``"lam{n-1}"``.
 
 An optional ``gain(signals, p)`` multiplies the whole law (the rho_l(x) of
 (23)/(32) or rho_u(y) of (19)), so a baseline can dominate a state-dependent
@@ -58,6 +63,7 @@ from ._block import controller_block
 from .surfaces import (
     Surface,
     cascade_variable,
+    chain_variable,
     output_error,
     sliding_variable,
     tracking_errors,
@@ -77,7 +83,7 @@ __all__ = [
     "sign_smc_reaching_time",
 ]
 
-VARIABLES = ("y", "sigma", "cascade")
+VARIABLES = ("y", "sigma", "cascade", "chain")
 """The controlled-variable conventions a baseline block accepts."""
 
 Gain = Callable[[Mapping[str, Any], Mapping[str, Any]], Any]
@@ -87,7 +93,9 @@ def _variable(variable: str, reference: bool, lam: Any) -> Surface:
     """The controlled variable of a convention (:mod:`robustpi.controllers.surfaces`)."""
     if variable == "y":
         if lam is not None:
-            raise ValueError("parameter 'lam' is only used with variable='sigma' or 'cascade'")
+            raise ValueError(
+                "parameter 'lam' is only used with variable='sigma', 'cascade' or 'chain'"
+            )
         return output_error(reference)
     if variable == "sigma":
         if lam is None:
@@ -101,6 +109,14 @@ def _variable(variable: str, reference: bool, lam: Any) -> Surface:
                 "parameter 'lam' (lam1, lam2, lam3) is required with variable='cascade'"
             )
         return cascade_variable(lam, cancel=True)
+    if variable == "chain":
+        if reference:
+            raise ValueError("reference=True is not supported with variable='chain'")
+        if lam is None:
+            raise ValueError(
+                "parameter 'lam' (lam1, ..., lam_(n-1)) is required with variable='chain'"
+            )
+        return chain_variable(lam, cancel=True)
     raise ValueError(f"parameter 'variable' must be one of {VARIABLES}, got {variable!r}")
 
 
@@ -124,7 +140,7 @@ def sign_smc(
     ----------
     k : float
         Relay amplitude, > 0 (stored as ``"<name>.k"``).
-    variable : {"y", "sigma", "cascade"}, default "y"
+    variable : {"y", "sigma", "cascade", "chain"}, default "y"
         Controlled variable and input names (module docstring).
     lam : float or array_like (3,), optional
         Sliding-variable slope(s) for ``"sigma"`` / ``"cascade"``.

@@ -2,24 +2,18 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import control as ct
-import numpy as np
 
-from .._params import stack
-from .._validation import declare_constraint, nonnegative
+from .._validation import check_shape, real_array
 from ..gains import RobustPIGains
-from ._pi_block import pi_block
-from .surfaces import CASCADE_STATES, cascade_variable, state_norm
+from .chain_pi import CHAIN_FORMS, chain_pi
 
 __all__ = ["cascade_pi", "CASCADE_FORMS"]
 
-CASCADE_FORMS = ("cancel", "printed")
-"""The two forms of (32) :func:`cascade_pi` builds."""
-
-
+CASCADE_FORMS = CHAIN_FORMS
+"""The two forms of (32) :func:`cascade_pi` builds (those of :func:`chain_pi`)."""
 
 def cascade_pi(
     gains: RobustPIGains,
@@ -30,6 +24,9 @@ def cascade_pi(
     name: str = "ctrl",
 ) -> ct.NonlinearIOSystem:
     """Robust PI controller (32) on sigma = x4 + lam1*x1 + lam2*x2 + lam3*x3.
+
+    The n = 4 case of :func:`~robustpi.controllers.chain_pi` (same block,
+    same params ``lam1..lam3``, ``rho0``, ``rho1``), for plant (30).
 
     ``form="cancel"`` (default)::
 
@@ -77,6 +74,12 @@ def cascade_pi(
     control.NonlinearIOSystem
         Inputs ``x1``..``x4``, output ``u``, state ``z``.
 
+    Raises
+    ------
+    ValueError
+        If lams is not three Hurwitz slopes (naming the Routh-Hurwitz
+        condition), ``form`` is unknown or rho_l is invalid.
+
     Examples
     --------
     >>> import robustpi as rp
@@ -87,47 +90,5 @@ def cascade_pi(
     """
     if form not in CASCADE_FORMS:
         raise ValueError(f"parameter 'form' must be one of {CASCADE_FORMS}, got {form!r}")
-    surface = cascade_variable(lams, cancel=form == "cancel")
-    extra: dict[str, Any] = {}
-
-    gain: Callable[[Any, Any], Any]
-    if hasattr(rho_l, "rho0") and hasattr(rho_l, "rho1"):
-        pair = (rho_l.rho0, rho_l.rho1)
-    elif callable(rho_l):
-        pair = None
-    elif np.ndim(rho_l) == 1 and len(rho_l) == 2:
-        pair = tuple(rho_l)
-    else:
-        raise ValueError(
-            f"parameter 'rho_l' must be a CascadeRho, a pair (rho0, rho1) or a callable "
-            f"rho_l(x), got {rho_l!r}"
-        )
-    if pair is not None:
-        rho0 = nonnegative("rho_l: rho0", pair[0])
-        rho1 = nonnegative("rho_l: rho1", pair[1])
-        if rho0 <= 0:
-            raise ValueError("parameter 'rho_l: rho0' must be positive (rho_l(0) > 0)")
-        extra |= {"rho0": rho0, "rho1": rho1}
-
-        def gain(sig, p):
-            return p["rho0"] + p["rho1"] * state_norm(sig, CASCADE_STATES)
-    else:
-        at_zero = np.asarray(rho_l(np.zeros(4)), dtype=float)
-        if not (np.all(np.isfinite(at_zero)) and np.all(at_zero > 0)):
-            raise ValueError(f"parameter 'rho_l' must be > 0; rho_l(0) = {at_zero}")
-
-        def gain(sig, p):
-            return rho_l(stack(*(sig[k] for k in CASCADE_STATES)))
-
-    sys = pi_block(
-        gains, name=name, surface=surface, rho_p=gain, rho_z=gain, extra_params=extra,
-        domains={"rho1": "nonnegative"},
-    )
-    keys = tuple(f"{name}.lam{i}" for i in (1, 2, 3))
-    declare_constraint(
-        sys, keys, lambda v: v[keys[1]] * v[keys[2]] > v[keys[0]],
-        "lam2*lam3 > lam1 (A_lam of (33)-(34) Hurwitz)",
-    )
-    sys.lams = np.array([surface.params[f"lam{i}"] for i in (1, 2, 3)])
-    sys.form = form
-    return sys
+    lam = check_shape("lams", real_array("lams", lams), (3,))
+    return chain_pi(gains, lam, rho_l, form=form, name=name)

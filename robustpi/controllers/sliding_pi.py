@@ -10,8 +10,8 @@ import numpy as np
 
 from .._validation import finite, nonnegative, positive
 from ..gains import RobustPIGains
-from ._pi_block import pi_block
-from .surfaces import sliding_variable, tracking_errors
+from .chain_pi import chain_block
+from .surfaces import tracking_errors
 
 __all__ = ["sliding_pi", "FORMS", "example_rho_l"]
 
@@ -38,6 +38,10 @@ def sliding_pi(
     name: str = "ctrl",
 ) -> ct.NonlinearIOSystem:
     """Robust PI controller for the second-order plant (21) on sigma = lam*e1 + e2.
+
+    The n = 2 case of the chain controller
+    (:func:`~robustpi.controllers.chain_pi.chain_block`), without the
+    cancellation of K_lam e = lam*e2, which rho_l dominates instead.
 
     With ``reference=False``, e1 = x1 and e2 = x2 and sigma is (24). With
     ``reference=True`` the block tracks x_r(t): e1 = x1 - x_r,
@@ -118,10 +122,10 @@ def sliding_pi(
     """
     if not isinstance(gains, RobustPIGains):
         raise ValueError(f"parameter 'gains' must be a RobustPIGains, got {gains!r}")
-    surface = sliding_variable(lam, reference)
+    lam = positive("lam", lam)
     if form not in FORMS:
         raise ValueError(f"parameter 'form' must be one of {FORMS}, got {form!r}")
-    extra: dict[str, Any] = dict(surface.params)
+    extra: dict[str, Any] = {"lam": lam}
     for key, value in (params or {}).items():
         if key in extra or key in gains.as_params():
             raise ValueError(f"parameter 'params' must not redefine '{key}'")
@@ -151,14 +155,19 @@ def sliding_pi(
     if not (np.all(np.isfinite(rho0)) and np.all(rho0 > 0)):
         raise ValueError(f"parameter 'rho_l' must be > 0; rho_l(0, 0) = {rho0}")
 
-    sys = pi_block(
+    # (23) is the n = 2 chain controller without the K_lam e cancellation:
+    # its rho_l dominates lam*e2 instead (lam*|e2| in rho_l).
+    sys = chain_block(
         gains,
-        name=name,
-        surface=surface,
-        rho_p=gain,
-        rho_z=gain if form == "paper23" else None,
+        [lam],
+        gain,
+        cancel=False,
+        reference=reference,
+        integral_gain=form == "paper23",
+        keys=("lam",),
         extra_params=extra,
         domains={key: "finite" for key in (params or {})} | {"k_a": "nonnegative"},
+        name=name,
     )
     sys.form = form
     return sys

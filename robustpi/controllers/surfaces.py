@@ -10,7 +10,10 @@ inputs, and may add a known feedforward to u:
   e = (x1 - r, x2 - dr) and ddr fed forward when tracking;
 * :func:`cascade_variable`: plant (30), s = sigma = x4 + lam1*x1 + lam2*x2 +
   lam3*x3 (Sec. 3.2), optionally with the known K_lam*x = lam1*x2 +
-  lam2*x3 + lam3*x4 cancelled in u (NOTES.md item 6).
+  lam2*x3 + lam3*x4 cancelled in u (NOTES.md item 6);
+* :func:`chain_variable`: the chain of any order n >= 2
+  (:func:`robustpi.plants.chain`), sigma = e_n + lam.(e_1, ..., e_(n-1)), of
+  which the two above are the cases n = 2 and n = 4.
 
 Each returns a :class:`Surface`: the block's input names, s(signals, p), the
 feedforward and the params the surface needs (``lam`` or ``lam1..lam3``,
@@ -32,6 +35,12 @@ __all__ = [
     "output_error",
     "sliding_variable",
     "cascade_variable",
+    "chain_variable",
+    "chain_states",
+    "reference_names",
+    "routh_column",
+    "is_hurwitz",
+    "hurwitz_check",
     "tracking_errors",
     "state_norm",
     "CASCADE_STATES",
@@ -69,37 +78,227 @@ def tracking_errors(sig: Mapping[str, Any], reference: bool) -> tuple[Any, Any]:
     return sig["x1"], sig["x2"]
 
 
-def sliding_variable(lam: float, reference: bool = False) -> Surface:
-    """sigma = lam*e1 + e2 of (24), param ``lam`` > 0; ddr fed forward when tracking."""
-    lam = positive("lam", lam)
+def reference_names(n: int) -> tuple[str, ...]:
+    """Names of r and its first ``n`` derivatives: ``r``, ``dr``, ``ddr``, ``d3r``, ...
+
+    :func:`robustpi.reference.reference` outputs the first three.
+    """
+    base = ("r", "dr", "ddr")
+    return tuple(base[k] if k < 3 else f"d{k}r" for k in range(int(n) + 1))
+
+
+def chain_states(n: int) -> tuple[str, ...]:
+    """State (and input) names ``x1..xn`` of the chain of integrators of order n >= 2."""
+    return tuple(f"x{i}" for i in range(1, int(n) + 1))
+
+
+def routh_column(lams: Any) -> np.ndarray:
+    """First column of the Routh array of s^m + lam_m s^(m-1) + ... + lam_2 s + lam_1.
+
+    Vectorised: ``lams`` has shape (m,) or (m, N) (lam_1 first, a trailing
+    sample axis); the result has shape (m + 1,) or (m + 1, N). The polynomial
+    is Hurwitz if and only if every entry is > 0 (Routh-Hurwitz; for strict
+    stability a zero entry already means "not Hurwitz", so no epsilon rule is
+    needed). This is the characteristic polynomial of the companion matrix
+    A_lam of (34) (:func:`robustpi.tuning.companion`).
+
+    Examples
+    --------
+    >>> routh_column([1.0, 3.0, 3.0])          # (s + 1)^3: 1, 3, 8/3, 1
+    array([1.        , 3.        , 2.66666667, 1.        ])
+    """
+    lam = np.asarray(lams, dtype=float)
+    if lam.ndim not in (1, 2) or lam.shape[0] < 1:
+        raise ValueError(f"parameter 'lams' must have shape (m,) or (m, N), got {lam.shape}")
+    m = lam.shape[0]
+    rest = lam.shape[1:]
+    # coefficients a_0 = 1, a_1 = lam_m, ..., a_m = lam_1 of the monic polynomial
+    a = np.concatenate([np.ones((1,) + rest), lam[::-1]], axis=0)
+    width = m // 2 + 1
+    rows = np.zeros((m + 1, width) + rest)
+    rows[0, : len(a[0::2])] = a[0::2]
+    rows[1, : len(a[1::2])] = a[1::2]
+    for i in range(2, m + 1):
+        pivot = rows[i - 1, 0]
+        safe = np.where(pivot == 0, 1.0, pivot)
+        rows[i, :-1] = (pivot * rows[i - 2, 1:] - rows[i - 2, 0] * rows[i - 1, 1:]) / safe
+    return rows[:, 0]
+
+
+def is_hurwitz(lams: Any) -> Any:
+    """Whether A_lam of (34) is Hurwitz; a bool, or a bool array over (N,) samples.
+
+    ``lams`` has shape (m,) or (m, N); non-finite values count as not Hurwitz.
+
+    Examples
+    --------
+    >>> bool(is_hurwitz([1.0, 3.0, 3.0])), bool(is_hurwitz([2.5, 1.0, 2.0]))
+    (True, False)
+    """
+    lam = np.asarray(lams, dtype=float)
+    with np.errstate(all="ignore"):
+        col = routh_column(np.where(np.isfinite(lam), lam, -1.0))
+    ok = np.all(col > 0, axis=0) & np.all(np.isfinite(lam), axis=0)
+    return bool(ok) if np.ndim(ok) == 0 else ok
+
+
+def hurwitz_check(lams: Any, name: str = "lams") -> np.ndarray:
+    """Return lams as a 1-d array, or raise unless A_lam of (34) is Hurwitz.
+
+    s^m + lam_m s^(m-1) + ... + lam_1 is Hurwitz if and only if every entry
+    of the first column of its Routh array is positive (:func:`routh_column`).
+    For m = 3 that is lam1, lam2, lam3 > 0 and lam3*lam2 > lam1.
+
+    Raises
+    ------
+    ValueError
+        Naming ``name`` and the first Routh-Hurwitz condition that fails and
+        by how much: lam_i > 0 first (necessary), then lam3*lam2 > lam1 for
+        m = 3, or the Routh-array row for other orders.
+
+    Examples
+    --------
+    >>> hurwitz_check([2.5, 1.0, 2.0])
+    Traceback (most recent call last):
+    ...
+    ValueError: lams is not Hurwitz: Routh-Hurwitz condition lam3*lam2 > lam1 fails by 0.5 \
+(lam3*lam2 = 2, lam1 = 2.5)
+    """
+    lam = real_array(name, lams)
+    if lam.ndim != 1 or lam.size < 1:
+        raise ValueError(f"parameter '{name}' must be a 1-d array of slopes, got shape {lam.shape}")
+    for i, value in enumerate(lam, start=1):
+        if value <= 0:
+            raise ValueError(
+                f"{name} is not Hurwitz: Routh-Hurwitz condition lam{i} > 0 fails "
+                f"(lam{i} = {value:.6g}, by {-value:.4g})"
+            )
+    if lam.size == 3 and lam[2] * lam[1] <= lam[0]:
+        raise ValueError(
+            f"{name} is not Hurwitz: Routh-Hurwitz condition lam3*lam2 > lam1 fails by "
+            f"{lam[0] - lam[2] * lam[1]:.4g} (lam3*lam2 = {lam[2] * lam[1]:.6g}, "
+            f"lam1 = {lam[0]:.6g})"
+        )
+    col = routh_column(lam)
+    bad = np.flatnonzero(~(col > 0))
+    if bad.size:
+        row = int(bad[0])
+        raise ValueError(
+            f"{name} is not Hurwitz: Routh-Hurwitz condition (first column of the Routh array "
+            f"of s^{lam.size} + lam{lam.size} s^{lam.size - 1} + ... + lam1, row {row}) > 0 "
+            f"fails (entry = {col[row]:.6g}); poles "
+            f"{np.array2string(np.roots(np.r_[1.0, lam[::-1]]), precision=4)}"
+        )
+    return lam
+
+
+def chain_variable(
+    lams: Any,
+    *,
+    cancel: bool = True,
+    reference: bool = False,
+    keys: tuple[str, ...] | None = None,
+) -> Surface:
+    """sigma = e_n + lam_1 e_1 + ... + lam_(n-1) e_(n-1) of the chain of order n = len(lams) + 1.
+
+    The sliding variable of Sec. 3.1 (n = 2, (24)) and Sec. 3.2 (n = 4),
+    for any n >= 2: e = x in regulation, e_i = x_i - r^(i-1) when tracking a
+    reference r (then r^(n) is fed forward). Along the chain
+    x_i' = x_(i+1) + f_i + d_i (i < n), x_n' = b u + f_n + d_n
+    (:func:`robustpi.plants.chain`)::
+
+        sigma' = b u + K_lam e + sum_(i<n) lam_i (f_i + d_i) + f_n + d_n - r^(n),
+        K_lam e = lam_1 e_2 + lam_2 e_3 + ... + lam_(n-1) e_n.
+
+    With ``cancel=True`` the feedforward is -K_lam e (NOTES.md item 6), so
+    that only the unknown terms remain for rho_l to dominate; with
+    ``cancel=False`` K_lam e is left in sigma' (as (23) and the printed (32)
+    do) and rho_l must dominate it.
+
+    Parameters
+    ----------
+    lams : array_like, shape (n - 1,)
+        lam_i > 0 (necessary for A_lam of (34) to be Hurwitz; the full
+        Routh-Hurwitz test is :func:`is_hurwitz`, declared as a constraint
+        by the controllers).
+    cancel : bool, default True
+        Feed -K_lam e forward.
+    reference : bool, default False
+        Add inputs r, dr, ... (:func:`reference_names`) and track r.
+    keys : tuple of str, optional
+        Param names of the lam_i; default ``lam1``, ..., ``lam{n-1}``.
+
+    Returns
+    -------
+    Surface
+        Inputs x1..xn (then the reference names), sigma, feedforward, params.
+    """
+    lam = real_array("lams", lams)
+    if lam.ndim != 1 or lam.size < 1:
+        raise ValueError(
+            f"parameter 'lams' must be a 1-d array of n - 1 >= 1 slopes, got shape {lam.shape}"
+        )
+    m = lam.size
+    keys = tuple(f"lam{i}" for i in range(1, m + 1)) if keys is None else tuple(keys)
+    if len(keys) != m:
+        raise ValueError(f"parameter 'keys' must name {m} slopes, got {keys!r}")
+    params = {key: positive(key, v) for key, v in zip(keys, lam, strict=True)}
+    states = chain_states(m + 1)
+    refs = reference_names(m + 1) if reference else ()
+
+    def errors(sig: Mapping[str, Any]) -> list[Any]:
+        if reference:
+            return [sig[x] - sig[r] for x, r in zip(states, refs, strict=False)]
+        return [sig[x] for x in states]
 
     def value(sig, p):
-        e1, e2 = tracking_errors(sig, reference)
-        return p["lam"] * e1 + e2
+        e = errors(sig)
+        out = e[m]
+        for i, key in enumerate(keys):
+            out = out + p[key] * e[i]
+        return out
 
-    if reference:
-        return Surface(("x1", "x2", "r", "dr", "ddr"), value, lambda sig, p: sig["ddr"],
-                       {"lam": lam})
-    return Surface(("x1", "x2"), value, None, {"lam": lam})
+    def minus_k_lam_e(sig, p):
+        e = errors(sig)
+        k_e = p[keys[0]] * e[1]
+        for i in range(1, m):
+            k_e = k_e + p[keys[i]] * e[i + 1]
+        return -k_e
+
+    feedforward: SignalFn | None
+    if cancel and reference:
+        def feedforward(sig, p):
+            return sig[refs[-1]] + minus_k_lam_e(sig, p)
+    elif cancel:
+        feedforward = minus_k_lam_e
+    elif reference:
+        def feedforward(sig, p):
+            return sig[refs[-1]]
+    else:
+        feedforward = None
+    return Surface(states + refs, value, feedforward, params)
+
+
+def sliding_variable(lam: float, reference: bool = False) -> Surface:
+    """sigma = lam*e1 + e2 of (24), param ``lam`` > 0; ddr fed forward when tracking.
+
+    The n = 2 case of :func:`chain_variable`, without the cancellation of
+    K_lam e = lam*e2 (which rho_l of (23) dominates instead).
+    """
+    lam = positive("lam", lam)
+    return chain_variable([lam], cancel=False, reference=reference, keys=("lam",))
 
 
 def cascade_variable(lams: Any, cancel: bool = True) -> Surface:
     """sigma = x4 + lam1*x1 + lam2*x2 + lam3*x3 (Sec. 3.2), params ``lam1..lam3`` > 0.
 
-    With ``cancel=True`` the feedforward is -K_lam*x, K_lam*x = lam1*x2 +
-    lam2*x3 + lam3*x4, which (32) needs to reduce to (31) (NOTES.md item 6).
-    lam_i > 0 is necessary for A_lam of (34) to be Hurwitz.
+    The n = 4 case of :func:`chain_variable`. With ``cancel=True`` the
+    feedforward is -K_lam*x, K_lam*x = lam1*x2 + lam2*x3 + lam3*x4, which
+    (32) needs to reduce to (31) (NOTES.md item 6). lam_i > 0 is necessary
+    for A_lam of (34) to be Hurwitz.
     """
     lam = check_shape("lams", real_array("lams", lams), (3,))
-    params = {f"lam{i}": positive(f"lam{i}", v) for i, v in enumerate(lam, 1)}
-
-    def value(sig, p):
-        return sig["x4"] + p["lam1"] * sig["x1"] + p["lam2"] * sig["x2"] + p["lam3"] * sig["x3"]
-
-    def minus_k_lam_x(sig, p):
-        return -(p["lam1"] * sig["x2"] + p["lam2"] * sig["x3"] + p["lam3"] * sig["x4"])
-
-    return Surface(CASCADE_STATES, value, minus_k_lam_x if cancel else None, params)
+    return chain_variable(lam, cancel=cancel)
 
 
 def state_norm(sig: Mapping[str, Any], names: tuple[str, ...]) -> Any:

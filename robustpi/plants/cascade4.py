@@ -1,4 +1,4 @@
-"""The fourth-order cascade (30) of Sec. 3.2.
+"""The fourth-order cascade (30) of Sec. 3.2, a case of the chain (:mod:`robustpi.plants.chain`).
 
 dx1 = x2,  dx2 = x3 + f(x) + d1(t),  dx3 = x4,  dx4 = u + d2(t),
 with |f(x)| <= kappa*||x|| and |d_i(t)| <= d_i_bar.
@@ -12,8 +12,9 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from .._params import local, namespaced, stack
-from ..uncertainty import split_uncertain
+from ..uncertainty import UncertainReal
+from .chain import chain_block
+from .input_gain import StateGain
 
 __all__ = [
     "cascade4",
@@ -65,12 +66,16 @@ def cascade4(
     d1: TimeFn | None = None,
     d2: TimeFn | None = None,
     *,
+    b: float | UncertainReal | StateGain | None = None,
     params: Mapping[str, Any] | None = None,
     name: str = "plant",
 ) -> ct.NonlinearIOSystem:
     """The uncertain fourth-order cascade (30).
 
-    dx1 = x2,  dx2 = x3 + f(x) + d1(t),  dx3 = x4,  dx4 = u + d2(t),
+    dx1 = x2,  dx2 = x3 + f(x) + d1(t),  dx3 = x4,  dx4 = b*u + d2(t),
+
+    the chain of order 4 (:func:`robustpi.plants.chain`) with f_2 = f,
+    d_2 = d1, d_4 = d2 (b = 1 in the paper),
 
     with |f(x)| <= kappa*||x|| and |d_i(t)| <= d_i_bar (Sec. 3.2).
 
@@ -85,6 +90,10 @@ def cascade4(
         Bounded perturbations. Defaults :func:`default_d1`
         (d1_amp*sin(d1_omega t)) and :func:`default_d2`
         (d2_amp*(0.6 + 0.4 cos(d2_omega t))).
+    b : float, UncertainReal or StateGain, optional
+        Input gain of the last integrator. None (default) is the paper's
+        b = 1, not stored; otherwise as for :func:`robustpi.plants.chain`
+        (param ``"<name>.b"``, domain "positive").
     params : mapping, optional
         Parameters of f, d1, d2; merged over :data:`DEFAULT_PARAMS` of the
         default functions in use. A value may be an
@@ -98,7 +107,12 @@ def cascade4(
     -------
     control.NonlinearIOSystem
         Input ``u``; outputs and states ``x1``, ``x2``, ``x3``, ``x4``;
-        attribute ``uncertainty``.
+        attributes ``uncertainty`` and ``input_gain``.
+
+    Raises
+    ------
+    ValueError
+        If f, d1 or d2 is not callable, or b has a non-positive lower bound.
 
     Examples
     --------
@@ -119,24 +133,6 @@ def cascade4(
     f = f or default_f
     d1 = d1 or default_d1
     d2 = d2 or default_d2
-    nominal, uncertain = split_uncertain(name, values)
-    keys = tuple(nominal)
-
-    def updfcn(t, x, u, params):
-        p = local(params, name, keys)
-        return stack(x[1], x[2] + f(x, p) + d1(t, p), x[3], u[0] + d2(t, p))
-
-    def outfcn(t, x, u, params):
-        return np.asarray(x, dtype=float)[0:4]
-
-    sys = ct.NonlinearIOSystem(
-        updfcn,
-        outfcn,
-        inputs=["u"],
-        outputs=["x1", "x2", "x3", "x4"],
-        states=["x1", "x2", "x3", "x4"],
-        params=namespaced(name, nominal),
-        name=name,
+    return chain_block(
+        4, f={2: f}, d={2: d1, 4: d2}, gain=b, values=values, name=name
     )
-    sys.uncertainty = uncertain
-    return sys

@@ -1,4 +1,7 @@
-"""The uncertain first-order plant (1): dy/dt = u + rho(y, t)."""
+"""The uncertain first-order plant (1): dy/dt = b*u + rho(y, t) (b = 1 in the paper).
+
+The n = 1 case of the chain (:func:`robustpi.plants.chain.chain_block`).
+"""
 
 from __future__ import annotations
 
@@ -7,8 +10,9 @@ from typing import Any
 
 import control as ct
 
-from .._params import local, namespaced, stack
-from ..uncertainty import split_uncertain
+from ..uncertainty import UncertainReal
+from .chain import chain_block
+from .input_gain import StateGain
 
 __all__ = ["first_order"]
 
@@ -18,10 +22,16 @@ Rho = Callable[[Any, float, Mapping[str, Any]], Any]
 def first_order(
     rho: Rho,
     *,
+    b: float | UncertainReal | StateGain | None = None,
     params: Mapping[str, Any] | None = None,
     name: str = "plant",
 ) -> ct.NonlinearIOSystem:
-    """The scalar uncertain plant (1), dy/dt = u + rho(y, t), |rho| <= r_bar.
+    """The scalar uncertain plant (1), dy/dt = b*u + rho(y, t), |rho| <= r_bar.
+
+    The paper's plant has b = 1. With an input gain 0 < b_low <= b, the
+    design uses b_low: (14) and (16) with r_bar/b_low and k = kd/(b_low*kp)
+    (:func:`robustpi.tuning.design_first_order` with ``b``;
+    :mod:`robustpi.plants.input_gain` states where b_high matters).
 
     Parameters
     ----------
@@ -40,7 +50,14 @@ def first_order(
     Returns
     -------
     control.NonlinearIOSystem
-        Input ``u``, output ``y``, state ``y``; attribute ``uncertainty``.
+        Input ``u``, output ``y``, state ``y``; attributes ``uncertainty``
+        and ``input_gain`` (b_low, b_high).
+
+    Raises
+    ------
+    ValueError
+        If ``rho`` is not callable, b has a non-positive lower bound, or
+        ``params`` contains ``b`` while ``b`` is given.
 
     Examples
     --------
@@ -49,27 +66,14 @@ def first_order(
     ...                               params={"a": rp.UncertainReal(1.0, plusminus=0.5)})
     >>> plant.params
     {'plant.a': 1.0}
+    >>> rp.plants.first_order(lambda y, t, p: 0.3 * np.sin(3 * t),
+    ...                       b=rp.UncertainReal(1, range=(0.8, 1.2))).input_gain
+    (0.8, 1.2)
     """
     if not callable(rho):
         raise ValueError(f"parameter 'rho' must be callable rho(y, t, p), got {rho!r}")
-    nominal, uncertain = split_uncertain(name, params)
-    keys = tuple(nominal)
 
-    def updfcn(t, x, u, params):
-        y = x[0]
-        return stack(u[0] + rho(y, t, local(params, name, keys)))
+    def term(x, t, p):
+        return rho(x[0], t, p)
 
-    def outfcn(t, x, u, params):
-        return x[0:1]
-
-    sys = ct.NonlinearIOSystem(
-        updfcn,
-        outfcn,
-        inputs=["u"],
-        outputs=["y"],
-        states=["y"],
-        params=namespaced(name, nominal),
-        name=name,
-    )
-    sys.uncertainty = uncertain
-    return sys
+    return chain_block(1, g={1: term}, gain=b, values=params, name=name)

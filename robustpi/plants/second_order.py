@@ -2,7 +2,9 @@
 
 Sec. 3.1 of the paper asks |rho(x, t)| <= k_b + k_a*||x|| (22) and
 0 < b_low <= b <= b_high. The block below takes rho as a function and b as a
-number or an :class:`~robustpi.uncertainty.UncertainReal`; the pendulum of
+number, an :class:`~robustpi.uncertainty.UncertainReal` or a
+:class:`~robustpi.plants.StateGain`; it is the chain of order 2
+(:func:`robustpi.plants.chain.chain_block`). The pendulum of
 Sec. 3.3 (:func:`robustpi.plants.pendulum_dc_motor`) is built on the same
 private builder with its input gain named ``inv_J``.
 """
@@ -14,29 +16,15 @@ from typing import Any
 
 import control as ct
 
-from .._params import local, namespaced, stack
 from .._validation import finite
-from ..uncertainty import UncertainReal, split_uncertain
+from ..uncertainty import UncertainReal
+from .chain import chain_block
+from .input_gain import StateGain
 
 __all__ = ["second_order"]
 
 Rho2 = Callable[[Any, Any, float, Mapping[str, Any]], Any]
 """rho(x1, x2, t, p): the perturbation of (21), broadcasting over samples."""
-
-
-def _input_gain(key: str, value: Any) -> float | UncertainReal:
-    """Validate the input gain b of (21): every admissible value must be > 0."""
-    if isinstance(value, UncertainReal):
-        if not value.low > 0:
-            raise ValueError(
-                f"parameter '{key}' must satisfy 0 < b_low of (21), got b_low = {value.low:g} "
-                f"({value!r})"
-            )
-        return value
-    b = finite(key, value)
-    if not b > 0:
-        raise ValueError(f"parameter '{key}' must satisfy 0 < b_low of (21), got {b:g}")
-    return b
 
 
 def _build(
@@ -46,7 +34,7 @@ def _build(
     params: Mapping[str, Any] | None,
     name: str,
 ) -> ct.NonlinearIOSystem:
-    """Block dx1 = x2, dx2 = rho(x1, x2, t, p) + p[gain_key]*u (shared builder)."""
+    """Block dx1 = x2, dx2 = p[gain_key]*u + rho(x1, x2, t, p): the chain of order 2."""
     if not callable(rho):
         raise ValueError(f"parameter 'rho' must be callable rho(x1, x2, t, p), got {rho!r}")
     extra = dict(params or {})
@@ -55,33 +43,16 @@ def _build(
     for key, value in extra.items():
         if not isinstance(value, UncertainReal):
             extra[key] = finite(f"params['{key}']", value)
-    values = {gain_key: _input_gain(gain_key, gain)} | extra
-    nominal, uncertain = split_uncertain(name, values)
-    keys = tuple(nominal)
 
-    def updfcn(t, x, u, params):
-        p = local(params, name, keys)
-        return stack(x[1], rho(x[0], x[1], t, p) + p[gain_key] * u[0])
+    def term(x, t, p):
+        return rho(x[0], x[1], t, p)
 
-    def outfcn(t, x, u, params):
-        return stack(x[0], x[1])
-
-    sys = ct.NonlinearIOSystem(
-        updfcn,
-        outfcn,
-        inputs=["u"],
-        outputs=["x1", "x2"],
-        states=["x1", "x2"],
-        params=namespaced(name, nominal),
-        name=name,
-    )
-    sys.uncertainty = uncertain
-    return sys
+    return chain_block(2, g={2: term}, gain_key=gain_key, gain=gain, values=extra, name=name)
 
 
 def second_order(
     rho: Rho2,
-    b: float | UncertainReal,
+    b: float | UncertainReal | StateGain,
     *,
     params: Mapping[str, Any] | None = None,
     name: str = "plant",
@@ -101,9 +72,11 @@ def second_order(
         the keys of ``params``). It must broadcast over (N,) states and
         parameter arrays (the ensemble simulator stacks samples). Whether it
         obeys (22) is the caller's statement; the block does not check it.
-    b : float or UncertainReal
-        Input gain, stored as param ``"<name>.b"``; every admissible value
-        must be positive (``b_low > 0``).
+    b : float, UncertainReal or StateGain
+        Input gain, stored as param ``"<name>.b"`` (domain "positive") when
+        a number or UncertainReal; every admissible value must be positive
+        (``b_low > 0``). A :class:`~robustpi.plants.StateGain` b(x, p) is
+        evaluated on the state ``x`` (shape (2,) or (2, N)).
     params : mapping, optional
         Parameters of ``rho``. Values may be :class:`UncertainReal`; the
         block's ``params`` then hold the nominal value and
