@@ -10,14 +10,21 @@ from .bounds import (
     ultimate_bound,
     z_bound,
 )
+from .chain import (
+    CascadeRho,
+    ChainDesign,
+    ChainRho,
+    cascade_rho,
+    chain_rho,
+    design_chain,
+)
 from .conditions import check_conditions
 from .design import design_first_order
 from .lyapunov import (
-    CascadeRho,
-    cascade_rho,
     companion,
     design_lambdas,
     hurwitz_check,
+    lams_from_poles,
     lyapunov_check,
     perturbation_bounds,
     reduced_ultimate_bound,
@@ -29,6 +36,11 @@ from .second_order import estimate_rbar, lumped_bound, sliding_bounds
 __all__ = [
     "CascadeRho",
     "cascade_rho",
+    "ChainDesign",
+    "ChainRho",
+    "chain_rho",
+    "design_chain",
+    "lams_from_poles",
     "companion",
     "design_lambdas",
     "hurwitz_check",

@@ -15,11 +15,14 @@ import numpy as np
 from .._validation import positive
 from ..gains import RobustPIGains
 from ..nonlinearities import sat
+from ..plants.input_gain import StateGain, gain_bounds
+from ..uncertainty import UncertainReal
 from .report import Check, Report
 
 __all__ = [
     "DEFAULT_DELTA",
     "effective_k",
+    "lower_gain",
     "g_function",
     "coarse_bound",
     "ultimate_bound",
@@ -43,14 +46,36 @@ def _gains(gains: Any) -> RobustPIGains:
     return gains
 
 
-def effective_k(gains: RobustPIGains, b_low: float = 1.0) -> float:
-    """The ratio k of (8) and (14): kd/kp for plant (1), kd/(b_low*kp) for (25).
+def lower_gain(b_low: Any) -> float:
+    """b_low as a float: a number (> 0), or the lower bound of an UncertainReal or StateGain.
 
-    In the second-order loop (25) the sigma equation carries the factor b
-    and the z equation does not, so in the time scale b*rho_l the integral
-    gain is kd/b; the worst case over 0 < b_low <= b is k/b_low.
+    Raises
+    ------
+    ValueError
+        Naming ``b_low`` if the lower bound is not > 0.
     """
-    return _gains(gains).k / positive("b_low", b_low)
+    if isinstance(b_low, (UncertainReal, StateGain)):
+        return gain_bounds(b_low, "b_low")[0]
+    return positive("b_low", b_low)
+
+
+def effective_k(gains: RobustPIGains, b_low: Any = 1.0) -> float:
+    """The ratio k of (8) and (14): kd/kp for plant (1) with b = 1, kd/(b_low*kp) otherwise.
+
+    In every loop with an input gain b (plant (1) with b, (25), the chain)
+    the sigma equation carries the factor b and the z equation does not, so
+    in the time scale b*rho_l the integral gain is kd/b; the worst case over
+    0 < b_low <= b is k/b_low (:mod:`robustpi.plants.input_gain`). ``b_low``
+    may be a number or the UncertainReal/StateGain itself.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    >>> round(effective_k(g, rp.UncertainReal(1, range=(0.8, 1.2))), 6)
+    0.416667
+    """
+    return _gains(gains).k / lower_gain(b_low)
 
 
 def g_function(gains: RobustPIGains, rbar: float) -> Callable[[Any], np.ndarray]:

@@ -2,8 +2,18 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from ..gains import RobustPIGains
-from .bounds import DEFAULT_DELTA, _gains, coarse_bound, effective_k, ultimate_bound, z_bound
+from .bounds import (
+    DEFAULT_DELTA,
+    _gains,
+    coarse_bound,
+    effective_k,
+    lower_gain,
+    ultimate_bound,
+    z_bound,
+)
 from .report import Check, Report
 
 __all__ = ["check_conditions"]
@@ -15,15 +25,17 @@ def check_conditions(
     delta: float = DEFAULT_DELTA,
     *,
     bound: str = "exact",
-    b_low: float = 1.0,
+    b_low: Any = 1.0,
 ) -> Report:
     """Check the inequalities (14) of Proposition 1 and report the bounds.
 
     (14a)  kp*M1 > M2 + r_bar + delta
     (14b)  M2 > r_bar + 2*k*y_M + delta,   k = kd/kp,  y_M of (15)
 
-    For the second-order loop (25) pass ``b_low``, the lower bound of the
-    control gain b: k is then kd/(b_low*kp) (:func:`effective_k`).
+    For a loop with an input gain b ((25), plant (1) with b, the chain) pass
+    ``b_low``, the lower bound of b: k is then kd/(b_low*kp)
+    (:func:`effective_k`), and ``rbar`` must bound the lumped term p, which
+    carries 1/b_low ((26); :mod:`robustpi.plants.input_gain`).
 
     Parameters
     ----------
@@ -35,8 +47,9 @@ def check_conditions(
     bound : {"exact", "paper"}
         Which coarse bound y_M to use (:func:`coarse_bound`). ``"paper"``
         raises when the printed formula does not exist.
-    b_low : float, default 1
-        Lower bound of the control gain b (second-order loop (25)).
+    b_low : float, UncertainReal or StateGain, default 1
+        Lower bound of the control gain b (or the gain itself, whose lower
+        bound is used).
 
     Returns
     -------
@@ -56,6 +69,7 @@ def check_conditions(
     gains = _gains(gains)
     rbar = positive("rbar", rbar)
     delta = positive("delta", delta)
+    b_low = lower_gain(b_low)
     y_m = coarse_bound(gains, bound)
     k = effective_k(gains, b_low)
     checks = [

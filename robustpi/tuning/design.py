@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .._validation import positive
 from ..gains import RobustPIGains
 from ..nonlinearities import ARCTAN, Gamma, Sigmoid
-from .bounds import DEFAULT_DELTA, coarse_bound, ultimate_bound
+from .bounds import DEFAULT_DELTA, coarse_bound, lower_gain, ultimate_bound
 from .conditions import check_conditions
 
 __all__ = ["design_first_order"]
@@ -26,6 +28,7 @@ def design_first_order(
     margin: float = 0.1,
     delta: float = DEFAULT_DELTA,
     b_low: float = 1.0,
+    b: Any = None,
 ) -> RobustPIGains:
     """Design gains that satisfy (14) and give the ultimate bound y_bar of (16).
 
@@ -76,25 +79,52 @@ def design_first_order(
     delta : float
         The delta of (14).
     b_low : float, default 1
-        For the second-order loop (25): the lower bound of the control gain
-        b. There the ratio that enters (14b) is kd/(b*kp)
+        For a loop whose ``rbar`` already is the lumped bound (the
+        second-order loop (25), r_bar of (26); the chain, r_bar of
+        :func:`~robustpi.tuning.chain_rho`): the lower bound of the control
+        gain b. There the ratio that enters (14b) is kd/(b*kp)
         (:func:`~robustpi.tuning.effective_k`), so ``k`` is that effective
         ratio and kd = k*b_low*kp.
+    b : float, UncertainReal or StateGain, optional
+        The input gain of the first-order plant dy/dt = b*u + rho
+        (:func:`robustpi.plants.first_order`), with ``rbar`` bounding |rho|.
+        Then dy/dt = b*(u + rho/b): the lumped term rho/b is bounded by
+        r_bar/b_low, and the design is made for r_bar/b_low with
+        k = kd/(b_low*kp) (as ``b_low`` above). Give ``b`` or ``b_low``, not
+        both; b_high does not enter the continuous-time design (it matters
+        only for sampled loops, :mod:`robustpi.plants.input_gain`).
 
     Returns
     -------
     RobustPIGains
         Gains for which :func:`check_conditions` passes and
-        ``ultimate_bound(gains, rbar) == ybar``.
+        ``ultimate_bound(gains, rbar) == ybar`` (with ``b``: at r_bar/b_low
+        and ``b_low``).
 
     Raises
     ------
     ValueError
-        For a non-positive argument, or when no design exists (gamma bounded
+        For a non-positive argument, b with a non-positive lower bound, both
+        ``b`` and ``b_low`` given, or when no design exists (gamma bounded
         below the M1 or r_bar/kp it needs); the message names the cause.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> b = rp.UncertainReal(1.0, range=(0.8, 1.2))
+    >>> g = rp.tuning.design_first_order(0.4, 0.005, b=b)
+    >>> rp.tuning.check_conditions(g, 0.4 / 0.8, b_low=b).ok
+    True
+    >>> round(rp.tuning.ultimate_bound(g, 0.4 / 0.8), 9)
+    0.005
     """
     rbar = positive("rbar", rbar)
     ybar = positive("ybar", ybar)
+    if b is not None:
+        if b_low != 1.0:
+            raise ValueError("give either 'b' (plant (1) with input gain b) or 'b_low', not both")
+        b_low = lower_gain(b)
+        rbar = rbar / b_low
     k = rbar / 4.5 if k is None else positive("k", k)
     margin = positive("margin", margin)
     delta = positive("delta", delta)

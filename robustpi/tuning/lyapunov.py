@@ -1,42 +1,55 @@
-"""Lyapunov tuning of the sliding surface of the fourth-order cascade (Sec. 3.2).
+"""Lyapunov tuning of the sliding surface of a chain of any order (Sec. 3.2, Prop. 4).
 
-Plant (30) is::
+The chain of order n (:func:`robustpi.plants.chain`) is::
 
-    dx1 = x2,  dx2 = x3 + f(x) + d1,  dx3 = x4,  dx4 = u + d2,
-    |f(x)| <= kappa*||x||,  |d_i(t)| <= d_i_bar,
+    x_i' = x_(i+1) + f_i(x) + d_i   (i < n),   x_n' = b u + f_n(x) + d_n,
+    |f_i(x)| <= kappa_i*||x||,  |d_i(t)| <= d_bar_i,
 
-and the controller (32) drives sigma = x4 + lam1*x1 + lam2*x2 + lam3*x3 into
-|sigma| <= sigma_bar. Then x4 = -lam.q + sigma with q = (x1, x2, x3), and the
-first three equations of (30) become (33)-(34)::
+and the controller (:func:`robustpi.controllers.chain_pi`) drives
+sigma = x_n + lam.q, q = (x_1, ..., x_(n-1)), into |sigma| <= sigma_bar. Then
+x_n = sigma - lam.q, and the first n - 1 equations become (33)-(34)::
 
-    dq/dt = A_lam q + B(q, t),   A_lam = [[0, 1, 0], [0, 0, 1], [-lam1, -lam2, -lam3]],
-    B(q, t) = (0, f(x) + d1, sigma).
+    dq/dt = A_lam q + B(q, t),   A_lam = companion(lam)   ((n-1) x (n-1)),
+    B = (f_1 + d_1, ..., f_(n-2) + d_(n-2), f_(n-1) + d_(n-1) + sigma).
 
-(The printed B = (0, beta, delta) puts sigma in the third row correctly but
-its bound on beta is stated in ||x|| with the factor (1 + lam_bar); the
-derivation below bounds it in ||q|| instead.)
+Only the *mismatched* levels 1..n-1 enter B (f_n, d_n are dominated by rho_l
+of (31), :mod:`robustpi.tuning.chain`). The paper's cascade (30) is n = 4
+with f_2 = f, d_2 = d1: B = (0, f + d1, sigma). (The printed B = (0, beta,
+delta) bounds beta in ||x|| with the factor (1 + lam_bar); the derivation
+below bounds it in ||q|| instead.)
 
-This module solves the Lyapunov equation (36), checks the tuning inequality
-(35), designs lam for the largest margin, gives the ultimate bound on q that
-Note 1 of the paper omits (NOTES.md item 9), and the lumping rho_l, r_bar of
-(31) that the conditions (14) are checked with.
+**Perturbation gain of the general chain.** With ||x|| <=
+sqrt(1 + ||lam||^2)*||q|| + sigma_bar (x = (q, -lam.q) + (0, sigma); tight
+for q parallel to lam), ||B|| <= c0 + c1*||q|| with::
 
-Note that the kappa of (35) is the growth bound of f, not the exponent kappa
-of gamma in (4) (NOTES.md item 7).
+    c1 = ||kappa|| * sqrt(1 + ||lam||^2),     kappa = (kappa_1, ..., kappa_(n-1))
+    c0 = ||d_bar|| + (1 + ||kappa||) * sigma_bar,   d_bar = (d_bar_1, ..., d_bar_(n-1))
+
+(Euclidean norms over the mismatched levels; a scalar kappa or d_bar is that
+norm). (35') c1 < lambda_min(Q)/(2 lambda_max(P)) is what the Lyapunov
+argument needs (:func:`reduced_ultimate_bound`); the printed (35) puts
+(1 + lam_bar) where sqrt(1 + ||lam||^2) belongs. The printed step is valid
+exactly when ||lam||^2 <= 2 lam_bar + lam_bar^2, which every lam of order
+n - 1 satisfies when lam_bar <= 2/(n - 2) (``docs/notes.rst``, "Chains of
+any order").
+
+Note that kappa here is the growth bound of f, not the exponent kappa of
+gamma in (4) (NOTES.md item 7).
 """
 
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from .._validation import check_shape, finite, nonnegative, positive, real_array
-from ..controllers.cascade_pi import CASCADE_FORMS
+from .._validation import nonnegative, positive, real_array
+from ..controllers.surfaces import hurwitz_check as _hurwitz_check
+from ..controllers.surfaces import is_hurwitz
+from .chain import CascadeRho, cascade_rho  # noqa: F401  (their home before chains of any order)
 from .report import Check, Report
 
 __all__ = [
@@ -45,30 +58,40 @@ __all__ = [
     "solve_lyapunov",
     "lyapunov_check",
     "design_lambdas",
+    "lams_from_poles",
     "perturbation_bounds",
     "reduced_ultimate_bound",
-    "CascadeRho",
-    "cascade_rho",
+    "level_norm",
 ]
 
 
 def _lams(lams: Any) -> np.ndarray:
-    return check_shape("lams", real_array("lams", lams), (3,))
+    lam = real_array("lams", lams)
+    if lam.ndim != 1 or lam.size < 1:
+        raise ValueError(
+            f"parameter 'lams' must be a 1-d array of n - 1 >= 1 slopes, got shape {lam.shape}"
+        )
+    return lam
 
 
 def companion(lams: Any) -> np.ndarray:
-    """A_lam of (34), the companion matrix of s^3 + lam3*s^2 + lam2*s + lam1.
+    """A_lam of (34): the companion matrix of s^m + lam_m s^(m-1) + ... + lam_1, m = n - 1.
 
     Parameters
     ----------
-    lams : array_like, shape (3,)
-        (lam1, lam2, lam3), the coefficients of sigma = x4 + lam1*x1 +
-        lam2*x2 + lam3*x3.
+    lams : array_like, shape (m,)
+        (lam_1, ..., lam_m), the coefficients of sigma = x_n + lam_1 x_1 +
+        ... + lam_m x_m (m = n - 1 >= 1).
 
     Returns
     -------
-    ndarray, shape (3, 3)
-        [[0, 1, 0], [0, 0, 1], [-lam1, -lam2, -lam3]].
+    ndarray, shape (m, m)
+        Ones on the superdiagonal, last row -lam.
+
+    Raises
+    ------
+    ValueError
+        If lams is not a non-empty 1-d array of finite numbers.
 
     Examples
     --------
@@ -76,42 +99,43 @@ def companion(lams: Any) -> np.ndarray:
     array([[ 0.,  1.,  0.],
            [ 0.,  0.,  1.],
            [-1., -3., -3.]])
+    >>> companion([2.0])
+    array([[-2.]])
     """
     lam = _lams(lams)
-    return np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-lam[0], -lam[1], -lam[2]]])
+    m = lam.size
+    a = np.zeros((m, m))
+    a[:-1, 1:] = np.eye(m - 1)
+    a[-1] = -lam
+    return a
 
 
 def hurwitz_check(lams: Any) -> np.ndarray:
-    """Return lams as an array, or raise unless A_lam is Hurwitz.
+    """Return lams as an array, or raise unless A_lam is Hurwitz (any order).
 
-    By the Routh-Hurwitz criterion, s^3 + lam3*s^2 + lam2*s + lam1 is
-    Hurwitz if and only if lam1, lam2, lam3 > 0 and lam3*lam2 > lam1.
+    By the Routh-Hurwitz criterion; for m = 3 the conditions are lam1, lam2,
+    lam3 > 0 and lam3*lam2 > lam1
+    (:func:`robustpi.controllers.surfaces.hurwitz_check`).
 
     Raises
     ------
     ValueError
         Naming the first Routh-Hurwitz condition that fails and by how much.
+
+    Examples
+    --------
+    >>> hurwitz_check([1.0, 3.0, 3.0])
+    array([1., 3., 3.])
     """
-    lam = _lams(lams)
-    for i, value in enumerate(lam, start=1):
-        if value <= 0:
-            raise ValueError(
-                f"lams is not Hurwitz: Routh-Hurwitz condition lam{i} > 0 fails "
-                f"(lam{i} = {value:.6g}, by {-value:.4g})"
-            )
-    if lam[2] * lam[1] <= lam[0]:
-        raise ValueError(
-            f"lams is not Hurwitz: Routh-Hurwitz condition lam3*lam2 > lam1 fails by "
-            f"{lam[0] - lam[2] * lam[1]:.4g} (lam3*lam2 = {lam[2] * lam[1]:.6g}, "
-            f"lam1 = {lam[0]:.6g})"
-        )
-    return lam
+    return _hurwitz_check(lams, "lams")
 
 
-def _q_matrix(Q: Any) -> np.ndarray:
+def _q_matrix(Q: Any, m: int) -> np.ndarray:
     if Q is None:
-        return np.eye(3)
-    q = check_shape("Q", real_array("Q", Q), (3, 3))
+        return np.eye(m)
+    q = real_array("Q", Q)
+    if q.shape != (m, m):
+        raise ValueError(f"parameter 'Q' must have shape {(m, m)}, got {q.shape}")
     if not np.allclose(q, q.T, rtol=1e-12, atol=1e-14 * max(1.0, np.abs(q).max())):
         raise ValueError("parameter 'Q' must be symmetric")
     q = 0.5 * (q + q.T)
@@ -122,7 +146,7 @@ def _q_matrix(Q: Any) -> np.ndarray:
 
 
 def solve_lyapunov(lams: Any, Q: Any = None) -> np.ndarray:
-    """The solution P of (36), P*A_lam + A_lam^T*P = -Q (Q = I by default).
+    """The solution P of (36), P*A_lam + A_lam^T*P = -Q (Q = I by default), any order.
 
     Uses :func:`scipy.linalg.solve_continuous_lyapunov` (Bartels-Stewart; no
     slycot), which solves a X + X a^H = q, here with a = A_lam^T, q = -Q.
@@ -131,16 +155,23 @@ def solve_lyapunov(lams: Any, Q: Any = None) -> np.ndarray:
     ------
     ValueError
         If lams is not Hurwitz (then (36) has no positive definite solution),
-        Q is not symmetric positive definite, or the solve is inaccurate
-        (relative residual above 1e-9: poles too close to the imaginary axis).
+        Q is not symmetric positive definite of size n - 1, or the solve is
+        inaccurate (relative residual above 1e-9: poles too close to the
+        imaginary axis).
+
+    Examples
+    --------
+    >>> solve_lyapunov([2.0])          # P = 1/(2 lam1)
+    array([[0.25]])
     """
-    a = companion(hurwitz_check(lams))
-    q = _q_matrix(Q)
+    lam = hurwitz_check(lams)
+    a = companion(lam)
+    q = _q_matrix(Q, lam.size)
     p = _lyap(a, q)
     if p is None:
         raise ValueError(
             "(36) is numerically singular for lams = "
-            f"{np.array2string(np.asarray(lams, dtype=float), precision=6)}: A_lam has "
+            f"{np.array2string(lam, precision=6)}: A_lam has "
             "eigenvalues too close to the imaginary axis (or to -each other)"
         )
     return p
@@ -165,32 +196,58 @@ def _ratio(P: np.ndarray, q: np.ndarray) -> tuple[float, np.ndarray]:
     return float(np.linalg.eigvalsh(q)[0] / (2.0 * eig_p[-1])), eig_p
 
 
-def lyapunov_check(lams: Any, kappa: float, Q: Any = None) -> Report:
-    """Check the tuning inequality (35) for the cascade's sliding surface.
+def level_norm(name: str, value: Any, m: int) -> tuple[float, bool]:
+    """(||value||_2, is_vector) for a scalar bound or one bound per mismatched level 1..m.
+
+    Raises
+    ------
+    ValueError
+        Naming ``name`` if a bound is negative or not finite, or a vector does
+        not have m = n - 1 entries.
+    """
+    arr = real_array(name, value)
+    if arr.ndim == 0:
+        return nonnegative(name, float(arr)), False
+    if arr.shape != (m,):
+        raise ValueError(
+            f"parameter '{name}' must be a scalar or have one entry per mismatched level "
+            f"1..{m} (n - 1 = {m}), got shape {arr.shape}"
+        )
+    if np.any(arr < 0):
+        raise ValueError(f"parameter '{name}' must be nonnegative, got {arr}")
+    return float(np.linalg.norm(arr)), True
+
+
+def lyapunov_check(lams: Any, kappa: Any, Q: Any = None) -> Report:
+    """Check the tuning inequality (35) for the chain's sliding surface (any order).
 
     Solves (36), P*A_lam + A_lam^T*P = -Q, and checks
 
-    (35)  kappa <= kappa_max = lambda_min(Q) / (2*lambda_max(P)*(1 + lam_bar)),
-          lam_bar = max(lam_i), as printed;
+    (35')  c1 = kappa*sqrt(1 + ||lam||^2) < lambda_min(Q) / (2*lambda_max(P)),
+           the condition the Lyapunov argument actually needs (see
+           :func:`reduced_ultimate_bound`: c1 is the ||q||-gain of the
+           perturbation B of (34); module docstring);
 
-    (35') c1 = kappa*sqrt(1 + ||lam||^2) < lambda_min(Q) / (2*lambda_max(P)),
-          the condition the Lyapunov argument actually needs (see
-          :func:`reduced_ultimate_bound`: c1 is the ||q||-gain of the
-          perturbation B of (34)).
+    (35)   kappa <= kappa_max = lambda_min(Q) / (2*lambda_max(P)*(1 + lam_bar)),
+           lam_bar = max(lam_i), as printed -- checked when kappa is one number
+           (the paper's single f); with one kappa_i per level only (35').
 
     The two differ by the factor (1 + lam_bar) against sqrt(1 + ||lam||^2).
-    The printed factor is the larger (more conservative) one when lam_bar
-    <= 1, and can be the smaller one when lam_bar > 1 (e.g. lam = (1, 3, 3):
-    4 against sqrt(20) = 4.47), so both are checked and ``.ok`` needs both.
+    The printed factor is the larger (more conservative) one when
+    ||lam||^2 <= 2 lam_bar + lam_bar^2 (always for lam_bar <= 2/(n - 2)), and
+    can be the smaller one otherwise (e.g. lam = (1, 3, 3): 4 against
+    sqrt(20) = 4.47), so both are checked and ``.ok`` needs both.
 
     Parameters
     ----------
-    lams : array_like, shape (3,)
-        (lam1, lam2, lam3); must be Hurwitz.
-    kappa : float
-        Growth bound of f in (30), |f(x)| <= kappa*||x|| (>= 0). Not the
-        exponent of gamma (NOTES.md item 7).
-    Q : array_like (3, 3), optional
+    lams : array_like, shape (n - 1,)
+        (lam_1, ..., lam_(n-1)); must be Hurwitz.
+    kappa : float or array_like (n - 1,)
+        Growth bound of the mismatched terms: one number bounds
+        ||(f_1, ..., f_(n-1))|| <= kappa*||x|| (for (30), |f| <= kappa ||x||),
+        or one kappa_i per level 1..n-1 (then their Euclidean norm enters).
+        Not the exponent of gamma (NOTES.md item 7).
+    Q : array_like (n-1, n-1), optional
         Symmetric positive definite right-hand side of (36); default I, which
         maximises lambda_min(Q)/lambda_max(P) (see :func:`design_lambdas`).
 
@@ -199,14 +256,15 @@ def lyapunov_check(lams: Any, kappa: float, Q: Any = None) -> Report:
     Report
         Checks (35) and (35'); values ``"P"``, ``"eig(P)"``, ``"lam_bar"``,
         ``"kappa_max"`` (35), ``"kappa_max (35')"``, ``"margin"`` (the
-        smaller margin kappa_max - kappa of the two), ``"residual (36)"``
-        (relative).
+        smaller margin kappa_max - kappa of the checks), ``"residual (36)"``
+        (relative), ``"order n"``.
 
     Raises
     ------
     ValueError
         If lams is not Hurwitz (naming the Routh-Hurwitz condition), kappa is
-        negative or not finite, or Q is not symmetric positive definite.
+        negative, not finite or of the wrong length, or Q is not symmetric
+        positive definite of size n - 1.
 
     Examples
     --------
@@ -215,8 +273,9 @@ def lyapunov_check(lams: Any, kappa: float, Q: Any = None) -> Report:
     (True, 0.0328)
     """
     lam = hurwitz_check(lams)
-    kappa = nonnegative("kappa", kappa)
-    q = _q_matrix(Q)
+    m = lam.size
+    kappa_n, per_level = level_norm("kappa", kappa, m)
+    q = _q_matrix(Q, m)
     P = solve_lyapunov(lam, q)
     a = companion(lam)
     ratio, eig_p = _ratio(P, q)
@@ -227,20 +286,22 @@ def lyapunov_check(lams: Any, kappa: float, Q: Any = None) -> Report:
     residual = float(
         np.linalg.norm(P @ a + a.T @ P + q) / max(np.linalg.norm(q), np.finfo(float).tiny)
     )
-    checks = [
-        Check(
-            "(35) kappa <= lambda_min(Q)/(2 lambda_max(P)(1+lam_bar))", kappa, kappa_max, "<="
-        ),
-        Check(
-            "(35') kappa*sqrt(1+|lam|^2) < lambda_min(Q)/(2 lambda_max(P))",
-            kappa * growth,
-            ratio,
-            "<",
-        ),
-    ]
+    label = "||kappa||" if per_level else "kappa"
+    checks = []
+    if not per_level:
+        checks.append(Check(
+            "(35) kappa <= lambda_min(Q)/(2 lambda_max(P)(1+lam_bar))", kappa_n, kappa_max, "<="
+        ))
+    checks.append(Check(
+        f"(35') {label}*sqrt(1+|lam|^2) < lambda_min(Q)/(2 lambda_max(P))",
+        kappa_n * growth,
+        ratio,
+        "<",
+    ))
     values: dict[str, Any] = {
+        "order n": m + 1,
         "lams": lam,
-        "kappa (growth of f)": kappa,
+        f"{label} (growth of f)": kappa if per_level else kappa_n,
         "lam_bar": lam_bar,
         "P": P,
         "eig(P)": eig_p,
@@ -248,169 +309,286 @@ def lyapunov_check(lams: Any, kappa: float, Q: Any = None) -> Report:
         "lambda_min(Q)/(2 lambda_max(P))": ratio,
         "kappa_max": kappa_max,
         "kappa_max (35')": kappa_max_derived,
-        "margin": min(kappa_max, kappa_max_derived) - kappa,
+        "margin": (kappa_max_derived if per_level else min(kappa_max, kappa_max_derived))
+        - kappa_n,
         "residual (36)": residual,
         "poles of A_lam": np.linalg.eigvals(a),
     }
     notes = [
-        "kappa is the growth bound |f| <= kappa*||x|| of (30), not gamma's exponent.",
+        "kappa is the growth bound |f| <= kappa*||x|| of the chain, not gamma's exponent.",
         "(35') is what the Lyapunov argument with ||B|| <= c0 + c1*||q|| needs.",
     ]
-    return Report(f"Tuning inequality (35) for lams = {np.array2string(lam, precision=4)}",
-                  checks, values, notes)
+    if per_level:
+        notes.append("kappa given per level: ||kappa||_2 enters c1; (35) as printed has one f.")
+    return Report(
+        f"Tuning inequality (35) for lams = {np.array2string(lam, precision=4)} (n = {m + 1})",
+        checks, values, notes,
+    )
 
 
-def _lams_from_factors(v: np.ndarray) -> np.ndarray:
-    """lams of (s + a)(s^2 + 2*zeta*w*s + w^2) for v = log(a, zeta, w)."""
-    a, zeta, w = np.exp(v)
-    return np.array([a * w * w, w * w + 2.0 * zeta * w * a, a + 2.0 * zeta * w])
+def lams_from_poles(v: Any, m: int) -> np.ndarray:
+    """lams of prod_j (s^2 + 2 zeta_j w_j s + w_j^2) * (s + a) for v = log(zeta_j, w_j, [a]).
+
+    The parametrisation :func:`design_lambdas` searches: m // 2 quadratic
+    factors (zeta > 0; zeta < 1 is a complex pair, zeta >= 1 two real poles)
+    and, for odd m, one real pole -a. Every Hurwitz polynomial of degree m
+    has such a factorisation, and every v gives a Hurwitz polynomial, so the
+    search is unconstrained.
+
+    Examples
+    --------
+    >>> lams_from_poles([0.0, 0.0, 0.0], 3)     # (s^2 + 2 s + 1)(s + 1) = (s + 1)^3
+    array([1., 3., 3.])
+    """
+    e = np.exp(np.asarray(v, dtype=float))
+    poly = np.array([1.0])
+    for j in range(m // 2):
+        zeta, w = e[2 * j], e[2 * j + 1]
+        poly = np.convolve(poly, [1.0, 2.0 * zeta * w, w * w])
+    if m % 2:
+        poly = np.convolve(poly, [1.0, e[-1]])
+    return poly[1:][::-1].copy()
 
 
-def _certified_kappa(lam: np.ndarray, q: np.ndarray) -> float:
-    """min of the kappa_max of (35) and (35') for a Hurwitz lam (else 0)."""
-    if not (np.all(lam > 0) and lam[2] * lam[1] > lam[0]) or not np.all(np.isfinite(lam)):
+def _pattern(sigma: float, omega: float, m: int) -> np.ndarray:
+    """log-parameters of poles -sigma +- i*omega*(j + 1/2)/k (and -sigma for odd m)."""
+    k = m // 2
+    v: list[float] = []
+    for j in range(k):
+        w = float(np.hypot(sigma, omega * (j + 0.5) / k))
+        v += [np.log(sigma / w), np.log(w)]
+    if m % 2:
+        v.append(np.log(sigma))
+    return np.array(v)
+
+
+def _certified(lam: np.ndarray, q: np.ndarray, printed: bool) -> float:
+    """The kappa that (35') (and (35) if ``printed``) certify for lam (0 if not Hurwitz)."""
+    if not np.all(np.isfinite(lam)) or not is_hurwitz(lam):
         return 0.0
     p = _lyap(companion(lam), q)
     if p is None:
         return 0.0
     ratio, _ = _ratio(p, q)
-    return ratio / max(1.0 + lam.max(), float(np.sqrt(1.0 + lam @ lam)))
+    growth = float(np.sqrt(1.0 + lam @ lam))
+    return ratio / (max(1.0 + lam.max(), growth) if printed else growth)
 
 
 def design_lambdas(
-    kappa: float,
+    kappa: Any,
     *,
+    n: int = 4,
     Q: Any = None,
     lam_max: float | None = None,
-    n_starts: int = 12,
+    n_starts: int = 2,
     seed: int = 0,
 ) -> np.ndarray:
-    """Hurwitz lams with the largest (35) margin kappa_max(lams) - kappa.
+    """Hurwitz lams of order n - 1 with the largest (35) margin kappa_max(lams) - kappa.
 
     *Objective.* Maximise the certified growth bound
 
-        kappa_cert(lam) = lambda_min(Q) / (2*lambda_max(P(lam)) * max(1 + lam_bar,
-                          sqrt(1 + ||lam||^2)))
+        kappa_cert(lam) = lambda_min(Q) / (2*lambda_max(P(lam)) * g(lam)),
+        g = max(1 + lam_bar, sqrt(1 + ||lam||^2))  (one kappa: (35) and (35'))
+        g = sqrt(1 + ||lam||^2)                    (one kappa_i per level: (35'))
 
-    i.e. the smaller of the kappa_max of (35) and of (35')
-    (:func:`lyapunov_check`), so the result passes both. The search runs over
-    all Hurwitz cubics, parametrised by their factorisation
-    s^3 + lam3 s^2 + lam2 s + lam1 = (s + a)(s^2 + 2 zeta w s + w^2) with
-    a, zeta, w > 0 (every Hurwitz cubic has one real root -a; the quadratic
-    factor covers a complex pair, zeta < 1, or two real roots, zeta >= 1).
-    Nelder-Mead in log(a, zeta, w) from ``n_starts`` seeded starts. The
-    objective has a finite maximiser: slow poles make P large, fast poles make
-    lam_bar large. For Q = I the supremum is about 0.0328, at lam close to
-    (0.84, 1.91, 1.61) (poles -0.66 and -0.48 +- 1.03j): (35) certifies no
-    kappa above that, for any lam and any Q.
+    so the result passes every check of :func:`lyapunov_check`.
 
-    *Why Q = I.* kappa_max scales with lambda_min(Q)/lambda_max(P(Q)), which is invariant
-    to scaling Q and is largest at Q = I: with P_I the solution for Q = I,
-    linearity of (36) and Q >= lambda_min(Q)*I give P(Q) >= lambda_min(Q)*P_I,
-    so lambda_max(P(Q)) >= lambda_min(Q)*lambda_max(P_I), i.e.
-    lambda_min(Q)/lambda_max(P(Q)) <= 1/lambda_max(P_I). Other Q only
-    shrink the certified kappa (tested with random Q).
+    *Search: poles, then Nelder-Mead.* The polynomial is parametrised by its
+    factors (:func:`lams_from_poles`: log(zeta_j, w_j) of m // 2 quadratics,
+    log(a) of a real pole for odd m; m = n - 1 parameters, unconstrained,
+    every point Hurwitz). A search over polynomial coefficients would have to
+    stay inside the Hurwitz region, which for m >= 4 is not convex and thin;
+    the pole parametrisation covers it exactly. The start is the best of a
+    10 x 10 scan of pole patterns -sigma +- i*omega*(j + 1/2)/k (the optima
+    found have nearly equal real parts and spread imaginary parts); from it,
+    ``n_starts`` Nelder-Mead runs (scipy, adaptive simplex, each restarted
+    from the previous result, which re-expands a collapsed simplex). Nelder-
+    Mead, not a gradient method, because kappa_cert is not differentiable
+    where lambda_max(P) is a double eigenvalue or where the two factors of g
+    cross, which is where optima tend to sit. Measured: 0.04 s (n = 3) to
+    0.4 s (n = 9), with the same optimum as 6 random restarts.
+
+    The objective has a finite maximiser for n >= 3: slow poles make P large,
+    fast poles make lam large. For Q = I the supremum is about 0.140, 0.0328,
+    0.0081, 0.0019, 4.2e-4, 9.1e-5, 2.0e-5 for n = 3..9 (a factor of about
+    4.4 per order; ``docs/notes.rst``); for n = 4 at lam = (0.844, 1.910,
+    1.613). For n = 2, kappa_cert = lam/(1 + lam) grows without bound in lam:
+    ``lam_max`` is required and is the answer.
+
+    *Why Q = I.* kappa_max scales with lambda_min(Q)/lambda_max(P(Q)), which
+    is invariant to scaling Q and is largest at Q = I: with P_I the solution
+    for Q = I, linearity of (36) and Q >= lambda_min(Q)*I give
+    P(Q) >= lambda_min(Q)*P_I, so lambda_min(Q)/lambda_max(P(Q)) <=
+    1/lambda_max(P_I). Other Q only shrink the certified kappa.
 
     Parameters
     ----------
-    kappa : float
-        Growth bound of f, >= 0.
-    Q : array_like (3, 3), optional
+    kappa : float or array_like (n - 1,)
+        Growth bound of the mismatched f (as for :func:`lyapunov_check`).
+    n : int, default 4
+        Order of the chain (>= 2); lams has n - 1 entries. 4 is Sec. 3.2.
+    Q : array_like (n-1, n-1), optional
         Right-hand side of (36); default I.
     lam_max : float, optional
         Upper limit on every lam_i (actuator and noise considerations); the
         search then penalises larger coefficients.
-    n_starts : int, default 12
-        Number of Nelder-Mead starts.
+    n_starts : int, default 2
+        Number of chained Nelder-Mead runs.
     seed : int, default 0
-        Seed of the start points (the result is deterministic).
+        Unused by the deterministic search; kept for compatibility.
 
     Returns
     -------
-    ndarray, shape (3,)
-        (lam1, lam2, lam3).
+    ndarray, shape (n - 1,)
+        (lam_1, ..., lam_(n-1)).
 
     Raises
     ------
     ValueError
-        If no lams found satisfies (35) and (35') for ``kappa``; the message
-        gives the largest certified kappa found.
+        If n < 2, kappa is invalid, or no lams found satisfies the checks for
+        ``kappa``; the message gives the largest certified kappa found.
+
+    Examples
+    --------
+    >>> lams = design_lambdas(0.02)
+    >>> np.round(lams, 3)
+    array([0.844, 1.91 , 1.613])
+    >>> design_lambdas(0.001, n=6).shape
+    (5,)
     """
-    kappa = nonnegative("kappa", kappa)
-    q = _q_matrix(Q)
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+        raise ValueError(f"parameter 'n' must be an integer >= 2 (the chain's order), got {n!r}")
+    m = int(n) - 1
+    kappa_n, per_level = level_norm("kappa", kappa, m)
+    q = _q_matrix(Q, m)
     cap = None if lam_max is None else positive("lam_max", lam_max)
     if int(n_starts) < 1:
         raise ValueError(f"parameter 'n_starts' must be >= 1, got {n_starts!r}")
-
-    def objective(v: np.ndarray) -> float:
-        lam = _lams_from_factors(v)
-        if cap is not None and lam.max() > cap:
-            return float(lam.max() - cap)  # infeasible: worse than any feasible lam
-        return -_certified_kappa(lam, q)
-
-    rng = np.random.default_rng(seed)
-    starts = np.vstack([np.log([0.6, 0.45, 1.1]), rng.normal(0.0, 1.0, (int(n_starts) - 1, 3))])
-    best_v, best_f = starts[0], np.inf
-    for start in starts:
-        res = scipy.optimize.minimize(
-            objective, start, method="Nelder-Mead",
-            options={"xatol": 1e-9, "fatol": 1e-13, "maxiter": 4000},
-        )
-        if res.fun < best_f:
-            best_v, best_f = res.x, res.fun
-    lam = _lams_from_factors(best_v)
-    achieved = _certified_kappa(lam, q)
+    printed = not per_level
+    if m == 1:
+        if cap is None:
+            raise ValueError(
+                "for n = 2 the certified kappa lam/(1 + lam) grows without bound in lam: give "
+                "'lam_max'"
+            )
+        lam = np.array([cap])
+    else:
+        lam = _search(q, m, printed, cap, int(n_starts))
+    achieved = _certified(lam, q, printed)
     feasible = cap is None or lam.max() <= cap
-    if not feasible or achieved <= kappa:
+    if not feasible or achieved <= kappa_n:
         raise ValueError(
-            f"(35) cannot be met: kappa = {kappa:.6g} exceeds the largest certified "
-            f"kappa_max = {achieved:.6g} found (lam = {np.array2string(lam, precision=4)}"
+            f"(35) cannot be met: kappa = {kappa_n:.6g} exceeds the largest certified "
+            f"kappa_max = {achieved:.6g} found for n = {m + 1} (lam = "
+            f"{np.array2string(lam, precision=4)}"
             + (f", lam_max = {cap:g}" if cap is not None else "")
             + ")"
         )
     return lam
 
 
+def _search(q: np.ndarray, m: int, printed: bool, cap: float | None, runs: int) -> np.ndarray:
+    """Pattern scan, then chained Nelder-Mead in the pole parametrisation."""
+
+    q_low = float(np.linalg.eigvalsh(q)[0])
+    mq = -q
+
+    def objective(v: np.ndarray) -> float:
+        # every v is Hurwitz by construction, so the Routh test and the residual
+        # check of _certified are left to the final candidate
+        lam = lams_from_poles(v, m)
+        if cap is not None and lam.max() > cap:
+            return float(lam.max() - cap)  # infeasible: worse than any feasible lam
+        a = companion(lam)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            p = scipy.linalg.solve_continuous_lyapunov(a.T, mq)
+        top = float(np.linalg.eigvalsh(0.5 * (p + p.T))[-1])
+        if not np.isfinite(top) or top <= 0:
+            return 0.0
+        growth = float(np.sqrt(1.0 + lam @ lam))
+        g = max(1.0 + float(lam.max()), growth) if printed else growth
+        return -q_low / (2.0 * top * g)
+
+    best_v, best_f = None, np.inf
+    for sigma in np.geomspace(0.05, 2.0, 10):
+        for omega in np.geomspace(0.2, 6.0, 10):
+            v = _pattern(float(sigma), float(omega), m)
+            val = objective(v)
+            if val < best_f:
+                best_v, best_f = v, val
+    assert best_v is not None
+    v = best_v
+    for _ in range(runs):
+        res = scipy.optimize.minimize(
+            objective, v, method="Nelder-Mead",
+            options={"xatol": 1e-10, "fatol": 1e-17, "maxfev": 600 * m, "adaptive": True},
+        )
+        if res.fun <= best_f:
+            v, best_f = res.x, res.fun
+    return lams_from_poles(v, m)
+
+
 def perturbation_bounds(
-    lams: Any, kappa: float, d1_bar: float, sigma_bar: float
+    lams: Any, kappa: Any, d_bar: Any, sigma_bar: float
 ) -> tuple[float, float]:
-    """(c0, c1) with ||B(q, t)|| <= c0 + c1*||q|| for the reduced system (34).
+    """(c0, c1) with ||B(q, t)|| <= c0 + c1*||q|| for the reduced system (34), any order.
 
-    With |sigma| <= sigma_bar, x4 = sigma - lam.q, so
+    With |sigma| <= sigma_bar, x_n = sigma - lam.q, so
     x = (q, -lam.q) + (0, sigma) and ||x|| <= sqrt(1 + ||lam||^2)*||q|| +
-    sigma_bar. B = (0, f(x) + d1, sigma) gives
-    ||B|| <= |f + d1| + |sigma| <= kappa*||x|| + d1_bar + sigma_bar, hence::
+    sigma_bar. B = (f_1 + d_1, ..., f_(n-1) + d_(n-1) + sigma) gives
+    ||B|| <= ||f|| + ||d|| + |sigma| <= ||kappa||*||x|| + ||d_bar|| + sigma_bar,
+    hence::
 
-        c0 = d1_bar + (1 + kappa)*sigma_bar      (d1, sigma, and f's share of sigma)
-        c1 = kappa*sqrt(1 + ||lam||^2)           (f's share of q, through x4 too)
+        c0 = ||d_bar|| + (1 + ||kappa||)*sigma_bar   (d, sigma, and f's share of sigma)
+        c1 = ||kappa||*sqrt(1 + ||lam||^2)           (f's share of q, through x_n too)
+
+    For (30) (n = 4, f and d1 at level 2), ||d_bar|| = d1_bar and ||kappa|| = kappa.
+
+    Parameters
+    ----------
+    lams : array_like (n - 1,)
+    kappa : float or array_like (n - 1,)
+        Growth bound(s) of the mismatched f_1..f_(n-1).
+    d_bar : float or array_like (n - 1,)
+        Bound(s) of the mismatched d_1..d_(n-1) (for (30): d1_bar).
+    sigma_bar : float
+        Bound on |sigma|.
 
     Returns
     -------
     (c0, c1) : tuple of float
+
+    Examples
+    --------
+    >>> c0, c1 = perturbation_bounds([1.0, 3.0, 3.0], 0.01, 0.02, 0.001)
+    >>> round(c0, 8), round(c1, 8)                 # c1 = 0.01*sqrt(20)
+    (0.02101, 0.04472136)
     """
     lam = _lams(lams)
-    kappa = nonnegative("kappa", kappa)
-    d1_bar = nonnegative("d1_bar", d1_bar)
+    m = lam.size
+    kappa_n, _ = level_norm("kappa", kappa, m)
+    d_n, _ = level_norm("d_bar (d1_bar of (30))", d_bar, m)
     sigma_bar = nonnegative("sigma_bar", sigma_bar)
-    c0 = d1_bar + (1.0 + kappa) * sigma_bar
-    c1 = kappa * float(np.sqrt(1.0 + lam @ lam))
+    c0 = d_n + (1.0 + kappa_n) * sigma_bar
+    c1 = kappa_n * float(np.sqrt(1.0 + lam @ lam))
     return c0, c1
 
 
 def reduced_ultimate_bound(
     lams: Any,
-    kappa: float,
-    d1_bar: float,
+    kappa: Any,
+    d_bar: Any,
     sigma_bar: float,
     *,
     Q: Any = None,
     theta: float = 1.0,
 ) -> float:
-    """Ultimate bound on ||q||, q = (x1, x2, x3), once |sigma| <= sigma_bar.
+    """Ultimate bound on ||q||, q = (x_1, ..., x_(n-1)), once |sigma| <= sigma_bar.
 
     The bound that Note 1 of the paper omits (NOTES.md item 9), by the
     nonvanishing-perturbation argument (Khalil, Nonlinear Systems, 3rd ed.,
-    Lemma 9.2).
+    Lemma 9.2), for a chain of any order.
 
     *Derivation.* Take V = q^T P q with P from (36). Along (34), dq = A_lam q + B with
     ||B|| <= c0 + c1*||q|| (:func:`perturbation_bounds`)::
@@ -436,17 +614,17 @@ def reduced_ultimate_bound(
 
     Parameters
     ----------
-    lams : array_like, shape (3,)
-        Hurwitz (lam1, lam2, lam3).
-    kappa : float
-        Growth bound of f.
-    d1_bar : float
-        Bound on |d1|.
+    lams : array_like, shape (n - 1,)
+        Hurwitz (lam_1, ..., lam_(n-1)).
+    kappa : float or array_like (n - 1,)
+        Growth bound(s) of the mismatched f.
+    d_bar : float or array_like (n - 1,)
+        Bound(s) of the mismatched d (for (30): d1_bar).
     sigma_bar : float
         Ultimate bound on |sigma| (e.g. :func:`~robustpi.tuning.guaranteed_bound`
         for any admissible disturbance, or the (16) root for slowly varying
         ones, see :func:`robustpi.paper.cascade.run`).
-    Q : array_like (3, 3), optional
+    Q : array_like (n-1, n-1), optional
         Right-hand side of (36), default I.
     theta : float, default 1
         In (0, 1].
@@ -461,13 +639,18 @@ def reduced_ultimate_bound(
     ValueError
         If c1 >= lambda_min(Q)/(2 lambda_max(P)) (no bound from this
         argument), naming the inequality and by how much.
+
+    Examples
+    --------
+    >>> round(reduced_ultimate_bound([0.844, 1.910, 1.613], 0.02, 0.02, 0.005), 3)
+    2.09
     """
     lam = hurwitz_check(lams)
     theta = positive("theta", theta)
     if theta > 1:
         raise ValueError(f"parameter 'theta' must be in (0, 1], got {theta:g}")
-    c0, c1 = perturbation_bounds(lam, kappa, d1_bar, sigma_bar)
-    q = _q_matrix(Q)
+    c0, c1 = perturbation_bounds(lam, kappa, d_bar, sigma_bar)
+    q = _q_matrix(Q, lam.size)
     P = solve_lyapunov(lam, q)
     eig_p = np.linalg.eigvalsh(P)
     lq = float(np.linalg.eigvalsh(q)[0])
@@ -479,93 +662,3 @@ def reduced_ultimate_bound(
             f"(fails by {-a / (2 * eig_p[-1]):.4g})"
         )
     return float(2.0 * eig_p[-1] * c0 * np.sqrt(eig_p[-1] / eig_p[0]) / (theta * a))
-
-
-@dataclass(frozen=True)
-class CascadeRho:
-    """rho_l(x) = rho0 + rho1*||x|| and the lumped bound r_bar of (31).
-
-    With this rho_l, the lumped perturbation p of (31) satisfies
-    |p| <= r_bar, so the conditions (14) are checked with this r_bar
-    (:func:`robustpi.tuning.check_conditions`). Calling the object evaluates
-    rho_l on x of shape (4,) or (4, N).
-    """
-
-    rho0: float
-    rho1: float
-    rbar: float
-    form: str = "cancel"
-
-    def __call__(self, x: Any) -> np.ndarray:
-        """rho_l(x) = rho0 + rho1*||x||, along axis 0."""
-        x = np.asarray(x, dtype=float)
-        return self.rho0 + self.rho1 * np.sqrt(np.sum(x * x, axis=0))
-
-
-def cascade_rho(
-    lams: Any,
-    kappa: float,
-    d1_bar: float,
-    d2_bar: float,
-    *,
-    rbar: float = 0.5,
-    form: str = "cancel",
-    rho0_min: float = 0.0,
-) -> CascadeRho:
-    """The gain rho_l(x) of (31)-(32) for plant (30), and its r_bar.
-
-    From (30), sigma_dot = u + d2 + lam1 x2 + lam2 (x3 + f + d1) + lam3 x4
-    (NOTES.md item 6). Write K_lam x = lam1 x2 + lam2 x3 + lam3 x4.
-
-    ``form="cancel"``: the controller adds -K_lam x, so
-    sigma_dot = u' + lam2 f + lam2 d1 + d2 with
-    |lam2 f + lam2 d1 + d2| <= (d2_bar + lam2 d1_bar) + lam2 kappa ||x||.
-    Choosing::
-
-        rho_l(x) = (d2_bar + lam2*d1_bar + lam2*kappa*||x||) / r_bar
-
-    gives sigma_dot = rho_l (u'/rho_l + p) with |p| <= r_bar: the paper's
-    rho_l = k(...), r_bar = 1/k with k = 1/r_bar, corrected (d0 = d2 +
-    lam2 d1 and lam2*kappa; the printed "d1_bar + lam2 d2_bar" and
-    "lam2 kappa1 + kappa2" are typos).
-
-    ``form="printed"``: (32) as printed, without the cancellation. Then
-    K_lam x is part of the perturbation and |K_lam x| <= ||lam|| ||x||, so
-    rho1 gains ||lam||/r_bar: rho_l dominates K_lam x, as (23) dominates
-    lam*x2 with lam*|x2|.
-
-    Parameters
-    ----------
-    lams : array_like (3,)
-    kappa, d1_bar, d2_bar : float
-        Bounds of (30), >= 0.
-    rbar : float, default 0.5
-        The r_bar to use in (14) (the paper's 1/k, k > 1).
-    form : {"cancel", "printed"}
-    rho0_min : float, default 0
-        Lower limit on rho0 = rho_l(0); needed when d1_bar = d2_bar = 0.
-
-    Raises
-    ------
-    ValueError
-        If rho_l(0) would be 0 (the time scaling of (31) degenerates at the
-        origin), or a parameter is invalid.
-    """
-    lam = _lams(lams)
-    kappa = nonnegative("kappa", kappa)
-    d1_bar = nonnegative("d1_bar", d1_bar)
-    d2_bar = nonnegative("d2_bar", d2_bar)
-    rbar = positive("rbar", rbar)
-    rho0_min = nonnegative("rho0_min", rho0_min)
-    if form not in CASCADE_FORMS:
-        raise ValueError(f"parameter 'form' must be one of {CASCADE_FORMS}, got {form!r}")
-    rho0 = max((d2_bar + lam[1] * d1_bar) / rbar, rho0_min)
-    if rho0 <= 0:
-        raise ValueError(
-            "rho_l(0) = (d2_bar + lam2*d1_bar)/r_bar = 0: give rho0_min > 0 so that "
-            "rho_l stays positive"
-        )
-    rho1 = lam[1] * kappa / rbar
-    if form == "printed":
-        rho1 += float(np.linalg.norm(lam)) / rbar
-    return CascadeRho(finite("rho0", rho0), finite("rho1", rho1), rbar, form)
