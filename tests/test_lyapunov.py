@@ -164,7 +164,7 @@ def test_routh_hurwitz_errors_name_the_condition():
     with pytest.raises(ValueError, match=r"lam3\*lam2 > lam1 fails by 0\.5"):
         tn.lyapunov_check([2.5, 1.0, 2.0], 0.01)
     with pytest.raises(ValueError, match="lams"):
-        tn.companion([1.0, 2.0])
+        tn.companion([[1.0, 2.0]])  # companion takes any length (issue 13), not a 2-d array
     with pytest.raises(ValueError, match="lams"):
         tn.lyapunov_check([1.0, np.nan, 2.0], 0.01)
     with pytest.raises(ValueError, match="kappa"):
