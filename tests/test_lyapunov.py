@@ -233,3 +233,170 @@ def test_cascade_rho_bad_input():
         tn.cascade_rho([1.0, 3.0, 3.0], 0.01, 0.1, 0.1, form="other")
     with pytest.raises(ValueError, match="rbar"):
         tn.cascade_rho([1.0, 3.0, 3.0], 0.01, 0.1, 0.1, rbar=0.0)
+
+
+# -- any order (issue 13) --------------------------------------------------------
+
+import time  # noqa: E402
+
+import control as ct  # noqa: E402
+import scipy.linalg  # noqa: E402
+
+from robustpi.controllers.surfaces import is_hurwitz  # noqa: E402
+
+
+@st.composite
+def hurwitz_of_order(draw, m_min=2, m_max=8):
+    """Hurwitz lams of order m in [m_min, m_max] from random poles (tn.lams_from_poles)."""
+    m = draw(st.integers(m_min, m_max))
+    v = [draw(st.floats(-1.2, 0.8)) for _ in range(m)]
+    return tn.lams_from_poles(np.array(v), m)
+
+
+def scipy_kappa_max(lams, Q=None):
+    """(35) and (35') kappa_max with P from scipy's LU solve of the Kronecker form of (36)."""
+    A = tn.companion(lams)
+    m = A.shape[0]
+    q = np.eye(m) if Q is None else Q
+    eye = np.eye(m)
+    M = np.kron(A.T, eye) + np.kron(eye, A.T)
+    P = scipy.linalg.solve(M, -q.reshape(-1, order="F")).reshape(m, m, order="F")
+    P = 0.5 * (P + P.T)
+    ratio = scipy.linalg.eigvalsh(q)[0] / (2 * scipy.linalg.eigvalsh(P)[-1])
+    return P, ratio / (1 + lams.max()), ratio / np.sqrt(1 + lams @ lams)
+
+
+@settings(max_examples=40, deadline=None)
+@given(hurwitz_of_order())
+def test_any_order_P_solves_36_and_kappa_max_matches_scipy(lams):
+    m = lams.size
+    P = tn.solve_lyapunov(lams)
+    A = tn.companion(lams)
+    assert A.shape == (m, m)
+    # characteristic polynomial s^m + lam_m s^(m-1) + ... + lam_1 (roots may be multiple)
+    np.testing.assert_allclose(np.poly(A), np.r_[1.0, lams[::-1]], rtol=1e-8,
+                               atol=1e-10 * (1 + np.abs(lams).max()))
+    assert np.linalg.norm(P @ A + A.T @ P + np.eye(m)) / np.linalg.norm(np.eye(m)) < 1e-10
+    P_ref, k35, k35d = scipy_kappa_max(lams)
+    rep = tn.lyapunov_check(lams, 0.0)
+    assert rep["residual (36)"] < 1e-10 and rep["order n"] == m + 1
+    assert rep["kappa_max"] == pytest.approx(k35, rel=1e-9)
+    assert rep["kappa_max (35')"] == pytest.approx(k35d, rel=1e-9)
+    np.testing.assert_allclose(P, P_ref, rtol=1e-8, atol=1e-10 * np.abs(P_ref).max())
+
+
+def test_lyapunov_check_and_design_lambdas_are_fast_for_every_order():
+    for m in range(2, 9):
+        t0 = time.process_time()
+        lams = tn.design_lambdas(0.0, n=m + 1)
+        t_design = time.process_time() - t0
+        t0 = time.process_time()
+        tn.lyapunov_check(lams, 0.0)
+        t_check = time.process_time() - t0
+        assert t_design < 1.0 and t_check < 0.1, (m, t_design, t_check)
+
+
+def test_certified_kappa_by_order_and_design_optimality():
+    """The supremum of (35)/(35') over lam (Q = I) falls by about 4.4 per order."""
+    sups = []
+    rng = np.random.default_rng(7)
+    for m in range(2, 9):
+        lams = tn.design_lambdas(0.0, n=m + 1)
+        rep = tn.lyapunov_check(lams, 0.0)
+        best = min(rep["kappa_max"], rep["kappa_max (35')"])
+        sups.append(best)
+        # no nearby lam certifies more (a local maximum)
+        for _ in range(30):
+            other = lams * np.exp(rng.normal(0.0, 0.01, m))
+            if is_hurwitz(other):
+                r = tn.lyapunov_check(other, 0.0)
+                assert min(r["kappa_max"], r["kappa_max (35')"]) <= best * (1 + 1e-9)
+    ratios = np.array(sups[:-1]) / np.array(sups[1:])
+    assert np.all(ratios > 3.5) and np.all(ratios < 5.5), ratios
+    assert sups[1] == pytest.approx(0.0328, abs=1e-4)  # n = 4, Sec. 3.2
+    # n = 2: lam/(1 + lam) has no maximiser; lam_max is the answer
+    assert tn.design_lambdas(0.3, n=2, lam_max=2.0)[0] == 2.0
+    with pytest.raises(ValueError, match="lam_max"):
+        tn.design_lambdas(0.3, n=2)
+
+
+@settings(max_examples=60, deadline=None)
+@given(hurwitz_of_order(1, 8))
+def test_printed_1_plus_lam_bar_step_holds_iff_small_norm(lams):
+    """(1 + lam_bar) >= sqrt(1 + ||lam||^2) iff ||lam||^2 <= 2 lam_bar + lam_bar^2,
+    which lam_bar <= 2/(n - 2) guarantees (n = m + 1 >= 3)."""
+    m = lams.size
+    lb = lams.max()
+    step = 1 + lb >= np.sqrt(1 + lams @ lams)
+    assert step == (lams @ lams <= 2 * lb + lb * lb + 1e-12 * (1 + lb * lb))
+    if m == 1 or lb <= 2.0 / (m - 1):
+        assert step
+    rep = tn.lyapunov_check(lams, 0.0)
+    assert (rep["kappa_max"] <= rep["kappa_max (35')"] * (1 + 1e-12)) == step or np.isclose(
+        rep["kappa_max"], rep["kappa_max (35')"], rtol=1e-12)
+
+
+def test_printed_step_fails_for_n3_example():
+    lams = np.array([3.0, 3.0])  # lam_bar = 3 > 2: 4 < sqrt(19)
+    rep = tn.lyapunov_check(lams, 0.0)
+    assert rep["kappa_max"] > rep["kappa_max (35')"]
+
+
+def _reduced_block(lams):
+    """q' = A_lam q + c*kappa*||x||*phi(w.x/||x||) with x = (q, -lam.q): admissible f of the chain.
+
+    Params (sampled): kappa, c1..cm (unit level weights), w1..w(m+1) (unit), s (shape: 0 is
+    the linear f = kappa*c*(w.x), 1 is kappa*c*||x||*tanh(3 w.x/||x||)).
+    """
+    m = lams.size
+    A = tn.companion(lams)
+    keys = [f"c{i}" for i in range(m)] + [f"w{i}" for i in range(m + 1)] + ["kappa", "s"]
+
+    def upd(t, q, u, p):
+        q = np.asarray(q, dtype=float)
+        x = np.concatenate([q, -(lams @ q)[None]], axis=0)
+        norm = np.sqrt(np.sum(x * x, axis=0))
+        wx = sum(p[f"w{i}"] * x[i] for i in range(m + 1))
+        shape = (1 - p["s"]) * wx + p["s"] * norm * np.tanh(3 * wx / np.maximum(norm, 1e-300))
+        f = p["kappa"] * shape
+        return np.tensordot(A, q, axes=1) + np.stack([p[f"c{i}"] * f for i in range(m)])
+
+    return ct.NonlinearIOSystem(upd, None, states=m, inputs=0, outputs=m,
+                                params={k: 0.0 for k in keys}, name="reduced")
+
+
+def _admissible_samples(m, N, rng):
+    c = rng.normal(size=(m, N))
+    c /= np.linalg.norm(c, axis=0)
+    w = rng.normal(size=(m + 1, N))
+    w /= np.linalg.norm(w, axis=0)
+    out = {f"c{i}": c[i] for i in range(m)} | {f"w{i}": w[i] for i in range(m + 1)}
+    out["s"] = (rng.uniform(size=N) < 0.5).astype(float)
+    return out
+
+
+@settings(max_examples=10, deadline=None)
+@given(hurwitz_of_order(2, 8), st.integers(0, 2**31 - 1))
+def test_certified_kappa_never_exceeds_the_simulated_one(lams, seed):
+    """At kappa = kappa_cert every admissible f (here 32 random, at any mix of levels, linear
+    or saturating) keeps V = q'Pq nonincreasing, hence ||q(t)|| <= sqrt(cond P)*||q(0)||, so
+    the certified kappa is never above the largest kappa for which the simulated q stays
+    bounded (all 32 f run at once through rp.ensemble.simulate)."""
+    m = lams.size
+    rng = np.random.default_rng(seed)
+    rep = tn.lyapunov_check(lams, 0.0)
+    kappa_cert = rep["kappa_max (35')"]  # f at several levels: (35') only
+    eig = rep["eig(P)"]
+    slow = np.min(np.abs(np.real(np.linalg.eigvals(tn.companion(lams)))))
+    T = min(6.0 / slow, 100.0)
+    N = 32
+    samples = _admissible_samples(m, N, rng)
+    q0 = rng.normal(size=(m, N))
+    q0 /= np.linalg.norm(q0, axis=0)
+    t = np.linspace(0, T, 200)
+    cap = np.sqrt(eig[-1] / eig[0]) * (1 + 1e-6)
+    resp = rp.ensemble.simulate(_reduced_block(lams), t,
+                                samples | {"kappa": np.full(N, kappa_cert)},
+                                initial_state=q0, method="RK45", rtol=1e-8, atol=1e-11)
+    qn = np.linalg.norm(np.asarray(resp.states), axis=0)
+    assert np.all(qn <= cap), float(qn.max() / cap)

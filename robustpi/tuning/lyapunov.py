@@ -197,7 +197,12 @@ def _ratio(P: np.ndarray, q: np.ndarray) -> tuple[float, np.ndarray]:
 
 
 def level_norm(name: str, value: Any, m: int) -> tuple[float, bool]:
-    """(||value||_2, is_vector) for a scalar bound or one bound per mismatched level 1..m.
+    """(||value||_2, several) for a scalar bound or one bound per mismatched level 1..m.
+
+    ``several`` is True when more than one level has a nonzero bound: then
+    the printed (35), derived for the single f of (30), does not apply, and
+    only (35') is checked. A vector with one nonzero level is the paper's
+    case at that level.
 
     Raises
     ------
@@ -215,7 +220,7 @@ def level_norm(name: str, value: Any, m: int) -> tuple[float, bool]:
         )
     if np.any(arr < 0):
         raise ValueError(f"parameter '{name}' must be nonnegative, got {arr}")
-    return float(np.linalg.norm(arr)), True
+    return float(np.linalg.norm(arr)), int(np.count_nonzero(arr)) > 1
 
 
 def lyapunov_check(lams: Any, kappa: Any, Q: Any = None) -> Report:
@@ -230,7 +235,8 @@ def lyapunov_check(lams: Any, kappa: Any, Q: Any = None) -> Report:
 
     (35)   kappa <= kappa_max = lambda_min(Q) / (2*lambda_max(P)*(1 + lam_bar)),
            lam_bar = max(lam_i), as printed -- checked when kappa is one number
-           (the paper's single f); with one kappa_i per level only (35').
+           or only one level has kappa_i > 0 (the paper's single f); with
+           f at several levels only (35').
 
     The two differ by the factor (1 + lam_bar) against sqrt(1 + ||lam||^2).
     The printed factor is the larger (more conservative) one when
@@ -319,7 +325,7 @@ def lyapunov_check(lams: Any, kappa: Any, Q: Any = None) -> Report:
         "(35') is what the Lyapunov argument with ||B|| <= c0 + c1*||q|| needs.",
     ]
     if per_level:
-        notes.append("kappa given per level: ||kappa||_2 enters c1; (35) as printed has one f.")
+        notes.append("f at several levels: ||kappa||_2 enters c1; (35) as printed has one f.")
     return Report(
         f"Tuning inequality (35) for lams = {np.array2string(lam, precision=4)} (n = {m + 1})",
         checks, values, notes,
@@ -388,8 +394,8 @@ def design_lambdas(
     *Objective.* Maximise the certified growth bound
 
         kappa_cert(lam) = lambda_min(Q) / (2*lambda_max(P(lam)) * g(lam)),
-        g = max(1 + lam_bar, sqrt(1 + ||lam||^2))  (one kappa: (35) and (35'))
-        g = sqrt(1 + ||lam||^2)                    (one kappa_i per level: (35'))
+        g = max(1 + lam_bar, sqrt(1 + ||lam||^2))  (one f: (35) and (35'))
+        g = sqrt(1 + ||lam||^2)                    (f at several levels: (35'))
 
     so the result passes every check of :func:`lyapunov_check`.
 
