@@ -119,3 +119,22 @@ def test_chain_rho_scales_with_b_low_and_the_cancellation_residual():
     assert unc.rho0 == pytest.approx(one.rho0 / 0.8)
     # the cancellation leaves (1 - b) K_lam x: max|1 - b| = 0.2 times ||lam||
     assert unc.rho1 == pytest.approx((3.0 * 0.02 + 0.2 * np.linalg.norm(lams)) / (0.8 * 0.5))
+
+
+def test_state_dependent_b_identity():
+    """docs/notes.rst: w = y/b - z/k obeys w' = S_M2[z] + rho/b + y*(1/b)' for b = b(y)."""
+    gain = rp.plants.StateGain(lambda x, p: 1.0 + 0.2 * np.sin(5 * x[0]), low=0.8, high=1.2)
+    gains = tn.design_first_order(0.4, 0.005, b=gain)
+    plant = rp.plants.first_order(_rho1, b=gain)
+    ctrl = rp.controllers.robust_pi(gains)
+    rng = np.random.default_rng(3)
+    y, z, t = rng.normal(scale=0.3, size=(1, 200)), rng.normal(size=(1, 200)), 0.7
+    u = ctrl.outfcn(t, z, y, ctrl.params)
+    dy = plant.updfcn(t, y, u, plant.params)[0]
+    dz = ctrl.updfcn(t, z, y, ctrl.params)[0]
+    b = 1.0 + 0.2 * np.sin(5 * y[0])
+    db = 1.0 * 5 * 0.2 * np.cos(5 * y[0]) * dy
+    k = gains.kd / gains.kp
+    dw = dy / b - y[0] * db / b**2 - dz / k
+    rhs = rp.sat(z[0], gains.M2) + _rho1(y[0], t, {}) / b + y[0] * (-db / b**2)
+    np.testing.assert_allclose(dw, rhs, rtol=1e-10, atol=1e-12)
