@@ -249,7 +249,7 @@ from robustpi.controllers.surfaces import is_hurwitz  # noqa: E402
 def hurwitz_of_order(draw, m_min=2, m_max=8):
     """Hurwitz lams of order m in [m_min, m_max] from random poles (tn.lams_from_poles)."""
     m = draw(st.integers(m_min, m_max))
-    v = [draw(st.floats(-1.2, 0.8)) for _ in range(m)]
+    v = [draw(st.floats(-1.5, 1.0)) for _ in range(m)]
     return tn.lams_from_poles(np.array(v), m)
 
 
@@ -276,7 +276,9 @@ def test_any_order_P_solves_36_and_kappa_max_matches_scipy(lams):
     # characteristic polynomial s^m + lam_m s^(m-1) + ... + lam_1 (roots may be multiple)
     np.testing.assert_allclose(np.poly(A), np.r_[1.0, lams[::-1]], rtol=1e-8,
                                atol=1e-10 * (1 + np.abs(lams).max()))
-    assert np.linalg.norm(P @ A + A.T @ P + np.eye(m)) / np.linalg.norm(np.eye(m)) < 1e-10
+    # P solves (36) to 1e-10, relative to the size of its terms (the backward error)
+    scale = 2 * np.linalg.norm(A) * np.linalg.norm(P) + np.linalg.norm(np.eye(m))
+    assert np.linalg.norm(P @ A + A.T @ P + np.eye(m)) / scale < 1e-10
     P_ref, k35, k35d = scipy_kappa_max(lams)
     rep = tn.lyapunov_check(lams, 0.0)
     assert rep["residual (36)"] < 1e-10 and rep["order n"] == m + 1

@@ -1,7 +1,7 @@
 """Builder shared by every robust PI controller block.
 
-The controllers of the paper (``robust_pi``, ``sliding_pi``, ``cascade_pi``)
-differ only in their controlled variable (a
+The controllers of the paper (``robust_pi``, and ``chain_pi`` with its cases
+``sliding_pi`` and ``cascade_pi``) differ only in their controlled variable (a
 :class:`~robustpi.controllers.surfaces.Surface`) and in the state-dependent
 gains of the proportional and integral paths; the law itself is
 :mod:`robustpi.laws`, and the block is assembled by

@@ -47,6 +47,23 @@ def hurwitz_constraint(sys: ct.NonlinearIOSystem, keys: tuple[str, ...]) -> None
     (:func:`~robustpi.controllers.surfaces.is_hurwitz`), vectorised over
     (N,) sample arrays, so the simulation front door can refuse a sampled
     or overridden lam that is not Hurwitz.
+
+    Parameters
+    ----------
+    sys : control.NonlinearIOSystem
+        The controller block (``sys.param_constraints`` gets one entry).
+    keys : tuple of str
+        Namespaced param names of lam_1, ..., lam_(n-1), in order.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> g = rp.RobustPIGains(2, 0.4, 50, 2, 1.2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    >>> ctrl = rp.controllers.chain_pi(g, [1.0, 3.0, 3.0], (1.0, 0.1))
+    >>> keys, test, text = ctrl.param_constraints[0]
+    >>> test({"ctrl.lam1": np.array([1.0, 2.5]), "ctrl.lam2": np.array([3.0, 1.0]),
+    ...       "ctrl.lam3": np.array([3.0, 2.0])})
+    array([ True, False])
     """
     m = len(keys)
     if m == 1:
@@ -102,6 +119,17 @@ def chain_block(
         :func:`~robustpi.controllers._pi_block.pi_block`).
     name : str
         Block name and params namespace.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Inputs x1..xn (and the reference names), output ``u``, state ``z``;
+        attributes ``lams`` and ``order``.
+
+    Raises
+    ------
+    ValueError
+        If ``gains`` is not a RobustPIGains or a lam_i is not > 0.
     """
     if not isinstance(gains, RobustPIGains):
         raise ValueError(f"parameter 'gains' must be a RobustPIGains, got {gains!r}")

@@ -82,13 +82,24 @@ def reference_names(n: int) -> tuple[str, ...]:
     """Names of r and its first ``n`` derivatives: ``r``, ``dr``, ``ddr``, ``d3r``, ...
 
     :func:`robustpi.reference.reference` outputs the first three.
+
+    Examples
+    --------
+    >>> reference_names(3)
+    ('r', 'dr', 'ddr', 'd3r')
     """
     base = ("r", "dr", "ddr")
     return tuple(base[k] if k < 3 else f"d{k}r" for k in range(int(n) + 1))
 
 
 def chain_states(n: int) -> tuple[str, ...]:
-    """State (and input) names ``x1..xn`` of the chain of integrators of order n >= 2."""
+    """State (and input) names ``x1..xn`` of the chain of integrators of order n >= 2.
+
+    Examples
+    --------
+    >>> chain_states(3)
+    ('x1', 'x2', 'x3')
+    """
     return tuple(f"x{i}" for i in range(1, int(n) + 1))
 
 
@@ -232,6 +243,19 @@ def chain_variable(
     -------
     Surface
         Inputs x1..xn (then the reference names), sigma, feedforward, params.
+
+    Raises
+    ------
+    ValueError
+        If lams is empty, not 1-d, not finite, or a lam_i is not > 0.
+
+    Examples
+    --------
+    >>> s = chain_variable([2.0, 3.0])
+    >>> s.inputs, s.value({"x1": 1.0, "x2": 1.0, "x3": 1.0}, s.params)
+    (('x1', 'x2', 'x3'), 6.0)
+    >>> s.feedforward({"x1": 1.0, "x2": 1.0, "x3": 1.0}, s.params)   # -K_lam x
+    -5.0
     """
     lam = real_array("lams", lams)
     if lam.ndim != 1 or lam.size < 1:

@@ -114,6 +114,16 @@ def chain_block(
         State and output names; default ``y`` for n = 1, ``x1..xn`` otherwise.
     name : str
         Block name and params namespace.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        As :func:`chain`.
+
+    Raises
+    ------
+    ValueError
+        If n < 1, the gain is invalid or ``values`` contains ``gain_key``.
     """
     n = _order(n)
     f, d, g = dict(f or {}), dict(d or {}), dict(g or {})

@@ -98,11 +98,27 @@ GainLike = float | UncertainReal | StateGain
 def check_input_gain(key: str, value: Any) -> float | UncertainReal | StateGain:
     """Validate an input gain: every admissible value must be > 0 (b_low > 0 of (21)).
 
+    Parameters
+    ----------
+    key : str
+        Parameter name for error messages (``"b"``, ``"inv_J"``).
+    value : float, UncertainReal or StateGain
+
+    Returns
+    -------
+    float, UncertainReal or StateGain
+        The gain, a number as a float.
+
     Raises
     ------
     ValueError
         Naming ``key`` if b, its lower limit or its declared lower bound is
         not > 0, or b is not a number, UncertainReal or StateGain.
+
+    Examples
+    --------
+    >>> check_input_gain("b", 2)
+    2.0
     """
     if isinstance(value, StateGain):
         return value

@@ -53,6 +53,12 @@ def lower_gain(b_low: Any) -> float:
     ------
     ValueError
         Naming ``b_low`` if the lower bound is not > 0.
+
+    Examples
+    --------
+    >>> from robustpi import UncertainReal
+    >>> lower_gain(UncertainReal(1.0, range=(0.8, 1.2))), lower_gain(0.6)
+    (0.8, 0.6)
     """
     if isinstance(b_low, (UncertainReal, StateGain)):
         return gain_bounds(b_low, "b_low")[0]

@@ -156,8 +156,8 @@ def solve_lyapunov(lams: Any, Q: Any = None) -> np.ndarray:
     ValueError
         If lams is not Hurwitz (then (36) has no positive definite solution),
         Q is not symmetric positive definite of size n - 1, or the solve is
-        inaccurate (relative residual above 1e-9: poles too close to the
-        imaginary axis).
+        inaccurate (relative residual ||PA + A'P + Q|| / (2||A|| ||P|| + ||Q||)
+        above 1e-9: poles too close to the imaginary axis).
 
     Examples
     --------
@@ -185,10 +185,20 @@ def _lyap(a: np.ndarray, q: np.ndarray) -> np.ndarray | None:
     p = 0.5 * (p + p.T)
     if not np.all(np.isfinite(p)):
         return None
-    residual = np.linalg.norm(p @ a + a.T @ p + q) / np.linalg.norm(q)
-    if residual > 1e-9 or np.linalg.eigvalsh(p)[0] <= 0:
+    if _residual(p, a, q) > 1e-9 or np.linalg.eigvalsh(p)[0] <= 0:
         return None
     return p
+
+
+def _residual(p: np.ndarray, a: np.ndarray, q: np.ndarray) -> float:
+    """Relative residual (backward error) of (36): ||PA + A'P + Q|| / (2||A|| ||P|| + ||Q||).
+
+    Frobenius norms. Bartels-Stewart is backward stable, so this is of the order of the
+    machine epsilon whatever the size of P; a residual divided by ||Q|| alone grows with
+    ||P||, which is large for slow poles of high order.
+    """
+    scale = 2.0 * np.linalg.norm(a) * np.linalg.norm(p) + np.linalg.norm(q)
+    return float(np.linalg.norm(p @ a + a.T @ p + q) / max(scale, np.finfo(float).tiny))
 
 
 def _ratio(P: np.ndarray, q: np.ndarray) -> tuple[float, np.ndarray]:
@@ -204,11 +214,28 @@ def level_norm(name: str, value: Any, m: int) -> tuple[float, bool]:
     only (35') is checked. A vector with one nonzero level is the paper's
     case at that level.
 
+    Parameters
+    ----------
+    name : str
+        Parameter name for error messages.
+    value : float or array_like (m,)
+    m : int
+        Number of mismatched levels, n - 1.
+
+    Returns
+    -------
+    (float, bool)
+
     Raises
     ------
     ValueError
         Naming ``name`` if a bound is negative or not finite, or a vector does
         not have m = n - 1 entries.
+
+    Examples
+    --------
+    >>> level_norm("kappa", [0.0, 0.003, 0.0, 0.004], 4)
+    (0.005, True)
     """
     arr = real_array(name, value)
     if arr.ndim == 0:
@@ -263,7 +290,7 @@ def lyapunov_check(lams: Any, kappa: Any, Q: Any = None) -> Report:
         Checks (35) and (35'); values ``"P"``, ``"eig(P)"``, ``"lam_bar"``,
         ``"kappa_max"`` (35), ``"kappa_max (35')"``, ``"margin"`` (the
         smaller margin kappa_max - kappa of the checks), ``"residual (36)"``
-        (relative), ``"order n"``.
+        (relative: ||PA + A'P + Q|| / (2||A|| ||P|| + ||Q||)), ``"order n"``.
 
     Raises
     ------
@@ -289,9 +316,7 @@ def lyapunov_check(lams: Any, kappa: Any, Q: Any = None) -> Report:
     kappa_max = ratio / (1.0 + lam_bar)
     growth = float(np.sqrt(1.0 + lam @ lam))
     kappa_max_derived = ratio / growth
-    residual = float(
-        np.linalg.norm(P @ a + a.T @ P + q) / max(np.linalg.norm(q), np.finfo(float).tiny)
-    )
+    residual = _residual(P, a, q)
     label = "||kappa||" if per_level else "kappa"
     checks = []
     if not per_level:

@@ -46,6 +46,7 @@ import numpy as np
 
 from .._validation import finite, nonnegative, positive
 from ..controllers.sliding_pi import FORMS
+from ..plants.input_gain import StateGain
 from ..uncertainty import UncertainReal, UncertainSet
 from .bounds import DEFAULT_DELTA, _gains, coarse_bound, guaranteed_bound, ultimate_bound
 from .conditions import check_conditions
@@ -54,7 +55,7 @@ from .report import Check, Report
 __all__ = ["lumped_bound", "sliding_bounds", "estimate_rbar"]
 
 
-def lumped_bound(b_low: float | UncertainReal) -> float:
+def lumped_bound(b_low: float | UncertainReal | StateGain) -> float:
     """r_bar = 1/b_low, the bound (26) on the lumped perturbation p of (25).
 
     It holds when rho_l dominates the numerator of p,
@@ -64,16 +65,18 @@ def lumped_bound(b_low: float | UncertainReal) -> float:
 
     Parameters
     ----------
-    b_low : float or UncertainReal
-        Lower bound of the input gain b (> 0); for an UncertainReal its
-        lower limit is used.
+    b_low : float, UncertainReal or StateGain
+        Lower bound of the input gain b (> 0); for an UncertainReal or a
+        :class:`~robustpi.plants.StateGain` its lower bound is used (the
+        rule for b_high, which (26) does not need, is in
+        :mod:`robustpi.plants.input_gain`).
 
     Raises
     ------
     ValueError
         If b_low <= 0 (then (21) is not controllable for every admissible b).
     """
-    value = b_low.low if isinstance(b_low, UncertainReal) else b_low
+    value = b_low.low if isinstance(b_low, (UncertainReal, StateGain)) else b_low
     b = finite("b_low", value)
     if b <= 0:
         raise ValueError(f"parameter 'b_low' must be > 0 for (26) r_bar = 1/b_low, got {b:g}")
