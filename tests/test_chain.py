@@ -344,3 +344,30 @@ def test_chain6_run_verifies_and_writes_figure(tmp_path):
     assert np.linalg.norm(kappa) < result.data["kappa_sup"]
     rep = tn.lyapunov_check(result.data["lams"], kappa)
     assert rep.ok and len(rep.checks) == 1  # f at two levels: (35') only
+
+
+def test_tuning_bad_input_names_the_parameter():
+    lams = tn.lams_from_poles(np.zeros(4), 4)
+    with pytest.raises(ValueError, match="'kappa' must be a scalar or have one entry per"):
+        tn.lyapunov_check(lams, [0.01, 0.01])
+    with pytest.raises(ValueError, match="'kappa' must be nonnegative"):
+        tn.lyapunov_check(lams, [0.01, -0.01, 0.0, 0.0])
+    with pytest.raises(ValueError, match=r"'Q' must have shape \(4, 4\)"):
+        tn.lyapunov_check(lams, 0.001, Q=np.eye(3))
+    for bad in (1, 0, 2.5, True):
+        with pytest.raises(ValueError, match="'n'"):
+            tn.design_lambdas(0.001, n=bad)
+    with pytest.raises(ValueError, match="'kappa'"):
+        tn.design_lambdas([0.001, 0.001], n=6)
+    with pytest.raises(ValueError, match="cannot be met.*n = 6"):
+        tn.design_lambdas(0.01, n=6)
+    with pytest.raises(ValueError, match="'lams' must have n - 1 = 4 entries"):
+        tn.design_chain(5, {2: 0.001}, {5: 0.1}, lams=[1.0, 3.0, 3.0], sigma_bar=0.01)
+    with pytest.raises(ValueError, match="'n'"):
+        tn.design_chain(1, {}, {1: 0.1}, sigma_bar=0.01)
+    with pytest.raises(ValueError, match="'d_bar': level 6"):
+        tn.design_chain(5, {2: 0.001}, {6: 0.1}, sigma_bar=0.01)
+    with pytest.raises(ValueError, match="lams is not Hurwitz"):
+        tn.reduced_ultimate_bound([1.0, 1.0, 1.0, 1.0], 0.001, 0.0, 0.01)
+    with pytest.raises(ValueError, match="'b_low'"):
+        tn.check_conditions(G, 0.5, b_low=rp.UncertainReal(0.5, range=(0.0, 1.0)))
