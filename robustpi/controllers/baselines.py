@@ -33,8 +33,8 @@ robust PI family (``variable``):
 ``"chain"``
     The chain of order n = len(lam) + 1 (:func:`robustpi.plants.chain`), like
     :func:`robustpi.controllers.chain_pi` (form ``"cancel"``): inputs
-    ``x1``..``xn``; s = x_n + lam.(x_1, ..., x_(n-1)) with K_lam x cancelled;
-    params ``"lam1"``..``"lam{n-1}"``.
+    ``x1`` to ``xn``; s = x_n + lam.(x_1, ..., x_(n-1)) with K_lam x cancelled;
+    params ``"lam1"`` to ``"lam{n-1}"``.
 
 An optional ``gain(signals, p)`` multiplies the whole law (the rho_l(x) of
 (23)/(32) or rho_u(y) of (19)), so a baseline can dominate a state-dependent

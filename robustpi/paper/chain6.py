@@ -12,7 +12,7 @@ this order) and checks it over its whole uncertainty set:
       f_6 = 0.05 sin x1,  d_6 = a6*(0.6 + 0.4 cos 0.3 t)              (matched)
       b in [0.8, 1.2],  |k2|, |k4| <= 1e-3,  a6 in [0, 0.3]
 
-  so |f_2| <= kappa_2 ||x||, |f_4| <= kappa_4 ||x|| with kappa_2 = kappa_4 = 1e-3;
+  so abs(f_2) <= kappa_2*norm(x), abs(f_4) <= kappa_4*norm(x) with kappa_2 = kappa_4 = 1e-3;
 * lam from :func:`robustpi.tuning.design_lambdas` with the per-level
   kappa (largest (35') margin; n = 6 certifies ||kappa|| up to 1.9e-3 only);
 * rho_l, r_bar = 0.5 from :func:`robustpi.tuning.chain_rho` (b_low, b_high
