@@ -24,6 +24,7 @@ from .lyapunov import (
     solve_lyapunov,
 )
 from .report import Check, Report
+from .sampling import explicit_slope, max_explicit_period, sampling_check
 from .second_order import estimate_rbar, lumped_bound, sliding_bounds
 
 __all__ = [
@@ -51,4 +52,7 @@ __all__ = [
     "sliding_bounds",
     "ultimate_bound",
     "z_bound",
+    "explicit_slope",
+    "max_explicit_period",
+    "sampling_check",
 ]

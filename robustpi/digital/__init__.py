@@ -1,0 +1,30 @@
+"""Digital implementation: discrete-time controller blocks, implicit forms, measurement.
+
+* :func:`discretize`: the discrete-time block (``dt = Ts``) of any controller
+  block, explicit (forward Euler, the ZOH behaviour) or implicit (Acary &
+  Brogliato's implicit discretisation, :mod:`robustpi.digital.implicit`);
+* :func:`levant_differentiator`: the robust exact differentiator, so sigma can
+  be formed from a measured position;
+* measurement noise, quantisation and actuator limits of the sampled loop
+  (:mod:`robustpi.digital.measurement`), options of :func:`discretize`.
+"""
+
+from .differentiator import LEVANT_2003, differentiator_step, levant_differentiator
+from .discretize import METHODS, Discretization, discretize
+from .implicit import IMPLICIT_KINDS, MAX_ITER, ImplicitSolveError, solve_implicit
+from .measurement import Measurement, measurement
+
+__all__ = [
+    "IMPLICIT_KINDS",
+    "LEVANT_2003",
+    "MAX_ITER",
+    "METHODS",
+    "Discretization",
+    "ImplicitSolveError",
+    "Measurement",
+    "differentiator_step",
+    "discretize",
+    "levant_differentiator",
+    "measurement",
+    "solve_implicit",
+]

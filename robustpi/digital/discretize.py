@@ -1,0 +1,263 @@
+"""Discrete-time (sampled) forms of the controller blocks: ``discretize``.
+
+``discretize(ctrl, Ts)`` returns a ``control.NonlinearIOSystem`` with
+``dt = Ts`` and python-control's discrete-time semantics,
+x[k+1] = updfcn(t_k, x[k], u[k]), y[k] = outfcn(t_k, x[k], u[k]), the same
+input, output and state names as ``ctrl`` and the same namespaced params
+(with their declared domains). It runs alone under
+``control.input_output_response`` and, beside a continuous plant, in a
+sampled-data loop with a zero-order hold (the output is held on
+[t_k, t_k+1)).
+
+* ``method="explicit"`` is the digital implementation every controller
+  gets by default: u[k] = outfcn(t_k, x[k], u[k]) of the continuous block
+  and forward Euler of its state, x[k+1] = x[k] + Ts*f(t_k, x[k], u[k]).
+  For every block of the package f does not depend on x, so with the input
+  held this is also the exact ZOH discretisation of the controller state.
+  It chatters when Ts*b*kp*rho*L*gamma'(0) > 2
+  (:func:`robustpi.tuning.sampling_check`).
+* ``method="implicit"`` evaluates the proportional path at the value of the
+  controlled variable predicted one sample ahead by the nominal model
+  (input gain ``b_hat``), in the sense of Acary & Brogliato (2010); the
+  derivation, the limit Ts -> 0 and the stability range 0 < b < 2*b_hat are
+  in :mod:`robustpi.digital.implicit`.
+
+Measurement (noise, quantisation) and actuator limits are options of the
+discrete block (:mod:`robustpi.digital.measurement`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import control as ct
+import numpy as np
+
+from .._params import local, stack
+from .._validation import positive
+from ._structure import Anatomy, anatomy
+from .implicit import IMPLICIT_KINDS, MAX_ITER, implicit_shape
+from .measurement import Measurement, actuator_limits, measurement
+
+__all__ = ["discretize", "Discretization", "METHODS", "PROPORTIONAL_GAIN"]
+
+METHODS = ("explicit", "implicit")
+"""The discretisation methods."""
+
+PROPORTIONAL_GAIN = {"robust_pi": "kp", "sign_smc": "k", "boundary_layer_smc": "k",
+                     "linear_pi": "kp"}
+"""The param K of each implicit kind in c = Ts*b_hat*K*rho."""
+
+_NO_IMPLICIT = {
+    "super_twisting": "its implicit form couples the state v and s in a set-valued problem "
+    "(Brogliato, Polyakov & Efimov, IEEE TAC 65(8), 2020) that is not implemented",
+    "twisting": "it acts on e1 of relative degree two; its implicit form needs a two-dimensional "
+    "set-valued solve (Huber, Acary, Brogliato & Plestan, CDC 2014) that is not implemented",
+}
+
+
+@dataclass(frozen=True)
+class Discretization:
+    """How a discrete block was made (``sys.discretization``).
+
+    Attributes
+    ----------
+    method : {"explicit", "implicit"}
+    Ts : float
+        Sample period [s].
+    b_hat : float
+        Nominal input gain of the implicit prediction (1 if not given).
+    max_iter : int
+        Iteration bound of the implicit root solve.
+    u_limits : (float, float) or None
+        Actuator limits.
+    measurement : Measurement
+        Noise and quantisation of the measured inputs.
+    source : control.NonlinearIOSystem
+        The continuous-time block.
+    """
+
+    method: str
+    Ts: float
+    b_hat: float
+    max_iter: int
+    u_limits: tuple[float, float] | None
+    measurement: Measurement
+    source: Any
+
+
+def _check_common(Ts: Any, method: Any, b_hat: Any) -> tuple[float, str, float]:
+    Ts = positive("Ts", Ts)
+    if method not in METHODS:
+        raise ValueError(f"parameter 'method' must be one of {METHODS}, got {method!r}")
+    b_hat = 1.0 if b_hat is None else positive("b_hat", b_hat)
+    return Ts, method, b_hat
+
+
+def discretize(
+    ctrl: ct.NonlinearIOSystem,
+    Ts: float,
+    method: str = "explicit",
+    b_hat: float | None = None,
+    *,
+    u_limits: float | tuple[float, float] | None = None,
+    noise: float | Mapping[str, float] | None = None,
+    quantization: float | Mapping[str, float] | None = None,
+    seed: int = 0,
+    max_iter: int = MAX_ITER,
+) -> ct.NonlinearIOSystem:
+    """The discrete-time form of a controller block at sample period ``Ts``.
+
+    Parameters
+    ----------
+    ctrl : control.NonlinearIOSystem
+        A continuous-time block of :mod:`robustpi.controllers` (robust_pi,
+        sliding_pi, cascade_pi, a baseline) or a
+        :func:`~robustpi.digital.levant_differentiator`.
+    Ts : float
+        Sample period [s], > 0.
+    method : {"explicit", "implicit"}, default "explicit"
+        Forward Euler with the output at the measured value, or the implicit
+        form of :mod:`robustpi.digital.implicit`.
+    b_hat : float, optional
+        Nominal input gain b_hat of the plant (ds/dt = b*u + ...), > 0,
+        used by the implicit prediction; default 1 (plant (1)). For the
+        pendulum of Sec. 3.3, 1/J = 0.8. Stability of the implicit loop
+        needs 0 < b < 2*b_hat for every true gain b.
+    u_limits : float or (low, high), optional
+        Actuator limits applied to u (a single U means (-U, U)).
+    noise, quantization : float or mapping, optional
+        Measurement noise (std. dev.) and quantisation step of the measured
+        inputs (:mod:`robustpi.digital.measurement`).
+    seed : int, default 0
+        Seed of the measurement noise.
+    max_iter : int, default MAX_ITER
+        Iteration bound of the implicit root solve.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        ``dt = Ts``; the inputs, outputs, states and params of ``ctrl``;
+        ``sys.param_domains`` as declared by ``ctrl``; ``sys.discretization``
+        a :class:`Discretization`.
+
+    Raises
+    ------
+    ValueError
+        If ``Ts`` or ``b_hat`` is not positive and finite, ``method`` is
+        unknown, ``ctrl`` is not a continuous-time robustpi controller block,
+        or ``method="implicit"`` is asked of a block without an implicit
+        form (the message says why).
+
+    Examples
+    --------
+    >>> import control as ct, numpy as np, robustpi as rp
+    >>> g = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2,
+    ...                      gamma=rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))
+    >>> d = rp.digital.discretize(rp.controllers.robust_pi(g), 0.01, "implicit")
+    >>> d.dt, d.input_labels, d.state_labels, d.discretization.method
+    (0.01, ['y'], ['z'], 'implicit')
+    >>> r = ct.input_output_response(d, np.arange(5) * 0.01, np.full((1, 5), 0.1))
+    >>> bool(np.all(np.abs(r.outputs) <= 3 * 3 + 2))
+    True
+    """
+    if getattr(ctrl, "kind", None) == "levant_differentiator":
+        from .differentiator import discrete_differentiator
+
+        Ts, method, b_hat = _check_common(Ts, method, b_hat)
+        return discrete_differentiator(ctrl, Ts, method)
+    an = anatomy(ctrl, "ctrl")
+    Ts, method, b_hat = _check_common(Ts, method, b_hat)
+    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+        raise ValueError(f"parameter 'max_iter' must be a positive integer, got {max_iter!r}")
+    if method == "implicit" and an.kind not in IMPLICIT_KINDS:
+        raise ValueError(
+            f"method='implicit' is not available for a {an.kind} block: {_NO_IMPLICIT[an.kind]}; "
+            f"use method='explicit'"
+        )
+    limits = actuator_limits(u_limits)
+    meas = measurement(an.inputs, noise=noise, quantization=quantization, seed=seed)
+    record = Discretization(method, Ts, b_hat, int(max_iter), limits, meas, ctrl)
+    if method == "explicit":
+        outfcn, updfcn = _explicit(ctrl, record)
+    else:
+        outfcn, updfcn = _implicit(an, record)
+    kwargs: dict[str, Any] = {"states": list(ctrl.state_labels)} if ctrl.nstates else {}
+    sys = ct.NonlinearIOSystem(
+        updfcn if ctrl.nstates else None, outfcn, inputs=list(ctrl.input_labels),
+        outputs=list(ctrl.output_labels), params=dict(ctrl.params), name=ctrl.name, dt=Ts,
+        **kwargs,
+    )
+    for attr in ("kind", "discontinuous", "gains", "form", "lams", "param_domains",
+                 "param_constraints"):
+        if hasattr(ctrl, attr):
+            setattr(sys, attr, getattr(ctrl, attr))
+    sys.discretization = record
+    sys.anatomy = an
+    return sys
+
+
+def _advance(x: Any, Ts: float, dx: Any) -> np.ndarray:
+    """x + Ts*dx, broadcasting an (n,) state against an (n, N) rate."""
+    x = np.asarray(x, dtype=float)
+    dx = np.asarray(dx, dtype=float)
+    if x.ndim == 1 and dx.ndim == 2:
+        x = x[:, None]
+    return x + Ts * dx
+
+
+def _clip(out: Any, limits: tuple[float, float] | None) -> Any:
+    return out if limits is None else np.clip(out, limits[0], limits[1])
+
+
+def _explicit(ctrl: ct.NonlinearIOSystem, d: Discretization) -> tuple[Any, Any]:
+    """u[k] = the continuous output, x[k+1] = x[k] + Ts*f (forward Euler)."""
+    Ts, meas, limits = d.Ts, d.measurement, d.u_limits
+
+    def outfcn(t, x, u, params):
+        um = meas.apply(t, Ts, np.asarray(u, dtype=float))
+        return _clip(ctrl.outfcn(t, x, um, params), limits)
+
+    def updfcn(t, x, u, params):
+        um = meas.apply(t, Ts, np.asarray(u, dtype=float))
+        return _advance(x, Ts, ctrl.updfcn(t, x, um, params))
+
+    return outfcn, updfcn
+
+
+def _implicit(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
+    """(I1)-(I3) of :mod:`robustpi.digital.implicit` for the block's kind."""
+    Ts, meas, limits, b_hat = d.Ts, d.measurement, d.u_limits, d.b_hat
+    K = PROPORTIONAL_GAIN[an.kind]
+
+    def pieces(t, u, params):
+        um = meas.apply(t, Ts, np.asarray(u, dtype=float))
+        p = local(params, an.name, an.keys)
+        sig = an.signals(um)
+        rho, _ = an.path_gains(sig, p)
+        c = Ts * b_hat * p[K] * rho
+        v = implicit_shape(an.kind, an.surface(sig, p), c, p, an.alpha, d.max_iter)
+        return sig, p, v
+
+    def outfcn(t, x, u, params):
+        sig, p, v = pieces(t, u, params)
+        if an.kind == "sign_smc":
+            out = -p["k"] * v
+        else:
+            out = an.law(v, x[0] if an.state is not None else None, sig, p)
+        if an.gain is not None:
+            out = an.gain(sig, p) * out
+        if an.feedforward is not None:
+            out = out + an.feedforward(sig, p)
+        return _clip(stack(out), limits)
+
+    def updfcn(t, x, u, params):
+        sig, p, v = pieces(t, u, params)
+        dx = an.rate(v, sig, p)
+        if an.gain is not None:
+            dx = an.gain(sig, p) * dx
+        return _advance(x, Ts, stack(dx))
+
+    return outfcn, updfcn

@@ -1,0 +1,241 @@
+r"""Implicit (backward-Euler) evaluation of the proportional path, after Acary & Brogliato.
+
+V. Acary and B. Brogliato, "Implicit Euler numerical scheme and
+chattering-free implementation of sliding mode systems", *Systems & Control
+Letters* 59(5), 284-293, 2010 (doi:10.1016/j.sysconle.2010.03.002), and
+V. Acary, B. Brogliato and Y. Orlov, "Chattering-free digital sliding-mode
+control with state observer and disturbance rejection", *IEEE TAC* 57(5),
+1087-1101, 2012: evaluate the (set-valued) switching term of a sliding-mode
+law at the *next* value of the sliding variable predicted by the nominal
+model, instead of at the measured one. Then the discrete loop reaches
+s = 0 in finite steps and stays there, without numerical chattering, at
+any sample period.
+
+**Derivation for the robust PI family.** All controllers of the paper close
+a loop ds/dt = b*(u_PI + w) with u_PI = -kp*rho*P(s) + rho_z*S_M2[z] and
+P(s) = S_M1[gamma(L*s)] (:func:`robustpi.laws.proportional_term`), rho the
+block's proportional-path gain (rho_l of (23) and (32), 1 in (13)), b the
+input gain and w the perturbation that the integral state cancels
+(S_M2[z] + w -> 0 in the band; Prop. 1-3). Over one sample, with u held and
+the cancelled terms left out, the nominal model (b = b_hat) predicts
+s_{k+1} = s_k - Ts*b_hat*kp*rho*P(.); the implicit law evaluates P at that
+predicted value q = s_{k+1}::
+
+    q + c*P(q) = s_k,        c = Ts*b_hat*kp*rho_k > 0,                  (I1)
+    u_k     = -kp*rho_k*P(q) + rho_z*S_M2[z_k] + ff_k,                   (I2)
+    z_{k+1} = z_k - Ts*kd*rho_k*P(q).                                     (I3)
+
+P is continuous, odd and nondecreasing, so the left side of (I1) is
+continuous and strictly increasing in q, from -inf to +inf: (I1) has
+exactly one root, with the sign of s_k and max(0, |s_k| - c*M1) <= |q| <=
+|s_k| (the bracket the solver starts from).
+
+**The limit Ts -> 0.** From (I1), |q - s_k| = c*|P(q)| <= c*M1 =
+Ts*b_hat*kp*rho*M1 -> 0, and P is Lipschitz (constant L*max gamma'), so
+P(q) = P(s_k) + O(Ts): (I2)-(I3) tend to the continuous law (13)/(23)/(32)
+and its forward-Euler integral; the implicit and explicit forms differ by
+O(Ts) per step.
+
+**Which true gains b are stable.** Take the loop on the band, where the
+integral has cancelled w, and the true input gain b = r*b_hat. The sampled
+plant gives s_{k+1} = s_k - Ts*b*kp*rho*P(q) = s_k - r*c*P(q) = s_k - r*(s_k - q)
+by (I1). With theta = q/s_k in (0, 1]::
+
+    s_{k+1} = (1 - r*(1 - theta))*s_k.
+
+Hence |s| decreases monotonically (without sign changes) for 0 < r <= 1,
+decreases with alternating sign for 1 < r < 2, and this holds for every
+theta, i.e. for every Ts and every |s|: the implicit loop is stable for
+**0 < b < 2*b_hat at any Ts**. Near s = 0, theta = 1/(1 + c*L*gamma'(0)) and
+the linear condition is the wider b/b_hat < 2 + 2/(Ts*b_hat*kp*rho*L*gamma'(0)).
+The explicit form (P evaluated at s_k) needs Ts*b*kp*rho*L*gamma'(0) < 2
+instead (:func:`robustpi.tuning.sampling_check`). For b = b_hat the loop lands exactly on the prediction, s_{k+1} = q_k: near
+s = 0 that is a contraction by 1/(1 + c*L*gamma'(0)) per sample (not the
+sign-alternating relay of the explicit form), so the band that remains is
+set by the perturbation's change over a sample and the integral's
+slowness, not by the relay amplitude Ts*b*kp*rho*M1 of the explicit form.
+
+**The root solve** (:func:`solve_implicit`) is a safeguarded Newton iteration
+on |q| inside the bracket above, with bisection whenever a Newton step
+leaves the bracket; its iteration bound :data:`MAX_ITER` is fixed, so the
+cost per sample is bounded (the generated C code runs the same algorithm).
+If the bracket test at the lower end finds P saturated there, the root is
+that end point exactly (one evaluation). Non-convergence within the bound
+(only possible with non-finite inputs, or a smaller bound than the default)
+raises :class:`ImplicitSolveError` in Python; the C step returns status 1.
+
+**The baselines.** sign_smc: (I1) with P = Sign (set-valued) has the
+closed-form solution P(q) = S_1[s_k/c], so u_k = -k*rho*S_1[s_k/(Ts*b_hat*k*rho)]:
+Acary & Brogliato's implicit relay, which reaches s = 0 in one step for
+b = b_hat and does not chatter. boundary_layer_smc: P(q) = S_1[q/phi] gives
+q = s/(1 + c/phi) inside the layer, s - c*sign(s) outside. linear_pi:
+P(q) = q gives q = s/(1 + c). super_twisting and twisting are refused: their
+implicit forms couple both states in a set-valued problem (Brogliato,
+Polyakov & Efimov, IEEE TAC 65(8), 2020; Huber et al., CDC 2014) that is
+not implemented here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from ..laws import proportional_term
+from ..nonlinearities import Sigmoid, gamma_derivative
+
+__all__ = [
+    "MAX_ITER",
+    "IMPLICIT_KINDS",
+    "ImplicitSolveError",
+    "solve_implicit",
+    "implicit_shape",
+]
+
+MAX_ITER = 60
+"""Iteration bound of the safeguarded Newton/bisection solve of (I1), in Python and C."""
+
+REL_TOL = 4 * np.finfo(float).eps
+"""Convergence when a step changes |q| by at most REL_TOL*|q| (or the bracket is that narrow)."""
+
+IMPLICIT_KINDS = ("robust_pi", "sign_smc", "boundary_layer_smc", "linear_pi")
+"""Controller kinds that have an implicit form."""
+
+
+class ImplicitSolveError(RuntimeError):
+    """The root solve of (I1) did not converge within its iteration bound."""
+
+
+def _pi_terms(r: np.ndarray, g: Mapping[str, Any], alpha: Sigmoid) -> tuple[Any, Any]:
+    """P(r) and P'(r) for r >= 0 (P' = 0 where S_M1 saturates)."""
+    P = proportional_term(r, g, alpha)
+    Lr = g["L"] * r
+    dgam = g["L"] * gamma_derivative(alpha, Lr, g["beta0"], g["beta1"], g["kappa"])
+    return P, np.where(np.abs(P) < g["M1"], dgam, 0.0)
+
+
+def solve_implicit(
+    s: Any,
+    c: Any,
+    g: Mapping[str, Any],
+    alpha: Sigmoid,
+    *,
+    max_iter: int = MAX_ITER,
+    return_iterations: bool = False,
+) -> Any:
+    """The unique root q of q + c*S_M1[gamma(L*q)] = s, (I1), vectorised.
+
+    Parameters
+    ----------
+    s : array_like
+        Controlled variable(s), any shape.
+    c : array_like
+        c = Ts*b_hat*kp*rho > 0, broadcasting against ``s``.
+    g : mapping
+        The gains ``L``, ``M1``, ``beta0``, ``beta1``, ``kappa`` (scalars or
+        arrays broadcasting against ``s``).
+    alpha : Sigmoid
+        gamma's sigmoid.
+    max_iter : int, default MAX_ITER
+        Iteration bound.
+    return_iterations : bool, default False
+        Also return the largest number of iterations used.
+
+    Returns
+    -------
+    ndarray
+        q, the shape of ``s`` broadcast with ``c`` (and the iteration count).
+
+    Raises
+    ------
+    ImplicitSolveError
+        If some root did not converge within ``max_iter`` iterations (e.g. a
+        NaN input).
+
+    Examples
+    --------
+    >>> import numpy as np, robustpi as rp
+    >>> g = {"L": 60.0, "M1": 3.0, "beta0": 60.0, "beta1": 1 / 3600, "kappa": 0.5}
+    >>> q = solve_implicit(np.array([1e-3, 0.5]), 0.04, g, rp.ARCTAN)
+    >>> bool(np.allclose(q + 0.04 * rp.laws.proportional_term(q, g, rp.ARCTAN), [1e-3, 0.5]))
+    True
+    """
+    s = np.asarray(s, dtype=float)
+    c = np.asarray(c, dtype=float)
+    s, c = np.broadcast_arrays(s, c)
+    target = np.abs(s)
+    hi = target.copy()
+    lo = np.maximum(0.0, target - c * g["M1"])
+    with np.errstate(invalid="ignore", over="ignore"):
+        # the saturated branch: P(lo) = M1 makes lo the root
+        P_lo, _ = _pi_terms(lo, g, alpha)
+        done = (target == 0) | ((lo > 0) & (P_lo >= g["M1"]))
+        r = np.where(done, lo, 0.0)
+        slope0 = g["L"] * gamma_derivative(alpha, 0.0, g["beta0"], g["beta1"], g["kappa"])
+        start = target / (1.0 + c * slope0)
+        r = np.where(done, r, np.where((start > lo) & (start < hi), start, 0.5 * (lo + hi)))
+        iterations = 0
+        for it in range(1, max_iter + 1):
+            if np.all(done):
+                break
+            iterations = it
+            P, dP = _pi_terms(r, g, alpha)
+            f = r + c * P - target
+            lo = np.where(f < 0, r, lo)
+            hi = np.where(f > 0, r, hi)
+            newton = r - f / (1.0 + c * dP)
+            inside = (newton > lo) & (newton < hi)
+            r_new = np.where(inside, newton, 0.5 * (lo + hi))
+            conv = (f == 0) | (np.abs(r_new - r) <= REL_TOL * r_new) | (hi - lo <= REL_TOL * hi)
+            r = np.where(done, r, np.where(f == 0, r, r_new))
+            done = done | conv
+    if not np.all(done):
+        bad = np.flatnonzero(~np.ravel(done))
+        raise ImplicitSolveError(
+            f"implicit root solve of q + c*S_M1[gamma(L*q)] = s did not converge within "
+            f"{max_iter} iterations for {bad.size} of {done.size} samples "
+            f"(first: s = {np.ravel(s)[bad[0]]!r}, c = {np.ravel(c)[bad[0]]!r})"
+        )
+    q = np.sign(s) * r
+    return (q, iterations) if return_iterations else q
+
+
+def implicit_shape(kind: str, s: Any, c: Any, p: Mapping[str, Any], alpha: Sigmoid | None,
+                   max_iter: int = MAX_ITER) -> Any:
+    """The value at which the block's law is evaluated in the implicit form.
+
+    For ``robust_pi``, ``boundary_layer_smc`` and ``linear_pi`` this is the
+    root q of (I1) (the law is then evaluated at q). For ``sign_smc`` it is
+    the selection S_1[s/c] of Sign(q) itself (the law uses it in place of
+    sign(s)).
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`IMPLICIT_KINDS`.
+    s, c : array_like
+        The controlled variable and c = Ts*b_hat*K*rho (K the proportional gain).
+    p : mapping
+        The block's unprefixed params.
+    alpha : Sigmoid or None
+        gamma's sigmoid (robust PI family).
+    max_iter : int
+        Iteration bound of the robust PI root solve.
+
+    Returns
+    -------
+    ndarray
+    """
+    s = np.asarray(s, dtype=float)
+    if kind == "robust_pi":
+        return solve_implicit(s, c, p, alpha, max_iter=max_iter)
+    if kind == "sign_smc":
+        return np.clip(s / c, -1.0, 1.0)
+    if kind == "boundary_layer_smc":
+        phi = p["phi"]
+        inner = np.abs(s) <= phi + c
+        return np.where(inner, s / (1.0 + c / phi), s - c * np.sign(s))
+    if kind == "linear_pi":
+        return s / (1.0 + c)
+    raise ValueError(f"no implicit form for controller kind {kind!r}")

@@ -1,0 +1,161 @@
+"""Measurement and actuator models of a sampled loop, as pure functions of the sample.
+
+A digital controller reads quantised, noisy measurements and drives an
+actuator with limits. These options belong to the discrete block
+(:func:`robustpi.digital.discretize` takes them), so every simulation of the
+sampled loop (single runs, ensembles, verification) sees the same sensor:
+
+* **noise**: additive Gaussian noise of standard deviation ``noise`` on a
+  measured input. It is a pure function of (seed, sample index k, input
+  index): ``numpy.random.default_rng([seed, k, j]).standard_normal()`` with
+  k = round(t/Ts), so an output function called several times at one
+  instant sees the same value, and a run is reproducible. In an ensemble all
+  samples see the same noise sequence.
+* **quantization**: the measurement is rounded to the grid q*round(y/q)
+  (after the noise), as by an encoder or an ADC of resolution q.
+* **u_limits**: the control is clipped to [low, high] before it is held.
+
+Reference inputs (``r``, ``dr``, ``ddr``) are computed, not measured: a
+scalar noise or quantization level applies to every other input.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .._validation import finite, positive
+
+__all__ = ["Measurement", "measurement", "actuator_limits", "REFERENCE_INPUTS"]
+
+REFERENCE_INPUTS = ("r", "dr", "ddr")
+"""Inputs that are references, never measured."""
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """Noise and quantization of each measured input (by input index).
+
+    Attributes
+    ----------
+    noise : dict of int to float
+        Standard deviation per input index.
+    quantization : dict of int to float
+        Quantisation step per input index.
+    seed : int
+        Seed of the noise.
+    """
+
+    noise: dict[int, float] = field(default_factory=dict)
+    quantization: dict[int, float] = field(default_factory=dict)
+    seed: int = 0
+
+    def __bool__(self) -> bool:
+        return bool(self.noise or self.quantization)
+
+    def apply(self, t: float, Ts: float, u: np.ndarray) -> np.ndarray:
+        """The measured inputs at time t: u (m,) or (m, N) with noise, then quantised.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> m = Measurement(noise={0: 0.1}, quantization={0: 0.5}, seed=3)
+        >>> a = m.apply(0.02, 0.01, np.array([1.0]))
+        >>> bool(np.all(a == m.apply(0.02, 0.01, np.array([1.0])))), float(a[0] % 0.5)
+        (True, 0.0)
+        """
+        if not self:
+            return u
+        out = np.array(u, dtype=float, copy=True)
+        k = max(0, int(round(float(t) / Ts)))
+        for j, std in self.noise.items():
+            out[j] = out[j] + std * np.random.default_rng([self.seed, k, j]).standard_normal()
+        for j, q in self.quantization.items():
+            out[j] = q * np.round(out[j] / q)
+        return out
+
+
+def _levels(name: str, value: Any, inputs: tuple[str, ...]) -> dict[int, float]:
+    if value is None:
+        return {}
+    if isinstance(value, Mapping):
+        out = {}
+        for key, v in value.items():
+            if key not in inputs:
+                raise ValueError(
+                    f"parameter '{name}' names '{key}', which is not an input {inputs}"
+                )
+            out[inputs.index(key)] = positive(f"{name}['{key}']", v)
+        return out
+    level = positive(name, value)
+    return {j: level for j, n in enumerate(inputs) if n not in REFERENCE_INPUTS}
+
+
+def measurement(
+    inputs: tuple[str, ...],
+    *,
+    noise: float | Mapping[str, float] | None = None,
+    quantization: float | Mapping[str, float] | None = None,
+    seed: int = 0,
+) -> Measurement:
+    """Build the :class:`Measurement` of a block with these inputs.
+
+    Parameters
+    ----------
+    inputs : tuple of str
+        The block's input names.
+    noise, quantization : float or mapping, optional
+        One level for every measured input (all but r, dr, ddr), or a level
+        per input name; each > 0.
+    seed : int, default 0
+        Seed of the noise.
+
+    Returns
+    -------
+    Measurement
+
+    Raises
+    ------
+    ValueError
+        If a level is not positive and finite, a name is not an input, or
+        ``seed`` is not a nonnegative integer.
+
+    Examples
+    --------
+    >>> measurement(("x1", "x2", "r"), quantization=1e-3).quantization
+    {0: 0.001, 1: 0.001}
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"parameter 'seed' must be a nonnegative integer, got {seed!r}")
+    return Measurement(
+        _levels("noise", noise, inputs), _levels("quantization", quantization, inputs), int(seed)
+    )
+
+
+def actuator_limits(u_limits: Any) -> tuple[float, float] | None:
+    """(low, high) from None, U (meaning (-U, U)) or a pair.
+
+    Raises
+    ------
+    ValueError
+        If U <= 0, a limit is not finite, or low >= high.
+
+    Examples
+    --------
+    >>> actuator_limits(5)
+    (-5.0, 5.0)
+    """
+    if u_limits is None:
+        return None
+    if np.ndim(u_limits) == 0:
+        U = positive("u_limits", u_limits)
+        return (-U, U)
+    if np.ndim(u_limits) != 1 or len(u_limits) != 2:
+        raise ValueError(f"parameter 'u_limits' must be U or (low, high), got {u_limits!r}")
+    lo, hi = (finite("u_limits", v) for v in u_limits)
+    if not lo < hi:
+        raise ValueError(f"parameter 'u_limits' must be (low, high) with low < high, got {u_limits}")
+    return (lo, hi)
