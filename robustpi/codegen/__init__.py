@@ -1,0 +1,11 @@
+"""C code export of discrete controller blocks (:func:`export_c`).
+
+The C is generated from the definitions the Python blocks use: the
+nonlinearities by a small expression emitter (:mod:`robustpi.codegen._cexpr`),
+the controlled variables and path gains recognised from the block's own
+functions and checked against them numerically before anything is written.
+"""
+
+from .export import STATUS, export_c
+
+__all__ = ["STATUS", "export_c"]

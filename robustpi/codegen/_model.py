@@ -1,0 +1,133 @@
+"""What the C export reads from a discrete block: signals, expressions and the law.
+
+The controlled variable, feedforward and path gains of a block are
+recognised from the functions its continuous block was built from
+(:func:`robustpi.digital._structure.anatomy`) and written in the common
+expression syntax of :mod:`robustpi.codegen._cexpr`; every expression is
+evaluated with numpy against the block's own Python functions at random
+points before it is used (:func:`self_check`), so an unrecognised or
+custom callable is refused rather than exported wrongly.
+"""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..controllers.sliding_pi import example_rho_l
+from ..digital._structure import Anatomy
+from ._cexpr import py_eval
+
+__all__ = ["Expressions", "expressions", "self_check"]
+
+_SIGMA = ("x1", "x2")
+_SIGMA_REF = ("x1", "x2", "r", "dr", "ddr")
+_CASCADE = ("x1", "x2", "x3", "x4")
+
+
+@dataclass(frozen=True)
+class Expressions:
+    """Common-syntax expressions of a controller block (``i_<input>`` are its inputs)."""
+
+    locals: tuple[tuple[str, str], ...]
+    s: str
+    ff: str | None
+    rho_p: str
+    rho_z: str
+
+
+def _nonlocals(fn: Any) -> dict[str, Any]:
+    return dict(inspect.getclosurevars(fn).nonlocals)
+
+
+def _refuse(what: str) -> ValueError:
+    return ValueError(f"cannot export this block to C: {what}")
+
+
+def _rho(fn: Any, an: Anatomy) -> str:
+    if fn is None:
+        return "1.0"
+    qual = getattr(fn, "__qualname__", "")
+    if qual == "sliding_pi.<locals>.gain":
+        env = _nonlocals(fn)
+        if "user_gain" in env:
+            if env["user_gain"] is example_rho_l:
+                return "1.0 + fabs(e2)"
+            raise _refuse(f"rho_l is the Python callable {env['user_gain']!r}; export supports "
+                          f"example_rho_l and the (k_b, k_a) form")
+        return "P.k_b + P.lam * fabs(e2) + P.k_a * hypot(i_x1, i_x2)"
+    if qual == "cascade_pi.<locals>.gain":
+        if "rho_l" in _nonlocals(fn):
+            raise _refuse("rho_l is a Python callable; export supports the (rho0, rho1) form")
+        return "P.rho0 + P.rho1 * sqrt(i_x1 * i_x1 + i_x2 * i_x2 + i_x3 * i_x3 + i_x4 * i_x4)"
+    raise _refuse(f"the gain function {qual or fn!r} has no C form (rho_u, custom gains)")
+
+
+def expressions(an: Anatomy) -> Expressions:
+    """The block's s, ff, rho_p and rho_z as common-syntax expressions.
+
+    Raises
+    ------
+    ValueError
+        If the block uses a callable (rho_u, a custom rho_l or gain) that has
+        no C form.
+    """
+    inputs = an.inputs
+    loc: list[tuple[str, str]] = []
+    ff = None
+    if inputs == ("y",):
+        s = "i_y"
+    elif inputs == ("y", "r", "dr"):
+        s, ff = "i_y - i_r", "i_dr"
+    elif inputs in (_SIGMA, _SIGMA_REF):
+        ref = inputs == _SIGMA_REF
+        loc = [("e1", "i_x1 - i_r" if ref else "i_x1"), ("e2", "i_x2 - i_dr" if ref else "i_x2")]
+        s = "e1" if an.kind == "twisting" else "P.lam * e1 + e2"
+        ff = "i_ddr" if ref else None
+    elif inputs == _CASCADE:
+        s = "i_x4 + P.lam1 * i_x1 + P.lam2 * i_x2 + P.lam3 * i_x3"
+        if an.feedforward is not None:
+            ff = "-(P.lam1 * i_x2 + P.lam2 * i_x3 + P.lam3 * i_x4)"
+    else:
+        raise _refuse(f"unknown input set {inputs}")
+    if an.kind == "robust_pi":
+        rho_p, rho_z = _rho(an.rho_p, an), _rho(an.rho_z, an)
+    else:
+        if an.gain is not None:
+            raise _refuse("the baseline has a custom gain callable, which has no C form")
+        rho_p = rho_z = "1.0"
+    return Expressions(tuple(loc), s, ff, rho_p, rho_z)
+
+
+def self_check(an: Anatomy, ex: Expressions, params: dict[str, Any], trials: int = 64) -> None:
+    """Compare the expressions with the block's Python functions at random points.
+
+    Raises
+    ------
+    ValueError
+        If an expression differs from the Python function by more than 1e-13
+        relative (the export would be wrong).
+    """
+    rng = np.random.default_rng(12345)
+    p = {k: params[f"{an.name}.{k}"] for k in an.keys}
+    u = rng.uniform(-1.5, 1.5, size=(len(an.inputs), trials))
+    sig = an.signals(u)
+    local = {f"i_{n}": sig[n] for n in an.inputs}
+    for name, expr in ex.locals:
+        local[name] = py_eval(expr, p, local)
+    rho_p, rho_z = an.path_gains(sig, p)
+    pairs = [("s", ex.s, an.surface(sig, p)), ("rho_p", ex.rho_p, rho_p),
+             ("rho_z", ex.rho_z, rho_z)]
+    if an.feedforward is not None or ex.ff is not None:
+        if an.feedforward is None or ex.ff is None:
+            raise _refuse("the feedforward was not recognised")
+        pairs.append(("ff", ex.ff, an.feedforward(sig, p)))
+    for what, expr, want in pairs:
+        got = np.broadcast_to(py_eval(expr, p, local), np.shape(u[0]))
+        want = np.broadcast_to(np.asarray(want, dtype=float), np.shape(u[0]))
+        if not np.allclose(got, want, rtol=1e-13, atol=1e-13):
+            raise _refuse(f"its {what} was not recognised (the C form {expr!r} differs from the "
+                          f"Python block)")
