@@ -163,7 +163,7 @@ def test_header_interface_and_includes(tmp_path):
 
 
 def test_status_codes(tmp_path):
-    """Non-finite input -> status 2, state untouched; a too-small bound -> status 1 (Python raises)."""
+    """Non-finite input -> status 2; a too-small iteration bound -> status 1 (Python raises)."""
     d = discretize(blocks()["rpi"], 0.01, "implicit", max_iter=1)
     lib = build(d, tmp_path, "bound1")
     U = np.array([[[0.003, 0.0, 0.0]]])
@@ -203,7 +203,7 @@ def _closed_loop(step, T: float = 6.0, Ts: float = 0.01) -> np.ndarray:
         t = k * Ts
         u = step(k, np.array([x[0], x[1], np.sin(t), np.cos(t), -np.sin(t)]))
         traj.append([t, x[0], x[1], u])
-        sol = solve_ivp(lambda tt, xx: plant.updfcn(tt, xx, [u], P), (t, t + Ts), x,
+        sol = solve_ivp(lambda tt, xx, u=u: plant.updfcn(tt, xx, [u], P), (t, t + Ts), x,
                         method="LSODA", rtol=1e-10, atol=1e-12)
         assert sol.success
         x = sol.y[:, -1]

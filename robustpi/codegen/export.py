@@ -216,7 +216,8 @@ def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
     if not sys.nstates:
         lines.append("    (void)s; /* stateless law */")
     if d.u_limits is not None:
-        lines.append(f"    out = out < {N}_U_MIN ? {N}_U_MIN : (out > {N}_U_MAX ? {N}_U_MAX : out);")
+        lines.append(f"    out = out < {N}_U_MIN ? {N}_U_MIN : "
+                     f"(out > {N}_U_MAX ? {N}_U_MAX : out);")
     lines += ["    u[0] = (double)out;", "    return status;"]
     body = "\n".join(lines)
     table = helper_functions(name, an.alpha, m)
@@ -235,7 +236,8 @@ def _differentiator_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
     if impl:
         lines += [f"    const {r} a = s->z0 - f + {N}_TS * s->z1;",
                   f"    const {r} band = {N}_TS * {N}_TS * k2;",
-                  f"    const {r} excess = fabs{sfx}(a) - band > {zero} ? fabs{sfx}(a) - band : {zero};",
+                  f"    const {r} excess = fabs{sfx}(a) - band > {zero} ? "
+                  f"fabs{sfx}(a) - band : {zero};",
                   f"    const {r} y = {half} * (-{N}_TS * k1 + sqrt{sfx}({N}_TS * {N}_TS * k1 * k1 "
                   f"+ {four} * excess));",
                   f"    const int inside = fabs{sfx}(a) <= band;",
@@ -245,9 +247,11 @@ def _differentiator_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
                   f"    z1 = s->z1 - {N}_TS * k2 * sel;"]
     else:
         lines += [f"    const {r} e = s->z0 - f;",
-                  f"    z0 = s->z0 + {N}_TS * (-k1 * sqrt{sfx}(fabs{sfx}(e)) * {name}_sign(e) + s->z1);",
+                  f"    z0 = s->z0 + {N}_TS * (-k1 * sqrt{sfx}(fabs{sfx}(e)) * {name}_sign(e) "
+                  f"+ s->z1);",
                   f"    z1 = s->z1 - {N}_TS * k2 * {name}_sign(e);"]
-    lines += ["    s->z0 = z0;", "    s->z1 = z1;", "    u[0] = (double)z0;", "    u[1] = (double)z1;",
+    lines += ["    s->z0 = z0;", "    s->z1 = z1;",
+              "    u[0] = (double)z0;", "    u[1] = (double)z1;",
               "    return 0;"]
     body = "\n".join(lines)
     helpers = used_helpers(helper_functions(name, None, m), body)

@@ -109,6 +109,11 @@ def anatomy(ctrl: Any, what: str = "ctrl") -> Anatomy:
     """
     if not isinstance(ctrl, ct.NonlinearIOSystem):
         raise ValueError(f"parameter '{what}' must be a robustpi controller block, got {ctrl!r}")
+    if getattr(ctrl, "discretization", None) is not None or not ctrl.isctime(strict=True):
+        raise ValueError(
+            f"parameter '{what}' must be a continuous-time block; {ctrl.name} is already "
+            f"discrete (dt = {ctrl.dt})"
+        )
     kind = getattr(ctrl, "kind", None)
     out = getattr(ctrl, "outfcn", None)
     if kind not in KINDS or getattr(out, "__qualname__", "") != "controller_block.<locals>.outfcn":
@@ -116,8 +121,6 @@ def anatomy(ctrl: Any, what: str = "ctrl") -> Anatomy:
             f"parameter '{what}' must be a controller block of robustpi.controllers "
             f"(robust_pi, sliding_pi, cascade_pi or a baseline), got {ctrl!r}"
         )
-    if not ctrl.isctime(strict=True):
-        raise ValueError(f"parameter '{what}' must be a continuous-time block (it has dt = {ctrl.dt})")
     env = _nonlocals(out)
     upd = _nonlocals(ctrl.updfcn)
     law = env["law"]

@@ -49,7 +49,9 @@ theta, i.e. for every Ts and every |s|: the implicit loop is stable for
 **0 < b < 2*b_hat at any Ts**. Near s = 0, theta = 1/(1 + c*L*gamma'(0)) and
 the linear condition is the wider b/b_hat < 2 + 2/(Ts*b_hat*kp*rho*L*gamma'(0)).
 The explicit form (P evaluated at s_k) needs Ts*b*kp*rho*L*gamma'(0) < 2
-instead (:func:`robustpi.tuning.sampling_check`). For b = b_hat the loop lands exactly on the prediction, s_{k+1} = q_k: near
+instead (:func:`robustpi.tuning.sampling_check`).
+
+For b = b_hat the loop lands exactly on the prediction, s_{k+1} = q_k: near
 s = 0 that is a contraction by 1/(1 + c*L*gamma'(0)) per sample (not the
 sign-alternating relay of the explicit form), so the band that remains is
 set by the perturbation's change over a sample and the integral's

@@ -157,5 +157,7 @@ def actuator_limits(u_limits: Any) -> tuple[float, float] | None:
         raise ValueError(f"parameter 'u_limits' must be U or (low, high), got {u_limits!r}")
     lo, hi = (finite("u_limits", v) for v in u_limits)
     if not lo < hi:
-        raise ValueError(f"parameter 'u_limits' must be (low, high) with low < high, got {u_limits}")
+        raise ValueError(
+            f"parameter 'u_limits' must be (low, high) with low < high, got {u_limits}"
+        )
     return (lo, hi)
