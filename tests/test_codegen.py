@@ -233,6 +233,8 @@ def test_closed_loop_example2_at_100hz(tmp_path, method):
         z = np.asarray(d.updfcn(k * 0.01, z, inp, d.params)).reshape(1)
         return u
 
+    # the explicit loop amplifies a rounding difference ~17x per sample (Ts*slope*b ~ 18.6 >> 2),
+    # so it agrees only because the C repeats the operation order of robustpi.laws
     T = 6.0 if method == "implicit" else 0.5
     a, b = _closed_loop(c_step, T), _closed_loop(py_step, T)
     assert np.max(np.abs(a - b)) <= 1e-9 * (1 + np.max(np.abs(b)))

@@ -170,7 +170,8 @@ def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
                       f"    const {r} P = {name}_prop(q, p);"]
         else:
             lines += ["    const int status = 0;", f"    const {r} P = {name}_prop(sv, p);"]
-        lines += [f"    {r} out = -p->kp * rho_p * P + rho_z * {name}_sat(s->z, p->M2) + ff;",
+        # the operation order of robustpi.laws.pi_output_and_rate and pi_rate
+        lines += [f"    {r} out = -p->kp * (rho_p * P) + rho_z * {name}_sat(s->z, p->M2) + ff;",
                   f"    s->z = s->z + {N}_TS * (-p->kd * rho_p * P);"]
         summary = ("Robust PI (13)/(23)/(32): u = -kp*rho_p*S_M1[gamma(L*s)] + rho_z*S_M2[z] + ff, "
                    "dz/dt = -kd*rho_p*S_M1[gamma(L*s)].")
