@@ -2,9 +2,11 @@
 
 Run:  python examples/comparison.py --out out
 For the first-order plant (1), the pendulum of Sec. 3.3 and the cascade (30),
-simulates every controller continuous, sampled at 1 kHz and at 100 Hz (ZOH),
+simulates every controller continuous, sampled at 1 kHz and at 100 Hz (ZOH), and the
+robust PI and sign SMC also at 20 Hz and in implicit form (1 kHz, 100 Hz, 20 Hz),
 writes out/comparison.md (the metrics tables) and out/comparison_u_<plant>.png
-(u(t) in steady state), and prints the checks of the paper's claims.
+(u(t) in steady state), out/comparison_implicit_<plant>.png (u(t), explicit beside
+implicit), and prints the checks of the paper's claims.
 """
 
 from robustpi.paper import comparison

@@ -232,13 +232,22 @@ def _implicit(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
     Ts, meas, limits, b_hat = d.Ts, d.measurement, d.u_limits, d.b_hat
     K = PROPORTIONAL_GAIN[an.kind]
 
+    memo: dict[str, Any] = {}
+
     def pieces(t, u, params):
         um = meas.apply(t, Ts, np.asarray(u, dtype=float))
         p = local(params, an.name, an.keys)
+        # the output and the update at one instant share the root: a one-entry memo on
+        # the exact arguments (the functions stay pure)
+        key = (float(t), um.shape, um.tobytes(),
+               tuple(np.asarray(v, dtype=float).tobytes() for v in p.values()))
+        if memo.get("key") == key:
+            return memo["value"]
         sig = an.signals(um)
         rho, _ = an.path_gains(sig, p)
         c = Ts * b_hat * p[K] * rho
         v = implicit_shape(an.kind, an.surface(sig, p), c, p, an.alpha, d.max_iter)
+        memo["key"], memo["value"] = key, (sig, p, v)
         return sig, p, v
 
     def outfcn(t, x, u, params):

@@ -37,9 +37,20 @@ item 3).
 
 **Settings.** "continuous": LSODA (rtol 1e-8) for the smooth controllers,
 fixed-step forward Euler with h = 1e-4 s (2e-4 s for the cascade) for the
-sign-based ones (:mod:`robustpi.discontinuous`); "1 kHz" and "100 Hz":
-:func:`robustpi.sampled.simulate_sampled` with a zero-order hold. All
-metrics are computed on a 1 kHz output grid, so total variations compare.
+sign-based ones (:mod:`robustpi.discontinuous`); "1 kHz", "100 Hz" and
+"20 Hz": the explicit discrete block of :func:`robustpi.digital.discretize`
+(the controller's law at the sample, forward Euler of its state) behind a
+zero-order hold; "implicit 1 kHz", "implicit 100 Hz", "implicit 20 Hz": its
+implicit form (Acary & Brogliato's implicit discretisation,
+:mod:`robustpi.digital.implicit`) with b_hat the nominal input gain (0.8 for
+the pendulum, 1 otherwise). The sampled loops run through
+:func:`robustpi.simulate` (the plant by RK4 with h = 1 ms between the
+instants). The 20 Hz and implicit settings are run for the robust PI and the
+sign SMC, the smooth and the discontinuous law whose implicit forms are the
+point of the comparison (boundary layer and linear PI have implicit forms
+too, :func:`robustpi.digital.discretize`, but are left out to keep the
+reproduction fast; super-twisting and twisting have none). All metrics are
+computed on a 1 kHz output grid, so total variations compare.
 """
 
 from __future__ import annotations
@@ -54,19 +65,26 @@ import numpy as np
 
 from .. import controllers, metrics, plants, reference, simulation, tuning
 from ..controllers import baselines
+from ..digital import discretize
 from ..discontinuous import closed_loop, simulate_fixed_step
 from ..gains import RobustPIGains
-from ..sampled import sampled, simulate_sampled
 from . import cascade as cascade_example
 from . import example1, example2
 from ._result import ExampleResult, PaperComparison, output_dir, save_figure
 
-__all__ = ["SETTINGS", "Case", "cases", "simulate_case", "table", "run"]
+__all__ = ["SETTINGS", "DIGITAL_SETTINGS", "DIGITAL_LABELS", "Case", "cases", "settings_of",
+           "simulate_case", "table", "run"]
 
 SETTINGS = ("continuous", "1 kHz", "100 Hz")
-"""Implementations compared."""
+"""Implementations compared for every controller."""
 
-_TS = {"1 kHz": 1e-3, "100 Hz": 1e-2}
+DIGITAL_SETTINGS = ("20 Hz", "implicit 1 kHz", "implicit 100 Hz", "implicit 20 Hz")
+"""Further implementations for the controllers of :data:`DIGITAL_LABELS`."""
+
+DIGITAL_LABELS = ("robust PI", "sign SMC (2)")
+"""Controllers (label prefixes) that are also run at 20 Hz and in implicit form."""
+
+_TS = {"1 kHz": 1e-3, "100 Hz": 1e-2, "20 Hz": 5e-2}
 RELAY_MARGIN = 1.5
 """k = RELAY_MARGIN * r for the relay-based baselines."""
 HF_CUTOFF = 10.0
@@ -114,6 +132,7 @@ class Case:
     notes: list[str]
     gains: RobustPIGains | None = None
     r: float = 0.0
+    b_hat: float = 1.0
 
 
 def _first_order() -> Case:
@@ -198,7 +217,7 @@ def _pendulum() -> Case:
          f"robust PI at 1 kHz: Ts*kp*L*gamma'(0)*b*rho_l = {1e-3 * slope:.3g}*(1 + |e2|) "
          f"exceeds 2 while |e2| > {e2_lim:.3g}, so its transient chatters until e2 has "
          "decayed (compare its int u^2 with the continuous run)"],
-        g, r,
+        g, r, 0.8,
     )
 
 
@@ -258,6 +277,13 @@ def _sig(resp: ct.TimeResponseData, name: str) -> np.ndarray:
     return resp.y[list(resp.output_labels).index(name)]
 
 
+def settings_of(label: str) -> tuple[str, ...]:
+    """The settings a controller is run in (:data:`SETTINGS`, and more for the digital ones)."""
+    if label.startswith(DIGITAL_LABELS):
+        return SETTINGS + DIGITAL_SETTINGS
+    return SETTINGS
+
+
 def cases() -> dict[str, Case]:
     """The three plants (module docstring)."""
     return {c.key: c for c in (_first_order(), _pendulum(), _cascade())}
@@ -279,8 +305,13 @@ def simulate_case(case: Case, label: str, setting: str) -> ct.TimeResponseData |
                 else:
                     resp = simulation.simulate(loop, t, initial_state=x0)
             else:
-                resp = simulate_sampled(plant, sampled(ctrl, _TS[setting]), case.t_end,
-                                        case.x0, reference=ref, max_step=1e-3)
+                method = "implicit" if setting.startswith("implicit ") else "explicit"
+                rate = setting.removeprefix("implicit ")
+                digital = discretize(ctrl, _TS[rate], method, b_hat=case.b_hat)
+                loop = closed_loop(plant, digital, ref)
+                t = np.round(np.arange(0.0, case.t_end + 5e-4, 1e-3), 12)
+                x0 = list(case.x0) + [0.0] * ctrl.nstates
+                resp = simulation.simulate(loop, t, initial_state=x0, method="RK4", step=1e-3)
         except RuntimeError:
             return None
     s = case.surface(resp)
@@ -314,7 +345,7 @@ def table(case: Case, results: dict[tuple[str, str], dict[str, float]]) -> str:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for label in case.controllers:
-        for setting in SETTINGS:
+        for setting in settings_of(label):
             m = results[(label, setting)]
             if not m:
                 lines.append(f"| {label} | {setting} | diverged | | | | | | |")
@@ -362,6 +393,45 @@ def _figure(case: Case, runs: dict[tuple[str, str], ct.TimeResponseData | None],
     return fig
 
 
+def _digital_figure(case: Case, runs: dict[tuple[str, str], ct.TimeResponseData | None],
+                    window: float):
+    """u(t), explicit beside implicit, at 1 kHz, 100 Hz and 20 Hz (:data:`DIGITAL_LABELS`)."""
+    import matplotlib.pyplot as plt
+
+    labels = [lab for lab in case.controllers if lab.startswith(DIGITAL_LABELS)]
+    rates = ("1 kHz", "100 Hz", "20 Hz")
+    fig, axes = plt.subplots(len(labels), 2 * len(rates), figsize=(15, 2.3 * len(labels) + 0.9),
+                             sharex=True, sharey="row", constrained_layout=True, squeeze=False)
+    t0, t1 = case.settle, case.settle + window
+    for i, label in enumerate(labels):
+        for j, rate in enumerate(rates):
+            for m, setting in enumerate((rate, f"implicit {rate}")):
+                ax = axes[i, 2 * j + m]
+                resp = runs[(label, setting)]
+                if resp is None:
+                    ax.text(0.5, 0.5, "diverged", ha="center", va="center",
+                            transform=ax.transAxes, color="C3", fontsize=12)
+                else:
+                    keep = (resp.time >= t0) & (resp.time <= t1)
+                    u = _sig(resp, "u")[keep]
+                    ax.plot(resp.time[keep], u, color="C3" if m == 0 else "C0", lw=0.8,
+                            drawstyle="steps-post")
+                    tv = metrics.chattering(resp.time[keep], u)
+                    s = metrics.observed_bound(resp.time, case.surface(resp), after=case.settle)
+                    ax.text(0.99, 0.95, f"TV {tv:.3g}/s\nmax|s| {s:.2g}", ha="right", va="top",
+                            transform=ax.transAxes, fontsize=7,
+                            bbox={"facecolor": "white", "alpha": 0.7, "lw": 0})
+                if i == 0:
+                    ax.set_title(f"{'explicit' if m == 0 else 'implicit'} {rate}", fontsize=9)
+                if 2 * j + m == 0:
+                    ax.set_ylabel(label, fontsize=8)
+                ax.grid(True, alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    fig.suptitle(f"u(t), explicit vs implicit discretisation, {case.title}", fontsize=11)
+    return fig
+
+
 def run(out_dir: Path | str = "out") -> ExampleResult:
     """Simulate every case, controller and setting; write figures and out/comparison.md."""
     out = output_dir(out_dir)
@@ -384,7 +454,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
     comparisons: list[PaperComparison] = []
     for case in cases().values():
         runs = {(lab, st): simulate_case(case, lab, st)
-                for lab in case.controllers for st in SETTINGS}
+                for lab in case.controllers for st in settings_of(lab)}
         results = {key: _metrics(case, resp) for key, resp in runs.items()}
         data[case.key] = results
         sections += [f"## {case.title}", "", f"s_bar = {case.s_bar:.4g}.", ""]
@@ -395,6 +465,11 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
         save_figure(fig, path, dpi=110)
         figures.append(path)
         sections += [f"![u(t), {case.title}]({path.name})", ""]
+        fig = _digital_figure(case, runs, window=1.0)
+        path = out / f"comparison_implicit_{case.key}.png"
+        save_figure(fig, path, dpi=100)
+        figures.append(path)
+        sections += [f"![u(t), explicit vs implicit, {case.title}]({path.name})", ""]
 
         pi_label = next(iter(case.controllers))
         pi = results[(pi_label, "continuous")]
@@ -417,16 +492,46 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
                 f"{case.key}: robust PI max |s| after {case.settle:g} s, continuous",
                 f"|s| <= s_bar = {case.s_bar:.3g} (16)", pi["bound"],
                 pi["bound"] <= case.s_bar, "<= s_bar"))
+        for rate in ("100 Hz", "20 Hz"):
+            exp, imp = results[(pi_label, rate)], results[(pi_label, f"implicit {rate}")]
+            if imp:
+                comparisons.append(PaperComparison(
+                    f"{case.key}: robust PI TV(u), implicit {rate}",
+                    "no chattering when sampled (implicit form, robustpi.digital)", imp["tv"],
+                    imp["tv"] < 1.0, "< 1 /s"))
+            if exp and imp:
+                ratio = imp["tv"] / exp["tv"]
+                if _TS[rate] * slope * case.b_hat < 2:  # the explicit form is stable here
+                    comparisons.append(PaperComparison(
+                        f"{case.key}: robust PI TV(u) implicit / explicit, {rate}",
+                        "Ts*slope*b < 2: both forms stable, they agree to O(Ts)", ratio,
+                        abs(ratio - 1) < 0.05, "within 5 %"))
+                else:
+                    comparisons.append(PaperComparison(
+                        f"{case.key}: robust PI TV(u) implicit / explicit, {rate}",
+                        "Ts*slope*b >= 2: the implicit form removes the numerical chattering "
+                        "(Acary & Brogliato 2010)", ratio, ratio < 0.01, "< 1 %"))
+        relay_i = results[("sign SMC (2)", "implicit 100 Hz")]
+        relay_e = results[("sign SMC (2)", "100 Hz")]
+        if relay_i and relay_e:
+            comparisons.append(PaperComparison(
+                f"{case.key}: sign SMC TV(u) implicit / explicit, 100 Hz",
+                "the implicit relay does not chatter (Acary & Brogliato 2010)",
+                relay_i["tv"] / relay_e["tv"], relay_i["tv"] < 0.05 * relay_e["tv"], "< 5 %"))
         sampled_bounds = ", ".join(
             f"{st}: {results[(pi_label, st)]['bound']:.3g}" if results[(pi_label, st)]
-            else f"{st}: diverged" for st in SETTINGS[1:])
+            else f"{st}: diverged" for st in settings_of(pi_label)[1:])
         sections += [
             f"Robust PI small-signal slope kp*L*gamma'(0) = {slope:.4g} 1/s against the "
             f"linear PI's kp = r/s_bar = {kp_lin:.4g} for the same design bound: the robust "
             "PI is bounded in amplitude (|u| <= kp*M1 + M2, times rho_l), but near s = 0 its "
             "slope is of the same order as that of the high-gain linear law, so sampled at Ts "
             "it needs about Ts*slope*b < 2 (necessary, not sufficient) to stay in its linear "
-            f"region. Its max |s| when sampled: {sampled_bounds} (s_bar = {case.s_bar:.3g}).",
+            f"region. Its max |s| when sampled: {sampled_bounds} (s_bar = {case.s_bar:.3g}). "
+            "The implicit form evaluates S_M1[gamma(L*s)] at the value s_{k+1} predicted by "
+            "the nominal model (robustpi.digital.implicit): it is stable for b < 2*b_hat at "
+            "any Ts and its u does not chatter, but s still moves by about Ts*b*|S_M2[z] + p| "
+            "over a sample, so its band grows linearly with Ts.",
             "",
         ]
         data[case.key + ".slope"] = slope
