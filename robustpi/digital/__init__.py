@@ -6,13 +6,13 @@
 * :func:`levant_differentiator`: the robust exact differentiator, so sigma can
   be formed from a measured position;
 * measurement noise, quantisation and actuator limits of the sampled loop
-  (:mod:`robustpi.digital.measurement`), options of :func:`discretize`.
+  (:mod:`robustpi.digital.sensing`), options of :func:`discretize`.
 """
 
 from .differentiator import LEVANT_2003, differentiator_step, levant_differentiator
-from .discretize import METHODS, Discretization, discretize
+from .discretization import METHODS, Discretization, discretize
 from .implicit import IMPLICIT_KINDS, MAX_ITER, ImplicitSolveError, solve_implicit
-from .measurement import Measurement, measurement
+from .sensing import Measurement, measurement
 
 __all__ = [
     "IMPLICIT_KINDS",

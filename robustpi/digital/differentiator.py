@@ -130,7 +130,31 @@ def levant_differentiator(
 
 def differentiator_step(method: str, Ts: float, z0: Any, z1: Any, f: Any,
                         p: dict[str, Any]) -> tuple[Any, Any]:
-    """One discrete step (z0_{k+1}, z1_{k+1}) from (z0_k, z1_k) and f_k (module docstring)."""
+    """One discrete step (z0_{k+1}, z1_{k+1}) from (z0_k, z1_k) and f_k (module docstring).
+
+    Parameters
+    ----------
+    method : {"explicit", "implicit"}
+        Forward or backward Euler.
+    Ts : float
+        Sample period.
+    z0, z1, f : array_like
+        Estimates and the measurement at sample k (scalars or (N,) arrays).
+    p : dict
+        ``lip``, ``lam1``, ``lam0``.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        The updated estimates of f and df/dt.
+
+    Examples
+    --------
+    >>> z0, z1 = differentiator_step("implicit", 0.01, 0.0, 1.0, 0.01, {"lip": 1.0,
+    ...                              "lam1": 1.5, "lam0": 1.1})
+    >>> float(z0), float(z1)
+    (0.01, 1.0)
+    """
     k1 = p["lam1"] * np.sqrt(p["lip"])
     k2 = p["lam0"] * p["lip"]
     if method == "explicit":
@@ -175,8 +199,8 @@ def discrete_differentiator(diff: ct.NonlinearIOSystem, Ts: float,
     >>> bool(abs(r.outputs[1, -1] - np.cos(t[-1])) < 0.01)
     True
     """
-    from .discretize import Discretization
-    from .measurement import Measurement
+    from .discretization import Discretization
+    from .sensing import Measurement
 
     Ts = positive("Ts", Ts)
     name = diff.name

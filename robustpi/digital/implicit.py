@@ -228,6 +228,18 @@ def implicit_shape(kind: str, s: Any, c: Any, p: Mapping[str, Any], alpha: Sigmo
     Returns
     -------
     ndarray
+
+    Raises
+    ------
+    ValueError
+        If ``kind`` has no implicit form.
+
+    Examples
+    --------
+    The implicit relay: the selection of Sign(q) is S_1[s/c].
+
+    >>> implicit_shape("sign_smc", [0.005, 0.3], 0.01, {}, None)
+    array([0.5, 1. ])
     """
     s = np.asarray(s, dtype=float)
     if kind == "robust_pi":

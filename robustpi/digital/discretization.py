@@ -23,7 +23,7 @@ sampled-data loop with a zero-order hold (the output is held on
   in :mod:`robustpi.digital.implicit`.
 
 Measurement (noise, quantisation) and actuator limits are options of the
-discrete block (:mod:`robustpi.digital.measurement`).
+discrete block (:mod:`robustpi.digital.sensing`).
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ from .._params import local, stack
 from .._validation import positive
 from ._structure import Anatomy, anatomy
 from .implicit import IMPLICIT_KINDS, MAX_ITER, implicit_shape
-from .measurement import Measurement, actuator_limits, measurement
+from .sensing import Measurement, actuator_limits, measurement
 
 __all__ = ["discretize", "Discretization", "METHODS", "PROPORTIONAL_GAIN"]
 
@@ -130,7 +130,7 @@ def discretize(
         Actuator limits applied to u (a single U means (-U, U)).
     noise, quantization : float or mapping, optional
         Measurement noise (std. dev.) and quantisation step of the measured
-        inputs (:mod:`robustpi.digital.measurement`).
+        inputs (:mod:`robustpi.digital.sensing`).
     seed : int, default 0
         Seed of the measurement noise.
     max_iter : int, default MAX_ITER
