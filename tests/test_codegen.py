@@ -6,6 +6,7 @@ import ctypes
 import shutil
 import subprocess
 import time
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -114,21 +115,26 @@ def random_inputs(rng, N: int, K: int, m: int) -> np.ndarray:
 
 CASES = [(k, m) for k in blocks() for m in ("explicit", "implicit")
          if not (k in ("st", "tw") and m == "implicit")]
+CASES += [(k, "implicit+estimate") for k in ("pend", "p23", "rpi", "casc")]
 
 
 @pytest.mark.parametrize(("key", "method"), CASES)
 def test_c_agrees_with_python(tmp_path, key, method):
     """>= 10^4 random input sequences: C (double) equals the Python block to 1e-12 relative."""
-    d = discretize(blocks()[key], 0.01, method, b_hat=0.8,
-                   u_limits=None if key == "diff" else 20.0)
+    est = method.endswith("+estimate")
+    d = discretize(blocks()[key], 0.01, method.removesuffix("+estimate"), b_hat=0.8,
+                   u_limits=None if key == "diff" else 20.0, estimate_disturbance=est)
+    method = method.replace("+", "_")
     name = f"c_{key}_{method}"
     lib = build(d, tmp_path, name)
-    rng = np.random.default_rng(hash((key, method)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(f"{key}-{method}".encode()))
     U = random_inputs(rng, 10_000, 6, d.ninputs)
     got, status = run_c(lib, name, U, d.noutputs)
     want = run_python(d, U)
     assert np.all(status == 0)
-    scale = np.maximum(np.abs(want), 1e-300)
+    # relative error, |u| floored at 1e-2: u is a sum of O(1) terms (-kp*rho*P, S_M2[z], ff)
+    # that cancel to ~1e-5 in some random samples, where both sides differ by an ulp of them
+    scale = np.maximum(np.abs(want), 1e-2)
     rel = np.abs(got - want) / scale
     assert np.max(rel) <= 1e-12, (np.max(rel), np.unravel_index(np.argmax(rel), rel.shape))
 

@@ -146,13 +146,13 @@ def test_implicit_tends_to_continuous_law_as_Ts_to_0():
     assert abs(ratios[-1] / ratios[-2] - 1) < 0.01 and errs[-1] < 1e-3
 
 
-def _scalar_loop(d, b: float, s0: float, K: int) -> np.ndarray:
-    """The sampled loop ds/dt = b*u (ZOH, exact) under a first-order discrete block."""
+def _scalar_loop(d, b: float, s0: float, K: int, w: float = 0.0) -> np.ndarray:
+    """The sampled loop ds/dt = b*(u + w) (ZOH, exact) under a first-order discrete block."""
     s, x, out = s0, np.zeros(d.nstates), []
     for k in range(K):
         u = d.outfcn(k * d.dt, x, np.array([s]), d.params)[0]
         x = np.asarray(d.updfcn(k * d.dt, x, np.array([s]), d.params)).reshape(-1)
-        s = s + d.dt * b * u
+        s = s + d.dt * b * (u + w)
         out.append(s)
     return np.array(out)
 
@@ -177,6 +177,31 @@ def test_implicit_unstable_beyond_local_bound():
     assert np.max(np.abs(s[-50:])) > 1e-3
 
 
+@pytest.mark.parametrize(("ratio", "stable"), [(0.5, True), (1.0, True), (1.25, True),
+                                             (1.45, False)])
+def test_disturbance_estimate_stable_for_b_below_four_thirds_b_hat(ratio, stable):
+    """(I1'): the Jury range 0 < b/b_hat < 4/3 of the dead-beat limit, with a constant w."""
+    Ts = 60 * rp.tuning.max_explicit_period(G1, 1.0)
+    d = discretize(C.robust_pi(G1), Ts, "implicit", 1.0, estimate_disturbance=True)
+    assert d.state_labels == ["z", "s_prev", "u_prev", "w_ready"]
+    with np.errstate(all="ignore"):
+        try:
+            s = _scalar_loop(d, ratio, 0.3, 300, w=0.8)
+        except rp.digital.ImplicitSolveError:  # diverged to inf/nan
+            s = np.array([np.inf])
+    tail = np.max(np.abs(s[-50:]))
+    assert (tail < 1e-6) == stable, tail
+
+
+def test_disturbance_estimate_bad_use():
+    with pytest.raises(ValueError, match="'estimate_disturbance' needs method='implicit'"):
+        discretize(pend_ctrl(), 0.01, "explicit", estimate_disturbance=True)
+    with pytest.raises(ValueError, match="sign_smc"):
+        discretize(C.sign_smc(2.0), 0.01, "implicit", estimate_disturbance=True)
+    with pytest.raises(ValueError, match="True or False"):
+        discretize(pend_ctrl(), 0.01, "implicit", estimate_disturbance=1)
+
+
 def _relay_loop(method: str, Ts: float = 0.01, w: float = 0.7, K: int = 300):
     d = discretize(C.sign_smc(2.0), Ts, method)
     s, us = 0.4, []
@@ -196,12 +221,12 @@ def test_implicit_relay_does_not_chatter():
     assert np.sum(np.abs(np.diff(ue[tail]))) > 50 * 2.0
 
 
-def _pendulum_loop(method: str, Ts: float, T: float = 14.0, sub: int = 4):
+def _pendulum_loop(method: str, Ts: float, T: float = 14.0, sub: int = 4, **kw):
     """Example 2 (nominal plant) under the discrete block; RK4 of the plant with u held."""
     plant = rp.plants.pendulum_dc_motor()
     P = dict(plant.params)
-    d = discretize(pend_ctrl(), Ts, method, b_hat=0.8)
-    x, z = np.array([0.5, 0.0]), np.zeros(1)
+    d = discretize(pend_ctrl(), Ts, method, b_hat=0.8, **kw)
+    x, z = np.array([0.5, 0.0]), np.zeros(d.nstates)
     h = Ts / sub
     f = plant.updfcn
     t_, s_, u_ = [], [], []
@@ -209,7 +234,7 @@ def _pendulum_loop(method: str, Ts: float, T: float = 14.0, sub: int = 4):
         t = k * Ts
         inp = np.array([x[0], x[1], np.sin(t), np.cos(t), -np.sin(t)])
         u = d.outfcn(t, z, inp, d.params)[0]
-        z = np.asarray(d.updfcn(t, z, inp, d.params)).reshape(1)
+        z = np.asarray(d.updfcn(t, z, inp, d.params)).reshape(-1)
         t_.append(t), s_.append(inp[0] - inp[2] + inp[1] - inp[3]), u_.append(u)
         for j in range(sub):
             tt = t + j * h
@@ -232,6 +257,16 @@ def test_example2_at_100hz_implicit_does_not_chatter():
     assert out["implicit"][1] < 1.0
     assert out["explicit"][1] > 1e3
     assert out["implicit"][0] < out["explicit"][0] / 5
+
+
+def test_example2_disturbance_estimate_keeps_two_sigma_bar():
+    """(I1') at 10 ms and 50 ms: max |sigma| for t >= 10 s within 2*sigma_bar, u smooth."""
+    sigma_bar = rp.tuning.ultimate_bound(GAINS, 2.7)
+    for Ts in (0.01, 0.05):
+        t, s, u = _pendulum_loop("implicit", Ts, estimate_disturbance=True)
+        tail = t >= 10
+        assert np.max(np.abs(s[tail])) < 2 * sigma_bar
+        assert np.sum(np.abs(np.diff(u[tail]))) / (t[tail][-1] - t[tail][0]) < 1.0
 
 
 # --- measurement -------------------------------------------------------------------------

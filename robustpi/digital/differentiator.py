@@ -222,5 +222,5 @@ def discrete_differentiator(diff: ct.NonlinearIOSystem, Ts: float,
     sys.kind = diff.kind
     sys.discontinuous = True
     sys.param_domains = dict(diff.param_domains)
-    sys.discretization = Discretization(method, Ts, 1.0, 1, None, Measurement(), diff)
+    sys.discretization = Discretization(method, Ts, 1.0, 1, False, None, Measurement(), diff)
     return sys

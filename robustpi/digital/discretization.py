@@ -37,11 +37,12 @@ import numpy as np
 
 from .._params import local, stack
 from .._validation import positive
+from ..nonlinearities import sat
 from ._structure import Anatomy, anatomy
 from .implicit import IMPLICIT_KINDS, MAX_ITER, implicit_shape
 from .sensing import Measurement, actuator_limits, measurement
 
-__all__ = ["discretize", "Discretization", "METHODS", "PROPORTIONAL_GAIN"]
+__all__ = ["discretize", "Discretization", "METHODS", "PROPORTIONAL_GAIN", "ESTIMATOR_STATES"]
 
 METHODS = ("explicit", "implicit")
 """The discretisation methods."""
@@ -49,6 +50,10 @@ METHODS = ("explicit", "implicit")
 PROPORTIONAL_GAIN = {"robust_pi": "kp", "sign_smc": "k", "boundary_layer_smc": "k",
                      "linear_pi": "kp"}
 """The param K of each implicit kind in c = Ts*b_hat*K*rho."""
+
+ESTIMATOR_STATES = ("s_prev", "u_prev", "w_ready")
+"""States added by ``estimate_disturbance=True``: s_{k-1}, the applied u_PI,{k-1}, and 1 once
+both hold a sample (0 in the initial state)."""
 
 _NO_IMPLICIT = {
     "super_twisting": "its implicit form couples the state v and s in a set-valued problem "
@@ -71,6 +76,8 @@ class Discretization:
         Nominal input gain of the implicit prediction (1 if not given).
     max_iter : int
         Iteration bound of the implicit root solve.
+    estimate_disturbance : bool
+        Whether the implicit prediction includes the one-step disturbance estimate.
     u_limits : (float, float) or None
         Actuator limits.
     measurement : Measurement
@@ -83,6 +90,7 @@ class Discretization:
     Ts: float
     b_hat: float
     max_iter: int
+    estimate_disturbance: bool
     u_limits: tuple[float, float] | None
     measurement: Measurement
     source: Any
@@ -107,6 +115,7 @@ def discretize(
     quantization: float | Mapping[str, float] | None = None,
     seed: int = 0,
     max_iter: int = MAX_ITER,
+    estimate_disturbance: bool = False,
 ) -> ct.NonlinearIOSystem:
     """The discrete-time form of a controller block at sample period ``Ts``.
 
@@ -135,6 +144,13 @@ def discretize(
         Seed of the measurement noise.
     max_iter : int, default MAX_ITER
         Iteration bound of the implicit root solve.
+    estimate_disturbance : bool, default False
+        Robust PI family, ``method="implicit"`` only: predict s_{k+1} with the
+        integral term and a one-step estimate of the perturbation, (I1') of
+        :mod:`robustpi.digital.implicit` (after Acary, Brogliato & Orlov
+        2012). It removes the band growth Ts*b_hat*|S_M2[z] + p| of the plain
+        implicit form, needs 0 < b < (4/3)*b_hat, and adds the states
+        :data:`ESTIMATOR_STATES` after the controller's own.
 
     Returns
     -------
@@ -172,6 +188,15 @@ def discretize(
     Ts, method, b_hat = _check_common(Ts, method, b_hat)
     if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
         raise ValueError(f"parameter 'max_iter' must be a positive integer, got {max_iter!r}")
+    if not isinstance(estimate_disturbance, bool):
+        raise ValueError(
+            f"parameter 'estimate_disturbance' must be True or False, got {estimate_disturbance!r}"
+        )
+    if estimate_disturbance and (method != "implicit" or an.kind != "robust_pi"):
+        raise ValueError(
+            "parameter 'estimate_disturbance' needs method='implicit' and a robust PI block "
+            f"(robust_pi, sliding_pi, cascade_pi); got method={method!r}, a {an.kind} block"
+        )
     if method == "implicit" and an.kind not in IMPLICIT_KINDS:
         raise ValueError(
             f"method='implicit' is not available for a {an.kind} block: {_NO_IMPLICIT[an.kind]}; "
@@ -179,14 +204,19 @@ def discretize(
         )
     limits = actuator_limits(u_limits)
     meas = measurement(an.inputs, noise=noise, quantization=quantization, seed=seed)
-    record = Discretization(method, Ts, b_hat, int(max_iter), limits, meas, ctrl)
+    record = Discretization(method, Ts, b_hat, int(max_iter), estimate_disturbance, limits,
+                            meas, ctrl)
+    states = list(ctrl.state_labels)
     if method == "explicit":
         outfcn, updfcn = _explicit(ctrl, record)
+    elif estimate_disturbance:
+        outfcn, updfcn = _implicit_estimating(an, record)
+        states += list(ESTIMATOR_STATES)
     else:
         outfcn, updfcn = _implicit(an, record)
-    kwargs: dict[str, Any] = {"states": list(ctrl.state_labels)} if ctrl.nstates else {}
+    kwargs: dict[str, Any] = {"states": states} if states else {}
     sys = ct.NonlinearIOSystem(
-        updfcn if ctrl.nstates else None, outfcn, inputs=list(ctrl.input_labels),
+        updfcn if states else None, outfcn, inputs=list(ctrl.input_labels),
         outputs=list(ctrl.output_labels), params=dict(ctrl.params), name=ctrl.name, dt=Ts,
         **kwargs,
     )
@@ -268,5 +298,47 @@ def _implicit(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
         if an.gain is not None:
             dx = an.gain(sig, p) * dx
         return _advance(x, Ts, stack(dx))
+
+    return outfcn, updfcn
+
+
+def _implicit_estimating(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
+    """(I1') of :mod:`robustpi.digital.implicit`: the prediction with the disturbance estimate.
+
+    State x = (z, s_prev, u_prev, w_ready); u_prev is the applied u - ff.
+    """
+    Ts, meas, limits, b_hat = d.Ts, d.measurement, d.u_limits, d.b_hat
+    memo: dict[str, Any] = {}
+
+    def pieces(t, x, u, params):
+        x = np.asarray(x, dtype=float)
+        um = meas.apply(t, Ts, np.asarray(u, dtype=float))
+        p = local(params, an.name, an.keys)
+        key = (float(t), um.shape, um.tobytes(), x.shape, x.tobytes(),
+               tuple(np.asarray(v, dtype=float).tobytes() for v in p.values()))
+        if memo.get("key") == key:
+            return memo["value"]
+        sig = an.signals(um)
+        rho_p, rho_z = an.path_gains(sig, p)
+        s = an.surface(sig, p)
+        z, s_prev, u_prev, ready = x[0], x[1], x[2], x[3]
+        w_hat = ready * ((s - s_prev) / (Ts * b_hat) - u_prev)
+        predicted = s + Ts * b_hat * (rho_z * sat(z, p["M2"]) + w_hat)
+        c = Ts * b_hat * p["kp"] * rho_p
+        q = implicit_shape(an.kind, predicted, c, p, an.alpha, d.max_iter)
+        ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
+        out = _clip(an.law(q, z, sig, p) + ff, limits)
+        value = (sig, p, q, s, out, ff)
+        memo["key"], memo["value"] = key, value
+        return value
+
+    def outfcn(t, x, u, params):
+        return stack(pieces(t, x, u, params)[4])
+
+    def updfcn(t, x, u, params):
+        sig, p, q, s, out, ff = pieces(t, x, u, params)
+        x = np.asarray(x, dtype=float)
+        z_next = x[0] + Ts * an.rate(q, sig, p)
+        return stack(z_next, s, out - ff, 1.0 + 0.0 * x[3])
 
     return outfcn, updfcn

@@ -57,6 +57,30 @@ sign-alternating relay of the explicit form), so the band that remains is
 set by the perturbation's change over a sample and the integral's
 slowness, not by the relay amplitude Ts*b*kp*rho*M1 of the explicit form.
 
+**With a disturbance estimate (I1').** The band of (I1)-(I3) is not sigma_bar:
+in the band the proportional path carries Delta = rho_z*S_M2[z] + w, the part
+of the perturbation the (slow) integral has not cancelled; (I1) then settles at
+q = the continuous band value, and the sampled s = q + c*P(q) = q + Ts*b_hat*Delta
+sits above it, a band that grows linearly with Ts (any memoryless sampled law
+has this floor: its small-signal gain must stay below 2/(Ts*b) for stability).
+``estimate_disturbance=True`` removes it, after Acary, Brogliato & Orlov (2012),
+who predict with the nominal model *and* a one-step estimate of the
+perturbation: with u_PI = u - ff and, from the previous sample,
+w_hat_k = (s_k - s_{k-1})/(Ts*b_hat) - u_PI,{k-1}::
+
+    q + c*P(q) = s_k + Ts*b_hat*(rho_z*S_M2[z_k] + w_hat_k),              (I1')
+
+and (I2)-(I3) as before. For b = b_hat and a perturbation that is constant over
+two samples the loop is dead-beat, s_{k+1} = q_k. Stability for b = r*b_hat:
+linearising in the dead-beat limit (c*L*gamma'(0) >> 1, so c*P(q) ~ the whole
+right side), with v_k = Ts*b_hat*u_PI,k the map is
+s_{k+1} = s_k + r*v_k, v_k = -(2*s_k - s_{k-1} - v_{k-1}), whose characteristic
+polynomial is lambda*(lambda^2 + 2*(r - 1)*lambda + (1 - r)). Jury's test gives
+**0 < b < (4/3)*b_hat** (for smaller c*L*gamma'(0) the range widens towards
+0 < r < 2). The estimator needs three more states (s_{k-1}, u_PI,{k-1} and a flag
+that is 0 until the first sample has been taken), and differentiates s: noise of
+amplitude eps on s enters u as about eps/(Ts*b_hat).
+
 **The root solve** (:func:`solve_implicit`) is a safeguarded Newton iteration
 on |q| inside the bracket above, with bisection whenever a Newton step
 leaves the bracket; its iteration bound :data:`MAX_ITER` is fixed, so the
