@@ -43,7 +43,9 @@ sign-based ones (:mod:`robustpi.discontinuous`); "1 kHz", "100 Hz" and
 zero-order hold; "implicit 1 kHz", "implicit 100 Hz", "implicit 20 Hz": its
 implicit form (Acary & Brogliato's implicit discretisation,
 :mod:`robustpi.digital.implicit`) with b_hat the nominal input gain (0.8 for
-the pendulum, 1 otherwise). The sampled loops run through
+the pendulum, 1 otherwise); "implicit+estimate 100 Hz" (robust PI only): the
+implicit form whose prediction also carries a one-step disturbance estimate,
+which keeps the continuous band (``estimate_disturbance=True``). The sampled loops run through
 :func:`robustpi.simulate` (the plant by RK4 with h = 1 ms between the
 instants). The 20 Hz and implicit settings are run for the robust PI and the
 sign SMC, the smooth and the discontinuous law whose implicit forms are the
@@ -83,6 +85,10 @@ DIGITAL_SETTINGS = ("20 Hz", "implicit 1 kHz", "implicit 100 Hz", "implicit 20 H
 
 DIGITAL_LABELS = ("robust PI", "sign SMC (2)")
 """Controllers (label prefixes) that are also run at 20 Hz and in implicit form."""
+
+ESTIMATE_SETTINGS = ("implicit+estimate 100 Hz",)
+"""The robust PI's implicit form with the one-step disturbance estimate
+(``estimate_disturbance=True`` of :func:`robustpi.digital.discretize`)."""
 
 _TS = {"1 kHz": 1e-3, "100 Hz": 1e-2, "20 Hz": 5e-2}
 RELAY_MARGIN = 1.5
@@ -279,6 +285,8 @@ def _sig(resp: ct.TimeResponseData, name: str) -> np.ndarray:
 
 def settings_of(label: str) -> tuple[str, ...]:
     """The settings a controller is run in (:data:`SETTINGS`, and more for the digital ones)."""
+    if label.startswith("robust PI"):
+        return SETTINGS + DIGITAL_SETTINGS + ESTIMATE_SETTINGS
     if label.startswith(DIGITAL_LABELS):
         return SETTINGS + DIGITAL_SETTINGS
     return SETTINGS
@@ -305,12 +313,14 @@ def simulate_case(case: Case, label: str, setting: str) -> ct.TimeResponseData |
                 else:
                     resp = simulation.simulate(loop, t, initial_state=x0)
             else:
-                method = "implicit" if setting.startswith("implicit ") else "explicit"
-                rate = setting.removeprefix("implicit ")
-                digital = discretize(ctrl, _TS[rate], method, b_hat=case.b_hat)
+                form, _, rate = setting.partition(" ")
+                if form not in ("implicit", "implicit+estimate"):
+                    form, rate = "explicit", setting
+                digital = discretize(ctrl, _TS[rate], form.partition("+")[0], b_hat=case.b_hat,
+                                     estimate_disturbance=form == "implicit+estimate")
                 loop = closed_loop(plant, digital, ref)
                 t = np.round(np.arange(0.0, case.t_end + 5e-4, 1e-3), 12)
-                x0 = list(case.x0) + [0.0] * ctrl.nstates
+                x0 = list(case.x0) + [0.0] * digital.nstates
                 resp = simulation.simulate(loop, t, initial_state=x0, method="RK4", step=1e-3)
         except RuntimeError:
             return None
@@ -511,6 +521,12 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
                         f"{case.key}: robust PI TV(u) implicit / explicit, {rate}",
                         "Ts*slope*b >= 2: the implicit form removes the numerical chattering "
                         "(Acary & Brogliato 2010)", ratio, ratio < 0.01, "< 1 %"))
+        est = results[(pi_label, "implicit+estimate 100 Hz")]
+        if est:
+            comparisons.append(PaperComparison(
+                f"{case.key}: robust PI max |s| after {case.settle:g} s, implicit+estimate 100 Hz",
+                f"|s| <= 2 s_bar = {2 * case.s_bar:.3g} when sampled (issue 11)", est["bound"],
+                est["bound"] <= 2 * case.s_bar, "<= 2 s_bar"))
         relay_i = results[("sign SMC (2)", "implicit 100 Hz")]
         relay_e = results[("sign SMC (2)", "100 Hz")]
         if relay_i and relay_e:
@@ -531,7 +547,8 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
             "The implicit form evaluates S_M1[gamma(L*s)] at the value s_{k+1} predicted by "
             "the nominal model (robustpi.digital.implicit): it is stable for b < 2*b_hat at "
             "any Ts and its u does not chatter, but s still moves by about Ts*b*|S_M2[z] + p| "
-            "over a sample, so its band grows linearly with Ts.",
+            "over a sample, so its band grows linearly with Ts; with the one-step disturbance "
+            "estimate (implicit+estimate) the band is back near the continuous one.",
             "",
         ]
         data[case.key + ".slope"] = slope
