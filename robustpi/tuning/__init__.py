@@ -1,5 +1,6 @@
 """Design checks and bounds: conditions (14), bounds (15)-(17), design helpers."""
 
+from .baseline import LinearPIGains, linear_pi_gains
 from .bounds import (
     DEFAULT_DELTA,
     check_vanishing,
@@ -29,6 +30,8 @@ from .second_order import estimate_rbar, lumped_bound, sliding_bounds
 
 __all__ = [
     "CascadeRho",
+    "LinearPIGains",
+    "linear_pi_gains",
     "cascade_rho",
     "companion",
     "design_lambdas",
