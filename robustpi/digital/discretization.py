@@ -271,13 +271,14 @@ def _implicit(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
         # the exact arguments (the functions stay pure)
         key = (float(t), um.shape, um.tobytes(),
                tuple(np.asarray(v, dtype=float).tobytes() for v in p.values()))
-        if memo.get("key") == key:
-            return memo["value"]
+        entry = memo.get("entry")  # one (key, value) tuple: thread-safe
+        if entry is not None and entry[0] == key:
+            return entry[1]
         sig = an.signals(um)
         rho, _ = an.path_gains(sig, p)
         c = Ts * b_hat * p[K] * rho
         v = implicit_shape(an.kind, an.surface(sig, p), c, p, an.alpha, d.max_iter)
-        memo["key"], memo["value"] = key, (sig, p, v)
+        memo["entry"] = (key, (sig, p, v))
         return sig, p, v
 
     def outfcn(t, x, u, params):
@@ -316,8 +317,9 @@ def _implicit_estimating(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
         p = local(params, an.name, an.keys)
         key = (float(t), um.shape, um.tobytes(), x.shape, x.tobytes(),
                tuple(np.asarray(v, dtype=float).tobytes() for v in p.values()))
-        if memo.get("key") == key:
-            return memo["value"]
+        entry = memo.get("entry")  # one (key, value) tuple: thread-safe
+        if entry is not None and entry[0] == key:
+            return entry[1]
         sig = an.signals(um)
         rho_p, rho_z = an.path_gains(sig, p)
         s = an.surface(sig, p)
@@ -329,7 +331,7 @@ def _implicit_estimating(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
         ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
         out = _clip(an.law(q, z, sig, p) + ff, limits)
         value = (sig, p, q, s, out, ff)
-        memo["key"], memo["value"] = key, value
+        memo["entry"] = (key, value)
         return value
 
     def outfcn(t, x, u, params):
