@@ -1,0 +1,225 @@
+"""Random admissible designs and perturbations for tests/test_claims_at_scale.py.
+
+A *design* is a set of robust PI gains (kp, kd, L, M1, M2, beta0, beta1, kappa) for one
+sigmoid alpha, drawn at random and kept only when ``rp.tuning.check_conditions`` says that
+the conditions (14) hold for its r_bar. The designs of one draw become the (N,) parameter
+samples of one ensemble run (``{"ctrl.kp": array(N), ...}``), together with random
+perturbation parameters ("plant.c", "plant.a", ...), so that one stacked integration checks
+every design at once.
+
+Everything is seeded: ``draw_first_order(n, seed, alpha)`` returns the same designs for the
+same arguments, on every machine.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import control as ct
+import numpy as np
+
+import robustpi as rp
+from robustpi import tuning
+
+__all__ = [
+    "ALPHAS",
+    "DELTA",
+    "Designs",
+    "draw_first_order",
+    "first_order_loop",
+    "linear_rates",
+    "rho_first_order",
+    "PERTURBATION_KEYS",
+]
+
+ALPHAS = {"arctan": rp.ARCTAN, "tanh": rp.TANH, "algebraic": rp.ALGEBRAIC}
+DELTA = tuning.DEFAULT_DELTA
+
+PERTURBATION_KEYS = ("c", "a", "w", "ph", "b", "s", "sharp", "ws", "m", "q", "wv", "phv")
+"""Parameters of :func:`rho_first_order` (all zero by default: rho = 0)."""
+
+
+def rho_first_order(y, t, p):
+    """The perturbation family of the first-order tests, one formula for every class::
+
+        rho = c + a*sin(w*t + ph) + b*sin(y)              constant, slow sinusoid, sin(y)
+            + s*tanh(sharp*sin(ws*t))                     (near) square wave: fast switching
+            + m*sin(q*y)*cos(wv*t + phv)                  vanishing: |.| <= m*|sin(q*y)|
+
+    so that |rho| <= |c| + |a| + |b| + |s| + |m| for every y and t.
+    """
+    return (
+        p["c"] + p["a"] * np.sin(p["w"] * t + p["ph"]) + p["b"] * np.sin(y)
+        + p["s"] * np.tanh(p["sharp"] * np.sin(p["ws"] * t))
+        + p["m"] * np.sin(p["q"] * y) * np.cos(p["wv"] * t + p["phv"])
+    )
+
+
+def first_order_loop(alpha, rho_u=None, scale_rho=False):
+    """Plant (1) with :func:`rho_first_order` and controller (13) (or (19) with ``rho_u``).
+
+    With ``scale_rho`` the plant's perturbation is ``rho_u(y)*rho_first_order(...)``: the
+    unbounded class (18) of Prop. 2. The gains are placeholders: every design parameter is
+    overridden per sample.
+    """
+    gains = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(alpha, 1, 1, 0.5))
+    rho = rho_first_order
+    if scale_rho:
+        rho = lambda y, t, p: rho_u(y) * rho_first_order(y, t, p)  # noqa: E731
+    plant = rp.plants.first_order(rho, params=dict.fromkeys(PERTURBATION_KEYS, 0.0))
+    ctrl = rp.controllers.robust_pi(gains, rho_u=rho_u)
+    return ct.interconnect([plant, ctrl], inplist=[], outlist=["plant.y", "ctrl.u"],
+                           outputs=["y", "u"], name=f"first_order_{alpha.name}")
+
+
+@dataclass
+class Designs:
+    """N admissible designs: gains, their r_bar and derived bounds, all as (N,) arrays."""
+
+    alpha: object
+    gains: list
+    rbar: np.ndarray
+    tried: int
+    values: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.gains)
+
+    def samples(self) -> dict[str, np.ndarray]:
+        """The design parameters as ensemble samples ``{"ctrl.<key>": (N,)}``."""
+        keys = ("kp", "kd", "L", "M1", "M2", "beta0", "beta1", "kappa")
+        return {f"ctrl.{k}": np.array([g.as_params()[k] for g in self.gains]) for k in keys}
+
+    def bound(self, fn, *args, **kw) -> np.ndarray:
+        """A tuning bound evaluated per design, e.g. ``d.bound(tuning.ultimate_bound)``."""
+        return np.array([fn(g, r, *args, **kw) for g, r in zip(self.gains, self.rbar, strict=True)])
+
+    def bound_at(self, fn, slack, **kw) -> np.ndarray:
+        """``fn(g, r_bar + slack)`` per design (slack: an (N,) array of perturbation levels)."""
+        rows = zip(self.gains, self.rbar, slack, strict=True)
+        return np.array([fn(g, r + s, **kw) for g, r, s in rows])
+
+    def slack(self, after: float, **kw) -> np.ndarray:
+        """:func:`transient_slack` per design."""
+        rows = zip(self.gains, self.rbar, strict=True)
+        return np.array([transient_slack(g, r, after, **kw) for g, r in rows])
+
+    def design(self, k: int) -> dict[str, float]:
+        """Design k as a plain dict (for failure messages)."""
+        return {**self.gains[k].as_params(), "rbar": float(self.rbar[k])}
+
+
+def linear_rates(g) -> tuple[float, float]:
+    """(a, b) of the loop linearised at y = 0: s^2 + a*s + b, a = kp*L*gamma'(0),
+    b = kd*L*gamma'(0).
+
+    The slow root is about b/a = kd/kp = k (the integral state's rate), the fast one a.
+    """
+    slope = float(g.gamma.derivative(0.0)) * g.L
+    return g.kp * slope, g.kd * slope
+
+
+DESIGN_UNITS = 10
+"""Length of the unit vector that :func:`first_order_design` maps to a design."""
+
+TW = 6.0
+"""Seconds by which the reaching phase and the integral's unwinding are over (see
+:func:`initial_state_bound`)."""
+
+
+def first_order_design(u, *, k_range=(1.0, 3.0)):
+    """Map a vector of 10 numbers in [0, 1] to ``(gains, r_bar)``, or None if inadmissible.
+
+    kp in [1, 6], k = kd/kp in ``k_range`` (the integral rate; the tests' run lengths are
+    set from its lower end), L in [10, 100], beta0 in [0.5, 2], beta1 = 0 (bounded gamma)
+    or in [0, 2], kappa in [0.25, 1], r_bar in [0.3, 2]; M1 = (1.3 + 1.7 u)*(2 r_bar/kp)
+    (None if gamma cannot reach it); M2 in the middle 60 % of the interval that (14)
+    allows. A kept design is confirmed by ``rp.tuning.check_conditions(g, r_bar).ok``.
+    The same map serves the seeded random draw and the hypothesis layer, which shrinks a
+    failing vector towards 0 (small gains, bounded gamma, low r_bar).
+    """
+    u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+    rbar = 0.3 + 1.7 * u[0]
+    kp = 1.0 + 5.0 * u[1]
+    k = k_range[0] + (k_range[1] - k_range[0]) * u[2]
+    L = 10.0 + 90.0 * u[3]
+    beta1 = 0.0 if u[4] < 0.5 else 2.0 * u[5]
+    gam = rp.Gamma(alpha_of(u), 0.5 + 1.5 * u[6], beta1, 0.25 + 0.75 * u[7])
+    m1 = (1.3 + 1.7 * u[8]) * 2 * rbar / kp
+    if m1 >= 0.98 * gam.sup:
+        return None
+    y_m = float(gam.inverse(m1)) / L
+    lo = rbar + 2 * k * y_m + DELTA
+    hi = kp * m1 - rbar - DELTA
+    if lo >= hi:
+        return None
+    m2 = lo + (0.2 + 0.6 * u[9]) * (hi - lo)
+    g = rp.RobustPIGains(kp=kp, kd=k * kp, L=L, M1=m1, M2=m2, gamma=gam)
+    if not tuning.check_conditions(g, rbar).ok:
+        return None
+    return g, rbar
+
+
+_ALPHA_ORDER = (rp.ARCTAN, rp.TANH, rp.ALGEBRAIC)
+_CURRENT_ALPHA = {"alpha": rp.ARCTAN}
+
+
+def alpha_of(u):
+    """The sigmoid of the current draw (alpha is structural: one ensemble per sigmoid)."""
+    return _CURRENT_ALPHA["alpha"]
+
+
+def draw_first_order(n: int, seed: int, alpha, **kw) -> Designs:
+    """``n`` admissible designs for sigmoid ``alpha`` from seeded uniform unit vectors."""
+    rng = np.random.default_rng(seed)
+    gains, rbars, units, tried = [], [], [], 0
+    _CURRENT_ALPHA["alpha"] = alpha
+    while len(gains) < n:
+        tried += 1
+        u = rng.uniform(size=DESIGN_UNITS)
+        d = first_order_design(u, **kw)
+        if d is None:
+            continue
+        gains.append(d[0])
+        rbars.append(d[1])
+        units.append(u)
+    out = Designs(alpha, gains, np.array(rbars), tried)
+    out.values["units"] = np.array(units)
+    return out
+
+
+def design_of(units, alpha, **kw) -> Designs | None:
+    """One design from a unit vector (for the hypothesis layer); None if inadmissible."""
+    _CURRENT_ALPHA["alpha"] = alpha
+    d = first_order_design(units, **kw)
+    if d is None:
+        return None
+    out = Designs(alpha, [d[0]], np.array([d[1]]), 1)
+    out.values["units"] = np.asarray(units, dtype=float)[None, :]
+    return out
+
+
+def initial_state_bound(g, rbar: float, y_cap: float, tw: float = TW) -> float:
+    """Largest |y0| from which reaching and unwinding are over within ``tw`` seconds.
+
+    Outside |y| <= y_M the controller is saturated and |y| falls at least at the (14a)
+    margin m_a = kp*M1 - M2 - r_bar, so the band is reached within tau = (|y0| - y_M)/m_a.
+    Meanwhile z winds up by at most kd*M1*tau; afterwards, while S_M2[z] is saturated,
+    kp*|S_M1[gamma]| >= M2 - r_bar and z unwinds at least at k*(M2 - r_bar). Both phases
+    together take at most tau*(1 + kp*M1/(M2 - r_bar)) <= tw for the returned |y0|.
+    """
+    y_m = tuning.coarse_bound(g)
+    m_a = g.kp * g.M1 - g.M2 - rbar
+    return float(min(y_cap, y_m + tw * m_a / (1.0 + g.kp * g.M1 / (g.M2 - rbar))))
+
+
+def transient_slack(g, rbar: float, after: float, rate_factor: float = 1.0,
+                    tw: float = TW) -> float:
+    """What is left at time ``after`` of the integral transient, as a perturbation level.
+
+    On the quasi-steady manifold kp*gamma(L*y) = w, w = S_M2[z] + rho obeys
+    dw/dt = -k*w + drho/dt (k = kd/kp, tuning.second_order's docstring): the mismatch
+    left by the transient, at most M2 + 2*r_bar at t = tw, decays like
+    exp(-rate_factor*k*(t - tw)). Bounds are checked with r_bar + this slack.
+    """
+    return float((g.M2 + 2 * rbar) * np.exp(-rate_factor * g.k * (after - tw)))

@@ -1,0 +1,319 @@
+"""The paper's claims checked on >= 1,000 random admissible designs each (issue 12, item 5).
+
+Each test draws seeded random designs (gains that satisfy (14) for their own r_bar, as
+confirmed by ``rp.tuning.check_conditions``; :mod:`claims_designs`) with random admissible
+perturbations and initial states, stacks them as the (N,) samples of ONE ensemble run per
+sigmoid (arctan, tanh, algebraic), and checks the precise statement the toolbox makes for
+that class, per design, with 0 violations allowed. The number of designs checked per
+proposition is printed at the end of the session (tests/conftest_claims.py) and issued as
+a ``ClaimsChecked`` warning, so that it shows in CI's output.
+
+What is checked, and why with these tolerances (README "findings"):
+
+* Prop. 1, y_bar of (16), holds when the integral state can cancel rho: constant rho and
+  rho slow against the integral rate k = kd/kp. On the quasi-steady manifold
+  kp*gamma(L*y) = w, the mismatch w = S_M2[z] + rho obeys dw/dt = -k*w + drho/dt, so for
+  rho = c + a*sin(omega*t + ph) + b*sin(y), |c| + |a| + |b| = r_bar and omega <= k,
+  ultimately |w| <= |c|*0 + |a|*omega/sqrt(omega^2 + k^2) + |b|*|y| < r_bar. It is NOT
+  guaranteed for fast switching rho (the README: 1.65*y_bar), where only
+  ``guaranteed_bound`` is claimed, and that is what the switching test checks.
+* The transient: the initial state is drawn so that the reaching phase and the integral's
+  unwinding are over by TW = 6 s (``claims_designs.initial_state_bound``); what is left of
+  the integral transient at the check time is at most
+  (M2 + 2 r_bar)*exp(-k*(t - TW)) (``transient_slack``), and every bound is evaluated at
+  r_bar + that slack. With k >= 1 and checks from t = 14 s that slack is <= 0.06 % of the
+  bound's level: the tolerances are derived, not tuned.
+* Solver: BDF at rtol 1e-6, atol 1e-9 per sample, in chunks of 170 designs; peaks are
+  read on a 0.01 s grid.
+* P1/(17)/Lemma 1 (y -> 0, z -> -r or 0): the end values are compared with the same
+  exponential estimate at t_end, plus 1e-6 for the solver's absolute error.
+* Prop. 2 (unbounded rho, controller (19)): in the time scale d tau = rho_u(y) dt, (19)
+  is (13) with the bounded perturbation rho/rho_u, so Prop. 1's statements carry over (and
+  hold earlier in t, as rho_u >= 1); moreover |y| <= max(|y0|, y_M) for all t, since
+  outside y_M the saturated controller dominates.
+
+Every property has a hypothesis layer: the same check, on one design drawn by hypothesis
+from the same unit-cube map, so that a failure shrinks to a minimal design. A violation in
+a big run reports the failing designs' unit vectors, which reproduce them exactly
+(``claims_designs.design_of``).
+"""
+
+from __future__ import annotations
+
+import claims_designs as cd  # noqa: I001  (tests/ is on sys.path: rootdir-relative import)
+import numpy as np
+import pytest
+from conftest_claims import record
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+import robustpi as rp
+from robustpi import tuning
+
+pytest_plugins = ["conftest_claims"]
+
+pytestmark = pytest.mark.filterwarnings("default::conftest_claims.ClaimsChecked")
+
+ALPHAS = (rp.ARCTAN, rp.TANH, rp.ALGEBRAIC)
+PER_ALPHA = 340
+"""Designs per sigmoid: 3 x 340 = 1,020 per proposition."""
+
+SOLVER = {"method": "BDF", "rtol": 1e-6, "atol": 1e-9, "chunk_size": 170}
+GRID = 0.01
+REL = 1e-6
+"""Relative round-off allowance on every comparison (the bounds are exact inverses)."""
+
+HYPO = settings(max_examples=4, deadline=None, derandomize=True, database=None,
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+units = st.lists(st.floats(0.0, 1.0), min_size=cd.DESIGN_UNITS, max_size=cd.DESIGN_UNITS)
+
+
+# -- running one stacked ensemble of first-order designs ------------------------------------
+def _metrics(after: float):
+    def metrics(resp):
+        y, z = resp.signal("y"), resp.states[1]
+        late = resp.time >= after
+        return {
+            "y_late": np.abs(y[:, late]).max(axis=1),
+            "z_late": np.abs(z[:, late]).max(axis=1),
+            "y_sup": np.abs(y).max(axis=1),
+            "y_end": np.abs(y[:, -1]),
+            "z_end": z[:, -1],
+        }
+
+    return metrics
+
+
+def run_first_order(designs, pert: dict, y0: np.ndarray, t_end: float, after: float,
+                    rho_u=None, scale_rho=False):
+    """One ensemble run: every design with its perturbation; returns the metrics dict."""
+    sys = cd.first_order_loop(designs.alpha, rho_u=rho_u, scale_rho=scale_rho)
+    samples = designs.samples() | {f"plant.{k}": np.asarray(v, float) for k, v in pert.items()}
+    t = np.linspace(0.0, t_end, int(round(t_end / GRID)) + 1)
+    x0 = np.vstack([y0, np.zeros_like(y0)])
+    resp = rp.ensemble.simulate(sys, t, samples, initial_state=x0, keep="metrics",
+                                metrics=_metrics(after), progress=False, **SOLVER)
+    return resp.metrics
+
+
+def _split(rng, n, parts):
+    """Random nonnegative weights per design, summing to 1 over ``parts`` components."""
+    w = rng.uniform(size=(n, parts)) ** 2
+    return w / w.sum(axis=1, keepdims=True)
+
+
+def _per_chunk(rng, n, lo, hi):
+    """One random value per solver chunk, repeated over the chunk's designs.
+
+    A switching perturbation forces small steps at each switch; in a stacked chunk every
+    sample's switch costs the whole chunk, so the designs of one chunk share the switching
+    times (one square wave per chunk, amplitude and sign per design)."""
+    size = SOLVER["chunk_size"]
+    vals = rng.uniform(lo, hi, -(-n // size))
+    return np.repeat(vals, size)[:n]
+
+
+def _y0(rng, designs, cap):
+    pairs = zip(designs.gains, designs.rbar, strict=True)
+    lim = np.array([cd.initial_state_bound(g, r, cap) for g, r in pairs])
+    return lim * rng.uniform(-1.0, 1.0, len(designs))
+
+
+def _violations(ok: np.ndarray, designs, what: str) -> list[str]:
+    bad = np.flatnonzero(~ok)
+    return [f"{what}: design {designs.design(k)} units {designs.values['units'][k].tolist()}"
+            for k in bad[:3]]
+
+
+# -- the properties: each returns (designs checked, list of violations) ---------------------
+def prop1_constant(designs, rng):
+    """Prop. 1 with constant rho = c, |c| <= r_bar, and P1 (y -> 0, z -> -c)."""
+    n, rbar = len(designs), designs.rbar
+    c = rbar * rng.uniform(-1.0, 1.0, n)
+    t_end, after = 20.0, 14.0
+    m = run_first_order(designs, {"c": c}, _y0(rng, designs, 0.5), t_end, after)
+    end = designs.slack(t_end)
+    ybar = designs.bound_at(tuning.ultimate_bound, designs.slack(after))
+    y_end = np.array([float(g.gamma.inverse(min(e / g.kp, 0.5 * g.M1))) / g.L for g, e in
+                      zip(designs.gains, end, strict=True)])
+    ok_bar = m["y_late"] <= ybar * (1 + REL)
+    ok_p1 = (m["y_end"] <= y_end + 1e-6) & (np.abs(m["z_end"] + c) <= end + 1e-6)
+    return n, _violations(ok_bar, designs, "y_bar (16)") + _violations(ok_p1, designs, "P1")
+
+
+def prop1_slow(designs, rng):
+    """Prop. 1, y_bar (16) and the z bound, for rho = c + a sin(w t + ph) + b sin(y),
+    |c| + |a| + |b| = r_bar, w <= k (slow against the integral rate)."""
+    n, rbar = len(designs), designs.rbar
+    w = _split(rng, n, 3) * rbar[:, None]
+    sign = rng.choice([-1.0, 1.0], size=(n, 2))
+    k = np.array([g.k for g in designs.gains])
+    pert = {"c": sign[:, 0] * w[:, 0], "a": sign[:, 1] * w[:, 1], "b": w[:, 2],
+            "w": k * rng.uniform(0.0, 1.0, n), "ph": rng.uniform(0, 2 * np.pi, n)}
+    after = 14.0
+    m = run_first_order(designs, pert, _y0(rng, designs, 0.5), 24.0, after)
+    slack = designs.slack(after)
+    ybar = designs.bound_at(tuning.ultimate_bound, slack)
+    zb = designs.bound_at(tuning.z_bound, slack)
+    ok = (m["y_late"] <= ybar * (1 + REL)) & (m["z_late"] <= zb * (1 + REL))
+    return n, _violations(ok, designs, "y_bar (16) / z bound, slow rho")
+
+
+def prop1_switching(designs, rng):
+    """Prop. 1 for ANY bounded rho (fast switching included): |y| <= guaranteed_bound and
+    |z| <= z_bound, eventually. rho = s*tanh(sharp*sin(ws*t)) + a*sin(w*t + ph) + c with
+    |s| + |a| + |c| = r_bar, sharp in [1, 20], ws in [0.2, 2], w in [0, 5]: switches far
+    faster than the integral rate k (the README's 1.65*y_bar case is sharp = 20, ws = 0.3)."""
+    n, rbar = len(designs), designs.rbar
+    w = _split(rng, n, 3) * rbar[:, None]
+    sign = rng.choice([-1.0, 1.0], size=(n, 3))
+    pert = {"s": sign[:, 0] * w[:, 0], "sharp": _per_chunk(rng, n, 1.0, 20.0),
+            "ws": _per_chunk(rng, n, 0.2, 2.0), "a": sign[:, 1] * w[:, 1],
+            "w": rng.uniform(0.0, 5.0, n), "ph": rng.uniform(0, 2 * np.pi, n),
+            "c": sign[:, 2] * w[:, 2]}
+    after = 12.0
+    m = run_first_order(designs, pert, _y0(rng, designs, 0.5), 18.0, after)
+    slack = designs.slack(after)
+    yg = designs.bound_at(tuning.guaranteed_bound, slack)
+    zb = designs.bound_at(tuning.z_bound, slack)
+    ok = (m["y_late"] <= yg * (1 + REL)) & (m["z_late"] <= zb * (1 + REL))
+    return n, _violations(ok, designs, "guaranteed_bound / z bound, switching rho")
+
+
+def rho_u(y):
+    """rho_u of (18)-(19): >= 1, unbounded (the plant's rho grows like y^2), smooth (a
+    sqrt(|y|) term, not differentiable where y settles, would only slow the solver)."""
+    return 1.0 + y**2
+
+
+def prop2_ultimate(designs, rng):
+    """Prop. 2: |rho| <= r_bar*rho_u(y) with controller (19): y_bar (16) and the z bound for
+    rho = rho_u(y)*(c + a sin(w t + ph)), |c| + |a| = r_bar, w <= k."""
+    n, rbar = len(designs), designs.rbar
+    w = _split(rng, n, 2) * rbar[:, None]
+    sign = rng.choice([-1.0, 1.0], size=(n, 2))
+    k = np.array([g.k for g in designs.gains])
+    pert = {"c": sign[:, 0] * w[:, 0], "a": sign[:, 1] * w[:, 1],
+            "w": k * rng.uniform(0.0, 1.0, n), "ph": rng.uniform(0, 2 * np.pi, n)}
+    after = 14.0
+    m = run_first_order(designs, pert, _y0(rng, designs, 3.0), 20.0, after,
+                        rho_u=rho_u, scale_rho=True)
+    slack = designs.slack(after)
+    ybar = designs.bound_at(tuning.ultimate_bound, slack)
+    zb = designs.bound_at(tuning.z_bound, slack)
+    ok = (m["y_late"] <= ybar * (1 + REL)) & (m["z_late"] <= zb * (1 + REL))
+    return n, _violations(ok, designs, "Prop. 2 y_bar / z bound")
+
+
+def prop2_bounded(designs, rng):
+    """Prop. 2 from far away: |y0| up to 3 (rho up to 10 r_bar): never an escape, and
+    |y(t)| <= max(|y0|, y_M) for all t, for rho = rho_u(y)*(c + a sin(w t + ph)),
+    |c| + |a| = r_bar, w in [0, 5]."""
+    n, rbar = len(designs), designs.rbar
+    w = _split(rng, n, 2) * rbar[:, None]
+    sign = rng.choice([-1.0, 1.0], size=(n, 2))
+    pert = {"c": sign[:, 0] * w[:, 0], "a": sign[:, 1] * w[:, 1],
+            "w": rng.uniform(0.0, 5.0, n), "ph": rng.uniform(0, 2 * np.pi, n)}
+    y0 = rng.uniform(-3.0, 3.0, n)
+    m = run_first_order(designs, pert, y0, 3.0, 1.5, rho_u=rho_u, scale_rho=True)
+    y_m = np.array([tuning.coarse_bound(g) for g in designs.gains])
+    ok = np.isfinite(m["y_sup"]) & (m["y_sup"] <= np.maximum(np.abs(y0), y_m) * (1 + REL))
+    return n, _violations(ok, designs, "Prop. 2 |y| <= max(|y0|, y_M)")
+
+
+def _vanishing(designs, rng, share):
+    """rho_b(y) = m*|sin(q*y)| with m = share*r_bar and q drawn so that (17) holds, as
+    ``rp.tuning.check_vanishing`` confirms per design (designs where it fails are redrawn
+    with a smaller q)."""
+    n = len(designs)
+    m = share * designs.rbar
+    q = np.empty(n)
+    for j, g in enumerate(designs.gains):
+        slope = g.kp * g.L * float(g.gamma.derivative(0.0))
+        qj = rng.uniform(0.2, 0.5) * slope / m[j]
+        for _ in range(20):
+            rep = tuning.check_vanishing(g, lambda y, qj=qj, mj=m[j]: mj * np.abs(np.sin(qj * y)),
+                                         2.0 * tuning.coarse_bound(g), rbar_b=m[j], n=401)
+            if rep.ok:
+                break
+            qj /= 2
+        assert rep.ok, f"(17) cannot be met for design {designs.design(j)}"
+        q[j] = qj
+    return m, q
+
+
+def p2_vanishing(designs, rng):
+    """P2 / (17): rho = m sin(q y) cos(wv t + phv) with (17) checked: y -> 0, z -> 0.
+
+    Near y = 0 the perturbation changes the linear damping kp*L*gamma'(0) by at most
+    m*q <= half of it, so the integral mode decays at least at k/2 (rate_factor 0.5)."""
+    n = len(designs)
+    m, q = _vanishing(designs, rng, rng.uniform(0.05, 1.0, n))
+    pert = {"m": m, "q": q, "wv": rng.uniform(0.0, 5.0, n), "phv": rng.uniform(0, 2 * np.pi, n)}
+    t_end = 30.0
+    res = run_first_order(designs, pert, _y0(rng, designs, 0.5), t_end, 20.0)
+    end = designs.slack(t_end, rate_factor=0.5)
+    y_end = np.array([float(g.gamma.inverse(min(2 * e / g.kp, 0.5 * g.M1))) / g.L
+                      for g, e in zip(designs.gains, end, strict=True)])
+    ok = (res["y_end"] <= y_end + 1e-6) & (np.abs(res["z_end"]) <= end + 1e-6)
+    return n, _violations(ok, designs, "P2: y, z -> 0")
+
+
+def lemma1(designs, rng):
+    """Lemma 1: rho = r0 + m sin(q y) cos(wv t + phv), |r0| + m <= r_bar, (17) for the
+    vanishing part: y -> 0, z -> -r0; and the z bound of Sec. 2.1 (tuning.z_bound)."""
+    n, rbar = len(designs), designs.rbar
+    share = rng.uniform(0.05, 0.95, n)
+    m, q = _vanishing(designs, rng, share)
+    r0 = (1 - share) * rbar * rng.uniform(-1.0, 1.0, n)
+    pert = {"c": r0, "m": m, "q": q, "wv": rng.uniform(0.0, 5.0, n),
+            "phv": rng.uniform(0, 2 * np.pi, n)}
+    t_end, after = 30.0, 14.0
+    res = run_first_order(designs, pert, _y0(rng, designs, 0.5), t_end, after)
+    end = designs.slack(t_end, rate_factor=0.5)
+    y_end = np.array([float(g.gamma.inverse(min(2 * e / g.kp, 0.5 * g.M1))) / g.L
+                      for g, e in zip(designs.gains, end, strict=True)])
+    zb = designs.bound_at(tuning.z_bound, designs.slack(after, rate_factor=0.5))
+    ok = ((res["y_end"] <= y_end + 1e-6) & (np.abs(res["z_end"] + r0) <= end + 1e-6)
+          & (res["z_late"] <= zb * (1 + REL)))
+    return n, _violations(ok, designs, "Lemma 1: y -> 0, z -> -r0, |z| <= z bound")
+
+
+FIRST_ORDER = {
+    "Prop. 1: y_bar (16) for constant rho, and P1 (y -> 0, z -> -r)": (prop1_constant, 101),
+    "Prop. 1: y_bar (16) and z bound for slow rho": (prop1_slow, 102),
+    "Prop. 1: guaranteed_bound and z bound for any bounded rho (fast switching)":
+        (prop1_switching, 103),
+    "Prop. 2: y_bar (16) and z bound with unbounded rho and (19)": (prop2_ultimate, 104),
+    "Prop. 2: |y| <= max(|y0|, y_M), no escape, |y0| <= 3": (prop2_bounded, 105),
+    "(17)/P2: vanishing rho, y -> 0 and z -> 0": (p2_vanishing, 106),
+    "Lemma 1: constant + vanishing rho, y -> 0, z -> -r0, z bound": (lemma1, 107),
+}
+
+
+@pytest.mark.parametrize("name", list(FIRST_ORDER))
+def test_first_order_claims_at_scale(name, request):
+    """>= 1,000 random admissible designs per claim (340 per sigmoid), 0 violations."""
+    prop, seed = FIRST_ORDER[name]
+    checked, bad = 0, []
+    for i, alpha in enumerate(ALPHAS):
+        designs = cd.draw_first_order(PER_ALPHA, seed * 10 + i, alpha)
+        n, viol = prop(designs, np.random.default_rng(seed * 100 + i))
+        checked += n
+        bad += viol
+    record(request, name, checked, len(bad))
+    assert checked >= 1000
+    assert not bad, "\n".join(bad)
+
+
+@pytest.mark.parametrize("name", list(FIRST_ORDER))
+@HYPO
+@given(u=units, alpha=st.sampled_from(ALPHAS), seed=st.integers(0, 2**16))
+def test_first_order_claims_shrink(name, u, alpha, seed):
+    """The hypothesis layer: the same check on one design that hypothesis draws (and, on a
+    failure, shrinks to a minimal unit vector, i.e. a minimal design)."""
+    designs = cd.design_of(u, alpha)
+    assume(designs is not None)
+    prop, _ = FIRST_ORDER[name]
+    n, bad = prop(designs, np.random.default_rng(seed))
+    assert n == 1 and not bad, "\n".join(bad)
