@@ -13,6 +13,9 @@ import numpy as np
 __all__ = [
     "DOMAINS",
     "check_shape",
+    "count",
+    "name_string",
+    "real_or_infinite",
     "declare_constraint",
     "declare_domains",
     "finite",
@@ -66,8 +69,59 @@ def nonnegative(name: str, value: Any) -> float:
     return x
 
 
+def real_or_infinite(name: str, value: Any) -> float:
+    """Return ``value`` as a float, or raise unless it is a real scalar (+-inf allowed, NaN not)."""
+    x = _as_float(name, value)
+    if np.isnan(x):
+        raise ValueError(f"parameter '{name}' must be a real number, got nan")
+    return x
+
+
+def count(name: str, value: Any, *, minimum: int = 1, maximum: int | None = None) -> int:
+    """Return ``value`` as an int, or raise unless it is an integer in [minimum, maximum].
+
+    Refuses bools, strings, complex values, NaN, inf and non-integral floats (2.5 is not
+    silently truncated to 2). ``maximum`` is a size budget: the message says so.
+    """
+    if value is None or isinstance(value, _NOT_REAL):
+        raise ValueError(f"parameter '{name}' must be an integer, got {value!r}")
+    if isinstance(value, (int, np.integer)):
+        n = int(value)
+    else:
+        x = _as_float(name, value)
+        if not np.isfinite(x) or x != int(x):
+            raise ValueError(f"parameter '{name}' must be an integer, got {value!r}")
+        n = int(x)
+    if n < minimum:
+        raise ValueError(f"parameter '{name}' must be >= {minimum}, got {n}")
+    if maximum is not None and n > maximum:
+        raise ValueError(
+            f"parameter '{name}' = {n} exceeds the size budget of {maximum} (memory)"
+        )
+    return n
+
+
+def name_string(name: str, value: Any) -> str:
+    """Return ``value`` unless it is not a nonempty string (a label or block name)."""
+    if not isinstance(value, str) or not value:
+        raise ValueError(f"parameter '{name}' must be a nonempty string, got {value!r}")
+    return value
+
+
 def real_array(name: str, value: Any) -> np.ndarray:
-    """Return ``value`` as a float array, or raise if it holds NaN or inf."""
+    """Return ``value`` as a float array, or raise if it holds NaN or inf.
+
+    Complex, boolean, string and object arrays are refused, not converted (a complex
+    value would lose its imaginary part).
+    """
+    if value is None:
+        raise ValueError(f"parameter '{name}' must be an array of real numbers, got None")
+    raw = np.asarray(value) if not isinstance(value, np.ndarray) else value
+    kind = raw.dtype.kind
+    if kind in "cbUSV" or (kind == "O" and any(isinstance(v, _NOT_REAL) for v in raw.ravel())):
+        raise ValueError(
+            f"parameter '{name}' must be an array of real numbers, got dtype {raw.dtype}"
+        )
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):

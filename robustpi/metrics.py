@@ -24,7 +24,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from ._validation import positive, real_array
+from ._validation import positive, real_array, real_or_infinite
 
 __all__ = [
     "signal",
@@ -54,7 +54,18 @@ def signal(t: Any, x: Any = None, *, axis: int | None = None) -> tuple[np.ndarra
     Returns
     -------
     (t, x) : ndarray (T,), ndarray (..., T)
+
+    Raises
+    ------
+    ValueError
+        If ``t`` is not a finite, nondecreasing real 1-D array of >= 2 times, or ``x``
+        holds NaN, inf, complex or non-numeric values, or has no time axis.
     """
+    return _series(t, x, axis, "x")
+
+
+def _series(t: Any, x: Any, axis: int | None, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`signal`, with the metric's own name for ``x`` in the messages."""
     if isinstance(t, ct.TimeResponseData):
         if not isinstance(x, str):
             raise ValueError(
@@ -66,24 +77,27 @@ def signal(t: Any, x: Any = None, *, axis: int | None = None) -> tuple[np.ndarra
         if not isinstance(x, str):
             raise ValueError(f"with an ensemble result give the signal name, got {x!r}")
         return np.asarray(t.time, dtype=float), np.asarray(t.signal(x), dtype=float)
-    tt = np.asarray(t, dtype=float)
+    tt = real_array("t", t) if not isinstance(t, np.ndarray) or t.dtype.kind != "f" else t
     if tt.ndim != 1 or tt.size < 2:
         raise ValueError(f"parameter 't' must be a 1-D array of >= 2 times, got shape {tt.shape}")
     if not (np.all(np.isfinite(tt)) and np.all(np.diff(tt) >= 0)):
         raise ValueError("parameter 't' must be finite and nondecreasing")
-    xx = real_array("x", x)
+    xx = real_array(name, x)
     if axis is None:
         hits = [i for i, n in enumerate(xx.shape) if n == tt.size]
         if len(hits) != 1:
             raise ValueError(
-                f"cannot tell the time axis of x with shape {xx.shape} for {tt.size} times; "
+                f"cannot tell the time axis of parameter '{name}' with shape {xx.shape} for "
+                f"{tt.size} times; "
                 "give axis="
             )
         axis = hits[0]
     elif not -xx.ndim <= axis < xx.ndim:
         raise ValueError(f"parameter 'axis' = {axis} is out of range for x of shape {xx.shape}")
     elif xx.shape[axis] != tt.size:
-        raise ValueError(f"x has {xx.shape[axis]} samples on axis {axis}, t has {tt.size}")
+        raise ValueError(
+            f"parameter '{name}' has {xx.shape[axis]} samples on axis {axis}, t has {tt.size}"
+        )
     return tt, np.moveaxis(xx, axis, -1)
 
 
@@ -106,6 +120,7 @@ def _from_response(resp: ct.TimeResponseData, name: str) -> np.ndarray:
 def _window(t: np.ndarray, x: np.ndarray, after: float | None) -> tuple[np.ndarray, np.ndarray]:
     if after is None:
         return t, x
+    after = real_or_infinite("after", after)
     keep = t >= after
     if keep.sum() < 2:
         raise ValueError(f"fewer than two samples at or after t = {after:g} (t ends at {t[-1]:g})")
@@ -138,7 +153,7 @@ def chattering(
     -------
     float or ndarray (one value per trace)
     """
-    t, u = _window(*signal(t, u, axis=axis), after)
+    t, u = _window(*_series(t, u, axis, "u"), after)
     span = t[-1] - t[0]
     if span <= 0:
         raise ValueError("the time window has zero length")
@@ -168,7 +183,7 @@ def high_frequency_share(
         0 for u identically zero.
     """
     cutoff = positive("cutoff", cutoff)
-    t, u = _window(*signal(t, u, axis=axis), after)
+    t, u = _window(*_series(t, u, axis, "u"), after)
     dt = float(np.median(np.diff(t)))
     if dt <= 0:
         raise ValueError("the time samples must be increasing")
@@ -209,7 +224,7 @@ def reaching_time(
     float or ndarray
     """
     band = positive("band", band)
-    t, s = signal(t, s, axis=axis)
+    t, s = _series(t, s, axis, "s")
     mag = np.abs(s)
     outside = mag > band
     rev = outside[..., ::-1]
@@ -240,23 +255,23 @@ def control_effort(
     t: Any, u: Any = None, *, after: float | None = None, axis: int | None = None
 ) -> Any:
     """Integral of u(t)^2 dt (trapezoidal rule). u = 2 on [0, 3] gives 12."""
-    t, u = _window(*signal(t, u, axis=axis), after)
+    t, u = _window(*_series(t, u, axis, "u"), after)
     return _integral(t, u**2)
 
 
 def observed_bound(t: Any, s: Any = None, after: float = 0.0, *, axis: int | None = None) -> Any:
     """max |s(t)| over t >= ``after``: the ultimate bound a simulation shows."""
-    t, s = _window(*signal(t, s, axis=axis), after)
+    t, s = _window(*_series(t, s, axis, "s"), after)
     return _scalar(np.max(np.abs(s), axis=-1))
 
 
 def ise(t: Any, e: Any = None, *, after: float | None = None, axis: int | None = None) -> Any:
     """Integral of squared error, int e^2 dt."""
-    t, e = _window(*signal(t, e, axis=axis), after)
+    t, e = _window(*_series(t, e, axis, "e"), after)
     return _integral(t, e**2)
 
 
 def iae(t: Any, e: Any = None, *, after: float | None = None, axis: int | None = None) -> Any:
     """Integral of absolute error, int |e| dt."""
-    t, e = _window(*signal(t, e, axis=axis), after)
+    t, e = _window(*_series(t, e, axis, "e"), after)
     return _integral(t, np.abs(e))

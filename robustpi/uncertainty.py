@@ -17,9 +17,21 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import finite
+from ._validation import count, finite, name_string, real_array
 
-__all__ = ["UncertainReal", "UncertainSet", "split_uncertain", "uncertain_parameters"]
+__all__ = [
+    "MAX_POINTS",
+    "UncertainReal",
+    "UncertainSet",
+    "split_uncertain",
+    "uncertain_parameters",
+]
+
+MAX_POINTS = 2**22
+"""Size budget of :meth:`UncertainSet.sample`, ``grid`` and ``vertices``: at most this many
+points (4,194,304; 32 MiB per parameter). ``grid(1000)`` of 6 parameters (1e18 points) or
+``vertices()`` of 40 parameters (1.1e12 corners) are refused up front instead of exhausting
+memory."""
 
 
 class UncertainReal:
@@ -82,6 +94,13 @@ class UncertainReal:
             if pct < 0:
                 raise ValueError(f"{label}: 'percent' must be nonnegative")
             low, high = nom - abs(nom) * pct / 100, nom + abs(nom) * pct / 100
+        if not (np.isfinite(low) and np.isfinite(high)):
+            which = "plusminus" if plusminus is not None else (
+                "range" if range is not None else "percent")
+            raise ValueError(
+                f"{label}: parameter '{which}' gives a range [{low:g}, {high:g}] that "
+                "overflows the floating-point range"
+            )
         if not low <= nom <= high:
             raise ValueError(
                 f"{label}: range [{low:g}, {high:g}] must contain the nominal value {nom:g}"
@@ -109,12 +128,17 @@ class UncertainReal:
         return np.array([self._low, self._high])
 
     def sample(self, n: int, rng: np.random.Generator | int | None = None) -> np.ndarray:
-        """``n`` values drawn uniformly from the interval."""
-        return np.random.default_rng(rng).uniform(self._low, self._high, int(n))
+        """``n`` values drawn uniformly from the interval.
+
+        ``n`` is an integer in [0, :data:`MAX_POINTS`] (2.5 is refused, not truncated).
+        """
+        n = count("n", n, minimum=0, maximum=MAX_POINTS)
+        return np.random.default_rng(rng).uniform(self._low, self._high, n)
 
     def grid(self, n: int) -> np.ndarray:
-        """``n`` equally spaced values from low to high."""
-        return np.linspace(self._low, self._high, int(n))
+        """``n`` >= 2 equally spaced values from low to high (both included)."""
+        n = count("n", n, minimum=2, maximum=MAX_POINTS)
+        return np.linspace(self._low, self._high, n)
 
     def renamed(self, name: str) -> UncertainReal:
         """A copy labelled ``name``."""
@@ -138,16 +162,29 @@ class UncertainSet:
     def __init__(self, params: Mapping[str, UncertainReal] | Iterable[UncertainReal] = ()) -> None:
         if isinstance(params, Mapping):
             for k, v in params.items():
+                name_string("params key", k)
                 if not isinstance(v, UncertainReal):
-                    raise ValueError(f"UncertainSet: '{k}' is not an UncertainReal, got {v!r}")
+                    raise ValueError(
+                        f"UncertainSet: parameter 'params'['{k}'] is not an UncertainReal, "
+                        f"got {v!r}"
+                    )
             items = {k: v.renamed(k) for k, v in params.items()}
         else:
+            if isinstance(params, (str, bytes)) or not isinstance(params, Iterable):
+                raise ValueError(
+                    "UncertainSet: parameter 'params' must be a mapping or an iterable of "
+                    f"named UncertainReal, got {params!r}"
+                )
             items = {}
             for v in params:
                 if not isinstance(v, UncertainReal):
-                    raise ValueError(f"UncertainSet: {v!r} is not an UncertainReal")
+                    raise ValueError(
+                        f"UncertainSet: parameter 'params' holds {v!r}, not an UncertainReal"
+                    )
                 if not v.name:
-                    raise ValueError("UncertainSet: every UncertainReal needs a name")
+                    raise ValueError(
+                        "UncertainSet: every UncertainReal of parameter 'params' needs a name"
+                    )
                 items[v.name] = v
         for k, v in items.items():
             if not isinstance(v, UncertainReal):
@@ -178,28 +215,65 @@ class UncertainSet:
         """The nominal point, ``{name: value}``."""
         return {k: v.nominal() for k, v in self._params.items()}
 
+    def _budget(self, points: int, what: str, arg: str) -> None:
+        if points > MAX_POINTS:
+            raise ValueError(
+                f"UncertainSet.{what}: {points:.4g} points for {len(self)} parameters exceed "
+                f"the size budget of {MAX_POINTS} points (robustpi.uncertainty.MAX_POINTS); "
+                f"reduce parameter '{arg}'" if arg else
+                f"UncertainSet.{what}: {points:.4g} corners of {len(self)} parameters exceed "
+                f"the size budget of {MAX_POINTS} points (robustpi.uncertainty.MAX_POINTS); "
+                "use sample(n) instead"
+            )
+
     def vertices(self) -> dict[str, np.ndarray]:
-        """All 2^n corners of the box, ``{name: array of 2^n values}``."""
+        """All 2^n corners of the box, ``{name: array of 2^n values}``.
+
+        Raises
+        ------
+        ValueError
+            If there are more than :data:`MAX_POINTS` corners (more than 22 parameters).
+        """
+        self._budget(int(np.prod([len(v.vertices()) for v in self], dtype=float)),
+                     "vertices", "")
         names = self.names
         corners = list(itertools.product(*(self._params[k].vertices() for k in names)))
         return {k: np.array([c[i] for c in corners]) for i, k in enumerate(names)}
 
     def sample(self, n: int, rng: np.random.Generator | int | None = None) -> dict[str, np.ndarray]:
-        """``n`` independent uniform samples of the box."""
+        """``n`` independent uniform samples of the box (an integer in [0, MAX_POINTS])."""
+        n = count("n", n, minimum=0, maximum=MAX_POINTS)
         rng = np.random.default_rng(rng)
         return {k: v.sample(n, rng) for k, v in self._params.items()}
 
     def grid(self, n: int) -> dict[str, np.ndarray]:
-        """A full tensor grid with ``n`` points per parameter (n^len points)."""
+        """A full tensor grid with ``n`` >= 2 points per parameter (n^len points).
+
+        Raises
+        ------
+        ValueError
+            If ``n`` is not an integer >= 2, or n^len exceeds :data:`MAX_POINTS`.
+        """
+        n = count("n", n, minimum=2, maximum=MAX_POINTS)
+        self._budget(int(float(n) ** len(self)) if len(self) else 1, "grid", "n")
         names = self.names
         points = list(itertools.product(*(self._params[k].grid(n) for k in names)))
         return {k: np.array([p[i] for p in points]) for i, k in enumerate(names)}
 
     def contains(self, values: Mapping[str, Any]) -> np.ndarray:
-        """Boolean array: which points of ``values`` lie in the box."""
+        """Boolean array: which points of ``values`` lie in the box.
+
+        ``values`` maps every parameter name to a number or an array of real numbers.
+        """
+        if not isinstance(values, Mapping):
+            raise ValueError(f"parameter 'values' must be a mapping {{name: value}}, "
+                             f"got {values!r}")
+        missing = [k for k in self._params if k not in values]
+        if missing:
+            raise ValueError(f"parameter 'values' lacks the parameter(s) {missing}")
         ok = np.array(True)
         for k, v in self._params.items():
-            x = np.asarray(values[k])
+            x = real_array(f"values['{k}']", values[k])
             ok = ok & (x >= v.low) & (x <= v.high)
         return ok
 
@@ -215,13 +289,30 @@ def split_uncertain(
 
     Returns the unprefixed nominal params and the :class:`UncertainSet` of
     the uncertain ones keyed ``"<name>.<key>"``.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not a nonempty string, ``values`` is not a mapping, or a value
+        is a string, bool, complex, None, NaN or inf (numbers must be finite reals;
+        arrays finite and real; other objects, e.g. callables, pass unchanged).
     """
+    name_string("name", name)
+    if values is not None and not isinstance(values, Mapping):
+        raise ValueError(f"parameter 'values' (the block's params) must be a mapping, "
+                         f"got {values!r}")
     nominal: dict[str, Any] = {}
     uncertain: dict[str, UncertainReal] = {}
     for key, value in (values or {}).items():
+        name_string("params key", key)
         if isinstance(value, UncertainReal):
             nominal[key] = value.nominal()
             uncertain[f"{name}.{key}"] = value
+        elif value is None or isinstance(value, (str, bytes, bool, complex, np.bool_,
+                                                 np.number, int, float)):
+            nominal[key] = finite(f"params['{key}']", value)
+        elif isinstance(value, (np.ndarray, list, tuple)):
+            nominal[key] = real_array(f"params['{key}']", value)
         else:
             nominal[key] = value
     return nominal, UncertainSet(uncertain)

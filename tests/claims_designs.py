@@ -148,14 +148,20 @@ def first_order_design(u, *, k_range=(1.0, 3.0)):
     m1 = (1.3 + 1.7 * u[8]) * 2 * rbar / kp
     if m1 >= 0.98 * gam.sup:
         return None
-    y_m = float(gam.inverse(m1)) / L
+    try:
+        y_m = float(gam.inverse(m1)) / L
+    except ValueError:  # gamma cannot reach M1 in double precision (e.g. beta1 = 5e-324)
+        return None
     lo = rbar + 2 * k * y_m + DELTA
     hi = kp * m1 - rbar - DELTA
     if lo >= hi:
         return None
     m2 = lo + (0.2 + 0.6 * u[9]) * (hi - lo)
     g = rp.RobustPIGains(kp=kp, kd=k * kp, L=L, M1=m1, M2=m2, gamma=gam)
-    if not tuning.check_conditions(g, rbar).ok:
+    try:
+        if not tuning.check_conditions(g, rbar).ok:
+            return None
+    except ValueError:  # the toolbox refuses the design outright: not admissible either
         return None
     return g, rbar
 

@@ -39,8 +39,17 @@ class Check:
     relation: str = ">"
 
     def __post_init__(self) -> None:
-        if self.relation not in _OPS:
-            raise ValueError(f"unknown relation {self.relation!r}")
+        from .._validation import name_string, real_or_infinite
+
+        name_string("name", self.name)
+        # the sides are compared and formatted: real numbers only (inf compares fine, NaN
+        # makes every relation false, a string or a bool would be a silent mistake)
+        object.__setattr__(self, "lhs", real_or_infinite("lhs", self.lhs))
+        object.__setattr__(self, "rhs", real_or_infinite("rhs", self.rhs))
+        if not isinstance(self.relation, str) or self.relation not in _OPS:
+            raise ValueError(
+                f"parameter 'relation' must be one of {sorted(_OPS)}, got {self.relation!r}"
+            )
 
     @property
     def margin(self) -> float:
@@ -74,6 +83,20 @@ class Report:
     checks: Sequence[Check] = ()
     values: dict[str, Any] = field(default_factory=dict)
     notes: Sequence[str] = ()
+
+    def __post_init__(self) -> None:
+        from .._validation import name_string
+
+        name_string("title", self.title)
+        if isinstance(self.checks, (str, bytes)) or not isinstance(self.checks, Sequence):
+            raise ValueError(
+                f"parameter 'checks' must be a sequence of Check, got {self.checks!r}"
+            )
+        bad = [c for c in self.checks if not isinstance(c, Check)]
+        if bad:
+            raise ValueError(f"parameter 'checks' holds {bad[0]!r}, not a Check")
+        if not isinstance(self.values, dict):
+            raise ValueError(f"parameter 'values' must be a dict, got {self.values!r}")
 
     @property
     def ok(self) -> bool:

@@ -1,0 +1,537 @@
+"""Registry of the public API for tests/test_fuzz_api.py (issue 12, item 6).
+
+Every public callable of robustpi (found by walking ``robustpi.__all__`` and the
+``__all__`` of every public module) must have an entry here, or test_fuzz_api fails.
+
+An entry is a :class:`Fuzz` (a valid baseline call plus the domain of each argument to
+fuzz) or an :class:`Exempt` (a reason why the callable is not fuzzed here). For a
+:class:`Fuzz`, each argument listed in ``domains`` is replaced, one at a time, by every
+bad value of its domain's families (test_fuzz_api.FAMILIES); the call must raise
+ValueError or TypeError naming the argument. Two escape hatches, each with its reason:
+
+* ``allowed[(arg, family)]``: the call may return normally with that bad value;
+* ``known[arg]``: the library is wrong there today, and the file's owner must fix it; the
+  test for that argument is ``xfail(strict=True)``, so the fix turns it into a pass that
+  must be recorded by deleting the line.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+import robustpi as rp
+
+__all__ = ["Exempt", "Fuzz", "REGISTRY", "resolve"]
+
+
+@dataclass(frozen=True)
+class Fuzz:
+    """A valid baseline call ``target(**kwargs())`` and the domains of its arguments."""
+
+    kwargs: Callable[[], dict[str, Any]]
+    domains: dict[str, str]
+    target: Callable[[], Callable] | None = None
+    """For methods: a factory of the bound method; by default the registry key resolved."""
+    known: dict[str, str] = field(default_factory=dict)
+    allowed: dict[tuple[str, str], str] = field(default_factory=dict)
+    names: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    """Other names by which a message may name an argument (e.g. a plant's ``params``)."""
+
+
+@dataclass(frozen=True)
+class Exempt:
+    """Not fuzzed here, with the reason."""
+
+    reason: str
+
+
+def resolve(path: str) -> Any:
+    """The object at a dotted path such as ``"robustpi.tuning.z_bound"``: attributes first
+    (``robustpi.controllers.robust_pi`` is the function, not its module), modules where
+    an attribute is not there yet."""
+    import importlib
+
+    parts = path.split(".")
+    obj = importlib.import_module(parts[0])
+    for i, attr in enumerate(parts[1:], start=1):
+        try:
+            obj = getattr(obj, attr)
+            continue
+        except AttributeError:
+            pass
+        try:  # the module of that name, shadowed by a function of the same name
+            obj = getattr(importlib.import_module(".".join(parts[:i])), attr)
+        except (ImportError, AttributeError):
+            obj = importlib.import_module(".".join(parts[: i + 1]))
+    return obj
+
+
+# -- baseline objects -------------------------------------------------------------------------
+def gains() -> rp.RobustPIGains:
+    """Example 1 of the paper."""
+    return rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+
+
+def first_order_loop():
+    import control as ct
+
+    plant = rp.plants.first_order(lambda y, t, p: p["a"] + 0 * y, params={"a": 0.5})
+    return ct.interconnect([plant, rp.controllers.robust_pi(gains())], inplist=[],
+                           outlist=["plant.y", "ctrl.u"])
+
+
+def uset() -> rp.UncertainSet:
+    return rp.UncertainSet([rp.UncertainReal(1.0, plusminus=0.5, name="a"),
+                            rp.UncertainReal(2.0, range=(1.0, 3.0), name="b")])
+
+
+T = np.linspace(0.0, 1.0, 11)
+U = np.sin(10 * T)
+CASCADE_LAMS = (1.0, 3.0, 3.0)
+
+POS, NONNEG, FIN = "positive", "nonnegative", "finite"
+COUNT, ARRAY, TIMES = "count", "array", "times"
+CALL, GAINS, CHOICE = "callable", "gains", "choice"
+
+NONLIN = "owner of robustpi/nonlinearities.py"
+TUNING = "owner of robustpi/tuning/{bounds,lyapunov}.py"
+CTRL = "owner of robustpi/controllers"
+PLANTS = "owner of robustpi/plants"
+REF = "owner of robustpi/reference.py"
+LEAD = "lead (simulation front door: simulation.py, ensemble, discontinuous, sampled)"
+ELEMENTWISE = ("a broadcasting block function: NaN and inf propagate elementwise as in numpy "
+               "(sat(inf, M) = M is the right answer), and checking every call inside a "
+               "right-hand side would cost every simulation")
+
+
+def _elementwise(arg: str) -> dict[tuple[str, str], str]:
+    return {(arg, fam): ELEMENTWISE for fam in ("NaN", "+inf", "-inf")}
+
+
+_BLOCK_FN = "accepts complex, None, strings or objects without a named error"
+
+REGISTRY: dict[str, Fuzz | Exempt] = {
+    # -- nonlinearities, gains ----------------------------------------------------------------
+    "robustpi.sat": Fuzz(lambda: {"x": np.array([0.5, -2.0]), "M": 1.0},
+                         {"x": ARRAY, "M": POS},
+                         known={"x": f"sat(x) {_BLOCK_FN} ({NONLIN})",
+                                "M": f"sat(1, -1) returns -1: M <= 0, NaN, strings, bools and "
+                                     f"None are accepted ({NONLIN})"},
+                         allowed=_elementwise("x") | {
+                             ("M", "wrong shape"): "M broadcasts against x (per-sample M1)"}),
+    "robustpi.Gamma": Fuzz(lambda: {"alpha": rp.ARCTAN, "beta0": 1.0, "beta1": 1.0,
+                                    "kappa": 0.5},
+                           {"beta0": POS, "beta1": NONNEG, "kappa": POS}),
+    "robustpi.Gamma.inverse": Fuzz(lambda: {"v": 0.5}, {"v": ARRAY},
+                                   target=lambda: rp.Gamma(rp.ARCTAN, 1, 1, 0.5).inverse,
+                                   known={"v": f"complex v accepted (imaginary part dropped), "
+                                               f"object arrays unnamed ({NONLIN})"}),
+    "robustpi.Sigmoid": Exempt("a data class of four functions: the built-in ARCTAN, TANH and "
+                               "ALGEBRAIC are the supported sigmoids (test_nonlinearities)"),
+    "robustpi.ARCTAN": Fuzz(lambda: {"x": np.array([0.1, 2.0])}, {"x": ARRAY},
+                            target=lambda: rp.ARCTAN,
+        known={"x": f"alpha(x) {_BLOCK_FN} ({NONLIN})"}, allowed=_elementwise("x")),
+    "robustpi.TANH": Fuzz(lambda: {"x": np.array([0.1, 2.0])}, {"x": ARRAY},
+                          target=lambda: rp.TANH,
+        known={"x": f"alpha(x) {_BLOCK_FN} ({NONLIN})"}, allowed=_elementwise("x")),
+    "robustpi.ALGEBRAIC": Fuzz(lambda: {"x": np.array([0.1, 2.0])}, {"x": ARRAY},
+                               target=lambda: rp.ALGEBRAIC,
+        known={"x": f"alpha(x) {_BLOCK_FN} ({NONLIN})"}, allowed=_elementwise("x")),
+    "robustpi.nonlinearities.gamma_value": Fuzz(
+        lambda: {"alpha": rp.ARCTAN, "s": np.array([0.1, 1.0]), "beta0": 1.0, "beta1": 1.0,
+                 "kappa": 0.5},
+        {"s": ARRAY},
+        known={"s": f"gamma(s) {_BLOCK_FN} ({NONLIN})"}, allowed=_elementwise("s"),
+    ),
+    "robustpi.nonlinearities.gamma_derivative": Fuzz(
+        lambda: {"alpha": rp.ARCTAN, "s": np.array([0.1, 1.0]), "beta0": 1.0, "beta1": 1.0,
+                 "kappa": 0.5},
+        {"s": ARRAY},
+        known={"s": f"gamma(s) {_BLOCK_FN} ({NONLIN})"}, allowed=_elementwise("s"),
+    ),
+    "robustpi.RobustPIGains": Fuzz(
+        lambda: {"kp": 3.0, "kd": 1.0, "L": 50.0, "M1": 3.0, "M2": 2.0,
+                 "gamma": rp.Gamma(rp.ARCTAN, 1, 1, 0.5)},
+        {"kp": POS, "kd": POS, "L": POS, "M1": POS, "M2": POS, "gamma": GAINS},
+    ),
+    # -- uncertainty (owned here) ---------------------------------------------------------------
+    "robustpi.UncertainReal": Fuzz(lambda: {"nominal": 1.0, "plusminus": 0.5},
+                                   {"nominal": FIN, "plusminus": NONNEG}),
+    "robustpi.UncertainReal.sample": Fuzz(lambda: {"n": 5, "rng": 0}, {"n": COUNT},
+                                          target=lambda: rp.UncertainReal(1, plusminus=1).sample),
+    "robustpi.UncertainReal.grid": Fuzz(lambda: {"n": 5}, {"n": COUNT},
+                                        target=lambda: rp.UncertainReal(1, plusminus=1).grid),
+    "robustpi.UncertainSet": Fuzz(lambda: {"params": list(uset())}, {"params": "uset"}),
+    "robustpi.UncertainSet.sample": Fuzz(lambda: {"n": 5, "rng": 0}, {"n": COUNT},
+                                         target=lambda: uset().sample),
+    "robustpi.UncertainSet.grid": Fuzz(lambda: {"n": 3}, {"n": COUNT},
+                                       target=lambda: uset().grid),
+    "robustpi.UncertainSet.contains": Fuzz(lambda: {"values": {"a": 1.0, "b": 2.0}},
+                                           {"values": "mapping"}, target=lambda: uset().contains),
+    "robustpi.uncertainty.split_uncertain": Fuzz(
+        lambda: {"name": "plant", "values": {"a": rp.UncertainReal(1, plusminus=1)}},
+        {"name": "name", "values": "mapping"},
+    ),
+    "robustpi.uncertainty.uncertain_parameters": Exempt(
+        "variadic over systems; a non-system argument is covered by test_gains_and_uncertainty"),
+    # -- metrics (owned here) --------------------------------------------------------------------
+    "robustpi.metrics.signal": Fuzz(lambda: {"t": T, "x": U}, {"t": TIMES, "x": ARRAY}),
+    "robustpi.metrics.chattering": Fuzz(lambda: {"t": T, "u": U, "after": 0.2},
+                                        {"t": TIMES, "u": ARRAY, "after": FIN}),
+    "robustpi.metrics.high_frequency_share": Fuzz(
+        lambda: {"t": T, "u": U, "cutoff": 1.0}, {"t": TIMES, "u": ARRAY, "cutoff": POS}),
+    "robustpi.metrics.reaching_time": Fuzz(lambda: {"t": T, "s": U, "band": 0.5},
+                                           {"t": TIMES, "s": ARRAY, "band": POS}),
+    "robustpi.metrics.control_effort": Fuzz(lambda: {"t": T, "u": U, "after": 0.2},
+                                            {"t": TIMES, "u": ARRAY, "after": FIN}),
+    "robustpi.metrics.observed_bound": Fuzz(lambda: {"t": T, "s": U, "after": 0.2},
+                                            {"t": TIMES, "s": ARRAY, "after": FIN}),
+    "robustpi.metrics.ise": Fuzz(lambda: {"t": T, "e": U, "after": 0.2},
+                                 {"t": TIMES, "e": ARRAY, "after": FIN}),
+    "robustpi.metrics.iae": Fuzz(lambda: {"t": T, "e": U, "after": 0.2},
+                                 {"t": TIMES, "e": ARRAY, "after": FIN}),
+    # -- tuning ----------------------------------------------------------------------------------
+    "robustpi.tuning.check_conditions": Fuzz(
+        lambda: {"gains": gains(), "rbar": 1.5, "delta": 1e-3, "b_low": 1.0},
+        {"gains": GAINS, "rbar": POS, "delta": POS, "b_low": POS}),
+    "robustpi.tuning.coarse_bound": Fuzz(lambda: {"gains": gains(), "method": "exact"},
+                                         {"gains": GAINS, "method": CHOICE}),
+    "robustpi.tuning.effective_k": Fuzz(lambda: {"gains": gains(), "b_low": 1.0},
+                                        {"gains": GAINS, "b_low": POS}),
+    "robustpi.tuning.g_function": Fuzz(lambda: {"gains": gains(), "rbar": 1.5},
+                                       {"gains": GAINS, "rbar": POS}),
+    "robustpi.tuning.ultimate_bound": Fuzz(lambda: {"gains": gains(), "rbar": 1.5},
+                                           {"gains": GAINS, "rbar": POS}),
+    "robustpi.tuning.z_bound": Fuzz(
+        lambda: {"gains": gains(), "rbar": 1.5, "delta": 1e-3, "method": "derived",
+                 "y_bound": "exact", "b_low": 1.0},
+        {"gains": GAINS, "rbar": POS, "delta": POS, "method": CHOICE, "y_bound": CHOICE,
+         "b_low": POS}),
+    "robustpi.tuning.guaranteed_bound": Fuzz(
+        lambda: {"gains": gains(), "rbar": 1.5, "delta": 1e-3, "b_low": 1.0},
+        {"gains": GAINS, "rbar": POS, "delta": POS, "b_low": POS}),
+    "robustpi.tuning.check_vanishing": Fuzz(
+        lambda: {"gains": gains(), "rho_b": lambda y: 0.1 * np.abs(np.sin(y)), "y_range": 10.0,
+                 "rbar_b": 0.1, "delta": 1e-3, "n": 401},
+        {"gains": GAINS, "rho_b": CALL, "y_range": POS, "rbar_b": POS, "delta": POS,
+         "n": COUNT}),
+    "robustpi.tuning.design_first_order": Fuzz(
+        lambda: {"rbar": 1.5, "ybar": 0.01}, {"rbar": POS, "ybar": POS}),
+    "robustpi.tuning.lumped_bound": Fuzz(lambda: {"b_low": 0.5}, {"b_low": POS}),
+    "robustpi.tuning.sliding_bounds": Fuzz(
+        lambda: {"gains": gains(), "rbar": 1.5, "lam": 1.0, "delta": 1e-3},
+        {"gains": GAINS, "rbar": POS, "lam": POS, "delta": POS}),
+    "robustpi.tuning.estimate_rbar": Exempt(
+        "samples a plant over a region with uncertainty; its arguments are validated in "
+        "test_second_order (bad plant, region, form)"),
+    "robustpi.tuning.companion": Fuzz(lambda: {"lams": CASCADE_LAMS}, {"lams": "vector3"}),
+    "robustpi.tuning.hurwitz_check": Fuzz(lambda: {"lams": CASCADE_LAMS}, {"lams": "vector3"}),
+    "robustpi.tuning.solve_lyapunov": Fuzz(lambda: {"lams": CASCADE_LAMS}, {"lams": "vector3"}),
+    "robustpi.tuning.lyapunov_check": Fuzz(lambda: {"lams": CASCADE_LAMS, "kappa": 0.02},
+                                           {"lams": "vector3", "kappa": POS}),
+    "robustpi.tuning.design_lambdas": Fuzz(lambda: {"kappa": 0.02, "n_starts": 1},
+                                           {"kappa": POS, "n_starts": COUNT}),
+    "robustpi.tuning.perturbation_bounds": Fuzz(
+        lambda: {"lams": CASCADE_LAMS, "kappa": 0.02, "d1_bar": 0.02, "sigma_bar": 0.005},
+        {"lams": "vector3", "kappa": POS, "d1_bar": NONNEG, "sigma_bar": POS}),
+    "robustpi.tuning.reduced_ultimate_bound": Fuzz(
+        lambda: {"lams": CASCADE_LAMS, "kappa": 0.02, "d1_bar": 0.02, "sigma_bar": 0.005},
+        {"lams": "vector3", "kappa": POS, "d1_bar": NONNEG, "sigma_bar": POS}),
+    "robustpi.tuning.cascade_rho": Fuzz(
+        lambda: {"lams": CASCADE_LAMS, "kappa": 0.02, "d1_bar": 0.02, "d2_bar": 0.5},
+        {"lams": "vector3", "kappa": POS, "d1_bar": NONNEG, "d2_bar": NONNEG}),
+    "robustpi.tuning.CascadeRho": Fuzz(lambda: {"rho0": 1.0, "rho1": 0.1, "rbar": 0.5},
+                                       {"rho0": POS, "rho1": NONNEG, "rbar": POS}),
+    # -- reports (owned here) --------------------------------------------------------------------
+    "robustpi.tuning.Check": Fuzz(lambda: {"name": "x > y", "lhs": 2.0, "rhs": 1.0,
+                                           "relation": ">"},
+                                  {"lhs": FIN, "rhs": FIN, "relation": CHOICE, "name": "label"}),
+    "robustpi.tuning.Report": Fuzz(lambda: {"title": "r", "checks": ()},
+                                   {"title": "label", "checks": "checks"}),
+    # -- controllers -----------------------------------------------------------------------------
+    "robustpi.controllers.robust_pi": Fuzz(lambda: {"gains": gains()},
+                                           {"gains": GAINS, "rho_u": CALL}),
+    "robustpi.controllers.sliding_pi": Fuzz(
+        lambda: {"gains": gains(), "lam": 1.0, "rho_l": (2.0, 0.5)},
+        {"gains": GAINS, "lam": POS, "form": CHOICE}),
+    "robustpi.controllers.cascade_pi": Fuzz(
+        lambda: {"gains": gains(), "lams": CASCADE_LAMS,
+                 "rho_l": rp.tuning.cascade_rho(CASCADE_LAMS, 0.02, 0.02, 0.5)},
+        {"gains": GAINS, "lams": "vector3", "form": CHOICE}),
+    "robustpi.controllers.sign_smc": Fuzz(lambda: {"k": 2.0}, {"k": POS, "variable": CHOICE}),
+    "robustpi.controllers.boundary_layer_smc": Fuzz(lambda: {"k": 2.0, "phi": 0.01},
+                                                    {"k": POS, "phi": POS}),
+    "robustpi.controllers.super_twisting": Fuzz(lambda: {"k1": 2.0, "k2": 1.5},
+                                                {"k1": POS, "k2": POS}),
+    "robustpi.controllers.twisting": Fuzz(lambda: {"r1": 2.0, "r2": 1.0},
+                                          {"r1": POS, "r2": POS}),
+    "robustpi.controllers.linear_pi": Fuzz(lambda: {"kp": 2.0, "ki": 1.0},
+                                           {"kp": POS, "ki": NONNEG}),
+    "robustpi.controllers.super_twisting_gains": Fuzz(lambda: {"C": 1.0}, {"C": POS}),
+    "robustpi.controllers.twisting_gains": Fuzz(lambda: {"C": 1.0}, {"C": POS}),
+    "robustpi.controllers.check_super_twisting": Fuzz(lambda: {"k1": 2.0, "k2": 1.5, "C": 1.0},
+                                                      {"k1": POS, "k2": POS, "C": POS}),
+    "robustpi.controllers.check_twisting": Fuzz(lambda: {"r1": 2.0, "r2": 1.0, "C": 0.1},
+                                                {"r1": POS, "r2": POS, "C": POS}),
+    "robustpi.controllers.baselines.sign_smc_reaching_time": Exempt(
+        "a closed-form helper of the baseline comparison; see test_baselines"),
+    "robustpi.controllers.example_rho_l": Exempt(
+        "a broadcasting block function rho_l(e1, e2, p) called inside simulations; it "
+        "computes on arrays as numpy does"),
+    "robustpi.controllers.surfaces.Surface": Exempt(
+        "the record the surface factories below build; not constructed by users"),
+    "robustpi.controllers.surfaces.output_error": Fuzz(lambda: {"reference": False},
+                                                       {"reference": "bool"}),
+    "robustpi.controllers.surfaces.sliding_variable": Fuzz(lambda: {"lam": 1.0},
+                                                           {"lam": POS}),
+    "robustpi.controllers.surfaces.cascade_variable": Fuzz(lambda: {"lams": CASCADE_LAMS},
+                                                           {"lams": "vector3"}),
+    "robustpi.controllers.surfaces.state_norm": Exempt(
+        "a broadcasting block function (the norm of the state signals)"),
+    "robustpi.controllers.surfaces.tracking_errors": Exempt(
+        "a broadcasting block function (errors from signals)"),
+    # -- plants, references ----------------------------------------------------------------------
+    "robustpi.plants.first_order": Fuzz(lambda: {"rho": lambda y, t, p: 0 * y, "params": {}},
+                                        {"rho": CALL, "params": "mapping", "name": "name"}),
+    "robustpi.plants.second_order": Fuzz(lambda: {"rho": lambda x1, x2, t, p: 0 * x1, "b": 1.0},
+                                         {"rho": CALL, "b": POS}),
+    "robustpi.plants.cascade4": Fuzz(lambda: {"params": {"kappa": 0.02}}, {"params": "mapping"}),
+    "robustpi.plants.pendulum_dc_motor": Fuzz(lambda: {"inv_J": 0.8}, {"inv_J": POS}),
+    "robustpi.reference.sinusoid": Fuzz(lambda: {"amplitude": 1.0, "omega": 0.5, "order": 1},
+                                        {"amplitude": FIN, "omega": POS, "order": "order"}),
+    "robustpi.reference.reference": Fuzz(lambda: {"signals": [lambda t, p: np.sin(t)]},
+                                         {"signals": "signals"}),
+    "robustpi.plants.cascade4.default_f": Exempt("a broadcasting block function (f of (30))"),
+    "robustpi.plants.cascade4.default_d1": Exempt("a broadcasting block function (d1 of (30))"),
+    "robustpi.plants.cascade4.default_d2": Exempt("a broadcasting block function (d2 of (30))"),
+    "robustpi.laws.pi_output": Exempt("the law itself, a broadcasting block function called "
+                                      "inside simulations with validated params"),
+    "robustpi.laws.pi_rate": Exempt("the law itself, a broadcasting block function"),
+    "robustpi.laws.proportional_term": Exempt("the law itself, a broadcasting block function"),
+    # -- simulation doors ---------------------------------------------------------------------
+    "robustpi.simulation.simulate": Fuzz(
+        lambda: {"sys": first_order_loop(), "timepts": T, "initial_state": [0.1, 0.0],
+                 "params": {"ctrl.kp": 3.0}, "rtol": 1e-6, "atol": 1e-9},
+        {"sys": "system", "timepts": TIMES, "initial_state": "state2", "params": "overrides",
+         "rtol": POS, "atol": POS, "method": CHOICE, "max_step": POS}),
+    "robustpi.ensemble.simulate": Fuzz(
+        lambda: {"sys": first_order_loop(), "timepts": T, "samples": {"plant.a": [0.1, 0.2]},
+                 "initial_state": [0.1, 0.0], "rtol": 1e-6, "atol": 1e-9},
+        {"sys": "system", "timepts": TIMES, "samples": "samples", "initial_state": "state2",
+         "params": "overrides", "rtol": POS, "atol": POS, "method": CHOICE,
+         "chunk_size": COUNT, "keep": CHOICE, "max_step": POS}),
+    "robustpi.ensemble.verify": Fuzz(
+        lambda: {"sys": first_order_loop(), "uncertain_set": rp.UncertainSet(
+            [rp.UncertainReal(0.5, plusminus=0.1, name="plant.a")]), "bound": 0.5,
+                 "signal": "plant_y", "after": 0.5, "n": 2, "timepts": T,
+                 "initial_state": [0.1, 0.0], "progress": False},
+        {"sys": "system", "bound": POS, "signal": "name", "after": FIN, "n": COUNT,
+         "timepts": TIMES, "initial_state": "state2", "chunk_size": COUNT,
+         "required_share": "share"}),
+    "robustpi.ensemble.StackedSystem": Fuzz(lambda: {"sys": first_order_loop()},
+                                            {"sys": "system"}),
+    "robustpi.discontinuous.simulate_fixed_step": Fuzz(
+        lambda: {"sys": first_order_loop(), "timepts": T, "initial_state": [0.1, 0.0],
+                 "dt": 1e-3},
+        {"sys": "system", "timepts": TIMES, "initial_state": "state2", "params": "overrides",
+         "dt": POS, "method": CHOICE}),
+    "robustpi.discontinuous.check_solver": Fuzz(
+        lambda: {"sys": first_order_loop(), "method": "LSODA"}, {"method": CHOICE}),
+    "robustpi.discontinuous.closed_loop": Fuzz(
+        lambda: {"plant": rp.plants.first_order(lambda y, t, p: 0 * y),
+                 "controller": rp.controllers.robust_pi(gains())},
+        {"plant": "system", "controller": "system", "name": "name"}),
+    "robustpi.discontinuous.connect_by_name": Fuzz(
+        lambda: {"plant": rp.plants.first_order(lambda y, t, p: 0 * y),
+                 "controller": rp.controllers.robust_pi(gains())},
+        {"plant": "system", "controller": "system"}),
+    "robustpi.discontinuous.is_discontinuous": Exempt(
+        "a predicate: it answers False for anything that is not a discontinuous block, "
+        "which is its contract"),
+    "robustpi.discontinuous.DiscontinuityWarning": Exempt("a warning class"),
+    "robustpi.ensemble.rk4": Fuzz(
+        lambda: {"fun": lambda t, x: -x, "timepts": T, "y0": np.ones((1, 2)), "step": 0.01},
+        {"fun": CALL, "timepts": TIMES, "step": POS}),
+    "robustpi.integrators.fixed_step": Exempt(
+        "the stepping kernel behind rk4 and simulate_fixed_step, which validate its inputs"),
+    "robustpi.sampled": Fuzz(
+        lambda: {"controller": rp.controllers.robust_pi(gains()), "Ts": 1e-3},
+        {"controller": "system", "Ts": POS, "noise": NONNEG, "quantization": POS}),
+    "robustpi.simulate_sampled": Fuzz(
+        lambda: {"plant": rp.plants.first_order(lambda y, t, p: 0.5 + 0 * y),
+                 "controller": rp.sampled(rp.controllers.robust_pi(gains()), 1e-2),
+                 "t_end": 0.2, "x0": 0.1},
+        {"plant": "system", "t_end": POS, "x0": "state1", "params": "overrides"}),
+    "robustpi.SampledController": Exempt("the record that robustpi.sampled builds and "
+                                         "validates; constructed by users only through it"),
+    "robustpi.ensemble.EnsembleResponse": Exempt("the result type the engine constructs"),
+    "robustpi.ensemble.VerificationReport": Exempt("the result type verify constructs"),
+    "robustpi.ensemble.EnsembleSimulationError": Exempt("an exception class"),
+    "robustpi.ensemble.verify.BandMetrics": Fuzz(
+        lambda: {"signal": "y", "bound": 0.5, "after": 0.0},
+        {"bound": POS, "after": FIN}),
+    "robustpi.display.describe": Fuzz(lambda: {"sys": first_order_loop()}, {"sys": "system"}),
+    "robustpi.display.BlockSummary": Exempt("the result type describe constructs"),
+}
+
+_PAPER = ("a reproduction of a fixed example of the paper, run by `robustpi reproduce` and "
+          "checked against the paper's numbers by its own tests; its inputs are the paper's")
+_CLI = ("part of the command line, fuzzed through `robustpi design` with malformed specs by "
+        "the CLI fuzz (issue 12 item 6, CLI half)")
+_RECORD = "a plain result record (dataclass) built by the code above it"
+_EXC = "an exception class"
+
+for _name in ("ExampleResult", "PaperComparison", "cascade.CascadeDesign", "comparison.Case"):
+    REGISTRY[f"robustpi.paper.{_name}"] = Exempt(_RECORD)
+for _mod, _names in {
+    "cascade": ("claims_figure", "constant_d1_case", "design", "figure", "run", "sigma_of",
+                "simulate", "switching_d2_case", "system"),
+    "comparison": ("cases", "run", "simulate_case", "table"),
+    "example1": ("figure", "rho", "run", "simulate", "system"),
+    "example2": ("figure", "metrics", "plant_cases", "run", "simulate", "system"),
+}.items():
+    for _name in _names:
+        REGISTRY[f"robustpi.paper.{_mod}.{_name}"] = Exempt(_PAPER)
+for _name in ("build_parser", "discover_examples", "main", "reproduce", "design.design_gains",
+              "design.run_design", "design.spec_loop", "report.paper_caption",
+              "report.write_report", "spec.load_spec", "spec.parse_spec", "spec.Expression"):
+    REGISTRY[f"robustpi.cli.{_name}"] = Exempt(_CLI)
+for _name in ("design.DesignOutcome", "report.Section", "spec.DesignSpec", "spec.Spec"):
+    REGISTRY[f"robustpi.cli.{_name}"] = Exempt(_RECORD)
+for _name in ("design.DesignError", "spec.SpecError"):
+    REGISTRY[f"robustpi.cli.{_name}"] = Exempt(_EXC)
+
+# -- what the library gets wrong today (xfail strict, with the owner who must fix it) ---------
+_SILENT_ZERO = "accepts 0 (a zero growth bound or bound gives a vacuous result silently)"
+KNOWN: dict[tuple[str, str], str] = {
+    ("robustpi.tuning.z_bound", "y_bound"):
+        f"a bad y_bound is reported as parameter 'method' (coarse_bound's name) ({TUNING})",
+    ("robustpi.tuning.check_vanishing", "n"):
+        f"n = inf raises OverflowError, n = 1e12 MemoryError: no size check ({TUNING})",
+    ("robustpi.tuning.check_vanishing", "y_range"):
+        f"y_range = [1, 2] (not containing 0, where (17) is about y != 0 near 0) is accepted "
+        f"silently ({TUNING})",
+    ("robustpi.tuning.companion", "lams"):
+        f"non-Hurwitz lams (negative or zero) accepted without a word ({TUNING})",
+    ("robustpi.tuning.lyapunov_check", "kappa"): f"kappa {_SILENT_ZERO} ({TUNING})",
+    ("robustpi.tuning.design_lambdas", "kappa"): f"kappa {_SILENT_ZERO} ({TUNING})",
+    ("robustpi.tuning.design_lambdas", "n_starts"):
+        f"n_starts: 2.5, '3', True accepted; inf OverflowError; 1e12 MemoryError ({TUNING})",
+    ("robustpi.tuning.perturbation_bounds", "lams"): f"non-Hurwitz lams accepted ({TUNING})",
+    ("robustpi.tuning.perturbation_bounds", "kappa"): f"kappa {_SILENT_ZERO} ({TUNING})",
+    ("robustpi.tuning.perturbation_bounds", "sigma_bar"): f"sigma_bar {_SILENT_ZERO} ({TUNING})",
+    ("robustpi.tuning.reduced_ultimate_bound", "kappa"): f"kappa {_SILENT_ZERO} ({TUNING})",
+    ("robustpi.tuning.reduced_ultimate_bound", "sigma_bar"):
+        f"sigma_bar {_SILENT_ZERO} ({TUNING})",
+    ("robustpi.tuning.cascade_rho", "lams"): f"non-Hurwitz lams accepted ({TUNING})",
+    ("robustpi.tuning.cascade_rho", "kappa"): f"kappa {_SILENT_ZERO} ({TUNING})",
+    ("robustpi.tuning.CascadeRho", "rho0"): f"no validation at all: NaN, -1, '3', None ({TUNING})",
+    ("robustpi.tuning.CascadeRho", "rho1"): f"no validation at all ({TUNING})",
+    ("robustpi.tuning.CascadeRho", "rbar"): f"no validation at all ({TUNING})",
+    ("robustpi.controllers.cascade_pi", "lams"):
+        f"negative lams named 'lam1', not 'lams'; cascade_pi accepts a non-Hurwitz lambda "
+        f"(issue 12) ({CTRL})",
+    ("robustpi.controllers.surfaces.cascade_variable", "lams"):
+        f"negative lams named 'lam1', not 'lams' ({CTRL})",
+    ("robustpi.controllers.check_super_twisting", "C"):
+        f"C = 0, '3', True accepted; complex/None/list give unnamed TypeErrors ({CTRL})",
+    ("robustpi.controllers.check_twisting", "C"):
+        f"C = 0, '3', True accepted; complex/None/list give unnamed TypeErrors ({CTRL})",
+    ("robustpi.controllers.surfaces.output_error", "reference"):
+        f"reference = None, 'yes', 2.0 taken as booleans ({CTRL})",
+    ("robustpi.plants.cascade4", "params"):
+        f"params = 1.0 or 'a' give unnamed TypeError/ValueError from dict() ({PLANTS})",
+    ("robustpi.reference.sinusoid", "order"): f"order = 0 and True accepted ({REF})",
+    ("robustpi.reference.reference", "signals"):
+        f"signals = 1.0: unnamed TypeError ('float' object is not iterable) ({REF})",
+    ("robustpi.simulation.simulate", "sys"): f"a non-system gives AttributeError ({LEAD})",
+    ("robustpi.simulation.simulate", "initial_state"):
+        f"wrong-size initial_state: python-control's message does not name it ({LEAD})",
+    ("robustpi.simulation.simulate", "params"):
+        f"negative and zero gain overrides accepted (issue 12 item 1); unknown keys named as "
+        f"'parameter override', not 'params' ({LEAD})",
+    ("robustpi.ensemble.simulate", "timepts"):
+        f"complex times accepted, string times unnamed ({LEAD})",
+    ("robustpi.ensemble.simulate", "samples"):
+        f"negative gains accepted as samples (issue 12 item 1), samples=3.0 AttributeError, "
+        f"string/complex samples unnamed ({LEAD})",
+    ("robustpi.ensemble.simulate", "initial_state"):
+        f"NaN/inf/None/complex initial_state reach scipy, whose message does not name it "
+        f"({LEAD})",
+    ("robustpi.ensemble.simulate", "params"):
+        f"negative, zero, bool and complex gain overrides accepted; NaN gives "
+        f"EnsembleSimulationError ({LEAD})",
+    ("robustpi.ensemble.simulate", "rtol"): f"True accepted as rtol; '3' unnamed ({LEAD})",
+    ("robustpi.ensemble.simulate", "atol"): f"True accepted as atol; '3' unnamed ({LEAD})",
+    ("robustpi.ensemble.simulate", "chunk_size"):
+        f"2.5, '3', True, 1e12 accepted; inf OverflowError ({LEAD})",
+    ("robustpi.ensemble.simulate", "keep"): f"keep = True accepted as the int 1 ({LEAD})",
+    ("robustpi.ensemble.simulate", "max_step"): f"NaN, inf, True accepted ({LEAD})",
+    ("robustpi.ensemble.verify", "bound"): f"True accepted; '3' unnamed TypeError ({LEAD})",
+    ("robustpi.ensemble.verify", "after"): f"True accepted; '3' unnamed ({LEAD})",
+    ("robustpi.ensemble.verify", "n"): f"n = True accepted; inf OverflowError ({LEAD})",
+    ("robustpi.ensemble.verify", "timepts"):
+        f"complex accepted; decreasing/empty/None reported as 'after' or IndexError ({LEAD})",
+    ("robustpi.ensemble.verify", "initial_state"): f"as ensemble.simulate ({LEAD})",
+    ("robustpi.ensemble.verify", "chunk_size"): f"as ensemble.simulate ({LEAD})",
+    ("robustpi.ensemble.verify", "required_share"):
+        f"'1' and None give unnamed TypeErrors ({LEAD})",
+    ("robustpi.ensemble.verify.BandMetrics", "bound"): f"no validation at all ({LEAD})",
+    ("robustpi.ensemble.verify.BandMetrics", "after"): f"no validation at all ({LEAD})",
+    ("robustpi.ensemble.rk4", "fun"): f"a non-callable fun: unnamed TypeError ({LEAD})",
+    ("robustpi.ensemble.rk4", "timepts"):
+        f"NaN/inf/empty/complex times: OverflowError, IndexError or accepted ({LEAD})",
+    ("robustpi.ensemble.rk4", "step"): f"True accepted; '3' unnamed ({LEAD})",
+    ("robustpi.discontinuous.simulate_fixed_step", "sys"): f"AttributeError ({LEAD})",
+    ("robustpi.discontinuous.simulate_fixed_step", "timepts"):
+        f"inf OverflowError, complex accepted ({LEAD})",
+    ("robustpi.discontinuous.simulate_fixed_step", "initial_state"):
+        f"NaN/inf/None initial state: RuntimeError 'algebraic loop detected' ({LEAD})",
+    ("robustpi.discontinuous.simulate_fixed_step", "params"):
+        f"unknown keys dropped silently, negative gains accepted (issue 12 item 1) ({LEAD})",
+    ("robustpi.discontinuous.simulate_fixed_step", "dt"): f"'3' and True accepted ({LEAD})",
+    ("robustpi.discontinuous.check_solver", "method"):
+        f"any method name accepted, even None ({LEAD})",
+    ("robustpi.discontinuous.closed_loop", "plant"): f"AttributeError ({LEAD})",
+    ("robustpi.discontinuous.closed_loop", "controller"): f"AttributeError ({LEAD})",
+    ("robustpi.discontinuous.closed_loop", "name"): f"'' and None accepted ({LEAD})",
+    ("robustpi.discontinuous.connect_by_name", "plant"): f"AttributeError ({LEAD})",
+    ("robustpi.discontinuous.connect_by_name", "controller"): f"AttributeError ({LEAD})",
+    ("robustpi.simulate_sampled", "plant"): f"AttributeError ({LEAD})",
+    ("robustpi.simulate_sampled", "x0"):
+        f"NaN/inf x0: RuntimeError 'diverged'; strings/complex unnamed ({LEAD})",
+    ("robustpi.simulate_sampled", "params"):
+        f"unknown keys dropped silently, negative gains accepted (issue 12 item 1) ({LEAD})",
+}
+
+# -- bad-looking values that are right to accept ------------------------------------------------
+ALLOWED: dict[tuple[str, str, str], str] = {
+    ("robustpi.UncertainReal", "plusminus", "wrong shape"):
+        "a pair is the documented asymmetric deviation (down, up)",
+    ("robustpi.UncertainReal.sample", "n", "zero"):
+        "an empty sample is valid (verify uses n = 0 to check only the vertices)",
+    ("robustpi.UncertainSet.sample", "n", "zero"):
+        "an empty sample is valid (verify uses n = 0 to check only the vertices)",
+    ("robustpi.ensemble.verify", "n", "zero"):
+        "documented: n = 0 checks the vertices only",
+    ("robustpi.uncertainty.split_uncertain", "name", "dotted"):
+        "a dotted block name still namespaces uniquely (keys are '<name>.<key>')",
+    ("robustpi.tuning.Check", "lhs", "+inf"): "an infinite side compares correctly",
+    ("robustpi.tuning.Check", "lhs", "-inf"): "an infinite side compares correctly",
+    ("robustpi.tuning.Check", "rhs", "+inf"): "an infinite side compares correctly",
+    ("robustpi.tuning.Check", "rhs", "-inf"): "an infinite side compares correctly",
+    ("robustpi.metrics.observed_bound", "after", "None"):
+        "None means the whole record, as for every other metric",
+}
+for _m in ("chattering", "control_effort", "observed_bound", "ise", "iae"):
+    ALLOWED[(f"robustpi.metrics.{_m}", "after", "-inf")] = "after = -inf is the whole record"
+
+for (_path, _arg), _why in KNOWN.items():
+    REGISTRY[_path].known[_arg] = _why
+for (_path, _arg, _fam), _why in ALLOWED.items():
+    REGISTRY[_path].allowed[(_arg, _fam)] = _why
+REGISTRY["robustpi.uncertainty.split_uncertain"].names["values"] = ("params",)
