@@ -82,7 +82,10 @@ def _series(t: Any, x: Any, axis: int | None, name: str) -> tuple[np.ndarray, np
         raise ValueError(f"parameter 't' must be a 1-D array of >= 2 times, got shape {tt.shape}")
     if not (np.all(np.isfinite(tt)) and np.all(np.diff(tt) >= 0)):
         raise ValueError("parameter 't' must be finite and nondecreasing")
-    xx = real_array(name, x)
+    try:
+        xx = real_array("x", x)
+    except ValueError as err:  # name the metric's own argument too (u, s or e)
+        raise ValueError(f"parameter '{name}': {err}" if name != "x" else str(err)) from None
     if axis is None:
         hits = [i for i, n in enumerate(xx.shape) if n == tt.size]
         if len(hits) != 1:

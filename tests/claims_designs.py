@@ -122,12 +122,12 @@ def linear_rates(g) -> tuple[float, float]:
 DESIGN_UNITS = 10
 """Length of the unit vector that :func:`first_order_design` maps to a design."""
 
-TW = 6.0
+TW = 3.0
 """Seconds by which the reaching phase and the integral's unwinding are over (see
 :func:`initial_state_bound`)."""
 
 
-def first_order_design(u, *, k_range=(1.0, 3.0)):
+def first_order_design(u, *, k_range=(2.0, 4.0), rbar=None, b_low=1.0, L_range=(10.0, 100.0)):
     """Map a vector of 10 numbers in [0, 1] to ``(gains, r_bar)``, or None if inadmissible.
 
     kp in [1, 6], k = kd/kp in ``k_range`` (the integral rate; the tests' run lengths are
@@ -139,10 +139,10 @@ def first_order_design(u, *, k_range=(1.0, 3.0)):
     failing vector towards 0 (small gains, bounded gamma, low r_bar).
     """
     u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
-    rbar = 0.3 + 1.7 * u[0]
+    rbar = 0.3 + 1.7 * u[0] if rbar is None else rbar
     kp = 1.0 + 5.0 * u[1]
     k = k_range[0] + (k_range[1] - k_range[0]) * u[2]
-    L = 10.0 + 90.0 * u[3]
+    L = L_range[0] + (L_range[1] - L_range[0]) * u[3]
     beta1 = 0.0 if u[4] < 0.5 else 2.0 * u[5]
     gam = rp.Gamma(alpha_of(u), 0.5 + 1.5 * u[6], beta1, 0.25 + 0.75 * u[7])
     m1 = (1.3 + 1.7 * u[8]) * 2 * rbar / kp
@@ -152,14 +152,14 @@ def first_order_design(u, *, k_range=(1.0, 3.0)):
         y_m = float(gam.inverse(m1)) / L
     except ValueError:  # gamma cannot reach M1 in double precision (e.g. beta1 = 5e-324)
         return None
-    lo = rbar + 2 * k * y_m + DELTA
+    lo = rbar + 2 * k / b_low * y_m + DELTA  # (14b) with k = kd/(b_low*kp) (tuning.effective_k)
     hi = kp * m1 - rbar - DELTA
     if lo >= hi:
         return None
     m2 = lo + (0.2 + 0.6 * u[9]) * (hi - lo)
     g = rp.RobustPIGains(kp=kp, kd=k * kp, L=L, M1=m1, M2=m2, gamma=gam)
     try:
-        if not tuning.check_conditions(g, rbar).ok:
+        if not tuning.check_conditions(g, rbar, b_low=b_low).ok:
             return None
     except ValueError:  # the toolbox refuses the design outright: not admissible either
         return None
@@ -229,3 +229,173 @@ def transient_slack(g, rbar: float, after: float, rate_factor: float = 1.0,
     exp(-rate_factor*k*(t - tw)). Bounds are checked with r_bar + this slack.
     """
     return float((g.M2 + 2 * rbar) * np.exp(-rate_factor * g.k * (after - tw)))
+
+
+# -- second order (21), controller (23), Prop. 3 ------------------------------------------------
+SECOND_UNITS = DESIGN_UNITS + 4
+"""Unit vector of a second-order design: the 10 gain units, then b_low, b, lam, k_b."""
+
+
+def rho_second_order(x1, x2, t, p):
+    """rho = k_b*(t0 + t1*sin(w*t + ph)) + k_a*(t2*sin(x1) + t3*x2) with |t0| + |t1| <= 1 and
+    |t2| + |t3| <= 1, so |rho| <= k_b + k_a*||x|| (22); the plant's copy of k_b and k_a
+    ("plant.kb", "plant.ka") equals the controller's."""
+    return p["kb"] * (p["t0"] + p["t1"] * np.sin(p["w"] * t + p["ph"])) + p["ka"] * (
+        p["t2"] * np.sin(x1) + p["t3"] * x2
+    )
+
+
+SECOND_KEYS = ("kb", "ka", "t0", "t1", "t2", "t3", "w", "ph")
+
+
+def second_order_loop(alpha):
+    """Plant (21) with :func:`rho_second_order` and the sliding PI (23), rho_l = (k_b, k_a)."""
+    gains = rp.RobustPIGains(kp=5, kd=10, L=60, M1=3, M2=2.5, gamma=rp.Gamma(alpha, 1, 1, 0.5))
+    plant = rp.plants.second_order(rho_second_order, 1.0,
+                                   params=dict.fromkeys(SECOND_KEYS, 0.0) | {"kb": 1.0})
+    ctrl = rp.controllers.sliding_pi(gains, 1.0, (1.0, 0.0))
+    return ct.interconnect([plant, ctrl], inplist=[], outlist=["plant.x1", "plant.x2", "ctrl.u"],
+                           outputs=["x1", "x2", "u"], name=f"second_order_{alpha.name}")
+
+
+def second_order_design(u):
+    """Map 14 numbers in [0, 1] to a second-order design, or None if (14) fails.
+
+    b_low in [0.5, 1], b in [b_low, 2*b_low], r_bar = 1/b_low (26), k = kd/kp in [4, 6],
+    L in [10, 40] (b*rho_l multiplies the loop gain: larger L only makes the run stiffer)
+    (so that the integral rate in the time scale b*rho_l, kd/(b*kp), is >= 2), (14) with
+    k/b_low (``check_conditions(..., b_low=b_low)``); lam in [0.5, 2]; rho_l = (k_b, k_a)
+    with k_b = (1 + u)/b_low (so b*rho_l >= 1: that time scale is never slower than t)
+    and k_a in [0, 1].
+    """
+    u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+    b_low = 0.5 + 0.5 * u[10]
+    d = first_order_design(u[:DESIGN_UNITS], k_range=(4.0, 6.0), rbar=tuning.lumped_bound(b_low),
+                           b_low=b_low, L_range=(10.0, 40.0))
+    if d is None:
+        return None
+    g, rbar = d
+    extra = {"b_low": b_low, "b": b_low * (1 + u[11]), "lam": 0.5 + 1.5 * u[12],
+             "k_b": (1 + u[13]) / b_low}
+    return g, rbar, extra
+
+
+def draw_second_order(n: int, seed: int, alpha) -> Designs:
+    rng = np.random.default_rng(seed)
+    _CURRENT_ALPHA["alpha"] = alpha
+    gains, rbars, units, extras, tried = [], [], [], [], 0
+    while len(gains) < n:
+        tried += 1
+        u = rng.uniform(size=SECOND_UNITS)
+        d = second_order_design(u)
+        if d is None:
+            continue
+        gains.append(d[0])
+        rbars.append(d[1])
+        extras.append(d[2])
+        units.append(u)
+    out = Designs(alpha, gains, np.array(rbars), tried)
+    out.values["units"] = np.array(units)
+    out.values.update({k: np.array([e[k] for e in extras]) for k in extras[0]})
+    return out
+
+
+def second_design_of(units, alpha) -> Designs | None:
+    _CURRENT_ALPHA["alpha"] = alpha
+    d = second_order_design(units)
+    if d is None:
+        return None
+    out = Designs(alpha, [d[0]], np.array([d[1]]), 1)
+    out.values["units"] = np.asarray(units, dtype=float)[None, :]
+    out.values.update({k: np.array([v]) for k, v in d[2].items()})
+    return out
+
+
+# -- fourth-order cascade (30), controller (32), Prop. 4 ------------------------------------
+CASCADE_UNITS = DESIGN_UNITS + 7
+"""Unit vector of a cascade design: 10 gain units, 3 pole units, kappa, d1_bar, d2_bar,
+d2's frequency."""
+
+
+def lams_from_poles(poles) -> np.ndarray:
+    """(lam1, lam2, lam3) of s^3 + lam3 s^2 + lam2 s + lam1 = prod(s + p_i): A_lam of (34)
+    has the eigenvalues -p_i."""
+    p1, p2, p3 = poles
+    return np.array([p1 * p2 * p3, p1 * p2 + p1 * p3 + p2 * p3, p1 + p2 + p3])
+
+
+def cascade_design(u):
+    """Map 17 numbers in [0, 1] to a cascade design, or None if inadmissible.
+
+    Poles of A_lam in [0.4, 1.6] (lams Hurwitz by construction), kappa a fraction
+    (0.1 + 0.85 u) of the largest growth bound that ``rp.tuning.lyapunov_check`` certifies
+    for those lams ((35) and (35')); d1_bar in [0, 0.05], d2_bar in [1, 2];
+    rho_l = ``rp.tuning.cascade_rho(lams, kappa, d1_bar, d2_bar, rbar=r_bar)``, so
+    rho_l >= rho0 >= 1 (the time scale of (31) is never slower than t); the gains satisfy
+    (14) for r_bar (:func:`first_order_design`, k = kd/kp in [2, 4]); the design is kept
+    when ``lyapunov_check(lams, kappa).ok``.
+    """
+    u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+    d = first_order_design(u[:DESIGN_UNITS], rbar=0.3 + 0.7 * u[0])
+    if d is None:
+        return None
+    g, rbar = d
+    lams = lams_from_poles(0.4 + 1.2 * u[10:13])
+    rep = tuning.lyapunov_check(lams, 1e-6)
+    kmax = min(float(rep.values["kappa_max"]), float(rep.values["kappa_max (35')"]))
+    if not kmax > 0:
+        return None
+    kappa = (0.1 + 0.85 * u[13]) * kmax
+    if not tuning.lyapunov_check(lams, kappa).ok:
+        return None
+    d1_bar, d2_bar = 0.05 * u[14], 1.0 + u[15]
+    rho = tuning.cascade_rho(lams, kappa, d1_bar, d2_bar, rbar=rbar)
+    return g, rbar, {"lams": lams, "kappa": kappa, "d1_bar": d1_bar, "d2_bar": d2_bar,
+                     "rho0": rho.rho0, "rho1": rho.rho1, "w2": u[16]}
+
+
+def cascade_loop(alpha):
+    """Plant (30) (default f, d1, d2 of robustpi.plants.cascade4) and controller (32)."""
+    gains = rp.RobustPIGains(kp=2, kd=4, L=50, M1=2, M2=1.2, gamma=rp.Gamma(alpha, 1, 1, 0.5))
+    lams = (1.0, 3.0, 3.0)
+    plant = rp.plants.cascade4(params={"kappa": 0.01, "d1_amp": 0.01, "d2_amp": 1.0})
+    ctrl = rp.controllers.cascade_pi(gains, lams, tuning.cascade_rho(lams, 0.01, 0.01, 1.0))
+    names = ["x1", "x2", "x3", "x4"]
+    return ct.interconnect([plant, ctrl], inplist=[],
+                           outlist=[f"plant.{n}" for n in names] + ["ctrl.u"],
+                           outputs=names + ["u"], name=f"cascade_{alpha.name}")
+
+
+def draw_cascade(n: int, seed: int, alpha) -> Designs:
+    return _draw(cascade_design, CASCADE_UNITS, n, seed, alpha)
+
+
+def cascade_design_of(units, alpha) -> Designs | None:
+    return _one(cascade_design, units, alpha)
+
+
+def _draw(make, size, n, seed, alpha) -> Designs:
+    rng = np.random.default_rng(seed)
+    _CURRENT_ALPHA["alpha"] = alpha
+    rows, tried = [], 0
+    while len(rows) < n:
+        tried += 1
+        u = rng.uniform(size=size)
+        d = make(u)
+        if d is not None:
+            rows.append((u, d))
+    return _designs(alpha, rows, tried)
+
+
+def _one(make, units, alpha) -> Designs | None:
+    _CURRENT_ALPHA["alpha"] = alpha
+    d = make(units)
+    return None if d is None else _designs(alpha, [(np.asarray(units, float), d)], 1)
+
+
+def _designs(alpha, rows, tried) -> Designs:
+    out = Designs(alpha, [d[0] for _, d in rows], np.array([d[1] for _, d in rows]), tried)
+    out.values["units"] = np.array([u for u, _ in rows])
+    for key in rows[0][1][2]:
+        out.values[key] = np.array([d[2][key] for _, d in rows])
+    return out

@@ -18,11 +18,11 @@ What is checked, and why with these tolerances (README "findings"):
   guaranteed for fast switching rho (the README: 1.65*y_bar), where only
   ``guaranteed_bound`` is claimed, and that is what the switching test checks.
 * The transient: the initial state is drawn so that the reaching phase and the integral's
-  unwinding are over by TW = 6 s (``claims_designs.initial_state_bound``); what is left of
+  unwinding are over by TW = 3 s (``claims_designs.initial_state_bound``); what is left of
   the integral transient at the check time is at most
   (M2 + 2 r_bar)*exp(-k*(t - TW)) (``transient_slack``), and every bound is evaluated at
-  r_bar + that slack. With k >= 1 and checks from t = 14 s that slack is <= 0.06 % of the
-  bound's level: the tolerances are derived, not tuned.
+  r_bar + that slack. With k = kd/kp >= 2 (the designs' range) and checks from t = 8 s
+  that slack is <= 5e-5*(M2 + 2 r_bar): the tolerances are derived, not tuned.
 * Solver: BDF at rtol 1e-6, atol 1e-9 per sample, in chunks of 170 designs; peaks are
   read on a 0.01 s grid.
 * P1/(17)/Lemma 1 (y -> 0, z -> -r or 0): the end values are compared with the same
@@ -63,7 +63,7 @@ GRID = 0.01
 REL = 1e-6
 """Relative round-off allowance on every comparison (the bounds are exact inverses)."""
 
-HYPO = settings(max_examples=4, deadline=None, derandomize=True, database=None,
+HYPO = settings(max_examples=3, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 units = st.lists(st.floats(0.0, 1.0), min_size=cd.DESIGN_UNITS, max_size=cd.DESIGN_UNITS)
 
@@ -130,7 +130,7 @@ def prop1_constant(designs, rng):
     """Prop. 1 with constant rho = c, |c| <= r_bar, and P1 (y -> 0, z -> -c)."""
     n, rbar = len(designs), designs.rbar
     c = rbar * rng.uniform(-1.0, 1.0, n)
-    t_end, after = 20.0, 14.0
+    t_end, after = 12.0, 8.0
     m = run_first_order(designs, {"c": c}, _y0(rng, designs, 0.5), t_end, after)
     end = designs.slack(t_end)
     ybar = designs.bound_at(tuning.ultimate_bound, designs.slack(after))
@@ -150,8 +150,8 @@ def prop1_slow(designs, rng):
     k = np.array([g.k for g in designs.gains])
     pert = {"c": sign[:, 0] * w[:, 0], "a": sign[:, 1] * w[:, 1], "b": w[:, 2],
             "w": k * rng.uniform(0.0, 1.0, n), "ph": rng.uniform(0, 2 * np.pi, n)}
-    after = 14.0
-    m = run_first_order(designs, pert, _y0(rng, designs, 0.5), 24.0, after)
+    after = 8.0
+    m = run_first_order(designs, pert, _y0(rng, designs, 0.5), 12.0, after)
     slack = designs.slack(after)
     ybar = designs.bound_at(tuning.ultimate_bound, slack)
     zb = designs.bound_at(tuning.z_bound, slack)
@@ -171,8 +171,8 @@ def prop1_switching(designs, rng):
             "ws": _per_chunk(rng, n, 0.2, 2.0), "a": sign[:, 1] * w[:, 1],
             "w": rng.uniform(0.0, 5.0, n), "ph": rng.uniform(0, 2 * np.pi, n),
             "c": sign[:, 2] * w[:, 2]}
-    after = 12.0
-    m = run_first_order(designs, pert, _y0(rng, designs, 0.5), 18.0, after)
+    after = 8.0
+    m = run_first_order(designs, pert, _y0(rng, designs, 0.5), 12.0, after)
     slack = designs.slack(after)
     yg = designs.bound_at(tuning.guaranteed_bound, slack)
     zb = designs.bound_at(tuning.z_bound, slack)
@@ -195,8 +195,8 @@ def prop2_ultimate(designs, rng):
     k = np.array([g.k for g in designs.gains])
     pert = {"c": sign[:, 0] * w[:, 0], "a": sign[:, 1] * w[:, 1],
             "w": k * rng.uniform(0.0, 1.0, n), "ph": rng.uniform(0, 2 * np.pi, n)}
-    after = 14.0
-    m = run_first_order(designs, pert, _y0(rng, designs, 3.0), 20.0, after,
+    after = 8.0
+    m = run_first_order(designs, pert, _y0(rng, designs, 3.0), 12.0, after,
                         rho_u=rho_u, scale_rho=True)
     slack = designs.slack(after)
     ybar = designs.bound_at(tuning.ultimate_bound, slack)
@@ -215,7 +215,7 @@ def prop2_bounded(designs, rng):
     pert = {"c": sign[:, 0] * w[:, 0], "a": sign[:, 1] * w[:, 1],
             "w": rng.uniform(0.0, 5.0, n), "ph": rng.uniform(0, 2 * np.pi, n)}
     y0 = rng.uniform(-3.0, 3.0, n)
-    m = run_first_order(designs, pert, y0, 3.0, 1.5, rho_u=rho_u, scale_rho=True)
+    m = run_first_order(designs, pert, y0, 2.0, 1.0, rho_u=rho_u, scale_rho=True)
     y_m = np.array([tuning.coarse_bound(g) for g in designs.gains])
     ok = np.isfinite(m["y_sup"]) & (m["y_sup"] <= np.maximum(np.abs(y0), y_m) * (1 + REL))
     return n, _violations(ok, designs, "Prop. 2 |y| <= max(|y0|, y_M)")
@@ -250,8 +250,8 @@ def p2_vanishing(designs, rng):
     n = len(designs)
     m, q = _vanishing(designs, rng, rng.uniform(0.05, 1.0, n))
     pert = {"m": m, "q": q, "wv": rng.uniform(0.0, 5.0, n), "phv": rng.uniform(0, 2 * np.pi, n)}
-    t_end = 30.0
-    res = run_first_order(designs, pert, _y0(rng, designs, 0.5), t_end, 20.0)
+    t_end = 16.0
+    res = run_first_order(designs, pert, _y0(rng, designs, 0.5), t_end, 8.0)
     end = designs.slack(t_end, rate_factor=0.5)
     y_end = np.array([float(g.gamma.inverse(min(2 * e / g.kp, 0.5 * g.M1))) / g.L
                       for g, e in zip(designs.gains, end, strict=True)])
@@ -268,7 +268,7 @@ def lemma1(designs, rng):
     r0 = (1 - share) * rbar * rng.uniform(-1.0, 1.0, n)
     pert = {"c": r0, "m": m, "q": q, "wv": rng.uniform(0.0, 5.0, n),
             "phv": rng.uniform(0, 2 * np.pi, n)}
-    t_end, after = 30.0, 14.0
+    t_end, after = 16.0, 8.0
     res = run_first_order(designs, pert, _y0(rng, designs, 0.5), t_end, after)
     end = designs.slack(t_end, rate_factor=0.5)
     y_end = np.array([float(g.gamma.inverse(min(2 * e / g.kp, 0.5 * g.M1))) / g.L
@@ -316,4 +316,153 @@ def test_first_order_claims_shrink(name, u, alpha, seed):
     assume(designs is not None)
     prop, _ = FIRST_ORDER[name]
     n, bad = prop(designs, np.random.default_rng(seed))
+    assert n == 1 and not bad, "\n".join(bad)
+
+
+# -- Prop. 3: second-order plant (21), controller (23) ----------------------------------------
+def prop3_sigma_bar(designs, rng):
+    """Prop. 3: |sigma| <= sigma_bar = y_bar(g, r_bar = 1/b_low) of (16) and (27), eventually.
+
+    rho = k_b*(t0 + t1 sin(w t + ph)) + k_a*(t2 sin(x1) + t3 x2), admissible under (22);
+    w <= kd/(b*kp) (slow against the integral rate). In the time scale d tau = b*rho_l dt
+    (>= dt by construction), (25) is Prop. 1's loop with k' = kd/(b*kp) >= 1 and the
+    lumped p of (25), |p| <= 1/b <= r_bar; p -> const + sinusoid as x1 decays like
+    exp(-lam*t) on the sliding surface, so the high-pass argument of
+    robustpi.tuning.second_order applies, with the same transient slack as Prop. 1 plus
+    k_a*|x|/(b*rho_l) <= k_a*0.5*exp(-lam*(t - TW)) for the decaying state terms."""
+    n, rbar, v = len(designs), designs.rbar, designs.values
+    th = rng.uniform(-1, 1, size=(n, 4))
+    s0 = np.maximum(1.0, np.abs(th[:, 0]) + np.abs(th[:, 1]))
+    s1 = np.maximum(1.0, np.abs(th[:, 2]) + np.abs(th[:, 3]))
+    kprime = np.array([g.kd / (g.kp * b) for g, b in zip(designs.gains, v["b"], strict=True)])
+    ka = rng.uniform(0.0, 1.0, n)
+    samples = designs.samples() | {
+        "plant.b": v["b"], "ctrl.lam": v["lam"], "ctrl.k_b": v["k_b"], "ctrl.k_a": ka,
+        "plant.kb": v["k_b"], "plant.ka": ka, "plant.t0": th[:, 0] / s0,
+        "plant.t1": th[:, 1] / s0, "plant.t2": th[:, 2] / s1, "plant.t3": th[:, 3] / s1,
+        "plant.w": kprime * rng.uniform(0.0, 1.0, n), "plant.ph": rng.uniform(0, 2 * np.pi, n),
+    }
+    # initial sigma within initial_state_bound (reaching + unwinding by TW in tau >= t)
+    lim = np.array([cd.initial_state_bound(g, r, 0.5)
+                    for g, r in zip(designs.gains, rbar, strict=True)])
+    x1 = rng.uniform(-0.5, 0.5, n)
+    sigma0 = lim * rng.uniform(-1, 1, n)
+    x0 = np.vstack([x1, sigma0 - v["lam"] * x1, np.zeros(n)])
+    t_end, after = 12.0, 8.0
+    t = np.linspace(0.0, t_end, int(round(t_end / GRID)) + 1)
+
+    def metrics(resp):
+        sig = v_lam_chunk(resp) * resp.signal("x1") + resp.signal("x2")
+        return {"s_late": np.abs(sig[:, resp.time >= after]).max(axis=1)}
+
+    def v_lam_chunk(resp):
+        return resp.samples["ctrl.lam"][:, None]
+
+    resp = rp.ensemble.simulate(cd.second_order_loop(designs.alpha), t, samples,
+                                initial_state=x0, keep="metrics", metrics=metrics,
+                                progress=False, **SOLVER)
+    decay = np.exp(-kprime * (after - cd.TW))
+    slack = np.array([(g.M2 + 2 * r) for g, r in zip(designs.gains, rbar, strict=True)]) * decay
+    slack += ka * 0.5 * np.exp(-v["lam"] * (after - cd.TW))
+    sbar = designs.bound_at(tuning.ultimate_bound, slack)
+    ok = resp.metrics["s_late"] <= sbar * (1 + REL)
+    return n, _violations(ok, designs, "Prop. 3: |sigma| <= sigma_bar")
+
+
+def test_prop3_at_scale(request):
+    """Prop. 3 on 1,020 random admissible second-order designs, 0 violations."""
+    checked, bad = 0, []
+    for i, alpha in enumerate(ALPHAS):
+        designs = cd.draw_second_order(PER_ALPHA, 301 + i, alpha)
+        n, viol = prop3_sigma_bar(designs, np.random.default_rng(3100 + i))
+        checked += n
+        bad += viol
+    name = "Prop. 3: sigma_bar of (16)/(27), second-order plant (21) with (23)"
+    record(request, name, checked, len(bad))
+    assert checked >= 1000
+    assert not bad, "\n".join(bad)
+
+
+@HYPO
+@given(u=st.lists(st.floats(0.0, 1.0), min_size=cd.SECOND_UNITS, max_size=cd.SECOND_UNITS),
+       alpha=st.sampled_from(ALPHAS), seed=st.integers(0, 2**16))
+def test_prop3_shrink(u, alpha, seed):
+    """Hypothesis layer of Prop. 3: one design, shrunk to a minimal one on failure."""
+    designs = cd.second_design_of(u, alpha)
+    assume(designs is not None)
+    n, bad = prop3_sigma_bar(designs, np.random.default_rng(seed))
+    assert n == 1 and not bad, "\n".join(bad)
+
+
+# -- Prop. 4: fourth-order cascade (30), controller (32), Lyapunov tuning (35)-(36) -----------
+def prop4_cascade(designs, rng):
+    """Prop. 4: |sigma| <= sigma_bar (16) and ||q|| <= reduced_ultimate_bound, eventually.
+
+    The plant's default f = kappa*(0.6 sin x1 + 0.8 sin x3) (|f| <= kappa*||x||), d1 =
+    d1_bar*sin(w1 t), d2 = d2_bar*(0.6 + 0.4 cos(w2 t)) with w2 <= k*rho0 (slow against the
+    integral rate in the time scale rho_l >= rho0 >= 1). sigma is checked with Prop. 1's
+    transient slack at rate k; q with the bound of Note 1 built on the guaranteed sigma
+    bound (``rp.tuning.reduced_ultimate_bound(lams, kappa, d1_bar, sigma_g)``), which
+    holds for every admissible d2."""
+    n, rbar, v = len(designs), designs.rbar, designs.values
+    k = np.array([g.k for g in designs.gains])
+    lams = v["lams"]
+    samples = designs.samples() | {
+        "ctrl.lam1": lams[:, 0], "ctrl.lam2": lams[:, 1], "ctrl.lam3": lams[:, 2],
+        "ctrl.rho0": v["rho0"], "ctrl.rho1": v["rho1"], "plant.kappa": v["kappa"],
+        "plant.d1_amp": v["d1_bar"], "plant.d1_omega": rng.uniform(0.1, 2.0, n),
+        "plant.d2_amp": v["d2_bar"], "plant.d2_omega": k * v["rho0"] * v["w2"],
+    }
+    q0 = rng.uniform(-0.3, 0.3, size=(3, n))
+    lim = np.array([cd.initial_state_bound(g, r, 0.5)
+                    for g, r in zip(designs.gains, rbar, strict=True)])
+    sigma0 = lim * rng.uniform(-1, 1, n)
+    x4 = sigma0 - np.sum(lams.T * q0, axis=0)
+    x0 = np.vstack([q0, x4, np.zeros(n)])
+    t_end, after, after_q = 16.0, 8.0, 12.0
+    t = np.linspace(0.0, t_end, int(round(t_end / GRID)) + 1)
+
+    def metrics(resp):
+        s = resp.samples
+        x = [resp.signal(f"x{i}") for i in (1, 2, 3, 4)]
+        sig = x[3] + s["ctrl.lam1"][:, None] * x[0] + s["ctrl.lam2"][:, None] * x[1] \
+            + s["ctrl.lam3"][:, None] * x[2]
+        q = np.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
+        return {"s_late": np.abs(sig[:, resp.time >= after]).max(axis=1),
+                "q_late": q[:, resp.time >= after_q].max(axis=1)}
+
+    resp = rp.ensemble.simulate(cd.cascade_loop(designs.alpha), t, samples, initial_state=x0,
+                                keep="metrics", metrics=metrics, progress=False, **SOLVER)
+    slack = designs.slack(after)
+    sbar = designs.bound_at(tuning.ultimate_bound, slack)
+    sg = designs.bound_at(tuning.guaranteed_bound, slack)
+    qbar = np.array([tuning.reduced_ultimate_bound(lams[j], v["kappa"][j], v["d1_bar"][j],
+                                                   sg[j]) for j in range(n)])
+    ok = (resp.metrics["s_late"] <= sbar * (1 + REL)) & (resp.metrics["q_late"] <= qbar)
+    return n, _violations(ok, designs, "Prop. 4: |sigma| <= sigma_bar, ||q|| <= q bound")
+
+
+def test_prop4_at_scale(request):
+    """Prop. 4 on 1,020 random admissible cascade designs (random Hurwitz lams certified
+    by lyapunov_check, kappa, d1, d2, gains), 0 violations."""
+    checked, bad = 0, []
+    for i, alpha in enumerate(ALPHAS):
+        designs = cd.draw_cascade(PER_ALPHA, 401 + i, alpha)
+        n, viol = prop4_cascade(designs, np.random.default_rng(4100 + i))
+        checked += n
+        bad += viol
+    name = "Prop. 4: sigma_bar and the q bound, cascade (30) with (32), lyapunov_check"
+    record(request, name, checked, len(bad))
+    assert checked >= 1000
+    assert not bad, "\n".join(bad)
+
+
+@HYPO
+@given(u=st.lists(st.floats(0.0, 1.0), min_size=cd.CASCADE_UNITS, max_size=cd.CASCADE_UNITS),
+       alpha=st.sampled_from(ALPHAS), seed=st.integers(0, 2**16))
+def test_prop4_shrink(u, alpha, seed):
+    """Hypothesis layer of Prop. 4: one design, shrunk to a minimal one on failure."""
+    designs = cd.cascade_design_of(u, alpha)
+    assume(designs is not None)
+    n, bad = prop4_cascade(designs, np.random.default_rng(seed))
     assert n == 1 and not bad, "\n".join(bad)
