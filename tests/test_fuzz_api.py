@@ -238,3 +238,41 @@ def test_bad_argument_raises_a_named_error(path, arg):
     calls, problems = fuzz_one(path, arg)
     assert calls > 0
     assert not problems, f"{path}:\n" + "\n".join(problems)
+
+
+# -- the issue's list of silent conversions, each checked directly -----------------------------
+def _uset(p: int) -> rp.UncertainSet:
+    return rp.UncertainSet([rp.UncertainReal(1.0, plusminus=0.5, name=f"p{i}") for i in range(p)])
+
+
+@pytest.mark.parametrize(
+    ("call", "match"),
+    [
+        (lambda: rp.UncertainReal(1e308, plusminus=1e308), "plusminus"),
+        (lambda: rp.UncertainReal(-1e308, range=(-np.inf, 0.0)), "range"),
+        (lambda: rp.UncertainReal(1e308, percent=100.0), "percent"),
+        (lambda: _uset(6).grid(1000), "size budget"),
+        (lambda: _uset(40).vertices(), "size budget"),
+        (lambda: _uset(2).sample(2.5), "'n'"),
+        (lambda: _uset(2).sample(np.True_), "'n'"),
+        (lambda: _uset(2).sample(10**9), "size budget"),
+        (lambda: _uset(2).grid(1), "'n'"),
+        (lambda: rp.metrics.observed_bound(np.linspace(0, 1, 3), np.array([1j, 0, 0])), "'s'"),
+        (lambda: rp.tuning.Check("c", np.nan, 1.0), "lhs"),
+        (lambda: rp.tuning.Check("c", "3", 1.0), "lhs"),
+        (lambda: rp.tuning.Check("c", 1.0, 0.0, "=>"), "relation"),
+        (lambda: rp.tuning.Report("r", [1.0]), "checks"),
+    ],
+)
+def test_known_silent_conversions_now_raise(call, match):
+    """The issue's examples in modules owned here: each raises ValueError naming the cause."""
+    with time_limit(TIME_LIMIT), pytest.raises(ValueError, match=match):
+        call()
+
+
+def test_sizes_within_budget_still_work():
+    """The budget refuses only what cannot fit: 20 parameters' vertices, a 4^6 grid."""
+    assert len(_uset(20).vertices()["p0"]) == 2**20
+    assert len(_uset(6).grid(4)["p5"]) == 4**6
+    assert len(_uset(2).sample(0)["p0"]) == 0
+    assert rp.tuning.Check("c", np.inf, 1.0).ok
