@@ -311,6 +311,22 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
     "robustpi.laws.pi_output": Exempt("the law itself, a broadcasting block function called "
                                       "inside simulations with validated params"),
     "robustpi.laws.pi_rate": Exempt("the law itself, a broadcasting block function"),
+    "robustpi.laws.pi_output_and_rate": Exempt("the law itself, a broadcasting block function"),
+    "robustpi.interconnect": Fuzz(
+        lambda: {"syslist": [rp.plants.first_order(lambda y, t, p: 0 * y),
+                             rp.controllers.robust_pi(gains())],
+                 "inplist": [], "outlist": ["plant.y", "ctrl.u"]},
+        {"syslist": "syslist"}),
+    "robustpi.ensemble.driver.Run": Exempt("the engine's run record, built by the front door "
+                                           "(robustpi.simulate) after validation"),
+    "robustpi.ensemble.driver.Solver": Exempt("the engine's solver record, built by the front "
+                                              "door after validation"),
+    "robustpi.ensemble.driver.run": Exempt("the engine's driver, called by robustpi.simulate "
+                                           "after validation (fuzzed through the front door)"),
+    "robustpi.ensemble.engine.check_distinct_params": Exempt(
+        "an engine helper called by the front door on systems it has already checked"),
+    "robustpi.ensemble.engine.discrete_part": Exempt(
+        "an engine helper called by the front door on systems it has already checked"),
     "robustpi.laws.proportional_term": Exempt("the law itself, a broadcasting block function"),
     # -- simulation doors ---------------------------------------------------------------------
     "robustpi.simulation.simulate": Fuzz(
@@ -352,7 +368,6 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
     "robustpi.discontinuous.is_discontinuous": Exempt(
         "a predicate: it answers False for anything that is not a discontinuous block, "
         "which is its contract"),
-    "robustpi.discontinuous.DiscontinuityWarning": Exempt("a warning class"),
     "robustpi.ensemble.rk4": Fuzz(
         lambda: {"fun": lambda t, x: -x, "timepts": T, "y0": np.ones((1, 2)), "step": 0.01},
         {"fun": CALL, "timepts": TIMES, "step": POS}),
@@ -448,36 +463,26 @@ KNOWN: dict[tuple[str, str], str] = {
     ("robustpi.reference.sinusoid", "order"): f"order = 0 and True accepted ({REF})",
     ("robustpi.reference.reference", "signals"):
         f"signals = 1.0: unnamed TypeError ('float' object is not iterable) ({REF})",
-    ("robustpi.simulation.simulate", "sys"): f"a non-system gives AttributeError ({LEAD})",
-    ("robustpi.simulation.simulate", "initial_state"):
-        f"wrong-size initial_state: python-control's message does not name it ({LEAD})",
     ("robustpi.simulation.simulate", "params"):
-        f"negative and zero gain overrides accepted (issue 12 item 1); unknown keys named as "
-        f"'parameter override', not 'params' ({LEAD})",
-    ("robustpi.ensemble.simulate", "timepts"):
-        f"complex times accepted, string times unnamed ({LEAD})",
+        f"an unknown key is reported as 'parameter override ...', not as 'params' ({LEAD})",
+    ("robustpi.simulation.simulate", "rtol"):
+        f"rtol = [1, 2]: unnamed TypeError 'only 0-dimensional arrays...' ({LEAD})",
+    ("robustpi.simulation.simulate", "atol"): f"atol = [1, 2]: unnamed TypeError ({LEAD})",
+    ("robustpi.simulation.simulate", "max_step"): f"max_step = [1, 2]: unnamed TypeError ({LEAD})",
+    ("robustpi.interconnect", "syslist"):
+        f"syslist = [1.0, 'a']: AttributeError, not a named error ({LEAD})",
     ("robustpi.ensemble.simulate", "samples"):
-        f"negative gains accepted as samples (issue 12 item 1), samples=3.0 AttributeError, "
-        f"string/complex samples unnamed ({LEAD})",
-    ("robustpi.ensemble.simulate", "initial_state"):
-        f"NaN/inf/None/complex initial_state reach scipy, whose message does not name it "
-        f"({LEAD})",
+        f"an unknown key is reported as 'parameter override ...', not as 'samples' ({LEAD})",
     ("robustpi.ensemble.simulate", "params"):
-        f"negative, zero, bool and complex gain overrides accepted; NaN gives "
-        f"EnsembleSimulationError ({LEAD})",
-    ("robustpi.ensemble.simulate", "rtol"): f"True accepted as rtol; '3' unnamed ({LEAD})",
-    ("robustpi.ensemble.simulate", "atol"): f"True accepted as atol; '3' unnamed ({LEAD})",
-    ("robustpi.ensemble.simulate", "chunk_size"):
-        f"2.5, '3', True, 1e12 accepted; inf OverflowError ({LEAD})",
-    ("robustpi.ensemble.simulate", "keep"): f"keep = True accepted as the int 1 ({LEAD})",
-    ("robustpi.ensemble.simulate", "max_step"): f"NaN, inf, True accepted ({LEAD})",
+        f"an unknown key is reported as 'parameter override ...', not as 'params' ({LEAD})",
+    ("robustpi.ensemble.simulate", "rtol"): f"rtol = [1, 2]: unnamed TypeError ({LEAD})",
+    ("robustpi.ensemble.simulate", "atol"): f"atol = [1, 2]: unnamed TypeError ({LEAD})",
+    ("robustpi.ensemble.simulate", "max_step"): f"max_step = [1, 2]: unnamed TypeError ({LEAD})",
     ("robustpi.ensemble.verify", "bound"): f"True accepted; '3' unnamed TypeError ({LEAD})",
     ("robustpi.ensemble.verify", "after"): f"True accepted; '3' unnamed ({LEAD})",
     ("robustpi.ensemble.verify", "n"): f"n = True accepted; inf OverflowError ({LEAD})",
     ("robustpi.ensemble.verify", "timepts"):
         f"complex accepted; decreasing/empty/None reported as 'after' or IndexError ({LEAD})",
-    ("robustpi.ensemble.verify", "initial_state"): f"as ensemble.simulate ({LEAD})",
-    ("robustpi.ensemble.verify", "chunk_size"): f"as ensemble.simulate ({LEAD})",
     ("robustpi.ensemble.verify", "required_share"):
         f"'1' and None give unnamed TypeErrors ({LEAD})",
     ("robustpi.ensemble.verify.BandMetrics", "bound"): f"no validation at all ({LEAD})",
@@ -486,14 +491,12 @@ KNOWN: dict[tuple[str, str], str] = {
     ("robustpi.ensemble.rk4", "timepts"):
         f"NaN/inf/empty/complex times: OverflowError, IndexError or accepted ({LEAD})",
     ("robustpi.ensemble.rk4", "step"): f"True accepted; '3' unnamed ({LEAD})",
-    ("robustpi.discontinuous.simulate_fixed_step", "sys"): f"AttributeError ({LEAD})",
     ("robustpi.discontinuous.simulate_fixed_step", "timepts"):
-        f"inf OverflowError, complex accepted ({LEAD})",
-    ("robustpi.discontinuous.simulate_fixed_step", "initial_state"):
-        f"NaN/inf/None initial state: RuntimeError 'algebraic loop detected' ({LEAD})",
+        f"string times: numpy's unnamed 'could not convert string to float' ({LEAD})",
     ("robustpi.discontinuous.simulate_fixed_step", "params"):
-        f"unknown keys dropped silently, negative gains accepted (issue 12 item 1) ({LEAD})",
-    ("robustpi.discontinuous.simulate_fixed_step", "dt"): f"'3' and True accepted ({LEAD})",
+        f"an unknown key is reported as 'parameter override ...', not as 'params' ({LEAD})",
+    ("robustpi.discontinuous.simulate_fixed_step", "dt"):
+        f"a bad dt is reported as params['step'], not as 'dt' ({LEAD})",
     ("robustpi.discontinuous.check_solver", "method"):
         f"any method name accepted, even None ({LEAD})",
     ("robustpi.discontinuous.closed_loop", "plant"): f"AttributeError ({LEAD})",
@@ -524,6 +527,16 @@ ALLOWED: dict[tuple[str, str, str], str] = {
     ("robustpi.tuning.Check", "lhs", "-inf"): "an infinite side compares correctly",
     ("robustpi.tuning.Check", "rhs", "+inf"): "an infinite side compares correctly",
     ("robustpi.tuning.Check", "rhs", "-inf"): "an infinite side compares correctly",
+    ("robustpi.ensemble.simulate", "rtol", "None"): "None selects the front door's default",
+    ("robustpi.ensemble.simulate", "atol", "None"): "None selects the front door's default",
+    ("robustpi.ensemble.simulate", "max_step", "None"): "None: no step limit (the default)",
+    ("robustpi.ensemble.simulate", "method", "None"): "None selects the front door's default",
+    ("robustpi.ensemble.simulate", "chunk_size", "None"): "None: one chunk (the default)",
+    ("robustpi.ensemble.simulate", "chunk_size", "huge"):
+        "a chunk larger than the ensemble is the whole ensemble (the budget is on samples)",
+    ("robustpi.ensemble.verify", "chunk_size", "None"): "None: one chunk",
+    ("robustpi.ensemble.verify", "chunk_size", "huge"):
+        "a chunk larger than the ensemble is the whole ensemble",
     ("robustpi.metrics.observed_bound", "after", "None"):
         "None means the whole record, as for every other metric",
 }

@@ -66,6 +66,7 @@ FAMILIES: dict[str, dict[str, object]] = {
     "checks": {"number": 1.0, "junk items": [1.0]},
     "signals": {"number": 1.0, "not callables": [1.0], "empty": []},
     "bool": {"None": None, "string": "yes", "number": 2.0},
+    "syslist": {"None": None, "number": 1.0, "string": "sys", "junk items": [1.0, "a"]},
     "system": {"None": None, "number": 1.0, "string": "sys"},
     "state1": {"NaN": NAN, "+inf": INF, "string": "x", "complex": 1j, "wrong shape": [1.0, 2.0]},
     "state2": {"NaN": [NAN, 0.0], "+inf": [INF, 0.0], "strings": ["a", "b"],
