@@ -22,6 +22,8 @@ import robustpi as rp
 from robustpi import tuning
 
 __all__ = [
+    "ClaimsChecked",
+    "record",
     "ALPHAS",
     "DELTA",
     "Designs",
@@ -31,6 +33,22 @@ __all__ = [
     "rho_first_order",
     "PERTURBATION_KEYS",
 ]
+
+class ClaimsChecked(UserWarning):
+    """Informational: how many random designs a claims test checked, with 0 violations."""
+
+
+def record(request, proposition: str, checked: int, violations: int) -> str:
+    """Attach the count to the running test's report (tests/conftest_claims.py prints the
+    session's totals) and issue it as a :class:`ClaimsChecked` warning (shown in the
+    warnings summary, also under pytest-xdist); returns the line."""
+    import warnings
+
+    request.node.user_properties.append(("claims", (proposition, int(checked), int(violations))))
+    line = f"{proposition}: {checked} random designs checked, {violations} violations"
+    warnings.warn(line, ClaimsChecked, stacklevel=2)
+    return line
+
 
 ALPHAS = {"arctan": rp.ARCTAN, "tanh": rp.TANH, "algebraic": rp.ALGEBRAIC}
 DELTA = tuning.DEFAULT_DELTA

@@ -3,30 +3,17 @@
 Each claims test records ``("claims", (proposition, designs checked, violations))`` in its
 ``user_properties``; the counts travel with the test reports (also from pytest-xdist
 workers to the controller) and are printed at the end of the session, one line per
-proposition. The same line is also issued as a :class:`ClaimsChecked` warning by the test
-itself, so that it shows in the warnings summary of any run, including xdist runs where
-this plugin is not loaded on the controller process.
+proposition. The same line is also issued as a ``claims_designs.ClaimsChecked`` warning by
+the test itself (``claims_designs.record``), so that it shows in the warnings summary of
+any run, including xdist runs, where this plugin is not loaded on the controller process
+(it would be if tests/conftest.py listed it in ``pytest_plugins``).
 """
 
 from __future__ import annotations
 
-__all__ = ["ClaimsChecked", "record", "pytest_runtest_logreport", "pytest_terminal_summary"]
+__all__ = ["pytest_runtest_logreport", "pytest_terminal_summary"]
 
 _COUNTS: dict[str, list[int]] = {}
-
-
-class ClaimsChecked(UserWarning):
-    """Informational: how many random designs a claims test checked, with 0 violations."""
-
-
-def record(request, proposition: str, checked: int, violations: int) -> str:
-    """Attach the count to the running test's report and return the summary line."""
-    import warnings
-
-    request.node.user_properties.append(("claims", (proposition, int(checked), int(violations))))
-    line = f"{proposition}: {checked} random designs checked, {violations} violations"
-    warnings.warn(line, ClaimsChecked, stacklevel=2)
-    return line
 
 
 def pytest_runtest_logreport(report) -> None:

@@ -43,7 +43,7 @@ from __future__ import annotations
 import claims_designs as cd  # noqa: I001  (tests/ is on sys.path: rootdir-relative import)
 import numpy as np
 import pytest
-from conftest_claims import record
+from claims_designs import record
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -52,7 +52,7 @@ from robustpi import tuning
 
 pytest_plugins = ["conftest_claims"]
 
-pytestmark = pytest.mark.filterwarnings("default::conftest_claims.ClaimsChecked")
+pytestmark = pytest.mark.filterwarnings("default::claims_designs.ClaimsChecked")
 
 ALPHAS = (rp.ARCTAN, rp.TANH, rp.ALGEBRAIC)
 PER_ALPHA = 340
