@@ -177,6 +177,8 @@ def prop1_switching(designs, rng):
     yg = designs.bound_at(tuning.guaranteed_bound, slack)
     zb = designs.bound_at(tuning.z_bound, slack)
     ok = (m["y_late"] <= yg * (1 + REL)) & (m["z_late"] <= zb * (1 + REL))
+    # the README's finding, at scale: y_bar alone is not guaranteed for this class
+    designs.values["above_ybar"] = int(np.sum(m["y_late"] > designs.bound(tuning.ultimate_bound)))
     return n, _violations(ok, designs, "guaranteed_bound / z bound, switching rho")
 
 
@@ -295,15 +297,18 @@ FIRST_ORDER = {
 def test_first_order_claims_at_scale(name, request):
     """>= 1,000 random admissible designs per claim (340 per sigmoid), 0 violations."""
     prop, seed = FIRST_ORDER[name]
-    checked, bad = 0, []
+    checked, bad, above = 0, [], 0
     for i, alpha in enumerate(ALPHAS):
         designs = cd.draw_first_order(PER_ALPHA, seed * 10 + i, alpha)
         n, viol = prop(designs, np.random.default_rng(seed * 100 + i))
         checked += n
         bad += viol
+        above += designs.values.get("above_ybar", 0)
     record(request, name, checked, len(bad))
     assert checked >= 1000
     assert not bad, "\n".join(bad)
+    if prop is prop1_switching:  # 26 of the 1,020 seeded designs, up to 1.29*y_bar
+        assert above > 0, "no switching design left y_bar: the class is not fast enough"
 
 
 @pytest.mark.parametrize("name", list(FIRST_ORDER))
