@@ -1,8 +1,15 @@
 """Sphinx configuration of the robustpi documentation (build with docs/build.sh).
 
-At build time the gallery is made by running the paper's reproductions
-(``robustpi reproduce``) and one ``robustpi design`` into docs/out/ (ignored by
-git), and writing docs/out/gallery.rst, which docs/gallery.rst includes.
+When this file is read, docs/reference.py writes the reference manual's pages from the
+package's public namespace into docs/reference/ (one page per public module; autosummary
+then writes one page per function and class into docs/reference/generated/). When Sphinx
+starts, the gallery is made by running the paper's reproductions (``robustpi reproduce``) and
+the example specs' designs into docs/out/, and writing docs/out/gallery.rst, which
+docs/gallery.rst includes; the guide pages show the same figures. Both directories are
+generated and ignored by git.
+
+Intersphinx reads the small inventories in docs/inventories/ (made by
+docs/make_inventories.py): the build needs no network.
 """
 
 from __future__ import annotations
@@ -15,7 +22,13 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
+from make_inventories import INVENTORIES  # noqa: E402
+from reference import write_reference  # noqa: E402
+
 import robustpi  # noqa: E402
+
+# before Sphinx looks for source files, so that autosummary sees the pages
+write_reference(HERE / "reference")
 
 project = "robustpi"
 author = "the robustpi developers"
@@ -30,37 +43,81 @@ extensions = [
     "sphinx.ext.intersphinx",
     "sphinx.ext.viewcode",
     "numpydoc",
+    "executed",
 ]
 
 exclude_patterns = ["build", "out", "Thumbs.db", ".DS_Store"]
-templates_path: list[str] = []
+templates_path = ["_templates"]
 html_theme = "pydata_sphinx_theme"
 html_title = f"robustpi {release}"
 html_theme_options = {"navigation_depth": 2, "show_toc_level": 2}
 html_static_path: list[str] = []
 
-autosummary_generate = False
+autosummary_generate = True
+autosummary_generate_overwrite = True
+autosummary_imported_members = False
 autodoc_default_options = {"members": True, "show-inheritance": False}
 autodoc_typehints = "none"  # numpydoc shows the types from the docstrings
 autodoc_member_order = "bysource"
 numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
-numpydoc_xref_param_type = False
+numpydoc_xref_param_type = True
+numpydoc_xref_aliases = {
+    # how our docstrings spell other projects' types, and the objects they mean
+    "ct.NonlinearIOSystem": "control.NonlinearIOSystem",
+    "NonlinearIOSystem": "control.NonlinearIOSystem",
+    "ct.InputOutputSystem": "control.InputOutputSystem",
+    "InputOutputSystem": "control.InputOutputSystem",
+    "ct.InterconnectedSystem": "control.InterconnectedSystem",
+    "InterconnectedSystem": "control.InterconnectedSystem",
+    "ct.StateSpace": "control.StateSpace",
+    "ct.TimeResponseData": "control.TimeResponseData",
+    "TimeResponseData": "control.TimeResponseData",
+    "ct.ControlPlot": "control.ControlPlot",
+    "ControlPlot": "control.ControlPlot",
+    "np.ndarray": "numpy.ndarray",
+    "ndarray": "numpy.ndarray",
+    "array": "numpy.ndarray",
+    "np.random.Generator": "numpy.random.Generator",
+    "Generator": "numpy.random.Generator",
+    "Figure": "matplotlib.figure.Figure",
+    "plt.Figure": "matplotlib.figure.Figure",
+    "Axes": "matplotlib.axes.Axes",
+    "Path": "pathlib.Path",
+    "Callable": "collections.abc.Callable",
+    "Mapping": "collections.abc.Mapping",
+    "Sequence": "collections.abc.Sequence",
+    "Executor": "concurrent.futures.Executor",
+    "concurrent.futures.Executor": "concurrent.futures.Executor",
+    "callable": "collections.abc.Callable",
+}
+# words of type descriptions that are not objects
+numpydoc_xref_ignore = {
+    "optional", "default", "of", "or", "and", "shape", "the", "a", "an", "to", "in", "for",
+    "same", "as", "with", "each", "one", "per", "any", "keyword", "only", "if", "is", "by",
+    "array_like", "array-like", "like", "scalar", "positive", "nonnegative", "finite",
+    "sequence", "mapping", "pair", "iterable", "name", "names", "key", "keys", "value",
+    "values", "number", "numbers", "signal", "signals", "from", "on", "at", "N", "n", "nt",
+    "str-like", "path-like", "PathLike", "instance", "object", "function", "functions",
+}
 
-intersphinx_mapping: dict[str, tuple[str, str | None]] = {}
-if os.environ.get("ROBUSTPI_DOCS_INTERSPHINX"):  # off by default: CI has no network
-    intersphinx_mapping = {
-        "python": ("https://docs.python.org/3", None),
-        "numpy": ("https://numpy.org/doc/stable", None),
-        "control": ("https://python-control.readthedocs.io/en/latest", None),
-    }
+intersphinx_mapping = {
+    name: (project.url, str(HERE / "inventories" / f"{name}.inv"))
+    for name, project in INVENTORIES.items()
+}
 
 
 def _make_gallery(app) -> None:  # noqa: ANN001 - sphinx application
-    from gallery import build_api, build_gallery
+    """Run the reproductions and designs into docs/out/ (see docs/gallery.py).
 
+    ``ROBUSTPI_DOCS_REUSE_GALLERY=1`` keeps an existing docs/out/ (for editing the docs
+    locally; CI builds from a fresh clone, where it does not exist).
+    """
+    from gallery import build_gallery
+
+    if os.environ.get("ROBUSTPI_DOCS_REUSE_GALLERY") and (HERE / "out" / "gallery.rst").exists():
+        return
     build_gallery(HERE, HERE / "out")
-    build_api(HERE / "out")
 
 
 _LITERAL = re.compile(r"(``.*?``)")
