@@ -26,7 +26,41 @@ __all__ = ["proportional_term", "pi_output", "pi_rate"]
 
 
 def proportional_term(s: Any, g: Mapping[str, Any], alpha: Sigmoid) -> np.ndarray:
-    """S_M1[gamma(L*s)], the saturated shaped error of (13)."""
+    """S_M1[gamma(L*s)], the saturated shaped error of (13).
+
+    Parameters
+    ----------
+    s : float or array_like
+        The controlled variable (y in (13), sigma in (23) and (32)), scalar or shape (N,).
+    g : Mapping
+        The gains, with keys ``"L"``, ``"M1"``, ``"beta0"``, ``"beta1"``, ``"kappa"`` (as in a
+        controller block's params, without the block prefix); each a scalar or an (N,) array.
+    alpha : Sigmoid
+        The sigmoid of gamma (4), e.g. :data:`robustpi.ARCTAN`.
+
+    Returns
+    -------
+    numpy.ndarray
+        S_M1[gamma(L*s)], the broadcast shape of ``s`` and the gains; within [-M1, M1].
+
+    Raises
+    ------
+    KeyError
+        If ``g`` lacks one of the keys above.
+
+    See Also
+    --------
+    pi_output, pi_rate : the control and the integral's rate built from it.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robustpi import ARCTAN
+    >>> from robustpi.laws import proportional_term
+    >>> g = dict(L=50.0, M1=3.0, beta0=1.0, beta1=1.0, kappa=0.5)
+    >>> print(np.round(proportional_term(np.array([-0.01, 0.0, 1.0]), g, ARCTAN), 4))
+    [-0.5184  0.      3.    ]
+    """
     shaped = gamma_value(alpha, g["L"] * np.asarray(s), g["beta0"], g["beta1"], g["kappa"])
     return sat(shaped, g["M1"])
 
@@ -40,10 +74,81 @@ def pi_output(
     rho_z: Any = 1.0,
     ff: Any = 0.0,
 ) -> np.ndarray:
-    """u = -kp*rho_p*S_M1[gamma(L*s)] + rho_z*S_M2[z] + ff ((13), (19), (23), (32))."""
+    """u = -kp*rho_p*S_M1[gamma(L*s)] + rho_z*S_M2[z] + ff ((13), (19), (23), (32)).
+
+    Parameters
+    ----------
+    s : float or array_like
+        The controlled variable, scalar or shape (N,).
+    z : float or array_like
+        The integral state, scalar or shape (N,).
+    g : Mapping
+        The gains: the keys of :func:`proportional_term` and ``"kp"``, ``"M2"``.
+    alpha : Sigmoid
+        The sigmoid of gamma (4).
+    rho_p : float or array_like, default 1.0
+        Gain of the proportional part: 1 in (13), rho_u in (19), rho_l in (23) and (32).
+    rho_z : float or array_like, default 1.0
+        Gain of S_M2[z]: 1, or rho_l in (23) and (32) (1 in the Sec. 3.3 variant).
+    ff : float or array_like, default 0.0
+        Known feedforward: a reference derivative, or the K_lambda*x cancellation of the
+        cascade (NOTES.md item 6).
+
+    Returns
+    -------
+    numpy.ndarray
+        The control u, the broadcast shape of the arguments.
+
+    Raises
+    ------
+    KeyError
+        If ``g`` lacks a gain.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robustpi import ARCTAN
+    >>> from robustpi.laws import pi_output
+    >>> g = dict(kp=3.0, L=50.0, M1=3.0, M2=2.0, beta0=1.0, beta1=1.0, kappa=0.5)
+    >>> print(np.round(pi_output(np.array([0.01, 0.02]), np.array([0.5, 3.0]), g, ARCTAN), 4))
+    [-1.0551 -1.3322]
+
+    The second sample's z = 3 is saturated at M2 = 2.
+    """
     return -g["kp"] * rho_p * proportional_term(s, g, alpha) + rho_z * sat(z, g["M2"]) + ff
 
 
 def pi_rate(s: Any, g: Mapping[str, Any], alpha: Sigmoid, rho_p: Any = 1.0) -> np.ndarray:
-    """dz/dt = -kd*rho_p*S_M1[gamma(L*s)] ((13), (19), (23), (32))."""
+    """dz/dt = -kd*rho_p*S_M1[gamma(L*s)] ((13), (19), (23), (32)).
+
+    Parameters
+    ----------
+    s : float or array_like
+        The controlled variable, scalar or shape (N,).
+    g : Mapping
+        The gains: the keys of :func:`proportional_term` and ``"kd"``.
+    alpha : Sigmoid
+        The sigmoid of gamma (4).
+    rho_p : float or array_like, default 1.0
+        The same gain as in :func:`pi_output`.
+
+    Returns
+    -------
+    numpy.ndarray
+        dz/dt, the broadcast shape of the arguments.
+
+    Raises
+    ------
+    KeyError
+        If ``g`` lacks a gain.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robustpi import ARCTAN
+    >>> from robustpi.laws import pi_rate
+    >>> g = dict(kd=1.0, L=50.0, M1=3.0, beta0=1.0, beta1=1.0, kappa=0.5)
+    >>> print(np.round(pi_rate(0.01, g, ARCTAN, rho_p=np.array([1.0, 2.0])), 4))
+    [-0.5184 -1.0367]
+    """
     return -g["kd"] * rho_p * proportional_term(s, g, alpha)

@@ -24,8 +24,21 @@ class PaperComparison:
         The toolbox's value.
     passed : bool
         Whether the toolbox agrees, under ``criterion``.
-    criterion : str
+    criterion : str, default ""
         How agreement is judged, e.g. ``"rel. error < 1%"``.
+
+    See Also
+    --------
+    ExampleResult : holds the comparisons of one reproduction.
+
+    Examples
+    --------
+    >>> from robustpi.paper import PaperComparison
+    >>> c = PaperComparison.close("sigma_bar (16)", "about 1.1e-3", 1.1e-3, 1.164e-3, rel=0.1)
+    >>> c.passed, c.criterion
+    (True, '|rel. error| <= 0.1')
+    >>> PaperComparison("t_reach", "about 2.25 s", 2.29, True, "within ln 10 of 2.25").passed
+    True
     """
 
     quantity: str
@@ -38,14 +51,75 @@ class PaperComparison:
     def close(
         cls, quantity: str, paper: str, expected: float, value: float, rel: float
     ) -> PaperComparison:
-        """Compare ``value`` with ``expected`` to relative tolerance ``rel``."""
+        """Compare ``value`` with ``expected`` to relative tolerance ``rel``.
+
+        Parameters
+        ----------
+        quantity : str
+            What is compared.
+        paper : str
+            The paper's statement, as printed.
+        expected : float
+            The paper's number.
+        value : float
+            The toolbox's number; NaN or infinite never passes.
+        rel : float
+            Relative tolerance: passes when ``|value - expected| <= rel * |expected|``.
+
+        Returns
+        -------
+        PaperComparison
+            With ``passed`` set and the criterion written out.
+
+        Examples
+        --------
+        >>> from robustpi.paper import PaperComparison
+        >>> PaperComparison.close("sigma_M (27)", "68e-4", 6.8e-3, 6.80e-3, rel=0.01).passed
+        True
+        >>> PaperComparison.close("x", "1", 1.0, float("nan"), rel=0.5).passed
+        False
+        """
         ok = math.isfinite(value) and abs(value - expected) <= rel * abs(expected)
         return cls(quantity, paper, value, ok, f"|rel. error| <= {rel:g}")
 
 
 @dataclass
 class ExampleResult:
-    """What one reproduction produced: figures, a text report, comparisons."""
+    """What one reproduction produced: figures, a text report, comparisons.
+
+    Every ``run(out_dir)`` of :mod:`robustpi.paper`'s reproductions returns one; ``robustpi
+    reproduce`` turns it into a section of its report.
+
+    Parameters
+    ----------
+    title : str
+        The example's title.
+    figures : list of pathlib.Path, optional
+        The PNG figures written.
+    report : str, optional
+        The design checks and findings, as plain text.
+    comparisons : list of PaperComparison, optional
+        The paper's figures beside the toolbox's values.
+    data : dict, optional
+        Anything else worth keeping (arrays, other files written).
+
+    See Also
+    --------
+    PaperComparison : one comparison with the paper.
+
+    Examples
+    --------
+    >>> from robustpi.paper import ExampleResult, PaperComparison
+    >>> res = ExampleResult("Example 1", report="(14) holds",
+    ...                     comparisons=[PaperComparison("y_bar", "-", 0.0097, True)])
+    >>> res.passed
+    True
+    >>> print(res.summary())
+    (14) holds
+    <BLANKLINE>
+    Paper vs toolbox:
+      [PASS] y_bar: paper '-', toolbox 0.0097 ()
+    """
 
     title: str
     figures: list[Path] = field(default_factory=list)
@@ -59,7 +133,13 @@ class ExampleResult:
         return all(c.passed for c in self.comparisons)
 
     def summary(self) -> str:
-        """The report, each comparison with PASS/FAIL, and the files written."""
+        """The report, each comparison with PASS/FAIL, and the files written.
+
+        Returns
+        -------
+        str
+            Plain text, one comparison per line.
+        """
         lines = [self.report, "", "Paper vs toolbox:"]
         for c in self.comparisons:
             value = f"{c.value:.6g}" if isinstance(c.value, float) else str(c.value)
@@ -73,14 +153,72 @@ class ExampleResult:
 
 
 def output_dir(out_dir: Path | str) -> Path:
-    """The folder a reproduction writes to, created if needed."""
+    """The folder a reproduction writes to, created if needed.
+
+    Parameters
+    ----------
+    out_dir : pathlib.Path or str
+        The folder.
+
+    Returns
+    -------
+    pathlib.Path
+        ``out_dir`` as a path; it exists.
+
+    Raises
+    ------
+    OSError
+        If the folder cannot be created (a file of that name exists, no permission).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from robustpi.paper._result import output_dir
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     output_dir(Path(tmp) / "a" / "b").is_dir()
+    True
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     return out
 
 
 def save_figure(fig: Any, path: Path, dpi: int = 130) -> Path:
-    """Save ``fig`` as PNG and close it (reproductions make many figures)."""
+    """Save ``fig`` as PNG and close it (reproductions make many figures).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : pathlib.Path
+        Where to write it.
+    dpi : int, default 130
+        Resolution.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    OSError
+        If the file cannot be written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> from robustpi.paper._result import save_figure
+    >>> fig, ax = plt.subplots()
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     save_figure(fig, Path(tmp) / "f.png").stat().st_size > 0
+    True
+    """
     import matplotlib.pyplot as plt
 
     fig.savefig(path, dpi=dpi)

@@ -16,7 +16,40 @@ def script_main(
 ) -> int:
     """Parse ``--out DIR`` (default ``out``), call ``run``, print its summary.
 
-    Returns 0 when every comparison with the paper passes, else 1.
+    Parameters
+    ----------
+    run : callable
+        A reproduction's ``run(out_dir)``, returning an :class:`~robustpi.paper.ExampleResult`.
+    description : str
+        The script's ``--help`` text.
+    argv : list of str, optional
+        The arguments (default: the command line's).
+
+    Returns
+    -------
+    int
+        The exit code: 0 when every comparison with the paper passes, else 1.
+
+    Raises
+    ------
+    SystemExit
+        On ``--help`` or a bad argument (argparse's exit code 2).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from robustpi.paper import ExampleResult, PaperComparison
+    >>> from robustpi.paper._script import script_main
+    >>> def run(out):
+    ...     return ExampleResult("demo", comparisons=[PaperComparison("x", "1", 1.0, True)])
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     code = script_main(run, "A demo.", ["--out", tmp])
+    <BLANKLINE>
+    <BLANKLINE>
+    Paper vs toolbox:
+      [PASS] x: paper '1', toolbox 1 ()
+    >>> code
+    0
     """
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument(
