@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import doctest
 import io
+import time
 
 from docutils import nodes
 from docutils.parsers.rst import Directive
@@ -48,7 +49,11 @@ class ExecutedDirective(Directive):
             text, globs, f"{env.docname}:{line}", source, line)
         report = io.StringIO()
         runner = doctest.DocTestRunner(optionflags=_FLAGS, verbose=False)
+        start = time.perf_counter()
         runner.run(test, out=report.write, clear_globs=False)
+        logger.info("executed code on %s:%s ran in %.1f s", env.docname, line,
+                    time.perf_counter() - start)
+        globs.update(test.globs)  # DocTest ran on a copy: keep its names for the next block
         if runner.failures:
             logger.warning("executed code on %s failed:\n%s", env.docname, report.getvalue(),
                            location=(env.docname, line))
