@@ -1,7 +1,26 @@
 """robustpi: design toolbox for the nonlinear robust PI controller.
 
 Aguilar-Ibañez, Mendoza-Mendoza, Suarez-Castanon & Davila, "A nonlinear
-robust PI controller for an uncertain system", Int. J. Control 87(5), 2014.
+robust PI controller for an uncertain system", Int. J. Control 87(5), 2014:
+u = -kp*S_M1[gamma(L*y)] + S_M2[z], dz/dt = -kd*S_M1[gamma(L*y)], (13).
+
+The top level holds the gains (:class:`RobustPIGains`), the nonlinearities of
+the law (:func:`sat`, :class:`Gamma` of (4) with a :class:`Sigmoid`) and the
+uncertain parameters (:class:`UncertainReal`); the modules hold the rest:
+plant and controller blocks (``control.NonlinearIOSystem`` factories) in
+:mod:`robustpi.plants` and :mod:`robustpi.controllers`, the paper's conditions
+and bounds in :mod:`robustpi.tuning`, simulation in :mod:`robustpi.simulation`
+and :mod:`robustpi.ensemble`, and the paper's examples in :mod:`robustpi.paper`.
+
+Examples
+--------
+>>> import robustpi as rp
+>>> gains = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2,
+...                          gamma=rp.Gamma(rp.ARCTAN, beta0=1, beta1=1, kappa=0.5))
+>>> bool(rp.tuning.check_conditions(gains, rbar=1.5))      # conditions (14) hold
+True
+>>> print(f"{rp.tuning.ultimate_bound(gains, 1.5):.6f}")    # y_bar of (16)
+0.009666
 """
 
 from . import (

@@ -79,11 +79,16 @@ SETTLE = 40.0
 class CascadeDesign:
     """The designed sliding surface, gain rho_l and the bounds of Sec. 3.2.
 
-    Attributes
+    Made by :func:`design`; a plain record of its results.
+
+    Parameters
     ----------
-    lams : ndarray (3,)
-    rho : CascadeRho
+    lams : numpy.ndarray
+        lambda = (lam1, lam2, lam3) of sigma = x4 + lam1 x1 + lam2 x2 + lam3 x3, shape (3,).
+    rho : robustpi.tuning.CascadeRho
+        rho_l = rho0 + rho1*||x|| of (31), and the r_bar it gives.
     gains : RobustPIGains
+        The robust PI gains.
     lyapunov : Report
         (35)/(35') of :func:`robustpi.tuning.lyapunov_check`.
     conditions : Report
@@ -96,6 +101,20 @@ class CascadeDesign:
         Ultimate bound on ||q|| with sigma_guaranteed in c0.
     x_bar : float
         sqrt(1 + ||lam||^2)*q_bar + sigma_guaranteed, the x_bar of Prop. 4.
+
+    Raises
+    ------
+    dataclasses.FrozenInstanceError
+        On assignment to a field (the record is frozen).
+
+    Examples
+    --------
+    >>> from robustpi.paper import cascade
+    >>> des = cascade.design()
+    >>> bool(des.lyapunov), bool(des.conditions)
+    (True, True)
+    >>> print(f"sigma_bar = {des.sigma_bar:.3e}, q_bar = {des.q_bar:.3f}")
+    sigma_bar = 4.951e-03, q_bar = 2.497
     """
 
     lams: np.ndarray
@@ -117,7 +136,44 @@ def design(
     rbar: float = RBAR,
     form: str = "cancel",
 ) -> CascadeDesign:
-    """Design lam ((35), largest margin), rho_l ((31)) and compute the bounds."""
+    """Design lam ((35), largest margin), rho_l ((31)) and compute the bounds.
+
+    Parameters
+    ----------
+    kappa : float, default KAPPA
+        Growth bound of f, ``|f(x)| <= kappa*||x||``.
+    d1_bar : float, default D1_BAR
+        Bound on ``|d1|``.
+    d2_bar : float, default D2_BAR
+        Bound on ``|d2|``.
+    gains : RobustPIGains, default GAINS
+        The robust PI gains.
+    rbar : float, default RBAR
+        The lumped bound r_bar of (31).
+    form : {"cancel", "printed"}, default "cancel"
+        rho_l for the controller that cancels K_lam x (NOTES.md item 6), or for (32) as
+        printed.
+
+    Returns
+    -------
+    CascadeDesign
+        lambda, rho_l, the reports of (35) and (14), and the bounds.
+
+    Raises
+    ------
+    ValueError
+        If a bound is negative or not finite, or ``form`` is unknown.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robustpi.paper import cascade
+    >>> des = cascade.design()
+    >>> print(np.round(des.lams, 3))
+    [0.844 1.91  1.613]
+    >>> print(f"rho_l = {des.rho.rho0:.4f} + {des.rho.rho1:.4f}*||x||")
+    rho_l = 1.0764 + 0.0764*||x||
+    """
     lams = tuning.design_lambdas(kappa)
     rho = tuning.cascade_rho(lams, kappa, d1_bar, d2_bar, rbar=rbar, form=form)
     lyap = tuning.lyapunov_check(lams, kappa)
@@ -140,7 +196,38 @@ def system(
 ) -> ct.InterconnectedSystem:
     """Closed loop of plant (30) and controller (32) (``form``, see cascade_pi).
 
-    Outputs ``x1``..``x4`` and ``u``; states ``plant_x1``..``plant_x4``, ``ctrl_z``.
+    Parameters
+    ----------
+    des : CascadeDesign
+        The design (:func:`design`).
+    f : callable, optional
+        f(x, p) of (30); default the example f of :func:`robustpi.plants.cascade4`.
+    d1 : callable, optional
+        d1(t, p); default 0.02 sin(t/2).
+    d2 : callable, optional
+        d2(t, p); default 0.5(0.6 + 0.4 cos(0.3 t)).
+    params : dict, optional
+        Overrides of the plant params (``kappa``, ``d1_amp``, ``d2_amp``).
+    form : {"cancel", "printed"}, default "cancel"
+        The controller, as in :func:`robustpi.controllers.cascade_pi`.
+
+    Returns
+    -------
+    control.InterconnectedSystem
+        No inputs; outputs ``x1``..``x4`` and ``u``; states ``plant_x1``..``plant_x4``,
+        ``ctrl_z``.
+
+    Raises
+    ------
+    ValueError
+        If ``form`` is unknown or a param is invalid.
+
+    Examples
+    --------
+    >>> from robustpi.paper import cascade
+    >>> loop = cascade.system(cascade.design())
+    >>> loop.output_labels
+    ['x1', 'x2', 'x3', 'x4', 'u']
     """
     values = {"kappa": KAPPA, "d1_amp": D1_BAR, "d2_amp": D2_BAR} | dict(params or {})
     plant = plants.cascade4(f, d1, d2, params=values)
@@ -166,6 +253,38 @@ def simulate(
 
     The sigma loop gain near sigma = 0 is kp*L*gamma'(0)*rho_l(x), 100/s and
     more: stiff, so :func:`robustpi.simulation.simulate` with LSODA.
+
+    Parameters
+    ----------
+    sys : control.InterconnectedSystem
+        A loop of :func:`system`.
+    x0 : sequence of float, default X0
+        The plant's initial state (x1, x2, x3, x4).
+    t_end : float, default T_END
+        Horizon [s].
+    n : int, default 6001
+        Number of time points.
+    **solver
+        Overrides of the solver options, passed to :func:`robustpi.simulation.simulate`.
+
+    Returns
+    -------
+    control.TimeResponseData
+        Outputs ``x1``..``x4``, ``u`` at ``n`` points.
+
+    Raises
+    ------
+    ValueError
+        If the time grid, ``x0`` or a solver option is invalid.
+    RuntimeError
+        If the integration fails.
+
+    Examples
+    --------
+    >>> from robustpi.paper import cascade
+    >>> resp = cascade.simulate(cascade.system(cascade.design()), t_end=2.0, n=201)
+    >>> resp.outputs.shape
+    (5, 201)
     """
     return simulation.simulate(
         sys, np.linspace(0.0, t_end, n), list(x0) + [0.0], **solver
@@ -173,16 +292,70 @@ def simulate(
 
 
 def sigma_of(lams: Any, x: np.ndarray) -> np.ndarray:
-    """sigma = x4 + lam1 x1 + lam2 x2 + lam3 x3 for x of shape (4, N)."""
+    """sigma = x4 + lam1 x1 + lam2 x2 + lam3 x3 for x of shape (4, N).
+
+    Parameters
+    ----------
+    lams : array_like
+        lambda, shape (3,).
+    x : numpy.ndarray
+        States, shape (4, N) (or (4,)).
+
+    Returns
+    -------
+    numpy.ndarray
+        sigma, shape (N,) (or a scalar array).
+
+    Raises
+    ------
+    IndexError
+        If ``x`` has fewer than four rows.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robustpi.paper import cascade
+    >>> cascade.sigma_of([1.0, 2.0, 3.0], np.array([[1.0, 0.0], [1.0, 0.0], [1.0, 0.0],
+    ...                                             [1.0, 2.0]]))
+    array([7., 2.])
+    """
     return x[3] + np.asarray(lams) @ x[:3]
 
 
 def figure(resp: ct.TimeResponseData, des: CascadeDesign):
     """x1..x4; sigma with ±sigma_bar; u; ||q|| against the q bound (log scale).
 
+    Parameters
+    ----------
+    resp : control.TimeResponseData
+        A response of :func:`simulate`.
+    des : CascadeDesign
+        The design the loop used (for lambda and the bounds).
+
     Returns
     -------
-    (matplotlib.figure.Figure, ndarray of Axes)
+    fig : matplotlib.figure.Figure
+        The figure.
+    ax : numpy.ndarray of matplotlib.axes.Axes
+        Its four axes, top to bottom.
+
+    Raises
+    ------
+    ValueError
+        If ``resp`` has fewer than five outputs.
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> from robustpi.paper import cascade
+    >>> des = cascade.design()
+    >>> resp = cascade.simulate(cascade.system(des), t_end=2.0, n=201)
+    >>> fig, ax = cascade.figure(resp, des)
+    >>> len(ax)
+    4
+    >>> plt.close(fig)
     """
     import matplotlib.pyplot as plt
 
@@ -241,6 +414,34 @@ def switching_d2_case(
     Between switches z converges to -p; right after a switch S_M2[z] + p is
     about 2*r_bar, so sigma leaves the (16) band until z catches up (a few
     1/(kd*rho_l) seconds) while staying inside the guaranteed bound.
+
+    Parameters
+    ----------
+    t_end : float, default T_END
+        Horizon [s], from x(0) = (0.5, 0, 0, 0).
+    n : int, default 6001
+        Number of time points.
+
+    Returns
+    -------
+    des : CascadeDesign
+        The design, for d1_bar = 0.
+    resp : control.TimeResponseData
+        The response.
+
+    Raises
+    ------
+    ValueError
+        If the time grid is invalid.
+    RuntimeError
+        If the integration fails.
+
+    Examples
+    --------
+    >>> from robustpi.paper import cascade
+    >>> des, resp = cascade.switching_d2_case(t_end=2.0, n=201)
+    >>> resp.outputs.shape
+    (5, 201)
     """
     des = design(d1_bar=0.0)
     sys = system(
@@ -261,6 +462,38 @@ def constant_d1_case(
     ||x|| >= |x3| >= d1 - kappa*||x||: ||x|| >= d1/(1 + kappa) whatever lam
     and L. Prop. 4's "x_bar as small as needed" therefore needs d1 = 0 (the
     perturbation matched with u); then the bounds scale with sigma_bar ~ 1/L.
+
+    Parameters
+    ----------
+    L : float
+        The gain L of gamma(L*sigma).
+    d1 : float
+        The constant d1.
+    t_end : float, default T_END
+        Horizon [s], from x(0) = X0.
+    n : int, default 3001
+        Number of time points.
+
+    Returns
+    -------
+    des : CascadeDesign
+        The design for these L and d1.
+    resp : control.TimeResponseData
+        The response.
+
+    Raises
+    ------
+    ValueError
+        If ``L`` is not positive or ``d1`` is negative.
+    RuntimeError
+        If the integration fails.
+
+    Examples
+    --------
+    >>> from robustpi.paper import cascade
+    >>> des, resp = cascade.constant_d1_case(50.0, 0.02, t_end=2.0, n=201)
+    >>> des.gains.L
+    50.0
     """
     des = design(gains=GAINS.replace(L=L), d1_bar=d1)
     sys = system(des, d1=lambda t, p: p["d1_amp"], params={"d1_amp": d1})
@@ -270,8 +503,37 @@ def constant_d1_case(
 def claims_figure(switching, floors):
     """Where Prop. 4's wording needs care: switching d2, and constant d1.
 
-    ``switching`` is the result of :func:`switching_d2_case`; ``floors`` maps
-    (L, d1) to a :func:`constant_d1_case` result.
+    Parameters
+    ----------
+    switching : tuple of (CascadeDesign, control.TimeResponseData)
+        The result of :func:`switching_d2_case`.
+    floors : dict
+        Maps (L, d1) to a :func:`constant_d1_case` result.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        The figure.
+    ax : numpy.ndarray of matplotlib.axes.Axes
+        Its two axes: sigma under switching d2, and ``||x||`` under constant d1.
+
+    Raises
+    ------
+    ValueError
+        If ``switching`` is not a (design, response) pair.
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> from robustpi.paper import cascade
+    >>> switching = cascade.switching_d2_case(t_end=6.0, n=301)
+    >>> floors = {(50.0, 0.02): cascade.constant_d1_case(50.0, 0.02, t_end=6.0, n=301)}
+    >>> fig, ax = cascade.claims_figure(switching, floors)
+    >>> len(ax)
+    2
+    >>> plt.close(fig)
     """
     import matplotlib.pyplot as plt
 
@@ -317,7 +579,37 @@ def claims_figure(switching, floors):
 
 
 def run(out_dir: Path | str = "out") -> ExampleResult:
-    """Design, simulate, plot and check the Sec. 3.2 cascade (Proposition 4)."""
+    """Design, simulate, plot and check the Sec. 3.2 cascade (Proposition 4).
+
+    Parameters
+    ----------
+    out_dir : pathlib.Path or str, default "out"
+        Folder for ``cascade_prop4.png`` and ``cascade_claims.png`` (created if needed).
+
+    Returns
+    -------
+    ExampleResult
+        The design reports, the figures and the checks of the section's claims.
+
+    Raises
+    ------
+    OSError
+        If ``out_dir`` cannot be created or written.
+
+    Examples
+    --------
+    The whole reproduction runs several 60 s simulations (about 12 s), so it is not run
+    here (``robustpi reproduce --only cascade`` and the tests run it)::
+
+        result = cascade.run("out")        # out/cascade_prop4.png, out/cascade_claims.png
+        print(result.summary())
+
+    Its design step alone:
+
+    >>> from robustpi.paper import cascade
+    >>> print(f"(35) margin: {cascade.design().lyapunov['margin']:+.4f}")
+    (35) margin: +0.0128
+    """
     out = output_dir(out_dir)
     des = design()
     sys = system(des)

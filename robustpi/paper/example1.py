@@ -41,14 +41,64 @@ one period of the slowest perturbation term sin(t/4))."""
 
 
 def rho(y: Any, t: float, p: dict[str, Any]) -> Any:
-    """rho(y, t) = a*sin(t/4) + sin(y), a = 0.5 in the paper."""
+    """rho(y, t) = a*sin(t/4) + sin(y), a = 0.5 in the paper.
+
+    Parameters
+    ----------
+    y : float or array_like
+        The plant output, scalar or shape (N,).
+    t : float
+        Time [s].
+    p : dict
+        The plant's params; ``p["a"]`` is the amplitude (0.5 in the paper).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        rho(y, t), the shape of ``y`` broadcast with ``p["a"]``.
+
+    Raises
+    ------
+    KeyError
+        If ``p`` has no ``"a"``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robustpi.paper import example1
+    >>> print(round(example1.rho(np.pi / 2, 2 * np.pi, {"a": 0.5}), 12))
+    1.5
+
+    With both terms at their peaks, rho reaches r_bar = 1.5.
+    """
     return p["a"] * np.sin(t / 4.0) + np.sin(y)
 
 
 def system(gains: RobustPIGains = GAINS) -> ct.InterconnectedSystem:
     """The closed loop: reference sin(t/2), plant (1), robust PI (13) tracking.
 
-    Outputs ``y``, ``r``, ``u``; states ``plant_y``, ``ctrl_z``.
+    Parameters
+    ----------
+    gains : RobustPIGains, default GAINS
+        The controller's gains (the paper's by default).
+
+    Returns
+    -------
+    control.InterconnectedSystem
+        No inputs; outputs ``y``, ``r``, ``u``; states ``plant_y``, ``ctrl_z``. The plant's
+        amplitude is the param ``"plant.a"`` (0.5).
+
+    Raises
+    ------
+    ValueError
+        If ``gains`` is not a :class:`~robustpi.RobustPIGains`.
+
+    Examples
+    --------
+    >>> from robustpi.paper import example1
+    >>> loop = example1.system()
+    >>> loop.output_labels, loop.state_labels
+    (['y', 'r', 'u'], ['plant_y', 'ctrl_z'])
     """
     plant = plants.first_order(rho, params={"a": 0.5})
     ctrl = controllers.robust_pi(gains, reference=True)
@@ -68,6 +118,40 @@ def simulate(
     the loop gain near e = 0 is kp*L*gamma'(0) = 150 1/s, stiff enough that
     RK45 at its default rtol 1e-3 is visibly wrong, and LSODA's automatic
     stiffness switching keeps it fast.
+
+    Parameters
+    ----------
+    gains : RobustPIGains, default GAINS
+        The controller's gains.
+    t_end : float, default T_END
+        Horizon [s], from y(0) = 0.2 and z(0) = 0.
+    n : int, default 8001
+        Number of time points.
+    **solver
+        Overrides of the solver options, passed to :func:`robustpi.simulation.simulate`.
+
+    Returns
+    -------
+    control.TimeResponseData
+        Outputs ``y``, ``r``, ``u`` and states ``plant_y``, ``ctrl_z`` at ``n`` points.
+
+    Raises
+    ------
+    ValueError
+        If ``t_end`` or ``n`` give no increasing time grid, or a solver option is invalid.
+    RuntimeError
+        If the integration fails.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robustpi.paper import example1
+    >>> resp = example1.simulate(t_end=2.0, n=201)
+    >>> resp.outputs.shape
+    (3, 201)
+    >>> e = resp.outputs[0] - resp.outputs[1]
+    >>> bool(np.abs(e[resp.time >= 1.0]).max() < 0.009666)   # inside y_bar (16)
+    True
     """
     timepts = np.linspace(0.0, t_end, n)
     return simulation.simulate(system(gains), timepts, [Y0, 0.0], **solver)
@@ -76,9 +160,37 @@ def simulate(
 def figure(resp: ct.TimeResponseData, gains: RobustPIGains = GAINS, rbar: float = RBAR):
     """Figure 1 of the paper, with the bounds: y and y_r, e with ±y_bar, u, z.
 
+    Parameters
+    ----------
+    resp : control.TimeResponseData
+        A response of :func:`simulate`.
+    gains : RobustPIGains, default GAINS
+        The gains, for y_bar (16) and the z bound.
+    rbar : float, default RBAR
+        The bound r_bar on rho.
+
     Returns
     -------
-    (matplotlib.figure.Figure, ndarray of Axes)
+    fig : matplotlib.figure.Figure
+        The figure.
+    ax : numpy.ndarray of matplotlib.axes.Axes
+        Its four axes, top to bottom.
+
+    Raises
+    ------
+    ValueError
+        If ``rbar`` is not positive and finite.
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> from robustpi.paper import example1
+    >>> fig, ax = example1.figure(example1.simulate(t_end=1.0, n=101))
+    >>> len(ax)
+    4
+    >>> plt.close(fig)
     """
     import matplotlib.pyplot as plt
 
@@ -120,7 +232,34 @@ def figure(resp: ct.TimeResponseData, gains: RobustPIGains = GAINS, rbar: float 
 
 
 def run(out_dir: Path | str = "out") -> ExampleResult:
-    """Reproduce Example 1: design report, simulation, Figure 1, comparisons."""
+    """Reproduce Example 1: design report, simulation, Figure 1, comparisons.
+
+    Parameters
+    ----------
+    out_dir : pathlib.Path or str, default "out"
+        Folder for ``example1_first_order.png`` (created if needed).
+
+    Returns
+    -------
+    ExampleResult
+        The report of conditions (14), the figure and the comparisons with the paper.
+
+    Raises
+    ------
+    OSError
+        If ``out_dir`` cannot be created or written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> from robustpi.paper import example1
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     result = example1.run(tmp)
+    >>> result.passed, [p.name for p in result.figures]
+    (True, ['example1_first_order.png'])
+    """
     out = output_dir(out_dir)
     report = tuning.check_conditions(GAINS, RBAR)
     lumped = tuning.check_conditions(GAINS, 2.0)

@@ -95,8 +95,32 @@ E1_SETTLE = 0.1
 def system(gains: RobustPIGains = GAINS, form: str = "example") -> ct.InterconnectedSystem:
     """The closed loop: reference sin(t), pendulum, sliding_pi of Sec. 3.3.
 
-    Outputs ``x1``, ``x2``, ``r``, ``dr``, ``u``; states ``plant_x1``,
-    ``plant_x2``, ``ctrl_z``. ``form="paper23"`` swaps in (23).
+    Parameters
+    ----------
+    gains : RobustPIGains, default GAINS
+        The controller's gains.
+    form : {"example", "paper23"}, default "example"
+        The controller of Sec. 3.3 as printed, or (23).
+
+    Returns
+    -------
+    control.InterconnectedSystem
+        No inputs; outputs ``x1``, ``x2``, ``r``, ``dr``, ``u``; states ``plant_x1``,
+        ``plant_x2``, ``ctrl_z``; its ``uncertainty`` is the pendulum's.
+
+    Raises
+    ------
+    ValueError
+        If ``gains`` is not a :class:`~robustpi.RobustPIGains` or ``form`` is unknown.
+
+    Examples
+    --------
+    >>> from robustpi.paper import example2
+    >>> loop = example2.system()
+    >>> loop.output_labels
+    ['x1', 'x2', 'r', 'dr', 'u']
+    >>> sorted(loop.uncertainty.vertices())
+    ['plant.inv_J', 'plant.mgl_2j']
     """
     plant = plants.pendulum_dc_motor()
     ctrl = controllers.sliding_pi(
@@ -120,6 +144,33 @@ def lumped_along(resp: ct.TimeResponseData, params: dict[str, float]) -> np.ndar
     q is what the integral state of the Sec. 3.3 controller has to cancel
     (:func:`robustpi.tuning.estimate_rbar`, ``form="example"``); along a run,
     x1 and ddx_r = -x_r are evaluated jointly, unlike a box of operating points.
+
+    Parameters
+    ----------
+    resp : control.TimeResponseData
+        A response of :func:`simulate`.
+    params : dict
+        The plant params the run used (overrides of the nominal ones, as in
+        :func:`plant_cases`).
+
+    Returns
+    -------
+    numpy.ndarray
+        q at each time point of ``resp``.
+
+    Raises
+    ------
+    ValueError
+        If ``resp`` lacks the outputs ``x1``, ``x2`` or ``dr``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robustpi.paper import example2
+    >>> resp = example2.simulate(t_end=1.0, n=201)
+    >>> q = example2.lumped_along(resp, {})
+    >>> q.shape, bool(np.abs(q).max() < example2.RBAR)
+    ((201,), True)
     """
     plant = plants.pendulum_dc_motor()
     p = dict(plant.params) | {k: v for k, v in params.items() if k in plant.params}
@@ -134,7 +185,23 @@ def lumped_along(resp: ct.TimeResponseData, params: dict[str, float]) -> np.ndar
 
 
 def plant_cases() -> dict[str, dict[str, float]]:
-    """Params overrides for the nominal plant and the four corners of the box."""
+    """Params overrides for the nominal plant and the four corners of the box.
+
+    Returns
+    -------
+    dict
+        ``{label: params}``: ``"nominal"`` (no override) and one entry per corner of
+        1/J = 0.8 +- 0.2 and MgL/2J = 1 +- 0.25.
+
+    Examples
+    --------
+    >>> from robustpi.paper import example2
+    >>> cases = example2.plant_cases()
+    >>> list(cases)[:2]
+    ['nominal', '1/J=0.6, MgL/2J=0.75']
+    >>> len(cases)
+    5
+    """
     unc = plants.pendulum_dc_motor().uncertainty
     cases: dict[str, dict[str, float]] = {"nominal": {}}
     corners = unc.vertices()
@@ -157,6 +224,38 @@ def simulate(
 
     The loop gain near sigma = 0 is b*kp*L*gamma'(0)*rho_l = 0.8*5*60*sqrt(60)
     ~ 1900 1/s (2300 at 1/J = 1), so RK45 defaults are useless here.
+
+    Parameters
+    ----------
+    params : dict, optional
+        Overrides of the loop's params (e.g. one of :func:`plant_cases`).
+    t_end : float, default T_END
+        Horizon [s], from x(0) = X0 and z(0) = 0.
+    n : int, default 8001
+        Number of time points.
+    form : {"example", "paper23"}, default "example"
+        The controller, as in :func:`system`.
+    **solver
+        Overrides of the solver options, passed to :func:`robustpi.simulation.simulate`.
+
+    Returns
+    -------
+    control.TimeResponseData
+        Outputs ``x1``, ``x2``, ``r``, ``dr``, ``u`` at ``n`` points.
+
+    Raises
+    ------
+    ValueError
+        If the time grid, a param override or a solver option is invalid.
+    RuntimeError
+        If the integration fails.
+
+    Examples
+    --------
+    >>> from robustpi.paper import example2
+    >>> resp = example2.simulate({"plant.inv_J": 0.6}, t_end=1.0, n=201)
+    >>> resp.outputs.shape
+    (5, 201)
     """
     timepts = np.linspace(0.0, t_end, n)
     return simulation.simulate(
@@ -172,6 +271,32 @@ def metrics(resp: ct.TimeResponseData, sigma_bar: float) -> dict[str, float]:
     |e1| <= E1_SETTLE*|e1(0)|; ``t_e1_band``: time after which
     |e1| <= sigma_bar/lam; ``max_sigma_tail`` and ``max_e1_tail``: max
     |sigma| and max |e1| over the second half of the horizon.
+
+    Parameters
+    ----------
+    resp : control.TimeResponseData
+        A response of :func:`simulate`.
+    sigma_bar : float
+        The bound on sigma, (16).
+
+    Returns
+    -------
+    dict of str to float
+        The figures above; a time is ``inf`` when the signal never stays inside.
+
+    Raises
+    ------
+    ValueError
+        If ``sigma_bar`` is not positive.
+
+    Examples
+    --------
+    >>> from robustpi.paper import example2
+    >>> m = example2.metrics(example2.simulate(t_end=1.0, n=201), 1.1638e-3)
+    >>> m["t_sigma"]          # sigma enters its band after 25 ms
+    0.025
+    >>> m["t_e1_settle"]      # e1 has not decayed to 10 % within 1 s
+    inf
     """
     t = resp.time
     x1, x2, r, dr, _ = resp.outputs
@@ -192,9 +317,35 @@ def metrics(resp: ct.TimeResponseData, sigma_bar: float) -> dict[str, float]:
 def figure(responses: dict[str, ct.TimeResponseData], sigma_bar: float):
     """Figure 2 with the bounds: e1, e2, sigma (zoom with +-sigma_bar) and u.
 
+    Parameters
+    ----------
+    responses : dict of str to control.TimeResponseData
+        One response per plant, by label (the nominal one labelled ``"nominal"``).
+    sigma_bar : float
+        The bound on sigma, (16), drawn as a band.
+
     Returns
     -------
-    (matplotlib.figure.Figure, ndarray of Axes)
+    fig : matplotlib.figure.Figure
+        The figure.
+    ax : numpy.ndarray of matplotlib.axes.Axes
+        Its four axes, top to bottom.
+
+    Raises
+    ------
+    ValueError
+        If ``responses`` is empty.
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> from robustpi.paper import example2
+    >>> fig, ax = example2.figure({"nominal": example2.simulate(t_end=1.0, n=201)}, 1.1638e-3)
+    >>> len(ax)
+    4
+    >>> plt.close(fig)
     """
     import matplotlib.pyplot as plt
 
@@ -248,7 +399,39 @@ def figure(responses: dict[str, ct.TimeResponseData], sigma_bar: float):
 
 
 def run(out_dir: Path | str = "out") -> ExampleResult:
-    """Reproduce Example 2: bounds, five simulations, Figure 2, comparisons."""
+    """Reproduce Example 2: bounds, five simulations, Figure 2, comparisons.
+
+    Parameters
+    ----------
+    out_dir : pathlib.Path or str, default "out"
+        Folder for ``example2_pendulum_dc_motor.png`` (created if needed).
+
+    Returns
+    -------
+    ExampleResult
+        The bounds of Sec. 3.1 on sigma, the transient figures at the nominal plant and the
+        four corners, the figure, and the comparisons with the paper.
+
+    Raises
+    ------
+    OSError
+        If ``out_dir`` cannot be created or written.
+
+    Examples
+    --------
+    The whole reproduction simulates five plants over 20 s (about 15 s), so it is not run
+    here (``robustpi reproduce --only example2`` and the tests run it)::
+
+        result = example2.run("out")       # out/example2_pendulum_dc_motor.png
+        print(result.summary())
+
+    The bounds it reports come first, and take no simulation:
+
+    >>> from robustpi import tuning
+    >>> from robustpi.paper import example2
+    >>> print(f"{tuning.ultimate_bound(example2.GAINS, example2.RBAR):.4e}")
+    1.1638e-03
+    """
     out = output_dir(out_dir)
     bounds = tuning.sliding_bounds(GAINS, RBAR, LAM, b_low=B_LOW)
     sigma_m = tuning.coarse_bound(GAINS, "paper")
