@@ -15,7 +15,6 @@ docs/make_inventories.py): the build needs no network.
 from __future__ import annotations
 
 import os
-import re
 import sys
 from pathlib import Path
 
@@ -23,7 +22,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 from make_inventories import INVENTORIES  # noqa: E402
-from reference import write_reference  # noqa: E402
+from reference import escape_bars, write_reference  # noqa: E402
 
 import robustpi  # noqa: E402
 
@@ -120,16 +119,6 @@ def _make_gallery(app) -> None:  # noqa: ANN001 - sphinx application
     build_gallery(HERE, HERE / "out")
 
 
-_LITERAL = re.compile(r"(``.*?``)")
-
-
-def _escape_bars(line: str) -> str:
-    """Escape ``|`` outside inline literals: docstrings write abs(x) as |x|."""
-    parts = _LITERAL.split(line)
-    return "".join(p if p.startswith("``") else re.sub(r"(?<!\\)\|", r"\\|", p)
-                   for p in parts)
-
-
 def _plain_bars(app, what, name, obj, options, lines) -> None:  # noqa: ANN001
     """autodoc hook: keep |x| (absolute values) from being read as substitutions.
 
@@ -147,7 +136,7 @@ def _plain_bars(app, what, name, obj, options, lines) -> None:  # noqa: ANN001
                 continue
         if stripped.startswith(">>>") or stripped.startswith("..."):
             continue
-        lines[i] = _escape_bars(line)
+        lines[i] = escape_bars(line)
         if stripped.endswith("::"):
             literal_indent = indent
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import re
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +35,7 @@ __all__ = [
     "Page",
     "attribute_doc",
     "defining_module",
+    "escape_bars",
     "kind_of",
     "public_modules",
     "reference_pages",
@@ -78,6 +80,16 @@ class Page:
     groups: list[Group]
     submodules: list[str]
     elsewhere: list[Entry]  # public here, documented on another public module's page
+
+
+_LITERAL = re.compile(r"(``.*?``)")
+
+
+def escape_bars(line: str) -> str:
+    """Escape ``|`` outside inline literals: docstrings write abs(x) as |x|, not substitutions."""
+    parts = _LITERAL.split(line)
+    return "".join(p if p.startswith("``") else re.sub(r"(?<!\\)\|", r"\\|", p)
+                   for p in parts)
 
 
 def public_modules(root: str = ROOT) -> list[ModuleType]:
@@ -220,7 +232,7 @@ def _page_rst(page: Page) -> str:
             doc = attribute_doc(group.source, e.name) or ""
             lines += [f".. py:data:: {e.name}", ""]
             if doc:
-                lines += [f"   {line}" if line else "" for line in doc.splitlines()]
+                lines += [f"   {escape_bars(line)}" if line else "" for line in doc.splitlines()]
                 lines.append("")
             lines += [f"   Value: ``{_short_repr(e)}``", ""]
     if page.elsewhere:
