@@ -141,7 +141,23 @@ def _plain_bars(app, what, name, obj, options, lines) -> None:  # noqa: ANN001
             literal_indent = indent
 
 
+def _drop_object_base(app, name, obj, options, bases) -> None:  # noqa: ANN001
+    """autodoc hook: no "Bases: object" line under every plain class."""
+    bases[:] = [b for b in bases if b is not object]
+
+
+def _drop_empty_bases(app, doctree) -> None:  # noqa: ANN001
+    """Remove the "Bases:" paragraph that autodoc leaves when no base is left."""
+    from docutils import nodes
+
+    for para in list(doctree.findall(nodes.paragraph)):
+        if para.astext().strip() == "Bases:":
+            para.parent.remove(para)
+
+
 def setup(app):  # noqa: ANN001, ANN201
     app.connect("builder-inited", _make_gallery)
+    app.connect("autodoc-process-bases", _drop_object_base)
+    app.connect("doctree-read", _drop_empty_bases)
     app.connect("autodoc-process-docstring", _plain_bars, priority=900)
     return {"parallel_read_safe": True}
