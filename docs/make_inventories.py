@@ -132,7 +132,7 @@ PYTHON = Project(
         **{(n, "py:exception"): f"{_LIB}exceptions.html" for n in
            ("ValueError", "TypeError", "RuntimeError", "KeyError", "FileNotFoundError",
             "OSError", "ImportError", "ArithmeticError", "NotImplementedError",
-            "UserWarning", "Exception")},
+            "UserWarning", "RuntimeWarning", "Warning", "Exception")},
         **{(n, "py:data"): f"{_LIB}constants.html" for n in ("None", "True", "False")},
         ("pathlib.Path", "py:class"): f"{_LIB}pathlib.html",
         ("os.PathLike", "py:class"): f"{_LIB}os.html",
