@@ -22,12 +22,28 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 from make_inventories import INVENTORIES  # noqa: E402
-from reference import escape_bars, write_reference  # noqa: E402
+from reference import escape_bars, reference_pages, write_reference  # noqa: E402
 
 import robustpi  # noqa: E402
 
 # before Sphinx looks for source files, so that autosummary sees the pages
 write_reference(HERE / "reference")
+
+
+def _public_class_aliases() -> dict[str, str]:
+    """``RobustPIGains`` -> ``robustpi.RobustPIGains``: our classes as docstrings spell them.
+
+    A type written without its module resolves only on the page of that module; numpydoc's
+    aliases make it a link everywhere. Names that two public classes share are left alone.
+    """
+    homes: dict[str, set[str]] = {}
+    for page in reference_pages():
+        for group in page.groups:
+            for entry in group.entries:
+                if entry.kind == "class":
+                    homes.setdefault(entry.name, set()).add(entry.qualname)
+    return {name: next(iter(q)) for name, q in homes.items() if len(q) == 1}
+
 
 project = "robustpi"
 author = "the robustpi developers"
@@ -62,6 +78,7 @@ numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = True
 numpydoc_xref_aliases = {
+    **_public_class_aliases(),
     # how our docstrings spell other projects' types, and the objects they mean
     "ct.NonlinearIOSystem": "control.NonlinearIOSystem",
     "NonlinearIOSystem": "control.NonlinearIOSystem",
@@ -98,6 +115,7 @@ numpydoc_xref_ignore = {
     "sequence", "mapping", "pair", "iterable", "name", "names", "key", "keys", "value",
     "values", "number", "numbers", "signal", "signals", "from", "on", "at", "N", "n", "nt",
     "str-like", "path-like", "PathLike", "instance", "object", "function", "functions",
+    "nstates", "ninputs", "noutputs", "ntimes", "ntraces", "nsamples",
 }
 
 intersphinx_mapping = {
