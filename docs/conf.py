@@ -118,6 +118,14 @@ numpydoc_xref_ignore = {
     "nstates", "ninputs", "noutputs", "ntimes", "ntraces", "nsamples",
 }
 
+# A reference to another project's object that the inventories lack is an error (-W): add the
+# object to docs/make_inventories.py. Unresolved references to anything else stay silent.
+nitpicky = True
+nitpick_ignore_regex = [
+    (r"py:.*", r"(?!(control|numpy|scipy|matplotlib)\.).*"),
+    (r"(?!py:).*", r".*"),
+]
+
 intersphinx_mapping = {
     name: (project.url, str(HERE / "inventories" / f"{name}.inv"))
     for name, project in INVENTORIES.items()

@@ -12,6 +12,10 @@ Add an object here when a docstring starts to refer to it, then run::
 
     python docs/make_inventories.py
 
+The docs build (``nitpicky`` in conf.py, with ``-W``) fails on a reference to a
+``control.*``, ``numpy.*``, ``scipy.*`` or ``matplotlib.*`` object that these inventories lack,
+and names it.
+
 The script reads every inventory back with :meth:`InventoryFile.load` and checks that each
 entry resolves to the URL written here.
 """
