@@ -287,7 +287,7 @@ def simulate(
     (5, 201)
     """
     return simulation.simulate(
-        sys, np.linspace(0.0, t_end, n), list(x0) + [0.0], **solver
+        sys, np.linspace(0.0, t_end, n), initial_state=list(x0) + [0.0], **solver
     )
 
 
