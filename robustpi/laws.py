@@ -83,7 +83,8 @@ def pi_output(
     z : float or array_like
         The integral state, scalar or shape (N,).
     g : Mapping
-        The gains: the keys of :func:`proportional_term` and ``"kp"``, ``"M2"``.
+        The gains: the keys of :func:`proportional_term` and ``"kp"``, ``"kd"``, ``"M2"``
+        (``"kd"`` too: u and dz/dt are evaluated together, :func:`pi_output_and_rate`).
     alpha : Sigmoid
         The sigmoid of gamma (4).
     rho_p : float or array_like, default 1.0
@@ -109,7 +110,7 @@ def pi_output(
     >>> import numpy as np
     >>> from robustpi import ARCTAN
     >>> from robustpi.laws import pi_output
-    >>> g = dict(kp=3.0, L=50.0, M1=3.0, M2=2.0, beta0=1.0, beta1=1.0, kappa=0.5)
+    >>> g = dict(kp=3.0, kd=1.0, L=50.0, M1=3.0, M2=2.0, beta0=1.0, beta1=1.0, kappa=0.5)
     >>> print(np.round(pi_output(np.array([0.01, 0.02]), np.array([0.5, 3.0]), g, ARCTAN), 4))
     [-1.0551 -1.3322]
 
