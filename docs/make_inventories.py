@@ -23,7 +23,7 @@ entry resolves to the URL written here.
 from __future__ import annotations
 
 import io
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -48,6 +48,9 @@ class Project:
     version: str
     url: str
     objects: dict[tuple[str, str], str]
+    #: Where a class really lives (``control.timeresp.TimeResponseData``), which is what
+    #: autodoc writes for a base class, mapped to its public name (``control.TimeResponseData``).
+    canonical: dict[str, str] = field(default_factory=dict)
 
 
 def _gen(prefix: str, role: str, names: list[str]) -> dict[tuple[str, str], str]:
@@ -69,6 +72,14 @@ CONTROL = Project(
             "control.linearize", "control.summing_junction", "control.find_eqpt",
             "control.forced_response", "control.step_response",
         ]),
+    },
+    canonical={
+        f"control.{module}.{name}": f"control.{name}" for module, name in [
+            ("nlsys", "NonlinearIOSystem"), ("iosys", "InputOutputSystem"),
+            ("nlsys", "InterconnectedSystem"), ("statesp", "StateSpace"),
+            ("xferfcn", "TransferFunction"), ("timeresp", "TimeResponseData"),
+            ("timeresp", "TimeResponseList"), ("ctrlplot", "ControlPlot"),
+        ]
     },
 )
 
@@ -196,6 +207,9 @@ def write_inventory(project: Project, path: Path) -> Path:
         display = _TITLES.get(name, name)
         domains.setdefault(domain, []).append(
             (name, display, objtype, page, _anchor(name, role), 1))
+    for real, public in project.canonical.items():
+        page = project.objects[(public, "py:class")]
+        domains["py"].append((real, public, "class", page, public, 1))
     env = SimpleNamespace(
         config=SimpleNamespace(project=project.name, version=project.version),
         domains=SimpleNamespace(sorted=lambda: [_Domain(d, o) for d, o in sorted(domains.items())]),
@@ -226,6 +240,9 @@ def _check(project: Project, path: Path) -> None:
         expected = f"{project.url}{page}#{_anchor(name, role)}"
         if uri != expected:
             raise RuntimeError(f"{path.name}: {name} resolves to {uri}, not {expected}")
+    for real, public in project.canonical.items():
+        if inv["py:class"][real].uri != inv["py:class"][public].uri:
+            raise RuntimeError(f"{path.name}: {real} does not resolve to {public}'s page")
 
 
 def main() -> None:
