@@ -8,7 +8,8 @@ are numpydoc's own validator plus the team's standard:
 * functions: a Parameters section that documents every parameter with a description and no
   parameter that the signature lacks (numpydoc PR01, PR02, PR07), Returns (RT01, when the
   function returns something), Raises, and Examples with at least one ``>>>`` line;
-* classes: the same for the constructor's parameters, Raises and Examples;
+* classes: the same for the constructor's parameters, Raises and Examples (exception and
+  warning classes: their parameters only);
 * public methods of public classes: every parameter documented (PR01, PR02, PR07);
 * constants: a ``#:`` description where they are defined.
 
@@ -178,11 +179,14 @@ def problems(entry: reference.Entry) -> list[str]:
     if not doc:
         return [f"{name}: no docstring"]
     found = []
-    codes = CLASS_CODES if entry.kind == "class" else FUNCTION_CODES
+    # an exception or warning class documents its parameters; it is what others raise
+    exception = entry.kind == "class" and issubclass(obj, BaseException)
+    codes = (PARAM_CODES if exception else CLASS_CODES) if entry.kind == "class" \
+        else FUNCTION_CODES
     found += [f"{name}: {p}" for p in _numpydoc_problems(name, codes)]
     sections = NumpyDocString(doc)
     target = obj.__init__ if entry.kind == "class" else obj
-    if (not sections["Raises"] and _has_parameters(target)
+    if (not sections["Raises"] and _has_parameters(target) and not exception
             and (name, "Raises") not in EXEMPT):
         found.append(f"{name}: no Raises section")
     if sections["Examples"] and not any(">>>" in line for line in sections["Examples"]):
