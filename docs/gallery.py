@@ -83,9 +83,11 @@ def run_designs(src: Path, out: Path) -> list[tuple[str, Section]]:
     for name in DESIGN_SPECS:
         spec = load_spec(src.parent / "examples" / "specs" / f"{name}.toml")
         outcome = run_design(spec, out, show_progress=False)
+        # the design workflow's report holds the Design (robustpi.design); older ones the gains
+        gains = outcome.design.gains if hasattr(outcome, "design") else outcome.gains
         designs.append((name, Section(
             spec.title, figures=[str(f) for f in outcome.figures],
-            details=f"{outcome.gains!r}\n\n{outcome.conditions}\n\n{outcome.verification}",
+            details=f"{gains!r}\n\n{outcome.conditions}\n\n{outcome.verification}",
         )))
     return designs
 
