@@ -18,7 +18,8 @@ import robustpi as rp
 from robustpi.cli import discover_examples, main
 from robustpi.cli.design import run_design
 from robustpi.cli.report import Section, write_report
-from robustpi.cli.spec import SpecError, load_spec, parse_spec
+from robustpi.cli.spec import load_spec, parse_spec
+from robustpi.design import SpecError
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = ROOT / "examples" / "specs"
@@ -193,7 +194,7 @@ def test_ranges_become_uncertain_parameters(low, width):
     data = tomllib.loads(SMALL)
     data["plant"]["params"]["a"] = [low, low + width]
     spec = parse_spec(data)
-    a = spec.params["a"]
+    a = spec.plant.params["a"]
     assert isinstance(a, rp.UncertainReal)
     assert a.low == low and a.high == low + width
     assert a.nominal() == pytest.approx(low + width / 2)
@@ -205,7 +206,7 @@ def test_ranges_become_uncertain_parameters(low, width):
 def test_expression_evaluates_with_numpy_broadcasting(tmp_path):
     spec = load_spec(write(tmp_path, SMALL))
     y = np.linspace(-1, 1, 5)
-    got = spec.rho(y=y, t=2.0, a=0.4, b=np.full(5, 0.5))
+    got = spec.plant.expressions["rho"](y=y, t=2.0, a=0.4, b=np.full(5, 0.5))
     np.testing.assert_allclose(got, 0.4 * np.sin(2.0) + 0.5 * np.sin(y))
 
 
@@ -226,6 +227,13 @@ def test_design_small_spec_passes_and_writes_the_report(tmp_path, capsys):
     assert "**FAIL**" not in md and "| (14a) kp*M1 > M2 + r_bar + delta |" in md
     assert "data:image/png;base64," in page and "&#10004; pass" in page
     assert "&#10008; fail" not in page
+    # the saved design beside the report: the same gains, the version, the check results
+    import robustpi.design as rd
+
+    saved = rd.load(out / "design.toml")
+    assert repr(saved.gains) in stdout and f"design: {out / 'design.toml'}" in stdout
+    text = (out / "design.toml").read_text()
+    assert f'version = "{rp.__version__}"' in text and "[[checks.conditions]]" in text
 
 
 def test_design_meets_the_target_on_every_corner(tmp_path):
@@ -372,10 +380,10 @@ def test_cascade_design_checks_35_and_the_q_bound(tmp_path):
     names = [c.name for c in outcome.verification.checks]
     assert any("q bound" in n for n in names) and any("kappa" in n for n in names)
     # sigma really is x4 + lam.(x1, x2, x3) of the designed lams, and it ends in the band
-    lams = rp.tuning.design_lambdas(spec.growth["kappa"])
+    lams = rp.tuning.design_lambdas(spec.requirements.kappa)
     run = outcome.runs[0]
-    assert np.max(np.abs(run["s"][run["t"] >= spec.after])) <= spec.ybar
-    assert rp.tuning.lyapunov_check(lams, spec.growth["kappa"]).ok
+    assert np.max(np.abs(run["s"][run["t"] >= spec.verify.after])) <= spec.ybar
+    assert rp.tuning.lyapunov_check(lams, spec.requirements.kappa).ok
 
 
 def test_cascade_understated_growth_is_caught(tmp_path, capsys):
@@ -538,6 +546,24 @@ def test_reproduce_unknown_example_is_a_usage_error(tmp_path, capsys):
     assert "unknown example(s) example99" in capsys.readouterr().err
 
 
+def test_reproduce_heartbeat_names_the_examples_still_running(capsys):
+    import time
+
+    from robustpi.cli.main import _Heartbeat
+
+    with _Heartbeat(quiet=False, every=0.05) as beat:
+        beat.start("example2")
+        time.sleep(0.3)
+        beat.stop("example2")
+        time.sleep(0.1)
+        captured = capsys.readouterr().err
+    assert "0 s: waiting for example2" in captured
+    with _Heartbeat(quiet=True, every=0.05) as beat:
+        beat.start("x")
+        time.sleep(0.15)
+    assert capsys.readouterr().err == ""
+
+
 def test_reproduce_list(capsys):
     assert main(["reproduce", "--list"]) == 0
     assert capsys.readouterr().out.split() == discover_examples()
@@ -576,7 +602,7 @@ def test_report_marks_failures_and_escapes_html(tmp_path):
     "expression, message",
     [
         ('"sin(t, y, y)"', "fails at a nominal point"),
-        ('"a/0"', "ZeroDivisionError"),
+        ('"a/0"', "not finite"),
         ('"9**9**9**9"', "OverflowError"),
     ],
 )
