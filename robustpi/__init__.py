@@ -9,8 +9,11 @@ the law (:func:`sat`, :class:`Gamma` of (4) with a :class:`Sigmoid`) and the
 uncertain parameters (:class:`UncertainReal`); the modules hold the rest:
 plant and controller blocks (``control.NonlinearIOSystem`` factories) in
 :mod:`robustpi.plants` and :mod:`robustpi.controllers`, the paper's conditions
-and bounds in :mod:`robustpi.tuning`, simulation in :mod:`robustpi.simulation`
-and :mod:`robustpi.ensemble`, and the paper's examples in :mod:`robustpi.paper`.
+and bounds in :mod:`robustpi.tuning`, the one simulation front door
+:func:`simulate` (with :func:`interconnect` for sampled-data loops), the
+digital implementation in :mod:`robustpi.digital` and :mod:`robustpi.codegen`,
+the design workflow in :mod:`robustpi.design`, and the paper's examples in
+:mod:`robustpi.paper`.
 
 Examples
 --------
@@ -24,7 +27,10 @@ True
 """
 
 from . import (
+    codegen,
     controllers,
+    design,
+    digital,
     discontinuous,
     display,
     ensemble,
@@ -36,10 +42,10 @@ from . import (
     tuning,
     uncertainty,
 )
+from .digital import discretize
 from .gains import RobustPIGains
 from .interconnection import interconnect
 from .nonlinearities import ALGEBRAIC, ARCTAN, TANH, Gamma, Sigmoid, sat
-from .sampled import SampledController, sampled, simulate_sampled
 from .simulation import simulate
 from .uncertainty import UncertainReal, UncertainSet
 
@@ -51,12 +57,15 @@ __all__ = [
     "TANH",
     "Gamma",
     "RobustPIGains",
-    "SampledController",
     "Sigmoid",
     "UncertainReal",
     "UncertainSet",
+    "codegen",
     "controllers",
+    "design",
+    "digital",
     "discontinuous",
+    "discretize",
     "display",
     "ensemble",
     "interconnect",
@@ -64,10 +73,8 @@ __all__ = [
     "paper",
     "plants",
     "reference",
-    "sampled",
     "sat",
     "simulate",
-    "simulate_sampled",
     "simulation",
     "tuning",
     "uncertainty",

@@ -15,7 +15,7 @@ SMC: within k*h plus the perturbation's share) and trajectories converge to
 the Filippov solution as h -> 0 (first order in h: the field is
 discontinuous, so RK4 is not fourth order here; it is kept because the plant
 part is smooth). :func:`simulate_fixed_step` does this for any python-control
-system; :func:`robustpi.sampled.simulate_sampled` simulates the digital
+system; :func:`robustpi.digital.discretize` gives the digital
 implementation instead.
 
 :func:`robustpi.simulation.check_solver` is the guard used by
@@ -85,7 +85,7 @@ def simulate_fixed_step(
     >>> loop = rp.interconnect([plant, rp.controllers.sign_smc(1.0)], inplist=[],
     ...                        outlist=["plant.y"])
     >>> resp = rp.discontinuous.simulate_fixed_step(loop, np.linspace(0, 1, 101), [0.5])
-    >>> bool(abs(resp.outputs[-1]) < 0.02)
+    >>> bool(abs(resp.outputs[0, -1]) < 0.02)
     True
     """
     from .simulation import simulate

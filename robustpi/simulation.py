@@ -10,14 +10,14 @@ module), then integrates with the one stacked engine
 
 Solver defaults, chosen deliberately (:data:`SOLVER_DEFAULTS`):
 
-==========================  ==========================================  ===========
-system                      method                                      tolerances
-==========================  ==========================================  ===========
-smooth, one run             LSODA (switches Adams/BDF itself)           rtol 1e-8, atol 1e-10
-smooth, N samples           BDF, engine block Jacobian, per-sample norm rtol 1e-6, atol 1e-9
-discontinuous (sign())      fixed-step RK4; ``step`` required           --
-sampled data (dt = Ts)      RK4 between instants, step Ts/ceil(Ts/1 ms) --
-==========================  ==========================================  ===========
+============================  ============================================  =====================
+system                        method                                        tolerances
+============================  ============================================  =====================
+smooth, one run               LSODA (switches Adams/BDF itself)             rtol 1e-8, atol 1e-10
+smooth, N samples             BDF, engine block Jacobian, per-sample norm   rtol 1e-6, atol 1e-9
+discontinuous (sign())        fixed-step RK4; ``step`` required             --
+sampled data (dt = Ts)        RK4 between instants, step Ts/ceil(Ts/1 ms)   --
+============================  ============================================  =====================
 
 ``control.input_output_response`` defaults to RK45 at rtol 1e-3, which gives
 visibly wrong trajectories for the steep gamma(L*y) of these controllers (the

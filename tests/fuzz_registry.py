@@ -368,21 +368,6 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
     "robustpi.discontinuous.is_discontinuous": Exempt(
         "a predicate: it answers False for anything that is not a discontinuous block, "
         "which is its contract"),
-    "robustpi.ensemble.rk4": Fuzz(
-        lambda: {"fun": lambda t, x: -x, "timepts": T, "y0": np.ones((1, 2)), "step": 0.01},
-        {"fun": CALL, "timepts": TIMES, "step": POS}),
-    "robustpi.integrators.fixed_step": Exempt(
-        "the stepping kernel behind rk4 and simulate_fixed_step, which validate its inputs"),
-    "robustpi.sampled": Fuzz(
-        lambda: {"controller": rp.controllers.robust_pi(gains()), "Ts": 1e-3},
-        {"controller": "system", "Ts": POS, "noise": NONNEG, "quantization": POS}),
-    "robustpi.simulate_sampled": Fuzz(
-        lambda: {"plant": rp.plants.first_order(lambda y, t, p: 0.5 + 0 * y),
-                 "controller": rp.sampled(rp.controllers.robust_pi(gains()), 1e-2),
-                 "t_end": 0.2, "x0": 0.1},
-        {"plant": "system", "t_end": POS, "x0": "state1", "params": "overrides"}),
-    "robustpi.SampledController": Exempt("the record that robustpi.sampled builds and "
-                                         "validates; constructed by users only through it"),
     "robustpi.ensemble.EnsembleResponse": Exempt("the result type the engine constructs"),
     "robustpi.ensemble.VerificationReport": Exempt("the result type verify constructs"),
     "robustpi.ensemble.EnsembleSimulationError": Exempt("an exception class"),
@@ -487,10 +472,6 @@ KNOWN: dict[tuple[str, str], str] = {
         f"'1' and None give unnamed TypeErrors ({LEAD})",
     ("robustpi.ensemble.verify.BandMetrics", "bound"): f"no validation at all ({LEAD})",
     ("robustpi.ensemble.verify.BandMetrics", "after"): f"no validation at all ({LEAD})",
-    ("robustpi.ensemble.rk4", "fun"): f"a non-callable fun: unnamed TypeError ({LEAD})",
-    ("robustpi.ensemble.rk4", "timepts"):
-        f"NaN/inf/empty/complex times: OverflowError, IndexError or accepted ({LEAD})",
-    ("robustpi.ensemble.rk4", "step"): f"True accepted; '3' unnamed ({LEAD})",
     ("robustpi.discontinuous.simulate_fixed_step", "timepts"):
         f"string times: numpy's unnamed 'could not convert string to float' ({LEAD})",
     ("robustpi.discontinuous.simulate_fixed_step", "params"):
@@ -504,11 +485,6 @@ KNOWN: dict[tuple[str, str], str] = {
     ("robustpi.discontinuous.closed_loop", "name"): f"'' and None accepted ({LEAD})",
     ("robustpi.discontinuous.connect_by_name", "plant"): f"AttributeError ({LEAD})",
     ("robustpi.discontinuous.connect_by_name", "controller"): f"AttributeError ({LEAD})",
-    ("robustpi.simulate_sampled", "plant"): f"AttributeError ({LEAD})",
-    ("robustpi.simulate_sampled", "x0"):
-        f"NaN/inf x0: RuntimeError 'diverged'; strings/complex unnamed ({LEAD})",
-    ("robustpi.simulate_sampled", "params"):
-        f"unknown keys dropped silently, negative gains accepted (issue 12 item 1) ({LEAD})",
 }
 
 # -- bad-looking values that are right to accept ------------------------------------------------

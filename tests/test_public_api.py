@@ -43,7 +43,6 @@ _spec.loader.exec_module(reference)
 
 # PENDING: a name that hides a submodule of its package, "<package>.<name>": reason.
 PENDING_HIDING: dict[str, str] = {
-    "robustpi.sampled": "the lead is removing the function rp.sampled (it hides the module)",
     "robustpi.controllers.robust_pi": "the factory hides controllers/robust_pi.py",
     "robustpi.controllers.sliding_pi": "the factory hides controllers/sliding_pi.py",
     "robustpi.controllers.cascade_pi": "the factory hides controllers/cascade_pi.py",
@@ -56,8 +55,6 @@ PENDING_HIDING: dict[str, str] = {
 
 # PENDING: a public name that is another module's internal, "<module>.<name>": reason.
 PENDING_FOREIGN: dict[str, str] = {
-    "robustpi.ensemble.rk4": "re-exports robustpi.integrators.rk4, which no public module "
-                             "exports; make integrators public or drop rk4 from ensemble",
 }
 
 # PENDING: hand-written pages that document non-public objects with auto* directives.

@@ -59,10 +59,13 @@ def _rho(fn: Any, an: Anatomy) -> str:
             raise _refuse(f"rho_l is the Python callable {env['user_gain']!r}; export supports "
                           f"example_rho_l and the (k_b, k_a) form")
         return "P.k_b + P.lam * fabs(e2) + P.k_a * hypot(i_x1, i_x2)"
-    if qual == "cascade_pi.<locals>.gain":
-        if "rho_l" in _nonlocals(fn):
+    if qual in ("cascade_pi.<locals>.gain", "_chain_gain.<locals>.gain"):
+        env = _nonlocals(fn)
+        if "rho_l" in env:
             raise _refuse("rho_l is a Python callable; export supports the (rho0, rho1) form")
-        return "P.rho0 + P.rho1 * sqrt(i_x1 * i_x1 + i_x2 * i_x2 + i_x3 * i_x3 + i_x4 * i_x4)"
+        states = env.get("states", ("x1", "x2", "x3", "x4"))
+        norm = " + ".join(f"i_{x} * i_{x}" for x in states)
+        return f"P.rho0 + P.rho1 * sqrt({norm})"
     raise _refuse(f"the gain function {qual or fn!r} has no C form (rho_u, custom gains)")
 
 

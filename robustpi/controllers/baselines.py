@@ -45,7 +45,8 @@ overridden at simulation time; update and output functions are pure and
 broadcast over a trailing sample axis. Blocks whose right-hand side contains
 sign() carry ``sys.discontinuous = True``: simulate them with
 :func:`robustpi.discontinuous.simulate_fixed_step` or
-:func:`robustpi.sampled.simulate_sampled`, never with BDF/Radau
+:func:`robustpi.simulate` with ``method="RK4", step=h`` or sampled through
+:func:`robustpi.digital.discretize`, never with BDF/Radau
 (:func:`robustpi.simulation.simulate` refuses those).
 """
 

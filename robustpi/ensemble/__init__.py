@@ -7,7 +7,6 @@ of an uncertainty set and reports the share inside, the worst sample and the
 worst-case time to enter the band.
 """
 
-from ..integrators import rk4
 from .engine import EnsembleSimulationError, StackedSystem
 from .response import EnsembleResponse
 from .simulate import simulate
@@ -18,7 +17,6 @@ __all__ = [
     "EnsembleSimulationError",
     "StackedSystem",
     "VerificationReport",
-    "rk4",
     "simulate",
     "verify",
 ]

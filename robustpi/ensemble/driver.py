@@ -9,7 +9,7 @@ on an executor. Methods are strategies inside one loop:
   block-diagonal Jacobian and batched linear algebra, LSODA with the
   equivalent band, the explicit Runge-Kutta pairs), with every sample held to
   its own error tolerance;
-* fixed step: classical RK4 or forward Euler (:mod:`robustpi.integrators`),
+* fixed step: classical RK4 or forward Euler (one kernel, :func:`_fixed_run`),
   for discontinuous (sign-based) loops;
 * sampled data: when the system contains discrete-time blocks, the
   continuous part is integrated between sample instants with either of the
