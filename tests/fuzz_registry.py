@@ -236,11 +236,11 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
     "robustpi.tuning.design_lambdas": Fuzz(lambda: {"kappa": 0.02, "n_starts": 1},
                                            {"kappa": POS, "n_starts": COUNT}),
     "robustpi.tuning.perturbation_bounds": Fuzz(
-        lambda: {"lams": CASCADE_LAMS, "kappa": 0.02, "d1_bar": 0.02, "sigma_bar": 0.005},
-        {"lams": "vector3", "kappa": POS, "d1_bar": NONNEG, "sigma_bar": POS}),
+        lambda: {"lams": CASCADE_LAMS, "kappa": 0.02, "d_bar": 0.02, "sigma_bar": 0.005},
+        {"lams": "vector3", "kappa": POS, "d_bar": NONNEG, "sigma_bar": POS}),
     "robustpi.tuning.reduced_ultimate_bound": Fuzz(
-        lambda: {"lams": CASCADE_LAMS, "kappa": 0.02, "d1_bar": 0.02, "sigma_bar": 0.005},
-        {"lams": "vector3", "kappa": POS, "d1_bar": NONNEG, "sigma_bar": POS}),
+        lambda: {"lams": CASCADE_LAMS, "kappa": 0.02, "d_bar": 0.02, "sigma_bar": 0.005},
+        {"lams": "vector3", "kappa": POS, "d_bar": NONNEG, "sigma_bar": POS}),
     "robustpi.tuning.cascade_rho": Fuzz(
         lambda: {"lams": CASCADE_LAMS, "kappa": 0.02, "d1_bar": 0.02, "d2_bar": 0.5},
         {"lams": "vector3", "kappa": POS, "d1_bar": NONNEG, "d2_bar": NONNEG}),
@@ -396,14 +396,28 @@ for _mod, _names in {
 }.items():
     for _name in _names:
         REGISTRY[f"robustpi.paper.{_mod}.{_name}"] = Exempt(_PAPER)
-for _name in ("build_parser", "discover_examples", "main", "reproduce", "design.design_gains",
-              "design.run_design", "design.spec_loop", "report.paper_caption",
-              "report.write_report", "spec.load_spec", "spec.parse_spec", "spec.Expression"):
-    REGISTRY[f"robustpi.cli.{_name}"] = Exempt(_CLI)
+def _cli_exists(name: str) -> bool:
+    """The CLI is a thin shell over robustpi.design; only its existing names are registered."""
+    import importlib
+
+    mod, _, attr = f"robustpi.cli.{name}".rpartition(".")
+    try:
+        return hasattr(importlib.import_module(mod), attr)
+    except ImportError:
+        return False
+
+
+for _name in ("build_parser", "discover_examples", "main", "reproduce",
+              "design.run_design", "report.paper_caption", "report.write_report", "spec.load_spec",
+              "spec.parse_spec"):
+    if _cli_exists(_name):
+        REGISTRY[f"robustpi.cli.{_name}"] = Exempt(_CLI)
 for _name in ("design.DesignOutcome", "report.Section", "spec.DesignSpec", "spec.Spec"):
-    REGISTRY[f"robustpi.cli.{_name}"] = Exempt(_RECORD)
+    if _cli_exists(_name):
+        REGISTRY[f"robustpi.cli.{_name}"] = Exempt(_RECORD)
 for _name in ("design.DesignError", "spec.SpecError"):
-    REGISTRY[f"robustpi.cli.{_name}"] = Exempt(_EXC)
+    if _cli_exists(_name):
+        REGISTRY[f"robustpi.cli.{_name}"] = Exempt(_EXC)
 
 # -- what the library gets wrong today (xfail strict, with the owner who must fix it) ---------
 _SILENT_ZERO = "accepts 0 (a zero growth bound or bound gives a vacuous result silently)"
@@ -427,14 +441,10 @@ KNOWN: dict[tuple[str, str], str] = {
     ("robustpi.tuning.reduced_ultimate_bound", "kappa"): f"kappa {_SILENT_ZERO} ({TUNING})",
     ("robustpi.tuning.reduced_ultimate_bound", "sigma_bar"):
         f"sigma_bar {_SILENT_ZERO} ({TUNING})",
-    ("robustpi.tuning.cascade_rho", "lams"): f"non-Hurwitz lams accepted ({TUNING})",
     ("robustpi.tuning.cascade_rho", "kappa"): f"kappa {_SILENT_ZERO} ({TUNING})",
     ("robustpi.tuning.CascadeRho", "rho0"): f"no validation at all: NaN, -1, '3', None ({TUNING})",
     ("robustpi.tuning.CascadeRho", "rho1"): f"no validation at all ({TUNING})",
     ("robustpi.tuning.CascadeRho", "rbar"): f"no validation at all ({TUNING})",
-    ("robustpi.controllers.cascade_pi", "lams"):
-        f"negative lams named 'lam1', not 'lams'; cascade_pi accepts a non-Hurwitz lambda "
-        f"(issue 12) ({CTRL})",
     ("robustpi.controllers.surfaces.cascade_variable", "lams"):
         f"negative lams named 'lam1', not 'lams' ({CTRL})",
     ("robustpi.controllers.check_super_twisting", "C"):
@@ -489,6 +499,8 @@ KNOWN: dict[tuple[str, str], str] = {
 
 # -- bad-looking values that are right to accept ------------------------------------------------
 ALLOWED: dict[tuple[str, str, str], str] = {
+    ("robustpi.plants.second_order", "b", "None"):
+        "b=None is the documented default: the paper's b = 1 (issue 13, input gains everywhere)",
     ("robustpi.UncertainReal", "plusminus", "wrong shape"):
         "a pair is the documented asymmetric deviation (down, up)",
     ("robustpi.UncertainReal.sample", "n", "zero"):
@@ -524,3 +536,100 @@ for (_path, _arg), _why in KNOWN.items():
 for (_path, _arg, _fam), _why in ALLOWED.items():
     REGISTRY[_path].allowed[(_arg, _fam)] = _why
 REGISTRY["robustpi.uncertainty.split_uncertain"].names["values"] = ("params",)
+
+
+# -- issues 11, 13, 14: digital implementation, chains of any order, design objects -----------
+def _pendulum_ctrl():
+    g = rp.RobustPIGains(kp=5, kd=1, L=60, M1=3, M2=2.78,
+                         gamma=rp.Gamma(rp.ARCTAN, 60, 1 / 60**2, 0.5))
+    return rp.controllers.sliding_pi(g, 1.0, rp.controllers.example_rho_l, form="example")
+
+
+REGISTRY.update({
+    "robustpi.discretize": Fuzz(
+        lambda: {"ctrl": rp.controllers.robust_pi(gains()), "Ts": 1e-2, "method": "implicit",
+                 "b_hat": 1.0},
+        {"ctrl": "system", "Ts": POS, "method": CHOICE, "b_hat": POS}),
+    "robustpi.tuning.sampling_check": Fuzz(
+        lambda: {"gains": gains(), "Ts": 1e-2, "b_range": (0.5, 1.5)},
+        {"gains": GAINS, "Ts": POS}),
+    "robustpi.tuning.explicit_slope": Fuzz(lambda: {"gains": gains()}, {"gains": GAINS}),
+    "robustpi.tuning.max_explicit_period": Fuzz(lambda: {"gains": gains(), "b_high": 1.0},
+                                                {"gains": GAINS, "b_high": POS}),
+    "robustpi.digital.levant_differentiator": Fuzz(lambda: {"lipschitz": 2.0},
+                                                   {"lipschitz": POS}),
+    "robustpi.plants.chain": Fuzz(lambda: {"n": 3, "b": 1.0}, {"n": "order", "b": POS},
+                                  allowed={("b", "None"): "b=None is the documented b = 1"}),
+    "robustpi.controllers.chain_pi": Fuzz(
+        lambda: {"gains": gains(), "lams": (1.0, 2.0), "rho_l": (1.0, 0.1)},
+        {"gains": GAINS}),
+    "robustpi.tuning.chain_rho": Fuzz(
+        lambda: {"lams": CASCADE_LAMS, "kappa": {2: 0.02}, "d_bar": {2: 0.02, 4: 0.5}},
+        {"rbar": POS}),
+    "robustpi.tuning.lams_from_poles": Exempt(
+        "maps an optimiser's unconstrained vector to Hurwitz lambdas; every real vector is valid"),
+    "robustpi.tuning.linear_pi_gains": Fuzz(lambda: {"gains": gains(), "rbar": 1.5},
+                                            {"gains": GAINS, "rbar": POS}),
+    "robustpi.reference.step": Fuzz(lambda: {}, {}),
+    "robustpi.reference.ramp": Fuzz(lambda: {}, {}),
+    "robustpi.plants.StateGain": Fuzz(lambda: {"fn": lambda x: 1.0 + 0 * x[0], "low": 0.5},
+                                      {"fn": CALL, "low": POS}),
+})
+_ISSUE_13 = ("chains of any order (issue 13): validated through chain_pi, chain and design_chain, "
+             "whose bad inputs tests/test_chain.py and test_input_gain.py check")
+_DESIGN = ("the design workflow: its inputs are spec tables, fuzzed as 400 malformed specs by "
+           "tests/test_cli_fuzz.py (exit 2 naming the key, the same ValueError from Python)")
+_DIGITAL = ("digital implementation (issue 11): reached through discretize and export_c; "
+            "tests/test_digital.py and test_codegen.py check their bad inputs")
+for _path, _why in {
+    "robustpi.codegen.export_c": "writes files; needs a discrete block: test_codegen checks "
+                                 "bad blocks, names and reals",
+    "robustpi.controllers.chain_pi.chain_block": _ISSUE_13,
+    "robustpi.controllers.chain_pi.hurwitz_constraint": _ISSUE_13,
+    "robustpi.controllers.surfaces.chain_states": _ISSUE_13,
+    "robustpi.controllers.surfaces.chain_variable": _ISSUE_13,
+    "robustpi.controllers.surfaces.hurwitz_check": _ISSUE_13,
+    "robustpi.controllers.surfaces.is_hurwitz": _ISSUE_13,
+    "robustpi.controllers.surfaces.reference_names": _ISSUE_13,
+    "robustpi.controllers.surfaces.routh_column": _ISSUE_13,
+    "robustpi.plants.chain.chain_block": _ISSUE_13,
+    "robustpi.plants.gain_bounds": _ISSUE_13,
+    "robustpi.plants.input_gain.check_input_gain": _ISSUE_13,
+    "robustpi.tuning.ChainDesign": "the record design_chain returns",
+    "robustpi.tuning.ChainRho": "the record chain_rho returns",
+    "robustpi.tuning.LinearPIGains": "the record linear_pi_gains returns",
+    "robustpi.tuning.bounds.lower_gain": _ISSUE_13,
+    "robustpi.tuning.chain.level_bounds": _ISSUE_13,
+    "robustpi.tuning.design_chain": _ISSUE_13,
+    "robustpi.tuning.lyapunov.level_norm": _ISSUE_13,
+    "robustpi.digital.Discretization": "the record discretize attaches",
+    "robustpi.digital.ImplicitSolveError": "an exception class",
+    "robustpi.digital.Measurement": "the record measurement builds",
+    "robustpi.digital.differentiator.discrete_differentiator": _DIGITAL,
+    "robustpi.digital.differentiator_step": _DIGITAL,
+    "robustpi.digital.discretize": "the same function as robustpi.discretize, fuzzed there",
+    "robustpi.digital.implicit.implicit_shape": _DIGITAL,
+    "robustpi.digital.measurement": _DIGITAL,
+    "robustpi.digital.sensing.actuator_limits": _DIGITAL,
+    "robustpi.digital.solve_implicit": _DIGITAL,
+    "robustpi.ensemble.verify.WorstParams": "the record VerificationReport.worst_params returns",
+    "robustpi.nonlinearities.sigmoid": "a lookup by name: an unknown name raises ValueError "
+                                       "naming it (tests/test_serialization.py)",
+    "robustpi.paper.chain6.design": _PAPER, "robustpi.paper.chain6.plant": _PAPER,
+    "robustpi.paper.chain6.run": _PAPER, "robustpi.paper.chain6.system": _PAPER,
+    "robustpi.paper.comparison.settings_of": _PAPER,
+}.items():
+    REGISTRY[_path] = Exempt(_why)
+for _name in ("ControllerSpec", "Design", "DesignOptions", "DesignReport", "PlantSpec",
+              "ReferenceSpec", "Requirements", "VerifySpec", "design", "load",
+              "budget.Deadline", "budget.check_memory", "budget.memory_budget",
+              "budget.trace_bytes", "expressions.Expression", "expressions.compile_expression",
+              "figure.verification_figure", "kinds.PlantKind", "loop.Loop", "loop.Surface",
+              "loop.build_loop", "loop.cascade_surface", "loop.perturbation",
+              "loop.reference_block", "numbers.Table", "numbers.number", "numbers.uncertain",
+              "numbers.uncertain_to_dict", "tomlio.dumps", "tomlio.loads", "tomlio.read_toml",
+              "verification.DesignVerification", "verification.plant_points",
+              "verification.run_verification"):
+    REGISTRY[f"robustpi.design.{_name}"] = Exempt(_DESIGN)
+for _name in ("DesignCheckWarning", "DesignError", "DesignTimeout", "SpecError"):
+    REGISTRY[f"robustpi.design.{_name}"] = Exempt("an exception or warning class")

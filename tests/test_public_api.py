@@ -49,6 +49,8 @@ PENDING_HIDING: dict[str, str] = {
     "robustpi.plants.first_order": "the factory hides plants/first_order.py",
     "robustpi.plants.second_order": "the factory hides plants/second_order.py",
     "robustpi.plants.cascade4": "the factory hides plants/cascade4.py",
+    "robustpi.plants.chain": "the factory hides plants/chain.py",
+    "robustpi.controllers.chain_pi": "the factory hides controllers/chain_pi.py",
     "robustpi.ensemble.simulate": "the function hides ensemble/simulate.py",
     "robustpi.ensemble.verify": "the function hides ensemble/verify.py",
 }

@@ -74,9 +74,16 @@ def _levels(name: str, value: Any, n: int) -> dict[int, Any]:
     return out
 
 
+MAX_ORDER = 64
+"""Largest chain order a block is built for (a larger n is a typo, and would take minutes)."""
+
+
 def _order(n: Any) -> int:
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"parameter 'n' must be an integer >= 1 (the chain's order), got {n!r}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= MAX_ORDER:
+        raise ValueError(
+            f"parameter 'n' must be an integer from 1 to {MAX_ORDER} (the chain's order), "
+            f"got {n!r}"
+        )
     return int(n)
 
 
@@ -129,6 +136,10 @@ def chain_block(
     f, d, g = dict(f or {}), dict(d or {}), dict(g or {})
     states = (["y"] if n == 1 else [f"x{i}" for i in range(1, n + 1)]) if states is None \
         else list(states)
+    if values is not None and not isinstance(values, Mapping):
+        raise ValueError(
+            f"parameter 'params' must be a mapping of parameter names to values, got {values!r}"
+        )
     extra = dict(values or {})
     state_gain: StateGain | None = None
     if gain is not None:
