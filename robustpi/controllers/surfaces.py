@@ -49,12 +49,53 @@ __all__ = [
 SignalFn = Callable[[Mapping[str, Any], Mapping[str, Any]], Any]
 """f(signals, p): block inputs by name (scalars or (N,) arrays), block params."""
 
+#: State (and controller input) names of the fourth-order cascade (30), Sec. 3.2:
+#: ``("x1", "x2", "x3", "x4")``, i.e. ``chain_states(4)``.
 CASCADE_STATES = ("x1", "x2", "x3", "x4")
 
 
 @dataclass(frozen=True)
 class Surface:
-    """A controlled variable: inputs, s(signals, p), feedforward, params."""
+    """A controlled variable: inputs, s(signals, p), feedforward, params.
+
+    The scalar s that a controller of :mod:`robustpi.controllers` acts on: y
+    or y - r for plant (1) (:func:`output_error`), sigma of (24) for plant
+    (21) (:func:`sliding_variable`), sigma of Sec. 3.2 for plant (30)
+    (:func:`cascade_variable`) or of any chain (:func:`chain_variable`).
+    Usually built by those functions rather than directly.
+
+    Parameters
+    ----------
+    inputs : tuple of str
+        Names of the controller block's inputs, in order (e.g. ``("y",)`` or
+        ``("x1", "x2", "r", "dr", "ddr")``).
+    value : callable ``value(signals, p)``
+        The controlled variable s. ``signals`` maps each input name to a scalar
+        or an (N,) array, ``p`` holds the block's params without namespace;
+        it must broadcast over the sample axis.
+    feedforward : callable ``feedforward(signals, p)`` or None, default None
+        Known term added to the control u (a reference derivative, -K_lam e of
+        NOTES.md item 6); None adds nothing.
+    params : dict of str to float, default {}
+        Params the surface needs (``lam`` or ``lam1..lam{n-1}``), unprefixed;
+        the controller block stores them as ``"<name>.<key>"``.
+
+    Raises
+    ------
+    TypeError
+        If ``inputs`` or ``value`` is missing or an unknown field is given (the
+        dataclass constructor checks nothing else: the factories above
+        validate their arguments).
+    dataclasses.FrozenInstanceError
+        On assignment to a field of an existing Surface (it is frozen).
+
+    Examples
+    --------
+    >>> from robustpi.controllers.surfaces import Surface
+    >>> s = Surface(("y", "r"), lambda sig, p: sig["y"] - sig["r"])
+    >>> s.inputs, s.value({"y": 1.5, "r": 1.0}, s.params), s.feedforward
+    (('y', 'r'), 0.5, None)
+    """
 
     inputs: tuple[str, ...]
     value: SignalFn
@@ -63,7 +104,38 @@ class Surface:
 
 
 def output_error(reference: bool = False) -> Surface:
-    """s = y, or s = y - r with dr fed forward (plant (1), controller (13))."""
+    """s = y, or s = y - r with dr fed forward (plant (1), controller (13)).
+
+    Regulation uses s = y directly. Tracking a reference r(t) uses
+    s = y - r and feeds dr forward, so that ds/dt = u_PI + rho obeys (1)
+    again (NOTES.md item 5).
+
+    Parameters
+    ----------
+    reference : bool, default False
+        Track a reference: inputs ``y``, ``r``, ``dr`` instead of ``y`` alone.
+
+    Returns
+    -------
+    Surface
+        Inputs ``("y",)`` or ``("y", "r", "dr")``, s, feedforward None or dr,
+        no params.
+
+    Raises
+    ------
+    KeyError
+        Not when building: the returned ``value`` and ``feedforward`` raise it
+        when called with signals lacking ``y`` (or ``r``, ``dr``). This function
+        validates nothing itself (``reference`` is only tested for truth).
+
+    Examples
+    --------
+    >>> from robustpi.controllers.surfaces import output_error
+    >>> s = output_error(reference=True)
+    >>> sig = {"y": 1.25, "r": 1.0, "dr": 0.5}
+    >>> s.inputs, s.value(sig, s.params), s.feedforward(sig, s.params)
+    (('y', 'r', 'dr'), 0.25, 0.5)
+    """
     if reference:
         return Surface(
             ("y", "r", "dr"), lambda sig, p: sig["y"] - sig["r"], lambda sig, p: sig["dr"]
@@ -72,7 +144,37 @@ def output_error(reference: bool = False) -> Surface:
 
 
 def tracking_errors(sig: Mapping[str, Any], reference: bool) -> tuple[Any, Any]:
-    """(e1, e2) = (x1 - r, x2 - dr) when tracking, else (x1, x2)."""
+    """(e1, e2) = (x1 - r, x2 - dr) when tracking, else (x1, x2).
+
+    The errors of plant (21) from which sigma = lam*e1 + e2 of (24) and the
+    rho_l of (23) are computed.
+
+    Parameters
+    ----------
+    sig : mapping of str to float or array
+        Block inputs by name: ``x1``, ``x2`` (and ``r``, ``dr`` when tracking),
+        scalars or (N,) arrays.
+    reference : bool
+        Whether the block tracks a reference r(t).
+
+    Returns
+    -------
+    (e1, e2) : tuple
+        The position and velocity errors, of the inputs' shape.
+
+    Raises
+    ------
+    KeyError
+        If ``sig`` lacks ``x1`` or ``x2`` (or ``r``, ``dr`` when tracking).
+
+    Examples
+    --------
+    >>> from robustpi.controllers.surfaces import tracking_errors
+    >>> tracking_errors({"x1": 1.0, "x2": 2.0, "r": 0.5, "dr": 1.5}, True)
+    (0.5, 0.5)
+    >>> tracking_errors({"x1": 1.0, "x2": 2.0}, False)
+    (1.0, 2.0)
+    """
     if reference:
         return sig["x1"] - sig["r"], sig["x2"] - sig["dr"]
     return sig["x1"], sig["x2"]
@@ -83,8 +185,28 @@ def reference_names(n: int) -> tuple[str, ...]:
 
     :func:`robustpi.reference.reference` outputs the first three.
 
+    Parameters
+    ----------
+    n : int
+        Highest derivative order; ``n + 1`` names are returned (none when
+        ``n < 0``). The chain controller of order n tracks with
+        ``reference_names(n)`` and feeds the last one, r^(n), forward.
+
+    Returns
+    -------
+    tuple of str
+        ``("r", "dr", "ddr", "d3r", ..., "d{n}r")``, truncated to ``n + 1``.
+
+    Raises
+    ------
+    ValueError
+        If ``n`` is a string that :class:`int` cannot parse.
+    TypeError
+        If ``n`` is not a number or a string (e.g. None).
+
     Examples
     --------
+    >>> from robustpi.controllers.surfaces import reference_names
     >>> reference_names(3)
     ('r', 'dr', 'ddr', 'd3r')
     """
@@ -95,8 +217,31 @@ def reference_names(n: int) -> tuple[str, ...]:
 def chain_states(n: int) -> tuple[str, ...]:
     """State (and input) names ``x1..xn`` of the chain of integrators of order n >= 2.
 
+    The names of :func:`robustpi.plants.chain`'s states and of the chain
+    controllers' inputs; :data:`CASCADE_STATES` is ``chain_states(4)``.
+
+    Parameters
+    ----------
+    n : int
+        Order of the chain. It is converted with :class:`int` and not
+        range-checked here (n < 1 gives an empty tuple); the plant and
+        controller factories check it.
+
+    Returns
+    -------
+    tuple of str
+        ``("x1", ..., "x{n}")``.
+
+    Raises
+    ------
+    ValueError
+        If ``n`` is a string that :class:`int` cannot parse.
+    TypeError
+        If ``n`` is not a number or a string (e.g. None).
+
     Examples
     --------
+    >>> from robustpi.controllers.surfaces import chain_states
     >>> chain_states(3)
     ('x1', 'x2', 'x3')
     """
@@ -113,8 +258,29 @@ def routh_column(lams: Any) -> np.ndarray:
     needed). This is the characteristic polynomial of the companion matrix
     A_lam of (34) (:func:`robustpi.tuning.companion`).
 
+    Parameters
+    ----------
+    lams : array_like, shape (m,) or (m, N)
+        The coefficients lam_1, ..., lam_m (lam_1 the constant term), with an
+        optional trailing sample axis. Not checked for finiteness: NaN or inf
+        propagate into the column (:func:`is_hurwitz` handles them).
+
+    Returns
+    -------
+    numpy.ndarray, shape (m + 1,) or (m + 1, N)
+        The first column of the Routh array, row 0 (the leading 1) first.
+        Where a pivot is zero the following rows are not meaningful; the
+        polynomial is then not Hurwitz anyway.
+
+    Raises
+    ------
+    ValueError
+        If ``lams`` is not 1-d or 2-d or has no coefficient (naming
+        ``lams`` and the shape), or cannot be converted to floats.
+
     Examples
     --------
+    >>> from robustpi.controllers.surfaces import routh_column
     >>> routh_column([1.0, 3.0, 3.0])          # (s + 1)^3: 1, 3, 8/3, 1
     array([1.        , 3.        , 2.66666667, 1.        ])
     """
@@ -140,9 +306,29 @@ def is_hurwitz(lams: Any) -> Any:
     """Whether A_lam of (34) is Hurwitz; a bool, or a bool array over (N,) samples.
 
     ``lams`` has shape (m,) or (m, N); non-finite values count as not Hurwitz.
+    The test is Routh-Hurwitz on :func:`routh_column`: every entry > 0.
+
+    Parameters
+    ----------
+    lams : array_like, shape (m,) or (m, N)
+        lam_1, ..., lam_m of s^m + lam_m s^(m-1) + ... + lam_1 (for the cascade
+        (30), m = 3: (lam1, lam2, lam3)), with an optional sample axis.
+
+    Returns
+    -------
+    bool or numpy.ndarray of bool, shape (N,)
+        True where the polynomial is Hurwitz (A_lam of (34) stable).
+
+    Raises
+    ------
+    ValueError
+        If ``lams`` is not 1-d or 2-d, is empty, or cannot be converted to
+        floats (from :func:`routh_column`). Unstable or non-finite
+        coefficients do not raise: they give False.
 
     Examples
     --------
+    >>> from robustpi.controllers.surfaces import is_hurwitz
     >>> bool(is_hurwitz([1.0, 3.0, 3.0])), bool(is_hurwitz([2.5, 1.0, 2.0]))
     (True, False)
     """
@@ -160,15 +346,31 @@ def hurwitz_check(lams: Any, name: str = "lams") -> np.ndarray:
     of the first column of its Routh array is positive (:func:`routh_column`).
     For m = 3 that is lam1, lam2, lam3 > 0 and lam3*lam2 > lam1.
 
+    Parameters
+    ----------
+    lams : array_like, shape (m,)
+        lam_1, ..., lam_m (for the cascade (30), (lam1, lam2, lam3)).
+    name : str, default "lams"
+        Parameter name used in the error messages.
+
+    Returns
+    -------
+    numpy.ndarray, shape (m,)
+        ``lams`` as a float array, when A_lam of (34) is Hurwitz.
+
     Raises
     ------
     ValueError
-        Naming ``name`` and the first Routh-Hurwitz condition that fails and
-        by how much: lam_i > 0 first (necessary), then lam3*lam2 > lam1 for
-        m = 3, or the Routh-array row for other orders.
+        If ``lams`` holds NaN, inf or non-numbers, or is not a nonempty 1-d
+        array; otherwise naming ``name`` and the first Routh-Hurwitz condition
+        that fails and by how much: lam_i > 0 first (necessary), then
+        lam3*lam2 > lam1 for m = 3, or the Routh-array row for other orders.
 
     Examples
     --------
+    >>> from robustpi.controllers.surfaces import hurwitz_check
+    >>> hurwitz_check([0.84, 1.91, 1.61])
+    array([0.84, 1.91, 1.61])
     >>> hurwitz_check([2.5, 1.0, 2.0])
     Traceback (most recent call last):
     ...
@@ -308,6 +510,33 @@ def sliding_variable(lam: float, reference: bool = False) -> Surface:
 
     The n = 2 case of :func:`chain_variable`, without the cancellation of
     K_lam e = lam*e2 (which rho_l of (23) dominates instead).
+
+    Parameters
+    ----------
+    lam : float
+        Slope lam > 0 of (24); stored as the param ``"lam"``.
+    reference : bool, default False
+        Track x_r(t): inputs ``x1``, ``x2``, ``r``, ``dr``, ``ddr``, errors
+        e = (x1 - r, x2 - dr) and ddr fed forward (NOTES.md item 2).
+
+    Returns
+    -------
+    Surface
+        Inputs ``x1``, ``x2`` (then ``r``, ``dr``, ``ddr``), sigma, the
+        feedforward (None in regulation, ddr when tracking), params
+        ``{"lam": lam}``.
+
+    Raises
+    ------
+    ValueError
+        If ``lam`` is not a finite real number > 0 (naming ``lam``).
+
+    Examples
+    --------
+    >>> from robustpi.controllers.surfaces import sliding_variable
+    >>> s = sliding_variable(2.0)
+    >>> s.inputs, s.value({"x1": 1.0, "x2": -0.5}, s.params), s.feedforward
+    (('x1', 'x2'), 1.5, None)
     """
     lam = positive("lam", lam)
     return chain_variable([lam], cancel=False, reference=reference, keys=("lam",))
@@ -320,11 +549,67 @@ def cascade_variable(lams: Any, cancel: bool = True) -> Surface:
     feedforward is -K_lam*x, K_lam*x = lam1*x2 + lam2*x3 + lam3*x4, which
     (32) needs to reduce to (31) (NOTES.md item 6). lam_i > 0 is necessary
     for A_lam of (34) to be Hurwitz.
+
+    Parameters
+    ----------
+    lams : array_like, shape (3,)
+        (lam1, lam2, lam3), each > 0; stored as params ``"lam1"`` to
+        ``"lam3"``. The full Hurwitz test (also lam3*lam2 > lam1) is
+        :func:`hurwitz_check`, applied by :func:`robustpi.controllers.cascade_pi`.
+    cancel : bool, default True
+        Feed -K_lam*x forward (the reduction (31)); False leaves K_lam*x in
+        dsigma/dt, as printed (32) does.
+
+    Returns
+    -------
+    Surface
+        Inputs ``x1``..``x4``, sigma, the feedforward (-K_lam*x or None) and
+        params ``lam1``, ``lam2``, ``lam3``.
+
+    Raises
+    ------
+    ValueError
+        If ``lams`` is not three finite real numbers, or a lam_i is not > 0
+        (naming the parameter).
+
+    Examples
+    --------
+    >>> from robustpi.controllers.surfaces import cascade_variable
+    >>> s = cascade_variable([1.0, 2.0, 3.0])
+    >>> x = {"x1": 1.0, "x2": 1.0, "x3": 1.0, "x4": 1.0}
+    >>> s.value(x, s.params), s.feedforward(x, s.params)   # sigma, -K_lam*x
+    (7.0, -6.0)
     """
     lam = check_shape("lams", real_array("lams", lams), (3,))
     return chain_variable(lam, cancel=cancel)
 
 
 def state_norm(sig: Mapping[str, Any], names: tuple[str, ...]) -> Any:
-    """Euclidean norm of the named inputs, broadcasting over samples."""
+    """Euclidean norm of the named inputs, broadcasting over samples.
+
+    The ||x|| in rho_l of (23) (k_a*||x||) and of (31)-(32) (rho1*||x||).
+
+    Parameters
+    ----------
+    sig : mapping of str to float or array
+        Block inputs by name, scalars or (N,) arrays.
+    names : tuple of str
+        The inputs whose norm is taken, e.g. :data:`CASCADE_STATES`.
+
+    Returns
+    -------
+    numpy.ndarray
+        sqrt(sum of squares), a 0-d array or shape (N,).
+
+    Raises
+    ------
+    KeyError
+        If a name is not in ``sig``.
+
+    Examples
+    --------
+    >>> from robustpi.controllers.surfaces import state_norm
+    >>> float(state_norm({"x1": 3.0, "x2": 4.0}, ("x1", "x2")))
+    5.0
+    """
     return np.sqrt(sum(np.asarray(sig[n]) ** 2 for n in names))
