@@ -157,6 +157,15 @@ def sign_smc(
     control.NonlinearIOSystem
         Stateless; output ``u``; ``sys.discontinuous`` is True.
 
+    Raises
+    ------
+    ValueError
+        If ``k`` is not a finite real number > 0 (bools and strings included); ``variable`` is not one of :data:`VARIABLES`; ``lam`` is
+        missing for ``"sigma"``, ``"cascade"`` or ``"chain"``, given with
+        ``"y"``, or not valid slopes (finite, > 0; three for ``"cascade"``);
+        ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not
+        callable; or ``name`` is not a nonempty string.
+
     Examples
     --------
     >>> import robustpi as rp
@@ -202,6 +211,24 @@ def boundary_layer_smc(
     -------
     control.NonlinearIOSystem
         Stateless, continuous (``sys.discontinuous`` is False).
+
+    Raises
+    ------
+    ValueError
+        If ``k`` or ``phi`` is not a finite real number > 0; ``variable`` is not one of :data:`VARIABLES`; ``lam`` is
+        missing for ``"sigma"``, ``"cascade"`` or ``"chain"``, given with
+        ``"y"``, or not valid slopes (finite, > 0; three for ``"cascade"``);
+        ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not
+        callable; or ``name`` is not a nonempty string.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> c = rp.controllers.boundary_layer_smc(2.0, 0.1)
+    >>> c.params, c.discontinuous
+    ({'ctrl.k': 2.0, 'ctrl.phi': 0.1}, False)
+    >>> float(c.output(0.0, [], [0.05])[0])         # inside the layer: -(k/phi)*s
+    -1.0
     """
     surface = _variable(variable, reference, lam)
     values = {"k": positive("k", k), "phi": positive("phi", phi)}
@@ -245,6 +272,23 @@ def super_twisting(
     -------
     control.NonlinearIOSystem
         State ``v``, output ``u``; ``sys.discontinuous`` is True.
+
+    Raises
+    ------
+    ValueError
+        If ``k1`` or ``k2`` is not a finite real number > 0; ``variable`` is not one of :data:`VARIABLES`; ``lam`` is
+        missing for ``"sigma"``, ``"cascade"`` or ``"chain"``, given with
+        ``"y"``, or not valid slopes (finite, > 0; three for ``"cascade"``);
+        ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not
+        callable; or ``name`` is not a nonempty string.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> k1, k2 = rp.controllers.super_twisting_gains(1.0)
+    >>> c = rp.controllers.super_twisting(k1, k2, variable="sigma", lam=2.0)
+    >>> c.input_labels, c.state_labels, c.discontinuous
+    (['x1', 'x2'], ['v'], True)
     """
     surface = _variable(variable, reference, lam)
     values = {"k1": positive("k1", k1), "k2": positive("k2", k2)}
@@ -280,14 +324,31 @@ def twisting(
         Gains, r1 > r2 > 0 (``"<name>.r1"``, ``"<name>.r2"``).
     reference : bool, default False
         Inputs ``x1``, ``x2`` (and ``r``, ``dr``, ``ddr``, ddr fed forward).
-    gain : callable, optional
-        Multiplier of the law.
+    gain : callable ``gain(signals, p)``, optional
+        State-dependent multiplier of the law.
     name : str, default "ctrl"
+        Block name and params namespace.
 
     Returns
     -------
     control.NonlinearIOSystem
         Stateless; ``sys.discontinuous`` is True.
+
+    Raises
+    ------
+    ValueError
+        If ``r1`` or ``r2`` is not a finite real number > 0, ``r1 <= r2``,
+        ``gain`` is not callable or ``name`` is not a nonempty string.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> r1, r2 = rp.controllers.twisting_gains(1.0)
+    >>> c = rp.controllers.twisting(r1, r2)
+    >>> c.input_labels, c.output_labels, c.discontinuous
+    (['x1', 'x2'], ['u'], True)
+    >>> float(c.output(0.0, [], [0.5, -0.5])[0])      # -r1*sign(e1) - r2*sign(e2)
+    -1.2
     """
     r1 = positive("r1", r1)
     r2 = positive("r2", r2)
@@ -338,6 +399,22 @@ def linear_pi(
     -------
     control.NonlinearIOSystem
         State ``z``, output ``u``; ``sys.discontinuous`` is False.
+
+    Raises
+    ------
+    ValueError
+        If ``kp`` or ``ki`` is not a finite real number > 0; ``variable`` is not one of :data:`VARIABLES`; ``lam`` is
+        missing for ``"sigma"``, ``"cascade"`` or ``"chain"``, given with
+        ``"y"``, or not valid slopes (finite, > 0; three for ``"cascade"``);
+        ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not
+        callable; or ``name`` is not a nonempty string.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> c = rp.controllers.linear_pi(3.0, 1.0, variable="sigma", lam=2.0)
+    >>> c.input_labels, c.state_labels, c.params
+    (['x1', 'x2'], ['z'], {'ctrl.kp': 3.0, 'ctrl.ki': 1.0, 'ctrl.lam': 2.0})
     """
     surface = _variable(variable, reference, lam)
     values = {"kp": positive("kp", kp), "ki": positive("ki", ki)}
@@ -387,13 +464,30 @@ def check_super_twisting(k1: float, k2: float, C: float) -> Report:
     Parameters
     ----------
     k1, k2 : float
-        The gains.
+        The gains of :func:`super_twisting`, > 0.
     C : float
-        Bound on |drho/dt| (C = 0 allowed: then any k1, k2 > 0 converge).
+        Bound on |drho/dt|, >= 0 (C = 0 allowed: then any k1, k2 > 0 converge).
 
     Returns
     -------
     Report
+        The checks ``k2 > C`` and, when that holds, ``k1^2 >= 4C(k2 + C)/(k2 - C)``
+        with their margins; truthy when all hold.
+
+    Raises
+    ------
+    ValueError
+        If ``k1`` or ``k2`` is not a finite real number > 0, or ``C`` is not
+        finite or is < 0 (each named). Failing conditions do not raise: they
+        are reported (``Report.raise_if_failed`` raises on them).
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> rp.controllers.check_super_twisting(4.0, 2.0, 1.0).ok
+    True
+    >>> rp.controllers.check_super_twisting(1.5, 1.1, 1.0).ok   # the empirical choice
+    False
     """
     k1 = positive("k1", k1)
     k2 = positive("k2", k2)
@@ -431,10 +525,18 @@ def super_twisting_gains(
 
     Returns
     -------
-    (k1, k2)
+    (k1, k2) : tuple of float
+        Gains for :func:`super_twisting` that pass :func:`check_super_twisting`.
+
+    Raises
+    ------
+    ValueError
+        If ``C``, ``k2_ratio`` or ``margin`` is not a finite real number > 0,
+        ``k2_ratio <= 1`` or ``margin < 1`` (each named).
 
     Examples
     --------
+    >>> from robustpi.controllers import super_twisting_gains
     >>> k1, k2 = super_twisting_gains(1.0)
     >>> round(k1, 4), k2
     (3.8105, 2.0)
@@ -462,9 +564,35 @@ def check_twisting(r1: float, r2: float, C: float, Km: float = 1.0, KM: float = 
         (r1 - r2)*Km > C,
         (r1 + r2)*Km - C > (r1 - r2)*KM + C.
 
+    Parameters
+    ----------
+    r1, r2 : float
+        The gains of :func:`twisting`, > 0.
+    C : float
+        Bound on |phi|, >= 0.
+    Km, KM : float, default 1
+        Bounds 0 < Km <= g <= KM of the input gain (for plant (21), b_low and
+        b_high of (22)).
+
     Returns
     -------
     Report
+        The three checks with their margins; truthy when all hold.
+
+    Raises
+    ------
+    ValueError
+        If ``r1``, ``r2``, ``Km`` or ``KM`` is not a finite real number > 0,
+        ``KM < Km``, or ``C`` is not finite or is < 0 (each named). Failing
+        conditions are reported, not raised.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> rp.controllers.check_twisting(2.4, 1.2, 1.0).ok
+    True
+    >>> [c.name for c in rp.controllers.check_twisting(2.0, 1.5, 1.0).failed]
+    ['(r1 - r2)*Km > C']
     """
     r1 = positive("r1", r1)
     r2 = positive("r2", r2)
@@ -493,9 +621,32 @@ def twisting_gains(
 
     r1 - r2 = margin*C/Km and r2 = margin*(2C + (r1 - r2)*(KM - Km))/(2*Km).
 
+    Parameters
+    ----------
+    C : float
+        Bound on |phi| of d2s/dt2 = phi + g*u, > 0.
+    Km, KM : float, default 1
+        Bounds 0 < Km <= g <= KM of the input gain.
+    margin : float, default 1.2
+        Factor > 1 by which the conditions of :func:`check_twisting` are met.
+
     Returns
     -------
-    (r1, r2)
+    (r1, r2) : tuple of float
+        Gains for :func:`twisting` with r1 > r2 > 0.
+
+    Raises
+    ------
+    ValueError
+        If ``C``, ``Km``, ``KM`` or ``margin`` is not a finite real number
+        > 0, or ``margin <= 1`` (each named).
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> r1, r2 = rp.controllers.twisting_gains(1.0)
+    >>> round(r1, 12), round(r2, 12), rp.controllers.check_twisting(r1, r2, 1.0).ok
+    (2.4, 1.2, True)
     """
     C = positive("C", C)
     Km = positive("Km", Km)

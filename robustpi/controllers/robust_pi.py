@@ -64,6 +64,13 @@ def robust_pi(
         overridden at simulation time (scalars, or (N,) arrays in an
         ensemble). The sigmoid alpha is structural and cannot be overridden.
 
+    Raises
+    ------
+    ValueError
+        If ``gains`` is not a :class:`~robustpi.RobustPIGains`, ``rho_u`` is
+        given but not callable, rho_u(0) is not finite and > 0 (18), or
+        ``name`` is not a nonempty string.
+
     Examples
     --------
     >>> import robustpi as rp

@@ -23,7 +23,41 @@ RhoL = Callable[[Any, Any, Mapping[str, Any]], Any]
 
 
 def example_rho_l(e1: Any, e2: Any, p: Mapping[str, Any]) -> Any:
-    """rho_l(e1) = 1 + |e2| of the numerical example (Sec. 3.3), as printed."""
+    """rho_l(e1, e2) = 1 + |e2| of the numerical example (Sec. 3.3), as printed.
+
+    The gain the paper's Example 2 (pendulum on a DC motor) uses in place of
+    (23)'s rho_l = k_b + lam*|x2| + k_a*||x|| (NOTES.md item 2); pass it as
+    ``rho_l`` to :func:`sliding_pi` with ``form="example"``.
+
+    Parameters
+    ----------
+    e1 : float or array_like
+        Position error x1 - x_r (unused; part of the ``rho_l(e1, e2, p)``
+        signature).
+    e2 : float or array_like
+        Velocity error x2 - dx_r/dt, a scalar or an (N,) array.
+    p : mapping
+        The block's params without namespace (unused).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        1 + |e2|, of the shape of ``e2``; always >= 1.
+
+    Raises
+    ------
+    TypeError
+        If ``e2`` is not numeric (from :func:`numpy.abs`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robustpi.controllers import example_rho_l
+    >>> float(example_rho_l(0.3, -0.5, {}))
+    1.5
+    >>> example_rho_l(0.0, np.array([0.0, 2.0]), {})
+    array([1., 3.])
+    """
     return 1.0 + np.abs(e2)
 
 
