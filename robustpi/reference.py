@@ -47,7 +47,27 @@ def reference(
     Returns
     -------
     control.NonlinearIOSystem
-        No inputs, no states, outputs ``r`` (``dr``, ``ddr``).
+        No inputs, no states, outputs ``r`` (``dr``, ``ddr``), as many as
+        ``signals``; the names are :data:`REFERENCE_SIGNALS`, the inputs of
+        the controllers built with ``reference=True``.
+
+    Raises
+    ------
+    ValueError
+        If ``signals`` holds fewer than one or more than three entries, or an
+        entry is not callable.
+    TypeError
+        If ``signals`` is not iterable.
+
+    Examples
+    --------
+    >>> import numpy as np, robustpi as rp
+    >>> ref = rp.reference.reference([lambda t, p: p["a"] * t**2,
+    ...                               lambda t, p: 2 * p["a"] * t], params={"a": 0.5})
+    >>> ref.output_labels, ref.params
+    (['r', 'dr'], {'ref.a': 0.5})
+    >>> [float(v) for v in ref.output(2.0, [], [])]
+    [2.0, 2.0]
     """
     signals = list(signals)
     if not 1 <= len(signals) <= 3 or not all(callable(f) for f in signals):
@@ -88,9 +108,34 @@ def sinusoid(
         The sinusoid; ``omega`` > 0. Stored in params, so they can be
         overridden at simulation time.
     order : {0, 1, 2}, default 1
-        Highest derivative output.
+        Highest derivative output: ``r`` only, ``r`` and ``dr``, or ``r``,
+        ``dr`` and ``ddr`` (``order=2`` for the second-order controllers,
+        which feed ddr forward).
     name : str, default "ref"
-        Block name.
+        Block name and params namespace.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        No inputs, no states, outputs ``r`` (``dr``, ``ddr``); params
+        ``"<name>.amplitude"``, ``"<name>.omega"``, ``"<name>.phase"``,
+        ``"<name>.offset"``.
+
+    Raises
+    ------
+    ValueError
+        If ``amplitude``, ``phase`` or ``offset`` is not a finite real number,
+        ``omega`` is not finite and > 0, or ``order`` is not 0, 1 or 2 (each
+        named).
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> ref = rp.reference.sinusoid(1.0, 0.5, order=2)       # Example 1's sin(t/2)
+    >>> ref.output_labels
+    ['r', 'dr', 'ddr']
+    >>> [round(float(v), 6) for v in ref.output(1.0, [], [])]   # sin, cos/2, -sin/4 at t/2
+    [0.479426, 0.438791, -0.119856]
     """
     order = _order(order)
     values = {

@@ -66,8 +66,11 @@ def cascade_pi(
         stored in params (``"<name>.rho0"``, ``"<name>.rho1"``, overridable);
         a callable ``rho_l(x)`` takes x of shape (4,) or (4, N) and must return
         positive values.
-    form : {"cancel", "printed"}
+    form : {"cancel", "printed"}, default "cancel"
+        Which controller (above): with the K_lam x cancellation (the
+        reduction (31)) or (32) as printed.
     name : str, default "ctrl"
+        Block name and params namespace.
 
     Returns
     -------
@@ -77,8 +80,10 @@ def cascade_pi(
     Raises
     ------
     ValueError
-        If lams is not three Hurwitz slopes (naming the Routh-Hurwitz
-        condition), ``form`` is unknown or rho_l is invalid.
+        If lams is not three finite Hurwitz slopes (naming the Routh-Hurwitz
+        condition, e.g. lam3*lam2 > lam1), ``form`` is unknown, ``gains`` is
+        not a RobustPIGains or rho_l is invalid (rho0 <= 0, rho1 < 0, or a
+        callable with rho_l(0) not > 0).
 
     Examples
     --------

@@ -60,6 +60,12 @@ class StateGain:
         Declared upper bound (only sampled and implicit discretisations use
         it, see the module docstring); default inf.
 
+    Raises
+    ------
+    ValueError
+        If ``fn`` is not callable, ``low`` is not a finite number > 0, or
+        ``high`` is NaN or < ``low`` (messages name the parameter ``b``).
+
     Examples
     --------
     >>> import numpy as np
@@ -143,16 +149,29 @@ def check_input_gain(key: str, value: Any) -> float | UncertainReal | StateGain:
 def gain_bounds(b: Any, name: str = "b") -> tuple[float, float]:
     """(b_low, b_high) of an input gain given as a number, UncertainReal or StateGain.
 
+    The bounds 0 < b_low <= b <= b_high of (21)-(22): b_low enters the
+    design through (26) and k = kd/(b_low*kp); b_high only sampled and
+    implicit discretisations (module docstring).
+
     Parameters
     ----------
     b : float, UncertainReal or StateGain
+        The input gain: a number (b_low = b_high = b), an
+        :class:`~robustpi.uncertainty.UncertainReal` (its range) or a
+        :class:`StateGain` (its declared ``low`` and ``high``).
     name : str, default "b"
         Parameter name for error messages.
+
+    Returns
+    -------
+    (b_low, b_high) : tuple of float
+        The lower and upper bounds of b (b_high may be inf for a StateGain).
 
     Raises
     ------
     ValueError
-        If the lower bound is not > 0 (naming ``name``).
+        If the lower bound is not > 0, or ``b`` is not finite or is neither a
+        number, an UncertainReal nor a StateGain (naming ``name``).
 
     Examples
     --------

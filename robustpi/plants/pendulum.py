@@ -72,6 +72,14 @@ def pendulum_dc_motor(
         plus the disturbance params; ``uncertainty`` holds the uncertain ones
         (by default the paper's box with four corners).
 
+    Raises
+    ------
+    ValueError
+        If ``rho`` is given but not callable; ``params`` contains ``mgl_2j``
+        or ``inv_J`` (given separately); a param value is not finite (or an
+        UncertainReal); ``inv_J`` or its lower limit is not > 0 (b_low > 0 of
+        (21)); or ``name`` is not a nonempty string.
+
     Examples
     --------
     >>> import robustpi as rp
