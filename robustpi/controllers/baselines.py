@@ -160,11 +160,11 @@ def sign_smc(
     Raises
     ------
     ValueError
-        If ``k`` is not a finite real number > 0 (bools and strings included); ``variable`` is not one of :data:`VARIABLES`; ``lam`` is
-        missing for ``"sigma"``, ``"cascade"`` or ``"chain"``, given with
-        ``"y"``, or not valid slopes (finite, > 0; three for ``"cascade"``);
-        ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not
-        callable; or ``name`` is not a nonempty string.
+        If ``k`` is not a finite real number > 0 (bools and strings included); ``variable`` is not
+        one of :data:`VARIABLES`; ``lam`` is missing for ``"sigma"``, ``"cascade"`` or ``"chain"``,
+        given with ``"y"``, or not valid slopes (finite, > 0; three for ``"cascade"``);
+        ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not callable; or ``name``
+        is not a nonempty string.
 
     Examples
     --------
@@ -215,11 +215,11 @@ def boundary_layer_smc(
     Raises
     ------
     ValueError
-        If ``k`` or ``phi`` is not a finite real number > 0; ``variable`` is not one of :data:`VARIABLES`; ``lam`` is
-        missing for ``"sigma"``, ``"cascade"`` or ``"chain"``, given with
-        ``"y"``, or not valid slopes (finite, > 0; three for ``"cascade"``);
-        ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not
-        callable; or ``name`` is not a nonempty string.
+        If ``k`` or ``phi`` is not a finite real number > 0; ``variable`` is not one of
+        :data:`VARIABLES`; ``lam`` is missing for ``"sigma"``, ``"cascade"`` or ``"chain"``, given
+        with ``"y"``, or not valid slopes (finite, > 0; three for ``"cascade"``); ``reference=True``
+        with ``"cascade"`` or ``"chain"``; ``gain`` is not callable; or ``name`` is not a nonempty
+        string.
 
     Examples
     --------
@@ -276,11 +276,11 @@ def super_twisting(
     Raises
     ------
     ValueError
-        If ``k1`` or ``k2`` is not a finite real number > 0; ``variable`` is not one of :data:`VARIABLES`; ``lam`` is
-        missing for ``"sigma"``, ``"cascade"`` or ``"chain"``, given with
-        ``"y"``, or not valid slopes (finite, > 0; three for ``"cascade"``);
-        ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not
-        callable; or ``name`` is not a nonempty string.
+        If ``k1`` or ``k2`` is not a finite real number > 0; ``variable`` is not one of
+        :data:`VARIABLES`; ``lam`` is missing for ``"sigma"``, ``"cascade"`` or ``"chain"``, given
+        with ``"y"``, or not valid slopes (finite, > 0; three for ``"cascade"``); ``reference=True``
+        with ``"cascade"`` or ``"chain"``; ``gain`` is not callable; or ``name`` is not a nonempty
+        string.
 
     Examples
     --------
@@ -403,11 +403,11 @@ def linear_pi(
     Raises
     ------
     ValueError
-        If ``kp`` or ``ki`` is not a finite real number > 0; ``variable`` is not one of :data:`VARIABLES`; ``lam`` is
-        missing for ``"sigma"``, ``"cascade"`` or ``"chain"``, given with
-        ``"y"``, or not valid slopes (finite, > 0; three for ``"cascade"``);
-        ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not
-        callable; or ``name`` is not a nonempty string.
+        If ``kp`` or ``ki`` is not a finite real number > 0; ``variable`` is not one of
+        :data:`VARIABLES`; ``lam`` is missing for ``"sigma"``, ``"cascade"`` or ``"chain"``, given
+        with ``"y"``, or not valid slopes (finite, > 0; three for ``"cascade"``); ``reference=True``
+        with ``"cascade"`` or ``"chain"``; ``gain`` is not callable; or ``name`` is not a nonempty
+        string.
 
     Examples
     --------
