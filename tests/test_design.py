@@ -254,3 +254,23 @@ def test_random_specs_give_the_design_functions_gains(rbar, ratio, kp_factor, al
     d = rd.design(spec)
     assert d.gains == want and d.check().ok
     assert rd.Design.from_dict(d.to_dict()).gains == want
+
+
+def test_first_order_with_uncertain_input_gain_cli_python_and_design_function_agree(tmp_path):
+    """Issue 13: b in [0.8, 1.2], rho = 0.3 sin 3t + 0.2 y, |y| <= 0.005 for every plant."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    spec_path = Path(__file__).parents[1] / "examples" / "specs" / "first_order_input_gain.toml"
+    d = rd.design(spec_path)
+    b = rp.UncertainReal(1.0, range=(0.8, 1.2))
+    direct = rp.tuning.design_first_order(0.5, 0.005, b=b)
+    assert d.gains == direct
+    rep = d.verify(n=60, seed=3, progress=False)
+    assert rep.ok, str(rep)
+    out = subprocess.run([sys.executable, "-m", "robustpi.cli", "design", str(spec_path), "--out",
+                          str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    saved = rd.load(tmp_path / "design.toml")
+    assert saved.gains == direct

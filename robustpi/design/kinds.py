@@ -94,6 +94,7 @@ def _fixed(*names: str) -> Callable[[int | None], tuple[str, ...]]:
 PLANT_KINDS: dict[str, PlantKind] = {
     "first_order": PlantKind(
         "first_order", _fixed("y"), {"rho": "states+t"}, reference_order=1, variable="e",
+        input_gain="optional",
     ),
     "second_order": PlantKind(
         "second_order", _fixed("x1", "x2"), {"rho": "states+t"}, input_gain="required",

@@ -186,7 +186,8 @@ class Design:
         if self._conditions is None:
             spec = self.spec
             delta = spec.design.options().get("delta", tuning.DEFAULT_DELTA)
-            rep = tuning.check_conditions(self.gains, spec.rbar, delta, b_low=spec.plant.b_low)
+            rep = tuning.check_conditions(self.gains, spec.lumped_rbar, delta,
+                                          b_low=spec.plant.b_low)
             if self.surface is not None:
                 lyap = self.surface.lyapunov
                 rep = Report(rep.title + "; Lyapunov inequality (35)",
@@ -518,12 +519,15 @@ def _gains(spec: DesignSpec) -> RobustPIGains:
     if spec.gains is not None:
         gains = RobustPIGains(gamma=spec.design.gamma(), **spec.gains)
         try:
-            tuning.ultimate_bound(gains, spec.rbar)
+            tuning.ultimate_bound(gains, spec.lumped_rbar)
         except ValueError as err:
             raise DesignError(f"the [gains] table cannot meet r_bar = {spec.rbar:g}: {err}"
                               ) from None
         return gains
     try:
+        if spec.kind == "first_order":  # rbar bounds |rho|; b scales it (design_first_order)
+            return tuning.design_first_order(spec.rbar, spec.ybar, **spec.design.options(),
+                                             b=spec.plant.b_low)
         return tuning.design_first_order(spec.rbar, spec.ybar, **spec.design.options(),
                                          b_low=spec.plant.b_low)
     except ValueError as err:

@@ -733,6 +733,19 @@ class DesignSpec:
         return float(PLANT_KINDS[self.kind].rbar_default(self.plant.b_low))
 
     @property
+    def lumped_rbar(self) -> float:
+        """The bound of the lumped perturbation that (14)-(16) take.
+
+        ``rbar`` for every kind but the first-order plant with an input gain,
+        dy/dt = b*u + rho = b*(u + rho/b): there ``requirements.rbar`` bounds
+        |rho| and the lumped term rho/b is bounded by r_bar/b_low (as in
+        :func:`robustpi.tuning.design_first_order` with ``b``).
+        """
+        if self.kind == "first_order":
+            return self.rbar / self.plant.b_low
+        return self.rbar
+
+    @property
     def ybar(self) -> float:
         """The target ultimate bound."""
         return self.requirements.ybar

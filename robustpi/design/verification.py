@@ -208,10 +208,11 @@ def run_verification(
 def _report(spec: DesignSpec, gains: RobustPIGains, runs: list[dict[str, Any]],
             labels: list[str], surface: Surface | None) -> DesignVerification:
     after, ybar, rbar = spec.verify.after, spec.ybar, spec.rbar
-    ybar16 = tuning.ultimate_bound(gains, rbar)
+    ybar16 = tuning.ultimate_bound(gains, spec.lumped_rbar)
     delta = spec.design.options().get("delta", tuning.DEFAULT_DELTA)
     try:
-        guaranteed = tuning.guaranteed_bound(gains, rbar, delta, b_low=spec.plant.b_low)
+        guaranteed = tuning.guaranteed_bound(gains, spec.lumped_rbar, delta,
+                                             b_low=spec.plant.b_low)
     except ValueError:
         guaranteed = float("nan")
     kind = PLANT_KINDS[spec.kind]
