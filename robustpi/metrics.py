@@ -53,13 +53,23 @@ def signal(t: Any, x: Any = None, *, axis: int | None = None) -> tuple[np.ndarra
 
     Returns
     -------
-    (t, x) : ndarray (T,), ndarray (..., T)
+    t : ndarray, shape (T,)
+        The times.
+    x : ndarray, shape (..., T)
+        The samples, time on the last axis.
 
     Raises
     ------
     ValueError
         If ``t`` is not a finite, nondecreasing real 1-D array of >= 2 times, or ``x``
         holds NaN, inf, complex or non-numeric values, or has no time axis.
+
+    Examples
+    --------
+    >>> import numpy as np, robustpi as rp
+    >>> t, x = rp.metrics.signal(np.linspace(0, 1, 3), np.zeros((3, 2)))
+    >>> x.shape
+    (2, 3)
     """
     return _series(t, x, axis, "x")
 
@@ -146,15 +156,35 @@ def chattering(
 
     Parameters
     ----------
-    t, u : see module docstring
+    t : array_like, TimeResponseData or ensemble result
+        Times, shape (T,), or a response holding them (see the module docstring).
+    u : array_like or str, optional
+        The control signal, with a time axis of length T (an (N, T) ensemble gives N values), or the
+        signal's name when ``t`` is a response.
     after : float, optional
-        Only samples with t >= after (e.g. after the transient).
+        Use only the samples with t >= ``after`` (e.g. after the transient); at least two
+        must remain.
     axis : int, optional
-        Time axis of an array ``u``.
+        Time axis of an array ``u``; by default the one axis of length T.
 
     Returns
     -------
-    float or ndarray (one value per trace)
+    float or ndarray
+        Total variation per second, one value per trace.
+
+    Raises
+    ------
+    ValueError
+        If ``t`` is not a finite, nondecreasing real 1-D array of >= 2 times, ``u`` holds
+        NaN, inf, complex or non-numeric values or has no (or an ambiguous) time axis, a
+        response has no signal of that name, or the time window has zero length.
+
+    Examples
+    --------
+    >>> import numpy as np, robustpi as rp
+    >>> t = np.linspace(0, 1, 5)
+    >>> rp.metrics.chattering(t, np.array([1.0, -1, 1, -1, 1]))
+    8.0
     """
     t, u = _window(*_series(t, u, axis, "u"), after)
     span = t[-1] - t[0]
@@ -180,10 +210,43 @@ def high_frequency_share(
     above and over all frequencies (the mean, at 0 Hz, counts in the total).
     ``cutoff`` must lie below the Nyquist frequency of that grid.
 
+    Parameters
+    ----------
+    t : array_like, TimeResponseData or ensemble result
+        Times, shape (T,), or a response holding them (see the module docstring).
+    u : array_like or str, optional
+        The control signal, with a time axis of length T (an (N, T) ensemble gives N values), or the
+        signal's name when ``t`` is a response.
+    cutoff : float, default 10.0
+        Frequency [Hz] above which power counts as high-frequency; positive and below the
+        Nyquist frequency of the resampling grid.
+    after : float, optional
+        Use only the samples with t >= ``after`` (e.g. after the transient); at least two
+        must remain.
+    axis : int, optional
+        Time axis of an array ``u``; by default the one axis of length T.
+
     Returns
     -------
     float or ndarray
-        0 for u identically zero.
+        The share, one value per trace; 0 for u identically zero.
+
+    Raises
+    ------
+    ValueError
+        If ``t`` is not a finite, nondecreasing real 1-D array of >= 2 times, ``u`` holds
+        NaN, inf, complex or non-numeric values or has no (or an ambiguous) time axis, a
+        response has no signal of that name, ``cutoff`` is not positive or not below the Nyquist
+        frequency, or the time samples are not increasing.
+
+    Examples
+    --------
+    >>> import numpy as np, robustpi as rp
+    >>> t = np.linspace(0, 10, 2001)
+    >>> slow = rp.metrics.high_frequency_share(t, np.sin(2 * np.pi * 0.5 * t), cutoff=10.0)
+    >>> fast = rp.metrics.high_frequency_share(t, np.sin(2 * np.pi * 50 * t), cutoff=10.0)
+    >>> bool(slow < 0.01 and fast > 0.99)
+    True
     """
     cutoff = positive("cutoff", cutoff)
     t, u = _window(*_series(t, u, axis, "u"), after)
@@ -222,9 +285,40 @@ def reaching_time(
     sample outside. Returns t[0] if |s| is within the band throughout and
     inf if it ends outside. Vectorised over leading (sample) axes.
 
+    Parameters
+    ----------
+    t : array_like, TimeResponseData or ensemble result
+        Times, shape (T,), or a response holding them (see the module docstring).
+    s : array_like or str, optional
+        The signal, e.g. the sliding variable (24), with a time axis of length T (an (N, T) ensemble
+        gives N values), or the
+        signal's name when ``t`` is a response.
+    band : float, default 1e-2
+        Half-width of the band around 0; positive.
+    axis : int, optional
+        Time axis of an array ``s``; by default the one axis of length T.
+    interpolate : bool, default True
+        Locate the crossing by linear interpolation (True) or return the next grid time.
+
     Returns
     -------
     float or ndarray
+        The reaching time, one value per trace: t[0] if inside throughout, inf if it
+        ends outside.
+
+    Raises
+    ------
+    ValueError
+        If ``t`` is not a finite, nondecreasing real 1-D array of >= 2 times, ``s`` holds
+        NaN, inf, complex or non-numeric values or has no (or an ambiguous) time axis, a
+        response has no signal of that name, or ``band`` is not positive.
+
+    Examples
+    --------
+    >>> import numpy as np, robustpi as rp
+    >>> t = np.linspace(0, 10, 10001)
+    >>> round(rp.metrics.reaching_time(t, np.exp(-t), band=0.01), 3)
+    4.605
     """
     band = positive("band", band)
     t, s = _series(t, s, axis, "s")
@@ -257,24 +351,155 @@ def _integral(t: np.ndarray, v: np.ndarray) -> Any:
 def control_effort(
     t: Any, u: Any = None, *, after: float | None = None, axis: int | None = None
 ) -> Any:
-    """Integral of u(t)^2 dt (trapezoidal rule). u = 2 on [0, 3] gives 12."""
+    """Integral of u(t)^2 dt (trapezoidal rule). u = 2 on [0, 3] gives 12.
+
+    Parameters
+    ----------
+    t : array_like, TimeResponseData or ensemble result
+        Times, shape (T,), or a response holding them (see the module docstring).
+    u : array_like or str, optional
+        The control signal, with a time axis of length T (an (N, T) ensemble gives N values), or the
+        signal's name when ``t`` is a response.
+    after : float, optional
+        Use only the samples with t >= ``after`` (e.g. after the transient); at least two
+        must remain.
+    axis : int, optional
+        Time axis of an array ``u``; by default the one axis of length T.
+
+    Returns
+    -------
+    float or ndarray
+        The integral, one value per trace.
+
+    Raises
+    ------
+    ValueError
+        If ``t`` is not a finite, nondecreasing real 1-D array of >= 2 times, ``u`` holds
+        NaN, inf, complex or non-numeric values or has no (or an ambiguous) time axis, a
+        response has no signal of that name.
+
+    Examples
+    --------
+    >>> import numpy as np, robustpi as rp
+    >>> rp.metrics.control_effort(np.array([0.0, 3.0]), np.array([2.0, 2.0]))
+    12.0
+    """
     t, u = _window(*_series(t, u, axis, "u"), after)
     return _integral(t, u**2)
 
 
 def observed_bound(t: Any, s: Any = None, after: float = 0.0, *, axis: int | None = None) -> Any:
-    """max |s(t)| over t >= ``after``: the ultimate bound a simulation shows."""
+    """max |s(t)| over t >= ``after``: the ultimate bound a simulation shows.
+
+    Compare it with the guaranteed bounds, e.g. y_bar of (16) or sigma_M of (27).
+
+    Parameters
+    ----------
+    t : array_like, TimeResponseData or ensemble result
+        Times, shape (T,), or a response holding them (see the module docstring).
+    s : array_like or str, optional
+        The signal, e.g. the output y or the sliding variable, with a time axis of length T (an (N,
+        T) ensemble gives N values), or the
+        signal's name when ``t`` is a response.
+    after : float, default 0.0
+        Use only the samples with t >= ``after``; at least two must remain.
+    axis : int, optional
+        Time axis of an array ``s``; by default the one axis of length T.
+
+    Returns
+    -------
+    float or ndarray
+        The maximum of |s|, one value per trace.
+
+    Raises
+    ------
+    ValueError
+        If ``t`` is not a finite, nondecreasing real 1-D array of >= 2 times, ``s`` holds
+        NaN, inf, complex or non-numeric values or has no (or an ambiguous) time axis, a
+        response has no signal of that name.
+
+    Examples
+    --------
+    >>> import numpy as np, robustpi as rp
+    >>> t = np.linspace(0, 10, 101)
+    >>> bool(rp.metrics.observed_bound(t, np.exp(-t), after=5.0) == np.exp(-5.0))
+    True
+    """
     t, s = _window(*_series(t, s, axis, "s"), after)
     return _scalar(np.max(np.abs(s), axis=-1))
 
 
 def ise(t: Any, e: Any = None, *, after: float | None = None, axis: int | None = None) -> Any:
-    """Integral of squared error, int e^2 dt."""
+    """Integral of squared error, int e^2 dt (trapezoidal rule).
+
+    Parameters
+    ----------
+    t : array_like, TimeResponseData or ensemble result
+        Times, shape (T,), or a response holding them (see the module docstring).
+    e : array_like or str, optional
+        The error signal, with a time axis of length T (an (N, T) ensemble gives N values), or the
+        signal's name when ``t`` is a response.
+    after : float, optional
+        Use only the samples with t >= ``after`` (e.g. after the transient); at least two
+        must remain.
+    axis : int, optional
+        Time axis of an array ``e``; by default the one axis of length T.
+
+    Returns
+    -------
+    float or ndarray
+        The integral, one value per trace.
+
+    Raises
+    ------
+    ValueError
+        If ``t`` is not a finite, nondecreasing real 1-D array of >= 2 times, ``e`` holds
+        NaN, inf, complex or non-numeric values or has no (or an ambiguous) time axis, a
+        response has no signal of that name.
+
+    Examples
+    --------
+    >>> import numpy as np, robustpi as rp
+    >>> rp.metrics.ise(np.array([0.0, 1.0, 2.0]), np.array([-1.0, -1.0, -1.0]))
+    2.0
+    """
     t, e = _window(*_series(t, e, axis, "e"), after)
     return _integral(t, e**2)
 
 
 def iae(t: Any, e: Any = None, *, after: float | None = None, axis: int | None = None) -> Any:
-    """Integral of absolute error, int |e| dt."""
+    """Integral of absolute error, int |e| dt (trapezoidal rule).
+
+    Parameters
+    ----------
+    t : array_like, TimeResponseData or ensemble result
+        Times, shape (T,), or a response holding them (see the module docstring).
+    e : array_like or str, optional
+        The error signal, with a time axis of length T (an (N, T) ensemble gives N values), or the
+        signal's name when ``t`` is a response.
+    after : float, optional
+        Use only the samples with t >= ``after`` (e.g. after the transient); at least two
+        must remain.
+    axis : int, optional
+        Time axis of an array ``e``; by default the one axis of length T.
+
+    Returns
+    -------
+    float or ndarray
+        The integral, one value per trace.
+
+    Raises
+    ------
+    ValueError
+        If ``t`` is not a finite, nondecreasing real 1-D array of >= 2 times, ``e`` holds
+        NaN, inf, complex or non-numeric values or has no (or an ambiguous) time axis, a
+        response has no signal of that name.
+
+    Examples
+    --------
+    >>> import numpy as np, robustpi as rp
+    >>> rp.metrics.iae(np.array([0.0, 1.0, 2.0]), np.array([-2.0, -2.0, -2.0]))
+    4.0
+    """
     t, e = _window(*_series(t, e, axis, "e"), after)
     return _integral(t, np.abs(e))
