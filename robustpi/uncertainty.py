@@ -37,26 +37,39 @@ memory."""
 class UncertainReal:
     """A real parameter known to lie in an interval around a nominal value.
 
-    Give exactly one of ``plusminus``, ``range`` or ``percent``.
+    Give exactly one of ``plusminus``, ``range`` or ``percent``. The plants take one wherever
+    they take a number, e.g. the pendulum's 1/J = 0.8 +- 0.2 and MgL/(2J) = 1 +- 0.25 of
+    Sec. 3.3, or the bounds 0 < b_low <= b <= b_high of (22).
 
     Parameters
     ----------
     nominal : float
         Nominal value.
     plusminus : float or (float, float), optional
-        Symmetric deviation d (range nominal +- d), or (down, up).
+        Symmetric deviation d (range nominal +- d), or (down, up); nonnegative.
     range : (float, float), optional
         Lower and upper limits; must contain ``nominal``.
     percent : float, optional
-        Symmetric deviation in percent of ``|nominal|``.
+        Symmetric deviation in percent of ``|nominal|``; nonnegative.
     name : str, optional
-        Label used in reports.
+        Label used in reports and error messages.
+
+    Raises
+    ------
+    ValueError
+        If ``nominal`` or a limit is not a finite real number, not exactly one of
+        ``plusminus``, ``range`` and ``percent`` is given, a deviation is negative,
+        ``range`` is not a pair, the limits overflow, or the range does not contain
+        ``nominal``.
 
     Examples
     --------
+    >>> from robustpi.uncertainty import UncertainReal
     >>> inv_J = UncertainReal(0.8, plusminus=0.2)
     >>> inv_J.vertices()
     array([0.6, 1. ])
+    >>> UncertainReal(2.0, percent=10).grid(3)
+    array([1.8, 2. , 2.2])
     """
 
     __slots__ = ("_nominal", "_low", "_high", "name")
@@ -130,18 +143,61 @@ class UncertainReal:
     def sample(self, n: int, rng: np.random.Generator | int | None = None) -> np.ndarray:
         """``n`` values drawn uniformly from the interval.
 
-        ``n`` is an integer in [0, :data:`MAX_POINTS`] (2.5 is refused, not truncated).
+        Parameters
+        ----------
+        n : int
+            Number of values, an integer in [0, :data:`MAX_POINTS`] (2.5 is refused, not
+            truncated).
+        rng : numpy.random.Generator or int, optional
+            Random generator or seed (``numpy.random.default_rng``'s argument).
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            The values.
+
+        Raises
+        ------
+        ValueError
+            If ``n`` is not an integer in [0, MAX_POINTS].
         """
         n = count("n", n, minimum=0, maximum=MAX_POINTS)
         return np.random.default_rng(rng).uniform(self._low, self._high, n)
 
     def grid(self, n: int) -> np.ndarray:
-        """``n`` >= 2 equally spaced values from low to high (both included)."""
+        """``n`` >= 2 equally spaced values from low to high (both included).
+
+        Parameters
+        ----------
+        n : int
+            Number of values, an integer in [2, :data:`MAX_POINTS`].
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            The values.
+
+        Raises
+        ------
+        ValueError
+            If ``n`` is not an integer in [2, MAX_POINTS].
+        """
         n = count("n", n, minimum=2, maximum=MAX_POINTS)
         return np.linspace(self._low, self._high, n)
 
     def renamed(self, name: str) -> UncertainReal:
-        """A copy labelled ``name``."""
+        """A copy labelled ``name``.
+
+        Parameters
+        ----------
+        name : str
+            The new label.
+
+        Returns
+        -------
+        UncertainReal
+            Same nominal value and limits, labelled ``name``.
+        """
         return UncertainReal(self._nominal, range=(self._low, self._high), name=name)
 
     def __repr__(self) -> str:
@@ -157,6 +213,23 @@ class UncertainSet:
     params : mapping of str to UncertainReal, or iterable of named UncertainReal
         The uncertain parameters. Keys are the (namespaced) params names of
         the blocks they belong to, e.g. ``"plant.inv_J"``.
+
+    Raises
+    ------
+    ValueError
+        If ``params`` is neither a mapping nor an iterable (a string is refused), a key is
+        not a nonempty string, a value is not an :class:`UncertainReal`, or an item of an
+        iterable has no name.
+
+    Examples
+    --------
+    >>> from robustpi.uncertainty import UncertainReal, UncertainSet
+    >>> box = UncertainSet({"plant.inv_J": UncertainReal(0.8, plusminus=0.2),
+    ...                     "plant.c": UncertainReal(1.0, plusminus=0.25)})
+    >>> box.vertices()["plant.c"]
+    array([0.75, 1.25, 0.75, 1.25])
+    >>> box.contains({"plant.inv_J": [0.7, 1.1], "plant.c": 1.0})
+    array([ True, False])
     """
 
     def __init__(self, params: Mapping[str, UncertainReal] | Iterable[UncertainReal] = ()) -> None:
@@ -241,13 +314,41 @@ class UncertainSet:
         return {k: np.array([c[i] for c in corners]) for i, k in enumerate(names)}
 
     def sample(self, n: int, rng: np.random.Generator | int | None = None) -> dict[str, np.ndarray]:
-        """``n`` independent uniform samples of the box (an integer in [0, MAX_POINTS])."""
+        """``n`` independent uniform samples of the box.
+
+        Parameters
+        ----------
+        n : int
+            Number of samples, an integer in [0, :data:`MAX_POINTS`].
+        rng : numpy.random.Generator or int, optional
+            Random generator or seed (``numpy.random.default_rng``'s argument).
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``{name: (n,) array}``, a ``params`` override for the ensemble simulator.
+
+        Raises
+        ------
+        ValueError
+            If ``n`` is not an integer in [0, MAX_POINTS].
+        """
         n = count("n", n, minimum=0, maximum=MAX_POINTS)
         rng = np.random.default_rng(rng)
         return {k: v.sample(n, rng) for k, v in self._params.items()}
 
     def grid(self, n: int) -> dict[str, np.ndarray]:
         """A full tensor grid with ``n`` >= 2 points per parameter (n^len points).
+
+        Parameters
+        ----------
+        n : int
+            Points per parameter, an integer >= 2.
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``{name: array of n^len values}``.
 
         Raises
         ------
@@ -263,7 +364,21 @@ class UncertainSet:
     def contains(self, values: Mapping[str, Any]) -> np.ndarray:
         """Boolean array: which points of ``values`` lie in the box.
 
-        ``values`` maps every parameter name to a number or an array of real numbers.
+        Parameters
+        ----------
+        values : mapping of str to float or array_like
+            Maps every parameter name to a number or an array of real numbers (arrays
+            broadcast against each other).
+
+        Returns
+        -------
+        ndarray of bool
+            True where every parameter lies within its limits.
+
+        Raises
+        ------
+        ValueError
+            If ``values`` is not a mapping, lacks a parameter, or holds non-real values.
         """
         if not isinstance(values, Mapping):
             raise ValueError(f"parameter 'values' must be a mapping {{name: value}}, "
@@ -287,8 +402,20 @@ def split_uncertain(
 ) -> tuple[dict[str, Any], UncertainSet]:
     """Split a block's params into nominal values and an uncertain set.
 
-    Returns the unprefixed nominal params and the :class:`UncertainSet` of
-    the uncertain ones keyed ``"<name>.<key>"``.
+    Parameters
+    ----------
+    name : str
+        The block's name; the uncertain set's keys are ``"<name>.<key>"``.
+    values : mapping of str to object, or None
+        The block's params, unprefixed; values may be numbers, arrays,
+        :class:`UncertainReal` or other objects (e.g. callables).
+
+    Returns
+    -------
+    nominal : dict
+        The unprefixed params, each :class:`UncertainReal` replaced by its nominal value.
+    uncertain : UncertainSet
+        The uncertain ones, keyed ``"<name>.<key>"``.
 
     Raises
     ------
@@ -296,6 +423,15 @@ def split_uncertain(
         If ``name`` is not a nonempty string, ``values`` is not a mapping, or a value
         is a string, bool, complex, None, NaN or inf (numbers must be finite reals;
         arrays finite and real; other objects, e.g. callables, pass unchanged).
+
+    Examples
+    --------
+    >>> from robustpi.uncertainty import UncertainReal, split_uncertain
+    >>> nominal, box = split_uncertain("plant", {"b": UncertainReal(0.8, plusminus=0.2), "c": 1.0})
+    >>> nominal
+    {'b': 0.8, 'c': 1.0}
+    >>> box.names
+    ['plant.b']
     """
     name_string("name", name)
     if values is not None and not isinstance(values, Mapping):
@@ -319,7 +455,34 @@ def split_uncertain(
 
 
 def uncertain_parameters(*systems: Any) -> UncertainSet:
-    """Collect the uncertain parameters of blocks, or of interconnections of them."""
+    """Collect the uncertain parameters of blocks, or of interconnections of them.
+
+    Parameters
+    ----------
+    *systems : control.InputOutputSystem
+        Blocks (their ``uncertainty`` attribute is read) or interconnections (their
+        ``syslist`` blocks are read); blocks without uncertainty contribute nothing.
+
+    Returns
+    -------
+    UncertainSet
+        The union of the blocks' uncertain sets.
+
+    Raises
+    ------
+    ValueError
+        If two blocks declare the same params name.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> from robustpi.uncertainty import UncertainReal, UncertainSet, uncertain_parameters
+    >>> import control as ct
+    >>> blk = ct.nlsys(lambda t, x, u, p: -x, None, inputs=1, states=1, name="blk")
+    >>> blk.uncertainty = UncertainSet({"blk.a": UncertainReal(1.0, plusminus=0.5)})
+    >>> uncertain_parameters(blk).names
+    ['blk.a']
+    """
     result = UncertainSet()
     for sys in systems:
         for sub in getattr(sys, "syslist", [sys]):
