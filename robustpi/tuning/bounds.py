@@ -74,6 +74,23 @@ def effective_k(gains: RobustPIGains, b_low: Any = 1.0) -> float:
     0 < b_low <= b is k/b_low (:mod:`robustpi.plants.input_gain`). ``b_low``
     may be a number or the UncertainReal/StateGain itself.
 
+    Parameters
+    ----------
+    gains : RobustPIGains
+        The controller's gains kp, kd, L, M1, M2 and its gamma (4).
+    b_low : float, UncertainReal or StateGain, default 1
+        Lower bound of the input gain b (> 0), or the gain itself (its lower bound is used).
+
+    Returns
+    -------
+    float
+        k = kd/(b_low*kp).
+
+    Raises
+    ------
+    ValueError
+        If ``gains`` is not a RobustPIGains, or the lower bound ``b_low`` is not > 0.
+
     Examples
     --------
     >>> import robustpi as rp
@@ -85,7 +102,34 @@ def effective_k(gains: RobustPIGains, b_low: Any = 1.0) -> float:
 
 
 def g_function(gains: RobustPIGains, rbar: float) -> Callable[[Any], np.ndarray]:
-    """g(y) = kp*gamma(L*|y|) - r_bar of (12)/(16), vectorised (Remark 1)."""
+    """g(y) = kp*gamma(L*|y|) - r_bar of (12)/(16), vectorised (Remark 1).
+
+    Parameters
+    ----------
+    gains : RobustPIGains
+        The controller's gains kp, kd, L, M1, M2 and its gamma (4).
+    rbar : float
+        Bound r_bar on |rho| (> 0).
+
+    Returns
+    -------
+    callable
+        g(y) for a number or an array y; its positive root is y_bar of (16)
+        (:func:`ultimate_bound`).
+
+    Raises
+    ------
+    ValueError
+        If ``gains`` is not a RobustPIGains or ``rbar`` is not a positive finite number.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    >>> g_of = rp.tuning.g_function(g, 1.5)
+    >>> abs(float(g_of(rp.tuning.ultimate_bound(g, 1.5)))) < 1e-12
+    True
+    """
     gains = _gains(gains)
     rbar = positive("rbar", rbar)
     return lambda y: gains.kp * gains.gamma(gains.L * np.abs(np.asarray(y, dtype=float))) - rbar
@@ -97,6 +141,7 @@ def coarse_bound(gains: RobustPIGains, method: str = "exact") -> float:
     Parameters
     ----------
     gains : RobustPIGains
+        The controller's gains kp, kd, L, M1, M2 and its gamma (4).
     method : {"exact", "paper"}
         ``"paper"`` is the printed formula y_M = alpha^-1(M1/beta0^kappa)/L,
         which exists only when M1/beta0^kappa < alpha_bar. ``"exact"`` is
@@ -104,11 +149,30 @@ def coarse_bound(gains: RobustPIGains, method: str = "exact") -> float:
         (6) actually implies (gamma(s) >= alpha(s)*beta0^kappa, so the exact
         bound is never larger; NOTES.md item 4).
 
+    Returns
+    -------
+    float
+        y_M > 0: once |y| <= y_M, S_M1[gamma(L*y)] is in its linear region.
+
     Raises
     ------
     ValueError
-        For ``"paper"`` when alpha^-1(M1/beta0^kappa) does not exist; for
+        If ``gains`` is not a RobustPIGains or ``method`` is neither "exact" nor
+        "paper"; for ``"paper"`` when alpha^-1(M1/beta0^kappa) does not exist; for
         ``"exact"`` when gamma is bounded below M1.
+
+    Examples
+    --------
+    Example 1 (alpha = arctan, M1 = 3 > pi/2): only the exact bound exists.
+
+    >>> import robustpi as rp
+    >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    >>> round(rp.tuning.coarse_bound(g), 6)
+    0.047216
+    >>> rp.tuning.coarse_bound(g, "paper")
+    Traceback (most recent call last):
+    ...
+    ValueError: the paper's y_M = alpha^-1(M1/beta0^kappa)/L of (15) does not exist: ...
     """
     gains = _gains(gains)
     gam = gains.gamma
@@ -136,11 +200,31 @@ def ultimate_bound(gains: RobustPIGains, rbar: float) -> float:
 
     Computed exactly as gamma^-1(r_bar/kp)/L (Remark 1 finds it by plotting).
 
+    Parameters
+    ----------
+    gains : RobustPIGains
+        The controller's gains kp, kd, L, M1, M2 and its gamma (4).
+    rbar : float
+        Bound r_bar on |rho| (> 0).
+
+    Returns
+    -------
+    float
+        y_bar > 0.
+
     Raises
     ------
     ValueError
-        If kp*M1 <= r_bar (the saturated controller cannot dominate r_bar, so
+        If ``gains`` is not a RobustPIGains, ``rbar`` is not positive, or
+        kp*M1 <= r_bar (the saturated controller cannot dominate r_bar, so
         g has no root inside the linear region of S_M1).
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    >>> round(rp.tuning.ultimate_bound(g, 1.5), 6)
+    0.009666
     """
     gains = _gains(gains)
     rbar = positive("rbar", rbar)
@@ -177,11 +261,13 @@ def z_bound(
     Parameters
     ----------
     gains : RobustPIGains
+        The controller's gains kp, kd, L, M1, M2 and its gamma (4).
     rbar : float
-        Bound on |rho|.
+        Bound on |rho| (> 0).
     delta : float
         The margin delta > 0.
     method : {"derived", "paper"}
+        The derived bound above, or the paper's printed one.
     y_bound : {"exact", "paper"}
         Which y_M to use (see :func:`coarse_bound`).
     b_low : float, default 1
@@ -190,11 +276,25 @@ def z_bound(
         scale b*rho_l the integral gain is kd/b and k becomes kd/(b*kp); the
         worst case is k/b_low. 1 for the first-order plant (1).
 
+    Returns
+    -------
+    float
+        The bound on |z| after finite time.
+
     Raises
     ------
     ValueError
         If M2 <= r_bar: the argument needs S_M2 to dominate rho, and z then
-        has no ultimate bound (it drifts for a constant rho = r_bar).
+        has no ultimate bound (it drifts for a constant rho = r_bar); also if
+        ``gains`` is not a RobustPIGains, ``rbar``, ``delta`` or ``b_low`` is not
+        positive, ``method`` is unknown, or y_M does not exist (:func:`coarse_bound`).
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    >>> round(rp.tuning.z_bound(g, 1.5), 4)
+    1.5318
     """
     gains = _gains(gains)
     rbar = positive("rbar", rbar)
@@ -233,10 +333,34 @@ def guaranteed_bound(
     (z_b = M2 when M2 <= r_bar, where z has no bound of its own; ``b_low``
     as in :func:`z_bound` for a second-order loop).
 
+    Parameters
+    ----------
+    gains : RobustPIGains
+        The controller's gains kp, kd, L, M1, M2 and its gamma (4).
+    rbar : float
+        Bound r_bar on |rho| (> 0).
+    delta : float, default :data:`~robustpi.tuning.DEFAULT_DELTA`
+        The margin delta > 0 of the z bound.
+    b_low : float, default 1
+        Lower bound of the input gain b (see :func:`z_bound`).
+
+    Returns
+    -------
+    float
+        The bound on |y|.
+
     Raises
     ------
     ValueError
-        If min(z_b, M2) + r_bar >= kp*M1, i.e. (14a) fails.
+        If min(z_b, M2) + r_bar >= kp*M1, i.e. (14a) fails; also for an invalid
+        ``gains``, ``rbar``, ``delta`` or ``b_low``.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    >>> round(rp.tuning.guaranteed_bound(g, 1.5), 5)
+    0.0184
     """
     gains = _gains(gains)
     rbar = positive("rbar", rbar)
@@ -270,10 +394,40 @@ def check_vanishing(
     kp*M1 > M2 + rbar_b + delta is checked as well (the printed
     "M1 > M2 + r_b + delta" lacks the kp that (14a) has).
 
+    Parameters
+    ----------
+    gains : RobustPIGains
+        The controller's gains kp, kd, L, M1, M2 and its gamma (4).
+    rho_b : callable
+        The vanishing bound rho_b(y) of P2, rho_b(0) = 0, called with an array of y.
+    y_range : float or (float, float)
+        The interval of y to check: Y > 0 for (-Y, Y), or (low, high) with low < high.
+    rbar_b : float, optional
+        A bound on rho_b over the range (> 0); when given, P2's second inequality is checked.
+    delta : float, default :data:`~robustpi.tuning.DEFAULT_DELTA`
+        The margin delta > 0 of that inequality.
+    n : int, default 20001
+        Number of grid points (>= 4).
+
     Returns
     -------
     Report
-        ``.ok`` when (17) holds on the whole grid.
+        ``.ok`` when (17) holds on the whole grid (and P2's second inequality, if checked).
+
+    Raises
+    ------
+    ValueError
+        If ``gains`` is not a RobustPIGains, ``rho_b`` is not callable, ``delta`` or
+        ``rbar_b`` is not positive, ``n`` < 4, or ``y_range`` is not Y > 0 or a finite
+        pair with low < high.
+
+    Examples
+    --------
+    >>> import numpy as np, robustpi as rp
+    >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    >>> rep = rp.tuning.check_vanishing(g, lambda y: 0.5 * np.abs(np.sin(y)), 1.0, rbar_b=0.5)
+    >>> rep.ok
+    True
     """
     gains = _gains(gains)
     if not callable(rho_b):

@@ -40,6 +40,7 @@ def check_conditions(
     Parameters
     ----------
     gains : RobustPIGains
+        The controller's gains kp, kd, L, M1, M2 and its gamma (4).
     rbar : float
         Bound r_bar on |rho| (the lumped bound (26) for second-order plants).
     delta : float, default :data:`~robustpi.tuning.DEFAULT_DELTA`
@@ -56,6 +57,14 @@ def check_conditions(
     Report
         Two checks and the values y_M, k, y_bar (16) and the z bound.
         ``.ok`` is True when (14) holds.
+
+    Raises
+    ------
+    ValueError
+        If ``gains`` is not a RobustPIGains, ``rbar`` or ``delta`` is not a positive
+        finite number, the lower bound ``b_low`` is not > 0, or y_M does not exist
+        (:func:`coarse_bound`; e.g. ``bound="paper"`` with M1/beta0^kappa >= alpha_bar).
+        A failing inequality (14) does not raise: it is reported (``.raise_if_failed()``).
 
     Examples
     --------
