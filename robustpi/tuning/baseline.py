@@ -26,14 +26,30 @@ __all__ = ["LinearPIGains", "linear_pi_gains"]
 class LinearPIGains:
     """Gains of the linear PI u = -kp*s + z, dz/dt = -ki*s, and the bound they were tuned to.
 
-    Attributes
+    Built by :func:`linear_pi_gains`, which validates its inputs; this frozen record
+    itself stores what it is given.
+
+    Parameters
     ----------
     kp, ki : float
         Proportional and integral gains.
     bound : float
-        The bound on |s| (r_bar/kp).
+        The bound on |s| (r_bar/kp), by default the robust PI's y_bar of (16).
     rbar : float
         The perturbation bound the tuning used.
+
+    Raises
+    ------
+    dataclasses.FrozenInstanceError
+        On assignment to a field (the record is frozen). The constructor does not
+        check its arguments; use :func:`linear_pi_gains` for validated gains.
+
+    Examples
+    --------
+    >>> from robustpi.tuning import LinearPIGains
+    >>> lin = LinearPIGains(kp=150.0, ki=5625.0, bound=0.01, rbar=1.5)
+    >>> lin.as_kwargs()
+    {'kp': 150.0, 'ki': 5625.0}
     """
 
     kp: float

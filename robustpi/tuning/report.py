@@ -28,9 +28,24 @@ class Check:
     name : str
         What it is, e.g. ``"(14a) kp*M1 > M2 + r_bar + delta"``.
     lhs, rhs : float
-        Its two sides, evaluated.
+        Its two sides, evaluated (real numbers; inf allowed).
     relation : {">", ">=", "<", "<="}
         The relation that must hold.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not a nonempty string, ``lhs`` or ``rhs`` is not a real number
+        (NaN, strings and bools are refused), or ``relation`` is not one of the four.
+
+    Examples
+    --------
+    >>> from robustpi.tuning import Check
+    >>> c = Check("(14a) kp*M1 > M2 + r_bar + delta", 9.0, 3.501)
+    >>> c.ok, round(c.margin, 3)
+    (True, 5.499)
+    >>> print(c.describe())
+    (14a) kp*M1 > M2 + r_bar + delta: 9 > 3.501 (margin +5.499) PASS
     """
 
     name: str
@@ -77,6 +92,35 @@ class Report:
     """A titled set of checks and computed values.
 
     Truthiness and :attr:`ok` are True when every check passes.
+
+    Parameters
+    ----------
+    title : str
+        The heading, e.g. ``"Conditions (14) of Proposition 1, r_bar = 1.5"``.
+    checks : sequence of Check, default ()
+        The inequalities.
+    values : dict, default {}
+        Computed values to show beside the checks (e.g. the bounds (15), (16)),
+        ``{label: value}``; also read as ``report[label]``.
+    notes : sequence of str, default ()
+        Remarks printed under the table.
+
+    Raises
+    ------
+    ValueError
+        If ``title`` is not a nonempty string, ``checks`` is not a sequence of
+        :class:`Check`, or ``values`` is not a dict.
+
+    Examples
+    --------
+    >>> from robustpi.tuning import Check, Report
+    >>> rep = Report("demo", [Check("a > b", 1.0, 2.0)], {"y_bar": 0.01})
+    >>> rep.ok, rep["y_bar"], [c.name for c in rep.failed]
+    (False, 0.01, ['a > b'])
+    >>> rep.raise_if_failed()
+    Traceback (most recent call last):
+    ...
+    ValueError: demo: a > b fails by 1 (1 > 2 is false)
     """
 
     title: str
