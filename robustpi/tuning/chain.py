@@ -63,6 +63,36 @@ class ChainRho:
     conditions (14) are checked with this r_bar and ``b_low``
     (:func:`robustpi.tuning.check_conditions`). Calling the object evaluates
     rho_l on x of shape (n,) or (n, N).
+
+    Parameters
+    ----------
+    rho0 : float
+        rho_l(0) = D/(b_low*r_bar) > 0, D = d_bar_n + sum_(i<n) lam_i d_bar_i.
+    rho1 : float
+        Growth rate of rho_l, K1/(b_low*r_bar) (>= 0).
+    rbar : float
+        The lumped bound r_bar of (31) that this rho_l guarantees, |p| <= r_bar;
+        the r_bar to use in (14).
+    form : {"cancel", "printed"}, default "cancel"
+        The controller form of :func:`robustpi.controllers.chain_pi` it was built for.
+    b_low : float, default 1
+        Lower bound of the input gain b; pass it to (14) as ``b_low``.
+
+    Raises
+    ------
+    dataclasses.FrozenInstanceError
+        On assignment to a field (the record is frozen). The constructor does not
+        check its arguments; :func:`chain_rho` and :func:`cascade_rho` build validated ones.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robustpi.tuning import ChainRho
+    >>> rho = ChainRho(rho0=1.0, rho1=0.5, rbar=0.5)
+    >>> rho(np.array([3.0, 4.0]))
+    np.float64(3.5)
+    >>> rho(np.array([[3.0, 0.0], [4.0, 0.0]]))
+    array([3.5, 1. ])
     """
 
     rho0: float
@@ -78,7 +108,37 @@ class ChainRho:
 
 
 class CascadeRho(ChainRho):
-    """The :class:`ChainRho` of the fourth-order cascade (30) (:func:`cascade_rho`)."""
+    """The :class:`ChainRho` of the fourth-order cascade (30) (:func:`cascade_rho`).
+
+    rho_l(x) = rho0 + rho1*||x|| of (31)-(32), with the corrected sums of NOTES.md item 6.
+
+    Parameters
+    ----------
+    rho0 : float
+        rho_l(0) = D/(b_low*r_bar) > 0, D = d_bar_n + sum_(i<n) lam_i d_bar_i.
+    rho1 : float
+        Growth rate of rho_l, K1/(b_low*r_bar) (>= 0).
+    rbar : float
+        The lumped bound r_bar of (31) that this rho_l guarantees, |p| <= r_bar;
+        the r_bar to use in (14).
+    form : {"cancel", "printed"}, default "cancel"
+        The controller form of :func:`robustpi.controllers.chain_pi` it was built for.
+    b_low : float, default 1
+        Lower bound of the input gain b; pass it to (14) as ``b_low``.
+
+    Raises
+    ------
+    dataclasses.FrozenInstanceError
+        On assignment to a field (the record is frozen). The constructor does not
+        check its arguments; :func:`chain_rho` and :func:`cascade_rho` build validated ones.
+
+    Examples
+    --------
+    >>> from robustpi.tuning import CascadeRho, cascade_rho
+    >>> rho = cascade_rho([1.0, 3.0, 3.0], 0.02, 0.02, 0.5)
+    >>> isinstance(rho, CascadeRho), round(float(rho([0.0, 0.0, 0.0, 0.0])), 6)
+    (True, 1.12)
+    """
 
 
 def level_bounds(name: str, value: Any, n: int) -> np.ndarray:
@@ -242,11 +302,14 @@ def cascade_rho(
     Parameters
     ----------
     lams : array_like (3,)
+        The slopes lam1, lam2, lam3 of sigma = x4 + lam1*x1 + lam2*x2 + lam3*x3
+        (Sec. 3.2); A_lam of (34) must be Hurwitz.
     kappa, d1_bar, d2_bar : float
         Bounds of (30), >= 0.
     rbar : float, default 0.5
         The r_bar to use in (14) (the paper's 1/k, k > 1).
     form : {"cancel", "printed"}
+        With or without the cancellation of K_lam x (see above).
     rho0_min : float, default 0
         Lower limit on rho0 = rho_l(0); needed when d1_bar = d2_bar = 0.
 
@@ -282,12 +345,16 @@ def cascade_rho(
 class ChainDesign:
     """A complete design for the chain of order n (:func:`design_chain`).
 
-    Attributes
+    Parameters
     ----------
     n : int
+        Order of the chain.
     lams : ndarray (n - 1,)
+        Slopes of sigma = x_n + lam.q, A_lam Hurwitz.
     rho : ChainRho
+        rho_l and the lumped bound r_bar of (31).
     gains : RobustPIGains
+        The PI gains.
     lyapunov : Report
         (35)/(35') of :func:`robustpi.tuning.lyapunov_check`.
     conditions : Report
@@ -302,6 +369,19 @@ class ChainDesign:
         sqrt(1 + ||lam||^2)*q_bar + sigma_guaranteed, the x_bar of Prop. 4.
     kappa, d_bar : ndarray (n,)
         The per-level bounds designed for.
+
+    Raises
+    ------
+    dataclasses.FrozenInstanceError
+        On assignment to a field (the record is frozen). The constructor does not
+        check its arguments; :func:`design_chain` builds validated designs.
+
+    Examples
+    --------
+    >>> from robustpi.tuning import design_chain
+    >>> des = design_chain(3, {1: 0.02}, {1: 0.01, 3: 0.3}, sigma_bar=0.002)
+    >>> des.n, des.lams.shape, bool(des.x_bar > des.sigma_guaranteed > 0)
+    (3, (2,), True)
     """
 
     n: int
@@ -350,20 +430,27 @@ def design_chain(
     kappa, d_bar : mapping {level: bound} or array_like (n,)
         Per-level bounds (as for :func:`chain_rho`).
     b : float, UncertainReal or StateGain, default 1
+        The plant's input gain, or its bounds (b_low, b_high) as an uncertain gain.
     rbar : float, default 0.5
         r_bar of (14).
     sigma_bar : float, optional
         Requested (16) bound on sigma (needed unless ``gains`` is given).
     gains : RobustPIGains, optional
+        Use these gains instead of designing them (then ``sigma_bar`` is not needed).
     lams : array_like (n - 1,), optional
+        Hurwitz slopes of sigma; by default designed by
+        :func:`~robustpi.tuning.design_lambdas`.
     form : {"cancel", "printed"}
+        The controller form (:func:`chain_rho`).
     rho0_min : float
+        Lower limit on rho0 = rho_l(0) (:func:`chain_rho`).
     **gain_options
         Passed to :func:`~robustpi.tuning.design_first_order`.
 
     Returns
     -------
     ChainDesign
+        The design with all its checks and bounds.
 
     Raises
     ------
