@@ -117,10 +117,22 @@ def hurwitz_check(lams: Any) -> np.ndarray:
     lam3 > 0 and lam3*lam2 > lam1
     (:func:`robustpi.controllers.surfaces.hurwitz_check`).
 
+    Parameters
+    ----------
+    lams : array_like, shape (m,)
+        (lam_1, ..., lam_m), the coefficients of sigma = x_n + lam_1 x_1 + ... + lam_m x_m
+        (m = n - 1 >= 1; Sec. 3.2), i.e. of A_lam of (34).
+
+    Returns
+    -------
+    ndarray, shape (m,)
+        ``lams`` as a float array.
+
     Raises
     ------
     ValueError
-        Naming the first Routh-Hurwitz condition that fails and by how much.
+        Naming the first Routh-Hurwitz condition that fails and by how much, or if
+        ``lams`` is not a non-empty 1-d array of finite real numbers.
 
     Examples
     --------
@@ -150,6 +162,19 @@ def solve_lyapunov(lams: Any, Q: Any = None) -> np.ndarray:
 
     Uses :func:`scipy.linalg.solve_continuous_lyapunov` (Bartels-Stewart; no
     slycot), which solves a X + X a^H = q, here with a = A_lam^T, q = -Q.
+
+    Parameters
+    ----------
+    lams : array_like, shape (m,)
+        (lam_1, ..., lam_m), the coefficients of sigma = x_n + lam_1 x_1 + ... + lam_m x_m
+        (m = n - 1 >= 1; Sec. 3.2), i.e. of A_lam of (34).
+    Q : array_like, shape (m, m), optional
+        Symmetric positive definite right-hand side of (36); the identity by default.
+
+    Returns
+    -------
+    ndarray, shape (m, m)
+        The symmetric positive definite P of (36).
 
     Raises
     ------
@@ -366,6 +391,30 @@ def lams_from_poles(v: Any, m: int) -> np.ndarray:
     has such a factorisation, and every v gives a Hurwitz polynomial, so the
     search is unconstrained.
 
+    Parameters
+    ----------
+    v : array_like
+        m real numbers: log(zeta_1), log(w_1), log(zeta_2), log(w_2), ..., and, when
+        m is odd, log(a), which is read from the last entry.
+    m : int
+        Degree of the polynomial, m = n - 1 (>= 0).
+
+    Returns
+    -------
+    ndarray, shape (m,)
+        (lam_1, ..., lam_m), the coefficients of s^m + lam_m s^(m-1) + ... + lam_1
+        (lowest power first); A_lam of (34) is Hurwitz for every finite v.
+
+    Raises
+    ------
+    IndexError
+        If ``v`` has fewer than m entries (the function does not check its input;
+        it is the inner map of :func:`design_lambdas`).
+    ValueError
+        If ``v`` holds non-numeric values.
+    TypeError
+        If ``m`` is not an integer.
+
     Examples
     --------
     >>> lams_from_poles([0.0, 0.0, 0.0], 3)     # (s^2 + 2 s + 1)(s + 1) = (s + 1)^3
@@ -579,6 +628,7 @@ def perturbation_bounds(
     Parameters
     ----------
     lams : array_like (n - 1,)
+        Slopes of sigma = x_n + lam.q; A_lam of (34) (not checked for Hurwitz here).
     kappa : float or array_like (n - 1,)
         Growth bound(s) of the mismatched f_1..f_(n-1).
     d_bar : float or array_like (n - 1,)
@@ -589,6 +639,14 @@ def perturbation_bounds(
     Returns
     -------
     (c0, c1) : tuple of float
+        The constant and the growth rate of the bound on ||B||.
+
+    Raises
+    ------
+    ValueError
+        If ``lams`` is not a non-empty 1-d array of finite numbers, a bound in
+        ``kappa`` or ``d_bar`` is negative or not finite or a vector of them does not
+        have n - 1 entries, or ``sigma_bar`` is negative or not finite.
 
     Examples
     --------

@@ -44,6 +44,24 @@ __all__ = ["sampling_check", "explicit_slope", "max_explicit_period"]
 def explicit_slope(gains: RobustPIGains, rho: float = 1.0) -> float:
     """kp*rho*L*gamma'(0), the slope of the proportional path at s = 0 [1/s].
 
+    Parameters
+    ----------
+    gains : RobustPIGains
+        The controller's gains kp, L and its gamma (4).
+    rho : float, default 1
+        Gain of the proportional path (> 0): rho_l of (23)/(32) at the operating point,
+        or 1 for (13).
+
+    Returns
+    -------
+    float
+        The slope kp*rho*L*gamma'(0).
+
+    Raises
+    ------
+    ValueError
+        If ``gains`` is not a RobustPIGains or ``rho`` is not a positive finite number.
+
     Examples
     --------
     >>> from robustpi.paper.example2 import GAINS
@@ -58,6 +76,28 @@ def explicit_slope(gains: RobustPIGains, rho: float = 1.0) -> float:
 
 def max_explicit_period(gains: RobustPIGains, b_high: float, rho: float = 1.0) -> float:
     """Ts_max = 2/(slope*b_high): the explicit form is stable for Ts < Ts_max.
+
+    See the module docstring (Jury's criterion for the linearised sampled loop).
+
+    Parameters
+    ----------
+    gains : RobustPIGains
+        The controller's gains kp, L and its gamma (4).
+    b_high : float
+        Upper bound of the plant's input gain b (> 0).
+    rho : float, default 1
+        Gain of the proportional path (> 0), as for :func:`explicit_slope`.
+
+    Returns
+    -------
+    float
+        Ts_max [s].
+
+    Raises
+    ------
+    ValueError
+        If ``gains`` is not a RobustPIGains, or ``rho`` or ``b_high`` is not a positive
+        finite number.
 
     Examples
     --------

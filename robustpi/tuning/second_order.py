@@ -71,10 +71,24 @@ def lumped_bound(b_low: float | UncertainReal | StateGain) -> float:
         rule for b_high, which (26) does not need, is in
         :mod:`robustpi.plants.input_gain`).
 
+    Returns
+    -------
+    float
+        r_bar = 1/b_low.
+
     Raises
     ------
     ValueError
         If b_low <= 0 (then (21) is not controllable for every admissible b).
+        Also if ``b_low`` (or its lower bound) is not a finite number.
+
+    Examples
+    --------
+    Example 2's 1/J = 0.8 +- 0.2 gives b_low = 0.6:
+
+    >>> import robustpi as rp
+    >>> round(rp.tuning.lumped_bound(rp.UncertainReal(0.8, plusminus=0.2)), 6)
+    1.666667
     """
     value = b_low.low if isinstance(b_low, (UncertainReal, StateGain)) else b_low
     b = finite("b_low", value)
@@ -103,6 +117,7 @@ def sliding_bounds(
     Parameters
     ----------
     gains : RobustPIGains
+        The controller's gains kp, kd, L, M1, M2 and its gamma (4).
     rbar : float
         Bound on |p|, e.g. :func:`lumped_bound` or :func:`estimate_rbar`.
     lam : float, default 1
@@ -117,6 +132,23 @@ def sliding_bounds(
     -------
     Report
         The checks of (14) and the values above; ``.ok`` when (14) holds.
+
+    Raises
+    ------
+    ValueError
+        If ``gains`` is not a RobustPIGains; ``rbar``, ``lam``, ``delta`` or ``b_low`` is
+        not positive; the exact sigma_M does not exist (gamma bounded below M1); or
+        kp*M1 <= r_bar, so that (16) has no root. A failing (14) is reported, not raised.
+
+    Examples
+    --------
+    Example 2 (L = 60) with the paper's r_bar = 2.7:
+
+    >>> import robustpi as rp
+    >>> from robustpi.paper.example2 import GAINS
+    >>> rep = rp.tuning.sliding_bounds(GAINS, 2.7)
+    >>> rep.ok, round(rep["sigma_bar (16), Prop. 3"], 6)
+    (True, 0.001164)
     """
     gains = _gains(gains)
     rbar = positive("rbar", rbar)
@@ -235,6 +267,26 @@ def estimate_rbar(
     Report
         Values ``"r_bar estimate"``, the worst point, and the assumptions as
         notes; with ``rbar`` given, the check sup |p| <= rbar.
+
+    Raises
+    ------
+    ValueError
+        If ``lam`` is not positive; ``form`` is unknown; ``plant`` is not a NonlinearIOSystem
+        with two states; ``region`` lacks ``"x1"`` or ``"x2"`` or a range is not (low, high)
+        with low <= high; ``times`` is not (t0, t1) with t0 <= t1; ``n_times`` < 1 or
+        ``n_samples`` < 0; rho_l is not > 0 on the region (or k_b <= 0, k_a < 0); the
+        plant is not affine in u or its input gain is not > 0; the lumped term is not
+        finite; or ``rbar`` is given and not positive.
+
+    Examples
+    --------
+    The pendulum of Example 2 (Sec. 3.3) regulated near the origin:
+
+    >>> import robustpi as rp
+    >>> rep = rp.tuning.estimate_rbar(rp.plants.pendulum_dc_motor(), 1.0, (1.0, 1.0),
+    ...                               {"x1": (-1, 1), "x2": (-1, 1)}, n_samples=200, n_times=8)
+    >>> 0 < rep["r_bar estimate"] < 2
+    True
     """
     lam = positive("lam", lam)
     if form not in FORMS:
