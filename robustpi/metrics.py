@@ -159,8 +159,9 @@ def chattering(
     t : array_like, TimeResponseData or ensemble result
         Times, shape (T,), or a response holding them (see the module docstring).
     u : array_like or str, optional
-        The control signal, with a time axis of length T (an (N, T) ensemble gives N values), or the
-        signal's name when ``t`` is a response.
+        The control signal.
+        Shape (T,), or with a time axis of length T (an (N, T) ensemble gives N
+        values); or the signal's name when ``t`` is a response.
     after : float, optional
         Use only the samples with t >= ``after`` (e.g. after the transient); at least two
         must remain.
@@ -215,8 +216,9 @@ def high_frequency_share(
     t : array_like, TimeResponseData or ensemble result
         Times, shape (T,), or a response holding them (see the module docstring).
     u : array_like or str, optional
-        The control signal, with a time axis of length T (an (N, T) ensemble gives N values), or the
-        signal's name when ``t`` is a response.
+        The control signal.
+        Shape (T,), or with a time axis of length T (an (N, T) ensemble gives N
+        values); or the signal's name when ``t`` is a response.
     cutoff : float, default 10.0
         Frequency [Hz] above which power counts as high-frequency; positive and below the
         Nyquist frequency of the resampling grid.
@@ -290,9 +292,9 @@ def reaching_time(
     t : array_like, TimeResponseData or ensemble result
         Times, shape (T,), or a response holding them (see the module docstring).
     s : array_like or str, optional
-        The signal, e.g. the sliding variable (24), with a time axis of length T (an (N, T) ensemble
-        gives N values), or the
-        signal's name when ``t`` is a response.
+        The signal, e.g. the sliding variable (24).
+        Shape (T,), or with a time axis of length T (an (N, T) ensemble gives N
+        values); or the signal's name when ``t`` is a response.
     band : float, default 1e-2
         Half-width of the band around 0; positive.
     axis : int, optional
@@ -358,8 +360,9 @@ def control_effort(
     t : array_like, TimeResponseData or ensemble result
         Times, shape (T,), or a response holding them (see the module docstring).
     u : array_like or str, optional
-        The control signal, with a time axis of length T (an (N, T) ensemble gives N values), or the
-        signal's name when ``t`` is a response.
+        The control signal.
+        Shape (T,), or with a time axis of length T (an (N, T) ensemble gives N
+        values); or the signal's name when ``t`` is a response.
     after : float, optional
         Use only the samples with t >= ``after`` (e.g. after the transient); at least two
         must remain.
@@ -398,9 +401,9 @@ def observed_bound(t: Any, s: Any = None, after: float = 0.0, *, axis: int | Non
     t : array_like, TimeResponseData or ensemble result
         Times, shape (T,), or a response holding them (see the module docstring).
     s : array_like or str, optional
-        The signal, e.g. the output y or the sliding variable, with a time axis of length T (an (N,
-        T) ensemble gives N values), or the
-        signal's name when ``t`` is a response.
+        The signal, e.g. the output y or the sliding variable.
+        Shape (T,), or with a time axis of length T (an (N, T) ensemble gives N
+        values); or the signal's name when ``t`` is a response.
     after : float, default 0.0
         Use only the samples with t >= ``after``; at least two must remain.
     axis : int, optional
@@ -437,8 +440,9 @@ def ise(t: Any, e: Any = None, *, after: float | None = None, axis: int | None =
     t : array_like, TimeResponseData or ensemble result
         Times, shape (T,), or a response holding them (see the module docstring).
     e : array_like or str, optional
-        The error signal, with a time axis of length T (an (N, T) ensemble gives N values), or the
-        signal's name when ``t`` is a response.
+        The error signal.
+        Shape (T,), or with a time axis of length T (an (N, T) ensemble gives N
+        values); or the signal's name when ``t`` is a response.
     after : float, optional
         Use only the samples with t >= ``after`` (e.g. after the transient); at least two
         must remain.
@@ -475,8 +479,9 @@ def iae(t: Any, e: Any = None, *, after: float | None = None, axis: int | None =
     t : array_like, TimeResponseData or ensemble result
         Times, shape (T,), or a response holding them (see the module docstring).
     e : array_like or str, optional
-        The error signal, with a time axis of length T (an (N, T) ensemble gives N values), or the
-        signal's name when ``t`` is a response.
+        The error signal.
+        Shape (T,), or with a time axis of length T (an (N, T) ensemble gives N
+        values); or the signal's name when ``t`` is a response.
     after : float, optional
         Use only the samples with t >= ``after`` (e.g. after the transient); at least two
         must remain.
