@@ -55,19 +55,43 @@ def _version() -> str:
 
 @dataclass
 class DesignReport:
-    """What :meth:`Design.report` wrote.
+    """What :meth:`Design.report` wrote: the checks, the verification and the files.
 
-    Attributes
+    A plain record made by :meth:`Design.report`; its fields are stored as
+    given (not validated). ``gains``, ``runs`` and ``ok`` are read from them.
+
+    Parameters
     ----------
     design : Design
-    conditions : Report
-        The conditions (14) (and (35)).
+        The design that was reported.
+    conditions : robustpi.tuning.Report
+        The conditions (14) (and (35) for the cascade), as :meth:`Design.check`.
     verification : DesignVerification
-    figures : list of Path
-    markdown, html : Path
-        The report files.
-    saved : Path or None
+        The verification by simulation the report shows.
+    figures : list of Path, default []
+        The figure files written (``<stem>.png``).
+    markdown : Path, optional
+        The Markdown report ``<stem>.md``.
+    html : Path, optional
+        The HTML report ``<stem>.html``.
+    saved : Path, optional
         The saved design (``design.toml``), if written.
+
+    Raises
+    ------
+    TypeError
+        When ``design``, ``conditions`` or ``verification`` is missing (the
+        dataclass constructor; the values themselves are not checked).
+
+    Examples
+    --------
+    >>> import tempfile, robustpi.design as rd
+    >>> d = rd.design({"plant": {"kind": "first_order", "rho": "0.5*sin(t)"},
+    ...                "requirements": {"rbar": 0.5, "ybar": 0.01},
+    ...                "verify": {"t_final": 4.0, "n_points": 201}})
+    >>> r = d.report(tempfile.mkdtemp(), progress=False)
+    >>> r.ok, r.markdown.name, r.html.name, r.saved.name, [f.name for f in r.figures]
+    (True, 'design.md', 'design.html', 'design.toml', ['design.png'])
     """
 
     design: Design
@@ -110,7 +134,14 @@ class Design:
         The cascade's sliding surface (lams, rho_l); made from the spec
         when left out.
     provenance : dict, optional
-        Where a loaded design came from (``version``, ``path``).
+        Where a loaded design came from (``version``, ``path``); default
+        the running robustpi version.
+
+    Raises
+    ------
+    ValueError
+        When ``spec`` is not a :class:`DesignSpec` or ``gains`` is not a
+        :class:`~robustpi.RobustPIGains` (the parameter named).
 
     Examples
     --------
@@ -340,12 +371,38 @@ class Design:
     def from_dict(cls, data: Any, *, strict: bool = False, path: str | None = None) -> Design:
         """The inverse of :meth:`to_dict`; re-checks the conditions (see :func:`load`).
 
+        Parameters
+        ----------
+        data : mapping
+            The design as :meth:`to_dict` gives it: tables ``robustpi``
+            (``version``, ``format``), ``spec``, ``gains``, ``surface`` (the
+            cascade only) and ``checks`` (the results when it was saved).
+        strict : bool, default False
+            Raise :class:`~robustpi.design.DesignError` instead of warning
+            (:class:`~robustpi.design.DesignCheckWarning`) when a condition
+            that passed when saved fails now, or the saved design had failed.
+        path : str, optional
+            Where the data was read from, for the messages and ``provenance``.
+
+        Returns
+        -------
+        Design
+            The design with the saved gains, as they are.
+
         Raises
         ------
         SpecError
             For a malformed saved design (the key named).
         DesignError
             With ``strict=True``, when the checks no longer pass.
+
+        Examples
+        --------
+        >>> import robustpi.design as rd
+        >>> d = rd.design({"plant": {"kind": "first_order", "rho": "0.5*sin(t)"},
+        ...                "requirements": {"rbar": 0.5, "ybar": 0.01}})
+        >>> rd.Design.from_dict(d.to_dict(), path="d.toml").provenance["path"]
+        'd.toml'
         """
         from .numbers import Table
 
@@ -402,6 +459,11 @@ class Design:
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the design as TOML (:func:`load` reads it back).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file to write (UTF-8; replaced if it exists). Its folder must exist.
 
         Returns
         -------

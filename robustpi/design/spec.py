@@ -264,7 +264,30 @@ class PlantSpec:
 
     @classmethod
     def from_dict(cls, data: Any) -> PlantSpec:
-        """Build from the ``[plant]`` table (``y0``, ``x10``, ... for the initial state)."""
+        """Build from the ``[plant]`` table (``y0``, ``x10``, ... for the initial state).
+
+        Parameters
+        ----------
+        data : mapping
+            The ``[plant]`` table: ``kind``, the kind's expressions (``rho``, or
+            ``f``, ``d1``, ``d2``), ``params``, ``b``, ``n`` and ``<state>0``.
+
+        Returns
+        -------
+        PlantSpec
+            The validated plant.
+
+        Raises
+        ------
+        SpecError
+            For a table that is not a mapping, an unknown or missing key, or any
+            value the constructor refuses (named by its dotted key).
+
+        Examples
+        --------
+        >>> PlantSpec.from_dict({"kind": "first_order", "rho": "sin(t)", "y0": 1}).initial
+        {'y': 1.0}
+        """
         t = _table(data, "plant")
         kind = t.string("kind", choices=tuple(PLANT_KINDS))
         info = PLANT_KINDS[kind]
@@ -326,6 +349,13 @@ class ReferenceSpec:
         ``r`` and optionally ``dr``, ``ddr`` as expressions in ``t`` (when
         left out, derivatives are taken by central differences).
 
+    Raises
+    ------
+    SpecError
+        For an unknown kind, an unknown key in ``options``, a non-finite or
+        non-numeric value, ``omega`` or ``rise`` not positive, or an
+        expression that does not compile or is not finite at t = 0.5.
+
     Examples
     --------
     >>> ReferenceSpec("step", {"amplitude": 2.0}).options
@@ -356,7 +386,29 @@ class ReferenceSpec:
 
     @classmethod
     def from_dict(cls, data: Any) -> ReferenceSpec:
-        """Build from the ``[reference]`` table (``kind`` defaults to ``"sinusoid"``)."""
+        """Build from the ``[reference]`` table (``kind`` defaults to ``"sinusoid"``).
+
+        Parameters
+        ----------
+        data : mapping
+            The ``[reference]`` table: ``kind`` and the kind's keys.
+
+        Returns
+        -------
+        ReferenceSpec
+            The validated reference.
+
+        Raises
+        ------
+        SpecError
+            For a table that is not a mapping, a bad kind or any value the
+            constructor refuses.
+
+        Examples
+        --------
+        >>> ReferenceSpec.from_dict({"omega": 0.5}).options["omega"]
+        0.5
+        """
         t = _table(data, "reference")
         kind = t.string("kind", "sinusoid", choices=tuple(REFERENCE_KINDS))
         return cls(kind, {k: v for k, v in t.data.items() if k != "kind"})
@@ -380,7 +432,14 @@ class Requirements:
         Bound on the perturbation (|rho| of (1), |p| of (25) or (31)); the
         plant kind's default when left out (1/b_low of (26), 0.5 for the cascade).
     kappa, d1_bar, d2_bar : float, optional
-        The cascade's growth bound |f| <= kappa*||x|| and |d_i| <= d_i_bar.
+        The cascade's growth bound |f| <= kappa*||x|| of (30) (the kappa of
+        (35), not the exponent of (4)) and the bounds |d_i| <= d_i_bar.
+
+    Raises
+    ------
+    SpecError
+        When ``ybar`` or ``rbar`` is not a positive finite number, or
+        ``kappa``, ``d1_bar``, ``d2_bar`` is negative or not a finite number.
 
     Examples
     --------
@@ -407,7 +466,29 @@ class Requirements:
 
     @classmethod
     def from_dict(cls, data: Any) -> Requirements:
-        """Build from the ``[requirements]`` table."""
+        """Build from the ``[requirements]`` table.
+
+        Parameters
+        ----------
+        data : mapping
+            The ``[requirements]`` table, its keys the constructor's parameters.
+
+        Returns
+        -------
+        Requirements
+            The validated table.
+
+        Raises
+        ------
+        SpecError
+            For a table that is not a mapping, an unknown key, a missing
+            required key or a value the constructor refuses.
+
+        Examples
+        --------
+        >>> Requirements.from_dict({"ybar": 0.01}).rbar is None
+        True
+        """
         return _from_table(cls, data, "requirements")
 
     def to_dict(self) -> dict[str, Any]:
@@ -430,6 +511,12 @@ class DesignOptions:
         The shaping function gamma of (4).
     kp, k, margin, delta : float, optional
         Proportional gain, ratio kd/kp, slack on (14), delta of (14).
+
+    Raises
+    ------
+    SpecError
+        For an ``alpha`` that is not a sigmoid name, a ``beta1`` that is
+        negative, or any other option that is not a positive finite number.
 
     Examples
     --------
@@ -477,7 +564,29 @@ class DesignOptions:
 
     @classmethod
     def from_dict(cls, data: Any) -> DesignOptions:
-        """Build from the ``[design]`` table."""
+        """Build from the ``[design]`` table.
+
+        Parameters
+        ----------
+        data : mapping
+            The ``[design]`` table, its keys the constructor's parameters.
+
+        Returns
+        -------
+        DesignOptions
+            The validated table.
+
+        Raises
+        ------
+        SpecError
+            For a table that is not a mapping, an unknown key, a missing
+            required key or a value the constructor refuses.
+
+        Examples
+        --------
+        >>> DesignOptions.from_dict({"kp": 3, "alpha": "tanh"}).to_dict()
+        {'alpha': 'tanh', 'kp': 3.0}
+        """
         return _from_table(cls, data, "design")
 
     def to_dict(self) -> dict[str, Any]:
@@ -498,6 +607,12 @@ class ControllerSpec:
     k_a : float, default 0
         State-proportional part of rho_l, >= 0.
 
+    Raises
+    ------
+    SpecError
+        When ``k_b`` or ``lam`` is not a positive finite number, or ``k_a``
+        is negative or not a finite number.
+
     Examples
     --------
     >>> ControllerSpec(k_b=2.75).lam
@@ -515,7 +630,29 @@ class ControllerSpec:
 
     @classmethod
     def from_dict(cls, data: Any) -> ControllerSpec:
-        """Build from the ``[controller]`` table."""
+        """Build from the ``[controller]`` table.
+
+        Parameters
+        ----------
+        data : mapping
+            The ``[controller]`` table, its keys the constructor's parameters.
+
+        Returns
+        -------
+        ControllerSpec
+            The validated table.
+
+        Raises
+        ------
+        SpecError
+            For a table that is not a mapping, an unknown key, a missing
+            required key or a value the constructor refuses.
+
+        Examples
+        --------
+        >>> ControllerSpec.from_dict({"k_b": 2.75, "lam": 2}).to_dict()
+        {'k_b': 2.75, 'lam': 2.0, 'k_a': 0.0}
+        """
         return _from_table(cls, data, "controller")
 
     def to_dict(self) -> dict[str, Any]:
@@ -542,6 +679,13 @@ class VerifySpec:
     time_limit : float, default 30
         Wall-clock budget of the ensemble simulation [s]; beyond it the
         verification stops with :class:`~robustpi.design.DesignTimeout`.
+
+    Raises
+    ------
+    SpecError
+        For a value that is not a finite number, out of its range
+        (:data:`LIMITS`) or of the wrong sign, a non-integer ``n_points``,
+        ``samples`` or ``seed``, ``after >= t_final`` or ``n_points < 10``.
 
     Examples
     --------
@@ -579,7 +723,29 @@ class VerifySpec:
 
     @classmethod
     def from_dict(cls, data: Any) -> VerifySpec:
-        """Build from the ``[verify]`` table."""
+        """Build from the ``[verify]`` table.
+
+        Parameters
+        ----------
+        data : mapping
+            The ``[verify]`` table, its keys the constructor's parameters.
+
+        Returns
+        -------
+        VerifySpec
+            The validated table.
+
+        Raises
+        ------
+        SpecError
+            For a table that is not a mapping, an unknown key, a missing
+            required key or a value the constructor refuses.
+
+        Examples
+        --------
+        >>> VerifySpec.from_dict({"t_final": 10}).after
+        5.0
+        """
         return _from_table(cls, data, "verify")
 
     def to_dict(self) -> dict[str, Any]:
@@ -836,6 +1002,25 @@ class DesignSpec:
 
     def replace(self, **changes: Any) -> DesignSpec:
         """A copy with some tables replaced (validated again).
+
+        Parameters
+        ----------
+        **changes : object
+            New values by field name (``plant``, ``requirements``, ``title``,
+            ``reference``, ``design``, ``controller``, ``gains``, ``verify``,
+            ``source``), each a dataclass or a mapping as in the constructor.
+
+        Returns
+        -------
+        DesignSpec
+            The new, validated spec.
+
+        Raises
+        ------
+        SpecError
+            When the changed spec is invalid (naming the offending key).
+        TypeError
+            For a name that is not a field of the spec.
 
         Examples
         --------
