@@ -132,24 +132,48 @@ def differentiator_step(method: str, Ts: float, z0: Any, z1: Any, f: Any,
                         p: dict[str, Any]) -> tuple[Any, Any]:
     """One discrete step (z0_{k+1}, z1_{k+1}) from (z0_k, z1_k) and f_k (module docstring).
 
+    The update function of the discrete differentiator block: a pure
+    function that broadcasts over a trailing sample axis. It does not check
+    its arguments (the block made by :func:`~robustpi.digital.discretize`
+    validates ``Ts`` and the declared domains of ``lip``, ``lam1``, ``lam0``).
+
     Parameters
     ----------
     method : {"explicit", "implicit"}
-        Forward or backward Euler.
+        Forward Euler (``"explicit"``) or backward Euler in w = z0_{k+1} - f_k
+        solved in closed form (any other value is taken as ``"implicit"``).
     Ts : float
-        Sample period.
+        Sample period [s], > 0.
     z0, z1, f : array_like
-        Estimates and the measurement at sample k (scalars or (N,) arrays).
+        Estimates of f and df/dt and the measurement f_k at sample k (scalars
+        or (N,) arrays).
     p : dict
-        ``lip``, ``lam1``, ``lam0``.
+        ``lip`` (the Lipschitz constant of df/dt, |f''| <= lip), ``lam1`` and
+        ``lam0`` (the gains, :data:`LEVANT_2003` by default), scalars or (N,)
+        arrays.
 
     Returns
     -------
     (ndarray, ndarray)
-        The updated estimates of f and df/dt.
+        The updated estimates z0_{k+1} of f and z1_{k+1} of df/dt.
+
+    Raises
+    ------
+    KeyError
+        When ``p`` lacks ``lip``, ``lam1`` or ``lam0``.
+    ZeroDivisionError
+        ``method="implicit"`` with plain float arguments and ``Ts*Ts*lam0*lip``
+        equal to 0 (numpy arrays give inf or nan with a RuntimeWarning instead).
 
     Examples
     --------
+    >>> import numpy as np
+    >>> from robustpi.digital import differentiator_step
+    >>> p = {"lip": 1.0, "lam1": 1.5, "lam0": 1.1}
+    >>> z0, z1 = differentiator_step("explicit", 0.01, np.zeros(2), np.ones(2),
+    ...                              np.array([0.0, 0.01]), p)
+    >>> z0.shape, z1.shape
+    ((2,), (2,))
     >>> z0, z1 = differentiator_step("implicit", 0.01, 0.0, 1.0, 0.01, {"lip": 1.0,
     ...                              "lam1": 1.5, "lam0": 1.1})
     >>> float(z0), float(z1)

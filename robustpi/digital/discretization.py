@@ -67,9 +67,13 @@ _NO_IMPLICIT = {
 class Discretization:
     """How a discrete block was made (``sys.discretization``).
 
-    Attributes
+    A record that :func:`discretize` attaches to the block it returns, after
+    checking every value; the constructor stores its values as given.
+
+    Parameters
     ----------
     method : {"explicit", "implicit"}
+        The discretisation method (:data:`METHODS`).
     Ts : float
         Sample period [s].
     b_hat : float
@@ -79,11 +83,27 @@ class Discretization:
     estimate_disturbance : bool
         Whether the implicit prediction includes the one-step disturbance estimate.
     u_limits : (float, float) or None
-        Actuator limits.
+        Actuator limits (low, high), None for none.
     measurement : Measurement
         Noise and quantisation of the measured inputs.
     source : control.NonlinearIOSystem
         The continuous-time block.
+
+    Raises
+    ------
+    TypeError
+        When a field is missing (every field is required; the values are not
+        checked here but by :func:`discretize`, which raises ValueError).
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> g = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2,
+    ...                      gamma=rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))
+    >>> d = rp.digital.discretize(rp.controllers.robust_pi(g), 0.01, u_limits=4)
+    >>> rec = d.discretization
+    >>> rec.method, rec.Ts, rec.b_hat, rec.u_limits, bool(rec.measurement)
+    ('explicit', 0.01, 1.0, (-4.0, 4.0), False)
     """
 
     method: str

@@ -39,14 +39,39 @@ REFERENCE_INPUTS = ("r", "dr", "ddr")
 class Measurement:
     """Noise and quantization of each measured input (by input index).
 
-    Attributes
+    A record: the constructor stores its values as given. Build it with
+    :func:`measurement` (or let :func:`~robustpi.digital.discretize` build it),
+    which checks the levels and the seed and maps input names to indices.
+    It is falsy when it has neither noise nor quantization.
+
+    Parameters
     ----------
-    noise : dict of int to float
-        Standard deviation per input index.
-    quantization : dict of int to float
-        Quantisation step per input index.
-    seed : int
-        Seed of the noise.
+    noise : dict of int to float, default {}
+        Standard deviation of the additive Gaussian noise per input index.
+    quantization : dict of int to float, default {}
+        Quantisation step q per input index (the measurement is q*round(y/q),
+        after the noise).
+    seed : int, default 0
+        Seed of the noise; the value at sample k on input j is drawn from
+        ``numpy.random.default_rng([seed, k, j])``.
+
+    Raises
+    ------
+    IndexError
+        From :meth:`apply`, when an index of ``noise`` or ``quantization`` is
+        beyond the inputs it is given (the constructor checks nothing).
+    ZeroDivisionError
+        From :meth:`apply`, when it is not empty and ``Ts`` is 0.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robustpi.digital import Measurement
+    >>> m = Measurement(quantization={0: 0.25})
+    >>> bool(m), m.apply(0.0, 0.01, np.array([0.3, 0.3]))
+    (True, array([0.25, 0.3 ]))
+    >>> bool(Measurement())
+    False
     """
 
     noise: dict[int, float] = field(default_factory=dict)
@@ -58,6 +83,29 @@ class Measurement:
 
     def apply(self, t: float, Ts: float, u: np.ndarray) -> np.ndarray:
         """The measured inputs at time t: u (m,) or (m, N) with noise, then quantised.
+
+        Parameters
+        ----------
+        t : float
+            Time of the sample [s]; the sample index is k = round(t/Ts).
+        Ts : float
+            Sample period [s], > 0.
+        u : ndarray
+            The block's inputs, shape (m,) or (m, N) (one column per sample
+            of an ensemble; all columns see the same noise).
+
+        Returns
+        -------
+        ndarray
+            A copy of ``u`` with the noise added and then quantised on the
+            inputs this measurement names; ``u`` itself when it names none.
+
+        Raises
+        ------
+        IndexError
+            When an input index of the measurement is beyond ``u``'s first axis.
+        ZeroDivisionError
+            When ``Ts`` is 0 (a Python number) and the measurement is not empty.
 
         Examples
         --------
