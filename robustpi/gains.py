@@ -45,6 +45,21 @@ class RobustPIGains:
     ValueError
         If a gain is not a positive finite real number (the message names it),
         or ``gamma`` is not a :class:`~robustpi.Gamma`.
+
+    Examples
+    --------
+    The gains of Example 1 of the paper (kp = 3, kd = 1, L = 50, M1 = 3,
+    M2 = 2, gamma(y) = sqrt(1 + y^2)*arctan(y)):
+
+    >>> import robustpi as rp
+    >>> g = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2,
+    ...                      gamma=rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))
+    >>> round(g.k, 4), g.as_params()["beta1"]
+    (0.3333, 1.0)
+    >>> rp.RobustPIGains(kp=0, kd=1, L=50, M1=3, M2=2, gamma=g.gamma)
+    Traceback (most recent call last):
+    ...
+    ValueError: parameter 'kp' must be positive, got 0.0
     """
 
     kp: float
@@ -66,7 +81,33 @@ class RobustPIGains:
         return self.kd / self.kp
 
     def replace(self, **changes: Any) -> RobustPIGains:
-        """Return a copy with some gains changed (validated again)."""
+        """Return a copy with some gains changed (validated again).
+
+        Parameters
+        ----------
+        **changes : float or Gamma
+            New values by name: ``kp``, ``kd``, ``L``, ``M1``, ``M2`` (floats)
+            or ``gamma`` (a :class:`~robustpi.Gamma`).
+
+        Returns
+        -------
+        RobustPIGains
+            The copy.
+
+        Raises
+        ------
+        ValueError
+            If a new value is not valid (as the constructor).
+        TypeError
+            For a name that is not a gain.
+
+        Examples
+        --------
+        >>> import robustpi as rp
+        >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))
+        >>> g.replace(kd=1.5).k
+        0.5
+        """
         return dataclasses.replace(self, **changes)
 
     def as_params(self) -> dict[str, float]:

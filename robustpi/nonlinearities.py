@@ -55,7 +55,23 @@ def sat(x: ArrayLike, M: ArrayLike) -> np.ndarray:
     Returns
     -------
     ndarray
-        ``x`` clipped to ``[-M, M]``.
+        ``x`` clipped to ``[-M, M]`` (a NaN ``x`` stays NaN).
+
+    Raises
+    ------
+    ValueError
+        When ``M`` cannot be converted to a float array, or ``x`` and ``M``
+        do not broadcast. The sign of ``M`` is not checked (a block checks
+        its params' declared domains; here ``M < 0`` gives M for every x).
+
+    Examples
+    --------
+    >>> import numpy as np, robustpi as rp
+    >>> rp.sat(np.array([-5.0, 0.5, 5.0]), 3.0)
+    array([-3. ,  0.5,  3. ])
+    >>> rp.sat(np.ones((2, 3)) * 4.0, np.array([1.0, 2.0, 3.0]))
+    array([[1., 2., 3.],
+           [1., 2., 3.]])
     """
     if type(x) in _SCALARS and type(M) in _SCALARS:  # one sample: no ufunc overhead
         return np.float64(min(max(x, -M), M)) if x == x else np.float64(x)
@@ -67,6 +83,9 @@ def sat(x: ArrayLike, M: ArrayLike) -> np.ndarray:
 class Sigmoid:
     """A sigmoid alpha of the paper's Notation section.
 
+    The constructor stores its values as given (it checks nothing); a
+    sigmoid that :data:`SIGMOIDS` registers pickles, saves and loads by name.
+
     Parameters
     ----------
     name : str
@@ -75,7 +94,28 @@ class Sigmoid:
         Vectorised ``alpha``, ``alpha^-1`` and ``alpha'``.
     sup : float
         The supremum alpha_bar of ``|alpha|``.
-    """
+
+    Raises
+    ------
+    ValueError
+        From :meth:`inverse`, unless ``-sup < v < sup``; from :meth:`to_dict`,
+        for a sigmoid not registered in :data:`SIGMOIDS`.
+
+    Examples
+    --------
+    >>> import numpy as np, robustpi as rp
+    >>> a = rp.ARCTAN
+    >>> float(a(1.0)), float(a.inverse(np.pi / 4)), float(a.derivative(1.0)), a.sup
+    (0.7853981633974483, 1.0, 0.5, 1.5707963267948966)
+    >>> soft = rp.Sigmoid("soft", lambda x: x / (1 + np.abs(x)),
+    ...                   lambda v: v / (1 - np.abs(v)), lambda x: 1 / (1 + np.abs(x))**2, 1.0)
+    >>> float(soft(1.0)), float(soft.inverse(0.5))
+    (0.5, 1.0)
+    >>> a.inverse(2.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: arctan.inverse(v) needs -1.5708 < v < 1.5708 (the sigmoid's supremum alpha_bar); got v = 2
+    """  # noqa: E501
 
     name: str
     function: Callable[[np.ndarray], np.ndarray] = field(repr=False)
@@ -148,7 +188,29 @@ class Sigmoid:
         return sigmoid(data)
 
     def inverse(self, v: ArrayLike) -> np.ndarray:
-        """alpha^-1(v); raises ValueError unless ``-sup < v < sup``."""
+        """alpha^-1(v); raises ValueError unless ``-sup < v < sup``.
+
+        Parameters
+        ----------
+        v : array_like
+            Values of alpha, any shape, each in (-sup, sup).
+
+        Returns
+        -------
+        ndarray
+            The x with alpha(x) = v.
+
+        Raises
+        ------
+        ValueError
+            If some ``|v| >= sup`` or is NaN (the message gives the first).
+
+        Examples
+        --------
+        >>> import robustpi as rp
+        >>> float(rp.TANH.inverse(rp.TANH(0.3)))
+        0.3
+        """
         v = np.asarray(v, dtype=float)
         if not np.all(np.abs(v) < self.sup):
             bad = v[~(np.abs(v) < self.sup)] if v.ndim else v
@@ -159,7 +221,24 @@ class Sigmoid:
         return self.inverse_function(v)
 
     def derivative(self, x: ArrayLike) -> np.ndarray:
-        """alpha'(x)."""
+        """alpha'(x).
+
+        Parameters
+        ----------
+        x : array_like
+            Argument, any shape.
+
+        Returns
+        -------
+        ndarray
+            The derivative of alpha at ``x``.
+
+        Examples
+        --------
+        >>> import robustpi as rp
+        >>> float(rp.ARCTAN.derivative(0.0)), float(rp.ALGEBRAIC.derivative(0.0))
+        (1.0, 1.0)
+        """
         return self.derivative_function(np.asarray(x, dtype=float))
 
     def __repr__(self) -> str:
@@ -290,6 +369,13 @@ class Gamma:
         Positive exponent of beta (not the growth bound kappa of (35), see
         NOTES.md item 7).
 
+    Raises
+    ------
+    ValueError
+        If ``alpha`` is not a :class:`Sigmoid`, ``beta0`` or ``kappa`` is not a
+        positive finite real number, or ``beta1`` is negative or not finite
+        (the message names the parameter).
+
     Examples
     --------
     Example 1 of the paper, gamma(y) = sqrt(1 + y^2) * arctan(y):
@@ -326,7 +412,24 @@ class Gamma:
         return gamma_value(self.alpha, s, self.beta0, self.beta1, self.kappa)
 
     def derivative(self, s: ArrayLike) -> np.ndarray:
-        """gamma'(s)."""
+        """gamma'(s), by the product rule on (4).
+
+        Parameters
+        ----------
+        s : array_like
+            Argument, any shape.
+
+        Returns
+        -------
+        ndarray
+            d gamma / ds at ``s``; gamma'(0) = alpha'(0)*beta0^kappa.
+
+        Examples
+        --------
+        >>> import robustpi as rp
+        >>> float(rp.Gamma(rp.ARCTAN, beta0=4.0, beta1=1.0, kappa=0.5).derivative(0.0))
+        2.0
+        """
         return gamma_derivative(self.alpha, s, self.beta0, self.beta1, self.kappa)
 
     def inverse(self, v: ArrayLike) -> np.ndarray:
@@ -337,11 +440,33 @@ class Gamma:
         inside a bracket that always contains the root, to full double
         precision.
 
+        Parameters
+        ----------
+        v : array_like
+            Values of gamma, any shape; finite and ``|v| < sup``.
+
+        Returns
+        -------
+        ndarray
+            The s with gamma(s) = v, same shape as ``v``.
+
         Raises
         ------
         ValueError
-            If some ``|v| >= sup`` (gamma bounded and ``v`` out of its range)
-            or ``v`` is not finite.
+            If some ``|v| >= sup`` (gamma bounded and ``v`` out of its range),
+            ``v`` is not finite, or ``|v|`` is beyond what gamma reaches in
+            double precision.
+
+        Examples
+        --------
+        The exact coarse bound gamma^-1(M1)/L of NOTES.md item 4 for
+        Example 1 (M1 = 3, L = 50):
+
+        >>> import robustpi as rp
+        >>> g = rp.Gamma(rp.ARCTAN, beta0=1.0, beta1=1.0, kappa=0.5)
+        >>> s = float(g.inverse(3.0))
+        >>> round(s / 50, 5), round(float(g(s)), 12)
+        (0.04722, 3.0)
         """
         v = np.asarray(v, dtype=float)
         if not np.all(np.isfinite(v)):
