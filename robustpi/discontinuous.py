@@ -109,11 +109,50 @@ def connect_by_name(
 
     Every controller input must be a plant output or a reference output, and
     every plant input a controller output; the reference must be stateless.
+    :func:`closed_loop` calls it before it interconnects the blocks.
+
+    Parameters
+    ----------
+    plant : control.NonlinearIOSystem
+        The plant block (e.g. :func:`robustpi.plants.first_order`, input ``u``,
+        output ``y``).
+    controller : control.NonlinearIOSystem
+        The controller block; its inputs are read from the plant's and the
+        reference's outputs by name.
+    reference : control.NonlinearIOSystem, optional
+        A stateless block whose outputs (``r``, ``dr``, ...) the controller
+        may read (:mod:`robustpi.reference`); None when there is none.
+
+    Returns
+    -------
+    list of int
+        For each plant input, in order, the index of the controller output
+        of the same name that drives it.
 
     Raises
     ------
     ValueError
-        Naming the signal that has no source.
+        If ``reference`` has states, or naming the signal that has no source:
+        a controller input that is neither a plant nor a reference output, or
+        a plant input that is not a controller output.
+    AttributeError
+        If a block is not a python-control I/O system (it has no labels).
+
+    Examples
+    --------
+    >>> import numpy as np, robustpi as rp
+    >>> from robustpi.discontinuous import connect_by_name
+    >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    >>> plant = rp.plants.first_order(lambda y, t, p: 0.5 * np.sin(t))
+    >>> connect_by_name(plant, rp.controllers.robust_pi(g))
+    [0]
+    >>> tracking = rp.controllers.robust_pi(g, reference=True)   # inputs y, r, dr
+    >>> connect_by_name(plant, tracking, rp.reference.sinusoid(1.0, 0.5))
+    [0]
+    >>> connect_by_name(plant, tracking)
+    Traceback (most recent call last):
+    ...
+    ValueError: controller input 'r' is neither a plant output ['y'] nor a reference output []
     """
     ref_labels = list(reference.output_labels) if reference is not None else []
     if reference is not None and reference.nstates:

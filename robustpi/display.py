@@ -33,20 +33,49 @@ def _fmt(value: Any) -> str:
 class BlockSummary:
     """A readable summary of a ``control.NonlinearIOSystem`` (see :func:`describe`).
 
-    Attributes
+    A record that :func:`describe` fills in; the constructor stores its
+    values as given. ``str()`` gives a text summary, Jupyter an HTML table.
+
+    Parameters
     ----------
-    name, kind : str
-        System name and Python class name.
-    inputs, outputs, states : list of str
-        Signal and state labels.
-    params : dict
+    name : str
+        System name.
+    kind : str
+        Python class name of the system (``"NonlinearIOSystem"``,
+        ``"InterconnectedSystem"``, ...).
+    inputs : list of str
+        Input labels.
+    outputs : list of str
+        Output labels.
+    states : list of str
+        State labels.
+    params : dict, default {}
         Parameter values (namespaced keys), as python-control stores them.
-    uncertain : dict of str to (low, high)
+    uncertain : dict of str to (low, high), default {}
         Ranges of the uncertain parameters.
-    gains : object or None
+    gains : RobustPIGains, optional
         The :class:`~robustpi.RobustPIGains` of a robust PI block.
-    subsystems : list of BlockSummary
+    subsystems : list of BlockSummary, default []
         For an interconnection, one summary per subsystem.
+
+    Raises
+    ------
+    TypeError
+        When ``name``, ``kind``, ``inputs``, ``outputs`` or ``states`` is
+        missing (the dataclass constructor; values are not checked).
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    >>> s = rp.display.describe(rp.controllers.robust_pi(g))
+    >>> s.name, s.inputs, s.outputs, s.states, s.params["ctrl.kp"]
+    ('ctrl', ['y'], ['u'], ['z'], 3.0)
+    >>> print(rp.display.BlockSummary("p", "NonlinearIOSystem", ["u"], ["y"], ["y"]))
+    NonlinearIOSystem 'p'
+      inputs:  u
+      outputs: y
+      states:  y
     """
 
     name: str
