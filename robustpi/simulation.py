@@ -453,18 +453,41 @@ def check_params(
 def is_discontinuous(sys: Any) -> bool:
     """True if ``sys`` or any block inside it has ``discontinuous = True``.
 
+    The sign-based baselines of :mod:`robustpi.controllers.baselines` carry
+    the marker; the robust PI blocks (a smooth gamma of (4) inside the
+    saturations of (13)) do not. An interconnection is searched through its
+    ``syslist``, recursively.
+
     Parameters
     ----------
     sys : python-control I/O system or StackedSystem
+        A block, an interconnection, or the flattened loop of the ensemble
+        engine (:class:`robustpi.ensemble.StackedSystem`).
 
     Returns
     -------
     bool
+        Whether some block is marked discontinuous (an object without the
+        marker counts as continuous).
+
+    Raises
+    ------
+    TypeError
+        If ``sys`` (or a block inside it) has a ``syslist`` that is not
+        iterable; any other object is accepted.
 
     Examples
     --------
-    >>> import robustpi as rp
+    >>> import numpy as np, robustpi as rp
     >>> rp.simulation.is_discontinuous(rp.controllers.sign_smc(2.0))
+    True
+    >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    >>> plant = rp.plants.first_order(lambda y, t, p: 0.5 * np.sin(t))
+    >>> rp.simulation.is_discontinuous(
+    ...     rp.discontinuous.closed_loop(plant, rp.controllers.robust_pi(g)))
+    False
+    >>> rp.simulation.is_discontinuous(
+    ...     rp.discontinuous.closed_loop(plant, rp.controllers.sign_smc(2.0)))
     True
     """
     if isinstance(sys, StackedSystem):
@@ -477,10 +500,20 @@ def is_discontinuous(sys: Any) -> bool:
 def check_solver(sys: Any, method: str) -> None:
     """Refuse an adaptive ``method`` on a loop with a discontinuous (sign()) block.
 
+    The guard of :func:`robustpi.simulate`; it returns None when the method
+    is allowed.
+
     Parameters
     ----------
     sys : python-control I/O system or StackedSystem
+        The system to simulate: a block, an interconnection, or the
+        flattened loop of the ensemble engine; searched by
+        :func:`is_discontinuous`.
     method : str
+        The solver: an adaptive one (``"RK45"``, ``"RK23"``, ``"BDF"``,
+        ``"Radau"``, ``"LSODA"``, ``"DOP853"``) or a fixed-step one (``"RK4"``,
+        ``"Euler"``), which is always allowed. Other names pass unchecked
+        here (:func:`robustpi.simulate` refuses them).
 
     Raises
     ------
@@ -494,6 +527,10 @@ def check_solver(sys: Any, method: str) -> None:
     --------
     >>> import robustpi as rp
     >>> rp.simulation.check_solver(rp.controllers.sign_smc(2.0), "RK4")
+    >>> rp.simulation.check_solver(rp.controllers.sign_smc(2.0), "BDF")
+    Traceback (most recent call last):
+    ...
+    ValueError: method='BDF' on a loop with discontinuous block(s) ['ctrl']: ...
     """
     if method in ADAPTIVE_METHODS and is_discontinuous(sys):
         leaves = sys.leaves if isinstance(sys, StackedSystem) else []
