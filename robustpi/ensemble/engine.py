@@ -229,12 +229,20 @@ class StackedSystem:
         (nstates, N); outputs may come back as (noutputs,) when they do not
         depend on the samples (reference blocks), and are broadcast.
 
+        Discrete-time blocks (``dt = Ts > 0``, e.g. from
+        :func:`robustpi.digital.discretize`) make a sampled-data loop: their
+        outputs are held between sample instants (:meth:`sample`).
+
     Raises
     ------
     ValueError
-        If the blocks with direct feedthrough form an algebraic loop.
+        If the blocks with direct feedthrough form an algebraic loop, two
+        blocks define the same params key, a discrete block has ``dt=True``
+        (no sample time), or the sample times of the discrete blocks are not
+        multiples of the shortest.
     TypeError
-        If the system or one of its blocks is discrete time.
+        If ``sys`` or one of its blocks is not a python-control I/O system,
+        or a discrete block is linear (not a ``NonlinearIOSystem``).
 
     Notes
     -----
@@ -245,6 +253,23 @@ class StackedSystem:
     knowledge because it iterates ``len(syslist) + 1`` passes per call. Blocks
     without feedthrough are evaluated first and their output functions get
     zeros for ``u`` (which they do not read).
+
+    Examples
+    --------
+    The loop of (1) and (13) with Example 1's gains, three samples of kp:
+
+    >>> import numpy as np, robustpi as rp
+    >>> from robustpi.ensemble import StackedSystem
+    >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    >>> plant = rp.plants.first_order(lambda y, t, p: 0.5 * np.sin(t))
+    >>> eng = StackedSystem(rp.discontinuous.closed_loop(plant, rp.controllers.robust_pi(g)))
+    >>> eng.state_labels, eng.output_labels, eng.hybrid
+    (['plant_y', 'ctrl_z'], ['y', 'u'], False)
+    >>> b = eng.bind({"ctrl.kp": np.array([1.0, 2.0, 3.0])}, 3)
+    >>> X = np.array([[0.2, 0.2, 0.2], [0.0, 0.0, 0.0]])   # y = 0.2, z = 0
+    >>> b.derivatives(0.0, X)     # dy = -kp*S_M1[gamma(L*y)], dz = -kd*S_M1[...]
+    array([[-3., -6., -9.],
+           [-3., -3., -3.]])
     """
 
     def __init__(self, sys: Any) -> None:
@@ -324,10 +349,35 @@ class StackedSystem:
         (:func:`robustpi.simulation.simulate` checks them against each
         block's declared domains).
 
+        Parameters
+        ----------
+        params : mapping of str to float or ndarray
+            Namespaced block params (``"ctrl.kp"``, ``"plant.a"``), each a
+            scalar or an (N,) array of per-sample values.
+        nsamples : int
+            The number of samples N.
+
+        Returns
+        -------
+        StackedSystem
+            The bound copy (``nsamples`` N, ``params`` the given values).
+
         Raises
         ------
         ValueError
             If a key is no block's parameter, or an array is not of shape (N,).
+
+        Examples
+        --------
+        >>> import numpy as np, robustpi as rp
+        >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+        >>> eng = rp.ensemble.StackedSystem(rp.controllers.robust_pi(g))
+        >>> eng.bind({"ctrl.kp": np.array([2.0, 3.0])}, 2).nsamples, eng.nsamples
+        (2, 1)
+        >>> eng.bind({"ctrl.kq": 1.0}, 2)
+        Traceback (most recent call last):
+        ...
+        ValueError: parameter(s) ['ctrl.kq'] are not parameters of any block of 'ctrl' ...
         """
         unknown = sorted(set(params) - self.known_params)
         if unknown:
@@ -498,10 +548,36 @@ class StackedSystem:
         in the rows of the discrete blocks (the continuous rows are those of
         ``X``). Blocks whose period is m base periods run when k % m == 0.
 
+        Parameters
+        ----------
+        t : float
+            Time of the instant, t_k = t0 + k*Ts.
+        X : ndarray, shape (nstates,) or (nstates, N)
+            Stacked state: one column per sample (the rows follow
+            ``state_labels``), or one sample in python-control's layout.
+        e : ndarray, shape (ninputs,) or (ninputs, 1), optional
+            External inputs of the system at ``t`` (None when it has none).
+        k : int, default 0
+            Number of the instant (base periods since the start).
+
         Returns
         -------
         ndarray
             The state after the instant, same shape as ``X``.
+
+        Examples
+        --------
+        >>> import numpy as np, robustpi as rp
+        >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+        >>> plant = rp.plants.first_order(lambda y, t, p: 0.5 * np.sin(t))
+        >>> ctrl = rp.digital.discretize(rp.controllers.robust_pi(g), 0.01)
+        >>> loop = rp.interconnect([plant, ctrl], inplist=[], outlist=["y", "u"])
+        >>> eng = rp.ensemble.StackedSystem(loop).bind({}, 2)
+        >>> eng.Ts, eng.hybrid
+        (0.01, True)
+        >>> eng.sample(0.0, np.array([[0.2, -0.2], [0.0, 0.0]]))  # z1 = z0 - Ts*kd*S_M1[...]
+        array([[ 0.2 , -0.2 ],
+               [-0.03,  0.03]])
         """
         inst = self._plan_cache.get("instant")
         if inst is None:
@@ -608,6 +684,40 @@ class StackedSystem:
         """dX/dt, shape of ``X``, written into ``out`` if given (0 for discrete states).
 
         The block outputs computed on the way are kept as ``last_signals``.
+
+        Parameters
+        ----------
+        t : float
+            Time.
+        X : ndarray, shape (nstates,) or (nstates, N)
+            Stacked state: one column per sample (the rows follow
+            ``state_labels``), or one sample in python-control's layout.
+        e : ndarray, shape (ninputs,) or (ninputs, 1), optional
+            External inputs of the system at ``t`` (None when it has none).
+        out : ndarray, optional
+            Array of the shape of ``X`` to write dX/dt into (a view of the
+            solver's flat buffer); a new array when None.
+
+        Returns
+        -------
+        ndarray
+            dX/dt, the shape of ``X`` (``out`` when given).
+
+        Raises
+        ------
+        ValueError
+            If a block's function returns an array of the wrong shape (it
+            does not broadcast over the sample axis).
+
+        Examples
+        --------
+        See the class's example.
+
+        >>> import numpy as np, robustpi as rp
+        >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+        >>> eng = rp.ensemble.StackedSystem(rp.controllers.robust_pi(g))
+        >>> eng.derivatives(0.0, np.array([0.0]), np.array([0.2]))   # dz = -kd*S_M1[...]
+        array([-3.])
         """
         dX, self.last_signals = self.compiled_rhs(X.ndim)(t, X, e, out)
         return dX
@@ -615,8 +725,17 @@ class StackedSystem:
     def compiled_rhs(self, ndim: int = 2) -> Any:
         """The generated ``rhs(t, X, e, out) -> (dX, Y)`` of :meth:`derivatives`.
 
-        ``ndim`` is that of the states it will get: 1 for one sample in
-        python-control's own layout (n,), 2 for (n, N).
+        Parameters
+        ----------
+        ndim : {1, 2}, default 2
+            The number of dimensions of the states it will get: 1 for one
+            sample in python-control's own layout (n,), 2 for (n, N).
+
+        Returns
+        -------
+        callable
+            ``rhs(t, X, e, out)`` returning dX/dt and the block outputs Y
+            (ny, ...); generated once per ``ndim`` and cached.
         """
         key = ("rhs", ndim)
         rhs = self._plan_cache.get(key)
@@ -625,7 +744,22 @@ class StackedSystem:
         return rhs
 
     def flat_rhs(self, t: float, z: np.ndarray, e: np.ndarray | None = None) -> np.ndarray:
-        """Right-hand side on the flat sample-major state, for solve_ivp."""
+        """Right-hand side on the flat sample-major state, for solve_ivp.
+
+        Parameters
+        ----------
+        t : float
+            Time.
+        z : ndarray, shape (N*nstates,)
+            Flat sample-major state (:meth:`flatten`).
+        e : ndarray, shape (ninputs,) or (ninputs, 1), optional
+            External inputs of the system at ``t`` (None when it has none).
+
+        Returns
+        -------
+        ndarray, shape (N*nstates,)
+            dz/dt in the same layout.
+        """
         if self.nsamples == 1:
             return self.derivatives(t, z, e)
         flat = np.empty(self.nsamples * self.nstates)
@@ -634,7 +768,23 @@ class StackedSystem:
 
     def outputs(self, t: float, X: np.ndarray, e: np.ndarray | None = None) -> np.ndarray:
         """System outputs (noutputs, N), python-control's ``output_map @ [Y; U]`` composed
-        down to the leaves."""
+        down to the leaves.
+
+        Parameters
+        ----------
+        t : float
+            Time.
+        X : ndarray, shape (nstates,) or (nstates, N)
+            Stacked state: one column per sample (the rows follow
+            ``state_labels``), or one sample in python-control's layout.
+        e : ndarray, shape (ninputs,) or (ninputs, 1), optional
+            External inputs of the system at ``t`` (None when it has none).
+
+        Returns
+        -------
+        ndarray
+            The outputs, (noutputs, N), or (noutputs,) for a 1-D ``X``.
+        """
         Y, _ = self.signals(t, X, e)
         y = self._out_y @ Y
         if self.ninputs and e is not None:
@@ -643,13 +793,48 @@ class StackedSystem:
 
     # -- stacked layout -------------------------------------------------------
     def unflatten(self, z: np.ndarray) -> np.ndarray:
-        """Flat sample-major state (N*nstates,) -> (nstates, N) view ((nstates,) if N = 1)."""
+        """Flat sample-major state (N*nstates,) -> (nstates, N) view ((nstates,) if N = 1).
+
+        Parameters
+        ----------
+        z : ndarray, shape (N*nstates,)
+            Flat sample-major state (:meth:`flatten`).
+
+        Returns
+        -------
+        ndarray
+            A view of ``z``, (nstates, N), or ``z`` itself when N = 1.
+        """
         if self.nsamples == 1:
             return z
         return z.reshape(self.nsamples, self.nstates).T
 
     def flatten(self, X: np.ndarray) -> np.ndarray:
-        """(nstates, N) or (nstates,) -> flat sample-major state (N*nstates,)."""
+        """(nstates, N) or (nstates,) -> flat sample-major state (N*nstates,).
+
+        Parameters
+        ----------
+        X : ndarray, shape (nstates,) or (nstates, N)
+            Stacked state: one column per sample (the rows follow
+            ``state_labels``), or one sample in python-control's layout.
+
+        Returns
+        -------
+        ndarray, shape (N*nstates,)
+            A new array: sample 0's states, then sample 1's, ...
+
+        Examples
+        --------
+        >>> import numpy as np, robustpi as rp
+        >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+        >>> plant = rp.plants.first_order(lambda y, t, p: 0.5 * np.sin(t))
+        >>> loop = rp.discontinuous.closed_loop(plant, rp.controllers.robust_pi(g))
+        >>> eng = rp.ensemble.StackedSystem(loop).bind({}, 2)
+        >>> z = eng.flatten(np.array([[1.0, 2.0], [10.0, 20.0]]))
+        >>> z, eng.unflatten(z)
+        (array([ 1., 10.,  2., 20.]), array([[ 1.,  2.],
+               [10., 20.]]))
+        """
         if X.ndim == 1:
             return np.array(X, dtype=float)
         return np.ascontiguousarray(X.T).reshape(-1)
@@ -663,6 +848,20 @@ class StackedSystem:
         :meth:`jac_sparsity`, without its sparse bookkeeping). Forward
         differences with step sqrt(eps)*max(1, |x|): accurate enough for the
         Newton iterations of BDF and Radau, which only need an approximation.
+
+        Parameters
+        ----------
+        t : float
+            Time.
+        z : ndarray, shape (N*nstates,)
+            Flat sample-major state (:meth:`flatten`).
+        e : ndarray, shape (ninputs,) or (ninputs, 1), optional
+            External inputs of the system at ``t`` (None when it has none).
+
+        Returns
+        -------
+        scipy.sparse.csc_matrix, shape (N*nstates, N*nstates)
+            The block-diagonal Jacobian, one nstates-by-nstates block per sample.
         """
         n, N = self.nstates, self.nsamples
         blocks = self.jacobian_blocks(t, z, e).transpose(2, 1, 0)  # [k, col, row]
@@ -681,6 +880,20 @@ class StackedSystem:
 
         Forward differences, state i of every sample perturbed at once
         (nstates + 1 stacked calls); see :meth:`jacobian`.
+
+        Parameters
+        ----------
+        t : float
+            Time.
+        z : ndarray, shape (N*nstates,)
+            Flat sample-major state (:meth:`flatten`).
+        e : ndarray, shape (ninputs,) or (ninputs, 1), optional
+            External inputs of the system at ``t`` (None when it has none).
+
+        Returns
+        -------
+        ndarray, shape (nstates, nstates, N)
+            J[row, col, k] = d(dX[row, k]/dt) / dX[col, k].
         """
         n, N = self.nstates, self.nsamples
         X = z.reshape(N, n).T
