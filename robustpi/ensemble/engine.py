@@ -76,14 +76,29 @@ def _leaves(sys: Any):
 class EnsembleSimulationError(RuntimeError):
     """Integration of an ensemble failed; names the failing sample(s).
 
-    Attributes
+    Raised by the ensemble simulation (:func:`robustpi.simulate` with
+    ``samples``, :func:`robustpi.ensemble.simulate`) when the solver fails,
+    a state or derivative stops being finite, the state diverges or the
+    evaluation budget is used up; the arguments are kept as attributes of
+    the same names (``samples`` may be empty when no sample is to blame).
+
+    Parameters
     ----------
+    message : str
+        What failed (the error's text).
     samples : list of int
         Indices (in the whole ensemble) of the samples that failed.
     time : float
-        Time of the failure.
+        Time of the failure [s].
     params : list of dict
         The sampled parameter values of each failing sample.
+
+    Examples
+    --------
+    >>> from robustpi.ensemble import EnsembleSimulationError
+    >>> err = EnsembleSimulationError("state not finite", [3], 1.25, [{"plant.a": 2.0}])
+    >>> str(err), err.samples, err.time, err.params
+    ('state not finite', [3], 1.25, [{'plant.a': 2.0}])
     """
 
     def __init__(self, message: str, samples: list[int], time: float, params: list[dict]):

@@ -51,6 +51,13 @@ class EnsembleResponse(ct.TimeResponseData):
     kept_traces : bool
         False when the run kept only metrics (``keep="metrics"``).
 
+    Raises
+    ------
+    ValueError
+        From ``control.TimeResponseData``, when the arrays do not match the
+        time vector or each other (``"Output vector does not match time
+        vector"``), or a list of labels has the wrong length.
+
     Examples
     --------
     >>> import numpy as np, robustpi as rp
