@@ -52,18 +52,57 @@ class BandMetrics:
 class VerificationReport(Report):
     """A :class:`~robustpi.tuning.report.Report` with the per-sample data behind it.
 
+    What :func:`verify` returns: its checks are the share of samples inside
+    the band ``|signal| <= bound`` (e.g. the ultimate bound (16)) and the
+    worst peak against the bound. Truthiness and ``ok`` are True when every
+    check passes.
+
+    Parameters
+    ----------
+    title : str
+        Nonempty title of the report.
+    checks : sequence of Check, default ()
+        The inequalities checked (:class:`~robustpi.tuning.Check`).
+    values : dict, default {}
+        Computed values shown with the checks (``report["worst sample"]``).
+    notes : sequence of str, default ()
+        Remarks printed below the checks.
+    samples : dict of str to ndarray (N,), default {}
+        The simulated parameter points (random samples, then vertices).
+    peak : ndarray (N,), default empty
+        max |signal| for t >= after, per sample.
+    entry_time : ndarray (N,), default empty
+        First time after which |signal| stays within the bound (inf: never).
+    worst : int, default -1
+        Index of the sample with the largest ``peak``.
+
     Attributes
     ----------
-    samples : dict of str to ndarray (N,)
-        The simulated parameter points (random samples, then vertices).
-    peak : ndarray (N,)
-        max |signal| for t >= after, per sample.
-    entry_time : ndarray (N,)
-        First time after which |signal| stays within the bound (inf: never).
-    worst : int
-        Index of the sample with the largest ``peak``.
     worst_params : dict of str to float
         The parameters of the worst sample (a property, like ``worst``).
+
+    Raises
+    ------
+    ValueError
+        If ``title`` is not a nonempty string, ``checks`` is not a sequence
+        of :class:`~robustpi.tuning.Check`, or ``values`` is not a dict (the
+        per-sample arrays are stored as given).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robustpi.ensemble import VerificationReport
+    >>> from robustpi.tuning import Check
+    >>> r = VerificationReport(title="band", checks=[Check("worst max |y|", 0.004, 0.01, "<=")],
+    ...                        samples={"plant.a": np.array([0.4, 0.6])},
+    ...                        peak=np.array([0.004, 0.003]),
+    ...                        entry_time=np.array([1.5, 1.2]), worst=0)
+    >>> r.ok, r.worst_params
+    (True, {'plant.a': 0.4})
+    >>> VerificationReport(title="band", checks=[0.004])
+    Traceback (most recent call last):
+    ...
+    ValueError: parameter 'checks' holds 0.004, not a Check
     """
 
     samples: dict[str, np.ndarray] = field(default_factory=dict, compare=False)
