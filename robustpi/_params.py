@@ -63,9 +63,7 @@ def stack(*components: Any) -> np.ndarray:
     Components broadcast against one another, so a block may return a
     constant component beside a sampled one.
     """
-    if len(components) == 1:  # a controller's u, a first-order plant's dy/dt
+    try:  # the common case: equal shapes (scalars, or (N,) arrays alike)
         return np.array(components, dtype=float)
-    shapes = {np.shape(c) for c in components}
-    if len(shapes) == 1:  # the common case: no broadcasting needed
-        return np.array(components, dtype=float)
-    return np.stack(np.broadcast_arrays(*[np.asarray(c, dtype=float) for c in components]))
+    except ValueError:  # inhomogeneous: a constant component beside a sampled one
+        return np.stack(np.broadcast_arrays(*[np.asarray(c, dtype=float) for c in components]))

@@ -330,6 +330,37 @@ def simulate_case(case: Case, label: str, setting: str) -> ct.TimeResponseData |
     return resp
 
 
+def _simulate_key(key: str, label: str, setting: str) -> ct.TimeResponseData | None:
+    """:func:`simulate_case` by names, for a worker process (cases hold closures)."""
+    return simulate_case(cases()[key], label, setting)
+
+
+def _simulate_all(all_cases: dict[str, Case]) -> dict[str, dict[tuple[str, str], Any]]:
+    """Every (plant, controller, setting) run, on the machine's cores when it has several.
+
+    The runs are independent, so they go to a pool of ``os.cpu_count()`` worker processes
+    (forked, so the blocks' closures need no pickling); where a pool cannot be made (no
+    fork, or already inside a daemonic worker) they run here, one after another.
+    """
+    import multiprocessing as mp
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    jobs = [(case.key, lab, st) for case in all_cases.values() for lab in case.controllers
+            for st in settings_of(lab)]
+    results: dict[tuple[str, str, str], Any] = {}
+    workers = min(os.cpu_count() or 1, 4)
+    if workers > 1 and "fork" in mp.get_all_start_methods() \
+            and not mp.current_process().daemon:
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
+            futures = {job: pool.submit(_simulate_key, *job) for job in jobs}
+            results = {job: f.result() for job, f in futures.items()}
+    else:
+        results = {job: simulate_case(all_cases[job[0]], job[1], job[2]) for job in jobs}
+    return {key: {(lab, st): results[(key, lab, st)] for (k, lab, st) in jobs if k == key}
+            for key in all_cases}
+
+
 def _metrics(case: Case, resp: ct.TimeResponseData | None) -> dict[str, float]:
     if resp is None:
         return {}
@@ -462,9 +493,9 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
     figures: list[Path] = []
     data: dict[str, Any] = {}
     comparisons: list[PaperComparison] = []
+    all_runs = _simulate_all(cases())
     for case in cases().values():
-        runs = {(lab, st): simulate_case(case, lab, st)
-                for lab in case.controllers for st in settings_of(lab)}
+        runs = all_runs[case.key]
         results = {key: _metrics(case, resp) for key, resp in runs.items()}
         data[case.key] = results
         sections += [f"## {case.title}", "", f"s_bar = {case.s_bar:.4g}.", ""]
