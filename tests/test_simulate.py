@@ -213,3 +213,15 @@ def test_finite_escape_raises():
         rp.simulate(plant, np.linspace(0, 2, 21), initial_state=[2.0])
     with pytest.raises(EnsembleSimulationError, match="diverged|non-finite"):
         rp.simulate(plant, np.linspace(0, 2, 21), initial_state=[2.0], method="RK4", step=1e-3)
+
+
+def test_readme_quick_start_script_runs_and_saves_its_figure(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "examples" / "quick_start.py"
+    spec = importlib.util.spec_from_file_location("quick_start", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    png = mod.main(tmp_path)
+    assert png.exists() and png.stat().st_size > 10_000

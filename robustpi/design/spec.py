@@ -193,7 +193,7 @@ class PlantSpec:
             ):
                 raise SpecError(key, "is not a valid parameter name (an identifier other "
                                 "than a state, t, pi, e or a function)")
-            if name == "b" and info.input_gain != "none":
+            if name == "b" and (info.input_gain == "required" or self.b is not None):
                 raise SpecError(key, "the input gain is plant.b, not a parameter of rho")
             params[name] = uncertain(key, value)
         n_unc = sum(isinstance(v, UncertainReal) for v in params.values())
