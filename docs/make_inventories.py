@@ -112,7 +112,7 @@ SCIPY = Project(
         **_gen("reference/generated/", "py:class", [
             "scipy.integrate.OdeSolver", "scipy.integrate.LSODA", "scipy.integrate.RK45",
             "scipy.integrate.BDF", "scipy.integrate.Radau", "scipy.stats.qmc.LatinHypercube",
-            "scipy.stats.qmc.Sobol",
+            "scipy.stats.qmc.Sobol", "scipy.sparse.csc_matrix", "scipy.sparse.csr_matrix",
         ]),
         ("scipy.integrate", "py:module"): "reference/integrate.html",
         ("scipy.optimize.OptimizeResult", "py:class"):
