@@ -626,3 +626,27 @@ def test_non_utf8_spec_exits_2(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "robustpi.cli", "design", str(path)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "UTF-8" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_export_c_verb_writes_c_that_compiles(tmp_path, capsys):
+    """robustpi export-c SPEC --Ts: checks the sampled design, picks the implicit form at 100 Hz
+    for the pendulum (the explicit one needs Ts < 0.9 ms) and writes compilable C."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    from robustpi.cli.main import main as cli_main
+
+    spec = Path(__file__).parents[1] / "examples" / "specs" / "pendulum.toml"
+    assert cli_main(["export-c", str(spec), "--Ts", "0.01", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "implicit controller at Ts = 0.01 s" in out
+    c_file = tmp_path / "robustpi_ctrl.c"
+    assert c_file.exists() and (tmp_path / "robustpi_ctrl.h").exists()
+    cc = shutil.which("cc") or shutil.which("gcc")
+    assert cc, "a C compiler is needed to check the generated code"
+    subprocess.run([cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-c",
+                    str(c_file), "-o", str(tmp_path / "ctrl.o")], check=True, timeout=60)
+    with pytest.raises(SystemExit) as exit_info:  # argparse: a usage error
+        cli_main(["export-c", str(spec), "--Ts", "-1", "--out", str(tmp_path)])
+    assert exit_info.value.code == 2

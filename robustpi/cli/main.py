@@ -252,6 +252,35 @@ def _cmd_design(args: argparse.Namespace) -> int:
     return EXIT_OK if outcome.ok else EXIT_FAILED
 
 
+def _cmd_export_c(args: argparse.Namespace) -> int:
+    """Design from the spec, discretise at --Ts, check the sampled design and write C."""
+    from .. import codegen, digital, tuning
+    from ..design import DesignSpec, design
+
+    spec = DesignSpec.from_toml(args.spec)
+    _check_out(args.out)
+    d = design(spec)
+    if spec.kind == "chain":  # pragma: no cover - the spec layer has no chain kind yet
+        raise UsageError("export-c supports the spec kinds of robustpi design")
+    b = spec.plant.b
+    b_low = spec.plant.b_low
+    b_high = float(b.high) if hasattr(b, "high") else (float(b) if b is not None else 1.0)
+    b_hat = args.b_hat if args.b_hat is not None else (
+        float(b.nominal()) if hasattr(b, "nominal") else (float(b) if b is not None else 1.0))
+    rho = 1.0
+    if spec.kind == "second_order":
+        rho = float(spec.controller.k_b) if spec.controller is not None else 1.0
+    check = tuning.sampling_check(d.gains, args.Ts, (b_low, b_high), rho=rho, b_hat=b_hat)
+    method = args.method or ("explicit" if check.ok else "implicit")
+    print(check)
+    dctrl = digital.discretize(d.controller, args.Ts, method, b_hat=b_hat,
+                               estimate_disturbance=args.estimate_disturbance)
+    header, source = codegen.export_c(dctrl, args.out, name=args.name, real=args.real)
+    print(f"\n{method} controller at Ts = {args.Ts:g} s (b_hat = {b_hat:g})")
+    print(f"C: {header}\n   {source}")
+    return EXIT_OK
+
+
 class UsageError(ValueError):
     """The command line is wrong (exit code 2)."""
 
@@ -355,7 +384,32 @@ def build_parser() -> argparse.ArgumentParser:
                      help="wall-clock budget of the simulation (default: the spec's "
                      "verify.time_limit, 60 s)")
     des.set_defaults(func=_cmd_design)
-    for p in (rep, des):
+
+    exp = sub.add_parser(
+        "export-c", help="design from a spec, discretise at Ts and write the controller as C",
+        description="Design the gains for SPEC.toml (as robustpi design does), check the "
+        "explicit sampled law at --Ts over the plant's input-gain range "
+        "(robustpi.tuning.sampling_check), discretise (explicit if that check passes, implicit "
+        "otherwise, unless --method says) and write NAME.h and NAME.c (C99, math.h only, no "
+        "heap): robustpi.codegen.export_c.",
+    )
+    exp.add_argument("spec", type=Path, metavar="SPEC.toml", help="the design spec")
+    exp.add_argument("--Ts", type=_seconds, required=True, metavar="SECONDS",
+                     help="sample period")
+    exp.add_argument("--out", default="out", type=Path, metavar="DIR",
+                     help="output folder (default: out)")
+    exp.add_argument("--method", choices=("explicit", "implicit"), default=None,
+                     help="discretisation (default: explicit if its check passes)")
+    exp.add_argument("--b-hat", dest="b_hat", type=_seconds, default=None, metavar="B",
+                     help="nominal input gain of the implicit prediction (default: the "
+                     "spec's nominal b, or 1)")
+    exp.add_argument("--estimate-disturbance", action="store_true",
+                     help="implicit form with the one-step disturbance estimate")
+    exp.add_argument("--real", choices=("double", "float"), default="double",
+                     help="C floating type (default: double)")
+    exp.add_argument("--name", default="robustpi_ctrl", help="C identifier prefix and file name")
+    exp.set_defaults(func=_cmd_export_c)
+    for p in (rep, des, exp):
         p.add_argument("--debug", action="store_true",
                        help="show the traceback of a failure (default: one line)")
     return parser
