@@ -93,9 +93,22 @@ def simulate_fixed_step(
     methods = {"rk4": "RK4", "euler": "Euler"}
     if method not in methods:
         raise ValueError(f"parameter 'method' must be 'rk4' or 'euler', got {method!r}")
-    t = np.asarray(timepts, dtype=float)
-    if dt is None and t.ndim == 1 and t.size >= 2:
-        dt = float(np.min(np.diff(t)))
+    if dt is None:
+        try:
+            t = np.asarray(timepts, dtype=float)
+        except (TypeError, ValueError):
+            t = np.zeros(0)  # the front door names 'timepts'
+        if t.ndim == 1 and t.size >= 2 and np.all(np.isfinite(t)):
+            dt = float(np.min(np.diff(t)))
+    else:
+        if np.ndim(dt) != 0 or isinstance(dt, (bool, str)):
+            raise ValueError(f"parameter 'dt' must be a positive number, got {dt!r}")
+        try:
+            ok = np.isfinite(dt) and dt > 0
+        except TypeError:
+            ok = False
+        if not ok:
+            raise ValueError(f"parameter 'dt' must be positive and finite, got {dt!r}")
     return simulate(sys, timepts, inputs, initial_state, params=params,
                     method=methods[method], step=dt)
 
@@ -154,6 +167,12 @@ def connect_by_name(
     ...
     ValueError: controller input 'r' is neither a plant output ['y'] nor a reference output []
     """
+    for label, blk in (("plant", plant), ("controller", controller)):
+        if not isinstance(blk, ct.NonlinearIOSystem):
+            raise ValueError(f"parameter '{label}' must be a control.NonlinearIOSystem, got "
+                             f"{blk!r}")
+    if reference is not None and not isinstance(reference, ct.NonlinearIOSystem):
+        raise ValueError(f"parameter 'reference' must be a NonlinearIOSystem, got {reference!r}")
     ref_labels = list(reference.output_labels) if reference is not None else []
     if reference is not None and reference.nstates:
         raise ValueError("parameter 'reference' must be a stateless block")
@@ -215,6 +234,8 @@ def closed_loop(
     """
     from .interconnection import interconnect
 
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"parameter 'name' must be a non-empty string, got {name!r}")
     connect_by_name(plant, controller, reference)
     blocks = [plant, controller] + ([reference] if reference is not None else [])
     outlist = [f"{plant.name}.{s}" for s in plant.output_labels]

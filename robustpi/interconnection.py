@@ -110,7 +110,9 @@ def interconnect(
         raise ValueError(f"parameter 'syslist' must be a list of I/O systems, got {syslist!r}")
     blocks = []
     periods = []
-    for sys in syslist:
+    for i, sys in enumerate(syslist):
+        if not isinstance(sys, ct.InputOutputSystem):
+            raise ValueError(f"parameter 'syslist' must hold I/O systems; item {i} is {sys!r}")
         if isinstance(sys, ct.InputOutputSystem) and ct.isdtime(sys, strict=True):
             periods.append(True if sys.dt is True else float(sys.dt))
             blocks.append(_shell(sys))

@@ -363,6 +363,8 @@ def _keep(keep: Any, metrics: Any) -> str | int:
 
 
 def _positive(name: str, value: Any) -> float:
+    if np.ndim(value) != 0:
+        raise ValueError(f"parameter '{name}' must be a positive scalar, got {value!r}")
     v = param_value(name, value, "positive")
     return float(v)
 
@@ -411,12 +413,13 @@ def check_params(
         known |= b.base_params
         domains |= getattr(b.sys, "param_domains", None) or {}
         constraints += getattr(b.sys, "param_constraints", None) or []
-    for key in list(params) + list(samples):
-        if key not in known:
-            raise ValueError(
-                f"parameter override '{key}' is not a parameter of {eng.name}; known: "
-                f"{sorted(known)}"
-            )
+    for where, keys in (("params", list(params)), ("samples", list(samples))):
+        for key in keys:
+            if key not in known:
+                raise ValueError(
+                    f"parameter {where}[{key!r}]: '{key}' is not a parameter of {eng.name}; "
+                    f"known: {sorted(known)}"
+                )
     both = sorted(set(params) & set(samples))
     if both:
         raise ValueError(f"parameter(s) {both} are given both in 'params' and in 'samples'")
@@ -518,7 +521,7 @@ def check_solver(sys: Any, method: str) -> None:
     Raises
     ------
     ValueError
-        For every adaptive method on such a loop: scipy's BDF and Radau
+        For an unknown method, and for every adaptive method on such a loop: scipy's BDF and Radau
         report success with wrong results on sign(), LSODA stalls, and the
         explicit pairs collapse their step at every switching (an ensemble
         of them hangs). Use ``method="RK4", step=h``.
@@ -532,6 +535,8 @@ def check_solver(sys: Any, method: str) -> None:
     ...
     ValueError: method='BDF' on a loop with discontinuous block(s) ['ctrl']: ...
     """
+    if method not in METHODS:
+        raise ValueError(f"parameter 'method' must be one of {METHODS}, got {method!r}")
     if method in ADAPTIVE_METHODS and is_discontinuous(sys):
         leaves = sys.leaves if isinstance(sys, StackedSystem) else []
         names = [b.name for b in leaves if getattr(b.sys, "discontinuous", False)]

@@ -458,21 +458,6 @@ KNOWN: dict[tuple[str, str], str] = {
     ("robustpi.reference.sinusoid", "order"): f"order = 0 and True accepted ({REF})",
     ("robustpi.reference.reference", "signals"):
         f"signals = 1.0: unnamed TypeError ('float' object is not iterable) ({REF})",
-    ("robustpi.simulation.simulate", "params"):
-        f"an unknown key is reported as 'parameter override ...', not as 'params' ({LEAD})",
-    ("robustpi.simulation.simulate", "rtol"):
-        f"rtol = [1, 2]: unnamed TypeError 'only 0-dimensional arrays...' ({LEAD})",
-    ("robustpi.simulation.simulate", "atol"): f"atol = [1, 2]: unnamed TypeError ({LEAD})",
-    ("robustpi.simulation.simulate", "max_step"): f"max_step = [1, 2]: unnamed TypeError ({LEAD})",
-    ("robustpi.interconnect", "syslist"):
-        f"syslist = [1.0, 'a']: AttributeError, not a named error ({LEAD})",
-    ("robustpi.ensemble.simulate", "samples"):
-        f"an unknown key is reported as 'parameter override ...', not as 'samples' ({LEAD})",
-    ("robustpi.ensemble.simulate", "params"):
-        f"an unknown key is reported as 'parameter override ...', not as 'params' ({LEAD})",
-    ("robustpi.ensemble.simulate", "rtol"): f"rtol = [1, 2]: unnamed TypeError ({LEAD})",
-    ("robustpi.ensemble.simulate", "atol"): f"atol = [1, 2]: unnamed TypeError ({LEAD})",
-    ("robustpi.ensemble.simulate", "max_step"): f"max_step = [1, 2]: unnamed TypeError ({LEAD})",
     ("robustpi.ensemble.verify", "bound"): f"True accepted; '3' unnamed TypeError ({LEAD})",
     ("robustpi.ensemble.verify", "after"): f"True accepted; '3' unnamed ({LEAD})",
     ("robustpi.ensemble.verify", "n"): f"n = True accepted; inf OverflowError ({LEAD})",
@@ -482,19 +467,8 @@ KNOWN: dict[tuple[str, str], str] = {
         f"'1' and None give unnamed TypeErrors ({LEAD})",
     ("robustpi.ensemble.verify.BandMetrics", "bound"): f"no validation at all ({LEAD})",
     ("robustpi.ensemble.verify.BandMetrics", "after"): f"no validation at all ({LEAD})",
-    ("robustpi.discontinuous.simulate_fixed_step", "timepts"):
-        f"string times: numpy's unnamed 'could not convert string to float' ({LEAD})",
-    ("robustpi.discontinuous.simulate_fixed_step", "params"):
-        f"an unknown key is reported as 'parameter override ...', not as 'params' ({LEAD})",
     ("robustpi.discontinuous.simulate_fixed_step", "dt"):
         f"a bad dt is reported as params['step'], not as 'dt' ({LEAD})",
-    ("robustpi.discontinuous.check_solver", "method"):
-        f"any method name accepted, even None ({LEAD})",
-    ("robustpi.discontinuous.closed_loop", "plant"): f"AttributeError ({LEAD})",
-    ("robustpi.discontinuous.closed_loop", "controller"): f"AttributeError ({LEAD})",
-    ("robustpi.discontinuous.closed_loop", "name"): f"'' and None accepted ({LEAD})",
-    ("robustpi.discontinuous.connect_by_name", "plant"): f"AttributeError ({LEAD})",
-    ("robustpi.discontinuous.connect_by_name", "controller"): f"AttributeError ({LEAD})",
 }
 
 # -- bad-looking values that are right to accept ------------------------------------------------
