@@ -38,7 +38,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from ._validation import param_value
+from ._validation import count, param_value, real_array
 from .ensemble.driver import (
     ADAPTIVE_METHODS,
     FIXED_METHODS,
@@ -218,7 +218,7 @@ def simulate(
     U_arr = _inputs(inputs, eng.ninputs, t.size)
     solver = _solver(eng, method, rtol, atol, max_step, step, error_norm, jacobian,
                      single, max_evaluations)
-    size_c = N if chunk_size is None else _count("chunk_size", chunk_size)
+    size_c = N if chunk_size is None else _integer("chunk_size", chunk_size)
     keep = _keep(keep, metrics)
     _check_budget(eng, t, N, size_c, solver, keep, max_memory)
     if executor is not None and not isinstance(executor, Executor):
@@ -268,26 +268,13 @@ def _engine(sys: Any) -> StackedSystem:
 
 
 def _timepts(timepts: Any) -> np.ndarray:
-    t = _real("timepts", timepts)
+    t = real_array("timepts", timepts)
     if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
         raise ValueError(
             "parameter 'timepts' must be a finite, strictly increasing 1-D array of at least "
             f"2 times, got shape {t.shape}"
         )
     return t
-
-
-def _real(name: str, value: Any) -> np.ndarray:
-    if isinstance(value, (str, bytes)) or value is None:
-        raise ValueError(f"parameter '{name}' must be an array of real numbers, got {value!r}")
-    arr = np.asarray(value)
-    if arr.dtype == object or arr.dtype.kind not in "iuf":
-        kind = "complex" if arr.dtype.kind == "c" else arr.dtype.name
-        raise ValueError(f"parameter '{name}' must be an array of real numbers, got {kind}")
-    arr = arr.astype(float)
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"parameter '{name}' must be finite (it contains NaN or inf)")
-    return arr
 
 
 def _samples(samples: Mapping[str, Any] | None) -> tuple[dict[str, np.ndarray], int | None]:
@@ -299,7 +286,7 @@ def _samples(samples: Mapping[str, Any] | None) -> tuple[dict[str, np.ndarray], 
     out: dict[str, np.ndarray] = {}
     size = None
     for key, value in samples.items():
-        arr = _real(f"samples['{key}']", value)
+        arr = real_array(f"samples['{key}']", value)
         if arr.ndim != 1 or arr.size < 1:
             raise ValueError(
                 f"parameter samples['{key}'] must be a 1-D array of N >= 1 values, got shape "
@@ -316,7 +303,7 @@ def _samples(samples: Mapping[str, Any] | None) -> tuple[dict[str, np.ndarray], 
 
 
 def _initial_state(x0: Any, nstates: int, N: int | None) -> np.ndarray:
-    arr = _real("initial_state", x0)
+    arr = real_array("initial_state", x0)
     if arr.ndim == 0:
         arr = np.full(nstates, float(arr))
     if arr.ndim == 1 and arr.size == nstates:
@@ -331,7 +318,7 @@ def _initial_state(x0: Any, nstates: int, N: int | None) -> np.ndarray:
 
 
 def _inputs(u: Any, ninputs: int, ntimes: int) -> np.ndarray:
-    arr = _real("inputs", u)
+    arr = real_array("inputs", u)
     if arr.ndim == 0:
         return np.full((ninputs, ntimes), float(arr))
     if arr.shape == (ninputs,):
@@ -346,12 +333,11 @@ def _inputs(u: Any, ninputs: int, ntimes: int) -> np.ndarray:
     )
 
 
-def _count(name: str, value: Any) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+def _integer(name: str, value: Any) -> int:
+    """An int >= 1 (:func:`robustpi._validation.count`), and an int already: 1.0 is refused."""
+    if not isinstance(value, (int, np.integer)):
         raise ValueError(f"parameter '{name}' must be an integer >= 1, got {value!r}")
-    if value < 1:
-        raise ValueError(f"parameter '{name}' must be an integer >= 1, got {value!r}")
-    return int(value)
+    return count(name, value)
 
 
 def _keep(keep: Any, metrics: Any) -> str | int:
@@ -359,7 +345,7 @@ def _keep(keep: Any, metrics: Any) -> str | int:
         if keep == "metrics" and metrics is None:
             raise ValueError("keep='metrics' needs parameter 'metrics'")
         return keep
-    return _count("keep", keep)
+    return _integer("keep", keep)
 
 
 def _positive(name: str, value: Any) -> float:

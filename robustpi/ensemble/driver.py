@@ -148,7 +148,15 @@ def _input_function(t: np.ndarray, U: np.ndarray) -> Callable[[float], np.ndarra
 
 
 class _Guard:
-    """Checks every right-hand-side evaluation: finite, not diverging, within budget."""
+    """The run's budget of right-hand-side evaluations, and its divergence scale.
+
+    Evaluations are counted per call (adaptive methods) or per step
+    (fixed-step methods) and raise once over :attr:`Solver.max_evaluations`.
+    An adaptive solver evaluates trial points (Newton iterates, rejected
+    stages) that need not be finite; scipy rejects those steps itself, so
+    divergence is checked on accepted states only (a terminal event, or the
+    fixed-step kernel's own check), never on trial points.
+    """
 
     def __init__(self, eng: StackedSystem, x0: np.ndarray, solver: Solver) -> None:
         self.scale = BLOWUP * max(1.0, float(np.max(np.abs(x0), initial=0.0)))
@@ -158,29 +166,10 @@ class _Guard:
         self.method = solver.method
         self.last_t = 0.0
 
-    def __call__(self, s: float, X: np.ndarray, dX: np.ndarray) -> None:
-        self.count_only(s)
-        if not (np.isfinite(dX).all() and (np.abs(X) < self.scale).all()):
-            cols = X.reshape(X.shape[0], -1)
-            dcols = dX.reshape(dX.shape[0], -1)
-            bad = ~(np.all(np.isfinite(dcols), axis=0) & np.all(np.abs(cols) < self.scale, axis=0))
-            idx = np.flatnonzero(bad).tolist()
-            what = ("diverged: |x| exceeded "
-                    f"{self.scale:.3g}" if np.all(np.isfinite(dX)) else "non-finite derivative")
-            raise EnsembleSimulationError(
-                f"simulation {what} at t = {s:.6g} (method={self.method}) in local sample(s) "
-                f"{idx}", idx, s, [],
-            )
-
-    def count_only(self, s: float) -> None:
-        """Count one call against the budget (adaptive methods: trial points may be wild).
-
-        An adaptive solver evaluates trial points (Newton iterates, rejected
-        stages) that need not be finite; scipy rejects those steps itself.
-        Divergence is caught on accepted steps by a terminal event instead.
-        """
+    def count_only(self, s: float, calls: int = 1) -> None:
+        """Count ``calls`` right-hand-side calls at time ``s`` against the budget."""
         self.last_t = s
-        self.count += self.per_call
+        self.count += self.per_call * calls
         if self.count > self.limit:
             raise EnsembleSimulationError(
                 f"{self.method} used its budget of {self.limit:.3g} sample evaluations of the "
@@ -294,7 +283,7 @@ def _fixed_run(
     rk4 = solver.method == "RK4"
     h_max = solver.step
     scale = guard.scale
-    per_step = (4 if rk4 else 1) * eng.nsamples
+    calls_per_step = 4 if rk4 else 1
     has_e = eng.ninputs > 0
     E = np.zeros((eng.ninputs,) + x0.shape[1:] + (t.size,)) if has_e else None
 
@@ -336,9 +325,7 @@ def _fixed_run(
         nsub = max(1, math.ceil(span / h_max - 1e-9))
         h = span / nsub
         h2, h6 = h / 2, h / 6
-        guard.count += per_step * nsub
-        if guard.count > guard.limit:
-            guard(tg, X, X)  # raises the budget error
+        guard.count_only(tg, calls_per_step * nsub)
         i_out = output_l[g]
         for j in range(nsub):
             s = tg + j * h

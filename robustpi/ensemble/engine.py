@@ -466,8 +466,12 @@ class StackedSystem:
             return A @ x + B @ u
         return self._fit(b.updfcn(t, x, u, self._local_of[b.index]), b.nstates, b, "update", X)
 
-    def _steps(self, instant: bool) -> list[tuple]:
-        """The evaluation plan: per block in order, what to gather and what to call."""
+    def _steps(self, instant: bool, joint: bool = True) -> list[tuple]:
+        """The evaluation plan: per block in order, what to gather and what to call.
+
+        With ``joint``, blocks that compute output and update together
+        (``output_and_update``) are called so (for a right-hand side).
+        """
         steps = []
         for b in (self.order_at_instant if instant else self.order):
             gather = self._plans[b.index] if (
@@ -480,7 +484,7 @@ class StackedSystem:
                 mode = "linear"
             elif b.outfcn is None:
                 mode = "state"
-            elif (not instant and b.feedthrough and b.nstates and not b.discrete
+            elif (joint and not instant and b.feedthrough and b.nstates and not b.discrete
                   and getattr(b.sys, "output_and_update", None) is not None):
                 mode = "joint"
             else:
@@ -490,7 +494,6 @@ class StackedSystem:
 
     def signals(
         self, t: float, X: np.ndarray, e: np.ndarray | None, instant: bool = False,
-        joint: dict[int, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Block outputs Y (ny, N) and block inputs U (nu, N), each output evaluated once.
 
@@ -506,43 +509,17 @@ class StackedSystem:
             At a sample instant, discrete blocks compute their outputs from
             their inputs (and keep them until the next instant, see
             :meth:`sample`); otherwise they give the held value.
-        joint : dict, optional
-            Filled with the state derivatives of blocks that compute output
-            and update together (``output_and_update``), by block index.
+
+        Returns
+        -------
+        (ndarray, ndarray)
+            Y and U, evaluated by the generated function of :meth:`_compile`.
         """
-        steps = self._plan_cache.get(instant)
-        if steps is None:
-            steps = self._plan_cache[instant] = [
-                (b, b.xs, b.us, b.ys, b.noutputs, gather, mode, b.outfcn,
-                 self._local_of[b.index], b.index)
-                for b, gather, mode in self._steps(instant)]
-        tail = X.shape[1:]
-        Y = np.empty((self._ny,) + tail)
-        U = np.zeros((self._nu,) + tail)
-        ext = e if (self.ninputs > 0 and e is not None) else None
-        if ext is not None and X.ndim == 1:
-            ext = ext.reshape(-1)
-        for b, xs, us, ys, nout, gather, mode, fn, params, index in steps:
-            if gather is not None:
-                U[us] = Y[gather[1]] if gather[0] == "take" else self._gather(gather, Y, ext)
-            if mode == "call":
-                r = fn(t, X[xs], U[us], params)
-                if type(r) is not np.ndarray or r.shape[1:] != tail or r.shape[0] != nout:
-                    r = self._fit(r, nout, b, "output", X)
-                Y[ys] = r
-            elif mode == "joint":
-                r, dx = b.sys.output_and_update(t, X[xs], U[us], params)
-                if r.shape[1:] != tail or r.shape[0] != nout:
-                    r = self._fit(r, nout, b, "output", X)
-                Y[ys] = r
-                if joint is not None:
-                    joint[index] = dx
-            elif mode == "held":
-                Y[ys] = self._held[index]
-            elif mode != "none":
-                Y[ys] = self._output(b, t, X[xs], U[us], X)
-        U = self._gather(self._plan_all, Y, ext)
-        return Y, U
+        key = ("signals", instant, X.ndim)
+        fn = self._plan_cache.get(key)
+        if fn is None:
+            fn = self._plan_cache[key] = self._compile(instant, X.ndim == 1, rates=False)
+        return fn(t, X, e, None)
 
     @staticmethod
     def _gather(plan: tuple, Y: np.ndarray, e: np.ndarray | None) -> np.ndarray:
@@ -594,10 +571,7 @@ class StackedSystem:
         array([[ 0.2 , -0.2 ],
                [-0.03,  0.03]])
         """
-        inst = self._plan_cache.get("instant")
-        if inst is None:
-            inst = self._plan_cache["instant"] = self._compile(instant=True)
-        Y, U = inst(t, X, e, None)
+        Y, U = self.signals(t, X, e, instant=True)
         Xn = X.copy()
         for b in self.discrete_leaves:
             if k % self._every[b.index] == 0:
@@ -609,8 +583,13 @@ class StackedSystem:
                 self._held[b.index] = Y[b.ys].copy()
         return Xn
 
-    def _compile(self, instant: bool = False, single: bool = False) -> Any:
+    def _compile(self, instant: bool = False, single: bool = False, rates: bool = True) -> Any:
         """Straight-line Python for one right-hand-side call of this bound system.
+
+        ``rates=False`` (and always at a sample instant) stops after the
+        block outputs and inputs: ``f(t, X, e, out) -> (Y, U)``; otherwise
+        ``f(t, X, e, out) -> (dX, Y)``. ``single`` specialises the shapes to
+        one sample in python-control's layout (n,).
 
         The evaluation plan (blocks in dependency order, their input
         gathers, output and update calls) is unrolled into one generated
@@ -641,7 +620,8 @@ class StackedSystem:
             return f"{s.start}:{s.stop}"
 
         joint = set()
-        for b, plan, mode in self._steps(instant):
+        rates = rates and not instant
+        for b, plan, mode in self._steps(instant, joint=rates):
             i = b.index
             ns[f"_b{i}"], ns[f"_p{i}"] = b, self._local_of[i]
             if plan is not None:
@@ -666,9 +646,9 @@ class StackedSystem:
                 lines.append(f"    Y[{sl(b.ys)}] = _out(_b{i}, t, X[{sl(b.xs)}], "
                              f"U[{sl(b.us)}], X)")
         lines.append(gather("all", self._plan_all, "U"))
-        if instant:
+        if not rates:
             lines.append("    return Y, U")
-            code = compile("\n".join(lines), f"<robustpi instant of {self.name}>", "exec")
+            code = compile("\n".join(lines), f"<robustpi signals of {self.name}>", "exec")
             exec(code, ns)  # noqa: S102 - generated from the plan, no user text
             return ns["_rhs"]
         lines.append("    dX = np.empty(X.shape) if out is None else out")
