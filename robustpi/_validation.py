@@ -6,14 +6,20 @@ parameter, so that a user who mistypes a gain learns which one.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
 
 __all__ = [
     "DOMAINS",
+    "callables",
     "check_shape",
+    "choice",
     "count",
+    "flag",
+    "fraction",
+    "mapping",
     "name_string",
     "real_or_infinite",
     "declare_constraint",
@@ -22,7 +28,10 @@ __all__ = [
     "nonnegative",
     "param_value",
     "positive",
+    "positive_values",
     "real_array",
+    "real_values",
+    "time_grid",
 ]
 
 
@@ -77,11 +86,19 @@ def real_or_infinite(name: str, value: Any) -> float:
     return x
 
 
-def count(name: str, value: Any, *, minimum: int = 1, maximum: int | None = None) -> int:
+def count(
+    name: str,
+    value: Any,
+    *,
+    minimum: int = 1,
+    maximum: int | None = None,
+    budget: str = "memory",
+) -> int:
     """Return ``value`` as an int, or raise unless it is an integer in [minimum, maximum].
 
     Refuses bools, strings, complex values, NaN, inf and non-integral floats (2.5 is not
-    silently truncated to 2). ``maximum`` is a size budget: the message says so.
+    silently truncated to 2). ``maximum`` is a size budget: the message says so, and
+    ``budget`` says what it protects ("memory", or "work" for a count of repeated runs).
     """
     if value is None or isinstance(value, _NOT_REAL):
         raise ValueError(f"parameter '{name}' must be an integer, got {value!r}")
@@ -96,7 +113,7 @@ def count(name: str, value: Any, *, minimum: int = 1, maximum: int | None = None
         raise ValueError(f"parameter '{name}' must be >= {minimum}, got {n}")
     if maximum is not None and n > maximum:
         raise ValueError(
-            f"parameter '{name}' = {n} exceeds the size budget of {maximum} (memory)"
+            f"parameter '{name}' = {n} exceeds the size budget of {maximum} ({budget})"
         )
     return n
 
@@ -108,11 +125,12 @@ def name_string(name: str, value: Any) -> str:
     return value
 
 
-def real_array(name: str, value: Any) -> np.ndarray:
+def real_array(name: str, value: Any, *, domain: str = "finite") -> np.ndarray:
     """Return ``value`` as a float array, or raise if it holds NaN or inf.
 
     Complex, boolean, string and object arrays are refused, not converted (a complex
-    value would lose its imaginary part).
+    value would lose its imaginary part). ``domain`` "positive" or "nonnegative" also
+    checks every entry (the message gives the first bad one, as ``name[i]``).
     """
     if value is None:
         raise ValueError(f"parameter '{name}' must be an array of real numbers, got None")
@@ -130,7 +148,256 @@ def real_array(name: str, value: Any) -> np.ndarray:
         ) from None
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"parameter '{name}' must be finite (contains NaN or inf)")
+    if domain != "finite":
+        _check_entries(name, arr, domain)
     return arr
+
+
+def _check_entries(name: str, arr: np.ndarray, domain: str) -> None:
+    """Raise unless every entry of the finite array ``arr`` is in ``domain``."""
+    if domain == "positive":
+        bad = ~(arr > 0)
+    elif domain == "nonnegative":
+        bad = ~(arr >= 0)
+    else:
+        raise ValueError(f"unknown domain {domain!r} for parameter '{name}'")
+    if np.any(bad):
+        idx = np.unravel_index(int(np.flatnonzero(bad)[0]), arr.shape) if arr.ndim else ()
+        where = f"{name}[{', '.join(str(int(i)) for i in idx)}]" if idx else name
+        raise ValueError(
+            f"parameter '{name}' must be {domain}: {where} = {float(arr[idx]):g}"
+        )
+
+
+_REAL_KINDS = "fiu"
+
+
+def real_values(name: str, value: Any) -> np.ndarray:
+    """Return ``value`` as a float array of any shape; NaN and inf are kept.
+
+    For the broadcasting block functions (:func:`robustpi.sat`, the sigmoids, gamma of
+    (4)): NaN and inf propagate elementwise as in numpy, but a complex value (which a
+    float conversion would silently truncate to its real part), a bool, a string, None
+    or an object is refused. A float array is returned as it is (no copy), so the check
+    costs one dtype test on the hot path of a simulation.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, for the message.
+    value : array_like
+        Real numbers, any shape.
+
+    Returns
+    -------
+    ndarray
+        ``value`` as a float array.
+
+    Raises
+    ------
+    ValueError
+        Naming ``name``, unless ``value`` holds integers or floats.
+
+    Examples
+    --------
+    >>> real_values("x", [1, 2])
+    array([1., 2.])
+    >>> real_values("x", 1j)
+    Traceback (most recent call last):
+    ...
+    ValueError: parameter 'x' must be real numbers, got 1j (dtype complex128)
+    """
+    arr = value if type(value) is np.ndarray else np.asarray(value)
+    kind = arr.dtype.kind
+    if kind == "f":
+        return arr
+    if kind in "iu":
+        return arr.astype(float)
+    shown = repr(value) if len(repr(value)) < 40 else repr(value)[:37] + "..."
+    raise ValueError(f"parameter '{name}' must be real numbers, got {shown} (dtype {arr.dtype})")
+
+
+_INF = float("inf")
+
+
+def positive_values(name: str, value: Any) -> Any:
+    """Return ``value`` (a float, or a float array of any shape) unless an entry is not > 0.
+
+    The positive counterpart of :func:`real_values`, for a level that broadcasts against
+    the argument of a block function (M of :func:`robustpi.sat`, one per sample): every
+    entry must be finite and > 0. A Python float is returned unchanged (the fast path of
+    a single simulation).
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, for the message.
+    value : float or array_like
+        Positive finite real numbers.
+
+    Returns
+    -------
+    float or ndarray
+
+    Raises
+    ------
+    ValueError
+        Naming ``name`` and the first bad entry, for an entry that is NaN, infinite,
+        zero or negative, or a value that is not real (:func:`real_values`).
+
+    Examples
+    --------
+    >>> positive_values("M", 3.0)
+    3.0
+    >>> positive_values("M", [1.0, -1.0])
+    Traceback (most recent call last):
+    ...
+    ValueError: parameter 'M' must be positive and finite, got -1 (sample 1; 1 of 2 samples)
+    """
+    if type(value) is float:
+        if 0.0 < value < _INF:
+            return value
+        arr = np.asarray(value)
+    else:
+        arr = real_values(name, value)
+    ok = (arr > 0) & (arr < _INF)
+    if not ok.all():
+        vals = arr.ravel()
+        raise ValueError(
+            f"parameter '{name}' must be positive and finite, got {_worst(vals, ~ok.ravel())}"
+        )
+    return arr
+
+
+def choice(name: str, value: Any, options: tuple[str, ...]) -> str:
+    """Return ``value`` unless it is not one of the strings ``options``.
+
+    Examples
+    --------
+    >>> choice("method", "exact", ("exact", "paper"))
+    'exact'
+    >>> choice("y_bound", "no", ("exact", "paper"))
+    Traceback (most recent call last):
+    ...
+    ValueError: parameter 'y_bound' must be one of 'exact', 'paper', got 'no'
+    """
+    if not isinstance(value, str) or value not in options:
+        raise ValueError(
+            f"parameter '{name}' must be one of {', '.join(map(repr, options))}, got {value!r}"
+        )
+    return value
+
+
+def flag(name: str, value: Any) -> bool:
+    """Return ``value`` as a bool unless it is not True or False (a numpy bool is fine).
+
+    ``None``, strings and numbers are refused rather than tested for truth (``"no"``
+    would be true).
+
+    Examples
+    --------
+    >>> flag("reference", np.True_)
+    True
+    >>> flag("reference", "yes")
+    Traceback (most recent call last):
+    ...
+    ValueError: parameter 'reference' must be True or False, got 'yes'
+    """
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"parameter '{name}' must be True or False, got {value!r}")
+    return bool(value)
+
+
+def fraction(name: str, value: Any) -> float:
+    """Return ``value`` as a float unless it is not a real number in [0, 1].
+
+    Examples
+    --------
+    >>> fraction("required_share", 1)
+    1.0
+    """
+    x = finite(name, value)
+    if not 0.0 <= x <= 1.0:
+        raise ValueError(f"parameter '{name}' must be in [0, 1], got {x:g}")
+    return x
+
+
+def mapping(name: str, value: Any) -> dict[str, Any]:
+    """Return a copy of ``value`` as a dict, or ``{}`` for None; raise unless it is a mapping
+    with string keys.
+
+    Examples
+    --------
+    >>> mapping("params", {"a": 1.0}), mapping("params", None)
+    ({'a': 1.0}, {})
+    """
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise ValueError(
+            f"parameter '{name}' must be a mapping of parameter names to values, got {value!r}"
+        )
+    bad = [k for k in value if not isinstance(k, str)]
+    if bad:
+        raise ValueError(f"parameter '{name}' must have string keys, got the key {bad[0]!r}")
+    return dict(value)
+
+
+def callables(
+    name: str, value: Any, *, minimum: int = 1, maximum: int | None = None
+) -> list[Any]:
+    """Return ``value`` as a list unless it is not a sequence of ``minimum``..``maximum``
+    callables.
+
+    Examples
+    --------
+    >>> len(callables("signals", [np.sin, np.cos], maximum=3))
+    2
+    >>> callables("signals", 1.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: parameter 'signals' must be a sequence of callables, got 1.0
+    """
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Iterable):
+        raise ValueError(f"parameter '{name}' must be a sequence of callables, got {value!r}")
+    items = list(value)
+    top = "" if maximum is None else f" to {maximum}"
+    if len(items) < minimum or (maximum is not None and len(items) > maximum):
+        raise ValueError(
+            f"parameter '{name}' must hold {minimum}{top} callables, got {len(items)}"
+        )
+    for i, item in enumerate(items):
+        if not callable(item):
+            raise ValueError(f"parameter '{name}' must hold callables: {name}[{i}] = {item!r}")
+    return items
+
+
+def time_grid(name: str, value: Any) -> np.ndarray:
+    """Return ``value`` as a float array unless it is not a finite, strictly increasing
+    1-D array of at least two times.
+
+    Examples
+    --------
+    >>> time_grid("timepts", [0, 0.5, 1])
+    array([0. , 0.5, 1. ])
+    >>> time_grid("timepts", [1.0, 0.0])
+    Traceback (most recent call last):
+    ...
+    ValueError: parameter 'timepts' must be strictly increasing: timepts[1] = 0 <= timepts[0] = 1
+    """
+    t = real_array(name, value)
+    if t.ndim != 1 or t.size < 2:
+        raise ValueError(
+            f"parameter '{name}' must be a 1-D array of at least 2 times, got shape {t.shape}"
+        )
+    step = np.diff(t)
+    if np.any(step <= 0):
+        i = int(np.flatnonzero(step <= 0)[0]) + 1
+        raise ValueError(
+            f"parameter '{name}' must be strictly increasing: {name}[{i}] = {t[i]:g} <= "
+            f"{name}[{i - 1}] = {t[i - 1]:g}"
+        )
+    return t
 
 
 def check_shape(name: str, arr: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:

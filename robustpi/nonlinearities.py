@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validation import nonnegative, positive
+from ._validation import nonnegative, positive, positive_values, real_values
 
 __all__ = [
     "sat",
@@ -40,6 +40,7 @@ __all__ = [
 
 
 _SCALARS = (float, np.float64)
+_INF = float("inf")
 
 
 def sat(x: ArrayLike, M: ArrayLike) -> np.ndarray:
@@ -60,9 +61,10 @@ def sat(x: ArrayLike, M: ArrayLike) -> np.ndarray:
     Raises
     ------
     ValueError
-        When ``M`` cannot be converted to a float array, or ``x`` and ``M``
-        do not broadcast. The sign of ``M`` is not checked (a block checks
-        its params' declared domains; here ``M < 0`` gives M for every x).
+        Naming ``M`` unless every entry of ``M`` is finite and > 0 (``sat(1, -1)``
+        would be -1); naming ``x`` if ``x`` is not real (complex, bool, string,
+        None or objects); or when ``x`` and ``M`` do not broadcast. NaN and inf
+        in ``x`` propagate elementwise (``sat(inf, M) = M``).
 
     Examples
     --------
@@ -73,9 +75,13 @@ def sat(x: ArrayLike, M: ArrayLike) -> np.ndarray:
     array([[1., 2., 3.],
            [1., 2., 3.]])
     """
-    if type(x) in _SCALARS and type(M) in _SCALARS:  # one sample: no ufunc overhead
-        return np.float64(min(max(x, -M), M)) if x == x else np.float64(x)
-    M = np.asarray(M, dtype=float)
+    if type(M) in _SCALARS and 0.0 < M < _INF:  # the usual case: a validated gain
+        if type(x) in _SCALARS:  # one sample: no ufunc overhead
+            return np.float64(min(max(x, -M), M)) if x == x else np.float64(x)
+    else:
+        M = positive_values("M", M)
+    if type(x) is not np.ndarray or x.dtype.kind != "f":
+        x = real_values("x", x)
     return np.minimum(np.maximum(x, -M), M)  # np.clip's own overhead is 2x this
 
 
@@ -124,8 +130,8 @@ class Sigmoid:
     sup: float
 
     def __call__(self, x: ArrayLike) -> np.ndarray:
-        """alpha(x)."""
-        return self.function(np.asarray(x, dtype=float))
+        """alpha(x); ValueError naming ``x`` unless x is real (NaN and inf propagate)."""
+        return self.function(real_values("x", x))
 
     def __reduce__(self) -> tuple:
         """Pickle a registered sigmoid by name, so gains travel to processes and Dask.
@@ -203,7 +209,8 @@ class Sigmoid:
         Raises
         ------
         ValueError
-            If some ``|v| >= sup`` or is NaN (the message gives the first).
+            If some ``|v| >= sup`` or is NaN (the message gives the first), or
+            ``v`` is not real (complex, bool, string, None: named ``v``).
 
         Examples
         --------
@@ -211,7 +218,7 @@ class Sigmoid:
         >>> float(rp.TANH.inverse(rp.TANH(0.3)))
         0.3
         """
-        v = np.asarray(v, dtype=float)
+        v = real_values("v", v)
         if not np.all(np.abs(v) < self.sup):
             bad = v[~(np.abs(v) < self.sup)] if v.ndim else v
             raise ValueError(
@@ -239,7 +246,7 @@ class Sigmoid:
         >>> float(rp.ARCTAN.derivative(0.0)), float(rp.ALGEBRAIC.derivative(0.0))
         (1.0, 1.0)
         """
-        return self.derivative_function(np.asarray(x, dtype=float))
+        return self.derivative_function(real_values("x", x))
 
     def __repr__(self) -> str:
         return f"Sigmoid({self.name}, sup={self.sup:.6g})"
@@ -331,16 +338,69 @@ def gamma_value(
 
     The one definition of (4) in the package: :class:`Gamma` and every
     controller block call it, so parameter arrays of shape (N,) broadcast.
+
+    Parameters
+    ----------
+    alpha : Sigmoid
+        The sigmoid of (4).
+    s : array_like
+        Argument, any shape; NaN and inf propagate elementwise.
+    beta0, beta1, kappa : float or array_like
+        The coefficients of (4) (validated by :class:`Gamma` and by the
+        blocks' declared param domains); they broadcast against ``s``.
+
+    Returns
+    -------
+    ndarray
+        gamma(s).
+
+    Raises
+    ------
+    ValueError
+        Naming ``s`` if ``s`` is not real (complex, bool, string, None or objects).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> float(gamma_value(ARCTAN, 1.0, 1.0, 1.0, 0.5))   # arctan(1)*sqrt(2)
+    1.1107207345395915
     """
-    s = np.asarray(s, dtype=float)
+    if type(s) is not np.ndarray or s.dtype.kind != "f":
+        s = real_values("s", s)
     return alpha.function(s) * (beta0 + beta1 * s * s) ** kappa
 
 
 def gamma_derivative(
     alpha: Sigmoid, s: ArrayLike, beta0: ArrayLike, beta1: ArrayLike, kappa: ArrayLike
 ) -> np.ndarray:
-    """d gamma / ds for eq. (4), by the product rule."""
-    s = np.asarray(s, dtype=float)
+    """d gamma / ds for eq. (4), by the product rule.
+
+    Parameters
+    ----------
+    alpha : Sigmoid
+        The sigmoid of (4).
+    s : array_like
+        Argument, any shape; NaN and inf propagate elementwise.
+    beta0, beta1, kappa : float or array_like
+        The coefficients of (4); they broadcast against ``s``.
+
+    Returns
+    -------
+    ndarray
+        gamma'(s).
+
+    Raises
+    ------
+    ValueError
+        Naming ``s`` if ``s`` is not real (complex, bool, string, None or objects).
+
+    Examples
+    --------
+    >>> float(gamma_derivative(ARCTAN, 0.0, 4.0, 1.0, 0.5))   # alpha'(0)*beta0^kappa
+    2.0
+    """
+    if type(s) is not np.ndarray or s.dtype.kind != "f":
+        s = real_values("s", s)
     base = beta0 + beta1 * s * s
     return alpha.derivative_function(s) * base**kappa + alpha.function(
         s
@@ -454,8 +514,8 @@ class Gamma:
         ------
         ValueError
             If some ``|v| >= sup`` (gamma bounded and ``v`` out of its range),
-            ``v`` is not finite, or ``|v|`` is beyond what gamma reaches in
-            double precision.
+            ``v`` is not finite or not real (complex, bool, string, None: named
+            ``v``), or ``|v|`` is beyond what gamma reaches in double precision.
 
         Examples
         --------
@@ -468,7 +528,7 @@ class Gamma:
         >>> round(s / 50, 5), round(float(g(s)), 12)
         (0.04722, 3.0)
         """
-        v = np.asarray(v, dtype=float)
+        v = real_values("v", v)
         if not np.all(np.isfinite(v)):
             raise ValueError("Gamma.inverse(v) needs a finite v")
         if not np.all(np.abs(v) < self.sup):
@@ -496,9 +556,12 @@ class Gamma:
             hi = np.where(short, 2.0 * hi, hi)
         # Start from the linearisation at 0 (exact for small |v|), kept in the bracket.
         slope0 = self.derivative(0.0)
-        s = np.clip(target / slope0, lo, hi)
+        with np.errstate(over="ignore", divide="ignore"):
+            s = np.clip(target / slope0, lo, hi)
         s = np.where((s > lo) & (s < hi), s, 0.5 * (lo + hi))
-        for _ in range(200):
+        # Bisection halves the bracket at worst, so 2200 steps reach any double from
+        # [0, 2^1024]; Newton makes it quadratic near the root (a few steps in practice).
+        for _ in range(2200):
             f = self(s) - target
             lo = np.where(f < 0, s, lo)
             hi = np.where(f > 0, s, hi)
@@ -511,6 +574,11 @@ class Gamma:
                 s = s_new
                 break
             s = s_new
+        else:
+            raise ValueError(
+                f"Gamma.inverse(v): no convergence for v = {np.ravel(v)[0]:.6g} "
+                f"({self!r}); the root is not resolved in double precision"
+            )
         return np.sign(v) * s
 
     def to_dict(self) -> dict[str, Any]:

@@ -16,7 +16,7 @@ import control as ct
 import numpy as np
 
 from ._params import local, namespaced, stack
-from ._validation import finite, positive
+from ._validation import callables, finite, mapping, positive
 
 __all__ = ["reference", "sinusoid", "step", "ramp", "REFERENCE_SIGNALS"]
 
@@ -54,10 +54,9 @@ def reference(
     Raises
     ------
     ValueError
-        If ``signals`` holds fewer than one or more than three entries, or an
-        entry is not callable.
-    TypeError
-        If ``signals`` is not iterable.
+        If ``signals`` is not a sequence, holds fewer than one or more than three
+        entries, or an entry is not callable; or if ``params`` is not a mapping
+        with string keys (each named).
 
     Examples
     --------
@@ -69,10 +68,8 @@ def reference(
     >>> [float(v) for v in ref.output(2.0, [], [])]
     [2.0, 2.0]
     """
-    signals = list(signals)
-    if not 1 <= len(signals) <= 3 or not all(callable(f) for f in signals):
-        raise ValueError("parameter 'signals' must be 1 to 3 callables f(t, p)")
-    values = dict(params or {})
+    signals = callables("signals", signals, minimum=1, maximum=3)
+    values = mapping("params", params)
     keys = tuple(values)
 
     def outfcn(t, x, u, params):

@@ -97,11 +97,6 @@ POS, NONNEG, FIN = "positive", "nonnegative", "finite"
 COUNT, ARRAY, TIMES = "count", "array", "times"
 CALL, GAINS, CHOICE = "callable", "gains", "choice"
 
-NONLIN = "owner of robustpi/nonlinearities.py"
-TUNING = "owner of robustpi/tuning/{bounds,lyapunov}.py"
-CTRL = "owner of robustpi/controllers"
-PLANTS = "owner of robustpi/plants"
-REF = "owner of robustpi/reference.py"
 LEAD = "lead (simulation front door: simulation.py, ensemble, discontinuous, sampled)"
 ELEMENTWISE = ("a broadcasting block function: NaN and inf propagate elementwise as in numpy "
                "(sat(inf, M) = M is the right answer), and checking every call inside a "
@@ -112,46 +107,39 @@ def _elementwise(arg: str) -> dict[tuple[str, str], str]:
     return {(arg, fam): ELEMENTWISE for fam in ("NaN", "+inf", "-inf")}
 
 
-_BLOCK_FN = "accepts complex, None, strings or objects without a named error"
-
 REGISTRY: dict[str, Fuzz | Exempt] = {
     # -- nonlinearities, gains ----------------------------------------------------------------
     "robustpi.sat": Fuzz(lambda: {"x": np.array([0.5, -2.0]), "M": 1.0},
                          {"x": ARRAY, "M": POS},
-                         known={"x": f"sat(x) {_BLOCK_FN} ({NONLIN})",
-                                "M": f"sat(1, -1) returns -1: M <= 0, NaN, strings, bools and "
-                                     f"None are accepted ({NONLIN})"},
                          allowed=_elementwise("x") | {
                              ("M", "wrong shape"): "M broadcasts against x (per-sample M1)"}),
     "robustpi.Gamma": Fuzz(lambda: {"alpha": rp.ARCTAN, "beta0": 1.0, "beta1": 1.0,
                                     "kappa": 0.5},
                            {"beta0": POS, "beta1": NONNEG, "kappa": POS}),
     "robustpi.Gamma.inverse": Fuzz(lambda: {"v": 0.5}, {"v": ARRAY},
-                                   target=lambda: rp.Gamma(rp.ARCTAN, 1, 1, 0.5).inverse,
-                                   known={"v": f"complex v accepted (imaginary part dropped), "
-                                               f"object arrays unnamed ({NONLIN})"}),
+                                   target=lambda: rp.Gamma(rp.ARCTAN, 1, 1, 0.5).inverse),
     "robustpi.Sigmoid": Exempt("a data class of four functions: the built-in ARCTAN, TANH and "
                                "ALGEBRAIC are the supported sigmoids (test_nonlinearities)"),
     "robustpi.ARCTAN": Fuzz(lambda: {"x": np.array([0.1, 2.0])}, {"x": ARRAY},
                             target=lambda: rp.ARCTAN,
-        known={"x": f"alpha(x) {_BLOCK_FN} ({NONLIN})"}, allowed=_elementwise("x")),
+        allowed=_elementwise("x")),
     "robustpi.TANH": Fuzz(lambda: {"x": np.array([0.1, 2.0])}, {"x": ARRAY},
                           target=lambda: rp.TANH,
-        known={"x": f"alpha(x) {_BLOCK_FN} ({NONLIN})"}, allowed=_elementwise("x")),
+        allowed=_elementwise("x")),
     "robustpi.ALGEBRAIC": Fuzz(lambda: {"x": np.array([0.1, 2.0])}, {"x": ARRAY},
                                target=lambda: rp.ALGEBRAIC,
-        known={"x": f"alpha(x) {_BLOCK_FN} ({NONLIN})"}, allowed=_elementwise("x")),
+        allowed=_elementwise("x")),
     "robustpi.nonlinearities.gamma_value": Fuzz(
         lambda: {"alpha": rp.ARCTAN, "s": np.array([0.1, 1.0]), "beta0": 1.0, "beta1": 1.0,
                  "kappa": 0.5},
         {"s": ARRAY},
-        known={"s": f"gamma(s) {_BLOCK_FN} ({NONLIN})"}, allowed=_elementwise("s"),
+        allowed=_elementwise("s"),
     ),
     "robustpi.nonlinearities.gamma_derivative": Fuzz(
         lambda: {"alpha": rp.ARCTAN, "s": np.array([0.1, 1.0]), "beta0": 1.0, "beta1": 1.0,
                  "kappa": 0.5},
         {"s": ARRAY},
-        known={"s": f"gamma(s) {_BLOCK_FN} ({NONLIN})"}, allowed=_elementwise("s"),
+        allowed=_elementwise("s"),
     ),
     "robustpi.RobustPIGains": Fuzz(
         lambda: {"kp": 3.0, "kd": 1.0, "L": 50.0, "M1": 3.0, "M2": 2.0,
@@ -231,19 +219,25 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
     "robustpi.tuning.companion": Fuzz(lambda: {"lams": CASCADE_LAMS}, {"lams": "vector3"}),
     "robustpi.tuning.hurwitz_check": Fuzz(lambda: {"lams": CASCADE_LAMS}, {"lams": "vector3"}),
     "robustpi.tuning.solve_lyapunov": Fuzz(lambda: {"lams": CASCADE_LAMS}, {"lams": "vector3"}),
+    # kappa (the growth bound |f| <= kappa*||x|| of (30)/(35)) and sigma_bar (the bound on
+    # |sigma|) are NONNEG, not POS: kappa = 0 is a chain without mismatched nonlinearity
+    # (f = 0; the Lyapunov argument then needs only A_lam Hurwitz), and sigma_bar = 0 an
+    # ideal sliding mode (sigma = 0 reached, as by the sign-based baselines); both give
+    # finite, non-vacuous bounds, checked against closed forms and simulation in
+    # tests/test_fuzz_legit.py. Zero is accepted exactly as d_bar = 0 always was.
     "robustpi.tuning.lyapunov_check": Fuzz(lambda: {"lams": CASCADE_LAMS, "kappa": 0.02},
-                                           {"lams": "vector3", "kappa": POS}),
+                                           {"lams": "vector3", "kappa": NONNEG}),
     "robustpi.tuning.design_lambdas": Fuzz(lambda: {"kappa": 0.02, "n_starts": 1},
-                                           {"kappa": POS, "n_starts": COUNT}),
+                                           {"kappa": NONNEG, "n_starts": COUNT}),
     "robustpi.tuning.perturbation_bounds": Fuzz(
         lambda: {"lams": CASCADE_LAMS, "kappa": 0.02, "d_bar": 0.02, "sigma_bar": 0.005},
-        {"lams": "vector3", "kappa": POS, "d_bar": NONNEG, "sigma_bar": POS}),
+        {"lams": "vector3", "kappa": NONNEG, "d_bar": NONNEG, "sigma_bar": NONNEG}),
     "robustpi.tuning.reduced_ultimate_bound": Fuzz(
         lambda: {"lams": CASCADE_LAMS, "kappa": 0.02, "d_bar": 0.02, "sigma_bar": 0.005},
-        {"lams": "vector3", "kappa": POS, "d_bar": NONNEG, "sigma_bar": POS}),
+        {"lams": "vector3", "kappa": NONNEG, "d_bar": NONNEG, "sigma_bar": NONNEG}),
     "robustpi.tuning.cascade_rho": Fuzz(
         lambda: {"lams": CASCADE_LAMS, "kappa": 0.02, "d1_bar": 0.02, "d2_bar": 0.5},
-        {"lams": "vector3", "kappa": POS, "d1_bar": NONNEG, "d2_bar": NONNEG}),
+        {"lams": "vector3", "kappa": NONNEG, "d1_bar": NONNEG, "d2_bar": NONNEG}),
     "robustpi.tuning.CascadeRho": Fuzz(lambda: {"rho0": 1.0, "rho1": 0.1, "rbar": 0.5},
                                        {"rho0": POS, "rho1": NONNEG, "rbar": POS}),
     # -- reports (owned here) --------------------------------------------------------------------
@@ -273,10 +267,12 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
                                            {"kp": POS, "ki": NONNEG}),
     "robustpi.controllers.super_twisting_gains": Fuzz(lambda: {"C": 1.0}, {"C": POS}),
     "robustpi.controllers.twisting_gains": Fuzz(lambda: {"C": 1.0}, {"C": POS}),
+    # C (the bound on |drho/dt| or |phi|) is NONNEG: C = 0 is the documented unperturbed
+    # case (then any positive gains converge), tested in tests/test_fuzz_legit.py
     "robustpi.controllers.check_super_twisting": Fuzz(lambda: {"k1": 2.0, "k2": 1.5, "C": 1.0},
-                                                      {"k1": POS, "k2": POS, "C": POS}),
+                                                      {"k1": POS, "k2": POS, "C": NONNEG}),
     "robustpi.controllers.check_twisting": Fuzz(lambda: {"r1": 2.0, "r2": 1.0, "C": 0.1},
-                                                {"r1": POS, "r2": POS, "C": POS}),
+                                                {"r1": POS, "r2": POS, "C": NONNEG}),
     "robustpi.controllers.baselines.sign_smc_reaching_time": Exempt(
         "a closed-form helper of the baseline comparison; see test_baselines"),
     "robustpi.controllers.example_rho_l": Exempt(
@@ -420,59 +416,24 @@ for _name in ("design.DesignError", "spec.SpecError"):
         REGISTRY[f"robustpi.cli.{_name}"] = Exempt(_EXC)
 
 # -- what the library gets wrong today (xfail strict, with the owner who must fix it) ---------
-_SILENT_ZERO = "accepts 0 (a zero growth bound or bound gives a vacuous result silently)"
 KNOWN: dict[tuple[str, str], str] = {
-    ("robustpi.tuning.z_bound", "y_bound"):
-        f"a bad y_bound is reported as parameter 'method' (coarse_bound's name) ({TUNING})",
-    ("robustpi.tuning.check_vanishing", "n"):
-        f"n = inf raises OverflowError, n = 1e12 MemoryError: no size check ({TUNING})",
-    ("robustpi.tuning.check_vanishing", "y_range"):
-        f"y_range = [1, 2] (not containing 0, where (17) is about y != 0 near 0) is accepted "
-        f"silently ({TUNING})",
-    ("robustpi.tuning.companion", "lams"):
-        f"non-Hurwitz lams (negative or zero) accepted without a word ({TUNING})",
-    ("robustpi.tuning.lyapunov_check", "kappa"): f"kappa {_SILENT_ZERO} ({TUNING})",
-    ("robustpi.tuning.design_lambdas", "kappa"): f"kappa {_SILENT_ZERO} ({TUNING})",
-    ("robustpi.tuning.design_lambdas", "n_starts"):
-        f"n_starts: 2.5, '3', True accepted; inf OverflowError; 1e12 MemoryError ({TUNING})",
-    ("robustpi.tuning.perturbation_bounds", "lams"): f"non-Hurwitz lams accepted ({TUNING})",
-    ("robustpi.tuning.perturbation_bounds", "kappa"): f"kappa {_SILENT_ZERO} ({TUNING})",
-    ("robustpi.tuning.perturbation_bounds", "sigma_bar"): f"sigma_bar {_SILENT_ZERO} ({TUNING})",
-    ("robustpi.tuning.reduced_ultimate_bound", "kappa"): f"kappa {_SILENT_ZERO} ({TUNING})",
-    ("robustpi.tuning.reduced_ultimate_bound", "sigma_bar"):
-        f"sigma_bar {_SILENT_ZERO} ({TUNING})",
-    ("robustpi.tuning.cascade_rho", "kappa"): f"kappa {_SILENT_ZERO} ({TUNING})",
-    ("robustpi.tuning.CascadeRho", "rho0"): f"no validation at all: NaN, -1, '3', None ({TUNING})",
-    ("robustpi.tuning.CascadeRho", "rho1"): f"no validation at all ({TUNING})",
-    ("robustpi.tuning.CascadeRho", "rbar"): f"no validation at all ({TUNING})",
-    ("robustpi.controllers.surfaces.cascade_variable", "lams"):
-        f"negative lams named 'lam1', not 'lams' ({CTRL})",
-    ("robustpi.controllers.check_super_twisting", "C"):
-        f"C = 0, '3', True accepted; complex/None/list give unnamed TypeErrors ({CTRL})",
-    ("robustpi.controllers.check_twisting", "C"):
-        f"C = 0, '3', True accepted; complex/None/list give unnamed TypeErrors ({CTRL})",
-    ("robustpi.controllers.surfaces.output_error", "reference"):
-        f"reference = None, 'yes', 2.0 taken as booleans ({CTRL})",
-    ("robustpi.plants.cascade4", "params"):
-        f"params = 1.0 or 'a' give unnamed TypeError/ValueError from dict() ({PLANTS})",
-    ("robustpi.reference.sinusoid", "order"): f"order = 0 and True accepted ({REF})",
-    ("robustpi.reference.reference", "signals"):
-        f"signals = 1.0: unnamed TypeError ('float' object is not iterable) ({REF})",
-    ("robustpi.ensemble.verify", "bound"): f"True accepted; '3' unnamed TypeError ({LEAD})",
-    ("robustpi.ensemble.verify", "after"): f"True accepted; '3' unnamed ({LEAD})",
-    ("robustpi.ensemble.verify", "n"): f"n = True accepted; inf OverflowError ({LEAD})",
-    ("robustpi.ensemble.verify", "timepts"):
-        f"complex accepted; decreasing/empty/None reported as 'after' or IndexError ({LEAD})",
-    ("robustpi.ensemble.verify", "required_share"):
-        f"'1' and None give unnamed TypeErrors ({LEAD})",
-    ("robustpi.ensemble.verify.BandMetrics", "bound"): f"no validation at all ({LEAD})",
-    ("robustpi.ensemble.verify.BandMetrics", "after"): f"no validation at all ({LEAD})",
     ("robustpi.discontinuous.simulate_fixed_step", "dt"):
-        f"a bad dt is reported as params['step'], not as 'dt' ({LEAD})",
+        f"a numpy bool dt is reported as params['step'], not as 'dt': discontinuous.py checks "
+        f"isinstance(dt, (bool, str)) and misses np.bool_; the fix is dt = positive('dt', dt) "
+        f"there ({LEAD})",
 }
 
 # -- bad-looking values that are right to accept ------------------------------------------------
+_COMPANION = ("companion(lams) is the companion matrix of s^m + lam_m s^(m-1) + ... + lam_1, "
+              "defined for every real polynomial; it is how one sees why lams is not Hurwitz "
+              "(its eigenvalues). Every design function that needs a Hurwitz lams checks it "
+              "(tests/test_fuzz_legit.py)")
 ALLOWED: dict[tuple[str, str, str], str] = {
+    ("robustpi.tuning.companion", "lams", "negative"): _COMPANION,
+    ("robustpi.tuning.companion", "lams", "zero"): _COMPANION,
+    ("robustpi.reference.sinusoid", "order", "zero"):
+        "order = 0 is documented: the reference r alone, for a loop that feeds no derivative "
+        "forward (tests/test_fuzz_legit.py)",
     ("robustpi.plants.second_order", "b", "None"):
         "b=None is the documented default: the paper's b = 1 (issue 13, input gains everywhere)",
     ("robustpi.UncertainReal", "plusminus", "wrong shape"):

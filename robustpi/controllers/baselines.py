@@ -491,9 +491,7 @@ def check_super_twisting(k1: float, k2: float, C: float) -> Report:
     """
     k1 = positive("k1", k1)
     k2 = positive("k2", k2)
-    C = float(C)
-    if not np.isfinite(C) or C < 0:
-        raise ValueError(f"parameter 'C' must be finite and >= 0, got {C}")
+    C = nonnegative("C", C)
     checks = [Check("k2 > C", k2, C)]
     if k2 > C:
         bound = 4 * C * (k2 + C) / (k2 - C)
@@ -600,9 +598,7 @@ def check_twisting(r1: float, r2: float, C: float, Km: float = 1.0, KM: float = 
     KM = positive("KM", KM)
     if KM < Km:
         raise ValueError(f"parameter 'KM' must be >= Km, got KM = {KM:g} < Km = {Km:g}")
-    C = float(C)
-    if not np.isfinite(C) or C < 0:
-        raise ValueError(f"parameter 'C' must be finite and >= 0, got {C}")
+    C = nonnegative("C", C)
     return Report(
         "Twisting conditions (Levant 1993; Shtessel et al. 2014, Sec. 4.2)",
         [

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import check_shape, positive, real_array
+from .._validation import check_shape, flag, positive, real_array
 
 __all__ = [
     "Surface",
@@ -123,10 +123,12 @@ def output_error(reference: bool = False) -> Surface:
 
     Raises
     ------
+    ValueError
+        If ``reference`` is not True or False (None, a string or a number is
+        refused, not tested for truth).
     KeyError
         Not when building: the returned ``value`` and ``feedforward`` raise it
-        when called with signals lacking ``y`` (or ``r``, ``dr``). This function
-        validates nothing itself (``reference`` is only tested for truth).
+        when called with signals lacking ``y`` (or ``r``, ``dr``).
 
     Examples
     --------
@@ -136,7 +138,7 @@ def output_error(reference: bool = False) -> Surface:
     >>> s.inputs, s.value(sig, s.params), s.feedforward(sig, s.params)
     (('y', 'r', 'dr'), 0.25, 0.5)
     """
-    if reference:
+    if flag("reference", reference):
         return Surface(
             ("y", "r", "dr"), lambda sig, p: sig["y"] - sig["r"], lambda sig, p: sig["dr"]
         )
@@ -580,7 +582,7 @@ def cascade_variable(lams: Any, cancel: bool = True) -> Surface:
     >>> s.value(x, s.params), s.feedforward(x, s.params)   # sigma, -K_lam*x
     (7.0, -6.0)
     """
-    lam = check_shape("lams", real_array("lams", lams), (3,))
+    lam = check_shape("lams", real_array("lams", lams, domain="positive"), (3,))
     return chain_variable(lam, cancel=cancel)
 
 

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import count, finite, fraction, name_string, positive, time_grid
 from ..metrics import reaching_time
 from ..tuning.report import Check, Report
 from ..uncertainty import UncertainSet, uncertain_parameters
@@ -33,11 +34,36 @@ class BandMetrics:
 
     ``peak``: max |signal| for t >= after; ``entry``: the first grid time
     after which |signal| stays <= bound (inf if it is outside at the end).
+
+    Parameters
+    ----------
+    signal : str
+        Name of the output or state.
+    bound : float
+        Band half-width, finite and > 0.
+    after : float
+        Start of the checked interval, finite.
+
+    Raises
+    ------
+    ValueError
+        Naming the field, if ``signal`` is not a nonempty string, ``bound`` is
+        not a finite positive real number or ``after`` not a finite real number.
+
+    Examples
+    --------
+    >>> BandMetrics("y", 0.01, 5.0).bound
+    0.01
     """
 
     signal: str
     bound: float
     after: float
+
+    def __post_init__(self) -> None:
+        name_string("signal", self.signal)
+        object.__setattr__(self, "bound", positive("bound", self.bound))
+        object.__setattr__(self, "after", finite("after", self.after))
 
     def __call__(self, resp: EnsembleResponse) -> dict[str, np.ndarray]:
         a = np.abs(resp.signal(self.signal))
@@ -230,21 +256,19 @@ def verify(
     >>> report.ok, sorted(report.worst_params)
     (True, ['plant.a'])
     """
-    if not (np.isfinite(bound) and bound > 0):
-        raise ValueError(f"parameter 'bound' must be positive and finite, got {bound!r}")
-    if int(n) != n or n < 0:
-        raise ValueError(f"parameter 'n' must be a nonnegative integer, got {n!r}")
-    if not 0 <= required_share <= 1:
-        raise ValueError(f"parameter 'required_share' must be in [0, 1], got {required_share!r}")
+    bound = positive("bound", bound)
+    after = finite("after", after)
+    n = count("n", n, minimum=0)
+    required_share = fraction("required_share", required_share)
     if timepts is None:
-        if not (np.isfinite(after) and after >= 0):
-            raise ValueError(f"parameter 'after' must be finite and >= 0, got {after!r}")
+        if after < 0:
+            raise ValueError(f"parameter 'after' must be >= 0, got {after:g}")
         timepts = np.linspace(0.0, 2.0 * after if after > 0 else 1.0, 1001)
-    t = np.asarray(timepts, dtype=float)
-    if t.ndim != 1 or t.size < 2 or not t[0] <= after <= t[-1]:
+    t = time_grid("timepts", timepts)
+    if not t[0] <= after <= t[-1]:
         raise ValueError(
-            f"parameter 'after' = {after!r} must lie within the simulated time span "
-            f"[{t[0] if t.size else '?'}, {t[-1] if t.size else '?'}]"
+            f"parameter 'after' = {after:g} must lie within the simulated time span "
+            f"[{t[0]:g}, {t[-1]:g}] of 'timepts'"
         )
     eng = sys if isinstance(sys, StackedSystem) else StackedSystem(sys)
     if signal not in eng.output_labels and signal not in eng.state_labels:

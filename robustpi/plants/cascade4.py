@@ -12,6 +12,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
+from .._validation import mapping
 from ..uncertainty import UncertainReal
 from .chain import chain_block
 from .input_gain import StateGain
@@ -112,7 +113,8 @@ def cascade4(
     Raises
     ------
     ValueError
-        If f, d1 or d2 is not callable, or b has a non-positive lower bound.
+        If f, d1 or d2 is not callable, ``params`` is not a mapping with string
+        keys, or b has a non-positive lower bound.
 
     Examples
     --------
@@ -129,7 +131,7 @@ def cascade4(
             values.update(DEFAULT_PARAMS[key])
         elif not callable(fn):
             raise ValueError(f"parameter '{key}' must be callable, got {fn!r}")
-    values.update(params or {})
+    values.update(mapping("params", params))
     f = f or default_f
     d1 = d1 or default_d1
     d2 = d2 or default_d2

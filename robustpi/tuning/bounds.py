@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import positive
+from .._validation import choice, count, finite, positive
 from ..gains import RobustPIGains
 from ..nonlinearities import sat
 from ..plants.input_gain import StateGain, gain_bounds
@@ -30,6 +30,9 @@ __all__ = [
     "guaranteed_bound",
     "check_vanishing",
 ]
+
+_MAX_GRID_POINTS = 10**6
+"""Size budget of :func:`check_vanishing`'s grid (about ten float arrays of this size)."""
 
 DEFAULT_DELTA = 1e-3
 """Default strictness margin delta of (14) and of the z bound.
@@ -175,6 +178,7 @@ def coarse_bound(gains: RobustPIGains, method: str = "exact") -> float:
     ValueError: the paper's y_M = alpha^-1(M1/beta0^kappa)/L of (15) does not exist: ...
     """
     gains = _gains(gains)
+    method = choice("method", method, ("exact", "paper"))
     gam = gains.gamma
     if method == "paper":
         arg = gains.M1 / gam.beta0**gam.kappa
@@ -185,14 +189,12 @@ def coarse_bound(gains: RobustPIGains, method: str = "exact") -> float:
                 f"(sup of {gam.alpha.name}); use method='exact' (gamma^-1(M1)/L)"
             )
         return float(gam.alpha.inverse(arg) / gains.L)
-    if method == "exact":
-        if gains.M1 >= gam.sup:
-            raise ValueError(
-                f"gamma^-1(M1) does not exist: M1 = {gains.M1:.6g} >= sup gamma = "
-                f"{gam.sup:.6g}, so S_M1[gamma] never saturates"
-            )
-        return float(gam.inverse(gains.M1) / gains.L)
-    raise ValueError(f"parameter 'method' must be 'exact' or 'paper', got {method!r}")
+    if gains.M1 >= gam.sup:
+        raise ValueError(
+            f"gamma^-1(M1) does not exist: M1 = {gains.M1:.6g} >= sup gamma = "
+            f"{gam.sup:.6g}, so S_M1[gamma] never saturates"
+        )
+    return float(gam.inverse(gains.M1) / gains.L)
 
 
 def ultimate_bound(gains: RobustPIGains, rbar: float) -> float:
@@ -287,7 +289,8 @@ def z_bound(
         If M2 <= r_bar: the argument needs S_M2 to dominate rho, and z then
         has no ultimate bound (it drifts for a constant rho = r_bar); also if
         ``gains`` is not a RobustPIGains, ``rbar``, ``delta`` or ``b_low`` is not
-        positive, ``method`` is unknown, or y_M does not exist (:func:`coarse_bound`).
+        positive, ``method`` or ``y_bound`` is unknown (each named), or y_M does not
+        exist (:func:`coarse_bound`).
 
     Examples
     --------
@@ -299,6 +302,8 @@ def z_bound(
     gains = _gains(gains)
     rbar = positive("rbar", rbar)
     delta = positive("delta", delta)
+    method = choice("method", method, ("derived", "paper"))
+    y_bound = choice("y_bound", y_bound, ("exact", "paper"))
     k = effective_k(gains, b_low)
     if gains.M2 <= rbar:
         raise ValueError(
@@ -308,9 +313,7 @@ def z_bound(
     y_m = coarse_bound(gains, y_bound)
     if method == "derived":
         return rbar + 2 * k * y_m + k * delta
-    if method == "paper":
-        return rbar + k * y_m + delta
-    raise ValueError(f"parameter 'method' must be 'derived' or 'paper', got {method!r}")
+    return rbar + k * y_m + delta
 
 
 def guaranteed_bound(
@@ -401,13 +404,15 @@ def check_vanishing(
     rho_b : callable
         The vanishing bound rho_b(y) of P2, rho_b(0) = 0, called with an array of y.
     y_range : float or (float, float)
-        The interval of y to check: Y > 0 for (-Y, Y), or (low, high) with low < high.
+        The interval of y to check: Y > 0 for (-Y, Y), or (low, high) with
+        low <= 0 <= high, low < high (an interval around the equilibrium y = 0,
+        the neighbourhood P2 is about).
     rbar_b : float, optional
         A bound on rho_b over the range (> 0); when given, P2's second inequality is checked.
     delta : float, default :data:`~robustpi.tuning.DEFAULT_DELTA`
         The margin delta > 0 of that inequality.
     n : int, default 20001
-        Number of grid points (>= 4).
+        Number of grid points, 4 to 10**6 (a size budget).
 
     Returns
     -------
@@ -418,8 +423,9 @@ def check_vanishing(
     ------
     ValueError
         If ``gains`` is not a RobustPIGains, ``rho_b`` is not callable, ``delta`` or
-        ``rbar_b`` is not positive, ``n`` < 4, or ``y_range`` is not Y > 0 or a finite
-        pair with low < high.
+        ``rbar_b`` is not positive, ``n`` is not an integer from 4 to
+        10**6 (a size budget), or ``y_range`` is not Y > 0 or a finite pair with
+        low <= 0 <= high, low < high.
 
     Examples
     --------
@@ -433,18 +439,18 @@ def check_vanishing(
     if not callable(rho_b):
         raise ValueError(f"parameter 'rho_b' must be callable rho_b(y), got {rho_b!r}")
     delta = positive("delta", delta)
-    if int(n) < 4:
-        raise ValueError(f"parameter 'n' must be >= 4 grid points, got {n!r}")
+    n = count("n", n, minimum=4, maximum=_MAX_GRID_POINTS)
     if np.ndim(y_range) == 0:
         hi = positive("y_range", y_range)
         lo = -hi
     else:
         if np.shape(y_range) != (2,):
             raise ValueError(f"parameter 'y_range' must be Y or (low, high), got {y_range!r}")
-        lo, hi = (float(v) for v in y_range)
-        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+        lo, hi = (finite(f"y_range[{i}]", v) for i, v in enumerate(y_range))
+        if not lo <= 0.0 <= hi or lo == hi:
             raise ValueError(
-                f"parameter 'y_range' must be (low, high) with low < high, got {y_range!r}"
+                f"parameter 'y_range' must be (low, high) with low <= 0 <= high and low < high "
+                f"(P2 is about the y near the equilibrium y = 0), got {y_range!r}"
             )
     span = max(abs(lo), abs(hi))
     # geometric grid near zero plus a uniform grid, both sides of 0

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import finite, nonnegative, positive, real_array
+from .._validation import choice, finite, nonnegative, positive, real_array
 from ..controllers.chain_pi import CHAIN_FORMS
 from ..controllers.surfaces import hurwitz_check
 from ..gains import RobustPIGains
@@ -80,9 +80,13 @@ class ChainRho:
 
     Raises
     ------
+    ValueError
+        Naming the field, unless ``rho0``, ``rbar`` and ``b_low`` are finite and
+        > 0, ``rho1`` is finite and >= 0 and ``form`` is "cancel" or "printed"
+        (a string, a bool or None is refused, not converted).
     dataclasses.FrozenInstanceError
-        On assignment to a field (the record is frozen). The constructor does not
-        check its arguments; :func:`chain_rho` and :func:`cascade_rho` build validated ones.
+        On assignment to a field (the record is frozen). :func:`chain_rho` and
+        :func:`cascade_rho` compute the fields from the plant's bounds.
 
     Examples
     --------
@@ -100,6 +104,13 @@ class ChainRho:
     rbar: float
     form: str = "cancel"
     b_low: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "rho0", positive("rho0", self.rho0))
+        object.__setattr__(self, "rho1", nonnegative("rho1", self.rho1))
+        object.__setattr__(self, "rbar", positive("rbar", self.rbar))
+        object.__setattr__(self, "form", choice("form", self.form, CHAIN_FORMS))
+        object.__setattr__(self, "b_low", positive("b_low", self.b_low))
 
     def __call__(self, x: Any) -> np.ndarray:
         """rho_l(x) = rho0 + rho1*||x||, along axis 0."""
@@ -128,9 +139,13 @@ class CascadeRho(ChainRho):
 
     Raises
     ------
+    ValueError
+        Naming the field, unless ``rho0``, ``rbar`` and ``b_low`` are finite and
+        > 0, ``rho1`` is finite and >= 0 and ``form`` is "cancel" or "printed"
+        (a string, a bool or None is refused, not converted).
     dataclasses.FrozenInstanceError
-        On assignment to a field (the record is frozen). The constructor does not
-        check its arguments; :func:`chain_rho` and :func:`cascade_rho` build validated ones.
+        On assignment to a field (the record is frozen). :func:`chain_rho` and
+        :func:`cascade_rho` compute the fields from the plant's bounds.
 
     Examples
     --------

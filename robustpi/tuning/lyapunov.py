@@ -46,7 +46,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from .._validation import nonnegative, positive, real_array
+from .._validation import count, nonnegative, positive, real_array
 from ..controllers.surfaces import hurwitz_check as _hurwitz_check
 from ..controllers.surfaces import is_hurwitz
 from .chain import CascadeRho, cascade_rho  # noqa: F401  (their home before chains of any order)
@@ -513,7 +513,8 @@ def design_lambdas(
         Upper limit on every lam_i (actuator and noise considerations); the
         search then penalises larger coefficients.
     n_starts : int, default 2
-        Number of chained Nelder-Mead runs.
+        Number of chained Nelder-Mead runs, 1 to 100 (a work budget: each run
+        takes up to 0.2 s).
     seed : int, default 0
         Unused by the deterministic search; kept for compatibility.
 
@@ -525,8 +526,9 @@ def design_lambdas(
     Raises
     ------
     ValueError
-        If n < 2, kappa is invalid, or no lams found satisfies the checks for
-        ``kappa``; the message gives the largest certified kappa found.
+        If n < 2, kappa is invalid, ``n_starts`` is not an integer in 1..100, or
+        no lams found satisfies the checks for ``kappa``; the message gives the
+        largest certified kappa found.
 
     Examples
     --------
@@ -542,8 +544,7 @@ def design_lambdas(
     kappa_n, per_level = level_norm("kappa", kappa, m)
     q = _q_matrix(Q, m)
     cap = None if lam_max is None else positive("lam_max", lam_max)
-    if int(n_starts) < 1:
-        raise ValueError(f"parameter 'n_starts' must be >= 1, got {n_starts!r}")
+    n_starts = count("n_starts", n_starts, minimum=1, maximum=_MAX_STARTS, budget="work")
     printed = not per_level
     if m == 1:
         if cap is None:
@@ -553,7 +554,7 @@ def design_lambdas(
             )
         lam = np.array([cap])
     else:
-        lam = _search(q, m, printed, cap, int(n_starts))
+        lam = _search(q, m, printed, cap, n_starts)
     achieved = _certified(lam, q, printed)
     feasible = cap is None or lam.max() <= cap
     if not feasible or achieved <= kappa_n:
@@ -565,6 +566,10 @@ def design_lambdas(
             + ")"
         )
     return lam
+
+
+_MAX_STARTS = 100
+"""Work budget of :func:`design_lambdas`: chained Nelder-Mead runs."""
 
 
 def _search(q: np.ndarray, m: int, printed: bool, cap: float | None, runs: int) -> np.ndarray:
@@ -628,7 +633,8 @@ def perturbation_bounds(
     Parameters
     ----------
     lams : array_like (n - 1,)
-        Slopes of sigma = x_n + lam.q; A_lam of (34) (not checked for Hurwitz here).
+        Hurwitz slopes of sigma = x_n + lam.q (A_lam of (34)): the reduced system
+        (34) that the bound serves exists only on a Hurwitz surface.
     kappa : float or array_like (n - 1,)
         Growth bound(s) of the mismatched f_1..f_(n-1).
     d_bar : float or array_like (n - 1,)
@@ -644,9 +650,12 @@ def perturbation_bounds(
     Raises
     ------
     ValueError
-        If ``lams`` is not a non-empty 1-d array of finite numbers, a bound in
-        ``kappa`` or ``d_bar`` is negative or not finite or a vector of them does not
-        have n - 1 entries, or ``sigma_bar`` is negative or not finite.
+        If ``lams`` is not Hurwitz (naming the Routh-Hurwitz condition that fails)
+        or not a non-empty 1-d array of finite numbers, a bound in ``kappa`` or
+        ``d_bar`` is negative or not finite or a vector of them does not have n - 1
+        entries, or ``sigma_bar`` is negative or not finite. Zero bounds are valid:
+        kappa = 0 is a chain without mismatched nonlinearity, sigma_bar = 0 an
+        ideal sliding mode.
 
     Examples
     --------
@@ -654,7 +663,7 @@ def perturbation_bounds(
     >>> round(c0, 8), round(c1, 8)                 # c1 = 0.01*sqrt(20)
     (0.02101, 0.04472136)
     """
-    lam = _lams(lams)
+    lam = hurwitz_check(lams)
     m = lam.size
     kappa_n, _ = level_norm("kappa", kappa, m)
     d_n, _ = level_norm("d_bar (d1_bar of (30))", d_bar, m)
