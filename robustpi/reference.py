@@ -17,6 +17,7 @@ import numpy as np
 
 from ._params import local, namespaced, stack
 from ._validation import callables, finite, mapping, positive
+from .uncertainty import split_uncertain
 
 __all__ = ["reference", "sinusoid", "step", "ramp", "REFERENCE_SIGNALS"]
 
@@ -55,8 +56,9 @@ def reference(
     ------
     ValueError
         If ``signals`` is not a sequence, holds fewer than one or more than three
-        entries, or an entry is not callable; or if ``params`` is not a mapping
-        with string keys (each named).
+        entries, or an entry is not callable; if ``params`` is not a mapping with
+        string keys, or holds a string, bool, complex, None, NaN or inf value, or
+        an UncertainReal (each named).
 
     Examples
     --------
@@ -69,7 +71,12 @@ def reference(
     [2.0, 2.0]
     """
     signals = callables("signals", signals, minimum=1, maximum=3)
-    values = mapping("params", params)
+    values, uncertain = split_uncertain(name, mapping("params", params))
+    if len(uncertain):
+        raise ValueError(
+            f"parameter 'params': a reference's params cannot be uncertain, got "
+            f"{', '.join(uncertain.names)}"
+        )
     keys = tuple(values)
 
     def outfcn(t, x, u, params):

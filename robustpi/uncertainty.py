@@ -52,7 +52,7 @@ class UncertainReal:
     percent : float, optional
         Symmetric deviation in percent of ``|nominal|``; nonnegative.
     name : str, optional
-        Label used in reports and error messages.
+        Label used in reports and error messages (a nonempty string).
 
     Raises
     ------
@@ -83,6 +83,8 @@ class UncertainReal:
         percent: float | None = None,
         name: str | None = None,
     ) -> None:
+        if name is not None:
+            name_string("name", name)
         label = name or "uncertain parameter"
         nom = finite(f"{label}: nominal", nominal)
         given = [v is not None for v in (plusminus, range, percent)]

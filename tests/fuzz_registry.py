@@ -107,6 +107,11 @@ def _elementwise(arg: str) -> dict[tuple[str, str], str]:
     return {(arg, fam): ELEMENTWISE for fam in ("NaN", "+inf", "-inf")}
 
 
+_BASELINE = {"lam": POS, "reference": "bool", "gain": CALL, "name": "name"}
+"""The arguments every baseline controller of robustpi.controllers.baselines shares."""
+_ORDER_ZERO = ("order = 0 is documented: the reference r alone, for a loop that feeds no "
+               "derivative forward (tests/test_fuzz_legit.py)")
+
 REGISTRY: dict[str, Fuzz | Exempt] = {
     # -- nonlinearities, gains ----------------------------------------------------------------
     "robustpi.sat": Fuzz(lambda: {"x": np.array([0.5, -2.0]), "M": 1.0},
@@ -148,7 +153,7 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
     ),
     # -- uncertainty (owned here) ---------------------------------------------------------------
     "robustpi.UncertainReal": Fuzz(lambda: {"nominal": 1.0, "plusminus": 0.5},
-                                   {"nominal": FIN, "plusminus": NONNEG}),
+                                   {"nominal": FIN, "plusminus": NONNEG, "name": "label"}),
     "robustpi.UncertainReal.sample": Fuzz(lambda: {"n": 5, "rng": 0}, {"n": COUNT},
                                           target=lambda: rp.UncertainReal(1, plusminus=1).sample),
     "robustpi.UncertainReal.grid": Fuzz(lambda: {"n": 5}, {"n": COUNT},
@@ -185,7 +190,7 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
     # -- tuning ----------------------------------------------------------------------------------
     "robustpi.tuning.check_conditions": Fuzz(
         lambda: {"gains": gains(), "rbar": 1.5, "delta": 1e-3, "b_low": 1.0},
-        {"gains": GAINS, "rbar": POS, "delta": POS, "b_low": POS}),
+        {"gains": GAINS, "rbar": POS, "delta": POS, "b_low": POS, "bound": CHOICE}),
     "robustpi.tuning.coarse_bound": Fuzz(lambda: {"gains": gains(), "method": "exact"},
                                          {"gains": GAINS, "method": CHOICE}),
     "robustpi.tuning.effective_k": Fuzz(lambda: {"gains": gains(), "b_low": 1.0},
@@ -208,17 +213,20 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
         {"gains": GAINS, "rho_b": CALL, "y_range": POS, "rbar_b": POS, "delta": POS,
          "n": COUNT}),
     "robustpi.tuning.design_first_order": Fuzz(
-        lambda: {"rbar": 1.5, "ybar": 0.01}, {"rbar": POS, "ybar": POS}),
+        lambda: {"rbar": 1.5, "ybar": 0.01},
+        {"rbar": POS, "ybar": POS, "alpha": GAINS, "beta0": POS, "beta1": NONNEG, "kappa": POS,
+         "kp": POS, "k": POS, "margin": POS, "delta": POS, "b_low": POS}),
     "robustpi.tuning.lumped_bound": Fuzz(lambda: {"b_low": 0.5}, {"b_low": POS}),
     "robustpi.tuning.sliding_bounds": Fuzz(
         lambda: {"gains": gains(), "rbar": 1.5, "lam": 1.0, "delta": 1e-3},
-        {"gains": GAINS, "rbar": POS, "lam": POS, "delta": POS}),
+        {"gains": GAINS, "rbar": POS, "lam": POS, "delta": POS, "b_low": POS}),
     "robustpi.tuning.estimate_rbar": Exempt(
         "samples a plant over a region with uncertainty; its arguments are validated in "
         "test_second_order (bad plant, region, form)"),
     "robustpi.tuning.companion": Fuzz(lambda: {"lams": CASCADE_LAMS}, {"lams": "vector3"}),
     "robustpi.tuning.hurwitz_check": Fuzz(lambda: {"lams": CASCADE_LAMS}, {"lams": "vector3"}),
-    "robustpi.tuning.solve_lyapunov": Fuzz(lambda: {"lams": CASCADE_LAMS}, {"lams": "vector3"}),
+    "robustpi.tuning.solve_lyapunov": Fuzz(lambda: {"lams": CASCADE_LAMS},
+                                           {"lams": "vector3", "Q": ARRAY}),
     # kappa (the growth bound |f| <= kappa*||x|| of (30)/(35)) and sigma_bar (the bound on
     # |sigma|) are NONNEG, not POS: kappa = 0 is a chain without mismatched nonlinearity
     # (f = 0; the Lyapunov argument then needs only A_lam Hurwitz), and sigma_bar = 0 an
@@ -226,20 +234,24 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
     # finite, non-vacuous bounds, checked against closed forms and simulation in
     # tests/test_fuzz_legit.py. Zero is accepted exactly as d_bar = 0 always was.
     "robustpi.tuning.lyapunov_check": Fuzz(lambda: {"lams": CASCADE_LAMS, "kappa": 0.02},
-                                           {"lams": "vector3", "kappa": NONNEG}),
+                                           {"lams": "vector3", "kappa": NONNEG, "Q": ARRAY}),
     "robustpi.tuning.design_lambdas": Fuzz(lambda: {"kappa": 0.02, "n_starts": 1},
-                                           {"kappa": NONNEG, "n_starts": COUNT}),
+                                           {"kappa": NONNEG, "n_starts": COUNT, "n": "order",
+                                            "lam_max": POS}),
     "robustpi.tuning.perturbation_bounds": Fuzz(
         lambda: {"lams": CASCADE_LAMS, "kappa": 0.02, "d_bar": 0.02, "sigma_bar": 0.005},
         {"lams": "vector3", "kappa": NONNEG, "d_bar": NONNEG, "sigma_bar": NONNEG}),
     "robustpi.tuning.reduced_ultimate_bound": Fuzz(
         lambda: {"lams": CASCADE_LAMS, "kappa": 0.02, "d_bar": 0.02, "sigma_bar": 0.005},
-        {"lams": "vector3", "kappa": NONNEG, "d_bar": NONNEG, "sigma_bar": NONNEG}),
+        {"lams": "vector3", "kappa": NONNEG, "d_bar": NONNEG, "sigma_bar": NONNEG,
+         "theta": POS}),
     "robustpi.tuning.cascade_rho": Fuzz(
         lambda: {"lams": CASCADE_LAMS, "kappa": 0.02, "d1_bar": 0.02, "d2_bar": 0.5},
-        {"lams": "vector3", "kappa": NONNEG, "d1_bar": NONNEG, "d2_bar": NONNEG}),
+        {"lams": "vector3", "kappa": NONNEG, "d1_bar": NONNEG, "d2_bar": NONNEG, "rbar": POS,
+         "form": CHOICE, "rho0_min": NONNEG}),
     "robustpi.tuning.CascadeRho": Fuzz(lambda: {"rho0": 1.0, "rho1": 0.1, "rbar": 0.5},
-                                       {"rho0": POS, "rho1": NONNEG, "rbar": POS}),
+                                       {"rho0": POS, "rho1": NONNEG, "rbar": POS,
+                                        "form": CHOICE, "b_low": POS}),
     # -- reports (owned here) --------------------------------------------------------------------
     "robustpi.tuning.Check": Fuzz(lambda: {"name": "x > y", "lhs": 2.0, "rhs": 1.0,
                                            "relation": ">"},
@@ -248,31 +260,42 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
                                    {"title": "label", "checks": "checks"}),
     # -- controllers -----------------------------------------------------------------------------
     "robustpi.controllers.robust_pi": Fuzz(lambda: {"gains": gains()},
-                                           {"gains": GAINS, "rho_u": CALL}),
+                                           {"gains": GAINS, "rho_u": CALL, "reference": "bool",
+                                            "name": "name"}),
     "robustpi.controllers.sliding_pi": Fuzz(
         lambda: {"gains": gains(), "lam": 1.0, "rho_l": (2.0, 0.5)},
-        {"gains": GAINS, "lam": POS, "form": CHOICE}),
+        {"gains": GAINS, "lam": POS, "form": CHOICE, "reference": "bool", "name": "name",
+         "params": "mapping"}),
     "robustpi.controllers.cascade_pi": Fuzz(
         lambda: {"gains": gains(), "lams": CASCADE_LAMS,
                  "rho_l": rp.tuning.cascade_rho(CASCADE_LAMS, 0.02, 0.02, 0.5)},
-        {"gains": GAINS, "lams": "vector3", "form": CHOICE}),
-    "robustpi.controllers.sign_smc": Fuzz(lambda: {"k": 2.0}, {"k": POS, "variable": CHOICE}),
+        {"gains": GAINS, "lams": "vector3", "form": CHOICE, "name": "name"}),
+    "robustpi.controllers.sign_smc": Fuzz(lambda: {"k": 2.0},
+                                          {"k": POS, "variable": CHOICE, **_BASELINE}),
     "robustpi.controllers.boundary_layer_smc": Fuzz(lambda: {"k": 2.0, "phi": 0.01},
-                                                    {"k": POS, "phi": POS}),
+                                                    {"k": POS, "phi": POS, "variable": CHOICE,
+                                                     **_BASELINE}),
     "robustpi.controllers.super_twisting": Fuzz(lambda: {"k1": 2.0, "k2": 1.5},
-                                                {"k1": POS, "k2": POS}),
+                                                {"k1": POS, "k2": POS, "variable": CHOICE,
+                                                 **_BASELINE}),
     "robustpi.controllers.twisting": Fuzz(lambda: {"r1": 2.0, "r2": 1.0},
-                                          {"r1": POS, "r2": POS}),
+                                          {"r1": POS, "r2": POS, "reference": "bool",
+                                           "gain": CALL, "name": "name"}),
     "robustpi.controllers.linear_pi": Fuzz(lambda: {"kp": 2.0, "ki": 1.0},
-                                           {"kp": POS, "ki": NONNEG}),
-    "robustpi.controllers.super_twisting_gains": Fuzz(lambda: {"C": 1.0}, {"C": POS}),
-    "robustpi.controllers.twisting_gains": Fuzz(lambda: {"C": 1.0}, {"C": POS}),
+                                           {"kp": POS, "ki": NONNEG, "variable": CHOICE,
+                                            **_BASELINE}),
+    "robustpi.controllers.super_twisting_gains": Fuzz(lambda: {"C": 1.0},
+                                                      {"C": POS, "k2_ratio": POS,
+                                                       "margin": POS}),
+    "robustpi.controllers.twisting_gains": Fuzz(lambda: {"C": 1.0},
+                                                {"C": POS, "Km": POS, "KM": POS, "margin": POS}),
     # C (the bound on |drho/dt| or |phi|) is NONNEG: C = 0 is the documented unperturbed
     # case (then any positive gains converge), tested in tests/test_fuzz_legit.py
     "robustpi.controllers.check_super_twisting": Fuzz(lambda: {"k1": 2.0, "k2": 1.5, "C": 1.0},
                                                       {"k1": POS, "k2": POS, "C": NONNEG}),
     "robustpi.controllers.check_twisting": Fuzz(lambda: {"r1": 2.0, "r2": 1.0, "C": 0.1},
-                                                {"r1": POS, "r2": POS, "C": NONNEG}),
+                                                {"r1": POS, "r2": POS, "C": NONNEG, "Km": POS,
+                                                 "KM": POS}),
     "robustpi.controllers.baselines.sign_smc_reaching_time": Exempt(
         "a closed-form helper of the baseline comparison; see test_baselines"),
     "robustpi.controllers.example_rho_l": Exempt(
@@ -283,24 +306,34 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
     "robustpi.controllers.surfaces.output_error": Fuzz(lambda: {"reference": False},
                                                        {"reference": "bool"}),
     "robustpi.controllers.surfaces.sliding_variable": Fuzz(lambda: {"lam": 1.0},
-                                                           {"lam": POS}),
+                                                           {"lam": POS, "reference": "bool"}),
     "robustpi.controllers.surfaces.cascade_variable": Fuzz(lambda: {"lams": CASCADE_LAMS},
-                                                           {"lams": "vector3"}),
+                                                           {"lams": "vector3", "cancel": "bool"}),
     "robustpi.controllers.surfaces.state_norm": Exempt(
         "a broadcasting block function (the norm of the state signals)"),
     "robustpi.controllers.surfaces.tracking_errors": Exempt(
         "a broadcasting block function (errors from signals)"),
     # -- plants, references ----------------------------------------------------------------------
     "robustpi.plants.first_order": Fuzz(lambda: {"rho": lambda y, t, p: 0 * y, "params": {}},
-                                        {"rho": CALL, "params": "mapping", "name": "name"}),
+                                        {"rho": CALL, "params": "mapping", "name": "name",
+                                         "b": POS}),
     "robustpi.plants.second_order": Fuzz(lambda: {"rho": lambda x1, x2, t, p: 0 * x1, "b": 1.0},
-                                         {"rho": CALL, "b": POS}),
-    "robustpi.plants.cascade4": Fuzz(lambda: {"params": {"kappa": 0.02}}, {"params": "mapping"}),
-    "robustpi.plants.pendulum_dc_motor": Fuzz(lambda: {"inv_J": 0.8}, {"inv_J": POS}),
+                                         {"rho": CALL, "b": POS, "params": "mapping",
+                                          "name": "name"}),
+    "robustpi.plants.cascade4": Fuzz(lambda: {"params": {"kappa": 0.02}},
+                                     {"params": "mapping", "name": "name", "b": POS,
+                                      "f": CALL, "d1": CALL, "d2": CALL}),
+    # mgl_2j = MgL/2J enters rho, not the input gain: any finite value is a plant (0: no
+    # gravity load; < 0: the pendulum mounted inverted), so its domain is FIN
+    "robustpi.plants.pendulum_dc_motor": Fuzz(lambda: {"inv_J": 0.8},
+                                              {"inv_J": POS, "mgl_2j": FIN, "rho": CALL,
+                                               "params": "mapping", "name": "name"}),
     "robustpi.reference.sinusoid": Fuzz(lambda: {"amplitude": 1.0, "omega": 0.5, "order": 1},
-                                        {"amplitude": FIN, "omega": POS, "order": "order"}),
+                                        {"amplitude": FIN, "omega": POS, "order": "order",
+                                         "phase": FIN, "offset": FIN, "name": "name"}),
     "robustpi.reference.reference": Fuzz(lambda: {"signals": [lambda t, p: np.sin(t)]},
-                                         {"signals": "signals"}),
+                                         {"signals": "signals", "params": "mapping",
+                                          "name": "name"}),
     "robustpi.plants.cascade4.default_f": Exempt("a broadcasting block function (f of (30))"),
     "robustpi.plants.cascade4.default_d1": Exempt("a broadcasting block function (d1 of (30))"),
     "robustpi.plants.cascade4.default_d2": Exempt("a broadcasting block function (d2 of (30))"),
@@ -343,7 +376,7 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
                  "initial_state": [0.1, 0.0], "progress": False},
         {"sys": "system", "bound": POS, "signal": "name", "after": FIN, "n": COUNT,
          "timepts": TIMES, "initial_state": "state2", "chunk_size": COUNT,
-         "required_share": "share"}),
+         "required_share": "share", "include_vertices": "bool"}),
     "robustpi.ensemble.StackedSystem": Fuzz(lambda: {"sys": first_order_loop()},
                                             {"sys": "system"}),
     "robustpi.discontinuous.simulate_fixed_step": Fuzz(
@@ -431,9 +464,7 @@ _COMPANION = ("companion(lams) is the companion matrix of s^m + lam_m s^(m-1) + 
 ALLOWED: dict[tuple[str, str, str], str] = {
     ("robustpi.tuning.companion", "lams", "negative"): _COMPANION,
     ("robustpi.tuning.companion", "lams", "zero"): _COMPANION,
-    ("robustpi.reference.sinusoid", "order", "zero"):
-        "order = 0 is documented: the reference r alone, for a loop that feeds no derivative "
-        "forward (tests/test_fuzz_legit.py)",
+    ("robustpi.reference.sinusoid", "order", "zero"): _ORDER_ZERO,
     ("robustpi.plants.second_order", "b", "None"):
         "b=None is the documented default: the paper's b = 1 (issue 13, input gains everywhere)",
     ("robustpi.UncertainReal", "plusminus", "wrong shape"):
@@ -487,28 +518,39 @@ REGISTRY.update({
         {"ctrl": "system", "Ts": POS, "method": CHOICE, "b_hat": POS}),
     "robustpi.tuning.sampling_check": Fuzz(
         lambda: {"gains": gains(), "Ts": 1e-2, "b_range": (0.5, 1.5)},
-        {"gains": GAINS, "Ts": POS}),
-    "robustpi.tuning.explicit_slope": Fuzz(lambda: {"gains": gains()}, {"gains": GAINS}),
+        {"gains": GAINS, "Ts": POS, "rho": POS, "b_hat": POS}),
+    "robustpi.tuning.explicit_slope": Fuzz(lambda: {"gains": gains()},
+                                           {"gains": GAINS, "rho": POS}),
     "robustpi.tuning.max_explicit_period": Fuzz(lambda: {"gains": gains(), "b_high": 1.0},
-                                                {"gains": GAINS, "b_high": POS}),
+                                                {"gains": GAINS, "b_high": POS, "rho": POS}),
     "robustpi.digital.levant_differentiator": Fuzz(lambda: {"lipschitz": 2.0},
                                                    {"lipschitz": POS}),
-    "robustpi.plants.chain": Fuzz(lambda: {"n": 3, "b": 1.0}, {"n": "order", "b": POS},
+    "robustpi.plants.chain": Fuzz(lambda: {"n": 3, "b": 1.0},
+                                  {"n": "order", "b": POS, "params": "mapping", "name": "name"},
                                   allowed={("b", "None"): "b=None is the documented b = 1"}),
     "robustpi.controllers.chain_pi": Fuzz(
         lambda: {"gains": gains(), "lams": (1.0, 2.0), "rho_l": (1.0, 0.1)},
-        {"gains": GAINS}),
+        {"gains": GAINS, "form": CHOICE, "name": "name"}),
     "robustpi.tuning.chain_rho": Fuzz(
         lambda: {"lams": CASCADE_LAMS, "kappa": {2: 0.02}, "d_bar": {2: 0.02, 4: 0.5}},
-        {"rbar": POS}),
+        {"rbar": POS, "b": POS, "form": CHOICE, "rho0_min": NONNEG}),
     "robustpi.tuning.lams_from_poles": Exempt(
         "maps an optimiser's unconstrained vector to Hurwitz lambdas; every real vector is valid"),
     "robustpi.tuning.linear_pi_gains": Fuzz(lambda: {"gains": gains(), "rbar": 1.5},
-                                            {"gains": GAINS, "rbar": POS}),
-    "robustpi.reference.step": Fuzz(lambda: {}, {}),
-    "robustpi.reference.ramp": Fuzz(lambda: {}, {}),
+                                            {"gains": GAINS, "rbar": POS, "bound": POS,
+                                             "zeta": POS, "b_low": POS}),
+    "robustpi.reference.step": Fuzz(lambda: {}, {"amplitude": FIN, "t0": FIN, "rise": POS,
+                                                 "offset": FIN, "order": "order",
+                                                 "name": "name"},
+                                    allowed={("order", "zero"): _ORDER_ZERO}),
+    "robustpi.reference.ramp": Fuzz(lambda: {}, {"slope": FIN, "t0": FIN, "rise": POS,
+                                                 "offset": FIN, "order": "order",
+                                                 "name": "name"},
+                                    allowed={("order", "zero"): _ORDER_ZERO}),
     "robustpi.plants.StateGain": Fuzz(lambda: {"fn": lambda x: 1.0 + 0 * x[0], "low": 0.5},
-                                      {"fn": CALL, "low": POS}),
+                                      {"fn": CALL, "low": POS, "high": POS},
+                                      allowed={("high", "+inf"): "high = inf is the default "
+                                               "(no upper bound), the same as high=None"}),
 })
 _ISSUE_13 = ("chains of any order (issue 13): validated through chain_pi, chain and design_chain, "
              "whose bad inputs tests/test_chain.py and test_input_gain.py check")

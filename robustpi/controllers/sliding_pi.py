@@ -8,7 +8,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from .._validation import finite, nonnegative, positive
+from .._validation import finite, mapping, nonnegative, positive
 from ..gains import RobustPIGains
 from .chain_pi import chain_block
 from .surfaces import tracking_errors
@@ -160,7 +160,7 @@ def sliding_pi(
     if form not in FORMS:
         raise ValueError(f"parameter 'form' must be one of {FORMS}, got {form!r}")
     extra: dict[str, Any] = {"lam": lam}
-    for key, value in (params or {}).items():
+    for key, value in mapping("params", params).items():
         if key in extra or key in gains.as_params():
             raise ValueError(f"parameter 'params' must not redefine '{key}'")
         extra[key] = finite(f"params['{key}']", value)

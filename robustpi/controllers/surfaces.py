@@ -451,7 +451,8 @@ def chain_variable(
     Raises
     ------
     ValueError
-        If lams is empty, not 1-d, not finite, or a lam_i is not > 0.
+        If lams is empty, not 1-d, not finite, or a lam_i is not > 0; or if
+        ``cancel`` or ``reference`` is not True or False.
 
     Examples
     --------
@@ -467,6 +468,7 @@ def chain_variable(
             f"parameter 'lams' must be a 1-d array of n - 1 >= 1 slopes, got shape {lam.shape}"
         )
     m = lam.size
+    cancel, reference = flag("cancel", cancel), flag("reference", reference)
     keys = tuple(f"lam{i}" for i in range(1, m + 1)) if keys is None else tuple(keys)
     if len(keys) != m:
         raise ValueError(f"parameter 'keys' must name {m} slopes, got {keys!r}")
@@ -541,7 +543,8 @@ def sliding_variable(lam: float, reference: bool = False) -> Surface:
     (('x1', 'x2'), 1.5, None)
     """
     lam = positive("lam", lam)
-    return chain_variable([lam], cancel=False, reference=reference, keys=("lam",))
+    return chain_variable([lam], cancel=False, reference=flag("reference", reference),
+                          keys=("lam",))
 
 
 def cascade_variable(lams: Any, cancel: bool = True) -> Surface:
@@ -583,7 +586,7 @@ def cascade_variable(lams: Any, cancel: bool = True) -> Surface:
     (7.0, -6.0)
     """
     lam = check_shape("lams", real_array("lams", lams, domain="positive"), (3,))
-    return chain_variable(lam, cancel=cancel)
+    return chain_variable(lam, cancel=flag("cancel", cancel))
 
 
 def state_norm(sig: Mapping[str, Any], names: tuple[str, ...]) -> Any:

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import count, finite, fraction, name_string, positive, time_grid
+from .._validation import count, finite, flag, fraction, name_string, positive, time_grid
 from ..metrics import reaching_time
 from ..tuning.report import Check, Report
 from ..uncertainty import UncertainSet, uncertain_parameters
@@ -277,7 +277,7 @@ def verify(
             f"nor a state {eng.state_labels}"
         )
     uset = uncertain_parameters(sys) if uncertain_set is None else uncertain_set
-    points = _points(uset, int(n), include_vertices, rng)
+    points = _points(uset, n, flag("include_vertices", include_vertices), rng)
     metric = BandMetrics(signal, float(bound), float(after))
     resp = simulate(
         eng, t, points, initial_state=initial_state, params=params, keep="metrics",

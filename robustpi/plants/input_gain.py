@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import finite
+from .._validation import finite, real_or_infinite
 from ..uncertainty import UncertainReal
 
 __all__ = ["StateGain", "gain_bounds", "check_input_gain", "GainLike"]
@@ -64,7 +64,9 @@ class StateGain:
     ------
     ValueError
         If ``fn`` is not callable, ``low`` is not a finite number > 0, or
-        ``high`` is NaN or < ``low`` (messages name the parameter ``b``).
+        ``high`` is not a real number (NaN, a string, a bool, complex) or is
+        < ``low`` (messages name the parameter ``b``); ``high = inf`` is the
+        default, no upper bound.
 
     Examples
     --------
@@ -83,7 +85,7 @@ class StateGain:
         lo = finite("b: low", low)
         if not lo > 0:
             raise ValueError(f"parameter 'b' must have a positive lower bound b_low, got {lo:g}")
-        hi = np.inf if high is None else float(high)
+        hi = np.inf if high is None else real_or_infinite("b: high", high)
         if not hi >= lo or np.isnan(hi):
             raise ValueError(f"parameter 'b': high = {high!r} must be >= low = {lo:g}")
         self.fn, self.low, self.high = fn, lo, hi

@@ -20,6 +20,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
+from .._validation import mapping
 from ..uncertainty import UncertainReal
 from .second_order import _build
 
@@ -94,9 +95,9 @@ def pendulum_dc_motor(
     mgl_2j = UncertainReal(1.0, plusminus=0.25) if mgl_2j is None else mgl_2j
     if rho is None:
         rho = _paper_rho
-        extra: dict[str, Any] = dict(PAPER_DISTURBANCE) | dict(params or {})
+        extra: dict[str, Any] = dict(PAPER_DISTURBANCE) | mapping("params", params)
     elif callable(rho):
-        extra = dict(params or {})
+        extra = mapping("params", params)
     else:
         raise ValueError(f"parameter 'rho' must be callable rho(t, p), got {rho!r}")
     if "mgl_2j" in extra:

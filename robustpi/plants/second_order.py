@@ -16,7 +16,7 @@ from typing import Any
 
 import control as ct
 
-from .._validation import finite
+from .._validation import finite, mapping
 from ..uncertainty import UncertainReal
 from .chain import chain_block
 from .input_gain import StateGain
@@ -37,7 +37,7 @@ def _build(
     """Block dx1 = x2, dx2 = p[gain_key]*u + rho(x1, x2, t, p): the chain of order 2."""
     if not callable(rho):
         raise ValueError(f"parameter 'rho' must be callable rho(x1, x2, t, p), got {rho!r}")
-    extra = dict(params or {})
+    extra = mapping("params", params)
     if gain_key in extra:
         raise ValueError(f"parameter 'params' must not contain '{gain_key}' (given separately)")
     for key, value in extra.items():

@@ -73,13 +73,13 @@ def check_conditions(
     >>> rp.tuning.check_conditions(g, 1.5).ok, rp.tuning.check_conditions(g, 2.0).ok
     (True, False)
     """
-    from .._validation import positive
+    from .._validation import choice, positive
 
     gains = _gains(gains)
     rbar = positive("rbar", rbar)
     delta = positive("delta", delta)
     b_low = lower_gain(b_low)
-    y_m = coarse_bound(gains, bound)
+    y_m = coarse_bound(gains, choice("bound", bound, ("exact", "paper")))
     k = effective_k(gains, b_low)
     checks = [
         Check("(14a) kp*M1 > M2 + r_bar + delta", gains.kp * gains.M1, gains.M2 + rbar + delta),

@@ -506,7 +506,9 @@ def design_lambdas(
     kappa : float or array_like (n - 1,)
         Growth bound of the mismatched f (as for :func:`lyapunov_check`).
     n : int, default 4
-        Order of the chain (>= 2); lams has n - 1 entries. 4 is Sec. 3.2.
+        Order of the chain, 2 to 24 (a work budget: the search costs about
+        m^3 per evaluation and certifies kappa ~ 0.14/4.4^(n-3), below 1e-16
+        beyond n = 24); lams has n - 1 entries. 4 is Sec. 3.2.
     Q : array_like (n-1, n-1), optional
         Right-hand side of (36); default I.
     lam_max : float, optional
@@ -526,7 +528,8 @@ def design_lambdas(
     Raises
     ------
     ValueError
-        If n < 2, kappa is invalid, ``n_starts`` is not an integer in 1..100, or
+        If n is not an integer in 2..24, kappa is invalid, ``n_starts`` is not an
+        integer in 1..100, or
         no lams found satisfies the checks for ``kappa``; the message gives the
         largest certified kappa found.
 
@@ -538,9 +541,7 @@ def design_lambdas(
     >>> design_lambdas(0.001, n=6).shape
     (5,)
     """
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
-        raise ValueError(f"parameter 'n' must be an integer >= 2 (the chain's order), got {n!r}")
-    m = int(n) - 1
+    m = count("n", n, minimum=2, maximum=_MAX_ORDER, budget="work") - 1
     kappa_n, per_level = level_norm("kappa", kappa, m)
     q = _q_matrix(Q, m)
     cap = None if lam_max is None else positive("lam_max", lam_max)
@@ -570,6 +571,9 @@ def design_lambdas(
 
 _MAX_STARTS = 100
 """Work budget of :func:`design_lambdas`: chained Nelder-Mead runs."""
+
+_MAX_ORDER = 24
+"""Largest chain order :func:`design_lambdas` searches (kappa_cert < 1e-16 beyond)."""
 
 
 def _search(q: np.ndarray, m: int, printed: bool, cap: float | None, runs: int) -> np.ndarray:
