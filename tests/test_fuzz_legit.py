@@ -8,8 +8,10 @@ computed independently or against the dynamics it describes:
   perturbation_bounds, reduced_ultimate_bound and cascade_rho;
 * sigma_bar = 0 (an ideal sliding mode) in perturbation_bounds and reduced_ultimate_bound;
 * C = 0 (no perturbation) in check_super_twisting and check_twisting;
-* order = 0 (r alone) in reference.sinusoid;
-* companion(lams) of a non-Hurwitz lams (the matrix that shows why it is not Hurwitz).
+* order = 0 (r alone) in reference.sinusoid, step and ramp;
+* companion(lams) of a non-Hurwitz lams (the matrix that shows why it is not Hurwitz);
+* mgl_2j <= 0 in plants.pendulum_dc_motor (no gravity load, or the inverted pendulum);
+* high = inf in plants.StateGain (no upper bound, as high=None).
 
 And the fixes of the fuzz's known failures whose right answer is not just "raises": the
 boundary y_range = (0, Y) of check_vanishing, and Gamma.inverse on an extreme gamma.
@@ -155,6 +157,38 @@ def test_sinusoid_of_order_zero_outputs_r_alone():
     for t in (0.0, 1.7, 10.0):
         out = np.ravel(ref.output(t, [], []))
         assert out.tolist() == pytest.approx([1.0 + 2.0 * np.sin(0.5 * t + 0.3)], rel=1e-14)
+
+
+@pytest.mark.parametrize("t", [0.0, 1.5, 1.75, 4.0])
+def test_step_and_ramp_of_order_zero_output_r_alone(t):
+    """order = 0 gives r only, equal to r of the order-2 block (smoothstep rise on [1, 2])."""
+    for factory, first in ((rp.reference.step, 2.0), (rp.reference.ramp, 0.5)):
+        alone = factory(first, t0=1.0, rise=1.0, offset=0.25, order=0)
+        full = factory(first, t0=1.0, rise=1.0, offset=0.25, order=2)
+        assert alone.output_labels == ["r"]
+        assert float(np.ravel(alone.output(t, [], []))[0]) == float(full.output(t, [], [])[0])
+    assert float(np.ravel(rp.reference.step(2.0, t0=1.0, offset=0.25, order=0)
+                          .output(4.0, [], []))[0]) == pytest.approx(2.25)
+
+
+@pytest.mark.parametrize("mgl_2j", [0.0, -1.0])
+def test_pendulum_without_or_with_inverted_gravity_term(mgl_2j):
+    """dx2 = inv_J u - mgl_2j sin x1 + rho(t): mgl_2j = 0 is the bare motor, < 0 inverted."""
+    plant = rp.plants.pendulum_dc_motor(inv_J=0.8, mgl_2j=mgl_2j, rho=lambda t, p: 0.0 * t)
+    x, u = np.array([0.5, 0.1]), np.array([2.0])
+    dx = plant.dynamics(0.0, x, u)
+    np.testing.assert_allclose(dx, [0.1, 0.8 * 2.0 - mgl_2j * np.sin(0.5)], rtol=1e-14)
+
+
+def test_state_gain_with_infinite_upper_bound_is_the_unbounded_default():
+    def fn(x, p):
+        return 1.0 + 0.0 * x[0]
+
+    explicit = rp.plants.StateGain(fn, low=0.5, high=np.inf)
+    default = rp.plants.StateGain(fn, low=0.5)
+    assert (explicit.low, explicit.high) == (default.low, default.high) == (0.5, np.inf)
+    with pytest.raises(ValueError, match="high"):
+        rp.plants.StateGain(fn, low=0.5, high="3")
 
 
 @pytest.mark.parametrize("lams", [(-1.0, 3.0, 3.0), (0.0, 3.0, 3.0), (1.0, -2.0)])
