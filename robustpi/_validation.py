@@ -169,9 +169,6 @@ def _check_entries(name: str, arr: np.ndarray, domain: str) -> None:
         )
 
 
-_REAL_KINDS = "fiu"
-
-
 def real_values(name: str, value: Any) -> np.ndarray:
     """Return ``value`` as a float array of any shape; NaN and inf are kept.
 
@@ -191,7 +188,7 @@ def real_values(name: str, value: Any) -> np.ndarray:
     Returns
     -------
     ndarray
-        ``value`` as a float array.
+        ``value`` as a float64 array.
 
     Raises
     ------
@@ -208,10 +205,9 @@ def real_values(name: str, value: Any) -> np.ndarray:
     ValueError: parameter 'x' must be real numbers, got 1j (dtype complex128)
     """
     arr = value if type(value) is np.ndarray else np.asarray(value)
-    kind = arr.dtype.kind
-    if kind == "f":
+    if arr.dtype.char == "d":
         return arr
-    if kind in "iu":
+    if arr.dtype.kind in "iuf":
         return arr.astype(float)
     shown = repr(value) if len(repr(value)) < 40 else repr(value)[:37] + "..."
     raise ValueError(f"parameter '{name}' must be real numbers, got {shown} (dtype {arr.dtype})")

@@ -80,7 +80,7 @@ def sat(x: ArrayLike, M: ArrayLike) -> np.ndarray:
             return np.float64(min(max(x, -M), M)) if x == x else np.float64(x)
     else:
         M = positive_values("M", M)
-    if type(x) is not np.ndarray or x.dtype.kind != "f":
+    if type(x) is not np.ndarray or x.dtype.char != "d":
         x = real_values("x", x)
     return np.minimum(np.maximum(x, -M), M)  # np.clip's own overhead is 2x this
 
@@ -365,7 +365,7 @@ def gamma_value(
     >>> float(gamma_value(ARCTAN, 1.0, 1.0, 1.0, 0.5))   # arctan(1)*sqrt(2)
     1.1107207345395915
     """
-    if type(s) is not np.ndarray or s.dtype.kind != "f":
+    if type(s) is not np.ndarray or s.dtype.char != "d":
         s = real_values("s", s)
     return alpha.function(s) * (beta0 + beta1 * s * s) ** kappa
 
@@ -399,7 +399,7 @@ def gamma_derivative(
     >>> float(gamma_derivative(ARCTAN, 0.0, 4.0, 1.0, 0.5))   # alpha'(0)*beta0^kappa
     2.0
     """
-    if type(s) is not np.ndarray or s.dtype.kind != "f":
+    if type(s) is not np.ndarray or s.dtype.char != "d":
         s = real_values("s", s)
     base = beta0 + beta1 * s * s
     return alpha.derivative_function(s) * base**kappa + alpha.function(
