@@ -243,6 +243,9 @@ def test_bad_argument_raises_a_named_error(path, arg):
 
 
 # -- the list of silent conversions, each checked directly -----------------------------
+_G = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+
+
 def _uset(p: int) -> rp.UncertainSet:
     return rp.UncertainSet([rp.UncertainReal(1.0, plusminus=0.5, name=f"p{i}") for i in range(p)])
 
@@ -264,6 +267,13 @@ def _uset(p: int) -> rp.UncertainSet:
         (lambda: rp.tuning.Check("c", "3", 1.0), "lhs"),
         (lambda: rp.tuning.Check("c", 1.0, 0.0, "=>"), "relation"),
         (lambda: rp.tuning.Report("r", [1.0]), "checks"),
+        # "cascade_pi accepts a non-Hurwitz lambda": fixed there, and the baselines on the
+        # same surfaces (sigma = x_n + lam.q with unstable zero dynamics) refuse it too
+        (lambda: rp.controllers.cascade_pi(_G, (1.0, 0.1, 0.1), rho_l=(1.0, 0.1)), "Hurwitz"),
+        (lambda: rp.controllers.sign_smc(2.0, variable="cascade", lam=(1.0, 0.1, 0.1)),
+         "lam is not Hurwitz"),
+        (lambda: rp.controllers.super_twisting(2.0, 1.5, variable="chain", lam=(1.0, 0.1, 0.1)),
+         "lam is not Hurwitz"),
     ],
 )
 def test_known_silent_conversions_now_raise(call, match):

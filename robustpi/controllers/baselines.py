@@ -65,6 +65,7 @@ from .surfaces import (
     Surface,
     cascade_variable,
     chain_variable,
+    hurwitz_check,
     output_error,
     sliding_variable,
     tracking_errors,
@@ -109,7 +110,7 @@ def _variable(variable: str, reference: bool, lam: Any) -> Surface:
             raise ValueError(
                 "parameter 'lam' (lam1, lam2, lam3) is required with variable='cascade'"
             )
-        return cascade_variable(lam, cancel=True)
+        return cascade_variable(hurwitz_check(lam, "lam"), cancel=True)
     if variable == "chain":
         if reference:
             raise ValueError("reference=True is not supported with variable='chain'")
@@ -117,7 +118,7 @@ def _variable(variable: str, reference: bool, lam: Any) -> Surface:
             raise ValueError(
                 "parameter 'lam' (lam1, ..., lam_(n-1)) is required with variable='chain'"
             )
-        return chain_variable(lam, cancel=True)
+        return chain_variable(hurwitz_check(lam, "lam"), cancel=True)
     raise ValueError(f"parameter 'variable' must be one of {VARIABLES}, got {variable!r}")
 
 
@@ -162,9 +163,9 @@ def sign_smc(
     ValueError
         If ``k`` is not a finite real number > 0 (bools and strings included); ``variable`` is not
         one of :data:`VARIABLES`; ``lam`` is missing for ``"sigma"``, ``"cascade"`` or ``"chain"``,
-        given with ``"y"``, or not valid slopes (finite, > 0; three for ``"cascade"``);
-        ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not callable; or ``name``
-        is not a nonempty string.
+        given with ``"y"``, or not valid slopes (finite, > 0; Hurwitz for ``"cascade"``, three of
+        them, and ``"chain"``); ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is
+        not callable; or ``name`` is not a nonempty string.
 
     Examples
     --------
@@ -217,9 +218,9 @@ def boundary_layer_smc(
     ValueError
         If ``k`` or ``phi`` is not a finite real number > 0; ``variable`` is not one of
         :data:`VARIABLES`; ``lam`` is missing for ``"sigma"``, ``"cascade"`` or ``"chain"``, given
-        with ``"y"``, or not valid slopes (finite, > 0; three for ``"cascade"``); ``reference=True``
-        with ``"cascade"`` or ``"chain"``; ``gain`` is not callable; or ``name`` is not a nonempty
-        string.
+        with ``"y"``, or not valid slopes (finite, > 0; Hurwitz for ``"cascade"``, three of them,
+        and ``"chain"``); ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not
+        callable; or ``name`` is not a nonempty string.
 
     Examples
     --------
@@ -278,9 +279,9 @@ def super_twisting(
     ValueError
         If ``k1`` or ``k2`` is not a finite real number > 0; ``variable`` is not one of
         :data:`VARIABLES`; ``lam`` is missing for ``"sigma"``, ``"cascade"`` or ``"chain"``, given
-        with ``"y"``, or not valid slopes (finite, > 0; three for ``"cascade"``); ``reference=True``
-        with ``"cascade"`` or ``"chain"``; ``gain`` is not callable; or ``name`` is not a nonempty
-        string.
+        with ``"y"``, or not valid slopes (finite, > 0; Hurwitz for ``"cascade"``, three of them,
+        and ``"chain"``); ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not
+        callable; or ``name`` is not a nonempty string.
 
     Examples
     --------
@@ -405,9 +406,9 @@ def linear_pi(
     ValueError
         If ``kp`` or ``ki`` is not a finite real number > 0; ``variable`` is not one of
         :data:`VARIABLES`; ``lam`` is missing for ``"sigma"``, ``"cascade"`` or ``"chain"``, given
-        with ``"y"``, or not valid slopes (finite, > 0; three for ``"cascade"``); ``reference=True``
-        with ``"cascade"`` or ``"chain"``; ``gain`` is not callable; or ``name`` is not a nonempty
-        string.
+        with ``"y"``, or not valid slopes (finite, > 0; Hurwitz for ``"cascade"``, three of them,
+        and ``"chain"``); ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not
+        callable; or ``name`` is not a nonempty string.
 
     Examples
     --------
