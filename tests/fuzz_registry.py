@@ -305,9 +305,9 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
                                         {"amplitude": FIN, "omega": POS, "order": "order"}),
     "robustpi.reference.reference": Fuzz(lambda: {"signals": [lambda t, p: np.sin(t)]},
                                          {"signals": "signals"}),
-    "robustpi.plants.cascade4.default_f": Exempt("a broadcasting block function (f of (30))"),
-    "robustpi.plants.cascade4.default_d1": Exempt("a broadcasting block function (d1 of (30))"),
-    "robustpi.plants.cascade4.default_d2": Exempt("a broadcasting block function (d2 of (30))"),
+    "robustpi.plants.default_f": Exempt("a broadcasting block function (f of (30))"),
+    "robustpi.plants.default_d1": Exempt("a broadcasting block function (d1 of (30))"),
+    "robustpi.plants.default_d2": Exempt("a broadcasting block function (d2 of (30))"),
     "robustpi.laws.pi_output": Exempt("the law itself, a broadcasting block function called "
                                       "inside simulations with validated params"),
     "robustpi.laws.pi_rate": Exempt("the law itself, a broadcasting block function"),
@@ -371,7 +371,7 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
     "robustpi.ensemble.EnsembleResponse": Exempt("the result type the engine constructs"),
     "robustpi.ensemble.VerificationReport": Exempt("the result type verify constructs"),
     "robustpi.ensemble.EnsembleSimulationError": Exempt("an exception class"),
-    "robustpi.ensemble.verify.BandMetrics": Fuzz(
+    "robustpi.ensemble.BandMetrics": Fuzz(
         lambda: {"signal": "y", "bound": 0.5, "after": 0.0},
         {"bound": POS, "after": FIN}),
     "robustpi.display.describe": Fuzz(lambda: {"sys": first_order_loop()}, {"sys": "system"}),
@@ -465,8 +465,8 @@ KNOWN: dict[tuple[str, str], str] = {
         f"complex accepted; decreasing/empty/None reported as 'after' or IndexError ({LEAD})",
     ("robustpi.ensemble.verify", "required_share"):
         f"'1' and None give unnamed TypeErrors ({LEAD})",
-    ("robustpi.ensemble.verify.BandMetrics", "bound"): f"no validation at all ({LEAD})",
-    ("robustpi.ensemble.verify.BandMetrics", "after"): f"no validation at all ({LEAD})",
+    ("robustpi.ensemble.BandMetrics", "bound"): f"no validation at all ({LEAD})",
+    ("robustpi.ensemble.BandMetrics", "after"): f"no validation at all ({LEAD})",
     ("robustpi.discontinuous.simulate_fixed_step", "dt"):
         f"a bad dt is reported as params['step'], not as 'dt' ({LEAD})",
 }
@@ -558,15 +558,12 @@ _DIGITAL = ("digital implementation (issue 11): reached through discretize and e
 for _path, _why in {
     "robustpi.codegen.export_c": "writes files; needs a discrete block: test_codegen checks "
                                  "bad blocks, names and reals",
-    "robustpi.controllers.chain_pi.chain_block": _ISSUE_13,
-    "robustpi.controllers.chain_pi.hurwitz_constraint": _ISSUE_13,
     "robustpi.controllers.surfaces.chain_states": _ISSUE_13,
     "robustpi.controllers.surfaces.chain_variable": _ISSUE_13,
     "robustpi.controllers.surfaces.hurwitz_check": _ISSUE_13,
     "robustpi.controllers.surfaces.is_hurwitz": _ISSUE_13,
     "robustpi.controllers.surfaces.reference_names": _ISSUE_13,
     "robustpi.controllers.surfaces.routh_column": _ISSUE_13,
-    "robustpi.plants.chain.chain_block": _ISSUE_13,
     "robustpi.plants.gain_bounds": _ISSUE_13,
     "robustpi.plants.input_gain.check_input_gain": _ISSUE_13,
     "robustpi.tuning.ChainDesign": "the record design_chain returns",
@@ -586,7 +583,7 @@ for _path, _why in {
     "robustpi.digital.measurement": _DIGITAL,
     "robustpi.digital.sensing.actuator_limits": _DIGITAL,
     "robustpi.digital.solve_implicit": _DIGITAL,
-    "robustpi.ensemble.verify.WorstParams": "the record VerificationReport.worst_params returns",
+    "robustpi.ensemble.WorstParams": "the record VerificationReport.worst_params returns",
     "robustpi.nonlinearities.sigmoid": "a lookup by name: an unknown name raises ValueError "
                                        "naming it (tests/test_serialization.py)",
     "robustpi.paper.chain6.design": _PAPER, "robustpi.paper.chain6.plant": _PAPER,

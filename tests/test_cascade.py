@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 import robustpi as rp
 from robustpi.paper import cascade
-from robustpi.plants.cascade4 import default_d1
+from robustpi.plants import default_d1
 
 T_SIM = 50.0
 WINDOW = 35.0

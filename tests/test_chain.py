@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 import robustpi as rp
 from robustpi.controllers.surfaces import is_hurwitz, routh_column
 from robustpi.paper import cascade, chain6, example2
-from robustpi.plants.cascade4 import default_d1, default_d2, default_f
+from robustpi.plants import default_d1, default_d2, default_f
 
 tn = rp.tuning
 G = rp.RobustPIGains(2.0, 0.4, 50.0, 2.0, 1.2, rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))

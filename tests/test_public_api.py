@@ -43,16 +43,6 @@ _spec.loader.exec_module(reference)
 
 # PENDING: a name that hides a submodule of its package, "<package>.<name>": reason.
 PENDING_HIDING: dict[str, str] = {
-    "robustpi.controllers.robust_pi": "the factory hides controllers/robust_pi.py",
-    "robustpi.controllers.sliding_pi": "the factory hides controllers/sliding_pi.py",
-    "robustpi.controllers.cascade_pi": "the factory hides controllers/cascade_pi.py",
-    "robustpi.plants.first_order": "the factory hides plants/first_order.py",
-    "robustpi.plants.second_order": "the factory hides plants/second_order.py",
-    "robustpi.plants.cascade4": "the factory hides plants/cascade4.py",
-    "robustpi.plants.chain": "the factory hides plants/chain.py",
-    "robustpi.controllers.chain_pi": "the factory hides controllers/chain_pi.py",
-    "robustpi.ensemble.simulate": "the function hides ensemble/simulate.py",
-    "robustpi.ensemble.verify": "the function hides ensemble/verify.py",
 }
 
 # PENDING: a public name that is another module's internal, "<module>.<name>": reason.
@@ -61,9 +51,6 @@ PENDING_FOREIGN: dict[str, str] = {
 
 # PENDING: hand-written pages that document non-public objects with auto* directives.
 PENDING_PAGES: dict[str, str] = {
-    "guide/cli.rst": "documents robustpi.cli.reproduce, robustpi.cli.design.run_design and "
-                     "robustpi.cli.spec.load_spec (robustpi.cli is not public); the design "
-                     "workflow's helper replaces them with robustpi.design",
 }
 
 #: The objects of typing, collections.abc and __future__ (a module's own type alias, such as

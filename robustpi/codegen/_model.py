@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..controllers.sliding_pi import example_rho_l
+from ..controllers._sliding_pi import example_rho_l
 from ..digital._structure import Anatomy
 from ._cexpr import py_eval
 

@@ -5,6 +5,10 @@ The controlled variables they act on are defined once in
 """
 
 from . import surfaces
+from ._cascade_pi import CASCADE_FORMS, cascade_pi
+from ._chain_pi import CHAIN_FORMS, chain_pi
+from ._robust_pi import robust_pi
+from ._sliding_pi import SLIDING_FORMS, example_rho_l, sliding_pi
 from .baselines import (
     boundary_layer_smc,
     check_super_twisting,
@@ -16,10 +20,6 @@ from .baselines import (
     twisting,
     twisting_gains,
 )
-from .cascade_pi import cascade_pi
-from .chain_pi import chain_pi
-from .robust_pi import robust_pi
-from .sliding_pi import example_rho_l, sliding_pi
 
 __all__ = [
     "surfaces",
@@ -33,8 +33,11 @@ __all__ = [
     "twisting",
     "twisting_gains",
     "cascade_pi",
+    "CASCADE_FORMS",
     "chain_pi",
+    "CHAIN_FORMS",
     "example_rho_l",
     "robust_pi",
     "sliding_pi",
+    "SLIDING_FORMS",
 ]

@@ -7,12 +7,14 @@ of an uncertainty set and reports the share inside, the worst sample and the
 worst-case time to enter the band.
 """
 
+from ._simulate import simulate
+from ._verify import BandMetrics, VerificationReport, WorstParams, verify
 from .engine import EnsembleSimulationError, StackedSystem
 from .response import EnsembleResponse
-from .simulate import simulate
-from .verify import VerificationReport, verify
 
 __all__ = [
+    "BandMetrics",
+    "WorstParams",
     "EnsembleResponse",
     "EnsembleSimulationError",
     "StackedSystem",

@@ -21,7 +21,7 @@ import control as ct
 import numpy as np
 
 from ..uncertainty import UncertainReal
-from .second_order import _build
+from ._second_order import _build
 
 __all__ = ["pendulum_dc_motor", "PAPER_DISTURBANCE"]
 

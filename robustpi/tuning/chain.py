@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from .._validation import finite, nonnegative, positive, real_array
-from ..controllers.chain_pi import CHAIN_FORMS
+from ..controllers._chain_pi import CHAIN_FORMS
 from ..controllers.surfaces import hurwitz_check
 from ..gains import RobustPIGains
 from ..plants.input_gain import gain_bounds

@@ -45,7 +45,7 @@ import control as ct
 import numpy as np
 
 from .._validation import finite, nonnegative, positive
-from ..controllers.sliding_pi import FORMS
+from ..controllers._sliding_pi import SLIDING_FORMS
 from ..plants.input_gain import StateGain
 from ..uncertainty import UncertainReal, UncertainSet
 from .bounds import DEFAULT_DELTA, _gains, coarse_bound, guaranteed_bound, ultimate_bound
@@ -289,8 +289,8 @@ def estimate_rbar(
     True
     """
     lam = positive("lam", lam)
-    if form not in FORMS:
-        raise ValueError(f"parameter 'form' must be one of {FORMS}, got {form!r}")
+    if form not in SLIDING_FORMS:
+        raise ValueError(f"parameter 'form' must be one of {SLIDING_FORMS}, got {form!r}")
     if not isinstance(plant, ct.NonlinearIOSystem) or plant.nstates != 2:
         raise ValueError("parameter 'plant' must be a second-order NonlinearIOSystem block")
     for key in ("x1", "x2"):

@@ -13,7 +13,7 @@ import control as ct
 import numpy as np
 
 from ..uncertainty import UncertainReal
-from .chain import chain_block
+from ._chain import chain_block
 from .input_gain import StateGain
 
 __all__ = [
@@ -21,17 +21,17 @@ __all__ = [
     "default_f",
     "default_d1",
     "default_d2",
-    "DEFAULT_PARAMS",
-    "F_WEIGHTS",
+    "CASCADE4_PARAMS",
+    "CASCADE4_F_WEIGHTS",
 ]
 
 StateFn = Callable[[np.ndarray, Mapping[str, Any]], Any]
 TimeFn = Callable[[float, Mapping[str, Any]], Any]
 
-F_WEIGHTS = (0.6, 0.8)
+CASCADE4_F_WEIGHTS = (0.6, 0.8)
 """Weights (w1, w3) of the default f; w1^2 + w3^2 = 1."""
 
-DEFAULT_PARAMS: dict[str, dict[str, float]] = {
+CASCADE4_PARAMS: dict[str, dict[str, float]] = {
     "f": {"kappa": 0.02},
     "d1": {"d1_amp": 0.02, "d1_omega": 0.5},
     "d2": {"d2_amp": 0.5, "d2_omega": 0.3},
@@ -40,24 +40,103 @@ DEFAULT_PARAMS: dict[str, dict[str, float]] = {
 
 
 def default_f(x: np.ndarray, p: Mapping[str, Any]) -> Any:
-    """f(x) = kappa*(0.6*sin(x1) + 0.8*sin(x3)).
+    """The default mismatched term of (30): f(x) = kappa*(0.6*sin(x1) + 0.8*sin(x3)).
 
     |f| <= kappa*(0.6|x1| + 0.8|x3|) <= kappa*||(x1, x3)|| <= kappa*||x||
-    (|sin s| <= |s| and Cauchy-Schwarz with 0.6^2 + 0.8^2 = 1). Near the
-    origin f ~ kappa*(0.6 x1 + 0.8 x3), which pushes x2 away from the origin
+    (|sin s| <= |s| and Cauchy-Schwarz with 0.6^2 + 0.8^2 = 1), so it meets
+    the growth bound of (30) with the param ``kappa``. Near the origin
+    f ~ kappa*(0.6 x1 + 0.8 x3), which pushes x2 away from the origin
     (destabilising through x1).
+
+    Parameters
+    ----------
+    x : ndarray, shape (4,) or (4, N)
+        The plant's state (x1, x2, x3, x4), samples on the trailing axis.
+    p : mapping
+        The block's params without namespace; uses ``p["kappa"]`` (a float
+        or an (N,) array).
+
+    Returns
+    -------
+    float or ndarray, shape (N,)
+        f(x), one value per sample.
+
+    Raises
+    ------
+    KeyError
+        If ``p`` has no ``"kappa"``.
+
+    Examples
+    --------
+    >>> import numpy as np, robustpi as rp
+    >>> float(rp.plants.default_f(np.array([np.pi / 2, 0.0, 0.0, 0.0]), {"kappa": 0.02}))
+    0.012
     """
-    w1, w3 = F_WEIGHTS
+    w1, w3 = CASCADE4_F_WEIGHTS
     return p["kappa"] * (w1 * np.sin(x[0]) + w3 * np.sin(x[2]))
 
 
 def default_d1(t: float, p: Mapping[str, Any]) -> Any:
-    """d1(t) = d1_amp*sin(d1_omega*t), |d1| <= d1_amp."""
+    """The default matched-to-x2 disturbance of (30): d1(t) = d1_amp*sin(d1_omega*t).
+
+    |d1| <= d1_amp.
+
+    Parameters
+    ----------
+    t : float
+        Time.
+    p : mapping
+        The block's params without namespace; uses ``p["d1_amp"]`` and
+        ``p["d1_omega"]`` (floats or (N,) arrays).
+
+    Returns
+    -------
+    float or ndarray, shape (N,)
+        d1(t), one value per sample.
+
+    Raises
+    ------
+    KeyError
+        If ``p`` lacks one of the two params.
+
+    Examples
+    --------
+    >>> import numpy as np, robustpi as rp
+    >>> float(rp.plants.default_d1(np.pi, {"d1_amp": 0.02, "d1_omega": 0.5}))
+    0.02
+    """
     return p["d1_amp"] * np.sin(p["d1_omega"] * t)
 
 
 def default_d2(t: float, p: Mapping[str, Any]) -> Any:
-    """d2(t) = d2_amp*(0.6 + 0.4*cos(d2_omega*t)), |d2| <= d2_amp (a biased load)."""
+    """The default input-channel disturbance of (30): d2(t) = d2_amp*(0.6 + 0.4*cos(d2_omega*t)).
+
+    |d2| <= d2_amp (a biased load).
+
+    Parameters
+    ----------
+    t : float
+        Time.
+    p : mapping
+        The block's params without namespace; uses ``p["d2_amp"]`` and
+        ``p["d2_omega"]`` (floats or (N,) arrays).
+
+    Returns
+    -------
+    float or ndarray, shape (N,)
+        d2(t), one value per sample.
+
+    Raises
+    ------
+    KeyError
+        If ``p`` lacks one of the two params.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> float(rp.plants.default_d2(0.0, {"d2_amp": 0.5, "d2_omega": 0.3}))
+    0.5
+    """
     return p["d2_amp"] * (0.6 + 0.4 * np.cos(p["d2_omega"] * t))
 
 
@@ -95,7 +174,7 @@ def cascade4(
         b = 1, not stored; otherwise as for :func:`robustpi.plants.chain`
         (param ``"<name>.b"``, domain "positive").
     params : mapping, optional
-        Parameters of f, d1, d2; merged over :data:`DEFAULT_PARAMS` of the
+        Parameters of f, d1, d2; merged over :data:`CASCADE4_PARAMS` of the
         default functions in use. A value may be an
         :class:`~robustpi.uncertainty.UncertainReal` (then ``params`` holds
         its nominal value and ``sys.uncertainty`` the set), e.g.
@@ -126,7 +205,7 @@ def cascade4(
     values: dict[str, Any] = {}
     for key, fn in (("f", f), ("d1", d1), ("d2", d2)):
         if fn is None:
-            values.update(DEFAULT_PARAMS[key])
+            values.update(CASCADE4_PARAMS[key])
         elif not callable(fn):
             raise ValueError(f"parameter '{key}' must be callable, got {fn!r}")
     values.update(params or {})

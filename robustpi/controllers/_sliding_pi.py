@@ -10,12 +10,12 @@ import numpy as np
 
 from .._validation import finite, nonnegative, positive
 from ..gains import RobustPIGains
-from .chain_pi import chain_block
+from ._chain_pi import chain_block
 from .surfaces import tracking_errors
 
-__all__ = ["sliding_pi", "FORMS", "example_rho_l"]
+__all__ = ["sliding_pi", "SLIDING_FORMS", "example_rho_l"]
 
-FORMS = ("paper23", "example")
+SLIDING_FORMS = ("paper23", "example")
 """The two controller forms :func:`sliding_pi` builds."""
 
 RhoL = Callable[[Any, Any, Mapping[str, Any]], Any]
@@ -74,7 +74,7 @@ def sliding_pi(
     """Robust PI controller for the second-order plant (21) on sigma = lam*e1 + e2.
 
     The n = 2 case of the chain controller
-    (:func:`~robustpi.controllers.chain_pi.chain_block`), without the
+    (``chain_block`` of :func:`~robustpi.controllers.chain_pi`), without the
     cancellation of K_lam e = lam*e2, which rho_l dominates instead.
 
     With ``reference=False``, e1 = x1 and e2 = x2 and sigma is (24). With
@@ -157,8 +157,8 @@ def sliding_pi(
     if not isinstance(gains, RobustPIGains):
         raise ValueError(f"parameter 'gains' must be a RobustPIGains, got {gains!r}")
     lam = positive("lam", lam)
-    if form not in FORMS:
-        raise ValueError(f"parameter 'form' must be one of {FORMS}, got {form!r}")
+    if form not in SLIDING_FORMS:
+        raise ValueError(f"parameter 'form' must be one of {SLIDING_FORMS}, got {form!r}")
     extra: dict[str, Any] = {"lam": lam}
     for key, value in (params or {}).items():
         if key in extra or key in gains.as_params():

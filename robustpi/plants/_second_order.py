@@ -4,7 +4,7 @@ Sec. 3.1 of the paper asks |rho(x, t)| <= k_b + k_a*||x|| (22) and
 0 < b_low <= b <= b_high. The block below takes rho as a function and b as a
 number, an :class:`~robustpi.uncertainty.UncertainReal` or a
 :class:`~robustpi.plants.StateGain`; it is the chain of order 2
-(:func:`robustpi.plants.chain.chain_block`). The pendulum of
+(:func:`robustpi.plants.chain`). The pendulum of
 Sec. 3.3 (:func:`robustpi.plants.pendulum_dc_motor`) is built on the same
 private builder with its input gain named ``inv_J``.
 """
@@ -18,7 +18,7 @@ import control as ct
 
 from .._validation import finite
 from ..uncertainty import UncertainReal
-from .chain import chain_block
+from ._chain import chain_block
 from .input_gain import StateGain
 
 __all__ = ["second_order"]

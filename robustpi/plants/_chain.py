@@ -29,7 +29,7 @@ from .._validation import declare_domains
 from ..uncertainty import UncertainReal, split_uncertain
 from .input_gain import StateGain, check_input_gain, gain_bounds
 
-__all__ = ["chain", "chain_block", "StateFn", "TimeFn"]
+__all__ = ["chain", "MAX_ORDER", "StateFn", "TimeFn"]
 
 StateFn = Callable[[np.ndarray, Mapping[str, Any]], Any]
 """f_i(x, p): x of shape (n,) or (n, N), p the block's params unprefixed."""

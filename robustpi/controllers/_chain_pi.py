@@ -34,7 +34,7 @@ from .surfaces import (
     state_norm,
 )
 
-__all__ = ["chain_pi", "chain_block", "CHAIN_FORMS", "hurwitz_constraint"]
+__all__ = ["chain_pi", "CHAIN_FORMS"]
 
 CHAIN_FORMS = ("cancel", "printed")
 """The two forms of the chain controller: with the -K_lam e feedforward, or as (32) is printed."""
@@ -226,6 +226,7 @@ def chain_pi(
         (n, N) and must return positive values.
     form : {"cancel", "printed"}
     name : str, default "ctrl"
+        Block name and params namespace (keys are ``"<name>.<key>"``).
 
     Returns
     -------

@@ -20,9 +20,9 @@ import numpy as np
 from ..metrics import reaching_time
 from ..tuning.report import Check, Report
 from ..uncertainty import UncertainSet, uncertain_parameters
+from ._simulate import simulate
 from .engine import StackedSystem
 from .response import EnsembleResponse
-from .simulate import simulate
 
 __all__ = ["verify", "VerificationReport", "BandMetrics", "WorstParams"]
 
@@ -31,8 +31,36 @@ __all__ = ["verify", "VerificationReport", "BandMetrics", "WorstParams"]
 class BandMetrics:
     """Per-sample band metrics of one signal (picklable, for process executors).
 
-    ``peak``: max |signal| for t >= after; ``entry``: the first grid time
-    after which |signal| stays <= bound (inf if it is outside at the end).
+    The metric :func:`verify` computes on every chunk; it can be passed to
+    :func:`robustpi.simulate` as ``metrics=`` too. Called on an
+    :class:`EnsembleResponse` it returns ``peak``, max |signal| for
+    t >= after, and ``entry``, the first grid time after which |signal|
+    stays <= bound (inf if it is outside at the end), each of shape (N,).
+
+    Parameters
+    ----------
+    signal : str
+        Output or state name of the response.
+    bound : float
+        Half-width of the band |signal| <= bound.
+    after : float
+        Start of the window of ``peak``.
+
+    Raises
+    ------
+    ValueError
+        When called, if ``signal`` is not a signal of the response.
+
+    Examples
+    --------
+    >>> import numpy as np, control as ct, robustpi as rp
+    >>> sys = ct.nlsys(lambda t, x, u, p: -p["a"] * x, None, states=["x"], outputs=["x"],
+    ...                inputs=[], params={"a": 1.0}, name="sys")
+    >>> resp = rp.simulate(sys, np.linspace(0, 5, 51), initial_state=[1.0],
+    ...                    samples={"a": np.array([1.0, 2.0])})
+    >>> m = rp.ensemble.BandMetrics("x", 0.05, 4.0)(resp)
+    >>> np.round(m["entry"], 1)
+    array([3. , 1.5])
     """
 
     signal: str
@@ -122,7 +150,25 @@ class VerificationReport(Report):
 
 
 class WorstParams(dict):
-    """A dict of the worst sample's parameters; calling it (the 0.1 API) returns a copy."""
+    """A dict of the worst sample's parameters; calling it (the 0.1 API) returns a copy.
+
+    What :attr:`VerificationReport.worst_params` holds: ``{name: value}``
+    for every sampled parameter of the worst sample.
+
+    It is built as :class:`dict` is.
+
+    Raises
+    ------
+    TypeError
+        As :class:`dict` does, for arguments it cannot take.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> w = rp.ensemble.WorstParams({"plant.b": 0.8})
+    >>> w["plant.b"]
+    0.8
+    """
 
     def __call__(self) -> dict[str, float]:
         warnings.warn("VerificationReport.worst_params is a property now; drop the ()",

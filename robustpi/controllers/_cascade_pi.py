@@ -8,7 +8,7 @@ import control as ct
 
 from .._validation import check_shape, real_array
 from ..gains import RobustPIGains
-from .chain_pi import CHAIN_FORMS, chain_pi
+from ._chain_pi import CHAIN_FORMS, chain_pi
 
 __all__ = ["cascade_pi", "CASCADE_FORMS"]
 

@@ -1,6 +1,6 @@
 """The uncertain first-order plant (1): dy/dt = b*u + rho(y, t) (b = 1 in the paper).
 
-The n = 1 case of the chain (:func:`robustpi.plants.chain.chain_block`).
+The n = 1 case of the chain (:func:`robustpi.plants.chain`).
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from typing import Any
 import control as ct
 
 from ..uncertainty import UncertainReal
-from .chain import chain_block
+from ._chain import chain_block
 from .input_gain import StateGain
 
 __all__ = ["first_order"]
@@ -40,6 +40,12 @@ def first_order(
         and ``p`` the block's params without namespace (``p["a"]`` for
         ``params={"a": ...}``). It must broadcast over ``y`` and over (N,)
         parameter arrays, so the ensemble simulator can evaluate it.
+    b : float, UncertainReal or StateGain, optional
+        Input gain (default 1, the paper's plant). A number or
+        :class:`~robustpi.uncertainty.UncertainReal` is stored as param
+        ``"<name>.b"`` (domain "positive"); every admissible value must be
+        positive (``b_low > 0``). A :class:`~robustpi.plants.StateGain`
+        b(y, p) is evaluated on the state.
     params : mapping, optional
         Parameters of ``rho``. A value may be an
         :class:`~robustpi.uncertainty.UncertainReal`: the block's ``params``
