@@ -12,6 +12,7 @@ keeps one core busy with its longest example long after the others are done.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import shutil
 import time
@@ -76,12 +77,18 @@ def _section_rst(section: Section, src: Path, level: str = "-") -> list[str]:
 
 DESIGN_SPECS = ("first_order", "pendulum", "cascade")
 
+GALLERY_TIME_LIMIT = 900.0
+"""Wall-clock limit (s) of each gallery design's verification, in place of the spec's."""
+
 
 def run_designs(src: Path, out: Path) -> list[tuple[str, Section]]:
     """Design, check and verify each spec of :data:`DESIGN_SPECS` into ``out``, in turn."""
     designs = []
     for name in DESIGN_SPECS:
         spec = load_spec(src.parent / "examples" / "specs" / f"{name}.toml")
+        # the docs build is not a speed test: a loaded machine must not fail it
+        spec = dataclasses.replace(spec, verify=dataclasses.replace(
+            spec.verify, time_limit=GALLERY_TIME_LIMIT))
         outcome = run_design(spec, out, show_progress=False)
         # the design workflow's report holds the Design (robustpi.design); older ones the gains
         gains = outcome.design.gains if hasattr(outcome, "design") else outcome.gains
