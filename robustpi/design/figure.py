@@ -1,4 +1,4 @@
-"""The figure of a design's verification: |s| on a log scale, u, and ||q|| for the cascade."""
+"""The figure of a design's verification: |s| on a log scale, u, and ||q|| (cascade, chain)."""
 
 from __future__ import annotations
 
@@ -69,19 +69,27 @@ def verification_figure(spec: DesignSpec, runs: list[dict[str, Any]], labels: li
     ax[0].set_ylim(min(bands.values()) * 1e-3, None)
     ax[0].set_ylabel(PLANT_KINDS[spec.kind].variable_label)
     ax[0].legend(loc="upper right", fontsize=8, ncol=2)
-    what = "f" if spec.kind == "cascade" else "rho"
-    text = spec.plant.expressions[what].text
+    if spec.kind == "chain":
+        what = f"chain of order {spec.plant.n}"
+        text = "; ".join(f"{k.replace('.', '_')} = {e.text}"
+                         for k, e in spec.plant.expressions.items()) or "no perturbation"
+    else:
+        what = "f" if spec.kind == "cascade" else "rho"
+        text = spec.plant.expressions[what].text
     text = text if len(text) <= 70 else text[:67] + "..."
     drawn = f"{len(chosen)} of {len(runs)}" if len(chosen) < len(runs) else f"{len(runs)}"
     plural = "plant" if len(runs) == 1 else "plants"
-    ax[0].set_title(f"{spec.title}\n{what} = {text}; {drawn} {plural}", fontsize=10)
+    sep = ": " if spec.kind == "chain" else " = "
+    ax[0].set_title(f"{spec.title}\n{what}{sep}{text}; {drawn} {plural}", fontsize=10)
     ax[1].set_ylabel("control u")
     if has_q:
         if q_bound is not None:
             ax[2].axhline(q_bound, color="C3", ls="--", lw=1.0,
                           label=f"q bound (Note 1, Lyapunov) = {q_bound:.3g}")
         ax[2].axvline(after, color="0.3", lw=0.8, ls="-.")
-        ax[2].set_ylabel("||q||, q = (x1, x2, x3)")
+        last = spec.plant.n - 1 if spec.kind == "chain" else 3
+        ax[2].set_ylabel(f"||q||, q = (x1, ..., x{last})" if last > 3 else
+                         "||q||, q = (" + ", ".join(f"x{i}" for i in range(1, last + 1)) + ")")
         ax[2].legend(loc="upper right", fontsize=8)
     ax[-1].set_xlabel("time [s]")
     for a in ax:

@@ -17,7 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["PLANT_KINDS", "PlantKind"]
+__all__ = ["MAX_CHAIN_ORDER", "MIN_CHAIN_ORDER", "PLANT_KINDS", "PlantKind"]
 
 
 @dataclass(frozen=True)
@@ -43,6 +43,8 @@ class PlantKind:
         Whether a ``[reference]`` may be tracked (else regulation to 0).
     order : bool
         Whether ``plant.n`` (the order of a chain of integrators) is read.
+        Such a kind's expressions are tables keyed by level 1..n
+        (``[plant.f] 2 = "..."``), each optional.
     rbar_default : callable or None
         ``rbar_default(b_low)``: r_bar when ``requirements.rbar`` is absent.
     reference_order : int
@@ -84,6 +86,10 @@ class PlantKind:
         return names
 
 
+def _chain_states(n: int | None) -> tuple[str, ...]:
+    return tuple(f"x{i}" for i in range(1, (n or 0) + 1))
+
+
 def _fixed(*names: str) -> Callable[[int | None], tuple[str, ...]]:
     def states(n: int | None) -> tuple[str, ...]:
         return names
@@ -106,6 +112,21 @@ PLANT_KINDS: dict[str, PlantKind] = {
         tracking=False, rbar_default=lambda b_low: 0.5, variable="sigma",
         variable_label="|sigma| = |x4 + lam.(x1, x2, x3)|", perturbation="|p| of (31)",
     ),
+    "chain": PlantKind(
+        "chain", _chain_states, {"f": "states", "d": "t"}, input_gain="optional",
+        tracking=False, order=True, rbar_default=lambda b_low: 0.5, variable="sigma",
+        variable_label="|sigma| = |x_n + lam.(x1, ..., x_(n-1))|", perturbation="|p| of (31)",
+    ),
 }
 """The plant kinds: ``first_order`` (1) with the robust PI (13); ``second_order``
-(21) with (23) on sigma = lam*e1 + e2; ``cascade`` (30) with (32) and (35)."""
+(21) with (23) on sigma = lam*e1 + e2; ``cascade`` (30) with (32) and (35);
+``chain``, the chain of integrators of order n = 2..20
+(:func:`robustpi.plants.chain`) with :func:`robustpi.controllers.chain_pi`,
+designed by :func:`robustpi.tuning.design_chain`."""
+
+MIN_CHAIN_ORDER = 2
+"""The smallest ``plant.n`` of a chain spec (n = 1 is the ``first_order`` kind)."""
+
+MAX_CHAIN_ORDER = 20
+"""The largest ``plant.n`` of a chain spec (the Lyapunov certificate falls about
+4.4x per order, docs/notes.rst, so larger chains cannot be certified anyway)."""

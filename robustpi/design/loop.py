@@ -7,7 +7,10 @@
 rho_l = k_b + lam*|e2| + k_a*||x||); outputs ``x1``, ``x2``, ``u`` (and
 ``r``, ``dr``, ``ddr``). ``cascade``: plant (30) and controller (32) with
 K_lam x cancelled (:func:`robustpi.controllers.cascade_pi`); outputs
-``x1`` .. ``x4``, ``u``. The plant's uncertain parameters are namespaced
+``x1`` .. ``x4``, ``u``. ``chain``: the chain of order n
+(:func:`robustpi.plants.chain`) and :func:`robustpi.controllers.chain_pi`,
+lams, rho_l and the gains from :func:`robustpi.tuning.design_chain`; outputs
+``x1`` .. ``xn``, ``u``. The plant's uncertain parameters are namespaced
 ``"plant.<name>"``. Every spec expression is wrapped so that it checks the
 design's :class:`~robustpi.design.budget.Deadline` when evaluated.
 """
@@ -30,24 +33,109 @@ from .kinds import PLANT_KINDS
 from .spec import DesignSpec, ReferenceSpec
 
 __all__ = [
-    "LOOP_BUILDERS", "Loop", "Surface", "build_loop", "cascade_surface", "perturbation",
-    "reference_block",
+    "LOOP_BUILDERS", "Loop", "Surface", "build_loop", "cascade_surface", "chain_inputs",
+    "chain_surface", "perturbation", "reference_block",
 ]
 
 
 @dataclass(frozen=True)
 class Surface:
-    """The cascade's sliding surface and gain: lams, the (35) report and rho_l of (31)."""
+    """The sliding surface and gain of the cascade or the chain: lams, (35), rho_l of (31).
+
+    ``chain`` is the chain's :class:`robustpi.tuning.ChainDesign` (its bounds
+    sigma_bar, the guaranteed sigma bound, q_bar and x_bar), None for the cascade.
+    """
 
     lams: np.ndarray
     lyapunov: Any
-    rho_l: tuning.CascadeRho
+    rho_l: tuning.ChainRho
+    chain: tuning.ChainDesign | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data for saved designs."""
         r = self.rho_l
-        return {"lams": [float(v) for v in self.lams],
-                "rho_l": {"rho0": r.rho0, "rho1": r.rho1, "rbar": r.rbar, "form": r.form}}
+        rho = {"rho0": r.rho0, "rho1": r.rho1, "rbar": r.rbar, "form": r.form}
+        if self.chain is not None:
+            rho["b_low"] = r.b_low
+        return {"lams": [float(v) for v in self.lams], "rho_l": rho}
+
+
+def chain_inputs(spec: DesignSpec) -> dict[str, Any]:
+    """The arguments of :func:`robustpi.tuning.design_chain` that a chain spec gives.
+
+    ``n``, the per-level ``kappa`` and ``d_bar`` as (n,) arrays, ``b`` (1
+    when the spec has none), ``rbar``, ``sigma_bar`` (``requirements.ybar``),
+    ``lams`` (None: designed), ``form`` and ``rho0_min``. The ``[design]``
+    options go to :func:`robustpi.tuning.design_first_order` separately
+    (:func:`chain_surface`): design_chain's own ``kappa`` is the growth
+    bounds, not the exponent of (4).
+
+    Examples
+    --------
+    >>> import robustpi.design as rd
+    >>> spec = rd.DesignSpec(plant={"kind": "chain", "n": 3, "d": {3: "0.1*sin(t)"}},
+    ...                      requirements={"ybar": 0.005, "d_bar": {3: 0.1}})
+    >>> args = chain_inputs(spec)
+    >>> args["n"], args["d_bar"], args["rbar"], args["lams"]
+    (3, array([0. , 0. , 0.1]), 0.5, None)
+    """
+    n = spec.plant.n
+    ctrl = spec.controller
+    return {
+        "n": n,
+        "kappa": spec.requirements.levels("kappa", n),
+        "d_bar": spec.requirements.levels("d_bar", n),
+        "b": spec.plant.b if spec.plant.b is not None else 1.0,
+        "rbar": spec.rbar,
+        "sigma_bar": spec.ybar,
+        "lams": None if ctrl is None or ctrl.lams is None else list(ctrl.lams),
+        "form": ctrl.form if ctrl is not None else "cancel",
+        "rho0_min": ctrl.rho0_min if ctrl is not None else 0.0,
+    }
+
+
+def chain_surface(spec: DesignSpec, gains: RobustPIGains | None = None,
+                  saved: dict[str, Any] | None = None) -> Surface:
+    """The chain's design: :func:`robustpi.tuning.design_chain` on the spec's data.
+
+    lams are the spec's ``controller.lams`` or, left out, those of
+    :func:`robustpi.tuning.design_lambdas` (largest (35') margin). The gains
+    are ``gains`` (fixed ``[gains]``, or a saved design's), else
+    :func:`robustpi.tuning.design_first_order` for r_bar, sigma_bar and b_low
+    with the ``[design]`` options, which is what design_chain does by itself
+    (a test checks that the two agree). With ``saved`` (a saved design's
+    ``surface`` table) its lams and rho_l are used as they are.
+
+    Raises
+    ------
+    DesignError
+        When no design exists ((35') or (14) infeasible, rho_l(0) = 0).
+    """
+    args = chain_inputs(spec)
+    if saved is not None:
+        args["lams"] = [float(v) for v in saved["lams"]]
+    designed = args["lams"] is None
+    try:
+        if gains is None:
+            gains = tuning.design_first_order(spec.rbar, spec.ybar, b_low=spec.plant.b_low,
+                                              **spec.design.options())
+        des = tuning.design_chain(args.pop("n"), args.pop("kappa"), args.pop("d_bar"),
+                                  gains=gains, **args)
+    except ValueError as err:
+        raise DesignError(f"no chain design for n = {spec.plant.n}, r_bar = {spec.rbar:g}, "
+                          f"sigma_bar = {spec.ybar:g}: {err}") from None
+    rho_l = des.rho
+    if saved is not None:
+        r = saved["rho_l"]
+        rho_l = tuning.ChainRho(float(r["rho0"]), float(r["rho1"]), float(r["rbar"]),
+                                str(r.get("form", "cancel")), float(r.get("b_low", 1.0)))
+    if designed and not des.lyapunov.ok:  # given lams: (35') shows as a failed check
+        raise DesignError(
+            f"no sliding surface: (35') fails for the chain of order {spec.plant.n} even at "
+            f"the lams of largest margin (margin {des.lyapunov['margin']:.4g}); reduce the "
+            "growth bounds kappa_i of the mismatched levels"
+        )
+    return Surface(des.lams, des.lyapunov, rho_l, des)
 
 
 def cascade_surface(spec: DesignSpec, saved: dict[str, Any] | None = None) -> Surface:
@@ -106,6 +194,8 @@ def perturbation(spec: DesignSpec, deadline: Deadline | None = None) -> dict[str
     """
     deadline = deadline or Deadline()
     ex = spec.plant.expressions
+    if spec.kind == "chain":
+        return _chain_terms(spec, deadline)
     if spec.kind == "cascade":
         f_e, d1_e, d2_e = (_guard(ex[k], deadline) for k in ("f", "d1", "d2"))
 
@@ -133,6 +223,27 @@ def perturbation(spec: DesignSpec, deadline: Deadline | None = None) -> dict[str
 
     rho.__doc__ = f"rho(y, t) = {ex['rho'].text}"
     return {"rho": rho}
+
+
+def _chain_terms(spec: DesignSpec, deadline: Deadline) -> dict[str, Callable]:
+    """{"f.<i>": f_i(x, p), "d.<i>": d_i(t, p)} of :func:`robustpi.plants.chain`."""
+    states = spec.plant.states
+    out: dict[str, Callable] = {}
+    for key, expr in spec.plant.expressions.items():
+        g = _guard(expr, deadline)
+        if key.startswith("f."):
+            def f(x: Any, p: dict[str, Any], g: Callable = g) -> Any:
+                return g(0.0, **{s: x[i] for i, s in enumerate(states)}, **p)
+
+            f.__doc__ = f"f_{key[2:]}(x) = {expr.text}"
+            out[key] = f
+        else:
+            def d(t: Any, p: dict[str, Any], g: Callable = g) -> Any:
+                return g(t, **p)
+
+            d.__doc__ = f"d_{key[2:]}(t) = {expr.text}"
+            out[key] = d
+    return out
 
 
 def _central(expr: Expression, deadline: Deadline, h: float) -> Callable[[Any, Any], Any]:
@@ -191,6 +302,23 @@ def _cascade_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface | Non
     return Loop(system, plant, ctrl, None)
 
 
+def _chain_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface | None,
+                fns: dict[str, Callable], deadline: Deadline) -> Loop:
+    """The chain of order n and :func:`robustpi.controllers.chain_pi`; regulation to 0."""
+    surface = surface or chain_surface(spec, gains)
+    levels = {w: {int(k[2:]): fn for k, fn in fns.items() if k[0] == w} for w in "fd"}
+    b = spec.plant.b if spec.plant.b is not None else 1.0
+    plant = plants.chain(spec.plant.n, f=levels["f"], d=levels["d"], b=b,
+                         params=dict(spec.plant.params))
+    form = spec.controller.form if spec.controller is not None else "cancel"
+    ctrl = controllers.chain_pi(gains, surface.lams, surface.rho_l, form=form)
+    names = list(spec.plant.states)
+    system = ct.interconnect([plant, ctrl], inplist=[],
+                             outlist=[f"plant.{n}" for n in names] + ["ctrl.u"],
+                             outputs=names + ["u"], name="design")
+    return Loop(system, plant, ctrl, None)
+
+
 def _tracking_loop(spec: DesignSpec, plant: ct.NonlinearIOSystem, ctrl: ct.NonlinearIOSystem,
                    ref_signals: list[str], deadline: Deadline) -> Loop:
     """Plant, controller and (when the spec tracks) the reference block, connected by name."""
@@ -232,6 +360,7 @@ LOOP_BUILDERS: dict[str, Callable[..., Loop]] = {
     "first_order": _first_order_loop,
     "second_order": _second_order_loop,
     "cascade": _cascade_loop,
+    "chain": _chain_loop,
 }
 """Per plant kind: ``builder(spec, gains, surface, fns, deadline) -> Loop``, where ``fns``
 are the plant's functions from :func:`perturbation`. A new kind registers its builder

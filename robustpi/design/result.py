@@ -1,15 +1,15 @@
 """A design as an object: :func:`design` makes it, :func:`load` reads it back.
 
-A :class:`Design` holds the spec, the gains (and for the cascade the sliding
+A :class:`Design` holds the spec, the gains (and for the cascade and the chain the sliding
 surface), builds the closed loop on demand, and runs the workflow's steps:
-:meth:`~Design.check` (the conditions (14), and (35) for the cascade),
+:meth:`~Design.check` (the conditions (14), and (35) for the cascade and the chain),
 :meth:`~Design.verify` (the ensemble verification) and
 :meth:`~Design.report` (the figure and the Markdown/HTML report). It renders
 as HTML in Jupyter, pickles (the loop is rebuilt on demand), and saves to
 TOML with :meth:`~Design.save`.
 
 **The saved file** records the package version, the spec, the gains (exact
-floats), the cascade's lams and rho_l, and the results of the checks (and of
+floats), the lams and rho_l of the cascade or the chain, and the results of the checks (and of
 the last verification, if one ran). :func:`load` uses the saved gains as
 they are (it does not design again) and recomputes the conditions: when a
 check that passed no longer passes, or the saved design already failed,
@@ -36,7 +36,7 @@ from .budget import Deadline
 from .document import Section, write_report
 from .errors import DesignCheckWarning, DesignError, SpecError
 from .figure import verification_figure
-from .loop import Loop, Surface, build_loop, cascade_surface
+from .loop import Loop, Surface, build_loop, cascade_surface, chain_surface
 from .spec import DesignSpec
 from .tomlio import dumps, read_toml
 from .verification import DesignVerification, _check_dict, run_verification
@@ -131,7 +131,7 @@ class Design:
     gains : RobustPIGains
         The gains.
     surface : Surface, optional
-        The cascade's sliding surface (lams, rho_l); made from the spec
+        The sliding surface of the cascade or the chain (lams, rho_l); made from the spec
         when left out.
     provenance : dict, optional
         Where a loaded design came from (``version``, ``path``); default
@@ -160,8 +160,11 @@ class Design:
             raise ValueError(f"parameter 'gains' must be RobustPIGains, got {gains!r}"[:200])
         self.spec = spec
         self.gains = gains
-        self.surface = surface if surface is not None or spec.kind != "cascade" else (
-            cascade_surface(spec))
+        if surface is None and spec.kind == "cascade":
+            surface = cascade_surface(spec)
+        elif surface is None and spec.kind == "chain":
+            surface = chain_surface(spec, gains)
+        self.surface = surface
         self.provenance = dict(provenance or {"version": _version()})
         self.verification: DesignVerification | None = None
         self._deadline = Deadline()
@@ -377,7 +380,7 @@ class Design:
         data : mapping
             The design as :meth:`to_dict` gives it: tables ``robustpi``
             (``version``, ``format``), ``spec``, ``gains``, ``surface`` (the
-            cascade only) and ``checks`` (the results when it was saved).
+            cascade and the chain) and ``checks`` (the results when it was saved).
         strict : bool, default False
             Raise :class:`~robustpi.design.DesignError` instead of warning
             (:class:`~robustpi.design.DesignCheckWarning`) when a condition
@@ -422,11 +425,14 @@ class Design:
             raise SpecError("gains", str(err)) from None
         surface_data = t.raw("surface", None)
         surface = None
-        if spec.kind == "cascade":
+        if spec.kind in ("cascade", "chain"):
             if surface_data is None:
-                raise SpecError("surface", "is required for a cascade design")
+                raise SpecError("surface", f"is required for a {spec.kind} design")
             try:
-                surface = cascade_surface(spec, surface_data)
+                surface = (cascade_surface(spec, surface_data) if spec.kind == "cascade" else
+                           chain_surface(spec, gains, surface_data))
+            except DesignError:
+                raise
             except (KeyError, TypeError, ValueError) as err:
                 raise SpecError("surface", f"malformed: {err}") from None
         saved = t.raw("checks", {})
@@ -531,7 +537,27 @@ def describe(spec: DesignSpec) -> str:
 
     ex = spec.plant.expressions
     req = spec.requirements
-    if spec.kind == "cascade":
+    if spec.kind == "chain":
+        n = spec.plant.n
+        b = spec.plant.b
+        b_text = ("b = 1" if b is None else f"b = {b.nominal():g} in [{b.low:g}, {b.high:g}]"
+                  if isinstance(b, UncertainReal) else f"b = {b:g}")
+        terms = "; ".join(f"{k.replace('.', '_')} = {e.text}" for k, e in ex.items()) or (
+            "no perturbation terms")
+        kap, dis = req.levels("kappa", n), req.levels("d_bar", n)
+        bounds = ", ".join([f"|f_{i + 1}| <= {v:g}*||x||" for i, v in enumerate(kap) if v]
+                           + [f"|d_{i + 1}| <= {v:g}" for i, v in enumerate(dis) if v])
+        lams = ("lams given" if spec.controller is not None and spec.controller.lams
+                is not None else "lams of largest (35') margin (design_lambdas)")
+        form = spec.controller.form if spec.controller is not None else "cancel"
+        parts = [f"Chain of order {n}: dx_i = x_(i+1) + f_i(x) + d_i(t) (i < {n}), "
+                 f"dx_{n} = b*u + f_{n}(x) + d_{n}(t), {b_text}, with {terms}"
+                 + (f"; {bounds}." if bounds else ".")
+                 + f" Controller chain_pi on sigma = x_{n} + lam.(x1..x_{n - 1}) "
+                 + ("with K_lam x cancelled" if form == "cancel" else "as (32) is printed")
+                 + f", {lams}, rho_l of (31) (robustpi.tuning.design_chain)."]
+        what, pert = "sigma", "|p| of (31)"
+    elif spec.kind == "cascade":
         parts = [f"Cascade (30): dx1 = x2, dx2 = x3 + f(x) + d1, dx3 = x4, dx4 = u + d2 with "
                  f"f = {ex['f'].text}, d1 = {ex['d1'].text}, d2 = {ex['d2'].text}; "
                  f"|f| <= {req.kappa:g}*||x||, |d1| <= {req.d1_bar:g}, |d2| <= {req.d2_bar:g}. "
@@ -572,20 +598,28 @@ def describe(spec: DesignSpec) -> str:
     parts.append(f"Requirements: {pert} <= r_bar = {spec.rbar:g}, ultimate bound on {what} "
                  f"{spec.ybar:g} after t = {spec.verify.after:g} s.")
     parts.append("Gains: " + ("fixed by the spec." if spec.gains else "designed by "
-                 "robustpi.tuning.design_first_order."))
+                 "robustpi.tuning.design_first_order"
+                 + (" (with b_low, as design_chain does)." if spec.kind == "chain" else ".")))
     return " ".join(parts)
+
+
+def _fixed_gains(spec: DesignSpec) -> RobustPIGains | None:
+    """The spec's fixed ``[gains]`` table as gains (None when the gains are designed)."""
+    if spec.gains is None:
+        return None
+    gains = RobustPIGains(gamma=spec.design.gamma(), **spec.gains)
+    try:
+        tuning.ultimate_bound(gains, spec.lumped_rbar)
+    except ValueError as err:
+        raise DesignError(f"the [gains] table cannot meet r_bar = {spec.rbar:g}: {err}"
+                          ) from None
+    return gains
 
 
 def _gains(spec: DesignSpec) -> RobustPIGains:
     """The gains of the spec: designed, or the fixed ``[gains]`` table."""
     if spec.gains is not None:
-        gains = RobustPIGains(gamma=spec.design.gamma(), **spec.gains)
-        try:
-            tuning.ultimate_bound(gains, spec.lumped_rbar)
-        except ValueError as err:
-            raise DesignError(f"the [gains] table cannot meet r_bar = {spec.rbar:g}: {err}"
-                              ) from None
-        return gains
+        return _fixed_gains(spec)
     try:
         if spec.kind == "first_order":  # rbar bounds |rho|; b scales it (design_first_order)
             return tuning.design_first_order(spec.rbar, spec.ybar, **spec.design.options(),
@@ -603,7 +637,9 @@ def design(spec: DesignSpec | dict[str, Any] | str | os.PathLike[str]) -> Design
     The gains come from :func:`robustpi.tuning.design_first_order` with the
     spec's ``[design]`` options (its own defaults for the rest), or from the
     spec's fixed ``[gains]``; the cascade also gets its sliding surface
-    (:func:`robustpi.tuning.design_lambdas`, :func:`robustpi.tuning.cascade_rho`).
+    (:func:`robustpi.tuning.design_lambdas`, :func:`robustpi.tuning.cascade_rho`),
+    and the chain its lams, rho_l and bounds from
+    :func:`robustpi.tuning.design_chain`.
 
     Parameters
     ----------
@@ -634,6 +670,9 @@ def design(spec: DesignSpec | dict[str, Any] | str | os.PathLike[str]) -> Design
         spec = DesignSpec.from_toml(spec)
     elif not isinstance(spec, DesignSpec):
         spec = DesignSpec.from_dict(spec)
+    if spec.kind == "chain":  # lams, rho_l and gains together: tuning.design_chain
+        surface = chain_surface(spec, _fixed_gains(spec))
+        return Design(spec, surface.chain.gains, surface)
     surface = cascade_surface(spec) if spec.kind == "cascade" else None
     return Design(spec, _gains(spec), surface)
 

@@ -65,7 +65,7 @@ from ..tuning import design_first_order
 from ..uncertainty import UncertainReal
 from .errors import SpecError
 from .expressions import CONSTANTS, FUNCTIONS, Expression, compile_expression
-from .kinds import PLANT_KINDS
+from .kinds import MAX_CHAIN_ORDER, MIN_CHAIN_ORDER, PLANT_KINDS
 from .numbers import Table, number, uncertain, uncertain_to_dict
 from .tomlio import dumps, read_toml
 
@@ -74,6 +74,8 @@ __all__ = [
     "LIMITS",
     "REFERENCE_KINDS",
     "VERIFY_DEFAULTS",
+    "CHAIN_FORMS",
+    "ChainControllerSpec",
     "ControllerSpec",
     "DesignOptions",
     "DesignSpec",
@@ -142,10 +144,14 @@ class PlantSpec:
     ----------
     kind : str
         A key of :data:`robustpi.design.kinds.PLANT_KINDS`: ``"first_order"``
-        (1), ``"second_order"`` (21) or ``"cascade"`` (30).
+        (1), ``"second_order"`` (21), ``"cascade"`` (30) or ``"chain"``
+        (:func:`robustpi.plants.chain`, order ``n``).
     expressions : dict of str to str or Expression
-        ``{"rho": ...}`` (rho(y, t) of (1), rho(x1, x2, t) of (21)) or, for
-        the cascade, ``{"f": ..., "d1": ..., "d2": ...}``.
+        ``{"rho": ...}`` (rho(y, t) of (1), rho(x1, x2, t) of (21)), for
+        the cascade ``{"f": ..., "d1": ..., "d2": ...}``, and for the chain
+        the level tables ``{"f": {level: f_i(x)}, "d": {level: d_i(t)}}``
+        (levels 1..n, each optional; missing levels are 0), stored flat as
+        ``{"f.2": ..., "d.6": ...}``.
     params : dict of str to number, [low, high], mapping or UncertainReal
         Parameters of the expressions; uncertain ones give corners and samples.
     initial : dict of str to float
@@ -153,7 +159,8 @@ class PlantSpec:
     b : number, [low, high] or UncertainReal, optional
         Input gain (required for ``second_order``; b_low > 0).
     n : int, optional
-        Order of a chain of integrators (for kinds that take one).
+        Order of a chain of integrators, 2..20 (required for ``"chain"``,
+        refused otherwise; n = 1 is refused with a pointer to ``"first_order"``).
 
     Raises
     ------
@@ -181,7 +188,7 @@ class PlantSpec:
         info = PLANT_KINDS[self.kind]
         n = None
         if info.order:
-            n = number("plant.n", self.n, integer=True, positive=True, limit=20)
+            n = chain_order(self.n)
         elif self.n is not None:
             raise SpecError("plant.n", f"is only for chain plants, not {self.kind!r}")
         states = info.states(n)
@@ -193,7 +200,8 @@ class PlantSpec:
             ):
                 raise SpecError(key, "is not a valid parameter name (an identifier other "
                                 "than a state, t, pi, e or a function)")
-            if name == "b" and (info.input_gain == "required" or self.b is not None):
+            if name == "b" and (info.input_gain == "required" or self.b is not None
+                                or info.order):
                 raise SpecError(key, "the input gain is plant.b, not a parameter of rho")
             params[name] = uncertain(key, value)
         n_unc = sum(isinstance(v, UncertainReal) for v in params.values())
@@ -201,16 +209,19 @@ class PlantSpec:
             raise SpecError("plant.params", f"{n_unc} uncertain parameters have 2^{n_unc} "
                             f"corners; at most {LIMITS['uncertain']:g}")
         exprs = dict(self.expressions)
+        if info.order:
+            exprs = _level_expressions(exprs, info, n)
         for key in exprs:
-            if key not in info.expressions:
+            if key not in info.expressions and not (info.order and "." in str(key)):
                 raise SpecError(f"plant.{key}", f"is not an expression of a {self.kind!r} "
                                 f"plant (it has {', '.join(info.expressions)})")
         compiled: dict[str, Expression] = {}
-        for key in info.expressions:
+        for key in (exprs if info.order else info.expressions):
             if key not in exprs or exprs[key] is None:
                 raise SpecError(f"plant.{key}", "is required")
             text = exprs[key].text if isinstance(exprs[key], Expression) else exprs[key]
-            compiled[key] = compile_expression(text, info.names(key, n, params), f"plant.{key}")
+            names = info.names(key.split(".")[0], n, params)
+            compiled[key] = compile_expression(text, names, f"plant.{key}")
         initial = {}
         for s, v in dict(self.initial).items():
             if s not in states:
@@ -235,6 +246,19 @@ class PlantSpec:
         object.__setattr__(self, "b", b)
         object.__setattr__(self, "n", n)
         self._trial()
+
+    def levels(self, which: str) -> dict[int, Expression]:
+        """A chain's expressions of one table by level: ``levels("f")`` is {2: f_2, ...}.
+
+        Examples
+        --------
+        >>> p = PlantSpec("chain", {"f": {2: "0.01*sin(x1)"}}, n=3)
+        >>> p.levels("f"), p.levels("d")
+        ({2: Expression(text='0.01*sin(x1)', names=frozenset({'x1'}))}, {})
+        """
+        out = {int(k.split(".")[1]): e for k, e in self.expressions.items()
+               if k.split(".")[0] == which and "." in k}
+        return dict(sorted(out.items()))
 
     @property
     def states(self) -> tuple[str, ...]:
@@ -294,10 +318,12 @@ class PlantSpec:
         n = t.raw("n", None) if info.order else None
         if not info.order and t.has("n"):
             raise SpecError("plant.n", f"is only for chain plants, not {kind!r}")
-        if n is not None:
-            n = number("plant.n", n, integer=True, positive=True, limit=20)
+        if info.order:
+            n = chain_order(n)
         states = info.states(n)
-        exprs = {key: t.raw(key) for key in info.expressions}
+        exprs = {key: (t.raw(key, None) if info.order else t.raw(key))
+                 for key in info.expressions}
+        exprs = {k: v for k, v in exprs.items() if v is not None}
         initial = {s: t.raw(f"{s}0") for s in states if t.has(f"{s}0")}
         params = t.raw("params", {})
         if not isinstance(params, Mapping):
@@ -311,13 +337,104 @@ class PlantSpec:
         out: dict[str, Any] = {"kind": self.kind}
         if self.n is not None:
             out["n"] = self.n
-        out |= {k: e.text for k, e in self.expressions.items()}
+        if self.n is not None:  # the level tables, keyed "1".."n" as TOML keys are
+            for which in PLANT_KINDS[self.kind].expressions:
+                levels = self.levels(which)
+                if levels:
+                    out[which] = {str(i): e.text for i, e in levels.items()}
+        else:
+            out |= {k: e.text for k, e in self.expressions.items()}
         if self.b is not None:
             out["b"] = uncertain_to_dict(self.b)
         out |= {f"{s}0": v for s, v in self.initial.items()}
         if self.params:
             out["params"] = {k: uncertain_to_dict(v) for k, v in self.params.items()}
         return out
+
+
+def chain_order(n: Any) -> int:
+    """``plant.n`` of a chain spec: an integer from 2 to 20.
+
+    n = 1 is refused, not mapped: it is the ``first_order`` kind, plant (1),
+    with the robust PI (13) on e = y (no sliding surface, no lams), and its
+    spec has ``rho``, not level tables.
+
+    Raises
+    ------
+    SpecError
+        Naming ``plant.n``.
+
+    Examples
+    --------
+    >>> chain_order(6)
+    6
+    >>> chain_order(1)
+    Traceback (most recent call last):
+    ...
+    robustpi.design.errors.SpecError: key 'plant.n': n = 1 is the first-order plant (1): use plant.kind = "first_order" (with rho) instead of a chain
+    """  # noqa: E501
+    if n is None:
+        raise SpecError("plant.n", "is required (the order of the chain, 2..20)")
+    n = number("plant.n", n, integer=True)
+    if n == 1:
+        raise SpecError("plant.n", 'n = 1 is the first-order plant (1): use plant.kind = '
+                        '"first_order" (with rho) instead of a chain')
+    if not MIN_CHAIN_ORDER <= n <= MAX_CHAIN_ORDER:
+        raise SpecError("plant.n", f"must be an integer from {MIN_CHAIN_ORDER} to "
+                        f"{MAX_CHAIN_ORDER}, got {n}")
+    return n
+
+
+def level_of(key: str, level: Any, n: int) -> int:
+    """A level key of a chain table (``"2"`` in TOML, 2 in Python), checked to be in 1..n.
+
+    Raises
+    ------
+    SpecError
+        Naming ``key.level``.
+
+    Examples
+    --------
+    >>> level_of("plant.f", "2", 6)
+    2
+    >>> level_of("plant.d", 7, 6)
+    Traceback (most recent call last):
+    ...
+    robustpi.design.errors.SpecError: key 'plant.d.7': level 7 is outside 1..6 (the chain's levels)
+    """
+    if isinstance(level, (bool, np.bool_)):
+        raise SpecError(f"{key}.{level}", f"a level must be an integer in 1..{n}")
+    if isinstance(level, (int, np.integer)):
+        value = int(level)
+    elif isinstance(level, str) and level.strip().isdigit():
+        value = int(level.strip())
+    else:
+        raise SpecError(f"{key}.{str(level)[:20]}", f"a level must be an integer in 1..{n}")
+    if not 1 <= value <= n:
+        raise SpecError(f"{key}.{value}", f"level {value} is outside 1..{n} (the chain's levels)")
+    return value
+
+
+def _level_expressions(exprs: dict[str, Any], info: Any, n: int) -> dict[str, Any]:
+    """{"f": {level: text}, "d": {...}} (or already flat "f.2" keys) as flat "f.<level>"."""
+    flat: dict[str, Any] = {}
+    for key, value in exprs.items():
+        head = str(key).split(".")[0]
+        if head not in info.expressions:
+            raise SpecError(f"plant.{key}", f"is not an expression table of a {info.name!r} "
+                            f"plant (it has {', '.join(info.expressions)})")
+        if "." in str(key):
+            flat[f"{head}.{level_of(f'plant.{head}', str(key).split('.', 1)[1], n)}"] = value
+            continue
+        if value is None:
+            continue
+        if not isinstance(value, Mapping):
+            raise SpecError(f"plant.{key}", f"must be a table {{level: expression}} with "
+                            f"levels 1..{n}, got {value!r}"[:200])
+        for level, text in value.items():
+            flat[f"{key}.{level_of(f'plant.{key}', level, n)}"] = text
+    return dict(sorted(flat.items(), key=lambda kv: (kv[0].split(".")[0],
+                                                      int(kv[0].split(".")[1]))))
 
 
 def _trial(expr: Expression, values: dict[str, Any]) -> None:
@@ -431,38 +548,70 @@ class Requirements:
     rbar : float, optional
         Bound on the perturbation (|rho| of (1), |p| of (25) or (31)); the
         plant kind's default when left out (1/b_low of (26), 0.5 for the cascade).
-    kappa, d1_bar, d2_bar : float, optional
+    kappa : float or mapping {level: float}, optional
         The cascade's growth bound |f| <= kappa*||x|| of (30) (the kappa of
-        (35), not the exponent of (4)) and the bounds |d_i| <= d_i_bar.
+        (35), not the exponent of (4)); for the chain, the bounds
+        |f_i| <= kappa_i*||x|| by level (a table ``{level: kappa_i}`` or a
+        list of n numbers, stored as the table; missing levels are 0).
+    d1_bar, d2_bar : float, optional
+        The cascade's bounds |d_i| <= d_i_bar.
+    d_bar : mapping {level: float}, optional
+        The chain's bounds |d_i| <= d_bar_i by level (as ``kappa``).
 
     Raises
     ------
     SpecError
-        When ``ybar`` or ``rbar`` is not a positive finite number, or
-        ``kappa``, ``d1_bar``, ``d2_bar`` is negative or not a finite number.
+        When ``ybar`` or ``rbar`` is not a positive finite number, or a bound
+        is negative or not a finite number, or a level is not a positive integer
+        (the chain's range 1..n is checked by :class:`DesignSpec`).
 
     Examples
     --------
     >>> Requirements(ybar=0.01, rbar=1.5)
-    Requirements(ybar=0.01, rbar=1.5, kappa=None, d1_bar=None, d2_bar=None)
+    Requirements(ybar=0.01, rbar=1.5, kappa=None, d1_bar=None, d2_bar=None, d_bar=None)
+    >>> Requirements(ybar=0.002, kappa={"2": 1e-3}, d_bar=[0, 0, 0.3]).kappa
+    {2: 0.001}
     """
 
     ybar: float
     rbar: float | None = None
-    kappa: float | None = None
+    kappa: Any = None
     d1_bar: float | None = None
     d2_bar: float | None = None
+    d_bar: Any = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "ybar", number("requirements.ybar", self.ybar, positive=True))
         if self.rbar is not None:
             object.__setattr__(self, "rbar", number("requirements.rbar", self.rbar,
                                                     positive=True))
-        for name in ("kappa", "d1_bar", "d2_bar"):
+        for name in ("kappa", "d1_bar", "d2_bar", "d_bar"):
             value = getattr(self, name)
-            if value is not None:
-                object.__setattr__(self, name, number(f"requirements.{name}", value,
-                                                      nonnegative=True))
+            key = f"requirements.{name}"
+            if value is None:
+                continue
+            if name in ("kappa", "d_bar") and (isinstance(value, (Mapping, list, tuple))
+                                               or name == "d_bar"):
+                object.__setattr__(self, name, _level_bounds(key, value))
+            else:
+                object.__setattr__(self, name, number(key, value, nonnegative=True))
+
+    def levels(self, name: str, n: int) -> np.ndarray:
+        """The chain's per-level bounds ``kappa`` or ``d_bar`` as an (n,) array (0 if absent).
+
+        Examples
+        --------
+        >>> Requirements(ybar=0.01, kappa={2: 0.02}).levels("kappa", 3)
+        array([0.  , 0.02, 0.  ])
+        """
+        out = np.zeros(n)
+        value = getattr(self, name)
+        if isinstance(value, Mapping):
+            for level, bound in value.items():
+                out[level - 1] = bound
+        elif isinstance(value, tuple):
+            out[:] = value
+        return out
 
     @classmethod
     def from_dict(cls, data: Any) -> Requirements:
@@ -492,8 +641,27 @@ class Requirements:
         return _from_table(cls, data, "requirements")
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``[requirements]`` table."""
-        return _as_table(self)
+        """The ``[requirements]`` table (level tables keyed ``"1".."n"``, as in TOML)."""
+        return {k: ({str(i): b for i, b in v.items()} if isinstance(v, Mapping) else
+                    list(v) if isinstance(v, tuple) else v)
+                for k, v in _as_table(self).items()}
+
+
+def _level_bounds(key: str, value: Any) -> dict[int, float] | tuple[float, ...]:
+    """{level: bound} from a table, or a tuple from a list of one bound per level 1..n."""
+    if isinstance(value, (list, tuple)):
+        if len(value) > MAX_CHAIN_ORDER:
+            raise SpecError(key, f"gives {len(value)} levels; a chain has at most "
+                            f"{MAX_CHAIN_ORDER}")
+        return tuple(number(f"{key}[{i}]", v, nonnegative=True) for i, v in enumerate(value))
+    if not isinstance(value, Mapping):
+        raise SpecError(key, f"must be a table {{level: bound}} (or a list of one bound per "
+                        f"level), got {value!r}"[:200])
+    out = {}
+    for level, bound in value.items():
+        i = level_of(key, level, MAX_CHAIN_ORDER)
+        out[i] = number(f"{key}.{i}", bound, nonnegative=True)
+    return dict(sorted(out.items()))
 
 
 @dataclass(frozen=True)
@@ -660,6 +828,105 @@ class ControllerSpec:
         return _as_table(self)
 
 
+CHAIN_FORMS = ("cancel", "printed")
+"""The chain controller's forms (:func:`robustpi.controllers.chain_pi`)."""
+
+
+@dataclass(frozen=True)
+class ChainControllerSpec:
+    """The optional ``[controller]`` table of ``chain``: the sliding surface and rho_l.
+
+    Parameters
+    ----------
+    lams : list of float, optional
+        (lam_1, ..., lam_(n-1)) of sigma = x_n + lam.q; A_lam of (34) must be
+        Hurwitz. Left out, they are designed by
+        :func:`robustpi.tuning.design_lambdas` (largest (35') margin for the
+        mismatched kappa_i), inside :func:`robustpi.tuning.design_chain`.
+    form : {"cancel", "printed"}, default "cancel"
+        With the -K_lam x feedforward (NOTES.md item 6) or (32) as printed.
+    rho0_min : float, default 0
+        Lower limit on rho_l(0) (needed when every d_bar_i is 0).
+
+    Raises
+    ------
+    SpecError
+        For lams that are not finite numbers or not Hurwitz (the Routh-Hurwitz
+        condition that fails, by how much), an unknown form or a negative rho0_min.
+        Their number, n - 1, is checked by :class:`DesignSpec`.
+
+    Examples
+    --------
+    >>> ChainControllerSpec(lams=[1, 3, 3]).lams
+    (1.0, 3.0, 3.0)
+    >>> ChainControllerSpec(lams=[1, 3, 4])
+    Traceback (most recent call last):
+    ...
+    robustpi.design.errors.SpecError: key 'controller.lams': ...
+    """
+
+    lams: Any = None
+    form: str = "cancel"
+    rho0_min: float = 0.0
+
+    def __post_init__(self) -> None:
+        from ..tuning import hurwitz_check
+
+        if self.lams is not None:
+            if not isinstance(self.lams, (list, tuple, np.ndarray)) or not len(self.lams):
+                raise SpecError("controller.lams", f"must be a list of n - 1 numbers, got "
+                                f"{self.lams!r}"[:200])
+            if len(self.lams) > MAX_CHAIN_ORDER:
+                raise SpecError("controller.lams", f"{len(self.lams)} slopes; a chain has at "
+                                f"most {MAX_CHAIN_ORDER - 1}")
+            lams = tuple(number(f"controller.lams[{i}]", v) for i, v in enumerate(self.lams))
+            try:
+                hurwitz_check(lams)
+            except ValueError as err:
+                raise SpecError("controller.lams", f"A_lam of (34) is not Hurwitz: {err}"
+                                ) from None
+            object.__setattr__(self, "lams", lams)
+        if not isinstance(self.form, str) or self.form not in CHAIN_FORMS:
+            raise SpecError("controller.form", f"must be one of "
+                            f"{', '.join(map(repr, CHAIN_FORMS))}, got {self.form!r}"[:200])
+        object.__setattr__(self, "rho0_min", number("controller.rho0_min", self.rho0_min,
+                                                    nonnegative=True))
+
+    @classmethod
+    def from_dict(cls, data: Any) -> ChainControllerSpec:
+        """Build from the ``[controller]`` table of a chain spec.
+
+        Parameters
+        ----------
+        data : mapping
+            The table: ``lams``, ``form``, ``rho0_min`` (each optional).
+
+        Returns
+        -------
+        ChainControllerSpec
+            The validated table.
+
+        Raises
+        ------
+        SpecError
+            For a table that is not a mapping, an unknown key or a value the
+            constructor refuses.
+
+        Examples
+        --------
+        >>> ChainControllerSpec.from_dict({"form": "printed"}).to_dict()
+        {'form': 'printed', 'rho0_min': 0.0}
+        """
+        return _from_table(cls, data, "controller")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``[controller]`` table."""
+        out = _as_table(self)
+        if "lams" in out:
+            out["lams"] = list(out["lams"])
+        return out
+
+
 @dataclass(frozen=True)
 class VerifySpec:
     """The ``[verify]`` table: how the design is simulated (:data:`VERIFY_DEFAULTS`).
@@ -751,6 +1018,39 @@ class VerifySpec:
     def to_dict(self) -> dict[str, Any]:
         """The ``[verify]`` table."""
         return _as_table(self)
+
+
+def _check_chain(plant: PlantSpec, req: Requirements, ctrl: ChainControllerSpec | None,
+                 ) -> None:
+    """The chain's joint conditions: levels in 1..n, a bound for every term, n - 1 lams."""
+    n = plant.n
+    for name in ("d1_bar", "d2_bar"):
+        if getattr(req, name) is not None:
+            raise SpecError(f"requirements.{name}", "is only for the cascade; the chain's "
+                            "bounds are the level table requirements.d_bar")
+    for name, table in (("kappa", "f"), ("d_bar", "d")):
+        key = f"requirements.{name}"
+        value = getattr(req, name)
+        if isinstance(value, float):
+            raise SpecError(key, f"must be a table {{level: bound}} for the chain (levels "
+                            f"1..{n}), got {value:g}")
+        if isinstance(value, tuple) and len(value) != n:
+            raise SpecError(key, f"must give one bound per level 1..{n} (n = {n}), got "
+                            f"{len(value)}")
+        if isinstance(value, Mapping):
+            for level in value:
+                if level > n:
+                    raise SpecError(f"{key}.{level}", f"level {level} is outside 1..{n} "
+                                    "(the chain's levels)")
+        for level in plant.levels(table):
+            stated = isinstance(value, tuple) or (isinstance(value, Mapping) and level in value)
+            if not stated:
+                what = "|f_i| <= kappa_i*||x||" if table == "f" else "|d_i| <= d_bar_i"
+                raise SpecError(f"{key}.{level}", f"is required: plant.{table}.{level} is given "
+                                f"and its bound ({what}) enters rho_l of (31) and (35)")
+    if ctrl is not None and ctrl.lams is not None and len(ctrl.lams) != n - 1:
+        raise SpecError("controller.lams", f"must have n - 1 = {n - 1} entries (lam_1.."
+                        f"lam_{n - 1}), got {len(ctrl.lams)}")
 
 
 def _from_table(cls: Any, data: Any, path: str) -> Any:
@@ -847,10 +1147,13 @@ class DesignSpec:
         if ref is not None and not info.tracking:
             raise SpecError("reference", f"the {plant.kind} plant is designed for regulation "
                             "to 0; tracking is not supported (omit the table)")
-        if not info.controller and self.controller is not None:
+        chain = plant.kind == "chain"
+        if not (info.controller or chain) and self.controller is not None:
             raise SpecError("controller", "table is only for plant.kind = 'second_order' "
-                            f"(sigma = lam*e1 + e2, rho_l of (23)), not {plant.kind!r}")
-        ctrl = _sub(self.controller, ControllerSpec, "controller")
+                            f"(sigma = lam*e1 + e2, rho_l of (23)) or 'chain' (lams), not "
+                            f"{plant.kind!r}")
+        ctrl = _sub(self.controller, ChainControllerSpec if chain else ControllerSpec,
+                    "controller")
         if info.controller and ctrl is None:
             raise SpecError("controller.k_b", "is required")
         if req.rbar is None and info.rbar_default is None:
@@ -859,11 +1162,19 @@ class DesignSpec:
             for name in ("kappa", "d1_bar", "d2_bar"):
                 if getattr(req, name) is None:
                     raise SpecError(f"requirements.{name}", "is required")
+            if not isinstance(req.kappa, float):
+                raise SpecError("requirements.kappa", "the cascade's kappa is one number "
+                                "(|f| <= kappa*||x||), not a table of levels")
+            if req.d_bar is not None:
+                raise SpecError("requirements.d_bar", "is only for the chain; the cascade "
+                                "has d1_bar and d2_bar")
+        elif chain:
+            _check_chain(plant, req, ctrl)
         else:
-            for name in ("kappa", "d1_bar", "d2_bar"):
+            for name in ("kappa", "d1_bar", "d2_bar", "d_bar"):
                 if getattr(req, name) is not None:
-                    raise SpecError(f"requirements.{name}", f"is only for the cascade, "
-                                    f"not {plant.kind!r}")
+                    raise SpecError(f"requirements.{name}", f"is only for the cascade or the "
+                                    f"chain, not {plant.kind!r}")
         design = _sub(self.design, DesignOptions, "design") or DesignOptions()
         gains = self.gains
         if gains is not None:

@@ -3,12 +3,14 @@
 All plants run in one stacked integration (:func:`robustpi.ensemble.simulate`,
 BDF with the engine's block-diagonal Jacobian at rtol 1e-8, atol 1e-10 per
 sample). For each plant the controlled variable ``s`` (e = y - r, or
-sigma = lam*e1 + e2, or sigma = x4 + lam.(x1, x2, x3)) and the perturbation
-that the conditions bound (|rho| of (1), |p| of (25) or (31)) are evaluated
-along the trajectory, and the report checks: the bound (16) against the
-target, the worst |s| after ``verify.after`` against the target and against
+sigma = lam*e1 + e2, or sigma = x4 + lam.(x1, x2, x3), or sigma = x_n + lam.q
+for the chain) and the perturbation that the conditions bound (|rho| of (1),
+|p| of (25) or (31)) are evaluated along the trajectory, and the report
+checks: the bound (16) against the target, the worst |s| after
+``verify.after`` against the target and against
 :func:`robustpi.tuning.guaranteed_bound`, the perturbation against r_bar,
-and for the cascade the q bound of Note 1 and the growth bounds.
+and for the cascade and the chain the q bound of Note 1 and the growth and
+disturbance bounds of every level.
 """
 
 from __future__ import annotations
@@ -161,14 +163,73 @@ def _cascade_traces(spec: DesignSpec, surface: Surface | None, fns: dict[str, Ca
     return x[3] + lams @ x[:3], lumped, extra
 
 
+def _chain_traces(spec: DesignSpec, surface: Surface | None, fns: dict[str, Callable],
+                  sig: Callable[[str], np.ndarray], t: np.ndarray, p: dict[str, Any],
+                  ) -> tuple[Any, Any, dict[str, Any]]:
+    """sigma = x_n + lam.q, p of (31), ||q||, the growth |f_i|/||x|| and max |d_i| per level.
+
+    p = (c K_lam x + sum_(i<n) lam_i (f_i + d_i) + f_n + d_n)/(b rho_l) with
+    c = 1 - b (``form="cancel"``) or 1 (``"printed"``), as in
+    :mod:`robustpi.tuning.chain`, for this run's b.
+    """
+    lams, rho_l = surface.lams, surface.rho_l
+    n = spec.plant.n
+    x = np.stack([sig(name) for name in spec.plant.states])
+    b = float(p.get("b", 1.0))
+    weights = np.append(lams, 1.0)  # level i < n enters sigma' with lam_i, level n with 1
+    total = np.zeros(t.shape)
+    norm_x = np.linalg.norm(x, axis=0)
+    extra: dict[str, Any] = {"q": np.linalg.norm(x[: n - 1], axis=0), "f_growth": {},
+                             "d_max": {}}
+    for key, fn in fns.items():
+        level = int(key[2:])
+        term = np.broadcast_to(fn(x, p) if key[0] == "f" else fn(t, p), t.shape)
+        total = total + weights[level - 1] * term
+        if key[0] == "f":
+            with np.errstate(divide="ignore", invalid="ignore"):
+                growth = np.where(norm_x > 0, np.abs(term) / norm_x, 0.0)
+            extra["f_growth"][level] = float(np.max(growth))
+        else:
+            extra["d_max"][level] = float(np.max(np.abs(term)))
+    k_lam = lams @ x[1:]
+    c = (1.0 - b) if rho_l.form == "cancel" else 1.0
+    lumped = (c * k_lam + total) / (b * rho_l(x))
+    return x[n - 1] + lams @ x[: n - 1], lumped, extra
+
+
 TRACES: dict[str, Any] = {
     "first_order": _first_order_traces,
     "second_order": _second_order_traces,
     "cascade": _cascade_traces,
+    "chain": _chain_traces,
 }
 """Per plant kind: ``traces(spec, surface, fns, sig, t, p) -> (s, lumped, extra)``, the
 controlled variable, the perturbation the conditions bound (evaluated along the run) and
 extra per-run data, from one run's signals ``sig(name)``. A new kind registers here."""
+
+
+def _chain_checks(spec: DesignSpec, surface: Surface, runs: list[dict[str, Any]],
+                  after: float, guaranteed: float) -> tuple[list[Check], float]:
+    """The chain's q bound (Note 1 for order n) and its growth and disturbance bounds.
+
+    The q bound is :func:`robustpi.tuning.reduced_ultimate_bound` with the
+    mismatched kappa_i, d_bar_i (levels 1..n-1) and the guaranteed sigma
+    bound, as :func:`robustpi.tuning.design_chain` computes it.
+    """
+    n = spec.plant.n
+    req = spec.requirements
+    kap, dis = req.levels("kappa", n), req.levels("d_bar", n)
+    q_bar = tuning.reduced_ultimate_bound(surface.lams, kap[: n - 1], dis[: n - 1], guaranteed)
+    q_peak = max(float(np.max(r["q"][r["t"] >= after])) for r in runs)
+    checks = [Check(f"max ||q|| for t >= {after:g} s <= q bound (Note 1, order {n})", q_peak,
+                    q_bar, "<=")]
+    for level in sorted(runs[0]["f_growth"]):
+        checks.append(Check(f"max |f_{level}|/||x|| along the trajectories <= kappa_{level}",
+                            max(r["f_growth"][level] for r in runs), kap[level - 1], "<="))
+    for level in sorted(runs[0]["d_max"]):
+        checks.append(Check(f"max |d_{level}| <= d_bar_{level}",
+                            max(r["d_max"][level] for r in runs), dis[level - 1], "<="))
+    return checks, q_bar
 
 
 def _short(text: str, n: int = 400) -> str:
@@ -243,6 +304,9 @@ def _report(spec: DesignSpec, gains: RobustPIGains, runs: list[dict[str, Any]],
             Check("max |d1| <= d1_bar", max(r["d1_max"] for r in runs), req.d1_bar, "<="),
             Check("max |d2| <= d2_bar", max(r["d2_max"] for r in runs), req.d2_bar, "<="),
         ]
+    if spec.kind == "chain" and np.isfinite(guaranteed):
+        chain_checks, q_bar = _chain_checks(spec, surface, runs, after, guaranteed)
+        checks += chain_checks
     counts = {lab: labels.count(lab) for lab in ("nominal", "corner", "sample")}
     values: dict[str, Any] = {
         "plants simulated": ", ".join(f"{v} {k}" for k, v in counts.items() if v),
