@@ -258,10 +258,12 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     from ..design import DesignSpec, design
 
     spec = DesignSpec.from_toml(args.spec)
+    if spec.kind == "chain":
+        raise UsageError("export-c supports plant.kind = 'first_order', 'second_order' and "
+                         "'cascade'; robustpi.codegen has no C form of the chain controller "
+                         "of order n (use robustpi design for the chain)")
     _check_out(args.out)
     d = design(spec)
-    if spec.kind == "chain":  # pragma: no cover - the spec layer has no chain kind yet
-        raise UsageError("export-c supports the spec kinds of robustpi design")
     b = spec.plant.b
     b_low = spec.plant.b_low
     b_high = float(b.high) if hasattr(b, "high") else (float(b) if b is not None else 1.0)
@@ -372,8 +374,9 @@ def build_parser() -> argparse.ArgumentParser:
         "(14), simulate the nominal plant, every corner of the uncertainty box and random "
         "plants, and write SPEC.md / SPEC.html / SPEC.png. Plant kinds: first_order (1); "
         "second_order (21) with controller (23) on sigma; cascade (30) with controller (32) "
-        "and the Lyapunov tuning (35). Also writes DIR/design.toml, the saved design "
-        "(robustpi.design.load reads it). See examples/specs/ and robustpi.design.spec for "
+        "and the Lyapunov tuning (35); chain, the chain of integrators of order n = 2..20 "
+        "with the controller chain_pi, designed by robustpi.tuning.design_chain. Also "
+        "writes DIR/design.toml, the saved design (robustpi.design.load reads it). See examples/specs/ and robustpi.design.spec for "
         "the format.",
     )
     des.add_argument("spec", type=Path, metavar="SPEC.toml", help="the design spec")

@@ -433,7 +433,8 @@ def _level_expressions(exprs: dict[str, Any], info: Any, n: int) -> dict[str, An
                             f"levels 1..{n}, got {value!r}"[:200])
         for level, text in value.items():
             flat[f"{key}.{level_of(f'plant.{key}', level, n)}"] = text
-    return dict(sorted(flat.items(), key=lambda kv: (kv[0].split(".")[0],
+    order = list(info.expressions)  # f before d, then by level
+    return dict(sorted(flat.items(), key=lambda kv: (order.index(kv[0].split(".")[0]),
                                                       int(kv[0].split(".")[1]))))
 
 
@@ -1024,6 +1025,10 @@ def _check_chain(plant: PlantSpec, req: Requirements, ctrl: ChainControllerSpec 
                  ) -> None:
     """The chain's joint conditions: levels in 1..n, a bound for every term, n - 1 lams."""
     n = plant.n
+    if n == 2 and (ctrl is None or ctrl.lams is None):
+        raise SpecError("controller.lams", "is required for n = 2: the certified kappa "
+                        "lam/(1 + lam) of (35') grows without bound in lam, so "
+                        "design_lambdas has no optimum to choose; give lams = [lam_1] > 0")
     for name in ("d1_bar", "d2_bar"):
         if getattr(req, name) is not None:
             raise SpecError(f"requirements.{name}", "is only for the cascade; the chain's "
