@@ -376,8 +376,8 @@ def build_parser() -> argparse.ArgumentParser:
         "second_order (21) with controller (23) on sigma; cascade (30) with controller (32) "
         "and the Lyapunov tuning (35); chain, the chain of integrators of order n = 2..20 "
         "with the controller chain_pi, designed by robustpi.tuning.design_chain. Also "
-        "writes DIR/design.toml, the saved design (robustpi.design.load reads it). See examples/specs/ and robustpi.design.spec for "
-        "the format.",
+        "writes DIR/design.toml, the saved design (robustpi.design.load reads it). See "
+        "examples/specs/ and robustpi.design.spec for the format.",
     )
     des.add_argument("spec", type=Path, metavar="SPEC.toml", help="the design spec")
     des.add_argument("--out", default="out", type=Path, metavar="DIR",
