@@ -32,6 +32,14 @@ __all__ = [
     "linear_rates",
     "rho_first_order",
     "PERTURBATION_KEYS",
+    "CHAIN_ORDERS",
+    "CHAIN_UNITS",
+    "chain_design",
+    "chain_design_of",
+    "chain_keys",
+    "chain_loop",
+    "chain_terms",
+    "draw_chain",
 ]
 
 class ClaimsChecked(UserWarning):
@@ -416,4 +424,151 @@ def _designs(alpha, rows, tried) -> Designs:
     out.values["units"] = np.array([u for u, _ in rows])
     for key in rows[0][1][2]:
         out.values[key] = np.array([d[2][key] for _, d in rows])
+    return out
+
+
+# -- the chain of any order (robustpi.plants.chain), controller chain_pi, design_chain ----------
+CHAIN_ORDERS = tuple(range(2, 9))
+"""Orders of the chain checked at scale: n = 2..8 (n - 1 = 1..7 slopes)."""
+
+CHAIN_UNITS = DESIGN_UNITS + 17
+"""Unit vector of a chain design: 10 gain units, 7 pole units (the first n - 1 used), b_low,
+b_high, the kappa fraction, two mismatched f levels, two mismatched d levels, the mismatched
+d scale, kappa_n, d_bar_n and the order (for the hypothesis layer)."""
+
+
+def chain_keys(n: int) -> tuple[str, ...]:
+    """The plant params of :func:`chain_loop`: per level i, kf, ca, cb (f_i) and dc, da, wd,
+    ph (d_i)."""
+    return tuple(f"{k}{i}" for i in range(1, n + 1)
+                 for k in ("kf", "ca", "cb", "dc", "da", "wd", "ph"))
+
+
+def chain_terms(n: int):
+    """f_i(x, p) = kf_i*(ca_i sin x_i + cb_i sin x_(i+1 mod n)) and d_i(t, p) = dc_i +
+    da_i sin(wd_i t + ph_i) at every level i = 1..n.
+
+    With ca_i^2 + cb_i^2 <= 1 (and two different states, n >= 2), |f_i| <= |kf_i|*||x|| by
+    Cauchy-Schwarz and |sin s| <= |s|; |d_i| <= |dc_i| + |da_i|. A level is absent when its
+    amplitudes are 0, so one loop serves every subset of nonzero levels."""
+
+    def f_at(i):
+        a, b = i - 1, i % n
+
+        def f(x, p):
+            return p[f"kf{i}"] * (p[f"ca{i}"] * np.sin(x[a]) + p[f"cb{i}"] * np.sin(x[b]))
+
+        return f
+
+    def d_at(i):
+        def d(t, p):
+            return p[f"dc{i}"] + p[f"da{i}"] * np.sin(p[f"wd{i}"] * t + p[f"ph{i}"])
+
+        return d
+
+    return ({i: f_at(i) for i in range(1, n + 1)}, {i: d_at(i) for i in range(1, n + 1)})
+
+
+def chain_loop(n: int, alpha):
+    """The chain of order n (:func:`chain_terms` at every level, b a param) and chain_pi
+    with K_lam x cancelled; every gain, lam, rho_l and perturbation param is overridden per
+    sample."""
+    gains = rp.RobustPIGains(kp=2, kd=4, L=50, M1=2, M2=1.2, gamma=rp.Gamma(alpha, 1, 1, 0.5))
+    lams = tuning.lams_from_poles(np.zeros(n - 1), n - 1)  # (s + 1)^(n-1)
+    f, d = chain_terms(n)
+    plant = rp.plants.chain(n, f=f, d=d, b=1.0, params=dict.fromkeys(chain_keys(n), 0.0))
+    ctrl = rp.controllers.chain_pi(gains, lams, (1.0, 0.1))
+    names = [f"x{i}" for i in range(1, n + 1)]
+    return ct.interconnect([plant, ctrl], inplist=[],
+                           outlist=[f"plant.{s}" for s in names] + ["ctrl.u"],
+                           outputs=names + ["u"], name=f"chain{n}_{alpha.name}")
+
+
+def _levels(u_pair, m):
+    """Up to two distinct levels in 1..m from two units (a unit below 0.25 picks none)."""
+    return sorted({1 + min(int(v * m), m - 1) for v in u_pair if v >= 0.25}) if m else []
+
+
+def chain_design(u, n=None):
+    """Map 27 numbers in [0, 1] to a chain design of order ``n`` (from u[26] if None), or
+    None if inadmissible.
+
+    * lams: ``tuning.lams_from_poles`` of n - 1 log-parameters (quadratic factors with
+      zeta in [0.6, 1.6] and w in [0.5, 1.5], a real pole in [0.5, 1.5] for odd n - 1):
+      Hurwitz by construction, every pole pattern of that range;
+    * b in [b_low, b_high], b_low in [0.7, 1], b_high = b_low*(1 + 0.6 u);
+    * mismatched f at up to two levels of 1..n-1, ||kappa_mis|| a fraction (0.1 + 0.8 u) of
+      the largest that (35) and (35') certify for the lams (``lyapunov_check``'s kappa_max),
+      so that they hold; the test confirms it per design with ``lyapunov_check``);
+      matched kappa_n in [0, 0.5];
+    * mismatched d at up to two levels, d_bar_i in [0, 0.05]; matched d_bar_n in [1, 2], so
+      that b*rho_l >= b_low*rho0 >= D/r_bar >= 1 (the time scale of (31) is never slower
+      than t);
+    * rho_l and r_bar = 0.3 + 0.7 u of ``tuning.chain_rho`` for the uncertain b, gains that
+      satisfy (14) for r_bar with k = kd/(b_low kp) (:func:`first_order_design`, confirmed
+      by ``check_conditions(g, r_bar, b_low=b_low)``; chain_rho's r_bar and b_low are those).
+    """
+    u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+    n = int(CHAIN_ORDERS[min(int(u[26] * len(CHAIN_ORDERS)), len(CHAIN_ORDERS) - 1)]) \
+        if n is None else int(n)
+    m = n - 1
+    b_low = 0.7 + 0.3 * u[17]
+    b_high = b_low * (1.0 + 0.6 * u[18])
+    d = first_order_design(u[:DESIGN_UNITS], rbar=0.3 + 0.7 * u[0], b_low=b_low)
+    if d is None:
+        return None
+    g, rbar = d
+    pu = u[10:10 + m]
+    v = np.empty(m)
+    for j in range(m // 2):
+        v[2 * j] = np.log(0.6 + 1.0 * pu[2 * j])
+        v[2 * j + 1] = np.log(0.5 + 1.0 * pu[2 * j + 1])
+    if m % 2:
+        v[-1] = np.log(0.5 + 1.0 * pu[-1])
+    lams = tuning.lams_from_poles(v, m)
+    kappa = np.zeros(n)
+    f_levels = _levels(u[20:22], m)
+    if f_levels:
+        rep = tuning.lyapunov_check(lams, np.full(m, 1e-9))
+        # one level (n = 2, or a single vector entry): lyapunov_check also asks (35) as printed
+        kmax = min(float(rep.values["kappa_max"]), float(rep.values["kappa_max (35')"]))
+        if not kmax > 0:
+            return None
+        share = (0.1 + 0.8 * u[19]) * kmax / np.sqrt(len(f_levels))
+        kappa[[i - 1 for i in f_levels]] = share  # ||kappa_mis|| < kmax: (35') holds
+    kappa[n - 1] = 0.5 * u[24]
+    d_bar = np.zeros(n)
+    for i in _levels(u[22:24], m):
+        d_bar[i - 1] = 0.05 * u[25]
+    d_bar[n - 1] = 1.0 + u[25]
+    b = rp.UncertainReal((b_low + b_high) / 2, range=(b_low, b_high))
+    rho = tuning.chain_rho(lams, kappa, d_bar, b=b, rbar=rbar)  # its r_bar, b_low: (14) holds
+    return g, rbar, {"n": n, "lams": lams, "kappa": kappa, "d_bar": d_bar, "b_low": b_low,
+                     "b_high": b_high, "rho0": rho.rho0, "rho1": rho.rho1}
+
+
+def draw_chain(n_designs: int, seed: int, order: int, alpha) -> Designs:
+    """``n_designs`` admissible chain designs of one order (the (N,) samples of one run)."""
+    rng = np.random.default_rng(seed)
+    _CURRENT_ALPHA["alpha"] = alpha
+    rows, tried = [], 0
+    while len(rows) < n_designs:
+        tried += 1
+        u = rng.uniform(size=CHAIN_UNITS)
+        d = chain_design(u, order)
+        if d is not None:
+            rows.append((u, d))
+    out = _designs(alpha, rows, tried)
+    out.values["order"] = order
+    return out
+
+
+def chain_design_of(units, alpha) -> Designs | None:
+    """One chain design (order from the unit vector) for the hypothesis layer."""
+    _CURRENT_ALPHA["alpha"] = alpha
+    d = chain_design(units)
+    if d is None:
+        return None
+    out = _designs(alpha, [(np.asarray(units, float), d)], 1)
+    out.values["order"] = d[2]["n"]
     return out

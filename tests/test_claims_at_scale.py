@@ -3,7 +3,8 @@
 Each test draws seeded random designs (gains that satisfy (14) for their own r_bar, as
 confirmed by ``rp.tuning.check_conditions``; :mod:`claims_designs`) with random admissible
 perturbations and initial states, stacks them as the (N,) samples of ONE ensemble run per
-sigmoid (arctan, tanh, algebraic), and checks the precise statement the toolbox makes for
+sigmoid (arctan, tanh, algebraic; for the chain of any order, one run per order n = 2..8),
+and checks the precise statement the toolbox makes for
 that class, per design, with 0 violations allowed. The number of designs checked per
 proposition is printed at the end of the session (tests/conftest_claims.py) and issued as
 a ``ClaimsChecked`` warning, so that it shows in CI's output.
@@ -470,4 +471,146 @@ def test_prop4_shrink(u, alpha, seed):
     designs = cd.cascade_design_of(u, alpha)
     assume(designs is not None)
     n, bad = prop4_cascade(designs, np.random.default_rng(seed))
+    assert n == 1 and not bad, "\n".join(bad)
+
+
+# -- the chain of any order (issue 13): plants.chain, chain_pi, tuning.design_chain ---------
+PER_ORDER = 143
+"""Chain designs per order: 7 orders (n = 2..8) x 143 = 1,001."""
+
+THETA = 0.5
+"""The theta of Note 1's bound (robustpi.tuning.reduced_ultimate_bound) used for the
+finite-time envelope of ||q||."""
+
+
+def q_envelope(lams, kappa, d_bar, sigma_band, q_start, dt):
+    """The Lyapunov envelope of ||q(t)||, t = t0 + dt, once |sigma| <= sigma_band from t0 on.
+
+    With V = q^T P q, P of (36) for Q = I, and ||B|| <= c0 + c1 ||q||
+    (``tuning.perturbation_bounds``), a = 1 - 2 lambda_max(P) c1 > 0 ((35')): for
+    ||q|| >= mu = 2 lambda_max(P) c0/(theta a), dV/dt <= -(1 - theta) a ||q||^2 <=
+    -(1 - theta) a V/lambda_max(P). So V(t) <= max(V(t0) e^{-r dt}, lambda_max(P) mu^2) with
+    r = (1 - theta) a/lambda_max(P), and, from lambda_min(P) ||q||^2 <= V <= lambda_max(P)
+    ||q||^2::
+
+        ||q(t)|| <= sqrt(lambda_max/lambda_min) * max(||q(t0)|| e^{-r dt/2}, mu),
+
+    whose limit is ``tuning.reduced_ultimate_bound(..., theta=THETA)`` (checked)."""
+    P = tuning.solve_lyapunov(lams)
+    ev = np.linalg.eigvalsh(P)
+    c0, c1 = tuning.perturbation_bounds(lams, kappa, d_bar, sigma_band)
+    a = 1.0 - 2.0 * ev[-1] * c1
+    assert a > 0, "(35') fails: the design is not admissible"
+    mu = 2.0 * ev[-1] * c0 / (THETA * a)
+    rate = (1.0 - THETA) * a / ev[-1]
+    cond = np.sqrt(ev[-1] / ev[0])
+    limit = cond * mu
+    assert limit == pytest.approx(tuning.reduced_ultimate_bound(lams, kappa, d_bar, sigma_band,
+                                                                theta=THETA), rel=1e-9)
+    return cond * np.maximum(q_start * np.exp(-0.5 * rate * dt), mu), limit
+
+
+def prop_chain(designs, rng):
+    """The chain of order n: |sigma| <= guaranteed bound and ||q|| within its Lyapunov
+    envelope (Note 1 for order n), after the reaching time.
+
+    Random admissible perturbations at every level: f_i = kf_i (ca_i sin x_i + cb_i sin
+    x_(i+1)), |kf_i| <= kappa_i, ca_i^2 + cb_i^2 <= 1, so |f_i| <= kappa_i ||x||; d_i = dc_i
+    + da_i sin(wd_i t + ph_i), |dc_i| + |da_i| = d_bar_i, wd_i in [0.1, 2] (not slow: only
+    the guaranteed sigma bound is claimed); b uniform in [b_low, b_high]. The gain rho_l of
+    ``chain_rho`` makes |p| <= r_bar for all of them, so in the time scale b*rho_l dt (>= dt)
+    the loop is Prop. 1's with any bounded perturbation: |sigma| <= ``guaranteed_bound`` at
+    r_bar + the transient slack at rate k from t = 8 s. From there, ||q|| stays within
+    :func:`q_envelope` (started at ||q(8)||) and within the q bound that design_chain
+    reports, ``reduced_ultimate_bound`` with theta = 1 (both checked on a 0.1 s grid to
+    t = 16 s)."""
+    n, N, v = designs.values["order"], len(designs), designs.values
+    m = n - 1
+    lams, kappa, d_bar = v["lams"], v["kappa"], v["d_bar"]
+    b = v["b_low"] + (v["b_high"] - v["b_low"]) * rng.uniform(size=N)
+    samples = designs.samples() | {f"ctrl.lam{i + 1}": lams[:, i] for i in range(m)} | {
+        "ctrl.rho0": v["rho0"], "ctrl.rho1": v["rho1"], "plant.b": b}
+    for i in range(1, n + 1):
+        r, th = rng.uniform(0.5, 1.0, N), rng.uniform(0, 2 * np.pi, N)
+        w = rng.uniform(size=N)
+        sign = rng.choice([-1.0, 1.0], size=(N, 3))
+        samples |= {
+            f"plant.kf{i}": sign[:, 0] * kappa[:, i - 1] * rng.uniform(0.5, 1.0, N),
+            f"plant.ca{i}": r * np.cos(th), f"plant.cb{i}": r * np.sin(th),
+            f"plant.dc{i}": sign[:, 1] * w * d_bar[:, i - 1],
+            f"plant.da{i}": sign[:, 2] * (1 - w) * d_bar[:, i - 1],
+            f"plant.wd{i}": rng.uniform(0.1, 2.0, N), f"plant.ph{i}": rng.uniform(0, 2 * np.pi, N),
+        }
+    q0 = rng.uniform(-0.3, 0.3, size=(m, N))
+    lim = np.array([cd.initial_state_bound(g, r, 0.5)
+                    for g, r in zip(designs.gains, designs.rbar, strict=True)])
+    sigma0 = lim * rng.uniform(-1, 1, N)
+    x0 = np.vstack([q0, sigma0 - np.sum(lams.T * q0, axis=0), np.zeros(N)])
+    t_end, after = 16.0, 8.0
+    t = np.linspace(0.0, t_end, int(round(t_end / GRID)) + 1)
+    coarse = np.flatnonzero((t >= after) & (np.arange(t.size) % 10 == 0))
+
+    def metrics(resp):
+        x = np.stack([resp.signal(f"x{i}") for i in range(1, n + 1)])
+        lam = np.stack([resp.samples[f"ctrl.lam{i + 1}"] for i in range(m)])
+        sig = x[n - 1] + np.einsum("ik,ikt->kt", lam, x[:m])
+        q = np.sqrt(np.sum(x[:m] ** 2, axis=0))
+        out = {"s_late": np.abs(sig[:, resp.time >= after]).max(axis=1)}
+        return out | {f"q{c}": q[:, k] for c, k in enumerate(coarse)}  # metrics are (N,)
+
+    resp = rp.ensemble.simulate(cd.chain_loop(n, designs.alpha), t, samples, initial_state=x0,
+                                keep="metrics", metrics=metrics, progress=False, **SOLVER)
+    slack = designs.slack(after)
+    rows = zip(designs.gains, designs.rbar, slack, v["b_low"], strict=True)
+    sg = np.array([tuning.guaranteed_bound(g, r + s, b_low=bl) for g, r, s, bl in rows])
+    ok_s = resp.metrics["s_late"] <= sg * (1 + REL)
+    ok_q = np.empty(N, dtype=bool)
+    ratio = np.empty(N)
+    for j in range(N):
+        assert tuning.lyapunov_check(lams[j], kappa[j, :m]).ok
+        q = np.array([resp.metrics[f"q{c}"][j] for c in range(coarse.size)])
+        env, _ = q_envelope(lams[j], kappa[j, :m], d_bar[j, :m], sg[j], q[0], t[coarse] - after)
+        q_bar = tuning.reduced_ultimate_bound(lams[j], kappa[j, :m], d_bar[j, :m], sg[j])
+        ok_q[j] = bool(np.all(q <= env * (1 + REL)) and q.max() <= q_bar * (1 + REL))
+        ratio[j] = q.max() / q_bar
+    designs.values["q_ratio"] = ratio
+    designs.values["s_ratio"] = resp.metrics["s_late"] / sg
+    return N, (_violations(ok_s, designs, f"chain n = {n}: |sigma| <= guaranteed bound")
+               + _violations(ok_q, designs, f"chain n = {n}: ||q|| <= Lyapunov envelope and "
+                             "q bound"))
+
+
+def test_chain_at_scale(request):
+    """The chain of any order on 1,001 random admissible designs (n = 2..8, 143 each: random
+    Hurwitz lams from random poles, (35') certified kappa at up to two mismatched levels,
+    mismatched and matched d, uncertain b, gains satisfying (14)), 0 violations."""
+    checked, bad, s_worst, q_worst = 0, [], 0.0, 0.0
+    for n in cd.CHAIN_ORDERS:
+        alpha = ALPHAS[n % 3]
+        designs = cd.draw_chain(PER_ORDER, 500 + n, n, alpha)
+        k, viol = prop_chain(designs, np.random.default_rng(5100 + n))
+        checked += k
+        bad += viol
+        s_worst = max(s_worst, float(designs.values["s_ratio"].max()))
+        q_worst = max(q_worst, float(designs.values["q_ratio"].max()))
+    name = "Chain of any order (n = 2..8): guaranteed sigma bound and the q bound of Note 1"
+    record(request, name, checked, len(bad))
+    assert checked >= 1000
+    assert not bad, "\n".join(bad)
+    # not vacuous: sigma and q use a good part of their bounds on some designs (measured:
+    # 0.20 of the guaranteed sigma bound, 0.83 of the q bound, both at n = 2..8)
+    assert s_worst > 0.1, f"max |sigma|/bound = {s_worst:.3g}: the class is too gentle"
+    assert q_worst > 0.1, f"max ||q||/q bound = {q_worst:.3g}: the class is too gentle"
+    request.node.user_properties.append(("chain_worst_ratios", (s_worst, q_worst)))
+
+
+@HYPO
+@given(u=st.lists(st.floats(0.0, 1.0), min_size=cd.CHAIN_UNITS, max_size=cd.CHAIN_UNITS),
+       alpha=st.sampled_from(ALPHAS), seed=st.integers(0, 2**16))
+def test_chain_shrink(u, alpha, seed):
+    """Hypothesis layer of the chain: one design of any order 2..8 (from the unit vector),
+    shrunk to a minimal one on failure."""
+    designs = cd.chain_design_of(u, alpha)
+    assume(designs is not None)
+    n, bad = prop_chain(designs, np.random.default_rng(seed))
     assert n == 1 and not bad, "\n".join(bad)

@@ -75,7 +75,6 @@ __all__ = [
     "REFERENCE_KINDS",
     "VERIFY_DEFAULTS",
     "CHAIN_FORMS",
-    "ChainControllerSpec",
     "ControllerSpec",
     "DesignOptions",
     "DesignSpec",
@@ -249,6 +248,16 @@ class PlantSpec:
 
     def levels(self, which: str) -> dict[int, Expression]:
         """A chain's expressions of one table by level: ``levels("f")`` is {2: f_2, ...}.
+
+        Parameters
+        ----------
+        which : {"f", "d"}
+            The table.
+
+        Returns
+        -------
+        dict of int to Expression
+            The expressions by level, in level order (empty for other kinds).
 
         Examples
         --------
@@ -599,6 +608,18 @@ class Requirements:
 
     def levels(self, name: str, n: int) -> np.ndarray:
         """The chain's per-level bounds ``kappa`` or ``d_bar`` as an (n,) array (0 if absent).
+
+        Parameters
+        ----------
+        name : {"kappa", "d_bar"}
+            The requirement.
+        n : int
+            The chain's order.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            The bound of level i at index i - 1.
 
         Examples
         --------
