@@ -63,9 +63,10 @@ import numpy as np
 from ..nonlinearities import SIGMOIDS, Gamma, sigmoid
 from ..tuning import design_first_order
 from ..uncertainty import UncertainReal
+from ._levels import chain_order, level_bounds, level_expressions
 from .errors import SpecError
 from .expressions import CONSTANTS, FUNCTIONS, Expression, compile_expression
-from .kinds import MAX_CHAIN_ORDER, MIN_CHAIN_ORDER, PLANT_KINDS
+from .kinds import MAX_CHAIN_ORDER, PLANT_KINDS
 from .numbers import Table, number, uncertain, uncertain_to_dict
 from .tomlio import dumps, read_toml
 
@@ -209,7 +210,7 @@ class PlantSpec:
                             f"corners; at most {LIMITS['uncertain']:g}")
         exprs = dict(self.expressions)
         if info.order:
-            exprs = _level_expressions(exprs, info, n)
+            exprs = level_expressions(exprs, info, n)
         for key in exprs:
             if key not in info.expressions and not (info.order and "." in str(key)):
                 raise SpecError(f"plant.{key}", f"is not an expression of a {self.kind!r} "
@@ -359,92 +360,6 @@ class PlantSpec:
         if self.params:
             out["params"] = {k: uncertain_to_dict(v) for k, v in self.params.items()}
         return out
-
-
-def chain_order(n: Any) -> int:
-    """``plant.n`` of a chain spec: an integer from 2 to 20.
-
-    n = 1 is refused, not mapped: it is the ``first_order`` kind, plant (1),
-    with the robust PI (13) on e = y (no sliding surface, no lams), and its
-    spec has ``rho``, not level tables.
-
-    Raises
-    ------
-    SpecError
-        Naming ``plant.n``.
-
-    Examples
-    --------
-    >>> chain_order(6)
-    6
-    >>> chain_order(1)
-    Traceback (most recent call last):
-    ...
-    robustpi.design.errors.SpecError: key 'plant.n': n = 1 is the first-order plant (1): use plant.kind = "first_order" (with rho) instead of a chain
-    """  # noqa: E501
-    if n is None:
-        raise SpecError("plant.n", "is required (the order of the chain, 2..20)")
-    n = number("plant.n", n, integer=True)
-    if n == 1:
-        raise SpecError("plant.n", 'n = 1 is the first-order plant (1): use plant.kind = '
-                        '"first_order" (with rho) instead of a chain')
-    if not MIN_CHAIN_ORDER <= n <= MAX_CHAIN_ORDER:
-        raise SpecError("plant.n", f"must be an integer from {MIN_CHAIN_ORDER} to "
-                        f"{MAX_CHAIN_ORDER}, got {n}")
-    return n
-
-
-def level_of(key: str, level: Any, n: int) -> int:
-    """A level key of a chain table (``"2"`` in TOML, 2 in Python), checked to be in 1..n.
-
-    Raises
-    ------
-    SpecError
-        Naming ``key.level``.
-
-    Examples
-    --------
-    >>> level_of("plant.f", "2", 6)
-    2
-    >>> level_of("plant.d", 7, 6)
-    Traceback (most recent call last):
-    ...
-    robustpi.design.errors.SpecError: key 'plant.d.7': level 7 is outside 1..6 (the chain's levels)
-    """
-    if isinstance(level, (bool, np.bool_)):
-        raise SpecError(f"{key}.{level}", f"a level must be an integer in 1..{n}")
-    if isinstance(level, (int, np.integer)):
-        value = int(level)
-    elif isinstance(level, str) and level.strip().isdigit():
-        value = int(level.strip())
-    else:
-        raise SpecError(f"{key}.{str(level)[:20]}", f"a level must be an integer in 1..{n}")
-    if not 1 <= value <= n:
-        raise SpecError(f"{key}.{value}", f"level {value} is outside 1..{n} (the chain's levels)")
-    return value
-
-
-def _level_expressions(exprs: dict[str, Any], info: Any, n: int) -> dict[str, Any]:
-    """{"f": {level: text}, "d": {...}} (or already flat "f.2" keys) as flat "f.<level>"."""
-    flat: dict[str, Any] = {}
-    for key, value in exprs.items():
-        head = str(key).split(".")[0]
-        if head not in info.expressions:
-            raise SpecError(f"plant.{key}", f"is not an expression table of a {info.name!r} "
-                            f"plant (it has {', '.join(info.expressions)})")
-        if "." in str(key):
-            flat[f"{head}.{level_of(f'plant.{head}', str(key).split('.', 1)[1], n)}"] = value
-            continue
-        if value is None:
-            continue
-        if not isinstance(value, Mapping):
-            raise SpecError(f"plant.{key}", f"must be a table {{level: expression}} with "
-                            f"levels 1..{n}, got {value!r}"[:200])
-        for level, text in value.items():
-            flat[f"{key}.{level_of(f'plant.{key}', level, n)}"] = text
-    order = list(info.expressions)  # f before d, then by level
-    return dict(sorted(flat.items(), key=lambda kv: (order.index(kv[0].split(".")[0]),
-                                                      int(kv[0].split(".")[1]))))
 
 
 def _trial(expr: Expression, values: dict[str, Any]) -> None:
@@ -602,7 +517,7 @@ class Requirements:
                 continue
             if name in ("kappa", "d_bar") and (isinstance(value, (Mapping, list, tuple))
                                                or name == "d_bar"):
-                object.__setattr__(self, name, _level_bounds(key, value))
+                object.__setattr__(self, name, level_bounds(key, value))
             else:
                 object.__setattr__(self, name, number(key, value, nonnegative=True))
 
@@ -667,23 +582,6 @@ class Requirements:
         return {k: ({str(i): b for i, b in v.items()} if isinstance(v, Mapping) else
                     list(v) if isinstance(v, tuple) else v)
                 for k, v in _as_table(self).items()}
-
-
-def _level_bounds(key: str, value: Any) -> dict[int, float] | tuple[float, ...]:
-    """{level: bound} from a table, or a tuple from a list of one bound per level 1..n."""
-    if isinstance(value, (list, tuple)):
-        if len(value) > MAX_CHAIN_ORDER:
-            raise SpecError(key, f"gives {len(value)} levels; a chain has at most "
-                            f"{MAX_CHAIN_ORDER}")
-        return tuple(number(f"{key}[{i}]", v, nonnegative=True) for i, v in enumerate(value))
-    if not isinstance(value, Mapping):
-        raise SpecError(key, f"must be a table {{level: bound}} (or a list of one bound per "
-                        f"level), got {value!r}"[:200])
-    out = {}
-    for level, bound in value.items():
-        i = level_of(key, level, MAX_CHAIN_ORDER)
-        out[i] = number(f"{key}.{i}", bound, nonnegative=True)
-    return dict(sorted(out.items()))
 
 
 @dataclass(frozen=True)
@@ -881,11 +779,11 @@ class ChainControllerSpec:
     --------
     >>> ChainControllerSpec(lams=[1, 3, 3]).lams
     (1.0, 3.0, 3.0)
-    >>> ChainControllerSpec(lams=[1, 3, 4])
+    >>> ChainControllerSpec(lams=[4, 1, 1])
     Traceback (most recent call last):
     ...
-    robustpi.design.errors.SpecError: key 'controller.lams': ...
-    """
+    robustpi.design.errors.SpecError: key 'controller.lams': A_lam of (34): lams is not Hurwitz: Routh-Hurwitz condition lam3*lam2 > lam1 fails by 3 (lam3*lam2 = 1, lam1 = 4)
+    """  # noqa: E501
 
     lams: Any = None
     form: str = "cancel"
@@ -905,8 +803,8 @@ class ChainControllerSpec:
             try:
                 hurwitz_check(lams)
             except ValueError as err:
-                raise SpecError("controller.lams", f"A_lam of (34) is not Hurwitz: {err}"
-                                ) from None
+                # the message names the Routh-Hurwitz condition that fails and by how much
+                raise SpecError("controller.lams", f"A_lam of (34): {err}") from None
             object.__setattr__(self, "lams", lams)
         if not isinstance(self.form, str) or self.form not in CHAIN_FORMS:
             raise SpecError("controller.form", f"must be one of "
