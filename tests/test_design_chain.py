@@ -159,13 +159,16 @@ def test_save_load_round_trip(tmp_path):
     assert again.surface.rho_l == d.surface.rho_l
     assert again.spec == d.spec and again.to_dict() == d.to_dict()
     assert [c.ok for c in again.check().checks] == [c.ok for c in d.check().checks]
-    # a tampered surface is a failing design on load, not a silent one
+    # the saved lams and rho_l are used as they are, not designed again (as the gains)
     data = read_toml(tmp_path / "design.toml")
     data["surface"]["rho_l"]["rho0"] = 1e-3
+    data["surface"]["lams"] = [2.0, 3.0]
     with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        loaded = rd.Design.from_dict(data)  # rho_l is not re-checked by (14): same gains
+        warnings.simplefilter("error")  # (14) and (35') still hold: no DesignCheckWarning
+        loaded = rd.Design.from_dict(data)
     assert loaded.surface.rho_l.rho0 == 1e-3
+    np.testing.assert_array_equal(loaded.surface.lams, [2.0, 3.0])
+    assert loaded.controller.params["ctrl.rho0"] == 1e-3
 
 
 @settings(max_examples=6, deadline=None, derandomize=True, database=None)
