@@ -75,7 +75,7 @@ def _section_rst(section: Section, src: Path, level: str = "-") -> list[str]:
     return lines
 
 
-DESIGN_SPECS = ("first_order", "pendulum", "cascade")
+DESIGN_SPECS = ("first_order", "pendulum", "cascade", "chain6")
 
 GALLERY_TIME_LIMIT = 900.0
 """Wall-clock limit (s) of each gallery design's verification, in place of the spec's."""

@@ -371,3 +371,16 @@ def test_tuning_bad_input_names_the_parameter():
         tn.reduced_ultimate_bound([1.0, 1.0, 1.0, 1.0], 0.001, 0.0, 0.01)
     with pytest.raises(ValueError, match="'b_low'"):
         tn.check_conditions(G, 0.5, b_low=rp.UncertainReal(0.5, range=(0.0, 1.0)))
+
+
+def test_design_chain_passes_lam_max_and_gain_options():
+    """n = 2 needs lam_max (the margin grows with lam_1); design_first_order's own kappa
+    (gamma's exponent) travels in gain_options, not as the chain's kappa."""
+    des = tn.design_chain(2, {1: 0.1}, {2: 0.2}, sigma_bar=0.01, lam_max=5.0)
+    assert des.lams.shape == (1,) and 0 < des.lams[0] <= 5.0 + 1e-12 and des.lyapunov.ok
+    steep = tn.design_chain(3, {1: 0.02}, {3: 0.3}, sigma_bar=0.01, gain_options={"kappa": 0.25})
+    assert steep.gains.gamma.kappa == 0.25
+    assert steep.gains == tn.design_first_order(steep.rho.rbar, 0.01, b_low=steep.rho.b_low,
+                                                kappa=0.25)
+    with pytest.raises(ValueError, match="gain_options"):
+        tn.design_chain(3, {1: 0.02}, {3: 0.3}, sigma_bar=0.01, gain_options=3)

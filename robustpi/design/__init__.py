@@ -21,6 +21,7 @@ the key), a design that cannot be made or simulated a :class:`DesignError`.
 from .errors import DesignCheckWarning, DesignError, DesignTimeout, SpecError
 from .result import Design, DesignReport, design, load
 from .spec import (
+    ChainControllerSpec,
     ControllerSpec,
     DesignOptions,
     DesignSpec,
@@ -31,6 +32,7 @@ from .spec import (
 )
 
 __all__ = [
+    "ChainControllerSpec",
     "ControllerSpec",
     "Design",
     "DesignReport",

@@ -33,7 +33,8 @@ from .kinds import PLANT_KINDS
 from .spec import DesignSpec, ReferenceSpec
 
 __all__ = [
-    "LOOP_BUILDERS", "Loop", "Surface", "build_loop", "cascade_surface", "perturbation",
+    "LOOP_BUILDERS", "Loop", "Surface", "build_loop", "cascade_surface", "chain_inputs",
+    "chain_surface", "perturbation",
     "reference_block",
 ]
 

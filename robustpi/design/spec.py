@@ -76,6 +76,7 @@ __all__ = [
     "REFERENCE_KINDS",
     "VERIFY_DEFAULTS",
     "CHAIN_FORMS",
+    "ChainControllerSpec",
     "ControllerSpec",
     "DesignOptions",
     "DesignSpec",

@@ -31,6 +31,7 @@ loops, by the rule of :mod:`robustpi.plants.input_gain`).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -410,7 +411,8 @@ def design_chain(
     lams: Any = None,
     form: str = "cancel",
     rho0_min: float = 0.0,
-    **gain_options: Any,
+    lam_max: float | None = None,
+    gain_options: Mapping[str, Any] | None = None,
 ) -> ChainDesign:
     """Design lam, rho_l and the PI gains for the chain of order n >= 2, with every bound.
 
@@ -444,8 +446,13 @@ def design_chain(
         The controller form (:func:`chain_rho`).
     rho0_min : float
         Lower limit on rho0 = rho_l(0) (:func:`chain_rho`).
-    **gain_options
-        Passed to :func:`~robustpi.tuning.design_first_order`.
+    lam_max : float, optional
+        Upper limit on the designed slopes, passed to
+        :func:`~robustpi.tuning.design_lambdas` (which needs it for n = 2,
+        where the margin grows without bound with lam_1).
+    gain_options : mapping, optional
+        Keyword arguments of :func:`~robustpi.tuning.design_first_order`
+        (its ``kappa``, gamma's exponent, is not this function's ``kappa``).
 
     Returns
     -------
@@ -474,7 +481,7 @@ def design_chain(
     dis = level_bounds("d_bar", d_bar, int(n))
     mis_kappa = kap[: n - 1]
     if lams is None:
-        lam = design_lambdas(mis_kappa, n=int(n))
+        lam = design_lambdas(mis_kappa, n=int(n), lam_max=lam_max)
     else:
         lam = hurwitz_check(lams, "lams")
         if lam.size != n - 1:
@@ -483,7 +490,9 @@ def design_chain(
     if gains is None:
         if sigma_bar is None:
             raise ValueError("give 'sigma_bar' (the requested (16) bound) or 'gains'")
-        gains = design_first_order(rho.rbar, sigma_bar, b_low=rho.b_low, **gain_options)
+        if gain_options is not None and not isinstance(gain_options, Mapping):
+            raise ValueError(f"parameter 'gain_options' must be a mapping, got {gain_options!r}")
+        gains = design_first_order(rho.rbar, sigma_bar, b_low=rho.b_low, **(gain_options or {}))
     elif not isinstance(gains, RobustPIGains):
         raise ValueError(f"parameter 'gains' must be a RobustPIGains, got {gains!r}")
     lyap = lyapunov_check(lam, mis_kappa)
