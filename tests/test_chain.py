@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 import robustpi as rp
 from robustpi.controllers.surfaces import is_hurwitz, routh_column
 from robustpi.paper import cascade, chain6, example2
-from robustpi.plants.cascade4 import default_d1, default_d2, default_f
+from robustpi.plants import default_d1, default_d2, default_f
 
 tn = rp.tuning
 G = rp.RobustPIGains(2.0, 0.4, 50.0, 2.0, 1.2, rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))
@@ -371,3 +371,16 @@ def test_tuning_bad_input_names_the_parameter():
         tn.reduced_ultimate_bound([1.0, 1.0, 1.0, 1.0], 0.001, 0.0, 0.01)
     with pytest.raises(ValueError, match="'b_low'"):
         tn.check_conditions(G, 0.5, b_low=rp.UncertainReal(0.5, range=(0.0, 1.0)))
+
+
+def test_design_chain_passes_lam_max_and_gain_options():
+    """n = 2 needs lam_max (the margin grows with lam_1); design_first_order's own kappa
+    (gamma's exponent) travels in gain_options, not as the chain's kappa."""
+    des = tn.design_chain(2, {1: 0.1}, {2: 0.2}, sigma_bar=0.01, lam_max=5.0)
+    assert des.lams.shape == (1,) and 0 < des.lams[0] <= 5.0 + 1e-12 and des.lyapunov.ok
+    steep = tn.design_chain(3, {1: 0.02}, {3: 0.3}, sigma_bar=0.01, gain_options={"kappa": 0.25})
+    assert steep.gains.gamma.kappa == 0.25
+    assert steep.gains == tn.design_first_order(steep.rho.rbar, 0.01, b_low=steep.rho.b_low,
+                                                kappa=0.25)
+    with pytest.raises(ValueError, match="gain_options"):
+        tn.design_chain(3, {1: 0.02}, {3: 0.3}, sigma_bar=0.01, gain_options=3)

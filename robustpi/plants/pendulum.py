@@ -22,7 +22,7 @@ import numpy as np
 
 from .._validation import mapping
 from ..uncertainty import UncertainReal
-from .second_order import _build
+from ._second_order import _build
 
 __all__ = ["pendulum_dc_motor", "PAPER_DISTURBANCE"]
 
