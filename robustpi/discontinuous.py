@@ -33,6 +33,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
+from ._validation import positive
 from .simulation import check_solver, is_discontinuous
 
 __all__ = ["check_solver", "closed_loop", "connect_by_name", "is_discontinuous",
@@ -101,14 +102,7 @@ def simulate_fixed_step(
         if t.ndim == 1 and t.size >= 2 and np.all(np.isfinite(t)):
             dt = float(np.min(np.diff(t)))
     else:
-        if np.ndim(dt) != 0 or isinstance(dt, (bool, str)):
-            raise ValueError(f"parameter 'dt' must be a positive number, got {dt!r}")
-        try:
-            ok = np.isfinite(dt) and dt > 0
-        except TypeError:
-            ok = False
-        if not ok:
-            raise ValueError(f"parameter 'dt' must be positive and finite, got {dt!r}")
+        dt = positive("dt", dt)
     return simulate(sys, timepts, inputs, initial_state, params=params,
                     method=methods[method], step=dt)
 

@@ -450,10 +450,6 @@ for _name in ("design.DesignError", "spec.SpecError"):
 
 # -- what the library gets wrong today (xfail strict, with the owner who must fix it) ---------
 KNOWN: dict[tuple[str, str], str] = {
-    ("robustpi.discontinuous.simulate_fixed_step", "dt"):
-        f"a numpy bool dt is reported as params['step'], not as 'dt': discontinuous.py checks "
-        f"isinstance(dt, (bool, str)) and misses np.bool_; the fix is dt = positive('dt', dt) "
-        f"there ({LEAD})",
 }
 
 # -- bad-looking values that are right to accept ------------------------------------------------

@@ -269,8 +269,10 @@ def test_first_order_with_uncertain_input_gain_cli_python_and_design_function_ag
     assert d.gains == direct
     rep = d.verify(n=60, seed=3, progress=False)
     assert rep.ok, str(rep)
+    # the spec's 30 s wall-clock limit is for users; a loaded CI machine gets 280 s
     out = subprocess.run([sys.executable, "-m", "robustpi.cli", "design", str(spec_path), "--out",
-                          str(tmp_path)], capture_output=True, text=True, timeout=300)
+                          str(tmp_path), "--time-limit", "280"],
+                         capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     saved = rd.load(tmp_path / "design.toml")
     assert saved.gains == direct

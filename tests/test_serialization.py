@@ -123,8 +123,9 @@ def test_shipped_specs_round_trip(path):
     back = pickle.loads(pickle.dumps(spec))
     assert back.to_dict() == spec.to_dict()
     expr = back.plant.expressions
-    name = "rho" if "rho" in expr else "f"
-    assert expr[name].text == spec.plant.expressions[name].text
+    assert expr, f"{path.name}: no plant expressions"
+    assert {k: e.text for k, e in expr.items()} == \
+        {k: e.text for k, e in spec.plant.expressions.items()}
 
 
 TINY = {
