@@ -253,15 +253,23 @@ def _cmd_design(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_c(args: argparse.Namespace) -> int:
-    """Design from the spec, discretise at --Ts, check the sampled design and write C."""
+    """Design from the spec, discretise at --Ts, check the sampled design and write C.
+
+    The sampled-data check (:func:`robustpi.tuning.sampling_check`) takes the
+    proportional-path gain rho of the controller: k_b for the second-order
+    plant (rho_l at the surface's origin), rho_l(x0) = rho0 + rho1*||x0|| at
+    the spec's initial state for the cascade and the chain (the largest value
+    the design expects on its way into the band; rho0 if x0 = 0), with the
+    chain's slopes and form (the hold correction of the chain) and the
+    design's r_bar, so that it reports the bound on |sigma| of the sampled loop.
+    """
+    import numpy as np
+
     from .. import codegen, digital, tuning
     from ..design import DesignSpec, design
+    from ..design.kinds import PLANT_KINDS
 
     spec = DesignSpec.from_toml(args.spec)
-    if spec.kind == "chain":
-        raise UsageError("export-c supports plant.kind = 'first_order', 'second_order' and "
-                         "'cascade'; robustpi.codegen has no C form of the chain controller "
-                         "of order n (use robustpi design for the chain)")
     _check_out(args.out)
     d = design(spec)
     b = spec.plant.b
@@ -269,16 +277,29 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     b_high = float(b.high) if hasattr(b, "high") else (float(b) if b is not None else 1.0)
     b_hat = args.b_hat if args.b_hat is not None else (
         float(b.nominal()) if hasattr(b, "nominal") else (float(b) if b is not None else 1.0))
-    rho = 1.0
+    ctrl = d.controller
+    rho, lams, form = 1.0, None, "cancel"
     if spec.kind == "second_order":
         rho = float(spec.controller.k_b) if spec.controller is not None else 1.0
-    check = tuning.sampling_check(d.gains, args.Ts, (b_low, b_high), rho=rho, b_hat=b_hat)
+    elif spec.kind in ("cascade", "chain"):
+        lams, form = ctrl.lams, ctrl.form
+        x0 = np.array([v for s, v in zip(d.loop.state_labels, d.initial_state, strict=True)
+                       if s.startswith("plant_")])
+        rho = float(ctrl.params["ctrl.rho0"] + ctrl.params["ctrl.rho1"] * np.linalg.norm(x0))
+    check = tuning.sampling_check(d.gains, args.Ts, (b_low, b_high), rho=rho, b_hat=b_hat,
+                                  lams=lams, form=form, rbar=spec.lumped_rbar)
     method = args.method or ("explicit" if check.ok else "implicit")
     print(check)
-    dctrl = digital.discretize(d.controller, args.Ts, method, b_hat=b_hat,
+    dctrl = digital.discretize(ctrl, args.Ts, method, b_hat=b_hat,
                                estimate_disturbance=args.estimate_disturbance)
     header, source = codegen.export_c(dctrl, args.out, name=args.name, real=args.real)
-    print(f"\n{method} controller at Ts = {args.Ts:g} s (b_hat = {b_hat:g})")
+    print(f"\n{method} controller at Ts = {args.Ts:g} s (b_hat = {b_hat:g}, rho = {rho:.4g})")
+    if args.estimate_disturbance:
+        print("bound on |s|: none stated for the disturbance-estimating form")
+    else:
+        print(f"bound on |s| of the sampled loop (s = {PLANT_KINDS[spec.kind].variable}): "
+              f"{check[f'sampled |s| bound ({method})']:.4g}, continuous (16): "
+              f"{check['(16) bound on |s|, continuous']:.4g}")
     print(f"C: {header}\n   {source}")
     return EXIT_OK
 

@@ -7,6 +7,15 @@ expression syntax of :mod:`robustpi.codegen._cexpr`; every expression is
 evaluated with numpy against the block's own Python functions at random
 points before it is used (:func:`self_check`), so an unrecognised or
 custom callable is refused rather than exported wrongly.
+
+The chain of any order n >= 2 (:func:`robustpi.controllers.chain_pi`,
+both forms, and the baselines with ``variable="chain"``; the cascade is
+n = 4): inputs x1..xn, slopes ``lam1..lam{n-1}``, and
+sigma = x_n + lam_1 x_1 + ... + lam_(n-1) x_(n-1), -K_lam x =
+-(lam_1 x_2 + ... + lam_(n-1) x_n) and rho_l = rho0 + rho1*||x|| written in
+the operation order of :func:`robustpi.controllers.surfaces.chain_variable`
+and :func:`~robustpi.controllers.surfaces.state_norm` (so C and numpy round
+alike). A callable rho_l has no C form and is refused.
 """
 
 from __future__ import annotations
@@ -17,7 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from ..controllers._sliding_pi import example_rho_l
+from ..controllers import example_rho_l
+from ..controllers.surfaces import chain_states
 from ..digital._structure import Anatomy
 from ._cexpr import py_eval
 
@@ -25,7 +35,6 @@ __all__ = ["Expressions", "expressions", "self_check"]
 
 _SIGMA = ("x1", "x2")
 _SIGMA_REF = ("x1", "x2", "r", "dr", "ddr")
-_CASCADE = ("x1", "x2", "x3", "x4")
 
 
 @dataclass(frozen=True)
@@ -66,7 +75,33 @@ def _rho(fn: Any, an: Anatomy) -> str:
         states = env.get("states", ("x1", "x2", "x3", "x4"))
         norm = " + ".join(f"i_{x} * i_{x}" for x in states)
         return f"P.rho0 + P.rho1 * sqrt({norm})"
+    if qual == "_chain_gain.<locals>.call":
+        raise _refuse(f"rho_l is the Python callable {_nonlocals(fn).get('rho_l')!r}; export "
+                      f"supports a ChainRho or the (rho0, rho1) form rho0 + rho1*||x||")
     raise _refuse(f"the gain function {qual or fn!r} has no C form (rho_u, custom gains)")
+
+
+def _chain(an: Anatomy) -> tuple[list[tuple[str, str]], str, str | None] | None:
+    """(locals, sigma, -K_lam x) of a chain block of order n in regulation, or None.
+
+    A chain block has the inputs x1..xn and the slope params lam1..lam{n-1};
+    whether it feeds -K_lam x forward (form "cancel") is read from the block
+    (``an.feedforward``), and :func:`self_check` confirms every expression
+    against the block's own functions. Tracking chains (inputs r, dr, ...)
+    of order n != 2 are not built by any public factory and are refused.
+    """
+    n = len(an.inputs)
+    if n < 2 or an.inputs != chain_states(n) or an.kind == "twisting":
+        return None
+    if not {f"lam{i}" for i in range(1, n)} <= set(an.keys):
+        return None
+    lams = [f"P.lam{i}" for i in range(1, n)]
+    x = [f"i_x{i}" for i in range(1, n + 1)]
+    s = " + ".join([x[-1]] + [f"{lam} * {xi}" for lam, xi in zip(lams, x, strict=False)])
+    ff = None
+    if an.feedforward is not None:
+        ff = "-(" + " + ".join(f"{lam} * {xi}" for lam, xi in zip(lams, x[1:], strict=True)) + ")"
+    return [], s, ff
 
 
 def expressions(an: Anatomy) -> Expressions:
@@ -85,15 +120,13 @@ def expressions(an: Anatomy) -> Expressions:
         s = "i_y"
     elif inputs == ("y", "r", "dr"):
         s, ff = "i_y - i_r", "i_dr"
-    elif inputs in (_SIGMA, _SIGMA_REF):
+    elif inputs in (_SIGMA, _SIGMA_REF) and ("lam" in an.keys or an.kind == "twisting"):
         ref = inputs == _SIGMA_REF
         loc = [("e1", "i_x1 - i_r" if ref else "i_x1"), ("e2", "i_x2 - i_dr" if ref else "i_x2")]
         s = "e1" if an.kind == "twisting" else "P.lam * e1 + e2"
         ff = "i_ddr" if ref else None
-    elif inputs == _CASCADE:
-        s = "i_x4 + P.lam1 * i_x1 + P.lam2 * i_x2 + P.lam3 * i_x3"
-        if an.feedforward is not None:
-            ff = "-(P.lam1 * i_x2 + P.lam2 * i_x3 + P.lam3 * i_x4)"
+    elif (chain := _chain(an)) is not None:
+        loc, s, ff = chain
     else:
         raise _refuse(f"unknown input set {inputs}")
     if an.kind == "robust_pi":
