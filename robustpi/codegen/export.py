@@ -283,8 +283,9 @@ def export_c(
     Parameters
     ----------
     discrete_ctrl : control.NonlinearIOSystem
-        From :func:`robustpi.digital.discretize` (a controller block or a
-        Levant differentiator), explicit or implicit.
+        From :func:`robustpi.digital.discretize` (a controller block, the
+        chain controller of any order included, or a Levant differentiator),
+        explicit or implicit.
     out_dir : str or Path
         Directory (created if missing).
     name : str, default "robustpi_ctrl"

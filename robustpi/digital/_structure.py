@@ -119,7 +119,7 @@ def anatomy(ctrl: Any, what: str = "ctrl") -> Anatomy:
     if kind not in KINDS or getattr(out, "__qualname__", "") != "controller_block.<locals>.outfcn":
         raise ValueError(
             f"parameter '{what}' must be a controller block of robustpi.controllers "
-            f"(robust_pi, sliding_pi, cascade_pi or a baseline), got {ctrl!r}"
+            f"(robust_pi, sliding_pi, cascade_pi, chain_pi or a baseline), got {ctrl!r}"
         )
     env = _nonlocals(out)
     upd = _nonlocals(ctrl.updfcn)

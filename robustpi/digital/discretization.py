@@ -143,8 +143,11 @@ def discretize(
     ----------
     ctrl : control.NonlinearIOSystem
         A continuous-time block of :mod:`robustpi.controllers` (robust_pi,
-        sliding_pi, cascade_pi, a baseline) or a
-        :func:`~robustpi.digital.levant_differentiator`.
+        sliding_pi, cascade_pi, chain_pi of any order, a baseline) or a
+        :func:`~robustpi.digital.levant_differentiator`. For the chain the
+        implicit prediction is that of sigma, whose input gain is the
+        plant's b (:mod:`robustpi.tuning.sampling`), so ``b_hat`` is the
+        nominal b.
     Ts : float
         Sample period [s], > 0.
     method : {"explicit", "implicit"}, default "explicit"
@@ -215,7 +218,8 @@ def discretize(
     if estimate_disturbance and (method != "implicit" or an.kind != "robust_pi"):
         raise ValueError(
             "parameter 'estimate_disturbance' needs method='implicit' and a robust PI block "
-            f"(robust_pi, sliding_pi, cascade_pi); got method={method!r}, a {an.kind} block"
+            f"(robust_pi, sliding_pi, cascade_pi, chain_pi); got method={method!r}, a {an.kind} "
+            f"block"
         )
     if method == "implicit" and an.kind not in IMPLICIT_KINDS:
         raise ValueError(

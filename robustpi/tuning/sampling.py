@@ -54,7 +54,8 @@ sample the held parts of the chain move the condition by O(lam_(n-1)*Ts):
 
 What remains (the q-coupling through lam.A_lam q, lam_(n-2)*Ts^2 terms and
 the integral path's e) is of second order: over 400 random designs of
-orders 2-8, both forms, b in [0.5, 1.5], with lam_(n-1)*Ts_max < 0.1, the
+orders 2-8 (real poles of A_lam), both forms, b in [0.5, 1.5], with
+lam_(n-1)*Ts_max < 0.1 and Ts_max*kd/kp < 0.01 (e small), the
 spectral radius of the exact linearised sampled loop of order n + 1 (zero-
 order hold of the whole chain) crosses 1 within 0.7 % of the Ts_max
 reported here; tests/test_codegen_chain.py checks 1 % on random designs.
@@ -85,7 +86,8 @@ trajectory (in form "cancel" the held -K_lam x_k differs from -K_lam x(t) by
 O(Ts), which the margin of r_bar must absorb), and it does not cover the
 one-step disturbance estimate (whose prediction moves by a further
 Ts*b_hat*(M2 + |w_hat|)). It is a bound, not an estimate: for the chain of
-order 6 (examples/specs/chain6.toml) the measured bands are 10-50 times
+order 6 (examples/specs/chain6.toml, 16 corners and 4 random plants) the
+measured bands are 14 (1 kHz, explicit) and 24 (200 Hz, implicit) times
 smaller (tests/test_codegen_chain.py).
 """
 
