@@ -56,14 +56,14 @@ What remains (the q-coupling through lam.A_lam q, lam_(n-2)*Ts^2 terms and
 the integral path's e) is of second order: over 400 random designs of
 orders 2-8 (real poles of A_lam), both forms, b in [0.5, 1.5], with
 lam_(n-1)*Ts_max < 0.1 and Ts_max*kd/kp < 0.01 (e small), the
-spectral radius of the exact linearised sampled loop of order n + 1 (zero-
-order hold of the whole chain) crosses 1 within 0.7 % of the Ts_max
+spectral radius of the exact linearised sampled loop of order n + 1
+(zero-order hold of the whole chain) crosses 1 within 0.7 % of the Ts_max
 reported here; tests/test_codegen_chain.py checks 1 % on random designs.
 
 **The sampled band.** With ``rbar`` (the r_bar of (14) that the design
 used) the report adds a bound on |sigma| of the sampled loop, by the
 emulation argument that treats the hold as a bounded measurement error:
-between instants |sigma(t) - sigma_k| <= Ts*max|sigma'| <= delta, with
+between instants |sigma(t) - sigma_k| <= Ts*max|sigma'| <= delta, with::
 
     delta = Ts*b_high*rho*(kp*M1 + M2 + r_bar)
 
@@ -76,7 +76,7 @@ the sigma_bar of (16), where kp*gamma(L*|.|) >= r_bar dominates
 |S_M2[z] + p| once the integral has cancelled the slowly varying p (the
 assumption of (16) in the continuous design;
 :func:`robustpi.tuning.guaranteed_bound` is the worst case). So the bound of
-the continuous design becomes
+the continuous design becomes::
 
     explicit (when its check passes): sigma_bar + delta,
     implicit:                         sigma_bar + delta + Ts*b_hat*kp*rho*M1.
