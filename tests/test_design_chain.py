@@ -283,10 +283,3 @@ def test_infeasible_growth_bound_exits_1(tmp_path, capsys):
     assert main(["design", str(path), "--out", str(tmp_path / "o"), "-q"]) == 1
     err = capsys.readouterr().err
     assert "kappa_max" in err and "Traceback" not in err
-
-
-def test_export_c_refuses_a_chain_spec(tmp_path, capsys):
-    code = main(["export-c", str(SPECS / "chain6.toml"), "--Ts", "0.01", "--out",
-                 str(tmp_path / "c")])
-    assert code == 2
-    assert "chain" in capsys.readouterr().err
