@@ -9,6 +9,7 @@ levels of the chain, and every error names the dotted key
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from typing import Any
 
@@ -19,6 +20,9 @@ from .kinds import MAX_CHAIN_ORDER, MIN_CHAIN_ORDER
 from .numbers import number
 
 __all__ = ["chain_order", "level_bounds", "level_expressions", "level_of"]
+
+_INTEGER = re.compile(r"-?[1-9][0-9]*|0")
+"""A level written as an integer: ASCII digits, no sign but minus, no leading zeros."""
 
 
 def chain_order(n: Any) -> int:
@@ -54,8 +58,24 @@ def chain_order(n: Any) -> int:
     return n
 
 
-def level_of(key: str, level: Any, n: int) -> int:
+def _shown(level: Any) -> str:
+    """A level key as an error message shows it (a 400-digit key is cut to 20 characters)."""
+    if isinstance(level, (int, np.integer)) and not -(10**20) < level < 10**20:
+        return ("-" if level < 0 else "") + "9" * 3 + "..."  # str() of a huge int may raise
+    text = str(level)
+    return text if len(text) <= 20 else text[:17] + "..."
+
+
+def level_of(key: str, level: Any, n: int | None) -> int:
     """A level key of a chain table (``"2"`` in TOML, 2 in Python), checked to be in 1..n.
+
+    A string level is an integer written as TOML and Python write one: ASCII
+    digits with an optional minus sign, no leading zeros, ``+`` or blanks (so
+    ``"02"``, ``"²"`` and ``" 2"`` are refused, and ``"-1"`` is the level -1,
+    outside 1..n as the Python key -1 is). ``n = None``: the order is not known
+    where the table is read (the requirements), levels up to
+    :data:`~robustpi.design.kinds.MAX_CHAIN_ORDER` pass and the range 1..n is
+    checked later.
 
     Raises
     ------
@@ -70,18 +90,31 @@ def level_of(key: str, level: Any, n: int) -> int:
     Traceback (most recent call last):
     ...
     robustpi.design.errors.SpecError: key 'plant.d.7': level 7 is outside 1..6 (the chain's levels)
+    >>> level_of("plant.d", "02", 6)
+    Traceback (most recent call last):
+    ...
+    robustpi.design.errors.SpecError: key 'plant.d.02': a level must be an integer in 1..6, got '02'
     """
-    if isinstance(level, (bool, np.bool_)):
-        raise SpecError(f"{key}.{level}", f"a level must be an integer in 1..{n}")
-    if isinstance(level, (int, np.integer)):
+    top, levels = (MAX_CHAIN_ORDER, "1..n") if n is None else (n, f"1..{n}")
+    if isinstance(level, (int, np.integer)) and not isinstance(level, (bool, np.bool_)):
         value = int(level)
-    elif isinstance(level, str) and level.strip().isdigit():
-        value = int(level.strip())
+    elif isinstance(level, str) and _INTEGER.fullmatch(level):
+        value = int(level)
     else:
-        raise SpecError(f"{key}.{str(level)[:20]}", f"a level must be an integer in 1..{n}")
-    if not 1 <= value <= n:
-        raise SpecError(f"{key}.{value}", f"level {value} is outside 1..{n} (the chain's levels)")
+        raise SpecError(f"{key}.{_shown(level)}", f"a level must be an integer in {levels}, "
+                        f"got {_shown(level)!r}")
+    if not 1 <= value <= top:
+        raise SpecError(f"{key}.{_shown(value)}", f"level {_shown(value)} is outside {levels} "
+                        "(the chain's levels" + (f", n <= {top})" if n is None else ")"))
     return value
+
+
+def _add(out: dict[Any, Any], key: str, level: int, value: Any, where: Any) -> None:
+    """``out[where] = value``, refusing a level that the table gives twice ("2" and 2)."""
+    if where in out:
+        raise SpecError(f"{key}.{level}", f"level {level} is given twice (as the keys "
+                        f"\"{level}\" and {level}, or as a table and a dotted key)")
+    out[where] = value
 
 
 def level_expressions(exprs: dict[str, Any], info: Any, n: int) -> dict[str, Any]:
@@ -93,7 +126,8 @@ def level_expressions(exprs: dict[str, Any], info: Any, n: int) -> dict[str, Any
             raise SpecError(f"plant.{key}", f"is not an expression table of a {info.name!r} "
                             f"plant (it has {', '.join(info.expressions)})")
         if "." in str(key):
-            flat[f"{head}.{level_of(f'plant.{head}', str(key).split('.', 1)[1], n)}"] = value
+            level = level_of(f"plant.{head}", str(key).split(".", 1)[1], n)
+            _add(flat, f"plant.{head}", level, value, f"{head}.{level}")
             continue
         if value is None:
             continue
@@ -101,7 +135,8 @@ def level_expressions(exprs: dict[str, Any], info: Any, n: int) -> dict[str, Any
             raise SpecError(f"plant.{key}", f"must be a table {{level: expression}} with "
                             f"levels 1..{n}, got {value!r}"[:200])
         for level, text in value.items():
-            flat[f"{key}.{level_of(f'plant.{key}', level, n)}"] = text
+            i = level_of(f"plant.{key}", level, n)
+            _add(flat, f"plant.{key}", i, text, f"{key}.{i}")
     order = list(info.expressions)  # f before d, then by level
     return dict(sorted(flat.items(), key=lambda kv: (order.index(kv[0].split(".")[0]),
                                                       int(kv[0].split(".")[1]))))
@@ -119,6 +154,6 @@ def level_bounds(key: str, value: Any) -> dict[int, float] | tuple[float, ...]:
                         f"level), got {value!r}"[:200])
     out = {}
     for level, bound in value.items():
-        i = level_of(key, level, MAX_CHAIN_ORDER)
-        out[i] = number(f"{key}.{i}", bound, nonnegative=True)
+        i = level_of(key, level, None)
+        _add(out, key, i, number(f"{key}.{i}", bound, nonnegative=True), i)
     return dict(sorted(out.items()))
