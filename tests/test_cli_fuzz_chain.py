@@ -46,8 +46,8 @@ BASE: dict[str, Any] = {
 }
 """A valid chain spec of order 3 (it passes: a test checks it) that the fuzz mutates."""
 
-N = 3
-TIME_LIMIT = "3"  # --time-limit of every run
+SHORT_VERIFY = {"t_final": 3.0, "after": 1.5, "n_points": 61, "samples": 2, "seed": 1}
+TIME_LIMIT = "2"  # --time-limit of every run
 RUN_LIMIT = 20.0  # seconds per CLI run, hang or not
 
 BAD_N = ["3", "three", True, False, 2.5, 0, -3, 1, 21, 10**6, 10**400, 1e300, float("nan"),
@@ -148,6 +148,7 @@ def _m_expr(spec: dict[str, Any], rng: random.Random) -> None:
 
 def _m_singular(spec: dict[str, Any], rng: random.Random) -> None:
     """Finite at the trial point, singular or exploding along the run (exit 1, not 2)."""
+    spec["verify"] = dict(SHORT_VERIFY)  # a short run: the blow-up comes early or not at all
     if rng.random() < 0.5:
         spec["plant"]["f"] = {"2": f"a*sin(x1) + {rng.choice(SINGULAR_F)}"}
     else:
@@ -199,6 +200,25 @@ MUTATIONS = [_m_n, _m_n, _m_level_key, _m_level_key, _m_level_key, _m_bound, _m_
              _m_b, _m_b, _m_state, _m_requirements, _m_unknown, _m_param, _m_infeasible]
 
 
+KEYS = {  # the keys that a spec with one mutation of a family may name (exit 2)
+    "n": ("plant.n",),
+    "level_key": ("plant.f", "plant.d", "requirements.kappa", "requirements.d_bar"),
+    "bound": ("requirements.kappa", "requirements.d_bar"),
+    "lams": ("controller.lams",),
+    "controller": ("controller",),
+    "expr": ("plant.f.2", "plant.d.3"),
+    "singular": ("plant.f.2", "plant.d.3"),
+    "expr_table": ("plant.f", "plant.d", "requirements.kappa", "requirements.d_bar"),
+    "b": ("plant.b",),
+    "state": ("plant.x10", "plant.x20", "plant.x30"),
+    "requirements": ("requirements.ybar", "requirements.rbar", "requirements"),
+    "unknown": tuple(".".join((*t, k)) for t, k in UNKNOWN),
+    "param": ("plant.params.a",),
+    "infeasible": (),  # a valid spec without a design: exit 1
+}
+"""The families of mutations; a spec changed by one must be refused at its own key."""
+
+
 def _mutate(rng: random.Random) -> tuple[dict[str, Any], list[str]]:
     """A copy of BASE with 1 or 2 mutations, each invalid wherever it lands."""
     spec = copy.deepcopy(BASE)
@@ -248,6 +268,7 @@ class Stats:
 
 
 N_FUZZ = 240
+PARTS = 2
 
 
 def _check_one(i: int, data: dict[str, Any], names: list[str], tmp_path: Path,
@@ -264,7 +285,11 @@ def _check_one(i: int, data: dict[str, Any], names: list[str], tmp_path: Path,
     assert "run with --debug" not in err, err  # the CLI's catch-all: an unexpected exception
     if code == 2:
         assert "key '" in err, err
-        Stats.keys.add(err.split("key '")[1].split("'")[0])
+        key = err.split("key '")[1].split("'")[0]
+        Stats.keys.add(key)
+        if len(names) == 1 and key != "<file>":  # the key of the family, not another one
+            assert any(key == k or key.startswith((f"{k}.", f"{k}[")) for k in KEYS[names[0]]), (
+                f"names {key!r}: {err}")
     try:
         same_data = read_toml(path) == _normalised(data)
     except ValueError:  # not TOML (a duplicated key): the file error is its own
@@ -279,14 +304,23 @@ def _check_one(i: int, data: dict[str, Any], names: list[str], tmp_path: Path,
         else:
             assert code == 1, err
         Stats.same_message += where != "ok"
+    else:  # TOML cannot hold the dict ("2" and 2, complex): Python must refuse it by itself
+        assert where != "ok", f"the Python door accepted it; the CLI said {err}"
 
 
-def test_seeded_fuzz_of_malformed_chain_specs(tmp_path, capsys):
+@pytest.mark.parametrize("part", range(PARTS))
+def test_seeded_fuzz_of_malformed_chain_specs(part, tmp_path, capsys):
+    """The seeded sequence in PARTS parts that run in parallel (the slow specs, which reach
+    the simulation, dealt out in turn)."""
     rng = random.Random(20261215)
+    specs = [_mutate(rng) for _ in range(N_FUZZ)]
+    Stats.codes, Stats.keys, Stats.same_message, Stats.families = {}, set(), 0, {}
     start = time.perf_counter()
     failures = []
-    for i in range(N_FUZZ):
-        data, names = _mutate(rng)
+    slow = [i for i, (_, names) in enumerate(specs) if "singular" in names]
+    for i, (data, names) in enumerate(specs):
+        if (slow.index(i) if i in slow else i) % PARTS != part:
+            continue
         for name in names:
             Stats.families[name] = Stats.families.get(name, 0) + 1
         try:
@@ -294,12 +328,13 @@ def test_seeded_fuzz_of_malformed_chain_specs(tmp_path, capsys):
         except AssertionError as err:
             failures.append(f"spec {i} ({', '.join(names)}): {err}\n    {data}"[:1500])
     elapsed = time.perf_counter() - start
-    print(f"\nchain CLI fuzz: {N_FUZZ} malformed chain specs in {elapsed:.1f} s, exit codes "
-          f"{Stats.codes}, 0 tracebacks; {len(Stats.keys)} keys named; the Python door gave "
-          f"the CLI's message {Stats.same_message} times; mutations {Stats.families}")
-    assert not failures, f"{len(failures)} of {N_FUZZ} specs:\n" + "\n".join(failures[:12])
-    assert len(Stats.keys) >= 25  # the fuzz reaches many different keys
-    assert Stats.codes.get(1, 0) >= 10  # and the design and the simulation, too
+    print(f"\nchain CLI fuzz, part {part + 1}/{PARTS} of {N_FUZZ} malformed chain specs in "
+          f"{elapsed:.1f} s, exit codes {Stats.codes}, 0 tracebacks; {len(Stats.keys)} keys "
+          f"named; the Python door gave the CLI's message {Stats.same_message} times; "
+          f"mutations {Stats.families}")
+    assert not failures, f"{len(failures)} of {N_FUZZ // PARTS} specs:\n" + "\n".join(failures[:12])
+    assert len(Stats.keys) >= 20  # the fuzz reaches many different keys
+    assert Stats.codes.get(1, 0) >= 5  # and the design and the simulation, too
 
 
 def test_the_base_spec_passes(tmp_path, capsys):
@@ -344,6 +379,37 @@ def test_named_hostile_chain_specs(case, tmp_path, capsys):
         assert code == 2 and str(err.value) in text, text
 
 
+HOSTILE_VALID: dict[str, dict[str, Any]] = {
+    # valid specs at the edges: the design is refused, or the run fails or is cut short
+    "lams of 1e11": {"controller": {"lams": [1e11, 1e11]}},
+    "lams near the imaginary axis": {"controller": {"lams": [1e-11, 1e-6]}},
+    "ybar of 1e11": {"requirements": {"ybar": 1e11}},
+    "every d_bar 0": {"requirements": {"d_bar": {"3": 0.0}}},
+    "f with a 1e11 gain": {"plant": {"f": {"2": "1e11*a*sin(x1)"}}},
+    "b from 1e-11 to 1e11": {"plant": {"b": [1e-11, 1e11]}},
+}
+
+
+@pytest.mark.parametrize("case", sorted(HOSTILE_VALID))
+def test_hostile_but_valid_chain_specs(case, tmp_path, capsys):
+    """Edges of the valid range: exit 1 with one line (a DesignError's, or the verification's),
+    never the CLI's catch-all, each within its time limit."""
+    data = copy.deepcopy(BASE)
+    data["verify"] = dict(SHORT_VERIFY)
+    for table, values in HOSTILE_VALID[case].items():
+        for key, value in values.items():
+            _set(data, (table, key), value)
+    where, perr = _python_door(data)
+    assert where in ("design", "ok"), f"{type(perr).__name__}: {perr}"
+    path = _write(tmp_path, data)
+    code, err = _run(["design", str(path), "--out", str(tmp_path / "o"), "-q",
+                      "--time-limit", "1"], capsys, limit=15.0)
+    assert code == 1 and len(err.strip().splitlines()) == 1, err
+    assert "run with --debug" not in err, err
+    if where == "design":
+        assert str(perr) in err
+
+
 def read_toml_roundtrips(data: dict[str, Any], tmp_path: Path) -> bool:
     """Write ``data`` to n.toml; whether reading it back gives the same data."""
     path = _write(tmp_path, data, "n.toml")
@@ -357,7 +423,8 @@ def test_singular_along_the_run_exits_1(tmp_path, capsys):
     """Finite where the spec reader tries it, singular along the run: the simulation fails."""
     data = copy.deepcopy(BASE)
     data["plant"]["f"] = {"2": "a*sin(x1) + 1/(x1 - 0.4)"}
+    data["verify"] = dict(SHORT_VERIFY)
     path = _write(tmp_path, data)
     code, err = _run(["design", str(path), "--out", str(tmp_path / "o"), "-q",
-                      "--time-limit", TIME_LIMIT], capsys)
+                      "--time-limit", "1"], capsys)
     assert code == 1 and "run with --debug" not in err, err
