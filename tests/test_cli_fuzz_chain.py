@@ -189,6 +189,30 @@ def _m_param(spec: dict[str, Any], rng: random.Random) -> None:
                                                "0.01", [0.0], True, [0.0, 10**400]])
 
 
+GAINS = {"kp": 1.0, "kd": 0.1, "L": 100.0, "M1": 1.2, "M2": 0.6}
+
+
+def _m_gains(spec: dict[str, Any], rng: random.Random) -> None:
+    """A fixed [gains] table with one bad gain, one missing, or none that meets r_bar."""
+    gains = dict(GAINS)
+    shape = rng.random()
+    if shape < 0.6:
+        gains[rng.choice(sorted(GAINS))] = rng.choice([-1.0, 0.0, float("nan"), "1", True,
+                                                        10**400, [1.0]])
+    elif shape < 0.8:
+        del gains[rng.choice(sorted(GAINS))]
+    else:  # kp*M1 <= r_bar: no root of (16) (exit 1)
+        gains["M1"] = rng.choice([0.01, 0.1, 0.4])
+    spec["gains"] = rng.choice([gains, gains, "x", [1.0]])
+
+
+def _m_design(spec: dict[str, Any], rng: random.Random) -> None:
+    key = rng.choice(["kp", "kappa", "alpha", "margin", "lams", "lam_max", "n"])
+    value = {"alpha": rng.choice(["nope", 1.0, ""]), "lams": [1.0, 2.0], "lam_max": 1.0,
+             "n": 3}.get(key, rng.choice([-1.0, 0.0, float("nan"), "2", True, 10**400]))
+    spec["design"] = {key: value}
+
+
 def _m_infeasible(spec: dict[str, Any], rng: random.Random) -> None:
     """A valid spec with no design: kappa_2 far above what (35') certifies (exit 1)."""
     spec["requirements"]["kappa"] = {"2": rng.choice([5.0, 50.0, 1e6])}
@@ -197,7 +221,8 @@ def _m_infeasible(spec: dict[str, Any], rng: random.Random) -> None:
 
 MUTATIONS = [_m_n, _m_n, _m_level_key, _m_level_key, _m_level_key, _m_bound, _m_bound,
              _m_lams, _m_lams, _m_controller, _m_expr, _m_expr, _m_singular, _m_expr_table,
-             _m_b, _m_b, _m_state, _m_requirements, _m_unknown, _m_param, _m_infeasible]
+             _m_b, _m_b, _m_state, _m_requirements, _m_unknown, _m_param, _m_infeasible,
+             _m_gains, _m_design]
 
 
 KEYS = {  # the keys that a spec with one mutation of a family may name (exit 2)
@@ -215,6 +240,8 @@ KEYS = {  # the keys that a spec with one mutation of a family may name (exit 2)
     "unknown": tuple(".".join((*t, k)) for t, k in UNKNOWN),
     "param": ("plant.params.a",),
     "infeasible": (),  # a valid spec without a design: exit 1
+    "gains": ("gains",),
+    "design": ("design",),
 }
 """The families of mutations; a spec changed by one must be refused at its own key."""
 
@@ -358,6 +385,12 @@ NAMED: dict[str, tuple[tuple[Any, ...], Any, str, str]] = {
     "b range crossing 0": (("plant", "b"), [-0.5, 1.2], "plant.b", "b_low > 0"),
     "huge n": (("plant", "n"), 10**400, "plant.n", "out of range"),
     "n as a string": (("plant", "n"), "3", "plant.n", "number"),
+    "kappa level above n": (("requirements", "kappa"), {"2": 0.02, "21": 0.1},
+                            "requirements.kappa.21", "outside 1..3"),
+    "a 5000-digit level": (("plant", "d"), {"1" * 5000: "0.1"}, "plant.d.11111111111111111...",
+                           "outside 1..3"),
+    "a 5000-digit kappa level": (("requirements", "kappa"), {"2": 0.02, "1" * 5000: 0.1},
+                                 "requirements.kappa.11111111111111111...", "outside 1..n"),
     "kappa NaN in a list": (("requirements", "kappa"), [0.0, float("nan"), 0.0],
                             "requirements.kappa[1]", "finite"),
 }

@@ -73,9 +73,9 @@ def level_of(key: str, level: Any, n: int | None) -> int:
     digits with an optional minus sign, no leading zeros, ``+`` or blanks (so
     ``"02"``, ``"²"`` and ``" 2"`` are refused, and ``"-1"`` is the level -1,
     outside 1..n as the Python key -1 is). ``n = None``: the order is not known
-    where the table is read (the requirements), levels up to
-    :data:`~robustpi.design.kinds.MAX_CHAIN_ORDER` pass and the range 1..n is
-    checked later.
+    where the table is read (the requirements), every level >= 1 passes and
+    the range 1..n is checked where n is known (:class:`DesignSpec`), with the
+    same message.
 
     Raises
     ------
@@ -95,17 +95,19 @@ def level_of(key: str, level: Any, n: int | None) -> int:
     ...
     robustpi.design.errors.SpecError: key 'plant.d.02': a level must be an integer in 1..6, got '02'
     """
-    top, levels = (MAX_CHAIN_ORDER, "1..n") if n is None else (n, f"1..{n}")
+    levels = "1..n" if n is None else f"1..{n}"
     if isinstance(level, (int, np.integer)) and not isinstance(level, (bool, np.bool_)):
         value = int(level)
     elif isinstance(level, str) and _INTEGER.fullmatch(level):
-        value = int(level)
+        value = int(level) if len(level) <= 20 else 10**21  # int() of 5000 digits raises
     else:
-        raise SpecError(f"{key}.{_shown(level)}", f"a level must be an integer in {levels}, "
-                        f"got {_shown(level)!r}")
-    if not 1 <= value <= top:
-        raise SpecError(f"{key}.{_shown(value)}", f"level {_shown(value)} is outside {levels} "
-                        "(the chain's levels" + (f", n <= {top})" if n is None else ")"))
+        shown = _shown(level)
+        raise SpecError(f"{key}.{shown}", f"a level must be an integer in {levels}, got "
+                        f"{shown!r}")
+    if value < 1 or (n is not None and value > n) or value > 10**20:
+        shown = _shown(value if value <= 10**20 else level)
+        raise SpecError(f"{key}.{shown}", f"level {shown} is outside {levels} (the chain's "
+                        "levels)")
     return value
 
 

@@ -63,7 +63,7 @@ import numpy as np
 from ..nonlinearities import SIGMOIDS, Gamma, sigmoid
 from ..tuning import design_first_order
 from ..uncertainty import UncertainReal
-from ._levels import chain_order, level_bounds, level_expressions
+from ._levels import chain_order, level_bounds, level_expressions, level_of
 from .errors import SpecError
 from .expressions import CONSTANTS, FUNCTIONS, Expression, compile_expression
 from .kinds import MAX_CHAIN_ORDER, PLANT_KINDS
@@ -544,10 +544,14 @@ class Requirements:
         """
         out = np.zeros(n)
         value = getattr(self, name)
+        key = f"requirements.{name}"
         if isinstance(value, Mapping):
             for level, bound in value.items():
-                out[level - 1] = bound
+                out[level_of(key, level, n) - 1] = bound
         elif isinstance(value, tuple):
+            if len(value) != n:
+                raise SpecError(key, f"must give one bound per level 1..{n} (n = {n}), got "
+                                f"{len(value)}")
             out[:] = value
         return out
 
@@ -964,9 +968,7 @@ def _check_chain(plant: PlantSpec, req: Requirements, ctrl: ChainControllerSpec 
                             f"{len(value)}")
         if isinstance(value, Mapping):
             for level in value:
-                if level > n:
-                    raise SpecError(f"{key}.{level}", f"level {level} is outside 1..{n} "
-                                    "(the chain's levels)")
+                level_of(key, level, n)  # levels above n: the message of every level table
         for level in plant.levels(table):
             stated = isinstance(value, tuple) or (isinstance(value, Mapping) and level in value)
             if not stated:
