@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import copy
 import random
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -461,3 +462,45 @@ def test_singular_along_the_run_exits_1(tmp_path, capsys):
     code, err = _run(["design", str(path), "--out", str(tmp_path / "o"), "-q",
                       "--time-limit", "1"], capsys)
     assert code == 1 and "run with --debug" not in err, err
+
+
+TAMPERED = {
+    # a saved chain design edited by hand: (key in "surface", value, the key the error names)
+    "NaN slope": ("lams", [float("nan"), 1.0], "surface.lams[0]"),
+    "string slope": ("lams", ["x", 1.0], "surface.lams[0]"),
+    "three slopes for n = 3": ("lams", [1.0, 1.0, 1.0], "surface.lams"),
+    "a number for lams": ("lams", 1.0, "surface.lams"),
+    "NaN rho_l(0)": ("rho_l.rho0", float("nan"), "surface.rho_l.rho0"),
+    "negative rho_l(0)": ("rho_l.rho0", -1.0, "surface.rho_l.rho0"),
+    "negative rho1": ("rho_l.rho1", -0.5, "surface.rho_l.rho1"),
+    "unknown form": ("rho_l.form", "zzz", "surface.rho_l.form"),
+    "b_low 0": ("rho_l.b_low", 0.0, "surface.rho_l.b_low"),
+    "rbar missing": ("rho_l.rbar", None, "surface.rho_l.rbar"),
+    "unknown rho_l key": ("rho_l.rho2", 1.0, "surface.rho_l.rho2"),
+}
+
+
+@pytest.fixture(scope="module")
+def saved_chain_design(tmp_path_factory) -> dict[str, Any]:
+    path = tmp_path_factory.mktemp("saved") / "design.toml"
+    rd.design(copy.deepcopy(BASE)).save(path)
+    return read_toml(path)
+
+
+@pytest.mark.parametrize("case", sorted(TAMPERED))
+def test_tampered_saved_chain_design_is_refused(case, saved_chain_design, tmp_path):
+    """A saved chain design's surface is used as it is: every value of it is checked on load."""
+    key, value, named = TAMPERED[case]
+    data = copy.deepcopy(saved_chain_design)
+    node = data["surface"]
+    *head, last = key.split(".")
+    for part in head:
+        node = node[part]
+    if value is None:
+        del node[last]
+    else:
+        node[last] = value
+    path = _write(tmp_path, data, "design.toml")
+    with pytest.raises(rd.SpecError, match=f"key '{re.escape(named)}'"):
+        rd.load(path)
+    rd.load(_write(tmp_path, saved_chain_design, "ok.toml"))  # the untouched file loads

@@ -27,10 +27,11 @@ import numpy as np
 from .. import controllers, plants, reference, tuning
 from ..gains import RobustPIGains
 from .budget import Deadline
-from .errors import DesignError
+from .errors import DesignError, SpecError
 from .expressions import Expression
 from .kinds import PLANT_KINDS
-from .spec import DesignSpec, ReferenceSpec
+from .numbers import Table, number
+from .spec import CHAIN_FORMS, DesignSpec, ReferenceSpec
 
 __all__ = [
     "LOOP_BUILDERS", "Loop", "Surface", "build_loop", "cascade_surface", "chain_inputs",
@@ -113,8 +114,9 @@ def chain_surface(spec: DesignSpec, gains: RobustPIGains | None = None,
         When no design exists ((35') or (14) infeasible, rho_l(0) = 0).
     """
     args = chain_inputs(spec)
+    saved_rho = None
     if saved is not None:
-        args["lams"] = [float(v) for v in saved["lams"]]
+        args["lams"], saved_rho = _saved_chain_surface(saved, spec.plant.n)
     designed = args["lams"] is None
     try:
         if gains is None:
@@ -125,11 +127,7 @@ def chain_surface(spec: DesignSpec, gains: RobustPIGains | None = None,
     except ValueError as err:
         raise DesignError(f"no chain design for n = {spec.plant.n}, r_bar = {spec.rbar:g}, "
                           f"sigma_bar = {spec.ybar:g}: {err}") from None
-    rho_l = des.rho
-    if saved is not None:
-        r = saved["rho_l"]
-        rho_l = tuning.ChainRho(float(r["rho0"]), float(r["rho1"]), float(r["rbar"]),
-                                str(r.get("form", "cancel")), float(r.get("b_low", 1.0)))
+    rho_l = des.rho if saved_rho is None else saved_rho
     if designed and not des.lyapunov.ok:  # given lams: (35') shows as a failed check
         raise DesignError(
             f"no sliding surface: (35') fails for the chain of order {spec.plant.n} even at "
@@ -137,6 +135,35 @@ def chain_surface(spec: DesignSpec, gains: RobustPIGains | None = None,
             "growth bounds kappa_i of the mismatched levels"
         )
     return Surface(des.lams, des.lyapunov, rho_l, des)
+
+
+def _saved_chain_surface(saved: Any, n: int) -> tuple[list[float], tuning.ChainRho]:
+    """lams and rho_l of a saved chain design's ``surface`` table, each value checked.
+
+    A saved design is used as it is (its rho_l is not recomputed), so a file
+    edited by hand must not bring in NaN, a non-positive rho_l(0), a form
+    that chain_pi does not have, or n - 1 slopes of the wrong number.
+
+    Raises
+    ------
+    SpecError
+        Naming ``surface.lams``, ``surface.rho_l.<key>``.
+    """
+    t = Table(saved, "surface")
+    lams = t.raw("lams")
+    if not isinstance(lams, (list, tuple)) or len(lams) != n - 1:
+        raise SpecError("surface.lams", f"must be a list of n - 1 = {n - 1} numbers, got "
+                        f"{lams!r}"[:200])
+    lams = [number(f"surface.lams[{i}]", v) for i, v in enumerate(lams)]
+    r = Table(t.raw("rho_l"), "surface.rho_l")
+    rho0 = r.number("rho0", positive=True)
+    rho1 = r.number("rho1", nonnegative=True)
+    rbar = r.number("rbar", positive=True)
+    form = r.string("form", "cancel", choices=CHAIN_FORMS)
+    b_low = r.number("b_low", 1.0, positive=True)
+    r.finish()
+    t.finish()
+    return lams, tuning.ChainRho(rho0, rho1, rbar, form, b_low)
 
 
 def cascade_surface(spec: DesignSpec, saved: dict[str, Any] | None = None) -> Surface:
