@@ -48,6 +48,13 @@ def chain_order(n: Any) -> int:
     """  # noqa: E501
     if n is None:
         raise SpecError("plant.n", "is required (the order of the chain, 2..20)")
+    real = isinstance(n, (int, float, np.integer, np.floating)) and not isinstance(
+        n, (bool, np.bool_))
+    if real and n == n and n != 1 and not MIN_CHAIN_ORDER <= n <= MAX_CHAIN_ORDER:
+        # 1e300 or 400 digits: the range of n, not the range of every number in a spec
+        shown = _shown(n) if isinstance(n, (int, np.integer)) else f"{n:g}"
+        raise SpecError("plant.n", f"must be an integer from {MIN_CHAIN_ORDER} to "
+                        f"{MAX_CHAIN_ORDER}, got {shown}")
     n = number("plant.n", n, integer=True)
     if n == 1:
         raise SpecError("plant.n", 'n = 1 is the first-order plant (1): use plant.kind = '
