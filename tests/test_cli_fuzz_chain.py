@@ -31,8 +31,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import robustpi.design as rd
+from robustpi.design._levels import level_of
 from robustpi.design.tomlio import read_toml
 from tests.test_cli_fuzz import _run, _write
 
@@ -506,3 +509,18 @@ def test_tampered_saved_chain_design_is_refused(case, saved_chain_design, tmp_pa
     with pytest.raises(rd.SpecError, match=f"key '{re.escape(named)}'"):
         rd.load(path)
     rd.load(_write(tmp_path, saved_chain_design, "ok.toml"))  # the untouched file loads
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.one_of(st.text(max_size=30), st.integers(), st.floats(), st.booleans(),
+                 st.from_regex(r"-?[0-9]{1,30}", fullmatch=True)), st.integers(2, 20))
+def test_a_level_key_is_a_level_or_a_named_error(level, n):
+    """Any key of a level table is a level in 1..n, written as an integer, or a SpecError
+    naming the table and the key (cut to 20 characters), nothing else."""
+    try:
+        value = level_of("plant.f", level, n)
+    except rd.SpecError as err:
+        assert err.key.startswith("plant.f.") and len(err.key) <= len("plant.f.") + 20
+        return
+    assert 1 <= value <= n
+    assert value == level or str(value) == level  # no other spelling of a level passes
