@@ -18,7 +18,11 @@ whose range crosses 0, and unknown keys. Each spec goes through two doors:
   or DesignError (exit 1) whose message is the CLI's line, whenever the TOML
   file holds the same data as the dict.
 
-The counts (specs, exit codes, keys named, 0 tracebacks) are printed.
+A spec changed by one mutation must be refused at the key of that mutation's
+family (a misnamed key fails). The named findings, valid specs at the edges
+(exit 1), hand-edited saved chain designs (``robustpi.design.load``) and a
+hypothesis layer over level keys run as well. The counts (specs, exit codes,
+keys named, 0 tracebacks) are printed.
 """
 
 from __future__ import annotations
