@@ -42,12 +42,19 @@ def _spec_error(key: str, text: str) -> SpecError:
     return err
 
 
-class DesignError(RuntimeError):
+class DesignError(ValueError, RuntimeError):
     """No design exists for a valid spec, or its verification cannot run.
+
+    A :class:`ValueError` (an infeasible design is bad input, as everywhere in
+    the package) and, as before, a :class:`RuntimeError`. The CLI tells it
+    from :class:`SpecError` (exit 1, not 2), so catch ``SpecError`` first when
+    both matter.
 
     Examples
     --------
     >>> isinstance(DesignTimeout("too slow"), DesignError)
+    True
+    >>> isinstance(DesignError("no gains satisfy (14)"), ValueError)
     True
     """
 

@@ -61,7 +61,8 @@ def verification_figure(spec: DesignSpec, runs: list[dict[str, Any]], labels: li
                        color=color, lw=lw, alpha=a, label=legend)
         ax[1].plot(*_thin(run["t"], run["u"], False), color=color, lw=lw, alpha=a)
         if has_q:
-            ax[2].semilogy(*_thin(run["t"], run["q"], True), color=color, lw=lw, alpha=a)
+            ax[2].semilogy(*_thin(run["t"], np.maximum(run["q"], 1e-12), True),
+                           color=color, lw=lw, alpha=a)
     after = spec.verify.after
     for (name, value), ls in zip(bands.items(), ("-", "--", ":"), strict=False):
         ax[0].axhline(value, color="C3", ls=ls, lw=1.0, label=f"{name} = {value:.3g}")

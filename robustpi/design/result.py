@@ -431,7 +431,7 @@ class Design:
             try:
                 surface = (cascade_surface(spec, surface_data) if spec.kind == "cascade" else
                            chain_surface(spec, gains, surface_data))
-            except DesignError:
+            except (DesignError, SpecError):
                 raise
             except (KeyError, TypeError, ValueError) as err:
                 raise SpecError("surface", f"malformed: {err}") from None
