@@ -270,28 +270,29 @@ def _fixed_run(
 
     Each interval between grid points is split into equal steps no longer
     than ``solver.step``. Outputs are read off the first stage of each step
-    (the block outputs the derivative evaluation computes anyway). At a
-    sample instant the discrete blocks run (:meth:`StackedSystem.sample`)
-    before the step; their new states take effect at the next instant.
+    (the block outputs the derivative evaluation computes anyway; at a
+    sample instant where every discrete block runs, the block outputs of the
+    instant, which are the same numbers). The inner stages evaluate only the
+    block outputs the derivatives read. At a sample instant the discrete
+    blocks run (:meth:`StackedSystem.sample`) before the step; their new
+    states take effect at the next instant.
     """
     grid, instant, output = _event_grid(t, eng.Ts)
-    states = np.empty(x0.shape + (t.size,))
-    signals = np.empty((eng._ny,) + x0.shape[1:] + (t.size,))
+    shape = x0.shape
+    # records in time-major buffers (one contiguous row per time), moved to the end axis below
+    states_t = np.empty((t.size,) + shape)
+    signals_t = np.empty((t.size, eng._ny) + shape[1:])
     X = np.array(x0, dtype=float)
     disc = eng._discrete_slices
-    pending = None
+    pending = np.array(X) if disc else None
+    started = False
     rk4 = solver.method == "RK4"
     h_max = solver.step
     scale = guard.scale
     calls_per_step = 4 if rk4 else 1
     has_e = eng.ninputs > 0
-    E = np.zeros((eng.ninputs,) + x0.shape[1:] + (t.size,)) if has_e else None
-
-    def record(i: int, s: float, Xs: np.ndarray, Y: np.ndarray, e: Any) -> None:
-        states[..., i] = Xs
-        signals[..., i] = Y
-        if has_e and e is not None:
-            E[..., i] = e.reshape(-1) if Xs.ndim == 1 else e
+    E_t = np.zeros((t.size, eng.ninputs) + shape[1:]) if has_e else None
+    single = X.ndim == 1
 
     def check(at: float, h: float) -> None:
         if not np.all(np.abs(X) < scale):  # NaN fails this test too
@@ -304,45 +305,61 @@ def _fixed_run(
                 f"sample(s) {bad}", bad, at, [],
             )
 
-    rhs = eng.compiled_rhs(x0.ndim)
+    rhs = eng.compiled_rhs(X.ndim)
+    stage = eng.compiled_rhs(X.ndim, derivatives_only=True)
+    sample = eng.compiled_sample(X.ndim) if eng.hybrid else None
+    all_run = eng.all_run_at
+    uniform = all(m == 1 for m in eng._every.values())  # every discrete block at every instant
     last = grid.size - 1
     grid_l, instant_l, output_l = grid.tolist(), instant.tolist(), output.tolist()
     no_inputs = not has_e
+    e = e2 = e4 = None
     for g in range(grid.size):
         tg = grid_l[g]
-        if instant_l[g] >= 0:
-            if pending is not None:
+        k_inst = instant_l[g]
+        Y_inst = None
+        if k_inst >= 0:
+            if started:
                 for xs in disc:
                     X[xs] = pending[xs]
-            pending = eng.sample(tg, X, ufun(tg), instant_l[g])
+            started = True
+            Y_inst = sample(tg, X, None if no_inputs else ufun(tg), k_inst, pending)
+            if not (uniform or all_run(k_inst)):
+                Y_inst = None
+        i_out = output_l[g]
         if g == last:
-            if output_l[g] >= 0:
-                e = ufun(tg)
+            if i_out >= 0:
+                e = None if no_inputs else ufun(tg)
                 Y, _ = eng.signals(tg, X, e)
-                record(output_l[g], tg, X, Y, e)
+                states_t[i_out] = X
+                signals_t[i_out] = Y
+                if has_e:
+                    E_t[i_out] = e.reshape(-1) if single else e
             break
         span = grid_l[g + 1] - tg
-        nsub = max(1, math.ceil(span / h_max - 1e-9))
+        nsub = 1 if span <= h_max else max(1, math.ceil(span / h_max - 1e-9))
         h = span / nsub
         h2, h6 = h / 2, h / 6
         guard.count_only(tg, calls_per_step * nsub)
-        i_out = output_l[g]
         for j in range(nsub):
             s = tg + j * h
-            if no_inputs:
-                e = e2 = e4 = None
-            else:
+            if not no_inputs:
                 e, e2, e4 = ufun(s), ufun(s + h2), ufun(s + h)
-            k1, Y = rhs(s, X, e, None)
             if j == 0 and i_out >= 0:
-                states[..., i_out] = X
-                signals[..., i_out] = Y
+                if Y_inst is None:
+                    k1, Y = rhs(s, X, e, None)
+                else:
+                    k1, Y = stage(s, X, e, None), Y_inst
+                states_t[i_out] = X
+                signals_t[i_out] = Y
                 if has_e:
-                    E[..., i_out] = e.reshape(-1) if X.ndim == 1 else e
+                    E_t[i_out] = e.reshape(-1) if single else e
+            else:
+                k1 = stage(s, X, e, None)
             if rk4:
-                k2 = rhs(s + h2, X + h2 * k1, e2, None)[0]
-                k3 = rhs(s + h2, X + h2 * k2, e2, None)[0]
-                k4 = rhs(s + h, X + h * k3, e4, None)[0]
+                k2 = stage(s + h2, X + h2 * k1, e2, None)
+                k3 = stage(s + h2, X + h2 * k2, e2, None)
+                k4 = stage(s + h, X + h * k3, e4, None)
                 k2 += k3
                 k2 *= 2.0
                 k1 += k2
@@ -354,9 +371,11 @@ def _fixed_run(
         if g % 64 == 0 or nsub > 1:
             check(grid_l[g + 1], h)
     check(grid_l[-1], h_max)
+    states = np.ascontiguousarray(np.moveaxis(states_t, 0, -1))
+    signals = np.moveaxis(signals_t, 0, -1)
     outputs = np.einsum("ij,j...->i...", eng._out_y, signals)
     if has_e:
-        outputs += np.einsum("ij,j...->i...", eng._out_e, E)
+        outputs += np.einsum("ij,j...->i...", eng._out_e, np.moveaxis(E_t, 0, -1))
     return states, outputs
 
 
@@ -421,11 +440,16 @@ def _segment(
     n, N = eng.nstates, eng.nsamples
 
     if N == 1:
-        rhs = eng.compiled_rhs(1)
-
-        def fun(s: float, z: np.ndarray) -> np.ndarray:
-            guard.count_only(s)
-            return rhs(s, z, ufun(s), None)[0]
+        rhs = eng.compiled_rhs(1, derivatives_only=True)
+        count = guard.count_only
+        if eng.ninputs:
+            def fun(s: float, z: np.ndarray) -> np.ndarray:
+                count(s)
+                return rhs(s, z, ufun(s), None)
+        else:
+            def fun(s: float, z: np.ndarray) -> np.ndarray:
+                count(s)
+                return rhs(s, z, None, None)
     else:
         def fun(s: float, z: np.ndarray) -> np.ndarray:
             guard.count_only(s)

@@ -571,105 +571,254 @@ class StackedSystem:
         array([[ 0.2 , -0.2 ],
                [-0.03,  0.03]])
         """
-        Y, U = self.signals(t, X, e, instant=True)
         Xn = X.copy()
-        for b in self.discrete_leaves:
-            if k % self._every[b.index] == 0:
-                if b.noutputs:
-                    self._held[b.index] = Y[b.ys].copy()
-                if b.nstates:
-                    Xn[b.xs] = self._update(b, t, X[b.xs], U[b.us], X)
-            elif b.index not in self._held:
-                self._held[b.index] = Y[b.ys].copy()
+        self.compiled_sample(X.ndim)(t, X, e, k, Xn)
         return Xn
 
-    def _compile(self, instant: bool = False, single: bool = False, rates: bool = True) -> Any:
+    def compiled_sample(self, ndim: int = 2) -> Any:
+        """The generated ``sample(t, X, e, k, Xn) -> Y`` behind :meth:`sample`.
+
+        Parameters
+        ----------
+        ndim : {1, 2}, default 2
+            Dimensions of the states it will get ((n,) or (n, N)).
+
+        Returns
+        -------
+        callable
+            ``sample(t, X, e, k, Xn)``: runs the discrete blocks due at
+            instant ``k`` (their outputs held until the next instant, their
+            new states written into the rows of ``Xn``) and returns the block
+            outputs Y at the instant, which equal the block outputs of the
+            right-hand side at ``(t, X)`` once every discrete block has run
+            (:attr:`all_run_at`).
+        """
+        key = ("sample", ndim)
+        fn = self._plan_cache.get(key)
+        if fn is None:
+            fn = self._plan_cache[key] = self._compile(True, ndim == 1, rates=False, sample=True)
+        return fn
+
+    def all_run_at(self, k: int) -> bool:
+        """Whether every discrete block runs at instant ``k`` (k a multiple of each period).
+
+        Parameters
+        ----------
+        k : int
+            Number of the instant.
+
+        Returns
+        -------
+        bool
+        """
+        return all(k % m == 0 for m in self._every.values())
+
+    def _needed(self) -> set[int]:
+        """Blocks whose outputs the state derivatives need (directly or through feedthrough).
+
+        The rates of the continuous states read the inputs of their blocks;
+        those inputs read block outputs, and a feedthrough block's output
+        reads its own inputs in turn. Blocks outside this set (pure
+        observers, outputs only for the response) are skipped by the
+        derivative-only right-hand side.
+        """
+        rows = np.zeros(self._nu, dtype=bool)
+        for b in self._stateful:
+            rows[b.us] = True
+        needed: set[int] = set()
+        while True:
+            cols = np.any(self.connect_map[rows] != 0, axis=0)
+            new = {b.index for b in self.leaves if b.noutputs and np.any(cols[b.ys])} - needed
+            if not new:
+                return needed
+            needed |= new
+            for b in self.leaves:
+                if b.index in new and b.feedthrough:
+                    rows[b.us] = True
+
+    def _compile(self, instant: bool = False, single: bool = False, rates: bool = True,
+                 derivatives_only: bool = False, sample: bool = False) -> Any:
         """Straight-line Python for one right-hand-side call of this bound system.
 
         ``rates=False`` (and always at a sample instant) stops after the
         block outputs and inputs: ``f(t, X, e, out) -> (Y, U)``; otherwise
-        ``f(t, X, e, out) -> (dX, Y)``. ``single`` specialises the shapes to
-        one sample in python-control's layout (n,).
+        ``f(t, X, e, out) -> (dX, Y)``, or ``f(t, X, e, out) -> dX`` with
+        ``derivatives_only`` (only the block outputs that the derivatives
+        read are evaluated, see :meth:`_needed`). ``sample`` (with
+        ``instant``) is :meth:`sample` at one sample instant,
+        ``f(t, X, e, k, Xn) -> Y``: the block outputs at the instant, the
+        outputs of the discrete blocks that run at instant ``k`` kept until
+        the next, and their new states written into ``Xn``. ``single``
+        specialises the shapes to one sample in python-control's layout (n,).
 
         The evaluation plan (blocks in dependency order, their input
         gathers, output and update calls) is unrolled into one generated
         function, so a call pays for the block functions and a few numpy
-        slice assignments, not for interpreting the plan.
+        slice operations, not for interpreting the plan: each block's input
+        is one slice (a view) or row selection of the block outputs, formed
+        once, and no input buffer is built unless the caller wants it.
         """
         ns: dict[str, Any] = {"np": np, "_nd": np.ndarray, "_held": self._held,
-                              "_fit": self._fit, "_out": self._output, "_upd": self._update}
+                              "_fit": self._fit, "_out": self._output, "_upd": self._update,
+                              "_bc": np.broadcast_to}
+        rates = rates and not instant
+        prune = rates and derivatives_only
+        needed = self._needed() if prune else {b.index for b in self.leaves}
         tail = "()" if single else "tail"
-        lines = ["def _rhs(t, X, e, out):", "    tail = X.shape[1:]",
-                 f"    Y = np.empty(({self._ny},) + {tail})",
-                 f"    U = np.zeros(({self._nu},) + {tail})",
-                 "    ext = None if e is None else (e.reshape(-1) if X.ndim == 1 else e)"]
-        if single:
-            lines[1] = "    pass"
-        if not self.ninputs:
-            lines[-1] = "    ext = None"
+        steps = [s for s in self._steps(instant, joint=rates) if s[0].index in needed]
+        owner = np.full(self._ny, -1)
+        for b in self.leaves:
+            owner[b.ys] = b.index
+        done: set[int] = set()  # blocks whose output array y{i} is bound
+        uses_y = [not prune]  # whether some gather reads the buffer Y (always when returned)
+        body: list[Any] = []  # lines, and ("Y", line) for writes into Y
 
-        def gather(tag: str, plan: tuple, target: str) -> str:
+        def gather(tag: str, plan: tuple) -> str:
             if plan[0] == "take":
-                ns[f"_i{tag}"] = plan[1]
-                return f"    {target} = Y[_i{tag}]"
+                idx = plan[1]
+                if idx.size and np.all(np.diff(idx) == 1):
+                    a, z = int(idx[0]), int(idx[-1]) + 1
+                    j = int(owner[a])
+                    if j >= 0 and j in done and np.all(owner[a:z] == j):
+                        ys = self.leaves[j].ys
+                        if (a, z) == (ys.start, ys.stop):
+                            return f"y{j}"  # the source's own output array
+                        return f"y{j}[{a - ys.start}:{z - ys.start}]"
+                    uses_y[0] = True
+                    return f"Y[{a}:{z}]"
+                uses_y[0] = True
+                ns[f"_i{tag}"] = idx
+                return f"Y[_i{tag}]"
+            uses_y[0] = True
             ns[f"_c{tag}"], ns[f"_m{tag}"] = plan[1], plan[2]
-            return (f"    {target} = _c{tag} @ Y + (_m{tag} @ ext if ext is not None "
-                    "else 0.0)")
+            return f"(_c{tag} @ Y + (_m{tag} @ ext if ext is not None else 0.0))"
 
         def sl(s: slice) -> str:
             return f"{s.start}:{s.stop}"
 
+        def checked(i: int, n: int, what: str, shape: str, ind: str = "    ") -> list[str]:
+            fix = [f"{ind}if type(r) is not _nd or r.shape != {shape}:",
+                   f"{ind}    r = _fit(r, {n}, _b{i}, '{what}', X)"]
+            if not single and what == "output":  # a sample-free source: full shape for readers
+                fix.append(f"{ind}    r = _bc(r, {shape})")
+            return fix
+
         joint = set()
-        rates = rates and not instant
-        for b, plan, mode in self._steps(instant, joint=rates):
+        have_u: set[int] = set()
+        for b, plan, mode in steps:
             i = b.index
             ns[f"_b{i}"], ns[f"_p{i}"] = b, self._local_of[i]
+            if mode == "none":
+                continue
+            if mode == "held":
+                body += [f"    y{i} = _held[{i}]", ("Y", f"    Y[{sl(b.ys)}] = y{i}")]
+                done.add(i)
+                continue
+            if mode == "state":
+                body += [f"    y{i} = X[{b.xs.start}:{b.xs.start + b.noutputs}]",
+                         ("Y", f"    Y[{sl(b.ys)}] = y{i}")]
+                done.add(i)
+                continue
             if plan is not None:
-                lines.append(gather(str(i), plan, f"U[{sl(b.us)}]"))
+                body.append(f"    u{i} = {gather(str(i), self._plans[i])}")
+                have_u.add(i)
+            else:  # no feedthrough: the output function does not read u (zeros, as before)
+                body.append(f"    u{i} = np.zeros(({b.ninputs},) + {tail})")
             shape = f"({b.noutputs},)" if single else f"({b.noutputs},) + tail"
-            if mode == "call":
-                ns[f"_f{i}"] = b.outfcn
-                lines += [f"    r = _f{i}(t, X[{sl(b.xs)}], U[{sl(b.us)}], _p{i})",
-                          f"    if type(r) is not _nd or r.shape != {shape}:",
-                          f"        r = _fit(r, {b.noutputs}, _b{i}, 'output', X)",
-                          f"    Y[{sl(b.ys)}] = r"]
-            elif mode == "joint":
+            if mode == "joint":
                 joint.add(i)
                 ns[f"_j{i}"] = b.sys.output_and_update
-                lines += [f"    r, d{i} = _j{i}(t, X[{sl(b.xs)}], U[{sl(b.us)}], _p{i})",
-                          f"    if type(r) is not _nd or r.shape != {shape}:",
-                          f"        r = _fit(r, {b.noutputs}, _b{i}, 'output', X)",
-                          f"    Y[{sl(b.ys)}] = r"]
-            elif mode == "held":
-                lines.append(f"    Y[{sl(b.ys)}] = _held[{i}]")
-            elif mode != "none":
-                lines.append(f"    Y[{sl(b.ys)}] = _out(_b{i}, t, X[{sl(b.xs)}], "
-                             f"U[{sl(b.us)}], X)")
-        lines.append(gather("all", self._plan_all, "U"))
-        if not rates:
-            lines.append("    return Y, U")
-            code = compile("\n".join(lines), f"<robustpi signals of {self.name}>", "exec")
-            exec(code, ns)  # noqa: S102 - generated from the plan, no user text
-            return ns["_rhs"]
-        lines.append("    dX = np.empty(X.shape) if out is None else out")
-        for xs in self._discrete_slices:
-            lines.append(f"    dX[{sl(xs)}] = 0.0")
-        for b in self._stateful:
-            i = b.index
-            ns[f"_b{i}"], ns[f"_p{i}"] = b, self._local_of[i]
-            shape = f"({b.nstates},)" if single else f"({b.nstates},) + tail"
-            if i in joint:
-                lines.append(f"    r = d{i}")
-            elif b.linear is not None:
-                lines.append(f"    r = _upd(_b{i}, t, X[{sl(b.xs)}], U[{sl(b.us)}], X)")
+                body.append(f"    r, d{i} = _j{i}(t, X[{sl(b.xs)}], u{i}, _p{i})")
+                body += checked(i, b.noutputs, "output", shape)
+            elif mode == "call":
+                ns[f"_f{i}"] = b.outfcn
+                body.append(f"    r = _f{i}(t, X[{sl(b.xs)}], u{i}, _p{i})")
+                body += checked(i, b.noutputs, "output", shape)
+            else:  # linear
+                body.append(f"    r = _out(_b{i}, t, X[{sl(b.xs)}], u{i}, X)")
+                if not single:
+                    body.append(f"    r = _bc(r, {shape})")
+            body += [f"    y{i} = r", ("Y", f"    Y[{sl(b.ys)}] = r")]
+            done.add(i)
+        tailer: list[str] = []
+        if sample:
+            for b in self.discrete_leaves:
+                i = b.index
+                every = self._every[i]
+                if not (b.noutputs or b.nstates):
+                    continue
+                ind = "    "
+                if every > 1:
+                    tailer.append(f"    if k % {every} == 0:")
+                    ind = "        "
+                if b.noutputs:
+                    tailer.append(f"{ind}_held[{i}] = Y[{sl(b.ys)}].copy()")
+                if b.nstates:
+                    ns[f"_b{i}"], ns[f"_p{i}"], ns[f"_g{i}"] = b, self._local_of[i], b.updfcn
+                    if i not in have_u:
+                        u = gather(str(i), self._plans[i]) if b.ninputs else \
+                            f"np.zeros((0,) + {tail})"
+                        tailer.append(f"{ind}u{i} = {u}")
+                    shape = f"({b.nstates},)" if single else f"({b.nstates},) + tail"
+                    tailer.append(f"{ind}r = _g{i}(t, X[{sl(b.xs)}], u{i}, _p{i})")
+                    tailer += checked(i, b.nstates, "update", shape, ind)
+                    tailer.append(f"{ind}Xn[{sl(b.xs)}] = r")
+                if every > 1 and b.noutputs:
+                    tailer += [f"    elif {i} not in _held:",
+                               f"        _held[{i}] = Y[{sl(b.ys)}].copy()"]
+            tailer.append("    return Y")
+            head, kind = "def _rhs(t, X, e, k, Xn):", "sample"
+        elif not rates:
+            tailer.append(f"    U = {gather('all', self._plan_all)}")
+            tailer.append("    return Y, U")
+            head, kind = "def _rhs(t, X, e, out):", "signals"
+        else:
+            head, kind = "def _rhs(t, X, e, out):", "rhs"
+            if self._discrete_slices:
+                tailer += ["    if out is None:", "        dX = np.zeros(X.shape)", "    else:",
+                           "        dX = out"]
+                tailer += [f"        dX[{sl(xs)}] = 0.0" for xs in self._discrete_slices]
             else:
-                ns[f"_g{i}"] = b.updfcn
-                lines.append(f"    r = _g{i}(t, X[{sl(b.xs)}], U[{sl(b.us)}], _p{i})")
-            lines += [f"    if type(r) is not _nd or r.shape != {shape}:",
-                      f"        r = _fit(r, {b.nstates}, _b{i}, 'update', X)",
-                      f"    dX[{sl(b.xs)}] = r"]
-        lines.append("    return dX, Y")
-        code = compile("\n".join(lines), f"<robustpi rhs of {self.name}>", "exec")
+                tailer.append("    dX = np.empty(X.shape) if out is None else out")
+            for b in self._stateful:
+                i = b.index
+                ns[f"_b{i}"], ns[f"_p{i}"] = b, self._local_of[i]
+                shape = f"({b.nstates},)" if single else f"({b.nstates},) + tail"
+                if i not in have_u:
+                    u = gather(str(i), self._plans[i]) if b.ninputs else \
+                        f"np.zeros((0,) + {tail})"
+                    tailer.append(f"    u{i} = {u}")
+                if i in joint:
+                    tailer.append(f"    r = d{i}")
+                elif b.linear is not None:
+                    tailer.append(f"    r = _upd(_b{i}, t, X[{sl(b.xs)}], u{i}, X)")
+                else:
+                    ns[f"_g{i}"] = b.updfcn
+                    tailer.append(f"    r = _g{i}(t, X[{sl(b.xs)}], u{i}, _p{i})")
+                tailer += checked(i, b.nstates, "update", shape)
+                tailer.append(f"    dX[{sl(b.xs)}] = r")
+            tailer.append("    return dX" if prune else "    return dX, Y")
+        lines = [head]
+        if not single:
+            lines.append("    tail = X.shape[1:]")
+        if uses_y[0]:
+            mats = any(p is not None and p[0] == "mat" for _, p, _ in steps) or (
+                self._plan_all[0] == "mat")
+            alloc = "np.zeros" if prune and mats else "np.empty"  # unread rows meet 0 in a matmul
+            lines.append(f"    Y = {alloc}(({self._ny},) + {tail})")
+        if self.ninputs:
+            lines.append("    ext = None if e is None else "
+                         + ("e.reshape(-1)" if single else "(e.reshape(-1) if X.ndim == 1 else e)"))
+        else:
+            lines.append("    ext = None")
+        for item in body:
+            if isinstance(item, tuple):
+                if uses_y[0]:
+                    lines.append(item[1])
+            else:
+                lines.append(item)
+        lines += tailer
+        code = compile("\n".join(lines), f"<robustpi {kind} of {self.name}>", "exec")
         exec(code, ns)  # noqa: S102 - generated from the plan above, no user text
         return ns["_rhs"]
 
@@ -717,7 +866,7 @@ class StackedSystem:
         dX, self.last_signals = self.compiled_rhs(X.ndim)(t, X, e, out)
         return dX
 
-    def compiled_rhs(self, ndim: int = 2) -> Any:
+    def compiled_rhs(self, ndim: int = 2, derivatives_only: bool = False) -> Any:
         """The generated ``rhs(t, X, e, out) -> (dX, Y)`` of :meth:`derivatives`.
 
         Parameters
@@ -725,17 +874,34 @@ class StackedSystem:
         ndim : {1, 2}, default 2
             The number of dimensions of the states it will get: 1 for one
             sample in python-control's own layout (n,), 2 for (n, N).
+        derivatives_only : bool, default False
+            Return ``rhs(t, X, e, out) -> dX`` that evaluates only the block
+            outputs the derivatives read (what an integrator's inner stages
+            need); the same dX as the full function.
 
         Returns
         -------
         callable
             ``rhs(t, X, e, out)`` returning dX/dt and the block outputs Y
-            (ny, ...); generated once per ``ndim`` and cached.
+            (ny, ...), or dX/dt alone; generated once per variant and cached.
+
+        Examples
+        --------
+        >>> import numpy as np, robustpi as rp
+        >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+        >>> plant = rp.plants.first_order(lambda y, t, p: 0.5 * np.sin(t))
+        >>> loop = rp.discontinuous.closed_loop(plant, rp.controllers.robust_pi(g))
+        >>> eng = rp.ensemble.StackedSystem(loop)
+        >>> x = np.array([0.2, 0.0])
+        >>> dX, Y = eng.compiled_rhs(1)(0.0, x, None, None)
+        >>> bool(np.array_equal(eng.compiled_rhs(1, derivatives_only=True)(0.0, x, None, None), dX))
+        True
         """
-        key = ("rhs", ndim)
+        key = ("rhs", ndim, bool(derivatives_only))
         rhs = self._plan_cache.get(key)
         if rhs is None:
-            rhs = self._plan_cache[key] = self._compile(single=ndim == 1)
+            rhs = self._plan_cache[key] = self._compile(
+                single=ndim == 1, derivatives_only=derivatives_only)
         return rhs
 
     def flat_rhs(self, t: float, z: np.ndarray, e: np.ndarray | None = None) -> np.ndarray:
@@ -756,9 +922,9 @@ class StackedSystem:
             dz/dt in the same layout.
         """
         if self.nsamples == 1:
-            return self.derivatives(t, z, e)
+            return self.compiled_rhs(1, True)(t, z, e, None)
         flat = np.empty(self.nsamples * self.nstates)
-        self.derivatives(t, self.unflatten(z), e, out=flat.reshape(self.nsamples, -1).T)
+        self.compiled_rhs(2, True)(t, self.unflatten(z), e, flat.reshape(self.nsamples, -1).T)
         return flat
 
     def outputs(self, t: float, X: np.ndarray, e: np.ndarray | None = None) -> np.ndarray:
@@ -892,14 +1058,15 @@ class StackedSystem:
         """
         n, N = self.nstates, self.nsamples
         X = z.reshape(N, n).T
-        f0 = self.derivatives(t, X, e)
+        rhs = self.compiled_rhs(2, True)
+        f0 = rhs(t, X, e, None)
         J = np.empty((n, n, N))
         eps = np.sqrt(np.finfo(float).eps)
         for i in range(n):
             h = eps * np.maximum(1.0, np.abs(X[i]))
             Xp = X.copy()
             Xp[i] += h
-            J[:, i, :] = (self.derivatives(t, Xp, e) - f0) / h
+            J[:, i, :] = (rhs(t, Xp, e, None) - f0) / h
         return J
 
     def jac_sparsity(self) -> sp.csr_matrix:
