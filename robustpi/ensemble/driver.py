@@ -456,13 +456,6 @@ def _segment(
             return eng.flat_rhs(s, z, ufun(s))
 
     scale = guard.scale
-
-    def blowup(s: float, z: np.ndarray) -> float:
-        """Terminal event on accepted steps: a finite escape stops the run."""
-        return scale - float(np.max(np.abs(z)))
-
-    blowup.terminal = True  # type: ignore[attr-defined]
-
     rtol, atol = solver.rtol, solver.atol
     per_sample = solver.error_norm == "sample" and N > 1
     if per_sample and (solver.method not in NORM_METHODS or not _norm.available()):
@@ -470,10 +463,10 @@ def _segment(
         # tolerances bound every single sample's RMS error by the requested one.
         rtol, atol = rtol / np.sqrt(N), atol / np.sqrt(N)
         per_sample = False
-    kwargs: dict[str, Any] = {"rtol": rtol, "atol": atol, "t_eval": t, "events": blowup}
+    kwargs: dict[str, Any] = {"rtol": rtol, "atol": atol}
     if solver.max_step is not None:
         kwargs["max_step"] = solver.max_step
-    method: Any = solver.method
+    method: Any = getattr(scipy.integrate, solver.method)  # the OdeSolver class of that name
     if solver.method in SPARSE_METHODS and solver.jacobian == "engine":
         kwargs["jac"] = lambda s, z: eng.jacobian(s, z, ufun(s))
         kwargs["block_size"] = n
@@ -486,34 +479,74 @@ def _segment(
     z0 = eng.flatten(x0)
     if per_sample:
         with _norm.per_sample_norm(tracker):
-            sol = scipy.integrate.solve_ivp(fun, (t[0], t[-1]), z0, method=method, **kwargs)
+            y, message = _steps(method, fun, t, z0, kwargs, scale)
     else:
-        sol = scipy.integrate.solve_ivp(fun, (t[0], t[-1]), z0, method=method, **kwargs)
-    if sol.status == 1:  # the blow-up event
-        zf = sol.y_events[0][-1].reshape(N, n)
+        y, message = _steps(method, fun, t, z0, kwargs, scale)
+    if isinstance(message, float):  # the state left the divergence bound at an accepted step
+        at = message
+        zf = y.reshape(N, n)
+        if not np.all(np.isfinite(zf)):
+            bad = np.flatnonzero(~np.all(np.isfinite(zf), axis=1)).tolist()
+            raise EnsembleSimulationError(
+                f"simulation became non-finite at t = {at:.6g} (method={solver.method}) in "
+                f"local sample(s) {bad}", bad, at, [],
+            )
         bad = [int(np.argmax(np.max(np.abs(zf), axis=1)))]
         raise EnsembleSimulationError(
-            f"simulation diverged: |x| exceeded {scale:.3g} at t = {sol.t_events[0][-1]:.6g} "
-            f"(method={solver.method}) in local sample(s) {bad}", bad, float(sol.t_events[0][-1]),
-            [],
+            f"simulation diverged: |x| exceeded {scale:.3g} at t = {at:.6g} "
+            f"(method={solver.method}) in local sample(s) {bad}", bad, at, [],
         )
-    if sol.status == 0 and not np.all(np.isfinite(sol.y)):
-        bad = np.flatnonzero(~np.all(np.isfinite(sol.y.reshape(N, n, -1)), axis=(1, 2))).tolist()
-        raise EnsembleSimulationError(
-            f"simulation became non-finite (method={solver.method}) in local sample(s) {bad}",
-            bad, float(t[-1]), [],
-        )
-    if sol.status != 0 or sol.y.shape[1] != t.size:
+    if message is not None:
         worst = tracker.worst()
         bad = [] if worst is None else [worst]
         raise EnsembleSimulationError(
-            f"solve_ivp ({solver.method}) failed near t = {guard.last_t:.6g}: {sol.message}; "
+            f"solve_ivp ({solver.method}) failed near t = {guard.last_t:.6g}: {message}; "
             f"largest error estimate in local sample(s) {bad}",
             bad, guard.last_t, [],
         )
     if N == 1:
-        return sol.y
-    return sol.y.reshape(N, n, t.size).transpose(1, 0, 2)
+        return y
+    return y.reshape(N, n, t.size).transpose(1, 0, 2)
+
+
+def _steps(
+    method: Any, fun: Callable, t: np.ndarray, z0: np.ndarray, options: dict[str, Any],
+    scale: float,
+) -> tuple[np.ndarray, str | float | None]:
+    """Step a scipy ``OdeSolver`` over ``t`` as ``solve_ivp(..., t_eval=t)`` does.
+
+    The states at the output times come from the solver's dense output of
+    each step that contains them, as in ``solve_ivp``. Every accepted step is
+    checked against the divergence bound (|x| < ``scale``, which NaN fails):
+    one comparison per step instead of ``solve_ivp``'s event machinery.
+
+    Returns
+    -------
+    (ndarray, message)
+        The states (size, nt), and None on success, the solver's failure
+        message, or the time (float) of the accepted step at which the
+        state left the bound (then the array is that state).
+    """
+    solver = method(fun, float(t[0]), z0, float(t[-1]), vectorized=False, **options)
+    ys = np.empty((z0.size, t.size))
+    ys[:, 0] = z0
+    i = 1
+    nt = t.size
+    step, searchsorted = solver.step, np.searchsorted
+    while solver.status == "running":
+        message = step()
+        if solver.status == "failed":
+            return ys, message or "step failed"
+        y = solver.y
+        if not np.abs(y).max() < scale:
+            return y, float(solver.t)
+        j = int(searchsorted(t, solver.t, side="right"))
+        if j > i:
+            ys[:, i:j] = solver.dense_output()(t[i:j]).reshape(z0.size, j - i)
+            i = j
+    if i < nt:
+        return ys, f"integration stopped at t = {solver.t:.6g} before the last output time"
+    return ys, None
 
 
 def _serialise(chunk: Run, executor: Executor | None) -> Run | bytes:
