@@ -119,38 +119,116 @@ def block_inverse(A: Any, nblocks: int, size: int) -> np.ndarray:
     return np.ascontiguousarray(_inverse_t(_blocks(A, nblocks, size)).transpose(2, 0, 1))
 
 
-def _install(solver: Any, nblocks: int, size: int) -> None:
+class _Blocks:
+    """A block-diagonal matrix held as its blocks, layout (n, n, N): B[row, col, k].
+
+    Supports exactly the arithmetic scipy's BDF and Radau do with their
+    Jacobian ``J`` and identity ``I`` (``c * J``, ``s * I - J``,
+    ``I - c * J``), so the Newton matrices never become sparse matrices.
+    """
+
+    __slots__ = ("b",)
+    __array_ufunc__ = None  # numpy scalars defer to __rmul__
+
+    def __init__(self, b: np.ndarray) -> None:
+        self.b = b
+
+    def __mul__(self, c: Any) -> _Blocks:
+        return _Blocks(c * self.b)
+
+    __rmul__ = __mul__
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        n, _, N = self.b.shape
+        return (N * n, N * n)
+
+
+class _Eye:
+    """``s`` times the identity, for :class:`_Blocks` arithmetic."""
+
+    __slots__ = ("s", "n")
+    __array_ufunc__ = None
+
+    def __init__(self, s: Any, n: int) -> None:
+        self.s, self.n = s, n
+
+    def __mul__(self, c: Any) -> _Eye:
+        return _Eye(c * self.s, self.n)
+
+    __rmul__ = __mul__
+
+    def __sub__(self, other: _Blocks) -> _Blocks:
+        out = np.negative(other.b, dtype=np.result_type(other.b.dtype, self.s))
+        d = np.arange(self.n)
+        out[d, d] += self.s
+        return _Blocks(out)
+
+
+def _solve(inv: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x = inv_k @ b_k for every sample k; ``b`` flat sample-major, ``inv`` (n, n, N)."""
+    n = inv.shape[0]
+    if n == 1:
+        return inv[0, 0] * b
+    B = b.reshape(-1, n)  # [k, i]
+    out = np.empty(B.shape, dtype=np.result_type(inv, b))
+    if n == 2:
+        b0, b1 = B[:, 0], B[:, 1]
+        out[:, 0] = inv[0, 0] * b0 + inv[0, 1] * b1
+        out[:, 1] = inv[1, 0] * b0 + inv[1, 1] * b1
+    elif n == 3:
+        b0, b1, b2 = B[:, 0], B[:, 1], B[:, 2]
+        for i in range(3):
+            out[:, i] = inv[i, 0] * b0 + inv[i, 1] * b1 + inv[i, 2] * b2
+    else:
+        np.einsum("ijk,kj->ki", inv, B, out=out)
+    return out.reshape(b.shape)
+
+
+def _install(solver: Any, nblocks: int, size: int, block_jac: Any = None) -> None:
     if not (hasattr(solver, "lu") and hasattr(solver, "solve_lu")):  # pragma: no cover
         return  # a scipy without these hooks: keep its sparse LU
 
+    if block_jac is not None and hasattr(solver, "jac") and hasattr(solver, "J") \
+            and hasattr(solver, "I"):
+        # The Jacobian as blocks: c*J and I - c*J stay (n, n, N) arrays.
+        def jac(t: float, y: np.ndarray, *_: Any) -> _Blocks:
+            solver.njev += 1
+            return _Blocks(block_jac(t, y))
+
+        solver.jac = jac
+        solver.J = _Blocks(block_jac(solver.t, solver.y))
+        solver.I = _Eye(1.0, size)
+
     def lu(A: Any) -> np.ndarray:
         solver.nlu += 1
-        return _inverse_t(_blocks(A, nblocks, size))
+        if isinstance(A, _Blocks):
+            return _inverse(A.b)
+        return _inverse(np.ascontiguousarray(_blocks(A, nblocks, size).transpose(1, 2, 0)))
 
-    def solve_lu(inv: np.ndarray, b: np.ndarray) -> np.ndarray:
-        x = (inv * b.reshape(nblocks, size).T[None, :, :]).sum(axis=1)
-        return x.T.reshape(b.shape)
-
-    solver.lu, solver.solve_lu = lu, solve_lu
+    solver.lu, solver.solve_lu = lu, _solve
 
 
 class BlockBDF(BDF):
     """scipy's BDF with batched block-diagonal linear algebra.
 
-    Extra parameter ``block_size`` (n): the Jacobian must be block diagonal
-    with n-by-n blocks; pass a callable ``jac`` returning it.
+    Extra parameters ``block_size`` (n): the Jacobian must be block diagonal
+    with n-by-n blocks; pass a callable ``jac`` returning it; and optionally
+    ``block_jac(t, y)`` returning the blocks themselves, (n, n, N) with
+    B[row, col, k] (then the Newton matrices are formed block by block,
+    never as sparse matrices).
     """
 
     def __init__(self, fun: Any, t0: float, y0: np.ndarray, t_bound: float, *,
-                 block_size: int, **options: Any) -> None:
+                 block_size: int, block_jac: Any = None, **options: Any) -> None:
         super().__init__(fun, t0, y0, t_bound, **options)
-        _install(self, y0.size // block_size, block_size)
+        _install(self, y0.size // block_size, block_size, block_jac)
 
 
 class BlockRadau(Radau):
     """scipy's Radau IIA with batched block-diagonal linear algebra (see :class:`BlockBDF`)."""
 
     def __init__(self, fun: Any, t0: float, y0: np.ndarray, t_bound: float, *,
-                 block_size: int, **options: Any) -> None:
+                 block_size: int, block_jac: Any = None, **options: Any) -> None:
         super().__init__(fun, t0, y0, t_bound, **options)
-        _install(self, y0.size // block_size, block_size)
+        _install(self, y0.size // block_size, block_size, block_jac)

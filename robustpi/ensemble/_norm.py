@@ -15,6 +15,7 @@ and other processes see scipy unchanged.
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -38,13 +39,20 @@ class NormTracker:
     def __call__(self, x: np.ndarray) -> float:
         if x.size != self.nsamples * self.nstates:
             return _rms(x)
-        r = np.abs(x.reshape(self.nsamples, self.nstates))
-        per = np.sqrt(np.einsum("ij,ij->i", r, r) / self.nstates)
-        self.last = per
+        if self.nstates == 1:
+            sq = x.real * x.real if x.dtype.kind != "c" else (x * x.conj()).real
+        else:
+            r = x.reshape(self.nsamples, self.nstates)
+            sq = np.einsum("ij,ij->i", r, r.conj()).real if r.dtype.kind == "c" else \
+                np.einsum("ij,ij->i", r, r)
+        self.last = sq  # squared per-sample norms times nstates; worst() needs the order only
+        worst = float(sq.max())
         # A non-finite error (a trial step that overflowed) must fail the test:
         # NaN > 1 is False, so scipy would accept the step. inf makes it
-        # shrink the step instead.
-        return float(per.max()) if np.all(np.isfinite(per)) else float("inf")
+        # shrink the step instead (max() propagates NaN, and NaN != NaN).
+        if worst != worst or worst == float("inf"):
+            return float("inf")
+        return math.sqrt(worst / self.nstates)
 
     def worst(self) -> int | None:
         """Index of the sample with the largest norm in the last test, if any."""

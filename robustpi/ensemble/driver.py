@@ -469,6 +469,7 @@ def _segment(
     method: Any = getattr(scipy.integrate, solver.method)  # the OdeSolver class of that name
     if solver.method in SPARSE_METHODS and solver.jacobian == "engine":
         kwargs["jac"] = lambda s, z: eng.jacobian(s, z, ufun(s))
+        kwargs["block_jac"] = lambda s, z: eng.jacobian_blocks(s, z, ufun(s))
         kwargs["block_size"] = n
         method = BlockBDF if solver.method == "BDF" else BlockRadau
     elif solver.method in SPARSE_METHODS and N > 1:
