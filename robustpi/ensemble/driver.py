@@ -290,6 +290,7 @@ def _fixed_run(
     h_max = solver.step
     scale = guard.scale
     calls_per_step = 4 if rk4 else 1
+    per_call = guard.per_call * calls_per_step
     has_e = eng.ninputs > 0
     E_t = np.zeros((t.size, eng.ninputs) + shape[1:]) if has_e else None
     single = X.ndim == 1
@@ -340,7 +341,9 @@ def _fixed_run(
         nsub = 1 if span <= h_max else max(1, math.ceil(span / h_max - 1e-9))
         h = span / nsub
         h2, h6 = h / 2, h / 6
-        guard.count_only(tg, calls_per_step * nsub)
+        guard.count += per_call * nsub
+        if guard.count > guard.limit:
+            guard.count_only(tg, 0)
         for j in range(nsub):
             s = tg + j * h
             if not no_inputs:

@@ -723,7 +723,13 @@ class StackedSystem:
                 body.append(f"    u{i} = {gather(str(i), self._plans[i])}")
                 have_u.add(i)
             else:  # no feedthrough: the output function does not read u (zeros, as before)
-                body.append(f"    u{i} = np.zeros(({b.ninputs},) + {tail})")
+                if single:  # one read-only zero vector, made once
+                    zero = np.zeros(b.ninputs)
+                    zero.flags.writeable = False
+                    ns[f"_zu{i}"] = zero
+                    body.append(f"    u{i} = _zu{i}")
+                else:
+                    body.append(f"    u{i} = np.zeros(({b.ninputs},) + {tail})")
             shape = f"({b.noutputs},)" if single else f"({b.noutputs},) + tail"
             if mode == "joint":
                 joint.add(i)
