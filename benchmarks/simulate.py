@@ -331,7 +331,8 @@ def ensembles(repeat: int, n_ens: int, n_loop: int) -> list[dict[str, Any]]:
 
         t_loop, _ = median_time(loop, repeat)
         t_ens, ens = median_time(lambda sys=sys, x0=x0, samples=samples: rp.simulate(
-            sys, t, initial_state=x0, samples=samples, rtol=RTOL, atol=ATOL), repeat)
+            sys, t, initial_state=x0, samples=samples, rtol=RTOL, atol=ATOL, progress=False),
+            repeat)
         per_loop, per_ens = t_loop / n_loop, t_ens / n_ens
         rows.append({"case": label, "n": n_ens, "python_control_per_sample_s": per_loop,
                      "robustpi_per_sample_s": per_ens, "speedup": per_loop / per_ens})
@@ -347,8 +348,8 @@ def memory() -> list[dict[str, Any]]:
         samples = {"plant.b": rng.uniform(0.5, 1.5, n), "plant.a": rng.uniform(-1, 1, n)}
         tracemalloc.start()
         rp.simulate(sys, t, initial_state=[0.3, 0.0], samples=samples, chunk_size=1000,
-                    keep="metrics", metrics=lambda r: {"peak": np.max(np.abs(r.signal("y")),
-                                                                      axis=1)})
+                    keep="metrics", progress=False,
+                    metrics=lambda r: {"peak": np.max(np.abs(r.signal("y")), axis=1)})
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
         rows.append({"n": n, "peak_MB": peak / 1e6})
@@ -360,11 +361,32 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--n-ensemble", type=int, default=1000)
     ap.add_argument("--n-loop", type=int, default=5)
+    ap.add_argument("--sections", default="adaptive,fixed,ensembles,memory",
+                    help="comma-separated subset of adaptive,fixed,ensembles,memory")
     args = ap.parse_args()
+    which = set(args.sections.split(","))
     out: dict[str, Any] = {"machine": platform.platform(), "python": platform.python_version(),
                            "numpy": np.__version__, "scipy": scipy.__version__,
                            "control": ct.__version__, "repeat": args.repeat}
-    out["adaptive"] = adaptive(args.repeat)
+    if "adaptive" in which:
+        out["adaptive"] = adaptive(args.repeat)
+        print_adaptive(out)
+    if "fixed" in which:
+        out["fixed"] = fixed(args.repeat)
+        print_fixed(out)
+    if "ensembles" in which:
+        out["ensembles"] = ensembles(args.repeat, args.n_ensemble, args.n_loop)
+        print_ensembles(out)
+    if "memory" in which:
+        out["memory"] = memory()
+        print_memory(out)
+    path = Path(__file__).with_name("results") / "simulate.json"
+    path.parent.mkdir(exist_ok=True)
+    path.write_text(json.dumps(out, indent=2))
+    print(f"\nwritten {path}")
+
+
+def print_adaptive(out: dict[str, Any]) -> None:
     print(f"\n1. One adaptive run (LSODA, rtol {RTOL:g}, {T_END:g} s, {NT} times); medians")
     print("| case | python-control | hand-written scipy | robustpi | robustpi / hand "
           "| python-control / robustpi | max diff vs python-control |")
@@ -374,7 +396,9 @@ def main() -> None:
               f"| {1e3 * r['robustpi_s']:.1f} ms | {r['robustpi_over_hand']:.2f} "
               f"| {r['python_control_over_robustpi']:.1f} "
               f"| {r['max_state_diff_vs_python_control']:.1e} |")
-    out["fixed"] = fixed(args.repeat)
+
+
+def print_fixed(out: dict[str, Any]) -> None:
     print(f"\n2. One fixed-step run (RK4, h = {H:g}, {T_END:g} s, a record per step); medians")
     print("| case | OpenSMC | hand-written numpy | robustpi | robustpi / OpenSMC "
           "| robustpi / hand | max diff vs OpenSMC |")
@@ -385,23 +409,23 @@ def main() -> None:
         diff = f"{r['max_diff_vs_opensmc']:.1e}" if "opensmc_s" in r else "n/a"
         print(f"| {r['case']} | {smc} | {r['hand_s']:.2f} s | {r['robustpi_s']:.2f} s "
               f"| {ratio} | {r['robustpi_over_hand']:.2f} | {diff} |")
-    out["ensembles"] = ensembles(args.repeat, args.n_ensemble, args.n_loop)
+
+
+def print_ensembles(out: dict[str, Any]) -> None:
     print(f"\n3. Ensembles (BDF, per-sample norm, rtol {RTOL:g}); per-sample medians")
     print("| case | N | python-control loop | robustpi ensemble | speed-up |")
     print("|---|---|---|---|---|")
     for r in out["ensembles"]:
         print(f"| {r['case']} | {r['n']} | {1e3 * r['python_control_per_sample_s']:.1f} ms "
               f"| {1e3 * r['robustpi_per_sample_s']:.3f} ms | {r['speedup']:.0f}x |")
-    out["memory"] = memory()
+
+
+def print_memory(out: dict[str, Any]) -> None:
     print("\n4. Chunked runs keeping metrics only (chunk 1000): tracemalloc peak")
     print("| N | peak |")
     print("|---|---|")
     for r in out["memory"]:
         print(f"| {r['n']} | {r['peak_MB']:.1f} MB |")
-    path = Path(__file__).with_name("results") / "simulate.json"
-    path.parent.mkdir(exist_ok=True)
-    path.write_text(json.dumps(out, indent=2))
-    print(f"\nwritten {path}")
 
 
 if __name__ == "__main__":
