@@ -1,6 +1,7 @@
 """Benchmark of the one simulation front door, :func:`robustpi.simulate`, side by side.
 
-Measured in one run (medians of ``--repeat`` repeats, default 3), on the same equations:
+Measured in one run (medians of ``--repeat`` repeats, default 3, and of as many as fill one
+second, up to 25, for runs shorter than that), on the same equations:
 
 1. **One adaptive run** (LSODA, rtol 1e-6, atol 1e-9, 10 s, 2001 output times) of Example 1
    (Sec. 2), Example 2 (the pendulum of Sec. 3.3) and the cascade of Sec. 3.2:
@@ -49,9 +50,16 @@ T_END = 10.0
 NT = 2001
 
 
-def median_time(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
+def median_time(fn: Callable[[], Any], repeat: int, min_total: float = 1.0,
+                max_repeat: int = 25) -> tuple[float, Any]:
+    """Median wall time of ``fn()`` over at least ``repeat`` runs.
+
+    Short runs are repeated until they took ``min_total`` seconds in all (at
+    most ``max_repeat`` runs), so that a median of tens of milliseconds is not
+    one scheduler hiccup on a busy machine.
+    """
     times, out = [], None
-    for _ in range(repeat):
+    while len(times) < repeat or (sum(times) < min_total and len(times) < max_repeat):
         t0 = time.perf_counter()
         out = fn()
         times.append(time.perf_counter() - t0)

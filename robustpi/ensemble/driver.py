@@ -5,10 +5,11 @@ arguments and hands a :class:`Run` to :func:`run`, which integrates the
 stacked system (:mod:`robustpi.ensemble.engine`) chunk by chunk, serially or
 on an executor. Methods are strategies inside one loop:
 
-* adaptive: scipy's ``solve_ivp`` (BDF and Radau with the engine's
+* adaptive: scipy's solvers (BDF and Radau with the engine's
   block-diagonal Jacobian and batched linear algebra, LSODA with the
-  equivalent band, the explicit Runge-Kutta pairs), with every sample held to
-  its own error tolerance;
+  equivalent band, the explicit Runge-Kutta pairs), stepped as
+  ``solve_ivp(..., t_eval=t)`` steps them (:func:`_steps`), with every sample
+  held to its own error tolerance;
 * fixed step: classical RK4 or forward Euler (one kernel, :func:`_fixed_run`),
   for discontinuous (sign-based) loops;
 * sampled data: when the system contains discrete-time blocks, the
@@ -154,8 +155,9 @@ class _Guard:
     (fixed-step methods) and raise once over :attr:`Solver.max_evaluations`.
     An adaptive solver evaluates trial points (Newton iterates, rejected
     stages) that need not be finite; scipy rejects those steps itself, so
-    divergence is checked on accepted states only (a terminal event, or the
-    fixed-step kernel's own check), never on trial points.
+    divergence is checked on accepted states only (each accepted step of
+    :func:`_steps`, or the fixed-step kernel's own check), never on trial
+    points.
     """
 
     def __init__(self, eng: StackedSystem, x0: np.ndarray, solver: Solver) -> None:
@@ -309,7 +311,7 @@ def _fixed_run(
     rhs = eng.compiled_rhs(X.ndim)
     stage = eng.compiled_rhs(X.ndim, derivatives_only=True)
     sample = eng.compiled_sample(X.ndim) if eng.hybrid else None
-    all_run = eng.all_run_at
+    all_run = eng._all_run_at
     uniform = all(m == 1 for m in eng._every.values())  # every discrete block at every instant
     last = grid.size - 1
     grid_l, instant_l, output_l = grid.tolist(), instant.tolist(), output.tolist()
@@ -532,25 +534,30 @@ def _steps(
         state left the bound (then the array is that state).
     """
     solver = method(fun, float(t[0]), z0, float(t[-1]), vectorized=False, **options)
-    ys = np.empty((z0.size, t.size))
-    ys[:, 0] = z0
-    i = 1
-    nt = t.size
-    step, searchsorted = solver.step, np.searchsorted
-    while solver.status == "running":
-        message = step()
-        if solver.status == "failed":
-            return ys, message or "step failed"
-        y = solver.y
-        if not np.abs(y).max() < scale:
-            return y, float(solver.t)
-        j = int(searchsorted(t, solver.t, side="right"))
-        if j > i:
-            ys[:, i:j] = solver.dense_output()(t[i:j]).reshape(z0.size, j - i)
-            i = j
-    if i < nt:
-        return ys, f"integration stopped at t = {solver.t:.6g} before the last output time"
-    return ys, None
+    try:
+        ys = np.empty((z0.size, t.size))
+        ys[:, 0] = z0
+        i = 1
+        nt = t.size
+        step, searchsorted = solver.step, np.searchsorted
+        while solver.status == "running":
+            message = step()
+            if solver.status == "failed":
+                return ys, message or "step failed"
+            y = solver.y
+            if not np.abs(y).max() < scale:
+                return y, float(solver.t)
+            j = int(searchsorted(t, solver.t, side="right"))
+            if j > i:
+                ys[:, i:j] = solver.dense_output()(t[i:j]).reshape(z0.size, j - i)
+                i = j
+        if i < nt:
+            return ys, f"integration stopped at t = {solver.t:.6g} before the last output time"
+        return ys, None
+    finally:
+        # scipy's solvers are reference cycles (their wrapped fun refers back to them), freed
+        # only by the cyclic GC; drop what they hold now, so memory stays flat chunk by chunk.
+        solver.__dict__.clear()
 
 
 def _serialise(chunk: Run, executor: Executor | None) -> Run | bytes:

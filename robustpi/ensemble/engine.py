@@ -200,6 +200,18 @@ def _leaf(sys: Any, name: str, index: int, offsets: tuple[int, int, int], base: 
     )
 
 
+def _linear_output(b: _Leaf, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """y = C x (+ D u) of a linear block."""
+    _, _, C, D = b.linear
+    return C @ x + D @ u if b.feedthrough else C @ x
+
+
+def _linear_update(b: _Leaf, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """dx/dt = A x + B u of a linear block."""
+    A, B, _, _ = b.linear
+    return A @ x + B @ u
+
+
 def _order(leaves: list[_Leaf], connect_map: np.ndarray, instant: bool = False) -> list[_Leaf]:
     """Blocks without feedthrough first, then feedthrough blocks topologically sorted.
 
@@ -423,7 +435,8 @@ class StackedSystem:
         return bound
 
     # -- evaluation -----------------------------------------------------------
-    def _fit(self, value: Any, n: int, leaf: _Leaf, what: str, X: np.ndarray) -> np.ndarray:
+    @staticmethod
+    def _fit(value: Any, n: int, leaf: _Leaf, what: str, X: np.ndarray) -> np.ndarray:
         """A block result as an array of the state's layout ((n,) or (n, N))."""
         arr = value if isinstance(value, np.ndarray) else np.asarray(value, dtype=float)
         if X.ndim == 1:  # one sample, python-control's own layout
@@ -590,8 +603,21 @@ class StackedSystem:
             instant ``k`` (their outputs held until the next instant, their
             new states written into the rows of ``Xn``) and returns the block
             outputs Y at the instant, which equal the block outputs of the
-            right-hand side at ``(t, X)`` once every discrete block has run
-            (:attr:`all_run_at`).
+            right-hand side at ``(t, X)`` once every discrete block has run.
+
+        Examples
+        --------
+        >>> import numpy as np, robustpi as rp
+        >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+        >>> plant = rp.plants.first_order(lambda y, t, p: 0.5 * np.sin(t))
+        >>> ctrl = rp.digital.discretize(rp.controllers.robust_pi(g), 0.01)
+        >>> loop = rp.interconnect([plant, ctrl], inplist=[], outlist=["y", "u"])
+        >>> eng = rp.ensemble.StackedSystem(loop).bind({}, 1)
+        >>> X = np.array([0.2, 0.0])
+        >>> Xn = X.copy()
+        >>> Y = eng.compiled_sample(1)(0.0, X, None, 0, Xn)
+        >>> bool(np.array_equal(Xn, eng.sample(0.0, X)))
+        True
         """
         key = ("sample", ndim)
         fn = self._plan_cache.get(key)
@@ -599,18 +625,8 @@ class StackedSystem:
             fn = self._plan_cache[key] = self._compile(True, ndim == 1, rates=False, sample=True)
         return fn
 
-    def all_run_at(self, k: int) -> bool:
-        """Whether every discrete block runs at instant ``k`` (k a multiple of each period).
-
-        Parameters
-        ----------
-        k : int
-            Number of the instant.
-
-        Returns
-        -------
-        bool
-        """
+    def _all_run_at(self, k: int) -> bool:
+        """Whether every discrete block runs at instant ``k`` (k a multiple of each period)."""
         return all(k % m == 0 for m in self._every.values())
 
     def _needed(self) -> set[int]:
@@ -659,7 +675,8 @@ class StackedSystem:
         once, and no input buffer is built unless the caller wants it.
         """
         ns: dict[str, Any] = {"np": np, "_nd": np.ndarray, "_held": self._held,
-                              "_fit": self._fit, "_out": self._output, "_upd": self._update,
+                              "_fit": StackedSystem._fit, "_out": _linear_output,
+                              "_upd": _linear_update,
                               "_bc": np.broadcast_to}
         rates = rates and not instant
         prune = rates and derivatives_only
@@ -741,7 +758,7 @@ class StackedSystem:
                 body.append(f"    r = _f{i}(t, X[{sl(b.xs)}], u{i}, _p{i})")
                 body += checked(i, b.noutputs, "output", shape)
             else:  # linear
-                body.append(f"    r = _out(_b{i}, t, X[{sl(b.xs)}], u{i}, X)")
+                body.append(f"    r = _out(_b{i}, X[{sl(b.xs)}], u{i})")
                 if not single:
                     body.append(f"    r = _bc(r, {shape})")
             body += [f"    y{i} = r", ("Y", f"    Y[{sl(b.ys)}] = r")]
@@ -797,7 +814,7 @@ class StackedSystem:
                 if i in joint:
                     tailer.append(f"    r = d{i}")
                 elif b.linear is not None:
-                    tailer.append(f"    r = _upd(_b{i}, t, X[{sl(b.xs)}], u{i}, X)")
+                    tailer.append(f"    r = _upd(_b{i}, X[{sl(b.xs)}], u{i})")
                 else:
                     ns[f"_g{i}"] = b.updfcn
                     tailer.append(f"    r = _g{i}(t, X[{sl(b.xs)}], u{i}, _p{i})")
@@ -826,7 +843,7 @@ class StackedSystem:
         lines += tailer
         code = compile("\n".join(lines), f"<robustpi {kind} of {self.name}>", "exec")
         exec(code, ns)  # noqa: S102 - generated from the plan above, no user text
-        return ns["_rhs"]
+        return ns.pop("_rhs")  # not kept in its own globals: no reference cycle
 
     def derivatives(
         self, t: float, X: np.ndarray, e: np.ndarray | None = None, out: np.ndarray | None = None
