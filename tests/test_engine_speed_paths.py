@@ -214,3 +214,28 @@ def test_per_sample_norm_is_max_of_sample_rms(seed, n, cplx):
     x[k_bad * n] = 1e3 * np.max(np.abs(np.nan_to_num(x))) + 1.0
     tracker(x)
     assert tracker.worst() == k_bad
+
+
+def test_bound_engine_is_freed_without_the_cyclic_gc():
+    """Chunked runs stay flat in memory: a bound engine and its params go with their last
+    reference (its generated functions form no reference cycle with it)."""
+    import gc
+    import weakref
+
+    loop, _, _ = _sta_loop(1e-2)
+    base = StackedSystem(example1.system())
+    gc.disable()
+    try:
+        for sys_eng in (base, StackedSystem(loop)):
+            eng = sys_eng.bind({}, 3)
+            X = np.zeros((sys_eng.nstates, 3))
+            if eng.hybrid:
+                eng.sample(0.0, X)  # the held outputs the right-hand side reads
+            eng.compiled_rhs(2)(0.0, X, None, None)
+            eng.compiled_rhs(2, derivatives_only=True)(0.0, X, None, None)
+            eng.signals(0.0, X, None)
+            ref = weakref.ref(eng)
+            del eng
+            assert ref() is None
+    finally:
+        gc.enable()
