@@ -5,10 +5,11 @@ arguments and hands a :class:`Run` to :func:`run`, which integrates the
 stacked system (:mod:`robustpi.ensemble.engine`) chunk by chunk, serially or
 on an executor. Methods are strategies inside one loop:
 
-* adaptive: scipy's ``solve_ivp`` (BDF and Radau with the engine's
+* adaptive: scipy's solvers (BDF and Radau with the engine's
   block-diagonal Jacobian and batched linear algebra, LSODA with the
-  equivalent band, the explicit Runge-Kutta pairs), with every sample held to
-  its own error tolerance;
+  equivalent band, the explicit Runge-Kutta pairs), stepped as
+  ``solve_ivp(..., t_eval=t)`` steps them (:func:`_steps`), with every sample
+  held to its own error tolerance;
 * fixed step: classical RK4 or forward Euler (one kernel, :func:`_fixed_run`),
   for discontinuous (sign-based) loops;
 * sampled data: when the system contains discrete-time blocks, the
@@ -154,8 +155,9 @@ class _Guard:
     (fixed-step methods) and raise once over :attr:`Solver.max_evaluations`.
     An adaptive solver evaluates trial points (Newton iterates, rejected
     stages) that need not be finite; scipy rejects those steps itself, so
-    divergence is checked on accepted states only (a terminal event, or the
-    fixed-step kernel's own check), never on trial points.
+    divergence is checked on accepted states only (each accepted step of
+    :func:`_steps`, or the fixed-step kernel's own check), never on trial
+    points.
     """
 
     def __init__(self, eng: StackedSystem, x0: np.ndarray, solver: Solver) -> None:
@@ -270,28 +272,30 @@ def _fixed_run(
 
     Each interval between grid points is split into equal steps no longer
     than ``solver.step``. Outputs are read off the first stage of each step
-    (the block outputs the derivative evaluation computes anyway). At a
-    sample instant the discrete blocks run (:meth:`StackedSystem.sample`)
-    before the step; their new states take effect at the next instant.
+    (the block outputs the derivative evaluation computes anyway; at a
+    sample instant where every discrete block runs, the block outputs of the
+    instant, which are the same numbers). The inner stages evaluate only the
+    block outputs the derivatives read. At a sample instant the discrete
+    blocks run (:meth:`StackedSystem.sample`) before the step; their new
+    states take effect at the next instant.
     """
     grid, instant, output = _event_grid(t, eng.Ts)
-    states = np.empty(x0.shape + (t.size,))
-    signals = np.empty((eng._ny,) + x0.shape[1:] + (t.size,))
+    shape = x0.shape
+    # records in time-major buffers (one contiguous row per time), moved to the end axis below
+    states_t = np.empty((t.size,) + shape)
+    signals_t = np.empty((t.size, eng._ny) + shape[1:])
     X = np.array(x0, dtype=float)
     disc = eng._discrete_slices
-    pending = None
+    pending = np.array(X) if disc else None
+    started = False
     rk4 = solver.method == "RK4"
     h_max = solver.step
     scale = guard.scale
     calls_per_step = 4 if rk4 else 1
+    per_call = guard.per_call * calls_per_step
     has_e = eng.ninputs > 0
-    E = np.zeros((eng.ninputs,) + x0.shape[1:] + (t.size,)) if has_e else None
-
-    def record(i: int, s: float, Xs: np.ndarray, Y: np.ndarray, e: Any) -> None:
-        states[..., i] = Xs
-        signals[..., i] = Y
-        if has_e and e is not None:
-            E[..., i] = e.reshape(-1) if Xs.ndim == 1 else e
+    E_t = np.zeros((t.size, eng.ninputs) + shape[1:]) if has_e else None
+    single = X.ndim == 1
 
     def check(at: float, h: float) -> None:
         if not np.all(np.abs(X) < scale):  # NaN fails this test too
@@ -304,45 +308,63 @@ def _fixed_run(
                 f"sample(s) {bad}", bad, at, [],
             )
 
-    rhs = eng.compiled_rhs(x0.ndim)
+    rhs = eng.compiled_rhs(X.ndim)
+    stage = eng.compiled_rhs(X.ndim, derivatives_only=True)
+    sample = eng.compiled_sample(X.ndim) if eng.hybrid else None
+    all_run = eng._all_run_at
+    uniform = all(m == 1 for m in eng._every.values())  # every discrete block at every instant
     last = grid.size - 1
     grid_l, instant_l, output_l = grid.tolist(), instant.tolist(), output.tolist()
     no_inputs = not has_e
+    e = e2 = e4 = None
     for g in range(grid.size):
         tg = grid_l[g]
-        if instant_l[g] >= 0:
-            if pending is not None:
+        k_inst = instant_l[g]
+        Y_inst = None
+        if k_inst >= 0:
+            if started:
                 for xs in disc:
                     X[xs] = pending[xs]
-            pending = eng.sample(tg, X, ufun(tg), instant_l[g])
+            started = True
+            Y_inst = sample(tg, X, None if no_inputs else ufun(tg), k_inst, pending)
+            if not (uniform or all_run(k_inst)):
+                Y_inst = None
+        i_out = output_l[g]
         if g == last:
-            if output_l[g] >= 0:
-                e = ufun(tg)
+            if i_out >= 0:
+                e = None if no_inputs else ufun(tg)
                 Y, _ = eng.signals(tg, X, e)
-                record(output_l[g], tg, X, Y, e)
+                states_t[i_out] = X
+                signals_t[i_out] = Y
+                if has_e:
+                    E_t[i_out] = e.reshape(-1) if single else e
             break
         span = grid_l[g + 1] - tg
-        nsub = max(1, math.ceil(span / h_max - 1e-9))
+        nsub = 1 if span <= h_max else max(1, math.ceil(span / h_max - 1e-9))
         h = span / nsub
         h2, h6 = h / 2, h / 6
-        guard.count_only(tg, calls_per_step * nsub)
-        i_out = output_l[g]
+        guard.count += per_call * nsub
+        if guard.count > guard.limit:
+            guard.count_only(tg, 0)
         for j in range(nsub):
             s = tg + j * h
-            if no_inputs:
-                e = e2 = e4 = None
-            else:
+            if not no_inputs:
                 e, e2, e4 = ufun(s), ufun(s + h2), ufun(s + h)
-            k1, Y = rhs(s, X, e, None)
             if j == 0 and i_out >= 0:
-                states[..., i_out] = X
-                signals[..., i_out] = Y
+                if Y_inst is None:
+                    k1, Y = rhs(s, X, e, None)
+                else:
+                    k1, Y = stage(s, X, e, None), Y_inst
+                states_t[i_out] = X
+                signals_t[i_out] = Y
                 if has_e:
-                    E[..., i_out] = e.reshape(-1) if X.ndim == 1 else e
+                    E_t[i_out] = e.reshape(-1) if single else e
+            else:
+                k1 = stage(s, X, e, None)
             if rk4:
-                k2 = rhs(s + h2, X + h2 * k1, e2, None)[0]
-                k3 = rhs(s + h2, X + h2 * k2, e2, None)[0]
-                k4 = rhs(s + h, X + h * k3, e4, None)[0]
+                k2 = stage(s + h2, X + h2 * k1, e2, None)
+                k3 = stage(s + h2, X + h2 * k2, e2, None)
+                k4 = stage(s + h, X + h * k3, e4, None)
                 k2 += k3
                 k2 *= 2.0
                 k1 += k2
@@ -354,9 +376,11 @@ def _fixed_run(
         if g % 64 == 0 or nsub > 1:
             check(grid_l[g + 1], h)
     check(grid_l[-1], h_max)
+    states = np.ascontiguousarray(np.moveaxis(states_t, 0, -1))
+    signals = np.moveaxis(signals_t, 0, -1)
     outputs = np.einsum("ij,j...->i...", eng._out_y, signals)
     if has_e:
-        outputs += np.einsum("ij,j...->i...", eng._out_e, E)
+        outputs += np.einsum("ij,j...->i...", eng._out_e, np.moveaxis(E_t, 0, -1))
     return states, outputs
 
 
@@ -421,24 +445,22 @@ def _segment(
     n, N = eng.nstates, eng.nsamples
 
     if N == 1:
-        rhs = eng.compiled_rhs(1)
-
-        def fun(s: float, z: np.ndarray) -> np.ndarray:
-            guard.count_only(s)
-            return rhs(s, z, ufun(s), None)[0]
+        rhs = eng.compiled_rhs(1, derivatives_only=True)
+        count = guard.count_only
+        if eng.ninputs:
+            def fun(s: float, z: np.ndarray) -> np.ndarray:
+                count(s)
+                return rhs(s, z, ufun(s), None)
+        else:
+            def fun(s: float, z: np.ndarray) -> np.ndarray:
+                count(s)
+                return rhs(s, z, None, None)
     else:
         def fun(s: float, z: np.ndarray) -> np.ndarray:
             guard.count_only(s)
             return eng.flat_rhs(s, z, ufun(s))
 
     scale = guard.scale
-
-    def blowup(s: float, z: np.ndarray) -> float:
-        """Terminal event on accepted steps: a finite escape stops the run."""
-        return scale - float(np.max(np.abs(z)))
-
-    blowup.terminal = True  # type: ignore[attr-defined]
-
     rtol, atol = solver.rtol, solver.atol
     per_sample = solver.error_norm == "sample" and N > 1
     if per_sample and (solver.method not in NORM_METHODS or not _norm.available()):
@@ -446,12 +468,13 @@ def _segment(
         # tolerances bound every single sample's RMS error by the requested one.
         rtol, atol = rtol / np.sqrt(N), atol / np.sqrt(N)
         per_sample = False
-    kwargs: dict[str, Any] = {"rtol": rtol, "atol": atol, "t_eval": t, "events": blowup}
+    kwargs: dict[str, Any] = {"rtol": rtol, "atol": atol}
     if solver.max_step is not None:
         kwargs["max_step"] = solver.max_step
-    method: Any = solver.method
+    method: Any = getattr(scipy.integrate, solver.method)  # the OdeSolver class of that name
     if solver.method in SPARSE_METHODS and solver.jacobian == "engine":
         kwargs["jac"] = lambda s, z: eng.jacobian(s, z, ufun(s))
+        kwargs["block_jac"] = lambda s, z: eng.jacobian_blocks(s, z, ufun(s))
         kwargs["block_size"] = n
         method = BlockBDF if solver.method == "BDF" else BlockRadau
     elif solver.method in SPARSE_METHODS and N > 1:
@@ -462,34 +485,79 @@ def _segment(
     z0 = eng.flatten(x0)
     if per_sample:
         with _norm.per_sample_norm(tracker):
-            sol = scipy.integrate.solve_ivp(fun, (t[0], t[-1]), z0, method=method, **kwargs)
+            y, message = _steps(method, fun, t, z0, kwargs, scale)
     else:
-        sol = scipy.integrate.solve_ivp(fun, (t[0], t[-1]), z0, method=method, **kwargs)
-    if sol.status == 1:  # the blow-up event
-        zf = sol.y_events[0][-1].reshape(N, n)
+        y, message = _steps(method, fun, t, z0, kwargs, scale)
+    if isinstance(message, float):  # the state left the divergence bound at an accepted step
+        at = message
+        zf = y.reshape(N, n)
+        if not np.all(np.isfinite(zf)):
+            bad = np.flatnonzero(~np.all(np.isfinite(zf), axis=1)).tolist()
+            raise EnsembleSimulationError(
+                f"simulation became non-finite at t = {at:.6g} (method={solver.method}) in "
+                f"local sample(s) {bad}", bad, at, [],
+            )
         bad = [int(np.argmax(np.max(np.abs(zf), axis=1)))]
         raise EnsembleSimulationError(
-            f"simulation diverged: |x| exceeded {scale:.3g} at t = {sol.t_events[0][-1]:.6g} "
-            f"(method={solver.method}) in local sample(s) {bad}", bad, float(sol.t_events[0][-1]),
-            [],
+            f"simulation diverged: |x| exceeded {scale:.3g} at t = {at:.6g} "
+            f"(method={solver.method}) in local sample(s) {bad}", bad, at, [],
         )
-    if sol.status == 0 and not np.all(np.isfinite(sol.y)):
-        bad = np.flatnonzero(~np.all(np.isfinite(sol.y.reshape(N, n, -1)), axis=(1, 2))).tolist()
-        raise EnsembleSimulationError(
-            f"simulation became non-finite (method={solver.method}) in local sample(s) {bad}",
-            bad, float(t[-1]), [],
-        )
-    if sol.status != 0 or sol.y.shape[1] != t.size:
+    if message is not None:
         worst = tracker.worst()
         bad = [] if worst is None else [worst]
         raise EnsembleSimulationError(
-            f"solve_ivp ({solver.method}) failed near t = {guard.last_t:.6g}: {sol.message}; "
+            f"solve_ivp ({solver.method}) failed near t = {guard.last_t:.6g}: {message}; "
             f"largest error estimate in local sample(s) {bad}",
             bad, guard.last_t, [],
         )
     if N == 1:
-        return sol.y
-    return sol.y.reshape(N, n, t.size).transpose(1, 0, 2)
+        return y
+    return y.reshape(N, n, t.size).transpose(1, 0, 2)
+
+
+def _steps(
+    method: Any, fun: Callable, t: np.ndarray, z0: np.ndarray, options: dict[str, Any],
+    scale: float,
+) -> tuple[np.ndarray, str | float | None]:
+    """Step a scipy ``OdeSolver`` over ``t`` as ``solve_ivp(..., t_eval=t)`` does.
+
+    The states at the output times come from the solver's dense output of
+    each step that contains them, as in ``solve_ivp``. Every accepted step is
+    checked against the divergence bound (|x| < ``scale``, which NaN fails):
+    one comparison per step instead of ``solve_ivp``'s event machinery.
+
+    Returns
+    -------
+    (ndarray, message)
+        The states (size, nt), and None on success, the solver's failure
+        message, or the time (float) of the accepted step at which the
+        state left the bound (then the array is that state).
+    """
+    solver = method(fun, float(t[0]), z0, float(t[-1]), vectorized=False, **options)
+    try:
+        ys = np.empty((z0.size, t.size))
+        ys[:, 0] = z0
+        i = 1
+        nt = t.size
+        step, searchsorted = solver.step, np.searchsorted
+        while solver.status == "running":
+            message = step()
+            if solver.status == "failed":
+                return ys, message or "step failed"
+            y = solver.y
+            if not np.abs(y).max() < scale:
+                return y, float(solver.t)
+            j = int(searchsorted(t, solver.t, side="right"))
+            if j > i:
+                ys[:, i:j] = solver.dense_output()(t[i:j]).reshape(z0.size, j - i)
+                i = j
+        if i < nt:
+            return ys, f"integration stopped at t = {solver.t:.6g} before the last output time"
+        return ys, None
+    finally:
+        # scipy's solvers are reference cycles (their wrapped fun refers back to them), freed
+        # only by the cyclic GC; drop what they hold now, so memory stays flat chunk by chunk.
+        solver.__dict__.clear()
 
 
 def _serialise(chunk: Run, executor: Executor | None) -> Run | bytes:
