@@ -127,7 +127,8 @@ class Run:
         params = [
             {key: float(v[k]) for key, v in self.samples.items()} for k in err.samples
         ]
-        where = f" (ensemble sample(s) {idx}, params {params})" if self.samples else ""
+        where = (f" (ensemble sample(s) {idx}, params {params})"
+                 if self.samples and idx else "")
         return EnsembleSimulationError(f"{err}{where}", idx, err.time, params)
 
 
@@ -505,9 +506,10 @@ def _segment(
     if message is not None:
         worst = tracker.worst()
         bad = [] if worst is None else [worst]
+        which = (f"largest error estimate in local sample(s) {bad}" if bad else
+                 "the failing sample is not known (no per-sample error estimate yet)")
         raise EnsembleSimulationError(
-            f"solve_ivp ({solver.method}) failed near t = {guard.last_t:.6g}: {message}; "
-            f"largest error estimate in local sample(s) {bad}",
+            f"solve_ivp ({solver.method}) failed near t = {guard.last_t:.6g}: {message}; {which}",
             bad, guard.last_t, [],
         )
     if N == 1:
