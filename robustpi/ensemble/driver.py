@@ -389,52 +389,52 @@ def _hybrid(
     eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable, solver: Solver,
     guard: _Guard,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Sampled-data integration: discrete blocks at t0 + k*Ts, the rest in between.
+    """Sampled-data integration with an adaptive method between the sample instants.
 
-    On [t_k, t_k+1) the discrete blocks hold their outputs y_k and their
-    states x_k (zero-order hold); the continuous states are integrated; at
-    t_k+1 the discrete states take x_k+1 and the blocks run again.
+    The same event grid (:func:`_event_grid`) and the same generated sample
+    function (:meth:`StackedSystem.compiled_sample`) as :func:`_fixed_run`:
+    at each instant t_k the discrete blocks run and hold their outputs y_k
+    on [t_k, t_k+1) (zero-order hold) while the continuous states are
+    integrated over the grid points of the interval; at t_k+1 the discrete
+    states take x_k+1 and the blocks run again. Only the stepping between
+    instants differs (one :func:`_segment` per interval).
     """
-    Ts = float(eng.Ts)
-    t0, tf = float(t[0]), float(t[-1])
-    K = int(np.floor((tf - t0) / Ts + 1e-9))
+    grid, instant, output = _event_grid(t, eng.Ts)
     states = np.empty(x0.shape + (t.size,))
     outputs = np.empty((eng.noutputs,) + x0.shape[1:] + (t.size,))
     X = np.array(x0, dtype=float)
-    tol = 1e-9 * Ts
-    j = 0
-    for k in range(K + 1):
-        tk = t0 + k * Ts
-        Xnext = eng.sample(tk, X, ufun(tk), k)
-        t_end = t0 + (k + 1) * Ts if k < K else tf
-        last = k == K
-        # output times in [tk, t_end) (and t_end itself on the last interval)
-        stop = np.searchsorted(t, t_end + tol if last else t_end - tol, side="left")
-        seg = t[j:stop]
-        if last and (seg.size == 0 or t_end - tk <= tol):
-            for i in range(j, stop):
-                states[..., i] = X
-                outputs[..., i] = eng.outputs(t[i], X, ufun(t[i]))
-            j = stop
+    pending = np.array(X)
+    disc = eng._discrete_slices
+    sample = eng.compiled_sample(X.ndim)
+    no_inputs = eng.ninputs == 0
+    starts = np.flatnonzero(instant >= 0).tolist()  # grid index of every instant
+    ends = starts[1:] + [grid.size - 1]
+    last = grid.size - 1
+
+    def record(g: int, Xg: np.ndarray) -> None:
+        i = int(output[g])
+        if i >= 0:
+            states[..., i] = Xg
+            outputs[..., i] = eng.outputs(float(grid[g]), Xg, ufun(float(grid[g])))
+
+    for a, b in zip(starts, ends, strict=True):
+        ta = float(grid[a])
+        if a > starts[0]:
+            for xs in disc:
+                X[xs] = pending[xs]
+        sample(ta, X, None if no_inputs else ufun(ta), int(instant[a]), pending)
+        if b == a:  # the final time is an instant: nothing to integrate
+            record(a, X)
             break
-        grid = np.concatenate(([tk], seg[seg > tk + tol], [] if last else [t_end]))
-        if grid.size < 2:
-            grid = np.array([tk, t_end])
-        path = _segment(eng, grid, X, ufun, solver, guard)
-        for i in range(j, stop):
-            pos = 0 if t[i] <= tk + tol else int(np.searchsorted(grid, t[i] - tol))
-            states[..., i] = path[..., pos]
-            outputs[..., i] = eng.outputs(t[i], path[..., pos], ufun(t[i]))
-        j = stop
+        path = _segment(eng, grid[a:b + 1], X, ufun, solver, guard)
+        for g in range(a, b + 1 if b == last else b):
+            record(g, path[..., g - a])
         X = path[..., -1].copy()
-        X[eng.discrete_states] = Xnext[eng.discrete_states]
         if not np.all(np.isfinite(X)):
             raise EnsembleSimulationError(
-                f"sampled-data simulation became non-finite at t = {t_end:.6g} (Ts = {Ts:g})",
-                [], t_end, [],
+                f"sampled-data simulation became non-finite at t = {float(grid[b]):.6g} "
+                f"(Ts = {float(eng.Ts):g})", [], float(grid[b]), [],
             )
-    if j < t.size:  # pragma: no cover - the loop above covers every output time
-        raise EnsembleSimulationError("internal error: output times not covered", [], tf, [])
     return states, outputs
 
 
