@@ -57,7 +57,7 @@ computed on a 1 kHz output grid, so total variations compare.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -72,6 +72,7 @@ from ..discontinuous import closed_loop, simulate_fixed_step
 from ..gains import RobustPIGains
 from . import cascade as cascade_example
 from . import example1, example2
+from ._progress import report
 from ._result import ExampleResult, PaperComparison, output_dir, save_figure
 
 __all__ = ["SETTINGS", "DIGITAL_SETTINGS", "DIGITAL_LABELS", "Case", "cases", "settings_of",
@@ -330,35 +331,95 @@ def simulate_case(case: Case, label: str, setting: str) -> ct.TimeResponseData |
     return resp
 
 
+_WORKER_CASES: dict[str, Case] = {}
+"""The cases of a pool worker, inherited from the parent at fork (:func:`_adopt_cases`)."""
+
+
+def _adopt_cases(all_cases: dict[str, Case]) -> None:
+    """Pool initializer: keep the parent's cases (forked, so nothing is pickled or rebuilt)."""
+    _WORKER_CASES.update(all_cases)
+
+
 def _simulate_key(key: str, label: str, setting: str) -> ct.TimeResponseData | None:
     """:func:`simulate_case` by names, for a worker process (cases hold closures)."""
-    return simulate_case(cases()[key], label, setting)
+    return simulate_case(_WORKER_CASES[key] if key in _WORKER_CASES else cases()[key],
+                         label, setting)
 
 
-def _simulate_all(all_cases: dict[str, Case]) -> dict[str, dict[tuple[str, str], Any]]:
-    """Every (plant, controller, setting) run, on the machine's cores when it has several.
+def _cost(case: Case, label: str, setting: str) -> float:
+    """Rough run time of one (controller, setting), in plant steps of 1 ms.
 
-    The runs are independent, so they go to a pool of ``os.cpu_count()`` worker processes
-    (forked, so the blocks' closures need no pickling); where a pool cannot be made (no
-    fork, or already inside a daemonic worker) they run here, one after another.
+    Only its order matters: the runs start longest first, so that the pool's
+    workers finish together. Measured per step: a forward Euler step of a
+    sign-based loop costs about 0.4 of an RK4 step of the sampled loop, one
+    sample of the explicit law about 0.8, one of the implicit law (a root
+    solve) about 5; an adaptive smooth run costs a few hundred steps.
+    """
+    if setting == "continuous":
+        if simulation.is_discontinuous(case.controllers[label][0]()):
+            return 0.4 * case.t_end / case.h
+        return 300.0
+    form, _, rate = setting.partition(" ")
+    implicit = form in ("implicit", "implicit+estimate")
+    Ts = _TS[rate if implicit else setting]
+    return case.t_end / 1e-3 + (5.0 if implicit else 0.8) * case.t_end / Ts
+
+
+def _jobs(all_cases: dict[str, Case]) -> list[tuple[str, str, str]]:
+    """Every (plant, controller, setting) run: case by case, the costliest case first,
+    and within a case the longest run first (:func:`_cost`)."""
+    per_case = {key: sorted(((key, lab, st) for lab in case.controllers
+                             for st in settings_of(lab)),
+                            key=lambda job, c=case: -_cost(c, job[1], job[2]))
+                for key, case in all_cases.items()}
+    total = {key: sum(_cost(all_cases[key], lab, st) for _, lab, st in jobs)
+             for key, jobs in per_case.items()}
+    return [job for key in sorted(per_case, key=lambda k: -total[k]) for job in per_case[key]]
+
+
+def _simulate_all(
+    all_cases: dict[str, Case],
+) -> Iterator[tuple[str, dict[tuple[str, str], ct.TimeResponseData | None]]]:
+    """Every (plant, controller, setting) run; yields ``(case key, runs)`` per finished case.
+
+    The runs are independent, so they go to a pool of ``os.cpu_count()`` (at most 4)
+    worker processes, forked, so that the blocks' closures need no pickling and the
+    workers start with the parent's imports and cases. Cases are queued one after
+    another (:func:`_jobs`), so the caller turns a finished case into its tables and
+    figures while the workers simulate the next. Where a pool cannot be made (no fork,
+    or already inside a daemonic worker) the runs are made here, one after another.
+    Each finished run is reported to :func:`robustpi.paper._progress.report`.
     """
     import multiprocessing as mp
     import os
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    jobs = [(case.key, lab, st) for case in all_cases.values() for lab in case.controllers
-            for st in settings_of(lab)]
-    results: dict[tuple[str, str, str], Any] = {}
+    jobs = _jobs(all_cases)
+    left = {key: sum(1 for job in jobs if job[0] == key) for key in all_cases}
+    runs: dict[str, dict[tuple[str, str], Any]] = {key: {} for key in all_cases}
+
+    def finished(i: int, job: tuple[str, str, str], resp: Any) -> str | None:
+        key, label, setting = job
+        runs[key][(label, setting)] = resp
+        left[key] -= 1
+        report(i, len(jobs), f"runs ({key}: {label}, {setting})")
+        return key if left[key] == 0 else None
+
     workers = min(os.cpu_count() or 1, 4)
     if workers > 1 and "fork" in mp.get_all_start_methods() \
             and not mp.current_process().daemon:
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
-            futures = {job: pool.submit(_simulate_key, *job) for job in jobs}
-            results = {job: f.result() for job, f in futures.items()}
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork"),
+                                 initializer=_adopt_cases, initargs=(all_cases,)) as pool:
+            futures = {pool.submit(_simulate_key, *job): job for job in jobs}
+            for i, fut in enumerate(as_completed(futures), 1):
+                key = finished(i, futures[fut], fut.result())
+                if key is not None:
+                    yield key, runs[key]
     else:
-        results = {job: simulate_case(all_cases[job[0]], job[1], job[2]) for job in jobs}
-    return {key: {(lab, st): results[(key, lab, st)] for (k, lab, st) in jobs if k == key}
-            for key in all_cases}
+        for i, job in enumerate(jobs, 1):
+            key = finished(i, job, simulate_case(all_cases[job[0]], job[1], job[2]))
+            if key is not None:
+                yield key, runs[key]
 
 
 def _metrics(case: Case, resp: ct.TimeResponseData | None) -> dict[str, float]:
@@ -473,6 +534,104 @@ def _digital_figure(case: Case, runs: dict[tuple[str, str], ct.TimeResponseData 
     return fig
 
 
+def _case_report(case: Case, runs: dict[tuple[str, str], ct.TimeResponseData | None],
+                 out: Path) -> tuple[list[str], list[Path], list[PaperComparison], dict[str, Any]]:
+    """One case's section of comparison.md, its two figures, comparisons and data."""
+    runs = {(lab, st): runs[(lab, st)] for lab in case.controllers for st in settings_of(lab)}
+    sections: list[str] = []
+    figures: list[Path] = []
+    comparisons: list[PaperComparison] = []
+    data: dict[str, Any] = {}
+    results = {key: _metrics(case, resp) for key, resp in runs.items()}
+    data[case.key] = results
+    sections += [f"## {case.title}", "", f"s_bar = {case.s_bar:.4g}.", ""]
+    sections += [f"- {lab}: {note}" for lab, (_, note) in case.controllers.items()]
+    sections += [f"- {n}" for n in case.notes] + ["", table(case, results), ""]
+    fig = _figure(case, runs, window=0.5)
+    path = out / f"comparison_u_{case.key}.png"
+    save_figure(fig, path, dpi=110)
+    figures.append(path)
+    sections += [f"![u(t), {case.title}]({path.name})", ""]
+    fig = _digital_figure(case, runs, window=1.0)
+    path = out / f"comparison_implicit_{case.key}.png"
+    save_figure(fig, path, dpi=100)
+    figures.append(path)
+    sections += [f"![u(t), explicit vs implicit, {case.title}]({path.name})", ""]
+
+    pi_label = next(iter(case.controllers))
+    pi = results[(pi_label, "continuous")]
+    relay = results[("sign SMC (2)", "continuous")]
+    if pi and relay:
+        comparisons.append(PaperComparison(
+            f"{case.key}: TV(u) robust PI / sign SMC, continuous",
+            "robust PI 'without chattering' (Sec. 1)", pi["tv"] / relay["tv"],
+            pi["tv"] / relay["tv"] < 1e-2, "< 1 %"))
+    slope = _pi_slope(case)
+    kp_lin = case.r / case.s_bar
+    lin = results[("linear PI", "continuous")]
+    if pi and lin:
+        comparisons.append(PaperComparison(
+            f"{case.key}: peak |u|, robust PI / linear PI of equal design bound",
+            "'without needing to dominate it by a high-gain controller' (Sec. 1)",
+            pi["umax"] / lin["umax"], pi["umax"] < lin["umax"], "< 1"))
+    if pi:
+        comparisons.append(PaperComparison(
+            f"{case.key}: robust PI max |s| after {case.settle:g} s, continuous",
+            f"|s| <= s_bar = {case.s_bar:.3g} (16)", pi["bound"],
+            pi["bound"] <= case.s_bar, "<= s_bar"))
+    for rate in ("100 Hz", "20 Hz"):
+        exp, imp = results[(pi_label, rate)], results[(pi_label, f"implicit {rate}")]
+        if imp:
+            comparisons.append(PaperComparison(
+                f"{case.key}: robust PI TV(u), implicit {rate}",
+                "no chattering when sampled (implicit form, robustpi.digital)", imp["tv"],
+                imp["tv"] < 1.0, "< 1 /s"))
+        if exp and imp:
+            ratio = imp["tv"] / exp["tv"]
+            if _TS[rate] * slope * case.b_hat < 2:  # the explicit form is stable here
+                comparisons.append(PaperComparison(
+                    f"{case.key}: robust PI TV(u) implicit / explicit, {rate}",
+                    "Ts*slope*b < 2: both forms stable, they agree to O(Ts)", ratio,
+                    abs(ratio - 1) < 0.05, "within 5 %"))
+            else:
+                comparisons.append(PaperComparison(
+                    f"{case.key}: robust PI TV(u) implicit / explicit, {rate}",
+                    "Ts*slope*b >= 2: the implicit form removes the numerical chattering "
+                    "(Acary & Brogliato 2010)", ratio, ratio < 0.01, "< 1 %"))
+    est = results[(pi_label, "implicit+estimate 100 Hz")]
+    if est:
+        comparisons.append(PaperComparison(
+            f"{case.key}: robust PI max |s| after {case.settle:g} s, implicit+estimate 100 Hz",
+            f"|s| <= 2 s_bar = {2 * case.s_bar:.3g} when sampled (issue 11)", est["bound"],
+            est["bound"] <= 2 * case.s_bar, "<= 2 s_bar"))
+    relay_i = results[("sign SMC (2)", "implicit 100 Hz")]
+    relay_e = results[("sign SMC (2)", "100 Hz")]
+    if relay_i and relay_e:
+        comparisons.append(PaperComparison(
+            f"{case.key}: sign SMC TV(u) implicit / explicit, 100 Hz",
+            "the implicit relay does not chatter (Acary & Brogliato 2010)",
+            relay_i["tv"] / relay_e["tv"], relay_i["tv"] < 0.05 * relay_e["tv"], "< 5 %"))
+    sampled_bounds = ", ".join(
+        f"{st}: {results[(pi_label, st)]['bound']:.3g}" if results[(pi_label, st)]
+        else f"{st}: diverged" for st in settings_of(pi_label)[1:])
+    sections += [
+        f"Robust PI small-signal slope kp*L*gamma'(0) = {slope:.4g} 1/s against the "
+        f"linear PI's kp = r/s_bar = {kp_lin:.4g} for the same design bound: the robust "
+        "PI is bounded in amplitude (|u| <= kp*M1 + M2, times rho_l), but near s = 0 its "
+        "slope is of the same order as that of the high-gain linear law, so sampled at Ts "
+        "it needs about Ts*slope*b < 2 (necessary, not sufficient) to stay in its linear "
+        f"region. Its max |s| when sampled: {sampled_bounds} (s_bar = {case.s_bar:.3g}). "
+        "The implicit form evaluates S_M1[gamma(L*s)] at the value s_{k+1} predicted by "
+        "the nominal model (robustpi.digital.implicit): it is stable for b < 2*b_hat at "
+        "any Ts and its u does not chatter, but s still moves by about Ts*b*|S_M2[z] + p| "
+        "over a sample, so its band grows linearly with Ts; with the one-step disturbance "
+        "estimate (implicit+estimate) the band is back near the continuous one.",
+        "",
+    ]
+    data[case.key + ".slope"] = slope
+    return sections, figures, comparisons, data
+
+
 def run(out_dir: Path | str = "out") -> ExampleResult:
     """Simulate every case, controller and setting; write figures and out/comparison.md."""
     out = output_dir(out_dir)
@@ -490,99 +649,18 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
         "is ~2k/h and grows without bound as h -> 0.",
         "",
     ]
+    all_cases = cases()
+    parts = {key: _case_report(all_cases[key], runs, out)
+             for key, runs in _simulate_all(all_cases)}
     figures: list[Path] = []
     data: dict[str, Any] = {}
     comparisons: list[PaperComparison] = []
-    all_runs = _simulate_all(cases())
-    for case in cases().values():
-        runs = all_runs[case.key]
-        results = {key: _metrics(case, resp) for key, resp in runs.items()}
-        data[case.key] = results
-        sections += [f"## {case.title}", "", f"s_bar = {case.s_bar:.4g}.", ""]
-        sections += [f"- {lab}: {note}" for lab, (_, note) in case.controllers.items()]
-        sections += [f"- {n}" for n in case.notes] + ["", table(case, results), ""]
-        fig = _figure(case, runs, window=0.5)
-        path = out / f"comparison_u_{case.key}.png"
-        save_figure(fig, path, dpi=110)
-        figures.append(path)
-        sections += [f"![u(t), {case.title}]({path.name})", ""]
-        fig = _digital_figure(case, runs, window=1.0)
-        path = out / f"comparison_implicit_{case.key}.png"
-        save_figure(fig, path, dpi=100)
-        figures.append(path)
-        sections += [f"![u(t), explicit vs implicit, {case.title}]({path.name})", ""]
-
-        pi_label = next(iter(case.controllers))
-        pi = results[(pi_label, "continuous")]
-        relay = results[("sign SMC (2)", "continuous")]
-        if pi and relay:
-            comparisons.append(PaperComparison(
-                f"{case.key}: TV(u) robust PI / sign SMC, continuous",
-                "robust PI 'without chattering' (Sec. 1)", pi["tv"] / relay["tv"],
-                pi["tv"] / relay["tv"] < 1e-2, "< 1 %"))
-        slope = _pi_slope(case)
-        kp_lin = case.r / case.s_bar
-        lin = results[("linear PI", "continuous")]
-        if pi and lin:
-            comparisons.append(PaperComparison(
-                f"{case.key}: peak |u|, robust PI / linear PI of equal design bound",
-                "'without needing to dominate it by a high-gain controller' (Sec. 1)",
-                pi["umax"] / lin["umax"], pi["umax"] < lin["umax"], "< 1"))
-        if pi:
-            comparisons.append(PaperComparison(
-                f"{case.key}: robust PI max |s| after {case.settle:g} s, continuous",
-                f"|s| <= s_bar = {case.s_bar:.3g} (16)", pi["bound"],
-                pi["bound"] <= case.s_bar, "<= s_bar"))
-        for rate in ("100 Hz", "20 Hz"):
-            exp, imp = results[(pi_label, rate)], results[(pi_label, f"implicit {rate}")]
-            if imp:
-                comparisons.append(PaperComparison(
-                    f"{case.key}: robust PI TV(u), implicit {rate}",
-                    "no chattering when sampled (implicit form, robustpi.digital)", imp["tv"],
-                    imp["tv"] < 1.0, "< 1 /s"))
-            if exp and imp:
-                ratio = imp["tv"] / exp["tv"]
-                if _TS[rate] * slope * case.b_hat < 2:  # the explicit form is stable here
-                    comparisons.append(PaperComparison(
-                        f"{case.key}: robust PI TV(u) implicit / explicit, {rate}",
-                        "Ts*slope*b < 2: both forms stable, they agree to O(Ts)", ratio,
-                        abs(ratio - 1) < 0.05, "within 5 %"))
-                else:
-                    comparisons.append(PaperComparison(
-                        f"{case.key}: robust PI TV(u) implicit / explicit, {rate}",
-                        "Ts*slope*b >= 2: the implicit form removes the numerical chattering "
-                        "(Acary & Brogliato 2010)", ratio, ratio < 0.01, "< 1 %"))
-        est = results[(pi_label, "implicit+estimate 100 Hz")]
-        if est:
-            comparisons.append(PaperComparison(
-                f"{case.key}: robust PI max |s| after {case.settle:g} s, implicit+estimate 100 Hz",
-                f"|s| <= 2 s_bar = {2 * case.s_bar:.3g} when sampled (issue 11)", est["bound"],
-                est["bound"] <= 2 * case.s_bar, "<= 2 s_bar"))
-        relay_i = results[("sign SMC (2)", "implicit 100 Hz")]
-        relay_e = results[("sign SMC (2)", "100 Hz")]
-        if relay_i and relay_e:
-            comparisons.append(PaperComparison(
-                f"{case.key}: sign SMC TV(u) implicit / explicit, 100 Hz",
-                "the implicit relay does not chatter (Acary & Brogliato 2010)",
-                relay_i["tv"] / relay_e["tv"], relay_i["tv"] < 0.05 * relay_e["tv"], "< 5 %"))
-        sampled_bounds = ", ".join(
-            f"{st}: {results[(pi_label, st)]['bound']:.3g}" if results[(pi_label, st)]
-            else f"{st}: diverged" for st in settings_of(pi_label)[1:])
-        sections += [
-            f"Robust PI small-signal slope kp*L*gamma'(0) = {slope:.4g} 1/s against the "
-            f"linear PI's kp = r/s_bar = {kp_lin:.4g} for the same design bound: the robust "
-            "PI is bounded in amplitude (|u| <= kp*M1 + M2, times rho_l), but near s = 0 its "
-            "slope is of the same order as that of the high-gain linear law, so sampled at Ts "
-            "it needs about Ts*slope*b < 2 (necessary, not sufficient) to stay in its linear "
-            f"region. Its max |s| when sampled: {sampled_bounds} (s_bar = {case.s_bar:.3g}). "
-            "The implicit form evaluates S_M1[gamma(L*s)] at the value s_{k+1} predicted by "
-            "the nominal model (robustpi.digital.implicit): it is stable for b < 2*b_hat at "
-            "any Ts and its u does not chatter, but s still moves by about Ts*b*|S_M2[z] + p| "
-            "over a sample, so its band grows linearly with Ts; with the one-step disturbance "
-            "estimate (implicit+estimate) the band is back near the continuous one.",
-            "",
-        ]
-        data[case.key + ".slope"] = slope
+    for key in all_cases:  # the report in case order, whatever order the cases finish in
+        text, figs, comps, values = parts[key]
+        sections += text
+        figures += figs
+        comparisons += comps
+        data |= values
     text = "\n".join(sections)
     md = out / "comparison.md"
     md.write_text(text + "\n", encoding="utf-8")
