@@ -16,9 +16,10 @@ import re
 import sys
 import time
 import traceback
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
+from typing import Any
 
 from .. import __version__
 from .report import Section, paper_caption, write_report
@@ -81,13 +82,15 @@ def _run_example(name: str, out: Path) -> Section | None:
 
 
 class _Heartbeat:
-    """Prints, every ``every`` seconds, the time since the start and the examples not done yet."""
+    """Prints, every ``every`` seconds, the time since the start and the examples not done yet,
+    each with the last progress it reported (:mod:`robustpi.paper._progress`)."""
 
-    def __init__(self, quiet: bool, every: float = 10.0) -> None:
+    def __init__(self, quiet: bool, every: float = 5.0) -> None:
         import threading
 
         self.quiet, self.every = quiet, every
         self.running: list[str] = []
+        self.progress: dict[str, str] = {}
         self._t0 = time.perf_counter()
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -95,20 +98,32 @@ class _Heartbeat:
 
     def start(self, name: str) -> None:
         with self._lock:
-            self.running.append(name)
+            if name not in self.running:
+                self.running.append(name)
 
     def stop(self, name: str) -> None:
         with self._lock:
             if name in self.running:
                 self.running.remove(name)
+            self.progress.pop(name, None)
+
+    def advance(self, name: str, done: int, total: int, what: str = "") -> None:
+        """Record that example ``name`` has finished ``done`` of ``total`` items (``what``)."""
+        with self._lock:
+            self.progress[name] = f"{done}/{total}" + (f" {what}" if what else "")
+
+    def line(self) -> str:
+        """What the next beat prints: the examples running, with their progress ("" if none)."""
+        with self._lock:
+            busy = "; ".join(f"{n}: {self.progress[n]}" if n in self.progress else n
+                             for n in self.running)
+        return f"      {time.perf_counter() - self._t0:.0f} s: waiting for {busy}" if busy else ""
 
     def _beat(self) -> None:
         while not self._stop.wait(self.every):
-            with self._lock:
-                busy = ", ".join(self.running)
-            if busy:
-                _say(self.quiet, f"      {time.perf_counter() - self._t0:.0f} s: waiting for "
-                     f"{busy}")
+            text = self.line()
+            if text:
+                _say(self.quiet, text)
 
     def __enter__(self) -> _Heartbeat:
         if not self.quiet:
@@ -119,10 +134,49 @@ class _Heartbeat:
         self._stop.set()
 
 
+_PROGRESS_QUEUE: Any = None
+"""In a worker of ``reproduce -j N``: where its example's progress goes (:func:`_worker_init`)."""
+
+
+def _worker_init(queue: Any) -> None:
+    """Pool initializer: send this worker's start and progress messages to ``queue``."""
+    global _PROGRESS_QUEUE
+    _PROGRESS_QUEUE = queue
+
+
 def _timed(name: str, out: Path) -> tuple[Section | None, float]:
+    """Run one example, timed; in a pool worker, its start and progress go to the parent."""
+    from ..paper._progress import listening
+
+    queue = _PROGRESS_QUEUE
     start = time.perf_counter()
-    section = _run_example(name, out)
+    if queue is None:
+        return _run_example(name, out), time.perf_counter() - start
+    queue.put(("start", name))
+    with listening(lambda done, total, what: queue.put(("progress", name, done, total, what))):
+        section = _run_example(name, out)
     return section, time.perf_counter() - start
+
+
+def _expected_seconds(name: str) -> float:
+    """The module's ``_RUN_SECONDS`` (its usual CPU seconds), 0 when absent or not importable.
+
+    Importing here, in the parent, before the pool forks, also means the workers start with
+    the examples imported (once, not once per worker).
+    """
+    try:
+        module = importlib.import_module(f"robustpi.paper.{name}")
+    except Exception:  # noqa: BLE001 - the worker imports it again and reports the failure
+        return 0.0
+    value = getattr(module, "_RUN_SECONDS", 0.0)
+    return float(value) if isinstance(value, (int, float)) else 0.0
+
+
+def _pool_context() -> Any:
+    """fork where the platform has it (workers inherit the imports), else spawn."""
+    import multiprocessing as mp
+
+    return mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
 
 
 def reproduce(out_dir: Path | str = "out", only: Sequence[str] | None = None,
@@ -170,31 +224,63 @@ def reproduce(out_dir: Path | str = "out", only: Sequence[str] | None = None,
 
     with _Heartbeat(quiet) as beat:
         if jobs > 1 and total > 1:
-            with ProcessPoolExecutor(max_workers=int(jobs)) as pool:
-                futures = {pool.submit(_timed, name, out): name for name in names}
-                _say(quiet, f"running {total} examples, {int(jobs)} at a time: "
-                     f"{', '.join(names)}")
-                for name in names:  # all queued; the pool runs jobs of them at once
-                    beat.start(name)
-                for i, fut in enumerate(as_completed(futures), 1):
-                    name = futures[fut]
-                    beat.stop(name)
-                    try:
-                        section, seconds = fut.result()
-                    except Exception as err:  # a worker that died
-                        section, seconds = Section(f"robustpi.paper.{name}",
-                                                   error=f"worker failed: {err!r}"), 0.0
-                    done(i, name, section, seconds)
+            _pooled(names, out, int(jobs), beat, done, quiet)
         else:
+            from ..paper._progress import listening
+
             for i, name in enumerate(names, 1):
                 _say(quiet, f"[{i}/{total}] {name}: running")
                 beat.start(name)
-                result = _timed(name, out)
+                with listening(lambda d, n, what, name=name: beat.advance(name, d, n, what)):
+                    result = _timed(name, out)
                 beat.stop(name)
                 done(i, name, *result)
     sections = [results[n] for n in names if results[n] is not None]
     md, page = write_report("robustpi reproduce: the paper's examples", sections, out)
     return sections, md, page
+
+
+def _pooled(names: list[str], out: Path, jobs: int, beat: _Heartbeat,
+            done: Callable[[int, str, Section | None, float], None], quiet: bool) -> None:
+    """Run the examples ``jobs`` at a time, the longest first (each module's ``_RUN_SECONDS``).
+
+    The workers send their start and progress through a queue, which a thread of this
+    process hands to the heartbeat; ``done`` is called as each example finishes.
+    """
+    import threading
+
+    order = sorted(names, key=lambda n: -_expected_seconds(n))  # stable: paper order on ties
+    ctx = _pool_context()
+    queue = ctx.SimpleQueue()
+
+    def listen() -> None:
+        for message in iter(queue.get, None):
+            if message[0] == "start":
+                beat.start(message[1])
+            else:
+                beat.advance(*message[1:])
+
+    listener = threading.Thread(target=listen, daemon=True)
+    try:
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
+                                 initargs=(queue,)) as pool:
+            futures = {pool.submit(_timed, name, out): name for name in order}
+            listener.start()  # after the workers are forked (no thread of ours inside a read)
+            _say(quiet, f"running {len(names)} examples, {jobs} at a time, the longest first: "
+                 f"{', '.join(order)}")
+            for i, fut in enumerate(as_completed(futures), 1):
+                name = futures[fut]
+                beat.stop(name)
+                try:
+                    section, seconds = fut.result()
+                except Exception as err:  # a worker that died
+                    section, seconds = Section(f"robustpi.paper.{name}",
+                                               error=f"worker failed: {err!r}"), 0.0
+                done(i, name, section, seconds)
+    finally:
+        if listener.is_alive():
+            queue.put(None)
+            listener.join(timeout=5)
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:

@@ -18,6 +18,7 @@ kappa_max above about 0.0328, hence kappa = 0.02 here.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +50,9 @@ __all__ = [
     "claims_figure",
     "run",
 ]
+
+_RUN_SECONDS = 4
+"""Usual CPU seconds of :func:`run`; ``robustpi reproduce -j N`` starts the longest first."""
 
 KAPPA = 0.02
 """Growth bound of the example f (default of :func:`robustpi.plants.cascade4`)."""
@@ -128,6 +132,23 @@ class CascadeDesign:
     x_bar: float
 
 
+def _lambdas(kappa: Any) -> np.ndarray:
+    """:func:`robustpi.tuning.design_lambdas` of ``kappa``, searched once per kappa.
+
+    The search (a few thousand Lyapunov solves) depends on kappa only, and the
+    reproduction designs with the same kappa six times; each call gets its own copy.
+    Anything but a plain number goes straight to ``design_lambdas`` (and its checks).
+    """
+    if isinstance(kappa, bool) or not isinstance(kappa, (int, float)):
+        return tuning.design_lambdas(kappa)
+    return _searched_lambdas(float(kappa)).copy()
+
+
+@lru_cache(maxsize=8)
+def _searched_lambdas(kappa: float) -> np.ndarray:
+    return tuning.design_lambdas(kappa)
+
+
 def design(
     kappa: float = KAPPA,
     d1_bar: float = D1_BAR,
@@ -174,7 +195,7 @@ def design(
     >>> print(f"rho_l = {des.rho.rho0:.4f} + {des.rho.rho1:.4f}*||x||")
     rho_l = 1.0764 + 0.0764*||x||
     """
-    lams = tuning.design_lambdas(kappa)
+    lams = _lambdas(kappa)
     rho = tuning.cascade_rho(lams, kappa, d1_bar, d2_bar, rbar=rbar, form=form)
     lyap = tuning.lyapunov_check(lams, kappa)
     cond = tuning.check_conditions(gains, rho.rbar)
@@ -628,7 +649,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
     fig, _ = figure(resp, des)
     path = out / "cascade_prop4.png"
     save_figure(fig, path, dpi=130)
-    sup = tuning.lyapunov_check(tuning.design_lambdas(0.0), 0.0)
+    sup = tuning.lyapunov_check(_lambdas(0.0), 0.0)
     sup_kappa = min(sup["kappa_max"], sup["kappa_max (35')"])
 
     switching = switching_d2_case()

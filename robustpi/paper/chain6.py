@@ -53,6 +53,9 @@ __all__ = [
     "run",
 ]
 
+_RUN_SECONDS = 6
+"""Usual CPU seconds of :func:`run`; ``robustpi reproduce -j N`` starts the longest first."""
+
 N = 6
 """Order of the chain."""
 

@@ -78,6 +78,9 @@ from ._result import ExampleResult, PaperComparison, output_dir, save_figure
 __all__ = ["SETTINGS", "DIGITAL_SETTINGS", "DIGITAL_LABELS", "Case", "cases", "settings_of",
            "simulate_case", "table", "run"]
 
+_RUN_SECONDS = 50
+"""Usual CPU seconds of :func:`run`; ``robustpi reproduce -j N`` starts the longest first."""
+
 SETTINGS = ("continuous", "1 kHz", "100 Hz")
 """Implementations compared for every controller."""
 

@@ -26,6 +26,9 @@ from ._result import ExampleResult, PaperComparison, output_dir, save_figure
 
 __all__ = ["GAINS", "RBAR", "Y0", "system", "simulate", "figure", "run", "rho"]
 
+_RUN_SECONDS = 2
+"""Usual CPU seconds of :func:`run`; ``robustpi reproduce -j N`` starts the longest first."""
+
 GAINS = RobustPIGains(kp=3.0, kd=1.0, L=50.0, M1=3.0, M2=2.0, gamma=Gamma(ARCTAN, 1.0, 1.0, 0.5))
 """The gains of Example 1."""
 

@@ -63,6 +63,9 @@ __all__ = [
     "run",
 ]
 
+_RUN_SECONDS = 4
+"""Usual CPU seconds of :func:`run`; ``robustpi reproduce -j N`` starts the longest first."""
+
 _L = 60.0
 GAINS = RobustPIGains(
     kp=5.0, kd=1.0, L=_L, M1=3.0, M2=2.78, gamma=Gamma(ARCTAN, beta0=_L, beta1=1 / _L**2, kappa=0.5)
