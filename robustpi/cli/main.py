@@ -28,6 +28,9 @@ __all__ = ["main", "discover_examples", "build_parser", "reproduce"]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
+_BEAT_SECONDS = 5.0
+"""Interval of ``robustpi reproduce``'s progress lines (the heartbeat)."""
+
 
 def discover_examples() -> list[str]:
     """Names of the modules of :mod:`robustpi.paper` (the reproductions), in paper order.
@@ -85,10 +88,10 @@ class _Heartbeat:
     """Prints, every ``every`` seconds, the time since the start and the examples not done yet,
     each with the last progress it reported (:mod:`robustpi.paper._progress`)."""
 
-    def __init__(self, quiet: bool, every: float = 5.0) -> None:
+    def __init__(self, quiet: bool, every: float | None = None) -> None:
         import threading
 
-        self.quiet, self.every = quiet, every
+        self.quiet, self.every = quiet, _BEAT_SECONDS if every is None else every
         self.running: list[str] = []
         self.progress: dict[str, str] = {}
         self._t0 = time.perf_counter()
