@@ -463,13 +463,23 @@ def table(case: Case, results: dict[tuple[str, str], dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
+def _fixed_margins(fig: Any, height: float, *, left: float, top: float, wspace: float) -> None:
+    """Margins in inches (``left``, ``top``) for a grid of shared axes, and the gap between
+    columns as a fraction of an axes' width (a constrained layout would cost a second draw
+    of every axes, about a third of the figure's time)."""
+    width = fig.get_figwidth()
+    fig.subplots_adjust(left=left / width, right=1 - 0.2 / width, bottom=0.5 / height,
+                        top=1 - top / height, wspace=wspace, hspace=0.12)
+
+
 def _figure(case: Case, runs: dict[tuple[str, str], ct.TimeResponseData | None], window: float):
     import matplotlib.pyplot as plt
 
     labels = list(case.controllers)
-    fig, axes = plt.subplots(len(labels), len(SETTINGS), figsize=(12, 1.9 * len(labels) + 0.8),
-                             sharex=True, sharey="row", constrained_layout=True,
-                             squeeze=False)
+    height = 1.9 * len(labels) + 0.8
+    fig, axes = plt.subplots(len(labels), len(SETTINGS), figsize=(12, height),
+                             sharex=True, sharey="row", squeeze=False)
+    _fixed_margins(fig, height, left=1.0, top=0.7, wspace=0.06)
     t0, t1 = case.settle, case.settle + window
     for i, label in enumerate(labels):
         for j, setting in enumerate(SETTINGS):
@@ -505,8 +515,10 @@ def _digital_figure(case: Case, runs: dict[tuple[str, str], ct.TimeResponseData 
 
     labels = [lab for lab in case.controllers if lab.startswith(DIGITAL_LABELS)]
     rates = ("1 kHz", "100 Hz", "20 Hz")
-    fig, axes = plt.subplots(len(labels), 2 * len(rates), figsize=(15, 2.3 * len(labels) + 0.9),
-                             sharex=True, sharey="row", constrained_layout=True, squeeze=False)
+    height = 2.3 * len(labels) + 0.9
+    fig, axes = plt.subplots(len(labels), 2 * len(rates), figsize=(15, height),
+                             sharex=True, sharey="row", squeeze=False)
+    _fixed_margins(fig, height, left=0.9, top=0.6, wspace=0.25)
     t0, t1 = case.settle, case.settle + window
     for i, label in enumerate(labels):
         for j, rate in enumerate(rates):
