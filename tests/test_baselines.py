@@ -218,3 +218,18 @@ def test_fixed_step_matches_lsoda_on_smooth_loop_and_converges_on_sign_loop():
         exact = np.maximum(1.0 - 1.5 * r.time, 0.0)
         errs.append(np.max(np.abs(r.outputs[0] - exact)))
     assert errs[0] > errs[1] > errs[2] and errs[2] < 5e-4
+
+
+def test_super_twisting_joint_evaluation_equals_outfcn_and_updfcn():
+    """The engine's joint (u, dv/dt) of the super-twisting block equals python-control's two
+    functions, at s = 0 too (sign(0) = 0) and over a sample axis with per-sample gains."""
+    ctrl = rp.controllers.super_twisting(3.0, 2.0, variable="sigma", lam=2.0)
+    rng = np.random.default_rng(5)
+    u = rng.normal(size=(2, 40))
+    u[:, 0] = 0.0
+    x = rng.normal(size=(1, 40))
+    p = dict(ctrl.params) | {"ctrl.k1": rng.uniform(1, 5, 40)}
+    y, dx = ctrl.output_and_update(0.1, x, u, p)
+    np.testing.assert_array_equal(y, ctrl.outfcn(0.1, x, u, p))
+    np.testing.assert_array_equal(dx, ctrl.updfcn(0.1, x, u, p))
+    assert dx[0, 0] == 0.0

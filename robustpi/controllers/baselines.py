@@ -295,10 +295,17 @@ def super_twisting(
     values = {"k1": positive("k1", k1), "k2": positive("k2", k2)}
     return controller_block(
         name=name, surface=surface, gain=gain,
-        law=lambda s, v, sig, p: -p["k1"] * np.sqrt(np.abs(s)) * np.sign(s) + v,
-        rate=lambda s, sig, p: -p["k2"] * np.sign(s),
+        law=lambda s, v, sig, p: _super_twisting_terms(s, v, p)[0],
+        rate=lambda s, sig, p: _super_twisting_terms(s, 0.0, p)[1],
+        joint=lambda s, v, sig, p: _super_twisting_terms(s, v, p),
         state="v", values=values, discontinuous=True, kind="super_twisting",
     )
+
+
+def _super_twisting_terms(s: Any, v: Any, p: Mapping[str, Any]) -> tuple[Any, Any]:
+    """(u, dv/dt) of the super-twisting law: -k1*sqrt|s|*sign(s) + v and -k2*sign(s)."""
+    sg = np.sign(s)
+    return -p["k1"] * np.sqrt(np.abs(s)) * sg + v, -p["k2"] * sg
 
 
 def twisting(
