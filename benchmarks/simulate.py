@@ -388,7 +388,10 @@ def main() -> None:
     if "memory" in which:
         out["memory"] = memory()
         print_memory(out)
-    path = Path(__file__).with_name("results") / "simulate.json"
+    # a full run is the record the README quotes; a subset never overwrites it
+    full = which >= {"adaptive", "fixed", "ensembles", "memory"}
+    stem = "simulate" if full else "simulate-" + "-".join(sorted(which))
+    path = Path(__file__).with_name("results") / f"{stem}.json"
     path.parent.mkdir(exist_ok=True)
     path.write_text(json.dumps(out, indent=2))
     print(f"\nwritten {path}")
