@@ -23,6 +23,32 @@ ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((ROOT / "examples").glob("*.ipynb"))
 
 
+#: Wall-clock limit of one cell (s). The slowest cell takes under 10 s on a quiet machine.
+CELL_TIMEOUT = 120
+
+
+def _execute(read, tmp_path):
+    """Run the notebook ``read()`` returns in a fresh kernel; once more in a new kernel if the
+    kernel dies or a cell times out. One CI run saw a kernel sit idle for minutes with the
+    client waiting (a lost message between them, not reproducible); a notebook that really
+    hangs or fails does so twice and fails the test."""
+    errors = (nbclient.exceptions.CellTimeoutError, nbclient.exceptions.DeadKernelError)
+    for attempt in (1, 2):
+        nb = read()
+        client = nbclient.NotebookClient(nb, timeout=CELL_TIMEOUT, kernel_name="python3",
+                                         resources={"metadata": {"path": str(tmp_path)}})
+        try:
+            client.execute()
+            return nb
+        except errors as err:
+            if attempt == 2:
+                raise
+            import warnings
+            warnings.warn(f"notebook kernel stalled ({type(err).__name__}); retrying once",
+                          stacklevel=2)
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
 @pytest.fixture(scope="module")
 def kernel_env(tmp_path_factory):
     """A JUPYTER_PATH whose ``python3`` kernel is this interpreter."""
@@ -64,12 +90,7 @@ def test_notebook_is_committed_without_outputs(path):
 def test_notebook_executes(path, kernel_env, tmp_path, monkeypatch):
     monkeypatch.setenv("JUPYTER_PATH", str(kernel_env))
     monkeypatch.delenv("MPLBACKEND", raising=False)  # the kernel's inline backend
-    nb = nbformat.read(path, as_version=4)
-    client = nbclient.NotebookClient(
-        nb, timeout=300, kernel_name="python3",
-        resources={"metadata": {"path": str(tmp_path)}},
-    )
-    client.execute()
+    nb = _execute(lambda: nbformat.read(path, as_version=4), tmp_path)
     errors = [o for c in nb.cells for o in c.get("outputs", []) if o.output_type == "error"]
     assert not errors
     images = [o for c in nb.cells for o in c.get("outputs", [])
@@ -89,7 +110,6 @@ def test_interactive_sliders_drive_the_update(kernel_env, tmp_path, monkeypatch)
     """Moving a slider re-runs update() with the sliders' values (no browser needed)."""
     monkeypatch.setenv("JUPYTER_PATH", str(kernel_env))
     monkeypatch.delenv("MPLBACKEND", raising=False)
-    nb = nbformat.read(ROOT / "examples" / "tuning_interactive.ipynb", as_version=4)
     probe = """
 calls = []
 _update = update
@@ -107,9 +127,12 @@ last = _update(**calls[-1], show=False)
 assert calls[-1]["M2"] == 1.5 and not last["report"].ok  # (14b) fails at M2 = 1.5
 print("slider calls:", calls)
 """
-    nb.cells.append(nbformat.v4.new_code_cell(probe))
-    client = nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
-                                     resources={"metadata": {"path": str(tmp_path)}})
-    client.execute()
+
+    def read():
+        nb = nbformat.read(ROOT / "examples" / "tuning_interactive.ipynb", as_version=4)
+        nb.cells.append(nbformat.v4.new_code_cell(probe))
+        return nb
+
+    nb = _execute(read, tmp_path)
     text = "".join(o.get("text", "") for o in nb.cells[-1].outputs)
     assert "slider calls:" in text and "'kp': 4.0" in text
