@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .nonlinearities import Sigmoid, gamma_value, sat
+from .nonlinearities import Sigmoid, _saturate, gamma_value
 
 __all__ = ["pi_output", "pi_output_and_rate", "pi_rate", "proportional_term"]
 
@@ -62,7 +62,7 @@ def proportional_term(s: Any, g: Mapping[str, Any], alpha: Sigmoid) -> np.ndarra
     [-0.5184  0.      3.    ]
     """
     shaped = gamma_value(alpha, g["L"] * np.asarray(s), g["beta0"], g["beta1"], g["kappa"])
-    return sat(shaped, g["M1"])
+    return _saturate(shaped, g["M1"])
 
 
 def pi_output(
@@ -193,4 +193,4 @@ def pi_output_and_rate(s: Any, z: Any, g: Mapping[str, Any], alpha: Sigmoid, rho
     True
     """
     shaped = rho_p * proportional_term(s, g, alpha)
-    return -g["kp"] * shaped + rho_z * sat(z, g["M2"]) + ff, -g["kd"] * shaped
+    return -g["kp"] * shaped + rho_z * _saturate(z, g["M2"]) + ff, -g["kd"] * shaped

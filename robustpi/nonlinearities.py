@@ -75,13 +75,23 @@ def sat(x: ArrayLike, M: ArrayLike) -> np.ndarray:
     array([[1., 2., 3.],
            [1., 2., 3.]])
     """
-    if type(M) in _SCALARS and 0.0 < M < _INF:  # the usual case: a validated gain
-        if type(x) in _SCALARS:  # one sample: no ufunc overhead
-            return np.float64(min(max(x, -M), M)) if x == x else np.float64(x)
-    else:
+    if not (type(M) in _SCALARS and 0.0 < M < _INF):  # the usual case: a validated gain
         M = positive_values("M", M)
-    if type(x) is not np.ndarray or x.dtype.char != "d":
+    if type(x) not in _SCALARS and (type(x) is not np.ndarray or x.dtype.char != "d"):
         x = real_values("x", x)
+    return _saturate(x, M)
+
+
+def _saturate(x: Any, M: Any) -> Any:
+    """S_M[x] without argument checks, for the block functions.
+
+    Their M is a gain the constructors and the simulation front door have
+    already checked (per sample, against the param's declared domain), so the
+    right-hand side evaluated thousands of times does not check it again;
+    :func:`sat` is the checked public form.
+    """
+    if type(x) in _SCALARS and type(M) in _SCALARS:  # one sample: no ufunc overhead
+        return np.float64(min(max(x, -M), M)) if x == x else np.float64(x)
     return np.minimum(np.maximum(x, -M), M)  # np.clip's own overhead is 2x this
 
 

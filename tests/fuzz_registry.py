@@ -50,9 +50,8 @@ class Exempt:
 
 
 def resolve(path: str) -> Any:
-    """The object at a dotted path such as ``"robustpi.tuning.z_bound"``: attributes first
-    (``robustpi.controllers.robust_pi`` is the function, not its module), modules where
-    an attribute is not there yet."""
+    """The object at a dotted path such as ``"robustpi.tuning.z_bound"``: attributes first,
+    modules where an attribute is not there yet (a submodule not imported by its package)."""
     import importlib
 
     parts = path.split(".")
@@ -60,12 +59,7 @@ def resolve(path: str) -> Any:
     for i, attr in enumerate(parts[1:], start=1):
         try:
             obj = getattr(obj, attr)
-            continue
         except AttributeError:
-            pass
-        try:  # the module of that name, shadowed by a function of the same name
-            obj = getattr(importlib.import_module(".".join(parts[:i])), attr)
-        except (ImportError, AttributeError):
             obj = importlib.import_module(".".join(parts[: i + 1]))
     return obj
 

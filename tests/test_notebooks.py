@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import sys
+import warnings
 from pathlib import Path
 
 import pytest
@@ -32,21 +33,18 @@ def _execute(read, tmp_path):
     kernel dies or a cell times out. One CI run saw a kernel sit idle for minutes with the
     client waiting (a lost message between them, not reproducible); a notebook that really
     hangs or fails does so twice and fails the test."""
-    errors = (nbclient.exceptions.CellTimeoutError, nbclient.exceptions.DeadKernelError)
-    for attempt in (1, 2):
+    def run():
         nb = read()
-        client = nbclient.NotebookClient(nb, timeout=CELL_TIMEOUT, kernel_name="python3",
-                                         resources={"metadata": {"path": str(tmp_path)}})
-        try:
-            client.execute()
-            return nb
-        except errors as err:
-            if attempt == 2:
-                raise
-            import warnings
-            warnings.warn(f"notebook kernel stalled ({type(err).__name__}); retrying once",
-                          stacklevel=2)
-    raise AssertionError("unreachable")  # pragma: no cover
+        nbclient.NotebookClient(nb, timeout=CELL_TIMEOUT, kernel_name="python3",
+                                resources={"metadata": {"path": str(tmp_path)}}).execute()
+        return nb
+
+    try:
+        return run()
+    except (nbclient.exceptions.CellTimeoutError, nbclient.exceptions.DeadKernelError) as err:
+        warnings.warn(f"notebook kernel stalled ({type(err).__name__}); retrying once",
+                      stacklevel=2)
+    return run()
 
 
 @pytest.fixture(scope="module")

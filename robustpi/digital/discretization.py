@@ -37,7 +37,7 @@ import numpy as np
 
 from .._params import local, stack
 from .._validation import positive
-from ..nonlinearities import sat
+from ..nonlinearities import _saturate
 from ._structure import Anatomy, anatomy
 from .implicit import IMPLICIT_KINDS, MAX_ITER, implicit_shape
 from .sensing import Measurement, actuator_limits, measurement
@@ -349,7 +349,7 @@ def _implicit_estimating(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
         s = an.surface(sig, p)
         z, s_prev, u_prev, ready = x[0], x[1], x[2], x[3]
         w_hat = ready * ((s - s_prev) / (Ts * b_hat) - u_prev)
-        predicted = s + Ts * b_hat * (rho_z * sat(z, p["M2"]) + w_hat)
+        predicted = s + Ts * b_hat * (rho_z * _saturate(z, p["M2"]) + w_hat)
         c = Ts * b_hat * p["kp"] * rho_p
         q = implicit_shape(an.kind, predicted, c, p, an.alpha, d.max_iter)
         ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0

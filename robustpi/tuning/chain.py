@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import choice, finite, nonnegative, positive, real_array
+from .._validation import choice, finite, mapping, nonnegative, positive, real_array
 from ..controllers._chain_pi import CHAIN_FORMS
 from ..controllers.surfaces import hurwitz_check
 from ..gains import RobustPIGains
@@ -505,9 +505,8 @@ def design_chain(
     if gains is None:
         if sigma_bar is None:
             raise ValueError("give 'sigma_bar' (the requested (16) bound) or 'gains'")
-        if gain_options is not None and not isinstance(gain_options, Mapping):
-            raise ValueError(f"parameter 'gain_options' must be a mapping, got {gain_options!r}")
-        gains = design_first_order(rho.rbar, sigma_bar, b_low=rho.b_low, **(gain_options or {}))
+        gains = design_first_order(rho.rbar, sigma_bar, b_low=rho.b_low,
+                                   **mapping("gain_options", gain_options))
     elif not isinstance(gains, RobustPIGains):
         raise ValueError(f"parameter 'gains' must be a RobustPIGains, got {gains!r}")
     lyap = lyapunov_check(lam, mis_kappa)
