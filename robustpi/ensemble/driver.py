@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 import scipy.integrate
 
-from . import _norm
+from . import _norm, _sample_bdf, _sample_bdf_compiled
 from ._block import BlockBDF, BlockRadau
 from .engine import EnsembleSimulationError, StackedSystem
 from .response import EnsembleResponse
@@ -138,13 +138,19 @@ def _execute(chunk: Run | bytes) -> EnsembleResponse:
     return chunk.execute()
 
 
-def _input_function(t: np.ndarray, U: np.ndarray) -> Callable[[float], np.ndarray]:
-    """Linear interpolation of U (ninputs, ntimes) as python-control's ``ufun``."""
+def _input_function(t: np.ndarray, U: np.ndarray) -> Callable[[Any], np.ndarray]:
+    """Linear interpolation of U (ninputs, ntimes) as python-control's ``ufun``.
 
-    def ufun(s: float) -> np.ndarray:
-        idx = int(np.clip(np.searchsorted(t, s, side="left"), 1, len(t) - 1))
+    ``ufun(s)`` is (ninputs, 1) for a time ``s``, shared by all samples, and
+    (ninputs, N) for an array of N times, one per sample.
+    """
+    last = len(t) - 1
+
+    def ufun(s: Any) -> np.ndarray:
+        idx = np.clip(np.searchsorted(t, s, side="left"), 1, last)
         dt = (s - t[idx - 1]) / (t[idx] - t[idx - 1])
-        return (U[:, idx - 1] * (1.0 - dt) + U[:, idx] * dt)[:, None]
+        u = U[:, idx - 1] * (1.0 - dt) + U[:, idx] * dt
+        return u[:, None] if u.ndim == 1 else u
 
     return ufun
 
@@ -464,6 +470,9 @@ def _segment(
     scale = guard.scale
     rtol, atol = solver.rtol, solver.atol
     per_sample = solver.error_norm == "sample" and N > 1
+    if per_sample and solver.method == "BDF" and solver.jacobian == "engine" \
+            and _own_clocks(eng, float(t[0]), float(t[-1]), x0, ufun):
+        return _sample_steps(eng, t, x0, ufun, solver, guard)
     if per_sample and (solver.method not in NORM_METHODS or not _norm.available()):
         # The solver's own RMS norm over all N*n components: sqrt(N) tighter
         # tolerances bound every single sample's RMS error by the requested one.
@@ -490,19 +499,11 @@ def _segment(
     else:
         y, message = _steps(method, fun, t, z0, kwargs, scale)
     if isinstance(message, float):  # the state left the divergence bound at an accepted step
-        at = message
         zf = y.reshape(N, n)
-        if not np.all(np.isfinite(zf)):
-            bad = np.flatnonzero(~np.all(np.isfinite(zf), axis=1)).tolist()
-            raise EnsembleSimulationError(
-                f"simulation became non-finite at t = {at:.6g} (method={solver.method}) in "
-                f"local sample(s) {bad}", bad, at, [],
-            )
-        bad = [int(np.argmax(np.max(np.abs(zf), axis=1)))]
-        raise EnsembleSimulationError(
-            f"simulation diverged: |x| exceeded {scale:.3g} at t = {at:.6g} "
-            f"(method={solver.method}) in local sample(s) {bad}", bad, at, [],
-        )
+        finite = np.all(np.isfinite(zf), axis=1)
+        bad = np.flatnonzero(~finite).tolist() if not np.all(finite) else \
+            [int(np.argmax(np.max(np.abs(zf), axis=1)))]
+        raise _diverged(solver.method, scale, message, bad, bool(np.all(finite)))
     if message is not None:
         worst = tracker.worst()
         bad = [] if worst is None else [worst]
@@ -515,6 +516,79 @@ def _segment(
     if N == 1:
         return y
     return y.reshape(N, n, t.size).transpose(1, 0, 2)
+
+
+def _diverged(method: str, scale: float, at: float, bad: list[int],
+              finite: bool) -> EnsembleSimulationError:
+    """The error of a run whose accepted state left the divergence bound at ``at``."""
+    if not finite:
+        return EnsembleSimulationError(
+            f"simulation became non-finite at t = {at:.6g} (method={method}) in "
+            f"local sample(s) {bad}", bad, at, [],
+        )
+    return EnsembleSimulationError(
+        f"simulation diverged: |x| exceeded {scale:.3g} at t = {at:.6g} "
+        f"(method={method}) in local sample(s) {bad}", bad, at, [],
+    )
+
+
+def _own_clocks(eng: StackedSystem, t0: float, tf: float, x0: np.ndarray,
+                ufun: Callable) -> bool:
+    """Whether the blocks take one time per sample (``t`` an (N,) array), elementwise.
+
+    The right-hand side at N distinct times spread over [t0, tf] is compared
+    with its evaluation at each of four of those times given alone; a block
+    that cannot take an array ``t`` (it branches on it, or calls
+    ``float(t)``) or treats it other than elementwise fails the test. The
+    answer is kept with the bound engine.
+    """
+    cache = eng._plan_cache
+    if "own_clocks" not in cache:
+        N = eng.nsamples
+        ts = t0 + (tf - t0) * np.linspace(0.0, 1.0, N)
+        rhs = eng.compiled_rhs(2, True)
+        try:
+            with np.errstate(all="ignore"):
+                F = np.asarray(rhs(ts, x0, ufun(ts), None))
+                ok = F.shape == x0.shape
+                for k in sorted({0, N // 3, (2 * N) // 3, N - 1}) if ok else ():
+                    ref = rhs(float(ts[k]), x0, ufun(float(ts[k])), None)[:, k]
+                    ok = ok and bool(np.allclose(F[:, k], ref, rtol=1e-12, atol=1e-300))
+        except Exception:  # noqa: BLE001 - any block that cannot take an array t
+            ok = False
+        cache["own_clocks"] = ok
+    return cache["own_clocks"]
+
+
+def _sample_steps(
+    eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable, solver: Solver,
+    guard: _Guard,
+) -> np.ndarray:
+    """BDF with a step size per sample (:mod:`._sample_bdf`); states (n, N, nt)."""
+    rhs = eng.compiled_rhs(2, True)
+    count = guard.count_only
+
+    def fun(s: np.ndarray, X: np.ndarray) -> np.ndarray:
+        count(float(s.min()))
+        return rhs(s, X, ufun(s), None)
+
+    def jac(s: np.ndarray, X: np.ndarray, F: np.ndarray) -> np.ndarray:
+        count(float(s.min()), eng.nstates)
+        return eng.state_jacobian(s, X, ufun(s), F)
+
+    max_step = np.inf if solver.max_step is None else float(solver.max_step)
+    solve = _sample_bdf_compiled.solve if _sample_bdf_compiled.available() else \
+        _sample_bdf.solve
+    try:
+        return solve(fun, jac, t, np.array(x0, dtype=float), rtol=solver.rtol,
+                                 atol=solver.atol, max_step=max_step, blowup=guard.scale)
+    except _sample_bdf.Diverged as err:
+        raise _diverged(solver.method, guard.scale, err.time, err.samples, err.finite) from None
+    except _sample_bdf.StepFailure as err:
+        raise EnsembleSimulationError(
+            f"solve_ivp ({solver.method}) failed near t = {err.time:.6g}: {err}; the step "
+            f"collapsed in local sample(s) {err.samples}", err.samples, err.time, [],
+        ) from None
 
 
 def _steps(

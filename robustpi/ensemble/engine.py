@@ -1079,10 +1079,36 @@ class StackedSystem:
         ndarray, shape (nstates, nstates, N)
             J[row, col, k] = d(dX[row, k]/dt) / dX[col, k].
         """
-        n, N = self.nstates, self.nsamples
-        X = z.reshape(N, n).T
+        return self.state_jacobian(t, z.reshape(self.nsamples, self.nstates).T, e)
+
+    def state_jacobian(self, t: float | np.ndarray, X: np.ndarray,
+                       e: np.ndarray | None = None, f0: np.ndarray | None = None
+                       ) -> np.ndarray:
+        """The per-sample Jacobians at states in the stacked layout, (n, n, N).
+
+        The finite differences of :meth:`jacobian_blocks` (which calls this),
+        for states (n, N) and a time that may be one per sample.
+
+        Parameters
+        ----------
+        t : float or ndarray, shape (N,)
+            Time, or each sample's time (when the blocks broadcast over it).
+        X : ndarray, shape (nstates, N)
+            Stacked states, one column per sample.
+        e : ndarray, shape (ninputs, 1) or (ninputs, N), optional
+            External inputs (None when the system has none).
+        f0 : ndarray, shape (nstates, N), optional
+            The right-hand side at (t, X), when the caller has it (saves a call).
+
+        Returns
+        -------
+        ndarray, shape (nstates, nstates, N)
+            J[row, col, k] = d(dX[row, k]/dt) / dX[col, k].
+        """
+        n, N = X.shape
         rhs = self.compiled_rhs(2, True)
-        f0 = rhs(t, X, e, None)
+        if f0 is None:
+            f0 = rhs(t, X, e, None)
         J = np.empty((n, n, N))
         eps = np.sqrt(np.finfo(float).eps)
         for i in range(n):

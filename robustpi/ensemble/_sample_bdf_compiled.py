@@ -1,0 +1,475 @@
+"""The per-sample BDF of :mod:`._sample_bdf` with its bookkeeping compiled by numba (optional).
+
+:func:`robustpi.ensemble._sample_bdf.solve` is the reference: numpy operations
+over all samples at once, each a masked array operation. Between two
+right-hand-side calls it runs about a hundred of them, and at N = 1000 that
+bookkeeping, not the model, takes most of the time. Here the same algorithm
+(scipy's BDF for each sample: the predictor, the Newton matrix, one Newton
+iteration, the error test, the step and order control, the differences and
+their rescaling, the dense output) is written as loops over the samples,
+which numba compiles (``pip install 'robustpi[fast]'``; the environment
+variable ``ROBUSTPI_COMPILED=0`` turns it off). The right-hand side
+and the Jacobian stay the engine's numpy calls on all samples at once. The
+compiled and the numpy paths agree to round-off (the tests compare them);
+without numba the numpy path runs.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from . import _sample_bdf as ref
+
+__all__ = ["available", "solve"]
+
+try:  # pragma: no cover - which branch runs depends on the installation
+    import numba
+except ImportError:  # pragma: no cover
+    numba = None
+
+K = ref.MAX_ORDER + 1
+NEWTON_MAXITER = ref.NEWTON_MAXITER
+MIN_FACTOR = ref.MIN_FACTOR
+MAX_FACTOR = ref.MAX_FACTOR
+
+
+def available() -> bool:
+    """Whether the compiled path runs: numba is installed and ``ROBUSTPI_COMPILED`` is not 0."""
+    return numba is not None and os.environ.get("ROBUSTPI_COMPILED", "1").strip() != "0"
+
+
+def _jit(fn: Any) -> Any:
+    if numba is None:  # pragma: no cover
+        return fn
+    return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
+
+
+@_jit
+def _change_d(Dk: np.ndarray, order: int, factor: float, U: np.ndarray, R: np.ndarray,
+              RU: np.ndarray, tmp: np.ndarray) -> None:  # pragma: no cover - compiled
+    """scipy's ``change_D`` on one sample's differences ``Dk`` (MAX_ORDER + 3, n)."""
+    m = order + 1
+    n = Dk.shape[1]
+    for j in range(m):
+        R[0, j] = 1.0
+    for i in range(1, m):
+        for j in range(m):
+            R[i, j] = R[i - 1, j] * ((i - 1 - factor * j) / i)
+    for i in range(m):
+        for j in range(m):
+            s = 0.0
+            for q in range(m):
+                s += R[i, q] * U[q, j]
+            RU[i, j] = s
+    for i in range(m):
+        for c in range(n):
+            s = 0.0
+            for j in range(m):
+                s += RU[j, i] * Dk[j, c]
+            tmp[i, c] = s
+    for i in range(m):
+        for c in range(n):
+            Dk[i, c] = tmp[i, c]
+
+
+@_jit
+def _invert(M: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """out = inverse of the small matrix M (Gauss-Jordan, partial pivoting; M destroyed).
+
+    A singular M gives non-finite entries (the Newton iteration then fails,
+    as with scipy's LU of a singular matrix).
+    """
+    n = M.shape[0]
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = 1.0 if i == j else 0.0
+    for col in range(n):
+        p = col
+        big = abs(M[col, col])
+        for r in range(col + 1, n):
+            if abs(M[r, col]) > big:
+                big, p = abs(M[r, col]), r
+        if p != col:
+            for j in range(n):
+                M[col, j], M[p, j] = M[p, j], M[col, j]
+                out[col, j], out[p, j] = out[p, j], out[col, j]
+        piv = M[col, col]
+        for j in range(n):
+            M[col, j] /= piv
+            out[col, j] /= piv
+        for r in range(n):
+            if r != col:
+                f = M[r, col]
+                if f != 0.0:
+                    for j in range(n):
+                        M[r, j] -= f * M[col, j]
+                        out[r, j] -= f * out[col, j]
+
+
+@_jit
+def _prepare(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.ndarray,
+             D: np.ndarray, J: np.ndarray, LU: np.ndarray, lu_ok: np.ndarray,
+             current_jac: np.ndarray, step_start: np.ndarray, same_t: np.ndarray,
+             t_new: np.ndarray, running: np.ndarray, y: np.ndarray, y_predict: np.ndarray,
+             scale: np.ndarray, psi: np.ndarray, c: np.ndarray, tb: float, max_step: float,
+             rtol: float, atol: float, U: np.ndarray, gamma: np.ndarray,
+             alpha: np.ndarray, waiting: np.ndarray) -> int:  # pragma: no cover - compiled
+    """Start each running sample's next attempt: step clamps, prediction, Newton matrix.
+
+    A sample ``waiting`` for its Jacobian is left as it is (its prediction
+    is the point of the Jacobian). Returns the first sample whose step fell
+    below the floating-point spacing at its time, or -1.
+    """
+    N = t.shape[0]
+    n = y.shape[0]
+    R = np.empty((K, K))
+    RU = np.empty((K, K))
+    tmp = np.empty((K, n))
+    M = np.empty((n, n))
+    inv = np.empty((n, n))
+    for k in range(N):
+        if waiting[k]:
+            continue
+        if not running[k]:
+            for i in range(n):
+                y_predict[i, k] = y[i, k]
+                psi[i, k] = 0.0
+                scale[i, k] = 1.0
+            c[k] = 0.0
+            t_new[k] = t[k]
+            continue
+        o = order[k]
+        min_step = 10.0 * abs(np.nextafter(t[k], np.inf) - t[k])
+        if step_start[k]:
+            if h_abs[k] > max_step:
+                _change_d(D[k], o, max_step / h_abs[k], U, R, RU, tmp)
+                h_abs[k] = max_step
+                n_equal[k] = 0
+            elif h_abs[k] < min_step:
+                _change_d(D[k], o, min_step / h_abs[k], U, R, RU, tmp)
+                h_abs[k] = min_step
+                n_equal[k] = 0
+            current_jac[k] = False
+            step_start[k] = False
+        if h_abs[k] < min_step:
+            return k
+        if not same_t[k]:
+            t_new[k] = t[k] + h_abs[k]
+            if t_new[k] > tb:
+                t_new[k] = tb
+                _change_d(D[k], o, abs(tb - t[k]) / h_abs[k], U, R, RU, tmp)
+                n_equal[k] = 0
+                lu_ok[k] = False
+        h = t_new[k] - t[k]
+        h_abs[k] = abs(h)
+        a = alpha[o]
+        for i in range(n):
+            s = 0.0
+            for r in range(o + 1):
+                s += D[k, r, i]
+            y_predict[i, k] = s
+            scale[i, k] = atol + rtol * abs(s)
+            p = 0.0
+            for r in range(1, o + 1):
+                p += D[k, r, i] * gamma[r]
+            psi[i, k] = p / a
+        c[k] = h / a
+        if not lu_ok[k]:
+            for i in range(n):
+                for j in range(n):
+                    M[i, j] = (1.0 if i == j else 0.0) - c[k] * J[i, j, k]
+            _invert(M, inv)
+            for i in range(n):
+                for j in range(n):
+                    LU[i, j, k] = inv[i, j]
+            lu_ok[k] = True
+    return -1
+
+
+@_jit
+def _newton_iteration(k_iter: int, f: np.ndarray, y: np.ndarray, d: np.ndarray,
+                      dy_norm_old: np.ndarray, iterating: np.ndarray, converged: np.ndarray,
+                      n_iter: np.ndarray, LU: np.ndarray, c: np.ndarray, psi: np.ndarray,
+                      scale: np.ndarray, tol: float) -> bool:  # pragma: no cover - compiled
+    """One iteration of scipy's ``solve_bdf_system`` for every iterating sample.
+
+    ``f`` is the right-hand side at ``y``. Returns whether a sample still iterates.
+    """
+    n, N = y.shape
+    b = np.empty(n)
+    dy = np.empty(n)
+    more = False
+    for k in range(N):
+        if not iterating[k]:
+            continue
+        for i in range(n):
+            b[i] = c[k] * f[i, k] - psi[i, k] - d[i, k]
+        s = 0.0
+        for i in range(n):
+            v = 0.0
+            for j in range(n):
+                v += LU[i, j, k] * b[j]
+            dy[i] = v
+            w = v / scale[i, k]
+            s += w * w
+        dy_norm = np.sqrt(s / n)
+        if not np.isfinite(dy_norm):
+            iterating[k] = False
+            continue
+        rate = 0.0
+        if k_iter > 0:
+            rate = dy_norm / dy_norm_old[k]
+            if rate >= 1 or rate ** (NEWTON_MAXITER - k_iter) / (1 - rate) * dy_norm > tol:
+                iterating[k] = False
+                continue
+        for i in range(n):
+            y[i, k] += dy[i]
+            d[i, k] += dy[i]
+        if dy_norm == 0 or (k_iter > 0 and rate / (1 - rate) * dy_norm < tol):
+            converged[k] = True
+            n_iter[k] = k_iter + 1
+            iterating[k] = False
+            continue
+        dy_norm_old[k] = dy_norm
+        more = True
+    return more
+
+
+@_jit
+def _finish(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.ndarray,
+            D: np.ndarray, lu_ok: np.ndarray, current_jac: np.ndarray, step_start: np.ndarray,
+            same_t: np.ndarray, t_new: np.ndarray, running: np.ndarray,
+            y: np.ndarray, y_new: np.ndarray, d: np.ndarray, converged: np.ndarray,
+            n_iter: np.ndarray, nxt: np.ndarray, t_eval: np.ndarray, out: np.ndarray,
+            tb: float, rtol: float, atol: float, blowup: float, U: np.ndarray,
+            error_const: np.ndarray, waiting: np.ndarray, f0: np.ndarray,
+            f_base: np.ndarray) -> int:  # pragma: no cover - compiled
+    """End each running sample's attempt: Jacobian request, step halving, error test,
+    acceptance, differences, order and step selection, dense output.
+
+    A sample that was ``waiting`` has its fresh Jacobian now and retries
+    its step next round. A sample whose Newton iteration failed with an old
+    Jacobian starts waiting (``f0``, the right-hand side at its prediction,
+    is kept in ``f_base`` for the differences). Returns the first sample
+    whose accepted state left the bound, or -1.
+    """
+    N = t.shape[0]
+    n = y.shape[0]
+    R = np.empty((K, K))
+    RU = np.empty((K, K))
+    tmp = np.empty((K, n))
+    nt = t_eval.shape[0]
+    max_order = K - 1
+    for k in range(N):
+        if not running[k]:
+            continue
+        if waiting[k]:  # its Jacobian was computed this round: retry the same step
+            waiting[k] = False
+            same_t[k] = True
+            lu_ok[k] = False
+            continue
+        o = order[k]
+        if not converged[k]:
+            if not current_jac[k]:  # retry the same step with a fresh Jacobian
+                waiting[k] = True
+                for i in range(n):
+                    f_base[i, k] = f0[i, k]
+                current_jac[k] = True
+            else:
+                h_abs[k] *= 0.5
+                _change_d(D[k], o, 0.5, U, R, RU, tmp)
+                n_equal[k] = 0
+                lu_ok[k] = False
+                same_t[k] = False
+            continue
+        same_t[k] = False
+        safety = 0.9 * (2 * NEWTON_MAXITER + 1) / (2 * NEWTON_MAXITER + n_iter[k])
+        s = 0.0
+        for i in range(n):
+            w = error_const[o] * d[i, k] / (atol + rtol * abs(y_new[i, k]))
+            s += w * w
+        error_norm = np.sqrt(s / n)
+        if not error_norm <= 1:  # NaN too
+            factor = safety * error_norm ** (-1.0 / (o + 1))
+            if not factor > MIN_FACTOR:
+                factor = MIN_FACTOR
+            h_abs[k] *= factor
+            _change_d(D[k], o, factor, U, R, RU, tmp)
+            n_equal[k] = 0
+            continue
+        for i in range(n):
+            if not abs(y_new[i, k]) < blowup:
+                return k
+        n_equal[k] += 1
+        t[k] = t_new[k]
+        for i in range(n):
+            y[i, k] = y_new[i, k]
+        step_start[k] = True
+        Dk = D[k]
+        for i in range(n):
+            Dk[o + 2, i] = d[i, k] - Dk[o + 1, i]
+            Dk[o + 1, i] = d[i, k]
+        for r in range(o, -1, -1):
+            for i in range(n):
+                Dk[r, i] += Dk[r + 1, i]
+        if n_equal[k] >= o + 1:
+            em = np.inf
+            ep = np.inf
+            if o > 1:
+                s = 0.0
+                for i in range(n):
+                    w = error_const[o - 1] * Dk[o, i] / (atol + rtol * abs(y_new[i, k]))
+                    s += w * w
+                em = np.sqrt(s / n)
+            if o < max_order:
+                s = 0.0
+                for i in range(n):
+                    w = error_const[o + 1] * Dk[o + 2, i] / (atol + rtol * abs(y_new[i, k]))
+                    s += w * w
+                ep = np.sqrt(s / n)
+            best = -1
+            fbest = -1.0
+            for q in range(3):
+                nq = em if q == 0 else (error_norm if q == 1 else ep)
+                fq = nq ** (-1.0 / (o + q))
+                if fq > fbest or best < 0:
+                    best, fbest = q, fq
+            o = o + best - 1
+            order[k] = o
+            factor = safety * fbest
+            if factor > MAX_FACTOR:
+                factor = MAX_FACTOR
+            h_abs[k] *= factor
+            _change_d(Dk, o, factor, U, R, RU, tmp)
+            n_equal[k] = 0
+            lu_ok[k] = False
+        # scipy's dense output of the step at the output times it passed
+        h = h_abs[k]
+        while nxt[k] < nt and t_eval[nxt[k]] <= t[k]:
+            te = t_eval[nxt[k]]
+            j = nxt[k]
+            for i in range(n):
+                out[j, i, k] = Dk[0, i]
+            p = 1.0
+            for m in range(o):
+                p *= (te - (t[k] - h * m)) / (h * (1 + m))
+                for i in range(n):
+                    out[j, i, k] += Dk[m + 1, i] * p
+            nxt[k] += 1
+        if t[k] >= tb:
+            running[k] = False
+    return -1
+
+
+@_jit
+def _perturb(q: int, waiting: np.ndarray, y_predict: np.ndarray, Y: np.ndarray,
+             step: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Put the finite-difference point of state q into the columns of the waiting samples.
+
+    The step is :meth:`StackedSystem.state_jacobian`'s: sqrt(eps)*max(1, |x_q|).
+    """
+    n, N = Y.shape
+    eps = np.sqrt(np.finfo(np.float64).eps)
+    for k in range(N):
+        if waiting[k]:
+            h = eps * max(1.0, abs(y_predict[q, k]))
+            for i in range(n):
+                Y[i, k] = y_predict[i, k]
+            Y[q, k] = y_predict[q, k] + h
+            step[k] = h
+
+
+@_jit
+def _difference(q: int, waiting: np.ndarray, f: np.ndarray, f_base: np.ndarray,
+                step: np.ndarray, J: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Column q of each waiting sample's Jacobian: (f(x + h e_q) - f(x)) / h."""
+    n, N = f.shape
+    for k in range(N):
+        if waiting[k]:
+            for i in range(n):
+                J[i, q, k] = (f[i, k] - f_base[i, k]) / step[k]
+
+
+def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, rtol: float,
+          atol: float, max_step: float, blowup: float) -> np.ndarray:
+    """:func:`robustpi.ensemble._sample_bdf.solve`, with the bookkeeping compiled.
+
+    Same parameters, result and exceptions.
+    """
+    n, N = y0.shape
+    nt = t_eval.size
+    tb = float(t_eval[-1])
+    rtol = max(float(rtol), 100 * ref.EPS)
+    newton_tol = max(10 * ref.EPS / rtol, min(0.03, rtol ** 0.5))
+    t = np.full(N, float(t_eval[0]))
+    if not np.any(t < tb):
+        return np.repeat(np.array(y0, dtype=float)[:, :, None], nt, axis=2)
+    out = np.empty((nt, n, N))  # time-major: a round's writes (one time per sample) are near
+    out[0] = y0
+    y = np.array(y0, dtype=float)
+    f = fun(t, y)
+    h_abs = ref._initial_step(fun, t, y, f, tb - float(t_eval[0]), max_step, rtol, atol)
+    D = np.zeros((N, ref.MAX_ORDER + 3, n))
+    D[:, 0, :], D[:, 1, :] = y.T, (f * h_abs).T
+    order = np.ones(N, dtype=np.int64)
+    n_equal = np.zeros(N, dtype=np.int64)
+    J = np.ascontiguousarray(jac(t, y, f))
+    LU = np.empty((n, n, N))
+    flags = {name: np.zeros(N, dtype=bool) for name in
+             ("lu_ok", "current_jac", "same_t", "converged", "iterating")}
+    step_start = np.ones(N, dtype=bool)
+    running = t < tb
+    t_new = t.copy()
+    nxt = np.ones(N, dtype=np.int64)
+    y_predict, scale, psi = np.empty((n, N)), np.empty((n, N)), np.empty((n, N))
+    c = np.empty(N)
+    n_iter = np.zeros(N, dtype=np.int64)
+    dy_norm_old = np.zeros(N)
+    U = np.ascontiguousarray(ref._U_T.T)
+    lu_ok, current_jac, same_t = flags["lu_ok"], flags["current_jac"], flags["same_t"]
+    converged, iterating = flags["converged"], flags["iterating"]
+    waiting = np.zeros(N, dtype=bool)
+    f_base = np.empty((n, N))
+    fd_step = np.empty(N)
+    while True:
+        bad = _prepare(t, h_abs, order, n_equal, D, J, LU, lu_ok, current_jac, step_start,
+                       same_t, t_new, running, y, y_predict, scale, psi, c, tb, max_step,
+                       rtol, atol, U, ref._GAMMA, ref._ALPHA, waiting)
+        if bad >= 0:
+            raise ref.StepFailure([int(bad)], float(t[bad]))
+        y_new = y_predict.copy()
+        d = np.zeros((n, N))
+        np.copyto(iterating, running & ~waiting)
+        converged[:] = False
+        # The samples waiting for a Jacobian are idle this round: their columns of the
+        # Newton calls carry the finite-difference points (state q in call q), so the
+        # Jacobians cost no call of their own unless the Newton iteration stops early.
+        fd = n if waiting.any() else 0
+        more = bool(iterating.any())
+        f0 = None
+        q = 0
+        with np.errstate(all="ignore"):
+            while (more and q < NEWTON_MAXITER) or q < fd:
+                if q < fd:
+                    _perturb(q, waiting, y_predict, y_new, fd_step)
+                f = np.ascontiguousarray(fun(t_new, y_new))
+                if f0 is None:
+                    f0 = f
+                if q < fd:
+                    _difference(q, waiting, f, f_base, fd_step, J)
+                if more and q < NEWTON_MAXITER:
+                    more = _newton_iteration(q, f, y_new, d, dy_norm_old, iterating, converged,
+                                             n_iter, LU, c, psi, scale, newton_tol)
+                q += 1
+        bad = _finish(t, h_abs, order, n_equal, D, lu_ok, current_jac, step_start, same_t,
+                      t_new, running, y, y_new, d, converged, n_iter, nxt, t_eval, out,
+                      tb, rtol, atol, blowup, U, ref._ERROR_CONST, waiting, f0, f_base)
+        if bad >= 0:
+            col = y_new[:, bad]
+            raise ref.Diverged([int(bad)], float(t_new[bad]), bool(np.isfinite(col).all()))
+        if not running.any():
+            return np.ascontiguousarray(out.transpose(1, 2, 0))
