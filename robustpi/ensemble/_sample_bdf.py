@@ -46,6 +46,7 @@ _GAMMA = np.hstack((0, np.cumsum(1 / np.arange(1, MAX_ORDER + 1))))
 _ALPHA = (1 - _KAPPA) * _GAMMA
 _ERROR_CONST = _KAPPA * _GAMMA + 1 / np.arange(1, MAX_ORDER + 2)
 _ROWS = np.arange(MAX_ORDER + 1)  # rows 0..MAX_ORDER of the difference array
+_FD_EPS = float(np.sqrt(EPS))
 
 
 class StepFailure(RuntimeError):
@@ -150,15 +151,24 @@ def _initial_step(fun: Callable, t0: np.ndarray, y0: np.ndarray, f0: np.ndarray,
 
 def _newton(fun: Callable, t_new: np.ndarray, y_predict: np.ndarray, c: np.ndarray,
             psi: np.ndarray, LU: np.ndarray, scale: np.ndarray, tol: float,
-            active: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                         np.ndarray]:
+            active: np.ndarray, waiting: np.ndarray, J: np.ndarray, f_base: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """scipy's ``solve_bdf_system`` for every active sample at once.
 
+    The samples ``waiting`` for a Jacobian do not iterate: call q carries
+    their finite-difference point of state q (the step of
+    :meth:`StackedSystem.state_jacobian`, sqrt(eps)*max(1, |x_q|)) in their
+    columns, and column q of their J is written from it, f_base being the
+    right-hand side at their prediction. So their Jacobians cost no call of
+    their own unless the iteration stops before n calls.
+
     Returns (converged, n_iter, y, d, f0): the first two (N,), f0 the
-    right-hand side at the prediction (the first iteration's). A sample
-    stops iterating where scipy's loop would break or converge; one whose
-    update is not finite (scipy tests the right-hand side) stops unconverged.
+    right-hand side of the first call (at the prediction, for the samples
+    that iterate). A sample stops iterating where scipy's loop would break
+    or converge; one whose update is not finite (scipy tests the right-hand
+    side) stops unconverged.
     """
+    n = y_predict.shape[0]
     y = y_predict.copy()
     d = np.zeros_like(y)
     iterating = active.copy()
@@ -166,29 +176,41 @@ def _newton(fun: Callable, t_new: np.ndarray, y_predict: np.ndarray, c: np.ndarr
     n_iter = np.zeros(active.shape, dtype=int)
     dy_norm_old = None
     f0 = None
-    for k in range(NEWTON_MAXITER):
-        f = fun(t_new, y)
+    fd = n if waiting.any() else 0
+    more = bool(iterating.any())
+    k = 0
+    while (more and k < NEWTON_MAXITER) or k < fd:
+        Y = y
+        if k < fd:  # the waiting columns of y hold their prediction: move state k
+            h = _FD_EPS * np.maximum(1.0, np.abs(y_predict[k]))
+            Y = y.copy()
+            Y[k] = np.where(waiting, y_predict[k] + h, y[k])
+        f = fun(t_new, Y)
         if f0 is None:
             f0 = f
-        dy = _apply(LU, c * f - psi - d)
-        dy_norm = _rms(dy / scale)
-        ok = iterating & np.isfinite(dy_norm)
-        if dy_norm_old is None:
-            move = ok
-            done = ok & (dy_norm == 0)
-        else:
-            rate = dy_norm / dy_norm_old
-            move = ok & (rate < 1) & ~(rate ** (NEWTON_MAXITER - k) / (1 - rate) * dy_norm > tol)
-            done = move & ((dy_norm == 0) | (rate / (1 - rate) * dy_norm < tol))
-        step = np.where(move, dy, 0.0)
-        y += step
-        d += step
-        converged |= done
-        n_iter[done] = k + 1
-        iterating = move & ~done
-        if not iterating.any():
-            break
-        dy_norm_old = dy_norm
+        if k < fd:
+            J[:, k, :] = np.where(waiting, (f - f_base) / h, J[:, k, :])
+        if more and k < NEWTON_MAXITER:
+            dy = _apply(LU, c * f - psi - d)
+            dy_norm = _rms(dy / scale)
+            ok = iterating & np.isfinite(dy_norm)
+            if dy_norm_old is None:
+                move = ok
+                done = ok & (dy_norm == 0)
+            else:
+                rate = dy_norm / dy_norm_old
+                move = ok & (rate < 1) & ~(rate ** (NEWTON_MAXITER - k) / (1 - rate) * dy_norm
+                                           > tol)
+                done = move & ((dy_norm == 0) | (rate / (1 - rate) * dy_norm < tol))
+            step = np.where(move, dy, 0.0)
+            y += step
+            d += step
+            converged |= done
+            n_iter[done] = k + 1
+            iterating = move & ~done
+            more = bool(iterating.any())
+            dy_norm_old = dy_norm
+        k += 1
     return converged, n_iter, y, d, f0
 
 
@@ -225,7 +247,8 @@ def _dense(t_out: np.ndarray, t: np.ndarray, h: np.ndarray, order: np.ndarray,
 
 
 def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, rtol: float,
-          atol: float, max_step: float, blowup: float) -> np.ndarray:
+          atol: float, max_step: float, blowup: float,
+          steps: np.ndarray | None = None) -> np.ndarray:
     """Integrate every sample with its own BDF steps; the states at ``t_eval``.
 
     Parameters
@@ -248,6 +271,8 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
     blowup : float
         An accepted state with a component of magnitude ``blowup`` or more
         (or not finite) stops the run.
+    steps : ndarray of int, shape (N,), optional
+        Receives each sample's number of accepted steps.
 
     Returns
     -------
@@ -287,12 +312,16 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
     current_jac = np.zeros(N, dtype=bool)
     step_start = np.ones(N, dtype=bool)  # the next attempt begins a new step
     same_t = np.zeros(N, dtype=bool)  # retrying the same step with a fresh Jacobian
+    waiting = np.zeros(N, dtype=bool)  # idle this round: its Jacobian is being computed
+    f_base = np.empty((n, N))
     t_new = t.copy()
+    y_predict = y.copy()
     nxt = np.ones(N, dtype=int)  # each sample's next output index
+    accepted = np.zeros(N, dtype=int)
     diag = np.arange(n)
     gamma_rows = _GAMMA[1:, None]
     while True:
-        act = running
+        act = running & ~waiting  # the samples that attempt a step this round
         start = act & step_start
         min_step = 10 * np.abs(np.nextafter(t, np.inf) - t)
         if start.any():
@@ -305,12 +334,12 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
                 n_equal[big | small] = 0
             current_jac[start] = False
             step_start[start] = False
-        tiny = act & (h_abs < min_step)
+        tiny = act & ~(h_abs >= min_step)  # NaN too: a step that is not a number
         if tiny.any():
             bad = np.flatnonzero(tiny).tolist()
             raise StepFailure(bad, float(t[bad[0]]))
         fresh = act & ~same_t
-        t_new = np.where(fresh, t + h_abs, np.where(act, t_new, t))
+        t_new = np.where(fresh, t + h_abs, np.where(act | waiting, t_new, t))
         over = fresh & (t_new > tb)
         if over.any():
             t_new[over] = tb
@@ -321,7 +350,9 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
         h_abs = np.where(act, np.abs(h), h_abs)
         w = _ROWS[:, None] <= order  # (K, N): rows 0..order of each sample
         Dk = D[: MAX_ORDER + 1]
-        y_predict = np.where(w[:, None, :], Dk, 0.0).sum(axis=0)
+        predicted = np.where(w[:, None, :], Dk, 0.0).sum(axis=0)
+        # a waiting sample keeps its prediction: the point of its Jacobian
+        y_predict = np.where(waiting, y_predict, predicted) if waiting.any() else predicted
         scale = atol + rtol * np.abs(y_predict)
         a = _ALPHA[order]
         psi = np.einsum("kin,kn->in", Dk[1:], np.where(w[1:], gamma_rows, 0.0)) / a
@@ -340,15 +371,16 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
             lu_ok |= need
         with np.errstate(all="ignore"):
             converged, n_iter, y_new, d, f0 = _newton(fun, t_new, y_predict, c, psi, LU, scale,
-                                                      newton_tol, act)
+                                                      newton_tol, act, waiting, J, f_base)
         failed = act & ~converged
-        rejac = failed & ~current_jac
-        same_t = rejac
+        rejac = failed & ~current_jac  # scipy's retry with a fresh Jacobian: wait a round for it
+        halve = failed & current_jac  # scipy's Newton failure with a fresh Jacobian
+        same_t = waiting  # their Jacobian is fresh: retry the same step
+        lu_ok &= ~waiting
+        waiting = rejac
         if rejac.any():
-            np.copyto(J, jac(t_new, y_predict, f0), where=rejac)
-            lu_ok &= ~rejac
+            np.copyto(f_base, f0, where=rejac)
             current_jac |= rejac
-        halve = failed & ~rejac  # scipy's Newton failure with a fresh Jacobian
         conv = act & converged
         safety = 0.9 * (2 * NEWTON_MAXITER + 1) / (2 * NEWTON_MAXITER + n_iter)
         scale = atol + rtol * np.abs(y_new)
@@ -373,6 +405,7 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
                 bad = ia[~np.all(np.abs(y_new[:, ia]) < blowup, axis=0)].tolist()
                 raise Diverged(bad, float(t_new[bad[0]]), bool(np.isfinite(y_new[:, bad]).all()))
             n_equal[ia] += 1
+            accepted[ia] += 1
             t[ia] = t_new[ia]
             np.copyto(y, y_new, where=acc)
             step_start |= acc
@@ -415,4 +448,6 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
             running = t < tb
             if not running.any():
                 break
+    if steps is not None:
+        steps[:] = accepted
     return out

@@ -155,7 +155,7 @@ def _prepare(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.nd
                 n_equal[k] = 0
             current_jac[k] = False
             step_start[k] = False
-        if h_abs[k] < min_step:
+        if not h_abs[k] >= min_step:  # NaN too: a step that is not a number
             return k
         if not same_t[k]:
             t_new[k] = t[k] + h_abs[k]
@@ -247,7 +247,7 @@ def _finish(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.nda
             n_iter: np.ndarray, nxt: np.ndarray, t_eval: np.ndarray, out: np.ndarray,
             tb: float, rtol: float, atol: float, blowup: float, U: np.ndarray,
             error_const: np.ndarray, waiting: np.ndarray, f0: np.ndarray,
-            f_base: np.ndarray) -> int:  # pragma: no cover - compiled
+            f_base: np.ndarray, accepted: np.ndarray) -> int:  # pragma: no cover - compiled
     """End each running sample's attempt: Jacobian request, step halving, error test,
     acceptance, differences, order and step selection, dense output.
 
@@ -305,6 +305,7 @@ def _finish(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.nda
             if not abs(y_new[i, k]) < blowup:
                 return k
         n_equal[k] += 1
+        accepted[k] += 1
         t[k] = t_new[k]
         for i in range(n):
             y[i, k] = y_new[i, k]
@@ -395,7 +396,8 @@ def _difference(q: int, waiting: np.ndarray, f: np.ndarray, f_base: np.ndarray,
 
 
 def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, rtol: float,
-          atol: float, max_step: float, blowup: float) -> np.ndarray:
+          atol: float, max_step: float, blowup: float,
+          steps: np.ndarray | None = None) -> np.ndarray:
     """:func:`robustpi.ensemble._sample_bdf.solve`, with the bookkeeping compiled.
 
     Same parameters, result and exceptions.
@@ -434,6 +436,7 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
     converged, iterating = flags["converged"], flags["iterating"]
     waiting = np.zeros(N, dtype=bool)
     f_base = np.empty((n, N))
+    accepted = np.zeros(N, dtype=np.int64)
     fd_step = np.empty(N)
     while True:
         bad = _prepare(t, h_abs, order, n_equal, D, J, LU, lu_ok, current_jac, step_start,
@@ -467,9 +470,12 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
                 q += 1
         bad = _finish(t, h_abs, order, n_equal, D, lu_ok, current_jac, step_start, same_t,
                       t_new, running, y, y_new, d, converged, n_iter, nxt, t_eval, out,
-                      tb, rtol, atol, blowup, U, ref._ERROR_CONST, waiting, f0, f_base)
+                      tb, rtol, atol, blowup, U, ref._ERROR_CONST, waiting, f0, f_base,
+                      accepted)
         if bad >= 0:
             col = y_new[:, bad]
             raise ref.Diverged([int(bad)], float(t_new[bad]), bool(np.isfinite(col).all()))
         if not running.any():
+            if steps is not None:
+                steps[:] = accepted
             return np.ascontiguousarray(out.transpose(1, 2, 0))
