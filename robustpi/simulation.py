@@ -14,7 +14,7 @@ Solver defaults, chosen deliberately (:data:`SOLVER_DEFAULTS`):
 system                        method                                        tolerances
 ============================  ============================================  =====================
 smooth, one run               LSODA (switches Adams/BDF itself)             rtol 1e-8, atol 1e-10
-smooth, N samples             BDF, engine block Jacobian, per-sample norm   rtol 1e-6, atol 1e-9
+smooth, N samples             BDF, a step size per sample (below)           rtol 1e-6, atol 1e-9
 discontinuous (sign())        fixed-step RK4; ``step`` required             --
 sampled data (dt = Ts)        RK4 between instants, step Ts/ceil(Ts/1 ms)   --
 ============================  ============================================  =====================
@@ -26,6 +26,19 @@ Example 2). scipy's BDF and Radau report success with wrong results on a
 sign() discontinuity, LSODA stalls, and the explicit adaptive pairs collapse
 their step at every switching, so adaptive methods are refused on loops with
 a block marked ``discontinuous``.
+
+With N samples, BDF runs scipy's BDF algorithm on every sample with its own
+step size, order and Jacobian (:mod:`robustpi.ensemble._sample_bdf`): all
+samples advance together in rounds, one stacked right-hand-side call per
+Newton iteration, with ``t`` an (N,) array of each sample's time. Each
+sample then takes the steps it would take alone, so a stack costs about as
+many rounds as its hardest sample, and results do not depend on the chunk
+size or on which samples share a stack. Blocks whose functions cannot take
+an array ``t`` elementwise (they call ``float(t)`` or branch on it) are
+detected once per run and integrated in lock step instead (scipy's BDF on
+the whole stack, one step size for all, every sample held to its own error
+test). With numba installed (``robustpi[fast]``) the per-sample bookkeeping
+is compiled; ``ROBUSTPI_COMPILED=0`` runs the numpy reference of it.
 """
 
 from __future__ import annotations
@@ -148,9 +161,11 @@ def simulate(
         For BDF and Radau: the engine's block-diagonal Jacobian with batched
         per-sample linear algebra, or scipy's ``num_jac`` with sparse LU.
     chunk_size : int, optional
-        Integrate at most this many samples at a time; each chunk has its
-        own step sequence, so results agree exactly with any other run with
-        the same chunk size, serial or parallel.
+        Integrate at most this many samples at a time. With BDF's step per
+        sample (the default for ensembles) results do not depend on it;
+        with the other methods each chunk has its own step sequence, so
+        results agree exactly with any other run with the same chunk size,
+        serial or parallel.
     keep : "all", "metrics" or int, default "all"
         Keep full traces, only ``metrics`` (bounded memory), or traces
         decimated by this stride.

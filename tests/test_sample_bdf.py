@@ -314,3 +314,15 @@ def test_change_of_step_matches_scipy():
         if which[k]:
             change_D(col, int(order[k]), float(factor[k]))
         np.testing.assert_allclose(got[:, :, k], col, rtol=1e-12, atol=1e-12 * np.abs(col).max())
+
+
+def test_results_do_not_depend_on_chunks_or_stack_mates(path):
+    """Each sample takes its own steps: chunking, or other samples in the stack, change nothing."""
+    sys = first_order_loop()
+    samples = draw(CASES["first_order"][2], 30, 6)
+    kw = {"initial_state": [0.3, 0.0], "method": "BDF", "progress": False, **TOL}
+    whole = rp.simulate(sys, T, samples=samples, **kw).states
+    chunked = rp.simulate(sys, T, samples=samples, chunk_size=7, **kw).states
+    assert np.array_equal(whole, chunked)
+    pair = rp.simulate(sys, T, samples={k: v[[13, 2]] for k, v in samples.items()}, **kw).states
+    assert np.array_equal(pair[:, 0], whole[:, 13])

@@ -51,26 +51,31 @@ def _jit(fn: Any) -> Any:
 @_jit
 def _change_d(Dk: np.ndarray, order: int, factor: float, U: np.ndarray, R: np.ndarray,
               RU: np.ndarray, tmp: np.ndarray) -> None:  # pragma: no cover - compiled
-    """scipy's ``change_D`` on one sample's differences ``Dk`` (MAX_ORDER + 3, n)."""
+    """scipy's ``change_D`` on one sample's differences ``Dk`` (MAX_ORDER + 3, n).
+
+    ``D[:m] = (R U)^T D[:m]`` (m = order + 1), evaluated as U^T (R^T D[:m]):
+    two products of m*m*n instead of R U's m^3. ``RU`` is scratch for R^T D.
+    """
     m = order + 1
     n = Dk.shape[1]
     for j in range(m):
         R[0, j] = 1.0
     for i in range(1, m):
+        inv_i = 1.0 / i
         for j in range(m):
-            R[i, j] = R[i - 1, j] * ((i - 1 - factor * j) / i)
-    for i in range(m):
-        for j in range(m):
-            s = 0.0
-            for q in range(m):
-                s += R[i, q] * U[q, j]
-            RU[i, j] = s
-    for i in range(m):
+            R[i, j] = R[i - 1, j] * ((i - 1 - factor * j) * inv_i)
+    for q in range(m):  # RU[q] = (R^T D)[q] = sum_i R[i, q] D[i]
         for c in range(n):
             s = 0.0
-            for j in range(m):
-                s += RU[j, i] * Dk[j, c]
-            tmp[i, c] = s
+            for i in range(m):
+                s += R[i, q] * Dk[i, c]
+            RU[q, c] = s
+    for j in range(m):  # D[j] = sum_q U[q, j] (R^T D)[q], U upper triangular
+        for c in range(n):
+            s = 0.0
+            for q in range(j + 1):
+                s += U[q, j] * RU[q, c]
+            tmp[j, c] = s
     for i in range(m):
         for c in range(n):
             Dk[i, c] = tmp[i, c]
@@ -127,7 +132,7 @@ def _prepare(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.nd
     N = t.shape[0]
     n = y.shape[0]
     R = np.empty((K, K))
-    RU = np.empty((K, K))
+    RU = np.empty((K, n))
     tmp = np.empty((K, n))
     M = np.empty((n, n))
     inv = np.empty((n, n))
@@ -260,10 +265,13 @@ def _finish(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.nda
     N = t.shape[0]
     n = y.shape[0]
     R = np.empty((K, K))
-    RU = np.empty((K, K))
+    RU = np.empty((K, n))
     tmp = np.empty((K, n))
     nt = t_eval.shape[0]
     max_order = K - 1
+    inv_int = np.empty(K + 1)
+    for m in range(1, K + 1):
+        inv_int[m] = 1.0 / m
     for k in range(N):
         if not running[k]:
             continue
@@ -349,17 +357,20 @@ def _finish(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.nda
             n_equal[k] = 0
             lu_ok[k] = False
         # scipy's dense output of the step at the output times it passed
+        # (BdfDenseOutput: p_m = prod_{l<=m} (t - (t_k - l h)) / ((l + 1) h), with the
+        # divisions as products by 1/h and 1/(l + 1))
         h = h_abs[k]
+        inv_h = 1.0 / h
         while nxt[k] < nt and t_eval[nxt[k]] <= t[k]:
-            te = t_eval[nxt[k]]
             j = nxt[k]
+            x = (t_eval[j] - t[k]) * inv_h  # (t - t_k)/h
             for i in range(n):
-                out[j, i, k] = Dk[0, i]
+                out[k, j, i] = Dk[0, i]
             p = 1.0
             for m in range(o):
-                p *= (te - (t[k] - h * m)) / (h * (1 + m))
+                p *= (x + m) * inv_int[m + 1]
                 for i in range(n):
-                    out[j, i, k] += Dk[m + 1, i] * p
+                    out[k, j, i] += Dk[m + 1, i] * p
             nxt[k] += 1
         if t[k] >= tb:
             running[k] = False
@@ -410,8 +421,8 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
     t = np.full(N, float(t_eval[0]))
     if not np.any(t < tb):
         return np.repeat(np.array(y0, dtype=float)[:, :, None], nt, axis=2)
-    out = np.empty((nt, n, N))  # time-major: a round's writes (one time per sample) are near
-    out[0] = y0
+    out = np.empty((N, nt, n))  # sample-major: each sample's records follow one another
+    out[:, 0, :] = y0.T
     y = np.array(y0, dtype=float)
     f = fun(t, y)
     h_abs = ref._initial_step(fun, t, y, f, tb - float(t_eval[0]), max_step, rtol, atol)
@@ -478,4 +489,4 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
         if not running.any():
             if steps is not None:
                 steps[:] = accepted
-            return np.ascontiguousarray(out.transpose(1, 2, 0))
+            return np.ascontiguousarray(out.transpose(2, 0, 1))
