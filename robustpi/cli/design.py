@@ -2,14 +2,19 @@
 
 The command reads the spec (:meth:`robustpi.design.DesignSpec.from_toml`),
 designs (:func:`robustpi.design.design`), verifies and writes the report and
-the saved design (:meth:`robustpi.design.Design.report`).
+the saved design (:meth:`robustpi.design.Design.report`). One wall-clock
+budget covers the design and the verification: ``--time-limit``, or the
+spec's ``verify.time_limit``; a timeout's message names which.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from ..design import DesignReport, DesignSpec, design
+from ..design import DesignReport, DesignSpec
+from ..design.budget import Deadline
+from ..design.numbers import number
+from ..design.result import design_within
 
 __all__ = ["run_design"]
 
@@ -27,7 +32,11 @@ def run_design(spec: DesignSpec, out_dir: Path | str, *, show_progress: bool = T
     show_progress : bool, default True
         Progress bar of the ensemble simulation.
     time_limit : float, optional
-        Wall-clock budget of the simulation; default ``spec.verify.time_limit``.
+        Wall-clock budget in seconds of the design and the verification together
+        (the sliding-surface search and the ensemble simulation check it); default
+        the spec's ``verify.time_limit``. A timeout's message calls it
+        ``--time-limit`` (this is the command's option) or ``verify.time_limit``.
+        Writing the report is not counted.
 
     Returns
     -------
@@ -35,8 +44,12 @@ def run_design(spec: DesignSpec, out_dir: Path | str, *, show_progress: bool = T
 
     Raises
     ------
+    SpecError
+        A ValueError naming ``time_limit``, when it is not a number in (0, 86400].
     DesignError
         When no gains satisfy the spec or the simulation fails.
+    DesignTimeout
+        A DesignError, when the budget runs out (the message names its source).
 
     Examples
     --------
@@ -47,6 +60,13 @@ def run_design(spec: DesignSpec, out_dir: Path | str, *, show_progress: bool = T
     >>> run_design(spec, tempfile.mkdtemp(), show_progress=False).ok
     True
     """
-    d = design(spec)
-    verification = d.verify(progress=None if show_progress else False, time_limit=time_limit)
+    if time_limit is None:
+        seconds, key = spec.verify.time_limit, "verify.time_limit"
+    else:
+        seconds = number("time_limit", time_limit, positive=True, limit=86400)
+        key = "--time-limit"
+    deadline = Deadline()
+    with deadline.armed(seconds, key):
+        d = design_within(spec, deadline)
+        verification = d.verify(progress=None if show_progress else False)
     return d.report(out_dir, verification=verification)

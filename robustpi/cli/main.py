@@ -321,13 +321,14 @@ def _check_out(out: Path) -> None:
 
 
 def _cmd_design(args: argparse.Namespace) -> int:
-    from ..design import DesignSpec, design
+    from ..design import DesignSpec
+    from .design import run_design
 
     spec = DesignSpec.from_toml(args.spec)
     _check_out(args.out)
-    d = design(spec)
-    verification = d.verify(progress=False if args.quiet else None, time_limit=args.time_limit)
-    outcome = d.report(args.out, verification=verification)
+    # one budget over design and verification: --time-limit, else the spec's verify.time_limit
+    outcome = run_design(spec, args.out, show_progress=not args.quiet,
+                         time_limit=args.time_limit)
     print(repr(outcome.gains))
     print()
     print(outcome.conditions)
@@ -494,8 +495,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="output folder (default: out)")
     des.add_argument("-q", "--quiet", action="store_true", help="no progress display")
     des.add_argument("--time-limit", type=_seconds, default=None, metavar="SECONDS",
-                     help="wall-clock budget of the simulation (default: the spec's "
-                     "verify.time_limit, 60 s)")
+                     help="wall-clock budget of the design and its verification together "
+                     "(default: the spec's verify.time_limit, 30 s unless it says)")
     des.set_defaults(func=_cmd_design)
 
     exp = sub.add_parser(

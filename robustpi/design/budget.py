@@ -1,14 +1,22 @@
-"""Budgets that bound a design's verification: memory before it starts, wall clock during.
+"""Budgets that bound a design: memory before the verification, wall clock during all of it.
 
 :func:`check_memory` compares the memory the ensemble will hold (its traces:
 plants x output points x signals x 8 bytes, twice for the solver's copy)
 with :func:`memory_budget`, half the memory the system reports available,
-so the sample budget follows the machine, not a fixed count. A
-:class:`Deadline` is checked every time a spec expression is evaluated (the
-right-hand side of every simulation step evaluates one), so a simulation
-that would crawl (a perturbation singular along the run, a horizon the
-solver needs billions of steps for) stops with a
-:class:`~robustpi.design.DesignTimeout` within its time limit.
+so the sample budget follows the machine, not a fixed count.
+
+A :class:`Deadline` is a wall-clock budget with the name of where it came
+from (``--time-limit``, ``time_limit=``, ``verify.time_limit``), which every
+:class:`~robustpi.design.DesignTimeout` message repeats. It is checked every
+time a spec expression is evaluated (the right-hand side of every simulation
+step evaluates one), so a simulation that would crawl (a perturbation
+singular along the run, a horizon the solver needs billions of steps for)
+stops within its time limit; and before every objective evaluation of the
+sliding-surface search (:func:`robustpi.tuning.design_lambdas`, through
+:func:`~robustpi.tuning.lyapunov.search_check`), the design step that takes
+seconds for a chain of high order. Budgets nest: an inner one (the
+verification's) cannot outlast the enclosing one (``robustpi design``'s,
+over design and verification), and the earlier expiry names itself.
 """
 
 from __future__ import annotations
@@ -20,7 +28,7 @@ from collections.abc import Iterator
 
 from .errors import DesignTimeout, SpecError
 
-__all__ = ["Deadline", "check_memory", "memory_budget", "trace_bytes"]
+__all__ = ["Deadline", "Expired", "check_memory", "memory_budget", "trace_bytes"]
 
 _FALLBACK_BYTES = 2 * 1024**3
 
@@ -90,40 +98,109 @@ def check_memory(plants: int, n_points: int, signals: int, key: str = "verify.sa
                         "available memory); reduce verify.samples or verify.n_points")
 
 
+class Expired(Exception):  # noqa: N818 - a signal, not an error of the caller's
+    """Raised by :meth:`Deadline.check_step`: the budget ran out in a design step.
+
+    Not a :class:`ValueError`, so that it passes through the design functions'
+    ``except ValueError`` (which turn bad input into a
+    :class:`~robustpi.design.DesignError`) unchanged; the design layer turns
+    it into a :class:`~robustpi.design.DesignTimeout` with the same message
+    (:meth:`timeout`).
+
+    Examples
+    --------
+    >>> Expired("no time").timeout()
+    DesignTimeout('no time')
+    """
+
+    def timeout(self) -> DesignTimeout:
+        """The :class:`~robustpi.design.DesignTimeout` to raise instead."""
+        return DesignTimeout(str(self))
+
+
 class Deadline:
-    """A wall-clock budget checked from inside the simulation's right-hand side.
+    """A wall-clock budget, checked in the simulation's right-hand side and in design steps.
+
+    :meth:`armed` arms it for a block with the source it names; blocks nest
+    and the earlier expiry holds (restored when the inner block ends).
 
     Examples
     --------
     >>> d = Deadline()
     >>> with d.armed(60.0, "verify.time_limit"):
     ...     d.check(0.0)
+    ...     with d.armed(120.0, "time_limit="):  # cannot extend the enclosing budget
+    ...         d.key
+    'verify.time_limit'
     >>> d.check(0.0)  # not armed: no-op
+    >>> d.expires is None
+    True
     """
 
     def __init__(self) -> None:
         self.expires: float | None = None
         self.limit = 0.0
         self.key = ""
+        self.started = 0.0
+
+    @property
+    def active(self) -> bool:
+        """True inside an :meth:`armed` block (until the budget has fired)."""
+        return self.expires is not None
 
     @contextlib.contextmanager
     def armed(self, seconds: float, key: str) -> Iterator[Deadline]:
-        """Arm the deadline ``seconds`` from now for the duration of the block."""
-        self.expires, self.limit, self.key = time.monotonic() + seconds, seconds, key
+        """Arm the deadline ``seconds`` from now for the block, named ``key`` in messages.
+
+        Inside an armed block, the earlier of the two expiries holds and names
+        its own key; the enclosing budget is restored when the block ends.
+        """
+        saved = (self.expires, self.limit, self.key, self.started)
+        now = time.monotonic()
+        if self.expires is None or now + seconds < self.expires:
+            self.expires, self.limit, self.key, self.started = now + seconds, seconds, key, now
         try:
             yield self
         finally:
-            self.expires = None
+            self.expires, self.limit, self.key, self.started = saved
+
+    def _expired(self) -> bool:
+        if self.expires is not None and time.monotonic() > self.expires:
+            self.expires = None  # fire once: the code unwinding the run does not raise again
+            return True
+        return False
+
+    def _spent(self) -> str:
+        return f"{time.monotonic() - self.started:.2f} s"
 
     def check(self, t: float) -> None:
         """Raise :class:`DesignTimeout` if the deadline has passed (``t``: simulated time)."""
-        if self.expires is not None and time.monotonic() > self.expires:
-            self.expires = None
+        if self._expired():
             raise DesignTimeout(
                 f"the simulation exceeded its time limit of {self.limit:g} s ({self.key}) "
-                f"at simulated t = {float(t):.6g}; the perturbation may be singular along "
-                "the run, or the horizon too long for the solver"
+                f"at simulated t = {float(t):.6g}, after {self._spent()}; the perturbation "
+                "may be singular along the run, or the horizon too long for the solver"
             )
 
+    def check_step(self, step: str, hint: str = "") -> None:
+        """Raise :class:`Expired` if the deadline has passed during the design step ``step``.
+
+        Parameters
+        ----------
+        step : str
+            What was running (``"the search of the sliding surface (...)"``).
+        hint : str, optional
+            What the user can do, appended to the message.
+
+        Raises
+        ------
+        Expired
+            Naming the limit, its source and the step.
+        """
+        if self._expired():
+            raise Expired(f"the design exceeded its time limit of {self.limit:g} s "
+                          f"({self.key}) in {step}, after {self._spent()}"
+                          + (f"; {hint}" if hint else ""))
+
     def __getstate__(self) -> dict:
-        return {"expires": None, "limit": self.limit, "key": self.key}
+        return {"expires": None, "limit": self.limit, "key": self.key, "started": 0.0}

@@ -32,7 +32,8 @@ from typing import Any
 from .. import tuning
 from ..gains import RobustPIGains
 from ..tuning import Report
-from .budget import Deadline
+from ..tuning.lyapunov import search_check
+from .budget import Deadline, Expired
 from .document import Section, write_report
 from .errors import DesignCheckWarning, DesignError, SpecError
 from .figure import verification_figure
@@ -41,7 +42,7 @@ from .spec import DesignSpec
 from .tomlio import dumps, read_toml
 from .verification import DesignVerification, _check_dict, run_verification
 
-__all__ = ["FORMAT", "Design", "DesignReport", "design", "load"]
+__all__ = ["FORMAT", "Design", "DesignReport", "design", "design_within", "load"]
 
 FORMAT = 1
 """Version of the saved-design format."""
@@ -246,7 +247,10 @@ class Design:
         progress : bool, optional
             tqdm progress bar (default: when the run has several chunks).
         time_limit : float, optional
-            Wall-clock budget in seconds; default ``spec.verify.time_limit``.
+            Wall-clock budget of the simulation in seconds (named ``time_limit=`` in a
+            timeout's message); default ``spec.verify.time_limit``, or, when an
+            enclosing budget is armed on this design (``robustpi design``'s over
+            design and verification), that budget.
 
         Returns
         -------
@@ -631,7 +635,8 @@ def _gains(spec: DesignSpec) -> RobustPIGains:
                           ) from None
 
 
-def design(spec: DesignSpec | dict[str, Any] | str | os.PathLike[str]) -> Design:
+def design(spec: DesignSpec | dict[str, Any] | str | os.PathLike[str], *,
+           time_limit: float | None = None) -> Design:
     """Design the gains of a spec: the first step of the workflow.
 
     The gains come from :func:`robustpi.tuning.design_first_order` with the
@@ -646,6 +651,13 @@ def design(spec: DesignSpec | dict[str, Any] | str | os.PathLike[str]) -> Design
     spec : DesignSpec, mapping or path
         The spec, as an object, a dict (:meth:`DesignSpec.from_dict`) or a
         TOML file (:meth:`DesignSpec.from_toml`).
+    time_limit : float, optional
+        Wall-clock budget of this design step in seconds (at most 86400),
+        checked at every objective evaluation of the sliding-surface search
+        (which takes seconds for a chain of order 15 to 20 and milliseconds
+        otherwise). Default: none. The verification has its own budget
+        (:meth:`Design.verify`, ``verify.time_limit``); ``robustpi design``
+        runs both under one (``--time-limit``).
 
     Returns
     -------
@@ -654,27 +666,80 @@ def design(spec: DesignSpec | dict[str, Any] | str | os.PathLike[str]) -> Design
     Raises
     ------
     SpecError
-        A ValueError naming the key, for an invalid spec.
+        A ValueError naming the key, for an invalid spec, or naming
+        ``time_limit`` for a bad ``time_limit``.
     DesignError
         When no gains satisfy the spec (e.g. (14) cannot hold).
+    DesignTimeout
+        A DesignError, when the design step exceeds ``time_limit`` (the message
+        names ``time_limit=``).
 
     Examples
     --------
     >>> import robustpi.design as rd, robustpi as rp
     >>> d = rd.design({"plant": {"kind": "first_order", "rho": "1.5*sin(t)"},
-    ...                "requirements": {"rbar": 1.5, "ybar": 0.01}, "design": {"kp": 3.0}})
+    ...                "requirements": {"rbar": 1.5, "ybar": 0.01}, "design": {"kp": 3.0}},
+    ...               time_limit=60)
     >>> d.gains == rp.tuning.design_first_order(1.5, 0.01, kp=3.0)
     True
     """
+    from .numbers import number
+
+    seconds = None if time_limit is None else number("time_limit", time_limit, positive=True,
+                                                     limit=86400)
+    spec = _as_spec(spec)
+    deadline = Deadline()
+    if seconds is None:
+        return design_within(spec, deadline)
+    with deadline.armed(seconds, "time_limit="):
+        return design_within(spec, deadline)
+
+
+def _as_spec(spec: Any) -> DesignSpec:
     if isinstance(spec, (str, os.PathLike)):
-        spec = DesignSpec.from_toml(spec)
-    elif not isinstance(spec, DesignSpec):
-        spec = DesignSpec.from_dict(spec)
-    if spec.kind == "chain":  # lams, rho_l and gains together: tuning.design_chain
-        surface = chain_surface(spec, _fixed_gains(spec))
-        return Design(spec, surface.chain.gains, surface)
-    surface = cascade_surface(spec) if spec.kind == "cascade" else None
-    return Design(spec, _gains(spec), surface)
+        return DesignSpec.from_toml(spec)
+    if not isinstance(spec, DesignSpec):
+        return DesignSpec.from_dict(spec)
+    return spec
+
+
+_SEARCH = "the search of the sliding surface (robustpi.tuning.design_lambdas)"
+
+
+def design_within(spec: DesignSpec, deadline: Deadline) -> Design:
+    """:func:`design` under ``deadline`` (armed by the caller, or not); the design keeps it.
+
+    The deadline is checked at every objective evaluation of the sliding-surface
+    search; the returned design's loop and verification use the same deadline,
+    so that a caller that arms it around design and :meth:`Design.verify`
+    (``robustpi design``) gets one budget over both.
+
+    Raises
+    ------
+    DesignTimeout
+        When the deadline expires during the design step (the message names
+        the deadline's source key).
+    SpecError, DesignError
+        As :func:`design`.
+    """
+    hint = ("give a larger limit, or the slopes as controller.lams in the spec (no search)"
+            if spec.kind == "chain" else "give a larger limit")
+
+    def check() -> None:
+        deadline.check_step(_SEARCH, hint)
+
+    try:
+        with search_check(check):
+            if spec.kind == "chain":  # lams, rho_l and gains together: tuning.design_chain
+                surface = chain_surface(spec, _fixed_gains(spec))
+                result = Design(spec, surface.chain.gains, surface)
+            else:
+                surface = cascade_surface(spec) if spec.kind == "cascade" else None
+                result = Design(spec, _gains(spec), surface)
+    except Expired as err:
+        raise err.timeout() from None
+    result._deadline = deadline
+    return result
 
 
 def load(path: str | os.PathLike[str], *, strict: bool = False) -> Design:

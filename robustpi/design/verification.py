@@ -15,6 +15,7 @@ disturbance bounds of every level.
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -244,24 +245,36 @@ def run_verification(
 ) -> DesignVerification:
     """Simulate the nominal plant, every corner and ``samples`` random plants; check them.
 
+    The wall clock: ``time_limit`` (named ``time_limit=`` in the
+    :class:`~robustpi.design.DesignTimeout` message) when given; else, when
+    ``deadline`` is already armed by an enclosing budget (``robustpi design``
+    arms one over design and verification), that budget alone; else the spec's
+    ``verify.time_limit``. A ``time_limit`` inside an enclosing budget cannot
+    outlast it (:meth:`~robustpi.design.budget.Deadline.armed`).
+
     Raises
     ------
     SpecError
         When the traces would not fit in memory (names ``verify.samples``).
     DesignError
         When the simulation fails (a non-finite derivative, the solver gives
-        up) or exceeds ``time_limit`` (:class:`~robustpi.design.DesignTimeout`).
+        up) or exceeds its time limit (:class:`~robustpi.design.DesignTimeout`).
     """
     v = spec.verify
     samples = v.samples if samples is None else samples
     seed = v.seed if seed is None else seed
-    limit = v.time_limit if time_limit is None else time_limit
+    if time_limit is not None:
+        budget = deadline.armed(time_limit, "time_limit=")
+    elif deadline.active:
+        budget = contextlib.nullcontext(deadline)
+    else:
+        budget = deadline.armed(v.time_limit, "verify.time_limit")
     sys = loop.system
     n_unc = len(uncertain_parameters(sys))
     n_plants = 1 + (2**n_unc + samples if n_unc else 0)
     check_memory(n_plants, v.n_points, sys.nstates + sys.noutputs)
     points, labels = plant_points(sys, samples if n_unc else 0, seed)
-    with deadline.armed(limit, "verify.time_limit"):
+    with budget:
         runs = _simulate(spec, loop, points, progress, surface, deadline)
     return _report(spec, gains, runs, labels, surface)
 

@@ -39,7 +39,10 @@ gamma in (4) (NOTES.md item 7).
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import warnings
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -62,6 +65,7 @@ __all__ = [
     "perturbation_bounds",
     "reduced_ultimate_bound",
     "level_norm",
+    "search_check",
 ]
 
 
@@ -462,6 +466,7 @@ def design_lambdas(
     lam_max: float | None = None,
     n_starts: int = 2,
     seed: int = 0,
+    check: Callable[[], None] | None = None,
 ) -> np.ndarray:
     """Hurwitz lams of order n - 1 with the largest (35) margin kappa_max(lams) - kappa.
 
@@ -519,6 +524,13 @@ def design_lambdas(
         takes up to 0.2 s).
     seed : int, default 0
         Unused by the deterministic search; kept for compatibility.
+    check : callable, optional
+        Called with no arguments before every evaluation of the objective (some
+        600*(n - 1) per run, 0.4 ms each at n = 20); whatever it raises stops the
+        search and propagates unchanged, so that a wall-clock budget can end it
+        (:mod:`robustpi.design` passes its deadline). Default: the hook of the
+        enclosing :func:`search_check` block, if any (how a caller reaches the
+        search through :func:`~robustpi.tuning.design_chain`), else none.
 
     Returns
     -------
@@ -529,7 +541,7 @@ def design_lambdas(
     ------
     ValueError
         If n is not an integer in 2..24, kappa is invalid, ``n_starts`` is not an
-        integer in 1..100, or
+        integer in 1..100, ``check`` is not callable, or
         no lams found satisfies the checks for ``kappa``; the message gives the
         largest certified kappa found.
 
@@ -546,6 +558,10 @@ def design_lambdas(
     q = _q_matrix(Q, m)
     cap = None if lam_max is None else positive("lam_max", lam_max)
     n_starts = count("n_starts", n_starts, minimum=1, maximum=_MAX_STARTS, budget="work")
+    if check is None:
+        check = _SEARCH_CHECK.get()
+    elif not callable(check):
+        raise ValueError(f"parameter 'check' must be callable or None, got {check!r}"[:200])
     printed = not per_level
     if m == 1:
         if cap is None:
@@ -555,7 +571,7 @@ def design_lambdas(
             )
         lam = np.array([cap])
     else:
-        lam = _search(q, m, printed, cap, n_starts)
+        lam = _search(q, m, printed, cap, n_starts, check)
     achieved = _certified(lam, q, printed)
     feasible = cap is None or lam.max() <= cap
     if not feasible or achieved <= kappa_n:
@@ -575,9 +591,65 @@ _MAX_STARTS = 100
 _MAX_ORDER = 24
 """Largest chain order :func:`design_lambdas` searches (kappa_cert < 1e-16 beyond)."""
 
+_SEARCH_CHECK: contextvars.ContextVar[Callable[[], None] | None] = contextvars.ContextVar(
+    "robustpi_design_lambdas_check", default=None)
+"""The ``check`` hook of :func:`design_lambdas` calls that do not pass one."""
 
-def _search(q: np.ndarray, m: int, printed: bool, cap: float | None, runs: int) -> np.ndarray:
-    """Pattern scan, then chained Nelder-Mead in the pole parametrisation."""
+
+@contextlib.contextmanager
+def search_check(check: Callable[[], None]) -> Iterator[None]:
+    """Call ``check()`` along every :func:`design_lambdas` search started inside the block.
+
+    For callers that reach the search through another function
+    (:func:`~robustpi.tuning.design_chain`, the design workflow's
+    ``robustpi.design.design``) and cannot pass ``check`` themselves. A
+    ``check`` given to :func:`design_lambdas` replaces it. The hook is a
+    context variable: it holds in this thread (and context) only, and is
+    restored when the block ends.
+
+    Parameters
+    ----------
+    check : callable
+        Called with no arguments before each evaluation of the objective;
+        whatever it raises stops the search and propagates.
+
+    Yields
+    ------
+    None
+
+    Raises
+    ------
+    ValueError
+        If ``check`` is not callable.
+
+    Examples
+    --------
+    >>> calls = []
+    >>> with search_check(lambda: calls.append(1)):
+    ...     lams = design_lambdas(0.02)
+    >>> len(calls) > 100
+    True
+    >>> def stop():
+    ...     raise TimeoutError("out of time")
+    >>> with search_check(stop):
+    ...     design_lambdas(0.02)
+    Traceback (most recent call last):
+    ...
+    TimeoutError: out of time
+    """
+    if not callable(check):
+        raise ValueError(f"parameter 'check' must be callable, got {check!r}"[:200])
+    token = _SEARCH_CHECK.set(check)
+    try:
+        yield
+    finally:
+        _SEARCH_CHECK.reset(token)
+
+
+def _search(q: np.ndarray, m: int, printed: bool, cap: float | None, runs: int,
+            check: Callable[[], None] | None = None) -> np.ndarray:
+    """Pattern scan, then chained Nelder-Mead in the pole parametrisation (``check()`` first
+    at every evaluation)."""
 
     q_low = float(np.linalg.eigvalsh(q)[0])
     mq = -q
@@ -585,6 +657,8 @@ def _search(q: np.ndarray, m: int, printed: bool, cap: float | None, runs: int) 
     def objective(v: np.ndarray) -> float:
         # every v is Hurwitz by construction, so the Routh test and the residual
         # check of _certified are left to the final candidate
+        if check is not None:
+            check()
         lam = lams_from_poles(v, m)
         if cap is not None and lam.max() > cap:
             return float(lam.max() - cap)  # infeasible: worse than any feasible lam
