@@ -142,6 +142,7 @@ class Deadline:
         self.limit = 0.0
         self.key = ""
         self.started = 0.0
+        self.t_seen = 0.0
 
     @property
     def active(self) -> bool:
@@ -155,14 +156,15 @@ class Deadline:
         Inside an armed block, the earlier of the two expiries holds and names
         its own key; the enclosing budget is restored when the block ends.
         """
-        saved = (self.expires, self.limit, self.key, self.started)
+        saved = (self.expires, self.limit, self.key, self.started, self.t_seen)
         now = time.monotonic()
         if self.expires is None or now + seconds < self.expires:
             self.expires, self.limit, self.key, self.started = now + seconds, seconds, key, now
+            self.t_seen = 0.0
         try:
             yield self
         finally:
-            self.expires, self.limit, self.key, self.started = saved
+            self.expires, self.limit, self.key, self.started, self.t_seen = saved
 
     def _expired(self) -> bool:
         if self.expires is not None and time.monotonic() > self.expires:
@@ -174,11 +176,20 @@ class Deadline:
         return f"{time.monotonic() - self.started:.2f} s"
 
     def check(self, t: float) -> None:
-        """Raise :class:`DesignTimeout` if the deadline has passed (``t``: simulated time)."""
+        """Raise :class:`DesignTimeout` if the deadline has passed (``t``: simulated time).
+
+        The message gives the latest simulated time seen while armed (a state-only
+        term, such as a chain's f_i(x), is evaluated with t = 0).
+        """
+        if self.expires is None:
+            return
+        t = float(t)
+        if t > self.t_seen:
+            self.t_seen = t
         if self._expired():
             raise DesignTimeout(
                 f"the simulation exceeded its time limit of {self.limit:g} s ({self.key}) "
-                f"at simulated t = {float(t):.6g}, after {self._spent()}; the perturbation "
+                f"at simulated t = {self.t_seen:.6g}, after {self._spent()}; the perturbation "
                 "may be singular along the run, or the horizon too long for the solver"
             )
 
@@ -203,4 +214,5 @@ class Deadline:
                           + (f"; {hint}" if hint else ""))
 
     def __getstate__(self) -> dict:
-        return {"expires": None, "limit": self.limit, "key": self.key, "started": 0.0}
+        return {"expires": None, "limit": self.limit, "key": self.key, "started": 0.0,
+                "t_seen": 0.0}
