@@ -116,16 +116,25 @@ def test_spec_limit_bounds_the_cli_design_and_names_the_key(tmp_path, capsys):
     assert elapsed < 1.0 + OVERSHOOT, f"{elapsed:.2f} s"
 
 
-def test_one_budget_over_design_and_verification(tmp_path, capsys):
-    """n = 14 designs in ~1.7 s and its verification hangs: with --time-limit 3.5 the command
-    ends at ~3.5 s in the simulation (design + a fresh 3.5 s would be >= 5.2 s)."""
-    path = _write(tmp_path, chain_spec(14, hang=True))
+def test_one_budget_over_design_and_verification(tmp_path, capsys, monkeypatch):
+    """A design step made to take 1.5 s (a sleep before the real one, so the machine's load
+    does not matter) and a verification that hangs: with --time-limit 3 the command ends at
+    ~3 s in the simulation (a fresh 3 s for the verification would end at >= 4.5 s)."""
+    import robustpi.design.result as result
+
+    real = result.chain_surface
+
+    def slow(*args: Any, **kwargs: Any) -> Any:
+        time.sleep(1.5)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(result, "chain_surface", slow)
+    path = _write(tmp_path, chain_spec(5, hang=True))
     code, err, elapsed = _cli(["design", str(path), "--out", str(tmp_path / "o"), "-q",
-                               "--time-limit", "3.5"], capsys)
+                               "--time-limit", "3"], capsys)
     assert code == 1 and len(err.strip().splitlines()) == 1, err
-    assert "the simulation exceeded its time limit of 3.5 s (--time-limit)" in err, err
-    assert elapsed < 3.5 + OVERSHOOT, f"{elapsed:.2f} s"
-    print(f"\nn = 14 with a hang, --time-limit 3.5: exit 1 after {elapsed:.2f} s")
+    assert "the simulation exceeded its time limit of 3 s (--time-limit)" in err, err
+    assert 3.0 <= elapsed < 3.0 + OVERSHOOT, f"{elapsed:.2f} s"
 
 
 def test_spec_limit_of_the_verification_from_python_names_the_key():
