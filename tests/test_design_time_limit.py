@@ -30,7 +30,7 @@ from robustpi.cli.design import run_design
 from robustpi.cli.main import main
 from robustpi.design.budget import Deadline
 from robustpi.design.tomlio import dumps, read_toml
-from robustpi.tuning.lyapunov import search_check
+from robustpi.tuning.lyapunov import _search_check as search_check
 
 ROOT = Path(__file__).resolve().parents[1]
 OVERSHOOT = 0.75

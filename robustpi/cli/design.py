@@ -14,7 +14,7 @@ from pathlib import Path
 from ..design import DesignReport, DesignSpec
 from ..design.budget import Deadline
 from ..design.numbers import number
-from ..design.result import design_within
+from ..design.result import _design_within
 
 __all__ = ["run_design"]
 
@@ -67,6 +67,6 @@ def run_design(spec: DesignSpec, out_dir: Path | str, *, show_progress: bool = T
         key = "--time-limit"
     deadline = Deadline()
     with deadline.armed(seconds, key):
-        d = design_within(spec, deadline)
+        d = _design_within(spec, deadline)
         verification = d.verify(progress=None if show_progress else False)
     return d.report(out_dir, verification=verification)

@@ -13,7 +13,7 @@ step evaluates one), so a simulation that would crawl (a perturbation
 singular along the run, a horizon the solver needs billions of steps for)
 stops within its time limit; and before every objective evaluation of the
 sliding-surface search (:func:`robustpi.tuning.design_lambdas`, through
-:func:`~robustpi.tuning.lyapunov.search_check`), the design step that takes
+:func:`robustpi.tuning.design_lambdas`' ``check`` hook), the design step that takes
 seconds for a chain of high order. Budgets nest: an inner one (the
 verification's) cannot outlast the enclosing one (``robustpi design``'s,
 over design and verification), and the earlier expiry names itself.
@@ -28,7 +28,7 @@ from collections.abc import Iterator
 
 from .errors import DesignTimeout, SpecError
 
-__all__ = ["Deadline", "Expired", "check_memory", "memory_budget", "trace_bytes"]
+__all__ = ["Deadline", "check_memory", "memory_budget", "trace_bytes"]
 
 _FALLBACK_BYTES = 2 * 1024**3
 
@@ -98,7 +98,7 @@ def check_memory(plants: int, n_points: int, signals: int, key: str = "verify.sa
                         "available memory); reduce verify.samples or verify.n_points")
 
 
-class Expired(Exception):  # noqa: N818 - a signal, not an error of the caller's
+class _Expired(Exception):  # noqa: N818 - a signal, not an error of the caller's
     """Raised by :meth:`Deadline.check_step`: the budget ran out in a design step.
 
     Not a :class:`ValueError`, so that it passes through the design functions'
@@ -109,7 +109,7 @@ class Expired(Exception):  # noqa: N818 - a signal, not an error of the caller's
 
     Examples
     --------
-    >>> Expired("no time").timeout()
+    >>> _Expired("no time").timeout()
     DesignTimeout('no time')
     """
 
@@ -194,7 +194,7 @@ class Deadline:
             )
 
     def check_step(self, step: str, hint: str = "") -> None:
-        """Raise :class:`Expired` if the deadline has passed during the design step ``step``.
+        """Raise :class:`_Expired` if the deadline has passed during the design step ``step``.
 
         Parameters
         ----------
@@ -205,11 +205,12 @@ class Deadline:
 
         Raises
         ------
-        Expired
-            Naming the limit, its source and the step.
+        _Expired
+            Naming the limit, its source and the step; not a ValueError (the
+            design layer raises it as a DesignTimeout).
         """
         if self._expired():
-            raise Expired(f"the design exceeded its time limit of {self.limit:g} s "
+            raise _Expired(f"the design exceeded its time limit of {self.limit:g} s "
                           f"({self.key}) in {step}, after {self._spent()}"
                           + (f"; {hint}" if hint else ""))
 

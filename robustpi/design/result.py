@@ -32,8 +32,8 @@ from typing import Any
 from .. import tuning
 from ..gains import RobustPIGains
 from ..tuning import Report
-from ..tuning.lyapunov import search_check
-from .budget import Deadline, Expired
+from ..tuning.lyapunov import _search_check
+from .budget import Deadline, _Expired
 from .document import Section, write_report
 from .errors import DesignCheckWarning, DesignError, SpecError
 from .figure import verification_figure
@@ -42,7 +42,7 @@ from .spec import DesignSpec
 from .tomlio import dumps, read_toml
 from .verification import DesignVerification, _check_dict, run_verification
 
-__all__ = ["FORMAT", "Design", "DesignReport", "design", "design_within", "load"]
+__all__ = ["FORMAT", "Design", "DesignReport", "design", "load"]
 
 FORMAT = 1
 """Version of the saved-design format."""
@@ -690,9 +690,9 @@ def design(spec: DesignSpec | dict[str, Any] | str | os.PathLike[str], *,
     spec = _as_spec(spec)
     deadline = Deadline()
     if seconds is None:
-        return design_within(spec, deadline)
+        return _design_within(spec, deadline)
     with deadline.armed(seconds, "time_limit="):
-        return design_within(spec, deadline)
+        return _design_within(spec, deadline)
 
 
 def _as_spec(spec: Any) -> DesignSpec:
@@ -706,7 +706,7 @@ def _as_spec(spec: Any) -> DesignSpec:
 _SEARCH = "the search of the sliding surface (robustpi.tuning.design_lambdas)"
 
 
-def design_within(spec: DesignSpec, deadline: Deadline) -> Design:
+def _design_within(spec: DesignSpec, deadline: Deadline) -> Design:
     """:func:`design` under ``deadline`` (armed by the caller, or not); the design keeps it.
 
     The deadline is checked at every objective evaluation of the sliding-surface
@@ -729,14 +729,14 @@ def design_within(spec: DesignSpec, deadline: Deadline) -> Design:
         deadline.check_step(_SEARCH, hint)
 
     try:
-        with search_check(check):
+        with _search_check(check):
             if spec.kind == "chain":  # lams, rho_l and gains together: tuning.design_chain
                 surface = chain_surface(spec, _fixed_gains(spec))
                 result = Design(spec, surface.chain.gains, surface)
             else:
                 surface = cascade_surface(spec) if spec.kind == "cascade" else None
                 result = Design(spec, _gains(spec), surface)
-    except Expired as err:
+    except _Expired as err:
         raise err.timeout() from None
     result._deadline = deadline
     return result

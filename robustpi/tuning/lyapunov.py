@@ -65,7 +65,6 @@ __all__ = [
     "perturbation_bounds",
     "reduced_ultimate_bound",
     "level_norm",
-    "search_check",
 ]
 
 
@@ -528,9 +527,9 @@ def design_lambdas(
         Called with no arguments before every evaluation of the objective (some
         600*(n - 1) per run, 0.4 ms each at n = 20); whatever it raises stops the
         search and propagates unchanged, so that a wall-clock budget can end it
-        (:mod:`robustpi.design` passes its deadline). Default: the hook of the
-        enclosing :func:`search_check` block, if any (how a caller reaches the
-        search through :func:`~robustpi.tuning.design_chain`), else none.
+        (:mod:`robustpi.design` passes its deadline). Default: none, or the
+        hook that the design workflow sets for the block in which it calls
+        :func:`~robustpi.tuning.design_chain` (which has no ``check`` to pass on).
 
     Returns
     -------
@@ -597,7 +596,7 @@ _SEARCH_CHECK: contextvars.ContextVar[Callable[[], None] | None] = contextvars.C
 
 
 @contextlib.contextmanager
-def search_check(check: Callable[[], None]) -> Iterator[None]:
+def _search_check(check: Callable[[], None]) -> Iterator[None]:
     """Call ``check()`` along every :func:`design_lambdas` search started inside the block.
 
     For callers that reach the search through another function
@@ -625,13 +624,13 @@ def search_check(check: Callable[[], None]) -> Iterator[None]:
     Examples
     --------
     >>> calls = []
-    >>> with search_check(lambda: calls.append(1)):
+    >>> with _search_check(lambda: calls.append(1)):
     ...     lams = design_lambdas(0.02)
     >>> len(calls) > 100
     True
     >>> def stop():
     ...     raise TimeoutError("out of time")
-    >>> with search_check(stop):
+    >>> with _search_check(stop):
     ...     design_lambdas(0.02)
     Traceback (most recent call last):
     ...
