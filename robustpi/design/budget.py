@@ -12,9 +12,9 @@ time a spec expression is evaluated (the right-hand side of every simulation
 step evaluates one), so a simulation that would crawl (a perturbation
 singular along the run, a horizon the solver needs billions of steps for)
 stops within its time limit; and before every objective evaluation of the
-sliding-surface search (:func:`robustpi.tuning.design_lambdas`, through
-:func:`robustpi.tuning.design_lambdas`' ``check`` hook), the design step that takes
-seconds for a chain of high order. Budgets nest: an inner one (the
+sliding-surface search (the ``check`` hook of
+:func:`robustpi.tuning.design_lambdas`), the design step that takes seconds
+for a chain of high order. Budgets nest: an inner one (the
 verification's) cannot outlast the enclosing one (``robustpi design``'s,
 over design and verification), and the earlier expiry names itself.
 """
