@@ -252,3 +252,18 @@ def test_the_deadline_pickles_disarmed():
         copy_ = pickle.loads(pickle.dumps(d))
     assert copy_.expires is None and copy_.key == "--time-limit" and not copy_.active
     assert copy.copy(d).expires is None
+
+
+# --- robustpi.paper.chain6 searches its surface once -------------------------------------------
+
+def test_chain6_certified_supremum_is_that_of_its_designed_lams():
+    """chain6 reports the largest kappa (35') certifies for n = 6 from its designed lams: the
+    search's objective does not depend on the per-level kappa, so a search at kappa = 0 (what
+    it ran before) finds the same lams, bit for bit."""
+    from robustpi.paper import chain6
+
+    des = chain6.design()
+    zero = np.zeros(chain6.N - 1)
+    assert np.array_equal(tuning.design_lambdas(zero, n=chain6.N), des.lams)
+    assert str(tuning.lyapunov_check(des.lams, zero)) == str(
+        tuning.lyapunov_check(tuning.design_lambdas(zero, n=chain6.N), zero))

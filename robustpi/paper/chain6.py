@@ -248,7 +248,10 @@ def run(out_dir: Path | str = "out", n_samples: int = 24) -> ExampleResult:
     idx = {name: i for i, name in enumerate(resp.output_labels)}
     sig_late = float(np.max(np.abs(resp.outputs[idx["sigma"]][:, late])))
     q_late = float(np.max(resp.outputs[idx["qnorm"]][:, late]))
-    sup = tuning.lyapunov_check(tuning.design_lambdas(np.zeros(N - 1), n=N), np.zeros(N - 1))
+    # the largest kappa (35') certifies for n = 6 at Q = I: that of the lams of largest margin,
+    # which are the designed ones (design_lambdas' objective does not depend on the per-level
+    # kappa, which it only checks at the end), so the search is not run a second time
+    sup = tuning.lyapunov_check(des.lams, np.zeros(N - 1))
     kappa_sup = float(sup["kappa_max (35')"])
     kappa_mis = np.array([KAPPA.get(i, 0.0) for i in range(1, N)])
     comparisons = [
