@@ -60,7 +60,11 @@ class DesignError(ValueError, RuntimeError):
 
 
 class DesignTimeout(DesignError):
-    """A simulation of the design exceeded its time budget (``verify.time_limit``)."""
+    """The design step or its simulation exceeded its wall-clock budget.
+
+    The message names the source of the limit: ``--time-limit``,
+    ``time_limit=`` or ``verify.time_limit``.
+    """
 
 
 class DesignCheckWarning(UserWarning):

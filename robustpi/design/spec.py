@@ -100,7 +100,8 @@ VERIFY_DEFAULTS: dict[str, Any] = {
     "time_limit": 30.0,
 }
 """Defaults of ``[verify]``: after = t_final/2; time_limit in seconds of wall
-clock for the whole ensemble simulation."""
+clock for the whole ensemble simulation (in ``robustpi design``, the design
+step before it too)."""
 
 LIMITS: dict[str, float] = {
     "t_final": 1e6,
@@ -869,7 +870,8 @@ class VerifySpec:
     seed : int, default 0
         Seed of the random plants.
     time_limit : float, default 30
-        Wall-clock budget of the ensemble simulation [s]; beyond it the
+        Wall-clock budget of the ensemble simulation [s] (in ``robustpi
+        design``, the design step before it too); beyond it the
         verification stops with :class:`~robustpi.design.DesignTimeout`.
 
     Raises
