@@ -24,7 +24,7 @@ G2 = rp.RobustPIGains(kp=5, kd=1, L=60, M1=3, M2=2.78,
                       gamma=rp.Gamma(rp.ARCTAN, 60, 1 / 60**2, 0.5))
 T = np.linspace(0.0, 10.0, 201)
 TOL = {"rtol": 1e-6, "atol": 1e-9}
-PATHS = ["numpy"] + (["compiled"] if _sample_bdf_compiled.numba is not None else [])
+PATHS = ["numpy"] + (["compiled"] if _sample_bdf_compiled.NUMBA else [])
 
 
 def first_order_loop(counter: list[int] | None = None) -> ct.InterconnectedSystem:

@@ -16,9 +16,9 @@ without numba the numpy path runs.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 from collections.abc import Callable
-from typing import Any
 
 import numpy as np
 
@@ -26,29 +26,45 @@ from . import _sample_bdf as ref
 
 __all__ = ["available", "solve"]
 
-try:  # pragma: no cover - which branch runs depends on the installation
-    import numba
-except ImportError:  # pragma: no cover
-    numba = None
-
 K = ref.MAX_ORDER + 1
 NEWTON_MAXITER = ref.NEWTON_MAXITER
 MIN_FACTOR = ref.MIN_FACTOR
 MAX_FACTOR = ref.MAX_FACTOR
+NUMBA = importlib.util.find_spec("numba") is not None
+"""Whether numba is installed (it is imported, and the kernels compiled, on first use)."""
+
+_KERNELS = ("_change_d", "_invert", "_prepare", "_newton_iteration", "_finish", "_perturb",
+            "_difference")
+"""The functions numba compiles, callees first (a kernel calls the compiled callees)."""
 
 
 def available() -> bool:
     """Whether the compiled path runs: numba is installed and ``ROBUSTPI_COMPILED`` is not 0."""
-    return numba is not None and os.environ.get("ROBUSTPI_COMPILED", "1").strip() != "0"
+    return NUMBA and os.environ.get("ROBUSTPI_COMPILED", "1").strip() != "0"
 
 
-def _jit(fn: Any) -> Any:
-    if numba is None:  # pragma: no cover
-        return fn
-    return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
+_compiled = False
 
 
-@_jit
+def _compile() -> None:
+    """Replace the kernels by their numba-compiled versions (once per process).
+
+    numba is imported here, not with the package, so that ``import robustpi``
+    does not pay for it; the compiled code is cached on disk (``cache=True``),
+    so only the first run after installing compiles (a few seconds).
+    """
+    global _compiled
+    if _compiled:
+        return
+    import numba
+
+    jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+    module = globals()
+    for name in _KERNELS:
+        module[name] = jit(module[name])
+    _compiled = True
+
+
 def _change_d(Dk: np.ndarray, order: int, factor: float, U: np.ndarray, R: np.ndarray,
               RU: np.ndarray, tmp: np.ndarray) -> None:  # pragma: no cover - compiled
     """scipy's ``change_D`` on one sample's differences ``Dk`` (MAX_ORDER + 3, n).
@@ -81,7 +97,6 @@ def _change_d(Dk: np.ndarray, order: int, factor: float, U: np.ndarray, R: np.nd
             Dk[i, c] = tmp[i, c]
 
 
-@_jit
 def _invert(M: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
     """out = inverse of the small matrix M (Gauss-Jordan, partial pivoting; M destroyed).
 
@@ -115,7 +130,6 @@ def _invert(M: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compi
                         out[r, j] -= f * out[col, j]
 
 
-@_jit
 def _prepare(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.ndarray,
              D: np.ndarray, J: np.ndarray, LU: np.ndarray, lu_ok: np.ndarray,
              current_jac: np.ndarray, step_start: np.ndarray, same_t: np.ndarray,
@@ -195,7 +209,6 @@ def _prepare(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.nd
     return -1
 
 
-@_jit
 def _newton_iteration(k_iter: int, f: np.ndarray, y: np.ndarray, d: np.ndarray,
                       dy_norm_old: np.ndarray, iterating: np.ndarray, converged: np.ndarray,
                       n_iter: np.ndarray, LU: np.ndarray, c: np.ndarray, psi: np.ndarray,
@@ -244,7 +257,6 @@ def _newton_iteration(k_iter: int, f: np.ndarray, y: np.ndarray, d: np.ndarray,
     return more
 
 
-@_jit
 def _finish(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.ndarray,
             D: np.ndarray, lu_ok: np.ndarray, current_jac: np.ndarray, step_start: np.ndarray,
             same_t: np.ndarray, t_new: np.ndarray, running: np.ndarray,
@@ -377,7 +389,6 @@ def _finish(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.nda
     return -1
 
 
-@_jit
 def _perturb(q: int, waiting: np.ndarray, y_predict: np.ndarray, Y: np.ndarray,
              step: np.ndarray) -> None:  # pragma: no cover - compiled
     """Put the finite-difference point of state q into the columns of the waiting samples.
@@ -395,7 +406,6 @@ def _perturb(q: int, waiting: np.ndarray, y_predict: np.ndarray, Y: np.ndarray,
             step[k] = h
 
 
-@_jit
 def _difference(q: int, waiting: np.ndarray, f: np.ndarray, f_base: np.ndarray,
                 step: np.ndarray, J: np.ndarray) -> None:  # pragma: no cover - compiled
     """Column q of each waiting sample's Jacobian: (f(x + h e_q) - f(x)) / h."""
@@ -411,8 +421,11 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
           steps: np.ndarray | None = None) -> np.ndarray:
     """:func:`robustpi.ensemble._sample_bdf.solve`, with the bookkeeping compiled.
 
-    Same parameters, result and exceptions.
+    Same parameters, result and exceptions. Without numba the same loops run
+    as plain Python (slowly; the driver then uses the numpy path instead).
     """
+    if NUMBA:
+        _compile()
     n, N = y0.shape
     nt = t_eval.size
     tb = float(t_eval[-1])
