@@ -189,7 +189,8 @@ def solve_implicit(
     """
     s = np.asarray(s, dtype=float)
     c = np.asarray(c, dtype=float)
-    s, c = np.broadcast_arrays(s, c)
+    if s.shape != c.shape:
+        s, c = np.broadcast_arrays(s, c)
     target = np.abs(s)
     hi = target.copy()
     lo = np.maximum(0.0, target - c * g["M1"])
@@ -203,7 +204,7 @@ def solve_implicit(
         r = np.where(done, r, np.where((start > lo) & (start < hi), start, 0.5 * (lo + hi)))
         iterations = 0
         for it in range(1, max_iter + 1):
-            if np.all(done):
+            if done.all():
                 break
             iterations = it
             P, dP = _pi_terms(r, g, alpha)
@@ -216,7 +217,7 @@ def solve_implicit(
             conv = (f == 0) | (np.abs(r_new - r) <= REL_TOL * r_new) | (hi - lo <= REL_TOL * hi)
             r = np.where(done, r, np.where(f == 0, r, r_new))
             done = done | conv
-    if not np.all(done):
+    if not done.all():
         bad = np.flatnonzero(~np.ravel(done))
         raise ImplicitSolveError(
             f"implicit root solve of q + c*S_M1[gamma(L*q)] = s did not converge within "
