@@ -38,7 +38,8 @@ an array ``t`` elementwise (they call ``float(t)`` or branch on it) are
 detected once per run and integrated in lock step instead (scipy's BDF on
 the whole stack, one step size for all, every sample held to its own error
 test). With numba installed (``robustpi[fast]``) the per-sample bookkeeping
-is compiled; ``ROBUSTPI_COMPILED=0`` runs the numpy reference of it.
+of runs of 64 samples or more is compiled; ``ROBUSTPI_COMPILED=0`` runs the
+numpy reference of it always, ``ROBUSTPI_COMPILED=1`` the compiled one.
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ import control as ct
 import numpy as np
 
 from ._validation import count, param_value, real_array
+from .ensemble import _sample_bdf_compiled
 from .ensemble.driver import (
     ADAPTIVE_METHODS,
     FIXED_METHODS,
@@ -233,6 +235,7 @@ def simulate(
     U_arr = _inputs(inputs, eng.ninputs, t.size)
     solver = _solver(eng, method, rtol, atol, max_step, step, error_norm, jacobian,
                      single, max_evaluations)
+    solver.compiled = _sample_bdf_compiled.wanted(N)
     size_c = N if chunk_size is None else _integer("chunk_size", chunk_size)
     keep = _keep(keep, metrics)
     _check_budget(eng, t, N, size_c, solver, keep, max_memory)

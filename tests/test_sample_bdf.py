@@ -59,8 +59,7 @@ CASES = {
 @pytest.fixture(params=PATHS)
 def path(request, monkeypatch):
     """Run the ensemble through the numpy reference or the compiled bookkeeping."""
-    if request.param == "numpy":
-        monkeypatch.setattr(_sample_bdf_compiled, "available", lambda: False)
+    monkeypatch.setenv("ROBUSTPI_COMPILED", "0" if request.param == "numpy" else "1")
     return request.param
 
 
@@ -113,9 +112,10 @@ def test_compiled_and_numpy_paths_agree(seed, n, case, rtol):
     sys, samples = factory(), draw(bounds, n, seed)
     kw = {"initial_state": x0, "samples": samples, "method": "BDF", "rtol": rtol,
           "atol": rtol * 1e-3, "progress": False}
-    compiled = rp.simulate(sys, T, **kw).states
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(_sample_bdf_compiled, "available", lambda: False)
+        mp.setenv("ROBUSTPI_COMPILED", "1")
+        compiled = rp.simulate(sys, T, **kw).states
+        mp.setenv("ROBUSTPI_COMPILED", "0")
         reference = rp.simulate(sys, T, **kw).states
     assert_close(compiled, reference)
 
@@ -326,3 +326,30 @@ def test_results_do_not_depend_on_chunks_or_stack_mates(path):
     assert np.array_equal(whole, chunked)
     pair = rp.simulate(sys, T, samples={k: v[[13, 2]] for k, v in samples.items()}, **kw).states
     assert np.array_equal(pair[:, 0], whole[:, 13])
+
+
+def test_the_compiled_path_is_chosen_by_the_runs_size(monkeypatch):
+    """Auto mode: small runs take the numpy path, large ones the compiled one; chunks inherit it."""
+    from robustpi.ensemble import driver as drv
+
+    used = []
+    real = drv._sample_bdf_compiled.solve
+
+    def spy(*a, **k):
+        used.append(a[3].shape[1])
+        return real(*a, **k)
+
+    monkeypatch.delenv("ROBUSTPI_COMPILED", raising=False)
+    monkeypatch.setattr(drv._sample_bdf_compiled, "solve", spy)
+    sys = first_order_loop()
+    small = draw(CASES["first_order"][2], _sample_bdf_compiled.MIN_SAMPLES - 1, 7)
+    rp.simulate(sys, T[:41], initial_state=[0.3, 0.0], samples=small, progress=False)
+    assert used == []
+    big = draw(CASES["first_order"][2], _sample_bdf_compiled.MIN_SAMPLES, 7)
+    rp.simulate(sys, T[:41], initial_state=[0.3, 0.0], samples=big, chunk_size=10,
+                progress=False)
+    assert used == ([10] * 6 + [4] if _sample_bdf_compiled.NUMBA else [])
+    monkeypatch.setenv("ROBUSTPI_COMPILED", "0")
+    used.clear()
+    rp.simulate(sys, T[:41], initial_state=[0.3, 0.0], samples=big, progress=False)
+    assert used == []
