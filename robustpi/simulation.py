@@ -38,8 +38,7 @@ an array ``t`` elementwise (they call ``float(t)`` or branch on it) are
 detected once per run and integrated in lock step instead (scipy's BDF on
 the whole stack, one step size for all, every sample held to its own error
 test). With numba installed (``robustpi[fast]``) the per-sample bookkeeping
-of runs of 64 samples or more is compiled; ``ROBUSTPI_COMPILED=0`` runs the
-numpy reference of it always, ``ROBUSTPI_COMPILED=1`` the compiled one.
+is compiled; ``ROBUSTPI_COMPILED=0`` runs the numpy reference of it.
 """
 
 from __future__ import annotations

@@ -328,8 +328,9 @@ def test_results_do_not_depend_on_chunks_or_stack_mates(path):
     assert np.array_equal(pair[:, 0], whole[:, 13])
 
 
-def test_the_compiled_path_is_chosen_by_the_runs_size(monkeypatch):
-    """Auto mode: small runs take the numpy path, large ones the compiled one; chunks inherit it."""
+
+def test_the_path_is_chosen_once_per_run(monkeypatch):
+    """Every chunk of a run takes the same path; ROBUSTPI_COMPILED=0 selects the numpy one."""
     from robustpi.ensemble import driver as drv
 
     used = []
@@ -339,17 +340,14 @@ def test_the_compiled_path_is_chosen_by_the_runs_size(monkeypatch):
         used.append(a[3].shape[1])
         return real(*a, **k)
 
-    monkeypatch.delenv("ROBUSTPI_COMPILED", raising=False)
     monkeypatch.setattr(drv._sample_bdf_compiled, "solve", spy)
     sys = first_order_loop()
-    small = draw(CASES["first_order"][2], _sample_bdf_compiled.MIN_SAMPLES - 1, 7)
-    rp.simulate(sys, T[:41], initial_state=[0.3, 0.0], samples=small, progress=False)
-    assert used == []
-    big = draw(CASES["first_order"][2], _sample_bdf_compiled.MIN_SAMPLES, 7)
-    rp.simulate(sys, T[:41], initial_state=[0.3, 0.0], samples=big, chunk_size=10,
+    samples = draw(CASES["first_order"][2], 25, 7)
+    monkeypatch.delenv("ROBUSTPI_COMPILED", raising=False)
+    rp.simulate(sys, T[:41], initial_state=[0.3, 0.0], samples=samples, chunk_size=10,
                 progress=False)
-    assert used == ([10] * 6 + [4] if _sample_bdf_compiled.NUMBA else [])
+    assert used == ([10, 10, 5] if _sample_bdf_compiled.NUMBA else [])
     monkeypatch.setenv("ROBUSTPI_COMPILED", "0")
     used.clear()
-    rp.simulate(sys, T[:41], initial_state=[0.3, 0.0], samples=big, progress=False)
+    rp.simulate(sys, T[:41], initial_state=[0.3, 0.0], samples=samples, progress=False)
     assert used == []

@@ -7,9 +7,8 @@ bookkeeping, not the model, takes most of the time. Here the same algorithm
 (scipy's BDF for each sample: the predictor, the Newton matrix, one Newton
 iteration, the error test, the step and order control, the differences and
 their rescaling, the dense output) is written as loops over the samples,
-which numba compiles (``pip install 'robustpi[fast]'``) for runs of at least
-:data:`MIN_SAMPLES` samples (``ROBUSTPI_COMPILED=0`` never, ``=1`` always).
-The right-hand side
+which numba compiles (``pip install 'robustpi[fast]'``; ``ROBUSTPI_COMPILED=0``
+runs the numpy path instead). The right-hand side
 and the Jacobian stay the engine's numpy calls on all samples at once. The
 compiled and the numpy paths agree to round-off (the tests compare them);
 without numba the numpy path runs.
@@ -39,31 +38,20 @@ _KERNELS = ("_change_d", "_invert", "_prepare", "_newton_iteration", "_finish", 
 """The functions numba compiles, callees first (a kernel calls the compiled callees)."""
 
 
-MIN_SAMPLES = 64
-"""Ensembles smaller than this run the numpy path unless ``ROBUSTPI_COMPILED=1``.
-
-Their bookkeeping costs a few tenths of a second per run in numpy, less than
-importing numba (0.3 s) and far less than the first compile after
-installing (about 5 s); the choice depends on the run's total number of
-samples only, never on a chunk's, so chunking does not change results.
-"""
-
-
 def available() -> bool:
     """Whether the compiled path may run: numba is installed and ``ROBUSTPI_COMPILED`` is not 0."""
     return NUMBA and os.environ.get("ROBUSTPI_COMPILED", "").strip() != "0"
 
 
 def wanted(nsamples: int) -> bool:
-    """Whether a run of ``nsamples`` samples uses the compiled path.
+    """Whether a run of ``nsamples`` samples uses the compiled path (decided once per run).
 
-    ``ROBUSTPI_COMPILED=0``: never; ``=1``: always (with numba installed);
-    unset: for runs of at least :data:`MIN_SAMPLES` samples.
+    With numba installed, always unless ``ROBUSTPI_COMPILED=0``. (A size
+    threshold was measured and dropped: the numpy bookkeeping grows with the
+    number of rounds, not only with N, so a 41-plant, 60 s verification took
+    5-6 s in numpy against 2.5 s compiled.)
     """
-    mode = os.environ.get("ROBUSTPI_COMPILED", "").strip()
-    if not available():
-        return False
-    return mode == "1" or nsamples >= MIN_SAMPLES
+    return nsamples >= 1 and available()
 
 
 _compiled = False
