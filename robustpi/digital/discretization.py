@@ -35,7 +35,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from .._params import local, stack
+from .._params import BoundParams, local, stack
 from .._validation import positive
 from ..nonlinearities import _saturate
 from ._structure import Anatomy, anatomy
@@ -262,6 +262,20 @@ def _advance(x: Any, Ts: float, dx: Any) -> np.ndarray:
     return x + Ts * dx
 
 
+def _instant_key(t: Any, params: Any, p: dict[str, Any], *arrays: np.ndarray) -> tuple:
+    """The memo key of one sample instant's shared pieces (output and update).
+
+    The time, the input arrays and the block's params. The engine's params
+    (a :class:`~robustpi._params.BoundParams`, fixed for a run) are the same
+    ``p`` object at every call and enter by identity (the memo keeps ``p``
+    alive, so the identity cannot be reused); any other params by value.
+    """
+    head = (float(t),) + tuple((a.shape, a.tobytes()) for a in arrays)
+    if type(params) is BoundParams:
+        return head + (id(p),)
+    return head + tuple(np.asarray(v, dtype=float).tobytes() for v in p.values())
+
+
 def _clip(out: Any, limits: tuple[float, float] | None) -> Any:
     return out if limits is None else np.clip(out, limits[0], limits[1])
 
@@ -293,16 +307,15 @@ def _implicit(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
         p = local(params, an.name, an.keys)
         # the output and the update at one instant share the root: a one-entry memo on
         # the exact arguments (the functions stay pure)
-        key = (float(t), um.shape, um.tobytes(),
-               tuple(np.asarray(v, dtype=float).tobytes() for v in p.values()))
-        entry = memo.get("entry")  # one (key, value) tuple: thread-safe
-        if entry is not None and entry[0] == key:
-            return entry[1]
+        key = _instant_key(t, params, p, um)
+        entry = memo.get("entry")  # one (key, p, value) tuple: thread-safe
+        if entry is not None and entry[0] == key and entry[1] is p:
+            return entry[2]
         sig = an.signals(um)
         rho, _ = an.path_gains(sig, p)
         c = Ts * b_hat * p[K] * rho
         v = implicit_shape(an.kind, an.surface(sig, p), c, p, an.alpha, d.max_iter)
-        memo["entry"] = (key, (sig, p, v))
+        memo["entry"] = (key, p, (sig, p, v))
         return sig, p, v
 
     def outfcn(t, x, u, params):
@@ -339,11 +352,10 @@ def _implicit_estimating(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
         x = np.asarray(x, dtype=float)
         um = meas.apply(t, Ts, np.asarray(u, dtype=float))
         p = local(params, an.name, an.keys)
-        key = (float(t), um.shape, um.tobytes(), x.shape, x.tobytes(),
-               tuple(np.asarray(v, dtype=float).tobytes() for v in p.values()))
-        entry = memo.get("entry")  # one (key, value) tuple: thread-safe
-        if entry is not None and entry[0] == key:
-            return entry[1]
+        key = _instant_key(t, params, p, um, x)
+        entry = memo.get("entry")  # one (key, p, value) tuple: thread-safe
+        if entry is not None and entry[0] == key and entry[1] is p:
+            return entry[2]
         sig = an.signals(um)
         rho_p, rho_z = an.path_gains(sig, p)
         s = an.surface(sig, p)
@@ -355,7 +367,7 @@ def _implicit_estimating(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
         ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
         out = _clip(an.law(q, z, sig, p) + ff, limits)
         value = (sig, p, q, s, out, ff)
-        memo["entry"] = (key, value)
+        memo["entry"] = (key, p, value)
         return value
 
     def outfcn(t, x, u, params):
