@@ -13,6 +13,7 @@ import numpy as np
 
 __all__ = [
     "DOMAINS",
+    "callback",
     "callables",
     "check_shape",
     "choice",
@@ -337,6 +338,23 @@ def mapping(name: str, value: Any) -> dict[str, Any]:
     if bad:
         raise ValueError(f"parameter '{name}' must have string keys, got the key {bad[0]!r}")
     return dict(value)
+
+
+def callback(name: str, value: Any) -> Any:
+    """Return ``value``, None or a callable (an optional hook), else raise naming ``name``.
+
+    Examples
+    --------
+    >>> callback("check", None) is None, callback("check", print) is print
+    (True, True)
+    >>> callback("check", 1.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: parameter 'check' must be callable or None, got 1.0
+    """
+    if value is not None and not callable(value):
+        raise ValueError(f"parameter '{name}' must be callable or None, got {value!r}"[:200])
+    return value
 
 
 def callables(

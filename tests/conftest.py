@@ -1,8 +1,10 @@
-"""Shared test configuration: headless matplotlib, hypothesis profiles."""
+"""Shared test configuration: headless matplotlib, hypothesis profiles, fake paper modules."""
 
 import os
+import sys
 
 import matplotlib
+import pytest
 from hypothesis import HealthCheck, settings
 
 matplotlib.use("Agg")
@@ -23,3 +25,22 @@ settings.register_profile(
 settings.load_profile("ci" if os.environ.get("CI") else "default")
 
 pytest_plugins = ["conftest_claims"]
+
+
+@pytest.fixture
+def fake_paper(tmp_path, monkeypatch):
+    """``add(name, source)``: an extra module on robustpi.paper's path, removed afterwards."""
+    import robustpi as rp
+
+    pkg = tmp_path / "fakepaper"
+    pkg.mkdir()
+    monkeypatch.setattr(rp.paper, "__path__", [*rp.paper.__path__, str(pkg)])
+    created: list[str] = []
+
+    def add(name: str, source: str) -> None:
+        (pkg / f"{name}.py").write_text(source)
+        created.append(f"robustpi.paper.{name}")
+
+    yield add
+    for mod in created:
+        sys.modules.pop(mod, None)

@@ -475,23 +475,6 @@ def run(out_dir):
 '''
 
 
-@pytest.fixture
-def fake_paper(tmp_path, monkeypatch):
-    """Extra modules in robustpi.paper's search path, removed afterwards."""
-    pkg = tmp_path / "fakepaper"
-    pkg.mkdir()
-    monkeypatch.setattr(rp.paper, "__path__", [*rp.paper.__path__, str(pkg)])
-    created: list[str] = []
-
-    def add(name: str, source: str) -> None:
-        (pkg / f"{name}.py").write_text(source)
-        created.append(f"robustpi.paper.{name}")
-
-    yield add
-    for mod in created:
-        sys.modules.pop(mod, None)
-
-
 def test_reproduce_runs_discovered_modules_and_reports_failures(tmp_path, fake_paper, capsys):
     fake_paper("zz_fake_pass", FAKE_OK.format(value=1.0))
     fake_paper("zz_fake_fail", FAKE_OK.format(value=2.0))

@@ -30,7 +30,6 @@ from robustpi.cli.design import run_design
 from robustpi.cli.main import main
 from robustpi.design.budget import Deadline
 from robustpi.design.tomlio import dumps, read_toml
-from robustpi.tuning.lyapunov import _search_check as search_check
 
 ROOT = Path(__file__).resolve().parents[1]
 OVERSHOOT = 0.75
@@ -178,28 +177,30 @@ def test_the_search_hook_does_not_change_the_search():
     calls: list[int] = []
     plain = tuning.design_lambdas(kappa, n=6)
     hooked = tuning.design_lambdas(kappa, n=6, check=lambda: calls.append(1))
-    with search_check(lambda: calls.append(2)):
-        scoped = tuning.design_lambdas(kappa, n=6)
-    assert np.array_equal(plain, hooked) and np.array_equal(plain, scoped)
+    chain = tuning.design_chain(6, np.append(kappa, 0.0), np.full(6, 0.01), sigma_bar=0.01,
+                                check=lambda: calls.append(2))  # design_chain passes it on
+    assert np.array_equal(plain, hooked) and np.array_equal(plain, chain.lams)
     assert calls.count(1) > 100 and calls.count(2) == calls.count(1)
 
 
-def test_an_explicit_check_replaces_the_scoped_one_and_stops_the_search():
+def test_the_check_stops_the_search_and_leaves_nothing_behind():
     class Stop(Exception):
         pass
 
     def stop() -> None:
         raise Stop
 
-    with search_check(stop), pytest.raises(Stop):
-        tuning.design_lambdas(0.02)
-    with search_check(stop):
-        tuning.design_lambdas(0.02, check=lambda: None)  # the explicit hook wins
-    tuning.design_lambdas(0.02)  # the scope ended with its block
+    with pytest.raises(Stop):
+        tuning.design_lambdas(0.02, check=stop)
+    with pytest.raises(Stop):
+        tuning.design_chain(4, [0.02, 0.02, 0.02, 0.0], [0.01] * 4, sigma_bar=0.01,
+                            check=stop)
+    tuning.design_lambdas(0.02)  # no hook is left set by the stopped searches
     with pytest.raises(ValueError, match="parameter 'check'"):
         tuning.design_lambdas(0.02, check=1.0)
-    with pytest.raises(ValueError, match="parameter 'check'"), search_check("stop"):
-        pass
+    with pytest.raises(ValueError, match="parameter 'check'"):
+        tuning.design_chain(4, [0.02] * 4, [0.01] * 4, sigma_bar=0.01, lams=[1.0, 3.0, 3.0],
+                            check="stop")
 
 
 # --- the Deadline: budgets nest ----------------------------------------------------------------

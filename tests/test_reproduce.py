@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import importlib
-import sys
 import time
 
 import pytest
 
-import robustpi as rp
 from robustpi.cli import main
 from robustpi.paper._progress import listening, report
 
@@ -32,21 +30,12 @@ def run(out_dir):
 
 
 @pytest.fixture
-def fake_paper(tmp_path, monkeypatch):
-    """Extra modules in robustpi.paper's search path, removed afterwards."""
-    pkg = tmp_path / "fakepaper"
-    pkg.mkdir()
-    monkeypatch.setattr(rp.paper, "__path__", [*rp.paper.__path__, str(pkg)])
-    created: list[str] = []
-
+def fake_example(fake_paper):
+    """``add(name, seconds=, steps=, pause=)``: a fake reproduction (FAKE) in robustpi.paper."""
     def add(name: str, *, seconds: float, steps: int = 1, pause: float = 0.0) -> None:
-        (pkg / f"{name}.py").write_text(
-            FAKE.format(seconds=seconds, steps=steps, pause=pause, title=name))
-        created.append(f"robustpi.paper.{name}")
+        fake_paper(name, FAKE.format(seconds=seconds, steps=steps, pause=pause, title=name))
 
-    yield add
-    for mod in created:
-        sys.modules.pop(mod, None)
+    return add
 
 
 def test_report_goes_to_the_listeners_only_while_they_listen():
@@ -83,10 +72,10 @@ def test_heartbeat_shows_the_last_progress_of_each_running_example(capsys):
 
 
 @pytest.mark.parametrize("jobs", ["1", "2"])
-def test_reproduce_shows_each_examples_progress(jobs, tmp_path, fake_paper, monkeypatch,
+def test_reproduce_shows_each_examples_progress(jobs, tmp_path, fake_example, monkeypatch,
                                                 capsys):
-    fake_paper("zz_slow", seconds=1, steps=4, pause=0.25)
-    fake_paper("zz_quick", seconds=0)
+    fake_example("zz_slow", seconds=1, steps=4, pause=0.25)
+    fake_example("zz_quick", seconds=0)
     monkeypatch.setattr(cli_main, "_BEAT_SECONDS", 0.05)
     code = main(["reproduce", "--out", str(tmp_path), "-j", jobs,
                  "--only", "zz_quick", "zz_slow"])
@@ -96,10 +85,10 @@ def test_reproduce_shows_each_examples_progress(jobs, tmp_path, fake_paper, monk
     assert sum(s in err for s in steps) >= 2, err  # the heartbeat saw it advance
 
 
-def test_pool_starts_the_longest_example_first(tmp_path, fake_paper, capsys):
-    fake_paper("zz_a_short", seconds=1)
-    fake_paper("zz_b_long", seconds=50)
-    fake_paper("zz_c_middle", seconds=5)
+def test_pool_starts_the_longest_example_first(tmp_path, fake_example, capsys):
+    fake_example("zz_a_short", seconds=1)
+    fake_example("zz_b_long", seconds=50)
+    fake_example("zz_c_middle", seconds=5)
     code = main(["reproduce", "--out", str(tmp_path), "-j", "2",
                  "--only", "zz_a_short", "zz_b_long", "zz_c_middle"])
     captured = capsys.readouterr()

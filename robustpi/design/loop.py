@@ -97,7 +97,8 @@ def chain_inputs(spec: DesignSpec) -> dict[str, Any]:
 
 
 def chain_surface(spec: DesignSpec, gains: RobustPIGains | None = None,
-                  saved: dict[str, Any] | None = None) -> Surface:
+                  saved: dict[str, Any] | None = None, *,
+                  check: Callable[[], None] | None = None) -> Surface:
     """The chain's design: :func:`robustpi.tuning.design_chain` on the spec's data.
 
     lams are the spec's ``controller.lams`` or, left out, those of
@@ -106,7 +107,8 @@ def chain_surface(spec: DesignSpec, gains: RobustPIGains | None = None,
     :func:`robustpi.tuning.design_first_order` for r_bar, sigma_bar and b_low
     with the ``[design]`` options, which is what design_chain does by itself
     (a test checks that the two agree). With ``saved`` (a saved design's
-    ``surface`` table) its lams and rho_l are used as they are.
+    ``surface`` table) its lams and rho_l are used as they are. ``check``
+    goes to the lams search (:func:`robustpi.tuning.design_chain`).
 
     Raises
     ------
@@ -123,7 +125,7 @@ def chain_surface(spec: DesignSpec, gains: RobustPIGains | None = None,
             gains = tuning.design_first_order(spec.rbar, spec.ybar, b_low=spec.plant.b_low,
                                               **spec.design.options())
         des = tuning.design_chain(args.pop("n"), args.pop("kappa"), args.pop("d_bar"),
-                                  gains=gains, **args)
+                                  gains=gains, check=check, **args)
     except ValueError as err:
         raise DesignError(f"no chain design for n = {spec.plant.n}, r_bar = {spec.rbar:g}, "
                           f"sigma_bar = {spec.ybar:g}: {err}") from None
@@ -166,8 +168,11 @@ def _saved_chain_surface(saved: Any, n: int) -> tuple[list[float], tuning.ChainR
     return lams, tuning.ChainRho(rho0, rho1, rbar, form, b_low)
 
 
-def cascade_surface(spec: DesignSpec, saved: dict[str, Any] | None = None) -> Surface:
+def cascade_surface(spec: DesignSpec, saved: dict[str, Any] | None = None, *,
+                    check: Callable[[], None] | None = None) -> Surface:
     """lams of largest (35) margin and rho_l of (31) (or the ``saved`` ones).
+
+    ``check`` goes to the lams search (:func:`robustpi.tuning.design_lambdas`).
 
     Raises
     ------
@@ -182,7 +187,7 @@ def cascade_surface(spec: DesignSpec, saved: dict[str, Any] | None = None) -> Su
                                   str(rho.get("form", "cancel")))
         return Surface(lams, tuning.lyapunov_check(lams, kappa), rho_l)
     try:
-        lams = tuning.design_lambdas(kappa)
+        lams = tuning.design_lambdas(kappa, check=check)
     except ValueError as err:
         raise DesignError(f"no sliding surface: {err}") from None
     lyap = tuning.lyapunov_check(lams, kappa)

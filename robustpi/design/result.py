@@ -32,7 +32,6 @@ from typing import Any
 from .. import tuning
 from ..gains import RobustPIGains
 from ..tuning import Report
-from ..tuning.lyapunov import _search_check
 from .budget import Deadline, _Expired
 from .document import Section, write_report
 from .errors import DesignCheckWarning, DesignError, SpecError
@@ -729,13 +728,12 @@ def _design_within(spec: DesignSpec, deadline: Deadline) -> Design:
         deadline.check_step(_SEARCH, hint)
 
     try:
-        with _search_check(check):
-            if spec.kind == "chain":  # lams, rho_l and gains together: tuning.design_chain
-                surface = chain_surface(spec, _fixed_gains(spec))
-                result = Design(spec, surface.chain.gains, surface)
-            else:
-                surface = cascade_surface(spec) if spec.kind == "cascade" else None
-                result = Design(spec, _gains(spec), surface)
+        if spec.kind == "chain":  # lams, rho_l and gains together: tuning.design_chain
+            surface = chain_surface(spec, _fixed_gains(spec), check=check)
+            result = Design(spec, surface.chain.gains, surface)
+        else:
+            surface = cascade_surface(spec, check=check) if spec.kind == "cascade" else None
+            result = Design(spec, _gains(spec), surface)
     except _Expired as err:
         raise err.timeout() from None
     result._deadline = deadline

@@ -31,13 +31,13 @@ loops, by the rule of :mod:`robustpi.plants.input_gain`).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from .._validation import choice, finite, mapping, nonnegative, positive, real_array
+from .._validation import callback, choice, finite, mapping, nonnegative, positive, real_array
 from ..controllers._chain_pi import CHAIN_FORMS
 from ..controllers.surfaces import hurwitz_check
 from ..gains import RobustPIGains
@@ -428,6 +428,7 @@ def design_chain(
     rho0_min: float = 0.0,
     lam_max: float | None = None,
     gain_options: Mapping[str, Any] | None = None,
+    check: Callable[[], None] | None = None,
 ) -> ChainDesign:
     """Design lam, rho_l and the PI gains for the chain of order n >= 2, with every bound.
 
@@ -468,6 +469,10 @@ def design_chain(
     gain_options : mapping, optional
         Keyword arguments of :func:`~robustpi.tuning.design_first_order`
         (its ``kappa``, gamma's exponent, is not this function's ``kappa``).
+    check : callable, optional
+        Passed to :func:`~robustpi.tuning.design_lambdas` when the slopes are
+        designed: called before every evaluation of its objective, so that a
+        wall-clock budget can stop the search.
 
     Returns
     -------
@@ -495,8 +500,9 @@ def design_chain(
     kap = level_bounds("kappa", kappa, int(n))
     dis = level_bounds("d_bar", d_bar, int(n))
     mis_kappa = kap[: n - 1]
+    check = callback("check", check)
     if lams is None:
-        lam = design_lambdas(mis_kappa, n=int(n), lam_max=lam_max)
+        lam = design_lambdas(mis_kappa, n=int(n), lam_max=lam_max, check=check)
     else:
         lam = hurwitz_check(lams, "lams")
         if lam.size != n - 1:

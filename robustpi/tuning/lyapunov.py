@@ -39,17 +39,15 @@ gamma in (4) (NOTES.md item 7).
 
 from __future__ import annotations
 
-import contextlib
-import contextvars
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from .._validation import count, nonnegative, positive, real_array
+from .._validation import callback, count, nonnegative, positive, real_array
 from ..controllers.surfaces import hurwitz_check as _hurwitz_check
 from ..controllers.surfaces import is_hurwitz
 from .chain import CascadeRho, cascade_rho  # noqa: F401  (their home before chains of any order)
@@ -527,9 +525,8 @@ def design_lambdas(
         Called with no arguments before every evaluation of the objective (some
         600*(n - 1) per run, 0.4 ms each at n = 20); whatever it raises stops the
         search and propagates unchanged, so that a wall-clock budget can end it
-        (:mod:`robustpi.design` passes its deadline). Default: none, or the
-        hook that the design workflow sets for the block in which it calls
-        :func:`~robustpi.tuning.design_chain` (which has no ``check`` to pass on).
+        (:mod:`robustpi.design` passes its deadline, through
+        :func:`~robustpi.tuning.design_chain` for chains).
 
     Returns
     -------
@@ -557,10 +554,7 @@ def design_lambdas(
     q = _q_matrix(Q, m)
     cap = None if lam_max is None else positive("lam_max", lam_max)
     n_starts = count("n_starts", n_starts, minimum=1, maximum=_MAX_STARTS, budget="work")
-    if check is None:
-        check = _SEARCH_CHECK.get()
-    elif not callable(check):
-        raise ValueError(f"parameter 'check' must be callable or None, got {check!r}"[:200])
+    check = callback("check", check)
     printed = not per_level
     if m == 1:
         if cap is None:
@@ -589,61 +583,6 @@ _MAX_STARTS = 100
 
 _MAX_ORDER = 24
 """Largest chain order :func:`design_lambdas` searches (kappa_cert < 1e-16 beyond)."""
-
-_SEARCH_CHECK: contextvars.ContextVar[Callable[[], None] | None] = contextvars.ContextVar(
-    "robustpi_design_lambdas_check", default=None)
-"""The ``check`` hook of :func:`design_lambdas` calls that do not pass one."""
-
-
-@contextlib.contextmanager
-def _search_check(check: Callable[[], None]) -> Iterator[None]:
-    """Call ``check()`` along every :func:`design_lambdas` search started inside the block.
-
-    For callers that reach the search through another function
-    (:func:`~robustpi.tuning.design_chain`, the design workflow's
-    ``robustpi.design.design``) and cannot pass ``check`` themselves. A
-    ``check`` given to :func:`design_lambdas` replaces it. The hook is a
-    context variable: it holds in this thread (and context) only, and is
-    restored when the block ends.
-
-    Parameters
-    ----------
-    check : callable
-        Called with no arguments before each evaluation of the objective;
-        whatever it raises stops the search and propagates.
-
-    Yields
-    ------
-    None
-
-    Raises
-    ------
-    ValueError
-        If ``check`` is not callable.
-
-    Examples
-    --------
-    >>> calls = []
-    >>> with _search_check(lambda: calls.append(1)):
-    ...     lams = design_lambdas(0.02)
-    >>> len(calls) > 100
-    True
-    >>> def stop():
-    ...     raise TimeoutError("out of time")
-    >>> with _search_check(stop):
-    ...     design_lambdas(0.02)
-    Traceback (most recent call last):
-    ...
-    TimeoutError: out of time
-    """
-    if not callable(check):
-        raise ValueError(f"parameter 'check' must be callable, got {check!r}"[:200])
-    token = _SEARCH_CHECK.set(check)
-    try:
-        yield
-    finally:
-        _SEARCH_CHECK.reset(token)
-
 
 def _search(q: np.ndarray, m: int, printed: bool, cap: float | None, runs: int,
             check: Callable[[], None] | None = None) -> np.ndarray:
