@@ -234,7 +234,7 @@ def simulate(
     U_arr = _inputs(inputs, eng.ninputs, t.size)
     solver = _solver(eng, method, rtol, atol, max_step, step, error_norm, jacobian,
                      single, max_evaluations)
-    solver.compiled = _sample_bdf_compiled.wanted(N)
+    solver.compiled = _sample_bdf_compiled.available()  # once per run: every chunk alike
     size_c = N if chunk_size is None else _integer("chunk_size", chunk_size)
     keep = _keep(keep, metrics)
     _check_budget(eng, t, N, size_c, solver, keep, max_memory)

@@ -32,6 +32,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ._block import _inverse
+from .engine import finite_difference_step
 
 __all__ = ["solve", "StepFailure", "Diverged"]
 
@@ -46,7 +47,6 @@ _GAMMA = np.hstack((0, np.cumsum(1 / np.arange(1, MAX_ORDER + 1))))
 _ALPHA = (1 - _KAPPA) * _GAMMA
 _ERROR_CONST = _KAPPA * _GAMMA + 1 / np.arange(1, MAX_ORDER + 2)
 _ROWS = np.arange(MAX_ORDER + 1)  # rows 0..MAX_ORDER of the difference array
-_FD_EPS = float(np.sqrt(EPS))
 
 
 class StepFailure(RuntimeError):
@@ -116,21 +116,14 @@ def _change_d(D: np.ndarray, order: np.ndarray, factor: np.ndarray, which: np.nd
     U with the rows beyond o of D set to zero.
     """
     K = MAX_ORDER + 1
-    count = int(np.count_nonzero(which))
-    if count == 0:
+    idx = np.flatnonzero(which)
+    if idx.size == 0:
         return
-    factor = np.broadcast_to(factor, which.shape)
-    if count < which.size // 2:  # a few samples: work on their columns only
-        idx = np.flatnonzero(which)
-        sub = D[:K, :, idx]
-        keep = (_ROWS[:, None] <= order[idx])[:, None, :]
-        T = np.einsum("ikm,ism->ksm", _r_matrices(factor[idx]), np.where(keep, sub, 0.0))
-        D[:K, :, idx] = np.where(keep, np.tensordot(_U_T, T, axes=1), sub)
-        return
-    sub = D[:K]
-    keep = ((_ROWS[:, None] <= order) & which)[:, None, :]
-    T = np.einsum("ikm,ism->ksm", _r_matrices(factor), np.where(keep, sub, 0.0))
-    np.copyto(sub, np.tensordot(_U_T, T, axes=1), where=keep)
+    sub = D[:K, :, idx]
+    keep = (_ROWS[:, None] <= order[idx])[:, None, :]
+    T = np.einsum("ikm,ism->ksm", _r_matrices(np.broadcast_to(factor, which.shape)[idx]),
+                  np.where(keep, sub, 0.0))
+    D[:K, :, idx] = np.where(keep, np.tensordot(_U_T, T, axes=1), sub)
 
 
 def _initial_step(fun: Callable, t0: np.ndarray, y0: np.ndarray, f0: np.ndarray,
@@ -156,9 +149,9 @@ def _newton(fun: Callable, t_new: np.ndarray, y_predict: np.ndarray, c: np.ndarr
     """scipy's ``solve_bdf_system`` for every active sample at once.
 
     The samples ``waiting`` for a Jacobian do not iterate: call q carries
-    their finite-difference point of state q (the step of
-    :meth:`StackedSystem.state_jacobian`, sqrt(eps)*max(1, |x_q|)) in their
-    columns, and column q of their J is written from it, f_base being the
+    their finite-difference point of state q in their columns (the step of
+    :func:`~robustpi.ensemble.engine.finite_difference_step`), and column q
+    of their J is written from it, f_base being the
     right-hand side at their prediction. So their Jacobians cost no call of
     their own unless the iteration stops before n calls.
 
@@ -182,7 +175,7 @@ def _newton(fun: Callable, t_new: np.ndarray, y_predict: np.ndarray, c: np.ndarr
     while (more and k < NEWTON_MAXITER) or k < fd:
         Y = y
         if k < fd:  # the waiting columns of y hold their prediction: move state k
-            h = _FD_EPS * np.maximum(1.0, np.abs(y_predict[k]))
+            h = finite_difference_step(y_predict[k])
             Y = y.copy()
             Y[k] = np.where(waiting, y_predict[k] + h, y[k])
         f = fun(t_new, Y)
@@ -359,15 +352,10 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
         c = h / a
         need = act & ~lu_ok
         if need.any():
-            if np.count_nonzero(need) > N // 2:
-                M = -c * J
-                M[diag, diag] += 1.0
-                np.copyto(LU, _inverse(M), where=need)
-            else:
-                idx = np.flatnonzero(need)
-                M = -c[idx] * J[:, :, idx]
-                M[diag, diag] += 1.0
-                LU[:, :, idx] = _inverse(M)
+            idx = np.flatnonzero(need)
+            M = -c[idx] * J[:, :, idx]
+            M[diag, diag] += 1.0
+            LU[:, :, idx] = _inverse(M)
             lu_ok |= need
         with np.errstate(all="ignore"):
             converged, n_iter, y_new, d, f0 = _newton(fun, t_new, y_predict, c, psi, LU, scale,

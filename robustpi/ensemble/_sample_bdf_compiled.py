@@ -43,17 +43,6 @@ def available() -> bool:
     return NUMBA and os.environ.get("ROBUSTPI_COMPILED", "").strip() != "0"
 
 
-def wanted(nsamples: int) -> bool:
-    """Whether a run of ``nsamples`` samples uses the compiled path (decided once per run).
-
-    With numba installed, always unless ``ROBUSTPI_COMPILED=0``. (A size
-    threshold was measured and dropped: the numpy bookkeeping grows with the
-    number of rounds, not only with N, so a 41-plant, 60 s verification took
-    5-6 s in numpy against 2.5 s compiled.)
-    """
-    return nsamples >= 1 and available()
-
-
 _compiled = False
 
 
@@ -404,7 +393,8 @@ def _perturb(q: int, waiting: np.ndarray, y_predict: np.ndarray, Y: np.ndarray,
              step: np.ndarray) -> None:  # pragma: no cover - compiled
     """Put the finite-difference point of state q into the columns of the waiting samples.
 
-    The step is :meth:`StackedSystem.state_jacobian`'s: sqrt(eps)*max(1, |x_q|).
+    The step is :func:`~robustpi.ensemble.engine.finite_difference_step`,
+    sqrt(eps)*max(1, |x_q|), written out for numba.
     """
     n, N = Y.shape
     eps = np.sqrt(np.finfo(np.float64).eps)
@@ -456,8 +446,8 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
     n_equal = np.zeros(N, dtype=np.int64)
     J = np.ascontiguousarray(jac(t, y, f))
     LU = np.empty((n, n, N))
-    flags = {name: np.zeros(N, dtype=bool) for name in
-             ("lu_ok", "current_jac", "same_t", "converged", "iterating")}
+    lu_ok, current_jac, same_t = (np.zeros(N, dtype=bool) for _ in range(3))
+    converged, iterating, waiting = (np.zeros(N, dtype=bool) for _ in range(3))
     step_start = np.ones(N, dtype=bool)
     running = t < tb
     t_new = t.copy()
@@ -467,9 +457,6 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
     n_iter = np.zeros(N, dtype=np.int64)
     dy_norm_old = np.zeros(N)
     U = np.ascontiguousarray(ref._U_T.T)
-    lu_ok, current_jac, same_t = flags["lu_ok"], flags["current_jac"], flags["same_t"]
-    converged, iterating = flags["converged"], flags["iterating"]
-    waiting = np.zeros(N, dtype=bool)
     f_base = np.empty((n, N))
     accepted = np.zeros(N, dtype=np.int64)
     fd_step = np.empty(N)

@@ -66,7 +66,7 @@ class Solver:
     jacobian: str = "engine"
     max_evaluations: float = 2e9
     compiled: bool = False
-    """BDF's per-sample bookkeeping compiled by numba (chosen from the run's total samples)."""
+    """BDF's per-sample bookkeeping compiled by numba (chosen once per run by the front door)."""
 
 
 @dataclass
@@ -579,8 +579,7 @@ def _sample_steps(
         return eng.state_jacobian(s, X, ufun(s), F)
 
     max_step = np.inf if solver.max_step is None else float(solver.max_step)
-    solve = _sample_bdf_compiled.solve if solver.compiled and _sample_bdf_compiled.available() \
-        else _sample_bdf.solve
+    solve = _sample_bdf_compiled.solve if solver.compiled else _sample_bdf.solve
     try:
         return solve(fun, jac, t, np.array(x0, dtype=float), rtol=solver.rtol,
                                  atol=solver.atol, max_step=max_step, blowup=guard.scale)

@@ -73,6 +73,26 @@ def _leaves(sys: Any):
         yield from _leaves(sub)
 
 
+FD_EPS = float(np.sqrt(np.finfo(float).eps))
+
+
+def finite_difference_step(x: np.ndarray) -> np.ndarray:
+    """The forward-difference step of the engine's Jacobians for state values ``x``.
+
+    sqrt(eps)*max(1, |x|), elementwise (:meth:`StackedSystem.state_jacobian`,
+    and the per-sample BDF's Jacobians on idle columns; its compiled
+    bookkeeping writes the same formula in its loop).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> bool(np.allclose(finite_difference_step(np.array([0.5, -4.0])), [1.49e-8, 5.96e-8],
+    ...                  rtol=1e-2))
+    True
+    """
+    return FD_EPS * np.maximum(1.0, np.abs(x))
+
+
 class EnsembleSimulationError(RuntimeError):
     """Integration of an ensemble failed; names the failing sample(s).
 
@@ -1110,9 +1130,8 @@ class StackedSystem:
         if f0 is None:
             f0 = rhs(t, X, e, None)
         J = np.empty((n, n, N))
-        eps = np.sqrt(np.finfo(float).eps)
         for i in range(n):
-            h = eps * np.maximum(1.0, np.abs(X[i]))
+            h = finite_difference_step(X[i])
             Xp = X.copy()
             Xp[i] += h
             J[:, i, :] = (rhs(t, Xp, e, None) - f0) / h
