@@ -36,13 +36,14 @@ import control as ct
 import numpy as np
 
 from .._params import BoundParams, local, stack
-from .._validation import positive
+from .._validation import flag, fraction, positive
 from ..nonlinearities import _saturate
 from ._structure import Anatomy, anatomy
-from .implicit import IMPLICIT_KINDS, MAX_ITER, implicit_shape
+from .implicit import ESTIMATE_FILTER, IMPLICIT_KINDS, MAX_ITER, implicit_shape
 from .sensing import Measurement, actuator_limits, measurement
 
-__all__ = ["discretize", "Discretization", "METHODS", "PROPORTIONAL_GAIN", "ESTIMATOR_STATES"]
+__all__ = ["discretize", "Discretization", "METHODS", "PROPORTIONAL_GAIN", "ESTIMATOR_STATES",
+           "DELAY_STATES", "DELAY_ESTIMATOR_STATES"]
 
 METHODS = ("explicit", "implicit")
 """The discretisation methods."""
@@ -54,6 +55,15 @@ PROPORTIONAL_GAIN = {"robust_pi": "kp", "sign_smc": "k", "boundary_layer_smc": "
 ESTIMATOR_STATES = ("s_prev", "u_prev", "w_ready")
 """States added by ``estimate_disturbance=True``: s_{k-1}, the applied u_PI,{k-1}, and 1 once
 both hold a sample (0 in the initial state)."""
+
+DELAY_STATES = ("p_prev",)
+"""State added by the delay-compensated implicit form (:func:`discretize` with ``delay > 0``):
+the proportional part of the u applied from t_k + delay*Ts (0 in the initial state, as the
+actuator before the first output)."""
+
+DELAY_ESTIMATOR_STATES = ESTIMATOR_STATES + ("u_prev2", "w_hat")
+"""States of the delay-compensated form with the disturbance estimate: those of
+:data:`ESTIMATOR_STATES`, u_PI,{k-2} and the filtered estimate w_hat."""
 
 _NO_IMPLICIT = {
     "super_twisting": "its implicit form couples the state v and s in a set-valued problem "
@@ -88,6 +98,13 @@ class Discretization:
         Noise and quantisation of the measured inputs.
     source : control.NonlinearIOSystem
         The continuous-time block.
+    delay : float, default 0
+        Computation delay in samples, in [0, 1]: the output computed from the
+        samples taken at t_k is applied at t_k + delay*Ts (the engine applies
+        it; the block does not add it).
+    compensated : bool, default False
+        Whether the block predicts over the delay (the delay-compensated
+        implicit form of :mod:`robustpi.digital.implicit`).
 
     Raises
     ------
@@ -114,6 +131,8 @@ class Discretization:
     u_limits: tuple[float, float] | None
     measurement: Measurement
     source: Any
+    delay: float = 0.0
+    compensated: bool = False
 
 
 def _check_common(Ts: Any, method: Any, b_hat: Any) -> tuple[float, str, float]:
@@ -136,6 +155,8 @@ def discretize(
     seed: int = 0,
     max_iter: int = MAX_ITER,
     estimate_disturbance: bool = False,
+    delay: float = 0.0,
+    compensate: bool | None = None,
 ) -> ct.NonlinearIOSystem:
     """The discrete-time form of a controller block at sample period ``Ts``.
 
@@ -174,6 +195,21 @@ def discretize(
         2012). It removes the band growth Ts*b_hat*|S_M2[z] + p| of the plain
         implicit form, needs 0 < b < (4/3)*b_hat, and adds the states
         :data:`ESTIMATOR_STATES` after the controller's own.
+    delay : float, default 0
+        Computation delay d in samples, in [0, 1] (1 is the usual case: the
+        step runs after the conversion and its output goes out at the next
+        instant). The output computed from the samples taken at t_k is
+        applied at t_k + d*Ts: :func:`robustpi.simulate` applies it (from
+        ``sys.discretization.delay``); the block itself does not add it, so
+        the same block runs on a processor whose output stage adds it.
+    compensate : bool, optional
+        Predict over the delay (robust PI family, ``method="implicit"``): the
+        delay-compensated implicit form of :mod:`robustpi.digital.implicit`,
+        which keeps the band and the no-chattering property of the
+        undelayed form. Default: True where that form exists and ``delay > 0``.
+        It adds the states :data:`DELAY_STATES` (or, with
+        ``estimate_disturbance``, :data:`DELAY_ESTIMATOR_STATES` in place of
+        :data:`ESTIMATOR_STATES`).
 
     Returns
     -------
@@ -188,7 +224,8 @@ def discretize(
         If ``Ts`` or ``b_hat`` is not positive and finite, ``method`` is
         unknown, ``ctrl`` is not a continuous-time robustpi controller block,
         or ``method="implicit"`` is asked of a block without an implicit
-        form (the message says why).
+        form (the message says why); ``delay`` is not in [0, 1];
+        ``compensate=True`` for a form without the compensated version.
 
     Examples
     --------
@@ -226,16 +263,33 @@ def discretize(
             f"method='implicit' is not available for a {an.kind} block: {_NO_IMPLICIT[an.kind]}; "
             f"use method='explicit'"
         )
+    delay = fraction("delay", delay)
+    available = method == "implicit" and an.kind == "robust_pi"
+    if compensate is None:
+        compensated = available and delay > 0
+    else:
+        compensated = flag("compensate", compensate) and delay > 0
+        if compensate and not available:
+            raise ValueError(
+                "parameter 'compensate' needs method='implicit' and a robust PI block (the "
+                f"delay-compensated implicit form); got method={method!r}, a {an.kind} block"
+            )
     limits = actuator_limits(u_limits)
     meas = measurement(an.inputs, noise=noise, quantization=quantization, seed=seed)
     record = Discretization(method, Ts, b_hat, int(max_iter), estimate_disturbance, limits,
-                            meas, ctrl)
+                            meas, ctrl, delay, compensated)
     states = list(ctrl.state_labels)
     if method == "explicit":
         outfcn, updfcn = _explicit(ctrl, record)
+    elif estimate_disturbance and compensated:
+        outfcn, updfcn = _implicit_estimating_delayed(an, record)
+        states += list(DELAY_ESTIMATOR_STATES)
     elif estimate_disturbance:
         outfcn, updfcn = _implicit_estimating(an, record)
         states += list(ESTIMATOR_STATES)
+    elif compensated:
+        outfcn, updfcn = _implicit_delayed(an, record)
+        states += list(DELAY_STATES)
     else:
         outfcn, updfcn = _implicit(an, record)
     kwargs: dict[str, Any] = {"states": states} if states else {}
@@ -378,5 +432,93 @@ def _implicit_estimating(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
         x = np.asarray(x, dtype=float)
         z_next = x[0] + Ts * an.rate(q, sig, p)
         return stack(z_next, s, out - ff, 1.0 + 0.0 * x[3])
+
+    return outfcn, updfcn
+
+
+def _implicit_delayed(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
+    """(D1)-(D2) of :mod:`robustpi.digital.implicit`: (I1)-(I3) from the predicted s.
+
+    State x = (z, p_prev); p_prev is the proportional part of the applied u (after the
+    limits), u - ff - rho_z*S_M2[z].
+    """
+    Ts, meas, limits, b_hat, delay = d.Ts, d.measurement, d.u_limits, d.b_hat, d.delay
+    memo: dict[str, Any] = {}
+
+    def pieces(t, x, u, params):
+        x = np.asarray(x, dtype=float)
+        um = meas.apply(t, Ts, np.asarray(u, dtype=float))
+        p = local(params, an.name, an.keys)
+        key = _instant_key(t, params, p, um, x)
+        entry = memo.get("entry")  # one (key, p, value) tuple: thread-safe
+        if entry is not None and entry[0] == key and entry[1] is p:
+            return entry[2]
+        sig = an.signals(um)
+        rho_p, rho_z = an.path_gains(sig, p)
+        z, p_prev = x[0], x[1]
+        predicted = an.surface(sig, p) + delay * Ts * b_hat * p_prev  # (D1)
+        c = Ts * b_hat * p["kp"] * rho_p
+        q = implicit_shape(an.kind, predicted, c, p, an.alpha, d.max_iter)
+        ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
+        out = _clip(an.law(q, z, sig, p) + ff, limits)
+        value = (sig, p, q, out - ff - rho_z * _saturate(z, p["M2"]), out)
+        memo["entry"] = (key, p, value)
+        return value
+
+    def outfcn(t, x, u, params):
+        return stack(pieces(t, x, u, params)[4])
+
+    def updfcn(t, x, u, params):
+        sig, p, q, applied, _ = pieces(t, x, u, params)
+        x = np.asarray(x, dtype=float)
+        return stack(x[0] + Ts * an.rate(q, sig, p), applied)
+
+    return outfcn, updfcn
+
+
+def _implicit_estimating_delayed(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
+    """(D1')-(D2') of :mod:`robustpi.digital.implicit`: the estimate, predicted over the delay.
+
+    State x = (z, s_prev, u_prev, w_ready, u_prev2, w_hat); u_prev and u_prev2 are the
+    applied u - ff of the two previous samples, w_hat the filtered estimate.
+    """
+    Ts, meas, limits, b_hat, delay = d.Ts, d.measurement, d.u_limits, d.b_hat, d.delay
+    mu = ESTIMATE_FILTER
+    memo: dict[str, Any] = {}
+
+    def pieces(t, x, u, params):
+        x = np.asarray(x, dtype=float)
+        um = meas.apply(t, Ts, np.asarray(u, dtype=float))
+        p = local(params, an.name, an.keys)
+        key = _instant_key(t, params, p, um, x)
+        entry = memo.get("entry")  # one (key, p, value) tuple: thread-safe
+        if entry is not None and entry[0] == key and entry[1] is p:
+            return entry[2]
+        sig = an.signals(um)
+        rho_p, rho_z = an.path_gains(sig, p)
+        s = an.surface(sig, p)
+        z, s_prev, u_prev, ready, u_prev2, w_prev = x[0], x[1], x[2], x[3], x[4], x[5]
+        # the input that acted on [t_{k-1}, t_k): u_{k-2} until t_{k-1} + delay*Ts, then u_{k-1}
+        acted = delay * u_prev2 + (1.0 - delay) * u_prev
+        raw = (s - s_prev) / (Ts * b_hat) - acted
+        w_hat = ready * (w_prev + mu * (raw - w_prev))
+        predicted = s + delay * Ts * b_hat * (u_prev + w_hat)  # s at t_k + delay*Ts
+        target = predicted + Ts * b_hat * (rho_z * _saturate(z, p["M2"]) + w_hat)
+        c = Ts * b_hat * p["kp"] * rho_p
+        q = implicit_shape(an.kind, target, c, p, an.alpha, d.max_iter)
+        ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
+        out = _clip(an.law(q, z, sig, p) + ff, limits)
+        value = (sig, p, q, s, out, ff, w_hat)
+        memo["entry"] = (key, p, value)
+        return value
+
+    def outfcn(t, x, u, params):
+        return stack(pieces(t, x, u, params)[4])
+
+    def updfcn(t, x, u, params):
+        sig, p, q, s, out, ff, w_hat = pieces(t, x, u, params)
+        x = np.asarray(x, dtype=float)
+        z_next = x[0] + Ts * an.rate(q, sig, p)
+        return stack(z_next, s, out - ff, 1.0 + 0.0 * x[3], x[2], w_hat)
 
     return outfcn, updfcn

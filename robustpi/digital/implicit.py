@@ -122,6 +122,10 @@ __all__ = [
 MAX_ITER = 60
 """Iteration bound of the safeguarded Newton/bisection solve of (I1), in Python and C."""
 
+ESTIMATE_FILTER = 0.5
+"""Gain mu of the first-order filter on the one-step disturbance estimate of the
+delay-compensated form (D1'): w_hat_k = w_hat_{k-1} + mu*(raw_k - w_hat_{k-1})."""
+
 REL_TOL = 4 * np.finfo(float).eps
 """Convergence when a step changes |q| by at most REL_TOL*|q| (or the bracket is that narrow)."""
 

@@ -10,12 +10,14 @@ on an executor. Methods are strategies inside one loop:
   equivalent band, the explicit Runge-Kutta pairs), stepped as
   ``solve_ivp(..., t_eval=t)`` steps them (:func:`_steps`), with every sample
   held to its own error tolerance;
-* fixed step: classical RK4 or forward Euler (one kernel, :func:`_fixed_run`),
+* fixed step: classical RK4 or forward Euler (:class:`_Fixed`),
   for discontinuous (sign-based) loops;
-* sampled data: when the system contains discrete-time blocks, the
-  continuous part is integrated between sample instants with either of the
-  above, and at each instant the discrete blocks run once
-  (:meth:`StackedSystem.sample`), all N samples sharing the instants.
+* sampled data: when the system contains discrete-time blocks, one
+  sample-instant loop (:func:`_instants`) integrates the continuous part
+  between sample instants with either of the above, and at each instant the
+  discrete blocks run once (:meth:`StackedSystem.sample`), all N samples
+  sharing the instants; a block's output is applied after its computation
+  delay (``sys.discretization.delay``).
 
 Every run has a budget: the number of sample evaluations of the right-hand
 side (checked before a fixed-step run starts, and counted during an adaptive
@@ -36,7 +38,7 @@ import scipy.integrate
 
 from . import _norm, _sample_bdf, _sample_bdf_compiled
 from ._block import BlockBDF, BlockRadau
-from .engine import EnsembleSimulationError, StackedSystem
+from .engine import EnsembleSimulationError, StackedSystem, discrete_part
 from .response import EnsembleResponse
 
 __all__ = ["ADAPTIVE_METHODS", "FIXED_METHODS", "METHODS", "Run", "Solver", "run"]
@@ -195,12 +197,10 @@ def integrate(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Integrate the bound engine; (states, outputs), each (n, N, ntimes) or (n, ntimes)."""
     guard = _Guard(eng, x0, solver)
-    if solver.method in FIXED_METHODS:
-        return _fixed_run(eng, t, x0, ufun, solver, guard)
-    if not eng.hybrid:
-        states = _segment(eng, t, x0, ufun, solver, guard)
-        return states, outputs_along(eng, t, states, ufun)
-    return _hybrid(eng, t, x0, ufun, solver, guard)
+    if solver.method in FIXED_METHODS or eng.hybrid:
+        return _instants(eng, t, x0, ufun, solver, guard)
+    states = _segment(eng, t, x0, ufun, solver, guard)
+    return states, outputs_along(eng, t, states, ufun)
 
 
 def outputs_along(
@@ -249,201 +249,306 @@ def outputs_along(
     return Y[:, 0, :] if single else Y
 
 
-def _event_grid(t: np.ndarray, Ts: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Output times merged with the sample instants t0 + k*Ts.
+def _delays(eng: StackedSystem) -> dict[int, float]:
+    """The computation delay of each discrete block with outputs, in base periods (> 0 only).
 
-    Returns the grid, the instant number at each grid point (-1 if none) and
-    the output index at each grid point (-1 if none). An instant within
-    1e-9*Ts of an output time is that output time.
+    Read from ``sys.discretization.delay`` (in the block's own samples, see
+    :func:`robustpi.digital.discretize`); blocks without the record have none.
+    """
+    out = {}
+    for b in eng.discrete_leaves:
+        record = getattr(discrete_part(b.sys), "discretization", None)
+        d = float(getattr(record, "delay", 0.0) or 0.0)
+        if d > 0 and b.noutputs:
+            out[b.index] = d * eng._every[b.index]
+    return out
+
+
+def _event_grid(
+    t: np.ndarray, Ts: float | None, shifts: tuple[float, ...] = (),
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Output times merged with the sample instants t0 + k*Ts and the switch times.
+
+    Returns the grid, the instant number at each grid point (-1 if none), the
+    output index at each grid point (-1 if none) and whether a delayed output
+    may switch there (at t0 + (k + f)*Ts for each fractional part f of
+    ``shifts``, the delays in base periods). A time within 1e-9*Ts of an
+    output time is that output time.
     """
     if Ts is None:
-        return t, np.full(t.size, -1), np.arange(t.size)
+        return t, np.full(t.size, -1), np.arange(t.size), np.zeros(t.size, dtype=bool)
     t0, tf = float(t[0]), float(t[-1])
     K = int(np.floor((tf - t0) / Ts + 1e-9))
     inst = t0 + Ts * np.arange(K + 1)
     tol = 1e-9 * Ts
-    pos = np.searchsorted(t, inst - tol)
-    near = (pos < t.size) & (np.abs(t[np.minimum(pos, t.size - 1)] - inst) <= tol)
-    grid = np.union1d(t, inst[~near])
+
+    def snap(times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        pos = np.searchsorted(t, times - tol)
+        near = (pos < t.size) & (np.abs(t[np.minimum(pos, t.size - 1)] - times) <= tol)
+        return np.where(near, t[np.minimum(pos, t.size - 1)], times), near
+
+    inst, near = snap(inst)
+    fractions = sorted({f for f in (s - math.floor(s + 1e-9) for s in shifts) if f > 1e-9})
+    moves = [snap(m[m <= tf + tol])[0] for m in (inst + f * Ts for f in fractions)]
+    grid = np.union1d(t, np.concatenate([inst[~near]] + moves))
     instant = np.full(grid.size, -1)
-    instant[np.searchsorted(grid, np.where(near, t[np.minimum(pos, t.size - 1)], inst))] = \
-        np.arange(K + 1)
+    instant[np.searchsorted(grid, inst)] = np.arange(K + 1)
     output = np.full(grid.size, -1)
     output[np.searchsorted(grid, t)] = np.arange(t.size)
-    return grid, instant, output
+    switch = np.zeros(grid.size, dtype=bool)
+    for m in moves:
+        switch[np.searchsorted(grid, m)] = True
+    return grid, instant, output, switch
 
 
-def _fixed_run(
-    eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable, solver: Solver,
-    guard: _Guard,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Fixed-step RK4 or Euler over the output times (and the sample instants).
+class _Record:
+    """The kept trajectory of one run: states and outputs at the output times."""
+
+    def __init__(self, eng: StackedSystem, nt: int, shape: tuple[int, ...]) -> None:
+        self.states = np.empty(shape + (nt,))
+        self.outputs = np.empty((eng.noutputs,) + shape[1:] + (nt,))
+
+
+class _Fixed:
+    """Fixed-step RK4 or Euler between grid points (:func:`_instants`' fixed stepper).
 
     Each interval between grid points is split into equal steps no longer
     than ``solver.step``. Outputs are read off the first stage of each step
     (the block outputs the derivative evaluation computes anyway; at a
     sample instant where every discrete block runs, the block outputs of the
     instant, which are the same numbers). The inner stages evaluate only the
-    block outputs the derivatives read. At a sample instant the discrete
-    blocks run (:meth:`StackedSystem.sample`) before the step; their new
-    states take effect at the next instant.
+    block outputs the derivatives read.
     """
-    grid, instant, output = _event_grid(t, eng.Ts)
-    shape = x0.shape
-    # records in time-major buffers (one contiguous row per time), moved to the end axis below
-    states_t = np.empty((t.size,) + shape)
-    signals_t = np.empty((t.size, eng._ny) + shape[1:])
-    X = np.array(x0, dtype=float)
-    disc = eng._discrete_slices
-    pending = np.array(X) if disc else None
-    started = False
-    rk4 = solver.method == "RK4"
-    h_max = solver.step
-    scale = guard.scale
-    calls_per_step = 4 if rk4 else 1
-    per_call = guard.per_call * calls_per_step
-    has_e = eng.ninputs > 0
-    E_t = np.zeros((t.size, eng.ninputs) + shape[1:]) if has_e else None
-    single = X.ndim == 1
 
-    def check(at: float, h: float) -> None:
-        if not np.all(np.abs(X) < scale):  # NaN fails this test too
+    def __init__(self, eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable,
+                 solver: Solver, guard: _Guard, grid: np.ndarray, output: np.ndarray) -> None:
+        shape = x0.shape
+        self.eng, self.ufun, self.solver, self.guard = eng, ufun, solver, guard
+        # records in time-major buffers (one contiguous row per time), moved to the end axis
+        self.states_t = np.empty((t.size,) + shape)
+        self.signals_t = np.empty((t.size, eng._ny) + shape[1:])
+        self.has_e = eng.ninputs > 0
+        self.E_t = np.zeros((t.size, eng.ninputs) + shape[1:]) if self.has_e else None
+        self.single = len(shape) == 1
+        self.rhs = eng.compiled_rhs(len(shape))
+        self.stage = eng.compiled_rhs(len(shape), derivatives_only=True)
+        self.grid_l, self.output_l = grid.tolist(), output.tolist()
+        self.last = grid.size - 1
+
+    def check(self, X: np.ndarray, at: float, h: float) -> None:
+        """Raise if a state left the divergence bound (NaN fails the test too)."""
+        scale = self.guard.scale
+        if not np.all(np.abs(X) < scale):
             cols = X.reshape(X.shape[0], -1)
             bad = np.flatnonzero(~np.all(np.abs(cols) < scale, axis=0)).tolist()
             what = "became non-finite" if not np.all(np.isfinite(X)) else \
                 f"diverged: |x| exceeded {scale:.3g}"
             raise EnsembleSimulationError(
-                f"simulation {what} at t = {at:.6g} ({solver.method}, step {h:.3g}) in local "
-                f"sample(s) {bad}", bad, at, [],
+                f"simulation {what} at t = {at:.6g} ({self.solver.method}, step {h:.3g}) in "
+                f"local sample(s) {bad}", bad, at, [],
             )
 
-    rhs = eng.compiled_rhs(X.ndim)
-    stage = eng.compiled_rhs(X.ndim, derivatives_only=True)
-    sample = eng.compiled_sample(X.ndim) if eng.hybrid else None
-    all_run = eng._all_run_at
-    uniform = all(m == 1 for m in eng._every.values())  # every discrete block at every instant
-    last = grid.size - 1
-    grid_l, instant_l, output_l = grid.tolist(), instant.tolist(), output.tolist()
-    no_inputs = not has_e
-    e = e2 = e4 = None
-    for g in range(grid.size):
-        tg = grid_l[g]
-        k_inst = instant_l[g]
-        Y_inst = None
-        if k_inst >= 0:
-            if started:
-                for xs in disc:
-                    X[xs] = pending[xs]
-            started = True
-            Y_inst = sample(tg, X, None if no_inputs else ufun(tg), k_inst, pending)
-            if not (uniform or all_run(k_inst)):
-                Y_inst = None
-        i_out = output_l[g]
-        if g == last:
-            if i_out >= 0:
-                e = None if no_inputs else ufun(tg)
-                Y, _ = eng.signals(tg, X, e)
-                states_t[i_out] = X
-                signals_t[i_out] = Y
-                if has_e:
-                    E_t[i_out] = e.reshape(-1) if single else e
-            break
-        span = grid_l[g + 1] - tg
-        nsub = 1 if span <= h_max else max(1, math.ceil(span / h_max - 1e-9))
-        h = span / nsub
-        h2, h6 = h / 2, h / 6
-        guard.count += per_call * nsub
-        if guard.count > guard.limit:
-            guard.count_only(tg, 0)
-        for j in range(nsub):
-            s = tg + j * h
-            if not no_inputs:
-                e, e2, e4 = ufun(s), ufun(s + h2), ufun(s + h)
-            if j == 0 and i_out >= 0:
-                if Y_inst is None:
-                    k1, Y = rhs(s, X, e, None)
+    def __call__(self, a: int, b: int, X: np.ndarray, Y_inst: np.ndarray | None) -> np.ndarray:
+        """Advance X from grid point ``a`` to ``b``, recording the outputs on [a, b)."""
+        eng, ufun, guard = self.eng, self.ufun, self.guard
+        states_t, signals_t, E_t, has_e, single = (self.states_t, self.signals_t, self.E_t,
+                                                   self.has_e, self.single)
+        rhs, stage = self.rhs, self.stage
+        grid_l, output_l, last = self.grid_l, self.output_l, self.last
+        rk4 = self.solver.method == "RK4"
+        h_max = self.solver.step
+        per_call = guard.per_call * (4 if rk4 else 1)
+        no_inputs = not has_e
+        e = e2 = e4 = None
+        for g in range(a, b if b < last else last + 1):
+            tg = grid_l[g]
+            i_out = output_l[g]
+            if g == last:
+                if i_out >= 0:
+                    e = None if no_inputs else ufun(tg)
+                    Y, _ = eng.signals(tg, X, e)
+                    states_t[i_out] = X
+                    signals_t[i_out] = Y
+                    if has_e:
+                        E_t[i_out] = e.reshape(-1) if single else e
+                self.check(X, grid_l[-1], h_max)
+                break
+            span = grid_l[g + 1] - tg
+            nsub = 1 if span <= h_max else max(1, math.ceil(span / h_max - 1e-9))
+            h = span / nsub
+            h2, h6 = h / 2, h / 6
+            guard.count += per_call * nsub
+            if guard.count > guard.limit:
+                guard.count_only(tg, 0)
+            for j in range(nsub):
+                s = tg + j * h
+                if not no_inputs:
+                    e, e2, e4 = ufun(s), ufun(s + h2), ufun(s + h)
+                if j == 0 and i_out >= 0:
+                    if g != a or Y_inst is None:
+                        k1, Y = rhs(s, X, e, None)
+                    else:
+                        k1, Y = stage(s, X, e, None), Y_inst
+                    states_t[i_out] = X
+                    signals_t[i_out] = Y
+                    if has_e:
+                        E_t[i_out] = e.reshape(-1) if single else e
                 else:
-                    k1, Y = stage(s, X, e, None), Y_inst
-                states_t[i_out] = X
-                signals_t[i_out] = Y
-                if has_e:
-                    E_t[i_out] = e.reshape(-1) if single else e
-            else:
-                k1 = stage(s, X, e, None)
-            if rk4:
-                k2 = stage(s + h2, X + h2 * k1, e2, None)
-                k3 = stage(s + h2, X + h2 * k2, e2, None)
-                k4 = stage(s + h, X + h * k3, e4, None)
-                k2 += k3
-                k2 *= 2.0
-                k1 += k2
-                k1 += k4
-                k1 *= h6
-                X = X + k1
-            else:
-                X = X + h * k1
-        if g % 64 == 0 or nsub > 1:
-            check(grid_l[g + 1], h)
-    check(grid_l[-1], h_max)
-    states = np.ascontiguousarray(np.moveaxis(states_t, 0, -1))
-    signals = np.moveaxis(signals_t, 0, -1)
-    outputs = np.einsum("ij,j...->i...", eng._out_y, signals)
-    if has_e:
-        outputs += np.einsum("ij,j...->i...", eng._out_e, np.moveaxis(E_t, 0, -1))
-    return states, outputs
+                    k1 = stage(s, X, e, None)
+                if rk4:
+                    k2 = stage(s + h2, X + h2 * k1, e2, None)
+                    k3 = stage(s + h2, X + h2 * k2, e2, None)
+                    k4 = stage(s + h, X + h * k3, e4, None)
+                    k2 += k3
+                    k2 *= 2.0
+                    k1 += k2
+                    k1 += k4
+                    k1 *= h6
+                    X = X + k1
+                else:
+                    X = X + h * k1
+            if g % 64 == 0 or nsub > 1:
+                self.check(X, grid_l[g + 1], h)
+        return X
+
+    def result(self) -> tuple[np.ndarray, np.ndarray]:
+        """(states, outputs), each (n, [N,] ntimes)."""
+        eng = self.eng
+        states = np.ascontiguousarray(np.moveaxis(self.states_t, 0, -1))
+        signals = np.moveaxis(self.signals_t, 0, -1)
+        outputs = np.einsum("ij,j...->i...", eng._out_y, signals)
+        if self.has_e:
+            outputs += np.einsum("ij,j...->i...", eng._out_e, np.moveaxis(self.E_t, 0, -1))
+        return states, outputs
 
 
-def _hybrid(
+class _Adaptive:
+    """An adaptive method between instants (:func:`_instants`' adaptive stepper).
+
+    One :func:`_segment` per interval between instants (or delayed-output
+    switches), with the solver's dense output at the grid points inside.
+    """
+
+    def __init__(self, eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable,
+                 solver: Solver, guard: _Guard, grid: np.ndarray, output: np.ndarray) -> None:
+        self.eng, self.ufun, self.solver, self.guard = eng, ufun, solver, guard
+        self.grid, self.output = grid, output
+        self.last = grid.size - 1
+        self.states = np.empty(x0.shape + (t.size,))
+        self.outputs = np.empty((eng.noutputs,) + x0.shape[1:] + (t.size,))
+
+    def record(self, g: int, Xg: np.ndarray) -> None:
+        i = int(self.output[g])
+        if i >= 0:
+            tg = float(self.grid[g])
+            self.states[..., i] = Xg
+            self.outputs[..., i] = self.eng.outputs(tg, Xg, self.ufun(tg))
+
+    def __call__(self, a: int, b: int, X: np.ndarray, Y_inst: np.ndarray | None) -> np.ndarray:
+        """Advance X from grid point ``a`` to ``b``, recording the outputs on [a, b)."""
+        if b == a:  # the final time: nothing to integrate
+            self.record(a, X)
+            return X
+        path = _segment(self.eng, self.grid[a:b + 1], X, self.ufun, self.solver, self.guard)
+        for g in range(a, b + 1 if b == self.last else b):
+            self.record(g, path[..., g - a])
+        X = path[..., -1].copy()
+        if not np.all(np.isfinite(X)):
+            at = float(self.grid[b])
+            raise EnsembleSimulationError(
+                f"sampled-data simulation became non-finite at t = {at:.6g} "
+                f"(Ts = {float(self.eng.Ts):g})", [], at, [],
+            )
+        return X
+
+    def result(self) -> tuple[np.ndarray, np.ndarray]:
+        """(states, outputs), each (n, [N,] ntimes)."""
+        return self.states, self.outputs
+
+
+class _Holds:
+    """The zero-order holds of the discrete blocks with a computation delay.
+
+    At an instant a delayed block computes y_k, but the loop keeps applying
+    the value it held; y_k is applied from t_k + d*T on (d its delay, T its
+    period), and the block's held value before its first output is zero.
+    """
+
+    def __init__(self, eng: StackedSystem, delays: dict[int, float]) -> None:
+        self.held = eng._held  # the dict the generated functions read (mutated, never rebound)
+        self.delays = delays
+        self.every = eng._every
+        self.Ts = float(eng.Ts) if eng.Ts is not None else 0.0
+        self.queue: dict[int, tuple[float, np.ndarray]] = {}
+        self.tol = 3e-9 * self.Ts
+
+    def before(self, tg: float, k: int) -> dict[int, np.ndarray | None]:
+        """Apply the outputs due by ``tg``; the values held before instant ``k`` runs."""
+        for i in [i for i, (when, _) in self.queue.items() if when <= tg + self.tol]:
+            self.held[i] = self.queue.pop(i)[1]
+        if k < 0:
+            return {}
+        return {i: self.held.get(i) for i in self.delays if k % self.every[i] == 0}
+
+    def after(self, tg: float, previous: dict[int, np.ndarray | None]) -> None:
+        """Hold back the outputs just computed until t_k + d*T."""
+        for i, old in previous.items():
+            when = tg + self.delays[i] * self.Ts
+            if when > tg + self.tol:
+                new = self.held[i]
+                self.held[i] = np.zeros_like(new) if old is None else old
+                self.queue[i] = (when, new)
+
+
+def _instants(
     eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable, solver: Solver,
     guard: _Guard,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Sampled-data integration with an adaptive method between the sample instants.
+    """The one sample-instant loop: fixed-step or adaptive stepping between instants.
 
-    The same event grid (:func:`_event_grid`) and the same generated sample
-    function (:meth:`StackedSystem.compiled_sample`) as :func:`_fixed_run`:
-    at each instant t_k the discrete blocks run and hold their outputs y_k
-    on [t_k, t_k+1) (zero-order hold) while the continuous states are
-    integrated over the grid points of the interval; at t_k+1 the discrete
-    states take x_k+1 and the blocks run again. Only the stepping between
-    instants differs (one :func:`_segment` per interval).
+    At each instant t_k (:func:`_event_grid`) the discrete states take the
+    x_k computed at the previous instant, the discrete blocks run
+    (:meth:`StackedSystem.sample`) and hold their outputs (zero-order hold,
+    delayed by their computation delay, :class:`_Holds`), and the stepper
+    integrates the continuous states to the next instant (or delayed-output
+    switch), recording the outputs at the output times on the way: RK4 or
+    Euler (:class:`_Fixed`, also for a fixed-step run without discrete
+    blocks) or scipy's adaptive methods (:class:`_Adaptive`).
     """
-    grid, instant, output = _event_grid(t, eng.Ts)
-    states = np.empty(x0.shape + (t.size,))
-    outputs = np.empty((eng.noutputs,) + x0.shape[1:] + (t.size,))
+    delays = _delays(eng) if eng.hybrid else {}
+    grid, instant, output, switch = _event_grid(t, eng.Ts, tuple(delays.values()))
+    kind = _Fixed if solver.method in FIXED_METHODS else _Adaptive
+    stepper = kind(eng, t, x0, ufun, solver, guard, grid, output)
     X = np.array(x0, dtype=float)
-    pending = np.array(X)
-    disc = eng._discrete_slices
-    sample = eng.compiled_sample(X.ndim)
-    no_inputs = eng.ninputs == 0
-    starts = np.flatnonzero(instant >= 0).tolist()  # grid index of every instant
-    ends = starts[1:] + [grid.size - 1]
     last = grid.size - 1
-
-    def record(g: int, Xg: np.ndarray) -> None:
-        i = int(output[g])
-        if i >= 0:
-            states[..., i] = Xg
-            outputs[..., i] = eng.outputs(float(grid[g]), Xg, ufun(float(grid[g])))
-
-    for a, b in zip(starts, ends, strict=True):
-        ta = float(grid[a])
-        if a > starts[0]:
-            for xs in disc:
-                X[xs] = pending[xs]
-        sample(ta, X, None if no_inputs else ufun(ta), int(instant[a]), pending)
-        if b == a:  # the final time is an instant: nothing to integrate
-            record(a, X)
-            break
-        path = _segment(eng, grid[a:b + 1], X, ufun, solver, guard)
-        for g in range(a, b + 1 if b == last else b):
-            record(g, path[..., g - a])
-        X = path[..., -1].copy()
-        if not np.all(np.isfinite(X)):
-            raise EnsembleSimulationError(
-                f"sampled-data simulation became non-finite at t = {float(grid[b]):.6g} "
-                f"(Ts = {float(eng.Ts):g})", [], float(grid[b]), [],
-            )
-    return states, outputs
+    bounds = [0]
+    if eng.hybrid:
+        disc = eng._discrete_slices
+        pending = np.array(X)
+        sample = eng.compiled_sample(X.ndim)
+        holds = _Holds(eng, delays)
+        uniform = all(m == 1 for m in eng._every.values())  # every block at every instant
+        no_inputs = eng.ninputs == 0
+        bounds = np.flatnonzero((instant >= 0) | switch).tolist()
+    ends = bounds[1:] + [last]
+    for a, b in zip(bounds, ends, strict=True):
+        Y_inst = None
+        if eng.hybrid:
+            ta = float(grid[a])
+            k = int(instant[a])
+            previous = holds.before(ta, k) if delays else {}
+            if k >= 0:
+                if a > 0:
+                    for xs in disc:
+                        X[xs] = pending[xs]
+                Y_inst = sample(ta, X, None if no_inputs else ufun(ta), k, pending)
+                if delays:  # the instant's outputs are not the applied ones
+                    holds.after(ta, previous)
+                    Y_inst = None
+                elif not (uniform or eng._all_run_at(k)):
+                    Y_inst = None
+        X = stepper(a, b, X, Y_inst)
+    return stepper.result()
 
 
 def _segment(
