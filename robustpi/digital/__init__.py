@@ -11,7 +11,13 @@
 
 from .differentiator import LEVANT_2003, differentiator_step, levant_differentiator
 from .discretization import METHODS, Discretization, discretize
-from .implicit import IMPLICIT_KINDS, MAX_ITER, ImplicitSolveError, solve_implicit
+from .implicit import (
+    IMPLICIT_KINDS,
+    MAX_ITER,
+    ImplicitSolveError,
+    band_matrix,
+    solve_implicit,
+)
 from .sensing import Measurement, measurement
 
 __all__ = [
@@ -22,6 +28,7 @@ __all__ = [
     "Discretization",
     "ImplicitSolveError",
     "Measurement",
+    "band_matrix",
     "differentiator_step",
     "discretize",
     "levant_differentiator",

@@ -81,6 +81,52 @@ polynomial is lambda*(lambda^2 + 2*(r - 1)*lambda + (1 - r)). Jury's test gives
 that is 0 until the first sample has been taken), and differentiates s: noise of
 amplitude eps on s enters u as about eps/(Ts*b_hat).
 
+**With a computation delay (D1)-(D2).** When the output computed from the
+samples at t_k is applied at t_k + d*Ts (d in [0, 1]; d = 1 when the step runs
+after the conversion and its output goes out at the next instant), the input
+on [t_k, t_k + d*Ts) is still u_{k-1}. In the band (linearised, the integral
+frozen; a = beta/(1 + beta), beta = Ts*b_hat*kp*rho*L*gamma'(0), v_k =
+Ts*b_hat times the proportional part of u_k, r = b/b_hat) the sampled plant is
+s_{k+1} = s_k + r*(d*v_{k-1} + (1 - d)*v_k). The uncompensated (I1) keeps
+v_k = -a*s_k; for d = 1, s_{k+1} = s_k - r*a*s_{k-1}, characteristic polynomial
+lambda^2 - lambda + r*a, so it is stable only if **r*beta/(1 + beta) < 1**: in
+the large-gain limit only for b < b_hat, and the relay chatter comes back.
+The compensation is the predictor of sampled sliding modes with delay (a Smith
+predictor, O. J. M. Smith, *Chem. Eng. Prog.* 53, 1957, on the nominal model;
+as in the delay-compensated discrete sliding modes of W.-C. Su, S. V. Drakunov
+and U. Ozguner, "An O(T^2) boundary layer in sliding mode for sampled-data
+systems", *IEEE TAC* 45(3), 482-485, 2000): predict s where u_k starts to act
+with the input already on its way, and take the implicit step from there::
+
+    s_hat = s_k + d*Ts*b_hat*p_{k-1},                                     (D1)
+    q + c*P(q) = s_hat, then (I2)-(I3),                                   (D2)
+
+p_{k-1} = u_{k-1} - ff_{k-1} - rho_z*S_M2[z_{k-1}] the proportional part of the
+u applied (after the limits), one more state (:data:`~robustpi.digital.
+discretization.DELAY_STATES`). Linearised, v_k = -a*(s_k + d*v_{k-1}); for d = 1
+the map (s_k, v_{k-1}) has the matrix [[1, r], [-a, -a]], polynomial
+lambda^2 - (1 - a)*lambda + a*(r - 1), and Jury's test gives
+**0 < b/b_hat < 2 + 1/beta**: the range 0 < b < 2*b_hat of the undelayed form
+(in the large-gain limit), for every Ts. Its band is the continuous band plus
+2*Ts*b_hat*|Delta| (the prediction leaves Delta out once more).
+
+With the estimate (D1')-(D2'), the estimate uses the input that acted on
+[t_{k-1}, t_k), d*u_PI,{k-2} + (1 - d)*u_PI,{k-1}, and is filtered::
+
+    w_raw = (s_k - s_{k-1})/(Ts*b_hat) - (d*u_PI,{k-2} + (1 - d)*u_PI,{k-1}),
+    w_hat_k = w_hat_{k-1} + mu*(w_raw - w_hat_{k-1}),    mu = ESTIMATE_FILTER,
+    s_hat = s_k + d*Ts*b_hat*(u_PI,{k-1} + w_hat_k),                      (D1')
+    q + c*P(q) = s_hat + Ts*b_hat*(rho_z*S_M2[z_k] + w_hat_k), (I2)-(I3). (D2')
+
+At rest (w constant) w_hat = w exactly and q = the continuous band value: no
+floor Ts*b_hat*|Delta|. Without the filter (mu = 1) the dead-beat loop with d = 1
+has the polynomial z^3 + 3*e*z - 2*e (e = r - 1) and is stable only for
+0.8 < b/b_hat < 1.25, which excludes the pendulum's box at b_hat = 0.8
+(b/b_hat in [0.75, 1.25]); mu = 1/2 widens it to about 0.58 < b/b_hat < 1.44
+(large-gain limit; 0.53..1.47 at beta = 18.6, Example 2 at 100 Hz with rho = 1)
+at the cost of a lag of one sample in the estimate. :func:`band_matrix` is the
+linearisation of every form, for a spectral-radius check at any d, r, beta.
+
 **The root solve** (:func:`solve_implicit`) is a safeguarded Newton iteration
 on |q| inside the bracket above, with bisection whenever a Newton step
 leaves the bracket; its iteration bound :data:`MAX_ITER` is fixed, so the
@@ -117,6 +163,7 @@ __all__ = [
     "ImplicitSolveError",
     "solve_implicit",
     "implicit_shape",
+    "band_matrix",
 ]
 
 MAX_ITER = 60
@@ -282,3 +329,73 @@ def implicit_shape(kind: str, s: Any, c: Any, p: Mapping[str, Any], alpha: Sigmo
     if kind == "linear_pi":
         return s / (1.0 + c)
     raise ValueError(f"no implicit form for controller kind {kind!r}")
+
+
+def band_matrix(r: float, beta: float, delay: float = 0.0, *, estimate: bool = False,
+                compensated: bool = True) -> np.ndarray:
+    """The linearised band dynamics of the implicit loop, x_{k+1} = A*x_k.
+
+    The loop of :mod:`robustpi.digital.implicit` linearised at s = 0 with the
+    integral frozen: the state x_k = (s_k, s_{k-1}, v_{k-1}, v_{k-2}, w_{k-1})
+    (v = Ts*b_hat*u_PI, w = Ts*b_hat*w_hat; the components a form does not use
+    give zero eigenvalues). The loop is locally stable iff the spectral radius
+    of A is < 1.
+
+    Parameters
+    ----------
+    r : float
+        b/b_hat, the true input gain over the nominal one, > 0.
+    beta : float
+        Ts*b_hat*kp*rho*L*gamma'(0), the small-signal gain of the proportional
+        path over one sample, > 0.
+    delay : float, default 0
+        Computation delay in samples, in [0, 1].
+    estimate : bool, default False
+        The form with the disturbance estimate ((I1') or (D1')-(D2')).
+    compensated : bool, default True
+        With ``delay > 0``: the delay-compensated form ((D1)-(D2) or
+        (D1')-(D2')); False for the undelayed form run with the delay.
+
+    Returns
+    -------
+    ndarray, shape (5, 5)
+
+    Raises
+    ------
+    ValueError
+        If ``r`` or ``beta`` is not positive and finite, or ``delay`` is not in [0, 1].
+
+    Examples
+    --------
+    With a one-sample delay the uncompensated loop needs r*beta/(1 + beta) < 1,
+    the compensated one r < 2 + 1/beta:
+
+    >>> import numpy as np
+    >>> rad = lambda A: float(max(abs(np.linalg.eigvals(A))))
+    >>> rad(band_matrix(1.25, 18.6, 1.0, compensated=False)) > 1
+    True
+    >>> rad(band_matrix(1.25, 18.6, 1.0)) < 1
+    True
+    """
+    from .._validation import fraction, positive
+
+    r, beta = positive("r", r), positive("beta", beta)
+    d = fraction("delay", delay)
+    a = beta / (1.0 + beta)
+    mu = ESTIMATE_FILTER
+    comp = compensated and d > 0
+
+    def step(x: np.ndarray) -> np.ndarray:
+        s, s1, v1, v2, w1 = x
+        if estimate and comp:
+            w = w1 + mu * ((s - s1 - (d * v2 + (1 - d) * v1)) - w1)
+            v = -a * (s + d * (v1 + w) + w)
+        elif estimate:
+            w = s - s1 - v1
+            v = -a * (s + w)
+        else:
+            w = 0.0
+            v = -a * (s + d * v1) if comp else -a * s
+        return np.array([s + r * (d * v1 + (1 - d) * v), s, v, v1, w])
+
+    return np.column_stack([step(e) for e in np.eye(5)])
