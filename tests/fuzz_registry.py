@@ -505,7 +505,13 @@ REGISTRY.update({
     "robustpi.discretize": Fuzz(
         lambda: {"ctrl": rp.controllers.robust_pi(gains()), "Ts": 1e-2, "method": "implicit",
                  "b_hat": 1.0},
-        {"ctrl": "system", "Ts": POS, "method": CHOICE, "b_hat": POS}),
+        {"ctrl": "system", "Ts": POS, "method": CHOICE, "b_hat": POS, "delay": NONNEG,
+         "compensate": "bool"},
+        allowed={("compensate", "None"): "None is the documented default (compensate where "
+                 "the form exists)"}),
+    "robustpi.digital.band_matrix": Fuzz(
+        lambda: {"r": 1.0, "beta": 10.0, "delay": 1.0, "estimate": True},
+        {"r": POS, "beta": POS, "delay": NONNEG, "estimate": "bool", "compensated": "bool"}),
     "robustpi.tuning.sampling_check": Fuzz(
         lambda: {"gains": gains(), "Ts": 1e-2, "b_range": (0.5, 1.5)},
         {"gains": GAINS, "Ts": POS, "rho": POS, "b_hat": POS}),

@@ -363,7 +363,8 @@ def band_matrix(r: float, beta: float, delay: float = 0.0, *, estimate: bool = F
     Raises
     ------
     ValueError
-        If ``r`` or ``beta`` is not positive and finite, or ``delay`` is not in [0, 1].
+        If ``r`` or ``beta`` is not positive and finite, ``delay`` is not in [0, 1],
+        or a flag is not True or False.
 
     Examples
     --------
@@ -377,10 +378,11 @@ def band_matrix(r: float, beta: float, delay: float = 0.0, *, estimate: bool = F
     >>> rad(band_matrix(1.25, 18.6, 1.0)) < 1
     True
     """
-    from .._validation import fraction, positive
+    from .._validation import flag, fraction, positive
 
     r, beta = positive("r", r), positive("beta", beta)
     d = fraction("delay", delay)
+    estimate, compensated = flag("estimate", estimate), flag("compensated", compensated)
     a = beta / (1.0 + beta)
     mu = ESTIMATE_FILTER
     comp = compensated and d > 0
