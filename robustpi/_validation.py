@@ -13,6 +13,7 @@ import numpy as np
 
 __all__ = [
     "DOMAINS",
+    "actuator_limits",
     "callback",
     "callables",
     "check_shape",
@@ -505,3 +506,31 @@ def _worst(vals: np.ndarray, bad: np.ndarray) -> str:
     if vals.size == 1:
         return f"{float(vals[0]):g}"
     return f"{float(vals[idx[0]]):g} (sample {int(idx[0])}; {idx.size} of {vals.size} samples)"
+
+
+def actuator_limits(u_limits: Any, name: str = "u_limits") -> tuple[float, float] | None:
+    """(low, high) from None, U (meaning (-U, U)) or a pair.
+
+    Raises
+    ------
+    ValueError
+        If U <= 0, a limit is not finite, or low >= high.
+
+    Examples
+    --------
+    >>> actuator_limits(5)
+    (-5.0, 5.0)
+    """
+    if u_limits is None:
+        return None
+    if isinstance(u_limits, str) or np.ndim(u_limits) > 1:
+        raise ValueError(f"parameter '{name}' must be U or (low, high), got {u_limits!r}")
+    if np.ndim(u_limits) == 0:
+        U = positive(name, u_limits)
+        return (-U, U)
+    if len(u_limits) != 2:
+        raise ValueError(f"parameter '{name}' must be U or (low, high), got {u_limits!r}")
+    lo, hi = (finite(name, v) for v in u_limits)
+    if not lo < hi:
+        raise ValueError(f"parameter '{name}' must be (low, high) with low < high, got {u_limits}")
+    return (lo, hi)

@@ -22,7 +22,8 @@ import numpy as np
 
 from .nonlinearities import Sigmoid, _saturate, gamma_value
 
-__all__ = ["pi_output", "pi_output_and_rate", "pi_rate", "proportional_term"]
+__all__ = ["conditional_integration", "pi_output", "pi_output_and_rate", "pi_rate",
+           "proportional_term"]
 
 
 def proportional_term(s: Any, g: Mapping[str, Any], alpha: Sigmoid) -> np.ndarray:
@@ -194,3 +195,70 @@ def pi_output_and_rate(s: Any, z: Any, g: Mapping[str, Any], alpha: Sigmoid, rho
     """
     shaped = rho_p * proportional_term(s, g, alpha)
     return -g["kp"] * shaped + rho_z * _saturate(z, g["M2"]) + ff, -g["kd"] * shaped
+
+
+def conditional_integration(dz: Any, z: Any, u: Any, M2: Any, rho_z: Any,
+                            u_limits: tuple[float, float]) -> np.ndarray:
+    r"""The integral's rate with anti-windup: dz/dt = 0 where integrating would wind up.
+
+    Conditional integration (clamping: K. J. Astrom and T. Hagglund, *Advanced
+    PID Control*, ISA, 2006, Sec. 3.5; A. Visioli, *Practical PID Control*,
+    Springer, 2006, Ch. 3): the integral stops while its path to the plant is
+    saturated and its rate drives it further in. The robust PI's integral
+    reaches u through two saturations in series, S_M2[z] and the actuator
+    limits, so z stops
+
+    * where \|z\| >= M2 and z*dz > 0 (S_M2 is saturated: z has no effect on u), or
+    * where the unlimited u is at or beyond a limit and rho_z*dz pushes it
+      further out (the actuator is saturated).
+
+    Chosen over back-calculation because it needs no tracking time constant
+    and leaves the law exactly the paper's wherever neither saturation is
+    active: in the band of Prop. 1-3 \|S_M2[z]\| <= r_bar < M2 by (14b), and a
+    design whose \|u\| <= kp*rho*M1 + M2 lies within the limits never clips,
+    so the ultimate bound (16) is unchanged. Where the limit does clip (a
+    design that asks for more than the actuator gives), z holds its value
+    instead of integrating the error of the clipped run-up, so after it the
+    loop does not wait while z unwinds. Freezing z whenever the proportional
+    path saturates (the other classical variant) was measured and rejected:
+    on the DC-motor loop it slows the run-up, which the integral helps drive.
+
+    Parameters
+    ----------
+    dz : array_like
+        dz/dt of the law (:func:`pi_rate`), scalar or (N,).
+    z : array_like
+        The integral state.
+    u : array_like
+        The control before the actuator limits.
+    M2 : array_like
+        The integral's saturation level.
+    rho_z : array_like
+        Gain of S_M2[z] in u.
+    u_limits : (float, float)
+        Actuator limits (low, high).
+
+    Returns
+    -------
+    numpy.ndarray
+        dz/dt, 0 where the integration is stopped.
+
+    Raises
+    ------
+    ValueError
+        If ``u_limits`` is not a pair.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robustpi.laws import conditional_integration
+    >>> conditional_integration(np.array([1.0, 1.0, 1.0]), np.array([0.0, 3.0, 0.0]),
+    ...                         np.array([0.0, 0.0, 30.0]), 2.0, 1.0, (-24.0, 24.0))
+    array([1., 0., 0.])
+    """
+    lo, hi = u_limits
+    dz = np.asarray(dz, dtype=float)
+    push = rho_z * dz
+    stop = ((np.abs(z) >= M2) & (z * dz > 0)) | ((u >= hi) & (push > 0)) | (
+        (u <= lo) & (push < 0))
+    return np.where(stop, 0.0, dz)

@@ -335,6 +335,8 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
                                       "inside simulations with validated params"),
     "robustpi.laws.pi_rate": Exempt("the law itself, a broadcasting block function"),
     "robustpi.laws.pi_output_and_rate": Exempt("the law itself, a broadcasting block function"),
+    "robustpi.laws.conditional_integration": Exempt("the anti-windup of the law, a "
+                                                    "broadcasting block function"),
     "robustpi.interconnect": Fuzz(
         lambda: {"syslist": [rp.plants.first_order(lambda y, t, p: 0 * y),
                              rp.controllers.robust_pi(gains())],

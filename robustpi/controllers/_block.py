@@ -17,6 +17,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 import control as ct
+import numpy as np
 
 from .._params import local, namespaced, stack
 from .._validation import declare_domains
@@ -44,6 +45,8 @@ def controller_block(
     kind: str = "",
     domains: Mapping[str, str] | None = None,
     joint: Callable[..., tuple[Any, Any]] | None = None,
+    u_limits: tuple[float, float] | None = None,
+    windup: Callable[..., Any] | None = None,
 ) -> ct.NonlinearIOSystem:
     """Assemble u = gain*law(s, x, sig, p) + ff, dx/dt = gain*rate(s, sig, p).
 
@@ -78,6 +81,13 @@ def controller_block(
         engine calls instead of the output and update functions separately.
         It must equal ``(outfcn(...), updfcn(...))``; python-control itself
         keeps using the two functions.
+    u_limits : (float, float), optional
+        Actuator limits: the output is clipped to [low, high] (checked by the
+        caller); stored as ``sys.u_limits``.
+    windup : callable ``windup(dx, x0, u, signals, p) -> dx``, optional
+        With ``u_limits``: the anti-windup of the state's rate, given the
+        output ``u`` before the limits
+        (:func:`robustpi.laws.conditional_integration`).
     """
     if gain is not None and not callable(gain):
         raise ValueError(f"parameter 'gain' must be callable gain(signals, p), got {gain!r}")
@@ -99,6 +109,8 @@ def controller_block(
             out = gain(sig, p) * out
         if ff is not None:
             out = out + ff(sig, p)
+        if u_limits is not None:
+            out = np.clip(out, u_limits[0], u_limits[1])
         return stack(out)
 
     updfcn = None
@@ -107,7 +119,15 @@ def controller_block(
             p = local(params, name, keys)
             sig = signals(u)
             dx = rate(s_of(sig, p), sig, p)
-            return stack(dx if gain is None else gain(sig, p) * dx)
+            dx = dx if gain is None else gain(sig, p) * dx
+            if windup is not None and u_limits is not None:
+                raw = law(s_of(sig, p), x[0], sig, p)
+                if gain is not None:
+                    raw = gain(sig, p) * raw
+                if ff is not None:
+                    raw = raw + ff(sig, p)
+                dx = windup(dx, x[0], raw, sig, p)
+            return stack(dx)
 
     output_and_update = None
     if joint is not None and rate is not None:
@@ -120,6 +140,10 @@ def controller_block(
                 out, dx = g * out, g * dx
             if ff is not None:
                 out = out + ff(sig, p)
+            if u_limits is not None:
+                if windup is not None:
+                    dx = windup(dx, x[0], out, sig, p)
+                out = np.clip(out, u_limits[0], u_limits[1])
             return stack(out), stack(dx)
 
     kwargs: dict[str, Any] = {"states": [state]} if state is not None else {}
@@ -130,6 +154,7 @@ def controller_block(
     sys.discontinuous = discontinuous
     sys.kind = kind
     sys.output_and_update = output_and_update
+    sys.u_limits = u_limits
     doms = {key: "positive" for key in keys} | dict(domains or {})
     declare_domains(sys, {f"{name}.{key}": dom for key, dom in doms.items()})
     return sys

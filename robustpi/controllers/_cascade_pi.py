@@ -22,6 +22,7 @@ def cascade_pi(
     *,
     form: str = "cancel",
     name: str = "ctrl",
+    u_limits: Any = None,
 ) -> ct.NonlinearIOSystem:
     """Robust PI controller (32) on sigma = x4 + lam1*x1 + lam2*x2 + lam3*x3.
 
@@ -71,6 +72,10 @@ def cascade_pi(
         reduction (31)) or (32) as printed.
     name : str, default "ctrl"
         Block name and params namespace.
+    u_limits : float or (low, high), optional
+        Actuator limits (U means (-U, U)): u is clipped to them and the
+        integral z gets the anti-windup of
+        :func:`robustpi.laws.conditional_integration`; ``sys.u_limits``.
 
     Returns
     -------
@@ -96,4 +101,4 @@ def cascade_pi(
     if form not in CASCADE_FORMS:
         raise ValueError(f"parameter 'form' must be one of {CASCADE_FORMS}, got {form!r}")
     lam = check_shape("lams", real_array("lams", lams), (3,))
-    return chain_pi(gains, lam, rho_l, form=form, name=name)
+    return chain_pi(gains, lam, rho_l, form=form, name=name, u_limits=u_limits)

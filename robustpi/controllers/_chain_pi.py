@@ -95,6 +95,7 @@ def chain_block(
     extra_params: Mapping[str, Any] | None = None,
     domains: Mapping[str, str] | None = None,
     name: str = "ctrl",
+    u_limits: Any = None,
 ) -> ct.NonlinearIOSystem:
     """The one builder of the robust PI on a chain's sliding variable (module docstring).
 
@@ -119,6 +120,10 @@ def chain_block(
         :func:`~robustpi.controllers._pi_block.pi_block`).
     name : str
         Block name and params namespace.
+    u_limits : float or (low, high), optional
+        Actuator limits (U means (-U, U)): u is clipped to them and the
+        integral z gets the anti-windup of
+        :func:`robustpi.laws.conditional_integration`; ``sys.u_limits``.
 
     Returns
     -------
@@ -142,6 +147,7 @@ def chain_block(
         rho_z=gain if integral_gain else None,
         extra_params=extra_params,  # the surface adds the lam params after these
         domains=domains,
+        u_limits=u_limits,
     )
     lam_keys = tuple(surface.params)
     hurwitz_constraint(sys, tuple(f"{name}.{k}" for k in lam_keys))
@@ -191,6 +197,7 @@ def chain_pi(
     *,
     form: str = "cancel",
     name: str = "ctrl",
+    u_limits: Any = None,
 ) -> ct.NonlinearIOSystem:
     """Robust PI controller for the chain of order n = len(lams) + 1 >= 2.
 
@@ -227,6 +234,10 @@ def chain_pi(
     form : {"cancel", "printed"}
     name : str, default "ctrl"
         Block name and params namespace (keys are ``"<name>.<key>"``).
+    u_limits : float or (low, high), optional
+        Actuator limits (U means (-U, U)): u is clipped to them and the
+        integral z gets the anti-windup of
+        :func:`robustpi.laws.conditional_integration`; ``sys.u_limits``.
 
     Returns
     -------
@@ -261,7 +272,7 @@ def chain_pi(
     gain, extra = _chain_gain(rho_l, lam.size + 1)
     sys = chain_block(
         gains, lam, gain, cancel=form == "cancel", extra_params=extra,
-        domains={"rho1": "nonnegative"}, name=name,
+        domains={"rho1": "nonnegative"}, name=name, u_limits=u_limits,
     )
     sys.form = form
     return sys

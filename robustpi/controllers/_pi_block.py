@@ -15,8 +15,14 @@ from typing import Any
 
 import control as ct
 
+from .._validation import actuator_limits
 from ..gains import RobustPIGains
-from ..laws import pi_output, pi_output_and_rate, pi_rate
+from ..laws import (
+    conditional_integration,
+    pi_output,
+    pi_output_and_rate,
+    pi_rate,
+)
 from ._block import controller_block
 from .surfaces import SignalFn, Surface
 
@@ -32,6 +38,7 @@ def pi_block(
     rho_z: SignalFn | None = None,
     extra_params: Mapping[str, Any] | None = None,
     domains: Mapping[str, str] | None = None,
+    u_limits: Any = None,
 ) -> ct.NonlinearIOSystem:
     """Build a robust PI block: u = -kp*rho_p*S_M1[gamma(L*s)] + rho_z*S_M2[z] + ff.
 
@@ -52,10 +59,15 @@ def pi_block(
         Domains of the extra params that are not positive gains (see
         :func:`~robustpi.controllers._block.controller_block`); gamma's
         ``beta1`` is nonnegative, every other gain positive.
+    u_limits : float or (low, high), optional
+        Actuator limits (U means (-U, U)): u is clipped to them and the
+        integral has the anti-windup of
+        :func:`robustpi.laws.conditional_integration`.
     """
     if not isinstance(gains, RobustPIGains):
         raise ValueError(f"parameter 'gains' must be a RobustPIGains, got {gains!r}")
     alpha = gains.gamma.alpha
+    limits = actuator_limits(u_limits)
 
     def gp(sig, p):
         return 1.0 if rho_p is None else rho_p(sig, p)
@@ -77,6 +89,9 @@ def pi_block(
         kind="robust_pi",
         domains={"beta1": "nonnegative"} | dict(domains or {}),
         joint=joint,
+        u_limits=limits,
+        windup=lambda dz, z, u, sig, p: conditional_integration(dz, z, u, p["M2"], gz(sig, p),
+                                                                limits),
     )
     sys.gains = gains
     return sys

@@ -21,6 +21,7 @@ def robust_pi(
     rho_u: Callable[[Any], Any] | None = None,
     reference: bool = False,
     name: str = "ctrl",
+    u_limits: Any = None,
 ) -> ct.NonlinearIOSystem:
     """Robust PI controller block for the first-order plant (1).
 
@@ -53,6 +54,10 @@ def robust_pi(
         Add inputs ``r`` and ``dr`` and track r.
     name : str, default "ctrl"
         Block name, and namespace of its params.
+    u_limits : float or (low, high), optional
+        Actuator limits (U means (-U, U)): u is clipped to them and the
+        integral z gets the anti-windup of
+        :func:`robustpi.laws.conditional_integration`; ``sys.u_limits``.
 
     Returns
     -------
@@ -68,8 +73,9 @@ def robust_pi(
     ------
     ValueError
         If ``gains`` is not a :class:`~robustpi.RobustPIGains`, ``rho_u`` is
-        given but not callable, rho_u(0) is not finite and > 0 (18), or
-        ``name`` is not a nonempty string.
+        given but not callable, rho_u(0) is not finite and > 0 (18),
+        ``name`` is not a nonempty string, or ``u_limits`` is not U > 0 or
+        (low, high) with low < high.
 
     Examples
     --------
@@ -89,4 +95,5 @@ def robust_pi(
                 f"parameter 'rho_u' must be strictly positive (18); rho_u(0) = {at_zero}"
             )
     gain = None if rho_u is None else (lambda sig, p: rho_u(sig["y"]))
-    return pi_block(gains, name=name, surface=output_error(reference), rho_p=gain, rho_z=gain)
+    return pi_block(gains, name=name, surface=output_error(reference), rho_p=gain, rho_z=gain,
+                    u_limits=u_limits)

@@ -70,6 +70,7 @@ def sliding_pi(
     reference: bool = False,
     params: Mapping[str, Any] | None = None,
     name: str = "ctrl",
+    u_limits: Any = None,
 ) -> ct.NonlinearIOSystem:
     """Robust PI controller for the second-order plant (21) on sigma = lam*e1 + e2.
 
@@ -130,6 +131,10 @@ def sliding_pi(
         Extra params for a custom ``rho_l`` (namespaced like the gains).
     name : str, default "ctrl"
         Block name and params namespace.
+    u_limits : float or (low, high), optional
+        Actuator limits (U means (-U, U)): u is clipped to them and the
+        integral z gets the anti-windup of
+        :func:`robustpi.laws.conditional_integration`; ``sys.u_limits``.
 
     Returns
     -------
@@ -202,6 +207,7 @@ def sliding_pi(
         extra_params=extra,
         domains={key: "finite" for key in (params or {})} | {"k_a": "nonnegative"},
         name=name,
+        u_limits=u_limits,
     )
     sys.form = form
     return sys

@@ -37,6 +37,7 @@ import numpy as np
 
 from .._params import BoundParams, local, stack
 from .._validation import flag, fraction, positive
+from ..laws import conditional_integration
 from ..nonlinearities import _saturate
 from ._structure import Anatomy, anatomy
 from .implicit import ESTIMATE_FILTER, IMPLICIT_KINDS, MAX_ITER, implicit_shape
@@ -180,7 +181,10 @@ def discretize(
         pendulum of Sec. 3.3, 1/J = 0.8. Stability of the implicit loop
         needs 0 < b < 2*b_hat for every true gain b.
     u_limits : float or (low, high), optional
-        Actuator limits applied to u (a single U means (-U, U)).
+        Actuator limits applied to u (a single U means (-U, U)); by default
+        the controller's own (``ctrl.u_limits``; giving a different one is an
+        error). The robust PI family's integral then gets the anti-windup of
+        :func:`robustpi.laws.conditional_integration` in every form.
     noise, quantization : float or mapping, optional
         Measurement noise (std. dev.) and quantisation step of the measured
         inputs (:mod:`robustpi.digital.sensing`).
@@ -275,12 +279,20 @@ def discretize(
                 f"delay-compensated implicit form); got method={method!r}, a {an.kind} block"
             )
     limits = actuator_limits(u_limits)
+    own = getattr(ctrl, "u_limits", None)
+    if own is not None:
+        if limits is not None and limits != own:
+            raise ValueError(
+                f"parameter 'u_limits' is {limits} but the controller block has u_limits={own} "
+                "(one limit per controller: give it once)"
+            )
+        limits = own
     meas = measurement(an.inputs, noise=noise, quantization=quantization, seed=seed)
     record = Discretization(method, Ts, b_hat, int(max_iter), estimate_disturbance, limits,
                             meas, ctrl, delay, compensated)
     states = list(ctrl.state_labels)
     if method == "explicit":
-        outfcn, updfcn = _explicit(ctrl, record)
+        outfcn, updfcn = _explicit(ctrl, an, record)
     elif estimate_disturbance and compensated:
         outfcn, updfcn = _implicit_estimating_delayed(an, record)
         states += list(DELAY_ESTIMATOR_STATES)
@@ -292,6 +304,7 @@ def discretize(
         states += list(DELAY_STATES)
     else:
         outfcn, updfcn = _implicit(an, record)
+    outfcn, updfcn = _finite_only(outfcn, updfcn)
     kwargs: dict[str, Any] = {"states": states} if states else {}
     sys = ct.NonlinearIOSystem(
         updfcn if states else None, outfcn, inputs=list(ctrl.input_labels),
@@ -303,8 +316,47 @@ def discretize(
         if hasattr(ctrl, attr):
             setattr(sys, attr, getattr(ctrl, attr))
     sys.discretization = record
+    sys.u_limits = limits
     sys.anatomy = an
     return sys
+
+
+def _finite_only(outfcn: Any, updfcn: Any) -> tuple[Any, Any]:
+    """The step on finite inputs only: a sample with a non-finite input or result keeps its
+    state and outputs NaN (the C step's status 2: neither u nor the state written).
+
+    Non-finite inputs are replaced by 0 before the step (so the root solve never sees them)
+    and the affected samples masked after it; finite inputs give the same numbers as the
+    bare step.
+    """
+    def clean(u: Any) -> tuple[np.ndarray, Any]:
+        u = np.asarray(u, dtype=float)
+        ok = np.isfinite(u)
+        if ok.all():
+            return u, None
+        return np.where(ok, u, 0.0), ~ok.all(axis=0)
+
+    def out(t, x, u, params):
+        u, bad = clean(u)
+        y = np.asarray(outfcn(t, x, u, params), dtype=float)
+        bad_y = ~np.isfinite(y).all(axis=0)
+        bad = bad_y if bad is None else bad | bad_y
+        return np.where(bad, np.nan, y) if np.any(bad) else y
+
+    def upd(t, x, u, params):
+        u, bad = clean(u)
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(outfcn(t, x, u, params), dtype=float)
+        xn = np.asarray(updfcn(t, x, u, params), dtype=float)
+        worse = ~(np.isfinite(y).all(axis=0) & np.isfinite(xn).all(axis=0))
+        bad = worse if bad is None else bad | worse
+        if not np.any(bad):
+            return xn
+        if x.ndim == 1 and xn.ndim == 2:
+            x = np.broadcast_to(x[:, None], xn.shape)
+        return np.where(bad, x, xn)
+
+    return out, upd
 
 
 def _advance(x: Any, Ts: float, dx: Any) -> np.ndarray:
@@ -334,9 +386,21 @@ def _clip(out: Any, limits: tuple[float, float] | None) -> Any:
     return out if limits is None else np.clip(out, limits[0], limits[1])
 
 
-def _explicit(ctrl: ct.NonlinearIOSystem, d: Discretization) -> tuple[Any, Any]:
+def _windup(an: Anatomy, limits: tuple[float, float] | None, dz: Any, z: Any, raw: Any,
+            sig: Any, p: Any) -> Any:
+    """The integral's rate with the anti-windup (robust PI family with limits).
+    """
+    if limits is None or an.kind != "robust_pi":
+        return dz
+    return conditional_integration(dz, z, raw, p["M2"], an.path_gains(sig, p)[1], limits)
+
+
+def _explicit(ctrl: ct.NonlinearIOSystem, an: Anatomy, d: Discretization) -> tuple[Any, Any]:
     """u[k] = the continuous output, x[k+1] = x[k] + Ts*f (forward Euler)."""
     Ts, meas, limits = d.Ts, d.measurement, d.u_limits
+    # a block with its own limits clips and has the anti-windup already
+    own = getattr(ctrl, "u_limits", None)
+    windup = limits is not None and an.kind == "robust_pi" and own is None
 
     def outfcn(t, x, u, params):
         um = meas.apply(t, Ts, np.asarray(u, dtype=float))
@@ -344,7 +408,13 @@ def _explicit(ctrl: ct.NonlinearIOSystem, d: Discretization) -> tuple[Any, Any]:
 
     def updfcn(t, x, u, params):
         um = meas.apply(t, Ts, np.asarray(u, dtype=float))
-        return _advance(x, Ts, ctrl.updfcn(t, x, um, params))
+        dx = ctrl.updfcn(t, x, um, params)
+        if windup:
+            p = local(params, an.name, an.keys)
+            raw = np.asarray(ctrl.outfcn(t, x, um, params), dtype=float)[0]
+            sig = an.signals(um)
+            dx = stack(_windup(an, limits, np.asarray(dx, dtype=float)[0], x[0], raw, sig, p))
+        return _advance(x, Ts, dx)
 
     return outfcn, updfcn
 
@@ -372,7 +442,7 @@ def _implicit(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
         memo["entry"] = (key, p, (sig, p, v))
         return sig, p, v
 
-    def outfcn(t, x, u, params):
+    def raw_output(t, x, u, params):
         sig, p, v = pieces(t, u, params)
         if an.kind == "sign_smc":
             out = -p["k"] * v
@@ -382,13 +452,18 @@ def _implicit(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
             out = an.gain(sig, p) * out
         if an.feedforward is not None:
             out = out + an.feedforward(sig, p)
-        return _clip(stack(out), limits)
+        return out
+
+    def outfcn(t, x, u, params):
+        return _clip(stack(raw_output(t, x, u, params)), limits)
 
     def updfcn(t, x, u, params):
         sig, p, v = pieces(t, u, params)
         dx = an.rate(v, sig, p)
         if an.gain is not None:
             dx = an.gain(sig, p) * dx
+        if limits is not None and an.kind == "robust_pi":
+            dx = _windup(an, limits, dx, x[0], raw_output(t, x, u, params), sig, p)
         return _advance(x, Ts, stack(dx))
 
     return outfcn, updfcn
@@ -419,8 +494,9 @@ def _implicit_estimating(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
         c = Ts * b_hat * p["kp"] * rho_p
         q = implicit_shape(an.kind, predicted, c, p, an.alpha, d.max_iter)
         ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
-        out = _clip(an.law(q, z, sig, p) + ff, limits)
-        value = (sig, p, q, s, out, ff)
+        raw = an.law(q, z, sig, p) + ff
+        out = _clip(raw, limits)
+        value = (sig, p, q, s, out, ff, raw)
         memo["entry"] = (key, p, value)
         return value
 
@@ -428,9 +504,9 @@ def _implicit_estimating(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
         return stack(pieces(t, x, u, params)[4])
 
     def updfcn(t, x, u, params):
-        sig, p, q, s, out, ff = pieces(t, x, u, params)
+        sig, p, q, s, out, ff, raw = pieces(t, x, u, params)
         x = np.asarray(x, dtype=float)
-        z_next = x[0] + Ts * an.rate(q, sig, p)
+        z_next = x[0] + Ts * _windup(an, limits, an.rate(q, sig, p), x[0], raw, sig, p)
         return stack(z_next, s, out - ff, 1.0 + 0.0 * x[3])
 
     return outfcn, updfcn
@@ -460,8 +536,9 @@ def _implicit_delayed(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
         c = Ts * b_hat * p["kp"] * rho_p
         q = implicit_shape(an.kind, predicted, c, p, an.alpha, d.max_iter)
         ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
-        out = _clip(an.law(q, z, sig, p) + ff, limits)
-        value = (sig, p, q, out - ff - rho_z * _saturate(z, p["M2"]), out)
+        raw = an.law(q, z, sig, p) + ff
+        out = _clip(raw, limits)
+        value = (sig, p, q, out - ff - rho_z * _saturate(z, p["M2"]), out, raw)
         memo["entry"] = (key, p, value)
         return value
 
@@ -469,9 +546,10 @@ def _implicit_delayed(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
         return stack(pieces(t, x, u, params)[4])
 
     def updfcn(t, x, u, params):
-        sig, p, q, applied, _ = pieces(t, x, u, params)
+        sig, p, q, applied, _, raw = pieces(t, x, u, params)
         x = np.asarray(x, dtype=float)
-        return stack(x[0] + Ts * an.rate(q, sig, p), applied)
+        dz = _windup(an, limits, an.rate(q, sig, p), x[0], raw, sig, p)
+        return stack(x[0] + Ts * dz, applied)
 
     return outfcn, updfcn
 
@@ -507,8 +585,9 @@ def _implicit_estimating_delayed(an: Anatomy, d: Discretization) -> tuple[Any, A
         c = Ts * b_hat * p["kp"] * rho_p
         q = implicit_shape(an.kind, target, c, p, an.alpha, d.max_iter)
         ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
-        out = _clip(an.law(q, z, sig, p) + ff, limits)
-        value = (sig, p, q, s, out, ff, w_hat)
+        raw = an.law(q, z, sig, p) + ff
+        out = _clip(raw, limits)
+        value = (sig, p, q, s, out, ff, w_hat, raw)
         memo["entry"] = (key, p, value)
         return value
 
@@ -516,9 +595,9 @@ def _implicit_estimating_delayed(an: Anatomy, d: Discretization) -> tuple[Any, A
         return stack(pieces(t, x, u, params)[4])
 
     def updfcn(t, x, u, params):
-        sig, p, q, s, out, ff, w_hat = pieces(t, x, u, params)
+        sig, p, q, s, out, ff, w_hat, raw = pieces(t, x, u, params)
         x = np.asarray(x, dtype=float)
-        z_next = x[0] + Ts * an.rate(q, sig, p)
+        z_next = x[0] + Ts * _windup(an, limits, an.rate(q, sig, p), x[0], raw, sig, p)
         return stack(z_next, s, out - ff, 1.0 + 0.0 * x[3], x[2], w_hat)
 
     return outfcn, updfcn

@@ -27,7 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import finite, positive
+from .._validation import actuator_limits as _actuator_limits
+from .._validation import positive
 
 __all__ = ["Measurement", "measurement", "actuator_limits", "REFERENCE_INPUTS"]
 
@@ -196,16 +197,4 @@ def actuator_limits(u_limits: Any) -> tuple[float, float] | None:
     >>> actuator_limits(5)
     (-5.0, 5.0)
     """
-    if u_limits is None:
-        return None
-    if np.ndim(u_limits) == 0:
-        U = positive("u_limits", u_limits)
-        return (-U, U)
-    if np.ndim(u_limits) != 1 or len(u_limits) != 2:
-        raise ValueError(f"parameter 'u_limits' must be U or (low, high), got {u_limits!r}")
-    lo, hi = (finite("u_limits", v) for v in u_limits)
-    if not lo < hi:
-        raise ValueError(
-            f"parameter 'u_limits' must be (low, high) with low < high, got {u_limits}"
-        )
-    return (lo, hi)
+    return _actuator_limits(u_limits)

@@ -1,0 +1,129 @@
+"""Actuator limits and anti-windup, one u_limits per controller; non-finite digital steps."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import robustpi as rp
+from robustpi import controllers as C
+from robustpi.discontinuous import closed_loop
+
+G1 = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))
+
+
+def test_limits_clip_and_stop_the_integral():
+    """u is clipped; z stops where the clipped u or a saturated S_M2 would wind it up."""
+    ctrl = C.robust_pi(G1, u_limits=(-4.0, 6.0))
+    assert ctrl.u_limits == (-4.0, 6.0)
+    y = np.array([-1.0, -1.0, 1.0, -1e-3, 1e-3])
+    z = np.array([0.0, 5.0, 0.0, 2.5, -2.5])
+    p = ctrl.params
+    u = ctrl.outfcn(0.0, z[None, :], y[None, :], p)[0]
+    free = C.robust_pi(G1)
+    u_free = free.outfcn(0.0, z[None, :], y[None, :], p)[0]
+    np.testing.assert_array_equal(u, np.clip(u_free, -4.0, 6.0))
+    dz = ctrl.updfcn(0.0, z[None, :], y[None, :], p)[0]
+    dz_free = free.updfcn(0.0, z[None, :], y[None, :], p)[0]
+    # y = -1: u_free = 9 + S[z] > 6 and dz > 0 pushes u up: stopped; y = 1: u = -9 + 0 < -4,
+    # dz < 0: stopped; |z| = 2.5 >= M2 with dz pushing it out: stopped
+    assert np.all(dz_free != 0)
+    np.testing.assert_array_equal(dz, np.zeros(5))
+    # inside the limits and |z| < M2 the law is the paper's
+    y2, z2 = np.array([[1e-3, -2e-3]]), np.array([[0.5, -0.2]])
+    np.testing.assert_array_equal(ctrl.updfcn(0.0, z2, y2, p), free.updfcn(0.0, z2, y2, p))
+    np.testing.assert_array_equal(ctrl.outfcn(0.0, z2, y2, p), free.outfcn(0.0, z2, y2, p))
+
+
+def test_one_limit_per_controller():
+    ctrl = C.sliding_pi(G1, 1.0, C.example_rho_l, form="example", u_limits=5.0)
+    assert ctrl.u_limits == (-5.0, 5.0)
+    for method in ("explicit", "implicit"):
+        d = rp.digital.discretize(ctrl, 0.01, method)
+        assert d.u_limits == d.discretization.u_limits == (-5.0, 5.0)
+        assert rp.digital.discretize(ctrl, 0.01, method, u_limits=5.0).u_limits == (-5.0, 5.0)
+    with pytest.raises(ValueError, match="u_limits"):
+        rp.digital.discretize(ctrl, 0.01, u_limits=4.0)
+    for bad in (0.0, -1.0, np.nan, (2.0, 1.0), (0.0, np.inf), (1.0, 2.0, 3.0), "5"):
+        with pytest.raises(ValueError, match="u_limits"):
+            C.robust_pi(G1, u_limits=bad)
+    chain = C.chain_pi(G1, [1.0, 2.0], (1.0, 0.1), u_limits=(-1.0, 3.0))
+    assert chain.u_limits == (-1.0, 3.0)
+    assert C.cascade_pi(G1, [0.84, 1.91, 1.61], (1.0, 0.1), u_limits=2.0).u_limits == (-2.0, 2.0)
+
+
+# The DC-motor speed loop from rest: b = K/J in [37.5, 68.75], |rho| <= 17.6 (viscous friction
+# and load), set-point 100 rad/s, band 0.5 rad/s, |u| <= 24 V. Designed for |rho| <= 17.6 in
+# the units of u (b bounded by 1 from below: a conservative design whose |u| <= kp*M1 + M2 =
+# 84.6 V asks for more than the 24 V the actuator gives).
+MOTOR = rp.tuning.design_first_order(17.6, 0.5)
+
+
+def _motor(u_limits, digital, b):
+    def rho(y, t, p):
+        return -(1e-4 * y + 4e-3 * (0.5 + 0.5 * np.sin(2 * t))) * p["b"] / 0.05
+
+    ctrl = C.robust_pi(MOTOR, reference=True, u_limits=u_limits)
+    if digital:
+        ctrl = rp.digital.discretize(ctrl, 0.01, "implicit", b_hat=50.0)
+    loop = closed_loop(rp.plants.first_order(rho, b=b), ctrl,
+                       rp.reference.step(100.0, t0=-1.0, rise=0.5))
+    t = np.round(np.arange(0, 2 + 5e-4, 1e-3), 12)
+    kw = {"method": "RK4", "step": 1e-3} if digital else {}
+    r = rp.simulate(loop, t, initial_state=[0.0] + [0.0] * ctrl.nstates, **kw)
+    y = {n: r.y[i] for i, n in enumerate(r.output_labels)}
+    return t, y["y"] - y["r"], y["u"]
+
+
+def _entry(t, e, band):
+    """The time from which |e| <= band to the end."""
+    out = np.flatnonzero(np.abs(e) > band)
+    return t[out[-1] + 1] if out.size else t[0]
+
+
+@pytest.mark.parametrize("b", [37.5, 68.75])
+def test_motor_run_up_without_plateau(b):
+    """With u_max = 24 V and the anti-windup: no plateau after the run-up. At 100 Hz implicit
+    the 0.5 band is entered no later than by the unlimited design; in continuous time (where
+    the unlimited design runs up with 84.6 V) the 0.1 band is."""
+    t, e, u = _motor(24.0, True, b)
+    _, e0, u0 = _motor(None, True, b)
+    assert np.max(np.abs(u)) <= 24.0 < np.max(np.abs(u0))
+    assert _entry(t, e, 0.5) <= _entry(t, e0, 0.5)
+    assert _entry(t, e, 0.1) <= _entry(t, e0, 0.1)
+    t, e, u = _motor(24.0, False, b)
+    _, e0, _ = _motor(None, False, b)
+    assert np.max(np.abs(u)) <= 24.0
+    assert _entry(t, e, 0.1) <= _entry(t, e0, 0.1)
+    assert _entry(t, e, 0.1) - _entry(t, e, 0.5) < 0.05  # into the fine band at once
+
+
+@pytest.mark.parametrize(("method", "estimate"),
+                         [("explicit", False), ("implicit", False), ("implicit", True)])
+@pytest.mark.parametrize("delay", [0.0, 1.0])
+def test_non_finite_sample_keeps_the_state(method, estimate, delay):
+    """A NaN input gives u = NaN and leaves the state as it was, in every form; the
+    next finite sample goes on from there (no NaN latched into the state)."""
+    d = rp.digital.discretize(C.robust_pi(G1), 0.01, method, estimate_disturbance=estimate,
+                              delay=delay)
+    x = np.zeros(d.nstates)
+    ys = [0.5, 0.4, np.nan, 0.3, np.inf, 0.2]
+    us, xs = [], []
+    for y in ys:
+        us.append(d.outfcn(0.0, x, np.array([y]), d.params)[0])
+        x_next = d.updfcn(0.0, x, np.array([y]), d.params)
+        xs.append(x_next)
+        x = x_next
+    assert np.isnan(us[2]) and np.isnan(us[4])
+    np.testing.assert_array_equal(xs[2], xs[1])
+    np.testing.assert_array_equal(xs[4], xs[3])
+    assert np.all(np.isfinite(us[:2] + us[3:4] + us[5:]))
+    assert np.all(np.isfinite(np.array(xs)))
+    # a batch: only the bad sample is masked
+    X = np.zeros((d.nstates, 3))
+    Y = np.array([[0.5, np.nan, 0.2]])
+    U = d.outfcn(0.0, X, Y, d.params)
+    Xn = d.updfcn(0.0, X, Y, d.params)
+    assert np.isnan(U[0, 1]) and np.all(np.isfinite(U[0, [0, 2]]))
+    np.testing.assert_array_equal(Xn[:, 1], X[:, 1])
+    np.testing.assert_array_equal(Xn[:, 0], d.updfcn(0.0, X[:, 0], Y[:, 0], d.params))
