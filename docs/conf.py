@@ -55,6 +55,8 @@ extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.autosummary",
     "sphinx.ext.mathjax",
+    "sphinx-mathjax-offline",  # ships MathJax into _static/: the maths renders offline
+    "myst_parser",  # the Markdown pages (results.md, guide/engine.md)
     "sphinx.ext.intersphinx",
     "sphinx.ext.viewcode",
     "numpydoc",
@@ -66,7 +68,8 @@ templates_path = ["_templates"]
 html_theme = "pydata_sphinx_theme"
 html_title = f"robustpi {release}"
 html_theme_options = {"navigation_depth": 2, "show_toc_level": 2}
-html_static_path: list[str] = []
+html_static_path = ["_static"]
+html_css_files = ["robustpi.css"]
 
 autosummary_generate = True
 autosummary_generate_overwrite = True

@@ -44,6 +44,27 @@ __all__ = [
 
 ROOT = "robustpi"
 
+# Module pages open with what a user calls first: the groups of these packages come in this
+# order (by the defining module's last name, a leading underscore ignored); groups not named
+# here follow in the order of the package's ``__all__``.
+READING_ORDER: dict[str, tuple[str, ...]] = {
+    "robustpi.tuning": ("conditions", "bounds", "design", "second_order", "chain", "lyapunov",
+                        "sampling", "baseline"),
+    "robustpi.digital": ("discretization", "implicit", "sensing", "differentiator"),
+    "robustpi.controllers": ("robust_pi", "sliding_pi", "chain_pi", "cascade_pi", "baselines",
+                             "surfaces"),
+    "robustpi.plants": ("first_order", "second_order", "pendulum", "chain", "cascade4",
+                        "input_gain"),
+    "robustpi.ensemble": ("simulate", "response", "verify", "engine"),
+    "robustpi.design": ("spec", "result", "errors"),
+}
+
+
+def _reading_rank(package: str, source: str) -> int:
+    order = READING_ORDER.get(package, ())
+    last = source.rsplit(".", 1)[-1].lstrip("_")
+    return order.index(last) if last in order else len(order)
+
 
 @dataclass
 class Entry:
@@ -201,7 +222,8 @@ def reference_pages(root: str = ROOT) -> list[Page]:
                          else "Defined in this module")
                 groups[source] = Group(title, source)
             groups[source].entries.append(entry)
-        ordered = sorted(groups.values(), key=lambda g: g.source != module.__name__)
+        ordered = sorted(groups.values(), key=lambda g: (g.source != module.__name__,
+                                                         _reading_rank(module.__name__, g.source)))
         pages.append(Page(module.__name__, ordered, submodules, elsewhere))
     return pages
 

@@ -1,4 +1,4 @@
-"""Sixth-order chain with mismatched f at two levels, designed and verified (issue 13).
+"""Sixth-order chain with mismatched f at two levels, designed and verified.
 
 Run:  python examples/chain6.py --out out
 Writes out/chain6.png and prints the (35') and (14) reports, the bounds on

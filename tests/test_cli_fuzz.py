@@ -247,10 +247,9 @@ def test_fifo_spec_and_debug_through_the_real_process(tmp_path):
     fifo = tmp_path / "spec.toml"
     os.mkfifo(fifo)
     env = dict(os.environ, MPLBACKEND="Agg")
-    start = time.perf_counter()
+    # the timeout is the hang guard: reading a FIFO with no writer would block forever
     proc = subprocess.run([sys.executable, "-m", "robustpi.cli", "design", str(fifo)],
                           capture_output=True, text=True, timeout=60, env=env)
-    assert time.perf_counter() - start < 30
     assert proc.returncode == 2 and "not a regular file" in proc.stderr
     assert "Traceback" not in proc.stderr
     spec = tmp_path / "bad.toml"

@@ -237,8 +237,6 @@ def test_cascade_rho_bad_input():
 
 # -- any order (issue 13) --------------------------------------------------------
 
-import time  # noqa: E402
-
 import control as ct  # noqa: E402
 import scipy.linalg  # noqa: E402
 
@@ -287,26 +285,13 @@ def test_any_order_P_solves_36_and_kappa_max_matches_scipy(lams):
     np.testing.assert_allclose(P, P_ref, rtol=1e-8, atol=1e-10 * np.abs(P_ref).max())
 
 
-def _designs_by_order():
-    """{m: (lams, cpu seconds of design_lambdas, cpu seconds of lyapunov_check)}, m = n - 1."""
-    out = {}
-    for m in range(2, 9):
-        t0 = time.process_time()
-        lams = tn.design_lambdas(0.0, n=m + 1)
-        t_design = time.process_time() - t0
-        t0 = time.process_time()
-        tn.lyapunov_check(lams, 0.0)
-        out[m] = (lams, t_design, time.process_time() - t0)
-    return out
-
-
-def test_certified_kappa_by_order_design_optimality_and_speed():
-    """design_lambdas and lyapunov_check take well under a second (CPU) for n - 1 = 2..8;
-    the supremum of (35)/(35') over lam (Q = I) falls by about 4.4 per order."""
+def test_certified_kappa_by_order_and_design_optimality():
+    """The supremum of (35)/(35') over lam (Q = I) falls by about 4.4 per order, and
+    design_lambdas finds a local maximum (its speed is measured in benchmarks/tuning.py)."""
     sups = []
     rng = np.random.default_rng(7)
-    for m, (lams, t_design, t_check) in _designs_by_order().items():
-        assert t_design < 1.0 and t_check < 0.1, (m, t_design, t_check)
+    for m in range(2, 9):
+        lams = tn.design_lambdas(0.0, n=m + 1)
         rep = tn.lyapunov_check(lams, 0.0)
         best = min(rep["kappa_max"], rep["kappa_max (35')"])
         sups.append(best)

@@ -617,7 +617,7 @@ def _case_report(case: Case, runs: dict[tuple[str, str], ct.TimeResponseData | N
     if est:
         comparisons.append(PaperComparison(
             f"{case.key}: robust PI max |s| after {case.settle:g} s, implicit+estimate 100 Hz",
-            f"|s| <= 2 s_bar = {2 * case.s_bar:.3g} when sampled (issue 11)", est["bound"],
+            f"|s| <= 2 s_bar = {2 * case.s_bar:.3g} when sampled", est["bound"],
             est["bound"] <= 2 * case.s_bar, "<= 2 s_bar"))
     relay_i = results[("sign SMC (2)", "implicit 100 Hz")]
     relay_e = results[("sign SMC (2)", "100 Hz")]
