@@ -424,6 +424,14 @@ def main() -> None:
     print(f"\nwritten {path}")
 
 
+def tables(out: dict[str, Any]) -> None:
+    """Print every table of a results file (benchmarks/tables.py puts them in the README)."""
+    for key, show in (("adaptive", print_adaptive), ("fixed", print_fixed),
+                      ("ensembles", print_ensembles), ("memory", print_memory)):
+        if key in out:
+            show(out)
+
+
 def print_adaptive(out: dict[str, Any]) -> None:
     print(f"\n1. One adaptive run (LSODA, rtol {RTOL:g}, {T_END:g} s, {NT} times); medians")
     print("| case | python-control | hand-written scipy | robustpi | robustpi / hand "

@@ -25,6 +25,15 @@ def cpu_median(fn, repeat: int) -> float:
     return statistics.median(times)
 
 
+def tables(results: dict) -> None:
+    """Print the table of a results file (benchmarks/tables.py puts it in the README)."""
+    print(f"CPU-time medians of {results['repeat']} runs")
+    print("| order n | design_lambdas | lyapunov_check |\n|---|---|---|")
+    for r in results["rows"]:
+        print(f"| {r['order']} | {r['design_lambdas_s']:.3f} s | "
+              f"{r['lyapunov_check_s'] * 1e3:.2f} ms |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -35,12 +44,10 @@ def main() -> None:
         t_design = cpu_median(lambda n=n: rp.tuning.design_lambdas(0.0, n=n), repeat)
         t_check = cpu_median(lambda lams=lams: rp.tuning.lyapunov_check(lams, 0.0), 20 * repeat)
         rows.append({"order": n, "design_lambdas_s": t_design, "lyapunov_check_s": t_check})
-    print("| order n | design_lambdas (CPU) | lyapunov_check (CPU) |\n|---|---|---|")
-    for r in rows:
-        print(f"| {r['order']} | {r['design_lambdas_s']:.3f} s | "
-              f"{r['lyapunov_check_s'] * 1e3:.2f} ms |")
+    results = {"repeat": repeat, "rows": rows}
+    tables(results)
     path = Path(__file__).with_name("results") / "tuning.json"
-    path.write_text(json.dumps({"repeat": repeat, "rows": rows}, indent=2) + "\n")
+    path.write_text(json.dumps(results, indent=2) + "\n")
     print(f"written: {path}")
 
 
