@@ -77,17 +77,27 @@ def reference(
             f"parameter 'params': a reference's params cannot be uncertain, got "
             f"{', '.join(uncertain.names)}"
         )
+    return _block(lambda t, p: tuple(f(t, p) for f in signals), len(signals), values, name)
+
+
+def _block(
+    joint: Callable[[Any, dict], tuple], count: int, values: dict, name: str
+) -> ct.NonlinearIOSystem:
+    """The stateless block whose outputs are the ``count`` signals ``joint(t, p)`` returns.
+
+    ``joint`` evaluates r and its derivatives together, so terms they share (sin and cos of
+    one argument, the smoothed step) are computed once per call.
+    """
     keys = tuple(values)
 
     def outfcn(t, x, u, params):
-        p = local(params, name, keys)
-        return stack(*(f(t, p) for f in signals))
+        return stack(*joint(t, local(params, name, keys))[:count])
 
     return ct.NonlinearIOSystem(
         None,
         outfcn,
         inputs=0,
-        outputs=list(REFERENCE_SIGNALS[: len(signals)]),
+        outputs=list(REFERENCE_SIGNALS[:count]),
         params=namespaced(name, values),
         name=name,
     )
@@ -149,16 +159,16 @@ def sinusoid(
         "offset": finite("offset", offset),
     }
 
-    def r(t, p):
-        return p["offset"] + p["amplitude"] * np.sin(p["omega"] * t + p["phase"])
+    def joint(t, p):
+        arg = p["omega"] * t + p["phase"]
+        sin = np.sin(arg)
+        r = p["offset"] + p["amplitude"] * sin
+        if order == 0:
+            return (r,)
+        dr = p["amplitude"] * p["omega"] * np.cos(arg)
+        return r, dr, -p["amplitude"] * p["omega"] ** 2 * sin
 
-    def dr(t, p):
-        return p["amplitude"] * p["omega"] * np.cos(p["omega"] * t + p["phase"])
-
-    def ddr(t, p):
-        return -p["amplitude"] * p["omega"] ** 2 * np.sin(p["omega"] * t + p["phase"])
-
-    return reference([r, dr, ddr][: order + 1], params=values, name=name)
+    return _block(joint, order + 1, values, name)
 
 
 def _order(order: Any) -> int:
@@ -236,16 +246,12 @@ def step(
         "offset": finite("offset", offset),
     }
 
-    def r(t, p):
-        return p["offset"] + p["amplitude"] * _smoothstep(t, p["t0"], p["rise"])[1]
+    def joint(t, p):
+        _, smooth, dsmooth, ddsmooth = _smoothstep(t, p["t0"], p["rise"])
+        return (p["offset"] + p["amplitude"] * smooth, p["amplitude"] * dsmooth,
+                p["amplitude"] * ddsmooth)
 
-    def dr(t, p):
-        return p["amplitude"] * _smoothstep(t, p["t0"], p["rise"])[2]
-
-    def ddr(t, p):
-        return p["amplitude"] * _smoothstep(t, p["t0"], p["rise"])[3]
-
-    return reference([r, dr, ddr][: order + 1], params=values, name=name)
+    return _block(joint, order + 1, values, name)
 
 
 def ramp(
@@ -303,16 +309,11 @@ def ramp(
         "offset": finite("offset", offset),
     }
 
-    def r(t, p):
-        tau, _, _, _ = _smoothstep(t, p["t0"], p["rise"])
+    def joint(t, p):
+        tau, smooth, dsmooth, _ = _smoothstep(t, p["t0"], p["rise"])
         during = p["rise"] * tau**4 * (2.5 - 3.0 * tau + tau**2)
         after = np.maximum(t - p["t0"] - p["rise"], 0.0)
-        return p["offset"] + p["slope"] * (during + after)
+        r = p["offset"] + p["slope"] * (during + after)
+        return r, p["slope"] * smooth, p["slope"] * dsmooth
 
-    def dr(t, p):
-        return p["slope"] * _smoothstep(t, p["t0"], p["rise"])[1]
-
-    def ddr(t, p):
-        return p["slope"] * _smoothstep(t, p["t0"], p["rise"])[2]
-
-    return reference([r, dr, ddr][: order + 1], params=values, name=name)
+    return _block(joint, order + 1, values, name)
