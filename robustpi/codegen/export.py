@@ -180,8 +180,16 @@ def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
         else:
             lines += ["    const int status = 0;", f"    const {r} P = {name}_prop(sv, p);"]
         # the operation order of robustpi.laws.pi_output_and_rate and pi_rate
-        lines += [f"    {r} out = -p->kp * (rho_p * P) + rho_z * {name}_sat(s->z, p->M2) + ff;",
-                  f"    s->z = s->z + {N}_TS * (-p->kd * rho_p * P);"]
+        lines.append(f"    {r} out = -p->kp * (rho_p * P) + rho_z * {name}_sat(s->z, p->M2) + ff;")
+        if d.u_limits is None:
+            lines.append(f"    s->z = s->z + {N}_TS * (-p->kd * rho_p * P);")
+        else:  # the anti-windup of robustpi.laws.conditional_integration, on the unclipped u
+            zero = m.literal(0.0)
+            lines += [f"    {r} dz = -p->kd * rho_p * P;",
+                      f"    if ((fabs{m.suffix}(s->z) >= p->M2 && s->z * dz > {zero})"
+                      f" || (out >= {N}_U_MAX && rho_z * dz > {zero})"
+                      f" || (out <= {N}_U_MIN && rho_z * dz < {zero})) dz = {zero};",
+                      f"    s->z = s->z + {N}_TS * dz;"]
         summary = ("Robust PI (13)/(23)/(32): u = -kp*rho_p*S_M1[gamma(L*s)] + rho_z*S_M2[z] + ff, "
                    "dz/dt = -kd*rho_p*S_M1[gamma(L*s)].")
     else:
@@ -326,6 +334,11 @@ def export_c(
         raise ValueError(f"parameter 'name' must be a C identifier, got {name!r}")
     m = CMath(real)
     sys = discrete_ctrl
+    if getattr(d, "compensated", False):
+        raise ValueError(
+            "parameter 'discrete_ctrl' is the delay-compensated implicit form, which has no C "
+            "form yet; export discretize(..., delay=d, compensate=False) or the undelayed block"
+        )
     if sys.discretization.max_iter > 10 * MAX_ITER:
         raise ValueError(f"parameter 'discrete_ctrl' has max_iter = {d.max_iter}, too large")
     if getattr(sys, "kind", None) == "levant_differentiator":
