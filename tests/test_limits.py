@@ -153,3 +153,43 @@ def test_c_has_the_limit_and_the_anti_windup(tmp_path, method, estimate):
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
     with pytest.raises(ValueError, match="delay-compensated"):
         rp.codegen.export_c(rp.digital.discretize(ctrl, 0.01, "implicit", delay=1), tmp_path)
+
+
+LIMITED_SPEC = """
+title = "first-order, limited"
+[plant]
+kind = "first_order"
+rho = "0.3*sin(3*t) + 0.2*y"
+b = [0.8, 1.2]
+[requirements]
+rbar = 0.5
+ybar = 0.005
+[controller]
+u_max = {u_max}
+[verify]
+samples = 4
+"""
+
+
+def test_spec_limit_reaches_design_report_and_c(tmp_path):
+    """[controller] u_max: the design's controller is limited, the report checks
+    |u| <= kp*M1 + M2 against it (and fails a limit it cannot respect), export-c writes it."""
+    import robustpi.design as rd
+    from robustpi.cli.main import main
+
+    path = tmp_path / "lim.toml"
+    path.write_text(LIMITED_SPEC.format(u_max=24.0))
+    d = rd.design(path)
+    assert d.spec.u_limits == d.controller.u_limits == (-24.0, 24.0)
+    check = d.check().checks[-1]
+    assert check.name.startswith("actuator limit") and check.ok
+    assert np.isclose(check.lhs, d.gains.kp * d.gains.M1 + d.gains.M2)
+    assert rd.DesignSpec.from_dict(d.spec.to_dict()) == d.spec
+    tight = rd.design(d.spec.replace(u_limits=(-1.0, 1.0)))
+    assert not tight.check().ok and not tight.check().checks[-1].ok
+    for bad in ({"u_max": -1}, {"u_max": 2, "u_limits": [-1, 1]}, {"u_limits": [1, -1]}):
+        with pytest.raises(rd.SpecError, match="controller.u_"):
+            rd.DesignSpec.from_dict(d.spec.to_dict() | {"controller": bad})
+    assert main(["export-c", str(path), "--Ts", "0.01", "--method", "implicit",
+                 "--out", str(tmp_path / "c"), "--name", "lim"]) == 0
+    assert "#define LIM_U_MAX 24.0" in (tmp_path / "c" / "lim.h").read_text()

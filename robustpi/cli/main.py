@@ -390,6 +390,9 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
         print(f"bound on |s| of the sampled loop (s = {PLANT_KINDS[spec.kind].variable}): "
               f"{check[f'sampled |s| bound ({method})']:.4g}, continuous (16): "
               f"{check['(16) bound on |s|, continuous']:.4g}")
+    if dctrl.u_limits is not None:
+        print(f"actuator limits ({dctrl.u_limits[0]:g}, {dctrl.u_limits[1]:g}) with anti-windup "
+              "(the spec's [controller] u_max or u_limits)")
     print(f"C: {header}\n   {source}")
     return EXIT_OK
 

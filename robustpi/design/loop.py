@@ -327,7 +327,7 @@ def _cascade_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface | Non
     """Plant (30) and controller (32) with K_lam x cancelled; regulation to 0."""
     surface = surface or cascade_surface(spec)
     plant = plants.cascade4(fns["f"], fns["d1"], fns["d2"], params=dict(spec.plant.params))
-    ctrl = controllers.cascade_pi(gains, surface.lams, surface.rho_l)
+    ctrl = controllers.cascade_pi(gains, surface.lams, surface.rho_l, u_limits=spec.u_limits)
     names = list(spec.plant.states)
     system = ct.interconnect([plant, ctrl], inplist=[],
                              outlist=[f"plant.{n}" for n in names] + ["ctrl.u"],
@@ -344,7 +344,8 @@ def _chain_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface | None,
     plant = plants.chain(spec.plant.n, f=levels["f"], d=levels["d"], b=b,
                          params=dict(spec.plant.params))
     form = spec.controller.form if spec.controller is not None else "cancel"
-    ctrl = controllers.chain_pi(gains, surface.lams, surface.rho_l, form=form)
+    ctrl = controllers.chain_pi(gains, surface.lams, surface.rho_l, form=form,
+                                u_limits=spec.u_limits)
     names = list(spec.plant.states)
     system = ct.interconnect([plant, ctrl], inplist=[],
                              outlist=[f"plant.{n}" for n in names] + ["ctrl.u"],
@@ -377,7 +378,7 @@ def _second_order_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface 
     plant = plants.second_order(fns["rho"], spec.plant.b, params=dict(spec.plant.params))
     c = spec.controller
     ctrl = controllers.sliding_pi(gains, c.lam, (c.k_b, c.k_a), form="paper23",
-                                  reference=spec.reference is not None)
+                                  reference=spec.reference is not None, u_limits=spec.u_limits)
     return _tracking_loop(spec, plant, ctrl, ["r", "dr", "ddr"], deadline)
 
 
@@ -385,7 +386,8 @@ def _first_order_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface |
                       fns: dict[str, Callable], deadline: Deadline) -> Loop:
     """Plant (1) and the robust PI (13)."""
     plant = plants.first_order(fns["rho"], b=spec.plant.b, params=dict(spec.plant.params))
-    ctrl = controllers.robust_pi(gains, reference=spec.reference is not None)
+    ctrl = controllers.robust_pi(gains, reference=spec.reference is not None,
+                                 u_limits=spec.u_limits)
     return _tracking_loop(spec, plant, ctrl, ["r"], deadline)
 
 

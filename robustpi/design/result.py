@@ -229,6 +229,8 @@ class Design:
                              rep.values | {"lams": repr(self.surface.lams),
                                            "rho_l": repr(self.surface.rho_l)},
                              [*rep.notes, *lyap.notes])
+            if spec.u_limits is not None:
+                rep = _with_limit(rep, self.gains, spec, self.surface)
             self._conditions = rep
         return self._conditions
 
@@ -525,6 +527,33 @@ class Design:
         else:
             parts.append("<p><i>Not verified yet: call <code>.verify()</code>.</i></p>")
         return "".join(parts)
+
+
+def _with_limit(rep: Report, g: RobustPIGains, spec: DesignSpec,
+                surface: Surface | None) -> Report:
+    """``rep`` with the actuator check |u| <= rho*(kp*M1 + M2) <= the limit.
+
+    The bound of the law (13)/(23)/(32): |S_M1| <= M1 and |S_M2| <= M2, with the
+    path gain rho = 1 for (13), and rho_l at the origin (k_b, rho0) for (23) and the
+    chain, whose rho_l grows with the state (the verification's runs clip where it
+    is exceeded).
+    """
+    lo, hi = spec.u_limits
+    U = min(-lo, hi) if lo < 0 < hi else 0.0
+    if spec.kind == "first_order":
+        rho, where = 1.0, "kp*M1 + M2"
+    elif spec.kind == "second_order":
+        rho, where = spec.controller.k_b, "k_b*(kp*M1 + M2), rho_l at the origin"
+    else:
+        rho, where = float(surface.rho_l.rho0), "rho0*(kp*M1 + M2), rho_l at the origin"
+    bound = rho * (g.kp * g.M1 + g.M2)
+    check = tuning.Check(f"actuator limit: |u| <= {where} <= u_max", bound, U, "<=")
+    notes = [f"actuator limits u_limits = ({lo:g}, {hi:g}): u is clipped and z has the "
+             "anti-windup of robustpi.laws.conditional_integration"]
+    if spec.reference is not None:
+        notes.append("the bound leaves out the reference feedforward")
+    return Report(rep.title + "; actuator limit", [*rep.checks, check],
+                  rep.values | {"|u| bound": bound}, [*rep.notes, *notes])
 
 
 def _comparison(c: Any) -> Any:

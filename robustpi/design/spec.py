@@ -996,6 +996,30 @@ def _as_table(obj: Any) -> dict[str, Any]:
     return {f.name: getattr(obj, f.name) for f in fields(obj) if getattr(obj, f.name) is not None}
 
 
+def _split_limits(controller: Any, u_limits: Any) -> tuple[Any, tuple[float, float] | None]:
+    """The ``[controller]`` table without ``u_max``/``u_limits``, and the limits (low, high)."""
+    limits = None
+    if u_limits is not None:
+        if not isinstance(u_limits, (list, tuple)) or len(u_limits) != 2:
+            raise SpecError("controller.u_limits", f"must be [low, high], got {u_limits!r}")
+        limits = tuple(number(f"controller.u_limits[{i}]", v) for i, v in enumerate(u_limits))
+    if isinstance(controller, Mapping) and ("u_max" in controller or "u_limits" in controller):
+        table = dict(controller)
+        u_max, pair = table.pop("u_max", None), table.pop("u_limits", None)
+        if limits is not None or (u_max is not None and pair is not None):
+            raise SpecError("controller.u_limits", "give the limit once: u_max or u_limits")
+        if u_max is not None:
+            U = number("controller.u_max", u_max, positive=True)
+            limits = (-U, U)
+        elif pair is not None:
+            return _split_limits(table or None, pair)
+        controller = table or None
+    if limits is not None and not limits[0] < limits[1]:
+        raise SpecError("controller.u_limits", f"must be [low, high] with low < high, got "
+                        f"{list(limits)}")
+    return controller, limits
+
+
 def _sub(value: Any, cls: Any, path: str) -> Any:
     if value is None or isinstance(value, cls):
         return value
@@ -1032,6 +1056,12 @@ class DesignSpec:
         How to verify by simulation.
     source : Path, optional
         The file the spec was read from (not part of the spec's data).
+    u_limits : (float, float), optional
+        Actuator limits of the controller; in a spec file the ``[controller]``
+        keys ``u_max = U`` (meaning (-U, U)) or ``u_limits = [low, high]``,
+        for every plant kind. The controller clips u and has the anti-windup
+        of :func:`robustpi.laws.conditional_integration`; the design report
+        checks |u| <= kp*rho*M1 + M2 against the limit.
 
     Raises
     ------
@@ -1062,6 +1092,7 @@ class DesignSpec:
     gains: dict[str, float] | None = None
     verify: VerifySpec = field(default_factory=VerifySpec)
     source: Path | None = None
+    u_limits: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.title, str) or len(self.title) > 200:
@@ -1077,11 +1108,12 @@ class DesignSpec:
             raise SpecError("reference", f"the {plant.kind} plant is designed for regulation "
                             "to 0; tracking is not supported (omit the table)")
         chain = plant.kind == "chain"
-        if not (info.controller or chain) and self.controller is not None:
+        controller, limits = _split_limits(self.controller, self.u_limits)
+        if not (info.controller or chain) and controller is not None:
             raise SpecError("controller", "table is only for plant.kind = 'second_order' "
                             f"(sigma = lam*e1 + e2, rho_l of (23)) or 'chain' (lams), not "
                             f"{plant.kind!r}")
-        ctrl = _sub(self.controller, ChainControllerSpec if chain else ControllerSpec,
+        ctrl = _sub(controller, ChainControllerSpec if chain else ControllerSpec,
                     "controller")
         if info.controller and ctrl is None:
             raise SpecError("controller.k_b", "is required")
@@ -1119,7 +1151,7 @@ class DesignSpec:
                                 f"at most {LIMITS['periods']:g} (the solver resolves each)")
         for name, value in (("plant", plant), ("requirements", req), ("reference", ref),
                             ("controller", ctrl), ("design", design), ("gains", gains),
-                            ("verify", ver)):
+                            ("verify", ver), ("u_limits", limits)):
             object.__setattr__(self, name, value)
         if self.source is not None:
             object.__setattr__(self, "source", Path(self.source))
@@ -1244,6 +1276,8 @@ class DesignSpec:
             out["design"] = design
         if self.controller is not None:
             out["controller"] = self.controller.to_dict()
+        if self.u_limits is not None:
+            out.setdefault("controller", {})["u_limits"] = list(self.u_limits)
         if self.gains is not None:
             out["gains"] = dict(self.gains)
         out["verify"] = self.verify.to_dict()
