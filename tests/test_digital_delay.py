@@ -120,3 +120,23 @@ def test_example2_one_sample_delay_over_the_box():
     _, band_u, tv_u = _pendulum_box(False, 0, np.random.default_rng(0))
     high = P[:4, 0] == 1.0
     assert np.all(band_u[high] > 20 * sigma_bar) and np.all(tv_u[high] > 100)
+
+
+def test_verify_applies_the_delay():
+    """ensemble.verify runs the delayed loop: at the b = 1.0 corners of Example 2 at 100 Hz the
+    uncompensated implicit form leaves a band that the compensated one keeps."""
+    sigma_bar = rp.tuning.ultimate_bound(GAINS, 2.7)
+    reports = {}
+    for compensate in (False, True):
+        ctrl = C.sliding_pi(GAINS, 1.0, C.example_rho_l, form="example", reference=True)
+        d = rp.digital.discretize(ctrl, TS, "implicit", b_hat=0.8, estimate_disturbance=True,
+                                  delay=1, compensate=compensate)
+        plant = rp.plants.pendulum_dc_motor(inv_J=1.0)
+        loop = rp.interconnect([rp.reference.sinusoid(1.0, 1.0, order=2), plant, d], inplist=[],
+                               outlist=[["plant.x1", "-ref.r", "plant.x2", "-ref.dr"], "ctrl.u"],
+                               outputs=["sigma", "u"])
+        t = np.round(np.arange(0, 6 + 5e-3, 1e-2), 12)
+        reports[compensate] = rp.ensemble.verify(
+            loop, plant.uncertainty, bound=2 * sigma_bar, signal="sigma", after=4.0, n=2,
+            timepts=t, initial_state=list(X0) + [0.0] * d.nstates, progress=False)
+    assert reports[True].ok and not reports[False].ok
