@@ -21,8 +21,8 @@ from pathlib import Path
 
 from robustpi.cli import reproduce
 from robustpi.cli.design import run_design
-from robustpi.cli.report import Section
-from robustpi.cli.spec import load_spec
+from robustpi.design import DesignSpec
+from robustpi.records import Section
 
 _RST_SPECIAL = str.maketrans({c: "\\" + c for c in "\\*`|_"})
 
@@ -85,7 +85,7 @@ def run_designs(src: Path, out: Path) -> list[tuple[str, Section]]:
     """Design, check and verify each spec of :data:`DESIGN_SPECS` into ``out``, in turn."""
     designs = []
     for name in DESIGN_SPECS:
-        spec = load_spec(src.parent / "examples" / "specs" / f"{name}.toml")
+        spec = DesignSpec.from_toml(src.parent / "examples" / "specs" / f"{name}.toml")
         # the docs build is not a speed test: a loaded machine must not fail it
         spec = dataclasses.replace(spec, verify=dataclasses.replace(
             spec.verify, time_limit=GALLERY_TIME_LIMIT))

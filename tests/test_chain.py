@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import robustpi as rp
-from robustpi.controllers.surfaces import is_hurwitz, routh_column
+from robustpi.hurwitz import is_hurwitz, routh_column
 from robustpi.paper import cascade, chain6, example2
 from robustpi.plants import default_d1, default_d2, default_f
 

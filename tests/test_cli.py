@@ -17,9 +17,8 @@ from hypothesis import strategies as st
 import robustpi as rp
 from robustpi.cli import discover_examples, main
 from robustpi.cli.design import run_design
-from robustpi.cli.report import Section, write_report
-from robustpi.cli.spec import load_spec, parse_spec
-from robustpi.design import SpecError
+from robustpi.design import DesignSpec, SpecError
+from robustpi.records import Section, write_report
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = ROOT / "examples" / "specs"
@@ -141,7 +140,7 @@ def test_bad_spec_exits_2_naming_the_key(case, tmp_path, capsys):
     text, key = BAD_SPECS[case]
     path = write(tmp_path, text)
     with pytest.raises(SpecError) as err:
-        load_spec(path)
+        DesignSpec.from_toml(path)
     assert err.value.key == key
     code = main(["design", str(path), "--out", str(tmp_path / "out"), "--quiet"])
     captured = capsys.readouterr()
@@ -182,7 +181,7 @@ def test_any_unknown_key_is_named(table, name):
         return
     node[name] = 1.0
     with pytest.raises(SpecError) as err:
-        parse_spec(data)
+        DesignSpec.from_dict(data)
     assert err.value.key == (f"{table}.{name}" if table else name)
 
 
@@ -193,18 +192,18 @@ def test_ranges_become_uncertain_parameters(low, width):
 
     data = tomllib.loads(SMALL)
     data["plant"]["params"]["a"] = [low, low + width]
-    spec = parse_spec(data)
+    spec = DesignSpec.from_dict(data)
     a = spec.plant.params["a"]
     assert isinstance(a, rp.UncertainReal)
     assert a.low == low and a.high == low + width
     assert a.nominal() == pytest.approx(low + width / 2)
     data["plant"]["params"]["a"] = [low + width, low]
     with pytest.raises(SpecError, match="low > high"):
-        parse_spec(data)
+        DesignSpec.from_dict(data)
 
 
 def test_expression_evaluates_with_numpy_broadcasting(tmp_path):
-    spec = load_spec(write(tmp_path, SMALL))
+    spec = DesignSpec.from_toml(write(tmp_path, SMALL))
     y = np.linspace(-1, 1, 5)
     got = spec.plant.expressions["rho"](y=y, t=2.0, a=0.4, b=np.full(5, 0.5))
     np.testing.assert_allclose(got, 0.4 * np.sin(2.0) + 0.5 * np.sin(y))
@@ -237,7 +236,7 @@ def test_design_small_spec_passes_and_writes_the_report(tmp_path, capsys):
 
 
 def test_design_meets_the_target_on_every_corner(tmp_path):
-    spec = load_spec(write(tmp_path, SMALL))
+    spec = DesignSpec.from_toml(write(tmp_path, SMALL))
     outcome = run_design(spec, tmp_path, show_progress=False)
     assert outcome.ok
     gains = outcome.gains
@@ -276,7 +275,7 @@ def test_design_with_understated_rbar_fails_verification(tmp_path, capsys):
 
 def test_fixed_gains_are_checked_not_designed(tmp_path):
     text = SMALL + "\n[gains]\nkp = 3.0\nkd = 1.0\nL = 50.0\nM1 = 3.0\nM2 = 2.0\n"
-    spec = load_spec(write(tmp_path, text))
+    spec = DesignSpec.from_toml(write(tmp_path, text))
     outcome = run_design(spec, tmp_path, show_progress=False)
     g = outcome.gains
     assert (g.kp, g.kd, g.L, g.M1, g.M2) == (3.0, 1.0, 50.0, 3.0, 2.0)
@@ -319,7 +318,7 @@ n_points = 301
 
 
 def test_second_order_design_passes_and_matches_python_control(tmp_path):
-    spec = load_spec(write(tmp_path, SECOND))
+    spec = DesignSpec.from_toml(write(tmp_path, SECOND))
     assert spec.rbar == pytest.approx(1 / 0.8)  # (26): r_bar = 1/b_low by default
     outcome = run_design(spec, tmp_path, show_progress=False)
     assert outcome.ok, str(outcome.verification)
@@ -357,7 +356,7 @@ def test_second_order_bad_specs(edit, key, tmp_path, capsys):
 
 def test_controller_table_is_rejected_for_first_order(tmp_path):
     with pytest.raises(SpecError) as err:
-        load_spec(write(tmp_path, SMALL + "\n[controller]\nlam = 1.0\n"))
+        DesignSpec.from_toml(write(tmp_path, SMALL + "\n[controller]\nlam = 1.0\n"))
     assert err.value.key == "controller"
 
 
@@ -372,7 +371,7 @@ def _short_cascade(tmp_path: Path, *edits: tuple[str, str]) -> Path:
 
 
 def test_cascade_design_checks_35_and_the_q_bound(tmp_path):
-    spec = load_spec(_short_cascade(tmp_path))
+    spec = DesignSpec.from_toml(_short_cascade(tmp_path))
     outcome = run_design(spec, tmp_path, show_progress=False)
     assert outcome.ok, str(outcome.verification)
     names = [c.name for c in outcome.conditions.checks]
@@ -426,7 +425,7 @@ t_final = 4.0
 after = 2.0
 samples = 10
 """
-    outcome = run_design(load_spec(write(tmp_path, text)), tmp_path, show_progress=False)
+    outcome = run_design(DesignSpec.from_toml(write(tmp_path, text)), tmp_path, show_progress=False)
     assert outcome.ok and len(outcome.runs) == 1
     assert outcome.verification["plants simulated"] == "1 nominal"
 
@@ -442,7 +441,7 @@ def test_shipped_specs_are_valid():
     specs = sorted(SPECS.glob("*.toml"))
     assert specs, "examples/specs/ must hold example specs"
     for path in specs:
-        spec = load_spec(path)
+        spec = DesignSpec.from_toml(path)
         assert spec.source == path
 
 

@@ -242,7 +242,7 @@ import time  # noqa: E402
 import control as ct  # noqa: E402
 import scipy.linalg  # noqa: E402
 
-from robustpi.controllers.surfaces import is_hurwitz  # noqa: E402
+from robustpi.hurwitz import is_hurwitz  # noqa: E402
 
 
 @st.composite

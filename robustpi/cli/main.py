@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import __version__
-from .report import Section, paper_caption, write_report
+from ..records import Section, paper_caption, write_report
 
 __all__ = ["main", "discover_examples", "build_parser", "reproduce"]
 

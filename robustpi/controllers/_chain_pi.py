@@ -24,13 +24,12 @@ import numpy as np
 from .._params import stack
 from .._validation import declare_constraint, nonnegative, real_array
 from ..gains import RobustPIGains
+from ..hurwitz import hurwitz_check, is_hurwitz
 from ._pi_block import pi_block
 from .surfaces import (
     SignalFn,
     chain_states,
     chain_variable,
-    hurwitz_check,
-    is_hurwitz,
     state_norm,
 )
 
@@ -44,7 +43,7 @@ def hurwitz_constraint(sys: ct.NonlinearIOSystem, keys: tuple[str, ...]) -> None
     """Declare on ``sys`` that the lam params ``keys`` (namespaced) make A_lam Hurwitz.
 
     The test is the Routh-Hurwitz criterion of any order
-    (:func:`~robustpi.controllers.surfaces.is_hurwitz`), vectorised over
+    (:func:`~robustpi.hurwitz.is_hurwitz`), vectorised over
     (N,) sample arrays, so the simulation front door can refuse a sampled
     or overridden lam that is not Hurwitz.
 

@@ -59,13 +59,13 @@ import control as ct
 import numpy as np
 
 from .._validation import nonnegative, positive
-from ..tuning.report import Check, Report
+from ..hurwitz import hurwitz_check
+from ..records import Check, Report
 from ._block import controller_block
 from .surfaces import (
     Surface,
     cascade_variable,
     chain_variable,
-    hurwitz_check,
     output_error,
     sliding_variable,
     tracking_errors,

@@ -31,9 +31,9 @@ from typing import Any
 
 from .. import tuning
 from ..gains import RobustPIGains
+from ..records import Section, write_report
 from ..tuning import Report
 from .budget import Deadline, _Expired
-from .document import Section, write_report
 from .errors import DesignCheckWarning, DesignError, SpecError
 from .figure import verification_figure
 from .loop import Loop, Surface, build_loop, cascade_surface, chain_surface

@@ -19,7 +19,7 @@ import numpy as np
 
 from .._validation import count, finite, flag, fraction, name_string, positive, time_grid
 from ..metrics import reaching_time
-from ..tuning.report import Check, Report
+from ..records import Check, Report
 from ..uncertainty import UncertainSet, uncertain_parameters
 from ._simulate import simulate
 from .engine import StackedSystem
@@ -86,7 +86,7 @@ class BandMetrics:
 
 @dataclass(frozen=True, repr=False)
 class VerificationReport(Report):
-    """A :class:`~robustpi.tuning.report.Report` with the per-sample data behind it.
+    """A :class:`~robustpi.records.Report` with the per-sample data behind it.
 
     What :func:`verify` returns: its checks are the share of samples inside
     the band ``|signal| <= bound`` (e.g. the ultimate bound (16)) and the

@@ -1,6 +1,6 @@
 """Reproductions of the paper's numerical examples, shared by the example
 scripts, the tests and the command line."""
 
-from ._result import ExampleResult, PaperComparison
+from ..records import ExampleResult, PaperComparison
 
 __all__ = ["ExampleResult", "PaperComparison"]

@@ -6,7 +6,7 @@ import argparse
 from collections.abc import Callable
 from pathlib import Path
 
-from ._result import ExampleResult
+from ..records import ExampleResult
 
 __all__ = ["script_main"]
 

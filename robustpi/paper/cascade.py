@@ -28,8 +28,9 @@ import numpy as np
 from .. import controllers, plants, simulation, tuning
 from ..gains import RobustPIGains
 from ..nonlinearities import ARCTAN, Gamma
-from ..tuning.lyapunov import CascadeRho
-from ._result import ExampleResult, PaperComparison, output_dir, save_figure
+from ..records import ExampleResult, PaperComparison
+from ..tuning.chain import CascadeRho
+from ._output import output_dir, save_figure
 
 __all__ = [
     "KAPPA",

@@ -33,8 +33,9 @@ import control as ct
 import numpy as np
 
 from .. import controllers, ensemble, plants, tuning
+from ..records import ExampleResult, PaperComparison
 from ..uncertainty import UncertainReal
-from ._result import ExampleResult, PaperComparison, output_dir, save_figure
+from ._output import output_dir, save_figure
 
 __all__ = [
     "N",

@@ -70,10 +70,11 @@ from ..controllers import baselines
 from ..digital import discretize
 from ..discontinuous import closed_loop, simulate_fixed_step
 from ..gains import RobustPIGains
+from ..records import ExampleResult, PaperComparison
 from . import cascade as cascade_example
 from . import example1, example2
+from ._output import output_dir, save_figure
 from ._progress import report
-from ._result import ExampleResult, PaperComparison, output_dir, save_figure
 
 __all__ = ["SETTINGS", "DIGITAL_SETTINGS", "DIGITAL_LABELS", "Case", "cases", "settings_of",
            "simulate_case", "table", "run"]

@@ -45,7 +45,8 @@ from .. import controllers, plants, reference, simulation, tuning
 from ..gains import RobustPIGains
 from ..metrics import reaching_time
 from ..nonlinearities import ARCTAN, Gamma
-from ._result import ExampleResult, PaperComparison, output_dir, save_figure
+from ..records import ExampleResult, PaperComparison
+from ._output import output_dir, save_figure
 
 __all__ = [
     "GAINS",

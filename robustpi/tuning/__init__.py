@@ -1,5 +1,7 @@
 """Design checks and bounds: conditions (14), bounds (15)-(17), design helpers."""
 
+from ..hurwitz import hurwitz_check
+from ..records import Check, Report
 from .baseline import LinearPIGains, linear_pi_gains
 from .bounds import (
     DEFAULT_DELTA,
@@ -24,14 +26,12 @@ from .design import design_first_order
 from .lyapunov import (
     companion,
     design_lambdas,
-    hurwitz_check,
     lams_from_poles,
     lyapunov_check,
     perturbation_bounds,
     reduced_ultimate_bound,
     solve_lyapunov,
 )
-from .report import Check, Report
 from .sampling import explicit_slope, max_explicit_period, sampling_check
 from .second_order import estimate_rbar, lumped_bound, sliding_bounds
 

@@ -16,8 +16,8 @@ from .._validation import choice, count, finite, positive
 from ..gains import RobustPIGains
 from ..nonlinearities import sat
 from ..plants.input_gain import StateGain, gain_bounds
+from ..records import Check, Report
 from ..uncertainty import UncertainReal
-from .report import Check, Report
 
 __all__ = [
     "DEFAULT_DELTA",

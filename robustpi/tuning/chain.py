@@ -39,10 +39,14 @@ import numpy as np
 
 from .._validation import callback, choice, finite, mapping, nonnegative, positive, real_array
 from ..controllers._chain_pi import CHAIN_FORMS
-from ..controllers.surfaces import hurwitz_check
 from ..gains import RobustPIGains
+from ..hurwitz import hurwitz_check
 from ..plants.input_gain import gain_bounds
-from .report import Report
+from ..records import Report
+from .bounds import guaranteed_bound, ultimate_bound
+from .conditions import check_conditions
+from .design import design_first_order
+from .lyapunov import design_lambdas, lyapunov_check, reduced_ultimate_bound
 
 __all__ = [
     "ChainRho",
@@ -490,11 +494,6 @@ def design_chain(
     >>> des.conditions.ok, des.lyapunov.ok
     (True, True)
     """
-    from .bounds import guaranteed_bound, ultimate_bound
-    from .conditions import check_conditions
-    from .design import design_first_order
-    from .lyapunov import design_lambdas, lyapunov_check, reduced_ultimate_bound
-
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
         raise ValueError(f"parameter 'n' must be an integer >= 2, got {n!r}")
     kap = level_bounds("kappa", kappa, int(n))

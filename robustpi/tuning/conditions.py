@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from .._validation import choice, positive
 from ..gains import RobustPIGains
+from ..records import Check, Report
 from .bounds import (
     DEFAULT_DELTA,
     _gains,
@@ -14,7 +16,6 @@ from .bounds import (
     ultimate_bound,
     z_bound,
 )
-from .report import Check, Report
 
 __all__ = ["check_conditions"]
 
@@ -73,8 +74,6 @@ def check_conditions(
     >>> rp.tuning.check_conditions(g, 1.5).ok, rp.tuning.check_conditions(g, 2.0).ok
     (True, False)
     """
-    from .._validation import choice, positive
-
     gains = _gains(gains)
     rbar = positive("rbar", rbar)
     delta = positive("delta", delta)

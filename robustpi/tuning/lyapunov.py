@@ -48,14 +48,11 @@ import scipy.linalg
 import scipy.optimize
 
 from .._validation import callback, count, nonnegative, positive, real_array
-from ..controllers.surfaces import hurwitz_check as _hurwitz_check
-from ..controllers.surfaces import is_hurwitz
-from .chain import CascadeRho, cascade_rho  # noqa: F401  (their home before chains of any order)
-from .report import Check, Report
+from ..hurwitz import hurwitz_check, is_hurwitz
+from ..records import Check, Report
 
 __all__ = [
     "companion",
-    "hurwitz_check",
     "solve_lyapunov",
     "lyapunov_check",
     "design_lambdas",
@@ -109,38 +106,6 @@ def companion(lams: Any) -> np.ndarray:
     a[:-1, 1:] = np.eye(m - 1)
     a[-1] = -lam
     return a
-
-
-def hurwitz_check(lams: Any) -> np.ndarray:
-    """Return lams as an array, or raise unless A_lam is Hurwitz (any order).
-
-    By the Routh-Hurwitz criterion; for m = 3 the conditions are lam1, lam2,
-    lam3 > 0 and lam3*lam2 > lam1
-    (:func:`robustpi.controllers.surfaces.hurwitz_check`).
-
-    Parameters
-    ----------
-    lams : array_like, shape (m,)
-        (lam_1, ..., lam_m), the coefficients of sigma = x_n + lam_1 x_1 + ... + lam_m x_m
-        (m = n - 1 >= 1; Sec. 3.2), i.e. of A_lam of (34).
-
-    Returns
-    -------
-    ndarray, shape (m,)
-        ``lams`` as a float array.
-
-    Raises
-    ------
-    ValueError
-        Naming the first Routh-Hurwitz condition that fails and by how much, or if
-        ``lams`` is not a non-empty 1-d array of finite real numbers.
-
-    Examples
-    --------
-    >>> hurwitz_check([1.0, 3.0, 3.0])
-    array([1., 3., 3.])
-    """
-    return _hurwitz_check(lams, "lams")
 
 
 def _q_matrix(Q: Any, m: int) -> np.ndarray:

@@ -99,8 +99,8 @@ import numpy as np
 
 from .._validation import positive, real_array
 from ..gains import RobustPIGains
+from ..records import Check, Report
 from .bounds import ultimate_bound
-from .report import Check, Report
 
 __all__ = ["sampling_check", "explicit_slope", "max_explicit_period"]
 

@@ -47,10 +47,10 @@ import numpy as np
 from .._validation import finite, nonnegative, positive
 from ..controllers._sliding_pi import SLIDING_FORMS
 from ..plants.input_gain import StateGain
+from ..records import Check, Report
 from ..uncertainty import UncertainReal, UncertainSet
 from .bounds import DEFAULT_DELTA, _gains, coarse_bound, guaranteed_bound, ultimate_bound
 from .conditions import check_conditions
-from .report import Check, Report
 
 __all__ = ["lumped_bound", "sliding_bounds", "estimate_rbar"]
 

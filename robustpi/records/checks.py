@@ -14,6 +14,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from .._validation import name_string, real_or_infinite
+
 __all__ = ["Check", "Report"]
 
 _OPS = {">": operator.gt, ">=": operator.ge, "<": operator.lt, "<=": operator.le}
@@ -54,8 +56,6 @@ class Check:
     relation: str = ">"
 
     def __post_init__(self) -> None:
-        from .._validation import name_string, real_or_infinite
-
         name_string("name", self.name)
         # the sides are compared and formatted: real numbers only (inf compares fine, NaN
         # makes every relation false, a string or a bool would be a silent mistake)
@@ -129,8 +129,6 @@ class Report:
     notes: Sequence[str] = ()
 
     def __post_init__(self) -> None:
-        from .._validation import name_string
-
         name_string("title", self.title)
         if isinstance(self.checks, (str, bytes)) or not isinstance(self.checks, Sequence):
             raise ValueError(

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..paper import PaperComparison
+from .comparison import PaperComparison
 
 __all__ = ["PAPER_CAPTIONS", "Section", "paper_caption", "write_report"]
 

@@ -1,0 +1,82 @@
+"""Where the reproductions of the paper's examples write their files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+__all__ = ["output_dir", "save_figure"]
+
+
+def output_dir(out_dir: Path | str) -> Path:
+    """The folder a reproduction writes to, created if needed.
+
+    Parameters
+    ----------
+    out_dir : pathlib.Path or str
+        The folder.
+
+    Returns
+    -------
+    pathlib.Path
+        ``out_dir`` as a path; it exists.
+
+    Raises
+    ------
+    OSError
+        If the folder cannot be created (a file of that name exists, no permission).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from robustpi.paper._output import output_dir
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     output_dir(Path(tmp) / "a" / "b").is_dir()
+    True
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def save_figure(fig: Any, path: Path, dpi: int = 130) -> Path:
+    """Save ``fig`` as PNG and close it (reproductions make many figures).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : pathlib.Path
+        Where to write it.
+    dpi : int, default 130
+        Resolution.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    OSError
+        If the file cannot be written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> from robustpi.paper._output import save_figure
+    >>> fig, ax = plt.subplots()
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     save_figure(fig, Path(tmp) / "f.png").stat().st_size > 0
+    True
+    """
+    import matplotlib.pyplot as plt
+
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
