@@ -278,19 +278,19 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
     "robustpi.controllers.linear_pi": Fuzz(lambda: {"kp": 2.0, "ki": 1.0},
                                            {"kp": POS, "ki": NONNEG, "variable": CHOICE,
                                             **_BASELINE}),
-    "robustpi.controllers.super_twisting_gains": Fuzz(lambda: {"C": 1.0},
+    "robustpi.tuning.super_twisting_gains": Fuzz(lambda: {"C": 1.0},
                                                       {"C": POS, "k2_ratio": POS,
                                                        "margin": POS}),
-    "robustpi.controllers.twisting_gains": Fuzz(lambda: {"C": 1.0},
+    "robustpi.tuning.twisting_gains": Fuzz(lambda: {"C": 1.0},
                                                 {"C": POS, "Km": POS, "KM": POS, "margin": POS}),
     # C (the bound on |drho/dt| or |phi|) is NONNEG: C = 0 is the documented unperturbed
     # case (then any positive gains converge), tested in tests/test_fuzz_legit.py
-    "robustpi.controllers.check_super_twisting": Fuzz(lambda: {"k1": 2.0, "k2": 1.5, "C": 1.0},
+    "robustpi.tuning.check_super_twisting": Fuzz(lambda: {"k1": 2.0, "k2": 1.5, "C": 1.0},
                                                       {"k1": POS, "k2": POS, "C": NONNEG}),
-    "robustpi.controllers.check_twisting": Fuzz(lambda: {"r1": 2.0, "r2": 1.0, "C": 0.1},
+    "robustpi.tuning.check_twisting": Fuzz(lambda: {"r1": 2.0, "r2": 1.0, "C": 0.1},
                                                 {"r1": POS, "r2": POS, "C": NONNEG, "Km": POS,
                                                  "KM": POS}),
-    "robustpi.controllers.baselines.sign_smc_reaching_time": Exempt(
+    "robustpi.tuning.baseline.sign_smc_reaching_time": Exempt(
         "a closed-form helper of the baseline comparison; see test_baselines"),
     "robustpi.controllers.example_rho_l": Exempt(
         "a broadcasting block function rho_l(e1, e2, p) called inside simulations; it "

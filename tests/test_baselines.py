@@ -29,7 +29,7 @@ def test_sign_smc_reaches_zero_before_s0_over_k_minus_rbar(k, frac, y0, omega):
     rbar = frac * k
     loop = first_order_loop(rp.controllers.sign_smc(k), lambda y, t, p: rbar * np.sin(omega * t))
     h = 1e-4
-    bound = bl.sign_smc_reaching_time(y0, k, rbar)
+    bound = rp.tuning.baseline.sign_smc_reaching_time(y0, k, rbar)
     t = np.arange(0.0, bound + 0.5, h)
     resp = simulate_fixed_step(loop, t, [y0], dt=h, method="euler")
     # in the discretised sliding mode |y| <= (k + rbar)*h
@@ -41,7 +41,7 @@ def test_sign_smc_reaches_zero_before_s0_over_k_minus_rbar(k, frac, y0, omega):
 
 def test_sign_smc_reaching_time_needs_k_above_rbar():
     with pytest.raises(ValueError, match="k > r_bar"):
-        bl.sign_smc_reaching_time(1.0, 1.0, 1.5)
+        rp.tuning.baseline.sign_smc_reaching_time(1.0, 1.0, 1.5)
 
 
 def test_boundary_layer_ultimate_bound_phi_rbar_over_k():
@@ -58,8 +58,8 @@ def test_boundary_layer_ultimate_bound_phi_rbar_over_k():
 
 def test_super_twisting_converges_in_finite_time_with_continuous_u():
     C = 1.0  # |d/dt (0.3 + 0.5 sin 2t)| <= 1
-    k1, k2 = rp.controllers.super_twisting_gains(C)
-    assert bl.check_super_twisting(k1, k2, C).ok
+    k1, k2 = rp.tuning.super_twisting_gains(C)
+    assert rp.tuning.check_super_twisting(k1, k2, C).ok
     rho = lambda y, t, p: 0.3 + 0.5 * np.sin(2 * t) + 0 * y  # noqa: E731
     st_loop = first_order_loop(rp.controllers.super_twisting(k1, k2), rho)
     h = 1e-4
@@ -78,7 +78,7 @@ def test_super_twisting_converges_in_finite_time_with_continuous_u():
 
 
 def test_super_twisting_conditions_fail_when_k2_below_C():
-    rep = bl.check_super_twisting(5.0, 0.5, 1.0)
+    rep = rp.tuning.check_super_twisting(5.0, 0.5, 1.0)
     assert not rep.ok
     with pytest.raises(ValueError, match="k2 > C"):
         rep.raise_if_failed()
@@ -87,15 +87,15 @@ def test_super_twisting_conditions_fail_when_k2_below_C():
 @settings(max_examples=10, deadline=None)
 @given(C=st.floats(1e-3, 1e3), ratio=st.floats(1.01, 10.0), margin=st.floats(1.0, 3.0))
 def test_super_twisting_gain_helper_meets_its_conditions(C, ratio, margin):
-    k1, k2 = bl.super_twisting_gains(C, k2_ratio=ratio, margin=margin)
-    assert bl.check_super_twisting(k1, k2, C).ok
+    k1, k2 = rp.tuning.super_twisting_gains(C, k2_ratio=ratio, margin=margin)
+    assert rp.tuning.check_super_twisting(k1, k2, C).ok
     assert k2 == pytest.approx(ratio * C)
 
 
 def test_twisting_drives_double_integrator_to_origin_in_finite_time():
     C, Km, KM = 0.5, 0.8, 1.0
-    r1, r2 = bl.twisting_gains(C, Km, KM)
-    assert bl.check_twisting(r1, r2, C, Km, KM).ok
+    r1, r2 = rp.tuning.twisting_gains(C, Km, KM)
+    assert rp.tuning.check_twisting(r1, r2, C, Km, KM).ok
     plant = rp.plants.second_order(
         lambda x1, x2, t, p: C * np.sin(3 * t) + 0 * x1, b=rp.UncertainReal(0.9, range=(Km, KM))
     )

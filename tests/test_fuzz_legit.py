@@ -135,7 +135,7 @@ def test_cascade_rho_for_kappa_zero():
 @given(st.floats(0.01, 50.0), st.floats(0.01, 50.0))
 def test_super_twisting_without_perturbation_converges_for_any_gains(k1, k2):
     """C = 0: k2 > 0 and k1^2 >= 0 hold for every positive gain pair."""
-    rep = rp.controllers.check_super_twisting(k1, k2, 0.0)
+    rep = rp.tuning.check_super_twisting(k1, k2, 0.0)
     assert rep.ok
     assert [c.rhs for c in rep.checks] == [0.0, 0.0]
 
@@ -145,7 +145,7 @@ def test_super_twisting_without_perturbation_converges_for_any_gains(k1, k2):
 def test_twisting_without_perturbation(r1, r2, km, ratio):
     """C = 0: the conditions are r1 > r2 and (r1 + r2) Km > (r1 - r2) KM, as printed."""
     KM = km * ratio
-    rep = rp.controllers.check_twisting(r1, r2, 0.0, Km=km, KM=KM)
+    rep = rp.tuning.check_twisting(r1, r2, 0.0, Km=km, KM=KM)
     expected = r1 > r2 and (r1 - r2) * km > 0 and (r1 + r2) * km > (r1 - r2) * KM
     assert rep.ok == expected
 

@@ -11,27 +11,19 @@ from ._robust_pi import robust_pi
 from ._sliding_pi import SLIDING_FORMS, example_rho_l, sliding_pi
 from .baselines import (
     boundary_layer_smc,
-    check_super_twisting,
-    check_twisting,
     linear_pi,
     sign_smc,
     super_twisting,
-    super_twisting_gains,
     twisting,
-    twisting_gains,
 )
 
 __all__ = [
     "surfaces",
     "boundary_layer_smc",
-    "check_super_twisting",
-    "check_twisting",
     "linear_pi",
     "sign_smc",
     "super_twisting",
-    "super_twisting_gains",
     "twisting",
-    "twisting_gains",
     "cascade_pi",
     "CASCADE_FORMS",
     "chain_pi",

@@ -44,7 +44,6 @@ All gains live in the block's ``params`` as ``"<name>.<key>"`` and may be
 overridden at simulation time; update and output functions are pure and
 broadcast over a trailing sample axis. Blocks whose right-hand side contains
 sign() carry ``sys.discontinuous = True``: simulate them with
-:func:`robustpi.discontinuous.simulate_fixed_step` or
 :func:`robustpi.simulate` with ``method="RK4", step=h`` or sampled through
 :func:`robustpi.digital.discretize`, never with BDF/Radau
 (:func:`robustpi.simulation.simulate` refuses those).
@@ -58,9 +57,8 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from .._validation import nonnegative, positive
+from .._validation import positive
 from ..hurwitz import hurwitz_check
-from ..records import Check, Report
 from ._block import controller_block
 from .surfaces import (
     Surface,
@@ -78,11 +76,6 @@ __all__ = [
     "super_twisting",
     "twisting",
     "linear_pi",
-    "super_twisting_gains",
-    "check_super_twisting",
-    "twisting_gains",
-    "check_twisting",
-    "sign_smc_reaching_time",
 ]
 
 VARIABLES = ("y", "sigma", "cascade", "chain")
@@ -432,232 +425,3 @@ def linear_pi(
         rate=lambda s, sig, p: -p["ki"] * s,
         state="z", values=values, discontinuous=False, kind="linear_pi",
     )
-
-
-# --- gain conditions --------------------------------------------------------------------
-
-
-def sign_smc_reaching_time(s0: float, k: float, rbar: float) -> float:
-    """Upper bound |s0|/(k - r_bar) on the reaching time of (2).
-
-    From d|s|/dt = -k + sign(s)*rho <= -(k - r_bar) while s != 0.
-
-    Raises
-    ------
-    ValueError
-        If k <= r_bar (then (2) does not dominate the perturbation).
-    """
-    k = positive("k", k)
-    rbar = nonnegative("rbar", rbar)
-    if k <= rbar:
-        raise ValueError(f"(2) needs k > r_bar: k = {k:g} <= r_bar = {rbar:g}")
-    return abs(float(s0)) / (k - rbar)
-
-
-def check_super_twisting(k1: float, k2: float, C: float) -> Report:
-    """Sufficient conditions for the super-twisting algorithm with |drho/dt| <= C.
-
-    Levant (1993), and in this form Levant (1998), "Robust exact
-    differentiation via sliding mode technique", Automatica 34(3), 379-384
-    (the same algorithm written for the differentiation error), also
-    Shtessel, Edwards, Fridman & Levant, *Sliding Mode Control and
-    Observation* (Birkhäuser 2014), Sec. 4.3::
-
-        k2 > C,        k1^2 >= 4*C*(k2 + C)/(k2 - C)
-
-    Then s = ds/dt = 0 is reached in finite time. (The often quoted practical
-    choice k1 = 1.5*sqrt(C), k2 = 1.1*C does **not** satisfy these
-    sufficient conditions; it is an empirical recommendation.)
-
-    Parameters
-    ----------
-    k1, k2 : float
-        The gains of :func:`super_twisting`, > 0.
-    C : float
-        Bound on |drho/dt|, >= 0 (C = 0 allowed: then any k1, k2 > 0 converge).
-
-    Returns
-    -------
-    Report
-        The checks ``k2 > C`` and, when that holds, ``k1^2 >= 4C(k2 + C)/(k2 - C)``
-        with their margins; truthy when all hold.
-
-    Raises
-    ------
-    ValueError
-        If ``k1`` or ``k2`` is not a finite real number > 0, or ``C`` is not
-        finite or is < 0 (each named). Failing conditions do not raise: they
-        are reported (``Report.raise_if_failed`` raises on them).
-
-    Examples
-    --------
-    >>> import robustpi as rp
-    >>> rp.controllers.check_super_twisting(4.0, 2.0, 1.0).ok
-    True
-    >>> rp.controllers.check_super_twisting(1.5, 1.1, 1.0).ok   # the empirical choice
-    False
-    """
-    k1 = positive("k1", k1)
-    k2 = positive("k2", k2)
-    C = nonnegative("C", C)
-    checks = [Check("k2 > C", k2, C)]
-    if k2 > C:
-        bound = 4 * C * (k2 + C) / (k2 - C)
-        checks.append(Check("k1^2 >= 4C(k2 + C)/(k2 - C)", k1**2, bound, ">="))
-    return Report(
-        "Super-twisting conditions (Levant 1993/1998; Shtessel et al. 2014, Sec. 4.3)",
-        checks,
-        {"C = bound on |drho/dt|": C},
-    )
-
-
-def super_twisting_gains(
-    C: float, *, k2_ratio: float = 2.0, margin: float = 1.1
-) -> tuple[float, float]:
-    """Super-twisting gains from a bound C on the perturbation's derivative.
-
-    k2 = k2_ratio*C and k1 = margin*sqrt(4*C*(k2 + C)/(k2 - C)), so both
-    conditions of :func:`check_super_twisting` hold (the second with factor
-    margin^2). With the default k2 = 2C, k1 = 1.1*sqrt(12*C) = 3.81*sqrt(C).
-
-    Parameters
-    ----------
-    C : float
-        Bound on |drho/dt|, > 0.
-    k2_ratio : float, default 2
-        k2/C, > 1.
-    margin : float, default 1.1
-        Factor >= 1 on the k1 bound.
-
-    Returns
-    -------
-    (k1, k2) : tuple of float
-        Gains for :func:`super_twisting` that pass :func:`check_super_twisting`.
-
-    Raises
-    ------
-    ValueError
-        If ``C``, ``k2_ratio`` or ``margin`` is not a finite real number > 0,
-        ``k2_ratio <= 1`` or ``margin < 1`` (each named).
-
-    Examples
-    --------
-    >>> from robustpi.controllers import super_twisting_gains
-    >>> k1, k2 = super_twisting_gains(1.0)
-    >>> round(k1, 4), k2
-    (3.8105, 2.0)
-    """
-    C = positive("C", C)
-    k2_ratio = positive("k2_ratio", k2_ratio)
-    margin = positive("margin", margin)
-    if k2_ratio <= 1:
-        raise ValueError(f"parameter 'k2_ratio' must exceed 1 (k2 > C), got {k2_ratio:g}")
-    if margin < 1:
-        raise ValueError(f"parameter 'margin' must be >= 1, got {margin:g}")
-    k2 = k2_ratio * C
-    # (1 + 1e-12) keeps k1^2 >= bound true in floating point when margin = 1
-    k1 = margin * float(np.sqrt(4 * C * (k2 + C) / (k2 - C))) * (1 + 1e-12)
-    return k1, k2
-
-
-def check_twisting(r1: float, r2: float, C: float, Km: float = 1.0, KM: float = 1.0) -> Report:
-    """Sufficient conditions of the twisting algorithm for d2s/dt2 = phi + g*u.
-
-    With |phi| <= C and 0 < Km <= g <= KM (Levant 1993; Shtessel et al.
-    2014, Sec. 4.2)::
-
-        r1 > r2 > 0,
-        (r1 - r2)*Km > C,
-        (r1 + r2)*Km - C > (r1 - r2)*KM + C.
-
-    Parameters
-    ----------
-    r1, r2 : float
-        The gains of :func:`twisting`, > 0.
-    C : float
-        Bound on |phi|, >= 0.
-    Km, KM : float, default 1
-        Bounds 0 < Km <= g <= KM of the input gain (for plant (21), b_low and
-        b_high of (22)).
-
-    Returns
-    -------
-    Report
-        The three checks with their margins; truthy when all hold.
-
-    Raises
-    ------
-    ValueError
-        If ``r1``, ``r2``, ``Km`` or ``KM`` is not a finite real number > 0,
-        ``KM < Km``, or ``C`` is not finite or is < 0 (each named). Failing
-        conditions are reported, not raised.
-
-    Examples
-    --------
-    >>> import robustpi as rp
-    >>> rp.controllers.check_twisting(2.4, 1.2, 1.0).ok
-    True
-    >>> [c.name for c in rp.controllers.check_twisting(2.0, 1.5, 1.0).failed]
-    ['(r1 - r2)*Km > C']
-    """
-    r1 = positive("r1", r1)
-    r2 = positive("r2", r2)
-    Km = positive("Km", Km)
-    KM = positive("KM", KM)
-    if KM < Km:
-        raise ValueError(f"parameter 'KM' must be >= Km, got KM = {KM:g} < Km = {Km:g}")
-    C = nonnegative("C", C)
-    return Report(
-        "Twisting conditions (Levant 1993; Shtessel et al. 2014, Sec. 4.2)",
-        [
-            Check("r1 > r2", r1, r2),
-            Check("(r1 - r2)*Km > C", (r1 - r2) * Km, C),
-            Check("(r1 + r2)*Km - C > (r1 - r2)*KM + C", (r1 + r2) * Km - C, (r1 - r2) * KM + C),
-        ],
-        {"C": C, "Km": Km, "KM": KM},
-    )
-
-
-def twisting_gains(
-    C: float, Km: float = 1.0, KM: float = 1.0, *, margin: float = 1.2
-) -> tuple[float, float]:
-    """Twisting gains meeting :func:`check_twisting` with a margin.
-
-    r1 - r2 = margin*C/Km and r2 = margin*(2C + (r1 - r2)*(KM - Km))/(2*Km).
-
-    Parameters
-    ----------
-    C : float
-        Bound on |phi| of d2s/dt2 = phi + g*u, > 0.
-    Km, KM : float, default 1
-        Bounds 0 < Km <= g <= KM of the input gain.
-    margin : float, default 1.2
-        Factor > 1 by which the conditions of :func:`check_twisting` are met.
-
-    Returns
-    -------
-    (r1, r2) : tuple of float
-        Gains for :func:`twisting` with r1 > r2 > 0.
-
-    Raises
-    ------
-    ValueError
-        If ``C``, ``Km``, ``KM`` or ``margin`` is not a finite real number
-        > 0, or ``margin <= 1`` (each named).
-
-    Examples
-    --------
-    >>> import robustpi as rp
-    >>> r1, r2 = rp.controllers.twisting_gains(1.0)
-    >>> round(r1, 12), round(r2, 12), rp.controllers.check_twisting(r1, r2, 1.0).ok
-    (2.4, 1.2, True)
-    """
-    C = positive("C", C)
-    Km = positive("Km", Km)
-    KM = positive("KM", KM)
-    margin = positive("margin", margin)
-    if margin <= 1:
-        raise ValueError(f"parameter 'margin' must exceed 1, got {margin:g}")
-    a = margin * C / Km
-    r2 = margin * (2 * C + a * (KM - Km)) / (2 * Km)
-    return r2 + a, r2

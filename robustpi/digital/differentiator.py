@@ -14,7 +14,7 @@ of amplitude eps the errors are O(eps) and O(lip^(1/2)*eps^(1/2)) (Levant
 2003, Theorem 5). The standard gains are lam1 = 1.5, lam0 = 1.1 (Levant
 2003, Sec. 6; the error e0 = z0 - f then obeys the super-twisting
 algorithm with k1 = lam1*lip^(1/2), k2 = lam0*lip and C = lip, see
-:func:`robustpi.controllers.check_super_twisting` for the conservative
+:func:`robustpi.tuning.check_super_twisting` for the conservative
 sufficient condition of Levant 1998). So the sliding variable
 sigma = lam*e1 + e2 can be formed from a measured position x1 alone: feed
 the differentiator's derivative estimate to the controller's ``x2`` input.

@@ -21,11 +21,11 @@ root of (16), s_bar:
 
 * sign SMC (2): k = 1.5*r (the textbook k > r with 50 % margin): bound 0;
 * boundary layer: the same k and phi = s_bar*k/r, so its bound phi*r/k = s_bar;
-* super-twisting: gains from :func:`robustpi.controllers.super_twisting_gains`
+* super-twisting: gains from :func:`robustpi.tuning.super_twisting_gains`
   for C = twice the bound of |dp/dt| on the sliding set (stated per plant):
   bound 0;
 * twisting (pendulum only; it needs relative degree two, so it acts on e1 with
-  ds/dt = e2): :func:`robustpi.controllers.twisting_gains` for the bound C
+  ds/dt = e2): :func:`robustpi.tuning.twisting_gains` for the bound C
   of the e1 dynamics and 0.6 <= 1/J <= 1: bound 0;
 * linear PI: kp = r/s_bar (the proportional bound r/kp equals s_bar) and
   ki = kp^2/4 (critically damped s dynamics).
@@ -66,7 +66,6 @@ import control as ct
 import numpy as np
 
 from .. import controllers, metrics, plants, reference, simulation, tuning
-from ..controllers import baselines
 from ..digital import discretize
 from ..discontinuous import closed_loop, simulate_fixed_step
 from ..gains import RobustPIGains
@@ -152,7 +151,7 @@ def _first_order() -> Case:
     s_bar = tuning.ultimate_bound(g, r)
     k = RELAY_MARGIN * r
     C = 2 * (0.125 + 0.5)  # d/dt(0.5 sin(t/4) + sin y) on e = 0, where dy/dt = dr/dt
-    k1, k2 = baselines.super_twisting_gains(C)
+    k1, k2 = tuning.super_twisting_gains(C)
     kp = r / s_bar
     ctrls = {
         "robust PI (13)": (lambda: controllers.robust_pi(g, reference=True),
@@ -186,9 +185,9 @@ def _pendulum() -> Case:
     r = (2.35 + (b_high - b_low)) / b_low  # max over e2 of (|e2| + 2.75)/(0.6 (1 + |e2|))
     k = RELAY_MARGIN * r
     C = 2 * (1.25 + 0.02 + (b_high - b_low)) / b_low  # |dp/dt| on sigma = 0 near x = x_r
-    k1, k2 = baselines.super_twisting_gains(C)
+    k1, k2 = tuning.super_twisting_gains(C)
     C_tw = 2.35 + (b_high - b_low)  # |phi| in d2e1/dt2 = phi + b*u
-    r1, r2 = baselines.twisting_gains(C_tw, b_low, b_high)
+    r1, r2 = tuning.twisting_gains(C_tw, b_low, b_high)
     kp = r / s_bar
 
     def rho_l(sig, p):
@@ -241,7 +240,7 @@ def _cascade() -> Case:
     # |dp/dt|, p = (lam2 f + lam2 d1 + d2)/rho_l: d2' <= 0.06, lam2 d1' <= 0.019,
     # lam2 f' and p*rho_l'/rho_l small near the origin; doubled
     C = 2 * (0.06 + 0.019 + 0.12) / rho.rho0 + 0.3
-    k1, k2 = baselines.super_twisting_gains(C)
+    k1, k2 = tuning.super_twisting_gains(C)
     kp = r / s_bar
 
     def rho_l(sig, p, r0=rho.rho0, r1=rho.rho1):

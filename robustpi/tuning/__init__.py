@@ -1,8 +1,16 @@
-"""Design checks and bounds: conditions (14), bounds (15)-(17), design helpers."""
+"""Design checks and bounds: conditions (14), bounds (15)-(17), design helpers,
+and the gain rules of the baselines the robust PI is compared with."""
 
 from ..hurwitz import hurwitz_check
 from ..records import Check, Report
-from .baseline import LinearPIGains, linear_pi_gains
+from .baseline import (
+    LinearPIGains,
+    check_super_twisting,
+    check_twisting,
+    linear_pi_gains,
+    super_twisting_gains,
+    twisting_gains,
+)
 from .bounds import (
     DEFAULT_DELTA,
     check_vanishing,
@@ -39,6 +47,10 @@ __all__ = [
     "CascadeRho",
     "LinearPIGains",
     "linear_pi_gains",
+    "check_super_twisting",
+    "check_twisting",
+    "super_twisting_gains",
+    "twisting_gains",
     "cascade_rho",
     "ChainDesign",
     "ChainRho",
