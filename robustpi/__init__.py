@@ -41,6 +41,7 @@ from . import (
     simulation,
     tuning,
     uncertainty,
+    verification,
 )
 from .digital import discretize
 from .gains import RobustPIGains
@@ -78,4 +79,5 @@ __all__ = [
     "simulation",
     "tuning",
     "uncertainty",
+    "verification",
 ]

@@ -14,97 +14,24 @@ motion is approximated by switching at most every step, |s| stays O(h) (sign
 SMC: within k*h plus the perturbation's share) and trajectories converge to
 the Filippov solution as h -> 0 (first order in h: the field is
 discontinuous, so RK4 is not fourth order here; it is kept because the plant
-part is smooth). :func:`simulate_fixed_step` does this for any python-control
-system; :func:`robustpi.digital.discretize` gives the digital
-implementation instead.
+part is smooth). :func:`robustpi.simulate` with ``method="RK4"`` (or
+``"Euler"``) and ``step=h`` does this for any python-control system;
+:func:`robustpi.digital.discretize` gives the digital implementation instead.
 
 :func:`robustpi.simulation.check_solver` is the guard used by
 :func:`robustpi.simulate`: loops with a block marked ``sys.discontinuous =
 True`` (the sign-based baselines of :mod:`robustpi.controllers.baselines`) are
-refused with every adaptive method. :func:`simulate_fixed_step` is the front
-door with ``method="RK4"`` and a step.
+refused with every adaptive method.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
-
 import control as ct
-import numpy as np
 
-from ._validation import positive
+from .interconnection import interconnect
 from .simulation import check_solver, is_discontinuous
 
-__all__ = ["check_solver", "closed_loop", "connect_by_name", "is_discontinuous",
-           "simulate_fixed_step"]
-
-
-def simulate_fixed_step(
-    sys: ct.NonlinearIOSystem,
-    timepts: Any,
-    initial_state: Any = 0.0,
-    *,
-    inputs: Any = 0.0,
-    params: Mapping[str, Any] | None = None,
-    dt: float | None = None,
-    method: str = "rk4",
-) -> ct.TimeResponseData:
-    """:func:`robustpi.simulate` with a fixed step: ``method="RK4"`` (or "Euler"), ``step=dt``.
-
-    Parameters
-    ----------
-    sys : control.NonlinearIOSystem
-        A block or interconnection.
-    timepts : array_like
-        Increasing output times.
-    initial_state : array_like
-        Initial state.
-    inputs : array_like, default 0
-        External inputs.
-    params : mapping, optional
-        Parameter overrides (checked as by :func:`robustpi.simulate`).
-    dt : float, optional
-        Largest step; default the smallest output interval.
-    method : {"rk4", "euler"}
-        Classical RK4 or forward Euler.
-
-    Returns
-    -------
-    control.TimeResponseData
-
-    Raises
-    ------
-    ValueError
-        For bad arguments; EnsembleSimulationError (a RuntimeError) if the
-        state diverges.
-
-    Examples
-    --------
-    >>> import numpy as np, robustpi as rp
-    >>> plant = rp.plants.first_order(lambda y, t, p: 0 * y)
-    >>> loop = rp.interconnect([plant, rp.controllers.sign_smc(1.0)], inplist=[],
-    ...                        outlist=["plant.y"])
-    >>> resp = rp.discontinuous.simulate_fixed_step(loop, np.linspace(0, 1, 101), [0.5])
-    >>> bool(abs(resp.outputs[0, -1]) < 0.02)
-    True
-    """
-    from .simulation import simulate
-
-    methods = {"rk4": "RK4", "euler": "Euler"}
-    if method not in methods:
-        raise ValueError(f"parameter 'method' must be 'rk4' or 'euler', got {method!r}")
-    if dt is None:
-        try:
-            t = np.asarray(timepts, dtype=float)
-        except (TypeError, ValueError):
-            t = np.zeros(0)  # the front door names 'timepts'
-        if t.ndim == 1 and t.size >= 2 and np.all(np.isfinite(t)):
-            dt = float(np.min(np.diff(t)))
-    else:
-        dt = positive("dt", dt)
-    return simulate(sys, timepts, inputs, initial_state, params=params,
-                    method=methods[method], step=dt)
+__all__ = ["check_solver", "closed_loop", "connect_by_name", "is_discontinuous"]
 
 
 def connect_by_name(
@@ -226,8 +153,6 @@ def closed_loop(
     >>> loop.output_labels
     ['y', 'u']
     """
-    from .interconnection import interconnect
-
     if not isinstance(name, str) or not name:
         raise ValueError(f"parameter 'name' must be a non-empty string, got {name!r}")
     connect_by_name(plant, controller, reference)

@@ -357,13 +357,13 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
                  "params": {"ctrl.kp": 3.0}, "rtol": 1e-6, "atol": 1e-9},
         {"sys": "system", "timepts": TIMES, "initial_state": "state2", "params": "overrides",
          "rtol": POS, "atol": POS, "method": CHOICE, "max_step": POS}),
-    "robustpi.ensemble.simulate": Fuzz(
+    "robustpi.simulate": Fuzz(  # the front door over samples (chunks, keep)
         lambda: {"sys": first_order_loop(), "timepts": T, "samples": {"plant.a": [0.1, 0.2]},
                  "initial_state": [0.1, 0.0], "rtol": 1e-6, "atol": 1e-9},
         {"sys": "system", "timepts": TIMES, "samples": "samples", "initial_state": "state2",
          "params": "overrides", "rtol": POS, "atol": POS, "method": CHOICE,
          "chunk_size": COUNT, "keep": CHOICE, "max_step": POS}),
-    "robustpi.ensemble.verify": Fuzz(
+    "robustpi.verification.verify": Fuzz(
         lambda: {"sys": first_order_loop(), "uncertain_set": rp.UncertainSet(
             [rp.UncertainReal(0.5, plusminus=0.1, name="plant.a")]), "bound": 0.5,
                  "signal": "plant_y", "after": 0.5, "n": 2, "timepts": T,
@@ -373,11 +373,6 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
          "required_share": "share", "include_vertices": "bool"}),
     "robustpi.ensemble.StackedSystem": Fuzz(lambda: {"sys": first_order_loop()},
                                             {"sys": "system"}),
-    "robustpi.discontinuous.simulate_fixed_step": Fuzz(
-        lambda: {"sys": first_order_loop(), "timepts": T, "initial_state": [0.1, 0.0],
-                 "dt": 1e-3},
-        {"sys": "system", "timepts": TIMES, "initial_state": "state2", "params": "overrides",
-         "dt": POS, "method": CHOICE}),
     "robustpi.discontinuous.check_solver": Fuzz(
         lambda: {"sys": first_order_loop(), "method": "LSODA"}, {"method": CHOICE}),
     "robustpi.discontinuous.closed_loop": Fuzz(
@@ -392,9 +387,9 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
         "a predicate: it answers False for anything that is not a discontinuous block, "
         "which is its contract"),
     "robustpi.ensemble.EnsembleResponse": Exempt("the result type the engine constructs"),
-    "robustpi.ensemble.VerificationReport": Exempt("the result type verify constructs"),
+    "robustpi.verification.VerificationReport": Exempt("the result type verify constructs"),
     "robustpi.ensemble.EnsembleSimulationError": Exempt("an exception class"),
-    "robustpi.ensemble.BandMetrics": Fuzz(
+    "robustpi.verification.BandMetrics": Fuzz(
         lambda: {"signal": "y", "bound": 0.5, "after": 0.0},
         {"bound": POS, "after": FIN}),
     "robustpi.display.describe": Fuzz(lambda: {"sys": first_order_loop()}, {"sys": "system"}),
@@ -463,7 +458,7 @@ ALLOWED: dict[tuple[str, str, str], str] = {
         "an empty sample is valid (verify uses n = 0 to check only the vertices)",
     ("robustpi.UncertainSet.sample", "n", "zero"):
         "an empty sample is valid (verify uses n = 0 to check only the vertices)",
-    ("robustpi.ensemble.verify", "n", "zero"):
+    ("robustpi.verification.verify", "n", "zero"):
         "documented: n = 0 checks the vertices only",
     ("robustpi.uncertainty.split_uncertain", "name", "dotted"):
         "a dotted block name still namespaces uniquely (keys are '<name>.<key>')",
@@ -471,15 +466,15 @@ ALLOWED: dict[tuple[str, str, str], str] = {
     ("robustpi.tuning.Check", "lhs", "-inf"): "an infinite side compares correctly",
     ("robustpi.tuning.Check", "rhs", "+inf"): "an infinite side compares correctly",
     ("robustpi.tuning.Check", "rhs", "-inf"): "an infinite side compares correctly",
-    ("robustpi.ensemble.simulate", "rtol", "None"): "None selects the front door's default",
-    ("robustpi.ensemble.simulate", "atol", "None"): "None selects the front door's default",
-    ("robustpi.ensemble.simulate", "max_step", "None"): "None: no step limit (the default)",
-    ("robustpi.ensemble.simulate", "method", "None"): "None selects the front door's default",
-    ("robustpi.ensemble.simulate", "chunk_size", "None"): "None: one chunk (the default)",
-    ("robustpi.ensemble.simulate", "chunk_size", "huge"):
+    ("robustpi.simulate", "rtol", "None"): "None selects the front door's default",
+    ("robustpi.simulate", "atol", "None"): "None selects the front door's default",
+    ("robustpi.simulate", "max_step", "None"): "None: no step limit (the default)",
+    ("robustpi.simulate", "method", "None"): "None selects the front door's default",
+    ("robustpi.simulate", "chunk_size", "None"): "None: one chunk (the default)",
+    ("robustpi.simulate", "chunk_size", "huge"):
         "a chunk larger than the ensemble is the whole ensemble (the budget is on samples)",
-    ("robustpi.ensemble.verify", "chunk_size", "None"): "None: one chunk",
-    ("robustpi.ensemble.verify", "chunk_size", "huge"):
+    ("robustpi.verification.verify", "chunk_size", "None"): "None: one chunk",
+    ("robustpi.verification.verify", "chunk_size", "huge"):
         "a chunk larger than the ensemble is the whole ensemble",
     ("robustpi.metrics.observed_bound", "after", "None"):
         "None means the whole record, as for every other metric",
@@ -575,7 +570,7 @@ for _path, _why in {
     "robustpi.digital.measurement": _DIGITAL,
     "robustpi.digital.sensing.actuator_limits": _DIGITAL,
     "robustpi.digital.solve_implicit": _DIGITAL,
-    "robustpi.ensemble.WorstParams": "the record VerificationReport.worst_params returns",
+    "robustpi.verification.WorstParams": "the record VerificationReport.worst_params returns",
     "robustpi.nonlinearities.sigmoid": "a lookup by name: an unknown name raises ValueError "
                                        "naming it (tests/test_serialization.py)",
     "robustpi.paper.chain6.design": _PAPER, "robustpi.paper.chain6.plant": _PAPER,

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 import robustpi as rp
 from robustpi import metrics
 from robustpi.controllers import baselines as bl
-from robustpi.discontinuous import closed_loop, simulate_fixed_step
+from robustpi.discontinuous import closed_loop
 
 
 def first_order_loop(ctrl, rho):
@@ -31,7 +31,7 @@ def test_sign_smc_reaches_zero_before_s0_over_k_minus_rbar(k, frac, y0, omega):
     h = 1e-4
     bound = rp.tuning.baseline.sign_smc_reaching_time(y0, k, rbar)
     t = np.arange(0.0, bound + 0.5, h)
-    resp = simulate_fixed_step(loop, t, [y0], dt=h, method="euler")
+    resp = rp.simulate(loop, t, initial_state=[y0], method="Euler", step=h)
     # in the discretised sliding mode |y| <= (k + rbar)*h
     t_reach = metrics.reaching_time(resp, "y", band=(k + rbar) * h * 1.01)
     assert t_reach <= bound + 2 * h
@@ -64,14 +64,14 @@ def test_super_twisting_converges_in_finite_time_with_continuous_u():
     st_loop = first_order_loop(rp.controllers.super_twisting(k1, k2), rho)
     h = 1e-4
     t = np.arange(0.0, 5.0 + h / 2, h)
-    resp = simulate_fixed_step(st_loop, t, [1.0, 0.0], dt=h, method="euler")
+    resp = rp.simulate(st_loop, t, initial_state=[1.0, 0.0], method="Euler", step=h)
     y, u = resp.outputs[0], resp.outputs[1]
     # second-order sliding: |s| = O(h^2) after finite time, u estimates -rho
     assert metrics.observed_bound(t, y, after=4.0) < 1e-6
     assert np.max(np.abs(u + rho(0, t, {}))[t >= 4.0]) < 1e-2
     # the super-twisting u is continuous; the relay of (2) on the same loop is not
-    relay = simulate_fixed_step(first_order_loop(rp.controllers.sign_smc(2.0), rho),
-                                t[t <= 2.0], [1.0], dt=h, method="euler")
+    relay = rp.simulate(first_order_loop(rp.controllers.sign_smc(2.0), rho),
+                        t[t <= 2.0], initial_state=[1.0], method="Euler", step=h)
     # (TV of the relay ~ 2k/h; of the super-twisting u, |drho/dt| plus O(1) discretisation)
     assert metrics.chattering(resp, "u", after=4.0) < 10.0
     assert metrics.chattering(relay, "u", after=1.0) > 1e4
@@ -103,8 +103,8 @@ def test_twisting_drives_double_integrator_to_origin_in_finite_time():
     h = 1e-4
     t = np.arange(0.0, 8.0 + h / 2, h)
     for b in (Km, KM):
-        resp = simulate_fixed_step(loop, t, [1.0, 0.0], params={"plant.b": b}, dt=h,
-                                   method="euler")
+        resp = rp.simulate(loop, t, initial_state=[1.0, 0.0], params={"plant.b": b},
+                           method="Euler", step=h)
         assert metrics.observed_bound(resp, "x1", after=6.0) < 1e-4
         assert metrics.observed_bound(resp, "x2", after=6.0) < 1e-2
 
@@ -205,7 +205,8 @@ def test_fixed_step_matches_lsoda_on_smooth_loop_and_converges_on_sign_loop():
     loop = closed_loop(plant, rp.controllers.robust_pi(g))
     t = np.linspace(0.0, 3.0, 301)
     ref = rp.simulation.simulate(loop, t, initial_state=[1.0, 0.0])
-    errs = [np.max(np.abs(simulate_fixed_step(loop, t, [1.0, 0.0], dt=h).states - ref.states))
+    errs = [np.max(np.abs(rp.simulate(loop, t, initial_state=[1.0, 0.0], method="RK4",
+                                      step=h).states - ref.states))
             for h in (1e-2, 5e-3)]
     # (not fourth order: S_M1[gamma] has a kink where gamma(L*y) = M1)
     assert errs[1] < errs[0] / 2 and errs[1] < 1e-4
@@ -214,7 +215,8 @@ def test_fixed_step_matches_lsoda_on_smooth_loop_and_converges_on_sign_loop():
                         rp.controllers.sign_smc(2.0))
     errs = []
     for h in (1e-2, 1e-3, 1e-4):
-        r = simulate_fixed_step(sloop, np.linspace(0, 1.0, 11), [1.0], dt=h, method="euler")
+        r = rp.simulate(sloop, np.linspace(0, 1.0, 11), initial_state=[1.0], method="Euler",
+                        step=h)
         exact = np.maximum(1.0 - 1.5 * r.time, 0.0)
         errs.append(np.max(np.abs(r.outputs[0] - exact)))
     assert errs[0] > errs[1] > errs[2] and errs[2] < 5e-4

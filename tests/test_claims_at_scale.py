@@ -92,7 +92,7 @@ def run_first_order(designs, pert: dict, y0: np.ndarray, t_end: float, after: fl
     samples = designs.samples() | {f"plant.{k}": np.asarray(v, float) for k, v in pert.items()}
     t = np.linspace(0.0, t_end, int(round(t_end / GRID)) + 1)
     x0 = np.vstack([y0, np.zeros_like(y0)])
-    resp = rp.ensemble.simulate(sys, t, samples, initial_state=x0, keep="metrics",
+    resp = rp.simulate(sys, t, samples=samples, initial_state=x0, keep="metrics",
                                 metrics=_metrics(after), progress=False, **SOLVER)
     return resp.metrics
 
@@ -364,7 +364,7 @@ def prop3_sigma_bar(designs, rng):
     def v_lam_chunk(resp):
         return resp.samples["ctrl.lam"][:, None]
 
-    resp = rp.ensemble.simulate(cd.second_order_loop(designs.alpha), t, samples,
+    resp = rp.simulate(cd.second_order_loop(designs.alpha), t, samples=samples,
                                 initial_state=x0, keep="metrics", metrics=metrics,
                                 progress=False, **SOLVER)
     decay = np.exp(-kprime * (after - cd.TW))
@@ -437,7 +437,7 @@ def prop4_cascade(designs, rng):
         return {"s_late": np.abs(sig[:, resp.time >= after]).max(axis=1),
                 "q_late": q[:, resp.time >= after_q].max(axis=1)}
 
-    resp = rp.ensemble.simulate(cd.cascade_loop(designs.alpha), t, samples, initial_state=x0,
+    resp = rp.simulate(cd.cascade_loop(designs.alpha), t, samples=samples, initial_state=x0,
                                 keep="metrics", metrics=metrics, progress=False, **SOLVER)
     slack = designs.slack(after)
     sbar = designs.bound_at(tuning.ultimate_bound, slack)
@@ -558,7 +558,7 @@ def prop_chain(designs, rng):
         out = {"s_late": np.abs(sig[:, resp.time >= after]).max(axis=1)}
         return out | {f"q{c}": q[:, k] for c, k in enumerate(coarse)}  # metrics are (N,)
 
-    resp = rp.ensemble.simulate(cd.chain_loop(n, designs.alpha), t, samples, initial_state=x0,
+    resp = rp.simulate(cd.chain_loop(n, designs.alpha), t, samples=samples, initial_state=x0,
                                 keep="metrics", metrics=metrics, progress=False, **SOLVER)
     slack = designs.slack(after)
     rows = zip(designs.gains, designs.rbar, slack, v["b_low"], strict=True)

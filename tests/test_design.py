@@ -220,8 +220,8 @@ def test_readme_verify_call_runs_without_timepts():
     loop = ct.interconnect([plant, rp.controllers.robust_pi(g)], inplist=[],
                            outlist=["plant.y"], outputs=["y"])
     uset = rp.uncertainty.uncertain_parameters(loop)
-    rep = rp.ensemble.verify(loop, uset, bound=rp.tuning.ultimate_bound(g, 1.5), signal="y",
-                             after=2.0, n=4, initial_state=[0.2, 0.0], progress=False)
+    rep = rp.verification.verify(loop, uset, bound=rp.tuning.ultimate_bound(g, 1.5), signal="y",
+                                 after=2.0, n=4, initial_state=[0.2, 0.0], progress=False)
     assert rep.ok
     assert rep.values["time grid step"] == pytest.approx(4.0 / 1000)
     assert set(rep.worst_params) == {"plant.a"}

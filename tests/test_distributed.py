@@ -1,7 +1,7 @@
 """Distributed ensemble runs on a real ``dask.distributed`` cluster (issue 12, item 4).
 
 A :class:`distributed.LocalCluster` of two worker processes (one thread each, no
-dashboard) runs :func:`robustpi.ensemble.verify` and :func:`robustpi.ensemble.simulate`
+dashboard) runs :func:`robustpi.verification.verify` and :func:`robustpi.simulate`
 through ``client.get_executor()``. The results must be bit-identical to the serial runs
 with the same chunk size (each chunk has its own step sequence, so only the chunking, not
 the executor, may change the numbers). A worker process killed (SIGKILL) while it
@@ -25,7 +25,8 @@ import numpy as np
 import pytest
 
 import robustpi as rp
-from robustpi.ensemble import simulate, verify
+from robustpi import simulate
+from robustpi.verification import verify
 
 if os.environ.get("CI"):
     import distributed  # in CI a missing dask extra is an error, never a skip
@@ -158,7 +159,7 @@ def _kill_mid_chunk(marker: Path, workers: set[int]) -> int:
 
 
 def test_verify_on_local_cluster_is_bit_identical_to_serial(cluster):
-    """ensemble.verify through client.get_executor(): same peaks, entry times, worst sample."""
+    """verify through client.get_executor(): same peaks, entry times, worst sample."""
     client, _ = cluster
     sys = marked_example1()
     serial = verify(sys, **VERIFY_KW)
@@ -176,14 +177,14 @@ def test_verify_on_local_cluster_is_bit_identical_to_serial(cluster):
 
 
 def test_simulate_on_local_cluster_is_bit_identical_to_serial(cluster):
-    """ensemble.simulate, full traces: states and outputs equal the serial chunked run."""
+    """simulate over samples, full traces: states and outputs equal the serial chunked run."""
     client, _ = cluster
     sys = marked_example1()
     samples = rp.uncertainty.uncertain_parameters(sys).sample(20, rng=4)
     samples["ctrl.kp"] = np.linspace(3.0, 4.0, 20)  # a design parameter per sample too
     kw = {"initial_state": X0, "chunk_size": 3, "rtol": 1e-7, "atol": 1e-10, "progress": False}
-    serial = simulate(sys, T, samples, **kw)
-    fut, pool = _run_in_background(lambda: simulate(sys, T, samples,
+    serial = simulate(sys, T, samples=samples, **kw)
+    fut, pool = _run_in_background(lambda: simulate(sys, T, samples=samples,
                                                     executor=client.get_executor(), **kw))
     try:
         par = fut.result(timeout=RUN_TIMEOUT)
@@ -196,7 +197,7 @@ def test_simulate_on_local_cluster_is_bit_identical_to_serial(cluster):
 
 
 def test_worker_killed_mid_verify_is_survived(cluster):
-    """SIGKILL one worker inside a chunk of ensemble.verify: its chunks are retried (on the
+    """SIGKILL one worker inside a chunk of verify: its chunks are retried (on the
     other worker or the restarted one), no sample is lost, the report is bit-identical."""
     client, marker = cluster
     sys = marked_example1()
@@ -220,17 +221,17 @@ def test_worker_killed_mid_verify_is_survived(cluster):
 
 
 def test_worker_killed_mid_simulate_is_survived(cluster):
-    """SIGKILL one worker inside a chunk of ensemble.simulate (full traces): every sample
+    """SIGKILL one worker inside a chunk of simulate (full traces): every sample
     comes back, bit-identical to the serial run."""
     client, marker = cluster
     sys = marked_example1()
     samples = rp.uncertainty.uncertain_parameters(sys).sample(24, rng=9)
     kw = {"initial_state": X0, "chunk_size": 4, "rtol": 1e-7, "atol": 1e-10, "progress": False}
-    serial = simulate(sys, T, samples, **kw)
+    serial = simulate(sys, T, samples=samples, **kw)
     client.wait_for_workers(2, timeout=CLUSTER_TIMEOUT)
     before = _worker_pids(client)
     _arm(marker)
-    fut, pool = _run_in_background(lambda: simulate(sys, T, samples,
+    fut, pool = _run_in_background(lambda: simulate(sys, T, samples=samples,
                                                     executor=client.get_executor(), **kw))
     try:
         killed = _kill_mid_chunk(marker, before)

@@ -1,4 +1,4 @@
-"""Tests of robustpi.ensemble.simulate (issue 5): exactness against python-control,
+"""Tests of robustpi.simulate over samples (issue 5): exactness against python-control,
 per-sample error control, failure reporting, chunking and executors."""
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import robustpi as rp
-from robustpi.ensemble import EnsembleSimulationError, StackedSystem, simulate
+from robustpi import simulate
+from robustpi.ensemble import EnsembleSimulationError, StackedSystem
 from robustpi.paper import cascade as paper_cascade
 
 TIGHT = {"rtol": 1e-10, "atol": 1e-12}
@@ -90,7 +91,7 @@ def test_sample_k_matches_input_output_response(name):
     uset = rp.uncertainty.uncertain_parameters(sys)
     samples = uset.sample(40, rng=3)
     t = np.linspace(0.0, t_end, 301)
-    resp = simulate(sys, t, samples, initial_state=x0, rtol=1e-9, atol=1e-11)
+    resp = simulate(sys, t, samples=samples, initial_state=x0, rtol=1e-9, atol=1e-11)
     assert resp.outputs.shape == (sys.noutputs, 40, t.size)
     assert resp.states.shape == (sys.nstates, 40, t.size)
     assert resp.output_labels == sys.output_labels and resp.state_labels == sys.state_labels
@@ -216,7 +217,7 @@ def test_linear_block_params_precedence_and_external_input():
     d = 0.1 * np.sin(3 * t)
     samples = {"ctrl.kd": np.array([0.5, 1.0, 2.0])}
     x0 = np.array([[0.3, -0.1, 0.2], [0.0, 0.0, 0.1], [0.0, 0.0, 0.0]])
-    resp = simulate(sys, t, samples, initial_state=x0, inputs=d, rtol=1e-9, atol=1e-11)
+    resp = simulate(sys, t, samples=samples, initial_state=x0, inputs=d, rtol=1e-9, atol=1e-11)
     for k in (0, 2):
         ref = reference_run(sys, t, x0[:, k], {"ctrl.kd": samples["ctrl.kd"][k]}, inputs=d)
         np.testing.assert_allclose(resp.states[:, k], ref.states, atol=2e-6)
@@ -244,7 +245,7 @@ def test_nested_interconnection_matches_python_control():
     assert [b.name for b in eng.leaves] == ["loop.plant", "loop.ctrl", "ref", "err"]
     t = np.linspace(0, 3, 61)
     samples = {"plant.a": np.array([0.3, 0.7])}
-    resp = simulate(sys, t, samples, initial_state=[0.2, 0.0], rtol=1e-9, atol=1e-11)
+    resp = simulate(sys, t, samples=samples, initial_state=[0.2, 0.0], rtol=1e-9, atol=1e-11)
     for k in range(2):
         ref_run = reference_run(sys, t, [0.2, 0.0], {"plant.a": samples["plant.a"][k]})
         np.testing.assert_allclose(resp.states[:, k], ref_run.states, atol=1e-6)
@@ -272,14 +273,14 @@ def test_outlier_is_not_hidden_by_stacked_error_control(method):
     t = np.linspace(0, 8, 81)
     tol = {"rtol": 1e-5, "atol": 1e-8}
     exact = np.cos(6.0 * t)
-    alone = simulate(sys, t, {"osc.w": samples["osc.w"][k:k + 1]}, initial_state=[1.0, 0.0],
+    alone = simulate(sys, t, samples={"osc.w": samples["osc.w"][k:k + 1]}, initial_state=[1.0, 0.0],
                      method=method, **tol)
     err_alone = np.abs(alone.states[0, 0] - exact).max()
-    ens = simulate(sys, t, samples, initial_state=[1.0, 0.0], method=method, **tol)
+    ens = simulate(sys, t, samples=samples, initial_state=[1.0, 0.0], method=method, **tol)
     err_ens = np.abs(ens.states[0, k] - exact).max()
     assert err_ens <= 1.5 * err_alone, (err_ens, err_alone)
     if method in ("BDF", "RK45"):  # the failure mode this guards against is real
-        stacked = simulate(sys, t, samples, initial_state=[1.0, 0.0], method=method,
+        stacked = simulate(sys, t, samples=samples, initial_state=[1.0, 0.0], method=method,
                            error_norm="stacked", **tol)
         err_stacked = np.abs(stacked.states[0, k] - exact).max()
         assert err_stacked > 2 * err_alone, (err_stacked, err_alone)
@@ -293,7 +294,7 @@ def test_failed_sample_is_named():
     a = np.full(30, 0.01)
     a[11] = 2.0  # y = 1/(1 - 2t) blows up at t = 0.5
     with pytest.raises(EnsembleSimulationError) as info:
-        simulate(sys, np.linspace(0, 1, 11), {"plant.a": a}, initial_state=[1.0])
+        simulate(sys, np.linspace(0, 1, 11), samples={"plant.a": a}, initial_state=[1.0])
     assert info.value.samples == [11]
     assert info.value.params == [{"plant.a": 2.0}]
     assert "11" in str(info.value) and info.value.time <= 0.5 + 1e-9
@@ -306,19 +307,19 @@ def test_chunks_and_executors_equal_serial_run():
     samples = rp.uncertainty.uncertain_parameters(sys).sample(24, rng=5)
     t = np.linspace(0, 4, 201)
     opts = {"initial_state": [0.2, 0.0], "rtol": 1e-7, "atol": 1e-10}
-    full = simulate(sys, t, samples, **opts)
-    serial = simulate(sys, t, samples, chunk_size=7, **opts)
+    full = simulate(sys, t, samples=samples, **opts)
+    serial = simulate(sys, t, samples=samples, chunk_size=7, **opts)
     with ThreadPoolExecutor(2) as pool:
-        threaded = simulate(sys, t, samples, chunk_size=7, executor=pool, **opts)
+        threaded = simulate(sys, t, samples=samples, chunk_size=7, executor=pool, **opts)
     np.testing.assert_array_equal(threaded.states, serial.states)
     np.testing.assert_array_equal(threaded.outputs, serial.outputs)
     np.testing.assert_allclose(serial.states, full.states, atol=1e-5)
     peak = lambda r: {"peak": np.abs(r.signal("e")).max(axis=1)}  # noqa: E731
-    met = simulate(sys, t, samples, chunk_size=10, keep="metrics", metrics=peak, **opts)
+    met = simulate(sys, t, samples=samples, chunk_size=10, keep="metrics", metrics=peak, **opts)
     assert not met.kept_traces and met.outputs.shape[-1] == 0 and len(met) == 24
     np.testing.assert_allclose(met.metrics["peak"], np.abs(full.signal("e")).max(axis=1),
                                rtol=1e-4)
-    dec = simulate(sys, t, samples, keep=5, **opts)
+    dec = simulate(sys, t, samples=samples, keep=5, **opts)
     np.testing.assert_array_equal(dec.time, t[::5])
     np.testing.assert_array_equal(dec.states, full.states[:, :, ::5])
 
@@ -331,9 +332,10 @@ def test_process_pool_equals_serial():
     sys = example1_system()
     samples = rp.uncertainty.uncertain_parameters(sys).sample(8, rng=2)
     t = np.linspace(0, 2, 51)
-    serial = simulate(sys, t, samples, initial_state=[0.2, 0.0], chunk_size=4)
+    serial = simulate(sys, t, samples=samples, initial_state=[0.2, 0.0], chunk_size=4)
     with ProcessPoolExecutor(2) as pool:
-        par = simulate(sys, t, samples, initial_state=[0.2, 0.0], chunk_size=4, executor=pool)
+        par = simulate(sys, t, samples=samples, initial_state=[0.2, 0.0], chunk_size=4,
+                       executor=pool)
     np.testing.assert_array_equal(par.states, serial.states)
 
 
@@ -342,11 +344,11 @@ def test_rk4_matches_adaptive():
     sys = example1_system()
     samples = {"plant.a": np.array([0.3, 0.7])}
     t = np.linspace(0, 3, 31)
-    a = simulate(sys, t, samples, initial_state=[0.2, 0.0], rtol=1e-9, atol=1e-11)
-    b = simulate(sys, t, samples, initial_state=[0.2, 0.0], method="RK4", step=2e-3)
+    a = simulate(sys, t, samples=samples, initial_state=[0.2, 0.0], rtol=1e-9, atol=1e-11)
+    b = simulate(sys, t, samples=samples, initial_state=[0.2, 0.0], method="RK4", step=2e-3)
     np.testing.assert_allclose(b.states, a.states, atol=1e-6)
     with pytest.raises(ValueError, match="step"):
-        simulate(sys, t, samples, initial_state=[0.2, 0.0], method="RK4")
+        simulate(sys, t, samples=samples, initial_state=[0.2, 0.0], method="RK4")
 
 
 @settings(max_examples=5, deadline=None)
@@ -358,7 +360,7 @@ def test_per_sample_initial_states_and_random_gains(x0, z0, kp):
     t = np.linspace(0, 1.5, 31)
     X0 = np.array([x0, [z0, 0.0, -z0]])
     samples = {"ctrl.kp": np.array([kp, 3.0, 4.0])}
-    resp = simulate(sys, t, samples, initial_state=X0, rtol=1e-9, atol=1e-11)
+    resp = simulate(sys, t, samples=samples, initial_state=X0, rtol=1e-9, atol=1e-11)
     k = 0
     ref = reference_run(sys, t, X0[:, k], {"ctrl.kp": kp})
     np.testing.assert_allclose(resp.states[:, k], ref.states, atol=1e-5)
@@ -368,17 +370,17 @@ def test_bad_arguments_raise_named_errors():
     sys = example1_system()
     t = np.linspace(0, 1, 11)
     with pytest.raises(ValueError, match="plant.b"):
-        simulate(sys, t, {"plant.b": [1.0, 2.0]}, initial_state=[0.2, 0])
+        simulate(sys, t, samples={"plant.b": [1.0, 2.0]}, initial_state=[0.2, 0])
     with pytest.raises(ValueError, match="initial_state"):
-        simulate(sys, t, {"plant.a": [1.0, 2.0]}, initial_state=[0.2, 0, 0])
+        simulate(sys, t, samples={"plant.a": [1.0, 2.0]}, initial_state=[0.2, 0, 0])
     with pytest.raises(ValueError, match="initial_state"):
-        simulate(sys, t, {"plant.a": [1.0, 2.0]}, initial_state=np.zeros((2, 3)))
+        simulate(sys, t, samples={"plant.a": [1.0, 2.0]}, initial_state=np.zeros((2, 3)))
     with pytest.raises(ValueError, match="plant.a"):
-        simulate(sys, t, {"plant.a": [1.0, np.nan]}, initial_state=[0.2, 0])
+        simulate(sys, t, samples={"plant.a": [1.0, np.nan]}, initial_state=[0.2, 0])
     with pytest.raises(ValueError, match="timepts"):
-        simulate(sys, t[::-1], {"plant.a": [1.0]}, initial_state=[0.2, 0])
+        simulate(sys, t[::-1], samples={"plant.a": [1.0]}, initial_state=[0.2, 0])
     with pytest.raises(ValueError, match="keep"):
-        simulate(sys, t, {"plant.a": [1.0]}, initial_state=[0.2, 0], keep="metrics")
+        simulate(sys, t, samples={"plant.a": [1.0]}, initial_state=[0.2, 0], keep="metrics")
     with pytest.raises(TypeError, match="discrete"):
         StackedSystem(ct.ss([[0.5]], [[1]], [[1]], [[0]], dt=0.1))
 
@@ -387,7 +389,7 @@ def test_plot_band_and_response():
     sys = example1_system()
     samples = rp.uncertainty.uncertain_parameters(sys).sample(30, rng=1)
     t = np.linspace(0, 3, 61)
-    resp = simulate(sys, t, samples, initial_state=[0.2, 0.0])
+    resp = simulate(sys, t, samples=samples, initial_state=[0.2, 0.0])
     cplt = resp.plot_band(["e", "u"], band="envelope", traces=3, highlight=4)
     axes = cplt.axes[:, 0]
     assert len(axes) == 2 and axes[0].get_ylabel() == "e"

@@ -258,7 +258,8 @@ def test_same_named_blocks_would_share_params_and_are_refused():
     with pytest.raises(ValueError, match="both define parameter 'ctrl.kp'"):
         rp.simulation.simulate(sys, np.linspace(0, 1, 11), initial_state=[1, 0, 1, 0])
     with pytest.raises(ValueError, match="both define parameter"):
-        rp.ensemble.simulate(sys, np.linspace(0, 1, 11), initial_state=[1, 0, 1, 0])
+        rp.simulate(sys, np.linspace(0, 1, 11), initial_state=[1, 0, 1, 0],
+                    samples={"ctrl.kp": [1.0, 2.0]})
 
 
 def test_simulation_overrides_are_checked():

@@ -386,7 +386,7 @@ def test_certified_kappa_never_exceeds_the_simulated_one(lams, seed):
     """At kappa = kappa_cert every admissible f (here 32 random, at any mix of levels, linear
     or saturating) keeps V = q'Pq nonincreasing, hence ||q(t)|| <= sqrt(cond P)*||q(0)||, so
     the certified kappa is never above the largest kappa for which the simulated q stays
-    bounded (all 32 f run at once through rp.ensemble.simulate)."""
+    bounded (all 32 f run at once through rp.simulate)."""
     m = lams.size
     rng = np.random.default_rng(seed)
     rep = tn.lyapunov_check(lams, 0.0)
@@ -400,8 +400,8 @@ def test_certified_kappa_never_exceeds_the_simulated_one(lams, seed):
     q0 /= np.linalg.norm(q0, axis=0)
     t = np.linspace(0, T, 200)
     cap = np.sqrt(eig[-1] / eig[0]) * (1 + 1e-6)
-    resp = rp.ensemble.simulate(_reduced_block(lams), t,
-                                samples | {"kappa": np.full(N, kappa_cert)},
-                                initial_state=q0, method="RK45", rtol=1e-8, atol=1e-11)
+    resp = rp.simulate(_reduced_block(lams), t,
+                       samples=samples | {"kappa": np.full(N, kappa_cert)},
+                       initial_state=q0, method="RK45", rtol=1e-8, atol=1e-11)
     qn = np.linalg.norm(np.asarray(resp.states), axis=0)
     assert np.all(qn <= cap), float(qn.max() / cap)

@@ -111,7 +111,7 @@ def test_parameter_domains_are_checked_for_overrides_and_samples():
         with pytest.raises(ValueError, match="not a parameter"):
             rp.simulate(sys, t, initial_state=[0.2, 0.0], params=bad)
         with pytest.raises(ValueError, match="not a parameter"):
-            rp.discontinuous.simulate_fixed_step(sys, t, [0.2, 0.0], params=bad)
+            rp.simulate(sys, t, initial_state=[0.2, 0.0], params=bad, method="RK4", step=1e-2)
     with pytest.raises(ValueError, match="both"):
         rp.simulate(sys, t, initial_state=[0.2, 0.0], params={"plant.a": 1.0},
                     samples={"plant.a": [1.0]})

@@ -1,4 +1,4 @@
-"""Tests of robustpi.ensemble.verify (issue 5): robust verification of the paper's
+"""Tests of robustpi.verification.verify (issue 5): robust verification of the paper's
 ultimate bounds over the uncertainty sets, and the report it returns."""
 
 from __future__ import annotations
@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import robustpi as rp
-from robustpi.ensemble import VerificationReport, simulate, verify
+from robustpi import simulate
+from robustpi.verification import VerificationReport, verify
 
 EX1_GAINS = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
 PENDULUM_GAINS = rp.RobustPIGains(
@@ -90,7 +91,7 @@ def test_report_matches_a_full_simulation_and_fails_when_too_tight():
     rep = verify(sys, bound=tight_bound, signal="e", after=4.0, n=12, timepts=T1,
                  initial_state=[0.2, 0.0], progress=False, chunk_size=5)
     assert not rep.ok and rep.checks[0].lhs < 1.0
-    full = simulate(sys, T1, rep.samples, initial_state=[0.2, 0.0])
+    full = simulate(sys, T1, samples=rep.samples, initial_state=[0.2, 0.0])
     e = np.abs(full.signal("e"))
     peak = e[:, T1 >= 4.0].max(axis=1)
     np.testing.assert_allclose(rep.peak, peak, rtol=1e-4)

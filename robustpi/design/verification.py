@@ -1,6 +1,6 @@
 """Verification of a design by simulation: nominal plant, corners and random plants.
 
-All plants run in one stacked integration (:func:`robustpi.ensemble.simulate`,
+All plants run in one stacked integration (:func:`robustpi.simulate`,
 BDF with the engine's block-diagonal Jacobian at rtol 1e-8, atol 1e-10 per
 sample). For each plant the controlled variable ``s`` (e = y - r, or
 sigma = lam*e1 + e2, or sigma = x4 + lam.(x1, x2, x3), or sigma = x_n + lam.q
@@ -22,9 +22,11 @@ from typing import Any
 
 import numpy as np
 
-from .. import ensemble, tuning
+from .. import tuning
+from ..ensemble import EnsembleSimulationError
 from ..gains import RobustPIGains
 from ..metrics import reaching_time
+from ..simulation import simulate
 from ..tuning import Check, Report
 from ..uncertainty import uncertain_parameters
 from .budget import Deadline, check_memory
@@ -96,15 +98,17 @@ def _simulate(spec: DesignSpec, loop: Loop, points: list[dict[str, float]],
     initial = [spec.plant.initial[s[len("plant_"):]] if s.startswith("plant_") else 0.0
                for s in sys.state_labels]
     samples = {k: np.array([p[k] for p in points]) for k in points[0]} or None
+    if samples is None:  # one plant: an ensemble of one, as (nstates, 1)
+        initial = np.asarray(initial, dtype=float)[:, None]
     n = len(points)
     chunk = max(8, -(-n // 20))
     show = (n > chunk) if progress is None else bool(progress)
     try:
-        resp = ensemble.simulate(
-            sys, timepts, samples, initial_state=initial, method="BDF", rtol=1e-8, atol=1e-10,
+        resp = simulate(
+            sys, timepts, 0.0, initial, samples=samples, method="BDF", rtol=1e-8, atol=1e-10,
             chunk_size=chunk, progress=show,
         )
-    except ensemble.EnsembleSimulationError as err:
+    except EnsembleSimulationError as err:
         raise DesignError(f"the simulation failed: {_short(str(err))}") from None
     fns = perturbation(spec, deadline)  # the budget covers the evaluation along the runs too
     nominal = spec.plant.nominal()

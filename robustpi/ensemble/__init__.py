@@ -1,24 +1,19 @@
-"""Fast ensemble simulation over parameter samples, and robust verification.
+"""The ensemble engine: N parameter samples of an interconnection as one stacked system.
 
-:func:`simulate` integrates N samples of an interconnection as one stacked
-system (each right-hand-side call evaluates every block once, in dependency
-order); :func:`verify` checks a bound on a signal over samples and vertices
-of an uncertainty set and reports the share inside, the worst sample and the
-worst-case time to enter the band.
+:class:`StackedSystem` evaluates every block once per right-hand-side call,
+in dependency order, over a trailing sample axis; the drivers integrate it
+(adaptive BDF/Radau per sample or stacked, fixed-step RK4/Euler, the sample
+instants of digital blocks) and return an :class:`EnsembleResponse`. Users
+reach it through the front door :func:`robustpi.simulate`;
+:func:`robustpi.verification.verify` checks a bound over an uncertainty set
+with it.
 """
 
-from ._simulate import simulate
-from ._verify import BandMetrics, VerificationReport, WorstParams, verify
 from .engine import EnsembleSimulationError, StackedSystem
 from .response import EnsembleResponse
 
 __all__ = [
-    "BandMetrics",
-    "WorstParams",
     "EnsembleResponse",
     "EnsembleSimulationError",
     "StackedSystem",
-    "VerificationReport",
-    "simulate",
-    "verify",
 ]

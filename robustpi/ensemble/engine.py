@@ -97,7 +97,7 @@ class EnsembleSimulationError(RuntimeError):
     """Integration of an ensemble failed; names the failing sample(s).
 
     Raised by the ensemble simulation (:func:`robustpi.simulate` with
-    ``samples``, :func:`robustpi.ensemble.simulate`) when the solver fails,
+    ``samples``, :func:`robustpi.simulate`) when the solver fails,
     a state or derivative stops being finite, the state diverges or the
     evaluation budget is used up; the arguments are kept as attributes of
     the same names (``samples`` may be empty when no sample is to blame).

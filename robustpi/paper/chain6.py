@@ -19,7 +19,7 @@ this order) and checks it over its whole uncertainty set:
   and the residual (1 - b) K_lam x of the cancellation), gains from
   :func:`robustpi.tuning.design_first_order` with b_low = 0.8
   (:func:`robustpi.tuning.design_chain`);
-* :func:`robustpi.ensemble.verify` over the box (b, k2, k4, a6): its 16
+* :func:`robustpi.verification.verify` over the box (b, k2, k4, a6): its 16
   corners and random samples, for |sigma| <= the guaranteed bound and
   ||q|| <= the Lyapunov bound of :func:`robustpi.tuning.reduced_ultimate_bound`.
 """
@@ -32,9 +32,11 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from .. import controllers, ensemble, plants, tuning
+from .. import controllers, plants, tuning
 from ..records import ExampleResult, PaperComparison
+from ..simulation import simulate
 from ..uncertainty import UncertainReal
+from ..verification import verify
 from ._output import output_dir, save_figure
 
 __all__ = [
@@ -129,7 +131,7 @@ def _monitor(des: tuning.ChainDesign) -> ct.NonlinearIOSystem:
     """Static block: sigma = x6 + lam.q, ||q|| and band = max(|sigma|/sigma_g, ||q||/q_bar).
 
     ``band <= 1`` is both claims at once (sigma within the guaranteed bound,
-    q within the Lyapunov bound), so one :func:`robustpi.ensemble.verify`
+    q within the Lyapunov bound), so one :func:`robustpi.verification.verify`
     run checks both. Broadcasts over samples.
     """
     names = [f"x{i}" for i in range(1, N + 1)]
@@ -233,14 +235,14 @@ def run(out_dir: Path | str = "out", n_samples: int = 24) -> ExampleResult:
     timepts = np.linspace(0.0, T_END, 1601)
     x0 = list(X0) + [0.0]
     solver = {"method": "BDF", "rtol": 1e-7, "atol": 1e-10}
-    ver = ensemble.verify(
+    ver = verify(
         sys, unc, bound=1.0, signal="band", after=SETTLE, n=n_samples,
         timepts=timepts, initial_state=x0, progress=False, **solver,
     )
     corners = unc.vertices()
     nominal = unc.nominal()
     cases = {k: np.concatenate([[nominal[k]], corners[k]]) for k in unc.names}
-    resp = ensemble.simulate(sys, timepts, cases, initial_state=x0, **solver)
+    resp = simulate(sys, timepts, samples=cases, initial_state=x0, **solver)
     fig, _ = figure(resp, des, ["nominal", "corners of (b, k2, k4, a6)"])
     path = out / "chain6.png"
     save_figure(fig, path, dpi=120)

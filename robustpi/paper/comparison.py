@@ -67,7 +67,7 @@ import numpy as np
 
 from .. import controllers, metrics, plants, reference, simulation, tuning
 from ..digital import discretize
-from ..discontinuous import closed_loop, simulate_fixed_step
+from ..discontinuous import closed_loop
 from ..gains import RobustPIGains
 from ..records import ExampleResult, PaperComparison
 from . import cascade as cascade_example
@@ -313,7 +313,8 @@ def simulate_case(case: Case, label: str, setting: str) -> ct.TimeResponseData |
                 t = np.round(np.arange(0.0, case.t_end + 5e-4, 1e-3), 12)
                 x0 = list(case.x0) + [0.0] * ctrl.nstates
                 if loop.discontinuous:
-                    resp = simulate_fixed_step(loop, t, x0, dt=case.h, method="euler")
+                    resp = simulation.simulate(loop, t, initial_state=x0, method="Euler",
+                                               step=case.h)
                 else:
                     resp = simulation.simulate(loop, t, initial_state=x0)
             else:

@@ -1,7 +1,7 @@
 """Robust verification of a bound over an uncertainty set, by ensemble simulation.
 
 For samples and vertices of an :class:`~robustpi.uncertainty.UncertainSet`,
-:func:`verify` simulates the system (:func:`robustpi.ensemble.simulate`,
+:func:`verify` simulates the system (the front door :func:`robustpi.simulate`,
 in chunks that keep only per-sample metrics) and checks that a signal stays
 inside a band ``|signal| <= bound`` after a given time, e.g. the ultimate
 bound (16) or the z bound of Sec. 2.1 of the paper.
@@ -17,13 +17,13 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import count, finite, flag, fraction, name_string, positive, time_grid
-from ..metrics import reaching_time
-from ..records import Check, Report
-from ..uncertainty import UncertainSet, uncertain_parameters
-from ._simulate import simulate
-from .engine import StackedSystem
-from .response import EnsembleResponse
+from ._validation import count, finite, flag, fraction, name_string, positive, time_grid
+from .ensemble.engine import StackedSystem
+from .ensemble.response import EnsembleResponse
+from .metrics import reaching_time
+from .records import Check, Report
+from .simulation import simulate
+from .uncertainty import UncertainSet, uncertain_parameters
 
 __all__ = ["verify", "VerificationReport", "BandMetrics", "WorstParams"]
 
@@ -61,7 +61,7 @@ class BandMetrics:
     ...                inputs=[], params={"a": 1.0}, name="sys")
     >>> resp = rp.simulate(sys, np.linspace(0, 5, 51), initial_state=[1.0],
     ...                    samples={"a": np.array([1.0, 2.0])})
-    >>> m = rp.ensemble.BandMetrics("x", 0.05, 4.0)(resp)
+    >>> m = rp.verification.BandMetrics("x", 0.05, 4.0)(resp)
     >>> np.round(m["entry"], 1)
     array([3. , 1.5])
     """
@@ -127,7 +127,7 @@ class VerificationReport(Report):
     Examples
     --------
     >>> import numpy as np
-    >>> from robustpi.ensemble import VerificationReport
+    >>> from robustpi.verification import VerificationReport
     >>> from robustpi.tuning import Check
     >>> r = VerificationReport(title="band", checks=[Check("worst max |y|", 0.004, 0.01, "<=")],
     ...                        samples={"plant.a": np.array([0.4, 0.6])},
@@ -173,7 +173,7 @@ class WorstParams(dict):
     Examples
     --------
     >>> import robustpi as rp
-    >>> w = rp.ensemble.WorstParams({"plant.b": 0.8})
+    >>> w = rp.verification.WorstParams({"plant.b": 0.8})
     >>> w["plant.b"]
     0.8
     """
@@ -238,7 +238,7 @@ def verify(
         ``after`` is 0), so the band is checked for as long as the transient
         it allows.
     initial_state : array_like
-        As in :func:`robustpi.ensemble.simulate`.
+        As in :func:`robustpi.simulate`.
     include_vertices : bool, default True
         Also simulate all 2^p corners of the set.
     required_share : float, default 1.0
@@ -252,12 +252,12 @@ def verify(
         by one chunk's traces (about chunk_size * ntimes * (nstates + noutputs)
         * 8 bytes). Larger chunks amortise the solver's per-step overhead.
     executor : concurrent.futures.Executor, optional
-        Spread chunks (see :func:`robustpi.ensemble.simulate`).
+        Spread chunks (see :func:`robustpi.simulate`).
     progress : bool, optional
         tqdm progress bar; by default when there is more than one chunk.
     **solver
         ``method``, ``rtol``, ``atol``, ``max_step``, ``step``, ``error_norm``
-        of :func:`robustpi.ensemble.simulate`.
+        of :func:`robustpi.simulate`.
 
     Returns
     -------
@@ -279,8 +279,8 @@ def verify(
     ...                               params={"a": rp.UncertainReal(0.5, plusminus=0.1)})
     >>> loop = ct.interconnect([plant, rp.controllers.robust_pi(gains)], inplist=[],
     ...                        outlist=["plant.y"], outputs=["y"])
-    >>> report = rp.ensemble.verify(loop, bound=0.01, signal="y", after=5.0, n=4,
-    ...                             initial_state=[0.2, 0.0], progress=False)
+    >>> report = rp.verification.verify(loop, bound=0.01, signal="y", after=5.0, n=4,
+    ...                                 initial_state=[0.2, 0.0], progress=False)
     >>> report.ok, sorted(report.worst_params)
     (True, ['plant.a'])
     """
@@ -308,7 +308,7 @@ def verify(
     points = _points(uset, n, flag("include_vertices", include_vertices), rng)
     metric = BandMetrics(signal, float(bound), float(after))
     resp = simulate(
-        eng, t, points, initial_state=initial_state, params=params, keep="metrics",
+        eng, t, 0.0, initial_state, samples=points, params=params, keep="metrics",
         metrics=metric, chunk_size=chunk_size, executor=executor, progress=progress, **solver,
     )
     peak, entry = resp.metrics["peak"], resp.metrics["entry"]
