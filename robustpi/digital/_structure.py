@@ -1,4 +1,5 @@
-"""The anatomy of a controller block: what :func:`discretize` and the C export need.
+"""The anatomy of a controller block (what :func:`discretize` and the C export need),
+and the :class:`Discretization` record a discrete block carries.
 
 Every controller block of the package is assembled by
 :func:`robustpi.controllers._block.controller_block` from a surface (the
@@ -21,8 +22,9 @@ from typing import Any
 import control as ct
 
 from ..nonlinearities import Sigmoid
+from .sensing import Measurement
 
-__all__ = ["Anatomy", "anatomy", "KINDS"]
+__all__ = ["Anatomy", "Discretization", "anatomy", "KINDS"]
 
 KINDS = ("robust_pi", "sign_smc", "boundary_layer_smc", "super_twisting", "twisting", "linear_pi")
 """The controller kinds (``sys.kind``) of the package."""
@@ -146,3 +148,56 @@ def anatomy(ctrl: Any, what: str = "ctrl") -> Anatomy:
         rho_z=rho_z,
         alpha=alpha,
     )
+
+
+@dataclass(frozen=True)
+class Discretization:
+    """How a discrete block was made (``sys.discretization``).
+
+    A record that :func:`robustpi.digital.discretize` attaches to the block it returns, after
+    checking every value; the constructor stores its values as given.
+
+    Parameters
+    ----------
+    method : {"explicit", "implicit"}
+        The discretisation method (:data:`METHODS`).
+    Ts : float
+        Sample period [s].
+    b_hat : float
+        Nominal input gain of the implicit prediction (1 if not given).
+    max_iter : int
+        Iteration bound of the implicit root solve.
+    estimate_disturbance : bool
+        Whether the implicit prediction includes the one-step disturbance estimate.
+    u_limits : (float, float) or None
+        Actuator limits (low, high), None for none.
+    measurement : Measurement
+        Noise and quantisation of the measured inputs.
+    source : control.NonlinearIOSystem
+        The continuous-time block.
+
+    Raises
+    ------
+    TypeError
+        When a field is missing (every field is required; the values are not
+        checked here but by :func:`robustpi.digital.discretize`, which raises ValueError).
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> g = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2,
+    ...                      gamma=rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))
+    >>> d = rp.digital.discretize(rp.controllers.robust_pi(g), 0.01, u_limits=4)
+    >>> rec = d.discretization
+    >>> rec.method, rec.Ts, rec.b_hat, rec.u_limits, bool(rec.measurement)
+    ('explicit', 0.01, 1.0, (-4.0, 4.0), False)
+    """
+
+    method: str
+    Ts: float
+    b_hat: float
+    max_iter: int
+    estimate_disturbance: bool
+    u_limits: tuple[float, float] | None
+    measurement: Measurement
+    source: Any

@@ -44,6 +44,8 @@ import numpy as np
 
 from .._params import local, stack
 from .._validation import declare_domains, positive
+from ._structure import Discretization
+from .sensing import Measurement
 
 __all__ = ["LEVANT_2003", "levant_differentiator", "discrete_differentiator",
            "differentiator_step"]
@@ -223,9 +225,6 @@ def discrete_differentiator(diff: ct.NonlinearIOSystem, Ts: float,
     >>> bool(abs(r.outputs[1, -1] - np.cos(t[-1])) < 0.01)
     True
     """
-    from .discretization import Discretization
-    from .sensing import Measurement
-
     Ts = positive("Ts", Ts)
     name = diff.name
 

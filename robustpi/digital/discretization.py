@@ -29,7 +29,6 @@ discrete block (:mod:`robustpi.digital.sensing`).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any
 
 import control as ct
@@ -38,9 +37,10 @@ import numpy as np
 from .._params import BoundParams, local, stack
 from .._validation import positive
 from ..nonlinearities import _saturate
-from ._structure import Anatomy, anatomy
+from ._structure import Anatomy, Discretization, anatomy
+from .differentiator import discrete_differentiator
 from .implicit import IMPLICIT_KINDS, MAX_ITER, implicit_shape
-from .sensing import Measurement, actuator_limits, measurement
+from .sensing import actuator_limits, measurement
 
 __all__ = ["discretize", "Discretization", "METHODS", "PROPORTIONAL_GAIN", "ESTIMATOR_STATES"]
 
@@ -61,59 +61,6 @@ _NO_IMPLICIT = {
     "twisting": "it acts on e1 of relative degree two; its implicit form needs a two-dimensional "
     "set-valued solve (Huber, Acary, Brogliato & Plestan, CDC 2014) that is not implemented",
 }
-
-
-@dataclass(frozen=True)
-class Discretization:
-    """How a discrete block was made (``sys.discretization``).
-
-    A record that :func:`discretize` attaches to the block it returns, after
-    checking every value; the constructor stores its values as given.
-
-    Parameters
-    ----------
-    method : {"explicit", "implicit"}
-        The discretisation method (:data:`METHODS`).
-    Ts : float
-        Sample period [s].
-    b_hat : float
-        Nominal input gain of the implicit prediction (1 if not given).
-    max_iter : int
-        Iteration bound of the implicit root solve.
-    estimate_disturbance : bool
-        Whether the implicit prediction includes the one-step disturbance estimate.
-    u_limits : (float, float) or None
-        Actuator limits (low, high), None for none.
-    measurement : Measurement
-        Noise and quantisation of the measured inputs.
-    source : control.NonlinearIOSystem
-        The continuous-time block.
-
-    Raises
-    ------
-    TypeError
-        When a field is missing (every field is required; the values are not
-        checked here but by :func:`discretize`, which raises ValueError).
-
-    Examples
-    --------
-    >>> import robustpi as rp
-    >>> g = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2,
-    ...                      gamma=rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))
-    >>> d = rp.digital.discretize(rp.controllers.robust_pi(g), 0.01, u_limits=4)
-    >>> rec = d.discretization
-    >>> rec.method, rec.Ts, rec.b_hat, rec.u_limits, bool(rec.measurement)
-    ('explicit', 0.01, 1.0, (-4.0, 4.0), False)
-    """
-
-    method: str
-    Ts: float
-    b_hat: float
-    max_iter: int
-    estimate_disturbance: bool
-    u_limits: tuple[float, float] | None
-    measurement: Measurement
-    source: Any
 
 
 def _check_common(Ts: Any, method: Any, b_hat: Any) -> tuple[float, str, float]:
@@ -203,8 +150,6 @@ def discretize(
     True
     """
     if getattr(ctrl, "kind", None) == "levant_differentiator":
-        from .differentiator import discrete_differentiator
-
         Ts, method, b_hat = _check_common(Ts, method, b_hat)
         return discrete_differentiator(ctrl, Ts, method)
     an = anatomy(ctrl, "ctrl")
