@@ -43,6 +43,7 @@ from . import (
     uncertainty,
     verification,
 )
+from ._version import __version__
 from .digital import discretize
 from .gains import RobustPIGains
 from .interconnection import interconnect
@@ -50,9 +51,8 @@ from .nonlinearities import ALGEBRAIC, ARCTAN, TANH, Gamma, Sigmoid, sat
 from .simulation import simulate
 from .uncertainty import UncertainReal, UncertainSet
 
-__version__ = "0.1.0"
-
 __all__ = [
+    "__version__",
     "ALGEBRAIC",
     "ARCTAN",
     "TANH",

@@ -21,7 +21,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
-from .. import __version__
+from .._version import __version__
 from ..records import Section, paper_caption, write_report
 
 __all__ = ["main", "discover_examples", "build_parser", "reproduce"]

@@ -30,13 +30,16 @@ from pathlib import Path
 from typing import Any
 
 from .. import tuning
+from .._version import __version__
 from ..gains import RobustPIGains
-from ..records import Section, write_report
+from ..records import PaperComparison, Section, write_report
 from ..tuning import Report
+from ..uncertainty import UncertainReal
 from .budget import Deadline, _Expired
 from .errors import DesignCheckWarning, DesignError, SpecError
 from .figure import verification_figure
 from .loop import Loop, Surface, build_loop, cascade_surface, chain_surface
+from .numbers import Table, number
 from .spec import DesignSpec
 from .tomlio import dumps, read_toml
 from .verification import DesignVerification, _check_dict, run_verification
@@ -48,8 +51,6 @@ FORMAT = 1
 
 
 def _version() -> str:
-    from .. import __version__
-
     return __version__
 
 
@@ -275,8 +276,6 @@ class Design:
         >>> d.verify(progress=False).ok
         True
         """
-        from .numbers import number
-
         ver = self.spec.verify
         n = ver.samples if n is None else number("n", n, integer=True, nonnegative=True,
                                                  limit=1e7)
@@ -411,8 +410,6 @@ class Design:
         >>> rd.Design.from_dict(d.to_dict(), path="d.toml").provenance["path"]
         'd.toml'
         """
-        from .numbers import Table
-
         t = Table(data, "")
         meta = Table(t.raw("robustpi"), "robustpi")
         version = meta.string("version")
@@ -528,16 +525,12 @@ class Design:
 
 
 def _comparison(c: Any) -> Any:
-    from ..paper import PaperComparison
-
     return PaperComparison(c.name, f"{c.relation} {c.rhs:.6g}", c.lhs, c.ok,
                            f"margin {c.margin:+.4g}")
 
 
 def describe(spec: DesignSpec) -> str:
     """One paragraph: the plant, the parameters, the reference, the requirements."""
-    from ..uncertainty import UncertainReal
-
     ex = spec.plant.expressions
     req = spec.requirements
     if spec.kind == "chain":
@@ -682,8 +675,6 @@ def design(spec: DesignSpec | dict[str, Any] | str | os.PathLike[str], *,
     >>> d.gains == rp.tuning.design_first_order(1.5, 0.01, kp=3.0)
     True
     """
-    from .numbers import number
-
     seconds = None if time_limit is None else number("time_limit", time_limit, positive=True,
                                                      limit=86400)
     spec = _as_spec(spec)

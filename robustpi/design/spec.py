@@ -60,6 +60,7 @@ from typing import Any
 
 import numpy as np
 
+from ..hurwitz import hurwitz_check
 from ..nonlinearities import SIGMOIDS, Gamma, sigmoid
 from ..tuning import design_first_order
 from ..uncertainty import UncertainReal
@@ -796,8 +797,6 @@ class ChainControllerSpec:
     rho0_min: float = 0.0
 
     def __post_init__(self) -> None:
-        from ..tuning import hurwitz_check
-
         if self.lams is not None:
             if not isinstance(self.lams, (list, tuple, np.ndarray)) or not len(self.lams):
                 raise SpecError("controller.lams", f"must be a list of n - 1 numbers, got "

@@ -1,0 +1,3 @@
+"""The package version (one place; :data:`robustpi.__version__` and the reports read it)."""
+
+__version__ = "0.1.0"
