@@ -43,7 +43,7 @@ from . import (
     uncertainty,
     verification,
 )
-from ._version import __version__
+from ._version import __version__ as __version__
 from .digital import discretize
 from .gains import RobustPIGains
 from .interconnection import interconnect
@@ -52,7 +52,6 @@ from .simulation import simulate
 from .uncertainty import UncertainReal, UncertainSet
 
 __all__ = [
-    "__version__",
     "ALGEBRAIC",
     "ARCTAN",
     "TANH",

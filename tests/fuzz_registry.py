@@ -430,6 +430,11 @@ for _name in ("build_parser", "discover_examples", "main", "reproduce",
               "spec.parse_spec"):
     if _cli_exists(_name):
         REGISTRY[f"robustpi.cli.{_name}"] = Exempt(_CLI)
+REGISTRY["robustpi.records.Section"] = Exempt(_RECORD)
+REGISTRY["robustpi.records.paper_caption"] = Exempt(
+    "a lookup of the paper's caption in given texts: any string is valid")
+REGISTRY["robustpi.records.write_report"] = Exempt(
+    "writes the reports of `robustpi reproduce` and `robustpi design`; fuzzed through them")
 for _name in ("design.DesignOutcome", "report.Section", "spec.DesignSpec", "spec.Spec"):
     if _cli_exists(_name):
         REGISTRY[f"robustpi.cli.{_name}"] = Exempt(_RECORD)
@@ -578,7 +583,8 @@ for _path, _why in {
     "robustpi.paper.comparison.settings_of": _PAPER,
 }.items():
     REGISTRY[_path] = Exempt(_why)
-for _name in ("ControllerSpec", "Design", "DesignOptions", "DesignReport", "PlantSpec",
+for _name in ("ControllerSpec", "Design", "DesignOptions", "DesignReport", "DesignSpec",
+              "PlantSpec",
               "ReferenceSpec", "Requirements", "VerifySpec", "design", "load",
               "budget.Deadline", "budget.check_memory", "budget.memory_budget",
               "budget.trace_bytes", "expressions.Expression", "expressions.compile_expression",

@@ -251,14 +251,14 @@ def super_twisting(
     For ds/dt = u + rho(t) with |drho/dt| <= C the substitution w = v + rho
     gives ds/dt = -k1|s|^(1/2) sign(s) + w, dw/dt = -k2 sign(s) + drho/dt,
     which reaches s = ds/dt = 0 in finite time under the conditions of
-    :func:`check_super_twisting`. u is continuous; the discontinuity sits in
+    :func:`robustpi.tuning.check_super_twisting`. u is continuous; the discontinuity sits in
     dv/dt, so the loop still needs a fixed-step or sampled simulation.
 
     Parameters
     ----------
     k1, k2 : float
         Gains, > 0 (``"<name>.k1"``, ``"<name>.k2"``); see
-        :func:`super_twisting_gains`.
+        :func:`robustpi.tuning.super_twisting_gains`.
     variable, lam, reference, gain, name
         As for :func:`sign_smc`.
 
@@ -279,7 +279,7 @@ def super_twisting(
     Examples
     --------
     >>> import robustpi as rp
-    >>> k1, k2 = rp.controllers.super_twisting_gains(1.0)
+    >>> k1, k2 = rp.tuning.super_twisting_gains(1.0)
     >>> c = rp.controllers.super_twisting(k1, k2, variable="sigma", lam=2.0)
     >>> c.input_labels, c.state_labels, c.discontinuous
     (['x1', 'x2'], ['v'], True)
@@ -316,7 +316,7 @@ def twisting(
     on the plant (21), where s = e1 = x1 (- r) has relative degree two and
     ds/dt = e2 = x2 (- dr). For d2s/dt2 = phi + g*u with |phi| <= C and
     0 < Km <= g <= KM, e1 and e2 reach 0 in finite time under the conditions
-    of :func:`check_twisting`. It needs ds/dt, so it has no first-order or
+    of :func:`robustpi.tuning.check_twisting`. It needs ds/dt, so it has no first-order or
     cascade-sigma form (sigma there has relative degree one).
 
     Parameters
@@ -344,7 +344,7 @@ def twisting(
     Examples
     --------
     >>> import robustpi as rp
-    >>> r1, r2 = rp.controllers.twisting_gains(1.0)
+    >>> r1, r2 = rp.tuning.twisting_gains(1.0)
     >>> c = rp.controllers.twisting(r1, r2)
     >>> c.input_labels, c.output_labels, c.discontinuous
     (['x1', 'x2'], ['u'], True)
