@@ -427,7 +427,6 @@ def design_lambdas(
     Q: Any = None,
     lam_max: float | None = None,
     n_starts: int = 2,
-    seed: int = 0,
     check: Callable[[], None] | None = None,
 ) -> np.ndarray:
     """Hurwitz lams of order n - 1 with the largest (35) margin kappa_max(lams) - kappa.
@@ -484,8 +483,6 @@ def design_lambdas(
     n_starts : int, default 2
         Number of chained Nelder-Mead runs, 1 to 100 (a work budget: each run
         takes up to 0.2 s).
-    seed : int, default 0
-        Unused by the deterministic search; kept for compatibility.
     check : callable, optional
         Called with no arguments before every evaluation of the objective (some
         600*(n - 1) per run, 0.4 ms each at n = 20); whatever it raises stops the
