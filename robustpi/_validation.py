@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from .blockinfo import declare, info
+
 __all__ = [
     "DOMAINS",
     "callback",
@@ -441,14 +443,14 @@ def declare_domains(sys: Any, domains: dict[str, str]) -> None:
     Parameters
     ----------
     sys : control.NonlinearIOSystem
-        The block; the declarations are stored as ``sys.param_domains``.
+        The block; the declarations are stored as ``sys.info.param_domains``.
     domains : dict of str to str
         ``{"ctrl.kp": "positive", ...}``; each value one of :data:`DOMAINS`.
     """
     for key, dom in domains.items():
         if dom not in DOMAINS:
             raise ValueError(f"domain of parameter '{key}' must be one of {DOMAINS}, got {dom!r}")
-    sys.param_domains = dict(getattr(sys, "param_domains", None) or {}) | dict(domains)
+    declare(sys, param_domains=dict(info(sys).param_domains) | dict(domains))
 
 
 def declare_constraint(sys: Any, keys: tuple[str, ...], test: Any, description: str) -> None:
@@ -457,9 +459,8 @@ def declare_constraint(sys: Any, keys: tuple[str, ...], test: Any, description: 
     ``test(values)`` gets ``{key: scalar or (N,) array}`` and returns a bool
     (or a bool array over samples) that is True where the condition holds.
     """
-    cons = list(getattr(sys, "param_constraints", None) or [])
-    cons.append((tuple(keys), test, str(description)))
-    sys.param_constraints = cons
+    declare(sys, param_constraints=(*info(sys).param_constraints,
+                                    (tuple(keys), test, str(description))))
 
 
 def param_value(key: str, value: Any, domain: str, nsamples: int | None = None) -> Any:

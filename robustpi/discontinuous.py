@@ -19,7 +19,7 @@ part is smooth). :func:`robustpi.simulate` with ``method="RK4"`` (or
 :func:`robustpi.digital.discretize` gives the digital implementation instead.
 
 :func:`robustpi.simulation.check_solver` is the guard used by
-:func:`robustpi.simulate`: loops with a block marked ``sys.discontinuous =
+:func:`robustpi.simulate`: loops with a block marked ``sys.info.discontinuous =
 True`` (the sign-based baselines of :mod:`robustpi.controllers.baselines`) are
 refused with every adaptive method.
 """
@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import control as ct
 
+from .blockinfo import declare, info
 from .interconnection import interconnect
 from .simulation import check_solver, is_discontinuous
 
@@ -165,5 +166,5 @@ def closed_loop(
     outlist += [f"{controller.name}.{s}" for s in controller.output_labels]
     outputs += list(controller.output_labels)
     sys = interconnect(blocks, inplist=[], outlist=outlist, outputs=outputs, name=name)
-    sys.discontinuous = bool(getattr(controller, "discontinuous", False))
+    declare(sys, discontinuous=info(controller).discontinuous)
     return sys

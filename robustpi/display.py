@@ -16,6 +16,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
+from .blockinfo import info
 from .uncertainty import uncertain_parameters
 
 __all__ = ["BlockSummary", "describe"]
@@ -189,6 +190,6 @@ def describe(sys: ct.InputOutputSystem | Any) -> BlockSummary:
         states=list(getattr(sys, "state_labels", []) or []),
         params=dict(getattr(sys, "params", {}) or {}),
         uncertain=uncertain,
-        gains=getattr(sys, "gains", None),
+        gains=info(sys).gains,
         subsystems=subs,
     )

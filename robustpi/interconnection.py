@@ -6,7 +6,7 @@ behind a zero-order hold) is what every real controller is.
 :func:`interconnect` accepts them: each discrete block (``dt = Ts > 0``) is
 put into the interconnection as a continuous-time *shell* with the same
 name, signals, states and params, which carries the discrete block as
-``shell.sampled_block``. python-control then connects signals by name as
+``shell.info.sampled_block``. python-control then connects signals by name as
 usual, and the one engine (:func:`robustpi.simulate`) runs the discrete
 blocks at their sample instants and holds their outputs in between. The
 shell's own functions refuse to be called, so a mixed loop cannot be
@@ -20,10 +20,11 @@ from typing import Any
 
 import control as ct
 
+from .blockinfo import declare, info
+
 __all__ = ["interconnect"]
 
-_COPIED = ("param_domains", "param_constraints", "discontinuous", "kind", "gains",
-           "discretization", "uncertainty")
+_COPIED = ("discretization", "uncertainty")
 
 
 def _refuse(*args: Any) -> Any:
@@ -51,7 +52,10 @@ def _shell(block: ct.NonlinearIOSystem) -> ct.NonlinearIOSystem:
         inputs=list(block.input_labels), outputs=list(block.output_labels),
         params=dict(block.params), name=block.name, dt=0, **states,
     )
-    shell.sampled_block = block
+    rec = info(block)
+    declare(shell, kind=rec.kind, discontinuous=rec.discontinuous, gains=rec.gains,
+            param_domains=rec.param_domains, param_constraints=rec.param_constraints,
+            sampled_block=block)
     for attr in _COPIED:
         if hasattr(block, attr):
             setattr(shell, attr, getattr(block, attr))
@@ -83,7 +87,7 @@ def interconnect(
     -------
     control.InterconnectedSystem
         Continuous time; the discrete blocks are shells (module docstring)
-        with ``sampled_block``, and ``sys.sample_time`` is the shortest
+        with ``sys.info.sampled_block``, and ``sys.info.sample_time`` is the shortest
         discrete period (None if there is none). Simulate it with
         :func:`robustpi.simulate`.
 
@@ -100,7 +104,7 @@ def interconnect(
     >>> ctrl = ct.nlsys(None, lambda t, x, u, p: -2.0 * u, inputs=["y"], outputs=["u"],
     ...                 name="ctrl", dt=0.1)
     >>> loop = rp.interconnect([plant, ctrl], inplist=[], outlist=["plant.y", "ctrl.u"])
-    >>> loop.sample_time
+    >>> loop.info.sample_time
     0.1
     >>> resp = rp.simulate(loop, np.linspace(0, 1, 11), initial_state=[1.0])
     >>> float(resp.outputs[0, 1])  # y(0.1) = 1 - 0.1 * 2: u held at -2 on [0, 0.1)
@@ -130,7 +134,7 @@ def interconnect(
         out = ct.interconnect(blocks, **kwargs)
     except (TypeError, ValueError) as err:
         raise ValueError(f"interconnect: {err}") from err
-    inner = [getattr(s, "sample_time", None) for s in syslist]
+    inner = [info(s).sample_time for s in syslist]
     periods += [p for p in inner if p is not None]
-    out.sample_time = min(periods) if periods else None
+    declare(out, sample_time=min(periods) if periods else None)
     return out

@@ -52,6 +52,7 @@ import control as ct
 import numpy as np
 
 from ._validation import count, param_value, real_array
+from .blockinfo import info
 from .ensemble import _sample_bdf_compiled
 from .ensemble.driver import (
     ADAPTIVE_METHODS,
@@ -379,9 +380,9 @@ def check_params(
     """Check overrides and samples against the domains the blocks declare.
 
     Every key must be a parameter of some block. A block's declared domain
-    (``block.param_domains``: "positive", "nonnegative", "finite", "any")
+    (``block.info.param_domains``: "positive", "nonnegative", "finite", "any")
     applies; an undeclared numeric parameter must stay finite and real. Joint
-    conditions (``block.param_constraints``, e.g. a Hurwitz tuple) are
+    conditions (``block.info.param_constraints``, e.g. a Hurwitz tuple) are
     evaluated on the merged values of every sample.
 
     Parameters
@@ -414,8 +415,8 @@ def check_params(
     constraints: list[tuple[tuple[str, ...], Any, str]] = []
     for b in eng.leaves:
         known |= b.base_params
-        domains |= getattr(b.sys, "param_domains", None) or {}
-        constraints += getattr(b.sys, "param_constraints", None) or []
+        domains |= info(b.sys).param_domains
+        constraints += info(b.sys).param_constraints
     for where, keys in (("params", list(params)), ("samples", list(samples))):
         for key in keys:
             if key not in known:
@@ -497,8 +498,8 @@ def is_discontinuous(sys: Any) -> bool:
     True
     """
     if isinstance(sys, StackedSystem):
-        return any(getattr(b.sys, "discontinuous", False) for b in sys.leaves)
-    if getattr(sys, "discontinuous", False):
+        return any(info(b.sys).discontinuous for b in sys.leaves)
+    if info(sys).discontinuous:
         return True
     return any(is_discontinuous(sub) for sub in getattr(sys, "syslist", ()) or ())
 
@@ -542,7 +543,7 @@ def check_solver(sys: Any, method: str) -> None:
         raise ValueError(f"parameter 'method' must be one of {METHODS}, got {method!r}")
     if method in ADAPTIVE_METHODS and is_discontinuous(sys):
         leaves = sys.leaves if isinstance(sys, StackedSystem) else []
-        names = [b.name for b in leaves if getattr(b.sys, "discontinuous", False)]
+        names = [b.name for b in leaves if info(b.sys).discontinuous]
         raise ValueError(
             f"method={method!r} on a loop with discontinuous block(s) {names or [sys.name]}: "
             "adaptive solvers give wrong results (BDF, Radau), stall (LSODA) or collapse their "

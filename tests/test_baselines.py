@@ -53,7 +53,7 @@ def test_boundary_layer_ultimate_bound_phi_rbar_over_k():
     observed = metrics.observed_bound(resp, "y", after=2.0)
     assert observed <= phi * rbar / k * (1 + 1e-6)
     assert observed >= 0.9 * phi * rbar / k  # the bound is attained (rho reaches +-rbar)
-    assert not ctrl.discontinuous
+    assert not ctrl.info.discontinuous
 
 
 def test_super_twisting_converges_in_finite_time_with_continuous_u():
@@ -179,7 +179,7 @@ def test_bad_arguments_name_the_parameter():
 def test_every_adaptive_method_is_refused_on_sign_loops_single_and_ensemble():
     plant = rp.plants.first_order(lambda y, t, p: 0.5 * np.sin(t) + 0 * y)
     ctrl = rp.controllers.sign_smc(2.0)
-    assert ctrl.discontinuous
+    assert ctrl.info.discontinuous
     loops = [
         closed_loop(plant, ctrl),
         ct.interconnect([plant, ctrl], inplist=[], outlist=["plant.y"], outputs=["y"]),
@@ -231,7 +231,7 @@ def test_super_twisting_joint_evaluation_equals_outfcn_and_updfcn():
     u[:, 0] = 0.0
     x = rng.normal(size=(1, 40))
     p = dict(ctrl.params) | {"ctrl.k1": rng.uniform(1, 5, 40)}
-    y, dx = ctrl.output_and_update(0.1, x, u, p)
+    y, dx = ctrl.info.output_and_update(0.1, x, u, p)
     np.testing.assert_array_equal(y, ctrl.outfcn(0.1, x, u, p))
     np.testing.assert_array_equal(dx, ctrl.updfcn(0.1, x, u, p))
     assert dx[0, 0] == 0.0

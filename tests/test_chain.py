@@ -52,9 +52,9 @@ def test_chain_plant_equations_and_broadcasting(n):
     plant = rp.plants.chain(n, f=f, d=d, b=rp.UncertainReal(1.0, range=(0.8, 1.2)))
     names = ["y"] if n == 1 else [f"x{i}" for i in range(1, n + 1)]
     assert plant.state_labels == plant.output_labels == names
-    assert plant.input_labels == ["u"] and plant.order == n
-    assert plant.params == {"plant.b": 1.0} and plant.input_gain == (0.8, 1.2)
-    assert plant.param_domains == {"plant.b": "positive"}
+    assert plant.input_labels == ["u"] and plant.info.order == n
+    assert plant.params == {"plant.b": 1.0} and plant.info.input_gain == (0.8, 1.2)
+    assert plant.info.param_domains == {"plant.b": "positive"}
     N = 200
     x, u = rng.normal(size=(n, N)), rng.normal(size=(1, N))
     b = rng.uniform(0.8, 1.2, N)
@@ -128,8 +128,8 @@ def test_routh_hurwitz_matches_the_roots_vectorised(m, seed):
 def test_chain_pi_declares_the_hurwitz_constraint_for_samples():
     lams = tn.lams_from_poles(np.zeros(5), 5)  # (s + 1)^5
     ctrl = rp.controllers.chain_pi(G, lams, (1.0, 0.1))
-    assert ctrl.order == 6 and list(ctrl.lams) == list(lams)
-    (keys, test, text), = ctrl.param_constraints
+    assert ctrl.info.order == 6 and list(ctrl.info.lams) == list(lams)
+    (keys, test, text), = ctrl.info.param_constraints
     assert keys == tuple(f"ctrl.lam{i}" for i in range(1, 6)) and "Hurwitz" in text
     rng = np.random.default_rng(4)
     samples = {k: lams[i] * rng.uniform(0.3, 3.0, 500) for i, k in enumerate(keys)}
@@ -173,7 +173,7 @@ def test_cascade_pi_and_sliding_pi_are_cases_of_the_chain_controller():
                                rtol=1e-14)
     np.testing.assert_allclose(s.updfcn(0, z, x[:2], s.params), c.updfcn(0, z, x[:2], c.params),
                                rtol=1e-14)
-    assert s.order == c.order == 2
+    assert s.info.order == c.info.order == 2
 
 
 @settings(max_examples=25, deadline=None)

@@ -160,7 +160,7 @@ def test_chain6_sampled_loop_keeps_the_reported_bound(chain6, Ts, method):
     rho = ctrl.params["ctrl.rho0"] + ctrl.params["ctrl.rho1"] * float(np.linalg.norm(x0))
     b = spec.plant.b
     rep = rp.tuning.sampling_check(d.gains, Ts, (b.low, b.high), rho=rho, b_hat=1.0,
-                                   lams=ctrl.lams, form=ctrl.form, rbar=spec.lumped_rbar)
+                                   lams=ctrl.info.lams, form=ctrl.info.form, rbar=spec.lumped_rbar)
     assert rep["recommended method"] == method
     bound = rep[f"sampled |s| bound ({method})"]
     dctrl = rp.digital.discretize(ctrl, Ts, method, b_hat=1.0)
@@ -173,7 +173,7 @@ def test_chain6_sampled_loop_keeps_the_reported_bound(chain6, Ts, method):
     t = np.linspace(0.0, 6.0, 1201)
     res = rp.simulate(loop, t, initial_state=[*x0, 0.0], samples=samples)
     x = res.outputs  # (n, N, nt)
-    sigma = x[-1] + sum(lam * x[i] for i, lam in enumerate(ctrl.lams))
+    sigma = x[-1] + sum(lam * x[i] for i, lam in enumerate(ctrl.info.lams))
     peak = np.max(np.abs(sigma[:, t >= 3.0]), axis=1)
     print(f"chain6 at Ts = {Ts:g} s ({method}): max |sigma| = {peak.max():.3g} "
           f"(bound {bound:.3g}, sigma_bar {rep['(16) bound on |s|, continuous']:.3g})")

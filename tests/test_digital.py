@@ -37,7 +37,7 @@ def test_discrete_block_keeps_names_params_domains(method):
     assert (d.input_labels, d.output_labels, d.state_labels) == (
         ctrl.input_labels, ctrl.output_labels, ctrl.state_labels)
     assert d.params == ctrl.params and d.params is not ctrl.params
-    assert d.param_domains == ctrl.param_domains
+    assert d.info.param_domains == ctrl.info.param_domains
     rec = d.discretization
     assert (rec.method, rec.Ts, rec.b_hat) == (method, 0.01, 0.8)
 

@@ -138,7 +138,7 @@ def test_output_and_update_equals_the_two_python_control_functions():
     u = rng.normal(size=(5, 40))
     x = rng.normal(size=(1, 40))
     p = dict(ctrl.params) | {"ctrl.kp": rng.uniform(1, 5, 40)}
-    y, dx = ctrl.output_and_update(0.3, x, u, p)
+    y, dx = ctrl.info.output_and_update(0.3, x, u, p)
     np.testing.assert_allclose(y, ctrl.outfcn(0.3, x, u, p), rtol=1e-15, atol=1e-15)
     np.testing.assert_allclose(dx, ctrl.updfcn(0.3, x, u, p), rtol=1e-15, atol=1e-15)
 

@@ -30,12 +30,12 @@ def test_every_plant_factory_takes_b():
         x, u = rng.normal(size=(n, 30)), rng.normal(size=(1, 30))
         du = plant.updfcn(0.3, x, u + 1.0, plant.params) - plant.updfcn(0.3, x, u, plant.params)
         if key in plant.params:
-            assert plant.param_domains[key] == "positive", label
+            assert plant.info.param_domains[key] == "positive", label
             np.testing.assert_allclose(du[n - 1], plant.params[key], rtol=1e-12, err_msg=label)
-            assert plant.input_gain[0] > 0
+            assert plant.info.input_gain[0] > 0
         else:  # a StateGain is evaluated on the state
             np.testing.assert_allclose(du[n - 1], 1.0 + 0.2 * np.sin(x[0]), rtol=1e-12)
-            assert plant.input_gain == (0.8, 1.2)
+            assert plant.info.input_gain == (0.8, 1.2)
         np.testing.assert_allclose(du[: n - 1], 0.0, atol=1e-15)
     assert rp.plants.first_order(_rho1, b=B).uncertainty.names == ["plant.b"]
     # the paper's plants without b keep their params (b = 1 is not stored)

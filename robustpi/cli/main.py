@@ -372,7 +372,7 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     if spec.kind == "second_order":
         rho = float(spec.controller.k_b) if spec.controller is not None else 1.0
     elif spec.kind in ("cascade", "chain"):
-        lams, form = ctrl.lams, ctrl.form
+        lams, form = ctrl.info.lams, ctrl.info.form
         x0 = np.array([v for s, v in zip(d.loop.state_labels, d.initial_state, strict=True)
                        if s.startswith("plant_")])
         rho = float(ctrl.params["ctrl.rho0"] + ctrl.params["ctrl.rho1"] * np.linalg.norm(x0))

@@ -31,6 +31,7 @@ from typing import Any
 
 import control as ct
 
+from ..blockinfo import info
 from ..digital.implicit import MAX_ITER
 from ._cexpr import CMath, helper_functions, to_c, used_helpers
 from ._model import expressions, self_check
@@ -149,7 +150,7 @@ static int {name}_solve({r} s, {r} c, const {name}_params *p, {r} *q)
 
 def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
     """(helpers, body, summary) of a controller block's step."""
-    an, d = sys.anatomy, sys.discretization
+    an, d = info(sys).anatomy, sys.discretization
     ex = expressions(an)
     self_check(an, ex, dict(sys.params))
     N, r = name.upper(), f"{name}_real"
@@ -328,11 +329,11 @@ def export_c(
     sys = discrete_ctrl
     if sys.discretization.max_iter > 10 * MAX_ITER:
         raise ValueError(f"parameter 'discrete_ctrl' has max_iter = {d.max_iter}, too large")
-    if getattr(sys, "kind", None) == "levant_differentiator":
+    if info(sys).kind == "levant_differentiator":
         keys = ("lip", "lam1", "lam0")
         helpers, body, summary = _differentiator_body(name, sys, m)
     else:
-        keys = sys.anatomy.keys
+        keys = info(sys).anatomy.keys
         helpers, body, summary = _controller_body(name, sys, m)
     prefix = sys.name + "."
     defaults = ",\n".join(f"    {m.literal(sys.params[prefix + k])} /* {k} */" for k in keys)

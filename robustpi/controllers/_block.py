@@ -20,6 +20,7 @@ import control as ct
 
 from .._params import local, namespaced, stack
 from .._validation import declare_domains
+from ..blockinfo import declare
 from .surfaces import SignalFn, Surface
 
 __all__ = ["controller_block"]
@@ -64,9 +65,9 @@ def controller_block(
         Multiplier of law and rate.
     discontinuous : bool
         Whether the right-hand side contains sign(); stored as
-        ``sys.discontinuous`` for :func:`robustpi.simulation.simulate`.
+        ``sys.info.discontinuous`` for :func:`robustpi.simulation.simulate`.
     kind : str
-        Short label stored as ``sys.kind``.
+        Short label stored as ``sys.info.kind``.
     domains : mapping of str to str, optional
         Domains (:data:`robustpi._validation.DOMAINS`) of some unprefixed
         params; every other param is a gain and must be ``"positive"``. The
@@ -74,7 +75,7 @@ def controller_block(
     joint : callable ``joint(s, x, signals, p) -> (law, rate)``, optional
         Both ``law`` and ``rate`` from one evaluation of their common terms
         (the saturated shaped error of the PI law). The block then also gets
-        ``sys.output_and_update(t, x, u, params) -> (y, dx)``, which the
+        ``sys.info.output_and_update(t, x, u, params) -> (y, dx)``, which the
         engine calls instead of the output and update functions separately.
         It must equal ``(outfcn(...), updfcn(...))``; python-control itself
         keeps using the two functions.
@@ -127,9 +128,7 @@ def controller_block(
         updfcn, outfcn, inputs=inputs, outputs=["u"], params=namespaced(name, params),
         name=name, **kwargs,
     )
-    sys.discontinuous = discontinuous
-    sys.kind = kind
-    sys.output_and_update = output_and_update
+    declare(sys, kind=kind, discontinuous=discontinuous, output_and_update=output_and_update)
     doms = {key: "positive" for key in keys} | dict(domains or {})
     declare_domains(sys, {f"{name}.{key}": dom for key, dom in doms.items()})
     return sys

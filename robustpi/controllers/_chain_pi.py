@@ -23,6 +23,7 @@ import numpy as np
 
 from .._params import stack
 from .._validation import declare_constraint, nonnegative, real_array
+from ..blockinfo import declare
 from ..gains import RobustPIGains
 from ..hurwitz import hurwitz_check, is_hurwitz
 from ._pi_block import pi_block
@@ -50,7 +51,7 @@ def hurwitz_constraint(sys: ct.NonlinearIOSystem, keys: tuple[str, ...]) -> None
     Parameters
     ----------
     sys : control.NonlinearIOSystem
-        The controller block (``sys.param_constraints`` gets one entry).
+        The controller block (``sys.info.param_constraints`` gets one entry).
     keys : tuple of str
         Namespaced param names of lam_1, ..., lam_(n-1), in order.
 
@@ -59,7 +60,7 @@ def hurwitz_constraint(sys: ct.NonlinearIOSystem, keys: tuple[str, ...]) -> None
     >>> import robustpi as rp
     >>> g = rp.RobustPIGains(2, 0.4, 50, 2, 1.2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
     >>> ctrl = rp.controllers.chain_pi(g, [1.0, 3.0, 3.0], (1.0, 0.1))
-    >>> keys, test, text = ctrl.param_constraints[0]
+    >>> keys, test, text = ctrl.info.param_constraints[0]
     >>> test({"ctrl.lam1": np.array([1.0, 2.5]), "ctrl.lam2": np.array([3.0, 1.0]),
     ...       "ctrl.lam3": np.array([3.0, 2.0])})
     array([ True, False])
@@ -144,8 +145,7 @@ def chain_block(
     )
     lam_keys = tuple(surface.params)
     hurwitz_constraint(sys, tuple(f"{name}.{k}" for k in lam_keys))
-    sys.lams = np.array([surface.params[k] for k in lam_keys])
-    sys.order = len(lam_keys) + 1
+    declare(sys, lams=tuple(float(surface.params[k]) for k in lam_keys), order=len(lam_keys) + 1)
     return sys
 
 
@@ -245,7 +245,7 @@ def chain_pi(
     >>> import robustpi as rp
     >>> g = rp.RobustPIGains(2, 0.4, 50, 2, 1.2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
     >>> ctrl = rp.controllers.chain_pi(g, [1.0, 4.0, 6.0, 4.0], (1.0, 0.1))  # (s + 1)^4
-    >>> ctrl.input_labels, ctrl.order
+    >>> ctrl.input_labels, ctrl.info.order
     (['x1', 'x2', 'x3', 'x4', 'x5'], 5)
     """
     if form not in CHAIN_FORMS:
@@ -262,5 +262,5 @@ def chain_pi(
         gains, lam, gain, cancel=form == "cancel", extra_params=extra,
         domains={"rho1": "nonnegative"}, name=name,
     )
-    sys.form = form
+    declare(sys, form=form)
     return sys

@@ -15,6 +15,7 @@ from typing import Any
 
 import control as ct
 
+from ..blockinfo import declare
 from ..gains import RobustPIGains
 from ..laws import pi_output, pi_output_and_rate, pi_rate
 from ._block import controller_block
@@ -78,5 +79,5 @@ def pi_block(
         domains={"beta1": "nonnegative"} | dict(domains or {}),
         joint=joint,
     )
-    sys.gains = gains
+    declare(sys, gains=gains)
     return sys

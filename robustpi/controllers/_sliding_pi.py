@@ -9,6 +9,7 @@ import control as ct
 import numpy as np
 
 from .._validation import finite, mapping, nonnegative, positive
+from ..blockinfo import declare
 from ..gains import RobustPIGains
 from ._chain_pi import chain_block
 from .surfaces import tracking_errors
@@ -203,5 +204,5 @@ def sliding_pi(
         domains={key: "finite" for key in (params or {})} | {"k_a": "nonnegative"},
         name=name,
     )
-    sys.form = form
+    declare(sys, form=form)
     return sys

@@ -43,7 +43,7 @@ perturbation bound exactly as the robust PI does.
 All gains live in the block's ``params`` as ``"<name>.<key>"`` and may be
 overridden at simulation time; update and output functions are pure and
 broadcast over a trailing sample axis. Blocks whose right-hand side contains
-sign() carry ``sys.discontinuous = True``: simulate them with
+sign() carry ``sys.info.discontinuous = True``: simulate them with
 :func:`robustpi.simulate` with ``method="RK4", step=h`` or sampled through
 :func:`robustpi.digital.discretize`, never with BDF/Radau
 (:func:`robustpi.simulation.simulate` refuses those).
@@ -149,7 +149,7 @@ def sign_smc(
     Returns
     -------
     control.NonlinearIOSystem
-        Stateless; output ``u``; ``sys.discontinuous`` is True.
+        Stateless; output ``u``; ``sys.info.discontinuous`` is True.
 
     Raises
     ------
@@ -164,7 +164,7 @@ def sign_smc(
     --------
     >>> import robustpi as rp
     >>> c = rp.controllers.sign_smc(2.0)
-    >>> c.input_labels, c.output_labels, c.params, c.discontinuous
+    >>> c.input_labels, c.output_labels, c.params, c.info.discontinuous
     (['y'], ['u'], {'ctrl.k': 2.0}, True)
     """
     surface = _variable(variable, reference, lam)
@@ -204,7 +204,7 @@ def boundary_layer_smc(
     Returns
     -------
     control.NonlinearIOSystem
-        Stateless, continuous (``sys.discontinuous`` is False).
+        Stateless, continuous (``sys.info.discontinuous`` is False).
 
     Raises
     ------
@@ -219,7 +219,7 @@ def boundary_layer_smc(
     --------
     >>> import robustpi as rp
     >>> c = rp.controllers.boundary_layer_smc(2.0, 0.1)
-    >>> c.params, c.discontinuous
+    >>> c.params, c.info.discontinuous
     ({'ctrl.k': 2.0, 'ctrl.phi': 0.1}, False)
     >>> float(c.output(0.0, [], [0.05])[0])         # inside the layer: -(k/phi)*s
     -1.0
@@ -265,7 +265,7 @@ def super_twisting(
     Returns
     -------
     control.NonlinearIOSystem
-        State ``v``, output ``u``; ``sys.discontinuous`` is True.
+        State ``v``, output ``u``; ``sys.info.discontinuous`` is True.
 
     Raises
     ------
@@ -281,7 +281,7 @@ def super_twisting(
     >>> import robustpi as rp
     >>> k1, k2 = rp.tuning.super_twisting_gains(1.0)
     >>> c = rp.controllers.super_twisting(k1, k2, variable="sigma", lam=2.0)
-    >>> c.input_labels, c.state_labels, c.discontinuous
+    >>> c.input_labels, c.state_labels, c.info.discontinuous
     (['x1', 'x2'], ['v'], True)
     """
     surface = _variable(variable, reference, lam)
@@ -333,7 +333,7 @@ def twisting(
     Returns
     -------
     control.NonlinearIOSystem
-        Stateless; ``sys.discontinuous`` is True.
+        Stateless; ``sys.info.discontinuous`` is True.
 
     Raises
     ------
@@ -346,7 +346,7 @@ def twisting(
     >>> import robustpi as rp
     >>> r1, r2 = rp.tuning.twisting_gains(1.0)
     >>> c = rp.controllers.twisting(r1, r2)
-    >>> c.input_labels, c.output_labels, c.discontinuous
+    >>> c.input_labels, c.output_labels, c.info.discontinuous
     (['x1', 'x2'], ['u'], True)
     >>> float(c.output(0.0, [], [0.5, -0.5])[0])      # -r1*sign(e1) - r2*sign(e2)
     -1.2
@@ -399,7 +399,7 @@ def linear_pi(
     Returns
     -------
     control.NonlinearIOSystem
-        State ``z``, output ``u``; ``sys.discontinuous`` is False.
+        State ``z``, output ``u``; ``sys.info.discontinuous`` is False.
 
     Raises
     ------

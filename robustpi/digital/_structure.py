@@ -21,13 +21,14 @@ from typing import Any
 
 import control as ct
 
+from ..blockinfo import info
 from ..nonlinearities import Sigmoid
 from .sensing import Measurement
 
 __all__ = ["Anatomy", "Discretization", "anatomy", "KINDS"]
 
 KINDS = ("robust_pi", "sign_smc", "boundary_layer_smc", "super_twisting", "twisting", "linear_pi")
-"""The controller kinds (``sys.kind``) of the package."""
+"""The controller kinds (``sys.info.kind``) of the package."""
 
 
 @dataclass(frozen=True)
@@ -37,7 +38,7 @@ class Anatomy:
     Attributes
     ----------
     name, kind : str
-        Block name (the params namespace) and ``sys.kind``.
+        Block name (the params namespace) and ``sys.info.kind``.
     inputs : tuple of str
         Input names, in order.
     keys : tuple of str
@@ -116,7 +117,7 @@ def anatomy(ctrl: Any, what: str = "ctrl") -> Anatomy:
             f"parameter '{what}' must be a continuous-time block; {ctrl.name} is already "
             f"discrete (dt = {ctrl.dt})"
         )
-    kind = getattr(ctrl, "kind", None)
+    kind = info(ctrl).kind
     out = getattr(ctrl, "outfcn", None)
     if kind not in KINDS or getattr(out, "__qualname__", "") != "controller_block.<locals>.outfcn":
         raise ValueError(

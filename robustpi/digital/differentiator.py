@@ -44,6 +44,7 @@ import numpy as np
 
 from .._params import local, stack
 from .._validation import declare_domains, positive
+from ..blockinfo import declare, info
 from ._structure import Discretization
 from .sensing import Measurement
 
@@ -85,7 +86,7 @@ def levant_differentiator(
     -------
     control.NonlinearIOSystem
         Input ``signal``; outputs the two estimates; states ``z0``, ``z1``;
-        ``sys.kind == "levant_differentiator"``, ``sys.discontinuous`` True.
+        ``sys.info.kind == "levant_differentiator"``, ``sys.info.discontinuous`` True.
         :func:`robustpi.digital.discretize` gives its discrete forms.
 
     Raises
@@ -124,8 +125,7 @@ def levant_differentiator(
         updfcn, outfcn, inputs=[signal], outputs=names, states=["z0", "z1"],
         params={f"{name}.{k}": v for k, v in values.items()}, name=name,
     )
-    sys.kind = "levant_differentiator"
-    sys.discontinuous = True
+    declare(sys, kind="levant_differentiator", discontinuous=True)
     declare_domains(sys, {f"{name}.{k}": "positive" for k in _KEYS})
     return sys
 
@@ -242,8 +242,7 @@ def discrete_differentiator(diff: ct.NonlinearIOSystem, Ts: float,
         updfcn, outfcn, inputs=list(diff.input_labels), outputs=list(diff.output_labels),
         states=list(diff.state_labels), params=dict(diff.params), name=name, dt=Ts,
     )
-    sys.kind = diff.kind
-    sys.discontinuous = True
-    sys.param_domains = dict(diff.param_domains)
+    declare(sys, kind=info(diff).kind, discontinuous=True,
+            param_domains=dict(info(diff).param_domains))
     sys.discretization = Discretization(method, Ts, 1.0, 1, False, None, Measurement(), diff)
     return sys

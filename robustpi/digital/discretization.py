@@ -29,6 +29,7 @@ discrete block (:mod:`robustpi.digital.sensing`).
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import replace
 from typing import Any
 
 import control as ct
@@ -36,6 +37,7 @@ import numpy as np
 
 from .._params import BoundParams, local, stack
 from .._validation import positive
+from ..blockinfo import info
 from ..nonlinearities import _saturate
 from ._structure import Anatomy, Discretization, anatomy
 from .differentiator import discrete_differentiator
@@ -126,7 +128,7 @@ def discretize(
     -------
     control.NonlinearIOSystem
         ``dt = Ts``; the inputs, outputs, states and params of ``ctrl``;
-        ``sys.param_domains`` as declared by ``ctrl``; ``sys.discretization``
+        ``sys.info`` as declared by ``ctrl``; ``sys.discretization``
         a :class:`Discretization`.
 
     Raises
@@ -149,7 +151,7 @@ def discretize(
     >>> bool(np.all(np.abs(r.outputs) <= 3 * 3 + 2))
     True
     """
-    if getattr(ctrl, "kind", None) == "levant_differentiator":
+    if info(ctrl).kind == "levant_differentiator":
         Ts, method, b_hat = _check_common(Ts, method, b_hat)
         return discrete_differentiator(ctrl, Ts, method)
     an = anatomy(ctrl, "ctrl")
@@ -189,12 +191,8 @@ def discretize(
         outputs=list(ctrl.output_labels), params=dict(ctrl.params), name=ctrl.name, dt=Ts,
         **kwargs,
     )
-    for attr in ("kind", "discontinuous", "gains", "form", "lams", "param_domains",
-                 "param_constraints"):
-        if hasattr(ctrl, attr):
-            setattr(sys, attr, getattr(ctrl, attr))
+    sys.info = replace(info(ctrl), output_and_update=None, anatomy=an)
     sys.discretization = record
-    sys.anatomy = an
     return sys
 
 

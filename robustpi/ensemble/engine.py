@@ -31,6 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .._params import BoundParams
+from ..blockinfo import info
 from ._feedthrough import reads_input
 from ._flatten import flatten
 
@@ -160,10 +161,10 @@ def discrete_part(sys: Any) -> Any | None:
 
     A block is discrete if it has ``dt > 0`` itself, or if it is the
     continuous-time shell that :func:`robustpi.interconnect` puts in place of
-    a discrete block (attribute ``sampled_block``) so that python-control
+    a discrete block (``sys.info.sampled_block``) so that python-control
     accepts the mixed-timebase interconnection.
     """
-    inner = getattr(sys, "sampled_block", None)
+    inner = info(sys).sampled_block
     if inner is not None:
         return inner
     if ct.isdtime(sys, strict=True):
@@ -518,7 +519,7 @@ class StackedSystem:
             elif b.outfcn is None:
                 mode = "state"
             elif (joint and not instant and b.feedthrough and b.nstates and not b.discrete
-                  and getattr(b.sys, "output_and_update", None) is not None):
+                  and info(b.sys).output_and_update is not None):
                 mode = "joint"
             else:
                 mode = "call"
@@ -770,7 +771,7 @@ class StackedSystem:
             shape = f"({b.noutputs},)" if single else f"({b.noutputs},) + tail"
             if mode == "joint":
                 joint.add(i)
-                ns[f"_j{i}"] = b.sys.output_and_update
+                ns[f"_j{i}"] = info(b.sys).output_and_update
                 body.append(f"    r, d{i} = _j{i}(t, X[{sl(b.xs)}], u{i}, _p{i})")
                 body += checked(i, b.noutputs, "output", shape)
             elif mode == "call":

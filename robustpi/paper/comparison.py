@@ -66,6 +66,7 @@ import control as ct
 import numpy as np
 
 from .. import controllers, metrics, plants, reference, simulation, tuning
+from ..blockinfo import info
 from ..digital import discretize
 from ..discontinuous import closed_loop
 from ..gains import RobustPIGains
@@ -312,7 +313,7 @@ def simulate_case(case: Case, label: str, setting: str) -> ct.TimeResponseData |
                 loop = closed_loop(plant, ctrl, ref)
                 t = np.round(np.arange(0.0, case.t_end + 5e-4, 1e-3), 12)
                 x0 = list(case.x0) + [0.0] * ctrl.nstates
-                if loop.discontinuous:
+                if info(loop).discontinuous:
                     resp = simulation.simulate(loop, t, initial_state=x0, method="Euler",
                                                step=case.h)
                 else:

@@ -187,7 +187,7 @@ def cascade4(
     -------
     control.NonlinearIOSystem
         Input ``u``; outputs and states ``x1``, ``x2``, ``x3``, ``x4``;
-        attributes ``uncertainty`` and ``input_gain``.
+        attribute ``uncertainty`` and ``info.input_gain``.
 
     Raises
     ------

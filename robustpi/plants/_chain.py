@@ -26,6 +26,7 @@ import numpy as np
 
 from .._params import local, namespaced, stack
 from .._validation import declare_domains
+from ..blockinfo import declare
 from ..uncertainty import UncertainReal, split_uncertain
 from .input_gain import StateGain, check_input_gain, gain_bounds
 
@@ -193,9 +194,8 @@ def chain_block(
         name=name,
     )
     sys.uncertainty = uncertain
-    sys.order = n
-    sys.input_gain = (1.0, 1.0) if gain is None else gain_bounds(gain, gain_key)
-    sys.levels = {"f": sorted(f), "d": sorted(d)}
+    declare(sys, order=n, input_gain=(1.0, 1.0) if gain is None else gain_bounds(gain, gain_key),
+            levels={"f": sorted(f), "d": sorted(d)})
     if stored_gain:
         declare_domains(sys, {f"{name}.{gain_key}": "positive"})
     return sys
@@ -232,7 +232,7 @@ def chain(
         Input gain; a number or UncertainReal is stored as param
         ``"<name>.b"`` (domain "positive"); a
         :class:`~robustpi.plants.StateGain` b(x, p) is evaluated on the
-        state and its declared bounds are kept. ``sys.input_gain`` is
+        state and its declared bounds are kept. ``sys.info.input_gain`` is
         (b_low, b_high) (:mod:`robustpi.plants.input_gain` says where each
         bound enters).
     params : mapping, optional
@@ -244,7 +244,7 @@ def chain(
     -------
     control.NonlinearIOSystem
         Input ``u``; states and outputs ``x1..xn`` (``y`` when n = 1);
-        attributes ``uncertainty``, ``order``, ``input_gain``, ``levels``.
+        attribute ``uncertainty``; ``info.order``, ``info.input_gain``, ``info.levels``.
 
     Raises
     ------
@@ -259,7 +259,7 @@ def chain(
     >>> plant = rp.plants.chain(3, f={2: lambda x, p: p["k"] * np.sin(x[0])},
     ...                         d={3: lambda t, p: 0.1 * np.cos(t)},
     ...                         b=rp.UncertainReal(1.0, range=(0.8, 1.2)), params={"k": 0.05})
-    >>> plant.state_labels, plant.params, plant.input_gain
+    >>> plant.state_labels, plant.params, plant.info.input_gain
     (['x1', 'x2', 'x3'], {'plant.b': 1.0, 'plant.k': 0.05}, (0.8, 1.2))
     """
     n = _order(n)

@@ -57,7 +57,7 @@ def first_order(
     -------
     control.NonlinearIOSystem
         Input ``u``, output ``y``, state ``y``; attributes ``uncertainty``
-        and ``input_gain`` (b_low, b_high).
+        and ``info.input_gain`` (b_low, b_high).
 
     Raises
     ------
@@ -73,7 +73,7 @@ def first_order(
     >>> plant.params
     {'plant.a': 1.0}
     >>> rp.plants.first_order(lambda y, t, p: 0.3 * np.sin(3 * t),
-    ...                       b=rp.UncertainReal(1, range=(0.8, 1.2))).input_gain
+    ...                       b=rp.UncertainReal(1, range=(0.8, 1.2))).info.input_gain
     (0.8, 1.2)
     """
     if not callable(rho):
