@@ -10,8 +10,9 @@ uncertain parameters (:class:`UncertainReal`); the modules hold the rest:
 plant and controller blocks (``control.NonlinearIOSystem`` factories) in
 :mod:`robustpi.plants` and :mod:`robustpi.controllers`, the paper's conditions
 and bounds in :mod:`robustpi.tuning`, the one simulation front door
-:func:`simulate` (with :func:`interconnect` for sampled-data loops), the
-digital implementation in :mod:`robustpi.digital` and :mod:`robustpi.codegen`,
+:func:`simulate` (with :func:`interconnect` for sampled-data loops) and the
+robust verification over an uncertainty set in :mod:`robustpi.verification`,
+the digital implementation in :mod:`robustpi.digital` and :mod:`robustpi.codegen`,
 the design workflow in :mod:`robustpi.design`, and the paper's examples in
 :mod:`robustpi.paper`.
 
@@ -27,6 +28,7 @@ True
 """
 
 from . import (
+    blockinfo,
     codegen,
     controllers,
     design,
@@ -34,9 +36,11 @@ from . import (
     discontinuous,
     display,
     ensemble,
+    hurwitz,
     metrics,
     paper,
     plants,
+    records,
     reference,
     simulation,
     tuning,
@@ -60,6 +64,7 @@ __all__ = [
     "Sigmoid",
     "UncertainReal",
     "UncertainSet",
+    "blockinfo",
     "codegen",
     "controllers",
     "design",
@@ -68,10 +73,12 @@ __all__ = [
     "discretize",
     "display",
     "ensemble",
+    "hurwitz",
     "interconnect",
     "metrics",
     "paper",
     "plants",
+    "records",
     "reference",
     "sat",
     "simulate",

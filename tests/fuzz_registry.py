@@ -431,6 +431,11 @@ for _name in ("build_parser", "discover_examples", "main", "reproduce",
     if _cli_exists(_name):
         REGISTRY[f"robustpi.cli.{_name}"] = Exempt(_CLI)
 REGISTRY["robustpi.records.Section"] = Exempt(_RECORD)
+REGISTRY["robustpi.blockinfo.BlockInfo"] = Exempt("the frozen record the factories attach")
+REGISTRY["robustpi.blockinfo.info"] = Exempt(
+    "a lookup: any object gives its declared record or the empty one, which is its contract")
+REGISTRY["robustpi.blockinfo.declare"] = Exempt(
+    "the factories' setter; an unknown field raises TypeError (dataclasses.replace)")
 REGISTRY["robustpi.records.paper_caption"] = Exempt(
     "a lookup of the paper's caption in given texts: any string is valid")
 REGISTRY["robustpi.records.write_report"] = Exempt(
