@@ -106,6 +106,12 @@ def info(sys: Any) -> BlockInfo:
     BlockInfo
         ``sys.info``, or ``BlockInfo()`` for a system not built by robustpi.
 
+    Raises
+    ------
+    AttributeError
+        Never for a missing record (that gives the empty one); only if reading
+        ``sys.info`` itself raises.
+
     Examples
     --------
     >>> import control as ct, robustpi as rp

@@ -43,9 +43,9 @@ CLASS_CODES = PARAM_CODES | {"EX01"}
 #: Public objects exempt from a check, with the reason. Keep this to a few entries.
 EXEMPT: dict[tuple[str, str], str] = {
     # the paper's result records are built by the reproductions, never validated input
-    ("robustpi.paper.PaperComparison", "Raises"):
+    ("robustpi.records.PaperComparison", "Raises"):
         "a plain record; its fields are computed by the reproductions, not user input",
-    ("robustpi.paper.ExampleResult", "Raises"):
+    ("robustpi.records.ExampleResult", "Raises"):
         "a plain record; its fields are computed by the reproductions, not user input",
 }
 

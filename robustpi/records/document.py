@@ -58,6 +58,19 @@ class Section:
         Set when the section could not be produced; the section then fails.
     files : list of Path
         Other files the part wrote (tables, data), linked from the report.
+
+    Raises
+    ------
+    TypeError
+        When ``title`` is missing (the fields are stored as given).
+
+    Examples
+    --------
+    >>> from robustpi.records import PaperComparison, Section
+    >>> ok = PaperComparison.close("y_bar", "0.01", 0.01, 0.0101, 0.05)
+    >>> sec = Section("Example 1", comparisons=[ok])
+    >>> sec.passed
+    True
     """
 
     title: str
@@ -76,7 +89,32 @@ class Section:
 
 
 def paper_caption(*texts: str) -> str:
-    """The paper's caption for the first ``Figure N`` named in ``texts``, or ""."""
+    """The paper's caption for the first ``Figure N`` named in ``texts``, or "".
+
+    Parameters
+    ----------
+    *texts : str
+        Texts to search (a title, a docstring), in order; None or "" are skipped.
+
+    Returns
+    -------
+    str
+        ``'Figure N of the paper: "<caption>"'`` for the first figure of
+        :data:`PAPER_CAPTIONS` named, else "".
+
+    Raises
+    ------
+    TypeError
+        If a text is neither a string nor None.
+
+    Examples
+    --------
+    >>> from robustpi.records import paper_caption
+    >>> paper_caption("Example 1 (Figure 1)")
+    'Figure 1 of the paper: "Close-loop response of the uncertain first-order system."'
+    >>> paper_caption("no figure here")
+    ''
+    """
     for text in texts:
         match = re.search(r"Figure\s+(\d+)", text or "")
         if match and int(match.group(1)) in PAPER_CAPTIONS:
@@ -218,13 +256,38 @@ def write_report(
 ) -> tuple[Path, Path]:
     """Write ``<stem>.md`` and ``<stem>.html`` into ``out_dir``.
 
-    ``source`` heads the column the toolbox's figures are set beside
-    (``"the paper"`` for reproductions, ``"the spec"`` for designs).
+    Parameters
+    ----------
+    title : str
+        The report's title.
+    sections : sequence of Section
+        Its parts, in order.
+    out_dir : path
+        The folder, created if needed; the Markdown links figures relative to it.
+    stem : str, default "report"
+        The file names' stem.
+    source : str, default "the paper"
+        Heads the column the toolbox's figures are set beside (``"the paper"``
+        for reproductions, ``"the spec"`` for designs).
 
     Returns
     -------
     (Path, Path)
         The Markdown and HTML files.
+
+    Raises
+    ------
+    OSError
+        If the folder or the files cannot be written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from robustpi.records import Section, write_report
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     md, page = write_report("Demo", [Section("One part", details="ok")], tmp)
+    ...     md.name, page.name, "One part" in md.read_text()
+    ('report.md', 'report.html', True)
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
