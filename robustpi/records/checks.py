@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import html
 import operator
+import re
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 from .._validation import name_string, real_or_infinite
@@ -101,7 +102,10 @@ class Report:
         The inequalities.
     values : dict, default {}
         Computed values to show beside the checks (e.g. the bounds (15), (16)),
-        ``{label: value}``; also read as ``report[label]``.
+        ``{label: value}``; read as ``report[label]`` or as an attribute
+        (:attr:`names`: the label up to its first " (", " [", " = " or ", ",
+        with every run of other characters than letters, digits and ``_``
+        made one ``_``; ``rep.y_bar`` is ``rep["y_bar (16)"]``).
     notes : sequence of str, default ()
         Remarks printed under the table.
 
@@ -115,8 +119,8 @@ class Report:
     --------
     >>> from robustpi.tuning import Check, Report
     >>> rep = Report("demo", [Check("a > b", 1.0, 2.0)], {"y_bar": 0.01})
-    >>> rep.ok, rep["y_bar"], [c.name for c in rep.failed]
-    (False, 0.01, ['a > b'])
+    >>> rep.ok, rep["y_bar"], rep.y_bar, [c.name for c in rep.failed]
+    (False, 0.01, 0.01, ['a > b'])
     >>> rep.raise_if_failed()
     Traceback (most recent call last):
     ...
@@ -155,6 +159,41 @@ class Report:
 
     def __getitem__(self, key: str) -> Any:
         return self.values[key]
+
+    @property
+    def names(self) -> dict[str, str]:
+        """``{attribute: label}`` of the values readable as attributes.
+
+        A label that is an identifier is its own attribute; another label is
+        read up to its first " (", " [", " = " or ", " and every run of other
+        characters than letters, digits and ``_`` becomes one ``_``
+        (``"y_bar (16)"`` -> ``y_bar``, ``"worst-case entry time"`` ->
+        ``worst_case_entry_time``). A name two labels share is left out
+        (item access reads both), unless one of them is the name itself, and
+        so is a name the report has already (``ok``, ``title``, ...).
+        """
+        groups: dict[str, list[str]] = {}
+        taken = set(dir(type(self))) | {f.name for f in fields(self)}
+        for label in object.__getattribute__(self, "values"):
+            name = _attribute(label)
+            if name and not name.startswith("_") and name not in taken:
+                groups.setdefault(name, []).append(label)
+        return {name: name if name in labels else labels[0] for name, labels in groups.items()
+                if name in labels or len(labels) == 1}
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        labels = self.names
+        if name in labels:
+            return object.__getattribute__(self, "values")[labels[name]]
+        raise AttributeError(
+            f"{type(self).__name__} has no attribute or value {name!r}; its values are "
+            f"{sorted(labels)} (by label: {list(object.__getattribute__(self, 'values'))})"
+        )
+
+    def __dir__(self) -> list[str]:
+        return sorted(set(super().__dir__()) | set(self.names))
 
     def raise_if_failed(self) -> None:
         """Raise ValueError naming each failing inequality and by how much."""
@@ -213,6 +252,15 @@ class Report:
     def __repr__(self) -> str:
         verdict = "PASS" if self.ok else "FAIL"
         return f"<Report {self.title!r}: {verdict}, {len(self.checks)} checks>"
+
+
+def _attribute(label: str) -> str:
+    """The attribute name of a value label (:attr:`Report.names`)."""
+    if label.isidentifier():
+        return label
+    head = re.split(r" \(| \[| = |, ", label, maxsplit=1)[0]
+    name = re.sub(r"\W+", "_", head).strip("_")
+    return name if name.isidentifier() else ""
 
 
 def _fmt(value: Any) -> str:
