@@ -142,12 +142,12 @@ class UncertainReal:
             return np.array([self._low])
         return np.array([self._low, self._high])
 
-    def sample(self, n: int, rng: np.random.Generator | int | None = None) -> np.ndarray:
-        """``n`` values drawn uniformly from the interval.
+    def sample(self, nsamples: int, rng: np.random.Generator | int | None = None) -> np.ndarray:
+        """``nsamples`` values drawn uniformly from the interval.
 
         Parameters
         ----------
-        n : int
+        nsamples : int
             Number of values, an integer in [0, :data:`MAX_POINTS`] (2.5 is refused, not
             truncated).
         rng : numpy.random.Generator or int, optional
@@ -155,37 +155,37 @@ class UncertainReal:
 
         Returns
         -------
-        ndarray, shape (n,)
+        ndarray, shape (nsamples,)
             The values.
 
         Raises
         ------
         ValueError
-            If ``n`` is not an integer in [0, MAX_POINTS].
+            If ``nsamples`` is not an integer in [0, MAX_POINTS].
         """
-        n = count("n", n, minimum=0, maximum=MAX_POINTS)
-        return np.random.default_rng(rng).uniform(self._low, self._high, n)
+        nsamples = count("nsamples", nsamples, minimum=0, maximum=MAX_POINTS)
+        return np.random.default_rng(rng).uniform(self._low, self._high, nsamples)
 
-    def grid(self, n: int) -> np.ndarray:
-        """``n`` >= 2 equally spaced values from low to high (both included).
+    def grid(self, npoints: int) -> np.ndarray:
+        """``npoints`` >= 2 equally spaced values from low to high (both included).
 
         Parameters
         ----------
-        n : int
+        npoints : int
             Number of values, an integer in [2, :data:`MAX_POINTS`].
 
         Returns
         -------
-        ndarray, shape (n,)
+        ndarray, shape (npoints,)
             The values.
 
         Raises
         ------
         ValueError
-            If ``n`` is not an integer in [2, MAX_POINTS].
+            If ``npoints`` is not an integer in [2, MAX_POINTS].
         """
-        n = count("n", n, minimum=2, maximum=MAX_POINTS)
-        return np.linspace(self._low, self._high, n)
+        npoints = count("npoints", npoints, minimum=2, maximum=MAX_POINTS)
+        return np.linspace(self._low, self._high, npoints)
 
     def renamed(self, name: str) -> UncertainReal:
         """A copy labelled ``name``.
@@ -298,7 +298,7 @@ class UncertainSet:
                 f"reduce parameter '{arg}'" if arg else
                 f"UncertainSet.{what}: {points:.4g} corners of {len(self)} parameters exceed "
                 f"the size budget of {MAX_POINTS} points (robustpi.uncertainty.MAX_POINTS); "
-                "use sample(n) instead"
+                "use sample(nsamples) instead"
             )
 
     def vertices(self) -> dict[str, np.ndarray]:
@@ -315,12 +315,14 @@ class UncertainSet:
         corners = list(itertools.product(*(self._params[k].vertices() for k in names)))
         return {k: np.array([c[i] for c in corners]) for i, k in enumerate(names)}
 
-    def sample(self, n: int, rng: np.random.Generator | int | None = None) -> dict[str, np.ndarray]:
-        """``n`` independent uniform samples of the box.
+    def sample(
+        self, nsamples: int, rng: np.random.Generator | int | None = None
+    ) -> dict[str, np.ndarray]:
+        """``nsamples`` independent uniform samples of the box.
 
         Parameters
         ----------
-        n : int
+        nsamples : int
             Number of samples, an integer in [0, :data:`MAX_POINTS`].
         rng : numpy.random.Generator or int, optional
             Random generator or seed (``numpy.random.default_rng``'s argument).
@@ -328,39 +330,39 @@ class UncertainSet:
         Returns
         -------
         dict of str to ndarray
-            ``{name: (n,) array}``, a ``params`` override for the ensemble simulator.
+            ``{name: (nsamples,) array}``, a ``params`` override for the ensemble simulator.
 
         Raises
         ------
         ValueError
-            If ``n`` is not an integer in [0, MAX_POINTS].
+            If ``nsamples`` is not an integer in [0, MAX_POINTS].
         """
-        n = count("n", n, minimum=0, maximum=MAX_POINTS)
+        nsamples = count("nsamples", nsamples, minimum=0, maximum=MAX_POINTS)
         rng = np.random.default_rng(rng)
-        return {k: v.sample(n, rng) for k, v in self._params.items()}
+        return {k: v.sample(nsamples, rng) for k, v in self._params.items()}
 
-    def grid(self, n: int) -> dict[str, np.ndarray]:
-        """A full tensor grid with ``n`` >= 2 points per parameter (n^len points).
+    def grid(self, npoints: int) -> dict[str, np.ndarray]:
+        """A full tensor grid with ``npoints`` >= 2 points per parameter (npoints^len points).
 
         Parameters
         ----------
-        n : int
+        npoints : int
             Points per parameter, an integer >= 2.
 
         Returns
         -------
         dict of str to ndarray
-            ``{name: array of n^len values}``.
+            ``{name: array of npoints^len values}``.
 
         Raises
         ------
         ValueError
-            If ``n`` is not an integer >= 2, or n^len exceeds :data:`MAX_POINTS`.
+            If ``npoints`` is not an integer >= 2, or npoints^len exceeds :data:`MAX_POINTS`.
         """
-        n = count("n", n, minimum=2, maximum=MAX_POINTS)
-        self._budget(int(float(n) ** len(self)) if len(self) else 1, "grid", "n")
+        npoints = count("npoints", npoints, minimum=2, maximum=MAX_POINTS)
+        self._budget(int(float(npoints) ** len(self)) if len(self) else 1, "grid", "npoints")
         names = self.names
-        points = list(itertools.product(*(self._params[k].grid(n) for k in names)))
+        points = list(itertools.product(*(self._params[k].grid(npoints) for k in names)))
         return {k: np.array([p[i] for p in points]) for i, k in enumerate(names)}
 
     def contains(self, values: Mapping[str, Any]) -> np.ndarray:

@@ -185,11 +185,11 @@ class WorstParams(dict):
 
 
 def _points(
-    uset: UncertainSet, n: int, include_vertices: bool, rng: Any
+    uset: UncertainSet, nsamples: int, include_vertices: bool, rng: Any
 ) -> dict[str, np.ndarray]:
     if not len(uset):
         raise ValueError("parameter 'uncertain_set' is empty: nothing to verify over")
-    rand = uset.sample(n, rng) if n else {k: np.zeros(0) for k in uset.names}
+    rand = uset.sample(nsamples, rng) if nsamples else {k: np.zeros(0) for k in uset.names}
     if include_vertices:
         vert = uset.vertices()
         return {k: np.concatenate([rand[k], vert[k]]) for k in uset.names}
@@ -203,7 +203,7 @@ def verify(
     bound: float,
     signal: str,
     after: float,
-    n: int,
+    nsamples: int,
     timepts: Any = None,
     initial_state: Any = 0.0,
     include_vertices: bool = True,
@@ -230,7 +230,7 @@ def verify(
         Output (or state) name of ``sys``.
     after : float
         Time from which the signal must stay in the band.
-    n : int
+    nsamples : int
         Number of uniform random samples (>= 0).
     timepts : array_like, optional
         Simulation output times; the band entry time is resolved to this
@@ -279,14 +279,14 @@ def verify(
     ...                               params={"a": rp.UncertainReal(0.5, plusminus=0.1)})
     >>> loop = ct.interconnect([plant, rp.controllers.robust_pi(gains)], inplist=[],
     ...                        outlist=["plant.y"], outputs=["y"])
-    >>> report = rp.verification.verify(loop, bound=0.01, signal="y", after=5.0, n=4,
+    >>> report = rp.verification.verify(loop, bound=0.01, signal="y", after=5.0, nsamples=4,
     ...                                 initial_state=[0.2, 0.0], progress=False)
     >>> report.ok, sorted(report.worst_params)
     (True, ['plant.a'])
     """
     bound = positive("bound", bound)
     after = finite("after", after)
-    n = count("n", n, minimum=0)
+    nsamples = count("nsamples", nsamples, minimum=0)
     required_share = fraction("required_share", required_share)
     if timepts is None:
         if after < 0:
@@ -305,7 +305,7 @@ def verify(
             f"nor a state {eng.state_labels}"
         )
     uset = uncertain_parameters(sys) if uncertain_set is None else uncertain_set
-    points = _points(uset, n, flag("include_vertices", include_vertices), rng)
+    points = _points(uset, nsamples, flag("include_vertices", include_vertices), rng)
     metric = BandMetrics(signal, float(bound), float(after))
     resp = simulate(
         eng, t, 0.0, initial_state, samples=points, params=params, keep="metrics",
@@ -316,10 +316,10 @@ def verify(
     inside = peak <= bound
     share = float(inside.mean())
     worst = int(np.argmax(peak))
-    nvert = N - int(n)
-    worst_kind = "vertex" if worst >= int(n) else "random sample"
+    nvert = N - int(nsamples)
+    worst_kind = "vertex" if worst >= int(nsamples) else "random sample"
     values: dict[str, Any] = {
-        "samples": f"{int(n)} random + {nvert} vertices = {N}",
+        "samples": f"{int(nsamples)} random + {nvert} vertices = {N}",
         "inside": f"{int(inside.sum())} of {N}",
         "worst sample": f"#{worst} ({worst_kind}), max |{signal}| = {peak[worst]:.6g}",
         "worst params": ", ".join(f"{k} = {v[worst]:.6g}" for k, v in points.items()),

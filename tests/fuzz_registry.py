@@ -148,14 +148,14 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
     # -- uncertainty (owned here) ---------------------------------------------------------------
     "robustpi.UncertainReal": Fuzz(lambda: {"nominal": 1.0, "plusminus": 0.5},
                                    {"nominal": FIN, "plusminus": NONNEG, "name": "label"}),
-    "robustpi.UncertainReal.sample": Fuzz(lambda: {"n": 5, "rng": 0}, {"n": COUNT},
+    "robustpi.UncertainReal.sample": Fuzz(lambda: {"nsamples": 5, "rng": 0}, {"nsamples": COUNT},
                                           target=lambda: rp.UncertainReal(1, plusminus=1).sample),
-    "robustpi.UncertainReal.grid": Fuzz(lambda: {"n": 5}, {"n": COUNT},
+    "robustpi.UncertainReal.grid": Fuzz(lambda: {"npoints": 5}, {"npoints": COUNT},
                                         target=lambda: rp.UncertainReal(1, plusminus=1).grid),
     "robustpi.UncertainSet": Fuzz(lambda: {"params": list(uset())}, {"params": "uset"}),
-    "robustpi.UncertainSet.sample": Fuzz(lambda: {"n": 5, "rng": 0}, {"n": COUNT},
+    "robustpi.UncertainSet.sample": Fuzz(lambda: {"nsamples": 5, "rng": 0}, {"nsamples": COUNT},
                                          target=lambda: uset().sample),
-    "robustpi.UncertainSet.grid": Fuzz(lambda: {"n": 3}, {"n": COUNT},
+    "robustpi.UncertainSet.grid": Fuzz(lambda: {"npoints": 3}, {"npoints": COUNT},
                                        target=lambda: uset().grid),
     "robustpi.UncertainSet.contains": Fuzz(lambda: {"values": {"a": 1.0, "b": 2.0}},
                                            {"values": "mapping"}, target=lambda: uset().contains),
@@ -203,9 +203,9 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
         {"gains": GAINS, "rbar": POS, "delta": POS, "b_low": POS}),
     "robustpi.tuning.check_vanishing": Fuzz(
         lambda: {"gains": gains(), "rho_b": lambda y: 0.1 * np.abs(np.sin(y)), "y_range": 10.0,
-                 "rbar_b": 0.1, "delta": 1e-3, "n": 401},
+                 "rbar_b": 0.1, "delta": 1e-3, "npoints": 401},
         {"gains": GAINS, "rho_b": CALL, "y_range": POS, "rbar_b": POS, "delta": POS,
-         "n": COUNT}),
+         "npoints": COUNT}),
     "robustpi.tuning.design_first_order": Fuzz(
         lambda: {"rbar": 1.5, "ybar": 0.01},
         {"rbar": POS, "ybar": POS, "alpha": GAINS, "beta0": POS, "beta1": NONNEG, "kappa": POS,
@@ -366,9 +366,9 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
     "robustpi.verification.verify": Fuzz(
         lambda: {"sys": first_order_loop(), "uncertain_set": rp.UncertainSet(
             [rp.UncertainReal(0.5, plusminus=0.1, name="plant.a")]), "bound": 0.5,
-                 "signal": "plant_y", "after": 0.5, "n": 2, "timepts": T,
+                 "signal": "plant_y", "after": 0.5, "nsamples": 2, "timepts": T,
                  "initial_state": [0.1, 0.0], "progress": False},
-        {"sys": "system", "bound": POS, "signal": "name", "after": FIN, "n": COUNT,
+        {"sys": "system", "bound": POS, "signal": "name", "after": FIN, "nsamples": COUNT,
          "timepts": TIMES, "initial_state": "state2", "chunk_size": COUNT,
          "required_share": "share", "include_vertices": "bool"}),
     "robustpi.ensemble.StackedSystem": Fuzz(lambda: {"sys": first_order_loop()},
@@ -464,12 +464,12 @@ ALLOWED: dict[tuple[str, str, str], str] = {
         "b=None is the documented default: the paper's b = 1 (issue 13, input gains everywhere)",
     ("robustpi.UncertainReal", "plusminus", "wrong shape"):
         "a pair is the documented asymmetric deviation (down, up)",
-    ("robustpi.UncertainReal.sample", "n", "zero"):
-        "an empty sample is valid (verify uses n = 0 to check only the vertices)",
-    ("robustpi.UncertainSet.sample", "n", "zero"):
-        "an empty sample is valid (verify uses n = 0 to check only the vertices)",
-    ("robustpi.verification.verify", "n", "zero"):
-        "documented: n = 0 checks the vertices only",
+    ("robustpi.UncertainReal.sample", "nsamples", "zero"):
+        "an empty sample is valid (verify uses nsamples = 0 to check only the vertices)",
+    ("robustpi.UncertainSet.sample", "nsamples", "zero"):
+        "an empty sample is valid (verify uses nsamples = 0 to check only the vertices)",
+    ("robustpi.verification.verify", "nsamples", "zero"):
+        "documented: nsamples = 0 checks the vertices only",
     ("robustpi.uncertainty.split_uncertain", "name", "dotted"):
         "a dotted block name still namespaces uniquely (keys are '<name>.<key>')",
     ("robustpi.tuning.Check", "lhs", "+inf"): "an infinite side compares correctly",

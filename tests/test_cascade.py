@@ -134,7 +134,7 @@ def test_prop4_random_f_ends_inside_the_bounds(f, kappa_frac, seed):
     rng = np.random.default_rng(seed)
     x0 = rng.uniform(-3.0, 3.0, 4)
     sys = cascade.system(des, f=f, params={"kappa": kappa})
-    resp = cascade.simulate(sys, x0=x0, t_end=T_SIM, n=2001)
+    resp = cascade.simulate(sys, x0=x0, t_end=T_SIM, ntimes=2001)
     sig_late, q_late = _late(resp, des)
     assert sig_late <= des.sigma_bar
     assert q_late <= des.q_bar
@@ -145,7 +145,7 @@ def test_prop4_random_f_ends_inside_the_bounds(f, kappa_frac, seed):
 def test_printed_form_with_dominating_rho_meets_the_bounds():
     des = _design("printed")
     assert des.rho.rho1 > _design().rho.rho1
-    resp = cascade.simulate(cascade.system(des, form="printed"), t_end=T_SIM, n=2001)
+    resp = cascade.simulate(cascade.system(des, form="printed"), t_end=T_SIM, ntimes=2001)
     sig_late, q_late = _late(resp, des)
     assert sig_late <= des.sigma_bar and q_late <= des.q_bar
 
@@ -203,13 +203,13 @@ def test_constant_d1_sets_a_floor_that_L_cannot_remove():
     """
     d1 = cascade.D1_BAR
     floor = d1 / (1 + cascade.KAPPA)
-    _, resp = cascade.constant_d1_case(500.0, d1, t_end=50.0, n=1001)
+    _, resp = cascade.constant_d1_case(500.0, d1, t_end=50.0, ntimes=1001)
     x = resp.outputs[:4, resp.time >= WINDOW]
     assert np.min(np.linalg.norm(x, axis=0)) >= floor
     np.testing.assert_allclose(x[2], -d1, rtol=0.05)  # x3 -> -(f + d1), f small
     peaks = []
     for L in (50.0, 500.0):
-        des, resp = cascade.constant_d1_case(L, 0.0, t_end=50.0, n=1001)
+        des, resp = cascade.constant_d1_case(L, 0.0, t_end=50.0, ntimes=1001)
         x = resp.outputs[:4, resp.time >= WINDOW]
         peaks.append(np.max(np.linalg.norm(x, axis=0)))
         assert peaks[-1] <= des.x_bar
@@ -227,7 +227,7 @@ def test_printed_32_without_dominating_rho_diverges_from_large_x0():
     des, des_p = _design(), _design("printed")
     for d, form, bounded in ((des, "cancel", True), (des_p, "printed", True),
                              (des, "printed", False)):
-        resp = cascade.simulate(cascade.system(d, form=form), x0=x0, t_end=30.0, n=1501)
+        resp = cascade.simulate(cascade.system(d, form=form), x0=x0, t_end=30.0, ntimes=1501)
         sig_late, q_late = _late(resp, d, start=20.0)
         if bounded:
             assert sig_late <= d.sigma_bar and q_late <= d.q_bar

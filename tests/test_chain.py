@@ -262,8 +262,8 @@ def test_n4_design_reproduces_sec_32_exactly():
     names = ["x1", "x2", "x3", "x4"]
     loop = ct.interconnect([plant, ctrl], inplist=[], outlist=[f"plant.{k}" for k in names]
                            + ["ctrl.u"], outputs=names + ["u"])
-    ref = cascade.simulate(cascade.system(des), t_end=20.0, n=801)
-    got = cascade.simulate(loop, t_end=20.0, n=801)
+    ref = cascade.simulate(cascade.system(des), t_end=20.0, ntimes=801)
+    got = cascade.simulate(loop, t_end=20.0, ntimes=801)
     np.testing.assert_allclose(got.outputs, ref.outputs, rtol=0, atol=1e-9)
 
 
@@ -282,7 +282,7 @@ def test_n2_reproduces_example2():
                            outputs=["x1", "x2", "r", "dr", "u"])
     t = np.linspace(0.0, 4.0, 1601)
     got = rp.simulation.simulate(loop, t, initial_state=[0.5, 0.0, 0.0])
-    want = example2.simulate(t_end=4.0, n=1601)
+    want = example2.simulate(t_end=4.0, ntimes=1601)
     # states to the integration tolerance; u carries the loop gain (~1900 1/s) on top
     np.testing.assert_allclose(got.outputs[:4], want.outputs[:4], rtol=0, atol=1e-7)
     np.testing.assert_allclose(got.outputs[4], want.outputs[4], rtol=0, atol=1e-4)
@@ -334,7 +334,7 @@ def test_constant_mismatched_d_sets_a_floor():
 
 
 def test_chain6_run_verifies_and_writes_figure(tmp_path):
-    result = chain6.run(tmp_path, n_samples=8)
+    result = chain6.run(tmp_path, nsamples=8)
     assert result.passed, [c for c in result.comparisons if not c.passed]
     assert result.figures[0].exists() and result.figures[0].stat().st_size > 20000
     assert result.data["verify_ok"] and result.data["verify_samples"] == 8 + 16

@@ -236,7 +236,7 @@ def _vanishing(designs, rng, share):
         qj = rng.uniform(0.2, 0.5) * slope / m[j]
         for _ in range(20):
             rep = tuning.check_vanishing(g, lambda y, qj=qj, mj=m[j]: mj * np.abs(np.sin(qj * y)),
-                                         2.0 * tuning.coarse_bound(g), rbar_b=m[j], n=401)
+                                         2.0 * tuning.coarse_bound(g), rbar_b=m[j], npoints=401)
             if rep.ok:
                 break
             qj /= 2

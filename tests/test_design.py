@@ -101,7 +101,7 @@ def test_the_design_object_runs_the_workflow(tmp_path):
     assert isinstance(d.loop, ct.InterconnectedSystem)
     assert d.plant.name == "plant" and d.controller.name == "ctrl"
     assert d.check().ok and "Conditions (14)" in d.check().title
-    ver = d.verify(n=3, progress=False)
+    ver = d.verify(nsamples=3, progress=False)
     assert ver.ok and ver["plants simulated"] == "1 nominal, 4 corner, 3 sample"
     assert len(ver.runs) == 8 and d.verification is ver
     # one run against python-control's own simulation of the loop the design built
@@ -124,7 +124,7 @@ def test_verify_refuses_more_than_memory_allows(monkeypatch):
 
     monkeypatch.setattr(budget, "memory_budget", lambda: 10_000_000)
     with pytest.raises(rd.SpecError, match="verify.samples.*GB") as err:
-        rd.design(FIRST).verify(n=100_000, progress=False)
+        rd.design(FIRST).verify(nsamples=100_000, progress=False)
     assert isinstance(err.value, ValueError)
 
 
@@ -221,7 +221,7 @@ def test_readme_verify_call_runs_without_timepts():
                            outlist=["plant.y"], outputs=["y"])
     uset = rp.uncertainty.uncertain_parameters(loop)
     rep = rp.verification.verify(loop, uset, bound=rp.tuning.ultimate_bound(g, 1.5), signal="y",
-                                 after=2.0, n=4, initial_state=[0.2, 0.0], progress=False)
+                                 after=2.0, nsamples=4, initial_state=[0.2, 0.0], progress=False)
     assert rep.ok
     assert rep.values["time grid step"] == pytest.approx(4.0 / 1000)
     assert set(rep.worst_params) == {"plant.a"}
@@ -267,7 +267,7 @@ def test_first_order_with_uncertain_input_gain_cli_python_and_design_function_ag
     b = rp.UncertainReal(1.0, range=(0.8, 1.2))
     direct = rp.tuning.design_first_order(0.5, 0.005, b=b)
     assert d.gains == direct
-    rep = d.verify(n=60, seed=3, progress=False)
+    rep = d.verify(nsamples=60, rng=3, progress=False)
     assert rep.ok, str(rep)
     # the spec's 30 s wall-clock limit is for users; a loaded CI machine gets 280 s
     out = subprocess.run([sys.executable, "-m", "robustpi.cli", "design", str(spec_path), "--out",

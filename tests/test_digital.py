@@ -274,7 +274,7 @@ def test_example2_disturbance_estimate_keeps_two_sigma_bar():
 
 def test_measurement_options_are_pure_and_seeded():
     ctrl = pend_ctrl()
-    d = discretize(ctrl, 0.01, noise={"x1": 1e-3}, quantization=1e-3, seed=5, u_limits=1.0)
+    d = discretize(ctrl, 0.01, noise={"x1": 1e-3}, quantization=1e-3, rng=5, u_limits=1.0)
     u = np.array([0.1, 0.2, 0.05, 0.3, 0.0])
     x = np.zeros(1)
     a, b = d.outfcn(0.03, x, u, d.params), d.outfcn(0.03, x, u, d.params)
@@ -284,15 +284,19 @@ def test_measurement_options_are_pure_and_seeded():
     assert m1[0] != m2[0] and m1[1] == m2[1]
     assert np.allclose(m1[:2] / 1e-3, np.round(m1[:2] / 1e-3), atol=1e-9)
     assert np.all(m1[2:] == u[2:])  # references are not measured
-    other = discretize(ctrl, 0.01, noise={"x1": 1e-3}, seed=6).discretization.measurement
+    other = discretize(ctrl, 0.01, noise={"x1": 1e-3}, rng=6).discretization.measurement
     assert other.apply(0.03, 0.01, u)[0] != discretize(
-        ctrl, 0.01, noise={"x1": 1e-3}, seed=5).discretization.measurement.apply(0.03, 0.01, u)[0]
+        ctrl, 0.01, noise={"x1": 1e-3}, rng=5).discretization.measurement.apply(0.03, 0.01, u)[0]
     with pytest.raises(ValueError, match="'noise'.*not an input"):
         discretize(ctrl, 0.01, noise={"x9": 1e-3})
     with pytest.raises(ValueError, match="'quantization'"):
         discretize(ctrl, 0.01, quantization=-1.0)
-    with pytest.raises(ValueError, match="'seed'"):
-        discretize(ctrl, 0.01, seed=-1)
+    with pytest.raises(ValueError, match="'rng'"):
+        discretize(ctrl, 0.01, rng=-1)
+    # a Generator draws the one seed the record keeps (reproducible from the same generator)
+    a = discretize(ctrl, 0.01, noise={"x1": 1e-3}, rng=np.random.default_rng(7))
+    b = discretize(ctrl, 0.01, noise={"x1": 1e-3}, rng=np.random.default_rng(7))
+    assert a.discretization.measurement.seed == b.discretization.measurement.seed
 
 
 # --- differentiator ----------------------------------------------------------------------

@@ -35,16 +35,16 @@ def test_tracking_error_within_y_bar_after_transient(result):
 
 def test_simulation_is_converged():
     """The chosen tolerances (LSODA, rtol 1e-8) agree with a 100x tighter run."""
-    a = example1.simulate(t_end=10.0, n=1001)
-    b = example1.simulate(t_end=10.0, n=1001, rtol=1e-10, atol=1e-12)
+    a = example1.simulate(t_end=10.0, ntimes=1001)
+    b = example1.simulate(t_end=10.0, ntimes=1001, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(a.outputs[0], b.outputs[0], atol=1e-7)  # y
     np.testing.assert_allclose(a.outputs[2], b.outputs[2], atol=1e-5)  # u = 150 * dy
 
 
 def test_default_rk45_is_wrong_for_this_loop():
     """Why the solver is chosen deliberately: RK45 at its default rtol is off."""
-    good = example1.simulate(t_end=10.0, n=1001)
-    rk45 = example1.simulate(t_end=10.0, n=1001, method="RK45", rtol=1e-3, atol=1e-6)
+    good = example1.simulate(t_end=10.0, ntimes=1001)
+    rk45 = example1.simulate(t_end=10.0, ntimes=1001, method="RK45", rtol=1e-3, atol=1e-6)
     e_good = good.outputs[0] - good.outputs[1]
     e_rk45 = rk45.outputs[0] - rk45.outputs[1]
     late = good.time > 1

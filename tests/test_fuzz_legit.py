@@ -214,8 +214,8 @@ def test_check_vanishing_one_sided_range_is_the_symmetric_check_for_even_rho():
     def rho(y):
         return 2.5 * np.abs(np.sin(y))
 
-    full = tn.check_vanishing(G1, rho, 1.0, n=2001)
-    half = tn.check_vanishing(G1, rho, (0.0, 1.0), n=2001)
+    full = tn.check_vanishing(G1, rho, 1.0, npoints=2001)
+    half = tn.check_vanishing(G1, rho, (0.0, 1.0), npoints=2001)
     assert half.checks[0].lhs == pytest.approx(full.checks[0].lhs, rel=1e-12)
     assert abs(half["worst y"]) == pytest.approx(abs(full["worst y"]), rel=1e-12)
     with pytest.raises(ValueError, match="y_range.*low <= 0 <= high"):

@@ -89,7 +89,7 @@ def test_first_order_design_with_uncertain_b_verified_over_the_set():
     ctrl = rp.controllers.robust_pi(gains)
     loop = ct.interconnect([plant, ctrl], inplist=[], outlist=["plant.y", "ctrl.u"],
                            outputs=["y", "u"])
-    rep = rp.verification.verify(loop, bound=target, signal="y", after=3.0, n=40,
+    rep = rp.verification.verify(loop, bound=target, signal="y", after=3.0, nsamples=40,
                                  timepts=np.linspace(0.0, 10.0, 1001), initial_state=[0.2, 0.0],
                                  progress=False, rtol=1e-7, atol=1e-10)
     assert rep.ok, str(rep)

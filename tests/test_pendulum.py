@@ -79,7 +79,7 @@ def test_example2_figures_from_the_public_api():
 def corner_runs():
     cases = example2.plant_cases()
     assert len(cases) == 5
-    return {label: example2.simulate(p, t_end=8.0, n=3201) for label, p in cases.items()}
+    return {label: example2.simulate(p, t_end=8.0, ntimes=3201) for label, p in cases.items()}
 
 
 def test_pendulum_loop_keeps_sigma_in_band_at_all_corners(corner_runs):
@@ -96,7 +96,7 @@ def test_pendulum_loop_keeps_sigma_in_band_at_all_corners(corner_runs):
 
 def test_pendulum_loop_is_converged_in_the_solver_tolerance(corner_runs):
     nominal = corner_runs["nominal"]
-    tight = example2.simulate({}, t_end=8.0, n=3201, rtol=1e-10, atol=1e-12)
+    tight = example2.simulate({}, t_end=8.0, ntimes=3201, rtol=1e-10, atol=1e-12)
     sig = lambda r: r.outputs[0] - r.outputs[2] + r.outputs[1] - r.outputs[3]  # noqa: E731
     sigma_bar = rp.tuning.ultimate_bound(GAINS, example2.RBAR)
     assert np.max(np.abs(sig(tight) - sig(nominal))) < 1e-3 * sigma_bar
@@ -109,7 +109,7 @@ def test_paper_rbar_is_not_a_bound_of_the_lumped_term():
               "ddr": (-1.0, 1.0)}
     rep = rp.tuning.estimate_rbar(rp.plants.pendulum_dc_motor(), 1.0,
                                   rp.controllers.example_rho_l, region, form="example",
-                                  times=(0.0, 10 * np.pi), rbar=2.7, n_samples=2000, n_times=32)
+                                  times=(0.0, 10 * np.pi), rbar=2.7, nsamples=2000, ntimes=32)
     assert not rep.ok
     # worst case by hand: (1.25*sin(1) + 1.1 + 0.4*1)/0.6
     assert rep["r_bar estimate"] == pytest.approx((1.25 * np.sin(1) + 1.1 + 0.4) / 0.6, rel=1e-3)

@@ -148,7 +148,7 @@ def test_lumped_bound_26_is_sharp_for_rho_l_of_23():
     rbar = rp.tuning.lumped_bound(B_LOW)
     est = rp.tuning.estimate_rbar(
         plant, LAM, (K_B, K_A), {"x1": (0, 2), "x2": (-2, 0)}, times=(0, 2 * np.pi),
-        rbar=rbar, n_samples=4000, n_times=16,
+        rbar=rbar, nsamples=4000, ntimes=16,
     )
     assert est.ok
     assert 0.9 * rbar <= est["r_bar estimate"] <= rbar * (1 + 1e-12)

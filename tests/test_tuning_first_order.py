@@ -168,8 +168,8 @@ def test_more_bad_inputs():
         tuning.check_vanishing(EX1, 3.0, 1.0)
     with pytest.raises(ValueError, match="delta"):
         tuning.check_vanishing(EX1, np.abs, 1.0, delta=-1.0)
-    with pytest.raises(ValueError, match="'n'"):
-        tuning.check_vanishing(EX1, np.abs, 1.0, n=1)
+    with pytest.raises(ValueError, match="'npoints'"):
+        tuning.check_vanishing(EX1, np.abs, 1.0, npoints=1)
     with pytest.raises(ValueError, match="y_range"):
         tuning.check_vanishing(EX1, np.abs, (1.0, 2.0, 3.0))
     with pytest.raises(ValueError, match="not an UncertainReal"):

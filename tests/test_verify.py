@@ -51,7 +51,7 @@ def test_example1_stays_in_ultimate_bound_over_the_set():
     """Proposition 1: with |rho| <= r_bar = a_max + 1, e is ultimately bounded by y_bar of
     (16) for every a in the set (random samples and both vertices)."""
     bound = rp.tuning.ultimate_bound(EX1_GAINS, 1.75)
-    rep = verify(example1(), bound=bound, signal="e", after=4.0, n=30, timepts=T1,
+    rep = verify(example1(), bound=bound, signal="e", after=4.0, nsamples=30, timepts=T1,
                  initial_state=[0.2, 0.0], progress=False)
     assert isinstance(rep, VerificationReport) and rep.ok
     assert rep.checks[0].lhs == 1.0
@@ -62,7 +62,7 @@ def test_example1_stays_in_ultimate_bound_over_the_set():
 def test_example1_integral_state_in_z_bound():
     """Sec. 2.1: |z| <= r_bar + k*y_M + delta after a finite time (a state as the signal)."""
     bound = rp.tuning.z_bound(EX1_GAINS, 1.75)
-    rep = verify(example1(), bound=bound, signal="ctrl_z", after=4.0, n=10, timepts=T1,
+    rep = verify(example1(), bound=bound, signal="ctrl_z", after=4.0, nsamples=10, timepts=T1,
                  initial_state=[0.2, 0.0], progress=False)
     assert rep.ok, str(rep)
     assert rep.peak.max() > 0.5 * 0.25  # z really moves: it cancels rho, |a| >= 0.25
@@ -73,7 +73,7 @@ def test_pendulum_sigma_in_ultimate_bound_over_the_box():
     r_bar = 2.7, at all four corners of the 1/J, MgL/(2J) box and random points."""
     bound = rp.tuning.ultimate_bound(PENDULUM_GAINS, 2.7)
     assert bound == pytest.approx(1.164e-3, rel=1e-3)
-    rep = verify(pendulum(), bound=bound, signal="sigma", after=2.25, n=16,
+    rep = verify(pendulum(), bound=bound, signal="sigma", after=2.25, nsamples=16,
                  timepts=np.linspace(0.0, 6.0, 1201), initial_state=[1.0, 0.0, 0.0],
                  progress=False)
     assert rep.ok, str(rep)
@@ -85,10 +85,10 @@ def test_report_matches_a_full_simulation_and_fails_when_too_tight():
     """Share, worst sample, its params and entry times agree with traces of the same points;
     a bound below the worst peak fails and names that sample."""
     sys = example1()
-    loose = verify(sys, bound=1.0, signal="e", after=4.0, n=12, timepts=T1,
+    loose = verify(sys, bound=1.0, signal="e", after=4.0, nsamples=12, timepts=T1,
                    initial_state=[0.2, 0.0], progress=False, chunk_size=5)
     tight_bound = 0.8 * float(loose.peak.max())
-    rep = verify(sys, bound=tight_bound, signal="e", after=4.0, n=12, timepts=T1,
+    rep = verify(sys, bound=tight_bound, signal="e", after=4.0, nsamples=12, timepts=T1,
                  initial_state=[0.2, 0.0], progress=False, chunk_size=5)
     assert not rep.ok and rep.checks[0].lhs < 1.0
     full = simulate(sys, T1, samples=rep.samples, initial_state=[0.2, 0.0])
@@ -113,7 +113,7 @@ def test_report_matches_a_full_simulation_and_fails_when_too_tight():
 
 def test_vertices_optional_and_progress_bar(capsys):
     sys = example1()
-    rep = verify(sys, bound=1.0, signal="e", after=1.0, n=6, include_vertices=False,
+    rep = verify(sys, bound=1.0, signal="e", after=1.0, nsamples=6, include_vertices=False,
                  timepts=np.linspace(0, 2, 101), initial_state=[0.2, 0.0], chunk_size=2,
                  progress=True)
     assert len(rep.peak) == 6
@@ -124,7 +124,7 @@ def test_dask_executor_equals_serial():
     """The dask extra: a distributed Client's executor gives the serial result."""
     distributed = pytest.importorskip("distributed")
     sys = example1()
-    kw = {"bound": 0.05, "signal": "e", "after": 1.0, "n": 6, "chunk_size": 4,
+    kw = {"bound": 0.05, "signal": "e", "after": 1.0, "nsamples": 6, "chunk_size": 4,
           "timepts": np.linspace(0, 2, 101), "initial_state": [0.2, 0.0], "progress": False}
     serial = verify(sys, **kw)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
@@ -137,7 +137,7 @@ def test_dask_executor_equals_serial():
 
 def test_bad_arguments():
     sys = example1()
-    kw = {"n": 2, "timepts": np.linspace(0, 2, 21), "initial_state": [0.2, 0.0]}
+    kw = {"nsamples": 2, "timepts": np.linspace(0, 2, 21), "initial_state": [0.2, 0.0]}
     with pytest.raises(ValueError, match="bound"):
         verify(sys, bound=0.0, signal="e", after=1.0, **kw)
     with pytest.raises(ValueError, match="after"):

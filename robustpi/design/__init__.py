@@ -9,7 +9,7 @@ The steps of ``robustpi design SPEC.toml``, from Python or Jupyter:
 >>> d = rd.design(spec)                   # gains: robustpi.tuning.design_first_order
 >>> d.check().ok                          # conditions (14)
 True
->>> d.verify(n=0, progress=False).ok      # ensemble simulation of the loop
+>>> d.verify(nsamples=0, progress=False).ok      # ensemble simulation of the loop
 True
 
 ``d.report(out_dir)`` writes the figure and the Markdown/HTML report,

@@ -29,6 +29,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .. import tuning
 from .._version import __version__
 from ..gains import RobustPIGains
@@ -233,17 +235,18 @@ class Design:
             self._conditions = rep
         return self._conditions
 
-    def verify(self, n: int | None = None, *, seed: int | None = None,
+    def verify(self, nsamples: int | None = None, *, rng: Any = None,
                progress: bool | None = None, time_limit: float | None = None,
                ) -> DesignVerification:
-        """Simulate the nominal plant, every corner and ``n`` random plants, and check them.
+        """Simulate the nominal plant, every corner and ``nsamples`` random plants; check them.
 
         Parameters
         ----------
-        n : int, optional
+        nsamples : int, optional
             Random plants besides the corners; default ``spec.verify.samples``.
-        seed : int, optional
-            Their seed; default ``spec.verify.seed``.
+        rng : int or numpy.random.Generator, optional
+            Their randomness (a seed or a generator); default the seed
+            ``spec.verify.seed``.
         progress : bool, optional
             tqdm progress bar (default: when the run has several chunks).
         time_limit : float, optional
@@ -261,7 +264,7 @@ class Design:
         Raises
         ------
         SpecError
-            A ValueError, for a bad ``n``, ``seed`` or ``time_limit`` or when the
+            A ValueError, for a bad ``nsamples``, ``rng`` or ``time_limit`` or when the
             traces would not fit in memory.
         DesignError
             When the simulation fails or exceeds the time limit
@@ -277,15 +280,17 @@ class Design:
         True
         """
         ver = self.spec.verify
-        n = ver.samples if n is None else number("n", n, integer=True, nonnegative=True,
-                                                 limit=1e7)
-        seed = ver.seed if seed is None else number("seed", seed, integer=True,
-                                                    nonnegative=True, limit=2**63 - 1)
+        nsamples = ver.samples if nsamples is None else number(
+            "nsamples", nsamples, integer=True, nonnegative=True, limit=1e7)
+        if rng is None:
+            rng = ver.seed
+        elif not isinstance(rng, np.random.Generator):
+            rng = number("rng", rng, integer=True, nonnegative=True, limit=2**63 - 1)
         if time_limit is not None:
             time_limit = number("time_limit", time_limit, positive=True, limit=86400)
         self.verification = run_verification(
             self.spec, self.gains, self._built(), self.surface, self._deadline,
-            samples=n, seed=seed, progress=progress, time_limit=time_limit,
+            nsamples=nsamples, rng=rng, progress=progress, time_limit=time_limit,
         )
         return self.verification
 

@@ -71,8 +71,11 @@ def _check_dict(c: Check) -> dict[str, Any]:
             "ok": c.ok}
 
 
-def plant_points(loop: Any, samples: int, seed: int) -> tuple[list[dict[str, float]], list[str]]:
-    """Parameter overrides to simulate: nominal, corners, then ``samples`` random plants."""
+def plant_points(loop: Any, nsamples: int, rng: Any) -> tuple[list[dict[str, float]], list[str]]:
+    """Parameter overrides to simulate: nominal, corners, then ``nsamples`` random plants.
+
+    ``rng`` is a seed or a ``numpy.random.Generator``.
+    """
     box = uncertain_parameters(loop)
     points: list[dict[str, float]] = [box.nominal()]
     labels = ["nominal"]
@@ -81,9 +84,9 @@ def plant_points(loop: Any, samples: int, seed: int) -> tuple[list[dict[str, flo
         for i in range(len(next(iter(corners.values())))):
             points.append({k: float(v[i]) for k, v in corners.items()})
             labels.append("corner")
-        if samples:
-            drawn = box.sample(samples, seed)
-            for i in range(samples):
+        if nsamples:
+            drawn = box.sample(nsamples, rng)
+            for i in range(nsamples):
                 points.append({k: float(v[i]) for k, v in drawn.items()})
                 labels.append("sample")
     return points, labels
@@ -244,10 +247,13 @@ def _short(text: str, n: int = 400) -> str:
 
 def run_verification(
     spec: DesignSpec, gains: RobustPIGains, loop: Loop, surface: Surface | None,
-    deadline: Deadline, *, samples: int | None = None, seed: int | None = None,
+    deadline: Deadline, *, nsamples: int | None = None, rng: Any = None,
     progress: bool | None = None, time_limit: float | None = None,
 ) -> DesignVerification:
-    """Simulate the nominal plant, every corner and ``samples`` random plants; check them.
+    """Simulate the nominal plant, every corner and ``nsamples`` random plants; check them.
+
+    ``rng`` (a seed or a ``numpy.random.Generator``) draws them; by default the
+    spec's ``verify.seed``.
 
     The wall clock: ``time_limit`` (named ``time_limit=`` in the
     :class:`~robustpi.design.DesignTimeout` message) when given; else, when
@@ -265,8 +271,8 @@ def run_verification(
         up) or exceeds its time limit (:class:`~robustpi.design.DesignTimeout`).
     """
     v = spec.verify
-    samples = v.samples if samples is None else samples
-    seed = v.seed if seed is None else seed
+    nsamples = v.samples if nsamples is None else nsamples
+    rng = v.seed if rng is None else rng
     if time_limit is not None:
         budget = deadline.armed(time_limit, "time_limit=")
     elif deadline.active:
@@ -275,9 +281,9 @@ def run_verification(
         budget = deadline.armed(v.time_limit, "verify.time_limit")
     sys = loop.system
     n_unc = len(uncertain_parameters(sys))
-    n_plants = 1 + (2**n_unc + samples if n_unc else 0)
+    n_plants = 1 + (2**n_unc + nsamples if n_unc else 0)
     check_memory(n_plants, v.n_points, sys.nstates + sys.noutputs)
-    points, labels = plant_points(sys, samples if n_unc else 0, seed)
+    points, labels = plant_points(sys, nsamples if n_unc else 0, rng)
     with budget:
         runs = _simulate(spec, loop, points, progress, surface, deadline)
     return _report(spec, gains, runs, labels, surface)

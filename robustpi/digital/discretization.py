@@ -82,7 +82,7 @@ def discretize(
     u_limits: float | tuple[float, float] | None = None,
     noise: float | Mapping[str, float] | None = None,
     quantization: float | Mapping[str, float] | None = None,
-    seed: int = 0,
+    rng: int | np.random.Generator = 0,
     max_iter: int = MAX_ITER,
     estimate_disturbance: bool = False,
 ) -> ct.NonlinearIOSystem:
@@ -112,8 +112,8 @@ def discretize(
     noise, quantization : float or mapping, optional
         Measurement noise (std. dev.) and quantisation step of the measured
         inputs (:mod:`robustpi.digital.sensing`).
-    seed : int, default 0
-        Seed of the measurement noise.
+    rng : int or numpy.random.Generator, default 0
+        The measurement noise's randomness (a seed, or a generator that draws one).
     max_iter : int, default MAX_ITER
         Iteration bound of the implicit root solve.
     estimate_disturbance : bool, default False
@@ -174,7 +174,7 @@ def discretize(
             f"use method='explicit'"
         )
     limits = actuator_limits(u_limits)
-    meas = measurement(an.inputs, noise=noise, quantization=quantization, seed=seed)
+    meas = measurement(an.inputs, noise=noise, quantization=quantization, rng=rng)
     record = Discretization(method, Ts, b_hat, int(max_iter), estimate_disturbance, limits,
                             meas, ctrl)
     states = list(ctrl.state_labels)

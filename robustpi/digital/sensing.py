@@ -147,7 +147,7 @@ def measurement(
     *,
     noise: float | Mapping[str, float] | None = None,
     quantization: float | Mapping[str, float] | None = None,
-    seed: int = 0,
+    rng: int | np.random.Generator = 0,
 ) -> Measurement:
     """Build the :class:`Measurement` of a block with these inputs.
 
@@ -158,8 +158,10 @@ def measurement(
     noise, quantization : float or mapping, optional
         One level for every measured input (all but r, dr, ddr), or a level
         per input name; each > 0.
-    seed : int, default 0
-        Seed of the noise.
+    rng : int or numpy.random.Generator, default 0
+        The noise's randomness: a nonnegative integer seed, or a generator
+        that draws one (the noise is a pure function of the seed, the sample
+        index and the input, so one seed is what the record keeps).
 
     Returns
     -------
@@ -169,15 +171,20 @@ def measurement(
     ------
     ValueError
         If a level is not positive and finite, a name is not an input, or
-        ``seed`` is not a nonnegative integer.
+        ``rng`` is neither a nonnegative integer nor a numpy Generator.
 
     Examples
     --------
     >>> measurement(("x1", "x2", "r"), quantization=1e-3).quantization
     {0: 0.001, 1: 0.001}
     """
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"parameter 'seed' must be a nonnegative integer, got {seed!r}")
+    if isinstance(rng, np.random.Generator):
+        seed = int(rng.integers(2**63))
+    elif isinstance(rng, bool) or not isinstance(rng, (int, np.integer)) or rng < 0:
+        raise ValueError(f"parameter 'rng' must be a nonnegative integer seed or a numpy "
+                         f"Generator, got {rng!r}")
+    else:
+        seed = int(rng)
     return Measurement(
         _levels("noise", noise, inputs), _levels("quantization", quantization, inputs), int(seed)
     )

@@ -268,7 +268,7 @@ def simulate(
     sys: ct.InterconnectedSystem,
     x0: Any = X0,
     t_end: float = T_END,
-    n: int = 6001,
+    ntimes: int = 6001,
     **solver: Any,
 ) -> ct.TimeResponseData:
     """Simulate from x(0) = ``x0``, z(0) = 0 (LSODA, rtol 1e-8 by default).
@@ -284,7 +284,7 @@ def simulate(
         The plant's initial state (x1, x2, x3, x4).
     t_end : float, default T_END
         Horizon [s].
-    n : int, default 6001
+    ntimes : int, default 6001
         Number of time points.
     **solver
         Overrides of the solver options, passed to :func:`robustpi.simulation.simulate`.
@@ -292,7 +292,7 @@ def simulate(
     Returns
     -------
     control.TimeResponseData
-        Outputs ``x1``..``x4``, ``u`` at ``n`` points.
+        Outputs ``x1``..``x4``, ``u`` at ``ntimes`` points.
 
     Raises
     ------
@@ -304,12 +304,12 @@ def simulate(
     Examples
     --------
     >>> from robustpi.paper import cascade
-    >>> resp = cascade.simulate(cascade.system(cascade.design()), t_end=2.0, n=201)
+    >>> resp = cascade.simulate(cascade.system(cascade.design()), t_end=2.0, ntimes=201)
     >>> resp.outputs.shape
     (5, 201)
     """
     return simulation.simulate(
-        sys, np.linspace(0.0, t_end, n), initial_state=list(x0) + [0.0], **solver
+        sys, np.linspace(0.0, t_end, ntimes), initial_state=list(x0) + [0.0], **solver
     )
 
 
@@ -373,7 +373,7 @@ def figure(resp: ct.TimeResponseData, des: CascadeDesign):
     >>> import matplotlib.pyplot as plt
     >>> from robustpi.paper import cascade
     >>> des = cascade.design()
-    >>> resp = cascade.simulate(cascade.system(des), t_end=2.0, n=201)
+    >>> resp = cascade.simulate(cascade.system(des), t_end=2.0, ntimes=201)
     >>> fig, ax = cascade.figure(resp, des)
     >>> len(ax)
     4
@@ -429,7 +429,7 @@ every 4*pi s."""
 
 
 def switching_d2_case(
-    t_end: float = T_END, n: int = 6001
+    t_end: float = T_END, ntimes: int = 6001
 ) -> tuple[CascadeDesign, ct.TimeResponseData]:
     """d1 = 0 and d2 switching between -d2_bar and +d2_bar (admissible: |d2| <= d2_bar).
 
@@ -441,7 +441,7 @@ def switching_d2_case(
     ----------
     t_end : float, default T_END
         Horizon [s], from x(0) = (0.5, 0, 0, 0).
-    n : int, default 6001
+    ntimes : int, default 6001
         Number of time points.
 
     Returns
@@ -461,7 +461,7 @@ def switching_d2_case(
     Examples
     --------
     >>> from robustpi.paper import cascade
-    >>> des, resp = cascade.switching_d2_case(t_end=2.0, n=201)
+    >>> des, resp = cascade.switching_d2_case(t_end=2.0, ntimes=201)
     >>> resp.outputs.shape
     (5, 201)
     """
@@ -472,11 +472,11 @@ def switching_d2_case(
         d2=lambda t, p: p["d2_amp"] * np.tanh(SWITCH_SHARPNESS * np.sin(0.25 * t)),
         params={"d1_amp": 0.0},
     )
-    return des, simulate(sys, x0=(0.5, 0.0, 0.0, 0.0), t_end=t_end, n=n)
+    return des, simulate(sys, x0=(0.5, 0.0, 0.0, 0.0), t_end=t_end, ntimes=ntimes)
 
 
 def constant_d1_case(
-    L: float, d1: float, t_end: float = T_END, n: int = 3001
+    L: float, d1: float, t_end: float = T_END, ntimes: int = 3001
 ) -> tuple[CascadeDesign, ct.TimeResponseData]:
     """Constant d1 = ``d1`` (d2 the default), gains :data:`GAINS` with this L.
 
@@ -493,7 +493,7 @@ def constant_d1_case(
         The constant d1.
     t_end : float, default T_END
         Horizon [s], from x(0) = X0.
-    n : int, default 3001
+    ntimes : int, default 3001
         Number of time points.
 
     Returns
@@ -513,13 +513,13 @@ def constant_d1_case(
     Examples
     --------
     >>> from robustpi.paper import cascade
-    >>> des, resp = cascade.constant_d1_case(50.0, 0.02, t_end=2.0, n=201)
+    >>> des, resp = cascade.constant_d1_case(50.0, 0.02, t_end=2.0, ntimes=201)
     >>> des.gains.L
     50.0
     """
     des = design(gains=GAINS.replace(L=L), d1_bar=d1)
     sys = system(des, d1=lambda t, p: p["d1_amp"], params={"d1_amp": d1})
-    return des, simulate(sys, t_end=t_end, n=n)
+    return des, simulate(sys, t_end=t_end, ntimes=ntimes)
 
 
 def claims_figure(switching, floors):
@@ -550,8 +550,8 @@ def claims_figure(switching, floors):
     >>> matplotlib.use("Agg")
     >>> import matplotlib.pyplot as plt
     >>> from robustpi.paper import cascade
-    >>> switching = cascade.switching_d2_case(t_end=6.0, n=301)
-    >>> floors = {(50.0, 0.02): cascade.constant_d1_case(50.0, 0.02, t_end=6.0, n=301)}
+    >>> switching = cascade.switching_d2_case(t_end=6.0, ntimes=301)
+    >>> floors = {(50.0, 0.02): cascade.constant_d1_case(50.0, 0.02, t_end=6.0, ntimes=301)}
     >>> fig, ax = cascade.claims_figure(switching, floors)
     >>> len(ax)
     2

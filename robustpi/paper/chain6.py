@@ -226,7 +226,7 @@ def figure(resp: Any, des: tuning.ChainDesign, labels: list[str]):
     return fig, ax
 
 
-def run(out_dir: Path | str = "out", n_samples: int = 24) -> ExampleResult:
+def run(out_dir: Path | str = "out", nsamples: int = 24) -> ExampleResult:
     """Design, verify over the uncertainty set, plot and check the sixth-order chain."""
     out = output_dir(out_dir)
     des = design()
@@ -236,7 +236,7 @@ def run(out_dir: Path | str = "out", n_samples: int = 24) -> ExampleResult:
     x0 = list(X0) + [0.0]
     solver = {"method": "BDF", "rtol": 1e-7, "atol": 1e-10}
     ver = verify(
-        sys, unc, bound=1.0, signal="band", after=SETTLE, n=n_samples,
+        sys, unc, bound=1.0, signal="band", after=SETTLE, nsamples=nsamples,
         timepts=timepts, initial_state=x0, progress=False, **solver,
     )
     corners = unc.vertices()

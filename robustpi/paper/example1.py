@@ -114,7 +114,7 @@ def system(gains: RobustPIGains = GAINS) -> ct.InterconnectedSystem:
 
 
 def simulate(
-    gains: RobustPIGains = GAINS, t_end: float = T_END, n: int = 8001, **solver: Any
+    gains: RobustPIGains = GAINS, t_end: float = T_END, ntimes: int = 8001, **solver: Any
 ) -> ct.TimeResponseData:
     """Simulate Example 1 with ``control.input_output_response``.
 
@@ -129,7 +129,7 @@ def simulate(
         The controller's gains.
     t_end : float, default T_END
         Horizon [s], from y(0) = 0.2 and z(0) = 0.
-    n : int, default 8001
+    ntimes : int, default 8001
         Number of time points.
     **solver
         Overrides of the solver options, passed to :func:`robustpi.simulation.simulate`.
@@ -137,12 +137,12 @@ def simulate(
     Returns
     -------
     control.TimeResponseData
-        Outputs ``y``, ``r``, ``u`` and states ``plant_y``, ``ctrl_z`` at ``n`` points.
+        Outputs ``y``, ``r``, ``u`` and states ``plant_y``, ``ctrl_z`` at ``ntimes`` points.
 
     Raises
     ------
     ValueError
-        If ``t_end`` or ``n`` give no increasing time grid, or a solver option is invalid.
+        If ``t_end`` or ``ntimes`` give no increasing time grid, or a solver option is invalid.
     RuntimeError
         If the integration fails.
 
@@ -150,14 +150,14 @@ def simulate(
     --------
     >>> import numpy as np
     >>> from robustpi.paper import example1
-    >>> resp = example1.simulate(t_end=2.0, n=201)
+    >>> resp = example1.simulate(t_end=2.0, ntimes=201)
     >>> resp.outputs.shape
     (3, 201)
     >>> e = resp.outputs[0] - resp.outputs[1]
     >>> bool(np.abs(e[resp.time >= 1.0]).max() < 0.009666)   # inside y_bar (16)
     True
     """
-    timepts = np.linspace(0.0, t_end, n)
+    timepts = np.linspace(0.0, t_end, ntimes)
     return simulation.simulate(system(gains), timepts, initial_state=[Y0, 0.0], **solver)
 
 
@@ -191,7 +191,7 @@ def figure(resp: ct.TimeResponseData, gains: RobustPIGains = GAINS, rbar: float 
     >>> matplotlib.use("Agg")
     >>> import matplotlib.pyplot as plt
     >>> from robustpi.paper import example1
-    >>> fig, ax = example1.figure(example1.simulate(t_end=1.0, n=101))
+    >>> fig, ax = example1.figure(example1.simulate(t_end=1.0, ntimes=101))
     >>> len(ax)
     4
     >>> plt.close(fig)

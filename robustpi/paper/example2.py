@@ -171,7 +171,7 @@ def lumped_along(resp: ct.TimeResponseData, params: dict[str, float]) -> np.ndar
     --------
     >>> import numpy as np
     >>> from robustpi.paper import example2
-    >>> resp = example2.simulate(t_end=1.0, n=201)
+    >>> resp = example2.simulate(t_end=1.0, ntimes=201)
     >>> q = example2.lumped_along(resp, {})
     >>> q.shape, bool(np.abs(q).max() < example2.RBAR)
     ((201,), True)
@@ -220,7 +220,7 @@ def simulate(
     params: dict[str, float] | None = None,
     *,
     t_end: float = T_END,
-    n: int = 8001,
+    ntimes: int = 8001,
     form: str = "example",
     **solver: Any,
 ) -> ct.TimeResponseData:
@@ -235,7 +235,7 @@ def simulate(
         Overrides of the loop's params (e.g. one of :func:`plant_cases`).
     t_end : float, default T_END
         Horizon [s], from x(0) = X0 and z(0) = 0.
-    n : int, default 8001
+    ntimes : int, default 8001
         Number of time points.
     form : {"example", "paper23"}, default "example"
         The controller, as in :func:`system`.
@@ -245,7 +245,7 @@ def simulate(
     Returns
     -------
     control.TimeResponseData
-        Outputs ``x1``, ``x2``, ``r``, ``dr``, ``u`` at ``n`` points.
+        Outputs ``x1``, ``x2``, ``r``, ``dr``, ``u`` at ``ntimes`` points.
 
     Raises
     ------
@@ -257,11 +257,11 @@ def simulate(
     Examples
     --------
     >>> from robustpi.paper import example2
-    >>> resp = example2.simulate({"plant.inv_J": 0.6}, t_end=1.0, n=201)
+    >>> resp = example2.simulate({"plant.inv_J": 0.6}, t_end=1.0, ntimes=201)
     >>> resp.outputs.shape
     (5, 201)
     """
-    timepts = np.linspace(0.0, t_end, n)
+    timepts = np.linspace(0.0, t_end, ntimes)
     return simulation.simulate(
         system(form=form), timepts, initial_state=[X0[0], X0[1], 0.0], params=params or {}, **solver
     )
@@ -296,7 +296,7 @@ def metrics(resp: ct.TimeResponseData, sigma_bar: float) -> dict[str, float]:
     Examples
     --------
     >>> from robustpi.paper import example2
-    >>> m = example2.metrics(example2.simulate(t_end=1.0, n=201), 1.1638e-3)
+    >>> m = example2.metrics(example2.simulate(t_end=1.0, ntimes=201), 1.1638e-3)
     >>> m["t_sigma"]          # sigma enters its band after 25 ms
     0.025
     >>> m["t_e1_settle"]      # e1 has not decayed to 10 % within 1 s
@@ -346,7 +346,7 @@ def figure(responses: dict[str, ct.TimeResponseData], sigma_bar: float):
     >>> matplotlib.use("Agg")
     >>> import matplotlib.pyplot as plt
     >>> from robustpi.paper import example2
-    >>> fig, ax = example2.figure({"nominal": example2.simulate(t_end=1.0, n=201)}, 1.1638e-3)
+    >>> fig, ax = example2.figure({"nominal": example2.simulate(t_end=1.0, ntimes=201)}, 1.1638e-3)
     >>> len(ax)
     4
     >>> plt.close(fig)

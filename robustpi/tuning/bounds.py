@@ -385,11 +385,11 @@ def check_vanishing(
     *,
     rbar_b: float | None = None,
     delta: float = DEFAULT_DELTA,
-    n: int = 20001,
+    npoints: int = 20001,
 ) -> Report:
     """Check (17) of P2: kp*|S_M1[gamma(L*|y|)]| > rho_b(y) for y != 0.
 
-    The inequality is evaluated on a grid of ``n`` points of ``y_range``
+    The inequality is evaluated on a grid of ``npoints`` points of ``y_range``
     (symmetric ``(-Y, Y)`` if a single number), geometrically refined near
     0 where both sides vanish; the check reports the worst ratio
     rho_b(y) / (kp*S_M1[gamma(L*|y|)]) and where it occurs. When ``rbar_b``
@@ -411,7 +411,7 @@ def check_vanishing(
         A bound on rho_b over the range (> 0); when given, P2's second inequality is checked.
     delta : float, default :data:`~robustpi.tuning.DEFAULT_DELTA`
         The margin delta > 0 of that inequality.
-    n : int, default 20001
+    npoints : int, default 20001
         Number of grid points, 4 to 10**6 (a size budget).
 
     Returns
@@ -423,7 +423,7 @@ def check_vanishing(
     ------
     ValueError
         If ``gains`` is not a RobustPIGains, ``rho_b`` is not callable, ``delta`` or
-        ``rbar_b`` is not positive, ``n`` is not an integer from 4 to
+        ``rbar_b`` is not positive, ``npoints`` is not an integer from 4 to
         10**6 (a size budget), or ``y_range`` is not Y > 0 or a finite pair with
         low <= 0 <= high, low < high.
 
@@ -439,7 +439,7 @@ def check_vanishing(
     if not callable(rho_b):
         raise ValueError(f"parameter 'rho_b' must be callable rho_b(y), got {rho_b!r}")
     delta = positive("delta", delta)
-    n = count("n", n, minimum=4, maximum=_MAX_GRID_POINTS)
+    npoints = count("npoints", npoints, minimum=4, maximum=_MAX_GRID_POINTS)
     if np.ndim(y_range) == 0:
         hi = positive("y_range", y_range)
         lo = -hi
@@ -455,7 +455,8 @@ def check_vanishing(
     span = max(abs(lo), abs(hi))
     # geometric grid near zero plus a uniform grid, both sides of 0
     mags = np.unique(
-        np.concatenate([np.geomspace(span * 1e-9, span, n // 2), np.linspace(0, span, n // 2)[1:]])
+        np.concatenate([np.geomspace(span * 1e-9, span, npoints // 2),
+                        np.linspace(0, span, npoints // 2)[1:]])
     )
     y = np.concatenate([-mags[::-1], mags])
     y = y[(y >= lo) & (y <= hi)]

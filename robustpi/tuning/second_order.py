@@ -201,9 +201,9 @@ def estimate_rbar(
     times: Sequence[float] = (0.0, 10.0),
     uncertainty: UncertainSet | None = None,
     rbar: float | None = None,
-    n_samples: int = 20000,
-    n_times: int = 64,
-    seed: int = 0,
+    nsamples: int = 20000,
+    ntimes: int = 64,
+    rng: Any = 0,
 ) -> Report:
     """Estimate r_bar = sup |p| for a plant block over an operating region.
 
@@ -217,7 +217,7 @@ def estimate_rbar(
 
     where dx2/dt = f(x, t) + b*u is read off the plant block itself. This
     function evaluates |p| (or |q|) on all corners of the box spanned by the
-    region, the time window and the uncertain parameters, plus ``n_samples``
+    region, the time window and the uncertain parameters, plus ``nsamples``
     uniform random points in it, and reports the largest value and where it
     occurs.
 
@@ -259,8 +259,10 @@ def estimate_rbar(
         Parameter box; default ``plant.uncertainty``.
     rbar : float, optional
         A claimed bound (e.g. the paper's 2.7) to check the estimate against.
-    n_samples, n_times, seed : int
-        Random sample size, number of time points, random seed.
+    nsamples, ntimes : int
+        Random sample size, number of time points.
+    rng : int or numpy.random.Generator, default 0
+        The randomness of the samples (a seed or a generator).
 
     Returns
     -------
@@ -273,8 +275,8 @@ def estimate_rbar(
     ValueError
         If ``lam`` is not positive; ``form`` is unknown; ``plant`` is not a NonlinearIOSystem
         with two states; ``region`` lacks ``"x1"`` or ``"x2"`` or a range is not (low, high)
-        with low <= high; ``times`` is not (t0, t1) with t0 <= t1; ``n_times`` < 1 or
-        ``n_samples`` < 0; rho_l is not > 0 on the region (or k_b <= 0, k_a < 0); the
+        with low <= high; ``times`` is not (t0, t1) with t0 <= t1; ``ntimes`` < 1 or
+        ``nsamples`` < 0; rho_l is not > 0 on the region (or k_b <= 0, k_a < 0); the
         plant is not affine in u or its input gain is not > 0; the lumped term is not
         finite; or ``rbar`` is given and not positive.
 
@@ -284,7 +286,7 @@ def estimate_rbar(
 
     >>> import robustpi as rp
     >>> rep = rp.tuning.estimate_rbar(rp.plants.pendulum_dc_motor(), 1.0, (1.0, 1.0),
-    ...                               {"x1": (-1, 1), "x2": (-1, 1)}, n_samples=200, n_times=8)
+    ...                               {"x1": (-1, 1), "x2": (-1, 1)}, nsamples=200, ntimes=8)
     >>> 0 < rep["r_bar estimate"] < 2
     True
     """
@@ -309,8 +311,8 @@ def estimate_rbar(
     corners = np.array(np.meshgrid(*[[0.0, 1.0]] * len(names), indexing="ij")).reshape(
         len(names), -1
     )
-    rng = np.random.default_rng(seed)
-    unit = np.concatenate([corners, rng.uniform(size=(len(names), int(n_samples)))], axis=1)
+    rng = np.random.default_rng(rng)
+    unit = np.concatenate([corners, rng.uniform(size=(len(names), int(nsamples)))], axis=1)
     pts = {k: lows[i] + (highs[i] - lows[i]) * unit[i] for i, k in enumerate(names)}
     n = unit.shape[1]
     x = np.stack([pts["x1"], pts["x2"]])
@@ -319,9 +321,9 @@ def estimate_rbar(
     ddr = pts.get("ddr", np.zeros(n))
     params = dict(plant.params) | {k: pts[k] for k in unc.names}
     ones = np.ones((1, n))
-    if int(n_times) < 1 or int(n_samples) < 0:
+    if int(ntimes) < 1 or int(nsamples) < 0:
         raise ValueError(
-            f"parameters 'n_times' >= 1 and 'n_samples' >= 0 needed, got {n_times}, {n_samples}"
+            f"parameters 'ntimes' >= 1 and 'nsamples' >= 0 needed, got {ntimes}, {nsamples}"
         )
     if callable(rho_l):
         gain = np.broadcast_to(np.asarray(rho_l(e1, e2, {"lam": lam}), dtype=float), (n,))
@@ -331,7 +333,7 @@ def estimate_rbar(
     if not np.all(np.isfinite(gain)) or np.any(gain <= 0):
         raise ValueError("rho_l must be > 0 on the region")
     worst_val, worst_at = -np.inf, None
-    for t in np.linspace(t0, t1, int(n_times)):
+    for t in np.linspace(t0, t1, int(ntimes)):
         f = np.asarray(plant.updfcn(t, x, 0.0 * ones, params))[1]
         b = np.asarray(plant.updfcn(t, x, ones, params))[1] - f
         f_two = np.asarray(plant.updfcn(t, x, 2.0 * ones, params))[1]
@@ -352,7 +354,7 @@ def estimate_rbar(
         "assumption: the plant is affine in u, dx2/dt = f(x, t) + b*u (checked)",
         "assumption: the closed loop stays inside the region " + repr(dict(dims)),
         f"assumption: time window [{t0:g}, {t1:g}] covers the variation of f in t",
-        f"sampled sup over {n} points x {int(n_times)} times: a lower bound of the true sup; "
+        f"sampled sup over {n} points x {int(ntimes)} times: a lower bound of the true sup; "
         "add a margin unless |p| is extremal at the corners",
     ]
     return Report(
