@@ -98,7 +98,7 @@ class VerificationReport(Report):
     title : str
         Nonempty title of the report.
     checks : sequence of Check, default ()
-        The inequalities checked (:class:`~robustpi.tuning.Check`).
+        The inequalities checked (:class:`~robustpi.records.Check`).
     values : dict, default {}
         Computed values shown with the checks (``report["worst sample"]``).
     notes : sequence of str, default ()
@@ -121,7 +121,7 @@ class VerificationReport(Report):
     ------
     ValueError
         If ``title`` is not a nonempty string, ``checks`` is not a sequence
-        of :class:`~robustpi.tuning.Check`, or ``values`` is not a dict (the
+        of :class:`~robustpi.records.Check`, or ``values`` is not a dict (the
         per-sample arrays are stored as given).
 
     Examples

@@ -258,7 +258,7 @@ class Design:
         Returns
         -------
         DesignVerification
-            A :class:`~robustpi.tuning.Report` with the runs behind it; also
+            A :class:`~robustpi.records.Report` with the runs behind it; also
             kept as ``design.verification``.
 
         Raises

@@ -19,7 +19,7 @@ def script_main(
     Parameters
     ----------
     run : callable
-        A reproduction's ``run(out_dir)``, returning an :class:`~robustpi.paper.ExampleResult`.
+        A reproduction's ``run(out_dir)``, returning an :class:`~robustpi.records.ExampleResult`.
     description : str
         The script's ``--help`` text.
     argv : list of str, optional

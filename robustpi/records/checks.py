@@ -103,7 +103,7 @@ class Report:
     values : dict, default {}
         Computed values to show beside the checks (e.g. the bounds (15), (16)),
         ``{label: value}``; read as ``report[label]`` or as an attribute
-        (:attr:`names`: the label up to its first " (", " [", " = " or ", ",
+        (``names``: the label up to its first " (", " [", " = " or ", ",
         with every run of other characters than letters, digits and ``_``
         made one ``_``; ``rep.y_bar`` is ``rep["y_bar (16)"]``).
     notes : sequence of str, default ()

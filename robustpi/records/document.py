@@ -100,7 +100,7 @@ def paper_caption(*texts: str) -> str:
     -------
     str
         ``'Figure N of the paper: "<caption>"'`` for the first figure of
-        :data:`PAPER_CAPTIONS` named, else "".
+        ``PAPER_CAPTIONS`` named, else "".
 
     Raises
     ------
