@@ -93,7 +93,7 @@ def run_first_order(designs, pert: dict, y0: np.ndarray, t_end: float, after: fl
     t = np.linspace(0.0, t_end, int(round(t_end / GRID)) + 1)
     x0 = np.vstack([y0, np.zeros_like(y0)])
     resp = rp.simulate(sys, t, samples=samples, initial_state=x0, keep="metrics",
-                                metrics=_metrics(after), progress=False, **SOLVER)
+                       metrics=_metrics(after), progress=False, **SOLVER)
     return resp.metrics
 
 
@@ -365,8 +365,8 @@ def prop3_sigma_bar(designs, rng):
         return resp.samples["ctrl.lam"][:, None]
 
     resp = rp.simulate(cd.second_order_loop(designs.alpha), t, samples=samples,
-                                initial_state=x0, keep="metrics", metrics=metrics,
-                                progress=False, **SOLVER)
+                       initial_state=x0, keep="metrics", metrics=metrics,
+                       progress=False, **SOLVER)
     decay = np.exp(-kprime * (after - cd.TW))
     slack = np.array([(g.M2 + 2 * r) for g, r in zip(designs.gains, rbar, strict=True)]) * decay
     slack += ka * 0.5 * np.exp(-v["lam"] * (after - cd.TW))
@@ -438,7 +438,7 @@ def prop4_cascade(designs, rng):
                 "q_late": q[:, resp.time >= after_q].max(axis=1)}
 
     resp = rp.simulate(cd.cascade_loop(designs.alpha), t, samples=samples, initial_state=x0,
-                                keep="metrics", metrics=metrics, progress=False, **SOLVER)
+                       keep="metrics", metrics=metrics, progress=False, **SOLVER)
     slack = designs.slack(after)
     sbar = designs.bound_at(tuning.ultimate_bound, slack)
     sg = designs.bound_at(tuning.guaranteed_bound, slack)
