@@ -29,7 +29,8 @@ import pytest
 import robustpi as rp
 
 TIME_LIMIT = 5.0
-"""Seconds per fuzzed call."""
+"""CPU seconds of this process per fuzzed call: a hang spins, and a loaded machine does not
+make a legitimate call look like one (wall-clock time would)."""
 
 NAN, INF = float("nan"), float("inf")
 _SCALAR_JUNK = {
@@ -93,15 +94,15 @@ class _Timeout(Exception):
 @contextmanager
 def time_limit(seconds: float):
     def handler(signum, frame):
-        raise _Timeout(f"no answer within {seconds} s")
+        raise _Timeout(f"no answer within {seconds} s of CPU")
 
-    old = signal.signal(signal.SIGALRM, handler)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
+    old = signal.signal(signal.SIGPROF, handler)
+    signal.setitimer(signal.ITIMER_PROF, seconds)
     try:
         yield
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
+        signal.setitimer(signal.ITIMER_PROF, 0)
+        signal.signal(signal.SIGPROF, old)
 
 
 # -- discovering the public callables -----------------------------------------------------------
