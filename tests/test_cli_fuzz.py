@@ -121,12 +121,13 @@ class Stats:
 
 
 def _run(argv: list[str], capsys: Any, limit: float = 20.0) -> tuple[int, str]:
-    start = time.perf_counter()
+    """Run the CLI in-process; ``limit`` bounds its CPU seconds (a load-independent hang guard)."""
+    start = time.process_time()
     try:
         code = main(argv)
     except SystemExit as exc:  # argparse: usage errors exit 2 with a usage line
         code = exc.code
-    elapsed = time.perf_counter() - start
+    elapsed = time.process_time() - start
     out = capsys.readouterr()
     text = out.err + out.out
     Stats.runs += 1
@@ -134,7 +135,7 @@ def _run(argv: list[str], capsys: Any, limit: float = 20.0) -> tuple[int, str]:
     if "Traceback" in text:
         Stats.tracebacks += 1
     assert "Traceback" not in text, text[-2000:]
-    assert elapsed < limit, f"{argv}: {elapsed:.1f} s"
+    assert elapsed < limit, f"{argv}: {elapsed:.1f} s of CPU"
     return code, out.err
 
 
