@@ -18,7 +18,7 @@ G1 = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1.
 def test_limits_clip_and_stop_the_integral():
     """u is clipped; z stops where the clipped u or a saturated S_M2 would wind it up."""
     ctrl = C.robust_pi(G1, u_limits=(-4.0, 6.0))
-    assert ctrl.u_limits == (-4.0, 6.0)
+    assert ctrl.info.u_limits == (-4.0, 6.0)
     y = np.array([-1.0, -1.0, 1.0, -1e-3, 1e-3])
     z = np.array([0.0, 5.0, 0.0, 2.5, -2.5])
     p = ctrl.params
@@ -40,19 +40,20 @@ def test_limits_clip_and_stop_the_integral():
 
 def test_one_limit_per_controller():
     ctrl = C.sliding_pi(G1, 1.0, C.example_rho_l, form="example", u_limits=5.0)
-    assert ctrl.u_limits == (-5.0, 5.0)
+    assert ctrl.info.u_limits == (-5.0, 5.0)
     for method in ("explicit", "implicit"):
         d = rp.digital.discretize(ctrl, 0.01, method)
-        assert d.u_limits == d.discretization.u_limits == (-5.0, 5.0)
-        assert rp.digital.discretize(ctrl, 0.01, method, u_limits=5.0).u_limits == (-5.0, 5.0)
+        assert d.info.u_limits == d.discretization.u_limits == (-5.0, 5.0)
+        assert rp.digital.discretize(ctrl, 0.01, method, u_limits=5.0).info.u_limits == (-5.0, 5.0)
     with pytest.raises(ValueError, match="u_limits"):
         rp.digital.discretize(ctrl, 0.01, u_limits=4.0)
     for bad in (0.0, -1.0, np.nan, (2.0, 1.0), (0.0, np.inf), (1.0, 2.0, 3.0), "5"):
         with pytest.raises(ValueError, match="u_limits"):
             C.robust_pi(G1, u_limits=bad)
     chain = C.chain_pi(G1, [1.0, 2.0], (1.0, 0.1), u_limits=(-1.0, 3.0))
-    assert chain.u_limits == (-1.0, 3.0)
-    assert C.cascade_pi(G1, [0.84, 1.91, 1.61], (1.0, 0.1), u_limits=2.0).u_limits == (-2.0, 2.0)
+    assert chain.info.u_limits == (-1.0, 3.0)
+    casc = C.cascade_pi(G1, [0.84, 1.91, 1.61], (1.0, 0.1), u_limits=2.0)
+    assert casc.info.u_limits == (-2.0, 2.0)
 
 
 # The DC-motor speed loop from rest: b = K/J in [37.5, 68.75], |rho| <= 17.6 (viscous friction
@@ -180,7 +181,7 @@ def test_spec_limit_reaches_design_report_and_c(tmp_path):
     path = tmp_path / "lim.toml"
     path.write_text(LIMITED_SPEC.format(u_max=24.0))
     d = rd.design(path)
-    assert d.spec.u_limits == d.controller.u_limits == (-24.0, 24.0)
+    assert d.spec.u_limits == d.controller.info.u_limits == (-24.0, 24.0)
     check = d.check().checks[-1]
     assert check.name.startswith("actuator limit") and check.ok
     assert np.isclose(check.lhs, d.gains.kp * d.gains.M1 + d.gains.M2)

@@ -75,7 +75,7 @@ def cascade_pi(
     u_limits : float or (low, high), optional
         Actuator limits (U means (-U, U)): u is clipped to them and the
         integral z gets the anti-windup of
-        :func:`robustpi.laws.conditional_integration`; ``sys.u_limits``.
+        :func:`robustpi.laws.conditional_integration`; ``sys.info.u_limits``.
 
     Returns
     -------

@@ -16,6 +16,7 @@ from typing import Any
 import control as ct
 
 from .._validation import actuator_limits
+from ..blockinfo import declare
 from ..gains import RobustPIGains
 from ..laws import (
     conditional_integration,
@@ -93,5 +94,5 @@ def pi_block(
         windup=lambda dz, z, u, sig, p: conditional_integration(dz, z, u, p["M2"], gz(sig, p),
                                                                 limits),
     )
-    sys.gains = gains
+    declare(sys, gains=gains)
     return sys

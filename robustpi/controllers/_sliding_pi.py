@@ -9,6 +9,7 @@ import control as ct
 import numpy as np
 
 from .._validation import finite, mapping, nonnegative, positive
+from ..blockinfo import declare
 from ..gains import RobustPIGains
 from ._chain_pi import chain_block
 from .surfaces import tracking_errors
@@ -134,7 +135,7 @@ def sliding_pi(
     u_limits : float or (low, high), optional
         Actuator limits (U means (-U, U)): u is clipped to them and the
         integral z gets the anti-windup of
-        :func:`robustpi.laws.conditional_integration`; ``sys.u_limits``.
+        :func:`robustpi.laws.conditional_integration`; ``sys.info.u_limits``.
 
     Returns
     -------
@@ -209,5 +210,5 @@ def sliding_pi(
         name=name,
         u_limits=u_limits,
     )
-    sys.form = form
+    declare(sys, form=form)
     return sys

@@ -29,7 +29,7 @@ discrete block (:mod:`robustpi.digital.sensing`).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import replace
 from typing import Any
 
 import control as ct
@@ -37,11 +37,13 @@ import numpy as np
 
 from .._params import BoundParams, local, stack
 from .._validation import flag, fraction, positive
+from ..blockinfo import info
 from ..laws import conditional_integration
 from ..nonlinearities import _saturate
-from ._structure import Anatomy, anatomy
+from ._structure import Anatomy, Discretization, anatomy
+from .differentiator import discrete_differentiator
 from .implicit import ESTIMATE_FILTER, IMPLICIT_KINDS, MAX_ITER, implicit_shape
-from .sensing import Measurement, actuator_limits, measurement
+from .sensing import actuator_limits, measurement
 
 __all__ = ["discretize", "Discretization", "METHODS", "PROPORTIONAL_GAIN", "ESTIMATOR_STATES",
            "DELAY_STATES", "DELAY_ESTIMATOR_STATES"]
@@ -74,68 +76,6 @@ _NO_IMPLICIT = {
 }
 
 
-@dataclass(frozen=True)
-class Discretization:
-    """How a discrete block was made (``sys.discretization``).
-
-    A record that :func:`discretize` attaches to the block it returns, after
-    checking every value; the constructor stores its values as given.
-
-    Parameters
-    ----------
-    method : {"explicit", "implicit"}
-        The discretisation method (:data:`METHODS`).
-    Ts : float
-        Sample period [s].
-    b_hat : float
-        Nominal input gain of the implicit prediction (1 if not given).
-    max_iter : int
-        Iteration bound of the implicit root solve.
-    estimate_disturbance : bool
-        Whether the implicit prediction includes the one-step disturbance estimate.
-    u_limits : (float, float) or None
-        Actuator limits (low, high), None for none.
-    measurement : Measurement
-        Noise and quantisation of the measured inputs.
-    source : control.NonlinearIOSystem
-        The continuous-time block.
-    delay : float, default 0
-        Computation delay in samples, in [0, 1]: the output computed from the
-        samples taken at t_k is applied at t_k + delay*Ts (the engine applies
-        it; the block does not add it).
-    compensated : bool, default False
-        Whether the block predicts over the delay (the delay-compensated
-        implicit form of :mod:`robustpi.digital.implicit`).
-
-    Raises
-    ------
-    TypeError
-        When a field is missing (every field is required; the values are not
-        checked here but by :func:`discretize`, which raises ValueError).
-
-    Examples
-    --------
-    >>> import robustpi as rp
-    >>> g = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2,
-    ...                      gamma=rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))
-    >>> d = rp.digital.discretize(rp.controllers.robust_pi(g), 0.01, u_limits=4)
-    >>> rec = d.discretization
-    >>> rec.method, rec.Ts, rec.b_hat, rec.u_limits, bool(rec.measurement)
-    ('explicit', 0.01, 1.0, (-4.0, 4.0), False)
-    """
-
-    method: str
-    Ts: float
-    b_hat: float
-    max_iter: int
-    estimate_disturbance: bool
-    u_limits: tuple[float, float] | None
-    measurement: Measurement
-    source: Any
-    delay: float = 0.0
-    compensated: bool = False
-
-
 def _check_common(Ts: Any, method: Any, b_hat: Any) -> tuple[float, str, float]:
     Ts = positive("Ts", Ts)
     if method not in METHODS:
@@ -153,7 +93,7 @@ def discretize(
     u_limits: float | tuple[float, float] | None = None,
     noise: float | Mapping[str, float] | None = None,
     quantization: float | Mapping[str, float] | None = None,
-    seed: int = 0,
+    rng: int | np.random.Generator = 0,
     max_iter: int = MAX_ITER,
     estimate_disturbance: bool = False,
     delay: float = 0.0,
@@ -182,14 +122,14 @@ def discretize(
         needs 0 < b < 2*b_hat for every true gain b.
     u_limits : float or (low, high), optional
         Actuator limits applied to u (a single U means (-U, U)); by default
-        the controller's own (``ctrl.u_limits``; giving a different one is an
+        the controller's own (``ctrl.info.u_limits``; giving a different one is an
         error). The robust PI family's integral then gets the anti-windup of
         :func:`robustpi.laws.conditional_integration` in every form.
     noise, quantization : float or mapping, optional
         Measurement noise (std. dev.) and quantisation step of the measured
         inputs (:mod:`robustpi.digital.sensing`).
-    seed : int, default 0
-        Seed of the measurement noise.
+    rng : int or numpy.random.Generator, default 0
+        The measurement noise's randomness (a seed, or a generator that draws one).
     max_iter : int, default MAX_ITER
         Iteration bound of the implicit root solve.
     estimate_disturbance : bool, default False
@@ -219,7 +159,7 @@ def discretize(
     -------
     control.NonlinearIOSystem
         ``dt = Ts``; the inputs, outputs, states and params of ``ctrl``;
-        ``sys.param_domains`` as declared by ``ctrl``; ``sys.discretization``
+        ``sys.info`` as declared by ``ctrl``; ``sys.discretization``
         a :class:`Discretization`.
 
     Raises
@@ -243,9 +183,7 @@ def discretize(
     >>> bool(np.all(np.abs(r.outputs) <= 3 * 3 + 2))
     True
     """
-    if getattr(ctrl, "kind", None) == "levant_differentiator":
-        from .differentiator import discrete_differentiator
-
+    if info(ctrl).kind == "levant_differentiator":
         Ts, method, b_hat = _check_common(Ts, method, b_hat)
         return discrete_differentiator(ctrl, Ts, method)
     an = anatomy(ctrl, "ctrl")
@@ -279,7 +217,7 @@ def discretize(
                 f"delay-compensated implicit form); got method={method!r}, a {an.kind} block"
             )
     limits = actuator_limits(u_limits)
-    own = getattr(ctrl, "u_limits", None)
+    own = info(ctrl).u_limits
     if own is not None:
         if limits is not None and limits != own:
             raise ValueError(
@@ -287,7 +225,7 @@ def discretize(
                 "(one limit per controller: give it once)"
             )
         limits = own
-    meas = measurement(an.inputs, noise=noise, quantization=quantization, seed=seed)
+    meas = measurement(an.inputs, noise=noise, quantization=quantization, rng=rng)
     record = Discretization(method, Ts, b_hat, int(max_iter), estimate_disturbance, limits,
                             meas, ctrl, delay, compensated)
     states = list(ctrl.state_labels)
@@ -311,13 +249,8 @@ def discretize(
         outputs=list(ctrl.output_labels), params=dict(ctrl.params), name=ctrl.name, dt=Ts,
         **kwargs,
     )
-    for attr in ("kind", "discontinuous", "gains", "form", "lams", "param_domains",
-                 "param_constraints"):
-        if hasattr(ctrl, attr):
-            setattr(sys, attr, getattr(ctrl, attr))
+    sys.info = replace(info(ctrl), output_and_update=None, anatomy=an, u_limits=limits)
     sys.discretization = record
-    sys.u_limits = limits
-    sys.anatomy = an
     return sys
 
 
@@ -399,8 +332,7 @@ def _explicit(ctrl: ct.NonlinearIOSystem, an: Anatomy, d: Discretization) -> tup
     """u[k] = the continuous output, x[k+1] = x[k] + Ts*f (forward Euler)."""
     Ts, meas, limits = d.Ts, d.measurement, d.u_limits
     # a block with its own limits clips and has the anti-windup already
-    own = getattr(ctrl, "u_limits", None)
-    windup = limits is not None and an.kind == "robust_pi" and own is None
+    windup = limits is not None and an.kind == "robust_pi" and info(ctrl).u_limits is None
 
     def outfcn(t, x, u, params):
         um = meas.apply(t, Ts, np.asarray(u, dtype=float))
