@@ -123,7 +123,7 @@ def test_example2_one_sample_delay_over_the_box():
 
 
 def test_verify_applies_the_delay():
-    """ensemble.verify runs the delayed loop: at the b = 1.0 corners of Example 2 at 100 Hz the
+    """robustpi.verify runs the delayed loop: at the b = 1.0 corners of Example 2 at 100 Hz the
     uncompensated implicit form leaves a band that the compensated one keeps."""
     sigma_bar = rp.tuning.ultimate_bound(GAINS, 2.7)
     reports = {}
@@ -136,7 +136,7 @@ def test_verify_applies_the_delay():
                                outlist=[["plant.x1", "-ref.r", "plant.x2", "-ref.dr"], "ctrl.u"],
                                outputs=["sigma", "u"])
         t = np.round(np.arange(0, 6 + 5e-3, 1e-2), 12)
-        reports[compensate] = rp.ensemble.verify(
-            loop, plant.uncertainty, bound=2 * sigma_bar, signal="sigma", after=4.0, n=2,
+        reports[compensate] = rp.verification.verify(
+            loop, plant.uncertainty, bound=2 * sigma_bar, signal="sigma", after=4.0, nsamples=2,
             timepts=t, initial_state=list(X0) + [0.0] * d.nstates, progress=False)
     assert reports[True].ok and not reports[False].ok

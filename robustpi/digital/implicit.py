@@ -154,6 +154,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import flag, fraction, positive
 from ..laws import proportional_term
 from ..nonlinearities import Sigmoid, gamma_derivative
 
@@ -378,8 +379,6 @@ def band_matrix(r: float, beta: float, delay: float = 0.0, *, estimate: bool = F
     >>> rad(band_matrix(1.25, 18.6, 1.0)) < 1
     True
     """
-    from .._validation import flag, fraction, positive
-
     r, beta = positive("r", r), positive("beta", beta)
     d = fraction("delay", delay)
     estimate, compensated = flag("estimate", estimate), flag("compensated", compensated)
