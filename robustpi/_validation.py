@@ -135,7 +135,13 @@ def real_array(name: str, value: Any, *, domain: str = "finite") -> np.ndarray:
     """
     if value is None:
         raise ValueError(f"parameter '{name}' must be an array of real numbers, got None")
-    raw = np.asarray(value) if not isinstance(value, np.ndarray) else value
+    try:
+        raw = np.asarray(value) if not isinstance(value, np.ndarray) else value
+    except ValueError:  # a ragged nested sequence
+        raise ValueError(
+            f"parameter '{name}' must be an array of real numbers, got a ragged sequence "
+            "(its rows differ in length)"
+        ) from None
     kind = raw.dtype.kind
     if kind in "cbUSV" or (kind == "O" and any(isinstance(v, _NOT_REAL) for v in raw.ravel())):
         raise ValueError(

@@ -51,10 +51,11 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from ._validation import count, param_value, real_array
+from ._validation import callback, count, flag, nonnegative, param_value, positive, real_array
 from .ensemble import _sample_bdf_compiled
 from .ensemble.driver import (
     ADAPTIVE_METHODS,
+    CALL_COST,
     FIXED_METHODS,
     METHODS,
     Metrics,
@@ -74,8 +75,16 @@ SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
 }
 """Default solver settings by kind of run (module docstring)."""
 
-MAX_EVALUATIONS = 5e8
-"""Default budget: sample evaluations of the right-hand side (calls x samples)."""
+MAX_EVALUATIONS = 2e8
+"""Default budget of a run: sample evaluations of the right-hand side.
+
+Each call counts as max(samples in the call, :data:`~robustpi.ensemble.driver.CALL_COST`),
+over the whole run (all chunks, on any executor). On the 2-core reference
+machine, under load, one call of a single run costs about 36 us and one
+sample of a large ensemble about 0.14 us, so the default stops a run after
+about half a minute of integration work (about 8e5 calls of a single run),
+whatever its horizon, tolerances or stiffness.
+"""
 
 
 def _default_memory() -> float:
@@ -147,7 +156,8 @@ def simulate(
         ``"DOP853"`` (adaptive) or ``"RK4"``, ``"Euler"`` (fixed step).
         Default: :data:`SOLVER_DEFAULTS` for the kind of system.
     rtol, atol : float, optional
-        Tolerances of the adaptive methods, per sample (``error_norm``).
+        Tolerances of the adaptive methods, per sample (``error_norm``):
+        rtol in (0, 1), atol >= 0.
     max_step : float, optional
         Largest step of an adaptive method.
     step : float, optional
@@ -178,11 +188,15 @@ def simulate(
         ``dask.distributed.Client.get_executor()``).
     progress : bool, optional
         A tqdm progress bar counting samples, with rate and ETA; by default
-        for more than 200 samples.
+        (None) for more than 200 samples. True or False, nothing else.
     max_evaluations : float, optional
-        Budget of right-hand-side evaluations times samples (default
-        :data:`MAX_EVALUATIONS`); checked before a fixed-step run starts and
-        counted during an adaptive one.
+        Budget of the whole run in sample evaluations of the right-hand
+        side (default :data:`MAX_EVALUATIONS`, about half a minute of work):
+        every call counts as max(samples in the call, 256), summed over all
+        chunks (each chunk gets its share by its samples, so chunks and
+        executors do not multiply it). Checked before a fixed-step run
+        starts and counted during an adaptive one; an exhausted budget
+        raises, saying how far the run got.
     max_memory : float, optional
         Largest memory of the kept traces in bytes (default: a quarter of
         the machine's memory, at most 4 GiB).
@@ -236,6 +250,9 @@ def simulate(
                      single, max_evaluations)
     solver.compiled = _sample_bdf_compiled.available()  # once per run: every chunk alike
     size_c = N if chunk_size is None else _integer("chunk_size", chunk_size)
+    metrics = callback("metrics", metrics)
+    if progress is not None:
+        progress = flag("progress", progress)
     keep = _keep(keep, metrics)
     _check_budget(eng, t, N, size_c, solver, keep, max_memory)
     if executor is not None and not isinstance(executor, Executor):
@@ -245,7 +262,7 @@ def simulate(
     bounds = [(a, min(a + size_c, N)) for a in range(0, N, size_c)]
     chunks = [
         Run(eng, t, x0[:, a:b], {k: v[a:b] for k, v in samp.items()}, fixed, U_arr, solver,
-            keep, metrics, a)
+            keep, metrics, a, N)
         for a, b in bounds
     ]
     resp = run(chunks, executor, progress, f"simulate {eng.name}", samp, fixed, N)
@@ -325,9 +342,11 @@ def _initial_state(x0: Any, nstates: int, N: int | None) -> np.ndarray:
         arr = np.full(nstates, float(arr))
     if arr.ndim == 1 and arr.size == nstates:
         return np.repeat(arr[:, None], N, axis=1) if N is not None else arr
-    if arr.ndim == 2 and arr.shape[0] == nstates and (N is None or arr.shape[1] == N):
+    if arr.ndim == 2 and arr.shape[0] == nstates and arr.shape[1] >= 1 and (
+            N is None or arr.shape[1] == N):
         return arr.copy()
-    want = f"({nstates},)" + ("" if N is None else f" or ({nstates}, {N})")
+    want = f"({nstates},)" + (f" or ({nstates}, N) with N >= 1" if N is None else
+                             f" or ({nstates}, {N})")
     raise ValueError(
         f"parameter 'initial_state' must be a scalar or have shape {want} (the system has "
         f"{nstates} states), got shape {arr.shape}"
@@ -366,10 +385,15 @@ def _keep(keep: Any, metrics: Any) -> str | int:
 
 
 def _positive(name: str, value: Any) -> float:
-    if np.ndim(value) != 0:
-        raise ValueError(f"parameter '{name}' must be a positive scalar, got {value!r}")
-    v = param_value(name, value, "positive")
-    return float(v)
+    return positive(name, value)
+
+
+def _tolerances(rtol: Any, atol: Any) -> tuple[float, float]:
+    """rtol in (0, 1) and atol >= 0, finite real scalars (scipy's domains, made explicit)."""
+    r = positive("rtol", rtol)
+    if r >= 1.0:
+        raise ValueError(f"parameter 'rtol' must be in (0, 1) (a relative error), got {r:g}")
+    return r, nonnegative("atol", atol)
 
 
 def check_params(
@@ -565,8 +589,8 @@ def _solver(
         raise ValueError(f"parameter 'method' must be one of {METHODS}, got {method!r}")
     check_solver(eng, method)
     defaults = SOLVER_DEFAULTS["single" if single else "ensemble"]
-    rtol = _positive("rtol", defaults["rtol"] if rtol is None else rtol)
-    atol = _positive("atol", defaults["atol"] if atol is None else atol)
+    rtol, atol = _tolerances(defaults["rtol"] if rtol is None else rtol,
+                             defaults["atol"] if atol is None else atol)
     if max_step is not None:
         max_step = _positive("max_step", max_step)
     if method in FIXED_METHODS:
@@ -577,7 +601,7 @@ def _solver(
                     + (" : this loop has a discontinuous block" if disc else "")
                 )
             Ts = float(eng.Ts)
-            step = Ts / np.ceil(Ts / SOLVER_DEFAULTS["sampled"]["max_step"] - 1e-9)
+            step = Ts / max(1.0, np.ceil(Ts / SOLVER_DEFAULTS["sampled"]["max_step"] - 1e-9))
         step = _positive("step", step)
     elif step is not None:
         raise ValueError(f"parameter 'step' is for the fixed-step methods {FIXED_METHODS}, "
@@ -602,13 +626,16 @@ def _check_budget(
         steps = float(np.sum(np.ceil(np.diff(t) / solver.step - 1e-9)))
         if eng.hybrid:
             steps += (t[-1] - t[0]) / float(eng.Ts)
-        evals = steps * (4 if solver.method == "RK4" else 1) * N
+        sizes = [min(chunk, N - a) for a in range(0, N, chunk)]
+        per_call = float(sum(max(n, CALL_COST) for n in sizes))
+        evals = steps * (4 if solver.method == "RK4" else 1) * per_call
         if evals > solver.max_evaluations:
             raise ValueError(
                 f"the run needs about {evals:.3g} sample evaluations ({steps:.3g} steps of "
-                f"step = {solver.step:g} over [{t[0]:g}, {t[-1]:g}] x {N} samples), over the "
-                f"budget max_evaluations = {solver.max_evaluations:.3g}: use a larger 'step', "
-                "a shorter time span, fewer samples, or raise 'max_evaluations'"
+                f"step = {solver.step:g} over [{t[0]:g}, {t[-1]:g}] x {N} samples, each call "
+                f"counted as at least {CALL_COST} samples), over the budget max_evaluations = "
+                f"{solver.max_evaluations:.3g}: use a larger 'step', a shorter time span, "
+                "fewer samples, or raise 'max_evaluations'"
             )
     limit = _default_memory() if max_memory is None else _positive("max_memory", max_memory)
     width = eng.noutputs + eng.nstates + eng.ninputs

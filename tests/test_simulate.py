@@ -209,8 +209,12 @@ def test_discrete_block_alone_equals_input_output_response():
 
 def test_finite_escape_raises():
     plant = rp.plants.first_order(lambda y, t, p: y * y + 0 * t)
-    with pytest.raises(EnsembleSimulationError, match="diverged|non-finite"):
+    # LSODA's steps collapse to about 5e-14 near the escape at t = 0.5 before |y| reaches
+    # the divergence bound: the step floor stops it and says how large the state got
+    with pytest.raises(EnsembleSimulationError, match=r"step size fell.*max \|x\| = \d"):
         rp.simulate(plant, np.linspace(0, 2, 21), initial_state=[2.0])
+    with pytest.raises(EnsembleSimulationError, match="diverged|non-finite"):
+        rp.simulate(plant, np.linspace(0, 2, 21), initial_state=[2.0], method="RK45")
     with pytest.raises(EnsembleSimulationError, match="diverged|non-finite"):
         rp.simulate(plant, np.linspace(0, 2, 21), initial_state=[2.0], method="RK4", step=1e-3)
 

@@ -28,7 +28,7 @@ import math
 import pickle
 from collections.abc import Callable, Mapping
 from concurrent.futures import Executor, ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -52,6 +52,12 @@ METHODS = ADAPTIVE_METHODS + FIXED_METHODS
 BLOWUP = 1e12
 """A state beyond BLOWUP*max(1, |x0|) stops the run as diverged (a finite escape)."""
 
+STEP_FLOOR = 1e-12
+"""An adaptive step of at most STEP_FLOOR times the time span, :data:`SMALL_STEPS` times
+in a row, stops the run (covering the span at that step would take 1e12 steps)."""
+
+SMALL_STEPS = 100
+
 
 @dataclass
 class Solver:
@@ -64,7 +70,10 @@ class Solver:
     step: float | None
     error_norm: str = "sample"
     jacobian: str = "engine"
-    max_evaluations: float = 2e9
+    max_evaluations: float = 2e8
+    """Budget of the whole run in sample evaluations (:class:`_Guard`)."""
+    share: float = 1.0
+    """This chunk's fraction of the run's samples, and so of its budget."""
     compiled: bool = False
     """BDF's per-sample bookkeeping compiled by numba (chosen once per run by the front door)."""
 
@@ -83,6 +92,8 @@ class Run:
     keep: str | int
     metrics: Metrics | None
     offset: int
+    total: int | None = None
+    """Samples of the whole run (None: this chunk is the whole run)."""
 
     def execute(self) -> EnsembleResponse:
         """Integrate the chunk; an EnsembleResponse of its samples."""
@@ -90,9 +101,12 @@ class Run:
         eng = self.engine.bind(self.params | self.samples, n)
         t = self.timepts
         ufun = _input_function(t, self.inputs) if eng.ninputs else (lambda s: None)
+        solver = self.solver
+        if self.total is not None and self.total > n:  # the chunk's share of the run's budget
+            solver = replace(solver, share=n / self.total)
         try:
             states, outputs = integrate(eng, t, self.x0 if n > 1 else self.x0[:, 0], ufun,
-                                        self.solver)
+                                        solver)
         except EnsembleSimulationError as err:
             raise self._globalise(err) from None
         if n == 1:
@@ -157,44 +171,73 @@ def _input_function(t: np.ndarray, U: np.ndarray) -> Callable[[Any], np.ndarray]
     return ufun
 
 
+CALL_COST = 256
+"""A right-hand-side call counts as at least this many sample evaluations against the budget.
+
+A call's fixed cost (the solver's step logic, the block layer, the generated
+function) is about that of the arithmetic of 256 samples on this engine, so a
+budget of sample evaluations bounds the work of single runs and of large
+ensembles alike.
+"""
+
+
 class _Guard:
     """The run's budget of right-hand-side evaluations, and its divergence scale.
 
     Evaluations are counted per call (adaptive methods) or per step
-    (fixed-step methods) and raise once over :attr:`Solver.max_evaluations`.
-    An adaptive solver evaluates trial points (Newton iterates, rejected
-    stages) that need not be finite; scipy rejects those steps itself, so
-    divergence is checked on accepted states only (each accepted step of
-    :func:`_steps`, or the fixed-step kernel's own check), never on trial
-    points.
+    (fixed-step methods), each call as max(samples, :data:`CALL_COST`), and
+    raise once over this chunk's share of :attr:`Solver.max_evaluations`
+    (the budget of the whole run, split over its chunks by their samples, so
+    that chunks and executors never multiply it). An adaptive solver
+    evaluates trial points (Newton iterates, rejected stages) that need not
+    be finite; scipy rejects those steps itself, so divergence is checked on
+    accepted states only (each accepted step of :func:`_steps`, or the
+    fixed-step kernel's own check), never on trial points.
     """
 
-    def __init__(self, eng: StackedSystem, x0: np.ndarray, solver: Solver) -> None:
+    def __init__(self, eng: StackedSystem, x0: np.ndarray, solver: Solver,
+                 t: np.ndarray | None = None) -> None:
         self.scale = BLOWUP * max(1.0, float(np.max(np.abs(x0), initial=0.0)))
-        self.per_call = eng.nsamples
-        self.limit = solver.max_evaluations
+        self.per_call = max(eng.nsamples, CALL_COST)
+        self.nsamples = eng.nsamples
+        self.budget = solver.max_evaluations
+        self.share = solver.share
+        self.limit = solver.max_evaluations * solver.share
         self.count = 0
         self.method = solver.method
-        self.last_t = 0.0
+        self.span = (0.0, 0.0) if t is None else (float(t[0]), float(t[-1]))
+        self.last_t = self.span[0]
 
     def count_only(self, s: float, calls: int = 1) -> None:
         """Count ``calls`` right-hand-side calls at time ``s`` against the budget."""
         self.last_t = s
         self.count += self.per_call * calls
         if self.count > self.limit:
-            raise EnsembleSimulationError(
-                f"{self.method} used its budget of {self.limit:.3g} sample evaluations of the "
-                f"right-hand side by t = {s:.6g} (the step collapsed, or the run is too long); "
-                "raise max_evaluations= if the run is meant to be this long",
-                [], s, [],
-            )
+            raise self.exhausted(s)
+
+    def exhausted(self, s: float) -> EnsembleSimulationError:
+        """The budget error at time ``s``: what ran, how far it got, how to allow more."""
+        t0, tf = self.span
+        done = f" ({100 * (s - t0) / (tf - t0):.3g} % of the time span)" if tf > t0 else ""
+        share = "" if self.share >= 1.0 else (
+            f", this chunk's share ({self.nsamples} samples, {100 * self.share:.3g} % of the "
+            f"run's) of the run's budget of {self.budget:.3g}")
+        return EnsembleSimulationError(
+            f"{self.method} stopped at t = {s:.6g} of [{t0:.6g}, {tf:.6g}]{done}: it used "
+            f"{self.count:.3g} sample evaluations of the right-hand side "
+            f"({self.count / self.per_call:.3g} calls, each counted as max({self.nsamples} "
+            f"samples, {CALL_COST})), over its budget of "
+            f"{self.limit:.3g}{share}; pass max_evaluations= above {self.budget:.3g} to let "
+            "the run go on",
+            [], s, [],
+        )
 
 
 def integrate(
     eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable, solver: Solver
 ) -> tuple[np.ndarray, np.ndarray]:
     """Integrate the bound engine; (states, outputs), each (n, N, ntimes) or (n, ntimes)."""
-    guard = _Guard(eng, x0, solver)
+    guard = _Guard(eng, x0, solver, t)
     if solver.method in FIXED_METHODS:
         return _fixed_run(eng, t, x0, ufun, solver, guard)
     if not eng.hybrid:
@@ -509,10 +552,11 @@ def _segment(
     if message is not None:
         worst = tracker.worst()
         bad = [] if worst is None else [worst]
-        which = (f"largest error estimate in local sample(s) {bad}" if bad else
-                 "the failing sample is not known (no per-sample error estimate yet)")
+        which = "" if N == 1 else (
+            f"; largest error estimate in local sample(s) {bad}" if bad else
+            "; the failing sample is not known (no per-sample error estimate yet)")
         raise EnsembleSimulationError(
-            f"solve_ivp ({solver.method}) failed near t = {guard.last_t:.6g}: {message}; {which}",
+            f"solve_ivp ({solver.method}) failed near t = {guard.last_t:.6g}: {message}{which}",
             bad, guard.last_t, [],
         )
     if N == 1:
@@ -617,10 +661,24 @@ def _steps(
         i = 1
         nt = t.size
         step, searchsorted = solver.step, np.searchsorted
+        floor = STEP_FLOOR * (float(t[-1]) - float(t[0]))
+        small, t_prev = 0, solver.t
         while solver.status == "running":
             message = step()
             if solver.status == "failed":
                 return ys, message or "step failed"
+            if solver.t - t_prev <= floor and solver.status == "running":
+                small += 1
+                if small >= SMALL_STEPS:
+                    return ys, (
+                        f"the step size fell to {solver.t - t_prev:.3g} at t = {solver.t:.6g} "
+                        f"of [{t[0]:.6g}, {t[-1]:.6g}], at or below the floor of {floor:.3g} "
+                        f"({STEP_FLOOR:g} of the time span), {SMALL_STEPS} steps in a row, with "
+                        f"max |x| = {np.abs(solver.y).max():.3g} (at the start "
+                        f"{np.abs(z0).max(initial=0.0):.3g})")
+            else:
+                small = 0
+            t_prev = solver.t
             y = solver.y
             if not np.abs(y).max() < scale:
                 return y, float(solver.t)

@@ -232,6 +232,21 @@ def _linear_update(b: _Leaf, x: np.ndarray, u: np.ndarray) -> np.ndarray:
     return A @ x + B @ u
 
 
+def _complex_result(leaf: _Leaf, what: str, n: int, arr: np.ndarray) -> str:
+    """The message for a block function that returned complex values."""
+    labels = list(getattr(leaf.sys, "state_labels" if what == "update" else "output_labels",
+                          None) or [])
+    row = 0
+    if arr.ndim >= 1 and arr.shape[0] == n:
+        rows = np.flatnonzero(np.any(arr.imag.reshape(n, -1) != 0, axis=1))
+        row = int(rows[0]) if rows.size else 0
+    signal = labels[row] if row < len(labels) else f"row {row}"
+    kind = "state derivative" if what == "update" else "output"
+    return (f"block '{leaf.name}': its {what} function returned complex values ({kind} "
+            f"'{signal}', dtype {arr.dtype}); block functions must return real numbers (the "
+            "imaginary part would be dropped)")
+
+
 def _order(leaves: list[_Leaf], connect_map: np.ndarray, instant: bool = False) -> list[_Leaf]:
     """Blocks without feedthrough first, then feedthrough blocks topologically sorted.
 
@@ -457,8 +472,25 @@ class StackedSystem:
     # -- evaluation -----------------------------------------------------------
     @staticmethod
     def _fit(value: Any, n: int, leaf: _Leaf, what: str, X: np.ndarray) -> np.ndarray:
-        """A block result as an array of the state's layout ((n,) or (n, N))."""
-        arr = value if isinstance(value, np.ndarray) else np.asarray(value, dtype=float)
+        """A block result as an array of the state's layout ((n,) or (n, N)).
+
+        Raises
+        ------
+        ValueError
+            If the result is complex (it would be truncated to its real part)
+            or does not have the layout.
+        """
+        if isinstance(value, np.ndarray):
+            arr = value
+        else:
+            try:
+                arr = np.asarray(value)
+            except ValueError:
+                arr = np.asarray(value, dtype=float)  # ragged: numpy's own message
+            if arr.dtype.kind != "c":
+                arr = np.asarray(value, dtype=float)
+        if arr.dtype.kind == "c":
+            raise ValueError(_complex_result(leaf, what, n, arr))
         if X.ndim == 1:  # one sample, python-control's own layout
             if arr.shape == (n,):
                 return arr
@@ -694,7 +726,8 @@ class StackedSystem:
         is one slice (a view) or row selection of the block outputs, formed
         once, and no input buffer is built unless the caller wants it.
         """
-        ns: dict[str, Any] = {"np": np, "_nd": np.ndarray, "_held": self._held,
+        ns: dict[str, Any] = {"np": np, "_nd": np.ndarray, "_f8": np.dtype(float),
+                              "_held": self._held,
                               "_fit": StackedSystem._fit, "_out": _linear_output,
                               "_upd": _linear_update,
                               "_bc": np.broadcast_to}
@@ -734,7 +767,7 @@ class StackedSystem:
             return f"{s.start}:{s.stop}"
 
         def checked(i: int, n: int, what: str, shape: str, ind: str = "    ") -> list[str]:
-            fix = [f"{ind}if type(r) is not _nd or r.shape != {shape}:",
+            fix = [f"{ind}if type(r) is not _nd or r.shape != {shape} or r.dtype is not _f8:",
                    f"{ind}    r = _fit(r, {n}, _b{i}, '{what}', X)"]
             if not single and what == "output":  # a sample-free source: full shape for readers
                 fix.append(f"{ind}    r = _bc(r, {shape})")
