@@ -51,7 +51,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from ._validation import callback, count, flag, nonnegative, param_value, positive, real_array
+from ._validation import callback, count, flag, param_value, positive, real_array
 from .ensemble import _sample_bdf_compiled
 from .ensemble.driver import (
     ADAPTIVE_METHODS,
@@ -157,7 +157,7 @@ def simulate(
         Default: :data:`SOLVER_DEFAULTS` for the kind of system.
     rtol, atol : float, optional
         Tolerances of the adaptive methods, per sample (``error_norm``):
-        rtol in (0, 1), atol >= 0.
+        rtol in (0, 1), atol > 0.
     max_step : float, optional
         Largest step of an adaptive method.
     step : float, optional
@@ -389,11 +389,16 @@ def _positive(name: str, value: Any) -> float:
 
 
 def _tolerances(rtol: Any, atol: Any) -> tuple[float, float]:
-    """rtol in (0, 1) and atol >= 0, finite real scalars (scipy's domains, made explicit)."""
+    """rtol in (0, 1) and atol > 0, finite real scalars.
+
+    atol = 0 is refused too: a state that is exactly 0 (every initial integral
+    state) then has a zero error weight, which LSODA rejects as illegal input
+    and the Runge-Kutta pairs divide by.
+    """
     r = positive("rtol", rtol)
     if r >= 1.0:
         raise ValueError(f"parameter 'rtol' must be in (0, 1) (a relative error), got {r:g}")
-    return r, nonnegative("atol", atol)
+    return r, positive("atol", atol)
 
 
 def check_params(

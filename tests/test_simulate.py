@@ -229,3 +229,164 @@ def test_readme_quick_start_script_runs_and_saves_its_figure(tmp_path):
     spec.loader.exec_module(mod)
     png = mod.main(tmp_path)
     assert png.exists() and png.stat().st_size > 10_000
+
+
+# --- budgets that bound time ---------------------------------------------------------------
+
+def counting_loop(rho=None):
+    """first_order_loop with a plant that records the samples of every call it gets."""
+    calls: list[int] = []
+    rho = rho or (lambda y, t, p: 0.5 * np.sin(t) + 0 * y)
+
+    def upd(t, x, u, p):
+        calls.append(1 if np.ndim(x) == 1 else x.shape[-1])
+        return (rho(x[0], t, p) + u[0])[None] if np.ndim(x) == 2 else \
+            np.array([rho(x[0], t, p) + u[0]])
+
+    plant = ct.nlsys(upd, lambda t, x, u, p: x, inputs=["u"], outputs=["y"], states=["y"],
+                     name="plant")
+    loop = ct.interconnect([plant, rp.controllers.robust_pi(G)], inplist=[],
+                           outlist=["plant.y", "ctrl.u"], outputs=["y", "u"])
+    return loop, calls
+
+
+def evaluations(calls: list[int]) -> float:
+    """The budget's count: every call as max(samples, 256)."""
+    from robustpi.ensemble.driver import CALL_COST
+
+    return float(sum(max(n, CALL_COST) for n in calls))
+
+
+@pytest.mark.parametrize("timepts, params", [
+    ([0.0, 1e-300], None),                        # a span LSODA cannot step into
+    ([0.0, 5e-324, 1e-323], None),                # denormal spacing
+    ([0.0, 1.0], {"ctrl.kp": 1e300}),             # a loop gain that collapses the step
+    ([0.0, 1e300], None),                         # a horizon no step can cross
+])
+def test_collapsed_steps_stop_at_once_with_the_default_budget(timepts, params):
+    """The step floor (1e-12 of the span, 100 steps in a row) names what it saw."""
+    loop, calls = counting_loop()
+    with pytest.raises(EnsembleSimulationError, match=r"step size fell to .* at t = .* of \["
+                       r".*floor .*1e-12 of the time span\), 100 steps in a row"):
+        rp.simulate(loop, timepts, initial_state=[0.2, 0.0], params=params)
+    assert len(calls) < 10_000  # it stopped on the floor, not on the budget
+
+
+@pytest.mark.parametrize("method, samples", [
+    ("LSODA", None), ("RK45", None), ("BDF", {"ctrl.kp": [2.0, 3.0, 4.0]}),
+    ("RK45", {"ctrl.kp": [2.0, 3.0]}),
+])
+def test_a_long_horizon_stops_on_the_budget_and_says_how_far_it_got(method, samples):
+    loop, calls = counting_loop()
+    budget = 3e5
+    with pytest.raises(EnsembleSimulationError) as err:
+        rp.simulate(loop, [0.0, 1e7], initial_state=[0.2, 0.0], method=method,
+                    samples=samples, max_evaluations=budget)
+    msg = str(err.value)
+    assert f"{method} stopped at t = " in msg and "of [0, 1e+07]" in msg, msg
+    assert "% of the time span" in msg and "pass max_evaluations= above 3e+05" in msg, msg
+    assert "collapsed" not in msg and "too long" not in msg  # no guessed cause
+    assert 0.0 < err.value.time < 1e7
+    # the calls the run made (a few uncounted probes of the per-sample BDF aside) are in it
+    assert budget - 2 * 256 * 3 < evaluations(calls) <= budget + 8 * 256
+
+
+def test_stiff_loop_with_an_explicit_method_stops_on_the_budget():
+    loop, calls = counting_loop(lambda y, t, p: -1e8 * (y - np.sin(t)))
+    with pytest.raises(EnsembleSimulationError, match="RK45 stopped at t = .* over its budget"):
+        rp.simulate(loop, np.linspace(0, 1, 11), initial_state=[0.2, 0.0], method="RK45",
+                    max_evaluations=2e5)
+    assert evaluations(calls) <= 2e5
+
+
+@pytest.mark.parametrize("chunk_size, threads", [(None, False), (1, False), (2, True)])
+def test_the_budget_is_the_whole_runs_across_chunks_and_executors(chunk_size, threads):
+    """Chunks split the budget by their samples: chunking never multiplies it."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    loop, calls = counting_loop()
+    N, budget = 8, 8 * 256 * 400.0  # 400 calls per sample: far too few for [0, 1e4]
+    with ThreadPoolExecutor(2) if threads else _null() as executor:
+        with pytest.raises(EnsembleSimulationError, match="over its budget") as err:
+            rp.simulate(loop, [0.0, 1e4], initial_state=[0.2, 0.0], method="RK45",
+                        samples={"ctrl.kp": np.linspace(2, 4, N)}, chunk_size=chunk_size,
+                        executor=executor, max_evaluations=budget)
+    if chunk_size is not None:
+        assert "this chunk's share" in str(err.value)
+    assert evaluations(calls) <= budget + 8 * 256
+
+
+def _null():
+    import contextlib
+
+    return contextlib.nullcontext()
+
+
+def test_the_fixed_step_budget_counts_each_call_as_at_least_256_samples():
+    sys = first_order_loop()
+    t = np.linspace(0, 1, 11)
+    kw = {"initial_state": [0.2, 0.0], "method": "Euler", "step": 1e-3,
+          "samples": {"plant.a": np.linspace(0.1, 0.5, 512)}}
+    # 1000 steps of 512 samples in one chunk: 5.1e5 evaluations; in chunks of one 1000*512*256
+    rp.simulate(sys, t, max_evaluations=6e5, **kw)
+    with pytest.raises(ValueError, match=r"about 1.31e\+08 sample evaluations .*at least 256"):
+        rp.simulate(sys, t, max_evaluations=6e5, chunk_size=1, **kw)
+
+
+# --- inputs refused with their names -------------------------------------------------------
+
+def test_a_block_returning_complex_values_is_refused_naming_block_and_signal():
+    plant = ct.nlsys(lambda t, x, u, p: (-x + u[0:1]) * (1 + 0j), lambda t, x, u, p: x,
+                     inputs=["u"], outputs=["y"], states=["y"], name="plant")
+    loop = ct.interconnect([plant, rp.controllers.robust_pi(G)], inplist=[],
+                           outlist=["plant.y"])
+    match = r"block 'plant': its update function returned complex values \(state derivative 'y'"
+    with pytest.raises(ValueError, match=match):
+        rp.simulate(loop, [0.0, 1.0], initial_state=[0.2, 0.0])
+    with pytest.raises(ValueError, match=match):
+        rp.simulate(loop, [0.0, 1.0], initial_state=[0.2, 0.0], samples={"ctrl.kp": [2., 3.]})
+    with pytest.raises(ValueError, match=match):
+        rp.simulate(loop, [0.0, 1.0], initial_state=[0.2, 0.0], method="RK4", step=0.1)
+    out = ct.nlsys(lambda t, x, u, p: -x, lambda t, x, u, p: x + 1j, inputs=0, outputs=["y"],
+                   states=["y"], name="src")
+    with pytest.raises(ValueError, match=r"block 'src': its output function returned complex"):
+        rp.simulate(out, [0.0, 1.0], initial_state=[1.0])
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"initial_state": np.zeros((2, 0))}, r"'initial_state' .* \(2, N\) with N >= 1"),
+    ({"timepts": [[0.0, 1.0], [2.0]]}, "'timepts' must be an array of real numbers, got a "
+                                       "ragged"),
+    ({"metrics": 5, "samples": {"ctrl.kp": [2.0, 3.0]}}, "'metrics' must be callable"),
+    ({"rtol": 1e3}, r"'rtol' must be in \(0, 1\)"),
+    ({"rtol": 1.0}, r"'rtol' must be in \(0, 1\)"),
+    ({"rtol": 0.0}, "'rtol' must be positive"),
+    ({"atol": -1e-9}, "'atol' must be positive"),
+    ({"atol": 0.0}, "'atol' must be positive"),  # a zero error weight at x = 0: LSODA refuses
+    ({"atol": np.nan}, "'atol' must be finite"),
+    ({"progress": "yes"}, "'progress' must be True or False"),
+    ({"progress": 1}, "'progress' must be True or False"),
+    ({"step": 1e-3, "method": "RK4", "max_evaluations": -1.0}, "'max_evaluations' must be "
+                                                                "positive"),
+])
+def test_bad_arguments_are_refused_naming_them(kwargs, match):
+    kwargs = {"timepts": [0.0, 1.0], "initial_state": [0.2, 0.0]} | kwargs
+    with pytest.raises(ValueError, match=match):
+        rp.simulate(first_order_loop(), **kwargs)
+
+
+def test_a_false_progress_and_numpy_bools_are_accepted():
+    resp = rp.simulate(first_order_loop(), [0.0, 0.5], initial_state=[0.2, 0.0],
+                       progress=np.False_, rtol=0.5)
+    assert np.all(np.isfinite(resp.states))
+
+
+def test_a_sample_time_below_the_default_step_runs_or_is_refused_by_the_budget():
+    """Ts = 1e-12: the default step is Ts itself (not Ts/0)."""
+    plant = rp.plants.first_order(lambda y, t, p: 0 * y)
+    loop = rp.interconnect([plant, rp.digital.discretize(rp.controllers.robust_pi(G), 1e-12)],
+                           inplist=[], outlist=["plant.y", "ctrl.u"])
+    resp = rp.simulate(loop, [0.0, 1e-10], initial_state=[0.2, 0.0])
+    assert np.all(np.isfinite(resp.states))
+    with pytest.raises(ValueError, match=r"step = 1e-12 .* over the budget max_evaluations"):
+        rp.simulate(loop, [0.0, 1.0], initial_state=[0.2, 0.0])

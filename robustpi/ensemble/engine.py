@@ -31,6 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .._params import BoundParams
+from . import _plan
 from ._feedthrough import reads_input
 from ._flatten import flatten
 
@@ -367,8 +368,8 @@ class StackedSystem:
         self.noutputs = int(sys.noutputs)
         self._nu = self.connect_map.shape[0]
         self._ny = self.connect_map.shape[1]
-        self._plans = [self._plan(b.us) for b in leaves]
-        self._plan_all = self._plan(slice(0, self._nu))
+        self._plans = [self._input_plan(b.us) for b in leaves]
+        self._plan_all = self._input_plan(slice(0, self._nu))
         self.known_params = set().union(*(b.base_params for b in leaves))
         self.state_labels = list(sys.state_labels)
         self.output_labels = list(sys.output_labels)
@@ -379,8 +380,7 @@ class StackedSystem:
         self._local_of = [BoundParams(b.base_params) for b in leaves]
         self._csc_index: tuple[np.ndarray, np.ndarray] | None = None
         self._held: dict[int, np.ndarray] = {}
-        self._plan_cache: dict[bool, list[tuple]] = {}
-        self.last_signals: np.ndarray | None = None
+        self._plan_cache: dict[Any, Any] = {}  # generated functions by (kind, single)
         self._stateful = [b for b in leaves if b.nstates and not b.discrete]
         self.discrete_states = np.zeros(self.nstates, dtype=bool)
         for b in self.discrete_leaves:
@@ -392,7 +392,7 @@ class StackedSystem:
         """True when the system contains discrete-time blocks (a sampled-data loop)."""
         return self.Ts is not None
 
-    def _plan(self, rows: slice) -> tuple:
+    def _input_plan(self, rows: slice) -> tuple:
         """How to form the inputs ``rows``: a row selection if every row copies one output."""
         cm, im = self.connect_map[rows], self.input_map[rows]
         single = np.count_nonzero(cm, axis=1) == 1
@@ -465,8 +465,7 @@ class StackedSystem:
         bound._local_of = [BoundParams(b.base_params | clean) for b in self.leaves]
         bound._csc_index = None
         bound._held = {}
-        bound._plan_cache = {}  # plans hold the bound params
-        bound.last_signals = None
+        bound._plan_cache = {}  # generated functions hold the bound params
         return bound
 
     # -- evaluation -----------------------------------------------------------
@@ -515,22 +514,6 @@ class StackedSystem:
             f"(n, N), one column per sample (np.stack of per-component arrays does this)"
         )
 
-    def _output(self, b: _Leaf, t: float, x: np.ndarray, u: np.ndarray,
-                X: np.ndarray) -> np.ndarray:
-        if b.linear is not None:
-            _, _, C, D = b.linear
-            return C @ x + D @ u if b.feedthrough else C @ x
-        if b.outfcn is None:
-            return x[: b.noutputs]
-        return self._fit(b.outfcn(t, x, u, self._local_of[b.index]), b.noutputs, b, "output", X)
-
-    def _update(self, b: _Leaf, t: float, x: np.ndarray, u: np.ndarray,
-                X: np.ndarray) -> np.ndarray:
-        if b.linear is not None:
-            A, B, _, _ = b.linear
-            return A @ x + B @ u
-        return self._fit(b.updfcn(t, x, u, self._local_of[b.index]), b.nstates, b, "update", X)
-
     def _steps(self, instant: bool, joint: bool = True) -> list[tuple]:
         """The evaluation plan: per block in order, what to gather and what to call.
 
@@ -578,23 +561,9 @@ class StackedSystem:
         Returns
         -------
         (ndarray, ndarray)
-            Y and U, evaluated by the generated function of :meth:`_compile`.
+            Y and U, evaluated by the generated function of its plan (:meth:`plan`).
         """
-        key = ("signals", instant, X.ndim)
-        fn = self._plan_cache.get(key)
-        if fn is None:
-            fn = self._plan_cache[key] = self._compile(instant, X.ndim == 1, rates=False)
-        return fn(t, X, e, None)
-
-    @staticmethod
-    def _gather(plan: tuple, Y: np.ndarray, e: np.ndarray | None) -> np.ndarray:
-        """Block inputs ``connect_map @ Y + input_map @ e`` (a row copy when the maps select)."""
-        if plan[0] == "take":
-            return Y[plan[1]]
-        out = plan[1] @ Y
-        if e is not None:
-            out += plan[2] @ e
-        return out
+        return self.function("instant signals" if instant else "signals", X.ndim)(t, X, e, None)
 
     def sample(self, t: float, X: np.ndarray, e: np.ndarray | None = None,
                k: int = 0) -> np.ndarray:
@@ -671,11 +640,7 @@ class StackedSystem:
         >>> bool(np.array_equal(Xn, eng.sample(0.0, X)))
         True
         """
-        key = ("sample", ndim)
-        fn = self._plan_cache.get(key)
-        if fn is None:
-            fn = self._plan_cache[key] = self._compile(True, ndim == 1, rates=False, sample=True)
-        return fn
+        return self.function("sample", ndim)
 
     def _all_run_at(self, k: int) -> bool:
         """Whether every discrete block runs at instant ``k`` (k a multiple of each period)."""
@@ -704,206 +669,71 @@ class StackedSystem:
                 if b.index in new and b.feedthrough:
                     rows[b.us] = True
 
-    def _compile(self, instant: bool = False, single: bool = False, rates: bool = True,
-                 derivatives_only: bool = False, sample: bool = False) -> Any:
-        """Straight-line Python for one right-hand-side call of this bound system.
+    def plan(self, kind: str, ndim: int = 2) -> _plan.Plan:
+        """The evaluation plan of one call of variant ``kind`` (:data:`._plan.KINDS`).
 
-        ``rates=False`` (and always at a sample instant) stops after the
-        block outputs and inputs: ``f(t, X, e, out) -> (Y, U)``; otherwise
-        ``f(t, X, e, out) -> (dX, Y)``, or ``f(t, X, e, out) -> dX`` with
-        ``derivatives_only`` (only the block outputs that the derivatives
-        read are evaluated, see :meth:`_needed`). ``sample`` (with
-        ``instant``) is :meth:`sample` at one sample instant,
-        ``f(t, X, e, k, Xn) -> Y``: the block outputs at the instant, the
-        outputs of the discrete blocks that run at instant ``k`` kept until
-        the next, and their new states written into ``Xn``. ``single``
-        specialises the shapes to one sample in python-control's layout (n,).
+        Parameters
+        ----------
+        kind : {"rhs", "derivatives", "signals", "instant signals", "sample"}
+            The variant: :meth:`compiled_rhs` (full, or ``derivatives_only``),
+            :meth:`signals` (between or at sample instants), :meth:`compiled_sample`.
+        ndim : {1, 2}, default 2
+            1 for one sample in python-control's layout (n,), 2 for (n, N).
 
-        The evaluation plan (blocks in dependency order, their input
-        gathers, output and update calls) is unrolled into one generated
-        function, so a call pays for the block functions and a few numpy
-        slice operations, not for interpreting the plan: each block's input
-        is one slice (a view) or row selection of the block outputs, formed
-        once, and no input buffer is built unless the caller wants it.
+        Returns
+        -------
+        robustpi.ensemble._plan.Plan
+            The blocks in evaluation order, their input gathers and update calls.
+
+        Examples
+        --------
+        >>> import numpy as np, robustpi as rp
+        >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+        >>> plant = rp.plants.first_order(lambda y, t, p: 0.5 * np.sin(t))
+        >>> eng = rp.ensemble.StackedSystem(rp.discontinuous.closed_loop(
+        ...     plant, rp.controllers.robust_pi(g)))
+        >>> [(eng.leaves[o.block].name, o.mode) for o in eng.plan("rhs").outputs]
+        [('plant', 'state'), ('ctrl', 'call')]
         """
-        ns: dict[str, Any] = {"np": np, "_nd": np.ndarray, "_f8": np.dtype(float),
-                              "_held": self._held,
-                              "_fit": StackedSystem._fit, "_out": _linear_output,
-                              "_upd": _linear_update,
-                              "_bc": np.broadcast_to}
-        rates = rates and not instant
-        prune = rates and derivatives_only
-        needed = self._needed() if prune else {b.index for b in self.leaves}
-        tail = "()" if single else "tail"
-        steps = [s for s in self._steps(instant, joint=rates) if s[0].index in needed]
-        owner = np.full(self._ny, -1)
-        for b in self.leaves:
-            owner[b.ys] = b.index
-        done: set[int] = set()  # blocks whose output array y{i} is bound
-        uses_y = [not prune]  # whether some gather reads the buffer Y (always when returned)
-        body: list[Any] = []  # lines, and ("Y", line) for writes into Y
+        return _plan.build(self, kind, ndim == 1)
 
-        def gather(tag: str, plan: tuple) -> str:
-            if plan[0] == "take":
-                idx = plan[1]
-                if idx.size and np.all(np.diff(idx) == 1):
-                    a, z = int(idx[0]), int(idx[-1]) + 1
-                    j = int(owner[a])
-                    if j >= 0 and j in done and np.all(owner[a:z] == j):
-                        ys = self.leaves[j].ys
-                        if (a, z) == (ys.start, ys.stop):
-                            return f"y{j}"  # the source's own output array
-                        return f"y{j}[{a - ys.start}:{z - ys.start}]"
-                    uses_y[0] = True
-                    return f"Y[{a}:{z}]"
-                uses_y[0] = True
-                ns[f"_i{tag}"] = idx
-                return f"Y[_i{tag}]"
-            uses_y[0] = True
-            ns[f"_c{tag}"], ns[f"_m{tag}"] = plan[1], plan[2]
-            return f"(_c{tag} @ Y + (_m{tag} @ ext if ext is not None else 0.0))"
+    def function(self, kind: str, ndim: int = 2) -> Any:
+        """The generated function of :meth:`plan` (``kind``, ``ndim``), made once and cached.
 
-        def sl(s: slice) -> str:
-            return f"{s.start}:{s.stop}"
+        Its source is registered with :mod:`linecache`: tracebacks and debuggers
+        show the generated lines.
 
-        def checked(i: int, n: int, what: str, shape: str, ind: str = "    ") -> list[str]:
-            fix = [f"{ind}if type(r) is not _nd or r.shape != {shape} or r.dtype is not _f8:",
-                   f"{ind}    r = _fit(r, {n}, _b{i}, '{what}', X)"]
-            if not single and what == "output":  # a sample-free source: full shape for readers
-                fix.append(f"{ind}    r = _bc(r, {shape})")
-            return fix
+        Parameters
+        ----------
+        kind : {"rhs", "derivatives", "signals", "instant signals", "sample"}
+            The variant (:meth:`plan`).
+        ndim : {1, 2}, default 2
+            Dimensions of the states it will get ((n,) or (n, N)).
 
-        joint = set()
-        have_u: set[int] = set()
-        for b, plan, mode in steps:
-            i = b.index
-            ns[f"_b{i}"], ns[f"_p{i}"] = b, self._local_of[i]
-            if mode == "none":
-                continue
-            if mode == "held":
-                body += [f"    y{i} = _held[{i}]", ("Y", f"    Y[{sl(b.ys)}] = y{i}")]
-                done.add(i)
-                continue
-            if mode == "state":
-                body += [f"    y{i} = X[{b.xs.start}:{b.xs.start + b.noutputs}]",
-                         ("Y", f"    Y[{sl(b.ys)}] = y{i}")]
-                done.add(i)
-                continue
-            if plan is not None:
-                body.append(f"    u{i} = {gather(str(i), self._plans[i])}")
-                have_u.add(i)
-            else:  # no feedthrough: the output function does not read u (zeros, as before)
-                if single:  # one read-only zero vector, made once
-                    zero = np.zeros(b.ninputs)
-                    zero.flags.writeable = False
-                    ns[f"_zu{i}"] = zero
-                    body.append(f"    u{i} = _zu{i}")
-                else:
-                    body.append(f"    u{i} = np.zeros(({b.ninputs},) + {tail})")
-            shape = f"({b.noutputs},)" if single else f"({b.noutputs},) + tail"
-            if mode == "joint":
-                joint.add(i)
-                ns[f"_j{i}"] = b.sys.output_and_update
-                body.append(f"    r, d{i} = _j{i}(t, X[{sl(b.xs)}], u{i}, _p{i})")
-                body += checked(i, b.noutputs, "output", shape)
-            elif mode == "call":
-                ns[f"_f{i}"] = b.outfcn
-                body.append(f"    r = _f{i}(t, X[{sl(b.xs)}], u{i}, _p{i})")
-                body += checked(i, b.noutputs, "output", shape)
-            else:  # linear
-                body.append(f"    r = _out(_b{i}, X[{sl(b.xs)}], u{i})")
-                if not single:
-                    body.append(f"    r = _bc(r, {shape})")
-            body += [f"    y{i} = r", ("Y", f"    Y[{sl(b.ys)}] = r")]
-            done.add(i)
-        tailer: list[str] = []
-        if sample:
-            for b in self.discrete_leaves:
-                i = b.index
-                every = self._every[i]
-                if not (b.noutputs or b.nstates):
-                    continue
-                ind = "    "
-                if every > 1:
-                    tailer.append(f"    if k % {every} == 0:")
-                    ind = "        "
-                if b.noutputs:
-                    tailer.append(f"{ind}_held[{i}] = Y[{sl(b.ys)}].copy()")
-                if b.nstates:
-                    ns[f"_b{i}"], ns[f"_p{i}"], ns[f"_g{i}"] = b, self._local_of[i], b.updfcn
-                    if i not in have_u:
-                        u = gather(str(i), self._plans[i]) if b.ninputs else \
-                            f"np.zeros((0,) + {tail})"
-                        tailer.append(f"{ind}u{i} = {u}")
-                    shape = f"({b.nstates},)" if single else f"({b.nstates},) + tail"
-                    tailer.append(f"{ind}r = _g{i}(t, X[{sl(b.xs)}], u{i}, _p{i})")
-                    tailer += checked(i, b.nstates, "update", shape, ind)
-                    tailer.append(f"{ind}Xn[{sl(b.xs)}] = r")
-                if every > 1 and b.noutputs:
-                    tailer += [f"    elif {i} not in _held:",
-                               f"        _held[{i}] = Y[{sl(b.ys)}].copy()"]
-            tailer.append("    return Y")
-            head, kind = "def _rhs(t, X, e, k, Xn):", "sample"
-        elif not rates:
-            tailer.append(f"    U = {gather('all', self._plan_all)}")
-            tailer.append("    return Y, U")
-            head, kind = "def _rhs(t, X, e, out):", "signals"
-        else:
-            head, kind = "def _rhs(t, X, e, out):", "rhs"
-            if self._discrete_slices:
-                tailer += ["    if out is None:", "        dX = np.zeros(X.shape)", "    else:",
-                           "        dX = out"]
-                tailer += [f"        dX[{sl(xs)}] = 0.0" for xs in self._discrete_slices]
-            else:
-                tailer.append("    dX = np.empty(X.shape) if out is None else out")
-            for b in self._stateful:
-                i = b.index
-                ns[f"_b{i}"], ns[f"_p{i}"] = b, self._local_of[i]
-                shape = f"({b.nstates},)" if single else f"({b.nstates},) + tail"
-                if i not in have_u:
-                    u = gather(str(i), self._plans[i]) if b.ninputs else \
-                        f"np.zeros((0,) + {tail})"
-                    tailer.append(f"    u{i} = {u}")
-                if i in joint:
-                    tailer.append(f"    r = d{i}")
-                elif b.linear is not None:
-                    tailer.append(f"    r = _upd(_b{i}, X[{sl(b.xs)}], u{i})")
-                else:
-                    ns[f"_g{i}"] = b.updfcn
-                    tailer.append(f"    r = _g{i}(t, X[{sl(b.xs)}], u{i}, _p{i})")
-                tailer += checked(i, b.nstates, "update", shape)
-                tailer.append(f"    dX[{sl(b.xs)}] = r")
-            tailer.append("    return dX" if prune else "    return dX, Y")
-        lines = [head]
-        if not single:
-            lines.append("    tail = X.shape[1:]")
-        if uses_y[0]:
-            mats = any(p is not None and p[0] == "mat" for _, p, _ in steps) or (
-                self._plan_all[0] == "mat")
-            alloc = "np.zeros" if prune and mats else "np.empty"  # unread rows meet 0 in a matmul
-            lines.append(f"    Y = {alloc}(({self._ny},) + {tail})")
-        if self.ninputs:
-            lines.append("    ext = None if e is None else "
-                         + ("e.reshape(-1)" if single else "(e.reshape(-1) if X.ndim == 1 else e)"))
-        else:
-            lines.append("    ext = None")
-        for item in body:
-            if isinstance(item, tuple):
-                if uses_y[0]:
-                    lines.append(item[1])
-            else:
-                lines.append(item)
-        lines += tailer
-        code = compile("\n".join(lines), f"<robustpi {kind} of {self.name}>", "exec")
-        exec(code, ns)  # noqa: S102 - generated from the plan above, no user text
-        return ns.pop("_rhs")  # not kept in its own globals: no reference cycle
+        Returns
+        -------
+        callable
+            ``f(t, X, e, out)``, or ``f(t, X, e, k, Xn)`` for "sample".
+
+        Examples
+        --------
+        >>> import numpy as np, robustpi as rp
+        >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+        >>> eng = rp.ensemble.StackedSystem(rp.controllers.robust_pi(g))
+        >>> dX, Y = eng.function("rhs", 1)(0.0, np.array([0.0]), np.array([0.2]), None)
+        >>> dX, Y
+        (array([-3.]), array([-9.]))
+        """
+        key = (kind, ndim == 1)
+        fn = self._plan_cache.get(key)
+        if fn is None:
+            fn = self._plan_cache[key] = _plan.emit(self.plan(kind, ndim), self)
+        return fn
 
     def derivatives(
         self, t: float, X: np.ndarray, e: np.ndarray | None = None, out: np.ndarray | None = None
     ) -> np.ndarray:
         """dX/dt, shape of ``X``, written into ``out`` if given (0 for discrete states).
-
-        The block outputs computed on the way are kept as ``last_signals``.
 
         Parameters
         ----------
@@ -939,8 +769,7 @@ class StackedSystem:
         >>> eng.derivatives(0.0, np.array([0.0]), np.array([0.2]))   # dz = -kd*S_M1[...]
         array([-3.])
         """
-        dX, self.last_signals = self.compiled_rhs(X.ndim)(t, X, e, out)
-        return dX
+        return self.compiled_rhs(X.ndim, derivatives_only=True)(t, X, e, out)
 
     def compiled_rhs(self, ndim: int = 2, derivatives_only: bool = False) -> Any:
         """The generated ``rhs(t, X, e, out) -> (dX, Y)`` of :meth:`derivatives`.
@@ -973,12 +802,7 @@ class StackedSystem:
         >>> bool(np.array_equal(eng.compiled_rhs(1, derivatives_only=True)(0.0, x, None, None), dX))
         True
         """
-        key = ("rhs", ndim, bool(derivatives_only))
-        rhs = self._plan_cache.get(key)
-        if rhs is None:
-            rhs = self._plan_cache[key] = self._compile(
-                single=ndim == 1, derivatives_only=derivatives_only)
-        return rhs
+        return self.function("derivatives" if derivatives_only else "rhs", ndim)
 
     def flat_rhs(self, t: float, z: np.ndarray, e: np.ndarray | None = None) -> np.ndarray:
         """Right-hand side on the flat sample-major state, for solve_ivp.
