@@ -418,3 +418,106 @@ def test_per_sample_norm_rejects_non_finite_errors():
     err = np.array([0.1, 0.2, np.nan, 0.0, 0.3, 0.1])
     assert tracker(err) == np.inf
     assert tracker.worst() == 1
+
+
+# --- the plan, its generated functions and its interpreter ----------------------------------
+
+@pytest.fixture(scope="module")
+def shipped():
+    from shipped_loops import shipped_loops
+
+    return shipped_loops()
+
+
+def _compare(a, b, where):
+    if isinstance(a, tuple):
+        assert isinstance(b, tuple) and len(a) == len(b), where
+        for x, y in zip(a, b, strict=True):
+            _compare(x, y, where)
+    else:
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=where)
+
+
+def test_generated_functions_equal_the_plan_interpreter_on_every_shipped_loop(shipped):
+    """Every variant, both layouts, the paper's loops, the comparison's and the CLI's kinds:
+    bit-identical to the plain step-by-step evaluation of the same plan."""
+    from robustpi.ensemble import _plan
+
+    assert len(shipped) > 30 and any(StackedSystem(s).hybrid for s, _ in shipped.values())
+    rng = np.random.default_rng(7)
+    for name, (sys, x0) in shipped.items():
+        base = StackedSystem(sys)
+        for N in (1, 3):
+            X = x0[:, None] * (1 + 0.3 * rng.standard_normal((x0.size, N)))
+            X = X[:, 0] if N == 1 else X
+            e = rng.uniform(-1, 1, (base.ninputs, 1)) if base.ninputs else None
+            t = float(rng.uniform(0.0, 5.0))
+            gen, ref = base.bind({}, N), base.bind({}, N)
+            kinds = [k for k in _plan.KINDS if k != "sample" or base.hybrid]
+            if base.hybrid:  # the instant first: the held outputs the others read
+                kinds.remove("sample")
+                kinds.insert(0, "sample")
+            for kind in kinds:
+                where = f"{name}, {kind}, N = {N}"
+                plan = gen.plan(kind, X.ndim)
+                if kind == "sample":
+                    Xg, Xr = X.copy(), X.copy()
+                    _compare(gen.function(kind, X.ndim)(t, X, e, 0, Xg),
+                             _plan.interpret(plan, ref, t, X, e, 0, Xr), where)
+                    _compare(Xg, Xr, where)
+                    assert sorted(gen._held) == sorted(ref._held)
+                    for i in gen._held:
+                        _compare(gen._held[i], ref._held[i], where)
+                    continue
+                _compare(gen.function(kind, X.ndim)(t, X, e, None),
+                         _plan.interpret(plan, ref, t, X, e, None), where)
+                if kind in ("rhs", "derivatives"):  # into a caller's buffer
+                    og, orf = np.full(X.shape, np.nan), np.full(X.shape, np.nan)
+                    gen.function(kind, X.ndim)(t, X, e, og)
+                    _plan.interpret(plan, ref, t, X, e, orf)
+                    _compare(og, orf, where)
+
+
+def test_the_plan_of_a_loop_names_its_order_gathers_and_variants():
+    from robustpi.ensemble import _plan
+
+    eng = StackedSystem(rp.interconnect(
+        [rp.plants.first_order(lambda y, t, p: 0 * y),
+         rp.digital.discretize(rp.controllers.robust_pi(EX1_GAINS), 0.01)],
+        inplist=[], outlist=["plant.y", "ctrl.u"])).bind({}, 2)
+    names = {b.index: b.name for b in eng.leaves}
+    rhs = eng.plan("rhs")
+    assert [(names[o.block], o.mode, o.gather and o.gather.kind) for o in rhs.outputs] == [
+        ("plant", "call", "zeros"), ("ctrl", "held", None)]  # the plant's y does not read u
+    assert [(names[u.block], u.mode, u.gather.kind) for u in rhs.updates] == [
+        ("plant", "call", "own")]  # the plant reads the controller's own held output
+    assert rhs.zero_rows == ((1, 2),)  # the discrete state's rows have dX = 0
+    sample = eng.plan("sample")
+    assert [(names[o.block], o.mode) for o in sample.outputs] == [("plant", "call"),
+                                                                  ("ctrl", "call")]
+    assert [(names[u.block], u.every, u.hold) for u in sample.updates] == [("ctrl", 1, True)]
+    assert eng.plan("derivatives").kind == "derivatives"
+    with pytest.raises(ValueError, match="kind"):
+        eng.plan("outputs")
+
+
+def test_an_exception_inside_a_block_shows_the_generated_line():
+    """The generated source is in linecache: tracebacks (and pdb) show its lines."""
+    import traceback
+
+    def failing(t, x, u, p):
+        raise ZeroDivisionError("inside the block")
+
+    plant = ct.nlsys(lambda t, x, u, p: -x + u[0:1], failing, inputs=["u"], outputs=["y"],
+                     states=["y"], name="plant")
+    plant.direct_feedthrough = False
+    loop = ct.interconnect([plant, rp.controllers.robust_pi(EX1_GAINS)], inplist=[],
+                           outlist=["plant.y"])
+    for samples in (None, {"ctrl.kp": [2.0, 3.0]}):
+        with pytest.raises(ZeroDivisionError) as err:
+            rp.simulate(loop, [0.0, 1.0], initial_state=[0.2, 0.0], samples=samples)
+        frames = [f for f in traceback.extract_tb(err.value.__traceback__)
+                  if f.filename.startswith("<robustpi")]
+        assert frames, traceback.format_exception(err.value)
+        assert frames[-1].line.startswith("r = _f0(t, X[0:1], u0, _p0)"), frames[-1].line
+        assert "r = _f0(t, X[0:1], u0, _p0)" in "".join(traceback.format_exception(err.value))

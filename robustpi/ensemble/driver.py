@@ -225,8 +225,8 @@ class _Guard:
         return EnsembleSimulationError(
             f"{self.method} stopped at t = {s:.6g} of [{t0:.6g}, {tf:.6g}]{done}: it used "
             f"{self.count:.3g} sample evaluations of the right-hand side "
-            f"({self.count / self.per_call:.3g} calls, each counted as max({self.nsamples} "
-            f"samples, {CALL_COST})), over its budget of "
+            f"({self.count / self.per_call:.3g} calls of {self.nsamples} sample(s), each "
+            f"counted as {self.per_call}), over its budget of "
             f"{self.limit:.3g}{share}; pass max_evaluations= above {self.budget:.3g} to let "
             "the run go on",
             [], s, [],
