@@ -356,7 +356,8 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
         lambda: {"sys": first_order_loop(), "timepts": T, "initial_state": [0.1, 0.0],
                  "params": {"ctrl.kp": 3.0}, "rtol": 1e-6, "atol": 1e-9},
         {"sys": "system", "timepts": TIMES, "initial_state": "state2", "params": "overrides",
-         "rtol": POS, "atol": POS, "method": CHOICE, "max_step": POS}),
+         "rtol": POS, "atol": POS, "method": CHOICE, "max_step": POS, "progress": "bool",
+         "metrics": "callable", "max_evaluations": POS}),
     "robustpi.ensemble.simulate": Fuzz(
         lambda: {"sys": first_order_loop(), "timepts": T, "samples": {"plant.a": [0.1, 0.2]},
                  "initial_state": [0.1, 0.0], "rtol": 1e-6, "atol": 1e-9},
