@@ -37,21 +37,29 @@ class BoundParams(dict):
     functions do not rebuild a dict at every right-hand-side call.
     """
 
-    __slots__ = ("views",)
+    __slots__ = ("views", "last")
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self.views: dict[tuple[str, tuple[str, ...]], dict[str, Any]] = {}
+        self.last: dict[str, tuple[Any, dict[str, Any]]] = {}
+        """Per block name, the keys object of its latest call and its view (held, so the
+        identity test below never meets a reused id)."""
 
 
 def local(params: Mapping[str, Any], name: str, keys: Iterable[str]) -> dict[str, Any]:
     """Read the block's own ``keys`` from a (merged) params dict, unprefixed."""
     if type(params) is BoundParams:
+        hit = params.last.get(name)
+        if hit is not None and hit[0] is keys:  # a block passes the same keys tuple every call
+            return hit[1]
         key = (name, keys if isinstance(keys, tuple) else tuple(keys))
         view = params.views.get(key)
         if view is None:
             prefix = name + "."
             view = params.views[key] = {k: params[prefix + k] for k in key[1]}
+        if type(keys) is tuple:  # immutable: its identity stands for its contents
+            params.last[name] = (keys, view)
         return view
     prefix = name + "."
     return {key: params[prefix + key] for key in keys}

@@ -479,7 +479,6 @@ def test_generated_functions_equal_the_plan_interpreter_on_every_shipped_loop(sh
 
 
 def test_the_plan_of_a_loop_names_its_order_gathers_and_variants():
-    from robustpi.ensemble import _plan
 
     eng = StackedSystem(rp.interconnect(
         [rp.plants.first_order(lambda y, t, p: 0 * y),
