@@ -36,6 +36,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..blockinfo import info
+
 if TYPE_CHECKING:  # pragma: no cover
     from .engine import StackedSystem
 
@@ -327,7 +329,7 @@ class _Emitter:
                 continue
             lines.append(f"    u{i} = {self.gather(o.gather, str(i), i)}")
             if o.mode == "joint":
-                self.ns[f"_j{i}"] = b.sys.output_and_update
+                self.ns[f"_j{i}"] = info(b.sys).output_and_update
                 lines.append(f"    r, d{i} = _j{i}(t, X[{self.sl(b.xs)}], u{i}, _p{i})")
                 lines += self.checked(i, b.noutputs, "output")
             elif o.mode == "call":
@@ -491,7 +493,7 @@ def interpret(plan: Plan, eng: StackedSystem, t: Any, X: np.ndarray, e: np.ndarr
                 if not single:
                     r = np.broadcast_to(r, (b.noutputs,) + tail)
             elif o.mode == "joint":
-                r, d[o.block] = b.sys.output_and_update(*args)
+                r, d[o.block] = info(b.sys).output_and_update(*args)
                 r = fitted(r, b, b.noutputs, "output")
             else:
                 r = fitted(b.outfcn(*args), b, b.noutputs, "output")

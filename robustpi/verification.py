@@ -1,7 +1,7 @@
 """Robust verification of a bound over an uncertainty set, by ensemble simulation.
 
 For samples and vertices of an :class:`~robustpi.uncertainty.UncertainSet`,
-:func:`verify` simulates the system (:func:`robustpi.ensemble.simulate`,
+:func:`verify` simulates the system (the front door :func:`robustpi.simulate`,
 in chunks that keep only per-sample metrics) and checks that a signal stays
 inside a band ``|signal| <= bound`` after a given time, e.g. the ultimate
 bound (16) or the z bound of Sec. 2.1 of the paper.
@@ -17,13 +17,13 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import count, finite, flag, fraction, name_string, positive, time_grid
-from ..metrics import reaching_time
-from ..tuning.report import Check, Report
-from ..uncertainty import UncertainSet, uncertain_parameters
-from ._simulate import simulate
-from .engine import StackedSystem
-from .response import EnsembleResponse
+from ._validation import count, finite, flag, fraction, name_string, positive, time_grid
+from .ensemble.engine import StackedSystem
+from .ensemble.response import EnsembleResponse
+from .metrics import reaching_time
+from .records import Check, Report
+from .simulation import simulate
+from .uncertainty import UncertainSet, uncertain_parameters
 
 __all__ = ["verify", "VerificationReport", "BandMetrics", "WorstParams"]
 
@@ -61,7 +61,7 @@ class BandMetrics:
     ...                inputs=[], params={"a": 1.0}, name="sys")
     >>> resp = rp.simulate(sys, np.linspace(0, 5, 51), initial_state=[1.0],
     ...                    samples={"a": np.array([1.0, 2.0])})
-    >>> m = rp.ensemble.BandMetrics("x", 0.05, 4.0)(resp)
+    >>> m = rp.verification.BandMetrics("x", 0.05, 4.0)(resp)
     >>> np.round(m["entry"], 1)
     array([3. , 1.5])
     """
@@ -86,7 +86,7 @@ class BandMetrics:
 
 @dataclass(frozen=True, repr=False)
 class VerificationReport(Report):
-    """A :class:`~robustpi.tuning.report.Report` with the per-sample data behind it.
+    """A :class:`~robustpi.records.Report` with the per-sample data behind it.
 
     What :func:`verify` returns: its checks are the share of samples inside
     the band ``|signal| <= bound`` (e.g. the ultimate bound (16)) and the
@@ -98,7 +98,7 @@ class VerificationReport(Report):
     title : str
         Nonempty title of the report.
     checks : sequence of Check, default ()
-        The inequalities checked (:class:`~robustpi.tuning.Check`).
+        The inequalities checked (:class:`~robustpi.records.Check`).
     values : dict, default {}
         Computed values shown with the checks (``report["worst sample"]``).
     notes : sequence of str, default ()
@@ -121,13 +121,13 @@ class VerificationReport(Report):
     ------
     ValueError
         If ``title`` is not a nonempty string, ``checks`` is not a sequence
-        of :class:`~robustpi.tuning.Check`, or ``values`` is not a dict (the
+        of :class:`~robustpi.records.Check`, or ``values`` is not a dict (the
         per-sample arrays are stored as given).
 
     Examples
     --------
     >>> import numpy as np
-    >>> from robustpi.ensemble import VerificationReport
+    >>> from robustpi.verification import VerificationReport
     >>> from robustpi.tuning import Check
     >>> r = VerificationReport(title="band", checks=[Check("worst max |y|", 0.004, 0.01, "<=")],
     ...                        samples={"plant.a": np.array([0.4, 0.6])},
@@ -173,7 +173,7 @@ class WorstParams(dict):
     Examples
     --------
     >>> import robustpi as rp
-    >>> w = rp.ensemble.WorstParams({"plant.b": 0.8})
+    >>> w = rp.verification.WorstParams({"plant.b": 0.8})
     >>> w["plant.b"]
     0.8
     """
@@ -185,11 +185,11 @@ class WorstParams(dict):
 
 
 def _points(
-    uset: UncertainSet, n: int, include_vertices: bool, rng: Any
+    uset: UncertainSet, nsamples: int, include_vertices: bool, rng: Any
 ) -> dict[str, np.ndarray]:
     if not len(uset):
         raise ValueError("parameter 'uncertain_set' is empty: nothing to verify over")
-    rand = uset.sample(n, rng) if n else {k: np.zeros(0) for k in uset.names}
+    rand = uset.sample(nsamples, rng) if nsamples else {k: np.zeros(0) for k in uset.names}
     if include_vertices:
         vert = uset.vertices()
         return {k: np.concatenate([rand[k], vert[k]]) for k in uset.names}
@@ -203,7 +203,7 @@ def verify(
     bound: float,
     signal: str,
     after: float,
-    n: int,
+    nsamples: int,
     timepts: Any = None,
     initial_state: Any = 0.0,
     include_vertices: bool = True,
@@ -230,7 +230,7 @@ def verify(
         Output (or state) name of ``sys``.
     after : float
         Time from which the signal must stay in the band.
-    n : int
+    nsamples : int
         Number of uniform random samples (>= 0).
     timepts : array_like, optional
         Simulation output times; the band entry time is resolved to this
@@ -238,7 +238,7 @@ def verify(
         ``after`` is 0), so the band is checked for as long as the transient
         it allows.
     initial_state : array_like
-        As in :func:`robustpi.ensemble.simulate`.
+        As in :func:`robustpi.simulate`.
     include_vertices : bool, default True
         Also simulate all 2^p corners of the set.
     required_share : float, default 1.0
@@ -252,12 +252,12 @@ def verify(
         by one chunk's traces (about chunk_size * ntimes * (nstates + noutputs)
         * 8 bytes). Larger chunks amortise the solver's per-step overhead.
     executor : concurrent.futures.Executor, optional
-        Spread chunks (see :func:`robustpi.ensemble.simulate`).
+        Spread chunks (see :func:`robustpi.simulate`).
     progress : bool, optional
         tqdm progress bar; by default when there is more than one chunk.
     **solver
         ``method``, ``rtol``, ``atol``, ``max_step``, ``step``, ``error_norm``
-        of :func:`robustpi.ensemble.simulate`.
+        of :func:`robustpi.simulate`.
 
     Returns
     -------
@@ -279,14 +279,14 @@ def verify(
     ...                               params={"a": rp.UncertainReal(0.5, plusminus=0.1)})
     >>> loop = ct.interconnect([plant, rp.controllers.robust_pi(gains)], inplist=[],
     ...                        outlist=["plant.y"], outputs=["y"])
-    >>> report = rp.ensemble.verify(loop, bound=0.01, signal="y", after=5.0, n=4,
-    ...                             initial_state=[0.2, 0.0], progress=False)
+    >>> report = rp.verification.verify(loop, bound=0.01, signal="y", after=5.0, nsamples=4,
+    ...                                 initial_state=[0.2, 0.0], progress=False)
     >>> report.ok, sorted(report.worst_params)
     (True, ['plant.a'])
     """
     bound = positive("bound", bound)
     after = finite("after", after)
-    n = count("n", n, minimum=0)
+    nsamples = count("nsamples", nsamples, minimum=0)
     required_share = fraction("required_share", required_share)
     if timepts is None:
         if after < 0:
@@ -305,10 +305,10 @@ def verify(
             f"nor a state {eng.state_labels}"
         )
     uset = uncertain_parameters(sys) if uncertain_set is None else uncertain_set
-    points = _points(uset, n, flag("include_vertices", include_vertices), rng)
+    points = _points(uset, nsamples, flag("include_vertices", include_vertices), rng)
     metric = BandMetrics(signal, float(bound), float(after))
     resp = simulate(
-        eng, t, points, initial_state=initial_state, params=params, keep="metrics",
+        eng, t, 0.0, initial_state, samples=points, params=params, keep="metrics",
         metrics=metric, chunk_size=chunk_size, executor=executor, progress=progress, **solver,
     )
     peak, entry = resp.metrics["peak"], resp.metrics["entry"]
@@ -316,10 +316,10 @@ def verify(
     inside = peak <= bound
     share = float(inside.mean())
     worst = int(np.argmax(peak))
-    nvert = N - int(n)
-    worst_kind = "vertex" if worst >= int(n) else "random sample"
+    nvert = N - int(nsamples)
+    worst_kind = "vertex" if worst >= int(nsamples) else "random sample"
     values: dict[str, Any] = {
-        "samples": f"{int(n)} random + {nvert} vertices = {N}",
+        "samples": f"{int(nsamples)} random + {nvert} vertices = {N}",
         "inside": f"{int(inside.sum())} of {N}",
         "worst sample": f"#{worst} ({worst_kind}), max |{signal}| = {peak[worst]:.6g}",
         "worst params": ", ".join(f"{k} = {v[worst]:.6g}" for k, v in points.items()),
