@@ -32,16 +32,13 @@ import hashlib
 import linecache
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from ..blockinfo import info
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .engine import StackedSystem
-
-__all__ = ["KINDS", "Gather", "Output", "Plan", "Update", "build", "emit", "interpret"]
+__all__ = ["KINDS", "Gather", "Output", "Plan", "Update", "build", "emit", "fit", "interpret"]
 
 KINDS = ("rhs", "derivatives", "signals", "instant signals", "sample")
 """The variants of a call (module docstring)."""
@@ -124,9 +121,101 @@ class Plan:
     zero_rows: tuple[tuple[int, int], ...] = ()
 
 
+# -- block results ---------------------------------------------------------------------------
+
+def _linear_output(b: Any, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """y = C x (+ D u) of a linear block."""
+    _, _, C, D = b.linear
+    return C @ x + D @ u if b.feedthrough else C @ x
+
+
+def _linear_update(b: Any, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """dx/dt = A x + B u of a linear block."""
+    A, B, _, _ = b.linear
+    return A @ x + B @ u
+
+
+def _complex_result(leaf: Any, what: str, n: int, arr: np.ndarray) -> str:
+    """The message for a block function that returned complex values."""
+    labels = list(getattr(leaf.sys, "state_labels" if what == "update" else "output_labels",
+                          None) or [])
+    row = 0
+    if arr.ndim >= 1 and arr.shape[0] == n:
+        rows = np.flatnonzero(np.any(arr.imag.reshape(n, -1) != 0, axis=1))
+        row = int(rows[0]) if rows.size else 0
+    signal = labels[row] if row < len(labels) else f"row {row}"
+    kind = "state derivative" if what == "update" else "output"
+    return (f"block '{leaf.name}': its {what} function returned complex values ({kind} "
+            f"'{signal}', dtype {arr.dtype}); block functions must return real numbers (the "
+            "imaginary part would be dropped)")
+
+
+def fit(value: Any, n: int, leaf: Any, what: str, X: np.ndarray) -> np.ndarray:
+    """A block result as an array of the state's layout ((n,) or (n, N)).
+
+    Parameters
+    ----------
+    value : array_like
+        What the block function of ``leaf`` returned.
+    n : int
+        Its rows (outputs or states of the block).
+    leaf : engine._Leaf
+        The block.
+    what : {"output", "update"}
+        Which function returned it.
+    X : ndarray
+        The state the call got ((nstates,) or (nstates, N)).
+
+    Returns
+    -------
+    ndarray
+        ``value`` as (n,) or (n, N) (or (n, 1) for a sample-free source).
+
+    Raises
+    ------
+    ValueError
+        If the result is complex (it would be truncated to its real part)
+        or does not have the layout.
+    """
+    if isinstance(value, np.ndarray):
+        arr = value
+    else:
+        try:
+            arr = np.asarray(value)
+        except ValueError:
+            arr = np.asarray(value, dtype=float)  # ragged: numpy's own message
+        if arr.dtype.kind != "c":
+            arr = np.asarray(value, dtype=float)
+    if arr.dtype.kind == "c":
+        raise ValueError(_complex_result(leaf, what, n, arr))
+    if X.ndim == 1:  # one sample, python-control's own layout
+        if arr.shape == (n,):
+            return arr
+        if arr.size == n:
+            return arr.reshape(n)
+    else:
+        N = X.shape[1]
+        if arr.shape == (n, N):
+            return arr
+        if n == 1 and arr.shape == (N,):
+            return arr.reshape(1, N)
+        if arr.ndim <= 1 and arr.size == n and (what == "output" and not leaf.nstates):
+            return arr.reshape(n, 1)  # a stateless source (a reference) is sample-free
+        if arr.ndim == 2 and arr.shape == (n, 1) and N > 1 and what == "output" \
+                and not leaf.nstates:
+            return arr
+    expect = f"({n},)" if X.ndim == 1 else f"({n}, {X.shape[1]})"
+    raise ValueError(
+        f"block '{leaf.name}': its {what} function returned shape {arr.shape} where "
+        f"{expect} is needed. Block functions must broadcast over a trailing sample axis: "
+        f"with x of shape (nstates, N) and (N,)-array params they must return "
+        f"(n, N), one column per sample (np.stack of per-component arrays does this)"
+    )
+
+
 # -- building a plan -------------------------------------------------------------------------
 
-def _resolver(eng: StackedSystem, done: set[int]):
+def _resolver(eng: Any, done: set[int]):
     """``resolve(plan)``: the Gather of an input plan ("take"/"mat", see
     :meth:`StackedSystem._input_plan`), reading a source block's own output array when that
     block is evaluated before (``done``) and the rows are all of its."""
@@ -151,7 +240,7 @@ def _resolver(eng: StackedSystem, done: set[int]):
     return resolve
 
 
-def build(eng: StackedSystem, kind: str, single: bool) -> Plan:
+def build(eng: Any, kind: str, single: bool) -> Plan:
     """The plan of one call of variant ``kind`` (:data:`KINDS`) of the bound system ``eng``.
 
     Parameters
@@ -254,14 +343,12 @@ def _register(source: str, kind: str, name: str) -> str:
 class _Emitter:
     """Lines of Python for one plan, and the namespace they run in."""
 
-    def __init__(self, plan: Plan, eng: StackedSystem) -> None:
-        from .engine import StackedSystem, _linear_output, _linear_update
-
+    def __init__(self, plan: Plan, eng: Any) -> None:
         self.plan, self.eng = plan, eng
         self.tail = "()" if plan.single else "tail"
         self.ns: dict[str, Any] = {
             "np": np, "_nd": np.ndarray, "_f8": _F8, "_held": eng._held,
-            "_fit": StackedSystem._fit, "_out": _linear_output, "_upd": _linear_update,
+            "_fit": fit, "_out": _linear_output, "_upd": _linear_update,
             "_bc": np.broadcast_to}
         for b in eng.leaves:
             self.ns[f"_b{b.index}"], self.ns[f"_p{b.index}"] = b, eng._local_of[b.index]
@@ -396,7 +483,7 @@ class _Emitter:
         return lines
 
 
-def source(plan: Plan, eng: StackedSystem) -> tuple[str, dict[str, Any]]:
+def source(plan: Plan, eng: Any) -> tuple[str, dict[str, Any]]:
     """The Python source of a plan's function and the namespace it runs in."""
     em = _Emitter(plan, eng)
     tails = {"rhs": em.rhs_tail, "derivatives": em.rhs_tail, "signals": em.signals_tail,
@@ -405,7 +492,7 @@ def source(plan: Plan, eng: StackedSystem) -> tuple[str, dict[str, Any]]:
     return "\n".join(lines) + "\n", em.ns
 
 
-def emit(plan: Plan, eng: StackedSystem) -> Any:
+def emit(plan: Plan, eng: Any) -> Any:
     """The generated function of ``plan`` (its source registered with :mod:`linecache`).
 
     Parameters
@@ -428,7 +515,7 @@ def emit(plan: Plan, eng: StackedSystem) -> Any:
 
 # -- the interpreter -------------------------------------------------------------------------
 
-def interpret(plan: Plan, eng: StackedSystem, t: Any, X: np.ndarray, e: np.ndarray | None,
+def interpret(plan: Plan, eng: Any, t: Any, X: np.ndarray, e: np.ndarray | None,
               *rest: Any) -> Any:
     """Evaluate ``plan`` step by step: what its generated function returns, for tests.
 
@@ -448,8 +535,6 @@ def interpret(plan: Plan, eng: StackedSystem, t: Any, X: np.ndarray, e: np.ndarr
     Any
         The generated function's result, computed with the same numpy operations.
     """
-    from .engine import StackedSystem, _linear_output, _linear_update
-
     single = plan.single
     tail = () if single else X.shape[1:]
     Y = None if plan.y_buffer is None else getattr(np, plan.y_buffer)((plan.ny,) + tail)
@@ -474,7 +559,7 @@ def interpret(plan: Plan, eng: StackedSystem, t: Any, X: np.ndarray, e: np.ndarr
     def fitted(r: Any, b: Any, n: int, what: str) -> np.ndarray:
         shape = (n,) + tail
         if type(r) is not np.ndarray or r.shape != shape or r.dtype is not _F8:
-            r = StackedSystem._fit(r, n, b, what, X)
+            r = fit(r, n, b, what, X)
             if not single and what == "output":
                 r = np.broadcast_to(r, shape)
         return r

@@ -222,33 +222,6 @@ def _leaf(sys: Any, name: str, index: int, offsets: tuple[int, int, int], base: 
     )
 
 
-def _linear_output(b: _Leaf, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """y = C x (+ D u) of a linear block."""
-    _, _, C, D = b.linear
-    return C @ x + D @ u if b.feedthrough else C @ x
-
-
-def _linear_update(b: _Leaf, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """dx/dt = A x + B u of a linear block."""
-    A, B, _, _ = b.linear
-    return A @ x + B @ u
-
-
-def _complex_result(leaf: _Leaf, what: str, n: int, arr: np.ndarray) -> str:
-    """The message for a block function that returned complex values."""
-    labels = list(getattr(leaf.sys, "state_labels" if what == "update" else "output_labels",
-                          None) or [])
-    row = 0
-    if arr.ndim >= 1 and arr.shape[0] == n:
-        rows = np.flatnonzero(np.any(arr.imag.reshape(n, -1) != 0, axis=1))
-        row = int(rows[0]) if rows.size else 0
-    signal = labels[row] if row < len(labels) else f"row {row}"
-    kind = "state derivative" if what == "update" else "output"
-    return (f"block '{leaf.name}': its {what} function returned complex values ({kind} "
-            f"'{signal}', dtype {arr.dtype}); block functions must return real numbers (the "
-            "imaginary part would be dropped)")
-
-
 def _order(leaves: list[_Leaf], connect_map: np.ndarray, instant: bool = False) -> list[_Leaf]:
     """Blocks without feedthrough first, then feedthrough blocks topologically sorted.
 
@@ -470,51 +443,6 @@ class StackedSystem:
         return bound
 
     # -- evaluation -----------------------------------------------------------
-    @staticmethod
-    def _fit(value: Any, n: int, leaf: _Leaf, what: str, X: np.ndarray) -> np.ndarray:
-        """A block result as an array of the state's layout ((n,) or (n, N)).
-
-        Raises
-        ------
-        ValueError
-            If the result is complex (it would be truncated to its real part)
-            or does not have the layout.
-        """
-        if isinstance(value, np.ndarray):
-            arr = value
-        else:
-            try:
-                arr = np.asarray(value)
-            except ValueError:
-                arr = np.asarray(value, dtype=float)  # ragged: numpy's own message
-            if arr.dtype.kind != "c":
-                arr = np.asarray(value, dtype=float)
-        if arr.dtype.kind == "c":
-            raise ValueError(_complex_result(leaf, what, n, arr))
-        if X.ndim == 1:  # one sample, python-control's own layout
-            if arr.shape == (n,):
-                return arr
-            if arr.size == n:
-                return arr.reshape(n)
-        else:
-            N = X.shape[1]
-            if arr.shape == (n, N):
-                return arr
-            if n == 1 and arr.shape == (N,):
-                return arr.reshape(1, N)
-            if arr.ndim <= 1 and arr.size == n and (what == "output" and not leaf.nstates):
-                return arr.reshape(n, 1)  # a stateless source (a reference) is sample-free
-            if arr.ndim == 2 and arr.shape == (n, 1) and N > 1 and what == "output" \
-                    and not leaf.nstates:
-                return arr
-        expect = f"({n},)" if X.ndim == 1 else f"({n}, {X.shape[1]})"
-        raise ValueError(
-            f"block '{leaf.name}': its {what} function returned shape {arr.shape} where "
-            f"{expect} is needed. Block functions must broadcast over a trailing sample axis: "
-            f"with x of shape (nstates, N) and (N,)-array params they must return "
-            f"(n, N), one column per sample (np.stack of per-component arrays does this)"
-        )
-
     def _steps(self, instant: bool, joint: bool = True) -> list[tuple]:
         """The evaluation plan: per block in order, what to gather and what to call.
 
