@@ -622,7 +622,7 @@ class StackedSystem:
         >>> eng = rp.ensemble.StackedSystem(rp.discontinuous.closed_loop(
         ...     plant, rp.controllers.robust_pi(g)))
         >>> [(eng.leaves[o.block].name, o.mode) for o in eng.plan("rhs").outputs]
-        [('plant', 'state'), ('ctrl', 'call')]
+        [('plant', 'call'), ('ctrl', 'joint')]
         """
         return _plan.build(self, kind, ndim == 1)
 
