@@ -209,9 +209,9 @@ def test_discrete_block_alone_equals_input_output_response():
 
 def test_finite_escape_raises():
     plant = rp.plants.first_order(lambda y, t, p: y * y + 0 * t)
-    # LSODA's steps collapse to about 5e-14 near the escape at t = 0.5 before |y| reaches
-    # the divergence bound: the step floor stops it and says how large the state got
-    with pytest.raises(EnsembleSimulationError, match=r"step size fell.*max \|x\| = \d"):
+    # LSODA's steps shrink to about 5e-14 near the escape at t = 0.5: the divergence bound,
+    # not the step floor (1e-15 of the span), stops it
+    with pytest.raises(EnsembleSimulationError, match="diverged|non-finite"):
         rp.simulate(plant, np.linspace(0, 2, 21), initial_state=[2.0])
     with pytest.raises(EnsembleSimulationError, match="diverged|non-finite"):
         rp.simulate(plant, np.linspace(0, 2, 21), initial_state=[2.0], method="RK45")
@@ -264,10 +264,10 @@ def evaluations(calls: list[int]) -> float:
     ([0.0, 1e300], None),                         # a horizon no step can cross
 ])
 def test_collapsed_steps_stop_at_once_with_the_default_budget(timepts, params):
-    """The step floor (1e-12 of the span, 100 steps in a row) names what it saw."""
+    """The step floor (1e-15 of the span, 100 steps in a row) names what it saw."""
     loop, calls = counting_loop()
     with pytest.raises(EnsembleSimulationError, match=r"step size fell to .* at t = .* of \["
-                       r".*floor .*1e-12 of the time span\), 100 steps in a row"):
+                       r".*floor .*1e-15 of the time span\), 100 steps in a row"):
         rp.simulate(loop, timepts, initial_state=[0.2, 0.0], params=params)
     assert len(calls) < 10_000  # it stopped on the floor, not on the budget
 

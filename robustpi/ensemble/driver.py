@@ -52,9 +52,11 @@ METHODS = ADAPTIVE_METHODS + FIXED_METHODS
 BLOWUP = 1e12
 """A state beyond BLOWUP*max(1, |x0|) stops the run as diverged (a finite escape)."""
 
-STEP_FLOOR = 1e-12
+STEP_FLOOR = 1e-15
 """An adaptive step of at most STEP_FLOOR times the time span, :data:`SMALL_STEPS` times
-in a row, stops the run (covering the span at that step would take 1e12 steps)."""
+in a row, stops the run: the step has collapsed to a few ulps of the time (covering the span
+at that step would take 1e15 steps). Low enough that a finite escape (steps shrinking with
+1/|x|) reaches the divergence bound first."""
 
 SMALL_STEPS = 100
 
