@@ -123,7 +123,7 @@ class Case:
         The robust PI's gains.
     r : float
         Perturbation bound the baselines are designed for.
-    t_end, settle, h : float
+    t_end, settle, step : float
         Horizon, start of the steady-state window, continuous fixed step.
     notes : list of str
     """
@@ -139,7 +139,7 @@ class Case:
     s_bar: float
     t_end: float
     settle: float
-    h: float
+    step: float
     notes: list[str]
     gains: RobustPIGains | None = None
     r: float = 0.0
@@ -315,7 +315,7 @@ def simulate_case(case: Case, label: str, setting: str) -> ct.TimeResponseData |
                 x0 = list(case.x0) + [0.0] * ctrl.nstates
                 if info(loop).discontinuous:
                     resp = simulation.simulate(loop, t, initial_state=x0, method="Euler",
-                                               step=case.h)
+                                               step=case.step)
                 else:
                     resp = simulation.simulate(loop, t, initial_state=x0)
             else:
@@ -362,7 +362,7 @@ def _cost(case: Case, label: str, setting: str) -> float:
     """
     if setting == "continuous":
         if simulation.is_discontinuous(case.controllers[label][0]()):
-            return 0.4 * case.t_end / case.h
+            return 0.4 * case.t_end / case.step
         return 300.0
     form, _, rate = setting.partition(" ")
     implicit = form in ("implicit", "implicit+estimate")
