@@ -32,7 +32,14 @@ from .lyapunov import (
     solve_lyapunov,
 )
 from .report import Check, Report
-from .sampling import explicit_slope, max_explicit_period, sampling_check
+from .sampling import (
+    SAMPLED_METHODS,
+    explicit_slope,
+    max_explicit_period,
+    max_sample_period,
+    sampled_radius,
+    sampling_check,
+)
 from .second_order import estimate_rbar, lumped_bound, sliding_bounds
 
 __all__ = [
@@ -69,5 +76,8 @@ __all__ = [
     "z_bound",
     "explicit_slope",
     "max_explicit_period",
+    "max_sample_period",
+    "sampled_radius",
     "sampling_check",
+    "SAMPLED_METHODS",
 ]

@@ -1,94 +1,67 @@
-r"""Sampled-data design check: is the explicit digital robust PI stable at Ts?
+r"""Sampled-data design check: is the digital robust PI stable at Ts, and how wide is its band?
 
-**The condition.** Near the sliding surface the robust PI is a high-gain
-linear law: S_M1[gamma(L*s)] = L*gamma'(0)*s + O(s^3), so the proportional
-path has the slope kp*rho*L*gamma'(0) [1/s] (rho the proportional-path gain,
-rho_l of (23)/(32) or 1 in (13)). Under a zero-order hold the loop
-ds/dt = b*(u + w) gives exactly s_{k+1} = s_k + Ts*b*(u_k + w_k) over a
-sample (relative degree one), and the explicit law u_k = -slope*s_k +
-S_M2[z_k] makes the linearised map, in (s, z),
+**Stability: the exact linearised sampled loop.** Near the sliding surface the
+robust PI is a high-gain linear law, S_M1[gamma(L*s)] = L*gamma'(0)*s + O(s^3),
+so its proportional path has the slope k = kp*rho*L*gamma'(0) [1/s] (rho the
+proportional-path gain, rho_l of (23)/(32) or 1 in (13)). The plant the sampled
+law sees is the chain of order n (n = 1: (1); n = 2: (21); n = 4: (30); any n:
+:func:`robustpi.plants.chain`) with s = sigma = x_n + lam.q and the input gain
+b. :func:`sampled_radius` builds the loop's exact one-sample map: the
+zero-order-hold discretisation of the chain (a matrix exponential) with the
+computation delay (the u computed from the samples at t_k is applied at
+t_k + delay*Ts), closed by the linearisation of the discrete law (explicit;
+implicit (I1)-(I3) with the nominal b_hat; implicit with the disturbance
+estimate (I1'), :mod:`robustpi.digital.implicit`), for the chain forms
+"cancel" (-K_lam x fed forward and held) and "printed" (as (32) is printed);
+:mod:`robustpi.tuning._sampled_loop` has the construction. The loop is stable at
+Ts when the spectral radius of that map is < 1 for every b in [b_low, b_high]:
+checked at both ends and on a grid of 33 values (the radius is continuous in b;
+no monotonicity is assumed). :func:`max_sample_period` finds the first Ts where
+it reaches 1 by a geometric scan from Ts -> 0 (where the sampled loop tends to
+the continuous one, which is stable) and bisection; inf when the loop is stable
+at every period scanned (the implicit form on the first-order plant is: 0 < b <
+2*b_hat at any Ts).
 
-    s_{k+1} = (1 - Ts*b*slope)*s_k + Ts*b*rho_z*z_k,
-    z_{k+1} = z_k - Ts*kd*rho*L*gamma'(0)*s_k.
+**The quick explanation** (kept in the report as "approximate formula"): for
+the explicit law on ds/dt = b*u the map of s is s_(k+1) = (1 - Ts*b*k)*s_k, so
+Ts*k*b < 2 (Jury; the discretised relay of Galias & Yu, IEEE TCAS-II 53(8),
+2006); the chain's held -K_lam x adds about a factor 1 + b*lam_(n-1)*Ts/2. That
+formula is only right for lam_(n-1)*Ts << 1 (beyond it, it overstates Ts_max by
+10-58 %), which is why the check is the exact radius.
 
-Jury's criterion (Astrom & Wittenmark, *Computer-Controlled Systems*,
-3rd ed., Sec. 3.3) for its characteristic polynomial
-lambda^2 - (2 - a)*lambda + (1 - a + e), a = Ts*b*slope,
-e = Ts^2*b*rho_z*kd*rho*L*gamma'(0), gives the exact conditions
-a < 2 + e/2 and e < a (i.e. Ts*kd*rho_z < kp). Since e = O(Ts^2) is
-negligible when a is near 2 (e/a = Ts*kd*rho_z/kp), the design condition is
-the one of the discretised relay (Galias & Yu, IEEE TCAS-II 53(8), 2006;
-Wang, Yu & Chen, Automatica 45(1), 2009, for ZOH sliding modes)::
+**The band of the sampled loop.** With ``rbar`` the report states a bound on
+|s| for each stable method, from the equilibria of the sampled loop. Write the
+loop over one sample as s_(k+1) = s_k + Ts*b*rho*(u_PI,k + Delta_k)/rho, where
+Delta is the part of the perturbation that the integral has not cancelled
+(rho_z*S_M2[z] + p of (31)), and assume
 
-    Ts * slope * b < 2   for every b in [b_low, b_high],
-    i.e.  Ts < Ts_max = 2 / (kp*rho*L*gamma'(0)*b_high).
+A1. |Delta| <= r_bar/b_low in the band (the assumption of (16) in the
+    continuous design: the integral cancels the slowly varying part);
+A2. Delta is quasi-static: it changes little over the settling time of the
+    sampled loop (a few samples), so s tracks the loop's equilibrium for the
+    current Delta;
+A3. those equilibria are attracting: the linearised loop is stable with the
+    slope P'(s) of every point of the band, not only P'(0) (checked: the
+    spectral radius with k = kp*rho*L*gamma'(L*s) on a grid of |s| <= sigma_bar).
 
-Beyond Ts_max the origin of the sampled loop is unstable and the state
-settles on a relay-like cycle of amplitude up to Ts*b*kp*rho*M1: numerical
-chattering. The implicit form (:mod:`robustpi.digital.implicit`) is stable
-for every Ts if 0 < b < 2*b_hat, so the check recommends it, with b_hat in
-(b_high/2, ...], e.g. the nominal gain when b_high < 2*b_nominal.
+With a constant Delta the equilibria are (P = S_M1[gamma(L*.)], sigma_Delta
+the root of kp*P(sigma) = |Delta|, <= sigma_bar of (16) by A1):
 
-**The chain of order n** (:func:`robustpi.controllers.chain_pi` on
-:func:`robustpi.plants.chain`). The sampled PI acts on
-sigma = x_n + lam.q, q = (x_1, ..., x_(n-1)). Along the chain
-q' = A_lam q + e_(n-1)*sigma and
-sigma' = b*u + K_lam x + sum_(i<n) lam_i (f_i + d_i) + f_n + d_n with
-K_lam x = lam.q' = lam.A_lam q + lam_(n-1)*sigma: sigma has relative degree
-one and u enters it only through the last row, with the input gain b.
-Form "cancel" (u = -K_lam x + rho_l*u_PI) makes sigma' = b*rho_l*(u_PI + p)
-with the lumped p of (31) (|p| <= r_bar); form "printed" leaves K_lam x in p.
-So the loop of the condition above is ds/dt = b*rho*(u_PI + w): **the
-effective input gain is b**, the proportional-path gain rho = rho_l
-(rho_l(0) = rho0 at the linearisation point, larger away from it). Over one
-sample the held parts of the chain move the condition by O(lam_(n-1)*Ts):
+* explicit: kp*P(s*) = Delta, s* = sigma_Delta: the band is sigma_bar;
+* implicit (I1)-(I3): the root q* of (I1) satisfies kp*P(q*) = Delta and the
+  measured s* = q* + Ts*b_hat*kp*rho*P(q*) = sigma_Delta + Ts*b_hat*rho*Delta:
+  the band is sigma_bar + Ts*b_hat*rho*r_bar/b_low, the continuous band plus
+  the prediction's offset (the floor of every memoryless sampled law);
+* implicit with the estimate (I1'): w_hat = the perturbation of the previous
+  sample, s* = q* = sigma_Delta: the band is sigma_bar again.
 
-* "printed": sigma' = -b*rho*kp*L*gamma'(0)*sigma_k + lam_(n-1)*sigma + ...,
-  whose sign-alternating mode crosses -1 at
-  a = lam_(n-1)*Ts*coth(lam_(n-1)*Ts/2) = 2 + (lam_(n-1)*Ts)^2/6 + ...:
-  the hold gain 1 + lam_(n-1)*Ts/2 of the chain's last rows and the
-  feedback lam_(n-1)*sigma cancel to first order, and a < 2 stands;
-* "cancel": the held -b*K_lam x_k against K_lam x(t) leaves
-  lam_(n-1)*(sigma(t) - sigma_k) - (b - 1)*lam_(n-1)*sigma_k + ..., so the
-  condition becomes a*(1 + b*lam_(n-1)*Ts/2) < 2 (``form="cancel"``).
-
-What remains (the q-coupling through lam.A_lam q, lam_(n-2)*Ts^2 terms and
-the integral path's e) is of second order: over 400 random designs of
-orders 2-8 (real poles of A_lam), both forms, b in [0.5, 1.5], with
-lam_(n-1)*Ts_max < 0.1 and Ts_max*kd/kp < 0.01 (e small), the
-spectral radius of the exact linearised sampled loop of order n + 1
-(zero-order hold of the whole chain) crosses 1 within 0.7 % of the Ts_max
-reported here; tests/test_codegen_chain.py checks 1 % on random designs.
-
-**The sampled band.** With ``rbar`` (the r_bar of (14) that the design
-used) the report adds a bound on |sigma| of the sampled loop, by the
-emulation argument that treats the hold as a bounded measurement error:
-between instants |sigma(t) - sigma_k| <= Ts*max|sigma'| <= delta, with::
-
-    delta = Ts*b_high*rho*(kp*M1 + M2 + r_bar)
-
-(|S_M1| <= M1, |S_M2| <= M2, |p| <= r_bar, rho_z = rho). The proportional
-path sees sigma_k (explicit) or the implicit root q_k, which has the sign
-of sigma_k and |sigma_k| - c*M1 <= |q_k| <= |sigma_k|, c = Ts*b_hat*kp*rho.
-Wherever |sigma(t)| > sigma_bar + delta (+ c*M1 for the implicit form), the
-argument of the proportional path has the sign of sigma(t) and lies beyond
-the sigma_bar of (16), where kp*gamma(L*|.|) >= r_bar dominates
-|S_M2[z] + p| once the integral has cancelled the slowly varying p (the
-assumption of (16) in the continuous design;
-:func:`robustpi.tuning.guaranteed_bound` is the worst case). So the bound of
-the continuous design becomes::
-
-    explicit (when its check passes): sigma_bar + delta,
-    implicit:                         sigma_bar + delta + Ts*b_hat*kp*rho*M1.
-
-It also assumes that r_bar bounds the lumped term along the sampled
-trajectory (in form "cancel" the held -K_lam x_k differs from -K_lam x(t) by
-O(Ts), which the margin of r_bar must absorb), and it does not cover the
-one-step disturbance estimate (whose prediction moves by a further
-Ts*b_hat*(M2 + |w_hat|)). It is a bound, not an estimate: for the chain of
-order 6 (examples/specs/chain6.toml, 16 corners and 4 random plants) the
-measured bands are 14 (1 kHz, explicit) and 24 (200 Hz, implicit) times
-smaller (tests/test_codegen_chain.py).
+Those are bounds under A1-A3, not estimates (A1 is the continuous design's
+worst case): for Example 2 at 10 ms over the pendulum's box the simulated
+worst cases are 2.6 times (implicit) and 2.5 times (with the estimate) smaller,
+and 1.3 times for a DC-motor speed loop at 100 Hz (tests/test_sampling_check.py).
+A2 fails for a perturbation that changes at the sample rate; where A3 fails
+the bound is inf, and ``robustpi export-c`` then verifies the sampled loop by
+simulation over the uncertainty box instead (and says so).
 """
 
 from __future__ import annotations
@@ -97,12 +70,23 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import positive, real_array
+from .._validation import choice, flag, nonnegative, positive, real_array
 from ..gains import RobustPIGains
+from ._sampled_loop import LawContext, lifted_map, radius
 from .bounds import ultimate_bound
 from .report import Check, Report
 
-__all__ = ["sampling_check", "explicit_slope", "max_explicit_period"]
+__all__ = ["sampling_check", "sampled_radius", "max_sample_period", "explicit_slope",
+           "max_explicit_period", "SAMPLED_METHODS"]
+
+SAMPLED_METHODS = ("explicit", "implicit", "implicit + estimate")
+"""The sampled laws the check covers (the last: ``discretize(..., 'implicit',
+estimate_disturbance=True)``)."""
+
+_LAW_KEYS = {"explicit": "explicit", "implicit": "implicit",
+             "implicit + estimate": "implicit+estimate"}
+_B_GRID = 33
+_MAX_DELAY = 20.0
 
 
 def explicit_slope(gains: RobustPIGains, rho: float = 1.0) -> float:
@@ -139,9 +123,11 @@ def explicit_slope(gains: RobustPIGains, rho: float = 1.0) -> float:
 
 
 def max_explicit_period(gains: RobustPIGains, b_high: float, rho: float = 1.0) -> float:
-    """Ts_max = 2/(slope*b_high): the explicit form is stable for Ts < Ts_max.
+    """Ts_max = 2/(slope*b_high): the quick formula for the explicit form on ds/dt = b*u.
 
-    See the module docstring (Jury's criterion for the linearised sampled loop).
+    Exact for the first-order plant without delay when the integral path is
+    slow (Ts*kd*rho_z << kp); :func:`max_sample_period` is the exact limit for
+    every plant, form, method and delay (module docstring).
 
     Parameters
     ----------
@@ -172,18 +158,254 @@ def max_explicit_period(gains: RobustPIGains, b_high: float, rho: float = 1.0) -
     return 2.0 / (explicit_slope(gains, rho) * positive("b_high", b_high))
 
 
-def _last_slope(lams: Any, form: str) -> float:
-    """lam_(n-1) of a chain in form "cancel" (the hold correction's slope), else 0."""
+# -- the loop's description -----------------------------------------------------------------
+
+def _b_range(b_range: Any) -> tuple[float, float]:
+    if np.ndim(b_range) == 0:
+        b = positive("b_range", b_range)
+        return b, b
+    if len(b_range) != 2:
+        raise ValueError(f"parameter 'b_range' must be (b_low, b_high), got {b_range!r}")
+    b_low, b_high = positive("b_low", b_range[0]), positive("b_high", b_range[1])
+    if b_low > b_high:
+        raise ValueError(f"parameter 'b_range' needs b_low <= b_high, got {b_low:g} > {b_high:g}")
+    return b_low, b_high
+
+
+def _chain(lams: Any, form: str) -> tuple[np.ndarray, bool]:
+    """(lam as a 1-d array, possibly empty; whether -K_lam x is fed forward)."""
+    form = choice("form", form, ("cancel", "printed"))
     if lams is None:
-        return 0.0
+        return np.zeros(0), False
     lam = real_array("lams", lams)
     if lam.ndim != 1 or lam.size < 1 or not np.all(lam > 0):
         raise ValueError(
             f"parameter 'lams' must be a nonempty 1-d array of lam_i > 0, got {lams!r}"
         )
-    if form not in ("cancel", "printed"):
-        raise ValueError(f"parameter 'form' must be 'cancel' or 'printed', got {form!r}")
-    return float(lam[-1]) if form == "cancel" else 0.0
+    return lam, form == "cancel"
+
+
+def _method(method: Any, estimate_disturbance: Any) -> str:
+    """The name in SAMPLED_METHODS of (method, estimate_disturbance)."""
+    method = choice("method", method, ("explicit", "implicit"))
+    if flag("estimate_disturbance", estimate_disturbance):
+        if method != "implicit":
+            raise ValueError("parameter 'estimate_disturbance' needs method='implicit'")
+        return "implicit + estimate"
+    return method
+
+
+class _Loop:
+    """The linearised sampled loop of one design (module docstring): radius(Ts, slope scale)."""
+
+    def __init__(self, gains: RobustPIGains, b_range: Any, *, rho: Any, rho_z: Any,
+                 lams: Any, form: Any, b_hat: Any, delay: Any) -> None:
+        if not isinstance(gains, RobustPIGains):
+            raise ValueError(f"parameter 'gains' must be a RobustPIGains, got {gains!r}")
+        self.gains = gains
+        self.b_low, self.b_high = _b_range(b_range)
+        self.rho = positive("rho", rho)
+        self.rho_z = self.rho if rho_z is None else positive("rho_z", rho_z)
+        self.lam, self.cancel = _chain(lams, form)
+        self.b_hat = (0.5 * (self.b_low + self.b_high) if b_hat is None
+                      else positive("b_hat", b_hat))
+        self.delay = nonnegative("delay", delay)
+        if self.delay > _MAX_DELAY:
+            raise ValueError(f"parameter 'delay' must be at most {_MAX_DELAY:g} samples, "
+                             f"got {self.delay:g}")
+        self.n = self.lam.size + 1
+        self.C = np.r_[self.lam, 1.0][None, :]
+        self.K = -np.r_[0.0, self.lam][None, :] if self.cancel else np.zeros((1, self.n))
+        self.grid = np.unique(np.r_[self.b_low, self.b_high,
+                                    np.linspace(self.b_low, self.b_high, _B_GRID)])
+        self.slope0 = gains.L * float(gains.gamma.derivative(0.0))
+
+    def worst(self, law: str, Ts: float, slope: float | None = None) -> tuple[float, float]:
+        """(max spectral radius over the b grid, the b where it is) at Ts and P' = slope."""
+        P1 = self.slope0 if slope is None else slope
+        g = self.gains
+        ctx = LawContext(C=self.C, K=self.K, k=g.kp * self.rho * P1, kz=g.kd * self.rho * P1,
+                         rho_z=self.rho_z, Ts=Ts, b_hat=self.b_hat)
+        M0, M1 = lifted_map(_LAW_KEYS[law], Ts, self.n, ctx, self.delay)
+        with np.errstate(all="ignore"):
+            r = radius(M0, M1, self.grid)
+        if not np.all(np.isfinite(r)):
+            return float("inf"), float(self.grid[np.argmax(~np.isfinite(r))])
+        i = int(np.argmax(r))
+        return float(r[i]), float(self.grid[i])
+
+    def ts_max(self, law: str, rtol: float = 1e-7) -> float:
+        """The first Ts where the radius reaches 1 (scan from Ts -> 0, then bisection)."""
+        scale = 1.0 / (self.gains.kp * self.rho * self.slope0 * self.b_high)
+        if self.lam.size:
+            scale = min(scale, 1.0 / float(np.max(self.lam)))
+        lo = 1e-4 * scale
+        if self.worst(law, lo)[0] >= 1.0:
+            return 0.0
+        hi = lo
+        while True:
+            hi *= 2.0
+            if hi > 1e4 * scale:
+                return float("inf")
+            if self.worst(law, hi)[0] >= 1.0:
+                break
+            lo = hi
+        while hi - lo > rtol * hi:
+            mid = 0.5 * (lo + hi)
+            if self.worst(law, mid)[0] >= 1.0:
+                hi = mid
+            else:
+                lo = mid
+        return 0.5 * (lo + hi)
+
+    def band_slopes(self, sigma: float) -> list[float]:
+        """P'(s) = L*gamma'(L*s) on a grid of s in [0, sigma] (the band's equilibria, A3)."""
+        g = self.gains
+        s = np.linspace(0.0, sigma, 9)
+        return [float(v) for v in g.L * np.asarray(g.gamma.derivative(g.L * s), dtype=float)]
+
+
+def sampled_radius(
+    gains: RobustPIGains,
+    Ts: float,
+    b_range: Any = (1.0, 1.0),
+    *,
+    method: str = "explicit",
+    estimate_disturbance: bool = False,
+    b_hat: float | None = None,
+    delay: float = 0.0,
+    rho: float = 1.0,
+    rho_z: float | None = None,
+    lams: Any = None,
+    form: str = "cancel",
+) -> float:
+    """Spectral radius of the exact linearised sampled loop, worst over b (module docstring).
+
+    Parameters
+    ----------
+    gains : RobustPIGains
+        The design.
+    Ts : float
+        Sample period [s], > 0.
+    b_range : float or (float, float), default (1, 1)
+        The plant's input gain b or its range [b_low, b_high] (worst case over both ends
+        and a grid).
+    method : {"explicit", "implicit"}, default "explicit"
+        The discrete law (:func:`robustpi.digital.discretize`).
+    estimate_disturbance : bool, default False
+        The implicit form with the one-step disturbance estimate (I1').
+    b_hat : float, optional
+        Nominal input gain of the implicit prediction; default (b_low + b_high)/2.
+    delay : float, default 0
+        Computation delay in samples (>= 0; 0 and 1 the usual cases): u computed from the
+        samples at t_k is applied at t_k + delay*Ts.
+    rho : float, default 1
+        The proportional-path gain near the surface (rho_l at the operating point).
+    rho_z : float, optional
+        The integral-path gain in u (default ``rho``; 1 for the Sec. 3.3 variant).
+    lams : array_like, optional
+        The chain's slopes (lam_1, ..., lam_(n-1)); None: the first-order plant (1).
+    form : {"cancel", "printed"}, default "cancel"
+        The chain controller's form (with ``lams``).
+
+    Returns
+    -------
+    float
+        max over b of the spectral radius; the loop is stable at Ts when it is < 1.
+
+    Raises
+    ------
+    ValueError
+        If a gain, Ts, rho, rho_z, b_hat or b is not positive and finite, b_low > b_high,
+        ``delay`` is negative or above 20 samples, ``lams`` is not a 1-d array of positive
+        slopes, or ``method``/``form`` is unknown.
+
+    Examples
+    --------
+    The chain of order 3 with lam = (200, 30) at 50 ms is unstable (explicit, form
+    "cancel"), stable at 40 ms:
+
+    >>> import robustpi as rp
+    >>> g = rp.RobustPIGains(1, 0.01, 20, 2, 1, rp.Gamma(rp.ARCTAN, 1, 0, 0.5))
+    >>> round(sampled_radius(g, 0.05, lams=[200, 30]), 3)
+    1.254
+    >>> sampled_radius(g, 0.04, lams=[200, 30]) < 1
+    True
+    """
+    loop = _Loop(gains, b_range, rho=rho, rho_z=rho_z, lams=lams, form=form, b_hat=b_hat,
+                 delay=delay)
+    return loop.worst(_method(method, estimate_disturbance), positive("Ts", Ts))[0]
+
+
+def max_sample_period(
+    gains: RobustPIGains,
+    b_range: Any = (1.0, 1.0),
+    *,
+    method: str = "explicit",
+    estimate_disturbance: bool = False,
+    b_hat: float | None = None,
+    delay: float = 0.0,
+    rho: float = 1.0,
+    rho_z: float | None = None,
+    lams: Any = None,
+    form: str = "cancel",
+) -> float:
+    """Ts_max: the first sample period where the sampled loop's radius reaches 1, worst over b.
+
+    By bisection on :func:`sampled_radius` after a geometric scan up from Ts -> 0
+    (module docstring), to a relative 1e-7.
+
+    Parameters
+    ----------
+    gains : RobustPIGains
+        The design.
+    b_range : float or (float, float), default (1, 1)
+        The plant's input gain or its range.
+    method, estimate_disturbance, b_hat, delay, rho, rho_z, lams, form
+        As for :func:`sampled_radius`.
+
+    Returns
+    -------
+    float
+        Ts_max [s]; inf when the loop is stable at every period scanned (up to 10^4 times
+        1/(kp*rho*L*gamma'(0)*b_high)), 0 when it is unstable already at the smallest.
+
+    Raises
+    ------
+    ValueError
+        As :func:`sampled_radius`.
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> g = rp.RobustPIGains(1, 0.01, 20, 2, 1, rp.Gamma(rp.ARCTAN, 1, 0, 0.5))
+    >>> round(max_sample_period(g, lams=[200, 30]) * 1e3, 1)
+    40.4
+    >>> max_sample_period(g, (0.8, 1.2), method="implicit", b_hat=1.0)
+    inf
+    """
+    loop = _Loop(gains, b_range, rho=rho, rho_z=rho_z, lams=lams, form=form, b_hat=b_hat,
+                 delay=delay)
+    return loop.ts_max(_method(method, estimate_disturbance))
+
+
+def _approximate_ts_max(loop: _Loop) -> float:
+    """The quick formula: Ts*k*b_high*(1 + b_high*lam_(n-1)*Ts/2) = 2 (module docstring)."""
+    sb = loop.gains.kp * loop.rho * loop.slope0 * loop.b_high
+    lam_last = float(loop.lam[-1]) if loop.cancel else 0.0
+    if lam_last == 0:
+        return 2.0 / sb
+    return 4.0 / (sb * (1.0 + np.sqrt(1.0 + 4.0 * loop.b_high * lam_last / sb)))
+
+
+def _band(loop: _Loop, law: str, Ts: float, sigma_bar: float, r_lumped: float) -> float:
+    """The bound on |s| of the sampled loop under A1-A3 (module docstring); inf where A3 fails."""
+    for slope in loop.band_slopes(sigma_bar):
+        if slope <= 0 or loop.worst(law, Ts, slope)[0] >= 1.0:
+            return float("inf")
+    if law == "implicit":
+        return sigma_bar + Ts * loop.b_hat * loop.rho * r_lumped
+    return sigma_bar
 
 
 def sampling_check(
@@ -192,12 +414,22 @@ def sampling_check(
     b_range: tuple[float, float] = (1.0, 1.0),
     *,
     rho: float = 1.0,
+    rho_z: float | None = None,
     b_hat: float | None = None,
     lams: Any = None,
     form: str = "cancel",
     rbar: float | None = None,
+    delay: float = 0.0,
+    method: str | None = None,
+    estimate_disturbance: bool = False,
+    band: float | None = None,
 ) -> Report:
-    """Whether the explicit sampled robust PI is stable at Ts over b in [b_low, b_high].
+    """Whether the sampled robust PI is stable at Ts over b in [b_low, b_high], and its band.
+
+    The exact check of the module docstring (spectral radius of the linearised
+    ZOH loop with the computation delay) for one method or for all of
+    :data:`SAMPLED_METHODS`, with Ts_max of each, and with ``rbar`` the bound on
+    |s| of the sampled loop (assumptions A1-A3 of the module docstring).
 
     Parameters
     ----------
@@ -213,32 +445,49 @@ def sampling_check(
         on the surface of Example 2); use its largest value in the band.
         For the chain, rho_l = rho0 + rho1*||x||: rho0 at the origin, larger
         on the way into the band.
+    rho_z : float, optional
+        The integral-path gain in u; default ``rho`` ((23), (32)); 1 for the
+        Sec. 3.3 variant and for (13).
     b_hat : float, optional
-        Nominal gain for the implicit form; default (b_low + b_high)/2.
+        Nominal gain of the implicit forms; default (b_low + b_high)/2.
     lams : array_like, optional
-        The chain's slopes (lam_1, ..., lam_(n-1)) for the chain controller
-        (module docstring); None: a plant of relative degree one in s.
+        The chain's slopes (lam_1, ..., lam_(n-1)) for the chain controller;
+        None: the first-order plant (1).
     form : {"cancel", "printed"}, default "cancel"
-        The chain controller's form (with ``lams``): "cancel" checks
-        a*(1 + b_high*lam_(n-1)*Ts/2) < 2, "printed" a < 2.
+        The chain controller's form (with ``lams``).
     rbar : float, optional
-        The r_bar of (14) of the design: adds sigma_bar of (16) and the
-        sampled bounds on |sigma| (module docstring).
+        The bound r_bar on |rho| itself (the paper's r_bar; the lumped bound is
+        r_bar/b_low, shown as "r_bar/b_low"): adds sigma_bar of (16) and the
+        sampled bounds on |s|.
+    delay : float, default 0
+        Computation delay in samples (u computed at t_k is applied at t_k + delay*Ts).
+    method : {"explicit", "implicit"}, optional
+        Check this method only (with ``estimate_disturbance``); default: all three.
+    estimate_disturbance : bool, default False
+        With ``method="implicit"``: the form with the disturbance estimate.
+    band : float, optional
+        The required bound on |s| (needs ``rbar``): adds the check
+        "sampled |s| bound <= band" for each method checked.
 
     Returns
     -------
     Report
-        Checks ``Ts*slope*b_high < 2`` (the explicit form) and
-        ``2*b_hat > b_high`` (the implicit form); values: the slope, Ts_max,
-        Ts*slope*b at both ends, the exact Jury bound, a recommendation and,
-        with ``rbar``, sigma_bar and the sampled bounds of both forms
-        (``rep["sampled |s| bound (explicit)"]``, ``(implicit)``).
+        One check per method, "spectral radius < 1" (and the band check with
+        ``band``); values: the slope, the spectral radius, its worst b and
+        Ts_max of each method, the approximate formula's Ts_max, the
+        recommended method ("explicit", "implicit", "implicit + estimate" or
+        "none": the first that is stable and, with ``band``, meets it) and,
+        with ``rbar``, sigma_bar and ``rep["sampled |s| bound (implicit)"]``
+        etc. (inf where no bound is derived: the notes say to verify by
+        simulation).
 
     Raises
     ------
     ValueError
-        If a gain, Ts, rho, b or r_bar is not positive and finite, b_low > b_high,
-        ``lams`` is not a 1-d array of positive slopes, or kp*M1 <= r_bar.
+        If a gain, Ts, rho, b, r_bar or band is not positive and finite, b_low > b_high,
+        ``delay`` is negative or above 20, ``lams`` is not a 1-d array of positive slopes,
+        ``method``/``form`` is unknown, ``band`` is given without ``rbar``, or kp*M1 <=
+        r_bar/b_low.
 
     Examples
     --------
@@ -247,64 +496,87 @@ def sampling_check(
     >>> rep.ok, rep["recommended method"]
     (False, 'implicit')
 
-    A chain of order 3 at 1 kHz, with the sampled bound on |sigma|:
+    The chain of order 3 with lam = (200, 30) at 50 ms: the explicit form is
+    unstable (the approximate formula would pass it), Ts_max = 40.4 ms:
 
     >>> import robustpi as rp
-    >>> g = rp.RobustPIGains(1, 0.09, 240, 1.2, 0.6, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
-    >>> rep = sampling_check(g, 1e-3, (0.8, 1.2), rho=0.8, lams=[1.0, 2.0], rbar=0.5)
-    >>> rep.ok, round(rep["sampled |s| bound (explicit)"], 5)
-    (True, 0.00422)
+    >>> g = rp.RobustPIGains(1, 0.01, 20, 2, 1, rp.Gamma(rp.ARCTAN, 1, 0, 0.5))
+    >>> rep = sampling_check(g, 0.05, lams=[200, 30], method="explicit")
+    >>> rep.ok, round(rep["Ts_max (explicit) [s]"] * 1e3, 1)
+    (False, 40.4)
     """
+    loop = _Loop(gains, b_range, rho=rho, rho_z=rho_z, lams=lams, form=form, b_hat=b_hat,
+                 delay=delay)
     Ts = positive("Ts", Ts)
-    if len(b_range) != 2:
-        raise ValueError(f"parameter 'b_range' must be (b_low, b_high), got {b_range!r}")
-    b_low, b_high = positive("b_low", b_range[0]), positive("b_high", b_range[1])
-    if b_low > b_high:
-        raise ValueError(f"parameter 'b_range' needs b_low <= b_high, got {b_low:g} > {b_high:g}")
-    b_hat = 0.5 * (b_low + b_high) if b_hat is None else positive("b_hat", b_hat)
-    lam_last = _last_slope(lams, form)
-    slope = explicit_slope(gains, rho)
-    hold = 1.0 + b_high * lam_last * Ts / 2
-    # Ts_max solves Ts*slope*b_high*(1 + b_high*lam_last*Ts/2) = 2 (the positive root)
-    sb = slope * b_high
-    ts_max = (2.0 / sb if lam_last == 0 else
-              4.0 / (sb * (1.0 + np.sqrt(1.0 + 4.0 * b_high * lam_last / sb))))
-    a = Ts * sb * hold
-    e = Ts * Ts * b_high * gains.kd * rho * gains.L * float(gains.gamma.derivative(0.0))
-    label = "Ts*kp*rho*L*gamma'(0)*b_high" + ("*(1 + b_high*lam_(n-1)*Ts/2)" if lam_last else "")
-    explicit = Check(f"explicit: {label} < 2", a, 2.0, "<")
-    implicit = Check("implicit: b_high < 2*b_hat", b_high, 2.0 * b_hat, "<")
-    recommended = "explicit" if explicit.ok else "implicit"
+    methods = (SAMPLED_METHODS if method is None
+               else (_method(method, estimate_disturbance),))
+    if band is not None:
+        band = positive("band", band)
+        if rbar is None:
+            raise ValueError("parameter 'band' needs 'rbar' (the bound on |rho|)")
+    values: dict[str, Any] = {"slope kp*rho*L*gamma'(0) [1/s]": loop.gains.kp * loop.rho
+                              * loop.slope0}
+    if loop.delay:
+        values["delay [samples]"] = loop.delay
+    if any(m != "explicit" for m in methods):
+        values["b_hat (implicit)"] = loop.b_hat
+    checks: list[Check] = []
     notes: list[Any] = []
-    if not explicit.ok:
-        notes.append(
-            f"the explicit form chatters at Ts = {Ts:g} s (needs Ts < {ts_max:.4g} s, "
-            f"{1 / ts_max:.4g} Hz); use robustpi.digital.discretize(ctrl, Ts, 'implicit', "
-            f"b_hat={b_hat:g}), stable for b < 2*b_hat = {2 * b_hat:g} at any Ts"
-        )
-    values: dict[str, Any] = {
-        "slope kp*rho*L*gamma'(0) [1/s]": slope,
-        "Ts_max (explicit) [s]": ts_max,
-        "Ts*slope*b_low": Ts * slope * b_low,
-        "Ts*slope*b_high": a,
-        "Jury bound 2 + e/2 (exact, linearised)": 2.0 + e / 2,
-        "b_hat (implicit)": b_hat,
-        "recommended method": recommended,
-    }
-    if lams is not None:
-        values[f"chain ({form}): 1 + b_high*lam_(n-1)*Ts/2 factor"] = hold
+    stable: dict[str, bool] = {}
+    for m in methods:
+        r, b_worst = loop.worst(m, Ts)
+        ts_max = loop.ts_max(m)
+        stable[m] = r < 1.0
+        checks.append(Check(f"{m}: spectral radius of the sampled loop < 1", r, 1.0, "<"))
+        values[f"spectral radius ({m})"] = r
+        values[f"worst b ({m})"] = b_worst
+        values[f"Ts_max ({m}) [s]"] = ts_max
+    if "explicit" in methods:
+        approx = _approximate_ts_max(loop)
+        values["Ts_max (explicit, approximate formula) [s]"] = approx
+        if loop.lam.size:
+            values["lam_(n-1)*Ts"] = float(loop.lam[-1]) * Ts
+        if Ts < approx and not stable["explicit"]:
+            notes.append(
+                f"the approximate formula Ts*k*b_high{'*(1 + b_high*lam_(n-1)*Ts/2)' if loop.cancel else ''} < 2 "
+                f"would pass Ts = {Ts:g} s (it holds for lam_(n-1)*Ts << 1 only); the exact "
+                f"sampled loop is unstable above {values['Ts_max (explicit) [s]']:.4g} s"
+            )
+    bounds: dict[str, float] = {}
     if rbar is not None:
         rbar = positive("rbar", rbar)
-        sigma_bar = ultimate_bound(gains, rbar)
-        delta = Ts * b_high * rho * (gains.kp * gains.M1 + gains.M2 + rbar)
+        r_lumped = rbar / loop.b_low
+        sigma_bar = ultimate_bound(loop.gains, r_lumped)
+        values["r_bar/b_low"] = r_lumped
         values["(16) bound on |s|, continuous"] = sigma_bar
-        values["sampled |s| bound (explicit)"] = (sigma_bar + delta if explicit.ok
-                                                      else float("inf"))
-        values["sampled |s| bound (implicit)"] = (
-            sigma_bar + delta + Ts * b_hat * gains.kp * rho * gains.M1)
+        for m in methods:
+            bounds[m] = (_band(loop, m, Ts, sigma_bar, r_lumped) if stable[m]
+                         else float("inf"))
+            values[f"sampled |s| bound ({m})"] = bounds[m]
+            if band is not None:
+                checks.append(Check(f"{m}: sampled |s| bound <= band", bounds[m], band, "<="))
+            if stable[m] and not np.isfinite(bounds[m]):
+                notes.append(
+                    f"{m}: no bound on |s| derived (the band's equilibria are not all "
+                    f"attracting at Ts = {Ts:g} s); verify the sampled loop by simulation "
+                    f"over the uncertainty box (robustpi.ensemble.verify)"
+                )
+    if method is None:
+        ok = [m for m in methods if stable[m] and (band is None or bounds[m] <= band)]
+        values["recommended method"] = ok[0] if ok else "none"
+        if not stable["explicit"] and ok:
+            notes.append(
+                f"the explicit form is unstable at Ts = {Ts:g} s (needs Ts < "
+                f"{values['Ts_max (explicit) [s]']:.4g} s); use "
+                f"robustpi.digital.discretize(ctrl, {Ts:g}, 'implicit', b_hat={loop.b_hat:g}"
+                f"{', estimate_disturbance=True' if ok[0] == 'implicit + estimate' else ''})"
+            )
+        if not ok:
+            notes.append(f"no sampled form is stable{' within the band' if band else ''} "
+                         f"at Ts = {Ts:g} s; sample faster")
+    delay_text = f", delay {loop.delay:g} sample(s)" if loop.delay else ""
     return Report(
-        f"Sampled-data check at Ts = {Ts:g} s, b in [{b_low:g}, {b_high:g}]",
-        [explicit, implicit],
-        values,
-        notes,
+        f"Sampled-data check at Ts = {Ts:g} s, b in [{loop.b_low:g}, {loop.b_high:g}]"
+        f"{delay_text}",
+        checks, values, notes,
     )
