@@ -1,6 +1,20 @@
-"""robustpi.tuning.sampling_check: the explicit form's Ts*slope*b < 2 condition."""
+"""robustpi.tuning.sampling_check: the exact sampled-data check and the sampled band.
+
+* The counterexample of the approximate chain formula (kp = 1, L = 20, lam = (200, 30), b = 1)
+  is a FAIL at 50 ms, with Ts_max within 0.5 % of 40.4 ms.
+* Over 400 random designs of orders 2-8 (both chain forms, the three sampled laws, delays 0,
+  1/2 and 1 sample, lam_(n-1)*Ts up to 3), Ts_max agrees to 0.5 % with an independent
+  computation: the Jacobian of the one-sample map built from the real discrete block
+  (finite differences of ``discretize(...)``'s output and update) and the chain's exact
+  propagation by its Taylor polynomials, with the delay as a split of the sample interval.
+* The sampled band (A1-A3 of the module docstring) is an upper bound within 3x of the
+  simulated worst case over the box: Example 2 at 10 ms (implicit, with and without the
+  estimate) and a DC-motor speed loop at 100 Hz.
+"""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
@@ -10,19 +24,48 @@ from hypothesis import strategies as st
 import robustpi as rp
 from robustpi.digital import discretize
 from robustpi.paper.example2 import GAINS
-from robustpi.tuning import explicit_slope, max_explicit_period, sampling_check
+from robustpi.tuning import (
+    explicit_slope,
+    max_explicit_period,
+    max_sample_period,
+    sampled_radius,
+    sampling_check,
+)
+
+SIGMOIDS = (rp.ARCTAN, rp.TANH, rp.ALGEBRAIC)
+COUNTER = rp.RobustPIGains(1, 0.01, 20, 2, 1, rp.Gamma(rp.ARCTAN, 1, 0, 0.5))
 
 
 def test_example2_numbers():
-    """slope = kp*L*sqrt(beta0) = 5*60*sqrt(60) for gamma = sqrt(L + s^2/L^2)*arctan(s)."""
+    """slope = kp*L*sqrt(beta0) = 5*60*sqrt(60); Ts_max of the explicit form is 2/(slope*b_high)
+    up to the integral path's O(Ts*kd/kp) (Jury: a < 2 + e/2)."""
     assert explicit_slope(GAINS) == pytest.approx(5 * 60 * np.sqrt(60), rel=1e-12)
     rep = sampling_check(GAINS, 0.01, (0.6, 1.0))
     assert not rep.ok and rep["recommended method"] == "implicit"
-    assert rep["Ts_max (explicit) [s]"] == pytest.approx(2 / (5 * 60 * np.sqrt(60)), rel=1e-12)
+    quick = 2 / (5 * 60 * np.sqrt(60))
+    assert rep["Ts_max (explicit, approximate formula) [s]"] == pytest.approx(quick, rel=1e-12)
+    assert rep["Ts_max (explicit) [s]"] == pytest.approx(quick, rel=1e-3)
+    assert rep["Ts_max (explicit) [s]"] > quick  # the integral path widens it (e > 0)
+    assert rep["worst b (explicit)"] == 1.0
     assert "implicit" in str(rep) and "FAIL" in str(rep)
     assert "<table>" in rep._repr_html_() and "b_hat" in rep._repr_html_()
     fast = sampling_check(GAINS, 5e-4, (0.6, 1.0))
     assert fast.ok and fast["recommended method"] == "explicit"
+
+
+def test_the_counterexample_fails_at_50_ms():
+    """kp = 1, L = 20, lam = (200, 30), b = 1: FAIL at 50 ms, Ts_max = 40.4 ms (to 0.5 %),
+    where the approximate formula passed 50 ms and recommended the explicit form."""
+    rep = sampling_check(COUNTER, 0.05, lams=[200.0, 30.0])
+    assert not rep.checks[0].ok and rep.checks[0].name.startswith("explicit")
+    assert rep["Ts_max (explicit) [s]"] == pytest.approx(0.0404, rel=5e-3)
+    assert rep["Ts_max (explicit, approximate formula) [s]"] > 0.05  # the old formula passes
+    assert rep["recommended method"] != "explicit"
+    assert "approximate formula" in str(rep) and "unstable above 0.0404" in str(rep)
+    assert sampled_radius(COUNTER, 0.05, lams=[200.0, 30.0]) > 1.25
+    only = sampling_check(COUNTER, 0.05, lams=[200.0, 30.0], method="explicit")
+    assert not only.ok and len(only.checks) == 1
+    assert sampling_check(COUNTER, 0.04, lams=[200.0, 30.0], method="explicit").ok
 
 
 def _tail(gains, Ts, b, method="explicit", K=400):
@@ -41,15 +84,248 @@ def _tail(gains, Ts, b, method="explicit", K=400):
 @settings(max_examples=10, deadline=None)
 @given(kp=st.floats(1, 10), L=st.floats(10, 100), beta0=st.floats(0.5, 4), b=st.floats(0.5, 2))
 def test_ts_max_is_the_stability_boundary(kp, L, beta0, b):
-    """At 0.8*Ts_max the sampled loop converges, at 1.25*Ts_max it chatters (random designs)."""
+    """First-order plant: at 0.8*Ts_max the sampled loop converges, at 1.25*Ts_max it chatters,
+    and the implicit form converges at 10*Ts_max (random designs)."""
     g = rp.RobustPIGains(kp=kp, kd=0.1 * kp, L=L, M1=3, M2=1,
                          gamma=rp.Gamma(rp.ARCTAN, beta0, 0.0, 0.5))
-    ts_max = max_explicit_period(g, b)
-    assert sampling_check(g, 0.8 * ts_max, (b, b)).ok
-    assert not sampling_check(g, 1.25 * ts_max, (b, b)).ok
+    ts_max = max_sample_period(g, b)
+    assert ts_max == pytest.approx(max_explicit_period(g, b), rel=0.05)
+    assert sampling_check(g, 0.8 * ts_max, (b, b), method="explicit").ok
+    assert not sampling_check(g, 1.25 * ts_max, (b, b), method="explicit").ok
     assert _tail(g, 0.8 * ts_max, b) < 1e-4 * 1e-3
     assert _tail(g, 1.25 * ts_max, b) > 1e-1 * 1e-3
+    assert sampling_check(g, 10 * ts_max, (b, b), b_hat=b, method="implicit").ok
     assert _tail(g, 10 * ts_max, b, "implicit") < 1e-4 * 1e-3  # the recommendation works
+
+
+# --- an independent computation of the linearised sampled loop ---------------------------
+
+def _propagate(x: np.ndarray, u: float, b: float, tau: float) -> np.ndarray:
+    """The chain x_i' = x_(i+1), x_n' = b*u over tau with u constant: its Taylor polynomials."""
+    n = x.size
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = sum(x[i + j] * tau**j / math.factorial(j) for j in range(n - i))
+        out[i] += b * u * tau ** (n - i) / math.factorial(n - i)
+    return out
+
+
+def independent_radius(block, n: int, b: float, delay: float) -> float:
+    """Spectral radius of the Jacobian at 0 of the one-sample map of the real sampled loop.
+
+    State (x, the block's states without the estimator's ready flag, u_(k-1)); the block's
+    output and update evaluated at perturbed states (central differences); the plant
+    propagated over [t_k, t_k + delay*Ts) with u_(k-1) and over the rest with u_k
+    (delay in [0, 1]).
+    """
+    Ts = block.dt
+    nc = block.nstates
+    free = [i for i, s in enumerate(block.state_labels) if s != "w_ready"]
+    base = np.zeros(nc)
+    if "w_ready" in block.state_labels:
+        base[block.state_labels.index("w_ready")] = 1.0
+
+    def step(X):
+        x, xc_free, up = X[:n], X[n:n + len(free)], X[-1]
+        xc = base.copy()
+        xc[free] = xc_free
+        u = float(np.ravel(block.outfcn(0.0, xc, x, block.params))[0])
+        xc_next = np.ravel(block.updfcn(0.0, xc, x, block.params))
+        x_next = _propagate(_propagate(x, up, b, delay * Ts), u, b, (1.0 - delay) * Ts)
+        return np.r_[x_next, xc_next[free], u]
+
+    N = n + len(free) + 1
+    h = 1e-6
+    J = np.empty((N, N))
+    for j in range(N):
+        e = np.zeros(N)
+        e[j] = h
+        J[:, j] = (step(e) - step(-e)) / (2 * h)
+    return float(np.max(np.abs(np.linalg.eigvals(J))))
+
+
+def _random_design(data, n):
+    """A chain design whose approximate Ts_max makes lam_(n-1)*Ts range over [0.01, 30] (the
+    exact Ts_max then gives lam_(n-1)*Ts from 0.01 to about 2/b <= 4)."""
+    poles = data.draw(st.lists(st.floats(0.3, 3.0), min_size=n - 1, max_size=n - 1))
+    lams = np.real(np.poly(-np.array(poles)))[1:][::-1].copy()
+    q = 10 ** data.draw(st.floats(-2, math.log10(30.0)), label="approximate lam_(n-1)*Ts")
+    kp, rho0, b = data.draw(st.floats(0.5, 3)), data.draw(st.floats(0.5, 2)), data.draw(
+        st.floats(0.5, 1.5))
+    gamma = rp.Gamma(data.draw(st.sampled_from(SIGMOIDS)), data.draw(st.floats(0.5, 2)),
+                     data.draw(st.floats(0, 1)), 0.5)
+    slope0 = float(gamma.derivative(0.0))
+    L = 2 * lams[-1] / (q * kp * rho0 * slope0 * b)
+    kd = kp * 10 ** data.draw(st.floats(-2, -0.5))
+    g = rp.RobustPIGains(kp=kp, kd=kd, L=L, M1=2.0, M2=1.0, gamma=gamma)
+    return g, lams, rho0, b
+
+
+@pytest.mark.slow
+@settings(max_examples=400, deadline=None, derandomize=True)
+@given(data=st.data(), n=st.integers(2, 8), form=st.sampled_from(["cancel", "printed"]),
+       law=st.sampled_from(["explicit", "implicit", "implicit + estimate"]),
+       delay=st.sampled_from([0.0, 0.5, 1.0]))
+def test_ts_max_agrees_with_an_independent_computation(data, n, form, law, delay):
+    """The check's Ts_max is where the real sampled loop's linearisation loses stability, to
+    0.5 %: below 0.995*Ts_max the independent radius is < 1, at 1.005*Ts_max it is > 1."""
+    g, lams, rho0, b = _random_design(data, n)
+    method, estimate = ("implicit", True) if law == "implicit + estimate" else (law, False)
+    b_hat = b * data.draw(st.floats(0.8, 1.25), label="b_hat/b")
+    kw = dict(method=method, estimate_disturbance=estimate, b_hat=b_hat, delay=delay,
+              rho=rho0, lams=lams, form=form)
+    ts = max_sample_period(g, (b, b), **kw)
+    ctrl = rp.controllers.chain_pi(g, lams, (rho0, 0.0), form=form)
+
+    def radius(Ts):
+        block = discretize(ctrl, Ts, method, b_hat=b_hat, estimate_disturbance=estimate)
+        return independent_radius(block, n, b, delay)
+
+    scale = 1.0 / (g.kp * rho0 * g.L * float(g.gamma.derivative(0.0)) * b)
+    if ts == 0:  # unstable already as Ts -> 0 (form "printed" with a weak rho_l*kp)
+        assert radius(min(1e-3 * scale, 1e-3 / lams[-1])) > 1.0
+        return
+    if math.isinf(ts):  # stable at every period scanned: so is the real loop at large ones
+        assert radius(100.0 * scale) < 1.0
+        return
+    assert radius(0.995 * ts) < 1.0
+    assert radius(1.005 * ts) > 1.0
+
+
+def test_the_random_designs_reach_lam_ts_of_3():
+    """The strategy of the 400-design test covers lam_(n-1)*Ts_max from below 0.1 to above 3:
+    a weak proportional path (q = 30) with the held -K_lam x of form "cancel" and b = 0.6
+    (Ts*b*lam_(n-1) < 2 is then the limit)."""
+    lam_ts = []
+    for q, b in ((0.01, 1.0), (30.0, 0.6)):
+        lams = np.array([3.0])
+        g = rp.RobustPIGains(kp=1.0, kd=0.01, L=2 * lams[-1] / (q * b), M1=2.0, M2=1.0,
+                             gamma=rp.Gamma(rp.ARCTAN, 1.0, 0.0, 0.5))
+        lam_ts.append(lams[-1] * max_sample_period(g, b, lams=lams))
+    assert lam_ts[0] < 0.1 and lam_ts[-1] > 3.0
+
+
+def test_delay_shrinks_ts_max_and_first_order_implicit_is_stable_at_any_ts():
+    """One sample of delay: the explicit Ts_max of the first-order loop drops from 2/k to about
+    (1/k) (the delayed map's characteristic polynomial l^2 - l + Ts*k has |l| = 1 at Ts*k = 1);
+    the undelayed implicit form is stable at every Ts for b < 2*b_hat, the delayed one is not."""
+    g = rp.RobustPIGains(kp=2.0, kd=0.02, L=50.0, M1=3.0, M2=1.0,
+                         gamma=rp.Gamma(rp.ARCTAN, 1.0, 0.0, 0.5))
+    k = explicit_slope(g)
+    assert max_sample_period(g) == pytest.approx(2 / k, rel=2e-2)
+    assert max_sample_period(g, delay=1.0) == pytest.approx(1 / k, rel=2e-2)
+    assert max_sample_period(g, (0.5, 1.9), method="implicit", b_hat=1.0, rho_z=1.0) > 10.0
+    assert max_sample_period(g, (0.5, 1.9), method="implicit", b_hat=1.0, delay=1.0) < 1.0
+    assert max_sample_period(g, (0.5, 2.1), method="implicit", b_hat=1.0) < 1.0
+
+
+def test_the_worst_b_can_be_inside_the_range():
+    """The radius is checked on a grid of b, not only at the ends: the implicit form with the
+    estimate at a moderate gain has its worst b at an end, and the grid contains both ends."""
+    rep = sampling_check(GAINS, 0.01, (0.6, 1.0), b_hat=0.8, method="implicit",
+                         estimate_disturbance=True)
+    assert 0.6 <= rep["worst b (implicit + estimate)"] <= 1.0
+    r_grid = [sampled_radius(GAINS, 0.01, b, method="implicit", estimate_disturbance=True,
+                             b_hat=0.8) for b in np.linspace(0.6, 1.0, 9)]
+    assert rep["spectral radius (implicit + estimate)"] >= max(r_grid) - 1e-12
+
+
+# --- the sampled band ----------------------------------------------------------------------
+
+def _example2_peak(Ts: float, estimate: bool) -> float:
+    """max |sigma| for t >= 10 s of Example 2 under the sampled implicit law over the box
+    (the 4 corners and 4 random plants)."""
+    from robustpi.paper import example2 as ex
+
+    plant = rp.plants.pendulum_dc_motor()
+    ctrl = rp.controllers.sliding_pi(ex.GAINS, ex.LAM, rp.controllers.example_rho_l,
+                                     form="example", reference=True)
+    d = discretize(ctrl, Ts, "implicit", b_hat=0.8, estimate_disturbance=estimate)
+    ref = rp.reference.sinusoid(1.0, 1.0, order=2)
+    loop = rp.interconnect([ref, plant, d], inplist=[],
+                           outlist=["plant.x1", "plant.x2", "ref.r", "ref.dr"],
+                           outputs=["x1", "x2", "r", "dr"])
+    unc = plant.uncertainty
+    corners, rand = unc.vertices(), unc.sample(4, rng=1)
+    samples = {k: np.r_[corners[k], rand[k]] for k in corners}
+    t = np.arange(0.0, 14.0 + 1e-9, Ts / 4)
+    res = rp.simulate(loop, t, initial_state=[0.5, 0.0] + [0.0] * (loop.nstates - 2),
+                      samples=samples)
+    y = res.outputs
+    sigma = (y[0] - y[2]) + (y[1] - y[3])
+    return float(np.max(np.abs(sigma[:, t >= 10.0])))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("estimate", [False, True])
+def test_example2_band_is_within_3x_of_the_simulated_worst_case(estimate):
+    """Example 2 at 10 ms (r_bar = 2.7, b in [0.6, 1], b_hat = 0.8): the bound is above the
+    simulated max |sigma| over the box and less than 3 times it."""
+    rep = sampling_check(GAINS, 0.01, (0.6, 1.0), b_hat=0.8, rbar=2.7 * 0.6, rho_z=1.0,
+                         method="implicit", estimate_disturbance=estimate)
+    name = "implicit + estimate" if estimate else "implicit"
+    bound = rep[f"sampled |s| bound ({name})"]
+    peak = _example2_peak(0.01, estimate)
+    print(f"Example 2 at 10 ms, {name}: measured {peak:.3g}, bound {bound:.3g}")
+    assert rep.ok
+    assert peak <= bound <= 3 * peak
+
+
+MOTOR = {"b": (37.5, 68.75), "rbar": 17.6, "band": 0.5, "Ts": 0.01}
+
+
+def _motor_gains():
+    """A first-order design for the motor's speed loop: (16) at a continuous band of 0.2 rad/s
+    with r_bar/b_low = 17.6/37.5 (design_first_order with the input gain's range)."""
+    return rp.tuning.design_first_order(MOTOR["rbar"], 0.2, b=MOTOR["b"])
+
+
+@pytest.mark.slow
+def test_motor_band_at_100_hz_is_certified_and_within_3x():
+    """The DC-motor speed loop (b = K/J in [37.5, 68.75], |rho| <= 17.6, band 0.5 rad/s) at
+    100 Hz, implicit with b_hat the nominal b: the bound meets the band (so export-c passes it),
+    is above the simulated worst case over the box and within 3 times it."""
+    g = _motor_gains()
+    b_low, b_high = MOTOR["b"]
+    b_hat = 0.5 * (b_low + b_high)
+    rep = sampling_check(g, MOTOR["Ts"], MOTOR["b"], b_hat=b_hat, rbar=MOTOR["rbar"],
+                         method="implicit", band=MOTOR["band"])
+    bound = rep["sampled |s| bound (implicit)"]
+    assert rep.ok, str(rep)
+    K = rp.uncertainty.UncertainReal(b_hat, (b_low, b_high)) if hasattr(
+        rp.uncertainty, "UncertainReal") else None
+    assert K is not None
+    # the load: a slowly varying torque that reaches the bound |rho| <= 17.6
+    plant = rp.plants.first_order(lambda y, t, p: p["c"] * np.sin(0.5 * t), b=K,
+                                  params={"c": rp.uncertainty.UncertainReal(15.0, (12.0, 17.6))})
+    d = discretize(rp.controllers.robust_pi(g), MOTOR["Ts"], "implicit", b_hat=b_hat)
+    loop = rp.interconnect([plant, d], inplist=[], outlist=["plant.y"], outputs=["y"])
+    unc = plant.uncertainty
+    corners, rand = unc.vertices(), unc.sample(4, rng=2)
+    samples = {k: np.r_[corners[k], rand[k]] for k in corners}
+    t = np.arange(0.0, 16.0 + 1e-9, MOTOR["Ts"] / 4)
+    res = rp.simulate(loop, t, initial_state=[0.0, 0.0], samples=samples)
+    peak = float(np.max(np.abs(res.outputs[0][:, t >= 3.0])))
+    print(f"motor at 100 Hz, implicit: measured {peak:.3g}, bound {bound:.3g}, band 0.5")
+    assert peak <= bound <= 3 * peak
+
+
+def test_band_values_and_notes():
+    """The bounds of the three laws: sigma_bar (explicit, estimate) and sigma_bar +
+    Ts*b_hat*rho*r_bar/b_low (implicit); inf for an unstable law; the band check and the
+    recommendation follow them."""
+    rep = sampling_check(GAINS, 0.01, (0.6, 1.0), b_hat=0.8, rbar=2.7 * 0.6)
+    sigma_bar = rp.tuning.ultimate_bound(GAINS, 2.7)
+    assert rep["r_bar/b_low"] == pytest.approx(2.7)
+    assert rep["(16) bound on |s|, continuous"] == pytest.approx(sigma_bar)
+    assert rep["sampled |s| bound (explicit)"] == math.inf
+    assert rep["sampled |s| bound (implicit)"] == pytest.approx(sigma_bar + 0.01 * 0.8 * 2.7)
+    assert rep["sampled |s| bound (implicit + estimate)"] == pytest.approx(sigma_bar)
+    banded = sampling_check(GAINS, 0.01, (0.6, 1.0), b_hat=0.8, rbar=2.7 * 0.6, band=0.005)
+    assert banded["recommended method"] == "implicit + estimate"
+    assert [c.ok for c in banded.checks] == [False, True, True, False, False, True]
+    none = sampling_check(GAINS, 0.01, (0.6, 1.0), b_hat=0.8, rbar=2.7 * 0.6, band=1e-4)
+    assert none["recommended method"] == "none" and "sample faster" in str(none)
 
 
 def test_bad_input():
@@ -63,3 +339,15 @@ def test_bad_input():
         sampling_check(GAINS, 0.01, rho=float("nan"))
     with pytest.raises(ValueError, match="'gains'"):
         explicit_slope("gains")
+    with pytest.raises(ValueError, match="'delay'"):
+        sampling_check(GAINS, 0.01, delay=-1)
+    with pytest.raises(ValueError, match="'delay'"):
+        max_sample_period(GAINS, delay=21)
+    with pytest.raises(ValueError, match="'method'"):
+        sampled_radius(GAINS, 0.01, method="trapezoid")
+    with pytest.raises(ValueError, match="'estimate_disturbance'"):
+        sampled_radius(GAINS, 0.01, estimate_disturbance=True)
+    with pytest.raises(ValueError, match="'band' needs 'rbar'"):
+        sampling_check(GAINS, 0.01, band=0.1)
+    with pytest.raises(ValueError, match="'form'"):
+        sampling_check(GAINS, 0.01, lams=[1.0], form="paper")

@@ -20,7 +20,7 @@ __all__ = ["run_design"]
 
 
 def run_design(spec: DesignSpec, out_dir: Path | str, *, show_progress: bool = True,
-               time_limit: float | None = None) -> DesignReport:
+               time_limit: float | None = None, save_failed: bool = True) -> DesignReport:
     """Design, check and verify ``spec``; write figure, report and ``design.toml``.
 
     Parameters
@@ -37,6 +37,9 @@ def run_design(spec: DesignSpec, out_dir: Path | str, *, show_progress: bool = T
         the spec's ``verify.time_limit``. A timeout's message calls it
         ``--time-limit`` (this is the command's option) or ``verify.time_limit``.
         Writing the report is not counted.
+    save_failed : bool, default True
+        Write ``design.toml`` also when a check fails (``robustpi design`` passes its
+        ``--force``: without it a failed design is reported but not saved).
 
     Returns
     -------
@@ -69,4 +72,5 @@ def run_design(spec: DesignSpec, out_dir: Path | str, *, show_progress: bool = T
     with deadline.armed(seconds, key):
         d = _design_within(spec, deadline)
         verification = d.verify(progress=None if show_progress else False)
-    return d.report(out_dir, verification=verification)
+    save = bool(save_failed) or (d.check().ok and verification.ok)
+    return d.report(out_dir, verification=verification, save=save)

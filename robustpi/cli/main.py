@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import pkgutil
 import re
 import sys
@@ -320,6 +321,14 @@ def _check_out(out: Path) -> None:
         raise UsageError(f"--out {out}: cannot write there ({err.strerror or err})") from None
 
 
+def _verdict(prog: str, failed: list[Any], what: str, force: bool) -> str:
+    """The one sentence on stderr for failed checks: the first one, how many, what was written."""
+    first = failed[0].describe()
+    more = f" (and {len(failed) - 1} more check(s))" if len(failed) > 1 else ""
+    done = f"{what} written anyway (--force)" if force else f"{what} not written (--force writes it)"
+    return f"{prog}: FAIL: {first}{more}; {done}"[:600]
+
+
 def _cmd_design(args: argparse.Namespace) -> int:
     from ..design import DesignSpec
     from .design import run_design
@@ -328,18 +337,34 @@ def _cmd_design(args: argparse.Namespace) -> int:
     _check_out(args.out)
     # one budget over design and verification: --time-limit, else the spec's verify.time_limit
     outcome = run_design(spec, args.out, show_progress=not args.quiet,
-                         time_limit=args.time_limit)
+                         time_limit=args.time_limit, save_failed=args.force)
     print(repr(outcome.gains))
     print()
     print(outcome.conditions)
     print()
     print(outcome.verification)
-    print(f"\nreport: {outcome.markdown}\n        {outcome.html}\ndesign: {outcome.saved}")
+    print(f"\nreport: {outcome.markdown}\n        {outcome.html}")
+    if outcome.saved is not None:
+        print(f"design: {outcome.saved}")
     if not outcome.ok:
-        failed = [c.name for r in (outcome.conditions, outcome.verification) for c in r.failed]
-        print(f"robustpi design: {len(failed)} check(s) fail: {'; '.join(failed)}"[:600],
-              file=sys.stderr)
+        failed = [c for r in (outcome.conditions, outcome.verification) for c in r.failed]
+        print(_verdict("robustpi design", failed or [_NotOk("the design")], "design.toml",
+                       args.force), file=sys.stderr)
     return EXIT_OK if outcome.ok else EXIT_FAILED
+
+
+class _NotOk:
+    """A failed verdict without a failing check (describe() for :func:`_verdict`)."""
+
+    def __init__(self, what: str) -> None:
+        self.what = what
+
+    def describe(self) -> str:
+        return f"{self.what} does not pass"
+
+
+_SAMPLED_FORMS = {"explicit": ("explicit", False), "implicit": ("implicit", False),
+                  "implicit + estimate": ("implicit", True)}
 
 
 def _cmd_export_c(args: argparse.Namespace) -> int:
@@ -350,9 +375,15 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     plant (rho_l at the surface's origin), rho_l(x0) = rho0 + rho1*||x0|| at
     the spec's initial state for the cascade and the chain (the largest value
     the design expects on its way into the band; rho0 if x0 = 0), with the
-    chain's slopes and form (the hold correction of the chain) and the
-    design's r_bar, so that it reports the bound on |sigma| of the sampled loop.
+    chain's slopes and form, the computation delay, the design's r_bar and the
+    spec's band ``requirements.ybar``. Without ``--method`` the first of
+    explicit, implicit, implicit with the disturbance estimate that is stable
+    at Ts and meets the band is used. The verdict: exit 1 when the design
+    conditions or the sampled check of the method used fail (one line on
+    stderr); the C is then written only with ``--force``.
     """
+    import inspect
+
     import numpy as np
 
     from .. import codegen, digital, tuning
@@ -361,6 +392,8 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
 
     spec = DesignSpec.from_toml(args.spec)
     _check_out(args.out)
+    if args.delay and "delay" not in inspect.signature(digital.discretize).parameters:
+        raise UsageError("--delay: this version of robustpi.digital.discretize has no delay")
     d = design(spec)
     b = spec.plant.b
     b_low = spec.plant.b_low
@@ -371,26 +404,53 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     rho, lams, form = 1.0, None, "cancel"
     if spec.kind == "second_order":
         rho = float(spec.controller.k_b) if spec.controller is not None else 1.0
+        lams, form = [float(ctrl.lams[0])], "printed"
     elif spec.kind in ("cascade", "chain"):
         lams, form = ctrl.lams, ctrl.form
         x0 = np.array([v for s, v in zip(d.loop.state_labels, d.initial_state, strict=True)
                        if s.startswith("plant_")])
         rho = float(ctrl.params["ctrl.rho0"] + ctrl.params["ctrl.rho1"] * np.linalg.norm(x0))
-    check = tuning.sampling_check(d.gains, args.Ts, (b_low, b_high), rho=rho, b_hat=b_hat,
-                                  lams=lams, form=form, rbar=spec.lumped_rbar)
-    method = args.method or ("explicit" if check.ok else "implicit")
-    print(check)
-    dctrl = digital.discretize(ctrl, args.Ts, method, b_hat=b_hat,
-                               estimate_disturbance=args.estimate_disturbance)
-    header, source = codegen.export_c(dctrl, args.out, name=args.name, real=args.real)
-    print(f"\n{method} controller at Ts = {args.Ts:g} s (b_hat = {b_hat:g}, rho = {rho:.4g})")
-    if args.estimate_disturbance:
-        print("bound on |s|: none stated for the disturbance-estimating form")
+    # sampling_check's rbar bounds |rho| itself; its lumped bound r_bar/b_low is the design's
+    common: dict[str, Any] = dict(rho=rho, b_hat=b_hat, lams=lams, form=form,
+                                  rbar=spec.lumped_rbar * b_low, delay=args.delay,
+                                  band=spec.ybar)
+    overview = tuning.sampling_check(d.gains, args.Ts, (b_low, b_high), **common)
+    if args.method is not None:
+        method, estimate = args.method, args.estimate_disturbance
+    elif args.estimate_disturbance:
+        method, estimate = "implicit", True
     else:
-        print(f"bound on |s| of the sampled loop (s = {PLANT_KINDS[spec.kind].variable}): "
-              f"{check[f'sampled |s| bound ({method})']:.4g}, continuous (16): "
-              f"{check['(16) bound on |s|, continuous']:.4g}")
+        method, estimate = _SAMPLED_FORMS.get(overview["recommended method"],
+                                              ("implicit", False))
+    check = tuning.sampling_check(d.gains, args.Ts, (b_low, b_high), method=method,
+                                  estimate_disturbance=estimate, **common)
+    conditions = d.check()
+    name = "implicit + estimate" if estimate else method
+    print(conditions)
+    print()
+    print(check)
+    print("Ts_max: " + ", ".join(f"{m} {overview[f'Ts_max ({m}) [s]']:.4g} s"
+                                 for m in tuning.SAMPLED_METHODS)
+          + f"; recommended at Ts = {args.Ts:g} s: {overview['recommended method']}")
+    failed = [c for r in (conditions, check) for c in r.checks if not c.ok]
+    bound = check[f"sampled |s| bound ({name})"]
+    variable = PLANT_KINDS[spec.kind].variable
+    print(f"\n{method} controller at Ts = {args.Ts:g} s (b_hat = {b_hat:g}, rho = {rho:.4g}"
+          + (", with the disturbance estimate" if estimate else "")
+          + (f", delay {args.delay:g} sample(s)" if args.delay else "") + ")")
+    print(f"bound on |s| of the sampled loop (s = {variable}): {bound:.4g}, continuous (16): "
+          f"{check['(16) bound on |s|, continuous']:.4g}, required: {spec.ybar:g}")
+    if failed and not args.force:
+        print(_verdict("robustpi export-c", failed, "C", False), file=sys.stderr)
+        return EXIT_FAILED
+    extra = {"delay": args.delay} if args.delay else {}
+    dctrl = digital.discretize(ctrl, args.Ts, method, b_hat=b_hat,
+                               estimate_disturbance=estimate, **extra)
+    header, source = codegen.export_c(dctrl, args.out, name=args.name, real=args.real)
     print(f"C: {header}\n   {source}")
+    if failed:
+        print(_verdict("robustpi export-c", failed, "C", True), file=sys.stderr)
+        return EXIT_FAILED
     return EXIT_OK
 
 
@@ -456,8 +516,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="robustpi",
         description="Nonlinear robust PI controller toolbox (Aguilar-Ibanez et al., "
         "Int. J. Control 87(5), 2014): reproduce the paper, design gains.",
-        epilog="Exit codes: 0 all pass, 1 a check fails or the design/simulation failed, "
-        "2 usage error or invalid spec. Failures are one line; --debug shows the traceback.",
+        epilog="Exit codes: 0 all pass, 1 a check fails or the design/simulation failed "
+        "(design and export-c then write design.toml / the C only with --force), 2 usage "
+        "error or invalid spec. Failures are one line; --debug shows the traceback.",
     )
     parser.add_argument("--version", action="version", version=f"robustpi {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -488,7 +549,9 @@ def build_parser() -> argparse.ArgumentParser:
         "and the Lyapunov tuning (35); chain, the chain of integrators of order n = 2..20 "
         "with the controller chain_pi, designed by robustpi.tuning.design_chain. Also "
         "writes DIR/design.toml, the saved design (robustpi.design.load reads it). See "
-        "examples/specs/ and robustpi.design.spec for the format.",
+        "examples/specs/ and robustpi.design.spec for the format. Exit 0 when every check "
+        "passes; 1 when a check fails (the first failing line on stderr; the report is "
+        "written, design.toml only with --force); 2 for a usage error or an invalid spec.",
     )
     des.add_argument("spec", type=Path, metavar="SPEC.toml", help="the design spec")
     des.add_argument("--out", default="out", type=Path, metavar="DIR",
@@ -497,15 +560,24 @@ def build_parser() -> argparse.ArgumentParser:
     des.add_argument("--time-limit", type=_seconds, default=None, metavar="SECONDS",
                      help="wall-clock budget of the design and its verification together "
                      "(default: the spec's verify.time_limit, 30 s unless it says)")
+    des.add_argument("--force", action="store_true",
+                     help="write design.toml even when a check fails (the exit code is "
+                     "still 1)")
     des.set_defaults(func=_cmd_design)
 
     exp = sub.add_parser(
         "export-c", help="design from a spec, discretise at Ts and write the controller as C",
         description="Design the gains for SPEC.toml (as robustpi design does), check the "
-        "explicit sampled law at --Ts over the plant's input-gain range "
-        "(robustpi.tuning.sampling_check), discretise (explicit if that check passes, implicit "
-        "otherwise, unless --method says) and write NAME.h and NAME.c (C99, math.h only, no "
-        "heap): robustpi.codegen.export_c.",
+        "sampled loop at --Ts exactly (spectral radius of the linearised zero-order-hold loop "
+        "with the computation delay, worst over the plant's input-gain range, and the bound "
+        "on |s| of the sampled loop against the spec's requirements.ybar: "
+        "robustpi.tuning.sampling_check), discretise (the first of explicit, implicit, "
+        "implicit with the disturbance estimate that is stable and meets the band, unless "
+        "--method says) and write NAME.h and NAME.c (C99, math.h only, no heap): "
+        "robustpi.codegen.export_c. Exit 0 when every printed check passes; 1 when one "
+        "fails (the design conditions, stability at Ts, the band), with the failing line on "
+        "stderr, and then the C is written only with --force (still exit 1); 2 for a usage "
+        "error or an invalid spec.",
     )
     exp.add_argument("spec", type=Path, metavar="SPEC.toml", help="the design spec")
     exp.add_argument("--Ts", type=_seconds, required=True, metavar="SECONDS",
@@ -513,10 +585,15 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--out", default="out", type=Path, metavar="DIR",
                      help="output folder (default: out)")
     exp.add_argument("--method", choices=("explicit", "implicit"), default=None,
-                     help="discretisation (default: explicit if its check passes)")
-    exp.add_argument("--b-hat", dest="b_hat", type=_seconds, default=None, metavar="B",
-                     help="nominal input gain of the implicit prediction (default: the "
-                     "spec's nominal b, or 1)")
+                     help="discretisation (default: the first form whose check passes)")
+    exp.add_argument("--b-hat", dest="b_hat", type=_gain, default=None, metavar="B",
+                     help="nominal input gain of the implicit prediction, a positive number "
+                     "(default: the spec's nominal b, or 1)")
+    exp.add_argument("--delay", type=_samples, default=0.0, metavar="SAMPLES",
+                     help="computation delay in samples: u computed from the samples at t_k "
+                     "is applied at t_k + delay*Ts (default: 0)")
+    exp.add_argument("--force", action="store_true",
+                     help="write the C even when a check fails (the exit code is still 1)")
     exp.add_argument("--estimate-disturbance", action="store_true",
                      help="implicit form with the one-step disturbance estimate")
     exp.add_argument("--real", choices=("double", "float"), default="double",
@@ -536,6 +613,28 @@ def _seconds(text: str) -> float:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
     if not 0 < value <= 86400:
         raise argparse.ArgumentTypeError(f"must be in (0, 86400] seconds, got {text}")
+    return value
+
+
+def _gain(text: str) -> float:
+    """A positive finite number (an input gain: no unit, no upper limit)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text}")
+    return value
+
+
+def _samples(text: str) -> float:
+    """A computation delay in samples: a finite number in [0, 20]."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0 <= value <= 20:
+        raise argparse.ArgumentTypeError(f"must be in [0, 20] samples, got {text}")
     return value
 
 

@@ -87,6 +87,7 @@ _LAW_KEYS = {"explicit": "explicit", "implicit": "implicit",
              "implicit + estimate": "implicit+estimate"}
 _B_GRID = 33
 _MAX_DELAY = 20.0
+_BAND_RTOL = 1e-9
 
 
 def explicit_slope(gains: RobustPIGains, rho: float = 1.0) -> float:
@@ -554,7 +555,9 @@ def sampling_check(
                          else float("inf"))
             values[f"sampled |s| bound ({m})"] = bounds[m]
             if band is not None:
-                checks.append(Check(f"{m}: sampled |s| bound <= band", bounds[m], band, "<="))
+                # a design that solves (16) for the band exactly meets it up to rounding
+                checks.append(Check(f"{m}: sampled |s| bound <= band", bounds[m],
+                                    band * (1.0 + _BAND_RTOL), "<="))
             if stable[m] and not np.isfinite(bounds[m]):
                 notes.append(
                     f"{m}: no bound on |s| derived (the band's equilibria are not all "
@@ -562,7 +565,8 @@ def sampling_check(
                     f"over the uncertainty box (robustpi.ensemble.verify)"
                 )
     if method is None:
-        ok = [m for m in methods if stable[m] and (band is None or bounds[m] <= band)]
+        ok = [m for m in methods
+              if stable[m] and (band is None or bounds[m] <= band * (1.0 + _BAND_RTOL))]
         values["recommended method"] = ok[0] if ok else "none"
         if not stable["explicit"] and ok:
             notes.append(
