@@ -277,7 +277,9 @@ MOTOR = {"b": (37.5, 68.75), "rbar": 17.6, "band": 0.5, "Ts": 0.01}
 def _motor_gains():
     """A first-order design for the motor's speed loop: (16) at a continuous band of 0.2 rad/s
     with r_bar/b_low = 17.6/37.5 (design_first_order with the input gain's range)."""
-    return rp.tuning.design_first_order(MOTOR["rbar"], 0.2, b=MOTOR["b"])
+    b_low, b_high = MOTOR["b"]
+    b = rp.UncertainReal(0.5 * (b_low + b_high), range=(b_low, b_high))
+    return rp.tuning.design_first_order(MOTOR["rbar"], 0.2, b=b)
 
 
 @pytest.mark.slow
@@ -292,12 +294,11 @@ def test_motor_band_at_100_hz_is_certified_and_within_3x():
                          method="implicit", band=MOTOR["band"])
     bound = rep["sampled |s| bound (implicit)"]
     assert rep.ok, str(rep)
-    K = rp.uncertainty.UncertainReal(b_hat, (b_low, b_high)) if hasattr(
-        rp.uncertainty, "UncertainReal") else None
-    assert K is not None
-    # the load: a slowly varying torque that reaches the bound |rho| <= 17.6
-    plant = rp.plants.first_order(lambda y, t, p: p["c"] * np.sin(0.5 * t), b=K,
-                                  params={"c": rp.uncertainty.UncertainReal(15.0, (12.0, 17.6))})
+    K = rp.UncertainReal(b_hat, range=(b_low, b_high))
+    # the load: a torque varying at 2 rad/s (quasi-static over a sample, A2; faster than the
+    # integral's cancellation) that reaches the bound |rho| <= 17.6
+    plant = rp.plants.first_order(lambda y, t, p: p["c"] * np.sin(2.0 * t), b=K,
+                                  params={"c": rp.UncertainReal(15.0, range=(12.0, 17.6))})
     d = discretize(rp.controllers.robust_pi(g), MOTOR["Ts"], "implicit", b_hat=b_hat)
     loop = rp.interconnect([plant, d], inplist=[], outlist=["plant.y"], outputs=["y"])
     unc = plant.uncertainty
