@@ -507,8 +507,18 @@ REGISTRY.update({
                  "b_hat": 1.0},
         {"ctrl": "system", "Ts": POS, "method": CHOICE, "b_hat": POS}),
     "robustpi.tuning.sampling_check": Fuzz(
-        lambda: {"gains": gains(), "Ts": 1e-2, "b_range": (0.5, 1.5)},
-        {"gains": GAINS, "Ts": POS, "rho": POS, "b_hat": POS}),
+        lambda: {"gains": gains(), "Ts": 1e-2, "b_range": (0.5, 1.5), "rbar": 0.5,
+                 "band": 0.1},
+        {"gains": GAINS, "Ts": POS, "rho": POS, "rho_z": POS, "b_hat": POS, "rbar": POS,
+         "band": POS, "delay": NONNEG, "form": CHOICE, "estimate_disturbance": "bool"}),
+    "robustpi.tuning.sampled_radius": Fuzz(
+        lambda: {"gains": gains(), "Ts": 1e-2, "b_range": (0.5, 1.5), "lams": [2.0, 3.0]},
+        {"gains": GAINS, "Ts": POS, "rho": POS, "rho_z": POS, "b_hat": POS, "delay": NONNEG,
+         "method": CHOICE, "form": CHOICE, "estimate_disturbance": "bool"}),
+    "robustpi.tuning.max_sample_period": Fuzz(
+        lambda: {"gains": gains(), "b_range": (0.5, 1.5), "method": "implicit"},
+        {"gains": GAINS, "rho": POS, "rho_z": POS, "b_hat": POS, "delay": NONNEG,
+         "method": CHOICE, "form": CHOICE, "estimate_disturbance": "bool"}),
     "robustpi.tuning.explicit_slope": Fuzz(lambda: {"gains": gains()},
                                            {"gains": GAINS, "rho": POS}),
     "robustpi.tuning.max_explicit_period": Fuzz(lambda: {"gains": gains(), "b_high": 1.0},

@@ -325,7 +325,8 @@ def _verdict(prog: str, failed: list[Any], what: str, force: bool) -> str:
     """The one sentence on stderr for failed checks: the first one, how many, what was written."""
     first = failed[0].describe()
     more = f" (and {len(failed) - 1} more check(s))" if len(failed) > 1 else ""
-    done = f"{what} written anyway (--force)" if force else f"{what} not written (--force writes it)"
+    done = (f"{what} written anyway (--force)" if force
+            else f"{what} not written (--force writes it)")
     return f"{prog}: FAIL: {first}{more}; {done}"[:600]
 
 

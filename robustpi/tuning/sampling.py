@@ -17,10 +17,12 @@ estimate (I1'), :mod:`robustpi.digital.implicit`), for the chain forms
 Ts when the spectral radius of that map is < 1 for every b in [b_low, b_high]:
 checked at both ends and on a grid of 33 values (the radius is continuous in b;
 no monotonicity is assumed). :func:`max_sample_period` finds the first Ts where
-it reaches 1 by a geometric scan from Ts -> 0 (where the sampled loop tends to
-the continuous one, which is stable) and bisection; inf when the loop is stable
-at every period scanned (the implicit form on the first-order plant is: 0 < b <
-2*b_hat at any Ts).
+it reaches 1 by a geometric scan (factor 2) from Ts -> 0 (where the sampled loop
+tends to the continuous one, which is stable) and bisection; inf when the loop is
+stable at every period scanned. The implicit form on the first-order plant has no
+limit from its proportional path for 0 < b < 2*b_hat, but its integral z is
+integrated explicitly and sets one near Ts = kp/kd (the determinant of the
+(s, z) map reaches 1 there).
 
 **The quick explanation** (kept in the report as "approximate formula"): for
 the explicit law on ds/dt = b*u the map of s is s_(k+1) = (1 - Ts*b*k)*s_k, so
@@ -329,7 +331,7 @@ def sampled_radius(
     >>> import robustpi as rp
     >>> g = rp.RobustPIGains(1, 0.01, 20, 2, 1, rp.Gamma(rp.ARCTAN, 1, 0, 0.5))
     >>> round(sampled_radius(g, 0.05, lams=[200, 30]), 3)
-    1.254
+    1.736
     >>> sampled_radius(g, 0.04, lams=[200, 30]) < 1
     True
     """
@@ -382,8 +384,12 @@ def max_sample_period(
     >>> g = rp.RobustPIGains(1, 0.01, 20, 2, 1, rp.Gamma(rp.ARCTAN, 1, 0, 0.5))
     >>> round(max_sample_period(g, lams=[200, 30]) * 1e3, 1)
     40.4
-    >>> max_sample_period(g, (0.8, 1.2), method="implicit", b_hat=1.0)
-    inf
+
+    The implicit form on the first-order plant: no limit from the proportional path for
+    b < 2*b_hat; its integral, integrated explicitly, sets one near Ts = kp/kd:
+
+    >>> round(max_sample_period(g, (0.8, 1.2), method="implicit", b_hat=1.0), 3)
+    100.0
     """
     loop = _Loop(gains, b_range, rho=rho, rho_z=rho_z, lams=lams, form=form, b_hat=b_hat,
                  delay=delay)
@@ -509,6 +515,9 @@ def sampling_check(
     loop = _Loop(gains, b_range, rho=rho, rho_z=rho_z, lams=lams, form=form, b_hat=b_hat,
                  delay=delay)
     Ts = positive("Ts", Ts)
+    if method is None and flag("estimate_disturbance", estimate_disturbance):
+        raise ValueError("parameter 'estimate_disturbance' needs method='implicit' (without "
+                         "a method every form is checked, the estimating one included)")
     methods = (SAMPLED_METHODS if method is None
                else (_method(method, estimate_disturbance),))
     if band is not None:
@@ -538,8 +547,9 @@ def sampling_check(
         if loop.lam.size:
             values["lam_(n-1)*Ts"] = float(loop.lam[-1]) * Ts
         if Ts < approx and not stable["explicit"]:
+            hold = "*(1 + b_high*lam_(n-1)*Ts/2)" if loop.cancel else ""
             notes.append(
-                f"the approximate formula Ts*k*b_high{'*(1 + b_high*lam_(n-1)*Ts/2)' if loop.cancel else ''} < 2 "
+                f"the approximate formula Ts*k*b_high{hold} < 2 "
                 f"would pass Ts = {Ts:g} s (it holds for lam_(n-1)*Ts << 1 only); the exact "
                 f"sampled loop is unstable above {values['Ts_max (explicit) [s]']:.4g} s"
             )
