@@ -160,7 +160,7 @@ def test_chain6_sampled_loop_keeps_the_reported_bound(chain6, Ts, method):
     rho = ctrl.params["ctrl.rho0"] + ctrl.params["ctrl.rho1"] * float(np.linalg.norm(x0))
     b = spec.plant.b
     rep = rp.tuning.sampling_check(d.gains, Ts, (b.low, b.high), rho=rho, b_hat=1.0,
-                                   lams=ctrl.lams, form=ctrl.form, rbar=spec.lumped_rbar)
+                                   lams=ctrl.lams, form=ctrl.form, rbar=spec.lumped_rbar * b.low)
     assert rep["recommended method"] == method
     bound = rep[f"sampled |s| bound ({method})"]
     dctrl = rp.digital.discretize(ctrl, Ts, method, b_hat=1.0)

@@ -13,7 +13,7 @@ t_k + delay*Ts), closed by the linearisation of the discrete law (explicit;
 implicit (I1)-(I3) with the nominal b_hat; implicit with the disturbance
 estimate (I1'), :mod:`robustpi.digital.implicit`), for the chain forms
 "cancel" (-K_lam x fed forward and held) and "printed" (as (32) is printed);
-:mod:`robustpi.tuning._sampled_loop` has the construction. The loop is stable at
+the private module ``robustpi.tuning._sampled_loop`` has the construction. The loop is stable at
 Ts when the spectral radius of that map is < 1 for every b in [b_low, b_high]:
 checked at both ends and on a grid of 33 values (the radius is continuous in b;
 no monotonicity is assumed). :func:`max_sample_period` finds the first Ts where
