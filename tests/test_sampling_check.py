@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -352,3 +353,80 @@ def test_bad_input():
         sampling_check(GAINS, 0.01, band=0.1)
     with pytest.raises(ValueError, match="'form'"):
         sampling_check(GAINS, 0.01, lams=[1.0], form="paper")
+
+
+# --- the verdict of robustpi export-c and robustpi design -------------------------------------
+
+PENDULUM = Path(__file__).parents[1] / "examples" / "specs" / "pendulum.toml"
+
+
+def _c_files(out: Path) -> list[str]:
+    return sorted(p.name for p in out.glob("robustpi_ctrl.*"))
+
+
+def test_export_c_exit_codes(tmp_path, capsys):
+    """0: every check passes, C written; 1: a check fails, the failing line on stderr, no C
+    unless --force (then C and still 1); 2: usage errors (--b-hat is a gain, --delay samples)."""
+    from robustpi.cli.main import main
+
+    ok = tmp_path / "ok"
+    assert main(["export-c", str(PENDULUM), "--Ts", "0.01", "--out", str(ok)]) == 0
+    out = capsys.readouterr().out
+    assert "implicit controller at Ts = 0.01 s" in out and "overall: FAIL" not in out
+    assert _c_files(ok) == ["robustpi_ctrl.c", "robustpi_ctrl.h"]
+
+    bad = tmp_path / "bad"
+    code = main(["export-c", str(PENDULUM), "--Ts", "0.01", "--method", "explicit",
+                 "--out", str(bad)])
+    captured = capsys.readouterr()
+    assert code == 1 and "overall: FAIL" in captured.out
+    (line,) = captured.err.strip().splitlines()
+    assert line.startswith("robustpi export-c: FAIL: explicit: spectral radius")
+    assert "C not written (--force writes it)" in line
+    assert _c_files(bad) == []
+
+    forced = tmp_path / "forced"
+    code = main(["export-c", str(PENDULUM), "--Ts", "0.01", "--method", "explicit", "--force",
+                 "--out", str(forced)])
+    assert code == 1 and "C written anyway (--force)" in capsys.readouterr().err
+    assert _c_files(forced) == ["robustpi_ctrl.c", "robustpi_ctrl.h"]
+
+    # --b-hat is an input gain: 1e5 is a valid (if poor) choice, checked and failed (exit 1)
+    assert main(["export-c", str(PENDULUM), "--Ts", "0.01", "--b-hat", "1e5",
+                 "--out", str(tmp_path / "big")]) == 1
+    assert "implicit: spectral radius" in capsys.readouterr().err
+    for argv in (["--b-hat", "-1"], ["--b-hat", "nan"], ["--b-hat", "inf"], ["--delay", "-1"],
+                 ["--delay", "x"]):
+        with pytest.raises(SystemExit) as info:
+            main(["export-c", str(PENDULUM), "--Ts", "0.01", *argv, "--out", str(tmp_path)])
+        assert info.value.code == 2
+        assert argv[0] in capsys.readouterr().err
+
+
+def test_export_c_and_design_help_state_the_exit_codes(capsys):
+    from robustpi.cli.main import main
+
+    for command in ("export-c", "design"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        text = " ".join(capsys.readouterr().out.split())
+        assert "--force" in text and "Exit 0" in text and "1 when" in text and "2 for" in text
+
+
+def test_design_exit_1_writes_design_toml_only_with_force(tmp_path, capsys):
+    """A design that fails its verification exits 1 with the failing line; design.toml is
+    written only with --force (the report always)."""
+    from test_cli import SMALL, write
+
+    from robustpi.cli.main import main
+
+    text = SMALL.replace('rho = "a*sin(t) + b*sin(y)"', 'rho = "4*a*sin(t) + b*sin(y)"')
+    path = write(tmp_path, text, "under.toml")
+    plain, forced = tmp_path / "plain", tmp_path / "forced"
+    assert main(["design", str(path), "--out", str(plain), "--quiet"]) == 1
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith("robustpi design: FAIL: ") and "design.toml not written" in line
+    assert (plain / "under.md").exists() and not (plain / "design.toml").exists()
+    assert main(["design", str(path), "--out", str(forced), "--quiet", "--force"]) == 1
+    assert "design.toml written anyway (--force)" in capsys.readouterr().err
+    assert (forced / "design.toml").exists()
