@@ -430,3 +430,23 @@ def test_design_exit_1_writes_design_toml_only_with_force(tmp_path, capsys):
     assert main(["design", str(path), "--out", str(forced), "--quiet", "--force"]) == 1
     assert "design.toml written anyway (--force)" in capsys.readouterr().err
     assert (forced / "design.toml").exists()
+
+
+def test_export_c_falls_back_to_a_simulated_verification(tmp_path, capsys, monkeypatch):
+    """Where no bound is derived (A3 fails: forced here), export-c simulates the sampled loop
+    over the spec's plants and takes the band from the simulation, and says so."""
+    from test_cli import SMALL, write
+
+    import robustpi.tuning.sampling as sampling
+    from robustpi.cli.main import main
+
+    path = write(tmp_path, SMALL + "samples = 4\n", "small.toml")
+    monkeypatch.setattr(sampling, "_band", lambda *args: math.inf)
+    code = main(["export-c", str(path), "--Ts", "0.01", "--method", "implicit",
+                 "--out", str(tmp_path / "c")])
+    out = capsys.readouterr().out
+    assert "no bound on |s| derived" in out and "simulated max |s|" in out
+    (line,) = [x for x in out.splitlines() if x.startswith("sampled loop simulated:")]
+    assert "max |e| for t >= 2 s, 9 plants <= target" in line and line.endswith("PASS")
+    assert "the band is verified by simulating the sampled loop (1 nominal, 4 corner" in out
+    assert code == 0 and "overall: FAIL" not in out

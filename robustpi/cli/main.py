@@ -368,6 +368,34 @@ _SAMPLED_FORMS = {"explicit": ("explicit", False), "implicit": ("implicit", Fals
                   "implicit + estimate": ("implicit", True)}
 
 
+def _simulated_band(d: Any, dctrl: Any, quiet: bool = True) -> tuple[Any, str]:
+    """The sampled loop of design ``d`` with the discrete block ``dctrl``, simulated over the
+    spec's plants (nominal, corners, ``verify.samples`` random ones): the band check, where
+    :func:`robustpi.tuning.sampling_check` derives no bound (its assumption A3 fails).
+
+    Returns the check "max |s| for t >= after <= target" and the plants simulated.
+    """
+    import numpy as np
+
+    from ..design.budget import Deadline
+    from ..design.loop import Loop
+    from ..design.verification import run_verification
+    from ..interconnection import interconnect
+    from ..tuning import Check
+
+    sys = d.loop
+    names = [f"{b.name}.{o}" for b in sys.syslist for o in b.output_labels]
+    outlist = [names[int(np.flatnonzero(row)[0])] for row in np.asarray(sys.output_map)]
+    blocks = [dctrl if b.name == d.controller.name else b for b in sys.syslist]
+    sampled = interconnect(blocks, inplist=[], outlist=outlist,
+                           outputs=list(sys.output_labels), name="sampled")
+    ver = run_verification(d.spec, d.gains, Loop(sampled, d.plant, dctrl, None), d.surface,
+                           Deadline(), progress=None if not quiet else False)
+    (band,) = [c for c in ver.checks if c.name.endswith("plants <= target")]
+    return (Check(f"sampled loop simulated: {band.name}", band.lhs, band.rhs, band.relation),
+            ver["plants simulated"])
+
+
 def _cmd_export_c(args: argparse.Namespace) -> int:
     """Design from the spec, discretise at --Ts, check the sampled design and write C.
 
@@ -427,6 +455,19 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
                                   estimate_disturbance=estimate, **common)
     conditions = d.check()
     name = "implicit + estimate" if estimate else method
+    extra = {"delay": args.delay} if args.delay else {}
+    dctrl = digital.discretize(ctrl, args.Ts, method, b_hat=b_hat,
+                               estimate_disturbance=estimate, **extra)
+    bound = check[f"sampled |s| bound ({name})"]
+    simulated = None
+    if check.checks[0].ok and not np.isfinite(bound):
+        # no bound derived (A3 of robustpi.tuning.sampling): the sampled loop is verified by
+        # simulation over the box instead, and its band check replaces the bound's
+        simulated, plants = _simulated_band(d, dctrl)
+        check = tuning.Report(
+            check.title, [c for c in check.checks if not c.name.endswith("bound <= band")]
+            + [simulated], check.values,
+            [*check.notes, f"the band is verified by simulating the sampled loop ({plants})"])
     print(conditions)
     print()
     print(check)
@@ -434,19 +475,17 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
                                  for m in tuning.SAMPLED_METHODS)
           + f"; recommended at Ts = {args.Ts:g} s: {overview['recommended method']}")
     failed = [c for r in (conditions, check) for c in r.checks if not c.ok]
-    bound = check[f"sampled |s| bound ({name})"]
     variable = PLANT_KINDS[spec.kind].variable
     print(f"\n{method} controller at Ts = {args.Ts:g} s (b_hat = {b_hat:g}, rho = {rho:.4g}"
           + (", with the disturbance estimate" if estimate else "")
           + (f", delay {args.delay:g} sample(s)" if args.delay else "") + ")")
-    print(f"bound on |s| of the sampled loop (s = {variable}): {bound:.4g}, continuous (16): "
+    measured = (f"simulated max |s| {simulated.lhs:.4g} (no bound derived)" if simulated
+                else f"bound on |s| of the sampled loop {bound:.4g}")
+    print(f"{measured} (s = {variable}), continuous (16): "
           f"{check['(16) bound on |s|, continuous']:.4g}, required: {spec.ybar:g}")
     if failed and not args.force:
         print(_verdict("robustpi export-c", failed, "C", False), file=sys.stderr)
         return EXIT_FAILED
-    extra = {"delay": args.delay} if args.delay else {}
-    dctrl = digital.discretize(ctrl, args.Ts, method, b_hat=b_hat,
-                               estimate_disturbance=estimate, **extra)
     header, source = codegen.export_c(dctrl, args.out, name=args.name, real=args.real)
     print(f"C: {header}\n   {source}")
     if failed:
