@@ -59,8 +59,10 @@ the root of kp*P(sigma) = |Delta|, <= sigma_bar of (16) by A1):
 
 Those are bounds under A1-A3, not estimates (A1 is the continuous design's
 worst case): for Example 2 at 10 ms over the pendulum's box the simulated
-worst cases are 2.6 times (implicit) and 2.5 times (with the estimate) smaller,
-and 1.3 times for a DC-motor speed loop at 100 Hz (tests/test_sampling_check.py).
+worst cases are 1.9 times (implicit) and 1.8 times (with the estimate) smaller,
+2.1 times for a DC-motor speed loop at 100 Hz, 3.5 and 4.1 times for the chain
+of order 6 at 1 kHz (explicit) and 200 Hz (implicit) (tests/test_sampling_check.py,
+tests/test_codegen_chain.py).
 A2 fails for a perturbation that changes at the sample rate; where A3 fails
 the bound is inf, and ``robustpi export-c`` then verifies the sampled loop by
 simulation over the uncertainty box instead (and says so).
