@@ -193,6 +193,33 @@ def test_ts_max_agrees_with_an_independent_computation(data, n, form, law, delay
     assert radius(1.005 * ts) > 1.0
 
 
+@pytest.mark.parametrize("law", ["explicit", "implicit", "implicit + estimate"])
+@pytest.mark.parametrize("delay", [0.0, 1.0])
+@pytest.mark.parametrize("block", ["robust_pi", "sliding_pi example"])
+def test_ts_max_of_robust_pi_and_sliding_pi(block, law, delay):
+    """The first-order robust_pi (n = 1) and the Sec. 3.3 sliding_pi (n = 2, form "printed",
+    S_M2[z] not multiplied by rho_l: rho_z = 1) against the same independent computation."""
+    method, estimate = ("implicit", True) if law == "implicit + estimate" else (law, False)
+    g = rp.RobustPIGains(kp=2.0, kd=0.5, L=30.0, M1=3.0, M2=1.0,
+                         gamma=rp.Gamma(rp.ARCTAN, 1.0, 0.5, 0.5))
+    b, b_hat = 1.2, 1.0
+    if block == "robust_pi":
+        ctrl, n, kw = rp.controllers.robust_pi(g), 1, {}
+    else:
+        ctrl = rp.controllers.sliding_pi(g, 2.0, rp.controllers.example_rho_l, form="example")
+        n, kw = 2, {"lams": [2.0], "form": "printed", "rho_z": 1.0}
+    ts = max_sample_period(g, b, method=method, estimate_disturbance=estimate, b_hat=b_hat,
+                           delay=delay, **kw)
+    if math.isinf(ts):
+        ts = 1.0  # stable at every period scanned: check a long one
+        block_at = discretize(ctrl, ts, method, b_hat=b_hat, estimate_disturbance=estimate)
+        assert independent_radius(block_at, n, b, delay) < 1.0
+        return
+    for factor, stable in ((0.995, True), (1.005, False)):
+        d = discretize(ctrl, factor * ts, method, b_hat=b_hat, estimate_disturbance=estimate)
+        assert (independent_radius(d, n, b, delay) < 1.0) == stable
+
+
 def test_the_random_designs_reach_lam_ts_of_3():
     """The strategy of the 400-design test covers lam_(n-1)*Ts_max from below 0.1 to above 3:
     a weak proportional path (q = 30) with the held -K_lam x of form "cancel" and b = 0.6
