@@ -477,3 +477,15 @@ def test_export_c_falls_back_to_a_simulated_verification(tmp_path, capsys, monke
     assert "max |e| for t >= 2 s, 9 plants <= target" in line and line.endswith("PASS")
     assert "the band is verified by simulating the sampled loop (1 nominal, 4 corner" in out
     assert code == 0 and "overall: FAIL" not in out
+
+
+def test_the_example_script_draws_its_figure(tmp_path):
+    """examples/sampling_check.py (with 10 random chains) writes its figure."""
+    import importlib.util
+
+    path = Path(__file__).parents[1] / "examples" / "sampling_check.py"
+    spec = importlib.util.spec_from_file_location("sampling_check_example", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    png = module.run(tmp_path, n_designs=10)
+    assert png.exists() and png.stat().st_size > 10_000

@@ -28,8 +28,9 @@ integrated explicitly and sets one near Ts = kp/kd (the determinant of the
 the explicit law on ds/dt = b*u the map of s is s_(k+1) = (1 - Ts*b*k)*s_k, so
 Ts*k*b < 2 (Jury; the discretised relay of Galias & Yu, IEEE TCAS-II 53(8),
 2006); the chain's held -K_lam x adds about a factor 1 + b*lam_(n-1)*Ts/2. That
-formula is only right for lam_(n-1)*Ts << 1 (beyond it, it overstates Ts_max by
-10-58 %), which is why the check is the exact radius.
+formula is only right for lam_(n-1)*Ts << 1: beyond lam_(n-1)*Ts of about 0.3 it
+overstates Ts_max, by up to 4 times over random chains of orders 2-8
+(examples/sampling_check.py), which is why the check is the exact radius.
 
 **The band of the sampled loop.** With ``rbar`` the report states a bound on
 |s| for each stable method, from the equilibria of the sampled loop. Write the
