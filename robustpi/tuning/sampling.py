@@ -34,9 +34,10 @@ overstates Ts_max, by up to 4 times over random chains of orders 2-8
 
 **The band of the sampled loop.** With ``rbar`` the report states a bound on
 |s| for each stable method, from the equilibria of the sampled loop. Write the
-loop over one sample as s_(k+1) = s_k + Ts*b*rho*(u_PI,k + Delta_k)/rho, where
-Delta is the part of the perturbation that the integral has not cancelled
-(rho_z*S_M2[z] + p of (31)), and assume
+loop over one sample as s_(k+1) = s_k + Ts*b*rho*(-kp*P(v_k) + Delta_k), with
+P = S_M1[gamma(L*.)], v_k the value the law evaluates P at (s_k, or the root q_k
+of (I1)) and Delta the part of the perturbation that the integral has not
+cancelled ((rho_z/rho)*S_M2[z] + p of (31), averaged over the sample), and assume
 
 A1. |Delta| <= r_bar/b_low in the band (the assumption of (16) in the
     continuous design: the integral cancels the slowly varying part);
@@ -47,8 +48,8 @@ A3. those equilibria are attracting: the linearised loop is stable with the
     slope P'(s) of every point of the band, not only P'(0) (checked: the
     spectral radius with k = kp*rho*L*gamma'(L*s) on a grid of |s| <= sigma_bar).
 
-With a constant Delta the equilibria are (P = S_M1[gamma(L*.)], sigma_Delta
-the root of kp*P(sigma) = |Delta|, <= sigma_bar of (16) by A1):
+With a constant Delta the equilibria are (sigma_Delta the root of
+kp*P(sigma) = |Delta|, <= sigma_bar of (16) by A1):
 
 * explicit: kp*P(s*) = Delta, s* = sigma_Delta: the band is sigma_bar;
 * implicit (I1)-(I3): the root q* of (I1) satisfies kp*P(q*) = Delta and the
