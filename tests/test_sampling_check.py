@@ -440,6 +440,7 @@ def test_export_c_and_design_help_state_the_exit_codes(capsys):
         assert "--force" in text and "Exit 0" in text and "1 when" in text and "2 for" in text
 
 
+@pytest.mark.slow
 def test_design_exit_1_writes_design_toml_only_with_force(tmp_path, capsys):
     """A design that fails its verification exits 1 with the failing line; design.toml is
     written only with --force (the report always)."""
@@ -459,6 +460,7 @@ def test_design_exit_1_writes_design_toml_only_with_force(tmp_path, capsys):
     assert (forced / "design.toml").exists()
 
 
+@pytest.mark.slow
 def test_export_c_falls_back_to_a_simulated_verification(tmp_path, capsys, monkeypatch):
     """Where no bound is derived (A3 fails: forced here), export-c simulates the sampled loop
     over the spec's plants and takes the band from the simulation, and says so."""
