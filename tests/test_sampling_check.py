@@ -247,6 +247,18 @@ def test_delay_shrinks_ts_max_and_first_order_implicit_is_stable_at_any_ts():
     assert max_sample_period(g, (0.5, 2.1), method="implicit", b_hat=1.0) < 1.0
 
 
+@pytest.mark.parametrize("r", [1.25, 1.5, 1.9])
+def test_delayed_implicit_limit_is_r_beta_over_1_plus_beta(r):
+    """With one sample of delay the implicit first-order loop needs r*beta/(1 + beta) < 1,
+    r = b/b_hat, beta = Ts*b_hat*k (its map s_(k+1) = s_k - r*beta/(1 + beta)*s_(k-1) has
+    |lambda|^2 = r*beta/(1 + beta)): Ts_max = 1/((r - 1)*b_hat*k) with a slow integral."""
+    g = rp.RobustPIGains(kp=2.0, kd=1e-4, L=50.0, M1=3.0, M2=1.0,
+                         gamma=rp.Gamma(rp.ARCTAN, 1.0, 0.0, 0.5))
+    k, b_hat = explicit_slope(g), 1.0
+    ts = max_sample_period(g, r * b_hat, method="implicit", b_hat=b_hat, delay=1.0)
+    assert ts == pytest.approx(1 / ((r - 1) * b_hat * k), rel=1e-3)
+
+
 def test_the_worst_b_can_be_inside_the_range():
     """The radius is checked on a grid of b, not only at the ends: the implicit form with the
     estimate at a moderate gain has its worst b at an end, and the grid contains both ends."""
