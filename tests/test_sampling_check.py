@@ -259,9 +259,9 @@ def test_delayed_implicit_limit_is_r_beta_over_1_plus_beta(r):
     assert ts == pytest.approx(1 / ((r - 1) * b_hat * k), rel=1e-3)
 
 
-def test_the_worst_b_can_be_inside_the_range():
-    """The radius is checked on a grid of b, not only at the ends: the implicit form with the
-    estimate at a moderate gain has its worst b at an end, and the grid contains both ends."""
+def test_the_radius_is_the_worst_over_the_b_range():
+    """The reported radius is the worst over b (both ends and a grid): at least the radius at
+    each of 9 values of b in the range, and the worst b reported lies in the range."""
     rep = sampling_check(GAINS, 0.01, (0.6, 1.0), b_hat=0.8, method="implicit",
                          estimate_disturbance=True)
     assert 0.6 <= rep["worst b (implicit + estimate)"] <= 1.0
