@@ -479,10 +479,11 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     print(f"\n{method} controller at Ts = {args.Ts:g} s (b_hat = {b_hat:g}, rho = {rho:.4g}"
           + (", with the disturbance estimate" if estimate else "")
           + (f", delay {args.delay:g} sample(s)" if args.delay else "") + ")")
-    measured = (f"simulated max |s| {simulated.lhs:.4g} (no bound derived)" if simulated
-                else f"bound on |s| of the sampled loop {bound:.4g}")
-    print(f"{measured} (s = {variable}), continuous (16): "
-          f"{check['(16) bound on |s|, continuous']:.4g}, required: {spec.ybar:g}")
+    measured = (f"simulated max |s| of the sampled loop (s = {variable}): {simulated.lhs:.4g} "
+                f"(no bound derived)" if simulated
+                else f"bound on |s| of the sampled loop (s = {variable}): {bound:.4g}")
+    print(f"{measured}, continuous (16): {check['(16) bound on |s|, continuous']:.4g}, "
+          f"required: {spec.ybar:g}")
     if failed and not args.force:
         print(_verdict("robustpi export-c", failed, "C", False), file=sys.stderr)
         return EXIT_FAILED
