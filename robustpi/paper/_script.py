@@ -6,7 +6,7 @@ import argparse
 from collections.abc import Callable
 from pathlib import Path
 
-from ._result import ExampleResult
+from ..records import ExampleResult
 
 __all__ = ["script_main"]
 
@@ -19,7 +19,7 @@ def script_main(
     Parameters
     ----------
     run : callable
-        A reproduction's ``run(out_dir)``, returning an :class:`~robustpi.paper.ExampleResult`.
+        A reproduction's ``run(out_dir)``, returning an :class:`~robustpi.records.ExampleResult`.
     description : str
         The script's ``--help`` text.
     argv : list of str, optional

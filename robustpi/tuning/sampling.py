@@ -78,9 +78,9 @@ import numpy as np
 
 from .._validation import choice, flag, nonnegative, positive, real_array
 from ..gains import RobustPIGains
+from ..records import Check, Report
 from ._sampled_loop import LawContext, lifted_map, radius
 from .bounds import ultimate_bound
-from .report import Check, Report
 
 __all__ = ["sampling_check", "sampled_radius", "max_sample_period", "explicit_slope",
            "max_explicit_period", "SAMPLED_METHODS"]
