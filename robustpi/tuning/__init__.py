@@ -40,7 +40,14 @@ from .lyapunov import (
     reduced_ultimate_bound,
     solve_lyapunov,
 )
-from .sampling import explicit_slope, max_explicit_period, sampling_check
+from .sampling import (
+    SAMPLED_METHODS,
+    explicit_slope,
+    max_explicit_period,
+    max_sample_period,
+    sampled_radius,
+    sampling_check,
+)
 from .second_order import estimate_rbar, lumped_bound, sliding_bounds
 
 __all__ = [
@@ -81,5 +88,8 @@ __all__ = [
     "z_bound",
     "explicit_slope",
     "max_explicit_period",
+    "max_sample_period",
+    "sampled_radius",
     "sampling_check",
+    "SAMPLED_METHODS",
 ]
