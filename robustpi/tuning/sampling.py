@@ -576,7 +576,7 @@ def sampling_check(
                 notes.append(
                     f"{m}: no bound on |s| derived (the band's equilibria are not all "
                     f"attracting at Ts = {Ts:g} s); verify the sampled loop by simulation "
-                    f"over the uncertainty box (robustpi.ensemble.verify)"
+                    f"over the uncertainty box (robustpi.verification.verify)"
                 )
     if method is None:
         ok = [m for m in methods
