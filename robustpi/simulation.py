@@ -309,6 +309,12 @@ def _timepts(timepts: Any) -> np.ndarray:
             "parameter 'timepts' must be a finite, strictly increasing 1-D array of at least "
             f"2 times, got shape {t.shape}"
         )
+    gap = float(np.min(np.diff(t)))
+    if gap < np.finfo(float).tiny:  # subnormal: no solver can step (or interpolate) on it
+        raise ValueError(
+            f"parameter 'timepts' has a spacing of {gap:.3g}, below the smallest normal float "
+            f"({np.finfo(float).tiny:.3g}): no step of an integrator resolves it"
+        )
     return t
 
 

@@ -259,7 +259,6 @@ def evaluations(calls: list[int]) -> float:
 
 @pytest.mark.parametrize("timepts, params", [
     ([0.0, 1e-300], None),                        # a span LSODA cannot step into
-    ([0.0, 5e-324, 1e-323], None),                # denormal spacing
     ([0.0, 1.0], {"ctrl.kp": 1e300}),             # a loop gain that collapses the step
     ([0.0, 1e300], None),                         # a horizon no step can cross
 ])
@@ -364,6 +363,9 @@ def test_a_block_returning_complex_values_is_refused_naming_block_and_signal():
     ({"atol": -1e-9}, "'atol' must be positive"),
     ({"atol": 0.0}, "'atol' must be positive"),  # a zero error weight at x = 0: LSODA refuses
     ({"atol": np.nan}, "'atol' must be finite"),
+    ({"timepts": [0.0, 5e-324, 1e-323]}, "'timepts' has a spacing of 4.94e-324, below the "
+                                          "smallest normal float"),
+    ({"timepts": [0.0, 5e-324, 1e-323], "samples": {"ctrl.kd": [1.0, 2.0]}}, "spacing"),
     ({"progress": "yes"}, "'progress' must be True or False"),
     ({"progress": 1}, "'progress' must be True or False"),
     ({"step": 1e-3, "method": "RK4", "max_evaluations": -1.0}, "'max_evaluations' must be "
