@@ -90,7 +90,7 @@ def marked_example1():
 
 T = np.linspace(0.0, 3.0, 151)
 X0 = [0.2, 0.0]
-VERIFY_KW = {"bound": 0.0117, "signal": "e", "after": 1.5, "n": 46, "chunk_size": 6,
+VERIFY_KW = {"bound": 0.0117, "signal": "e", "after": 1.5, "nsamples": 46, "chunk_size": 6,
              "timepts": T, "initial_state": X0, "progress": False, "rng": 11}
 """48 points (46 random + 2 vertices) in 8 chunks; bound = y_bar(1.75) of (16) + 0.1 %."""
 
