@@ -358,7 +358,8 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
         lambda: {"sys": first_order_loop(), "timepts": T, "initial_state": [0.1, 0.0],
                  "params": {"ctrl.kp": 3.0}, "rtol": 1e-6, "atol": 1e-9},
         {"sys": "system", "timepts": TIMES, "initial_state": "state2", "params": "overrides",
-         "rtol": POS, "atol": POS, "method": CHOICE, "max_step": POS}),
+         "rtol": POS, "atol": POS, "method": CHOICE, "max_step": POS, "progress": "bool",
+         "metrics": "callable", "max_evaluations": POS}),
     "robustpi.simulate": Fuzz(  # the front door over samples (chunks, keep)
         lambda: {"sys": first_order_loop(), "timepts": T, "samples": {"plant.a": [0.1, 0.2]},
                  "initial_state": [0.1, 0.0], "rtol": 1e-6, "atol": 1e-9},
@@ -520,8 +521,18 @@ REGISTRY.update({
         lambda: {"r": 1.0, "beta": 10.0, "delay": 1.0, "estimate": True},
         {"r": POS, "beta": POS, "delay": NONNEG, "estimate": "bool", "compensated": "bool"}),
     "robustpi.tuning.sampling_check": Fuzz(
-        lambda: {"gains": gains(), "Ts": 1e-2, "b_range": (0.5, 1.5)},
-        {"gains": GAINS, "Ts": POS, "rho": POS, "b_hat": POS}),
+        lambda: {"gains": gains(), "Ts": 1e-2, "b_range": (0.5, 1.5), "rbar": 0.5,
+                 "band": 0.1},
+        {"gains": GAINS, "Ts": POS, "rho": POS, "rho_z": POS, "b_hat": POS, "rbar": POS,
+         "band": POS, "delay": NONNEG, "form": CHOICE, "estimate_disturbance": "bool"}),
+    "robustpi.tuning.sampled_radius": Fuzz(
+        lambda: {"gains": gains(), "Ts": 1e-2, "b_range": (0.5, 1.5), "lams": [2.0, 3.0]},
+        {"gains": GAINS, "Ts": POS, "rho": POS, "rho_z": POS, "b_hat": POS, "delay": NONNEG,
+         "method": CHOICE, "form": CHOICE, "estimate_disturbance": "bool"}),
+    "robustpi.tuning.max_sample_period": Fuzz(
+        lambda: {"gains": gains(), "b_range": (0.5, 1.5), "method": "implicit"},
+        {"gains": GAINS, "rho": POS, "rho_z": POS, "b_hat": POS, "delay": NONNEG,
+         "method": CHOICE, "form": CHOICE, "estimate_disturbance": "bool"}),
     "robustpi.tuning.explicit_slope": Fuzz(lambda: {"gains": gains()},
                                            {"gains": GAINS, "rho": POS}),
     "robustpi.tuning.max_explicit_period": Fuzz(lambda: {"gains": gains(), "b_high": 1.0},
