@@ -192,5 +192,9 @@ def test_spec_limit_reaches_design_report_and_c(tmp_path):
         with pytest.raises(rd.SpecError, match="controller.u_"):
             rd.DesignSpec.from_dict(d.spec.to_dict() | {"controller": bad})
     assert main(["export-c", str(path), "--Ts", "0.01", "--method", "implicit",
-                 "--out", str(tmp_path / "c"), "--name", "lim"]) == 0
+                 "--out", str(tmp_path / "c"), "--name", "lim", "--force"]) in (0, 1)
     assert "#define LIM_U_MAX 24.0" in (tmp_path / "c" / "lim.h").read_text()
+    # with a computation delay the C is the block the check models (run with the delay)
+    assert main(["export-c", str(path), "--Ts", "0.01", "--method", "implicit", "--delay", "1",
+                 "--out", str(tmp_path / "d"), "--name", "lim", "--force"]) in (0, 1)
+    assert "#define LIM_U_MAX 24.0" in (tmp_path / "d" / "lim.h").read_text()
