@@ -78,7 +78,7 @@ def _section_rst(section: Section, src: Path, level: str = "-") -> list[str]:
 DESIGN_SPECS = ("first_order", "pendulum", "cascade", "chain6")
 
 GALLERY_TIME_LIMIT = 900.0
-"""Wall-clock limit (s) of each gallery design's verification, in place of the spec's."""
+"""Work budget (CPU s) of each gallery design's verification, in place of the spec's."""
 
 
 def run_designs(src: Path, out: Path) -> list[tuple[str, Section]]:
@@ -88,7 +88,7 @@ def run_designs(src: Path, out: Path) -> list[tuple[str, Section]]:
         spec = load_spec(src.parent / "examples" / "specs" / f"{name}.toml")
         # the docs build is not a speed test: a loaded machine must not fail it
         spec = dataclasses.replace(spec, verify=dataclasses.replace(
-            spec.verify, time_limit=GALLERY_TIME_LIMIT))
+            spec.verify, cpu_limit=GALLERY_TIME_LIMIT))
         outcome = run_design(spec, out, show_progress=False)
         # the design workflow's report holds the Design (robustpi.design); older ones the gains
         gains = outcome.design.gains if hasattr(outcome, "design") else outcome.gains

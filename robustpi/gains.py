@@ -77,7 +77,11 @@ class RobustPIGains:
 
     @property
     def k(self) -> float:
-        """k = kd/kp, the ratio in (8) and (14)."""
+        """k = kd/kp, the ratio in (8) and (14) for b = 1.
+
+        With an input gain b >= b_low the conditions use kd/(b_low*kp)
+        (:func:`robustpi.tuning.effective_k`); the repr prints kd/kp and says so.
+        """
         return self.kd / self.kp
 
     def replace(self, **changes: Any) -> RobustPIGains:
@@ -185,7 +189,7 @@ class RobustPIGains:
     def __repr__(self) -> str:
         return (
             f"RobustPIGains(kp={self.kp:g}, kd={self.kd:g}, L={self.L:g}, "
-            f"M1={self.M1:g}, M2={self.M2:g}, gamma={self.gamma!r}; k={self.k:.4g})"
+            f"M1={self.M1:g}, M2={self.M2:g}, gamma={self.gamma!r}; k=kd/kp={self.k:.4g})"
         )
 
     def _repr_html_(self) -> str:
@@ -194,6 +198,6 @@ class RobustPIGains:
         )
         return (
             "<table><caption>RobustPIGains "
-            f"(alpha = {self.gamma.alpha.name}, k = {self.k:.4g})</caption>"
+            f"(alpha = {self.gamma.alpha.name}, k = kd/kp = {self.k:.4g})</caption>"
             f"<tr><th>gain</th><th>value</th></tr>{rows}</table>"
         )

@@ -57,8 +57,10 @@ def test_same_gains_from_cli_python_and_the_design_function(data, tmp_path, caps
     assert from_cli == from_python == from_function
     # one set of defaults: the design function's own (k = r_bar/4.5, kp = 2*r_bar)
     if "kp" not in opts:
-        assert from_python.kp == pytest.approx(2 * spec.rbar)
-    assert from_python.kd / (spec.plant.b_low * from_python.kp) == pytest.approx(spec.rbar / 4.5)
+        assert from_python.kp == pytest.approx(2 * spec.lumped_rbar)
+    # the ratio of (14b), kd/(b_low*kp), is r_bar/b_low/4.5 (rbar bounds |rho|; b_low apart)
+    assert from_python.kd / (spec.plant.b_low * from_python.kp) == pytest.approx(
+        spec.lumped_rbar / 4.5)
 
 
 def test_keyword_construction_equals_from_dict_and_toml(tmp_path):
@@ -134,7 +136,7 @@ def test_a_hang_becomes_a_timeout_within_its_limit():
     data = dict(FIRST, plant=dict(FIRST["plant"], rho="sin(1e9*t)"))
     d = rd.design(data)
     start = time.perf_counter()
-    with pytest.raises(rd.DesignTimeout, match="time limit of 1 s"):
+    with pytest.raises(rd.DesignTimeout, match=r"wall-clock limit of 1 s \(time_limit=\)"):
         d.verify(progress=False, time_limit=1.0)
     assert time.perf_counter() - start < 10
     assert d._deadline.expires is None  # disarmed: the design stays usable

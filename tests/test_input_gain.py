@@ -62,13 +62,16 @@ def test_bad_input_gain_names_b(bad):
 
 def test_design_checks_use_b_low():
     g = tn.design_first_order(0.4, 0.005, b=B)
-    # rho/b is bounded by r_bar/b_low, and (14b) uses kd/(b_low kp)
-    assert tn.ultimate_bound(g, 0.4 / 0.8) == pytest.approx(0.005, rel=1e-9)
+    # rbar bounds |rho| everywhere; rho/b is bounded by r_bar/b_low, and (14b) uses
+    # kd/(b_low kp)
+    assert tn.ultimate_bound(g, 0.4, b_low=B) == pytest.approx(0.005, rel=1e-9)
+    assert tn.ultimate_bound(g, lumped=0.4 / 0.8) == pytest.approx(0.005, rel=1e-9)
     assert tn.effective_k(g, B) == pytest.approx(g.kd / (0.8 * g.kp))
-    assert tn.check_conditions(g, 0.5, b_low=B).ok
-    assert tn.check_conditions(g, 0.5, b_low=0.8).checks[1].lhs == pytest.approx(g.M2)
-    same = tn.design_first_order(0.5, 0.005, b_low=0.8)
-    assert same == g
+    assert tn.check_conditions(g, 0.4, b_low=B).ok
+    assert tn.check_conditions(g, 0.4, b_low=0.8).checks[1].lhs == pytest.approx(g.M2)
+    assert tn.check_conditions(g, b_low=0.8, lumped=0.5).ok
+    same = tn.design_first_order(0.4, 0.005, b_low=0.8)
+    assert same == g == tn.design_first_order(None, 0.005, b_low=0.8, lumped=0.5)
     with pytest.raises(ValueError, match="not both"):
         tn.design_first_order(0.4, 0.005, b=B, b_low=0.8)
     with pytest.raises(ValueError, match="'b"):

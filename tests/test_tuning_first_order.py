@@ -150,15 +150,16 @@ def test_second_order_ratio_k_is_scaled_by_b_low():
     L = 60.0
     g = rp.RobustPIGains(5, 1, L, 3, 2.78, rp.Gamma(rp.ARCTAN, L, 1 / L**2, 0.5))
     plain = tuning.check_conditions(g, 2.7)
-    scaled = tuning.check_conditions(g, 2.7, b_low=0.6)
+    scaled = tuning.check_conditions(g, b_low=0.6, lumped=2.7)  # the paper's 2.7 bounds p
     y_m = tuning.coarse_bound(g)
     extra = 2 * g.k * y_m * (1 / 0.6 - 1)
     assert scaled.checks[1].rhs - plain.checks[1].rhs == pytest.approx(extra)
     assert scaled.checks[1].margin == pytest.approx(0.0745, abs=5e-4)
     assert tuning.effective_k(g, 0.6) == pytest.approx(0.2 / 0.6)
-    d = tuning.design_first_order(1.0, 0.01, k=1 / 3, b_low=0.5)
+    d = tuning.design_first_order(None, 0.01, k=1 / 3, b_low=0.5, lumped=1.0)
     assert d.kd == pytest.approx(d.kp * (1 / 3) * 0.5)
-    assert tuning.check_conditions(d, 1.0, b_low=0.5).ok
+    assert tuning.check_conditions(d, b_low=0.5, lumped=1.0).ok
+    assert d == tuning.design_first_order(0.5, 0.01, k=1 / 3, b_low=0.5)  # r_bar/b_low = 1
 
 
 def test_more_bad_inputs():

@@ -2,13 +2,16 @@
 
 The command reads the spec (:meth:`robustpi.design.DesignSpec.from_toml`),
 designs (:func:`robustpi.design.design`), verifies and writes the report and
-the saved design (:meth:`robustpi.design.Design.report`). One wall-clock
-budget covers the design and the verification: ``--time-limit``, or the
-spec's ``verify.time_limit``; a timeout's message names which.
+the saved design (:meth:`robustpi.design.Design.report`). One budget of work
+covers the design and the verification (``--cpu-limit``, or the spec's
+``verify.cpu_limit``: CPU seconds of the process, which a loaded machine does
+not use up), and a wall-clock limit when one is asked for (``--time-limit``,
+or the spec's ``verify.time_limit``); a timeout's message names which.
 """
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 from ..design import DesignReport, DesignSpec
@@ -20,7 +23,8 @@ __all__ = ["run_design"]
 
 
 def run_design(spec: DesignSpec, out_dir: Path | str, *, show_progress: bool = True,
-               time_limit: float | None = None) -> DesignReport:
+               time_limit: float | None = None, cpu_limit: float | None = None,
+               ) -> DesignReport:
     """Design, check and verify ``spec``; write figure, report and ``design.toml``.
 
     Parameters
@@ -32,11 +36,15 @@ def run_design(spec: DesignSpec, out_dir: Path | str, *, show_progress: bool = T
     show_progress : bool, default True
         Progress bar of the ensemble simulation.
     time_limit : float, optional
-        Wall-clock budget in seconds of the design and the verification together
+        Wall-clock limit in seconds of the design and the verification together
         (the sliding-surface search and the ensemble simulation check it); default
-        the spec's ``verify.time_limit``. A timeout's message calls it
-        ``--time-limit`` (this is the command's option) or ``verify.time_limit``.
-        Writing the report is not counted.
+        the spec's ``verify.time_limit``, none unless the spec sets one. A
+        timeout's message calls it ``--time-limit`` (this is the command's option)
+        or ``verify.time_limit``. Writing the report is not counted.
+    cpu_limit : float, optional
+        Budget of work in CPU seconds of the process over the same steps
+        (``--cpu-limit``); default the spec's ``verify.cpu_limit``. Other
+        programs loading the machine do not use it up.
 
     Returns
     -------
@@ -65,8 +73,16 @@ def run_design(spec: DesignSpec, out_dir: Path | str, *, show_progress: bool = T
     else:
         seconds = number("time_limit", time_limit, positive=True, limit=86400)
         key = "--time-limit"
+    if cpu_limit is None:
+        cpu, cpu_key = spec.verify.cpu_limit, "verify.cpu_limit"
+    else:
+        cpu = number("cpu_limit", cpu_limit, positive=True, limit=86400)
+        cpu_key = "--cpu-limit"
     deadline = Deadline()
-    with deadline.armed(seconds, key):
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(deadline.armed(cpu, cpu_key, clock="cpu"))
+        if seconds is not None:
+            stack.enter_context(deadline.armed(seconds, key))
         d = _design_within(spec, deadline)
         verification = d.verify(progress=None if show_progress else False)
     return d.report(out_dir, verification=verification)

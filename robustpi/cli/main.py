@@ -326,9 +326,10 @@ def _cmd_design(args: argparse.Namespace) -> int:
 
     spec = DesignSpec.from_toml(args.spec)
     _check_out(args.out)
-    # one budget over design and verification: --time-limit, else the spec's verify.time_limit
+    # one budget of work (--cpu-limit, verify.cpu_limit) over design and verification, and a
+    # wall-clock limit only when asked for (--time-limit, verify.time_limit)
     outcome = run_design(spec, args.out, show_progress=not args.quiet,
-                         time_limit=args.time_limit)
+                         time_limit=args.time_limit, cpu_limit=args.cpu_limit)
     print(repr(outcome.gains))
     print()
     print(outcome.conditions)
@@ -495,8 +496,12 @@ def build_parser() -> argparse.ArgumentParser:
                      help="output folder (default: out)")
     des.add_argument("-q", "--quiet", action="store_true", help="no progress display")
     des.add_argument("--time-limit", type=_seconds, default=None, metavar="SECONDS",
-                     help="wall-clock budget of the design and its verification together "
-                     "(default: the spec's verify.time_limit, 30 s unless it says)")
+                     help="wall-clock limit of the design and its verification together "
+                     "(default: the spec's verify.time_limit, none unless it says)")
+    des.add_argument("--cpu-limit", type=_seconds, default=None, metavar="SECONDS",
+                     help="budget of work, in CPU seconds of this process, of the design and "
+                     "its verification (default: the spec's verify.cpu_limit, 120 s unless "
+                     "it says); a loaded machine does not use it up")
     des.set_defaults(func=_cmd_design)
 
     exp = sub.add_parser(

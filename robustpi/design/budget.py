@@ -1,17 +1,20 @@
-"""Budgets that bound a design: memory before the verification, wall clock during all of it.
+"""Budgets that bound a design: memory before the verification, work (and wall clock) during it.
 
 :func:`check_memory` compares the memory the ensemble will hold (its traces:
 plants x output points x signals x 8 bytes, twice for the solver's copy)
 with :func:`memory_budget`, half the memory the system reports available,
 so the sample budget follows the machine, not a fixed count.
 
-A :class:`Deadline` is a wall-clock budget with the name of where it came
-from (``--time-limit``, ``time_limit=``, ``verify.time_limit``), which every
-:class:`~robustpi.design.DesignTimeout` message repeats. It is checked every
+A :class:`Deadline` holds budgets with the name of where each came from
+(``verify.cpu_limit``, ``--cpu-limit``, ``--time-limit``, ``time_limit=``,
+``verify.time_limit``), which every :class:`~robustpi.design.DesignTimeout`
+message repeats. The default budget counts work, the CPU seconds of the
+process, so a machine loaded by other programs does not trip it; a wall-clock
+limit is armed only when the user asks for one. Budgets are checked every
 time a spec expression is evaluated (the right-hand side of every simulation
-step evaluates one), so a simulation that would crawl (a perturbation
-singular along the run, a horizon the solver needs billions of steps for)
-stops within its time limit; and before every objective evaluation of the
+step evaluates one), so a simulation that would crawl stops within its
+budget, and the message says what ran, how far it got and how to raise the
+limit; and before every objective evaluation of the
 sliding-surface search (the ``check`` hook of
 :func:`robustpi.tuning.design_lambdas`), the design step that takes seconds
 for a chain of high order. Budgets nest: an inner one (the
@@ -119,10 +122,17 @@ class _Expired(Exception):  # noqa: N818 - a signal, not an error of the caller'
 
 
 class Deadline:
-    """A wall-clock budget, checked in the simulation's right-hand side and in design steps.
+    """Budgets of work (CPU seconds) and of wall clock, checked in the simulation and in design steps.
 
-    :meth:`armed` arms it for a block with the source it names; blocks nest
-    and the earlier expiry holds (restored when the inner block ends).
+    A budget counts one of two clocks: ``"cpu"``, the CPU seconds of this
+    process (:func:`time.process_time`), which measures the work done and
+    which other programs loading the machine do not advance (the default
+    budget of the design path, ``verify.cpu_limit``); or ``"wall"``, the wall
+    clock, armed only when the user asks for one (``--time-limit``,
+    ``time_limit=``, ``verify.time_limit``). :meth:`armed` arms one for a
+    block with the source it names; budgets of the same clock nest and the
+    earlier expiry holds (restored when the inner block ends); budgets of the
+    two clocks are independent, and the first to expire names itself.
 
     Examples
     --------
@@ -132,76 +142,130 @@ class Deadline:
     ...     with d.armed(120.0, "time_limit="):  # cannot extend the enclosing budget
     ...         d.key
     'verify.time_limit'
+    >>> with d.armed(60.0, "verify.cpu_limit", clock="cpu"):
+    ...     d.key, d.clock
+    ('verify.cpu_limit', 'cpu')
     >>> d.check(0.0)  # not armed: no-op
     >>> d.expires is None
     True
     """
 
+    _CLOCKS = {"wall": time.monotonic, "cpu": time.process_time}
+
     def __init__(self) -> None:
-        self.expires: float | None = None
-        self.limit = 0.0
-        self.key = ""
-        self.started = 0.0
+        self._slots: dict[str, tuple[float, float, str, float] | None] = {
+            "wall": None, "cpu": None}
         self.t_seen = 0.0
+        self.what = "the simulation"
+        self.horizon: float | None = None
+
+    def _first(self) -> tuple[str, tuple[float, float, str, float]] | None:
+        for clock in ("wall", "cpu"):
+            slot = self._slots[clock]
+            if slot is not None:
+                return clock, slot
+        return None
 
     @property
     def active(self) -> bool:
-        """True inside an :meth:`armed` block (until the budget has fired)."""
-        return self.expires is not None
+        """True inside an :meth:`armed` block (until a budget has fired)."""
+        return self._first() is not None
+
+    @property
+    def expires(self) -> float | None:
+        """When the first armed budget expires, on its own clock (None when not armed)."""
+        first = self._first()
+        return None if first is None else first[1][0]
+
+    @property
+    def limit(self) -> float:
+        """The first armed budget's limit in seconds (0 when not armed)."""
+        first = self._first()
+        return 0.0 if first is None else first[1][1]
+
+    @property
+    def key(self) -> str:
+        """Where the first armed budget came from (``"--time-limit"``, ...)."""
+        first = self._first()
+        return "" if first is None else first[1][2]
+
+    @property
+    def clock(self) -> str:
+        """The first armed budget's clock, ``"wall"`` or ``"cpu"`` (``""`` when not armed)."""
+        first = self._first()
+        return "" if first is None else first[0]
 
     @contextlib.contextmanager
-    def armed(self, seconds: float, key: str) -> Iterator[Deadline]:
-        """Arm the deadline ``seconds`` from now for the block, named ``key`` in messages.
+    def armed(self, seconds: float, key: str, clock: str = "wall") -> Iterator[Deadline]:
+        """Arm a budget of ``seconds`` on ``clock`` for the block, named ``key`` in messages.
 
-        Inside an armed block, the earlier of the two expiries holds and names
-        its own key; the enclosing budget is restored when the block ends.
+        Inside an armed block of the same clock, the earlier of the two expiries
+        holds and names its own key; the enclosing budget is restored when the
+        block ends.
         """
-        saved = (self.expires, self.limit, self.key, self.started, self.t_seen)
-        now = time.monotonic()
-        if self.expires is None or now + seconds < self.expires:
-            self.expires, self.limit, self.key, self.started = now + seconds, seconds, key, now
+        if clock not in self._CLOCKS:
+            raise ValueError(f"parameter 'clock' must be 'wall' or 'cpu', got {clock!r}")
+        saved = (dict(self._slots), self.t_seen)
+        now = self._CLOCKS[clock]()
+        slot = self._slots[clock]
+        if slot is None or now + seconds < slot[0]:
+            self._slots[clock] = (now + seconds, seconds, key, now)
             self.t_seen = 0.0
         try:
             yield self
         finally:
-            self.expires, self.limit, self.key, self.started, self.t_seen = saved
+            self._slots, self.t_seen = saved
 
-    def _expired(self) -> bool:
-        if self.expires is not None and time.monotonic() > self.expires:
-            self.expires = None  # fire once: the code unwinding the run does not raise again
-            return True
-        return False
+    def _expired(self) -> tuple[str, tuple[float, float, str, float]] | None:
+        for clock, slot in self._slots.items():
+            if slot is not None and self._CLOCKS[clock]() > slot[0]:
+                # fire once: the code unwinding the run does not raise again
+                self._slots = {c: None for c in self._slots}
+                return clock, slot
+        return None
 
-    def _spent(self) -> str:
-        return f"{time.monotonic() - self.started:.2f} s"
+    @staticmethod
+    def _describe(clock: str, slot: tuple[float, float, str, float]) -> str:
+        kind = "CPU-time budget" if clock == "cpu" else "wall-clock limit"
+        spent = Deadline._CLOCKS[clock]() - slot[3]
+        unit = "CPU s" if clock == "cpu" else "s"
+        return f"its {kind} of {slot[1]:g} {unit} ({slot[2]}), after {spent:.2f} {unit}"
+
+    @staticmethod
+    def _raise_hint(key: str) -> str:
+        return (f"to let it finish, raise {key}" if key else "to let it finish, raise the limit")
 
     def check(self, t: float) -> None:
-        """Raise :class:`DesignTimeout` if the deadline has passed (``t``: simulated time).
+        """Raise :class:`DesignTimeout` if a budget has run out (``t``: simulated time).
 
-        The message gives the latest simulated time seen while armed (a state-only
-        term, such as a chain's f_i(x), is evaluated with t = 0).
+        The message says what was running (:attr:`what`), how far it got (the
+        latest simulated time seen while armed, of :attr:`horizon`) and how to
+        raise the limit; it guesses no cause. A state-only term, such as a
+        chain's f_i(x), is evaluated with t = 0.
         """
-        if self.expires is None:
+        if not self._slots["wall"] and not self._slots["cpu"]:
             return
         t = float(t)
         if t > self.t_seen:
             self.t_seen = t
-        if self._expired():
+        fired = self._expired()
+        if fired is not None:
+            clock, slot = fired
+            of = f" of t_final = {self.horizon:g} s" if self.horizon else ""
             raise DesignTimeout(
-                f"the simulation exceeded its time limit of {self.limit:g} s ({self.key}) "
-                f"at simulated t = {self.t_seen:.6g}, after {self._spent()}; the perturbation "
-                "may be singular along the run, or the horizon too long for the solver"
+                f"{self.what} reached {self._describe(clock, slot)}, at simulated "
+                f"t = {self.t_seen:.6g} s{of}; {self._raise_hint(slot[2])}"
             )
 
     def check_step(self, step: str, hint: str = "") -> None:
-        """Raise :class:`_Expired` if the deadline has passed during the design step ``step``.
+        """Raise :class:`_Expired` if a budget has run out during the design step ``step``.
 
         Parameters
         ----------
         step : str
             What was running (``"the search of the sliding surface (...)"``).
         hint : str, optional
-            What the user can do, appended to the message.
+            What else the user can do, appended to the message.
 
         Raises
         ------
@@ -209,11 +273,12 @@ class Deadline:
             Naming the limit, its source and the step; not a ValueError (the
             design layer raises it as a DesignTimeout).
         """
-        if self._expired():
-            raise _Expired(f"the design exceeded its time limit of {self.limit:g} s "
-                          f"({self.key}) in {step}, after {self._spent()}"
-                          + (f"; {hint}" if hint else ""))
+        fired = self._expired()
+        if fired is not None:
+            clock, slot = fired
+            raise _Expired(f"the design reached {self._describe(clock, slot)} in {step}; "
+                           f"{self._raise_hint(slot[2])}" + (f", or {hint}" if hint else ""))
 
     def __getstate__(self) -> dict:
-        return {"expires": None, "limit": self.limit, "key": self.key, "started": 0.0,
-                "t_seen": 0.0}
+        return {"_slots": {"wall": None, "cpu": None}, "t_seen": 0.0, "what": self.what,
+                "horizon": self.horizon}

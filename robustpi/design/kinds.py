@@ -46,7 +46,8 @@ class PlantKind:
         Such a kind's expressions are tables keyed by level 1..n
         (``[plant.f] 2 = "..."``), each optional.
     rbar_default : callable or None
-        ``rbar_default(b_low)``: r_bar when ``requirements.rbar`` is absent.
+        ``rbar_default(b_low)``: r_bar (the bound on |rho|, whose lumped r_bar/b_low
+        the conditions use) when ``requirements.rbar`` is absent.
     reference_order : int
         How many derivatives of the reference the controller feeds forward.
     variable : str
@@ -104,7 +105,7 @@ PLANT_KINDS: dict[str, PlantKind] = {
     ),
     "second_order": PlantKind(
         "second_order", _fixed("x1", "x2"), {"rho": "states+t"}, input_gain="required",
-        controller=True, rbar_default=lambda b_low: 1.0 / b_low, reference_order=2,
+        controller=True, rbar_default=lambda b_low: 1.0, reference_order=2,
         variable="sigma", variable_label="|sigma| = |lam*e1 + e2|", perturbation="|p| of (25)",
     ),
     "cascade": PlantKind(
@@ -114,7 +115,7 @@ PLANT_KINDS: dict[str, PlantKind] = {
     ),
     "chain": PlantKind(
         "chain", _chain_states, {"f": "states", "d": "t"}, input_gain="optional",
-        tracking=False, order=True, rbar_default=lambda b_low: 0.5, variable="sigma",
+        tracking=False, order=True, rbar_default=lambda b_low: 0.5 * b_low, variable="sigma",
         variable_label="|sigma| = |x_n + lam.(x1, ..., x_(n-1))|", perturbation="|p| of (31)",
     ),
 }

@@ -87,7 +87,7 @@ def chain_inputs(spec: DesignSpec) -> dict[str, Any]:
         "n": n,
         "kappa": spec.requirements.levels("kappa", n),
         "d_bar": spec.requirements.levels("d_bar", n),
-        "b": spec.plant.b if spec.plant.b is not None else 1.0,
+        "b": spec.plant.input_gain() if spec.plant.b is not None else 1.0,
         "rbar": spec.rbar,
         "sigma_bar": spec.ybar,
         "lams": None if ctrl is None or ctrl.lams is None else list(ctrl.lams),
@@ -340,7 +340,7 @@ def _chain_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface | None,
     """The chain of order n and :func:`robustpi.controllers.chain_pi`; regulation to 0."""
     surface = surface or chain_surface(spec, gains)
     levels = {w: {int(k[2:]): fn for k, fn in fns.items() if k[0] == w} for w in "fd"}
-    b = spec.plant.b if spec.plant.b is not None else 1.0
+    b = spec.plant.input_gain() if spec.plant.b is not None else 1.0
     plant = plants.chain(spec.plant.n, f=levels["f"], d=levels["d"], b=b,
                          params=dict(spec.plant.params))
     form = spec.controller.form if spec.controller is not None else "cancel"
@@ -374,7 +374,7 @@ def _tracking_loop(spec: DesignSpec, plant: ct.NonlinearIOSystem, ctrl: ct.Nonli
 def _second_order_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface | None,
                        fns: dict[str, Callable], deadline: Deadline) -> Loop:
     """Plant (21) and controller (23) on sigma = lam*e1 + e2."""
-    plant = plants.second_order(fns["rho"], spec.plant.b, params=dict(spec.plant.params))
+    plant = plants.second_order(fns["rho"], spec.plant.input_gain(), params=dict(spec.plant.params))
     c = spec.controller
     ctrl = controllers.sliding_pi(gains, c.lam, (c.k_b, c.k_a), form="paper23",
                                   reference=spec.reference is not None)
@@ -384,7 +384,7 @@ def _second_order_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface 
 def _first_order_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface | None,
                       fns: dict[str, Callable], deadline: Deadline) -> Loop:
     """Plant (1) and the robust PI (13)."""
-    plant = plants.first_order(fns["rho"], b=spec.plant.b, params=dict(spec.plant.params))
+    plant = plants.first_order(fns["rho"], b=spec.plant.input_gain(), params=dict(spec.plant.params))
     ctrl = controllers.robust_pi(gains, reference=spec.reference is not None)
     return _tracking_loop(spec, plant, ctrl, ["r"], deadline)
 

@@ -43,8 +43,9 @@ from .verification import DesignVerification, _check_dict, run_verification
 
 __all__ = ["FORMAT", "Design", "DesignReport", "design", "load"]
 
-FORMAT = 1
-"""Version of the saved-design format."""
+FORMAT = 2
+"""Version of the saved-design format (2: a chain's ``surface.rho_l.rbar`` bounds |rho|,
+the lumped bound is rbar/b_low; format 1 stored the lumped bound there)."""
 
 
 def _version() -> str:
@@ -220,8 +221,7 @@ class Design:
         if self._conditions is None:
             spec = self.spec
             delta = spec.design.options().get("delta", tuning.DEFAULT_DELTA)
-            rep = tuning.check_conditions(self.gains, spec.lumped_rbar, delta,
-                                          b_low=spec.plant.b_low)
+            rep = tuning.check_conditions(self.gains, delta=delta, **spec.bound_args())
             if self.surface is not None:
                 lyap = self.surface.lyapunov
                 rep = Report(rep.title + "; Lyapunov inequality (35)",
@@ -246,10 +246,11 @@ class Design:
         progress : bool, optional
             tqdm progress bar (default: when the run has several chunks).
         time_limit : float, optional
-            Wall-clock budget of the simulation in seconds (named ``time_limit=`` in a
-            timeout's message); default ``spec.verify.time_limit``, or, when an
-            enclosing budget is armed on this design (``robustpi design``'s over
-            design and verification), that budget.
+            A wall-clock limit of the simulation in seconds (named ``time_limit=`` in a
+            timeout's message), on top of the work budget ``spec.verify.cpu_limit``
+            (CPU seconds of the process) and the spec's ``verify.time_limit`` if it
+            sets one; when budgets are armed on this design (``robustpi design``'s
+            over design and verification), those.
 
         Returns
         -------
@@ -427,6 +428,14 @@ class Design:
         except ValueError as err:
             raise SpecError("gains", str(err)) from None
         surface_data = t.raw("surface", None)
+        if fmt < 2 and isinstance(surface_data, dict) and isinstance(
+                surface_data.get("rho_l"), dict) and "b_low" in surface_data["rho_l"]:
+            rho_l = dict(surface_data["rho_l"])  # format 1: rbar was the lumped bound
+            try:
+                rho_l["rbar"] = float(rho_l["rbar"]) * float(rho_l["b_low"])
+            except (KeyError, TypeError, ValueError):
+                pass  # the surface reader names the malformed key
+            surface_data = dict(surface_data) | {"rho_l": rho_l}
         surface = None
         if spec.kind in ("cascade", "chain"):
             if surface_data is None:
@@ -612,7 +621,7 @@ def _fixed_gains(spec: DesignSpec) -> RobustPIGains | None:
         return None
     gains = RobustPIGains(gamma=spec.design.gamma(), **spec.gains)
     try:
-        tuning.ultimate_bound(gains, spec.lumped_rbar)
+        tuning.ultimate_bound(gains, **spec.bound_args())
     except ValueError as err:
         raise DesignError(f"the [gains] table cannot meet r_bar = {spec.rbar:g}: {err}"
                           ) from None
@@ -623,15 +632,13 @@ def _gains(spec: DesignSpec) -> RobustPIGains:
     """The gains of the spec: designed, or the fixed ``[gains]`` table."""
     if spec.gains is not None:
         return _fixed_gains(spec)
-    try:
-        if spec.kind == "first_order":  # rbar bounds |rho|; b scales it (design_first_order)
-            return tuning.design_first_order(spec.rbar, spec.ybar, **spec.design.options(),
-                                             b=spec.plant.b_low)
-        return tuning.design_first_order(spec.rbar, spec.ybar, **spec.design.options(),
-                                         b_low=spec.plant.b_low)
+    args = spec.bound_args()
+    try:  # rbar bounds |rho|; the design is made for the lumped bound on |rho/b|
+        return tuning.design_first_order(args.pop("rbar"), spec.ybar, **spec.design.options(),
+                                         **args)
     except ValueError as err:
-        raise DesignError(f"no design for r_bar = {spec.rbar:g}, y_bar = {spec.ybar:g}: {err}"
-                          ) from None
+        raise DesignError(f"no design for r_bar = {spec.rbar:g} (lumped "
+                          f"{spec.lumped_rbar:g}), y_bar = {spec.ybar:g}: {err}") from None
 
 
 def design(spec: DesignSpec | dict[str, Any] | str | os.PathLike[str], *,
@@ -651,12 +658,12 @@ def design(spec: DesignSpec | dict[str, Any] | str | os.PathLike[str], *,
         The spec, as an object, a dict (:meth:`DesignSpec.from_dict`) or a
         TOML file (:meth:`DesignSpec.from_toml`).
     time_limit : float, optional
-        Wall-clock budget of this design step in seconds (at most 86400),
+        Wall-clock limit of this design step in seconds (at most 86400),
         checked at every objective evaluation of the sliding-surface search
         (which takes seconds for a chain of order 15 to 20 and milliseconds
         otherwise). Default: none. The verification has its own budget
-        (:meth:`Design.verify`, ``verify.time_limit``); ``robustpi design``
-        runs both under one (``--time-limit``).
+        (:meth:`Design.verify`, ``verify.cpu_limit``); ``robustpi design``
+        runs both under one (``--cpu-limit``, and ``--time-limit`` if given).
 
     Returns
     -------

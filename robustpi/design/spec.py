@@ -64,6 +64,7 @@ from ..nonlinearities import SIGMOIDS, Gamma, sigmoid
 from ..tuning import design_first_order
 from ..uncertainty import UncertainReal
 from ._levels import chain_order, level_bounds, level_expressions, level_of
+from .box import BoxRange, box_extremes
 from .errors import SpecError
 from .expressions import CONSTANTS, FUNCTIONS, Expression, compile_expression
 from .kinds import MAX_CHAIN_ORDER, PLANT_KINDS
@@ -88,7 +89,7 @@ __all__ = [
 
 DESIGN_DEFAULTS: dict[str, Any] = {
     name: p.default for name, p in inspect.signature(design_first_order).parameters.items()
-    if p.default is not inspect.Parameter.empty and name != "b_low"
+    if p.default is not inspect.Parameter.empty and name not in ("b_low", "lumped")
 }
 """The defaults of :func:`robustpi.tuning.design_first_order` (read from its
 signature): a spec's ``[design]`` table and :class:`DesignOptions` leave out
@@ -97,11 +98,12 @@ what they do not set, and the design function's default applies. ``kp`` and
 
 VERIFY_DEFAULTS: dict[str, Any] = {
     "t_final": 20.0, "after": None, "n_points": 2001, "samples": 0, "seed": 0,
-    "time_limit": 30.0,
+    "cpu_limit": 120.0, "time_limit": None,
 }
-"""Defaults of ``[verify]``: after = t_final/2; time_limit in seconds of wall
-clock for the whole ensemble simulation (in ``robustpi design``, the design
-step before it too)."""
+"""Defaults of ``[verify]``: after = t_final/2; cpu_limit, the budget of work in
+CPU seconds of the process for the ensemble simulation (in ``robustpi design``,
+the design step before it too), which a machine loaded by other programs does
+not use up; time_limit, a wall-clock limit, none unless the spec sets one."""
 
 LIMITS: dict[str, float] = {
     "t_final": 1e6,
@@ -110,6 +112,7 @@ LIMITS: dict[str, float] = {
     "samples": 1e7,
     "uncertain": 12,
     "time_limit": 86400.0,
+    "cpu_limit": 86400.0,
 }
 """Range limits of a spec: the horizon, the number of reference periods in it
 (the solver resolves each), output points, random samples (the memory budget
@@ -158,8 +161,11 @@ class PlantSpec:
         Parameters of the expressions; uncertain ones give corners and samples.
     initial : dict of str to float
         Initial state by state name (``{"y": 0.2}``); missing states start at 0.
-    b : number, [low, high] or UncertainReal, optional
-        Input gain (required for ``second_order``; b_low > 0).
+    b : number, [low, high], UncertainReal or str, optional
+        Input gain (required for ``second_order``; b_low > 0), or an
+        expression in the parameters (``"K/J"``): the parameters are shared
+        with the perturbation, b_low and b_high are its extremes over the box
+        (:mod:`robustpi.design.box`) and the plant's gain is that function.
     n : int, optional
         Order of a chain of integrators, 2..20 (required for ``"chain"``,
         refused otherwise; n = 1 is refused with a pointer to ``"first_order"``).
@@ -236,12 +242,21 @@ class PlantSpec:
             raise SpecError("plant.b", "is required")
         if info.input_gain == "none" and b is not None:
             raise SpecError("plant.b", f"a {self.kind!r} plant has no input gain here")
-        if b is not None:
+        b_range = None
+        if isinstance(b, (str, Expression)):
+            text = b.text if isinstance(b, Expression) else b
+            b = compile_expression(text, set(params), "plant.b")
+            b_range = box_extremes(b, params)
+            if b_range.low <= 0:
+                raise SpecError("plant.b", f"input gain must be positive on the whole "
+                                f"parameter box (b_low > 0), got b_low = {b_range.low:g}")
+        elif b is not None:
             b = uncertain("plant.b", b)
             b_low = b.low if isinstance(b, UncertainReal) else b
             if b_low <= 0:
                 raise SpecError("plant.b", f"input gain must be positive (b_low > 0), "
                                 f"got b_low = {b_low:g}")
+        object.__setattr__(self, "_b_range", b_range)
         object.__setattr__(self, "expressions", compiled)
         object.__setattr__(self, "params", params)
         object.__setattr__(self, "initial", initial)
@@ -279,15 +294,65 @@ class PlantSpec:
 
     @property
     def b_low(self) -> float:
-        """The lower bound of the input gain (1 when there is none)."""
+        """The lower bound of the input gain (1 when there is none; over the box for an
+        expression)."""
         if self.b is None:
             return 1.0
+        if self._b_range is not None:
+            return self._b_range.low
         return self.b.low if isinstance(self.b, UncertainReal) else float(self.b)
+
+    @property
+    def b_high(self) -> float:
+        """The upper bound of the input gain (1 when there is none)."""
+        if self.b is None:
+            return 1.0
+        if self._b_range is not None:
+            return self._b_range.high
+        return self.b.high if isinstance(self.b, UncertainReal) else float(self.b)
+
+    @property
+    def b_nominal(self) -> float:
+        """The input gain at the nominal parameters (1 when there is none)."""
+        if self.b is None:
+            return 1.0
+        if self._b_range is not None:
+            return self._b_range.nominal
+        return self.b.nominal() if isinstance(self.b, UncertainReal) else float(self.b)
+
+    @property
+    def b_method(self) -> str | None:
+        """How b_low and b_high were found for an expression b (None otherwise)."""
+        return None if self._b_range is None else self._b_range.method
+
+    def gain_at(self, p: dict[str, Any]) -> Any:
+        """The input gain at the (unprefixed) parameter values ``p`` (``p["b"]`` or b(p))."""
+        if self.b is None:
+            return 1.0
+        if isinstance(self.b, Expression):
+            return self.b(**{k: p[k] for k in self.b.names})
+        return p["b"]
+
+    def input_gain(self) -> Any:
+        """The gain for the plant factories: a number, an UncertainReal, or for an
+        expression a :class:`~robustpi.plants.StateGain` of the parameters with the
+        box's bounds."""
+        if not isinstance(self.b, Expression):
+            return self.b
+        from ..plants import StateGain
+
+        expr = self.b
+
+        def gain(x: Any, p: dict[str, Any]) -> Any:
+            return expr(**{k: p[k] for k in expr.names})
+
+        gain.__doc__ = f"b = {expr.text}"
+        return StateGain(gain, low=self.b_low, high=self.b_high)
 
     def nominal(self) -> dict[str, float]:
         """The params (and ``b``) at their nominal values, unprefixed."""
         values = dict(self.params)
-        if self.b is not None:
+        if self.b is not None and not isinstance(self.b, Expression):
             values["b"] = self.b
         return {k: (v.nominal() if isinstance(v, UncertainReal) else v)
                 for k, v in values.items()}
@@ -356,7 +421,9 @@ class PlantSpec:
                     out[which] = {str(i): e.text for i, e in levels.items()}
         else:
             out |= {k: e.text for k, e in self.expressions.items()}
-        if self.b is not None:
+        if isinstance(self.b, Expression):
+            out["b"] = self.b.text
+        elif self.b is not None:
             out["b"] = uncertain_to_dict(self.b)
         out |= {f"{s}0": v for s, v in self.initial.items()}
         if self.params:
@@ -472,9 +539,16 @@ class Requirements:
     ----------
     ybar : float
         Target ultimate bound on the controlled variable (e = y - r, or sigma).
-    rbar : float, optional
-        Bound on the perturbation (|rho| of (1), |p| of (25) or (31)); the
-        plant kind's default when left out (1/b_low of (26), 0.5 for the cascade).
+    rbar : float or str, optional
+        Bound r_bar on |rho|, the perturbation next to b*u (rho of (1); for
+        (21) and the chain, the perturbation of the loop in the time scale
+        rho_l, whose lumped term p of (25) or (31) is rho/b), as a number or
+        an expression in the plant's parameters (``"(B*101 + T_max)/J"``,
+        bounded over the box). The conditions use the lumped bound on |rho/b|:
+        r_bar/b_low, or sup |r_bar(p)/b(p)| over the box when b or r_bar is an
+        expression of shared parameters (:mod:`robustpi.design.box`). Default:
+        1 for ``second_order`` (rho_l dominates (22), so r_bar/b_low is (26)),
+        0.5 for the cascade, 0.5*b_low for the chain (lumped 0.5).
     kappa : float or mapping {level: float}, optional
         The cascade's growth bound |f| <= kappa*||x|| of (30) (the kappa of
         (35), not the exponent of (4)); for the chain, the bounds
@@ -509,7 +583,13 @@ class Requirements:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "ybar", number("requirements.ybar", self.ybar, positive=True))
-        if self.rbar is not None:
+        if isinstance(self.rbar, Expression):
+            object.__setattr__(self, "rbar", self.rbar.text)
+        if isinstance(self.rbar, str):
+            if not self.rbar.strip():
+                raise SpecError("requirements.rbar", "must be a number or an expression in "
+                                "the plant's parameters, got an empty string")
+        elif self.rbar is not None:
             object.__setattr__(self, "rbar", number("requirements.rbar", self.rbar,
                                                     positive=True))
         for name in ("kappa", "d1_bar", "d2_bar", "d_bar"):
@@ -869,10 +949,13 @@ class VerifySpec:
         Random plants drawn from the uncertainty box besides its corners.
     seed : int, default 0
         Seed of the random plants.
-    time_limit : float, default 30
-        Wall-clock budget of the ensemble simulation [s] (in ``robustpi
-        design``, the design step before it too); beyond it the
+    cpu_limit : float, default 120
+        Budget of work of the ensemble simulation, in CPU seconds of the
+        process (in ``robustpi design``, the design step before it too):
+        other programs loading the machine do not use it up. Beyond it the
         verification stops with :class:`~robustpi.design.DesignTimeout`.
+    time_limit : float, optional
+        A wall-clock limit [s] on the same work; none by default.
 
     Raises
     ------
@@ -892,7 +975,8 @@ class VerifySpec:
     n_points: int = VERIFY_DEFAULTS["n_points"]
     samples: int = VERIFY_DEFAULTS["samples"]
     seed: int = VERIFY_DEFAULTS["seed"]
-    time_limit: float = VERIFY_DEFAULTS["time_limit"]
+    cpu_limit: float = VERIFY_DEFAULTS["cpu_limit"]
+    time_limit: float | None = VERIFY_DEFAULTS["time_limit"]
 
     def __post_init__(self) -> None:
         t_final = number("verify.t_final", self.t_final, positive=True, limit=LIMITS["t_final"])
@@ -909,10 +993,13 @@ class VerifySpec:
                          limit=LIMITS["samples"])
         seed = number("verify.seed", self.seed, integer=True, nonnegative=True,
                       limit=2**63 - 1)
-        limit = number("verify.time_limit", self.time_limit, positive=True,
-                       limit=LIMITS["time_limit"])
+        limit = None if self.time_limit is None else number(
+            "verify.time_limit", self.time_limit, positive=True, limit=LIMITS["time_limit"])
+        cpu = number("verify.cpu_limit", self.cpu_limit, positive=True,
+                     limit=LIMITS["cpu_limit"])
         for name, value in (("t_final", t_final), ("after", after), ("n_points", n_points),
-                            ("samples", samples), ("seed", seed), ("time_limit", limit)):
+                            ("samples", samples), ("seed", seed), ("cpu_limit", cpu),
+                            ("time_limit", limit)):
             object.__setattr__(self, name, value)
 
     @classmethod
@@ -980,6 +1067,36 @@ def _check_chain(plant: PlantSpec, req: Requirements, ctrl: ChainControllerSpec 
     if ctrl is not None and ctrl.lams is not None and len(ctrl.lams) != n - 1:
         raise SpecError("controller.lams", f"must have n - 1 = {n - 1} entries (lam_1.."
                         f"lam_{n - 1}), got {len(ctrl.lams)}")
+
+
+def _box_bounds(plant: PlantSpec, req: Requirements) -> dict[str, Any]:
+    """r_bar, the lumped bound on |rho/b| and how they were found (see :mod:`.box`)."""
+    b_expr = plant.b if isinstance(plant.b, Expression) else None
+    methods = []
+    if b_expr is not None:
+        methods.append(f"b_low = {plant.b_low:.6g}, b_high = {plant.b_high:.6g}: extremes of "
+                       f"b = {b_expr.text} over the parameter box, {plant.b_method}")
+    if isinstance(req.rbar, str):
+        expr = compile_expression(req.rbar, set(plant.params), "requirements.rbar")
+        top = box_extremes(expr, plant.params, absolute=True)
+        rbar = top.high
+        methods.append(f"r_bar = {rbar:.6g}: sup of |{expr.text}| over the parameter box, "
+                       f"{top.method}")
+        if b_expr is not None:
+            both: BoxRange = box_extremes(expr, plant.params, divide_by=b_expr, absolute=True)
+            lumped = min(both.high, rbar / plant.b_low)
+            methods.append(f"sup|rho/b| = {lumped:.6g}: sup of |({expr.text})/({b_expr.text})| "
+                           f"over the box (parameters shared), {both.method}; r_bar/b_low "
+                           f"would be {rbar / plant.b_low:.6g}")
+            return {"rbar": rbar, "lumped": lumped, "method": "; ".join(methods)}
+    elif req.rbar is not None:
+        rbar = req.rbar
+    else:
+        rbar = float(PLANT_KINDS[plant.kind].rbar_default(plant.b_low))
+    lumped = rbar / plant.b_low
+    methods.append("r_bar" if plant.b_low == 1.0 else
+                   f"r_bar/b_low = {rbar:.6g}/{plant.b_low:.6g} = {lumped:.6g}")
+    return {"rbar": rbar, "lumped": lumped, "method": "; ".join(methods)}
 
 
 def _from_table(cls: Any, data: Any, path: str) -> Any:
@@ -1121,6 +1238,7 @@ class DesignSpec:
                             ("controller", ctrl), ("design", design), ("gains", gains),
                             ("verify", ver)):
             object.__setattr__(self, name, value)
+        object.__setattr__(self, "_bounds", _box_bounds(plant, req))
         if self.source is not None:
             object.__setattr__(self, "source", Path(self.source))
 
@@ -1133,23 +1251,43 @@ class DesignSpec:
 
     @property
     def rbar(self) -> float:
-        """r_bar: ``requirements.rbar`` or the kind's default (1/b_low of (26), 0.5)."""
-        if self.requirements.rbar is not None:
-            return self.requirements.rbar
-        return float(PLANT_KINDS[self.kind].rbar_default(self.plant.b_low))
+        """r_bar, the bound on |rho|: ``requirements.rbar`` (its sup over the box for an
+        expression) or the kind's default (1 for (21), 0.5, 0.5*b_low for the chain)."""
+        return self._bounds["rbar"]
 
     @property
     def lumped_rbar(self) -> float:
-        """The bound of the lumped perturbation that (14)-(16) take.
+        """The bound on the lumped term |rho/b| that (14)-(16) take.
 
-        ``rbar`` for every kind but the first-order plant with an input gain,
-        dy/dt = b*u + rho = b*(u + rho/b): there ``requirements.rbar`` bounds
-        |rho| and the lumped term rho/b is bounded by r_bar/b_low (as in
-        :func:`robustpi.tuning.design_first_order` with ``b``).
+        r_bar/b_low, or, when the input gain or r_bar is an expression of the
+        plant's (shared) parameters, sup |r_bar(p)/b(p)| over the box, which
+        is never larger (for the second-order loop this is the bound on p of
+        (25), (26) by default; for the chain, on p of (31)).
         """
-        if self.kind == "first_order":
-            return self.rbar / self.plant.b_low
-        return self.rbar
+        return self._bounds["lumped"]
+
+    def bound_args(self) -> dict[str, Any]:
+        """Keyword arguments of the :mod:`robustpi.tuning` functions for this spec's bounds.
+
+        ``rbar`` and ``b_low``, and ``lumped`` when the box gives a tighter bound
+        on |rho/b| than r_bar/b_low (shared parameters).
+
+        Examples
+        --------
+        >>> spec = DesignSpec(plant={"kind": "first_order", "rho": "0.5*sin(t)", "b": [0.8, 1]},
+        ...                   requirements={"rbar": 0.5, "ybar": 0.01})
+        >>> spec.bound_args()
+        {'rbar': 0.5, 'b_low': 0.8}
+        """
+        out: dict[str, Any] = {"rbar": self.rbar, "b_low": self.plant.b_low}
+        if self.lumped_rbar < self.rbar / self.plant.b_low:
+            out["lumped"] = self.lumped_rbar
+        return out
+
+    @property
+    def bounds_method(self) -> str:
+        """How b_low, r_bar and the lumped bound were found (for reports)."""
+        return self._bounds["method"]
 
     @property
     def ybar(self) -> float:

@@ -97,16 +97,17 @@ def _simulate(spec: DesignSpec, loop: Loop, points: list[dict[str, float]],
                for s in sys.state_labels]
     samples = {k: np.array([p[k] for p in points]) for k in points[0]} or None
     n = len(points)
-    chunk = max(8, -(-n // 20))
-    show = (n > chunk) if progress is None else bool(progress)
-    try:
+    show = False if progress is None else bool(progress)
+    try:  # one stack (the engine's default): small chunks cost ~9x for a motor-sized box
         resp = ensemble.simulate(
             sys, timepts, samples, initial_state=initial, method="BDF", rtol=1e-8, atol=1e-10,
-            chunk_size=chunk, progress=show,
+            progress=show,
         )
     except ensemble.EnsembleSimulationError as err:
         raise DesignError(f"the simulation failed: {_short(str(err))}") from None
-    fns = perturbation(spec, deadline)  # the budget covers the evaluation along the runs too
+    # the budget covers the evaluation along the runs too
+    deadline.what = f"the evaluation of the perturbation along the {n} simulated runs"
+    fns = perturbation(spec, deadline)
     nominal = spec.plant.nominal()
     t = resp.time
 
@@ -128,9 +129,11 @@ def _simulate(spec: DesignSpec, loop: Loop, points: list[dict[str, float]],
 def _first_order_traces(spec: DesignSpec, surface: Surface | None, fns: dict[str, Callable],
                         sig: Callable[[str], np.ndarray], t: np.ndarray, p: dict[str, Any],
                         ) -> tuple[Any, Any, dict[str, Any]]:
-    """e = y - r and rho(y, t) of (1)."""
+    """e = y - r and rho(y, t) of (1); and max |rho/b| for this run's b."""
     y = sig("y")
-    return y - sig("r"), fns["rho"](y, t, p), {}
+    rho = fns["rho"](y, t, p)
+    b = spec.plant.gain_at(p)
+    return y - sig("r"), rho, {"lumped": float(np.max(np.abs(np.broadcast_to(rho / b, t.shape))))}
 
 
 def _second_order_traces(spec: DesignSpec, surface: Surface | None, fns: dict[str, Callable],
@@ -141,8 +144,8 @@ def _second_order_traces(spec: DesignSpec, surface: Surface | None, fns: dict[st
     x1, x2 = sig("x1"), sig("x2")
     e1, e2 = x1 - sig("r"), x2 - sig("dr")
     gain = c.k_b + c.lam * np.abs(e2) + c.k_a * np.hypot(x1, x2)
-    lumped = (c.lam * e2 + fns["rho"](x1, x2, t, p) + (p["b"] - 1.0) * sig("ddr")) / (
-        p["b"] * gain)
+    b = spec.plant.gain_at(p)
+    lumped = (c.lam * e2 + fns["rho"](x1, x2, t, p) + (b - 1.0) * sig("ddr")) / (b * gain)
     return c.lam * e1 + e2, lumped, {"e1": e1}
 
 
@@ -176,7 +179,7 @@ def _chain_traces(spec: DesignSpec, surface: Surface | None, fns: dict[str, Call
     lams, rho_l = surface.lams, surface.rho_l
     n = spec.plant.n
     x = np.stack([sig(name) for name in spec.plant.states])
-    b = float(p.get("b", 1.0))
+    b = float(spec.plant.gain_at(p))
     weights = np.append(lams, 1.0)  # level i < n enters sigma' with lam_i, level n with 1
     total = np.zeros(t.shape)
     norm_x = np.linalg.norm(x, axis=0)
@@ -245,12 +248,14 @@ def run_verification(
 ) -> DesignVerification:
     """Simulate the nominal plant, every corner and ``samples`` random plants; check them.
 
-    The wall clock: ``time_limit`` (named ``time_limit=`` in the
-    :class:`~robustpi.design.DesignTimeout` message) when given; else, when
-    ``deadline`` is already armed by an enclosing budget (``robustpi design``
-    arms one over design and verification), that budget alone; else the spec's
-    ``verify.time_limit``. A ``time_limit`` inside an enclosing budget cannot
-    outlast it (:meth:`~robustpi.design.budget.Deadline.armed`).
+    The budgets (:class:`~robustpi.design.budget.Deadline`): when ``deadline``
+    is already armed by an enclosing budget (``robustpi design`` arms them over
+    design and verification), those; else the spec's work budget
+    ``verify.cpu_limit`` (CPU seconds of the process) and, if the spec sets
+    one, its wall-clock ``verify.time_limit``. A ``time_limit`` given here is a
+    wall-clock limit (named ``time_limit=`` in the
+    :class:`~robustpi.design.DesignTimeout` message) on top, which cannot
+    outlast an enclosing one (:meth:`~robustpi.design.budget.Deadline.armed`).
 
     Raises
     ------
@@ -263,30 +268,36 @@ def run_verification(
     v = spec.verify
     samples = v.samples if samples is None else samples
     seed = v.seed if seed is None else seed
+    budget = contextlib.ExitStack()
+    if not deadline.active:
+        budget.enter_context(deadline.armed(v.cpu_limit, "verify.cpu_limit", clock="cpu"))
+        if v.time_limit is not None and time_limit is None:
+            budget.enter_context(deadline.armed(v.time_limit, "verify.time_limit"))
     if time_limit is not None:
-        budget = deadline.armed(time_limit, "time_limit=")
-    elif deadline.active:
-        budget = contextlib.nullcontext(deadline)
-    else:
-        budget = deadline.armed(v.time_limit, "verify.time_limit")
+        budget.enter_context(deadline.armed(time_limit, "time_limit="))
     sys = loop.system
     n_unc = len(uncertain_parameters(sys))
     n_plants = 1 + (2**n_unc + samples if n_unc else 0)
     check_memory(n_plants, v.n_points, sys.nstates + sys.noutputs)
     points, labels = plant_points(sys, samples if n_unc else 0, seed)
-    with budget:
-        runs = _simulate(spec, loop, points, progress, surface, deadline)
+    saved = deadline.what, deadline.horizon
+    deadline.what = f"the verification by simulation of {len(points)} plants"
+    deadline.horizon = v.t_final
+    try:
+        with budget:
+            runs = _simulate(spec, loop, points, progress, surface, deadline)
+    finally:
+        deadline.what, deadline.horizon = saved
     return _report(spec, gains, runs, labels, surface)
 
 
 def _report(spec: DesignSpec, gains: RobustPIGains, runs: list[dict[str, Any]],
             labels: list[str], surface: Surface | None) -> DesignVerification:
     after, ybar, rbar = spec.verify.after, spec.ybar, spec.rbar
-    ybar16 = tuning.ultimate_bound(gains, spec.lumped_rbar)
+    ybar16 = tuning.ultimate_bound(gains, **spec.bound_args())
     delta = spec.design.options().get("delta", tuning.DEFAULT_DELTA)
     try:
-        guaranteed = tuning.guaranteed_bound(gains, spec.lumped_rbar, delta,
-                                             b_low=spec.plant.b_low)
+        guaranteed = tuning.guaranteed_bound(gains, delta=delta, **spec.bound_args())
     except ValueError:
         guaranteed = float("nan")
     kind = PLANT_KINDS[spec.kind]
@@ -300,8 +311,18 @@ def _report(spec: DesignSpec, gains: RobustPIGains, runs: list[dict[str, Any]],
         Check(f"{name}_bar (16) <= target", ybar16, ybar * (1 + 1e-9), "<="),
         Check(f"max |{name}| for t >= {after:g} s, {n} plants <= target", peaks[worst], ybar,
               "<="),
-        Check(f"max {kind.perturbation} along the trajectories <= r_bar", max_p, rbar, "<="),
     ]
+    lumped_name = ("r_bar" if spec.plant.b_low == 1.0 and spec.lumped_rbar == rbar else
+                   "sup|rho/b|" if "lumped" in spec.bound_args() else "r_bar/b_low")
+    if spec.kind == "first_order":
+        checks.append(Check(f"max {kind.perturbation} along the trajectories <= r_bar", max_p,
+                            rbar, "<="))
+        if lumped_name != "r_bar":
+            checks.append(Check(f"max |rho/b| along the trajectories <= {lumped_name}",
+                                max(r["lumped"] for r in runs), spec.lumped_rbar, "<="))
+    else:
+        checks.append(Check(f"max {kind.perturbation} along the trajectories <= {lumped_name}",
+                            max_p, spec.lumped_rbar, "<="))
     if np.isfinite(guaranteed):
         checks.insert(2, Check(f"max |{name}| for t >= {after:g} s <= guaranteed bound",
                                peaks[worst], guaranteed, "<="))

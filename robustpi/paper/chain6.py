@@ -15,7 +15,7 @@ this order) and checks it over its whole uncertainty set:
   so abs(f_2) <= kappa_2*norm(x), abs(f_4) <= kappa_4*norm(x) with kappa_2 = kappa_4 = 1e-3;
 * lam from :func:`robustpi.tuning.design_lambdas` with the per-level
   kappa (largest (35') margin; n = 6 certifies ||kappa|| up to 1.9e-3 only);
-* rho_l, r_bar = 0.5 from :func:`robustpi.tuning.chain_rho` (b_low, b_high
+* rho_l, r_bar/b_low = 0.5 from :func:`robustpi.tuning.chain_rho` (b_low, b_high
   and the residual (1 - b) K_lam x of the cancellation), gains from
   :func:`robustpi.tuning.design_first_order` with b_low = 0.8
   (:func:`robustpi.tuning.design_chain`);
@@ -75,8 +75,9 @@ PARAMS = {
 }
 """Uncertain params of the f_i, d_i (|k2| <= kappa_2, |k4| <= kappa_4, 0 <= a6 <= d_bar_6)."""
 
-RBAR = 0.5
-"""The r_bar of (14) (the paper's 1/k)."""
+RBAR = 0.4
+"""The r_bar on the time-scaled perturbation |numerator|/rho_l of (31); with b_low = 0.8
+the lumped r_bar/b_low = 0.5 of (14) (the paper's 1/k)."""
 
 SIGMA_TARGET = 0.002
 """The (16) bound on sigma the gains are designed for."""
@@ -188,7 +189,7 @@ def figure(resp: Any, des: tuning.ChainDesign, labels: list[str]):
         f"Chain of order 6, $f$ at levels 2 and 4, $b\\in[0.8, 1.2]$; $\\lambda$ = ({lam_txt}) "
         "from design_lambdas\n"
         f"$k_p$={g.kp:.3g}, $k_d$={g.kd:.3g}, $L$={g.L:.4g}, $M_1$={g.M1:.3g}, "
-        f"$M_2$={g.M2:.3g}, $\\bar r$={des.rho.rbar:g}, $\\rho_l$ = {des.rho.rho0:.3g} + "
+        f"$M_2$={g.M2:.3g}, $\\bar r/b_{{low}}$={des.rho.lumped:g}, $\\rho_l$ = {des.rho.rho0:.3g} + "
         f"{des.rho.rho1:.3g}$\\|x\\|$; nominal, 16 corners",
         fontsize=9.5,
     )
@@ -276,7 +277,7 @@ def run(out_dir: Path | str = "out", n_samples: int = 24) -> ExampleResult:
         str(des.conditions),
         "",
         f"rho_l(x) = {des.rho.rho0:.6g} + {des.rho.rho1:.6g}*||x||, r_bar = {des.rho.rbar:g}, "
-        f"b_low = {des.rho.b_low:g}",
+        f"b_low = {des.rho.b_low:g}, r_bar/b_low = {des.rho.lumped:g}",
         f"sigma_bar (16) = {des.sigma_bar:.6g}; guaranteed sigma bound = "
         f"{des.sigma_guaranteed:.6g}",
         f"q bound = {des.q_bar:.6g}; x bound = {des.x_bar:.6g}",

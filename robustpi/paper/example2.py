@@ -436,9 +436,9 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
     1.1638e-03
     """
     out = output_dir(out_dir)
-    bounds = tuning.sliding_bounds(GAINS, RBAR, LAM, b_low=B_LOW)
+    bounds = tuning.sliding_bounds(GAINS, lam=LAM, b_low=B_LOW, lumped=RBAR)
     sigma_m = tuning.coarse_bound(GAINS, "paper")
-    sigma_bar = tuning.ultimate_bound(GAINS, RBAR)
+    sigma_bar = tuning.ultimate_bound(GAINS, lumped=RBAR)
     responses = {label: simulate(p) for label, p in plant_cases().items()}
     figs = {label: metrics(resp, sigma_bar) for label, resp in responses.items()}
     tight = simulate({}, rtol=1e-10, atol=1e-12)
@@ -457,7 +457,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
         form="example", times=(0.0, 10 * np.pi), rbar=RBAR,
     )
     est = rbar_est["r_bar estimate"]
-    cond_est = tuning.check_conditions(GAINS, est, b_low=B_LOW)
+    cond_est = tuning.check_conditions(GAINS, b_low=B_LOW, lumped=est)
 
     fig, _ = figure(responses, sigma_bar)
     path = out / "example2_pendulum_dc_motor.png"
@@ -488,7 +488,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
         "fails (an overestimate: on the trajectory x1 and ddx_r are not independent)"))
     q_peak = max(float(np.max(np.abs(lumped_along(responses[label], prm))))
                  for label, prm in plant_cases().items())
-    cond_run = tuning.check_conditions(GAINS, q_peak, b_low=B_LOW)
+    cond_run = tuning.check_conditions(GAINS, b_low=B_LOW, lumped=q_peak)
     comparisons.append(PaperComparison(
         "(14b) with r_bar = max |q| along the five simulated runs", "not derived (2.7 stated)",
         f"r_bar ~ {q_peak:.3g}, (14b) margin {cond_run.checks[1].margin:+.3g}",

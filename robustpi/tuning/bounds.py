@@ -1,5 +1,16 @@
 """Bounds of Section 2 of the paper: y_M (7)/(15), y_bar (16), the z bound, (17).
 
+**One meaning of r_bar.** Every function here takes ``rbar``, the bound on
+|rho| itself (the paper's r_bar of (1)), and the lower bound ``b_low`` of
+the input gain as a separate argument (default 1, the paper's plant). Every
+loop of the package reads as dy/dt = b*(u + rho/b) in its own time scale, so
+the conditions use the *lumped* bound on |rho/b|: r_bar/b_low, unless a
+tighter bound on |rho/b| is known directly (the perturbation and b share
+uncertain parameters, or the loop's lumped term is bounded as a whole, p of
+(25) and (31)); then pass it as ``lumped=`` (with or without ``rbar``; with
+it, ``lumped`` must not exceed r_bar/b_low). Reports name the quantity they
+use: "r_bar" (b_low = 1), "r_bar/b_low" or "sup|rho/b|".
+
 All bounds are computed from the exact inverse of gamma
 (:meth:`robustpi.Gamma.inverse`), so no bracketing or plotting is needed for
 Remark 1's root of g(y): y_bar = gamma^-1(r_bar/kp)/L exactly.
@@ -41,6 +52,40 @@ The paper only asks delta > 0; 1e-3 is small against the gains of both
 examples (their tightest margin, (14b) of Example 1 at r_bar = 2, is -0.03)
 yet keeps every inequality strict.
 """
+
+
+def _lumped(rbar: Any, b_low: Any = 1.0, lumped: Any = None) -> tuple[float, str]:
+    """The bound on |rho/b| that the conditions use, and its name in reports.
+
+    ``rbar`` bounds |rho| (b_low separately); ``lumped`` bounds |rho/b| itself.
+
+    Raises
+    ------
+    ValueError
+        Naming ``rbar``, ``b_low`` or ``lumped``: neither given, a value not
+        positive, or ``lumped`` above r_bar/b_low (sup|rho/b| <= sup|rho|/inf b).
+
+    Examples
+    --------
+    >>> _lumped(17.625, 37.5), _lumped(None, 37.5, 0.3133)
+    ((0.47, 'r_bar/b_low'), (0.3133, 'sup|rho/b|'))
+    """
+    low = lower_gain(b_low)
+    if lumped is None:
+        if rbar is None:
+            raise ValueError("give 'rbar' (the bound on |rho|, with b_low) or 'lumped' "
+                             "(a bound on |rho/b|)")
+        value = positive("rbar", rbar) / low
+        return value, ("r_bar" if low == 1.0 else "r_bar/b_low")
+    value = positive("lumped", lumped)
+    if rbar is not None:
+        ratio = positive("rbar", rbar) / low
+        if value > ratio * (1 + 1e-12):
+            raise ValueError(
+                f"parameter 'lumped' = {value:.6g} exceeds r_bar/b_low = {ratio:.6g} by "
+                f"{value - ratio:.4g}: a bound on |rho/b| is never above sup|rho|/b_low"
+            )
+    return value, "sup|rho/b|"
 
 
 def _gains(gains: Any) -> RobustPIGains:
@@ -104,8 +149,11 @@ def effective_k(gains: RobustPIGains, b_low: Any = 1.0) -> float:
     return _gains(gains).k / lower_gain(b_low)
 
 
-def g_function(gains: RobustPIGains, rbar: float) -> Callable[[Any], np.ndarray]:
+def g_function(gains: RobustPIGains, rbar: float | None = None, *, b_low: Any = 1.0,
+               lumped: float | None = None) -> Callable[[Any], np.ndarray]:
     """g(y) = kp*gamma(L*|y|) - r_bar of (12)/(16), vectorised (Remark 1).
+
+    With an input gain, r_bar is the lumped bound r_bar/b_low (module docstring).
 
     Parameters
     ----------
@@ -113,6 +161,10 @@ def g_function(gains: RobustPIGains, rbar: float) -> Callable[[Any], np.ndarray]
         The controller's gains kp, kd, L, M1, M2 and its gamma (4).
     rbar : float
         Bound r_bar on |rho| (> 0).
+    b_low : float, UncertainReal or StateGain, default 1
+        Lower bound of the input gain b (or the gain itself).
+    lumped : float, optional
+        A bound on |rho/b| itself, used instead of r_bar/b_low.
 
     Returns
     -------
@@ -123,7 +175,9 @@ def g_function(gains: RobustPIGains, rbar: float) -> Callable[[Any], np.ndarray]
     Raises
     ------
     ValueError
-        If ``gains`` is not a RobustPIGains or ``rbar`` is not a positive finite number.
+        If ``gains`` is not a RobustPIGains, ``rbar``, ``b_low`` or ``lumped`` is not a
+        positive finite number, neither ``rbar`` nor ``lumped`` is given, or ``lumped``
+        exceeds r_bar/b_low.
 
     Examples
     --------
@@ -134,8 +188,8 @@ def g_function(gains: RobustPIGains, rbar: float) -> Callable[[Any], np.ndarray]
     True
     """
     gains = _gains(gains)
-    rbar = positive("rbar", rbar)
-    return lambda y: gains.kp * gains.gamma(gains.L * np.abs(np.asarray(y, dtype=float))) - rbar
+    r, _ = _lumped(rbar, b_low, lumped)
+    return lambda y: gains.kp * gains.gamma(gains.L * np.abs(np.asarray(y, dtype=float))) - r
 
 
 def coarse_bound(gains: RobustPIGains, method: str = "exact") -> float:
@@ -197,10 +251,12 @@ def coarse_bound(gains: RobustPIGains, method: str = "exact") -> float:
     return float(gam.inverse(gains.M1) / gains.L)
 
 
-def ultimate_bound(gains: RobustPIGains, rbar: float) -> float:
+def ultimate_bound(gains: RobustPIGains, rbar: float | None = None, *, b_low: Any = 1.0,
+                   lumped: float | None = None) -> float:
     """y_bar, the single positive root of g(y) = kp*gamma(L*|y|) - r_bar, (16).
 
-    Computed exactly as gamma^-1(r_bar/kp)/L (Remark 1 finds it by plotting).
+    Computed exactly as gamma^-1(r_bar/kp)/L (Remark 1 finds it by plotting);
+    with an input gain, r_bar is the lumped r_bar/b_low (or ``lumped``).
 
     Parameters
     ----------
@@ -208,6 +264,11 @@ def ultimate_bound(gains: RobustPIGains, rbar: float) -> float:
         The controller's gains kp, kd, L, M1, M2 and its gamma (4).
     rbar : float
         Bound r_bar on |rho| (> 0).
+    b_low : float, UncertainReal or StateGain, default 1
+        Lower bound of the input gain b (or the gain itself).
+    lumped : float, optional
+        A bound on |rho/b| itself (shared parameters, p of (25) or (31)),
+        used instead of r_bar/b_low.
 
     Returns
     -------
@@ -217,7 +278,8 @@ def ultimate_bound(gains: RobustPIGains, rbar: float) -> float:
     Raises
     ------
     ValueError
-        If ``gains`` is not a RobustPIGains, ``rbar`` is not positive, or
+        If ``gains`` is not a RobustPIGains, ``rbar``, ``b_low`` or ``lumped`` is not
+        positive (or neither is given, or ``lumped`` exceeds r_bar/b_low), or
         kp*M1 <= r_bar (the saturated controller cannot dominate r_bar, so
         g has no root inside the linear region of S_M1).
 
@@ -227,25 +289,28 @@ def ultimate_bound(gains: RobustPIGains, rbar: float) -> float:
     >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
     >>> round(rp.tuning.ultimate_bound(g, 1.5), 6)
     0.009666
+    >>> rp.tuning.ultimate_bound(g, 1.5, b_low=0.5) == rp.tuning.ultimate_bound(g, 3.0)
+    True
     """
     gains = _gains(gains)
-    rbar = positive("rbar", rbar)
-    if gains.kp * gains.M1 <= rbar:
+    r, name = _lumped(rbar, b_low, lumped)
+    if gains.kp * gains.M1 <= r:
         raise ValueError(
             f"(16) has no root in the linear region of S_M1: kp*M1 = "
-            f"{gains.kp * gains.M1:.6g} <= r_bar = {rbar:.6g}"
+            f"{gains.kp * gains.M1:.6g} <= {name} = {r:.6g}"
         )
-    return float(gains.gamma.inverse(rbar / gains.kp) / gains.L)
+    return float(gains.gamma.inverse(r / gains.kp) / gains.L)
 
 
 def z_bound(
     gains: RobustPIGains,
-    rbar: float,
+    rbar: float | None = None,
     delta: float = DEFAULT_DELTA,
     method: str = "derived",
     y_bound: str = "exact",
     *,
-    b_low: float = 1.0,
+    b_low: Any = 1.0,
+    lumped: float | None = None,
 ) -> float:
     """Ultimate bound on the integral state z (Sec. 2.1).
 
@@ -258,7 +323,9 @@ def z_bound(
     The paper prints |z| <= r_bar + k*y_M + delta (``method="paper"``): its
     last step drops one k*y_M. The derived bound is the one that (14b),
     M2 > r_bar + 2*k*y_M + delta, is built to keep inside the linear region
-    of S_M2, and it is the one the tests check against simulation.
+    of S_M2, and it is the one the tests check against simulation. With an
+    input gain, r_bar is the lumped r_bar/b_low (or ``lumped``) and k is
+    kd/(b_low*kp).
 
     Parameters
     ----------
@@ -272,11 +339,13 @@ def z_bound(
         The derived bound above, or the paper's printed one.
     y_bound : {"exact", "paper"}
         Which y_M to use (see :func:`coarse_bound`).
-    b_low : float, default 1
-        Lower bound of the control gain b of a second-order loop (25). There
-        dsigma/dt = b*rho_l*(...) and dz/dt = -kd*rho_l*(...), so in the time
-        scale b*rho_l the integral gain is kd/b and k becomes kd/(b*kp); the
-        worst case is k/b_low. 1 for the first-order plant (1).
+    b_low : float, UncertainReal or StateGain, default 1
+        Lower bound of the input gain b. In every loop with b (plant (1) with
+        b, (25), the chain) dsigma/dt = b*(...) and dz/dt = -kd*(...), so in
+        the time scale b the integral gain is kd/b and k becomes kd/(b*kp);
+        the worst case is k/b_low.
+    lumped : float, optional
+        A bound on |rho/b| itself, used instead of r_bar/b_low.
 
     Returns
     -------
@@ -300,14 +369,14 @@ def z_bound(
     1.5318
     """
     gains = _gains(gains)
-    rbar = positive("rbar", rbar)
+    rbar, name = _lumped(rbar, b_low, lumped)
     delta = positive("delta", delta)
     method = choice("method", method, ("derived", "paper"))
     y_bound = choice("y_bound", y_bound, ("exact", "paper"))
     k = effective_k(gains, b_low)
     if gains.M2 <= rbar:
         raise ValueError(
-            f"z has no ultimate bound: M2 = {gains.M2:.6g} must exceed r_bar = {rbar:.6g} "
+            f"z has no ultimate bound: M2 = {gains.M2:.6g} must exceed {name} = {rbar:.6g} "
             f"(by {rbar - gains.M2:.4g} it does not)"
         )
     y_m = coarse_bound(gains, y_bound)
@@ -317,7 +386,8 @@ def z_bound(
 
 
 def guaranteed_bound(
-    gains: RobustPIGains, rbar: float, delta: float = DEFAULT_DELTA, *, b_low: float = 1.0
+    gains: RobustPIGains, rbar: float | None = None, delta: float = DEFAULT_DELTA, *,
+    b_low: Any = 1.0, lumped: float | None = None,
 ) -> float:
     """An ultimate bound on |y| that holds for every |rho| <= r_bar.
 
@@ -333,8 +403,8 @@ def guaranteed_bound(
 
         |y| <= gamma^-1(min(z_b, M2) + r_bar) / kp) / L
 
-    (z_b = M2 when M2 <= r_bar, where z has no bound of its own; ``b_low``
-    as in :func:`z_bound` for a second-order loop).
+    (z_b = M2 when M2 <= r_bar, where z has no bound of its own; with an input
+    gain r_bar is the lumped r_bar/b_low and ``b_low`` enters k as in :func:`z_bound`).
 
     Parameters
     ----------
@@ -344,8 +414,10 @@ def guaranteed_bound(
         Bound r_bar on |rho| (> 0).
     delta : float, default :data:`~robustpi.tuning.DEFAULT_DELTA`
         The margin delta > 0 of the z bound.
-    b_low : float, default 1
+    b_low : float, UncertainReal or StateGain, default 1
         Lower bound of the input gain b (see :func:`z_bound`).
+    lumped : float, optional
+        A bound on |rho/b| itself, used instead of r_bar/b_low.
 
     Returns
     -------
@@ -356,7 +428,7 @@ def guaranteed_bound(
     ------
     ValueError
         If min(z_b, M2) + r_bar >= kp*M1, i.e. (14a) fails; also for an invalid
-        ``gains``, ``rbar``, ``delta`` or ``b_low``.
+        ``gains``, ``rbar``, ``delta``, ``b_low`` or ``lumped``.
 
     Examples
     --------
@@ -366,14 +438,15 @@ def guaranteed_bound(
     0.0184
     """
     gains = _gains(gains)
-    rbar = positive("rbar", rbar)
+    rbar, name = _lumped(rbar, b_low, lumped)
     # |S_M2[z]| <= M2 always; the z bound sharpens it when it exists (M2 > r_bar)
-    z_b = gains.M2 if gains.M2 <= rbar else min(z_bound(gains, rbar, delta, b_low=b_low), gains.M2)
+    z_b = gains.M2 if gains.M2 <= rbar else min(
+        z_bound(gains, delta=delta, b_low=b_low, lumped=rbar), gains.M2)
     level = (z_b + rbar) / gains.kp
     if level >= gains.M1:
         raise ValueError(
             f"no guaranteed bound: kp*M1 = {gains.kp * gains.M1:.6g} must exceed "
-            f"min(z bound, M2) + r_bar = {z_b + rbar:.6g} ((14a) fails)"
+            f"min(z bound, M2) + {name} = {z_b + rbar:.6g} ((14a) fails)"
         )
     return float(gains.gamma.inverse(level) / gains.L)
 

@@ -21,12 +21,15 @@ numerator is at most D + K1 ||x||::
     K1 = kappa_n + sum_(i<n) lam_i kappa_i + c_b ||lam||,
     c_b = max |1 - b| over [b_low, b_high]  (cancel),   c_b = 1  (printed),
 
-and rho_l(x) = rho0 + rho1 ||x|| with rho0 = D/(b_low r_bar),
-rho1 = K1/(b_low r_bar) gives |p| <= r_bar for every admissible b: the
-r_bar of (14) (the paper's 1/k), with k = kd/(b_low kp) in (14b)
-(:func:`~robustpi.tuning.effective_k`). This is how b_low enters the
-general chain; b_high enters only through c_b (and, for sampled or implicit
-loops, by the rule of :mod:`robustpi.plants.input_gain`).
+and rho_l(x) = rho0 + rho1 ||x|| with rho0 = D/r_bar, rho1 = K1/r_bar
+bounds the perturbation of the time-scaled loop sigma' = rho_l (b u_PI + rho),
+|rho| = |numerator|/rho_l <= r_bar: the r_bar of the package's one
+convention (:mod:`robustpi.tuning.bounds`). The lumped term p = rho/b is then
+bounded by r_bar/b_low for every admissible b, the r_bar of (14) (the
+paper's 1/k; by default r_bar = 0.5*b_low, so that r_bar/b_low = 0.5), with
+k = kd/(b_low kp) in (14b) (:func:`~robustpi.tuning.effective_k`). This is
+how b_low enters the general chain; b_high enters only through c_b (and, for
+sampled or implicit loops, by the rule of :mod:`robustpi.plants.input_gain`).
 """
 
 from __future__ import annotations
@@ -59,21 +62,22 @@ __all__ = [
 class ChainRho:
     """rho_l(x) = rho0 + rho1*||x|| and the lumped bound r_bar of (31).
 
-    With this rho_l, the lumped perturbation p of (31) satisfies
-    |p| <= r_bar for every admissible input gain b >= b_low, so the
-    conditions (14) are checked with this r_bar and ``b_low``
+    With this rho_l, the perturbation of the time-scaled loop is bounded by
+    r_bar, |numerator|/rho_l <= r_bar, and the lumped p = rho/b of (31) by
+    :attr:`lumped` = r_bar/b_low for every admissible input gain b >= b_low,
+    so the conditions (14) are checked with this r_bar and ``b_low``
     (:func:`robustpi.tuning.check_conditions`). Calling the object evaluates
     rho_l on x of shape (n,) or (n, N).
 
     Parameters
     ----------
     rho0 : float
-        rho_l(0) = D/(b_low*r_bar) > 0, D = d_bar_n + sum_(i<n) lam_i d_bar_i.
+        rho_l(0) = D/r_bar > 0, D = d_bar_n + sum_(i<n) lam_i d_bar_i.
     rho1 : float
-        Growth rate of rho_l, K1/(b_low*r_bar) (>= 0).
+        Growth rate of rho_l, K1/r_bar (>= 0).
     rbar : float
-        The lumped bound r_bar of (31) that this rho_l guarantees, |p| <= r_bar;
-        the r_bar to use in (14).
+        The bound r_bar on the perturbation |numerator|/rho_l that this rho_l
+        guarantees; with ``b_low`` the r_bar to use in (14).
     form : {"cancel", "printed"}, default "cancel"
         The controller form of :func:`robustpi.controllers.chain_pi` it was built for.
     b_low : float, default 1
@@ -93,9 +97,9 @@ class ChainRho:
     --------
     >>> import numpy as np
     >>> from robustpi.tuning import ChainRho
-    >>> rho = ChainRho(rho0=1.0, rho1=0.5, rbar=0.5)
-    >>> rho(np.array([3.0, 4.0]))
-    np.float64(3.5)
+    >>> rho = ChainRho(rho0=1.0, rho1=0.5, rbar=0.4, b_low=0.8)
+    >>> rho(np.array([3.0, 4.0])), rho.lumped
+    (np.float64(3.5), 0.5)
     >>> rho(np.array([[3.0, 0.0], [4.0, 0.0]]))
     array([3.5, 1. ])
     """
@@ -113,6 +117,11 @@ class ChainRho:
         object.__setattr__(self, "form", choice("form", self.form, CHAIN_FORMS))
         object.__setattr__(self, "b_low", positive("b_low", self.b_low))
 
+    @property
+    def lumped(self) -> float:
+        """r_bar/b_low, the bound on the lumped p of (31): the r_bar of (14)."""
+        return self.rbar / self.b_low
+
     def __call__(self, x: Any) -> np.ndarray:
         """rho_l(x) = rho0 + rho1*||x||, along axis 0."""
         x = np.asarray(x, dtype=float)
@@ -127,12 +136,12 @@ class CascadeRho(ChainRho):
     Parameters
     ----------
     rho0 : float
-        rho_l(0) = D/(b_low*r_bar) > 0, D = d_bar_n + sum_(i<n) lam_i d_bar_i.
+        rho_l(0) = D/r_bar > 0, D = d_bar_n + sum_(i<n) lam_i d_bar_i.
     rho1 : float
-        Growth rate of rho_l, K1/(b_low*r_bar) (>= 0).
+        Growth rate of rho_l, K1/r_bar (>= 0).
     rbar : float
-        The lumped bound r_bar of (31) that this rho_l guarantees, |p| <= r_bar;
-        the r_bar to use in (14).
+        The bound r_bar on the perturbation |numerator|/rho_l that this rho_l
+        guarantees; with ``b_low`` the r_bar to use in (14).
     form : {"cancel", "printed"}, default "cancel"
         The controller form of :func:`robustpi.controllers.chain_pi` it was built for.
     b_low : float, default 1
@@ -201,14 +210,14 @@ def chain_rho(
     d_bar: Any,
     *,
     b: Any = 1.0,
-    rbar: float = 0.5,
+    rbar: float | None = None,
     form: str = "cancel",
     rho0_min: float = 0.0,
 ) -> ChainRho:
     """The gain rho_l(x) of (31) for the chain of order n = len(lams) + 1, and its r_bar.
 
-    See the module docstring for the derivation: rho0 = D/(b_low r_bar),
-    rho1 = K1/(b_low r_bar).
+    See the module docstring for the derivation: rho0 = D/r_bar,
+    rho1 = K1/r_bar, and |p| <= r_bar/b_low.
 
     Parameters
     ----------
@@ -220,8 +229,10 @@ def chain_rho(
     b : float, UncertainReal or StateGain, default 1
         The plant's input gain; its bounds (b_low, b_high) enter as above.
         ``form="cancel"`` with b != 1 needs a finite b_high.
-    rbar : float, default 0.5
-        The r_bar to use in (14) (the paper's 1/k, k > 1).
+    rbar : float, optional
+        The bound r_bar on |numerator|/rho_l (the perturbation of the
+        time-scaled loop); default 0.5*b_low, so that the lumped bound
+        r_bar/b_low of (14) is 0.5 (the paper's 1/k, k > 1).
     form : {"cancel", "printed"}
         That of :func:`robustpi.controllers.chain_pi`.
     rho0_min : float, default 0
@@ -243,16 +254,21 @@ def chain_rho(
     >>> rho = chain_rho([1.0, 3.0, 3.0], {2: 0.02}, {2: 0.02, 4: 0.5}, rbar=0.5)
     >>> round(rho.rho0, 6), round(rho.rho1, 6)
     (1.12, 0.12)
+    >>> import robustpi as rp
+    >>> rho_b = chain_rho([1.0, 3.0, 3.0], {2: 0.02}, {2: 0.02, 4: 0.5},
+    ...                   b=rp.UncertainReal(1.0, range=(0.8, 1.2)))
+    >>> rho_b.rbar, rho_b.lumped
+    (0.4, 0.5)
     """
     lam = hurwitz_check(lams, "lams")
     n = lam.size + 1
     kap = level_bounds("kappa", kappa, n)
     dis = level_bounds("d_bar", d_bar, n)
-    rbar = positive("rbar", rbar)
     rho0_min = nonnegative("rho0_min", rho0_min)
     if form not in CHAIN_FORMS:
         raise ValueError(f"parameter 'form' must be one of {CHAIN_FORMS}, got {form!r}")
     b_low, b_high = gain_bounds(b)
+    rbar = 0.5 * b_low if rbar is None else positive("rbar", rbar)
     if form == "printed":
         c_b = 1.0
     else:
@@ -269,11 +285,11 @@ def chain_rho(
     K1 = kap[n - 1]
     for i in range(n - 1):
         K1 = K1 + lam[i] * kap[i]
-    scale = b_low * rbar
+    scale = rbar
     rho0 = max(D / scale, rho0_min)
     if rho0 <= 0:
         raise ValueError(
-            "rho_l(0) = (d_bar_n + sum lam_i d_bar_i)/(b_low r_bar) = 0: give rho0_min > 0 so "
+            "rho_l(0) = (d_bar_n + sum lam_i d_bar_i)/r_bar = 0: give rho0_min > 0 so "
             "that rho_l stays positive"
         )
     rho1 = K1 / scale + c_b * float(np.linalg.norm(lam)) / scale
@@ -374,7 +390,7 @@ class ChainDesign:
     lyapunov : Report
         (35)/(35') of :func:`robustpi.tuning.lyapunov_check`.
     conditions : Report
-        (14) at r_bar = rho.rbar and b_low.
+        (14) at r_bar = rho.rbar and b_low (the lumped rho.lumped).
     sigma_bar : float
         Root of (16) (holds when p settles, Proposition 1's P1 class).
     sigma_guaranteed : float
@@ -420,7 +436,7 @@ def design_chain(
     d_bar: Any,
     *,
     b: Any = 1.0,
-    rbar: float = 0.5,
+    rbar: float | None = None,
     sigma_bar: float | None = None,
     gains: RobustPIGains | None = None,
     lams: Any = None,
@@ -449,8 +465,9 @@ def design_chain(
         Per-level bounds (as for :func:`chain_rho`).
     b : float, UncertainReal or StateGain, default 1
         The plant's input gain, or its bounds (b_low, b_high) as an uncertain gain.
-    rbar : float, default 0.5
-        r_bar of (14).
+    rbar : float, optional
+        The bound r_bar on the time-scaled perturbation (:func:`chain_rho`);
+        default 0.5*b_low, so that the lumped r_bar/b_low of (14) is 0.5.
     sigma_bar : float, optional
         Requested (16) bound on sigma (needed unless ``gains`` is given).
     gains : RobustPIGains, optional
@@ -517,7 +534,7 @@ def design_chain(
         raise ValueError(f"parameter 'gains' must be a RobustPIGains, got {gains!r}")
     lyap = lyapunov_check(lam, mis_kappa)
     cond = check_conditions(gains, rho.rbar, b_low=rho.b_low)
-    s_bar = ultimate_bound(gains, rho.rbar)
+    s_bar = ultimate_bound(gains, rho.rbar, b_low=rho.b_low)
     s_g = guaranteed_bound(gains, rho.rbar, b_low=rho.b_low)
     q_bar = reduced_ultimate_bound(lam, mis_kappa, dis[: n - 1], s_g)
     x_bar = float(np.sqrt(1.0 + lam @ lam)) * q_bar + s_g

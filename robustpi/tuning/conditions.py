@@ -5,9 +5,11 @@ from __future__ import annotations
 from typing import Any
 
 from ..gains import RobustPIGains
+from .._validation import positive
 from .bounds import (
     DEFAULT_DELTA,
     _gains,
+    _lumped,
     coarse_bound,
     effective_k,
     lower_gain,
@@ -21,36 +23,43 @@ __all__ = ["check_conditions"]
 
 def check_conditions(
     gains: RobustPIGains,
-    rbar: float,
+    rbar: float | None = None,
     delta: float = DEFAULT_DELTA,
     *,
     bound: str = "exact",
     b_low: Any = 1.0,
+    lumped: float | None = None,
 ) -> Report:
     """Check the inequalities (14) of Proposition 1 and report the bounds.
 
     (14a)  kp*M1 > M2 + r_bar + delta
     (14b)  M2 > r_bar + 2*k*y_M + delta,   k = kd/kp,  y_M of (15)
 
-    For a loop with an input gain b ((25), plant (1) with b, the chain) pass
-    ``b_low``, the lower bound of b: k is then kd/(b_low*kp)
-    (:func:`effective_k`), and ``rbar`` must bound the lumped term p, which
-    carries 1/b_low ((26); :mod:`robustpi.plants.input_gain`).
+    ``rbar`` is the bound on |rho| itself, as everywhere in the package. For a
+    loop with an input gain b (plant (1) with b, (25), the chain) pass its
+    lower bound ``b_low``: the loop reads dy/dt = b*(u + rho/b), so r_bar in
+    (14) is the lumped bound r_bar/b_low on |rho/b| and k is kd/(b_low*kp)
+    (:func:`effective_k`). When a tighter bound on |rho/b| is known directly
+    (the perturbation and b share parameters; the p of (25) or (31)), pass it
+    as ``lumped``. The report names the quantity it used.
 
     Parameters
     ----------
     gains : RobustPIGains
         The controller's gains kp, kd, L, M1, M2 and its gamma (4).
-    rbar : float
-        Bound r_bar on |rho| (the lumped bound (26) for second-order plants).
+    rbar : float, optional
+        Bound r_bar on |rho| (required unless ``lumped`` is given).
     delta : float, default :data:`~robustpi.tuning.DEFAULT_DELTA`
         The strictness margin delta > 0.
     bound : {"exact", "paper"}
         Which coarse bound y_M to use (:func:`coarse_bound`). ``"paper"``
         raises when the printed formula does not exist.
     b_low : float, UncertainReal or StateGain, default 1
-        Lower bound of the control gain b (or the gain itself, whose lower
+        Lower bound of the input gain b (or the gain itself, whose lower
         bound is used).
+    lumped : float, optional
+        A bound on |rho/b| itself, used instead of r_bar/b_low (with ``rbar``
+        too, it must not exceed r_bar/b_low).
 
     Returns
     -------
@@ -61,10 +70,12 @@ def check_conditions(
     Raises
     ------
     ValueError
-        If ``gains`` is not a RobustPIGains, ``rbar`` or ``delta`` is not a positive
-        finite number, the lower bound ``b_low`` is not > 0, or y_M does not exist
-        (:func:`coarse_bound`; e.g. ``bound="paper"`` with M1/beta0^kappa >= alpha_bar).
-        A failing inequality (14) does not raise: it is reported (``.raise_if_failed()``).
+        If ``gains`` is not a RobustPIGains, ``rbar``, ``lumped`` or ``delta`` is not a
+        positive finite number (or neither ``rbar`` nor ``lumped`` is given, or
+        ``lumped`` exceeds r_bar/b_low), the lower bound ``b_low`` is not > 0, or y_M
+        does not exist (:func:`coarse_bound`; e.g. ``bound="paper"`` with
+        M1/beta0^kappa >= alpha_bar). A failing inequality (14) does not raise: it is
+        reported (``.raise_if_failed()``).
 
     Examples
     --------
@@ -72,29 +83,47 @@ def check_conditions(
     >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
     >>> rp.tuning.check_conditions(g, 1.5).ok, rp.tuning.check_conditions(g, 2.0).ok
     (True, False)
+
+    The same physical bound |rho| <= 1.5 with an input gain b >= 0.8 uses
+    r_bar/b_low = 1.875, and fails:
+
+    >>> rep = rp.tuning.check_conditions(g, 1.5, b_low=0.8)
+    >>> rep.ok, rep["r_bar/b_low"]
+    (False, 1.875)
     """
-    from .._validation import choice, positive
+    from .._validation import choice
 
     gains = _gains(gains)
-    rbar = positive("rbar", rbar)
+    low = lower_gain(b_low)
+    r, name = _lumped(rbar, low, lumped)
     delta = positive("delta", delta)
-    b_low = lower_gain(b_low)
     y_m = coarse_bound(gains, choice("bound", bound, ("exact", "paper")))
-    k = effective_k(gains, b_low)
+    k = effective_k(gains, low)
     checks = [
-        Check("(14a) kp*M1 > M2 + r_bar + delta", gains.kp * gains.M1, gains.M2 + rbar + delta),
-        Check("(14b) M2 > r_bar + 2*k*y_M + delta", gains.M2, rbar + 2 * k * y_m + delta),
+        Check(f"(14a) kp*M1 > M2 + {name} + delta", gains.kp * gains.M1, gains.M2 + r + delta),
+        Check(f"(14b) M2 > {name} + 2*k*y_M + delta", gains.M2, r + 2 * k * y_m + delta),
     ]
-    label = "k = kd/kp" if b_low == 1.0 else f"k = kd/(b_low*kp), b_low = {b_low:g}"
-    values: dict[str, object] = {"r_bar": rbar, "delta": delta, label: k}
+    label = "k = kd/kp" if low == 1.0 else f"k = kd/(b_low*kp), b_low = {low:g}"
+    values: dict[str, object] = {}
+    if rbar is not None:
+        values["r_bar"] = float(rbar)
+    if low != 1.0:
+        values["b_low"] = low
+    if name != "r_bar":
+        values[name] = r
+    values |= {"delta": delta, label: k}
     values[f"y_M (15), {bound}"] = y_m
     try:
-        values["y_bar (16)"] = ultimate_bound(gains, rbar)
+        values["y_bar (16)"] = ultimate_bound(gains, lumped=r)
     except ValueError as err:
         values["y_bar (16)"] = f"none: {err}"
     try:
-        values["|z| bound (Sec. 2.1)"] = z_bound(gains, rbar, delta, y_bound=bound, b_low=b_low)
+        values["|z| bound (Sec. 2.1)"] = z_bound(gains, delta=delta, y_bound=bound, b_low=low,
+                                                lumped=r)
     except ValueError as err:
         values["|z| bound (Sec. 2.1)"] = f"none: {err}"
     values["gains"] = repr(gains)
-    return Report(f"Conditions (14) of Proposition 1, r_bar = {rbar:g}", checks, values)
+    title = f"Conditions (14) of Proposition 1, {name} = {r:g}"
+    if name == "r_bar/b_low":
+        title += f" (r_bar = {float(rbar):g}, b_low = {low:g})"
+    return Report(title, checks, values)

@@ -9,14 +9,14 @@ import numpy as np
 from .._validation import positive
 from ..gains import RobustPIGains
 from ..nonlinearities import ARCTAN, Gamma, Sigmoid
-from .bounds import DEFAULT_DELTA, coarse_bound, lower_gain, ultimate_bound
+from .bounds import DEFAULT_DELTA, _lumped, coarse_bound, lower_gain, ultimate_bound
 from .conditions import check_conditions
 
 __all__ = ["design_first_order"]
 
 
 def design_first_order(
-    rbar: float,
+    rbar: float | None,
     ybar: float,
     *,
     alpha: Sigmoid = ARCTAN,
@@ -27,8 +27,9 @@ def design_first_order(
     k: float | None = None,
     margin: float = 0.1,
     delta: float = DEFAULT_DELTA,
-    b_low: float = 1.0,
+    b_low: Any = None,
     b: Any = None,
+    lumped: float | None = None,
 ) -> RobustPIGains:
     """Design gains that satisfy (14) and give the ultimate bound y_bar of (16).
 
@@ -64,8 +65,8 @@ def design_first_order(
 
     Parameters
     ----------
-    rbar : float
-        Bound on |rho| (> 0).
+    rbar : float or None
+        Bound on |rho| (> 0); None when ``lumped`` is given alone.
     ybar : float
         Requested ultimate bound y_bar of (16) (> 0).
     alpha, beta0, beta1, kappa
@@ -78,34 +79,38 @@ def design_first_order(
         Relative slack on both inequalities of (14).
     delta : float
         The delta of (14).
-    b_low : float, default 1
-        For a loop whose ``rbar`` already is the lumped bound (the
-        second-order loop (25), r_bar of (26); the chain, r_bar of
-        :func:`~robustpi.tuning.chain_rho`): the lower bound of the control
-        gain b. There the ratio that enters (14b) is kd/(b*kp)
-        (:func:`~robustpi.tuning.effective_k`), so ``k`` is that effective
+    b_low : float, optional
+        The lower bound of the input gain b (default 1), as a number; ``b``
+        gives the same as the gain itself. Every loop with an input gain reads
+        dy/dt = b*(u + rho/b) (plant (1) with b, (25), the chain), so the
+        design is made for the lumped bound r_bar/b_low on |rho/b| (or
+        ``lumped``) with the ratio k = kd/(b_low*kp) of (14b)
+        (:func:`~robustpi.tuning.effective_k`): ``k`` is that effective
         ratio and kd = k*b_low*kp.
     b : float, UncertainReal or StateGain, optional
-        The input gain of the first-order plant dy/dt = b*u + rho
-        (:func:`robustpi.plants.first_order`), with ``rbar`` bounding |rho|.
-        Then dy/dt = b*(u + rho/b): the lumped term rho/b is bounded by
-        r_bar/b_low, and the design is made for r_bar/b_low with
-        k = kd/(b_low*kp) (as ``b_low`` above). Give ``b`` or ``b_low``, not
-        both; b_high does not enter the continuous-time design (it matters
-        only for sampled loops, :mod:`robustpi.plants.input_gain`).
+        The input gain b itself (its lower bound is used as ``b_low``). Give
+        ``b`` or ``b_low``, not both; b_high does not enter the
+        continuous-time design (it matters only for sampled loops,
+        :mod:`robustpi.plants.input_gain`).
+    lumped : float, optional
+        A bound on |rho/b| itself, used instead of r_bar/b_low: the sup of
+        rho/b over a box where rho and b share parameters, or the p of (25)
+        and (31) (:func:`~robustpi.tuning.lumped_bound`,
+        :func:`~robustpi.tuning.chain_rho`).
 
     Returns
     -------
     RobustPIGains
-        Gains for which :func:`check_conditions` passes and
-        ``ultimate_bound(gains, rbar) == ybar`` (with ``b``: at r_bar/b_low
-        and ``b_low``).
+        Gains for which ``check_conditions(gains, rbar, b_low=b_low)`` passes
+        and ``ultimate_bound(gains, rbar, b_low=b_low) == ybar`` (with
+        ``lumped=`` in both when it was given).
 
     Raises
     ------
     ValueError
         For a non-positive argument, b with a non-positive lower bound, both
-        ``b`` and ``b_low`` given, or when no design exists (gamma bounded
+        ``b`` and ``b_low`` given, neither ``rbar`` nor ``lumped`` given,
+        ``lumped`` above r_bar/b_low, or when no design exists (gamma bounded
         below the M1 or r_bar/kp it needs); the message names the cause.
 
     Examples
@@ -113,22 +118,24 @@ def design_first_order(
     >>> import robustpi as rp
     >>> b = rp.UncertainReal(1.0, range=(0.8, 1.2))
     >>> g = rp.tuning.design_first_order(0.4, 0.005, b=b)
-    >>> rp.tuning.check_conditions(g, 0.4 / 0.8, b_low=b).ok
+    >>> rp.tuning.check_conditions(g, 0.4, b_low=b).ok
     True
-    >>> round(rp.tuning.ultimate_bound(g, 0.4 / 0.8), 9)
+    >>> round(rp.tuning.ultimate_bound(g, 0.4, b_low=b), 9)
     0.005
+    >>> g == rp.tuning.design_first_order(0.4, 0.005, b_low=0.8)
+    True
     """
-    rbar = positive("rbar", rbar)
     ybar = positive("ybar", ybar)
     if b is not None:
-        if b_low != 1.0:
-            raise ValueError("give either 'b' (plant (1) with input gain b) or 'b_low', not both")
+        if b_low is not None:
+            raise ValueError("give either 'b' (the input gain) or 'b_low' (its lower bound), "
+                             "not both")
         b_low = lower_gain(b)
-        rbar = rbar / b_low
+    b_low = 1.0 if b_low is None else positive("b_low", b_low)
+    rbar, _ = _lumped(rbar, b_low, lumped)
     k = rbar / 4.5 if k is None else positive("k", k)
     margin = positive("margin", margin)
     delta = positive("delta", delta)
-    b_low = positive("b_low", b_low)
     kp = 2.0 * rbar if kp is None else positive("kp", kp)
     gamma = Gamma(alpha, beta0, beta1, kappa)
     level = rbar / kp
@@ -168,8 +175,8 @@ def design_first_order(
     M2 = m1_after(M1)[1]
     M1 = (1 + margin) * (M2 + rbar + delta) / kp
     gains = RobustPIGains(kp=kp, kd=k * b_low * kp, L=L, M1=M1, M2=M2, gamma=gamma)
-    check_conditions(gains, rbar, delta, b_low=b_low).raise_if_failed()
-    achieved = ultimate_bound(gains, rbar)
+    check_conditions(gains, delta=delta, b_low=b_low, lumped=rbar).raise_if_failed()
+    achieved = ultimate_bound(gains, lumped=rbar)
     if not abs(achieved - ybar) <= 1e-9 * ybar or not coarse_bound(gains) > ybar:
         raise RuntimeError(  # an internal error, not a user input error
             f"design_first_order: y_bar = {achieved:.6g} for requested {ybar:.6g}"

@@ -8,10 +8,17 @@ The controller (23) turns plant (21) into (25),
 which is the first-order loop (13) in the time scale b*rho_l, with the lumped
 perturbation p = (lam*x2 + rho(x, t))/(b*rho_l) of (25) and the integral gain
 kd/b (the z equation carries no b; the paper's (28) has the matching b/kd).
-Its bound r_bar (26) enters (15)/(27) and (16) unchanged, and (14) and the z
-bound with k = kd/(b_low*kp) in place of kd/kp: pass ``b_low`` to
-:func:`robustpi.tuning.check_conditions`, :func:`~robustpi.tuning.z_bound`
-and :func:`~robustpi.tuning.guaranteed_bound` (:func:`sliding_bounds` does).
+In the time scale rho_l it reads dsigma/dt = b*(u_PI + p) with u_PI the
+first-order law: the perturbation next to b*u_PI is rho = b*p =
+(lam*x2 + rho(x, t))/rho_l, bounded by r_bar = 1 when rho_l dominates (22),
+and p = rho/b is the lumped term, bounded by r_bar/b_low = 1/b_low: the
+paper's (26). As everywhere in the package (:mod:`robustpi.tuning.bounds`),
+``rbar`` bounds |rho| and ``b_low`` is given separately; a bound on |p| itself
+(the paper's stated 2.7 of Example 2, or :func:`estimate_rbar`'s sup |p|)
+is passed as ``lumped=``. The conditions then use r_bar/b_low (or
+``lumped``) and k = kd/(b_low*kp) in place of kd/kp
+(:func:`robustpi.tuning.check_conditions`, :func:`~robustpi.tuning.z_bound`,
+:func:`~robustpi.tuning.guaranteed_bound`; :func:`sliding_bounds` does).
 
 Proposition 3 and time-varying perturbations. The derivative of (28) along
 (25) is dV/dt = -b*rho_l*gamma*(kp*gamma - p): z cancels out, so V decreases
@@ -48,7 +55,14 @@ from .._validation import finite, nonnegative, positive
 from ..controllers._sliding_pi import SLIDING_FORMS
 from ..plants.input_gain import StateGain
 from ..uncertainty import UncertainReal, UncertainSet
-from .bounds import DEFAULT_DELTA, _gains, coarse_bound, guaranteed_bound, ultimate_bound
+from .bounds import (
+    DEFAULT_DELTA,
+    _gains,
+    _lumped,
+    coarse_bound,
+    guaranteed_bound,
+    ultimate_bound,
+)
 from .conditions import check_conditions
 from .report import Check, Report
 
@@ -56,7 +70,7 @@ __all__ = ["lumped_bound", "sliding_bounds", "estimate_rbar"]
 
 
 def lumped_bound(b_low: float | UncertainReal | StateGain) -> float:
-    """r_bar = 1/b_low, the bound (26) on the lumped perturbation p of (25).
+    """1/b_low, the bound (26) on the lumped perturbation p of (25) (r_bar/b_low at r_bar = 1).
 
     It holds when rho_l dominates the numerator of p,
     |lam*x2 + rho(x, t)| <= rho_l(x), which (22) guarantees for
@@ -99,11 +113,12 @@ def lumped_bound(b_low: float | UncertainReal | StateGain) -> float:
 
 def sliding_bounds(
     gains: Any,
-    rbar: float,
+    rbar: float | None = None,
     lam: float = 1.0,
     delta: float = DEFAULT_DELTA,
     *,
-    b_low: float = 1.0,
+    b_low: Any = 1.0,
+    lumped: float | None = None,
 ) -> Report:
     """The bounds of Sec. 3.1 on sigma, and conditions (14), in one report.
 
@@ -118,15 +133,20 @@ def sliding_bounds(
     ----------
     gains : RobustPIGains
         The controller's gains kp, kd, L, M1, M2 and its gamma (4).
-    rbar : float
-        Bound on |p|, e.g. :func:`lumped_bound` or :func:`estimate_rbar`.
+    rbar : float, optional
+        Bound on |rho| = |b*p| = |lam*x2 + rho(x, t)|/rho_l (1 when rho_l
+        dominates (22)); required unless ``lumped`` is given.
     lam : float, default 1
         Slope of sigma = lam*e1 + e2 (24).
     delta : float
         Margin delta of (14).
-    b_low : float, default 1
-        Lower bound of the control gain b of (21): in (25) the ratio k of
-        (14b) and of the z bound is kd/(b*kp) (:func:`effective_k`).
+    b_low : float, UncertainReal or StateGain, default 1
+        Lower bound of the control gain b of (21): the lumped bound is
+        r_bar/b_low ((26) at r_bar = 1), and the ratio k of (14b) and of the
+        z bound is kd/(b_low*kp) (:func:`effective_k`).
+    lumped : float, optional
+        A bound on |p| itself (the paper's 2.7 of Example 2, or
+        :func:`estimate_rbar`), used instead of r_bar/b_low.
 
     Returns
     -------
@@ -136,8 +156,9 @@ def sliding_bounds(
     Raises
     ------
     ValueError
-        If ``gains`` is not a RobustPIGains; ``rbar``, ``lam``, ``delta`` or ``b_low`` is
-        not positive; the exact sigma_M does not exist (gamma bounded below M1); or
+        If ``gains`` is not a RobustPIGains; ``rbar``, ``lumped``, ``lam``, ``delta`` or
+        ``b_low`` is not positive (or neither ``rbar`` nor ``lumped`` is given); the
+        exact sigma_M does not exist (gamma bounded below M1); or
         kp*M1 <= r_bar, so that (16) has no root. A failing (14) is reported, not raised.
 
     Examples
@@ -151,11 +172,12 @@ def sliding_bounds(
     (True, 0.001164)
     """
     gains = _gains(gains)
-    rbar = positive("rbar", rbar)
+    r, name = _lumped(rbar, b_low, lumped)
     lam = positive("lam", lam)
-    cond = check_conditions(gains, rbar, delta, b_low=b_low)
-    sigma_bar = ultimate_bound(gains, rbar)
-    values: dict[str, Any] = {"r_bar": rbar, "lam": lam}
+    cond = check_conditions(gains, rbar, delta, b_low=b_low, lumped=lumped)
+    sigma_bar = ultimate_bound(gains, lumped=r)
+    values: dict[str, Any] = {k: v for k, v in cond.values.items()
+                              if k in ("r_bar", "b_low", name)} | {"lam": lam}
     try:
         values["sigma_M (27), paper formula"] = coarse_bound(gains, "paper")
     except ValueError as err:
@@ -164,7 +186,7 @@ def sliding_bounds(
     values["sigma_bar (16), Prop. 3"] = sigma_bar
     try:
         values["sigma bound for any admissible p(t)"] = guaranteed_bound(
-            gains, rbar, delta, b_low=b_low
+            gains, delta=delta, b_low=b_low, lumped=r
         )
     except ValueError as err:
         values["sigma bound for any admissible p(t)"] = f"none: {err}"
@@ -177,7 +199,7 @@ def sliding_bounds(
         "'any admissible p(t)' bound holds (module docstring, tests/test_second_order.py).",
     ]
     return Report(
-        f"Second-order loop (25): conditions (14) and bounds on sigma, r_bar = {rbar:g}",
+        f"Second-order loop (25): conditions (14) and bounds on sigma, {name} = {r:g}",
         list(cond.checks),
         values,
         notes,
@@ -265,7 +287,8 @@ def estimate_rbar(
     Returns
     -------
     Report
-        Values ``"r_bar estimate"``, the worst point, and the assumptions as
+        Values ``"r_bar estimate"`` (sup |p|, a bound on the lumped term: pass it
+        to the conditions as ``lumped=``), the worst point, and the assumptions as
         notes; with ``rbar`` given, the check sup |p| <= rbar.
 
     Raises
