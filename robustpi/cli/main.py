@@ -363,11 +363,8 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     spec = DesignSpec.from_toml(args.spec)
     _check_out(args.out)
     d = design(spec)
-    b = spec.plant.b
-    b_low = spec.plant.b_low
-    b_high = float(b.high) if hasattr(b, "high") else (float(b) if b is not None else 1.0)
-    b_hat = args.b_hat if args.b_hat is not None else (
-        float(b.nominal()) if hasattr(b, "nominal") else (float(b) if b is not None else 1.0))
+    b_low, b_high = spec.plant.b_low, spec.plant.b_high  # over the box for b = "K/J"
+    b_hat = args.b_hat if args.b_hat is not None else spec.plant.b_nominal
     ctrl = d.controller
     rho, lams, form = 1.0, None, "cancel"
     if spec.kind == "second_order":
