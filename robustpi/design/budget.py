@@ -122,7 +122,7 @@ class _Expired(Exception):  # noqa: N818 - a signal, not an error of the caller'
 
 
 class Deadline:
-    """Budgets of work (CPU seconds) and of wall clock, checked in the simulation and in design steps.
+    """Budgets of work (CPU seconds) and of wall clock, checked in the simulation and design.
 
     A budget counts one of two clocks: ``"cpu"``, the CPU seconds of this
     process (:func:`time.process_time`), which measures the work done and

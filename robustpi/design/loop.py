@@ -384,7 +384,8 @@ def _second_order_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface 
 def _first_order_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface | None,
                       fns: dict[str, Callable], deadline: Deadline) -> Loop:
     """Plant (1) and the robust PI (13)."""
-    plant = plants.first_order(fns["rho"], b=spec.plant.input_gain(), params=dict(spec.plant.params))
+    plant = plants.first_order(fns["rho"], b=spec.plant.input_gain(),
+                               params=dict(spec.plant.params))
     ctrl = controllers.robust_pi(gains, reference=spec.reference is not None)
     return _tracking_loop(spec, plant, ctrl, ["r"], deadline)
 

@@ -551,9 +551,7 @@ def describe(spec: DesignSpec) -> str:
     req = spec.requirements
     if spec.kind == "chain":
         n = spec.plant.n
-        b = spec.plant.b
-        b_text = ("b = 1" if b is None else f"b = {b.nominal():g} in [{b.low:g}, {b.high:g}]"
-                  if isinstance(b, UncertainReal) else f"b = {b:g}")
+        b_text = "b = 1" if spec.plant.b is None else _gain_text(spec)
         terms = "; ".join(f"{k.replace('.', '_')} = {e.text}" for k, e in ex.items()) or (
             "no perturbation terms")
         kap, dis = req.levels("kappa", n), req.levels("d_bar", n)
@@ -577,15 +575,17 @@ def describe(spec: DesignSpec) -> str:
         what, pert = "sigma", "|p| of (31)"
     elif spec.kind == "second_order":
         c = spec.controller
-        b = spec.plant.b
-        b_text = (f"b = {b.nominal():g} in [{b.low:g}, {b.high:g}]"
-                  if isinstance(b, UncertainReal) else f"b = {b:g}")
+        b_text = _gain_text(spec)
         parts = [f"Plant (21): dx1/dt = x2, dx2/dt = rho(x, t) + b*u, rho = {ex['rho'].text}, "
                  f"{b_text}. Controller (23) on sigma = {c.lam:g}*e1 + e2 with rho_l = "
                  f"{c.k_b:g} + {c.lam:g}*|e2| + {c.k_a:g}*||x||."]
         what, pert = "sigma", "|p| of (25)"
     else:
-        parts = [f"Plant (1): dy/dt = u + rho(y, t), rho = {ex['rho'].text}."]
+        if spec.plant.b is None:
+            parts = [f"Plant (1): dy/dt = u + rho(y, t), rho = {ex['rho'].text}."]
+        else:
+            parts = [f"Plant (1) with an input gain: dy/dt = b*u + rho(y, t), rho = "
+                     f"{ex['rho'].text}, {_gain_text(spec)}."]
         what, pert = "e = y - r", "|rho|"
     if spec.plant.params:
         parts.append("Parameters: " + "; ".join(
@@ -607,12 +607,33 @@ def describe(spec: DesignSpec) -> str:
         else:
             text = f"r(t) = {o['r'].text}"
         parts.append(f"Reference {text}, derivatives fed forward.")
-    parts.append(f"Requirements: {pert} <= r_bar = {spec.rbar:g}, ultimate bound on {what} "
-                 f"{spec.ybar:g} after t = {spec.verify.after:g} s.")
+    req_text = (f" (the expression {spec.requirements.rbar}, bounded over the parameter box)"
+                if isinstance(spec.requirements.rbar, str) else "")
+    parts.append(f"Requirements: {pert} <= r_bar = {spec.rbar:g}{req_text}, ultimate bound on "
+                 f"{what} {spec.ybar:g} after t = {spec.verify.after:g} s.")
+    if spec.plant.b is not None or spec.lumped_rbar != spec.rbar:
+        name = "sup|rho/b|" if "lumped" in spec.bound_args() else "r_bar/b_low"
+        parts.append(f"The conditions use the lumped bound {name} = {spec.lumped_rbar:.6g} on "
+                     f"|rho/b| and k = kd/(b_low*kp), b_low = {spec.plant.b_low:g} "
+                     f"({spec.bounds_method}).")
     parts.append("Gains: " + ("fixed by the spec." if spec.gains else "designed by "
                  "robustpi.tuning.design_first_order"
                  + (" (with b_low, as design_chain does)." if spec.kind == "chain" else ".")))
     return " ".join(parts)
+
+
+def _gain_text(spec: DesignSpec) -> str:
+    """The input gain as the spec gives it: ``b = K/J in [37.5, 68.75]``, a range or a number."""
+    from ..uncertainty import UncertainReal
+    from .expressions import Expression
+
+    b = spec.plant.b
+    if isinstance(b, Expression):
+        return (f"b = {b.text} in [{spec.plant.b_low:g}, {spec.plant.b_high:g}] over the "
+                f"parameter box (nominal {spec.plant.b_nominal:g})")
+    if isinstance(b, UncertainReal):
+        return f"b = {b.nominal():g} in [{b.low:g}, {b.high:g}]"
+    return f"b = {b:g}"
 
 
 def _fixed_gains(spec: DesignSpec) -> RobustPIGains | None:

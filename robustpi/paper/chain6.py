@@ -189,8 +189,8 @@ def figure(resp: Any, des: tuning.ChainDesign, labels: list[str]):
         f"Chain of order 6, $f$ at levels 2 and 4, $b\\in[0.8, 1.2]$; $\\lambda$ = ({lam_txt}) "
         "from design_lambdas\n"
         f"$k_p$={g.kp:.3g}, $k_d$={g.kd:.3g}, $L$={g.L:.4g}, $M_1$={g.M1:.3g}, "
-        f"$M_2$={g.M2:.3g}, $\\bar r/b_{{low}}$={des.rho.lumped:g}, $\\rho_l$ = {des.rho.rho0:.3g} + "
-        f"{des.rho.rho1:.3g}$\\|x\\|$; nominal, 16 corners",
+        f"$M_2$={g.M2:.3g}, $\\bar r/b_{{low}}$={des.rho.lumped:g}, "
+        f"$\\rho_l$ = {des.rho.rho0:.3g} + {des.rho.rho1:.3g}$\\|x\\|$; nominal, 16 corners",
         fontsize=9.5,
     )
     sb, sg = des.sigma_bar, des.sigma_guaranteed

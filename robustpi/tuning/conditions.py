@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..gains import RobustPIGains
 from .._validation import positive
+from ..gains import RobustPIGains
 from .bounds import (
     DEFAULT_DELTA,
     _gains,
