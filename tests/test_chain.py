@@ -202,9 +202,11 @@ def test_sigma_dot_is_the_general_reduction_31(lams, form, seed):
     resid = (1.0 - b) * k_lam_x if form == "cancel" else k_lam_x
     expected = b * rho(x) * (-G.kp * S + rp.sat(z[0], G.M2)) + resid + unknown
     np.testing.assert_allclose(sigma_dot, expected, rtol=1e-10, atol=1e-10)
-    # and the lumped p of (31) is within r_bar: rho_l dominates for every b in [b_low, b_high]
+    # and the lumped p of (31) is within r_bar/b_low: rho_l dominates for every b in
+    # [b_low, b_high] (rbar bounds the time-scaled |numerator|/rho_l, b_low apart)
     p = (resid + unknown) / (b * rho(x))
-    assert np.all(np.abs(p) <= rho.rbar * (1 + 1e-12))
+    assert np.all(np.abs(p) <= rho.lumped * (1 + 1e-12))
+    assert np.all(np.abs(resid + unknown) / rho(x) <= rho.rbar * (1 + 1e-12))
 
 
 def test_chain_rho_n4_is_cascade_rho_exactly():

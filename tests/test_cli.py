@@ -320,10 +320,13 @@ n_points = 301
 
 def test_second_order_design_passes_and_matches_python_control(tmp_path):
     spec = load_spec(write(tmp_path, SECOND))
-    assert spec.rbar == pytest.approx(1 / 0.8)  # (26): r_bar = 1/b_low by default
+    # rbar bounds |rho| = |b*p| (1 by default: rho_l dominates (22)); the lumped bound on
+    # p = rho/b is r_bar/b_low = 1/b_low, (26)
+    assert spec.rbar == 1.0 and spec.lumped_rbar == pytest.approx(1 / 0.8)
     outcome = run_design(spec, tmp_path, show_progress=False)
     assert outcome.ok, str(outcome.verification)
-    assert rp.tuning.ultimate_bound(outcome.gains, spec.rbar) == pytest.approx(0.005)
+    assert rp.tuning.ultimate_bound(outcome.gains, spec.rbar, b_low=0.8) == pytest.approx(0.005)
+    assert rp.tuning.ultimate_bound(outcome.gains, lumped=1 / 0.8) == pytest.approx(0.005)
     # corner b = 0.8, c = 1.0 re-simulated by python-control with the same blocks
     import control as ct
 
@@ -338,8 +341,8 @@ def test_second_order_design_passes_and_matches_python_control(tmp_path):
     sigma = 2.0 * resp.outputs[0] + resp.outputs[1]
     (run,) = [r for r in outcome.runs if r["params"] == point]
     np.testing.assert_allclose(run["s"], sigma, atol=1e-5)
-    # the lumped term p of (25) really stays below r_bar = 1/b_low along the trajectory
-    assert run["perturbation"] <= spec.rbar
+    # the lumped term p of (25) really stays below r_bar/b_low = 1/b_low along the trajectory
+    assert run["perturbation"] <= spec.lumped_rbar
 
 
 @pytest.mark.parametrize(("edit", "key"), [

@@ -94,6 +94,8 @@ def test_notebook_executes(path, kernel_env, tmp_path, monkeypatch):
     images = [o for c in nb.cells for o in c.get("outputs", [])
               if "image/png" in o.get("data", {})]
     assert images, f"{path.name} should draw at least one figure"
+    if path.stem == "design_workflow":  # it saves into a temporary folder, not the working one
+        assert not list(tmp_path.iterdir()), list(tmp_path.iterdir())
     if path.stem == "tour":
         # rich display: reports as HTML tables with pass/fail marks, gains, gamma, blocks
         pages = [o["data"]["text/html"] for c in nb.cells for o in c.get("outputs", [])

@@ -124,3 +124,8 @@ def test_example2_run_reproduces_figure2(tmp_path):
     assert len(result.comparisons) == 3 + 3 * 5 + 2  # + the two r_bar estimates
     assert result.data["convergence"] < 1e-3 * result.data["sigma_bar"]
     assert "t_sigma" in result.report
+    # the embedded FAIL block (the estimate of the lumped bound) says it is a finding about
+    # the paper, so it does not read as a failure inside a passing report
+    verdicts = [line for line in result.report.splitlines() if line.startswith("overall:")]
+    assert any("FAIL" in v for v in verdicts)
+    assert all("finding about the paper" in v for v in verdicts if "FAIL" in v), verdicts

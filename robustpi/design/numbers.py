@@ -9,6 +9,7 @@ break the key's own domain.
 
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -159,7 +160,7 @@ class Table:
     >>> t.finish()
     Traceback (most recent call last):
     ...
-    robustpi.design.errors.SpecError: key 'design.kq': unknown key (known keys here: kp)
+    robustpi.design.errors.SpecError: key 'design.kq': unknown key; did you mean 'kp'? (known keys here: kp)
     """
 
     def __init__(self, data: Any, path: str) -> None:
@@ -179,10 +180,19 @@ class Table:
         return name in self.data and self.data[name] is not None
 
     def raw(self, name: str, default: Any = _REQUIRED) -> Any:
-        """The value of ``name`` (``None`` counts as absent), or ``default``."""
+        """The value of ``name`` (``None`` counts as absent), or ``default``.
+
+        A required key that is missing while an unknown key close to it is present
+        (a typo: ``rh0`` for ``rho``) is reported as that unknown key.
+        """
         self.seen.add(name)
         if not self.has(name):
             if default is _REQUIRED:
+                typo = difflib.get_close_matches(
+                    name, [str(k) for k in self.data if k not in self.seen], n=1, cutoff=0.6)
+                if typo:
+                    raise SpecError(self.key(typo[0]), f"unknown key; did you mean {name!r}? "
+                                    f"({self.key(name)!r} is required)")
                 raise SpecError(self.key(name), "is required")
             return default
         return self.data[name]
@@ -212,4 +222,8 @@ class Table:
         unknown = [k for k in self.data if k not in self.seen]
         if unknown:
             known = ", ".join(sorted(self.seen)) or "none"
-            raise SpecError(self.key(str(unknown[0])), f"unknown key (known keys here: {known})")
+            close = difflib.get_close_matches(str(unknown[0]), sorted(self.seen), n=1,
+                                              cutoff=0.6)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise SpecError(self.key(str(unknown[0])),
+                            f"unknown key{hint} (known keys here: {known})")

@@ -196,6 +196,31 @@ def _points(
     return rand
 
 
+
+def _loop_name(eng: Any) -> str:
+    """The loop's name for a title; python-control's generic ``sys[9]`` is replaced by what
+    the loop is (its blocks, or its outputs).
+
+    Examples
+    --------
+    >>> import robustpi as rp
+    >>> plant = rp.plants.first_order(lambda y, t, p: 0 * y)
+    >>> _loop_name(rp.ensemble.engine.StackedSystem(plant))
+    'plant'
+    """
+    import re
+
+    name = str(eng.name)
+    if not re.fullmatch(r"sys\[\d+\]", name):
+        return name
+    sys = getattr(eng, "sys", None)
+    blocks = [s.name for s in getattr(sys, "syslist", ()) if not re.fullmatch(
+        r"sys\[\d+\]", str(s.name))]
+    if blocks:
+        return "the loop of " + ", ".join(blocks)
+    outputs = list(getattr(sys, "output_labels", ()) or ())
+    return "the loop with outputs " + ", ".join(outputs) if outputs else "the loop"
+
 def verify(
     sys: Any,
     uncertain_set: UncertainSet | None = None,
@@ -338,7 +363,7 @@ def verify(
         f"uncertain parameters: {', '.join(repr(p) for p in uset)}",
     ]
     return VerificationReport(
-        title=f"Robust verification of {eng.name}: {sig}",
+        title=f"Robust verification of {_loop_name(eng)}: {sig}",
         checks=checks,
         values=values,
         notes=notes,

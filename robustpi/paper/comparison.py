@@ -493,19 +493,29 @@ def _figure(case: Case, runs: dict[tuple[str, str], ct.TimeResponseData | None],
                 u = _sig(resp, "u")[keep]
                 ax.plot(resp.time[keep], u, color=f"C{i}", lw=0.8,
                         drawstyle="steps-post" if setting != "continuous" else "default")
-                tv = metrics.chattering(resp.time[keep], u)
-                ax.text(0.99, 0.95, f"TV {tv:.3g}/s", ha="right", va="top",
+                # the table's TV: per second over every t >= settle, not just this window
+                tv = metrics.chattering(resp.time, _sig(resp, "u"), after=case.settle)
+                ax.text(0.99, 0.97, f"TV {tv:.3g}/s", ha="right", va="top",
                         transform=ax.transAxes, fontsize=8,
-                        bbox={"facecolor": "white", "alpha": 0.7, "lw": 0})
+                        bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
             if i == 0:
                 ax.set_title(setting)
             if j == 0:
                 ax.set_ylabel(label, fontsize=8)
             ax.grid(True, alpha=0.3)
+    _headroom(axes)
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
-    fig.suptitle(f"u(t) in steady state, {case.title}", fontsize=11)
+    fig.suptitle(f"u(t) in steady state, {case.title} (TV: per second over t >= "
+                 f"{case.settle:g} s, as in the table)", fontsize=11)
     return fig
+
+
+def _headroom(axes: Any, share: float = 0.4) -> None:
+    """Raise each row's upper y-limit so the labels in the top corner clear the traces."""
+    for row in axes:
+        lo, hi = row[0].get_ylim()
+        row[0].set_ylim(lo, hi + share * (hi - lo))
 
 
 def _digital_figure(case: Case, runs: dict[tuple[str, str], ct.TimeResponseData | None],
@@ -533,19 +543,21 @@ def _digital_figure(case: Case, runs: dict[tuple[str, str], ct.TimeResponseData 
                     u = _sig(resp, "u")[keep]
                     ax.plot(resp.time[keep], u, color="C3" if m == 0 else "C0", lw=0.8,
                             drawstyle="steps-post")
-                    tv = metrics.chattering(resp.time[keep], u)
+                    tv = metrics.chattering(resp.time, _sig(resp, "u"), after=case.settle)
                     s = metrics.observed_bound(resp.time, case.surface(resp), after=case.settle)
-                    ax.text(0.99, 0.95, f"TV {tv:.3g}/s\nmax|s| {s:.2g}", ha="right", va="top",
+                    ax.text(0.99, 0.97, f"TV {tv:.3g}/s\nmax|s| {s:.2g}", ha="right", va="top",
                             transform=ax.transAxes, fontsize=7,
-                            bbox={"facecolor": "white", "alpha": 0.7, "lw": 0})
+                            bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
                 if i == 0:
                     ax.set_title(f"{'explicit' if m == 0 else 'implicit'} {rate}", fontsize=9)
                 if 2 * j + m == 0:
                     ax.set_ylabel(label, fontsize=8)
                 ax.grid(True, alpha=0.3)
+    _headroom(axes, 0.6)
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
-    fig.suptitle(f"u(t), explicit vs implicit discretisation, {case.title}", fontsize=11)
+    fig.suptitle(f"u(t), explicit vs implicit discretisation, {case.title} (TV and max|s| "
+                 f"over t >= {case.settle:g} s, as in the table)", fontsize=11)
     return fig
 
 

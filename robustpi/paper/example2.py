@@ -35,6 +35,7 @@ Choices the paper leaves open (it gives neither):
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -515,7 +516,9 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
             f"{eq23['t_sigma']:.3f} s, max |sigma| tail = {eq23['max_sigma_tail']:.4g} (the "
             "forms differ only while e2 != 0, i.e. in the reaching phase)",
             "",
-            str(rbar_est),
+            str(dataclasses.replace(rbar_est, finding=(
+                "the stated r_bar = 2.7 is below the sampled sup of the lumped term over the "
+                "box, NOTES.md item 3; the comparisons above record it"))),
         ]
     )
     return ExampleResult(

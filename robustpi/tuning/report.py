@@ -104,6 +104,11 @@ class Report:
         ``{label: value}``; also read as ``report[label]``.
     notes : sequence of str, default ()
         Remarks printed under the table.
+    finding : str, default ""
+        When the checks are a finding about the paper (a reproduction expects
+        them to fail), what it is: a failing report then says so in its
+        verdict ("overall: FAIL (a finding about the paper: ...)"), so that it
+        does not read as a failure inside a report that passes.
 
     Raises
     ------
@@ -121,17 +126,22 @@ class Report:
     Traceback (most recent call last):
     ...
     ValueError: demo: a > b fails by 1 (1 > 2 is false)
+    >>> str(Report("demo", [Check("a > b", 1.0, 2.0)], finding="b is larger")).splitlines()[-1]
+    'overall: FAIL (a finding about the paper, expected: b is larger)'
     """
 
     title: str
     checks: Sequence[Check] = ()
     values: dict[str, Any] = field(default_factory=dict)
     notes: Sequence[str] = ()
+    finding: str = ""
 
     def __post_init__(self) -> None:
         from .._validation import name_string
 
         name_string("title", self.title)
+        if not isinstance(self.finding, str):
+            raise ValueError(f"parameter 'finding' must be a string, got {self.finding!r}")
         if isinstance(self.checks, (str, bytes)) or not isinstance(self.checks, Sequence):
             raise ValueError(
                 f"parameter 'checks' must be a sequence of Check, got {self.checks!r}"
@@ -183,7 +193,9 @@ class Report:
             lines.append(f"{key:<{width}}  {_fmt(value)}")
         lines.extend(f"note: {n}" for n in self.notes)
         if self.checks:
-            lines.append(f"overall: {'PASS' if self.ok else 'FAIL'}")
+            lines.append(f"overall: {'PASS' if self.ok else 'FAIL'}" + (
+                f" (a finding about the paper, expected: {self.finding})"
+                if self.finding and not self.ok else ""))
         return "\n".join(lines)
 
     def _repr_html_(self) -> str:
