@@ -75,7 +75,7 @@ def _section_rst(section: Section, src: Path, level: str = "-") -> list[str]:
     return lines
 
 
-DESIGN_SPECS = ("first_order", "pendulum", "cascade", "chain6")
+DESIGN_SPECS = ("first_order", "pendulum", "cascade", "chain6", "dc_motor")
 
 GALLERY_TIME_LIMIT = 900.0
 """Work budget (CPU s) of each gallery design's verification, in place of the spec's."""

@@ -88,6 +88,7 @@ U = np.sin(10 * T)
 CASCADE_LAMS = (1.0, 3.0, 3.0)
 
 POS, NONNEG, FIN = "positive", "nonnegative", "finite"
+_NO_LUMPED = "lumped=None is the documented default: the lumped bound is r_bar/b_low"
 COUNT, ARRAY, TIMES = "count", "array", "times"
 CALL, GAINS, CHOICE = "callable", "gains", "choice"
 
@@ -184,23 +185,27 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
     # -- tuning ----------------------------------------------------------------------------------
     "robustpi.tuning.check_conditions": Fuzz(
         lambda: {"gains": gains(), "rbar": 1.5, "delta": 1e-3, "b_low": 1.0},
-        {"gains": GAINS, "rbar": POS, "delta": POS, "b_low": POS, "bound": CHOICE}),
+        {"gains": GAINS, "rbar": POS, "delta": POS, "b_low": POS, "bound": CHOICE,
+         "lumped": POS}, allowed={("lumped", "None"): _NO_LUMPED}),
     "robustpi.tuning.coarse_bound": Fuzz(lambda: {"gains": gains(), "method": "exact"},
                                          {"gains": GAINS, "method": CHOICE}),
     "robustpi.tuning.effective_k": Fuzz(lambda: {"gains": gains(), "b_low": 1.0},
                                         {"gains": GAINS, "b_low": POS}),
     "robustpi.tuning.g_function": Fuzz(lambda: {"gains": gains(), "rbar": 1.5},
-                                       {"gains": GAINS, "rbar": POS}),
+                                       {"gains": GAINS, "rbar": POS, "b_low": POS,
+                                        "lumped": POS}, allowed={("lumped", "None"): _NO_LUMPED}),
     "robustpi.tuning.ultimate_bound": Fuzz(lambda: {"gains": gains(), "rbar": 1.5},
-                                           {"gains": GAINS, "rbar": POS}),
+                                           {"gains": GAINS, "rbar": POS, "b_low": POS,
+                                            "lumped": POS}, allowed={("lumped", "None"): _NO_LUMPED}),
     "robustpi.tuning.z_bound": Fuzz(
         lambda: {"gains": gains(), "rbar": 1.5, "delta": 1e-3, "method": "derived",
                  "y_bound": "exact", "b_low": 1.0},
         {"gains": GAINS, "rbar": POS, "delta": POS, "method": CHOICE, "y_bound": CHOICE,
-         "b_low": POS}),
+         "b_low": POS, "lumped": POS}, allowed={("lumped", "None"): _NO_LUMPED}),
     "robustpi.tuning.guaranteed_bound": Fuzz(
         lambda: {"gains": gains(), "rbar": 1.5, "delta": 1e-3, "b_low": 1.0},
-        {"gains": GAINS, "rbar": POS, "delta": POS, "b_low": POS}),
+        {"gains": GAINS, "rbar": POS, "delta": POS, "b_low": POS, "lumped": POS},
+        allowed={("lumped", "None"): _NO_LUMPED}),
     "robustpi.tuning.check_vanishing": Fuzz(
         lambda: {"gains": gains(), "rho_b": lambda y: 0.1 * np.abs(np.sin(y)), "y_range": 10.0,
                  "rbar_b": 0.1, "delta": 1e-3, "n": 401},
@@ -209,11 +214,14 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
     "robustpi.tuning.design_first_order": Fuzz(
         lambda: {"rbar": 1.5, "ybar": 0.01},
         {"rbar": POS, "ybar": POS, "alpha": GAINS, "beta0": POS, "beta1": NONNEG, "kappa": POS,
-         "kp": POS, "k": POS, "margin": POS, "delta": POS, "b_low": POS}),
+         "kp": POS, "k": POS, "margin": POS, "delta": POS, "b_low": POS, "lumped": POS},
+        allowed={("lumped", "None"): _NO_LUMPED,
+                 ("b_low", "None"): "b_low=None is the documented default (b_low = 1)"}),
     "robustpi.tuning.lumped_bound": Fuzz(lambda: {"b_low": 0.5}, {"b_low": POS}),
     "robustpi.tuning.sliding_bounds": Fuzz(
         lambda: {"gains": gains(), "rbar": 1.5, "lam": 1.0, "delta": 1e-3},
-        {"gains": GAINS, "rbar": POS, "lam": POS, "delta": POS, "b_low": POS}),
+        {"gains": GAINS, "rbar": POS, "lam": POS, "delta": POS, "b_low": POS, "lumped": POS},
+        allowed={("lumped", "None"): _NO_LUMPED}),
     "robustpi.tuning.estimate_rbar": Exempt(
         "samples a plant over a region with uncertainty; its arguments are validated in "
         "test_second_order (bad plant, region, form)"),
@@ -523,7 +531,8 @@ REGISTRY.update({
         {"gains": GAINS, "form": CHOICE, "name": "name"}),
     "robustpi.tuning.chain_rho": Fuzz(
         lambda: {"lams": CASCADE_LAMS, "kappa": {2: 0.02}, "d_bar": {2: 0.02, 4: 0.5}},
-        {"rbar": POS, "b": POS, "form": CHOICE, "rho0_min": NONNEG}),
+        {"rbar": POS, "b": POS, "form": CHOICE, "rho0_min": NONNEG},
+        allowed={("rbar", "None"): "rbar=None is the documented default 0.5*b_low"}),
     "robustpi.tuning.lams_from_poles": Exempt(
         "maps an optimiser's unconstrained vector to Hurwitz lambdas; every real vector is valid"),
     "robustpi.tuning.linear_pi_gains": Fuzz(lambda: {"gains": gains(), "rbar": 1.5},
@@ -587,7 +596,8 @@ for _path, _why in {
 for _name in ("ControllerSpec", "Design", "DesignOptions", "DesignReport", "PlantSpec",
               "ReferenceSpec", "Requirements", "VerifySpec", "design", "load",
               "budget.Deadline", "budget.check_memory", "budget.memory_budget",
-              "budget.trace_bytes", "expressions.Expression", "expressions.compile_expression",
+              "budget.trace_bytes", "box.BoxRange", "box.box_extremes", "box.box_points",
+              "expressions.Expression", "expressions.compile_expression",
               "figure.verification_figure", "kinds.PlantKind", "loop.Loop", "loop.Surface",
               "loop.build_loop", "loop.cascade_surface", "loop.chain_inputs", "loop.chain_surface",
               "spec.ChainControllerSpec", "loop.perturbation",
