@@ -125,7 +125,7 @@ def test_short_chain_traces_are_those_of_the_chain():
     np.testing.assert_allclose(ver.runs[0]["s"], sigma, atol=1e-6)
     np.testing.assert_allclose(ver.runs[0]["q"], np.linalg.norm(x[:2], axis=0), atol=1e-6)
     p_max = max(r["perturbation"] for r in ver.runs)
-    assert 0.95 * d.spec.rbar < p_max <= d.spec.rbar
+    assert 0.95 * d.spec.lumped_rbar < p_max <= d.spec.lumped_rbar
 
 
 def test_understated_growth_bound_is_caught(tmp_path, capsys):

@@ -86,7 +86,7 @@ def test_cli_time_limit_stops_the_n20_design_and_names_the_option(tmp_path, caps
                                "--time-limit", "1"], capsys)
     lines = err.strip().splitlines()
     assert code == 1 and len(lines) == 1, err
-    assert "time limit of 1 s (--time-limit)" in err, err
+    assert "wall-clock limit of 1 s (--time-limit)" in err, err
     assert "design_lambdas" in err and "controller.lams" in err, err  # where, and the way out
     assert "verify.time_limit" not in err and "run with --debug" not in err, err
     # the unbounded design alone takes ~4 s (~30 s with the verification)
@@ -97,7 +97,7 @@ def test_cli_time_limit_stops_the_n20_design_and_names_the_option(tmp_path, caps
 def test_python_time_limit_stops_the_design_and_names_the_keyword():
     spec = rd.DesignSpec.from_dict(chain_spec(20))
     start = time.perf_counter()
-    with pytest.raises(rd.DesignTimeout, match=r"time limit of 0\.5 s \(time_limit=\)") as exc:
+    with pytest.raises(rd.DesignTimeout, match=r"wall-clock limit of 0\.5 s \(time_limit=\)") as exc:
         rd.design(spec, time_limit=0.5)
     elapsed = time.perf_counter() - start
     # a DesignTimeout as it is, not wrapped into design_chain's "no chain design" DesignError
@@ -111,7 +111,7 @@ def test_spec_limit_bounds_the_cli_design_and_names_the_key(tmp_path, capsys):
     path = _write(tmp_path, data)
     code, err, elapsed = _cli(["design", str(path), "--out", str(tmp_path / "o"), "-q"], capsys)
     assert code == 1 and len(err.strip().splitlines()) == 1, err
-    assert "time limit of 1 s (verify.time_limit)" in err and "--time-limit" not in err, err
+    assert "wall-clock limit of 1 s (verify.time_limit)" in err and "--time-limit" not in err, err
     assert elapsed < 1.0 + OVERSHOOT, f"{elapsed:.2f} s"
 
 
@@ -132,8 +132,26 @@ def test_one_budget_over_design_and_verification(tmp_path, capsys, monkeypatch):
     code, err, elapsed = _cli(["design", str(path), "--out", str(tmp_path / "o"), "-q",
                                "--time-limit", "3"], capsys)
     assert code == 1 and len(err.strip().splitlines()) == 1, err
-    assert "the simulation exceeded its time limit of 3 s (--time-limit)" in err, err
+    assert "plants reached its wall-clock limit of 3 s (--time-limit)" in err, err
     assert 3.0 <= elapsed < 3.0 + OVERSHOOT, f"{elapsed:.2f} s"
+
+
+def test_the_default_budget_counts_work_and_names_cpu_limit(tmp_path, capsys):
+    """No wall-clock limit unless asked for: the spec's verify.cpu_limit (CPU seconds of the
+    process) stops a verification that crawls, and the message says what ran, how far it got
+    and which limit to raise, without guessing a cause."""
+    data = {"plant": {"kind": "first_order", "rho": "0.3*sin(1e9*t)"},
+            "requirements": {"rbar": 0.3, "ybar": 0.01},
+            "verify": {"t_final": 4.0, "n_points": 81, "cpu_limit": 1.0}}
+    path = _write(tmp_path, data)
+    code, err, _ = _cli(["design", str(path), "--out", str(tmp_path / "o"), "-q"], capsys)
+    assert code == 1 and len(err.strip().splitlines()) == 1, err
+    assert "reached its CPU-time budget of 1 CPU s (verify.cpu_limit)" in err, err
+    assert "of t_final = 4 s" in err and "raise verify.cpu_limit" in err, err
+    assert "singular" not in err and "wall-clock" not in err, err
+    code, err, _ = _cli(["design", str(path), "--out", str(tmp_path / "o"), "-q",
+                         "--cpu-limit", "0.5"], capsys)
+    assert code == 1 and "CPU-time budget of 0.5 CPU s (--cpu-limit)" in err, err
 
 
 def test_spec_limit_of_the_verification_from_python_names_the_key():
@@ -251,7 +269,7 @@ def test_the_deadline_pickles_disarmed():
     d = Deadline()
     with d.armed(30.0, "--time-limit"):
         copy_ = pickle.loads(pickle.dumps(d))
-    assert copy_.expires is None and copy_.key == "--time-limit" and not copy_.active
+    assert copy_.expires is None and copy_.key == "" and not copy_.active
     assert copy.copy(d).expires is None
 
 

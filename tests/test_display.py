@@ -103,7 +103,7 @@ def test_gamma_html_shows_formula_sup_and_slope():
 
 
 def test_gains_and_reports_render_with_pass_fail_marks():
-    assert "k = 0.3333" in well_formed_text(GAINS._repr_html_())
+    assert "k = kd/kp = 0.3333" in well_formed_text(GAINS._repr_html_())
     good = rp.tuning.check_conditions(GAINS, 1.5)._repr_html_()
     bad = rp.tuning.check_conditions(GAINS, 2.0)._repr_html_()
     well_formed_text(good)

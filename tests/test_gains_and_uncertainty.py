@@ -16,7 +16,7 @@ def test_gains_are_immutable_and_have_k():
         g.kp = 4.0
     g2 = g.replace(kp=4.0)
     assert g2.kp == 4.0 and g.kp == 3.0
-    assert "k=0.3333" in repr(g)
+    assert "k=kd/kp=0.3333" in repr(g)
     assert "<table>" in g._repr_html_()
 
 

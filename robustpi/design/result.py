@@ -749,8 +749,8 @@ def _design_within(spec: DesignSpec, deadline: Deadline) -> Design:
     SpecError, DesignError
         As :func:`design`.
     """
-    hint = ("give a larger limit, or the slopes as controller.lams in the spec (no search)"
-            if spec.kind == "chain" else "give a larger limit")
+    hint = ("give the slopes as controller.lams in the spec (no search)"
+            if spec.kind == "chain" else "")
 
     def check() -> None:
         deadline.check_step(_SEARCH, hint)

@@ -367,6 +367,7 @@ def cascade_rho(
     kappa = nonnegative("kappa", kappa)
     d1_bar = nonnegative("d1_bar", d1_bar)
     d2_bar = nonnegative("d2_bar", d2_bar)
+    rbar = positive("rbar", rbar)
     rho = chain_rho(lam, {2: kappa}, {2: d1_bar, 4: d2_bar}, rbar=rbar, form=form,
                     rho0_min=rho0_min)
     assert isinstance(rho, CascadeRho)
