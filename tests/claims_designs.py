@@ -160,7 +160,8 @@ def first_order_design(u, *, k_range=(2.0, 4.0), rbar=None, b_low=1.0, L_range=(
     set from its lower end), L in [10, 100], beta0 in [0.5, 2], beta1 = 0 (bounded gamma)
     or in [0, 2], kappa in [0.25, 1], r_bar in [0.3, 2]; M1 = (1.3 + 1.7 u)*(2 r_bar/kp)
     (None if gamma cannot reach it); M2 in the middle 60 % of the interval that (14)
-    allows. A kept design is confirmed by ``rp.tuning.check_conditions(g, r_bar).ok``.
+    allows. A kept design is confirmed by ``rp.tuning.check_conditions(g, b_low=b_low,
+    lumped=r_bar).ok`` (r_bar here is the lumped bound on |rho/b| that (14) uses).
     The same map serves the seeded random draw and the hypothesis layer, which shrinks a
     failing vector towards 0 (small gains, bounded gamma, low r_bar).
     """
@@ -185,7 +186,7 @@ def first_order_design(u, *, k_range=(2.0, 4.0), rbar=None, b_low=1.0, L_range=(
     m2 = lo + (0.2 + 0.6 * u[9]) * (hi - lo)
     g = rp.RobustPIGains(kp=kp, kd=k * kp, L=L, M1=m1, M2=m2, gamma=gam)
     try:
-        if not tuning.check_conditions(g, rbar, b_low=b_low).ok:
+        if not tuning.check_conditions(g, b_low=b_low, lumped=rbar).ok:  # rbar: lumped here
             return None
     except ValueError:  # the toolbox refuses the design outright: not admissible either
         return None
@@ -542,7 +543,8 @@ def chain_design(u, n=None):
         d_bar[i - 1] = 0.05 * u[25]
     d_bar[n - 1] = 1.0 + u[25]
     b = rp.UncertainReal((b_low + b_high) / 2, range=(b_low, b_high))
-    rho = tuning.chain_rho(lams, kappa, d_bar, b=b, rbar=rbar)  # its r_bar, b_low: (14) holds
+    # rho_l for |numerator|/rho_l <= rbar*b_low, so that the lumped p of (31) is within rbar
+    rho = tuning.chain_rho(lams, kappa, d_bar, b=b, rbar=rbar * b_low)
     return g, rbar, {"n": n, "lams": lams, "kappa": kappa, "d_bar": d_bar, "b_low": b_low,
                      "b_high": b_high, "rho0": rho.rho0, "rho1": rho.rho1}
 

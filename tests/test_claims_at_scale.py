@@ -562,7 +562,7 @@ def prop_chain(designs, rng):
                                 keep="metrics", metrics=metrics, progress=False, **SOLVER)
     slack = designs.slack(after)
     rows = zip(designs.gains, designs.rbar, slack, v["b_low"], strict=True)
-    sg = np.array([tuning.guaranteed_bound(g, r + s, b_low=bl) for g, r, s, bl in rows])
+    sg = np.array([tuning.guaranteed_bound(g, b_low=bl, lumped=r + s) for g, r, s, bl in rows])
     ok_s = resp.metrics["s_late"] <= sg * (1 + REL)
     ok_q = np.empty(N, dtype=bool)
     ratio = np.empty(N)
