@@ -52,6 +52,9 @@ def test_the_lumped_bound_comes_from_the_shared_parameters():
         spec.ybar, rel=1e-9)
     assert rp.tuning.ultimate_bound(d.gains, spec.rbar, b_low=spec.plant.b_low) > spec.ybar
     assert d.check().ok and "sup|rho/b|" in d.check().title
+    # the design prints the ratio the conditions use; the gains say which ratio they print
+    k_eff = d.gains.kd / (spec.plant.b_low * d.gains.kp)
+    assert f"k = kd/(b_low*kp) = {k_eff:.4g}" in repr(d) and "k=kd/kp=" in repr(d.gains)
     # the example builds the same spec from the physical constants
     assert rd.DesignSpec.from_dict(_example().SPEC).to_dict() == {
         **spec.to_dict(), "title": spec.title}

@@ -519,7 +519,10 @@ class Design:
         return state
 
     def __repr__(self) -> str:
-        return (f"Design({self.spec.title!r}, kind={self.spec.kind!r}, {self.gains!r}, "
+        b_low = self.spec.plant.b_low
+        ratio = ("" if b_low == 1.0 else
+                 f", k = kd/(b_low*kp) = {tuning.effective_k(self.gains, b_low):.4g}")
+        return (f"Design({self.spec.title!r}, kind={self.spec.kind!r}, {self.gains!r}{ratio}, "
                 f"conditions {'PASS' if self.check().ok else 'FAIL'}"
                 + ("" if self.verification is None else
                    f", verification {'PASS' if self.verification.ok else 'FAIL'}") + ")")
