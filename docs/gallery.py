@@ -96,7 +96,26 @@ def run_designs(src: Path, out: Path) -> list[tuple[str, Section]]:
             spec.title, figures=[str(f) for f in outcome.figures],
             details=f"{gains!r}\n\n{outcome.conditions}\n\n{outcome.verification}",
         )))
+    designs.append(("dc_motor.py", _motor_at_100_hz(src, out / "dc_motor_100hz")))
     return designs
+
+
+def _motor_at_100_hz(src: Path, out: Path) -> Section:
+    """examples/dc_motor.py: the motor's 100 Hz controller against the nominal and corner
+    plants, its limit and its C code (the figure and the script's printout)."""
+    import contextlib
+    import importlib.util
+    import io
+
+    spec = importlib.util.spec_from_file_location("dc_motor_example",
+                                                  src.parent / "examples" / "dc_motor.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        module.main(out)
+    return Section("DC motor: the 100 Hz controller and its limit (examples/dc_motor.py)",
+                   figures=[str(out / "dc_motor_100hz.png")], details=text.getvalue())
 
 
 def build_gallery(src: Path, out: Path) -> Path:
@@ -124,6 +143,10 @@ def build_gallery(src: Path, out: Path) -> Path:
     lines += ["Designs from TOML specs", "=======================", ""]
     for name, section in designs:
         lines += _section_rst(section, src)
+        if name.endswith(".py"):
+            lines += [f"The script, ``examples/{name}``:", "",
+                      f".. literalinclude:: ../examples/{name}", "   :language: python", ""]
+            continue
         lines += [f"The spec, ``examples/specs/{name}.toml``:", "",
                   f".. literalinclude:: ../examples/specs/{name}.toml", "   :language: toml", ""]
     path = out / "gallery.rst"

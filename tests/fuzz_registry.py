@@ -196,7 +196,8 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
                                         "lumped": POS}, allowed={("lumped", "None"): _NO_LUMPED}),
     "robustpi.tuning.ultimate_bound": Fuzz(lambda: {"gains": gains(), "rbar": 1.5},
                                            {"gains": GAINS, "rbar": POS, "b_low": POS,
-                                            "lumped": POS}, allowed={("lumped", "None"): _NO_LUMPED}),
+                                            "lumped": POS},
+                                           allowed={("lumped", "None"): _NO_LUMPED}),
     "robustpi.tuning.z_bound": Fuzz(
         lambda: {"gains": gains(), "rbar": 1.5, "delta": 1e-3, "method": "derived",
                  "y_bound": "exact", "b_low": 1.0},

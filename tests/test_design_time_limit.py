@@ -97,7 +97,8 @@ def test_cli_time_limit_stops_the_n20_design_and_names_the_option(tmp_path, caps
 def test_python_time_limit_stops_the_design_and_names_the_keyword():
     spec = rd.DesignSpec.from_dict(chain_spec(20))
     start = time.perf_counter()
-    with pytest.raises(rd.DesignTimeout, match=r"wall-clock limit of 0\.5 s \(time_limit=\)") as exc:
+    with pytest.raises(rd.DesignTimeout,
+                       match=r"wall-clock limit of 0\.5 s \(time_limit=\)") as exc:
         rd.design(spec, time_limit=0.5)
     elapsed = time.perf_counter() - start
     # a DesignTimeout as it is, not wrapped into design_chain's "no chain design" DesignError

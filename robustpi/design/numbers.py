@@ -161,7 +161,7 @@ class Table:
     Traceback (most recent call last):
     ...
     robustpi.design.errors.SpecError: key 'design.kq': unknown key; did you mean 'kp'? (known keys here: kp)
-    """
+    """  # noqa: E501
 
     def __init__(self, data: Any, path: str) -> None:
         if not isinstance(data, Mapping):
