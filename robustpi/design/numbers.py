@@ -154,13 +154,13 @@ class Table:
 
     Examples
     --------
-    >>> t = Table({"kp": 3.0, "kq": 1.0}, "design")
+    >>> t = Table({"kp": 3.0, "kpp": 1.0}, "design")
     >>> t.number("kp")
     3.0
     >>> t.finish()
     Traceback (most recent call last):
     ...
-    robustpi.design.errors.SpecError: key 'design.kq': unknown key; did you mean 'kp'? (known keys here: kp)
+    robustpi.design.errors.SpecError: key 'design.kpp': unknown key; did you mean 'kp'? (known keys here: kp)
     """  # noqa: E501
 
     def __init__(self, data: Any, path: str) -> None:

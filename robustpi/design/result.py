@@ -244,7 +244,7 @@ class Design:
         seed : int, optional
             Their seed; default ``spec.verify.seed``.
         progress : bool, optional
-            tqdm progress bar (default: when the run has several chunks).
+            tqdm progress bar (default: none; the plants run in one stack).
         time_limit : float, optional
             A wall-clock limit of the simulation in seconds (named ``time_limit=`` in a
             timeout's message), on top of the work budget ``spec.verify.cpu_limit``

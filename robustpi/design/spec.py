@@ -326,7 +326,25 @@ class PlantSpec:
         return None if self._b_range is None else self._b_range.method
 
     def gain_at(self, p: dict[str, Any]) -> Any:
-        """The input gain at the (unprefixed) parameter values ``p`` (``p["b"]`` or b(p))."""
+        """The input gain at parameter values ``p``: ``p["b"]``, or b(p) for an expression.
+
+        Parameters
+        ----------
+        p : dict
+            Unprefixed parameter values (numbers or arrays), as the plant's functions see them.
+
+        Returns
+        -------
+        float or ndarray
+            b (1 when the plant has no input gain).
+
+        Examples
+        --------
+        >>> plant = PlantSpec("first_order", {"rho": "0"}, {"K": 0.05, "J": [0.8e-3, 1.2e-3]},
+        ...                   b="K/J")
+        >>> float(plant.gain_at({"K": 0.05, "J": 1e-3})), (plant.b_low, plant.b_high)
+        (50.0, (41.66666666666667, 62.5))
+        """
         if self.b is None:
             return 1.0
         if isinstance(self.b, Expression):
@@ -334,9 +352,22 @@ class PlantSpec:
         return p["b"]
 
     def input_gain(self) -> Any:
-        """The gain for the plant factories: a number, an UncertainReal, or for an
-        expression a :class:`~robustpi.plants.StateGain` of the parameters with the
-        box's bounds."""
+        """The gain for the plant factories (:func:`robustpi.plants.first_order` ...).
+
+        Returns
+        -------
+        float, UncertainReal, StateGain or None
+            ``plant.b`` as given, or for an expression a
+            :class:`~robustpi.plants.StateGain` of the parameters with the box's bounds
+            (b_low, b_high), so that the plant evaluates b(p) for each sampled plant.
+
+        Examples
+        --------
+        >>> plant = PlantSpec("first_order", {"rho": "0"}, {"K": 0.05, "J": [0.8e-3, 1.2e-3]},
+        ...                   b="K/J")
+        >>> plant.input_gain().low == plant.b_low
+        True
+        """
         if not isinstance(self.b, Expression):
             return self.b
         from ..plants import StateGain

@@ -103,6 +103,8 @@ class VerificationReport(Report):
         Computed values shown with the checks (``report["worst sample"]``).
     notes : sequence of str, default ()
         Remarks printed below the checks.
+    finding : str, default ""
+        As :class:`~robustpi.tuning.Report`: what a failure is a finding about, if it is one.
     samples : dict of str to ndarray (N,), default {}
         The simulated parameter points (random samples, then vertices).
     peak : ndarray (N,), default empty

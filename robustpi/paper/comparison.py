@@ -495,7 +495,7 @@ def _figure(case: Case, runs: dict[tuple[str, str], ct.TimeResponseData | None],
                         drawstyle="steps-post" if setting != "continuous" else "default")
                 # the table's TV: per second over every t >= settle, not just this window
                 tv = metrics.chattering(resp.time, _sig(resp, "u"), after=case.settle)
-                ax.text(0.99, 0.97, f"TV {tv:.3g}/s", ha="right", va="top",
+                ax.text(0.99, 0.95, f"TV {tv:.3g}/s", ha="right", va="top",
                         transform=ax.transAxes, fontsize=8,
                         bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
             if i == 0:
@@ -545,7 +545,7 @@ def _digital_figure(case: Case, runs: dict[tuple[str, str], ct.TimeResponseData 
                             drawstyle="steps-post")
                     tv = metrics.chattering(resp.time, _sig(resp, "u"), after=case.settle)
                     s = metrics.observed_bound(resp.time, case.surface(resp), after=case.settle)
-                    ax.text(0.99, 0.97, f"TV {tv:.3g}/s\nmax|s| {s:.2g}", ha="right", va="top",
+                    ax.text(0.99, 0.95, f"TV {tv:.3g}/s\nmax|s| {s:.2g}", ha="right", va="top",
                             transform=ax.transAxes, fontsize=7,
                             bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
                 if i == 0:

@@ -84,12 +84,12 @@ def check_conditions(
     >>> rp.tuning.check_conditions(g, 1.5).ok, rp.tuning.check_conditions(g, 2.0).ok
     (True, False)
 
-    The same physical bound |rho| <= 1.5 with an input gain b >= 0.8 uses
-    r_bar/b_low = 1.875, and fails:
+    The same physical bound |rho| <= 1.5 with an input gain b >= 0.75 uses
+    r_bar/b_low = 2, and fails (14b):
 
-    >>> rep = rp.tuning.check_conditions(g, 1.5, b_low=0.8)
+    >>> rep = rp.tuning.check_conditions(g, 1.5, b_low=0.75)
     >>> rep.ok, rep["r_bar/b_low"]
-    (False, 1.875)
+    (False, 2.0)
     """
     from .._validation import choice
 
