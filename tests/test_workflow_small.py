@@ -124,3 +124,31 @@ def test_the_default_budget_counts_cpu_time_and_a_timeout_says_how_far_it_got():
     with d.armed(0.02, "verify.cpu_limit", clock="cpu"):
         __import__("time").sleep(0.1)
         d.check(0.0)
+
+
+def test_b_and_rbar_as_expressions_of_the_shared_parameters():
+    params = {"K": {"nominal": 0.05, "percent": 10}, "J": [0.8e-3, 1.2e-3]}
+    spec = rd.DesignSpec(plant={"kind": "first_order", "rho": "-0.01*(1 + sin(t))/J",
+                                "b": "K/J", "params": params},
+                         requirements={"rbar": "0.02/J", "ybar": 0.01})
+    assert (spec.plant.b_low, spec.plant.b_high) == pytest.approx((0.045 / 1.2e-3,
+                                                                   0.055 / 0.8e-3))
+    assert spec.rbar == pytest.approx(0.02 / 0.8e-3)  # the sup over the box
+    assert spec.lumped_rbar == pytest.approx(0.02 / 0.045)  # J cancels in rbar/b
+    assert spec.lumped_rbar < spec.rbar / spec.plant.b_low
+    assert rd.DesignSpec.from_dict(spec.to_dict()).to_dict() == spec.to_dict()
+    # an interior extreme is found by the samples and widened, and the report says so
+    bumpy = spec.replace(requirements={"rbar": "0.02/J*(1.5 - (K - 0.05)**2/2.5e-5)",
+                                       "ybar": 0.01})
+    assert "interior extreme" in bumpy.bounds_method
+    for key, plant, req, match in [
+        ("plant.b", {"b": "K - 0.05"}, {}, "positive on the whole parameter box"),
+        ("plant.b", {"b": "2"}, {}, "uses no parameter"),
+        ("requirements.rbar", {}, {"rbar": "0.005"}, "uses no parameter"),
+        ("requirements.rbar", {}, {"rbar": "0.02/L"}, "unknown name 'L'"),
+    ]:
+        data = spec.to_dict()
+        data["plant"] |= plant
+        data["requirements"] |= req
+        with pytest.raises(rd.SpecError, match=rf"key '{re.escape(key)}': .*{match}"):
+            rd.DesignSpec.from_dict(data)

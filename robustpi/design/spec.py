@@ -246,6 +246,10 @@ class PlantSpec:
         if isinstance(b, (str, Expression)):
             text = b.text if isinstance(b, Expression) else b
             b = compile_expression(text, set(params), "plant.b")
+            if not b.names:
+                raise SpecError("plant.b", f"the expression {text[:60]!r} uses no parameter: "
+                                "give the number itself (b = 2.0), a range, or an expression "
+                                "of the plant's parameters")
             b_range = box_extremes(b, params)
             if b_range.low <= 0:
                 raise SpecError("plant.b", f"input gain must be positive on the whole "
@@ -1109,6 +1113,10 @@ def _box_bounds(plant: PlantSpec, req: Requirements) -> dict[str, Any]:
                        f"b = {b_expr.text} over the parameter box, {plant.b_method}")
     if isinstance(req.rbar, str):
         expr = compile_expression(req.rbar, set(plant.params), "requirements.rbar")
+        if not expr.names:
+            raise SpecError("requirements.rbar", f"the expression {req.rbar[:60]!r} uses no "
+                            "parameter: give the number itself (rbar = 1.5) or an expression "
+                            "of the plant's parameters")
         top = box_extremes(expr, plant.params, absolute=True)
         rbar = top.high
         methods.append(f"r_bar = {rbar:.6g}: sup of |{expr.text}| over the parameter box, "
