@@ -75,6 +75,7 @@ def test_the_motor_spec_through_design_export_c_and_python(tmp_path, capsys):
     # ... and every simulated plant (nominal, 4 corners, 195 samples) stays inside the band
     saved = read_toml(out / "design.toml")["checks"]["verification"]
     assert saved["ok"] and saved["values"]["plants simulated"] == "1 nominal, 4 corner, 195 sample"
+    assert saved["values"]["max |u| along the trajectories"] <= g.kp * g.M1 + g.M2 + 1e-9
     ver = from_python.verify(progress=False)
     assert ver.ok and len(ver.runs) == 200
     assert max(float(np.max(np.abs(r["u"]))) for r in ver.runs) <= g.kp * g.M1 + g.M2 + 1e-9

@@ -350,6 +350,7 @@ def _report(spec: DesignSpec, gains: RobustPIGains, runs: list[dict[str, Any]],
             f"{k} = {v:.6g}" for k, v in runs[worst]["params"].items()
         ),
         f"latest entry into |{name}| <= target": max(enter),
+        "max |u| along the trajectories": max(float(np.max(np.abs(r["u"]))) for r in runs),
     }
     if spec.kind == "second_order":
         lam = spec.controller.lam
