@@ -136,7 +136,7 @@ def test_a_hang_becomes_a_timeout_within_its_limit():
     data = dict(FIRST, plant=dict(FIRST["plant"], rho="sin(1e9*t)"))
     d = rd.design(data)
     start = time.perf_counter()
-    with pytest.raises(rd.DesignTimeout, match=r"wall-clock limit of 1 s \(time_limit=\)"):
+    with pytest.raises(rd.DesignTimeout, match=r"wall-clock time limit of 1 s \(time_limit=\)"):
         d.verify(progress=False, time_limit=1.0)
     assert time.perf_counter() - start < 10
     assert d._deadline.expires is None  # disarmed: the design stays usable

@@ -86,7 +86,7 @@ def test_cli_time_limit_stops_the_n20_design_and_names_the_option(tmp_path, caps
                                "--time-limit", "1"], capsys)
     lines = err.strip().splitlines()
     assert code == 1 and len(lines) == 1, err
-    assert "wall-clock limit of 1 s (--time-limit)" in err, err
+    assert "wall-clock time limit of 1 s (--time-limit)" in err, err
     assert "design_lambdas" in err and "controller.lams" in err, err  # where, and the way out
     assert "verify.time_limit" not in err and "run with --debug" not in err, err
     # the unbounded design alone takes ~4 s (~30 s with the verification)
@@ -98,7 +98,7 @@ def test_python_time_limit_stops_the_design_and_names_the_keyword():
     spec = rd.DesignSpec.from_dict(chain_spec(20))
     start = time.perf_counter()
     with pytest.raises(rd.DesignTimeout,
-                       match=r"wall-clock limit of 0\.5 s \(time_limit=\)") as exc:
+                       match=r"wall-clock time limit of 0\.5 s \(time_limit=\)") as exc:
         rd.design(spec, time_limit=0.5)
     elapsed = time.perf_counter() - start
     # a DesignTimeout as it is, not wrapped into design_chain's "no chain design" DesignError
@@ -112,7 +112,8 @@ def test_spec_limit_bounds_the_cli_design_and_names_the_key(tmp_path, capsys):
     path = _write(tmp_path, data)
     code, err, elapsed = _cli(["design", str(path), "--out", str(tmp_path / "o"), "-q"], capsys)
     assert code == 1 and len(err.strip().splitlines()) == 1, err
-    assert "wall-clock limit of 1 s (verify.time_limit)" in err and "--time-limit" not in err, err
+    assert "wall-clock time limit of 1 s (verify.time_limit)" in err, err
+    assert "--time-limit" not in err, err
     assert elapsed < 1.0 + OVERSHOOT, f"{elapsed:.2f} s"
 
 
@@ -133,7 +134,7 @@ def test_one_budget_over_design_and_verification(tmp_path, capsys, monkeypatch):
     code, err, elapsed = _cli(["design", str(path), "--out", str(tmp_path / "o"), "-q",
                                "--time-limit", "3"], capsys)
     assert code == 1 and len(err.strip().splitlines()) == 1, err
-    assert "plants reached its wall-clock limit of 3 s (--time-limit)" in err, err
+    assert "plants reached its wall-clock time limit of 3 s (--time-limit)" in err, err
     assert 3.0 <= elapsed < 3.0 + OVERSHOOT, f"{elapsed:.2f} s"
 
 

@@ -493,7 +493,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="output folder (default: out)")
     des.add_argument("-q", "--quiet", action="store_true", help="no progress display")
     des.add_argument("--time-limit", type=_seconds, default=None, metavar="SECONDS",
-                     help="wall-clock limit of the design and its verification together "
+                     help="wall-clock time limit of the design and its verification together "
                      "(default: the spec's verify.time_limit, none unless it says)")
     des.add_argument("--cpu-limit", type=_seconds, default=None, metavar="SECONDS",
                      help="budget of work, in CPU seconds of this process, of the design and "

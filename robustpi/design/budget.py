@@ -226,7 +226,7 @@ class Deadline:
 
     @staticmethod
     def _describe(clock: str, slot: tuple[float, float, str, float]) -> str:
-        kind = "CPU-time budget" if clock == "cpu" else "wall-clock limit"
+        kind = "CPU-time budget" if clock == "cpu" else "wall-clock time limit"
         spent = Deadline._CLOCKS[clock]() - slot[3]
         unit = "CPU s" if clock == "cpu" else "s"
         return f"its {kind} of {slot[1]:g} {unit} ({slot[2]}), after {spent:.2f} {unit}"

@@ -246,7 +246,7 @@ class Design:
         progress : bool, optional
             tqdm progress bar (default: none; the plants run in one stack).
         time_limit : float, optional
-            A wall-clock limit of the simulation in seconds (named ``time_limit=`` in a
+            A wall-clock time limit of the simulation in seconds (named ``time_limit=`` in a
             timeout's message), on top of the work budget ``spec.verify.cpu_limit``
             (CPU seconds of the process) and the spec's ``verify.time_limit`` if it
             sets one; when budgets are armed on this design (``robustpi design``'s
