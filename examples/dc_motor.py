@@ -83,8 +83,7 @@ def run_sampled(d: rd.Design, Ts: float = TS, t_final: float = 3.0):
     samples = {k: np.concatenate([[box.nominal()[k]], v]) for k, v in corners.items()}
     t = np.round(np.arange(0.0, t_final + 1e-9, 1e-3), 12)
     x0 = [SPEC["plant"]["y0"] if s.startswith("plant_") else 0.0 for s in loop.state_labels]
-    return rp.ensemble.simulate(loop, t, samples, initial_state=x0, method="BDF",
-                                rtol=1e-8, atol=1e-10)
+    return rp.simulate(loop, t, 0.0, x0, samples=samples, method="BDF", rtol=1e-8, atol=1e-10)
 
 
 def main(out_dir: str | Path | None = None) -> dict[str, float]:
@@ -107,8 +106,10 @@ def main(out_dir: str | Path | None = None) -> dict[str, float]:
     print(f"|u| <= kp*M1 + M2 = {u_bound:.4g} V < {U_MAX:g} V; largest |u| simulated "
           f"{u_seen:.4g} V")
 
+    # sampling_check takes the bound on |rho| with b_low apart (lumped = rbar/b_low): the
+    # |rho| bound whose r_bar/b_low is the box's sup|rho/b|
     check = rp.tuning.sampling_check(g, TS, (spec.plant.b_low, spec.plant.b_high),
-                                     rbar=spec.lumped_rbar)
+                                     rbar=spec.lumped_rbar * spec.plant.b_low)
     print(check)
     resp = run_sampled(d)
     e = resp.signal("y") - resp.signal("r")

@@ -29,7 +29,8 @@ import pytest
 import robustpi as rp
 
 TIME_LIMIT = 5.0
-"""Seconds per fuzzed call."""
+"""CPU seconds of this process per fuzzed call: a hang spins, and a loaded machine does not
+make a legitimate call look like one (wall-clock time would)."""
 
 NAN, INF = float("nan"), float("inf")
 _SCALAR_JUNK = {
@@ -93,15 +94,15 @@ class _Timeout(Exception):
 @contextmanager
 def time_limit(seconds: float):
     def handler(signum, frame):
-        raise _Timeout(f"no answer within {seconds} s")
+        raise _Timeout(f"no answer within {seconds} s of CPU")
 
-    old = signal.signal(signal.SIGALRM, handler)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
+    old = signal.signal(signal.SIGPROF, handler)
+    signal.setitimer(signal.ITIMER_PROF, seconds)
     try:
         yield
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
+        signal.setitimer(signal.ITIMER_PROF, 0)
+        signal.signal(signal.SIGPROF, old)
 
 
 # -- discovering the public callables -----------------------------------------------------------
@@ -258,10 +259,10 @@ def _uset(p: int) -> rp.UncertainSet:
         (lambda: rp.UncertainReal(1e308, percent=100.0), "percent"),
         (lambda: _uset(6).grid(1000), "size budget"),
         (lambda: _uset(40).vertices(), "size budget"),
-        (lambda: _uset(2).sample(2.5), "'n'"),
-        (lambda: _uset(2).sample(np.True_), "'n'"),
+        (lambda: _uset(2).sample(2.5), "'nsamples'"),
+        (lambda: _uset(2).sample(np.True_), "'nsamples'"),
         (lambda: _uset(2).sample(10**9), "size budget"),
-        (lambda: _uset(2).grid(1), "'n'"),
+        (lambda: _uset(2).grid(1), "'npoints'"),
         (lambda: rp.metrics.observed_bound(np.linspace(0, 1, 3), np.array([1j, 0, 0])), "'s'"),
         (lambda: rp.tuning.Check("c", np.nan, 1.0), "lhs"),
         (lambda: rp.tuning.Check("c", "3", 1.0), "lhs"),

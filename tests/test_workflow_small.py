@@ -61,15 +61,15 @@ def test_a_verification_title_names_the_loop_not_sys_n():
     loop = rp.interconnect([plant, rp.controllers.robust_pi(g)], inplist=[],
                            outlist=["plant.y", "ctrl.u"], outputs=["y", "u"])
     assert re.fullmatch(r"sys\[\d+\]", loop.name)
-    rep = rp.ensemble.verify(loop, plant.uncertainty, bound=0.2, signal="y", after=5.0, n=4,
-                             timepts=np.linspace(0, 10, 201), initial_state=[0.1, 0.0],
-                             progress=False)
+    rep = rp.verification.verify(loop, plant.uncertainty, bound=0.2, signal="y", after=5.0,
+                                 nsamples=4, timepts=np.linspace(0, 10, 201),
+                                 initial_state=[0.1, 0.0], progress=False)
     assert "sys[" not in rep.title and "plant, ctrl" in rep.title, rep.title
     named = rp.interconnect([plant, rp.controllers.robust_pi(g)], inplist=[],
                             outlist=["plant.y", "ctrl.u"], outputs=["y", "u"], name="motor")
-    rep = rp.ensemble.verify(named, plant.uncertainty, bound=0.2, signal="y", after=5.0, n=4,
-                             timepts=np.linspace(0, 10, 201), initial_state=[0.1, 0.0],
-                             progress=False)
+    rep = rp.verification.verify(named, plant.uncertainty, bound=0.2, signal="y", after=5.0,
+                                 nsamples=4, timepts=np.linspace(0, 10, 201),
+                                 initial_state=[0.1, 0.0], progress=False)
     assert rep.title.startswith("Robust verification of motor:")
 
 

@@ -24,7 +24,7 @@ __all__ = ["run_design"]
 
 def run_design(spec: DesignSpec, out_dir: Path | str, *, show_progress: bool = True,
                time_limit: float | None = None, cpu_limit: float | None = None,
-               ) -> DesignReport:
+               save_failed: bool = True) -> DesignReport:
     """Design, check and verify ``spec``; write figure, report and ``design.toml``.
 
     Parameters
@@ -45,6 +45,9 @@ def run_design(spec: DesignSpec, out_dir: Path | str, *, show_progress: bool = T
         Budget of work in CPU seconds of the process over the same steps
         (``--cpu-limit``); default the spec's ``verify.cpu_limit``. Other
         programs loading the machine do not use it up.
+    save_failed : bool, default True
+        Write ``design.toml`` also when a check fails (``robustpi design`` passes its
+        ``--force``: without it a failed design is reported but not saved).
 
     Returns
     -------
@@ -85,4 +88,5 @@ def run_design(spec: DesignSpec, out_dir: Path | str, *, show_progress: bool = T
             stack.enter_context(deadline.armed(seconds, key))
         d = _design_within(spec, deadline)
         verification = d.verify(progress=None if show_progress else False)
-    return d.report(out_dir, verification=verification)
+    save = bool(save_failed) or (d.check().ok and verification.ok)
+    return d.report(out_dir, verification=verification, save=save)

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from .._validation import positive
+from .._validation import choice, positive
 from ..gains import RobustPIGains
+from ..records import Check, Report
 from .bounds import (
     DEFAULT_DELTA,
     _gains,
@@ -16,7 +17,6 @@ from .bounds import (
     ultimate_bound,
     z_bound,
 )
-from .report import Check, Report
 
 __all__ = ["check_conditions"]
 
@@ -91,8 +91,6 @@ def check_conditions(
     >>> rep.ok, rep["r_bar/b_low"]
     (False, 2.0)
     """
-    from .._validation import choice
-
     gains = _gains(gains)
     low = lower_gain(b_low)
     r, name = _lumped(rbar, low, lumped)
