@@ -44,7 +44,7 @@ CASCADE = {
 def test_same_gains_from_cli_python_and_the_design_function(data, tmp_path, capsys):
     path = tmp_path / "spec.toml"
     path.write_text(dumps(data))
-    main(["design", str(path), "--out", str(tmp_path / "out"), "-q"])
+    main(["design", str(path), "--out", str(tmp_path / "out"), "-q", "--force"])
     capsys.readouterr()
     with warnings.catch_warnings():  # the short cascade run need not pass its verification
         warnings.simplefilter("ignore", rd.DesignCheckWarning)
