@@ -85,7 +85,7 @@ def test_the_comparison_figure_prints_the_tables_tv_clear_of_the_traces():
                                issiso=False)
     case = cmp.Case(key="x", title="synthetic", plant=lambda: None, ref=lambda: None, x0=(),
                     controllers={"lin": (lambda: None, "")}, surface=lambda r: r.y[1],
-                    error=lambda r: r.y[1], s_bar=0.01, t_end=10.0, settle=5.0, h=1e-3,
+                    error=lambda r: r.y[1], s_bar=0.01, t_end=10.0, settle=5.0, step=1e-3,
                     notes=[])
     runs = {("lin", s): resp for s in cmp.SETTINGS}
     fig = cmp._figure(case, runs, window=0.5)

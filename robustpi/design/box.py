@@ -10,7 +10,7 @@ two extremes taken at different corners. For the DC motor of the examples
 
 **How the sup is taken** (:func:`box_extremes`). Each expression is evaluated
 at the 2^m corners of the box and at :data:`BOX_SAMPLES` random points inside
-it (seed 0). For an expression that is monotone in each parameter (products,
+it (rng 0). For an expression that is monotone in each parameter (products,
 quotients and sums of positive parameters, as physical gains and bounds are)
 the extremes are at corners and the corner values are exact. When a random
 point goes beyond the corners' range, the expression has an interior
@@ -63,12 +63,13 @@ class BoxRange:
     method: str
 
 
-def box_points(params: Mapping[str, Any], samples: int = BOX_SAMPLES,
-               seed: int = 0) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """The corners and ``samples`` random points of the box of ``params``.
+def box_points(params: Mapping[str, Any], nsamples: int = BOX_SAMPLES,
+               rng: Any = 0) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """The corners and ``nsamples`` random points of the box of ``params``.
 
     Known parameters (numbers) keep their value; uncertain ones
-    (:class:`~robustpi.UncertainReal`) span their range.
+    (:class:`~robustpi.UncertainReal`) span their range; ``rng`` (a seed or a
+    ``numpy.random.Generator``) draws the points.
 
     Returns
     -------
@@ -86,14 +87,14 @@ def box_points(params: Mapping[str, Any], samples: int = BOX_SAMPLES,
     grid = list(itertools.product((0, 1), repeat=len(unc)))
     corners: dict[str, np.ndarray] = {}
     inside: dict[str, np.ndarray] = {}
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(rng)
     for i, (name, p) in enumerate(unc.items()):
         corners[name] = np.array([p.high if g[i] else p.low for g in grid], dtype=float)
-        inside[name] = p.low + (p.high - p.low) * rng.uniform(size=samples)
+        inside[name] = p.low + (p.high - p.low) * rng.uniform(size=nsamples)
     for name, v in params.items():
         if name not in unc:
             corners[name] = np.full(len(grid), float(v))
-            inside[name] = np.full(samples if unc else 0, float(v))
+            inside[name] = np.full(nsamples if unc else 0, float(v))
     return corners, inside
 
 
