@@ -91,3 +91,17 @@ def test_a_lumped_bound_above_rbar_over_b_low_is_refused():
     rep = tn.check_conditions(g, 1.0, b_low=0.8, lumped=0.9)
     assert rep["sup|rho/b|"] == 0.9 and "sup|rho/b|" in rep.title
     assert np.isclose(tn.ultimate_bound(g, lumped=1.0), 0.01)
+
+
+def test_a_chain_design_saved_in_format_1_reads_its_lumped_rbar():
+    """Format 1 stored the chain's lumped bound as surface.rho_l.rbar; format 2 stores the
+    bound on |rho| (rbar/b_low is the lumped one): an old file loads to the same surface."""
+    d = rd.design({"plant": {"kind": "chain", "n": 3, "b": [0.8, 1.2], "d": {3: "0.2*sin(t)"}},
+                   "requirements": {"ybar": 0.005, "d_bar": {3: 0.2}},
+                   "controller": {"lams": [1.0, 2.0]}})
+    data = d.to_dict()
+    assert data["robustpi"]["format"] == 2 and data["surface"]["rho_l"]["rbar"] == 0.4
+    old = {**data, "robustpi": {**data["robustpi"], "format": 1},
+           "surface": {**data["surface"], "rho_l": {**data["surface"]["rho_l"], "rbar": 0.5}}}
+    back = rd.Design.from_dict(old, strict=True)
+    assert back.surface.rho_l.rbar == pytest.approx(0.4) and back.surface.rho_l.lumped == 0.5
