@@ -37,8 +37,9 @@ size or on which samples share a stack. Blocks whose functions cannot take
 an array ``t`` elementwise (they call ``float(t)`` or branch on it) are
 detected once per run and integrated in lock step instead (scipy's BDF on
 the whole stack, one step size for all, every sample held to its own error
-test). With numba installed (``robustpi[fast]``) the per-sample bookkeeping
-is compiled; ``ROBUSTPI_COMPILED=0`` runs the numpy reference of it.
+test). The per-sample BDF's bookkeeping is compiled by numba
+(``robustpi[fast]``); without numba, or with ``ROBUSTPI_COMPILED=0``, the
+ensemble's BDF runs in lock step.
 """
 
 from __future__ import annotations
@@ -52,7 +53,7 @@ import control as ct
 import numpy as np
 
 from ._validation import count, param_value, real_array
-from .ensemble import _sample_bdf_compiled
+from .ensemble import _sample_bdf
 from .ensemble.driver import (
     ADAPTIVE_METHODS,
     FIXED_METHODS,
@@ -234,7 +235,7 @@ def simulate(
     U_arr = _inputs(inputs, eng.ninputs, t.size)
     solver = _solver(eng, method, rtol, atol, max_step, step, error_norm, jacobian,
                      single, max_evaluations)
-    solver.compiled = _sample_bdf_compiled.available()  # once per run: every chunk alike
+    solver.compiled = not single and _sample_bdf.available()  # once per run: every chunk alike
     size_c = N if chunk_size is None else _integer("chunk_size", chunk_size)
     keep = _keep(keep, metrics)
     _check_budget(eng, t, N, size_c, solver, keep, max_memory)

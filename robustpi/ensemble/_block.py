@@ -4,8 +4,8 @@ The stacked ensemble's Jacobian is block diagonal, one n-by-n block per
 sample (sample-major state layout). scipy's BDF and Radau factor the Newton
 matrix ``I - c*J`` of the whole stack with a general sparse LU (SuperLU) and
 solve with it at every Newton iteration. Here the same matrix is split into
-its N blocks, inverted in one batched LAPACK call, and every solve is one
-batched matrix-vector product. Everything else (step size and order control,
+its N blocks, inverted at once and every solve is one batched
+matrix-vector product (:mod:`robustpi.ensemble._linalg`). Everything else (step size and order control,
 error estimate, Newton iteration) is scipy's own: the subclasses only replace
 the two linear-algebra callables the scipy solvers keep as ``self.lu`` and
 ``self.solve_lu``.
@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 from scipy.integrate import BDF, Radau
+
+from ._linalg import inverse, solve
 
 __all__ = ["BlockBDF", "BlockRadau", "block_inverse"]
 
@@ -56,37 +58,9 @@ def _blocks(A: Any, nblocks: int, size: int) -> np.ndarray:
     return blocks
 
 
-def _inverse_3(M: np.ndarray) -> np.ndarray:
-    """Inverses of (3, 3, N) matrices by the adjugate (7x faster than batched LAPACK)."""
-    a, b, c = M[0]
-    d, e, f = M[1]
-    g, h, i = M[2]
-    c00, c01, c02 = e * i - f * h, c * h - b * i, b * f - c * e
-    det = a * c00 + d * c01 + g * c02
-    out = np.empty_like(M)
-    out[0, 0], out[0, 1], out[0, 2] = c00, c01, c02
-    out[1, 0], out[1, 1], out[1, 2] = f * g - d * i, a * i - c * g, c * d - a * f
-    out[2, 0], out[2, 1], out[2, 2] = d * h - e * g, b * g - a * h, a * e - b * d
-    out /= det
-    return out
-
-
-def _inverse(M: np.ndarray) -> np.ndarray:
-    """Inverses of matrices in the layout (n, n, N) (entries contiguous over samples)."""
-    n = M.shape[0]
-    if n == 1:
-        return 1.0 / M
-    if n == 2:
-        det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
-        return np.stack([np.stack([M[1, 1], -M[0, 1]]), np.stack([-M[1, 0], M[0, 0]])]) / det
-    if n == 3:
-        return _inverse_3(M)
-    return np.ascontiguousarray(np.linalg.inv(M.transpose(2, 0, 1)).transpose(1, 2, 0))
-
-
 def _inverse_t(blocks: np.ndarray) -> np.ndarray:
     """Inverses of (N, n, n) blocks, in the layout (n, n, N)."""
-    return _inverse(np.ascontiguousarray(blocks.transpose(1, 2, 0)))
+    return inverse(np.ascontiguousarray(blocks.transpose(1, 2, 0)))
 
 
 def block_inverse(A: Any, nblocks: int, size: int) -> np.ndarray:
@@ -165,26 +139,6 @@ class _Eye:
         return _Blocks(out)
 
 
-def _solve(inv: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """x = inv_k @ b_k for every sample k; ``b`` flat sample-major, ``inv`` (n, n, N)."""
-    n = inv.shape[0]
-    if n == 1:
-        return inv[0, 0] * b
-    B = b.reshape(-1, n)  # [k, i]
-    out = np.empty(B.shape, dtype=np.result_type(inv, b))
-    if n == 2:
-        b0, b1 = B[:, 0], B[:, 1]
-        out[:, 0] = inv[0, 0] * b0 + inv[0, 1] * b1
-        out[:, 1] = inv[1, 0] * b0 + inv[1, 1] * b1
-    elif n == 3:
-        b0, b1, b2 = B[:, 0], B[:, 1], B[:, 2]
-        for i in range(3):
-            out[:, i] = inv[i, 0] * b0 + inv[i, 1] * b1 + inv[i, 2] * b2
-    else:
-        np.einsum("ijk,kj->ki", inv, B, out=out)
-    return out.reshape(b.shape)
-
-
 def _install(solver: Any, nblocks: int, size: int, block_jac: Any = None) -> None:
     if not (hasattr(solver, "lu") and hasattr(solver, "solve_lu")):  # pragma: no cover
         return  # a scipy without these hooks: keep its sparse LU
@@ -203,10 +157,10 @@ def _install(solver: Any, nblocks: int, size: int, block_jac: Any = None) -> Non
     def lu(A: Any) -> np.ndarray:
         solver.nlu += 1
         if isinstance(A, _Blocks):
-            return _inverse(A.b)
-        return _inverse(np.ascontiguousarray(_blocks(A, nblocks, size).transpose(1, 2, 0)))
+            return inverse(A.b)
+        return inverse(np.ascontiguousarray(_blocks(A, nblocks, size).transpose(1, 2, 0)))
 
-    solver.lu, solver.solve_lu = lu, _solve
+    solver.lu, solver.solve_lu = lu, solve
 
 
 class BlockBDF(BDF):

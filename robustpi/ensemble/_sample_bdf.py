@@ -1,4 +1,4 @@
-"""BDF with a clock per sample: every sample of a stack takes its own steps.
+"""BDF with a clock per sample: every sample of a stack takes its own steps (compiled by numba).
 
 scipy's BDF on the stacked system advances all N samples with one step
 size. With every sample held to its own error test (the per-sample norm of
@@ -19,34 +19,76 @@ samples at their own times, so the right-hand side gets ``t`` as an (N,)
 array. The number of rounds is about the number of attempts of the hardest
 sample, not the union of every sample's hard stretches.
 
+The bookkeeping between two right-hand-side calls (the predictor, the Newton
+matrix and its inverse, one Newton iteration, the error test, the step and
+order control, the differences and their rescaling, the dense output) is
+written as loops over the samples, which numba compiles
+(``pip install 'robustpi[fast]'``); the right-hand side and the Jacobian stay
+the engine's numpy calls on all samples at once. Every sample is computed
+by the same loops whatever the stack holds, so a sample's result does not
+depend on the chunk size or on its stack mates, bit for bit. Without numba
+(or with ``ROBUSTPI_COMPILED=0``) the driver integrates the stack in lock
+step instead (scipy's BDF on the whole stack, one step for all).
+
+The method's constants (:data:`MAX_ORDER`, :data:`NEWTON_MAXITER`,
+:data:`MIN_FACTOR`, :data:`MAX_FACTOR`, the orders' kappa, gamma, alpha and
+error constants) are defined here once and passed to the kernels as
+arguments, so numba's on-disk cache never holds a stale copy of them; the
+cache is also keyed on the text of this module and of
+:mod:`robustpi.ensemble._linalg`, whose kernel the compiled code calls.
+
 A sample integrated here follows the steps scipy's BDF takes on that sample
-alone, up to rounding (the stacked arithmetic sums in another order), so its
-results agree with a single-sample run to round-off while the step
-sequences agree, and always within the error tolerance.
+alone, up to rounding (a batched inverse against scipy's LU, another
+summation order), so its results agree with a single-sample run to
+round-off while the step sequences agree, and always within the error
+tolerance.
 """
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
+import os
 from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from ._block import _inverse
-from .engine import finite_difference_step
+from . import _linalg
+from .engine import FD_EPS
 
-__all__ = ["solve", "StepFailure", "Diverged"]
+__all__ = ["available", "solve", "StepFailure", "Diverged", "NonFinite"]
 
 MAX_ORDER = 5
+"""Highest order of the NDF formulas (scipy's BDF)."""
 NEWTON_MAXITER = 4
+"""Newton iterations per attempt."""
 MIN_FACTOR = 0.2
+"""Smallest step factor after a rejected step."""
 MAX_FACTOR = 10.0
+"""Largest step factor at a change of order and step."""
+KAPPA = (0.0, -0.1850, -1 / 9, -0.0823, -0.0415, 0.0)
+"""The NDF modification of each order (index 1..MAX_ORDER; Shampine and Reichelt's kappa)."""
 EPS = float(np.finfo(float).eps)
 
-_KAPPA = np.array([0, -0.1850, -1 / 9, -0.0823, -0.0415, 0])
-_GAMMA = np.hstack((0, np.cumsum(1 / np.arange(1, MAX_ORDER + 1))))
-_ALPHA = (1 - _KAPPA) * _GAMMA
-_ERROR_CONST = _KAPPA * _GAMMA + 1 / np.arange(1, MAX_ORDER + 2)
-_ROWS = np.arange(MAX_ORDER + 1)  # rows 0..MAX_ORDER of the difference array
+
+def _order_constants() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """gamma, alpha and the error constants of each order, and U = scipy's ``compute_R(MAX_ORDER, 1)``.
+
+    Computed from the module's constants at every call of :func:`solve`
+    (microseconds), so that changing one of them changes the result.
+    """
+    kappa = np.asarray(KAPPA, dtype=float)
+    gamma = np.hstack((0, np.cumsum(1 / np.arange(1, MAX_ORDER + 1))))
+    alpha = (1 - kappa) * gamma
+    error_const = kappa * gamma + 1 / np.arange(1, MAX_ORDER + 2)
+    i = np.arange(1.0, MAX_ORDER + 1)[:, None]
+    j = np.arange(0.0, MAX_ORDER + 1)[None, :]
+    R = np.ones((MAX_ORDER + 1, MAX_ORDER + 1))
+    R[1:] = (i - 1) / i - (j / i) * 1.0
+    U = np.ascontiguousarray(np.cumprod(R, axis=0))
+    return gamma, alpha, error_const, U
 
 
 class StepFailure(RuntimeError):
@@ -65,178 +107,442 @@ class Diverged(RuntimeError):
         self.samples, self.time, self.finite = samples, time, finite
 
 
+class NonFinite(RuntimeError):
+    """A sample's right-hand side (or its Jacobian) is not finite where it must go on.
+
+    At the initial state, or at the point of a fresh Jacobian on which the
+    Newton iteration failed: from there the sample can only halve its step
+    until it collapses (scipy's BDF alone does the same), so the run stops at
+    once. ``time`` is where the right-hand side was evaluated, ``since`` the
+    sample's last accepted time.
+    """
+
+    def __init__(self, samples: list[int], time: float, since: float) -> None:
+        super().__init__("the right-hand side is not finite")
+        self.samples, self.time, self.since = samples, time, since
+
+
+NUMBA = importlib.util.find_spec("numba") is not None
+"""Whether numba is installed (it is imported, and the kernels compiled, on first use)."""
+
+
+def available() -> bool:
+    """Whether the per-sample BDF may run: numba is installed and ``ROBUSTPI_COMPILED`` is not 0."""
+    return NUMBA and os.environ.get("ROBUSTPI_COMPILED", "").strip() != "0"
+
+
+_invert = _linalg.invert
+"""The small inverse of :mod:`._linalg` (compiled with the kernels below)."""
+
+_KERNELS = ("_invert", "_change_d", "_prepare", "_newton_iteration", "_finish", "_perturb",
+            "_difference")
+"""The functions numba compiles, callees first (a kernel calls the compiled callees)."""
+
+_SOURCES = (Path(__file__), Path(_linalg.__file__))
+"""The files whose text the compiled kernels depend on (this one and the linear algebra)."""
+
+_compiled = False
+
+
+def _source_digest() -> str:
+    """A digest of the text of :data:`_SOURCES`: part of every kernel's cache stamp."""
+    h = hashlib.sha256()
+    for path in _SOURCES:
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def _jit(fn: Callable, digest: str) -> Any:
+    """numba's compiled ``fn``, its on-disk cache keyed on ``digest`` too.
+
+    numba invalidates a cached function when its own file changes, not when a
+    function it calls (compiled into it) changes in another file; the digest
+    of every source the kernels use is added to the cache's stamp. Should the
+    cache object not have the attribute this relies on, the kernel is
+    compiled without a disk cache (slower to start, never stale).
+    """
+    import numba
+
+    options = {"nogil": True, "error_model": "numpy"}
+    kernel = numba.njit(cache=True, **options)(fn)
+    index = getattr(getattr(kernel, "_cache", None), "_cache_file", None)
+    if index is None or not hasattr(index, "_source_stamp"):  # pragma: no cover - other numba
+        return numba.njit(cache=False, **options)(fn)
+    index._source_stamp = (index._source_stamp, digest)
+    return kernel
+
+
+def _compile() -> None:
+    """Replace the kernels by their numba-compiled versions (once per process).
+
+    numba is imported here, not with the package, so that ``import robustpi``
+    does not pay for it; the compiled code is cached on disk, so only the
+    first run after installing (or after a change of the sources) compiles,
+    a few seconds.
+    """
+    global _compiled
+    if _compiled:
+        return
+    digest = _source_digest()
+    module = globals()
+    for name in _KERNELS:
+        module[name] = _jit(module[name], digest)
+    _compiled = True
+
+
+def _change_d(Dk: np.ndarray, order: int, factor: float, U: np.ndarray, R: np.ndarray,
+              RU: np.ndarray, tmp: np.ndarray) -> None:  # pragma: no cover - compiled
+    """scipy's ``change_D`` on one sample's differences ``Dk`` (MAX_ORDER + 3, n).
+
+    ``D[:m] = (R U)^T D[:m]`` (m = order + 1), evaluated as U^T (R^T D[:m]):
+    two products of m*m*n instead of R U's m^3. ``RU`` is scratch for R^T D.
+    """
+    m = order + 1
+    n = Dk.shape[1]
+    for j in range(m):
+        R[0, j] = 1.0
+    for i in range(1, m):
+        inv_i = 1.0 / i
+        for j in range(m):
+            R[i, j] = R[i - 1, j] * ((i - 1 - factor * j) * inv_i)
+    for q in range(m):  # RU[q] = (R^T D)[q] = sum_i R[i, q] D[i]
+        for c in range(n):
+            s = 0.0
+            for i in range(m):
+                s += R[i, q] * Dk[i, c]
+            RU[q, c] = s
+    for j in range(m):  # D[j] = sum_q U[q, j] (R^T D)[q], U upper triangular
+        for c in range(n):
+            s = 0.0
+            for q in range(j + 1):
+                s += U[q, j] * RU[q, c]
+            tmp[j, c] = s
+    for i in range(m):
+        for c in range(n):
+            Dk[i, c] = tmp[i, c]
+
+
+def _prepare(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.ndarray,
+             D: np.ndarray, J: np.ndarray, LU: np.ndarray, lu_ok: np.ndarray,
+             current_jac: np.ndarray, step_start: np.ndarray, same_t: np.ndarray,
+             t_new: np.ndarray, running: np.ndarray, y: np.ndarray, y_predict: np.ndarray,
+             scale: np.ndarray, psi: np.ndarray, c: np.ndarray, tb: float, max_step: float,
+             rtol: float, atol: float, U: np.ndarray, gamma: np.ndarray,
+             alpha: np.ndarray, waiting: np.ndarray) -> int:  # pragma: no cover - compiled
+    """Start each running sample's next attempt: step clamps, prediction, Newton matrix.
+
+    A sample ``waiting`` for its Jacobian is left as it is (its prediction
+    is the point of the Jacobian). Returns the first sample whose step fell
+    below the floating-point spacing at its time, or -1.
+    """
+    N = t.shape[0]
+    n = y.shape[0]
+    K = U.shape[0]
+    R = np.empty((K, K))
+    RU = np.empty((K, n))
+    tmp = np.empty((K, n))
+    M = np.empty((n, n))
+    inv = np.empty((n, n))
+    for k in range(N):
+        if waiting[k]:
+            continue
+        if not running[k]:
+            for i in range(n):
+                y_predict[i, k] = y[i, k]
+                psi[i, k] = 0.0
+                scale[i, k] = 1.0
+            c[k] = 0.0
+            t_new[k] = t[k]
+            continue
+        o = order[k]
+        min_step = 10.0 * abs(np.nextafter(t[k], np.inf) - t[k])
+        if step_start[k]:
+            if h_abs[k] > max_step:
+                _change_d(D[k], o, max_step / h_abs[k], U, R, RU, tmp)
+                h_abs[k] = max_step
+                n_equal[k] = 0
+            elif h_abs[k] < min_step:
+                _change_d(D[k], o, min_step / h_abs[k], U, R, RU, tmp)
+                h_abs[k] = min_step
+                n_equal[k] = 0
+            current_jac[k] = False
+            step_start[k] = False
+        if not h_abs[k] >= min_step:  # NaN too: a step that is not a number
+            return k
+        if not same_t[k]:
+            t_new[k] = t[k] + h_abs[k]
+            if t_new[k] > tb:
+                t_new[k] = tb
+                _change_d(D[k], o, abs(tb - t[k]) / h_abs[k], U, R, RU, tmp)
+                n_equal[k] = 0
+                lu_ok[k] = False
+        h = t_new[k] - t[k]
+        h_abs[k] = abs(h)
+        a = alpha[o]
+        for i in range(n):
+            s = 0.0
+            for r in range(o + 1):
+                s += D[k, r, i]
+            y_predict[i, k] = s
+            scale[i, k] = atol + rtol * abs(s)
+            p = 0.0
+            for r in range(1, o + 1):
+                p += D[k, r, i] * gamma[r]
+            psi[i, k] = p / a
+        c[k] = h / a
+        if not lu_ok[k]:
+            for i in range(n):
+                for j in range(n):
+                    M[i, j] = (1.0 if i == j else 0.0) - c[k] * J[i, j, k]
+            _invert(M, inv)
+            for i in range(n):
+                for j in range(n):
+                    LU[i, j, k] = inv[i, j]
+            lu_ok[k] = True
+    return -1
+
+
+def _newton_iteration(k_iter: int, f: np.ndarray, y: np.ndarray, d: np.ndarray,
+                      dy_norm_old: np.ndarray, iterating: np.ndarray, converged: np.ndarray,
+                      n_iter: np.ndarray, LU: np.ndarray, c: np.ndarray, psi: np.ndarray,
+                      scale: np.ndarray, tol: float,
+                      maxiter: int) -> bool:  # pragma: no cover - compiled
+    """One iteration of scipy's ``solve_bdf_system`` for every iterating sample.
+
+    ``f`` is the right-hand side at ``y``; ``maxiter`` is NEWTON_MAXITER.
+    Returns whether a sample still iterates.
+    """
+    n, N = y.shape
+    b = np.empty(n)
+    dy = np.empty(n)
+    more = False
+    for k in range(N):
+        if not iterating[k]:
+            continue
+        for i in range(n):
+            b[i] = c[k] * f[i, k] - psi[i, k] - d[i, k]
+        s = 0.0
+        for i in range(n):
+            v = 0.0
+            for j in range(n):
+                v += LU[i, j, k] * b[j]
+            dy[i] = v
+            w = v / scale[i, k]
+            s += w * w
+        dy_norm = np.sqrt(s / n)
+        if not np.isfinite(dy_norm):
+            iterating[k] = False
+            continue
+        rate = 0.0
+        if k_iter > 0:
+            rate = dy_norm / dy_norm_old[k]
+            if rate >= 1 or rate ** (maxiter - k_iter) / (1 - rate) * dy_norm > tol:
+                iterating[k] = False
+                continue
+        for i in range(n):
+            y[i, k] += dy[i]
+            d[i, k] += dy[i]
+        if dy_norm == 0 or (k_iter > 0 and rate / (1 - rate) * dy_norm < tol):
+            converged[k] = True
+            n_iter[k] = k_iter + 1
+            iterating[k] = False
+            continue
+        dy_norm_old[k] = dy_norm
+        more = True
+    return more
+
+
+def _finish(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.ndarray,
+            D: np.ndarray, lu_ok: np.ndarray, current_jac: np.ndarray, step_start: np.ndarray,
+            same_t: np.ndarray, t_new: np.ndarray, running: np.ndarray,
+            y: np.ndarray, y_new: np.ndarray, d: np.ndarray, converged: np.ndarray,
+            n_iter: np.ndarray, nxt: np.ndarray, t_eval: np.ndarray, out: np.ndarray,
+            tb: float, rtol: float, atol: float, blowup: float, U: np.ndarray,
+            error_const: np.ndarray, waiting: np.ndarray, f0: np.ndarray,
+            f_base: np.ndarray, accepted: np.ndarray, J: np.ndarray, maxiter: int,
+            min_factor: float, max_factor: float
+            ) -> tuple[int, int]:  # pragma: no cover - compiled
+    """End each running sample's attempt: Jacobian request, step halving, error test,
+    acceptance, differences, order and step selection, dense output.
+
+    A sample that was ``waiting`` has its fresh Jacobian now and retries
+    its step next round. A sample whose Newton iteration failed with an old
+    Jacobian starts waiting (``f0``, the right-hand side at its prediction,
+    is kept in ``f_base`` for the differences). Returns (0, -1), or the
+    first sample that stops the run: (1, k) when its accepted state left the
+    bound, (2, k) when its Newton iteration failed on a fresh Jacobian that
+    is not finite (from there it could only halve its step until it
+    collapses).
+    """
+    N = t.shape[0]
+    n = y.shape[0]
+    K = U.shape[0]
+    R = np.empty((K, K))
+    RU = np.empty((K, n))
+    tmp = np.empty((K, n))
+    nt = t_eval.shape[0]
+    max_order = K - 1
+    inv_int = np.empty(K + 1)
+    for m in range(1, K + 1):
+        inv_int[m] = 1.0 / m
+    for k in range(N):
+        if not running[k]:
+            continue
+        if waiting[k]:  # its Jacobian was computed this round: retry the same step
+            waiting[k] = False
+            same_t[k] = True
+            lu_ok[k] = False
+            continue
+        o = order[k]
+        if not converged[k]:
+            if not current_jac[k]:  # retry the same step with a fresh Jacobian
+                waiting[k] = True
+                for i in range(n):
+                    f_base[i, k] = f0[i, k]
+                current_jac[k] = True
+            else:
+                for i in range(n):
+                    for j in range(n):
+                        if not np.isfinite(J[i, j, k]):
+                            return 2, k
+                h_abs[k] *= 0.5
+                _change_d(D[k], o, 0.5, U, R, RU, tmp)
+                n_equal[k] = 0
+                lu_ok[k] = False
+                same_t[k] = False
+            continue
+        same_t[k] = False
+        safety = 0.9 * (2 * maxiter + 1) / (2 * maxiter + n_iter[k])
+        s = 0.0
+        for i in range(n):
+            w = error_const[o] * d[i, k] / (atol + rtol * abs(y_new[i, k]))
+            s += w * w
+        error_norm = np.sqrt(s / n)
+        if not error_norm <= 1:  # NaN too
+            factor = safety * error_norm ** (-1.0 / (o + 1))
+            if not factor > min_factor:
+                factor = min_factor
+            h_abs[k] *= factor
+            _change_d(D[k], o, factor, U, R, RU, tmp)
+            n_equal[k] = 0
+            continue
+        for i in range(n):
+            if not abs(y_new[i, k]) < blowup:
+                return 1, k
+        n_equal[k] += 1
+        accepted[k] += 1
+        t[k] = t_new[k]
+        for i in range(n):
+            y[i, k] = y_new[i, k]
+        step_start[k] = True
+        Dk = D[k]
+        for i in range(n):
+            Dk[o + 2, i] = d[i, k] - Dk[o + 1, i]
+            Dk[o + 1, i] = d[i, k]
+        for r in range(o, -1, -1):
+            for i in range(n):
+                Dk[r, i] += Dk[r + 1, i]
+        if n_equal[k] >= o + 1:
+            em = np.inf
+            ep = np.inf
+            if o > 1:
+                s = 0.0
+                for i in range(n):
+                    w = error_const[o - 1] * Dk[o, i] / (atol + rtol * abs(y_new[i, k]))
+                    s += w * w
+                em = np.sqrt(s / n)
+            if o < max_order:
+                s = 0.0
+                for i in range(n):
+                    w = error_const[o + 1] * Dk[o + 2, i] / (atol + rtol * abs(y_new[i, k]))
+                    s += w * w
+                ep = np.sqrt(s / n)
+            best = -1
+            fbest = -1.0
+            for q in range(3):
+                nq = em if q == 0 else (error_norm if q == 1 else ep)
+                fq = nq ** (-1.0 / (o + q))
+                if fq > fbest or best < 0:
+                    best, fbest = q, fq
+            o = o + best - 1
+            order[k] = o
+            factor = safety * fbest
+            if factor > max_factor:
+                factor = max_factor
+            h_abs[k] *= factor
+            _change_d(Dk, o, factor, U, R, RU, tmp)
+            n_equal[k] = 0
+            lu_ok[k] = False
+        # scipy's dense output of the step at the output times it passed
+        # (BdfDenseOutput: p_m = prod_{l<=m} (t - (t_k - l h)) / ((l + 1) h), with the
+        # divisions as products by 1/h and 1/(l + 1))
+        h = h_abs[k]
+        inv_h = 1.0 / h
+        while nxt[k] < nt and t_eval[nxt[k]] <= t[k]:
+            j = nxt[k]
+            x = (t_eval[j] - t[k]) * inv_h  # (t - t_k)/h
+            for i in range(n):
+                out[k, j, i] = Dk[0, i]
+            p = 1.0
+            for m in range(o):
+                p *= (x + m) * inv_int[m + 1]
+                for i in range(n):
+                    out[k, j, i] += Dk[m + 1, i] * p
+            nxt[k] += 1
+        if t[k] >= tb:
+            running[k] = False
+    return 0, -1
+
+
+def _perturb(q: int, waiting: np.ndarray, y_predict: np.ndarray, Y: np.ndarray,
+             step: np.ndarray, fd_eps: float) -> None:  # pragma: no cover - compiled
+    """Put the finite-difference point of state q into the columns of the waiting samples.
+
+    The step is :func:`~robustpi.ensemble.engine.finite_difference_step`,
+    ``fd_eps``*max(1, |x_q|) with ``fd_eps`` the engine's FD_EPS.
+    """
+    n, N = Y.shape
+    for k in range(N):
+        if waiting[k]:
+            h = fd_eps * max(1.0, abs(y_predict[q, k]))
+            for i in range(n):
+                Y[i, k] = y_predict[i, k]
+            Y[q, k] = y_predict[q, k] + h
+            step[k] = h
+
+
+def _difference(q: int, waiting: np.ndarray, f: np.ndarray, f_base: np.ndarray,
+                step: np.ndarray, J: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Column q of each waiting sample's Jacobian: (f(x + h e_q) - f(x)) / h."""
+    n, N = f.shape
+    for k in range(N):
+        if waiting[k]:
+            for i in range(n):
+                J[i, q, k] = (f[i, k] - f_base[i, k]) / step[k]
+
+
 def _rms(v: np.ndarray) -> np.ndarray:
     """Each column's RMS norm (scipy's ``norm`` of one sample), (N,)."""
     return np.sqrt(np.einsum("ij,ij->j", v, v) / v.shape[0])
 
 
-def _apply(inv: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """inv_k @ B[:, k] for every sample k; ``inv`` (n, n, N), ``B`` (n, N)."""
-    n = inv.shape[0]
-    if n == 1:
-        return inv[0] * B
-    if n == 2:
-        return np.stack([inv[0, 0] * B[0] + inv[0, 1] * B[1],
-                         inv[1, 0] * B[0] + inv[1, 1] * B[1]])
-    return np.einsum("ijk,jk->ik", inv, B)
-
-
-_I = np.arange(1.0, MAX_ORDER + 1)[:, None]
-_J = np.arange(1.0, MAX_ORDER + 1)[None, :]
-_R_CONST = np.broadcast_to((_I - 1) / _I, (MAX_ORDER, MAX_ORDER)).reshape(-1, 1)
-_R_SLOPE = (_J / _I).reshape(-1, 1)
-
-
-def _r_matrices(factor: np.ndarray) -> np.ndarray:
-    """scipy's ``compute_R(MAX_ORDER, f)`` for each factor, layout (K, K, m), K = MAX_ORDER + 1.
-
-    ``compute_R(order, f)`` is the leading (order + 1)-square block of each.
-    """
-    K, m = MAX_ORDER + 1, factor.size
-    M = np.empty((K, K, m))
-    M[0] = 1.0
-    M[1:, 0] = _R_CONST.reshape(MAX_ORDER, MAX_ORDER)[:, :1]  # (i - 1)/i at j = 0
-    M[1:, 1:] = (_R_CONST - _R_SLOPE * factor).reshape(MAX_ORDER, MAX_ORDER, m)
-    for i in range(1, K):  # the cumulative product down the rows
-        M[i] *= M[i - 1]
-    return M
-
-
-_U_T = np.ascontiguousarray(_r_matrices(np.ones(1))[:, :, 0].T)
-
-
-def _change_d(D: np.ndarray, order: np.ndarray, factor: np.ndarray, which: np.ndarray) -> None:
-    """scipy's ``change_D`` for the samples in ``which`` (bool (N,)), in place.
-
-    ``D`` is (MAX_ORDER + 3, n, N); sample k's rows 0..order[k] are rescaled
-    from step h to factor[k]*h (``D[:o+1] = (R U)^T D[:o+1]`` with scipy's
-    ``R = compute_R(o, f)`` and ``U = compute_R(o, 1)``), its other rows are
-    left as they are. U is upper triangular, so rows 0..o of U^T (R^T D)
-    need only D's rows 0..o: those of the full (MAX_ORDER + 1)-square R and
-    U with the rows beyond o of D set to zero.
-    """
-    K = MAX_ORDER + 1
-    idx = np.flatnonzero(which)
-    if idx.size == 0:
-        return
-    sub = D[:K, :, idx]
-    keep = (_ROWS[:, None] <= order[idx])[:, None, :]
-    T = np.einsum("ikm,ism->ksm", _r_matrices(np.broadcast_to(factor, which.shape)[idx]),
-                  np.where(keep, sub, 0.0))
-    D[:K, :, idx] = np.where(keep, np.tensordot(_U_T, T, axes=1), sub)
-
-
 def _initial_step(fun: Callable, t0: np.ndarray, y0: np.ndarray, f0: np.ndarray,
                   length: float, max_step: float, rtol: float, atol: float) -> np.ndarray:
-    """scipy's ``select_initial_step`` (order 1, as BDF asks) for each sample, (N,)."""
+    """scipy's ``select_initial_step`` (order 1, as BDF asks) for each sample, (N,).
+
+    A non-finite right-hand side at scipy's trial point is ignored as scipy's
+    ``max(d1, d2)`` ignores it (``np.fmax``).
+    """
     scale = atol + np.abs(y0) * rtol
     d0, d1 = _rms(y0 / scale), _rms(f0 / scale)
     with np.errstate(divide="ignore", invalid="ignore"):
         h0 = np.where((d0 < 1e-5) | (d1 < 1e-5), 1e-6, 0.01 * d0 / d1)
-    h0 = np.minimum(h0, length)
-    f1 = fun(t0 + h0, y0 + h0 * f0)
-    d2 = _rms((f1 - f0) / scale) / h0
-    with np.errstate(divide="ignore"):
+        h0 = np.minimum(h0, length)
+        f1 = fun(t0 + h0, y0 + h0 * f0)
+        d2 = _rms((f1 - f0) / scale) / h0
         h1 = np.where((d1 <= 1e-15) & (d2 <= 1e-15), np.maximum(1e-6, h0 * 1e-3),
-                      (0.01 / np.maximum(d1, d2)) ** 0.5)
+                      (0.01 / np.fmax(d1, d2)) ** 0.5)
     return np.minimum(np.minimum(100 * h0, h1), min(length, max_step))
-
-
-def _newton(fun: Callable, t_new: np.ndarray, y_predict: np.ndarray, c: np.ndarray,
-            psi: np.ndarray, LU: np.ndarray, scale: np.ndarray, tol: float,
-            active: np.ndarray, waiting: np.ndarray, J: np.ndarray, f_base: np.ndarray
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """scipy's ``solve_bdf_system`` for every active sample at once.
-
-    The samples ``waiting`` for a Jacobian do not iterate: call q carries
-    their finite-difference point of state q in their columns (the step of
-    :func:`~robustpi.ensemble.engine.finite_difference_step`), and column q
-    of their J is written from it, f_base being the
-    right-hand side at their prediction. So their Jacobians cost no call of
-    their own unless the iteration stops before n calls.
-
-    Returns (converged, n_iter, y, d, f0): the first two (N,), f0 the
-    right-hand side of the first call (at the prediction, for the samples
-    that iterate). A sample stops iterating where scipy's loop would break
-    or converge; one whose update is not finite (scipy tests the right-hand
-    side) stops unconverged.
-    """
-    n = y_predict.shape[0]
-    y = y_predict.copy()
-    d = np.zeros_like(y)
-    iterating = active.copy()
-    converged = np.zeros(active.shape, dtype=bool)
-    n_iter = np.zeros(active.shape, dtype=int)
-    dy_norm_old = None
-    f0 = None
-    fd = n if waiting.any() else 0
-    more = bool(iterating.any())
-    k = 0
-    while (more and k < NEWTON_MAXITER) or k < fd:
-        Y = y
-        if k < fd:  # the waiting columns of y hold their prediction: move state k
-            h = finite_difference_step(y_predict[k])
-            Y = y.copy()
-            Y[k] = np.where(waiting, y_predict[k] + h, y[k])
-        f = fun(t_new, Y)
-        if f0 is None:
-            f0 = f
-        if k < fd:
-            J[:, k, :] = np.where(waiting, (f - f_base) / h, J[:, k, :])
-        if more and k < NEWTON_MAXITER:
-            dy = _apply(LU, c * f - psi - d)
-            dy_norm = _rms(dy / scale)
-            ok = iterating & np.isfinite(dy_norm)
-            if dy_norm_old is None:
-                move = ok
-                done = ok & (dy_norm == 0)
-            else:
-                rate = dy_norm / dy_norm_old
-                move = ok & (rate < 1) & ~(rate ** (NEWTON_MAXITER - k) / (1 - rate) * dy_norm
-                                           > tol)
-                done = move & ((dy_norm == 0) | (rate / (1 - rate) * dy_norm < tol))
-            step = np.where(move, dy, 0.0)
-            y += step
-            d += step
-            converged |= done
-            n_iter[done] = k + 1
-            iterating = move & ~done
-            more = bool(iterating.any())
-            dy_norm_old = dy_norm
-        k += 1
-    return converged, n_iter, y, d, f0
-
-
-def _update_differences(D: np.ndarray, d: np.ndarray, order: np.ndarray,
-                        which: np.ndarray) -> None:
-    """scipy's update of the differences after an accepted step, for the samples in ``which``.
-
-    For a sample of order o with Newton correction d: D[o+2] = d - D[o+1],
-    D[o+1] = d, then D[i] += D[i+1] for i = o, ..., 0 (in place).
-    """
-    idx = np.flatnonzero(which)
-    o = order[idx]
-    top = D[o + 1, :, idx]  # (m, n)
-    dk = d[:, idx].T
-    D[o + 2, :, idx] = dk - top
-    D[o + 1, :, idx] = dk
-    for i in range(MAX_ORDER, -1, -1):
-        m = which & (i <= order)
-        if m.any():
-            np.add(D[i], D[i + 1], out=D[i], where=m)
-
-
-def _dense(t_out: np.ndarray, t: np.ndarray, h: np.ndarray, order: np.ndarray,
-           D: np.ndarray) -> np.ndarray:
-    """scipy's ``BdfDenseOutput`` of each pair's sample at its time, (n, P).
-
-    ``t``, ``h``, ``order`` (P,) and ``D`` (MAX_ORDER + 1, n, P) are the
-    pair's sample's step end, step size, order and differences.
-    """
-    m = np.arange(MAX_ORDER)[:, None]
-    x = (t_out - (t - h * m)) / (h * (1 + m))  # (MAX_ORDER, P)
-    p = np.where(m < order, np.cumprod(x, axis=0), 0.0)
-    return D[0] + np.einsum("mip,mp->ip", D[1:], p)
 
 
 def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, rtol: float,
@@ -279,163 +585,90 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
         than spacing between numbers").
     Diverged
         When an accepted state leaves the bound.
+    NonFinite
+        When a sample's right-hand side is not finite at its initial state,
+        or its Newton iteration fails on a fresh Jacobian that is not finite.
     """
+    if NUMBA:
+        _compile()
+    gamma, alpha, error_const, U = _order_constants()
     n, N = y0.shape
     nt = t_eval.size
     tb = float(t_eval[-1])
     rtol = max(float(rtol), 100 * EPS)
     newton_tol = max(10 * EPS / rtol, min(0.03, rtol ** 0.5))
-    out = np.empty((n, N, nt))
-    out[:, :, 0] = y0
     t = np.full(N, float(t_eval[0]))
-    running = t < tb
-    if not running.any():
-        out[:] = y0[:, :, None]
-        return out
+    if not np.any(t < tb):
+        return np.repeat(np.array(y0, dtype=float)[:, :, None], nt, axis=2)
+    out = np.empty((N, nt, n))  # sample-major: each sample's records follow one another
+    out[:, 0, :] = y0.T
     y = np.array(y0, dtype=float)
     f = fun(t, y)
+    bad = np.flatnonzero(~np.all(np.isfinite(f), axis=0))
+    if bad.size:
+        raise NonFinite(bad.tolist(), float(t[0]), float(t[0]))
     h_abs = _initial_step(fun, t, y, f, tb - float(t_eval[0]), max_step, rtol, atol)
-    D = np.zeros((MAX_ORDER + 3, n, N))
-    D[0], D[1] = y, f * h_abs
-    order = np.ones(N, dtype=int)
-    n_equal = np.zeros(N, dtype=int)
-    J = jac(t, y, f)
+    D = np.zeros((N, MAX_ORDER + 3, n))
+    D[:, 0, :], D[:, 1, :] = y.T, (f * h_abs).T
+    order = np.ones(N, dtype=np.int64)
+    n_equal = np.zeros(N, dtype=np.int64)
+    J = np.ascontiguousarray(jac(t, y, f))
     LU = np.empty((n, n, N))
-    lu_ok = np.zeros(N, dtype=bool)
-    current_jac = np.zeros(N, dtype=bool)
-    step_start = np.ones(N, dtype=bool)  # the next attempt begins a new step
-    same_t = np.zeros(N, dtype=bool)  # retrying the same step with a fresh Jacobian
-    waiting = np.zeros(N, dtype=bool)  # idle this round: its Jacobian is being computed
-    f_base = np.empty((n, N))
+    lu_ok, current_jac, same_t = (np.zeros(N, dtype=bool) for _ in range(3))
+    converged, iterating, waiting = (np.zeros(N, dtype=bool) for _ in range(3))
+    step_start = np.ones(N, dtype=bool)
+    running = t < tb
     t_new = t.copy()
-    y_predict = y.copy()
-    nxt = np.ones(N, dtype=int)  # each sample's next output index
-    accepted = np.zeros(N, dtype=int)
-    diag = np.arange(n)
-    gamma_rows = _GAMMA[1:, None]
+    nxt = np.ones(N, dtype=np.int64)
+    y_predict, scale, psi = np.empty((n, N)), np.empty((n, N)), np.empty((n, N))
+    c = np.empty(N)
+    n_iter = np.zeros(N, dtype=np.int64)
+    dy_norm_old = np.zeros(N)
+    f_base = np.empty((n, N))
+    accepted = np.zeros(N, dtype=np.int64)
+    fd_step = np.empty(N)
+    maxiter = int(NEWTON_MAXITER)
+    min_factor, max_factor = float(MIN_FACTOR), float(MAX_FACTOR)
     while True:
-        act = running & ~waiting  # the samples that attempt a step this round
-        start = act & step_start
-        min_step = 10 * np.abs(np.nextafter(t, np.inf) - t)
-        if start.any():
-            big = start & (h_abs > max_step)
-            small = start & ~big & (h_abs < min_step)
-            if big.any() or small.any():
-                target = np.where(big, max_step, min_step)
-                _change_d(D, order, target / h_abs, big | small)
-                h_abs = np.where(big | small, target, h_abs)
-                n_equal[big | small] = 0
-            current_jac[start] = False
-            step_start[start] = False
-        tiny = act & ~(h_abs >= min_step)  # NaN too: a step that is not a number
-        if tiny.any():
-            bad = np.flatnonzero(tiny).tolist()
-            raise StepFailure(bad, float(t[bad[0]]))
-        fresh = act & ~same_t
-        t_new = np.where(fresh, t + h_abs, np.where(act | waiting, t_new, t))
-        over = fresh & (t_new > tb)
-        if over.any():
-            t_new[over] = tb
-            _change_d(D, order, np.abs(tb - t) / h_abs, over)
-            n_equal[over] = 0
-            lu_ok[over] = False
-        h = t_new - t
-        h_abs = np.where(act, np.abs(h), h_abs)
-        w = _ROWS[:, None] <= order  # (K, N): rows 0..order of each sample
-        Dk = D[: MAX_ORDER + 1]
-        predicted = np.where(w[:, None, :], Dk, 0.0).sum(axis=0)
-        # a waiting sample keeps its prediction: the point of its Jacobian
-        y_predict = np.where(waiting, y_predict, predicted) if waiting.any() else predicted
-        scale = atol + rtol * np.abs(y_predict)
-        a = _ALPHA[order]
-        psi = np.einsum("kin,kn->in", Dk[1:], np.where(w[1:], gamma_rows, 0.0)) / a
-        c = h / a
-        need = act & ~lu_ok
-        if need.any():
-            idx = np.flatnonzero(need)
-            M = -c[idx] * J[:, :, idx]
-            M[diag, diag] += 1.0
-            LU[:, :, idx] = _inverse(M)
-            lu_ok |= need
+        bad = _prepare(t, h_abs, order, n_equal, D, J, LU, lu_ok, current_jac, step_start,
+                       same_t, t_new, running, y, y_predict, scale, psi, c, tb, max_step,
+                       rtol, atol, U, gamma, alpha, waiting)
+        if bad >= 0:
+            raise StepFailure([int(bad)], float(t[bad]))
+        y_new = y_predict.copy()
+        d = np.zeros((n, N))
+        np.copyto(iterating, running & ~waiting)
+        converged[:] = False
+        # The samples waiting for a Jacobian are idle this round: their columns of the
+        # Newton calls carry the finite-difference points (state q in call q), so the
+        # Jacobians cost no call of their own unless the Newton iteration stops early.
+        fd = n if waiting.any() else 0
+        more = bool(iterating.any())
+        f0 = None
+        q = 0
         with np.errstate(all="ignore"):
-            converged, n_iter, y_new, d, f0 = _newton(fun, t_new, y_predict, c, psi, LU, scale,
-                                                      newton_tol, act, waiting, J, f_base)
-        failed = act & ~converged
-        rejac = failed & ~current_jac  # scipy's retry with a fresh Jacobian: wait a round for it
-        halve = failed & current_jac  # scipy's Newton failure with a fresh Jacobian
-        same_t = waiting  # their Jacobian is fresh: retry the same step
-        lu_ok &= ~waiting
-        waiting = rejac
-        if rejac.any():
-            np.copyto(f_base, f0, where=rejac)
-            current_jac |= rejac
-        conv = act & converged
-        safety = 0.9 * (2 * NEWTON_MAXITER + 1) / (2 * NEWTON_MAXITER + n_iter)
-        scale = atol + rtol * np.abs(y_new)
-        with np.errstate(all="ignore"):
-            error_norm = _rms(_ERROR_CONST[order] * d / scale)
-        error_norm = np.where(np.isfinite(error_norm), error_norm, np.inf)
-        acc = conv & (error_norm <= 1)
-        reject = conv & ~acc
-        # each sample's change of step this round, applied at once below (scipy's change_D):
-        # 0.5 after a failed Newton iteration, the error-based factor after a rejected step,
-        # the order and step selection after some equal steps
-        factor = np.ones(N)
-        factor[halve] = 0.5
-        if reject.any():
-            with np.errstate(divide="ignore"):
-                factor = np.where(reject, np.maximum(
-                    MIN_FACTOR, safety * error_norm ** (-1 / (order + 1))), factor)
-        ia = np.flatnonzero(acc)
-        choose = np.zeros(N, dtype=bool)
-        if ia.size:
-            if not np.all(np.abs(y_new[:, ia]) < blowup):  # NaN fails this test too
-                bad = ia[~np.all(np.abs(y_new[:, ia]) < blowup, axis=0)].tolist()
-                raise Diverged(bad, float(t_new[bad[0]]), bool(np.isfinite(y_new[:, bad]).all()))
-            n_equal[ia] += 1
-            accepted[ia] += 1
-            t[ia] = t_new[ia]
-            np.copyto(y, y_new, where=acc)
-            step_start |= acc
-            _update_differences(D, d, order, acc)
-            choose = acc & (n_equal >= order + 1)
-            if choose.any():
-                ic = np.flatnonzero(choose)
-                oc = order[ic]
-                sc = scale[:, ic]
-                with np.errstate(all="ignore"):
-                    em = np.where(oc > 1, _rms(_ERROR_CONST[oc - 1] * D[oc, :, ic].T / sc), np.inf)
-                    ep = np.where(oc < MAX_ORDER, _rms(
-                        _ERROR_CONST[np.minimum(oc + 1, MAX_ORDER)]
-                        * D[np.minimum(oc + 2, MAX_ORDER + 2), :, ic].T / sc), np.inf)
-                    norms = np.stack([em, error_norm[ic], ep])
-                    factors = norms ** (-1.0 / (oc + np.arange(3)[:, None]))
-                order[ic] = oc + np.argmax(factors, axis=0) - 1
-                factor[ic] = np.minimum(MAX_FACTOR, safety[ic] * np.max(factors, axis=0))
-                n_equal[ic] = 0
-                lu_ok[ic] = False
-        changed = halve | reject | choose
-        if changed.any():
-            h_abs = h_abs * factor
-            _change_d(D, order, factor, changed)
-            n_equal[halve | reject] = 0
-            lu_ok[halve] = False
-        if ia.size:
-            # dense output of the accepted steps at the output times they passed
-            j = np.searchsorted(t_eval, t[ia], side="right")
-            cnt = j - nxt[ia]
-            has = cnt > 0
-            if has.any():
-                ks = np.repeat(ia[has], cnt[has])
-                first = np.repeat(nxt[ia][has], cnt[has])
-                run = np.arange(ks.size) - np.repeat(np.cumsum(cnt[has]) - cnt[has], cnt[has])
-                io = first + run
-                out[:, ks, io] = _dense(t_eval[io], t[ks], h_abs[ks], order[ks],
-                                        D[: MAX_ORDER + 1, :, ks])
-                nxt[ia] = j
-            running = t < tb
-            if not running.any():
-                break
-    if steps is not None:
-        steps[:] = accepted
-    return out
+            while (more and q < maxiter) or q < fd:
+                if q < fd:
+                    _perturb(q, waiting, y_predict, y_new, fd_step, FD_EPS)
+                f = np.ascontiguousarray(fun(t_new, y_new))
+                if f0 is None:
+                    f0 = f
+                if q < fd:
+                    _difference(q, waiting, f, f_base, fd_step, J)
+                if more and q < maxiter:
+                    more = _newton_iteration(q, f, y_new, d, dy_norm_old, iterating, converged,
+                                             n_iter, LU, c, psi, scale, newton_tol, maxiter)
+                q += 1
+        code, bad = _finish(t, h_abs, order, n_equal, D, lu_ok, current_jac, step_start,
+                            same_t, t_new, running, y, y_new, d, converged, n_iter, nxt, t_eval,
+                            out, tb, rtol, atol, blowup, U, error_const, waiting, f0, f_base,
+                            accepted, J, maxiter, min_factor, max_factor)
+        if code == 1:
+            col = y_new[:, bad]
+            raise Diverged([int(bad)], float(t_new[bad]), bool(np.isfinite(col).all()))
+        if code == 2:
+            raise NonFinite([int(bad)], float(t_new[bad]), float(t[bad]))
+        if not running.any():
+            if steps is not None:
+                steps[:] = accepted
+            return np.ascontiguousarray(out.transpose(2, 0, 1))

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 import scipy.integrate
 
-from . import _norm, _sample_bdf, _sample_bdf_compiled
+from . import _norm, _sample_bdf
 from ._block import BlockBDF, BlockRadau
 from .engine import EnsembleSimulationError, StackedSystem
 from .response import EnsembleResponse
@@ -66,7 +66,14 @@ class Solver:
     jacobian: str = "engine"
     max_evaluations: float = 2e9
     compiled: bool = False
-    """BDF's per-sample bookkeeping compiled by numba (chosen once per run by the front door)."""
+    """The ensemble's BDF is the compiled per-sample BDF (:mod:`._sample_bdf`; numba there,
+    ``ROBUSTPI_COMPILED`` not 0, an ensemble run), chosen once per run by the front door so
+    that every chunk, of one sample or many, takes the same path."""
+
+    def per_sample_bdf(self) -> bool:
+        """Whether the run's BDF steps each sample on its own clock (:mod:`._sample_bdf`)."""
+        return self.compiled and self.method == "BDF" and self.error_norm == "sample" \
+            and self.jacobian == "engine"
 
 
 @dataclass
@@ -90,12 +97,15 @@ class Run:
         eng = self.engine.bind(self.params | self.samples, n)
         t = self.timepts
         ufun = _input_function(t, self.inputs) if eng.ninputs else (lambda s: None)
+        # a chunk of one sample stays a stack of one where the per-sample BDF runs: it then
+        # takes the same path, and gives the same numbers, as in a chunk of any size
+        stacked = n > 1 or self.solver.per_sample_bdf()
         try:
-            states, outputs = integrate(eng, t, self.x0 if n > 1 else self.x0[:, 0], ufun,
+            states, outputs = integrate(eng, t, self.x0 if stacked else self.x0[:, 0], ufun,
                                         self.solver)
         except EnsembleSimulationError as err:
             raise self._globalise(err) from None
-        if n == 1:
+        if not stacked:
             states, outputs = states[:, None, :], outputs[:, None, :]
         full = EnsembleResponse(
             t, outputs, states, self.inputs if eng.ninputs else None, dict(self.samples),
@@ -450,31 +460,52 @@ def _segment(
     eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable, solver: Solver,
     guard: _Guard,
 ) -> np.ndarray:
-    """Integrate the continuous states over the output times ``t``; states (n, [N,] nt)."""
-    n, N = eng.nstates, eng.nsamples
+    """Integrate the continuous states over the output times ``t``; states (n, [N,] nt).
 
+    ``x0`` (n, N) is a stack (of one sample, too: the per-sample BDF then runs
+    it as it runs any chunk); (n,) a single run. Right-hand sides that are not
+    finite are caught per sample (:class:`_Watch`): at the initial state, at a
+    fresh Jacobian (from which BDF and Radau can only collapse their step),
+    and named when the solver fails.
+    """
+    n, N = eng.nstates, eng.nsamples
+    if x0.ndim == 2 and solver.per_sample_bdf() \
+            and _own_clocks(eng, float(t[0]), float(t[-1]), x0, ufun):
+        return _sample_steps(eng, t, x0, ufun, solver, guard)
+    if x0.ndim == 2 and N == 1:  # a stack of one in lock step: the single-sample route
+        return _segment(eng, t, x0[:, 0], ufun, solver, guard)[:, None, :]
+    watch = _Watch(N, n, solver.method)
+    first = watch.first
     if N == 1:
         rhs = eng.compiled_rhs(1, derivatives_only=True)
         count = guard.count_only
         if eng.ninputs:
             def fun(s: float, z: np.ndarray) -> np.ndarray:
                 count(s)
-                return rhs(s, z, ufun(s), None)
+                F = rhs(s, z, ufun(s), None)
+                if first:
+                    watch.initial(s, F)
+                return F
         else:
             def fun(s: float, z: np.ndarray) -> np.ndarray:
                 count(s)
-                return rhs(s, z, None, None)
+                F = rhs(s, z, None, None)
+                if first:
+                    watch.initial(s, F)
+                return F
     else:
         def fun(s: float, z: np.ndarray) -> np.ndarray:
             guard.count_only(s)
-            return eng.flat_rhs(s, z, ufun(s))
+            F = eng.flat_rhs(s, z, ufun(s))
+            if first:
+                watch.initial(s, F)
+            elif not np.isfinite(F).all():
+                watch.note(s, F)
+            return F
 
     scale = guard.scale
     rtol, atol = solver.rtol, solver.atol
     per_sample = solver.error_norm == "sample" and N > 1
-    if per_sample and solver.method == "BDF" and solver.jacobian == "engine" \
-            and _own_clocks(eng, float(t[0]), float(t[-1]), x0, ufun):
-        return _sample_steps(eng, t, x0, ufun, solver, guard)
     if per_sample and (solver.method not in NORM_METHODS or not _norm.available()):
         # The solver's own RMS norm over all N*n components: sqrt(N) tighter
         # tolerances bound every single sample's RMS error by the requested one.
@@ -486,7 +517,7 @@ def _segment(
     method: Any = getattr(scipy.integrate, solver.method)  # the OdeSolver class of that name
     if solver.method in SPARSE_METHODS and solver.jacobian == "engine":
         kwargs["jac"] = lambda s, z: eng.jacobian(s, z, ufun(s))
-        kwargs["block_jac"] = lambda s, z: eng.jacobian_blocks(s, z, ufun(s))
+        kwargs["block_jac"] = lambda s, z: watch.jacobian(s, eng.jacobian_blocks(s, z, ufun(s)))
         kwargs["block_size"] = n
         method = BlockBDF if solver.method == "BDF" else BlockRadau
     elif solver.method in SPARSE_METHODS and N > 1:
@@ -497,9 +528,9 @@ def _segment(
     z0 = eng.flatten(x0)
     if per_sample:
         with _norm.per_sample_norm(tracker):
-            y, message = _steps(method, fun, t, z0, kwargs, scale)
+            y, message = _steps(method, fun, t, z0, kwargs, scale, watch.accepted)
     else:
-        y, message = _steps(method, fun, t, z0, kwargs, scale)
+        y, message = _steps(method, fun, t, z0, kwargs, scale, watch.accepted)
     if isinstance(message, float):  # the state left the divergence bound at an accepted step
         zf = y.reshape(N, n)
         finite = np.all(np.isfinite(zf), axis=1)
@@ -507,10 +538,15 @@ def _segment(
             [int(np.argmax(np.max(np.abs(zf), axis=1)))]
         raise _diverged(solver.method, scale, message, bad, bool(np.all(finite)))
     if message is not None:
-        worst = tracker.worst()
-        bad = [] if worst is None else [worst]
-        which = (f"largest error estimate in local sample(s) {bad}" if bad else
-                 "the failing sample is not known (no per-sample error estimate yet)")
+        if watch.samples:
+            bad = watch.samples
+            which = (f"the right-hand side became non-finite in local sample(s) {bad} "
+                     f"(last at t = {watch.time:.6g})")
+        else:
+            worst = tracker.worst()
+            bad = [] if worst is None else [worst]
+            which = (f"largest error estimate in local sample(s) {bad}" if bad else
+                     "the failing sample is not known (no per-sample error estimate yet)")
         raise EnsembleSimulationError(
             f"solve_ivp ({solver.method}) failed near t = {guard.last_t:.6g}: {message}; {which}",
             bad, guard.last_t, [],
@@ -518,6 +554,64 @@ def _segment(
     if N == 1:
         return y
     return y.reshape(N, n, t.size).transpose(1, 0, 2)
+
+
+class _Watch:
+    """Right-hand sides and Jacobians of a scipy run that are not finite, by sample.
+
+    ``initial`` checks the first call (scipy's solvers evaluate the initial
+    state first): a sample whose right-hand side is not finite there cannot
+    start, and scipy would step on a step size that is not a number until the
+    budget ran out. ``jacobian`` checks every Jacobian after the initial one:
+    BDF and Radau compute one only after a failed Newton iteration and keep it
+    for the rest of the step, so a sample whose fresh Jacobian is not finite
+    can only halve the step of the whole stack until it collapses; the run
+    stops there at once. ``note`` records the samples of any other call (a
+    trial point may be outside the right-hand side's domain, and scipy
+    rejects it), cleared at each accepted step, to name them if the solver
+    then fails.
+    """
+
+    def __init__(self, nsamples: int, nstates: int, method: str) -> None:
+        self.nsamples, self.nstates, self.method = nsamples, nstates, method
+        self.first = [True]  # truthy until the first call has been checked
+        self.jacobians = 0
+        self.samples: list[int] = []
+        self.time = 0.0
+
+    def _bad(self, F: np.ndarray) -> list[int]:
+        rows = np.reshape(F, (self.nsamples, -1))
+        return np.flatnonzero(~np.all(np.isfinite(rows), axis=1)).tolist()
+
+    def initial(self, s: float, F: np.ndarray) -> None:
+        """Check the first call (the initial state)."""
+        self.first.clear()
+        if not np.isfinite(F).all():
+            bad = self._bad(F)
+            raise EnsembleSimulationError(
+                f"the right-hand side became non-finite at the initial state, t = {s:.6g} "
+                f"(method={self.method}), in local sample(s) {bad}", bad, s, [],
+            )
+
+    def note(self, s: float, F: np.ndarray) -> None:
+        """Record a later call whose result is not finite somewhere."""
+        self.samples, self.time = self._bad(F), s
+
+    def accepted(self) -> None:
+        """An accepted step: the recorded trial points did not stop the solver."""
+        self.samples = []
+
+    def jacobian(self, s: float, B: np.ndarray) -> np.ndarray:
+        """Pass the Jacobian blocks (n, n, N) on; raise if a fresh one is not finite."""
+        self.jacobians += 1
+        if self.jacobians > 1 and not np.isfinite(B).all():
+            bad = np.flatnonzero(~np.all(np.isfinite(B), axis=(0, 1))).tolist()
+            raise EnsembleSimulationError(
+                f"the right-hand side became non-finite near t = {s:.6g} (method={self.method}: "
+                f"its Jacobian there is not finite, from which the step can only collapse) "
+                f"in local sample(s) {bad}", bad, s, [],
+            )
+        return B
 
 
 def _diverged(method: str, scale: float, at: float, bad: list[int],
@@ -579,12 +673,20 @@ def _sample_steps(
         return eng.state_jacobian(s, X, ufun(s), F)
 
     max_step = np.inf if solver.max_step is None else float(solver.max_step)
-    solve = _sample_bdf_compiled.solve if solver.compiled else _sample_bdf.solve
     try:
-        return solve(fun, jac, t, np.array(x0, dtype=float), rtol=solver.rtol,
+        return _sample_bdf.solve(fun, jac, t, np.array(x0, dtype=float), rtol=solver.rtol,
                                  atol=solver.atol, max_step=max_step, blowup=guard.scale)
     except _sample_bdf.Diverged as err:
         raise _diverged(solver.method, guard.scale, err.time, err.samples, err.finite) from None
+    except _sample_bdf.NonFinite as err:
+        where = ("at the initial state, " if err.time == err.since else
+                 f"at a trial point from its last accepted time {err.since:.6g} (its Jacobian "
+                 "there is not finite, from which the step can only collapse), ")
+        raise EnsembleSimulationError(
+            f"the right-hand side became non-finite at t = {err.time:.6g} {where}"
+            f"method={solver.method}, in local sample(s) {err.samples}", err.samples, err.time,
+            [],
+        ) from None
     except _sample_bdf.StepFailure as err:
         raise EnsembleSimulationError(
             f"solve_ivp ({solver.method}) failed near t = {err.time:.6g}: {err}; the step "
@@ -594,14 +696,15 @@ def _sample_steps(
 
 def _steps(
     method: Any, fun: Callable, t: np.ndarray, z0: np.ndarray, options: dict[str, Any],
-    scale: float,
+    scale: float, accepted: Callable[[], None] | None = None,
 ) -> tuple[np.ndarray, str | float | None]:
     """Step a scipy ``OdeSolver`` over ``t`` as ``solve_ivp(..., t_eval=t)`` does.
 
     The states at the output times come from the solver's dense output of
     each step that contains them, as in ``solve_ivp``. Every accepted step is
     checked against the divergence bound (|x| < ``scale``, which NaN fails):
-    one comparison per step instead of ``solve_ivp``'s event machinery.
+    one comparison per step instead of ``solve_ivp``'s event machinery;
+    ``accepted()``, if given, is called after each accepted step.
 
     Returns
     -------
@@ -624,6 +727,8 @@ def _steps(
             y = solver.y
             if not np.abs(y).max() < scale:
                 return y, float(solver.t)
+            if accepted is not None:
+                accepted()
             j = int(searchsorted(t, solver.t, side="right"))
             if j > i:
                 ys[:, i:j] = solver.dense_output()(t[i:j]).reshape(z0.size, j - i)
