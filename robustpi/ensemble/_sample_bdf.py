@@ -522,8 +522,16 @@ def _difference(q: int, waiting: np.ndarray, f: np.ndarray, f_base: np.ndarray,
 
 
 def _rms(v: np.ndarray) -> np.ndarray:
-    """Each column's RMS norm (scipy's ``norm`` of one sample), (N,)."""
-    return np.sqrt(np.einsum("ij,ij->j", v, v) / v.shape[0])
+    """Each column's RMS norm (scipy's ``norm`` of one sample), (N,).
+
+    The squares are summed row by row, in the same order for every column
+    whatever N is (``einsum`` reorders the sum of a single column, which made
+    a sample's first step depend on its being alone in its chunk).
+    """
+    s = v[0] * v[0]
+    for row in v[1:]:
+        s = s + row * row
+    return np.sqrt(s / v.shape[0])
 
 
 def _initial_step(fun: Callable, t0: np.ndarray, y0: np.ndarray, f0: np.ndarray,
