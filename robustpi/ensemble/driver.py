@@ -587,11 +587,7 @@ class _Watch:
         """Check the first call (the initial state)."""
         self.first.clear()
         if not np.isfinite(F).all():
-            bad = self._bad(F)
-            raise EnsembleSimulationError(
-                f"the right-hand side became non-finite at the initial state, t = {s:.6g} "
-                f"(method={self.method}), in local sample(s) {bad}", bad, s, [],
-            )
+            raise _nonfinite(self.method, s, self._bad(F), None)
 
     def note(self, s: float, F: np.ndarray) -> None:
         """Record a later call whose result is not finite somewhere."""
@@ -606,12 +602,27 @@ class _Watch:
         self.jacobians += 1
         if self.jacobians > 1 and not np.isfinite(B).all():
             bad = np.flatnonzero(~np.all(np.isfinite(B), axis=(0, 1))).tolist()
-            raise EnsembleSimulationError(
-                f"the right-hand side became non-finite near t = {s:.6g} (method={self.method}: "
-                f"its Jacobian there is not finite, from which the step can only collapse) "
-                f"in local sample(s) {bad}", bad, s, [],
-            )
+            raise _nonfinite(self.method, s, bad, np.nan)
         return B
+
+
+def _nonfinite(method: str, at: float, bad: list[int],
+               since: float | None) -> EnsembleSimulationError:
+    """The error of a run whose right-hand side became non-finite in samples ``bad``.
+
+    ``since`` is None at the initial state; else the sample's last accepted
+    time (NaN when not known, in lock step): the right-hand side's Jacobian
+    at a trial point at ``at`` is not finite, from which the step can only
+    collapse.
+    """
+    if since is None:
+        where = f"at the initial state, t = {at:.6g} (method={method})"
+    else:
+        last = "" if since != since else f", the sample's last accepted time {since:.6g}"
+        where = (f"near t = {at:.6g} (method={method}: its Jacobian there is not finite, "
+                 f"from which the step can only collapse{last})")
+    return EnsembleSimulationError(
+        f"the right-hand side became non-finite {where} in local sample(s) {bad}", bad, at, [])
 
 
 def _diverged(method: str, scale: float, at: float, bad: list[int],
@@ -679,14 +690,8 @@ def _sample_steps(
     except _sample_bdf.Diverged as err:
         raise _diverged(solver.method, guard.scale, err.time, err.samples, err.finite) from None
     except _sample_bdf.NonFinite as err:
-        where = ("at the initial state, " if err.time == err.since else
-                 f"at a trial point from its last accepted time {err.since:.6g} (its Jacobian "
-                 "there is not finite, from which the step can only collapse), ")
-        raise EnsembleSimulationError(
-            f"the right-hand side became non-finite at t = {err.time:.6g} {where}"
-            f"method={solver.method}, in local sample(s) {err.samples}", err.samples, err.time,
-            [],
-        ) from None
+        raise _nonfinite(solver.method, err.time, err.samples,
+                         None if err.time == err.since else err.since) from None
     except _sample_bdf.StepFailure as err:
         raise EnsembleSimulationError(
             f"solve_ivp ({solver.method}) failed near t = {err.time:.6g}: {err}; the step "
