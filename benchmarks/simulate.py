@@ -18,11 +18,11 @@ second, up to 25, for runs shorter than that), on the same equations:
    uncertain, at the default per-sample error norm: a first-order loop (b in [0.5, 1.5],
    amplitude in [-1, 1]) and a second-order loop (b in [0.6, 1], amplitude in [0, 0.5]);
    per-sample times of ``control.input_output_response`` in a loop (a few samples) and of
-   one ``robustpi.simulate(..., samples=...)``, three ways: the engine's default (BDF with a
-   clock per sample, its bookkeeping compiled by numba when ``robustpi[fast]`` is
-   installed), the same algorithm in numpy (``ROBUSTPI_COMPILED=0``), and the lock-step
-   stack (one step size for all samples: the engine's fallback for blocks that cannot take
-   one time per sample), with the largest state difference from python-control's runs.
+   one ``robustpi.simulate(..., samples=...)``, two ways: the engine's default (BDF with a
+   clock per sample, compiled by numba when ``robustpi[fast]`` is installed) and the
+   lock-step stack (one step size for all samples: the engine's path without numba, with
+   ``ROBUSTPI_COMPILED=0``, or for blocks that cannot take one time per sample), with the
+   largest state difference from python-control's runs.
 4. **Memory** of chunked runs that keep only metrics, as N grows (tracemalloc peak).
 
 It prints tables with ratios and writes ``benchmarks/results/simulate.json``. The README's
@@ -325,7 +325,7 @@ def second_order_loop() -> ct.InterconnectedSystem:
 
 
 def ensembles(repeat: int, n_ens: int, n_loop: int) -> list[dict[str, Any]]:
-    from robustpi.ensemble import _sample_bdf_compiled, driver
+    from robustpi.ensemble import _sample_bdf
 
     rng = np.random.default_rng(0)
     t = np.linspace(0.0, T_END, 201)
@@ -335,9 +335,7 @@ def ensembles(repeat: int, n_ens: int, n_loop: int) -> list[dict[str, Any]]:
         ("second-order, b and amplitude uncertain", second_order_loop(), [0.5, 0.0, 0.0],
          {"plant.b": rng.uniform(0.6, 1.0, n_ens), "plant.amp": rng.uniform(0, 0.5, n_ens)}),
     ]
-    own_clocks = driver._own_clocks
-    variants = {  # name: (compiled bookkeeping, a clock per sample)
-        "compiled": (True, True), "numpy": (False, True), "lock_step": (False, False)}
+    variants = ("compiled", "lock_step")  # a clock per sample (numba), one for all
     rows = []
     for label, sys, x0, samples in cases:
         def loop(sys=sys, x0=x0, samples=samples) -> list[np.ndarray]:
@@ -349,11 +347,11 @@ def ensembles(repeat: int, n_ens: int, n_loop: int) -> list[dict[str, Any]]:
         t_loop, loop_states = median_time(loop, repeat)
         per_loop = t_loop / n_loop
         row: dict[str, Any] = {"case": label, "n": n_ens, "python_control_per_sample_s": per_loop}
-        for name, (compiled, clocks) in variants.items():
-            if compiled and not _sample_bdf_compiled.available():
+        for name in variants:
+            compiled = name == "compiled"
+            if compiled and not _sample_bdf.available():
                 continue
             os.environ["ROBUSTPI_COMPILED"] = "1" if compiled else "0"
-            driver._own_clocks = own_clocks if clocks else (lambda *a: False)
             try:
                 run = (lambda sys=sys, x0=x0, samples=samples: rp.simulate(
                     sys, t, initial_state=x0, samples=samples, rtol=RTOL, atol=ATOL,
@@ -362,12 +360,11 @@ def ensembles(repeat: int, n_ens: int, n_loop: int) -> list[dict[str, Any]]:
                 t_ens, ens = median_time(run, repeat)
             finally:
                 os.environ.pop("ROBUSTPI_COMPILED", None)
-                driver._own_clocks = own_clocks
             diff = max(float(np.max(np.abs(ens.states[:, k, :] - x))) for k, x in
                        enumerate(loop_states))
             row |= {f"{name}_per_sample_s": t_ens / n_ens, f"{name}_speedup": per_loop * n_ens
                     / t_ens, f"{name}_max_diff_vs_python_control": diff}
-        best = "compiled" if "compiled_speedup" in row else "numpy"
+        best = "compiled" if "compiled_speedup" in row else "lock_step"
         row |= {"robustpi_per_sample_s": row[f"{best}_per_sample_s"],
                 "speedup": row[f"{best}_speedup"], "default": best}
         rows.append(row)
@@ -452,17 +449,17 @@ def print_fixed(out: dict[str, Any]) -> None:
 def print_ensembles(out: dict[str, Any]) -> None:
     print(f"\n3. Ensembles (BDF, per-sample norm, rtol {RTOL:g}); per-sample medians, and the "
           "speed-up over python-control's loop")
-    print("| case | N | python-control loop | robustpi, numba bookkeeping | robustpi, numpy "
+    print("| case | N | python-control loop | robustpi, a clock per sample (numba) "
           "| lock-step stack | max diff vs python-control |")
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|")
     for r in out["ensembles"]:
         cells = []
-        for name in ("compiled", "numpy", "lock_step"):
+        for name in ("compiled", "lock_step"):
             key = f"{name}_per_sample_s"
             cells.append(f"{1e3 * r[key]:.3f} ms ({r[f'{name}_speedup']:.0f}x)" if key in r
                          else "n/a")
         diff = r.get("compiled_max_diff_vs_python_control",
-                     r.get("numpy_max_diff_vs_python_control"))
+                     r.get("lock_step_max_diff_vs_python_control"))
         print(f"| {r['case']} | {r['n']} | {1e3 * r['python_control_per_sample_s']:.1f} ms | "
               + " | ".join(cells) + f" | {diff:.1e} |")
 

@@ -4,11 +4,11 @@ The stacked ensemble's Jacobian is block diagonal, one n-by-n block per
 sample (sample-major state layout). scipy's BDF and Radau factor the Newton
 matrix ``I - c*J`` of the whole stack with a general sparse LU (SuperLU) and
 solve with it at every Newton iteration. Here the same matrix is split into
-its N blocks, inverted at once and every solve is one batched
-matrix-vector product (:mod:`robustpi.ensemble._linalg`). Everything else (step size and order control,
-error estimate, Newton iteration) is scipy's own: the subclasses only replace
-the two linear-algebra callables the scipy solvers keep as ``self.lu`` and
-``self.solve_lu``.
+its N blocks, inverted at once, and every solve is one batched
+matrix-vector product (:mod:`robustpi.ensemble._linalg`). Everything else
+(step size and order control, error estimate, Newton iteration) is scipy's
+own: the subclasses only replace the two linear-algebra callables the scipy
+solvers keep as ``self.lu`` and ``self.solve_lu``.
 """
 
 from __future__ import annotations

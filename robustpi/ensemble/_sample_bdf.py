@@ -74,7 +74,7 @@ EPS = float(np.finfo(float).eps)
 
 
 def _order_constants() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """gamma, alpha and the error constants of each order, and U = scipy's ``compute_R(MAX_ORDER, 1)``.
+    """gamma, alpha, the error constants of each order, U = scipy's ``compute_R(MAX_ORDER, 1)``.
 
     Computed from the module's constants at every call of :func:`solve`
     (microseconds), so that changing one of them changes the result.
