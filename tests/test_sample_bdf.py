@@ -1,14 +1,23 @@
-"""The ensemble's BDF with a clock per sample (robustpi/ensemble/_sample_bdf*.py).
+"""The ensemble's BDF with a clock per sample (robustpi/ensemble/_sample_bdf.py).
 
 Claims checked: every sample of a stack is integrated as scipy's BDF
-integrates it alone (same steps, same numbers up to round-off), by the numpy
-reference and by the numba-compiled bookkeeping alike; the stack takes about
-as many right-hand-side calls as its hardest sample, not the union of every
-sample's hard stretches; blocks that cannot take one time per sample fall
-back to the lock-step stack; failures name the sample.
+integrates it alone (same steps, same numbers up to round-off); the stack
+takes about as many right-hand-side calls as its hardest sample, not the
+union of every sample's hard stretches; a sample's result does not depend on
+the chunk size or its stack mates, bit for bit; the method's constants are
+the ones defined once in the module (changing one moves the result, also
+through numba's disk cache); blocks that cannot take one time per sample,
+and runs without numba, fall back to the lock-step stack; failures and
+right-hand sides that are not finite name the sample and the time, at once.
 """
 
 from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import control as ct
 import numpy as np
@@ -17,14 +26,20 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import robustpi as rp
-from robustpi.ensemble import EnsembleSimulationError, _sample_bdf, _sample_bdf_compiled, driver
+from robustpi.ensemble import EnsembleSimulationError, _linalg, _sample_bdf, driver
 
 G1 = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
 G2 = rp.RobustPIGains(kp=5, kd=1, L=60, M1=3, M2=2.78,
                       gamma=rp.Gamma(rp.ARCTAN, 60, 1 / 60**2, 0.5))
 T = np.linspace(0.0, 10.0, 201)
 TOL = {"rtol": 1e-6, "atol": 1e-9}
-PATHS = ["numpy"] + (["compiled"] if _sample_bdf_compiled.NUMBA else [])
+compiled = pytest.mark.skipif(not _sample_bdf.NUMBA, reason="numba is not installed")
+
+
+@pytest.fixture(autouse=True)
+def _compiled_path(monkeypatch):
+    """The per-sample BDF runs (whatever the environment says), unless a test turns it off."""
+    monkeypatch.delenv("ROBUSTPI_COMPILED", raising=False)
 
 
 def first_order_loop(counter: list[int] | None = None) -> ct.InterconnectedSystem:
@@ -56,19 +71,13 @@ CASES = {
 }
 
 
-@pytest.fixture(params=PATHS)
-def path(request, monkeypatch):
-    """Run the ensemble through the numpy reference or the compiled bookkeeping."""
-    monkeypatch.setenv("ROBUSTPI_COMPILED", "0" if request.param == "numpy" else "1")
-    return request.param
-
-
 def draw(bounds: dict, n: int, seed: int) -> dict[str, np.ndarray]:
     rng = np.random.default_rng(seed)
     return {k: rng.uniform(lo, hi, n) for k, (lo, hi) in bounds.items()}
 
 
-def assert_close(got: np.ndarray, want: np.ndarray, median: float = 1e-8) -> None:
+def assert_close(got: np.ndarray, want: np.ndarray, median: float = 1e-8,
+                 worst: float = 1e-5) -> None:
     """Runs of the same method and steps: far inside the accuracy for every sample.
 
     The two sides differ only in their linear algebra (a batched inverse
@@ -76,12 +85,12 @@ def assert_close(got: np.ndarray, want: np.ndarray, median: float = 1e-8) -> Non
     iterate, and so the error estimates, by round-off times the Newton
     tolerance; once in a while that flips a step decision, and that sample
     then differs at the level of its accuracy (rtol = 1e-6: about 1e-6 over
-    the run). So every sample is held to 1e-5 of the scale and the median
-    sample to ``median``.
+    the run). So every sample is held to ``worst`` of the scale and the
+    median sample to ``median``.
     """
     scale = float(np.max(np.abs(want)))
     per_sample = np.max(np.abs(np.asarray(got) - want), axis=(0, 2)) / scale
-    assert per_sample.max() <= 1e-5, per_sample.max()
+    assert per_sample.max() <= worst, per_sample.max()
     assert np.median(per_sample) <= median, np.median(per_sample)
 
 
@@ -95,7 +104,8 @@ def one_by_one(sys, x0, samples, **kw) -> np.ndarray:
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_each_sample_is_integrated_as_scipy_integrates_it_alone(case, path):
+@compiled
+def test_each_sample_is_integrated_as_scipy_integrates_it_alone(case):
     factory, x0, bounds = CASES[case]
     sys, samples = factory(), draw(bounds, 24, 1)
     ens = rp.simulate(sys, T, initial_state=x0, samples=samples, method="BDF", progress=False,
@@ -103,24 +113,22 @@ def test_each_sample_is_integrated_as_scipy_integrates_it_alone(case, path):
     assert_close(ens.states, one_by_one(sys, x0, samples, **TOL), median=1e-9)
 
 
-@pytest.mark.skipif(len(PATHS) < 2, reason="numba is not installed")
-@settings(max_examples=8, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1), n=st.integers(2, 40), case=st.sampled_from(sorted(CASES)),
+@compiled
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(2, 12), case=st.sampled_from(sorted(CASES)),
        rtol=st.sampled_from([1e-4, 1e-6, 1e-8]))
-def test_compiled_and_numpy_paths_agree(seed, n, case, rtol):
+def test_random_stacks_agree_with_scipy_on_each_sample(seed, n, case, rtol):
     factory, x0, bounds = CASES[case]
     sys, samples = factory(), draw(bounds, n, seed)
-    kw = {"initial_state": x0, "samples": samples, "method": "BDF", "rtol": rtol,
-          "atol": rtol * 1e-3, "progress": False}
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("ROBUSTPI_COMPILED", "1")
-        compiled = rp.simulate(sys, T, **kw).states
-        mp.setenv("ROBUSTPI_COMPILED", "0")
-        reference = rp.simulate(sys, T, **kw).states
-    assert_close(compiled, reference)
+    kw = {"rtol": rtol, "atol": rtol * 1e-3}
+    ens = rp.simulate(sys, T, initial_state=x0, samples=samples, method="BDF", progress=False,
+                      **kw)
+    assert_close(ens.states, one_by_one(sys, x0, samples, **kw), median=max(1e-8, rtol * 1e-2),
+                 worst=max(1e-5, 10 * rtol))
 
 
-def test_the_stack_costs_about_its_hardest_sample(path):
+@compiled
+def test_the_stack_costs_about_its_hardest_sample():
     """Right-hand-side calls of a stack of 60 against each of its samples alone.
 
     In lock step (one step size for all) the stack took 5-7x the calls of its
@@ -148,7 +156,8 @@ def test_the_stack_costs_about_its_hardest_sample(path):
     assert calls[0] > 2 * stack
 
 
-def test_blocks_that_need_a_scalar_time_run_in_lock_step(path):
+@compiled
+def test_blocks_that_need_a_scalar_time_run_in_lock_step():
     """A block calling float(t) cannot take one time per sample: the lock-step stack runs."""
     def rho(y, t, p):
         return p["a"] * np.sin(float(t)) + 0.3 * np.sin(y)
@@ -173,7 +182,8 @@ def test_blocks_that_need_a_scalar_time_run_in_lock_step(path):
     assert np.max(np.abs(ens.states - alone)) < 1e-4  # lock step: within the tolerance
 
 
-def test_external_inputs_take_each_samples_time(path):
+@compiled
+def test_external_inputs_take_each_samples_time():
     """A time-varying input is interpolated at each sample's own time.
 
     The input is piecewise linear (a kink at every output time), which
@@ -198,7 +208,8 @@ def test_external_inputs_take_each_samples_time(path):
         assert err_ens <= 1e-5 and err_ens <= 10 * np.max(np.abs(one - tight))
 
 
-def test_max_step_is_each_samples_limit(path):
+@compiled
+def test_max_step_is_each_samples_limit():
     samples = draw(CASES["first_order"][2], 5, 4)
     sys = first_order_loop()
     kw = {"max_step": 0.01, **TOL}
@@ -207,9 +218,8 @@ def test_max_step_is_each_samples_limit(path):
     assert_close(ens.states, one_by_one(sys, [0.3, 0.0], samples, **kw))
 
 
-@pytest.mark.parametrize("solve", [_sample_bdf.solve, _sample_bdf_compiled.solve][:len(PATHS)],
-                         ids=PATHS)
-def test_each_sample_takes_scipys_steps(solve):
+@compiled
+def test_each_sample_takes_scipys_steps():
     """On a stiff linear system per sample, the accepted steps are scipy's, sample by sample.
 
     dx/dt = -a (x - cos t) + 0.3 v, dv/dt = -v + sin(3 t), with the
@@ -236,8 +246,8 @@ def test_each_sample_takes_scipys_steps(solve):
     same = []
     for max_step in (np.inf, 0.05):
         steps = np.zeros(a.size, dtype=int)
-        out = solve(fun, jac, T, y0, rtol=1e-6, atol=1e-9, max_step=max_step, blowup=1e12,
-                    steps=steps)
+        out = _sample_bdf.solve(fun, jac, T, y0, rtol=1e-6, atol=1e-9, max_step=max_step,
+                                blowup=1e12, steps=steps)
         for k, ak in enumerate(a):
             def f1(t, y, ak=ak):
                 return np.array([-ak * (y[0] - np.cos(t)) + 0.3 * y[1], -y[1] + np.sin(3 * t)])
@@ -254,7 +264,8 @@ def test_each_sample_takes_scipys_steps(solve):
     assert np.mean(same) >= 0.8, same
 
 
-def test_a_sample_that_escapes_is_named(path):
+@compiled
+def test_a_sample_that_escapes_is_named():
     """dy/dt = a*y^2 + u escapes in finite time for the large a only."""
     plant = rp.plants.first_order(lambda y, t, p: p["a"] * y * y + 0 * t, b=1.0,
                                   params={"a": 0.0})
@@ -267,22 +278,6 @@ def test_a_sample_that_escapes_is_named(path):
     assert err.value.samples == [2]
 
 
-def test_step_failure_is_reported(monkeypatch):
-    """A collapsed step raises, naming the sample (the solver's floor, not a silent result)."""
-    def fun(t, Y):
-        return np.where(np.arange(Y.shape[1]) == 1, np.nan, -Y)
-
-    def jac(t, Y, F=None):
-        return np.broadcast_to(-np.eye(1)[:, :, None], (1, 1, Y.shape[1])).copy()
-
-    y0 = np.ones((1, 3))
-    solvers = [_sample_bdf.solve] + ([_sample_bdf_compiled.solve] if len(PATHS) == 2 else [])
-    for solve in solvers:
-        with pytest.raises(_sample_bdf.StepFailure) as err:
-            solve(fun, jac, T, y0, rtol=1e-6, atol=1e-9, max_step=np.inf, blowup=1e12)
-        assert err.value.samples == [1]
-
-
 def test_solvers_return_the_initial_state_on_a_zero_interval():
     def fun(t, Y):
         return -Y
@@ -291,63 +286,275 @@ def test_solvers_return_the_initial_state_on_a_zero_interval():
         return -np.ones((1, 1, Y.shape[1]))
 
     y0 = np.array([[1.0, 2.0]])
-    for solve in (_sample_bdf.solve, _sample_bdf_compiled.solve):
-        out = solve(fun, jac, np.array([0.0]), y0, rtol=1e-6, atol=1e-9, max_step=np.inf,
-                    blowup=1e12)
-        assert out.shape == (1, 2, 1) and np.array_equal(out[:, :, 0], y0)
+    out = _sample_bdf.solve(fun, jac, np.array([0.0]), y0, rtol=1e-6, atol=1e-9,
+                            max_step=np.inf, blowup=1e12)
+    assert out.shape == (1, 2, 1) and np.array_equal(out[:, :, 0], y0)
 
 
+@compiled
 def test_change_of_step_matches_scipy():
-    """The batched change_D equals scipy's on every order and factor."""
+    """The compiled change_D equals scipy's on every order and factor."""
     from scipy.integrate._ivp.bdf import change_D
 
+    _sample_bdf._compile()
+    U = _sample_bdf._order_constants()[3]
     rng = np.random.default_rng(5)
-    N, n = 50, 3
-    D = rng.normal(size=(8, n, N))
-    order = rng.integers(1, 6, N)
-    factor = rng.uniform(0.2, 10, N)
-    which = rng.random(N) < 0.8
-    got = D.copy()
-    _sample_bdf._change_d(got, order, factor, which)
-    for k in range(N):
-        col = D[:, :, k].copy()
-        if which[k]:
-            change_D(col, int(order[k]), float(factor[k]))
-        np.testing.assert_allclose(got[:, :, k], col, rtol=1e-12, atol=1e-12 * np.abs(col).max())
+    n, K = 3, _sample_bdf.MAX_ORDER + 1
+    R, RU, tmp = np.empty((K, K)), np.empty((K, n)), np.empty((K, n))
+    for _ in range(50):
+        D = rng.normal(size=(K + 2, n))
+        order, factor = int(rng.integers(1, 6)), float(rng.uniform(0.2, 10))
+        got = D.copy()
+        _sample_bdf._change_d(got, order, factor, U, R, RU, tmp)
+        change_D(D, order, factor)
+        np.testing.assert_allclose(got, D, rtol=1e-12, atol=1e-12 * np.abs(D).max())
 
 
-def test_results_do_not_depend_on_chunks_or_stack_mates(path):
-    """Each sample takes its own steps: chunking, or other samples in the stack, change nothing."""
-    sys = first_order_loop()
-    samples = draw(CASES["first_order"][2], 30, 6)
-    kw = {"initial_state": [0.3, 0.0], "method": "BDF", "progress": False, **TOL}
-    whole = rp.simulate(sys, T, samples=samples, **kw).states
-    chunked = rp.simulate(sys, T, samples=samples, chunk_size=7, **kw).states
-    assert np.array_equal(whole, chunked)
-    pair = rp.simulate(sys, T, samples={k: v[[13, 2]] for k, v in samples.items()}, **kw).states
-    assert np.array_equal(pair[:, 0], whole[:, 13])
 
+def summing_loop() -> ct.InterconnectedSystem:
+    """The robust PI tracking an external input w (a summing junction, an input per time)."""
+    plant = rp.plants.first_order(lambda y, t, p: p["a"] * np.sin(y) + 0 * t, b=1.0,
+                                  params={"a": 0.3})
+    return ct.interconnect([plant, rp.controllers.robust_pi(G1)], inplist=["ctrl.y"],
+                           inputs=["w"], connections=[["plant.u", "ctrl.u"], ["ctrl.y", "plant.y"]],
+                           outlist=["plant.y", "ctrl.u"], outputs=["y", "u"], name="summing")
+
+
+def cascade_loop() -> ct.InterconnectedSystem:
+    """The paper's cascade (five states, a chain of blocks)."""
+    from robustpi.paper import cascade
+
+    return cascade.system(cascade.design())
+
+
+CHUNK_CASES = {
+    "first_order": (first_order_loop, [0.3, 0.0], CASES["first_order"][2], None),
+    "second_order": (second_order_loop, [0.5, 0.0, 0.0], CASES["second_order"][2], None),
+    "summing": (summing_loop, [0.3, 0.0], {"plant.b": (0.5, 1.5), "plant.a": (-0.5, 0.5)},
+                0.2 * np.sin(1.3 * T)),
+    "cascade": (cascade_loop, 0.2, {}, None),
+}
+
+
+@compiled
+@pytest.mark.parametrize("case", sorted(CHUNK_CASES))
+def test_results_do_not_depend_on_chunks_or_stack_mates(case):
+    """Each sample takes its own steps: no chunk size, and no stack mate, changes a bit.
+
+    N = 15 with chunk sizes 1 (every chunk of one sample), 2 and 7 (the last
+    chunk of one: 15 mod 2 = 15 mod 7 = 1) and 14 (N - 1).
+    """
+    factory, x0, bounds, w = CHUNK_CASES[case]
+    sys, N = factory(), 15
+    samples = draw(bounds, N, 6) if bounds else None
+    if not samples:  # an ensemble over initial states
+        x0 = np.zeros((sys.nstates, N))
+        x0[0] = np.linspace(0.05, 0.5, N)
+    kw = {"initial_state": x0, "method": "BDF", "progress": False}
+    tw = (T,) if w is None else (T, w)
+    whole = rp.simulate(sys, *tw, samples=samples, **kw)
+    for size in (1, 2, 7, N - 1):
+        part = rp.simulate(sys, *tw, samples=samples, chunk_size=size, **kw)
+        assert np.array_equal(part.states, whole.states), size
+        assert np.array_equal(part.outputs, whole.outputs), size
+    pick = [13, 2]
+    if samples:
+        pair = rp.simulate(sys, *tw, samples={k: v[pick] for k, v in samples.items()}, **kw)
+    else:
+        pair = rp.simulate(sys, *tw, **(kw | {"initial_state": x0[:, pick]}))
+    assert np.array_equal(pair.states, whole.states[:, pick])
 
 
 def test_the_path_is_chosen_once_per_run(monkeypatch):
-    """Every chunk of a run takes the same path; ROBUSTPI_COMPILED=0 selects the numpy one."""
-    from robustpi.ensemble import driver as drv
-
+    """Every chunk of an ensemble takes the per-sample BDF, chunks of one sample too; a single
+    run takes scipy's BDF; ROBUSTPI_COMPILED=0 (or no numba) the lock-step stack."""
     used = []
-    real = drv._sample_bdf_compiled.solve
+    real = driver._sample_bdf.solve
 
     def spy(*a, **k):
         used.append(a[3].shape[1])
         return real(*a, **k)
 
-    monkeypatch.setattr(drv._sample_bdf_compiled, "solve", spy)
+    monkeypatch.setattr(driver._sample_bdf, "solve", spy)
     sys = first_order_loop()
     samples = draw(CASES["first_order"][2], 25, 7)
-    monkeypatch.delenv("ROBUSTPI_COMPILED", raising=False)
     rp.simulate(sys, T[:41], initial_state=[0.3, 0.0], samples=samples, chunk_size=10,
                 progress=False)
-    assert used == ([10, 10, 5] if _sample_bdf_compiled.NUMBA else [])
-    monkeypatch.setenv("ROBUSTPI_COMPILED", "0")
+    assert used == ([10, 10, 5] if _sample_bdf.NUMBA else [])
     used.clear()
-    rp.simulate(sys, T[:41], initial_state=[0.3, 0.0], samples=samples, progress=False)
+    rp.simulate(sys, T[:41], initial_state=[0.3, 0.0], samples=samples, chunk_size=24,
+                progress=False)
+    assert used == ([24, 1] if _sample_bdf.NUMBA else [])
+    used.clear()
+    rp.simulate(sys, T[:41], initial_state=[0.3, 0.0], method="BDF")
     assert used == []
+    monkeypatch.setenv("ROBUSTPI_COMPILED", "0")
+    rp.simulate(sys, T[:41], initial_state=[0.3, 0.0], samples=samples, chunk_size=24,
+                progress=False)
+    assert used == []
+
+
+def test_without_numba_the_stack_runs_in_lock_step_within_tolerance(monkeypatch):
+    """The fallback: scipy's BDF on the whole stack, every sample held to its own error test."""
+    monkeypatch.setattr(_sample_bdf, "NUMBA", False)
+    sys = first_order_loop()
+    samples = draw(CASES["first_order"][2], 8, 8)
+    ens = rp.simulate(sys, T, initial_state=[0.3, 0.0], samples=samples, method="BDF",
+                      progress=False, **TOL)
+    alone = one_by_one(sys, [0.3, 0.0], samples, **TOL)
+    assert np.max(np.abs(ens.states - alone)) < 1e-4
+    one = rp.simulate(sys, T, initial_state=[0.3, 0.0], method="BDF", chunk_size=1,
+                      samples={k: v[:1] for k, v in samples.items()}, progress=False, **TOL)
+    assert np.array_equal(one.states[:, 0], alone[:, 0])  # a stack of one: the single route
+
+
+@compiled
+@pytest.mark.parametrize("name,value", [("MAX_FACTOR", 1.5), ("MIN_FACTOR", 0.5),
+                                        ("NEWTON_MAXITER", 3),
+                                        ("KAPPA", (0.0, -0.1, -0.1, -0.05, -0.02, 0.0))])
+def test_the_constants_are_the_modules(monkeypatch, name, value):
+    """A constant changed in the module moves the result (no copy in the compiled code)."""
+    sys = second_order_loop()
+    samples = draw(CASES["second_order"][2], 4, 9)
+    kw = {"initial_state": [0.5, 0.0, 0.0], "samples": samples, "method": "BDF",
+          "progress": False, **TOL}
+    before = rp.simulate(sys, T, **kw).states
+    monkeypatch.setattr(_sample_bdf, name, value)
+    moved = rp.simulate(sys, T, **kw).states
+    assert not np.array_equal(moved, before)
+    assert np.max(np.abs(moved - before)) < 1e-4  # still BDF, within its accuracy
+    monkeypatch.undo()
+    assert np.array_equal(rp.simulate(sys, T, **kw).states, before)
+
+
+_CACHE_SCRIPT = """
+import numpy as np, robustpi.ensemble._sample_bdf as m
+assert m.__file__.startswith({root!r}), m.__file__
+a = np.geomspace(1.0, 1e3, 4)
+fun = lambda t, Y: np.stack([-a * (Y[0] - np.cos(t)) + 0.3 * Y[1], -Y[1] + np.sin(3 * t)])
+def jac(t, Y, F):
+    J = np.zeros((2, 2, a.size)); J[0, 0], J[0, 1], J[1, 1] = -a, 0.3, -1.0
+    return J
+out = m.solve(fun, jac, np.linspace(0, 2, 5), np.tile([[0.3], [0.1]], (1, 4)), rtol=1e-6,
+              atol=1e-9, max_step=np.inf, blowup=1e12)
+print(repr(out[:, :, -1].tolist()))
+"""
+
+
+@compiled
+@pytest.mark.slow
+def test_numbas_cache_follows_the_linear_algebra_it_compiles_in(tmp_path):
+    """A change to _linalg.py (whose kernel numba compiles into the BDF's) is not hidden by
+    the disk cache: numba alone keys a kernel's cache on its own file only."""
+    root = tmp_path / "pkg"
+    shutil.copytree(Path(rp.__file__).parent, root / "robustpi",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    env = os.environ | {"PYTHONPATH": str(root), "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    env.pop("ROBUSTPI_COMPILED", None)
+    script = _CACHE_SCRIPT.format(root=str(root))
+
+    def run() -> str:
+        done = subprocess.run([sys.executable, "-c", script], env=env, cwd=tmp_path,
+                              capture_output=True,
+                              text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        return done.stdout.strip()
+
+    first = run()
+    assert run() == first  # from the cache
+    linalg = root / "robustpi" / "ensemble" / "_linalg.py"
+    text = linalg.read_text()
+    assert text.count("piv = M[col, col]") == 1
+    linalg.write_text(text.replace("piv = M[col, col]", "piv = M[col, col] * (1.0 + 1e-3)"))
+    assert run() != first
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 6), N=st.integers(1, 9))
+def test_batched_linear_algebra_equals_numpy_linalg(seed, n, N):
+    """inverse/solve (numpy callers) and invert (the BDF's kernel, compiled if numba is
+    there) against numpy.linalg on random well-conditioned matrices."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(N, n, n)) + 3.0 * np.eye(n)
+    want = np.linalg.inv(A)
+    got = _linalg.inverse(np.ascontiguousarray(A.transpose(1, 2, 0)))
+    np.testing.assert_allclose(got.transpose(2, 0, 1), want, rtol=1e-10, atol=1e-12)
+    b = rng.normal(size=N * n)
+    x = _linalg.solve(got, b)
+    ref = np.linalg.solve(A, b.reshape(N, n)[:, :, None])[:, :, 0].reshape(-1)
+    np.testing.assert_allclose(x, ref, rtol=1e-9, atol=1e-11)
+    if _sample_bdf.NUMBA:
+        _sample_bdf._compile()
+    out = np.empty((n, n))
+    for k in range(N):
+        _sample_bdf._invert(A[k].copy(), out)
+        np.testing.assert_allclose(out, want[k], rtol=1e-10, atol=1e-12)
+    singular = np.zeros((n, n))
+    _sample_bdf._invert(singular, out)
+    assert not np.all(np.isfinite(out))  # the Newton iteration then fails, as with scipy's LU
+
+
+def nan_loop(kind: str, counter: list[int] | None = None) -> ct.InterconnectedSystem:
+    """rho = sqrt(a) sin t + 0.3 sin y, NaN for a < 0: from t = 0, or only for t > 1."""
+    def rho(y, t, p):
+        if counter is not None:
+            counter[0] += 1
+        root = np.sqrt(p["a"] + 0 * t)
+        if kind == "t1":
+            root = np.where(t > 1.0, root, 1.0)
+        return root * np.sin(t) + 0.3 * np.sin(y)
+
+    plant = rp.plants.first_order(rho, b=1.0, params={"a": 0.5})
+    return ct.interconnect([plant, rp.controllers.robust_pi(G1)], inplist=[],
+                           outlist=["plant.y"], outputs=["y"], name=f"nan_{kind}")
+
+
+PATHS = {
+    "per_sample": {},
+    "lock_step": {"own_clocks": False},
+    "RK45": {"method": "RK45"},
+    "Radau": {"method": "Radau"},
+    "LSODA": {"method": "LSODA"},
+}
+
+
+@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")
+@pytest.mark.parametrize("kind", ["t0", "t1"])
+@pytest.mark.parametrize("path", sorted(PATHS))
+def test_a_non_finite_right_hand_side_is_named_at_once(monkeypatch, path, kind):
+    """Sample 3's right-hand side is NaN (from t = 0, or for t > 1): the run stops with the
+    sample, its parameters and the time, within a few thousand right-hand-side calls (before,
+    the lock-step stack stepped on a step size that was not a number until the budget)."""
+    opts = PATHS[path]
+    if path == "per_sample" and not _sample_bdf.NUMBA:
+        pytest.skip("numba is not installed")
+    if opts.get("own_clocks") is False:
+        monkeypatch.setattr(driver, "_own_clocks", lambda *a: False)
+    calls = [0]
+    a = np.full(6, 0.5)
+    a[3] = -1.0
+    kw = {"initial_state": [0.3, 0.0], "method": opts.get("method", "BDF"), "progress": False}
+    rp.simulate(nan_loop(kind, calls), T, samples={"plant.a": a[:3]}, **kw)
+    clean = calls[0]  # the first chunk, which runs to the end
+    calls[0] = 0
+    with pytest.raises(EnsembleSimulationError, match="became non-finite") as err:
+        rp.simulate(nan_loop(kind, calls), T, samples={"plant.a": a}, chunk_size=3, **kw)
+    assert err.value.samples == [3]
+    assert err.value.params == [{"plant.a": -1.0}]
+    assert "plant.a': -1.0" in str(err.value)
+    if kind == "t0":
+        assert err.value.time == 0.0
+    else:
+        assert 0.8 <= err.value.time <= 1.1, err.value.time
+    assert calls[0] - clean < 5000, (calls[0], clean)  # the budget: 2e9 / 6 calls
+
+
+@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")
+def test_a_single_run_with_a_non_finite_right_hand_side_stops_at_once():
+    """scipy's BDF alone would step on a step size that is not a number until the budget."""
+    with pytest.raises(EnsembleSimulationError, match="initial state, t = 0"):
+        rp.simulate(nan_loop("t0"), T, initial_state=[0.3, 0.0], params={"plant.a": -1.0},
+                    method="BDF", max_evaluations=1e6)
+    with pytest.raises(EnsembleSimulationError, match="became non-finite near t = 1"):
+        rp.simulate(nan_loop("t1"), T, initial_state=[0.3, 0.0], params={"plant.a": -1.0},
+                    method="BDF", max_evaluations=1e6)
