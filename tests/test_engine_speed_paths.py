@@ -21,7 +21,8 @@ from hypothesis import strategies as st
 
 import robustpi as rp
 from robustpi.ensemble import StackedSystem, _norm
-from robustpi.ensemble._block import BlockBDF, BlockRadau, _Blocks, _Eye, _solve
+from robustpi.ensemble._block import BlockBDF, BlockRadau, _Blocks, _Eye
+from robustpi.ensemble._linalg import solve as _solve
 from robustpi.ensemble.driver import _steps
 from robustpi.paper import cascade as cascade_paper
 from robustpi.paper import example1, example2
