@@ -148,14 +148,14 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
     # -- uncertainty (owned here) ---------------------------------------------------------------
     "robustpi.UncertainReal": Fuzz(lambda: {"nominal": 1.0, "plusminus": 0.5},
                                    {"nominal": FIN, "plusminus": NONNEG, "name": "label"}),
-    "robustpi.UncertainReal.sample": Fuzz(lambda: {"n": 5, "rng": 0}, {"n": COUNT},
+    "robustpi.UncertainReal.sample": Fuzz(lambda: {"nsamples": 5, "rng": 0}, {"nsamples": COUNT},
                                           target=lambda: rp.UncertainReal(1, plusminus=1).sample),
-    "robustpi.UncertainReal.grid": Fuzz(lambda: {"n": 5}, {"n": COUNT},
+    "robustpi.UncertainReal.grid": Fuzz(lambda: {"npoints": 5}, {"npoints": COUNT},
                                         target=lambda: rp.UncertainReal(1, plusminus=1).grid),
     "robustpi.UncertainSet": Fuzz(lambda: {"params": list(uset())}, {"params": "uset"}),
-    "robustpi.UncertainSet.sample": Fuzz(lambda: {"n": 5, "rng": 0}, {"n": COUNT},
+    "robustpi.UncertainSet.sample": Fuzz(lambda: {"nsamples": 5, "rng": 0}, {"nsamples": COUNT},
                                          target=lambda: uset().sample),
-    "robustpi.UncertainSet.grid": Fuzz(lambda: {"n": 3}, {"n": COUNT},
+    "robustpi.UncertainSet.grid": Fuzz(lambda: {"npoints": 3}, {"npoints": COUNT},
                                        target=lambda: uset().grid),
     "robustpi.UncertainSet.contains": Fuzz(lambda: {"values": {"a": 1.0, "b": 2.0}},
                                            {"values": "mapping"}, target=lambda: uset().contains),
@@ -203,9 +203,9 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
         {"gains": GAINS, "rbar": POS, "delta": POS, "b_low": POS}),
     "robustpi.tuning.check_vanishing": Fuzz(
         lambda: {"gains": gains(), "rho_b": lambda y: 0.1 * np.abs(np.sin(y)), "y_range": 10.0,
-                 "rbar_b": 0.1, "delta": 1e-3, "n": 401},
+                 "rbar_b": 0.1, "delta": 1e-3, "npoints": 401},
         {"gains": GAINS, "rho_b": CALL, "y_range": POS, "rbar_b": POS, "delta": POS,
-         "n": COUNT}),
+         "npoints": COUNT}),
     "robustpi.tuning.design_first_order": Fuzz(
         lambda: {"rbar": 1.5, "ybar": 0.01},
         {"rbar": POS, "ybar": POS, "alpha": GAINS, "beta0": POS, "beta1": NONNEG, "kappa": POS,
@@ -278,19 +278,19 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
     "robustpi.controllers.linear_pi": Fuzz(lambda: {"kp": 2.0, "ki": 1.0},
                                            {"kp": POS, "ki": NONNEG, "variable": CHOICE,
                                             **_BASELINE}),
-    "robustpi.controllers.super_twisting_gains": Fuzz(lambda: {"C": 1.0},
+    "robustpi.tuning.super_twisting_gains": Fuzz(lambda: {"C": 1.0},
                                                       {"C": POS, "k2_ratio": POS,
                                                        "margin": POS}),
-    "robustpi.controllers.twisting_gains": Fuzz(lambda: {"C": 1.0},
+    "robustpi.tuning.twisting_gains": Fuzz(lambda: {"C": 1.0},
                                                 {"C": POS, "Km": POS, "KM": POS, "margin": POS}),
     # C (the bound on |drho/dt| or |phi|) is NONNEG: C = 0 is the documented unperturbed
     # case (then any positive gains converge), tested in tests/test_fuzz_legit.py
-    "robustpi.controllers.check_super_twisting": Fuzz(lambda: {"k1": 2.0, "k2": 1.5, "C": 1.0},
+    "robustpi.tuning.check_super_twisting": Fuzz(lambda: {"k1": 2.0, "k2": 1.5, "C": 1.0},
                                                       {"k1": POS, "k2": POS, "C": NONNEG}),
-    "robustpi.controllers.check_twisting": Fuzz(lambda: {"r1": 2.0, "r2": 1.0, "C": 0.1},
+    "robustpi.tuning.check_twisting": Fuzz(lambda: {"r1": 2.0, "r2": 1.0, "C": 0.1},
                                                 {"r1": POS, "r2": POS, "C": NONNEG, "Km": POS,
                                                  "KM": POS}),
-    "robustpi.controllers.baselines.sign_smc_reaching_time": Exempt(
+    "robustpi.tuning.baseline.sign_smc_reaching_time": Exempt(
         "a closed-form helper of the baseline comparison; see test_baselines"),
     "robustpi.controllers.example_rho_l": Exempt(
         "a broadcasting block function rho_l(e1, e2, p) called inside simulations; it "
@@ -357,27 +357,22 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
                  "params": {"ctrl.kp": 3.0}, "rtol": 1e-6, "atol": 1e-9},
         {"sys": "system", "timepts": TIMES, "initial_state": "state2", "params": "overrides",
          "rtol": POS, "atol": POS, "method": CHOICE, "max_step": POS}),
-    "robustpi.ensemble.simulate": Fuzz(
+    "robustpi.simulate": Fuzz(  # the front door over samples (chunks, keep)
         lambda: {"sys": first_order_loop(), "timepts": T, "samples": {"plant.a": [0.1, 0.2]},
                  "initial_state": [0.1, 0.0], "rtol": 1e-6, "atol": 1e-9},
         {"sys": "system", "timepts": TIMES, "samples": "samples", "initial_state": "state2",
          "params": "overrides", "rtol": POS, "atol": POS, "method": CHOICE,
          "chunk_size": COUNT, "keep": CHOICE, "max_step": POS}),
-    "robustpi.ensemble.verify": Fuzz(
+    "robustpi.verification.verify": Fuzz(
         lambda: {"sys": first_order_loop(), "uncertain_set": rp.UncertainSet(
             [rp.UncertainReal(0.5, plusminus=0.1, name="plant.a")]), "bound": 0.5,
-                 "signal": "plant_y", "after": 0.5, "n": 2, "timepts": T,
+                 "signal": "plant_y", "after": 0.5, "nsamples": 2, "timepts": T,
                  "initial_state": [0.1, 0.0], "progress": False},
-        {"sys": "system", "bound": POS, "signal": "name", "after": FIN, "n": COUNT,
+        {"sys": "system", "bound": POS, "signal": "name", "after": FIN, "nsamples": COUNT,
          "timepts": TIMES, "initial_state": "state2", "chunk_size": COUNT,
          "required_share": "share", "include_vertices": "bool"}),
     "robustpi.ensemble.StackedSystem": Fuzz(lambda: {"sys": first_order_loop()},
                                             {"sys": "system"}),
-    "robustpi.discontinuous.simulate_fixed_step": Fuzz(
-        lambda: {"sys": first_order_loop(), "timepts": T, "initial_state": [0.1, 0.0],
-                 "dt": 1e-3},
-        {"sys": "system", "timepts": TIMES, "initial_state": "state2", "params": "overrides",
-         "dt": POS, "method": CHOICE}),
     "robustpi.discontinuous.check_solver": Fuzz(
         lambda: {"sys": first_order_loop(), "method": "LSODA"}, {"method": CHOICE}),
     "robustpi.discontinuous.closed_loop": Fuzz(
@@ -392,9 +387,9 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
         "a predicate: it answers False for anything that is not a discontinuous block, "
         "which is its contract"),
     "robustpi.ensemble.EnsembleResponse": Exempt("the result type the engine constructs"),
-    "robustpi.ensemble.VerificationReport": Exempt("the result type verify constructs"),
+    "robustpi.verification.VerificationReport": Exempt("the result type verify constructs"),
     "robustpi.ensemble.EnsembleSimulationError": Exempt("an exception class"),
-    "robustpi.ensemble.BandMetrics": Fuzz(
+    "robustpi.verification.BandMetrics": Fuzz(
         lambda: {"signal": "y", "bound": 0.5, "after": 0.0},
         {"bound": POS, "after": FIN}),
     "robustpi.display.describe": Fuzz(lambda: {"sys": first_order_loop()}, {"sys": "system"}),
@@ -435,6 +430,16 @@ for _name in ("build_parser", "discover_examples", "main", "reproduce",
               "spec.parse_spec"):
     if _cli_exists(_name):
         REGISTRY[f"robustpi.cli.{_name}"] = Exempt(_CLI)
+REGISTRY["robustpi.records.Section"] = Exempt(_RECORD)
+REGISTRY["robustpi.blockinfo.BlockInfo"] = Exempt("the frozen record the factories attach")
+REGISTRY["robustpi.blockinfo.info"] = Exempt(
+    "a lookup: any object gives its declared record or the empty one, which is its contract")
+REGISTRY["robustpi.blockinfo.declare"] = Exempt(
+    "the factories' setter; an unknown field raises TypeError (dataclasses.replace)")
+REGISTRY["robustpi.records.paper_caption"] = Exempt(
+    "a lookup of the paper's caption in given texts: any string is valid")
+REGISTRY["robustpi.records.write_report"] = Exempt(
+    "writes the reports of `robustpi reproduce` and `robustpi design`; fuzzed through them")
 for _name in ("design.DesignOutcome", "report.Section", "spec.DesignSpec", "spec.Spec"):
     if _cli_exists(_name):
         REGISTRY[f"robustpi.cli.{_name}"] = Exempt(_RECORD)
@@ -459,27 +464,27 @@ ALLOWED: dict[tuple[str, str, str], str] = {
         "b=None is the documented default: the paper's b = 1 (issue 13, input gains everywhere)",
     ("robustpi.UncertainReal", "plusminus", "wrong shape"):
         "a pair is the documented asymmetric deviation (down, up)",
-    ("robustpi.UncertainReal.sample", "n", "zero"):
-        "an empty sample is valid (verify uses n = 0 to check only the vertices)",
-    ("robustpi.UncertainSet.sample", "n", "zero"):
-        "an empty sample is valid (verify uses n = 0 to check only the vertices)",
-    ("robustpi.ensemble.verify", "n", "zero"):
-        "documented: n = 0 checks the vertices only",
+    ("robustpi.UncertainReal.sample", "nsamples", "zero"):
+        "an empty sample is valid (verify uses nsamples = 0 to check only the vertices)",
+    ("robustpi.UncertainSet.sample", "nsamples", "zero"):
+        "an empty sample is valid (verify uses nsamples = 0 to check only the vertices)",
+    ("robustpi.verification.verify", "nsamples", "zero"):
+        "documented: nsamples = 0 checks the vertices only",
     ("robustpi.uncertainty.split_uncertain", "name", "dotted"):
         "a dotted block name still namespaces uniquely (keys are '<name>.<key>')",
     ("robustpi.tuning.Check", "lhs", "+inf"): "an infinite side compares correctly",
     ("robustpi.tuning.Check", "lhs", "-inf"): "an infinite side compares correctly",
     ("robustpi.tuning.Check", "rhs", "+inf"): "an infinite side compares correctly",
     ("robustpi.tuning.Check", "rhs", "-inf"): "an infinite side compares correctly",
-    ("robustpi.ensemble.simulate", "rtol", "None"): "None selects the front door's default",
-    ("robustpi.ensemble.simulate", "atol", "None"): "None selects the front door's default",
-    ("robustpi.ensemble.simulate", "max_step", "None"): "None: no step limit (the default)",
-    ("robustpi.ensemble.simulate", "method", "None"): "None selects the front door's default",
-    ("robustpi.ensemble.simulate", "chunk_size", "None"): "None: one chunk (the default)",
-    ("robustpi.ensemble.simulate", "chunk_size", "huge"):
+    ("robustpi.simulate", "rtol", "None"): "None selects the front door's default",
+    ("robustpi.simulate", "atol", "None"): "None selects the front door's default",
+    ("robustpi.simulate", "max_step", "None"): "None: no step limit (the default)",
+    ("robustpi.simulate", "method", "None"): "None selects the front door's default",
+    ("robustpi.simulate", "chunk_size", "None"): "None: one chunk (the default)",
+    ("robustpi.simulate", "chunk_size", "huge"):
         "a chunk larger than the ensemble is the whole ensemble (the budget is on samples)",
-    ("robustpi.ensemble.verify", "chunk_size", "None"): "None: one chunk",
-    ("robustpi.ensemble.verify", "chunk_size", "huge"):
+    ("robustpi.verification.verify", "chunk_size", "None"): "None: one chunk",
+    ("robustpi.verification.verify", "chunk_size", "huge"):
         "a chunk larger than the ensemble is the whole ensemble",
     ("robustpi.metrics.observed_bound", "after", "None"):
         "None means the whole record, as for every other metric",
@@ -553,10 +558,9 @@ for _path, _why in {
                                  "bad blocks, names and reals",
     "robustpi.controllers.surfaces.chain_states": _ISSUE_13,
     "robustpi.controllers.surfaces.chain_variable": _ISSUE_13,
-    "robustpi.controllers.surfaces.hurwitz_check": _ISSUE_13,
-    "robustpi.controllers.surfaces.is_hurwitz": _ISSUE_13,
+    "robustpi.hurwitz.is_hurwitz": _ISSUE_13,
     "robustpi.controllers.surfaces.reference_names": _ISSUE_13,
-    "robustpi.controllers.surfaces.routh_column": _ISSUE_13,
+    "robustpi.hurwitz.routh_column": _ISSUE_13,
     "robustpi.plants.gain_bounds": _ISSUE_13,
     "robustpi.plants.input_gain.check_input_gain": _ISSUE_13,
     "robustpi.tuning.ChainDesign": "the record design_chain returns",
@@ -576,7 +580,7 @@ for _path, _why in {
     "robustpi.digital.measurement": _DIGITAL,
     "robustpi.digital.sensing.actuator_limits": _DIGITAL,
     "robustpi.digital.solve_implicit": _DIGITAL,
-    "robustpi.ensemble.WorstParams": "the record VerificationReport.worst_params returns",
+    "robustpi.verification.WorstParams": "the record VerificationReport.worst_params returns",
     "robustpi.nonlinearities.sigmoid": "a lookup by name: an unknown name raises ValueError "
                                        "naming it (tests/test_serialization.py)",
     "robustpi.paper.chain6.design": _PAPER, "robustpi.paper.chain6.plant": _PAPER,
@@ -584,7 +588,8 @@ for _path, _why in {
     "robustpi.paper.comparison.settings_of": _PAPER,
 }.items():
     REGISTRY[_path] = Exempt(_why)
-for _name in ("ControllerSpec", "Design", "DesignOptions", "DesignReport", "PlantSpec",
+for _name in ("ControllerSpec", "Design", "DesignOptions", "DesignReport", "DesignSpec",
+              "PlantSpec",
               "ReferenceSpec", "Requirements", "VerifySpec", "design", "load",
               "budget.Deadline", "budget.check_memory", "budget.memory_budget",
               "budget.trace_bytes", "expressions.Expression", "expressions.compile_expression",

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 import robustpi as rp
 from robustpi import metrics
 from robustpi.controllers import baselines as bl
-from robustpi.discontinuous import closed_loop, simulate_fixed_step
+from robustpi.discontinuous import closed_loop
 
 
 def first_order_loop(ctrl, rho):
@@ -29,9 +29,9 @@ def test_sign_smc_reaches_zero_before_s0_over_k_minus_rbar(k, frac, y0, omega):
     rbar = frac * k
     loop = first_order_loop(rp.controllers.sign_smc(k), lambda y, t, p: rbar * np.sin(omega * t))
     h = 1e-4
-    bound = bl.sign_smc_reaching_time(y0, k, rbar)
+    bound = rp.tuning.baseline.sign_smc_reaching_time(y0, k, rbar)
     t = np.arange(0.0, bound + 0.5, h)
-    resp = simulate_fixed_step(loop, t, [y0], dt=h, method="euler")
+    resp = rp.simulate(loop, t, initial_state=[y0], method="Euler", step=h)
     # in the discretised sliding mode |y| <= (k + rbar)*h
     t_reach = metrics.reaching_time(resp, "y", band=(k + rbar) * h * 1.01)
     assert t_reach <= bound + 2 * h
@@ -41,7 +41,7 @@ def test_sign_smc_reaches_zero_before_s0_over_k_minus_rbar(k, frac, y0, omega):
 
 def test_sign_smc_reaching_time_needs_k_above_rbar():
     with pytest.raises(ValueError, match="k > r_bar"):
-        bl.sign_smc_reaching_time(1.0, 1.0, 1.5)
+        rp.tuning.baseline.sign_smc_reaching_time(1.0, 1.0, 1.5)
 
 
 def test_boundary_layer_ultimate_bound_phi_rbar_over_k():
@@ -53,32 +53,32 @@ def test_boundary_layer_ultimate_bound_phi_rbar_over_k():
     observed = metrics.observed_bound(resp, "y", after=2.0)
     assert observed <= phi * rbar / k * (1 + 1e-6)
     assert observed >= 0.9 * phi * rbar / k  # the bound is attained (rho reaches +-rbar)
-    assert not ctrl.discontinuous
+    assert not ctrl.info.discontinuous
 
 
 def test_super_twisting_converges_in_finite_time_with_continuous_u():
     C = 1.0  # |d/dt (0.3 + 0.5 sin 2t)| <= 1
-    k1, k2 = rp.controllers.super_twisting_gains(C)
-    assert bl.check_super_twisting(k1, k2, C).ok
+    k1, k2 = rp.tuning.super_twisting_gains(C)
+    assert rp.tuning.check_super_twisting(k1, k2, C).ok
     rho = lambda y, t, p: 0.3 + 0.5 * np.sin(2 * t) + 0 * y  # noqa: E731
     st_loop = first_order_loop(rp.controllers.super_twisting(k1, k2), rho)
     h = 1e-4
     t = np.arange(0.0, 5.0 + h / 2, h)
-    resp = simulate_fixed_step(st_loop, t, [1.0, 0.0], dt=h, method="euler")
+    resp = rp.simulate(st_loop, t, initial_state=[1.0, 0.0], method="Euler", step=h)
     y, u = resp.outputs[0], resp.outputs[1]
     # second-order sliding: |s| = O(h^2) after finite time, u estimates -rho
     assert metrics.observed_bound(t, y, after=4.0) < 1e-6
     assert np.max(np.abs(u + rho(0, t, {}))[t >= 4.0]) < 1e-2
     # the super-twisting u is continuous; the relay of (2) on the same loop is not
-    relay = simulate_fixed_step(first_order_loop(rp.controllers.sign_smc(2.0), rho),
-                                t[t <= 2.0], [1.0], dt=h, method="euler")
+    relay = rp.simulate(first_order_loop(rp.controllers.sign_smc(2.0), rho),
+                        t[t <= 2.0], initial_state=[1.0], method="Euler", step=h)
     # (TV of the relay ~ 2k/h; of the super-twisting u, |drho/dt| plus O(1) discretisation)
     assert metrics.chattering(resp, "u", after=4.0) < 10.0
     assert metrics.chattering(relay, "u", after=1.0) > 1e4
 
 
 def test_super_twisting_conditions_fail_when_k2_below_C():
-    rep = bl.check_super_twisting(5.0, 0.5, 1.0)
+    rep = rp.tuning.check_super_twisting(5.0, 0.5, 1.0)
     assert not rep.ok
     with pytest.raises(ValueError, match="k2 > C"):
         rep.raise_if_failed()
@@ -87,15 +87,15 @@ def test_super_twisting_conditions_fail_when_k2_below_C():
 @settings(max_examples=10, deadline=None)
 @given(C=st.floats(1e-3, 1e3), ratio=st.floats(1.01, 10.0), margin=st.floats(1.0, 3.0))
 def test_super_twisting_gain_helper_meets_its_conditions(C, ratio, margin):
-    k1, k2 = bl.super_twisting_gains(C, k2_ratio=ratio, margin=margin)
-    assert bl.check_super_twisting(k1, k2, C).ok
+    k1, k2 = rp.tuning.super_twisting_gains(C, k2_ratio=ratio, margin=margin)
+    assert rp.tuning.check_super_twisting(k1, k2, C).ok
     assert k2 == pytest.approx(ratio * C)
 
 
 def test_twisting_drives_double_integrator_to_origin_in_finite_time():
     C, Km, KM = 0.5, 0.8, 1.0
-    r1, r2 = bl.twisting_gains(C, Km, KM)
-    assert bl.check_twisting(r1, r2, C, Km, KM).ok
+    r1, r2 = rp.tuning.twisting_gains(C, Km, KM)
+    assert rp.tuning.check_twisting(r1, r2, C, Km, KM).ok
     plant = rp.plants.second_order(
         lambda x1, x2, t, p: C * np.sin(3 * t) + 0 * x1, b=rp.UncertainReal(0.9, range=(Km, KM))
     )
@@ -103,8 +103,8 @@ def test_twisting_drives_double_integrator_to_origin_in_finite_time():
     h = 1e-4
     t = np.arange(0.0, 8.0 + h / 2, h)
     for b in (Km, KM):
-        resp = simulate_fixed_step(loop, t, [1.0, 0.0], params={"plant.b": b}, dt=h,
-                                   method="euler")
+        resp = rp.simulate(loop, t, initial_state=[1.0, 0.0], params={"plant.b": b},
+                           method="Euler", step=h)
         assert metrics.observed_bound(resp, "x1", after=6.0) < 1e-4
         assert metrics.observed_bound(resp, "x2", after=6.0) < 1e-2
 
@@ -179,7 +179,7 @@ def test_bad_arguments_name_the_parameter():
 def test_every_adaptive_method_is_refused_on_sign_loops_single_and_ensemble():
     plant = rp.plants.first_order(lambda y, t, p: 0.5 * np.sin(t) + 0 * y)
     ctrl = rp.controllers.sign_smc(2.0)
-    assert ctrl.discontinuous
+    assert ctrl.info.discontinuous
     loops = [
         closed_loop(plant, ctrl),
         ct.interconnect([plant, ctrl], inplist=[], outlist=["plant.y"], outputs=["y"]),
@@ -205,7 +205,8 @@ def test_fixed_step_matches_lsoda_on_smooth_loop_and_converges_on_sign_loop():
     loop = closed_loop(plant, rp.controllers.robust_pi(g))
     t = np.linspace(0.0, 3.0, 301)
     ref = rp.simulation.simulate(loop, t, initial_state=[1.0, 0.0])
-    errs = [np.max(np.abs(simulate_fixed_step(loop, t, [1.0, 0.0], dt=h).states - ref.states))
+    errs = [np.max(np.abs(rp.simulate(loop, t, initial_state=[1.0, 0.0], method="RK4",
+                                      step=h).states - ref.states))
             for h in (1e-2, 5e-3)]
     # (not fourth order: S_M1[gamma] has a kink where gamma(L*y) = M1)
     assert errs[1] < errs[0] / 2 and errs[1] < 1e-4
@@ -214,7 +215,8 @@ def test_fixed_step_matches_lsoda_on_smooth_loop_and_converges_on_sign_loop():
                         rp.controllers.sign_smc(2.0))
     errs = []
     for h in (1e-2, 1e-3, 1e-4):
-        r = simulate_fixed_step(sloop, np.linspace(0, 1.0, 11), [1.0], dt=h, method="euler")
+        r = rp.simulate(sloop, np.linspace(0, 1.0, 11), initial_state=[1.0], method="Euler",
+                        step=h)
         exact = np.maximum(1.0 - 1.5 * r.time, 0.0)
         errs.append(np.max(np.abs(r.outputs[0] - exact)))
     assert errs[0] > errs[1] > errs[2] and errs[2] < 5e-4
@@ -229,7 +231,7 @@ def test_super_twisting_joint_evaluation_equals_outfcn_and_updfcn():
     u[:, 0] = 0.0
     x = rng.normal(size=(1, 40))
     p = dict(ctrl.params) | {"ctrl.k1": rng.uniform(1, 5, 40)}
-    y, dx = ctrl.output_and_update(0.1, x, u, p)
+    y, dx = ctrl.info.output_and_update(0.1, x, u, p)
     np.testing.assert_array_equal(y, ctrl.outfcn(0.1, x, u, p))
     np.testing.assert_array_equal(dx, ctrl.updfcn(0.1, x, u, p))
     assert dx[0, 0] == 0.0

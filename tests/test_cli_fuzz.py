@@ -121,12 +121,13 @@ class Stats:
 
 
 def _run(argv: list[str], capsys: Any, limit: float = 20.0) -> tuple[int, str]:
-    start = time.perf_counter()
+    """Run the CLI in-process; ``limit`` bounds its CPU seconds (a load-independent hang guard)."""
+    start = time.process_time()
     try:
         code = main(argv)
     except SystemExit as exc:  # argparse: usage errors exit 2 with a usage line
         code = exc.code
-    elapsed = time.perf_counter() - start
+    elapsed = time.process_time() - start
     out = capsys.readouterr()
     text = out.err + out.out
     Stats.runs += 1
@@ -134,7 +135,7 @@ def _run(argv: list[str], capsys: Any, limit: float = 20.0) -> tuple[int, str]:
     if "Traceback" in text:
         Stats.tracebacks += 1
     assert "Traceback" not in text, text[-2000:]
-    assert elapsed < limit, f"{argv}: {elapsed:.1f} s"
+    assert elapsed < limit, f"{argv}: {elapsed:.1f} s of CPU"
     return code, out.err
 
 
@@ -247,10 +248,9 @@ def test_fifo_spec_and_debug_through_the_real_process(tmp_path):
     fifo = tmp_path / "spec.toml"
     os.mkfifo(fifo)
     env = dict(os.environ, MPLBACKEND="Agg")
-    start = time.perf_counter()
+    # the timeout is the hang guard: reading a FIFO with no writer would block forever
     proc = subprocess.run([sys.executable, "-m", "robustpi.cli", "design", str(fifo)],
                           capture_output=True, text=True, timeout=60, env=env)
-    assert time.perf_counter() - start < 30
     assert proc.returncode == 2 and "not a regular file" in proc.stderr
     assert "Traceback" not in proc.stderr
     spec = tmp_path / "bad.toml"

@@ -135,7 +135,7 @@ def test_cascade_rho_for_kappa_zero():
 @given(st.floats(0.01, 50.0), st.floats(0.01, 50.0))
 def test_super_twisting_without_perturbation_converges_for_any_gains(k1, k2):
     """C = 0: k2 > 0 and k1^2 >= 0 hold for every positive gain pair."""
-    rep = rp.controllers.check_super_twisting(k1, k2, 0.0)
+    rep = rp.tuning.check_super_twisting(k1, k2, 0.0)
     assert rep.ok
     assert [c.rhs for c in rep.checks] == [0.0, 0.0]
 
@@ -145,7 +145,7 @@ def test_super_twisting_without_perturbation_converges_for_any_gains(k1, k2):
 def test_twisting_without_perturbation(r1, r2, km, ratio):
     """C = 0: the conditions are r1 > r2 and (r1 + r2) Km > (r1 - r2) KM, as printed."""
     KM = km * ratio
-    rep = rp.controllers.check_twisting(r1, r2, 0.0, Km=km, KM=KM)
+    rep = rp.tuning.check_twisting(r1, r2, 0.0, Km=km, KM=KM)
     expected = r1 > r2 and (r1 - r2) * km > 0 and (r1 + r2) * km > (r1 - r2) * KM
     assert rep.ok == expected
 
@@ -214,8 +214,8 @@ def test_check_vanishing_one_sided_range_is_the_symmetric_check_for_even_rho():
     def rho(y):
         return 2.5 * np.abs(np.sin(y))
 
-    full = tn.check_vanishing(G1, rho, 1.0, n=2001)
-    half = tn.check_vanishing(G1, rho, (0.0, 1.0), n=2001)
+    full = tn.check_vanishing(G1, rho, 1.0, npoints=2001)
+    half = tn.check_vanishing(G1, rho, (0.0, 1.0), npoints=2001)
     assert half.checks[0].lhs == pytest.approx(full.checks[0].lhs, rel=1e-12)
     assert abs(half["worst y"]) == pytest.approx(abs(full["worst y"]), rel=1e-12)
     with pytest.raises(ValueError, match="y_range.*low <= 0 <= high"):

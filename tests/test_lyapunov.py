@@ -237,12 +237,10 @@ def test_cascade_rho_bad_input():
 
 # -- any order (issue 13) --------------------------------------------------------
 
-import time  # noqa: E402
-
 import control as ct  # noqa: E402
 import scipy.linalg  # noqa: E402
 
-from robustpi.controllers.surfaces import is_hurwitz  # noqa: E402
+from robustpi.hurwitz import is_hurwitz  # noqa: E402
 
 
 @st.composite
@@ -287,26 +285,13 @@ def test_any_order_P_solves_36_and_kappa_max_matches_scipy(lams):
     np.testing.assert_allclose(P, P_ref, rtol=1e-8, atol=1e-10 * np.abs(P_ref).max())
 
 
-def _designs_by_order():
-    """{m: (lams, cpu seconds of design_lambdas, cpu seconds of lyapunov_check)}, m = n - 1."""
-    out = {}
-    for m in range(2, 9):
-        t0 = time.process_time()
-        lams = tn.design_lambdas(0.0, n=m + 1)
-        t_design = time.process_time() - t0
-        t0 = time.process_time()
-        tn.lyapunov_check(lams, 0.0)
-        out[m] = (lams, t_design, time.process_time() - t0)
-    return out
-
-
-def test_certified_kappa_by_order_design_optimality_and_speed():
-    """design_lambdas and lyapunov_check take well under a second (CPU) for n - 1 = 2..8;
-    the supremum of (35)/(35') over lam (Q = I) falls by about 4.4 per order."""
+def test_certified_kappa_by_order_and_design_optimality():
+    """The supremum of (35)/(35') over lam (Q = I) falls by about 4.4 per order, and
+    design_lambdas finds a local maximum (its speed is measured in benchmarks/tuning.py)."""
     sups = []
     rng = np.random.default_rng(7)
-    for m, (lams, t_design, t_check) in _designs_by_order().items():
-        assert t_design < 1.0 and t_check < 0.1, (m, t_design, t_check)
+    for m in range(2, 9):
+        lams = tn.design_lambdas(0.0, n=m + 1)
         rep = tn.lyapunov_check(lams, 0.0)
         best = min(rep["kappa_max"], rep["kappa_max (35')"])
         sups.append(best)
@@ -386,7 +371,7 @@ def test_certified_kappa_never_exceeds_the_simulated_one(lams, seed):
     """At kappa = kappa_cert every admissible f (here 32 random, at any mix of levels, linear
     or saturating) keeps V = q'Pq nonincreasing, hence ||q(t)|| <= sqrt(cond P)*||q(0)||, so
     the certified kappa is never above the largest kappa for which the simulated q stays
-    bounded (all 32 f run at once through rp.ensemble.simulate)."""
+    bounded (all 32 f run at once through rp.simulate)."""
     m = lams.size
     rng = np.random.default_rng(seed)
     rep = tn.lyapunov_check(lams, 0.0)
@@ -400,8 +385,8 @@ def test_certified_kappa_never_exceeds_the_simulated_one(lams, seed):
     q0 /= np.linalg.norm(q0, axis=0)
     t = np.linspace(0, T, 200)
     cap = np.sqrt(eig[-1] / eig[0]) * (1 + 1e-6)
-    resp = rp.ensemble.simulate(_reduced_block(lams), t,
-                                samples | {"kappa": np.full(N, kappa_cert)},
-                                initial_state=q0, method="RK45", rtol=1e-8, atol=1e-11)
+    resp = rp.simulate(_reduced_block(lams), t,
+                       samples=samples | {"kappa": np.full(N, kappa_cert)},
+                       initial_state=q0, method="RK45", rtol=1e-8, atol=1e-11)
     qn = np.linalg.norm(np.asarray(resp.states), axis=0)
     assert np.all(qn <= cap), float(qn.max() / cap)

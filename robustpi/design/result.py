@@ -29,14 +29,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .. import tuning
+from .._version import __version__
 from ..gains import RobustPIGains
+from ..records import PaperComparison, Section, write_report
 from ..tuning import Report
+from ..uncertainty import UncertainReal
 from .budget import Deadline, _Expired
-from .document import Section, write_report
 from .errors import DesignCheckWarning, DesignError, SpecError
 from .figure import verification_figure
 from .loop import Loop, Surface, build_loop, cascade_surface, chain_surface
+from .numbers import Table, number
 from .spec import DesignSpec
 from .tomlio import dumps, read_toml
 from .verification import DesignVerification, _check_dict, run_verification
@@ -48,8 +53,6 @@ FORMAT = 1
 
 
 def _version() -> str:
-    from .. import __version__
-
     return __version__
 
 
@@ -232,17 +235,18 @@ class Design:
             self._conditions = rep
         return self._conditions
 
-    def verify(self, n: int | None = None, *, seed: int | None = None,
+    def verify(self, nsamples: int | None = None, *, rng: Any = None,
                progress: bool | None = None, time_limit: float | None = None,
                ) -> DesignVerification:
-        """Simulate the nominal plant, every corner and ``n`` random plants, and check them.
+        """Simulate the nominal plant, every corner and ``nsamples`` random plants; check them.
 
         Parameters
         ----------
-        n : int, optional
+        nsamples : int, optional
             Random plants besides the corners; default ``spec.verify.samples``.
-        seed : int, optional
-            Their seed; default ``spec.verify.seed``.
+        rng : int or numpy.random.Generator, optional
+            Their randomness (a seed or a generator); default the seed
+            ``spec.verify.seed``.
         progress : bool, optional
             tqdm progress bar (default: when the run has several chunks).
         time_limit : float, optional
@@ -254,13 +258,13 @@ class Design:
         Returns
         -------
         DesignVerification
-            A :class:`~robustpi.tuning.Report` with the runs behind it; also
+            A :class:`~robustpi.records.Report` with the runs behind it; also
             kept as ``design.verification``.
 
         Raises
         ------
         SpecError
-            A ValueError, for a bad ``n``, ``seed`` or ``time_limit`` or when the
+            A ValueError, for a bad ``nsamples``, ``rng`` or ``time_limit`` or when the
             traces would not fit in memory.
         DesignError
             When the simulation fails or exceeds the time limit
@@ -275,18 +279,18 @@ class Design:
         >>> d.verify(progress=False).ok
         True
         """
-        from .numbers import number
-
         ver = self.spec.verify
-        n = ver.samples if n is None else number("n", n, integer=True, nonnegative=True,
-                                                 limit=1e7)
-        seed = ver.seed if seed is None else number("seed", seed, integer=True,
-                                                    nonnegative=True, limit=2**63 - 1)
+        nsamples = ver.samples if nsamples is None else number(
+            "nsamples", nsamples, integer=True, nonnegative=True, limit=1e7)
+        if rng is None:
+            rng = ver.seed
+        elif not isinstance(rng, np.random.Generator):
+            rng = number("rng", rng, integer=True, nonnegative=True, limit=2**63 - 1)
         if time_limit is not None:
             time_limit = number("time_limit", time_limit, positive=True, limit=86400)
         self.verification = run_verification(
             self.spec, self.gains, self._built(), self.surface, self._deadline,
-            samples=n, seed=seed, progress=progress, time_limit=time_limit,
+            nsamples=nsamples, rng=rng, progress=progress, time_limit=time_limit,
         )
         return self.verification
 
@@ -411,8 +415,6 @@ class Design:
         >>> rd.Design.from_dict(d.to_dict(), path="d.toml").provenance["path"]
         'd.toml'
         """
-        from .numbers import Table
-
         t = Table(data, "")
         meta = Table(t.raw("robustpi"), "robustpi")
         version = meta.string("version")
@@ -528,16 +530,12 @@ class Design:
 
 
 def _comparison(c: Any) -> Any:
-    from ..paper import PaperComparison
-
     return PaperComparison(c.name, f"{c.relation} {c.rhs:.6g}", c.lhs, c.ok,
                            f"margin {c.margin:+.4g}")
 
 
 def describe(spec: DesignSpec) -> str:
     """One paragraph: the plant, the parameters, the reference, the requirements."""
-    from ..uncertainty import UncertainReal
-
     ex = spec.plant.expressions
     req = spec.requirements
     if spec.kind == "chain":
@@ -682,8 +680,6 @@ def design(spec: DesignSpec | dict[str, Any] | str | os.PathLike[str], *,
     >>> d.gains == rp.tuning.design_first_order(1.5, 0.01, kp=3.0)
     True
     """
-    from .numbers import number
-
     seconds = None if time_limit is None else number("time_limit", time_limit, positive=True,
                                                      limit=86400)
     spec = _as_spec(spec)

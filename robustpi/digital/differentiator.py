@@ -14,7 +14,7 @@ of amplitude eps the errors are O(eps) and O(lip^(1/2)*eps^(1/2)) (Levant
 2003, Theorem 5). The standard gains are lam1 = 1.5, lam0 = 1.1 (Levant
 2003, Sec. 6; the error e0 = z0 - f then obeys the super-twisting
 algorithm with k1 = lam1*lip^(1/2), k2 = lam0*lip and C = lip, see
-:func:`robustpi.controllers.check_super_twisting` for the conservative
+:func:`robustpi.tuning.check_super_twisting` for the conservative
 sufficient condition of Levant 1998). So the sliding variable
 sigma = lam*e1 + e2 can be formed from a measured position x1 alone: feed
 the differentiator's derivative estimate to the controller's ``x2`` input.
@@ -44,6 +44,9 @@ import numpy as np
 
 from .._params import local, stack
 from .._validation import declare_domains, positive
+from ..blockinfo import declare, info
+from ._structure import Discretization
+from .sensing import Measurement
 
 __all__ = ["LEVANT_2003", "levant_differentiator", "discrete_differentiator",
            "differentiator_step"]
@@ -83,7 +86,7 @@ def levant_differentiator(
     -------
     control.NonlinearIOSystem
         Input ``signal``; outputs the two estimates; states ``z0``, ``z1``;
-        ``sys.kind == "levant_differentiator"``, ``sys.discontinuous`` True.
+        ``sys.info.kind == "levant_differentiator"``, ``sys.info.discontinuous`` True.
         :func:`robustpi.digital.discretize` gives its discrete forms.
 
     Raises
@@ -122,8 +125,7 @@ def levant_differentiator(
         updfcn, outfcn, inputs=[signal], outputs=names, states=["z0", "z1"],
         params={f"{name}.{k}": v for k, v in values.items()}, name=name,
     )
-    sys.kind = "levant_differentiator"
-    sys.discontinuous = True
+    declare(sys, kind="levant_differentiator", discontinuous=True)
     declare_domains(sys, {f"{name}.{k}": "positive" for k in _KEYS})
     return sys
 
@@ -223,9 +225,6 @@ def discrete_differentiator(diff: ct.NonlinearIOSystem, Ts: float,
     >>> bool(abs(r.outputs[1, -1] - np.cos(t[-1])) < 0.01)
     True
     """
-    from .discretization import Discretization
-    from .sensing import Measurement
-
     Ts = positive("Ts", Ts)
     name = diff.name
 
@@ -243,8 +242,7 @@ def discrete_differentiator(diff: ct.NonlinearIOSystem, Ts: float,
         updfcn, outfcn, inputs=list(diff.input_labels), outputs=list(diff.output_labels),
         states=list(diff.state_labels), params=dict(diff.params), name=name, dt=Ts,
     )
-    sys.kind = diff.kind
-    sys.discontinuous = True
-    sys.param_domains = dict(diff.param_domains)
+    declare(sys, kind=info(diff).kind, discontinuous=True,
+            param_domains=dict(info(diff).param_domains))
     sys.discretization = Discretization(method, Ts, 1.0, 1, False, None, Measurement(), diff)
     return sys

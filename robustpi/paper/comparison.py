@@ -21,11 +21,11 @@ root of (16), s_bar:
 
 * sign SMC (2): k = 1.5*r (the textbook k > r with 50 % margin): bound 0;
 * boundary layer: the same k and phi = s_bar*k/r, so its bound phi*r/k = s_bar;
-* super-twisting: gains from :func:`robustpi.controllers.super_twisting_gains`
+* super-twisting: gains from :func:`robustpi.tuning.super_twisting_gains`
   for C = twice the bound of |dp/dt| on the sliding set (stated per plant):
   bound 0;
 * twisting (pendulum only; it needs relative degree two, so it acts on e1 with
-  ds/dt = e2): :func:`robustpi.controllers.twisting_gains` for the bound C
+  ds/dt = e2): :func:`robustpi.tuning.twisting_gains` for the bound C
   of the e1 dynamics and 0.6 <= 1/J <= 1: bound 0;
 * linear PI: kp = r/s_bar (the proportional bound r/kp equals s_bar) and
   ki = kp^2/4 (critically damped s dynamics).
@@ -66,14 +66,15 @@ import control as ct
 import numpy as np
 
 from .. import controllers, metrics, plants, reference, simulation, tuning
-from ..controllers import baselines
+from ..blockinfo import info
 from ..digital import discretize
-from ..discontinuous import closed_loop, simulate_fixed_step
+from ..discontinuous import closed_loop
 from ..gains import RobustPIGains
+from ..records import ExampleResult, PaperComparison
 from . import cascade as cascade_example
 from . import example1, example2
+from ._output import output_dir, save_figure
 from ._progress import report
-from ._result import ExampleResult, PaperComparison, output_dir, save_figure
 
 __all__ = ["SETTINGS", "DIGITAL_SETTINGS", "DIGITAL_LABELS", "Case", "cases", "settings_of",
            "simulate_case", "table", "run"]
@@ -151,7 +152,7 @@ def _first_order() -> Case:
     s_bar = tuning.ultimate_bound(g, r)
     k = RELAY_MARGIN * r
     C = 2 * (0.125 + 0.5)  # d/dt(0.5 sin(t/4) + sin y) on e = 0, where dy/dt = dr/dt
-    k1, k2 = baselines.super_twisting_gains(C)
+    k1, k2 = tuning.super_twisting_gains(C)
     kp = r / s_bar
     ctrls = {
         "robust PI (13)": (lambda: controllers.robust_pi(g, reference=True),
@@ -185,9 +186,9 @@ def _pendulum() -> Case:
     r = (2.35 + (b_high - b_low)) / b_low  # max over e2 of (|e2| + 2.75)/(0.6 (1 + |e2|))
     k = RELAY_MARGIN * r
     C = 2 * (1.25 + 0.02 + (b_high - b_low)) / b_low  # |dp/dt| on sigma = 0 near x = x_r
-    k1, k2 = baselines.super_twisting_gains(C)
+    k1, k2 = tuning.super_twisting_gains(C)
     C_tw = 2.35 + (b_high - b_low)  # |phi| in d2e1/dt2 = phi + b*u
-    r1, r2 = baselines.twisting_gains(C_tw, b_low, b_high)
+    r1, r2 = tuning.twisting_gains(C_tw, b_low, b_high)
     kp = r / s_bar
 
     def rho_l(sig, p):
@@ -240,7 +241,7 @@ def _cascade() -> Case:
     # |dp/dt|, p = (lam2 f + lam2 d1 + d2)/rho_l: d2' <= 0.06, lam2 d1' <= 0.019,
     # lam2 f' and p*rho_l'/rho_l small near the origin; doubled
     C = 2 * (0.06 + 0.019 + 0.12) / rho.rho0 + 0.3
-    k1, k2 = baselines.super_twisting_gains(C)
+    k1, k2 = tuning.super_twisting_gains(C)
     kp = r / s_bar
 
     def rho_l(sig, p, r0=rho.rho0, r1=rho.rho1):
@@ -312,8 +313,9 @@ def simulate_case(case: Case, label: str, setting: str) -> ct.TimeResponseData |
                 loop = closed_loop(plant, ctrl, ref)
                 t = np.round(np.arange(0.0, case.t_end + 5e-4, 1e-3), 12)
                 x0 = list(case.x0) + [0.0] * ctrl.nstates
-                if loop.discontinuous:
-                    resp = simulate_fixed_step(loop, t, x0, dt=case.h, method="euler")
+                if info(loop).discontinuous:
+                    resp = simulation.simulate(loop, t, initial_state=x0, method="Euler",
+                                               step=case.h)
                 else:
                     resp = simulation.simulate(loop, t, initial_state=x0)
             else:
@@ -617,7 +619,7 @@ def _case_report(case: Case, runs: dict[tuple[str, str], ct.TimeResponseData | N
     if est:
         comparisons.append(PaperComparison(
             f"{case.key}: robust PI max |s| after {case.settle:g} s, implicit+estimate 100 Hz",
-            f"|s| <= 2 s_bar = {2 * case.s_bar:.3g} when sampled (issue 11)", est["bound"],
+            f"|s| <= 2 s_bar = {2 * case.s_bar:.3g} when sampled", est["bound"],
             est["bound"] <= 2 * case.s_bar, "<= 2 s_bar"))
     relay_i = results[("sign SMC (2)", "implicit 100 Hz")]
     relay_e = results[("sign SMC (2)", "100 Hz")]
