@@ -123,8 +123,7 @@ def test_random_stacks_agree_with_scipy_on_each_sample(seed, n, case, rtol):
     kw = {"rtol": rtol, "atol": rtol * 1e-3}
     ens = rp.simulate(sys, T, initial_state=x0, samples=samples, method="BDF", progress=False,
                       **kw)
-    assert_close(ens.states, one_by_one(sys, x0, samples, **kw), median=max(1e-8, rtol * 1e-2),
-                 worst=max(1e-5, 10 * rtol))
+    assert_close(ens.states, one_by_one(sys, x0, samples, **kw))
 
 
 @compiled
