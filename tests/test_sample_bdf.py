@@ -76,8 +76,7 @@ def draw(bounds: dict, n: int, seed: int) -> dict[str, np.ndarray]:
     return {k: rng.uniform(lo, hi, n) for k, (lo, hi) in bounds.items()}
 
 
-def assert_close(got: np.ndarray, want: np.ndarray, median: float = 1e-8,
-                 worst: float = 1e-5) -> None:
+def assert_close(got: np.ndarray, want: np.ndarray, median: float = 1e-8) -> None:
     """Runs of the same method and steps: far inside the accuracy for every sample.
 
     The two sides differ only in their linear algebra (a batched inverse
@@ -85,12 +84,12 @@ def assert_close(got: np.ndarray, want: np.ndarray, median: float = 1e-8,
     iterate, and so the error estimates, by round-off times the Newton
     tolerance; once in a while that flips a step decision, and that sample
     then differs at the level of its accuracy (rtol = 1e-6: about 1e-6 over
-    the run). So every sample is held to ``worst`` of the scale and the
-    median sample to ``median``.
+    the run). So every sample is held to 1e-5 of the scale and the median
+    sample to ``median``.
     """
     scale = float(np.max(np.abs(want)))
     per_sample = np.max(np.abs(np.asarray(got) - want), axis=(0, 2)) / scale
-    assert per_sample.max() <= worst, per_sample.max()
+    assert per_sample.max() <= 1e-5, per_sample.max()
     assert np.median(per_sample) <= median, np.median(per_sample)
 
 
