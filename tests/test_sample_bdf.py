@@ -276,6 +276,22 @@ def test_a_sample_that_escapes_is_named():
     assert err.value.samples == [2]
 
 
+@compiled
+def test_a_collapsed_step_is_reported():
+    """Sample 1's right-hand side jumps to 1e300 at t = 0.5 (finite, every step over it is
+    rejected): its step collapses there, and the failure names it (not a silent result)."""
+    def fun(t, Y):
+        return np.where((np.arange(Y.shape[1]) == 1) & (t > 0.5), 1e300, -Y)
+
+    def jac(t, Y, F=None):
+        return np.broadcast_to(-np.eye(1)[:, :, None], (1, 1, Y.shape[1])).copy()
+
+    with pytest.raises(_sample_bdf.StepFailure) as err:
+        _sample_bdf.solve(fun, jac, T, np.ones((1, 3)), rtol=1e-6, atol=1e-9, max_step=np.inf,
+                          blowup=1e12)
+    assert err.value.samples == [1] and abs(err.value.time - 0.5) < 1e-12
+
+
 def test_solvers_return_the_initial_state_on_a_zero_interval():
     def fun(t, Y):
         return -Y
