@@ -345,7 +345,7 @@ CHUNK_CASES = {
     "first_order": (first_order_loop, [0.3, 0.0], CASES["first_order"][2], None),
     "second_order": (second_order_loop, [0.5, 0.0, 0.0], CASES["second_order"][2], None),
     "summing": (summing_loop, [0.3, 0.0], {"plant.b": (0.5, 1.5), "plant.a": (-0.5, 0.5)},
-                0.2 * np.sin(1.3 * T)),
+                0.2 * np.sin(1.3 * T[:61])),
     "cascade": (cascade_loop, 0.2, {}, None),
 }
 
@@ -365,12 +365,13 @@ def test_results_do_not_depend_on_chunks_or_stack_mates(case):
         x0 = np.zeros((sys.nstates, N))
         x0[0] = np.linspace(0.05, 0.5, N)
     kw = {"initial_state": x0, "method": "BDF", "progress": False}
-    tw = (T,) if w is None else (T, w)
+    tw = (T[:61],) if w is None else (T[:61], w)  # 3 s: the input's kinks make BDF step short
     whole = rp.simulate(sys, *tw, samples=samples, **kw)
     for size in (1, 2, 7, N - 1):
         part = rp.simulate(sys, *tw, samples=samples, chunk_size=size, **kw)
         assert np.array_equal(part.states, whole.states), size
         assert np.array_equal(part.outputs, whole.outputs), size
+    assert whole.time[-1] == 3.0
     pick = [13, 2]
     if samples:
         pair = rp.simulate(sys, *tw, samples={k: v[pick] for k, v in samples.items()}, **kw)
