@@ -144,26 +144,35 @@ _SOURCES = (Path(__file__), Path(_linalg.__file__))
 _compiled = False
 
 
-def _source_digest() -> str:
-    """A digest of the text of :data:`_SOURCES`: part of every kernel's cache stamp."""
+def _source_digest() -> str | None:
+    """A digest of the text of :data:`_SOURCES`: part of every kernel's cache stamp.
+
+    None when a source cannot be read (then no disk cache is used).
+    """
     h = hashlib.sha256()
-    for path in _SOURCES:
-        h.update(path.read_bytes())
+    try:
+        for path in _SOURCES:
+            h.update(path.read_bytes())
+    except OSError:  # pragma: no cover - a package without its sources
+        return None
     return h.hexdigest()
 
 
-def _jit(fn: Callable, digest: str) -> Any:
+def _jit(fn: Callable, digest: str | None) -> Any:
     """numba's compiled ``fn``, its on-disk cache keyed on ``digest`` too.
 
     numba invalidates a cached function when its own file changes, not when a
     function it calls (compiled into it) changes in another file; the digest
     of every source the kernels use is added to the cache's stamp. Should the
-    cache object not have the attribute this relies on, the kernel is
-    compiled without a disk cache (slower to start, never stale).
+    digest be None, or the cache object not have the attribute this relies
+    on, the kernel is compiled without a disk cache (slower to start, never
+    stale).
     """
     import numba
 
     options = {"nogil": True, "error_model": "numpy"}
+    if digest is None:  # pragma: no cover - a package without its sources
+        return numba.njit(cache=False, **options)(fn)
     kernel = numba.njit(cache=True, **options)(fn)
     index = getattr(getattr(kernel, "_cache", None), "_cache_file", None)
     if index is None or not hasattr(index, "_source_stamp"):  # pragma: no cover - other numba
