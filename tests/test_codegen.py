@@ -49,7 +49,7 @@ def compiler() -> str:
 
 DRIVER = """
 #include "{name}.h"
-void {name}_run(int N, int K, const double *in, double *out, int *status)
+void {name}_run(int N, int K, const {name}_real *in, {name}_real *out, int *status)
 {{
     int n, k;
     for (n = 0; n < N; ++n) {{
@@ -81,13 +81,16 @@ def build(d, tmp: Path, name: str, real: str = "double") -> ctypes.CDLL:
     return ctypes.CDLL(str(tmp / f"{name}.so"))
 
 
-def run_c(lib, name, U: np.ndarray, nout: int) -> tuple[np.ndarray, np.ndarray]:
-    """U (N, K, m) -> outputs (N, K, nout) and statuses (N, K)."""
+def run_c(lib, name, U: np.ndarray, nout: int,
+          real: str = "double") -> tuple[np.ndarray, np.ndarray]:
+    """U (N, K, m) -> outputs (N, K, nout) and statuses (N, K) (NAME_real = ``real``)."""
     N, K, _ = U.shape
-    U = np.ascontiguousarray(U, dtype=float)
-    out = np.zeros((N, K, nout))
+    dtype, ctype = (np.float64, ctypes.c_double) if real == "double" else (np.float32,
+                                                                            ctypes.c_float)
+    U = np.ascontiguousarray(U, dtype=dtype)
+    out = np.zeros((N, K, nout), dtype=dtype)
     status = np.zeros((N, K), dtype=np.intc)
-    dp = ctypes.POINTER(ctypes.c_double)
+    dp = ctypes.POINTER(ctype)
     getattr(lib, f"{name}_run")(ctypes.c_int(N), ctypes.c_int(K), U.ctypes.data_as(dp),
                                 out.ctypes.data_as(dp),
                                 status.ctypes.data_as(ctypes.POINTER(ctypes.c_int)))
@@ -144,7 +147,7 @@ def test_float_variant_compiles_and_agrees(tmp_path):
     d = discretize(blocks()["pend"], 0.01, "implicit", b_hat=0.8)
     lib = build(d, tmp_path, "pend_f", real="float")
     U = random_inputs(np.random.default_rng(1), 2000, 5, 5)
-    got, status = run_c(lib, "pend_f", U, 1)
+    got, status = run_c(lib, "pend_f", U, 1, real="float")
     want = run_python(d, U)
     assert np.all(status == 0)
     # float carries ~7 digits, and the proportional path amplifies input rounding by
@@ -164,7 +167,8 @@ def test_header_interface_and_includes(tmp_path):
         assert banned not in text
     for decl in ("} ctl_params;", "} ctl_state;", "extern const ctl_params ctl_default_params;",
                  "size_t ctl_state_size(void);", "void ctl_init(ctl_state *s);",
-                 "int ctl_step(ctl_state *s, const ctl_params *p, const double *in, double *u);"):
+                 "int ctl_check_params(const ctl_params *p);",
+                 "int ctl_step(ctl_state *s, const ctl_params *p, const ctl_real *in, ctl_real *u);"):
         assert decl in text
 
 

@@ -64,7 +64,7 @@ def test_chain_c_agrees_with_python(tmp_path, n, form, method):
     d = rp.digital.discretize(random_chain(n, form, seed), 0.01, method.removesuffix("+estimate"),
                               b_hat=0.8, u_limits=20.0,
                               estimate_disturbance=method.endswith("+estimate"))
-    name = f"chain{n}_{form}_{method.replace('+', '_')}"
+    name = f"chain{n}_{form}_{method.replace('implicit+estimate', 'estimate')}"
     lib = build(d, tmp_path, name)
     U = random_inputs(np.random.default_rng(seed), 10_000, 6, n)
     got, status = run_c(lib, name, U, 1)

@@ -6,6 +6,6 @@ the controlled variables and path gains recognised from the block's own
 functions and checked against them numerically before anything is written.
 """
 
-from .export import STATUS, export_c
+from .export import MAX_NAME_LENGTH, STATUS, check_name, export_c
 
-__all__ = ["STATUS", "export_c"]
+__all__ = ["STATUS", "MAX_NAME_LENGTH", "check_name", "export_c"]

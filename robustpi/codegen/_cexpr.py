@@ -26,14 +26,15 @@ import numpy as np
 
 from ..nonlinearities import ALGEBRAIC, ARCTAN, TANH, Sigmoid
 
-__all__ = ["CMath", "SIGMOIDS", "sigmoid_forms", "to_c", "py_eval", "helper_functions",
-           "used_helpers"]
+__all__ = ["CMath", "KAPPA_FORMS", "SIGMOIDS", "sigmoid_forms", "to_c", "py_eval",
+           "helper_functions", "used_helpers"]
 
 SIGMOIDS: dict[int, tuple[str, str, str]] = {
     id(ARCTAN): ("arctan", "atan(x)", "1.0 / (1.0 + x * x)"),
     id(TANH): ("tanh", "tanh(x)", "4.0 * exp(-2.0 * fabs(x)) / "
                "((1.0 + exp(-2.0 * fabs(x))) * (1.0 + exp(-2.0 * fabs(x))))"),
-    id(ALGEBRAIC): ("algebraic", "x / sqrt(1.0 + x * x)", "pow(1.0 + x * x, -1.5)"),
+    id(ALGEBRAIC): ("algebraic", "x / sqrt(1.0 + x * x)",
+                    "1.0 / ((1.0 + x * x) * sqrt(1.0 + x * x))"),
 }
 """alpha(x) and alpha'(x) of each sigmoid, in the common syntax."""
 
@@ -63,6 +64,9 @@ class CMath:
         text = repr(float(value))
         if text in ("inf", "-inf", "nan"):
             raise ValueError(f"cannot write the non-finite constant {value} to C")
+        if self.real == "float" and abs(float(value)) > float(np.finfo(np.float32).max):
+            raise ValueError(f"cannot write the constant {value!r} as a float: it exceeds FLT_MAX; "
+                             f"export with real='double'")
         if "." not in text and "e" not in text:
             text += ".0"
         return text + self.suffix
@@ -103,9 +107,19 @@ def sigmoid_forms(alpha: Sigmoid) -> tuple[str, str]:
         ) from None
 
 
-def helper_functions(name: str, alpha: Sigmoid | None, m: CMath) -> dict[str, str]:
+KAPPA_FORMS = (0.5, 1.0)
+"""Exponents kappa of (4) compiled in (sqrt, identity) instead of a pow call: with one of these
+the C has no ``kappa`` param and calls no ``pow``."""
+
+
+def helper_functions(name: str, alpha: Sigmoid | None, m: CMath,
+                     kappa: float | None = None) -> dict[str, str]:
     """static C functions by name: sign, S_M, and for a sigmoid alpha, alpha', gamma (4), gamma'
-    and P(s) = S_M1[gamma(L*s)]. :func:`used_helpers` keeps the ones a body calls."""
+    and P(s) = S_M1[gamma(L*s)]. :func:`used_helpers` keeps the ones a body calls.
+
+    ``kappa`` in :data:`KAPPA_FORMS` is compiled in: beta(x)^(1/2) is ``sqrt`` (numpy's
+    ``base ** 0.5`` is its sqrt too) and beta^1 the base itself; any other value (or None) reads
+    ``p->kappa`` and calls ``pow``."""
     r = f"{name}_real"
     out = {
         f"{name}_sign": f"static {r} {name}_sign({r} x) {{ return ({r})((x > 0) - (x < 0)); }}\n",
@@ -121,6 +135,15 @@ static {r} {name}_sat({r} x, {r} M)
         return out
     a, da = (to_c(e, m) for e in sigmoid_forms(alpha))
     pw, one, two = f"pow{m.suffix}", m.literal(1.0), m.literal(2.0)
+    sq = f"sqrt{m.suffix}"
+    # beta^kappa and kappa*beta^(kappa - 1) of gamma and gamma', in the order of
+    # robustpi.nonlinearities.gamma_value and gamma_derivative
+    if kappa == 0.5:
+        beta, dbeta = f"{sq}(base)", f"{m.literal(0.5)} * ({one} / {sq}(base))"
+    elif kappa == 1.0:
+        beta, dbeta = "base", one
+    else:
+        beta, dbeta = f"{pw}(base, p->kappa)", f"p->kappa * {pw}(base, p->kappa - {one})"
     out |= {
         f"{name}_alpha": f"\nstatic {r} {name}_alpha({r} x) {{ return {a}; }}\n",
         f"{name}_dalpha": f"\nstatic {r} {name}_dalpha({r} x) {{ return {da}; }}\n",
@@ -128,15 +151,16 @@ static {r} {name}_sat({r} x, {r} M)
 /* gamma(x) = alpha(x)*(beta0 + beta1*x^2)^kappa, eq. (4) */
 static {r} {name}_gamma({r} x, const {name}_params *p)
 {{
-    return {name}_alpha(x) * {pw}(p->beta0 + p->beta1 * x * x, p->kappa);
+    const {r} base = p->beta0 + p->beta1 * x * x;
+    return {name}_alpha(x) * {beta};
 }}
 """,
         f"{name}_dgamma": f"""
 static {r} {name}_dgamma({r} x, const {name}_params *p)
 {{
     const {r} base = p->beta0 + p->beta1 * x * x;
-    return {name}_dalpha(x) * {pw}(base, p->kappa)
-        + {name}_alpha(x) * p->kappa * {pw}(base, p->kappa - {one}) * {two} * p->beta1 * x;
+    return {name}_dalpha(x) * {beta}
+        + {name}_alpha(x) * {dbeta} * {two} * p->beta1 * x;
 }}
 """,
         f"{name}_prop": f"""

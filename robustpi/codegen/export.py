@@ -1,50 +1,128 @@
 """``export_c``: C99 source of a discrete controller block (NAME.h, NAME.c).
 
 The generated code uses only ``<math.h>`` and ``<stddef.h>``, allocates
-nothing and has no mutable globals: the caller owns a ``NAME_state`` and a
-``NAME_params`` (initialise the latter from ``NAME_default_params``, the
-exported design; its fields are the block's params and can be changed
-without regenerating). Each call of ``NAME_step`` is one sample of the
-Python block (``robustpi.digital.discretize``): it reads the inputs in the
-block's input order, writes the outputs, advances the state and returns a
-status:
+nothing, has no mutable globals and no recursion: the caller owns a
+``NAME_state`` and a ``NAME_params`` (initialise the latter from
+``NAME_default_params``, the exported design; its fields are the block's
+params and can be changed without regenerating, then checked once with
+``NAME_check_params``). Every number is a ``NAME_real``: ``double``, or
+``float`` with ``real="float"``, where every operation, argument, constant
+and test is single precision (``sqrtf``, no ``double`` anywhere, so a
+Cortex-M4F build pulls in no software double routines). Each call of
+``NAME_step`` is one sample of the Python block
+(``robustpi.digital.discretize``): it reads the inputs in the block's input
+order, writes the outputs, advances the state and returns a status
+(:data:`STATUS`):
 
-* ``NAME_STATUS_OK`` (0);
-* ``NAME_STATUS_NO_CONVERGENCE`` (1): the implicit root solve did not meet
-  its tolerance within ``NAME_MAX_ITER`` iterations (the Python block
-  raises ``ImplicitSolveError`` there); u and the state are computed from
-  the last bracketed iterate;
-* ``NAME_STATUS_NONFINITE_INPUT`` (2): an input is NaN or infinite; nothing
-  is written and the state is unchanged.
+* ``NAME_STATUS_OK`` (0): u and the state are written and finite;
+* ``NAME_STATUS_NO_CONVERGENCE`` (1, implicit robust PI only): the root
+  solve did not meet its tolerance within ``NAME_MAX_ITER`` iterations (the
+  Python block raises ``ImplicitSolveError`` there); u and the state are
+  computed from the last bracketed iterate (finite);
+* ``NAME_STATUS_NONFINITE_INPUT`` (2): an input is NaN or infinite;
+* ``NAME_STATUS_NONFINITE_RESULT`` (3): the inputs are finite but u or the
+  next state would not be (inputs near the overflow threshold, or params
+  that ``NAME_check_params`` refuses).
 
-The sample period Ts, the nominal gain b_hat and the actuator limits are
-compile-time constants (``NAME_TS``, ``NAME_B_HAT``, ``NAME_U_MIN``,
-``NAME_U_MAX``). Measurement noise and quantisation are models of the
+With status 2 or 3 nothing is written: u and the state keep their values.
+So a status of 0 or 1 always comes with a finite u and a finite state.
+``NAME_check_params(p)`` returns 0 when every field of ``*p`` is in the
+domain its Python block declares (``sys.param_domains``: finite, and > 0 or
+>= 0 where declared) and the slopes of a chain make A_lam Hurwitz; else
+k >= 1: field k - 1 (in struct order) is out of its domain, or
+``NAME_NUM_PARAMS + 1`` for the Hurwitz condition. The step assumes checked
+params.
+
+The sample period Ts, the nominal gain b_hat, the actuator limits and an
+exponent kappa = 1/2 or 1 of (4) are compile-time constants (``NAME_TS``,
+``NAME_B_HAT``, ``NAME_U_MIN``, ``NAME_U_MAX``); the header declares only
+what the form uses. Measurement noise and quantisation are models of the
 sensor, not of the controller, and are not exported.
+
+The files are written safely: a temporary file in the same folder renamed
+onto the target, never through a symbolic link, and an existing file is
+replaced only with ``overwrite=True``.
 """
 
 from __future__ import annotations
 
+import os
 import re
+import tempfile
 from pathlib import Path
 from typing import Any
 
 import control as ct
 
 from ..digital.implicit import MAX_ITER
-from ._cexpr import CMath, helper_functions, to_c, used_helpers
+from ._cexpr import KAPPA_FORMS, CMath, helper_functions, to_c, used_helpers
 from ._model import expressions, self_check
 
-__all__ = ["export_c", "STATUS"]
+__all__ = ["export_c", "STATUS", "MAX_NAME_LENGTH"]
 
-STATUS = {"OK": 0, "NO_CONVERGENCE": 1, "NONFINITE_INPUT": 2}
-"""The return codes of NAME_step."""
+STATUS = {"OK": 0, "NO_CONVERGENCE": 1, "NONFINITE_INPUT": 2, "NONFINITE_RESULT": 3}
+"""The return codes of NAME_step (module docstring)."""
 
-_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+MAX_NAME_LENGTH = 24
+"""Longest ``name``: every external identifier the C defines (``NAME_default_params``,
+``NAME_check_params``, ``NAME_state_size``, ``NAME_step``, ``NAME_init``) then differs from
+the others within the 31 significant characters C99 guarantees for external names."""
+
+_IDENT = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+
+_C_HEADERS = frozenset(
+    "assert complex ctype errno fenv float inttypes iso646 limits locale math setjmp signal "
+    "stdalign stdarg stdatomic stdbool stddef stdint stdio stdlib stdnoreturn string tgmath "
+    "threads time uchar wchar wctype unistd fcntl".split()
+)
+"""The standard C headers (C99/C11, and two POSIX ones): NAME.h must not shadow one of them."""
+
+_C_KEYWORDS = frozenset(
+    "auto break case char const continue default do double else enum extern float for goto if "
+    "inline int long register restrict return short signed sizeof static struct switch "
+    "typedef union unsigned void volatile while".split()
+)
+
+_RESERVED_PREFIX = re.compile(r"^(is|to|str|mem|wcs)[a-z]")
+"""Prefixes the C library reserves for external names (C99 7.26.2, 7.26.11)."""
+
+
+def check_name(name: Any) -> str:
+    """Return ``name`` unless it cannot prefix the C identifiers and name the files.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not a C identifier starting with a letter, is longer than
+        :data:`MAX_NAME_LENGTH`, is a C keyword or a standard header's name (NAME.h would
+        shadow it under ``-I``), or starts with a prefix the C library reserves.
+    """
+    if not isinstance(name, str) or not _IDENT.match(name):
+        raise ValueError(f"parameter 'name' must be a C identifier starting with a letter "
+                         f"(letters, digits, '_'), got {str(name)[:80]!r}")
+    if len(name) > MAX_NAME_LENGTH:
+        raise ValueError(f"parameter 'name' must be at most {MAX_NAME_LENGTH} characters (so "
+                         f"that NAME_default_params and the other external names stay distinct "
+                         f"within C99's 31 significant characters), got {len(name)}")
+    low = name.lower()
+    if low in _C_HEADERS:
+        raise ValueError(f"parameter 'name' must not be a standard C header's name: {name}.h "
+                         f"would shadow <{low}.h>")
+    if name in _C_KEYWORDS:
+        raise ValueError(f"parameter 'name' must not be a C keyword, got {name!r}")
+    if _RESERVED_PREFIX.match(name):
+        raise ValueError(f"parameter 'name' must not start with a prefix the C library reserves "
+                         f"(is, to, str, mem, wcs followed by a lowercase letter), got {name!r}")
+    return name
+
+
+def _uses(code: str, macro: str) -> bool:
+    return re.search(rf"\b{macro}\b", code) is not None
 
 
 def _header(name: str, d: Any, sys: ct.NonlinearIOSystem, keys: tuple[str, ...],
-            states: list[str], m: CMath, summary: str) -> str:
+            states: list[str], m: CMath, summary: str, source: str,
+            fixed: dict[str, float]) -> str:
     N = name.upper()
     lo, hi = d.u_limits if d.u_limits is not None else (None, None)
     fields = "\n".join(f"    {name}_real {k};" for k in keys)
@@ -52,40 +130,61 @@ def _header(name: str, d: Any, sys: ct.NonlinearIOSystem, keys: tuple[str, ...],
         "    unsigned char unused; /* stateless law: C99 has no empty struct */"
     ins = ", ".join(sys.input_labels)
     outs = ", ".join(sys.output_labels)
+    solver = _uses(source, f"{N}_MAX_ITER")
     estimator = (", with the one-step disturbance estimate (I1')"
                  if d.estimate_disturbance else "")
-    limits = (f"#define {N}_U_MIN {m.literal(lo)}\n#define {N}_U_MAX {m.literal(hi)}\n"
-              if lo is not None else "")
+    defines = [f"#define {N}_NUM_INPUTS {sys.ninputs}",
+               f"#define {N}_NUM_OUTPUTS {sys.noutputs}",
+               f"#define {N}_NUM_PARAMS {len(keys)}",
+               f"#define {N}_TS {m.literal(d.Ts)}"]
+    if _uses(source, f"{N}_B_HAT"):
+        defines.append(f"#define {N}_B_HAT {m.literal(d.b_hat)}")
+    if solver:
+        defines.append(f"#define {N}_MAX_ITER {d.max_iter}")
+    if lo is not None:
+        defines += [f"#define {N}_U_MIN {m.literal(lo)}", f"#define {N}_U_MAX {m.literal(hi)}"]
+    defines.append(f"#define {N}_STATUS_OK 0")
+    if solver:
+        defines.append(f"#define {N}_STATUS_NO_CONVERGENCE 1")
+    defines += [f"#define {N}_STATUS_NONFINITE_INPUT 2", f"#define {N}_STATUS_NONFINITE_RESULT 3"]
+    nl = "\n"
+    status = f" * Status: {N}_STATUS_OK (0), u and s written (finite);"
+    if solver:
+        status += (f"\n * {N}_STATUS_NO_CONVERGENCE (1), the implicit root solve did not converge"
+                   f"\n * within {N}_MAX_ITER iterations (u and s written from the last bracketed"
+                   f"\n * iterate, finite). Each iteration is one safeguarded Newton or bisection"
+                   f"\n * step (one gamma and one gamma' evaluation); {N}_MAX_ITER is the"
+                   f"\n * worst case;")
+    status += (f"\n * {N}_STATUS_NONFINITE_INPUT (2), an input is NaN or infinite;"
+               f"\n * {N}_STATUS_NONFINITE_RESULT (3), u or the next state would not be finite."
+               f"\n * With 2 or 3 nothing is written: u and s keep their values.")
+    compiled = "".join(f"\n * Compiled in: {k} = {v!r} (not a field of {name}_params)."
+                       for k, v in fixed.items())
+    b_hat = f", b_hat = {d.b_hat!r}" if _uses(source, f"{N}_B_HAT") else ""
     return f"""/* {name}.h: generated by robustpi.codegen.export_c; do not edit.
  *
  * {summary}
- * Sample period Ts = {d.Ts!r} s, method "{d.method}", b_hat = {d.b_hat!r}{estimator}.
- * Inputs (in[i], in this order): {ins}.  Outputs (u[i]): {outs}.
+ * Sample period Ts = {d.Ts!r} s, method "{d.method}"{b_hat}{estimator}, arithmetic {m.real}.
+ * Inputs (in[i], in this order): {ins}.  Outputs (u[i]): {outs}.{compiled}
  *
  * Usage:  {name}_params p = {name}_default_params;  {name}_state s;
+ *         if ({name}_check_params(&p) != 0) refuse p;   (the step assumes checked params)
  *         {name}_init(&s);  every Ts:  status = {name}_step(&s, &p, in, u);
- * Status: {N}_STATUS_OK (0); {N}_STATUS_NO_CONVERGENCE (1), the implicit root
- * solve did not converge within {N}_MAX_ITER iterations (u and s come from the
- * last bracketed iterate); {N}_STATUS_NONFINITE_INPUT (2), an input is NaN or
- * infinite (nothing is written, s is unchanged).
+{status}
+ * {name}_check_params returns 0, or k >= 1: field k - 1 of {name}_params is out
+ * of its domain ({N}_NUM_PARAMS + 1: the slopes do not make A_lam Hurwitz).
+ * No heap, no mutable globals, no recursion.
  */
 #ifndef {N}_H
 #define {N}_H
 
 #include <stddef.h>
 
-#define {N}_NUM_INPUTS {sys.ninputs}
-#define {N}_NUM_OUTPUTS {sys.noutputs}
-#define {N}_TS {m.literal(d.Ts)}
-#define {N}_B_HAT {m.literal(d.b_hat)}
-#define {N}_MAX_ITER {d.max_iter}
-{limits}#define {N}_STATUS_OK 0
-#define {N}_STATUS_NO_CONVERGENCE 1
-#define {N}_STATUS_NONFINITE_INPUT 2
+{nl.join(defines)}
 
 typedef {m.real} {name}_real;
 
-/* gains, changeable without regenerating */
+/* gains, changeable without regenerating (then call {name}_check_params) */
 typedef struct {{
 {fields}
 }} {name}_params;
@@ -100,7 +199,8 @@ extern const {name}_params {name}_default_params;
 
 size_t {name}_state_size(void);
 void {name}_init({name}_state *s);
-int {name}_step({name}_state *s, const {name}_params *p, const double *in, double *u);
+int {name}_check_params(const {name}_params *p);
+int {name}_step({name}_state *s, const {name}_params *p, const {name}_real *in, {name}_real *u);
 
 #endif /* {N}_H */
 """
@@ -154,7 +254,7 @@ def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
     self_check(an, ex, dict(sys.params))
     N, r = name.upper(), f"{name}_real"
     helpers = ""
-    lines = [f"    const {r} i_{n} = ({r})in[{i}];" for i, n in enumerate(an.inputs)]
+    lines = [f"    const {r} i_{n} = in[{i}];" for i, n in enumerate(an.inputs)]
     lines += [f"    const {r} {k} = {to_c(e, m)};" for k, e in ex.locals]
     lines.append(f"    const {r} sv = {to_c(ex.s, m)};")
     lines.append(f"    const {r} ff = {to_c(ex.ff, m) if ex.ff else m.literal(0.0)};")
@@ -178,14 +278,15 @@ def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
                       f"    const int status = {name}_solve({target}, c, p, &q);",
                       f"    const {r} P = {name}_prop(q, p);"]
         else:
-            lines += ["    const int status = 0;", f"    const {r} P = {name}_prop(sv, p);"]
+            lines += [f"    const int status = {N}_STATUS_OK;",
+                      f"    const {r} P = {name}_prop(sv, p);"]
         # the operation order of robustpi.laws.pi_output_and_rate and pi_rate
         lines += [f"    {r} out = -p->kp * (rho_p * P) + rho_z * {name}_sat(s->z, p->M2) + ff;",
-                  f"    s->z = s->z + {N}_TS * (-p->kd * rho_p * P);"]
+                  f"    next->z = s->z + {N}_TS * (-p->kd * rho_p * P);"]
         summary = ("Robust PI (13)/(23)/(32): u = -kp*rho_p*S_M1[gamma(L*s)] + rho_z*S_M2[z] + ff, "
                    "dz/dt = -kd*rho_p*S_M1[gamma(L*s)].")
     else:
-        lines.append("    const int status = 0;")
+        lines.append(f"    const int status = {N}_STATUS_OK;")
         c = f"{N}_TS * {N}_B_HAT * p->{{K}} * {one}"
         if kind == "sign_smc":
             if impl:
@@ -210,12 +311,12 @@ def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
             else:
                 lines.append(f"    const {r} q = sv;")
             lines += [f"    {r} out = -p->kp * q + s->z + ff;",
-                      f"    s->z = s->z + {N}_TS * (-p->ki * q);"]
+                      f"    next->z = s->z + {N}_TS * (-p->ki * q);"]
             summary = "Linear PI u = -kp*s + z, dz/dt = -ki*s."
         elif kind == "super_twisting":
             lines += [f"    {r} out = -p->k1 * sqrt{m.suffix}(fabs{m.suffix}(sv)) * "
                       f"{name}_sign(sv) + s->v + ff;",
-                      f"    s->v = s->v + {N}_TS * (-p->k2 * {name}_sign(sv));"]
+                      f"    next->v = s->v + {N}_TS * (-p->k2 * {name}_sign(sv));"]
             summary = "Super-twisting u = -k1*|s|^(1/2)*sign(s) + v, dv/dt = -k2*sign(s)."
         elif kind == "twisting":
             lines += ["    (void)sv; /* twisting acts on e1, e2 */",
@@ -224,16 +325,17 @@ def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
         else:  # pragma: no cover - anatomy() admits only the kinds above
             raise ValueError(f"cannot export a {kind} block")
     if not sys.nstates:
-        lines.append("    (void)s; /* stateless law */")
+        lines.append("    (void)s; (void)next; /* stateless law */")
     if d.u_limits is not None:
         lines.append(f"    out = out < {N}_U_MIN ? {N}_U_MIN : "
                      f"(out > {N}_U_MAX ? {N}_U_MAX : out);")
     if d.estimate_disturbance:
-        lines += ["    s->s_prev = sv;", "    s->u_prev = out - ff;",
-                  f"    s->w_ready = {one};"]
-    lines += ["    u[0] = (double)out;", "    return status;"]
+        lines += ["    next->s_prev = sv;", "    next->u_prev = out - ff;",
+                  f"    next->w_ready = {one};"]
+    lines += ["    res[0] = out;", "    return status;"]
     body = "\n".join(lines)
-    table = helper_functions(name, an.alpha, m)
+    kappa = dict(sys.params).get(f"{sys.name}.kappa") if kind == "robust_pi" else None
+    table = helper_functions(name, an.alpha, m, kappa if kappa in KAPPA_FORMS else None)
     return used_helpers(table, helpers + body) + helpers, body, summary
 
 
@@ -242,7 +344,7 @@ def _differentiator_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
     impl = sys.discretization.method == "implicit"
     zero, half = m.literal(0.0), m.literal(0.5)
     four = m.literal(4.0)
-    lines = [f"    const {r} f = ({r})in[0];",
+    lines = [f"    const {r} f = in[0];",
              f"    const {r} k1 = p->lam1 * sqrt{sfx}(p->lip);",
              f"    const {r} k2 = p->lam0 * p->lip;",
              f"    {r} z0, z1;"]
@@ -263,13 +365,100 @@ def _differentiator_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
                   f"    z0 = s->z0 + {N}_TS * (-k1 * sqrt{sfx}(fabs{sfx}(e)) * {name}_sign(e) "
                   f"+ s->z1);",
                   f"    z1 = s->z1 - {N}_TS * k2 * {name}_sign(e);"]
-    lines += ["    s->z0 = z0;", "    s->z1 = z1;",
-              "    u[0] = (double)z0;", "    u[1] = (double)z1;",
-              "    return 0;"]
+    lines += ["    next->z0 = z0;", "    next->z1 = z1;",
+              "    res[0] = z0;", "    res[1] = z1;",
+              f"    return {N}_STATUS_OK;"]
     body = "\n".join(lines)
     helpers = used_helpers(helper_functions(name, None, m), body)
     return helpers, body, ("Levant's first-order robust exact differentiator "
                                         "(Levant 1998, 2003); outputs the updated estimates.")
+
+
+def _check_params(name: str, sys: Any, keys: tuple[str, ...], m: CMath) -> str:
+    """NAME_check_params: the declared domains of the fields, then Routh-Hurwitz on the slopes."""
+    N, r = name.upper(), f"{name}_real"
+    zero, one = m.literal(0.0), m.literal(1.0)
+    domains = dict(getattr(sys, "param_domains", None) or {})
+    lines = []
+    for i, k in enumerate(keys):
+        dom = domains.get(f"{sys.name}.{k}", "finite")
+        test = {"positive": f" && p->{k} > {zero}", "nonnegative": f" && p->{k} >= {zero}"}
+        lines.append(f"    if (!(isfinite(p->{k}){test.get(dom, '')})) return {i + 1}; "
+                     f"/* {k}: {dom} */")
+    lams = [f"lam{i}" for i in range(1, len(keys) + 1) if f"lam{i}" in keys]
+    mdeg = len(lams)
+    if mdeg >= 3:  # m <= 2: Hurwitz iff every lam_i > 0, checked above
+        W = mdeg // 2 + 1
+        a = [one] + [f"p->lam{mdeg + 1 - k}" for k in range(1, mdeg + 1)]  # a_0 = 1, a_k
+        row0 = a[0::2] + [zero] * (W - len(a[0::2]))
+        row1 = a[1::2] + [zero] * (W - len(a[1::2]))
+        init = "\n".join(f"        r0[{j}] = {v}; r1[{j}] = {w};"
+                         for j, (v, w) in enumerate(zip(row0, row1, strict=True)))
+        lines.append(f"""    {{
+        /* Routh-Hurwitz on s^{mdeg} + lam{mdeg} s^{mdeg - 1} + ... + lam1, as
+           robustpi.controllers.surfaces.routh_column: every pivot > 0 */
+        {r} r0[{W}], r1[{W}], r2[{W}];
+        int i, j;
+{init}
+        for (i = 2; i <= {mdeg}; ++i) {{
+            for (j = 0; j < {W - 1}; ++j) r2[j] = (r1[0] * r0[j + 1] - r0[0] * r1[j + 1]) / r1[0];
+            r2[{W - 1}] = {zero};
+            if (!(r2[0] > {zero})) return {N}_NUM_PARAMS + 1;
+            for (j = 0; j < {W}; ++j) {{ r0[j] = r1[j]; r1[j] = r2[j]; }}
+        }}
+    }}""")
+    body = "\n".join(lines) if lines else "    (void)p;"
+    return f"""
+int {name}_check_params(const {name}_params *p)
+{{
+{body}
+    return 0;
+}}
+"""
+
+
+def _write(path: Path, text: str, overwrite: bool) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder.
+
+    Without ``overwrite`` the file is linked into place (``os.link`` fails on an
+    existing name, so nothing is replaced even in a race); with it, renamed onto the
+    target (``os.replace`` replaces a name, never writes through a link).
+    """
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        if overwrite:
+            os.replace(tmp, path)
+            return
+        try:
+            os.link(tmp, path)
+        except FileExistsError:
+            raise FileExistsError(f"{path} exists; pass overwrite=True (robustpi export-c "
+                                  f"--force) to replace it") from None
+        except OSError:  # a file system without hard links: exclusive create
+            with open(path, "x", encoding="utf-8", newline="\n") as f:
+                f.write(text)
+    finally:
+        if os.path.lexists(tmp):
+            os.unlink(tmp)
+
+
+def _targets(out: Path, name: str, overwrite: bool) -> tuple[Path, Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    paths = (out / f"{name}.h", out / f"{name}.c")
+    for p in paths:
+        if p.is_symlink():
+            raise ValueError(f"parameter 'out_dir': {p} is a symbolic link; export_c does not "
+                             f"write through links (remove it first)")
+        if p.exists() and not p.is_file():
+            raise ValueError(f"parameter 'out_dir': {p} exists and is not a regular file")
+        if p.exists() and not overwrite:
+            raise FileExistsError(f"{p} exists; pass overwrite=True (robustpi export-c --force) "
+                                  f"to replace it")
+    return paths
 
 
 def export_c(
@@ -277,6 +466,8 @@ def export_c(
     out_dir: str | Path,
     name: str = "robustpi_ctrl",
     real: str = "double",
+    *,
+    overwrite: bool = False,
 ) -> tuple[Path, Path]:
     """Write NAME.h and NAME.c for a discrete block (module docstring).
 
@@ -289,9 +480,14 @@ def export_c(
     out_dir : str or Path
         Directory (created if missing).
     name : str, default "robustpi_ctrl"
-        C identifier prefix and file name.
+        C identifier prefix and file name (:func:`check_name`: a letter first,
+        at most :data:`MAX_NAME_LENGTH` characters, not a keyword, a standard
+        header's name or a reserved prefix).
     real : {"double", "float"}
-        The arithmetic type inside the step (I/O stays ``double``).
+        The arithmetic and interface type ``NAME_real``: every operation,
+        argument, constant and test in that precision.
+    overwrite : bool, default False
+        Replace existing NAME.h / NAME.c (the CLI's ``--force``).
 
     Returns
     -------
@@ -302,8 +498,12 @@ def export_c(
     ------
     ValueError
         If ``discrete_ctrl`` is not a discrete block of ``discretize``,
-        ``name`` is not a C identifier, ``real`` is unknown, or the block
-        uses a Python callable without a C form (custom rho_l, rho_u, gain).
+        ``name`` is refused (above), ``real`` is unknown, a constant does not
+        fit a float, a target is a symbolic link or not a regular file, or the
+        block uses a Python callable without a C form (custom rho_l, rho_u, gain).
+    FileExistsError
+        If NAME.h or NAME.c exists and ``overwrite`` is False (nothing is
+        written then).
 
     Examples
     --------
@@ -312,9 +512,11 @@ def export_c(
     >>> ctrl = rp.controllers.sliding_pi(GAINS, 1.0, rp.controllers.example_rho_l,
     ...                                  form="example", reference=True)
     >>> d = rp.digital.discretize(ctrl, 0.01, "implicit", b_hat=0.8)
-    >>> h, c = export_c(d, tempfile.mkdtemp(), name="pendulum")
+    >>> h, c = export_c(d, tempfile.mkdtemp(), name="pendulum", real="float")
     >>> h.name, "int pendulum_step(" in h.read_text()
     ('pendulum.h', True)
+    >>> "typedef float pendulum_real;" in h.read_text(), "pow" in c.read_text()
+    (True, False)
     """
     d = getattr(discrete_ctrl, "discretization", None)
     if d is None or not isinstance(discrete_ctrl, ct.NonlinearIOSystem):
@@ -322,25 +524,32 @@ def export_c(
             f"parameter 'discrete_ctrl' must be a block from robustpi.digital.discretize, "
             f"got {discrete_ctrl!r}"
         )
-    if not isinstance(name, str) or not _IDENT.match(name):
-        raise ValueError(f"parameter 'name' must be a C identifier, got {name!r}")
+    name = check_name(name)
+    if not isinstance(overwrite, bool):
+        raise ValueError(f"parameter 'overwrite' must be True or False, got {overwrite!r}")
     m = CMath(real)
     sys = discrete_ctrl
     if sys.discretization.max_iter > 10 * MAX_ITER:
         raise ValueError(f"parameter 'discrete_ctrl' has max_iter = {d.max_iter}, too large")
+    fixed: dict[str, float] = {}
     if getattr(sys, "kind", None) == "levant_differentiator":
-        keys = ("lip", "lam1", "lam0")
+        keys: tuple[str, ...] = ("lip", "lam1", "lam0")
         helpers, body, summary = _differentiator_body(name, sys, m)
     else:
         keys = sys.anatomy.keys
         helpers, body, summary = _controller_body(name, sys, m)
+        kappa = sys.params.get(f"{sys.name}.kappa")
+        if sys.anatomy.kind == "robust_pi" and kappa in KAPPA_FORMS:
+            fixed["kappa"] = float(kappa)
+            keys = tuple(k for k in keys if k != "kappa")
     prefix = sys.name + "."
     defaults = ",\n".join(f"    {m.literal(sys.params[prefix + k])} /* {k} */" for k in keys)
     states = list(sys.state_labels)
     init = "\n".join(f"    s->{x} = {m.literal(0.0)};" for x in states) or "    s->unused = 0;"
-    N = name.upper()
-    check = (f"    for (i = 0; i < {N}_NUM_INPUTS; ++i) {{\n"
-             f"        if (!isfinite(in[i])) return {N}_STATUS_NONFINITE_INPUT;\n    }}\n")
+    N, r = name.upper(), f"{name}_real"
+    finite_state = " && ".join(f"isfinite(next.{x})" for x in states)
+    state_check = (f"    if (!({finite_state})) return {N}_STATUS_NONFINITE_RESULT;\n"
+                   if states else "")
     source = f"""/* {name}.c: generated by robustpi.codegen.export_c; do not edit. See {name}.h. */
 #include <math.h>
 #include <stddef.h>
@@ -360,22 +569,39 @@ void {name}_init({name}_state *s)
 {{
 {init}
 }}
-
-static int {name}_update({name}_state *s, const {name}_params *p, const double *in, double *u)
+{_check_params(name, sys, keys, m)}
+/* one sample: res (the outputs) and *next from *s and in (nothing is stored through s) */
+static int {name}_update(const {name}_state *s, const {name}_params *p, const {r} *in,
+                         {r} *res, {name}_state *next)
 {{
 {body}
 }}
 
-int {name}_step({name}_state *s, const {name}_params *p, const double *in, double *u)
+int {name}_step({name}_state *s, const {name}_params *p, const {r} *in, {r} *u)
 {{
+    {name}_state next = *s;
+    {r} y[{N}_NUM_OUTPUTS];
     size_t i;
-{check}    return {name}_update(s, p, in, u);
+    int status;
+    for (i = 0; i < {N}_NUM_INPUTS; ++i) {{
+        if (!isfinite(in[i])) return {N}_STATUS_NONFINITE_INPUT;
+    }}
+    status = {name}_update(s, p, in, y, &next);
+    for (i = 0; i < {N}_NUM_OUTPUTS; ++i) {{
+        if (!isfinite(y[i])) return {N}_STATUS_NONFINITE_RESULT;
+    }}
+{state_check}    *s = next;
+    for (i = 0; i < {N}_NUM_OUTPUTS; ++i) u[i] = y[i];
+    return status;
 }}
 """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    h = out / f"{name}.h"
-    c = out / f"{name}.c"
-    h.write_text(_header(name, d, sys, keys, states, m, summary))
-    c.write_text(source)
+    header = _header(name, d, sys, keys, states, m, summary, source, fixed)
+    h, c = _targets(Path(out_dir), name, overwrite)
+    _write(h, header, overwrite)
+    try:
+        _write(c, source, overwrite)
+    except BaseException:
+        if not overwrite:  # keep the pair consistent: the header just written goes too
+            h.unlink(missing_ok=True)
+        raise
     return h, c
