@@ -168,7 +168,8 @@ def test_header_interface_and_includes(tmp_path):
     for decl in ("} ctl_params;", "} ctl_state;", "extern const ctl_params ctl_default_params;",
                  "size_t ctl_state_size(void);", "void ctl_init(ctl_state *s);",
                  "int ctl_check_params(const ctl_params *p);",
-                 "int ctl_step(ctl_state *s, const ctl_params *p, const ctl_real *in, ctl_real *u);"):
+                 "int ctl_step(ctl_state *s, const ctl_params *p, const ctl_real *in, "
+                 "ctl_real *u);"):
         assert decl in text
 
 

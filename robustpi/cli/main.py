@@ -359,6 +359,10 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     from ..design import DesignSpec, design
     from ..design.kinds import PLANT_KINDS
 
+    try:
+        codegen.check_name(args.name)
+    except ValueError as err:
+        raise UsageError(f"--name: {err}") from None
     spec = DesignSpec.from_toml(args.spec)
     _check_out(args.out)
     d = design(spec)
@@ -382,7 +386,8 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     print(check)
     dctrl = digital.discretize(ctrl, args.Ts, method, b_hat=b_hat,
                                estimate_disturbance=args.estimate_disturbance)
-    header, source = codegen.export_c(dctrl, args.out, name=args.name, real=args.real)
+    header, source = codegen.export_c(dctrl, args.out, name=args.name, real=args.real,
+                                      overwrite=args.force)
     print(f"\n{method} controller at Ts = {args.Ts:g} s (b_hat = {b_hat:g}, rho = {rho:.4g})")
     if args.estimate_disturbance:
         print("bound on |s|: none stated for the disturbance-estimating form")
@@ -522,6 +527,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--real", choices=("double", "float"), default="double",
                      help="C floating type (default: double)")
     exp.add_argument("--name", default="robustpi_ctrl", help="C identifier prefix and file name")
+    exp.add_argument("--force", action="store_true",
+                     help="replace existing NAME.h and NAME.c (refused otherwise)")
     exp.set_defaults(func=_cmd_export_c)
     for p in (rep, des, exp):
         p.add_argument("--debug", action="store_true",
