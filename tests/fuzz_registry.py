@@ -550,7 +550,9 @@ _DIGITAL = ("digital implementation (issue 11): reached through discretize and e
             "tests/test_digital.py and test_codegen.py check their bad inputs")
 for _path, _why in {
     "robustpi.codegen.export_c": "writes files; needs a discrete block: test_codegen checks "
-                                 "bad blocks, names and reals",
+                                 "bad blocks, names and reals, test_codegen_float the files",
+    "robustpi.codegen.check_name": "export_c's name rule: test_codegen_float checks each "
+                                   "refusal (keywords, headers, reserved prefixes, length)",
     "robustpi.controllers.surfaces.chain_states": _ISSUE_13,
     "robustpi.controllers.surfaces.chain_variable": _ISSUE_13,
     "robustpi.controllers.surfaces.hurwitz_check": _ISSUE_13,

@@ -90,12 +90,31 @@ _RESERVED_PREFIX = re.compile(r"^(is|to|str|mem|wcs)[a-z]")
 def check_name(name: Any) -> str:
     """Return ``name`` unless it cannot prefix the C identifiers and name the files.
 
+    Parameters
+    ----------
+    name : str
+        The ``name`` of :func:`export_c` (NAME.h, NAME.c, ``NAME_step``, ...).
+
+    Returns
+    -------
+    str
+        ``name``, unchanged.
+
     Raises
     ------
     ValueError
         If ``name`` is not a C identifier starting with a letter, is longer than
         :data:`MAX_NAME_LENGTH`, is a C keyword or a standard header's name (NAME.h would
         shadow it under ``-I``), or starts with a prefix the C library reserves.
+
+    Examples
+    --------
+    >>> check_name("pendulum")
+    'pendulum'
+    >>> check_name("math")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: parameter 'name' must not be a standard C header's name: math.h would shadow ...
     """
     if not isinstance(name, str) or not _IDENT.match(name):
         raise ValueError(f"parameter 'name' must be a C identifier starting with a letter "
