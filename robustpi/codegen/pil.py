@@ -84,7 +84,7 @@ SECTIONS
 }
 """
 
-_STARTUP = r"""/* minimal Cortex-M4F startup for QEMU mps2-an386: vectors, reset, FPU, semihosting */
+_STARTUP = r"""/* minimal Cortex-M4F startup (QEMU mps2-an386): vectors, reset, FPU, semihosting */
 extern unsigned long _estack, _sidata, _sdata, _edata, _sbss, _ebss;
 int main(void);
 void Reset_Handler(void);
@@ -126,7 +126,7 @@ void Reset_Handler(void)
 }
 """
 
-_MAIN = r"""/* PIL loop: inputs from in.fifo, (state before, status, u, SysTick ticks) to out.fifo */
+_MAIN = r"""/* PIL loop: inputs from in.fifo; state before, status, u, SysTick ticks to out.fifo */
 #include <string.h>
 #include "{name}.h"
 

@@ -1,0 +1,87 @@
+"""Processor in the loop: the exported float C on an emulated Cortex-M4F (QEMU), in CI.
+
+For the explicit, implicit and disturbance-estimating forms of Example 2 (pendulum, tracking
+sin t) and of the order-6 chain (examples/specs/chain6.toml), the C is cross-compiled for a
+Cortex-M4 with hard float, newlib-nano and -Os, run under ``qemu-system-arm -M mps2-an386`` in
+closed loop with the plant simulated on the host, and its u compared at every step with the
+Python discrete block at the same inputs and state: |du| within the float tolerance from the
+condition of the step (robustpi.codegen.pil), every status 0. Each run has a time budget of 45 s
+(QEMU is killed and the test fails past it). .ci/run installs the toolchain with apt; where apt
+is unavailable the test skips and says so.
+"""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+import robustpi as rp
+from robustpi.codegen.pil import PILUnavailable, processor_in_the_loop, toolchain
+from robustpi.paper.example2 import GAINS
+
+CASES = [("example2", "explicit", 0.001), ("example2", "implicit", 0.01),
+         ("example2", "estimate", 0.01), ("chain6", "explicit", 0.001),
+         ("chain6", "implicit", 0.005), ("chain6", "estimate", 0.005)]
+
+
+@pytest.fixture(scope="module")
+def tools():
+    try:
+        return toolchain()
+    except PILUnavailable as err:
+        if shutil.which("apt-get") is None:
+            pytest.skip(f"skipped: {err} (apt-get is unavailable on this machine)")
+        pytest.fail(f"{err}; .ci/run installs them (apt-get install ...)")
+
+
+@pytest.fixture(scope="module")
+def chain6():
+    from pathlib import Path
+
+    from robustpi.design import DesignSpec, design
+
+    spec = DesignSpec.from_toml(Path(__file__).parents[1] / "examples" / "specs" / "chain6.toml")
+    return design(spec)
+
+
+@pytest.mark.parametrize(("plant", "form", "Ts"), CASES)
+def test_pil_agrees_with_python(tools, chain6, plant, form, Ts):
+    method = "explicit" if form == "explicit" else "implicit"
+    if plant == "example2":
+        ctrl = rp.controllers.sliding_pi(GAINS, 1.0, rp.controllers.example_rho_l,
+                                         form="example", reference=True)
+        d = rp.digital.discretize(ctrl, Ts, method, b_hat=0.8, u_limits=20.0,
+                                  estimate_disturbance=form == "estimate")
+        kw = {"plant": rp.plants.pendulum_dc_motor(), "initial_state": [0.5, 0.0],
+              "reference": rp.reference.sinusoid(1.0, 1.0, order=2), "steps": 600}
+    else:
+        d = rp.digital.discretize(chain6.controller, Ts, method, b_hat=1.0,
+                                  estimate_disturbance=form == "estimate")
+        kw = {"plant": chain6.plant, "initial_state": chain6.initial_state[:6], "steps": 400,
+              "substeps": 4}
+    res = processor_in_the_loop(d, name=f"{plant}_{form}", timeout=45, **kw)
+    print(res)
+    assert np.all(res.status == 0)
+    assert res.ok, (res.worst, int(np.argmax(res.du / res.tol)))
+    assert np.all(np.isfinite(res.outputs)) and np.max(np.abs(res.outputs)) < 10
+    text, data, bss = res.sizes["controller object"]
+    assert 0 < text < 2500 and data == 0 and bss == 0  # no mutable globals
+    assert 0 < res.stack <= 256
+    assert 50 < res.instructions_per_step < 5000
+
+
+def test_pil_refuses_bad_arguments(tools):
+    ctrl = rp.controllers.sliding_pi(GAINS, 1.0, rp.controllers.example_rho_l, form="example",
+                                     reference=True)
+    d = rp.digital.discretize(ctrl, 0.01, "implicit", b_hat=0.8)
+    plant = rp.plants.pendulum_dc_motor()
+    with pytest.raises(ValueError, match=r"\['r', 'dr', 'ddr'\] are neither"):
+        processor_in_the_loop(d, plant, [0.5, 0.0])
+    with pytest.raises(ValueError, match="'steps'"):
+        processor_in_the_loop(d, plant, [0.5, 0.0], steps=0)
+    with pytest.raises(ValueError, match="'initial_state'"):
+        processor_in_the_loop(d, plant, [0.5])
+    with pytest.raises(ValueError, match="'discrete_ctrl'"):
+        processor_in_the_loop(ctrl, plant, [0.5, 0.0])
