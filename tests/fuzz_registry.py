@@ -551,6 +551,13 @@ _DIGITAL = ("digital implementation (issue 11): reached through discretize and e
 for _path, _why in {
     "robustpi.codegen.export_c": "writes files; needs a discrete block: test_codegen checks "
                                  "bad blocks, names and reals, test_codegen_float the files",
+    "robustpi.codegen.pil.processor_in_the_loop": "needs the ARM toolchain and QEMU; "
+                                                  "tests/test_pil.py checks its bad arguments",
+    "robustpi.codegen.pil.toolchain": "no arguments: finds the PIL tools (tests/test_pil.py)",
+    "robustpi.codegen.pil.PILResult": "the record processor_in_the_loop returns",
+    "robustpi.codegen.pil.PILUnavailable": "an exception class",
+    "robustpi.cli.pil.add_arguments": "argparse wiring of export-c --pil (tests/test_pil.py)",
+    "robustpi.cli.pil.run": "export-c --pil's runner: tests/test_pil.py runs the command",
     "robustpi.codegen.check_name": "export_c's name rule: test_codegen_float checks each "
                                    "refusal (keywords, headers, reserved prefixes, length)",
     "robustpi.controllers.surfaces.chain_states": _ISSUE_13,

@@ -396,6 +396,12 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
               f"{check[f'sampled |s| bound ({method})']:.4g}, continuous (16): "
               f"{check['(16) bound on |s|, continuous']:.4g}")
     print(f"C: {header}\n   {source}")
+    if args.pil:
+        from . import pil
+
+        if args.pil_steps < 1:
+            raise UsageError(f"--pil-steps must be a positive integer, got {args.pil_steps}")
+        return EXIT_OK if pil.run(args, d, dctrl) else EXIT_FAILED
     return EXIT_OK
 
 
@@ -529,6 +535,9 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--name", default="robustpi_ctrl", help="C identifier prefix and file name")
     exp.add_argument("--force", action="store_true",
                      help="replace existing NAME.h and NAME.c (refused otherwise)")
+    from . import pil
+
+    pil.add_arguments(exp)
     exp.set_defaults(func=_cmd_export_c)
     for p in (rep, des, exp):
         p.add_argument("--debug", action="store_true",
