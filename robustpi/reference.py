@@ -38,8 +38,9 @@ def reference(
     Parameters
     ----------
     signals : sequence of callables ``f(t, p)``
-        r(t), then dr/dt(t), then optionally d2r/dt2(t): one to three
-        functions. ``p`` holds the block's params without namespace.
+        r(t), then dr/dt(t), d2r/dt2(t), ...: one or more functions (the
+        chain controllers of order n track with r and its first n
+        derivatives). ``p`` holds the block's params without namespace.
     params : mapping, optional
         Parameters of the signals, stored as ``"<name>.<key>"``.
     name : str, default "ref"
@@ -48,15 +49,17 @@ def reference(
     Returns
     -------
     control.NonlinearIOSystem
-        No inputs, no states, outputs ``r`` (``dr``, ``ddr``), as many as
-        ``signals``; the names are :data:`REFERENCE_SIGNALS`, the inputs of
+        No inputs, no states, outputs ``r`` (``dr``, ``ddr``, ``d3r``, ...),
+        as many as ``signals``; the names are :data:`REFERENCE_SIGNALS`, then
+        ``d3r``, ``d4r``, ... (those of
+        :func:`robustpi.controllers.surfaces.reference_names`), the inputs of
         the controllers built with ``reference=True``.
 
     Raises
     ------
     ValueError
-        If ``signals`` is not a sequence, holds fewer than one or more than three
-        entries, or an entry is not callable; if ``params`` is not a mapping with
+        If ``signals`` is not a sequence, holds no entry, or an entry is not
+        callable; if ``params`` is not a mapping with
         string keys, or holds a string, bool, complex, None, NaN or inf value, or
         an UncertainReal (each named).
 
@@ -70,7 +73,7 @@ def reference(
     >>> [float(v) for v in ref.output(2.0, [], [])]
     [2.0, 2.0]
     """
-    signals = callables("signals", signals, minimum=1, maximum=3)
+    signals = callables("signals", signals, minimum=1)
     values, uncertain = split_uncertain(name, mapping("params", params))
     if len(uncertain):
         raise ValueError(
@@ -87,7 +90,7 @@ def reference(
         None,
         outfcn,
         inputs=0,
-        outputs=list(REFERENCE_SIGNALS[: len(signals)]),
+        outputs=[REFERENCE_SIGNALS[k] if k < 3 else f"d{k}r" for k in range(len(signals))],
         params=namespaced(name, values),
         name=name,
     )
@@ -111,10 +114,11 @@ def sinusoid(
     amplitude, omega, phase, offset : float
         The sinusoid; ``omega`` > 0. Stored in params, so they can be
         overridden at simulation time.
-    order : {0, 1, 2}, default 1
+    order : int >= 0, default 1
         Highest derivative output: ``r`` only, ``r`` and ``dr``, or ``r``,
         ``dr`` and ``ddr`` (``order=2`` for the second-order controllers,
-        which feed ddr forward).
+        which feed ddr forward), and so on (``order=n`` for the chain
+        controllers of order n, outputs ``d3r``, ..., ``d{n}r``).
     name : str, default "ref"
         Block name and params namespace.
 
@@ -129,8 +133,8 @@ def sinusoid(
     ------
     ValueError
         If ``amplitude``, ``phase`` or ``offset`` is not a finite real number,
-        ``omega`` is not finite and > 0, or ``order`` is not 0, 1 or 2 (each
-        named).
+        ``omega`` is not finite and > 0, or ``order`` is not an integer
+        >= 0 (each named).
 
     Examples
     --------
@@ -158,12 +162,23 @@ def sinusoid(
     def ddr(t, p):
         return -p["amplitude"] * p["omega"] ** 2 * np.sin(p["omega"] * t + p["phase"])
 
-    return reference([r, dr, ddr][: order + 1], params=values, name=name)
+    def derivative(k: int) -> Signal:
+        # d^k/dt^k of A*sin(w t + phase) = A*w^k*sin(w t + phase + k*pi/2)
+        def dkr(t, p):
+            return p["amplitude"] * p["omega"] ** k * np.sin(p["omega"] * t + p["phase"]
+                                                             + k * np.pi / 2)
+
+        return dkr
+
+    signals = [r, dr, ddr] + [derivative(k) for k in range(3, order + 1)]
+    return reference(signals[: order + 1], params=values, name=name)
 
 
-def _order(order: Any) -> int:
-    if isinstance(order, bool) or order not in (0, 1, 2):
-        raise ValueError(f"parameter 'order' must be 0, 1 or 2, got {order!r}")
+def _order(order: Any, highest: int | None = None) -> int:
+    ok = isinstance(order, (int, np.integer)) and not isinstance(order, bool) and order >= 0
+    if not ok or (highest is not None and order > highest):
+        allowed = "0, 1 or 2" if highest == 2 else "an integer >= 0"
+        raise ValueError(f"parameter 'order' must be {allowed}, got {order!r}")
     return int(order)
 
 
@@ -228,7 +243,7 @@ def step(
     >>> [float(ref.output(t, [], [])[0]) for t in (0.0, 1.25, 2.0)]
     [0.0, 1.0, 2.0]
     """
-    order = _order(order)
+    order = _order(order, 2)
     values = {
         "amplitude": finite("amplitude", amplitude),
         "t0": finite("t0", t0),
@@ -295,7 +310,7 @@ def ramp(
     >>> [round(float(v), 6) for v in ref.output(3.0, [], [])]
     [5.0, 2.0]
     """
-    order = _order(order)
+    order = _order(order, 2)
     values = {
         "slope": finite("slope", slope),
         "t0": finite("t0", t0),

@@ -9,8 +9,10 @@ points before it is used (:func:`self_check`), so an unrecognised or
 custom callable is refused rather than exported wrongly.
 
 The chain of any order n >= 2 (:func:`robustpi.controllers.chain_pi`,
-both forms, and the baselines with ``variable="chain"``; the cascade is
-n = 4): inputs x1..xn, slopes ``lam1..lam{n-1}``, and
+both forms, regulating or tracking, and the baselines with
+``variable="chain"``; the cascade is n = 4): inputs x1..xn (then r, dr,
+..., r^(n) when tracking, with e_i = x_i - r^(i-1) below), slopes
+``lam1..lam{n-1}``, and
 sigma = x_n + lam_1 x_1 + ... + lam_(n-1) x_(n-1), -K_lam x =
 -(lam_1 x_2 + ... + lam_(n-1) x_n) and rho_l = rho0 + rho1*||x|| written in
 the operation order of :func:`robustpi.controllers.surfaces.chain_variable`
@@ -27,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..controllers import example_rho_l
-from ..controllers.surfaces import chain_states
+from ..controllers.surfaces import chain_states, reference_names
 from ..digital._structure import Anatomy
 from ._cexpr import py_eval
 
@@ -82,26 +84,43 @@ def _rho(fn: Any, an: Anatomy) -> str:
 
 
 def _chain(an: Anatomy) -> tuple[list[tuple[str, str]], str, str | None] | None:
-    """(locals, sigma, -K_lam x) of a chain block of order n in regulation, or None.
+    """(locals, sigma, feedforward) of a chain block of order n, or None.
 
-    A chain block has the inputs x1..xn and the slope params lam1..lam{n-1};
-    whether it feeds -K_lam x forward (form "cancel") is read from the block
-    (``an.feedforward``), and :func:`self_check` confirms every expression
-    against the block's own functions. Tracking chains (inputs r, dr, ...)
-    of order n != 2 are not built by any public factory and are refused.
+    A chain block has the inputs x1..xn, optionally followed by the
+    reference r, dr, ..., r^(n) (tracking), and the slope params
+    lam1..lam{n-1}; whether it feeds -K_lam e forward (form "cancel") is
+    read from the block (``an.feedforward``), and :func:`self_check`
+    confirms every expression against the block's own functions. The
+    expressions repeat the operation order of
+    :func:`robustpi.controllers.surfaces.chain_variable`: e_i = x_i - r^(i-1),
+    sigma = e_n + lam_1 e_1 + ..., ff = r^(n) + (-(lam_1 e_2 + ...)).
     """
-    n = len(an.inputs)
-    if n < 2 or an.inputs != chain_states(n) or an.kind == "twisting":
+    inputs = an.inputs
+    n = next((k for k in range(2, len(inputs) + 1) if inputs[:k] == chain_states(k)
+              and inputs[k:] in ((), reference_names(k))), 0)
+    if n < 2 or an.kind == "twisting":
         return None
     if not {f"lam{i}" for i in range(1, n)} <= set(an.keys):
         return None
+    refs = inputs[n:]
     lams = [f"P.lam{i}" for i in range(1, n)]
-    x = [f"i_x{i}" for i in range(1, n + 1)]
+    loc: list[tuple[str, str]] = []
+    if refs:
+        loc = [(f"e{i}", f"i_x{i} - i_{r}") for i, r in enumerate(refs[:n], start=1)]
+        x = [f"e{i}" for i in range(1, n + 1)]
+    else:
+        x = [f"i_x{i}" for i in range(1, n + 1)]
     s = " + ".join([x[-1]] + [f"{lam} * {xi}" for lam, xi in zip(lams, x, strict=False)])
     ff = None
     if an.feedforward is not None:
-        ff = "-(" + " + ".join(f"{lam} * {xi}" for lam, xi in zip(lams, x[1:], strict=True)) + ")"
-    return [], s, ff
+        k_e = " + ".join(f"{lam} * {xi}" for lam, xi in zip(lams, x[1:], strict=True))
+        if not refs:
+            ff = f"-({k_e})"
+        elif "minus_k_lam_e" in _nonlocals(an.feedforward):  # form "cancel", tracking
+            ff = f"i_{refs[-1]} + (-({k_e}))"
+        else:
+            ff = f"i_{refs[-1]}"
+    return loc, s, ff
 
 
 def expressions(an: Anatomy) -> Expressions:

@@ -21,6 +21,7 @@ def cascade_pi(
     rho_l: Any,
     *,
     form: str = "cancel",
+    reference: bool = False,
     name: str = "ctrl",
 ) -> ct.NonlinearIOSystem:
     """Robust PI controller (32) on sigma = x4 + lam1*x1 + lam2*x2 + lam3*x3.
@@ -69,13 +70,18 @@ def cascade_pi(
     form : {"cancel", "printed"}, default "cancel"
         Which controller (above): with the K_lam x cancellation (the
         reduction (31)) or (32) as printed.
+    reference : bool, default False
+        Track r(t): inputs ``r``, ``dr``, ``ddr``, ``d3r``, ``d4r`` after
+        the states, e_i = x_i - r^(i-1), r^(4) fed forward (as
+        :func:`~robustpi.controllers.chain_pi`).
     name : str, default "ctrl"
         Block name and params namespace.
 
     Returns
     -------
     control.NonlinearIOSystem
-        Inputs ``x1``..``x4``, output ``u``, state ``z``.
+        Inputs ``x1``..``x4`` (then ``r``..``d4r`` when tracking), output
+        ``u``, state ``z``.
 
     Raises
     ------
@@ -96,4 +102,4 @@ def cascade_pi(
     if form not in CASCADE_FORMS:
         raise ValueError(f"parameter 'form' must be one of {CASCADE_FORMS}, got {form!r}")
     lam = check_shape("lams", real_array("lams", lams), (3,))
-    return chain_pi(gains, lam, rho_l, form=form, name=name)
+    return chain_pi(gains, lam, rho_l, form=form, reference=reference, name=name)

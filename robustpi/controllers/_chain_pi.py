@@ -22,7 +22,7 @@ import control as ct
 import numpy as np
 
 from .._params import stack
-from .._validation import declare_constraint, nonnegative, real_array
+from .._validation import declare_constraint, flag, nonnegative, real_array
 from ..gains import RobustPIGains
 from ._pi_block import pi_block
 from .surfaces import (
@@ -190,6 +190,7 @@ def chain_pi(
     rho_l: Any,
     *,
     form: str = "cancel",
+    reference: bool = False,
     name: str = "ctrl",
 ) -> ct.NonlinearIOSystem:
     """Robust PI controller for the chain of order n = len(lams) + 1 >= 2.
@@ -225,21 +226,32 @@ def chain_pi(
         ``"<name>.rho1"``; a callable ``rho_l(x)`` takes x of shape (n,) or
         (n, N) and must return positive values.
     form : {"cancel", "printed"}
+    reference : bool, default False
+        Track a reference x_r(t) = r(t) instead of regulating to 0: inputs
+        ``r``, ``dr``, ``ddr``, ``d3r``, ..., r^(n)
+        (:func:`~robustpi.controllers.surfaces.reference_names`) after the
+        states, the errors e_i = x_i - r^(i-1) in sigma and in K_lam e, and
+        r^(n) fed forward, so that sigma obeys the regulation dynamics
+        (NOTES.md items 2 and 5); rho_l stays a function of the state x.
+        As ``sliding_pi(..., reference=True)`` for n = 2. Without it the block
+        is exactly the regulation block.
     name : str, default "ctrl"
         Block name and params namespace (keys are ``"<name>.<key>"``).
 
     Returns
     -------
     control.NonlinearIOSystem
-        Inputs ``x1``..``xn``, output ``u``, state ``z``; attributes
-        ``lams``, ``order`` (n) and ``form``. The Routh-Hurwitz condition on
-        the lam params is declared (``param_constraints``).
+        Inputs ``x1``..``xn`` (then the reference names), output ``u``, state
+        ``z``; attributes ``lams``, ``order`` (n) and ``form``. The
+        Routh-Hurwitz condition on the lam params is declared
+        (``param_constraints``).
 
     Raises
     ------
     ValueError
         If lams is empty or not Hurwitz (naming the Routh-Hurwitz condition
-        that fails), ``form`` is unknown or rho_l is invalid.
+        that fails), ``form`` is unknown, ``reference`` is not a bool or
+        rho_l is invalid.
 
     Examples
     --------
@@ -248,6 +260,8 @@ def chain_pi(
     >>> ctrl = rp.controllers.chain_pi(g, [1.0, 4.0, 6.0, 4.0], (1.0, 0.1))  # (s + 1)^4
     >>> ctrl.input_labels, ctrl.order
     (['x1', 'x2', 'x3', 'x4', 'x5'], 5)
+    >>> rp.controllers.chain_pi(g, [2.0, 3.0], (1.0, 0.1), reference=True).input_labels
+    ['x1', 'x2', 'x3', 'r', 'dr', 'ddr', 'd3r']
     """
     if form not in CHAIN_FORMS:
         raise ValueError(f"parameter 'form' must be one of {CHAIN_FORMS}, got {form!r}")
@@ -260,8 +274,8 @@ def chain_pi(
     hurwitz_check(lam)
     gain, extra = _chain_gain(rho_l, lam.size + 1)
     sys = chain_block(
-        gains, lam, gain, cancel=form == "cancel", extra_params=extra,
-        domains={"rho1": "nonnegative"}, name=name,
+        gains, lam, gain, cancel=form == "cancel", reference=flag("reference", reference),
+        extra_params=extra, domains={"rho1": "nonnegative"}, name=name,
     )
     sys.form = form
     return sys
