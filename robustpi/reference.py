@@ -114,7 +114,7 @@ def sinusoid(
     amplitude, omega, phase, offset : float
         The sinusoid; ``omega`` > 0. Stored in params, so they can be
         overridden at simulation time.
-    order : int >= 0, default 1
+    order : int from 0 to 64, default 1
         Highest derivative output: ``r`` only, ``r`` and ``dr``, or ``r``,
         ``dr`` and ``ddr`` (``order=2`` for the second-order controllers,
         which feed ddr forward), and so on (``order=n`` for the chain
@@ -134,7 +134,7 @@ def sinusoid(
     ValueError
         If ``amplitude``, ``phase`` or ``offset`` is not a finite real number,
         ``omega`` is not finite and > 0, or ``order`` is not an integer
-        >= 0 (each named).
+        from 0 to 64 (each named).
 
     Examples
     --------
@@ -174,10 +174,15 @@ def sinusoid(
     return reference(signals[: order + 1], params=values, name=name)
 
 
-def _order(order: Any, highest: int | None = None) -> int:
-    ok = isinstance(order, (int, np.integer)) and not isinstance(order, bool) and order >= 0
-    if not ok or (highest is not None and order > highest):
-        allowed = "0, 1 or 2" if highest == 2 else "an integer >= 0"
+_MAX_DERIVATIVE = 64
+"""The highest derivative a sinusoid reference outputs: that of the chain of the highest order
+(:data:`robustpi.plants.MAX_ORDER`)."""
+
+
+def _order(order: Any, highest: int = _MAX_DERIVATIVE) -> int:
+    ok = isinstance(order, (int, np.integer)) and not isinstance(order, bool)
+    if not ok or not 0 <= order <= highest:
+        allowed = "0, 1 or 2" if highest == 2 else f"an integer from 0 to {highest}"
         raise ValueError(f"parameter 'order' must be {allowed}, got {order!r}")
     return int(order)
 
