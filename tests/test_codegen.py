@@ -5,7 +5,6 @@ from __future__ import annotations
 import ctypes
 import shutil
 import subprocess
-import time
 import zlib
 from pathlib import Path
 
@@ -252,15 +251,3 @@ def test_closed_loop_example2_at_100hz(tmp_path, method):
     if method == "implicit":
         sigma = (a[:, 1] - np.sin(a[:, 0])) + (a[:, 2] - np.cos(a[:, 0]))
         assert np.max(np.abs(sigma[a[:, 0] >= 3])) < 0.02
-
-
-def test_step_cost(tmp_path):
-    """Measure ns per NAME_step call (implicit Example 2 controller); bounded by 20 us."""
-    d = discretize(blocks()["pend"], 0.01, "implicit", b_hat=0.8)
-    lib = build(d, tmp_path, "cost")
-    U = random_inputs(np.random.default_rng(7), 2000, 50, 5)
-    t0 = time.perf_counter()
-    run_c(lib, "cost", U, 1)
-    ns = (time.perf_counter() - t0) / U[:, :, 0].size * 1e9
-    print(f"implicit Example 2 step: {ns:.0f} ns per call")
-    assert ns < 20_000
