@@ -252,7 +252,9 @@ def toolchain() -> dict[str, str]:
 class PILResult:
     """What :func:`processor_in_the_loop` measured (module docstring).
 
-    Attributes
+    A record; the constructor stores its values as given.
+
+    Parameters
     ----------
     name, method : str
         The C name and the discretisation method.
@@ -268,13 +270,28 @@ class PILResult:
     status : ndarray (K,)
         The step's return codes.
     sizes : dict
-        ``{"controller": (text, data, bss), "firmware": ..., "minimal firmware": ...}`` in bytes.
+        ``{"controller object": (text, data, bss), "PIL firmware": ..., "minimal firmware":
+        ...}`` in bytes (``arm-none-eabi-size``).
     stack : int
         Bytes of stack of the deepest call chain below NAME_step (libm not counted).
     instructions_per_step : float
         Mean instructions per NAME_step call (QEMU icount and SysTick).
     outputs : ndarray (K, n)
         The plant's outputs at the sample instants (the measured trajectory).
+
+    Raises
+    ------
+    TypeError
+        When a field is missing.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> r = PILResult("c", "implicit", 0.01, np.arange(2) * 0.01, np.zeros((2, 1)),
+    ...               np.zeros((2, 1)), np.array([1e-7, 2e-7]), np.array([1e-5, 1e-5]),
+    ...               np.zeros(2, dtype=int), {}, 128, 700.0, np.zeros((2, 2)))
+    >>> r.ok, round(r.worst, 3)
+    (True, 0.02)
     """
 
     name: str
