@@ -1,7 +1,8 @@
 """Processor in the loop: the exported float C on an emulated Cortex-M4F (QEMU), in CI.
 
 For the explicit, implicit and disturbance-estimating forms of Example 2 (pendulum, tracking
-sin t) and of the order-6 chain (examples/specs/chain6.toml), the C is cross-compiled for a
+sin t) and of the order-6 chain (examples/specs/chain6.toml; and the implicit chain tracking
+0.2 sin(0.5 t) with its six derivatives), the C is cross-compiled for a
 Cortex-M4 with hard float, newlib-nano and -Os, run under ``qemu-system-arm -M mps2-an386`` in
 closed loop with the plant simulated on the host, and its u compared at every step with the
 Python discrete block at the same inputs and state: |du| within the float tolerance from the
@@ -23,7 +24,8 @@ from robustpi.paper.example2 import GAINS
 
 CASES = [("example2", "explicit", 0.001), ("example2", "implicit", 0.01),
          ("example2", "estimate", 0.01), ("chain6", "explicit", 0.001),
-         ("chain6", "implicit", 0.005), ("chain6", "estimate", 0.005)]
+         ("chain6", "implicit", 0.005), ("chain6", "estimate", 0.005),
+         ("chain6-tracking", "implicit", 0.005)]
 
 
 @pytest.fixture(scope="module")
@@ -57,11 +59,17 @@ def test_pil_agrees_with_python(tools, chain6, plant, form, Ts):
         kw = {"plant": rp.plants.pendulum_dc_motor(), "initial_state": [0.5, 0.0],
               "reference": rp.reference.sinusoid(1.0, 1.0, order=2), "steps": 600}
     else:
-        d = rp.digital.discretize(chain6.controller, Ts, method, b_hat=1.0,
+        ctrl, ref = chain6.controller, None
+        if plant == "chain6-tracking":  # r = 0.2 sin(0.5 t) and its six derivatives
+            p = ctrl.params
+            ctrl = rp.controllers.chain_pi(chain6.gains, ctrl.lams, (p["ctrl.rho0"],
+                                           p["ctrl.rho1"]), reference=True)
+            ref = rp.reference.sinusoid(0.2, 0.5, order=6)
+        d = rp.digital.discretize(ctrl, Ts, method, b_hat=1.0,
                                   estimate_disturbance=form == "estimate")
         kw = {"plant": chain6.plant, "initial_state": chain6.initial_state[:6], "steps": 400,
-              "substeps": 4}
-    res = processor_in_the_loop(d, name=f"{plant}_{form}", timeout=45, **kw)
+              "substeps": 4, "reference": ref}
+    res = processor_in_the_loop(d, name=f"{plant[:8]}_{form}".replace("-", "_"), timeout=45, **kw)
     print(res)
     assert np.all(res.status == 0)
     assert res.ok, (res.worst, int(np.argmax(res.du / res.tol)))
