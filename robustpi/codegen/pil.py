@@ -423,7 +423,8 @@ def processor_in_the_loop(
     Parameters
     ----------
     discrete_ctrl : control.NonlinearIOSystem
-        A block from :func:`robustpi.digital.discretize` (any form :func:`export_c` takes).
+        A block from :func:`robustpi.digital.discretize` (any form
+        :func:`robustpi.codegen.export_c` takes).
     plant : control.NonlinearIOSystem
         Continuous-time plant whose inputs are the controller's outputs (in order) and whose
         outputs (with the reference's) are the controller's inputs, by name.
