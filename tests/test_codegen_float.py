@@ -159,3 +159,17 @@ def test_cli_export_c_force(tmp_path, capsys):
         "/* edited */\n"
     assert main([*args, "--force"]) == 0 and (tmp_path / "c6.c").read_text() == first
     assert main([*args[:-1], "math"]) == 2  # a bad name is a usage error, before any work
+
+
+def test_export_refuses_a_delayed_block(tmp_path):
+    """A block discretised with a computation delay may compensate it in its law, which the C
+    generator does not write: refused, nothing written."""
+    import dataclasses
+
+    d = make("pend", "implicit")
+    rec = d.discretization
+    fields = {f.name: getattr(rec, f.name) for f in dataclasses.fields(rec)}
+    d.discretization = type("Delayed", (), fields | {"delay": 1.0})()
+    with pytest.raises(ValueError, match="delay = 1.0"):
+        cg.export_c(d, tmp_path, name="dl")
+    assert not any(tmp_path.iterdir())

@@ -543,6 +543,14 @@ def export_c(
             f"parameter 'discrete_ctrl' must be a block from robustpi.digital.discretize, "
             f"got {discrete_ctrl!r}"
         )
+    if getattr(d, "delay", 0):
+        # the block may compensate a computation delay in its law, which this generator does
+        # not write: refuse rather than export a law that differs from the Python block
+        raise ValueError(
+            f"parameter 'discrete_ctrl' was discretised with delay = {d.delay!r}: export_c "
+            f"writes the undelayed law only (discretize without delay; the processor's output "
+            f"stage is what adds the delay)"
+        )
     name = check_name(name)
     if not isinstance(overwrite, bool):
         raise ValueError(f"parameter 'overwrite' must be True or False, got {overwrite!r}")
