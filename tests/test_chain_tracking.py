@@ -74,7 +74,7 @@ def test_zero_reference_is_bit_identical_to_regulation(n, form):
 
 def _tracking_loop(spec, d, form: str = "cancel"):
     g = d.gains
-    ctrl = rp.controllers.chain_pi(g, d.controller.lams,
+    ctrl = rp.controllers.chain_pi(g, d.controller.info.lams,
                                    (d.controller.params["ctrl.rho0"],
                                     d.controller.params["ctrl.rho1"]),
                                    form=form, reference=True)
@@ -96,7 +96,7 @@ def test_order6_chain_tracks_a_sinusoid(chain6):
     x, r = res.outputs[:6], res.outputs[6]
     rs = np.array([np.asarray(ref.output(tt, [], []), dtype=float) for tt in t]).T
     e = x - rs[:6]
-    sigma = e[5] + sum(lam * e[i] for i, lam in enumerate(ctrl.lams))
+    sigma = e[5] + sum(lam * e[i] for i, lam in enumerate(ctrl.info.lams))
     late = t >= 20.0
     print(f"order-6 tracking: max |e1| = {np.max(np.abs(e[0, late])):.3g}, "
           f"max |sigma| = {np.max(np.abs(sigma[late])):.3g} after 20 s")
@@ -177,5 +177,5 @@ def test_tracking_c_flies_the_closed_loop(tmp_path, chain6):
     t = a[:, 0]
     rs = np.array([np.asarray(ref.output(tt, [], []), dtype=float) for tt in t])
     e = a[:, 1:7] - rs[:, :6]
-    sigma = e[:, 5] + e[:, :5] @ ctrl.lams
+    sigma = e[:, 5] + e[:, :5] @ np.asarray(ctrl.info.lams)
     assert np.max(np.abs(sigma[t >= 3.0])) < 0.05  # on the tracking surface

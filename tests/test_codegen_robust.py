@@ -96,7 +96,8 @@ def build_driver(d, tmp: Path, name: str, real: str) -> Path:
 
 def c_fields(d) -> list[str]:
     """The params struct's fields, in order (the header's typedef)."""
-    keys = ["lip", "lam1", "lam0"] if d.kind == "levant_differentiator" else list(d.anatomy.keys)
+    keys = (["lip", "lam1", "lam0"] if d.info.kind == "levant_differentiator"
+            else list(d.info.anatomy.keys))
     if "kappa" in keys and d.params[f"{d.name}.kappa"] in (0.5, 1.0):
         keys.remove("kappa")  # compiled in
     return keys
@@ -130,14 +131,14 @@ def bad_params(rng, defaults: np.ndarray, nseq: int) -> np.ndarray:
 
 def python_refuses(d, fields: list[str], values: np.ndarray) -> bool:
     """What simulate's param check says: a declared domain or a joint constraint fails."""
-    domains = dict(getattr(d, "param_domains", None) or {})
+    domains = dict(d.info.param_domains or {})
     named = {f"{d.name}.{k}": float(v) for k, v in zip(fields, values, strict=True)}
     try:
         for key, v in named.items():
             param_value(key, v, domains.get(key, "finite"))
     except ValueError:
         return True
-    for keys, test, _ in getattr(d, "param_constraints", None) or []:
+    for keys, test, _ in d.info.param_constraints or ():
         vals = {k: named.get(k, d.params[k]) for k in keys}
         if not bool(np.all(test(vals))):
             return True
@@ -240,7 +241,7 @@ def test_step_never_lies(tmp_path, key, method, real):
         assert np.array_equal(chk != 0, want), np.flatnonzero((chk != 0) != want)[:5]
     assert np.all(chk[: nseq // 2] == 0)  # the exported defaults pass
     # the statuses the header documents, and 1 only where there is a root solve
-    allowed = {0, 2, 3} | ({1} if d.kind == "robust_pi" and method != "explicit" else set())
+    allowed = {0, 2, 3} | ({1} if d.info.kind == "robust_pi" and method != "explicit" else set())
     assert set(np.unique(status)) <= allowed
     ok = (status == 0) | (status == 1)
     finite = np.all(np.isfinite(u), axis=-1) & np.all(np.isfinite(x), axis=-1)

@@ -62,7 +62,7 @@ def test_pil_agrees_with_python(tools, chain6, plant, form, Ts):
         ctrl, ref = chain6.controller, None
         if plant == "chain6-tracking":  # r = 0.2 sin(0.5 t) and its six derivatives
             p = ctrl.params
-            ctrl = rp.controllers.chain_pi(chain6.gains, ctrl.lams, (p["ctrl.rho0"],
+            ctrl = rp.controllers.chain_pi(chain6.gains, ctrl.info.lams, (p["ctrl.rho0"],
                                            p["ctrl.rho1"]), reference=True)
             ref = rp.reference.sinusoid(0.2, 0.5, order=6)
         d = rp.digital.discretize(ctrl, Ts, method, b_hat=1.0,

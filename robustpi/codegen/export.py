@@ -54,6 +54,7 @@ from typing import Any
 
 import control as ct
 
+from ..blockinfo import info
 from ..digital.implicit import MAX_ITER
 from ._cexpr import KAPPA_FORMS, CMath, helper_functions, to_c, used_helpers
 from ._model import expressions, self_check
@@ -268,7 +269,7 @@ static int {name}_solve({r} s, {r} c, const {name}_params *p, {r} *q)
 
 def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
     """(helpers, body, summary) of a controller block's step."""
-    an, d = sys.anatomy, sys.discretization
+    an, d = info(sys).anatomy, sys.discretization
     ex = expressions(an)
     self_check(an, ex, dict(sys.params))
     N, r = name.upper(), f"{name}_real"
@@ -397,7 +398,7 @@ def _check_params(name: str, sys: Any, keys: tuple[str, ...], m: CMath) -> str:
     """NAME_check_params: the declared domains of the fields, then Routh-Hurwitz on the slopes."""
     N, r = name.upper(), f"{name}_real"
     zero, one = m.literal(0.0), m.literal(1.0)
-    domains = dict(getattr(sys, "param_domains", None) or {})
+    domains = dict(info(sys).param_domains or {})
     lines = []
     for i, k in enumerate(keys):
         dom = domains.get(f"{sys.name}.{k}", "finite")
@@ -559,14 +560,14 @@ def export_c(
     if sys.discretization.max_iter > 10 * MAX_ITER:
         raise ValueError(f"parameter 'discrete_ctrl' has max_iter = {d.max_iter}, too large")
     fixed: dict[str, float] = {}
-    if getattr(sys, "kind", None) == "levant_differentiator":
+    if info(sys).kind == "levant_differentiator":
         keys: tuple[str, ...] = ("lip", "lam1", "lam0")
         helpers, body, summary = _differentiator_body(name, sys, m)
     else:
-        keys = sys.anatomy.keys
+        keys = info(sys).anatomy.keys
         helpers, body, summary = _controller_body(name, sys, m)
         kappa = sys.params.get(f"{sys.name}.kappa")
-        if sys.anatomy.kind == "robust_pi" and kappa in KAPPA_FORMS:
+        if info(sys).anatomy.kind == "robust_pi" and kappa in KAPPA_FORMS:
             fixed["kappa"] = float(kappa)
             keys = tuple(k for k in keys if k != "kappa")
     prefix = sys.name + "."

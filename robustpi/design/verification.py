@@ -1,6 +1,6 @@
 """Verification of a design by simulation: nominal plant, corners and random plants.
 
-All plants run in one stacked integration (:func:`robustpi.ensemble.simulate`,
+All plants run in one stacked integration (:func:`robustpi.simulate`,
 BDF with the engine's block-diagonal Jacobian at rtol 1e-8, atol 1e-10 per
 sample). For each plant the controlled variable ``s`` (e = y - r, or
 sigma = lam*e1 + e2, or sigma = x4 + lam.(x1, x2, x3), or sigma = x_n + lam.q
@@ -22,9 +22,11 @@ from typing import Any
 
 import numpy as np
 
-from .. import ensemble, tuning
+from .. import tuning
+from ..ensemble import EnsembleSimulationError
 from ..gains import RobustPIGains
 from ..metrics import reaching_time
+from ..simulation import simulate
 from ..tuning import Check, Report
 from ..uncertainty import uncertain_parameters
 from .budget import Deadline, check_memory
@@ -69,8 +71,11 @@ def _check_dict(c: Check) -> dict[str, Any]:
             "ok": c.ok}
 
 
-def plant_points(loop: Any, samples: int, seed: int) -> tuple[list[dict[str, float]], list[str]]:
-    """Parameter overrides to simulate: nominal, corners, then ``samples`` random plants."""
+def plant_points(loop: Any, nsamples: int, rng: Any) -> tuple[list[dict[str, float]], list[str]]:
+    """Parameter overrides to simulate: nominal, corners, then ``nsamples`` random plants.
+
+    ``rng`` is a seed or a ``numpy.random.Generator``.
+    """
     box = uncertain_parameters(loop)
     points: list[dict[str, float]] = [box.nominal()]
     labels = ["nominal"]
@@ -79,9 +84,9 @@ def plant_points(loop: Any, samples: int, seed: int) -> tuple[list[dict[str, flo
         for i in range(len(next(iter(corners.values())))):
             points.append({k: float(v[i]) for k, v in corners.items()})
             labels.append("corner")
-        if samples:
-            drawn = box.sample(samples, seed)
-            for i in range(samples):
+        if nsamples:
+            drawn = box.sample(nsamples, rng)
+            for i in range(nsamples):
                 points.append({k: float(v[i]) for k, v in drawn.items()})
                 labels.append("sample")
     return points, labels
@@ -96,15 +101,17 @@ def _simulate(spec: DesignSpec, loop: Loop, points: list[dict[str, float]],
     initial = [spec.plant.initial[s[len("plant_"):]] if s.startswith("plant_") else 0.0
                for s in sys.state_labels]
     samples = {k: np.array([p[k] for p in points]) for k in points[0]} or None
+    if samples is None:  # one plant: an ensemble of one, as (nstates, 1)
+        initial = np.asarray(initial, dtype=float)[:, None]
     n = len(points)
     chunk = max(8, -(-n // 20))
     show = (n > chunk) if progress is None else bool(progress)
     try:
-        resp = ensemble.simulate(
-            sys, timepts, samples, initial_state=initial, method="BDF", rtol=1e-8, atol=1e-10,
+        resp = simulate(
+            sys, timepts, 0.0, initial, samples=samples, method="BDF", rtol=1e-8, atol=1e-10,
             chunk_size=chunk, progress=show,
         )
-    except ensemble.EnsembleSimulationError as err:
+    except EnsembleSimulationError as err:
         raise DesignError(f"the simulation failed: {_short(str(err))}") from None
     fns = perturbation(spec, deadline)  # the budget covers the evaluation along the runs too
     nominal = spec.plant.nominal()
@@ -240,10 +247,13 @@ def _short(text: str, n: int = 400) -> str:
 
 def run_verification(
     spec: DesignSpec, gains: RobustPIGains, loop: Loop, surface: Surface | None,
-    deadline: Deadline, *, samples: int | None = None, seed: int | None = None,
+    deadline: Deadline, *, nsamples: int | None = None, rng: Any = None,
     progress: bool | None = None, time_limit: float | None = None,
 ) -> DesignVerification:
-    """Simulate the nominal plant, every corner and ``samples`` random plants; check them.
+    """Simulate the nominal plant, every corner and ``nsamples`` random plants; check them.
+
+    ``rng`` (a seed or a ``numpy.random.Generator``) draws them; by default the
+    spec's ``verify.seed``.
 
     The wall clock: ``time_limit`` (named ``time_limit=`` in the
     :class:`~robustpi.design.DesignTimeout` message) when given; else, when
@@ -261,8 +271,8 @@ def run_verification(
         up) or exceeds its time limit (:class:`~robustpi.design.DesignTimeout`).
     """
     v = spec.verify
-    samples = v.samples if samples is None else samples
-    seed = v.seed if seed is None else seed
+    nsamples = v.samples if nsamples is None else nsamples
+    rng = v.seed if rng is None else rng
     if time_limit is not None:
         budget = deadline.armed(time_limit, "time_limit=")
     elif deadline.active:
@@ -271,9 +281,9 @@ def run_verification(
         budget = deadline.armed(v.time_limit, "verify.time_limit")
     sys = loop.system
     n_unc = len(uncertain_parameters(sys))
-    n_plants = 1 + (2**n_unc + samples if n_unc else 0)
+    n_plants = 1 + (2**n_unc + nsamples if n_unc else 0)
     check_memory(n_plants, v.n_points, sys.nstates + sys.noutputs)
-    points, labels = plant_points(sys, samples if n_unc else 0, seed)
+    points, labels = plant_points(sys, nsamples if n_unc else 0, rng)
     with budget:
         runs = _simulate(spec, loop, points, progress, surface, deadline)
     return _report(spec, gains, runs, labels, surface)

@@ -29,7 +29,7 @@ discrete block (:mod:`robustpi.digital.sensing`).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import replace
 from typing import Any
 
 import control as ct
@@ -37,10 +37,12 @@ import numpy as np
 
 from .._params import BoundParams, local, stack
 from .._validation import positive
+from ..blockinfo import info
 from ..nonlinearities import _saturate
-from ._structure import Anatomy, anatomy
+from ._structure import Anatomy, Discretization, anatomy
+from .differentiator import discrete_differentiator
 from .implicit import IMPLICIT_KINDS, MAX_ITER, implicit_shape
-from .sensing import Measurement, actuator_limits, measurement
+from .sensing import actuator_limits, measurement
 
 __all__ = ["discretize", "Discretization", "METHODS", "PROPORTIONAL_GAIN", "ESTIMATOR_STATES"]
 
@@ -63,59 +65,6 @@ _NO_IMPLICIT = {
 }
 
 
-@dataclass(frozen=True)
-class Discretization:
-    """How a discrete block was made (``sys.discretization``).
-
-    A record that :func:`discretize` attaches to the block it returns, after
-    checking every value; the constructor stores its values as given.
-
-    Parameters
-    ----------
-    method : {"explicit", "implicit"}
-        The discretisation method (:data:`METHODS`).
-    Ts : float
-        Sample period [s].
-    b_hat : float
-        Nominal input gain of the implicit prediction (1 if not given).
-    max_iter : int
-        Iteration bound of the implicit root solve.
-    estimate_disturbance : bool
-        Whether the implicit prediction includes the one-step disturbance estimate.
-    u_limits : (float, float) or None
-        Actuator limits (low, high), None for none.
-    measurement : Measurement
-        Noise and quantisation of the measured inputs.
-    source : control.NonlinearIOSystem
-        The continuous-time block.
-
-    Raises
-    ------
-    TypeError
-        When a field is missing (every field is required; the values are not
-        checked here but by :func:`discretize`, which raises ValueError).
-
-    Examples
-    --------
-    >>> import robustpi as rp
-    >>> g = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2,
-    ...                      gamma=rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))
-    >>> d = rp.digital.discretize(rp.controllers.robust_pi(g), 0.01, u_limits=4)
-    >>> rec = d.discretization
-    >>> rec.method, rec.Ts, rec.b_hat, rec.u_limits, bool(rec.measurement)
-    ('explicit', 0.01, 1.0, (-4.0, 4.0), False)
-    """
-
-    method: str
-    Ts: float
-    b_hat: float
-    max_iter: int
-    estimate_disturbance: bool
-    u_limits: tuple[float, float] | None
-    measurement: Measurement
-    source: Any
-
-
 def _check_common(Ts: Any, method: Any, b_hat: Any) -> tuple[float, str, float]:
     Ts = positive("Ts", Ts)
     if method not in METHODS:
@@ -133,7 +82,7 @@ def discretize(
     u_limits: float | tuple[float, float] | None = None,
     noise: float | Mapping[str, float] | None = None,
     quantization: float | Mapping[str, float] | None = None,
-    seed: int = 0,
+    rng: int | np.random.Generator = 0,
     max_iter: int = MAX_ITER,
     estimate_disturbance: bool = False,
 ) -> ct.NonlinearIOSystem:
@@ -163,8 +112,8 @@ def discretize(
     noise, quantization : float or mapping, optional
         Measurement noise (std. dev.) and quantisation step of the measured
         inputs (:mod:`robustpi.digital.sensing`).
-    seed : int, default 0
-        Seed of the measurement noise.
+    rng : int or numpy.random.Generator, default 0
+        The measurement noise's randomness (a seed, or a generator that draws one).
     max_iter : int, default MAX_ITER
         Iteration bound of the implicit root solve.
     estimate_disturbance : bool, default False
@@ -179,7 +128,7 @@ def discretize(
     -------
     control.NonlinearIOSystem
         ``dt = Ts``; the inputs, outputs, states and params of ``ctrl``;
-        ``sys.param_domains`` as declared by ``ctrl``; ``sys.discretization``
+        ``sys.info`` as declared by ``ctrl``; ``sys.discretization``
         a :class:`Discretization`.
 
     Raises
@@ -202,9 +151,7 @@ def discretize(
     >>> bool(np.all(np.abs(r.outputs) <= 3 * 3 + 2))
     True
     """
-    if getattr(ctrl, "kind", None) == "levant_differentiator":
-        from .differentiator import discrete_differentiator
-
+    if info(ctrl).kind == "levant_differentiator":
         Ts, method, b_hat = _check_common(Ts, method, b_hat)
         return discrete_differentiator(ctrl, Ts, method)
     an = anatomy(ctrl, "ctrl")
@@ -227,7 +174,7 @@ def discretize(
             f"use method='explicit'"
         )
     limits = actuator_limits(u_limits)
-    meas = measurement(an.inputs, noise=noise, quantization=quantization, seed=seed)
+    meas = measurement(an.inputs, noise=noise, quantization=quantization, rng=rng)
     record = Discretization(method, Ts, b_hat, int(max_iter), estimate_disturbance, limits,
                             meas, ctrl)
     states = list(ctrl.state_labels)
@@ -244,12 +191,8 @@ def discretize(
         outputs=list(ctrl.output_labels), params=dict(ctrl.params), name=ctrl.name, dt=Ts,
         **kwargs,
     )
-    for attr in ("kind", "discontinuous", "gains", "form", "lams", "param_domains",
-                 "param_constraints"):
-        if hasattr(ctrl, attr):
-            setattr(sys, attr, getattr(ctrl, attr))
+    sys.info = replace(info(ctrl), output_and_update=None, anatomy=an)
     sys.discretization = record
-    sys.anatomy = an
     return sys
 
 

@@ -1,6 +1,16 @@
-"""Design checks and bounds: conditions (14), bounds (15)-(17), design helpers."""
+"""Design checks and bounds: conditions (14), bounds (15)-(17), design helpers,
+and the gain rules of the baselines the robust PI is compared with."""
 
-from .baseline import LinearPIGains, linear_pi_gains
+from ..hurwitz import hurwitz_check
+from ..records import Check, Report
+from .baseline import (
+    LinearPIGains,
+    check_super_twisting,
+    check_twisting,
+    linear_pi_gains,
+    super_twisting_gains,
+    twisting_gains,
+)
 from .bounds import (
     DEFAULT_DELTA,
     check_vanishing,
@@ -24,21 +34,30 @@ from .design import design_first_order
 from .lyapunov import (
     companion,
     design_lambdas,
-    hurwitz_check,
     lams_from_poles,
     lyapunov_check,
     perturbation_bounds,
     reduced_ultimate_bound,
     solve_lyapunov,
 )
-from .report import Check, Report
-from .sampling import explicit_slope, max_explicit_period, sampling_check
+from .sampling import (
+    SAMPLED_METHODS,
+    explicit_slope,
+    max_explicit_period,
+    max_sample_period,
+    sampled_radius,
+    sampling_check,
+)
 from .second_order import estimate_rbar, lumped_bound, sliding_bounds
 
 __all__ = [
     "CascadeRho",
     "LinearPIGains",
     "linear_pi_gains",
+    "check_super_twisting",
+    "check_twisting",
+    "super_twisting_gains",
+    "twisting_gains",
     "cascade_rho",
     "ChainDesign",
     "ChainRho",
@@ -69,5 +88,8 @@ __all__ = [
     "z_bound",
     "explicit_slope",
     "max_explicit_period",
+    "max_sample_period",
+    "sampled_radius",
     "sampling_check",
+    "SAMPLED_METHODS",
 ]
