@@ -96,16 +96,16 @@ def test_pil_refuses_bad_arguments(tools):
 
 
 def test_cli_export_c_pil(tools, tmp_path, capsys):
-    """robustpi export-c chain6.toml --Ts 0.005 --method implicit --pil: exit 0, PASS printed."""
+    """robustpi export-c chain6.toml --Ts 0.001 --pil: exit 0, PASS printed."""
     from pathlib import Path
 
     from robustpi.cli.main import main
 
     spec = Path(__file__).parents[1] / "examples" / "specs" / "chain6.toml"
-    args = ["export-c", str(spec), "--Ts", "0.005", "--method", "implicit", "--out",
-            str(tmp_path), "--name", "c6", "--pil", "--pil-steps", "200"]
+    args = ["export-c", str(spec), "--Ts", "0.001", "--out", str(tmp_path), "--name", "c6",
+            "--pil", "--pil-steps", "200"]
     assert main(args) == 0
     out = capsys.readouterr().out
-    assert "PIL c6_pil: implicit at Ts = 0.005 s, 200 steps" in out and ": PASS" in out
+    assert "PIL c6_pil: explicit at Ts = 0.001 s, 200 steps" in out and ": PASS" in out
     assert "instructions per step" in out and "controller object: text" in out
     assert main([*args[:-1], "0", "--force"]) == 2  # --pil-steps 0 is a usage error
