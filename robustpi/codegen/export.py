@@ -416,7 +416,7 @@ def _check_params(name: str, sys: Any, keys: tuple[str, ...], m: CMath) -> str:
                          for j, (v, w) in enumerate(zip(row0, row1, strict=True)))
         lines.append(f"""    {{
         /* Routh-Hurwitz on s^{mdeg} + lam{mdeg} s^{mdeg - 1} + ... + lam1, as
-           robustpi.controllers.surfaces.routh_column: every pivot > 0 */
+           robustpi.hurwitz.routh_column: every pivot > 0 */
         {r} r0[{W}], r1[{W}], r2[{W}];
         int i, j;
 {init}
