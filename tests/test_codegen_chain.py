@@ -123,7 +123,8 @@ def test_sampling_check_predicts_the_sampled_chain(n, cancel, seed, b, rho0, kp,
     form = "cancel" if cancel else "printed"
     rep = rp.tuning.sampling_check(g, 1e-3, (b, b), rho=rho0, lams=lams, form=form)
     ts_max = rep["Ts_max (explicit) [s]"]
-    assume(lams[-1] * ts_max < 0.1 and ts_max * kd / kp < 0.01)
+    # ts_max = 0: the loop is not stable at any Ts (the exact check says so); nothing to bracket
+    assume(0 < ts_max and lams[-1] * ts_max < 0.1 and ts_max * kd / kp < 0.01)
     assert sampled_radius(0.99 * ts_max, lams, g, rho0, b, cancel) < 1.0
     assert sampled_radius(1.01 * ts_max, lams, g, rho0, b, cancel) > 1.0
     # and the check itself flips there
