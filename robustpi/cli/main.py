@@ -419,6 +419,12 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     from ..design import DesignSpec, design
     from ..design.kinds import PLANT_KINDS
 
+    try:
+        codegen.check_name(args.name)
+    except ValueError as err:
+        raise UsageError(f"--name: {err}") from None
+    if args.pil and args.pil_steps < 1:
+        raise UsageError(f"--pil-steps must be a positive integer, got {args.pil_steps}")
     spec = DesignSpec.from_toml(args.spec)
     _check_out(args.out)
     if args.delay and "delay" not in inspect.signature(digital.discretize).parameters:
@@ -487,12 +493,18 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     if failed and not args.force:
         print(_verdict("robustpi export-c", failed, "C", False), file=sys.stderr)
         return EXIT_FAILED
-    header, source = codegen.export_c(dctrl, args.out, name=args.name, real=args.real)
+    header, source = codegen.export_c(dctrl, args.out, name=args.name, real=args.real,
+                                      overwrite=args.force)
     print(f"C: {header}\n   {source}")
+    pil_ok = True
+    if args.pil:
+        from . import pil
+
+        pil_ok = pil.run(args, d, dctrl)
     if failed:
         print(_verdict("robustpi export-c", failed, "C", True), file=sys.stderr)
         return EXIT_FAILED
-    return EXIT_OK
+    return EXIT_OK if pil_ok else EXIT_FAILED
 
 
 class UsageError(ValueError):
@@ -634,12 +646,16 @@ def build_parser() -> argparse.ArgumentParser:
                      help="computation delay in samples: u computed from the samples at t_k "
                      "is applied at t_k + delay*Ts (default: 0)")
     exp.add_argument("--force", action="store_true",
-                     help="write the C even when a check fails (the exit code is still 1)")
+                     help="write the C even when a check fails (the exit code is still 1), "
+                     "replacing existing NAME.h and NAME.c (refused otherwise)")
     exp.add_argument("--estimate-disturbance", action="store_true",
                      help="implicit form with the one-step disturbance estimate")
     exp.add_argument("--real", choices=("double", "float"), default="double",
                      help="C floating type (default: double)")
     exp.add_argument("--name", default="robustpi_ctrl", help="C identifier prefix and file name")
+    from . import pil
+
+    pil.add_arguments(exp)
     exp.set_defaults(func=_cmd_export_c)
     for p in (rep, des, exp):
         p.add_argument("--debug", action="store_true",
