@@ -64,7 +64,7 @@ def test_chain_c_agrees_with_python(tmp_path, n, form, method):
     d = rp.digital.discretize(random_chain(n, form, seed), 0.01, method.removesuffix("+estimate"),
                               b_hat=0.8, u_limits=20.0,
                               estimate_disturbance=method.endswith("+estimate"))
-    name = f"chain{n}_{form}_{method.replace('+', '_')}"
+    name = f"chain{n}_{form}_{method.replace('implicit+estimate', 'estimate')}"
     lib = build(d, tmp_path, name)
     U = random_inputs(np.random.default_rng(seed), 10_000, 6, n)
     got, status = run_c(lib, name, U, 1)
@@ -123,7 +123,8 @@ def test_sampling_check_predicts_the_sampled_chain(n, cancel, seed, b, rho0, kp,
     form = "cancel" if cancel else "printed"
     rep = rp.tuning.sampling_check(g, 1e-3, (b, b), rho=rho0, lams=lams, form=form)
     ts_max = rep["Ts_max (explicit) [s]"]
-    assume(lams[-1] * ts_max < 0.1 and ts_max * kd / kp < 0.01)
+    # ts_max = 0: the loop is not stable at any Ts (the exact check says so); nothing to bracket
+    assume(0 < ts_max and lams[-1] * ts_max < 0.1 and ts_max * kd / kp < 0.01)
     assert sampled_radius(0.99 * ts_max, lams, g, rho0, b, cancel) < 1.0
     assert sampled_radius(1.01 * ts_max, lams, g, rho0, b, cancel) > 1.0
     # and the check itself flips there
