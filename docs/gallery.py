@@ -75,10 +75,10 @@ def _section_rst(section: Section, src: Path, level: str = "-") -> list[str]:
     return lines
 
 
-DESIGN_SPECS = ("first_order", "pendulum", "cascade", "chain6")
+DESIGN_SPECS = ("first_order", "pendulum", "cascade", "chain6", "dc_motor")
 
 GALLERY_TIME_LIMIT = 900.0
-"""Wall-clock limit (s) of each gallery design's verification, in place of the spec's."""
+"""Work budget (CPU s) of each gallery design's verification, in place of the spec's."""
 
 
 def run_designs(src: Path, out: Path) -> list[tuple[str, Section]]:
@@ -88,7 +88,7 @@ def run_designs(src: Path, out: Path) -> list[tuple[str, Section]]:
         spec = DesignSpec.from_toml(src.parent / "examples" / "specs" / f"{name}.toml")
         # the docs build is not a speed test: a loaded machine must not fail it
         spec = dataclasses.replace(spec, verify=dataclasses.replace(
-            spec.verify, time_limit=GALLERY_TIME_LIMIT))
+            spec.verify, cpu_limit=GALLERY_TIME_LIMIT))
         outcome = run_design(spec, out, show_progress=False)
         # the design workflow's report holds the Design (robustpi.design); older ones the gains
         gains = outcome.design.gains if hasattr(outcome, "design") else outcome.gains
@@ -96,7 +96,26 @@ def run_designs(src: Path, out: Path) -> list[tuple[str, Section]]:
             spec.title, figures=[str(f) for f in outcome.figures],
             details=f"{gains!r}\n\n{outcome.conditions}\n\n{outcome.verification}",
         )))
+    designs.append(("dc_motor.py", _motor_at_100_hz(src, out / "dc_motor_100hz")))
     return designs
+
+
+def _motor_at_100_hz(src: Path, out: Path) -> Section:
+    """examples/dc_motor.py: the motor's 100 Hz controller against the nominal and corner
+    plants, its limit and its C code (the figure and the script's printout)."""
+    import contextlib
+    import importlib.util
+    import io
+
+    spec = importlib.util.spec_from_file_location("dc_motor_example",
+                                                  src.parent / "examples" / "dc_motor.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        module.main(out)
+    return Section("DC motor: the 100 Hz controller and its limit (examples/dc_motor.py)",
+                   figures=[str(out / "dc_motor_100hz.png")], details=text.getvalue())
 
 
 def build_gallery(src: Path, out: Path) -> Path:
@@ -124,6 +143,10 @@ def build_gallery(src: Path, out: Path) -> Path:
     lines += ["Designs from TOML specs", "=======================", ""]
     for name, section in designs:
         lines += _section_rst(section, src)
+        if name.endswith(".py"):
+            lines += [f"The script, ``examples/{name}``:", "",
+                      f".. literalinclude:: ../examples/{name}", "   :language: python", ""]
+            continue
         lines += [f"The spec, ``examples/specs/{name}.toml``:", "",
                   f".. literalinclude:: ../examples/specs/{name}.toml", "   :language: toml", ""]
     path = out / "gallery.rst"

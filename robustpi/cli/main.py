@@ -336,9 +336,11 @@ def _cmd_design(args: argparse.Namespace) -> int:
 
     spec = DesignSpec.from_toml(args.spec)
     _check_out(args.out)
-    # one budget over design and verification: --time-limit, else the spec's verify.time_limit
+    # one budget of work (--cpu-limit, verify.cpu_limit) over design and verification, and a
+    # wall-clock limit only when asked for (--time-limit, verify.time_limit)
     outcome = run_design(spec, args.out, show_progress=not args.quiet,
-                         time_limit=args.time_limit, save_failed=args.force)
+                         time_limit=args.time_limit, cpu_limit=args.cpu_limit,
+                         save_failed=args.force)
     print(repr(outcome.gains))
     print()
     print(outcome.conditions)
@@ -419,16 +421,19 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     from ..design import DesignSpec, design
     from ..design.kinds import PLANT_KINDS
 
+    try:
+        codegen.check_name(args.name)
+    except ValueError as err:
+        raise UsageError(f"--name: {err}") from None
+    if args.pil and args.pil_steps < 1:
+        raise UsageError(f"--pil-steps must be a positive integer, got {args.pil_steps}")
     spec = DesignSpec.from_toml(args.spec)
     _check_out(args.out)
     if args.delay and "delay" not in inspect.signature(digital.discretize).parameters:
         raise UsageError("--delay: this version of robustpi.digital.discretize has no delay")
     d = design(spec)
-    b = spec.plant.b
-    b_low = spec.plant.b_low
-    b_high = float(b.high) if hasattr(b, "high") else (float(b) if b is not None else 1.0)
-    b_hat = args.b_hat if args.b_hat is not None else (
-        float(b.nominal()) if hasattr(b, "nominal") else (float(b) if b is not None else 1.0))
+    b_low, b_high = spec.plant.b_low, spec.plant.b_high  # over the box for b = "K/J"
+    b_hat = args.b_hat if args.b_hat is not None else spec.plant.b_nominal
     ctrl = d.controller
     rho, lams, form = 1.0, None, "cancel"
     if spec.kind == "second_order":
@@ -492,12 +497,18 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     if failed and not args.force:
         print(_verdict("robustpi export-c", failed, "C", False), file=sys.stderr)
         return EXIT_FAILED
-    header, source = codegen.export_c(dctrl, args.out, name=args.name, real=args.real)
+    header, source = codegen.export_c(dctrl, args.out, name=args.name, real=args.real,
+                                      overwrite=args.force)
     print(f"C: {header}\n   {source}")
+    pil_ok = True
+    if args.pil:
+        from . import pil
+
+        pil_ok = pil.run(args, d, dctrl)
     if failed:
         print(_verdict("robustpi export-c", failed, "C", True), file=sys.stderr)
         return EXIT_FAILED
-    return EXIT_OK
+    return EXIT_OK if pil_ok else EXIT_FAILED
 
 
 class UsageError(ValueError):
@@ -604,8 +615,12 @@ def build_parser() -> argparse.ArgumentParser:
                      help="output folder (default: out)")
     des.add_argument("-q", "--quiet", action="store_true", help="no progress display")
     des.add_argument("--time-limit", type=_seconds, default=None, metavar="SECONDS",
-                     help="wall-clock budget of the design and its verification together "
-                     "(default: the spec's verify.time_limit, 30 s unless it says)")
+                     help="wall-clock time limit of the design and its verification together "
+                     "(default: the spec's verify.time_limit, none unless it says)")
+    des.add_argument("--cpu-limit", type=_seconds, default=None, metavar="SECONDS",
+                     help="budget of work, in CPU seconds of this process, of the design and "
+                     "its verification (default: the spec's verify.cpu_limit, 120 s unless "
+                     "it says); a loaded machine does not use it up")
     des.add_argument("--force", action="store_true",
                      help="write design.toml even when a check fails (the exit code is "
                      "still 1)")
@@ -639,12 +654,16 @@ def build_parser() -> argparse.ArgumentParser:
                      help="computation delay in samples: u computed from the samples at t_k "
                      "is applied at t_k + delay*Ts (default: 0)")
     exp.add_argument("--force", action="store_true",
-                     help="write the C even when a check fails (the exit code is still 1)")
+                     help="write the C even when a check fails (the exit code is still 1), "
+                     "replacing existing NAME.h and NAME.c (refused otherwise)")
     exp.add_argument("--estimate-disturbance", action="store_true",
                      help="implicit form with the one-step disturbance estimate")
     exp.add_argument("--real", choices=("double", "float"), default="double",
                      help="C floating type (default: double)")
     exp.add_argument("--name", default="robustpi_ctrl", help="C identifier prefix and file name")
+    from . import pil
+
+    pil.add_arguments(exp)
     exp.set_defaults(func=_cmd_export_c)
     for p in (rep, des, exp):
         p.add_argument("--debug", action="store_true",

@@ -21,6 +21,7 @@ def cascade_pi(
     rho_l: Any,
     *,
     form: str = "cancel",
+    reference: bool = False,
     name: str = "ctrl",
     u_limits: Any = None,
 ) -> ct.NonlinearIOSystem:
@@ -70,6 +71,10 @@ def cascade_pi(
     form : {"cancel", "printed"}, default "cancel"
         Which controller (above): with the K_lam x cancellation (the
         reduction (31)) or (32) as printed.
+    reference : bool, default False
+        Track r(t): inputs ``r``, ``dr``, ``ddr``, ``d3r``, ``d4r`` after
+        the states, e_i = x_i - r^(i-1), r^(4) fed forward (as
+        :func:`~robustpi.controllers.chain_pi`).
     name : str, default "ctrl"
         Block name and params namespace.
     u_limits : float or (low, high), optional
@@ -80,7 +85,8 @@ def cascade_pi(
     Returns
     -------
     control.NonlinearIOSystem
-        Inputs ``x1``..``x4``, output ``u``, state ``z``.
+        Inputs ``x1``..``x4`` (then ``r``..``d4r`` when tracking), output
+        ``u``, state ``z``.
 
     Raises
     ------
@@ -101,4 +107,5 @@ def cascade_pi(
     if form not in CASCADE_FORMS:
         raise ValueError(f"parameter 'form' must be one of {CASCADE_FORMS}, got {form!r}")
     lam = check_shape("lams", real_array("lams", lams), (3,))
-    return chain_pi(gains, lam, rho_l, form=form, name=name, u_limits=u_limits)
+    return chain_pi(gains, lam, rho_l, form=form, reference=reference, name=name,
+                    u_limits=u_limits)

@@ -48,8 +48,9 @@ from .verification import DesignVerification, _check_dict, run_verification
 
 __all__ = ["FORMAT", "Design", "DesignReport", "design", "load"]
 
-FORMAT = 1
-"""Version of the saved-design format."""
+FORMAT = 2
+"""Version of the saved-design format (2: a chain's ``surface.rho_l.rbar`` bounds |rho|,
+the lumped bound is rbar/b_low; format 1 stored the lumped bound there)."""
 
 
 def _version() -> str:
@@ -223,8 +224,7 @@ class Design:
         if self._conditions is None:
             spec = self.spec
             delta = spec.design.options().get("delta", tuning.DEFAULT_DELTA)
-            rep = tuning.check_conditions(self.gains, spec.lumped_rbar, delta,
-                                          b_low=spec.plant.b_low)
+            rep = tuning.check_conditions(self.gains, delta=delta, **spec.bound_args())
             if self.surface is not None:
                 lyap = self.surface.lyapunov
                 rep = Report(rep.title + "; Lyapunov inequality (35)",
@@ -250,12 +250,13 @@ class Design:
             Their randomness (a seed or a generator); default the seed
             ``spec.verify.seed``.
         progress : bool, optional
-            tqdm progress bar (default: when the run has several chunks).
+            tqdm progress bar (default: none; the plants run in one stack).
         time_limit : float, optional
-            Wall-clock budget of the simulation in seconds (named ``time_limit=`` in a
-            timeout's message); default ``spec.verify.time_limit``, or, when an
-            enclosing budget is armed on this design (``robustpi design``'s over
-            design and verification), that budget.
+            A wall-clock time limit of the simulation in seconds (named ``time_limit=`` in a
+            timeout's message), on top of the work budget ``spec.verify.cpu_limit``
+            (CPU seconds of the process) and the spec's ``verify.time_limit`` if it
+            sets one; when budgets are armed on this design (``robustpi design``'s
+            over design and verification), those.
 
         Returns
         -------
@@ -431,6 +432,14 @@ class Design:
         except ValueError as err:
             raise SpecError("gains", str(err)) from None
         surface_data = t.raw("surface", None)
+        if fmt < 2 and isinstance(surface_data, dict) and isinstance(
+                surface_data.get("rho_l"), dict) and "b_low" in surface_data["rho_l"]:
+            rho_l = dict(surface_data["rho_l"])  # format 1: rbar was the lumped bound
+            try:
+                rho_l["rbar"] = float(rho_l["rbar"]) * float(rho_l["b_low"])
+            except (KeyError, TypeError, ValueError):
+                pass  # the surface reader names the malformed key
+            surface_data = dict(surface_data) | {"rho_l": rho_l}
         surface = None
         if spec.kind in ("cascade", "chain"):
             if surface_data is None:
@@ -514,7 +523,10 @@ class Design:
         return state
 
     def __repr__(self) -> str:
-        return (f"Design({self.spec.title!r}, kind={self.spec.kind!r}, {self.gains!r}, "
+        b_low = self.spec.plant.b_low
+        ratio = ("" if b_low == 1.0 else
+                 f", k = kd/(b_low*kp) = {tuning.effective_k(self.gains, b_low):.4g}")
+        return (f"Design({self.spec.title!r}, kind={self.spec.kind!r}, {self.gains!r}{ratio}, "
                 f"conditions {'PASS' if self.check().ok else 'FAIL'}"
                 + ("" if self.verification is None else
                    f", verification {'PASS' if self.verification.ok else 'FAIL'}") + ")")
@@ -569,9 +581,7 @@ def describe(spec: DesignSpec) -> str:
     req = spec.requirements
     if spec.kind == "chain":
         n = spec.plant.n
-        b = spec.plant.b
-        b_text = ("b = 1" if b is None else f"b = {b.nominal():g} in [{b.low:g}, {b.high:g}]"
-                  if isinstance(b, UncertainReal) else f"b = {b:g}")
+        b_text = "b = 1" if spec.plant.b is None else _gain_text(spec)
         terms = "; ".join(f"{k.replace('.', '_')} = {e.text}" for k, e in ex.items()) or (
             "no perturbation terms")
         kap, dis = req.levels("kappa", n), req.levels("d_bar", n)
@@ -595,15 +605,17 @@ def describe(spec: DesignSpec) -> str:
         what, pert = "sigma", "|p| of (31)"
     elif spec.kind == "second_order":
         c = spec.controller
-        b = spec.plant.b
-        b_text = (f"b = {b.nominal():g} in [{b.low:g}, {b.high:g}]"
-                  if isinstance(b, UncertainReal) else f"b = {b:g}")
+        b_text = _gain_text(spec)
         parts = [f"Plant (21): dx1/dt = x2, dx2/dt = rho(x, t) + b*u, rho = {ex['rho'].text}, "
                  f"{b_text}. Controller (23) on sigma = {c.lam:g}*e1 + e2 with rho_l = "
                  f"{c.k_b:g} + {c.lam:g}*|e2| + {c.k_a:g}*||x||."]
         what, pert = "sigma", "|p| of (25)"
     else:
-        parts = [f"Plant (1): dy/dt = u + rho(y, t), rho = {ex['rho'].text}."]
+        if spec.plant.b is None:
+            parts = [f"Plant (1): dy/dt = u + rho(y, t), rho = {ex['rho'].text}."]
+        else:
+            parts = [f"Plant (1) with an input gain: dy/dt = b*u + rho(y, t), rho = "
+                     f"{ex['rho'].text}, {_gain_text(spec)}."]
         what, pert = "e = y - r", "|rho|"
     if spec.plant.params:
         parts.append("Parameters: " + "; ".join(
@@ -625,12 +637,33 @@ def describe(spec: DesignSpec) -> str:
         else:
             text = f"r(t) = {o['r'].text}"
         parts.append(f"Reference {text}, derivatives fed forward.")
-    parts.append(f"Requirements: {pert} <= r_bar = {spec.rbar:g}, ultimate bound on {what} "
-                 f"{spec.ybar:g} after t = {spec.verify.after:g} s.")
+    req_text = (f" (the expression {spec.requirements.rbar}, bounded over the parameter box)"
+                if isinstance(spec.requirements.rbar, str) else "")
+    parts.append(f"Requirements: {pert} <= r_bar = {spec.rbar:g}{req_text}, ultimate bound on "
+                 f"{what} {spec.ybar:g} after t = {spec.verify.after:g} s.")
+    if spec.plant.b is not None or spec.lumped_rbar != spec.rbar:
+        name = "sup|rho/b|" if "lumped" in spec.bound_args() else "r_bar/b_low"
+        parts.append(f"The conditions use the lumped bound {name} = {spec.lumped_rbar:.6g} on "
+                     f"|rho/b| and k = kd/(b_low*kp), b_low = {spec.plant.b_low:g} "
+                     f"({spec.bounds_method}).")
     parts.append("Gains: " + ("fixed by the spec." if spec.gains else "designed by "
                  "robustpi.tuning.design_first_order"
                  + (" (with b_low, as design_chain does)." if spec.kind == "chain" else ".")))
     return " ".join(parts)
+
+
+def _gain_text(spec: DesignSpec) -> str:
+    """The input gain as the spec gives it: ``b = K/J in [37.5, 68.75]``, a range or a number."""
+    from ..uncertainty import UncertainReal
+    from .expressions import Expression
+
+    b = spec.plant.b
+    if isinstance(b, Expression):
+        return (f"b = {b.text} in [{spec.plant.b_low:g}, {spec.plant.b_high:g}] over the "
+                f"parameter box (nominal {spec.plant.b_nominal:g})")
+    if isinstance(b, UncertainReal):
+        return f"b = {b.nominal():g} in [{b.low:g}, {b.high:g}]"
+    return f"b = {b:g}"
 
 
 def _fixed_gains(spec: DesignSpec) -> RobustPIGains | None:
@@ -639,7 +672,7 @@ def _fixed_gains(spec: DesignSpec) -> RobustPIGains | None:
         return None
     gains = RobustPIGains(gamma=spec.design.gamma(), **spec.gains)
     try:
-        tuning.ultimate_bound(gains, spec.lumped_rbar)
+        tuning.ultimate_bound(gains, **spec.bound_args())
     except ValueError as err:
         raise DesignError(f"the [gains] table cannot meet r_bar = {spec.rbar:g}: {err}"
                           ) from None
@@ -650,15 +683,13 @@ def _gains(spec: DesignSpec) -> RobustPIGains:
     """The gains of the spec: designed, or the fixed ``[gains]`` table."""
     if spec.gains is not None:
         return _fixed_gains(spec)
-    try:
-        if spec.kind == "first_order":  # rbar bounds |rho|; b scales it (design_first_order)
-            return tuning.design_first_order(spec.rbar, spec.ybar, **spec.design.options(),
-                                             b=spec.plant.b_low)
-        return tuning.design_first_order(spec.rbar, spec.ybar, **spec.design.options(),
-                                         b_low=spec.plant.b_low)
+    args = spec.bound_args()
+    try:  # rbar bounds |rho|; the design is made for the lumped bound on |rho/b|
+        return tuning.design_first_order(args.pop("rbar"), spec.ybar, **spec.design.options(),
+                                         **args)
     except ValueError as err:
-        raise DesignError(f"no design for r_bar = {spec.rbar:g}, y_bar = {spec.ybar:g}: {err}"
-                          ) from None
+        raise DesignError(f"no design for r_bar = {spec.rbar:g} (lumped "
+                          f"{spec.lumped_rbar:g}), y_bar = {spec.ybar:g}: {err}") from None
 
 
 def design(spec: DesignSpec | dict[str, Any] | str | os.PathLike[str], *,
@@ -678,12 +709,12 @@ def design(spec: DesignSpec | dict[str, Any] | str | os.PathLike[str], *,
         The spec, as an object, a dict (:meth:`DesignSpec.from_dict`) or a
         TOML file (:meth:`DesignSpec.from_toml`).
     time_limit : float, optional
-        Wall-clock budget of this design step in seconds (at most 86400),
+        Wall-clock limit of this design step in seconds (at most 86400),
         checked at every objective evaluation of the sliding-surface search
         (which takes seconds for a chain of order 15 to 20 and milliseconds
         otherwise). Default: none. The verification has its own budget
-        (:meth:`Design.verify`, ``verify.time_limit``); ``robustpi design``
-        runs both under one (``--time-limit``).
+        (:meth:`Design.verify`, ``verify.cpu_limit``); ``robustpi design``
+        runs both under one (``--cpu-limit``, and ``--time-limit`` if given).
 
     Returns
     -------
@@ -746,8 +777,8 @@ def _design_within(spec: DesignSpec, deadline: Deadline) -> Design:
     SpecError, DesignError
         As :func:`design`.
     """
-    hint = ("give a larger limit, or the slopes as controller.lams in the spec (no search)"
-            if spec.kind == "chain" else "give a larger limit")
+    hint = ("give the slopes as controller.lams in the spec (no search)"
+            if spec.kind == "chain" else "")
 
     def check() -> None:
         deadline.check_step(_SEARCH, hint)

@@ -35,6 +35,7 @@ Choices the paper leaves open (it gives neither):
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -437,9 +438,9 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
     1.1638e-03
     """
     out = output_dir(out_dir)
-    bounds = tuning.sliding_bounds(GAINS, RBAR, LAM, b_low=B_LOW)
+    bounds = tuning.sliding_bounds(GAINS, lam=LAM, b_low=B_LOW, lumped=RBAR)
     sigma_m = tuning.coarse_bound(GAINS, "paper")
-    sigma_bar = tuning.ultimate_bound(GAINS, RBAR)
+    sigma_bar = tuning.ultimate_bound(GAINS, lumped=RBAR)
     responses = {label: simulate(p) for label, p in plant_cases().items()}
     figs = {label: metrics(resp, sigma_bar) for label, resp in responses.items()}
     tight = simulate({}, rtol=1e-10, atol=1e-12)
@@ -458,7 +459,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
         form="example", times=(0.0, 10 * np.pi), rbar=RBAR,
     )
     est = rbar_est["r_bar estimate"]
-    cond_est = tuning.check_conditions(GAINS, est, b_low=B_LOW)
+    cond_est = tuning.check_conditions(GAINS, b_low=B_LOW, lumped=est)
 
     fig, _ = figure(responses, sigma_bar)
     path = out / "example2_pendulum_dc_motor.png"
@@ -489,7 +490,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
         "fails (an overestimate: on the trajectory x1 and ddx_r are not independent)"))
     q_peak = max(float(np.max(np.abs(lumped_along(responses[label], prm))))
                  for label, prm in plant_cases().items())
-    cond_run = tuning.check_conditions(GAINS, q_peak, b_low=B_LOW)
+    cond_run = tuning.check_conditions(GAINS, b_low=B_LOW, lumped=q_peak)
     comparisons.append(PaperComparison(
         "(14b) with r_bar = max |q| along the five simulated runs", "not derived (2.7 stated)",
         f"r_bar ~ {q_peak:.3g}, (14b) margin {cond_run.checks[1].margin:+.3g}",
@@ -516,7 +517,9 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
             f"{eq23['t_sigma']:.3f} s, max |sigma| tail = {eq23['max_sigma_tail']:.4g} (the "
             "forms differ only while e2 != 0, i.e. in the reaching phase)",
             "",
-            str(rbar_est),
+            str(dataclasses.replace(rbar_est, finding=(
+                "the stated r_bar = 2.7 is below the sampled sup of the lumped term over the "
+                "box, NOTES.md item 3; the comparisons above record it"))),
         ]
     )
     return ExampleResult(
