@@ -552,24 +552,19 @@ def export_c(
             f"parameter 'discrete_ctrl' must be a block from robustpi.digital.discretize, "
             f"got {discrete_ctrl!r}"
         )
-    if getattr(d, "delay", 0):
-        # the block may compensate a computation delay in its law, which this generator does
-        # not write: refuse rather than export a law that differs from the Python block
+    if getattr(d, "compensated", False):
+        # the delay-compensated law (a prediction over the delay) is not generated: refuse
+        # rather than export a law that differs from the Python block. An uncompensated block
+        # with a delay has the undelayed law (the processor's output stage adds the delay).
         raise ValueError(
-            f"parameter 'discrete_ctrl' was discretised with delay = {d.delay!r}: export_c "
-            f"writes the undelayed law only (discretize without delay; the processor's output "
-            f"stage is what adds the delay)"
+            "parameter 'discrete_ctrl' is the delay-compensated implicit form, which has no C "
+            "form yet; export discretize(..., delay=d, compensate=False) or the undelayed block"
         )
     name = check_name(name)
     if not isinstance(overwrite, bool):
         raise ValueError(f"parameter 'overwrite' must be True or False, got {overwrite!r}")
     m = CMath(real)
     sys = discrete_ctrl
-    if getattr(d, "compensated", False):
-        raise ValueError(
-            "parameter 'discrete_ctrl' is the delay-compensated implicit form, which has no C "
-            "form yet; export discretize(..., delay=d, compensate=False) or the undelayed block"
-        )
     if sys.discretization.max_iter > 10 * MAX_ITER:
         raise ValueError(f"parameter 'discrete_ctrl' has max_iter = {d.max_iter}, too large")
     fixed: dict[str, float] = {}
