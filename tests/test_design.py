@@ -131,14 +131,13 @@ def test_verify_refuses_more_than_memory_allows(monkeypatch):
 
 
 def test_a_hang_becomes_a_timeout_within_its_limit():
-    import time
-
+    """A verification that crawls stops at its limit (the run's own budget is the guard: the
+    test asserts no wall-clock time, tests/test_design_time_limit.py checks the promptness on
+    an injected clock)."""
     data = dict(FIRST, plant=dict(FIRST["plant"], rho="sin(1e9*t)"))
     d = rd.design(data)
-    start = time.perf_counter()
     with pytest.raises(rd.DesignTimeout, match=r"wall-clock time limit of 1 s \(time_limit=\)"):
         d.verify(progress=False, time_limit=1.0)
-    assert time.perf_counter() - start < 10
     assert d._deadline.expires is None  # disarmed: the design stays usable
 
 

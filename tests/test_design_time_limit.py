@@ -1,4 +1,5 @@
-"""The wall-clock budget covers the design step too, and its timeout names where it came from.
+"""The wall-clock budget covers the design step too, and its timeout names where it came from
+(tested on an injected clock, so the load of the machine does not matter).
 
 ``robustpi design SPEC --time-limit S`` arms one budget over the design (the sliding-surface
 search of :func:`robustpi.tuning.design_lambdas`, seconds for a chain of order 14 to 20) and
@@ -33,8 +34,33 @@ from robustpi.design.tomlio import dumps, read_toml
 
 ROOT = Path(__file__).resolve().parents[1]
 OVERSHOOT = 0.75
-"""Seconds a timed-out command may run past its limit (the checks run every ~0.4 ms of the
-search and at every right-hand-side evaluation; the rest is unwinding and printing)."""
+"""Seconds a timed-out command may run past its limit, on the injected clock (the checks run
+every ~0.4 ms of the search and at every right-hand-side evaluation; the rest is unwinding)."""
+
+
+class InjectedClock:
+    """The budget's wall clock in these tests: CPU seconds of this process plus the time a test
+    injects with :meth:`advance`. A limit then measures the work done, and a loaded machine
+    can neither trip it early nor stretch a command past it; the real wall clock is
+    :func:`time.monotonic` (``Deadline._CLOCKS``)."""
+
+    def __init__(self) -> None:
+        self.offset = 0.0
+
+    def __call__(self) -> float:
+        return time.process_time() + self.offset
+
+    def advance(self, seconds: float) -> None:
+        self.offset += seconds
+
+
+CLOCK = InjectedClock()
+
+
+@pytest.fixture(autouse=True)
+def injected_wall_clock(monkeypatch: pytest.MonkeyPatch) -> InjectedClock:
+    monkeypatch.setattr(Deadline, "_CLOCKS", {**Deadline._CLOCKS, "wall": CLOCK})
+    return CLOCK
 
 
 def chain_spec(n: int, *, hang: bool = False) -> dict[str, Any]:
@@ -70,9 +96,10 @@ def _write(tmp_path: Path, data: dict[str, Any], name: str = "spec.toml") -> Pat
 
 
 def _cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, float]:
-    start = time.perf_counter()
+    """Run the CLI in-process; the elapsed time is read on the injected clock."""
+    start = CLOCK()
     code = main(argv)
-    elapsed = time.perf_counter() - start
+    elapsed = CLOCK() - start
     err = capsys.readouterr().err
     assert "Traceback" not in err, err
     return code, err, elapsed
@@ -96,11 +123,11 @@ def test_cli_time_limit_stops_the_n20_design_and_names_the_option(tmp_path, caps
 
 def test_python_time_limit_stops_the_design_and_names_the_keyword():
     spec = rd.DesignSpec.from_dict(chain_spec(20))
-    start = time.perf_counter()
+    start = CLOCK()
     with pytest.raises(rd.DesignTimeout,
                        match=r"wall-clock time limit of 0\.5 s \(time_limit=\)") as exc:
         rd.design(spec, time_limit=0.5)
-    elapsed = time.perf_counter() - start
+    elapsed = CLOCK() - start
     # a DesignTimeout as it is, not wrapped into design_chain's "no chain design" DesignError
     assert type(exc.value) is rd.DesignTimeout and "no chain design" not in str(exc.value)
     assert elapsed < 0.5 + OVERSHOOT, f"{elapsed:.2f} s"
@@ -118,15 +145,16 @@ def test_spec_limit_bounds_the_cli_design_and_names_the_key(tmp_path, capsys):
 
 
 def test_one_budget_over_design_and_verification(tmp_path, capsys, monkeypatch):
-    """A design step made to take 1.5 s (a sleep before the real one, so the machine's load
-    does not matter) and a verification that hangs: with --time-limit 3 the command ends at
-    ~3 s in the simulation (a fresh 3 s for the verification would end at >= 4.5 s)."""
+    """A design step made to take 1.5 s (injected into the clock before the real one, so the
+    machine's load does not matter) and a verification that hangs: with --time-limit 3 the
+    command ends at ~3 s in the simulation (a fresh 3 s for the verification would end at
+    >= 4.5 s)."""
     import robustpi.design.result as result
 
     real = result.chain_surface
 
     def slow(*args: Any, **kwargs: Any) -> Any:
-        time.sleep(1.5)
+        CLOCK.advance(1.5)
         return real(*args, **kwargs)
 
     monkeypatch.setattr(result, "chain_surface", slow)
@@ -160,10 +188,10 @@ def test_spec_limit_of_the_verification_from_python_names_the_key():
     data = chain_spec(5, hang=True)
     data["verify"]["time_limit"] = 0.5
     d = rd.design(data)
-    start = time.perf_counter()
+    start = CLOCK()
     with pytest.raises(rd.DesignTimeout, match=r"0\.5 s \(verify\.time_limit\)"):
         d.verify(progress=False)
-    assert time.perf_counter() - start < 0.5 + OVERSHOOT
+    assert CLOCK() - start < 0.5 + OVERSHOOT
     with pytest.raises(rd.DesignTimeout, match=r"0\.4 s \(time_limit=\)"):
         d.verify(progress=False, time_limit=0.4)
     assert d._deadline.expires is None  # disarmed: the design stays usable
@@ -242,7 +270,7 @@ def test_an_expired_inner_budget_names_itself_and_restores_the_outer():
     with d.armed(60.0, "--time-limit"):
         with pytest.raises(rd.DesignTimeout, match=r"0\.01 s \(time_limit=\)"), \
                 d.armed(0.01, "time_limit="):
-            time.sleep(0.03)
+            CLOCK.advance(0.03)
             d.check(1.5)
         assert d.active and d.key == "--time-limit"
         d.check(0.0)  # the outer budget has time left
