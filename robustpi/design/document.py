@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .._files import write_text
 from ..paper import PaperComparison
 
 __all__ = ["PAPER_CAPTIONS", "Section", "paper_caption", "write_report"]
@@ -230,6 +231,7 @@ def write_report(
     out.mkdir(parents=True, exist_ok=True)
     md = out / f"{stem}.md"
     page = out / f"{stem}.html"
-    md.write_text(render_markdown(title, sections, out, source), encoding="utf-8")
-    page.write_text(render_html(title, sections, out, source), encoding="utf-8")
+    # atomically (robustpi._files): an interrupted run never leaves half a report
+    write_text(md, render_markdown(title, sections, out, source))
+    write_text(page, render_html(title, sections, out, source))
     return md, page

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from .._files import save_figure
 from .kinds import PLANT_KINDS
 from .spec import DesignSpec
 
@@ -95,6 +96,6 @@ def verification_figure(spec: DesignSpec, runs: list[dict[str, Any]], labels: li
     ax[-1].set_xlabel("time [s]")
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)  # atomically
     plt.close(fig)
     return path

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import tuning
+from .._files import write_text
 from ..gains import RobustPIGains
 from ..tuning import Report
 from .budget import Deadline, _Expired
@@ -473,7 +474,8 @@ class Design:
         Parameters
         ----------
         path : str or os.PathLike
-            The file to write (UTF-8; replaced if it exists). Its folder must exist.
+            The file to write (UTF-8; replaced atomically if it exists, a symlink there
+            replaced, not followed). Its folder must exist.
 
         Returns
         -------
@@ -498,7 +500,7 @@ class Design:
         header = (f"A robust PI design saved by robustpi {_version()}: "
                   "robustpi.design.load(path) reads it.\n"
                   "Aguilar-Ibanez et al., Int. J. Control 87(5), 2014.")
-        path.write_text(dumps(self.to_dict(), header=header), encoding="utf-8")
+        write_text(path, dumps(self.to_dict(), header=header))  # atomically
         return path
 
     # -- pickling and display ---------------------------------------------------------

@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .. import _files
+
 __all__ = ["PaperComparison", "ExampleResult", "output_dir", "save_figure"]
 
 
@@ -221,6 +223,6 @@ def save_figure(fig: Any, path: Path, dpi: int = 130) -> Path:
     """
     import matplotlib.pyplot as plt
 
-    fig.savefig(path, dpi=dpi)
+    _files.save_figure(fig, path, dpi=dpi)  # atomically: never half a PNG
     plt.close(fig)
     return path

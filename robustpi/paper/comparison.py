@@ -66,6 +66,7 @@ import control as ct
 import numpy as np
 
 from .. import controllers, metrics, plants, reference, simulation, tuning
+from .._files import write_text
 from ..controllers import baselines
 from ..digital import discretize
 from ..discontinuous import closed_loop, simulate_fixed_step
@@ -678,7 +679,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
         data |= values
     text = "\n".join(sections)
     md = out / "comparison.md"
-    md.write_text(text + "\n", encoding="utf-8")
+    write_text(md, text + "\n")  # atomically
     return ExampleResult(
         "Robust PI vs sign SMC, boundary layer, super-twisting, twisting and linear PI",
         figures, text, comparisons, data | {"markdown": md},
