@@ -50,6 +50,23 @@ def _temporary_name(target: Path) -> str:
 _TEMPORARY = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.[0-9a-f]{8}\.tmp(\.[^.]*)?$")
 
 
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie (a zombie writes nothing more)."""
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, owned by someone else
+        return True
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
+            return fh.read().rpartition(")")[2].split()[0] not in ("Z", "X")
+    except (OSError, IndexError):
+        return True
+
+
 def _fsync_folder(folder: Path) -> None:
     """Make the rename durable (best effort: not every platform opens folders)."""
     try:
@@ -248,14 +265,15 @@ def remove_temporaries(folder: str | os.PathLike[str],
     """Remove the temporary files that :func:`atomic_path` left under ``folder``.
 
     Only a process killed in the middle of a write leaves one (an exception removes
-    its own). A parent that has killed its workers calls this with their ids.
+    its own). A parent that has killed its workers calls this afterwards.
 
     Parameters
     ----------
     folder : str or os.PathLike
         Searched recursively (symlinked folders are not followed).
     pids : iterable of int, optional
-        Remove only the files of these processes (default: of any process).
+        Remove only the files of these processes. Default: the files of every process
+        that no longer runs (a write still in progress elsewhere is left alone).
 
     Returns
     -------
@@ -285,7 +303,10 @@ def remove_temporaries(folder: str | os.PathLike[str],
     for dirpath, _dirs, files in os.walk(root):
         for name in files:
             match = _TEMPORARY.match(name)
-            if match is None or (wanted is not None and int(match["pid"]) not in wanted):
+            if match is None:
+                continue
+            pid = int(match["pid"])
+            if (pid not in wanted) if wanted is not None else _running(pid):
                 continue
             p = Path(dirpath) / name
             with contextlib.suppress(FileNotFoundError):

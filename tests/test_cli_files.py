@@ -96,17 +96,23 @@ def test_save_figure_writes_the_suffix_format(tmp_path):
     assert _listing(tmp_path) == ["f.png", "f.svg"]
 
 
-def test_remove_temporaries_only_of_the_given_processes(tmp_path):
+def test_remove_temporaries_of_given_or_dead_processes_only(tmp_path):
+    import subprocess
+    import sys
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
     (tmp_path / "sub").mkdir()
-    mine = tmp_path / "sub" / ".comparison.md.4242.deadbeef.tmp.md"
-    other = tmp_path / ".report.md.77.deadbeef.tmp.md"
-    keep = tmp_path / ".hidden.but.not.ours"
-    for p in (mine, other, keep):
+    given = tmp_path / "sub" / ".comparison.md.4242.deadbeef.tmp.md"
+    of_dead = tmp_path / f".report.md.{dead.pid}.deadbeef.tmp.md"
+    of_live = tmp_path / f".report.html.{os.getpid()}.0badcafe.tmp.html"
+    unrelated = tmp_path / ".hidden.but.not.ours"
+    for p in (given, of_dead, of_live, unrelated):
         p.write_text("half")
-    assert _files.remove_temporaries(tmp_path, pids=[4242]) == [mine]
-    assert other.exists() and keep.exists()
-    assert _files.remove_temporaries(tmp_path) == [other]
-    assert keep.exists()
+    assert _files.remove_temporaries(tmp_path, pids=[4242]) == [given]
+    assert of_dead.exists() and of_live.exists()
+    assert _files.remove_temporaries(tmp_path) == [of_dead]
+    assert of_live.exists() and unrelated.exists()
 
 
 def test_design_report_writers_are_atomic(tmp_path, monkeypatch):

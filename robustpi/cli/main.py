@@ -10,18 +10,23 @@ offending key). Every failure is one line on stderr, never a traceback
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import pkgutil
 import re
+import signal
 import sys
 import time
 import traceback
-from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import as_completed
 from pathlib import Path
 from typing import Any
 
 from .. import __version__
+from .._files import remove_temporaries
+from .._pool import process_pool
 from .report import Section, paper_caption, write_report
 
 __all__ = ["main", "discover_examples", "build_parser", "reproduce"]
@@ -225,19 +230,25 @@ def reproduce(out_dir: Path | str = "out", only: Sequence[str] | None = None,
         _say(quiet, f"[{i}/{total}] {name}: {verdict} in {seconds:.1f} s"
              + (f" ({section.error})" if section.error else ""))
 
-    with _Heartbeat(quiet) as beat:
-        if jobs > 1 and total > 1:
-            _pooled(names, out, int(jobs), beat, done, quiet)
-        else:
-            from ..paper._progress import listening
+    try:
+        with _Heartbeat(quiet) as beat:
+            if jobs > 1 and total > 1:
+                _pooled(names, out, int(jobs), beat, done, quiet)
+            else:
+                from ..paper._progress import listening
 
-            for i, name in enumerate(names, 1):
-                _say(quiet, f"[{i}/{total}] {name}: running")
-                beat.start(name)
-                with listening(lambda d, n, what, name=name: beat.advance(name, d, n, what)):
-                    result = _timed(name, out)
-                beat.stop(name)
-                done(i, name, *result)
+                for i, name in enumerate(names, 1):
+                    _say(quiet, f"[{i}/{total}] {name}: running")
+                    beat.start(name)
+                    with listening(lambda d, n, what, name=name: beat.advance(name, d, n, what)):
+                        result = _timed(name, out)
+                    beat.stop(name)
+                    done(i, name, *result)
+    except BaseException:
+        # interrupted (Ctrl-C, SIGTERM) or failed: the pools have killed their workers; a
+        # worker killed in the middle of a write left a temporary file, never a half file
+        remove_temporaries(out)
+        raise
     sections = [results[n] for n in names if results[n] is not None]
     md, page = write_report("robustpi reproduce: the paper's examples", sections, out)
     return sections, md, page
@@ -264,9 +275,11 @@ def _pooled(names: list[str], out: Path, jobs: int, beat: _Heartbeat,
                 beat.advance(*message[1:])
 
     listener = threading.Thread(target=listen, daemon=True)
+    finished = False
     try:
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
-                                 initargs=(queue,)) as pool:
+        # a failure or a signal kills the workers and their children at once (_pool)
+        with process_pool(jobs, mp_context=ctx, initializer=_worker_init,
+                          initargs=(queue,)) as pool:
             futures = {pool.submit(_timed, name, out): name for name in order}
             listener.start()  # after the workers are forked (no thread of ours inside a read)
             _say(quiet, f"running {len(names)} examples, {jobs} at a time, the longest first: "
@@ -280,8 +293,11 @@ def _pooled(names: list[str], out: Path, jobs: int, beat: _Heartbeat,
                     section, seconds = Section(f"robustpi.paper.{name}",
                                                error=f"worker failed: {err!r}"), 0.0
                 done(i, name, section, seconds)
+        finished = True
     finally:
-        if listener.is_alive():
+        # after a kill a dead worker may hold the queue's lock: then the (daemon) listener
+        # is left as it is, never waited for
+        if finished and listener.is_alive():
             queue.put(None)
             listener.join(timeout=5)
 
@@ -398,6 +414,47 @@ class UsageError(ValueError):
     """The command line is wrong (exit code 2)."""
 
 
+class _Signalled(KeyboardInterrupt):
+    """SIGINT or SIGTERM, raised in the main thread so that cleanup runs (exit 128 + signum)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _signals_raise() -> Iterator[None]:
+    """While a command runs, SIGINT and SIGTERM raise :class:`_Signalled` in the main thread.
+
+    The exception unwinds the command: the process pools kill their workers
+    (:mod:`robustpi._pool`), half-written files are removed (:mod:`robustpi._files`), and
+    the command exits 130 (SIGINT) or 143 (SIGTERM) within a second or two. A second
+    signal during that cleanup exits at once (``os._exit``).
+    """
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught = [s for s in (signal.SIGINT, getattr(signal, "SIGTERM", None)) if s is not None]
+
+    def handler(signum: int, frame: object) -> None:
+        for s in caught:
+            signal.signal(s, second)
+        raise _Signalled(signum)
+
+    def second(signum: int, frame: object) -> None:  # pragma: no cover - a second signal
+        sys.stderr.flush()
+        os._exit(128 + signum)
+
+    old = {s: signal.signal(s, handler) for s in caught}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
 def _one_line(err: BaseException) -> str:
     text = " ".join(str(err).split()) or type(err).__name__
     return text if len(text) <= 600 else text[:597] + "..."
@@ -417,15 +474,16 @@ def _run(args: argparse.Namespace) -> int:
 
     prog = f"robustpi {args.command}"
     try:
-        with warnings.catch_warnings():
+        with _signals_raise(), warnings.catch_warnings():
             if not getattr(args, "debug", False):
                 # overflow and invalid-value warnings of a failing simulation: its error
                 # message says what happened, in one line
                 warnings.simplefilter("ignore", RuntimeWarning)
             return args.func(args)
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as err:
+        signum = getattr(err, "signum", signal.SIGINT)
+        print(f"{prog}: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
+        return 128 + int(signum)
     except Exception as err:  # noqa: BLE001 - the command line shows no traceback, ever
         if getattr(args, "debug", False):
             raise

@@ -396,7 +396,9 @@ def _simulate_all(
     """
     import multiprocessing as mp
     import os
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import as_completed
+
+    from .._pool import process_pool
 
     jobs = _jobs(all_cases)
     left = {key: sum(1 for job in jobs if job[0] == key) for key in all_cases}
@@ -412,8 +414,9 @@ def _simulate_all(
     workers = min(os.cpu_count() or 1, 4)
     if workers > 1 and "fork" in mp.get_all_start_methods() \
             and not mp.current_process().daemon:
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork"),
-                                 initializer=_adopt_cases, initargs=(all_cases,)) as pool:
+        # process_pool: an interrupt kills the workers at once (not after the runs left)
+        with process_pool(workers, mp_context=mp.get_context("fork"),
+                          initializer=_adopt_cases, initargs=(all_cases,)) as pool:
             futures = {pool.submit(_simulate_key, *job): job for job in jobs}
             for i, fut in enumerate(as_completed(futures), 1):
                 key = finished(i, futures[fut], fut.result())
