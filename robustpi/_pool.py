@@ -53,13 +53,28 @@ def _initialise(grouped: bool, initializer: Callable[..., Any] | None,
 
 
 def _group_gone(pgid: int) -> bool:
+    """Whether process group ``pgid`` has no live member (zombies, which a container's init
+    may never reap, do not count)."""
     try:
         os.killpg(pgid, 0)
     except ProcessLookupError:
         return True
     except OSError:
         return False
-    return False
+    proc = "/proc"
+    if not os.path.isdir(proc):
+        return False
+    for entry in os.listdir(proc):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"{proc}/{entry}/stat", encoding="ascii", errors="replace") as fh:
+                fields = fh.read().rpartition(")")[2].split()
+        except OSError:
+            continue
+        if len(fields) > 2 and int(fields[2]) == pgid and fields[0] not in ("Z", "X"):
+            return False
+    return True
 
 
 def kill_workers(pool: ProcessPoolExecutor) -> list[int]:

@@ -55,7 +55,8 @@ def run(out_dir):
 '''
 
 LAUNCH = ("import sys, robustpi.paper as p; p.__path__.append(sys.argv[1]); "
-          "from robustpi.cli.main import main; sys.exit(main(sys.argv[2:]))")
+          "sys.argv = ['robustpi', *sys.argv[2:]]; "
+          "from robustpi.cli.main import main; sys.exit(main())")
 
 
 def _session(sid: int) -> list[int]:

@@ -482,6 +482,7 @@ def _run(args: argparse.Namespace) -> int:
             return args.func(args)
     except KeyboardInterrupt as err:
         signum = getattr(err, "signum", signal.SIGINT)
+        args.signalled = True
         print(f"{prog}: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
         return 128 + int(signum)
     except Exception as err:  # noqa: BLE001 - the command line shows no traceback, ever
@@ -603,7 +604,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     matplotlib.use("Agg")  # the command writes files; it never opens a window
     args = build_parser().parse_args(argv)
-    return _run(args)
+    code = _run(args)
+    if argv is None and getattr(args, "signalled", False):
+        # the command (not a call from Python) was stopped by a signal and has cleaned up
+        # (workers killed, no half file): exit now, not after the interpreter's teardown of
+        # every imported module, which takes seconds on a loaded machine
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover
