@@ -490,7 +490,9 @@ def _run(args: argparse.Namespace) -> int:
             raise
         hint = " (run with --debug for the traceback)"
         if isinstance(err, SpecError):
-            where = f" in {args.spec}" if getattr(args, "spec", None) else ""
+            # a file's own error names the file; a key's names the key, in the file
+            where = (f" in {args.spec}" if getattr(args, "spec", None)
+                     and err.key != "<file>" else "")
             print(f"{prog}: error{where}: {_one_line(err)}", file=sys.stderr)
             return EXIT_USAGE
         if isinstance(err, UsageError):

@@ -30,14 +30,14 @@ def load_spec(path: str | Path) -> DesignSpec:
     Raises
     ------
     SpecError
-        Naming the offending key (``"<file>"`` for an unreadable file).
+        Naming the offending key (or the file, for an unreadable file: key ``"<file>"``).
 
     Examples
     --------
     >>> load_spec("/nonexistent.toml")
     Traceback (most recent call last):
     ...
-    robustpi.design.errors.SpecError: key '<file>': cannot read /nonexistent.toml: No such file or directory
+    robustpi.design.errors.SpecError: file '/nonexistent.toml' cannot be read: No such file or directory
     """  # noqa: E501
     return DesignSpec.from_toml(path)
 

@@ -26,10 +26,13 @@ class SpecError(ValueError):
     --------
     >>> str(SpecError("design.kp", "must be positive, got -3"))
     "key 'design.kp': must be positive, got -3"
+    >>> str(SpecError("<file>", "file 'x.toml' cannot be read: No such file or directory"))
+    "file 'x.toml' cannot be read: No such file or directory"
     """
 
     def __init__(self, key: str, message: str) -> None:
-        super().__init__(f"key '{key}': {message}")
+        # a file's error is not a key's: its message names the file itself
+        super().__init__(message if key == "<file>" else f"key '{key}': {message}")
         self.key = key
 
     def __reduce__(self) -> tuple:

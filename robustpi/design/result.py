@@ -422,7 +422,9 @@ class Design:
         if fmt > FORMAT:
             raise SpecError("robustpi.format", f"saved with format {fmt}, newer than this "
                             f"robustpi ({_version()}, format {FORMAT}) reads")
-        spec = DesignSpec.from_dict(t.raw("spec"))
+        for name in ("spec", "gains"):  # tables, so that a wrong shape names its key
+            Table(t.raw(name), name)
+        spec = DesignSpec.from_dict(t.raw("spec"))  # its errors name the spec's own keys
         try:
             gains = RobustPIGains.from_dict(t.raw("gains"))
         except ValueError as err:
@@ -439,16 +441,15 @@ class Design:
                 raise
             except (KeyError, TypeError, ValueError) as err:
                 raise SpecError("surface", f"malformed: {err}") from None
-        saved = t.raw("checks", {})
+        saved = _saved_checks(t.raw("checks", {}))
         t.finish()
         result = cls(spec, gains, surface, provenance={"version": version, "path": path})
         result._compare(saved, strict)
         return result
 
-    def _compare(self, saved: Any, strict: bool) -> None:
+    def _compare(self, saved: _SavedChecks, strict: bool) -> None:
         now = self.check()
-        was = {c.get("name"): bool(c.get("ok")) for c in (saved or {}).get("conditions", [])
-               if isinstance(c, dict)}
+        was = saved.conditions
         problems = []
         for c in now.checks:
             if c.name in was and was[c.name] and not c.ok:
@@ -456,8 +457,7 @@ class Design:
                                 f"(margin {c.margin:+.4g})")
             elif not c.ok:
                 problems.append(f"{c.name} fails (margin {c.margin:+.4g})")
-        verification = (saved or {}).get("verification")
-        if isinstance(verification, dict) and verification.get("ok") is False:
+        if saved.verification_ok is False:
             problems.append("the verification by simulation failed when the design was saved")
         if problems:
             version = self.provenance.get("version")
@@ -740,6 +740,70 @@ def _design_within(spec: DesignSpec, deadline: Deadline) -> Design:
         raise err.timeout() from None
     result._deadline = deadline
     return result
+
+
+@dataclass(frozen=True)
+class _SavedChecks:
+    """The ``[checks]`` table of a saved design, validated: what passed when it was saved."""
+
+    conditions: dict[str, bool]
+    verification_ok: bool | None
+
+
+def _saved_checks(raw: Any) -> _SavedChecks:
+    """Read a saved design's ``[checks]`` table; a SpecError names any malformed key.
+
+    The table is what :meth:`Design.to_dict` writes: ``ok``, ``conditions`` (an array of
+    tables with ``name``, ``lhs``, ``rhs``, ``relation`` and ``ok``) and, after a
+    verification, ``verification`` (a table with ``ok``, ``title``, ``checks`` and
+    ``values``). A hand-edited or corrupted file gets a SpecError naming the key, never an
+    AttributeError or a TypeError.
+    """
+    from .numbers import Table
+
+    def boolean(key: str, value: Any) -> bool:
+        if not isinstance(value, bool):
+            raise SpecError(key, f"must be true or false, got {value!r}"[:200])
+        return value
+
+    def tables(key: str, value: Any) -> list[Any]:
+        if not isinstance(value, list):
+            raise SpecError(key, f"must be an array of tables, got {value!r}"[:200])
+        return value
+
+    def checks(key: str, value: Any) -> dict[str, bool]:
+        """An array of checks as :func:`~robustpi.design.verification._check_dict` writes."""
+        out: dict[str, bool] = {}
+        for i, entry in enumerate(tables(key, value)):
+            c = Table(entry, f"{key}[{i}]")
+            name = c.string("name")
+            out[name] = boolean(c.key("ok"), c.raw("ok"))
+            for side in ("lhs", "rhs"):  # informational; +-inf and nan are fair values here
+                value = c.raw(side, 0.0)
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise SpecError(c.key(side), f"must be a number, got {value!r}"[:200])
+            c.string("relation", None)
+            c.finish()
+        return out
+
+    t = Table(raw, "checks")
+    if t.has("ok"):
+        boolean("checks.ok", t.raw("ok"))
+    t.seen.add("ok")
+    conditions = checks("checks.conditions", t.raw("conditions", []))
+    verification_ok = None
+    if t.has("verification"):
+        v = Table(t.raw("verification"), "checks.verification")
+        if v.has("ok"):
+            verification_ok = boolean("checks.verification.ok", v.raw("ok"))
+        v.seen.add("ok")
+        v.string("title", None)
+        checks("checks.verification.checks", v.raw("checks", []))
+        Table(v.raw("values", {}), "checks.verification.values")
+        v.finish()
+    t.seen.add("verification")
+    t.finish()
+    return _SavedChecks(conditions, verification_ok)
 
 
 def load(path: str | os.PathLike[str], *, strict: bool = False) -> Design:

@@ -185,6 +185,13 @@ def loads(text: str, what: str = "<string>") -> dict[str, Any]:
         raise SpecError("<file>", f"{what} is not valid TOML: {err}") from None
     except (RecursionError, MemoryError):
         raise SpecError("<file>", f"{what} is nested too deeply to read as TOML") from None
+    except ValueError:  # an integer longer than Python converts (sys.get_int_max_str_digits)
+        limit = getattr(sys, "get_int_max_str_digits", lambda: 4300)() or 4300
+        long = re.search(rf"[0-9_]{{{limit + 1},}}", text)
+        line = f" (line {text.count(chr(10), 0, long.start()) + 1})" if long else ""
+        raise SpecError("<file>", f"{what} holds an integer of more than {limit} digits"
+                        f"{line}; a number that large cannot be a gain, a bound or a "
+                        "count") from None
 
 
 def read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -210,26 +217,26 @@ def read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
     >>> read_toml("/nonexistent.toml")
     Traceback (most recent call last):
     ...
-    robustpi.design.errors.SpecError: key '<file>': cannot read /nonexistent.toml: No such file or directory
+    robustpi.design.errors.SpecError: file '/nonexistent.toml' cannot be read: No such file or directory
     """  # noqa: E501
     path = Path(path)
     try:
         info = os.stat(path)
     except OSError as err:
-        raise SpecError("<file>", f"cannot read {path}: {err.strerror}") from None
+        raise SpecError("<file>", f"file '{path}' cannot be read: {err.strerror}") from None
     if not stat.S_ISREG(info.st_mode):
-        raise SpecError("<file>", f"{path} is not a regular file")
+        raise SpecError("<file>", f"file '{path}' is not a regular file")
     if info.st_size > MAX_FILE_BYTES:
-        raise SpecError("<file>", f"{path} has {info.st_size} bytes; at most "
+        raise SpecError("<file>", f"file '{path}' has {info.st_size} bytes; at most "
                         f"{MAX_FILE_BYTES} are read")
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
         with os.fdopen(fd, "rb") as fh:
             raw = fh.read(MAX_FILE_BYTES + 1)
     except OSError as err:
-        raise SpecError("<file>", f"cannot read {path}: {err.strerror}") from None
+        raise SpecError("<file>", f"file '{path}' cannot be read: {err.strerror}") from None
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as err:
-        raise SpecError("<file>", f"{path} is not UTF-8 text: {err.reason}") from None
-    return loads(text, str(path))
+        raise SpecError("<file>", f"file '{path}' is not UTF-8 text: {err.reason}") from None
+    return loads(text, f"file '{path}'")
