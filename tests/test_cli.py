@@ -146,7 +146,8 @@ def test_bad_spec_exits_2_naming_the_key(case, tmp_path, capsys):
     code = main(["design", str(path), "--out", str(tmp_path / "out"), "--quiet"])
     captured = capsys.readouterr()
     assert code == 2
-    assert f"'{key}'" in captured.err
+    # a key is named as a key, the file (unreadable, not TOML) as a file
+    assert (f"file '{path}'" if key == "<file>" else f"'{key}'") in captured.err
     assert "Traceback" not in captured.err + captured.out
     assert not (tmp_path / "out").exists(), "nothing may be written for a bad spec"
 
@@ -161,7 +162,7 @@ def test_bad_spec_through_the_real_process(tmp_path):
 
 def test_missing_spec_file_exits_2(tmp_path, capsys):
     assert main(["design", str(tmp_path / "nope.toml")]) == 2
-    assert "cannot read" in capsys.readouterr().err
+    assert f"file '{tmp_path / 'nope.toml'}' cannot be read" in capsys.readouterr().err
 
 
 _TABLES = ["", "plant", "plant.params", "reference", "requirements", "design", "verify"]

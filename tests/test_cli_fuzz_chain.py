@@ -319,8 +319,9 @@ def _check_one(i: int, data: dict[str, Any], names: list[str], tmp_path: Path,
     assert len(err.strip().splitlines()) == 1, err
     assert "run with --debug" not in err, err  # the CLI's catch-all: an unexpected exception
     if code == 2:
-        assert "key '" in err, err
-        key = err.split("key '")[1].split("'")[0]
+        assert "key '" in err or ": error: file '" in err, err
+        key = ("<file>" if ": error: file '" in err  # the file's own error: not a key's
+               else err.split("key '")[1].split("'")[0])
         Stats.keys.add(key)
         if len(names) == 1 and key != "<file>":  # the key of the family, not another one
             assert any(key == k or key.startswith((f"{k}.", f"{k}[")) for k in KEYS[names[0]]), (

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import math
 import os
 import pkgutil
 import re
@@ -465,8 +466,8 @@ def _run(args: argparse.Namespace) -> int:
 
     2: the spec or the command line is wrong (SpecError, UsageError); 1: the
     design or its simulation failed (DesignError, a numerical error, running
-    out of memory, an OSError while writing). ``--debug`` re-raises, so the
-    traceback shows.
+    out of memory, an OSError while writing). ``--debug`` prints the traceback
+    first; the exit code is the same with or without it.
     """
     import warnings
 
@@ -486,9 +487,10 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{prog}: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
         return 128 + int(signum)
     except Exception as err:  # noqa: BLE001 - the command line shows no traceback, ever
-        if getattr(args, "debug", False):
-            raise
-        hint = " (run with --debug for the traceback)"
+        debug = getattr(args, "debug", False)
+        if debug:  # the traceback, then the same line and exit code as without --debug
+            traceback.print_exc(file=sys.stderr)
+        hint = "" if debug else " (run with --debug for the traceback)"
         if isinstance(err, SpecError):
             # a file's own error names the file; a key's names the key, in the file
             where = (f" in {args.spec}" if getattr(args, "spec", None)
@@ -516,9 +518,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="robustpi",
         description="Nonlinear robust PI controller toolbox (Aguilar-Ibanez et al., "
-        "Int. J. Control 87(5), 2014): reproduce the paper, design gains.",
+        "Int. J. Control 87(5), 2014): reproduce the paper, design gains, export C.",
         epilog="Exit codes: 0 all pass, 1 a check fails or the design/simulation failed, "
-        "2 usage error or invalid spec. Failures are one line; --debug shows the traceback.",
+        "2 usage error or invalid spec (before any work is done), 130/143 stopped by "
+        "SIGINT/SIGTERM. Failures are one line; --debug also shows the traceback (the exit "
+        "code is the same).",
     )
     parser.add_argument("--version", action="version", version=f"robustpi {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -575,14 +579,16 @@ def build_parser() -> argparse.ArgumentParser:
                      help="output folder (default: out)")
     exp.add_argument("--method", choices=("explicit", "implicit"), default=None,
                      help="discretisation (default: explicit if its check passes)")
-    exp.add_argument("--b-hat", dest="b_hat", type=_seconds, default=None, metavar="B",
+    exp.add_argument("--b-hat", dest="b_hat", type=_gain, default=None, metavar="B",
                      help="nominal input gain of the implicit prediction (default: the "
                      "spec's nominal b, or 1)")
     exp.add_argument("--estimate-disturbance", action="store_true",
                      help="implicit form with the one-step disturbance estimate")
     exp.add_argument("--real", choices=("double", "float"), default="double",
                      help="C floating type (default: double)")
-    exp.add_argument("--name", default="robustpi_ctrl", help="C identifier prefix and file name")
+    exp.add_argument("--name", default="robustpi_ctrl", type=_c_name,
+                     help="C identifier prefix and file name (a C identifier of at most "
+                     f"{_NAME_MAX} characters, not a standard header's name)")
     exp.set_defaults(func=_cmd_export_c)
     for p in (rep, des, exp):
         p.add_argument("--debug", action="store_true",
@@ -598,6 +604,40 @@ def _seconds(text: str) -> float:
     if not 0 < value <= 86400:
         raise argparse.ArgumentTypeError(f"must be in (0, 86400] seconds, got {text}")
     return value
+
+
+def _gain(text: str) -> float:
+    """A positive finite number (an input gain such as --b-hat): not a time."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive finite gain, got {text}")
+    return value
+
+
+_NAME_MAX = 63
+"""Longest --name: the 63 initial characters C99 guarantees significant (5.2.4.1)."""
+
+_C_HEADERS = frozenset(
+    "assert complex ctype errno fenv float inttypes iso646 limits locale math setjmp signal "
+    "stdalign stdarg stdatomic stdbool stddef stdint stdio stdlib stdnoreturn string tgmath "
+    "threads time uchar wchar wctype".split())
+"""The standard C headers: a NAME.h of one of them would shadow it under ``-I DIR``."""
+
+
+def _c_name(text: str) -> str:
+    """--name, checked before any work: a C identifier that is no standard header's name."""
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", text):
+        raise argparse.ArgumentTypeError(
+            f"must be a C identifier (a letter or _, then letters, digits, _), got {text[:80]!r}")
+    if len(text) > _NAME_MAX:
+        raise argparse.ArgumentTypeError(f"at most {_NAME_MAX} characters, got {len(text)}")
+    if text in _C_HEADERS or text.startswith("__") or re.match(r"_[A-Z]", text):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is reserved in C (a standard header's name or a reserved identifier)")
+    return text
 
 
 def main(argv: Sequence[str] | None = None) -> int:
