@@ -27,12 +27,14 @@ __all__ = [
     "declare_domains",
     "finite",
     "nonnegative",
+    "optional_flag",
     "param_value",
     "positive",
     "positive_values",
     "real_array",
     "real_values",
     "time_grid",
+    "tolerance",
 ]
 
 
@@ -303,6 +305,53 @@ def flag(name: str, value: Any) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise ValueError(f"parameter '{name}' must be True or False, got {value!r}")
     return bool(value)
+
+
+def optional_flag(name: str, value: Any) -> bool | None:
+    """``None`` (the default behaviour), or ``value`` as a bool (see :func:`flag`).
+
+    For switches such as ``progress=`` whose default depends on the run: ``"yes"``, ``0``
+    or ``1`` are refused, not tested for truth.
+
+    Examples
+    --------
+    >>> optional_flag("progress", None) is None
+    True
+    >>> optional_flag("progress", "yes")
+    Traceback (most recent call last):
+    ...
+    ValueError: parameter 'progress' must be True, False or None, got 'yes'
+    """
+    if value is None:
+        return None
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"parameter '{name}' must be True, False or None, got {value!r}"[:200])
+    return bool(value)
+
+
+def tolerance(name: str, value: Any, *, relative: bool) -> float:
+    """An integration tolerance: finite and > 0, and below 1 when ``relative``.
+
+    A relative tolerance of 1 or more asks for no correct digit at all (``rtol=1e3``
+    would accept any step); an absolute tolerance is in the state's units, so only its
+    sign and finiteness are checked.
+
+    Examples
+    --------
+    >>> tolerance("rtol", 1e-6, relative=True)
+    1e-06
+    >>> tolerance("rtol", 1e3, relative=True)
+    Traceback (most recent call last):
+    ...
+    ValueError: parameter 'rtol' must be in (0, 1) (a relative tolerance), got 1000
+    """
+    if np.ndim(value) != 0:
+        raise ValueError(f"parameter '{name}' must be a positive scalar, got {value!r}"[:200])
+    x = positive(name, value)
+    if relative and x >= 1:
+        raise ValueError(f"parameter '{name}' must be in (0, 1) (a relative tolerance), "
+                         f"got {x:g}")
+    return x
 
 
 def fraction(name: str, value: Any) -> float:

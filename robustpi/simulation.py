@@ -51,7 +51,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from ._validation import count, param_value, real_array
+from ._validation import count, optional_flag, param_value, real_array, tolerance
 from .ensemble import _sample_bdf_compiled
 from .ensemble.driver import (
     ADAPTIVE_METHODS,
@@ -234,6 +234,7 @@ def simulate(
     U_arr = _inputs(inputs, eng.ninputs, t.size)
     solver = _solver(eng, method, rtol, atol, max_step, step, error_norm, jacobian,
                      single, max_evaluations)
+    progress = optional_flag("progress", progress)
     solver.compiled = _sample_bdf_compiled.available()  # once per run: every chunk alike
     size_c = N if chunk_size is None else _integer("chunk_size", chunk_size)
     keep = _keep(keep, metrics)
@@ -565,8 +566,8 @@ def _solver(
         raise ValueError(f"parameter 'method' must be one of {METHODS}, got {method!r}")
     check_solver(eng, method)
     defaults = SOLVER_DEFAULTS["single" if single else "ensemble"]
-    rtol = _positive("rtol", defaults["rtol"] if rtol is None else rtol)
-    atol = _positive("atol", defaults["atol"] if atol is None else atol)
+    rtol = tolerance("rtol", defaults["rtol"] if rtol is None else rtol, relative=True)
+    atol = tolerance("atol", defaults["atol"] if atol is None else atol, relative=False)
     if max_step is not None:
         max_step = _positive("max_step", max_step)
     if method in FIXED_METHODS:

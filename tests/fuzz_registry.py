@@ -25,7 +25,7 @@ import numpy as np
 
 import robustpi as rp
 
-__all__ = ["Exempt", "Fuzz", "REGISTRY", "resolve"]
+__all__ = ["Exempt", "FAMILIES", "Fuzz", "REGISTRY", "resolve"]
 
 
 @dataclass(frozen=True)
@@ -62,6 +62,21 @@ def resolve(path: str) -> Any:
         except AttributeError:
             obj = importlib.import_module(".".join(parts[: i + 1]))
     return obj
+
+
+def FAMILIES(base: dict[str, dict[str, Any]]) -> dict[str, dict[str, object]]:  # noqa: N802
+    """Families of bad values added by the second audit, built on test_fuzz_api's ``base``.
+
+    * ``rtol``: a relative tolerance, in (0, 1): the positive family, plus 1 and 1e3 (no
+      correct digit asked for, which the engine used to accept);
+    * ``optional bool``: a switch whose None means "decide for me" (``progress``): strings
+      and numbers are refused, not tested for truth (``"yes"``, ``1``, ``0``).
+    """
+    return {
+        "rtol": {**base["positive"], "one": 1.0, "huge": 1e3},
+        "optional bool": {"string": "yes", "empty string": "", "one": 1, "zero": 0,
+                          "float": 2.0},
+    }
 
 
 # -- baseline objects -------------------------------------------------------------------------
@@ -356,13 +371,14 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
         lambda: {"sys": first_order_loop(), "timepts": T, "initial_state": [0.1, 0.0],
                  "params": {"ctrl.kp": 3.0}, "rtol": 1e-6, "atol": 1e-9},
         {"sys": "system", "timepts": TIMES, "initial_state": "state2", "params": "overrides",
-         "rtol": POS, "atol": POS, "method": CHOICE, "max_step": POS}),
+         "rtol": "rtol", "atol": POS, "method": CHOICE, "max_step": POS,
+         "progress": "optional bool"}),
     "robustpi.ensemble.simulate": Fuzz(
         lambda: {"sys": first_order_loop(), "timepts": T, "samples": {"plant.a": [0.1, 0.2]},
                  "initial_state": [0.1, 0.0], "rtol": 1e-6, "atol": 1e-9},
         {"sys": "system", "timepts": TIMES, "samples": "samples", "initial_state": "state2",
-         "params": "overrides", "rtol": POS, "atol": POS, "method": CHOICE,
-         "chunk_size": COUNT, "keep": CHOICE, "max_step": POS}),
+         "params": "overrides", "rtol": "rtol", "atol": POS, "method": CHOICE,
+         "chunk_size": COUNT, "keep": CHOICE, "max_step": POS, "progress": "optional bool"}),
     "robustpi.ensemble.verify": Fuzz(
         lambda: {"sys": first_order_loop(), "uncertain_set": rp.UncertainSet(
             [rp.UncertainReal(0.5, plusminus=0.1, name="plant.a")]), "bound": 0.5,
@@ -370,7 +386,8 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
                  "initial_state": [0.1, 0.0], "progress": False},
         {"sys": "system", "bound": POS, "signal": "name", "after": FIN, "n": COUNT,
          "timepts": TIMES, "initial_state": "state2", "chunk_size": COUNT,
-         "required_share": "share", "include_vertices": "bool"}),
+         "required_share": "share", "include_vertices": "bool",
+         "progress": "optional bool"}),
     "robustpi.ensemble.StackedSystem": Fuzz(lambda: {"sys": first_order_loop()},
                                             {"sys": "system"}),
     "robustpi.discontinuous.simulate_fixed_step": Fuzz(

@@ -84,6 +84,7 @@ FAMILIES: dict[str, dict[str, object]] = {
                 "not a mapping": 3.0},
     "share": {"NaN": NAN, "above one": 1.5, "negative": -0.1, "string": "1", "None": None},
 }
+FAMILIES.update(reg.FAMILIES(FAMILIES))  # the registry's own families (the second audit's)
 
 
 class _Timeout(Exception):
