@@ -44,7 +44,10 @@ def _umask() -> int:
 
 
 def _temporary_name(target: Path) -> str:
-    return f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp{target.suffix}"
+    # the name is cut so that a target whose own name is near the file system's limit
+    # (255 bytes) still has a temporary name that fits; the suffix is kept (whole if short)
+    suffix = target.suffix if len(target.suffix) <= 16 else ""
+    return f".{target.name[:100]}.{os.getpid()}.{secrets.token_hex(4)}.tmp{suffix}"
 
 
 _TEMPORARY = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.[0-9a-f]{8}\.tmp(\.[^.]*)?$")

@@ -64,6 +64,12 @@ def test_dangling_symlink_is_replaced_without_creating_its_target(tmp_path):
     assert not (tmp_path / "elsewhere").exists()
 
 
+def test_target_name_at_the_length_limit(tmp_path):
+    target = tmp_path / ("n" * 250 + ".html")  # 255 bytes, the usual limit
+    _files.write_text(target, "x")
+    assert _listing(tmp_path) == [target.name]
+
+
 def test_new_file_gets_umask_permissions(tmp_path):
     old = os.umask(0o027)
     try:

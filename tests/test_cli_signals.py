@@ -130,3 +130,41 @@ def test_signal_stops_reproduce_with_no_process_or_half_file_left(tmp_path, sign
     assert files == sorted(f for n in names for f in (f"{n}/big.md", f"{n}/ready")), files
     for n in names:
         assert (out / n / "big.md").stat().st_size == 10_000_000
+
+
+SCRIPT = '''
+import sys, time
+from pathlib import Path
+from robustpi._files import write_text
+from robustpi.paper._script import script_main
+
+def run(out):
+    Path(out).mkdir(parents=True, exist_ok=True)
+    while True:
+        write_text(Path(out) / "big.md", "y" * 5_000_000)
+        (Path(out) / "ready").touch()
+
+sys.exit(script_main(run, "a slow example", ["--out", sys.argv[1]]))
+'''
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["TERM", "INT"])
+def test_signal_stops_an_example_script(tmp_path, signum):
+    """The scripts of examples/ (script_main) stop the same way: exit 128 + signal, whole files."""
+    out = tmp_path / "out"
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(root), os.environ.get(
+        "PYTHONPATH", "")]))
+    proc = subprocess.Popen([sys.executable, "-c", SCRIPT, str(out)], env=env,
+                            start_new_session=True, stderr=subprocess.PIPE)
+    try:
+        assert _wait_for(lambda: (out / "ready").exists(), 60)
+        os.kill(proc.pid, signum)
+        code = proc.wait(timeout=5)
+    finally:
+        proc.kill()
+        _, err = proc.communicate()
+    assert code == 128 + signum, err.decode()
+    assert "Traceback" not in err.decode()
+    assert sorted(p.name for p in out.iterdir()) == ["big.md", "ready"]
+    assert (out / "big.md").stat().st_size == 5_000_000

@@ -10,17 +10,15 @@ offending key). Every failure is one line on stderr, never a traceback
 from __future__ import annotations
 
 import argparse
-import contextlib
 import importlib
 import math
 import os
 import pkgutil
 import re
-import signal
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import as_completed
 from pathlib import Path
 from typing import Any
@@ -28,6 +26,7 @@ from typing import Any
 from .. import __version__
 from .._files import remove_temporaries
 from .._pool import process_pool
+from .._signals import exit_code, raising_signals, signal_name
 from .report import Section, paper_caption, write_report
 
 __all__ = ["main", "discover_examples", "build_parser", "reproduce"]
@@ -415,47 +414,6 @@ class UsageError(ValueError):
     """The command line is wrong (exit code 2)."""
 
 
-class _Signalled(KeyboardInterrupt):
-    """SIGINT or SIGTERM, raised in the main thread so that cleanup runs (exit 128 + signum)."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-
-
-@contextlib.contextmanager
-def _signals_raise() -> Iterator[None]:
-    """While a command runs, SIGINT and SIGTERM raise :class:`_Signalled` in the main thread.
-
-    The exception unwinds the command: the process pools kill their workers
-    (:mod:`robustpi._pool`), half-written files are removed (:mod:`robustpi._files`), and
-    the command exits 130 (SIGINT) or 143 (SIGTERM) within a second or two. A second
-    signal during that cleanup exits at once (``os._exit``).
-    """
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught = [s for s in (signal.SIGINT, getattr(signal, "SIGTERM", None)) if s is not None]
-
-    def handler(signum: int, frame: object) -> None:
-        for s in caught:
-            signal.signal(s, second)
-        raise _Signalled(signum)
-
-    def second(signum: int, frame: object) -> None:  # pragma: no cover - a second signal
-        sys.stderr.flush()
-        os._exit(128 + signum)
-
-    old = {s: signal.signal(s, handler) for s in caught}
-    try:
-        yield
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-
-
 def _one_line(err: BaseException) -> str:
     text = " ".join(str(err).split()) or type(err).__name__
     return text if len(text) <= 600 else text[:597] + "..."
@@ -475,17 +433,16 @@ def _run(args: argparse.Namespace) -> int:
 
     prog = f"robustpi {args.command}"
     try:
-        with _signals_raise(), warnings.catch_warnings():
+        with raising_signals(), warnings.catch_warnings():
             if not getattr(args, "debug", False):
                 # overflow and invalid-value warnings of a failing simulation: its error
                 # message says what happened, in one line
                 warnings.simplefilter("ignore", RuntimeWarning)
             return args.func(args)
-    except KeyboardInterrupt as err:
-        signum = getattr(err, "signum", signal.SIGINT)
+    except KeyboardInterrupt as err:  # Ctrl-C or SIGTERM (robustpi._signals), cleaned up
         args.signalled = True
-        print(f"{prog}: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
-        return 128 + int(signum)
+        print(f"{prog}: interrupted ({signal_name(err)})", file=sys.stderr)
+        return exit_code(err)
     except Exception as err:  # noqa: BLE001 - the command line shows no traceback, ever
         debug = getattr(args, "debug", False)
         if debug:  # the traceback, then the same line and exit code as without --debug

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from .._signals import exit_code, raising_signals, signal_name
 from ._result import ExampleResult
 
 __all__ = ["script_main"]
@@ -28,7 +30,8 @@ def script_main(
     Returns
     -------
     int
-        The exit code: 0 when every comparison with the paper passes, else 1.
+        The exit code: 0 when every comparison with the paper passes, else 1; 130 or 143
+        when SIGINT or SIGTERM stopped the run (its pools' workers killed, no half file).
 
     Raises
     ------
@@ -59,6 +62,11 @@ def script_main(
     import matplotlib
 
     matplotlib.use("Agg")  # the scripts write PNGs; they never open a window
-    result = run(args.out)
+    try:
+        with raising_signals():
+            result = run(args.out)
+    except KeyboardInterrupt as err:  # Ctrl-C or SIGTERM: the pools have killed their workers
+        print(f"interrupted ({signal_name(err)})", file=sys.stderr)
+        return exit_code(err)
     print(result.summary())
     return 0 if result.passed else 1
