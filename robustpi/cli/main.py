@@ -3,8 +3,10 @@
 Exit codes: 0 when everything passes, 1 when a comparison with the paper or a
 design check fails, an example could not run, or the design or its simulation
 failed; 2 for a usage error or an invalid spec (the message names the
-offending key). Every failure is one line on stderr, never a traceback
-(``--debug`` shows it).
+offending key, or the file), before any work is done; 130 / 143 when SIGINT /
+SIGTERM stopped the command (its worker processes killed, no half-written file:
+:mod:`robustpi._pool`, :mod:`robustpi._files`). Every failure is one line on
+stderr, never a traceback (``--debug`` adds it; the exit code is the same).
 """
 
 from __future__ import annotations
