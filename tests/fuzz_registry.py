@@ -602,7 +602,7 @@ for _path, _why in {
 }.items():
     REGISTRY[_path] = Exempt(_why)
 for _name in ("ControllerSpec", "Design", "DesignOptions", "DesignReport", "PlantSpec",
-              "ReferenceSpec", "Requirements", "VerifySpec", "design", "load",
+              "ReferenceSpec", "Requirements", "VerifySpec", "design",
               "budget.Deadline", "budget.check_memory", "budget.memory_budget",
               "budget.trace_bytes", "expressions.Expression", "expressions.compile_expression",
               "figure.verification_figure", "kinds.PlantKind", "loop.Loop", "loop.Surface",
@@ -613,5 +613,9 @@ for _name in ("ControllerSpec", "Design", "DesignOptions", "DesignReport", "Plan
               "verification.DesignVerification", "verification.plant_points",
               "verification.run_verification"):
     REGISTRY[f"robustpi.design.{_name}"] = Exempt(_DESIGN)
+REGISTRY["robustpi.design.load"] = Exempt(
+    "reads a saved design: every malformed shape of every table of a tampered design.toml "
+    "(string, number, array, boolean, table where another belongs) raises SpecError naming "
+    "the key, through from_dict and through a file on disk (tests/test_cli_load.py)")
 for _name in ("DesignCheckWarning", "DesignError", "DesignTimeout", "SpecError"):
     REGISTRY[f"robustpi.design.{_name}"] = Exempt("an exception or warning class")
