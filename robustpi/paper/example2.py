@@ -515,6 +515,10 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
             f"{eq23['t_sigma']:.3f} s, max |sigma| tail = {eq23['max_sigma_tail']:.4g} (the "
             "forms differ only while e2 != 0, i.e. in the reaching phase)",
             "",
+            "A finding about the paper, not a failure of the toolbox: the r_bar estimated "
+            "over an independent box of (x1, x2, ddx_r) overestimates the lumped term, so "
+            "its conditions fail (the comparison '(14b) with r_bar = sup|q| ...' above "
+            "expects that FAIL and passes):",
             str(rbar_est),
         ]
     )
