@@ -43,6 +43,8 @@ def _initialise(grouped: bool, initializer: Callable[..., Any] | None,
         with contextlib.suppress(OSError):
             os.setpgid(0, 0)
             _GROUPED = True
+        if hasattr(signal, "SIGTTOU"):  # a background group may still print to the terminal
+            signal.signal(signal.SIGTTOU, signal.SIG_IGN)  # (under `stty tostop` too)
     # a handler the parent installed (the command line's SIGTERM -> exception) is inherited
     # by fork; a worker is killed by its parent, it handles no signal itself
     if hasattr(signal, "SIGTERM"):
