@@ -587,7 +587,20 @@ _C_HEADERS = frozenset(
 
 
 def _c_name(text: str) -> str:
-    """--name, checked before any work: a C identifier that is no standard header's name."""
+    """--name, checked before any work: a C identifier that is no standard header's name.
+
+    The check is export_c's own (``robustpi.codegen.check_name``) where the codegen has it;
+    the lines below it are the same rules for a codegen without it.
+    """
+    from .. import codegen
+
+    check = getattr(codegen, "check_name", None)
+    if check is not None:
+        try:
+            return check(text)
+        except ValueError as err:
+            raise argparse.ArgumentTypeError(
+                str(err).replace("parameter 'name' ", "", 1)) from None
     if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", text):
         raise argparse.ArgumentTypeError(
             f"must be a C identifier (a letter or _, then letters, digits, _), got {text[:80]!r}")
