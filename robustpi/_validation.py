@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from .blockinfo import declare, info
+
 __all__ = [
     "DOMAINS",
     "callback",
@@ -27,14 +29,12 @@ __all__ = [
     "declare_domains",
     "finite",
     "nonnegative",
-    "optional_flag",
     "param_value",
     "positive",
     "positive_values",
     "real_array",
     "real_values",
     "time_grid",
-    "tolerance",
 ]
 
 
@@ -137,7 +137,13 @@ def real_array(name: str, value: Any, *, domain: str = "finite") -> np.ndarray:
     """
     if value is None:
         raise ValueError(f"parameter '{name}' must be an array of real numbers, got None")
-    raw = np.asarray(value) if not isinstance(value, np.ndarray) else value
+    try:
+        raw = np.asarray(value) if not isinstance(value, np.ndarray) else value
+    except ValueError:  # a ragged nested sequence
+        raise ValueError(
+            f"parameter '{name}' must be an array of real numbers, got a ragged sequence "
+            "(its rows differ in length)"
+        ) from None
     kind = raw.dtype.kind
     if kind in "cbUSV" or (kind == "O" and any(isinstance(v, _NOT_REAL) for v in raw.ravel())):
         raise ValueError(
@@ -307,53 +313,6 @@ def flag(name: str, value: Any) -> bool:
     return bool(value)
 
 
-def optional_flag(name: str, value: Any) -> bool | None:
-    """``None`` (the default behaviour), or ``value`` as a bool (see :func:`flag`).
-
-    For switches such as ``progress=`` whose default depends on the run: ``"yes"``, ``0``
-    or ``1`` are refused, not tested for truth.
-
-    Examples
-    --------
-    >>> optional_flag("progress", None) is None
-    True
-    >>> optional_flag("progress", "yes")
-    Traceback (most recent call last):
-    ...
-    ValueError: parameter 'progress' must be True, False or None, got 'yes'
-    """
-    if value is None:
-        return None
-    if not isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"parameter '{name}' must be True, False or None, got {value!r}"[:200])
-    return bool(value)
-
-
-def tolerance(name: str, value: Any, *, relative: bool) -> float:
-    """An integration tolerance: finite and > 0, and below 1 when ``relative``.
-
-    A relative tolerance of 1 or more asks for no correct digit at all (``rtol=1e3``
-    would accept any step); an absolute tolerance is in the state's units, so only its
-    sign and finiteness are checked.
-
-    Examples
-    --------
-    >>> tolerance("rtol", 1e-6, relative=True)
-    1e-06
-    >>> tolerance("rtol", 1e3, relative=True)
-    Traceback (most recent call last):
-    ...
-    ValueError: parameter 'rtol' must be in (0, 1) (a relative tolerance), got 1000
-    """
-    if np.ndim(value) != 0:
-        raise ValueError(f"parameter '{name}' must be a positive scalar, got {value!r}"[:200])
-    x = positive(name, value)
-    if relative and x >= 1:
-        raise ValueError(f"parameter '{name}' must be in (0, 1) (a relative tolerance), "
-                         f"got {x:g}")
-    return x
-
-
 def fraction(name: str, value: Any) -> float:
     """Return ``value`` as a float unless it is not a real number in [0, 1].
 
@@ -490,14 +449,14 @@ def declare_domains(sys: Any, domains: dict[str, str]) -> None:
     Parameters
     ----------
     sys : control.NonlinearIOSystem
-        The block; the declarations are stored as ``sys.param_domains``.
+        The block; the declarations are stored as ``sys.info.param_domains``.
     domains : dict of str to str
         ``{"ctrl.kp": "positive", ...}``; each value one of :data:`DOMAINS`.
     """
     for key, dom in domains.items():
         if dom not in DOMAINS:
             raise ValueError(f"domain of parameter '{key}' must be one of {DOMAINS}, got {dom!r}")
-    sys.param_domains = dict(getattr(sys, "param_domains", None) or {}) | dict(domains)
+    declare(sys, param_domains=dict(info(sys).param_domains) | dict(domains))
 
 
 def declare_constraint(sys: Any, keys: tuple[str, ...], test: Any, description: str) -> None:
@@ -506,9 +465,8 @@ def declare_constraint(sys: Any, keys: tuple[str, ...], test: Any, description: 
     ``test(values)`` gets ``{key: scalar or (N,) array}`` and returns a bool
     (or a bool array over samples) that is True where the condition holds.
     """
-    cons = list(getattr(sys, "param_constraints", None) or [])
-    cons.append((tuple(keys), test, str(description)))
-    sys.param_constraints = cons
+    declare(sys, param_constraints=(*info(sys).param_constraints,
+                                    (tuple(keys), test, str(description))))
 
 
 def param_value(key: str, value: Any, domain: str, nsamples: int | None = None) -> Any:

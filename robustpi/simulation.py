@@ -51,10 +51,12 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from ._validation import count, optional_flag, param_value, real_array, tolerance
+from ._validation import callback, count, flag, param_value, positive, real_array
+from .blockinfo import info
 from .ensemble import _sample_bdf_compiled
 from .ensemble.driver import (
     ADAPTIVE_METHODS,
+    CALL_COST,
     FIXED_METHODS,
     METHODS,
     Metrics,
@@ -74,8 +76,16 @@ SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
 }
 """Default solver settings by kind of run (module docstring)."""
 
-MAX_EVALUATIONS = 5e8
-"""Default budget: sample evaluations of the right-hand side (calls x samples)."""
+MAX_EVALUATIONS = 2e8
+"""Default budget of a run: sample evaluations of the right-hand side.
+
+Each call counts as max(samples in the call, :data:`~robustpi.ensemble.driver.CALL_COST`),
+over the whole run (all chunks, on any executor). On the 2-core reference
+machine, under load, one call of a single run costs about 36 us and one
+sample of a large ensemble about 0.14 us, so the default stops a run after
+about half a minute of integration work (about 8e5 calls of a single run),
+whatever its horizon, tolerances or stiffness.
+"""
 
 
 def _default_memory() -> float:
@@ -147,7 +157,8 @@ def simulate(
         ``"DOP853"`` (adaptive) or ``"RK4"``, ``"Euler"`` (fixed step).
         Default: :data:`SOLVER_DEFAULTS` for the kind of system.
     rtol, atol : float, optional
-        Tolerances of the adaptive methods, per sample (``error_norm``).
+        Tolerances of the adaptive methods, per sample (``error_norm``):
+        rtol in (0, 1), atol > 0.
     max_step : float, optional
         Largest step of an adaptive method.
     step : float, optional
@@ -178,11 +189,15 @@ def simulate(
         ``dask.distributed.Client.get_executor()``).
     progress : bool, optional
         A tqdm progress bar counting samples, with rate and ETA; by default
-        for more than 200 samples.
+        (None) for more than 200 samples. True or False, nothing else.
     max_evaluations : float, optional
-        Budget of right-hand-side evaluations times samples (default
-        :data:`MAX_EVALUATIONS`); checked before a fixed-step run starts and
-        counted during an adaptive one.
+        Budget of the whole run in sample evaluations of the right-hand
+        side (default :data:`MAX_EVALUATIONS`, about half a minute of work):
+        every call counts as max(samples in the call, 256), summed over all
+        chunks (each chunk gets its share by its samples, so chunks and
+        executors do not multiply it). Checked before a fixed-step run
+        starts and counted during an adaptive one; an exhausted budget
+        raises, saying how far the run got.
     max_memory : float, optional
         Largest memory of the kept traces in bytes (default: a quarter of
         the machine's memory, at most 4 GiB).
@@ -234,9 +249,11 @@ def simulate(
     U_arr = _inputs(inputs, eng.ninputs, t.size)
     solver = _solver(eng, method, rtol, atol, max_step, step, error_norm, jacobian,
                      single, max_evaluations)
-    progress = optional_flag("progress", progress)
     solver.compiled = _sample_bdf_compiled.available()  # once per run: every chunk alike
     size_c = N if chunk_size is None else _integer("chunk_size", chunk_size)
+    metrics = callback("metrics", metrics)
+    if progress is not None:
+        progress = flag("progress", progress)
     keep = _keep(keep, metrics)
     _check_budget(eng, t, N, size_c, solver, keep, max_memory)
     if executor is not None and not isinstance(executor, Executor):
@@ -246,7 +263,7 @@ def simulate(
     bounds = [(a, min(a + size_c, N)) for a in range(0, N, size_c)]
     chunks = [
         Run(eng, t, x0[:, a:b], {k: v[a:b] for k, v in samp.items()}, fixed, U_arr, solver,
-            keep, metrics, a)
+            keep, metrics, a, N)
         for a, b in bounds
     ]
     resp = run(chunks, executor, progress, f"simulate {eng.name}", samp, fixed, N)
@@ -292,6 +309,12 @@ def _timepts(timepts: Any) -> np.ndarray:
             "parameter 'timepts' must be a finite, strictly increasing 1-D array of at least "
             f"2 times, got shape {t.shape}"
         )
+    gap = float(np.min(np.diff(t)))
+    if gap < np.finfo(float).tiny:  # subnormal: no solver can step (or interpolate) on it
+        raise ValueError(
+            f"parameter 'timepts' has a spacing of {gap:.3g}, below the smallest normal float "
+            f"({np.finfo(float).tiny:.3g}): no step of an integrator resolves it"
+        )
     return t
 
 
@@ -326,9 +349,11 @@ def _initial_state(x0: Any, nstates: int, N: int | None) -> np.ndarray:
         arr = np.full(nstates, float(arr))
     if arr.ndim == 1 and arr.size == nstates:
         return np.repeat(arr[:, None], N, axis=1) if N is not None else arr
-    if arr.ndim == 2 and arr.shape[0] == nstates and (N is None or arr.shape[1] == N):
+    if arr.ndim == 2 and arr.shape[0] == nstates and arr.shape[1] >= 1 and (
+            N is None or arr.shape[1] == N):
         return arr.copy()
-    want = f"({nstates},)" + ("" if N is None else f" or ({nstates}, {N})")
+    want = f"({nstates},)" + (f" or ({nstates}, N) with N >= 1" if N is None else
+                             f" or ({nstates}, {N})")
     raise ValueError(
         f"parameter 'initial_state' must be a scalar or have shape {want} (the system has "
         f"{nstates} states), got shape {arr.shape}"
@@ -367,10 +392,20 @@ def _keep(keep: Any, metrics: Any) -> str | int:
 
 
 def _positive(name: str, value: Any) -> float:
-    if np.ndim(value) != 0:
-        raise ValueError(f"parameter '{name}' must be a positive scalar, got {value!r}")
-    v = param_value(name, value, "positive")
-    return float(v)
+    return positive(name, value)
+
+
+def _tolerances(rtol: Any, atol: Any) -> tuple[float, float]:
+    """rtol in (0, 1) and atol > 0, finite real scalars.
+
+    atol = 0 is refused too: a state that is exactly 0 (every initial integral
+    state) then has a zero error weight, which LSODA rejects as illegal input
+    and the Runge-Kutta pairs divide by.
+    """
+    r = positive("rtol", rtol)
+    if r >= 1.0:
+        raise ValueError(f"parameter 'rtol' must be in (0, 1) (a relative error), got {r:g}")
+    return r, positive("atol", atol)
 
 
 def check_params(
@@ -380,9 +415,9 @@ def check_params(
     """Check overrides and samples against the domains the blocks declare.
 
     Every key must be a parameter of some block. A block's declared domain
-    (``block.param_domains``: "positive", "nonnegative", "finite", "any")
+    (``block.info.param_domains``: "positive", "nonnegative", "finite", "any")
     applies; an undeclared numeric parameter must stay finite and real. Joint
-    conditions (``block.param_constraints``, e.g. a Hurwitz tuple) are
+    conditions (``block.info.param_constraints``, e.g. a Hurwitz tuple) are
     evaluated on the merged values of every sample.
 
     Parameters
@@ -415,8 +450,8 @@ def check_params(
     constraints: list[tuple[tuple[str, ...], Any, str]] = []
     for b in eng.leaves:
         known |= b.base_params
-        domains |= getattr(b.sys, "param_domains", None) or {}
-        constraints += getattr(b.sys, "param_constraints", None) or []
+        domains |= info(b.sys).param_domains
+        constraints += info(b.sys).param_constraints
     for where, keys in (("params", list(params)), ("samples", list(samples))):
         for key in keys:
             if key not in known:
@@ -498,8 +533,8 @@ def is_discontinuous(sys: Any) -> bool:
     True
     """
     if isinstance(sys, StackedSystem):
-        return any(getattr(b.sys, "discontinuous", False) for b in sys.leaves)
-    if getattr(sys, "discontinuous", False):
+        return any(info(b.sys).discontinuous for b in sys.leaves)
+    if info(sys).discontinuous:
         return True
     return any(is_discontinuous(sub) for sub in getattr(sys, "syslist", ()) or ())
 
@@ -543,7 +578,7 @@ def check_solver(sys: Any, method: str) -> None:
         raise ValueError(f"parameter 'method' must be one of {METHODS}, got {method!r}")
     if method in ADAPTIVE_METHODS and is_discontinuous(sys):
         leaves = sys.leaves if isinstance(sys, StackedSystem) else []
-        names = [b.name for b in leaves if getattr(b.sys, "discontinuous", False)]
+        names = [b.name for b in leaves if info(b.sys).discontinuous]
         raise ValueError(
             f"method={method!r} on a loop with discontinuous block(s) {names or [sys.name]}: "
             "adaptive solvers give wrong results (BDF, Radau), stall (LSODA) or collapse their "
@@ -566,8 +601,8 @@ def _solver(
         raise ValueError(f"parameter 'method' must be one of {METHODS}, got {method!r}")
     check_solver(eng, method)
     defaults = SOLVER_DEFAULTS["single" if single else "ensemble"]
-    rtol = tolerance("rtol", defaults["rtol"] if rtol is None else rtol, relative=True)
-    atol = tolerance("atol", defaults["atol"] if atol is None else atol, relative=False)
+    rtol, atol = _tolerances(defaults["rtol"] if rtol is None else rtol,
+                             defaults["atol"] if atol is None else atol)
     if max_step is not None:
         max_step = _positive("max_step", max_step)
     if method in FIXED_METHODS:
@@ -578,7 +613,7 @@ def _solver(
                     + (" : this loop has a discontinuous block" if disc else "")
                 )
             Ts = float(eng.Ts)
-            step = Ts / np.ceil(Ts / SOLVER_DEFAULTS["sampled"]["max_step"] - 1e-9)
+            step = Ts / max(1.0, np.ceil(Ts / SOLVER_DEFAULTS["sampled"]["max_step"] - 1e-9))
         step = _positive("step", step)
     elif step is not None:
         raise ValueError(f"parameter 'step' is for the fixed-step methods {FIXED_METHODS}, "
@@ -603,13 +638,16 @@ def _check_budget(
         steps = float(np.sum(np.ceil(np.diff(t) / solver.step - 1e-9)))
         if eng.hybrid:
             steps += (t[-1] - t[0]) / float(eng.Ts)
-        evals = steps * (4 if solver.method == "RK4" else 1) * N
+        sizes = [min(chunk, N - a) for a in range(0, N, chunk)]
+        per_call = float(sum(max(n, CALL_COST) for n in sizes))
+        evals = steps * (4 if solver.method == "RK4" else 1) * per_call
         if evals > solver.max_evaluations:
             raise ValueError(
                 f"the run needs about {evals:.3g} sample evaluations ({steps:.3g} steps of "
-                f"step = {solver.step:g} over [{t[0]:g}, {t[-1]:g}] x {N} samples), over the "
-                f"budget max_evaluations = {solver.max_evaluations:.3g}: use a larger 'step', "
-                "a shorter time span, fewer samples, or raise 'max_evaluations'"
+                f"step = {solver.step:g} over [{t[0]:g}, {t[-1]:g}] x {N} samples, each call "
+                f"counted as at least {CALL_COST} samples), over the budget max_evaluations = "
+                f"{solver.max_evaluations:.3g}: use a larger 'step', a shorter time span, "
+                "fewer samples, or raise 'max_evaluations'"
             )
     limit = _default_memory() if max_memory is None else _positive("max_memory", max_memory)
     width = eng.noutputs + eng.nstates + eng.ninputs

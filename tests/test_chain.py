@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import robustpi as rp
-from robustpi.controllers.surfaces import is_hurwitz, routh_column
+from robustpi.hurwitz import is_hurwitz, routh_column
 from robustpi.paper import cascade, chain6, example2
 from robustpi.plants import default_d1, default_d2, default_f
 
@@ -52,9 +52,9 @@ def test_chain_plant_equations_and_broadcasting(n):
     plant = rp.plants.chain(n, f=f, d=d, b=rp.UncertainReal(1.0, range=(0.8, 1.2)))
     names = ["y"] if n == 1 else [f"x{i}" for i in range(1, n + 1)]
     assert plant.state_labels == plant.output_labels == names
-    assert plant.input_labels == ["u"] and plant.order == n
-    assert plant.params == {"plant.b": 1.0} and plant.input_gain == (0.8, 1.2)
-    assert plant.param_domains == {"plant.b": "positive"}
+    assert plant.input_labels == ["u"] and plant.info.order == n
+    assert plant.params == {"plant.b": 1.0} and plant.info.input_gain == (0.8, 1.2)
+    assert plant.info.param_domains == {"plant.b": "positive"}
     N = 200
     x, u = rng.normal(size=(n, N)), rng.normal(size=(1, N))
     b = rng.uniform(0.8, 1.2, N)
@@ -128,8 +128,8 @@ def test_routh_hurwitz_matches_the_roots_vectorised(m, seed):
 def test_chain_pi_declares_the_hurwitz_constraint_for_samples():
     lams = tn.lams_from_poles(np.zeros(5), 5)  # (s + 1)^5
     ctrl = rp.controllers.chain_pi(G, lams, (1.0, 0.1))
-    assert ctrl.order == 6 and list(ctrl.lams) == list(lams)
-    (keys, test, text), = ctrl.param_constraints
+    assert ctrl.info.order == 6 and list(ctrl.info.lams) == list(lams)
+    (keys, test, text), = ctrl.info.param_constraints
     assert keys == tuple(f"ctrl.lam{i}" for i in range(1, 6)) and "Hurwitz" in text
     rng = np.random.default_rng(4)
     samples = {k: lams[i] * rng.uniform(0.3, 3.0, 500) for i, k in enumerate(keys)}
@@ -173,7 +173,7 @@ def test_cascade_pi_and_sliding_pi_are_cases_of_the_chain_controller():
                                rtol=1e-14)
     np.testing.assert_allclose(s.updfcn(0, z, x[:2], s.params), c.updfcn(0, z, x[:2], c.params),
                                rtol=1e-14)
-    assert s.order == c.order == 2
+    assert s.info.order == c.info.order == 2
 
 
 @settings(max_examples=25, deadline=None)
@@ -262,8 +262,8 @@ def test_n4_design_reproduces_sec_32_exactly():
     names = ["x1", "x2", "x3", "x4"]
     loop = ct.interconnect([plant, ctrl], inplist=[], outlist=[f"plant.{k}" for k in names]
                            + ["ctrl.u"], outputs=names + ["u"])
-    ref = cascade.simulate(cascade.system(des), t_end=20.0, n=801)
-    got = cascade.simulate(loop, t_end=20.0, n=801)
+    ref = cascade.simulate(cascade.system(des), t_end=20.0, ntimes=801)
+    got = cascade.simulate(loop, t_end=20.0, ntimes=801)
     np.testing.assert_allclose(got.outputs, ref.outputs, rtol=0, atol=1e-9)
 
 
@@ -282,7 +282,7 @@ def test_n2_reproduces_example2():
                            outputs=["x1", "x2", "r", "dr", "u"])
     t = np.linspace(0.0, 4.0, 1601)
     got = rp.simulation.simulate(loop, t, initial_state=[0.5, 0.0, 0.0])
-    want = example2.simulate(t_end=4.0, n=1601)
+    want = example2.simulate(t_end=4.0, ntimes=1601)
     # states to the integration tolerance; u carries the loop gain (~1900 1/s) on top
     np.testing.assert_allclose(got.outputs[:4], want.outputs[:4], rtol=0, atol=1e-7)
     np.testing.assert_allclose(got.outputs[4], want.outputs[4], rtol=0, atol=1e-4)
@@ -334,7 +334,7 @@ def test_constant_mismatched_d_sets_a_floor():
 
 
 def test_chain6_run_verifies_and_writes_figure(tmp_path):
-    result = chain6.run(tmp_path, n_samples=8)
+    result = chain6.run(tmp_path, nsamples=8)
     assert result.passed, [c for c in result.comparisons if not c.passed]
     assert result.figures[0].exists() and result.figures[0].stat().st_size > 20000
     assert result.data["verify_ok"] and result.data["verify_samples"] == 8 + 16
