@@ -755,8 +755,6 @@ def _saved_checks(raw: Any) -> _SavedChecks:
     ``values``). A hand-edited or corrupted file gets a SpecError naming the key, never an
     AttributeError or a TypeError.
     """
-    from .numbers import Table
-
     def boolean(key: str, value: Any) -> bool:
         if not isinstance(value, bool):
             raise SpecError(key, f"must be true or false, got {value!r}"[:200])

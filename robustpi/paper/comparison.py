@@ -67,6 +67,7 @@ import numpy as np
 
 from .. import controllers, metrics, plants, reference, simulation, tuning
 from .._files import write_text
+from .._pool import process_pool
 from ..blockinfo import info
 from ..digital import discretize
 from ..discontinuous import closed_loop
@@ -399,8 +400,6 @@ def _simulate_all(
     import multiprocessing as mp
     import os
     from concurrent.futures import as_completed
-
-    from .._pool import process_pool
 
     jobs = _jobs(all_cases)
     left = {key: sum(1 for job in jobs if job[0] == key) for key in all_cases}
