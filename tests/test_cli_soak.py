@@ -4,8 +4,9 @@ For ``ROBUSTPI_SOAK_SECONDS`` seconds (default 60), in one process, each round p
 
 * a valid small first-order spec through ``robustpi design`` (in-process ``main``): exit 0
   or 1 (a verdict), one-line stderr on 1;
-* an invalid spec (a random key given a random bad value) through ``robustpi design``:
-  exit 2 or 1, one line on stderr, no traceback, nothing written for exit 2;
+* a mutated spec (a random key given a random, mostly invalid value) through ``robustpi
+  design``: exit 2 or 1 with one line on stderr, no traceback, nothing written for exit 2
+  (or exit 0 where the value happens to be valid, which the API must then accept too);
 * the same kinds through the API (``rd.design``, ``Design.save``, ``rd.load``): a result, or
   SpecError / DesignError, never another exception;
 * a design's report written while a timer interrupts it at a random moment (as Ctrl-C
@@ -195,7 +196,9 @@ def test_soak_cli_and_api(tmp_path, capsys):
             path.write_text(dumps(spec), encoding="utf-8")
             had = out.exists()
             code, err = _cli(["design", str(path), "--out", str(out), "-q"], capsys)
-            assert code in ((0, 1) if kind == "cli valid" else (1, 2)), (code, err, spec)
+            assert code in ((0, 1) if kind == "cli valid" else (0, 1, 2)), (code, err, spec)
+            if code == 0 and kind == "cli invalid":  # the mutation landed on a valid value
+                rd.DesignSpec.from_dict(copy.deepcopy(spec))  # the API agrees: no SpecError
             assert "Traceback" not in err and len(err.strip().splitlines()) <= 1, err
             if code == 2 and not had:
                 assert not out.exists(), "exit 2 must write nothing"
