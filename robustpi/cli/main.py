@@ -436,6 +436,12 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     from ..design import DesignSpec, design
     from ..design.kinds import PLANT_KINDS
 
+    try:
+        codegen.check_name(args.name)
+    except ValueError as err:
+        raise UsageError(f"--name: {err}") from None
+    if args.pil and args.pil_steps < 1:
+        raise UsageError(f"--pil-steps must be a positive integer, got {args.pil_steps}")
     spec = DesignSpec.from_toml(args.spec)
     _check_out(args.out)
     if args.delay and "delay" not in inspect.signature(digital.discretize).parameters:
@@ -504,12 +510,18 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     if failed and not args.force:
         print(_verdict("robustpi export-c", failed, "C", False), file=sys.stderr)
         return EXIT_FAILED
-    header, source = codegen.export_c(dctrl, args.out, name=args.name, real=args.real)
+    header, source = codegen.export_c(dctrl, args.out, name=args.name, real=args.real,
+                                      overwrite=args.force)
     print(f"C: {header}\n   {source}")
+    pil_ok = True
+    if args.pil:
+        from . import pil
+
+        pil_ok = pil.run(args, d, dctrl)
     if failed:
         print(_verdict("robustpi export-c", failed, "C", True), file=sys.stderr)
         return EXIT_FAILED
-    return EXIT_OK
+    return EXIT_OK if pil_ok else EXIT_FAILED
 
 
 class UsageError(ValueError):
@@ -574,6 +586,8 @@ def _run(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``robustpi`` command."""
+    from ..codegen import MAX_NAME_LENGTH
+
     parser = argparse.ArgumentParser(
         prog="robustpi",
         description="Nonlinear robust PI controller toolbox (Aguilar-Ibanez et al., "
@@ -656,14 +670,19 @@ def build_parser() -> argparse.ArgumentParser:
                      help="computation delay in samples: u computed from the samples at t_k "
                      "is applied at t_k + delay*Ts (default: 0)")
     exp.add_argument("--force", action="store_true",
-                     help="write the C even when a check fails (the exit code is still 1)")
+                     help="write the C even when a check fails (the exit code is still 1), "
+                     "replacing existing NAME.h and NAME.c (refused otherwise)")
     exp.add_argument("--estimate-disturbance", action="store_true",
                      help="implicit form with the one-step disturbance estimate")
     exp.add_argument("--real", choices=("double", "float"), default="double",
                      help="C floating type (default: double)")
     exp.add_argument("--name", default="robustpi_ctrl", type=_c_name,
-                     help="C identifier prefix and file name (a C identifier of at most "
-                     f"{_NAME_MAX} characters, not a standard header's name)")
+                     help="C identifier prefix and file name (a C identifier starting with a "
+                     f"letter, at most {MAX_NAME_LENGTH} characters, not a C keyword or a "
+                     "standard header's name; checked before any work)")
+    from . import pil
+
+    pil.add_arguments(exp)
     exp.set_defaults(func=_cmd_export_c)
     for p in (rep, des, exp):
         p.add_argument("--debug", action="store_true",
@@ -703,40 +722,14 @@ def _samples(text: str) -> float:
     return value
 
 
-_NAME_MAX = 63
-"""Longest --name: the 63 initial characters C99 guarantees significant (5.2.4.1)."""
-
-_C_HEADERS = frozenset(
-    "assert complex ctype errno fenv float inttypes iso646 limits locale math setjmp signal "
-    "stdalign stdarg stdatomic stdbool stddef stdint stdio stdlib stdnoreturn string tgmath "
-    "threads time uchar wchar wctype".split())
-"""The standard C headers: a NAME.h of one of them would shadow it under ``-I DIR``."""
-
-
 def _c_name(text: str) -> str:
-    """--name, checked before any work: a C identifier that is no standard header's name.
+    """--name, checked before any work, by export_c's own rule (robustpi.codegen.check_name)."""
+    from ..codegen import check_name
 
-    The check is export_c's own (``robustpi.codegen.check_name``) where the codegen has it;
-    the lines below it are the same rules for a codegen without it.
-    """
-    from .. import codegen
-
-    check = getattr(codegen, "check_name", None)
-    if check is not None:
-        try:
-            return check(text)
-        except ValueError as err:
-            raise argparse.ArgumentTypeError(
-                str(err).replace("parameter 'name' ", "", 1)) from None
-    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", text):
-        raise argparse.ArgumentTypeError(
-            f"must be a C identifier (a letter or _, then letters, digits, _), got {text[:80]!r}")
-    if len(text) > _NAME_MAX:
-        raise argparse.ArgumentTypeError(f"at most {_NAME_MAX} characters, got {len(text)}")
-    if text in _C_HEADERS or text.startswith("__") or re.match(r"_[A-Z]", text):
-        raise argparse.ArgumentTypeError(
-            f"{text!r} is reserved in C (a standard header's name or a reserved identifier)")
-    return text
+    try:
+        return check_name(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err).replace("parameter 'name' ", "", 1)) from None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
