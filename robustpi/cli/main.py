@@ -353,9 +353,11 @@ def _cmd_design(args: argparse.Namespace) -> int:
 
     spec = DesignSpec.from_toml(args.spec)
     _check_out(args.out)
-    # one budget over design and verification: --time-limit, else the spec's verify.time_limit
+    # one budget of work (--cpu-limit, verify.cpu_limit) over design and verification, and a
+    # wall-clock limit only when asked for (--time-limit, verify.time_limit)
     outcome = run_design(spec, args.out, show_progress=not args.quiet,
-                         time_limit=args.time_limit, save_failed=args.force)
+                         time_limit=args.time_limit, cpu_limit=args.cpu_limit,
+                         save_failed=args.force)
     print(repr(outcome.gains))
     print()
     print(outcome.conditions)
@@ -447,11 +449,8 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     if args.delay and "delay" not in inspect.signature(digital.discretize).parameters:
         raise UsageError("--delay: this version of robustpi.digital.discretize has no delay")
     d = design(spec)
-    b = spec.plant.b
-    b_low = spec.plant.b_low
-    b_high = float(b.high) if hasattr(b, "high") else (float(b) if b is not None else 1.0)
-    b_hat = args.b_hat if args.b_hat is not None else (
-        float(b.nominal()) if hasattr(b, "nominal") else (float(b) if b is not None else 1.0))
+    b_low, b_high = spec.plant.b_low, spec.plant.b_high  # over the box for b = "K/J"
+    b_hat = args.b_hat if args.b_hat is not None else spec.plant.b_nominal
     ctrl = d.controller
     rho, lams, form = 1.0, None, "cancel"
     if spec.kind == "second_order":
@@ -635,8 +634,12 @@ def build_parser() -> argparse.ArgumentParser:
                      help="output folder (default: out)")
     des.add_argument("-q", "--quiet", action="store_true", help="no progress display")
     des.add_argument("--time-limit", type=_seconds, default=None, metavar="SECONDS",
-                     help="wall-clock budget of the design and its verification together "
-                     "(default: the spec's verify.time_limit, 30 s unless it says)")
+                     help="wall-clock time limit of the design and its verification together "
+                     "(default: the spec's verify.time_limit, none unless it says)")
+    des.add_argument("--cpu-limit", type=_seconds, default=None, metavar="SECONDS",
+                     help="budget of work, in CPU seconds of this process, of the design and "
+                     "its verification (default: the spec's verify.cpu_limit, 120 s unless "
+                     "it says); a loaded machine does not use it up")
     des.add_argument("--force", action="store_true",
                      help="write design.toml even when a check fails (the exit code is "
                      "still 1)")
