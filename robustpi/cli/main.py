@@ -3,8 +3,10 @@
 Exit codes: 0 when everything passes, 1 when a comparison with the paper or a
 design check fails, an example could not run, or the design or its simulation
 failed; 2 for a usage error or an invalid spec (the message names the
-offending key). Every failure is one line on stderr, never a traceback
-(``--debug`` shows it).
+offending key, or the file), before any work is done; 130 / 143 when SIGINT /
+SIGTERM stopped the command (its worker processes killed, no half-written file:
+:mod:`robustpi._pool`, :mod:`robustpi._files`). Every failure is one line on
+stderr, never a traceback (``--debug`` adds it; the exit code is the same).
 """
 
 from __future__ import annotations
@@ -12,16 +14,20 @@ from __future__ import annotations
 import argparse
 import importlib
 import math
+import os
 import pkgutil
 import re
 import sys
 import time
 import traceback
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from pathlib import Path
 from typing import Any
 
+from .._files import remove_temporaries
+from .._pool import process_pool
+from .._signals import exit_code, raising_signals, signal_name
 from .._version import __version__
 from ..records import Section, paper_caption, write_report
 
@@ -226,19 +232,25 @@ def reproduce(out_dir: Path | str = "out", only: Sequence[str] | None = None,
         _say(quiet, f"[{i}/{total}] {name}: {verdict} in {seconds:.1f} s"
              + (f" ({section.error})" if section.error else ""))
 
-    with _Heartbeat(quiet) as beat:
-        if jobs > 1 and total > 1:
-            _pooled(names, out, int(jobs), beat, done, quiet)
-        else:
-            from ..paper._progress import listening
+    try:
+        with _Heartbeat(quiet) as beat:
+            if jobs > 1 and total > 1:
+                _pooled(names, out, int(jobs), beat, done, quiet)
+            else:
+                from ..paper._progress import listening
 
-            for i, name in enumerate(names, 1):
-                _say(quiet, f"[{i}/{total}] {name}: running")
-                beat.start(name)
-                with listening(lambda d, n, what, name=name: beat.advance(name, d, n, what)):
-                    result = _timed(name, out)
-                beat.stop(name)
-                done(i, name, *result)
+                for i, name in enumerate(names, 1):
+                    _say(quiet, f"[{i}/{total}] {name}: running")
+                    beat.start(name)
+                    with listening(lambda d, n, what, name=name: beat.advance(name, d, n, what)):
+                        result = _timed(name, out)
+                    beat.stop(name)
+                    done(i, name, *result)
+    except BaseException:
+        # interrupted (Ctrl-C, SIGTERM) or failed: the pools have killed their workers; a
+        # worker killed in the middle of a write left a temporary file, never a half file
+        remove_temporaries(out)
+        raise
     sections = [results[n] for n in names if results[n] is not None]
     md, page = write_report("robustpi reproduce: the paper's examples", sections, out)
     return sections, md, page
@@ -265,9 +277,11 @@ def _pooled(names: list[str], out: Path, jobs: int, beat: _Heartbeat,
                 beat.advance(*message[1:])
 
     listener = threading.Thread(target=listen, daemon=True)
+    finished = False
     try:
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init,
-                                 initargs=(queue,)) as pool:
+        # a failure or a signal kills the workers and their children at once (_pool)
+        with process_pool(jobs, mp_context=ctx, initializer=_worker_init,
+                          initargs=(queue,)) as pool:
             futures = {pool.submit(_timed, name, out): name for name in order}
             listener.start()  # after the workers are forked (no thread of ours inside a read)
             _say(quiet, f"running {len(names)} examples, {jobs} at a time, the longest first: "
@@ -281,8 +295,11 @@ def _pooled(names: list[str], out: Path, jobs: int, beat: _Heartbeat,
                     section, seconds = Section(f"robustpi.paper.{name}",
                                                error=f"worker failed: {err!r}"), 0.0
                 done(i, name, section, seconds)
+        finished = True
     finally:
-        if listener.is_alive():
+        # after a kill a dead worker may hold the queue's lock: then the (daemon) listener
+        # is left as it is, never waited for
+        if finished and listener.is_alive():
             queue.put(None)
             listener.join(timeout=5)
 
@@ -520,8 +537,8 @@ def _run(args: argparse.Namespace) -> int:
 
     2: the spec or the command line is wrong (SpecError, UsageError); 1: the
     design or its simulation failed (DesignError, a numerical error, running
-    out of memory, an OSError while writing). ``--debug`` re-raises, so the
-    traceback shows.
+    out of memory, an OSError while writing). ``--debug`` prints the traceback
+    first; the exit code is the same with or without it.
     """
     import warnings
 
@@ -529,21 +546,25 @@ def _run(args: argparse.Namespace) -> int:
 
     prog = f"robustpi {args.command}"
     try:
-        with warnings.catch_warnings():
+        with raising_signals(), warnings.catch_warnings():
             if not getattr(args, "debug", False):
                 # overflow and invalid-value warnings of a failing simulation: its error
                 # message says what happened, in one line
                 warnings.simplefilter("ignore", RuntimeWarning)
             return args.func(args)
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as err:  # Ctrl-C or SIGTERM (robustpi._signals), cleaned up
+        args.signalled = True
+        print(f"{prog}: interrupted ({signal_name(err)})", file=sys.stderr)
+        return exit_code(err)
     except Exception as err:  # noqa: BLE001 - the command line shows no traceback, ever
-        if getattr(args, "debug", False):
-            raise
-        hint = " (run with --debug for the traceback)"
+        debug = getattr(args, "debug", False)
+        if debug:  # the traceback, then the same line and exit code as without --debug
+            traceback.print_exc(file=sys.stderr)
+        hint = "" if debug else " (run with --debug for the traceback)"
         if isinstance(err, SpecError):
-            where = f" in {args.spec}" if getattr(args, "spec", None) else ""
+            # a file's own error names the file; a key's names the key, in the file
+            where = (f" in {args.spec}" if getattr(args, "spec", None)
+                     and err.key != "<file>" else "")
             print(f"{prog}: error{where}: {_one_line(err)}", file=sys.stderr)
             return EXIT_USAGE
         if isinstance(err, UsageError):
@@ -564,13 +585,16 @@ def _run(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``robustpi`` command."""
+    from ..codegen import MAX_NAME_LENGTH
+
     parser = argparse.ArgumentParser(
         prog="robustpi",
         description="Nonlinear robust PI controller toolbox (Aguilar-Ibanez et al., "
-        "Int. J. Control 87(5), 2014): reproduce the paper, design gains.",
+        "Int. J. Control 87(5), 2014): reproduce the paper, design gains, export C.",
         epilog="Exit codes: 0 all pass, 1 a check fails or the design/simulation failed "
         "(design and export-c then write design.toml / the C only with --force), 2 usage "
-        "error or invalid spec. Failures are one line; --debug shows the traceback.",
+        "error or invalid spec (before any work is done), 130/143 stopped by SIGINT/SIGTERM. "
+        "Failures are one line; --debug also shows the traceback (the exit code is the same).",
     )
     parser.add_argument("--version", action="version", version=f"robustpi {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -655,7 +679,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="implicit form with the one-step disturbance estimate")
     exp.add_argument("--real", choices=("double", "float"), default="double",
                      help="C floating type (default: double)")
-    exp.add_argument("--name", default="robustpi_ctrl", help="C identifier prefix and file name")
+    exp.add_argument("--name", default="robustpi_ctrl", type=_c_name,
+                     help="C identifier prefix and file name (a C identifier starting with a "
+                     f"letter, at most {MAX_NAME_LENGTH} characters, not a C keyword or a "
+                     "standard header's name; checked before any work)")
     from . import pil
 
     pil.add_arguments(exp)
@@ -698,13 +725,31 @@ def _samples(text: str) -> float:
     return value
 
 
+def _c_name(text: str) -> str:
+    """--name, checked before any work, by export_c's own rule (robustpi.codegen.check_name)."""
+    from ..codegen import check_name
+
+    try:
+        return check_name(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err).replace("parameter 'name' ", "", 1)) from None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``robustpi`` console script; returns the exit code."""
     import matplotlib
 
     matplotlib.use("Agg")  # the command writes files; it never opens a window
     args = build_parser().parse_args(argv)
-    return _run(args)
+    code = _run(args)
+    if argv is None and getattr(args, "signalled", False):
+        # the command (not a call from Python) was stopped by a signal and has cleaned up
+        # (workers killed, no half file): exit now, not after the interpreter's teardown of
+        # every imported module, which takes seconds on a loaded machine
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover
