@@ -9,6 +9,7 @@ bound (16) or the z bound of Sec. 2.1 of the paper.
 
 from __future__ import annotations
 
+import re
 import warnings
 from collections.abc import Mapping
 from concurrent.futures import Executor
@@ -210,8 +211,6 @@ def _loop_name(eng: Any) -> str:
     >>> _loop_name(rp.ensemble.engine.StackedSystem(plant))
     'plant'
     """
-    import re
-
     name = str(eng.name)
     if not re.fullmatch(r"sys\[\d+\]", name):
         return name

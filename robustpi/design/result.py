@@ -40,6 +40,7 @@ from ..tuning import Report
 from ..uncertainty import UncertainReal
 from .budget import Deadline, _Expired
 from .errors import DesignCheckWarning, DesignError, SpecError
+from .expressions import Expression
 from .figure import verification_figure
 from .loop import Loop, Surface, build_loop, cascade_surface, chain_surface
 from .numbers import Table, number
@@ -627,9 +628,6 @@ def describe(spec: DesignSpec) -> str:
 
 def _gain_text(spec: DesignSpec) -> str:
     """The input gain as the spec gives it: ``b = K/J in [37.5, 68.75]``, a range or a number."""
-    from ..uncertainty import UncertainReal
-    from .expressions import Expression
-
     b = spec.plant.b
     if isinstance(b, Expression):
         return (f"b = {b.text} in [{spec.plant.b_low:g}, {spec.plant.b_high:g}] over the "

@@ -62,6 +62,7 @@ import numpy as np
 
 from ..hurwitz import hurwitz_check
 from ..nonlinearities import SIGMOIDS, Gamma, sigmoid
+from ..plants import StateGain
 from ..tuning import design_first_order
 from ..uncertainty import UncertainReal
 from ._levels import chain_order, level_bounds, level_expressions, level_of
@@ -375,8 +376,6 @@ class PlantSpec:
         """
         if not isinstance(self.b, Expression):
             return self.b
-        from ..plants import StateGain
-
         expr = self.b
 
         def gain(x: Any, p: dict[str, Any]) -> Any:
