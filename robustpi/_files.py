@@ -22,6 +22,7 @@ import contextlib
 import os
 import re
 import secrets
+import shutil
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
@@ -85,7 +86,9 @@ def _fsync_folder(folder: Path) -> None:
 
 
 @contextlib.contextmanager
-def atomic_path(path: str | os.PathLike[str], *, mode: int | None = None) -> Iterator[Path]:
+def atomic_path(
+    path: str | os.PathLike[str], *, mode: int | None = None, overwrite: bool = True
+) -> Iterator[Path]:
     """A temporary path to write instead of ``path``; moved over ``path`` on success.
 
     Parameters
@@ -95,6 +98,10 @@ def atomic_path(path: str | os.PathLike[str], *, mode: int | None = None) -> Ite
     mode : int, optional
         Permission bits of the new file; default ``0o666`` less the umask (what
         ``open(path, "w")`` would give a new file).
+    overwrite : bool, default True
+        Replace an existing ``path``. With False the finished file is hard-linked into
+        place, which fails on an existing name even in a race (``FileExistsError``), so
+        nothing is ever replaced.
 
     Yields
     ------
@@ -106,6 +113,8 @@ def atomic_path(path: str | os.PathLike[str], *, mode: int | None = None) -> Ite
 
     Raises
     ------
+    FileExistsError
+        With ``overwrite=False``, when ``path`` exists (a symlink included).
     OSError
         When the folder does not exist or cannot be written, or ``path`` is a folder.
 
@@ -141,7 +150,10 @@ def atomic_path(path: str | os.PathLike[str], *, mode: int | None = None) -> Ite
             os.fsync(fd)
         finally:
             os.close(fd)
-        os.replace(tmp, target)
+        if overwrite:
+            os.replace(tmp, target)
+        else:
+            _link_new(tmp, target)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
@@ -149,7 +161,23 @@ def atomic_path(path: str | os.PathLike[str], *, mode: int | None = None) -> Ite
     _fsync_folder(folder)
 
 
-def write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
+def _link_new(tmp: Path, target: Path) -> None:
+    """Put the finished ``tmp`` at ``target`` only if no file of that name exists."""
+    try:
+        os.link(tmp, target)
+    except FileExistsError:
+        raise
+    except OSError:  # a file system without hard links: exclusive create, then copy
+        with open(target, "xb") as out, open(tmp, "rb") as src:
+            shutil.copyfileobj(src, out)
+            out.flush()
+            os.fsync(out.fileno())
+    os.unlink(tmp)
+
+
+def write_bytes(
+    path: str | os.PathLike[str], data: bytes, *, overwrite: bool = True
+) -> Path:
     """Write ``data`` to ``path`` atomically (:func:`atomic_path`).
 
     Parameters
@@ -158,6 +186,8 @@ def write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
         The file; replaced if it exists (a symlink there is replaced, not followed).
     data : bytes
         The content.
+    overwrite : bool, default True
+        Replace an existing file; with False an existing one raises ``FileExistsError``.
 
     Returns
     -------
@@ -178,14 +208,16 @@ def write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     b'\\x00\\x01'
     """
     target = Path(path)
-    with atomic_path(target) as tmp:
+    with atomic_path(target, overwrite=overwrite) as tmp:
         fd = os.open(tmp, os.O_WRONLY | os.O_TRUNC | getattr(os, "O_NOFOLLOW", 0))
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
     return target
 
 
-def write_text(path: str | os.PathLike[str], text: str, encoding: str = "utf-8") -> Path:
+def write_text(
+    path: str | os.PathLike[str], text: str, encoding: str = "utf-8", *, overwrite: bool = True
+) -> Path:
     """Write ``text`` to ``path`` atomically (:func:`atomic_path`).
 
     Parameters
@@ -196,6 +228,8 @@ def write_text(path: str | os.PathLike[str], text: str, encoding: str = "utf-8")
         The content.
     encoding : str, default "utf-8"
         Its encoding.
+    overwrite : bool, default True
+        Replace an existing file; with False an existing one raises ``FileExistsError``.
 
     Returns
     -------
@@ -217,7 +251,7 @@ def write_text(path: str | os.PathLike[str], text: str, encoding: str = "utf-8")
     >>> write_text(Path(tempfile.mkdtemp()) / "a.md", "# title\\n").read_text()
     '# title\\n'
     """
-    return write_bytes(path, text.encode(encoding))
+    return write_bytes(path, text.encode(encoding), overwrite=overwrite)
 
 
 def save_figure(fig: Any, path: str | os.PathLike[str], **savefig: Any) -> Path:

@@ -46,14 +46,13 @@ replaced only with ``overwrite=True``.
 
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import control as ct
 
+from .._files import write_text
 from ..blockinfo import info
 from ..digital.implicit import MAX_ITER
 from ._cexpr import KAPPA_FORMS, CMath, helper_functions, to_c, used_helpers
@@ -438,32 +437,14 @@ int {name}_check_params(const {name}_params *p)
 
 
 def _write(path: Path, text: str, overwrite: bool) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder.
-
-    Without ``overwrite`` the file is linked into place (``os.link`` fails on an
-    existing name, so nothing is replaced even in a race); with it, renamed onto the
-    target (``os.replace`` replaces a name, never writes through a link).
-    """
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    """Write ``text`` to ``path`` atomically (:func:`robustpi._files.write_text`): through a
+    temporary file in the same folder, renamed onto the target with ``overwrite``, else
+    hard-linked into place, which never replaces an existing name even in a race."""
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        if overwrite:
-            os.replace(tmp, path)
-            return
-        try:
-            os.link(tmp, path)
-        except FileExistsError:
-            raise FileExistsError(f"{path} exists; pass overwrite=True (robustpi export-c "
-                                  f"--force) to replace it") from None
-        except OSError:  # a file system without hard links: exclusive create
-            with open(path, "x", encoding="utf-8", newline="\n") as f:
-                f.write(text)
-    finally:
-        if os.path.lexists(tmp):
-            os.unlink(tmp)
+        write_text(path, text, overwrite=overwrite)
+    except FileExistsError:
+        raise FileExistsError(f"{path} exists; pass overwrite=True (robustpi export-c "
+                              f"--force) to replace it") from None
 
 
 def _targets(out: Path, name: str, overwrite: bool) -> tuple[Path, Path]:
