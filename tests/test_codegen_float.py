@@ -158,7 +158,7 @@ def test_cli_export_c_force(tmp_path, capsys):
     assert "exists" in capsys.readouterr().err and (tmp_path / "c6.c").read_text() == \
         "/* edited */\n"
     assert main([*args, "--force"]) == 0 and (tmp_path / "c6.c").read_text() == first
-    with pytest.raises(SystemExit) as usage:  # a bad name is argparse's usage error, before any work
+    with pytest.raises(SystemExit) as usage:  # a bad name: usage error, before any work
         main([*args[:-1], "math"])
     assert usage.value.code == 2
 
