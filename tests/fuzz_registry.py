@@ -25,7 +25,7 @@ import numpy as np
 
 import robustpi as rp
 
-__all__ = ["Exempt", "Fuzz", "REGISTRY", "resolve"]
+__all__ = ["Exempt", "FAMILIES", "Fuzz", "REGISTRY", "resolve"]
 
 
 @dataclass(frozen=True)
@@ -62,6 +62,21 @@ def resolve(path: str) -> Any:
         except AttributeError:
             obj = importlib.import_module(".".join(parts[: i + 1]))
     return obj
+
+
+def FAMILIES(base: dict[str, dict[str, Any]]) -> dict[str, dict[str, object]]:  # noqa: N802
+    """Families of bad values added by the second audit, built on test_fuzz_api's ``base``.
+
+    * ``rtol``: a relative tolerance, in (0, 1): the positive family, plus 1 and 1e3 (no
+      correct digit asked for, which the engine used to accept);
+    * ``optional bool``: a switch whose None means "decide for me" (``progress``): strings
+      and numbers are refused, not tested for truth (``"yes"``, ``1``, ``0``).
+    """
+    return {
+        "rtol": {**base["positive"], "one": 1.0, "huge": 1e3},
+        "optional bool": {"string": "yes", "empty string": "", "one": 1, "zero": 0,
+                          "float": 2.0},
+    }
 
 
 # -- baseline objects -------------------------------------------------------------------------
@@ -367,14 +382,15 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
         lambda: {"sys": first_order_loop(), "timepts": T, "initial_state": [0.1, 0.0],
                  "params": {"ctrl.kp": 3.0}, "rtol": 1e-6, "atol": 1e-9},
         {"sys": "system", "timepts": TIMES, "initial_state": "state2", "params": "overrides",
-         "rtol": POS, "atol": POS, "method": CHOICE, "max_step": POS, "progress": "bool",
+         "rtol": "rtol", "atol": POS, "method": CHOICE, "max_step": POS,
+         "progress": "optional bool",
          "metrics": "callable", "max_evaluations": POS}),
     "robustpi.simulate": Fuzz(  # the front door over samples (chunks, keep)
         lambda: {"sys": first_order_loop(), "timepts": T, "samples": {"plant.a": [0.1, 0.2]},
                  "initial_state": [0.1, 0.0], "rtol": 1e-6, "atol": 1e-9},
         {"sys": "system", "timepts": TIMES, "samples": "samples", "initial_state": "state2",
-         "params": "overrides", "rtol": POS, "atol": POS, "method": CHOICE,
-         "chunk_size": COUNT, "keep": CHOICE, "max_step": POS}),
+         "params": "overrides", "rtol": "rtol", "atol": POS, "method": CHOICE,
+         "chunk_size": COUNT, "keep": CHOICE, "max_step": POS, "progress": "optional bool"}),
     "robustpi.verification.verify": Fuzz(
         lambda: {"sys": first_order_loop(), "uncertain_set": rp.UncertainSet(
             [rp.UncertainReal(0.5, plusminus=0.1, name="plant.a")]), "bound": 0.5,
@@ -382,7 +398,8 @@ REGISTRY: dict[str, Fuzz | Exempt] = {
                  "initial_state": [0.1, 0.0], "progress": False},
         {"sys": "system", "bound": POS, "signal": "name", "after": FIN, "nsamples": COUNT,
          "timepts": TIMES, "initial_state": "state2", "chunk_size": COUNT,
-         "required_share": "share", "include_vertices": "bool"}),
+         "required_share": "share", "include_vertices": "bool",
+         "progress": "optional bool"}),
     "robustpi.ensemble.StackedSystem": Fuzz(lambda: {"sys": first_order_loop()},
                                             {"sys": "system"}),
     "robustpi.discontinuous.check_solver": Fuzz(
@@ -628,7 +645,7 @@ for _path, _why in {
     REGISTRY[_path] = Exempt(_why)
 for _name in ("ControllerSpec", "Design", "DesignOptions", "DesignReport", "DesignSpec",
               "PlantSpec",
-              "ReferenceSpec", "Requirements", "VerifySpec", "design", "load",
+              "ReferenceSpec", "Requirements", "VerifySpec", "design",
               "budget.Deadline", "budget.check_memory", "budget.memory_budget",
               "budget.trace_bytes", "box.BoxRange", "box.box_extremes", "box.box_points",
               "expressions.Expression", "expressions.compile_expression",
@@ -640,5 +657,9 @@ for _name in ("ControllerSpec", "Design", "DesignOptions", "DesignReport", "Desi
               "verification.DesignVerification", "verification.plant_points",
               "verification.run_verification"):
     REGISTRY[f"robustpi.design.{_name}"] = Exempt(_DESIGN)
+REGISTRY["robustpi.design.load"] = Exempt(
+    "reads a saved design: every malformed shape of every table of a tampered design.toml "
+    "(string, number, array, boolean, table where another belongs) raises SpecError naming "
+    "the key, through from_dict and through a file on disk (tests/test_cli_load.py)")
 for _name in ("DesignCheckWarning", "DesignError", "DesignTimeout", "SpecError"):
     REGISTRY[f"robustpi.design.{_name}"] = Exempt("an exception or warning class")

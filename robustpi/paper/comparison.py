@@ -66,6 +66,8 @@ import control as ct
 import numpy as np
 
 from .. import controllers, metrics, plants, reference, simulation, tuning
+from .._files import write_text
+from .._pool import process_pool
 from ..blockinfo import info
 from ..digital import discretize
 from ..discontinuous import closed_loop
@@ -397,7 +399,7 @@ def _simulate_all(
     """
     import multiprocessing as mp
     import os
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import as_completed
 
     jobs = _jobs(all_cases)
     left = {key: sum(1 for job in jobs if job[0] == key) for key in all_cases}
@@ -413,8 +415,9 @@ def _simulate_all(
     workers = min(os.cpu_count() or 1, 4)
     if workers > 1 and "fork" in mp.get_all_start_methods() \
             and not mp.current_process().daemon:
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork"),
-                                 initializer=_adopt_cases, initargs=(all_cases,)) as pool:
+        # process_pool: an interrupt kills the workers at once (not after the runs left)
+        with process_pool(workers, mp_context=mp.get_context("fork"),
+                          initializer=_adopt_cases, initargs=(all_cases,)) as pool:
             futures = {pool.submit(_simulate_key, *job): job for job in jobs}
             for i, fut in enumerate(as_completed(futures), 1):
                 key = finished(i, futures[fut], fut.result())
@@ -692,7 +695,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
         data |= values
     text = "\n".join(sections)
     md = out / "comparison.md"
-    md.write_text(text + "\n", encoding="utf-8")
+    write_text(md, text + "\n")  # atomically
     return ExampleResult(
         "Robust PI vs sign SMC, boundary layer, super-twisting, twisting and linear PI",
         figures, text, comparisons, data | {"markdown": md},
