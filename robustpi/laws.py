@@ -9,7 +9,7 @@ where ``s`` is the controlled variable (y in (13), sigma in (23) and (32)),
 ``rho_p``/``rho_z`` are state-dependent gains (1 in (13); rho_u in (19);
 rho_l in (23) and (32); rho_l and 1 in the Sec. 3.3 variant) and ``ff`` is a
 known feedforward (a reference derivative, or the K_lambda*x cancellation of
-NOTES.md item 6). The functions below broadcast over a trailing sample axis:
+paper note 6). The functions below broadcast over a trailing sample axis:
 ``s``, ``z`` and every gain may be scalars or arrays of shape (N,).
 """
 
@@ -94,7 +94,7 @@ def pi_output(
         Gain of S_M2[z]: 1, or rho_l in (23) and (32) (1 in the Sec. 3.3 variant).
     ff : float or array_like, default 0.0
         Known feedforward: a reference derivative, or the K_lambda*x cancellation of the
-        cascade (NOTES.md item 6).
+        cascade (paper note 6).
 
     Returns
     -------

@@ -7,7 +7,7 @@ Notation section and eq. (4) of Aguilar-Ibañez et al. (2014):
 * a sigmoid alpha is smooth, odd-signed (``x*alpha(x) >= 0``), bounded by its
   supremum alpha_bar, and ``alpha(L*x) -> alpha_bar*sign(x)`` as ``L`` grows;
 * gamma(s) = alpha(s) * (beta0 + beta1*s**2)**kappa, eq. (4) (the printed
-  "alpha(y)alpha(y)" is a typo, NOTES.md).
+  "alpha(y)alpha(y)" is a typo, see the paper notes).
 
 Every function here accepts scalars or arrays of any shape, and the gamma
 parameters may themselves be arrays that broadcast against the argument, so
@@ -437,7 +437,7 @@ class Gamma:
         unbounded.
     kappa : float, default 1
         Positive exponent of beta (not the growth bound kappa of (35), see
-        NOTES.md item 7).
+        paper note 7).
 
     Raises
     ------
@@ -529,7 +529,7 @@ class Gamma:
 
         Examples
         --------
-        The exact coarse bound gamma^-1(M1)/L of NOTES.md item 4 for
+        The exact coarse bound gamma^-1(M1)/L of paper note 4 for
         Example 1 (M1 = 3, L = 50):
 
         >>> import robustpi as rp

@@ -4,7 +4,7 @@ A reference block has no state and outputs ``r`` and its derivatives
 ``dr`` (and ``ddr``). Controllers built with ``reference=True`` take those
 inputs, so ``control.interconnect`` connects them by name. Feeding the
 derivative forward is what makes the tracking error obey the regulation
-dynamics the paper analyses (NOTES.md items 2 and 5).
+dynamics the paper analyses (paper notes 2 and 5).
 """
 
 from __future__ import annotations
@@ -221,7 +221,7 @@ def step(
     r(t) = offset + amplitude*s((t - t0)/rise) with the quintic
     s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 on [0, 1] (0 before, 1 after), so
     r, dr/dt and d2r/dt2 are continuous and the feedforward of the
-    controllers (NOTES.md items 2 and 5) never sees an impulse. The peak
+    controllers (paper notes 2 and 5) never sees an impulse. The peak
     slope is 1.875*amplitude/rise.
 
     Parameters

@@ -217,7 +217,7 @@ def test_constant_d1_sets_a_floor_that_L_cannot_remove():
 
 
 def test_printed_32_without_dominating_rho_diverges_from_large_x0():
-    """NOTES.md item 6: (32) as printed needs K_lam x cancelled or dominated by rho_l.
+    """paper note 6: (32) as printed needs K_lam x cancelled or dominated by rho_l.
 
     With the rho_l of the cancelling design (which bounds only lam2 f + lam2 d1
     + d2), the printed controller loses the loop from x(0) = (10, -5, -8, 4);

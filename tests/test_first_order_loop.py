@@ -135,7 +135,7 @@ def test_p2_vanishing_rho():
 
 @pytest.mark.parametrize("i", [1, 2, 3])
 def test_comment1_sin_power(i):
-    # L = 2, kp = 1, saturation level 2, delta = 0.1 (NOTES.md item 8); M2 < kp*M1 - 1 - delta
+    # L = 2, kp = 1, saturation level 2, delta = 0.1 (paper note 8); M2 < kp*M1 - 1 - delta
     g = rp.RobustPIGains(kp=1, kd=1, L=2, M1=2, M2=0.5, gamma=rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))
     assert tuning.check_vanishing(g, lambda y: np.abs(np.sin(y)) ** i, 100.0, rbar_b=1.0,
                                   delta=0.1).ok

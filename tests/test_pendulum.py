@@ -103,7 +103,7 @@ def test_pendulum_loop_is_converged_in_the_solver_tolerance(corner_runs):
 
 
 def test_paper_rbar_is_not_a_bound_of_the_lumped_term():
-    """NOTES item 3: over the sliding region of x_r = sin(t) and the uncertainty box,
+    """paper note 3: over the sliding region of x_r = sin(t) and the uncertainty box,
     sup |q| exceeds the stated r_bar = 2.7 (and (14b) fails for it)."""
     region = {"x1": (-1.0, 1.0), "x2": (-1.0, 1.0), "e1": (0.0, 0.0), "e2": (0.0, 0.0),
               "ddr": (-1.0, 1.0)}

@@ -18,7 +18,7 @@ def test_example1_conditions_hold_at_rbar_1_5_and_fail_at_2():
     assert not bad.ok
     (failed,) = bad.failed
     assert failed.name.startswith("(14b)")
-    assert failed.margin == pytest.approx(-0.0325, abs=5e-4)  # NOTES.md item 5: about 0.03
+    assert failed.margin == pytest.approx(-0.0325, abs=5e-4)  # paper note 5: about 0.03
     with pytest.raises(ValueError, match=r"\(14b\).*fails by 0.03"):
         bad.raise_if_failed()
 
@@ -65,7 +65,7 @@ def test_report_renders_text_and_html():
 
 
 def test_check_vanishing_comment1():
-    # Comment 1 (NOTES.md item 8): gamma = sqrt(1+y^2) arctan(y), L = 2, kp = 1, level 2
+    # Comment 1 (paper note 8): gamma = sqrt(1+y^2) arctan(y), L = 2, kp = 1, level 2
     g = rp.RobustPIGains(kp=1, kd=1, L=2, M1=2, M2=0.5, gamma=rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
     for i in (1, 2, 3, 5):
         rep = tuning.check_vanishing(g, lambda y, i=i: np.abs(np.sin(y)) ** i, 50.0,

@@ -69,7 +69,7 @@ def test_example1_integral_state_in_z_bound():
 
 
 def test_pendulum_sigma_in_ultimate_bound_over_the_box():
-    """Sec. 3.3 (NOTES item 1): sigma ends inside sigma_bar = 1.164e-3 of (16) with
+    """Sec. 3.3 (paper note 1): sigma ends inside sigma_bar = 1.164e-3 of (16) with
     r_bar = 2.7, at all four corners of the 1/J, MgL/(2J) box and random points."""
     bound = rp.tuning.ultimate_bound(PENDULUM_GAINS, 2.7)
     assert bound == pytest.approx(1.164e-3, rel=1e-3)

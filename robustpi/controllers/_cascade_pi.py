@@ -37,7 +37,7 @@ def cascade_pi(
         K_lam x = lam1*x2 + lam2*x3 + lam3*x4.
 
     From (30), sigma_dot = u + d2 + lam1 x2 + lam2 (x3 + f + d1) + lam3 x4
-    (NOTES.md item 6), so cancelling the known K_lam x leaves
+    (paper note 6), so cancelling the known K_lam x leaves
     sigma_dot = rho_l (u_PI + p), p = (lam2 f + lam2 d1 + d2)/rho_l: the
     reduction (31) and the closed loop (25) of Proposition 3 on which the
     paper's argument rests. Printed (32) omits the cancellation.

@@ -7,7 +7,7 @@ chain of order n of :func:`robustpi.plants.chain`::
     u     = ff + rho_p(x)*(-kp*S_M1[gamma(L*sigma)]) + rho_z(x)*S_M2[z]
     dz/dt = -kd*rho_p(x)*S_M1[gamma(L*sigma)]
 
-with ff = -K_lam e (the known-term cancellation of NOTES.md item 6) or
+with ff = -K_lam e (the known-term cancellation of paper note 6) or
 nothing, and rho_z = rho_p = rho_l (the paper's form) or rho_z = 1 (the
 Sec. 3.3 variant). :func:`~robustpi.controllers.sliding_pi` and
 :func:`~robustpi.controllers.cascade_pi` are built by :func:`chain_block`.
@@ -209,7 +209,7 @@ def chain_pi(
         dz/dt = -kd*rho_l(x)*S_M1[gamma(L*sigma)],
         K_lam x = lam_1 x_2 + ... + lam_(n-1) x_n,
 
-    the generalisation of (32) with the cancellation of NOTES.md item 6.
+    the generalisation of (32) with the cancellation of paper note 6.
     Then sigma' = b rho_l (u_PI + p) with the lumped term
     p = ((1 - b) K_lam x + sum_(i<n) lam_i (f_i + d_i) + f_n + d_n)/(b rho_l)
     of (31); :func:`robustpi.tuning.chain_rho` gives a rho_l with
@@ -238,7 +238,7 @@ def chain_pi(
         (:func:`~robustpi.controllers.surfaces.reference_names`) after the
         states, the errors e_i = x_i - r^(i-1) in sigma and in K_lam e, and
         r^(n) fed forward, so that sigma obeys the regulation dynamics
-        (NOTES.md items 2 and 5); rho_l stays a function of the state x.
+        (paper notes 2 and 5); rho_l stays a function of the state x.
         As ``sliding_pi(..., reference=True)`` for n = 2. Without it the block
         is exactly the regulation block.
     name : str, default "ctrl"

@@ -40,7 +40,7 @@ def robust_pi(
     reference r(t): e = y - r and the reference derivative dr is fed
     forward, u <- u + dr, so that the error obeys de/dt = u_PI + rho exactly
     as (1) does (the reading of Example 1 that gives r_bar = 1.5 and
-    satisfies (14), NOTES.md item 5). Compose it with
+    satisfies (14), paper note 5). Compose it with
     :func:`robustpi.reference.reference`.
 
     Parameters

@@ -27,7 +27,7 @@ def example_rho_l(e1: Any, e2: Any, p: Mapping[str, Any]) -> Any:
     """rho_l(e1, e2) = 1 + |e2| of the numerical example (Sec. 3.3), as printed.
 
     The gain the paper's Example 2 (pendulum on a DC motor) uses in place of
-    (23)'s rho_l = k_b + lam*|x2| + k_a*||x|| (NOTES.md item 2); pass it as
+    (23)'s rho_l = k_b + lam*|x2| + k_a*||x|| (paper note 2); pass it as
     ``rho_l`` to :func:`sliding_pi` with ``form="example"``.
 
     Parameters
@@ -92,7 +92,7 @@ def sliding_pi(
     term p = (lam*e2 + rho(x, t) + (b - 1)*ddx_r)/(b*rho_l) of (25)-(26)
     (ddx_r = 0 in regulation, where p is exactly the paper's).
 
-    ``form="example"`` is the controller printed in Sec. 3.3 (NOTES.md items
+    ``form="example"`` is the controller printed in Sec. 3.3 (paper notes
     1-2), exactly::
 
         u     = -kp*S_M1[gamma(L*sigma)]*rho_l + S_M2[z] + ddx_r

@@ -29,7 +29,7 @@ robust PI family (``variable``):
     Plant (30), like :func:`robustpi.controllers.cascade_pi` (form
     ``"cancel"``): inputs ``x1``..``x4``; s = x4 + lam1*x1 + lam2*x2 + lam3*x3
     and the known K_lam*x = lam1*x2 + lam2*x3 + lam3*x4 cancelled in u
-    (NOTES.md item 6); params ``"lam1"``, ``"lam2"``, ``"lam3"``.
+    (paper note 6); params ``"lam1"``, ``"lam2"``, ``"lam3"``.
 ``"chain"``
     The chain of order n = len(lam) + 1 (:func:`robustpi.plants.chain`), like
     :func:`robustpi.controllers.chain_pi` (form ``"cancel"``): inputs

@@ -5,12 +5,12 @@ the baselines it is compared with) acts on one scalar s computed from its
 inputs, and may add a known feedforward to u:
 
 * :func:`output_error`: plant (1), s = y (regulation) or s = y - r with dr
-  fed forward (tracking, NOTES.md item 5);
+  fed forward (tracking, paper note 5);
 * :func:`sliding_variable`: plant (21), s = sigma = lam*e1 + e2 of (24), with
   e = (x1 - r, x2 - dr) and ddr fed forward when tracking;
 * :func:`cascade_variable`: plant (30), s = sigma = x4 + lam1*x1 + lam2*x2 +
   lam3*x3 (Sec. 3.2), optionally with the known K_lam*x = lam1*x2 +
-  lam2*x3 + lam3*x4 cancelled in u (NOTES.md item 6);
+  lam2*x3 + lam3*x4 cancelled in u (paper note 6);
 * :func:`chain_variable`: the chain of any order n >= 2
   (:func:`robustpi.plants.chain`), sigma = e_n + lam.(e_1, ..., e_(n-1)), of
   which the two above are the cases n = 2 and n = 4.
@@ -72,7 +72,7 @@ class Surface:
         it must broadcast over the sample axis.
     feedforward : callable ``feedforward(signals, p)`` or None, default None
         Known term added to the control u (a reference derivative, -K_lam e of
-        NOTES.md item 6); None adds nothing.
+        paper note 6); None adds nothing.
     params : dict of str to float, default {}
         Params the surface needs (``lam`` or ``lam1..lam{n-1}``), unprefixed;
         the controller block stores them as ``"<name>.<key>"``.
@@ -105,7 +105,7 @@ def output_error(reference: bool = False) -> Surface:
 
     Regulation uses s = y directly. Tracking a reference r(t) uses
     s = y - r and feeds dr forward, so that ds/dt = u_PI + rho obeys (1)
-    again (NOTES.md item 5).
+    again (paper note 5).
 
     Parameters
     ----------
@@ -265,7 +265,7 @@ def chain_variable(
         sigma' = b u + K_lam e + sum_(i<n) lam_i (f_i + d_i) + f_n + d_n - r^(n),
         K_lam e = lam_1 e_2 + lam_2 e_3 + ... + lam_(n-1) e_n.
 
-    With ``cancel=True`` the feedforward is -K_lam e (NOTES.md item 6), so
+    With ``cancel=True`` the feedforward is -K_lam e (paper note 6), so
     that only the unknown terms remain for rho_l to dominate; with
     ``cancel=False`` K_lam e is left in sigma' (as (23) and the printed (32)
     do) and rho_l must dominate it.
@@ -361,7 +361,7 @@ def sliding_variable(lam: float, reference: bool = False) -> Surface:
         Slope lam > 0 of (24); stored as the param ``"lam"``.
     reference : bool, default False
         Track x_r(t): inputs ``x1``, ``x2``, ``r``, ``dr``, ``ddr``, errors
-        e = (x1 - r, x2 - dr) and ddr fed forward (NOTES.md item 2).
+        e = (x1 - r, x2 - dr) and ddr fed forward (paper note 2).
 
     Returns
     -------
@@ -392,7 +392,7 @@ def cascade_variable(lams: Any, cancel: bool = True) -> Surface:
 
     The n = 4 case of :func:`chain_variable`. With ``cancel=True`` the
     feedforward is -K_lam*x, K_lam*x = lam1*x2 + lam2*x3 + lam3*x4, which
-    (32) needs to reduce to (31) (NOTES.md item 6). lam_i > 0 is necessary
+    (32) needs to reduce to (31) (paper note 6). lam_i > 0 is necessary
     for A_lam of (34) to be Hurwitz.
 
     Parameters

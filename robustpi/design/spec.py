@@ -885,7 +885,7 @@ class ChainControllerSpec:
         :func:`robustpi.tuning.design_lambdas` (largest (35') margin for the
         mismatched kappa_i), inside :func:`robustpi.tuning.design_chain`.
     form : {"cancel", "printed"}, default "cancel"
-        With the -K_lam x feedforward (NOTES.md item 6) or (32) as printed.
+        With the -K_lam x feedforward (paper note 6) or (32) as printed.
     rho0_min : float, default 0
         Lower limit on rho_l(0) (needed when every d_bar_i is 0).
 

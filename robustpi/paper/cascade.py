@@ -7,7 +7,7 @@ gains, and no figure. This module makes one and checks the section's claims:
   (so |f| <= kappa*||x||), d1 = 0.02 sin(t/2) and d2 = 0.5(0.6 + 0.4 cos(0.3 t));
 * lam from :func:`robustpi.tuning.design_lambdas`, the largest (35) margin;
 * rho_l and r_bar = 0.5 from :func:`robustpi.tuning.cascade_rho` (cancelling
-  K_lam x, NOTES.md item 6), gains meeting (14) with that r_bar;
+  K_lam x, paper note 6), gains meeting (14) with that r_bar;
 * the bounds: sigma_bar (16), the guaranteed sigma bound (any admissible
   disturbance), and the q bound of :func:`robustpi.tuning.reduced_ultimate_bound`.
 
@@ -173,7 +173,7 @@ def design(
     rbar : float, default RBAR
         The lumped bound r_bar of (31).
     form : {"cancel", "printed"}, default "cancel"
-        rho_l for the controller that cancels K_lam x (NOTES.md item 6), or for (32) as
+        rho_l for the controller that cancels K_lam x (paper note 6), or for (32) as
         printed.
 
     Returns

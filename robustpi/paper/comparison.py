@@ -32,8 +32,8 @@ root of (16), s_bar:
 
 For the pendulum, r is the bound that makes the baselines dominate the whole
 uncertainty box: b_low*k*(1 + |e2|) > |e2| + 2.35 + 0.4*max|ddx_r| gives
-r = 2.75/0.6 = 4.58 (the robust PI keeps the paper's r_bar = 2.7, NOTES.md
-item 3).
+r = 2.75/0.6 = 4.58 (the robust PI keeps the paper's r_bar = 2.7, paper
+note 3).
 
 **Settings.** "continuous": LSODA (rtol 1e-8) for the smooth controllers,
 fixed-step forward Euler with h = 1e-4 s (2e-4 s for the cascade) for the

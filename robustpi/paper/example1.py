@@ -4,7 +4,7 @@ The plant (1) is dy/dt = u + rho(y, t) with rho = 0.5*sin(t/4) + sin(y),
 the reference is y_r = sin(t/2), y(0) = 0.2, gamma(s) = sqrt(1 + s^2)*arctan(s),
 L = 50, kp = 3, kd = 1, M1 = 3, M2 = 2.
 
-The reference derivative is fed forward (NOTES.md item 5): the error
+The reference derivative is fed forward (paper note 5): the error
 e = y - y_r then obeys de/dt = u_PI + rho(y, t) exactly as (1) does, with
 |rho| <= r_bar = 1.5, and both conditions (14) hold. Lumping dy_r/dt into
 rho instead would give r_bar = 2, for which (14b) fails by about 0.03.
@@ -288,7 +288,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
                         report.ok, "both inequalities pass"),
         PaperComparison("(14) at r_bar = 2 (derivative lumped into rho)", "not stated",
                         f"(14b) margin {lumped.checks[1].margin:+.4f}", not lumped.ok,
-                        "fails (NOTES.md item 5)"),
+                        "fails (paper note 5)"),
         PaperComparison("y_M, paper formula (15)", "alpha^-1(3) of arctan",
                         "does not exist", paper_raises, "raises: M1 = 3 > pi/2"),
         PaperComparison.close("y_M, exact gamma^-1(M1)/L", "-", 0.04722,

@@ -13,7 +13,7 @@ Plant (:func:`robustpi.plants.pendulum_dc_motor`)::
 Controller: the Sec. 3.3 variant of (23) exactly as printed
 (:func:`robustpi.controllers.sliding_pi` with ``form="example"``),
 sigma = e1 + e2, rho_l = 1 + |e2|, S_M2[z] not multiplied by rho_l and the
-reference's second derivative fed forward. Gains (NOTES.md item 1):
+reference's second derivative fed forward. Gains (paper note 1):
 L = 60, kp = 5, kd = 1 (k = 0.2), M1 = 3, M2 = 2.78 and
 gamma(s) = sqrt(L + s^2/L^2)*arctan(s), i.e. Gamma(ARCTAN, beta0=L,
 beta1=1/L^2, kappa=1/2), applied as gamma(L*sigma); r_bar = 2.7 as stated.
@@ -72,13 +72,13 @@ _L = 60.0
 GAINS = RobustPIGains(
     kp=5.0, kd=1.0, L=_L, M1=3.0, M2=2.78, gamma=Gamma(ARCTAN, beta0=_L, beta1=1 / _L**2, kappa=0.5)
 )
-"""The gains of Example 2 (L = 60 is not printed; NOTES.md item 1)."""
+"""The gains of Example 2 (L = 60 is not printed; paper note 1)."""
 
 LAM = 1.0
 """sigma = e1 + e2."""
 
 RBAR = 2.7
-"""The paper's r_bar (stated, not derived; NOTES.md item 3)."""
+"""The paper's r_bar (stated, not derived; paper note 3)."""
 
 B_LOW = 0.6
 """Lower bound of the input gain b = 1/J = 0.8 +- 0.2: in (25) the ratio of
@@ -494,7 +494,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
     comparisons.append(PaperComparison(
         "(14b) with r_bar = max |q| along the five simulated runs", "not derived (2.7 stated)",
         f"r_bar ~ {q_peak:.3g}, (14b) margin {cond_run.checks[1].margin:+.3g}",
-        q_peak > RBAR, "> 2.7: the stated r_bar does not bound the lumped term (NOTES.md item 3)"))
+        q_peak > RBAR, "> 2.7: the stated r_bar does not bound the lumped term (paper note 3)"))
     rows = [
         f"{label:<26} {m['t_sigma']:>8.3f} {m['max_e1_after']:>12.4g} {m['t_e1_settle']:>9.3f} "
         f"{m['t_e1_band']:>9.3f} {m['max_sigma_tail']:>12.4g}"
@@ -519,7 +519,7 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
             "",
             str(dataclasses.replace(rbar_est, finding=(
                 "the stated r_bar = 2.7 is below the sampled sup of the lumped term over the "
-                "box, NOTES.md item 3; the comparisons above record it"))),
+                "box, paper note 3; the comparisons above record it"))),
         ]
     )
     return ExampleResult(

@@ -204,7 +204,7 @@ def coarse_bound(gains: RobustPIGains, method: str = "exact") -> float:
         which exists only when M1/beta0^kappa < alpha_bar. ``"exact"`` is
         gamma^-1(M1)/L, the smallest y with gamma(L*y) = M1, which is what
         (6) actually implies (gamma(s) >= alpha(s)*beta0^kappa, so the exact
-        bound is never larger; NOTES.md item 4).
+        bound is never larger; paper note 4).
 
     Returns
     -------

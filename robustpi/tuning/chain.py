@@ -5,7 +5,7 @@ K_lam x = lam_1 x_2 + ... + lam_(n-1) x_n::
 
     sigma' = b u + K_lam x + sum_(i<n) lam_i (f_i + d_i) + f_n + d_n
 
-(for n = 4 with f_2 = f, d_2 = d1, d_4 = d2 this is NOTES.md item 6's
+(for n = 4 with f_2 = f, d_2 = d1, d_4 = d2 this is paper note 6's
 corrected sigma' = u + d2 + lam1 x2 + lam2 (x3 + f + d1) + lam3 x4). The
 controller :func:`robustpi.controllers.chain_pi` sends u = ff + rho_l u_PI:
 
@@ -135,7 +135,7 @@ class ChainRho:
 class CascadeRho(ChainRho):
     """The :class:`ChainRho` of the fourth-order cascade (30) (:func:`cascade_rho`).
 
-    rho_l(x) = rho0 + rho1*||x|| of (31)-(32), with the corrected sums of NOTES.md item 6.
+    rho_l(x) = rho0 + rho1*||x|| of (31)-(32), with the corrected sums of paper note 6.
 
     Parameters
     ----------
@@ -315,7 +315,7 @@ def cascade_rho(
 
     The n = 4 case of :func:`chain_rho` with kappa_2 = kappa, d_bar_2 =
     d1_bar, d_bar_4 = d2_bar and b = 1. From (30), sigma_dot = u + d2 + lam1 x2
-    + lam2 (x3 + f + d1) + lam3 x4 (NOTES.md item 6). Write K_lam x = lam1 x2
+    + lam2 (x3 + f + d1) + lam3 x4 (paper note 6). Write K_lam x = lam1 x2
     + lam2 x3 + lam3 x4.
 
     ``form="cancel"``: the controller adds -K_lam x, so

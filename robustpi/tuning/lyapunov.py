@@ -34,7 +34,7 @@ n - 1 satisfies when lam_bar <= 2/(n - 2) (``docs/notes.rst``, "Chains of
 any order").
 
 Note that kappa here is the growth bound of f, not the exponent kappa of
-gamma in (4) (NOTES.md item 7).
+gamma in (4) (paper note 7).
 """
 
 from __future__ import annotations
@@ -270,7 +270,7 @@ def lyapunov_check(lams: Any, kappa: Any, Q: Any = None) -> Report:
         Growth bound of the mismatched terms: one number bounds
         ||(f_1, ..., f_(n-1))|| <= kappa*||x|| (for (30), |f| <= kappa ||x||),
         or one kappa_i per level 1..n-1 (then their Euclidean norm enters).
-        Not the exponent of gamma (NOTES.md item 7).
+        Not the exponent of gamma (paper note 7).
     Q : array_like (n-1, n-1), optional
         Symmetric positive definite right-hand side of (36); default I, which
         maximises lambda_min(Q)/lambda_max(P) (see :func:`design_lambdas`).
@@ -662,7 +662,7 @@ def reduced_ultimate_bound(
 ) -> float:
     """Ultimate bound on ||q||, q = (x_1, ..., x_(n-1)), once |sigma| <= sigma_bar.
 
-    The bound that Note 1 of the paper omits (NOTES.md item 9), by the
+    The bound that Note 1 of the paper omits (paper note 9), by the
     nonvanishing-perturbation argument (Khalil, Nonlinear Systems, 3rd ed.,
     Lemma 9.2), for a chain of any order.
 
