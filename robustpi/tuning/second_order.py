@@ -123,7 +123,8 @@ def sliding_bounds(
     """The bounds of Sec. 3.1 on sigma, and conditions (14), in one report.
 
     Values: sigma_M of (27) by the printed formula (``coarse_bound(gains,
-    "paper")``, when it exists) and exactly (gamma^-1(M1)/L, paper note 4); sigma_bar, the root of (16) (Proposition 3); the bound that holds for
+    "paper")``, when it exists) and exactly (gamma^-1(M1)/L, paper note 4);
+    sigma_bar, the root of (16) (Proposition 3); the bound that holds for
     every admissible time-varying p (:func:`~robustpi.tuning.guaranteed_bound`);
     and the bounds the sliding dynamics de1/dt = -lam*e1 + sigma then give:
     |e1| -> sigma_bar/lam and |e2| -> 2*sigma_bar.
