@@ -57,6 +57,7 @@ SPEC = {
     # |rho| <= (B*w + T_max)/J while w <= 101 rad/s (the verification checks it); the
     # design bounds rho/b over the box with J and K shared
     "requirements": {"rbar": "(B*101 + T_max)/J", "ybar": 0.2},
+    "controller": {"u_max": U_MAX},  # the report checks kp*M1 + M2 against it
     "verify": {"t_final": 3.0, "after": SETTLE, "n_points": 601, "samples": 195},
 }
 

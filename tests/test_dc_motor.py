@@ -66,6 +66,9 @@ def test_the_motor_spec_through_design_export_c_and_python(tmp_path, capsys):
     assert main(["design", str(SPEC), "--out", str(out), "--quiet"]) == 0
     text = capsys.readouterr().out
     assert "sup|rho/b| = 0.313333" in text and "overall: FAIL" not in text
+    # the spec's [controller] u_max = 24 is stated and checked in the report
+    assert re.search(r"actuator limit: \|u\| <= kp\*M1 \+ M2 <= u_max +[\d.]+ <= +24 .*PASS",
+                     text), text
     from_cli = rd.load(out / "design.toml", strict=True)
     from_python = rd.design(SPEC)
     assert from_cli.gains == from_python.gains
