@@ -14,12 +14,12 @@ nominal plant, the 4 corners and 195 random plants, the limit |u| <= kp*M1 + M2 
 the 100 Hz controller (robustpi.digital.discretize) simulated against the nominal and
 corner plants, and its C code (robustpi.codegen.export_c).
 
-    python examples/dc_motor.py [OUT_DIR]        # default: a temporary folder
+    python examples/dc_motor.py --out out        # default: a temporary folder
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
 import tempfile
 from pathlib import Path
 
@@ -152,4 +152,6 @@ def main(out_dir: str | Path | None = None) -> dict[str, float]:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else None)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=None, help="folder for the figure and the C files")
+    main(ap.parse_args().out)
