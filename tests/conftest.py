@@ -44,3 +44,56 @@ def fake_paper(tmp_path, monkeypatch):
     yield add
     for mod in created:
         sys.modules.pop(mod, None)
+
+
+# -- the quick subset: ``python -m pytest -m "not slow"`` ------------------------------------
+# Whole modules and single tests that take seconds each (measured with --durations on 2 cores)
+# are marked slow here, in one place; CI runs everything. A test marked in its own file with
+# @pytest.mark.slow counts too.
+SLOW_MODULES = {
+    "test_claims_at_scale.py",  # 1,020 random designs per claim
+    "test_notebooks.py",  # every notebook, in a kernel
+    "test_distributed.py",  # a dask LocalCluster, workers killed
+    "test_cli_fuzz_chain.py",  # 240 malformed chain specs
+    "test_cli_soak.py",  # a bounded soak of the CLI and the API
+    "test_codegen_robust.py",  # 10^4 hostile calls per form under sanitizers
+    "test_pil.py",  # firmware under QEMU
+}
+SLOW_TESTS = {
+    "test_sample_bdf.py::test_external_inputs_take_each_samples_time",
+    "test_sample_bdf.py::test_the_stack_costs_about_its_hardest_sample",
+    "test_sample_bdf.py::test_each_sample_is_integrated_as_scipy_integrates_it_alone",
+    "test_sample_bdf.py::test_each_sample_takes_scipys_steps",
+    "test_sample_bdf.py::test_results_do_not_depend_on_chunks_or_stack_mates",
+    "test_codegen_chain.py::test_sampling_check_predicts_the_sampled_chain",
+    "test_codegen_chain.py::test_chain6_sampled_loop_keeps_the_reported_bound",
+    "test_cli.py::test_shipped_first_order_spec_passes_end_to_end",
+    "test_cli.py::test_spec_expressions_that_cannot_be_evaluated_exit_2",
+    "test_cli.py::test_reproduce_example1_end_to_end",
+    "test_design.py::test_first_order_with_uncertain_input_gain_cli_python_and_design_function_agree",
+    "test_design.py::test_same_gains_from_cli_python_and_the_design_function",
+    "test_design_chain.py::test_chain6_same_design_from_cli_python_and_design_chain",
+    "test_design_chain.py::test_random_chain_specs_round_trip_and_match_design_chain",
+    "test_design_time_limit.py::test_a_generous_limit_gives_the_results_of_no_limit",
+    "test_lyapunov.py::test_design_lambdas_reaches_the_supremum_and_respects_lam_max",
+    "test_lyapunov.py::test_certified_kappa_by_order_and_design_optimality",
+    "test_lyapunov.py::test_certified_kappa_never_exceeds_the_simulated_one",
+    "test_cli_fuzz.py::test_fifo_spec_and_debug_through_the_real_process",
+    "test_cli_fuzz.py::test_seeded_fuzz_of_hostile_but_valid_perturbations",
+    "test_cascade.py::test_run_writes_figure_and_passes",
+    "test_baselines.py::test_twisting_drives_double_integrator_to_origin_in_finite_time",
+    "test_example1.py::test_example_script",
+    "test_chain.py::test_chain6_run_verifies_and_writes_figure",
+    "test_verify.py::test_dask_executor_equals_serial",
+    "test_chain_tracking.py::test_tracking_c_flies_the_closed_loop",
+    "test_pendulum.py::test_example2_run_reproduces_figure2",
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    slow = pytest.mark.slow
+    for item in items:
+        module = item.nodeid.split("::", 1)[0].rsplit("/", 1)[-1]
+        test = f"{module}::{item.originalname if hasattr(item, 'originalname') else item.name}"
+        if module in SLOW_MODULES or test in SLOW_TESTS:
+            item.add_marker(slow)
