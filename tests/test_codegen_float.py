@@ -171,7 +171,7 @@ def test_export_refuses_a_delayed_block(tmp_path):
     d = make("pend", "implicit")
     rec = d.discretization
     fields = {f.name: getattr(rec, f.name) for f in dataclasses.fields(rec)}
-    d.discretization = type("Delayed", (), fields | {"delay": 1.0})()
-    with pytest.raises(ValueError, match="delay = 1.0"):
+    d.discretization = type("Delayed", (), fields | {"delay": 1.0, "compensated": True})()
+    with pytest.raises(ValueError, match="delay-compensated implicit form"):
         cg.export_c(d, tmp_path, name="dl")
     assert not any(tmp_path.iterdir())

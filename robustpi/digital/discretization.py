@@ -255,8 +255,9 @@ def discretize(
 
 
 def _finite_only(outfcn: Any, updfcn: Any) -> tuple[Any, Any]:
-    """The step on finite inputs only: a sample with a non-finite input or result keeps its
-    state and outputs NaN (the C step's status 2: neither u nor the state written).
+    """The step on finite inputs only: a sample with a non-finite input or result (u or the
+    next state) keeps its state and outputs NaN (the C step's status 2 or 3: neither u nor
+    the state written).
 
     Non-finite inputs are replaced by 0 before the step (so the root solve never sees them)
     and the affected samples masked after it; finite inputs give the same numbers as the
@@ -270,10 +271,13 @@ def _finite_only(outfcn: Any, updfcn: Any) -> tuple[Any, Any]:
         return np.where(ok, u, 0.0), ~ok.all(axis=0)
 
     def out(t, x, u, params):
+        # a step whose next state is not finite outputs NaN too, as the C writes no u then
         u, bad = clean(u)
         y = np.asarray(outfcn(t, x, u, params), dtype=float)
-        bad_y = ~np.isfinite(y).all(axis=0)
-        bad = bad_y if bad is None else bad | bad_y
+        worse = ~np.isfinite(y).all(axis=0)
+        if updfcn is not None and np.size(x):
+            worse = worse | ~np.isfinite(np.asarray(updfcn(t, x, u, params))).all(axis=0)
+        bad = worse if bad is None else bad | worse
         return np.where(bad, np.nan, y) if np.any(bad) else y
 
     def upd(t, x, u, params):
