@@ -118,15 +118,21 @@ def random_inputs(rng, N: int, K: int, m: int) -> np.ndarray:
 CASES = [(k, m) for k in blocks() for m in ("explicit", "implicit")
          if not (k in ("st", "tw") and m == "implicit")]
 CASES += [(k, "implicit+estimate") for k in ("pend", "p23", "rpi", "casc")]
+# the delay-compensated implicit law, (D1)-(D2) and with the estimate (D1')-(D2')
+CASES += [(k, f"implicit+{f}") for k in ("pend", "p23", "rpi", "casc")
+          for f in ("delay", "estimate+delay")]
 
 
 @pytest.mark.parametrize(("key", "method"), CASES)
 def test_c_agrees_with_python(tmp_path, key, method):
     """>= 10^4 random input sequences: C (double) equals the Python block to 1e-12 relative."""
-    est = method.endswith("+estimate")
-    d = discretize(blocks()[key], 0.01, method.removesuffix("+estimate"), b_hat=0.8,
-                   u_limits=None if key == "diff" else 20.0, estimate_disturbance=est)
-    method = method.replace("+", "_")
+    est = "+estimate" in method
+    delay = (0.5 if key == "rpi" else 1.0) if method.endswith("+delay") else 0.0
+    d = discretize(blocks()[key], 0.01, method.split("+")[0], b_hat=0.8,
+                   u_limits=None if key == "diff" else 20.0, estimate_disturbance=est,
+                   delay=delay)
+    assert d.discretization.compensated == (delay > 0)
+    method = method.replace("+", "_").replace("estimate", "e").replace("delay", "d")
     name = f"c_{key}_{method}"
     lib = build(d, tmp_path, name)
     rng = np.random.default_rng(zlib.crc32(f"{key}-{method}".encode()))

@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 from test_codegen_robust import forms, make
 
+import robustpi as rp
 import robustpi.codegen as cg
 from robustpi.cli.main import main
 
@@ -163,15 +164,22 @@ def test_cli_export_c_force(tmp_path, capsys):
     assert usage.value.code == 2
 
 
-def test_export_refuses_a_delayed_block(tmp_path):
-    """A block discretised with a computation delay may compensate it in its law, which the C
-    generator does not write: refused, nothing written."""
-    import dataclasses
+def _flat(path: Path) -> str:
+    """A header's text with the comment's line breaks and margins removed."""
+    return " ".join(path.read_text().replace("\n *", " ").split())
 
-    d = make("pend", "implicit")
-    rec = d.discretization
-    fields = {f.name: getattr(rec, f.name) for f in dataclasses.fields(rec)}
-    d.discretization = type("Delayed", (), fields | {"delay": 1.0, "compensated": True})()
-    with pytest.raises(ValueError, match="delay-compensated implicit form"):
-        cg.export_c(d, tmp_path, name="dl")
-    assert not any(tmp_path.iterdir())
+
+def test_delay_compensated_header(tmp_path):
+    """The compensated block's header says what the step computes and the state layout; an
+    uncompensated delayed block says its law is the undelayed one."""
+    ctrl = make("pend", "delay_est").discretization.source
+    d = rp.digital.discretize(ctrl, 0.01, "implicit", b_hat=0.8, delay=1,
+                              estimate_disturbance=True)
+    text = _flat(cg.export_c(d, tmp_path, name="dl")[0])
+    for part in ("(D1')-(D2')", "#define DL_DELAY 1.0", "#define DL_ESTIMATE_FILTER 0.5",
+                 "State dl_state, in this order: z (the integral state); s_prev",
+                 "w_hat (the filtered disturbance estimate)", "delay 1.0 sample(s) compensated"):
+        assert part in text, part
+    plain = rp.digital.discretize(ctrl, 0.01, "implicit", b_hat=0.8, delay=1, compensate=False)
+    text = _flat(cg.export_c(plain, tmp_path, name="un")[0])
+    assert "not compensated: the step is the undelayed law" in text and "UN_DELAY" not in text

@@ -1,7 +1,8 @@
 """Generated C that never lies: the step under hostile inputs and params, with sanitizers.
 
-For every exported form (each controller family and surface, explicit, implicit and the
-disturbance-estimating implicit form, the chain of order 6 and the Levant differentiator) a
+For every exported form (each controller family and surface, explicit, implicit, the
+disturbance-estimating implicit form and the delay-compensated implicit forms, the chain of
+order 6 and the Levant differentiator) a
 standalone driver compiled with ``-fsanitize=address,undefined`` calls ``NAME_step`` 10^4
 times with extreme finite inputs (up to +-DBL_MAX, denormals), NaN and infinities, and with
 params that are NaN, infinite, zero, negative or huge. It must hold that:
@@ -176,7 +177,11 @@ def forms():
             if method == "estimate" and key not in ("pend", "p23", "rpi", "casc"):
                 continue
             out.append((key, method))
-    return out + [("chain6", "explicit"), ("chain6", "implicit"), ("chain6", "estimate")]
+    # the delay-compensated implicit law (D1)-(D2) and with the estimate (D1')-(D2')
+    out += [(k, "delay") for k in ("pend", "rpi", "casc")]
+    out += [(k, "delay_est") for k in ("pend", "p23")]
+    return out + [("chain6", "explicit"), ("chain6", "implicit"), ("chain6", "estimate"),
+                  ("chain6", "delay_est")]
 
 
 def make(key: str, method: str):
@@ -186,9 +191,12 @@ def make(key: str, method: str):
                                        (1.0, 0.2))
     else:
         ctrl = blocks()[key]
+    delay = {"delay": 1.0, "delay_est": 1.0}.get(method, 0.0)
+    if key == "rpi" and method == "delay":
+        delay = 0.5  # a fractional delay
     return discretize(ctrl, 0.01, "explicit" if method == "explicit" else "implicit",
                       b_hat=0.8, u_limits=None if key in ("diff", "lpi") else 20.0,
-                      estimate_disturbance=method == "estimate")
+                      estimate_disturbance=method in ("estimate", "delay_est"), delay=delay)
 
 
 def _python_step(d, x: np.ndarray, u: np.ndarray):
@@ -210,7 +218,8 @@ def _python_step(d, x: np.ndarray, u: np.ndarray):
 
 
 QUICK = {("pend", "implicit", "double"), ("chain6", "estimate", "double"),
-         ("lpi", "explicit", "double"), ("pend", "estimate", "float")}
+         ("lpi", "explicit", "double"), ("pend", "estimate", "float"),
+         ("pend", "delay_est", "double"), ("rpi", "delay", "float")}
 """Run in the quick subset; every other form and type (about 8 s each) is marked slow."""
 
 

@@ -133,18 +133,22 @@ def test_non_finite_sample_keeps_the_state(method, estimate, delay):
     np.testing.assert_array_equal(Xn[:, 0], d.updfcn(0.0, X[:, 0], Y[:, 0], d.params))
 
 
-@pytest.mark.parametrize(("method", "estimate"),
-                         [("explicit", False), ("implicit", False), ("implicit", True)])
-def test_c_has_the_limit_and_the_anti_windup(tmp_path, method, estimate):
-    """The exported C clips u and stops z as the Python block does (limits that bind)."""
+@pytest.mark.parametrize(("method", "estimate", "delay"),
+                         [("explicit", False, 0), ("implicit", False, 0), ("implicit", True, 0),
+                          ("implicit", False, 1), ("implicit", True, 1)])
+def test_c_has_the_limit_and_the_anti_windup(tmp_path, method, estimate, delay):
+    """The exported C clips u and stops z as the Python block does (limits that bind), the
+    delay-compensated forms included (their prediction uses the clipped u)."""
     if shutil.which("cc") is None:
         pytest.skip("no C compiler")
     from test_codegen import build, random_inputs, run_c, run_python
 
     ctrl = C.sliding_pi(GAINS2, 1.0, C.example_rho_l, form="example", reference=True,
                         u_limits=(-2.0, 3.0))
-    d = rp.digital.discretize(ctrl, 0.01, method, b_hat=0.8, estimate_disturbance=estimate)
-    name = f"aw_{method}_{int(estimate)}"
+    d = rp.digital.discretize(ctrl, 0.01, method, b_hat=0.8, estimate_disturbance=estimate,
+                              delay=delay)
+    assert d.discretization.compensated == bool(delay)
+    name = f"aw_{method}_{int(estimate)}_{delay}"
     lib = build(d, tmp_path, name)
     U = random_inputs(np.random.default_rng(3), 4000, 30, d.ninputs)
     got, status = run_c(lib, name, U, 1)
@@ -152,8 +156,6 @@ def test_c_has_the_limit_and_the_anti_windup(tmp_path, method, estimate):
     assert np.all(status == 0)
     assert np.mean(np.isclose(np.abs(want - 0.5), 2.5)) > 0.05  # the limits bind
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
-    with pytest.raises(ValueError, match="delay-compensated"):
-        rp.codegen.export_c(rp.digital.discretize(ctrl, 0.01, "implicit", delay=1), tmp_path)
 
 
 LIMITED_SPEC = """

@@ -12,7 +12,13 @@ Cortex-M4F build pulls in no software double routines). Each call of
 ``NAME_step`` is one sample of the Python block
 (``robustpi.digital.discretize``): it reads the inputs in the block's input
 order, writes the outputs, advances the state and returns a status
-(:data:`STATUS`):
+(:data:`STATUS`). Every form of ``discretize`` is generated, the
+delay-compensated implicit law (D1)-(D2) and (D1')-(D2') of
+:mod:`robustpi.digital.implicit` included (``discretize(..., delay=d)``): its
+step predicts s over the delay with the nominal model and the input already on
+its way, in the Python block's operation order, and does not add the delay
+itself (the caller's output stage applies u d*Ts after its samples). NAME.h
+states what the step computes and the layout of ``NAME_state``:
 
 * ``NAME_STATUS_OK`` (0): u and the state are written and finite;
 * ``NAME_STATUS_NO_CONVERGENCE`` (1, implicit robust PI only): the root
@@ -54,7 +60,7 @@ import control as ct
 
 from .._files import write_text
 from ..blockinfo import info
-from ..digital.implicit import MAX_ITER
+from ..digital.implicit import ESTIMATE_FILTER, MAX_ITER
 from ._cexpr import KAPPA_FORMS, CMath, helper_functions, to_c, used_helpers
 from ._model import expressions, self_check
 
@@ -135,6 +141,38 @@ def check_name(name: Any) -> str:
     return name
 
 
+_COMPENSATED_STEP = {
+    False: ("\n * Delay-compensated implicit step (D1)-(D2) of robustpi.digital.implicit:"
+            "\n * the u of this step is applied {N}_DELAY*Ts after its samples (by the caller's"
+            "\n * output stage; the step does not delay it), so it predicts s there with the"
+            "\n * nominal model and the input still on its way,"
+            "\n * s_hat = s + {N}_DELAY*Ts*b_hat*p_prev, solves q + c*S_M1[gamma(L*q)] = s_hat"
+            "\n * (c = Ts*b_hat*kp*rho_p) and evaluates the law at q."),
+    True: ("\n * Delay-compensated implicit step with the filtered disturbance estimate (D1')-(D2')"
+           "\n * of robustpi.digital.implicit: the u of this step is applied {N}_DELAY*Ts after its"
+           "\n * samples (by the caller's output stage; the step does not delay it). With"
+           "\n * acted = {N}_DELAY*u_prev2 + (1 - {N}_DELAY)*u_prev (the input on the last period),"
+           "\n * w_hat += {N}_ESTIMATE_FILTER*((s - s_prev)/(Ts*b_hat) - acted - w_hat),"
+           "\n * s_hat = s + {N}_DELAY*Ts*b_hat*(u_prev + w_hat), it solves"
+           "\n * q + c*S_M1[gamma(L*q)] = s_hat + Ts*b_hat*(rho_z*S_M2[z] + w_hat)"
+           "\n * (c = Ts*b_hat*kp*rho_p) and evaluates the law at q."),
+}
+"""The header's description of the delay-compensated steps."""
+
+_STATE_MEANING = {
+    "z": "the integral state",
+    "v": "the integral state of the super-twisting law",
+    "z0": "the estimate of f", "z1": "the estimate of df/dt",
+    "s_prev": "s of the previous sample",
+    "u_prev": "u - ff of the previous sample, after the limits",
+    "w_ready": "0 after init, 1 once a sample has been taken",
+    "u_prev2": "u - ff of the sample before that",
+    "w_hat": "the filtered disturbance estimate",
+    "p_prev": "the proportional part u - ff - rho_z*S_M2[z] of the previous u, after the limits",
+}
+"""What each state of a discrete block holds (the header's state layout)."""
+
+
 def _uses(code: str, macro: str) -> bool:
     return re.search(rf"\b{macro}\b", code) is not None
 
@@ -150,14 +188,22 @@ def _header(name: str, d: Any, sys: ct.NonlinearIOSystem, keys: tuple[str, ...],
     ins = ", ".join(sys.input_labels)
     outs = ", ".join(sys.output_labels)
     solver = _uses(source, f"{N}_MAX_ITER")
-    estimator = (", with the one-step disturbance estimate (I1')"
+    comp = bool(getattr(d, "compensated", False))
+    estimator = ((", with the filtered disturbance estimate (D1')" if comp
+                  else ", with the one-step disturbance estimate (I1')")
                  if d.estimate_disturbance else "")
+    if comp:
+        estimator += f", delay {float(d.delay)!r} sample(s) compensated"
     defines = [f"#define {N}_NUM_INPUTS {sys.ninputs}",
                f"#define {N}_NUM_OUTPUTS {sys.noutputs}",
                f"#define {N}_NUM_PARAMS {len(keys)}",
                f"#define {N}_TS {m.literal(d.Ts)}"]
     if _uses(source, f"{N}_B_HAT"):
         defines.append(f"#define {N}_B_HAT {m.literal(d.b_hat)}")
+    if _uses(source, f"{N}_DELAY"):
+        defines.append(f"#define {N}_DELAY {m.literal(d.delay)}")
+    if _uses(source, f"{N}_ESTIMATE_FILTER"):
+        defines.append(f"#define {N}_ESTIMATE_FILTER {m.literal(ESTIMATE_FILTER)}")
     if solver:
         defines.append(f"#define {N}_MAX_ITER {d.max_iter}")
     if lo is not None:
@@ -180,11 +226,19 @@ def _header(name: str, d: Any, sys: ct.NonlinearIOSystem, keys: tuple[str, ...],
     compiled = "".join(f"\n * Compiled in: {k} = {v!r} (not a field of {name}_params)."
                        for k, v in fixed.items())
     b_hat = f", b_hat = {d.b_hat!r}" if _uses(source, f"{N}_B_HAT") else ""
+    delay = float(getattr(d, "delay", 0.0))
+    if delay and not _uses(source, f"{N}_DELAY"):
+        compiled += (f"\n * Computation delay {delay!r} sample(s), not compensated: the step is the"
+                     f"\n * undelayed law (the caller's output stage applies u {delay!r}*Ts late).")
+    layout = "; ".join(f"{x} ({_STATE_MEANING[x]})" if x in _STATE_MEANING else x
+                       for x in states) or "none (a stateless law)"
+    layout = "\n * ".join(_wrap(f"State {name}_state, in this order: {layout}.", 88))
     return f"""/* {name}.h: generated by robustpi.codegen.export_c; do not edit.
  *
  * {summary}
  * Sample period Ts = {d.Ts!r} s, method "{d.method}"{b_hat}{estimator}, arithmetic {m.real}.
  * Inputs (in[i], in this order): {ins}.  Outputs (u[i]): {outs}.{compiled}
+ * {layout}
  *
  * Usage:  {name}_params p = {name}_default_params;  {name}_state s;
  *         if ({name}_check_params(&p) != 0) refuse p;   (the step assumes checked params)
@@ -223,6 +277,12 @@ int {name}_step({name}_state *s, const {name}_params *p, const {name}_real *in, 
 
 #endif /* {N}_H */
 """
+
+
+def _wrap(text: str, width: int) -> list[str]:
+    import textwrap
+
+    return textwrap.wrap(text, width, break_long_words=False, break_on_hyphens=False)
 
 
 def _solver(name: str, m: CMath) -> str:
@@ -285,7 +345,24 @@ def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
         lines.append(f"    const {r} rho_p = {to_c(ex.rho_p, m)};")
         lines.append(f"    const {r} rho_z = {to_c(ex.rho_z, m)};")
         target = "sv"
-        if impl and d.estimate_disturbance:
+        compensated = impl and bool(getattr(d, "compensated", False))
+        if compensated and d.estimate_disturbance:
+            # (D1')-(D2') in the operation order of discretization._implicit_estimating_delayed
+            target = "spred"
+            lines += [f"    const {r} acted = {N}_DELAY * s->u_prev2 + ({one} - {N}_DELAY) * "
+                      "s->u_prev;",
+                      f"    const {r} w_raw = (sv - s->s_prev) / ({N}_TS * {N}_B_HAT) - acted;",
+                      f"    const {r} w_hat = s->w_ready * (s->w_hat + {N}_ESTIMATE_FILTER * "
+                      "(w_raw - s->w_hat));",
+                      f"    const {r} shat = sv + {N}_DELAY * {N}_TS * {N}_B_HAT * "
+                      "(s->u_prev + w_hat);",
+                      f"    const {r} spred = shat + {N}_TS * {N}_B_HAT * "
+                      f"(rho_z * {name}_sat(s->z, p->M2) + w_hat);"]
+        elif compensated:
+            # (D1)-(D2) in the operation order of discretization._implicit_delayed
+            target = "spred"
+            lines.append(f"    const {r} spred = sv + {N}_DELAY * {N}_TS * {N}_B_HAT * s->p_prev;")
+        elif impl and d.estimate_disturbance:
             target = "spred"
             lines += [f"    const {r} w_hat = s->w_ready * ((sv - s->s_prev) / ({N}_TS * {N}_B_HAT)"
                       " - s->u_prev);",
@@ -312,6 +389,8 @@ def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
                       f"    next->z = s->z + {N}_TS * dz;"]
         summary = ("Robust PI (13)/(23)/(32): u = -kp*rho_p*S_M1[gamma(L*s)] + rho_z*S_M2[z] + ff, "
                    "dz/dt = -kd*rho_p*S_M1[gamma(L*s)].")
+        if compensated:
+            summary += _COMPENSATED_STEP[bool(d.estimate_disturbance)].format(N=N)
     else:
         lines.append(f"    const int status = {N}_STATUS_OK;")
         c = f"{N}_TS * {N}_B_HAT * p->{{K}} * {one}"
@@ -359,6 +438,10 @@ def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
     if d.estimate_disturbance:
         lines += ["    next->s_prev = sv;", "    next->u_prev = out - ff;",
                   f"    next->w_ready = {one};"]
+        if kind == "robust_pi" and impl and getattr(d, "compensated", False):
+            lines += ["    next->u_prev2 = s->u_prev;", "    next->w_hat = w_hat;"]
+    elif kind == "robust_pi" and impl and getattr(d, "compensated", False):
+        lines.append(f"    next->p_prev = out - ff - rho_z * {name}_sat(s->z, p->M2);")
     lines += ["    res[0] = out;", "    return status;"]
     body = "\n".join(lines)
     kappa = dict(sys.params).get(f"{sys.name}.kappa") if kind == "robust_pi" else None
@@ -485,7 +568,8 @@ def export_c(
     discrete_ctrl : control.NonlinearIOSystem
         From :func:`robustpi.digital.discretize` (a controller block, the
         chain controller of any order included, or a Levant differentiator),
-        explicit or implicit.
+        explicit or implicit, with or without the disturbance estimate, undelayed or
+        delay-compensated.
     out_dir : str or Path
         Directory (created if missing).
     name : str, default "robustpi_ctrl"
@@ -532,14 +616,6 @@ def export_c(
         raise ValueError(
             f"parameter 'discrete_ctrl' must be a block from robustpi.digital.discretize, "
             f"got {discrete_ctrl!r}"
-        )
-    if getattr(d, "compensated", False):
-        # the delay-compensated law (a prediction over the delay) is not generated: refuse
-        # rather than export a law that differs from the Python block. An uncompensated block
-        # with a delay has the undelayed law (the processor's output stage adds the delay).
-        raise ValueError(
-            "parameter 'discrete_ctrl' is the delay-compensated implicit form, which has no C "
-            "form yet; export discretize(..., delay=d, compensate=False) or the undelayed block"
         )
     name = check_name(name)
     if not isinstance(overwrite, bool):
