@@ -1,8 +1,9 @@
 """Processor in the loop: the exported float C on an emulated Cortex-M4F (QEMU), in CI.
 
 For the explicit, implicit and disturbance-estimating forms of Example 2 (pendulum, tracking
-sin t) and of the order-6 chain (examples/specs/chain6.toml; and the implicit chain tracking
-0.2 sin(0.5 t) with its six derivatives), the C is cross-compiled for a
+sin t; and the delay-tolerant form, the estimate compensated for one sample of computation
+delay, run with that delay) and of the order-6 chain (examples/specs/chain6.toml; and the
+implicit chain tracking 0.2 sin(0.5 t) with its six derivatives), the C is cross-compiled for a
 Cortex-M4 with hard float, newlib-nano and -Os, run under ``qemu-system-arm -M mps2-an386`` in
 closed loop with the plant simulated on the host, and its u compared at every step with the
 Python discrete block at the same inputs and state: |du| within the float tolerance from the
@@ -25,7 +26,9 @@ from robustpi.paper.example2 import GAINS
 CASES = [("example2", "explicit", 0.001), ("example2", "implicit", 0.01),
          ("example2", "estimate", 0.01), ("chain6", "explicit", 0.001),
          ("chain6", "implicit", 0.005), ("chain6", "estimate", 0.005),
-         ("chain6-tracking", "implicit", 0.005)]
+         ("chain6-tracking", "implicit", 0.005), ("example2", "delay", 0.01)]
+"""(plant, form, Ts); form "delay": the delay-tolerant controller, implicit with the estimate,
+compensated for a computation delay of one sample (D1')-(D2'), run with that delay."""
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +58,9 @@ def test_pil_agrees_with_python(tools, chain6, plant, form, Ts):
         ctrl = rp.controllers.sliding_pi(GAINS, 1.0, rp.controllers.example_rho_l,
                                          form="example", reference=True)
         d = rp.digital.discretize(ctrl, Ts, method, b_hat=0.8, u_limits=20.0,
-                                  estimate_disturbance=form == "estimate")
+                                  estimate_disturbance=form in ("estimate", "delay"),
+                                  delay=1 if form == "delay" else 0)
+        assert d.discretization.compensated == (form == "delay")
         kw = {"plant": rp.plants.pendulum_dc_motor(), "initial_state": [0.5, 0.0],
               "reference": rp.reference.sinusoid(1.0, 1.0, order=2), "steps": 600}
     else:
@@ -78,6 +83,10 @@ def test_pil_agrees_with_python(tools, chain6, plant, form, Ts):
     assert 0 < text < 2500 and data == 0 and bss == 0  # no mutable globals
     assert 0 < res.stack <= 256
     assert 50 < res.instructions_per_step < 5000
+    if form == "delay":  # the host applied u one sample late, and the loop tracks
+        assert res.delay == 1.0 and "delay 1 sample(s)" in str(res)
+        sigma = (res.outputs[:, 0] - np.sin(res.t)) + (res.outputs[:, 1] - np.cos(res.t))
+        assert np.max(np.abs(sigma[res.t >= 3])) < 0.02
 
 
 def test_pil_refuses_bad_arguments(tools):

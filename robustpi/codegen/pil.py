@@ -10,10 +10,12 @@ semihosting for I/O and exit), and runs it under QEMU::
                     -icount shift=0 -kernel fw.elf
 
 The plant is simulated on the host (fixed-step RK4 with the target's u held over each sample
-period); at every sample the host sends the measured inputs (as floats) through a FIFO, the
-target runs ``NAME_step`` and sends back its state before the step, the status, u and the
-SysTick ticks the step took. After the run the host evaluates the Python discrete block at
-exactly those inputs and states (in double) and compares u: |du| must stay within
+period, and applied ``discretization.delay``*Ts after its samples, as the engine applies a
+computation delay: the previous u until then); at every sample the host sends the measured
+inputs (as floats) through a FIFO, the target runs ``NAME_step`` and sends back its state
+before the step, the status, u and the SysTick ticks the step took. After the run the host
+evaluates the Python discrete block at exactly those inputs and states (in double) and
+compares u: |du| must stay within
 
     tol_k = 8 * eps_float * (cond_k + U),   cond_k = sum_i |du/dv_i| * |v_i|,
 
@@ -278,6 +280,8 @@ class PILResult:
         Mean instructions per NAME_step call (QEMU icount and SysTick).
     outputs : ndarray (K, n)
         The plant's outputs at the sample instants (the measured trajectory).
+    delay : float, default 0
+        The computation delay the host applied, in samples (``discretization.delay``).
 
     Raises
     ------
@@ -307,6 +311,7 @@ class PILResult:
     stack: int
     instructions_per_step: float
     outputs: np.ndarray = field(repr=False)
+    delay: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -319,8 +324,10 @@ class PILResult:
         return float(np.max(self.du / self.tol))
 
     def __str__(self) -> str:
-        lines = [f"PIL {self.name}: {self.method} at Ts = {self.Ts:g} s, {self.t.size} steps on "
-                 f"an emulated Cortex-M4F (QEMU mps2-an386): {'PASS' if self.ok else 'FAIL'}",
+        delay = f", delay {self.delay:g} sample(s)" if self.delay else ""
+        lines = [f"PIL {self.name}: {self.method} at Ts = {self.Ts:g} s{delay}, {self.t.size} "
+                 f"steps on an emulated Cortex-M4F (QEMU mps2-an386): "
+                 f"{'PASS' if self.ok else 'FAIL'}",
                  f"  max |du| = {np.max(self.du):.3g} (worst du/tol = {self.worst:.3g}); "
                  f"status != 0 in {int(np.sum(self.status != 0))} steps",
                  f"  instructions per step: {self.instructions_per_step:.0f}; stack "
@@ -569,8 +576,20 @@ def _pil(dctrl: Any, plant: Any, x: np.ndarray, ref: Any, K: int, substeps: int,
         chk = int(np.frombuffer(_read_exact(rfd, 4, deadline, proc), "<i4")[0])
         if chk != 0:
             raise RuntimeError(f"{name}_check_params refused the exported params (field {chk})")
-        u = np.zeros(p)
-        h = Ts / substeps
+        u = np.zeros(p)  # the u the plant sees (the actuator holds 0 before the first)
+        delay = float(getattr(dctrl.discretization, "delay", 0.0))
+
+        def rk4(t0: float, x: np.ndarray, u: np.ndarray, span: float, n: int) -> np.ndarray:
+            h = span / n
+            for j in range(n):  # RK4 with u held
+                tj = t0 + j * h
+                k1 = np.asarray(plant.dynamics(tj, x, u), dtype=float)
+                k2 = np.asarray(plant.dynamics(tj + h / 2, x + h / 2 * k1, u), dtype=float)
+                k3 = np.asarray(plant.dynamics(tj + h / 2, x + h / 2 * k2, u), dtype=float)
+                k4 = np.asarray(plant.dynamics(tj + h, x + h * k3, u), dtype=float)
+                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            return x
+
         for k in range(K):
             t = k * Ts
             sig = _signals(plant, t, x, u)
@@ -583,14 +602,13 @@ def _pil(dctrl: Any, plant: Any, x: np.ndarray, ref: Any, K: int, substeps: int,
                 X[k] = np.frombuffer(_read_exact(rfd, 4 * nx, deadline, proc), "<f4")
             r = np.frombuffer(_read_exact(rfd, rec.itemsize, deadline, proc), rec)[0]
             status[k], U[k], ticks[k] = r["status"], r["u"], r["ticks"]
+            # the previous u until t + delay*Ts, then this one (the delay's split of the period)
+            n_old = min(substeps, max(1, round(substeps * delay))) if delay else 0
+            if n_old:
+                x = rk4(t, x, u, delay * Ts, n_old)
             u = U[k].astype(float)
-            for j in range(substeps):  # RK4 with u held
-                tj = t + j * h
-                k1 = np.asarray(plant.dynamics(tj, x, u), dtype=float)
-                k2 = np.asarray(plant.dynamics(tj + h / 2, x + h / 2 * k1, u), dtype=float)
-                k3 = np.asarray(plant.dynamics(tj + h / 2, x + h / 2 * k2, u), dtype=float)
-                k4 = np.asarray(plant.dynamics(tj + h, x + h * k3, u), dtype=float)
-                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            if delay < 1:
+                x = rk4(t + delay * Ts, x, u, (1 - delay) * Ts, max(1, substeps - n_old))
             if not np.all(np.isfinite(x)):
                 raise RuntimeError(f"the plant's state became non-finite at t = {t + Ts:g} s")
         rc = proc.wait(timeout=max(deadline - time.monotonic(), 1.0))
@@ -613,7 +631,7 @@ def _pil(dctrl: Any, plant: Any, x: np.ndarray, ref: Any, K: int, substeps: int,
                      t=np.arange(K) * Ts, u_target=U.astype(float), u_python=u_py, du=du,
                      tol=tol, status=status, sizes=sizes, stack=stack,
                      instructions_per_step=float(np.mean(ticks)) * 1e9 / _SYSCLK,
-                     outputs=Y)
+                     outputs=Y, delay=delay)
 
 
 def _compare(d: Any, V: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
