@@ -178,8 +178,9 @@ def test_ts_max_agrees_with_an_independent_computation(data, n, form, law, delay
     ts = max_sample_period(g, (b, b), **kw)
     ctrl = rp.controllers.chain_pi(g, lams, (rho0, 0.0), form=form)
 
-    def radius(Ts):
-        block = discretize(ctrl, Ts, method, b_hat=b_hat, estimate_disturbance=estimate)
+    def radius(Ts):  # the block discretize builds for the delay (compensated if implicit)
+        block = discretize(ctrl, Ts, method, b_hat=b_hat, estimate_disturbance=estimate,
+                           delay=delay)
         return independent_radius(block, n, b, delay)
 
     scale = 1.0 / (g.kp * rho0 * g.L * float(g.gamma.derivative(0.0)) * b)
@@ -193,12 +194,15 @@ def test_ts_max_agrees_with_an_independent_computation(data, n, form, law, delay
     assert radius(1.005 * ts) > 1.0
 
 
-@pytest.mark.parametrize("law", ["explicit", "implicit", "implicit + estimate"])
-@pytest.mark.parametrize("delay", [0.0, 1.0])
+@pytest.mark.parametrize(("law", "delay", "compensate"), [
+    (law, delay, comp) for law in ("explicit", "implicit", "implicit + estimate")
+    for delay, comp in ((0.0, None), (1.0, False), (1.0, None), (0.5, None))
+    if not (law == "explicit" and comp is False)])  # the explicit form has no compensation
 @pytest.mark.parametrize("block", ["robust_pi", "sliding_pi example"])
-def test_ts_max_of_robust_pi_and_sliding_pi(block, law, delay):
+def test_ts_max_of_robust_pi_and_sliding_pi(block, law, delay, compensate):
     """The first-order robust_pi (n = 1) and the Sec. 3.3 sliding_pi (n = 2, form "printed",
-    S_M2[z] not multiplied by rho_l: rho_z = 1) against the same independent computation."""
+    S_M2[z] not multiplied by rho_l: rho_z = 1) against the same independent computation, with
+    the delay uncompensated and compensated (the default of discretize and of the check)."""
     method, estimate = ("implicit", True) if law == "implicit + estimate" else (law, False)
     g = rp.RobustPIGains(kp=2.0, kd=0.5, L=30.0, M1=3.0, M2=1.0,
                          gamma=rp.Gamma(rp.ARCTAN, 1.0, 0.5, 0.5))
@@ -209,14 +213,16 @@ def test_ts_max_of_robust_pi_and_sliding_pi(block, law, delay):
         ctrl = rp.controllers.sliding_pi(g, 2.0, rp.controllers.example_rho_l, form="example")
         n, kw = 2, {"lams": [2.0], "form": "printed", "rho_z": 1.0}
     ts = max_sample_period(g, b, method=method, estimate_disturbance=estimate, b_hat=b_hat,
-                           delay=delay, **kw)
+                           delay=delay, compensate=compensate, **kw)
     if math.isinf(ts):
         ts = 1.0  # stable at every period scanned: check a long one
-        block_at = discretize(ctrl, ts, method, b_hat=b_hat, estimate_disturbance=estimate)
+        block_at = discretize(ctrl, ts, method, b_hat=b_hat, estimate_disturbance=estimate,
+                              delay=delay, compensate=compensate)
         assert independent_radius(block_at, n, b, delay) < 1.0
         return
     for factor, stable in ((0.995, True), (1.005, False)):
-        d = discretize(ctrl, factor * ts, method, b_hat=b_hat, estimate_disturbance=estimate)
+        d = discretize(ctrl, factor * ts, method, b_hat=b_hat, estimate_disturbance=estimate,
+                       delay=delay, compensate=compensate)
         assert (independent_radius(d, n, b, delay) < 1.0) == stable
 
 
@@ -243,7 +249,8 @@ def test_delay_shrinks_ts_max_and_first_order_implicit_is_stable_at_any_ts():
     assert max_sample_period(g) == pytest.approx(2 / k, rel=2e-2)
     assert max_sample_period(g, delay=1.0) == pytest.approx(1 / k, rel=2e-2)
     assert max_sample_period(g, (0.5, 1.9), method="implicit", b_hat=1.0, rho_z=1.0) > 10.0
-    assert max_sample_period(g, (0.5, 1.9), method="implicit", b_hat=1.0, delay=1.0) < 1.0
+    assert max_sample_period(g, (0.5, 1.9), method="implicit", b_hat=1.0, delay=1.0,
+                             compensate=False) < 1.0
     assert max_sample_period(g, (0.5, 2.1), method="implicit", b_hat=1.0) < 1.0
 
 
@@ -255,7 +262,8 @@ def test_delayed_implicit_limit_is_r_beta_over_1_plus_beta(r):
     g = rp.RobustPIGains(kp=2.0, kd=1e-4, L=50.0, M1=3.0, M2=1.0,
                          gamma=rp.Gamma(rp.ARCTAN, 1.0, 0.0, 0.5))
     k, b_hat = explicit_slope(g), 1.0
-    ts = max_sample_period(g, r * b_hat, method="implicit", b_hat=b_hat, delay=1.0)
+    ts = max_sample_period(g, r * b_hat, method="implicit", b_hat=b_hat, delay=1.0,
+                           compensate=False)
     assert ts == pytest.approx(1 / ((r - 1) * b_hat * k), rel=1e-3)
 
 
@@ -367,6 +375,77 @@ def test_band_values_and_notes():
     assert [c.ok for c in banded.checks] == [False, True, True, False, False, True]
     none = sampling_check(GAINS, 0.01, (0.6, 1.0), b_hat=0.8, rbar=2.7 * 0.6, band=1e-4)
     assert none["recommended method"] == "none" and "sample faster" in str(none)
+
+
+@settings(max_examples=15, deadline=None)
+@given(r=st.floats(0.05, 2.0), b_low=st.floats(0.2, 1.0), spread=st.floats(1.0, 2.0),
+       delay=st.sampled_from([0.0, 1.0]), band=st.floats(1e-3, 0.1))
+def test_lumped_is_rbar_over_b_low(r, b_low, spread, delay, band):
+    """lumped = r/b_low gives the verdict and every value that rbar = r gives with b_low (the
+    bound is named "sup|rho/b|" instead of "r_bar/b_low")."""
+    b_range = (b_low, b_low * spread)
+    common = dict(b_hat=b_low * (1 + spread) / 2, delay=delay, band=band)
+    a = sampling_check(GAINS, 0.01, b_range, rbar=r, **common)
+    b = sampling_check(GAINS, 0.01, b_range, lumped=r / b_low, **common)
+    assert [(c.name, c.ok) for c in a.checks] == [(c.name, c.ok) for c in b.checks]
+    va, vb = dict(a.values), dict(b.values)
+    assert va.pop("r_bar/b_low") == pytest.approx(vb.pop("sup|rho/b|"), rel=1e-12)
+    assert va.keys() == vb.keys()
+    for k in va:
+        assert va[k] == (pytest.approx(vb[k], rel=1e-12) if isinstance(va[k], float)
+                         else vb[k]), k
+
+
+def test_lumped_bound_of_the_motor_is_tighter():
+    """The DC-motor spec: rho and b = K/J share J, so sup|rho/b| = 0.313 < r_bar/b_low = 0.47.
+    At 100 Hz (implicit, b_hat the nominal b) the band 0.5 rad/s of the motor's requirement is
+    met with the lumped bound and missed with r_bar/b_low."""
+    from robustpi.design import DesignSpec, design
+
+    spec = DesignSpec.from_toml(Path(__file__).parents[1] / "examples" / "specs" /
+                                "dc_motor.toml")
+    d = design(spec)
+    assert spec.lumped_rbar < 0.7 * spec.rbar / spec.plant.b_low
+    box = (spec.plant.b_low, spec.plant.b_high)
+    common = dict(b_hat=spec.plant.b_nominal, method="implicit", band=0.5)
+    tight = sampling_check(d.gains, 0.01, box, lumped=spec.lumped_rbar, **common)
+    loose = sampling_check(d.gains, 0.01, box, rbar=spec.rbar, **common)
+    assert tight["sampled |s| bound (implicit)"] < 0.5 < loose["sampled |s| bound (implicit)"]
+    assert tight.ok and not loose.ok
+    assert tight["sup|rho/b|"] == spec.lumped_rbar and "sup|rho/b|" in str(tight)
+    with pytest.raises(ValueError, match="'rbar' and 'lumped' are exclusive"):
+        sampling_check(d.gains, 0.01, box, rbar=spec.rbar, lumped=spec.lumped_rbar)
+    with pytest.raises(ValueError, match="'band' needs 'rbar'.*or 'lumped'"):
+        sampling_check(d.gains, 0.01, box, band=0.5)
+    with pytest.raises(ValueError, match="'lumped'"):
+        sampling_check(d.gains, 0.01, box, lumped=-1.0)
+
+
+def test_compensated_delay_band_and_defaults():
+    """With one sample of delay the implicit laws are the compensated ones by default (as
+    discretize builds them): the band sigma_bar + 2*Ts*b_hat*rho*r_bar/b_low without the
+    estimate, sigma_bar with it; compensate=False checks the undelayed law, whose band
+    equilibrium is that of the undelayed loop; compensate=True needs a delay <= 1; the filter
+    gain of the check's linearisation is that of the discrete block."""
+    from robustpi.tuning import _sampled_loop
+
+    assert _sampled_loop.ESTIMATE_FILTER == rp.digital.implicit.ESTIMATE_FILTER
+    kw = dict(b_hat=0.8, rbar=2.7 * 0.6, delay=1.0)
+    rep = sampling_check(GAINS, 0.01, (0.6, 1.0), **kw)
+    sigma_bar = rp.tuning.ultimate_bound(GAINS, 2.7)
+    assert rep["delay compensated (implicit)"] is True
+    assert rep["sampled |s| bound (implicit)"] == pytest.approx(sigma_bar + 2 * 0.01 * 0.8 * 2.7)
+    assert rep["sampled |s| bound (implicit + estimate)"] == pytest.approx(sigma_bar)
+    plain = sampling_check(GAINS, 0.01, (0.6, 1.0), compensate=False, **kw)
+    assert plain["delay compensated (implicit)"] is False
+    # uncompensated, b up to b_hat*1.25 is beyond r*beta/(1 + beta) < 1: unstable
+    assert not plain.checks[1].ok and rep.checks[1].ok
+    with pytest.raises(ValueError, match="'compensate' needs a delay of at most 1"):
+        max_sample_period(GAINS, delay=2.0, compensate=True)
+    with pytest.raises(ValueError, match="'compensate'"):
+        sampled_radius(GAINS, 0.01, compensate="yes", delay=1.0)
+    # at delay 2 the default is the uncompensated law (discretize has no compensation there)
+    assert sampled_radius(GAINS, 1e-4, delay=2.0, method="implicit") < 1
 
 
 def test_bad_input():

@@ -423,12 +423,14 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     plant (rho_l at the surface's origin), rho_l(x0) = rho0 + rho1*||x0|| at
     the spec's initial state for the cascade and the chain (the largest value
     the design expects on its way into the band; rho0 if x0 = 0), with the
-    chain's slopes and form, the computation delay, the design's r_bar and the
-    spec's band ``requirements.ybar``. Without ``--method`` the first of
-    explicit, implicit, implicit with the disturbance estimate that is stable
-    at Ts and meets the band is used. The verdict: exit 1 when the design
-    conditions or the sampled check of the method used fail (one line on
-    stderr); the C is then written only with ``--force``.
+    chain's slopes and form, the computation delay (the implicit law
+    compensates it, as :func:`robustpi.digital.discretize` does), the design's
+    bound on |rho/b| (``lumped``) and the spec's band ``requirements.ybar``.
+    Without ``--method`` the first of explicit, implicit, implicit with the
+    disturbance estimate that is stable at Ts and meets the band is used. The
+    verdict: exit 1 when the design conditions or the sampled check of the
+    method used fail (one line on stderr); the C is then written only with
+    ``--force``.
     """
     import inspect
 
@@ -461,10 +463,9 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
         x0 = np.array([v for s, v in zip(d.loop.state_labels, d.initial_state, strict=True)
                        if s.startswith("plant_")])
         rho = float(ctrl.params["ctrl.rho0"] + ctrl.params["ctrl.rho1"] * np.linalg.norm(x0))
-    # sampling_check's rbar bounds |rho| itself; its lumped bound r_bar/b_low is the design's
+    # the design's bound on |rho/b| (r_bar/b_low, or tighter with shared parameters)
     common: dict[str, Any] = dict(rho=rho, b_hat=b_hat, lams=lams, form=form,
-                                  rbar=spec.lumped_rbar * b_low, delay=args.delay,
-                                  band=spec.ybar)
+                                  lumped=spec.lumped_rbar, delay=args.delay, band=spec.ybar)
     overview = tuning.sampling_check(d.gains, args.Ts, (b_low, b_high), **common)
     if args.method is not None:
         method, estimate = args.method, args.estimate_disturbance
@@ -477,8 +478,9 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
                                   estimate_disturbance=estimate, **common)
     conditions = d.check()
     name = "implicit + estimate" if estimate else method
-    # the C has no delay-compensated form: export (and check) the block run with the delay
-    extra = {"delay": args.delay, "compensate": False} if args.delay else {}
+    # with a delay the implicit law is the delay-compensated one (discretize's default, and
+    # the law sampling_check models by default); the explicit law is run with the delay
+    extra = {"delay": args.delay} if args.delay else {}
     dctrl = digital.discretize(ctrl, args.Ts, method, b_hat=b_hat,
                                estimate_disturbance=estimate, **extra)
     bound = check[f"sampled |s| bound ({name})"]
@@ -501,7 +503,9 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     variable = PLANT_KINDS[spec.kind].variable
     print(f"\n{method} controller at Ts = {args.Ts:g} s (b_hat = {b_hat:g}, rho = {rho:.4g}"
           + (", with the disturbance estimate" if estimate else "")
-          + (f", delay {args.delay:g} sample(s)" if args.delay else "") + ")")
+          + (f", delay {args.delay:g} sample(s)"
+             + (" compensated" if dctrl.discretization.compensated else "")
+             if args.delay else "") + ")")
     measured = (f"simulated max |s| of the sampled loop (s = {variable}): {simulated.lhs:.4g} "
                 f"(no bound derived)" if simulated
                 else f"bound on |s| of the sampled loop (s = {variable}): {bound:.4g}")

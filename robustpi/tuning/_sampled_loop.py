@@ -43,7 +43,12 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sl
 
-__all__ = ["LawContext", "LinearLaw", "LINEAR_LAWS", "lifted_map", "radius"]
+__all__ = ["LawContext", "LinearLaw", "LINEAR_LAWS", "ESTIMATE_FILTER", "lifted_map", "radius"]
+
+
+ESTIMATE_FILTER = 0.5
+"""mu of the delay-compensated estimate (D1'), that of robustpi.digital.implicit (the layers
+keep tuning below digital; tests/test_sampling_check.py checks that the two are equal)."""
 
 
 @dataclass(frozen=True)
@@ -64,6 +69,8 @@ class LawContext:
         Gain of the integral path in u (u = ... + rho_z*z; S_M2 unsaturated).
     Ts, b_hat : float
         Sample period and nominal input gain of the implicit prediction.
+    delay : float, default 0
+        The computation delay d in [0, 1] samples the delay-compensated laws predict over.
     """
 
     C: np.ndarray
@@ -73,6 +80,7 @@ class LawContext:
     rho_z: float
     Ts: float
     b_hat: float
+    delay: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -116,13 +124,51 @@ def _implicit_estimate(c: LawContext) -> LinearLaw:
     return LinearLaw(Ac, Bc, upi_c, upi_x + c.K)
 
 
+def _implicit_delay(c: LawContext) -> LinearLaw:
+    """(D1)-(D2): state (z, p_(k-1)), p the proportional part of u_PI (-k q).
+
+    s_hat = s_k + d*Ts*b_hat*p_(k-1); q = s_hat/(1 + Ts*b_hat*k); p_k = -k q;
+    z_(k+1) = z_k - Ts*kz*q; u_k = -k q + rho_z z_k + K x_k.
+    """
+    Ts, bh, d = c.Ts, c.b_hat, c.delay
+    g = 1.0 / (1.0 + Ts * bh * c.k)
+    qx, qc = g * c.C, g * np.array([[0.0, d * Ts * bh]])
+    Ac = np.vstack([np.array([[1.0, 0.0]]) - Ts * c.kz * qc, -c.k * qc])
+    Bc = np.vstack([-Ts * c.kz * qx, -c.k * qx])
+    return LinearLaw(Ac, Bc, np.array([[c.rho_z, 0.0]]) - c.k * qc, -c.k * qx + c.K)
+
+
+def _implicit_estimate_delay(c: LawContext) -> LinearLaw:
+    """(D1')-(D2'): state (z, s_(k-1), u_PI,(k-1), u_PI,(k-2), w_hat_(k-1)); the flag is 1.
+
+    w_raw = (s_k - s_(k-1))/(Ts*b_hat) - (d*u_PI,(k-2) + (1 - d)*u_PI,(k-1));
+    w_hat = w_hat_(k-1) + mu*(w_raw - w_hat_(k-1)); s_hat = s_k + d*Ts*b_hat*(u_PI,(k-1) + w_hat);
+    q = (s_hat + Ts*b_hat*(rho_z z_k + w_hat))/(1 + Ts*b_hat*k); u_PI,k = -k q + rho_z z_k.
+    """
+    Ts, bh, d, mu = c.Ts, c.b_hat, c.delay, ESTIMATE_FILTER
+    g = 1.0 / (1.0 + Ts * bh * c.k)
+    n = c.C.shape[1]
+    # rows over (x, z, s_prev, u_prev, u_prev2, w_prev)
+    s = np.r_[c.C[0], np.zeros(5)]
+    z, s_prev, u_prev, u_prev2, w_prev = (np.eye(n + 5)[n + i] for i in range(5))
+    w_raw = (s - s_prev) / (Ts * bh) - (d * u_prev2 + (1.0 - d) * u_prev)
+    w = w_prev + mu * (w_raw - w_prev)
+    q = g * (s + d * Ts * bh * (u_prev + w) + Ts * bh * (c.rho_z * z + w))
+    upi = -c.k * q + c.rho_z * z
+    rows = np.vstack([z - Ts * c.kz * q, s, upi, u_prev, w])
+    return LinearLaw(rows[:, n:], rows[:, :n], upi[None, n:], upi[None, :n] + c.K)
+
+
 LINEAR_LAWS: dict[str, Callable[[LawContext], LinearLaw]] = {
     "explicit": _explicit,
     "implicit": _implicit,
     "implicit+estimate": _implicit_estimate,
+    "implicit+delay": _implicit_delay,
+    "implicit+estimate+delay": _implicit_estimate_delay,
 }
 """The linearisation of each sampled law, by name (``"implicit+estimate"``: the implicit form
-with the one-step disturbance estimate)."""
+with the one-step disturbance estimate; ``"+delay"``: the delay-compensated forms (D1)-(D2) and
+(D1')-(D2') of :mod:`robustpi.digital.implicit`, predicting over ``LawContext.delay``)."""
 
 
 def _hold_integrals(A: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray]:

@@ -11,7 +11,10 @@ zero-order-hold discretisation of the chain (a matrix exponential) with the
 computation delay (the u computed from the samples at t_k is applied at
 t_k + delay*Ts), closed by the linearisation of the discrete law (explicit;
 implicit (I1)-(I3) with the nominal b_hat; implicit with the disturbance
-estimate (I1'), :mod:`robustpi.digital.implicit`), for the chain forms
+estimate (I1'), :mod:`robustpi.digital.implicit`; with a delay of at most one sample the
+implicit laws are by default the delay-compensated (D1)-(D2) and (D1')-(D2') that
+``discretize`` builds then, ``compensate=False`` the undelayed law run with the delay), for
+the chain forms
 "cancel" (-K_lam x fed forward and held) and "printed" (as (32) is printed);
 the private module ``robustpi.tuning._sampled_loop`` has the construction. The loop is stable at
 Ts when the spectral radius of that map is < 1 for every b in [b_low, b_high]:
@@ -58,6 +61,13 @@ kp*P(sigma) = |Delta|, <= sigma_bar of (16) by A1):
   the prediction's offset (the floor of every memoryless sampled law);
 * implicit with the estimate (I1'): w_hat = the perturbation of the previous
   sample, s* = q* = sigma_Delta: the band is sigma_bar again.
+* delay-compensated implicit (D1)-(D2) with delay d: the prediction adds the held
+  proportional part once more, s* = sigma_Delta + (1 + d)*Ts*b_hat*rho*Delta: the band is
+  sigma_bar + (1 + d)*Ts*b_hat*rho*r_bar/b_low; with the estimate (D1')-(D2') w_hat = w at
+  rest and the band is sigma_bar.
+
+``lumped=`` replaces r_bar/b_low by a bound on sup|rho/b| known directly (as in the
+tuning functions, :mod:`robustpi.tuning.bounds`).
 
 Those are bounds under A1-A3, not estimates (A1 is the continuous design's
 worst case): for Example 2 at 10 ms over the pendulum's box the simulated
@@ -206,7 +216,7 @@ class _Loop:
     """The linearised sampled loop of one design (module docstring): radius(Ts, slope scale)."""
 
     def __init__(self, gains: RobustPIGains, b_range: Any, *, rho: Any, rho_z: Any,
-                 lams: Any, form: Any, b_hat: Any, delay: Any) -> None:
+                 lams: Any, form: Any, b_hat: Any, delay: Any, compensate: Any = None) -> None:
         if not isinstance(gains, RobustPIGains):
             raise ValueError(f"parameter 'gains' must be a RobustPIGains, got {gains!r}")
         self.gains = gains
@@ -220,6 +230,13 @@ class _Loop:
         if self.delay > _MAX_DELAY:
             raise ValueError(f"parameter 'delay' must be at most {_MAX_DELAY:g} samples, "
                              f"got {self.delay:g}")
+        if compensate is None:
+            self.compensated = 0 < self.delay <= 1
+        else:
+            self.compensated = flag("compensate", compensate) and self.delay > 0
+            if self.compensated and self.delay > 1:
+                raise ValueError(f"parameter 'compensate' needs a delay of at most 1 sample (the "
+                                 f"compensated implicit form), got delay = {self.delay:g}")
         self.n = self.lam.size + 1
         self.C = np.r_[self.lam, 1.0][None, :]
         self.K = -np.r_[0.0, self.lam][None, :] if self.cancel else np.zeros((1, self.n))
@@ -227,13 +244,18 @@ class _Loop:
                                     np.linspace(self.b_low, self.b_high, _B_GRID)])
         self.slope0 = gains.L * float(gains.gamma.derivative(0.0))
 
+    def key(self, law: str) -> str:
+        """The LINEAR_LAWS key of ``law`` (an implicit law predicts over a compensated delay)."""
+        key = _LAW_KEYS[law]
+        return key + "+delay" if self.compensated and law != "explicit" else key
+
     def worst(self, law: str, Ts: float, slope: float | None = None) -> tuple[float, float]:
         """(max spectral radius over the b grid, the b where it is) at Ts and P' = slope."""
         P1 = self.slope0 if slope is None else slope
         g = self.gains
         ctx = LawContext(C=self.C, K=self.K, k=g.kp * self.rho * P1, kz=g.kd * self.rho * P1,
-                         rho_z=self.rho_z, Ts=Ts, b_hat=self.b_hat)
-        M0, M1 = lifted_map(_LAW_KEYS[law], Ts, self.n, ctx, self.delay)
+                         rho_z=self.rho_z, Ts=Ts, b_hat=self.b_hat, delay=self.delay)
+        M0, M1 = lifted_map(self.key(law), Ts, self.n, ctx, self.delay)
         with np.errstate(all="ignore"):
             r = radius(M0, M1, self.grid)
         if not np.all(np.isfinite(r)):
@@ -281,6 +303,7 @@ def sampled_radius(
     estimate_disturbance: bool = False,
     b_hat: float | None = None,
     delay: float = 0.0,
+    compensate: bool | None = None,
     rho: float = 1.0,
     rho_z: float | None = None,
     lams: Any = None,
@@ -306,6 +329,10 @@ def sampled_radius(
     delay : float, default 0
         Computation delay in samples (>= 0; 0 and 1 the usual cases): u computed from the
         samples at t_k is applied at t_k + delay*Ts.
+    compensate : bool, optional
+        The implicit laws predict over the delay ((D1)-(D2), (D1')-(D2') of
+        :mod:`robustpi.digital.implicit`). Default: as ``discretize``, compensated when
+        0 < delay <= 1; False checks the undelayed law run with the delay.
     rho : float, default 1
         The proportional-path gain near the surface (rho_l at the operating point).
     rho_z : float, optional
@@ -324,8 +351,8 @@ def sampled_radius(
     ------
     ValueError
         If a gain, Ts, rho, rho_z, b_hat or b is not positive and finite, b_low > b_high,
-        ``delay`` is negative or above 20 samples, ``lams`` is not a 1-d array of positive
-        slopes, or ``method``/``form`` is unknown.
+        ``delay`` is negative or above 20 samples (above 1 with ``compensate=True``), ``lams``
+        is not a 1-d array of positive slopes, or ``method``/``form`` is unknown.
 
     Examples
     --------
@@ -340,7 +367,7 @@ def sampled_radius(
     True
     """
     loop = _Loop(gains, b_range, rho=rho, rho_z=rho_z, lams=lams, form=form, b_hat=b_hat,
-                 delay=delay)
+                 delay=delay, compensate=compensate)
     return loop.worst(_method(method, estimate_disturbance), positive("Ts", Ts))[0]
 
 
@@ -352,6 +379,7 @@ def max_sample_period(
     estimate_disturbance: bool = False,
     b_hat: float | None = None,
     delay: float = 0.0,
+    compensate: bool | None = None,
     rho: float = 1.0,
     rho_z: float | None = None,
     lams: Any = None,
@@ -368,7 +396,7 @@ def max_sample_period(
         The design.
     b_range : float or (float, float), default (1, 1)
         The plant's input gain or its range.
-    method, estimate_disturbance, b_hat, delay, rho, rho_z, lams, form
+    method, estimate_disturbance, b_hat, delay, compensate, rho, rho_z, lams, form
         As for :func:`sampled_radius`.
 
     Returns
@@ -396,7 +424,7 @@ def max_sample_period(
     100.0
     """
     loop = _Loop(gains, b_range, rho=rho, rho_z=rho_z, lams=lams, form=form, b_hat=b_hat,
-                 delay=delay)
+                 delay=delay, compensate=compensate)
     return loop.ts_max(_method(method, estimate_disturbance))
 
 
@@ -414,8 +442,9 @@ def _band(loop: _Loop, law: str, Ts: float, sigma_bar: float, r_lumped: float) -
     for slope in loop.band_slopes(sigma_bar):
         if slope <= 0 or loop.worst(law, Ts, slope)[0] >= 1.0:
             return float("inf")
-    if law == "implicit":
-        return sigma_bar + Ts * loop.b_hat * loop.rho * r_lumped
+    if law == "implicit":  # the prediction's offset, (1 + d) times with the compensated delay
+        ahead = 1.0 + loop.delay if loop.compensated else 1.0
+        return sigma_bar + ahead * Ts * loop.b_hat * loop.rho * r_lumped
     return sigma_bar
 
 
@@ -430,7 +459,9 @@ def sampling_check(
     lams: Any = None,
     form: str = "cancel",
     rbar: float | None = None,
+    lumped: float | None = None,
     delay: float = 0.0,
+    compensate: bool | None = None,
     method: str | None = None,
     estimate_disturbance: bool = False,
     band: float | None = None,
@@ -470,14 +501,23 @@ def sampling_check(
         The bound r_bar on |rho| itself (the paper's r_bar; the lumped bound is
         r_bar/b_low, shown as "r_bar/b_low"): adds sigma_bar of (16) and the
         sampled bounds on |s|.
+    lumped : float, optional
+        Instead of ``rbar``: a bound on sup|rho/b| itself, as the tuning functions take
+        it (:mod:`robustpi.tuning.bounds`; shown as "sup|rho/b|"), for a loop whose
+        perturbation and input gain share parameters (then it is below r_bar/b_low).
+        Not together with ``rbar``.
     delay : float, default 0
         Computation delay in samples (u computed at t_k is applied at t_k + delay*Ts).
+    compensate : bool, optional
+        The implicit forms predict over the delay, as :func:`robustpi.digital.discretize`
+        does by default for 0 < delay <= 1 ((D1)-(D2), (D1')-(D2')); False checks the
+        undelayed implicit law run with the delay.
     method : {"explicit", "implicit"}, optional
         Check this method only (with ``estimate_disturbance``); default: all three.
     estimate_disturbance : bool, default False
         With ``method="implicit"``: the form with the disturbance estimate.
     band : float, optional
-        The required bound on |s| (needs ``rbar``): adds the check
+        The required bound on |s| (needs ``rbar`` or ``lumped``): adds the check
         "sampled |s| bound <= band" for each method checked.
 
     Returns
@@ -496,9 +536,10 @@ def sampling_check(
     ------
     ValueError
         If a gain, Ts, rho, b, r_bar or band is not positive and finite, b_low > b_high,
-        ``delay`` is negative or above 20, ``lams`` is not a 1-d array of positive slopes,
-        ``method``/``form`` is unknown, ``band`` is given without ``rbar``, or kp*M1 <=
-        r_bar/b_low.
+        ``delay`` is negative or above 20 (above 1 with ``compensate=True``), ``lams`` is not
+        a 1-d array of positive slopes, ``method``/``form`` is unknown, ``band`` is given
+        without ``rbar`` or ``lumped``, both ``rbar`` and ``lumped`` are given, or kp*M1 <=
+        the bound on |rho/b|.
 
     Examples
     --------
@@ -515,10 +556,22 @@ def sampling_check(
     >>> rep = sampling_check(g, 0.05, lams=[200, 30], method="explicit")
     >>> rep.ok, round(rep["Ts_max (explicit) [s]"] * 1e3, 1)
     (False, 40.4)
+
+    A bound on |rho/b| known directly (``lumped``) gives the band that ``rbar`` gives with
+    r_bar = lumped*b_low:
+
+    >>> a = sampling_check(GAINS, 0.01, (0.6, 1.0), rbar=0.6, method="implicit")
+    >>> b = sampling_check(GAINS, 0.01, (0.6, 1.0), lumped=1.0, method="implicit")
+    >>> a["sampled |s| bound (implicit)"] == b["sampled |s| bound (implicit)"]
+    True
     """
     loop = _Loop(gains, b_range, rho=rho, rho_z=rho_z, lams=lams, form=form, b_hat=b_hat,
-                 delay=delay)
+                 delay=delay, compensate=compensate)
     Ts = positive("Ts", Ts)
+    lumped = None if lumped is None else positive("lumped", lumped)
+    if rbar is not None and lumped is not None:
+        raise ValueError("parameters 'rbar' and 'lumped' are exclusive: give the bound on |rho| "
+                         "(rbar, with b_range) or the bound on |rho/b| (lumped), not both")
     if method is None and flag("estimate_disturbance", estimate_disturbance):
         raise ValueError("parameter 'estimate_disturbance' needs method='implicit' (without "
                          "a method every form is checked, the estimating one included)")
@@ -526,12 +579,15 @@ def sampling_check(
                else (_method(method, estimate_disturbance),))
     if band is not None:
         band = positive("band", band)
-        if rbar is None:
-            raise ValueError("parameter 'band' needs 'rbar' (the bound on |rho|)")
+        if rbar is None and lumped is None:
+            raise ValueError("parameter 'band' needs 'rbar' (the bound on |rho|) or 'lumped' "
+                             "(the bound on |rho/b|)")
     values: dict[str, Any] = {"slope kp*rho*L*gamma'(0) [1/s]": loop.gains.kp * loop.rho
                               * loop.slope0}
     if loop.delay:
         values["delay [samples]"] = loop.delay
+        if any(m != "explicit" for m in methods):
+            values["delay compensated (implicit)"] = loop.compensated
     if any(m != "explicit" for m in methods):
         values["b_hat (implicit)"] = loop.b_hat
     checks: list[Check] = []
@@ -558,11 +614,13 @@ def sampling_check(
                 f"sampled loop is unstable above {values['Ts_max (explicit) [s]']:.4g} s"
             )
     bounds: dict[str, float] = {}
-    if rbar is not None:
-        rbar = positive("rbar", rbar)
-        r_lumped = rbar / loop.b_low
+    if rbar is not None or lumped is not None:
+        if lumped is None:
+            r_lumped, r_name = positive("rbar", rbar) / loop.b_low, "r_bar/b_low"
+        else:
+            r_lumped, r_name = lumped, "sup|rho/b|"
         sigma_bar = ultimate_bound(loop.gains, r_lumped)
-        values["r_bar/b_low"] = r_lumped
+        values[r_name] = r_lumped
         values["(16) bound on |s|, continuous"] = sigma_bar
         for m in methods:
             bounds[m] = (_band(loop, m, Ts, sigma_bar, r_lumped) if stable[m]
