@@ -1,8 +1,9 @@
 """The exported C step: ns per call on x86-64, and size, stack and instructions on a Cortex-M4F.
 
-Run: ``python benchmarks/c_step.py [--repeat 7]``. For the explicit, implicit and
-disturbance-estimating forms of Example 2 (the pendulum, 100 Hz implicit, 1 kHz explicit) and of
-the order-6 chain (examples/specs/chain6.toml):
+Run: ``python benchmarks/c_step.py [--repeat 7] [--forms TEXT]``. For the explicit, implicit and
+disturbance-estimating forms of Example 2 (the pendulum, 100 Hz implicit, 1 kHz explicit; and
+the delay-compensated implicit forms (D1)-(D2), (D1')-(D2') for one sample of computation
+delay, run with that delay) and of the order-6 chain (examples/specs/chain6.toml):
 
 * x86-64: the C (double and float) compiled with ``-O2``, called 2e5 times per repeat by a C
   loop on random inputs of the size the loop sees (log-uniform magnitudes in [1e-4, 1]); the
@@ -12,7 +13,9 @@ the order-6 chain (examples/specs/chain6.toml):
   (``-fstack-usage``), and the mean instructions per step in a 1000-step closed loop under QEMU
   (``-icount shift=0``; :mod:`robustpi.codegen.pil`, which also checks u against Python).
 
-Writes ``benchmarks/results/c_step.json``. A benchmark, not a test: no test asserts these times.
+Writes ``benchmarks/results/c_step.json`` (with ``--forms``, only the rows whose label contains
+TEXT are measured again; the others are kept from the file). A benchmark, not a test: no test
+asserts these times.
 """
 
 from __future__ import annotations
@@ -82,6 +85,10 @@ def cases():
         d = rp.digital.discretize(pend, Ts, method, b_hat=0.8, u_limits=20.0,
                                   estimate_disturbance=form == "estimating")
         out.append((f"Example 2, {form}", d, plant, [0.5, 0.0], ref))
+    for form in ("implicit", "estimating"):
+        d = rp.digital.discretize(pend, 0.01, "implicit", b_hat=0.8, u_limits=20.0,
+                                  estimate_disturbance=form == "estimating", delay=1)
+        out.append((f"Example 2, {form}, delay 1 compensated", d, plant, [0.5, 0.0], ref))
     for form, method, Ts in (("explicit", "explicit", 0.001), ("implicit", "implicit", 0.005),
                              ("estimating", "implicit", 0.005)):
         d = rp.digital.discretize(d6.controller, Ts, method, b_hat=1.0,
@@ -125,11 +132,24 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--steps", type=int, default=1000)
+    ap.add_argument("--forms", default=None, help="measure only the forms whose label contains "
+                    "this text (the other rows are kept from the results file)")
     args = ap.parse_args()
+    path = HERE / "results" / "c_step.json"
+    kept = {}
+    if args.forms is not None:
+        old = json.loads(path.read_text())
+        if (old["repeat"], old["steps"]) != (args.repeat, args.steps):
+            raise SystemExit("--forms needs the --repeat and --steps of the results file")
+        kept = {r["form"]: r for r in old["rows"]}
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         for label, d, plant, x0, ref in cases():
+            if args.forms is not None and args.forms not in label:
+                if label in kept:
+                    rows.append(kept[label])
+                continue
             pil = processor_in_the_loop(d, plant, x0, steps=args.steps, reference=ref,
                                         substeps=4, timeout=300)
             assert pil.ok, str(pil)
@@ -147,7 +167,6 @@ def main() -> None:
             print(rows[-1])
     results = {"repeat": args.repeat, "steps": args.steps, "rows": rows}
     tables(results)
-    path = HERE / "results" / "c_step.json"
     path.write_text(json.dumps(results, indent=2) + "\n")
     print(f"written: {path}")
 

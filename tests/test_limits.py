@@ -196,7 +196,10 @@ def test_spec_limit_reaches_design_report_and_c(tmp_path):
     assert main(["export-c", str(path), "--Ts", "0.01", "--method", "implicit",
                  "--out", str(tmp_path / "c"), "--name", "lim", "--force"]) in (0, 1)
     assert "#define LIM_U_MAX 24.0" in (tmp_path / "c" / "lim.h").read_text()
-    # with a computation delay the C is the block the check models (run with the delay)
+    # with a computation delay the C is the block the check models: the implicit law
+    # compensated for the delay (discretize's default), with the limit
     assert main(["export-c", str(path), "--Ts", "0.01", "--method", "implicit", "--delay", "1",
                  "--out", str(tmp_path / "d"), "--name", "lim", "--force"]) in (0, 1)
-    assert "#define LIM_U_MAX 24.0" in (tmp_path / "d" / "lim.h").read_text()
+    header = (tmp_path / "d" / "lim.h").read_text()
+    assert "#define LIM_U_MAX 24.0" in header and "#define LIM_DELAY 1.0" in header
+    assert "(D1)-(D2)" in header and "p_prev" in header
