@@ -61,17 +61,35 @@ def test_one_limit_per_controller():
 # the units of u (b bounded by 1 from below: a conservative design whose |u| <= kp*M1 + M2 =
 # 84.6 V asks for more than the 24 V the actuator gives).
 MOTOR = rp.tuning.design_first_order(17.6, 0.5)
+U_MAX = 24.0
 
 
-def _motor(u_limits, digital, b):
+def _saturating_actuator(plant, limit: float):
+    """The plant behind the physical actuator: its input clipped to +-limit (the loop of a
+    controller that knows nothing of the limit, so it has no anti-windup)."""
+    import control as ct
+
+    def updfcn(t, x, u, p):
+        return plant.updfcn(t, x, np.clip(u, -limit, limit), p)
+
+    return ct.NonlinearIOSystem(updfcn, plant.outfcn, inputs=list(plant.input_labels),
+                                outputs=list(plant.output_labels),
+                                states=list(plant.state_labels), params=dict(plant.params),
+                                name=plant.name)
+
+
+def _motor(u_limits, digital, b, actuator=None):
+    """(t, e, u) of the run-up; u is the controller's output (the actuator may clip it)."""
     def rho(y, t, p):
         return -(1e-4 * y + 4e-3 * (0.5 + 0.5 * np.sin(2 * t))) * p["b"] / 0.05
 
     ctrl = C.robust_pi(MOTOR, reference=True, u_limits=u_limits)
     if digital:
         ctrl = rp.digital.discretize(ctrl, 0.01, "implicit", b_hat=50.0)
-    loop = closed_loop(rp.plants.first_order(rho, b=b), ctrl,
-                       rp.reference.step(100.0, t0=-1.0, rise=0.5))
+    plant = rp.plants.first_order(rho, b=b)
+    if actuator is not None:
+        plant = _saturating_actuator(plant, actuator)
+    loop = closed_loop(plant, ctrl, rp.reference.step(100.0, t0=-1.0, rise=0.5))
     t = np.round(np.arange(0, 2 + 5e-4, 1e-3), 12)
     kw = {"method": "RK4", "step": 1e-3} if digital else {}
     r = rp.simulate(loop, t, initial_state=[0.0] + [0.0] * ctrl.nstates, **kw)
@@ -85,21 +103,21 @@ def _entry(t, e, band):
     return t[out[-1] + 1] if out.size else t[0]
 
 
+@pytest.mark.parametrize("digital", [False, True], ids=["continuous", "100Hz-implicit"])
 @pytest.mark.parametrize("b", [37.5, 68.75])
-def test_motor_run_up_without_plateau(b):
-    """With u_max = 24 V and the anti-windup: no plateau after the run-up. At 100 Hz implicit
-    the 0.5 band is entered no later than by the unlimited design; in continuous time (where
-    the unlimited design runs up with 84.6 V) the 0.1 band is."""
-    t, e, u = _motor(24.0, True, b)
-    _, e0, u0 = _motor(None, True, b)
-    assert np.max(np.abs(u)) <= 24.0 < np.max(np.abs(u0))
+def test_motor_run_up_without_plateau(b, digital):
+    """Like for like on the same 24 V actuator: the design limited to u_max = 24 V with the
+    anti-windup enters the 0.5 band no later than the same gains without u_max (no
+    anti-windup) whose u the actuator clips, in continuous time and at 100 Hz implicit, at both
+    corners of b; the unlimited loop winds up (its controller asks for far more than 24 V) and
+    plateaus, entering the 0.1 band later by a clear margin."""
+    t, e, u = _motor(U_MAX, digital, b)
+    _, e0, u0 = _motor(None, digital, b, actuator=U_MAX)
+    assert np.max(np.abs(u)) <= U_MAX < 2 * U_MAX < np.max(np.abs(u0))  # u0 winds up
     assert _entry(t, e, 0.5) <= _entry(t, e0, 0.5)
-    assert _entry(t, e, 0.1) <= _entry(t, e0, 0.1)
-    t, e, u = _motor(24.0, False, b)
-    _, e0, _ = _motor(None, False, b)
-    assert np.max(np.abs(u)) <= 24.0
-    assert _entry(t, e, 0.1) <= _entry(t, e0, 0.1)
-    assert _entry(t, e, 0.1) - _entry(t, e, 0.5) < 0.05  # into the fine band at once
+    assert _entry(t, e, 0.1) + 0.2 < _entry(t, e0, 0.1)  # the wound-up loop's plateau
+    if not digital:
+        assert _entry(t, e, 0.1) - _entry(t, e, 0.5) < 0.05  # into the fine band at once
 
 
 @pytest.mark.parametrize(("method", "estimate"),
