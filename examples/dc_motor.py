@@ -107,10 +107,9 @@ def main(out_dir: str | Path | None = None) -> dict[str, float]:
     print(f"|u| <= kp*M1 + M2 = {u_bound:.4g} V < {U_MAX:g} V; largest |u| simulated "
           f"{u_seen:.4g} V")
 
-    # sampling_check takes the bound on |rho| with b_low apart (lumped = rbar/b_low): the
-    # |rho| bound whose r_bar/b_low is the box's sup|rho/b|
+    # the box's sup|rho/b| as the lumped bound (tighter than r_bar/b_low: rho and b share J)
     check = rp.tuning.sampling_check(g, TS, (spec.plant.b_low, spec.plant.b_high),
-                                     rbar=spec.lumped_rbar * spec.plant.b_low)
+                                     lumped=spec.lumped_rbar)
     print(check)
     resp = run_sampled(d)
     e = resp.signal("y") - resp.signal("r")

@@ -70,6 +70,16 @@ def test_float_c_is_single_precision(tmp_path, key, method):
     assert undefined <= FLOAT_LIBM, undefined  # no __aeabi_d* (software double), no powf
 
 
+@pytest.mark.parametrize(("key", "method"), forms())
+def test_double_c_compiles_strictly(tmp_path, key, method):
+    """real='double' compiles under the same strict flags on x86-64 (the delay-compensated forms
+    included): no implicit promotion or narrowing conversion anywhere."""
+    _, c = cg.export_c(make(key, method), tmp_path, name="dc")
+    res = subprocess.run(["gcc", *STRICT, "-O2", str(c), "-o", str(tmp_path / "dc.o")],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+
+
 def test_no_recursion(tmp_path):
     """The call graph of the generated C is acyclic (-fcallgraph-info, GCC >= 10)."""
     d = make("chain6", "estimate")
