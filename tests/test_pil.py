@@ -118,3 +118,21 @@ def test_cli_export_c_pil(tools, tmp_path, capsys):
     assert "PIL c6_pil: explicit at Ts = 0.001 s, 200 steps" in out and ": PASS" in out
     assert "instructions per step" in out and "controller object: text" in out
     assert main([*args[:-1], "0", "--force"]) == 2  # --pil-steps 0 is a usage error
+
+
+def test_cli_export_c_pil_tracking_with_delay(tools, tmp_path, capsys):
+    """robustpi export-c pendulum.toml --Ts 0.01 --delay 1 --pil: a tracking spec (the reference
+    goes to the emulated controller too), the delay-compensated implicit block with the
+    estimate exported and run one sample late: exit 0, PASS."""
+    from pathlib import Path
+
+    from robustpi.cli.main import main
+
+    spec = Path(__file__).parents[1] / "examples" / "specs" / "pendulum.toml"
+    assert main(["export-c", str(spec), "--Ts", "0.01", "--delay", "1", "--out", str(tmp_path),
+                 "--name", "pend", "--pil", "--pil-steps", "200"]) == 0
+    out = capsys.readouterr().out
+    assert "delay 1 sample(s) compensated" in out
+    assert "PIL pend_pil: implicit at Ts = 0.01 s, delay 1 sample(s), 200 steps" in out
+    assert ": PASS" in out
+    assert "#define PEND_DELAY 1.0" in (tmp_path / "pend.h").read_text()

@@ -1,10 +1,11 @@
 """``robustpi export-c ... --pil``: run the exported controller on an emulated Cortex-M4F.
 
 After ``export-c`` has written the C, ``--pil`` cross-compiles the same discrete block with
-``real="float"`` and runs it under QEMU in closed loop with the spec's plant from the spec's
-initial state (:func:`robustpi.codegen.pil.processor_in_the_loop`), prints the comparison
-with the Python block, the sizes, the stack and the instructions per step, and makes the exit
-code 1 when the run does not pass.
+``real="float"`` and runs it under QEMU in closed loop with the spec's plant (and reference)
+from the spec's initial state, with the block's computation delay
+(:func:`robustpi.codegen.pil.processor_in_the_loop`), prints the comparison with the Python
+block, the sizes, the stack and the instructions per step, and makes the exit code 1 when the
+run does not pass.
 """
 
 from __future__ import annotations
@@ -32,7 +33,12 @@ def run(args: argparse.Namespace, design: Any, dctrl: Any) -> bool:
 
     x0 = [v for s, v in zip(design.loop.state_labels, design.initial_state, strict=True)
           if s.startswith("plant_")]
+    # the spec's reference (a block without inputs or states in the loop), for tracking designs
+    refs = [b for b in design.loop.syslist
+            if b is not design.plant and b.name != design.controller.name and b.ninputs == 0
+            and b.nstates == 0]
     res = processor_in_the_loop(dctrl, design.plant, x0, steps=args.pil_steps,
+                                reference=refs[0] if refs else None,
                                 name=f"{args.name[:20]}_pil", timeout=120)
     print(f"\n{res}")
     return res.ok
