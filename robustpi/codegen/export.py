@@ -53,6 +53,7 @@ replaced only with ``overwrite=True``.
 from __future__ import annotations
 
 import re
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -280,8 +281,6 @@ int {name}_step({name}_state *s, const {name}_params *p, const {name}_real *in, 
 
 
 def _wrap(text: str, width: int) -> list[str]:
-    import textwrap
-
     return textwrap.wrap(text, width, break_long_words=False, break_on_hyphens=False)
 
 
