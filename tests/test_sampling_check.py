@@ -280,15 +280,16 @@ def test_the_radius_is_the_worst_over_the_b_range():
 
 # --- the sampled band ----------------------------------------------------------------------
 
-def _example2_peak(Ts: float, estimate: bool) -> float:
+def _example2_peak(Ts: float, estimate: bool, delay: float = 0.0) -> float:
     """max |sigma| for t >= 10 s of Example 2 under the sampled implicit law over the box
-    (the 4 corners and 4 random plants)."""
+    (the 4 corners and 4 random plants); with ``delay`` the compensated law, run with it."""
     from robustpi.paper import example2 as ex
 
     plant = rp.plants.pendulum_dc_motor()
     ctrl = rp.controllers.sliding_pi(ex.GAINS, ex.LAM, rp.controllers.example_rho_l,
                                      form="example", reference=True)
-    d = discretize(ctrl, Ts, "implicit", b_hat=0.8, estimate_disturbance=estimate)
+    d = discretize(ctrl, Ts, "implicit", b_hat=0.8, estimate_disturbance=estimate,
+                   delay=delay)
     ref = rp.reference.sinusoid(1.0, 1.0, order=2)
     loop = rp.interconnect([ref, plant, d], inplist=[],
                            outlist=["plant.x1", "plant.x2", "ref.r", "ref.dr"],
@@ -316,6 +317,23 @@ def test_example2_band_is_within_3x_of_the_simulated_worst_case(estimate):
     peak = _example2_peak(0.01, estimate)
     print(f"Example 2 at 10 ms, {name}: measured {peak:.3g}, bound {bound:.3g}")
     assert rep.ok
+    assert peak <= bound <= 3 * peak
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("estimate", [False, True])
+def test_compensated_band_is_a_bound_with_one_sample_of_delay(estimate):
+    """Example 2 at 10 ms with one sample of computation delay, the compensated implicit law
+    run with the delay: the bound (sigma_bar + 2*Ts*b_hat*rho*r_bar/b_low without the estimate,
+    sigma_bar with it) is above the simulated max |sigma| over the box and within 3 times it."""
+    rep = sampling_check(GAINS, 0.01, (0.6, 1.0), b_hat=0.8, rbar=2.7 * 0.6, rho_z=1.0,
+                         method="implicit", estimate_disturbance=estimate, delay=1.0)
+    name = "implicit + estimate" if estimate else "implicit"
+    bound = rep[f"sampled |s| bound ({name})"]
+    peak = _example2_peak(0.01, estimate, delay=1.0)
+    print(f"Example 2 at 10 ms, delay 1 compensated, {name}: measured {peak:.3g}, "
+          f"bound {bound:.3g}")
+    assert rep.ok and rep["delay compensated (implicit)"]
     assert peak <= bound <= 3 * peak
 
 

@@ -71,7 +71,8 @@ tuning functions, :mod:`robustpi.tuning.bounds`).
 
 Those are bounds under A1-A3, not estimates (A1 is the continuous design's
 worst case): for Example 2 at 10 ms over the pendulum's box the simulated
-worst cases are 1.9 times (implicit) and 1.8 times (with the estimate) smaller,
+worst cases are 1.9 times (implicit) and 1.8 times (with the estimate) smaller (1.9 and
+1.3 times with one sample of delay, compensated),
 2.1 times for a DC-motor speed loop at 100 Hz, 3.5 and 4.1 times for the chain
 of order 6 at 1 kHz (explicit) and 200 Hz (implicit) (tests/test_sampling_check.py,
 tests/test_codegen_chain.py).
