@@ -9,7 +9,10 @@
   propagation by its Taylor polynomials, with the delay as a split of the sample interval.
 * The sampled band (A1-A3 of the module docstring) is an upper bound within 3x of the
   simulated worst case over the box: Example 2 at 10 ms (implicit, with and without the
-  estimate) and a DC-motor speed loop at 100 Hz.
+  estimate, undelayed and compensated for one sample of delay) and a DC-motor speed loop at
+  100 Hz.
+* ``lumped=`` (a bound on sup|rho/b|) is r_bar/b_low given directly, and certifies the DC
+  motor's band where r_bar/b_low does not.
 """
 
 from __future__ import annotations
