@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BoundParams", "local", "namespaced", "stack"]
+__all__ = ["BoundParams", "floats", "local", "namespaced", "stack"]
 
 
 def namespaced(name: str, values: Mapping[str, Any]) -> dict[str, Any]:
@@ -75,3 +75,14 @@ def stack(*components: Any) -> np.ndarray:
         return np.array(components, dtype=float)
     except ValueError:  # inhomogeneous: a constant component beside a sampled one
         return np.stack(np.broadcast_arrays(*[np.asarray(c, dtype=float) for c in components]))
+    except TypeError:  # traced values (robustpi.ensemble._trace) refuse float(): keep them
+        if any(getattr(c, "_robustpi_traced", False) for c in components):
+            return np.stack(np.broadcast_arrays(*components))
+        raise
+
+
+def floats(value: Any) -> Any:
+    """``np.asarray(value, dtype=float)``; a traced value (robustpi.ensemble._trace) as it is."""
+    if getattr(value, "_robustpi_traced", False):
+        return value
+    return np.asarray(value, dtype=float)

@@ -217,6 +217,8 @@ def real_values(name: str, value: Any) -> np.ndarray:
     arr = value if type(value) is np.ndarray else np.asarray(value)
     if arr.dtype.char == "d":
         return arr
+    if getattr(value, "_robustpi_traced", False):  # a traced value (robustpi.ensemble._trace)
+        return value
     if arr.dtype.kind in "iuf":
         return arr.astype(float)
     shown = repr(value) if len(repr(value)) < 40 else repr(value)[:37] + "..."

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ._params import floats
 from .nonlinearities import Sigmoid, _saturate, gamma_value
 
 __all__ = ["conditional_integration", "pi_output", "pi_output_and_rate", "pi_rate",
@@ -257,7 +258,7 @@ def conditional_integration(dz: Any, z: Any, u: Any, M2: Any, rho_z: Any,
     array([1., 0., 0.])
     """
     lo, hi = u_limits
-    dz = np.asarray(dz, dtype=float)
+    dz = floats(dz)
     push = rho_z * dz
     stop = ((np.abs(z) >= M2) & (z * dz > 0)) | ((u >= hi) & (push > 0)) | (
         (u <= lo) & (push < 0))

@@ -32,7 +32,7 @@ import scipy.sparse as sp
 
 from .._params import BoundParams
 from ..blockinfo import info
-from . import _plan
+from . import _fused, _plan
 from ._feedthrough import reads_input
 from ._flatten import flatten
 
@@ -656,7 +656,10 @@ class StackedSystem:
         key = (kind, ndim == 1)
         fn = self._plan_cache.get(key)
         if fn is None:
-            fn = self._plan_cache[key] = _plan.emit(self.plan(kind, ndim), self)
+            fn = _plan.emit(self.plan(kind, ndim), self)
+            if kind in ("rhs", "derivatives") and _fused.enabled():
+                fn = _fused.wrap(self, kind, ndim == 1, fn)  # the fused kernel, if verified
+            self._plan_cache[key] = fn
         return fn
 
     def derivatives(

@@ -24,7 +24,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from .._params import local, namespaced, stack
+from .._params import floats, local, namespaced, stack
 from .._validation import declare_domains
 from ..blockinfo import declare
 from ..uncertainty import UncertainReal, split_uncertain
@@ -182,7 +182,7 @@ def chain_block(
         return stack(*rows)
 
     def outfcn(t, x, u, params):
-        return np.asarray(x, dtype=float)[0:n]
+        return floats(x)[0:n]
 
     sys = ct.NonlinearIOSystem(
         updfcn,
