@@ -53,7 +53,7 @@ from ..blockinfo import info
 from . import _plan
 from ._trace import Node, TraceError, as_elements, trace_call
 
-__all__ = ["FusedReport", "RTOL", "cache_dir", "enabled", "prepare", "wrap"]
+__all__ = ["FusedReport", "RTOL", "cache_dir", "enabled", "prepare", "report", "wrap"]
 
 log = logging.getLogger(__name__)
 
@@ -110,6 +110,8 @@ class FusedReport:
     """Whether a bound system runs on a fused kernel, and why not when it does not.
 
     ``compiled``: the engine uses the kernel for its "rhs" and "derivatives" calls;
+    ``derivatives_only``: for the "derivatives" calls only (the kernel of the blocks the
+    derivatives read: ``reason`` then says why the whole loop does not compile);
     ``reason``: why not (empty when compiled); ``blocks``: per block name "traced",
     "linear", "held", "state" or why it does not trace; ``compile_seconds``: the
     numba compile (or cache load) of this loop's kernel in this process (0 when
@@ -120,6 +122,7 @@ class FusedReport:
 
     compiled: bool = False
     reason: str = ""
+    derivatives_only: bool = False
     blocks: dict[str, str] = field(default_factory=dict)
     compile_seconds: float = 0.0
     max_error: float = float("nan")
@@ -262,9 +265,10 @@ def _sum(*groups: str) -> str:
 class _Emitter:
     """The fused kernel of a bound system's "rhs" plan."""
 
-    def __init__(self, eng: Any) -> None:
-        self.eng = eng
-        self.plan = _plan.build(eng, "rhs", False)
+    def __init__(self, eng: Any, kind: str = "rhs") -> None:
+        self.eng, self.kind = eng, kind
+        self.plan = _plan.build(eng, kind, False)
+        self.written: list[int] = []  # the rows of Y the kernel writes
         self.rows: dict[tuple[int, str], int] = {}  # (block, key) -> row of P
         self.values: list[Any] = []
         self.held: list[tuple[int, int]] = []  # (block, first row of H)
@@ -369,6 +373,7 @@ class _Emitter:
                         raise TraceError(f"block '{b.name}' ({o.mode} output): {err}") from None
                     self.blocks[b.name] = "traced"
             for r, e in zip(rows, exprs, strict=True):
+                self.written.append(r)
                 self.body.append(f"        {self.y(r)} = {e}")
                 self.body.append(f"        Y[{r}, k] = {self.y(r)}")
         for a, z in plan.zero_rows:
@@ -562,24 +567,30 @@ def wrap(eng: Any, kind: str, single: bool, numpy_fn: Any) -> Any:
         ``f(t, X, e, out)`` as the numpy plan's function.
     """
     fz = prepare(eng)
+    if fz is None and kind == "derivatives":
+        fz = prepare(eng, "derivatives")  # the blocks the derivatives read may all trace
     if fz is None:
         return numpy_fn
     return _wrap_rhs(fz, numpy_fn, kind == "derivatives", single)
 
 
-def prepare(eng: Any) -> _Fused | None:
-    """The bound system's verified kernel (made once per bound system), or None.
+def prepare(eng: Any, kind: str = "rhs") -> _Fused | None:
+    """The bound system's verified kernel of plan ``kind`` (made once per bound system), or None.
 
-    The report (:class:`FusedReport`) is kept with the system's generated functions
-    (``eng._plan_cache["fused report"]``).
+    ``kind`` "rhs" is the kernel of every block (dX and Y); "derivatives" the kernel of
+    the blocks the derivatives read (the pruned plan), tried when the former fails (a
+    loop whose untraceable blocks are observers). The report (:class:`FusedReport`) is
+    kept with the system's generated functions (``eng._plan_cache["fused report"]``,
+    and ``"fused derivatives report"``).
     """
     cache = eng._plan_cache
-    if "fused" in cache:
-        return cache["fused"]
+    slot = "fused" if kind == "rhs" else "fused derivatives"
+    if slot in cache:
+        return cache[slot]
     report = FusedReport()
     fz = None
     try:
-        fz = _build(eng, report)
+        fz = _build(eng, report, kind)
     except TraceError as err:
         report.reason = f"not traceable: {err}"
     except Exception as err:  # noqa: BLE001 - numba refusing the code, or anything else
@@ -588,12 +599,12 @@ def prepare(eng: Any) -> _Fused | None:
     if fz is None:
         log.debug("robustpi: loop '%s' keeps the numpy right-hand side: %s", eng.name,
                   report.reason)
-    cache["fused"], cache["fused report"] = fz, report
+    cache[slot], cache[slot + " report"] = fz, report
     return fz
 
 
-def _build(eng: Any, report: FusedReport) -> _Fused | None:
-    em = _Emitter(eng)
+def _build(eng: Any, report: FusedReport, kind: str) -> _Fused | None:
+    em = _Emitter(eng, kind)
     try:
         text = em.source()
     finally:
@@ -670,6 +681,7 @@ def verify(eng: Any, fz: _Fused, em: _Emitter, M: int = 12, seed: int = 20140514
     vz = _Fused(fz.kernel, em, vb)
     vz.P = _Fused.params(_Rows(em, vb), vb)
     ref = _plan.emit(_plan.build(vb, "rhs", False), vb)
+    rows = np.array(em.written, dtype=int)
     worst = 0.0
     with np.errstate(all="ignore"):
         for t in (float(rng.uniform(0, 10)), float(rng.uniform(0, 100))):
@@ -677,7 +689,7 @@ def verify(eng: Any, fz: _Fused, em: _Emitter, M: int = 12, seed: int = 20140514
             dX, Y = np.empty((n, M)), np.empty((ny, M))
             if not vz.run(t, X, e, vb._held, dX, Y):
                 return np.inf
-            worst = max(worst, _error(dX, dX_r), _error(Y, Y_r))
+            worst = max(worst, _error(dX, dX_r), _error(Y[rows], Y_r[rows]))
         ts = rng.uniform(0, 10, M)
         try:
             dX_r, Y_r = ref(ts, X, e, None)
@@ -704,7 +716,7 @@ def verify(eng: Any, fz: _Fused, em: _Emitter, M: int = 12, seed: int = 20140514
         dx_r, y_r = ref1(t, x, e1, None)
         dx, y = one(t, x, e1, None)
         worst = max(worst, _error(dx[:, None], np.asarray(dx_r)[:, None]),
-                    _error(y[:, None], np.asarray(y_r)[:, None]))
+                    _error(y[rows, None], np.asarray(y_r)[rows, None]))
     return worst
 
 
@@ -713,3 +725,21 @@ class _Rows:
 
     def __init__(self, em: _Emitter, eng: Any) -> None:
         self.values = [eng._local_of[b][key] for (b, key) in em.rows]
+
+
+def report(eng: Any) -> FusedReport:
+    """The :class:`FusedReport` of the kernel the bound system ``eng`` uses (made if needed).
+
+    With the fused right-hand side off (:func:`enabled`), a report that says so.
+    """
+    if not enabled():
+        return FusedReport(reason="the fused right-hand side is off (ROBUSTPI_FUSED=1 turns it "
+                                  "on; it needs numba, and ROBUSTPI_COMPILED not 0)")
+    if prepare(eng) is not None:
+        return eng._plan_cache["fused report"]
+    whole = eng._plan_cache["fused report"]
+    if prepare(eng, "derivatives") is None:
+        return whole
+    part = eng._plan_cache["fused derivatives report"]
+    return FusedReport(True, whole.reason, True, whole.blocks | part.blocks,
+                       part.compile_seconds, part.max_error, part.digest, part.source)

@@ -662,6 +662,32 @@ class StackedSystem:
             self._plan_cache[key] = fn
         return fn
 
+    def compiled_report(self) -> _fused.FusedReport:
+        """Whether the right-hand side runs on a fused numba kernel, and why not if it does not.
+
+        With ``ROBUSTPI_FUSED=1`` (and numba installed), the "rhs" and "derivatives"
+        functions of a loop whose blocks all trace are one compiled kernel generated
+        from the block functions (:mod:`robustpi.ensemble._fused`), verified against the
+        numpy plan before it is used; otherwise they are the numpy plan's.
+
+        Returns
+        -------
+        robustpi.ensemble._fused.FusedReport
+            ``compiled``, ``reason`` (why not), ``blocks`` (per block: "traced",
+            "linear", "held", "state" or why it does not trace), ``compile_seconds``,
+            ``max_error`` (in units of 1e-12 relative), ``digest`` and ``source``.
+
+        Examples
+        --------
+        >>> import numpy as np, robustpi as rp
+        >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+        >>> eng = rp.ensemble.StackedSystem(rp.controllers.robust_pi(g))
+        >>> rep = eng.compiled_report()
+        >>> rep.compiled or bool(rep.reason)
+        True
+        """
+        return _fused.report(self)
+
     def derivatives(
         self, t: float, X: np.ndarray, e: np.ndarray | None = None, out: np.ndarray | None = None
     ) -> np.ndarray:
