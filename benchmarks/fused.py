@@ -1,0 +1,183 @@
+"""The fused right-hand side (robustpi/ensemble/_fused.py) against the numpy plan.
+
+Three measurements on the two cases of benchmarks/peers.py (the first-order plant under the
+robust PI (13), and the pendulum of Sec. 3.3 under its sliding PI):
+
+* **per call**: one ``derivatives`` call of the bound system at N = 1 (python-control's
+  layout), 10, 100, 1000 samples, numpy plan against the fused kernel (wall-clock medians of
+  ``timeit`` batches, microseconds per call);
+* **ensemble**: ``rp.simulate(..., samples=N)`` on [0, 10] s at rtol 1e-6, atol 1e-9 (the
+  per-sample BDF) with ``ROBUSTPI_FUSED`` 0 and 1, N = 10, 100, 1000: CPU seconds
+  (``time.process_time``), medians of interleaved repeats, and the largest state difference;
+* **compile**: each case's kernel compiled cold (an empty cache folder) and loaded warm from
+  numba's disk cache in a fresh process.
+
+Run: ``python benchmarks/fused.py [--n 10,100,1000] [--repeat 3]``. Writes
+``benchmarks/results/fused.json``; ``python benchmarks/tables.py`` renders its tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import timeit
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+
+
+def _peers() -> Any:
+    spec = importlib.util.spec_from_file_location("_bench_peers", HERE / "peers.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _bound(peers: Any, case: str, n: int) -> tuple[Any, np.ndarray]:
+    from robustpi.ensemble import StackedSystem
+
+    c = peers.CASES[case]
+    eng = StackedSystem(c["loop"]())
+    if n == 1:
+        return eng.bind({}, 1), np.array(c["x0"], dtype=float)
+    X = np.array(c["x0"], dtype=float)[:, None] * np.linspace(0.5, 1.5, n)
+    return eng.bind(peers.samples(case, n), n), X
+
+
+def per_call(peers: Any, case: str, n: int) -> dict[str, float]:
+    """Microseconds per derivatives call, numpy plan and fused kernel."""
+    out = {}
+    for flag in ("0", "1"):
+        os.environ["ROBUSTPI_FUSED"] = flag
+        eng, X = _bound(peers, case, n)
+        fn = eng.function("derivatives", X.ndim)
+        assert getattr(fn, "fused", False) == (flag == "1"), eng.compiled_report().reason
+        fn(0.3, X, None, None)
+        timer = timeit.Timer(lambda fn=fn, X=X: fn(0.3, X, None, None))
+        number = max(1, int(0.05 / max(timer.timeit(10) / 10, 1e-9)))
+        runs = timer.repeat(5, number)
+        out["numpy" if flag == "0" else "fused"] = 1e6 * statistics.median(runs) / number
+    return out
+
+
+def ensemble(peers: Any, case: str, n: int, repeat: int) -> dict[str, Any]:
+    """CPU seconds of rp.simulate with N samples, numpy and fused, and the state difference."""
+    params = peers.samples(case, n)
+    states, times = {}, {"0": [], "1": []}
+    for flag in ("0", "1"):  # warm up (and compile)
+        os.environ["ROBUSTPI_FUSED"] = flag
+        states[flag] = peers.run_robustpi(case, params)
+    for _ in range(repeat):
+        for flag in ("0", "1"):
+            os.environ["ROBUSTPI_FUSED"] = flag
+            t0 = time.process_time()
+            peers.run_robustpi(case, params)
+            times[flag].append(time.process_time() - t0)
+    return {"numpy_s": statistics.median(times["0"]), "fused_s": statistics.median(times["1"]),
+            "max_state_diff": float(np.max(np.abs(states["1"] - states["0"])))}
+
+
+_PROBE = """
+import os, sys, time
+os.environ["ROBUSTPI_FUSED"] = "1"
+sys.path.insert(0, {here!r})
+t0 = time.perf_counter()
+import numba  # noqa: F401
+t_numba = time.perf_counter() - t0
+import importlib.util
+spec = importlib.util.spec_from_file_location("_bench_fused", {path!r})
+mod = importlib.util.module_from_spec(spec); sys.modules[spec.name] = mod
+spec.loader.exec_module(mod)
+peers = mod._peers()
+eng, X = mod._bound(peers, {case!r}, 1)
+t0 = time.perf_counter()
+rep = eng.compiled_report()
+print(rep.compiled, time.perf_counter() - t0, rep.compile_seconds, t_numba)
+"""
+
+
+def compile_times(case: str) -> dict[str, float]:
+    """Cold compile and warm load (fresh processes, one cache folder) of the case's kernel."""
+    with tempfile.TemporaryDirectory() as folder:
+        env = dict(os.environ, ROBUSTPI_CACHE_DIR=folder)
+        code = _PROBE.format(here=str(HERE), path=str(Path(__file__).resolve()), case=case)
+        out = {}
+        for label in ("cold", "warm"):
+            res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                                 text=True, check=True)
+            ok, total, compile_s, numba_s = res.stdout.split()[-4:]
+            assert ok == "True", res.stdout
+            out[f"{label}_s"] = float(compile_s)
+            out["numba_import_s"] = float(numba_s)
+    return out
+
+
+def tables(results: dict[str, Any]) -> None:
+    """Print the tables of a results file (benchmarks/tables.py puts them in the README)."""
+    print("One derivatives call (microseconds, wall-clock medians), numpy plan and fused "
+          "kernel; in brackets numpy over fused")
+    ns = sorted({r["n"] for r in results["per_call"]})
+    print("| case | " + " | ".join(f"N = {n}" for n in ns) + " |")
+    print("|---|" + "---|" * len(ns))
+    for case in dict.fromkeys(r["case"] for r in results["per_call"]):
+        cells = []
+        for n in ns:
+            r = next(r for r in results["per_call"] if r["case"] == case and r["n"] == n)
+            cells.append(f"{r['numpy']:.1f} / {r['fused']:.1f} ({r['numpy'] / r['fused']:.1f}x)")
+        print(f"| {case} | " + " | ".join(cells) + " |")
+    print()
+    print(f"rp.simulate with N samples (CPU seconds, medians of {results['repeat']} interleaved "
+          "repeats), numpy plan and fused kernel")
+    print("| case | N | numpy | fused | numpy / fused | max state diff |")
+    print("|---|---|---|---|---|---|")
+    for r in results["ensemble"]:
+        print(f"| {r['case']} | {r['n']} | {r['numpy_s']:.3f} s | {r['fused_s']:.3f} s | "
+              f"{r['numpy_s'] / r['fused_s']:.2f} | {r['max_state_diff']:.1e} |")
+    print()
+    print("Kernel compile (cold: empty cache) and load (warm: numba's disk cache), seconds; "
+          "numba's own import apart")
+    print("| case | cold | warm | import numba |")
+    print("|---|---|---|---|")
+    for case, c in results["compile"].items():
+        print(f"| {case} | {c['cold_s']:.2f} | {c['warm_s']:.2f} | {c['numba_import_s']:.2f} |")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", default="10,100,1000", help="comma-separated ensemble sizes")
+    ap.add_argument("--calls", default="1,10,100,1000", help="per-call sample counts")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    peers = _peers()
+    results: dict[str, Any] = {"machine": platform.platform(), "repeat": args.repeat,
+                               "per_call": [], "ensemble": [], "compile": {}}
+    for case in peers.CASES:
+        results["compile"][case] = compile_times(case)
+        print(case, "compile", results["compile"][case], flush=True)
+        for n in (int(v) for v in args.calls.split(",")):
+            results["per_call"].append({"case": case, "n": n} | per_call(peers, case, n))
+            print(case, "call", results["per_call"][-1], flush=True)
+        for n in (int(v) for v in args.n.split(",")):
+            results["ensemble"].append({"case": case, "n": n}
+                                       | ensemble(peers, case, n, args.repeat))
+            print(case, "ensemble", results["ensemble"][-1], flush=True)
+    tables(results)
+    path = HERE / "results" / "fused.json"
+    path.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"written {path}")
+
+
+if __name__ == "__main__":
+    main()
