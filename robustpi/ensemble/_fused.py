@@ -149,21 +149,21 @@ _BINARY = {"add": "+", "subtract": "-", "multiply": "*", "true_divide": "/", "po
 _CALLS = {"maximum": "_mx", "minimum": "_mn", "sign": "_sg", "absolute": "abs"}
 
 _HELPERS = '''
-@njit(**_OPT)
+@njit(inline="always", **_OPT)
 def _mx(a, b):  # np.maximum: NaN propagates, the second on ties
     if a > b or a != a:
         return a
     return b
 
 
-@njit(**_OPT)
+@njit(inline="always", **_OPT)
 def _mn(a, b):  # np.minimum
     if a < b or a != a:
         return a
     return b
 
 
-@njit(**_OPT)
+@njit(inline="always", **_OPT)
 def _sg(a):  # np.sign
     if a > 0.0:
         return 1.0
@@ -232,7 +232,7 @@ def _function(fname: str, outs: list[Any], graph: Any) -> tuple[list[str], list[
     nodes = [graph.nodes[i] for i in sorted(reach)]
     leaves = sorted((n for n in nodes if n.op == "leaf"),
                     key=lambda n: (_LEAF_ORDER[n.args[0][0]], n.id))
-    lines = ["", "", "@njit(**_OPT)",
+    lines = ["", "", "@njit(inline=\"always\", **_OPT)",
              f"def {fname}({', '.join(f'v{n.id}' for n in leaves)}):"]
     lines += [f"    v{n.id} = {_expr(n)}" for n in nodes if n.op != "leaf"]
     rets = []
