@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import robustpi as rp
-from robustpi.ensemble import EnsembleSimulationError, StackedSystem, _fused, _plan
+from robustpi.ensemble import EnsembleSimulationError, StackedSystem, _plan
 from robustpi.ensemble._trace import TraceError, trace_call
 
 pytest.importorskip("numba")

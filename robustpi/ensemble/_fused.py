@@ -35,6 +35,7 @@ Switch: ``ROBUSTPI_FUSED=1`` turns the fused right-hand side on, ``0`` off
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import importlib.util
 import logging
@@ -453,30 +454,42 @@ _NO_T = np.zeros(0)
 _EMPTY = np.zeros((0, 1))
 
 
+@dataclass
+class _Layout:
+    """What an emitter found for a loop's structure: shared by every bound copy of it."""
+
+    text: str
+    digest: str
+    rows: list[tuple[int, str]]  # (block, key) of each row of P
+    held: list[tuple[int, int]]
+    nheld: int
+    written: list[int]
+    blocks: dict[str, str]
+    verified: float | None = None  # the full verification's error, once made
+
+
 class _Fused:
     """A bound system's kernel with its param array and its tables."""
 
-    def __init__(self, kernel: Any, em: _Emitter, eng: Any) -> None:
+    def __init__(self, kernel: Any, layout: _Layout, eng: Any) -> None:
         self.kernel = kernel
-        self.held = list(em.held)
-        self.nheld = em.nheld
+        self.held = list(layout.held)
+        self.nheld = layout.nheld
         self.n, self.ny, self.ne = eng.nstates, eng._ny, eng.ninputs
-        self.P = self.params(em, eng)
+        self.P = self.params(layout, eng)
         self.free = self.P.shape[1] == 1  # every param one value: any number of columns
         self.eng = eng
 
     @staticmethod
-    def params(em: _Emitter, eng: Any) -> np.ndarray:
+    def params(layout: _Layout, eng: Any) -> np.ndarray:
         """P (nparams, N or 1): the traced params' values, one column per sample."""
-        cols = 1
-        for v in em.values:
-            if np.ndim(v) == 1:
-                cols = max(cols, np.shape(v)[0])
-        P = np.empty((len(em.values), cols))
-        for r, v in enumerate(em.values):
-            P[r] = v
-        if cols > 1 and len({np.shape(v)[0] for v in em.values if np.ndim(v) == 1}) > 1:
+        values = [eng._local_of[b][key] for (b, key) in layout.rows]
+        lengths = {np.shape(v)[0] for v in values if np.ndim(v) == 1}
+        if len(lengths) > 1:
             raise TraceError("params of different lengths")
+        P = np.empty((len(values), max(lengths, default=1)))
+        for r, v in enumerate(values):
+            P[r] = v
         return P
 
     def run(self, t: Any, X2: np.ndarray, e: Any, held: dict, dX2: np.ndarray,
@@ -603,23 +616,66 @@ def prepare(eng: Any, kind: str = "rhs") -> _Fused | None:
     return fz
 
 
-def _build(eng: Any, report: FusedReport, kind: str) -> _Fused | None:
+def _constant(value: Any) -> Any:
+    """A hashable stand-in for a param value the trace takes as a constant."""
+    if isinstance(value, np.ndarray):
+        return (value.dtype.str, value.shape, hashlib.sha1(value.tobytes()).hexdigest())
+    try:
+        hash(value)
+    except TypeError:
+        return ("id", id(value))
+    return (type(value).__name__, value)
+
+
+def _signature(eng: Any, kind: str) -> tuple:
+    """What the generated source depends on besides the structure: which params are
+    symbols and the values of the others (the structure is the unbound system's)."""
+    return (kind,) + tuple(
+        tuple((key, "sym" if _symbolic(v) else _constant(v)) for key, v in local.items())
+        for local in eng._local_of)
+
+
+def _layout(eng: Any, kind: str) -> _Layout:
+    """The layout of ``eng``'s structure and param signature, traced once per unbound system."""
+    shared = eng._shared
+    key = ("fused", _signature(eng, kind))
+    hit = shared.get(key)
+    if isinstance(hit, TraceError):
+        raise hit
+    if hit is not None:
+        return hit
     em = _Emitter(eng, kind)
     try:
         text = em.source()
-    finally:
-        report.blocks = dict(em.blocks)
-    digest = hashlib.sha256(text.encode()).hexdigest()[:20]
-    report.digest, report.source = digest, text
+    except TraceError as err:
+        err.blocks = dict(em.blocks)
+        shared[key] = err
+        raise
+    layout = _Layout(text, hashlib.sha256(text.encode()).hexdigest()[:20], list(em.rows),
+                     em.held, em.nheld, em.written, dict(em.blocks))
+    shared[key] = layout
+    return layout
+
+
+def _build(eng: Any, report: FusedReport, kind: str) -> _Fused | None:
+    try:
+        layout = _layout(eng, kind)
+    except TraceError as err:
+        report.blocks = dict(getattr(err, "blocks", {}))
+        raise
+    report.blocks, report.digest, report.source = dict(layout.blocks), layout.digest, \
+        layout.text
     if not NUMBA:
         report.reason = "numba is not installed"
         return None
-    fresh = digest not in _KERNELS
+    fresh = layout.digest not in _KERNELS
     start = time.perf_counter()
-    kernel = _load(text, digest)
+    kernel = _load(layout.text, layout.digest)
     report.compile_seconds = time.perf_counter() - start if fresh else 0.0
-    fz = _Fused(kernel, em, eng)
-    err = verify(eng, fz, em)
+    fz = _Fused(kernel, layout, eng)
+    if layout.verified is None:  # the full verification, once per layout
+        layout.verified = verify(eng, fz, layout)
+    err = max(layout.verified, check(eng, fz, layout))  # and at this system's own values
     report.max_error = err
     if not err <= 1.0:
         report.reason = (f"the compiled kernel disagrees with the numpy plan: error "
@@ -630,19 +686,21 @@ def _build(eng: Any, report: FusedReport, kind: str) -> _Fused | None:
 
 # -- verification ----------------------------------------------------------------------------
 
-def _points(eng: Any, em: _Emitter, M: int, rng: np.random.Generator) -> dict[str, Any]:
+def _points(eng: Any, layout: _Layout, M: int, rng: np.random.Generator,
+            perturb: bool = True) -> dict[str, Any]:
     """Param values of M verification samples: the bound ones, then perturbed ones."""
     vp: dict[str, Any] = {}
-    keys = {key for _, key in em.rows} | set(eng.params)
-    for key in keys:
-        owner = next((b for (b, k) in em.rows if k == key), None)
+    keys = {key for _, key in layout.rows} | set(eng.params)
+    for key in sorted(keys):
+        owner = next((b for (b, k) in layout.rows if k == key), None)
         value = eng._local_of[owner][key] if owner is not None else eng.params[key]
         if not _symbolic(value):
             vp[key] = value
             continue
         base = np.broadcast_to(np.asarray(value, dtype=float), (max(np.size(value), 1),))
         cols = base[rng.integers(0, base.size, M)].copy()
-        cols[min(2, M):] *= 1.0 + 0.05 * rng.standard_normal(M - min(2, M))
+        if perturb:
+            cols[min(2, M):] *= 1.0 + 0.05 * rng.standard_normal(M - min(2, M))
         vp[key] = cols
     return vp
 
@@ -662,15 +720,17 @@ def _error(c: np.ndarray, r: np.ndarray) -> float:
     return float(err.max(initial=0.0))
 
 
-def verify(eng: Any, fz: _Fused, em: _Emitter, M: int = 12, seed: int = 20140514) -> float:
+def verify(eng: Any, fz: _Fused, layout: _Layout, M: int = 12, seed: int = 20140514,
+           full: bool = True) -> float:
     """The largest disagreement (in units of :data:`RTOL`) of the kernel with the numpy plan.
 
     At M random points of a copy of ``eng`` bound to the bound param values and to
     perturbed ones: states of three scales, random external inputs, held outputs and
-    times, in the stacked layout, with one time per sample, and in the single layout.
+    times, in the stacked layout, with one time per sample, and in the single layout
+    (``full=False``: the stacked layout at the bound values only).
     """
     rng = np.random.default_rng(seed)
-    vp = _points(eng, em, M, rng)
+    vp = _points(eng, layout, M, rng, perturb=full)
     vb = eng.bind(vp, M)
     n, ny = eng.nstates, eng._ny
     scales = np.repeat([1.0, 0.1, 5.0], -(-M // 3))[:M]
@@ -678,18 +738,19 @@ def verify(eng: Any, fz: _Fused, em: _Emitter, M: int = 12, seed: int = 20140514
     e = rng.standard_normal((eng.ninputs, 1)) if eng.ninputs else None
     for i, _ in fz.held:
         vb._held[i] = rng.standard_normal((eng.leaves[i].noutputs, M))
-    vz = _Fused(fz.kernel, em, vb)
-    vz.P = _Fused.params(_Rows(em, vb), vb)
+    vz = _Fused(fz.kernel, layout, vb)
     ref = _plan.emit(_plan.build(vb, "rhs", False), vb)
-    rows = np.array(em.written, dtype=int)
+    rows = np.array(layout.written, dtype=int)
     worst = 0.0
     with np.errstate(all="ignore"):
-        for t in (float(rng.uniform(0, 10)), float(rng.uniform(0, 100))):
+        for t in (float(rng.uniform(0, 10)), float(rng.uniform(0, 100)))[:2 if full else 1]:
             dX_r, Y_r = ref(t, X, e, None)
             dX, Y = np.empty((n, M)), np.empty((ny, M))
             if not vz.run(t, X, e, vb._held, dX, Y):
                 return np.inf
             worst = max(worst, _error(dX, dX_r), _error(Y[rows], Y_r[rows]))
+        if not full:
+            return worst
         ts = rng.uniform(0, 10, M)
         try:
             dX_r, Y_r = ref(ts, X, e, None)
@@ -707,8 +768,7 @@ def verify(eng: Any, fz: _Fused, em: _Emitter, M: int = 12, seed: int = 20140514
         for i, _ in fz.held:
             b1._held[i] = vb._held[i][:, 0].copy()
         ref1 = _plan.emit(_plan.build(b1, "rhs", True), b1)
-        z1 = _Fused(fz.kernel, em, b1)
-        z1.P = _Fused.params(_Rows(em, b1), b1)
+        z1 = _Fused(fz.kernel, layout, b1)
         one = _wrap_rhs(z1, None, False, True)
         x = X[:, 0].copy()
         t = float(rng.uniform(0, 10))
@@ -720,11 +780,27 @@ def verify(eng: Any, fz: _Fused, em: _Emitter, M: int = 12, seed: int = 20140514
     return worst
 
 
-class _Rows:
-    """The param table of an emitter, read from another bound copy."""
+def check(eng: Any, fz: _Fused, layout: _Layout, seed: int = 19) -> float:
+    """:func:`verify` at the bound system's own param values (each bound copy, cheaply).
 
-    def __init__(self, em: _Emitter, eng: Any) -> None:
-        self.values = [eng._local_of[b][key] for (b, key) in em.rows]
+    Random states of three scales and inputs in the stacked layout with the system's own
+    samples, against the plan's interpreter (:func:`._plan.interpret`).
+    """
+    rng = np.random.default_rng(seed)
+    M = fz.P.shape[1] if not fz.free else 3
+    n, ny = eng.nstates, eng._ny
+    X = rng.standard_normal((n, M)) * np.repeat([1.0, 0.1, 5.0], -(-M // 3))[:M]
+    e = rng.standard_normal((eng.ninputs, 1)) if eng.ninputs else None
+    vb = copy.copy(eng)  # the same params; its own held outputs
+    vb._held = {i: rng.standard_normal((eng.leaves[i].noutputs, M)) for i, _ in fz.held}
+    t = float(rng.uniform(0, 10))
+    rows = np.array(layout.written, dtype=int)
+    with np.errstate(all="ignore"):
+        dX_r, Y_r = _plan.interpret(_plan.build(vb, "rhs", False), vb, t, X, e)
+        dX, Y = np.empty((n, M)), np.empty((ny, M))
+        if not _Fused(fz.kernel, layout, vb).run(t, X, e, vb._held, dX, Y):
+            return np.inf
+        return max(_error(dX, dX_r), _error(Y[rows], Y_r[rows]))
 
 
 def report(eng: Any) -> FusedReport:

@@ -355,6 +355,7 @@ class StackedSystem:
         self._csc_index: tuple[np.ndarray, np.ndarray] | None = None
         self._held: dict[int, np.ndarray] = {}
         self._plan_cache: dict[Any, Any] = {}  # generated functions by (kind, single)
+        self._shared: dict[Any, Any] = {}  # shared by the bound copies (fused kernels' traces)
         self._stateful = [b for b in leaves if b.nstates and not b.discrete]
         self.discrete_states = np.zeros(self.nstates, dtype=bool)
         for b in self.discrete_leaves:
