@@ -264,3 +264,31 @@ def test_a_call_of_other_shapes_than_the_kernels_takes_the_numpy_path():
     for k in range(3):
         np.testing.assert_allclose(got[:, k], fused(float(ts[k]), X, None, None)[:, k],
                                    rtol=1e-14)
+
+
+def test_a_user_block_of_many_numpy_functions_traces_and_agrees_nan_included():
+    def rho(y, t, p):
+        a = np.where(y > 0.1, np.tanh(y), np.exp(-y * y))
+        b = np.clip(y * p["a"], -0.5, 0.5) + np.hypot(y, t) * 1e-2
+        c = np.sign(y) * np.sqrt(np.abs(y)) + np.arctan2(y, 1.0 + t) + np.log1p(y * y)
+        d = np.maximum(np.minimum(y, 1.0), -1.0) ** 2 + ((y > 0) & (t < 5)) * 0.1
+        return a + b + c + d + np.sin(t) * np.cos(y) - (~(y < -1.0)) * y / 3
+
+    g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.TANH, 1, 0.5, 0.7))
+    plant = rp.plants.first_order(rho, params={"a": 0.7})
+    loop = rp.interconnect([plant, rp.controllers.robust_pi(g, u_limits=(-4.0, 3.0))],
+                           inplist=[], outlist=["plant.y", "ctrl.u"], outputs=["y", "u"],
+                           name="many")
+    rng = np.random.default_rng(3)
+    N = 40
+    eng = StackedSystem(loop).bind({"plant.a": rng.uniform(0.1, 2.0, N)}, N)
+    fused = eng.function("rhs")
+    assert getattr(fused, "fused", False), eng.compiled_report().reason
+    X = rng.standard_normal((2, N)) * 2.0
+    X[0, :3] = [np.nan, 0.0, -0.0]
+    X[1, 3] = np.inf
+    for t in (0.5, 7.0):
+        got = fused(t, X, None, None)
+        ref = _plan.emit(eng.plan("rhs"), eng)(t, X, None, None)
+        for g_, r_ in zip(got, ref, strict=True):
+            _agree(g_, r_, f"t = {t}")

@@ -25,9 +25,10 @@ sample in compiled code, with no Python per call:
 Whatever fails (a block that does not trace, numba missing or refusing the code,
 verification) leaves the numpy plan in place; :func:`prepare` records why
 (:class:`FusedReport`, shown by :meth:`StackedSystem.compiled_report`) and logs it at
-debug level. A loop compiles as a whole or not at all: a mixed loop (one untraceable
-block) keeps the numpy path for all its blocks. Discrete blocks' sample functions stay
-numpy; their held outputs are inputs of the kernel.
+debug level. A loop compiles as a whole, or, when its untraceable blocks are observers
+(outputs no state derivative reads), its "derivatives" calls alone (the pruned plan);
+any other mixed loop keeps the numpy path for all its blocks. Discrete blocks' sample
+functions stay numpy; their held outputs are inputs of the kernel.
 
 Switch: ``ROBUSTPI_FUSED=1`` turns the fused right-hand side on, ``0`` off
 (default: off, see :func:`enabled`); ``ROBUSTPI_COMPILED=0`` turns off every use of numba.
@@ -425,29 +426,41 @@ def _load(text: str, digest: str) -> Any:
     """The kernel of ``text``: from the process's table, numba's disk cache or a compile."""
     with _LOCK:
         kernel = _KERNELS.get(digest)
+        if isinstance(kernel, Exception):  # numba refused this text before: not again
+            raise kernel
         if kernel is not None:
             return kernel
-        folder = cache_dir()
-        name = f"robustpi_fused_{digest}"
-        if folder is not None:
-            text = text.replace("CACHE", "True", 1)
-            path = folder / f"{name}.py"
-            if not path.exists() or path.read_text() != text:
-                tmp = folder / f".{name}.{os.getpid()}.tmp"
-                tmp.write_text(text)
-                os.replace(tmp, path)
-            spec = importlib.util.spec_from_file_location(name, path)
-            module = importlib.util.module_from_spec(spec)
-            sys.modules[name] = module  # numba's cache refers to the functions by module
-            spec.loader.exec_module(module)
-            kernel = module.kernel
-        else:  # pragma: no cover - no writable folder: compile in memory, no disk cache
-            text = text.replace("CACHE", "False", 1)
-            ns: dict[str, Any] = {"__name__": name}
-            exec(compile(text, f"<{name}>", "exec"), ns)  # noqa: S102 - generated text
-            kernel = ns["kernel"]
+        try:
+            kernel = _compile(text, digest)
+        except Exception as err:  # noqa: BLE001 - kept, so a refused text is not recompiled
+            _KERNELS[digest] = err
+            raise
         _KERNELS[digest] = kernel
         return kernel
+
+
+def _compile(text: str, digest: str) -> Any:
+    """Import the kernel of ``text`` from its file (numba's disk cache) or compile it."""
+    folder = cache_dir()
+    name = f"robustpi_fused_{digest}"
+    if folder is not None:
+        text = text.replace("CACHE", "True", 1)
+        path = folder / f"{name}.py"
+        if not path.exists() or path.read_text() != text:
+            tmp = folder / f".{name}.{os.getpid()}.tmp"
+            tmp.write_text(text)
+            os.replace(tmp, path)
+        spec = importlib.util.spec_from_file_location(name, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module  # numba's cache refers to the functions by module
+        spec.loader.exec_module(module)
+        kernel = module.kernel
+    else:  # pragma: no cover - no writable folder: compile in memory, no disk cache
+        text = text.replace("CACHE", "False", 1)
+        ns: dict[str, Any] = {"__name__": name}
+        exec(compile(text, f"<{name}>", "exec"), ns)  # noqa: S102 - generated text
+        kernel = ns["kernel"]
+    return kernel
 
 
 _NO_T = np.zeros(0)
