@@ -7,7 +7,8 @@ robust PI (13), and the pendulum of Sec. 3.3 under its sliding PI):
   layout), 10, 100, 1000 samples, numpy plan against the fused kernel (wall-clock medians of
   ``timeit`` batches, microseconds per call);
 * **ensemble**: ``rp.simulate(..., samples=N)`` on [0, 10] s at rtol 1e-6, atol 1e-9 (the
-  per-sample BDF) with ``ROBUSTPI_FUSED`` 0 and 1, N = 10, 100, 1000: CPU seconds
+  per-sample BDF) with ``ROBUSTPI_FUSED`` 0 and 1 (from N = 200 on, the engine times one
+  call both ways and keeps the faster), N = 10, 100, 1000: CPU seconds
   (``time.process_time``), medians of interleaved repeats, and the largest state difference;
 * **compile**: each case's kernel compiled cold (an empty cache folder) and loaded warm from
   numba's disk cache in a fresh process.
@@ -58,7 +59,10 @@ def _bound(peers: Any, case: str, n: int) -> tuple[Any, np.ndarray]:
 
 def per_call(peers: Any, case: str, n: int) -> dict[str, float]:
     """Microseconds per derivatives call, numpy plan and fused kernel."""
+    from robustpi.ensemble import _fused
+
     out = {}
+    _fused.LARGE, large = 10**9, _fused.LARGE  # the kernel itself, whichever is faster
     for flag in ("0", "1"):
         os.environ["ROBUSTPI_FUSED"] = flag
         eng, X = _bound(peers, case, n)
@@ -69,6 +73,7 @@ def per_call(peers: Any, case: str, n: int) -> dict[str, float]:
         number = max(1, int(0.05 / max(timer.timeit(10) / 10, 1e-9)))
         runs = timer.repeat(5, number)
         out["numpy" if flag == "0" else "fused"] = 1e6 * statistics.median(runs) / number
+    _fused.LARGE = large
     return out
 
 

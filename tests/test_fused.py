@@ -292,3 +292,17 @@ def test_a_user_block_of_many_numpy_functions_traces_and_agrees_nan_included():
         ref = _plan.emit(eng.plan("rhs"), eng)(t, X, None, None)
         for g_, r_ in zip(got, ref, strict=True):
             _agree(g_, r_, f"t = {t}")
+
+
+def test_at_large_n_the_faster_of_kernel_and_numpy_is_kept_and_both_agree():
+    from robustpi.ensemble import _fused
+
+    N = _fused.LARGE
+    eng = StackedSystem(_example1()).bind({"ctrl.kp": np.linspace(2.0, 4.0, N)}, N)
+    fn = eng.function("derivatives")
+    note = eng.compiled_report().note
+    assert f"at N = {N} one call takes" in note
+    assert getattr(fn, "fused", False) == ("numpy plan is used" not in note)
+    X = np.full((2, N), 0.3)
+    _agree(fn(1.0, X, None, None), _plan.emit(eng.plan("derivatives"), eng)(1.0, X, None, None),
+           "large N")

@@ -114,17 +114,19 @@ class FusedReport:
     ``compiled``: the engine uses the kernel for its "rhs" and "derivatives" calls;
     ``derivatives_only``: for the "derivatives" calls only (the kernel of the blocks the
     derivatives read: ``reason`` then says why the whole loop does not compile);
-    ``reason``: why not (empty when compiled); ``blocks``: per block name "traced",
-    "linear", "held", "state" or why it does not trace; ``compile_seconds``: the
-    numba compile (or cache load) of this loop's kernel in this process (0 when
-    another system had made it); ``max_error``: the largest disagreement with the
-    numpy plan found by the verification (relative, see :data:`RTOL`);
+    ``reason``: why not (empty when compiled); ``note``: at N >= :data:`LARGE`, the timing
+    of one call both ways (and whether the numpy plan is kept, being faster); ``blocks``:
+    per block name "traced", "linear", "held", "state" or why it does not trace;
+    ``compile_seconds``: the numba compile (or cache load) of this loop's kernel in this
+    process (0 when another system had made it); ``max_error``: the largest disagreement
+    with the numpy plan found by the verification (in units of :data:`RTOL`);
     ``digest``: the digest of the generated source; ``source``: its text.
     """
 
     compiled: bool = False
     reason: str = ""
     derivatives_only: bool = False
+    note: str = ""
     blocks: dict[str, str] = field(default_factory=dict)
     compile_seconds: float = 0.0
     max_error: float = float("nan")
@@ -597,7 +599,38 @@ def wrap(eng: Any, kind: str, single: bool, numpy_fn: Any) -> Any:
         fz = prepare(eng, "derivatives")  # the blocks the derivatives read may all trace
     if fz is None:
         return numpy_fn
-    return _wrap_rhs(fz, numpy_fn, kind == "derivatives", single)
+    fused = _wrap_rhs(fz, numpy_fn, kind == "derivatives", single)
+    if single or eng.nsamples < LARGE or fz.nheld:
+        return fused
+    return fused if _faster(eng, fused, numpy_fn) else numpy_fn
+
+
+LARGE = 200
+"""From this many samples on, :func:`wrap` times the kernel against the numpy plan and
+keeps the faster (numpy's vectorised transcendental functions can win at large N)."""
+
+
+def _faster(eng: Any, fused: Any, numpy_fn: Any) -> bool:
+    """Whether ``fused`` is not slower than ``numpy_fn`` on the bound system (best of 3)."""
+    X = np.full((eng.nstates, eng.nsamples), 0.1)
+    e = np.zeros((eng.ninputs, 1)) if eng.ninputs else None
+    best = {}
+    with np.errstate(all="ignore"):
+        for name, fn in (("fused", fused), ("numpy", numpy_fn)):
+            fn(0.5, X, e, None)
+            times = []
+            for _ in range(3):
+                start = time.perf_counter()
+                fn(0.5, X, e, None)
+                times.append(time.perf_counter() - start)
+            best[name] = min(times)
+    note = (f"at N = {eng.nsamples} one call takes {1e6 * best['fused']:.0f} us compiled, "
+            f"{1e6 * best['numpy']:.0f} us numpy")
+    keep = best["fused"] <= 1.1 * best["numpy"]
+    for slot in ("fused report", "fused derivatives report"):
+        if slot in eng._plan_cache:
+            eng._plan_cache[slot].note = note + ("" if keep else ": the numpy plan is used")
+    return keep
 
 
 def prepare(eng: Any, kind: str = "rhs") -> _Fused | None:
@@ -830,5 +863,7 @@ def report(eng: Any) -> FusedReport:
     if prepare(eng, "derivatives") is None:
         return whole
     part = eng._plan_cache["fused derivatives report"]
-    return FusedReport(True, whole.reason, True, whole.blocks | part.blocks,
-                       part.compile_seconds, part.max_error, part.digest, part.source)
+    return FusedReport(compiled=True, reason=whole.reason, derivatives_only=True,
+                       note=part.note, blocks=whole.blocks | part.blocks,
+                       compile_seconds=part.compile_seconds, max_error=part.max_error,
+                       digest=part.digest, source=part.source)
