@@ -83,6 +83,6 @@ def stack(*components: Any) -> np.ndarray:
 
 def floats(value: Any) -> Any:
     """``np.asarray(value, dtype=float)``; a traced value (robustpi.ensemble._trace) as it is."""
-    if getattr(value, "_robustpi_traced", False):
+    if type(value) is not np.ndarray and getattr(value, "_robustpi_traced", False):
         return value
     return np.asarray(value, dtype=float)
