@@ -10,6 +10,7 @@ propagates and the engine's non-finite checks still fire; the switches are honou
 
 from __future__ import annotations
 
+import control as ct
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -186,7 +187,7 @@ def test_coercions_and_branches_raise_trace_errors_never_a_wrong_trace():
                lambda t, x, u, p: np.interp(x[0], [0.0, 1.0], [0.0, 1.0]),
                lambda t, x, u, p: range(int(p["n"]))):
         with pytest.raises(TraceError):
-            trace_call(fn, 1, 0, {"n": 2.0}, lambda v: isinstance(v, float))
+            trace_call(fn, 1, 0, {"n": 2.0}, lambda k, v: isinstance(v, float))
 
 
 def test_params_overrides_reach_the_compiled_kernel(monkeypatch):
@@ -306,3 +307,27 @@ def test_at_large_n_the_faster_of_kernel_and_numpy_is_kept_and_both_agree():
     X = np.full((2, N), 0.3)
     _agree(fn(1.0, X, None, None), _plan.emit(eng.plan("derivatives"), eng)(1.0, X, None, None),
            "large N")
+
+
+def test_a_blocks_own_vector_param_is_a_constant_of_the_kernel():
+    """A block's vector param (not a per-sample value) is baked in; the kernel agrees."""
+    def upd(t, x, u, p):
+        w = p["blk.w"]
+        return np.stack([w[0] * x[0] + w[1] * u[0] - p["blk.k"] * np.tanh(x[1]), -x[1] + u[0]])
+
+    def out(t, x, u, p):
+        return np.stack([x[0] + 0.1 * x[1]])
+
+    blk = ct.NonlinearIOSystem(upd, out, inputs=["u"], outputs=["y"], states=["a", "b"],
+                                  name="blk", params={"blk.w": np.array([-1.0, 2.0]),
+                                                      "blk.k": 0.5})
+    g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    loop = rp.interconnect([blk, rp.controllers.robust_pi(g)], inplist=[],
+                           outlist=["blk.y"], outputs=["y"], name="vec")
+    eng = StackedSystem(loop).bind({"blk.k": np.array([0.2, 0.5, 0.9])}, 3)
+    fused = eng.function("rhs")
+    assert getattr(fused, "fused", False), eng.compiled_report().reason
+    X = np.array([[0.1, -0.2, 0.3], [0.5, 0.0, -1.0], [0.0, 1.0, 2.0]])
+    for g_, r_ in zip(fused(0.0, X, None, None),
+                      _plan.emit(eng.plan("rhs"), eng)(0.0, X, None, None), strict=True):
+        _agree(g_, r_, "vector param")

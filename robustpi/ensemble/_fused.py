@@ -134,14 +134,16 @@ class FusedReport:
     source: str = field(default="", repr=False)
 
 
-def _symbolic(value: Any) -> bool:
-    """Whether a param value is traced as a symbol (float scalars and float (N,) arrays);
-    other values (ints, bools, strings, matrices) are constants of the trace."""
+def _symbolic(key: str, value: Any, user: Any = ()) -> bool:
+    """Whether a param value is traced as a symbol: float scalars, and the (N,) float
+    arrays of the user's params (``user``, the bound ones: per-sample values); other
+    values (ints, bools, strings, a block's own vectors and matrices) are constants."""
     if isinstance(value, (bool, np.bool_)):
         return False
     if isinstance(value, (float, np.floating)):
         return True
-    return isinstance(value, np.ndarray) and value.dtype.kind == "f" and value.ndim <= 1
+    return isinstance(value, np.ndarray) and value.dtype.kind == "f" and (
+        value.ndim == 0 or (value.ndim == 1 and key in user))
 
 
 # -- code generation -------------------------------------------------------------------------
@@ -307,7 +309,8 @@ class _Emitter:
              what: str) -> list[str]:
         """Trace ``fn`` of block ``b``, emit its function; the kernel names of its results."""
         graph, result, _ = trace_call(fn, b.nstates, b.ninputs,
-                                      dict(self.eng._local_of[b.index]), _symbolic)
+                                      dict(self.eng._local_of[b.index]),
+                                      lambda k, v: _symbolic(k, v, self.eng.params))
         parts = result if len(sizes) > 1 else (result,)
         if len(sizes) > 1 and (not isinstance(result, tuple) or len(result) != len(sizes)):
             raise TraceError(f"its {what} function did not return {len(sizes)} results")
@@ -677,7 +680,8 @@ def _signature(eng: Any, kind: str) -> tuple:
     """What the generated source depends on besides the structure: which params are
     symbols and the values of the others (the structure is the unbound system's)."""
     return (kind,) + tuple(
-        tuple((key, "sym" if _symbolic(v) else _constant(v)) for key, v in local.items())
+        tuple((key, "sym" if _symbolic(key, v, eng.params) else _constant(v))
+              for key, v in local.items())
         for local in eng._local_of)
 
 
@@ -740,8 +744,9 @@ def _points(eng: Any, layout: _Layout, M: int, rng: np.random.Generator,
     for key in sorted(keys):
         owner = next((b for (b, k) in layout.rows if k == key), None)
         value = eng._local_of[owner][key] if owner is not None else eng.params[key]
-        if not _symbolic(value):
-            vp[key] = value
+        if not _symbolic(key, value, eng.params):
+            if key in eng.params:  # a block's own constants come with its params
+                vp[key] = value
             continue
         base = np.broadcast_to(np.asarray(value, dtype=float), (max(np.size(value), 1),))
         cols = base[rng.integers(0, base.size, M)].copy()

@@ -414,7 +414,7 @@ def as_elements(value: Any, n: int) -> list[Any]:
 
 
 def trace_call(fn: Callable, nx: int, nu: int, params: dict[str, Any],
-               symbolic: Callable[[Any], bool]) -> tuple[Graph, Any, dict]:
+               symbolic: Callable[[str, Any], bool]) -> tuple[Graph, Any, dict]:
     """Call ``fn(t, x, u, params)`` with symbolic t, x (nx,), u (nu,) and params.
 
     Parameters
@@ -427,7 +427,7 @@ def trace_call(fn: Callable, nx: int, nu: int, params: dict[str, Any],
         The block's (namespaced) params; the values ``symbolic`` accepts become
         symbols named ``("p", key)``, the others are passed as they are.
     symbolic : callable
-        Whether a param value is traced as a symbol.
+        ``symbolic(key, value)``: whether a param value is traced as a symbol.
 
     Returns
     -------
@@ -446,7 +446,7 @@ def trace_call(fn: Callable, nx: int, nu: int, params: dict[str, Any],
     syms: dict[str, Sym] = {}
     p: dict[str, Any] = {}
     for key, value in params.items():
-        if symbolic(value):
+        if symbolic(key, value):
             syms[key] = p[key] = graph.leaf(("p", key))
         else:
             p[key] = value
