@@ -22,7 +22,7 @@ from robustpi.ensemble._trace import TraceError, trace_call
 
 pytest.importorskip("numba")
 
-QUICK = {"example1", "comparison pendulum robust PI (Sec. 3.3)", "chain6"}
+QUICK = {"example1", "comparison pendulum robust PI (Sec. 3.3)"}  # the others: slow
 DERIVATIVES_ONLY = {"chain6"}  # its monitor block calls np.asarray(u, dtype=float)
 
 
@@ -267,6 +267,7 @@ def test_a_call_of_other_shapes_than_the_kernels_takes_the_numpy_path():
                                    rtol=1e-14)
 
 
+@pytest.mark.slow  # a kernel of its own: a compile
 def test_a_user_block_of_many_numpy_functions_traces_and_agrees_nan_included():
     def rho(y, t, p):
         a = np.where(y > 0.1, np.tanh(y), np.exp(-y * y))
@@ -309,6 +310,7 @@ def test_at_large_n_the_faster_of_kernel_and_numpy_is_kept_and_both_agree():
            "large N")
 
 
+@pytest.mark.slow  # a kernel of its own: a compile
 def test_a_blocks_own_vector_param_is_a_constant_of_the_kernel():
     """A block's vector param (not a per-sample value) is baked in; the kernel agrees."""
     def upd(t, x, u, p):

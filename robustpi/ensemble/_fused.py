@@ -30,6 +30,10 @@ debug level. A loop compiles as a whole, or, when its untraceable blocks are obs
 any other mixed loop keeps the numpy path for all its blocks. Discrete blocks' sample
 functions stay numpy; their held outputs are inputs of the kernel.
 
+From :data:`LARGE` samples on, the engine times one call of the kernel and of the numpy
+plan and keeps the faster: per sample the kernel calls the scalar libm functions, and
+numpy's vectorised ones can win at large N.
+
 Switch: ``ROBUSTPI_FUSED=1`` turns the fused right-hand side on, ``0`` off
 (default: off, see :func:`enabled`); ``ROBUSTPI_COMPILED=0`` turns off every use of numba.
 """
@@ -96,7 +100,8 @@ def cache_dir() -> Path | None:
     candidates = [Path(env)] if env else []
     xdg = os.environ.get("XDG_CACHE_HOME", "").strip()
     candidates.append((Path(xdg) if xdg else Path.home() / ".cache") / "robustpi" / "fused")
-    candidates.append(Path(tempfile.gettempdir()) / f"robustpi-fused-{os.getuid()}")
+    user = getattr(os, "getuid", int)()  # 0 where there are no user ids
+    candidates.append(Path(tempfile.gettempdir()) / f"robustpi-fused-{user}")
     for path in candidates:
         try:
             path.mkdir(parents=True, exist_ok=True)
