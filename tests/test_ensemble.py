@@ -120,6 +120,8 @@ def test_each_block_output_evaluated_once_per_call():
             setattr(sub, attr, counted)
     # the wrapper reads u, so declare what the plant's own output function shows
     sys.syslist[0].direct_feedthrough = False
+    for sub in sys.syslist:  # counted calls: the numpy plan's, never a fused kernel's
+        sub.traceable = False
     eng = StackedSystem(sys).bind({"plant.a": np.linspace(0.3, 0.7, 5)}, 5)
     calls.clear()
     eng.derivatives(0.1, np.full((2, 5), 0.1))

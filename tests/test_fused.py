@@ -333,3 +333,14 @@ def test_a_blocks_own_vector_param_is_a_constant_of_the_kernel():
     for g_, r_ in zip(fused(0.0, X, None, None),
                       _plan.emit(eng.plan("rhs"), eng)(0.0, X, None, None), strict=True):
         _agree(g_, r_, "vector param")
+
+
+def test_a_block_that_declares_traceable_false_keeps_the_numpy_plan():
+    """A block with side effects (a call counter) opts out: its calls stay Python calls."""
+    loop = _example1()
+    plant = next(s for s in loop.syslist if s.name == "plant")
+    plant.traceable = False
+    eng = StackedSystem(loop).bind({}, 1)
+    report = eng.compiled_report()
+    assert not report.compiled and "traceable = False" in report.reason
+    assert not getattr(eng.function("derivatives", 1), "fused", False)

@@ -313,6 +313,8 @@ class _Emitter:
     def call(self, fname: str, fn: Any, b: Any, sizes: tuple[int, ...], u: list[str],
              what: str) -> list[str]:
         """Trace ``fn`` of block ``b``, emit its function; the kernel names of its results."""
+        if getattr(b.sys, "traceable", True) is False:
+            raise TraceError("the block declares traceable = False")
         graph, result, _ = trace_call(fn, b.nstates, b.ninputs,
                                       dict(self.eng._local_of[b.index]),
                                       lambda k, v: _symbolic(k, v, self.eng.params))
