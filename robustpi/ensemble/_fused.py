@@ -325,6 +325,7 @@ class _Emitter:
         for part, n in zip(parts, sizes, strict=True):
             outs += as_elements(part, n)
         lines, leaves = _function(fname, outs, graph)
+        lines.insert(2, f"# block '{b.name}': its {what} function, traced")
         self.funcs += lines
         args = []
         for leaf in leaves:
@@ -720,8 +721,8 @@ def _build(eng: Any, report: FusedReport, kind: str) -> _Fused | None:
     except TraceError as err:
         report.blocks = dict(getattr(err, "blocks", {}))
         raise
-    report.blocks, report.digest, report.source = dict(layout.blocks), layout.digest, \
-        layout.text
+    report.blocks, report.digest = dict(layout.blocks), layout.digest
+    report.source = layout.text.replace("CACHE", str(cache_dir() is not None), 1)
     if not NUMBA:
         report.reason = "numba is not installed"
         return None
