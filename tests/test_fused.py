@@ -344,3 +344,28 @@ def test_a_block_that_declares_traceable_false_keeps_the_numpy_plan():
     report = eng.compiled_report()
     assert not report.compiled and "traceable = False" in report.reason
     assert not getattr(eng.function("derivatives", 1), "fused", False)
+
+
+@pytest.mark.slow  # a compile, and a fresh process that imports numba
+def test_the_kernel_is_cached_on_disk_by_its_source_and_a_new_process_loads_it(
+        tmp_path, monkeypatch):
+    import subprocess
+    import sys
+
+    monkeypatch.setenv("ROBUSTPI_CACHE_DIR", str(tmp_path))
+    code = (
+        "import numpy as np, robustpi as rp\n"
+        "from robustpi.ensemble import StackedSystem\n"
+        "g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))\n"
+        "plant = rp.plants.first_order(lambda y, t, p: 0.271828 * np.sin(y + t))\n"
+        "loop = rp.interconnect([plant, rp.controllers.robust_pi(g)], inplist=[],\n"
+        "    outlist=['plant.y', 'ctrl.u'], outputs=['y', 'u'], name='cached')\n"
+        "r = StackedSystem(loop).bind({}, 1).compiled_report()\n"
+        "print(r.compiled, r.digest)\n")
+    runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           check=True).stdout.split() for _ in range(2)]
+    assert runs[0] == runs[1] and runs[0][0] == "True"
+    digest = runs[0][1]
+    assert (tmp_path / f"robustpi_fused_{digest}.py").exists()
+    index = list((tmp_path / "__pycache__").glob(f"robustpi_fused_{digest}.kernel-*.nbi"))
+    assert index, sorted(p.name for p in (tmp_path / "__pycache__").iterdir())
