@@ -504,7 +504,8 @@ class _Fused:
         self.n, self.ny, self.ne = eng.nstates, eng._ny, eng.ninputs
         self.P = self.params(layout, eng)
         self.free = self.P.shape[1] == 1  # every param one value: any number of columns
-        self.eng = eng
+        self.held_values = eng._held  # the dict the sample function fills (not eng: no cycle)
+        self.sizes = {i: eng.leaves[i].noutputs for i, _ in layout.held}
 
     @staticmethod
     def params(layout: _Layout, eng: Any) -> np.ndarray:
@@ -546,7 +547,7 @@ class _Fused:
             if not E.flags.writeable:
                 E = E.copy()
         if self.nheld:
-            parts = [np.asarray(held[i], dtype=float).reshape(self.eng.leaves[i].noutputs, -1)
+            parts = [np.asarray(held[i], dtype=float).reshape(self.sizes[i], -1)
                      for i, _ in self.held]
             cols = {p.shape[1] for p in parts}
             if not cols <= {1, N} or len(cols) > 1:
@@ -561,13 +562,13 @@ class _Fused:
 
 
 def _wrap_rhs(fz: _Fused, numpy_fn: Any, derivatives: bool, single: bool) -> Any:
-    n, ny, eng = fz.n, fz.ny, fz.eng
+    n, ny, held = fz.n, fz.ny, fz.held_values
 
     if single:
         def rhs(t, X, e, out):
             dX = np.empty(n) if out is None else out
             Y = np.empty(ny)
-            if X.ndim != 1 or not fz.run(t, X.reshape(n, 1), e, eng._held,
+            if X.ndim != 1 or not fz.run(t, X.reshape(n, 1), e, held,
                                          dX.reshape(n, 1), Y.reshape(ny, 1)):
                 return numpy_fn(t, X, e, out)
             return dX if derivatives else (dX, Y)
@@ -577,7 +578,7 @@ def _wrap_rhs(fz: _Fused, numpy_fn: Any, derivatives: bool, single: bool) -> Any
                 return numpy_fn(t, X, e, out)
             dX = np.empty(X.shape) if out is None else out
             Y = np.empty((ny, X.shape[1]))
-            if not fz.run(t, X, e, eng._held, dX, Y):
+            if not fz.run(t, X, e, held, dX, Y):
                 return numpy_fn(t, X, e, out)
             return dX if derivatives else (dX, Y)
     rhs.fused = True
