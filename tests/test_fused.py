@@ -369,3 +369,22 @@ def test_the_kernel_is_cached_on_disk_by_its_source_and_a_new_process_loads_it(
     assert (tmp_path / f"robustpi_fused_{digest}.py").exists()
     index = list((tmp_path / "__pycache__").glob(f"robustpi_fused_{digest}.kernel-*.nbi"))
     assert index, sorted(p.name for p in (tmp_path / "__pycache__").iterdir())
+
+
+def test_a_bound_engine_on_a_kernel_is_freed_without_the_cyclic_gc():
+    import gc
+    import weakref
+
+    base = StackedSystem(_example1())
+    gc.disable()
+    try:
+        eng = base.bind({"ctrl.kp": np.array([2.0, 3.0, 4.0])}, 3)
+        fn = eng.compiled_rhs(2)
+        assert getattr(fn, "fused", False)
+        fn(0.0, np.full((2, 3), 0.1), None, None)
+        del fn
+        ref = weakref.ref(eng)
+        del eng
+        assert ref() is None
+    finally:
+        gc.enable()
