@@ -259,6 +259,9 @@ def test_a_call_of_other_shapes_than_the_kernels_takes_the_numpy_path():
     assert getattr(fused, "fused", False)
     with pytest.raises(ValueError):  # numpy's own broadcast error: 2 columns, 3 params
         fused(0.0, np.zeros((2, 2)) + 0.1, None, None)
+    ints = np.ones((2, 3), dtype=int)  # not the kernel's float64: the numpy plan's answer
+    np.testing.assert_array_equal(fused(0.0, ints, None, None),
+                                  _plan.emit(eng.plan("derivatives"), eng)(0.0, ints, None, None))
     ts = np.array([0.0, 1.0, 2.0])  # one time per sample: elementwise
     X = np.full((2, 3), 0.1)
     got = fused(ts, X, None, None)

@@ -524,7 +524,8 @@ class _Fused:
         """Evaluate into dX2, Y2 (both (., N)); False when the call's shapes are not the
         kernel's (the caller then takes the numpy path)."""
         N = X2.shape[1]
-        if not self.free and self.P.shape[1] != N:
+        if (not self.free and self.P.shape[1] != N) or X2.dtype.char != "d" \
+                or dX2.dtype.char != "d":
             return False
         if type(t) is float or type(t) is np.float64 or type(t) is int:
             t0, T = float(t), _NO_T
