@@ -391,3 +391,37 @@ def test_a_bound_engine_on_a_kernel_is_freed_without_the_cyclic_gc():
         assert ref() is None
     finally:
         gc.enable()
+
+
+_UNARY = ["np.sin({})", "np.cos({})", "np.tanh({})", "np.arctan({})", "np.exp(-np.abs({}))",
+          "np.sqrt(np.abs({}))", "np.abs({})", "np.sign({})", "(-{})", "({}) ** 2"]
+_BINARY = ["({} + {})", "({} - {})", "({} * {})", "np.maximum({}, {})", "np.minimum({}, {})",
+           "np.hypot({}, {})", "np.where({0} > {1}, {0}, 0.5 * {1})", "np.clip({}, -1.0, {})"]
+
+
+def _expressions():
+    leaves = st.sampled_from(["y", "t", 'p["a"]', "0.7", "2.5"])
+    return st.recursive(leaves, lambda inner: st.one_of(
+        st.tuples(st.sampled_from(_UNARY), inner).map(lambda a: a[0].format(a[1])),
+        st.tuples(st.sampled_from(_BINARY), inner, inner).map(lambda a: a[0].format(a[1], a[2]))),
+        max_leaves=6)
+
+
+@pytest.mark.slow  # every expression is a kernel of its own: a compile each
+@settings(max_examples=6, deadline=None)
+@given(expr=_expressions())
+def test_random_user_expressions_compile_and_agree_with_numpy(expr):
+    rho = eval(f"lambda y, t, p: {expr} + 0.0 * y")  # noqa: S307 - the test's own grammar
+    g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    plant = rp.plants.first_order(rho, params={"a": 0.3})
+    loop = rp.interconnect([plant, rp.controllers.robust_pi(g)], inplist=[],
+                           outlist=["plant.y", "ctrl.u"], outputs=["y", "u"], name="expr")
+    rng = np.random.default_rng(5)
+    eng = StackedSystem(loop).bind({"plant.a": rng.uniform(-2, 2, 7)}, 7)
+    fused = eng.function("rhs")
+    assert getattr(fused, "fused", False), (expr, eng.compiled_report().reason)
+    X = rng.standard_normal((2, 7)) * 3.0
+    for t in (0.0, 2.7):
+        for g_, r_ in zip(fused(t, X, None, None),
+                          _plan.emit(eng.plan("rhs"), eng)(t, X, None, None), strict=True):
+            _agree(g_, r_, expr)
