@@ -23,7 +23,7 @@ from robustpi.ensemble._trace import TraceError, trace_call
 pytest.importorskip("numba")
 
 QUICK = {"example1", "comparison pendulum robust PI (Sec. 3.3)"}  # the others: slow
-DERIVATIVES_ONLY = {"chain6"}  # its monitor block calls np.asarray(u, dtype=float)
+DERIVATIVES_ONLY: set[str] = set()  # loops whose observers do not trace (none today)
 
 
 @pytest.fixture(autouse=True)
@@ -120,11 +120,30 @@ def test_every_shipped_loop_compiles_and_agrees_with_the_numpy_plan(name):
 
 
 def test_the_shipped_loops_that_compile_are_all_of_them():
-    """The claim of the docs: every loop of tests/shipped_loops.py compiles as a whole,
-    except the chain of order 6, whose monitor compiles the derivatives only."""
+    """The claim of the docs: every loop of tests/shipped_loops.py compiles as a whole (the
+    parametrized test above checks each; here, that it covers them all)."""
     names = set(_names())
     assert names == set(_shipped())
     assert DERIVATIVES_ONLY <= names
+
+
+def test_a_loop_whose_only_untraceable_block_is_an_observer_compiles_its_derivatives():
+    g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    plant = rp.plants.first_order(lambda y, t, p: 0.4 * np.sin(t) + 0.0 * y)
+    mon = ct.NonlinearIOSystem(None, lambda t, x, u, p: 2.0 * np.asarray(u, dtype=float),
+                               inputs=["y"], outputs=["m"], name="mon")
+    loop = rp.interconnect([plant, rp.controllers.robust_pi(g), mon], inplist=[],
+                           outlist=["plant.y", "ctrl.u", "mon.m"], outputs=["y", "u", "m"],
+                           name="observed")
+    eng = StackedSystem(loop).bind({"ctrl.kp": np.array([2.0, 3.0])}, 2)
+    report = eng.compiled_report()
+    assert report.compiled and report.derivatives_only and "'mon'" in report.reason
+    assert not getattr(eng.function("rhs"), "fused", False)
+    fused = eng.function("derivatives")
+    assert getattr(fused, "fused", False)
+    X = np.array([[0.3, -0.1], [0.2, 0.0]])
+    _agree(fused(1.0, X, None, None),
+           _plan.emit(eng.plan("derivatives"), eng)(1.0, X, None, None), "observed")
 
 
 def _example1(**kw):

@@ -235,9 +235,12 @@ def _clip(graph: Graph, a: Any, lo: Any, hi: Any) -> Any:
 
 def _reduce(op: str) -> Callable:
     def reduce(graph: Graph, a: Any, axis: Any = None, **kwargs: Any) -> Any:
-        if kwargs or axis is not None:
+        arr = np.asarray(_plain(a), dtype=object)
+        # axis 0 of a vector is all of it (a block's reduction over its rows, written for
+        # the stacked layout (n, N), meets the traced layout (n,))
+        if kwargs or not (axis is None or (axis == 0 and arr.ndim <= 1)):
             raise TraceError(f"np.{op} reduction with axis or keywords is not traced")
-        flat = [v for v in np.asarray(_plain(a), dtype=object).reshape(-1)]
+        flat = list(arr.reshape(-1))
         if not flat:
             raise TraceError(f"np.{op} of an empty array is not traced")
         acc = flat[0]
@@ -245,6 +248,15 @@ def _reduce(op: str) -> Callable:
             acc = graph.apply(op, (acc, v))
         return acc
     return reduce
+
+
+def _norm(graph: Graph, x: Any, ord: Any = None, axis: Any = None, **kwargs: Any) -> Any:
+    """np.linalg.norm of a vector (the 2-norm): the square root of the sum of squares."""
+    if ord is not None or kwargs:
+        raise TraceError("np.linalg.norm with ord or keywords is not traced")
+    arr = np.asarray(_plain(x), dtype=object)
+    squares = _wrap(np.frompyfunc(lambda v: graph.apply("multiply", (v, v)), 1, 1)(arr))
+    return np.sqrt(_reduce("add")(graph, squares, axis))
 
 
 _STRUCTURAL = {
@@ -257,7 +269,7 @@ _STRUCTURAL = {
 _SPECIAL: dict[str, Callable] = {
     "where": _where, "clip": _clip, "sum": _reduce("add"), "prod": _reduce("multiply"),
     "max": _reduce("maximum"), "amax": _reduce("maximum"), "min": _reduce("minimum"),
-    "amin": _reduce("minimum"),
+    "amin": _reduce("minimum"), "norm": _norm,
 }
 
 

@@ -33,6 +33,7 @@ import control as ct
 import numpy as np
 
 from .. import controllers, plants, tuning
+from .._params import floats
 from ..records import ExampleResult, PaperComparison
 from ..simulation import simulate
 from ..uncertainty import UncertainReal
@@ -139,7 +140,7 @@ def _monitor(des: tuning.ChainDesign) -> ct.NonlinearIOSystem:
     lams, s_g, q_bar = des.lams, des.sigma_guaranteed, des.q_bar
 
     def outfcn(t, x, u, params):
-        u = np.asarray(u, dtype=float)
+        u = floats(u)  # a traced u as it is (the fused right-hand side)
         sigma = u[N - 1] + np.tensordot(lams, u[: N - 1], axes=1)
         qnorm = np.sqrt(np.sum(u[: N - 1] ** 2, axis=0))
         return np.stack([sigma, qnorm, np.maximum(np.abs(sigma) / s_g, qnorm / q_bar)])
