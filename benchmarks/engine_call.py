@@ -5,7 +5,13 @@ one sample in python-control's layout (N = 1) and a stack of N = 64, it measures
 time of one call of (a) the generated derivative-only right-hand side
 (``StackedSystem.compiled_rhs(ndim, derivatives_only=True)``, what every integrator step
 calls) and (b) the plain interpreter of the same plan (``robustpi.ensemble._plan.interpret``,
-the reference the generated functions are tested against). Each tree is measured in its own
+the reference the generated functions are tested against); and for the sampled loops of the
+paper's comparison (:mod:`robustpi.paper.comparison`: the robust PI of Example 1 explicit at
+1 kHz, of the cascade explicit and implicit at 1 kHz, the cascade's sign SMC implicit at
+1 kHz) (c) one call of the generated instant function ``compiled_sample(1)`` (the discrete
+block's output and update at a sample instant, a new instant at every call) and (d) one
+derivative-only right-hand side between instants (the plant and the held output). Each tree is
+measured in its own
 process (``PYTHONPATH=tree``), the trees alternating, ``--repeat`` rounds each (medians over
 rounds of the best of 5 timings of 2000 calls). Give ``--before TREE`` (a checkout of the
 code before the change, e.g. ``git worktree add /tmp/before main``) to get ratios.
@@ -28,6 +34,7 @@ from typing import Any
 HERE = Path(__file__).resolve().parent
 TREE = HERE.parent
 CALLS = 2000
+SAMPLES = 1000
 
 _PROBE = r"""
 import json, sys, timeit
@@ -55,8 +62,32 @@ for name, sys_ in systems.items():
                 lambda: _plan.interpret(plan, eng, 0.3, X, None, None),
                 number=CALLS, repeat=5)) / CALLS
         out[f"{name} N={N}"] = row
+from robustpi.discontinuous import closed_loop
+from robustpi.digital import discretize
+from robustpi.paper import comparison
+cmp = comparison.cases()
+for key, label, method in (("first_order", "robust PI (13)", "explicit"),
+                           ("cascade", "robust PI (32)", "explicit"),
+                           ("cascade", "robust PI (32)", "implicit"),
+                           ("cascade", "sign SMC (2)", "implicit")):
+    case = cmp[key]
+    d = discretize(case.controllers[label][0](), 1e-3, method, b_hat=case.b_hat)
+    loop = closed_loop(case.plant(), d, case.ref())
+    eng = StackedSystem(loop).bind({}, 1)
+    X = np.array(list(case.x0) + [0.0] * d.nstates, dtype=float)
+    sample, stage = eng.compiled_sample(1), eng.compiled_rhs(1, derivatives_only=True)
+    ts = [k * 1e-3 for k in range(SAMPLES)]
+    def instants():
+        Xn = X.copy()
+        for k, t in enumerate(ts):
+            sample(t, X, None, k, Xn)
+    sample(0.0, X, None, 0, X.copy())
+    row = {"sample": min(timeit.repeat(instants, number=1, repeat=5)) / SAMPLES,
+           "between": min(timeit.repeat(lambda: stage(0.3, X, None, None),
+                                        number=CALLS, repeat=5)) / CALLS}
+    out[f"{key} {label} {method} 1 kHz"] = row
 print(json.dumps(out))
-""".replace("CALLS", str(CALLS))
+""".replace("CALLS", str(CALLS)).replace("SAMPLES", str(SAMPLES))
 
 
 def probe(tree: Path) -> dict[str, dict[str, float]]:
@@ -70,6 +101,24 @@ def probe(tree: Path) -> dict[str, dict[str, float]]:
 def median(values: list[float]) -> float:
     v = sorted(values)
     return v[len(v) // 2] if len(v) % 2 else 0.5 * (v[len(v) // 2 - 1] + v[len(v) // 2])
+
+
+WHATS = ("generated", "interpreted", "sample", "between")
+"""The figures of a probe row: continuous right-hand sides, sampled-loop instants."""
+
+
+def tables(result: dict[str, Any]) -> None:
+    """Print the tables of a results file: the continuous right-hand sides, the sampled loops."""
+    for kind in ("generated", "sample"):
+        rows = [r for r in result["rows"] if any(k.startswith(kind) for k in r)]
+        if not rows:
+            continue
+        keys = list(dict.fromkeys(k for r in rows for k in r))
+        print("| " + " | ".join(keys) + " |")
+        print("|" + "---|" * len(keys))
+        for row in rows:
+            print("| " + " | ".join(str(row.get(k, "")) for k in keys) + " |")
+        print()
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -86,23 +135,22 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for case in rounds["after"][0]:
         row: dict[str, Any] = {"case": case}
         for label in trees:
-            for what in ("generated", "interpreted"):
+            for what in WHATS:
                 vals = [r[case][what] for r in rounds[label] if what in r[case]]
                 if vals:
                     row[f"{what} {label} [us]"] = round(1e6 * median(vals), 3)
-        if "generated before [us]" in row:
-            row["before / after"] = round(row["generated before [us]"]
-                                          / row["generated after [us]"], 3)
-        row["interpreted / generated"] = round(row["interpreted after [us]"]
-                                               / row["generated after [us]"], 3)
+        main_what = "generated" if "generated after [us]" in row else "sample"
+        if f"{main_what} before [us]" in row:
+            row["before / after"] = round(row[f"{main_what} before [us]"]
+                                          / row[f"{main_what} after [us]"], 3)
+        if "interpreted after [us]" in row:
+            row["interpreted / generated"] = round(row["interpreted after [us]"]
+                                                   / row["generated after [us]"], 3)
         rows.append(row)
     result = {"machine": platform.machine(), "python": platform.python_version(),
               "cpus": os.cpu_count(), "repeat": args.repeat, "calls": CALLS,
               "before": str(args.before) if args.before else None, "rows": rows}
-    keys = list(rows[0])
-    print(" | ".join(keys))
-    for row in rows:
-        print(" | ".join(str(row.get(k, "")) for k in keys))
+    tables(result)
     out = HERE / "results" / "engine_call.json"
     out.write_text(json.dumps(result, indent=1) + "\n")
     print(f"wrote {out}")

@@ -230,19 +230,19 @@ def discretize(
                             meas, ctrl, delay, compensated)
     states = list(ctrl.state_labels)
     if method == "explicit":
-        outfcn, updfcn = _explicit(ctrl, an, record)
+        step = _explicit(ctrl, an, record)
     elif estimate_disturbance and compensated:
-        outfcn, updfcn = _implicit_estimating_delayed(an, record)
+        step = _implicit_estimating_delayed(an, record)
         states += list(DELAY_ESTIMATOR_STATES)
     elif estimate_disturbance:
-        outfcn, updfcn = _implicit_estimating(an, record)
+        step = _implicit_estimating(an, record)
         states += list(ESTIMATOR_STATES)
     elif compensated:
-        outfcn, updfcn = _implicit_delayed(an, record)
+        step = _implicit_delayed(an, record)
         states += list(DELAY_STATES)
     else:
-        outfcn, updfcn = _implicit(an, record)
-    outfcn, updfcn = _finite_only(outfcn, updfcn)
+        step = _implicit(an, record)
+    outfcn, updfcn = _instant(step, an.name, an.keys, bool(states))
     kwargs: dict[str, Any] = {"states": states} if states else {}
     sys = ct.NonlinearIOSystem(
         updfcn if states else None, outfcn, inputs=list(ctrl.input_labels),
@@ -254,46 +254,56 @@ def discretize(
     return sys
 
 
-def _finite_only(outfcn: Any, updfcn: Any) -> tuple[Any, Any]:
-    """The step on finite inputs only: a sample with a non-finite input or result (u or the
-    next state) keeps its state and outputs NaN (the C step's status 2 or 3: neither u nor
-    the state written).
+def _instant(step: Any, name: str, keys: tuple[str, ...], stateful: bool) -> tuple[Any, Any]:
+    """The block's output and update functions from one ``step(t, x, u, params) -> (y, x_next)``.
 
-    Non-finite inputs are replaced by 0 before the step (so the root solve never sees them)
-    and the affected samples masked after it; finite inputs give the same numbers as the
-    bare step.
+    The one prologue of every discrete form. The output and the update at one sample instant
+    share their work (the implicit root, the law), so the step runs once per instant: a
+    one-entry memo on the exact arguments, the time, ``x``, ``u`` and the block's params
+    (the functions stay pure; see :func:`_instant_key`). Only finite inputs reach the step:
+    a sample with a non-finite input or result (u or the next state) keeps its state and
+    outputs NaN (the C step's status 2 or 3: neither u nor the state written). Non-finite
+    inputs are replaced by 0 before the step (so the root solve never sees them) and the
+    affected samples masked after it; finite inputs give the step's own numbers.
+    ``x_next`` is None for a stateless block (``stateful`` False).
     """
-    def clean(u: Any) -> tuple[np.ndarray, Any]:
+    memo: dict[str, Any] = {}
+
+    def run(t, x, u, params):
+        x = np.asarray(x, dtype=float)
         u = np.asarray(u, dtype=float)
+        p = local(params, name, keys)
+        key = _instant_key(t, params, p, u, x)
+        entry = memo.get("entry")  # one (key, p, value) tuple: thread-safe
+        if entry is not None and entry[0] == key:
+            return entry[2]
         ok = np.isfinite(u)
         if ok.all():
-            return u, None
-        return np.where(ok, u, 0.0), ~ok.all(axis=0)
-
-    def out(t, x, u, params):
-        # a step whose next state is not finite outputs NaN too, as the C writes no u then
-        u, bad = clean(u)
-        y = np.asarray(outfcn(t, x, u, params), dtype=float)
+            bad = None
+        else:
+            u, bad = np.where(ok, u, 0.0), ~ok.all(axis=0)
+        y, xn = step(t, x, u, params)
+        y = np.asarray(y, dtype=float)
         worse = ~np.isfinite(y).all(axis=0)
-        if updfcn is not None and np.size(x):
-            worse = worse | ~np.isfinite(np.asarray(updfcn(t, x, u, params))).all(axis=0)
+        if stateful and x.size:
+            xn = np.asarray(xn, dtype=float)
+            worse = worse | ~np.isfinite(xn).all(axis=0)
         bad = worse if bad is None else bad | worse
-        return np.where(bad, np.nan, y) if np.any(bad) else y
+        if np.any(bad):
+            y = np.where(bad, np.nan, y)
+            if stateful and x.size:
+                xn = np.where(bad, np.broadcast_to(x[:, None], xn.shape)
+                              if x.ndim == 1 and xn.ndim == 2 else x, xn)
+        memo["entry"] = (key, p, (y, xn))
+        return y, xn
 
-    def upd(t, x, u, params):
-        u, bad = clean(u)
-        x = np.asarray(x, dtype=float)
-        y = np.asarray(outfcn(t, x, u, params), dtype=float)
-        xn = np.asarray(updfcn(t, x, u, params), dtype=float)
-        worse = ~(np.isfinite(y).all(axis=0) & np.isfinite(xn).all(axis=0))
-        bad = worse if bad is None else bad | worse
-        if not np.any(bad):
-            return xn
-        if x.ndim == 1 and xn.ndim == 2:
-            x = np.broadcast_to(x[:, None], xn.shape)
-        return np.where(bad, x, xn)
+    def outfcn(t, x, u, params):
+        return run(t, x, u, params)[0]
 
-    return out, upd
+    def updfcn(t, x, u, params):
+        return run(t, x, u, params)[1]
+
+    return outfcn, updfcn
 
 
 def _advance(x: Any, Ts: float, dx: Any) -> np.ndarray:
@@ -306,7 +316,7 @@ def _advance(x: Any, Ts: float, dx: Any) -> np.ndarray:
 
 
 def _instant_key(t: Any, params: Any, p: dict[str, Any], *arrays: np.ndarray) -> tuple:
-    """The memo key of one sample instant's shared pieces (output and update).
+    """The memo key of one sample instant (its output and update).
 
     The time, the input arrays and the block's params. The engine's params
     (a :class:`~robustpi._params.BoundParams`, fixed for a run) are the same
@@ -332,95 +342,74 @@ def _windup(an: Anatomy, limits: tuple[float, float] | None, dz: Any, z: Any, ra
     return conditional_integration(dz, z, raw, p["M2"], an.path_gains(sig, p)[1], limits)
 
 
-def _explicit(ctrl: ct.NonlinearIOSystem, an: Anatomy, d: Discretization) -> tuple[Any, Any]:
+def _explicit(ctrl: ct.NonlinearIOSystem, an: Anatomy, d: Discretization) -> Any:
     """u[k] = the continuous output, x[k+1] = x[k] + Ts*f (forward Euler)."""
     Ts, meas, limits = d.Ts, d.measurement, d.u_limits
     # a block with its own limits clips and has the anti-windup already
     windup = limits is not None and an.kind == "robust_pi" and info(ctrl).u_limits is None
+    stateful = ctrl.nstates > 0
 
-    def outfcn(t, x, u, params):
-        um = meas.apply(t, Ts, np.asarray(u, dtype=float))
-        return _clip(ctrl.outfcn(t, x, um, params), limits)
-
-    def updfcn(t, x, u, params):
-        um = meas.apply(t, Ts, np.asarray(u, dtype=float))
+    def step(t, x, u, params):
+        um = meas.apply(t, Ts, u)
+        raw = ctrl.outfcn(t, x, um, params)
+        y = _clip(raw, limits)
+        if not stateful:
+            return y, None
         dx = ctrl.updfcn(t, x, um, params)
         if windup:
             p = local(params, an.name, an.keys)
-            raw = np.asarray(ctrl.outfcn(t, x, um, params), dtype=float)[0]
             sig = an.signals(um)
-            dx = stack(_windup(an, limits, np.asarray(dx, dtype=float)[0], x[0], raw, sig, p))
-        return _advance(x, Ts, dx)
+            dx = stack(_windup(an, limits, np.asarray(dx, dtype=float)[0], x[0],
+                               np.asarray(raw, dtype=float)[0], sig, p))
+        return y, _advance(x, Ts, dx)
 
-    return outfcn, updfcn
+    return step
 
 
-def _implicit(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
+def _implicit(an: Anatomy, d: Discretization) -> Any:
     """(I1)-(I3) of :mod:`robustpi.digital.implicit` for the block's kind."""
     Ts, meas, limits, b_hat = d.Ts, d.measurement, d.u_limits, d.b_hat
     K = PROPORTIONAL_GAIN[an.kind]
+    stateful = an.state is not None
 
-    memo: dict[str, Any] = {}
-
-    def pieces(t, u, params):
-        um = meas.apply(t, Ts, np.asarray(u, dtype=float))
+    def step(t, x, u, params):
+        um = meas.apply(t, Ts, u)
         p = local(params, an.name, an.keys)
-        # the output and the update at one instant share the root: a one-entry memo on
-        # the exact arguments (the functions stay pure)
-        key = _instant_key(t, params, p, um)
-        entry = memo.get("entry")  # one (key, p, value) tuple: thread-safe
-        if entry is not None and entry[0] == key and entry[1] is p:
-            return entry[2]
         sig = an.signals(um)
         rho, _ = an.path_gains(sig, p)
         c = Ts * b_hat * p[K] * rho
         v = implicit_shape(an.kind, an.surface(sig, p), c, p, an.alpha, d.max_iter)
-        memo["entry"] = (key, p, (sig, p, v))
-        return sig, p, v
-
-    def raw_output(t, x, u, params):
-        sig, p, v = pieces(t, u, params)
         if an.kind == "sign_smc":
-            out = -p["k"] * v
+            raw = -p["k"] * v
         else:
-            out = an.law(v, x[0] if an.state is not None else None, sig, p)
+            raw = an.law(v, x[0] if stateful else None, sig, p)
         if an.gain is not None:
-            out = an.gain(sig, p) * out
+            raw = an.gain(sig, p) * raw
         if an.feedforward is not None:
-            out = out + an.feedforward(sig, p)
-        return out
-
-    def outfcn(t, x, u, params):
-        return _clip(stack(raw_output(t, x, u, params)), limits)
-
-    def updfcn(t, x, u, params):
-        sig, p, v = pieces(t, u, params)
+            raw = raw + an.feedforward(sig, p)
+        y = _clip(stack(raw), limits)
+        if not stateful:
+            return y, None
         dx = an.rate(v, sig, p)
         if an.gain is not None:
             dx = an.gain(sig, p) * dx
         if limits is not None and an.kind == "robust_pi":
-            dx = _windup(an, limits, dx, x[0], raw_output(t, x, u, params), sig, p)
-        return _advance(x, Ts, stack(dx))
+            dx = _windup(an, limits, dx, x[0], raw, sig, p)
+        return y, _advance(x, Ts, stack(dx))
 
-    return outfcn, updfcn
+    return step
 
 
-def _implicit_estimating(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
+def _implicit_estimating(an: Anatomy, d: Discretization) -> Any:
     """(I1') of :mod:`robustpi.digital.implicit`: the prediction with the disturbance estimate.
 
     State x = (z, s_prev, u_prev, w_ready); u_prev is the applied u - ff.
     """
     Ts, meas, limits, b_hat = d.Ts, d.measurement, d.u_limits, d.b_hat
-    memo: dict[str, Any] = {}
 
-    def pieces(t, x, u, params):
-        x = np.asarray(x, dtype=float)
-        um = meas.apply(t, Ts, np.asarray(u, dtype=float))
+    def step(t, x, u, params):
+        um = meas.apply(t, Ts, u)
         p = local(params, an.name, an.keys)
-        key = _instant_key(t, params, p, um, x)
-        entry = memo.get("entry")  # one (key, p, value) tuple: thread-safe
-        if entry is not None and entry[0] == key and entry[1] is p:
-            return entry[2]
         sig = an.signals(um)
         rho_p, rho_z = an.path_gains(sig, p)
         s = an.surface(sig, p)
@@ -432,39 +421,23 @@ def _implicit_estimating(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
         ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
         raw = an.law(q, z, sig, p) + ff
         out = _clip(raw, limits)
-        value = (sig, p, q, s, out, ff, raw)
-        memo["entry"] = (key, p, value)
-        return value
+        z_next = z + Ts * _windup(an, limits, an.rate(q, sig, p), z, raw, sig, p)
+        return stack(out), stack(z_next, s, out - ff, 1.0 + 0.0 * ready)
 
-    def outfcn(t, x, u, params):
-        return stack(pieces(t, x, u, params)[4])
-
-    def updfcn(t, x, u, params):
-        sig, p, q, s, out, ff, raw = pieces(t, x, u, params)
-        x = np.asarray(x, dtype=float)
-        z_next = x[0] + Ts * _windup(an, limits, an.rate(q, sig, p), x[0], raw, sig, p)
-        return stack(z_next, s, out - ff, 1.0 + 0.0 * x[3])
-
-    return outfcn, updfcn
+    return step
 
 
-def _implicit_delayed(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
+def _implicit_delayed(an: Anatomy, d: Discretization) -> Any:
     """(D1)-(D2) of :mod:`robustpi.digital.implicit`: (I1)-(I3) from the predicted s.
 
     State x = (z, p_prev); p_prev is the proportional part of the applied u (after the
     limits), u - ff - rho_z*S_M2[z].
     """
     Ts, meas, limits, b_hat, delay = d.Ts, d.measurement, d.u_limits, d.b_hat, d.delay
-    memo: dict[str, Any] = {}
 
-    def pieces(t, x, u, params):
-        x = np.asarray(x, dtype=float)
-        um = meas.apply(t, Ts, np.asarray(u, dtype=float))
+    def step(t, x, u, params):
+        um = meas.apply(t, Ts, u)
         p = local(params, an.name, an.keys)
-        key = _instant_key(t, params, p, um, x)
-        entry = memo.get("entry")  # one (key, p, value) tuple: thread-safe
-        if entry is not None and entry[0] == key and entry[1] is p:
-            return entry[2]
         sig = an.signals(um)
         rho_p, rho_z = an.path_gains(sig, p)
         z, p_prev = x[0], x[1]
@@ -474,23 +447,14 @@ def _implicit_delayed(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
         ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
         raw = an.law(q, z, sig, p) + ff
         out = _clip(raw, limits)
-        value = (sig, p, q, out - ff - rho_z * _saturate(z, p["M2"]), out, raw)
-        memo["entry"] = (key, p, value)
-        return value
+        applied = out - ff - rho_z * _saturate(z, p["M2"])
+        dz = _windup(an, limits, an.rate(q, sig, p), z, raw, sig, p)
+        return stack(out), stack(z + Ts * dz, applied)
 
-    def outfcn(t, x, u, params):
-        return stack(pieces(t, x, u, params)[4])
-
-    def updfcn(t, x, u, params):
-        sig, p, q, applied, _, raw = pieces(t, x, u, params)
-        x = np.asarray(x, dtype=float)
-        dz = _windup(an, limits, an.rate(q, sig, p), x[0], raw, sig, p)
-        return stack(x[0] + Ts * dz, applied)
-
-    return outfcn, updfcn
+    return step
 
 
-def _implicit_estimating_delayed(an: Anatomy, d: Discretization) -> tuple[Any, Any]:
+def _implicit_estimating_delayed(an: Anatomy, d: Discretization) -> Any:
     """(D1')-(D2') of :mod:`robustpi.digital.implicit`: the estimate, predicted over the delay.
 
     State x = (z, s_prev, u_prev, w_ready, u_prev2, w_hat); u_prev and u_prev2 are the
@@ -498,16 +462,10 @@ def _implicit_estimating_delayed(an: Anatomy, d: Discretization) -> tuple[Any, A
     """
     Ts, meas, limits, b_hat, delay = d.Ts, d.measurement, d.u_limits, d.b_hat, d.delay
     mu = ESTIMATE_FILTER
-    memo: dict[str, Any] = {}
 
-    def pieces(t, x, u, params):
-        x = np.asarray(x, dtype=float)
-        um = meas.apply(t, Ts, np.asarray(u, dtype=float))
+    def step(t, x, u, params):
+        um = meas.apply(t, Ts, u)
         p = local(params, an.name, an.keys)
-        key = _instant_key(t, params, p, um, x)
-        entry = memo.get("entry")  # one (key, p, value) tuple: thread-safe
-        if entry is not None and entry[0] == key and entry[1] is p:
-            return entry[2]
         sig = an.signals(um)
         rho_p, rho_z = an.path_gains(sig, p)
         s = an.surface(sig, p)
@@ -523,17 +481,7 @@ def _implicit_estimating_delayed(an: Anatomy, d: Discretization) -> tuple[Any, A
         ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
         raw = an.law(q, z, sig, p) + ff
         out = _clip(raw, limits)
-        value = (sig, p, q, s, out, ff, w_hat, raw)
-        memo["entry"] = (key, p, value)
-        return value
+        z_next = z + Ts * _windup(an, limits, an.rate(q, sig, p), z, raw, sig, p)
+        return stack(out), stack(z_next, s, out - ff, 1.0 + 0.0 * ready, u_prev, w_hat)
 
-    def outfcn(t, x, u, params):
-        return stack(pieces(t, x, u, params)[4])
-
-    def updfcn(t, x, u, params):
-        sig, p, q, s, out, ff, w_hat, raw = pieces(t, x, u, params)
-        x = np.asarray(x, dtype=float)
-        z_next = x[0] + Ts * _windup(an, limits, an.rate(q, sig, p), x[0], raw, sig, p)
-        return stack(z_next, s, out - ff, 1.0 + 0.0 * x[3], x[2], w_hat)
-
-    return outfcn, updfcn
+    return step
