@@ -62,7 +62,8 @@ def proportional_term(s: Any, g: Mapping[str, Any], alpha: Sigmoid) -> np.ndarra
     >>> print(np.round(proportional_term(np.array([-0.01, 0.0, 1.0]), g, ARCTAN), 4))
     [-0.5184  0.      3.    ]
     """
-    shaped = gamma_value(alpha, g["L"] * np.asarray(s), g["beta0"], g["beta1"], g["kappa"])
+    Ls = g["L"] * (s if type(s) is np.float64 else np.asarray(s))
+    shaped = gamma_value(alpha, Ls, g["beta0"], g["beta1"], g["kappa"])
     return _saturate(shaped, g["M1"])
 
 

@@ -375,8 +375,8 @@ def gamma_value(
     >>> float(gamma_value(ARCTAN, 1.0, 1.0, 1.0, 0.5))   # arctan(1)*sqrt(2)
     1.1107207345395915
     """
-    if type(s) is not np.ndarray or s.dtype.char != "d":
-        s = real_values("s", s)
+    if type(s) is not np.float64 and (type(s) is not np.ndarray or s.dtype.char != "d"):
+        s = real_values("s", s)  # one sample (np.float64) skips the conversion: the same numbers
     return alpha.function(s) * (beta0 + beta1 * s * s) ** kappa
 
 
@@ -409,7 +409,7 @@ def gamma_derivative(
     >>> float(gamma_derivative(ARCTAN, 0.0, 4.0, 1.0, 0.5))   # alpha'(0)*beta0^kappa
     2.0
     """
-    if type(s) is not np.ndarray or s.dtype.char != "d":
+    if type(s) is not np.float64 and (type(s) is not np.ndarray or s.dtype.char != "d"):
         s = real_values("s", s)
     base = beta0 + beta1 * s * s
     return alpha.derivative_function(s) * base**kappa + alpha.function(

@@ -174,6 +174,8 @@ ESTIMATE_FILTER = 0.5
 """Gain mu of the first-order filter on the one-step disturbance estimate of the
 delay-compensated form (D1'): w_hat_k = w_hat_{k-1} + mu*(raw_k - w_hat_{k-1})."""
 
+_INF = float("inf")
+
 REL_TOL = 4 * np.finfo(float).eps
 """Convergence when a step changes |q| by at most REL_TOL*|q| (or the bracket is that narrow)."""
 
@@ -185,11 +187,13 @@ class ImplicitSolveError(RuntimeError):
     """The root solve of (I1) did not converge within its iteration bound."""
 
 
-def _pi_terms(r: np.ndarray, g: Mapping[str, Any], alpha: Sigmoid) -> tuple[Any, Any]:
+def _pi_terms(r: Any, g: Mapping[str, Any], alpha: Sigmoid) -> tuple[Any, Any]:
     """P(r) and P'(r) for r >= 0 (P' = 0 where S_M1 saturates)."""
     P = proportional_term(r, g, alpha)
     Lr = g["L"] * r
     dgam = g["L"] * gamma_derivative(alpha, Lr, g["beta0"], g["beta1"], g["kappa"])
+    if type(P) is np.float64:  # one sample
+        return P, dgam if abs(P) < g["M1"] else 0.0
     return P, np.where(np.abs(P) < g["M1"], dgam, 0.0)
 
 
@@ -241,6 +245,10 @@ def solve_implicit(
     """
     s = np.asarray(s, dtype=float)
     c = np.asarray(c, dtype=float)
+    if s.ndim == 0 and c.ndim == 0 and all(type(g[k]) in _SCALARS for k in _GAINS):
+        one = _solve_one(s[()], c[()], g, alpha, max_iter)
+        if one is not None:
+            return one if return_iterations else one[0]
     if s.shape != c.shape:
         s, c = np.broadcast_arrays(s, c)
     target = np.abs(s)
@@ -278,6 +286,52 @@ def solve_implicit(
         )
     q = np.sign(s) * r
     return (q, iterations) if return_iterations else q
+
+
+_SCALARS = (float, np.float64)
+_GAINS = ("L", "M1", "beta0", "beta1", "kappa")
+
+
+def _solve_one(s: np.float64, c: np.float64, g: Mapping[str, Any], alpha: Sigmoid,
+               max_iter: int) -> tuple[np.float64, int] | None:
+    """:func:`solve_implicit` for one sample (``s``, ``c`` and the gains scalars): the same
+    iterates, operation for operation, with branches in place of the masks.
+
+    None when ``s`` or ``c`` is not finite or the iteration bound is reached: the caller's
+    vectorised solve then gives the answer (or raises with its message).
+    """
+    if not (abs(s) < _INF and 0.0 < c < _INF):
+        return None
+    M1 = g["M1"]
+    with np.errstate(invalid="ignore", over="ignore"):
+        target = abs(s)
+        hi = target
+        lo = target - c * M1
+        if not lo > 0.0:
+            lo = 0.0
+        P_lo, _ = _pi_terms(lo, g, alpha)
+        if target == 0 or (lo > 0 and P_lo >= M1):  # the saturated branch
+            return np.sign(s) * lo, 0
+        slope0 = g["L"] * gamma_derivative(alpha, 0.0, g["beta0"], g["beta1"], g["kappa"])
+        start = target / (1.0 + c * slope0)
+        r = start if lo < start < hi else 0.5 * (lo + hi)
+        for it in range(1, max_iter + 1):
+            P, dP = _pi_terms(r, g, alpha)
+            f = r + c * P - target
+            if f < 0:
+                lo = r
+            elif f > 0:
+                hi = r
+            elif f == 0:
+                return np.sign(s) * r, it
+            else:  # NaN
+                return None
+            newton = r - f / (1.0 + c * dP)
+            r_new = newton if lo < newton < hi else 0.5 * (lo + hi)
+            if abs(r_new - r) <= REL_TOL * r_new or hi - lo <= REL_TOL * hi:
+                return np.sign(s) * r_new, it
+            r = r_new
+    return None
 
 
 def implicit_shape(kind: str, s: Any, c: Any, p: Mapping[str, Any], alpha: Sigmoid | None,
