@@ -457,4 +457,8 @@ def state_norm(sig: Mapping[str, Any], names: tuple[str, ...]) -> Any:
     >>> float(state_norm({"x1": 3.0, "x2": 4.0}, ("x1", "x2")))
     5.0
     """
-    return np.sqrt(sum(np.asarray(sig[n]) ** 2 for n in names))
+    total: Any = 0  # the sum of np.asarray(v)**2 over the names, left to right: the same bits
+    for n in names:
+        v = sig[n]
+        total = total + v * v
+    return np.sqrt(total)

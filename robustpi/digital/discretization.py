@@ -38,7 +38,7 @@ import numpy as np
 from .._params import BoundParams, local, stack
 from .._validation import flag, fraction, positive
 from ..blockinfo import info
-from ..laws import conditional_integration
+from ..laws import conditional_integration, pi_output, pi_rate
 from ..nonlinearities import _saturate
 from ._structure import Anatomy, Discretization, anatomy
 from .differentiator import discrete_differentiator
@@ -329,17 +329,42 @@ def _instant_key(t: Any, params: Any, p: dict[str, Any], *arrays: np.ndarray) ->
     return head + tuple(np.asarray(v, dtype=float).tobytes() for v in p.values())
 
 
+def _gains(an: Anatomy, sig: Any, p: Any) -> tuple[Any, Any]:
+    """:meth:`Anatomy.path_gains`, a shared gain (rho_z = rho_p, as in (32)) evaluated once."""
+    if an.kind == "robust_pi" and an.rho_z is an.rho_p and an.rho_p is not None:
+        rho = an.rho_p(sig, p)
+        return rho, rho
+    return an.path_gains(sig, p)
+
+
+def _law_rate(an: Anatomy, v: Any, z: Any, sig: Any, p: Any, gains: tuple[Any, Any],
+              rate: bool = True) -> tuple[Any, Any]:
+    """The block's law and (if ``rate``) its state's rate at ``v``.
+
+    For the robust PI family the law and rate of :func:`~robustpi.controllers._pi_block.pi_block`
+    (:func:`robustpi.laws.pi_output`, :func:`robustpi.laws.pi_rate`) with the path gains
+    ``gains`` evaluated once for the instant; otherwise the block's own law and rate.
+    """
+    if an.kind == "robust_pi":
+        rho_p, rho_z = gains
+        return (pi_output(v, z, p, an.alpha, rho_p, rho_z),
+                pi_rate(v, p, an.alpha, rho_p) if rate else None)
+    return an.law(v, z, sig, p), (an.rate(v, sig, p) if rate else None)
+
+
 def _clip(out: Any, limits: tuple[float, float] | None) -> Any:
     return out if limits is None else np.clip(out, limits[0], limits[1])
 
 
 def _windup(an: Anatomy, limits: tuple[float, float] | None, dz: Any, z: Any, raw: Any,
-            sig: Any, p: Any) -> Any:
-    """The integral's rate with the anti-windup (robust PI family with limits).
-    """
+            sig: Any, p: Any, rho_z: Any = None) -> Any:
+    """The integral's rate with the anti-windup (robust PI family with limits); ``rho_z``
+    the integral path's gain if already evaluated."""
     if limits is None or an.kind != "robust_pi":
         return dz
-    return conditional_integration(dz, z, raw, p["M2"], an.path_gains(sig, p)[1], limits)
+    if rho_z is None:
+        rho_z = an.path_gains(sig, p)[1]
+    return conditional_integration(dz, z, raw, p["M2"], rho_z, limits)
 
 
 def _explicit(ctrl: ct.NonlinearIOSystem, an: Anatomy, d: Discretization) -> Any:
@@ -376,25 +401,26 @@ def _implicit(an: Anatomy, d: Discretization) -> Any:
         um = meas.apply(t, Ts, u)
         p = local(params, an.name, an.keys)
         sig = an.signals(um)
-        rho, _ = an.path_gains(sig, p)
-        c = Ts * b_hat * p[K] * rho
+        gains = _gains(an, sig, p)
+        c = Ts * b_hat * p[K] * gains[0]
         v = implicit_shape(an.kind, an.surface(sig, p), c, p, an.alpha, d.max_iter)
         if an.kind == "sign_smc":
-            raw = -p["k"] * v
+            raw, dx = -p["k"] * v, None
         else:
-            raw = an.law(v, x[0] if stateful else None, sig, p)
-        if an.gain is not None:
-            raw = an.gain(sig, p) * raw
+            raw, dx = _law_rate(an, v, x[0] if stateful else None, sig, p, gains, stateful)
+        outer = None
+        if an.gain is not None:  # the outer gain (a baseline's: its path gains are (gain, gain))
+            outer = gains[0] if an.kind != "robust_pi" else an.gain(sig, p)
+            raw = outer * raw
         if an.feedforward is not None:
             raw = raw + an.feedforward(sig, p)
         y = _clip(stack(raw), limits)
         if not stateful:
             return y, None
-        dx = an.rate(v, sig, p)
-        if an.gain is not None:
-            dx = an.gain(sig, p) * dx
+        if outer is not None:
+            dx = outer * dx
         if limits is not None and an.kind == "robust_pi":
-            dx = _windup(an, limits, dx, x[0], raw, sig, p)
+            dx = _windup(an, limits, dx, x[0], raw, sig, p, gains[1])
         return y, _advance(x, Ts, stack(dx))
 
     return step
@@ -411,7 +437,7 @@ def _implicit_estimating(an: Anatomy, d: Discretization) -> Any:
         um = meas.apply(t, Ts, u)
         p = local(params, an.name, an.keys)
         sig = an.signals(um)
-        rho_p, rho_z = an.path_gains(sig, p)
+        rho_p, rho_z = gains = _gains(an, sig, p)
         s = an.surface(sig, p)
         z, s_prev, u_prev, ready = x[0], x[1], x[2], x[3]
         w_hat = ready * ((s - s_prev) / (Ts * b_hat) - u_prev)
@@ -419,9 +445,10 @@ def _implicit_estimating(an: Anatomy, d: Discretization) -> Any:
         c = Ts * b_hat * p["kp"] * rho_p
         q = implicit_shape(an.kind, predicted, c, p, an.alpha, d.max_iter)
         ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
-        raw = an.law(q, z, sig, p) + ff
+        law, rate = _law_rate(an, q, z, sig, p, gains)
+        raw = law + ff
         out = _clip(raw, limits)
-        z_next = z + Ts * _windup(an, limits, an.rate(q, sig, p), z, raw, sig, p)
+        z_next = z + Ts * _windup(an, limits, rate, z, raw, sig, p, rho_z)
         return stack(out), stack(z_next, s, out - ff, 1.0 + 0.0 * ready)
 
     return step
@@ -439,16 +466,17 @@ def _implicit_delayed(an: Anatomy, d: Discretization) -> Any:
         um = meas.apply(t, Ts, u)
         p = local(params, an.name, an.keys)
         sig = an.signals(um)
-        rho_p, rho_z = an.path_gains(sig, p)
+        rho_p, rho_z = gains = _gains(an, sig, p)
         z, p_prev = x[0], x[1]
         predicted = an.surface(sig, p) + delay * Ts * b_hat * p_prev  # (D1)
         c = Ts * b_hat * p["kp"] * rho_p
         q = implicit_shape(an.kind, predicted, c, p, an.alpha, d.max_iter)
         ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
-        raw = an.law(q, z, sig, p) + ff
+        law, rate = _law_rate(an, q, z, sig, p, gains)
+        raw = law + ff
         out = _clip(raw, limits)
         applied = out - ff - rho_z * _saturate(z, p["M2"])
-        dz = _windup(an, limits, an.rate(q, sig, p), z, raw, sig, p)
+        dz = _windup(an, limits, rate, z, raw, sig, p, rho_z)
         return stack(out), stack(z + Ts * dz, applied)
 
     return step
@@ -467,7 +495,7 @@ def _implicit_estimating_delayed(an: Anatomy, d: Discretization) -> Any:
         um = meas.apply(t, Ts, u)
         p = local(params, an.name, an.keys)
         sig = an.signals(um)
-        rho_p, rho_z = an.path_gains(sig, p)
+        rho_p, rho_z = gains = _gains(an, sig, p)
         s = an.surface(sig, p)
         z, s_prev, u_prev, ready, u_prev2, w_prev = x[0], x[1], x[2], x[3], x[4], x[5]
         # the input that acted on [t_{k-1}, t_k): u_{k-2} until t_{k-1} + delay*Ts, then u_{k-1}
@@ -479,9 +507,10 @@ def _implicit_estimating_delayed(an: Anatomy, d: Discretization) -> Any:
         c = Ts * b_hat * p["kp"] * rho_p
         q = implicit_shape(an.kind, target, c, p, an.alpha, d.max_iter)
         ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
-        raw = an.law(q, z, sig, p) + ff
+        law, rate = _law_rate(an, q, z, sig, p, gains)
+        raw = law + ff
         out = _clip(raw, limits)
-        z_next = z + Ts * _windup(an, limits, an.rate(q, sig, p), z, raw, sig, p)
+        z_next = z + Ts * _windup(an, limits, rate, z, raw, sig, p, rho_z)
         return stack(out), stack(z_next, s, out - ff, 1.0 + 0.0 * ready, u_prev, w_hat)
 
     return step

@@ -1,0 +1,184 @@
+"""Where the main job's time goes: ``robustpi reproduce -j 2``, its examples, the comparison's runs.
+
+Three measurements, each optional:
+
+* ``--reproduce``: the main job itself (the README's first command) in a fresh process,
+  ``--repeat`` times: its wall time and CPU time (its own and its workers'), with the load
+  average before each run (the machine may be shared);
+* ``--examples``: each example of :mod:`robustpi.paper` (``run(out)``) alone in a fresh
+  process: CPU seconds, its workers' included (the comparison runs a pool of its own);
+* ``--runs``: the comparison's single runs (:func:`robustpi.paper.comparison.simulate_case`
+  for every plant, controller and setting) in this process, each timed in CPU seconds, the
+  repeats interleaved (every run once, then every run again), medians per run; the table sums
+  them by (plant, setting).
+
+Run: ``python benchmarks/main_job.py [--reproduce] [--examples] [--runs] [--repeat 3]`` (no
+flag: all three). It prints the tables and writes ``benchmarks/results/main_job.json`` (a
+measurement not asked for keeps its previous figures). Give ``--tree DIR`` to measure another
+checkout (``git clone`` of a branch) with the same script.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results" / "main_job.json"
+
+_EXAMPLE = r"""
+import importlib, json, resource, sys, tempfile, time
+t0 = time.perf_counter()
+mod = importlib.import_module("robustpi.paper." + sys.argv[1])
+import matplotlib
+matplotlib.use("Agg")
+c0 = time.process_time()
+w0 = time.perf_counter()
+with tempfile.TemporaryDirectory() as tmp:
+    mod.run(tmp)
+own = time.process_time() - c0
+kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+print(json.dumps({"cpu": own + kids.ru_utime + kids.ru_stime, "wall": time.perf_counter() - w0,
+                  "import": w0 - t0}))
+"""
+
+
+def _env(tree: Path) -> dict[str, str]:
+    return dict(os.environ, PYTHONPATH=str(tree), MPLBACKEND="Agg")
+
+
+def load() -> float:
+    """The 1-minute load average (what else the machine is running)."""
+    return os.getloadavg()[0]
+
+
+def reproduce_once(tree: Path, jobs: int) -> dict[str, float]:
+    """One ``robustpi reproduce -j jobs --quiet`` in a fresh process: wall and CPU seconds."""
+    before = load()
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        proc = subprocess.Popen([sys.executable, "-m", "robustpi.cli", "reproduce", "-j",
+                                 str(jobs), "--quiet", "--out", tmp], env=_env(tree), cwd=tmp,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - start
+        proc.returncode = os.waitstatus_to_exitcode(status)
+    # the workers are the command's children; their CPU is in its rusage once it reaped them
+    return {"wall": wall, "cpu": usage.ru_utime + usage.ru_stime, "load_before": before,
+            "exit": proc.returncode}
+
+
+def example_once(tree: Path, name: str) -> dict[str, float]:
+    """One example's ``run(out)`` in a fresh process: CPU (its workers' too), wall, import."""
+    done = subprocess.run([sys.executable, "-c", _EXAMPLE, name], env=_env(tree), cwd=tree,
+                          capture_output=True, text=True, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def comparison_runs(repeat: int) -> dict[str, Any]:
+    """Every single run of the comparison, CPU seconds, ``repeat`` interleaved rounds."""
+    from robustpi.paper import comparison
+
+    cases = comparison.cases()
+    jobs = comparison._jobs(cases)
+    times: dict[tuple[str, str, str], list[float]] = defaultdict(list)
+    for _ in range(repeat):
+        for key, label, setting in jobs:
+            t0 = time.process_time()
+            comparison.simulate_case(cases[key], label, setting)
+            times[(key, label, setting)].append(time.process_time() - t0)
+    runs = [{"plant": k, "controller": lab, "setting": st, "cpu": statistics.median(v)}
+            for (k, lab, st), v in times.items()]
+    return {"repeat": repeat, "runs": runs, "total": sum(r["cpu"] for r in runs)}
+
+
+def _group(setting: str) -> str:
+    return setting if setting == "continuous" else setting.replace("+estimate", "")
+
+
+def tables(results: dict[str, Any]) -> None:
+    """Print the tables of a results file (benchmarks/tables.py puts them in the README)."""
+    rep = results.get("reproduce")
+    if rep:
+        loads = ", ".join(f"{r['load_before']:.2f}" for r in rep["rounds"])
+        print(f"`robustpi reproduce -j {rep['jobs']}`, {len(rep['rounds'])} runs "
+              f"(load average before each: {loads})")
+        print("| run | wall [s] | CPU [s] |\n|---|---|---|")
+        for i, r in enumerate(rep["rounds"], 1):
+            print(f"| {i} | {r['wall']:.1f} | {r['cpu']:.1f} |")
+        print(f"| median | {rep['wall']:.1f} | {rep['cpu']:.1f} |")
+    ex = results.get("examples")
+    if ex:
+        print(f"\nEach example alone, CPU seconds (its workers' included), medians of "
+              f"{ex['repeat']}")
+        print("| example | CPU [s] |\n|---|---|")
+        for name, cpu in sorted(ex["cpu"].items(), key=lambda kv: -kv[1]):
+            print(f"| {name} | {cpu:.1f} |")
+        print(f"| total | {sum(ex['cpu'].values()):.1f} |")
+    runs = results.get("runs")
+    if runs:
+        by: dict[tuple[str, str], list[float]] = defaultdict(list)
+        for r in runs["runs"]:
+            by[(r["plant"], _group(r["setting"]))].append(r["cpu"])
+        worst = max(runs["runs"], key=lambda r: r["cpu"])
+        print(f"\nThe comparison's {len(runs['runs'])} runs in one process, CPU seconds by "
+              f"(plant, setting), medians of {runs['repeat']}: {runs['total']:.1f} s in all; "
+              f"the longest run {worst['plant']}, {worst['controller']}, {worst['setting']}: "
+              f"{worst['cpu']:.2f} s")
+        print("| plant | setting | runs | CPU [s] |\n|---|---|---|---|")
+        for (plant, setting), v in sorted(by.items(), key=lambda kv: -sum(kv[1])):
+            print(f"| {plant} | {setting} | {len(v)} | {sum(v):.2f} |")
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reproduce", action="store_true", help="time the main job itself")
+    ap.add_argument("--examples", action="store_true", help="time each example alone")
+    ap.add_argument("--runs", action="store_true", help="time the comparison's runs")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--jobs", type=int, default=2, help="reproduce -j (default 2)")
+    ap.add_argument("--tree", type=Path, default=HERE.parent, help="the checkout to measure")
+    args = ap.parse_args(argv)
+    every = not (args.reproduce or args.examples or args.runs)
+    tree = args.tree.resolve()
+    results: dict[str, Any] = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+    results |= {"machine": platform.machine(), "python": platform.python_version(),
+                "cpus": os.cpu_count()}
+    if every or args.reproduce:
+        rounds = [reproduce_once(tree, args.jobs) for _ in range(args.repeat)]
+        results["reproduce"] = {"jobs": args.jobs, "rounds": rounds,
+                                "wall": statistics.median(r["wall"] for r in rounds),
+                                "cpu": statistics.median(r["cpu"] for r in rounds)}
+    if every or args.examples:
+        sys.path.insert(0, str(tree))
+        from robustpi.cli import discover_examples
+
+        names = discover_examples()
+        got: dict[str, list[float]] = defaultdict(list)
+        for _ in range(args.repeat):  # interleaved: every example, then every example again
+            for name in names:
+                got[name].append(example_once(tree, name)["cpu"])
+        results["examples"] = {"repeat": args.repeat,
+                               "cpu": {n: statistics.median(v) for n, v in got.items()}}
+    if every or args.runs:
+        sys.path.insert(0, str(tree))
+        results["runs"] = comparison_runs(args.repeat)
+    results["load_after"] = load()
+    tables(results)
+    RESULTS.write_text(json.dumps(results, indent=1) + "\n")
+    print(f"wrote {RESULTS}")
+    return results
+
+
+if __name__ == "__main__":
+    main()
