@@ -28,6 +28,7 @@ discrete block (:mod:`robustpi.digital.sensing`).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import replace
 from typing import Any
@@ -277,23 +278,27 @@ def _instant(step: Any, name: str, keys: tuple[str, ...], stateful: bool) -> tup
         entry = memo.get("entry")  # one (key, p, value) tuple: thread-safe
         if entry is not None and entry[0] == key:
             return entry[2]
-        ok = np.isfinite(u)
-        if ok.all():
+        ok = _finite(u)
+        if ok:
             bad = None
         else:
-            u, bad = np.where(ok, u, 0.0), ~ok.all(axis=0)
+            fin = np.isfinite(u)
+            u, bad = np.where(fin, u, 0.0), ~fin.all(axis=0)
         y, xn = step(t, x, u, params)
         y = np.asarray(y, dtype=float)
-        worse = ~np.isfinite(y).all(axis=0)
-        if stateful and x.size:
+        check = stateful and x.size
+        if check:
             xn = np.asarray(xn, dtype=float)
-            worse = worse | ~np.isfinite(xn).all(axis=0)
-        bad = worse if bad is None else bad | worse
-        if np.any(bad):
-            y = np.where(bad, np.nan, y)
-            if stateful and x.size:
-                xn = np.where(bad, np.broadcast_to(x[:, None], xn.shape)
-                              if x.ndim == 1 and xn.ndim == 2 else x, xn)
+        if not (ok and _finite(y) and (not check or _finite(xn))):  # the per-sample test
+            worse = ~np.isfinite(y).all(axis=0)
+            if check:
+                worse = worse | ~np.isfinite(xn).all(axis=0)
+            bad = worse if bad is None else bad | worse
+            if np.any(bad):
+                y = np.where(bad, np.nan, y)
+                if check:
+                    xn = np.where(bad, np.broadcast_to(x[:, None], xn.shape)
+                                  if x.ndim == 1 and xn.ndim == 2 else x, xn)
         memo["entry"] = (key, p, (y, xn))
         return y, xn
 
@@ -306,6 +311,14 @@ def _instant(step: Any, name: str, keys: tuple[str, ...], stateful: bool) -> tup
     return outfcn, updfcn
 
 
+def _finite(a: np.ndarray) -> bool:
+    """Whether every entry of the float array ``a`` is finite (one sample's few values in
+    Python, an ensemble's by numpy)."""
+    if a.ndim == 1:
+        return all(map(math.isfinite, a.tolist()))
+    return bool(np.isfinite(a).all())
+
+
 def _advance(x: Any, Ts: float, dx: Any) -> np.ndarray:
     """x + Ts*dx, broadcasting an (n,) state against an (n, N) rate."""
     x = np.asarray(x, dtype=float)
@@ -315,15 +328,15 @@ def _advance(x: Any, Ts: float, dx: Any) -> np.ndarray:
     return x + Ts * dx
 
 
-def _instant_key(t: Any, params: Any, p: dict[str, Any], *arrays: np.ndarray) -> tuple:
+def _instant_key(t: Any, params: Any, p: dict[str, Any], u: np.ndarray, x: np.ndarray) -> tuple:
     """The memo key of one sample instant (its output and update).
 
-    The time, the input arrays and the block's params. The engine's params
+    The time, the inputs, the state and the block's params. The engine's params
     (a :class:`~robustpi._params.BoundParams`, fixed for a run) are the same
     ``p`` object at every call and enter by identity (the memo keeps ``p``
     alive, so the identity cannot be reused); any other params by value.
     """
-    head = (float(t),) + tuple((a.shape, a.tobytes()) for a in arrays)
+    head = (float(t), u.shape, u.tobytes(), x.shape, x.tobytes())
     if type(params) is BoundParams:
         return head + (id(p),)
     return head + tuple(np.asarray(v, dtype=float).tobytes() for v in p.values())
