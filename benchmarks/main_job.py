@@ -13,9 +13,9 @@ Three measurements, each optional:
   them by (plant, setting).
 
 Run: ``python benchmarks/main_job.py [--reproduce] [--examples] [--runs] [--repeat 3]`` (no
-flag: all three). It prints the tables and writes ``benchmarks/results/main_job.json`` (a
-measurement not asked for keeps its previous figures). Give ``--tree DIR`` to measure another
-checkout (``git clone`` of a branch) with the same script.
+flag: all three). It prints the tables and writes ``benchmarks/results/main_job.json`` (or
+``--out FILE``; a measurement not asked for keeps its previous figures). Give ``--tree DIR``
+to measure another checkout (``git clone`` of a branch) with the same script.
 """
 
 from __future__ import annotations
@@ -148,10 +148,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--jobs", type=int, default=2, help="reproduce -j (default 2)")
     ap.add_argument("--tree", type=Path, default=HERE.parent, help="the checkout to measure")
+    ap.add_argument("--out", type=Path, default=RESULTS, help="the results file")
     args = ap.parse_args(argv)
     every = not (args.reproduce or args.examples or args.runs)
     tree = args.tree.resolve()
-    results: dict[str, Any] = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+    results: dict[str, Any] = json.loads(args.out.read_text()) if args.out.exists() else {}
     results |= {"machine": platform.machine(), "python": platform.python_version(),
                 "cpus": os.cpu_count()}
     if every or args.reproduce:
@@ -175,8 +176,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         results["runs"] = comparison_runs(args.repeat)
     results["load_after"] = load()
     tables(results)
-    RESULTS.write_text(json.dumps(results, indent=1) + "\n")
-    print(f"wrote {RESULTS}")
+    args.out.write_text(json.dumps(results, indent=1) + "\n")
+    print(f"wrote {args.out}")
     return results
 
 
