@@ -198,6 +198,16 @@ def pi_output_and_rate(s: Any, z: Any, g: Mapping[str, Any], alpha: Sigmoid, rho
     return -g["kp"] * shaped + rho_z * _saturate(z, g["M2"]) + ff, -g["kd"] * shaped
 
 
+def _output_and_rate(s: Any, z: Any, g: Mapping[str, Any], alpha: Sigmoid, rho_p: Any,
+                     rho_z: Any) -> tuple[Any, Any]:
+    """(:func:`pi_output`, :func:`pi_rate`) with S_M1[gamma(L*s)] evaluated once, operation for
+    operation the numbers of the two (the rate's product as :func:`pi_rate` groups it, which
+    :func:`pi_output_and_rate` does not); the discrete forms' step calls it once an instant."""
+    P = proportional_term(s, g, alpha)
+    return (-g["kp"] * (rho_p * P) + rho_z * _saturate(z, g["M2"]) + 0.0,
+            -g["kd"] * rho_p * P)
+
+
 def conditional_integration(dz: Any, z: Any, u: Any, M2: Any, rho_z: Any,
                             u_limits: tuple[float, float]) -> np.ndarray:
     r"""The integral's rate with anti-windup: dz/dt = 0 where integrating would wind up.

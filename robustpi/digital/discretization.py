@@ -39,7 +39,7 @@ import numpy as np
 from .._params import BoundParams, local, stack
 from .._validation import flag, fraction, positive
 from ..blockinfo import info
-from ..laws import conditional_integration, pi_output, pi_rate
+from ..laws import _output_and_rate, conditional_integration
 from ..nonlinearities import _saturate
 from ._structure import Anatomy, Discretization, anatomy
 from .differentiator import discrete_differentiator
@@ -355,13 +355,12 @@ def _law_rate(an: Anatomy, v: Any, z: Any, sig: Any, p: Any, gains: tuple[Any, A
     """The block's law and (if ``rate``) its state's rate at ``v``.
 
     For the robust PI family the law and rate of :func:`~robustpi.controllers._pi_block.pi_block`
-    (:func:`robustpi.laws.pi_output`, :func:`robustpi.laws.pi_rate`) with the path gains
-    ``gains`` evaluated once for the instant; otherwise the block's own law and rate.
+    (:func:`robustpi.laws.pi_output`, :func:`robustpi.laws.pi_rate`, their numbers) with the
+    path gains ``gains`` and S_M1[gamma(L*v)] evaluated once for the instant; otherwise the
+    block's own law and rate.
     """
     if an.kind == "robust_pi":
-        rho_p, rho_z = gains
-        return (pi_output(v, z, p, an.alpha, rho_p, rho_z),
-                pi_rate(v, p, an.alpha, rho_p) if rate else None)
+        return _output_and_rate(v, z, p, an.alpha, gains[0], gains[1])
     return an.law(v, z, sig, p), (an.rate(v, sig, p) if rate else None)
 
 
@@ -381,7 +380,14 @@ def _windup(an: Anatomy, limits: tuple[float, float] | None, dz: Any, z: Any, ra
 
 
 def _explicit(ctrl: ct.NonlinearIOSystem, an: Anatomy, d: Discretization) -> Any:
-    """u[k] = the continuous output, x[k+1] = x[k] + Ts*f (forward Euler)."""
+    """u[k] = the continuous output, x[k+1] = x[k] + Ts*f (forward Euler).
+
+    The robust PI family's step is built from the block's pieces (:func:`_implicit` with the
+    law at the measured s), which gives the numbers of its output and update functions with
+    the instant's shared terms computed once; the other blocks call their own functions.
+    """
+    if an.kind == "robust_pi":
+        return _implicit(an, d, explicit=True)
     Ts, meas, limits = d.Ts, d.measurement, d.u_limits
     # a block with its own limits clips and has the anti-windup already
     windup = limits is not None and an.kind == "robust_pi" and info(ctrl).u_limits is None
@@ -404,10 +410,11 @@ def _explicit(ctrl: ct.NonlinearIOSystem, an: Anatomy, d: Discretization) -> Any
     return step
 
 
-def _implicit(an: Anatomy, d: Discretization) -> Any:
-    """(I1)-(I3) of :mod:`robustpi.digital.implicit` for the block's kind."""
+def _implicit(an: Anatomy, d: Discretization, explicit: bool = False) -> Any:
+    """(I1)-(I3) of :mod:`robustpi.digital.implicit` for the block's kind (with ``explicit``,
+    the law at the measured s: the explicit form of the robust PI family)."""
     Ts, meas, limits, b_hat = d.Ts, d.measurement, d.u_limits, d.b_hat
-    K = PROPORTIONAL_GAIN[an.kind]
+    K = PROPORTIONAL_GAIN.get(an.kind)
     stateful = an.state is not None
 
     def step(t, x, u, params):
@@ -415,8 +422,11 @@ def _implicit(an: Anatomy, d: Discretization) -> Any:
         p = local(params, an.name, an.keys)
         sig = an.signals(um)
         gains = _gains(an, sig, p)
-        c = Ts * b_hat * p[K] * gains[0]
-        v = implicit_shape(an.kind, an.surface(sig, p), c, p, an.alpha, d.max_iter)
+        if explicit:
+            v = an.surface(sig, p)
+        else:
+            c = Ts * b_hat * p[K] * gains[0]
+            v = implicit_shape(an.kind, an.surface(sig, p), c, p, an.alpha, d.max_iter)
         if an.kind == "sign_smc":
             raw, dx = -p["k"] * v, None
         else:
