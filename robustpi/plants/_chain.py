@@ -157,15 +157,9 @@ def chain_block(
     nominal, uncertain = split_uncertain(name, extra)
     keys = tuple(nominal)
     stored_gain = gain is not None and state_gain is None
-    # per level i (0-based): the row x_(i+2) (-1: the input's head at the last level) and its
-    # terms in the order f_i, d_i, g_i, each tagged by its arguments; the levels without a
-    # term are plain copies of the state's rows
-    levels = tuple(
-        (i + 1 if i < n - 1 else -1,
-         tuple((kind, fn) for kind, fn in ((0, f.get(i + 1)), (1, d.get(i + 1)),
-                                           (2, g.get(i + 1))) if fn is not None))
-        for i in range(n)
-    )
+    levels = [
+        (f.get(i), d.get(i), g.get(i)) for i in range(1, n + 1)
+    ]
 
     def updfcn(t, x, u, params):
         p = local(params, name, keys)
@@ -176,15 +170,14 @@ def chain_block(
         else:
             head = u[0]
         rows = []
-        for row, terms in levels:
-            out = x[row] if row >= 0 else head
-            for kind, fn in terms:
-                if kind == 0:
-                    out = out + fn(x, p)
-                elif kind == 1:
-                    out = out + fn(t, p)
-                else:
-                    out = out + fn(x, t, p)
+        for i, (fi, di, gi) in enumerate(levels):
+            out = x[i + 1] if i < n - 1 else head
+            if fi is not None:
+                out = out + fi(x, p)
+            if di is not None:
+                out = out + di(t, p)
+            if gi is not None:
+                out = out + gi(x, t, p)
             rows.append(out)
         return stack(*rows)
 
