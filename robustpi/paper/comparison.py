@@ -81,7 +81,7 @@ from ._progress import report
 __all__ = ["SETTINGS", "DIGITAL_SETTINGS", "DIGITAL_LABELS", "Case", "cases", "settings_of",
            "simulate_case", "table", "run"]
 
-_RUN_SECONDS = 50
+_RUN_SECONDS = 40
 """Usual CPU seconds of :func:`run`; ``robustpi reproduce -j N`` starts the longest first."""
 
 SETTINGS = ("continuous", "1 kHz", "100 Hz")
@@ -360,7 +360,7 @@ def _cost(case: Case, label: str, setting: str) -> float:
     workers finish together. Measured per step: a forward Euler step of a
     sign-based loop costs about 0.4 of an RK4 step of the sampled loop, one
     sample of the explicit law about 0.8, one of the implicit law (a root
-    solve) about 5; an adaptive smooth run costs a few hundred steps.
+    solve) about 1.3; an adaptive smooth run costs a few hundred steps.
     """
     if setting == "continuous":
         if simulation.is_discontinuous(case.controllers[label][0]()):
@@ -369,7 +369,7 @@ def _cost(case: Case, label: str, setting: str) -> float:
     form, _, rate = setting.partition(" ")
     implicit = form in ("implicit", "implicit+estimate")
     Ts = _TS[rate if implicit else setting]
-    return case.t_end / 1e-3 + (5.0 if implicit else 0.8) * case.t_end / Ts
+    return case.t_end / 1e-3 + (1.3 if implicit else 0.8) * case.t_end / Ts
 
 
 def _jobs(all_cases: dict[str, Case]) -> list[tuple[str, str, str]]:
