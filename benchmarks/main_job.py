@@ -15,7 +15,10 @@ Three measurements, each optional:
 Run: ``python benchmarks/main_job.py [--reproduce] [--examples] [--runs] [--repeat 3]`` (no
 flag: all three). It prints the tables and writes ``benchmarks/results/main_job.json`` (or
 ``--out FILE``; a measurement not asked for keeps its previous figures). Give ``--tree DIR``
-to measure another checkout (``git clone`` of a branch) with the same script.
+to measure another checkout (``git clone`` of a branch) with the same script. The figures of
+an earlier tree measured beside it (at the same time, so under the same load) may be kept in
+the results file as ``runs_before`` and ``reproduce_before`` (each with a ``note``): the
+tables show them beside.
 """
 
 from __future__ import annotations
@@ -117,6 +120,8 @@ def tables(results: dict[str, Any]) -> None:
         for i, r in enumerate(rep["rounds"], 1):
             print(f"| {i} | {r['wall']:.1f} | {r['cpu']:.1f} |")
         print(f"| median | {rep['wall']:.1f} | {rep['cpu']:.1f} |")
+        for r in results.get("reproduce_before", []):
+            print(f"| before: {r['note']} | {r['wall']:.1f} | {r['cpu']:.1f} |")
     ex = results.get("examples")
     if ex:
         print(f"\nEach example alone, CPU seconds (its workers' included), medians of "
@@ -127,17 +132,28 @@ def tables(results: dict[str, Any]) -> None:
         print(f"| total | {sum(ex['cpu'].values()):.1f} |")
     runs = results.get("runs")
     if runs:
-        by: dict[tuple[str, str], list[float]] = defaultdict(list)
-        for r in runs["runs"]:
-            by[(r["plant"], _group(r["setting"]))].append(r["cpu"])
+        before = results.get("runs_before")
+        by, was = _by_group(runs), _by_group(before) if before else {}
         worst = max(runs["runs"], key=lambda r: r["cpu"])
         print(f"\nThe comparison's {len(runs['runs'])} runs in one process, CPU seconds by "
-              f"(plant, setting), medians of {runs['repeat']}: {runs['total']:.1f} s in all; "
-              f"the longest run {worst['plant']}, {worst['controller']}, {worst['setting']}: "
-              f"{worst['cpu']:.2f} s")
-        print("| plant | setting | runs | CPU [s] |\n|---|---|---|---|")
-        for (plant, setting), v in sorted(by.items(), key=lambda kv: -sum(kv[1])):
-            print(f"| {plant} | {setting} | {len(v)} | {sum(v):.2f} |")
+              f"(plant, setting), medians of {runs['repeat']}: {runs['total']:.1f} s in all"
+              + (f" ({before['total']:.1f} s before: {before['note']})" if before else "")
+              + f"; the longest run {worst['plant']}, {worst['controller']}, "
+              f"{worst['setting']}: {worst['cpu']:.2f} s")
+        if before:
+            print("| plant | setting | runs | CPU [s] | before [s] |\n|---|---|---|---|---|")
+        else:
+            print("| plant | setting | runs | CPU [s] |\n|---|---|---|---|")
+        for key, v in sorted(by.items(), key=lambda kv: -sum(kv[1])):
+            tail = f" {sum(was[key]):.2f} |" if before else ""
+            print(f"| {key[0]} | {key[1]} | {len(v)} | {sum(v):.2f} |{tail}")
+
+
+def _by_group(runs: dict[str, Any]) -> dict[tuple[str, str], list[float]]:
+    by: dict[tuple[str, str], list[float]] = defaultdict(list)
+    for r in runs["runs"]:
+        by[(r["plant"], _group(r["setting"]))].append(r["cpu"])
+    return by
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
