@@ -491,12 +491,12 @@ def _finish(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.nda
             j = nxt[k]
             x = (t_eval[j] - t[k]) * inv_h  # (t - t_k)/h
             for i in range(n):
-                out[k, j, i] = Dk[0, i]
+                out[i, k, j] = Dk[0, i]
             p = 1.0
             for m in range(o):
                 p *= (x + m) * inv_int[m + 1]
                 for i in range(n):
-                    out[k, j, i] += Dk[m + 1, i] * p
+                    out[i, k, j] += Dk[m + 1, i] * p
             nxt[k] += 1
         if t[k] >= tb:
             running[k] = False
@@ -564,7 +564,8 @@ def _initial_step(fun: Callable, t0: np.ndarray, y0: np.ndarray, f0: np.ndarray,
 
 def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, rtol: float,
           atol: float, max_step: float, blowup: float,
-          steps: np.ndarray | None = None) -> np.ndarray:
+          steps: np.ndarray | None = None,
+          record: Callable[[np.ndarray, int], None] | None = None) -> np.ndarray:
     """Integrate every sample with its own BDF steps; the states at ``t_eval``.
 
     Parameters
@@ -589,6 +590,11 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
         (or not finite) stops the run.
     steps : ndarray of int, shape (N,), optional
         Receives each sample's number of accepted steps.
+    record : callable, optional
+        ``record(states, j)`` after each round: every sample has passed the
+        output times ``t_eval[:j]``, whose states ``states[..., :j]`` (the
+        array returned at the end, being filled) are final. The driver
+        evaluates the outputs there as the run goes.
 
     Returns
     -------
@@ -617,8 +623,8 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
     t = np.full(N, float(t_eval[0]))
     if not np.any(t < tb):
         return np.repeat(np.array(y0, dtype=float)[:, :, None], nt, axis=2)
-    out = np.empty((N, nt, n))  # sample-major: each sample's records follow one another
-    out[:, 0, :] = y0.T
+    out = np.empty((n, N, nt))  # the layout of the result: no copy at the end
+    out[:, :, 0] = y0
     y = np.array(y0, dtype=float)
     f = fun(t, y)
     bad = np.flatnonzero(~np.all(np.isfinite(f), axis=0))
@@ -685,7 +691,9 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
             raise Diverged([int(bad)], float(t_new[bad]), bool(np.isfinite(col).all()))
         if code == 2:
             raise NonFinite([int(bad)], float(t_new[bad]), float(t[bad]))
+        if record is not None:
+            record(out, int(nxt.min()))
         if not running.any():
             if steps is not None:
                 steps[:] = accepted
-            return np.ascontiguousarray(out.transpose(2, 0, 1))
+            return out

@@ -250,58 +250,118 @@ class _Guard:
 def integrate(
     eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable, solver: Solver
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Integrate the bound engine; (states, outputs), each (n, N, ntimes) or (n, ntimes)."""
+    """Integrate the bound engine; (states, outputs), each (n, N, ntimes) or (n, ntimes).
+
+    The outputs are recorded as the solve goes (:class:`_Outputs`): at the
+    sample instants' and fixed steps' own evaluations (:func:`_instants`), or
+    at the output times as soon as every sample has passed them.
+    """
     guard = _Guard(eng, x0, solver, t)
     if solver.method in FIXED_METHODS or eng.hybrid:
         return _instants(eng, t, x0, ufun, solver, guard)
-    states = _segment(eng, t, x0, ufun, solver, guard)
-    return states, outputs_along(eng, t, states, ufun)
+    record = _Outputs(eng, t, ufun, x0.ndim == 1)
+    states = _segment(eng, t, x0, ufun, solver, guard, record)
+    return states, record.finish(states)
 
 
-def outputs_along(
-    eng: StackedSystem, t: np.ndarray, states: np.ndarray, ufun: Callable
-) -> np.ndarray:
-    """System outputs at every output time, (noutputs, [N,] ntimes).
+OUTPUT_COLUMNS = 2048
+"""The outputs at the output times are evaluated in calls of about this many columns
+(samples times output times): wide enough that a call's fixed cost is paid once per
+thousands of samples, narrow enough that the blocks' temporaries stay in the cache."""
 
-    The output functions are evaluated once for all times, with time as one
-    more trailing sample axis (``t`` an array, the params repeated per time),
-    when the blocks broadcast over it; three times are checked against the
-    per-time evaluation. A block that cannot take an array ``t`` (it branches
-    on it, say) makes this fall back to one evaluation per time.
+
+class _Outputs:
+    """The system outputs at the output times, evaluated while the solver produces the states.
+
+    The solver fills the states at the output times as its steps pass them
+    (scipy's dense output, or each sample's own in the per-sample BDF) and
+    calls :meth:`advance` with the number of output times every sample has
+    passed; the outputs of those times are then evaluated, m times per call
+    (m*N about :data:`OUTPUT_COLUMNS`), with time as one more trailing
+    sample axis (``t`` an array, the params repeated per time) on an engine
+    bound once for that width. The first such call is checked against the
+    per-time evaluation ``eng.outputs(t_j, X_j, e_j)`` at three columns; a
+    block that cannot take an array ``t`` (it branches on it), or treats it
+    other than elementwise, makes the recorder evaluate one time per call
+    instead (with the run's own engine, scalar ``t``), as it always does
+    when N alone fills a call. No second pass over the whole trajectory and
+    no temporaries of its size: the result is the outputs array itself.
     """
-    nt = t.size
-    single = states.ndim == 2
-    N = 1 if single else states.shape[1]
 
-    def per_time() -> np.ndarray:
-        out = np.empty((eng.noutputs,) + states.shape[1:-1] + (nt,))
-        for j in range(nt):
-            out[..., j] = eng.outputs(t[j], states[..., j], ufun(t[j]))
-        return out
+    def __init__(self, eng: StackedSystem, t: np.ndarray, ufun: Callable, single: bool) -> None:
+        self.eng, self.t, self.ufun, self.single = eng, t, ufun, single
+        self.N = 1 if single else eng.nsamples
+        nt = t.size
+        self.out = np.empty((eng.noutputs,) + (() if single else (self.N,)) + (nt,))
+        blocks = max(1, math.ceil(nt * self.N / OUTPUT_COLUMNS))
+        self.m = 1 if blocks >= nt else math.ceil(nt / blocks)  # times per call
+        self.done = 0
+        self.wide: StackedSystem | None = None
 
-    if nt < 4 or eng.hybrid:
-        return per_time()
-    X = states.reshape(eng.nstates, N * nt)  # sample-major: column k*nt + j
-    tt = np.tile(t, N)
-    params = {k: (np.repeat(v, nt) if np.ndim(v) == 1 else v) for k, v in eng.params.items()}
-    E = None
-    if eng.ninputs:
-        E = np.tile(np.concatenate([ufun(tj) for tj in t], axis=1), (1, N))
-    try:
+    def _bind(self) -> StackedSystem:
+        m, N = self.m, self.N
+        params = {k: (np.repeat(v, m) if np.ndim(v) == 1 else v)
+                  for k, v in self.eng.params.items()}
+        return self.eng.bind(params, N * m)
+
+    def _one(self, states: np.ndarray, j: int) -> None:
+        tj = float(self.t[j])
         with np.errstate(all="ignore"):
-            veng = eng.bind(params, N * nt)
-            Y = np.asarray(veng.outputs(tt, X, E), dtype=float)
-        if Y.shape != (eng.noutputs, N * nt):
-            return per_time()
-        Y = Y.reshape(eng.noutputs, N, nt)
-        for j in (0, nt // 2, nt - 1):
-            ref = eng.outputs(t[j], states[..., j], ufun(t[j]))
-            got = Y[:, 0, j] if single else Y[:, :, j]
-            if not np.allclose(got, ref, rtol=1e-12, atol=1e-300, equal_nan=False):
-                return per_time()
-    except Exception:  # noqa: BLE001 - any block that cannot take an array t
-        return per_time()
-    return Y[:, 0, :] if single else Y
+            self.out[..., j] = self.eng.outputs(tj, states[..., j], self.ufun(tj))
+
+    def _block(self, states: np.ndarray, j0: int) -> bool:
+        """Outputs of the m times from ``j0`` in one call (padded at the end); False if the
+        blocks cannot take an array ``t``."""
+        eng, m, N, nt = self.eng, self.m, self.N, self.t.size
+        idx = np.minimum(np.arange(j0, j0 + m), nt - 1)  # the last block repeats its end
+        tb = self.t[idx]
+        X = states[..., idx].reshape(eng.nstates, N * m)  # sample-major: column k*m + i
+        E = None
+        if eng.ninputs:
+            E = np.tile(np.concatenate([self.ufun(float(s)) for s in tb], axis=1), (1, N))
+        try:
+            if self.wide is None:
+                self.wide = self._bind()
+            with np.errstate(all="ignore"):
+                Y = np.asarray(self.wide.outputs(np.tile(tb, N), X, E), dtype=float)
+            if Y.shape != (eng.noutputs, N * m):
+                return False
+        except Exception:  # noqa: BLE001 - any block that cannot take an array t
+            return False
+        Y = Y.reshape(eng.noutputs, N, m)
+        if j0 == 0:  # the first call is checked against the per-time evaluation
+            for i in sorted({0, m // 2, m - 1}):
+                j = int(idx[i])
+                with np.errstate(all="ignore"):
+                    ref = eng.outputs(float(self.t[j]), states[..., j], self.ufun(float(self.t[j])))
+                got = Y[:, 0, i] if self.single else Y[:, :, i]
+                if not np.allclose(got, ref, rtol=1e-12, atol=1e-300, equal_nan=True):
+                    return False
+        count = min(m, nt - j0)
+        if self.single:
+            self.out[:, j0:j0 + count] = Y[:, 0, :count]
+        else:
+            self.out[:, :, j0:j0 + count] = Y[:, :, :count]
+        return True
+
+    def advance(self, states: np.ndarray, upto: int) -> None:
+        """Evaluate the outputs of the output times before ``upto`` (final in ``states``)."""
+        nt = self.t.size
+        while self.done < upto:
+            if self.m > 1 and (upto - self.done >= self.m or upto == nt):
+                if self._block(states, self.done):
+                    self.done = min(self.done + self.m, nt)
+                    continue
+                self.m = 1  # the blocks cannot take an array t: one time per call
+            if self.m > 1:
+                return  # wait for a whole block
+            self._one(states, self.done)
+            self.done += 1
+
+    def finish(self, states: np.ndarray) -> np.ndarray:
+        """The outputs, (noutputs, [N,] ntimes), once ``states`` holds every output time."""
+        self.advance(states, self.t.size)
+        return self.out
 
 
 def _delays(eng: StackedSystem) -> dict[int, float]:
@@ -608,9 +668,12 @@ def _instants(
 
 def _segment(
     eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable, solver: Solver,
-    guard: _Guard,
+    guard: _Guard, record: _Outputs | None = None,
 ) -> np.ndarray:
     """Integrate the continuous states over the output times ``t``; states (n, [N,] nt).
+
+    ``record``, if given, is advanced as the states at the output times become
+    final (the outputs are evaluated there as the run goes).
 
     ``x0`` (n, N) is a stack (of one sample, too: the per-sample BDF then runs
     it as it runs any chunk); (n,) a single run. Right-hand sides that are not
@@ -621,9 +684,12 @@ def _segment(
     n, N = eng.nstates, eng.nsamples
     if x0.ndim == 2 and solver.per_sample_bdf() \
             and _own_clocks(eng, float(t[0]), float(t[-1]), x0, ufun):
-        return _sample_steps(eng, t, x0, ufun, solver, guard)
+        return _sample_steps(eng, t, x0, ufun, solver, guard, record)
     if x0.ndim == 2 and N == 1:  # a stack of one in lock step: the single-sample route
-        return _segment(eng, t, x0[:, 0], ufun, solver, guard)[:, None, :]
+        states = _segment(eng, t, x0[:, 0], ufun, solver, guard)[:, None, :]
+        if record is not None:
+            record.advance(states, t.size)
+        return states
     watch = _Watch(N, n, solver.method)
     first = watch.first
     if N == 1:
@@ -676,11 +742,14 @@ def _segment(
         kwargs["lband"] = kwargs["uband"] = n - 1
     tracker = _norm.NormTracker(N, n)
     z0 = eng.flatten(x0)
+    states = np.empty(x0.shape + (t.size,))  # written in place: no reshaped copy at the end
+    advance = None if record is None else (lambda j: record.advance(states, j))
     if per_sample:
         with _norm.per_sample_norm(tracker):
-            y, message = _steps(method, fun, t, z0, kwargs, scale, watch.accepted)
+            y, message = _steps(method, fun, t, z0, kwargs, scale, watch.accepted, states,
+                                advance)
     else:
-        y, message = _steps(method, fun, t, z0, kwargs, scale, watch.accepted)
+        y, message = _steps(method, fun, t, z0, kwargs, scale, watch.accepted, states, advance)
     if isinstance(message, float):  # the state left the divergence bound at an accepted step
         zf = y.reshape(N, n)
         finite = np.all(np.isfinite(zf), axis=1)
@@ -702,9 +771,7 @@ def _segment(
             f"solve_ivp ({solver.method}) failed near t = {guard.last_t:.6g}: {message}{which}",
             bad, guard.last_t, [],
         )
-    if N == 1:
-        return y
-    return y.reshape(N, n, t.size).transpose(1, 0, 2)
+    return states
 
 
 class _Watch:
@@ -820,7 +887,7 @@ def _own_clocks(eng: StackedSystem, t0: float, tf: float, x0: np.ndarray,
 
 def _sample_steps(
     eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable, solver: Solver,
-    guard: _Guard,
+    guard: _Guard, record: _Outputs | None = None,
 ) -> np.ndarray:
     """BDF with a step size per sample (:mod:`._sample_bdf`); states (n, N, nt)."""
     rhs = eng.compiled_rhs(2, True)
@@ -837,7 +904,8 @@ def _sample_steps(
     max_step = np.inf if solver.max_step is None else float(solver.max_step)
     try:
         return _sample_bdf.solve(fun, jac, t, np.array(x0, dtype=float), rtol=solver.rtol,
-                                 atol=solver.atol, max_step=max_step, blowup=guard.scale)
+                                 atol=solver.atol, max_step=max_step, blowup=guard.scale,
+                                 record=None if record is None else record.advance)
     except _sample_bdf.Diverged as err:
         raise _diverged(solver.method, guard.scale, err.time, err.samples, err.finite) from None
     except _sample_bdf.NonFinite as err:
@@ -852,7 +920,8 @@ def _sample_steps(
 
 def _steps(
     method: Any, fun: Callable, t: np.ndarray, z0: np.ndarray, options: dict[str, Any],
-    scale: float, accepted: Callable[[], None] | None = None,
+    scale: float, accepted: Callable[[], None] | None = None, out: np.ndarray | None = None,
+    advance: Callable[[int], None] | None = None,
 ) -> tuple[np.ndarray, str | float | None]:
     """Step a scipy ``OdeSolver`` over ``t`` as ``solve_ivp(..., t_eval=t)`` does.
 
@@ -862,17 +931,24 @@ def _steps(
     one comparison per step instead of ``solve_ivp``'s event machinery;
     ``accepted()``, if given, is called after each accepted step.
 
+    ``out``, if given, receives the states: (size, nt), or (n, N, nt) for the
+    flat sample-major state of N samples of n states (size = N*n);
+    ``advance(j)``, if given, is called when the states of the first j output
+    times are in it.
+
     Returns
     -------
     (ndarray, message)
-        The states (size, nt), and None on success, the solver's failure
-        message, or the time (float) of the accepted step at which the
-        state left the bound (then the array is that state).
+        The states (``out``, or a new (size, nt) array), and None on success,
+        the solver's failure message, or the time (float) of the accepted
+        step at which the state left the bound (then the array is that
+        state, flat).
     """
     solver = method(fun, float(t[0]), z0, float(t[-1]), vectorized=False, **options)
     try:
-        ys = np.empty((z0.size, t.size))
-        ys[:, 0] = z0
+        ys = np.empty((z0.size, t.size)) if out is None else out
+        stacked = ys.ndim == 3
+        ys[..., 0] = z0.reshape(ys.shape[1], ys.shape[0]).T if stacked else z0
         i = 1
         nt = t.size
         step, searchsorted = solver.step, np.searchsorted
@@ -901,8 +977,15 @@ def _steps(
                 accepted()
             j = int(searchsorted(t, solver.t, side="right"))
             if j > i:
-                ys[:, i:j] = solver.dense_output()(t[i:j]).reshape(z0.size, j - i)
+                dense = solver.dense_output()(t[i:j]).reshape(z0.size, j - i)
+                if stacked:  # rows k*n + r -> [r, k]
+                    ys[:, :, i:j] = dense.reshape(ys.shape[1], ys.shape[0], j - i).transpose(
+                        1, 0, 2)
+                else:
+                    ys[:, i:j] = dense
                 i = j
+                if advance is not None:
+                    advance(j)
         if i < nt:
             return ys, f"integration stopped at t = {solver.t:.6g} before the last output time"
         return ys, None
@@ -944,43 +1027,77 @@ def run(
     """Integrate the chunks (serially or on ``executor``) and join them.
 
     The progress bar counts samples (each chunk advances it by its size), with
-    tqdm's rate and ETA.
+    tqdm's rate and ETA. Each chunk's traces are copied into the joined
+    arrays as it arrives and then dropped (:class:`_Join`).
     """
     bar = _progress(N, progress, desc)
+    join = _Join(len(chunks), samples, fixed, N)
     try:
-        parts = []
         if executor is None:
             for c in chunks:
-                parts.append(c.execute())
+                join.add(c.offset, c.execute())
                 bar.update(c.x0.shape[1])
         else:
             futures = [executor.submit(_execute, _serialise(c, executor)) for c in chunks]
-            for c, f in zip(chunks, futures, strict=True):
-                parts.append(f.result())
+            for k, c in enumerate(chunks):
+                part = futures[k].result()
+                futures[k] = None  # a future holds its result: drop it once joined
+                join.add(c.offset, part)
                 bar.update(c.x0.shape[1])
     finally:
         bar.close()
-    return _combine(parts, samples, fixed, N)
+    return join.result()
 
 
-def _combine(
-    parts: list[EnsembleResponse], samples: dict[str, np.ndarray], fixed: dict, N: int
-) -> EnsembleResponse:
-    first = parts[0]
-    if len(parts) == 1:
-        first.samples = samples
-        return first
-    metrics = {k: np.concatenate([p.metrics[k] for p in parts]) for k in first.metrics}
-    if not first.kept_traces:
+class _Join:
+    """The chunks' responses joined into one, their traces written into arrays of the whole run.
+
+    A run of one chunk is that chunk's response. Otherwise the joined arrays
+    are allocated when the first chunk arrives and each chunk's traces are
+    copied into their columns (no concatenation of all chunks at the end), so
+    a run's peak memory is its result and one chunk.
+    """
+
+    def __init__(self, nchunks: int, samples: dict[str, np.ndarray], fixed: dict, N: int
+                 ) -> None:
+        self.nchunks, self.samples, self.fixed, self.N = nchunks, samples, fixed, N
+        self.first: EnsembleResponse | None = None
+        self.y = self.x = None
+        self.metrics: dict[str, list[np.ndarray]] = {}
+
+    def add(self, offset: int, part: EnsembleResponse) -> None:
+        """Take the response of the chunk whose first sample is ``offset``."""
+        for k, v in part.metrics.items():
+            self.metrics.setdefault(k, []).append(v)
+        if self.first is None:
+            self.first = part
+            if self.nchunks == 1 or not part.kept_traces:
+                return
+            self.y = np.empty(part.y.shape[:1] + (self.N,) + part.y.shape[2:])
+            self.x = np.empty(part.x.shape[:1] + (self.N,) + part.x.shape[2:])
+        if part.kept_traces and self.y is not None:
+            n = part.nsamples
+            self.y[:, offset:offset + n] = part.y
+            self.x[:, offset:offset + n] = part.x
+            if part is self.first:  # keep only what the joined response needs of it
+                part.y = part.x = None
+
+    def result(self) -> EnsembleResponse:
+        """The joined response."""
+        first = self.first
+        assert first is not None
+        if self.nchunks == 1:
+            first.samples = self.samples
+            return first
+        metrics = {k: np.concatenate(v) for k, v in self.metrics.items()}
+        if not first.kept_traces:
+            return EnsembleResponse(
+                first.time, None, None, None, self.samples, self.fixed, first.output_labels,
+                first.state_labels, first.input_labels, first.sysname, metrics=metrics,
+                nsamples=self.N,
+            )
         return EnsembleResponse(
-            first.time, None, None, None, samples, fixed, first.output_labels,
-            first.state_labels, first.input_labels, first.sysname, metrics=metrics, nsamples=N,
+            first.time, self.y, self.x, None if first.u is None else first.u[:, 0, :],
+            self.samples, self.fixed, first.output_labels, first.state_labels,
+            first.input_labels, first.sysname, metrics=metrics, nsamples=self.N,
         )
-    return EnsembleResponse(
-        first.time,
-        np.concatenate([p.y for p in parts], axis=1),
-        np.concatenate([p.x for p in parts], axis=1),
-        None if first.u is None else first.u[:, 0, :],
-        samples, fixed, first.output_labels, first.state_labels,
-        first.input_labels, first.sysname, metrics=metrics, nsamples=N,
-    )

@@ -99,13 +99,25 @@ class EnsembleResponse(ct.TimeResponseData):
         elif inputs is not None and np.ndim(inputs) == 2:
             inputs = np.broadcast_to(np.asarray(inputs)[:, None, :],
                                      (len(input_labels), n, np.shape(inputs)[-1]))
+        inputs = inputs if input_labels else None
+        arrays = [time, outputs, states, inputs]
+        # python-control's constructor copies every array (np.array): it checks and labels
+        # empty slices of them here, and the response then keeps the arrays it was given
+        # (an ensemble's traces are most of a run's memory; a copy would double its peak)
+        light = all(a is None or (isinstance(a, np.ndarray) and a.dtype == float)
+                    for a in arrays) and all(
+                        a is None or a.shape[-1:] == time.shape for a in arrays[1:]) \
+            and time.ndim == 1
+        args = [a[..., :0] if light and a is not None else a for a in arrays]
         super().__init__(
-            time, outputs, states, inputs if input_labels else None,
+            *args,
             issiso=False, output_labels=output_labels, state_labels=state_labels,
             input_labels=input_labels or None, title=title or f"Ensemble of {sysname}",
             multi_trace=True, trace_labels=_trace_labels(samples, n), squeeze=False,
             plot_inputs=bool(input_labels), sysname=sysname, params=dict(params),
         )
+        if light:
+            self.t, self.y, self.x, self.u = arrays
         self.samples = {k: np.asarray(v, dtype=float) for k, v in samples.items()}
         self.metrics = dict(metrics or {})
         self.nsamples = n
