@@ -652,24 +652,27 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
     fd_step = np.empty(N)
     maxiter = int(NEWTON_MAXITER)
     min_factor, max_factor = float(MIN_FACTOR), float(MAX_FACTOR)
-    while True:
-        bad = _prepare(t, h_abs, order, n_equal, D, J, LU, lu_ok, current_jac, step_start,
-                       same_t, t_new, running, y, y_predict, scale, psi, c, tb, max_step,
-                       rtol, atol, U, gamma, alpha, waiting)
-        if bad >= 0:
-            raise StepFailure([int(bad)], float(t[bad]))
-        y_new = y_predict.copy()
-        d = np.zeros((n, N))
-        np.copyto(iterating, running & ~waiting)
-        converged[:] = False
-        # The samples waiting for a Jacobian are idle this round: their columns of the
-        # Newton calls carry the finite-difference points (state q in call q), so the
-        # Jacobians cost no call of their own unless the Newton iteration stops early.
-        fd = n if waiting.any() else 0
-        more = bool(iterating.any())
-        f0 = None
-        q = 0
-        with np.errstate(all="ignore"):
+    y_new, d = np.empty((n, N)), np.empty((n, N))
+    recorded = 1
+    # the right-hand side's trial points need not be finite (the error test rejects them)
+    with np.errstate(all="ignore"):
+        while True:
+            bad = _prepare(t, h_abs, order, n_equal, D, J, LU, lu_ok, current_jac, step_start,
+                           same_t, t_new, running, y, y_predict, scale, psi, c, tb, max_step,
+                           rtol, atol, U, gamma, alpha, waiting)
+            if bad >= 0:
+                raise StepFailure([int(bad)], float(t[bad]))
+            np.copyto(y_new, y_predict)
+            d.fill(0.0)
+            np.copyto(iterating, running & ~waiting)
+            converged[:] = False
+            # The samples waiting for a Jacobian are idle this round: their columns of the
+            # Newton calls carry the finite-difference points (state q in call q), so the
+            # Jacobians cost no call of their own unless the Newton iteration stops early.
+            fd = n if waiting.any() else 0
+            more = bool(iterating.any())
+            f0 = None
+            q = 0
             while (more and q < maxiter) or q < fd:
                 if q < fd:
                     _perturb(q, waiting, y_predict, y_new, fd_step, FD_EPS)
@@ -682,18 +685,21 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
                     more = _newton_iteration(q, f, y_new, d, dy_norm_old, iterating, converged,
                                              n_iter, LU, c, psi, scale, newton_tol, maxiter)
                 q += 1
-        code, bad = _finish(t, h_abs, order, n_equal, D, lu_ok, current_jac, step_start,
-                            same_t, t_new, running, y, y_new, d, converged, n_iter, nxt, t_eval,
-                            out, tb, rtol, atol, blowup, U, error_const, waiting, f0, f_base,
-                            accepted, J, maxiter, min_factor, max_factor)
-        if code == 1:
-            col = y_new[:, bad]
-            raise Diverged([int(bad)], float(t_new[bad]), bool(np.isfinite(col).all()))
-        if code == 2:
-            raise NonFinite([int(bad)], float(t_new[bad]), float(t[bad]))
-        if record is not None:
-            record(out, int(nxt.min()))
-        if not running.any():
-            if steps is not None:
-                steps[:] = accepted
-            return out
+            code, bad = _finish(t, h_abs, order, n_equal, D, lu_ok, current_jac, step_start,
+                                same_t, t_new, running, y, y_new, d, converged, n_iter, nxt, t_eval,
+                                out, tb, rtol, atol, blowup, U, error_const, waiting, f0, f_base,
+                                accepted, J, maxiter, min_factor, max_factor)
+            if code == 1:
+                col = y_new[:, bad]
+                raise Diverged([int(bad)], float(t_new[bad]), bool(np.isfinite(col).all()))
+            if code == 2:
+                raise NonFinite([int(bad)], float(t_new[bad]), float(t[bad]))
+            if record is not None:
+                passed = int(nxt.min())
+                if passed > recorded:
+                    record(out, passed)
+                    recorded = passed
+            if not running.any():
+                if steps is not None:
+                    steps[:] = accepted
+                return out

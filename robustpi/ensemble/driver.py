@@ -891,14 +891,16 @@ def _sample_steps(
 ) -> np.ndarray:
     """BDF with a step size per sample (:mod:`._sample_bdf`); states (n, N, nt)."""
     rhs = eng.compiled_rhs(2, True)
-    count = guard.count_only
+    per_call = guard.per_call
 
     def fun(s: np.ndarray, X: np.ndarray) -> np.ndarray:
-        count(float(s.min()))
+        guard.count += per_call
+        if guard.count > guard.limit:  # the earliest sample's time names where it stopped
+            guard.count_only(float(s.min()), 0)
         return rhs(s, X, ufun(s), None)
 
     def jac(s: np.ndarray, X: np.ndarray, F: np.ndarray) -> np.ndarray:
-        count(float(s.min()), eng.nstates)
+        guard.count_only(float(s.min()), eng.nstates)
         return eng.state_jacobian(s, X, ufun(s), F)
 
     max_step = np.inf if solver.max_step is None else float(solver.max_step)
