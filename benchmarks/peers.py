@@ -235,8 +235,12 @@ def measure(case: str, n: int, repeat: int) -> dict[str, Any]:
 def tables(results: dict[str, Any]) -> None:
     """Print the table of a results file (benchmarks/tables.py puts it in the README)."""
     names = ["robustpi", "numbalsoda", "diffrax Tsit5", "diffrax Kvaerno5"]
-    print(f"CPU time per sample, medians of {results['repeat']} interleaved repeats; in "
-          "brackets the contender's time over robustpi's")
+    load = results.get("load")
+    where = "" if load is None else (
+        f" (a shared machine: {results.get('cpus', '?')} CPUs, load average {load[0]:.1f} to "
+        f"{load[1]:.1f} during the run; read the ratios)")
+    print(f"CPU time per sample, medians of {results['repeat']} interleaved repeats (one at "
+          f"N = 10^4); in brackets the contender's time over robustpi's{where}")
     print("| case | N | " + " | ".join(names) + " | max state diff vs robustpi |")
     print("|---|---|" + "---|" * len(names) + "---|")
     for row in results["rows"]:

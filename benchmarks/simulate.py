@@ -23,7 +23,15 @@ second, up to 25, for runs shorter than that), on the same equations:
    lock-step stack (one step size for all samples: the engine's path without numba, with
    ``ROBUSTPI_COMPILED=0``, or for blocks that cannot take one time per sample), with the
    largest state difference from python-control's runs.
-4. **Memory** of chunked runs that keep only metrics, as N grows (tracemalloc peak).
+4. **Memory** of chunked runs that keep only metrics, as N grows (tracemalloc peak), and of
+   runs that keep their traces, against the result they return.
+5. **Peers** (``--sections peers``, optional contenders): the two cases of
+   ``benchmarks/peers.py`` (a user's first-order plant under the robust PI, the pendulum under
+   the sliding PI) at N = 10 to 10^4 against numbalsoda (LSODA from an njit loop, the
+   hand-compiled limit) and diffrax (``jit(vmap())`` of Tsit5 and Kvaerno5), CPU time,
+   interleaved repeats, medians (one repeat at 10^4), with the machine's load before and
+   after; a contender that is not installed is skipped with a line. Run it in a venv that has
+   them (``pip install numbalsoda diffrax jax``); it writes ``benchmarks/results/peers.json``.
 
 It prints tables with ratios and writes ``benchmarks/results/simulate.json``. The README's
 table is copied from its output. Run: ``python benchmarks/simulate.py [--repeat 3]``.
@@ -371,6 +379,55 @@ def ensembles(repeat: int, n_ens: int, n_loop: int) -> list[dict[str, Any]]:
     return rows
 
 
+def memory_traces(n: int = 10_000, nt: int = 1001) -> list[dict[str, Any]]:
+    """Peak memory (tracemalloc) of ensembles that keep their traces, over their result."""
+    rows = []
+    for case in ("first order", "pendulum"):
+        spec = _peers().CASES[case]
+        loop = spec["loop"]()
+        samples = loop.uncertainty.sample(n, rng=0)
+        t = np.linspace(0.0, T_END, nt)
+        rp.simulate(loop, t[:11], initial_state=spec["x0"], samples=loop.uncertainty.sample(
+            3, rng=1), progress=False)  # compiled kernels and generated code loaded first
+        tracemalloc.start()
+        resp = rp.simulate(loop, t, initial_state=spec["x0"], samples=samples, progress=False)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        result = resp.y.nbytes + resp.x.nbytes
+        rows.append({"case": case, "n": n, "nt": nt, "peak_MB": peak / 1e6,
+                     "result_MB": result / 1e6, "ratio": peak / result})
+        del resp
+    return rows
+
+
+def _peers() -> Any:
+    """benchmarks/peers.py, the peers' cases and runners."""
+    import importlib.util
+    import sys
+
+    if "_bench_peers" not in sys.modules:
+        spec = importlib.util.spec_from_file_location("_bench_peers",
+                                                      Path(__file__).with_name("peers.py"))
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules["_bench_peers"]
+
+
+def peers(repeat: int, ns: list[int], cases: list[str] | None = None) -> dict[str, Any]:
+    """The peers' table: every installed contender on both cases, N in ``ns``."""
+    mod = _peers()
+    load = [os.getloadavg()[0]]
+    rows = []
+    for case in cases or list(mod.CASES):
+        for n in ns:
+            print(f"peers: {case}, N = {n}", flush=True)
+            rows.append(mod.measure(case, n, repeat if n < 10_000 else 1))
+            load.append(os.getloadavg()[0])
+    return {"machine": platform.platform(), "repeat": repeat, "cpus": os.cpu_count(),
+            "load": [min(load), max(load)], "rows": rows}
+
+
 def memory() -> list[dict[str, Any]]:
     sys = first_order_loop()
     t = np.linspace(0.0, T_END, 201)
@@ -394,7 +451,10 @@ def main() -> None:
     ap.add_argument("--n-ensemble", type=int, default=1000)
     ap.add_argument("--n-loop", type=int, default=5)
     ap.add_argument("--sections", default="adaptive,fixed,ensembles,memory",
-                    help="comma-separated subset of adaptive,fixed,ensembles,memory")
+                    help="comma-separated subset of adaptive,fixed,ensembles,memory,peers")
+    ap.add_argument("--peers-n", default="10,100,1000,10000",
+                    help="sample counts of the peers section")
+    ap.add_argument("--peers-cases", default="", help="cases of the peers section (all)")
     args = ap.parse_args()
     which = set(args.sections.split(","))
     out: dict[str, Any] = {"machine": platform.platform(), "python": platform.python_version(),
@@ -411,7 +471,24 @@ def main() -> None:
         print_ensembles(out)
     if "memory" in which:
         out["memory"] = memory()
+        out["memory_traces"] = memory_traces()
         print_memory(out)
+    if "peers" in which:  # its own results file (a table of its own in the README)
+        res = peers(args.repeat, [int(v) for v in args.peers_n.split(",")],
+                    [c for c in args.peers_cases.split(",") if c] or None)
+        _peers().tables(res)
+        path = Path(__file__).with_name("results") / "peers.json"
+        if args.peers_cases and path.exists():  # one case at a time: merge with the other's
+            old = json.loads(path.read_text())
+            keep = [r for r in old["rows"] if r["case"] not in {x["case"] for x in res["rows"]}]
+            res["rows"] = keep + res["rows"]
+            res["load"] = [min(res["load"][0], old["load"][0]),
+                           max(res["load"][1], old["load"][1])]
+        path.write_text(json.dumps(res, indent=2) + "\n")
+        print(f"written {path}")
+        which.discard("peers")
+        if not which:
+            return
     # a full run is the record the README quotes; a subset never overwrites it
     full = which >= {"adaptive", "fixed", "ensembles", "memory"}
     stem = "simulate" if full else "simulate-" + "-".join(sorted(which))
@@ -478,6 +555,13 @@ def print_memory(out: dict[str, Any]) -> None:
     print("|---|---|")
     for r in out["memory"]:
         print(f"| {r['n']} | {r['peak_MB']:.1f} MB |")
+    if "memory_traces" in out:
+        print("\nKept traces: tracemalloc peak against the result returned")
+        print("| case | N | output times | peak | result | peak / result |")
+        print("|---|---|---|---|---|---|")
+        for r in out["memory_traces"]:
+            print(f"| {r['case']} | {r['n']} | {r['nt']} | {r['peak_MB']:.0f} MB "
+                  f"| {r['result_MB']:.0f} MB | {r['ratio']:.2f} |")
 
 
 if __name__ == "__main__":

@@ -237,12 +237,17 @@ def _prepare(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.nd
              t_new: np.ndarray, running: np.ndarray, y: np.ndarray, y_predict: np.ndarray,
              scale: np.ndarray, psi: np.ndarray, c: np.ndarray, tb: float, max_step: float,
              rtol: float, atol: float, U: np.ndarray, gamma: np.ndarray,
-             alpha: np.ndarray, waiting: np.ndarray) -> int:  # pragma: no cover - compiled
+             alpha: np.ndarray, waiting: np.ndarray, y_new: np.ndarray, d: np.ndarray,
+             iterating: np.ndarray, converged: np.ndarray
+             ) -> tuple[int, bool, bool]:  # pragma: no cover - compiled
     """Start each running sample's next attempt: step clamps, prediction, Newton matrix.
 
     A sample ``waiting`` for its Jacobian is left as it is (its prediction
-    is the point of the Jacobian). Returns the first sample whose step fell
-    below the floating-point spacing at its time, or -1.
+    is the point of the Jacobian). Then the round's Newton iterates start:
+    ``y_new`` the predictions, ``d`` zero, ``iterating`` the running samples
+    that are not waiting, ``converged`` False. Returns the first sample whose
+    step fell below the floating-point spacing at its time (or -1), whether a
+    sample waits for its Jacobian and whether one iterates.
     """
     N = t.shape[0]
     n = y.shape[0]
@@ -277,7 +282,7 @@ def _prepare(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.nd
             current_jac[k] = False
             step_start[k] = False
         if not h_abs[k] >= min_step:  # NaN too: a step that is not a number
-            return k
+            return k, False, False
         if not same_t[k]:
             t_new[k] = t[k] + h_abs[k]
             if t_new[k] > tb:
@@ -308,7 +313,17 @@ def _prepare(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.nd
                 for j in range(n):
                     LU[i, j, k] = inv[i, j]
             lu_ok[k] = True
-    return -1
+    any_waiting = False
+    any_iterating = False
+    for k in range(N):
+        for i in range(n):
+            y_new[i, k] = y_predict[i, k]
+            d[i, k] = 0.0
+        iterating[k] = running[k] and not waiting[k]
+        converged[k] = False
+        any_waiting = any_waiting or waiting[k]
+        any_iterating = any_iterating or iterating[k]
+    return -1, any_waiting, any_iterating
 
 
 def _newton_iteration(k_iter: int, f: np.ndarray, y: np.ndarray, d: np.ndarray,
@@ -370,18 +385,19 @@ def _finish(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.nda
             error_const: np.ndarray, waiting: np.ndarray, f0: np.ndarray,
             f_base: np.ndarray, accepted: np.ndarray, J: np.ndarray, maxiter: int,
             min_factor: float, max_factor: float
-            ) -> tuple[int, int]:  # pragma: no cover - compiled
+            ) -> tuple[int, int, int, bool]:  # pragma: no cover - compiled
     """End each running sample's attempt: Jacobian request, step halving, error test,
     acceptance, differences, order and step selection, dense output.
 
     A sample that was ``waiting`` has its fresh Jacobian now and retries
     its step next round. A sample whose Newton iteration failed with an old
     Jacobian starts waiting (``f0``, the right-hand side at its prediction,
-    is kept in ``f_base`` for the differences). Returns (0, -1), or the
-    first sample that stops the run: (1, k) when its accepted state left the
-    bound, (2, k) when its Newton iteration failed on a fresh Jacobian that
-    is not finite (from there it could only halve its step until it
-    collapses).
+    is kept in ``f_base`` for the differences). Returns (0, -1, j, alive):
+    every sample has passed the output times before j, and whether a sample
+    still runs; or the first sample that stops the run: (1, k, ...) when its
+    accepted state left the bound, (2, k, ...) when its Newton iteration
+    failed on a fresh Jacobian that is not finite (from there it could only
+    halve its step until it collapses).
     """
     N = t.shape[0]
     n = y.shape[0]
@@ -413,7 +429,7 @@ def _finish(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.nda
                 for i in range(n):
                     for j in range(n):
                         if not np.isfinite(J[i, j, k]):
-                            return 2, k
+                            return 2, k, 0, True
                 h_abs[k] *= 0.5
                 _change_d(D[k], o, 0.5, U, R, RU, tmp)
                 n_equal[k] = 0
@@ -437,7 +453,7 @@ def _finish(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.nda
             continue
         for i in range(n):
             if not abs(y_new[i, k]) < blowup:
-                return 1, k
+                return 1, k, 0, True
         n_equal[k] += 1
         accepted[k] += 1
         t[k] = t_new[k]
@@ -500,7 +516,12 @@ def _finish(t: np.ndarray, h_abs: np.ndarray, order: np.ndarray, n_equal: np.nda
             nxt[k] += 1
         if t[k] >= tb:
             running[k] = False
-    return 0, -1
+    passed = nt
+    alive = False
+    for k in range(N):
+        passed = min(passed, nxt[k])
+        alive = alive or running[k]
+    return 0, -1, passed, alive
 
 
 def _perturb(q: int, waiting: np.ndarray, y_predict: np.ndarray, Y: np.ndarray,
@@ -657,20 +678,16 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
     # the right-hand side's trial points need not be finite (the error test rejects them)
     with np.errstate(all="ignore"):
         while True:
-            bad = _prepare(t, h_abs, order, n_equal, D, J, LU, lu_ok, current_jac, step_start,
-                           same_t, t_new, running, y, y_predict, scale, psi, c, tb, max_step,
-                           rtol, atol, U, gamma, alpha, waiting)
+            bad, any_waiting, more = _prepare(
+                t, h_abs, order, n_equal, D, J, LU, lu_ok, current_jac, step_start, same_t,
+                t_new, running, y, y_predict, scale, psi, c, tb, max_step, rtol, atol, U, gamma,
+                alpha, waiting, y_new, d, iterating, converged)
             if bad >= 0:
                 raise StepFailure([int(bad)], float(t[bad]))
-            np.copyto(y_new, y_predict)
-            d.fill(0.0)
-            np.copyto(iterating, running & ~waiting)
-            converged[:] = False
             # The samples waiting for a Jacobian are idle this round: their columns of the
             # Newton calls carry the finite-difference points (state q in call q), so the
             # Jacobians cost no call of their own unless the Newton iteration stops early.
-            fd = n if waiting.any() else 0
-            more = bool(iterating.any())
+            fd = n if any_waiting else 0
             f0 = None
             q = 0
             while (more and q < maxiter) or q < fd:
@@ -685,21 +702,20 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
                     more = _newton_iteration(q, f, y_new, d, dy_norm_old, iterating, converged,
                                              n_iter, LU, c, psi, scale, newton_tol, maxiter)
                 q += 1
-            code, bad = _finish(t, h_abs, order, n_equal, D, lu_ok, current_jac, step_start,
-                                same_t, t_new, running, y, y_new, d, converged, n_iter, nxt, t_eval,
-                                out, tb, rtol, atol, blowup, U, error_const, waiting, f0, f_base,
-                                accepted, J, maxiter, min_factor, max_factor)
+            code, bad, passed, alive = _finish(
+                t, h_abs, order, n_equal, D, lu_ok, current_jac, step_start, same_t, t_new,
+                running, y, y_new, d, converged, n_iter, nxt, t_eval, out, tb, rtol, atol,
+                blowup, U, error_const, waiting, f0, f_base, accepted, J, maxiter, min_factor,
+                max_factor)
             if code == 1:
                 col = y_new[:, bad]
                 raise Diverged([int(bad)], float(t_new[bad]), bool(np.isfinite(col).all()))
             if code == 2:
                 raise NonFinite([int(bad)], float(t_new[bad]), float(t[bad]))
-            if record is not None:
-                passed = int(nxt.min())
-                if passed > recorded:
-                    record(out, passed)
-                    recorded = passed
-            if not running.any():
+            if record is not None and passed > recorded:
+                record(out, passed)
+                recorded = passed
+            if not alive:
                 if steps is not None:
                     steps[:] = accepted
                 return out
