@@ -480,8 +480,10 @@ def main() -> None:
         path = Path(__file__).with_name("results") / "peers.json"
         if args.peers_cases and path.exists():  # one case at a time: merge with the other's
             old = json.loads(path.read_text())
-            keep = [r for r in old["rows"] if r["case"] not in {x["case"] for x in res["rows"]}]
-            res["rows"] = keep + res["rows"]
+            new = {(x["case"], x["n"]) for x in res["rows"]}
+            keep = [r for r in old["rows"] if (r["case"], r["n"]) not in new]
+            order = {c: i for i, c in enumerate(_peers().CASES)}
+            res["rows"] = sorted(keep + res["rows"], key=lambda r: (order[r["case"]], r["n"]))
             res["load"] = [min(res["load"][0], old["load"][0]),
                            max(res["load"][1], old["load"][1])]
         path.write_text(json.dumps(res, indent=2) + "\n")

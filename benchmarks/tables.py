@@ -1,4 +1,4 @@
-"""Write the tables of benchmarks/README.md from the committed results in benchmarks/results/.
+"""Write the tables of benchmarks/README.md (and docs/guide/engine.md) from benchmarks/results/.
 
 Run: ``python benchmarks/tables.py`` after a benchmark run (``--check`` only says whether the
 README is up to date; ``tests/test_benchmark_tables.py`` runs that). Each table sits between
@@ -21,6 +21,9 @@ from types import ModuleType
 
 HERE = Path(__file__).resolve().parent
 README = HERE / "README.md"
+DOCS = HERE.parent / "docs" / "guide" / "engine.md"
+FILES = (README, DOCS)
+"""The files with table blocks: the benchmarks' README and the engine guide (accuracy)."""
 BLOCK = re.compile(r"(<!-- table: (\w+) -->\n)(.*?)(<!-- end table -->)", re.DOTALL)
 
 
@@ -55,14 +58,18 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="exit 1 if the README is stale")
     args = ap.parse_args()
-    old = README.read_text(encoding="utf-8")
-    new = rewrite(old)
-    if args.check:
-        print("up to date" if new == old else "stale: run python benchmarks/tables.py")
-        return int(new != old)
-    README.write_text(new, encoding="utf-8")
-    print(f"written {README}")
-    return 0
+    stale = 0
+    for path in FILES:
+        old = path.read_text(encoding="utf-8")
+        new = rewrite(old)
+        if args.check:
+            print(f"{path.name}: " + ("up to date" if new == old else
+                                      "stale: run python benchmarks/tables.py"))
+            stale |= new != old
+        elif new != old:
+            path.write_text(new, encoding="utf-8")
+            print(f"written {path}")
+    return int(stale)
 
 
 if __name__ == "__main__":

@@ -87,6 +87,8 @@ SLOW_TESTS = {
     "test_verify.py::test_dask_executor_equals_serial",
     "test_chain_tracking.py::test_tracking_c_flies_the_closed_loop",
     "test_pendulum.py::test_example2_run_reproduces_figure2",
+    "test_accuracy.py::test_stated_accuracy_every_loop",
+    "test_accuracy.py::test_outputs_recorded_while_solving_are_the_per_time_evaluation",
 }
 
 

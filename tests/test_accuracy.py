@@ -94,7 +94,10 @@ def test_the_docs_table_is_the_results_file(accuracy, stated):
     """docs/guide/engine.md's accuracy table is rendered from the results file, never retyped;
     the classes it names follow the figures (round-off where every figure is below 1e-9)."""
     text = DOCS.read_text(encoding="utf-8")
+    assert "<!-- table: accuracy -->" in text
     assert accuracy.table(stated[0]["rows"]) in text
+    tables = _bench("tables")
+    assert tables.rewrite(text) == text, "stale table: run python benchmarks/tables.py"
     for row in stated[0]["rows"]:
         worst = max(row[k]["max"] for k in ("vs scipy BDF", "vs single") if k in row)
         assert accuracy.level(row) == ("round-off" if worst < 1e-9 else "tolerance")
