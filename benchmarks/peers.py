@@ -202,8 +202,9 @@ def cpu(fn: Callable[[], Any]) -> tuple[float, Any]:
     return time.process_time() - t0, out
 
 
-def measure(case: str, n: int, repeat: int) -> dict[str, Any]:
-    """Per-sample CPU medians of every installed contender on N samples, interleaved."""
+def measure(case: str, n: int, repeat: int, skip: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Per-sample CPU medians of every installed contender on N samples, interleaved
+    (the contenders named in ``skip`` are left out, as if not installed)."""
     params = samples(case, n)
     runners: dict[str, Callable | None] = {
         "robustpi": lambda p: run_robustpi(case, p),
@@ -211,9 +212,9 @@ def measure(case: str, n: int, repeat: int) -> dict[str, Any]:
         "diffrax Tsit5": _diffrax_runner(case, "Tsit5"),
         "diffrax Kvaerno5": _diffrax_runner(case, "Kvaerno5"),
     }
-    live = {k: f for k, f in runners.items() if f is not None}
+    live = {k: f for k, f in runners.items() if f is not None and k not in skip}
     for name in sorted(set(runners) - set(live)):
-        print(f"  {name}: not installed, skipped")
+        print(f"  {name}: " + ("left out" if name in skip else "not installed, skipped"))
     reference = None
     diffs: dict[str, float] = {}
     for name, run in live.items():  # warm up: compile, and check the answers agree

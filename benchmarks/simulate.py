@@ -414,15 +414,16 @@ def _peers() -> Any:
     return sys.modules["_bench_peers"]
 
 
-def peers(repeat: int, ns: list[int], cases: list[str] | None = None) -> dict[str, Any]:
-    """The peers' table: every installed contender on both cases, N in ``ns``."""
+def peers(repeat: int, ns: list[int], cases: list[str] | None = None,
+          skip: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The peers' table: every installed contender (but ``skip``) on both cases, N in ``ns``."""
     mod = _peers()
     load = [os.getloadavg()[0]]
     rows = []
     for case in cases or list(mod.CASES):
         for n in ns:
             print(f"peers: {case}, N = {n}", flush=True)
-            rows.append(mod.measure(case, n, repeat if n < 10_000 else 1))
+            rows.append(mod.measure(case, n, repeat if n < 10_000 else 1, skip))
             load.append(os.getloadavg()[0])
     return {"machine": platform.platform(), "repeat": repeat, "cpus": os.cpu_count(),
             "load": [min(load), max(load)], "rows": rows}
@@ -455,6 +456,7 @@ def main() -> None:
     ap.add_argument("--peers-n", default="10,100,1000,10000",
                     help="sample counts of the peers section")
     ap.add_argument("--peers-cases", default="", help="cases of the peers section (all)")
+    ap.add_argument("--peers-skip", default="", help="contenders to leave out (a long one)")
     args = ap.parse_args()
     which = set(args.sections.split(","))
     out: dict[str, Any] = {"machine": platform.platform(), "python": platform.python_version(),
@@ -475,7 +477,8 @@ def main() -> None:
         print_memory(out)
     if "peers" in which:  # its own results file (a table of its own in the README)
         res = peers(args.repeat, [int(v) for v in args.peers_n.split(",")],
-                    [c for c in args.peers_cases.split(",") if c] or None)
+                    [c for c in args.peers_cases.split(",") if c] or None,
+                    tuple(c for c in args.peers_skip.split(",") if c))
         _peers().tables(res)
         path = Path(__file__).with_name("results") / "peers.json"
         if args.peers_cases and path.exists():  # one case at a time: merge with the other's
