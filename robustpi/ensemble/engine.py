@@ -32,7 +32,7 @@ import scipy.sparse as sp
 
 from .._params import BoundParams
 from ..blockinfo import info
-from . import _plan
+from . import _fused, _plan
 from ._feedthrough import reads_input
 from ._flatten import flatten
 
@@ -355,6 +355,7 @@ class StackedSystem:
         self._csc_index: tuple[np.ndarray, np.ndarray] | None = None
         self._held: dict[int, np.ndarray] = {}
         self._plan_cache: dict[Any, Any] = {}  # generated functions by (kind, single)
+        self._shared: dict[Any, Any] = {}  # shared by the bound copies (fused kernels' traces)
         self._stateful = [b for b in leaves if b.nstates and not b.discrete]
         self.discrete_states = np.zeros(self.nstates, dtype=bool)
         for b in self.discrete_leaves:
@@ -656,8 +657,37 @@ class StackedSystem:
         key = (kind, ndim == 1)
         fn = self._plan_cache.get(key)
         if fn is None:
-            fn = self._plan_cache[key] = _plan.emit(self.plan(kind, ndim), self)
+            fn = _plan.emit(self.plan(kind, ndim), self)
+            if kind in ("rhs", "derivatives") and _fused.enabled():
+                fn = _fused.wrap(self, kind, ndim == 1, fn)  # the fused kernel, if verified
+            self._plan_cache[key] = fn
         return fn
+
+    def compiled_report(self) -> _fused.FusedReport:
+        """Whether the right-hand side runs on a fused numba kernel, and why not if it does not.
+
+        With ``ROBUSTPI_FUSED=1`` (and numba installed), the "rhs" and "derivatives"
+        functions of a loop whose blocks all trace are one compiled kernel generated
+        from the block functions (:mod:`robustpi.ensemble._fused`), verified against the
+        numpy plan before it is used; otherwise they are the numpy plan's.
+
+        Returns
+        -------
+        robustpi.ensemble._fused.FusedReport
+            ``compiled``, ``reason`` (why not), ``blocks`` (per block: "traced",
+            "linear", "held", "state" or why it does not trace), ``compile_seconds``,
+            ``max_error`` (in units of 1e-12 relative), ``digest`` and ``source``.
+
+        Examples
+        --------
+        >>> import numpy as np, robustpi as rp
+        >>> g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+        >>> eng = rp.ensemble.StackedSystem(rp.controllers.robust_pi(g))
+        >>> rep = eng.compiled_report()
+        >>> rep.compiled or bool(rep.reason)
+        True
+        """
+        return _fused.report(self)
 
     def derivatives(
         self, t: float, X: np.ndarray, e: np.ndarray | None = None, out: np.ndarray | None = None
