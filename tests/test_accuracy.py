@@ -4,7 +4,7 @@
   written by benchmarks/accuracy.py): every loop's agreement (a) between the per-sample BDF
   and scipy's BDF on each sample alone, (b) between the numba kernel and the lock-step
   fallback, (c) between an ensemble and single runs, re-measured here and held to the
-  stated figure with a margin (a few loops in the quick subset, every loop in the slow one).
+  stated figure with a margin (two loops in the quick subset, every loop in the slow one).
 * The outputs recorded while solving are the per-time evaluation of the outputs at the
   recorded states, on every shipped continuous loop.
 * An ensemble that keeps its traces peaks at about its result (tracemalloc).
@@ -57,8 +57,7 @@ MARGIN = 3.0
 BLAS and numba may round differently, and move a step decision)."""
 FLOOR = 1e-14
 """Figures at or below this (the round-off of states of order one) are held to it."""
-QUICK = ("example1", "comparison first_order robust PI (13)",
-         "comparison first_order robust PI (13) explicit")
+QUICK = ("example1", "comparison first_order robust PI (13) explicit")
 
 
 def _hold(accuracy, stated, shipped, name: str) -> None:
