@@ -487,6 +487,7 @@ def main() -> None:
             keep = [r for r in old["rows"] if (r["case"], r["n"]) not in new]
             order = {c: i for i, c in enumerate(_peers().CASES)}
             res["rows"] = sorted(keep + res["rows"], key=lambda r: (order[r["case"]], r["n"]))
+            res["repeat"] = max(res["repeat"], old["repeat"])
             res["load"] = [min(res["load"][0], old["load"][0]),
                            max(res["load"][1], old["load"][1])]
         path.write_text(json.dumps(res, indent=2) + "\n")
