@@ -63,7 +63,8 @@ def proportional_term(s: Any, g: Mapping[str, Any], alpha: Sigmoid) -> np.ndarra
     >>> print(np.round(proportional_term(np.array([-0.01, 0.0, 1.0]), g, ARCTAN), 4))
     [-0.5184  0.      3.    ]
     """
-    shaped = gamma_value(alpha, g["L"] * np.asarray(s), g["beta0"], g["beta1"], g["kappa"])
+    Ls = g["L"] * (s if type(s) is np.float64 else np.asarray(s))
+    shaped = gamma_value(alpha, Ls, g["beta0"], g["beta1"], g["kappa"])
     return _saturate(shaped, g["M1"])
 
 
@@ -196,6 +197,16 @@ def pi_output_and_rate(s: Any, z: Any, g: Mapping[str, Any], alpha: Sigmoid, rho
     """
     shaped = rho_p * proportional_term(s, g, alpha)
     return -g["kp"] * shaped + rho_z * _saturate(z, g["M2"]) + ff, -g["kd"] * shaped
+
+
+def _output_and_rate(s: Any, z: Any, g: Mapping[str, Any], alpha: Sigmoid, rho_p: Any,
+                     rho_z: Any) -> tuple[Any, Any]:
+    """(:func:`pi_output`, :func:`pi_rate`) with S_M1[gamma(L*s)] evaluated once, operation for
+    operation the numbers of the two (the rate's product as :func:`pi_rate` groups it, which
+    :func:`pi_output_and_rate` does not); the discrete forms' step calls it once an instant."""
+    P = proportional_term(s, g, alpha)
+    return (-g["kp"] * (rho_p * P) + rho_z * _saturate(z, g["M2"]) + 0.0,
+            -g["kd"] * rho_p * P)
 
 
 def conditional_integration(dz: Any, z: Any, u: Any, M2: Any, rho_z: Any,
