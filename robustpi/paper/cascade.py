@@ -637,71 +637,115 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
     sys = system(des)
     resp = simulate(sys)
     tight = simulate(sys, rtol=1e-11, atol=1e-13)
+    path = out / "cascade_prop4.png"
+    save_figure(figure(resp, des)[0], path, dpi=130)
+    switching = switching_d2_case()
+    floors = {(L, d1): constant_d1_case(L, d1) for L in (50.0, 500.0) for d1 in (D1_BAR, 0.0)}
+    path2 = out / "cascade_claims.png"
+    save_figure(claims_figure(switching, floors)[0], path2, dpi=130)
+    found = _measure(des, resp, tight, switching, floors)
+    return ExampleResult(
+        "Sec. 3.2: fourth-order cascade, Proposition 4",
+        [path, path2],
+        _report_text(found),
+        _comparisons(found),
+        _values(found),
+    )
+
+
+@dataclass(frozen=True)
+class _Findings:
+    """What :func:`run` measured: the main loop, the switching d2 and the constant d1 cases."""
+
+    des: CascadeDesign
+    sig_late: float
+    q_late: float
+    x_late: float
+    u_max: float
+    deviation: float
+    sup_kappa: float
+    switching: CascadeDesign
+    s_peak: float
+    floor_late: dict[tuple[float, float], float]
+    peak_late: dict[tuple[float, float], float]
+
+
+def _measure(
+    des: CascadeDesign,
+    resp: ct.TimeResponseData,
+    tight: ct.TimeResponseData,
+    switching: tuple[CascadeDesign, ct.TimeResponseData],
+    floors: dict[tuple[float, float], tuple[CascadeDesign, ct.TimeResponseData]],
+) -> _Findings:
+    """The numbers :func:`run` checks and reports, from its responses."""
     deviation = float(np.max(np.abs(resp.states - tight.states)))
-    t = resp.time
     x = resp.outputs[:4]
+    late = resp.time >= SETTLE
     sig = sigma_of(des.lams, x)
     qn = np.linalg.norm(x[:3], axis=0)
-    late = t >= SETTLE
-    sig_late = float(np.max(np.abs(sig[late])))
-    q_late = float(np.max(qn[late]))
-    x_late = float(np.max(np.linalg.norm(x[:, late], axis=0)))
-    u_max = float(np.max(np.abs(resp.outputs[4])))
-    fig, _ = figure(resp, des)
-    path = out / "cascade_prop4.png"
-    save_figure(fig, path, dpi=130)
     sup = tuning.lyapunov_check(_lambdas(0.0), 0.0)
-    sup_kappa = min(sup["kappa_max"], sup["kappa_max (35')"])
-
-    switching = switching_d2_case()
     s_des, s_resp = switching
     s_sig = np.abs(sigma_of(s_des.lams, s_resp.outputs[:4]))[s_resp.time >= 10.0]
-    s_peak = float(np.max(s_sig))
-    floors = {(L, d1): constant_d1_case(L, d1) for L in (50.0, 500.0) for d1 in (D1_BAR, 0.0)}
-    floor_late = {
-        key: float(np.min(np.linalg.norm(r.outputs[:4, r.time >= SETTLE], axis=0)))
-        for key, (_, r) in floors.items()
-    }
-    peak_late = {
-        key: float(np.max(np.linalg.norm(r.outputs[:4, r.time >= SETTLE], axis=0)))
-        for key, (_, r) in floors.items()
-    }
-    fig2, _ = claims_figure(switching, floors)
-    path2 = out / "cascade_claims.png"
-    save_figure(fig2, path2, dpi=130)
-    floor = D1_BAR / (1.0 + KAPPA)
-    floor_ok = all(floor_late[(L, D1_BAR)] >= floor for L in (50.0, 500.0))
-    scale = peak_late[(50.0, 0.0)] / peak_late[(500.0, 0.0)]
+    norms = {key: np.linalg.norm(r.outputs[:4, r.time >= SETTLE], axis=0)
+             for key, (_, r) in floors.items()}
+    return _Findings(
+        des=des,
+        sig_late=float(np.max(np.abs(sig[late]))),
+        q_late=float(np.max(qn[late])),
+        x_late=float(np.max(np.linalg.norm(x[:, late], axis=0))),
+        u_max=float(np.max(np.abs(resp.outputs[4]))),
+        deviation=deviation,
+        sup_kappa=min(sup["kappa_max"], sup["kappa_max (35')"]),
+        switching=s_des,
+        s_peak=float(np.max(s_sig)),
+        floor_late={key: float(np.min(v)) for key, v in norms.items()},
+        peak_late={key: float(np.max(v)) for key, v in norms.items()},
+    )
 
+
+def _comparisons(f: _Findings) -> list[PaperComparison]:
+    """The section's claims against what :func:`run` measured."""
+    des, s_des = f.des, f.switching
+    floor = D1_BAR / (1.0 + KAPPA)
+    floor_ok = all(f.floor_late[(L, D1_BAR)] >= floor for L in (50.0, 500.0))
+    scale = f.peak_late[(50.0, 0.0)] / f.peak_late[(500.0, 0.0)]
     margin = des.lyapunov["margin"]
-    comparisons = [
+    return [
         PaperComparison("(35) margin kappa_max - kappa for the designed lam",
                         "must hold; no numbers given for this example", margin, margin > 0,
                         "> 0 (both (35) and (35'))"),
         PaperComparison("(14) with r_bar of (31)", "must hold; no numbers given",
                         des.conditions.ok, des.conditions.ok, "both inequalities pass"),
         PaperComparison("max |sigma| for t >= 40 s", "|sigma| <= sigma_bar, root of (16)",
-                        sig_late, sig_late <= des.sigma_bar, f"<= sigma_bar = {des.sigma_bar:.4g}"),
+                        f.sig_late, f.sig_late <= des.sigma_bar,
+                        f"<= sigma_bar = {des.sigma_bar:.4g}"),
         PaperComparison("max ||q|| for t >= 40 s", "'as small as needed' (bound omitted, Note 1)",
-                        q_late, q_late <= des.q_bar, f"<= q_bar = {des.q_bar:.4g}"),
+                        f.q_late, f.q_late <= des.q_bar, f"<= q_bar = {des.q_bar:.4g}"),
         PaperComparison("max ||x|| for t >= 40 s", "ultimately bounded (Prop. 4), no number",
-                        x_late, x_late <= des.x_bar, f"<= x_bar = {des.x_bar:.4g}"),
+                        f.x_late, f.x_late <= des.x_bar, f"<= x_bar = {des.x_bar:.4g}"),
         PaperComparison("switching d2: max |sigma| for t >= 10 s", "|sigma| <= sigma_bar (16)",
-                        s_peak, s_sig.max() > s_des.sigma_bar and s_peak <= s_des.sigma_guaranteed,
+                        f.s_peak,
+                        f.s_peak > s_des.sigma_bar and f.s_peak <= s_des.sigma_guaranteed,
                         f"exceeds sigma_bar = {s_des.sigma_bar:.4g} (claim fails), within the "
                         f"guaranteed {s_des.sigma_guaranteed:.4g}"),
         PaperComparison("constant d1 = 0.02: min ||x|| for t >= 40 s, L = 50 and 500",
                         "'x_bar as small as needed' by lam_bar and L",
-                        (floor_late[(50.0, D1_BAR)], floor_late[(500.0, D1_BAR)]), floor_ok,
+                        (f.floor_late[(50.0, D1_BAR)], f.floor_late[(500.0, D1_BAR)]), floor_ok,
                         f">= d1/(1+kappa) = {floor:.4g} for any lam, L (claim needs d1 = 0)"),
         PaperComparison("d1 = 0: max ||x|| for t >= 40 s, ratio L = 50 to L = 500",
                         "'x_bar as small as needed' by L", scale, scale > 5.0,
                         "shrinks about like 1/L (claim holds for d1 = 0)"),
         PaperComparison("LSODA rtol 1e-8 against rtol 1e-11, max state difference", "-",
-                        deviation, deviation < 1e-5, "< 1e-5"),
+                        f.deviation, f.deviation < 1e-5, "< 1e-5"),
     ]
+
+
+def _report_text(f: _Findings) -> str:
+    """The report of :func:`run`: the design, the bounds, the simulation and the claims."""
+    des, s_des = f.des, f.switching
+    floor = D1_BAR / (1.0 + KAPPA)
     c0, c1 = tuning.perturbation_bounds(des.lams, KAPPA, D1_BAR, des.sigma_guaranteed)
-    text = "\n".join(
+    return "\n".join(
         [
             "Fourth-order cascade (Sec. 3.2, Proposition 4)",
             "The paper gives no numerical example for Sec. 3.2; the data below are the "
@@ -716,45 +760,44 @@ def run(out_dir: Path | str = "out") -> ExampleResult:
             f"{des.sigma_guaranteed:.6g}",
             f"||B|| <= c0 + c1*||q||: c0 = {c0:.6g}, c1 = {c1:.6g}",
             f"q bound = {des.q_bar:.6g}; x bound = {des.x_bar:.6g}",
-            f"largest kappa (35) certifies for any lam (Q = I): {sup_kappa:.6g}",
+            f"largest kappa (35) certifies for any lam (Q = I): {f.sup_kappa:.6g}",
             "",
-            f"simulated, t >= {SETTLE:g} s: max|sigma| = {sig_late:.4g}, max||q|| = {q_late:.4g}, "
-            f"max||x|| = {x_late:.4g}; max|u| = {u_max:.4g}",
-            f"rtol 1e-8 vs 1e-11: max state difference {deviation:.3g}",
+            f"simulated, t >= {SETTLE:g} s: max|sigma| = {f.sig_late:.4g}, "
+            f"max||q|| = {f.q_late:.4g}, max||x|| = {f.x_late:.4g}; max|u| = {f.u_max:.4g}",
+            f"rtol 1e-8 vs 1e-11: max state difference {f.deviation:.3g}",
             "",
             "Where Prop. 4 needs care (second figure):",
-            f"* d1 = 0, d2 = {D2_BAR:g}*tanh(20 sin(t/4)): max|sigma| (t >= 10 s) = {s_peak:.4g} "
-            f"> sigma_bar (16) = {s_des.sigma_bar:.4g}, <= guaranteed "
+            f"* d1 = 0, d2 = {D2_BAR:g}*tanh(20 sin(t/4)): max|sigma| (t >= 10 s) = "
+            f"{f.s_peak:.4g} > sigma_bar (16) = {s_des.sigma_bar:.4g}, <= guaranteed "
             f"{s_des.sigma_guaranteed:.4g}. (16) holds when p settles to a constant (P1) and "
             "was observed for slowly varying p; for arbitrary |p| <= r_bar only the "
             "guaranteed bound holds.",
             f"* constant d1 = {D1_BAR:g}: min||x|| (t >= 40 s) = "
-            f"{floor_late[(50.0, D1_BAR)]:.4g} (L = 50), {floor_late[(500.0, D1_BAR)]:.4g} "
+            f"{f.floor_late[(50.0, D1_BAR)]:.4g} (L = 50), {f.floor_late[(500.0, D1_BAR)]:.4g} "
             f"(L = 500) >= d1/(1+kappa) = {floor:.4g}: x3 -> -(f + d1) at equilibrium, for any "
             "lam and L. 'As small as needed' holds only for d1 = 0:",
-            f"  d1 = 0: max||x|| (t >= 40 s) = {peak_late[(50.0, 0.0)]:.3g} (L = 50), "
-            f"{peak_late[(500.0, 0.0)]:.3g} (L = 500).",
+            f"  d1 = 0: max||x|| (t >= 40 s) = {f.peak_late[(50.0, 0.0)]:.3g} (L = 50), "
+            f"{f.peak_late[(500.0, 0.0)]:.3g} (L = 500).",
         ]
     )
-    return ExampleResult(
-        "Sec. 3.2: fourth-order cascade, Proposition 4",
-        [path, path2],
-        text,
-        comparisons,
-        {
-            "lams": des.lams,
-            "sigma_late": sig_late,
-            "q_late": q_late,
-            "x_late": x_late,
-            "q_bar": des.q_bar,
-            "sigma_bar": des.sigma_bar,
-            "sigma_guaranteed": des.sigma_guaranteed,
-            "kappa_sup": sup_kappa,
-            "deviation": deviation,
-            "switching_peak": s_peak,
-            "switching_sigma_bar": s_des.sigma_bar,
-            "switching_sigma_guaranteed": s_des.sigma_guaranteed,
-            "floor_late": floor_late,
-            "peak_late": peak_late,
-        },
-    )
+
+
+def _values(f: _Findings) -> dict[str, Any]:
+    """The numbers of :func:`run`'s result, by name (the tests and the reproduction read them)."""
+    des, s_des = f.des, f.switching
+    return {
+        "lams": des.lams,
+        "sigma_late": f.sig_late,
+        "q_late": f.q_late,
+        "x_late": f.x_late,
+        "q_bar": des.q_bar,
+        "sigma_bar": des.sigma_bar,
+        "sigma_guaranteed": des.sigma_guaranteed,
+        "kappa_sup": f.sup_kappa,
+        "deviation": f.deviation,
+        "switching_peak": f.s_peak,
+        "switching_sigma_bar": s_des.sigma_bar,
+        "switching_sigma_guaranteed": s_des.sigma_guaranteed,
+        "floor_late": f.floor_late,
+        "peak_late": f.peak_late,
+    }
