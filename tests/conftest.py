@@ -1,5 +1,7 @@
-"""Shared test configuration: headless matplotlib, hypothesis profiles, fake paper modules."""
+"""Shared test configuration: headless matplotlib, hypothesis profiles, fake paper modules,
+the quick subset (``-m "not slow"``)."""
 
+import math
 import os
 import sys
 
@@ -23,6 +25,14 @@ settings.register_profile(
     print_blob=True,
 )
 settings.load_profile("ci" if os.environ.get("CI") else "default")
+
+QUICK_SHARE = 4
+"""The quick subset runs a quarter of each property's examples (at least
+:data:`QUICK_MIN_EXAMPLES`); the full suite runs them all."""
+QUICK_MIN_EXAMPLES = 2
+
+settings.register_profile("quick", parent=settings.get_profile(settings.get_current_profile_name()),
+                          max_examples=100 // QUICK_SHARE)
 
 pytest_plugins = ["conftest_claims"]
 
@@ -49,7 +59,8 @@ def fake_paper(tmp_path, monkeypatch):
 # -- the quick subset: ``python -m pytest -m "not slow"`` ------------------------------------
 # Whole modules and single tests that take seconds each (measured with --durations on 2 cores)
 # are marked slow here, in one place; CI runs everything. A test marked in its own file with
-# @pytest.mark.slow counts too.
+# @pytest.mark.slow counts too. An entry with parameters ("test_x.py::test_y[a-b]") marks that
+# case alone. The quick subset also runs a quarter of each property's hypothesis examples.
 SLOW_MODULES = {
     "test_claims_at_scale.py",  # 1,020 random designs per claim
     "test_notebooks.py",  # every notebook, in a kernel
@@ -90,10 +101,41 @@ SLOW_TESTS = {
 }
 
 
+def _quick_run(config) -> bool:
+    """A run that deselects the slow tests (``-m "not slow"``) and names no hypothesis profile."""
+    markexpr = " ".join((config.getoption("markexpr", "") or "").split())
+    return "not slow" in markexpr and not config.getoption("hypothesis_profile", None)
+
+
+def pytest_configure(config):
+    # the quick subset: the "quick" hypothesis profile, a quarter of the examples
+    if _quick_run(config):
+        settings.load_profile("quick")
+
+
+def _quicken(item) -> None:
+    """In a quick run, a property with its own ``@settings(max_examples=n)`` runs n/4 of them;
+    one without its own settings has the "quick" profile's 25 already."""
+    test = getattr(item, "obj", None)
+    test = getattr(test, "__func__", test)
+    own = getattr(test, "_hypothesis_internal_use_settings", None)
+    if (not getattr(test, "is_hypothesis_test", False) or own is None
+            or own is settings.default or getattr(test, "_quick_examples", False)):
+        return
+    quick = max(QUICK_MIN_EXAMPLES, math.ceil(own.max_examples / QUICK_SHARE))
+    if quick < own.max_examples:
+        test._hypothesis_internal_use_settings = settings(own, max_examples=quick)
+    test._quick_examples = True  # once per function, whatever its parameters
+
+
 def pytest_collection_modifyitems(config, items):
     slow = pytest.mark.slow
+    quick = _quick_run(config)
     for item in items:
         module = item.nodeid.split("::", 1)[0].rsplit("/", 1)[-1]
-        test = f"{module}::{item.originalname if hasattr(item, 'originalname') else item.name}"
-        if module in SLOW_MODULES or test in SLOW_TESTS:
+        name = item.originalname if hasattr(item, "originalname") else item.name
+        if (module in SLOW_MODULES or f"{module}::{name}" in SLOW_TESTS
+                or f"{module}::{item.name}" in SLOW_TESTS):
             item.add_marker(slow)
+        elif quick:
+            _quicken(item)
