@@ -17,10 +17,11 @@ import robustpi as rp
 from robustpi import simulate
 from robustpi.ensemble import EnsembleSimulationError, StackedSystem
 from robustpi.paper import cascade as paper_cascade
+from robustpi.paper import example1, example2
 
 TIGHT = {"rtol": 1e-10, "atol": 1e-12}
 
-EX1_GAINS = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+EX1_GAINS = example1.GAINS
 """Example 1 of the paper."""
 
 
@@ -47,9 +48,7 @@ def example1_system():
     )
 
 
-PENDULUM_GAINS = rp.RobustPIGains(
-    kp=5, kd=1, L=60, M1=3, M2=2.78, gamma=rp.Gamma(rp.ARCTAN, 60, 1 / 60**2, 0.5)
-)
+PENDULUM_GAINS = example2.GAINS
 
 
 def pendulum_system():
@@ -131,7 +130,7 @@ def test_each_block_output_evaluated_once_per_call():
 
 def test_output_and_update_equals_the_two_python_control_functions():
     """The engine's joint evaluation of a PI block equals python-control's outfcn and updfcn."""
-    g = rp.RobustPIGains(5, 1, 60, 3, 2.78, rp.Gamma(rp.ARCTAN, 60, 1 / 60**2, 0.5))
+    g = example2.GAINS
     ctrl = rp.controllers.sliding_pi(g, 1.0, rp.controllers.example_rho_l, form="example",
                                      reference=True)
     rng = np.random.default_rng(3)
@@ -387,7 +386,8 @@ def test_bad_arguments_raise_named_errors():
 
 def test_plot_band_and_response():
     sys = example1_system()
-    samples = rp.uncertainty.uncertain_parameters(sys).sample(30, rng=1)
+    # six traces: python-control's multi-trace plot draws one column of axes per trace
+    samples = rp.uncertainty.uncertain_parameters(sys).sample(6, rng=1)
     t = np.linspace(0, 3, 61)
     resp = simulate(sys, t, samples=samples, initial_state=[0.2, 0.0])
     cplt = resp.plot_band(["e", "u"], band="envelope", traces=3, highlight=4)
@@ -400,14 +400,14 @@ def test_plot_band_and_response():
     cplt2 = resp.plot_band("y", band="quantile", quantiles=(0.1, 0.9))
     # python-control's own plot of every trace, and its multi-trace layout
     cplt3 = resp.plot()
-    assert isinstance(cplt3, ct.ControlPlot) and resp.ntraces == 30
+    assert isinstance(cplt3, ct.ControlPlot) and resp.ntraces == 6
     assert ct.time_response_plot(resp).figure is not None
     for c in (cplt, cplt2, cplt3):
         plt.close(c.figure)
     one = resp.response(4)
     assert one.params["plant.a"] == samples["plant.a"][4]
     with pytest.raises(IndexError):
-        resp.response(30)
+        resp.response(6)
 
 
 def test_per_sample_norm_rejects_non_finite_errors():

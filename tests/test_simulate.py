@@ -8,8 +8,9 @@ import pytest
 
 import robustpi as rp
 from robustpi.ensemble import EnsembleResponse, EnsembleSimulationError
+from robustpi.paper import example1
 
-G = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+G = example1.GAINS
 TIGHT = {"rtol": 1e-10, "atol": 1e-12}
 
 
@@ -32,7 +33,7 @@ def first_order_loop(with_input: bool = False) -> ct.InterconnectedSystem:
 
 def test_python_control_argument_order_and_aliases():
     sys = first_order_loop(with_input=True)
-    t = np.linspace(0, 2, 201)
+    t = np.linspace(0, 0.5, 51)  # python-control's reference is slow: a short horizon
     d = 0.2 * np.cos(3 * t)
     ref = ct.input_output_response(sys, t, d, [0.3, 0.0], solve_ivp_method="LSODA",
                                    solve_ivp_kwargs=TIGHT)
