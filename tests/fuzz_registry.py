@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 import robustpi as rp
+from robustpi.paper import example1, example2
 
 __all__ = ["Exempt", "FAMILIES", "Fuzz", "REGISTRY", "resolve"]
 
@@ -82,7 +83,7 @@ def FAMILIES(base: dict[str, dict[str, Any]]) -> dict[str, dict[str, object]]:  
 # -- baseline objects -------------------------------------------------------------------------
 def gains() -> rp.RobustPIGains:
     """Example 1 of the paper."""
-    return rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    return example1.GAINS
 
 
 def first_order_loop():
@@ -530,8 +531,7 @@ REGISTRY["robustpi.uncertainty.split_uncertain"].names["values"] = ("params",)
 
 # -- issues 11, 13, 14: digital implementation, chains of any order, design objects -----------
 def _pendulum_ctrl():
-    g = rp.RobustPIGains(kp=5, kd=1, L=60, M1=3, M2=2.78,
-                         gamma=rp.Gamma(rp.ARCTAN, 60, 1 / 60**2, 0.5))
+    g = example2.GAINS
     return rp.controllers.sliding_pi(g, 1.0, rp.controllers.example_rho_l, form="example")
 
 

@@ -42,6 +42,7 @@ import robustpi.design as rd
 from robustpi.cli import main
 from robustpi.design import DesignError, SpecError
 from robustpi.design.tomlio import dumps
+from robustpi.paper import example1
 
 SOAK_SECONDS = float(os.environ.get("ROBUSTPI_SOAK_SECONDS", "60"))
 """How long the soak runs (seconds); CI runs the default 60."""
@@ -151,8 +152,7 @@ def _cli(argv: list[str], capsys) -> tuple[int, str]:
 
 def _simulate_round(rng: random.Random) -> None:
     plant = rp.plants.first_order(lambda y, t, p: p["a"] * np.sin(t) + 0 * y, params={"a": 0.5})
-    ctrl = rp.controllers.robust_pi(rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2,
-                                                     gamma=rp.Gamma(rp.ARCTAN, 1, 1, 0.5)))
+    ctrl = rp.controllers.robust_pi(example1.GAINS)
     import control as ct
 
     loop = ct.interconnect([plant, ctrl], inplist=[], outlist=["plant.y", "ctrl.u"])

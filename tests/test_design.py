@@ -15,6 +15,7 @@ import robustpi as rp
 import robustpi.design as rd
 from robustpi.cli import main
 from robustpi.design.tomlio import dumps
+from robustpi.paper import example1
 
 FIRST = {
     "title": "first",
@@ -197,7 +198,7 @@ def test_expression_reference_tracks_with_numerical_derivatives():
 
 
 def test_linear_pi_baseline_is_tuned_to_the_same_bound():
-    g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    g = example1.GAINS
     lin = rp.tuning.linear_pi_gains(g, 1.5)
     s_bar = rp.tuning.ultimate_bound(g, 1.5)
     assert lin.bound == s_bar and lin.kp * s_bar == pytest.approx(1.5)
@@ -215,7 +216,7 @@ def test_linear_pi_baseline_is_tuned_to_the_same_bound():
 
 
 def test_readme_verify_call_runs_without_timepts():
-    g = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    g = example1.GAINS
     plant = rp.plants.first_order(lambda y, t, p: p["a"] * np.sin(t / 4) + np.sin(y),
                                   params={"a": rp.UncertainReal(0.5, plusminus=0.1)})
     loop = ct.interconnect([plant, rp.controllers.robust_pi(g)], inplist=[],

@@ -17,9 +17,10 @@ from robustpi.digital import (
     solve_implicit,
 )
 from robustpi.laws import proportional_term
+from robustpi.paper import example1
 from robustpi.paper.example2 import GAINS
 
-G1 = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))
+G1 = example1.GAINS
 
 
 def pend_ctrl():

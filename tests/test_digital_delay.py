@@ -10,9 +10,10 @@ from hypothesis import strategies as st
 import robustpi as rp
 from robustpi import controllers as C
 from robustpi.discontinuous import closed_loop
+from robustpi.paper import example1
 from robustpi.paper.example2 import GAINS, X0
 
-G1 = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))
+G1 = example1.GAINS
 TS = 0.01
 
 

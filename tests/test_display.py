@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 import robustpi as rp
+from robustpi.paper import example1
 
-GAINS = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))
+GAINS = example1.GAINS
 
 
 class _Checker(html.parser.HTMLParser):

@@ -26,6 +26,7 @@ import pytest
 
 import robustpi as rp
 from robustpi import simulate
+from robustpi.paper import example1
 from robustpi.verification import verify
 
 if os.environ.get("CI"):
@@ -45,7 +46,7 @@ RETRIES = 3
 engine relies on them (the retries are the scheduler's, not the engine's); pinned here so
 that a change of dask's default cannot make the kill tests pass or fail by accident."""
 
-GAINS = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+GAINS = example1.GAINS
 """Example 1 of the paper."""
 
 MARKER_ENV = "ROBUSTPI_TEST_CHUNK_MARKER"

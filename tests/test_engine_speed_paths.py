@@ -27,7 +27,7 @@ from robustpi.ensemble.driver import _steps
 from robustpi.paper import cascade as cascade_paper
 from robustpi.paper import example1, example2
 
-G1 = rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+G1 = example1.GAINS
 
 
 def _summing_loop() -> ct.InterconnectedSystem:

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from robustpi import ARCTAN, Gamma, RobustPIGains
 from robustpi.paper import example1
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -15,6 +16,13 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def result(tmp_path_factory):
     return example1.run(tmp_path_factory.mktemp("ex1"))
+
+
+def test_the_gains_are_the_papers():
+    """The one place the tests type Example 1's printed gains; the others use GAINS."""
+    assert example1.GAINS == RobustPIGains(
+        kp=3, kd=1, L=50, M1=3, M2=2, gamma=Gamma(ARCTAN, beta0=1, beta1=1, kappa=0.5))
+    assert example1.RBAR == 1.5 and example1.Y0 == 0.2
 
 
 def test_every_comparison_with_the_paper_passes(result):

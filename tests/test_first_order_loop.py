@@ -12,9 +12,10 @@ from hypothesis import strategies as st
 
 import robustpi as rp
 from robustpi import tuning
+from robustpi.paper import example1
 
 TOL = 0.02
-EX1 = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))
+EX1 = example1.GAINS
 
 
 def loop(gains, rho, params=None, rho_u=None):

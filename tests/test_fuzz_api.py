@@ -27,6 +27,7 @@ import numpy as np
 import pytest
 
 import robustpi as rp
+from robustpi.paper import example1
 
 TIME_LIMIT = 5.0
 """CPU seconds of this process per fuzzed call: a hang spins, and a loaded machine does not
@@ -245,7 +246,7 @@ def test_bad_argument_raises_a_named_error(path, arg):
 
 
 # -- the issue's list of silent conversions, each checked directly -----------------------------
-_G = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+_G = example1.GAINS
 
 
 def _uset(p: int) -> rp.UncertainSet:

@@ -26,6 +26,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import robustpi as rp
+from robustpi.paper import example1
 
 tn = rp.tuning
 LAMS = np.array([0.844, 1.910, 1.613])  # design_lambdas(0.02), Sec. 3.2
@@ -205,7 +206,7 @@ def test_companion_of_a_non_hurwitz_polynomial(lams):
 
 
 # -- the fixes whose answer is a value ---------------------------------------------------------
-G1 = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+G1 = example1.GAINS
 
 
 def test_check_vanishing_one_sided_range_is_the_symmetric_check_for_even_rho():

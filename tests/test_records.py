@@ -9,11 +9,12 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import robustpi as rp
+from robustpi.paper import example1
 from robustpi.records import Check, Report
 
 
 def _gains() -> rp.RobustPIGains:
-    return rp.RobustPIGains(3, 1, 50, 3, 2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+    return example1.GAINS
 
 
 def _reports() -> list[Report]:

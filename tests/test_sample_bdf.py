@@ -27,10 +27,10 @@ from hypothesis import strategies as st
 
 import robustpi as rp
 from robustpi.ensemble import EnsembleSimulationError, _linalg, _sample_bdf, driver
+from robustpi.paper import example1, example2
 
-G1 = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
-G2 = rp.RobustPIGains(kp=5, kd=1, L=60, M1=3, M2=2.78,
-                      gamma=rp.Gamma(rp.ARCTAN, 60, 1 / 60**2, 0.5))
+G1 = example1.GAINS
+G2 = example2.GAINS
 T = np.linspace(0.0, 10.0, 201)
 TOL = {"rtol": 1e-6, "atol": 1e-9}
 compiled = pytest.mark.skipif(not _sample_bdf.NUMBA, reason="numba is not installed")

@@ -7,8 +7,9 @@ from hypothesis import strategies as st
 
 import robustpi as rp
 from robustpi import tuning
+from robustpi.paper import example1
 
-EX1 = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))
+EX1 = example1.GAINS
 
 
 def test_example1_conditions_hold_at_rbar_1_5_and_fail_at_2():

@@ -9,12 +9,9 @@ import pytest
 
 import robustpi as rp
 from robustpi import simulate
+from robustpi.paper.example1 import GAINS as EX1_GAINS
+from robustpi.paper.example2 import GAINS as PENDULUM_GAINS
 from robustpi.verification import VerificationReport, verify
-
-EX1_GAINS = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
-PENDULUM_GAINS = rp.RobustPIGains(
-    kp=5, kd=1, L=60, M1=3, M2=2.78, gamma=rp.Gamma(rp.ARCTAN, 60, 1 / 60**2, 0.5)
-)
 
 
 def example1(a_range=(0.25, 0.75)):
