@@ -21,6 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import loops
 import numpy as np
 
 import robustpi as rp
@@ -87,11 +88,8 @@ def gains() -> rp.RobustPIGains:
 
 
 def first_order_loop():
-    import control as ct
-
-    plant = rp.plants.first_order(lambda y, t, p: p["a"] + 0 * y, params={"a": 0.5})
-    return ct.interconnect([plant, rp.controllers.robust_pi(gains())], inplist=[],
-                           outlist=["plant.y", "ctrl.u"])
+    return loops.first_order_loop(lambda y, t, p: p["a"] + 0 * y, params={"a": 0.5},
+                                  outputs=None)
 
 
 def uset() -> rp.UncertainSet:

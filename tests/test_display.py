@@ -5,6 +5,7 @@ from __future__ import annotations
 import html.parser
 
 import control as ct
+import loops
 import numpy as np
 import pytest
 
@@ -45,11 +46,9 @@ def well_formed_text(markup: str) -> str:
 
 
 def loop():
-    plant = rp.plants.first_order(lambda y, t, p: p["a"] * np.sin(t),
-                                  params={"a": rp.UncertainReal(0.5, plusminus=0.1)})
-    ctrl = rp.controllers.robust_pi(GAINS)
-    return ct.interconnect([plant, ctrl], inplist=[], outlist=["plant.y", "ctrl.u"],
-                           outputs=["y", "u"], name="loop")
+    return loops.first_order_loop(lambda y, t, p: p["a"] * np.sin(t),
+                                  params={"a": rp.UncertainReal(0.5, plusminus=0.1)},
+                                  name="loop")
 
 
 def test_describe_block_lists_signals_params_and_gains():

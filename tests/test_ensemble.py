@@ -6,6 +6,7 @@ from __future__ import annotations
 from concurrent.futures import ThreadPoolExecutor
 
 import control as ct
+import loops
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
@@ -36,16 +37,7 @@ def reference_run(sys, timepts, x0, params, inputs=0.0):
 # -- the paper's systems ---------------------------------------------------------------------
 def example1_system():
     """Example 1 (Sec. 2): plant (1), rho = a*sin(t/4) + sin(y), robust PI (13), sin(t/2)."""
-    plant = rp.plants.first_order(
-        lambda y, t, p: p["a"] * np.sin(t / 4) + np.sin(y),
-        params={"a": rp.UncertainReal(0.5, plusminus=0.25)},
-    )
-    ctrl = rp.controllers.robust_pi(EX1_GAINS, reference=True)
-    ref = rp.reference.sinusoid(1.0, 0.5)
-    return ct.interconnect(
-        [plant, ctrl, ref], inplist=[], outlist=[["plant.y", "-ref.r"], "plant.y", "ctrl.u"],
-        outputs=["e", "y", "u"], name="example1",
-    )
+    return loops.example1_tracking(rp.UncertainReal(0.5, plusminus=0.25))
 
 
 PENDULUM_GAINS = example2.GAINS

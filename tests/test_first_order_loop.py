@@ -5,6 +5,7 @@ time; solver LSODA at rtol 1e-8, atol 1e-10 (robustpi.simulation).
 """
 
 import control as ct
+import loops
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -19,9 +20,7 @@ EX1 = example1.GAINS
 
 
 def loop(gains, rho, params=None, rho_u=None):
-    plant = rp.plants.first_order(rho, params=params)
-    ctrl = rp.controllers.robust_pi(gains, rho_u=rho_u)
-    return ct.interconnect([plant, ctrl], inplist=[], outlist=["plant.y", "ctrl.u"])
+    return loops.first_order_loop(rho, gains=gains, params=params, rho_u=rho_u, outputs=None)
 
 
 def run(sys, t_end, x0, n=4001, **kw):

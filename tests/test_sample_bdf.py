@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 import control as ct
+import loops
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -47,11 +48,9 @@ def first_order_loop(counter: list[int] | None = None) -> ct.InterconnectedSyste
     def rho(y, t, p):
         if counter is not None:
             counter[0] += 1
-        return p["a"] * np.sin(t) + 0.3 * np.sin(y)
+        return loops.sine_rho(y, t, p)
 
-    plant = rp.plants.first_order(rho, b=1.0, params={"a": 0.5})
-    return ct.interconnect([plant, rp.controllers.robust_pi(G1)], inplist=[],
-                           outlist=["plant.y", "ctrl.u"], outputs=["y", "u"], name="loop1")
+    return loops.first_order_loop(rho, params={"a": 0.5}, b=1.0, name="loop1")
 
 
 def second_order_loop() -> ct.InterconnectedSystem:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import control as ct
+import loops
 import numpy as np
 import pytest
 
@@ -25,10 +26,7 @@ def first_order_loop(with_input: bool = False) -> ct.InterconnectedSystem:
         return ct.interconnect([plant, rp.controllers.robust_pi(G)], inplist=["plant.d"],
                                inputs=["d"], outlist=["plant.y", "ctrl.u"],
                                outputs=["y", "u"])
-    plant = rp.plants.first_order(lambda y, t, p: p["a"] * np.sin(t) + 0.3 * np.sin(y),
-                                  params={"a": 0.5})
-    return ct.interconnect([plant, rp.controllers.robust_pi(G)], inplist=[],
-                           outlist=["plant.y", "ctrl.u"], outputs=["y", "u"])
+    return loops.first_order_loop()
 
 
 def test_python_control_argument_order_and_aliases():

@@ -4,6 +4,7 @@ ultimate bounds over the uncertainty sets, and the report it returns."""
 from __future__ import annotations
 
 import control as ct
+import loops
 import numpy as np
 import pytest
 
@@ -17,15 +18,8 @@ from robustpi.verification import VerificationReport, verify
 def example1(a_range=(0.25, 0.75)):
     """Example 1 with a uncertain; output e = y - r."""
     lo, hi = a_range
-    plant = rp.plants.first_order(
-        lambda y, t, p: p["a"] * np.sin(t / 4) + np.sin(y),
-        params={"a": rp.UncertainReal((lo + hi) / 2, range=(lo, hi))},
-    )
-    ctrl = rp.controllers.robust_pi(EX1_GAINS, reference=True)
-    ref = rp.reference.sinusoid(1.0, 0.5)
-    return ct.interconnect([plant, ctrl, ref], inplist=[],
-                           outlist=[["plant.y", "-ref.r"], "ctrl.u"], outputs=["e", "u"],
-                           name="example1")
+    return loops.example1_tracking(rp.UncertainReal((lo + hi) / 2, range=(lo, hi)),
+                                   outputs=("e", "u"))
 
 
 def pendulum():
