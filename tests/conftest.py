@@ -98,6 +98,24 @@ SLOW_TESTS = {
     "test_verify.py::test_dask_executor_equals_serial",
     "test_chain_tracking.py::test_tracking_c_flies_the_closed_loop",
     "test_pendulum.py::test_example2_run_reproduces_figure2",
+    # measured in CPU seconds (self and child processes) of a quick run on 2 cores; the
+    # quick subset keeps a case of each (the first signal case is a terminal's Ctrl-C)
+    "test_cli_signals.py::test_signal_stops_reproduce_with_no_process_or_half_file_left"
+    "[TERM-pid-j2]",
+    "test_cli_signals.py::test_signal_stops_reproduce_with_no_process_or_half_file_left"
+    "[INT-pid-j2]",
+    "test_cli_signals.py::test_signal_stops_reproduce_with_no_process_or_half_file_left"
+    "[TERM-pid-j1]",
+    "test_cli_signals.py::test_signal_stops_an_example_script[TERM]",
+    "test_cli.py::test_bad_spec_through_the_real_process",  # in-process: BAD_SPECS
+    "test_cli.py::test_non_utf8_spec_exits_2",  # a real process; test_console_script stays
+    "test_design_time_limit.py::test_one_budget_over_design_and_verification",
+    "test_design_time_limit.py::test_spec_limit_of_the_verification_from_python_names_the_key",
+    *(f"test_codegen_chain.py::test_chain_c_agrees_with_python[{n}-{form}-{method}]"
+      for n in (2, 8) for form in ("cancel", "printed") for method in ("explicit", "implicit")),
+    *(f"test_chain_tracking.py::test_tracking_c_agrees_with_python[3-{form}-{method}]"
+      for form in ("cancel", "printed") for method in ("explicit", "implicit", "estimate")),
+    "example1.py::robustpi.paper.example1.run",  # test_example1.py runs it too
 }
 
 

@@ -9,6 +9,7 @@ functions count in the function that holds them). The few exceptions are listed 
 from __future__ import annotations
 
 import ast
+from functools import lru_cache
 from pathlib import Path
 
 import pytest
@@ -63,7 +64,9 @@ def code_lines(source: str) -> dict[str, int]:
     return counts
 
 
+@lru_cache(maxsize=1)
 def _package_counts() -> dict[str, int]:
+    """``path::name`` -> lines of code, for every function of the package (read once)."""
     counts = {}
     for path in sorted(PACKAGE.rglob("*.py")):
         rel = path.relative_to(ROOT).as_posix()

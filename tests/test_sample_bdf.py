@@ -548,11 +548,12 @@ def test_a_non_finite_right_hand_side_is_named_at_once(monkeypatch, path, kind):
     a = np.full(6, 0.5)
     a[3] = -1.0
     kw = {"initial_state": [0.3, 0.0], "method": opts.get("method", "BDF"), "progress": False}
-    rp.simulate(nan_loop(kind, calls), T, samples={"plant.a": a[:3]}, **kw)
+    t = T[T <= 3.0]  # past the NaN's onset at t = 1
+    rp.simulate(nan_loop(kind, calls), t, samples={"plant.a": a[:3]}, **kw)
     clean = calls[0]  # the first chunk, which runs to the end
     calls[0] = 0
     with pytest.raises(EnsembleSimulationError, match="became non-finite") as err:
-        rp.simulate(nan_loop(kind, calls), T, samples={"plant.a": a}, chunk_size=3, **kw)
+        rp.simulate(nan_loop(kind, calls), t, samples={"plant.a": a}, chunk_size=3, **kw)
     assert err.value.samples == [3]
     assert err.value.params == [{"plant.a": -1.0}]
     assert "plant.a': -1.0" in str(err.value)
