@@ -70,6 +70,13 @@ SLOW_MODULES = {
     "test_codegen_robust.py",  # 10^4 hostile calls per form under sanitizers
     "test_pil.py",  # firmware under QEMU
 }
+QUICK_TESTS = {
+    # the quick part of a slow module (the others have none: each of their tests needs a
+    # kernel, a cluster, a sanitizer build, an emulator or a soak of seconds)
+    "test_claims_at_scale.py::test_prop3_shrink",  # a few random designs, shrunk on failure
+    "test_cli_fuzz_chain.py::test_named_hostile_chain_specs",
+    "test_cli_fuzz_chain.py::test_tampered_saved_chain_design_is_refused",
+}
 SLOW_TESTS = {
     "test_sample_bdf.py::test_external_inputs_take_each_samples_time",
     "test_sample_bdf.py::test_the_stack_costs_about_its_hardest_sample",
@@ -152,7 +159,8 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         module = item.nodeid.split("::", 1)[0].rsplit("/", 1)[-1]
         name = item.originalname if hasattr(item, "originalname") else item.name
-        if (module in SLOW_MODULES or f"{module}::{name}" in SLOW_TESTS
+        in_slow_module = module in SLOW_MODULES and f"{module}::{name}" not in QUICK_TESTS
+        if (in_slow_module or f"{module}::{name}" in SLOW_TESTS
                 or f"{module}::{item.name}" in SLOW_TESTS):
             item.add_marker(slow)
         elif quick:
