@@ -106,7 +106,8 @@ SLOW_TESTS = {
     "test_chain_tracking.py::test_tracking_c_flies_the_closed_loop",
     "test_pendulum.py::test_example2_run_reproduces_figure2",
     # measured in CPU seconds (self and child processes) of a quick run on 2 cores; the
-    # quick subset keeps a case of each (the first signal case is a terminal's Ctrl-C)
+    # quick subset keeps a case of each (of the signals, a terminal's Ctrl-C: SIGINT to the
+    # process group, and SIGINT to an example script)
     "test_cli_signals.py::test_signal_stops_reproduce_with_no_process_or_half_file_left"
     "[TERM-pid-j2]",
     "test_cli_signals.py::test_signal_stops_reproduce_with_no_process_or_half_file_left"
