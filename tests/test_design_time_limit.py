@@ -145,17 +145,19 @@ def test_spec_limit_bounds_the_cli_design_and_names_the_key(tmp_path, capsys):
 
 
 def test_one_budget_over_design_and_verification(tmp_path, capsys, monkeypatch):
-    """A design step made to take 1.5 s (injected into the clock before the real one, so the
-    machine's load does not matter) and a verification that hangs: with --time-limit 3 the
-    command ends at ~3 s in the simulation (a fresh 3 s for the verification would end at
-    >= 4.5 s)."""
+    """A design step made to take 1.5 s (its own work topped up to 1.5 s on the injected
+    clock, so neither the machine's speed nor its load matters while the search takes less
+    than the limit) and a verification that hangs: with --time-limit 3 the command ends at
+    ~3 s in the simulation (a fresh 3 s for the verification would end at >= 4.5 s)."""
     import robustpi.design.result as result
 
     real = result.chain_surface
 
     def slow(*args: Any, **kwargs: Any) -> Any:
-        CLOCK.advance(1.5)
-        return real(*args, **kwargs)
+        start = CLOCK()
+        out = real(*args, **kwargs)
+        CLOCK.advance(max(0.0, 1.5 - (CLOCK() - start)))
+        return out
 
     monkeypatch.setattr(result, "chain_surface", slow)
     path = _write(tmp_path, chain_spec(5, hang=True))
