@@ -40,6 +40,7 @@ from hypothesis import strategies as st
 
 import robustpi.design as rd
 from robustpi.design._levels import level_of
+from robustpi.design.budget import Deadline
 from robustpi.design.tomlio import read_toml
 from tests.test_cli_fuzz import _run, _write
 
@@ -55,8 +56,16 @@ BASE: dict[str, Any] = {
 """A valid chain spec of order 3 (it passes: a test checks it) that the fuzz mutates."""
 
 SHORT_VERIFY = {"t_final": 3.0, "after": 1.5, "n_points": 61, "samples": 2, "seed": 1}
-TIME_LIMIT = "2"  # --time-limit of every run
+TIME_LIMIT = "4"  # --time-limit of every run, on the CPU clock (see cpu_time_limits)
 RUN_LIMIT = 20.0  # seconds per CLI run, hang or not
+
+
+@pytest.fixture(autouse=True)
+def cpu_time_limits(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The CLI's --time-limit counts this process's CPU seconds here, not the wall clock: a
+    spec's design search then ends with its own verdict on a loaded machine too (on the wall
+    clock, two busy loops beside the suite made searches of 1-2 s reach their limits)."""
+    monkeypatch.setattr(Deadline, "_CLOCKS", {**Deadline._CLOCKS, "wall": time.process_time})
 
 BAD_N = ["3", "three", True, False, 2.5, 0, -3, 1, 21, 10**6, 10**400, 1e300, float("nan"),
          float("inf"), [3], {"n": 3}, ""]
@@ -447,7 +456,7 @@ def test_hostile_but_valid_chain_specs(case, tmp_path, capsys):
     assert where in ("design", "ok"), f"{type(perr).__name__}: {perr}"
     path = _write(tmp_path, data)
     code, err = _run(["design", str(path), "--out", str(tmp_path / "o"), "-q",
-                      "--time-limit", "1"], capsys, limit=15.0)
+                      "--time-limit", "3"], capsys, limit=15.0)
     assert code == 1 and len(err.strip().splitlines()) == 1, err
     assert "run with --debug" not in err, err
     if where == "design":
