@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ._params import floats
 from .nonlinearities import Sigmoid, _saturate, gamma_value
 
 __all__ = ["conditional_integration", "pi_output", "pi_output_and_rate", "pi_rate",
@@ -62,7 +63,8 @@ def proportional_term(s: Any, g: Mapping[str, Any], alpha: Sigmoid) -> np.ndarra
     >>> print(np.round(proportional_term(np.array([-0.01, 0.0, 1.0]), g, ARCTAN), 4))
     [-0.5184  0.      3.    ]
     """
-    shaped = gamma_value(alpha, g["L"] * np.asarray(s), g["beta0"], g["beta1"], g["kappa"])
+    Ls = g["L"] * (s if type(s) is np.float64 else np.asarray(s))
+    shaped = gamma_value(alpha, Ls, g["beta0"], g["beta1"], g["kappa"])
     return _saturate(shaped, g["M1"])
 
 
@@ -197,6 +199,16 @@ def pi_output_and_rate(s: Any, z: Any, g: Mapping[str, Any], alpha: Sigmoid, rho
     return -g["kp"] * shaped + rho_z * _saturate(z, g["M2"]) + ff, -g["kd"] * shaped
 
 
+def _output_and_rate(s: Any, z: Any, g: Mapping[str, Any], alpha: Sigmoid, rho_p: Any,
+                     rho_z: Any) -> tuple[Any, Any]:
+    """(:func:`pi_output`, :func:`pi_rate`) with S_M1[gamma(L*s)] evaluated once, operation for
+    operation the numbers of the two (the rate's product as :func:`pi_rate` groups it, which
+    :func:`pi_output_and_rate` does not); the discrete forms' step calls it once an instant."""
+    P = proportional_term(s, g, alpha)
+    return (-g["kp"] * (rho_p * P) + rho_z * _saturate(z, g["M2"]) + 0.0,
+            -g["kd"] * rho_p * P)
+
+
 def conditional_integration(dz: Any, z: Any, u: Any, M2: Any, rho_z: Any,
                             u_limits: tuple[float, float]) -> np.ndarray:
     r"""The integral's rate with anti-windup: dz/dt = 0 where integrating would wind up.
@@ -257,7 +269,7 @@ def conditional_integration(dz: Any, z: Any, u: Any, M2: Any, rho_z: Any,
     array([1., 0., 0.])
     """
     lo, hi = u_limits
-    dz = np.asarray(dz, dtype=float)
+    dz = floats(dz)
     push = rho_z * dz
     stop = ((np.abs(z) >= M2) & (z * dz > 0)) | ((u >= hi) & (push > 0)) | (
         (u <= lo) & (push < 0))
