@@ -4,31 +4,22 @@ ultimate bounds over the uncertainty sets, and the report it returns."""
 from __future__ import annotations
 
 import control as ct
+import loops
 import numpy as np
 import pytest
 
 import robustpi as rp
 from robustpi import simulate
+from robustpi.paper.example1 import GAINS as EX1_GAINS
+from robustpi.paper.example2 import GAINS as PENDULUM_GAINS
 from robustpi.verification import VerificationReport, verify
-
-EX1_GAINS = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
-PENDULUM_GAINS = rp.RobustPIGains(
-    kp=5, kd=1, L=60, M1=3, M2=2.78, gamma=rp.Gamma(rp.ARCTAN, 60, 1 / 60**2, 0.5)
-)
 
 
 def example1(a_range=(0.25, 0.75)):
     """Example 1 with a uncertain; output e = y - r."""
     lo, hi = a_range
-    plant = rp.plants.first_order(
-        lambda y, t, p: p["a"] * np.sin(t / 4) + np.sin(y),
-        params={"a": rp.UncertainReal((lo + hi) / 2, range=(lo, hi))},
-    )
-    ctrl = rp.controllers.robust_pi(EX1_GAINS, reference=True)
-    ref = rp.reference.sinusoid(1.0, 0.5)
-    return ct.interconnect([plant, ctrl, ref], inplist=[],
-                           outlist=[["plant.y", "-ref.r"], "ctrl.u"], outputs=["e", "u"],
-                           name="example1")
+    return loops.example1_tracking(rp.UncertainReal((lo + hi) / 2, range=(lo, hi)),
+                                   outputs=("e", "u"))
 
 
 def pendulum():
