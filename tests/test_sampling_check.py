@@ -434,8 +434,11 @@ def test_lumped_bound_of_the_motor_is_tighter():
     assert tight["sampled |s| bound (implicit)"] < 0.5 < loose["sampled |s| bound (implicit)"]
     assert tight.ok and not loose.ok
     assert tight["sup|rho/b|"] == spec.lumped_rbar and "sup|rho/b|" in str(tight)
-    with pytest.raises(ValueError, match="'rbar' and 'lumped' are exclusive"):
-        sampling_check(d.gains, 0.01, box, rbar=spec.rbar, lumped=spec.lumped_rbar)
+    # both, as the tuning functions take them: lumped is used, and may not exceed r_bar/b_low
+    both = sampling_check(d.gains, 0.01, box, rbar=spec.rbar, lumped=spec.lumped_rbar, **common)
+    assert both["sampled |s| bound (implicit)"] == tight["sampled |s| bound (implicit)"]
+    with pytest.raises(ValueError, match="'lumped' = .* exceeds r_bar/b_low"):
+        sampling_check(d.gains, 0.01, box, rbar=spec.rbar, lumped=spec.rbar)
     with pytest.raises(ValueError, match="'band' needs 'rbar'.*or 'lumped'"):
         sampling_check(d.gains, 0.01, box, band=0.5)
     with pytest.raises(ValueError, match="'lumped'"):

@@ -91,7 +91,7 @@ from .._validation import choice, flag, nonnegative, positive, real_array
 from ..gains import RobustPIGains
 from ..records import Check, Report
 from ._sampled_loop import LawContext, lifted_map, radius
-from .bounds import ultimate_bound
+from .bounds import _lumped, ultimate_bound
 
 __all__ = ["sampling_check", "sampled_radius", "max_sample_period", "explicit_slope",
            "max_explicit_period", "SAMPLED_METHODS"]
@@ -506,7 +506,7 @@ def sampling_check(
         Instead of ``rbar``: a bound on sup|rho/b| itself, as the tuning functions take
         it (:mod:`robustpi.tuning.bounds`; shown as "sup|rho/b|"), for a loop whose
         perturbation and input gain share parameters (then it is below r_bar/b_low).
-        Not together with ``rbar``.
+        With ``rbar`` too, ``lumped`` is used and must not exceed r_bar/b_low.
     delay : float, default 0
         Computation delay in samples (u computed at t_k is applied at t_k + delay*Ts).
     compensate : bool, optional
@@ -539,7 +539,7 @@ def sampling_check(
         If a gain, Ts, rho, b, r_bar or band is not positive and finite, b_low > b_high,
         ``delay`` is negative or above 20 (above 1 with ``compensate=True``), ``lams`` is not
         a 1-d array of positive slopes, ``method``/``form`` is unknown, ``band`` is given
-        without ``rbar`` or ``lumped``, both ``rbar`` and ``lumped`` are given, or kp*M1 <=
+        without ``rbar`` or ``lumped``, ``lumped`` exceeds r_bar/b_low, or kp*M1 <=
         the bound on |rho/b|.
 
     Examples
@@ -571,8 +571,7 @@ def sampling_check(
     Ts = positive("Ts", Ts)
     lumped = None if lumped is None else positive("lumped", lumped)
     if rbar is not None and lumped is not None:
-        raise ValueError("parameters 'rbar' and 'lumped' are exclusive: give the bound on |rho| "
-                         "(rbar, with b_range) or the bound on |rho/b| (lumped), not both")
+        _lumped(rbar, loop.b_low, lumped)  # both: lumped <= r_bar/b_low, as the tuning functions
     if method is None and flag("estimate_disturbance", estimate_disturbance):
         raise ValueError("parameter 'estimate_disturbance' needs method='implicit' (without "
                          "a method every form is checked, the estimating one included)")
