@@ -244,23 +244,8 @@ def level_norm(name: str, value: Any, m: int) -> tuple[float, bool]:
 def lyapunov_check(lams: Any, kappa: Any, Q: Any = None) -> Report:
     """Check the tuning inequality (35) for the chain's sliding surface (any order).
 
-    Solves (36), P*A_lam + A_lam^T*P = -Q, and checks
-
-    (35')  c1 = kappa*sqrt(1 + ||lam||^2) < lambda_min(Q) / (2*lambda_max(P)),
-           the condition the Lyapunov argument actually needs (see
-           :func:`reduced_ultimate_bound`: c1 is the ||q||-gain of the
-           perturbation B of (34); module docstring);
-
-    (35)   kappa <= kappa_max = lambda_min(Q) / (2*lambda_max(P)*(1 + lam_bar)),
-           lam_bar = max(lam_i), as printed -- checked when kappa is one number
-           or only one level has kappa_i > 0 (the paper's single f); with
-           f at several levels only (35').
-
-    The two differ by the factor (1 + lam_bar) against sqrt(1 + ||lam||^2).
-    The printed factor is the larger (more conservative) one when
-    ||lam||^2 <= 2 lam_bar + lam_bar^2 (always for lam_bar <= 2/(n - 2)), and
-    can be the smaller one otherwise (e.g. lam = (1, 3, 3): 4 against
-    sqrt(20) = 4.47), so both are checked and ``.ok`` needs both.
+    Solves the Lyapunov equation (36) for the surface's companion matrix and
+    checks both the printed (35) and the (35') that the Lyapunov argument needs.
 
     Parameters
     ----------
@@ -289,6 +274,33 @@ def lyapunov_check(lams: Any, kappa: Any, Q: Any = None) -> Report:
         If lams is not Hurwitz (naming the Routh-Hurwitz condition), kappa is
         negative, not finite or of the wrong length, or Q is not symmetric
         positive definite of size n - 1.
+
+    Notes
+    -----
+    (36) is P*A_lam + A_lam^T*P = -Q. The two checks are
+
+    (35')  c1 = kappa*sqrt(1 + ||lam||^2) < lambda_min(Q) / (2*lambda_max(P)),
+           the condition the Lyapunov argument actually needs (see
+           :func:`reduced_ultimate_bound`: c1 is the ||q||-gain of the
+           perturbation B of (34); module docstring);
+
+    (35)   kappa <= kappa_max = lambda_min(Q) / (2*lambda_max(P)*(1 + lam_bar)),
+           lam_bar = max(lam_i), as printed in [1]_ -- checked when kappa is one
+           number or only one level has kappa_i > 0 (the paper's single f); with
+           f at several levels only (35').
+
+    The two differ by the factor (1 + lam_bar) against sqrt(1 + ||lam||^2).
+    The printed factor is the larger (more conservative) one when
+    ||lam||^2 <= 2 lam_bar + lam_bar^2 (always for lam_bar <= 2/(n - 2)), and
+    can be the smaller one otherwise (e.g. lam = (1, 3, 3): 4 against
+    sqrt(20) = 4.47), so both are checked and ``.ok`` needs both
+    (``docs/notes.rst``, "Chains of any order").
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------
@@ -352,10 +364,7 @@ def lams_from_poles(v: Any, m: int) -> np.ndarray:
     """lams of prod_j (s^2 + 2 zeta_j w_j s + w_j^2) * (s + a) for v = log(zeta_j, w_j, [a]).
 
     The parametrisation :func:`design_lambdas` searches: m // 2 quadratic
-    factors (zeta > 0; zeta < 1 is a complex pair, zeta >= 1 two real poles)
-    and, for odd m, one real pole -a. Every Hurwitz polynomial of degree m
-    has such a factorisation, and every v gives a Hurwitz polynomial, so the
-    search is unconstrained.
+    factors and, for odd m, one real pole -a.
 
     Parameters
     ----------
@@ -380,6 +389,12 @@ def lams_from_poles(v: Any, m: int) -> np.ndarray:
         If ``v`` holds non-numeric values.
     TypeError
         If ``m`` is not an integer.
+
+    Notes
+    -----
+    zeta > 0; zeta < 1 is a complex pair, zeta >= 1 two real poles. Every
+    Hurwitz polynomial of degree m has such a factorisation, and every v gives
+    a Hurwitz polynomial, so the search over v is unconstrained.
 
     Examples
     --------
@@ -431,41 +446,8 @@ def design_lambdas(
 ) -> np.ndarray:
     """Hurwitz lams of order n - 1 with the largest (35) margin kappa_max(lams) - kappa.
 
-    *Objective.* Maximise the certified growth bound
-
-        kappa_cert(lam) = lambda_min(Q) / (2*lambda_max(P(lam)) * g(lam)),
-        g = max(1 + lam_bar, sqrt(1 + ||lam||^2))  (one f: (35) and (35'))
-        g = sqrt(1 + ||lam||^2)                    (f at several levels: (35'))
-
-    so the result passes every check of :func:`lyapunov_check`.
-
-    *Search: poles, then Nelder-Mead.* The polynomial is parametrised by its
-    factors (:func:`lams_from_poles`: log(zeta_j, w_j) of m // 2 quadratics,
-    log(a) of a real pole for odd m; m = n - 1 parameters, unconstrained,
-    every point Hurwitz). A search over polynomial coefficients would have to
-    stay inside the Hurwitz region, which for m >= 4 is not convex and thin;
-    the pole parametrisation covers it exactly. The start is the best of a
-    10 x 10 scan of pole patterns -sigma +- i*omega*(j + 1/2)/k (the optima
-    found have nearly equal real parts and spread imaginary parts); from it,
-    ``n_starts`` Nelder-Mead runs (scipy, adaptive simplex, each restarted
-    from the previous result, which re-expands a collapsed simplex). Nelder-
-    Mead, not a gradient method, because kappa_cert is not differentiable
-    where lambda_max(P) is a double eigenvalue or where the two factors of g
-    cross, which is where optima tend to sit. Measured: 0.04 s (n = 3) to
-    0.4 s (n = 9), with the same optimum as 6 random restarts.
-
-    The objective has a finite maximiser for n >= 3: slow poles make P large,
-    fast poles make lam large. For Q = I the supremum is about 0.140, 0.0328,
-    0.0081, 0.0019, 4.2e-4, 9.1e-5, 2.0e-5 for n = 3..9 (a factor of about
-    4.4 per order; ``docs/notes.rst``); for n = 4 at lam = (0.844, 1.910,
-    1.613). For n = 2, kappa_cert = lam/(1 + lam) grows without bound in lam:
-    ``lam_max`` is required and is the answer.
-
-    *Why Q = I.* kappa_max scales with lambda_min(Q)/lambda_max(P(Q)), which
-    is invariant to scaling Q and is largest at Q = I: with P_I the solution
-    for Q = I, linearity of (36) and Q >= lambda_min(Q)*I give
-    P(Q) >= lambda_min(Q)*P_I, so lambda_min(Q)/lambda_max(P(Q)) <=
-    1/lambda_max(P_I). Other Q only shrink the certified kappa.
+    Maximises the growth bound that :func:`lyapunov_check` certifies, so the
+    result passes every check of :func:`lyapunov_check`.
 
     Parameters
     ----------
@@ -502,6 +484,51 @@ def design_lambdas(
         integer in 1..100, ``check`` is not callable, or
         no lams found satisfies the checks for ``kappa``; the message gives the
         largest certified kappa found.
+
+    Notes
+    -----
+    *Objective.* Maximise the certified growth bound of (35)-(36) of [1]_::
+
+        kappa_cert(lam) = lambda_min(Q) / (2*lambda_max(P(lam)) * g(lam)),
+        g = max(1 + lam_bar, sqrt(1 + ||lam||^2))  (one f: (35) and (35'))
+        g = sqrt(1 + ||lam||^2)                    (f at several levels: (35'))
+
+    *Search: poles, then Nelder-Mead.* The polynomial is parametrised by its
+    factors (:func:`lams_from_poles`: log(zeta_j, w_j) of m // 2 quadratics,
+    log(a) of a real pole for odd m; m = n - 1 parameters, unconstrained,
+    every point Hurwitz). A search over polynomial coefficients would have to
+    stay inside the Hurwitz region, which for m >= 4 is not convex and thin;
+    the pole parametrisation covers it exactly. The start is the best of a
+    10 x 10 scan of pole patterns -sigma +- i*omega*(j + 1/2)/k (the optima
+    found have nearly equal real parts and spread imaginary parts); from it,
+    ``n_starts`` Nelder-Mead runs (scipy's adaptive simplex [2]_, each restarted
+    from the previous result, which re-expands a collapsed simplex). Nelder-
+    Mead, not a gradient method, because kappa_cert is not differentiable
+    where lambda_max(P) is a double eigenvalue or where the two factors of g
+    cross, which is where optima tend to sit. Measured: 0.04 s (n = 3) to
+    0.4 s (n = 9), with the same optimum as 6 random restarts.
+
+    The objective has a finite maximiser for n >= 3: slow poles make P large,
+    fast poles make lam large. For Q = I the supremum is about 0.140, 0.0328,
+    0.0081, 0.0019, 4.2e-4, 9.1e-5, 2.0e-5 for n = 3..9 (a factor of about
+    4.4 per order; ``docs/notes.rst``); for n = 4 at lam = (0.844, 1.910,
+    1.613). For n = 2, kappa_cert = lam/(1 + lam) grows without bound in lam:
+    ``lam_max`` is required and is the answer.
+
+    *Why Q = I.* kappa_max scales with lambda_min(Q)/lambda_max(P(Q)), which
+    is invariant to scaling Q and is largest at Q = I: with P_I the solution
+    for Q = I, linearity of (36) and Q >= lambda_min(Q)*I give
+    P(Q) >= lambda_min(Q)*P_I, so lambda_min(Q)/lambda_max(P(Q)) <=
+    1/lambda_max(P_I). Other Q only shrink the certified kappa.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
+    .. [2] J. C. Lagarias, J. A. Reeds, M. H. Wright and P. E. Wright, "Convergence
+           properties of the Nelder-Mead simplex method in low dimensions", *SIAM J.
+           Optim.* 9(1), 112-147, 1998.
 
     Examples
     --------
@@ -597,17 +624,6 @@ def perturbation_bounds(
 ) -> tuple[float, float]:
     """(c0, c1) with ||B(q, t)|| <= c0 + c1*||q|| for the reduced system (34), any order.
 
-    With |sigma| <= sigma_bar, x_n = sigma - lam.q, so
-    x = (q, -lam.q) + (0, sigma) and ||x|| <= sqrt(1 + ||lam||^2)*||q|| +
-    sigma_bar. B = (f_1 + d_1, ..., f_(n-1) + d_(n-1) + sigma) gives
-    ||B|| <= ||f|| + ||d|| + |sigma| <= ||kappa||*||x|| + ||d_bar|| + sigma_bar,
-    hence::
-
-        c0 = ||d_bar|| + (1 + ||kappa||)*sigma_bar   (d, sigma, and f's share of sigma)
-        c1 = ||kappa||*sqrt(1 + ||lam||^2)           (f's share of q, through x_n too)
-
-    For (30) (n = 4, f and d1 at level 2), ||d_bar|| = d1_bar and ||kappa|| = kappa.
-
     Parameters
     ----------
     lams : array_like (n - 1,)
@@ -634,6 +650,26 @@ def perturbation_bounds(
         entries, or ``sigma_bar`` is negative or not finite. Zero bounds are valid:
         kappa = 0 is a chain without mismatched nonlinearity, sigma_bar = 0 an
         ideal sliding mode.
+
+    Notes
+    -----
+    With |sigma| <= sigma_bar, x_n = sigma - lam.q, so
+    x = (q, -lam.q) + (0, sigma) and ||x|| <= sqrt(1 + ||lam||^2)*||q|| +
+    sigma_bar. B = (f_1 + d_1, ..., f_(n-1) + d_(n-1) + sigma) gives
+    ||B|| <= ||f|| + ||d|| + |sigma| <= ||kappa||*||x|| + ||d_bar|| + sigma_bar,
+    hence::
+
+        c0 = ||d_bar|| + (1 + ||kappa||)*sigma_bar   (d, sigma, and f's share of sigma)
+        c1 = ||kappa||*sqrt(1 + ||lam||^2)           (f's share of q, through x_n too)
+
+    For (30) of [1]_ (n = 4, f and d1 at level 2), ||d_bar|| = d1_bar and
+    ||kappa|| = kappa.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------
@@ -662,31 +698,7 @@ def reduced_ultimate_bound(
 ) -> float:
     """Ultimate bound on ||q||, q = (x_1, ..., x_(n-1)), once |sigma| <= sigma_bar.
 
-    The bound that Note 1 of the paper omits (paper note 9), by the
-    nonvanishing-perturbation argument (Khalil, Nonlinear Systems, 3rd ed.,
-    Lemma 9.2), for a chain of any order.
-
-    *Derivation.* Take V = q^T P q with P from (36). Along (34), dq = A_lam q + B with
-    ||B|| <= c0 + c1*||q|| (:func:`perturbation_bounds`)::
-
-        dV/dt = -q^T Q q + 2 q^T P B
-              <= -lambda_min(Q) ||q||^2 + 2 lambda_max(P) ||q|| (c0 + c1 ||q||)
-              =  -(lambda_min(Q) - 2 lambda_max(P) c1) ||q||^2 + 2 lambda_max(P) c0 ||q||.
-
-    If c1 < lambda_min(Q)/(2 lambda_max(P)) (condition (35') of
-    :func:`lyapunov_check`), let a = lambda_min(Q) - 2 lambda_max(P) c1 > 0.
-    For 0 < theta < 1, dV/dt <= -(1 - theta) a ||q||^2 whenever
-    ||q|| >= mu = 2 lambda_max(P) c0 / (theta a). Since
-    lambda_min(P) ||q||^2 <= V <= lambda_max(P) ||q||^2, every trajectory
-    enters the sublevel set {V <= lambda_max(P) mu^2} in finite time and
-    stays, so ultimately::
-
-        ||q|| <= b(theta) = mu * sqrt(lambda_max(P) / lambda_min(P))
-               = 2 lambda_max(P) c0 sqrt(lambda_max(P)/lambda_min(P)) / (theta a).
-
-    ``theta = 1`` gives the infimum over theta, a bound on
-    limsup ||q(t)||; any theta < 1 gives a bound reached in finite time.
-    Then ||x|| <= sqrt(1 + ||lam||^2) b + sigma_bar (the x_bar of Prop. 4).
+    The bound that Note 1 of the paper omits (paper note 9), for a chain of any order.
 
     Parameters
     ----------
@@ -715,6 +727,39 @@ def reduced_ultimate_bound(
     ValueError
         If c1 >= lambda_min(Q)/(2 lambda_max(P)) (no bound from this
         argument), naming the inequality and by how much.
+
+    Notes
+    -----
+    The bound is the nonvanishing-perturbation argument of [2]_ (Lemma 9.2)
+    applied to the reduced system (34) of [1]_. Take V = q^T P q with P from
+    (36). Along (34), dq = A_lam q + B with ||B|| <= c0 + c1*||q||
+    (:func:`perturbation_bounds`)::
+
+        dV/dt = -q^T Q q + 2 q^T P B
+              <= -lambda_min(Q) ||q||^2 + 2 lambda_max(P) ||q|| (c0 + c1 ||q||)
+              =  -(lambda_min(Q) - 2 lambda_max(P) c1) ||q||^2 + 2 lambda_max(P) c0 ||q||.
+
+    If c1 < lambda_min(Q)/(2 lambda_max(P)) (condition (35') of
+    :func:`lyapunov_check`), let a = lambda_min(Q) - 2 lambda_max(P) c1 > 0.
+    For 0 < theta < 1, dV/dt <= -(1 - theta) a ||q||^2 whenever
+    ||q|| >= mu = 2 lambda_max(P) c0 / (theta a). Since
+    lambda_min(P) ||q||^2 <= V <= lambda_max(P) ||q||^2, every trajectory
+    enters the sublevel set {V <= lambda_max(P) mu^2} in finite time and
+    stays, so ultimately::
+
+        ||q|| <= b(theta) = mu * sqrt(lambda_max(P) / lambda_min(P))
+               = 2 lambda_max(P) c0 sqrt(lambda_max(P)/lambda_min(P)) / (theta a).
+
+    ``theta = 1`` gives the infimum over theta, a bound on
+    limsup ||q(t)||; any theta < 1 gives a bound reached in finite time.
+    Then ||x|| <= sqrt(1 + ||lam||^2) b + sigma_bar (the x_bar of Prop. 4).
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
+    .. [2] H. K. Khalil, *Nonlinear Systems*, 3rd ed., Prentice Hall, 2002.
 
     Examples
     --------
