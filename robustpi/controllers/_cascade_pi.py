@@ -30,32 +30,6 @@ def cascade_pi(
     The n = 4 case of :func:`~robustpi.controllers.chain_pi` (same block,
     same params ``lam1..lam3``, ``rho0``, ``rho1``), for plant (30).
 
-    ``form="cancel"`` (default)::
-
-        u     = -K_lam x + rho_l(x)*(-kp*S_M1[gamma(L*sigma)] + S_M2[z])
-        dz/dt = -kd*rho_l(x)*S_M1[gamma(L*sigma)],
-        K_lam x = lam1*x2 + lam2*x3 + lam3*x4.
-
-    From (30), sigma_dot = u + d2 + lam1 x2 + lam2 (x3 + f + d1) + lam3 x4
-    (paper note 6), so cancelling the known K_lam x leaves
-    sigma_dot = rho_l (u_PI + p), p = (lam2 f + lam2 d1 + d2)/rho_l: the
-    reduction (31) and the closed loop (25) of Proposition 3 on which the
-    paper's argument rests. Printed (32) omits the cancellation.
-
-    ``form="printed"``: (32) exactly as printed, u = rho_l(x)*(-kp S + S_M2[z]).
-    It reduces to (31) only if rho_l also dominates K_lam x (|p| <= r_bar
-    with p = (K_lam x + lam2 f + lam2 d1 + d2)/rho_l), which the printed
-    rho_l does not; :func:`robustpi.tuning.cascade_rho` with
-    ``form="printed"`` gives one that does. With a rho_l that bounds only
-    lam2 f + lam2 d1 + d2, the printed form converges from small initial
-    states but diverges from x(0) = (10, -5, -8, 4) in the Sec. 3.2 example
-    (tests/test_cascade.py), where the cancelling form converges.
-
-    Multiplying both the sigma and the z equation by rho_l(x) >= rho_l(0) > 0
-    is a time scaling, tau = int rho_l dt, under which (31)-(32) is exactly
-    the first-order loop (1)+(13) with the perturbation p(t(tau)); every
-    bound of Sec. 2 for |rho| <= r_bar then holds for sigma.
-
     Parameters
     ----------
     gains : RobustPIGains
@@ -69,7 +43,7 @@ def cascade_pi(
         a callable ``rho_l(x)`` takes x of shape (4,) or (4, N) and must return
         positive values.
     form : {"cancel", "printed"}, default "cancel"
-        Which controller (above): with the K_lam x cancellation (the
+        Which controller (Notes): with the K_lam x cancellation (the
         reduction (31)) or (32) as printed.
     reference : bool, default False
         Track r(t): inputs ``r``, ``dr``, ``ddr``, ``d3r``, ``d4r`` after
@@ -95,6 +69,40 @@ def cascade_pi(
         condition, e.g. lam3*lam2 > lam1), ``form`` is unknown, ``gains`` is
         not a RobustPIGains or rho_l is invalid (rho0 <= 0, rho1 < 0, or a
         callable with rho_l(0) not > 0).
+
+    Notes
+    -----
+    ``form="cancel"`` (default)::
+
+        u     = -K_lam x + rho_l(x)*(-kp*S_M1[gamma(L*sigma)] + S_M2[z])
+        dz/dt = -kd*rho_l(x)*S_M1[gamma(L*sigma)],
+        K_lam x = lam1*x2 + lam2*x3 + lam3*x4.
+
+    From (30) of [1]_, sigma_dot = u + d2 + lam1 x2 + lam2 (x3 + f + d1) + lam3 x4
+    (paper note 6), so cancelling the known K_lam x leaves
+    sigma_dot = rho_l (u_PI + p), p = (lam2 f + lam2 d1 + d2)/rho_l: the
+    reduction (31) and the closed loop (25) of Proposition 3 on which the
+    paper's argument rests. Printed (32) omits the cancellation.
+
+    ``form="printed"``: (32) exactly as printed, u = rho_l(x)*(-kp S + S_M2[z]).
+    It reduces to (31) only if rho_l also dominates K_lam x (|p| <= r_bar
+    with p = (K_lam x + lam2 f + lam2 d1 + d2)/rho_l), which the printed
+    rho_l does not; :func:`robustpi.tuning.cascade_rho` with
+    ``form="printed"`` gives one that does. With a rho_l that bounds only
+    lam2 f + lam2 d1 + d2, the printed form converges from small initial
+    states but diverges from x(0) = (10, -5, -8, 4) in the Sec. 3.2 example
+    (tests/test_cascade.py), where the cancelling form converges.
+
+    Multiplying both the sigma and the z equation by rho_l(x) >= rho_l(0) > 0
+    is a time scaling, tau = int rho_l dt, under which (31)-(32) is exactly
+    the first-order loop (1)+(13) with the perturbation p(t(tau)); every
+    bound of Sec. 2 for |rho| <= r_bar then holds for sigma.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

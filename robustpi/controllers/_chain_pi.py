@@ -202,22 +202,8 @@ def chain_pi(
     """Robust PI controller for the chain of order n = len(lams) + 1 >= 2.
 
     On sigma = x_n + lam.q, q = (x_1, ..., x_(n-1)), for the plant
-    x_i' = x_(i+1) + f_i(x) + d_i (i < n), x_n' = b u + f_n(x) + d_n
-    (:func:`robustpi.plants.chain`). ``form="cancel"`` (default)::
-
-        u     = -K_lam x + rho_l(x)*(-kp*S_M1[gamma(L*sigma)] + S_M2[z])
-        dz/dt = -kd*rho_l(x)*S_M1[gamma(L*sigma)],
-        K_lam x = lam_1 x_2 + ... + lam_(n-1) x_n,
-
-    the generalisation of (32) with the cancellation of paper note 6.
-    Then sigma' = b rho_l (u_PI + p) with the lumped term
-    p = ((1 - b) K_lam x + sum_(i<n) lam_i (f_i + d_i) + f_n + d_n)/(b rho_l)
-    of (31); :func:`robustpi.tuning.chain_rho` gives a rho_l with
-    |p| <= r_bar. ``form="printed"`` omits -K_lam x, as (32) is printed;
-    then rho_l must also dominate K_lam x (``chain_rho(..., form="printed")``).
-    n = 4 is :func:`~robustpi.controllers.cascade_pi`; n = 2 without the
-    cancellation and with rho_l = k_b + lam*|e2| + k_a*||x|| is (23),
-    :func:`~robustpi.controllers.sliding_pi`.
+    :func:`robustpi.plants.chain`; the generalisation of (32), with the
+    cancellation of the known term K_lam x (``form="cancel"``) or as printed.
 
     Parameters
     ----------
@@ -262,6 +248,31 @@ def chain_pi(
         If lams is empty or not Hurwitz (naming the Routh-Hurwitz condition
         that fails), ``form`` is unknown, ``reference`` is not a bool or
         rho_l is invalid.
+
+    Notes
+    -----
+    The plant is x_i' = x_(i+1) + f_i(x) + d_i (i < n), x_n' = b u + f_n(x) + d_n.
+    ``form="cancel"`` (default)::
+
+        u     = -K_lam x + rho_l(x)*(-kp*S_M1[gamma(L*sigma)] + S_M2[z])
+        dz/dt = -kd*rho_l(x)*S_M1[gamma(L*sigma)],
+        K_lam x = lam_1 x_2 + ... + lam_(n-1) x_n,
+
+    the generalisation of (32) of [1]_ with the cancellation of paper note 6.
+    Then sigma' = b rho_l (u_PI + p) with the lumped term
+    p = ((1 - b) K_lam x + sum_(i<n) lam_i (f_i + d_i) + f_n + d_n)/(b rho_l)
+    of (31); :func:`robustpi.tuning.chain_rho` gives a rho_l with
+    |p| <= r_bar. ``form="printed"`` omits -K_lam x, as (32) is printed;
+    then rho_l must also dominate K_lam x (``chain_rho(..., form="printed")``).
+    n = 4 is :func:`~robustpi.controllers.cascade_pi`; n = 2 without the
+    cancellation and with rho_l = k_b + lam*|e2| + k_a*||x|| is (23),
+    :func:`~robustpi.controllers.sliding_pi`.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

@@ -25,23 +25,8 @@ def robust_pi(
 ) -> ct.NonlinearIOSystem:
     """Robust PI controller block for the first-order plant (1).
 
-    Implements (13) (Proposition 1)::
-
-        u     = -kp*S_M1[gamma(L*e)] + S_M2[z]
-        dz/dt = -kd*S_M1[gamma(L*e)]
-
-    and, when ``rho_u`` is given, (19) (Proposition 2), for perturbations
-    bounded by r_bar*rho_u(y) as in (18)::
-
-        u     = rho_u(y)*(-kp*S_M1[gamma(L*e)] + S_M2[z])
-        dz/dt = -kd*rho_u(y)*S_M1[gamma(L*e)]
-
-    Here e = y for regulation. With ``reference=True`` the block tracks a
-    reference r(t): e = y - r and the reference derivative dr is fed
-    forward, u <- u + dr, so that the error obeys de/dt = u_PI + rho exactly
-    as (1) does (the reading of Example 1 that gives r_bar = 1.5 and
-    satisfies (14), paper note 5). Compose it with
-    :func:`robustpi.reference.reference`.
+    Implements (13), or (19) when ``rho_u`` is given; with ``reference=True`` it
+    tracks r(t) with the reference derivative fed forward.
 
     Parameters
     ----------
@@ -76,6 +61,32 @@ def robust_pi(
         given but not callable, rho_u(0) is not finite and > 0 (18),
         ``name`` is not a nonempty string, or ``u_limits`` is not U > 0 or
         (low, high) with low < high.
+
+    Notes
+    -----
+    (13) of [1]_ (Proposition 1)::
+
+        u     = -kp*S_M1[gamma(L*e)] + S_M2[z]
+        dz/dt = -kd*S_M1[gamma(L*e)]
+
+    and, when ``rho_u`` is given, (19) (Proposition 2), for perturbations
+    bounded by r_bar*rho_u(y) as in (18)::
+
+        u     = rho_u(y)*(-kp*S_M1[gamma(L*e)] + S_M2[z])
+        dz/dt = -kd*rho_u(y)*S_M1[gamma(L*e)]
+
+    Here e = y for regulation. With ``reference=True`` the block tracks a
+    reference r(t): e = y - r and the reference derivative dr is fed
+    forward, u <- u + dr, so that the error obeys de/dt = u_PI + rho exactly
+    as (1) does (the reading of Example 1 that gives r_bar = 1.5 and
+    satisfies (14), paper note 5). Compose it with
+    :func:`robustpi.reference.reference`.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

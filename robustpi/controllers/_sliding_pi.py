@@ -75,12 +75,56 @@ def sliding_pi(
 ) -> ct.NonlinearIOSystem:
     """Robust PI controller for the second-order plant (21) on sigma = lam*e1 + e2.
 
-    The n = 2 case of the chain controller
-    (``chain_block`` of :func:`~robustpi.controllers.chain_pi`), without the
-    cancellation of K_lam e = lam*e2, which rho_l dominates instead.
+    The n = 2 case of the chain controller (``chain_block`` of
+    :func:`~robustpi.controllers.chain_pi`), without the cancellation of
+    K_lam e = lam*e2, which rho_l dominates instead. ``form`` picks (23) or the
+    controller printed in Sec. 3.3; ``reference=True`` tracks x_r(t).
 
-    With ``reference=False``, e1 = x1 and e2 = x2 and sigma is (24). With
-    ``reference=True`` the block tracks x_r(t): e1 = x1 - x_r,
+    Parameters
+    ----------
+    gains : RobustPIGains
+        kp, kd, L, M1, M2 and gamma.
+    lam : float
+        Slope lam > 0 of the sliding variable (24); stored as param ``"lam"``.
+    rho_l : callable ``rho_l(e1, e2, p)`` or (k_b, k_a)
+        The gain rho_l. A callable gets the errors (scalars or (N,) arrays)
+        and the block's params ``p`` without namespace (the gains, ``lam``
+        and the keys of ``params``); it must be > 0 and broadcast. A pair
+        (k_b, k_a), k_b > 0, k_a >= 0, builds (23)'s
+        rho_l = k_b + lam*|e2| + k_a*||x|| (x the plant state; in regulation
+        e = x) with params ``"k_b"`` and ``"k_a"``. k_b > 0 keeps rho_l > 0,
+        so that p of (25) is defined at the origin.
+    form : {"paper23", "example"}, default "paper23"
+        Which controller (Notes).
+    reference : bool, default False
+        Add the inputs ``r``, ``dr`` and ``ddr`` (of a
+        :mod:`robustpi.reference` block with ``order=2``) and track r.
+    params : mapping, optional
+        Extra params for a custom ``rho_l`` (namespaced like the gains).
+    name : str, default "ctrl"
+        Block name and params namespace.
+    u_limits : float or (low, high), optional
+        Actuator limits (U means (-U, U)): u is clipped to them and the
+        integral z gets the anti-windup of
+        :func:`robustpi.laws.conditional_integration`; ``sys.info.u_limits``.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Inputs ``x1``, ``x2`` (and ``r``, ``dr``, ``ddr``), output ``u``,
+        state ``z``. Params ``"<name>.kp"``, ..., ``"<name>.lam"`` (and
+        ``k_b``, ``k_a``) can be overridden at simulation time.
+
+    Raises
+    ------
+    ValueError
+        If ``lam <= 0`` or is not finite, ``form`` is unknown, ``rho_l`` is
+        neither callable nor a valid (k_b, k_a), or rho_l(0, 0) <= 0.
+
+    Notes
+    -----
+    With ``reference=False``, e1 = x1 and e2 = x2 and sigma is (24) of [1]_.
+    With ``reference=True`` the block tracks x_r(t): e1 = x1 - x_r,
     e2 = x2 - dx_r/dt, sigma = lam*e1 + e2, and d^2x_r/dt^2 is fed forward.
 
     ``form="paper23"`` is (23) (Proposition 3)::
@@ -109,46 +153,11 @@ def sliding_pi(
     The feedforward of ddx_r is added unscaled, as printed in Sec. 3.3; with
     b != 1 the residual (b - 1)*ddx_r is part of the lumped perturbation.
 
-    Parameters
+    References
     ----------
-    gains : RobustPIGains
-        kp, kd, L, M1, M2 and gamma.
-    lam : float
-        Slope lam > 0 of the sliding variable (24); stored as param ``"lam"``.
-    rho_l : callable ``rho_l(e1, e2, p)`` or (k_b, k_a)
-        The gain rho_l. A callable gets the errors (scalars or (N,) arrays)
-        and the block's params ``p`` without namespace (the gains, ``lam``
-        and the keys of ``params``); it must be > 0 and broadcast. A pair
-        (k_b, k_a), k_b > 0, k_a >= 0, builds (23)'s
-        rho_l = k_b + lam*|e2| + k_a*||x|| (x the plant state; in regulation
-        e = x) with params ``"k_b"`` and ``"k_a"``. k_b > 0 keeps rho_l > 0,
-        so that p of (25) is defined at the origin.
-    form : {"paper23", "example"}, default "paper23"
-        Which controller (above).
-    reference : bool, default False
-        Add the inputs ``r``, ``dr`` and ``ddr`` (of a
-        :mod:`robustpi.reference` block with ``order=2``) and track r.
-    params : mapping, optional
-        Extra params for a custom ``rho_l`` (namespaced like the gains).
-    name : str, default "ctrl"
-        Block name and params namespace.
-    u_limits : float or (low, high), optional
-        Actuator limits (U means (-U, U)): u is clipped to them and the
-        integral z gets the anti-windup of
-        :func:`robustpi.laws.conditional_integration`; ``sys.info.u_limits``.
-
-    Returns
-    -------
-    control.NonlinearIOSystem
-        Inputs ``x1``, ``x2`` (and ``r``, ``dr``, ``ddr``), output ``u``,
-        state ``z``. Params ``"<name>.kp"``, ..., ``"<name>.lam"`` (and
-        ``k_b``, ``k_a``) can be overridden at simulation time.
-
-    Raises
-    ------
-    ValueError
-        If ``lam <= 0`` or is not finite, ``form`` is unknown, ``rho_l`` is
-        neither callable nor a valid (k_b, k_a), or rho_l(0, 0) <= 0.
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------
