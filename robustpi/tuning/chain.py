@@ -66,12 +66,7 @@ __all__ = [
 class ChainRho:
     """rho_l(x) = rho0 + rho1*||x|| and the lumped bound r_bar of (31).
 
-    With this rho_l, the perturbation of the time-scaled loop is bounded by
-    r_bar, |numerator|/rho_l <= r_bar, and the lumped p = rho/b of (31) by
-    :attr:`lumped` = r_bar/b_low for every admissible input gain b >= b_low,
-    so the conditions (14) are checked with this r_bar and ``b_low``
-    (:func:`robustpi.tuning.check_conditions`). Calling the object evaluates
-    rho_l on x of shape (n,) or (n, N).
+    Calling the object evaluates rho_l on x of shape (n,) or (n, N).
 
     Parameters
     ----------
@@ -96,6 +91,20 @@ class ChainRho:
     dataclasses.FrozenInstanceError
         On assignment to a field (the record is frozen). :func:`chain_rho` and
         :func:`cascade_rho` compute the fields from the plant's bounds.
+
+    Notes
+    -----
+    With this rho_l, the perturbation of the time-scaled loop is bounded by
+    r_bar, |numerator|/rho_l <= r_bar, and the lumped p = rho/b of (31) of
+    [1]_ by :attr:`lumped` = r_bar/b_low for every admissible input gain
+    b >= b_low, so the conditions (14) are checked with this r_bar and
+    ``b_low`` (:func:`robustpi.tuning.check_conditions`).
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------
@@ -231,7 +240,7 @@ def chain_rho(
         Growth bounds kappa_i of f_i and bounds d_bar_i of d_i at every level
         1..n (level n is the matched one); missing levels are 0.
     b : float, UncertainReal or StateGain, default 1
-        The plant's input gain; its bounds (b_low, b_high) enter as above.
+        The plant's input gain; its bounds (b_low, b_high) enter as the module docstring derives.
         ``form="cancel"`` with b != 1 needs a finite b_high.
     rbar : float, optional
         The bound r_bar on |numerator|/rho_l (the perturbation of the
@@ -314,9 +323,37 @@ def cascade_rho(
     """The gain rho_l(x) of (31)-(32) for plant (30), and its r_bar.
 
     The n = 4 case of :func:`chain_rho` with kappa_2 = kappa, d_bar_2 =
-    d1_bar, d_bar_4 = d2_bar and b = 1. From (30), sigma_dot = u + d2 + lam1 x2
-    + lam2 (x3 + f + d1) + lam3 x4 (paper note 6). Write K_lam x = lam1 x2
-    + lam2 x3 + lam3 x4.
+    d1_bar, d_bar_4 = d2_bar and b = 1; ``form`` says whether the controller
+    cancels the known term K_lam x (Notes).
+
+    Parameters
+    ----------
+    lams : array_like (3,)
+        The slopes lam1, lam2, lam3 of sigma = x4 + lam1*x1 + lam2*x2 + lam3*x3
+        (Sec. 3.2); A_lam of (34) must be Hurwitz.
+    kappa, d1_bar, d2_bar : float
+        Bounds of (30), >= 0.
+    rbar : float, default 0.5
+        The r_bar to use in (14) (the paper's 1/k, k > 1).
+    form : {"cancel", "printed"}
+        With or without the cancellation of K_lam x (see Notes).
+    rho0_min : float, default 0
+        Lower limit on rho0 = rho_l(0); needed when d1_bar = d2_bar = 0.
+
+    Returns
+    -------
+    CascadeRho
+
+    Raises
+    ------
+    ValueError
+        If rho_l(0) would be 0 (the time scaling of (31) degenerates at the
+        origin), or a parameter is invalid.
+
+    Notes
+    -----
+    From (30) of [1]_, sigma_dot = u + d2 + lam1 x2 + lam2 (x3 + f + d1) + lam3 x4
+    (paper note 6). Write K_lam x = lam1 x2 + lam2 x3 + lam3 x4.
 
     ``form="cancel"``: the controller adds -K_lam x, so
     sigma_dot = u' + lam2 f + lam2 d1 + d2 with
@@ -335,29 +372,11 @@ def cascade_rho(
     rho1 gains ||lam||/r_bar: rho_l dominates K_lam x, as (23) dominates
     lam*x2 with lam*|x2|.
 
-    Parameters
+    References
     ----------
-    lams : array_like (3,)
-        The slopes lam1, lam2, lam3 of sigma = x4 + lam1*x1 + lam2*x2 + lam3*x3
-        (Sec. 3.2); A_lam of (34) must be Hurwitz.
-    kappa, d1_bar, d2_bar : float
-        Bounds of (30), >= 0.
-    rbar : float, default 0.5
-        The r_bar to use in (14) (the paper's 1/k, k > 1).
-    form : {"cancel", "printed"}
-        With or without the cancellation of K_lam x (see above).
-    rho0_min : float, default 0
-        Lower limit on rho0 = rho_l(0); needed when d1_bar = d2_bar = 0.
-
-    Returns
-    -------
-    CascadeRho
-
-    Raises
-    ------
-    ValueError
-        If rho_l(0) would be 0 (the time scaling of (31) degenerates at the
-        origin), or a parameter is invalid.
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------
@@ -453,14 +472,8 @@ def design_chain(
 ) -> ChainDesign:
     """Design lam, rho_l and the PI gains for the chain of order n >= 2, with every bound.
 
-    1. lam: :func:`~robustpi.tuning.design_lambdas` with the mismatched
-       growth bounds kappa_1..kappa_(n-1) (largest (35') margin), unless given.
-    2. rho_l, r_bar: :func:`chain_rho` (b_low and b_high of ``b``).
-    3. gains: :func:`~robustpi.tuning.design_first_order` for r_bar and the
-       requested ``sigma_bar`` with k = kd/(b_low kp) (its ``b_low``), unless
-       ``gains`` is given; (14) is checked with r_bar and b_low.
-    4. the bounds sigma_bar (16), the guaranteed sigma bound, and the
-       q bound of :func:`~robustpi.tuning.reduced_ultimate_bound`.
+    Designs the surface, then rho_l and r_bar, then the PI gains, and reports
+    the bounds (Notes).
 
     Parameters
     ----------
@@ -505,6 +518,28 @@ def design_chain(
     ------
     ValueError
         For bad input (naming the parameter), or an infeasible (35) or (14).
+
+    Notes
+    -----
+    The steps:
+
+    1. lam: :func:`~robustpi.tuning.design_lambdas` with the mismatched
+       growth bounds kappa_1..kappa_(n-1) (largest (35') margin), unless given.
+    2. rho_l, r_bar: :func:`chain_rho` (b_low and b_high of ``b``).
+    3. gains: :func:`~robustpi.tuning.design_first_order` for r_bar and the
+       requested ``sigma_bar`` with k = kd/(b_low kp) (its ``b_low``), unless
+       ``gains`` is given; (14) is checked with r_bar and b_low.
+    4. the bounds sigma_bar (16), the guaranteed sigma bound, and the
+       q bound of :func:`~robustpi.tuning.reduced_ultimate_bound`.
+
+    The equation numbers are those of [1]_; the generalisation to order n is
+    derived in ``docs/notes.rst``, "Chains of any order".
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

@@ -33,35 +33,8 @@ def design_first_order(
 ) -> RobustPIGains:
     """Design gains that satisfy (14) and give the ultimate bound y_bar of (16).
 
-    The choices, in order:
-
-    1. **gamma** is fixed by the caller (default: Example 1's
-       sqrt(1 + s^2)*arctan(s), i.e. ARCTAN, beta0 = 1, beta1 = 1,
-       kappa = 1/2; beta1 > 0 makes gamma unbounded, so M1 is never limited
-       by sup gamma).
-    2. **kp** defaults to 2*r_bar (Example 1 has kp = 3 for r_bar = 1.5).
-       Then gamma(L*y_bar) = r_bar/kp = 1/2: at the bound the sigmoid still
-       works near its linear part, so y_bar is set by L alone and is not
-       sensitive to small errors in r_bar.
-    3. **L** solves (16) exactly for the requested bound:
-       kp*gamma(L*y_bar) = r_bar  =>  L = gamma^-1(r_bar/kp) / y_bar.
-    4. **kd = k*kp**, with the ratio k of (8) given, by default
-       k = r_bar/4.5 (1/3 at Example 1's r_bar = 1.5). k has units of 1/s:
-       under a change of time scale t -> t/c the design maps onto itself
-       when r_bar, kp and k scale with c (kd with c^2), so k is chosen in
-       proportion to r_bar; a fixed k would make small-r_bar designs
-       infeasible through the 2*k*y_M term of (14b). A larger k makes the
-       integral state follow a varying perturbation faster (which is what
-       keeps |S_M2[z] + rho| small, see
-       :func:`~robustpi.tuning.guaranteed_bound`) but raises the M2 that
-       (14b) demands through 2*k*y_M.
-    5. **M2 and M1** meet (14) with a relative slack ``margin``::
-
-           M2 = (1 + margin) * (r_bar + 2*k*y_M + delta)          (14b)
-           M1 = (1 + margin) * (M2 + r_bar + delta) / kp          (14a)
-
-       where y_M = gamma^-1(M1)/L depends on M1; the two are iterated to a
-       fixed point (a contraction, since 2*k*y_M is small against r_bar).
+    Fixes gamma (the caller's), then kp, L, kd and M2, M1 in that order
+    (Notes), each M with the relative slack ``margin``.
 
     Parameters
     ----------
@@ -112,6 +85,44 @@ def design_first_order(
         ``b`` and ``b_low`` given, neither ``rbar`` nor ``lumped`` given,
         ``lumped`` above r_bar/b_low, or when no design exists (gamma bounded
         below the M1 or r_bar/kp it needs); the message names the cause.
+
+    Notes
+    -----
+    The choices, in order (equation numbers of [1]_):
+
+    1. **gamma** is fixed by the caller (default: Example 1's
+       sqrt(1 + s^2)*arctan(s), i.e. ARCTAN, beta0 = 1, beta1 = 1,
+       kappa = 1/2; beta1 > 0 makes gamma unbounded, so M1 is never limited
+       by sup gamma).
+    2. **kp** defaults to 2*r_bar (Example 1 has kp = 3 for r_bar = 1.5).
+       Then gamma(L*y_bar) = r_bar/kp = 1/2: at the bound the sigmoid still
+       works near its linear part, so y_bar is set by L alone and is not
+       sensitive to small errors in r_bar.
+    3. **L** solves (16) exactly for the requested bound:
+       kp*gamma(L*y_bar) = r_bar  =>  L = gamma^-1(r_bar/kp) / y_bar.
+    4. **kd = k*kp**, with the ratio k of (8) given, by default
+       k = r_bar/4.5 (1/3 at Example 1's r_bar = 1.5). k has units of 1/s:
+       under a change of time scale t -> t/c the design maps onto itself
+       when r_bar, kp and k scale with c (kd with c^2), so k is chosen in
+       proportion to r_bar; a fixed k would make small-r_bar designs
+       infeasible through the 2*k*y_M term of (14b). A larger k makes the
+       integral state follow a varying perturbation faster (which is what
+       keeps |S_M2[z] + rho| small, see
+       :func:`~robustpi.tuning.guaranteed_bound`) but raises the M2 that
+       (14b) demands through 2*k*y_M.
+    5. **M2 and M1** meet (14) with a relative slack ``margin``::
+
+           M2 = (1 + margin) * (r_bar + 2*k*y_M + delta)          (14b)
+           M1 = (1 + margin) * (M2 + r_bar + delta) / kp          (14a)
+
+       where y_M = gamma^-1(M1)/L depends on M1; the two are iterated to a
+       fixed point (a contraction, since 2*k*y_M is small against r_bar).
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

@@ -122,12 +122,8 @@ def sliding_bounds(
 ) -> Report:
     """The bounds of Sec. 3.1 on sigma, and conditions (14), in one report.
 
-    Values: sigma_M of (27) by the printed formula (``coarse_bound(gains,
-    "paper")``, when it exists) and exactly (gamma^-1(M1)/L, paper note 4);
-    sigma_bar, the root of (16) (Proposition 3); the bound that holds for
-    every admissible time-varying p (:func:`~robustpi.tuning.guaranteed_bound`);
-    and the bounds the sliding dynamics de1/dt = -lam*e1 + sigma then give:
-    |e1| -> sigma_bar/lam and |e2| -> 2*sigma_bar.
+    Values: sigma_M of (27) (printed and exact), sigma_bar (16), the guaranteed
+    bound, and the bounds on e1 and e2 that the sliding dynamics give.
 
     Parameters
     ----------
@@ -160,6 +156,22 @@ def sliding_bounds(
         ``b_low`` is not positive (or neither ``rbar`` nor ``lumped`` is given); the
         exact sigma_M does not exist (gamma bounded below M1); or
         kp*M1 <= r_bar, so that (16) has no root. A failing (14) is reported, not raised.
+
+    Notes
+    -----
+    sigma_M of (27) of [1]_ is computed by the printed formula
+    (``coarse_bound(gains, "paper")``, when it exists) and exactly
+    (gamma^-1(M1)/L, paper note 4); sigma_bar is the root of (16)
+    (Proposition 3); the guaranteed bound holds for every admissible
+    time-varying p (:func:`~robustpi.tuning.guaranteed_bound`). On
+    |sigma| <= sigma_bar the sliding dynamics de1/dt = -lam*e1 + sigma give
+    |e1| -> sigma_bar/lam and |e2| -> 2*sigma_bar.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------
@@ -229,36 +241,10 @@ def estimate_rbar(
 ) -> Report:
     """Estimate r_bar = sup |p| for a plant block over an operating region.
 
-    For plant (21) under the controller :func:`robustpi.controllers.sliding_pi`
-    with reference feedforward, sigma = lam*e1 + e2 obeys::
-
-        paper23: dsigma/dt = b*rho_l*(-kp*S_M1[.] + S_M2[z] + p),
-                 p = (lam*e2 + f(x, t) + (b - 1)*ddx_r) / (b*rho_l)     (25)
-        example: dsigma/dt = b*(-kp*rho_l*S_M1[.] + S_M2[z] + q),
-                 q = (lam*e2 + f(x, t) + (b - 1)*ddx_r) / b
-
-    where dx2/dt = f(x, t) + b*u is read off the plant block itself. This
-    function evaluates |p| (or |q|) on all corners of the box spanned by the
-    region, the time window and the uncertain parameters, plus ``nsamples``
-    uniform random points in it, and reports the largest value and where it
-    occurs.
-
-    Assumptions (stated in the returned report):
-
-    1. The plant block has states (x1, x2) with dx1/dt = x2 and is affine in
-       u: f and b are obtained from its update function at u = 0 and u = 1,
-       and affinity is checked at u = 2 (raises otherwise).
-    2. The closed loop stays in ``region`` (x1, x2, e1, e2, ddr ranges): the
-       estimate says nothing about states outside it.
-    3. The sup is taken over a finite sample, so the result is a lower bound
-       of the true sup; it is exact when |p| is extremal at corners of the box
-       (e.g. affine in each parameter), otherwise add a margin.
-    4. Time enters only through f(x, t); the window ``times`` must cover its
-       variation (e.g. one period of a periodic disturbance).
-    5. For ``form="example"``, q is the perturbation the integral state has to
-       cancel in the first-order reading of (13) with proportional gain
-       kp*rho_l >= kp (Proposition 3's Lyapunov argument (28)-(29) does not
-       apply as printed, since S_M2[z] is not multiplied by rho_l).
+    Evaluates the lumped term p of (25) (or q of the Sec. 3.3 controller) on the
+    corners of the box spanned by the region, the time window and the uncertain
+    parameters, plus ``nsamples`` random points, and reports the largest value and
+    where it occurs; the assumptions (Notes) are stated in the report.
 
     Parameters
     ----------
@@ -274,7 +260,7 @@ def estimate_rbar(
         ``{"x1": (lo, hi), "x2": (lo, hi)}``, optionally ``"e1"``, ``"e2"``
         (default: e = x, regulation) and ``"ddr"`` (default 0).
     form : {"paper23", "example"}
-        Which lumped term (above).
+        Which lumped term (Notes).
     times : (t0, t1)
         Time window for f(x, t).
     uncertainty : UncertainSet, optional
@@ -302,6 +288,46 @@ def estimate_rbar(
         ``nsamples`` < 0; rho_l is not > 0 on the region (or k_b <= 0, k_a < 0); the
         plant is not affine in u or its input gain is not > 0; the lumped term is not
         finite; or ``rbar`` is given and not positive.
+
+    Notes
+    -----
+    For plant (21) of [1]_ under the controller
+    :func:`robustpi.controllers.sliding_pi` with reference feedforward,
+    sigma = lam*e1 + e2 obeys::
+
+        paper23: dsigma/dt = b*rho_l*(-kp*S_M1[.] + S_M2[z] + p),
+                 p = (lam*e2 + f(x, t) + (b - 1)*ddx_r) / (b*rho_l)     (25)
+        example: dsigma/dt = b*(-kp*rho_l*S_M1[.] + S_M2[z] + q),
+                 q = (lam*e2 + f(x, t) + (b - 1)*ddx_r) / b
+
+    where dx2/dt = f(x, t) + b*u is read off the plant block itself. The
+    uniform random points are drawn from the same box as the corners.
+
+    Assumptions (stated in the returned report):
+
+    1. The plant block has states (x1, x2) with dx1/dt = x2 and is affine in
+       u: f and b are obtained from its update function at u = 0 and u = 1,
+       and affinity is checked at u = 2 (raises otherwise).
+    2. The closed loop stays in ``region`` (x1, x2, e1, e2, ddr ranges): the
+       estimate says nothing about states outside it.
+    3. The sup is taken over a finite sample, so the result is a lower bound
+       of the true sup; it is exact when |p| is extremal at corners of the box
+       (e.g. affine in each parameter), otherwise add a margin.
+    4. Time enters only through f(x, t); the window ``times`` must cover its
+       variation (e.g. one period of a periodic disturbance).
+    5. For ``form="example"``, q is the perturbation the integral state has to
+       cancel in the first-order reading of (13) with proportional gain
+       kp*rho_l >= kp (Proposition 3's Lyapunov argument (28)-(29) does not
+       apply as printed, since S_M2[z] is not multiplied by rho_l).
+
+    Example 2's stated r_bar = 2.7 is not derived in [1]_ (paper note 3); this
+    function estimates the lumped bound instead.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------
