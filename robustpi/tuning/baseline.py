@@ -170,17 +170,8 @@ def sign_smc_reaching_time(s0: float, k: float, rbar: float) -> float:
 def check_super_twisting(k1: float, k2: float, C: float) -> Report:
     """Sufficient conditions for the super-twisting algorithm with |drho/dt| <= C.
 
-    Levant (1993), and in this form Levant (1998), "Robust exact
-    differentiation via sliding mode technique", Automatica 34(3), 379-384
-    (the same algorithm written for the differentiation error), also
-    Shtessel, Edwards, Fridman & Levant, *Sliding Mode Control and
-    Observation* (Birkhäuser 2014), Sec. 4.3::
-
-        k2 > C,        k1^2 >= 4*C*(k2 + C)/(k2 - C)
-
-    Then s = ds/dt = 0 is reached in finite time. (The often quoted practical
-    choice k1 = 1.5*sqrt(C), k2 = 1.1*C does **not** satisfy these
-    sufficient conditions; it is an empirical recommendation.)
+    Checks k2 > C and k1^2 >= 4*C*(k2 + C)/(k2 - C), under which s = ds/dt = 0
+    is reached in finite time.
 
     Parameters
     ----------
@@ -201,6 +192,25 @@ def check_super_twisting(k1: float, k2: float, C: float) -> Report:
         If ``k1`` or ``k2`` is not a finite real number > 0, or ``C`` is not
         finite or is < 0 (each named). Failing conditions do not raise: they
         are reported (``Report.raise_if_failed`` raises on them).
+
+    Notes
+    -----
+    The conditions are Levant's [1]_, in this form [2]_ (the same algorithm
+    written for the differentiation error), also [3]_, Sec. 4.3::
+
+        k2 > C,        k1^2 >= 4*C*(k2 + C)/(k2 - C)
+
+    (The often quoted practical choice k1 = 1.5*sqrt(C), k2 = 1.1*C does **not**
+    satisfy these sufficient conditions; it is an empirical recommendation.)
+
+    References
+    ----------
+    .. [1] A. Levant, "Sliding order and sliding accuracy in sliding mode control", *Int.
+           J. Control* 58(6), 1247-1263, 1993.
+    .. [2] A. Levant, "Robust exact differentiation via sliding mode technique",
+           *Automatica* 34(3), 379-384, 1998.
+    .. [3] Y. Shtessel, C. Edwards, L. Fridman and A. Levant, *Sliding Mode Control and
+           Observation*, Birkhauser, 2014.
 
     Examples
     --------
@@ -277,13 +287,6 @@ def super_twisting_gains(
 def check_twisting(r1: float, r2: float, C: float, Km: float = 1.0, KM: float = 1.0) -> Report:
     """Sufficient conditions of the twisting algorithm for d2s/dt2 = phi + g*u.
 
-    With |phi| <= C and 0 < Km <= g <= KM (Levant 1993; Shtessel et al.
-    2014, Sec. 4.2)::
-
-        r1 > r2 > 0,
-        (r1 - r2)*Km > C,
-        (r1 + r2)*Km - C > (r1 - r2)*KM + C.
-
     Parameters
     ----------
     r1, r2 : float
@@ -305,6 +308,21 @@ def check_twisting(r1: float, r2: float, C: float, Km: float = 1.0, KM: float = 
         If ``r1``, ``r2``, ``Km`` or ``KM`` is not a finite real number > 0,
         ``KM < Km``, or ``C`` is not finite or is < 0 (each named). Failing
         conditions are reported, not raised.
+
+    Notes
+    -----
+    With |phi| <= C and 0 < Km <= g <= KM ([1]_; [2]_, Sec. 4.2)::
+
+        r1 > r2 > 0,
+        (r1 - r2)*Km > C,
+        (r1 + r2)*Km - C > (r1 - r2)*KM + C.
+
+    References
+    ----------
+    .. [1] A. Levant, "Sliding order and sliding accuracy in sliding mode control", *Int.
+           J. Control* 58(6), 1247-1263, 1993.
+    .. [2] Y. Shtessel, C. Edwards, L. Fridman and A. Levant, *Sliding Mode Control and
+           Observation*, Birkhauser, 2014.
 
     Examples
     --------

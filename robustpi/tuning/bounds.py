@@ -314,18 +314,8 @@ def z_bound(
 ) -> float:
     """Ultimate bound on the integral state z (Sec. 2.1).
 
-    With w = y - z/k, (8) gives dw/dt = S_M2[k(y - w)] + rho, and once
-    |y| <= y_M, dV_w/dt < 0 for |w| > y_M + r_bar/k + delta (needs
-    M2 > r_bar). Then |z| = k|y - w| <= k(|y| + |w|), so::
-
-        |z| <= r_bar + 2*k*y_M + k*delta            (method="derived")
-
-    The paper prints |z| <= r_bar + k*y_M + delta (``method="paper"``): its
-    last step drops one k*y_M. The derived bound is the one that (14b),
-    M2 > r_bar + 2*k*y_M + delta, is built to keep inside the linear region
-    of S_M2, and it is the one the tests check against simulation. With an
-    input gain, r_bar is the lumped r_bar/b_low (or ``lumped``) and k is
-    kd/(b_low*kp).
+    ``method="derived"`` is the bound the paper's argument gives,
+    ``method="paper"`` the printed one, which drops a term (Notes).
 
     Parameters
     ----------
@@ -361,6 +351,28 @@ def z_bound(
         positive, ``method`` or ``y_bound`` is unknown (each named), or y_M does not
         exist (:func:`coarse_bound`).
 
+    Notes
+    -----
+    With w = y - z/k, (8) of [1]_ gives dw/dt = S_M2[k(y - w)] + rho, and once
+    |y| <= y_M, dV_w/dt < 0 for |w| > y_M + r_bar/k + delta (needs
+    M2 > r_bar). Then |z| = k|y - w| <= k(|y| + |w|), so::
+
+        |z| <= r_bar + 2*k*y_M + k*delta            (method="derived")
+
+    The paper prints |z| <= r_bar + k*y_M + delta (``method="paper"``): its
+    last step drops one k*y_M (``docs/notes.rst``, "The z bound of Sec. 2.1
+    drops a term"). The derived bound is the one that (14b),
+    M2 > r_bar + 2*k*y_M + delta, is built to keep inside the linear region
+    of S_M2, and it is the one the tests check against simulation. With an
+    input gain, r_bar is the lumped r_bar/b_low (or ``lumped``) and k is
+    kd/(b_low*kp).
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
+
     Examples
     --------
     >>> import robustpi as rp
@@ -391,20 +403,8 @@ def guaranteed_bound(
 ) -> float:
     """An ultimate bound on |y| that holds for every |rho| <= r_bar.
 
-    The paper's y_bar of (16) is reached when the integral state cancels the
-    perturbation, |S_M2[z] + rho| <= r_bar, which holds for constant rho (P1)
-    and for rho that changes slowly against the integral rate k. For an
-    arbitrary bounded rho it does not: while rho = -r_bar the integral state
-    settles at z = +r_bar; when rho jumps to +r_bar the sum S_M2[z] + rho is
-    2*r_bar, and y leaves the y_bar band until z catches up (see the test
-    ``test_y_bar_is_not_guaranteed_for_switching_rho``). What does hold, with
-    z bounded as in :func:`z_bound` (z_b) and the controller dominating
-    kp*S_M1[gamma(L*|y|)] > |S_M2[z] + rho| outside the bound, is::
-
-        |y| <= gamma^-1(min(z_b, M2) + r_bar) / kp) / L
-
-    (z_b = M2 when M2 <= r_bar, where z has no bound of its own; with an input
-    gain r_bar is the lumped r_bar/b_low and ``b_low`` enters k as in :func:`z_bound`).
+    Unlike the y_bar of (16), which needs the integral state to cancel the
+    perturbation, this bound holds for every bounded time-varying rho (Notes).
 
     Parameters
     ----------
@@ -429,6 +429,31 @@ def guaranteed_bound(
     ValueError
         If min(z_b, M2) + r_bar >= kp*M1, i.e. (14a) fails; also for an invalid
         ``gains``, ``rbar``, ``delta``, ``b_low`` or ``lumped``.
+
+    Notes
+    -----
+    The paper's y_bar of (16) of [1]_ is reached when the integral state
+    cancels the perturbation, |S_M2[z] + rho| <= r_bar, which holds for
+    constant rho (P1) and for rho that changes slowly against the integral
+    rate k. For an arbitrary bounded rho it does not: while rho = -r_bar the
+    integral state settles at z = +r_bar; when rho jumps to +r_bar the sum
+    S_M2[z] + rho is 2*r_bar, and y leaves the y_bar band until z catches up
+    (see the test ``test_y_bar_is_not_guaranteed_for_switching_rho`` and
+    ``docs/notes.rst``, "Proposition 1's y_bar is not guaranteed"). What does
+    hold, with z bounded as in :func:`z_bound` (z_b) and the controller
+    dominating kp*S_M1[gamma(L*|y|)] > |S_M2[z] + rho| outside the bound, is::
+
+        |y| <= gamma^-1(min(z_b, M2) + r_bar) / kp) / L
+
+    (z_b = M2 when M2 <= r_bar, where z has no bound of its own; with an input
+    gain r_bar is the lumped r_bar/b_low and ``b_low`` enters k as in
+    :func:`z_bound`).
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------
@@ -462,13 +487,8 @@ def check_vanishing(
 ) -> Report:
     """Check (17) of P2: kp*|S_M1[gamma(L*|y|)]| > rho_b(y) for y != 0.
 
-    The inequality is evaluated on a grid of ``npoints`` points of ``y_range``
-    (symmetric ``(-Y, Y)`` if a single number), geometrically refined near
-    0 where both sides vanish; the check reports the worst ratio
-    rho_b(y) / (kp*S_M1[gamma(L*|y|)]) and where it occurs. When ``rbar_b``
-    (a bound on rho_b) is given, P2's second requirement
-    kp*M1 > M2 + rbar_b + delta is checked as well (the printed
-    "M1 > M2 + r_b + delta" lacks the kp that (14a) has).
+    Evaluates the inequality on a grid of ``y_range`` and reports the worst ratio
+    and where it occurs; with ``rbar_b``, P2's second requirement as well.
 
     Parameters
     ----------
@@ -499,6 +519,21 @@ def check_vanishing(
         ``rbar_b`` is not positive, ``npoints`` is not an integer from 4 to
         10**6 (a size budget), or ``y_range`` is not Y > 0 or a finite pair with
         low <= 0 <= high, low < high.
+
+    Notes
+    -----
+    The grid has ``npoints`` points of ``y_range`` (symmetric ``(-Y, Y)`` if a
+    single number), geometrically refined near 0 where both sides vanish; the
+    ratio reported is rho_b(y) / (kp*S_M1[gamma(L*|y|)]). When ``rbar_b`` (a
+    bound on rho_b) is given, P2's second requirement
+    kp*M1 > M2 + rbar_b + delta is checked as well (the printed
+    "M1 > M2 + r_b + delta" of [1]_ lacks the kp that (14a) has).
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

@@ -32,16 +32,9 @@ def check_conditions(
 ) -> Report:
     """Check the inequalities (14) of Proposition 1 and report the bounds.
 
-    (14a)  kp*M1 > M2 + r_bar + delta
-    (14b)  M2 > r_bar + 2*k*y_M + delta,   k = kd/kp,  y_M of (15)
-
-    ``rbar`` is the bound on |rho| itself, as everywhere in the package. For a
-    loop with an input gain b (plant (1) with b, (25), the chain) pass its
-    lower bound ``b_low``: the loop reads dy/dt = b*(u + rho/b), so r_bar in
-    (14) is the lumped bound r_bar/b_low on |rho/b| and k is kd/(b_low*kp)
-    (:func:`effective_k`). When a tighter bound on |rho/b| is known directly
-    (the perturbation and b share parameters; the p of (25) or (31)), pass it
-    as ``lumped``. The report names the quantity it used.
+    ``rbar`` is the bound on |rho| itself; a loop with an input gain passes its
+    lower bound ``b_low`` or a tighter bound on |rho/b| as ``lumped``. The report
+    names the quantity it used.
 
     Parameters
     ----------
@@ -76,6 +69,26 @@ def check_conditions(
         does not exist (:func:`coarse_bound`; e.g. ``bound="paper"`` with
         M1/beta0^kappa >= alpha_bar). A failing inequality (14) does not raise: it is
         reported (``.raise_if_failed()``).
+
+    Notes
+    -----
+    The inequalities (14) of [1]_::
+
+        (14a)  kp*M1 > M2 + r_bar + delta
+        (14b)  M2 > r_bar + 2*k*y_M + delta,   k = kd/kp,  y_M of (15)
+
+    For a loop with an input gain b (plant (1) with b, (25), the chain) the
+    loop reads dy/dt = b*(u + rho/b), so r_bar in (14) is the lumped bound
+    r_bar/b_low on |rho/b| and k is kd/(b_low*kp) (:func:`effective_k`;
+    ``docs/notes.rst``, "The second-order loop's integral ratio is kd/(b kp)").
+    When a tighter bound on |rho/b| is known directly (the perturbation and b
+    share parameters; the p of (25) or (31)), pass it as ``lumped``.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------
