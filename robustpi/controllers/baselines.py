@@ -126,11 +126,6 @@ def sign_smc(
 ) -> ct.NonlinearIOSystem:
     """First-order sliding-mode controller u = -k*sign(s), eq. (2).
 
-    For ds/dt = u + rho with |rho| <= r_bar < k, s reaches 0 in finite time
-    no later than |s(0)|/(k - r_bar) (:func:`sign_smc_reaching_time`) and
-    stays there (paper, below (2); Utkin 1992). Its control switches at an
-    unbounded rate in the sliding mode: the chattering the paper avoids.
-
     Parameters
     ----------
     k : float
@@ -160,6 +155,20 @@ def sign_smc(
         them, and ``"chain"``); ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is
         not callable; or ``name`` is not a nonempty string.
 
+    Notes
+    -----
+    For ds/dt = u + rho with |rho| <= r_bar < k, s reaches 0 in finite time
+    no later than |s(0)|/(k - r_bar) (:func:`sign_smc_reaching_time`) and
+    stays there ([1]_, below (2); [2]_). Its control switches at an
+    unbounded rate in the sliding mode: the chattering the paper avoids.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
+    .. [2] V. I. Utkin, *Sliding Modes in Control and Optimization*, Springer, 1992.
+
     Examples
     --------
     >>> import robustpi as rp
@@ -187,11 +196,6 @@ def boundary_layer_smc(
 ) -> ct.NonlinearIOSystem:
     """Boundary-layer sliding mode u = -k*S_1[s/phi] (Slotine & Li 1991, Sec. 7.3).
 
-    Outside the layer |s| > phi this is (2); inside it is the proportional
-    law -(k/phi)*s. For ds/dt = u + rho, |rho| <= r_bar < k, |s| enters the
-    layer in finite time and then stays below phi*r_bar/k: the price of a
-    continuous u is a nonzero ultimate bound, as for the robust PI.
-
     Parameters
     ----------
     k : float
@@ -214,6 +218,21 @@ def boundary_layer_smc(
         with ``"y"``, or not valid slopes (finite, > 0; Hurwitz for ``"cascade"``, three of them,
         and ``"chain"``); ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not
         callable; or ``name`` is not a nonempty string.
+
+    Notes
+    -----
+    The boundary layer of [1]_, Sec. 7.3. Outside the layer |s| > phi this is
+    (2) of [2]_; inside it is the proportional law -(k/phi)*s. For
+    ds/dt = u + rho, |rho| <= r_bar < k, |s| enters the layer in finite time
+    and then stays below phi*r_bar/k: the price of a continuous u is a nonzero
+    ultimate bound, as for the robust PI.
+
+    References
+    ----------
+    .. [1] J.-J. E. Slotine and W. Li, *Applied Nonlinear Control*, Prentice Hall, 1991.
+    .. [2] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------
@@ -243,16 +262,11 @@ def super_twisting(
     gain: Gain | None = None,
     name: str = "ctrl",
 ) -> ct.NonlinearIOSystem:
-    """Super-twisting controller (Levant 1993)::
+    """Super-twisting controller u = -k1*|s|^(1/2)*sign(s) + v, dv/dt = -k2*sign(s).
 
-        u     = -k1*|s|^(1/2)*sign(s) + v
-        dv/dt = -k2*sign(s)
-
-    For ds/dt = u + rho(t) with |drho/dt| <= C the substitution w = v + rho
-    gives ds/dt = -k1|s|^(1/2) sign(s) + w, dw/dt = -k2 sign(s) + drho/dt,
-    which reaches s = ds/dt = 0 in finite time under the conditions of
-    :func:`robustpi.tuning.check_super_twisting`. u is continuous; the discontinuity sits in
-    dv/dt, so the loop still needs a fixed-step or sampled simulation.
+    Levant's continuous second-order sliding mode [1]_: u is continuous; the
+    discontinuity sits in dv/dt, so the loop still needs a fixed-step or sampled
+    simulation.
 
     Parameters
     ----------
@@ -275,6 +289,25 @@ def super_twisting(
         with ``"y"``, or not valid slopes (finite, > 0; Hurwitz for ``"cascade"``, three of them,
         and ``"chain"``); ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not
         callable; or ``name`` is not a nonempty string.
+
+    Notes
+    -----
+    The law::
+
+        u     = -k1*|s|^(1/2)*sign(s) + v
+        dv/dt = -k2*sign(s)
+
+    For ds/dt = u + rho(t) with |drho/dt| <= C the substitution w = v + rho
+    gives ds/dt = -k1|s|^(1/2) sign(s) + w, dw/dt = -k2 sign(s) + drho/dt,
+    which reaches s = ds/dt = 0 in finite time under the conditions of
+    :func:`robustpi.tuning.check_super_twisting` ([1]_, [2]_).
+
+    References
+    ----------
+    .. [1] A. Levant, "Sliding order and sliding accuracy in sliding mode control", *Int.
+           J. Control* 58(6), 1247-1263, 1993.
+    .. [2] Y. Shtessel, C. Edwards, L. Fridman and A. Levant, *Sliding Mode Control and
+           Observation*, Birkhauser, 2014.
 
     Examples
     --------
@@ -309,15 +342,11 @@ def twisting(
     gain: Gain | None = None,
     name: str = "ctrl",
 ) -> ct.NonlinearIOSystem:
-    """Twisting controller for relative degree two (Levant 1993)::
+    """Twisting controller u = -r1*sign(e1) - r2*sign(e2) for relative degree two.
 
-        u = -r1*sign(e1) - r2*sign(e2),   r1 > r2 > 0
-
-    on the plant (21), where s = e1 = x1 (- r) has relative degree two and
-    ds/dt = e2 = x2 (- dr). For d2s/dt2 = phi + g*u with |phi| <= C and
-    0 < Km <= g <= KM, e1 and e2 reach 0 in finite time under the conditions
-    of :func:`robustpi.tuning.check_twisting`. It needs ds/dt, so it has no first-order or
-    cascade-sigma form (sigma there has relative degree one).
+    Levant's twisting algorithm [1]_ on the plant (21), with r1 > r2 > 0. It needs
+    ds/dt, so it has no first-order or cascade-sigma form (sigma there has
+    relative degree one).
 
     Parameters
     ----------
@@ -340,6 +369,24 @@ def twisting(
     ValueError
         If ``r1`` or ``r2`` is not a finite real number > 0, ``r1 <= r2``,
         ``gain`` is not callable or ``name`` is not a nonempty string.
+
+    Notes
+    -----
+    The law::
+
+        u = -r1*sign(e1) - r2*sign(e2),   r1 > r2 > 0
+
+    acts on s = e1 = x1 (- r), which has relative degree two, with
+    ds/dt = e2 = x2 (- dr). For d2s/dt2 = phi + g*u with |phi| <= C and
+    0 < Km <= g <= KM, e1 and e2 reach 0 in finite time under the conditions
+    of :func:`robustpi.tuning.check_twisting` ([1]_; [2]_, Sec. 4.2).
+
+    References
+    ----------
+    .. [1] A. Levant, "Sliding order and sliding accuracy in sliding mode control", *Int.
+           J. Control* 58(6), 1247-1263, 1993.
+    .. [2] Y. Shtessel, C. Edwards, L. Fridman and A. Levant, *Sliding Mode Control and
+           Observation*, Birkhauser, 2014.
 
     Examples
     --------
@@ -383,11 +430,8 @@ def linear_pi(
 ) -> ct.NonlinearIOSystem:
     """Linear PI controller u = -kp*s + z, dz/dt = -ki*s.
 
-    The robust PI (3) without gamma and the saturations. On ds/dt = u + rho
-    it gives s'' + kp*s' + ki*s = drho/dt: a constant rho is rejected; a
-    bounded one is reduced by the gains only, |s| <= r_bar/kp for the
-    proportional part alone, so small bounds need high gain (the paper's
-    point, Sec. 1).
+    The robust PI (3) without gamma and the saturations: the baseline whose
+    bound on s shrinks only with high gain.
 
     Parameters
     ----------
@@ -409,6 +453,19 @@ def linear_pi(
         with ``"y"``, or not valid slopes (finite, > 0; Hurwitz for ``"cascade"``, three of them,
         and ``"chain"``); ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not
         callable; or ``name`` is not a nonempty string.
+
+    Notes
+    -----
+    On ds/dt = u + rho it gives s'' + kp*s' + ki*s = drho/dt: a constant rho is
+    rejected; a bounded one is reduced by the gains only, |s| <= r_bar/kp for
+    the proportional part alone, so small bounds need high gain (the point of
+    [1]_, Sec. 1).
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

@@ -55,11 +55,10 @@ CASCADE_STATES = ("x1", "x2", "x3", "x4")
 class Surface:
     """A controlled variable: inputs, s(signals, p), feedforward, params.
 
-    The scalar s that a controller of :mod:`robustpi.controllers` acts on: y
-    or y - r for plant (1) (:func:`output_error`), sigma of (24) for plant
-    (21) (:func:`sliding_variable`), sigma of Sec. 3.2 for plant (30)
-    (:func:`cascade_variable`) or of any chain (:func:`chain_variable`).
-    Usually built by those functions rather than directly.
+    The scalar s that a controller of :mod:`robustpi.controllers` acts on: y or
+    y - r for plant (1) (:func:`output_error`), sigma of (24) for plant (21)
+    (:func:`sliding_variable`), sigma of Sec. 3.2 (:func:`cascade_variable`) or
+    of any chain (:func:`chain_variable`); usually built by those functions.
 
     Parameters
     ----------
@@ -256,19 +255,10 @@ def chain_variable(
 ) -> Surface:
     """sigma = e_n + lam_1 e_1 + ... + lam_(n-1) e_(n-1) of the chain of order n = len(lams) + 1.
 
-    The sliding variable of Sec. 3.1 (n = 2, (24)) and Sec. 3.2 (n = 4),
-    for any n >= 2: e = x in regulation, e_i = x_i - r^(i-1) when tracking a
-    reference r (then r^(n) is fed forward). Along the chain
-    x_i' = x_(i+1) + f_i + d_i (i < n), x_n' = b u + f_n + d_n
-    (:func:`robustpi.plants.chain`)::
-
-        sigma' = b u + K_lam e + sum_(i<n) lam_i (f_i + d_i) + f_n + d_n - r^(n),
-        K_lam e = lam_1 e_2 + lam_2 e_3 + ... + lam_(n-1) e_n.
-
-    With ``cancel=True`` the feedforward is -K_lam e (paper note 6), so
-    that only the unknown terms remain for rho_l to dominate; with
-    ``cancel=False`` K_lam e is left in sigma' (as (23) and the printed (32)
-    do) and rho_l must dominate it.
+    The sliding variable of Sec. 3.1 (n = 2, (24)) and Sec. 3.2 (n = 4), for
+    any n >= 2: e = x in regulation, e_i = x_i - r^(i-1) when tracking a
+    reference r (then r^(n) is fed forward). ``cancel`` chooses whether the
+    feedforward cancels the known term K_lam e (Notes).
 
     Parameters
     ----------
@@ -293,6 +283,25 @@ def chain_variable(
     ValueError
         If lams is empty, not 1-d, not finite, or a lam_i is not > 0; or if
         ``cancel`` or ``reference`` is not True or False.
+
+    Notes
+    -----
+    Along the chain x_i' = x_(i+1) + f_i + d_i (i < n), x_n' = b u + f_n + d_n
+    (:func:`robustpi.plants.chain`)::
+
+        sigma' = b u + K_lam e + sum_(i<n) lam_i (f_i + d_i) + f_n + d_n - r^(n),
+        K_lam e = lam_1 e_2 + lam_2 e_3 + ... + lam_(n-1) e_n.
+
+    With ``cancel=True`` the feedforward is -K_lam e (paper note 6), so
+    that only the unknown terms remain for rho_l to dominate; with
+    ``cancel=False`` K_lam e is left in sigma' (as (23) and the printed (32)
+    of [1]_ do) and rho_l must dominate it.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------
@@ -390,10 +399,7 @@ def sliding_variable(lam: float, reference: bool = False) -> Surface:
 def cascade_variable(lams: Any, cancel: bool = True) -> Surface:
     """sigma = x4 + lam1*x1 + lam2*x2 + lam3*x3 (Sec. 3.2), params ``lam1..lam3`` > 0.
 
-    The n = 4 case of :func:`chain_variable`. With ``cancel=True`` the
-    feedforward is -K_lam*x, K_lam*x = lam1*x2 + lam2*x3 + lam3*x4, which
-    (32) needs to reduce to (31) (paper note 6). lam_i > 0 is necessary
-    for A_lam of (34) to be Hurwitz.
+    The n = 4 case of :func:`chain_variable`.
 
     Parameters
     ----------
@@ -416,6 +422,18 @@ def cascade_variable(lams: Any, cancel: bool = True) -> Surface:
     ValueError
         If ``lams`` is not three finite real numbers, or a lam_i is not > 0
         (naming the parameter).
+
+    Notes
+    -----
+    With ``cancel=True`` the feedforward is -K_lam*x, K_lam*x = lam1*x2 +
+    lam2*x3 + lam3*x4, which (32) of [1]_ needs to reduce to (31) (paper
+    note 6). lam_i > 0 is necessary for A_lam of (34) to be Hurwitz.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------
