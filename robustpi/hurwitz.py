@@ -23,11 +23,7 @@ def routh_column(lams: Any) -> np.ndarray:
     """First column of the Routh array of s^m + lam_m s^(m-1) + ... + lam_2 s + lam_1.
 
     Vectorised: ``lams`` has shape (m,) or (m, N) (lam_1 first, a trailing
-    sample axis); the result has shape (m + 1,) or (m + 1, N). The polynomial
-    is Hurwitz if and only if every entry is > 0 (Routh-Hurwitz; for strict
-    stability a zero entry already means "not Hurwitz", so no epsilon rule is
-    needed). This is the characteristic polynomial of the companion matrix
-    A_lam of (34) (:func:`robustpi.tuning.companion`).
+    sample axis); the result has shape (m + 1,) or (m + 1, N).
 
     Parameters
     ----------
@@ -48,6 +44,23 @@ def routh_column(lams: Any) -> np.ndarray:
     ValueError
         If ``lams`` is not 1-d or 2-d or has no coefficient (naming
         ``lams`` and the shape), or cannot be converted to floats.
+
+    Notes
+    -----
+    The polynomial is Hurwitz if and only if every entry is > 0 (the
+    Routh-Hurwitz criterion [1]_, [2]_; for strict stability a zero entry
+    already means "not Hurwitz", so no epsilon rule is needed). This is the
+    characteristic polynomial of the companion matrix A_lam of (34) of [3]_
+    (:func:`robustpi.tuning.companion`).
+
+    References
+    ----------
+    .. [1] E. J. Routh, *A Treatise on the Stability of a Given State of Motion*,
+           Macmillan, 1877.
+    .. [2] F. R. Gantmacher, *The Theory of Matrices*, vol. 2, Chelsea, 1959, Ch. XV.
+    .. [3] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

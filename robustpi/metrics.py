@@ -149,11 +149,6 @@ def chattering(
 ) -> Any:
     """Total variation of u per second, sum |u[i+1] - u[i]| / (t[-1] - t[0]).
 
-    A square wave of frequency f and amplitude A (values +-A) scores 4*A*f;
-    a smooth u scores the mean |du/dt|. For a relay in sliding mode the
-    value grows without bound as the time step shrinks (each step may switch
-    by 2k).
-
     Parameters
     ----------
     t : array_like, TimeResponseData or ensemble result
@@ -180,6 +175,13 @@ def chattering(
         NaN, inf, complex or non-numeric values or has no (or an ambiguous) time axis, a
         response has no signal of that name, or the time window has zero length.
 
+    Notes
+    -----
+    A square wave of frequency f and amplitude A (values +-A) scores 4*A*f;
+    a smooth u scores the mean |du/dt|. For a relay in sliding mode the
+    value grows without bound as the time step shrinks (each step may switch
+    by 2k).
+
     Examples
     --------
     >>> import numpy as np, robustpi as rp
@@ -204,12 +206,7 @@ def high_frequency_share(
 ) -> Any:
     """Share of u's power at frequencies above ``cutoff`` [Hz], in [0, 1].
 
-    u is resampled linearly on a uniform grid with the window's median step
-    (exact for the uniform grids of the simulators), multiplied by a Hann
-    window (so that a smooth but non-periodic u does not leak power into high
-    frequencies through the window's edges), and its periodogram is summed
-    above and over all frequencies (the mean, at 0 Hz, counts in the total).
-    ``cutoff`` must lie below the Nyquist frequency of that grid.
+    ``cutoff`` must lie below the Nyquist frequency of the resampled grid (Notes).
 
     Parameters
     ----------
@@ -240,6 +237,14 @@ def high_frequency_share(
         NaN, inf, complex or non-numeric values or has no (or an ambiguous) time axis, a
         response has no signal of that name, ``cutoff`` is not positive or not below the Nyquist
         frequency, or the time samples are not increasing.
+
+    Notes
+    -----
+    u is resampled linearly on a uniform grid with the window's median step
+    (exact for the uniform grids of the simulators), multiplied by a Hann
+    window (so that a smooth but non-periodic u does not leak power into high
+    frequencies through the window's edges), and its periodogram is summed
+    above and over all frequencies (the mean, at 0 Hz, counts in the total).
 
     Examples
     --------
@@ -280,12 +285,8 @@ def reaching_time(
 ) -> Any:
     """First time after which |s| stays within ``band``.
 
-    With ``interpolate=True`` the crossing between the last sample outside
-    the band and the next one is located by linear interpolation of |s| (so
-    exp(-t) with band 0.01 on a fine grid gives ln(100) to grid accuracy);
-    with ``interpolate=False`` it is the first grid time after the last
-    sample outside. Returns t[0] if |s| is within the band throughout and
-    inf if it ends outside. Vectorised over leading (sample) axes.
+    Returns t[0] if |s| is within the band throughout and inf if it ends
+    outside. Vectorised over leading (sample) axes.
 
     Parameters
     ----------
@@ -314,6 +315,14 @@ def reaching_time(
         If ``t`` is not a finite, nondecreasing real 1-D array of >= 2 times, ``s`` holds
         NaN, inf, complex or non-numeric values or has no (or an ambiguous) time axis, a
         response has no signal of that name, or ``band`` is not positive.
+
+    Notes
+    -----
+    With ``interpolate=True`` the crossing between the last sample outside
+    the band and the next one is located by linear interpolation of |s| (so
+    exp(-t) with band 0.01 on a fine grid gives ln(100) to grid accuracy);
+    with ``interpolate=False`` it is the first grid time after the last
+    sample outside.
 
     Examples
     --------

@@ -378,12 +378,7 @@ class StackedSystem:
     def bind(self, params: Mapping[str, Any], nsamples: int) -> StackedSystem:
         """A copy bound to user params (scalars or (N,) arrays) and N samples.
 
-        Every block gets ``block.params | interconnection.params | params``,
-        as python-control's ``InterconnectedSystem._update_params`` does. The
-        compiled structure is shared; ``self`` is not changed, so bound
-        copies can run in parallel threads. The values are assumed checked
-        (:func:`robustpi.simulation.simulate` checks them against each
-        block's declared domains).
+        ``self`` is not changed, so bound copies can run in parallel threads.
 
         Parameters
         ----------
@@ -402,6 +397,14 @@ class StackedSystem:
         ------
         ValueError
             If a key is no block's parameter, or an array is not of shape (N,).
+
+        Notes
+        -----
+        Every block gets ``block.params | interconnection.params | params``, as
+        python-control's ``InterconnectedSystem._update_params`` does. The
+        compiled structure is shared. The values are assumed checked
+        (:func:`robustpi.simulation.simulate` checks them against each block's
+        declared domains).
 
         Examples
         --------
@@ -832,12 +835,8 @@ class StackedSystem:
     def jacobian(self, t: float, z: np.ndarray, e: np.ndarray | None = None) -> sp.csc_matrix:
         """Block-diagonal finite-difference Jacobian of :meth:`flat_rhs` (csc).
 
-        State i of every sample is perturbed at once, so the whole Jacobian
-        costs nstates + 1 right-hand-side calls, the minimum for n-by-n
-        blocks (the column grouping scipy's ``num_jac`` finds from
-        :meth:`jac_sparsity`, without its sparse bookkeeping). Forward
-        differences with step sqrt(eps)*max(1, |x|): accurate enough for the
-        Newton iterations of BDF and Radau, which only need an approximation.
+        State i of every sample is perturbed at once, so the whole Jacobian costs
+        nstates + 1 right-hand-side calls.
 
         Parameters
         ----------
@@ -852,6 +851,20 @@ class StackedSystem:
         -------
         scipy.sparse.csc_matrix, shape (N*nstates, N*nstates)
             The block-diagonal Jacobian, one nstates-by-nstates block per sample.
+
+        Notes
+        -----
+        nstates + 1 calls is the minimum for n-by-n blocks (the column grouping
+        scipy's ``num_jac`` finds from :meth:`jac_sparsity`, without its sparse
+        bookkeeping). Forward differences with step sqrt(eps)*max(1, |x|):
+        accurate enough for the Newton iterations of BDF [1]_ and Radau, which
+        only need an approximation.
+
+        References
+        ----------
+        .. [1] L. F. Shampine and M. W. Reichelt, "The MATLAB ODE suite", *SIAM J. Sci.
+               Comput.* 18(1), 1-22, 1997.
+
         """
         n, N = self.nstates, self.nsamples
         blocks = self.jacobian_blocks(t, z, e).transpose(2, 1, 0)  # [k, col, row]

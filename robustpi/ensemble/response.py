@@ -14,13 +14,8 @@ __all__ = ["EnsembleResponse"]
 class EnsembleResponse(ct.TimeResponseData):
     """Time responses of N samples of one system, as a multi-trace ``TimeResponseData``.
 
-    The layout is python-control's for multi-trace responses: ``outputs``
-    has shape (noutputs, N, ntimes), ``states`` (nstates, N, ntimes),
-    ``inputs`` (ninputs, N, ntimes), ``ntraces = N``, and the trace labels
-    name each sample's parameter values. ``control.time_response_plot``,
-    ``.plot()``, ``.to_pandas()`` and ``control.combine_time_responses``
-    therefore work unchanged; this subclass only adds what an ensemble
-    needs: the samples, per-sample metrics and :meth:`response`.
+    Adds to python-control's multi-trace response what an ensemble needs: the
+    samples, per-sample metrics and :meth:`response`.
 
     Parameters
     ----------
@@ -57,6 +52,15 @@ class EnsembleResponse(ct.TimeResponseData):
         From ``control.TimeResponseData``, when the arrays do not match the
         time vector or each other (``"Output vector does not match time
         vector"``), or a list of labels has the wrong length.
+
+    Notes
+    -----
+    The layout is python-control's for multi-trace responses: ``outputs`` has
+    shape (noutputs, N, ntimes), ``states`` (nstates, N, ntimes), ``inputs``
+    (ninputs, N, ntimes), ``ntraces = N``, and the trace labels name each
+    sample's parameter values. ``control.time_response_plot``, ``.plot()``,
+    ``.to_pandas()`` and ``control.combine_time_responses`` therefore work
+    unchanged.
 
     Examples
     --------

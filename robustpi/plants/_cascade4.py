@@ -152,12 +152,8 @@ def cascade4(
 ) -> ct.NonlinearIOSystem:
     """The uncertain fourth-order cascade (30).
 
-    dx1 = x2,  dx2 = x3 + f(x) + d1(t),  dx3 = x4,  dx4 = b*u + d2(t),
-
-    the chain of order 4 (:func:`robustpi.plants.chain`) with f_2 = f,
-    d_2 = d1, d_4 = d2 (b = 1 in the paper),
-
-    with |f(x)| <= kappa*||x|| and |d_i(t)| <= d_i_bar (Sec. 3.2).
+    The chain of order 4 (:func:`robustpi.plants.chain`) with f_2 = f, d_2 = d1,
+    d_4 = d2 (b = 1 in the paper).
 
     Parameters
     ----------
@@ -194,6 +190,20 @@ def cascade4(
     ValueError
         If f, d1 or d2 is not callable, ``params`` is not a mapping with string
         keys, or b has a non-positive lower bound.
+
+    Notes
+    -----
+    The plant of Sec. 3.2 of [1]_::
+
+        dx1 = x2,  dx2 = x3 + f(x) + d1(t),  dx3 = x4,  dx4 = b*u + d2(t),
+
+    with |f(x)| <= kappa*||x|| and |d_i(t)| <= d_i_bar.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

@@ -174,6 +174,8 @@ class Report:
     def names(self) -> dict[str, str]:
         """``{attribute: label}`` of the values readable as attributes.
 
+        Notes
+        -----
         A label that is an identifier is its own attribute; another label is
         read up to its first " (", " [", " = " or ", " and every run of other
         characters than letters, digits and ``_`` becomes one ``_``
