@@ -218,11 +218,8 @@ def step(
 ) -> ct.NonlinearIOSystem:
     """A smoothed step: r rises from ``offset`` to ``offset + amplitude`` over ``rise`` seconds.
 
-    r(t) = offset + amplitude*s((t - t0)/rise) with the quintic
-    s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 on [0, 1] (0 before, 1 after), so
-    r, dr/dt and d2r/dt2 are continuous and the feedforward of the
-    controllers (paper notes 2 and 5) never sees an impulse. The peak
-    slope is 1.875*amplitude/rise.
+    r, dr/dt and d2r/dt2 are continuous, so the feedforward of the controllers
+    never sees an impulse.
 
     Parameters
     ----------
@@ -248,6 +245,14 @@ def step(
     ------
     ValueError
         For a non-finite value, ``rise <= 0`` or a bad ``order`` (named).
+
+    Notes
+    -----
+    r(t) = offset + amplitude*s((t - t0)/rise) with the quintic
+    s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 on [0, 1] (0 before, 1 after), so
+    r, dr/dt and d2r/dt2 are continuous and the feedforward of the
+    controllers (paper notes 2 and 5) never sees an impulse. The peak
+    slope is 1.875*amplitude/rise.
 
     Examples
     --------

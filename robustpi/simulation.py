@@ -126,9 +126,7 @@ def simulate(
 
     The argument order and names are those of
     ``control.input_output_response(sys, timepts, inputs, initial_state,
-    params=...)``, with python-control's aliases ``U`` and ``X0``. Sample k of
-    an ensemble equals the single run with ``params | {key: samples[key][k]}``
-    within the integration tolerance.
+    params=...)``, with python-control's aliases ``U`` and ``X0``.
 
     Parameters
     ----------
@@ -221,6 +219,11 @@ def simulate(
     robustpi.ensemble.EnsembleSimulationError
         (a RuntimeError) if the integration fails, diverges or exhausts its
         budget; it names the failing sample(s) and their parameters.
+
+    Notes
+    -----
+    Sample k of an ensemble equals the single run with
+    ``params | {key: samples[key][k]}`` within the integration tolerance.
 
     Examples
     --------

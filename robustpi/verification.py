@@ -34,10 +34,7 @@ class BandMetrics:
     """Per-sample band metrics of one signal (picklable, for process executors).
 
     The metric :func:`verify` computes on every chunk; it can be passed to
-    :func:`robustpi.simulate` as ``metrics=`` too. Called on an
-    :class:`EnsembleResponse` it returns ``peak``, max |signal| for
-    t >= after, and ``entry``, the first grid time after which |signal|
-    stays <= bound (inf if it is outside at the end), each of shape (N,).
+    :func:`robustpi.simulate` as ``metrics=`` too.
 
     Parameters
     ----------
@@ -54,6 +51,12 @@ class BandMetrics:
         Naming the field, if ``signal`` is not a nonempty string, ``bound`` is
         not a finite positive real number or ``after`` not a finite real number;
         when called, if ``signal`` is not a signal of the response.
+
+    Notes
+    -----
+    Called on an :class:`EnsembleResponse` it returns ``peak``, max |signal|
+    for t >= after, and ``entry``, the first grid time after which |signal|
+    stays <= bound (inf if it is outside at the end), each of shape (N,).
 
     Examples
     --------

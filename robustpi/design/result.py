@@ -696,12 +696,8 @@ def design(spec: DesignSpec | dict[str, Any] | str | os.PathLike[str], *,
            time_limit: float | None = None) -> Design:
     """Design the gains of a spec: the first step of the workflow.
 
-    The gains come from :func:`robustpi.tuning.design_first_order` with the
-    spec's ``[design]`` options (its own defaults for the rest), or from the
-    spec's fixed ``[gains]``; the cascade also gets its sliding surface
-    (:func:`robustpi.tuning.design_lambdas`, :func:`robustpi.tuning.cascade_rho`),
-    and the chain its lams, rho_l and bounds from
-    :func:`robustpi.tuning.design_chain`.
+    The gains come from the spec's ``[design]`` options or its fixed ``[gains]``;
+    the cascade and the chain also get their sliding surface and rho_l (Notes).
 
     Parameters
     ----------
@@ -730,6 +726,14 @@ def design(spec: DesignSpec | dict[str, Any] | str | os.PathLike[str], *,
     DesignTimeout
         A DesignError, when the design step exceeds ``time_limit`` (the message
         names ``time_limit=``).
+
+    Notes
+    -----
+    The first-order design is :func:`robustpi.tuning.design_first_order` with
+    the spec's ``[design]`` options (its own defaults for the rest); the
+    cascade also gets its sliding surface (:func:`robustpi.tuning.design_lambdas`,
+    :func:`robustpi.tuning.cascade_rho`), and the chain its lams, rho_l and
+    bounds from :func:`robustpi.tuning.design_chain`.
 
     Examples
     --------

@@ -336,11 +336,7 @@ def band_matrix(r: float, beta: float, delay: float = 0.0, *, estimate: bool = F
                 compensated: bool = True) -> np.ndarray:
     """The linearised band dynamics of the implicit loop, x_{k+1} = A*x_k.
 
-    The loop of :mod:`robustpi.digital.implicit` linearised at s = 0 with the
-    integral frozen: the state x_k = (s_k, s_{k-1}, v_{k-1}, v_{k-2}, w_{k-1})
-    (v = Ts*b_hat*u_PI, w = Ts*b_hat*w_hat; the components a form does not use
-    give zero eigenvalues). The loop is locally stable iff the spectral radius
-    of A is < 1.
+    The loop is locally stable iff the spectral radius of A is < 1.
 
     Parameters
     ----------
@@ -366,6 +362,23 @@ def band_matrix(r: float, beta: float, delay: float = 0.0, *, estimate: bool = F
     ValueError
         If ``r`` or ``beta`` is not positive and finite, ``delay`` is not in [0, 1],
         or a flag is not True or False.
+
+    Notes
+    -----
+    The loop of :mod:`robustpi.digital.implicit` linearised at s = 0 with the
+    integral frozen: the state x_k = (s_k, s_{k-1}, v_{k-1}, v_{k-2}, w_{k-1})
+    (v = Ts*b_hat*u_PI, w = Ts*b_hat*w_hat; the components a form does not use
+    give zero eigenvalues). The implicit evaluation is that of [1]_, with the
+    disturbance estimate of [2]_.
+
+    References
+    ----------
+    .. [1] V. Acary and B. Brogliato, "Implicit Euler numerical scheme and chattering-free
+           implementation of sliding mode systems", *Systems & Control Letters* 59(5),
+           284-293, 2010, doi:10.1016/j.sysconle.2010.03.002.
+    .. [2] V. Acary, B. Brogliato and Y. Orlov, "Chattering-free digital sliding-mode
+           control with state observer and disturbance rejection", *IEEE Trans. Autom.
+           Control* 57(5), 1087-1101, 2012.
 
     Examples
     --------

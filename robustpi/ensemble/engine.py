@@ -98,11 +98,9 @@ def finite_difference_step(x: np.ndarray) -> np.ndarray:
 class EnsembleSimulationError(RuntimeError):
     """Integration of an ensemble failed; names the failing sample(s).
 
-    Raised by the ensemble simulation (:func:`robustpi.simulate` with
-    ``samples``, :func:`robustpi.simulate`) when the solver fails,
-    a state or derivative stops being finite, the state diverges or the
-    evaluation budget is used up; the arguments are kept as attributes of
-    the same names (``samples`` may be empty when no sample is to blame).
+    Raised by :func:`robustpi.simulate` when the solver fails, a state or
+    derivative stops being finite, the state diverges or the evaluation budget
+    is used up; the arguments are kept as attributes of the same names.
 
     Parameters
     ----------
@@ -114,6 +112,10 @@ class EnsembleSimulationError(RuntimeError):
         Time of the failure [s].
     params : list of dict
         The sampled parameter values of each failing sample.
+
+    Notes
+    -----
+    ``samples`` may be empty when no sample is to blame.
 
     Examples
     --------

@@ -43,11 +43,7 @@ CASCADE4_PARAMS: dict[str, dict[str, float]] = {
 def default_f(x: np.ndarray, p: Mapping[str, Any]) -> Any:
     """The default mismatched term of (30): f(x) = kappa*(0.6*sin(x1) + 0.8*sin(x3)).
 
-    |f| <= kappa*(0.6|x1| + 0.8|x3|) <= kappa*||(x1, x3)|| <= kappa*||x||
-    (|sin s| <= |s| and Cauchy-Schwarz with 0.6^2 + 0.8^2 = 1), so it meets
-    the growth bound of (30) with the param ``kappa``. Near the origin
-    f ~ kappa*(0.6 x1 + 0.8 x3), which pushes x2 away from the origin
-    (destabilising through x1).
+    It meets the growth bound |f| <= kappa*||x|| of (30) with the param ``kappa``.
 
     Parameters
     ----------
@@ -66,6 +62,20 @@ def default_f(x: np.ndarray, p: Mapping[str, Any]) -> Any:
     ------
     KeyError
         If ``p`` has no ``"kappa"``.
+
+    Notes
+    -----
+    |f| <= kappa*(0.6|x1| + 0.8|x3|) <= kappa*||(x1, x3)|| <= kappa*||x||
+    (|sin s| <= |s| and Cauchy-Schwarz with 0.6^2 + 0.8^2 = 1), so it meets
+    the growth bound of (30) of [1]_. Near the origin
+    f ~ kappa*(0.6 x1 + 0.8 x3), which pushes x2 away from the origin
+    (destabilising through x1).
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

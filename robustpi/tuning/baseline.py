@@ -89,11 +89,8 @@ def linear_pi_gains(
 ) -> LinearPIGains:
     """Tune the linear PI baseline to the bound of a robust PI design (or to ``bound``).
 
-    kp = r_bar/(b_low*bound) and ki = (kp/(2*zeta))^2, where ``bound`` is by
-    default the robust PI's ultimate bound s_bar of (16),
-    :func:`robustpi.tuning.ultimate_bound` ``(gains, rbar)``. With an input
-    gain b >= b_low (the second-order loop (25)), the proportional bound is
-    r_bar/(b_low*kp).
+    kp = r_bar/(b_low*bound) and ki = (kp/(2*zeta))^2; ``bound`` is by default
+    the robust PI's ultimate bound s_bar of (16).
 
     Parameters
     ----------
@@ -118,6 +115,20 @@ def linear_pi_gains(
     ValueError
         For a missing or non-positive argument, or when neither ``gains``
         nor ``bound`` is given (the message names the parameter).
+
+    Notes
+    -----
+    The default ``bound`` is :func:`robustpi.tuning.ultimate_bound`
+    ``(gains, rbar)``, the root of (16) of [1]_. With an input gain b >= b_low
+    (the second-order loop (25)), the proportional bound is r_bar/(b_low*kp).
+    ki = (kp/(2*zeta))^2 places the poles of s^2 + kp*s + ki with damping
+    ratio ``zeta``.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

@@ -116,11 +116,7 @@ def lower_gain(b_low: Any) -> float:
 def effective_k(gains: RobustPIGains, b_low: Any = 1.0) -> float:
     """The ratio k of (8) and (14): kd/kp for plant (1) with b = 1, kd/(b_low*kp) otherwise.
 
-    In every loop with an input gain b (plant (1) with b, (25), the chain)
-    the sigma equation carries the factor b and the z equation does not, so
-    in the time scale b*rho_l the integral gain is kd/b; the worst case over
-    0 < b_low <= b is k/b_low (:mod:`robustpi.plants.input_gain`). ``b_low``
-    may be a number or the UncertainReal/StateGain itself.
+    ``b_low`` may be a number or the UncertainReal/StateGain itself.
 
     Parameters
     ----------
@@ -138,6 +134,20 @@ def effective_k(gains: RobustPIGains, b_low: Any = 1.0) -> float:
     ------
     ValueError
         If ``gains`` is not a RobustPIGains, or the lower bound ``b_low`` is not > 0.
+
+    Notes
+    -----
+    In every loop with an input gain b (plant (1) with b, (25) of [1]_, the
+    chain) the sigma equation carries the factor b and the z equation does
+    not, so in the time scale b*rho_l the integral gain is kd/b; the worst
+    case over 0 < b_low <= b is k/b_low (:mod:`robustpi.plants.input_gain`;
+    ``docs/notes.rst``, "The second-order loop's integral ratio is kd/(b kp)").
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------
