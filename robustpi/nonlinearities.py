@@ -421,10 +421,8 @@ def gamma_derivative(
 class Gamma:
     """The shaping function gamma of eq. (4).
 
-    gamma(s) = alpha(s) * beta(s), beta(s) = (beta0 + beta1*s^2)^kappa, with
-    beta0 > 0, beta1 >= 0, kappa > 0. The controller applies it as
-    gamma(L*y). gamma is odd and strictly increasing, so it has an exact
-    inverse on (-sup, sup).
+    gamma(s) = alpha(s) * beta(s), beta(s) = (beta0 + beta1*s^2)^kappa; the
+    controller applies it as gamma(L*y).
 
     Parameters
     ----------
@@ -445,6 +443,19 @@ class Gamma:
         If ``alpha`` is not a :class:`Sigmoid`, ``beta0`` or ``kappa`` is not a
         positive finite real number, or ``beta1`` is negative or not finite
         (the message names the parameter).
+
+    Notes
+    -----
+    (4) of [1]_ requires beta0 > 0, beta1 >= 0, kappa > 0 (the text's
+    "alpha(y)alpha(y)" is a typo for alpha(y)beta(y)). gamma is odd and
+    strictly increasing, so it has an exact inverse on (-sup, sup). The
+    exponent kappa is not the growth bound kappa of (35) (paper note 7).
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------
@@ -505,11 +516,6 @@ class Gamma:
     def inverse(self, v: ArrayLike) -> np.ndarray:
         """Exact gamma^-1(v), vectorised over ``v`` of any shape.
 
-        gamma is odd and strictly increasing, so the inverse is the unique
-        root of gamma(s) = v. It is found by a safeguarded Newton iteration
-        inside a bracket that always contains the root, to full double
-        precision.
-
         Parameters
         ----------
         v : array_like
@@ -526,6 +532,20 @@ class Gamma:
             If some ``|v| >= sup`` (gamma bounded and ``v`` out of its range),
             ``v`` is not finite or not real (complex, bool, string, None: named
             ``v``), or ``|v|`` is beyond what gamma reaches in double precision.
+
+        Notes
+        -----
+        gamma is odd and strictly increasing, so the inverse is the unique
+        root of gamma(s) = v. It is found by a safeguarded Newton iteration
+        inside a bracket that always contains the root, to full double
+        precision. The coarse bound y_M of (7)/(15) of [1]_ is gamma^-1(M1)/L
+        (paper note 4).
+
+        References
+        ----------
+        .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J.
+               Davila, "A nonlinear robust PI controller for an uncertain system", *Int.
+               J. Control* 87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
         Examples
         --------

@@ -287,10 +287,8 @@ def ramp(
 ) -> ct.NonlinearIOSystem:
     """A ramp whose slope rises smoothly from 0 to ``slope`` over ``rise`` seconds from ``t0``.
 
-    dr/dt = slope*s((t - t0)/rise), the smoothed step of :func:`step`, so
-    r(t) = offset + slope*rise*(5/2 tau^4 - 3 tau^5 + tau^6) on the rise and
-    offset + slope*(t - t0 - rise/2) after it: r, dr/dt and d2r/dt2 are
-    continuous (a sharp ramp would put an impulse into d2r/dt2).
+    r, dr/dt and d2r/dt2 are continuous (a sharp ramp would put an impulse into
+    d2r/dt2).
 
     Parameters
     ----------
@@ -316,6 +314,12 @@ def ramp(
     ------
     ValueError
         For a non-finite value, ``rise <= 0`` or a bad ``order`` (named).
+
+    Notes
+    -----
+    dr/dt = slope*s((t - t0)/rise), the smoothed step of :func:`step`, so
+    r(t) = offset + slope*rise*(5/2 tau^4 - 3 tau^5 + tau^6) on the rise and
+    offset + slope*(t - t0 - rise/2) after it.
 
     Examples
     --------

@@ -499,10 +499,9 @@ def check_params(
 def is_discontinuous(sys: Any) -> bool:
     """True if ``sys`` or any block inside it has ``discontinuous = True``.
 
-    The sign-based baselines of :mod:`robustpi.controllers.baselines` carry
-    the marker; the robust PI blocks (a smooth gamma of (4) inside the
-    saturations of (13)) do not. An interconnection is searched through its
-    ``syslist``, recursively.
+    The sign-based baselines of :mod:`robustpi.controllers.baselines` carry the
+    marker; the robust PI blocks do not. An interconnection is searched through
+    its ``syslist``, recursively.
 
     Parameters
     ----------

@@ -503,10 +503,7 @@ class StackedSystem:
                k: int = 0) -> np.ndarray:
         """Run the discrete blocks at sample instant ``t`` (instant number ``k``).
 
-        Their outputs y_k = outfcn(t, x_k, u_k) are held until the next
-        instant, and the returned state holds x_{k+1} = updfcn(t, x_k, u_k)
-        in the rows of the discrete blocks (the continuous rows are those of
-        ``X``). Blocks whose period is m base periods run when k % m == 0.
+        Blocks whose period is m base periods run when k % m == 0.
 
         Parameters
         ----------
@@ -524,6 +521,12 @@ class StackedSystem:
         -------
         ndarray
             The state after the instant, same shape as ``X``.
+
+        Notes
+        -----
+        The outputs y_k = outfcn(t, x_k, u_k) are held until the next instant,
+        and the returned state holds x_{k+1} = updfcn(t, x_k, u_k) in the rows of
+        the discrete blocks (the continuous rows are those of ``X``).
 
         Examples
         --------

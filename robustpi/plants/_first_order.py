@@ -28,11 +28,6 @@ def first_order(
 ) -> ct.NonlinearIOSystem:
     """The scalar uncertain plant (1), dy/dt = b*u + rho(y, t), |rho| <= r_bar.
 
-    The paper's plant has b = 1. With an input gain 0 < b_low <= b, the
-    design uses b_low: (14) and (16) with r_bar/b_low and k = kd/(b_low*kp)
-    (:func:`robustpi.tuning.design_first_order` with ``b``;
-    :mod:`robustpi.plants.input_gain` states where b_high matters).
-
     Parameters
     ----------
     rho : callable ``rho(y, t, p) -> array``
@@ -64,6 +59,19 @@ def first_order(
     ValueError
         If ``rho`` is not callable, b has a non-positive lower bound, or
         ``params`` contains ``b`` while ``b`` is given.
+
+    Notes
+    -----
+    The plant of [1]_ has b = 1. With an input gain 0 < b_low <= b, the
+    design uses b_low: (14) and (16) with r_bar/b_low and k = kd/(b_low*kp)
+    (:func:`robustpi.tuning.design_first_order` with ``b``;
+    :mod:`robustpi.plants.input_gain` states where b_high matters).
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

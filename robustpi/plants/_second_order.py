@@ -59,11 +59,6 @@ def second_order(
 ) -> ct.NonlinearIOSystem:
     """The uncertain second-order plant (21).
 
-    ::
-
-        dx1/dt = x2
-        dx2/dt = rho(x, t) + b*u,   |rho| <= k_b + k_a*||x|| (22),  0 < b_low <= b <= b_high
-
     Parameters
     ----------
     rho : callable ``rho(x1, x2, t, p) -> array``
@@ -96,6 +91,19 @@ def second_order(
     ValueError
         If ``b`` (or its lower limit) is not > 0, a param is NaN/inf, or
         ``rho`` is not callable.
+
+    Notes
+    -----
+    The plant of Sec. 3.1 of [1]_, with the bound (22)::
+
+        dx1/dt = x2
+        dx2/dt = rho(x, t) + b*u,   |rho| <= k_b + k_a*||x|| (22),  0 < b_low <= b <= b_high
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

@@ -437,10 +437,8 @@ def sampling_check(
 ) -> Report:
     """Whether the sampled robust PI is stable at Ts over b in [b_low, b_high], and its band.
 
-    The exact check of the module docstring (spectral radius of the linearised
-    ZOH loop with the computation delay) for one method or for all of
-    :data:`SAMPLED_METHODS`, with Ts_max of each, and with ``rbar`` the bound on
-    |s| of the sampled loop (assumptions A1-A3 of the module docstring).
+    Checks one method or all of :data:`SAMPLED_METHODS`, with Ts_max of each, and
+    with ``rbar`` the bound on |s| of the sampled loop.
 
     Parameters
     ----------
@@ -499,6 +497,25 @@ def sampling_check(
         ``delay`` is negative or above 20, ``lams`` is not a 1-d array of positive slopes,
         ``method``/``form`` is unknown, ``band`` is given without ``rbar``, or kp*M1 <=
         r_bar/b_low.
+
+    Notes
+    -----
+    The check is the exact one of the module docstring: the spectral radius of
+    the linearised zero-order-hold loop with the computation delay [1]_, for
+    every b of the range; the band rests on the assumptions A1-A3 stated
+    there. The implicit methods are those of [2]_ and, with the disturbance
+    estimate, [3]_.
+
+    References
+    ----------
+    .. [1] K. J. Astrom and B. Wittenmark, *Computer-Controlled Systems*, 3rd ed.,
+           Prentice Hall, 1997.
+    .. [2] V. Acary and B. Brogliato, "Implicit Euler numerical scheme and chattering-free
+           implementation of sliding mode systems", *Systems & Control Letters* 59(5),
+           284-293, 2010, doi:10.1016/j.sysconle.2010.03.002.
+    .. [3] V. Acary, B. Brogliato and Y. Orlov, "Chattering-free digital sliding-mode
+           control with state observer and disturbance rejection", *IEEE Trans. Autom.
+           Control* 57(5), 1087-1101, 2012.
 
     Examples
     --------

@@ -72,11 +72,6 @@ __all__ = ["lumped_bound", "sliding_bounds", "estimate_rbar"]
 def lumped_bound(b_low: float | UncertainReal | StateGain) -> float:
     """1/b_low, the bound (26) on the lumped perturbation p of (25) (r_bar/b_low at r_bar = 1).
 
-    It holds when rho_l dominates the numerator of p,
-    |lam*x2 + rho(x, t)| <= rho_l(x), which (22) guarantees for
-    rho_l = k_b + lam*|x2| + k_a*||x|| of (23): then
-    |p| <= rho_l/(b*rho_l) <= 1/b_low.
-
     Parameters
     ----------
     b_low : float, UncertainReal or StateGain
@@ -95,6 +90,20 @@ def lumped_bound(b_low: float | UncertainReal | StateGain) -> float:
     ValueError
         If b_low <= 0 (then (21) is not controllable for every admissible b).
         Also if ``b_low`` (or its lower bound) is not a finite number.
+
+    Notes
+    -----
+    The bound holds when rho_l dominates the numerator of p,
+    |lam*x2 + rho(x, t)| <= rho_l(x), which (22) of [1]_ guarantees for
+    rho_l = k_b + lam*|x2| + k_a*||x|| of (23): then
+    |p| <= rho_l/(b*rho_l) <= 1/b_low. Example 2 states r_bar = 2.7 instead
+    (paper note 3).
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------
