@@ -201,27 +201,9 @@ def conditional_integration(dz: Any, z: Any, u: Any, M2: Any, rho_z: Any,
                             u_limits: tuple[float, float]) -> np.ndarray:
     r"""The integral's rate with anti-windup: dz/dt = 0 where integrating would wind up.
 
-    Conditional integration (clamping: K. J. Astrom and T. Hagglund, *Advanced
-    PID Control*, ISA, 2006, Sec. 3.5; A. Visioli, *Practical PID Control*,
-    Springer, 2006, Ch. 3): the integral stops while its path to the plant is
-    saturated and its rate drives it further in. The robust PI's integral
-    reaches u through two saturations in series, S_M2[z] and the actuator
-    limits, so z stops
-
-    * where \|z\| >= M2 and z*dz > 0 (S_M2 is saturated: z has no effect on u), or
-    * where the unlimited u is at or beyond a limit and rho_z*dz pushes it
-      further out (the actuator is saturated).
-
-    Chosen over back-calculation because it needs no tracking time constant
-    and leaves the law exactly the paper's wherever neither saturation is
-    active: in the band of Prop. 1-3 \|S_M2[z]\| <= r_bar < M2 by (14b), and a
-    design whose \|u\| <= kp*rho*M1 + M2 lies within the limits never clips,
-    so the ultimate bound (16) is unchanged. Where the limit does clip (a
-    design that asks for more than the actuator gives), z holds its value
-    instead of integrating the error of the clipped run-up, so after it the
-    loop does not wait while z unwinds. Freezing z whenever the proportional
-    path saturates (the other classical variant) was measured and rejected:
-    on the DC-motor loop it slows the run-up, which the integral helps drive.
+    Conditional integration (clamping [1]_, [2]_): the integral stops while its
+    path to the plant is saturated and its rate drives it further in, at S_M2[z]
+    or at the actuator limits (Notes).
 
     Parameters
     ----------
@@ -247,6 +229,36 @@ def conditional_integration(dz: Any, z: Any, u: Any, M2: Any, rho_z: Any,
     ------
     ValueError
         If ``u_limits`` is not a pair.
+
+    Notes
+    -----
+    Conditional integration is clamping in the sense of [1]_, Sec. 3.5, and
+    [2]_, Ch. 3. The robust PI's integral reaches u through two saturations in
+    series, S_M2[z] and the actuator limits, so z stops
+
+    * where \|z\| >= M2 and z*dz > 0 (S_M2 is saturated: z has no effect on u), or
+    * where the unlimited u is at or beyond a limit and rho_z*dz pushes it
+      further out (the actuator is saturated).
+
+    Chosen over back-calculation because it needs no tracking time constant
+    and leaves the law exactly the paper's wherever neither saturation is
+    active: in the band of Prop. 1-3 of [3]_ \|S_M2[z]\| <= r_bar < M2 by
+    (14b), and a design whose \|u\| <= kp*rho*M1 + M2 lies within the limits
+    never clips, so the ultimate bound (16) is unchanged. Where the limit does
+    clip (a design that asks for more than the actuator gives), z holds its
+    value instead of integrating the error of the clipped run-up, so after it
+    the loop does not wait while z unwinds. Freezing z whenever the
+    proportional path saturates (the other classical variant) was measured and
+    rejected: on the DC-motor loop it slows the run-up, which the integral
+    helps drive.
+
+    References
+    ----------
+    .. [1] K. J. Astrom and T. Hagglund, *Advanced PID Control*, ISA, 2006.
+    .. [2] A. Visioli, *Practical PID Control*, Springer, 2006.
+    .. [3] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

@@ -67,7 +67,10 @@ def number(
 
 
 def uncertain(key: str, value: Any) -> float | UncertainReal:
-    """A number, ``[low, high]``, an :class:`UncertainReal`, or ``{nominal, range|plusminus|percent}``.
+    """A number or an :class:`UncertainReal` from its spec form.
+
+    The spec form is a number, ``[low, high]``, an :class:`UncertainReal`, or
+    ``{nominal, range|plusminus|percent}``.
 
     Raises
     ------

@@ -300,8 +300,10 @@ class PlantSpec:
 
     @property
     def b_low(self) -> float:
-        """The lower bound of the input gain (1 when there is none; over the box for an
-        expression)."""
+        """The lower bound of the input gain (1 when there is none).
+
+        For an expression, the bound over the box of its parameters.
+        """
         if self.b is None:
             return 1.0
         if self._b_range is not None:
@@ -1320,8 +1322,11 @@ class DesignSpec:
 
     @property
     def rbar(self) -> float:
-        """r_bar, the bound on |rho|: ``requirements.rbar`` (its sup over the box for an
-        expression) or the kind's default (1 for (21), 0.5, 0.5*b_low for the chain)."""
+        """r_bar, the bound on |rho|: ``requirements.rbar`` or the kind's default.
+
+        For an expression, its sup over the box; the default is 1 for (21), 0.5 for
+        the cascade (30) and 0.5*b_low for the chain.
+        """
         return self._bounds["rbar"]
 
     @property

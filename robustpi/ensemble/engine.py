@@ -765,8 +765,7 @@ class StackedSystem:
         return flat
 
     def outputs(self, t: float, X: np.ndarray, e: np.ndarray | None = None) -> np.ndarray:
-        """System outputs (noutputs, N), python-control's ``output_map @ [Y; U]`` composed
-        down to the leaves.
+        """System outputs (noutputs, N): ``output_map @ [Y; U]`` composed down to the leaves.
 
         Parameters
         ----------
