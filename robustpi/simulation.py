@@ -418,11 +418,8 @@ def check_params(
 ) -> dict[str, Any]:
     """Check overrides and samples against the domains the blocks declare.
 
-    Every key must be a parameter of some block. A block's declared domain
-    (``block.info.param_domains``: "positive", "nonnegative", "finite", "any")
-    applies; an undeclared numeric parameter must stay finite and real. Joint
-    conditions (``block.info.param_constraints``, e.g. a Hurwitz tuple) are
-    evaluated on the merged values of every sample.
+    Every key must be a parameter of some block; domains and joint conditions
+    are checked on the merged values of every sample (Notes).
 
     Parameters
     ----------
@@ -445,6 +442,14 @@ def check_params(
     ValueError
         Naming the parameter (and sample) that is out of its domain, or the
         joint condition that fails.
+
+    Notes
+    -----
+    A block's declared domain (``block.info.param_domains``: "positive",
+    "nonnegative", "finite", "any") applies; an undeclared numeric parameter
+    must stay finite and real. Joint conditions
+    (``block.info.param_constraints``, e.g. a Hurwitz tuple) are evaluated on
+    the merged values of every sample.
     """
     if params is not None and not isinstance(params, Mapping):
         raise ValueError(f"parameter 'params' must be a mapping, got {type(params).__name__}")

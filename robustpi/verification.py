@@ -92,10 +92,8 @@ class BandMetrics:
 class VerificationReport(Report):
     """A :class:`~robustpi.records.Report` with the per-sample data behind it.
 
-    What :func:`verify` returns: its checks are the share of samples inside
-    the band ``|signal| <= bound`` (e.g. the ultimate bound (16)) and the
-    worst peak against the bound. Truthiness and ``ok`` are True when every
-    check passes.
+    What :func:`verify` returns; truthiness and ``ok`` are True when every check
+    passes.
 
     Parameters
     ----------
@@ -129,6 +127,18 @@ class VerificationReport(Report):
         If ``title`` is not a nonempty string, ``checks`` is not a sequence
         of :class:`~robustpi.records.Check`, or ``values`` is not a dict (the
         per-sample arrays are stored as given).
+
+    Notes
+    -----
+    The checks are the share of samples inside the band ``|signal| <= bound``
+    (e.g. the ultimate bound (16) of [1]_) and the worst peak against the
+    bound.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------
@@ -166,10 +176,8 @@ class VerificationReport(Report):
 class WorstParams(dict):
     """A dict of the worst sample's parameters; calling it (the 0.1 API) returns a copy.
 
-    What :attr:`VerificationReport.worst_params` holds: ``{name: value}``
-    for every sampled parameter of the worst sample.
-
-    It is built as :class:`dict` is.
+    What :attr:`VerificationReport.worst_params` holds: ``{name: value}`` for
+    every sampled parameter of the worst sample. It is built as :class:`dict` is.
 
     Raises
     ------

@@ -55,10 +55,8 @@ CASCADE_STATES = ("x1", "x2", "x3", "x4")
 class Surface:
     """A controlled variable: inputs, s(signals, p), feedforward, params.
 
-    The scalar s that a controller of :mod:`robustpi.controllers` acts on: y or
-    y - r for plant (1) (:func:`output_error`), sigma of (24) for plant (21)
-    (:func:`sliding_variable`), sigma of Sec. 3.2 (:func:`cascade_variable`) or
-    of any chain (:func:`chain_variable`); usually built by those functions.
+    The scalar s that a controller of :mod:`robustpi.controllers` acts on
+    (Notes); usually built by the functions of this module.
 
     Parameters
     ----------
@@ -84,6 +82,19 @@ class Surface:
         validate their arguments).
     dataclasses.FrozenInstanceError
         On assignment to a field of an existing Surface (it is frozen).
+
+    Notes
+    -----
+    The variables are y or y - r for plant (1) of [1]_ (:func:`output_error`),
+    sigma of (24) for plant (21) (:func:`sliding_variable`), sigma of Sec. 3.2
+    for plant (30) (:func:`cascade_variable`) or of any chain
+    (:func:`chain_variable`).
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

@@ -76,18 +76,22 @@ def _shown(level: Any) -> str:
 def level_of(key: str, level: Any, n: int | None) -> int:
     """A level key of a chain table (``"2"`` in TOML, 2 in Python), checked to be in 1..n.
 
-    A string level is an integer written as TOML and Python write one: ASCII
-    digits with an optional minus sign, no leading zeros, ``+`` or blanks (so
-    ``"02"``, ``"²"`` and ``" 2"`` are refused, and ``"-1"`` is the level -1,
-    outside 1..n as the Python key -1 is). ``n = None``: the order is not known
-    where the table is read (the requirements), every level >= 1 passes and
-    the range 1..n is checked where n is known (:class:`DesignSpec`), with the
-    same message.
+    ``n = None``: the order is not known where the table is read, every level
+    >= 1 passes and the range 1..n is checked where n is known.
 
     Raises
     ------
     SpecError
         Naming ``key.level``.
+
+    Notes
+    -----
+    A string level is an integer written as TOML and Python write one: ASCII
+    digits with an optional minus sign, no leading zeros, ``+`` or blanks (so
+    ``"02"``, ``"²"`` and ``" 2"`` are refused, and ``"-1"`` is the level -1,
+    outside 1..n as the Python key -1 is). The order is not known for the
+    requirements table; :class:`DesignSpec` checks the range with the same
+    message.
 
     Examples
     --------

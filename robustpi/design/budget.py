@@ -124,15 +124,19 @@ class _Expired(Exception):  # noqa: N818 - a signal, not an error of the caller'
 class Deadline:
     """Budgets of work (CPU seconds) and of wall clock, checked in the simulation and design.
 
+    :meth:`armed` arms one for a block with the source it names; the first budget
+    to expire names itself.
+
+    Notes
+    -----
     A budget counts one of two clocks: ``"cpu"``, the CPU seconds of this
     process (:func:`time.process_time`), which measures the work done and
     which other programs loading the machine do not advance (the default
     budget of the design path, ``verify.cpu_limit``); or ``"wall"``, the wall
     clock, armed only when the user asks for one (``--time-limit``,
-    ``time_limit=``, ``verify.time_limit``). :meth:`armed` arms one for a
-    block with the source it names; budgets of the same clock nest and the
-    earlier expiry holds (restored when the inner block ends); budgets of the
-    two clocks are independent, and the first to expire names itself.
+    ``time_limit=``, ``verify.time_limit``). Budgets of the same clock nest and
+    the earlier expiry holds (restored when the inner block ends); budgets of
+    the two clocks are independent.
 
     Examples
     --------

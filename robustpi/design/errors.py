@@ -48,10 +48,14 @@ def _spec_error(key: str, text: str) -> SpecError:
 class DesignError(ValueError, RuntimeError):
     """No design exists for a valid spec, or its verification cannot run.
 
-    A :class:`ValueError` (an infeasible design is bad input, as everywhere in
-    the package) and, as before, a :class:`RuntimeError`. The CLI tells it
-    from :class:`SpecError` (exit 1, not 2), so catch ``SpecError`` first when
-    both matter.
+    A :class:`ValueError` (an infeasible design is bad input) and a
+    :class:`RuntimeError`; catch :class:`SpecError` first when both matter.
+
+    Notes
+    -----
+    It is a ValueError as bad input is everywhere in the package, and, as
+    before, a RuntimeError. The CLI tells it from :class:`SpecError` (exit 1,
+    not 2).
 
     Examples
     --------

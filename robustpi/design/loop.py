@@ -65,12 +65,16 @@ class Surface:
 def chain_inputs(spec: DesignSpec) -> dict[str, Any]:
     """The arguments of :func:`robustpi.tuning.design_chain` that a chain spec gives.
 
-    ``n``, the per-level ``kappa`` and ``d_bar`` as (n,) arrays, ``b`` (1
-    when the spec has none), ``rbar``, ``sigma_bar`` (``requirements.ybar``),
-    ``lams`` (None: designed), ``form`` and ``rho0_min``. The ``[design]``
-    options go to :func:`robustpi.tuning.design_first_order` separately
-    (:func:`chain_surface`): design_chain's own ``kappa`` is the growth
-    bounds, not the exponent of (4).
+    The ``[design]`` options go to :func:`robustpi.tuning.design_first_order`
+    separately (:func:`chain_surface`).
+
+    Notes
+    -----
+    The arguments are ``n``, the per-level ``kappa`` and ``d_bar`` as (n,)
+    arrays, ``b`` (1 when the spec has none), ``rbar``, ``sigma_bar``
+    (``requirements.ybar``), ``lams`` (None: designed), ``form`` and
+    ``rho0_min``. design_chain's own ``kappa`` is the growth bounds, not the
+    exponent of (4) (paper note 7).
 
     Examples
     --------
@@ -101,6 +105,16 @@ def chain_surface(spec: DesignSpec, gains: RobustPIGains | None = None,
                   check: Callable[[], None] | None = None) -> Surface:
     """The chain's design: :func:`robustpi.tuning.design_chain` on the spec's data.
 
+    lams, gains and rho_l are the spec's (or a saved design's) where it gives
+    them, else designed (Notes).
+
+    Raises
+    ------
+    DesignError
+        When no design exists ((35') or (14) infeasible, rho_l(0) = 0).
+
+    Notes
+    -----
     lams are the spec's ``controller.lams`` or, left out, those of
     :func:`robustpi.tuning.design_lambdas` (largest (35') margin). The gains
     are ``gains`` (fixed ``[gains]``, or a saved design's), else
@@ -109,11 +123,6 @@ def chain_surface(spec: DesignSpec, gains: RobustPIGains | None = None,
     (a test checks that the two agree). With ``saved`` (a saved design's
     ``surface`` table) its lams and rho_l are used as they are. ``check``
     goes to the lams search (:func:`robustpi.tuning.design_chain`).
-
-    Raises
-    ------
-    DesignError
-        When no design exists ((35') or (14) infeasible, rho_l(0) = 0).
     """
     args = chain_inputs(spec)
     saved_rho = None

@@ -865,10 +865,9 @@ def _saved_checks(raw: Any) -> _SavedChecks:
 def load(path: str | os.PathLike[str], *, strict: bool = False) -> Design:
     """Read a design saved by :meth:`Design.save` (or ``robustpi design --out``).
 
-    The saved gains are used as they are. The conditions are checked again:
-    if one that passed when saved fails now, or the saved design had failed,
-    a :class:`~robustpi.design.DesignCheckWarning` says so (``strict=True``:
-    a :class:`~robustpi.design.DesignError`).
+    The saved gains are used as they are; the conditions are checked again, and a
+    :class:`~robustpi.design.DesignCheckWarning` (``strict=True``: a
+    :class:`~robustpi.design.DesignError`) says when one fails (Notes).
 
     Parameters
     ----------
@@ -888,6 +887,11 @@ def load(path: str | os.PathLike[str], *, strict: bool = False) -> Design:
         For an unreadable or malformed file (the key named).
     DesignError
         With ``strict=True``, when the checks do not pass.
+
+    Notes
+    -----
+    The warning (or error) is given when a condition that passed when the design
+    was saved fails now, or when the saved design had failed.
 
     Examples
     --------

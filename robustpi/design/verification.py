@@ -256,16 +256,7 @@ def run_verification(
     """Simulate the nominal plant, every corner and ``nsamples`` random plants; check them.
 
     ``rng`` (a seed or a ``numpy.random.Generator``) draws them; by default the
-    spec's ``verify.seed``.
-
-    The budgets (:class:`~robustpi.design.budget.Deadline`): when ``deadline``
-    is already armed by an enclosing budget (``robustpi design`` arms them over
-    design and verification), those; else the spec's work budget
-    ``verify.cpu_limit`` (CPU seconds of the process) and, if the spec sets
-    one, its wall-clock ``verify.time_limit``. A ``time_limit`` given here is a
-    wall-clock limit (named ``time_limit=`` in the
-    :class:`~robustpi.design.DesignTimeout` message) on top, which cannot
-    outlast an enclosing one (:meth:`~robustpi.design.budget.Deadline.armed`).
+    spec's ``verify.seed``. The run is held to the budgets of Notes.
 
     Raises
     ------
@@ -274,6 +265,17 @@ def run_verification(
     DesignError
         When the simulation fails (a non-finite derivative, the solver gives
         up) or exceeds its time limit (:class:`~robustpi.design.DesignTimeout`).
+
+    Notes
+    -----
+    The budgets (:class:`~robustpi.design.budget.Deadline`): when ``deadline``
+    is already armed by an enclosing budget (``robustpi design`` arms them over
+    design and verification), those; else the spec's work budget
+    ``verify.cpu_limit`` (CPU seconds of the process) and, if the spec sets
+    one, its wall-clock ``verify.time_limit``. A ``time_limit`` given here is a
+    wall-clock limit (named ``time_limit=`` in the
+    :class:`~robustpi.design.DesignTimeout` message) on top, which cannot
+    outlast an enclosing one (:meth:`~robustpi.design.budget.Deadline.armed`).
     """
     v = spec.verify
     nsamples = v.samples if nsamples is None else nsamples

@@ -134,10 +134,8 @@ def differentiator_step(method: str, Ts: float, z0: Any, z1: Any, f: Any,
                         p: dict[str, Any]) -> tuple[Any, Any]:
     """One discrete step (z0_{k+1}, z1_{k+1}) from (z0_k, z1_k) and f_k (module docstring).
 
-    The update function of the discrete differentiator block: a pure
-    function that broadcasts over a trailing sample axis. It does not check
-    its arguments (the block made by :func:`~robustpi.digital.discretize`
-    validates ``Ts`` and the declared domains of ``lip``, ``lam1``, ``lam0``).
+    The update function of the discrete differentiator block: a pure function
+    that broadcasts over a trailing sample axis and does not check its arguments.
 
     Parameters
     ----------
@@ -166,6 +164,24 @@ def differentiator_step(method: str, Ts: float, z0: Any, z1: Any, f: Any,
     ZeroDivisionError
         ``method="implicit"`` with plain float arguments and ``Ts*Ts*lam0*lip``
         equal to 0 (numpy arrays give inf or nan with a RuntimeWarning instead).
+
+    Notes
+    -----
+    The block made by :func:`~robustpi.digital.discretize` validates ``Ts`` and
+    the declared domains of ``lip``, ``lam1``, ``lam0``. The explicit step is
+    the forward Euler step of the differentiator of [1]_, [2]_; the implicit
+    one is the backward Euler step in the sense of [3]_, solved in closed form
+    (module docstring).
+
+    References
+    ----------
+    .. [1] A. Levant, "Robust exact differentiation via sliding mode technique",
+           *Automatica* 34(3), 379-384, 1998.
+    .. [2] A. Levant, "Higher-order sliding modes, differentiation and output-feedback
+           control", *Int. J. Control* 76(9-10), 924-941, 2003.
+    .. [3] V. Acary and B. Brogliato, "Implicit Euler numerical scheme and chattering-free
+           implementation of sliding mode systems", *Systems & Control Letters* 59(5),
+           284-293, 2010, doi:10.1016/j.sysconle.2010.03.002.
 
     Examples
     --------

@@ -40,10 +40,8 @@ REFERENCE_INPUTS = ("r", "dr", "ddr")
 class Measurement:
     """Noise and quantization of each measured input (by input index).
 
-    A record: the constructor stores its values as given. Build it with
-    :func:`measurement` (or let :func:`~robustpi.digital.discretize` build it),
-    which checks the levels and the seed and maps input names to indices.
-    It is falsy when it has neither noise nor quantization.
+    A record: the constructor stores its values as given; build it with
+    :func:`measurement`. It is falsy when it has neither noise nor quantization.
 
     Parameters
     ----------
@@ -63,6 +61,11 @@ class Measurement:
         beyond the inputs it is given (the constructor checks nothing).
     ZeroDivisionError
         From :meth:`apply`, when it is not empty and ``Ts`` is 0.
+
+    Notes
+    -----
+    :func:`measurement` (or :func:`~robustpi.digital.discretize`, which calls
+    it) checks the levels and the seed and maps input names to indices.
 
     Examples
     --------
