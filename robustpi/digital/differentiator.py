@@ -94,6 +94,23 @@ def levant_differentiator(
     ValueError
         If ``lipschitz`` or a lambda is not positive and finite.
 
+    Notes
+    -----
+    The differentiator of [1]_, [2]_ for a signal f with |f''| <= lip::
+
+        dz0/dt = -lam1*lip^(1/2)*|z0 - f|^(1/2)*sign(z0 - f) + z1
+        dz1/dt = -lam0*lip*sign(z0 - f)
+
+    z0 -> f and z1 -> df/dt in finite time; :data:`LEVANT_2003` are the
+    standard gains of [2]_, Sec. 6.
+
+    References
+    ----------
+    .. [1] A. Levant, "Robust exact differentiation via sliding mode technique",
+           *Automatica* 34(3), 379-384, 1998.
+    .. [2] A. Levant, "Higher-order sliding modes, differentiation and output-feedback
+           control", *Int. J. Control* 76(9-10), 924-941, 2003.
+
     Examples
     --------
     >>> d = levant_differentiator(10.0, signal="x1")
