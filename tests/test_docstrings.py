@@ -15,12 +15,19 @@ are numpydoc's own validator plus the team's standard:
 
 A failure prints one line per missing item, ``<name>: <what is missing>``. The Examples run as
 doctests (``--doctest-modules`` in pyproject.toml's pytest options).
+
+The layout follows numpy's and scipy's docstrings: a one-line summary of what the object
+returns or does, at most a short extended summary of what it does (not why) before the first
+section, the derivation in Notes and the sources in References (``.. [1]``), which the text
+cites as ``[1]_``. :func:`test_docstring_layout` holds every public function, class, method
+and property to it.
 """
 
 from __future__ import annotations
 
 import importlib.util
 import inspect
+import re
 import sys
 from pathlib import Path
 
@@ -120,6 +127,107 @@ def problems(entry: reference.Entry) -> list[str]:
             qual = f"{name}.{meth_name}"
             found += [f"{qual}: {p}" for p in _numpydoc_problems(qual, PARAM_CODES)]
     return found
+
+
+#: The most lines a docstring may have before its first section: the one-line summary, a
+#: blank line, an extended summary of at most three lines and a blank line.
+MAX_HEAD_LINES = 6
+#: The longest one-line summary (numpy's docstrings keep it within a line of code).
+MAX_SUMMARY_CHARS = 92
+_SECTION_NAMES = {"Parameters", "Returns", "Yields", "Receives", "Other Parameters", "Raises",
+                  "Warns", "Warnings", "See Also", "Notes", "References", "Examples",
+                  "Attributes", "Methods"}
+_CITATION = re.compile(r"\[(\w+)\]_")
+_REFERENCE = re.compile(r"^\.\. \[(\w+)\]", re.M)
+
+
+def _section_starts(lines: list[str]) -> dict[str, int]:
+    """{section name: index of its header line} of a numpydoc docstring."""
+    return {lines[i].strip(): i for i in range(len(lines) - 1)
+            if lines[i].strip() in _SECTION_NAMES and lines[i + 1].strip()
+            and set(lines[i + 1].strip()) == {"-"}}
+
+
+def layout_problems(name: str, doc: str) -> list[str]:
+    """What breaks the layout rule in the docstring ``doc`` of ``name`` (empty when none).
+
+    The summary is one line that ends with a period, at most MAX_SUMMARY_CHARS long; the text
+    before the first section is at most MAX_HEAD_LINES lines; every ``[k]_`` cited has its
+    ``.. [k]`` in a References section, and every reference listed is cited.
+    """
+    lines = doc.strip("\n").splitlines()
+    if not lines:
+        return [f"{name}: no docstring"]
+    found = []
+    summary = lines[0].strip()
+    if len(lines) > 1 and lines[1].strip():
+        found.append(f"{name}: the summary runs over more than one line")
+    if not summary.endswith("."):
+        found.append(f"{name}: the summary does not end with a period")
+    if len(summary) > MAX_SUMMARY_CHARS:
+        found.append(f"{name}: the summary has {len(summary)} characters "
+                     f"(> {MAX_SUMMARY_CHARS})")
+    starts = _section_starts(lines)
+    head = min(starts.values(), default=len(lines))
+    if head > MAX_HEAD_LINES:
+        found.append(f"{name}: {head} lines before the first section (> {MAX_HEAD_LINES}); "
+                     "move the derivation to Notes")
+    cited = set(_CITATION.findall(doc))
+    refs = starts.get("References")
+    listed = set(_REFERENCE.findall("\n".join(lines[refs:]))) if refs is not None else set()
+    if cited and refs is None:
+        found.append(f"{name}: cites {sorted(cited)} but has no References section")
+    elif cited - listed:
+        found.append(f"{name}: cites {sorted(cited - listed)}, which References does not list")
+    if listed - cited:
+        found.append(f"{name}: References lists {sorted(listed - cited)}, which the text "
+                     "does not cite")
+    return found
+
+
+def _documented_objects() -> list[tuple[str, object]]:
+    """Every public function and class once, with its own public methods and properties."""
+    found, seen = [], set()
+    for entry in public_entries():
+        if entry.kind not in ("function", "class") or not entry.documented_here:
+            continue
+        obj = _resolve(entry.qualname)
+        if id(obj) in seen:
+            continue
+        seen.add(id(obj))
+        found.append((entry.qualname, obj))
+        if entry.kind == "class":
+            found += [(f"{entry.qualname}.{n}", f) for n, f in _own_methods(obj)]
+            found += [(f"{entry.qualname}.{n}", m.fget) for n, m in vars(obj).items()
+                      if isinstance(m, property) and not n.startswith("_") and m.fget.__doc__]
+    return found
+
+
+def test_docstring_layout() -> None:
+    """One-line summaries, short extended summaries, and References for what is cited."""
+    objects = _documented_objects()
+    assert len(objects) > 200, "the walk found too few public objects"
+    missing = [p for name, obj in objects for p in layout_problems(name, inspect.getdoc(obj))]
+    assert not missing, "docstring layout:\n" + "\n".join(missing)
+
+
+def test_the_layout_check_catches_each_break() -> None:
+    """layout_problems fails each broken layout (so test_docstring_layout can fail)."""
+    good = ("Add two numbers.\n\nParameters\n----------\na : float\n\n"
+            "Notes\n-----\nAs in [1]_.\n\nReferences\n----------\n.. [1] A book.\n")
+    assert layout_problems("f", good) == []
+    long_head = "Add two numbers.\n\n" + "Why.\n" * MAX_HEAD_LINES + "\nReturns\n-------\nx\n"
+    cases = {
+        "more than one line": "Add two\nnumbers.\n",
+        "period": "Add two numbers\n",
+        "characters": "Add " + "two " * 30 + "numbers.\n",
+        "before the first section": long_head,
+        "no References section": "Add two numbers.\n\nNotes\n-----\nAs in [1]_.\n",
+        "does not list": good.replace(".. [1]", ".. [2]").replace("[1]_", "[1]_ and [2]_"),
+        "does not cite": good.replace("As in [1]_.", "As in a book."),
+    }
+    for words, doc in cases.items():
+        assert any(words in p for p in layout_problems("f", doc)), (words, doc)
 
 
 def _params() -> list:

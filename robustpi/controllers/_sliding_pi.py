@@ -75,10 +75,9 @@ def sliding_pi(
 ) -> ct.NonlinearIOSystem:
     """Robust PI controller for the second-order plant (21) on sigma = lam*e1 + e2.
 
-    The n = 2 case of the chain controller (``chain_block`` of
-    :func:`~robustpi.controllers.chain_pi`), without the cancellation of
-    K_lam e = lam*e2, which rho_l dominates instead. ``form`` picks (23) or the
-    controller printed in Sec. 3.3; ``reference=True`` tracks x_r(t).
+    The n = 2 case of :func:`~robustpi.controllers.chain_pi`'s block, without the
+    cancellation of lam*e2, which rho_l dominates instead. ``form`` picks (23) or
+    the controller printed in Sec. 3.3; ``reference=True`` tracks x_r(t).
 
     Parameters
     ----------

@@ -266,10 +266,9 @@ def chain_variable(
 ) -> Surface:
     """sigma = e_n + lam_1 e_1 + ... + lam_(n-1) e_(n-1) of the chain of order n = len(lams) + 1.
 
-    The sliding variable of Sec. 3.1 (n = 2, (24)) and Sec. 3.2 (n = 4), for
-    any n >= 2: e = x in regulation, e_i = x_i - r^(i-1) when tracking a
-    reference r (then r^(n) is fed forward). ``cancel`` chooses whether the
-    feedforward cancels the known term K_lam e (Notes).
+    The sliding variable of Sec. 3.1 ((24), n = 2) and Sec. 3.2 (n = 4) for any
+    n >= 2, regulating (e = x) or tracking r (r^(n) fed forward); ``cancel``
+    chooses whether the feedforward cancels the known term K_lam e (Notes).
 
     Parameters
     ----------
@@ -297,7 +296,8 @@ def chain_variable(
 
     Notes
     -----
-    Along the chain x_i' = x_(i+1) + f_i + d_i (i < n), x_n' = b u + f_n + d_n
+    When tracking, e_i = x_i - r^(i-1). Along the chain
+    x_i' = x_(i+1) + f_i + d_i (i < n), x_n' = b u + f_n + d_n
     (:func:`robustpi.plants.chain`)::
 
         sigma' = b u + K_lam e + sum_(i<n) lam_i (f_i + d_i) + f_n + d_n - r^(n),

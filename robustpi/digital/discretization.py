@@ -135,9 +135,10 @@ def discretize(
     estimate_disturbance : bool, default False
         Robust PI family, ``method="implicit"`` only: predict s_{k+1} with the
         integral term and a one-step estimate of the perturbation, (I1') of
-        :mod:`robustpi.digital.implicit` (after [2]_). It removes the band growth Ts*b_hat*|S_M2[z] + p| of the plain
-        implicit form, needs 0 < b < (4/3)*b_hat, and adds the states
-        :data:`ESTIMATOR_STATES` after the controller's own.
+        :mod:`robustpi.digital.implicit` (after [2]_). It removes the band
+        growth Ts*b_hat*|S_M2[z] + p| of the plain implicit form, needs
+        0 < b < (4/3)*b_hat, and adds the states :data:`ESTIMATOR_STATES`
+        after the controller's own.
     delay : float, default 0
         Computation delay d in samples, in [0, 1] (1 is the usual case: the
         step runs after the conversion and its output goes out at the next

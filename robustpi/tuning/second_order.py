@@ -251,9 +251,8 @@ def estimate_rbar(
     """Estimate r_bar = sup |p| for a plant block over an operating region.
 
     Evaluates the lumped term p of (25) (or q of the Sec. 3.3 controller) on the
-    corners of the box spanned by the region, the time window and the uncertain
-    parameters, plus ``nsamples`` random points, and reports the largest value and
-    where it occurs; the assumptions (Notes) are stated in the report.
+    corners and ``nsamples`` random points of the box of region, time window and
+    uncertain parameters; the report states the worst point and the assumptions.
 
     Parameters
     ----------
