@@ -446,7 +446,7 @@ class Gamma:
 
     Notes
     -----
-    (4) of [1]_ requires beta0 > 0, beta1 >= 0, kappa > 0 (the text's
+    Eq. (4) of [1]_ requires beta0 > 0, beta1 >= 0, kappa > 0 (the text's
     "alpha(y)alpha(y)" is a typo for alpha(y)beta(y)). gamma is odd and
     strictly increasing, so it has an exact inverse on (-sup, sup). The
     exponent kappa is not the growth bound kappa of (35) (paper note 7).

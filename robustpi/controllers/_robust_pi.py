@@ -64,7 +64,7 @@ def robust_pi(
 
     Notes
     -----
-    (13) of [1]_ (Proposition 1)::
+    The law (13) of [1]_ (Proposition 1)::
 
         u     = -kp*S_M1[gamma(L*e)] + S_M2[z]
         dz/dt = -kd*S_M1[gamma(L*e)]

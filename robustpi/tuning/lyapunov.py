@@ -277,17 +277,17 @@ def lyapunov_check(lams: Any, kappa: Any, Q: Any = None) -> Report:
 
     Notes
     -----
-    (36) is P*A_lam + A_lam^T*P = -Q. The two checks are
+    The Lyapunov equation (36) of [1]_ is P*A_lam + A_lam^T*P = -Q. The two
+    checks are::
 
-    (35')  c1 = kappa*sqrt(1 + ||lam||^2) < lambda_min(Q) / (2*lambda_max(P)),
-           the condition the Lyapunov argument actually needs (see
-           :func:`reduced_ultimate_bound`: c1 is the ||q||-gain of the
-           perturbation B of (34); module docstring);
+        (35')  c1 = kappa*sqrt(1 + ||lam||^2) < lambda_min(Q) / (2*lambda_max(P))
+        (35)   kappa <= kappa_max = lambda_min(Q) / (2*lambda_max(P)*(1 + lam_bar))
 
-    (35)   kappa <= kappa_max = lambda_min(Q) / (2*lambda_max(P)*(1 + lam_bar)),
-           lam_bar = max(lam_i), as printed in [1]_ -- checked when kappa is one
-           number or only one level has kappa_i > 0 (the paper's single f); with
-           f at several levels only (35').
+    with lam_bar = max(lam_i). (35') is the condition the Lyapunov argument
+    actually needs (see :func:`reduced_ultimate_bound`: c1 is the ||q||-gain
+    of the perturbation B of (34); module docstring). (35) is as printed,
+    checked when kappa is one number or only one level has kappa_i > 0 (the
+    paper's single f); with f at several levels only (35') is checked.
 
     The two differ by the factor (1 + lam_bar) against sqrt(1 + ||lam||^2).
     The printed factor is the larger (more conservative) one when
