@@ -278,10 +278,10 @@ def lyapunov_check(lams: Any, kappa: Any, Q: Any = None) -> Report:
     Notes
     -----
     The Lyapunov equation (36) of [1]_ is P*A_lam + A_lam^T*P = -Q. The two
-    checks are::
+    checks are
 
-        (35')  c1 = kappa*sqrt(1 + ||lam||^2) < lambda_min(Q) / (2*lambda_max(P))
-        (35)   kappa <= kappa_max = lambda_min(Q) / (2*lambda_max(P)*(1 + lam_bar))
+    * (35'): c1 = kappa*sqrt(1 + ||lam||^2) < lambda_min(Q)/(2*lambda_max(P)),
+    * (35): kappa <= kappa_max = lambda_min(Q)/(2*lambda_max(P)*(1 + lam_bar)),
 
     with lam_bar = max(lam_i). (35') is the condition the Lyapunov argument
     actually needs (see :func:`reduced_ultimate_bound`: c1 is the ||q||-gain
