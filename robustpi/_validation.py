@@ -329,8 +329,9 @@ def fraction(name: str, value: Any) -> float:
 
 
 def mapping(name: str, value: Any) -> dict[str, Any]:
-    """Return a copy of ``value`` as a dict, or ``{}`` for None; raise unless it is a mapping
-    with string keys.
+    """Return a copy of ``value`` as a dict, or ``{}`` for None.
+
+    Raises unless ``value`` is a mapping with string keys.
 
     Examples
     --------
@@ -369,8 +370,9 @@ def callback(name: str, value: Any) -> Any:
 def callables(
     name: str, value: Any, *, minimum: int = 1, maximum: int | None = None
 ) -> list[Any]:
-    """Return ``value`` as a list unless it is not a sequence of ``minimum``..``maximum``
-    callables.
+    """Return ``value`` as a list of callables.
+
+    Raises unless it is a sequence of ``minimum``..``maximum`` callables.
 
     Examples
     --------
@@ -396,8 +398,9 @@ def callables(
 
 
 def time_grid(name: str, value: Any) -> np.ndarray:
-    """Return ``value`` as a float array unless it is not a finite, strictly increasing
-    1-D array of at least two times.
+    """Return ``value`` as a float array of times; raise unless it is a valid time grid.
+
+    A valid grid is a finite, strictly increasing 1-D array of at least two times.
 
     Examples
     --------

@@ -114,8 +114,10 @@ the C has no ``kappa`` param and calls no ``pow``."""
 
 def helper_functions(name: str, alpha: Sigmoid | None, m: CMath,
                      kappa: float | None = None) -> dict[str, str]:
-    """static C functions by name: sign, S_M, and for a sigmoid alpha, alpha', gamma (4), gamma'
-    and P(s) = S_M1[gamma(L*s)]. :func:`used_helpers` keeps the ones a body calls.
+    """The static C helper functions by name, for :func:`used_helpers` to pick from.
+
+    sign, S_M, and for a sigmoid alpha, alpha', gamma (4), gamma' and
+    P(s) = S_M1[gamma(L*s)]. :func:`used_helpers` keeps the ones a body calls.
 
     ``kappa`` in :data:`KAPPA_FORMS` is compiled in: beta(x)^(1/2) is ``sqrt`` (numpy's
     ``base ** 0.5`` is its sqrt too) and beta^1 the base itself; any other value (or None) reads

@@ -200,10 +200,7 @@ def _ratio(P: np.ndarray, q: np.ndarray) -> tuple[float, np.ndarray]:
 def level_norm(name: str, value: Any, m: int) -> tuple[float, bool]:
     """(||value||_2, several) for a scalar bound or one bound per mismatched level 1..m.
 
-    ``several`` is True when more than one level has a nonzero bound: then
-    the printed (35), derived for the single f of (30), does not apply, and
-    only (35') is checked. A vector with one nonzero level is the paper's
-    case at that level.
+    ``several`` is True when more than one level has a nonzero bound.
 
     Parameters
     ----------
@@ -222,6 +219,18 @@ def level_norm(name: str, value: Any, m: int) -> tuple[float, bool]:
     ValueError
         Naming ``name`` if a bound is negative or not finite, or a vector does
         not have m = n - 1 entries.
+
+    Notes
+    -----
+    With more than one nonzero level the printed (35) of [1]_, derived for the
+    single f of (30), does not apply, and only (35') is checked. A vector with
+    one nonzero level is the paper's case at that level.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------
