@@ -1,7 +1,6 @@
 """robustpi: design toolbox for the nonlinear robust PI controller.
 
-Aguilar-Ibañez, Mendoza-Mendoza, Suarez-Castanon & Davila, "A nonlinear
-robust PI controller for an uncertain system", Int. J. Control 87(5), 2014:
+The controller of Aguilar-Ibañez et al. [1]_,
 u = -kp*S_M1[gamma(L*y)] + S_M2[z], dz/dt = -kd*S_M1[gamma(L*y)], (13).
 
 The top level holds the gains (:class:`RobustPIGains`), the nonlinearities of
@@ -15,6 +14,12 @@ robust verification over an uncertainty set in :mod:`robustpi.verification`,
 the digital implementation in :mod:`robustpi.digital` and :mod:`robustpi.codegen`,
 the design workflow in :mod:`robustpi.design`, and the paper's examples in
 :mod:`robustpi.paper`.
+
+References
+----------
+.. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+       "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+       87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
 Examples
 --------

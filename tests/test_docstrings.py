@@ -172,8 +172,15 @@ def layout_problems(name: str, doc: str) -> list[str]:
     if head > MAX_HEAD_LINES:
         found.append(f"{name}: {head} lines before the first section (> {MAX_HEAD_LINES}); "
                      "move the derivation to Notes")
+    return found + citation_problems(name, doc)
+
+
+def citation_problems(name: str, doc: str) -> list[str]:
+    """Every ``[k]_`` that ``doc`` cites is listed in its References, and only those."""
+    found = []
+    lines = doc.strip("\n").splitlines()
     cited = set(_CITATION.findall(doc))
-    refs = starts.get("References")
+    refs = _section_starts(lines).get("References")
     listed = set(_REFERENCE.findall("\n".join(lines[refs:]))) if refs is not None else set()
     if cited and refs is None:
         found.append(f"{name}: cites {sorted(cited)} but has no References section")
@@ -208,6 +215,10 @@ def test_docstring_layout() -> None:
     objects = _documented_objects()
     assert len(objects) > 200, "the walk found too few public objects"
     missing = [p for name, obj in objects for p in layout_problems(name, inspect.getdoc(obj))]
+    # module docstrings may be long (they carry the derivations the functions cite), but
+    # what they cite they list
+    missing += [p for module in reference.public_modules()
+                for p in citation_problems(module.__name__, inspect.getdoc(module) or "")]
     assert not missing, "docstring layout:\n" + "\n".join(missing)
 
 
