@@ -4,13 +4,13 @@ The paper motivates (3) as a smooth stand-in for the discontinuous law (2),
 u = -k*sign(y), "without chattering and without high gain". These blocks are
 the controllers it is compared with (``examples/comparison.py``):
 
-* :func:`sign_smc` -- first-order sliding mode, eq. (2);
+* :func:`sign_smc` -- first-order sliding mode, eq. (2) of [1]_ (see [2]_);
 * :func:`boundary_layer_smc` -- (2) with sign replaced by sat(s/phi)
-  (Slotine & Li 1991, Sec. 7.3);
-* :func:`super_twisting` -- Levant (1993)'s continuous second-order sliding
-  mode, u = -k1*|s|^(1/2)*sign(s) + v, dv/dt = -k2*sign(s);
-* :func:`twisting` -- Levant (1993)'s twisting algorithm for relative degree
-  two, u = -r1*sign(s) - r2*sign(ds/dt);
+  ([3]_, Sec. 7.3);
+* :func:`super_twisting` -- Levant's continuous second-order sliding
+  mode [4]_, u = -k1*|s|^(1/2)*sign(s) + v, dv/dt = -k2*sign(s);
+* :func:`twisting` -- Levant's twisting algorithm for relative degree
+  two [4]_, u = -r1*sign(s) - r2*sign(ds/dt);
 * :func:`linear_pi` -- u = -kp*s + z, dz/dt = -ki*s.
 
 Every block takes the controlled variable through the same inputs as the
@@ -47,6 +47,16 @@ sign() carry ``sys.info.discontinuous = True``: simulate them with
 :func:`robustpi.simulate` with ``method="RK4", step=h`` or sampled through
 :func:`robustpi.digital.discretize`, never with BDF/Radau
 (:func:`robustpi.simulation.simulate` refuses those).
+
+References
+----------
+.. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+       "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+       87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
+.. [2] V. I. Utkin, *Sliding Modes in Control and Optimization*, Springer, 1992.
+.. [3] J.-J. E. Slotine and W. Li, *Applied Nonlinear Control*, Prentice Hall, 1991.
+.. [4] A. Levant, "Sliding order and sliding accuracy in sliding mode control", *Int.
+       J. Control* 58(6), 1247-1263, 1993.
 """
 
 from __future__ import annotations

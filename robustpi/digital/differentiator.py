@@ -1,21 +1,18 @@
 """Levant's robust exact differentiator (first order), continuous and discrete.
 
-A. Levant, "Robust exact differentiation via sliding mode technique",
-*Automatica* 34(3), 379-384, 1998, and "Higher-order sliding modes,
-differentiation and output-feedback control", *Int. J. Control* 76(9-10),
-924-941, 2003. For a measured signal f whose derivative has Lipschitz
+After Levant [1]_, [2]_. For a measured signal f whose derivative has Lipschitz
 constant ``lip`` (|f''| <= lip)::
 
     dz0/dt = -lam1*lip^(1/2)*|z0 - f|^(1/2)*sign(z0 - f) + z1
     dz1/dt = -lam0*lip*sign(z0 - f)
 
 z0 -> f and z1 -> df/dt in finite time, exactly without noise; with noise
-of amplitude eps the errors are O(eps) and O(lip^(1/2)*eps^(1/2)) (Levant
-2003, Theorem 5). The standard gains are lam1 = 1.5, lam0 = 1.1 (Levant
-2003, Sec. 6; the error e0 = z0 - f then obeys the super-twisting
-algorithm with k1 = lam1*lip^(1/2), k2 = lam0*lip and C = lip, see
+of amplitude eps the errors are O(eps) and O(lip^(1/2)*eps^(1/2)) ([2]_,
+Theorem 5). The standard gains are lam1 = 1.5, lam0 = 1.1 ([2]_, Sec. 6;
+the error e0 = z0 - f then obeys the super-twisting algorithm with
+k1 = lam1*lip^(1/2), k2 = lam0*lip and C = lip, see
 :func:`robustpi.tuning.check_super_twisting` for the conservative
-sufficient condition of Levant 1998). So the sliding variable
+sufficient condition of [1]_). So the sliding variable
 sigma = lam*e1 + e2 can be formed from a measured position x1 alone: feed
 the differentiator's derivative estimate to the controller's ``x2`` input.
 
@@ -23,16 +20,27 @@ Discrete forms at sample period Ts, both reading f_k and returning the
 updated estimates (direct feedthrough, no extra delay):
 
 * ``"explicit"``: forward Euler of the equations above with e = z0_k - f_k
-  (Levant 2003: the accuracies become O(lip*Ts^2) and O(lip*Ts));
+  ([2]_: the accuracies become O(lip*Ts^2) and O(lip*Ts));
 * ``"implicit"``: backward Euler in w = z0_{k+1} - f_k (in the sense of
-  Acary & Brogliato 2010, for differentiators see Carvajal-Rubio et al.,
-  "On the discretization of a class of homogeneous differentiators", 2019):
+  [3]_; for differentiators see [4]_):
   with a = z0_k - f_k + Ts*z1_k the step solves
   w + Ts*k1*|w|^(1/2)*sign(w) + Ts^2*k2*Sign(w) = a in closed form: w = 0
   and Sign(w) = a/(Ts^2*k2) if |a| <= Ts^2*k2, else |w| = y^2 with
   y = (-Ts*k1 + sqrt(Ts^2*k1^2 + 4*(|a| - Ts^2*k2)))/2; then
   z1_{k+1} = z1_k - Ts*k2*Sign(w), z0_{k+1} = f_k + w. Its estimate does not
   chatter at the sampling rate.
+
+References
+----------
+.. [1] A. Levant, "Robust exact differentiation via sliding mode technique",
+       *Automatica* 34(3), 379-384, 1998.
+.. [2] A. Levant, "Higher-order sliding modes, differentiation and output-feedback
+       control", *Int. J. Control* 76(9-10), 924-941, 2003.
+.. [3] V. Acary and B. Brogliato, "Implicit Euler numerical scheme and chattering-free
+       implementation of sliding mode systems", *Systems & Control Letters* 59(5),
+       284-293, 2010, doi:10.1016/j.sysconle.2010.03.002.
+.. [4] Carvajal-Rubio et al., "On the discretization of a class of homogeneous
+       differentiators", 2019.
 """
 
 from __future__ import annotations
