@@ -70,6 +70,12 @@ def cascade_pi(
         not a RobustPIGains or rho_l is invalid (rho0 <= 0, rho1 < 0, or a
         callable with rho_l(0) not > 0).
 
+    See Also
+    --------
+    chain_pi : The chain controller of any order.
+    robustpi.tuning.cascade_rho : The rho_l of (31)-(32) and its r_bar.
+    robustpi.tuning.design_lambdas : Surface slopes with the largest (35) margin.
+
     Notes
     -----
     ``form="cancel"`` (default)::

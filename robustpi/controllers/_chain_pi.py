@@ -249,6 +249,12 @@ def chain_pi(
         that fails), ``form`` is unknown, ``reference`` is not a bool or
         rho_l is invalid.
 
+    See Also
+    --------
+    cascade_pi : The case n = 4, plant (30).
+    robustpi.tuning.chain_rho : A rho_l with abs(p) <= r_bar.
+    robustpi.tuning.design_chain : lam, rho_l and the gains, with every bound.
+
     Notes
     -----
     The plant is x_i' = x_(i+1) + f_i(x) + d_i (i < n), x_n' = b u + f_n(x) + d_n.

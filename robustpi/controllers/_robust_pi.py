@@ -62,6 +62,12 @@ def robust_pi(
         ``name`` is not a nonempty string, or ``u_limits`` is not U > 0 or
         (low, high) with low < high.
 
+    See Also
+    --------
+    robustpi.tuning.design_first_order : Gains that satisfy (14) for a bound y_bar.
+    robustpi.tuning.check_conditions : The conditions (14) of Proposition 1.
+    robustpi.digital.discretize : The block's discrete-time forms.
+
     Notes
     -----
     The law (13) of [1]_ (Proposition 1)::

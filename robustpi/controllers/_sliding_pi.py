@@ -120,6 +120,12 @@ def sliding_pi(
         If ``lam <= 0`` or is not finite, ``form`` is unknown, ``rho_l`` is
         neither callable nor a valid (k_b, k_a), or rho_l(0, 0) <= 0.
 
+    See Also
+    --------
+    chain_pi : The chain controller of any order (this block at n = 2).
+    robustpi.tuning.estimate_rbar : The lumped bound r_bar of (25) over a region.
+    robustpi.tuning.sliding_bounds : The bounds of Sec. 3.1 on sigma.
+
     Notes
     -----
     With ``reference=False``, e1 = x1 and e2 = x2 and sigma is (24) of [1]_.

@@ -361,6 +361,10 @@ def z_bound(
         positive, ``method`` or ``y_bound`` is unknown (each named), or y_M does not
         exist (:func:`coarse_bound`).
 
+    See Also
+    --------
+    guaranteed_bound : The bound on abs(y) that uses this one.
+
     Notes
     -----
     With w = y - z/k, (8) of [1]_ gives dw/dt = S_M2[k(y - w)] + rho, and once
@@ -439,6 +443,11 @@ def guaranteed_bound(
     ValueError
         If min(z_b, M2) + r_bar >= kp*M1, i.e. (14a) fails; also for an invalid
         ``gains``, ``rbar``, ``delta``, ``b_low`` or ``lumped``.
+
+    See Also
+    --------
+    ultimate_bound : The y_bar of (16), for constant or slowly varying rho.
+    z_bound : The bound on the integral state used here.
 
     Notes
     -----

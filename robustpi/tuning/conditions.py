@@ -70,6 +70,12 @@ def check_conditions(
         M1/beta0^kappa >= alpha_bar). A failing inequality (14) does not raise: it is
         reported (``.raise_if_failed()``).
 
+    See Also
+    --------
+    design_first_order : Gains that satisfy (14).
+    effective_k : The ratio k = kd/(b_low*kp).
+    ultimate_bound : The y_bar of (16).
+
     Notes
     -----
     The inequalities (14) of [1]_::

@@ -86,6 +86,11 @@ def design_first_order(
         ``lumped`` above r_bar/b_low, or when no design exists (gamma bounded
         below the M1 or r_bar/kp it needs); the message names the cause.
 
+    See Also
+    --------
+    check_conditions : The conditions (14) the design meets.
+    ultimate_bound : The y_bar of (16) the design sets.
+
     Notes
     -----
     The choices, in order (equation numbers of [1]_):

@@ -284,6 +284,11 @@ def lyapunov_check(lams: Any, kappa: Any, Q: Any = None) -> Report:
         negative, not finite or of the wrong length, or Q is not symmetric
         positive definite of size n - 1.
 
+    See Also
+    --------
+    design_lambdas : Slopes with the largest margin of these checks.
+    reduced_ultimate_bound : The bound on q that (35') makes possible.
+
     Notes
     -----
     The Lyapunov equation (36) of [1]_ is P*A_lam + A_lam^T*P = -Q. The two
@@ -493,6 +498,11 @@ def design_lambdas(
         integer in 1..100, ``check`` is not callable, or
         no lams found satisfies the checks for ``kappa``; the message gives the
         largest certified kappa found.
+
+    See Also
+    --------
+    lyapunov_check : The checks the result passes.
+    lams_from_poles : The parametrisation searched.
 
     Notes
     -----
@@ -736,6 +746,11 @@ def reduced_ultimate_bound(
     ValueError
         If c1 >= lambda_min(Q)/(2 lambda_max(P)) (no bound from this
         argument), naming the inequality and by how much.
+
+    See Also
+    --------
+    perturbation_bounds : The (c0, c1) of the bound on B.
+    lyapunov_check : The condition (35') the bound needs.
 
     Notes
     -----
