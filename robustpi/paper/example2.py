@@ -271,12 +271,6 @@ def simulate(
 def metrics(resp: ct.TimeResponseData, sigma_bar: float) -> dict[str, float]:
     """Transient figures of one response.
 
-    ``t_sigma``: time after which |sigma| <= sigma_bar; ``max_e1_after``:
-    largest |e1| after it; ``t_e1_settle``: time after which
-    |e1| <= E1_SETTLE*|e1(0)|; ``t_e1_band``: time after which
-    |e1| <= sigma_bar/lam; ``max_sigma_tail`` and ``max_e1_tail``: max
-    |sigma| and max |e1| over the second half of the horizon.
-
     Parameters
     ----------
     resp : control.TimeResponseData
@@ -287,7 +281,12 @@ def metrics(resp: ct.TimeResponseData, sigma_bar: float) -> dict[str, float]:
     Returns
     -------
     dict of str to float
-        The figures above; a time is ``inf`` when the signal never stays inside.
+        ``t_sigma``: time after which |sigma| <= sigma_bar; ``max_e1_after``:
+        largest |e1| after it; ``t_e1_settle``: time after which
+        |e1| <= E1_SETTLE*|e1(0)|; ``t_e1_band``: time after which
+        |e1| <= sigma_bar/lam; ``max_sigma_tail`` and ``max_e1_tail``: max
+        |sigma| and max |e1| over the second half of the horizon. A time is
+        ``inf`` when the signal never stays inside.
 
     Raises
     ------
