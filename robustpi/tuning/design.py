@@ -33,8 +33,9 @@ def design_first_order(
 ) -> RobustPIGains:
     """Design gains that satisfy (14) and give the ultimate bound y_bar of (16).
 
-    Fixes gamma (the caller's), then kp, L, kd and M2, M1 in that order
-    (Notes), each M with the relative slack ``margin``.
+    For the caller's gamma, L solves (16) for the requested bound; kp, kd and
+    the saturation levels M1, M2 follow the rules of Notes, with the relative
+    slack ``margin`` in (14).
 
     Parameters
     ----------
