@@ -20,9 +20,8 @@ GAIN_KEYS = ("kp", "kd", "L", "M1", "M2", "beta0", "beta1", "kappa")
 class RobustPIGains:
     """Gains of u = -kp*S_M1[gamma(L*y)] + S_M2[z], dz/dt = -kd*S_M1[gamma(L*y)].
 
-    The gain set of (3)/(13); together with the perturbation bound r_bar it
-    determines the conditions (14), the coarse bound (15) and the ultimate
-    bound (16).
+    The gain set of (3)/(13); with the perturbation bound r_bar it determines
+    the conditions (14) and the bounds (15) and (16).
 
     Parameters
     ----------
@@ -45,6 +44,19 @@ class RobustPIGains:
     ValueError
         If a gain is not a positive finite real number (the message names it),
         or ``gamma`` is not a :class:`~robustpi.Gamma`.
+
+    Notes
+    -----
+    The law is (3) of [1]_ with the integral of (13) (Proposition 1): the
+    conditions (14) are :func:`robustpi.tuning.check_conditions`, the coarse
+    bound (15) :func:`robustpi.tuning.coarse_bound` and the ultimate bound
+    (16) :func:`robustpi.tuning.ultimate_bound`.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

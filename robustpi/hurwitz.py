@@ -126,9 +126,7 @@ def is_hurwitz(lams: Any) -> Any:
 def hurwitz_check(lams: Any, name: str = "lams") -> np.ndarray:
     """Return lams as a 1-d array, or raise unless A_lam of (34) is Hurwitz.
 
-    s^m + lam_m s^(m-1) + ... + lam_1 is Hurwitz if and only if every entry
-    of the first column of its Routh array is positive (:func:`routh_column`).
-    For m = 3 that is lam1, lam2, lam3 > 0 and lam3*lam2 > lam1.
+    For m = 3 the condition is lam1, lam2, lam3 > 0 and lam3*lam2 > lam1.
 
     Parameters
     ----------
@@ -149,6 +147,20 @@ def hurwitz_check(lams: Any, name: str = "lams") -> np.ndarray:
         array; otherwise naming ``name`` and the first Routh-Hurwitz condition
         that fails and by how much: lam_i > 0 first (necessary), then
         lam3*lam2 > lam1 for m = 3, or the Routh-array row for other orders.
+
+    Notes
+    -----
+    s^m + lam_m s^(m-1) + ... + lam_1 is Hurwitz if and only if every entry
+    of the first column of its Routh array is positive (:func:`routh_column`;
+    the Routh-Hurwitz criterion [1]_). A_lam is the companion matrix of (34)
+    of [2]_.
+
+    References
+    ----------
+    .. [1] F. R. Gantmacher, *The Theory of Matrices*, vol. 2, Chelsea, 1959, Ch. XV.
+    .. [2] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

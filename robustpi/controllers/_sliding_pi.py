@@ -26,9 +26,7 @@ RhoL = Callable[[Any, Any, Mapping[str, Any]], Any]
 def example_rho_l(e1: Any, e2: Any, p: Mapping[str, Any]) -> Any:
     """rho_l(e1, e2) = 1 + |e2| of the numerical example (Sec. 3.3), as printed.
 
-    The gain the paper's Example 2 (pendulum on a DC motor) uses in place of
-    (23)'s rho_l = k_b + lam*|x2| + k_a*||x|| (paper note 2); pass it as
-    ``rho_l`` to :func:`sliding_pi` with ``form="example"``.
+    Pass it as ``rho_l`` to :func:`sliding_pi` with ``form="example"``.
 
     Parameters
     ----------
@@ -49,6 +47,17 @@ def example_rho_l(e1: Any, e2: Any, p: Mapping[str, Any]) -> Any:
     ------
     TypeError
         If ``e2`` is not numeric (from :func:`numpy.abs`).
+
+    Notes
+    -----
+    The gain the paper's Example 2 (pendulum on a DC motor) uses in place of
+    the rho_l = k_b + lam*|x2| + k_a*||x|| of (23) of [1]_ (paper note 2).
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

@@ -113,10 +113,6 @@ class Surface:
 def output_error(reference: bool = False) -> Surface:
     """s = y, or s = y - r with dr fed forward (plant (1), controller (13)).
 
-    Regulation uses s = y directly. Tracking a reference r(t) uses
-    s = y - r and feeds dr forward, so that ds/dt = u_PI + rho obeys (1)
-    again (paper note 5).
-
     Parameters
     ----------
     reference : bool, default False
@@ -136,6 +132,18 @@ def output_error(reference: bool = False) -> Surface:
     KeyError
         Not when building: the returned ``value`` and ``feedforward`` raise it
         when called with signals lacking ``y`` (or ``r``, ``dr``).
+
+    Notes
+    -----
+    Regulation uses s = y directly. Tracking a reference r(t) uses
+    s = y - r and feeds dr forward, so that ds/dt = u_PI + rho obeys (1) of
+    [1]_ again (paper note 5).
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

@@ -212,10 +212,6 @@ def chain(
 ) -> ct.NonlinearIOSystem:
     """The uncertain chain of integrators of order n (module docstring).
 
-    ::
-
-        x_i' = x_(i+1) + f_i(x) + d_i(t)   (i < n),   x_n' = b u + f_n(x) + d_n(t)
-
     Parameters
     ----------
     n : int
@@ -252,6 +248,21 @@ def chain(
         If n < 1 or not an integer, f or d has the wrong length or a level
         outside 1..n or a non-callable entry, b has a non-positive lower
         bound, or params contains ``b``.
+
+    Notes
+    -----
+    The generalisation of (21) and (30) of [1]_ to any order n::
+
+        x_i' = x_(i+1) + f_i(x) + d_i(t)   (i < n),   x_n' = b u + f_n(x) + d_n(t)
+
+    The conditions the generalisation needs are in ``docs/notes.rst``,
+    "Chains of any order and input gains".
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

@@ -151,10 +151,6 @@ def check_input_gain(key: str, value: Any) -> float | UncertainReal | StateGain:
 def gain_bounds(b: Any, name: str = "b") -> tuple[float, float]:
     """(b_low, b_high) of an input gain given as a number, UncertainReal or StateGain.
 
-    The bounds 0 < b_low <= b <= b_high of (21)-(22): b_low enters the
-    design through (26) and k = kd/(b_low*kp); b_high only sampled and
-    implicit discretisations (module docstring).
-
     Parameters
     ----------
     b : float, UncertainReal or StateGain
@@ -174,6 +170,18 @@ def gain_bounds(b: Any, name: str = "b") -> tuple[float, float]:
     ValueError
         If the lower bound is not > 0, or ``b`` is not finite or is neither a
         number, an UncertainReal nor a StateGain (naming ``name``).
+
+    Notes
+    -----
+    The bounds 0 < b_low <= b <= b_high of (21)-(22) of [1]_: b_low enters the
+    design through (26) and k = kd/(b_low*kp); b_high only sampled and
+    implicit discretisations (module docstring).
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

@@ -189,6 +189,17 @@ def g_function(gains: RobustPIGains, rbar: float | None = None, *, b_low: Any = 
         positive finite number, neither ``rbar`` nor ``lumped`` is given, or ``lumped``
         exceeds r_bar/b_low.
 
+    Notes
+    -----
+    The function of (12)/(16) and Remark 1 of [1]_, whose single positive root
+    is the ultimate bound y_bar (:func:`ultimate_bound`).
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
+
     Examples
     --------
     >>> import robustpi as rp
@@ -228,6 +239,19 @@ def coarse_bound(gains: RobustPIGains, method: str = "exact") -> float:
         "paper"; for ``"paper"`` when alpha^-1(M1/beta0^kappa) does not exist; for
         ``"exact"`` when gamma is bounded below M1.
 
+    Notes
+    -----
+    The printed formula (7)/(15) of [1]_, y_M = (1/L)*alpha^-1(M1/beta0^kappa),
+    exists only when M1/beta0^kappa < alpha_bar (paper note 4); the exact
+    coarse bound gamma^-1(M1)/L exists whenever gamma is unbounded or M1 is
+    below its supremum.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
+
     Examples
     --------
     Example 1 (alpha = arctan, M1 = 3 > pi/2): only the exact bound exists.
@@ -265,8 +289,7 @@ def ultimate_bound(gains: RobustPIGains, rbar: float | None = None, *, b_low: An
                    lumped: float | None = None) -> float:
     """y_bar, the single positive root of g(y) = kp*gamma(L*|y|) - r_bar, (16).
 
-    Computed exactly as gamma^-1(r_bar/kp)/L (Remark 1 finds it by plotting);
-    with an input gain, r_bar is the lumped r_bar/b_low (or ``lumped``).
+    With an input gain, r_bar is the lumped r_bar/b_low (or ``lumped``).
 
     Parameters
     ----------
@@ -292,6 +315,20 @@ def ultimate_bound(gains: RobustPIGains, rbar: float | None = None, *, b_low: An
         positive (or neither is given, or ``lumped`` exceeds r_bar/b_low), or
         kp*M1 <= r_bar (the saturated controller cannot dominate r_bar, so
         g has no root inside the linear region of S_M1).
+
+    Notes
+    -----
+    Remark 1 of [1]_ finds the root by plotting g; here it is computed exactly
+    as gamma^-1(r_bar/kp)/L (:meth:`robustpi.Gamma.inverse`). The bound is
+    reached when the integral state cancels the perturbation, which holds for
+    constant or slowly varying rho; :func:`guaranteed_bound` holds for every
+    abs(rho) <= r_bar.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------

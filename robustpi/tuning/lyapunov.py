@@ -126,9 +126,6 @@ def _q_matrix(Q: Any, m: int) -> np.ndarray:
 def solve_lyapunov(lams: Any, Q: Any = None) -> np.ndarray:
     """The solution P of (36), P*A_lam + A_lam^T*P = -Q (Q = I by default), any order.
 
-    Uses :func:`scipy.linalg.solve_continuous_lyapunov` (Bartels-Stewart; no
-    slycot), which solves a X + X a^H = q, here with a = A_lam^T, q = -Q.
-
     Parameters
     ----------
     lams : array_like, shape (m,)
@@ -149,6 +146,20 @@ def solve_lyapunov(lams: Any, Q: Any = None) -> np.ndarray:
         Q is not symmetric positive definite of size n - 1, or the solve is
         inaccurate (relative residual ||PA + A'P + Q|| / (2||A|| ||P|| + ||Q||)
         above 1e-9: poles too close to the imaginary axis).
+
+    Notes
+    -----
+    Uses :func:`scipy.linalg.solve_continuous_lyapunov` (the Bartels-Stewart
+    algorithm [2]_; no slycot), which solves a X + X a^H = q, here with
+    a = A_lam^T, q = -Q, for the equation (36) of [1]_.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
+    .. [2] R. H. Bartels and G. W. Stewart, "Solution of the matrix equation AX + XB = C",
+           *Commun. ACM* 15(9), 820-826, 1972.
 
     Examples
     --------
