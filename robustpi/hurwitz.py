@@ -48,19 +48,19 @@ def routh_column(lams: Any) -> np.ndarray:
     Notes
     -----
     The polynomial is Hurwitz if and only if every entry is > 0 (the
-    Routh-Hurwitz criterion [1]_, [2]_; for strict stability a zero entry
+    Routh-Hurwitz criterion [2]_, [3]_; for strict stability a zero entry
     already means "not Hurwitz", so no epsilon rule is needed). This is the
-    characteristic polynomial of the companion matrix A_lam of (34) of [3]_
+    characteristic polynomial of the companion matrix A_lam of (34) of [1]_
     (:func:`robustpi.tuning.companion`).
 
     References
     ----------
-    .. [1] E. J. Routh, *A Treatise on the Stability of a Given State of Motion*,
-           Macmillan, 1877.
-    .. [2] F. R. Gantmacher, *The Theory of Matrices*, vol. 2, Chelsea, 1959, Ch. XV.
-    .. [3] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
            "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
            87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
+    .. [2] E. J. Routh, *A Treatise on the Stability of a Given State of Motion*,
+           Macmillan, 1877.
+    .. [3] F. R. Gantmacher, *The Theory of Matrices*, vol. 2, Chelsea, 1959, Ch. XV.
 
     Examples
     --------
@@ -152,15 +152,15 @@ def hurwitz_check(lams: Any, name: str = "lams") -> np.ndarray:
     -----
     s^m + lam_m s^(m-1) + ... + lam_1 is Hurwitz if and only if every entry
     of the first column of its Routh array is positive (:func:`routh_column`;
-    the Routh-Hurwitz criterion [1]_). A_lam is the companion matrix of (34)
-    of [2]_.
+    the Routh-Hurwitz criterion [2]_). A_lam is the companion matrix of (34)
+    of [1]_.
 
     References
     ----------
-    .. [1] F. R. Gantmacher, *The Theory of Matrices*, vol. 2, Chelsea, 1959, Ch. XV.
-    .. [2] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
            "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
            87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
+    .. [2] F. R. Gantmacher, *The Theory of Matrices*, vol. 2, Chelsea, 1959, Ch. XV.
 
     Examples
     --------

@@ -189,6 +189,9 @@ def citation_problems(name: str, doc: str) -> list[str]:
     if listed - cited:
         found.append(f"{name}: References lists {sorted(listed - cited)}, which the text "
                      "does not cite")
+    paper = re.search(r"^\.\. \[(\w+)\] .*Aguilar-Iba", "\n".join(lines), re.M)
+    if paper and paper.group(1) != "1":
+        found.append(f"{name}: the paper is [{paper.group(1)}]; it is [1] wherever it is cited")
     return found
 
 
@@ -236,6 +239,8 @@ def test_the_layout_check_catches_each_break() -> None:
         "no References section": "Add two numbers.\n\nNotes\n-----\nAs in [1]_.\n",
         "does not list": good.replace(".. [1]", ".. [2]").replace("[1]_", "[1]_ and [2]_"),
         "does not cite": good.replace("As in [1]_.", "As in a book."),
+        "it is [1] wherever": good.replace("[1]_", "[1]_, [2]_").replace(
+            "A book.", "A book.\n.. [2] C. Aguilar-Ibañez et al., 2014."),
     }
     for words, doc in cases.items():
         assert any(words in p for p in layout_problems("f", doc)), (words, doc)

@@ -231,18 +231,18 @@ def boundary_layer_smc(
 
     Notes
     -----
-    The boundary layer of [1]_, Sec. 7.3. Outside the layer |s| > phi this is
-    (2) of [2]_; inside it is the proportional law -(k/phi)*s. For
+    The boundary layer of [2]_, Sec. 7.3. Outside the layer |s| > phi this is
+    (2) of [1]_; inside it is the proportional law -(k/phi)*s. For
     ds/dt = u + rho, |rho| <= r_bar < k, |s| enters the layer in finite time
     and then stays below phi*r_bar/k: the price of a continuous u is a nonzero
     ultimate bound, as for the robust PI.
 
     References
     ----------
-    .. [1] J.-J. E. Slotine and W. Li, *Applied Nonlinear Control*, Prentice Hall, 1991.
-    .. [2] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
            "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
            87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
+    .. [2] J.-J. E. Slotine and W. Li, *Applied Nonlinear Control*, Prentice Hall, 1991.
 
     Examples
     --------

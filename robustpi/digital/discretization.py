@@ -135,7 +135,7 @@ def discretize(
     estimate_disturbance : bool, default False
         Robust PI family, ``method="implicit"`` only: predict s_{k+1} with the
         integral term and a one-step estimate of the perturbation, (I1') of
-        :mod:`robustpi.digital.implicit` (after [2]_). It removes the band
+        :mod:`robustpi.digital.implicit` (after [3]_). It removes the band
         growth Ts*b_hat*|S_M2[z] + p| of the plain implicit form, needs
         0 < b < (4/3)*b_hat, and adds the states :data:`ESTIMATOR_STATES`
         after the controller's own.
@@ -176,23 +176,23 @@ def discretize(
     ``method="explicit"`` steps the integral by forward Euler and evaluates the
     law at the measured value; ``method="implicit"`` evaluates the proportional
     path at the next value of the controlled variable predicted by the nominal
-    model, after [1]_, which removes the numerical chattering of the explicit
+    model, after [2]_, which removes the numerical chattering of the explicit
     form at any sample period (:mod:`robustpi.digital.implicit` derives it for
-    the robust PI family, (13), (23) and (32) of [3]_). The stable
+    the robust PI family, (13), (23) and (32) of [1]_). The stable
     sample periods of each form are those of
     :func:`robustpi.tuning.sampling_check`.
 
     References
     ----------
-    .. [1] V. Acary and B. Brogliato, "Implicit Euler numerical scheme and chattering-free
-           implementation of sliding mode systems", *Systems & Control Letters* 59(5),
-           284-293, 2010, doi:10.1016/j.sysconle.2010.03.002.
-    .. [2] V. Acary, B. Brogliato and Y. Orlov, "Chattering-free digital sliding-mode
-           control with state observer and disturbance rejection", *IEEE Trans. Autom.
-           Control* 57(5), 1087-1101, 2012.
-    .. [3] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
            "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
            87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
+    .. [2] V. Acary and B. Brogliato, "Implicit Euler numerical scheme and chattering-free
+           implementation of sliding mode systems", *Systems & Control Letters* 59(5),
+           284-293, 2010, doi:10.1016/j.sysconle.2010.03.002.
+    .. [3] V. Acary, B. Brogliato and Y. Orlov, "Chattering-free digital sliding-mode
+           control with state observer and disturbance rejection", *IEEE Trans. Autom.
+           Control* 57(5), 1087-1101, 2012.
 
     Examples
     --------
