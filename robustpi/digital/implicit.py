@@ -231,6 +231,21 @@ def solve_implicit(
         If some root did not converge within ``max_iter`` iterations (e.g. a
         NaN input).
 
+    Notes
+    -----
+    (I1) is the implicit evaluation of the module docstring: the proportional
+    path is evaluated at the root q, the next value of the controlled variable
+    that the nominal model predicts, after [1]_. P = S_M1[gamma(L*.)] is
+    continuous, odd and nondecreasing and c > 0, so the left side is continuous
+    and strictly increasing in q: the root is unique, with the sign of s and
+    max(0, |s| - c*M1) <= |q| <= |s|, the bracket the solver starts from.
+
+    References
+    ----------
+    .. [1] V. Acary and B. Brogliato, "Implicit Euler numerical scheme and chattering-free
+           implementation of sliding mode systems", *Systems & Control Letters* 59(5),
+           284-293, 2010, doi:10.1016/j.sysconle.2010.03.002.
+
     Examples
     --------
     >>> import numpy as np, robustpi as rp
