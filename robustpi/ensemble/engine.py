@@ -674,10 +674,8 @@ class StackedSystem:
     def compiled_report(self) -> _fused.FusedReport:
         """Whether the right-hand side runs on a fused numba kernel, and why not if it does not.
 
-        With ``ROBUSTPI_FUSED=1`` (and numba installed), the "rhs" and "derivatives"
-        functions of a loop whose blocks all trace are one compiled kernel generated
-        from the block functions (:mod:`robustpi.ensemble._fused`), verified against the
-        numpy plan before it is used; otherwise they are the numpy plan's.
+        The kernel is used with ``ROBUSTPI_FUSED=1`` (and numba installed) when every
+        block of the loop traces.
 
         Returns
         -------
@@ -685,6 +683,13 @@ class StackedSystem:
             ``compiled``, ``reason`` (why not), ``blocks`` (per block: "traced",
             "linear", "held", "state" or why it does not trace), ``compile_seconds``,
             ``max_error`` (in units of 1e-12 relative), ``digest`` and ``source``.
+
+        Notes
+        -----
+        With ``ROBUSTPI_FUSED=1`` (and numba installed), the "rhs" and "derivatives"
+        functions of a loop whose blocks all trace are one compiled kernel generated
+        from the block functions (:mod:`robustpi.ensemble._fused`), verified against
+        the numpy plan before it is used; otherwise they are the numpy plan's.
 
         Examples
         --------
