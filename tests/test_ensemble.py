@@ -6,6 +6,7 @@ from __future__ import annotations
 from concurrent.futures import ThreadPoolExecutor
 
 import control as ct
+import loops
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
@@ -17,10 +18,11 @@ import robustpi as rp
 from robustpi import simulate
 from robustpi.ensemble import EnsembleSimulationError, StackedSystem
 from robustpi.paper import cascade as paper_cascade
+from robustpi.paper import example1, example2
 
 TIGHT = {"rtol": 1e-10, "atol": 1e-12}
 
-EX1_GAINS = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
+EX1_GAINS = example1.GAINS
 """Example 1 of the paper."""
 
 
@@ -35,21 +37,10 @@ def reference_run(sys, timepts, x0, params, inputs=0.0):
 # -- the paper's systems ---------------------------------------------------------------------
 def example1_system():
     """Example 1 (Sec. 2): plant (1), rho = a*sin(t/4) + sin(y), robust PI (13), sin(t/2)."""
-    plant = rp.plants.first_order(
-        lambda y, t, p: p["a"] * np.sin(t / 4) + np.sin(y),
-        params={"a": rp.UncertainReal(0.5, plusminus=0.25)},
-    )
-    ctrl = rp.controllers.robust_pi(EX1_GAINS, reference=True)
-    ref = rp.reference.sinusoid(1.0, 0.5)
-    return ct.interconnect(
-        [plant, ctrl, ref], inplist=[], outlist=[["plant.y", "-ref.r"], "plant.y", "ctrl.u"],
-        outputs=["e", "y", "u"], name="example1",
-    )
+    return loops.example1_tracking(rp.UncertainReal(0.5, plusminus=0.25))
 
 
-PENDULUM_GAINS = rp.RobustPIGains(
-    kp=5, kd=1, L=60, M1=3, M2=2.78, gamma=rp.Gamma(rp.ARCTAN, 60, 1 / 60**2, 0.5)
-)
+PENDULUM_GAINS = example2.GAINS
 
 
 def pendulum_system():
@@ -133,7 +124,7 @@ def test_each_block_output_evaluated_once_per_call():
 
 def test_output_and_update_equals_the_two_python_control_functions():
     """The engine's joint evaluation of a PI block equals python-control's outfcn and updfcn."""
-    g = rp.RobustPIGains(5, 1, 60, 3, 2.78, rp.Gamma(rp.ARCTAN, 60, 1 / 60**2, 0.5))
+    g = example2.GAINS
     ctrl = rp.controllers.sliding_pi(g, 1.0, rp.controllers.example_rho_l, form="example",
                                      reference=True)
     rng = np.random.default_rng(3)
@@ -389,7 +380,8 @@ def test_bad_arguments_raise_named_errors():
 
 def test_plot_band_and_response():
     sys = example1_system()
-    samples = rp.uncertainty.uncertain_parameters(sys).sample(30, rng=1)
+    # six traces: python-control's multi-trace plot draws one column of axes per trace
+    samples = rp.uncertainty.uncertain_parameters(sys).sample(6, rng=1)
     t = np.linspace(0, 3, 61)
     resp = simulate(sys, t, samples=samples, initial_state=[0.2, 0.0])
     cplt = resp.plot_band(["e", "u"], band="envelope", traces=3, highlight=4)
@@ -402,14 +394,14 @@ def test_plot_band_and_response():
     cplt2 = resp.plot_band("y", band="quantile", quantiles=(0.1, 0.9))
     # python-control's own plot of every trace, and its multi-trace layout
     cplt3 = resp.plot()
-    assert isinstance(cplt3, ct.ControlPlot) and resp.ntraces == 30
+    assert isinstance(cplt3, ct.ControlPlot) and resp.ntraces == 6
     assert ct.time_response_plot(resp).figure is not None
     for c in (cplt, cplt2, cplt3):
         plt.close(c.figure)
     one = resp.response(4)
     assert one.params["plant.a"] == samples["plant.a"][4]
     with pytest.raises(IndexError):
-        resp.response(30)
+        resp.response(6)
 
 
 def test_per_sample_norm_rejects_non_finite_errors():

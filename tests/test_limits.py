@@ -10,9 +10,10 @@ import pytest
 import robustpi as rp
 from robustpi import controllers as C
 from robustpi.discontinuous import closed_loop
+from robustpi.paper import example1
 from robustpi.paper.example2 import GAINS as GAINS2
 
-G1 = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1.0, 1.0, 0.5))
+G1 = example1.GAINS
 
 
 def test_limits_clip_and_stop_the_integral():
@@ -61,17 +62,35 @@ def test_one_limit_per_controller():
 # the units of u (b bounded by 1 from below: a conservative design whose |u| <= kp*M1 + M2 =
 # 84.6 V asks for more than the 24 V the actuator gives).
 MOTOR = rp.tuning.design_first_order(17.6, 0.5)
+U_MAX = 24.0
 
 
-def _motor(u_limits, digital, b):
+def _saturating_actuator(plant, limit: float):
+    """The plant behind the physical actuator: its input clipped to +-limit (the loop of a
+    controller that knows nothing of the limit, so it has no anti-windup)."""
+    import control as ct
+
+    def updfcn(t, x, u, p):
+        return plant.updfcn(t, x, np.clip(u, -limit, limit), p)
+
+    return ct.NonlinearIOSystem(updfcn, plant.outfcn, inputs=list(plant.input_labels),
+                                outputs=list(plant.output_labels),
+                                states=list(plant.state_labels), params=dict(plant.params),
+                                name=plant.name)
+
+
+def _motor(u_limits, digital, b, actuator=None):
+    """(t, e, u) of the run-up; u is the controller's output (the actuator may clip it)."""
     def rho(y, t, p):
         return -(1e-4 * y + 4e-3 * (0.5 + 0.5 * np.sin(2 * t))) * p["b"] / 0.05
 
     ctrl = C.robust_pi(MOTOR, reference=True, u_limits=u_limits)
     if digital:
         ctrl = rp.digital.discretize(ctrl, 0.01, "implicit", b_hat=50.0)
-    loop = closed_loop(rp.plants.first_order(rho, b=b), ctrl,
-                       rp.reference.step(100.0, t0=-1.0, rise=0.5))
+    plant = rp.plants.first_order(rho, b=b)
+    if actuator is not None:
+        plant = _saturating_actuator(plant, actuator)
+    loop = closed_loop(plant, ctrl, rp.reference.step(100.0, t0=-1.0, rise=0.5))
     t = np.round(np.arange(0, 2 + 5e-4, 1e-3), 12)
     kw = {"method": "RK4", "step": 1e-3} if digital else {}
     r = rp.simulate(loop, t, initial_state=[0.0] + [0.0] * ctrl.nstates, **kw)
@@ -85,21 +104,21 @@ def _entry(t, e, band):
     return t[out[-1] + 1] if out.size else t[0]
 
 
+@pytest.mark.parametrize("digital", [False, True], ids=["continuous", "100Hz-implicit"])
 @pytest.mark.parametrize("b", [37.5, 68.75])
-def test_motor_run_up_without_plateau(b):
-    """With u_max = 24 V and the anti-windup: no plateau after the run-up. At 100 Hz implicit
-    the 0.5 band is entered no later than by the unlimited design; in continuous time (where
-    the unlimited design runs up with 84.6 V) the 0.1 band is."""
-    t, e, u = _motor(24.0, True, b)
-    _, e0, u0 = _motor(None, True, b)
-    assert np.max(np.abs(u)) <= 24.0 < np.max(np.abs(u0))
+def test_motor_run_up_without_plateau(b, digital):
+    """Like for like on the same 24 V actuator: the design limited to u_max = 24 V with the
+    anti-windup enters the 0.5 band no later than the same gains without u_max (no
+    anti-windup) whose u the actuator clips, in continuous time and at 100 Hz implicit, at both
+    corners of b; the unlimited loop winds up (its controller asks for far more than 24 V) and
+    plateaus, entering the 0.1 band later by a clear margin."""
+    t, e, u = _motor(U_MAX, digital, b)
+    _, e0, u0 = _motor(None, digital, b, actuator=U_MAX)
+    assert np.max(np.abs(u)) <= U_MAX < 2 * U_MAX < np.max(np.abs(u0))  # u0 winds up
     assert _entry(t, e, 0.5) <= _entry(t, e0, 0.5)
-    assert _entry(t, e, 0.1) <= _entry(t, e0, 0.1)
-    t, e, u = _motor(24.0, False, b)
-    _, e0, _ = _motor(None, False, b)
-    assert np.max(np.abs(u)) <= 24.0
-    assert _entry(t, e, 0.1) <= _entry(t, e0, 0.1)
-    assert _entry(t, e, 0.1) - _entry(t, e, 0.5) < 0.05  # into the fine band at once
+    assert _entry(t, e, 0.1) + 0.2 < _entry(t, e0, 0.1)  # the wound-up loop's plateau
+    if not digital:
+        assert _entry(t, e, 0.1) - _entry(t, e, 0.5) < 0.05  # into the fine band at once
 
 
 @pytest.mark.parametrize(("method", "estimate"),
@@ -133,18 +152,22 @@ def test_non_finite_sample_keeps_the_state(method, estimate, delay):
     np.testing.assert_array_equal(Xn[:, 0], d.updfcn(0.0, X[:, 0], Y[:, 0], d.params))
 
 
-@pytest.mark.parametrize(("method", "estimate"),
-                         [("explicit", False), ("implicit", False), ("implicit", True)])
-def test_c_has_the_limit_and_the_anti_windup(tmp_path, method, estimate):
-    """The exported C clips u and stops z as the Python block does (limits that bind)."""
+@pytest.mark.parametrize(("method", "estimate", "delay"),
+                         [("explicit", False, 0), ("implicit", False, 0), ("implicit", True, 0),
+                          ("implicit", False, 1), ("implicit", True, 1)])
+def test_c_has_the_limit_and_the_anti_windup(tmp_path, method, estimate, delay):
+    """The exported C clips u and stops z as the Python block does (limits that bind), the
+    delay-compensated forms included (their prediction uses the clipped u)."""
     if shutil.which("cc") is None:
         pytest.skip("no C compiler")
     from test_codegen import build, random_inputs, run_c, run_python
 
     ctrl = C.sliding_pi(GAINS2, 1.0, C.example_rho_l, form="example", reference=True,
                         u_limits=(-2.0, 3.0))
-    d = rp.digital.discretize(ctrl, 0.01, method, b_hat=0.8, estimate_disturbance=estimate)
-    name = f"aw_{method}_{int(estimate)}"
+    d = rp.digital.discretize(ctrl, 0.01, method, b_hat=0.8, estimate_disturbance=estimate,
+                              delay=delay)
+    assert d.discretization.compensated == bool(delay)
+    name = f"aw_{method}_{int(estimate)}_{delay}"
     lib = build(d, tmp_path, name)
     U = random_inputs(np.random.default_rng(3), 4000, 30, d.ninputs)
     got, status = run_c(lib, name, U, 1)
@@ -152,8 +175,6 @@ def test_c_has_the_limit_and_the_anti_windup(tmp_path, method, estimate):
     assert np.all(status == 0)
     assert np.mean(np.isclose(np.abs(want - 0.5), 2.5)) > 0.05  # the limits bind
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
-    with pytest.raises(ValueError, match="delay-compensated"):
-        rp.codegen.export_c(rp.digital.discretize(ctrl, 0.01, "implicit", delay=1), tmp_path)
 
 
 LIMITED_SPEC = """
@@ -194,7 +215,10 @@ def test_spec_limit_reaches_design_report_and_c(tmp_path):
     assert main(["export-c", str(path), "--Ts", "0.01", "--method", "implicit",
                  "--out", str(tmp_path / "c"), "--name", "lim", "--force"]) in (0, 1)
     assert "#define LIM_U_MAX 24.0" in (tmp_path / "c" / "lim.h").read_text()
-    # with a computation delay the C is the block the check models (run with the delay)
+    # with a computation delay the C is the block the check models: the implicit law
+    # compensated for the delay (discretize's default), with the limit
     assert main(["export-c", str(path), "--Ts", "0.01", "--method", "implicit", "--delay", "1",
                  "--out", str(tmp_path / "d"), "--name", "lim", "--force"]) in (0, 1)
-    assert "#define LIM_U_MAX 24.0" in (tmp_path / "d" / "lim.h").read_text()
+    header = (tmp_path / "d" / "lim.h").read_text()
+    assert "#define LIM_U_MAX 24.0" in header and "#define LIM_DELAY 1.0" in header
+    assert "(D1)-(D2)" in header and "p_prev" in header

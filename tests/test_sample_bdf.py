@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 import control as ct
+import loops
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -27,10 +28,10 @@ from hypothesis import strategies as st
 
 import robustpi as rp
 from robustpi.ensemble import EnsembleSimulationError, _linalg, _sample_bdf, driver
+from robustpi.paper import example1, example2
 
-G1 = rp.RobustPIGains(kp=3, kd=1, L=50, M1=3, M2=2, gamma=rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
-G2 = rp.RobustPIGains(kp=5, kd=1, L=60, M1=3, M2=2.78,
-                      gamma=rp.Gamma(rp.ARCTAN, 60, 1 / 60**2, 0.5))
+G1 = example1.GAINS
+G2 = example2.GAINS
 T = np.linspace(0.0, 10.0, 201)
 TOL = {"rtol": 1e-6, "atol": 1e-9}
 compiled = pytest.mark.skipif(not _sample_bdf.NUMBA, reason="numba is not installed")
@@ -47,11 +48,9 @@ def first_order_loop(counter: list[int] | None = None) -> ct.InterconnectedSyste
     def rho(y, t, p):
         if counter is not None:
             counter[0] += 1
-        return p["a"] * np.sin(t) + 0.3 * np.sin(y)
+        return loops.sine_rho(y, t, p)
 
-    plant = rp.plants.first_order(rho, b=1.0, params={"a": 0.5})
-    return ct.interconnect([plant, rp.controllers.robust_pi(G1)], inplist=[],
-                           outlist=["plant.y", "ctrl.u"], outputs=["y", "u"], name="loop1")
+    return loops.first_order_loop(rho, params={"a": 0.5}, b=1.0, name="loop1")
 
 
 def second_order_loop() -> ct.InterconnectedSystem:
@@ -549,11 +548,12 @@ def test_a_non_finite_right_hand_side_is_named_at_once(monkeypatch, path, kind):
     a = np.full(6, 0.5)
     a[3] = -1.0
     kw = {"initial_state": [0.3, 0.0], "method": opts.get("method", "BDF"), "progress": False}
-    rp.simulate(nan_loop(kind, calls), T, samples={"plant.a": a[:3]}, **kw)
+    t = T[T <= 3.0]  # past the NaN's onset at t = 1
+    rp.simulate(nan_loop(kind, calls), t, samples={"plant.a": a[:3]}, **kw)
     clean = calls[0]  # the first chunk, which runs to the end
     calls[0] = 0
     with pytest.raises(EnsembleSimulationError, match="became non-finite") as err:
-        rp.simulate(nan_loop(kind, calls), T, samples={"plant.a": a}, chunk_size=3, **kw)
+        rp.simulate(nan_loop(kind, calls), t, samples={"plant.a": a}, chunk_size=3, **kw)
     assert err.value.samples == [3]
     assert err.value.params == [{"plant.a": -1.0}]
     assert "plant.a': -1.0" in str(err.value)
