@@ -23,11 +23,7 @@ def routh_column(lams: Any) -> np.ndarray:
     """First column of the Routh array of s^m + lam_m s^(m-1) + ... + lam_2 s + lam_1.
 
     Vectorised: ``lams`` has shape (m,) or (m, N) (lam_1 first, a trailing
-    sample axis); the result has shape (m + 1,) or (m + 1, N). The polynomial
-    is Hurwitz if and only if every entry is > 0 (Routh-Hurwitz; for strict
-    stability a zero entry already means "not Hurwitz", so no epsilon rule is
-    needed). This is the characteristic polynomial of the companion matrix
-    A_lam of (34) (:func:`robustpi.tuning.companion`).
+    sample axis); the result has shape (m + 1,) or (m + 1, N).
 
     Parameters
     ----------
@@ -48,6 +44,23 @@ def routh_column(lams: Any) -> np.ndarray:
     ValueError
         If ``lams`` is not 1-d or 2-d or has no coefficient (naming
         ``lams`` and the shape), or cannot be converted to floats.
+
+    Notes
+    -----
+    The polynomial is Hurwitz if and only if every entry is > 0 (the
+    Routh-Hurwitz criterion [2]_, [3]_; for strict stability a zero entry
+    already means "not Hurwitz", so no epsilon rule is needed). This is the
+    characteristic polynomial of the companion matrix A_lam of (34) of [1]_
+    (:func:`robustpi.tuning.companion`).
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
+    .. [2] E. J. Routh, *A Treatise on the Stability of a Given State of Motion*,
+           Macmillan, 1877.
+    .. [3] F. R. Gantmacher, *The Theory of Matrices*, vol. 2, Chelsea, 1959, Ch. XV.
 
     Examples
     --------
@@ -113,9 +126,7 @@ def is_hurwitz(lams: Any) -> Any:
 def hurwitz_check(lams: Any, name: str = "lams") -> np.ndarray:
     """Return lams as a 1-d array, or raise unless A_lam of (34) is Hurwitz.
 
-    s^m + lam_m s^(m-1) + ... + lam_1 is Hurwitz if and only if every entry
-    of the first column of its Routh array is positive (:func:`routh_column`).
-    For m = 3 that is lam1, lam2, lam3 > 0 and lam3*lam2 > lam1.
+    For m = 3 the condition is lam1, lam2, lam3 > 0 and lam3*lam2 > lam1.
 
     Parameters
     ----------
@@ -136,6 +147,20 @@ def hurwitz_check(lams: Any, name: str = "lams") -> np.ndarray:
         array; otherwise naming ``name`` and the first Routh-Hurwitz condition
         that fails and by how much: lam_i > 0 first (necessary), then
         lam3*lam2 > lam1 for m = 3, or the Routh-array row for other orders.
+
+    Notes
+    -----
+    s^m + lam_m s^(m-1) + ... + lam_1 is Hurwitz if and only if every entry
+    of the first column of its Routh array is positive (:func:`routh_column`;
+    the Routh-Hurwitz criterion [2]_). A_lam is the companion matrix of (34)
+    of [1]_.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
+    .. [2] F. R. Gantmacher, *The Theory of Matrices*, vol. 2, Chelsea, 1959, Ch. XV.
 
     Examples
     --------

@@ -126,9 +126,7 @@ def simulate(
 
     The argument order and names are those of
     ``control.input_output_response(sys, timepts, inputs, initial_state,
-    params=...)``, with python-control's aliases ``U`` and ``X0``. Sample k of
-    an ensemble equals the single run with ``params | {key: samples[key][k]}``
-    within the integration tolerance.
+    params=...)``, with python-control's aliases ``U`` and ``X0``.
 
     Parameters
     ----------
@@ -221,6 +219,11 @@ def simulate(
     robustpi.ensemble.EnsembleSimulationError
         (a RuntimeError) if the integration fails, diverges or exhausts its
         budget; it names the failing sample(s) and their parameters.
+
+    Notes
+    -----
+    Sample k of an ensemble equals the single run with
+    ``params | {key: samples[key][k]}`` within the integration tolerance.
 
     Examples
     --------
@@ -415,11 +418,8 @@ def check_params(
 ) -> dict[str, Any]:
     """Check overrides and samples against the domains the blocks declare.
 
-    Every key must be a parameter of some block. A block's declared domain
-    (``block.info.param_domains``: "positive", "nonnegative", "finite", "any")
-    applies; an undeclared numeric parameter must stay finite and real. Joint
-    conditions (``block.info.param_constraints``, e.g. a Hurwitz tuple) are
-    evaluated on the merged values of every sample.
+    Every key must be a parameter of some block; domains and joint conditions
+    are checked on the merged values of every sample (Notes).
 
     Parameters
     ----------
@@ -442,6 +442,14 @@ def check_params(
     ValueError
         Naming the parameter (and sample) that is out of its domain, or the
         joint condition that fails.
+
+    Notes
+    -----
+    A block's declared domain (``block.info.param_domains``: "positive",
+    "nonnegative", "finite", "any") applies; an undeclared numeric parameter
+    must stay finite and real. Joint conditions
+    (``block.info.param_constraints``, e.g. a Hurwitz tuple) are evaluated on
+    the merged values of every sample.
     """
     if params is not None and not isinstance(params, Mapping):
         raise ValueError(f"parameter 'params' must be a mapping, got {type(params).__name__}")
@@ -496,10 +504,9 @@ def check_params(
 def is_discontinuous(sys: Any) -> bool:
     """True if ``sys`` or any block inside it has ``discontinuous = True``.
 
-    The sign-based baselines of :mod:`robustpi.controllers.baselines` carry
-    the marker; the robust PI blocks (a smooth gamma of (4) inside the
-    saturations of (13)) do not. An interconnection is searched through its
-    ``syslist``, recursively.
+    The sign-based baselines of :mod:`robustpi.controllers.baselines` carry the
+    marker; the robust PI blocks do not. An interconnection is searched through
+    its ``syslist``, recursively.
 
     Parameters
     ----------

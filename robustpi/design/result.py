@@ -696,12 +696,8 @@ def design(spec: DesignSpec | dict[str, Any] | str | os.PathLike[str], *,
            time_limit: float | None = None) -> Design:
     """Design the gains of a spec: the first step of the workflow.
 
-    The gains come from :func:`robustpi.tuning.design_first_order` with the
-    spec's ``[design]`` options (its own defaults for the rest), or from the
-    spec's fixed ``[gains]``; the cascade also gets its sliding surface
-    (:func:`robustpi.tuning.design_lambdas`, :func:`robustpi.tuning.cascade_rho`),
-    and the chain its lams, rho_l and bounds from
-    :func:`robustpi.tuning.design_chain`.
+    The gains come from the spec's ``[design]`` options or its fixed ``[gains]``;
+    the cascade and the chain also get their sliding surface and rho_l (Notes).
 
     Parameters
     ----------
@@ -730,6 +726,14 @@ def design(spec: DesignSpec | dict[str, Any] | str | os.PathLike[str], *,
     DesignTimeout
         A DesignError, when the design step exceeds ``time_limit`` (the message
         names ``time_limit=``).
+
+    Notes
+    -----
+    The first-order design is :func:`robustpi.tuning.design_first_order` with
+    the spec's ``[design]`` options (its own defaults for the rest); the
+    cascade also gets its sliding surface (:func:`robustpi.tuning.design_lambdas`,
+    :func:`robustpi.tuning.cascade_rho`), and the chain its lams, rho_l and
+    bounds from :func:`robustpi.tuning.design_chain`.
 
     Examples
     --------
@@ -861,10 +865,9 @@ def _saved_checks(raw: Any) -> _SavedChecks:
 def load(path: str | os.PathLike[str], *, strict: bool = False) -> Design:
     """Read a design saved by :meth:`Design.save` (or ``robustpi design --out``).
 
-    The saved gains are used as they are. The conditions are checked again:
-    if one that passed when saved fails now, or the saved design had failed,
-    a :class:`~robustpi.design.DesignCheckWarning` says so (``strict=True``:
-    a :class:`~robustpi.design.DesignError`).
+    The saved gains are used as they are; the conditions are checked again, and a
+    :class:`~robustpi.design.DesignCheckWarning` (``strict=True``: a
+    :class:`~robustpi.design.DesignError`) says when one fails (Notes).
 
     Parameters
     ----------
@@ -884,6 +887,11 @@ def load(path: str | os.PathLike[str], *, strict: bool = False) -> Design:
         For an unreadable or malformed file (the key named).
     DesignError
         With ``strict=True``, when the checks do not pass.
+
+    Notes
+    -----
+    The warning (or error) is given when a condition that passed when the design
+    was saved fails now, or when the saved design had failed.
 
     Examples
     --------

@@ -98,11 +98,9 @@ def finite_difference_step(x: np.ndarray) -> np.ndarray:
 class EnsembleSimulationError(RuntimeError):
     """Integration of an ensemble failed; names the failing sample(s).
 
-    Raised by the ensemble simulation (:func:`robustpi.simulate` with
-    ``samples``, :func:`robustpi.simulate`) when the solver fails,
-    a state or derivative stops being finite, the state diverges or the
-    evaluation budget is used up; the arguments are kept as attributes of
-    the same names (``samples`` may be empty when no sample is to blame).
+    Raised by :func:`robustpi.simulate` when the solver fails, a state or
+    derivative stops being finite, the state diverges or the evaluation budget
+    is used up; the arguments are kept as attributes of the same names.
 
     Parameters
     ----------
@@ -114,6 +112,10 @@ class EnsembleSimulationError(RuntimeError):
         Time of the failure [s].
     params : list of dict
         The sampled parameter values of each failing sample.
+
+    Notes
+    -----
+    ``samples`` may be empty when no sample is to blame.
 
     Examples
     --------
@@ -379,12 +381,7 @@ class StackedSystem:
     def bind(self, params: Mapping[str, Any], nsamples: int) -> StackedSystem:
         """A copy bound to user params (scalars or (N,) arrays) and N samples.
 
-        Every block gets ``block.params | interconnection.params | params``,
-        as python-control's ``InterconnectedSystem._update_params`` does. The
-        compiled structure is shared; ``self`` is not changed, so bound
-        copies can run in parallel threads. The values are assumed checked
-        (:func:`robustpi.simulation.simulate` checks them against each
-        block's declared domains).
+        ``self`` is not changed, so bound copies can run in parallel threads.
 
         Parameters
         ----------
@@ -403,6 +400,14 @@ class StackedSystem:
         ------
         ValueError
             If a key is no block's parameter, or an array is not of shape (N,).
+
+        Notes
+        -----
+        Every block gets ``block.params | interconnection.params | params``, as
+        python-control's ``InterconnectedSystem._update_params`` does. The
+        compiled structure is shared. The values are assumed checked
+        (:func:`robustpi.simulation.simulate` checks them against each block's
+        declared domains).
 
         Examples
         --------
@@ -499,10 +504,7 @@ class StackedSystem:
                k: int = 0) -> np.ndarray:
         """Run the discrete blocks at sample instant ``t`` (instant number ``k``).
 
-        Their outputs y_k = outfcn(t, x_k, u_k) are held until the next
-        instant, and the returned state holds x_{k+1} = updfcn(t, x_k, u_k)
-        in the rows of the discrete blocks (the continuous rows are those of
-        ``X``). Blocks whose period is m base periods run when k % m == 0.
+        Blocks whose period is m base periods run when k % m == 0.
 
         Parameters
         ----------
@@ -520,6 +522,12 @@ class StackedSystem:
         -------
         ndarray
             The state after the instant, same shape as ``X``.
+
+        Notes
+        -----
+        The outputs y_k = outfcn(t, x_k, u_k) are held until the next instant,
+        and the returned state holds x_{k+1} = updfcn(t, x_k, u_k) in the rows of
+        the discrete blocks (the continuous rows are those of ``X``).
 
         Examples
         --------
@@ -666,10 +674,8 @@ class StackedSystem:
     def compiled_report(self) -> _fused.FusedReport:
         """Whether the right-hand side runs on a fused numba kernel, and why not if it does not.
 
-        With ``ROBUSTPI_FUSED=1`` (and numba installed), the "rhs" and "derivatives"
-        functions of a loop whose blocks all trace are one compiled kernel generated
-        from the block functions (:mod:`robustpi.ensemble._fused`), verified against the
-        numpy plan before it is used; otherwise they are the numpy plan's.
+        The kernel is used with ``ROBUSTPI_FUSED=1`` (and numba installed) when every
+        block of the loop traces.
 
         Returns
         -------
@@ -677,6 +683,13 @@ class StackedSystem:
             ``compiled``, ``reason`` (why not), ``blocks`` (per block: "traced",
             "linear", "held", "state" or why it does not trace), ``compile_seconds``,
             ``max_error`` (in units of 1e-12 relative), ``digest`` and ``source``.
+
+        Notes
+        -----
+        With ``ROBUSTPI_FUSED=1`` (and numba installed), the "rhs" and "derivatives"
+        functions of a loop whose blocks all trace are one compiled kernel generated
+        from the block functions (:mod:`robustpi.ensemble._fused`), verified against
+        the numpy plan before it is used; otherwise they are the numpy plan's.
 
         Examples
         --------
@@ -787,8 +800,7 @@ class StackedSystem:
         return flat
 
     def outputs(self, t: float, X: np.ndarray, e: np.ndarray | None = None) -> np.ndarray:
-        """System outputs (noutputs, N), python-control's ``output_map @ [Y; U]`` composed
-        down to the leaves.
+        """System outputs (noutputs, N): ``output_map @ [Y; U]`` composed down to the leaves.
 
         Parameters
         ----------
@@ -862,12 +874,8 @@ class StackedSystem:
     def jacobian(self, t: float, z: np.ndarray, e: np.ndarray | None = None) -> sp.csc_matrix:
         """Block-diagonal finite-difference Jacobian of :meth:`flat_rhs` (csc).
 
-        State i of every sample is perturbed at once, so the whole Jacobian
-        costs nstates + 1 right-hand-side calls, the minimum for n-by-n
-        blocks (the column grouping scipy's ``num_jac`` finds from
-        :meth:`jac_sparsity`, without its sparse bookkeeping). Forward
-        differences with step sqrt(eps)*max(1, |x|): accurate enough for the
-        Newton iterations of BDF and Radau, which only need an approximation.
+        State i of every sample is perturbed at once, so the whole Jacobian costs
+        nstates + 1 right-hand-side calls.
 
         Parameters
         ----------
@@ -882,6 +890,20 @@ class StackedSystem:
         -------
         scipy.sparse.csc_matrix, shape (N*nstates, N*nstates)
             The block-diagonal Jacobian, one nstates-by-nstates block per sample.
+
+        Notes
+        -----
+        nstates + 1 calls is the minimum for n-by-n blocks (the column grouping
+        scipy's ``num_jac`` finds from :meth:`jac_sparsity`, without its sparse
+        bookkeeping). Forward differences with step sqrt(eps)*max(1, |x|):
+        accurate enough for the Newton iterations of BDF [1]_ and Radau, which
+        only need an approximation.
+
+        References
+        ----------
+        .. [1] L. F. Shampine and M. W. Reichelt, "The MATLAB ODE suite", *SIAM J. Sci.
+               Comput.* 18(1), 1-22, 1997.
+
         """
         n, N = self.nstates, self.nsamples
         blocks = self.jacobian_blocks(t, z, e).transpose(2, 1, 0)  # [k, col, row]

@@ -89,11 +89,8 @@ def linear_pi_gains(
 ) -> LinearPIGains:
     """Tune the linear PI baseline to the bound of a robust PI design (or to ``bound``).
 
-    kp = r_bar/(b_low*bound) and ki = (kp/(2*zeta))^2, where ``bound`` is by
-    default the robust PI's ultimate bound s_bar of (16),
-    :func:`robustpi.tuning.ultimate_bound` ``(gains, rbar)``. With an input
-    gain b >= b_low (the second-order loop (25)), the proportional bound is
-    r_bar/(b_low*kp).
+    kp = r_bar/(b_low*bound) and ki = (kp/(2*zeta))^2; ``bound`` is by default
+    the robust PI's ultimate bound s_bar of (16).
 
     Parameters
     ----------
@@ -118,6 +115,20 @@ def linear_pi_gains(
     ValueError
         For a missing or non-positive argument, or when neither ``gains``
         nor ``bound`` is given (the message names the parameter).
+
+    Notes
+    -----
+    The default ``bound`` is :func:`robustpi.tuning.ultimate_bound`
+    ``(gains, rbar)``, the root of (16) of [1]_. With an input gain b >= b_low
+    (the second-order loop (25)), the proportional bound is r_bar/(b_low*kp).
+    ki = (kp/(2*zeta))^2 places the poles of s^2 + kp*s + ki with damping
+    ratio ``zeta``.
+
+    References
+    ----------
+    .. [1] C. Aguilar-Ibañez, J. A. Mendoza-Mendoza, M. S. Suarez-Castanon and J. Davila,
+           "A nonlinear robust PI controller for an uncertain system", *Int. J. Control*
+           87(5), 1094-1102, 2014, doi:10.1080/00207179.2013.868606.
 
     Examples
     --------
@@ -170,17 +181,8 @@ def sign_smc_reaching_time(s0: float, k: float, rbar: float) -> float:
 def check_super_twisting(k1: float, k2: float, C: float) -> Report:
     """Sufficient conditions for the super-twisting algorithm with |drho/dt| <= C.
 
-    Levant (1993), and in this form Levant (1998), "Robust exact
-    differentiation via sliding mode technique", Automatica 34(3), 379-384
-    (the same algorithm written for the differentiation error), also
-    Shtessel, Edwards, Fridman & Levant, *Sliding Mode Control and
-    Observation* (Birkhäuser 2014), Sec. 4.3::
-
-        k2 > C,        k1^2 >= 4*C*(k2 + C)/(k2 - C)
-
-    Then s = ds/dt = 0 is reached in finite time. (The often quoted practical
-    choice k1 = 1.5*sqrt(C), k2 = 1.1*C does **not** satisfy these
-    sufficient conditions; it is an empirical recommendation.)
+    Checks k2 > C and k1^2 >= 4*C*(k2 + C)/(k2 - C), under which s = ds/dt = 0
+    is reached in finite time.
 
     Parameters
     ----------
@@ -201,6 +203,25 @@ def check_super_twisting(k1: float, k2: float, C: float) -> Report:
         If ``k1`` or ``k2`` is not a finite real number > 0, or ``C`` is not
         finite or is < 0 (each named). Failing conditions do not raise: they
         are reported (``Report.raise_if_failed`` raises on them).
+
+    Notes
+    -----
+    The conditions are Levant's [1]_, in this form [2]_ (the same algorithm
+    written for the differentiation error), also [3]_, Sec. 4.3::
+
+        k2 > C,        k1^2 >= 4*C*(k2 + C)/(k2 - C)
+
+    (The often quoted practical choice k1 = 1.5*sqrt(C), k2 = 1.1*C does **not**
+    satisfy these sufficient conditions; it is an empirical recommendation.)
+
+    References
+    ----------
+    .. [1] A. Levant, "Sliding order and sliding accuracy in sliding mode control", *Int.
+           J. Control* 58(6), 1247-1263, 1993.
+    .. [2] A. Levant, "Robust exact differentiation via sliding mode technique",
+           *Automatica* 34(3), 379-384, 1998.
+    .. [3] Y. Shtessel, C. Edwards, L. Fridman and A. Levant, *Sliding Mode Control and
+           Observation*, Birkhauser, 2014.
 
     Examples
     --------
@@ -277,13 +298,6 @@ def super_twisting_gains(
 def check_twisting(r1: float, r2: float, C: float, Km: float = 1.0, KM: float = 1.0) -> Report:
     """Sufficient conditions of the twisting algorithm for d2s/dt2 = phi + g*u.
 
-    With |phi| <= C and 0 < Km <= g <= KM (Levant 1993; Shtessel et al.
-    2014, Sec. 4.2)::
-
-        r1 > r2 > 0,
-        (r1 - r2)*Km > C,
-        (r1 + r2)*Km - C > (r1 - r2)*KM + C.
-
     Parameters
     ----------
     r1, r2 : float
@@ -305,6 +319,21 @@ def check_twisting(r1: float, r2: float, C: float, Km: float = 1.0, KM: float = 
         If ``r1``, ``r2``, ``Km`` or ``KM`` is not a finite real number > 0,
         ``KM < Km``, or ``C`` is not finite or is < 0 (each named). Failing
         conditions are reported, not raised.
+
+    Notes
+    -----
+    With |phi| <= C and 0 < Km <= g <= KM ([1]_; [2]_, Sec. 4.2)::
+
+        r1 > r2 > 0,
+        (r1 - r2)*Km > C,
+        (r1 + r2)*Km - C > (r1 - r2)*KM + C.
+
+    References
+    ----------
+    .. [1] A. Levant, "Sliding order and sliding accuracy in sliding mode control", *Int.
+           J. Control* 58(6), 1247-1263, 1993.
+    .. [2] Y. Shtessel, C. Edwards, L. Fridman and A. Levant, *Sliding Mode Control and
+           Observation*, Birkhauser, 2014.
 
     Examples
     --------
