@@ -123,8 +123,10 @@ def _assert_whole(folder: Path) -> int:
     return n
 
 
-class _Alarm(Exception):
-    pass
+class _Alarm(BaseException):
+    """The interrupt: a BaseException, as KeyboardInterrupt is, so that no library's broad
+    ``except Exception`` swallows it and carries on with half-updated state (matplotlib
+    did, then failed on a transform the interrupt left half-computed)."""
 
 
 def _interrupted_report(d: rd.Design, verification: Any, out: Path, rng: random.Random) -> None:
