@@ -472,29 +472,42 @@ def _implicit(an: Anatomy, d: Discretization, explicit: bool = False) -> Any:
     return step
 
 
+def _predicted_law(an: Anatomy, d: Discretization, target: Any, z: Any, sig: Any, p: Any,
+                   gains: tuple[Any, Any]) -> tuple[Any, Any, Any]:
+    """(I1)-(I3) at a predicted surface value ``target``, shared by the predicting forms.
+
+    Returns the applied (limited) u, the feedforward in it, and z at the next instant
+    (with the anti-windup).
+    """
+    rho_p, rho_z = gains
+    c = d.Ts * d.b_hat * p["kp"] * rho_p
+    q = implicit_shape(an.kind, target, c, p, an.alpha, d.max_iter)
+    ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
+    law, rate = _law_rate(an, q, z, sig, p, gains)
+    raw = law + ff
+    out = _clip(raw, d.u_limits)
+    z_next = z + d.Ts * _windup(an, d.u_limits, rate, z, raw, sig, p, rho_z)
+    return out, ff, z_next
+
+
 def _implicit_estimating(an: Anatomy, d: Discretization) -> Any:
     """(I1') of :mod:`robustpi.digital.implicit`: the prediction with the disturbance estimate.
 
     State x = (z, s_prev, u_prev, w_ready); u_prev is the applied u - ff.
     """
-    Ts, meas, limits, b_hat = d.Ts, d.measurement, d.u_limits, d.b_hat
+    Ts, meas, b_hat = d.Ts, d.measurement, d.b_hat
 
     def step(t, x, u, params):
         um = meas.apply(t, Ts, u)
         p = local(params, an.name, an.keys)
         sig = an.signals(um)
-        rho_p, rho_z = gains = _gains(an, sig, p)
+        gains = _gains(an, sig, p)
+        rho_z = gains[1]
         s = an.surface(sig, p)
         z, s_prev, u_prev, ready = x[0], x[1], x[2], x[3]
         w_hat = ready * ((s - s_prev) / (Ts * b_hat) - u_prev)
         predicted = s + Ts * b_hat * (rho_z * _saturate(z, p["M2"]) + w_hat)
-        c = Ts * b_hat * p["kp"] * rho_p
-        q = implicit_shape(an.kind, predicted, c, p, an.alpha, d.max_iter)
-        ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
-        law, rate = _law_rate(an, q, z, sig, p, gains)
-        raw = law + ff
-        out = _clip(raw, limits)
-        z_next = z + Ts * _windup(an, limits, rate, z, raw, sig, p, rho_z)
+        out, ff, z_next = _predicted_law(an, d, predicted, z, sig, p, gains)
         return stack(out), stack(z_next, s, out - ff, 1.0 + 0.0 * ready)
 
     return step
@@ -506,24 +519,19 @@ def _implicit_delayed(an: Anatomy, d: Discretization) -> Any:
     State x = (z, p_prev); p_prev is the proportional part of the applied u (after the
     limits), u - ff - rho_z*S_M2[z].
     """
-    Ts, meas, limits, b_hat, delay = d.Ts, d.measurement, d.u_limits, d.b_hat, d.delay
+    Ts, meas, b_hat, delay = d.Ts, d.measurement, d.b_hat, d.delay
 
     def step(t, x, u, params):
         um = meas.apply(t, Ts, u)
         p = local(params, an.name, an.keys)
         sig = an.signals(um)
-        rho_p, rho_z = gains = _gains(an, sig, p)
+        gains = _gains(an, sig, p)
+        rho_z = gains[1]
         z, p_prev = x[0], x[1]
         predicted = an.surface(sig, p) + delay * Ts * b_hat * p_prev  # (D1)
-        c = Ts * b_hat * p["kp"] * rho_p
-        q = implicit_shape(an.kind, predicted, c, p, an.alpha, d.max_iter)
-        ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
-        law, rate = _law_rate(an, q, z, sig, p, gains)
-        raw = law + ff
-        out = _clip(raw, limits)
+        out, ff, z_next = _predicted_law(an, d, predicted, z, sig, p, gains)
         applied = out - ff - rho_z * _saturate(z, p["M2"])
-        dz = _windup(an, limits, rate, z, raw, sig, p, rho_z)
-        return stack(out), stack(z + Ts * dz, applied)
+        return stack(out), stack(z_next, applied)
 
     return step
 
@@ -534,14 +542,15 @@ def _implicit_estimating_delayed(an: Anatomy, d: Discretization) -> Any:
     State x = (z, s_prev, u_prev, w_ready, u_prev2, w_hat); u_prev and u_prev2 are the
     applied u - ff of the two previous samples, w_hat the filtered estimate.
     """
-    Ts, meas, limits, b_hat, delay = d.Ts, d.measurement, d.u_limits, d.b_hat, d.delay
+    Ts, meas, b_hat, delay = d.Ts, d.measurement, d.b_hat, d.delay
     mu = ESTIMATE_FILTER
 
     def step(t, x, u, params):
         um = meas.apply(t, Ts, u)
         p = local(params, an.name, an.keys)
         sig = an.signals(um)
-        rho_p, rho_z = gains = _gains(an, sig, p)
+        gains = _gains(an, sig, p)
+        rho_z = gains[1]
         s = an.surface(sig, p)
         z, s_prev, u_prev, ready, u_prev2, w_prev = x[0], x[1], x[2], x[3], x[4], x[5]
         # the input that acted on [t_{k-1}, t_k): u_{k-2} until t_{k-1} + delay*Ts, then u_{k-1}
@@ -550,13 +559,7 @@ def _implicit_estimating_delayed(an: Anatomy, d: Discretization) -> Any:
         w_hat = ready * (w_prev + mu * (raw - w_prev))
         predicted = s + delay * Ts * b_hat * (u_prev + w_hat)  # s at t_k + delay*Ts
         target = predicted + Ts * b_hat * (rho_z * _saturate(z, p["M2"]) + w_hat)
-        c = Ts * b_hat * p["kp"] * rho_p
-        q = implicit_shape(an.kind, target, c, p, an.alpha, d.max_iter)
-        ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
-        law, rate = _law_rate(an, q, z, sig, p, gains)
-        raw = law + ff
-        out = _clip(raw, limits)
-        z_next = z + Ts * _windup(an, limits, rate, z, raw, sig, p, rho_z)
+        out, ff, z_next = _predicted_law(an, d, target, z, sig, p, gains)
         return stack(out), stack(z_next, s, out - ff, 1.0 + 0.0 * ready, u_prev, w_hat)
 
     return step
