@@ -1,0 +1,519 @@
+"""The tape VM: one numba interpreter that evaluates a loop's traced right-hand side from data.
+
+A loop's fused right-hand side (:mod:`._fused`) is not compiled code of its own: it is a
+*tape*, a table of instructions ``code`` (int64, shape (ninstr, 5): ``op, dst, a, b, c``)
+and a table of constants ``consts`` (float64), and :func:`evaluate` is the one function
+that runs every tape. It is compiled once per install (numba's on-disk cache), so a loop
+costs its trace and its tape build, never a compile.
+
+The registers are the rows of a scratch array ``R`` (nreg, N) the caller supplies, one
+column per sample. The outer loop of :func:`evaluate` walks the instructions, the inner
+loop the N columns, so at large N each instruction is a tight loop over a row (no
+temporaries), and at N = 1 an instruction costs its dispatch, a few nanoseconds.
+
+Instructions (``R[d]`` the register ``dst``, ``R[a]``, ``R[b]``, ``R[c]`` the operands):
+
+=====================  ======================================================================
+op                     effect (per column k)
+=====================  ======================================================================
+``LDT``                ``R[d] = T[k]`` (T with N entries) or ``t0`` (T empty)
+``LDX``                ``R[d] = X[a, k]``
+``LDE, LDH, LDP``      ``R[d] = E[a, ke]`` (``ke = k`` for N columns, 0 for one), H, P alike
+``LDC``                ``R[d] = consts[a]``
+``STY, STDX``          ``Y[d, k] = R[a]``, ``dX[d, k] = R[a]``
+``ZDX``                ``dX[d, k] = 0.0``
+``MOV``                ``R[d] = R[a]``
+``SCALE``              ``R[d] = consts[b] * R[a]``
+``AXPY``               ``R[d] = R[a] + consts[c] * R[b]``
+``WHERE``              ``R[d] = R[b] if R[a] != 0 else R[c]``
+binary ufuncs          ``R[d] = f(R[a], R[b])`` (:data:`BINARY`)
+unary ufuncs           ``R[d] = f(R[a])`` (:data:`UNARY`)
+=====================  ======================================================================
+
+The ufuncs have numpy's semantics on every value (NaN propagation of maximum and
+minimum, sign of NaN, 0/0, infinities, a negative base to a fractional power, signed
+zeros); booleans are the floats 0.0 and 1.0 (comparisons, logical operations and the
+``is*`` predicates give them; logical operations read any nonzero value as true). The
+transcendental functions are the C library's, which may differ from numpy's vectorised
+ones in the last bit.
+
+This module imports numba: it is imported only where numba is installed
+(:mod:`._fused` imports it on first use).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+__all__ = ["BINARY", "OPS", "UNARY", "Tape", "evaluate", "warm"]
+
+# -- opcodes (module constants: numba folds them into the compiled dispatch) -------------------
+LDT, LDX, LDE, LDH, LDP, LDC, STY, STDX, ZDX, MOV, SCALE, AXPY, WHERE = range(13)
+ADD, SUB, MUL, DIV, POW, MAX, MIN, FMAX, FMIN, ATAN2, HYPOT, COPYSIGN, REM, FMOD, FDIV = \
+    range(20, 35)
+LT, LE, GT, GE, EQ, NE, AND, OR, XOR = range(40, 49)
+NEG, ABS, SQRT, SQUARE, RECIP, SIN, COS, TAN, ASIN, ACOS, ATAN, SINH, COSH, TANH, ASINH, \
+    ACOSH, ATANH, EXP, EXPM1, EXP2, LOG, LOG1P, LOG2, LOG10, SIGN, FLOOR, CEIL, TRUNC, RINT, \
+    CBRT, DEG2RAD, RAD2DEG, NOT, ISNAN, ISFINITE, ISINF, SIGNBIT = range(60, 97)
+
+BINARY: dict[str, int] = {
+    "add": ADD, "subtract": SUB, "multiply": MUL, "true_divide": DIV, "power": POW,
+    "float_power": POW, "maximum": MAX, "minimum": MIN, "fmax": FMAX, "fmin": FMIN,
+    "arctan2": ATAN2, "hypot": HYPOT, "copysign": COPYSIGN, "remainder": REM, "fmod": FMOD,
+    "floor_divide": FDIV, "less": LT, "less_equal": LE, "greater": GT, "greater_equal": GE,
+    "equal": EQ, "not_equal": NE, "logical_and": AND, "logical_or": OR, "logical_xor": XOR,
+    "bitwise_and": AND, "bitwise_or": OR, "bitwise_xor": XOR,
+}
+"""The two-operand ufuncs of :data:`._trace.UFUNCS` by name: their opcodes."""
+
+UNARY: dict[str, int] = {
+    "negative": NEG, "absolute": ABS, "sqrt": SQRT, "square": SQUARE,
+    "reciprocal": RECIP, "sin": SIN, "cos": COS, "tan": TAN, "arcsin": ASIN, "arccos": ACOS,
+    "arctan": ATAN, "sinh": SINH, "cosh": COSH, "tanh": TANH, "arcsinh": ASINH,
+    "arccosh": ACOSH, "arctanh": ATANH, "exp": EXP, "expm1": EXPM1, "exp2": EXP2, "log": LOG,
+    "log1p": LOG1P, "log2": LOG2, "log10": LOG10, "sign": SIGN, "floor": FLOOR, "ceil": CEIL,
+    "trunc": TRUNC, "rint": RINT, "cbrt": CBRT, "deg2rad": DEG2RAD, "rad2deg": RAD2DEG,
+    "logical_not": NOT, "invert": NOT, "isnan": ISNAN, "isfinite": ISFINITE, "isinf": ISINF,
+    "signbit": SIGNBIT,
+}
+"""The one-operand ufuncs of :data:`._trace.UFUNCS` by name (``positive`` is a move)."""
+
+OPS: dict[str, int] = {
+    "LDT": LDT, "LDX": LDX, "LDE": LDE, "LDH": LDH, "LDP": LDP, "LDC": LDC, "STY": STY,
+    "STDX": STDX, "ZDX": ZDX, "MOV": MOV, "SCALE": SCALE, "AXPY": AXPY, "WHERE": WHERE,
+}
+"""The opcodes that are not ufuncs, by name."""
+
+
+@dataclass(frozen=True, eq=False)
+class Tape:
+    """A loop's right-hand side as data: what :func:`evaluate` runs.
+
+    ``code`` int64 (ninstr, 5) the instructions, ``consts`` float64 the constants,
+    ``nreg`` the number of registers (rows of the scratch ``R``), ``n``, ``ny`` the rows
+    of dX and Y, ``ne``, ``nheld``, ``nparams`` the rows of E, H and P it reads.
+    """
+
+    code: np.ndarray
+    consts: np.ndarray
+    nreg: int
+    n: int = 0
+    ny: int = 0
+    ne: int = 0
+    nheld: int = 0
+    nparams: int = 0
+
+    def __post_init__(self) -> None:
+        code = np.ascontiguousarray(self.code, dtype=np.int64).reshape(-1, 5)
+        consts = np.ascontiguousarray(self.consts, dtype=np.float64).reshape(-1)
+        object.__setattr__(self, "code", code)
+        object.__setattr__(self, "consts", consts)
+
+    def scratch(self, N: int) -> np.ndarray:
+        """A scratch register array for N samples (allocate once, reuse for every call)."""
+        return np.empty((max(self.nreg, 1), N))
+
+
+# -- the scalar functions numpy defines differently from C or numba ---------------------------
+
+@njit(inline="always", cache=True, nogil=True, error_model="numpy")
+def _mx(a: float, b: float) -> float:  # pragma: no cover - compiled
+    if a > b or a != a:  # np.maximum: NaN propagates, the second on ties (signed zeros)
+        return a
+    return b
+
+
+@njit(inline="always", cache=True, nogil=True, error_model="numpy")
+def _mn(a: float, b: float) -> float:  # pragma: no cover - compiled
+    if a < b or a != a:  # np.minimum
+        return a
+    return b
+
+
+@njit(inline="always", cache=True, nogil=True, error_model="numpy")
+def _fmx(a: float, b: float) -> float:  # pragma: no cover - compiled
+    if a > b or b != b:  # np.fmax: NaN only when both are, the second on ties
+        return a
+    return b
+
+
+@njit(inline="always", cache=True, nogil=True, error_model="numpy")
+def _fmn(a: float, b: float) -> float:  # pragma: no cover - compiled
+    if a < b or b != b:  # np.fmin
+        return a
+    return b
+
+
+@njit(inline="always", cache=True, nogil=True, error_model="numpy")
+def _sg(a: float) -> float:  # pragma: no cover - compiled
+    if a > 0.0:  # np.sign
+        return 1.0
+    if a < 0.0:
+        return -1.0
+    if a != a:
+        return a
+    return 0.0  # +0.0 for either zero, as numpy
+
+
+@njit(inline="always", cache=True, nogil=True, error_model="numpy")
+def _fmod(a: float, b: float) -> float:  # pragma: no cover - compiled
+    """np.fmod: NaN for a zero divisor, an infinite dividend or a NaN."""
+    if b == 0.0 or math.isinf(a) or a != a or b != b:
+        return np.nan
+    return np.fmod(a, b)
+
+
+@njit(inline="always", cache=True, nogil=True, error_model="numpy")
+def _divmod(a: float, b: float) -> tuple[float, float]:  # pragma: no cover - compiled
+    """numpy's ``npy_divmod``: (floor_divide, remainder) of floats."""
+    mod = _fmod(a, b)
+    if b == 0.0:
+        return a / b, mod
+    div = (a - mod) / b
+    if mod != 0.0:
+        if (b < 0.0) != (mod < 0.0):
+            mod += b
+            div -= 1.0
+    else:
+        mod = math.copysign(0.0, b)
+    if div != 0.0:
+        floordiv = np.floor(div)
+        if div - floordiv > 0.5:
+            floordiv += 1.0
+    else:
+        floordiv = math.copysign(0.0, a / b)
+    return floordiv, mod
+
+
+@njit(inline="always", cache=True, nogil=True, error_model="numpy")
+def _cbrt(a: float) -> float:  # pragma: no cover - compiled
+    """np.cbrt (numba has no scalar cube root of its own): libm's through np."""
+    return np.cbrt(a)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def evaluate(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np.ndarray,
+             E: np.ndarray, H: np.ndarray, P: np.ndarray, dX: np.ndarray, Y: np.ndarray,
+             R: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Run the tape ``code``/``consts`` on the N samples of X: write dX and Y.
+
+    Parameters
+    ----------
+    code : ndarray of int64, shape (ninstr, 5)
+        The instructions (module docstring).
+    consts : ndarray of float64, shape (nconst,)
+        The constants ``LDC``, ``SCALE`` and ``AXPY`` read.
+    t0 : float
+        The time of every sample when T is empty.
+    T : ndarray, shape (0,) or (N,)
+        The time per sample.
+    X : ndarray, shape (n, N)
+        The states.
+    E, H, P : ndarray, shape (ne, 1 or N), (nheld, 1 or N), (nparams, 1 or N)
+        External inputs, held outputs of discrete blocks, traced params: one column for
+        every sample, or one per sample.
+    dX : ndarray, shape (n, N)
+        Written: the derivatives the tape stores.
+    Y : ndarray, shape (ny, N)
+        Written: the block outputs the tape stores.
+    R : ndarray, shape (nreg, N) or wider
+        Scratch registers.
+
+    Raises
+    ------
+    ValueError
+        If R has fewer columns than X.
+    """
+    N = X.shape[1]
+    if R.shape[1] < N:
+        raise ValueError("evaluate: R has fewer columns than X")
+    nt = T.shape[0]
+    ce = E.shape[1] > 1
+    ch = H.shape[1] > 1
+    cp = P.shape[1] > 1
+    for i in range(code.shape[0]):
+        op = code[i, 0]
+        d = code[i, 1]
+        a = code[i, 2]
+        b = code[i, 3]
+        c = code[i, 4]
+        if op == MUL:
+            for k in range(N):
+                R[d, k] = R[a, k] * R[b, k]
+        elif op == ADD:
+            for k in range(N):
+                R[d, k] = R[a, k] + R[b, k]
+        elif op == SUB:
+            for k in range(N):
+                R[d, k] = R[a, k] - R[b, k]
+        elif op == LDX:
+            for k in range(N):
+                R[d, k] = X[a, k]
+        elif op == LDP:
+            if cp:
+                for k in range(N):
+                    R[d, k] = P[a, k]
+            else:
+                v = P[a, 0]
+                for k in range(N):
+                    R[d, k] = v
+        elif op == LDC:
+            v = consts[a]
+            for k in range(N):
+                R[d, k] = v
+        elif op == STY:
+            for k in range(N):
+                Y[d, k] = R[a, k]
+        elif op == STDX:
+            for k in range(N):
+                dX[d, k] = R[a, k]
+        elif op == AXPY:
+            v = consts[c]
+            for k in range(N):
+                R[d, k] = R[a, k] + v * R[b, k]
+        elif op == SCALE:
+            v = consts[b]
+            for k in range(N):
+                R[d, k] = v * R[a, k]
+        elif op == DIV:
+            for k in range(N):
+                R[d, k] = R[a, k] / R[b, k]
+        elif op == LDE:
+            if ce:
+                for k in range(N):
+                    R[d, k] = E[a, k]
+            else:
+                v = E[a, 0]
+                for k in range(N):
+                    R[d, k] = v
+        elif op == LDH:
+            if ch:
+                for k in range(N):
+                    R[d, k] = H[a, k]
+            else:
+                v = H[a, 0]
+                for k in range(N):
+                    R[d, k] = v
+        elif op == LDT:
+            if nt > 0:
+                for k in range(N):
+                    R[d, k] = T[k]
+            else:
+                for k in range(N):
+                    R[d, k] = t0
+        elif op == ZDX:
+            for k in range(N):
+                dX[d, k] = 0.0
+        elif op == MOV:
+            for k in range(N):
+                R[d, k] = R[a, k]
+        elif op == WHERE:
+            for k in range(N):
+                R[d, k] = R[b, k] if R[a, k] != 0.0 else R[c, k]
+        elif op == NEG:
+            for k in range(N):
+                R[d, k] = -R[a, k]
+        elif op == SQUARE:
+            for k in range(N):
+                R[d, k] = R[a, k] * R[a, k]
+        elif op == MAX:
+            for k in range(N):
+                R[d, k] = _mx(R[a, k], R[b, k])
+        elif op == MIN:
+            for k in range(N):
+                R[d, k] = _mn(R[a, k], R[b, k])
+        elif op == POW:
+            for k in range(N):
+                R[d, k] = R[a, k] ** R[b, k]
+        elif op == SIN:
+            for k in range(N):
+                R[d, k] = math.sin(R[a, k])
+        elif op == COS:
+            for k in range(N):
+                R[d, k] = math.cos(R[a, k])
+        elif op == TANH:
+            for k in range(N):
+                R[d, k] = math.tanh(R[a, k])
+        elif op == ABS:
+            for k in range(N):
+                R[d, k] = abs(R[a, k])
+        elif op == SIGN:
+            for k in range(N):
+                R[d, k] = _sg(R[a, k])
+        elif op == SQRT:
+            for k in range(N):
+                R[d, k] = math.sqrt(R[a, k])
+        elif op == EXP:
+            for k in range(N):
+                R[d, k] = math.exp(R[a, k])
+        elif op == LOG:
+            for k in range(N):
+                R[d, k] = math.log(R[a, k])
+        elif op == RECIP:
+            for k in range(N):
+                R[d, k] = 1.0 / R[a, k]
+        elif op == ATAN:
+            for k in range(N):
+                R[d, k] = math.atan(R[a, k])
+        elif op == ATAN2:
+            for k in range(N):
+                R[d, k] = math.atan2(R[a, k], R[b, k])
+        elif op == HYPOT:
+            for k in range(N):
+                R[d, k] = math.hypot(R[a, k], R[b, k])
+        elif op == TAN:
+            for k in range(N):
+                R[d, k] = math.tan(R[a, k])
+        elif op == LT:
+            for k in range(N):
+                R[d, k] = 1.0 if R[a, k] < R[b, k] else 0.0
+        elif op == LE:
+            for k in range(N):
+                R[d, k] = 1.0 if R[a, k] <= R[b, k] else 0.0
+        elif op == GT:
+            for k in range(N):
+                R[d, k] = 1.0 if R[a, k] > R[b, k] else 0.0
+        elif op == GE:
+            for k in range(N):
+                R[d, k] = 1.0 if R[a, k] >= R[b, k] else 0.0
+        elif op == EQ:
+            for k in range(N):
+                R[d, k] = 1.0 if R[a, k] == R[b, k] else 0.0
+        elif op == NE:
+            for k in range(N):
+                R[d, k] = 1.0 if R[a, k] != R[b, k] else 0.0
+        elif op == AND:
+            for k in range(N):
+                R[d, k] = 1.0 if (R[a, k] != 0.0 and R[b, k] != 0.0) else 0.0
+        elif op == OR:
+            for k in range(N):
+                R[d, k] = 1.0 if (R[a, k] != 0.0 or R[b, k] != 0.0) else 0.0
+        elif op == XOR:
+            for k in range(N):
+                R[d, k] = 1.0 if ((R[a, k] != 0.0) != (R[b, k] != 0.0)) else 0.0
+        elif op == NOT:
+            for k in range(N):
+                R[d, k] = 1.0 if R[a, k] == 0.0 else 0.0
+        elif op == FMAX:
+            for k in range(N):
+                R[d, k] = _fmx(R[a, k], R[b, k])
+        elif op == FMIN:
+            for k in range(N):
+                R[d, k] = _fmn(R[a, k], R[b, k])
+        elif op == COPYSIGN:
+            for k in range(N):
+                R[d, k] = math.copysign(R[a, k], R[b, k])
+        elif op == REM:
+            for k in range(N):
+                R[d, k] = _divmod(R[a, k], R[b, k])[1]
+        elif op == FDIV:
+            for k in range(N):
+                R[d, k] = _divmod(R[a, k], R[b, k])[0]
+        elif op == FMOD:
+            for k in range(N):
+                R[d, k] = _fmod(R[a, k], R[b, k])
+        elif op == ASIN:
+            for k in range(N):
+                R[d, k] = math.asin(R[a, k]) if abs(R[a, k]) <= 1.0 else np.nan
+        elif op == ACOS:
+            for k in range(N):
+                R[d, k] = math.acos(R[a, k]) if abs(R[a, k]) <= 1.0 else np.nan
+        elif op == SINH:
+            for k in range(N):
+                R[d, k] = math.sinh(R[a, k])
+        elif op == COSH:
+            for k in range(N):
+                R[d, k] = math.cosh(R[a, k])
+        elif op == ASINH:
+            for k in range(N):
+                R[d, k] = math.asinh(R[a, k])
+        elif op == ACOSH:
+            for k in range(N):
+                R[d, k] = math.acosh(R[a, k]) if R[a, k] >= 1.0 else (
+                    R[a, k] if R[a, k] != R[a, k] else np.nan)
+        elif op == ATANH:
+            for k in range(N):
+                x = R[a, k]
+                if abs(x) < 1.0:
+                    R[d, k] = math.atanh(x)
+                elif x == 1.0:
+                    R[d, k] = np.inf
+                elif x == -1.0:
+                    R[d, k] = -np.inf
+                else:
+                    R[d, k] = np.nan
+        elif op == EXPM1:
+            for k in range(N):
+                R[d, k] = math.expm1(R[a, k])
+        elif op == EXP2:
+            for k in range(N):
+                R[d, k] = 2.0 ** R[a, k]
+        elif op == LOG1P:
+            for k in range(N):
+                R[d, k] = math.log1p(R[a, k])
+        elif op == LOG2:
+            for k in range(N):
+                R[d, k] = math.log2(R[a, k])
+        elif op == LOG10:
+            for k in range(N):
+                R[d, k] = math.log10(R[a, k])
+        elif op == FLOOR:
+            for k in range(N):
+                R[d, k] = np.floor(R[a, k])
+        elif op == CEIL:
+            for k in range(N):
+                R[d, k] = np.ceil(R[a, k])
+        elif op == TRUNC:
+            for k in range(N):
+                R[d, k] = np.trunc(R[a, k])
+        elif op == RINT:
+            for k in range(N):
+                R[d, k] = np.rint(R[a, k])
+        elif op == CBRT:
+            for k in range(N):
+                R[d, k] = _cbrt(R[a, k])
+        elif op == DEG2RAD:
+            for k in range(N):
+                R[d, k] = R[a, k] * (math.pi / 180.0)
+        elif op == RAD2DEG:
+            for k in range(N):
+                R[d, k] = R[a, k] * (180.0 / math.pi)
+        elif op == ISNAN:
+            for k in range(N):
+                R[d, k] = 1.0 if R[a, k] != R[a, k] else 0.0
+        elif op == ISFINITE:
+            for k in range(N):
+                R[d, k] = 1.0 if abs(R[a, k]) < np.inf else 0.0
+        elif op == ISINF:
+            for k in range(N):
+                R[d, k] = 1.0 if abs(R[a, k]) == np.inf else 0.0
+        elif op == SIGNBIT:
+            for k in range(N):
+                R[d, k] = 1.0 if math.copysign(1.0, R[a, k]) < 0.0 else 0.0
+        else:
+            raise ValueError("evaluate: an unknown opcode")
+
+
+def warm() -> None:
+    """Compile :func:`evaluate` (or load it from numba's disk cache) for the package's arrays.
+
+    The C-contiguous arrays the engine passes (:mod:`._fused`); numba's cache keeps the
+    compiled code, so this is slow once per install.
+
+    Examples
+    --------
+    >>> warm()
+    >>> tape = Tape(np.array([[LDX, 0, 0, 0, 0], [STDX, 0, 0, 0, 0]]), np.zeros(0), 1, n=1)
+    >>> X, dX = np.array([[2.0]]), np.empty((1, 1))
+    >>> evaluate(tape.code, tape.consts, 0.0, np.zeros(0), X, np.zeros((0, 1)),
+    ...          np.zeros((0, 1)), np.zeros((0, 1)), dX, np.zeros((0, 1)), tape.scratch(1))
+    >>> float(dX[0, 0])
+    2.0
+    """
+    z = np.zeros((0, 1))
+    evaluate(np.zeros((0, 5), dtype=np.int64), np.zeros(0), 0.0, np.zeros(0), np.zeros((1, 1)),
+             z, z, z, np.zeros((1, 1)), z, np.zeros((1, 1)))
