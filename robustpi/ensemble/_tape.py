@@ -8,8 +8,9 @@ costs its trace and its tape build, never a compile.
 
 The registers are the rows of a scratch array ``R`` (nreg, N) the caller supplies, one
 column per sample. The outer loop of :func:`evaluate` walks the instructions, the inner
-loop the N columns, so at large N each instruction is a tight loop over a row (no
-temporaries), and at N = 1 an instruction costs its dispatch, a few nanoseconds.
+loop the columns, so at large N each instruction is a tight loop over a row (no
+temporaries), and at N = 1 an instruction costs its dispatch, a few nanoseconds. The
+samples go :data:`CHUNK` columns at a time, so the registers stay in cache at any N.
 
 Instructions (``R[d]`` the register ``dst``, ``R[a]``, ``R[b]``, ``R[c]`` the operands):
 
@@ -49,7 +50,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-__all__ = ["BINARY", "OPS", "UNARY", "Tape", "evaluate", "warm"]
+__all__ = ["BINARY", "CHUNK", "OPS", "UNARY", "Tape", "evaluate", "warm"]
+
+CHUNK = 128
+"""Columns per pass over the instructions: the registers of one pass (nreg rows of CHUNK
+columns) stay in the processor's cache however large N is."""
 
 # -- opcodes (module constants: numba folds them into the compiled dispatch) -------------------
 LDT, LDX, LDE, LDH, LDP, LDC, STY, STDX, ZDX, MOV, SCALE, AXPY, WHERE = range(13)
@@ -114,8 +119,8 @@ class Tape:
         object.__setattr__(self, "consts", consts)
 
     def scratch(self, N: int) -> np.ndarray:
-        """A scratch register array for N samples (allocate once, reuse for every call)."""
-        return np.empty((max(self.nreg, 1), N))
+        """Scratch registers for N samples (allocate once, reuse for every call)."""
+        return np.empty((max(self.nreg, 1), max(min(N, CHUNK), 1)))
 
 
 # -- the scalar functions numpy defines differently from C or numba ---------------------------
@@ -220,21 +225,32 @@ def evaluate(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: 
         Written: the derivatives the tape stores.
     Y : ndarray, shape (ny, N)
         Written: the block outputs the tape stores.
-    R : ndarray, shape (nreg, N) or wider
-        Scratch registers.
+    R : ndarray, shape (nreg, M), M >= min(N, CHUNK)
+        Scratch registers: the samples are evaluated CHUNK columns at a time.
 
     Raises
     ------
     ValueError
-        If R has fewer columns than X.
+        If R has fewer than min(N, CHUNK) columns.
     """
     N = X.shape[1]
-    if R.shape[1] < N:
-        raise ValueError("evaluate: R has fewer columns than X")
+    if R.shape[1] < min(N, CHUNK):
+        raise ValueError("evaluate: R has fewer columns than min(N, CHUNK)")
     nt = T.shape[0]
     ce = E.shape[1] > 1
     ch = H.shape[1] > 1
     cp = P.shape[1] > 1
+    for c0 in range(0, N, CHUNK):
+        m = min(CHUNK, N - c0)
+        _chunk(code, consts, t0, T, X, E, H, P, dX, Y, R, c0, m, nt, ce, ch, cp)
+
+
+@njit(inline="always", cache=True, nogil=True, error_model="numpy")
+def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np.ndarray,
+           E: np.ndarray, H: np.ndarray, P: np.ndarray, dX: np.ndarray, Y: np.ndarray,
+           R: np.ndarray, c0: int, m: int, nt: int, ce: bool, ch: bool,
+           cp: bool) -> None:  # pragma: no cover - compiled
+    """The instructions on columns c0 .. c0 + m of the samples (columns 0 .. m of R)."""
     for i in range(code.shape[0]):
         op = code[i, 0]
         d = code[i, 1]
@@ -242,258 +258,258 @@ def evaluate(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: 
         b = code[i, 3]
         c = code[i, 4]
         if op == MUL:
-            for k in range(N):
-                R[d, k] = R[a, k] * R[b, k]
+            for j in range(m):
+                R[d, j] = R[a, j] * R[b, j]
         elif op == ADD:
-            for k in range(N):
-                R[d, k] = R[a, k] + R[b, k]
+            for j in range(m):
+                R[d, j] = R[a, j] + R[b, j]
         elif op == SUB:
-            for k in range(N):
-                R[d, k] = R[a, k] - R[b, k]
+            for j in range(m):
+                R[d, j] = R[a, j] - R[b, j]
         elif op == LDX:
-            for k in range(N):
-                R[d, k] = X[a, k]
+            for j in range(m):
+                R[d, j] = X[a, c0 + j]
         elif op == LDP:
             if cp:
-                for k in range(N):
-                    R[d, k] = P[a, k]
+                for j in range(m):
+                    R[d, j] = P[a, c0 + j]
             else:
                 v = P[a, 0]
-                for k in range(N):
-                    R[d, k] = v
+                for j in range(m):
+                    R[d, j] = v
         elif op == LDC:
             v = consts[a]
-            for k in range(N):
-                R[d, k] = v
+            for j in range(m):
+                R[d, j] = v
         elif op == STY:
-            for k in range(N):
-                Y[d, k] = R[a, k]
+            for j in range(m):
+                Y[d, c0 + j] = R[a, j]
         elif op == STDX:
-            for k in range(N):
-                dX[d, k] = R[a, k]
+            for j in range(m):
+                dX[d, c0 + j] = R[a, j]
         elif op == AXPY:
             v = consts[c]
-            for k in range(N):
-                R[d, k] = R[a, k] + v * R[b, k]
+            for j in range(m):
+                R[d, j] = R[a, j] + v * R[b, j]
         elif op == SCALE:
             v = consts[b]
-            for k in range(N):
-                R[d, k] = v * R[a, k]
+            for j in range(m):
+                R[d, j] = v * R[a, j]
         elif op == DIV:
-            for k in range(N):
-                R[d, k] = R[a, k] / R[b, k]
+            for j in range(m):
+                R[d, j] = R[a, j] / R[b, j]
         elif op == LDE:
             if ce:
-                for k in range(N):
-                    R[d, k] = E[a, k]
+                for j in range(m):
+                    R[d, j] = E[a, c0 + j]
             else:
                 v = E[a, 0]
-                for k in range(N):
-                    R[d, k] = v
+                for j in range(m):
+                    R[d, j] = v
         elif op == LDH:
             if ch:
-                for k in range(N):
-                    R[d, k] = H[a, k]
+                for j in range(m):
+                    R[d, j] = H[a, c0 + j]
             else:
                 v = H[a, 0]
-                for k in range(N):
-                    R[d, k] = v
+                for j in range(m):
+                    R[d, j] = v
         elif op == LDT:
             if nt > 0:
-                for k in range(N):
-                    R[d, k] = T[k]
+                for j in range(m):
+                    R[d, j] = T[c0 + j]
             else:
-                for k in range(N):
-                    R[d, k] = t0
+                for j in range(m):
+                    R[d, j] = t0
         elif op == ZDX:
-            for k in range(N):
-                dX[d, k] = 0.0
+            for j in range(m):
+                dX[d, c0 + j] = 0.0
         elif op == MOV:
-            for k in range(N):
-                R[d, k] = R[a, k]
+            for j in range(m):
+                R[d, j] = R[a, j]
         elif op == WHERE:
-            for k in range(N):
-                R[d, k] = R[b, k] if R[a, k] != 0.0 else R[c, k]
+            for j in range(m):
+                R[d, j] = R[b, j] if R[a, j] != 0.0 else R[c, j]
         elif op == NEG:
-            for k in range(N):
-                R[d, k] = -R[a, k]
+            for j in range(m):
+                R[d, j] = -R[a, j]
         elif op == SQUARE:
-            for k in range(N):
-                R[d, k] = R[a, k] * R[a, k]
+            for j in range(m):
+                R[d, j] = R[a, j] * R[a, j]
         elif op == MAX:
-            for k in range(N):
-                R[d, k] = _mx(R[a, k], R[b, k])
+            for j in range(m):
+                R[d, j] = _mx(R[a, j], R[b, j])
         elif op == MIN:
-            for k in range(N):
-                R[d, k] = _mn(R[a, k], R[b, k])
+            for j in range(m):
+                R[d, j] = _mn(R[a, j], R[b, j])
         elif op == POW:
-            for k in range(N):
-                R[d, k] = R[a, k] ** R[b, k]
+            for j in range(m):
+                R[d, j] = R[a, j] ** R[b, j]
         elif op == SIN:
-            for k in range(N):
-                R[d, k] = math.sin(R[a, k])
+            for j in range(m):
+                R[d, j] = math.sin(R[a, j])
         elif op == COS:
-            for k in range(N):
-                R[d, k] = math.cos(R[a, k])
+            for j in range(m):
+                R[d, j] = math.cos(R[a, j])
         elif op == TANH:
-            for k in range(N):
-                R[d, k] = math.tanh(R[a, k])
+            for j in range(m):
+                R[d, j] = math.tanh(R[a, j])
         elif op == ABS:
-            for k in range(N):
-                R[d, k] = abs(R[a, k])
+            for j in range(m):
+                R[d, j] = abs(R[a, j])
         elif op == SIGN:
-            for k in range(N):
-                R[d, k] = _sg(R[a, k])
+            for j in range(m):
+                R[d, j] = _sg(R[a, j])
         elif op == SQRT:
-            for k in range(N):
-                R[d, k] = math.sqrt(R[a, k])
+            for j in range(m):
+                R[d, j] = math.sqrt(R[a, j])
         elif op == EXP:
-            for k in range(N):
-                R[d, k] = math.exp(R[a, k])
+            for j in range(m):
+                R[d, j] = math.exp(R[a, j])
         elif op == LOG:
-            for k in range(N):
-                R[d, k] = math.log(R[a, k])
+            for j in range(m):
+                R[d, j] = math.log(R[a, j])
         elif op == RECIP:
-            for k in range(N):
-                R[d, k] = 1.0 / R[a, k]
+            for j in range(m):
+                R[d, j] = 1.0 / R[a, j]
         elif op == ATAN:
-            for k in range(N):
-                R[d, k] = math.atan(R[a, k])
+            for j in range(m):
+                R[d, j] = math.atan(R[a, j])
         elif op == ATAN2:
-            for k in range(N):
-                R[d, k] = math.atan2(R[a, k], R[b, k])
+            for j in range(m):
+                R[d, j] = math.atan2(R[a, j], R[b, j])
         elif op == HYPOT:
-            for k in range(N):
-                R[d, k] = math.hypot(R[a, k], R[b, k])
+            for j in range(m):
+                R[d, j] = math.hypot(R[a, j], R[b, j])
         elif op == TAN:
-            for k in range(N):
-                R[d, k] = math.tan(R[a, k])
+            for j in range(m):
+                R[d, j] = math.tan(R[a, j])
         elif op == LT:
-            for k in range(N):
-                R[d, k] = 1.0 if R[a, k] < R[b, k] else 0.0
+            for j in range(m):
+                R[d, j] = 1.0 if R[a, j] < R[b, j] else 0.0
         elif op == LE:
-            for k in range(N):
-                R[d, k] = 1.0 if R[a, k] <= R[b, k] else 0.0
+            for j in range(m):
+                R[d, j] = 1.0 if R[a, j] <= R[b, j] else 0.0
         elif op == GT:
-            for k in range(N):
-                R[d, k] = 1.0 if R[a, k] > R[b, k] else 0.0
+            for j in range(m):
+                R[d, j] = 1.0 if R[a, j] > R[b, j] else 0.0
         elif op == GE:
-            for k in range(N):
-                R[d, k] = 1.0 if R[a, k] >= R[b, k] else 0.0
+            for j in range(m):
+                R[d, j] = 1.0 if R[a, j] >= R[b, j] else 0.0
         elif op == EQ:
-            for k in range(N):
-                R[d, k] = 1.0 if R[a, k] == R[b, k] else 0.0
+            for j in range(m):
+                R[d, j] = 1.0 if R[a, j] == R[b, j] else 0.0
         elif op == NE:
-            for k in range(N):
-                R[d, k] = 1.0 if R[a, k] != R[b, k] else 0.0
+            for j in range(m):
+                R[d, j] = 1.0 if R[a, j] != R[b, j] else 0.0
         elif op == AND:
-            for k in range(N):
-                R[d, k] = 1.0 if (R[a, k] != 0.0 and R[b, k] != 0.0) else 0.0
+            for j in range(m):
+                R[d, j] = 1.0 if (R[a, j] != 0.0 and R[b, j] != 0.0) else 0.0
         elif op == OR:
-            for k in range(N):
-                R[d, k] = 1.0 if (R[a, k] != 0.0 or R[b, k] != 0.0) else 0.0
+            for j in range(m):
+                R[d, j] = 1.0 if (R[a, j] != 0.0 or R[b, j] != 0.0) else 0.0
         elif op == XOR:
-            for k in range(N):
-                R[d, k] = 1.0 if ((R[a, k] != 0.0) != (R[b, k] != 0.0)) else 0.0
+            for j in range(m):
+                R[d, j] = 1.0 if ((R[a, j] != 0.0) != (R[b, j] != 0.0)) else 0.0
         elif op == NOT:
-            for k in range(N):
-                R[d, k] = 1.0 if R[a, k] == 0.0 else 0.0
+            for j in range(m):
+                R[d, j] = 1.0 if R[a, j] == 0.0 else 0.0
         elif op == FMAX:
-            for k in range(N):
-                R[d, k] = _fmx(R[a, k], R[b, k])
+            for j in range(m):
+                R[d, j] = _fmx(R[a, j], R[b, j])
         elif op == FMIN:
-            for k in range(N):
-                R[d, k] = _fmn(R[a, k], R[b, k])
+            for j in range(m):
+                R[d, j] = _fmn(R[a, j], R[b, j])
         elif op == COPYSIGN:
-            for k in range(N):
-                R[d, k] = math.copysign(R[a, k], R[b, k])
+            for j in range(m):
+                R[d, j] = math.copysign(R[a, j], R[b, j])
         elif op == REM:
-            for k in range(N):
-                R[d, k] = _divmod(R[a, k], R[b, k])[1]
+            for j in range(m):
+                R[d, j] = _divmod(R[a, j], R[b, j])[1]
         elif op == FDIV:
-            for k in range(N):
-                R[d, k] = _divmod(R[a, k], R[b, k])[0]
+            for j in range(m):
+                R[d, j] = _divmod(R[a, j], R[b, j])[0]
         elif op == FMOD:
-            for k in range(N):
-                R[d, k] = _fmod(R[a, k], R[b, k])
+            for j in range(m):
+                R[d, j] = _fmod(R[a, j], R[b, j])
         elif op == ASIN:
-            for k in range(N):
-                R[d, k] = math.asin(R[a, k]) if abs(R[a, k]) <= 1.0 else np.nan
+            for j in range(m):
+                R[d, j] = math.asin(R[a, j]) if abs(R[a, j]) <= 1.0 else np.nan
         elif op == ACOS:
-            for k in range(N):
-                R[d, k] = math.acos(R[a, k]) if abs(R[a, k]) <= 1.0 else np.nan
+            for j in range(m):
+                R[d, j] = math.acos(R[a, j]) if abs(R[a, j]) <= 1.0 else np.nan
         elif op == SINH:
-            for k in range(N):
-                R[d, k] = math.sinh(R[a, k])
+            for j in range(m):
+                R[d, j] = math.sinh(R[a, j])
         elif op == COSH:
-            for k in range(N):
-                R[d, k] = math.cosh(R[a, k])
+            for j in range(m):
+                R[d, j] = math.cosh(R[a, j])
         elif op == ASINH:
-            for k in range(N):
-                R[d, k] = math.asinh(R[a, k])
+            for j in range(m):
+                R[d, j] = math.asinh(R[a, j])
         elif op == ACOSH:
-            for k in range(N):
-                R[d, k] = math.acosh(R[a, k]) if R[a, k] >= 1.0 else (
-                    R[a, k] if R[a, k] != R[a, k] else np.nan)
+            for j in range(m):
+                R[d, j] = math.acosh(R[a, j]) if R[a, j] >= 1.0 else (
+                    R[a, j] if R[a, j] != R[a, j] else np.nan)
         elif op == ATANH:
-            for k in range(N):
-                x = R[a, k]
+            for j in range(m):
+                x = R[a, j]
                 if abs(x) < 1.0:
-                    R[d, k] = math.atanh(x)
+                    R[d, j] = math.atanh(x)
                 elif x == 1.0:
-                    R[d, k] = np.inf
+                    R[d, j] = np.inf
                 elif x == -1.0:
-                    R[d, k] = -np.inf
+                    R[d, j] = -np.inf
                 else:
-                    R[d, k] = np.nan
+                    R[d, j] = np.nan
         elif op == EXPM1:
-            for k in range(N):
-                R[d, k] = math.expm1(R[a, k])
+            for j in range(m):
+                R[d, j] = math.expm1(R[a, j])
         elif op == EXP2:
-            for k in range(N):
-                R[d, k] = 2.0 ** R[a, k]
+            for j in range(m):
+                R[d, j] = 2.0 ** R[a, j]
         elif op == LOG1P:
-            for k in range(N):
-                R[d, k] = math.log1p(R[a, k])
+            for j in range(m):
+                R[d, j] = math.log1p(R[a, j])
         elif op == LOG2:
-            for k in range(N):
-                R[d, k] = math.log2(R[a, k])
+            for j in range(m):
+                R[d, j] = math.log2(R[a, j])
         elif op == LOG10:
-            for k in range(N):
-                R[d, k] = math.log10(R[a, k])
+            for j in range(m):
+                R[d, j] = math.log10(R[a, j])
         elif op == FLOOR:
-            for k in range(N):
-                R[d, k] = np.floor(R[a, k])
+            for j in range(m):
+                R[d, j] = np.floor(R[a, j])
         elif op == CEIL:
-            for k in range(N):
-                R[d, k] = np.ceil(R[a, k])
+            for j in range(m):
+                R[d, j] = np.ceil(R[a, j])
         elif op == TRUNC:
-            for k in range(N):
-                R[d, k] = np.trunc(R[a, k])
+            for j in range(m):
+                R[d, j] = np.trunc(R[a, j])
         elif op == RINT:
-            for k in range(N):
-                R[d, k] = np.rint(R[a, k])
+            for j in range(m):
+                R[d, j] = np.rint(R[a, j])
         elif op == CBRT:
-            for k in range(N):
-                R[d, k] = _cbrt(R[a, k])
+            for j in range(m):
+                R[d, j] = _cbrt(R[a, j])
         elif op == DEG2RAD:
-            for k in range(N):
-                R[d, k] = R[a, k] * (math.pi / 180.0)
+            for j in range(m):
+                R[d, j] = R[a, j] * (math.pi / 180.0)
         elif op == RAD2DEG:
-            for k in range(N):
-                R[d, k] = R[a, k] * (180.0 / math.pi)
+            for j in range(m):
+                R[d, j] = R[a, j] * (180.0 / math.pi)
         elif op == ISNAN:
-            for k in range(N):
-                R[d, k] = 1.0 if R[a, k] != R[a, k] else 0.0
+            for j in range(m):
+                R[d, j] = 1.0 if R[a, j] != R[a, j] else 0.0
         elif op == ISFINITE:
-            for k in range(N):
-                R[d, k] = 1.0 if abs(R[a, k]) < np.inf else 0.0
+            for j in range(m):
+                R[d, j] = 1.0 if abs(R[a, j]) < np.inf else 0.0
         elif op == ISINF:
-            for k in range(N):
-                R[d, k] = 1.0 if abs(R[a, k]) == np.inf else 0.0
+            for j in range(m):
+                R[d, j] = 1.0 if abs(R[a, j]) == np.inf else 0.0
         elif op == SIGNBIT:
-            for k in range(N):
-                R[d, k] = 1.0 if math.copysign(1.0, R[a, k]) < 0.0 else 0.0
+            for j in range(m):
+                R[d, j] = 1.0 if math.copysign(1.0, R[a, j]) < 0.0 else 0.0
         else:
             raise ValueError("evaluate: an unknown opcode")
 
