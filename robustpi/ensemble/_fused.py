@@ -1,56 +1,52 @@
-"""A compiled (numba) right-hand side fused over a whole loop, generated from its block functions.
+"""A compiled (numba) right-hand side fused over a whole loop, from its block functions.
 
 Every right-hand-side call of the numpy plan (:mod:`._plan`) is Python: it calls each
 block's numpy functions on arrays of N samples, and at small N the cost is the calls
 themselves. For a loop whose continuous part is made only of traceable blocks (every
-block of the package, and user callables written with numpy ufuncs), this module writes
-one function that loops over the N samples and computes every block of the loop per
-sample in compiled code, with no Python per call:
+block of the package, and user callables written with numpy ufuncs), this module turns
+the whole call into data, a *tape* that one compiled interpreter runs
+(:func:`._tape.evaluate`, compiled once per install), with no Python per call:
 
 1. **trace** (:mod:`._trace`): each block function the "rhs" plan calls (outputs, joint
    output-and-update, updates) is called once with symbolic state, input, time and
-   params; the float params are symbols, so the kernel takes the params as an array
-   and one kernel serves every parameter value (``params=`` at simulation time, samples);
-2. **emit**: a scalar numba function per traced block function, then one fused kernel
-   ``kernel(t0, T, X, E, H, P, dX, Y)`` that follows the plan (gathers, evaluation
-   order, held outputs of discrete blocks, linear blocks, zero rows of discrete
-   states) for each sample column ``k``;
-3. **compile** with ``numba.njit(cache=True)``: the source is written to a file named
-   by the digest of its text (:func:`cache_dir`), so numba's on-disk cache is keyed on
-   the generated text and never stale; equal loops share one kernel in a process;
-4. **verify** against the numpy plan at random points (states, inputs, times, params
+   params; the float params are symbols, so the tape reads the params from an array
+   and one tape serves every parameter value (``params=`` at simulation time, samples);
+2. **build the tape** (:class:`_Builder`): the plan's walk (gathers, evaluation order,
+   held outputs of discrete blocks, linear blocks, zero rows of discrete states, joint
+   output-and-update calls) writes instructions over the traced values, equal ones
+   merged and constant ones folded; the values get registers, reused once a value's
+   last reader is past, so a tape needs few;
+3. **verify** against the numpy plan at random points (states, inputs, times, params
    from the bound values and perturbed ones, both layouts): any disagreement beyond
    :data:`RTOL` makes the engine keep the numpy path.
 
-Whatever fails (a block that does not trace, numba missing or refusing the code,
-verification) leaves the numpy plan in place; :func:`prepare` records why
-(:class:`FusedReport`, shown by :meth:`StackedSystem.compiled_report`) and logs it at
-debug level. A loop compiles as a whole, or, when its untraceable blocks are observers
-(outputs no state derivative reads), its "derivatives" calls alone (the pruned plan);
-any other mixed loop keeps the numpy path for all its blocks. Discrete blocks' sample
-functions stay numpy; their held outputs are inputs of the kernel.
+Nothing compiles per loop: a loop costs its trace and its tape build (milliseconds), and
+the interpreter comes from numba's disk cache. Whatever fails (a block that does not
+trace, numba missing, verification) leaves the numpy plan in place; :func:`prepare`
+records why (:class:`FusedReport`, shown by :meth:`StackedSystem.compiled_report`) and
+logs it at debug level. A loop runs on a tape as a whole, or, when its untraceable
+blocks are observers (outputs no state derivative reads), its "derivatives" calls alone
+(the pruned plan); any other mixed loop keeps the numpy path for all its blocks.
+Discrete blocks' sample functions stay numpy; their held outputs are inputs of the tape.
 
-From :data:`LARGE` samples on, the engine times one call of the kernel and of the numpy
-plan and keeps the faster: per sample the kernel calls the scalar libm functions, and
+From :data:`LARGE` samples on, the engine times one call of the tape and of the numpy
+plan and keeps the faster: per sample the tape calls the scalar libm functions, and
 numpy's vectorised ones can win at large N.
 
-Switch: ``ROBUSTPI_FUSED=1`` turns the fused right-hand side on, ``0`` off
-(default: off, see :func:`enabled`); ``ROBUSTPI_COMPILED=0`` turns off every use of numba.
+Switch: on by default; ``ROBUSTPI_FUSED=0`` turns the fused right-hand side off (see
+:func:`enabled`); ``ROBUSTPI_COMPILED=0`` turns off every use of numba.
 """
 
 from __future__ import annotations
 
 import copy
 import hashlib
+import heapq
 import importlib.util
 import logging
 import os
-import sys
-import tempfile
-import threading
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -59,7 +55,7 @@ from ..blockinfo import info
 from . import _plan
 from ._trace import Node, TraceError, as_elements, trace_call
 
-__all__ = ["FusedReport", "RTOL", "cache_dir", "enabled", "prepare", "report", "wrap"]
+__all__ = ["FusedReport", "RTOL", "enabled", "listing", "prepare", "report", "wrap"]
 
 log = logging.getLogger(__name__)
 
@@ -67,65 +63,60 @@ NUMBA = importlib.util.find_spec("numba") is not None
 """Whether numba is installed (imported on first use only)."""
 
 RTOL = 1e-12
-"""Relative agreement the compiled kernel must reach with the numpy plan (on each row,
-relative to the larger of the value and 1e-3 of the row's largest magnitude)."""
+"""Relative agreement the tape must reach with the numpy plan (on each row, relative to
+the larger of the value and 1e-3 of the row's largest magnitude)."""
 
-_KERNELS: dict[str, Any] = {}
-"""Compiled kernels by the digest of their source (one per distinct loop and process)."""
-_LOCK = threading.Lock()
+
+class _VM:
+    """The module of the interpreter, :mod:`._tape`, imported on first use (it imports
+    numba, which ``import robustpi`` does not pay for)."""
+
+    def __getattr__(self, name: str) -> Any:
+        from . import _tape as module
+
+        global _tape
+        _tape = module
+        return getattr(module, name)
+
+
+_tape: Any = _VM()
 
 
 def enabled() -> bool:
-    """Whether the engine uses fused kernels: ``ROBUSTPI_FUSED=1``, numba installed, and
-    ``ROBUSTPI_COMPILED`` not 0.
+    """Whether the engine uses fused right-hand sides: numba installed, ``ROBUSTPI_FUSED``
+    not 0 and ``ROBUSTPI_COMPILED`` not 0.
+
+    Returns
+    -------
+    bool
+        Whether :meth:`StackedSystem.function` may give a tape's function.
 
     Examples
     --------
     >>> import os
-    >>> enabled() == (NUMBA and os.environ.get("ROBUSTPI_FUSED", "") == "1"
+    >>> enabled() == (NUMBA and os.environ.get("ROBUSTPI_FUSED", "") != "0"
     ...               and os.environ.get("ROBUSTPI_COMPILED", "") != "0")
     True
     """
-    return (NUMBA and os.environ.get("ROBUSTPI_FUSED", "").strip() == "1"
+    return (NUMBA and os.environ.get("ROBUSTPI_FUSED", "").strip() != "0"
             and os.environ.get("ROBUSTPI_COMPILED", "").strip() != "0")
-
-
-def cache_dir() -> Path | None:
-    """Where the generated sources and numba's cache of them live (None: no disk cache).
-
-    ``ROBUSTPI_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/robustpi/fused`` or
-    ``~/.cache/robustpi/fused``, else a folder in the temporary directory.
-    """
-    env = os.environ.get("ROBUSTPI_CACHE_DIR", "").strip()
-    candidates = [Path(env)] if env else []
-    xdg = os.environ.get("XDG_CACHE_HOME", "").strip()
-    candidates.append((Path(xdg) if xdg else Path.home() / ".cache") / "robustpi" / "fused")
-    user = getattr(os, "getuid", int)()  # 0 where there are no user ids
-    candidates.append(Path(tempfile.gettempdir()) / f"robustpi-fused-{user}")
-    for path in candidates:
-        try:
-            path.mkdir(parents=True, exist_ok=True)
-            if os.access(path, os.W_OK):
-                return path
-        except OSError:
-            continue
-    return None
 
 
 @dataclass
 class FusedReport:
-    """Whether a bound system runs on a fused kernel, and why not when it does not.
+    """Whether a bound system runs on a tape, and why not when it does not.
 
-    ``compiled``: the engine uses the kernel for its "rhs" and "derivatives" calls;
-    ``derivatives_only``: for the "derivatives" calls only (the kernel of the blocks the
+    ``compiled``: the engine uses the tape for its "rhs" and "derivatives" calls;
+    ``derivatives_only``: for the "derivatives" calls only (the tape of the blocks the
     derivatives read: ``reason`` then says why the whole loop does not compile);
     ``reason``: why not (empty when compiled); ``note``: at N >= :data:`LARGE`, the timing
     of one call both ways (and whether the numpy plan is kept, being faster); ``blocks``:
     per block name "traced", "linear", "held", "state" or why it does not trace;
-    ``compile_seconds``: the numba compile (or cache load) of this loop's kernel in this
-    process (0 when another system had made it); ``max_error``: the largest disagreement
-    with the numpy plan found by the verification (in units of :data:`RTOL`);
-    ``digest``: the digest of the generated source; ``source``: its text.
+    ``compile_seconds``: the trace and tape build of this loop in this process (0 when
+    another bound copy of it had made them; nothing is compiled per loop);
+    ``max_error``: the largest disagreement with the numpy plan found by the verification
+    (in units of :data:`RTOL`); ``digest``: the digest of the tape; ``source``: its
+    listing (:func:`listing`).
     """
 
     compiled: bool = False
@@ -151,168 +142,156 @@ def _symbolic(key: str, value: Any, user: Any = ()) -> bool:
         value.ndim == 0 or (value.ndim == 1 and key in user))
 
 
-# -- code generation -------------------------------------------------------------------------
+# -- the tape ------------------------------------------------------------------------------------
 
-_BINARY = {"add": "+", "subtract": "-", "multiply": "*", "true_divide": "/", "power": "**",
-           "float_power": "**", "less": "<", "less_equal": "<=", "greater": ">",
-           "greater_equal": ">=", "equal": "==", "not_equal": "!=", "logical_xor": "!=",
-           "bitwise_xor": "!="}
-_CALLS = {"maximum": "_mx", "minimum": "_mn", "sign": "_sg", "absolute": "abs"}
-
-_HELPERS = '''
-@njit(inline="always", **_OPT)
-def _mx(a, b):  # np.maximum: NaN propagates, the second on ties
-    if a > b or a != a:
-        return a
-    return b
+def _loads() -> set[int]:
+    """The opcodes that load a row or a constant into a register."""
+    return {_tape.LDT, _tape.LDX, _tape.LDE, _tape.LDH, _tape.LDP, _tape.LDC}
 
 
-@njit(inline="always", **_OPT)
-def _mn(a, b):  # np.minimum
-    if a < b or a != a:
-        return a
-    return b
+def _key(v: float) -> tuple:
+    """A constant's identity: its bits (so 0.0 and -0.0 differ, every NaN is one)."""
+    return ("nan",) if v != v else (float(v).hex(),)
 
 
-@njit(inline="always", **_OPT)
-def _sg(a):  # np.sign
-    if a > 0.0:
-        return 1.0
-    if a < 0.0:
-        return -1.0
-    if a != a:
-        return a
-    return 0.0
-'''
-
-_SIGNATURE = ("void(float64, float64[:], float64[:, :], float64[:, :], float64[:, :], "
-              "float64[:, :], float64[:, :], float64[:, :])")
+_LOGICAL = {"bitwise_and": "logical_and", "bitwise_or": "logical_or",
+            "bitwise_xor": "logical_xor", "invert": "logical_not"}
 
 
-def _literal(v: Any) -> str:
-    if isinstance(v, bool):
-        return repr(v)
-    v = float(v)
-    if v != v:
-        return "np.nan"
-    if v in (np.inf, -np.inf):
-        return "np.inf" if v > 0 else "(-np.inf)"
-    return repr(v) if v >= 0 and not (v == 0 and np.signbit(v)) else f"({v!r})"
+class _Builder:
+    """The tape of a bound system's plan (``kind`` "rhs" or "derivatives").
 
-
-def _expr(node: Node) -> str:
-    a = [f"v{x.id}" if isinstance(x, Node) else _literal(x) for x in node.args]
-    op = node.op
-    if op in _BINARY:
-        return f"{a[0]} {_BINARY[op]} {a[1]}"
-    if op in _CALLS:
-        return f"{_CALLS[op]}({', '.join(a)})"
-    if op == "negative":
-        return f"-{a[0]}"
-    if op == "positive":
-        return a[0]
-    if op == "square":
-        return f"{a[0]} * {a[0]}"
-    if op == "reciprocal":
-        return f"1.0 / {a[0]}"
-    if op == "where":
-        return f"{a[1]} if {a[0]} else {a[2]}"
-    if op == "float":
-        return f"1.0 if {a[0]} else 0.0"
-    if op in ("logical_and", "bitwise_and"):
-        return f"{a[0]} and {a[1]}"
-    if op in ("logical_or", "bitwise_or"):
-        return f"{a[0]} or {a[1]}"
-    if op in ("logical_not", "invert"):
-        return f"not {a[0]}"
-    return f"np.{op}({', '.join(a)})"
-
-
-_LEAF_ORDER = {"t": 0, "x": 1, "u": 2, "p": 3}
-
-
-def _function(fname: str, outs: list[Any], graph: Any) -> tuple[list[str], list[tuple]]:
-    """The source of one traced block function and the names of its arguments (leaves)."""
-    reach: set[int] = set()
-    stack = [o for o in outs if isinstance(o, Node)]
-    while stack:
-        n = stack.pop()
-        if n.id not in reach:
-            reach.add(n.id)
-            stack.extend(a for a in n.args if isinstance(a, Node))
-    nodes = [graph.nodes[i] for i in sorted(reach)]
-    leaves = sorted((n for n in nodes if n.op == "leaf"),
-                    key=lambda n: (_LEAF_ORDER[n.args[0][0]], n.id))
-    lines = ["", "", "@njit(inline=\"always\", **_OPT)",
-             f"def {fname}({', '.join(f'v{n.id}' for n in leaves)}):"]
-    lines += [f"    v{n.id} = {_expr(n)}" for n in nodes if n.op != "leaf"]
-    rets = []
-    for o in outs:
-        if isinstance(o, Node):
-            rets.append(f"v{o.id}" if o.kind == "f" else f"(1.0 if v{o.id} else 0.0)")
-        else:
-            rets.append(_literal(float(o)))
-    lines.append(f"    return {rets[0]}" if len(rets) == 1 else
-                 f"    return ({', '.join(rets)},)")
-    return lines, [n.args[0] for n in leaves]
-
-
-def _terms(coefs: np.ndarray, names: list[str]) -> str:
-    parts = []
-    for c, name in zip(coefs, names, strict=True):
-        if c == 0.0:
-            continue
-        parts.append(name if c == 1.0 else f"-{name}" if c == -1.0 else f"{_literal(c)} * {name}")
-    return " + ".join(parts)
-
-
-def _sum(*groups: str) -> str:
-    live = [g for g in groups if g]
-    if not live:
-        return "0.0"
-    return live[0] if len(live) == 1 else " + ".join(f"({g})" for g in live)
-
-
-class _Emitter:
-    """The fused kernel of a bound system's "rhs" plan."""
+    The same walk of the plan as the numpy emitter (:func:`._plan.emit`): gathers,
+    evaluation order, held outputs of discrete blocks, linear blocks, zero rows of
+    discrete states, joint output-and-update calls. It writes instructions in single
+    static assignment form over value numbers (operands are value numbers or Python
+    floats, the constants), merging equal instructions and folding constant ones; then
+    :meth:`tape` drops what no store reads and gives the values registers, a register
+    reused once its value's last reader is past.
+    """
 
     def __init__(self, eng: Any, kind: str = "rhs") -> None:
         self.eng, self.kind = eng, kind
         self.plan = _plan.build(eng, kind, False)
-        self.written: list[int] = []  # the rows of Y the kernel writes
+        self.written: list[int] = []  # the rows of Y the tape writes
         self.rows: dict[tuple[int, str], int] = {}  # (block, key) -> row of P
-        self.values: list[Any] = []
         self.held: list[tuple[int, int]] = []  # (block, first row of H)
         self.nheld = 0
-        self.funcs: list[str] = []
-        self.body: list[str] = []
         self.blocks: dict[str, str] = {}
+        # instructions: (op, dst value or -1, operand values, immediates)
+        self.ins: list[tuple[int, int, tuple[int, ...], tuple[int, ...]]] = []
+        self.memo: dict[tuple, int] = {}
+        self.consts: list[float] = []
+        self.cindex: dict[tuple, int] = {}
+        self.y: dict[int, Any] = {}  # row of Y -> its operand
 
-    def y(self, row: int) -> str:
-        return f"y{row}"
+    # values
+    def const(self, v: float) -> int:
+        """The index of constant ``v`` in the tape's constants."""
+        key = _key(v)
+        if key not in self.cindex:
+            self.cindex[key] = len(self.consts)
+            self.consts.append(float(v))
+        return self.cindex[key]
 
-    def gather(self, g: _plan.Gather | None, b: Any) -> list[str]:
+    def value(self, op: int, args: tuple[int, ...] = (), imm: tuple[int, ...] = ()) -> int:
+        """The value of ``op`` on the values ``args`` (one instruction per distinct value)."""
+        key = (op, args, imm)
+        hit = self.memo.get(key)
+        if hit is None:
+            hit = self.memo[key] = len(self.memo)
+            self.ins.append((op, hit, args, imm))
+        return hit
+
+    def reg(self, v: Any) -> int:
+        """Operand ``v`` as a value (a constant is loaded)."""
+        if isinstance(v, int):
+            return v
+        return self.value(_tape.LDC, (), (self.const(float(v)),))
+
+    def store(self, op: int, row: int, v: Any) -> None:
+        self.ins.append((op, -1, () if op == _tape.ZDX else (self.reg(v),), (row,)))
+
+    def load(self, op: int, row: int = 0) -> int:
+        return self.value(op, (), (row,))
+
+    def apply(self, name: str, args: list[Any]) -> Any:
+        """ufunc ``name`` (or "where") on operands: a value, or a float when all are floats."""
+        if all(isinstance(a, float) for a in args):
+            with np.errstate(all="ignore"):
+                if name == "where":
+                    return args[1] if args[0] else args[2]
+                name = _LOGICAL.get(name, name)  # booleans are the floats 0 and 1 here
+                return float(getattr(np, name)(*[np.float64(a) for a in args]))
+        if name == "where":
+            return self.value(_tape.WHERE, tuple(self.reg(a) for a in args))
+        if name == "power" or name == "float_power":
+            if isinstance(args[1], float) and args[1] == 2.0:  # x * x, exactly pow(x, 2)
+                return self.value(_tape.SQUARE, (self.reg(args[0]),))
+        elif name == "multiply" or name == "add" or name == "subtract":
+            # a constant operand as an immediate: c * x, x + c and x - c = x + (-c), c - x =
+            # (-x) + c are the same IEEE operations; 1 * x is x
+            i = 0 if isinstance(args[0], float) else 1 if isinstance(args[1], float) else -1
+            if i >= 0:
+                c, x = args[i], args[1 - i]
+                if name == "multiply":
+                    return x if c == 1.0 else self.value(_tape.SCALE, (x,), (self.const(c),))
+                if name == "subtract":
+                    c = -c if i == 1 else c
+                    x = x if i == 1 else self.value(_tape.NEG, (x,))
+                return self.value(_tape.ADDC, (x,), (self.const(c),))
+        if name in _tape.BINARY:
+            return self.value(_tape.BINARY[name], (self.reg(args[0]), self.reg(args[1])))
+        if name in _tape.UNARY:
+            return self.value(_tape.UNARY[name], (self.reg(args[0]),))
+        raise TraceError(f"np.{name} has no instruction")
+
+    def combination(self, terms: list[tuple[float, Any]]) -> Any:
+        """sum(c * v) over the terms (c float, v an operand), in order, zero coefficients
+        dropped: the linear maps of gathers and of linear blocks."""
+        acc: Any = None
+        for c, v in terms:
+            c = float(c)
+            if c == 0.0:
+                continue
+            if isinstance(v, float):
+                term = c * v
+                acc = term if acc is None else (
+                    acc + term if isinstance(acc, float) else self.apply("add", [acc, term]))
+                continue
+            if acc is None:
+                acc = v if c == 1.0 else self.value(_tape.NEG, (v,)) if c == -1.0 else \
+                    self.value(_tape.SCALE, (v,), (self.const(c),))
+            elif c == 1.0:
+                acc = self.apply("add", [acc, v])
+            elif c == -1.0:
+                acc = self.apply("subtract", [acc, v])
+            else:
+                acc = self.value(_tape.AXPY, (self.reg(acc), v), (self.const(c),))
+        return 0.0 if acc is None else acc
+
+    # the plan
+    def gather(self, g: _plan.Gather | None, b: Any) -> list[Any]:
         eng = self.eng
         if g is None or g.kind == "none":
             return []
         if g.kind == "zeros":
-            return ["0.0"] * g.size
+            return [0.0] * g.size
         if g.kind == "own":
             start = eng.leaves[g.block].ys.start
-            return [self.y(start + r) for r in range(g.start, g.stop)]
+            return [self.y[start + r] for r in range(g.start, g.stop)]
         if g.kind == "rows":
-            return [self.y(r) for r in range(g.start, g.stop)]
+            return [self.y[r] for r in range(g.start, g.stop)]
         if g.kind == "index":
-            return [self.y(int(r)) for r in g.index]
+            return [self.y[int(r)] for r in g.index]
         connect, external = g.maps
-        ynames = [self.y(r) for r in range(connect.shape[1])]
-        enames = [f"E[{c}, ke]" for c in range(external.shape[1])]
-        return [_sum(_terms(connect[j], ynames), _terms(external[j], enames))
-                for j in range(connect.shape[0])]
+        return [self.combination(
+            [(c, self.y[r]) for r, c in enumerate(connect[j]) if c != 0.0]
+            + [(c, self.load(_tape.LDE, r)) for r, c in enumerate(external[j]) if c != 0.0])
+            for j in range(connect.shape[0])]
 
-    def call(self, fname: str, fn: Any, b: Any, sizes: tuple[int, ...], u: list[str],
-             what: str) -> list[str]:
-        """Trace ``fn`` of block ``b``, emit its function; the kernel names of its results."""
+    def call(self, fn: Any, b: Any, sizes: tuple[int, ...], u: list[Any], what: str) -> list[Any]:
+        """Trace ``fn`` of block ``b`` and write its instructions: the operands of its results."""
         if getattr(b.sys, "traceable", True) is False:
             raise TraceError("the block declares traceable = False")
         graph, result, _ = trace_call(fn, b.nstates, b.ninputs,
@@ -324,156 +303,196 @@ class _Emitter:
         outs: list[Any] = []
         for part, n in zip(parts, sizes, strict=True):
             outs += as_elements(part, n)
-        lines, leaves = _function(fname, outs, graph)
-        lines.insert(2, f"# block '{b.name}': its {what} function, traced")
-        self.funcs += lines
-        args = []
-        for leaf in leaves:
-            if leaf[0] == "t":
-                args.append("t")
-            elif leaf[0] == "x":
-                args.append(f"X[{b.xs.start + leaf[1]}, k]")
-            elif leaf[0] == "u":
-                args.append(u[leaf[1]])
+        reach: set[int] = set()
+        stack = [o for o in outs if isinstance(o, Node)]
+        while stack:
+            node = stack.pop()
+            if node.id not in reach:
+                reach.add(node.id)
+                stack.extend(a for a in node.args if isinstance(a, Node))
+        val: dict[int, Any] = {}
+        for i in sorted(reach):
+            node = graph.nodes[i]
+            if node.op == "leaf":
+                leaf = node.args[0]
+                if leaf[0] == "t":
+                    val[i] = self.load(_tape.LDT)
+                elif leaf[0] == "x":
+                    val[i] = self.load(_tape.LDX, b.xs.start + leaf[1])
+                elif leaf[0] == "u":
+                    val[i] = u[leaf[1]]
+                else:
+                    key = (b.index, leaf[1])
+                    if key not in self.rows:
+                        self.rows[key] = len(self.rows)
+                    val[i] = self.load(_tape.LDP, self.rows[key])
+                continue
+            args = [val[a.id] if isinstance(a, Node) else float(a) for a in node.args]
+            if node.op in ("positive", "float"):
+                val[i] = args[0]
             else:
-                key = (b.index, leaf[1])
-                if key not in self.rows:
-                    self.rows[key] = len(self.values)
-                    self.values.append(self.eng._local_of[b.index][leaf[1]])
-                args.append(f"P[{self.rows[key]}, kp]")
-        names = [f"r{fname}_{j}" for j in range(len(outs))]
-        self.body.append(f"        {', '.join(names)} = "
-                         f"{fname}({', '.join(args)})")
-        return names
+                val[i] = self.apply(node.op, args)
+        return [val[o.id] if isinstance(o, Node) else float(o) for o in outs]
 
-    def linear(self, mats: tuple[np.ndarray, np.ndarray], b: Any, u: list[str],
-               with_u: bool) -> list[str]:
+    def linear(self, mats: tuple[np.ndarray, np.ndarray], b: Any, u: list[Any],
+               with_u: bool) -> list[Any]:
         first, second = mats
-        xn = [f"X[{b.xs.start + j}, k]" for j in range(b.nstates)]
-        return [_sum(_terms(first[r], xn), _terms(second[r], u) if with_u else "")
+        xs = [self.load(_tape.LDX, b.xs.start + j) for j in range(b.nstates)]
+        return [self.combination(list(zip(first[r], xs, strict=True))
+                                 + (list(zip(second[r], u, strict=True)) if with_u else []))
                 for r in range(first.shape[0])]
 
-    def source(self) -> str:
+    def build(self) -> None:
+        """Walk the plan: every instruction of the call."""
         eng, plan = self.eng, self.plan
-        joint: dict[int, list[str]] = {}
-        inputs: dict[int, list[str]] = {}
+        joint: dict[int, list[Any]] = {}
+        inputs: dict[int, list[Any]] = {}
         for o in plan.outputs:
             b = eng.leaves[o.block]
             rows = range(b.ys.start, b.ys.stop)
             if o.mode == "held":
                 self.held.append((o.block, self.nheld))
-                exprs = [f"H[{self.nheld + j}, kh]" for j in range(b.noutputs)]
+                vals = [self.load(_tape.LDH, self.nheld + j) for j in range(b.noutputs)]
                 self.nheld += b.noutputs
                 self.blocks[b.name] = "held"
             elif o.mode == "state":
-                exprs = [f"X[{b.xs.start + j}, k]" for j in range(b.noutputs)]
+                vals = [self.load(_tape.LDX, b.xs.start + j) for j in range(b.noutputs)]
                 self.blocks[b.name] = "state"
             else:
                 u = inputs[o.block] = self.gather(o.gather, b)
                 if o.mode == "linear":
                     _, _, C, D = b.linear
-                    exprs = self.linear((C, D), b, u, b.feedthrough)
+                    vals = self.linear((C, D), b, u, b.feedthrough)
                     self.blocks[b.name] = "linear"
                 else:
                     try:
                         if o.mode == "joint":
-                            names = self.call(f"f{o.block}j", info(b.sys).output_and_update,
-                                              b, (b.noutputs, b.nstates), u, "joint")
-                            exprs, joint[o.block] = names[:b.noutputs], names[b.noutputs:]
+                            res = self.call(info(b.sys).output_and_update, b,
+                                            (b.noutputs, b.nstates), u, "joint")
+                            vals, joint[o.block] = res[:b.noutputs], res[b.noutputs:]
                         else:
-                            exprs = self.call(f"f{o.block}o", b.outfcn, b, (b.noutputs,), u,
-                                              "output")
+                            vals = self.call(b.outfcn, b, (b.noutputs,), u, "output")
                     except TraceError as err:
                         self.blocks[b.name] = str(err)
                         raise TraceError(f"block '{b.name}' ({o.mode} output): {err}") from None
                     self.blocks[b.name] = "traced"
-            for r, e in zip(rows, exprs, strict=True):
+            for r, v in zip(rows, vals, strict=True):
                 self.written.append(r)
-                self.body.append(f"        {self.y(r)} = {e}")
-                self.body.append(f"        Y[{r}, k] = {self.y(r)}")
+                self.y[r] = v
+                self.store(_tape.STY, r, v)
         for a, z in plan.zero_rows:
-            self.body += [f"        dX[{r}, k] = 0.0" for r in range(a, z)]
+            for r in range(a, z):
+                self.store(_tape.ZDX, r, 0.0)
         for up in plan.updates:
             b = eng.leaves[up.block]
             u = inputs.get(up.block) if up.gather is None else self.gather(up.gather, b)
             if up.mode == "joint":
-                exprs = joint[up.block]
+                vals = joint[up.block]
             elif up.mode == "linear":
                 A, B, _, _ = b.linear
-                exprs = self.linear((A, B), b, u, True)
+                vals = self.linear((A, B), b, u, True)
                 self.blocks.setdefault(b.name, "linear")
             else:
                 try:
-                    exprs = self.call(f"f{up.block}u", b.updfcn, b, (b.nstates,), u, "update")
+                    vals = self.call(b.updfcn, b, (b.nstates,), u, "update")
                 except TraceError as err:
                     self.blocks[b.name] = str(err)
                     raise TraceError(f"block '{b.name}' (update): {err}") from None
                 self.blocks[b.name] = "traced"
-            for j, e in enumerate(exprs):
-                self.body.append(f"        dX[{b.xs.start + j}, k] = {e}")
-        head = [
-            f"# generated by robustpi.ensemble._fused from the block functions of '{eng.name}'",
-            "import numpy as np",
-            "from numba import njit",
-            "",
-            '_OPT = {"cache": CACHE, "nogil": True, "error_model": "numpy"}',
-        ]
-        kernel = ["", "", f'@njit("{_SIGNATURE}", **_OPT)',
-                  "def kernel(t0, T, X, E, H, P, dX, Y):",
-                  "    nt = T.shape[0]",
-                  "    ce = E.shape[1] > 1",
-                  "    ch = H.shape[1] > 1",
-                  "    cp = P.shape[1] > 1",
-                  "    for k in range(X.shape[1]):",
-                  "        t = T[k] if nt > 0 else t0",
-                  "        ke = k if ce else 0",
-                  "        kh = k if ch else 0",
-                  "        kp = k if cp else 0"]
-        return "\n".join(head) + "\n" + _HELPERS + "\n".join(self.funcs + kernel + self.body) \
-            + "\n"
+            for j, v in enumerate(vals):
+                self.store(_tape.STDX, b.xs.start + j, v)
+
+    def tape(self) -> _tape.Tape:
+        """The instructions with registers: dead values dropped, registers reused."""
+        live: set[int] = set()
+        kept = []
+        for ins in reversed(self.ins):  # what the stores read
+            op, dst, args, _ = ins
+            if dst < 0 or dst in live:
+                kept.append(ins)
+                live.update(args)
+        kept.reverse()
+        # loads (no operands) just before their first reader: a register is taken late
+        loads = _loads()
+        first: dict[int, int] = {}
+        for i, (_, _, args, _) in enumerate(kept):
+            for a in args:
+                first.setdefault(a, i)
+        sunk: dict[int, list] = {}
+        for ins in kept:
+            if ins[0] in loads:
+                sunk.setdefault(first[ins[1]], []).append(ins)
+        order = []
+        for i, ins in enumerate(kept):
+            order += sunk.get(i, [])
+            if ins[0] not in loads:
+                order.append(ins)
+        kept = order
+        last: dict[int, int] = {}
+        for i, (_, _, args, _) in enumerate(kept):
+            for a in args:
+                last[a] = i
+        where: dict[int, int] = {}
+        free: list[int] = []
+        nreg = 0
+        code = np.zeros((len(kept), 5), dtype=np.int64)
+        for i, (op, dst, args, imm) in enumerate(kept):
+            regs = [where[a] for a in args]
+            for a in set(args):  # an operand read for the last time frees its register
+                if last[a] == i:  # (every instruction reads a column before writing it)
+                    heapq.heappush(free, where.pop(a))
+            if dst >= 0:
+                if free:
+                    r = heapq.heappop(free)
+                else:
+                    r, nreg = nreg, nreg + 1
+                where[dst] = r
+            if op in loads:
+                row = [op, where[dst], imm[0], 0, 0]
+            elif dst < 0:  # a store: (op, row, value)
+                row = [op, imm[0], regs[0] if regs else 0, 0, 0]
+            elif op == _tape.SCALE or op == _tape.ADDC:
+                row = [op, where[dst], regs[0], imm[0], 0]
+            elif op == _tape.AXPY:
+                row = [op, where[dst], regs[0], regs[1], imm[0]]
+            else:
+                row = [op, where[dst]] + regs + [0] * (3 - len(regs))
+            code[i] = row
+        eng = self.eng
+        return _tape.Tape(code, np.array(self.consts), nreg, eng.nstates, eng._ny,
+                          eng.ninputs, self.nheld, len(self.rows))
 
 
-# -- compiling -------------------------------------------------------------------------------
-
-def _load(text: str, digest: str) -> Any:
-    """The kernel of ``text``: from the process's table, numba's disk cache or a compile."""
-    with _LOCK:
-        kernel = _KERNELS.get(digest)
-        if isinstance(kernel, Exception):  # numba refused this text before: not again
-            raise kernel
-        if kernel is not None:
-            return kernel
-        try:
-            kernel = _compile(text, digest)
-        except Exception as err:  # noqa: BLE001 - kept, so a refused text is not recompiled
-            _KERNELS[digest] = err
-            raise
-        _KERNELS[digest] = kernel
-        return kernel
+_NAMES = {v: k for k, v in {**_tape.OPS, **_tape.BINARY, **_tape.UNARY}.items()}
 
 
-def _compile(text: str, digest: str) -> Any:
-    """Import the kernel of ``text`` from its file (numba's disk cache) or compile it."""
-    folder = cache_dir()
-    name = f"robustpi_fused_{digest}"
-    if folder is not None:
-        text = text.replace("CACHE", "True", 1)
-        path = folder / f"{name}.py"
-        if not path.exists() or path.read_text() != text:
-            tmp = folder / f".{name}.{os.getpid()}.tmp"
-            tmp.write_text(text)
-            os.replace(tmp, path)
-        spec = importlib.util.spec_from_file_location(name, path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module  # numba's cache refers to the functions by module
-        spec.loader.exec_module(module)
-        kernel = module.kernel
-    else:  # pragma: no cover - no writable folder: compile in memory, no disk cache
-        text = text.replace("CACHE", "False", 1)
-        ns: dict[str, Any] = {"__name__": name}
-        exec(compile(text, f"<{name}>", "exec"), ns)  # noqa: S102 - generated text
-        kernel = ns["kernel"]
-    return kernel
+def listing(tape: _tape.Tape) -> str:
+    """A tape as text, one instruction a line (what :attr:`FusedReport.source` shows)."""
+    lines = [f"# {len(tape.code)} instructions, {tape.nreg} registers, "
+             f"{len(tape.consts)} constants"]
+    consts = tape.consts.tolist()
+    for op, d, a, b, c in tape.code.tolist():
+        name = _NAMES.get(op, str(op))
+        if op in _loads():
+            src = f"const {consts[a]!r}" if op == _tape.LDC else f"row {a}"
+            lines.append(f"r{d} = {name} {src}")
+        elif op in (_tape.STY, _tape.STDX):
+            lines.append(f"{name} row {d} = r{a}")
+        elif op == _tape.ZDX:
+            lines.append(f"{name} row {d}")
+        elif op == _tape.SCALE:
+            lines.append(f"r{d} = {consts[b]!r} * r{a}")
+        elif op == _tape.ADDC:
+            lines.append(f"r{d} = r{a} + {consts[b]!r}")
+        elif op == _tape.AXPY:
+            lines.append(f"r{d} = r{a} + {consts[c]!r} * r{b}")
+        elif op == _tape.WHERE:
+            lines.append(f"r{d} = where(r{a}, r{b}, r{c})")
+        elif op in _tape.BINARY.values():
+            lines.append(f"r{d} = {name}(r{a}, r{b})")
+        else:
+            lines.append(f"r{d} = {name}(r{a})")
+    return "\n".join(lines) + "\n"
 
 
 _NO_T = np.zeros(0)
@@ -482,23 +501,31 @@ _EMPTY = np.zeros((0, 1))
 
 @dataclass
 class _Layout:
-    """What an emitter found for a loop's structure: shared by every bound copy of it."""
+    """What the builder made of a loop's structure: shared by every bound copy of it."""
 
-    text: str
+    tape: Any  # the _tape.Tape
     digest: str
     rows: list[tuple[int, str]]  # (block, key) of each row of P
     held: list[tuple[int, int]]
     nheld: int
     written: list[int]
     blocks: dict[str, str]
+    seconds: float  # the trace and tape build
     verified: float | None = None  # the full verification's error, once made
 
 
 class _Fused:
-    """A bound system's kernel with its param array and its tables."""
+    """A bound system's tape with its param array and its tables.
 
-    def __init__(self, kernel: Any, layout: _Layout, eng: Any) -> None:
-        self.kernel = kernel
+    ``tape`` (:class:`._tape.Tape`), ``P`` the traced params (one column, or one per
+    sample), ``held`` the (block, first row of H) of the held outputs, read from
+    ``held_values`` (the bound system's dict of them) by :meth:`held_array`.
+    """
+
+    def __init__(self, layout: _Layout, eng: Any) -> None:
+        self.tape = layout.tape
+        self.code, self.consts = self.tape.code, self.tape.consts
+        self.width = max(self.tape.nreg, 1)
         self.held = list(layout.held)
         self.nheld = layout.nheld
         self.n, self.ny, self.ne = eng.nstates, eng._ny, eng.ninputs
@@ -522,7 +549,7 @@ class _Fused:
     def run(self, t: Any, X2: np.ndarray, e: Any, held: dict, dX2: np.ndarray,
             Y2: np.ndarray) -> bool:
         """Evaluate into dX2, Y2 (both (., N)); False when the call's shapes are not the
-        kernel's (the caller then takes the numpy path)."""
+        tape's (the caller then takes the numpy path)."""
         N = X2.shape[1]
         if (not self.free and self.P.shape[1] != N) or X2.dtype.char != "d" \
                 or dX2.dtype.char != "d":
@@ -536,17 +563,14 @@ class _Fused:
             elif T.size != N:
                 return False
             else:
-                t0 = 0.0
-                if not T.flags.writeable:
-                    T = T.copy()
+                t0, T = 0.0, _c(T)
         if e is None or not self.ne:
             E = _EMPTY
         else:
             E = np.asarray(e, dtype=float).reshape(self.ne, -1)
             if E.shape[1] not in (1, N):
                 return False
-            if not E.flags.writeable:
-                E = E.copy()
+            E = _c(E)
         if self.nheld:
             parts = [np.asarray(held[i], dtype=float).reshape(self.sizes[i], -1)
                      for i, _ in self.held]
@@ -556,10 +580,22 @@ class _Fused:
             H = np.concatenate(parts) if len(parts) > 1 else np.array(parts[0])
         else:
             H = _EMPTY
-        if not X2.flags.writeable:
-            X2 = X2.copy()
-        self.kernel(t0, T, X2, E, H, self.P, dX2, Y2)
+        # the interpreter is compiled for C-contiguous, writeable float64 arrays only
+        dX3 = dX2 if dX2.flags.c_contiguous else np.empty(dX2.shape)
+        Y3 = Y2 if Y2.flags.c_contiguous else np.empty(Y2.shape)
+        R = np.empty((self.width, min(N, _tape.CHUNK) or 1))
+        _tape.evaluate(self.code, self.consts, t0, T, _c(X2), E, H, self.P, dX3, Y3, R)
+        if dX3 is not dX2:
+            dX2[...] = dX3
+        if Y3 is not Y2:
+            Y2[...] = Y3
         return True
+
+
+def _c(a: np.ndarray) -> np.ndarray:
+    """``a`` as a C-contiguous, writeable array (itself when it is one)."""
+    f = a.flags
+    return a if f.c_contiguous and f.writeable else np.array(a, order="C")
 
 
 def _wrap_rhs(fz: _Fused, numpy_fn: Any, derivatives: bool, single: bool) -> Any:
@@ -583,12 +619,14 @@ def _wrap_rhs(fz: _Fused, numpy_fn: Any, derivatives: bool, single: bool) -> Any
                 return numpy_fn(t, X, e, out)
             return dX if derivatives else (dX, Y)
     rhs.fused = True
+    rhs.tape = fz.tape  # for compiled callers (the drivers): the tape and its arrays
+    rhs.fz = fz
     return rhs
 
 
 def wrap(eng: Any, kind: str, single: bool, numpy_fn: Any) -> Any:
     """The fused function of variant ``kind`` ("rhs" or "derivatives") of the bound system
-    ``eng``, or ``numpy_fn`` when the system has no verified kernel (:func:`prepare`).
+    ``eng``, or ``numpy_fn`` when the system has no verified tape (:func:`prepare`).
 
     Parameters
     ----------
@@ -600,7 +638,7 @@ def wrap(eng: Any, kind: str, single: bool, numpy_fn: Any) -> Any:
         python-control's layout (n,) instead of (n, N).
     numpy_fn : callable
         The numpy plan's function of the same variant: the fallback (also for a call
-        whose shapes the kernel was not made for).
+        whose shapes the tape was not made for).
 
     Returns
     -------
@@ -619,7 +657,7 @@ def wrap(eng: Any, kind: str, single: bool, numpy_fn: Any) -> Any:
 
 
 LARGE = 200
-"""From this many samples on, :func:`wrap` times the kernel against the numpy plan and
+"""From this many samples on, :func:`wrap` times the tape against the numpy plan and
 keeps the faster (numpy's vectorised transcendental functions can win at large N)."""
 
 
@@ -647,9 +685,9 @@ def _faster(eng: Any, fused: Any, numpy_fn: Any) -> bool:
 
 
 def prepare(eng: Any, kind: str = "rhs") -> _Fused | None:
-    """The bound system's verified kernel of plan ``kind`` (made once per bound system), or None.
+    """The bound system's verified tape of plan ``kind`` (made once per bound system), or None.
 
-    ``kind`` "rhs" is the kernel of every block (dX and Y); "derivatives" the kernel of
+    ``kind`` "rhs" is the tape of every block (dX and Y); "derivatives" the tape of
     the blocks the derivatives read (the pruned plan), tried when the former fails (a
     loop whose untraceable blocks are observers). The report (:class:`FusedReport`) is
     kept with the system's generated functions (``eng._plan_cache["fused report"]``,
@@ -704,41 +742,42 @@ def _layout(eng: Any, kind: str) -> _Layout:
         raise hit
     if hit is not None:
         return hit
-    em = _Emitter(eng, kind)
+    start = time.perf_counter()
+    bd = _Builder(eng, kind)
     try:
-        text = em.source()
+        bd.build()
     except TraceError as err:
-        err.blocks = dict(em.blocks)
+        err.blocks = dict(bd.blocks)
         shared[key] = err
         raise
-    layout = _Layout(text, hashlib.sha256(text.encode()).hexdigest()[:20], list(em.rows),
-                     em.held, em.nheld, em.written, dict(em.blocks))
+    tape = bd.tape()
+    digest = hashlib.sha256(tape.code.tobytes() + tape.consts.tobytes()).hexdigest()[:20]
+    layout = _Layout(tape, digest, list(bd.rows), bd.held, bd.nheld, bd.written,
+                     dict(bd.blocks), time.perf_counter() - start)
     shared[key] = layout
     return layout
 
 
 def _build(eng: Any, report: FusedReport, kind: str) -> _Fused | None:
+    if not NUMBA:
+        report.reason = "numba is not installed"
+        return None
+    fresh = ("fused", _signature(eng, kind)) not in eng._shared
     try:
         layout = _layout(eng, kind)
     except TraceError as err:
         report.blocks = dict(getattr(err, "blocks", {}))
         raise
     report.blocks, report.digest = dict(layout.blocks), layout.digest
-    report.source = layout.text.replace("CACHE", str(cache_dir() is not None), 1)
-    if not NUMBA:
-        report.reason = "numba is not installed"
-        return None
-    fresh = layout.digest not in _KERNELS
-    start = time.perf_counter()
-    kernel = _load(layout.text, layout.digest)
-    report.compile_seconds = time.perf_counter() - start if fresh else 0.0
-    fz = _Fused(kernel, layout, eng)
+    report.source = listing(layout.tape)
+    report.compile_seconds = layout.seconds if fresh else 0.0
+    fz = _Fused(layout, eng)
     if layout.verified is None:  # the full verification, once per layout
         layout.verified = verify(eng, fz, layout)
     err = max(layout.verified, check(eng, fz, layout))  # and at this system's own values
     report.max_error = err
     if not err <= 1.0:
-        report.reason = (f"the compiled kernel disagrees with the numpy plan: error "
+        report.reason = (f"the tape disagrees with the numpy plan: error "
                          f"{err * RTOL:.3g} relative (limit {RTOL:g})")
         return None
     return fz
@@ -783,7 +822,7 @@ def _error(c: np.ndarray, r: np.ndarray) -> float:
 
 def verify(eng: Any, fz: _Fused, layout: _Layout, M: int = 12, seed: int = 20140514,
            full: bool = True) -> float:
-    """The largest disagreement (in units of :data:`RTOL`) of the kernel with the numpy plan.
+    """The largest disagreement (in units of :data:`RTOL`) of the tape with the numpy plan.
 
     At M random points of a copy of ``eng`` bound to the bound param values and to
     perturbed ones: states of three scales, random external inputs, held outputs and
@@ -799,7 +838,7 @@ def verify(eng: Any, fz: _Fused, layout: _Layout, M: int = 12, seed: int = 20140
     e = rng.standard_normal((eng.ninputs, 1)) if eng.ninputs else None
     for i, _ in fz.held:
         vb._held[i] = rng.standard_normal((eng.leaves[i].noutputs, M))
-    vz = _Fused(fz.kernel, layout, vb)
+    vz = _Fused(layout, vb)
     ref = _plan.emit(_plan.build(vb, "rhs", False), vb)
     rows = np.array(layout.written, dtype=int)
     worst = 0.0
@@ -829,7 +868,7 @@ def verify(eng: Any, fz: _Fused, layout: _Layout, M: int = 12, seed: int = 20140
         for i, _ in fz.held:
             b1._held[i] = vb._held[i][:, 0].copy()
         ref1 = _plan.emit(_plan.build(b1, "rhs", True), b1)
-        z1 = _Fused(fz.kernel, layout, b1)
+        z1 = _Fused(layout, b1)
         one = _wrap_rhs(z1, None, False, True)
         x = X[:, 0].copy()
         t = float(rng.uniform(0, 10))
@@ -859,19 +898,19 @@ def check(eng: Any, fz: _Fused, layout: _Layout, seed: int = 19) -> float:
     with np.errstate(all="ignore"):
         dX_r, Y_r = _plan.interpret(_plan.build(vb, "rhs", False), vb, t, X, e)
         dX, Y = np.empty((n, M)), np.empty((ny, M))
-        if not _Fused(fz.kernel, layout, vb).run(t, X, e, vb._held, dX, Y):
+        if not _Fused(layout, vb).run(t, X, e, vb._held, dX, Y):
             return np.inf
         return max(_error(dX, dX_r), _error(Y[rows], Y_r[rows]))
 
 
 def report(eng: Any) -> FusedReport:
-    """The :class:`FusedReport` of the kernel the bound system ``eng`` uses (made if needed).
+    """The :class:`FusedReport` of the tape the bound system ``eng`` uses (made if needed).
 
     With the fused right-hand side off (:func:`enabled`), a report that says so.
     """
     if not enabled():
-        return FusedReport(reason="the fused right-hand side is off (ROBUSTPI_FUSED=1 turns it "
-                                  "on; it needs numba, and ROBUSTPI_COMPILED not 0)")
+        return FusedReport(reason="the fused right-hand side is off (ROBUSTPI_FUSED=0 or "
+                                  "ROBUSTPI_COMPILED=0, or numba is not installed)")
     if prepare(eng) is not None:
         return eng._plan_cache["fused report"]
     whole = eng._plan_cache["fused report"]

@@ -25,6 +25,7 @@ op                     effect (per column k)
 ``ZDX``                ``dX[d, k] = 0.0``
 ``MOV``                ``R[d] = R[a]``
 ``SCALE``              ``R[d] = consts[b] * R[a]``
+``ADDC``               ``R[d] = R[a] + consts[b]``
 ``AXPY``               ``R[d] = R[a] + consts[c] * R[b]``
 ``WHERE``              ``R[d] = R[b] if R[a] != 0 else R[c]``
 binary ufuncs          ``R[d] = f(R[a], R[b])`` (:data:`BINARY`)
@@ -57,7 +58,7 @@ CHUNK = 128
 columns) stay in the processor's cache however large N is."""
 
 # -- opcodes (module constants: numba folds them into the compiled dispatch) -------------------
-LDT, LDX, LDE, LDH, LDP, LDC, STY, STDX, ZDX, MOV, SCALE, AXPY, WHERE = range(13)
+LDT, LDX, LDE, LDH, LDP, LDC, STY, STDX, ZDX, MOV, SCALE, AXPY, WHERE, ADDC = range(14)
 ADD, SUB, MUL, DIV, POW, MAX, MIN, FMAX, FMIN, ATAN2, HYPOT, COPYSIGN, REM, FMOD, FDIV = \
     range(20, 35)
 LT, LE, GT, GE, EQ, NE, AND, OR, XOR = range(40, 49)
@@ -90,6 +91,7 @@ UNARY: dict[str, int] = {
 OPS: dict[str, int] = {
     "LDT": LDT, "LDX": LDX, "LDE": LDE, "LDH": LDH, "LDP": LDP, "LDC": LDC, "STY": STY,
     "STDX": STDX, "ZDX": ZDX, "MOV": MOV, "SCALE": SCALE, "AXPY": AXPY, "WHERE": WHERE,
+    "ADDC": ADDC,
 }
 """The opcodes that are not ufuncs, by name."""
 
@@ -211,7 +213,7 @@ def evaluate(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: 
     code : ndarray of int64, shape (ninstr, 5)
         The instructions (module docstring).
     consts : ndarray of float64, shape (nconst,)
-        The constants ``LDC``, ``SCALE`` and ``AXPY`` read.
+        The constants ``LDC``, ``SCALE``, ``ADDC`` and ``AXPY`` read.
     t0 : float
         The time of every sample when T is empty.
     T : ndarray, shape (0,) or (N,)
@@ -295,6 +297,10 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
             v = consts[b]
             for j in range(m):
                 R[d, j] = v * R[a, j]
+        elif op == ADDC:
+            v = consts[b]
+            for j in range(m):
+                R[d, j] = R[a, j] + v
         elif op == DIV:
             for j in range(m):
                 R[d, j] = R[a, j] / R[b, j]
