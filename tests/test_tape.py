@@ -137,6 +137,35 @@ def test_loads_broadcast_and_chunks_cover_every_sample(N, cols, per_sample_t):
     np.testing.assert_array_equal(dX[0], 0.0)
 
 
+@pytest.mark.parametrize("N", [1, 2, tp.CHUNK + 3])
+def test_a_value_that_reads_no_state_is_computed_once_and_is_the_same(N):
+    """sin(t) * p + e - h marked UNIFORM (mask: time, inputs, held, params) equals the
+    unmarked instruction's result whether T, E, H, P have one column or one per sample."""
+    rng = np.random.default_rng(7)
+    X = rng.standard_normal((1, N))
+    body = [[tp.LDT, 0, 0, 0, 0], [tp.SIN, 0, 0, 0, 0], [tp.LDP, 1, 0, 0, 0],
+            [tp.MUL, 0, 0, 1, 0], [tp.LDE, 1, 0, 0, 0], [tp.ADD, 0, 0, 1, 0],
+            [tp.LDH, 1, 0, 0, 0], [tp.SUB, 0, 0, 1, 0], [tp.LDX, 1, 0, 0, 0],
+            [tp.ADD, 1, 1, 0, 0], [tp.STY, 0, 0, 0, 0], [tp.STDX, 0, 1, 0, 0]]
+    marked = [list(r) for r in body]
+    for r, mask in ((1, 1), (3, 9), (5, 11), (7, 15)):
+        marked[r][0] += tp.UNIFORM * (1 + mask)
+    for cols in ((1, 1, 1, 1), (N, 1, 1, 1), (1, N, 1, 1), (1, 1, N, 1), (1, 1, 1, N)):
+        T = rng.uniform(0, 5, N) if cols[0] == N and N > 1 else np.zeros(0)
+        E, H, P = (rng.standard_normal((1, c)) for c in cols[1:])
+        out = []
+        for code in (body, marked):
+            dX, Y = np.empty((1, N)), np.empty((1, N))
+            tp.evaluate(np.array(code), np.zeros(0), 0.7, T, X, E, H, P, dX, Y,
+                        np.empty((2, min(N, tp.CHUNK))))
+            out.append((dX, Y))
+        t = T if T.size else 0.7
+        np.testing.assert_array_equal(out[0][1][0], np.broadcast_to(
+            np.sin(t) * P[0] + E[0] - H[0], (N,)))
+        for a, b in zip(out[0], out[1], strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
 def test_a_narrow_scratch_and_an_unknown_opcode_raise():
     X = np.ones((1, 5))
     with pytest.raises(ValueError, match="fewer columns"):
@@ -150,6 +179,7 @@ def test_a_narrow_scratch_and_an_unknown_opcode_raise():
 def _reads_writes(row: list[int]) -> tuple[list[int], list[int]]:
     """The registers an instruction reads and writes (the VM's table, independently)."""
     op, d, a, b, c = row
+    op &= tp.UNIFORM - 1  # without the mark of a value that reads no state
     if op in (tp.LDT, tp.LDX, tp.LDE, tp.LDH, tp.LDP, tp.LDC):
         return [], [d]
     if op in (tp.STY, tp.STDX):

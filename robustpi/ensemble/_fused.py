@@ -47,6 +47,7 @@ import logging
 import os
 import time
 from dataclasses import dataclass, field
+from threading import get_ident
 from typing import Any
 
 import numpy as np
@@ -436,12 +437,18 @@ class _Builder:
         free: list[int] = []
         nreg = 0
         code = np.zeros((len(kept), 5), dtype=np.int64)
+        # what each value reads: time 1, inputs 2, held outputs 4, params 8, states 16
+        reads = {_tape.LDT: 1, _tape.LDE: 2, _tape.LDH: 4, _tape.LDP: 8, _tape.LDX: 16,
+                 _tape.LDC: 0}
+        mask: dict[int, int] = {}
         for i, (op, dst, args, imm) in enumerate(kept):
             regs = [where[a] for a in args]
             for a in set(args):  # an operand read for the last time frees its register
                 if last[a] == i:  # (every instruction reads a column before writing it)
                     heapq.heappush(free, where.pop(a))
             if dst >= 0:
+                mask[dst] = reads[op] if op in loads else \
+                    int(np.bitwise_or.reduce([mask[a] for a in args], initial=0))
                 if free:
                     r = heapq.heappop(free)
                 else:
@@ -457,6 +464,8 @@ class _Builder:
                 row = [op, where[dst], regs[0], regs[1], imm[0]]
             else:
                 row = [op, where[dst]] + regs + [0] * (3 - len(regs))
+            if dst >= 0 and op not in loads and not mask[dst] & 16:
+                row[0] += _tape.UNIFORM * (1 + mask[dst])  # reads no state
             code[i] = row
         eng = self.eng
         return _tape.Tape(code, np.array(self.consts), nreg, eng.nstates, eng._ny,
@@ -472,6 +481,8 @@ def listing(tape: _tape.Tape) -> str:
              f"{len(tape.consts)} constants"]
     consts = tape.consts.tolist()
     for op, d, a, b, c in tape.code.tolist():
+        mark = "  # no state" if op >= _tape.UNIFORM else ""
+        op &= _tape.UNIFORM - 1
         name = _NAMES.get(op, str(op))
         if op in _loads():
             src = f"const {consts[a]!r}" if op == _tape.LDC else f"row {a}"
@@ -492,6 +503,7 @@ def listing(tape: _tape.Tape) -> str:
             lines.append(f"r{d} = {name}(r{a}, r{b})")
         else:
             lines.append(f"r{d} = {name}(r{a})")
+        lines[-1] += mark
     return "\n".join(lines) + "\n"
 
 
@@ -533,6 +545,7 @@ class _Fused:
         self.free = self.P.shape[1] == 1  # every param one value: any number of columns
         self.held_values = eng._held  # the dict the sample function fills (not eng: no cycle)
         self.sizes = {i: eng.leaves[i].noutputs for i, _ in layout.held}
+        self._scratch: dict[int, np.ndarray] = {}  # R by thread (evaluate releases the GIL)
 
     @staticmethod
     def params(layout: _Layout, eng: Any) -> np.ndarray:
@@ -583,7 +596,9 @@ class _Fused:
         # the interpreter is compiled for C-contiguous, writeable float64 arrays only
         dX3 = dX2 if dX2.flags.c_contiguous else np.empty(dX2.shape)
         Y3 = Y2 if Y2.flags.c_contiguous else np.empty(Y2.shape)
-        R = np.empty((self.width, min(N, _tape.CHUNK) or 1))
+        R = self._scratch.get(get_ident())
+        if R is None:
+            R = self._scratch[get_ident()] = np.empty((self.width, _tape.CHUNK))
         _tape.evaluate(self.code, self.consts, t0, T, _c(X2), E, H, self.P, dX3, Y3, R)
         if dX3 is not dX2:
             dX2[...] = dX3
@@ -603,12 +618,14 @@ def _wrap_rhs(fz: _Fused, numpy_fn: Any, derivatives: bool, single: bool) -> Any
 
     if single:
         def rhs(t, X, e, out):
-            dX = np.empty(n) if out is None else out
-            Y = np.empty(ny)
-            if X.ndim != 1 or not fz.run(t, X.reshape(n, 1), e, held,
-                                         dX.reshape(n, 1), Y.reshape(ny, 1)):
+            if X.ndim != 1:
                 return numpy_fn(t, X, e, out)
-            return dX if derivatives else (dX, Y)
+            dX2 = np.empty((n, 1)) if out is None else out.reshape(n, 1)
+            Y2 = np.empty((ny, 1))
+            if not fz.run(t, X.reshape(n, 1), e, held, dX2, Y2):
+                return numpy_fn(t, X, e, out)
+            dX = dX2[:, 0] if out is None else out
+            return dX if derivatives else (dX, Y2[:, 0])
     else:
         def rhs(t, X, e, out):
             if X.ndim != 2:

@@ -32,6 +32,9 @@ binary ufuncs          ``R[d] = f(R[a], R[b])`` (:data:`BINARY`)
 unary ufuncs           ``R[d] = f(R[a])`` (:data:`UNARY`)
 =====================  ======================================================================
 
+An instruction that writes a register may carry the mark :data:`UNIFORM` (a value that
+reads no state: computed once when its inputs are the same for every sample).
+
 The ufuncs have numpy's semantics on every value (NaN propagation of maximum and
 minimum, sign of NaN, 0/0, infinities, a negative base to a fractional power, signed
 zeros); booleans are the floats 0.0 and 1.0 (comparisons, logical operations and the
@@ -51,7 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-__all__ = ["BINARY", "CHUNK", "OPS", "UNARY", "Tape", "evaluate", "warm"]
+__all__ = ["BINARY", "CHUNK", "OPS", "UNARY", "UNIFORM", "Tape", "evaluate", "warm"]
 
 CHUNK = 128
 """Columns per pass over the instructions: the registers of one pass (nreg rows of CHUNK
@@ -65,6 +68,13 @@ LT, LE, GT, GE, EQ, NE, AND, OR, XOR = range(40, 49)
 NEG, ABS, SQRT, SQUARE, RECIP, SIN, COS, TAN, ASIN, ACOS, ATAN, SINH, COSH, TANH, ASINH, \
     ACOSH, ATANH, EXP, EXPM1, EXP2, LOG, LOG1P, LOG2, LOG10, SIGN, FLOOR, CEIL, TRUNC, RINT, \
     CBRT, DEG2RAD, RAD2DEG, NOT, ISNAN, ISFINITE, ISINF, SIGNBIT = range(60, 97)
+
+UNIFORM = 256
+"""An instruction's opcode plus ``UNIFORM * (1 + mask)`` marks a value that reads no state:
+only the time (``mask`` bit 1), external inputs (2), held outputs (4) and params (8). When
+every input it reads has one column for all samples (T empty, E, H or P of one column),
+:func:`evaluate` computes it once per pass and copies it across (``sin(t)`` of a reference
+is one sine, not N)."""
 
 BINARY: dict[str, int] = {
     "add": ADD, "subtract": SUB, "multiply": MUL, "true_divide": DIV, "power": POW,
@@ -255,18 +265,24 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
     """The instructions on columns c0 .. c0 + m of the samples (columns 0 .. m of R)."""
     for i in range(code.shape[0]):
         op = code[i, 0]
+        mm = m
+        if op >= UNIFORM:  # the same in every column when its inputs are: column 0 only
+            u = (op >> 8) - 1
+            op = op & 255
+            if not ((u & 1 and nt > 0) or (u & 2 and ce) or (u & 4 and ch) or (u & 8 and cp)):
+                mm = 1
         d = code[i, 1]
         a = code[i, 2]
         b = code[i, 3]
         c = code[i, 4]
         if op == MUL:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = R[a, j] * R[b, j]
         elif op == ADD:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = R[a, j] + R[b, j]
         elif op == SUB:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = R[a, j] - R[b, j]
         elif op == LDX:
             for j in range(m):
@@ -291,18 +307,18 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
                 dX[d, c0 + j] = R[a, j]
         elif op == AXPY:
             v = consts[c]
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = R[a, j] + v * R[b, j]
         elif op == SCALE:
             v = consts[b]
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = v * R[a, j]
         elif op == ADDC:
             v = consts[b]
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = R[a, j] + v
         elif op == DIV:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = R[a, j] / R[b, j]
         elif op == LDE:
             if ce:
@@ -331,134 +347,134 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
             for j in range(m):
                 dX[d, c0 + j] = 0.0
         elif op == MOV:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = R[a, j]
         elif op == WHERE:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = R[b, j] if R[a, j] != 0.0 else R[c, j]
         elif op == NEG:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = -R[a, j]
         elif op == SQUARE:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = R[a, j] * R[a, j]
         elif op == MAX:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = _mx(R[a, j], R[b, j])
         elif op == MIN:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = _mn(R[a, j], R[b, j])
         elif op == POW:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = R[a, j] ** R[b, j]
         elif op == SIN:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.sin(R[a, j])
         elif op == COS:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.cos(R[a, j])
         elif op == TANH:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.tanh(R[a, j])
         elif op == ABS:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = abs(R[a, j])
         elif op == SIGN:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = _sg(R[a, j])
         elif op == SQRT:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.sqrt(R[a, j])
         elif op == EXP:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.exp(R[a, j])
         elif op == LOG:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.log(R[a, j])
         elif op == RECIP:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = 1.0 / R[a, j]
         elif op == ATAN:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.atan(R[a, j])
         elif op == ATAN2:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.atan2(R[a, j], R[b, j])
         elif op == HYPOT:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.hypot(R[a, j], R[b, j])
         elif op == TAN:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.tan(R[a, j])
         elif op == LT:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = 1.0 if R[a, j] < R[b, j] else 0.0
         elif op == LE:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = 1.0 if R[a, j] <= R[b, j] else 0.0
         elif op == GT:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = 1.0 if R[a, j] > R[b, j] else 0.0
         elif op == GE:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = 1.0 if R[a, j] >= R[b, j] else 0.0
         elif op == EQ:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = 1.0 if R[a, j] == R[b, j] else 0.0
         elif op == NE:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = 1.0 if R[a, j] != R[b, j] else 0.0
         elif op == AND:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = 1.0 if (R[a, j] != 0.0 and R[b, j] != 0.0) else 0.0
         elif op == OR:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = 1.0 if (R[a, j] != 0.0 or R[b, j] != 0.0) else 0.0
         elif op == XOR:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = 1.0 if ((R[a, j] != 0.0) != (R[b, j] != 0.0)) else 0.0
         elif op == NOT:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = 1.0 if R[a, j] == 0.0 else 0.0
         elif op == FMAX:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = _fmx(R[a, j], R[b, j])
         elif op == FMIN:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = _fmn(R[a, j], R[b, j])
         elif op == COPYSIGN:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.copysign(R[a, j], R[b, j])
         elif op == REM:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = _divmod(R[a, j], R[b, j])[1]
         elif op == FDIV:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = _divmod(R[a, j], R[b, j])[0]
         elif op == FMOD:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = _fmod(R[a, j], R[b, j])
         elif op == ASIN:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.asin(R[a, j]) if abs(R[a, j]) <= 1.0 else np.nan
         elif op == ACOS:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.acos(R[a, j]) if abs(R[a, j]) <= 1.0 else np.nan
         elif op == SINH:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.sinh(R[a, j])
         elif op == COSH:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.cosh(R[a, j])
         elif op == ASINH:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.asinh(R[a, j])
         elif op == ACOSH:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.acosh(R[a, j]) if R[a, j] >= 1.0 else (
                     R[a, j] if R[a, j] != R[a, j] else np.nan)
         elif op == ATANH:
-            for j in range(m):
+            for j in range(mm):
                 x = R[a, j]
                 if abs(x) < 1.0:
                     R[d, j] = math.atanh(x)
@@ -469,55 +485,59 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
                 else:
                     R[d, j] = np.nan
         elif op == EXPM1:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.expm1(R[a, j])
         elif op == EXP2:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = 2.0 ** R[a, j]
         elif op == LOG1P:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.log1p(R[a, j])
         elif op == LOG2:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.log2(R[a, j])
         elif op == LOG10:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = math.log10(R[a, j])
         elif op == FLOOR:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = np.floor(R[a, j])
         elif op == CEIL:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = np.ceil(R[a, j])
         elif op == TRUNC:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = np.trunc(R[a, j])
         elif op == RINT:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = np.rint(R[a, j])
         elif op == CBRT:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = _cbrt(R[a, j])
         elif op == DEG2RAD:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = R[a, j] * (math.pi / 180.0)
         elif op == RAD2DEG:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = R[a, j] * (180.0 / math.pi)
         elif op == ISNAN:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = 1.0 if R[a, j] != R[a, j] else 0.0
         elif op == ISFINITE:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = 1.0 if abs(R[a, j]) < np.inf else 0.0
         elif op == ISINF:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = 1.0 if abs(R[a, j]) == np.inf else 0.0
         elif op == SIGNBIT:
-            for j in range(m):
+            for j in range(mm):
                 R[d, j] = 1.0 if math.copysign(1.0, R[a, j]) < 0.0 else 0.0
         else:
             raise ValueError("evaluate: an unknown opcode")
+        if mm < m:
+            v = R[d, 0]
+            for j in range(1, m):
+                R[d, j] = v
 
 
 def warm() -> None:
