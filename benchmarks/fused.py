@@ -1,17 +1,21 @@
-"""The fused right-hand side (robustpi/ensemble/_fused.py) against the numpy plan.
+"""The fused right-hand side (robustpi/ensemble/_fused.py: a loop's tape, run by the one
+compiled interpreter of robustpi/ensemble/_tape.py) against the numpy plan.
 
-Three measurements on the two cases of benchmarks/peers.py (the first-order plant under the
-robust PI (13), and the pendulum of Sec. 3.3 under its sliding PI):
+Four measurements, on the two cases of benchmarks/peers.py (the first-order plant under the
+robust PI (13), and the pendulum of Sec. 3.3 under its sliding PI) and the cascade of
+Sec. 4 (per call only):
 
 * **per call**: one ``derivatives`` call of the bound system at N = 1 (python-control's
-  layout), 10, 100, 1000 samples, numpy plan against the fused kernel (wall-clock medians of
-  ``timeit`` batches, microseconds per call);
+  layout), 10, 100, 1000, 10^4 samples, numpy plan against the tape, in one process,
+  interleaved (wall-clock medians of ``timeit`` batches, microseconds per call);
 * **ensemble**: ``rp.simulate(..., samples=N)`` on [0, 10] s at rtol 1e-6, atol 1e-9 (the
   per-sample BDF) with ``ROBUSTPI_FUSED`` 0 and 1 (from N = 200 on, the engine times one
   call both ways and keeps the faster), N = 10, 100, 1000: CPU seconds
   (``time.process_time``), medians of interleaved repeats, and the largest state difference;
-* **compile**: each case's kernel compiled cold (an empty cache folder) and loaded warm from
-  numba's disk cache in a fresh process.
+* **build**: each case's trace, tape build and verification (what a loop costs; nothing is
+  compiled per loop), in a fresh process with the interpreter warm;
+* **compile**: the interpreter itself, compiled cold (an empty numba cache folder) and
+  loaded warm from numba's disk cache, in fresh processes: once per install.
 
 Run: ``python benchmarks/fused.py [--n 10,100,1000] [--repeat 3]``. Writes
 ``benchmarks/results/fused.json``; ``python benchmarks/tables.py`` renders its tables.
@@ -46,35 +50,54 @@ def _peers() -> Any:
     return mod
 
 
+def _cascade() -> Any:
+    from robustpi.paper import cascade
+
+    return cascade.system(cascade.design())
+
+
 def _bound(peers: Any, case: str, n: int) -> tuple[Any, np.ndarray]:
     from robustpi.ensemble import StackedSystem
 
-    c = peers.CASES[case]
-    eng = StackedSystem(c["loop"]())
+    if case == "cascade":
+        eng = StackedSystem(_cascade())
+        x0 = np.full(eng.nstates, 0.1)
+        params: dict[str, Any] = {}
+    else:
+        c = peers.CASES[case]
+        eng = StackedSystem(c["loop"]())
+        x0 = np.array(c["x0"], dtype=float)
+        params = peers.samples(case, n) if n > 1 else {}
     if n == 1:
-        return eng.bind({}, 1), np.array(c["x0"], dtype=float)
-    X = np.array(c["x0"], dtype=float)[:, None] * np.linspace(0.5, 1.5, n)
-    return eng.bind(peers.samples(case, n), n), X
+        return eng.bind({}, 1), x0
+    return eng.bind(params, n), x0[:, None] * np.linspace(0.5, 1.5, n)
 
 
 def per_call(peers: Any, case: str, n: int) -> dict[str, float]:
-    """Microseconds per derivatives call, numpy plan and fused kernel."""
+    """Microseconds per derivatives call, numpy plan and tape, interleaved batches."""
     from robustpi.ensemble import _fused
 
-    out = {}
-    _fused.LARGE, large = 10**9, _fused.LARGE  # the kernel itself, whichever is faster
-    for flag in ("0", "1"):
-        os.environ["ROBUSTPI_FUSED"] = flag
-        eng, X = _bound(peers, case, n)
-        fn = eng.function("derivatives", X.ndim)
-        assert getattr(fn, "fused", False) == (flag == "1"), eng.compiled_report().reason
-        fn(0.3, X, None, None)
-        timer = timeit.Timer(lambda fn=fn, X=X: fn(0.3, X, None, None))
-        number = max(1, int(0.05 / max(timer.timeit(10) / 10, 1e-9)))
-        runs = timer.repeat(5, number)
-        out["numpy" if flag == "0" else "fused"] = 1e6 * statistics.median(runs) / number
-    _fused.LARGE = large
-    return out
+    fns = {}
+    _fused.LARGE, large = 10**9, _fused.LARGE  # the tape itself, whichever is faster
+    try:
+        for flag in ("0", "1"):
+            os.environ["ROBUSTPI_FUSED"] = flag
+            eng, X = _bound(peers, case, n)
+            fn = eng.function("derivatives", X.ndim)
+            assert getattr(fn, "fused", False) == (flag == "1"), eng.compiled_report().reason
+            fn(0.3, X, None, None)
+            fns["numpy" if flag == "0" else "fused"] = (fn, X)
+    finally:
+        _fused.LARGE = large
+        os.environ.pop("ROBUSTPI_FUSED", None)
+    timers = {k: timeit.Timer(lambda fn=fn, X=X: fn(0.3, X, None, None))
+              for k, (fn, X) in fns.items()}
+    number = {k: max(1, int(0.02 / max(t.timeit(5) / 5, 1e-9))) for k, t in timers.items()}
+    runs: dict[str, list[float]] = {k: [] for k in timers}
+    for _ in range(7):
+        for k, t in timers.items():
+            runs[k].append(t.timeit(number[k]) / number[k])
+    return {k: 1e6 * statistics.median(v) for k, v in runs.items()}
 
 
 def ensemble(peers: Any, case: str, n: int, repeat: int) -> dict[str, Any]:
@@ -94,14 +117,12 @@ def ensemble(peers: Any, case: str, n: int, repeat: int) -> dict[str, Any]:
             "max_state_diff": float(np.max(np.abs(states["1"] - states["0"])))}
 
 
-_PROBE = """
-import os, sys, time
-os.environ["ROBUSTPI_FUSED"] = "1"
+_BUILD = """
+import sys, time
 sys.path.insert(0, {here!r})
-t0 = time.perf_counter()
-import numba  # noqa: F401
-t_numba = time.perf_counter() - t0
 import importlib.util
+from robustpi.ensemble import _tape
+_tape.warm()
 spec = importlib.util.spec_from_file_location("_bench_fused", {path!r})
 mod = importlib.util.module_from_spec(spec); sys.modules[spec.name] = mod
 spec.loader.exec_module(mod)
@@ -109,30 +130,50 @@ peers = mod._peers()
 eng, X = mod._bound(peers, {case!r}, 1)
 t0 = time.perf_counter()
 rep = eng.compiled_report()
-print(rep.compiled, time.perf_counter() - t0, rep.compile_seconds, t_numba)
+print(rep.compiled, time.perf_counter() - t0, rep.compile_seconds, len(rep.source.splitlines()) - 1)
+"""
+
+_VM = """
+import time
+t0 = time.perf_counter()
+import numba  # noqa: F401
+t_numba = time.perf_counter() - t0
+from robustpi.ensemble import _tape
+t0 = time.perf_counter()
+_tape.warm()
+print(time.perf_counter() - t0, t_numba)
 """
 
 
-def compile_times(case: str) -> dict[str, float]:
-    """Cold compile and warm load (fresh processes, one cache folder) of the case's kernel."""
+def build_times(case: str) -> dict[str, float]:
+    """A loop's cost in a fresh process (interpreter warm): trace and tape build, and the
+    whole of it with the verification against the numpy plan."""
+    code = _BUILD.format(here=str(HERE), path=str(Path(__file__).resolve()), case=case)
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    ok, total, build, ninstr = res.stdout.split()[-4:]
+    assert ok == "True", res.stdout
+    return {"build_s": float(build), "prepare_s": float(total), "instructions": int(ninstr)}
+
+
+def compile_times() -> dict[str, float]:
+    """The interpreter compiled cold (empty numba cache) and loaded warm (fresh processes)."""
     with tempfile.TemporaryDirectory() as folder:
-        env = dict(os.environ, ROBUSTPI_CACHE_DIR=folder)
-        code = _PROBE.format(here=str(HERE), path=str(Path(__file__).resolve()), case=case)
+        env = dict(os.environ, NUMBA_CACHE_DIR=folder)
         out = {}
         for label in ("cold", "warm"):
-            res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+            res = subprocess.run([sys.executable, "-c", _VM], env=env, capture_output=True,
                                  text=True, check=True)
-            ok, total, compile_s, numba_s = res.stdout.split()[-4:]
-            assert ok == "True", res.stdout
-            out[f"{label}_s"] = float(compile_s)
+            seconds, numba_s = res.stdout.split()[-2:]
+            out[f"{label}_s"] = float(seconds)
             out["numba_import_s"] = float(numba_s)
     return out
 
 
 def tables(results: dict[str, Any]) -> None:
     """Print the tables of a results file (benchmarks/tables.py puts them in the README)."""
-    print("One derivatives call (microseconds, wall-clock medians), numpy plan and fused "
-          "kernel; in brackets numpy over fused")
+    print("One derivatives call (microseconds, wall-clock medians), numpy plan and tape; "
+          "in brackets numpy over tape")
     ns = sorted({r["n"] for r in results["per_call"]})
     print("| case | " + " | ".join(f"N = {n}" for n in ns) + " |")
     print("|---|" + "---|" * len(ns))
@@ -144,36 +185,46 @@ def tables(results: dict[str, Any]) -> None:
         print(f"| {case} | " + " | ".join(cells) + " |")
     print()
     print(f"rp.simulate with N samples (CPU seconds, medians of {results['repeat']} interleaved "
-          "repeats), numpy plan and fused kernel")
+          "repeats), numpy plan and tape")
     print("| case | N | numpy | fused | numpy / fused | max state diff |")
     print("|---|---|---|---|---|---|")
     for r in results["ensemble"]:
         print(f"| {r['case']} | {r['n']} | {r['numpy_s']:.3f} s | {r['fused_s']:.3f} s | "
               f"{r['numpy_s'] / r['fused_s']:.2f} | {r['max_state_diff']:.1e} |")
     print()
-    print("Kernel compile (cold: empty cache) and load (warm: numba's disk cache), seconds; "
-          "numba's own import apart")
-    print("| case | cold | warm | import numba |")
+    print("A loop's cost (fresh process, interpreter warm): trace and tape build, and with "
+          "the verification against the numpy plan, milliseconds")
+    print("| case | instructions | trace + build | with verification |")
     print("|---|---|---|---|")
-    for case, c in results["compile"].items():
-        print(f"| {case} | {c['cold_s']:.2f} | {c['warm_s']:.2f} | {c['numba_import_s']:.2f} |")
+    for case, c in results["build"].items():
+        print(f"| {case} | {c['instructions']} | {1e3 * c['build_s']:.1f} | "
+              f"{1e3 * c['prepare_s']:.1f} |")
+    print()
+    c = results["compile"]
+    print(f"The interpreter (once per install): compiled cold {c['cold_s']:.1f} s, loaded warm "
+          f"from numba's cache {c['warm_s']:.2f} s (numba's own import {c['numba_import_s']:.2f} "
+          "s apart)")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", default="10,100,1000", help="comma-separated ensemble sizes")
-    ap.add_argument("--calls", default="1,10,100,1000", help="per-call sample counts")
+    ap.add_argument("--calls", default="1,10,100,1000,10000", help="per-call sample counts")
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     peers = _peers()
     results: dict[str, Any] = {"machine": platform.platform(), "repeat": args.repeat,
-                               "per_call": [], "ensemble": [], "compile": {}}
-    for case in peers.CASES:
-        results["compile"][case] = compile_times(case)
-        print(case, "compile", results["compile"][case], flush=True)
+                               "per_call": [], "ensemble": [], "build": {},
+                               "compile": compile_times()}
+    print("compile", results["compile"], flush=True)
+    for case in [*peers.CASES, "cascade"]:
+        results["build"][case] = build_times(case)
+        print(case, "build", results["build"][case], flush=True)
         for n in (int(v) for v in args.calls.split(",")):
             results["per_call"].append({"case": case, "n": n} | per_call(peers, case, n))
             print(case, "call", results["per_call"][-1], flush=True)
+        if case not in peers.CASES:
+            continue
         for n in (int(v) for v in args.n.split(",")):
             results["ensemble"].append({"case": case, "n": n}
                                        | ensemble(peers, case, n, args.repeat))

@@ -137,46 +137,24 @@ class Tape:
 
 # -- the scalar functions numpy defines differently from C or numba ---------------------------
 
-@njit(inline="always", cache=True, nogil=True, error_model="numpy")
+_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
+
+
+@njit(**_JIT)
 def _mx(a: float, b: float) -> float:  # pragma: no cover - compiled
     if a > b or a != a:  # np.maximum: NaN propagates, the second on ties (signed zeros)
         return a
     return b
 
 
-@njit(inline="always", cache=True, nogil=True, error_model="numpy")
+@njit(**_JIT)
 def _mn(a: float, b: float) -> float:  # pragma: no cover - compiled
     if a < b or a != a:  # np.minimum
         return a
     return b
 
 
-@njit(inline="always", cache=True, nogil=True, error_model="numpy")
-def _fmx(a: float, b: float) -> float:  # pragma: no cover - compiled
-    if a > b or b != b:  # np.fmax: NaN only when both are, the second on ties
-        return a
-    return b
-
-
-@njit(inline="always", cache=True, nogil=True, error_model="numpy")
-def _fmn(a: float, b: float) -> float:  # pragma: no cover - compiled
-    if a < b or b != b:  # np.fmin
-        return a
-    return b
-
-
-@njit(inline="always", cache=True, nogil=True, error_model="numpy")
-def _sg(a: float) -> float:  # pragma: no cover - compiled
-    if a > 0.0:  # np.sign
-        return 1.0
-    if a < 0.0:
-        return -1.0
-    if a != a:
-        return a
-    return 0.0  # +0.0 for either zero, as numpy
-
-
-@njit(inline="always", cache=True, nogil=True, error_model="numpy")
+@njit(**_JIT)
 def _fmod(a: float, b: float) -> float:  # pragma: no cover - compiled
     """np.fmod: NaN for a zero divisor, an infinite dividend or a NaN."""
     if b == 0.0 or math.isinf(a) or a != a or b != b:
@@ -184,7 +162,7 @@ def _fmod(a: float, b: float) -> float:  # pragma: no cover - compiled
     return np.fmod(a, b)
 
 
-@njit(inline="always", cache=True, nogil=True, error_model="numpy")
+@njit(**_JIT)
 def _divmod(a: float, b: float) -> tuple[float, float]:  # pragma: no cover - compiled
     """numpy's ``npy_divmod``: (floor_divide, remainder) of floats."""
     mod = _fmod(a, b)
@@ -206,13 +184,133 @@ def _divmod(a: float, b: float) -> tuple[float, float]:  # pragma: no cover - co
     return floordiv, mod
 
 
-@njit(inline="always", cache=True, nogil=True, error_model="numpy")
-def _cbrt(a: float) -> float:  # pragma: no cover - compiled
-    """np.cbrt (numba has no scalar cube root of its own): libm's through np."""
-    return np.cbrt(a)
+@njit(**_JIT)
+def _binary(op: int, x: float, y: float) -> float:  # pragma: no cover - compiled
+    """The two-operand ufuncs without a loop of their own in :func:`_chunk`, on scalars."""
+    if op == POW:
+        return x ** y
+    if op == LT:
+        return 1.0 if x < y else 0.0
+    if op == GT:
+        return 1.0 if x > y else 0.0
+    if op == LE:
+        return 1.0 if x <= y else 0.0
+    if op == GE:
+        return 1.0 if x >= y else 0.0
+    if op == EQ:
+        return 1.0 if x == y else 0.0
+    if op == NE:
+        return 1.0 if x != y else 0.0
+    if op == AND:
+        return 1.0 if (x != 0.0 and y != 0.0) else 0.0
+    if op == OR:
+        return 1.0 if (x != 0.0 or y != 0.0) else 0.0
+    if op == XOR:
+        return 1.0 if ((x != 0.0) != (y != 0.0)) else 0.0
+    if op == ATAN2:
+        return math.atan2(x, y)
+    if op == HYPOT:
+        return math.hypot(x, y)
+    if op == FMAX:  # np.fmax: NaN only when both are, the second on ties
+        return x if (x > y or y != y) else y
+    if op == FMIN:
+        return x if (x < y or y != y) else y
+    if op == COPYSIGN:
+        return math.copysign(x, y)
+    if op == REM:
+        return _divmod(x, y)[1]
+    if op == FDIV:
+        return _divmod(x, y)[0]
+    if op == FMOD:
+        return _fmod(x, y)
+    raise ValueError("evaluate: an unknown opcode")
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**_JIT)
+def _unary(op: int, x: float) -> float:  # pragma: no cover - compiled
+    """The one-operand ufuncs without a loop of their own in :func:`_chunk`, on scalars."""
+    if op == SIN:
+        return math.sin(x)
+    if op == COS:
+        return math.cos(x)
+    if op == TANH:
+        return math.tanh(x)
+    if op == ATAN:
+        return math.atan(x)
+    if op == EXP:
+        return math.exp(x)
+    if op == LOG:
+        return math.log(x)
+    if op == SQRT:
+        return math.sqrt(x)
+    if op == SIGN:  # np.sign: NaN stays, +0.0 for either zero
+        if x > 0.0:
+            return 1.0
+        if x < 0.0:
+            return -1.0
+        return x if x != x else 0.0
+    if op == RECIP:
+        return 1.0 / x
+    if op == TAN:
+        return math.tan(x)
+    if op == ASIN:
+        return math.asin(x) if abs(x) <= 1.0 else np.nan
+    if op == ACOS:
+        return math.acos(x) if abs(x) <= 1.0 else np.nan
+    if op == SINH:
+        return math.sinh(x)
+    if op == COSH:
+        return math.cosh(x)
+    if op == ASINH:
+        return math.asinh(x)
+    if op == ACOSH:
+        return math.acosh(x) if x >= 1.0 else (x if x != x else np.nan)
+    if op == ATANH:
+        if abs(x) < 1.0:
+            return math.atanh(x)
+        if x == 1.0:
+            return np.inf
+        if x == -1.0:
+            return -np.inf
+        return np.nan
+    if op == EXPM1:
+        return math.expm1(x)
+    if op == EXP2:
+        return 2.0 ** x
+    if op == LOG1P:
+        return math.log1p(x)
+    if op == LOG2:
+        return math.log2(x)
+    if op == LOG10:
+        return math.log10(x)
+    if op == FLOOR:
+        return np.floor(x)
+    if op == CEIL:
+        return np.ceil(x)
+    if op == TRUNC:
+        return np.trunc(x)
+    if op == RINT:
+        return np.rint(x)
+    if op == CBRT:
+        return np.cbrt(x)
+    if op == DEG2RAD:
+        return x * (math.pi / 180.0)
+    if op == RAD2DEG:
+        return x * (180.0 / math.pi)
+    if op == NOT:
+        return 1.0 if x == 0.0 else 0.0
+    if op == ISNAN:
+        return 1.0 if x != x else 0.0
+    if op == ISFINITE:
+        return 1.0 if abs(x) < np.inf else 0.0
+    if op == ISINF:
+        return 1.0 if abs(x) == np.inf else 0.0
+    if op == SIGNBIT:
+        return 1.0 if math.copysign(1.0, x) < 0.0 else 0.0
+    raise ValueError("evaluate: an unknown opcode")
+
+
+@njit(**_JIT)
 def evaluate(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np.ndarray,
              E: np.ndarray, H: np.ndarray, P: np.ndarray, dX: np.ndarray, Y: np.ndarray,
              R: np.ndarray) -> None:  # pragma: no cover - compiled
@@ -257,12 +355,16 @@ def evaluate(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: 
         _chunk(code, consts, t0, T, X, E, H, P, dX, Y, R, c0, m, nt, ce, ch, cp)
 
 
-@njit(inline="always", cache=True, nogil=True, error_model="numpy")
+@njit(**_JIT)
 def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np.ndarray,
            E: np.ndarray, H: np.ndarray, P: np.ndarray, dX: np.ndarray, Y: np.ndarray,
            R: np.ndarray, c0: int, m: int, nt: int, ce: bool, ch: bool,
            cp: bool) -> None:  # pragma: no cover - compiled
-    """The instructions on columns c0 .. c0 + m of the samples (columns 0 .. m of R)."""
+    """The instructions on columns c0 .. c0 + m of the samples (columns 0 .. m of R).
+
+    The frequent instructions have loops of their own (tight, vectorisable); the others
+    go through :func:`_unary` and :func:`_binary` per element (a call beside a libm one).
+    """
     for i in range(code.shape[0]):
         op = code[i, 0]
         mm = m
@@ -305,10 +407,6 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
         elif op == STDX:
             for j in range(m):
                 dX[d, c0 + j] = R[a, j]
-        elif op == AXPY:
-            v = consts[c]
-            for j in range(mm):
-                R[d, j] = R[a, j] + v * R[b, j]
         elif op == SCALE:
             v = consts[b]
             for j in range(mm):
@@ -317,9 +415,31 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
             v = consts[b]
             for j in range(mm):
                 R[d, j] = R[a, j] + v
+        elif op == AXPY:
+            v = consts[c]
+            for j in range(mm):
+                R[d, j] = R[a, j] + v * R[b, j]
+        elif op == NEG:
+            for j in range(mm):
+                R[d, j] = -R[a, j]
+        elif op == MAX:
+            for j in range(mm):
+                R[d, j] = _mx(R[a, j], R[b, j])
+        elif op == MIN:
+            for j in range(mm):
+                R[d, j] = _mn(R[a, j], R[b, j])
         elif op == DIV:
             for j in range(mm):
                 R[d, j] = R[a, j] / R[b, j]
+        elif op == SQUARE:
+            for j in range(mm):
+                R[d, j] = R[a, j] * R[a, j]
+        elif op == ABS:
+            for j in range(mm):
+                R[d, j] = abs(R[a, j])
+        elif op == WHERE:
+            for j in range(mm):
+                R[d, j] = R[b, j] if R[a, j] != 0.0 else R[c, j]
         elif op == LDE:
             if ce:
                 for j in range(m):
@@ -349,189 +469,27 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
         elif op == MOV:
             for j in range(mm):
                 R[d, j] = R[a, j]
-        elif op == WHERE:
-            for j in range(mm):
-                R[d, j] = R[b, j] if R[a, j] != 0.0 else R[c, j]
-        elif op == NEG:
-            for j in range(mm):
-                R[d, j] = -R[a, j]
-        elif op == SQUARE:
-            for j in range(mm):
-                R[d, j] = R[a, j] * R[a, j]
-        elif op == MAX:
-            for j in range(mm):
-                R[d, j] = _mx(R[a, j], R[b, j])
-        elif op == MIN:
-            for j in range(mm):
-                R[d, j] = _mn(R[a, j], R[b, j])
-        elif op == POW:
-            for j in range(mm):
-                R[d, j] = R[a, j] ** R[b, j]
         elif op == SIN:
             for j in range(mm):
                 R[d, j] = math.sin(R[a, j])
         elif op == COS:
             for j in range(mm):
                 R[d, j] = math.cos(R[a, j])
-        elif op == TANH:
-            for j in range(mm):
-                R[d, j] = math.tanh(R[a, j])
-        elif op == ABS:
-            for j in range(mm):
-                R[d, j] = abs(R[a, j])
-        elif op == SIGN:
-            for j in range(mm):
-                R[d, j] = _sg(R[a, j])
-        elif op == SQRT:
-            for j in range(mm):
-                R[d, j] = math.sqrt(R[a, j])
-        elif op == EXP:
-            for j in range(mm):
-                R[d, j] = math.exp(R[a, j])
-        elif op == LOG:
-            for j in range(mm):
-                R[d, j] = math.log(R[a, j])
-        elif op == RECIP:
-            for j in range(mm):
-                R[d, j] = 1.0 / R[a, j]
         elif op == ATAN:
             for j in range(mm):
                 R[d, j] = math.atan(R[a, j])
-        elif op == ATAN2:
+        elif op == TANH:
             for j in range(mm):
-                R[d, j] = math.atan2(R[a, j], R[b, j])
-        elif op == HYPOT:
+                R[d, j] = math.tanh(R[a, j])
+        elif op == POW:
             for j in range(mm):
-                R[d, j] = math.hypot(R[a, j], R[b, j])
-        elif op == TAN:
+                R[d, j] = R[a, j] ** R[b, j]
+        elif op >= NEG:
             for j in range(mm):
-                R[d, j] = math.tan(R[a, j])
-        elif op == LT:
+                R[d, j] = _unary(op, R[a, j])
+        elif op >= ADD:
             for j in range(mm):
-                R[d, j] = 1.0 if R[a, j] < R[b, j] else 0.0
-        elif op == LE:
-            for j in range(mm):
-                R[d, j] = 1.0 if R[a, j] <= R[b, j] else 0.0
-        elif op == GT:
-            for j in range(mm):
-                R[d, j] = 1.0 if R[a, j] > R[b, j] else 0.0
-        elif op == GE:
-            for j in range(mm):
-                R[d, j] = 1.0 if R[a, j] >= R[b, j] else 0.0
-        elif op == EQ:
-            for j in range(mm):
-                R[d, j] = 1.0 if R[a, j] == R[b, j] else 0.0
-        elif op == NE:
-            for j in range(mm):
-                R[d, j] = 1.0 if R[a, j] != R[b, j] else 0.0
-        elif op == AND:
-            for j in range(mm):
-                R[d, j] = 1.0 if (R[a, j] != 0.0 and R[b, j] != 0.0) else 0.0
-        elif op == OR:
-            for j in range(mm):
-                R[d, j] = 1.0 if (R[a, j] != 0.0 or R[b, j] != 0.0) else 0.0
-        elif op == XOR:
-            for j in range(mm):
-                R[d, j] = 1.0 if ((R[a, j] != 0.0) != (R[b, j] != 0.0)) else 0.0
-        elif op == NOT:
-            for j in range(mm):
-                R[d, j] = 1.0 if R[a, j] == 0.0 else 0.0
-        elif op == FMAX:
-            for j in range(mm):
-                R[d, j] = _fmx(R[a, j], R[b, j])
-        elif op == FMIN:
-            for j in range(mm):
-                R[d, j] = _fmn(R[a, j], R[b, j])
-        elif op == COPYSIGN:
-            for j in range(mm):
-                R[d, j] = math.copysign(R[a, j], R[b, j])
-        elif op == REM:
-            for j in range(mm):
-                R[d, j] = _divmod(R[a, j], R[b, j])[1]
-        elif op == FDIV:
-            for j in range(mm):
-                R[d, j] = _divmod(R[a, j], R[b, j])[0]
-        elif op == FMOD:
-            for j in range(mm):
-                R[d, j] = _fmod(R[a, j], R[b, j])
-        elif op == ASIN:
-            for j in range(mm):
-                R[d, j] = math.asin(R[a, j]) if abs(R[a, j]) <= 1.0 else np.nan
-        elif op == ACOS:
-            for j in range(mm):
-                R[d, j] = math.acos(R[a, j]) if abs(R[a, j]) <= 1.0 else np.nan
-        elif op == SINH:
-            for j in range(mm):
-                R[d, j] = math.sinh(R[a, j])
-        elif op == COSH:
-            for j in range(mm):
-                R[d, j] = math.cosh(R[a, j])
-        elif op == ASINH:
-            for j in range(mm):
-                R[d, j] = math.asinh(R[a, j])
-        elif op == ACOSH:
-            for j in range(mm):
-                R[d, j] = math.acosh(R[a, j]) if R[a, j] >= 1.0 else (
-                    R[a, j] if R[a, j] != R[a, j] else np.nan)
-        elif op == ATANH:
-            for j in range(mm):
-                x = R[a, j]
-                if abs(x) < 1.0:
-                    R[d, j] = math.atanh(x)
-                elif x == 1.0:
-                    R[d, j] = np.inf
-                elif x == -1.0:
-                    R[d, j] = -np.inf
-                else:
-                    R[d, j] = np.nan
-        elif op == EXPM1:
-            for j in range(mm):
-                R[d, j] = math.expm1(R[a, j])
-        elif op == EXP2:
-            for j in range(mm):
-                R[d, j] = 2.0 ** R[a, j]
-        elif op == LOG1P:
-            for j in range(mm):
-                R[d, j] = math.log1p(R[a, j])
-        elif op == LOG2:
-            for j in range(mm):
-                R[d, j] = math.log2(R[a, j])
-        elif op == LOG10:
-            for j in range(mm):
-                R[d, j] = math.log10(R[a, j])
-        elif op == FLOOR:
-            for j in range(mm):
-                R[d, j] = np.floor(R[a, j])
-        elif op == CEIL:
-            for j in range(mm):
-                R[d, j] = np.ceil(R[a, j])
-        elif op == TRUNC:
-            for j in range(mm):
-                R[d, j] = np.trunc(R[a, j])
-        elif op == RINT:
-            for j in range(mm):
-                R[d, j] = np.rint(R[a, j])
-        elif op == CBRT:
-            for j in range(mm):
-                R[d, j] = _cbrt(R[a, j])
-        elif op == DEG2RAD:
-            for j in range(mm):
-                R[d, j] = R[a, j] * (math.pi / 180.0)
-        elif op == RAD2DEG:
-            for j in range(mm):
-                R[d, j] = R[a, j] * (180.0 / math.pi)
-        elif op == ISNAN:
-            for j in range(mm):
-                R[d, j] = 1.0 if R[a, j] != R[a, j] else 0.0
-        elif op == ISFINITE:
-            for j in range(mm):
-                R[d, j] = 1.0 if abs(R[a, j]) < np.inf else 0.0
-        elif op == ISINF:
-            for j in range(mm):
-                R[d, j] = 1.0 if abs(R[a, j]) == np.inf else 0.0
-        elif op == SIGNBIT:
-            for j in range(mm):
-                R[d, j] = 1.0 if math.copysign(1.0, R[a, j]) < 0.0 else 0.0
+                R[d, j] = _binary(op, R[a, j], R[b, j])
         else:
             raise ValueError("evaluate: an unknown opcode")
         if mm < m:

@@ -667,29 +667,32 @@ class StackedSystem:
         if fn is None:
             fn = _plan.emit(self.plan(kind, ndim), self)
             if kind in ("rhs", "derivatives") and _fused.enabled():
-                fn = _fused.wrap(self, kind, ndim == 1, fn)  # the fused kernel, if verified
+                fn = _fused.wrap(self, kind, ndim == 1, fn)  # the tape, if verified
             self._plan_cache[key] = fn
         return fn
 
     def compiled_report(self) -> _fused.FusedReport:
-        """Whether the right-hand side runs on a fused numba kernel, and why not if it does not.
+        """Whether the right-hand side runs on a tape (compiled), and why not if it does not.
 
-        The kernel is used with ``ROBUSTPI_FUSED=1`` (and numba installed) when every
-        block of the loop traces.
+        The tape is used (numba installed, unless ``ROBUSTPI_FUSED=0`` or
+        ``ROBUSTPI_COMPILED=0``) when every block of the loop traces.
 
         Returns
         -------
         robustpi.ensemble._fused.FusedReport
             ``compiled``, ``reason`` (why not), ``blocks`` (per block: "traced",
-            "linear", "held", "state" or why it does not trace), ``compile_seconds``,
-            ``max_error`` (in units of 1e-12 relative), ``digest`` and ``source``.
+            "linear", "held", "state" or why it does not trace), ``compile_seconds``
+            (the trace and tape build: nothing compiles per loop), ``max_error`` (in
+            units of 1e-12 relative), ``digest`` and ``source`` (the tape's listing).
 
         Notes
         -----
-        With ``ROBUSTPI_FUSED=1`` (and numba installed), the "rhs" and "derivatives"
-        functions of a loop whose blocks all trace are one compiled kernel generated
-        from the block functions (:mod:`robustpi.ensemble._fused`), verified against
-        the numpy plan before it is used; otherwise they are the numpy plan's.
+        With numba installed (and neither ``ROBUSTPI_FUSED=0`` nor
+        ``ROBUSTPI_COMPILED=0``), the "rhs" and "derivatives" functions of a loop whose
+        blocks all trace run on a tape made from the block functions
+        (:mod:`robustpi.ensemble._fused`), which one compiled interpreter evaluates
+        (:mod:`robustpi.ensemble._tape`), verified against the numpy plan before it is
+        used; otherwise they are the numpy plan's.
 
         Examples
         --------
