@@ -50,7 +50,10 @@ def first_order_loop(counter: list[int] | None = None) -> ct.InterconnectedSyste
             counter[0] += 1
         return loops.sine_rho(y, t, p)
 
-    return loops.first_order_loop(rho, params={"a": 0.5}, b=1.0, name="loop1")
+    loop = loops.first_order_loop(rho, params={"a": 0.5}, b=1.0, name="loop1")
+    if counter is not None:  # its calls are counted: never a tape (which calls no block)
+        next(s for s in loop.syslist if s.name == "plant").traceable = False
+    return loop
 
 
 def second_order_loop() -> ct.InterconnectedSystem:
@@ -519,6 +522,8 @@ def nan_loop(kind: str, counter: list[int] | None = None) -> ct.InterconnectedSy
         return root * np.sin(t) + 0.3 * np.sin(y)
 
     plant = rp.plants.first_order(rho, b=1.0, params={"a": 0.5})
+    if counter is not None:  # its calls are counted: never a tape (which calls no block)
+        plant.traceable = False
     return ct.interconnect([plant, rp.controllers.robust_pi(G1)], inplist=[],
                            outlist=["plant.y"], outputs=["y"], name=f"nan_{kind}")
 

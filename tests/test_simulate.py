@@ -244,7 +244,7 @@ def counting_loop(rho=None):
 
     plant = ct.nlsys(upd, lambda t, x, u, p: x, inputs=["u"], outputs=["y"], states=["y"],
                      name="plant")
-    plant.traceable = False  # its calls are counted: never a fused kernel (ROBUSTPI_FUSED=1)
+    plant.traceable = False  # its calls are counted: never a tape (which calls no block)
     loop = ct.interconnect([plant, rp.controllers.robust_pi(G)], inplist=[],
                            outlist=["plant.y", "ctrl.u"], outputs=["y", "u"])
     return loop, calls

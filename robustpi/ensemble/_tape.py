@@ -484,6 +484,9 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
         elif op == POW:
             for j in range(mm):
                 R[d, j] = R[a, j] ** R[b, j]
+        elif op == SQRT:
+            for j in range(mm):
+                R[d, j] = math.sqrt(R[a, j])
         elif op >= NEG:
             for j in range(mm):
                 R[d, j] = _unary(op, R[a, j])
