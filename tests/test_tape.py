@@ -261,3 +261,18 @@ print(len(_tape.evaluate.signatures), sum(st.cache_misses.values()), sum(st.cach
     out = subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=600,
                          capture_output=True, text=True).stdout.split()
     assert out == ["1", "0", "1"], out
+
+
+def test_importing_the_package_and_building_an_engine_does_not_import_numba():
+    """numba (and the interpreter) are imported on the first right-hand side, not before."""
+    code = ("import sys, robustpi as rp\n"
+            "from robustpi.ensemble import StackedSystem\n"
+            "from robustpi.paper import example1\n"
+            "eng = StackedSystem(example1.system()).bind({}, 1)\n"
+            "print('numba' in sys.modules)\n"
+            "eng.function('rhs', 1)\n"
+            "print('numba' in sys.modules)\n")
+    env = {**os.environ, "PYTHONPATH": ":".join(sys.path)}
+    out = subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=600,
+                         capture_output=True, text=True).stdout.split()
+    assert out == ["False", "True"], out

@@ -472,18 +472,16 @@ class _Builder:
                           eng.ninputs, self.nheld, len(self.rows))
 
 
-_NAMES = {v: k for k, v in {**_tape.OPS, **_tape.BINARY, **_tape.UNARY}.items()}
-
-
 def listing(tape: _tape.Tape) -> str:
     """A tape as text, one instruction a line (what :attr:`FusedReport.source` shows)."""
     lines = [f"# {len(tape.code)} instructions, {tape.nreg} registers, "
              f"{len(tape.consts)} constants"]
     consts = tape.consts.tolist()
+    names = {v: k for k, v in {**_tape.OPS, **_tape.BINARY, **_tape.UNARY}.items()}
     for op, d, a, b, c in tape.code.tolist():
         mark = "  # no state" if op >= _tape.UNIFORM else ""
         op &= _tape.UNIFORM - 1
-        name = _NAMES.get(op, str(op))
+        name = names.get(op, str(op))
         if op in _loads():
             src = f"const {consts[a]!r}" if op == _tape.LDC else f"row {a}"
             lines.append(f"r{d} = {name} {src}")
