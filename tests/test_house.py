@@ -26,6 +26,11 @@ EXCEPTIONS = {
         "as scipy's BdfSolver does, statement for statement; split, the per-sample state "
         "would travel through a dozen more compiled calls per round"
     ),
+    "robustpi/ensemble/_tape.py::_chunk": (
+        "a numba-compiled interpreter: one branch per frequent instruction; split, every "
+        "instruction pays a compiled call with the arrays as arguments (the loads and stores "
+        "apart: a pendulum call 1.7 -> 5.2 us, even inlined)"
+    ),
 }
 """``path::name`` -> why the function may be longer than :data:`MAX_LINES`."""
 

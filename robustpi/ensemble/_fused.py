@@ -740,7 +740,7 @@ def _constant(value: Any) -> Any:
 
 
 def _signature(eng: Any, kind: str) -> tuple:
-    """What the generated source depends on besides the structure: which params are
+    """What the tape depends on besides the structure: which params are
     symbols and the values of the others (the structure is the unbound system's)."""
     return (kind,) + tuple(
         tuple((key, "sym" if _symbolic(key, v, eng.params) else _constant(v))

@@ -18,8 +18,8 @@ values. The caller then keeps the block on the numpy path.
 
 The trace models one sample in python-control's layout (x of shape (n,), scalar
 params); a block that broadcasts over a trailing sample axis, as the engine requires,
-computes the same thing per sample. :mod:`._fused` verifies the compiled code against
-the numpy one before using it.
+computes the same thing per sample. :mod:`._fused` verifies the tape made from the
+trace against the numpy plan before using it.
 """
 
 from __future__ import annotations
