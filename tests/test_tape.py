@@ -23,7 +23,9 @@ from hypothesis import strategies as st
 
 pytest.importorskip("numba")
 
-from robustpi.ensemble import _tape as tp  # noqa: E402 - after the skip: it imports numba
+from robustpi.ensemble import _tape as tp  # noqa: E402
+
+tp.load()  # the interpreter's functions, numba's
 
 HOSTILE = np.array([0.0, -0.0, 1.0, -1.0, 0.5, -0.5, 1.5, -2.5, 2.0, 3.0, -3.0, 1e-310, -1e-310,
                     5e-324, 1e308, -1e308, np.inf, -np.inf, np.nan, 0.7, -0.3, 1e-20, 3.5,

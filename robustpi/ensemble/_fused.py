@@ -53,7 +53,7 @@ from typing import Any
 import numpy as np
 
 from ..blockinfo import info
-from . import _plan
+from . import _plan, _tape
 from ._trace import Node, TraceError, as_elements, trace_call
 
 __all__ = ["FusedReport", "RTOL", "enabled", "listing", "prepare", "report", "wrap"]
@@ -66,21 +66,6 @@ NUMBA = importlib.util.find_spec("numba") is not None
 RTOL = 1e-12
 """Relative agreement the tape must reach with the numpy plan (on each row, relative to
 the larger of the value and 1e-3 of the row's largest magnitude)."""
-
-
-class _VM:
-    """The module of the interpreter, :mod:`._tape`, imported on first use (it imports
-    numba, which ``import robustpi`` does not pay for)."""
-
-    def __getattr__(self, name: str) -> Any:
-        from . import _tape as module
-
-        global _tape
-        _tape = module
-        return getattr(module, name)
-
-
-_tape: Any = _VM()
 
 
 def enabled() -> bool:
@@ -777,6 +762,7 @@ def _build(eng: Any, report: FusedReport, kind: str) -> _Fused | None:
     if not NUMBA:
         report.reason = "numba is not installed"
         return None
+    _tape.load()
     fresh = ("fused", _signature(eng, kind)) not in eng._shared
     try:
         layout = _layout(eng, kind)

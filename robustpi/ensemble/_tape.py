@@ -42,19 +42,21 @@ zeros); booleans are the floats 0.0 and 1.0 (comparisons, logical operations and
 transcendental functions are the C library's, which may differ from numpy's vectorised
 ones in the last bit.
 
-This module imports numba: it is imported only where numba is installed
-(:mod:`._fused` imports it on first use).
+numba is imported on first use, not with the package: :func:`load` makes the functions
+below numba's (``njit(cache=True, nogil=True, error_model="numpy")``, compiled on their
+first call or loaded from numba's disk cache), and :func:`warm` also compiles them. Compiled
+code that calls :func:`evaluate` refers to it after :func:`load` (as ``_tape.evaluate``).
 """
 
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
-__all__ = ["BINARY", "CHUNK", "OPS", "UNARY", "UNIFORM", "Tape", "evaluate", "warm"]
+__all__ = ["BINARY", "CHUNK", "OPS", "UNARY", "UNIFORM", "Tape", "evaluate", "load", "warm"]
 
 CHUNK = 128
 """Columns per pass over the instructions: the registers of one pass (nreg rows of CHUNK
@@ -137,24 +139,18 @@ class Tape:
 
 # -- the scalar functions numpy defines differently from C or numba ---------------------------
 
-_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
-
-
-@njit(**_JIT)
 def _mx(a: float, b: float) -> float:  # pragma: no cover - compiled
     if a > b or a != a:  # np.maximum: NaN propagates, the second on ties (signed zeros)
         return a
     return b
 
 
-@njit(**_JIT)
 def _mn(a: float, b: float) -> float:  # pragma: no cover - compiled
     if a < b or a != a:  # np.minimum
         return a
     return b
 
 
-@njit(**_JIT)
 def _fmod(a: float, b: float) -> float:  # pragma: no cover - compiled
     """np.fmod: NaN for a zero divisor, an infinite dividend or a NaN."""
     if b == 0.0 or math.isinf(a) or a != a or b != b:
@@ -162,7 +158,6 @@ def _fmod(a: float, b: float) -> float:  # pragma: no cover - compiled
     return np.fmod(a, b)
 
 
-@njit(**_JIT)
 def _divmod(a: float, b: float) -> tuple[float, float]:  # pragma: no cover - compiled
     """numpy's ``npy_divmod``: (floor_divide, remainder) of floats."""
     mod = _fmod(a, b)
@@ -184,7 +179,6 @@ def _divmod(a: float, b: float) -> tuple[float, float]:  # pragma: no cover - co
     return floordiv, mod
 
 
-@njit(**_JIT)
 def _binary(op: int, x: float, y: float) -> float:  # pragma: no cover - compiled
     """The two-operand ufuncs without a loop of their own in :func:`_chunk`, on scalars."""
     if op == POW:
@@ -226,7 +220,6 @@ def _binary(op: int, x: float, y: float) -> float:  # pragma: no cover - compile
     raise ValueError("evaluate: an unknown opcode")
 
 
-@njit(**_JIT)
 def _unary(op: int, x: float) -> float:  # pragma: no cover - compiled
     """The one-operand ufuncs without a loop of their own in :func:`_chunk`, on scalars."""
     if op == SIN:
@@ -310,7 +303,6 @@ def _unary(op: int, x: float) -> float:  # pragma: no cover - compiled
     raise ValueError("evaluate: an unknown opcode")
 
 
-@njit(**_JIT)
 def evaluate(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np.ndarray,
              E: np.ndarray, H: np.ndarray, P: np.ndarray, dX: np.ndarray, Y: np.ndarray,
              R: np.ndarray) -> None:  # pragma: no cover - compiled
@@ -355,7 +347,6 @@ def evaluate(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: 
         _chunk(code, consts, t0, T, X, E, H, P, dX, Y, R, c0, m, nt, ce, ch, cp)
 
 
-@njit(**_JIT)
 def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np.ndarray,
            E: np.ndarray, H: np.ndarray, P: np.ndarray, dX: np.ndarray, Y: np.ndarray,
            R: np.ndarray, c0: int, m: int, nt: int, ce: bool, ch: bool,
@@ -501,6 +492,39 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
                 R[d, j] = v
 
 
+_KERNELS = ("_mx", "_mn", "_fmod", "_divmod", "_binary", "_unary", "_chunk", "evaluate")
+"""The functions numba compiles (each calls the others as compiled code)."""
+
+_LOCK = threading.Lock()
+_loaded = False
+
+
+def load() -> None:
+    """Make the interpreter's functions numba's (once per process; numba imported here).
+
+    They compile on their first call, or load from numba's disk cache (keyed on this
+    file), so a process pays the compile once per install and the load once.
+
+    Examples
+    --------
+    >>> load()
+    >>> hasattr(evaluate, "signatures")  # a numba dispatcher
+    True
+    """
+    global _loaded
+    if _loaded:
+        return
+    with _LOCK:
+        if _loaded:
+            return
+        import numba
+
+        module = globals()
+        for name in _KERNELS:
+            module[name] = numba.njit(cache=True, nogil=True, error_model="numpy")(module[name])
+        _loaded = True
+
+
 def warm() -> None:
     """Compile :func:`evaluate` (or load it from numba's disk cache) for the package's arrays.
 
@@ -517,6 +541,7 @@ def warm() -> None:
     >>> float(dX[0, 0])
     2.0
     """
+    load()
     z = np.zeros((0, 1))
     evaluate(np.zeros((0, 5), dtype=np.int64), np.zeros(0), 0.0, np.zeros(0), np.zeros((1, 1)),
              z, z, z, np.zeros((1, 1)), z, np.zeros((1, 1)))
