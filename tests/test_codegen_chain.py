@@ -27,7 +27,6 @@ from hypothesis import strategies as st
 from test_codegen import CFLAGS, build, random_inputs, run_c, run_python
 
 import robustpi as rp
-import robustpi.codegen as cg
 from robustpi.cli.main import main
 from robustpi.design import DesignSpec, design
 
@@ -78,12 +77,19 @@ def test_chain_c_agrees_with_python(tmp_path, n, form, method):
     assert ("-(p->lam1 * i_x2" in text) == (form == "cancel")  # -K_lam x fed forward or not
 
 
-def test_chain_export_refuses_a_callable_rho_l(tmp_path):
-    """A Python rho_l(x) has no C form: refused with a message that says so."""
+def test_chain_export_takes_a_callable_rho_l(tmp_path):
+    """A numpy rho_l(x) is traced into the C (no rho0, rho1 fields) and agrees with Python."""
     g = rp.RobustPIGains(2, 0.4, 50, 2, 1.2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
-    ctrl = rp.controllers.chain_pi(g, [2.0, 3.0], lambda x: 1.0 + 0.0 * x[0])
-    with pytest.raises(ValueError, match=r"rho_l is the Python callable .* \(rho0, rho1\)"):
-        cg.export_c(rp.digital.discretize(ctrl, 0.01), tmp_path)
+    ctrl = rp.controllers.chain_pi(g, [2.0, 3.0], lambda x: 1.5 + 0.5 * np.sum(x * x, axis=0))
+    d = rp.digital.discretize(ctrl, 0.01, "implicit", u_limits=20.0)
+    lib = build(d, tmp_path, "chain_rho")
+    U = random_inputs(np.random.default_rng(3), 2000, 4, 3)
+    got, status = run_c(lib, "chain_rho", U, 1)
+    want = run_python(d, U)
+    assert np.all(status == 0)
+    assert np.max(np.abs(got - want) / np.maximum(np.abs(want), 1e-2)) <= 1e-12
+    text = (tmp_path / "chain_rho.c").read_text()
+    assert "rho0" not in text and "1.5 + 0.5 * " in text
 
 
 def sampled_radius(Ts: float, lams: np.ndarray, gains, rho0: float, b: float,

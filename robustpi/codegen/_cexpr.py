@@ -1,47 +1,42 @@
-"""A small C expression emitter for the nonlinearities of :mod:`robustpi.nonlinearities`.
+"""C expressions written from a trace of the package's numpy functions.
 
-Each sigmoid of the package has one C form of alpha and alpha' below,
-written from its definition there; gamma (4), its derivative and the
-saturation S_M are emitted from the same formulas as
-:func:`~robustpi.nonlinearities.gamma_value`,
-:func:`~robustpi.nonlinearities.gamma_derivative` and
-:func:`~robustpi.nonlinearities.sat` (same operations, same order, so the C
-values agree with numpy's to rounding). :class:`CMath` maps the math
-functions and literals to ``double`` or ``float``.
+The formulas the C export needs (the controlled variable s, the feedforward, the path gains,
+S_M, gamma (4) and gamma', the saturated shaped error P(s) = S_M1[gamma(L*s)]) are defined
+once, as the numpy functions the Python blocks call. Each is called once on symbolic values
+(:mod:`robustpi.ensemble._trace`), which records what it computes as a DAG of ufuncs;
+:func:`emit` writes that DAG as straight-line C, one operation per node in numpy's order and
+grouping (so the double C agrees with numpy to rounding), a ``const`` local for every node
+used more than once (so the C is not exponential in the depth of the formula).
 
-Expressions are written in a tiny common syntax, ``P.key`` for a param and
-plain names for locals, so that :func:`py_eval` can evaluate the very same
-string with numpy: the export checks every emitted expression against the
-Python block before it writes any file.
+What C cannot do the way numpy does is refused (:class:`ValueError` naming the operation).
+The C forms of the operations that are not one C99 function:
+
+* ``np.maximum``/``np.minimum`` are conditionals that propagate a NaN as numpy does;
+* ``np.sign`` is ``NAME_sign`` (+1, -1, or the argument itself: 0 or NaN);
+* ``x ** c`` with a constant c = k/2, |c| <= 4, is written with products and one ``sqrt``
+  (numpy's own ``x ** 0.5`` is its sqrt, ``x ** 2`` its square; the others are within 2 ulp
+  of ``pow``), any other exponent calls ``pow``;
+* ``x * 1.0`` and ``x ** 0.0`` fold (exact for every x), as does ``0.0 + y`` where y cannot
+  be -0 (a square, an absolute value).
+
+:class:`CMath` maps the functions and literals to ``double`` or ``float``.
 """
 
 from __future__ import annotations
 
 import re
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
-from ..nonlinearities import ALGEBRAIC, ARCTAN, TANH, Sigmoid
+from ..ensemble._trace import Graph, Node, TraceError, as_elements
+from ..laws import proportional_term
+from ..nonlinearities import Sigmoid, _saturate, gamma_derivative, gamma_value
 
-__all__ = ["CMath", "KAPPA_FORMS", "SIGMOIDS", "sigmoid_forms", "to_c", "py_eval",
-           "helper_functions", "used_helpers"]
-
-SIGMOIDS: dict[int, tuple[str, str, str]] = {
-    id(ARCTAN): ("arctan", "atan(x)", "1.0 / (1.0 + x * x)"),
-    id(TANH): ("tanh", "tanh(x)", "4.0 * exp(-2.0 * fabs(x)) / "
-               "((1.0 + exp(-2.0 * fabs(x))) * (1.0 + exp(-2.0 * fabs(x))))"),
-    id(ALGEBRAIC): ("algebraic", "x / sqrt(1.0 + x * x)",
-                    "1.0 / ((1.0 + x * x) * sqrt(1.0 + x * x))"),
-}
-"""alpha(x) and alpha'(x) of each sigmoid, in the common syntax."""
-
-_FUNCS = ("atan", "tanh", "exp", "sqrt", "pow", "fabs", "hypot")
-
-_PY = {"atan": np.arctan, "tanh": np.tanh, "exp": np.exp, "sqrt": np.sqrt, "pow": np.power,
-       "fabs": np.abs, "hypot": np.hypot}
+__all__ = ["CMath", "KAPPA_FORMS", "Traced", "trace", "emit", "evaluate", "helper_functions",
+           "used_helpers"]
 
 
 @dataclass(frozen=True)
@@ -71,6 +66,10 @@ class CMath:
             text += ".0"
         return text + self.suffix
 
+    def fn(self, name: str) -> str:
+        """The math.h function ``name`` of this type (``sqrt`` -> ``sqrtf``)."""
+        return name + self.suffix
+
     @property
     def eps(self) -> str:
         """4*machine epsilon of the type, the convergence tolerance."""
@@ -78,112 +77,412 @@ class CMath:
                                                 else np.float32).eps))
 
 
-_NUM = re.compile(r"(?<![\w.])(\d+\.\d*(?:[eE][-+]?\d+)?)(?![\w.])")
+# ---------------------------------------------------------------------------- tracing
+
+@dataclass(frozen=True)
+class Traced:
+    """Functions traced into one graph: ``roots`` maps each output to a node or a float."""
+
+    graph: Graph
+    roots: dict[str, Any]
 
 
-def to_c(expr: str, m: CMath) -> str:
-    """The common-syntax ``expr`` as C: ``P.key`` -> ``p->key``, typed functions/literals."""
-    out = re.sub(r"\bP\.(\w+)", r"p->\1", expr)
-    if m.suffix:
-        out = re.sub(r"\b(" + "|".join(_FUNCS) + r")\(", lambda g: g.group(1) + "f(", out)
-        out = _NUM.sub(lambda g: g.group(1) + "f", out)
-    return out
+def _innermost(tb: Any) -> str:
+    """``name (file:line)`` of the innermost frame of ``tb`` outside the tracer and numpy."""
+    where = ""
+    while tb is not None:
+        code = tb.tb_frame.f_code
+        if not re.search(r"(ensemble[/\\]_trace\.py|[/\\]numpy[/\\])", code.co_filename):
+            name = getattr(code, "co_qualname", code.co_name)
+            where = f"{name} ({code.co_filename.rsplit('/', 1)[-1]}:{tb.tb_lineno})"
+        tb = tb.tb_next
+    return where
 
 
-def py_eval(expr: str, params: dict[str, Any], local: dict[str, Any]) -> Any:
-    """Evaluate a common-syntax expression with numpy (the export's self-check)."""
-    env = dict(_PY) | dict(local) | {"P": SimpleNamespace(**params)}
-    return eval(expr, {"__builtins__": {}}, env)  # noqa: S307 - our own generated strings
+def trace(graph: Graph, what: str, fn: Callable[..., Any], *args: Any) -> Any:
+    """``fn(*args)`` on the symbolic values of ``graph``: its result as a node or a float.
 
-
-def sigmoid_forms(alpha: Sigmoid) -> tuple[str, str]:
-    """(alpha(x), alpha'(x)) in the common syntax; ValueError for a sigmoid without a C form."""
+    Raises
+    ------
+    ValueError
+        If the call does not trace (a Python branch on a value, ``float()``, Python math, an
+        operation the tracer does not record) or does not give one real number: the message
+        names ``what``, the function where it stopped and the tracer's reason.
+    """
     try:
-        return SIGMOIDS[id(alpha)][1:]
-    except KeyError:
-        raise ValueError(
-            f"cannot export the sigmoid {alpha!r} to C: only ARCTAN, TANH and ALGEBRAIC have "
-            f"a C form"
-        ) from None
+        with np.errstate(all="ignore"):
+            result = fn(*args)
+        (value,) = as_elements(result, 1)
+    except Exception as err:  # noqa: BLE001 - any failure of the symbolic call refuses it
+        reason = str(err) if isinstance(err, TraceError) else f"{type(err).__name__}: {err}"
+        at = _innermost(err.__traceback__)
+        raise ValueError(f"cannot export this block to C: {what} does not trace to numpy "
+                         f"operations{f' in {at}' if at else ''}: {reason}") from None
+    if isinstance(value, Node) and value.kind != "f":
+        raise ValueError(f"cannot export this block to C: {what} gives a boolean, not a number")
+    return value
 
+
+# ---------------------------------------------------------------------------- emitting C
+
+_ATOM, _UNARY, _MUL, _ADD, _CMP, _EQ, _AND, _OR, _COND = 100, 90, 80, 70, 60, 55, 40, 35, 20
+
+_FUNCS = {
+    "absolute": "fabs", "sqrt": "sqrt", "exp": "exp", "expm1": "expm1", "exp2": "exp2",
+    "log": "log", "log1p": "log1p", "log2": "log2", "log10": "log10", "sin": "sin",
+    "cos": "cos", "tan": "tan", "arcsin": "asin", "arccos": "acos", "arctan": "atan",
+    "sinh": "sinh", "cosh": "cosh", "tanh": "tanh", "arcsinh": "asinh", "arccosh": "acosh",
+    "arctanh": "atanh", "floor": "floor", "ceil": "ceil", "trunc": "trunc", "rint": "rint",
+    "cbrt": "cbrt", "hypot": "hypot", "arctan2": "atan2", "copysign": "copysign",
+    "fmod": "fmod", "fmax": "fmax", "fmin": "fmin", "float_power": "pow",
+}
+"""numpy ufuncs that are one math.h function (of the same IEEE semantics)."""
+
+_INFIX = {"add": ("+", _ADD), "subtract": ("-", _ADD), "multiply": ("*", _MUL),
+          "true_divide": ("/", _MUL), "less": ("<", _CMP), "less_equal": ("<=", _CMP),
+          "greater": (">", _CMP), "greater_equal": (">=", _CMP), "equal": ("==", _EQ),
+          "not_equal": ("!=", _EQ), "logical_and": ("&&", _AND), "bitwise_and": ("&&", _AND),
+          "logical_or": ("||", _OR), "bitwise_or": ("||", _OR),
+          "logical_xor": ("!=", _EQ), "bitwise_xor": ("!=", _EQ)}
+_PREDICATES = {"isnan": "isnan", "isfinite": "isfinite", "isinf": "isinf"}
+
+
+def _paren(text: str, prec: int, need: int) -> str:
+    return f"({text})" if prec < need else text
+
+
+def _const(v: Any) -> float | None:
+    return None if isinstance(v, Node) else float(v)
+
+
+def _half_power(c: float | None) -> int | None:
+    """2c for a constant exponent c = k/2 with |c| <= 4 written without pow, else None."""
+    if c is None or not (abs(c) <= 4 and float(2 * c).is_integer()):
+        return None
+    return int(2 * c)
+
+
+def _never_minus_zero(v: Any) -> bool:
+    return isinstance(v, Node) and (v.op in ("absolute", "hypot", "exp") or (
+        v.op == "multiply" and v.args[0] is v.args[1]))
+
+
+def _nan_free(v: Any) -> bool:
+    """A finite constant or a checked param (NAME_check_params): never NaN."""
+    if not isinstance(v, Node):
+        return bool(np.isfinite(v))
+    return (v.op == "leaf" and v.args[0][0] == "p") or (
+        v.op in ("negative", "absolute") and _nan_free(v.args[0]))
+
+
+def _fold(node: Node) -> Any:
+    """The node an exact identity reduces ``node`` to (x*1, x**0, 0 + y), or ``node``."""
+    a = node.args
+    if node.op == "multiply":
+        if _const(a[1]) == 1.0 and isinstance(a[0], Node):
+            return _fold(a[0])
+        if _const(a[0]) == 1.0 and isinstance(a[1], Node):
+            return _fold(a[1])
+    if node.op == "power" and _const(a[1]) == 0.0:
+        return 1.0
+    if node.op == "power" and _const(a[1]) == 1.0 and isinstance(a[0], Node):
+        return _fold(a[0])
+    if node.op == "add":
+        for zero, y in ((a[0], a[1]), (a[1], a[0])):
+            if _const(zero) == 0.0 and _never_minus_zero(y):
+                return _fold(y)
+    return node
+
+
+def _operands(node: Node) -> list[tuple[Any, int]]:
+    """(operand, how often the C form of ``node`` writes it) for each operand."""
+    op, a = node.op, node.args
+    if op == "power":
+        k = _half_power(_const(a[1]))
+        if k is not None:
+            return [(a[0], max(1, abs(k) // 2 + (abs(k) % 2)))]
+    if op in ("maximum", "minimum"):
+        if _nan_free(a[1]) or _nan_free(a[0]):
+            return [(a[0], 2), (a[1], 2)]
+        return [(a[0], 3), (a[1], 2)]
+    if op == "square":
+        return [(a[0], 2)]
+    return [(v, 1) for v in a]
+
+
+class _Writer:
+    """Renders the nodes of one graph as C; a node written more than once becomes a local."""
+
+    def __init__(self, m: CMath, leaves: Callable[[Any], str], helper: str,
+                 prefix: str) -> None:
+        self.m, self.leaves, self.helper, self.prefix = m, leaves, helper, prefix
+        self.done: dict[int, tuple[str, int]] = {}
+        self.lets: list[tuple[str, str, str]] = []
+
+    def text(self, v: Any) -> tuple[str, int]:
+        if not isinstance(v, Node):
+            lit = self.m.literal(v)
+            return lit, _UNARY if lit.startswith("-") else _ATOM
+        return self.done[v.id]
+
+    def write(self, node: Node, uses: int) -> None:
+        expr = self._render(node)
+        if uses > 1 and node.op != "leaf":
+            name = f"{self.prefix}{len(self.lets) + 1}"
+            kind = "int" if node.kind == "b" else "real"
+            self.lets.append((kind, name, expr[0]))
+            expr = (name, _ATOM)
+        self.done[node.id] = expr
+
+    def _render(self, node: Node) -> tuple[str, int]:
+        m, op = self.m, node.op
+        if op == "leaf":
+            return self.leaves(node.args[0]), _ATOM
+        args = [_fold(a) if isinstance(a, Node) else a for a in node.args]
+        t = [self.text(a) for a in args]
+        if op in _INFIX:
+            sym, prec = _INFIX[op]
+            left, right = _paren(t[0][0], t[0][1], prec), _paren(t[1][0], t[1][1], prec + 1)
+            return f"{left} {sym} {right}", prec
+        if op == "negative":
+            inner = _paren(t[0][0], t[0][1], _ATOM if t[0][0].startswith("-") else _UNARY)
+            return f"-{inner}", _UNARY
+        if op == "positive":
+            return t[0]
+        if op == "logical_not" or op == "invert":
+            return f"!{_paren(t[0][0], t[0][1], _UNARY)}", _UNARY
+        if op == "float":
+            return f"({m.real}){_paren(t[0][0], t[0][1], _ATOM)}", _UNARY
+        if op in _FUNCS:
+            return f"{m.fn(_FUNCS[op])}({', '.join(x for x, _ in t)})", _ATOM
+        if op in _PREDICATES:
+            return f"{_PREDICATES[op]}({t[0][0]})", _ATOM
+        if op == "signbit":
+            return f"(signbit({t[0][0]}) != 0)", _ATOM
+        if op == "sign":
+            return f"{self.helper}_sign({t[0][0]})", _ATOM
+        if op == "square":
+            x = _paren(t[0][0], t[0][1], _MUL + 1)
+            return f"{x} * {x}", _MUL
+        if op == "reciprocal":
+            return f"{m.literal(1.0)} / {_paren(t[0][0], t[0][1], _MUL + 1)}", _MUL
+        if op == "where":
+            c, a, b = t
+            return (f"{_paren(c[0], c[1], _COND + 1)} ? {_paren(a[0], a[1], _COND + 1)} : "
+                    f"{_paren(b[0], b[1], _COND)}", _COND)
+        if op in ("maximum", "minimum"):
+            return self._extremum(op, args, t)
+        if op == "power":
+            return self._power(args, t)
+        raise ValueError(f"cannot export this block to C: np.{op} has no C form")
+
+    def _extremum(self, op: str, args: list[Any], t: list[tuple[str, int]]) -> tuple[str, int]:
+        """np.maximum/np.minimum: the larger/smaller, NaN where an operand is NaN."""
+        cmp = "<" if op == "maximum" else ">"
+        a, b = (_paren(x, p, _CMP + 1) for x, p in t)
+        if _nan_free(args[1]):  # a NaN a fails the test and is kept
+            return f"{a} {cmp} {b} ? {b} : {a}", _COND
+        if _nan_free(args[0]):
+            return f"{b} {cmp} {a} ? {a} : {b}", _COND
+        keep = ">=" if op == "maximum" else "<="
+        return f"{a} != {a} || {a} {keep} {b} ? {a} : {b}", _COND
+
+    def _power(self, args: list[Any], t: list[tuple[str, int]]) -> tuple[str, int]:
+        k = _half_power(_const(args[1]))
+        if k is None:
+            return f"{self.m.fn('pow')}({t[0][0]}, {t[1][0]})", _ATOM
+        x = _paren(t[0][0], t[0][1], _MUL + 1)
+        factors = [x] * (abs(k) // 2) + ([f"{self.m.fn('sqrt')}({t[0][0]})"] if k % 2 else [])
+        prod = " * ".join(factors) if factors else self.m.literal(1.0)
+        if k >= 0:
+            return prod, _MUL if len(factors) > 1 else _ATOM
+        den = _paren(prod, _MUL if len(factors) > 1 else _ATOM, _MUL + 1)
+        return f"{self.m.literal(1.0)} / {den}", _MUL
+
+
+def emit(traced: Traced, m: CMath, leaves: Callable[[Any], str], helper: str,
+         prefix: str = "t") -> tuple[list[tuple[str, str, str]], dict[str, str]]:
+    """The C of ``traced``: (locals, outputs).
+
+    Parameters
+    ----------
+    traced : Traced
+        The graph and its outputs.
+    m : CMath
+        The C type.
+    leaves : callable
+        The C name of a leaf (``Graph.leaf``'s name, e.g. ``("p", "kp")`` -> ``p->kp``).
+    helper : str
+        The prefix of the helper functions (``NAME_sign``).
+    prefix : str, default "t"
+        The prefix of the locals (``t1``, ``t2``, ...).
+
+    Returns
+    -------
+    (list of (kind, name, expr), dict of str to str)
+        The locals in order (kind "real" or "int"; each uses only earlier ones and leaves) and
+        the C expression of each output.
+
+    Raises
+    ------
+    ValueError
+        If an operation has no C form, or a constant is not finite (or exceeds FLT_MAX for
+        ``float``).
+    """
+    roots = {k: _fold(v) if isinstance(v, Node) else v for k, v in traced.roots.items()}
+    uses: dict[int, int] = {}
+    live: dict[int, Node] = {}
+    stack = [v for v in roots.values() if isinstance(v, Node)]
+    for v in stack:
+        uses[v.id] = uses.get(v.id, 0) + 1
+    while stack:
+        node = stack.pop()
+        if node.id in live:
+            continue
+        live[node.id] = node
+        for a, n in _operands(node):
+            a = _fold(a) if isinstance(a, Node) else a
+            if isinstance(a, Node):
+                uses[a.id] = uses.get(a.id, 0) + n
+                stack.append(a)
+    w = _Writer(m, leaves, helper, prefix)
+    for i in sorted(live):
+        w.write(live[i], uses[i])
+    return w.lets, {k: w.text(v)[0] for k, v in roots.items()}
+
+
+def evaluate(traced: Traced, values: Mapping[Any, Any]) -> dict[str, Any]:
+    """The outputs of ``traced`` computed by numpy (``values`` by leaf name), node by node."""
+    nodes = traced.graph.nodes
+    val: dict[int, Any] = {}
+
+    def arg(a: Any) -> Any:
+        return val[a.id] if isinstance(a, Node) else a
+
+    with np.errstate(all="ignore"):
+        for node in nodes:
+            a = [arg(x) for x in node.args] if node.op != "leaf" else []
+            if node.op == "leaf":
+                val[node.id] = np.asarray(values[node.args[0]], dtype=float)
+            elif node.op == "where":
+                val[node.id] = np.where(*a)
+            elif node.op == "float":
+                val[node.id] = np.asarray(a[0], dtype=float)
+            else:
+                val[node.id] = getattr(np, node.op)(*a)
+    return {k: arg(v) for k, v in traced.roots.items()}
+
+
+# ---------------------------------------------------------------------------- the helpers
 
 KAPPA_FORMS = (0.5, 1.0)
-"""Exponents kappa of (4) compiled in (sqrt, identity) instead of a pow call: with one of these
-the C has no ``kappa`` param and calls no ``pow``."""
+"""Exponents kappa of (4) compiled in: with one of these the C has no ``kappa`` param and its
+gamma calls no ``pow`` (beta^(1/2) is a sqrt, beta^1 the base itself)."""
+
+_GAMMA_KEYS = ("L", "M1", "beta0", "beta1", "kappa")
+
+
+def _helper_c(name: str, m: CMath, key: str, traced: Traced, args: str, comment: str) -> str:
+    """The static C function ``NAME_key(args)`` returning the output ``key`` of ``traced``."""
+    r = f"{name}_real"
+
+    def leaf(key: Any) -> str:  # ("p", "M") is the argument M of NAME_sat, a checked param
+        return key[0] if len(key) == 1 else key[1] if key == ("p", "M") else f"p->{key[1]}"
+
+    lets, out = emit(traced, m, leaf, name)
+    body = "".join(f"    const {r if k == 'real' else 'int'} {v} = {e};\n" for k, v, e in lets)
+    return f"""
+/* {comment} */
+static {r} {name}_{key}({args})
+{{
+{body}    return {out[key]};
+}}
+"""
+
+
+def _traced_helpers(alpha: Sigmoid | None, kappa: float | None) -> dict[str, Traced | ValueError]:
+    """S_M, and for a sigmoid gamma (4), gamma' and P(s), traced from their definitions (or
+    the ValueError that refuses one)."""
+    g = Graph()
+    out = {"sat": Traced(g, {"sat": trace(g, "S_M", _saturate, g.leaf(("x",)),
+                                          g.leaf(("p", "M")))})}
+    if alpha is None:
+        return out
+    for key, fn in (("gamma", gamma_value), ("dgamma", gamma_derivative), ("prop", None)):
+        g = Graph()
+        p = {k: kappa if k == "kappa" and kappa is not None else g.leaf(("p", k))
+             for k in _GAMMA_KEYS}
+        try:
+            if fn is None:
+                value = trace(g, f"P(s) = S_M1[gamma(L*s)] with {alpha!r}", proportional_term,
+                              g.leaf(("s",)), p, alpha)
+            else:
+                value = trace(g, f"{fn.__name__} of {alpha!r}", fn, alpha, g.leaf(("x",)),
+                              p["beta0"], p["beta1"], p["kappa"])
+        except ValueError as err:
+            out[key] = err
+            continue
+        out[key] = Traced(g, {key: value})
+    return out
 
 
 def helper_functions(name: str, alpha: Sigmoid | None, m: CMath,
-                     kappa: float | None = None) -> dict[str, str]:
+                     kappa: float | None = None) -> dict[str, str | ValueError]:
     """The static C helper functions by name, for :func:`used_helpers` to pick from.
 
-    sign, S_M, and for a sigmoid alpha, alpha', gamma (4), gamma' and
-    P(s) = S_M1[gamma(L*s)]. :func:`used_helpers` keeps the ones a body calls.
+    ``NAME_sign`` (the C form of ``np.sign``), ``NAME_sat`` (S_M, traced from the definition
+    :func:`robustpi.sat` and the blocks use) and, for a sigmoid ``alpha``, ``NAME_gamma``
+    (4), ``NAME_dgamma`` (traced from :func:`~robustpi.nonlinearities.gamma_value` and
+    :func:`~robustpi.nonlinearities.gamma_derivative`, so from ``alpha``'s own functions) and
+    ``NAME_prop``, P(s) = S_M1[gamma(L*s)] (:func:`robustpi.laws.proportional_term`).
+    ``kappa`` in :data:`KAPPA_FORMS` is compiled in; any other value (or None) reads
+    ``p->kappa``.
 
-    ``kappa`` in :data:`KAPPA_FORMS` is compiled in: beta(x)^(1/2) is ``sqrt`` (numpy's
-    ``base ** 0.5`` is its sqrt too) and beta^1 the base itself; any other value (or None) reads
-    ``p->kappa`` and calls ``pow``."""
+    A helper that does not trace (``alpha``'s functions use Python math, say) is the
+    ValueError that refuses it, raised by :func:`used_helpers` if the step calls it.
+    """
     r = f"{name}_real"
-    out = {
-        f"{name}_sign": f"static {r} {name}_sign({r} x) {{ return ({r})((x > 0) - (x < 0)); }}\n",
-        f"{name}_sat": f"""
-/* S_M[x], the linear saturation */
-static {r} {name}_sat({r} x, {r} M)
-{{
-    return x < -M ? -M : (x > M ? M : x);
-}}
-""",
-    }
-    if alpha is None:
-        return out
-    a, da = (to_c(e, m) for e in sigmoid_forms(alpha))
-    pw, one, two = f"pow{m.suffix}", m.literal(1.0), m.literal(2.0)
-    sq = f"sqrt{m.suffix}"
-    # beta^kappa and kappa*beta^(kappa - 1) of gamma and gamma', in the order of
-    # robustpi.nonlinearities.gamma_value and gamma_derivative
-    if kappa == 0.5:
-        beta, dbeta = f"{sq}(base)", f"{m.literal(0.5)} * ({one} / {sq}(base))"
-    elif kappa == 1.0:
-        beta, dbeta = "base", one
-    else:
-        beta, dbeta = f"{pw}(base, p->kappa)", f"p->kappa * {pw}(base, p->kappa - {one})"
-    out |= {
-        f"{name}_alpha": f"\nstatic {r} {name}_alpha({r} x) {{ return {a}; }}\n",
-        f"{name}_dalpha": f"\nstatic {r} {name}_dalpha({r} x) {{ return {da}; }}\n",
-        f"{name}_gamma": f"""
-/* gamma(x) = alpha(x)*(beta0 + beta1*x^2)^kappa, eq. (4) */
-static {r} {name}_gamma({r} x, const {name}_params *p)
-{{
-    const {r} base = p->beta0 + p->beta1 * x * x;
-    return {name}_alpha(x) * {beta};
-}}
-""",
-        f"{name}_dgamma": f"""
-static {r} {name}_dgamma({r} x, const {name}_params *p)
-{{
-    const {r} base = p->beta0 + p->beta1 * x * x;
-    return {name}_dalpha(x) * {beta}
-        + {name}_alpha(x) * {dbeta} * {two} * p->beta1 * x;
-}}
-""",
-        f"{name}_prop": f"""
-/* P(s) = S_M1[gamma(L*s)], robustpi.laws.proportional_term */
-static {r} {name}_prop({r} s, const {name}_params *p)
-{{
-    return {name}_sat({name}_gamma(p->L * s, p), p->M1);
-}}
-""",
-    }
+    zero, one = m.literal(0.0), m.literal(1.0)
+    out = {f"{name}_sign": f"""
+/* np.sign: +1, -1, or x itself (0, or NaN) */
+static {r} {name}_sign({r} x) {{ return x > {zero} ? {one} : (x < {zero} ? -{one} : x); }}
+"""}
+    params = f"const {name}_params *p"
+    specs = {"sat": (f"{r} x, {r} M", "S_M[x], the linear saturation (robustpi.sat)"),
+             "gamma": (f"{r} x, {params}", "gamma(x) = alpha(x)*(beta0 + beta1*x^2)^kappa, "
+                       "eq. (4), robustpi.nonlinearities.gamma_value"),
+             "dgamma": (f"{r} x, {params}", "gamma'(x), robustpi.nonlinearities."
+                        "gamma_derivative"),
+             "prop": (f"{r} s, {params}", "P(s) = S_M1[gamma(L*s)], robustpi.laws."
+                      "proportional_term")}
+    for key, tr in _traced_helpers(alpha, kappa).items():
+        try:
+            if isinstance(tr, ValueError):
+                raise tr
+            out[f"{name}_{key}"] = _helper_c(name, m, key, tr, *specs[key])
+        except ValueError as err:  # refused only if the step calls it (used_helpers)
+            out[f"{name}_{key}"] = err
     return out
 
 
-def used_helpers(helpers: dict[str, str], code: str) -> str:
-    """The helpers ``code`` calls, directly or through other helpers, in definition order."""
+def used_helpers(helpers: dict[str, str | ValueError], code: str) -> str:
+    """The helpers ``code`` calls, directly or through other helpers, in definition order.
+
+    Raises
+    ------
+    ValueError
+        If ``code`` calls a helper that was refused (:func:`helper_functions`).
+    """
     used: set[str] = set()
     frontier = code
     while True:
         new = {h for h in helpers if h not in used and re.search(rf"\b{h}\(", frontier)}
         if not new:
             break
+        for h in new:
+            if isinstance(helpers[h], ValueError):
+                raise helpers[h]
         used |= new
-        frontier = "".join(helpers[h] for h in new)
+        frontier = "".join(str(helpers[h]) for h in new)
     return "".join(src for h, src in helpers.items() if h in used)
+

@@ -62,7 +62,7 @@ import control as ct
 from .._files import write_text
 from ..blockinfo import info
 from ..digital.implicit import ESTIMATE_FILTER, MAX_ITER
-from ._cexpr import KAPPA_FORMS, CMath, helper_functions, to_c, used_helpers
+from ._cexpr import KAPPA_FORMS, CMath, helper_functions, used_helpers
 from ._model import expressions, self_check
 
 __all__ = ["export_c", "STATUS", "MAX_NAME_LENGTH"]
@@ -328,21 +328,24 @@ static int {name}_solve({r} s, {r} c, const {name}_params *p, {r} *q)
 def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
     """(helpers, body, summary) of a controller block's step."""
     an, d = info(sys).anatomy, sys.discretization
-    ex = expressions(an)
+    kappa = dict(sys.params).get(f"{sys.name}.kappa") if an.kind == "robust_pi" else None
+    kappa = kappa if kappa in KAPPA_FORMS else None
+    ex = expressions(an, {} if kappa is None else {"kappa": float(kappa)})
     self_check(an, ex, dict(sys.params))
+    local, expr = ex.c(m, name)
     N, r = name.upper(), f"{name}_real"
     helpers = ""
     lines = [f"    const {r} i_{n} = in[{i}];" for i, n in enumerate(an.inputs)]
-    lines += [f"    const {r} {k} = {to_c(e, m)};" for k, e in ex.locals]
-    lines.append(f"    const {r} sv = {to_c(ex.s, m)};")
-    lines.append(f"    const {r} ff = {to_c(ex.ff, m) if ex.ff else m.literal(0.0)};")
+    lines += local
+    lines.append(f"    const {r} sv = {expr['s']};")
+    lines.append(f"    const {r} ff = {expr.get('ff', m.literal(0.0))};")
     one = m.literal(1.0)
     impl = d.method == "implicit"
     kind = an.kind
     if kind == "robust_pi":
         helpers = _solver(name, m) if impl else ""
-        lines.append(f"    const {r} rho_p = {to_c(ex.rho_p, m)};")
-        lines.append(f"    const {r} rho_z = {to_c(ex.rho_z, m)};")
+        lines.append(f"    const {r} rho_p = {expr['rho_p']};")
+        lines.append(f"    const {r} rho_z = {expr['rho_z']};")
         target = "sv"
         compensated = impl and bool(getattr(d, "compensated", False))
         if compensated and d.estimate_disturbance:
@@ -424,8 +427,8 @@ def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
                       f"    next->v = s->v + {N}_TS * (-p->k2 * {name}_sign(sv));"]
             summary = "Super-twisting u = -k1*|s|^(1/2)*sign(s) + v, dv/dt = -k2*sign(s)."
         elif kind == "twisting":
-            lines += ["    (void)sv; /* twisting acts on e1, e2 */",
-                      f"    {r} out = -p->r1 * {name}_sign(e1) - p->r2 * {name}_sign(e2) + ff;"]
+            lines += ["    (void)sv; /* the twisting law acts on e1, e2 */",
+                      f"    {r} out = {expr['law']} + ff;"]
             summary = "Twisting u = -r1*sign(e1) - r2*sign(e2)."
         else:  # pragma: no cover - anatomy() admits only the kinds above
             raise ValueError(f"cannot export a {kind} block")
@@ -443,8 +446,7 @@ def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
         lines.append(f"    next->p_prev = out - ff - rho_z * {name}_sat(s->z, p->M2);")
     lines += ["    res[0] = out;", "    return status;"]
     body = "\n".join(lines)
-    kappa = dict(sys.params).get(f"{sys.name}.kappa") if kind == "robust_pi" else None
-    table = helper_functions(name, an.alpha, m, kappa if kappa in KAPPA_FORMS else None)
+    table = helper_functions(name, an.alpha, m, kappa)
     return used_helpers(table, helpers + body) + helpers, body, summary
 
 
