@@ -195,7 +195,7 @@ def test_refuses_what_has_no_c_form(tmp_path):
     """Custom callables are refused with a ValueError that says why; bad names too."""
     custom = C.sliding_pi(GAINS, 1.0, lambda e1, e2, p: 2.0 if e1 > 0 else 1.0, reference=True)
     d = discretize(custom, 0.01, "implicit")
-    with pytest.raises(ValueError, match=r"rho_p \(rho_l\) does not trace .*<lambda> "
+    with pytest.raises(ValueError, match=r"rho_p \(rho_l, rho_u\) does not trace .*<lambda> "
                                          r"\(test_codegen.py:\d+\): bool\(\)"):
         cg.export_c(d, tmp_path)
     ok = discretize(blocks()["pend"], 0.01)

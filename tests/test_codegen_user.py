@@ -1,9 +1,9 @@
 """The C export of a user's own callables: traced from the numpy code, or refused with the reason.
 
-* A rho_l written with numpy ufuncs (sliding_pi's rho_l(e1, e2, p) with a param of its own,
-  chain_pi's rho_l(x)) and a user Sigmoid exports; the double C equals the Python discrete
-  block to 1e-12 relative on 10^4 random input sequences, the float C within the float
-  tolerance of tests/test_codegen.py.
+* A gain written with numpy ufuncs (sliding_pi's rho_l(e1, e2, p) with a param of its own,
+  chain_pi's rho_l(x), robust_pi's rho_u(y) of (19)) and a user Sigmoid exports; the double
+  C equals the Python discrete block to 1e-12 relative on 10^4 random input sequences, the
+  float C within the float tolerance of tests/test_codegen.py.
 * Random rho_l built from the traced ufuncs (hypothesis) export and agree likewise.
 * A rho_l that does not trace (a Python branch on a value, Python math, float()) is refused
   with a ValueError naming the callable and the tracer's reason.
@@ -58,10 +58,11 @@ def user_blocks():
         "rho_x": C.chain_pi(rp.RobustPIGains(2, 0.4, 50, 2, 1.2, rp.Gamma(rp.TANH, 1, 0.5, 0.5)),
                             [2.0, 3.0], chain_rho),
         "soft": C.robust_pi(GAINS.replace(gamma=rp.Gamma(SOFT, 1.0, 0.2, 0.75)), reference=True),
+        "rho_u": C.robust_pi(GAINS, rho_u=lambda y: 1.0 + np.abs(y) + 0.5 * y ** 2),
     }
 
 
-@pytest.mark.parametrize("key", ["rho_e", "rho_x", "soft"])
+@pytest.mark.parametrize("key", ["rho_e", "rho_x", "soft", "rho_u"])
 @pytest.mark.parametrize("method", ["explicit", "implicit"])
 def test_user_callable_exports_and_agrees(tmp_path, key, method):
     d = rp.digital.discretize(user_blocks()[key], 0.01, method, b_hat=0.8, u_limits=20.0)
@@ -132,7 +133,7 @@ def test_untraceable_rho_is_refused(tmp_path, rho, reason):
     ctrl = C.sliding_pi(GAINS, 1.0, rho, form="example", reference=True)
     d = rp.digital.discretize(ctrl, 0.01, "implicit")
     with pytest.raises(ValueError, match=r"cannot export this block to C: the path gain rho_p "
-                                         r"\(rho_l\) does not trace to numpy operations in "
+                                         r"\(rho_l, rho_u\) does not trace to numpy operations in "
                                          + reason):
         cg.export_c(d, tmp_path)
     assert not list(tmp_path.iterdir())  # nothing written
@@ -141,7 +142,7 @@ def test_untraceable_rho_is_refused(tmp_path, rho, reason):
 def test_untraceable_chain_rho_is_refused(tmp_path):
     g = rp.RobustPIGains(2, 0.4, 50, 2, 1.2, rp.Gamma(rp.ARCTAN, 1, 1, 0.5))
     ctrl = C.chain_pi(g, [2.0, 3.0], lambda x: 1.0 + np.asarray(x, dtype=float)[0] ** 2)
-    with pytest.raises(ValueError, match=r"rho_p \(rho_l\) does not trace .*<lambda>"):
+    with pytest.raises(ValueError, match=r"rho_p \(rho_l, rho_u\) does not trace .*<lambda>"):
         cg.export_c(rp.digital.discretize(ctrl, 0.01), tmp_path)
 
 

@@ -175,28 +175,38 @@ def _nan_free(v: Any) -> bool:
         v.op in ("negative", "absolute") and _nan_free(v.args[0]))
 
 
-def _fold(node: Node) -> Any:
-    """The node an exact identity reduces ``node`` to (x*1, x**0, 0 + y), or ``node``."""
-    a = node.args
-    if node.op == "multiply":
-        if _const(a[1]) == 1.0 and isinstance(a[0], Node):
-            return _fold(a[0])
-        if _const(a[0]) == 1.0 and isinstance(a[1], Node):
-            return _fold(a[1])
-    if node.op == "power" and _const(a[1]) == 0.0:
-        return 1.0
-    if node.op == "power" and _const(a[1]) == 1.0 and isinstance(a[0], Node):
-        return _fold(a[0])
-    if node.op == "add":
-        for zero, y in ((a[0], a[1]), (a[1], a[0])):
-            if _const(zero) == 0.0 and _never_minus_zero(y):
-                return _fold(y)
-    return node
+def _fold(v: Any, memo: dict[int, Any]) -> Any:
+    """What an exact identity reduces ``v`` to (x*1, x**0, x**1, 0 + y), or ``v`` itself."""
+    if not isinstance(v, Node):
+        return v
+    hit = memo.get(v.id, memo)
+    if hit is not memo:
+        return hit
+    out: Any = v
+    if v.op in ("multiply", "add", "power"):
+        a, b = (_fold(x, memo) for x in v.args)
+        if v.op == "multiply" and _const(b) == 1.0:
+            out = a
+        elif v.op == "multiply" and _const(a) == 1.0:
+            out = b
+        elif v.op == "power" and _const(b) == 0.0:
+            out = 1.0
+        elif v.op == "power" and _const(b) == 1.0:
+            out = a
+        elif v.op == "add" and _const(a) == 0.0 and _never_minus_zero(b):
+            out = b
+        elif v.op == "add" and _const(b) == 0.0 and _never_minus_zero(a):
+            out = a
+    memo[v.id] = out
+    return out
 
 
-def _operands(node: Node) -> list[tuple[Any, int]]:
-    """(operand, how often the C form of ``node`` writes it) for each operand."""
-    op, a = node.op, node.args
+def _operands(node: Node, memo: dict[int, Any]) -> list[tuple[Any, int]]:
+    """(operand, how often the C form of ``node`` writes it) for each (folded) operand."""
+    op = node.op
+    if op == "leaf":
+        return []
+    a = [_fold(x, memo) for x in node.args]
     if op == "power":
         k = _half_power(_const(a[1]))
         if k is not None:
@@ -217,6 +227,7 @@ class _Writer:
                  prefix: str) -> None:
         self.m, self.leaves, self.helper, self.prefix = m, leaves, helper, prefix
         self.done: dict[int, tuple[str, int]] = {}
+        self.memo: dict[int, Any] = {}
         self.lets: list[tuple[str, str, str]] = []
 
     def text(self, v: Any) -> tuple[str, int]:
@@ -238,7 +249,7 @@ class _Writer:
         m, op = self.m, node.op
         if op == "leaf":
             return self.leaves(node.args[0]), _ATOM
-        args = [_fold(a) if isinstance(a, Node) else a for a in node.args]
+        args = [_fold(a, self.memo) for a in node.args]
         t = [self.text(a) for a in args]
         if op in _INFIX:
             sym, prec = _INFIX[op]
@@ -329,7 +340,8 @@ def emit(traced: Traced, m: CMath, leaves: Callable[[Any], str], helper: str,
         If an operation has no C form, or a constant is not finite (or exceeds FLT_MAX for
         ``float``).
     """
-    roots = {k: _fold(v) if isinstance(v, Node) else v for k, v in traced.roots.items()}
+    w = _Writer(m, leaves, helper, prefix)
+    roots = {k: _fold(v, w.memo) for k, v in traced.roots.items()}
     uses: dict[int, int] = {}
     live: dict[int, Node] = {}
     stack = [v for v in roots.values() if isinstance(v, Node)]
@@ -340,12 +352,10 @@ def emit(traced: Traced, m: CMath, leaves: Callable[[Any], str], helper: str,
         if node.id in live:
             continue
         live[node.id] = node
-        for a, n in _operands(node):
-            a = _fold(a) if isinstance(a, Node) else a
+        for a, n in _operands(node, w.memo):
             if isinstance(a, Node):
                 uses[a.id] = uses.get(a.id, 0) + n
                 stack.append(a)
-    w = _Writer(m, leaves, helper, prefix)
     for i in sorted(live):
         w.write(live[i], uses[i])
     return w.lets, {k: w.text(v)[0] for k, v in roots.items()}

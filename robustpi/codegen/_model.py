@@ -90,8 +90,8 @@ def expressions(an: Anatomy, fixed: dict[str, float] | None = None) -> Expressio
         roots["ff"] = trace(g, "the feedforward", an.feedforward, sig, p)
     if an.kind == "robust_pi":
         for key, fn in (("rho_p", an.rho_p), ("rho_z", an.rho_z)):
-            roots[key] = 1.0 if fn is None else trace(g, f"the path gain {key} (rho_l)", fn,
-                                                       sig, p)
+            roots[key] = 1.0 if fn is None else trace(g, f"the path gain {key} (rho_l, rho_u)",
+                                                       fn, sig, p)
     elif an.gain is not None:
         raise _refuse("the baseline has a gain callable; its discrete forms have no C body "
                       "with a gain")
