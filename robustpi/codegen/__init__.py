@@ -1,9 +1,11 @@
 """C code export of discrete controller blocks (:func:`export_c`) and processor in the loop.
 
-The C is generated from the definitions the Python blocks use: the
-nonlinearities by a small expression emitter (:mod:`robustpi.codegen._cexpr`),
-the controlled variables and path gains recognised from the block's own
-functions and checked against them numerically before anything is written.
+The C is generated from the definitions the Python blocks use: the controlled
+variable, feedforward and path gains (:mod:`robustpi.codegen._model`) and the
+nonlinearities S_M, gamma (4), gamma' (:mod:`robustpi.codegen._cexpr`) are the
+block's own numpy functions traced into a graph of operations and written as C
+in numpy's order, then checked against the functions numerically before
+anything is written; a user's callable exports if it traces.
 :mod:`robustpi.codegen.pil` runs the float C on an emulated Cortex-M4F (QEMU)
 in closed loop and compares it with the Python block.
 """

@@ -12,7 +12,10 @@ Cortex-M4F build pulls in no software double routines). Each call of
 ``NAME_step`` is one sample of the Python block
 (``robustpi.digital.discretize``): it reads the inputs in the block's input
 order, writes the outputs, advances the state and returns a status
-(:data:`STATUS`). Every form of ``discretize`` is generated, the
+(:data:`STATUS`). Its formulas (s, the feedforward, the path gains, S_M, gamma (4), gamma'
+and P) are written from a trace of the numpy functions the block calls
+(:mod:`robustpi.codegen._model`, :mod:`robustpi.codegen._cexpr`), a user's own rho_l, rho_u
+or sigmoid included. Every form of ``discretize`` is generated, the
 delay-compensated implicit law (D1)-(D2) and (D1')-(D2') of
 :mod:`robustpi.digital.implicit` included (``discretize(..., delay=d)``): its
 step predicts s over the delay with the nominal model and the input already on
@@ -594,7 +597,10 @@ def export_c(
         If ``discrete_ctrl`` is not a discrete block of ``discretize``,
         ``name`` is refused (above), ``real`` is unknown, a constant does not
         fit a float, a target is a symbolic link or not a regular file, or the
-        block uses a Python callable without a C form (custom rho_l, rho_u, gain).
+        block uses a function that does not trace to numpy operations with a C form (a
+        rho_l, rho_u or sigmoid with a Python branch on a value, Python math or
+        ``float()``: the message names the function and the reason) or a baseline with a
+        gain callable.
     FileExistsError
         If NAME.h or NAME.c exists and ``overwrite`` is False (nothing is
         written then).
