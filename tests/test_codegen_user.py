@@ -1,9 +1,9 @@
 """The C export of a user's own callables: traced from the numpy code, or refused with the reason.
 
 * A gain written with numpy ufuncs (sliding_pi's rho_l(e1, e2, p) with a param of its own,
-  chain_pi's rho_l(x), robust_pi's rho_u(y) of (19)) and a user Sigmoid exports; the double
-  C equals the Python discrete block to 1e-12 relative on 10^4 random input sequences, the
-  float C within the float tolerance of tests/test_codegen.py.
+  chain_pi's rho_l(x), robust_pi's rho_u(y) of (19), a baseline's gain) and a user Sigmoid
+  exports; the double C equals the Python discrete block to 1e-12 relative on 10^4 random
+  input sequences, the float C within the float tolerance of tests/test_codegen.py.
 * Random rho_l built from the traced ufuncs (hypothesis) export and agree likewise.
 * A rho_l that does not trace (a Python branch on a value, Python math, float()) is refused
   with a ValueError naming the callable and the tracer's reason.
@@ -72,6 +72,31 @@ def test_user_callable_exports_and_agrees(tmp_path, key, method):
         assert "p->w" in text and "2.0 /* w */" in text
     if key == "soft":  # kappa = 0.75 is not compiled in: a field, and pow
         assert "p->kappa" in text and "pow(" in text
+
+
+def _gain(sig, p):
+    """A baseline's state-dependent gain g(signals, p)."""
+    return 1.0 + 0.5 * np.hypot(sig["x1"], sig["x2"]) + np.abs(sig["x2"]) ** 1.5
+
+
+BASELINES = {
+    "smc": lambda: C.sign_smc(2.0, variable="sigma", lam=1.0, gain=_gain),
+    "bl": lambda: C.boundary_layer_smc(2.0, 0.1, variable="sigma", lam=1.0, gain=_gain),
+    "lpi": lambda: C.linear_pi(2.0, 1.0, variable="sigma", lam=1.0, gain=_gain),
+    "st": lambda: C.super_twisting(2.0, 1.5, variable="sigma", lam=1.0, gain=_gain),
+    "tw": lambda: C.twisting(3.0, 1.0, gain=_gain),
+}
+
+
+@pytest.mark.parametrize(("key", "method"), [(k, m) for k in BASELINES
+                                             for m in ("explicit", "implicit")
+                                             if not (k in ("st", "tw") and m == "implicit")])
+def test_baseline_with_a_gain_exports_and_agrees(tmp_path, key, method):
+    """A baseline's law, rate and gain callable are traced: u = g*law + ff, dx = g*rate."""
+    d = rp.digital.discretize(BASELINES[key](), 0.01, method, b_hat=0.8, u_limits=20.0)
+    assert agree(d, tmp_path, f"g_{key}_{method[:3]}") <= 1e-12
+    assert "_real g = 1.0 + 0.5 * hypot(i_x1, i_x2) + " in (
+        tmp_path / f"g_{key}_{method[:3]}.c").read_text()
 
 
 def test_user_callable_float(tmp_path):

@@ -228,7 +228,7 @@ class _Writer:
         self.m, self.leaves, self.helper, self.prefix = m, leaves, helper, prefix
         self.done: dict[int, tuple[str, int]] = {}
         self.memo: dict[int, Any] = {}
-        self.lets: list[tuple[str, str, str]] = []
+        self.lets: list[tuple[str, str, str, bool]] = []
 
     def text(self, v: Any) -> tuple[str, int]:
         if not isinstance(v, Node):
@@ -236,12 +236,12 @@ class _Writer:
             return lit, _UNARY if lit.startswith("-") else _ATOM
         return self.done[v.id]
 
-    def write(self, node: Node, uses: int) -> None:
+    def write(self, node: Node, uses: int, late: bool) -> None:
         expr = self._render(node)
         if uses > 1 and node.op != "leaf":
             name = f"{self.prefix}{len(self.lets) + 1}"
             kind = "int" if node.kind == "b" else "real"
-            self.lets.append((kind, name, expr[0]))
+            self.lets.append((kind, name, expr[0], late))
             expr = (name, _ATOM)
         self.done[node.id] = expr
 
@@ -312,7 +312,8 @@ class _Writer:
 
 
 def emit(traced: Traced, m: CMath, leaves: Callable[[Any], str], helper: str,
-         prefix: str = "t") -> tuple[list[tuple[str, str, str]], dict[str, str]]:
+         prefix: str = "t", late: Callable[[Any], bool] | None = None,
+         ) -> tuple[list[tuple[str, str, str, bool]], dict[str, str]]:
     """The C of ``traced``: (locals, outputs).
 
     Parameters
@@ -327,12 +328,15 @@ def emit(traced: Traced, m: CMath, leaves: Callable[[Any], str], helper: str,
         The prefix of the helper functions (``NAME_sign``).
     prefix : str, default "t"
         The prefix of the locals (``t1``, ``t2``, ...).
+    late : callable, optional
+        ``late(name)``: whether a leaf is declared later than the others by the caller; a
+        local that depends on one is marked late.
 
     Returns
     -------
-    (list of (kind, name, expr), dict of str to str)
-        The locals in order (kind "real" or "int"; each uses only earlier ones and leaves) and
-        the C expression of each output.
+    (list of (kind, name, expr, late), dict of str to str)
+        The locals in order (kind "real" or "int"; each uses only earlier ones and leaves, and
+        an early one only early ones) and the C expression of each output.
 
     Raises
     ------
@@ -356,8 +360,12 @@ def emit(traced: Traced, m: CMath, leaves: Callable[[Any], str], helper: str,
             if isinstance(a, Node):
                 uses[a.id] = uses.get(a.id, 0) + n
                 stack.append(a)
+    is_late: dict[int, bool] = {}
     for i in sorted(live):
-        w.write(live[i], uses[i])
+        node = live[i]
+        is_late[i] = (late is not None and late(node.args[0])) if node.op == "leaf" else any(
+            is_late.get(a.id, False) for a, _ in _operands(node, w.memo) if isinstance(a, Node))
+        w.write(node, uses[i], is_late[i])
     return w.lets, {k: w.text(v)[0] for k, v in roots.items()}
 
 
@@ -400,7 +408,7 @@ def _helper_c(name: str, m: CMath, key: str, traced: Traced, args: str, comment:
         return key[0] if len(key) == 1 else key[1] if key == ("p", "M") else f"p->{key[1]}"
 
     lets, out = emit(traced, m, leaf, name)
-    body = "".join(f"    const {r if k == 'real' else 'int'} {v} = {e};\n" for k, v, e in lets)
+    body = "".join(f"    const {r if k == 'real' else 'int'} {v} = {e};\n" for k, v, e, _ in lets)
     return f"""
 /* {comment} */
 static {r} {name}_{key}({args})

@@ -43,25 +43,31 @@ def _refuse(what: str) -> ValueError:
 
 @dataclass(frozen=True)
 class Expressions:
-    """The traced formulas of a controller block: outputs ``s``, ``ff`` (if any), ``rho_p``,
-    ``rho_z`` and, for the twisting law, ``law`` (its -r1*sign(e1) - r2*sign(e2))."""
+    """The traced formulas of a controller block: outputs ``s``, ``ff`` (if any) and, for the
+    robust PI family, the path gains ``rho_p``, ``rho_z``; for a baseline its ``law`` at ``q``
+    (state ``s-><state>``), ``rate`` (if it has a state) and ``gain`` (if it has one)."""
 
     traced: Traced
     fixed: dict[str, float]
 
-    def c(self, m: CMath, name: str) -> tuple[list[str], dict[str, str]]:
-        """(declarations of the locals, C expression of each output)."""
+    def c(self, m: CMath, name: str) -> tuple[list[str], list[str], dict[str, str]]:
+        """(declarations of the locals before q, those after q, C expression of each output).
+
+        The locals that depend on ``q`` (or the state) of a baseline's law go after the step
+        has declared q."""
         r = f"{name}_real"
 
         def leaf(key: Any) -> str:
             return {"i": "i_", "p": "p->"}[key[0]] + key[1] if len(key) == 2 else key[0]
 
-        lets, out = emit(self.traced, m, leaf, name)
-        return [f"    const {r if k == 'real' else 'int'} {v} = {e};" for k, v, e in lets], out
+        lets, out = emit(self.traced, m, leaf, name, late=lambda key: len(key) == 1)
+        decl = [(f"    const {r if k == 'real' else 'int'} {v} = {e};", late)
+                for k, v, e, late in lets]
+        return [d for d, late in decl if not late], [d for d, late in decl if late], out
 
 
 def expressions(an: Anatomy, fixed: dict[str, float] | None = None) -> Expressions:
-    """Trace the block's s, ff, rho_p and rho_z (and the twisting law) into one graph.
+    """Trace the block's s, ff and rho_p, rho_z (a baseline's law, rate, gain) into one graph.
 
     Parameters
     ----------
@@ -74,9 +80,8 @@ def expressions(an: Anatomy, fixed: dict[str, float] | None = None) -> Expressio
     Raises
     ------
     ValueError
-        If a function does not trace (the message names it, where it stopped and why), uses
-        an operation without a C form, a param key is not a C identifier, or the block is a
-        baseline with a gain callable (its discrete forms have no C body for one).
+        If a function does not trace (the message names it, where it stopped and why), or a
+        param key is not a C identifier.
     """
     fixed = dict(fixed or {})
     for k in an.keys:
@@ -92,13 +97,13 @@ def expressions(an: Anatomy, fixed: dict[str, float] | None = None) -> Expressio
         for key, fn in (("rho_p", an.rho_p), ("rho_z", an.rho_z)):
             roots[key] = 1.0 if fn is None else trace(g, f"the path gain {key} (rho_l, rho_u)",
                                                        fn, sig, p)
-    elif an.gain is not None:
-        raise _refuse("the baseline has a gain callable; its discrete forms have no C body "
-                      "with a gain")
-    else:
-        roots["rho_p"] = roots["rho_z"] = 1.0
-    if an.kind == "twisting":
-        roots["law"] = trace(g, "the twisting law", an.law, g.leaf(("sv",)), None, sig, p)
+    else:  # a baseline: its law at q (the controlled variable, or the implicit form's root)
+        state = None if an.state is None else g.leaf((f"s->{an.state}",))
+        roots["law"] = trace(g, f"the {an.kind} law", an.law, g.leaf(("q",)), state, sig, p)
+        if an.rate is not None:
+            roots["rate"] = trace(g, f"the {an.kind} rate", an.rate, g.leaf(("q",)), sig, p)
+        if an.gain is not None:
+            roots["gain"] = trace(g, "the gain", an.gain, sig, p)
     return Expressions(Traced(g, roots), fixed)
 
 
@@ -117,15 +122,19 @@ def self_check(an: Anatomy, ex: Expressions, params: dict[str, Any], trials: int
     sig = an.signals(u)
     values = {("i", n): sig[n] for n in an.inputs} | {("p", k): p[k] for k in an.keys}
     want = {"s": an.surface(sig, p)}
-    values[("sv",)] = want["s"]
+    x = rng.uniform(-1.5, 1.5, size=trials)
+    values |= {("q",): want["s"], (f"s->{an.state}",): x}
     got = evaluate(ex.traced, values)
-    rho_p, rho_z = an.path_gains(sig, p)
     if an.kind == "robust_pi":
-        want |= {"rho_p": rho_p, "rho_z": rho_z}
+        want["rho_p"], want["rho_z"] = an.path_gains(sig, p)
+    else:
+        want["law"] = an.law(want["s"], None if an.state is None else x, sig, p)
+        if an.rate is not None:
+            want["rate"] = an.rate(want["s"], sig, p)
+        if an.gain is not None:
+            want["gain"] = an.gain(sig, p)
     if an.feedforward is not None:
         want["ff"] = an.feedforward(sig, p)
-    if an.kind == "twisting":
-        want["law"] = an.law(want["s"], None, sig, p)
     for what, value in want.items():
         a = np.broadcast_to(np.asarray(got[what], dtype=float), u[0].shape)
         b = np.broadcast_to(np.asarray(value, dtype=float), u[0].shape)

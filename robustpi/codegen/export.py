@@ -335,7 +335,7 @@ def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
     kappa = kappa if kappa in KAPPA_FORMS else None
     ex = expressions(an, {} if kappa is None else {"kappa": float(kappa)})
     self_check(an, ex, dict(sys.params))
-    local, expr = ex.c(m, name)
+    local, late, expr = ex.c(m, name)
     N, r = name.upper(), f"{name}_real"
     helpers = ""
     lines = [f"    const {r} i_{n} = in[{i}];" for i, n in enumerate(an.inputs)]
@@ -396,45 +396,45 @@ def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
                    "dz/dt = -kd*rho_p*S_M1[gamma(L*s)].")
         if compensated:
             summary += _COMPENSATED_STEP[bool(d.estimate_disturbance)].format(N=N)
-    else:
+    else:  # a baseline: its traced law and rate at q (s, or the implicit form's root)
         lines.append(f"    const int status = {N}_STATUS_OK;")
-        c = f"{N}_TS * {N}_B_HAT * p->{{K}} * {one}"
-        if kind == "sign_smc":
-            if impl:
-                lines += [f"    const {r} c = {c.format(K='k')};",
-                          f"    {r} out = -p->k * {name}_sat(sv / c, {one}) + ff;"]
-            else:
-                lines.append(f"    {r} out = -p->k * {name}_sign(sv) + ff;")
-            summary = "First-order sliding mode u = -k*sign(s), eq. (2)."
-        elif kind == "boundary_layer_smc":
-            if impl:
-                lines += [f"    const {r} c = {c.format(K='k')};",
-                          f"    const {r} q = fabs{m.suffix}(sv) <= p->phi + c ? "
-                          f"sv / ({one} + c / p->phi) : sv - c * {name}_sign(sv);"]
-            else:
-                lines.append(f"    const {r} q = sv;")
-            lines.append(f"    {r} out = -p->k * {name}_sat(q / p->phi, {one}) + ff;")
-            summary = "Boundary-layer sliding mode u = -k*S_1[s/phi]."
-        elif kind == "linear_pi":
-            if impl:
-                lines += [f"    const {r} c = {c.format(K='kp')};",
-                          f"    const {r} q = sv / ({one} + c);"]
-            else:
-                lines.append(f"    const {r} q = sv;")
-            lines += [f"    {r} out = -p->kp * q + s->z + ff;",
-                      f"    next->z = s->z + {N}_TS * (-p->ki * q);"]
-            summary = "Linear PI u = -kp*s + z, dz/dt = -ki*s."
-        elif kind == "super_twisting":
-            lines += [f"    {r} out = -p->k1 * sqrt{m.suffix}(fabs{m.suffix}(sv)) * "
-                      f"{name}_sign(sv) + s->v + ff;",
-                      f"    next->v = s->v + {N}_TS * (-p->k2 * {name}_sign(sv));"]
-            summary = "Super-twisting u = -k1*|s|^(1/2)*sign(s) + v, dv/dt = -k2*sign(s)."
-        elif kind == "twisting":
-            lines += ["    (void)sv; /* the twisting law acts on e1, e2 */",
-                      f"    {r} out = {expr['law']} + ff;"]
-            summary = "Twisting u = -r1*sign(e1) - r2*sign(e2)."
-        else:  # pragma: no cover - anatomy() admits only the kinds above
-            raise ValueError(f"cannot export a {kind} block")
+        gain = "gain" in expr
+        if gain:
+            lines.append(f"    const {r} g = {expr['gain']};")
+        c = f"{N}_TS * {N}_B_HAT * p->{{K}} * {'g' if gain else one}"
+        law = expr["law"]
+        if impl and kind == "sign_smc":  # (I2): u = -k*S_1[s/c], the limit of the law
+            lines.append(f"    const {r} c = {c.format(K='k')};")
+            law = f"-p->k * {name}_sat(sv / c, {one})"
+        elif impl and kind == "boundary_layer_smc":
+            lines += [f"    const {r} c = {c.format(K='k')};",
+                      f"    const {r} q = fabs{m.suffix}(sv) <= p->phi + c ? "
+                      f"sv / ({one} + c / p->phi) : sv - c * {name}_sign(sv);"]
+        elif impl and kind == "linear_pi":
+            lines += [f"    const {r} c = {c.format(K='kp')};",
+                      f"    const {r} q = sv / ({one} + c);"]
+        else:
+            lines.append(f"    const {r} q = sv;")
+        rate = expr.get("rate")
+        lines += late
+        if not re.search(r"\bq\b", law + (rate or "") + "".join(late)) and not (
+                impl and kind == "sign_smc"):
+            lines.append("    (void)q; /* the law does not act on s */")
+        lines.append(f"    const {r} u_law = {law};")
+        lines.append(f"    {r} out = {'g * ' if gain else ''}u_law + ff;")
+        if rate is not None:
+            x = an.state
+            lines += [f"    const {r} x_rate = {rate};",
+                      f"    next->{x} = s->{x} + {N}_TS * {'(g * x_rate)' if gain else 'x_rate'};"]
+        summary = {
+            "sign_smc": "First-order sliding mode u = -k*sign(s), eq. (2).",
+            "boundary_layer_smc": "Boundary-layer sliding mode u = -k*S_1[s/phi].",
+            "linear_pi": "Linear PI u = -kp*s + z, dz/dt = -ki*s.",
+            "super_twisting": "Super-twisting u = -k1*|s|^(1/2)*sign(s) + v, dv/dt = -k2*sign(s).",
+            "twisting": "Twisting u = -r1*sign(e1) - r2*sign(e2).",
+        }[kind]
+        if gain:
+            summary += " The law and the rate are multiplied by the block's gain g."
     if not sys.nstates:
         lines.append("    (void)s; (void)next; /* stateless law */")
     if d.u_limits is not None:
