@@ -123,7 +123,7 @@ def test_tracking_c_agrees_with_python(tmp_path, n, form, method):
     assert np.all(status == 0)
     rel = np.abs(got - want) / np.maximum(np.abs(want), 1e-2)
     assert np.max(rel) <= 1e-12, np.max(rel)
-    assert f"e{n} + p->lam1 * e1" in (tmp_path / f"{name}.c").read_text()
+    assert "p->lam1 * (i_x1 - i_r)" in (tmp_path / f"{name}.c").read_text()  # sigma on e
 
 
 @pytest.mark.slow
