@@ -12,7 +12,9 @@
 from __future__ import annotations
 
 import math
+import tempfile
 import zlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -136,7 +138,7 @@ def test_random_rho_exports_and_agrees(tmp_path, f, g, h, a, b, c):
     ctrl = C.sliding_pi(GAINS, 1.0, rho, form="paper23")
     d = rp.digital.discretize(ctrl, 0.01, "implicit", b_hat=0.8, u_limits=20.0)
     name = f"r_{f}_{g}_{h}"
-    assert agree(d, tmp_path, name, N=2000) <= 1e-12
+    assert agree(d, Path(tempfile.mkdtemp(dir=tmp_path)), name, N=2000) <= 1e-12
 
 
 def branchy_rho(e1, e2, p):
@@ -188,3 +190,11 @@ def test_a_sigmoid_without_a_traceable_derivative_exports_explicit(tmp_path):
     assert agree(rp.digital.discretize(ctrl, 0.01, u_limits=20.0), tmp_path, "half") <= 1e-12
     with pytest.raises(ValueError, match=r"gamma_derivative of Sigmoid\(half.*float\(\)"):
         cg.export_c(rp.digital.discretize(ctrl, 0.01, "implicit"), tmp_path / "imp")
+
+
+def test_an_operation_without_a_c_form_is_refused(tmp_path):
+    """np.remainder traces (Python's modulo) but has no C99 form: refused, naming the output."""
+    ctrl = C.sliding_pi(GAINS, 1.0, lambda e1, e2, p: 1.0 + np.remainder(e1, 2.0),
+                        form="example")
+    with pytest.raises(ValueError, match=r"np.remainder has no C form \(in rho_p\)"):
+        cg.export_c(rp.digital.discretize(ctrl, 0.01), tmp_path)

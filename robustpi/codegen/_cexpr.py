@@ -88,11 +88,13 @@ class Traced:
 
 
 def _innermost(tb: Any) -> str:
-    """``name (file:line)`` of the innermost frame of ``tb`` outside the tracer and numpy."""
+    """``name (file:line)`` of the innermost frame of ``tb`` outside the tracer, this module
+    and numpy: the function whose operation could not be traced."""
     where = ""
     while tb is not None:
         code = tb.tb_frame.f_code
-        if not re.search(r"(ensemble[/\\]_trace\.py|[/\\]numpy[/\\])", code.co_filename):
+        if not re.search(r"(ensemble[/\\]_trace\.py|codegen[/\\]_cexpr\.py|[/\\]numpy[/\\])",
+                         code.co_filename):
             name = getattr(code, "co_qualname", code.co_name)
             where = f"{name} ({code.co_filename.rsplit('/', 1)[-1]}:{tb.tb_lineno})"
         tb = tb.tb_next
@@ -365,8 +367,26 @@ def emit(traced: Traced, m: CMath, leaves: Callable[[Any], str], helper: str,
         node = live[i]
         is_late[i] = (late is not None and late(node.args[0])) if node.op == "leaf" else any(
             is_late.get(a.id, False) for a, _ in _operands(node, w.memo) if isinstance(a, Node))
-        w.write(node, uses[i], is_late[i])
+        try:
+            w.write(node, uses[i], is_late[i])
+        except ValueError as err:
+            users = [k for k, v in roots.items() if isinstance(v, Node) and _reaches(v, node)]
+            raise ValueError(f"{err} (in {', '.join(users)})") from None
     return w.lets, {k: w.text(v)[0] for k, v in roots.items()}
+
+
+def _reaches(root: Node, node: Node) -> bool:
+    """Whether ``node`` is ``root`` or one of its operands, recursively."""
+    seen: set[int] = set()
+    stack = [root]
+    while stack:
+        v = stack.pop()
+        if v is node:
+            return True
+        if v.id not in seen:
+            seen.add(v.id)
+            stack.extend(a for a in v.args if isinstance(a, Node))
+    return False
 
 
 def evaluate(traced: Traced, values: Mapping[Any, Any]) -> dict[str, Any]:
