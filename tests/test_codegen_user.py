@@ -198,3 +198,11 @@ def test_an_operation_without_a_c_form_is_refused(tmp_path):
                         form="example")
     with pytest.raises(ValueError, match=r"np.remainder has no C form \(in rho_p\)"):
         cg.export_c(rp.digital.discretize(ctrl, 0.01), tmp_path)
+
+
+def test_a_param_that_is_not_a_c_identifier_is_refused(tmp_path):
+    """A user param becomes a field of NAME_params: a C keyword cannot be one."""
+    ctrl = C.sliding_pi(GAINS, 1.0, lambda e1, e2, p: 1.0 + p["double"] * np.abs(e2),
+                        params={"double": 0.5})
+    with pytest.raises(ValueError, match=r"the param 'double' is not a C identifier"):
+        cg.export_c(rp.digital.discretize(ctrl, 0.01), tmp_path)

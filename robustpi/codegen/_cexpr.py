@@ -35,8 +35,16 @@ from ..ensemble._trace import Graph, Node, TraceError, as_elements
 from ..laws import proportional_term
 from ..nonlinearities import Sigmoid, _saturate, gamma_derivative, gamma_value
 
-__all__ = ["CMath", "KAPPA_FORMS", "Traced", "trace", "emit", "evaluate", "helper_functions",
-           "used_helpers"]
+__all__ = ["C_KEYWORDS", "CMath", "KAPPA_FORMS", "Traced", "trace", "emit", "evaluate",
+           "helper_functions", "used_helpers"]
+
+
+C_KEYWORDS = frozenset(
+    "auto break case char const continue default do double else enum extern float for goto if "
+    "inline int long register restrict return short signed sizeof static struct switch "
+    "typedef union unsigned void volatile while".split()
+)
+"""The C99 keywords: no name the export writes (NAME, a params field) may be one."""
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,6 @@ on arrays is refused rather than exported wrongly.
 
 from __future__ import annotations
 
-import keyword
 import re
 from dataclasses import dataclass
 from typing import Any
@@ -26,16 +25,9 @@ import numpy as np
 
 from ..digital._structure import Anatomy
 from ..ensemble._trace import Graph
-from ._cexpr import CMath, Traced, emit, evaluate, trace
+from ._cexpr import C_KEYWORDS, CMath, Traced, emit, evaluate, trace
 
 __all__ = ["Expressions", "expressions", "self_check"]
-
-_C_WORDS = frozenset(
-    "auto break case char const continue default do double else enum extern float for goto if "
-    "inline int long register restrict return short signed sizeof static struct switch "
-    "typedef union unsigned void volatile while".split()
-)
-
 
 def _refuse(what: str) -> ValueError:
     return ValueError(f"cannot export this block to C: {what}")
@@ -85,7 +77,7 @@ def expressions(an: Anatomy, fixed: dict[str, float] | None = None) -> Expressio
     """
     fixed = dict(fixed or {})
     for k in an.keys:
-        if not re.fullmatch(r"[A-Za-z_]\w*", k) or k in _C_WORDS or keyword.iskeyword(k):
+        if not re.fullmatch(r"[A-Za-z_]\w*", k) or k in C_KEYWORDS:
             raise _refuse(f"the param {k!r} is not a C identifier (a field of NAME_params)")
     g = Graph()
     sig = {n: g.leaf(("i", n)) for n in an.inputs}

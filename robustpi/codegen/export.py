@@ -65,7 +65,7 @@ import control as ct
 from .._files import write_text
 from ..blockinfo import info
 from ..digital.implicit import ESTIMATE_FILTER, MAX_ITER
-from ._cexpr import KAPPA_FORMS, CMath, helper_functions, used_helpers
+from ._cexpr import C_KEYWORDS, KAPPA_FORMS, CMath, helper_functions, used_helpers
 from ._model import expressions, self_check
 
 __all__ = ["export_c", "STATUS", "MAX_NAME_LENGTH"]
@@ -87,11 +87,6 @@ _C_HEADERS = frozenset(
 )
 """The standard C headers (C99/C11, and two POSIX ones): NAME.h must not shadow one of them."""
 
-_C_KEYWORDS = frozenset(
-    "auto break case char const continue default do double else enum extern float for goto if "
-    "inline int long register restrict return short signed sizeof static struct switch "
-    "typedef union unsigned void volatile while".split()
-)
 
 _RESERVED_PREFIX = re.compile(r"^(is|to|str|mem|wcs)[a-z]")
 """Prefixes the C library reserves for external names (C99 7.26.2, 7.26.11)."""
@@ -137,7 +132,7 @@ def check_name(name: Any) -> str:
     if low in _C_HEADERS:
         raise ValueError(f"parameter 'name' must not be a standard C header's name: {name}.h "
                          f"would shadow <{low}.h>")
-    if name in _C_KEYWORDS:
+    if name in C_KEYWORDS:
         raise ValueError(f"parameter 'name' must not be a C keyword, got {name!r}")
     if _RESERVED_PREFIX.match(name):
         raise ValueError(f"parameter 'name' must not start with a prefix the C library reserves "
