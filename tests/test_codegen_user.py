@@ -196,7 +196,7 @@ def test_an_operation_without_a_c_form_is_refused(tmp_path):
     """np.remainder traces (Python's modulo) but has no C99 form: refused, naming the output."""
     ctrl = C.sliding_pi(GAINS, 1.0, lambda e1, e2, p: 1.0 + np.remainder(e1, 2.0),
                         form="example")
-    with pytest.raises(ValueError, match=r"np.remainder has no C form \(in rho_p\)"):
+    with pytest.raises(ValueError, match=r"np.remainder has no C form \(in rho_p, "):
         cg.export_c(rp.digital.discretize(ctrl, 0.01), tmp_path)
 
 

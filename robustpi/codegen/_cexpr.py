@@ -35,7 +35,7 @@ from ..ensemble._trace import Graph, Node, TraceError, as_elements
 from ..laws import proportional_term
 from ..nonlinearities import Sigmoid, _saturate, gamma_derivative, gamma_value
 
-__all__ = ["C_KEYWORDS", "CMath", "KAPPA_FORMS", "Traced", "trace", "emit", "evaluate",
+__all__ = ["C_KEYWORDS", "CMath", "CText", "KAPPA_FORMS", "Traced", "trace", "emit", "evaluate",
            "helper_functions", "used_helpers"]
 
 
@@ -161,6 +161,21 @@ def _paren(text: str, prec: int, need: int) -> str:
     return f"({text})" if prec < need else text
 
 
+class CText(str):
+    """A C expression that knows the precedence of its outermost operator."""
+
+    prec: int
+
+    def __new__(cls, text: str, prec: int) -> CText:
+        out = super().__new__(cls, text)
+        out.prec = prec
+        return out
+
+    def operand(self) -> str:
+        """The expression as an operand of any operator (parenthesised unless an atom)."""
+        return _paren(self, self.prec, _ATOM)
+
+
 def _const(v: Any) -> float | None:
     return None if isinstance(v, Node) else float(v)
 
@@ -234,8 +249,9 @@ class _Writer:
     """Renders the nodes of one graph as C; a node written more than once becomes a local."""
 
     def __init__(self, m: CMath, leaves: Callable[[Any], str], helper: str,
-                 prefix: str) -> None:
+                 prefix: str, calls: dict[int, str]) -> None:
         self.m, self.leaves, self.helper, self.prefix = m, leaves, helper, prefix
+        self.calls = calls
         self.done: dict[int, tuple[str, int]] = {}
         self.memo: dict[int, Any] = {}
         self.lets: list[tuple[str, str, str, bool]] = []
@@ -257,13 +273,20 @@ class _Writer:
 
     def _render(self, node: Node) -> tuple[str, int]:
         m, op = self.m, node.op
+        if node.id in self.calls:
+            return self.calls[node.id], _ATOM
         if op == "leaf":
             return self.leaves(node.args[0]), _ATOM
         args = [_fold(a, self.memo) for a in node.args]
         t = [self.text(a) for a in args]
         if op in _INFIX:
             sym, prec = _INFIX[op]
-            left, right = _paren(t[0][0], t[0][1], prec), _paren(t[1][0], t[1][1], prec + 1)
+            left = _paren(t[0][0], t[0][1], prec)
+            right = _paren(t[1][0], t[1][1], prec + 1)
+            # && within || and a comparison within == or != in parentheses (-Wparentheses)
+            clash = {_OR: _AND, _EQ: _CMP}.get(prec)
+            left = f"({left})" if t[0][1] == clash else left
+            right = f"({right})" if t[1][1] == clash else right
             return f"{left} {sym} {right}", prec
         if op == "negative":
             inner = _paren(t[0][0], t[0][1], _ATOM if t[0][0].startswith("-") else _UNARY)
@@ -323,7 +346,8 @@ class _Writer:
 
 def emit(traced: Traced, m: CMath, leaves: Callable[[Any], str], helper: str,
          prefix: str = "t", late: Callable[[Any], bool] | None = None,
-         ) -> tuple[list[tuple[str, str, str, bool]], dict[str, str]]:
+         calls: Mapping[int, str] | None = None,
+         ) -> tuple[list[tuple[str, str, str, bool]], dict[str, CText]]:
     """The C of ``traced``: (locals, outputs).
 
     Parameters
@@ -341,10 +365,12 @@ def emit(traced: Traced, m: CMath, leaves: Callable[[Any], str], helper: str,
     late : callable, optional
         ``late(name)``: whether a leaf is declared later than the others by the caller; a
         local that depends on one is marked late.
+    calls : mapping, optional
+        C text (a helper call) by node id, written instead of the node's operations.
 
     Returns
     -------
-    (list of (kind, name, expr, late), dict of str to str)
+    (list of (kind, name, expr, late), dict of str to CText)
         The locals in order (kind "real" or "int"; each uses only earlier ones and leaves, and
         an early one only early ones) and the C expression of each output.
 
@@ -354,7 +380,7 @@ def emit(traced: Traced, m: CMath, leaves: Callable[[Any], str], helper: str,
         If an operation has no C form, or a constant is not finite (or exceeds FLT_MAX for
         ``float``).
     """
-    w = _Writer(m, leaves, helper, prefix)
+    w = _Writer(m, leaves, helper, prefix, dict(calls or {}))
     roots = {k: _fold(v, w.memo) for k, v in traced.roots.items()}
     uses: dict[int, int] = {}
     live: dict[int, Node] = {}
@@ -366,6 +392,8 @@ def emit(traced: Traced, m: CMath, leaves: Callable[[Any], str], helper: str,
         if node.id in live:
             continue
         live[node.id] = node
+        if node.id in w.calls:
+            continue
         for a, n in _operands(node, w.memo):
             if isinstance(a, Node):
                 uses[a.id] = uses.get(a.id, 0) + n
@@ -373,28 +401,37 @@ def emit(traced: Traced, m: CMath, leaves: Callable[[Any], str], helper: str,
     is_late: dict[int, bool] = {}
     for i in sorted(live):
         node = live[i]
-        is_late[i] = (late is not None and late(node.args[0])) if node.op == "leaf" else any(
-            is_late.get(a.id, False) for a, _ in _operands(node, w.memo) if isinstance(a, Node))
+        if i in w.calls:  # its operands are not written: look through them to the leaves
+            is_late[i] = late is not None and any(
+                late(v.args[0]) for v in _subgraph(node) if v.op == "leaf")
+        elif node.op == "leaf":
+            is_late[i] = late is not None and late(node.args[0])
+        else:
+            is_late[i] = any(is_late.get(a.id, False) for a, _ in _operands(node, w.memo)
+                             if isinstance(a, Node))
         try:
             w.write(node, uses[i], is_late[i])
         except ValueError as err:
             users = [k for k, v in roots.items() if isinstance(v, Node) and _reaches(v, node)]
             raise ValueError(f"{err} (in {', '.join(users)})") from None
-    return w.lets, {k: w.text(v)[0] for k, v in roots.items()}
+    return w.lets, {k: CText(*w.text(v)) for k, v in roots.items()}
+
+
+def _subgraph(root: Node) -> list[Node]:
+    """``root`` and its operands, recursively (each once)."""
+    seen: dict[int, Node] = {}
+    stack = [root]
+    while stack:
+        v = stack.pop()
+        if v.id not in seen:
+            seen[v.id] = v
+            stack.extend(a for a in v.args if isinstance(a, Node))
+    return list(seen.values())
 
 
 def _reaches(root: Node, node: Node) -> bool:
     """Whether ``node`` is ``root`` or one of its operands, recursively."""
-    seen: set[int] = set()
-    stack = [root]
-    while stack:
-        v = stack.pop()
-        if v is node:
-            return True
-        if v.id not in seen:
-            seen.add(v.id)
-            stack.extend(a for a in v.args if isinstance(a, Node))
-    return False
+    return any(v is node for v in _subgraph(root))
 
 
 def evaluate(traced: Traced, values: Mapping[Any, Any]) -> dict[str, Any]:

@@ -24,8 +24,10 @@ from typing import Any
 import numpy as np
 
 from ..digital._structure import Anatomy
-from ..ensemble._trace import Graph
-from ._cexpr import C_KEYWORDS, CMath, Traced, emit, evaluate, trace
+from ..ensemble._trace import Graph, Node, Sym
+from ..laws import _output_and_rate, conditional_integration, proportional_term
+from ..nonlinearities import _saturate
+from ._cexpr import C_KEYWORDS, CMath, CText, Traced, emit, evaluate, trace
 
 __all__ = ["Expressions", "expressions", "self_check"]
 
@@ -36,13 +38,15 @@ def _refuse(what: str) -> ValueError:
 @dataclass(frozen=True)
 class Expressions:
     """The traced formulas of a controller block: outputs ``s``, ``ff`` (if any) and, for the
-    robust PI family, the path gains ``rho_p``, ``rho_z``; for a baseline its ``law`` at ``q``
-    (state ``s-><state>``), ``rate`` (if it has a state) and ``gain`` (if it has one)."""
+    robust PI family, the path gains ``rho_p``, ``rho_z``, the law ``u_law`` at ``q`` (state
+    ``s-><state>``) and ``z_rate``; for a baseline its ``law`` at ``q``, ``rate`` (if it has a
+    state) and ``gain`` (if it has one). ``calls`` are the nodes written as helper calls."""
 
     traced: Traced
     fixed: dict[str, float]
+    calls: dict[str, tuple[Any, str]]
 
-    def c(self, m: CMath, name: str) -> tuple[list[str], list[str], dict[str, str]]:
+    def c(self, m: CMath, name: str) -> tuple[list[str], list[str], dict[str, CText]]:
         """(declarations of the locals before q, those after q, C expression of each output).
 
         The locals that depend on ``q`` (or the state) of a baseline's law go after the step
@@ -50,15 +54,21 @@ class Expressions:
         r = f"{name}_real"
 
         def leaf(key: Any) -> str:
+            if key[0] in ("U_MIN", "U_MAX"):
+                return f"{name.upper()}_{key[0]}"
             return {"i": "i_", "p": "p->"}[key[0]] + key[1] if len(key) == 2 else key[0]
 
-        lets, out = emit(self.traced, m, leaf, name, late=lambda key: len(key) == 1)
+        calls = {node.id: f"{name}_{h}({args})" for h, (node, args) in self.calls.items()
+                 if isinstance(node, Node)}
+        lets, out = emit(self.traced, m, leaf, name, late=lambda key: len(key) == 1,
+                         calls=calls)
         decl = [(f"    const {r if k == 'real' else 'int'} {v} = {e};", late)
                 for k, v, e, late in lets]
         return [d for d, late in decl if not late], [d for d, late in decl if late], out
 
 
-def expressions(an: Anatomy, fixed: dict[str, float] | None = None) -> Expressions:
+def expressions(an: Anatomy, fixed: dict[str, float] | None = None,
+                u_limits: tuple[float, float] | None = None) -> Expressions:
     """Trace the block's s, ff and rho_p, rho_z (a baseline's law, rate, gain) into one graph.
 
     Parameters
@@ -68,6 +78,8 @@ def expressions(an: Anatomy, fixed: dict[str, float] | None = None) -> Expressio
     fixed : dict, optional
         Params compiled in as constants (kappa of (4) in ``KAPPA_FORMS``); the others are
         the fields ``p-><key>``.
+    u_limits : (float, float), optional
+        The discrete block's actuator limits (the anti-windup of the robust PI law).
 
     Raises
     ------
@@ -85,10 +97,12 @@ def expressions(an: Anatomy, fixed: dict[str, float] | None = None) -> Expressio
     roots: dict[str, Any] = {"s": trace(g, "the controlled variable s", an.surface, sig, p)}
     if an.feedforward is not None:
         roots["ff"] = trace(g, "the feedforward", an.feedforward, sig, p)
+    calls: dict[str, tuple[Any, str]] = {}
     if an.kind == "robust_pi":
         for key, fn in (("rho_p", an.rho_p), ("rho_z", an.rho_z)):
             roots[key] = 1.0 if fn is None else trace(g, f"the path gain {key} (rho_l, rho_u)",
                                                        fn, sig, p)
+        _pi_law(g, an, p, roots, calls, u_limits)
     else:  # a baseline: its law at q (the controlled variable, or the implicit form's root)
         state = None if an.state is None else g.leaf((f"s->{an.state}",))
         roots["law"] = trace(g, f"the {an.kind} law", an.law, g.leaf(("q",)), state, sig, p)
@@ -96,10 +110,37 @@ def expressions(an: Anatomy, fixed: dict[str, float] | None = None) -> Expressio
             roots["rate"] = trace(g, f"the {an.kind} rate", an.rate, g.leaf(("q",)), sig, p)
         if an.gain is not None:
             roots["gain"] = trace(g, "the gain", an.gain, sig, p)
-    return Expressions(Traced(g, roots), fixed)
+    return Expressions(Traced(g, roots), fixed, calls)
 
 
-def self_check(an: Anatomy, ex: Expressions, params: dict[str, Any], trials: int = 64) -> None:
+def _pi_law(g: Graph, an: Anatomy, p: dict[str, Any], roots: dict[str, Any],
+            calls: dict[str, tuple[Any, str]], u_limits: tuple[float, float] | None) -> None:
+    """The robust PI law at ``q`` (s, or the implicit root): roots ``u_law`` (u before the
+    limits) and ``z_rate`` (dz/dt, with the anti-windup when limited).
+
+    The functions the discrete block calls: :func:`robustpi.laws._output_and_rate` plus the
+    feedforward, :func:`robustpi.laws.conditional_integration`. P(q) = S_M1[gamma(L*q)] and
+    S_M2[z] are the helpers ``NAME_prop`` and ``NAME_sat`` (the same nodes, traced first).
+    """
+    q, z = g.leaf(("q",)), g.leaf((f"s->{an.state}",))
+    calls["prop"] = (trace(g, f"P(s) = S_M1[gamma(L*s)] with {an.alpha!r}", proportional_term,
+                           q, p, an.alpha), "q, p")
+    calls["sat"] = (trace(g, "S_M2[z]", _saturate, z, p["M2"]), f"s->{an.state}, p->M2")
+    rho_p, rho_z, ff = (Sym(g, v) if isinstance(v, Node) else v
+                        for v in (roots["rho_p"], roots["rho_z"], roots.get("ff", 0.0)))
+    roots["u_law"] = trace(g, "the robust PI law", lambda: _output_and_rate(
+        q, z, p, an.alpha, rho_p, rho_z)[0] + ff)
+    dz = trace(g, "the robust PI rate", lambda: _output_and_rate(q, z, p, an.alpha, rho_p,
+                                                                 rho_z)[1])
+    if u_limits is not None:
+        limits = (g.leaf(("U_MIN",)), g.leaf(("U_MAX",)))
+        dz = trace(g, "the anti-windup", conditional_integration, Sym(g, dz), z,
+                   Sym(g, roots["u_law"]), p["M2"], rho_z, limits)
+    roots["z_rate"] = dz
+
+
+def self_check(an: Anatomy, ex: Expressions, params: dict[str, Any],
+               u_limits: tuple[float, float] | None = None, trials: int = 64) -> None:
     """Compare the traced graph (evaluated by numpy) with the block's functions at random points.
 
     Raises
@@ -116,9 +157,16 @@ def self_check(an: Anatomy, ex: Expressions, params: dict[str, Any], trials: int
     want = {"s": an.surface(sig, p)}
     x = rng.uniform(-1.5, 1.5, size=trials)
     values |= {("q",): want["s"], (f"s->{an.state}",): x}
+    if u_limits is not None:
+        values |= {("U_MIN",): u_limits[0], ("U_MAX",): u_limits[1]}
     got = evaluate(ex.traced, values)
     if an.kind == "robust_pi":
-        want["rho_p"], want["rho_z"] = an.path_gains(sig, p)
+        want["rho_p"], want["rho_z"] = rho_p, rho_z = an.path_gains(sig, p)
+        ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
+        law, dz = _output_and_rate(want["s"], x, p, an.alpha, rho_p, rho_z)
+        want["u_law"] = law + ff
+        want["z_rate"] = dz if u_limits is None else conditional_integration(
+            dz, x, want["u_law"], p["M2"], rho_z, u_limits)
     else:
         want["law"] = an.law(want["s"], None if an.state is None else x, sig, p)
         if an.rate is not None:

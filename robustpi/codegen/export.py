@@ -323,13 +323,24 @@ static int {name}_solve({r} s, {r} c, const {name}_params *p, {r} *q)
 """
 
 
+def _drop_unused(lines: list[str], names: tuple[str, ...]) -> list[str]:
+    """``lines`` without the declarations of ``names`` that no later line reads (the traced law
+    reads the values they hold directly)."""
+    out = list(lines)
+    for n in names:
+        decl = [i for i, line in enumerate(out) if re.match(rf"\s*const \w+ {n} = ", line)]
+        if decl and not any(re.search(rf"\b{n}\b", line) for line in out[decl[0] + 1:]):
+            del out[decl[0]]
+    return out
+
+
 def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
     """(helpers, body, summary) of a controller block's step."""
     an, d = info(sys).anatomy, sys.discretization
     kappa = dict(sys.params).get(f"{sys.name}.kappa") if an.kind == "robust_pi" else None
     kappa = kappa if kappa in KAPPA_FORMS else None
-    ex = expressions(an, {} if kappa is None else {"kappa": float(kappa)})
-    self_check(an, ex, dict(sys.params))
+    ex = expressions(an, {} if kappa is None else {"kappa": float(kappa)}, d.u_limits)
+    self_check(an, ex, dict(sys.params), d.u_limits)
     local, late, expr = ex.c(m, name)
     N, r = name.upper(), f"{name}_real"
     helpers = ""
@@ -371,22 +382,15 @@ def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
         if impl:
             lines += [f"    const {r} c = {N}_TS * {N}_B_HAT * p->kp * rho_p;",
                       f"    {r} q;",
-                      f"    const int status = {name}_solve({target}, c, p, &q);",
-                      f"    const {r} P = {name}_prop(q, p);"]
+                      f"    const int status = {name}_solve({target}, c, p, &q);"]
         else:
             lines += [f"    const int status = {N}_STATUS_OK;",
-                      f"    const {r} P = {name}_prop(sv, p);"]
-        # the operation order of robustpi.laws.pi_output_and_rate and pi_rate
-        lines.append(f"    {r} out = -p->kp * (rho_p * P) + rho_z * {name}_sat(s->z, p->M2) + ff;")
-        if d.u_limits is None:
-            lines.append(f"    next->z = s->z + {N}_TS * (-p->kd * rho_p * P);")
-        else:  # the anti-windup of robustpi.laws.conditional_integration, on the unclipped u
-            zero = m.literal(0.0)
-            lines += [f"    {r} dz = -p->kd * rho_p * P;",
-                      f"    if ((fabs{m.suffix}(s->z) >= p->M2 && s->z * dz > {zero})"
-                      f" || (out >= {N}_U_MAX && rho_z * dz > {zero})"
-                      f" || (out <= {N}_U_MIN && rho_z * dz < {zero})) dz = {zero};",
-                      f"    next->z = s->z + {N}_TS * dz;"]
+                      f"    const {r} q = sv;"]
+        # the law and the rate traced from robustpi.laws (_output_and_rate, then
+        # conditional_integration on the unclipped u when limited) at q
+        lines += late
+        lines += [f"    {r} out = {expr['u_law']};",
+                  f"    next->z = s->z + {N}_TS * {expr['z_rate'].operand()};"]
         summary = ("Robust PI (13)/(23)/(32): u = -kp*rho_p*S_M1[gamma(L*s)] + rho_z*S_M2[z] + ff, "
                    "dz/dt = -kd*rho_p*S_M1[gamma(L*s)].")
         if compensated:
@@ -443,7 +447,7 @@ def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
     elif kind == "robust_pi" and impl and getattr(d, "compensated", False):
         lines.append(f"    next->p_prev = out - ff - rho_z * {name}_sat(s->z, p->M2);")
     lines += ["    res[0] = out;", "    return status;"]
-    body = "\n".join(lines)
+    body = "\n".join(_drop_unused(lines, ("ff", "rho_p", "rho_z")))
     table = helper_functions(name, an.alpha, m, kappa)
     return used_helpers(table, helpers + body) + helpers, body, summary
 
