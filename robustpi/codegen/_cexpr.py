@@ -1,8 +1,8 @@
 """C expressions written from a trace of the package's numpy functions.
 
 The formulas the C export needs (the controlled variable s, the feedforward, the path gains,
-S_M, gamma (4) and gamma', the saturated shaped error P(s) = S_M1[gamma(L*s)]) are defined
-once, as the numpy functions the Python blocks call. Each is called once on symbolic values
+the laws, S_M, gamma (4) and gamma', the saturated shaped error P(s) = S_M1[gamma(L*s)]) are
+defined once, as the numpy functions the Python blocks call. Each is called once on symbolic values
 (:mod:`robustpi.ensemble._trace`), which records what it computes as a DAG of ufuncs;
 :func:`emit` writes that DAG as straight-line C, one operation per node in numpy's order and
 grouping (so the double C agrees with numpy to rounding), a ``const`` local for every node

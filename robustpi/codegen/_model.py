@@ -1,11 +1,13 @@
 """What the C export reads from a controller block: its formulas, traced from its own functions.
 
-The controlled variable s, the feedforward and the path gains rho_p, rho_z of a controller
-block are the numpy functions it was built from (:func:`robustpi.digital._structure.anatomy`:
-the surface of :mod:`robustpi.controllers.surfaces`, the rho_l of the controller, a user's
-own callable). :func:`expressions` calls each of them once on symbolic inputs ``i_<input>``
-and params ``p-><key>`` (:mod:`robustpi.ensemble._trace`), all into one graph so that what
-they share (the tracking errors e_i = x_i - r^(i-1), say) is computed once, and
+The controlled variable s, the feedforward, the path gains rho_p, rho_z and the law of a
+controller block are the numpy functions it was built from
+(:func:`robustpi.digital._structure.anatomy`: the surface of
+:mod:`robustpi.controllers.surfaces`, the rho_l of the controller or a user's own callable,
+the law of :mod:`robustpi.laws` or of the baseline). :func:`expressions` calls each of them
+once on symbolic inputs ``i_<input>`` and params ``p-><key>``
+(:mod:`robustpi.ensemble._trace`), all into one graph so that what they share (the tracking
+errors e_i = x_i - r^(i-1), say) is computed once, and
 :mod:`robustpi.codegen._cexpr` writes the graph as C in numpy's operation order. Whatever
 traces exports; a callable that does not (a Python branch on a value, ``float()``, Python
 math) is refused with the tracer's reason and the function where it stopped.

@@ -12,10 +12,10 @@ Cortex-M4F build pulls in no software double routines). Each call of
 ``NAME_step`` is one sample of the Python block
 (``robustpi.digital.discretize``): it reads the inputs in the block's input
 order, writes the outputs, advances the state and returns a status
-(:data:`STATUS`). Its formulas (s, the feedforward, the path gains, S_M, gamma (4), gamma'
-and P) are written from a trace of the numpy functions the block calls
-(:mod:`robustpi.codegen._model`, :mod:`robustpi.codegen._cexpr`), a user's own rho_l, rho_u
-or sigmoid included. Every form of ``discretize`` is generated, the
+(:data:`STATUS`). Its formulas (s, the feedforward, the path gains, the law and its rate with
+the anti-windup, S_M, gamma (4), gamma' and P) are written from a trace of the numpy functions
+the block calls (:mod:`robustpi.codegen._model`, :mod:`robustpi.codegen._cexpr`), a user's own
+rho_l, rho_u, gain or sigmoid included. Every form of ``discretize`` is generated, the
 delay-compensated implicit law (D1)-(D2) and (D1')-(D2') of
 :mod:`robustpi.digital.implicit` included (``discretize(..., delay=d)``): its
 step predicts s over the delay with the nominal model and the input already on
