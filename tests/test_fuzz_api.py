@@ -89,8 +89,10 @@ FAMILIES: dict[str, dict[str, object]] = {
 FAMILIES.update(reg.FAMILIES(FAMILIES))  # the registry's own families (the second audit's)
 
 
-class _Timeout(Exception):
-    pass
+class _Timeout(BaseException):
+    """The fuzz's CPU-time alarm: a BaseException, as KeyboardInterrupt is, so that a broad
+    ``except Exception`` in the code under test cannot swallow it and turn a hang into a
+    silent result (or into another exception that the fuzz would report instead)."""
 
 
 @contextmanager
@@ -105,6 +107,20 @@ def time_limit(seconds: float):
     finally:
         signal.setitimer(signal.ITIMER_PROF, 0)
         signal.signal(signal.SIGPROF, old)
+
+
+def test_the_time_limit_escapes_a_broad_except():
+    """A hang inside ``try: ... except Exception:`` is still reported as a hang."""
+
+    def spin_and_swallow() -> str:
+        try:
+            while True:
+                pass
+        except Exception:  # noqa: BLE001 - the broad except under test
+            return "swallowed"
+
+    with pytest.raises(_Timeout, match="no answer within 0.2 s"), time_limit(0.2):
+        spin_and_swallow()
 
 
 # -- discovering the public callables -----------------------------------------------------------
@@ -182,10 +198,19 @@ def _target(path, entry):
     return entry.target() if entry.target is not None else reg.resolve(path)
 
 
-def _call(fn, kwargs):
+def _call_once(fn, kwargs):
     with warnings.catch_warnings(), time_limit(TIME_LIMIT):
         warnings.simplefilter("ignore")
         return fn(**kwargs)
+
+
+def _call(fn, kwargs):
+    """``fn(**kwargs)`` within :data:`TIME_LIMIT`, tried twice before it counts as a hang: the
+    first call on a cold install compiles numba kernels (once, then cached); a hang hangs again."""
+    try:
+        return _call_once(fn, kwargs)
+    except _Timeout:
+        return _call_once(fn, kwargs)
 
 
 def _short(value) -> str:
@@ -233,6 +258,8 @@ def test_baselines_are_valid():
         if isinstance(entry, reg.Fuzz):
             try:
                 _call(_target(path, entry), entry.kwargs())
+            except _Timeout as err:
+                bad.append(f"{path}: hang, {err}")
             except Exception as err:  # noqa: BLE001
                 bad.append(f"{path}: {type(err).__name__}: {err}")
     assert not bad, "\n".join(bad)
