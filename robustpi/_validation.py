@@ -523,6 +523,18 @@ def _worst(vals: np.ndarray, bad: np.ndarray) -> str:
 def actuator_limits(u_limits: Any, name: str = "u_limits") -> tuple[float, float] | None:
     """(low, high) from None, U (meaning (-U, U)) or a pair.
 
+    Parameters
+    ----------
+    u_limits : None, float or (float, float)
+        No limits, a symmetric limit U > 0, or the pair (low, high).
+    name : str, default "u_limits"
+        The parameter's name in the error message.
+
+    Returns
+    -------
+    (float, float) or None
+        The limits, or None for none.
+
     Raises
     ------
     ValueError

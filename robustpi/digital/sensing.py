@@ -27,8 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import actuator_limits as _actuator_limits
-from .._validation import positive
+from .._validation import actuator_limits, positive  # actuator_limits: re-exported
 
 __all__ = ["Measurement", "measurement", "actuator_limits", "REFERENCE_INPUTS"]
 
@@ -192,19 +191,3 @@ def measurement(
     return Measurement(
         _levels("noise", noise, inputs), _levels("quantization", quantization, inputs), int(seed)
     )
-
-
-def actuator_limits(u_limits: Any) -> tuple[float, float] | None:
-    """(low, high) from None, U (meaning (-U, U)) or a pair.
-
-    Raises
-    ------
-    ValueError
-        If U <= 0, a limit is not finite, or low >= high.
-
-    Examples
-    --------
-    >>> actuator_limits(5)
-    (-5.0, 5.0)
-    """
-    return _actuator_limits(u_limits)
