@@ -148,24 +148,41 @@ class Case:
     b_hat: float = 1.0
 
 
+def _baselines(
+    r: float, s_bar: float, C: float, kw: dict[str, Any], gain_note: str = "",
+    twisting: dict[str, tuple[Callable[[], ct.NonlinearIOSystem], str]] | None = None,
+) -> dict[str, tuple[Callable[[], ct.NonlinearIOSystem], str]]:
+    """The baselines of a case, tuned from its r and s_bar as the module docstring says.
+
+    Sign SMC and boundary layer with k = RELAY_MARGIN*r (phi = s_bar*k/r), super-twisting
+    for the bound ``C`` of |dp/dt|, ``twisting`` (where the case has one) and the linear PI
+    with kp = r/s_bar, ki = kp^2/4: each a (factory, design note), the factory called with
+    the case's controlled variable and gain ``kw``, the relay's note ending in ``gain_note``.
+    """
+    k = RELAY_MARGIN * r
+    k1, k2 = tuning.super_twisting_gains(C)
+    kp = r / s_bar
+    return {
+        "sign SMC (2)": (lambda: controllers.sign_smc(k, **kw), f"k = {k:.3g}{gain_note}"),
+        "boundary layer": (lambda: controllers.boundary_layer_smc(k, s_bar * k / r, **kw),
+                           f"k = {k:.3g}, phi = {s_bar * k / r:.3g}"),
+        "super-twisting": (lambda: controllers.super_twisting(k1, k2, **kw),
+                           f"C = {C:.3g}: k1 = {k1:.3g}, k2 = {k2:.3g}"),
+        **(twisting or {}),
+        "linear PI": (lambda: controllers.linear_pi(kp, kp**2 / 4, **kw),
+                      f"kp = {kp:.4g}, ki = {kp**2 / 4:.4g}"),
+    }
+
+
 def _first_order() -> Case:
     g: RobustPIGains = example1.GAINS
     r = example1.RBAR
     s_bar = tuning.ultimate_bound(g, r)
-    k = RELAY_MARGIN * r
     C = 2 * (0.125 + 0.5)  # d/dt(0.5 sin(t/4) + sin y) on e = 0, where dy/dt = dr/dt
-    k1, k2 = tuning.super_twisting_gains(C)
-    kp = r / s_bar
     ctrls = {
         "robust PI (13)": (lambda: controllers.robust_pi(g, reference=True),
                            f"Example 1 gains; y_bar = {s_bar:.3g}"),
-        "sign SMC (2)": (lambda: controllers.sign_smc(k, reference=True), f"k = {k:.3g}"),
-        "boundary layer": (lambda: controllers.boundary_layer_smc(k, s_bar * k / r, reference=True),
-                           f"k = {k:.3g}, phi = {s_bar * k / r:.3g}"),
-        "super-twisting": (lambda: controllers.super_twisting(k1, k2, reference=True),
-                           f"C = {C:.3g}: k1 = {k1:.3g}, k2 = {k2:.3g}"),
-        "linear PI": (lambda: controllers.linear_pi(kp, kp**2 / 4, reference=True),
-                      f"kp = {kp:.4g}, ki = {kp**2 / 4:.4g}"),
+        **_baselines(r, s_bar, C, {"reference": True}),
     }
     return Case(
         "first_order", "first-order plant (1), Example 1",
@@ -186,12 +203,9 @@ def _pendulum() -> Case:
     s_bar = tuning.ultimate_bound(g, example2.RBAR)
     b_low, b_high = 0.6, 1.0
     r = (2.35 + (b_high - b_low)) / b_low  # max over e2 of (|e2| + 2.75)/(0.6 (1 + |e2|))
-    k = RELAY_MARGIN * r
     C = 2 * (1.25 + 0.02 + (b_high - b_low)) / b_low  # |dp/dt| on sigma = 0 near x = x_r
-    k1, k2 = tuning.super_twisting_gains(C)
     C_tw = 2.35 + (b_high - b_low)  # |phi| in d2e1/dt2 = phi + b*u
     r1, r2 = tuning.twisting_gains(C_tw, b_low, b_high)
-    kp = r / s_bar
 
     def rho_l(sig, p):
         return 1.0 + np.abs(sig["x2"] - sig["dr"])
@@ -202,15 +216,9 @@ def _pendulum() -> Case:
             lambda: controllers.sliding_pi(g, lam, controllers.example_rho_l, form="example",
                                            reference=True),
             f"Example 2 gains (L = 60); sigma_bar = {s_bar:.3g}"),
-        "sign SMC (2)": (lambda: controllers.sign_smc(k, **kw), f"k = {k:.3g}, gain 1 + |e2|"),
-        "boundary layer": (lambda: controllers.boundary_layer_smc(k, s_bar * k / r, **kw),
-                           f"k = {k:.3g}, phi = {s_bar * k / r:.3g}"),
-        "super-twisting": (lambda: controllers.super_twisting(k1, k2, **kw),
-                           f"C = {C:.3g}: k1 = {k1:.3g}, k2 = {k2:.3g}"),
-        "twisting": (lambda: controllers.twisting(r1, r2, reference=True),
-                     f"C = {C_tw:.3g}, 0.6 <= b <= 1: r1 = {r1:.3g}, r2 = {r2:.3g}"),
-        "linear PI": (lambda: controllers.linear_pi(kp, kp**2 / 4, **kw),
-                      f"kp = {kp:.4g}, ki = {kp**2 / 4:.4g}"),
+        **_baselines(r, s_bar, C, kw, ", gain 1 + |e2|", twisting={
+            "twisting": (lambda: controllers.twisting(r1, r2, reference=True),
+                         f"C = {C_tw:.3g}, 0.6 <= b <= 1: r1 = {r1:.3g}, r2 = {r2:.3g}")}),
     }
 
     slope = g.kp * g.L * float(g.gamma(1e-9) / 1e-9) * 0.8  # nominal b = 1/J = 0.8
@@ -239,12 +247,9 @@ def _cascade() -> Case:
     g, lams, rho = des.gains, des.lams, des.rho
     r = rho.rbar
     s_bar = des.sigma_bar
-    k = RELAY_MARGIN * r
     # |dp/dt|, p = (lam2 f + lam2 d1 + d2)/rho_l: d2' <= 0.06, lam2 d1' <= 0.019,
     # lam2 f' and p*rho_l'/rho_l small near the origin; doubled
     C = 2 * (0.06 + 0.019 + 0.12) / rho.rho0 + 0.3
-    k1, k2 = tuning.super_twisting_gains(C)
-    kp = r / s_bar
 
     def rho_l(sig, p, r0=rho.rho0, r1=rho.rho1):
         return r0 + r1 * np.sqrt(sig["x1"] ** 2 + sig["x2"] ** 2 + sig["x3"] ** 2 + sig["x4"] ** 2)
@@ -253,13 +258,7 @@ def _cascade() -> Case:
     ctrls = {
         "robust PI (32)": (lambda: controllers.cascade_pi(g, lams, rho),
                            f"Sec. 3.2 example gains; sigma_bar = {s_bar:.3g}"),
-        "sign SMC (2)": (lambda: controllers.sign_smc(k, **kw), f"k = {k:.3g}, gain rho_l"),
-        "boundary layer": (lambda: controllers.boundary_layer_smc(k, s_bar * k / r, **kw),
-                           f"k = {k:.3g}, phi = {s_bar * k / r:.3g}"),
-        "super-twisting": (lambda: controllers.super_twisting(k1, k2, **kw),
-                           f"C = {C:.3g}: k1 = {k1:.3g}, k2 = {k2:.3g}"),
-        "linear PI": (lambda: controllers.linear_pi(kp, kp**2 / 4, **kw),
-                      f"kp = {kp:.4g}, ki = {kp**2 / 4:.4g}"),
+        **_baselines(r, s_bar, C, kw, ", gain rho_l"),
     }
 
     def sigma(resp):
@@ -309,11 +308,11 @@ def simulate_case(case: Case, label: str, setting: str) -> ct.TimeResponseData |
     factory, _ = case.controllers[label]
     ctrl = factory()
     plant, ref = case.plant(), case.ref()
+    t = np.round(np.arange(0.0, case.t_end + 5e-4, 1e-3), 12)  # the 1 kHz output grid
     with np.errstate(all="ignore"):
         try:
             if setting == "continuous":
                 loop = closed_loop(plant, ctrl, ref)
-                t = np.round(np.arange(0.0, case.t_end + 5e-4, 1e-3), 12)
                 x0 = list(case.x0) + [0.0] * ctrl.nstates
                 if info(loop).discontinuous:
                     resp = simulation.simulate(loop, t, initial_state=x0, method="Euler",
@@ -327,7 +326,6 @@ def simulate_case(case: Case, label: str, setting: str) -> ct.TimeResponseData |
                 digital = discretize(ctrl, _TS[rate], form.partition("+")[0], b_hat=case.b_hat,
                                      estimate_disturbance=form == "implicit+estimate")
                 loop = closed_loop(plant, digital, ref)
-                t = np.round(np.arange(0.0, case.t_end + 5e-4, 1e-3), 12)
                 x0 = list(case.x0) + [0.0] * digital.nstates
                 resp = simulation.simulate(loop, t, initial_state=x0, method="RK4", step=1e-3)
         except RuntimeError:
