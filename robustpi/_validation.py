@@ -19,6 +19,7 @@ __all__ = [
     "callback",
     "callables",
     "check_shape",
+    "chain_level",
     "choice",
     "count",
     "flag",
@@ -120,6 +121,16 @@ def count(
             f"parameter '{name}' = {n} exceeds the size budget of {maximum} ({budget})"
         )
     return n
+
+
+def chain_level(name: str, level: Any, n: int) -> int:
+    """Return a level key of a per-level table as an int, or raise unless it is in 1..n.
+
+    Levels are the chain's integrators x_1..x_n; a bool or a float is not a level.
+    """
+    if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or not 1 <= level <= n:
+        raise ValueError(f"parameter '{name}': level {level!r} must be an integer in 1..{n}")
+    return int(level)
 
 
 def name_string(name: str, value: Any) -> str:

@@ -25,7 +25,7 @@ import control as ct
 import numpy as np
 
 from .._params import floats, local, namespaced, stack
-from .._validation import declare_domains
+from .._validation import chain_level, declare_domains
 from ..blockinfo import declare
 from ..uncertainty import UncertainReal, split_uncertain
 from .input_gain import StateGain, check_input_gain, gain_bounds
@@ -62,16 +62,13 @@ def _levels(name: str, value: Any, n: int) -> dict[int, Any]:
     else:
         raise ValueError(f"parameter '{name}' must be a mapping or a sequence, got {value!r}")
     out: dict[int, Any] = {}
-    for level, fn in items.items():
-        if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or not (
-            1 <= level <= n
-        ):
-            raise ValueError(f"parameter '{name}': level {level!r} must be an integer in 1..{n}")
+    for key, fn in items.items():
+        level = chain_level(name, key, n)
         if fn is None:
             continue
         if not callable(fn):
             raise ValueError(f"parameter '{name}[{level}]' must be callable, got {fn!r}")
-        out[int(level)] = fn
+        out[level] = fn
     return out
 
 

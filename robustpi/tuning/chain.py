@@ -40,7 +40,16 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import callback, choice, finite, mapping, nonnegative, positive, real_array
+from .._validation import (
+    callback,
+    chain_level,
+    choice,
+    finite,
+    mapping,
+    nonnegative,
+    positive,
+    real_array,
+)
 from ..controllers._chain_pi import CHAIN_FORMS
 from ..gains import RobustPIGains
 from ..hurwitz import hurwitz_check
@@ -198,13 +207,7 @@ def level_bounds(name: str, value: Any, n: int) -> np.ndarray:
         return out
     if isinstance(value, dict):
         for level, bound in value.items():
-            if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or not (
-                1 <= level <= n
-            ):
-                raise ValueError(
-                    f"parameter '{name}': level {level!r} must be an integer in 1..{n}"
-                )
-            out[int(level) - 1] = nonnegative(f"{name}[{level}]", bound)
+            out[chain_level(name, level, n) - 1] = nonnegative(f"{name}[{level}]", bound)
         return out
     arr = real_array(name, value)
     if arr.shape != (n,):
