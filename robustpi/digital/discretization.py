@@ -373,6 +373,15 @@ def _gains(an: Anatomy, sig: Any, p: Any) -> tuple[Any, Any]:
     return an.path_gains(sig, p)
 
 
+def _measured(an: Anatomy, d: Discretization, t: Any, u: Any,
+              params: Any) -> tuple[Any, Any, tuple[Any, Any]]:
+    """The sample's signals (through the sensor model), the block's params and path gains."""
+    um = d.measurement.apply(t, d.Ts, u)
+    p = local(params, an.name, an.keys)
+    sig = an.signals(um)
+    return sig, p, _gains(an, sig, p)
+
+
 def _law_rate(an: Anatomy, v: Any, z: Any, sig: Any, p: Any, gains: tuple[Any, Any],
               rate: bool = True) -> tuple[Any, Any]:
     """The block's law and (if ``rate``) its state's rate at ``v``.
@@ -436,15 +445,12 @@ def _explicit(ctrl: ct.NonlinearIOSystem, an: Anatomy, d: Discretization) -> Any
 def _implicit(an: Anatomy, d: Discretization, explicit: bool = False) -> Any:
     """(I1)-(I3) of :mod:`robustpi.digital.implicit` for the block's kind (with ``explicit``,
     the law at the measured s: the explicit form of the robust PI family)."""
-    Ts, meas, limits, b_hat = d.Ts, d.measurement, d.u_limits, d.b_hat
+    Ts, limits, b_hat = d.Ts, d.u_limits, d.b_hat
     K = PROPORTIONAL_GAIN.get(an.kind)
     stateful = an.state is not None
 
     def step(t, x, u, params):
-        um = meas.apply(t, Ts, u)
-        p = local(params, an.name, an.keys)
-        sig = an.signals(um)
-        gains = _gains(an, sig, p)
+        sig, p, gains = _measured(an, d, t, u, params)
         if explicit:
             v = an.surface(sig, p)
         else:
@@ -495,13 +501,10 @@ def _implicit_estimating(an: Anatomy, d: Discretization) -> Any:
 
     State x = (z, s_prev, u_prev, w_ready); u_prev is the applied u - ff.
     """
-    Ts, meas, b_hat = d.Ts, d.measurement, d.b_hat
+    Ts, b_hat = d.Ts, d.b_hat
 
     def step(t, x, u, params):
-        um = meas.apply(t, Ts, u)
-        p = local(params, an.name, an.keys)
-        sig = an.signals(um)
-        gains = _gains(an, sig, p)
+        sig, p, gains = _measured(an, d, t, u, params)
         rho_z = gains[1]
         s = an.surface(sig, p)
         z, s_prev, u_prev, ready = x[0], x[1], x[2], x[3]
@@ -519,13 +522,10 @@ def _implicit_delayed(an: Anatomy, d: Discretization) -> Any:
     State x = (z, p_prev); p_prev is the proportional part of the applied u (after the
     limits), u - ff - rho_z*S_M2[z].
     """
-    Ts, meas, b_hat, delay = d.Ts, d.measurement, d.b_hat, d.delay
+    Ts, b_hat, delay = d.Ts, d.b_hat, d.delay
 
     def step(t, x, u, params):
-        um = meas.apply(t, Ts, u)
-        p = local(params, an.name, an.keys)
-        sig = an.signals(um)
-        gains = _gains(an, sig, p)
+        sig, p, gains = _measured(an, d, t, u, params)
         rho_z = gains[1]
         z, p_prev = x[0], x[1]
         predicted = an.surface(sig, p) + delay * Ts * b_hat * p_prev  # (D1)
@@ -542,14 +542,11 @@ def _implicit_estimating_delayed(an: Anatomy, d: Discretization) -> Any:
     State x = (z, s_prev, u_prev, w_ready, u_prev2, w_hat); u_prev and u_prev2 are the
     applied u - ff of the two previous samples, w_hat the filtered estimate.
     """
-    Ts, meas, b_hat, delay = d.Ts, d.measurement, d.b_hat, d.delay
+    Ts, b_hat, delay = d.Ts, d.b_hat, d.delay
     mu = ESTIMATE_FILTER
 
     def step(t, x, u, params):
-        um = meas.apply(t, Ts, u)
-        p = local(params, an.name, an.keys)
-        sig = an.signals(um)
-        gains = _gains(an, sig, p)
+        sig, p, gains = _measured(an, d, t, u, params)
         rho_z = gains[1]
         s = an.surface(sig, p)
         z, s_prev, u_prev, ready, u_prev2, w_prev = x[0], x[1], x[2], x[3], x[4], x[5]
