@@ -30,7 +30,7 @@ from ..gains import RobustPIGains
 from ..nonlinearities import ARCTAN, Gamma
 from ..records import ExampleResult, PaperComparison
 from ..tuning.chain import CascadeRho
-from ._output import output_dir, save_figure
+from ._output import output_dir, save_figure, sigma_bands
 
 __all__ = [
     "KAPPA",
@@ -402,9 +402,7 @@ def figure(resp: ct.TimeResponseData, des: CascadeDesign):
         fontsize=9.5,
     )
     sb, sg = des.sigma_bar, des.sigma_guaranteed
-    ax[1].axhspan(-sb, sb, color="C2", alpha=0.25, label=rf"$\pm\bar\sigma$ (16) = ±{sb:.3g}")
-    ax[1].axhline(sg, color="C3", ls="--", lw=1.0, label=f"guaranteed bound ±{sg:.3g}")
-    ax[1].axhline(-sg, color="C3", ls="--", lw=1.0)
+    sigma_bands(ax[1], sb, sg)
     ax[1].plot(t, sig, "C0", lw=1.0, label=r"$\sigma$")
     ax[1].set_ylim(-1.6 * sg, 2.5 * sg)
     ax[1].set_ylabel(r"$\sigma$ (zoom)")
@@ -564,9 +562,7 @@ def claims_figure(switching, floors):
     t = resp.time
     sig = sigma_of(des.lams, resp.outputs[:4])
     sb, sg = des.sigma_bar, des.sigma_guaranteed
-    ax[0].axhspan(-sb, sb, color="C2", alpha=0.25, label=rf"$\pm\bar\sigma$ (16) = ±{sb:.3g}")
-    ax[0].axhline(sg, color="C3", ls="--", lw=1.0, label=f"guaranteed bound ±{sg:.3g}")
-    ax[0].axhline(-sg, color="C3", ls="--", lw=1.0)
+    sigma_bands(ax[0], sb, sg)
     ax[0].plot(t, sig, "C0", lw=1.0, label=r"$\sigma$")
     d2 = np.tanh(SWITCH_SHARPNESS * np.sin(0.25 * t))
     ax[0].plot(t, 0.5 * sb * d2, "k:", lw=0.9, label=r"$d_2/\bar d_2$ (scaled)")

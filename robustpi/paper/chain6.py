@@ -38,7 +38,7 @@ from ..records import ExampleResult, PaperComparison
 from ..simulation import simulate
 from ..uncertainty import UncertainReal
 from ..verification import verify
-from ._output import output_dir, save_figure
+from ._output import output_dir, save_figure, sigma_bands
 
 __all__ = [
     "N",
@@ -198,9 +198,7 @@ def figure(resp: Any, des: tuning.ChainDesign, labels: list[str]):
         fontsize=9.5,
     )
     sb, sg = des.sigma_bar, des.sigma_guaranteed
-    ax[1].axhspan(-sb, sb, color="C2", alpha=0.25, label=rf"$\pm\bar\sigma$ (16) = ±{sb:.3g}")
-    ax[1].axhline(sg, color="C3", ls="--", lw=1.0, label=f"guaranteed ±{sg:.3g}")
-    ax[1].axhline(-sg, color="C3", ls="--", lw=1.0)
+    sigma_bands(ax[1], sb, sg, "guaranteed")
     for k in range(out.shape[1]):
         ax[1].plot(t, out[idx["sigma"], k], color="k" if k == 0 else "C0",
                    lw=1.4 if k == 0 else 0.6, alpha=1.0 if k == 0 else 0.5)
