@@ -127,10 +127,28 @@ def _worker_pids(client) -> set[int]:
     return set(client.run(os.getpid, wait=True).values())
 
 
-def _run_in_background(fn):
-    """Run fn() in a thread; returns (future, pool) so the caller can wait with a timeout."""
+def _on_cluster(client, run, kill_in: Path | None = None):
+    """``run(executor)`` in a thread through the cluster, waited for with a timeout.
+
+    With ``kill_in`` (the marker directory), the chunks are armed and one worker process is
+    SIGKILLed inside its first chunk; the nanny must have replaced it once the run is back.
+    Returns the run's result.
+    """
+    if kill_in is not None:
+        client.wait_for_workers(2, timeout=CLUSTER_TIMEOUT)
+        before = _worker_pids(client)
+        _arm(kill_in)
     pool = ThreadPoolExecutor(1)
-    return pool.submit(fn), pool
+    fut = pool.submit(lambda: run(client.get_executor()))
+    try:
+        killed = None if kill_in is None else _kill_mid_chunk(kill_in, before)
+        result = fut.result(timeout=RUN_TIMEOUT)
+    finally:
+        pool.shutdown(wait=False)
+    if killed is not None:
+        client.wait_for_workers(2, timeout=CLUSTER_TIMEOUT)
+        assert killed not in _worker_pids(client), "the killed process must have been replaced"
+    return result
 
 
 def _wait_for_markers(marker: Path, count: int, timeout: float) -> list[int]:
@@ -164,12 +182,7 @@ def test_verify_on_local_cluster_is_bit_identical_to_serial(cluster):
     client, _ = cluster
     sys = marked_example1()
     serial = verify(sys, **VERIFY_KW)
-    fut, pool = _run_in_background(lambda: verify(sys, executor=client.get_executor(),
-                                                  **VERIFY_KW))
-    try:
-        par = fut.result(timeout=RUN_TIMEOUT)
-    finally:
-        pool.shutdown(wait=False)
+    par = _on_cluster(client, lambda executor: verify(sys, executor=executor, **VERIFY_KW))
     assert serial.ok, str(serial)
     assert len(par.peak) == 48
     np.testing.assert_array_equal(par.peak, serial.peak)
@@ -185,12 +198,8 @@ def test_simulate_on_local_cluster_is_bit_identical_to_serial(cluster):
     samples["ctrl.kp"] = np.linspace(3.0, 4.0, 20)  # a design parameter per sample too
     kw = {"initial_state": X0, "chunk_size": 3, "rtol": 1e-7, "atol": 1e-10, "progress": False}
     serial = simulate(sys, T, samples=samples, **kw)
-    fut, pool = _run_in_background(lambda: simulate(sys, T, samples=samples,
-                                                    executor=client.get_executor(), **kw))
-    try:
-        par = fut.result(timeout=RUN_TIMEOUT)
-    finally:
-        pool.shutdown(wait=False)
+    par = _on_cluster(client, lambda executor: simulate(sys, T, samples=samples,
+                                                        executor=executor, **kw))
     np.testing.assert_array_equal(par.states, serial.states)
     np.testing.assert_array_equal(par.outputs, serial.outputs)
     for key in samples:
@@ -203,22 +212,11 @@ def test_worker_killed_mid_verify_is_survived(cluster):
     client, marker = cluster
     sys = marked_example1()
     serial = verify(sys, **VERIFY_KW)
-    client.wait_for_workers(2, timeout=CLUSTER_TIMEOUT)
-    before = _worker_pids(client)
-    _arm(marker)
-    fut, pool = _run_in_background(lambda: verify(sys, executor=client.get_executor(),
-                                                  **VERIFY_KW))
-    try:
-        killed = _kill_mid_chunk(marker, before)
-        par = fut.result(timeout=RUN_TIMEOUT)
-    finally:
-        pool.shutdown(wait=False)
-    assert killed in before
+    par = _on_cluster(client, lambda executor: verify(sys, executor=executor, **VERIFY_KW),
+                      kill_in=marker)
     np.testing.assert_array_equal(par.peak, serial.peak)
     np.testing.assert_array_equal(par.entry_time, serial.entry_time)
     assert len(par.peak) == 48 and par.worst == serial.worst
-    client.wait_for_workers(2, timeout=CLUSTER_TIMEOUT)
-    assert killed not in _worker_pids(client), "the killed process must have been replaced"
 
 
 def test_worker_killed_mid_simulate_is_survived(cluster):
@@ -229,17 +227,9 @@ def test_worker_killed_mid_simulate_is_survived(cluster):
     samples = rp.uncertainty.uncertain_parameters(sys).sample(24, rng=9)
     kw = {"initial_state": X0, "chunk_size": 4, "rtol": 1e-7, "atol": 1e-10, "progress": False}
     serial = simulate(sys, T, samples=samples, **kw)
-    client.wait_for_workers(2, timeout=CLUSTER_TIMEOUT)
-    before = _worker_pids(client)
-    _arm(marker)
-    fut, pool = _run_in_background(lambda: simulate(sys, T, samples=samples,
-                                                    executor=client.get_executor(), **kw))
-    try:
-        killed = _kill_mid_chunk(marker, before)
-        par = fut.result(timeout=RUN_TIMEOUT)
-    finally:
-        pool.shutdown(wait=False)
-    assert killed in before
+    par = _on_cluster(client, lambda executor: simulate(sys, T, samples=samples,
+                                                        executor=executor, **kw),
+                      kill_in=marker)
     assert par.states.shape == serial.states.shape == (2, 24, T.size)
     np.testing.assert_array_equal(par.states, serial.states)
     np.testing.assert_array_equal(par.outputs, serial.outputs)
