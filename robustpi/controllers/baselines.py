@@ -223,11 +223,8 @@ def boundary_layer_smc(
     Raises
     ------
     ValueError
-        If ``k`` or ``phi`` is not a finite real number > 0; ``variable`` is not one of
-        :data:`VARIABLES`; ``lam`` is missing for ``"sigma"``, ``"cascade"`` or ``"chain"``, given
-        with ``"y"``, or not valid slopes (finite, > 0; Hurwitz for ``"cascade"``, three of them,
-        and ``"chain"``); ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not
-        callable; or ``name`` is not a nonempty string.
+        If ``k`` or ``phi`` is not a finite real number > 0, or ``variable``, ``lam``,
+        ``reference``, ``gain`` or ``name`` is refused as by :func:`sign_smc`.
 
     Notes
     -----
@@ -294,11 +291,8 @@ def super_twisting(
     Raises
     ------
     ValueError
-        If ``k1`` or ``k2`` is not a finite real number > 0; ``variable`` is not one of
-        :data:`VARIABLES`; ``lam`` is missing for ``"sigma"``, ``"cascade"`` or ``"chain"``, given
-        with ``"y"``, or not valid slopes (finite, > 0; Hurwitz for ``"cascade"``, three of them,
-        and ``"chain"``); ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not
-        callable; or ``name`` is not a nonempty string.
+        If ``k1`` or ``k2`` is not a finite real number > 0, or ``variable``, ``lam``,
+        ``reference``, ``gain`` or ``name`` is refused as by :func:`sign_smc`.
 
     Notes
     -----
@@ -458,11 +452,8 @@ def linear_pi(
     Raises
     ------
     ValueError
-        If ``kp`` or ``ki`` is not a finite real number > 0; ``variable`` is not one of
-        :data:`VARIABLES`; ``lam`` is missing for ``"sigma"``, ``"cascade"`` or ``"chain"``, given
-        with ``"y"``, or not valid slopes (finite, > 0; Hurwitz for ``"cascade"``, three of them,
-        and ``"chain"``); ``reference=True`` with ``"cascade"`` or ``"chain"``; ``gain`` is not
-        callable; or ``name`` is not a nonempty string.
+        If ``kp`` or ``ki`` is not a finite real number > 0, or ``variable``, ``lam``,
+        ``reference``, ``gain`` or ``name`` is refused as by :func:`sign_smc`.
 
     Notes
     -----
