@@ -36,6 +36,7 @@ __all__ = [
     "positive_values",
     "real_array",
     "real_values",
+    "slopes",
     "time_grid",
 ]
 
@@ -172,6 +173,20 @@ def real_array(name: str, value: Any, *, domain: str = "finite") -> np.ndarray:
     if domain != "finite":
         _check_entries(name, arr, domain)
     return arr
+
+
+def slopes(name: str, value: Any) -> np.ndarray:
+    """Return the slopes lam_1..lam_(n-1) of a chain's sliding variable as a 1-d float array.
+
+    Only the shape is checked here (finite reals, 1-d, at least one); whether they are
+    Hurwitz is :func:`robustpi.hurwitz.hurwitz_check`'s question.
+    """
+    lam = real_array(name, value)
+    if lam.ndim != 1 or lam.size < 1:
+        raise ValueError(
+            f"parameter '{name}' must be a 1-d array of n - 1 >= 1 slopes, got shape {lam.shape}"
+        )
+    return lam
 
 
 def _check_entries(name: str, arr: np.ndarray, domain: str) -> None:

@@ -22,7 +22,7 @@ import control as ct
 import numpy as np
 
 from .._params import stack
-from .._validation import declare_constraint, flag, nonnegative, real_array
+from .._validation import declare_constraint, flag, nonnegative, slopes
 from ..blockinfo import declare
 from ..gains import RobustPIGains
 from ..hurwitz import hurwitz_check, is_hurwitz
@@ -292,12 +292,7 @@ def chain_pi(
     """
     if form not in CHAIN_FORMS:
         raise ValueError(f"parameter 'form' must be one of {CHAIN_FORMS}, got {form!r}")
-    lam = real_array("lams", lams)
-    if lam.ndim != 1 or lam.size < 1:
-        raise ValueError(
-            f"parameter 'lams' must be a 1-d array of n - 1 >= 1 slopes (n >= 2), got shape "
-            f"{lam.shape}"
-        )
+    lam = slopes("lams", lams)
     hurwitz_check(lam)
     gain, extra = _chain_gain(rho_l, lam.size + 1)
     sys = chain_block(

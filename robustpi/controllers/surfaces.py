@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import check_shape, flag, positive, real_array
+from .._validation import check_shape, flag, positive, real_array, slopes
 
 __all__ = [
     "Surface",
@@ -330,11 +330,7 @@ def chain_variable(
     >>> s.feedforward({"x1": 1.0, "x2": 1.0, "x3": 1.0}, s.params)   # -K_lam x
     -5.0
     """
-    lam = real_array("lams", lams)
-    if lam.ndim != 1 or lam.size < 1:
-        raise ValueError(
-            f"parameter 'lams' must be a 1-d array of n - 1 >= 1 slopes, got shape {lam.shape}"
-        )
+    lam = slopes("lams", lams)
     m = lam.size
     cancel, reference = flag("cancel", cancel), flag("reference", reference)
     keys = tuple(f"lam{i}" for i in range(1, m + 1)) if keys is None else tuple(keys)

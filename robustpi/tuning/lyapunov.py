@@ -47,7 +47,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from .._validation import callback, count, nonnegative, positive, real_array
+from .._validation import callback, count, nonnegative, positive, real_array, slopes
 from ..hurwitz import hurwitz_check, is_hurwitz
 from ..records import Check, Report
 
@@ -61,15 +61,6 @@ __all__ = [
     "reduced_ultimate_bound",
     "level_norm",
 ]
-
-
-def _lams(lams: Any) -> np.ndarray:
-    lam = real_array("lams", lams)
-    if lam.ndim != 1 or lam.size < 1:
-        raise ValueError(
-            f"parameter 'lams' must be a 1-d array of n - 1 >= 1 slopes, got shape {lam.shape}"
-        )
-    return lam
 
 
 def companion(lams: Any) -> np.ndarray:
@@ -100,7 +91,7 @@ def companion(lams: Any) -> np.ndarray:
     >>> companion([2.0])
     array([[-2.]])
     """
-    lam = _lams(lams)
+    lam = slopes("lams", lams)
     m = lam.size
     a = np.zeros((m, m))
     a[:-1, 1:] = np.eye(m - 1)
