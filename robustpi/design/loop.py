@@ -331,17 +331,23 @@ def reference_block(ref: ReferenceSpec, order: int, deadline: Deadline) -> ct.No
     return reference.reference(signals[: order + 1])
 
 
+def _regulation_loop(spec: DesignSpec, plant: ct.NonlinearIOSystem,
+                     ctrl: ct.NonlinearIOSystem) -> Loop:
+    """Plant and controller connected by name, no inputs; outputs the states and u."""
+    names = list(spec.plant.states)
+    system = ct.interconnect([plant, ctrl], inplist=[],
+                             outlist=[f"plant.{n}" for n in names] + ["ctrl.u"],
+                             outputs=names + ["u"], name="design")
+    return Loop(system, plant, ctrl, None)
+
+
 def _cascade_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface | None,
                   fns: dict[str, Callable], deadline: Deadline) -> Loop:
     """Plant (30) and controller (32) with K_lam x cancelled; regulation to 0."""
     surface = surface or cascade_surface(spec)
     plant = plants.cascade4(fns["f"], fns["d1"], fns["d2"], params=dict(spec.plant.params))
     ctrl = controllers.cascade_pi(gains, surface.lams, surface.rho_l, u_limits=spec.u_limits)
-    names = list(spec.plant.states)
-    system = ct.interconnect([plant, ctrl], inplist=[],
-                             outlist=[f"plant.{n}" for n in names] + ["ctrl.u"],
-                             outputs=names + ["u"], name="design")
-    return Loop(system, plant, ctrl, None)
+    return _regulation_loop(spec, plant, ctrl)
 
 
 def _chain_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface | None,
@@ -355,11 +361,7 @@ def _chain_loop(spec: DesignSpec, gains: RobustPIGains, surface: Surface | None,
     form = spec.controller.form if spec.controller is not None else "cancel"
     ctrl = controllers.chain_pi(gains, surface.lams, surface.rho_l, form=form,
                                 u_limits=spec.u_limits)
-    names = list(spec.plant.states)
-    system = ct.interconnect([plant, ctrl], inplist=[],
-                             outlist=[f"plant.{n}" for n in names] + ["ctrl.u"],
-                             outputs=names + ["u"], name="design")
-    return Loop(system, plant, ctrl, None)
+    return _regulation_loop(spec, plant, ctrl)
 
 
 def _tracking_loop(spec: DesignSpec, plant: ct.NonlinearIOSystem, ctrl: ct.NonlinearIOSystem,
