@@ -86,31 +86,8 @@ def save_figure(fig: Any, path: Path, dpi: int = 130) -> Path:
 
 def sigma_bands(ax: Any, sigma_bar: float, sigma_guaranteed: float,
                 guaranteed: str = "guaranteed bound") -> None:
-    """Draw the bands of a sigma panel: ±sigma_bar of (16) shaded, the guaranteed bound dashed.
-
-    Parameters
-    ----------
-    ax : matplotlib.axes.Axes
-        The panel.
-    sigma_bar : float
-        The root of (16), the band sigma settles in when the perturbation settles.
-    sigma_guaranteed : float
-        :func:`robustpi.tuning.guaranteed_bound`, the bound for any admissible perturbation.
-    guaranteed : str, default "guaranteed bound"
-        The legend's name of the dashed lines (their value follows).
-
-    Examples
-    --------
-    >>> import matplotlib
-    >>> matplotlib.use("Agg")
-    >>> import matplotlib.pyplot as plt
-    >>> from robustpi.paper._output import sigma_bands
-    >>> fig, ax = plt.subplots()
-    >>> sigma_bands(ax, 0.005, 0.02)
-    >>> print(*ax.get_legend_handles_labels()[1], sep="; ")
-    $\\pm\\bar\\sigma$ (16) = ±0.005; guaranteed bound ±0.02
-    >>> plt.close(fig)
-    """
+    """Draw a sigma panel's bands on ``ax``: ±sigma_bar of (16) shaded, ±sigma_guaranteed
+    (:func:`robustpi.tuning.guaranteed_bound`) dashed, named ``guaranteed`` in the legend."""
     sb, sg = sigma_bar, sigma_guaranteed
     ax.axhspan(-sb, sb, color="C2", alpha=0.25, label=rf"$\pm\bar\sigma$ (16) = ±{sb:.3g}")
     ax.axhline(sg, color="C3", ls="--", lw=1.0, label=f"{guaranteed} ±{sg:.3g}")
