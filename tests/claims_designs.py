@@ -204,32 +204,12 @@ def alpha_of(u):
 
 def draw_first_order(n: int, seed: int, alpha, **kw) -> Designs:
     """``n`` admissible designs for sigmoid ``alpha`` from seeded uniform unit vectors."""
-    rng = np.random.default_rng(seed)
-    gains, rbars, units, tried = [], [], [], 0
-    _CURRENT_ALPHA["alpha"] = alpha
-    while len(gains) < n:
-        tried += 1
-        u = rng.uniform(size=DESIGN_UNITS)
-        d = first_order_design(u, **kw)
-        if d is None:
-            continue
-        gains.append(d[0])
-        rbars.append(d[1])
-        units.append(u)
-    out = Designs(alpha, gains, np.array(rbars), tried)
-    out.values["units"] = np.array(units)
-    return out
+    return _draw(lambda u: first_order_design(u, **kw), DESIGN_UNITS, n, seed, alpha)
 
 
 def design_of(units, alpha, **kw) -> Designs | None:
     """One design from a unit vector (for the hypothesis layer); None if inadmissible."""
-    _CURRENT_ALPHA["alpha"] = alpha
-    d = first_order_design(units, **kw)
-    if d is None:
-        return None
-    out = Designs(alpha, [d[0]], np.array([d[1]]), 1)
-    out.values["units"] = np.asarray(units, dtype=float)[None, :]
-    return out
+    return _one(lambda u: first_order_design(u, **kw), units, alpha)
 
 
 def initial_state_bound(g, rbar: float, y_cap: float, tw: float = TW) -> float:
@@ -308,34 +288,11 @@ def second_order_design(u):
 
 
 def draw_second_order(n: int, seed: int, alpha) -> Designs:
-    rng = np.random.default_rng(seed)
-    _CURRENT_ALPHA["alpha"] = alpha
-    gains, rbars, units, extras, tried = [], [], [], [], 0
-    while len(gains) < n:
-        tried += 1
-        u = rng.uniform(size=SECOND_UNITS)
-        d = second_order_design(u)
-        if d is None:
-            continue
-        gains.append(d[0])
-        rbars.append(d[1])
-        extras.append(d[2])
-        units.append(u)
-    out = Designs(alpha, gains, np.array(rbars), tried)
-    out.values["units"] = np.array(units)
-    out.values.update({k: np.array([e[k] for e in extras]) for k in extras[0]})
-    return out
+    return _draw(second_order_design, SECOND_UNITS, n, seed, alpha)
 
 
 def second_design_of(units, alpha) -> Designs | None:
-    _CURRENT_ALPHA["alpha"] = alpha
-    d = second_order_design(units)
-    if d is None:
-        return None
-    out = Designs(alpha, [d[0]], np.array([d[1]]), 1)
-    out.values["units"] = np.asarray(units, dtype=float)[None, :]
-    out.values.update({k: np.array([v]) for k, v in d[2].items()})
-    return out
+    return _one(second_order_design, units, alpha)
 
 
 # -- fourth-order cascade (30), controller (32), Prop. 4 ------------------------------------
@@ -421,9 +378,11 @@ def _one(make, units, alpha) -> Designs | None:
 
 
 def _designs(alpha, rows, tried) -> Designs:
+    """The :class:`Designs` of ``rows`` of (units, (gains, r_bar[, extras])): the gains, the
+    r_bars, the unit vectors and each extra value stacked over the rows."""
     out = Designs(alpha, [d[0] for _, d in rows], np.array([d[1] for _, d in rows]), tried)
     out.values["units"] = np.array([u for u, _ in rows])
-    for key in rows[0][1][2]:
+    for key in rows[0][1][2] if rows and len(rows[0][1]) > 2 else ():
         out.values[key] = np.array([d[2][key] for _, d in rows])
     return out
 
@@ -551,16 +510,7 @@ def chain_design(u, n=None):
 
 def draw_chain(n_designs: int, seed: int, order: int, alpha) -> Designs:
     """``n_designs`` admissible chain designs of one order (the (N,) samples of one run)."""
-    rng = np.random.default_rng(seed)
-    _CURRENT_ALPHA["alpha"] = alpha
-    rows, tried = [], 0
-    while len(rows) < n_designs:
-        tried += 1
-        u = rng.uniform(size=CHAIN_UNITS)
-        d = chain_design(u, order)
-        if d is not None:
-            rows.append((u, d))
-    out = _designs(alpha, rows, tried)
+    out = _draw(lambda u: chain_design(u, order), CHAIN_UNITS, n_designs, seed, alpha)
     out.values["order"] = order
     return out
 
