@@ -126,6 +126,29 @@ def _violations(ok: np.ndarray, designs, what: str) -> list[str]:
             for k in bad[:3]]
 
 
+def _check_at_scale(request, name: str, prop, draws) -> list:
+    """``prop(designs, rng)`` on every (designs, rng) that ``draws`` yields, in turn; records
+    the count under ``name``, asserts >= 1,000 designs and 0 violations, and returns the
+    designs (for a claim's own statistics, which ``prop`` leaves in their values)."""
+    checked, bad, drawn = 0, [], []
+    for designs, rng in draws:
+        n, viol = prop(designs, rng)
+        checked += n
+        bad += viol
+        drawn.append(designs)
+    record(request, name, checked, len(bad))
+    assert checked >= 1000
+    assert not bad, "\n".join(bad)
+    return drawn
+
+
+def _check_one(designs, prop, seed: int) -> None:
+    """The hypothesis layer: ``prop`` on the one design drawn (inadmissible ones assumed away)."""
+    assume(designs is not None)
+    n, bad = prop(designs, np.random.default_rng(seed))
+    assert n == 1 and not bad, "\n".join(bad)
+
+
 # -- the properties: each returns (designs checked, list of violations) ---------------------
 def prop1_constant(designs, rng):
     """Prop. 1 with constant rho = c, |c| <= r_bar, and P1 (y -> 0, z -> -c)."""
@@ -298,16 +321,10 @@ FIRST_ORDER = {
 def test_first_order_claims_at_scale(name, request):
     """>= 1,000 random admissible designs per claim (340 per sigmoid), 0 violations."""
     prop, seed = FIRST_ORDER[name]
-    checked, bad, above = 0, [], 0
-    for i, alpha in enumerate(ALPHAS):
-        designs = cd.draw_first_order(PER_ALPHA, seed * 10 + i, alpha)
-        n, viol = prop(designs, np.random.default_rng(seed * 100 + i))
-        checked += n
-        bad += viol
-        above += designs.values.get("above_ybar", 0)
-    record(request, name, checked, len(bad))
-    assert checked >= 1000
-    assert not bad, "\n".join(bad)
+    draws = ((cd.draw_first_order(PER_ALPHA, seed * 10 + i, alpha),
+              np.random.default_rng(seed * 100 + i)) for i, alpha in enumerate(ALPHAS))
+    drawn = _check_at_scale(request, name, prop, draws)
+    above = sum(designs.values.get("above_ybar", 0) for designs in drawn)
     if prop is prop1_switching:  # 26 of the 1,020 seeded designs, up to 1.29*y_bar
         assert above > 0, "no switching design left y_bar: the class is not fast enough"
 
@@ -318,11 +335,7 @@ def test_first_order_claims_at_scale(name, request):
 def test_first_order_claims_shrink(name, u, alpha, seed):
     """The hypothesis layer: the same check on one design that hypothesis draws (and, on a
     failure, shrinks to a minimal unit vector, i.e. a minimal design)."""
-    designs = cd.design_of(u, alpha)
-    assume(designs is not None)
-    prop, _ = FIRST_ORDER[name]
-    n, bad = prop(designs, np.random.default_rng(seed))
-    assert n == 1 and not bad, "\n".join(bad)
+    _check_one(cd.design_of(u, alpha), FIRST_ORDER[name][0], seed)
 
 
 # -- Prop. 3: second-order plant (21), controller (23) ----------------------------------------
@@ -377,16 +390,10 @@ def prop3_sigma_bar(designs, rng):
 
 def test_prop3_at_scale(request):
     """Prop. 3 on 1,020 random admissible second-order designs, 0 violations."""
-    checked, bad = 0, []
-    for i, alpha in enumerate(ALPHAS):
-        designs = cd.draw_second_order(PER_ALPHA, 301 + i, alpha)
-        n, viol = prop3_sigma_bar(designs, np.random.default_rng(3100 + i))
-        checked += n
-        bad += viol
+    draws = ((cd.draw_second_order(PER_ALPHA, 301 + i, alpha), np.random.default_rng(3100 + i))
+             for i, alpha in enumerate(ALPHAS))
     name = "Prop. 3: sigma_bar of (16)/(27), second-order plant (21) with (23)"
-    record(request, name, checked, len(bad))
-    assert checked >= 1000
-    assert not bad, "\n".join(bad)
+    _check_at_scale(request, name, prop3_sigma_bar, draws)
 
 
 @HYPO
@@ -394,10 +401,7 @@ def test_prop3_at_scale(request):
        alpha=st.sampled_from(ALPHAS), seed=st.integers(0, 2**16))
 def test_prop3_shrink(u, alpha, seed):
     """Hypothesis layer of Prop. 3: one design, shrunk to a minimal one on failure."""
-    designs = cd.second_design_of(u, alpha)
-    assume(designs is not None)
-    n, bad = prop3_sigma_bar(designs, np.random.default_rng(seed))
-    assert n == 1 and not bad, "\n".join(bad)
+    _check_one(cd.second_design_of(u, alpha), prop3_sigma_bar, seed)
 
 
 # -- Prop. 4: fourth-order cascade (30), controller (32), Lyapunov tuning (35)-(36) -----------
@@ -451,16 +455,10 @@ def prop4_cascade(designs, rng):
 def test_prop4_at_scale(request):
     """Prop. 4 on 1,020 random admissible cascade designs (random Hurwitz lams certified
     by lyapunov_check, kappa, d1, d2, gains), 0 violations."""
-    checked, bad = 0, []
-    for i, alpha in enumerate(ALPHAS):
-        designs = cd.draw_cascade(PER_ALPHA, 401 + i, alpha)
-        n, viol = prop4_cascade(designs, np.random.default_rng(4100 + i))
-        checked += n
-        bad += viol
+    draws = ((cd.draw_cascade(PER_ALPHA, 401 + i, alpha), np.random.default_rng(4100 + i))
+             for i, alpha in enumerate(ALPHAS))
     name = "Prop. 4: sigma_bar and the q bound, cascade (30) with (32), lyapunov_check"
-    record(request, name, checked, len(bad))
-    assert checked >= 1000
-    assert not bad, "\n".join(bad)
+    _check_at_scale(request, name, prop4_cascade, draws)
 
 
 @HYPO
@@ -468,10 +466,7 @@ def test_prop4_at_scale(request):
        alpha=st.sampled_from(ALPHAS), seed=st.integers(0, 2**16))
 def test_prop4_shrink(u, alpha, seed):
     """Hypothesis layer of Prop. 4: one design, shrunk to a minimal one on failure."""
-    designs = cd.cascade_design_of(u, alpha)
-    assume(designs is not None)
-    n, bad = prop4_cascade(designs, np.random.default_rng(seed))
-    assert n == 1 and not bad, "\n".join(bad)
+    _check_one(cd.cascade_design_of(u, alpha), prop4_cascade, seed)
 
 
 # -- the chain of any order (issue 13): plants.chain, chain_pi, tuning.design_chain ---------
@@ -584,19 +579,12 @@ def test_chain_at_scale(request):
     """The chain of any order on 1,001 random admissible designs (n = 2..8, 143 each: random
     Hurwitz lams from random poles, (35') certified kappa at up to two mismatched levels,
     mismatched and matched d, uncertain b, gains satisfying (14)), 0 violations."""
-    checked, bad, s_worst, q_worst = 0, [], 0.0, 0.0
-    for n in cd.CHAIN_ORDERS:
-        alpha = ALPHAS[n % 3]
-        designs = cd.draw_chain(PER_ORDER, 500 + n, n, alpha)
-        k, viol = prop_chain(designs, np.random.default_rng(5100 + n))
-        checked += k
-        bad += viol
-        s_worst = max(s_worst, float(designs.values["s_ratio"].max()))
-        q_worst = max(q_worst, float(designs.values["q_ratio"].max()))
+    draws = ((cd.draw_chain(PER_ORDER, 500 + n, n, ALPHAS[n % 3]), np.random.default_rng(5100 + n))
+             for n in cd.CHAIN_ORDERS)
     name = "Chain of any order (n = 2..8): guaranteed sigma bound and the q bound of Note 1"
-    record(request, name, checked, len(bad))
-    assert checked >= 1000
-    assert not bad, "\n".join(bad)
+    drawn = _check_at_scale(request, name, prop_chain, draws)
+    s_worst = max(0.0, *(float(designs.values["s_ratio"].max()) for designs in drawn))
+    q_worst = max(0.0, *(float(designs.values["q_ratio"].max()) for designs in drawn))
     # not vacuous: sigma and q use a good part of their bounds on some designs (measured:
     # 0.20 of the guaranteed sigma bound, 0.83 of the q bound, both at n = 2..8)
     assert s_worst > 0.1, f"max |sigma|/bound = {s_worst:.3g}: the class is too gentle"
@@ -610,7 +598,4 @@ def test_chain_at_scale(request):
 def test_chain_shrink(u, alpha, seed):
     """Hypothesis layer of the chain: one design of any order 2..8 (from the unit vector),
     shrunk to a minimal one on failure."""
-    designs = cd.chain_design_of(u, alpha)
-    assume(designs is not None)
-    n, bad = prop_chain(designs, np.random.default_rng(seed))
-    assert n == 1 and not bad, "\n".join(bad)
+    _check_one(cd.chain_design_of(u, alpha), prop_chain, seed)
