@@ -19,6 +19,7 @@ __all__ = [
     "callback",
     "callables",
     "check_shape",
+    "chain_level",
     "choice",
     "count",
     "flag",
@@ -35,6 +36,7 @@ __all__ = [
     "positive_values",
     "real_array",
     "real_values",
+    "slopes",
     "time_grid",
 ]
 
@@ -122,6 +124,16 @@ def count(
     return n
 
 
+def chain_level(name: str, level: Any, n: int) -> int:
+    """Return a level key of a per-level table as an int, or raise unless it is in 1..n.
+
+    Levels are the chain's integrators x_1..x_n; a bool or a float is not a level.
+    """
+    if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or not 1 <= level <= n:
+        raise ValueError(f"parameter '{name}': level {level!r} must be an integer in 1..{n}")
+    return int(level)
+
+
 def name_string(name: str, value: Any) -> str:
     """Return ``value`` unless it is not a nonempty string (a label or block name)."""
     if not isinstance(value, str) or not value:
@@ -161,6 +173,20 @@ def real_array(name: str, value: Any, *, domain: str = "finite") -> np.ndarray:
     if domain != "finite":
         _check_entries(name, arr, domain)
     return arr
+
+
+def slopes(name: str, value: Any) -> np.ndarray:
+    """Return the slopes lam_1..lam_(n-1) of a chain's sliding variable as a 1-d float array.
+
+    Only the shape is checked here (finite reals, 1-d, at least one); whether they are
+    Hurwitz is :func:`robustpi.hurwitz.hurwitz_check`'s question.
+    """
+    lam = real_array(name, value)
+    if lam.ndim != 1 or lam.size < 1:
+        raise ValueError(
+            f"parameter '{name}' must be a 1-d array of n - 1 >= 1 slopes, got shape {lam.shape}"
+        )
+    return lam
 
 
 def _check_entries(name: str, arr: np.ndarray, domain: str) -> None:
@@ -522,6 +548,18 @@ def _worst(vals: np.ndarray, bad: np.ndarray) -> str:
 
 def actuator_limits(u_limits: Any, name: str = "u_limits") -> tuple[float, float] | None:
     """(low, high) from None, U (meaning (-U, U)) or a pair.
+
+    Parameters
+    ----------
+    u_limits : None, float or (float, float)
+        No limits, a symmetric limit U > 0, or the pair (low, high).
+    name : str, default "u_limits"
+        The parameter's name in the error message.
+
+    Returns
+    -------
+    (float, float) or None
+        The limits, or None for none.
 
     Raises
     ------
