@@ -7,7 +7,8 @@ implicit chain tracking 0.2 sin(0.5 t) with its six derivatives), the C is cross
 Cortex-M4 with hard float, newlib-nano and -Os, run under ``qemu-system-arm -M mps2-an386`` in
 closed loop with the plant simulated on the host, and its u compared at every step with the
 Python discrete block at the same inputs and state: |du| within the float tolerance from the
-condition of the step (robustpi.codegen.pil), every status 0. Each run has a time budget of 45 s
+condition of the step (robustpi.codegen.pil), every status 0. A user's own numpy rho_l, traced
+into the C, runs there the same way. Each run has a time budget of 45 s
 (QEMU is killed and the test fails past it). .ci/run installs the toolchain with apt; where apt
 is unavailable the test skips and says so.
 """
@@ -136,3 +137,20 @@ def test_cli_export_c_pil_tracking_with_delay(tools, tmp_path, capsys):
     assert "PIL pend_pil: implicit at Ts = 0.01 s, delay 1 sample(s), 200 steps" in out
     assert ": PASS" in out
     assert "#define PEND_DELAY 1.0" in (tmp_path / "pend.h").read_text()
+
+
+def test_pil_user_rho_on_the_m4(tools):
+    """A user's own rho_l (numpy, a param of its own) is traced into the float C and runs on the
+    emulated Cortex-M4F within the float tolerance, tracking Example 2's reference."""
+    def rho(e1, e2, p):
+        return 1.0 + 0.5 * np.sqrt(e1 * e1 + p["w"] * e2 * e2) + np.tanh(np.abs(e2)) ** 2
+
+    ctrl = rp.controllers.sliding_pi(GAINS, 1.0, rho, form="example", reference=True,
+                                     params={"w": 2.0})
+    d = rp.digital.discretize(ctrl, 0.01, "implicit", b_hat=0.8, u_limits=20.0)
+    res = processor_in_the_loop(d, rp.plants.pendulum_dc_motor(), [0.5, 0.0], steps=400,
+                                reference=rp.reference.sinusoid(1.0, 1.0, order=2),
+                                name="user_rho", timeout=45)
+    print(res)
+    assert np.all(res.status == 0) and res.ok, (res.worst, int(np.argmax(res.du / res.tol)))
+    assert 50 < res.instructions_per_step < 5000
