@@ -45,7 +45,6 @@ class Expressions:
     state) and ``gain`` (if it has one). ``calls`` are the nodes written as helper calls."""
 
     traced: Traced
-    fixed: dict[str, float]
     calls: dict[str, tuple[Any, str]]
 
     def c(self, m: CMath, name: str) -> tuple[list[str], list[str], dict[str, CText]]:
@@ -112,7 +111,7 @@ def expressions(an: Anatomy, fixed: dict[str, float] | None = None,
             roots["rate"] = trace(g, f"the {an.kind} rate", an.rate, g.leaf(("q",)), sig, p)
         if an.gain is not None:
             roots["gain"] = trace(g, "the gain", an.gain, sig, p)
-    return Expressions(Traced(g, roots), fixed, calls)
+    return Expressions(Traced(g, roots), calls)
 
 
 def _pi_law(g: Graph, an: Anatomy, p: dict[str, Any], roots: dict[str, Any],
