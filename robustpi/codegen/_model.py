@@ -70,7 +70,7 @@ class Expressions:
 
 def expressions(an: Anatomy, fixed: dict[str, float] | None = None,
                 u_limits: tuple[float, float] | None = None) -> Expressions:
-    """Trace the block's s, ff and rho_p, rho_z (a baseline's law, rate, gain) into one graph.
+    """Trace the block's s, ff, path gains and law (:class:`Expressions`) into one graph.
 
     Parameters
     ----------
@@ -127,16 +127,18 @@ def _pi_law(g: Graph, an: Anatomy, p: dict[str, Any], roots: dict[str, Any],
     calls["prop"] = (trace(g, f"P(s) = S_M1[gamma(L*s)] with {an.alpha!r}", proportional_term,
                            q, p, an.alpha), "q, p")
     calls["sat"] = (trace(g, "S_M2[z]", _saturate, z, p["M2"]), f"s->{an.state}, p->M2")
-    rho_p, rho_z, ff = (Sym(g, v) if isinstance(v, Node) else v
-                        for v in (roots["rho_p"], roots["rho_z"], roots.get("ff", 0.0)))
+    def sym(v: Any) -> Any:  # a traced output as an operand of further numpy code
+        return Sym(g, v) if isinstance(v, Node) else v
+
+    rho_p, rho_z, ff = (sym(v) for v in (roots["rho_p"], roots["rho_z"], roots.get("ff", 0.0)))
     roots["u_law"] = trace(g, "the robust PI law", lambda: _output_and_rate(
         q, z, p, an.alpha, rho_p, rho_z)[0] + ff)
     dz = trace(g, "the robust PI rate", lambda: _output_and_rate(q, z, p, an.alpha, rho_p,
                                                                  rho_z)[1])
     if u_limits is not None:
         limits = (g.leaf(("U_MIN",)), g.leaf(("U_MAX",)))
-        dz = trace(g, "the anti-windup", conditional_integration, Sym(g, dz), z,
-                   Sym(g, roots["u_law"]), p["M2"], rho_z, limits)
+        dz = trace(g, "the anti-windup", conditional_integration, sym(dz), z,
+                   sym(roots["u_law"]), p["M2"], rho_z, limits)
     roots["z_rate"] = dz
 
 
