@@ -12,7 +12,10 @@ Cortex-M4F build pulls in no software double routines). Each call of
 ``NAME_step`` is one sample of the Python block
 (``robustpi.digital.discretize``): it reads the inputs in the block's input
 order, writes the outputs, advances the state and returns a status
-(:data:`STATUS`). Every form of ``discretize`` is generated, the
+(:data:`STATUS`). Its formulas (s, the feedforward, the path gains, the law and its rate with
+the anti-windup, S_M, gamma (4), gamma' and P) are written from a trace of the numpy functions
+the block calls (:mod:`robustpi.codegen._model`, :mod:`robustpi.codegen._cexpr`), a user's own
+rho_l, rho_u, gain or sigmoid included. Every form of ``discretize`` is generated, the
 delay-compensated implicit law (D1)-(D2) and (D1')-(D2') of
 :mod:`robustpi.digital.implicit` included (``discretize(..., delay=d)``): its
 step predicts s over the delay with the nominal model and the input already on
@@ -62,7 +65,7 @@ import control as ct
 from .._files import write_text
 from ..blockinfo import info
 from ..digital.implicit import ESTIMATE_FILTER, MAX_ITER
-from ._cexpr import KAPPA_FORMS, CMath, helper_functions, to_c, used_helpers
+from ._cexpr import C_KEYWORDS, KAPPA_FORMS, CMath, helper_functions, used_helpers
 from ._model import expressions, self_check
 
 __all__ = ["export_c", "STATUS", "MAX_NAME_LENGTH"]
@@ -84,11 +87,6 @@ _C_HEADERS = frozenset(
 )
 """The standard C headers (C99/C11, and two POSIX ones): NAME.h must not shadow one of them."""
 
-_C_KEYWORDS = frozenset(
-    "auto break case char const continue default do double else enum extern float for goto if "
-    "inline int long register restrict return short signed sizeof static struct switch "
-    "typedef union unsigned void volatile while".split()
-)
 
 _RESERVED_PREFIX = re.compile(r"^(is|to|str|mem|wcs)[a-z]")
 """Prefixes the C library reserves for external names (C99 7.26.2, 7.26.11)."""
@@ -134,7 +132,7 @@ def check_name(name: Any) -> str:
     if low in _C_HEADERS:
         raise ValueError(f"parameter 'name' must not be a standard C header's name: {name}.h "
                          f"would shadow <{low}.h>")
-    if name in _C_KEYWORDS:
+    if name in C_KEYWORDS:
         raise ValueError(f"parameter 'name' must not be a C keyword, got {name!r}")
     if _RESERVED_PREFIX.match(name):
         raise ValueError(f"parameter 'name' must not start with a prefix the C library reserves "
@@ -325,24 +323,38 @@ static int {name}_solve({r} s, {r} c, const {name}_params *p, {r} *q)
 """
 
 
+def _drop_unused(lines: list[str], names: tuple[str, ...]) -> list[str]:
+    """``lines`` without the declarations of ``names`` that no later line reads (the traced law
+    reads the values they hold directly)."""
+    out = list(lines)
+    for n in names:
+        decl = [i for i, line in enumerate(out) if re.match(rf"\s*const \w+ {n} = ", line)]
+        if decl and not any(re.search(rf"\b{n}\b", line) for line in out[decl[0] + 1:]):
+            del out[decl[0]]
+    return out
+
+
 def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
     """(helpers, body, summary) of a controller block's step."""
     an, d = info(sys).anatomy, sys.discretization
-    ex = expressions(an)
-    self_check(an, ex, dict(sys.params))
+    kappa = dict(sys.params).get(f"{sys.name}.kappa") if an.kind == "robust_pi" else None
+    kappa = kappa if kappa in KAPPA_FORMS else None
+    ex = expressions(an, {} if kappa is None else {"kappa": float(kappa)}, d.u_limits)
+    self_check(an, ex, dict(sys.params), d.u_limits)
+    local, late, expr = ex.c(m, name)
     N, r = name.upper(), f"{name}_real"
     helpers = ""
     lines = [f"    const {r} i_{n} = in[{i}];" for i, n in enumerate(an.inputs)]
-    lines += [f"    const {r} {k} = {to_c(e, m)};" for k, e in ex.locals]
-    lines.append(f"    const {r} sv = {to_c(ex.s, m)};")
-    lines.append(f"    const {r} ff = {to_c(ex.ff, m) if ex.ff else m.literal(0.0)};")
+    lines += local
+    lines.append(f"    const {r} sv = {expr['s']};")
+    lines.append(f"    const {r} ff = {expr.get('ff', m.literal(0.0))};")
     one = m.literal(1.0)
     impl = d.method == "implicit"
     kind = an.kind
     if kind == "robust_pi":
         helpers = _solver(name, m) if impl else ""
-        lines.append(f"    const {r} rho_p = {to_c(ex.rho_p, m)};")
-        lines.append(f"    const {r} rho_z = {to_c(ex.rho_z, m)};")
+        lines.append(f"    const {r} rho_p = {expr['rho_p']};")
+        lines.append(f"    const {r} rho_z = {expr['rho_z']};")
         target = "sv"
         compensated = impl and bool(getattr(d, "compensated", False))
         if compensated and d.estimate_disturbance:
@@ -370,65 +382,58 @@ def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
         if impl:
             lines += [f"    const {r} c = {N}_TS * {N}_B_HAT * p->kp * rho_p;",
                       f"    {r} q;",
-                      f"    const int status = {name}_solve({target}, c, p, &q);",
-                      f"    const {r} P = {name}_prop(q, p);"]
+                      f"    const int status = {name}_solve({target}, c, p, &q);"]
         else:
             lines += [f"    const int status = {N}_STATUS_OK;",
-                      f"    const {r} P = {name}_prop(sv, p);"]
-        # the operation order of robustpi.laws.pi_output_and_rate and pi_rate
-        lines.append(f"    {r} out = -p->kp * (rho_p * P) + rho_z * {name}_sat(s->z, p->M2) + ff;")
-        if d.u_limits is None:
-            lines.append(f"    next->z = s->z + {N}_TS * (-p->kd * rho_p * P);")
-        else:  # the anti-windup of robustpi.laws.conditional_integration, on the unclipped u
-            zero = m.literal(0.0)
-            lines += [f"    {r} dz = -p->kd * rho_p * P;",
-                      f"    if ((fabs{m.suffix}(s->z) >= p->M2 && s->z * dz > {zero})"
-                      f" || (out >= {N}_U_MAX && rho_z * dz > {zero})"
-                      f" || (out <= {N}_U_MIN && rho_z * dz < {zero})) dz = {zero};",
-                      f"    next->z = s->z + {N}_TS * dz;"]
+                      f"    const {r} q = sv;"]
+        # the law and the rate traced from robustpi.laws (_output_and_rate, then
+        # conditional_integration on the unclipped u when limited) at q
+        lines += late
+        lines += [f"    {r} out = {expr['u_law']};",
+                  f"    next->z = s->z + {N}_TS * {expr['z_rate'].operand()};"]
         summary = ("Robust PI (13)/(23)/(32): u = -kp*rho_p*S_M1[gamma(L*s)] + rho_z*S_M2[z] + ff, "
                    "dz/dt = -kd*rho_p*S_M1[gamma(L*s)].")
         if compensated:
             summary += _COMPENSATED_STEP[bool(d.estimate_disturbance)].format(N=N)
-    else:
+    else:  # a baseline: its traced law and rate at q (s, or the implicit form's root)
         lines.append(f"    const int status = {N}_STATUS_OK;")
-        c = f"{N}_TS * {N}_B_HAT * p->{{K}} * {one}"
-        if kind == "sign_smc":
-            if impl:
-                lines += [f"    const {r} c = {c.format(K='k')};",
-                          f"    {r} out = -p->k * {name}_sat(sv / c, {one}) + ff;"]
-            else:
-                lines.append(f"    {r} out = -p->k * {name}_sign(sv) + ff;")
-            summary = "First-order sliding mode u = -k*sign(s), eq. (2)."
-        elif kind == "boundary_layer_smc":
-            if impl:
-                lines += [f"    const {r} c = {c.format(K='k')};",
-                          f"    const {r} q = fabs{m.suffix}(sv) <= p->phi + c ? "
-                          f"sv / ({one} + c / p->phi) : sv - c * {name}_sign(sv);"]
-            else:
-                lines.append(f"    const {r} q = sv;")
-            lines.append(f"    {r} out = -p->k * {name}_sat(q / p->phi, {one}) + ff;")
-            summary = "Boundary-layer sliding mode u = -k*S_1[s/phi]."
-        elif kind == "linear_pi":
-            if impl:
-                lines += [f"    const {r} c = {c.format(K='kp')};",
-                          f"    const {r} q = sv / ({one} + c);"]
-            else:
-                lines.append(f"    const {r} q = sv;")
-            lines += [f"    {r} out = -p->kp * q + s->z + ff;",
-                      f"    next->z = s->z + {N}_TS * (-p->ki * q);"]
-            summary = "Linear PI u = -kp*s + z, dz/dt = -ki*s."
-        elif kind == "super_twisting":
-            lines += [f"    {r} out = -p->k1 * sqrt{m.suffix}(fabs{m.suffix}(sv)) * "
-                      f"{name}_sign(sv) + s->v + ff;",
-                      f"    next->v = s->v + {N}_TS * (-p->k2 * {name}_sign(sv));"]
-            summary = "Super-twisting u = -k1*|s|^(1/2)*sign(s) + v, dv/dt = -k2*sign(s)."
-        elif kind == "twisting":
-            lines += ["    (void)sv; /* twisting acts on e1, e2 */",
-                      f"    {r} out = -p->r1 * {name}_sign(e1) - p->r2 * {name}_sign(e2) + ff;"]
-            summary = "Twisting u = -r1*sign(e1) - r2*sign(e2)."
-        else:  # pragma: no cover - anatomy() admits only the kinds above
-            raise ValueError(f"cannot export a {kind} block")
+        gain = "gain" in expr
+        if gain:
+            lines.append(f"    const {r} g = {expr['gain']};")
+        c = f"{N}_TS * {N}_B_HAT * p->{{K}} * {'g' if gain else one}"
+        law = expr["law"]
+        if impl and kind == "sign_smc":  # (I2): u = -k*S_1[s/c], the limit of the law
+            lines.append(f"    const {r} c = {c.format(K='k')};")
+            law = f"-p->k * {name}_sat(sv / c, {one})"
+        elif impl and kind == "boundary_layer_smc":
+            lines += [f"    const {r} c = {c.format(K='k')};",
+                      f"    const {r} q = fabs{m.suffix}(sv) <= p->phi + c ? "
+                      f"sv / ({one} + c / p->phi) : sv - c * {name}_sign(sv);"]
+        elif impl and kind == "linear_pi":
+            lines += [f"    const {r} c = {c.format(K='kp')};",
+                      f"    const {r} q = sv / ({one} + c);"]
+        else:
+            lines.append(f"    const {r} q = sv;")
+        rate = expr.get("rate")
+        lines += late
+        if not re.search(r"\bq\b", law + (rate or "") + "".join(late)) and not (
+                impl and kind == "sign_smc"):
+            lines.append("    (void)q; /* the law does not act on s */")
+        lines.append(f"    const {r} u_law = {law};")
+        lines.append(f"    {r} out = {'g * ' if gain else ''}u_law + ff;")
+        if rate is not None:
+            x = an.state
+            lines += [f"    const {r} x_rate = {rate};",
+                      f"    next->{x} = s->{x} + {N}_TS * {'(g * x_rate)' if gain else 'x_rate'};"]
+        summary = {
+            "sign_smc": "First-order sliding mode u = -k*sign(s), eq. (2).",
+            "boundary_layer_smc": "Boundary-layer sliding mode u = -k*S_1[s/phi].",
+            "linear_pi": "Linear PI u = -kp*s + z, dz/dt = -ki*s.",
+            "super_twisting": "Super-twisting u = -k1*|s|^(1/2)*sign(s) + v, dv/dt = -k2*sign(s).",
+            "twisting": "Twisting u = -r1*sign(e1) - r2*sign(e2).",
+        }[kind]
+        if gain:
+            summary += " The law and the rate are multiplied by the block's gain g."
     if not sys.nstates:
         lines.append("    (void)s; (void)next; /* stateless law */")
     if d.u_limits is not None:
@@ -442,9 +447,8 @@ def _controller_body(name: str, sys: Any, m: CMath) -> tuple[str, str, str]:
     elif kind == "robust_pi" and impl and getattr(d, "compensated", False):
         lines.append(f"    next->p_prev = out - ff - rho_z * {name}_sat(s->z, p->M2);")
     lines += ["    res[0] = out;", "    return status;"]
-    body = "\n".join(lines)
-    kappa = dict(sys.params).get(f"{sys.name}.kappa") if kind == "robust_pi" else None
-    table = helper_functions(name, an.alpha, m, kappa if kappa in KAPPA_FORMS else None)
+    body = "\n".join(_drop_unused(lines, ("ff", "rho_p", "rho_z")))
+    table = helper_functions(name, an.alpha, m, kappa)
     return used_helpers(table, helpers + body) + helpers, body, summary
 
 
@@ -592,7 +596,10 @@ def export_c(
         If ``discrete_ctrl`` is not a discrete block of ``discretize``,
         ``name`` is refused (above), ``real`` is unknown, a constant does not
         fit a float, a target is a symbolic link or not a regular file, or the
-        block uses a Python callable without a C form (custom rho_l, rho_u, gain).
+        block uses a function that does not trace to numpy operations with a C form (a
+        rho_l, rho_u or sigmoid with a Python branch on a value, Python math or
+        ``float()``: the message names the function and the reason) or a baseline with a
+        gain callable.
     FileExistsError
         If NAME.h or NAME.c exists and ``overwrite`` is False (nothing is
         written then).
