@@ -139,9 +139,9 @@ t0 = time.perf_counter()
 import numba  # noqa: F401
 t_numba = time.perf_counter() - t0
 from robustpi.ensemble import _tape
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 _tape.warm()
-print(time.perf_counter() - t0, t_numba)
+print(time.perf_counter() - t0, time.process_time() - c0, t_numba)
 """
 
 
@@ -164,8 +164,9 @@ def compile_times() -> dict[str, float]:
         for label in ("cold", "warm"):
             res = subprocess.run([sys.executable, "-c", _VM], env=env, capture_output=True,
                                  text=True, check=True)
-            seconds, numba_s = res.stdout.split()[-2:]
+            seconds, cpu, numba_s = res.stdout.split()[-3:]
             out[f"{label}_s"] = float(seconds)
+            out[f"{label}_cpu_s"] = float(cpu)
             out["numba_import_s"] = float(numba_s)
     return out
 
@@ -201,9 +202,9 @@ def tables(results: dict[str, Any]) -> None:
               f"{1e3 * c['prepare_s']:.1f} |")
     print()
     c = results["compile"]
-    print(f"The interpreter (once per install): compiled cold {c['cold_s']:.1f} s, loaded warm "
-          f"from numba's cache {c['warm_s']:.2f} s (numba's own import {c['numba_import_s']:.2f} "
-          "s apart)")
+    print(f"The interpreter (once per install): compiled cold {c['cold_s']:.1f} s "
+          f"({c.get('cold_cpu_s', float('nan')):.1f} s of CPU), loaded warm from numba's cache "
+          f"{c['warm_s']:.2f} s (numba's own import {c['numba_import_s']:.2f} s apart)")
 
 
 def main() -> None:

@@ -507,8 +507,9 @@ def load() -> None:
 
     Examples
     --------
-    >>> load()
-    >>> hasattr(evaluate, "signatures")  # a numba dispatcher
+    >>> from robustpi.ensemble import _tape
+    >>> _tape.load()
+    >>> hasattr(_tape.evaluate, "signatures")  # a numba dispatcher now
     True
     """
     global _loaded
@@ -533,10 +534,11 @@ def warm() -> None:
 
     Examples
     --------
-    >>> warm()
+    >>> from robustpi.ensemble import _tape
+    >>> _tape.warm()
     >>> tape = Tape(np.array([[LDX, 0, 0, 0, 0], [STDX, 0, 0, 0, 0]]), np.zeros(0), 1, n=1)
     >>> X, dX = np.array([[2.0]]), np.empty((1, 1))
-    >>> evaluate(tape.code, tape.consts, 0.0, np.zeros(0), X, np.zeros((0, 1)),
+    >>> _tape.evaluate(tape.code, tape.consts, 0.0, np.zeros(0), X, np.zeros((0, 1)),
     ...          np.zeros((0, 1)), np.zeros((0, 1)), dX, np.zeros((0, 1)), tape.scratch(1))
     >>> float(dX[0, 0])
     2.0
