@@ -432,8 +432,10 @@ class _Builder:
                 if last[a] == i:  # (every instruction reads a column before writing it)
                     heapq.heappush(free, where.pop(a))
             if dst >= 0:
-                mask[dst] = reads[op] if op in loads else \
-                    int(np.bitwise_or.reduce([mask[a] for a in args], initial=0))
+                bits = reads[op] if op in loads else 0
+                for a in args:
+                    bits |= mask[a]
+                mask[dst] = bits
                 if free:
                     r = heapq.heappop(free)
                 else:
