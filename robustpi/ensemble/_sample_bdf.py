@@ -46,19 +46,17 @@ tolerance.
 
 from __future__ import annotations
 
-import hashlib
 import importlib.util
 import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from . import _linalg
+from . import _jit, _linalg
 from .engine import FD_EPS
 
-__all__ = ["available", "solve", "StepFailure", "Diverged", "NonFinite"]
+__all__ = ["available", "solve", "warm", "StepFailure", "Diverged", "NonFinite"]
 
 MAX_ORDER = 5
 """Highest order of the NDF formulas (scipy's BDF)."""
@@ -138,10 +136,37 @@ _KERNELS = ("_invert", "_change_d", "_prepare", "_newton_iteration", "_finish", 
             "_difference")
 """The functions numba compiles, callees first (a kernel calls the compiled callees)."""
 
+_SIGNATURES = {
+    "_invert": "f2 f2",
+    "_change_d": "f2 i f f2 f2 f2 f2",
+    "_prepare": "f1 f1 i1 i1 f3 f3 f3 b1 b1 b1 b1 f1 b1 f2 f2 f2 f2 f1 f f f f f2 f1 f1 b1 f2 f2 "
+                "b1 b1",
+    "_newton_iteration": "i f2 f2 f2 f1 b1 b1 i1 f3 f1 f2 f2 f i",
+    "_finish": "f1 f1 i1 i1 f3 b1 b1 b1 b1 f1 b1 f2 f2 f2 b1 i1 i1 f1 f3 f f f f f2 f1 b1 f2 f2 "
+               "i1 f3 i f f",
+    "_perturb": "i b1 f2 f2 f1 f",
+    "_difference": "i b1 f2 f2 f1 f3",
+}
+"""Each kernel's one signature, the argument types :func:`solve` passes: ``f``, ``i``, ``b``
+float64, int64 and bool, a digit the dimensions of a C-contiguous array (``f2``: a 2-d one)."""
+
+_SECONDS = 6.0
+"""The kernels' cold compile (numba's own start included), seconds, measured with an empty
+``NUMBA_CACHE_DIR``: the compile notice's estimate."""
+
 _SOURCES = (Path(__file__), Path(_linalg.__file__))
 """The files whose text the compiled kernels depend on (this one and the linear algebra)."""
 
 _compiled = False
+
+
+def _signature(spec: str) -> tuple:
+    """The numba argument types of a :data:`_SIGNATURES` entry."""
+    from numba import types
+
+    scalars = {"f": types.float64, "i": types.int64, "b": types.boolean}
+    return tuple(scalars[a[0]] if len(a) == 1 else types.Array(scalars[a[0]], int(a[1:]), "C")
+                 for a in spec.split())
 
 
 def _source_digest() -> str | None:
@@ -149,54 +174,48 @@ def _source_digest() -> str | None:
 
     None when a source cannot be read (then no disk cache is used).
     """
-    h = hashlib.sha256()
-    try:
-        for path in _SOURCES:
-            h.update(path.read_bytes())
-    except OSError:  # pragma: no cover - a package without its sources
-        return None
-    return h.hexdigest()
-
-
-def _jit(fn: Callable, digest: str | None) -> Any:
-    """numba's compiled ``fn``, its on-disk cache keyed on ``digest`` too.
-
-    numba invalidates a cached function when its own file changes, not when a
-    function it calls (compiled into it) changes in another file; the digest
-    of every source the kernels use is added to the cache's stamp. Should the
-    digest be None, or the cache object not have the attribute this relies
-    on, the kernel is compiled without a disk cache (slower to start, never
-    stale).
-    """
-    import numba
-
-    options = {"nogil": True, "error_model": "numpy"}
-    if digest is None:  # pragma: no cover - a package without its sources
-        return numba.njit(cache=False, **options)(fn)
-    kernel = numba.njit(cache=True, **options)(fn)
-    index = getattr(getattr(kernel, "_cache", None), "_cache_file", None)
-    if index is None or not hasattr(index, "_source_stamp"):  # pragma: no cover - other numba
-        return numba.njit(cache=False, **options)(fn)
-    index._source_stamp = (index._source_stamp, digest)
-    return kernel
+    return _jit.source_digest(_SOURCES)
 
 
 def _compile() -> None:
     """Replace the kernels by their numba-compiled versions (once per process).
 
     numba is imported here, not with the package, so that ``import robustpi``
-    does not pay for it; the compiled code is cached on disk, so only the
-    first run after installing (or after a change of the sources) compiles,
-    a few seconds.
+    does not pay for it. Each kernel is compiled for its one signature
+    (:data:`_SIGNATURES`) or loaded from numba's disk cache, keyed on the text
+    of :data:`_SOURCES` (:mod:`._jit`); only the first run after installing
+    (or after a change of the sources) compiles, about :data:`_SECONDS` s, and
+    says so on stderr once, unless ``robustpi warmup`` did it before.
     """
     global _compiled
     if _compiled:
         return
     digest = _source_digest()
     module = globals()
+    _jit.estimate(__name__, _SECONDS)
+    kernels = []
     for name in _KERNELS:
-        module[name] = _jit(module[name], digest)
+        kernel = module[name]
+        if not hasattr(kernel, "py_func"):  # the callers' globals name the dispatchers
+            module[name] = kernel = _jit.jit(kernel, digest, nogil=True, error_model="numpy")
+        kernels.append((kernel, _signature(_SIGNATURES[name])))
+    _jit.compile_kernels(kernels)
     _compiled = True
+
+
+def warm() -> None:
+    """Compile the per-sample BDF's kernels, or load them from numba's disk cache.
+
+    What the first ensemble of a process does (:func:`solve`), done ahead:
+    ``robustpi warmup`` calls it (:func:`robustpi._warm.warm_all`). Nothing
+    happens without numba or with ``ROBUSTPI_COMPILED=0``.
+
+    Examples
+    --------
+    >>> warm()  # doctest: +SKIP
+    """
+    if available():
+        _compile()
 
 
 def _change_d(Dk: np.ndarray, order: int, factor: float, U: np.ndarray, R: np.ndarray,

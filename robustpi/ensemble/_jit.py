@@ -1,0 +1,354 @@
+"""numba's compile of the engine's kernels and its on-disk cache, in one place.
+
+Every module of the engine with numba kernels (the per-sample BDF of
+:mod:`robustpi.ensemble._sample_bdf` today) compiles them through this
+module, which gives four things:
+
+* **a cache keyed on every source** (:func:`jit`): numba invalidates a
+  cached function when the file that defines it changes, not when a function
+  it calls (compiled into it) changes in another file; the digest of every
+  source a kernel depends on (:func:`source_digest`) is added to the stamp of
+  its cache index, so a cache never holds stale code;
+* **explicit signatures** (:func:`compile_kernels`): each kernel is compiled (or
+  loaded from the cache) once, for the one signature the package calls it
+  with, when first needed, never a second specialization by accident;
+* **a lock** (:func:`lock`): two processes never compile the same cache at
+  once; the second waits, then loads what the first wrote;
+* **one line on stderr** (:data:`NOTICE`, :func:`listen`): the first kernel
+  of the package that numba compiles in a process (the cache cold: just
+  installed, or the sources changed) says so, once; a warm cache prints
+  nothing, and ``robustpi warmup`` (:func:`robustpi._warm.warm_all`) prints
+  its own progress instead.
+
+numba is imported by the functions here, never with the package, and
+nothing here runs with ``ROBUSTPI_COMPILED=0`` (:func:`enabled`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import importlib.util
+import os
+import sys
+import time
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+__all__ = ["NOTICE", "enabled", "source_digest", "jit", "cached", "compile_kernels", "lock",
+           "listen", "quiet", "estimate"]
+
+NUMBA = importlib.util.find_spec("numba") is not None
+"""Whether numba is installed (imported on first use only)."""
+
+NOTICE = "robustpi: compiling the numba kernels once after installing (about {seconds:.0f} s)..."
+"""The line on stderr when a kernel of the package compiles (ASCII: any terminal prints it)."""
+
+LOCK_TIMEOUT = 600.0
+"""Longest wait, in seconds, for another process's compile (then this one compiles too)."""
+
+_ESTIMATES: dict[str, float] = {}
+"""The cold compile of each module's kernels, seconds (:func:`estimate`)."""
+_DEFAULT_ESTIMATE = 6.0
+"""The estimate of a module that gave none (the per-sample BDF's, measured cold)."""
+
+_state = {"noticed": False, "quiet": 0, "listening": False}
+
+
+def enabled() -> bool:
+    """Whether the package may compile numba code: numba installed, ``ROBUSTPI_COMPILED`` not 0.
+
+    Returns
+    -------
+    bool
+
+    Examples
+    --------
+    >>> import os
+    >>> enabled() == (NUMBA and os.environ.get("ROBUSTPI_COMPILED", "").strip() != "0")
+    True
+    """
+    return NUMBA and os.environ.get("ROBUSTPI_COMPILED", "").strip() != "0"
+
+
+def estimate(module: str, seconds: float) -> None:
+    """Record how long ``module``'s kernels take to compile cold (the notice's "about N s").
+
+    Parameters
+    ----------
+    module : str
+        The module's ``__name__``.
+    seconds : float
+        Its cold compile, measured with an empty ``NUMBA_CACHE_DIR``.
+
+    Examples
+    --------
+    >>> estimate("robustpi.ensemble._example", 1.0)
+    >>> _ESTIMATES.pop("robustpi.ensemble._example")
+    1.0
+    """
+    _ESTIMATES[module] = float(seconds)
+
+
+def source_digest(paths: Sequence[Path]) -> str | None:
+    """A digest of the text of ``paths``: part of the cache stamp of the kernels using them.
+
+    Parameters
+    ----------
+    paths : sequence of Path
+        Every source file whose code a kernel compiles in (its own and its
+        callees').
+
+    Returns
+    -------
+    str or None
+        The hex digest; None when a source cannot be read (then
+        :func:`jit` uses no disk cache).
+
+    Examples
+    --------
+    >>> len(source_digest([Path(__file__)]))
+    64
+    >>> source_digest([Path("/nonexistent/x.py")]) is None
+    True
+    """
+    h = hashlib.sha256()
+    try:
+        for path in paths:
+            h.update(Path(path).read_bytes())
+    except OSError:
+        return None
+    return h.hexdigest()
+
+
+def jit(fn: Callable, digest: str | None, **options: Any) -> Any:
+    """numba's (lazy) dispatcher of ``fn``, its on-disk cache keyed on ``digest`` too.
+
+    Nothing is compiled here (:func:`compile_kernels` does it). Should the digest be
+    None, or numba's cache object not have the attribute this relies on, the
+    kernel is compiled without a disk cache (slower to start, never stale).
+
+    Parameters
+    ----------
+    fn : callable
+        The Python function.
+    digest : str or None
+        :func:`source_digest` of every source ``fn`` compiles in.
+    **options
+        numba's ``njit`` options (``cache`` is set here).
+
+    Returns
+    -------
+    numba dispatcher
+
+    Raises
+    ------
+    ImportError
+        When numba is not installed.
+
+    Examples
+    --------
+    >>> def twice(x):
+    ...     return 2.0 * x
+    >>> jit(twice, None)(1.5) if NUMBA else 3.0  # compiled at the first call
+    3.0
+    """
+    import numba
+
+    listen()
+    if digest is None:
+        return numba.njit(cache=False, **options)(fn)
+    kernel = numba.njit(cache=True, **options)(fn)
+    index = getattr(getattr(kernel, "_cache", None), "_cache_file", None)
+    if index is None or not hasattr(index, "_source_stamp"):  # pragma: no cover - other numba
+        return numba.njit(cache=False, **options)(fn)
+    index._source_stamp = (index._source_stamp, digest)
+    return kernel
+
+
+def cached(kernel: Any, signature: tuple) -> bool:
+    """Whether ``kernel`` holds ``signature`` in memory or in its (fresh) disk cache.
+
+    Parameters
+    ----------
+    kernel : numba dispatcher
+        From :func:`jit`.
+    signature : tuple of numba types
+        The argument types.
+
+    Returns
+    -------
+    bool
+        False also when numba's cache cannot say (then the caller compiles
+        under :func:`lock`, which is never wrong).
+
+    Examples
+    --------
+    >>> cached(object(), ())
+    False
+    """
+    if tuple(signature) in getattr(kernel, "overloads", {}):
+        return True
+    try:
+        cache = kernel._cache
+        key = cache._index_key(tuple(signature), kernel.targetctx.codegen())
+        return key in cache._cache_file._load_index()
+    except Exception:  # noqa: BLE001 - no disk cache, another numba: not known to be cached
+        return False
+
+
+def _cache_path(kernel: Any) -> Path | None:
+    """The directory of ``kernel``'s numba cache (None without one)."""
+    path = getattr(getattr(kernel, "_cache", None), "_cache_path", None)
+    return Path(path) if path else None
+
+
+def compile_kernels(kernels: Sequence[tuple[Any, tuple]]) -> None:
+    """Compile (or load from numba's disk cache) each kernel for its one signature.
+
+    When one of them is not cached, the compile holds :func:`lock` on the
+    cache directory, so a second process waits and then loads what the first
+    compiled. A kernel already holding its signature costs nothing.
+
+    Parameters
+    ----------
+    kernels : sequence of (dispatcher, signature)
+        Callees first (a kernel calling another compiles it anyway).
+
+    Examples
+    --------
+    >>> compile_kernels([])
+    """
+    todo = [(k, s) for k, s in kernels if tuple(s) not in k.overloads]
+    if not todo:
+        return
+    if all(cached(k, s) for k, s in todo):
+        for k, s in todo:
+            k.compile(tuple(s))
+        return
+    with lock(_cache_path(todo[0][0])):
+        for k, s in todo:
+            k.compile(tuple(s))
+
+
+@contextlib.contextmanager
+def lock(directory: Path | None, timeout: float = LOCK_TIMEOUT) -> Iterator[bool]:
+    """Hold an exclusive lock on the numba cache in ``directory`` (between processes).
+
+    A file lock (``fcntl.flock``) on ``directory/.robustpi-compile.lock``:
+    released when the holder ends, even killed. Without ``fcntl`` (Windows),
+    or when the lock file cannot be made, nothing is locked (numba's cache
+    writes are atomic; two processes would both compile, as without the
+    lock). Nothing hangs: after ``timeout`` seconds this process goes on
+    without the lock.
+
+    Parameters
+    ----------
+    directory : Path or None
+        The cache directory (None: no lock).
+    timeout : float
+        Longest wait for the lock, seconds.
+
+    Yields
+    ------
+    bool
+        Whether the lock is held.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d, lock(Path(d)) as held:
+    ...     print(held)
+    True
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - Windows
+        yield False
+        return
+    if directory is None:
+        yield False
+        return
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        fd = os.open(directory / ".robustpi-compile.lock", os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError:
+        yield False
+        return
+    held = False
+    try:
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                held = True
+                break
+            except OSError:
+                if time.monotonic() >= deadline:
+                    break
+                time.sleep(0.05)
+        yield held
+    finally:
+        if held:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def quiet() -> Iterator[None]:
+    """No :data:`NOTICE` while inside (the warm-up prints its own progress).
+
+    Examples
+    --------
+    >>> with quiet():
+    ...     pass
+    """
+    _state["quiet"] += 1
+    try:
+        yield
+    finally:
+        _state["quiet"] -= 1
+
+
+def _notice(module: str) -> None:
+    """Print :data:`NOTICE` once per process (not inside :func:`quiet`)."""
+    if _state["noticed"] or _state["quiet"]:
+        return
+    _state["noticed"] = True
+    seconds = sum(_ESTIMATES.values()) or _ESTIMATES.get(module, _DEFAULT_ESTIMATE)
+    print(NOTICE.format(seconds=max(1.0, seconds)), file=sys.stderr, flush=True)
+
+
+def listen() -> None:
+    """Print :data:`NOTICE` when numba starts compiling a function of the package (once).
+
+    numba raises its ``numba:compile`` event only for a compile, not for a
+    load from its disk cache, so a warm cache prints nothing. Idempotent;
+    imports numba.
+
+    Raises
+    ------
+    ImportError
+        When numba is not installed.
+
+    Examples
+    --------
+    >>> listen() if NUMBA else None
+    """
+    if _state["listening"]:
+        return
+    from numba.core import event
+
+    class _Listener(event.Listener):
+        def on_start(self, ev: Any) -> None:
+            fn = getattr(ev.data.get("dispatcher"), "py_func", None)
+            module = getattr(fn, "__module__", "") or ""
+            if module.split(".")[0] == "robustpi":
+                _notice(module)
+
+        def on_end(self, ev: Any) -> None:
+            pass
+
+    event.register("numba:compile", _Listener())
+    _state["listening"] = True
