@@ -1,4 +1,4 @@
-"""The ``robustpi`` command: ``robustpi reproduce`` and ``robustpi design SPEC.toml``.
+"""The ``robustpi`` command: ``reproduce``, ``design SPEC.toml``, ``export-c`` and ``warmup``.
 
 Exit codes: 0 when everything passes, 1 when a comparison with the paper or a
 design check fails, an example could not run, or the design or its simulation
@@ -415,6 +415,21 @@ def _simulated_band(d: Any, dctrl: Any, quiet: bool = True) -> tuple[Any, str]:
             ver["plants simulated"])
 
 
+def _cmd_warmup(args: argparse.Namespace) -> int:
+    """Compile every numba kernel of the package into numba's disk cache (robustpi._warm)."""
+    from .. import _warm
+
+    start = time.perf_counter()
+    done = _warm.warm_all(lambda w: _say(args.quiet, f"robustpi warmup: {w.line()}"))
+    if not done:
+        _say(args.quiet, "robustpi warmup: nothing to compile (numba is not installed, or "
+             "ROBUSTPI_COMPILED=0)")
+    else:
+        _say(args.quiet, f"robustpi warmup: done in {time.perf_counter() - start:.1f} s; "
+             "later runs load the kernels from numba's cache")
+    return EXIT_OK
+
+
 def _cmd_export_c(args: argparse.Namespace) -> int:
     """Design from the spec, discretise at --Ts, check the sampled design and write C.
 
@@ -696,7 +711,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     pil.add_arguments(exp)
     exp.set_defaults(func=_cmd_export_c)
-    for p in (rep, des, exp):
+    warm = sub.add_parser(
+        "warmup", help="compile the numba kernels once (after installing)",
+        description="Compile every numba kernel of the package (the per-sample BDF of "
+        "ensembles, and every other module of robustpi.ensemble with kernels) into numba's "
+        "on-disk cache, one progress line per module with its time, so that the first "
+        "simulation does not wait for the compile. Later processes load the kernels from the "
+        "cache (NUMBA_CACHE_DIR if set). Nothing to do without numba or with "
+        "ROBUSTPI_COMPILED=0. Exit 0.",
+    )
+    warm.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
+    warm.set_defaults(func=_cmd_warmup)
+    for p in (rep, des, exp, warm):
         p.add_argument("--debug", action="store_true",
                        help="show the traceback of a failure (default: one line)")
     return parser

@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["NOTICE", "enabled", "source_digest", "jit", "cached", "compile_kernels", "lock",
-           "listen", "quiet", "estimate"]
+           "listen", "quiet", "estimate", "compiles"]
 
 NUMBA = importlib.util.find_spec("numba") is not None
 """Whether numba is installed (imported on first use only)."""
@@ -53,7 +53,7 @@ _ESTIMATES: dict[str, float] = {}
 _DEFAULT_ESTIMATE = 6.0
 """The estimate of a module that gave none (the per-sample BDF's, measured cold)."""
 
-_state = {"noticed": False, "quiet": 0, "listening": False}
+_state = {"noticed": False, "quiet": 0, "listening": False, "compiles": 0}
 
 
 def enabled() -> bool:
@@ -345,6 +345,7 @@ def listen() -> None:
             fn = getattr(ev.data.get("dispatcher"), "py_func", None)
             module = getattr(fn, "__module__", "") or ""
             if module.split(".")[0] == "robustpi":
+                _state["compiles"] += 1
                 _notice(module)
 
         def on_end(self, ev: Any) -> None:
@@ -352,3 +353,20 @@ def listen() -> None:
 
     event.register("numba:compile", _Listener())
     _state["listening"] = True
+
+
+def compiles() -> int:
+    """How many functions of the package numba has compiled in this process (since :func:`listen`).
+
+    Loads from numba's disk cache are not counted.
+
+    Returns
+    -------
+    int
+
+    Examples
+    --------
+    >>> compiles() >= 0
+    True
+    """
+    return _state["compiles"]
