@@ -10,7 +10,7 @@ kernels for the signatures the package uses. A later process loads them from
 the cache and compiles nothing.
 
 Without the warm-up the first run compiles what it needs and says so on
-stderr once (:data:`robustpi.ensemble._jit.NOTICE`). With
+stderr once (:data:`robustpi.ensemble._numba.NOTICE`). With
 ``ROBUSTPI_COMPILED=0``, or without numba, there is nothing to compile and
 :func:`warm_all` does nothing.
 """
@@ -96,9 +96,9 @@ def modules() -> list[str]:
 
 
 def _enabled() -> bool:
-    from .ensemble import _jit
+    from .ensemble import _numba
 
-    return _jit.enabled()
+    return _numba.enabled()
 
 
 def warm_all(progress: Callable[[Warmed], None] | None = None) -> list[Warmed]:
@@ -127,15 +127,15 @@ def warm_all(progress: Callable[[Warmed], None] | None = None) -> list[Warmed]:
     names = modules()
     if not names:
         return []
-    from .ensemble import _jit
+    from .ensemble import _numba
 
-    _jit.listen()
+    _numba.listen()
     done = []
-    with _jit.quiet():
+    with _numba.quiet():
         for name in names:
-            start, before = time.perf_counter(), _jit.compiles()
+            start, before = time.perf_counter(), _numba.compiles()
             importlib.import_module(name).warm()
-            warmed = Warmed(name, time.perf_counter() - start, _jit.compiles() - before)
+            warmed = Warmed(name, time.perf_counter() - start, _numba.compiles() - before)
             done.append(warmed)
             if progress is not None:
                 progress(warmed)

@@ -19,13 +19,13 @@ import pytest
 
 import robustpi as rp
 from robustpi import _warm
-from robustpi.ensemble import _jit, _sample_bdf
+from robustpi.ensemble import _numba, _sample_bdf
 from robustpi.paper import example1
 
 compiled = pytest.mark.skipif(not _sample_bdf.NUMBA, reason="numba is not installed")
 
 ROOT = Path(rp.__file__).resolve().parents[1]
-NOTICE = _jit.NOTICE.split("(")[0]
+NOTICE = _numba.NOTICE.split("(")[0]
 
 # an ensemble on the per-sample BDF, then what numba did in this process
 _ENSEMBLE = """
@@ -33,7 +33,7 @@ import json, sys
 import control as ct
 import numpy as np
 import robustpi as rp
-from robustpi.ensemble import _jit, _sample_bdf
+from robustpi.ensemble import _numba, _sample_bdf
 from robustpi.paper import example1
 loop = ct.interconnect([rp.plants.first_order(lambda y, t, p: p["a"] * np.sin(y) + 0 * t,
                         b=1.0, params={{"a": 0.3}}),
@@ -45,7 +45,7 @@ for _ in range({runs}):
 kernels = {{name: getattr(_sample_bdf, name) for name in _sample_bdf._KERNELS}}
 kernels = {{name: k for name, k in kernels.items() if hasattr(k, "stats")}}  # compiled ones
 print(json.dumps({{
-    "compiles": _jit.compiles(),
+    "compiles": _numba.compiles(),
     "misses": sum(sum(k.stats.cache_misses.values()) for k in kernels.values()),
     "hits": sum(sum(k.stats.cache_hits.values()) for k in kernels.values()),
     "numba": "numba" in sys.modules,
@@ -143,13 +143,13 @@ def test_the_lock_excludes_a_second_holder_and_gives_up_after_its_timeout(tmp_pa
     """Two holders of the lock on one cache directory exclude each other (flock is per open
     file, so a second open in the same process stands for a second process); the second
     goes on without it after its timeout, and gets it once the first lets go."""
-    with _jit.lock(tmp_path) as first:
+    with _numba.lock(tmp_path) as first:
         assert first
-        with _jit.lock(tmp_path, timeout=0.2) as second:
+        with _numba.lock(tmp_path, timeout=0.2) as second:
             assert not second
-    with _jit.lock(tmp_path, timeout=0.2) as third:
+    with _numba.lock(tmp_path, timeout=0.2) as third:
         assert third
-    with _jit.lock(None) as none:
+    with _numba.lock(None) as none:
         assert not none
 
 
@@ -178,6 +178,6 @@ def test_cached_tells_a_compiled_kernel_from_a_new_one():
     _sample_bdf.warm()
     kernel = _sample_bdf._perturb
     sig = _sample_bdf._signature(_sample_bdf._SIGNATURES["_perturb"])
-    assert _jit.cached(kernel, sig)
-    assert not _jit.cached(kernel, (types.float64,))
-    assert not _jit.cached(_jit.jit(lambda x: x + 1.0, None), (types.float64,))
+    assert _numba.cached(kernel, sig)
+    assert not _numba.cached(kernel, (types.float64,))
+    assert not _numba.cached(_numba.jit(lambda x: x + 1.0, None), (types.float64,))

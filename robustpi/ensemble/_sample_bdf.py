@@ -50,10 +50,11 @@ import importlib.util
 import os
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from . import _jit, _linalg
+from . import _linalg, _numba
 from .engine import FD_EPS
 
 __all__ = ["available", "solve", "warm", "StepFailure", "Diverged", "NonFinite"]
@@ -174,7 +175,14 @@ def _source_digest() -> str | None:
 
     None when a source cannot be read (then no disk cache is used).
     """
-    return _jit.source_digest(_SOURCES)
+    return _numba.source_digest(_SOURCES)
+
+
+def _jit(fn: Callable, digest: str | None) -> Any:
+    """numba's (lazy) dispatcher of ``fn`` with the kernels' options, its on-disk cache keyed
+    on ``digest`` too (:func:`robustpi.ensemble._numba.jit`): the kernels here and the
+    compiled loops that call them (:mod:`._compiled_bdf`, :mod:`._compiled_fixed`)."""
+    return _numba.jit(fn, digest, nogil=True, error_model="numpy")
 
 
 def _compile() -> None:
@@ -183,7 +191,7 @@ def _compile() -> None:
     numba is imported here, not with the package, so that ``import robustpi``
     does not pay for it. Each kernel is compiled for its one signature
     (:data:`_SIGNATURES`) or loaded from numba's disk cache, keyed on the text
-    of :data:`_SOURCES` (:mod:`._jit`); only the first run after installing
+    of :data:`_SOURCES` (:mod:`._numba`); only the first run after installing
     (or after a change of the sources) compiles, about :data:`_SECONDS` s, and
     says so on stderr once, unless ``robustpi warmup`` did it before.
     """
@@ -192,14 +200,14 @@ def _compile() -> None:
         return
     digest = _source_digest()
     module = globals()
-    _jit.estimate(__name__, _SECONDS)
+    _numba.estimate(__name__, _SECONDS)
     kernels = []
     for name in _KERNELS:
         kernel = module[name]
         if not hasattr(kernel, "py_func"):  # the callers' globals name the dispatchers
-            module[name] = kernel = _jit.jit(kernel, digest, nogil=True, error_model="numpy")
+            module[name] = kernel = _jit(kernel, digest)
         kernels.append((kernel, _signature(_SIGNATURES[name])))
-    _jit.compile_kernels(kernels)
+    _numba.compile_kernels(kernels)
     _compiled = True
 
 
