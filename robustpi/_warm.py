@@ -39,12 +39,15 @@ class Warmed:
         The module's name.
     seconds : float
         Wall-clock time of its ``warm()``.
+    cpu_seconds : float
+        CPU time of this process in it (numba compiles in this thread).
     compiled : int
         How many functions numba compiled (0: every kernel loaded from the cache).
     """
 
     module: str
     seconds: float
+    cpu_seconds: float
     compiled: int
 
     def line(self) -> str:
@@ -56,9 +59,9 @@ class Warmed:
 
         Examples
         --------
-        >>> Warmed("robustpi.ensemble._sample_bdf", 5.12, 9).line()
+        >>> Warmed("robustpi.ensemble._sample_bdf", 5.12, 5.0, 9).line()
         'robustpi.ensemble._sample_bdf: 5.1 s (9 functions compiled)'
-        >>> Warmed("robustpi.ensemble._sample_bdf", 0.3, 0).line()
+        >>> Warmed("robustpi.ensemble._sample_bdf", 0.3, 0.3, 0).line()
         'robustpi.ensemble._sample_bdf: 0.3 s (loaded from the cache)'
         """
         what = f"{self.compiled} functions compiled" if self.compiled else "loaded from the cache"
@@ -133,9 +136,10 @@ def warm_all(progress: Callable[[Warmed], None] | None = None) -> list[Warmed]:
     done = []
     with _numba.quiet():
         for name in names:
-            start, before = time.perf_counter(), _numba.compiles()
+            start, cpu, before = time.perf_counter(), time.process_time(), _numba.compiles()
             importlib.import_module(name).warm()
-            warmed = Warmed(name, time.perf_counter() - start, _numba.compiles() - before)
+            warmed = Warmed(name, time.perf_counter() - start, time.process_time() - cpu,
+                            _numba.compiles() - before)
             done.append(warmed)
             if progress is not None:
                 progress(warmed)
