@@ -23,7 +23,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-__all__ = ["Warmed", "modules", "warm_all"]
+__all__ = ["Warmed", "modules", "warm_all", "estimate"]
 
 _FIRST = ("_tape", "_sample_bdf")
 """Modules warmed before the others: the tape VM, which the compiled drivers compile in."""
@@ -96,6 +96,26 @@ def modules() -> list[str]:
         if callable(getattr(module, "warm", None)):
             found.append(module.__name__)
     return found
+
+
+def estimate() -> float:
+    """About how long :func:`warm_all` takes with a cold cache, CPU seconds.
+
+    Returns
+    -------
+    float
+        The sum of :data:`robustpi.ensemble._numba.COLD_SECONDS` over :func:`modules`
+        (0 when there is nothing to compile).
+
+    Examples
+    --------
+    >>> estimate() >= 0
+    True
+    """
+    from .ensemble import _numba
+
+    names = modules()
+    return _numba.cold_seconds(names) if names else 0.0
 
 
 def _enabled() -> bool:

@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["NOTICE", "enabled", "source_digest", "jit", "cached", "compile_kernels", "lock",
-           "listen", "quiet", "estimate", "compiles"]
+           "listen", "quiet", "cold_seconds", "compiles", "COLD_SECONDS"]
 
 NUMBA = importlib.util.find_spec("numba") is not None
 """Whether numba is installed (imported on first use only)."""
@@ -48,10 +48,13 @@ NOTICE = "robustpi: compiling the numba kernels once after installing (about {se
 LOCK_TIMEOUT = 600.0
 """Longest wait, in seconds, for another process's compile (then this one compiles too)."""
 
-_ESTIMATES: dict[str, float] = {}
-"""The cold compile of each module's kernels, seconds (:func:`estimate`)."""
-_DEFAULT_ESTIMATE = 6.0
-"""The estimate of a module that gave none (the per-sample BDF's, measured cold)."""
+COLD_SECONDS = {
+    "robustpi.ensemble._sample_bdf": 6.0,
+}
+"""The cold compile of each module's kernels, CPU seconds with an empty ``NUMBA_CACHE_DIR``
+(``python benchmarks/cold_start.py``): the estimate the notice and ``robustpi warmup`` give."""
+_DEFAULT_SECONDS = 5.0
+"""The estimate for a module with kernels missing from :data:`COLD_SECONDS`."""
 
 _state = {"noticed": False, "quiet": 0, "listening": False, "compiles": 0}
 
@@ -72,23 +75,26 @@ def enabled() -> bool:
     return NUMBA and os.environ.get("ROBUSTPI_COMPILED", "").strip() != "0"
 
 
-def estimate(module: str, seconds: float) -> None:
-    """Record how long ``module``'s kernels take to compile cold (the notice's "about N s").
+def cold_seconds(modules: Sequence[str] | None = None) -> float:
+    """About how long the kernels of ``modules`` take to compile with a cold cache, seconds.
 
     Parameters
     ----------
-    module : str
-        The module's ``__name__``.
-    seconds : float
-        Its cold compile, measured with an empty ``NUMBA_CACHE_DIR``.
+    modules : sequence of str, optional
+        Module names (default: those of :data:`COLD_SECONDS` that are installed).
+
+    Returns
+    -------
+    float
 
     Examples
     --------
-    >>> estimate("robustpi.ensemble._example", 1.0)
-    >>> _ESTIMATES.pop("robustpi.ensemble._example")
-    1.0
+    >>> cold_seconds(["robustpi.ensemble._sample_bdf", "robustpi.ensemble._new"])
+    11.0
     """
-    _ESTIMATES[module] = float(seconds)
+    if modules is None:
+        modules = [m for m in COLD_SECONDS if importlib.util.find_spec(m) is not None]
+    return float(sum(COLD_SECONDS.get(m, _DEFAULT_SECONDS) for m in modules))
 
 
 def source_digest(paths: Sequence[Path]) -> str | None:
@@ -311,13 +317,12 @@ def quiet() -> Iterator[None]:
         _state["quiet"] -= 1
 
 
-def _notice(module: str) -> None:
+def _notice() -> None:
     """Print :data:`NOTICE` once per process (not inside :func:`quiet`)."""
     if _state["noticed"] or _state["quiet"]:
         return
     _state["noticed"] = True
-    seconds = sum(_ESTIMATES.values()) or _ESTIMATES.get(module, _DEFAULT_ESTIMATE)
-    print(NOTICE.format(seconds=max(1.0, seconds)), file=sys.stderr, flush=True)
+    print(NOTICE.format(seconds=max(1.0, cold_seconds())), file=sys.stderr, flush=True)
 
 
 def listen() -> None:
@@ -346,7 +351,7 @@ def listen() -> None:
             module = getattr(fn, "__module__", "") or ""
             if module.split(".")[0] == "robustpi":
                 _state["compiles"] += 1
-                _notice(module)
+                _notice()
 
         def on_end(self, ev: Any) -> None:
             pass

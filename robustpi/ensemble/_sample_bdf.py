@@ -151,10 +151,6 @@ _SIGNATURES = {
 """Each kernel's one signature, the argument types :func:`solve` passes: ``f``, ``i``, ``b``
 float64, int64 and bool, a digit the dimensions of a C-contiguous array (``f2``: a 2-d one)."""
 
-_SECONDS = 6.0
-"""The kernels' cold compile (numba's own start included), seconds, measured with an empty
-``NUMBA_CACHE_DIR``: the compile notice's estimate."""
-
 _SOURCES = (Path(__file__), Path(_linalg.__file__))
 """The files whose text the compiled kernels depend on (this one and the linear algebra)."""
 
@@ -192,15 +188,14 @@ def _compile() -> None:
     does not pay for it. Each kernel is compiled for its one signature
     (:data:`_SIGNATURES`) or loaded from numba's disk cache, keyed on the text
     of :data:`_SOURCES` (:mod:`._numba`); only the first run after installing
-    (or after a change of the sources) compiles, about :data:`_SECONDS` s, and
-    says so on stderr once, unless ``robustpi warmup`` did it before.
+    (or after a change of the sources) compiles, some 6 s of CPU, and says so
+    on stderr once, unless ``robustpi warmup`` did it before.
     """
     global _compiled
     if _compiled:
         return
     digest = _source_digest()
     module = globals()
-    _numba.estimate(__name__, _SECONDS)
     kernels = []
     for name in _KERNELS:
         kernel = module[name]
