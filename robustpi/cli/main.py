@@ -422,8 +422,8 @@ def _cmd_warmup(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     names = _warm.modules()
     if names:
-        _say(args.quiet, f"robustpi warmup: compiling the numba kernels of {len(names)} "
-             f"module(s) into numba's cache, once (about {_warm.estimate():.0f} s cold)")
+        _say(args.quiet, f"robustpi warmup: {len(names)} module(s) with numba kernels "
+             f"(about {_warm.estimate():.0f} s to compile into an empty cache)")
     done = _warm.warm_all(lambda w: _say(args.quiet, f"robustpi warmup: {w.line()}"))
     if not done:
         _say(args.quiet, "robustpi warmup: nothing to compile (numba is not installed, or "
