@@ -215,7 +215,12 @@ def compile_kernels(kernels: Sequence[tuple[Any, tuple]]) -> None:
 
     When one of them is not cached, the compile holds :func:`lock` on the
     cache directory, so a second process waits and then loads what the first
-    compiled. A kernel already holding its signature costs nothing.
+    compiled. A kernel already holding its signature costs nothing. Then each
+    kernel's compile is closed: a call with other argument types (a literal
+    ``0`` from compiled code, a Python int or float from Python) converts to
+    the one signature instead of compiling a second specialization, and a call
+    that cannot convert raises ``TypeError`` (numba's "No matching
+    definition"), never compiles silently.
 
     Parameters
     ----------
@@ -227,15 +232,14 @@ def compile_kernels(kernels: Sequence[tuple[Any, tuple]]) -> None:
     >>> compile_kernels([])
     """
     todo = [(k, s) for k, s in kernels if tuple(s) not in k.overloads]
-    if not todo:
-        return
-    if all(cached(k, s) for k, s in todo):
-        for k, s in todo:
-            k.compile(tuple(s))
-        return
-    with lock(_cache_path(todo[0][0])):
-        for k, s in todo:
-            k.compile(tuple(s))
+    if todo:
+        held = contextlib.nullcontext() if all(cached(k, s) for k, s in todo) else \
+            lock(_cache_path(todo[0][0]))
+        with held:
+            for k, s in todo:
+                k.compile(tuple(s))
+    for k, _ in kernels:
+        k.disable_compile()
 
 
 @contextlib.contextmanager
