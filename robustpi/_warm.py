@@ -23,6 +23,9 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from . import ensemble
+from .ensemble import _numba
+
 __all__ = ["Warmed", "modules", "warm_all", "estimate"]
 
 _FIRST = ("_tape", "_sample_bdf")
@@ -81,13 +84,11 @@ def modules() -> list[str]:
 
     Examples
     --------
-    >>> "robustpi.ensemble._sample_bdf" in modules() or not _enabled()
+    >>> "robustpi.ensemble._sample_bdf" in modules() or not _numba.enabled()
     True
     """
-    if not _enabled():
+    if not _numba.enabled():
         return []
-    from . import ensemble
-
     names = sorted((m.name for m in pkgutil.iter_modules(ensemble.__path__)),
                    key=lambda n: (_FIRST.index(n) if n in _FIRST else len(_FIRST), n))
     found = []
@@ -112,16 +113,8 @@ def estimate() -> float:
     >>> estimate() >= 0
     True
     """
-    from .ensemble import _numba
-
     names = modules()
     return _numba.cold_seconds(names) if names else 0.0
-
-
-def _enabled() -> bool:
-    from .ensemble import _numba
-
-    return _numba.enabled()
 
 
 def warm_all(progress: Callable[[Warmed], None] | None = None) -> list[Warmed]:
@@ -150,8 +143,6 @@ def warm_all(progress: Callable[[Warmed], None] | None = None) -> list[Warmed]:
     names = modules()
     if not names:
         return []
-    from .ensemble import _numba
-
     _numba.listen()
     done = []
     with _numba.quiet():

@@ -181,3 +181,16 @@ def test_cached_tells_a_compiled_kernel_from_a_new_one():
     assert _numba.cached(kernel, sig)
     assert not _numba.cached(kernel, (types.float64,))
     assert not _numba.cached(_numba.jit(lambda x: x + 1.0, None), (types.float64,))
+
+
+def test_the_notice_is_printed_once_and_never_inside_quiet(capsys, monkeypatch):
+    """The notice is one line per process; ``quiet`` (the warm-up, the CLI's ``--quiet``)
+    holds it back without using it up."""
+    monkeypatch.setitem(_numba._state, "noticed", False)
+    with _numba.quiet():
+        _numba._notice()
+    assert capsys.readouterr().err == ""
+    _numba._notice()
+    _numba._notice()
+    err = capsys.readouterr().err
+    assert err.count(NOTICE) == 1 and err.endswith("...\n")

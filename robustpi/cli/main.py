@@ -568,13 +568,17 @@ def _run(args: argparse.Namespace) -> int:
     out of memory, an OSError while writing). ``--debug`` prints the traceback
     first; the exit code is the same with or without it.
     """
+    import contextlib
     import warnings
 
     from ..design import DesignError, SpecError
+    from ..ensemble import _numba
 
     prog = f"robustpi {args.command}"
+    # --quiet: no progress lines, the numba compile notice of a cold cache among them
+    hushed = _numba.quiet() if getattr(args, "quiet", False) else contextlib.nullcontext()
     try:
-        with raising_signals(), warnings.catch_warnings():
+        with raising_signals(), warnings.catch_warnings(), hushed:
             if not getattr(args, "debug", False):
                 # overflow and invalid-value warnings of a failing simulation: its error
                 # message says what happened, in one line

@@ -36,6 +36,11 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - Windows: no lock (numba's cache writes are atomic)
+    fcntl = None
+
 __all__ = ["NOTICE", "enabled", "source_digest", "jit", "cached", "compile_kernels", "lock",
            "listen", "quiet", "cold_seconds", "compiles", "COLD_SECONDS"]
 
@@ -272,12 +277,7 @@ def lock(directory: Path | None, timeout: float = LOCK_TIMEOUT) -> Iterator[bool
     ...     print(held)
     True
     """
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover - Windows
-        yield False
-        return
-    if directory is None:
+    if fcntl is None or directory is None:
         yield False
         return
     try:
