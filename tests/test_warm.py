@@ -35,13 +35,20 @@ import numpy as np
 import robustpi as rp
 from robustpi.ensemble import _numba, _sample_bdf
 from robustpi.paper import example1
+_numba.listen()  # count every compile of the package's functions from here on
 loop = ct.interconnect([rp.plants.first_order(lambda y, t, p: p["a"] * np.sin(y) + 0 * t,
                         b=1.0, params={{"a": 0.3}}),
                         rp.controllers.robust_pi(example1.GAINS)], inplist=[],
                        outlist=["plant.y"], outputs=["y"], name="loop")
+t = np.linspace(0.0, 1.0, 11)
 for _ in range({runs}):
-    rp.simulate(loop, np.linspace(0.0, 1.0, 11), initial_state=[0.3, 0.0],
-                samples={{"plant.a": np.linspace(-1.0, 1.0, 3)}}, progress=False)
+    rp.simulate(loop, t, initial_state=[0.3, 0.0], samples={{"plant.a": np.linspace(-1, 1, 3)}},
+                progress=False)
+if {every}:  # a single run and fixed-step runs too: whatever kernels they use
+    rp.simulate(loop, t, initial_state=[0.3, 0.0], progress=False)
+    rp.simulate(loop, t, initial_state=[0.3, 0.0], method="RK4", step=0.01, progress=False)
+    rp.simulate(loop, t, initial_state=[0.3, 0.0], samples={{"plant.a": np.linspace(-1, 1, 3)}},
+                method="RK4", step=0.01, progress=False)
 kernels = {{name: getattr(_sample_bdf, name) for name in _sample_bdf._KERNELS}}
 kernels = {{name: k for name, k in kernels.items() if hasattr(k, "stats")}}  # compiled ones
 print(json.dumps({{
@@ -68,8 +75,8 @@ def _run(args: list[str], env: dict[str, str]) -> subprocess.CompletedProcess:
     return done
 
 
-def _ensemble(env: dict[str, str], runs: int = 1) -> tuple[dict, str]:
-    done = _run(["-c", _ENSEMBLE.format(runs=runs)], env)
+def _ensemble(env: dict[str, str], runs: int = 1, every: bool = False) -> tuple[dict, str]:
+    done = _run(["-c", _ENSEMBLE.format(runs=runs, every=every)], env)
     return json.loads(done.stdout.strip().splitlines()[-1]), done.stderr
 
 
@@ -81,7 +88,8 @@ def _cache_files(cache: Path) -> list[Path]:
 @pytest.mark.slow
 def test_warmup_fills_a_fresh_cache_and_then_nothing_compiles(tmp_path):
     """``robustpi warmup`` compiles every module's kernels into an empty cache, one line per
-    module; a later process runs an ensemble loading them all, compiling nothing."""
+    module; a later process runs ensembles and single runs, adaptive and fixed-step, loading
+    every kernel they use and compiling nothing."""
     cache = tmp_path / "cache"
     env = _env(cache)
     done = _run(["-m", "robustpi.cli", "warmup"], env)
@@ -95,7 +103,7 @@ def test_warmup_fills_a_fresh_cache_and_then_nothing_compiles(tmp_path):
         assert any(f".{stem}-" in n and n.endswith(".nbi") for n in names), (kernel, names)
     assert any(n.endswith(".nbc") for n in names)
 
-    stats, err = _ensemble(env)
+    stats, err = _ensemble(env, every=True)
     assert stats["compiles"] == 0 and stats["misses"] == 0, stats
     assert stats["hits"] == len(_sample_bdf._KERNELS)
     assert NOTICE not in err
