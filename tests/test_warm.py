@@ -11,6 +11,7 @@ import json
 import os
 import subprocess
 import sys
+import uuid
 from pathlib import Path
 
 import control as ct
@@ -147,18 +148,64 @@ def test_compiled_0_warm_all_does_nothing(monkeypatch):
 
 
 @pytest.mark.skipif(sys.platform == "win32", reason="fcntl locks")
-def test_the_lock_excludes_a_second_holder_and_gives_up_after_its_timeout(tmp_path):
-    """Two holders of the lock on one cache directory exclude each other (flock is per open
-    file, so a second open in the same process stands for a second process); the second
-    goes on without it after its timeout, and gets it once the first lets go."""
+def test_the_lock_excludes_another_holder_and_gives_up_after_its_timeout(tmp_path):
+    """The lock on a cache directory is not taken while another open file holds it (flock is
+    per open file: the raw lock stands for another process); the waiter goes on without it
+    after its timeout and gets it once the other lets go. Within a process it is re-entrant
+    (a kernel's compile compiling its callees)."""
+    import fcntl
+
     with _numba.lock(tmp_path) as first:
         assert first
-        with _numba.lock(tmp_path, timeout=0.2) as second:
-            assert not second
-    with _numba.lock(tmp_path, timeout=0.2) as third:
-        assert third
+        with _numba.lock(tmp_path, timeout=0.2) as again:  # the same process
+            assert again
+    other = os.open(tmp_path / ".robustpi-compile.lock", os.O_RDWR)
+    try:
+        fcntl.flock(other, fcntl.LOCK_EX)
+        with _numba.lock(tmp_path, timeout=0.2) as waiter:
+            assert not waiter
+        fcntl.flock(other, fcntl.LOCK_UN)
+        with _numba.lock(tmp_path, timeout=0.2) as after:
+            assert after
+    finally:
+        os.close(other)
     with _numba.lock(None) as none:
         assert not none
+
+
+@compiled
+def test_a_lazy_kernel_compiles_under_the_lock(tmp_path, monkeypatch):
+    """A kernel made by ``jit`` takes the lock for a compile its cache cannot serve (here the
+    lock is held elsewhere, so the compile waits out the timeout, then compiles anyway)."""
+    import fcntl
+
+    from numba import types
+
+    def third(x):
+        return x / 3.0
+
+    kernel = _numba.jit(third, uuid.uuid4().hex)  # a stamp of its own: a cold cache
+    directory = _numba._cache_path(kernel)
+    assert directory is not None
+    directory.mkdir(parents=True, exist_ok=True)
+    waited = []
+    real = _numba.lock
+
+    def spy(d, timeout=_numba.LOCK_TIMEOUT):
+        waited.append(d)
+        return real(d, timeout=0.2)
+
+    monkeypatch.setattr(_numba, "lock", spy)
+    other = os.open(directory / ".robustpi-compile.lock", os.O_RDWR | os.O_CREAT)
+    try:
+        fcntl.flock(other, fcntl.LOCK_EX)
+        sig = (types.float64,)
+        assert not _numba.cached(kernel, sig)
+        assert kernel(1.5) == 0.5
+        assert waited == [directory]
+        assert _numba.cached(kernel, sig)
+    finally:
+        os.close(other)
 
 
 @compiled

@@ -13,7 +13,8 @@ module, which gives four things:
   loaded from the cache) once, for the one signature the package calls it
   with, when first needed, never a second specialization by accident;
 * **a lock** (:func:`lock`): two processes never compile the same cache at
-  once; the second waits, then loads what the first wrote;
+  once; the second waits, then loads what the first wrote (every compile of
+  a kernel made by :func:`jit`, eager or lazy, that its cache cannot serve);
 * **one line on stderr** (:data:`NOTICE`, :func:`listen`): the first kernel
   of the package that numba compiles in a process (the cache cold: just
   installed, or the sources changed) says so, once; a warm cache prints
@@ -60,6 +61,9 @@ COLD_SECONDS = {
 (``python benchmarks/cold_start.py``): the estimate the notice and ``robustpi warmup`` give."""
 _DEFAULT_SECONDS = 5.0
 """The estimate for a module with kernels missing from :data:`COLD_SECONDS`."""
+
+_HELD: dict[str, int] = {}
+"""The cache directories whose lock this process holds, and how deeply (:func:`lock`)."""
 
 _state = {"noticed": False, "quiet": 0, "listening": False, "compiles": 0}
 
@@ -175,7 +179,28 @@ def jit(fn: Callable, digest: str | None, **options: Any) -> Any:
     if index is None or not hasattr(index, "_source_stamp"):  # pragma: no cover - other numba
         return numba.njit(cache=False, **options)(fn)
     index._source_stamp = (index._source_stamp, digest)
+    _lock_compiles(kernel)
     return kernel
+
+
+def _lock_compiles(kernel: Any) -> None:
+    """Make every compile of ``kernel`` that its disk cache cannot serve hold :func:`lock`.
+
+    numba's dispatcher compiles through ``kernel.compile(sig)`` whether it is
+    called from Python or typed in another kernel's compile; the wrapper checks
+    the cache first (:func:`cached`: a load needs no lock), else takes the lock
+    and lets numba look again: what another process compiled meanwhile is
+    loaded, not compiled twice.
+    """
+    compile_ = kernel.compile
+
+    def compile(sig: Any) -> Any:  # noqa: A001 - the dispatcher's own method name
+        if not kernel._can_compile or cached(kernel, sig):
+            return compile_(sig)
+        with lock(_cache_path(kernel)):
+            return compile_(sig)
+
+    kernel.compile = compile
 
 
 def cached(kernel: Any, signature: tuple) -> bool:
@@ -199,11 +224,14 @@ def cached(kernel: Any, signature: tuple) -> bool:
     >>> cached(object(), ())
     False
     """
-    if tuple(signature) in getattr(kernel, "overloads", {}):
-        return True
     try:
+        from numba.core import sigutils
+
+        args, _ = sigutils.normalize_signature(signature)
+        if tuple(args) in kernel.overloads:
+            return True
         cache = kernel._cache
-        key = cache._index_key(tuple(signature), kernel.targetctx.codegen())
+        key = cache._index_key(signature, kernel.targetctx.codegen())
         return key in cache._cache_file._load_index()
     except Exception:  # noqa: BLE001 - no disk cache, another numba: not known to be cached
         return False
@@ -218,9 +246,10 @@ def _cache_path(kernel: Any) -> Path | None:
 def compile_kernels(kernels: Sequence[tuple[Any, tuple]]) -> None:
     """Compile (or load from numba's disk cache) each kernel for its one signature.
 
-    When one of them is not cached, the compile holds :func:`lock` on the
-    cache directory, so a second process waits and then loads what the first
-    compiled. A kernel already holding its signature costs nothing. Then each
+    A compile the cache cannot serve holds :func:`lock` on the cache
+    directory (every kernel of :func:`jit` does), so a second process waits
+    and then loads what the first compiled. A kernel already holding its
+    signature costs nothing. Then each
     kernel's compile is closed: a call with other argument types (a literal
     ``0`` from compiled code, a Python int or float from Python) converts to
     the one signature instead of compiling a second specialization, and a call
@@ -236,13 +265,9 @@ def compile_kernels(kernels: Sequence[tuple[Any, tuple]]) -> None:
     --------
     >>> compile_kernels([])
     """
-    todo = [(k, s) for k, s in kernels if tuple(s) not in k.overloads]
-    if todo:
-        held = contextlib.nullcontext() if all(cached(k, s) for k, s in todo) else \
-            lock(_cache_path(todo[0][0]))
-        with held:
-            for k, s in todo:
-                k.compile(tuple(s))
+    for k, s in kernels:
+        if tuple(s) not in k.overloads:
+            k.compile(tuple(s))  # under the lock when the cache lacks it (:func:`jit`)
     for k, _ in kernels:
         k.disable_compile()
 
@@ -256,7 +281,8 @@ def lock(directory: Path | None, timeout: float = LOCK_TIMEOUT) -> Iterator[bool
     or when the lock file cannot be made, nothing is locked (numba's cache
     writes are atomic; two processes would both compile, as without the
     lock). Nothing hangs: after ``timeout`` seconds this process goes on
-    without the lock.
+    without the lock. Re-entrant within a process (a kernel's compile
+    compiles its callees, each of which asks for the lock too).
 
     Parameters
     ----------
@@ -280,6 +306,14 @@ def lock(directory: Path | None, timeout: float = LOCK_TIMEOUT) -> Iterator[bool
     if fcntl is None or directory is None:
         yield False
         return
+    key = str(directory)
+    if _HELD.get(key):  # this process holds it already (a kernel compiling its callees)
+        _HELD[key] += 1
+        try:
+            yield True
+        finally:
+            _HELD[key] -= 1
+        return
     try:
         directory.mkdir(parents=True, exist_ok=True)
         fd = os.open(directory / ".robustpi-compile.lock", os.O_RDWR | os.O_CREAT, 0o666)
@@ -293,6 +327,7 @@ def lock(directory: Path | None, timeout: float = LOCK_TIMEOUT) -> Iterator[bool
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 held = True
+                _HELD[key] = 1
                 break
             except OSError:
                 if time.monotonic() >= deadline:
@@ -301,6 +336,7 @@ def lock(directory: Path | None, timeout: float = LOCK_TIMEOUT) -> Iterator[bool
         yield held
     finally:
         if held:
+            _HELD.pop(key, None)
             fcntl.flock(fd, fcntl.LOCK_UN)
         os.close(fd)
 
