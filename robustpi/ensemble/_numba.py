@@ -55,10 +55,14 @@ LOCK_TIMEOUT = 600.0
 """Longest wait, in seconds, for another process's compile (then this one compiles too)."""
 
 COLD_SECONDS = {
+    "robustpi.ensemble._tape": 17.0,
     "robustpi.ensemble._sample_bdf": 6.0,
+    "robustpi.ensemble._compiled_bdf": 7.0,
+    "robustpi.ensemble._compiled_fixed": 5.0,
 }
 """The cold compile of each module's kernels, CPU seconds with an empty ``NUMBA_CACHE_DIR``
-(``python benchmarks/cold_start.py``): the estimate the notice and ``robustpi warmup`` give."""
+(``python benchmarks/cold_start.py``): the estimate the notice and ``robustpi warmup`` give,
+summed over the modules installed."""
 _DEFAULT_SECONDS = 5.0
 """The estimate for a module with kernels missing from :data:`COLD_SECONDS`."""
 
