@@ -22,7 +22,7 @@ module, which gives four things:
   its own progress instead.
 
 numba is imported by the functions here, never with the package, and
-nothing here runs with ``ROBUSTPI_COMPILED=0`` (:func:`enabled`).
+its callers compile nothing with ``ROBUSTPI_COMPILED=0`` (:func:`enabled`).
 """
 
 from __future__ import annotations
