@@ -605,11 +605,14 @@ def _wrap_rhs(fz: _Fused, numpy_fn: Any, derivatives: bool, single: bool) -> Any
         def rhs(t, X, e, out):
             if X.ndim != 1:
                 return numpy_fn(t, X, e, out)
-            dX2 = np.empty((n, 1)) if out is None else out.reshape(n, 1)
+            into = out is not None and out.flags.c_contiguous  # a view of out, else a copy
+            dX2 = out.reshape(n, 1) if into else np.empty((n, 1))
             Y2 = np.empty((ny, 1))
             if not fz.run(t, X.reshape(n, 1), e, held, dX2, Y2):
                 return numpy_fn(t, X, e, out)
-            dX = dX2[:, 0] if out is None else out
+            if out is not None and not into:
+                out[...] = dX2[:, 0]
+            dX = out if out is not None else dX2[:, 0]
             return dX if derivatives else (dX, Y2[:, 0])
     else:
         def rhs(t, X, e, out):
@@ -764,7 +767,7 @@ def _build(eng: Any, report: FusedReport, kind: str) -> _Fused | None:
     if not NUMBA:
         report.reason = "numba is not installed"
         return None
-    _tape.load()
+    _tape.warm()
     fresh = ("fused", _signature(eng, kind)) not in eng._shared
     try:
         layout = _layout(eng, kind)

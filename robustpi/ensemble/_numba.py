@@ -55,7 +55,7 @@ LOCK_TIMEOUT = 600.0
 """Longest wait, in seconds, for another process's compile (then this one compiles too)."""
 
 COLD_SECONDS = {
-    "robustpi.ensemble._tape": 17.0,
+    "robustpi.ensemble._tape": 5.0,
     "robustpi.ensemble._sample_bdf": 6.0,
     "robustpi.ensemble._compiled_bdf": 7.0,
     "robustpi.ensemble._compiled_fixed": 5.0,

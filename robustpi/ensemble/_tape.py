@@ -43,9 +43,10 @@ transcendental functions are the C library's, which may differ from numpy's vect
 ones in the last bit.
 
 numba is imported on first use, not with the package: :func:`load` makes the functions
-below numba's (``njit(cache=True, nogil=True, error_model="numpy")``, compiled on their
-first call or loaded from numba's disk cache), and :func:`warm` also compiles them. Compiled
-code that calls :func:`evaluate` refers to it after :func:`load` (as ``_tape.evaluate``).
+below numba's (``njit(cache=True, nogil=True, error_model="numpy")`` through
+:mod:`._numba`), and :func:`warm` compiles :func:`evaluate` for its one signature (or loads
+it from numba's disk cache). Compiled code that calls :func:`evaluate` refers to it after
+:func:`warm` (as ``_tape.evaluate``), with C-contiguous arrays.
 """
 
 from __future__ import annotations
@@ -53,8 +54,11 @@ from __future__ import annotations
 import math
 import threading
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+
+from . import _numba
 
 __all__ = ["BINARY", "CHUNK", "OPS", "UNARY", "UNIFORM", "Tape", "evaluate", "load", "warm"]
 
@@ -499,11 +503,21 @@ _LOCK = threading.Lock()
 _loaded = False
 
 
+def _signature() -> tuple:
+    """The one signature :func:`evaluate` is compiled for: the engine's C-contiguous arrays."""
+    from numba import types
+
+    f1, f2 = types.float64[::1], types.float64[:, ::1]
+    return (types.int64[:, ::1], f1, types.float64, f1, f2, f2, f2, f2, f2, f2, f2)
+
+
 def load() -> None:
     """Make the interpreter's functions numba's (once per process; numba imported here).
 
-    They compile on their first call, or load from numba's disk cache (keyed on this
-    file), so a process pays the compile once per install and the load once.
+    Through :func:`robustpi.ensemble._numba.jit` (the disk cache keyed on this file, the
+    compile lock, the one line on stderr when a compile happens): they compile on their
+    first call, or load from numba's disk cache, so a process pays the compile once per
+    install and the load once.
 
     Examples
     --------
@@ -518,19 +532,21 @@ def load() -> None:
     with _LOCK:
         if _loaded:
             return
-        import numba
-
+        digest = _numba.source_digest([Path(__file__)])
         module = globals()
         for name in _KERNELS:
-            module[name] = numba.njit(cache=True, nogil=True, error_model="numpy")(module[name])
+            module[name] = _numba.jit(module[name], digest, nogil=True, error_model="numpy")
         _loaded = True
 
 
 def warm() -> None:
     """Compile :func:`evaluate` (or load it from numba's disk cache) for the package's arrays.
 
-    The C-contiguous arrays the engine passes (:mod:`._fused`); numba's cache keeps the
-    compiled code, so this is slow once per install.
+    Its one signature, the C-contiguous arrays the engine passes (:mod:`._fused`); then
+    its compile is closed (:func:`robustpi.ensemble._numba.compile_kernels`: other arrays
+    raise ``TypeError``, never compile a second copy). numba's cache keeps the compiled
+    code, so this is slow once per install (about 5 s of CPU). Nothing happens without
+    numba or with ``ROBUSTPI_COMPILED=0``.
 
     Examples
     --------
@@ -543,7 +559,7 @@ def warm() -> None:
     >>> float(dX[0, 0])
     2.0
     """
+    if not _numba.enabled():
+        return
     load()
-    z = np.zeros((0, 1))
-    evaluate(np.zeros((0, 5), dtype=np.int64), np.zeros(0), 0.0, np.zeros(0), np.zeros((1, 1)),
-             z, z, z, np.zeros((1, 1)), z, np.zeros((1, 1)))
+    _numba.compile_kernels([(evaluate, _signature())])
