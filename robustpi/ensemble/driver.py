@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 import scipy.integrate
 
-from . import _norm, _sample_bdf
+from . import _fused, _norm, _sample_bdf
 from ._block import BlockBDF, BlockRadau
 from .engine import EnsembleSimulationError, StackedSystem, discrete_part
 from .response import EnsembleResponse
@@ -433,7 +433,16 @@ class _Fixed:
     sample instant where every discrete block runs, the block outputs of the
     instant, which are the same numbers). The inner stages evaluate only the
     block outputs the derivatives read.
+
+    When the loop's right-hand side is a tape (:mod:`._tape`), a segment is
+    one compiled call (:func:`._compiled_fixed.segment`: the same steps, the
+    same numbers, no Python per step); otherwise the steps call the numpy
+    right-hand side from Python.
     """
+
+    compiled_segments = True
+    """Whether a loop with a tape steps its segments in the compiled kernel (False: from
+    Python, on the same tape; the tests compare the two)."""
 
     def __init__(self, eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable,
                  solver: Solver, guard: _Guard, grid: np.ndarray, output: np.ndarray) -> None:
@@ -448,7 +457,10 @@ class _Fixed:
         self.rhs = eng.compiled_rhs(len(shape))
         self.stage = eng.compiled_rhs(len(shape), derivatives_only=True)
         self.grid_l, self.output_l = grid.tolist(), output.tolist()
+        self.grid, self.output = np.asarray(grid, dtype=float), np.asarray(output, np.int64)
         self.last = grid.size - 1
+        self.tape = _tape_of(eng, self.rhs, self.stage) if self.compiled_segments else None
+        self.views: tuple | None = None  # the compiled path's tables (:meth:`_prepare`)
 
     def check(self, X: np.ndarray, at: float, h: float) -> None:
         """Raise if a state left the divergence bound (NaN fails the test too)."""
@@ -463,8 +475,86 @@ class _Fixed:
                 f"local sample(s) {bad}", bad, at, [],
             )
 
+    def _final(self, X: np.ndarray) -> None:
+        """Record the last grid point (if an output time) and test its state."""
+        tg = self.grid_l[-1]
+        i_out = self.output_l[-1]
+        if i_out >= 0:
+            e = None if not self.has_e else self.ufun(tg)
+            Y, _ = self.eng.signals(tg, X, e)
+            self.states_t[i_out] = X
+            self.signals_t[i_out] = Y
+            if self.has_e:
+                self.E_t[i_out] = e.reshape(-1) if self.single else e
+        self.check(X, tg, self.solver.step)
+
+    def _prepare(self) -> None:
+        """The compiled path's tables of the whole grid (once per run): the steps of each
+        interval, the budget counted up to each grid point, the first stage of each
+        interval, the inputs at every stage time (one vectorised call of the input
+        function), the recording buffers as (time, rows, samples) views."""
+        from . import _compiled_fixed
+
+        self.compiled = _compiled_fixed.segment
+        rk4 = self.solver.method == "RK4"
+        nsub = _compiled_fixed.substeps(self.grid, self.solver.step)
+        self.nsub = nsub
+        self.counts = np.concatenate([[0], np.cumsum(
+            nsub * (self.guard.per_call * (4 if rk4 else 1)))])
+        self.first_stage = np.concatenate([[0], np.cumsum(nsub * (3 if rk4 else 1))])
+        self.E = _NO_INPUTS
+        if self.has_e:
+            times = _compiled_fixed.stage_times(self.grid, nsub, rk4)
+            self.E = np.ascontiguousarray(
+                np.asarray(self.ufun(times), dtype=float).T)[:, :, None]
+        nt = self.states_t.shape[0]
+        n, N = self.eng.nstates, (1 if self.single else self.eng.nsamples)
+        ny = self.signals_t.shape[1]
+        self.views = (self.states_t.reshape(nt, n, N), self.signals_t.reshape(nt, ny, N),
+                      self.E_t.reshape(nt, -1, N) if self.has_e else _NO_RECORD)
+        self.R = np.empty((self.tape[0].nreg, N))
+        self.rk4 = rk4
+
+    def _compiled(self, a: int, b: int, X: np.ndarray, Y_inst: np.ndarray | None
+                  ) -> np.ndarray:
+        """:meth:`__call__` in one call of the compiled segment over the tape."""
+        if self.views is None:
+            self._prepare()
+        guard, (tape, fz) = self.guard, self.tape
+        last = self.last
+        end = b if b < last else last  # the intervals [a, end); the last grid point after
+        X = np.array(X, dtype=float)
+        if end > a:
+            counts = self.counts
+            base = guard.count - counts[a]
+            stop = end
+            if base + counts[end] > guard.limit:  # the budget, checked before the steps
+                stop = a + int(np.argmax(base + counts[a + 1:end + 1] > guard.limit))
+            X2 = X.reshape(X.shape[0], -1)
+            N = X2.shape[1]
+            inst = _NO_Y if Y_inst is None else np.ascontiguousarray(
+                Y_inst, dtype=float).reshape(-1, N)
+            states, signals, inputs = self.views
+            with np.errstate(all="ignore"):
+                g = self.compiled(
+                    tape.code, tape.consts, self.grid, self.output, self.nsub,
+                    self.first_stage[a], a, stop, self.rk4, X2, self.E, _held(fz, N), fz.P,
+                    inst, Y_inst is not None, states, signals, inputs, self.has_e,
+                    guard.scale, self.R)
+            if g >= 0:
+                h = (self.grid_l[g + 1] - self.grid_l[g]) / int(self.nsub[g])
+                self.check(X, self.grid_l[g + 1], h)
+            guard.count = int(base + counts[stop + (stop < end)])
+            if stop < end:
+                guard.count_only(self.grid_l[stop], 0)
+        if b >= last:
+            self._final(X)
+        return X
+
     def __call__(self, a: int, b: int, X: np.ndarray, Y_inst: np.ndarray | None) -> np.ndarray:
         """Advance X from grid point ``a`` to ``b``, recording the outputs on [a, b)."""
+        if self.tape is not None:
+            return self._compiled(a, b, X, Y_inst)
         eng, ufun, guard = self.eng, self.ufun, self.guard
         states_t, signals_t, E_t, has_e, single = (self.states_t, self.signals_t, self.E_t,
                                                    self.has_e, self.single)
@@ -479,14 +569,7 @@ class _Fixed:
             tg = grid_l[g]
             i_out = output_l[g]
             if g == last:
-                if i_out >= 0:
-                    e = None if no_inputs else ufun(tg)
-                    Y, _ = eng.signals(tg, X, e)
-                    states_t[i_out] = X
-                    signals_t[i_out] = Y
-                    if has_e:
-                        E_t[i_out] = e.reshape(-1) if single else e
-                self.check(X, grid_l[-1], h_max)
+                self._final(X)
                 break
             span = grid_l[g + 1] - tg
             nsub = 1 if span <= h_max else max(1, math.ceil(span / h_max - 1e-9))
@@ -535,6 +618,34 @@ class _Fixed:
         if self.has_e:
             outputs += np.einsum("ij,j...->i...", eng._out_e, np.moveaxis(self.E_t, 0, -1))
         return states, outputs
+
+
+_NO_INPUTS = np.zeros((1, 0, 1))
+_NO_Y = np.zeros((0, 1))
+_NO_RECORD = np.zeros((1, 0, 1))
+
+
+def _tape_of(eng: StackedSystem, rhs: Callable, stage: Callable) -> tuple[Any, Any] | None:
+    """(tape, fused) when both the full and the derivatives-only right-hand side of the
+    bound system are its tape (:mod:`._tape`), else None (the numpy plan)."""
+    if not (getattr(rhs, "fused", False) and getattr(stage, "fused", False)):
+        return None
+    fz = _fused.prepare(eng)
+    tape = getattr(fz, "tape", None)
+    if tape is None or (not fz.free and fz.P.shape[1] != eng.nsamples):
+        return None
+    return tape, fz
+
+
+def _held(fz: Any, N: int) -> np.ndarray:
+    """The held outputs the tape reads, H (nheld, 1 or N), as the fused call builds them."""
+    if not fz.nheld:
+        return _NO_Y
+    parts = [np.asarray(fz.held_values[i], dtype=float).reshape(fz.sizes[i], -1)
+             for i, _ in fz.held]
+    if len({p.shape[1] for p in parts}) > 1:  # one value for all samples beside one each
+        parts = [np.broadcast_to(p, (p.shape[0], N)) for p in parts]
+    return np.ascontiguousarray(parts[0] if len(parts) == 1 else np.concatenate(parts))
 
 
 class _Adaptive:
