@@ -4,7 +4,7 @@
 ``[a, b)`` (every interval and its equal substeps, no longer than the solver's
 step) with four right-hand-side calls per RK4 step from Python. When the
 loop's right-hand side is a tape (:mod:`robustpi.ensemble._tape`, the traced
-block functions as data), :func:`segment` does the same steps in one numba
+block functions as data), :func:`kernel` does the same steps in one numba
 call: each stage is ``_tape.evaluate`` on the stage's state, the same
 operations in the same order as the Python stepping
 (``k2 += k3; k2 *= 2; k1 += k2; k1 += k4; k1 *= h/6; X = X + k1``), so the
@@ -22,23 +22,56 @@ compile.
 
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+from typing import Any
+
 import numpy as np
 
-from . import _tape
+from . import _sample_bdf, _tape
 
-__all__ = ["segment", "stage_times", "substeps", "warm"]
-
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover - the tape needs numba; this module is not used then
-    def njit(*args, **kwargs):  # noqa: ANN001, ANN202, ARG001
-        return lambda f: f
+__all__ = ["kernel", "stage_times", "substeps", "warm"]
 
 evaluate = _tape.evaluate
+"""The tape VM's entry point, compiled into the segment kernel."""
+
+_SOURCES = (Path(__file__), Path(_tape.__file__))
+"""The files whose text the compiled kernel depends on (this one and the VM)."""
+
+_KERNEL: list[Any] = []
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def segment(code, consts, grid, outidx, nsub, m, a, b, rk4, X, E, H, P, Y_inst, use_inst,
+def kernel() -> Any:
+    """The compiled segment kernel (:func:`_segment`), made once per process.
+
+    numba's disk cache keeps it across processes, stamped with the text of this module and
+    of the VM (:func:`robustpi.ensemble._sample_bdf._jit`), so a change of either compiles
+    it again, and nothing else ever does.
+
+    Returns
+    -------
+    numba dispatcher
+        ``kernel()(code, consts, grid, outidx, nsub, m, a, b, rk4, X, E, H, P, Y_inst,
+        use_inst, states_t, signals_t, E_t, has_e, scale, R) -> int``.
+
+    Examples
+    --------
+    >>> kernel() is kernel()
+    True
+    """
+    if not _KERNEL:
+        h = hashlib.sha256()
+        try:
+            for path in _SOURCES:
+                h.update(path.read_bytes())
+            digest: str | None = h.hexdigest()
+        except OSError:  # pragma: no cover - a package without its sources
+            digest = None
+        _KERNEL.append(_sample_bdf._jit(_segment, digest))
+    return _KERNEL[0]
+
+
+def _segment(code, consts, grid, outidx, nsub, m, a, b, rk4, X, E, H, P, Y_inst, use_inst,
             states_t, signals_t, E_t, has_e, scale, R):  # pragma: no cover - compiled
     """Advance X (n, N) in place over the grid intervals [a, b); -1, or the interval whose
     end state failed the divergence test (|x| < scale, tested where the Python stepping
@@ -190,12 +223,11 @@ def warm() -> None:
     --------
     >>> warm()
     """
-    _tape.warm()
-    code, consts, R = _tape.noop()
-    X = np.zeros((1, 1))
-    E = np.zeros((1, 0, 1))
-    H = P = np.zeros((0, 1))
-    rec = np.zeros((2, 1, 1))
-    segment(code, consts, np.array([0.0, 1.0]), np.array([0, 1]), np.array([1]), 0, 0, 1, True,
-            X, E, H, P, np.zeros((0, 1)), False, rec, np.zeros((2, 0, 1)), np.zeros((2, 0, 1)),
-            False, 1e12, R)
+    tape = _tape.Tape(np.array([[_tape.LDX, 0, 0, 0, 0], [_tape.STDX, 0, 0, 0, 0]]),
+                      np.zeros(0), 1, n=1)
+    z = np.zeros((0, 1))
+    for rk4 in (True, False):
+        kernel()(tape.code, tape.consts, np.array([0.0, 1.0]), np.array([0, 1]), np.array([1]),
+                 0, 0, 1, rk4, np.zeros((1, 1)), np.zeros((1, 0, 1)), z, z, z, False,
+                 np.zeros((2, 1, 1)), np.zeros((2, 0, 1)), np.zeros((2, 0, 1)), False, 1e12,
+                 tape.scratch(1))

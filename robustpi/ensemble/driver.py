@@ -495,7 +495,7 @@ class _Fixed:
         function), the recording buffers as (time, rows, samples) views."""
         from . import _compiled_fixed
 
-        self.compiled = _compiled_fixed.segment
+        self.compiled = _compiled_fixed.kernel()
         rk4 = self.solver.method == "RK4"
         nsub = _compiled_fixed.substeps(self.grid, self.solver.step)
         self.nsub = nsub
@@ -512,7 +512,7 @@ class _Fixed:
         ny = self.signals_t.shape[1]
         self.views = (self.states_t.reshape(nt, n, N), self.signals_t.reshape(nt, ny, N),
                       self.E_t.reshape(nt, -1, N) if self.has_e else _NO_RECORD)
-        self.R = np.empty((self.tape[0].nreg, N))
+        self.R = self.tape[0].scratch(N)
         self.rk4 = rk4
 
     def _compiled(self, a: int, b: int, X: np.ndarray, Y_inst: np.ndarray | None
