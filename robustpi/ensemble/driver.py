@@ -555,7 +555,7 @@ class _Fixed:
         """Advance X from grid point ``a`` to ``b``, recording the outputs on [a, b)."""
         if self.tape is not None:
             return self._compiled(a, b, X, Y_inst)
-        eng, ufun, guard = self.eng, self.ufun, self.guard
+        ufun, guard = self.ufun, self.guard
         states_t, signals_t, E_t, has_e, single = (self.states_t, self.signals_t, self.E_t,
                                                    self.has_e, self.single)
         rhs, stage = self.rhs, self.stage

@@ -1,0 +1,155 @@
+"""The compiled fixed-step segments (robustpi/ensemble/_compiled_fixed.py) against the Python
+stepping on the same tape: the same numbers bit for bit, the same errors.
+
+With the tape (the loop's traced right-hand side as data) a fixed-step run advances each
+segment between sample instants in one compiled call; ``driver._Fixed.compiled_segments =
+False`` makes the same run step from Python, calling the same tape four times per RK4 step.
+The two do the same floating-point operations in the same order, so every state, output and
+error must be identical.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+import control as ct
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from loops import first_order_loop
+
+import robustpi as rp
+from robustpi.ensemble import EnsembleSimulationError, StackedSystem, _fused, driver
+from robustpi.paper import comparison
+
+pytestmark = pytest.mark.skipif(not _fused.enabled(), reason="the tape needs numba and "
+                                "ROBUSTPI_FUSED not 0")
+
+
+def _both(monkeypatch: pytest.MonkeyPatch, call: Any) -> tuple[Any, Any]:
+    """``call()`` stepped from Python and in the compiled segments (which must have run)."""
+    prepared = []
+    original = driver._Fixed._prepare
+
+    def spy(self: Any) -> None:
+        prepared.append(1)
+        original(self)
+
+    monkeypatch.setattr(driver._Fixed, "_prepare", spy)
+    monkeypatch.setattr(driver._Fixed, "compiled_segments", False)
+    python = _outcome(call)
+    assert not prepared
+    monkeypatch.setattr(driver._Fixed, "compiled_segments", True)
+    compiled = _outcome(call)
+    assert prepared, "the compiled segments did not run (the loop has no tape?)"
+    return python, compiled
+
+
+def _outcome(call: Any) -> Any:
+    try:
+        return call()
+    except EnsembleSimulationError as err:
+        return err
+
+
+def _same(a: Any, b: Any) -> None:
+    if isinstance(a, Exception) or isinstance(b, Exception):
+        assert type(a) is type(b) and str(a) == str(b), (a, b)
+        return
+    assert np.array_equal(a.states, b.states)
+    assert np.array_equal(a.outputs, b.outputs)
+    assert np.array_equal(np.asarray(a.time), np.asarray(b.time))
+
+
+def _pendulum(setting: str, label: str) -> Any:
+    case = comparison.cases()["pendulum"]
+    return lambda: comparison.simulate_case(case, label, setting)
+
+
+@pytest.mark.parametrize(("label", "setting"), [
+    ("sign SMC (2)", "continuous"),  # Euler at the case's step, a discontinuous law
+    ("super-twisting", "1 kHz"),  # sampled data, RK4 between the instants
+    ("robust PI (Sec. 3.3)", "implicit 100 Hz"),  # held outputs of an implicit form
+])
+def test_comparison_runs_are_bit_for_bit(monkeypatch: pytest.MonkeyPatch, label: str,
+                                         setting: str) -> None:
+    python, compiled = _both(monkeypatch, _pendulum(setting, label))
+    assert python is not None
+    _same(python, compiled)
+
+
+def _input_loop() -> ct.NonlinearIOSystem:
+    """dx/dt = -x*|x| + u0*sin(t) + u1, y = (x, x^2): two external inputs, a time term."""
+    return ct.nlsys(lambda t, x, u, p: -x * np.abs(x) + u[0] * np.sin(t) + u[1],
+                    lambda t, x, u, p: np.array([x[0], x[0] ** 2]), inputs=["a", "b"],
+                    outputs=["y", "y2"], states=["x"], name="inputs")
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                  HealthCheck.function_scoped_fixture])
+@given(step=st.floats(1e-3, 0.2), ends=st.lists(st.floats(0.01, 0.5), min_size=1, max_size=6),
+       method=st.sampled_from(["RK4", "Euler"]), inputs=st.booleans(),
+       nsamples=st.sampled_from([0, 1, 3]))
+def test_random_grids_are_bit_for_bit(monkeypatch: pytest.MonkeyPatch, step: float,
+                                      ends: list[float], method: str, inputs: bool,
+                                      nsamples: int) -> None:
+    """Irregular output times (intervals shorter and longer than the step), both methods,
+    with and without external inputs, a single run and ensembles."""
+    t = np.concatenate([[0.0], np.cumsum(ends)])
+    if inputs:
+        sys = _input_loop()
+        U = np.vstack([np.cos(3 * t), 0.1 * t])
+        x0: Any = [0.4] if nsamples == 0 else np.linspace(0.1, 0.9, nsamples)[None, :]
+        kw: dict[str, Any] = {"inputs": U} if nsamples == 0 else {"U": U, "X0": x0}
+        if nsamples == 0:
+            kw["initial_state"] = x0
+    else:
+        sys = first_order_loop()
+        kw = {"initial_state": [0.3, 0.0]}
+        if nsamples:
+            kw = {"X0": np.vstack([np.linspace(0.1, 0.5, nsamples), np.zeros(nsamples)])}
+    python, compiled = _both(monkeypatch, lambda: rp.simulate(sys, t, method=method,
+                                                               step=step, **kw))
+    _same(python, compiled)
+
+
+def test_ensemble_of_params_is_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """One param per sample (P with N columns)."""
+    sys = first_order_loop()
+    t = np.linspace(0.0, 2.0, 41)
+    samples = {"plant.a": np.linspace(-1.0, 1.0, 7)}
+    python, compiled = _both(monkeypatch, lambda: rp.simulate(
+        sys, t, initial_state=[0.3, 0.0], samples=samples, method="RK4", step=0.01))
+    _same(python, compiled)
+
+
+def test_budget_stops_both_at_the_same_step(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The in-run budget (the front door refuses a fixed-step run it knows is over budget,
+    so the driver is called directly): the same step, the same message."""
+    eng = StackedSystem(first_order_loop()).bind({}, 3)
+    t = np.linspace(0.0, 2.0, 21)
+    x0 = np.vstack([np.full(3, 0.3), np.zeros(3)])
+    solver = driver.Solver("RK4", 1e-8, 1e-10, None, 1e-3, max_evaluations=3e5)
+    python, compiled = _both(monkeypatch, lambda: driver.integrate(
+        eng, t, x0, lambda s: None, solver))
+    assert isinstance(python, EnsembleSimulationError)
+    assert "max_evaluations" in str(python)
+    _same(python, compiled)
+
+
+@pytest.mark.parametrize("kind", ["escape", "nan"])
+def test_divergence_is_reported_alike(monkeypatch: pytest.MonkeyPatch, kind: str) -> None:
+    """A finite escape (dx/dt = x^2 from 2) and a state that becomes NaN (dx/dt = log x
+    from 0.5): the same message, time and samples from both."""
+    f = (lambda t, x, u, p: x * x) if kind == "escape" else (lambda t, x, u, p: np.log(x))
+    sys = ct.nlsys(f, lambda t, x, u, p: x, inputs=0, outputs=["y"], states=["x"],
+                   name=kind)
+    t = np.linspace(0.0, 2.0, 201)
+    X0 = np.array([[0.1, 2.0, 0.2]]) if kind == "escape" else np.array([[2.0, 0.5, 3.0]])
+    python, compiled = _both(monkeypatch, lambda: rp.simulate(sys, t, X0=X0, method="RK4",
+                                                               step=0.01))
+    assert isinstance(python, EnsembleSimulationError)
+    assert re.search(r"local sample\(s\) \[1\]", str(python)), str(python)
+    _same(python, compiled)
