@@ -58,7 +58,7 @@ import numpy as np
 from . import _linalg
 from .engine import FD_EPS
 
-__all__ = ["available", "solve", "StepFailure", "Diverged", "NonFinite"]
+__all__ = ["available", "solve", "Budget", "StepFailure", "Diverged", "NonFinite"]
 
 MAX_ORDER = 5
 """Highest order of the NDF formulas (scipy's BDF)."""
@@ -120,6 +120,15 @@ class NonFinite(RuntimeError):
     def __init__(self, samples: list[int], time: float, since: float) -> None:
         super().__init__("the right-hand side is not finite")
         self.samples, self.time, self.since = samples, time, since
+
+
+class Budget(RuntimeError):
+    """The compiled loop's right-hand-side calls exceeded the budget; ``time`` the earliest
+    sample's time at the call that exceeded it."""
+
+    def __init__(self, time: float) -> None:
+        super().__init__("over the budget of right-hand-side calls")
+        self.time = time
 
 
 NUMBA = importlib.util.find_spec("numba") is not None
@@ -586,7 +595,8 @@ def _initial_step(fun: Callable, t0: np.ndarray, y0: np.ndarray, f0: np.ndarray,
 def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, rtol: float,
           atol: float, max_step: float, blowup: float,
           steps: np.ndarray | None = None,
-          record: Callable[[np.ndarray, int], None] | None = None) -> np.ndarray:
+          record: Callable[[np.ndarray, int], None] | None = None,
+          tape: Any = None) -> np.ndarray:
     """Integrate every sample with its own BDF steps; the states at ``t_eval``.
 
     Parameters
@@ -616,6 +626,11 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
         output times ``t_eval[:j]``, whose states ``states[..., :j]`` (the
         array returned at the end, being filled) are final. The driver
         evaluates the outputs there as the run goes.
+    tape : robustpi.ensemble._compiled_bdf.TapeRHS, optional
+        ``fun`` as a tape (the same numbers): the rounds then run in one compiled
+        loop (:mod:`._compiled_bdf`) that evaluates it, counts its calls against the
+        budget and returns to call ``record`` every ``tape.batch`` output times;
+        ``fun`` still makes the initial calls.
 
     Returns
     -------
@@ -627,6 +642,9 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
     StepFailure
         When a sample's step collapses (scipy's "Required step size is less
         than spacing between numbers").
+    Budget
+        When the compiled loop's calls exceed ``tape.budget.limit`` (its ``count`` holds
+        the count, the exception the time of the earliest sample).
     Diverged
         When an accepted state leaves the bound.
     NonFinite
@@ -675,6 +693,8 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
     min_factor, max_factor = float(MIN_FACTOR), float(MAX_FACTOR)
     y_new, d = np.empty((n, N)), np.empty((n, N))
     recorded = 1
+    if tape is not None:
+        return _compiled_rounds(tape, record, steps, locals())
     # the right-hand side's trial points need not be finite (the error test rejects them)
     with np.errstate(all="ignore"):
         while True:
@@ -718,4 +738,48 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
             if not alive:
                 if steps is not None:
                     steps[:] = accepted
+                return out
+
+
+def _compiled_rounds(tape: Any, record: Callable | None, steps: np.ndarray | None,
+                     v: dict[str, Any]) -> np.ndarray:
+    """:func:`solve`'s rounds in the compiled loop (:mod:`._compiled_bdf`) from the state
+    ``v`` that :func:`solve` set up; the exceptions of :func:`solve`."""
+    from . import _compiled_bdf
+
+    rounds = _compiled_bdf.kernel()
+    n, N, nt = v["n"], v["N"], v["nt"]
+    f0, f1 = np.empty((n, N)), np.empty((n, N))
+    recorded = 1
+    out, t, t_new, y_new = v["out"], v["t"], v["t_new"], v["y_new"]
+    with np.errstate(all="ignore"):
+        while True:
+            until = nt if record is None else recorded + max(1, int(tape.batch))
+            budget = tape.budget
+            status, bad, passed, budget.count, alive = rounds(
+                tape.code, tape.consts, tape.H, tape.P, tape.times, tape.inputs, tape.R,
+                tape.Y, int(budget.count), float(budget.limit), int(budget.per_call), until,
+                t, v["h_abs"], v["order"], v["n_equal"], v["D"], v["J"], v["LU"], v["lu_ok"],
+                v["current_jac"], v["step_start"], v["same_t"], t_new, v["running"], v["y"],
+                v["y_predict"], v["scale"], v["psi"], v["c"], v["tb"], float(v["max_step"]),
+                v["rtol"], float(v["atol"]), v["U"], v["gamma"], v["alpha"], v["waiting"],
+                y_new, v["d"], v["iterating"], v["converged"], v["n_iter"], v["dy_norm_old"],
+                v["f_base"], v["fd_step"], v["nxt"], v["t_eval"], out, float(v["blowup"]),
+                v["error_const"], v["accepted"], v["maxiter"], v["min_factor"],
+                v["max_factor"], v["newton_tol"], float(FD_EPS), f0, f1)
+            if status == _compiled_bdf.STEP_FAILURE:
+                raise StepFailure([int(bad)], float(t[bad]))
+            if status == _compiled_bdf.DIVERGED:
+                col = y_new[:, bad]
+                raise Diverged([int(bad)], float(t_new[bad]), bool(np.isfinite(col).all()))
+            if status == _compiled_bdf.NONFINITE:
+                raise NonFinite([int(bad)], float(t_new[bad]), float(t[bad]))
+            if status == _compiled_bdf.BUDGET:
+                raise Budget(float(t_new.min()))
+            if record is not None and passed > recorded:
+                record(out, passed)
+                recorded = passed
+            if not alive:
+                if steps is not None:
+                    steps[:] = v["accepted"]
                 return out

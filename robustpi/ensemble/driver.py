@@ -182,6 +182,7 @@ def _input_function(t: np.ndarray, U: np.ndarray) -> Callable[[Any], np.ndarray]
         u = U[:, idx - 1] * (1.0 - dt) + U[:, idx] * dt
         return u[:, None] if u.ndim == 1 else u
 
+    ufun.table = (np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(U, dtype=float))
     return ufun
 
 
@@ -1015,10 +1016,13 @@ def _sample_steps(
         return eng.state_jacobian(s, X, ufun(s), F)
 
     max_step = np.inf if solver.max_step is None else float(solver.max_step)
+    tape = _bdf_tape(eng, rhs, ufun, guard, record) if _Fixed.compiled_segments else None
     try:
         return _sample_bdf.solve(fun, jac, t, np.array(x0, dtype=float), rtol=solver.rtol,
                                  atol=solver.atol, max_step=max_step, blowup=guard.scale,
-                                 record=None if record is None else record.advance)
+                                 record=None if record is None else record.advance, tape=tape)
+    except _sample_bdf.Budget as err:
+        raise guard.exhausted(err.time) from None
     except _sample_bdf.Diverged as err:
         raise _diverged(solver.method, guard.scale, err.time, err.samples, err.finite) from None
     except _sample_bdf.NonFinite as err:
@@ -1029,6 +1033,30 @@ def _sample_steps(
             f"solve_ivp ({solver.method}) failed near t = {err.time:.6g}: {err}; the step "
             f"collapsed in local sample(s) {err.samples}", err.samples, err.time, [],
         ) from None
+
+
+def _bdf_tape(eng: StackedSystem, rhs: Callable, ufun: Callable, guard: _Guard,
+              record: _Outputs | None) -> Any:
+    """The per-sample BDF's right-hand side as a tape (:class:`._compiled_bdf.TapeRHS`), or
+    None when it is the numpy plan (or the inputs are not the driver's interpolation)."""
+    if not getattr(rhs, "fused", False):
+        return None
+    fz = _fused.prepare(eng) or _fused.prepare(eng, "derivatives")
+    tape = getattr(fz, "tape", None)
+    N = eng.nsamples
+    if tape is None or (not fz.free and fz.P.shape[1] != N):
+        return None
+    if eng.ninputs:
+        table = getattr(ufun, "table", None)
+        if table is None:
+            return None
+        times, inputs = table
+    else:
+        times, inputs = np.zeros(2), np.zeros((0, 2))
+    from ._compiled_bdf import TapeRHS
+
+    return TapeRHS(tape.code, tape.consts, _held(fz, N), fz.P, times, inputs, tape.scratch(N),
+                   np.empty((tape.ny, N)), guard, 1 if record is None else record.m)
 
 
 def _steps(
