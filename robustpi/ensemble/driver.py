@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 import scipy.integrate
 
-from . import _fused, _norm, _sample_bdf
+from . import _norm, _sample_bdf
 from ._block import BlockBDF, BlockRadau
 from .engine import EnsembleSimulationError, StackedSystem, discrete_part
 from .response import EnsembleResponse
@@ -61,6 +61,11 @@ at that step would take 1e15 steps). Low enough that a finite escape (steps shri
 1/|x|) reaches the divergence bound first."""
 
 SMALL_STEPS = 100
+
+COMPILED_DRIVERS = True
+"""Whether a loop whose right-hand side is a tape runs its fixed-step segments
+(:mod:`._compiled_fixed`) and its per-sample BDF rounds (:mod:`._compiled_bdf`) in compiled
+loops; False steps from Python on the same tape (the same numbers; the tests compare them)."""
 
 
 @dataclass
@@ -441,9 +446,6 @@ class _Fixed:
     right-hand side from Python.
     """
 
-    compiled_segments = True
-    """Whether a loop with a tape steps its segments in the compiled kernel (False: from
-    Python, on the same tape; the tests compare the two)."""
 
     def __init__(self, eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable,
                  solver: Solver, guard: _Guard, grid: np.ndarray, output: np.ndarray) -> None:
@@ -460,7 +462,7 @@ class _Fixed:
         self.grid_l, self.output_l = grid.tolist(), output.tolist()
         self.grid, self.output = np.asarray(grid, dtype=float), np.asarray(output, np.int64)
         self.last = grid.size - 1
-        self.tape = _tape_of(eng, self.rhs, self.stage) if self.compiled_segments else None
+        self.tape = _tape_of(eng, self.rhs, self.stage) if COMPILED_DRIVERS else None
         self.views: tuple | None = None  # the compiled path's tables (:meth:`_prepare`)
 
     def check(self, X: np.ndarray, at: float, h: float) -> None:
@@ -627,15 +629,14 @@ _NO_RECORD = np.zeros((1, 0, 1))
 
 
 def _tape_of(eng: StackedSystem, rhs: Callable, stage: Callable) -> tuple[Any, Any] | None:
-    """(tape, fused) when both the full and the derivatives-only right-hand side of the
-    bound system are its tape (:mod:`._tape`), else None (the numpy plan)."""
-    if not (getattr(rhs, "fused", False) and getattr(stage, "fused", False)):
+    """(tape, fused) when the full and the derivatives-only right-hand side of the bound
+    system are one tape (:mod:`._tape`), else None (the numpy plan)."""
+    fz = getattr(rhs, "fz", None)
+    if fz is None or getattr(stage, "fz", None) is not fz:
         return None
-    fz = _fused.prepare(eng)
-    tape = getattr(fz, "tape", None)
-    if tape is None or (not fz.free and fz.P.shape[1] != eng.nsamples):
+    if not fz.free and fz.P.shape[1] != eng.nsamples:
         return None
-    return tape, fz
+    return fz.tape, fz
 
 
 def _held(fz: Any, N: int) -> np.ndarray:
@@ -1016,7 +1017,7 @@ def _sample_steps(
         return eng.state_jacobian(s, X, ufun(s), F)
 
     max_step = np.inf if solver.max_step is None else float(solver.max_step)
-    tape = _bdf_tape(eng, rhs, ufun, guard, record) if _Fixed.compiled_segments else None
+    tape = _bdf_tape(eng, rhs, ufun, guard, record) if COMPILED_DRIVERS else None
     try:
         return _sample_bdf.solve(fun, jac, t, np.array(x0, dtype=float), rtol=solver.rtol,
                                  atol=solver.atol, max_step=max_step, blowup=guard.scale,
@@ -1039,13 +1040,11 @@ def _bdf_tape(eng: StackedSystem, rhs: Callable, ufun: Callable, guard: _Guard,
               record: _Outputs | None) -> Any:
     """The per-sample BDF's right-hand side as a tape (:class:`._compiled_bdf.TapeRHS`), or
     None when it is the numpy plan (or the inputs are not the driver's interpolation)."""
-    if not getattr(rhs, "fused", False):
-        return None
-    fz = _fused.prepare(eng) or _fused.prepare(eng, "derivatives")
-    tape = getattr(fz, "tape", None)
+    fz = getattr(rhs, "fz", None)
     N = eng.nsamples
-    if tape is None or (not fz.free and fz.P.shape[1] != N):
+    if fz is None or (not fz.free and fz.P.shape[1] != N):
         return None
+    tape = fz.tape
     if eng.ninputs:
         table = getattr(ufun, "table", None)
         if table is None:

@@ -1,11 +1,12 @@
-"""The compiled fixed-step segments (robustpi/ensemble/_compiled_fixed.py) against the Python
-stepping on the same tape: the same numbers bit for bit, the same errors.
+"""The compiled drivers against the Python ones on the same tape: the same numbers bit for
+bit, the same errors.
 
 With the tape (the loop's traced right-hand side as data) a fixed-step run advances each
-segment between sample instants in one compiled call; ``driver._Fixed.compiled_segments =
-False`` makes the same run step from Python, calling the same tape four times per RK4 step.
-The two do the same floating-point operations in the same order, so every state, output and
-error must be identical.
+segment between sample instants in one compiled call (robustpi/ensemble/_compiled_fixed.py)
+and the per-sample BDF runs its rounds in one compiled loop (_compiled_bdf.py);
+``driver.COMPILED_DRIVERS = False`` makes the same run step from Python, calling the same
+tape. The two do the same floating-point operations in the same order, so every state,
+output and error must be identical.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from hypothesis import strategies as st
 from loops import first_order_loop
 
 import robustpi as rp
-from robustpi.ensemble import EnsembleSimulationError, StackedSystem, _fused, driver
+from robustpi.ensemble import EnsembleSimulationError, StackedSystem, _fused, _sample_bdf, driver
 from robustpi.paper import comparison
 
 pytestmark = pytest.mark.skipif(not _fused.enabled(), reason="the tape needs numba and "
@@ -29,7 +30,7 @@ pytestmark = pytest.mark.skipif(not _fused.enabled(), reason="the tape needs num
 
 
 def _both(monkeypatch: pytest.MonkeyPatch, call: Any) -> tuple[Any, Any]:
-    """``call()`` stepped from Python and in the compiled segments (which must have run)."""
+    """``call()`` stepped from Python and in the compiled drivers (which must have run)."""
     prepared = []
     original = driver._Fixed._prepare
 
@@ -37,13 +38,20 @@ def _both(monkeypatch: pytest.MonkeyPatch, call: Any) -> tuple[Any, Any]:
         prepared.append(1)
         original(self)
 
+    rounds = _sample_bdf._compiled_rounds
+
+    def spy_rounds(*args: Any) -> Any:
+        prepared.append(2)
+        return rounds(*args)
+
     monkeypatch.setattr(driver._Fixed, "_prepare", spy)
-    monkeypatch.setattr(driver._Fixed, "compiled_segments", False)
+    monkeypatch.setattr(_sample_bdf, "_compiled_rounds", spy_rounds)
+    monkeypatch.setattr(driver, "COMPILED_DRIVERS", False)
     python = _outcome(call)
     assert not prepared
-    monkeypatch.setattr(driver._Fixed, "compiled_segments", True)
+    monkeypatch.setattr(driver, "COMPILED_DRIVERS", True)
     compiled = _outcome(call)
-    assert prepared, "the compiled segments did not run (the loop has no tape?)"
+    assert prepared, "the compiled drivers did not run (the loop has no tape?)"
     return python, compiled
 
 
@@ -152,4 +160,61 @@ def test_divergence_is_reported_alike(monkeypatch: pytest.MonkeyPatch, kind: str
                                                                step=0.01))
     assert isinstance(python, EnsembleSimulationError)
     assert re.search(r"local sample\(s\) \[1\]", str(python)), str(python)
+    _same(python, compiled)
+
+
+# -- the per-sample BDF ---------------------------------------------------------------------
+
+T = np.linspace(0.0, 10.0, 101)
+
+
+@pytest.mark.parametrize("N", [1, 7])
+def test_per_sample_bdf_is_bit_for_bit(monkeypatch: pytest.MonkeyPatch, N: int) -> None:
+    sys = first_order_loop()
+    samples = {"plant.a": np.linspace(-1.0, 1.0, N)}
+    python, compiled = _both(monkeypatch, lambda: rp.simulate(
+        sys, T, initial_state=[0.3, 0.0], samples=samples, method="BDF", rtol=1e-6,
+        atol=1e-9, progress=False))
+    _same(python, compiled)
+
+
+def test_per_sample_bdf_with_inputs_at_each_samples_time(monkeypatch: pytest.MonkeyPatch
+                                                         ) -> None:
+    """The input interpolated in the kernel at each sample's own time, as the driver's input
+    function interpolates it; max_step too."""
+    plant = rp.plants.first_order(lambda y, t, p: 0.3 * np.sin(y) + 0 * t, b=1.0)
+    ctrl = rp.controllers.robust_pi(rp.paper.example1.GAINS)
+    sys = ct.interconnect([plant, ctrl], inplist=["ctrl.y"], inputs=["w"],
+                          connections=[["plant.u", "ctrl.u"], ["ctrl.y", "plant.y"]],
+                          outlist=["plant.y"], outputs=["y"], name="with_input")
+    w = 0.2 * np.sin(1.3 * T)
+    samples = {"plant.b": np.array([0.5, 1.0, 1.5])}
+    python, compiled = _both(monkeypatch, lambda: rp.simulate(
+        sys, T, w, [0.3, 0.0], samples=samples, method="BDF", max_step=0.05, progress=False))
+    _same(python, compiled)
+
+
+def test_per_sample_bdf_names_the_sample_that_escapes(monkeypatch: pytest.MonkeyPatch
+                                                      ) -> None:
+    plant = rp.plants.first_order(lambda y, t, p: p["a"] * y * y + 0 * t, b=1.0,
+                                  params={"a": 0.0})
+    sys = ct.interconnect([plant, rp.controllers.robust_pi(rp.paper.example1.GAINS)],
+                          inplist=[], outlist=["plant.y"], outputs=["y"], name="escape")
+    samples = {"plant.a": np.array([0.0, 0.1, 50.0, 0.2])}
+    python, compiled = _both(monkeypatch, lambda: rp.simulate(
+        sys, T, initial_state=[3.0, 0.0], samples=samples, method="BDF", progress=False))
+    assert isinstance(python, EnsembleSimulationError) and python.samples == [2]
+    _same(python, compiled)
+
+
+def test_per_sample_bdf_budget_is_counted_in_the_kernel(monkeypatch: pytest.MonkeyPatch
+                                                        ) -> None:
+    eng = StackedSystem(first_order_loop()).bind({"plant.a": np.linspace(-1, 1, 4)}, 4)
+    x0 = np.vstack([np.full(4, 0.3), np.zeros(4)])
+    solver = driver.Solver("BDF", 1e-8, 1e-10, None, None, max_evaluations=1e5,
+                           compiled=True)
+    python, compiled = _both(monkeypatch, lambda: driver.integrate(
+        eng, T, x0, lambda s: None, solver))
+    assert isinstance(python, EnsembleSimulationError)
+    assert "max_evaluations" in str(python)
     _same(python, compiled)
