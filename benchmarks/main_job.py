@@ -10,7 +10,9 @@ Three measurements, each optional:
 * ``--runs``: the comparison's single runs (:func:`robustpi.paper.comparison.simulate_case`
   for every plant, controller and setting) in this process, each timed in CPU seconds, the
   repeats interleaved (every run once, then every run again), medians per run; the table sums
-  them by (plant, setting).
+  them by (plant, setting). With ``--variants`` every run is also timed, interleaved, on the
+  engine's earlier paths (:data:`VARIANTS`: the drivers stepping from Python on the tape,
+  and the numpy right-hand side), kept as ``runs_before`` and ``runs_numpy``.
 
 Run: ``python benchmarks/main_job.py [--reproduce] [--examples] [--runs] [--repeat 3]`` (no
 flag: all three). It prints the tables and writes ``benchmarks/results/main_job.json`` (or
@@ -88,21 +90,64 @@ def example_once(tree: Path, name: str) -> dict[str, float]:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def comparison_runs(repeat: int) -> dict[str, Any]:
-    """Every single run of the comparison, CPU seconds, ``repeat`` interleaved rounds."""
+VARIANTS = {
+    "compiled": "the tape, the compiled fixed-step segments and BDF rounds (today's default)",
+    "python drivers": "the tape, the drivers stepping from Python (driver.COMPILED_DRIVERS "
+                      "False)",
+    "numpy": "the numpy right-hand side, the drivers stepping from Python (ROBUSTPI_FUSED=0)",
+}
+"""The engine's paths ``--variants`` measures beside each other, in one process."""
+
+
+def _variant(name: str) -> Any:
+    """A context that runs the engine on path ``name`` of :data:`VARIANTS`."""
+    import contextlib
+
+    from robustpi.ensemble import driver
+
+    @contextlib.contextmanager
+    def ctx() -> Any:
+        saved = driver.COMPILED_DRIVERS, os.environ.get("ROBUSTPI_FUSED")
+        driver.COMPILED_DRIVERS = name == "compiled"
+        if name == "numpy":
+            os.environ["ROBUSTPI_FUSED"] = "0"
+        try:
+            yield
+        finally:
+            driver.COMPILED_DRIVERS = saved[0]
+            if saved[1] is None:
+                os.environ.pop("ROBUSTPI_FUSED", None)
+            else:
+                os.environ["ROBUSTPI_FUSED"] = saved[1]
+
+    return ctx()
+
+
+def comparison_runs(repeat: int, variants: tuple[str, ...] = ("compiled",)
+                    ) -> dict[str, dict[str, Any]]:
+    """Every single run of the comparison, CPU seconds, ``repeat`` interleaved rounds, on
+    each of the engine's paths ``variants`` (interleaved too: each run on every path in
+    turn); {variant: runs}."""
     from robustpi.paper import comparison
 
     cases = comparison.cases()
     jobs = comparison._jobs(cases)
-    times: dict[tuple[str, str, str], list[float]] = defaultdict(list)
+    times: dict[str, dict[tuple[str, str, str], list[float]]] = {
+        v: defaultdict(list) for v in variants}
     for _ in range(repeat):
         for key, label, setting in jobs:
-            t0 = time.process_time()
-            comparison.simulate_case(cases[key], label, setting)
-            times[(key, label, setting)].append(time.process_time() - t0)
-    runs = [{"plant": k, "controller": lab, "setting": st, "cpu": statistics.median(v)}
-            for (k, lab, st), v in times.items()]
-    return {"repeat": repeat, "runs": runs, "total": sum(r["cpu"] for r in runs)}
+            for v in variants:
+                with _variant(v):
+                    t0 = time.process_time()
+                    comparison.simulate_case(cases[key], label, setting)
+                    times[v][(key, label, setting)].append(time.process_time() - t0)
+    out = {}
+    for v in variants:
+        runs = [{"plant": k, "controller": lab, "setting": st, "cpu": statistics.median(t)}
+                for (k, lab, st), t in times[v].items()]
+        out[v] = {"repeat": repeat, "runs": runs, "total": sum(r["cpu"] for r in runs),
+                  "note": VARIANTS[v]}
+    return out
 
 
 def _group(setting: str) -> str:
@@ -133,19 +178,27 @@ def tables(results: dict[str, Any]) -> None:
     runs = results.get("runs")
     if runs:
         before = results.get("runs_before")
+        numpy_runs = results.get("runs_numpy")
         by, was = _by_group(runs), _by_group(before) if before else {}
+        old = _by_group(numpy_runs) if numpy_runs else {}
         worst = max(runs["runs"], key=lambda r: r["cpu"])
         print(f"\nThe comparison's {len(runs['runs'])} runs in one process, CPU seconds by "
               f"(plant, setting), medians of {runs['repeat']}: {runs['total']:.1f} s in all"
               + (f" ({before['total']:.1f} s before: {before['note']})" if before else "")
               + f"; the longest run {worst['plant']}, {worst['controller']}, "
               f"{worst['setting']}: {worst['cpu']:.2f} s")
+        if numpy_runs:
+            print(f"(before: {before['note']}, {before['total']:.1f} s; numpy: "
+                  f"{numpy_runs['note']}, {numpy_runs['total']:.1f} s)")
         if before:
-            print("| plant | setting | runs | CPU [s] | before [s] |\n|---|---|---|---|---|")
+            print("| plant | setting | runs | CPU [s] | before [s] |" + (
+                " numpy [s] |" if numpy_runs else "") + "\n|---|---|---|---|---|" + (
+                "---|" if numpy_runs else ""))
         else:
             print("| plant | setting | runs | CPU [s] |\n|---|---|---|---|")
         for key, v in sorted(by.items(), key=lambda kv: -sum(kv[1])):
             tail = f" {sum(was[key]):.2f} |" if before else ""
+            tail += f" {sum(old[key]):.2f} |" if numpy_runs else ""
             print(f"| {key[0]} | {key[1]} | {len(v)} | {sum(v):.2f} |{tail}")
 
 
@@ -161,6 +214,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--reproduce", action="store_true", help="time the main job itself")
     ap.add_argument("--examples", action="store_true", help="time each example alone")
     ap.add_argument("--runs", action="store_true", help="time the comparison's runs")
+    ap.add_argument("--variants", action="store_true",
+                    help="with --runs: time every run on each of the engine's paths too")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--jobs", type=int, default=2, help="reproduce -j (default 2)")
     ap.add_argument("--tree", type=Path, default=HERE.parent, help="the checkout to measure")
@@ -189,7 +244,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                                "cpu": {n: statistics.median(v) for n, v in got.items()}}
     if every or args.runs:
         sys.path.insert(0, str(tree))
-        results["runs"] = comparison_runs(args.repeat)
+        variants = tuple(VARIANTS) if args.variants else ("compiled",)
+        got_runs = comparison_runs(args.repeat, variants)
+        results["runs"] = got_runs["compiled"]
+        if args.variants:  # the earlier paths measured beside it, in the same process
+            results["runs_before"] = got_runs["python drivers"]
+            results["runs_numpy"] = got_runs["numpy"]
     results["load_after"] = load()
     tables(results)
     args.out.write_text(json.dumps(results, indent=1) + "\n")

@@ -75,6 +75,32 @@ def run_robustpi(case: str, params: dict[str, np.ndarray]) -> np.ndarray:
     return np.asarray(resp.states)
 
 
+def run_variant(case: str, params: dict[str, np.ndarray], variant: str) -> np.ndarray:
+    """:func:`run_robustpi` on another path of the engine, for the before/after columns:
+    "rounds in Python" (the tape, the per-sample BDF's rounds from Python: the driver before
+    its rounds were compiled) or "numpy" (``ROBUSTPI_FUSED=0``: the numpy right-hand side)."""
+    import os
+
+    from robustpi.ensemble import driver
+
+    saved = driver.COMPILED_DRIVERS, os.environ.get("ROBUSTPI_FUSED")
+    driver.COMPILED_DRIVERS = False
+    if variant == "numpy":
+        os.environ["ROBUSTPI_FUSED"] = "0"
+    try:
+        return run_robustpi(case, params)
+    finally:
+        driver.COMPILED_DRIVERS = saved[0]
+        if saved[1] is None:
+            os.environ.pop("ROBUSTPI_FUSED", None)
+        else:
+            os.environ["ROBUSTPI_FUSED"] = saved[1]
+
+
+VARIANTS = ("robustpi, rounds in Python", "robustpi, numpy")
+"""The engine's earlier paths, measured beside it (:func:`run_variant`)."""
+
+
 # -- numbalsoda: the right-hand sides by hand, LSODA from an njit loop ---------------------
 
 def _gains(case: str) -> tuple[float, ...]:
@@ -208,6 +234,8 @@ def measure(case: str, n: int, repeat: int, skip: tuple[str, ...] = ()) -> dict[
     params = samples(case, n)
     runners: dict[str, Callable | None] = {
         "robustpi": lambda p: run_robustpi(case, p),
+        "robustpi, rounds in Python": lambda p: run_variant(case, p, "python"),
+        "robustpi, numpy": lambda p: run_variant(case, p, "numpy"),
         "numbalsoda": _numbalsoda_runner(case),
         "diffrax Tsit5": _diffrax_runner(case, "Tsit5"),
         "diffrax Kvaerno5": _diffrax_runner(case, "Kvaerno5"),
@@ -235,7 +263,7 @@ def measure(case: str, n: int, repeat: int, skip: tuple[str, ...] = ()) -> dict[
 
 def tables(results: dict[str, Any]) -> None:
     """Print the table of a results file (benchmarks/tables.py puts it in the README)."""
-    names = ["robustpi", "numbalsoda", "diffrax Tsit5", "diffrax Kvaerno5"]
+    names = ["robustpi", *VARIANTS, "numbalsoda", "diffrax Tsit5", "diffrax Kvaerno5"]
     load = results.get("load")
     where = "" if load is None else (
         f" (a shared machine: {results.get('cpus', '?')} CPUs, load average {load[0]:.1f} to "
@@ -262,12 +290,14 @@ def main() -> None:
     ap.add_argument("--n", default="10,100,1000,10000", help="comma-separated sample counts")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--skip", default="", help="comma-separated contenders to leave out")
     args = ap.parse_args()
+    skip = tuple(v for v in args.skip.split(",") if v)
     rows = []
     for case in args.cases.split(","):
         for n in (int(v) for v in args.n.split(",")):
             print(f"{case}, N = {n}")
-            rows.append(measure(case, n, args.repeat))
+            rows.append(measure(case, n, args.repeat if n < 10_000 else 1, skip))
     results = {"machine": platform.platform(), "repeat": args.repeat, "rows": rows}
     tables(results)
     path = Path(__file__).with_name("results") / "peers.json"
