@@ -694,7 +694,12 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
     y_new, d = np.empty((n, N)), np.empty((n, N))
     recorded = 1
     if tape is not None:
-        return _compiled_rounds(tape, record, steps, locals())
+        state = (t, h_abs, order, n_equal, D, J, LU, lu_ok, current_jac, step_start, same_t,
+                 t_new, running, y, y_predict, scale, psi, c, tb, float(max_step), rtol,
+                 float(atol), U, gamma, alpha, waiting, y_new, d, iterating, converged, n_iter,
+                 dy_norm_old, f_base, fd_step, nxt, t_eval, out, float(blowup), error_const,
+                 accepted, maxiter, min_factor, max_factor, newton_tol, float(FD_EPS))
+        return _compiled_rounds(tape, record, steps, state)
     # the right-hand side's trial points need not be finite (the error test rejects them)
     with np.errstate(all="ignore"):
         while True:
@@ -742,31 +747,25 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
 
 
 def _compiled_rounds(tape: Any, record: Callable | None, steps: np.ndarray | None,
-                     v: dict[str, Any]) -> np.ndarray:
+                     state: tuple) -> np.ndarray:
     """:func:`solve`'s rounds in the compiled loop (:mod:`._compiled_bdf`) from the state
-    ``v`` that :func:`solve` set up; the exceptions of :func:`solve`."""
+    :func:`solve` set up (its arrays, in the order of the loop's arguments); the exceptions
+    of :func:`solve`."""
     from . import _compiled_bdf
 
     rounds = _compiled_bdf.kernel()
-    n, N, nt = v["n"], v["N"], v["nt"]
+    t, t_new, y_new, out, accepted = state[0], state[11], state[26], state[36], state[39]
+    n, N, nt = out.shape
     f0, f1 = np.empty((n, N)), np.empty((n, N))
+    budget = tape.budget
     recorded = 1
-    out, t, t_new, y_new = v["out"], v["t"], v["t_new"], v["y_new"]
     with np.errstate(all="ignore"):
         while True:
             until = nt if record is None else recorded + max(1, int(tape.batch))
-            budget = tape.budget
             status, bad, passed, budget.count, alive = rounds(
                 tape.code, tape.consts, tape.H, tape.P, tape.times, tape.inputs, tape.R,
                 tape.Y, int(budget.count), float(budget.limit), int(budget.per_call), until,
-                t, v["h_abs"], v["order"], v["n_equal"], v["D"], v["J"], v["LU"], v["lu_ok"],
-                v["current_jac"], v["step_start"], v["same_t"], t_new, v["running"], v["y"],
-                v["y_predict"], v["scale"], v["psi"], v["c"], v["tb"], float(v["max_step"]),
-                v["rtol"], float(v["atol"]), v["U"], v["gamma"], v["alpha"], v["waiting"],
-                y_new, v["d"], v["iterating"], v["converged"], v["n_iter"], v["dy_norm_old"],
-                v["f_base"], v["fd_step"], v["nxt"], v["t_eval"], out, float(v["blowup"]),
-                v["error_const"], v["accepted"], v["maxiter"], v["min_factor"],
-                v["max_factor"], v["newton_tol"], float(FD_EPS), f0, f1)
+                *state, f0, f1)
             if status == _compiled_bdf.STEP_FAILURE:
                 raise StepFailure([int(bad)], float(t[bad]))
             if status == _compiled_bdf.DIVERGED:
@@ -781,5 +780,5 @@ def _compiled_rounds(tape: Any, record: Callable | None, steps: np.ndarray | Non
                 recorded = passed
             if not alive:
                 if steps is not None:
-                    steps[:] = v["accepted"]
+                    steps[:] = accepted
                 return out
