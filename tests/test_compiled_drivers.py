@@ -218,3 +218,26 @@ def test_per_sample_bdf_budget_is_counted_in_the_kernel(monkeypatch: pytest.Monk
     assert isinstance(python, EnsembleSimulationError)
     assert "max_evaluations" in str(python)
     _same(python, compiled)
+
+
+def test_no_compile_per_loop() -> None:
+    """The compiled drivers are compiled once (warm), then a new loop, fixed-step or per-sample
+    BDF, with or without inputs, adds no signature: a loop is data."""
+    from robustpi.ensemble import _compiled_bdf, _compiled_fixed
+
+    _compiled_fixed.warm()
+    _compiled_bdf.warm()
+    before = (len(_compiled_fixed.kernel().signatures), len(_compiled_bdf.kernel().signatures))
+    t = np.linspace(0.0, 1.0, 11)
+    rp.simulate(_input_loop(), t, np.vstack([np.cos(t), t]), [0.2], method="RK4", step=0.01)
+    rp.simulate(first_order_loop(), t, initial_state=[0.3, 0.0], method="Euler", step=0.01,
+                samples={"plant.a": np.linspace(0, 1, 3)})
+    plant = rp.plants.first_order(lambda y, t, p: 0.3 * np.sin(y) + 0 * t, b=1.0)
+    sys = ct.interconnect([plant, rp.controllers.robust_pi(rp.paper.example1.GAINS)],
+                          inplist=["ctrl.y"], inputs=["w"],
+                          connections=[["plant.u", "ctrl.u"], ["ctrl.y", "plant.y"]],
+                          outlist=["plant.y"], outputs=["y"], name="with_input")
+    rp.simulate(sys, t, 0.1 * t, [0.3, 0.0], samples={"plant.b": np.array([0.5, 1.5])},
+                method="BDF", progress=False)
+    after = (len(_compiled_fixed.kernel().signatures), len(_compiled_bdf.kernel().signatures))
+    assert after == before
