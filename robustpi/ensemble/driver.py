@@ -643,6 +643,9 @@ def _held(fz: Any, N: int) -> np.ndarray:
     """The held outputs the tape reads, H (nheld, 1 or N), as the fused call builds them."""
     if not fz.nheld:
         return _NO_Y
+    if len(fz.held) == 1:  # one discrete block: its held output, (size, 1 or N)
+        i = fz.held[0][0]
+        return np.ascontiguousarray(fz.held_values[i], dtype=float).reshape(fz.sizes[i], -1)
     parts = [np.asarray(fz.held_values[i], dtype=float).reshape(fz.sizes[i], -1)
              for i, _ in fz.held]
     if len({p.shape[1] for p in parts}) > 1:  # one value for all samples beside one each
