@@ -192,8 +192,15 @@ def adaptive(repeat: int) -> list[dict[str, Any]]:
         t_hand, (x_hand, y_hand) = median_time(by_hand, repeat)
         t_rp, r_rp = median_time(lambda sys=sys, x0=x0: rp.simulate(
             sys, t, initial_state=x0, method="LSODA", rtol=RTOL, atol=ATOL), repeat)
+        os.environ["ROBUSTPI_FUSED"] = "0"  # the numpy right-hand side, for the before column
+        try:
+            t_np, _ = median_time(lambda sys=sys, x0=x0: rp.simulate(
+                sys, t, initial_state=x0, method="LSODA", rtol=RTOL, atol=ATOL), repeat)
+        finally:
+            os.environ.pop("ROBUSTPI_FUSED")
         rows.append({
             "case": label, "python_control_s": t_ct, "hand_s": t_hand, "robustpi_s": t_rp,
+            "robustpi_numpy_s": t_np,
             "robustpi_over_hand": t_rp / t_hand, "python_control_over_robustpi": t_ct / t_rp,
             "max_state_diff_vs_python_control": float(np.max(np.abs(r_rp.states - r_ct.states))),
             "max_output_diff_vs_hand": float(np.max(np.abs(r_rp.outputs - y_hand))),
@@ -515,11 +522,14 @@ def tables(out: dict[str, Any]) -> None:
 def print_adaptive(out: dict[str, Any]) -> None:
     print(f"\n1. One adaptive run (LSODA, rtol {RTOL:g}, {T_END:g} s, {NT} times); medians")
     print("| case | python-control | hand-written scipy | robustpi | robustpi / hand "
+          "| robustpi, numpy right-hand side "
           "| python-control / robustpi | max diff vs python-control |")
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     for r in out["adaptive"]:
+        numpy_s = r.get("robustpi_numpy_s")
+        was = "n/a" if numpy_s is None else f"{1e3 * numpy_s:.1f} ms"
         print(f"| {r['case']} | {1e3 * r['python_control_s']:.1f} ms | {1e3 * r['hand_s']:.1f} ms "
-              f"| {1e3 * r['robustpi_s']:.1f} ms | {r['robustpi_over_hand']:.2f} "
+              f"| {1e3 * r['robustpi_s']:.1f} ms | {r['robustpi_over_hand']:.2f} | {was} "
               f"| {r['python_control_over_robustpi']:.1f} "
               f"| {r['max_state_diff_vs_python_control']:.1e} |")
 

@@ -241,3 +241,27 @@ def test_no_compile_per_loop() -> None:
                 method="BDF", progress=False)
     after = (len(_compiled_fixed.kernel().signatures), len(_compiled_bdf.kernel().signatures))
     assert after == before
+
+
+@pytest.mark.parametrize("method", ["LSODA", "RK45", "BDF"])
+def test_single_adaptive_run_calls_the_tape_directly_with_the_same_numbers(
+        monkeypatch: pytest.MonkeyPatch, method: str) -> None:
+    """A single run's right-hand side for scipy calls the VM directly (no wrapper checks per
+    call): the same numbers as through the fused wrapper."""
+    sys = first_order_loop()
+    t = np.linspace(0.0, 5.0, 51)
+    made = []
+    original = driver._tape_fun
+
+    def spy(*args: Any) -> Any:
+        fun = original(*args)
+        made.append(fun is not None)
+        return fun
+
+    monkeypatch.setattr(driver, "_tape_fun", spy)
+    runs = []
+    for flag in (False, True):
+        monkeypatch.setattr(driver, "COMPILED_DRIVERS", flag)
+        runs.append(rp.simulate(sys, t, initial_state=[0.3, 0.0], method=method))
+    assert made == [True]
+    _same(*runs)

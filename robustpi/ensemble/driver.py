@@ -811,6 +811,7 @@ def _segment(
     if N == 1:
         rhs = eng.compiled_rhs(1, derivatives_only=True)
         count = guard.count_only
+        direct = _tape_fun(eng, rhs, count, watch) if COMPILED_DRIVERS else None
         if eng.ninputs:
             def fun(s: float, z: np.ndarray) -> np.ndarray:
                 count(s)
@@ -825,6 +826,7 @@ def _segment(
                 if first:
                     watch.initial(s, F)
                 return F
+        fun = direct or fun
     else:
         def fun(s: float, z: np.ndarray) -> np.ndarray:
             guard.count_only(s)
@@ -1059,6 +1061,39 @@ def _bdf_tape(eng: StackedSystem, rhs: Callable, ufun: Callable, guard: _Guard,
 
     return TapeRHS(tape.code, tape.consts, _held(fz, N), fz.P, times, inputs, tape.scratch(N),
                    np.empty((tape.ny, N)), guard, 1 if record is None else record.m)
+
+
+def _tape_fun(eng: StackedSystem, rhs: Callable, count: Callable[[float], None],
+              watch: _Watch) -> Callable | None:
+    """A single run's right-hand side ``fun(s, z)`` for scipy's solvers that calls the tape's
+    VM directly (what the fused wrapper does, without its checks of shapes and layouts on
+    every call), or None when ``rhs`` is not a tape or the loop has external inputs."""
+    fz = getattr(rhs, "fz", None)
+    if fz is None or eng.ninputs or fz.P.shape[1] != 1:
+        return None
+    from ._tape import evaluate
+
+    tape, n = fz.tape, eng.nstates
+    code, consts, P, H = tape.code, tape.consts, fz.P, _held(fz, 1)
+    R, Y, E = tape.scratch(1), np.empty((tape.ny, 1)), _NO_Y
+    first = watch.first
+
+    def fun(s: float, z: np.ndarray) -> np.ndarray:
+        count(s)
+        if not (z.flags.c_contiguous and z.flags.writeable and z.dtype.char == "d"):
+            F = rhs(s, z, None, None)
+        else:
+            F = np.empty(n)
+            evaluate(code, consts, float(s), _NO_T, z.reshape(n, 1), E, H, P, F.reshape(n, 1),
+                     Y, R)
+        if first:
+            watch.initial(s, F)
+        return F
+
+    return fun
+
+
+_NO_T = np.zeros(0)
 
 
 def _steps(
