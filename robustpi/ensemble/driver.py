@@ -502,9 +502,9 @@ class _Fixed:
         rk4 = self.solver.method == "RK4"
         nsub = _compiled_fixed.substeps(self.grid, self.solver.step)
         self.nsub = nsub
-        self.counts = np.concatenate([[0], np.cumsum(
-            nsub * (self.guard.per_call * (4 if rk4 else 1)))])
-        self.first_stage = np.concatenate([[0], np.cumsum(nsub * (3 if rk4 else 1))])
+        self.counts_l = [0] + np.cumsum(
+            nsub * (self.guard.per_call * (4 if rk4 else 1))).tolist()
+        self.first_l = [0] + np.cumsum(nsub * (3 if rk4 else 1)).tolist()
         self.E = _NO_INPUTS
         if self.has_e:
             times = _compiled_fixed.stage_times(self.grid, nsub, rk4)
@@ -512,6 +512,7 @@ class _Fixed:
                 np.asarray(self.ufun(times), dtype=float).T)[:, :, None]
         nt = self.states_t.shape[0]
         n, N = self.eng.nstates, (1 if self.single else self.eng.nsamples)
+        self.N = N
         ny = self.signals_t.shape[1]
         self.views = (self.states_t.reshape(nt, n, N), self.signals_t.reshape(nt, ny, N),
                       self.E_t.reshape(nt, -1, N) if self.has_e else _NO_RECORD)
@@ -528,26 +529,24 @@ class _Fixed:
         end = b if b < last else last  # the intervals [a, end); the last grid point after
         X = np.array(X, dtype=float)
         if end > a:
-            counts = self.counts
+            counts, limit = self.counts_l, guard.limit
             base = guard.count - counts[a]
             stop = end
-            if base + counts[end] > guard.limit:  # the budget, checked before the steps
-                stop = a + int(np.argmax(base + counts[a + 1:end + 1] > guard.limit))
-            X2 = X.reshape(X.shape[0], -1)
-            N = X2.shape[1]
+            if base + counts[end] > limit:  # the budget, checked before the steps
+                stop = next(g for g in range(a, end) if base + counts[g + 1] > limit)
+            N = self.N
             inst = _NO_Y if Y_inst is None else np.ascontiguousarray(
                 Y_inst, dtype=float).reshape(-1, N)
             states, signals, inputs = self.views
-            with np.errstate(all="ignore"):
-                g = self.compiled(
-                    tape.code, tape.consts, self.grid, self.output, self.nsub,
-                    self.first_stage[a], a, stop, self.rk4, X2, self.E, _held(fz, N), fz.P,
-                    inst, Y_inst is not None, states, signals, inputs, self.has_e,
-                    guard.scale, self.R)
+            # the kernel raises no floating-point warnings (error_model "numpy"): no errstate
+            g = self.compiled(
+                tape.code, tape.consts, self.grid, self.output, self.nsub, self.first_l[a], a,
+                stop, self.rk4, X.reshape(-1, N), self.E, _held(fz, N), fz.P, inst,
+                Y_inst is not None, states, signals, inputs, self.has_e, guard.scale, self.R)
             if g >= 0:
                 h = (self.grid_l[g + 1] - self.grid_l[g]) / int(self.nsub[g])
                 self.check(X, self.grid_l[g + 1], h)
-            guard.count = int(base + counts[stop + (stop < end)])
+            guard.count = base + counts[stop + 1 if stop < end else end]
             if stop < end:
                 guard.count_only(self.grid_l[stop], 0)
         if b >= last:
