@@ -441,11 +441,10 @@ class _Fixed:
     block outputs the derivatives read.
 
     When the loop's right-hand side is a tape (:mod:`._tape`), a segment is
-    one compiled call (:func:`._compiled_fixed.segment`: the same steps, the
+    one compiled call (:func:`._compiled_fixed.kernel`: the same steps, the
     same numbers, no Python per step); otherwise the steps call the numpy
     right-hand side from Python.
     """
-
 
     def __init__(self, eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable,
                  solver: Solver, guard: _Guard, grid: np.ndarray, output: np.ndarray) -> None:
@@ -519,9 +518,10 @@ class _Fixed:
         self.R = self.tape[0].scratch(N)
         self.rk4 = rk4
 
-    def _compiled(self, a: int, b: int, X: np.ndarray, Y_inst: np.ndarray | None
-                  ) -> np.ndarray:
-        """:meth:`__call__` in one call of the compiled segment over the tape."""
+    def _compiled(self, a: int, b: int, X: np.ndarray, Y_inst: np.ndarray | None,
+                  H: np.ndarray) -> np.ndarray:
+        """:meth:`__call__` in one call of the compiled segment over the tape (H the held
+        outputs)."""
         if self.views is None:
             self._prepare()
         guard, (tape, fz) = self.guard, self.tape
@@ -541,7 +541,7 @@ class _Fixed:
             # the kernel raises no floating-point warnings (error_model "numpy"): no errstate
             g = self.compiled(
                 tape.code, tape.consts, self.grid, self.output, self.nsub, self.first_l[a], a,
-                stop, self.rk4, X.reshape(-1, N), self.E, _held(fz, N), fz.P, inst,
+                stop, self.rk4, X.reshape(-1, N), self.E, H, fz.P, inst,
                 Y_inst is not None, states, signals, inputs, self.has_e, guard.scale, self.R)
             if g >= 0:
                 h = (self.grid_l[g + 1] - self.grid_l[g]) / int(self.nsub[g])
@@ -556,7 +556,9 @@ class _Fixed:
     def __call__(self, a: int, b: int, X: np.ndarray, Y_inst: np.ndarray | None) -> np.ndarray:
         """Advance X from grid point ``a`` to ``b``, recording the outputs on [a, b)."""
         if self.tape is not None:
-            return self._compiled(a, b, X, Y_inst)
+            H = _held(self.tape[1], X.shape[-1] if X.ndim == 2 else 1)
+            if H is not None:
+                return self._compiled(a, b, X, Y_inst, H)
         ufun, guard = self.ufun, self.guard
         states_t, signals_t, E_t, has_e, single = (self.states_t, self.signals_t, self.E_t,
                                                    self.has_e, self.single)
@@ -638,8 +640,10 @@ def _tape_of(eng: StackedSystem, rhs: Callable, stage: Callable) -> tuple[Any, A
     return fz.tape, fz
 
 
-def _held(fz: Any, N: int) -> np.ndarray:
-    """The held outputs the tape reads, H (nheld, 1 or N), as the fused call builds them."""
+def _held(fz: Any, N: int) -> np.ndarray | None:
+    """The held outputs the tape reads, H (nheld, 1 or N), as the fused call builds them;
+    None where the fused call takes the numpy plan instead (held outputs of one column
+    beside outputs of N), so that the compiled drivers give its numbers."""
     if not fz.nheld:
         return _NO_Y
     if len(fz.held) == 1:  # one discrete block: its held output, (size, 1 or N)
@@ -648,8 +652,8 @@ def _held(fz: Any, N: int) -> np.ndarray:
     parts = [np.asarray(fz.held_values[i], dtype=float).reshape(fz.sizes[i], -1)
              for i, _ in fz.held]
     if len({p.shape[1] for p in parts}) > 1:  # one value for all samples beside one each
-        parts = [np.broadcast_to(p, (p.shape[0], N)) for p in parts]
-    return np.ascontiguousarray(parts[0] if len(parts) == 1 else np.concatenate(parts))
+        return None
+    return np.ascontiguousarray(np.concatenate(parts))
 
 
 class _Adaptive:
@@ -1056,9 +1060,12 @@ def _bdf_tape(eng: StackedSystem, rhs: Callable, ufun: Callable, guard: _Guard,
         times, inputs = table
     else:
         times, inputs = np.zeros(2), np.zeros((0, 2))
+    H = _held(fz, N)
+    if H is None:
+        return None
     from ._compiled_bdf import TapeRHS
 
-    return TapeRHS(tape.code, tape.consts, _held(fz, N), fz.P, times, inputs, tape.scratch(N),
+    return TapeRHS(tape.code, tape.consts, H, fz.P, times, inputs, tape.scratch(N),
                    np.empty((tape.ny, N)), guard, 1 if record is None else record.m)
 
 
@@ -1072,8 +1079,10 @@ def _tape_fun(eng: StackedSystem, rhs: Callable, count: Callable[[float], None],
         return None
     from ._tape import evaluate
 
-    tape, n = fz.tape, eng.nstates
-    code, consts, P, H = tape.code, tape.consts, fz.P, _held(fz, 1)
+    tape, n, H = fz.tape, eng.nstates, _held(fz, 1)
+    if H is None:
+        return None
+    code, consts, P = tape.code, tape.consts, fz.P
     R, Y, E = tape.scratch(1), np.empty((tape.ny, 1)), _NO_Y
     first = watch.first
 
