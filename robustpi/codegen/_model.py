@@ -1,188 +1,186 @@
-"""What the C export reads from a discrete block: signals, expressions and the law.
+"""What the C export reads from a controller block: its formulas, traced from its own functions.
 
-The controlled variable, feedforward and path gains of a block are
-recognised from the functions its continuous block was built from
-(:func:`robustpi.digital._structure.anatomy`) and written in the common
-expression syntax of :mod:`robustpi.codegen._cexpr`; every expression is
-evaluated with numpy against the block's own Python functions at random
-points before it is used (:func:`self_check`), so an unrecognised or
-custom callable is refused rather than exported wrongly.
+The controlled variable s, the feedforward, the path gains rho_p, rho_z and the law of a
+controller block are the numpy functions it was built from
+(:func:`robustpi.digital._structure.anatomy`: the surface of
+:mod:`robustpi.controllers.surfaces`, the rho_l of the controller or a user's own callable,
+the law of :mod:`robustpi.laws` or of the baseline). :func:`expressions` calls each of them
+once on symbolic inputs ``i_<input>`` and params ``p-><key>``
+(:mod:`robustpi.ensemble._trace`), all into one graph so that what they share (the tracking
+errors e_i = x_i - r^(i-1), say) is computed once, and
+:mod:`robustpi.codegen._cexpr` writes the graph as C in numpy's operation order. Whatever
+traces exports; a callable that does not (a Python branch on a value, ``float()``, Python
+math) is refused with the tracer's reason and the function where it stopped.
 
-The chain of any order n >= 2 (:func:`robustpi.controllers.chain_pi`,
-both forms, regulating or tracking, and the baselines with
-``variable="chain"``; the cascade is n = 4): inputs x1..xn (then r, dr,
-..., r^(n) when tracking, with e_i = x_i - r^(i-1) below), slopes
-``lam1..lam{n-1}``, and
-sigma = x_n + lam_1 x_1 + ... + lam_(n-1) x_(n-1), -K_lam x =
--(lam_1 x_2 + ... + lam_(n-1) x_n) and rho_l = rho0 + rho1*||x|| written in
-the operation order of :func:`robustpi.controllers.surfaces.chain_variable`
-and :func:`~robustpi.controllers.surfaces.state_norm` (so C and numpy round
-alike). A callable rho_l has no C form and is refused.
+:func:`self_check` evaluates the traced graph with numpy against the block's own functions at
+random points before anything is written, so a function whose trace is not what it computes
+on arrays is refused rather than exported wrongly.
 """
 
 from __future__ import annotations
 
-import inspect
+import re
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ..controllers import example_rho_l
-from ..controllers.surfaces import chain_states, reference_names
 from ..digital._structure import Anatomy
-from ._cexpr import py_eval
+from ..ensemble._trace import Graph, Node, Sym
+from ..laws import _output_and_rate, conditional_integration, proportional_term
+from ..nonlinearities import _saturate
+from ._cexpr import C_KEYWORDS, CMath, CText, Traced, emit, evaluate, trace
 
 __all__ = ["Expressions", "expressions", "self_check"]
-
-_SIGMA = ("x1", "x2")
-_SIGMA_REF = ("x1", "x2", "r", "dr", "ddr")
-
-
-@dataclass(frozen=True)
-class Expressions:
-    """Common-syntax expressions of a controller block (``i_<input>`` are its inputs)."""
-
-    locals: tuple[tuple[str, str], ...]
-    s: str
-    ff: str | None
-    rho_p: str
-    rho_z: str
-
-
-def _nonlocals(fn: Any) -> dict[str, Any]:
-    return dict(inspect.getclosurevars(fn).nonlocals)
-
 
 def _refuse(what: str) -> ValueError:
     return ValueError(f"cannot export this block to C: {what}")
 
 
-def _rho(fn: Any, an: Anatomy) -> str:
-    if fn is None:
-        return "1.0"
-    qual = getattr(fn, "__qualname__", "")
-    if qual == "sliding_pi.<locals>.gain":
-        env = _nonlocals(fn)
-        if "user_gain" in env:
-            if env["user_gain"] is example_rho_l:
-                return "1.0 + fabs(e2)"
-            raise _refuse(f"rho_l is the Python callable {env['user_gain']!r}; export supports "
-                          f"example_rho_l and the (k_b, k_a) form")
-        return "P.k_b + P.lam * fabs(e2) + P.k_a * hypot(i_x1, i_x2)"
-    if qual in ("cascade_pi.<locals>.gain", "_chain_gain.<locals>.gain"):
-        env = _nonlocals(fn)
-        if "rho_l" in env:
-            raise _refuse("rho_l is a Python callable; export supports the (rho0, rho1) form")
-        states = env.get("states", ("x1", "x2", "x3", "x4"))
-        norm = " + ".join(f"i_{x} * i_{x}" for x in states)
-        return f"P.rho0 + P.rho1 * sqrt({norm})"
-    if qual == "_chain_gain.<locals>.call":
-        raise _refuse(f"rho_l is the Python callable {_nonlocals(fn).get('rho_l')!r}; export "
-                      f"supports a ChainRho or the (rho0, rho1) form rho0 + rho1*||x||")
-    raise _refuse(f"the gain function {qual or fn!r} has no C form (rho_u, custom gains)")
+@dataclass(frozen=True)
+class Expressions:
+    """The traced formulas of a controller block: outputs ``s``, ``ff`` (if any) and, for the
+    robust PI family, the path gains ``rho_p``, ``rho_z``, the law ``u_law`` at ``q`` (state
+    ``s-><state>``) and ``z_rate``; for a baseline its ``law`` at ``q``, ``rate`` (if it has a
+    state) and ``gain`` (if it has one). ``calls`` are the nodes written as helper calls."""
+
+    traced: Traced
+    calls: dict[str, tuple[Any, str]]
+
+    def c(self, m: CMath, name: str) -> tuple[list[str], list[str], dict[str, CText]]:
+        """(declarations of the locals before q, those after q, C expression of each output).
+
+        The locals that depend on ``q`` (or the state) of a baseline's law go after the step
+        has declared q."""
+        r = f"{name}_real"
+
+        def leaf(key: Any) -> str:
+            if key[0] in ("U_MIN", "U_MAX"):
+                return f"{name.upper()}_{key[0]}"
+            return {"i": "i_", "p": "p->"}[key[0]] + key[1] if len(key) == 2 else key[0]
+
+        calls = {node.id: f"{name}_{h}({args})" for h, (node, args) in self.calls.items()
+                 if isinstance(node, Node)}
+        lets, out = emit(self.traced, m, leaf, name, late=lambda key: len(key) == 1,
+                         calls=calls)
+        decl = [(f"    const {r if k == 'real' else 'int'} {v} = {e};", late)
+                for k, v, e, late in lets]
+        return [d for d, late in decl if not late], [d for d, late in decl if late], out
 
 
-def _chain(an: Anatomy) -> tuple[list[tuple[str, str]], str, str | None] | None:
-    """(locals, sigma, feedforward) of a chain block of order n, or None.
+def expressions(an: Anatomy, fixed: dict[str, float] | None = None,
+                u_limits: tuple[float, float] | None = None) -> Expressions:
+    """Trace the block's s, ff, path gains and law (:class:`Expressions`) into one graph.
 
-    A chain block has the inputs x1..xn, optionally followed by the
-    reference r, dr, ..., r^(n) (tracking), and the slope params
-    lam1..lam{n-1}; whether it feeds -K_lam e forward (form "cancel") is
-    read from the block (``an.feedforward``), and :func:`self_check`
-    confirms every expression against the block's own functions. The
-    expressions repeat the operation order of
-    :func:`robustpi.controllers.surfaces.chain_variable`: e_i = x_i - r^(i-1),
-    sigma = e_n + lam_1 e_1 + ..., ff = r^(n) + (-(lam_1 e_2 + ...)).
+    Parameters
+    ----------
+    an : Anatomy
+        The block's pieces.
+    fixed : dict, optional
+        Params compiled in as constants (kappa of (4) in ``KAPPA_FORMS``); the others are
+        the fields ``p-><key>``.
+    u_limits : (float, float), optional
+        The discrete block's actuator limits (the anti-windup of the robust PI law).
+
+    Raises
+    ------
+    ValueError
+        If a function does not trace (the message names it, where it stopped and why), or a
+        param key is not a C identifier.
     """
-    inputs = an.inputs
-    n = next((k for k in range(2, len(inputs) + 1) if inputs[:k] == chain_states(k)
-              and inputs[k:] in ((), reference_names(k))), 0)
-    if n < 2 or an.kind == "twisting":
-        return None
-    if not {f"lam{i}" for i in range(1, n)} <= set(an.keys):
-        return None
-    refs = inputs[n:]
-    lams = [f"P.lam{i}" for i in range(1, n)]
-    loc: list[tuple[str, str]] = []
-    if refs:
-        loc = [(f"e{i}", f"i_x{i} - i_{r}") for i, r in enumerate(refs[:n], start=1)]
-        x = [f"e{i}" for i in range(1, n + 1)]
-    else:
-        x = [f"i_x{i}" for i in range(1, n + 1)]
-    s = " + ".join([x[-1]] + [f"{lam} * {xi}" for lam, xi in zip(lams, x, strict=False)])
-    ff = None
+    fixed = dict(fixed or {})
+    for k in an.keys:
+        if not re.fullmatch(r"[A-Za-z_]\w*", k) or k in C_KEYWORDS:
+            raise _refuse(f"the param {k!r} is not a C identifier (a field of NAME_params)")
+    g = Graph()
+    sig = {n: g.leaf(("i", n)) for n in an.inputs}
+    p = {k: fixed[k] if k in fixed else g.leaf(("p", k)) for k in an.keys}
+    roots: dict[str, Any] = {"s": trace(g, "the controlled variable s", an.surface, sig, p)}
     if an.feedforward is not None:
-        k_e = " + ".join(f"{lam} * {xi}" for lam, xi in zip(lams, x[1:], strict=True))
-        if not refs:
-            ff = f"-({k_e})"
-        elif "minus_k_lam_e" in _nonlocals(an.feedforward):  # form "cancel", tracking
-            ff = f"i_{refs[-1]} + (-({k_e}))"
-        else:
-            ff = f"i_{refs[-1]}"
-    return loc, s, ff
-
-
-def expressions(an: Anatomy) -> Expressions:
-    """The block's s, ff, rho_p and rho_z as common-syntax expressions.
-
-    Raises
-    ------
-    ValueError
-        If the block uses a callable (rho_u, a custom rho_l or gain) that has
-        no C form.
-    """
-    inputs = an.inputs
-    loc: list[tuple[str, str]] = []
-    ff = None
-    if inputs == ("y",):
-        s = "i_y"
-    elif inputs == ("y", "r", "dr"):
-        s, ff = "i_y - i_r", "i_dr"
-    elif inputs in (_SIGMA, _SIGMA_REF) and ("lam" in an.keys or an.kind == "twisting"):
-        ref = inputs == _SIGMA_REF
-        loc = [("e1", "i_x1 - i_r" if ref else "i_x1"), ("e2", "i_x2 - i_dr" if ref else "i_x2")]
-        s = "e1" if an.kind == "twisting" else "P.lam * e1 + e2"
-        ff = "i_ddr" if ref else None
-    elif (chain := _chain(an)) is not None:
-        loc, s, ff = chain
-    else:
-        raise _refuse(f"unknown input set {inputs}")
+        roots["ff"] = trace(g, "the feedforward", an.feedforward, sig, p)
+    calls: dict[str, tuple[Any, str]] = {}
     if an.kind == "robust_pi":
-        rho_p, rho_z = _rho(an.rho_p, an), _rho(an.rho_z, an)
-    else:
+        for key, fn in (("rho_p", an.rho_p), ("rho_z", an.rho_z)):
+            roots[key] = 1.0 if fn is None else trace(g, f"the path gain {key} (rho_l, rho_u)",
+                                                       fn, sig, p)
+        _pi_law(g, an, p, roots, calls, u_limits)
+    else:  # a baseline: its law at q (the controlled variable, or the implicit form's root)
+        state = None if an.state is None else g.leaf((f"s->{an.state}",))
+        roots["law"] = trace(g, f"the {an.kind} law", an.law, g.leaf(("q",)), state, sig, p)
+        if an.rate is not None:
+            roots["rate"] = trace(g, f"the {an.kind} rate", an.rate, g.leaf(("q",)), sig, p)
         if an.gain is not None:
-            raise _refuse("the baseline has a custom gain callable, which has no C form")
-        rho_p = rho_z = "1.0"
-    return Expressions(tuple(loc), s, ff, rho_p, rho_z)
+            roots["gain"] = trace(g, "the gain", an.gain, sig, p)
+    return Expressions(Traced(g, roots), calls)
 
 
-def self_check(an: Anatomy, ex: Expressions, params: dict[str, Any], trials: int = 64) -> None:
-    """Compare the expressions with the block's Python functions at random points.
+def _pi_law(g: Graph, an: Anatomy, p: dict[str, Any], roots: dict[str, Any],
+            calls: dict[str, tuple[Any, str]], u_limits: tuple[float, float] | None) -> None:
+    """The robust PI law at ``q`` (s, or the implicit root): roots ``u_law`` (u before the
+    limits) and ``z_rate`` (dz/dt, with the anti-windup when limited).
+
+    The functions the discrete block calls: :func:`robustpi.laws._output_and_rate` plus the
+    feedforward, :func:`robustpi.laws.conditional_integration`. P(q) = S_M1[gamma(L*q)] and
+    S_M2[z] are the helpers ``NAME_prop`` and ``NAME_sat`` (the same nodes, traced first).
+    """
+    q, z = g.leaf(("q",)), g.leaf((f"s->{an.state}",))
+    calls["prop"] = (trace(g, f"P(s) = S_M1[gamma(L*s)] with {an.alpha!r}", proportional_term,
+                           q, p, an.alpha), "q, p")
+    calls["sat"] = (trace(g, "S_M2[z]", _saturate, z, p["M2"]), f"s->{an.state}, p->M2")
+    def sym(v: Any) -> Any:  # a traced output as an operand of further numpy code
+        return Sym(g, v) if isinstance(v, Node) else v
+
+    rho_p, rho_z, ff = (sym(v) for v in (roots["rho_p"], roots["rho_z"], roots.get("ff", 0.0)))
+    roots["u_law"] = trace(g, "the robust PI law", lambda: _output_and_rate(
+        q, z, p, an.alpha, rho_p, rho_z)[0] + ff)
+    dz = trace(g, "the robust PI rate", lambda: _output_and_rate(q, z, p, an.alpha, rho_p,
+                                                                 rho_z)[1])
+    if u_limits is not None:
+        limits = (g.leaf(("U_MIN",)), g.leaf(("U_MAX",)))
+        dz = trace(g, "the anti-windup", conditional_integration, sym(dz), z,
+                   sym(roots["u_law"]), p["M2"], rho_z, limits)
+    roots["z_rate"] = dz
+
+
+def self_check(an: Anatomy, ex: Expressions, params: dict[str, Any],
+               u_limits: tuple[float, float] | None = None, trials: int = 64) -> None:
+    """Compare the traced graph (evaluated by numpy) with the block's functions at random points.
 
     Raises
     ------
     ValueError
-        If an expression differs from the Python function by more than 1e-13
-        relative (the export would be wrong).
+        If an output differs from the Python function by more than 1e-13 relative (the
+        function computes something other than its trace on arrays).
     """
     rng = np.random.default_rng(12345)
     p = {k: params[f"{an.name}.{k}"] for k in an.keys}
     u = rng.uniform(-1.5, 1.5, size=(len(an.inputs), trials))
     sig = an.signals(u)
-    local = {f"i_{n}": sig[n] for n in an.inputs}
-    for name, expr in ex.locals:
-        local[name] = py_eval(expr, p, local)
-    rho_p, rho_z = an.path_gains(sig, p)
-    pairs = [("s", ex.s, an.surface(sig, p)), ("rho_p", ex.rho_p, rho_p),
-             ("rho_z", ex.rho_z, rho_z)]
-    if an.feedforward is not None or ex.ff is not None:
-        if an.feedforward is None or ex.ff is None:
-            raise _refuse("the feedforward was not recognised")
-        pairs.append(("ff", ex.ff, an.feedforward(sig, p)))
-    for what, expr, want in pairs:
-        got = np.broadcast_to(py_eval(expr, p, local), np.shape(u[0]))
-        want = np.broadcast_to(np.asarray(want, dtype=float), np.shape(u[0]))
-        if not np.allclose(got, want, rtol=1e-13, atol=1e-13):
-            raise _refuse(f"its {what} was not recognised (the C form {expr!r} differs from the "
-                          f"Python block)")
+    values = {("i", n): sig[n] for n in an.inputs} | {("p", k): p[k] for k in an.keys}
+    want = {"s": an.surface(sig, p)}
+    x = rng.uniform(-1.5, 1.5, size=trials)
+    values |= {("q",): want["s"], (f"s->{an.state}",): x}
+    if u_limits is not None:
+        values |= {("U_MIN",): u_limits[0], ("U_MAX",): u_limits[1]}
+    got = evaluate(ex.traced, values)
+    if an.kind == "robust_pi":
+        want["rho_p"], want["rho_z"] = rho_p, rho_z = an.path_gains(sig, p)
+        ff = an.feedforward(sig, p) if an.feedforward is not None else 0.0
+        law, dz = _output_and_rate(want["s"], x, p, an.alpha, rho_p, rho_z)
+        want["u_law"] = law + ff
+        want["z_rate"] = dz if u_limits is None else conditional_integration(
+            dz, x, want["u_law"], p["M2"], rho_z, u_limits)
+    else:
+        want["law"] = an.law(want["s"], None if an.state is None else x, sig, p)
+        if an.rate is not None:
+            want["rate"] = an.rate(want["s"], sig, p)
+        if an.gain is not None:
+            want["gain"] = an.gain(sig, p)
+    if an.feedforward is not None:
+        want["ff"] = an.feedforward(sig, p)
+    for what, value in want.items():
+        a = np.broadcast_to(np.asarray(got[what], dtype=float), u[0].shape)
+        b = np.broadcast_to(np.asarray(value, dtype=float), u[0].shape)
+        if not np.allclose(a, b, rtol=1e-13, atol=1e-13, equal_nan=True):
+            raise _refuse(f"its {what} computes something other than its trace on arrays "
+                          f"(max difference {np.max(np.abs(a - b)):.3g})")
