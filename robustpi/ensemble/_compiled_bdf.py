@@ -27,11 +27,9 @@ from typing import Any
 import numpy as np
 
 from . import _linalg, _sample_bdf, _tape
+from ._sample_bdf import BUDGET, DONE, STEP_FAILURE
 
 __all__ = ["TapeRHS", "kernel", "warm"]
-
-evaluate = _tape.evaluate
-"""The tape VM's entry point, compiled into the round loop."""
 
 _SOURCES = (Path(__file__), Path(_sample_bdf.__file__), Path(_linalg.__file__),
             Path(_tape.__file__))
@@ -39,8 +37,6 @@ _SOURCES = (Path(__file__), Path(_sample_bdf.__file__), Path(_linalg.__file__),
 
 _KERNEL: list[Any] = []
 
-DONE, DIVERGED, NONFINITE, BUDGET, STEP_FAILURE = 0, 1, 2, 3, 5
-"""The statuses of :func:`_rounds` (0: finished, or the asked output times passed)."""
 
 
 @dataclass
@@ -54,7 +50,7 @@ class TapeRHS:
     object with ``count``, ``limit`` and ``per_call``, the budget in sample evaluations
     (each call counts ``per_call``; the run adds its calls to ``count``: the driver's
     guard); ``batch``: how many output times the samples pass before the loop returns to
-    record them.
+    record them; ``rounds``: the compiled loop (:func:`kernel`).
     """
 
     code: np.ndarray
@@ -67,6 +63,7 @@ class TapeRHS:
     Y: np.ndarray
     budget: Any
     batch: int = 1
+    rounds: Any = None
 
 
 def kernel() -> Any:
@@ -84,6 +81,7 @@ def kernel() -> Any:
     """
     global _inputs
     if not _KERNEL:
+        _tape.load()  # the VM's evaluate, numba's
         _sample_bdf._compile()  # the bookkeeping kernels the loop calls, compiled first
         h = hashlib.sha256()
         try:
@@ -140,7 +138,7 @@ def _rounds(tcode, consts, H, P, times, inputs, R, Y, count, limit, per_call, un
             if ne:
                 _inputs(times, inputs, t_new, E)
             f = f0 if q == 0 else f1
-            evaluate(tcode, consts, 0.0, t_new, y_new, E, H, P, f, Y, R)
+            _tape.evaluate(tcode, consts, 0.0, t_new, y_new, E, H, P, f, Y, R)
             if q < fd:
                 _sample_bdf._difference(q, waiting, f, f_base, fd_step, J)
             if more and q < maxiter:
@@ -171,7 +169,7 @@ def warm() -> None:
     budget = SimpleNamespace(count=0, limit=1e9, per_call=256)
     rhs = TapeRHS(tape.code, tape.consts, np.zeros((0, 1)), np.zeros((0, 1)),
                   np.array([0.0, 1.0]), np.zeros((0, 2)), tape.scratch(1), np.zeros((0, 1)),
-                  budget)
+                  budget, rounds=kernel())
     _sample_bdf.solve(lambda t, y: -y, lambda t, y, f: -np.ones((1, 1, y.shape[1])),
                       np.array([0.0, 1.0]), np.ones((1, 1)), rtol=1e-3, atol=1e-6,
                       max_step=np.inf, blowup=1e12, tape=rhs)

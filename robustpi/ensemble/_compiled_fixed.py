@@ -32,9 +32,6 @@ from . import _sample_bdf, _tape
 
 __all__ = ["kernel", "stage_times", "substeps", "warm"]
 
-evaluate = _tape.evaluate
-"""The tape VM's entry point, compiled into the segment kernel."""
-
 _SOURCES = (Path(__file__), Path(_tape.__file__))
 """The files whose text the compiled kernel depends on (this one and the VM)."""
 
@@ -60,6 +57,7 @@ def kernel() -> Any:
     True
     """
     if not _KERNEL:
+        _tape.load()  # the VM's evaluate, numba's, which the kernel calls (compiled into it)
         h = hashlib.sha256()
         try:
             for path in _SOURCES:
@@ -102,12 +100,12 @@ def _segment(code, consts, grid, outidx, nsub, m, a, b, rk4, X, E, H, P, Y_inst,
             e1 = E[m] if has_e else E[0]
             if j == 0 and i_out >= 0:
                 if g == a and use_inst:
-                    evaluate(code, consts, s, T, X, e1, H, P, k1, Y, R)
+                    _tape.evaluate(code, consts, s, T, X, e1, H, P, k1, Y, R)
                     for r in range(ny):
                         for k in range(N):
                             signals_t[i_out, r, k] = Y_inst[r, k]
                 else:
-                    evaluate(code, consts, s, T, X, e1, H, P, k1, Y, R)
+                    _tape.evaluate(code, consts, s, T, X, e1, H, P, k1, Y, R)
                     for r in range(ny):
                         for k in range(N):
                             signals_t[i_out, r, k] = Y[r, k]
@@ -119,22 +117,22 @@ def _segment(code, consts, grid, outidx, nsub, m, a, b, rk4, X, E, H, P, Y_inst,
                         for k in range(N):
                             E_t[i_out, r, k] = e1[r, 0]
             else:
-                evaluate(code, consts, s, T, X, e1, H, P, k1, Y, R)
+                _tape.evaluate(code, consts, s, T, X, e1, H, P, k1, Y, R)
             if rk4:
                 e2 = E[m + 1] if has_e else E[0]
                 e4 = E[m + 2] if has_e else E[0]
                 for r in range(n):
                     for k in range(N):
                         Xs[r, k] = X[r, k] + h2 * k1[r, k]
-                evaluate(code, consts, s + h2, T, Xs, e2, H, P, k2, Y, R)
+                _tape.evaluate(code, consts, s + h2, T, Xs, e2, H, P, k2, Y, R)
                 for r in range(n):
                     for k in range(N):
                         Xs[r, k] = X[r, k] + h2 * k2[r, k]
-                evaluate(code, consts, s + h2, T, Xs, e2, H, P, k3, Y, R)
+                _tape.evaluate(code, consts, s + h2, T, Xs, e2, H, P, k3, Y, R)
                 for r in range(n):
                     for k in range(N):
                         Xs[r, k] = X[r, k] + h * k3[r, k]
-                evaluate(code, consts, s + h, T, Xs, e4, H, P, k4, Y, R)
+                _tape.evaluate(code, consts, s + h, T, Xs, e4, H, P, k4, Y, R)
                 for r in range(n):
                     for k in range(N):
                         X[r, k] = X[r, k] + ((k1[r, k] + (k2[r, k] + k3[r, k]) * 2.0)

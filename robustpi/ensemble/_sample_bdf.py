@@ -122,6 +122,11 @@ class NonFinite(RuntimeError):
         self.samples, self.time, self.since = samples, time, since
 
 
+DONE, DIVERGED, NONFINITE, BUDGET, STEP_FAILURE = 0, 1, 2, 3, 5
+"""The statuses of the compiled round loop (:mod:`._compiled_bdf`): 0 finished or the asked
+output times passed, 1 and 2 those of :func:`_finish`, 3 over the budget, 5 a collapsed step."""
+
+
 class Budget(RuntimeError):
     """The compiled loop's right-hand-side calls exceeded the budget; ``time`` the earliest
     sample's time at the call that exceeded it."""
@@ -628,8 +633,9 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
         evaluates the outputs there as the run goes.
     tape : robustpi.ensemble._compiled_bdf.TapeRHS, optional
         ``fun`` as a tape (the same numbers): the rounds then run in one compiled
-        loop (:mod:`._compiled_bdf`) that evaluates it, counts its calls against the
-        budget and returns to call ``record`` every ``tape.batch`` output times;
+        loop (``tape.rounds``, :mod:`._compiled_bdf`) that evaluates it, counts its
+        calls against the budget and returns to call ``record`` every ``tape.batch``
+        output times;
         ``fun`` still makes the initial calls.
 
     Returns
@@ -751,9 +757,7 @@ def _compiled_rounds(tape: Any, record: Callable | None, steps: np.ndarray | Non
     """:func:`solve`'s rounds in the compiled loop (:mod:`._compiled_bdf`) from the state
     :func:`solve` set up (its arrays, in the order of the loop's arguments); the exceptions
     of :func:`solve`."""
-    from . import _compiled_bdf
-
-    rounds = _compiled_bdf.kernel()
+    rounds = tape.rounds
     t, t_new, y_new, out, accepted = state[0], state[11], state[26], state[36], state[39]
     n, N, nt = out.shape
     f0, f1 = np.empty((n, N)), np.empty((n, N))
@@ -766,14 +770,14 @@ def _compiled_rounds(tape: Any, record: Callable | None, steps: np.ndarray | Non
                 tape.code, tape.consts, tape.H, tape.P, tape.times, tape.inputs, tape.R,
                 tape.Y, int(budget.count), float(budget.limit), int(budget.per_call), until,
                 *state, f0, f1)
-            if status == _compiled_bdf.STEP_FAILURE:
+            if status == STEP_FAILURE:
                 raise StepFailure([int(bad)], float(t[bad]))
-            if status == _compiled_bdf.DIVERGED:
+            if status == DIVERGED:
                 col = y_new[:, bad]
                 raise Diverged([int(bad)], float(t_new[bad]), bool(np.isfinite(col).all()))
-            if status == _compiled_bdf.NONFINITE:
+            if status == NONFINITE:
                 raise NonFinite([int(bad)], float(t_new[bad]), float(t[bad]))
-            if status == _compiled_bdf.BUDGET:
+            if status == BUDGET:
                 raise Budget(float(t_new.min()))
             if record is not None and passed > recorded:
                 record(out, passed)

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 import scipy.integrate
 
-from . import _norm, _sample_bdf
+from . import _compiled_bdf, _compiled_fixed, _norm, _sample_bdf, _tape
 from ._block import BlockBDF, BlockRadau
 from .engine import EnsembleSimulationError, StackedSystem, discrete_part
 from .response import EnsembleResponse
@@ -495,8 +495,6 @@ class _Fixed:
         interval, the budget counted up to each grid point, the first stage of each
         interval, the inputs at every stage time (one vectorised call of the input
         function), the recording buffers as (time, rows, samples) views."""
-        from . import _compiled_fixed
-
         self.compiled = _compiled_fixed.kernel()
         rk4 = self.solver.method == "RK4"
         nsub = _compiled_fixed.substeps(self.grid, self.solver.step)
@@ -1063,10 +1061,9 @@ def _bdf_tape(eng: StackedSystem, rhs: Callable, ufun: Callable, guard: _Guard,
     H = _held(fz, N)
     if H is None:
         return None
-    from ._compiled_bdf import TapeRHS
-
-    return TapeRHS(tape.code, tape.consts, H, fz.P, times, inputs, tape.scratch(N),
-                   np.empty((tape.ny, N)), guard, 1 if record is None else record.m)
+    return _compiled_bdf.TapeRHS(
+        tape.code, tape.consts, H, fz.P, times, inputs, tape.scratch(N), np.empty((tape.ny, N)),
+        guard, 1 if record is None else record.m, _compiled_bdf.kernel())
 
 
 def _tape_fun(eng: StackedSystem, rhs: Callable, count: Callable[[float], None],
@@ -1077,8 +1074,8 @@ def _tape_fun(eng: StackedSystem, rhs: Callable, count: Callable[[float], None],
     fz = getattr(rhs, "fz", None)
     if fz is None or eng.ninputs or fz.P.shape[1] != 1:
         return None
-    from ._tape import evaluate
-
+    _tape.load()
+    evaluate = _tape.evaluate
     tape, n, H = fz.tape, eng.nstates, _held(fz, 1)
     if H is None:
         return None
