@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from . import _linalg, _sample_bdf, _tape
+from . import _linalg, _numba, _sample_bdf, _tape
 from ._sample_bdf import BUDGET, DONE, STEP_FAILURE
 
 __all__ = ["TapeRHS", "kernel", "warm"]
@@ -164,6 +164,8 @@ def warm() -> None:
     --------
     >>> warm()
     """
+    if not _numba.enabled():
+        return
     tape = _tape.Tape(np.array([[_tape.LDX, 0, 0, 0, 0], [_tape.SCALE, 0, 0, 0, 0],
                                 [_tape.STDX, 0, 0, 0, 0]]), np.array([-1.0]), 1, n=1)
     budget = SimpleNamespace(count=0, limit=1e9, per_call=256)

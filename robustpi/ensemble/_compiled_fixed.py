@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from . import _sample_bdf, _tape
+from . import _numba, _sample_bdf, _tape
 
 __all__ = ["kernel", "stage_times", "substeps", "warm"]
 
@@ -221,6 +221,8 @@ def warm() -> None:
     --------
     >>> warm()
     """
+    if not _numba.enabled():
+        return
     tape = _tape.Tape(np.array([[_tape.LDX, 0, 0, 0, 0], [_tape.STDX, 0, 0, 0, 0]]),
                       np.zeros(0), 1, n=1)
     z = np.zeros((0, 1))
