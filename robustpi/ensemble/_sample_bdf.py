@@ -57,7 +57,7 @@ import numpy as np
 from . import _linalg, _numba
 from .engine import FD_EPS
 
-__all__ = ["available", "solve", "warm", "StepFailure", "Diverged", "NonFinite"]
+__all__ = ["available", "solve", "warm", "Budget", "StepFailure", "Diverged", "NonFinite"]
 
 MAX_ORDER = 5
 """Highest order of the NDF formulas (scipy's BDF)."""
@@ -119,6 +119,20 @@ class NonFinite(RuntimeError):
     def __init__(self, samples: list[int], time: float, since: float) -> None:
         super().__init__("the right-hand side is not finite")
         self.samples, self.time, self.since = samples, time, since
+
+
+DONE, DIVERGED, NONFINITE, BUDGET, STEP_FAILURE = 0, 1, 2, 3, 5
+"""The statuses of the compiled round loop (:mod:`._compiled_bdf`): 0 finished or the asked
+output times passed, 1 and 2 those of :func:`_finish`, 3 over the budget, 5 a collapsed step."""
+
+
+class Budget(RuntimeError):
+    """The compiled loop's right-hand-side calls exceeded the budget; ``time`` the earliest
+    sample's time at the call that exceeded it."""
+
+    def __init__(self, time: float) -> None:
+        super().__init__("over the budget of right-hand-side calls")
+        self.time = time
 
 
 NUMBA = importlib.util.find_spec("numba") is not None
@@ -608,7 +622,8 @@ def _initial_step(fun: Callable, t0: np.ndarray, y0: np.ndarray, f0: np.ndarray,
 def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, rtol: float,
           atol: float, max_step: float, blowup: float,
           steps: np.ndarray | None = None,
-          record: Callable[[np.ndarray, int], None] | None = None) -> np.ndarray:
+          record: Callable[[np.ndarray, int], None] | None = None,
+          tape: Any = None) -> np.ndarray:
     """Integrate every sample with its own BDF steps; the states at ``t_eval``.
 
     Parameters
@@ -638,6 +653,12 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
         output times ``t_eval[:j]``, whose states ``states[..., :j]`` (the
         array returned at the end, being filled) are final. The driver
         evaluates the outputs there as the run goes.
+    tape : robustpi.ensemble._compiled_bdf.TapeRHS, optional
+        ``fun`` as a tape (the same numbers): the rounds then run in one compiled
+        loop (``tape.rounds``, :mod:`._compiled_bdf`) that evaluates it, counts its
+        calls against the budget and returns to call ``record`` every ``tape.batch``
+        output times;
+        ``fun`` still makes the initial calls.
 
     Returns
     -------
@@ -649,6 +670,9 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
     StepFailure
         When a sample's step collapses (scipy's "Required step size is less
         than spacing between numbers").
+    Budget
+        When the compiled loop's calls exceed ``tape.budget.limit`` (its ``count`` holds
+        the count, the exception the time of the earliest sample).
     Diverged
         When an accepted state leaves the bound.
     NonFinite
@@ -697,6 +721,13 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
     min_factor, max_factor = float(MIN_FACTOR), float(MAX_FACTOR)
     y_new, d = np.empty((n, N)), np.empty((n, N))
     recorded = 1
+    if tape is not None:
+        state = (t, h_abs, order, n_equal, D, J, LU, lu_ok, current_jac, step_start, same_t,
+                 t_new, running, y, y_predict, scale, psi, c, tb, float(max_step), rtol,
+                 float(atol), U, gamma, alpha, waiting, y_new, d, iterating, converged, n_iter,
+                 dy_norm_old, f_base, fd_step, nxt, t_eval, out, float(blowup), error_const,
+                 accepted, maxiter, min_factor, max_factor, newton_tol, float(FD_EPS))
+        return _compiled_rounds(tape, record, steps, state)
     # the right-hand side's trial points need not be finite (the error test rejects them)
     with np.errstate(all="ignore"):
         while True:
@@ -734,6 +765,42 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
                 raise Diverged([int(bad)], float(t_new[bad]), bool(np.isfinite(col).all()))
             if code == 2:
                 raise NonFinite([int(bad)], float(t_new[bad]), float(t[bad]))
+            if record is not None and passed > recorded:
+                record(out, passed)
+                recorded = passed
+            if not alive:
+                if steps is not None:
+                    steps[:] = accepted
+                return out
+
+
+def _compiled_rounds(tape: Any, record: Callable | None, steps: np.ndarray | None,
+                     state: tuple) -> np.ndarray:
+    """:func:`solve`'s rounds in the compiled loop (:mod:`._compiled_bdf`) from the state
+    :func:`solve` set up (its arrays, in the order of the loop's arguments); the exceptions
+    of :func:`solve`."""
+    rounds = tape.rounds
+    t, t_new, y_new, out, accepted = state[0], state[11], state[26], state[36], state[39]
+    n, N, nt = out.shape
+    f0, f1 = np.empty((n, N)), np.empty((n, N))
+    budget = tape.budget
+    recorded = 1
+    with np.errstate(all="ignore"):
+        while True:
+            until = nt if record is None else recorded + max(1, int(tape.batch))
+            status, bad, passed, budget.count, alive = rounds(
+                tape.code, tape.consts, tape.H, tape.P, tape.times, tape.inputs, tape.R,
+                tape.Y, int(budget.count), float(budget.limit), int(budget.per_call), until,
+                *state, f0, f1)
+            if status == STEP_FAILURE:
+                raise StepFailure([int(bad)], float(t[bad]))
+            if status == DIVERGED:
+                col = y_new[:, bad]
+                raise Diverged([int(bad)], float(t_new[bad]), bool(np.isfinite(col).all()))
+            if status == NONFINITE:
+                raise NonFinite([int(bad)], float(t_new[bad]), float(t[bad]))
+            if status == BUDGET:
+                raise Budget(float(t_new.min()))
             if record is not None and passed > recorded:
                 record(out, passed)
                 recorded = passed

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 import scipy.integrate
 
-from . import _norm, _sample_bdf
+from . import _compiled_bdf, _compiled_fixed, _norm, _sample_bdf, _tape
 from ._block import BlockBDF, BlockRadau
 from .engine import EnsembleSimulationError, StackedSystem, discrete_part
 from .response import EnsembleResponse
@@ -61,6 +61,11 @@ at that step would take 1e15 steps). Low enough that a finite escape (steps shri
 1/|x|) reaches the divergence bound first."""
 
 SMALL_STEPS = 100
+
+COMPILED_DRIVERS = True
+"""Whether a loop whose right-hand side is a tape runs its fixed-step segments
+(:mod:`._compiled_fixed`) and its per-sample BDF rounds (:mod:`._compiled_bdf`) in compiled
+loops; False steps from Python on the same tape (the same numbers; the tests compare them)."""
 
 
 @dataclass
@@ -182,6 +187,7 @@ def _input_function(t: np.ndarray, U: np.ndarray) -> Callable[[Any], np.ndarray]
         u = U[:, idx - 1] * (1.0 - dt) + U[:, idx] * dt
         return u[:, None] if u.ndim == 1 else u
 
+    ufun.table = (np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(U, dtype=float))
     return ufun
 
 
@@ -433,6 +439,11 @@ class _Fixed:
     sample instant where every discrete block runs, the block outputs of the
     instant, which are the same numbers). The inner stages evaluate only the
     block outputs the derivatives read.
+
+    When the loop's right-hand side is a tape (:mod:`._tape`), a segment is
+    one compiled call (:func:`._compiled_fixed.kernel`: the same steps, the
+    same numbers, no Python per step); otherwise the steps call the numpy
+    right-hand side from Python.
     """
 
     def __init__(self, eng: StackedSystem, t: np.ndarray, x0: np.ndarray, ufun: Callable,
@@ -448,7 +459,10 @@ class _Fixed:
         self.rhs = eng.compiled_rhs(len(shape))
         self.stage = eng.compiled_rhs(len(shape), derivatives_only=True)
         self.grid_l, self.output_l = grid.tolist(), output.tolist()
+        self.grid, self.output = np.asarray(grid, dtype=float), np.asarray(output, np.int64)
         self.last = grid.size - 1
+        self.tape = _tape_of(eng, self.rhs, self.stage) if COMPILED_DRIVERS else None
+        self.views: tuple | None = None  # the compiled path's tables (:meth:`_prepare`)
 
     def check(self, X: np.ndarray, at: float, h: float) -> None:
         """Raise if a state left the divergence bound (NaN fails the test too)."""
@@ -463,9 +477,87 @@ class _Fixed:
                 f"local sample(s) {bad}", bad, at, [],
             )
 
+    def _final(self, X: np.ndarray) -> None:
+        """Record the last grid point (if an output time) and test its state."""
+        tg = self.grid_l[-1]
+        i_out = self.output_l[-1]
+        if i_out >= 0:
+            e = None if not self.has_e else self.ufun(tg)
+            Y, _ = self.eng.signals(tg, X, e)
+            self.states_t[i_out] = X
+            self.signals_t[i_out] = Y
+            if self.has_e:
+                self.E_t[i_out] = e.reshape(-1) if self.single else e
+        self.check(X, tg, self.solver.step)
+
+    def _prepare(self) -> None:
+        """The compiled path's tables of the whole grid (once per run): the steps of each
+        interval, the budget counted up to each grid point, the first stage of each
+        interval, the inputs at every stage time (one vectorised call of the input
+        function), the recording buffers as (time, rows, samples) views."""
+        self.compiled = _compiled_fixed.kernel()
+        rk4 = self.solver.method == "RK4"
+        nsub = _compiled_fixed.substeps(self.grid, self.solver.step)
+        self.nsub = nsub
+        self.counts_l = [0] + np.cumsum(
+            nsub * (self.guard.per_call * (4 if rk4 else 1))).tolist()
+        self.first_l = [0] + np.cumsum(nsub * (3 if rk4 else 1)).tolist()
+        self.E = _NO_INPUTS
+        if self.has_e:
+            times = _compiled_fixed.stage_times(self.grid, nsub, rk4)
+            self.E = np.ascontiguousarray(
+                np.asarray(self.ufun(times), dtype=float).T)[:, :, None]
+        nt = self.states_t.shape[0]
+        n, N = self.eng.nstates, (1 if self.single else self.eng.nsamples)
+        self.N = N
+        ny = self.signals_t.shape[1]
+        self.views = (self.states_t.reshape(nt, n, N), self.signals_t.reshape(nt, ny, N),
+                      self.E_t.reshape(nt, -1, N) if self.has_e else _NO_RECORD)
+        self.R = self.tape[0].scratch(N)
+        self.rk4 = rk4
+
+    def _compiled(self, a: int, b: int, X: np.ndarray, Y_inst: np.ndarray | None,
+                  H: np.ndarray) -> np.ndarray:
+        """:meth:`__call__` in one call of the compiled segment over the tape (H the held
+        outputs)."""
+        if self.views is None:
+            self._prepare()
+        guard, (tape, fz) = self.guard, self.tape
+        last = self.last
+        end = b if b < last else last  # the intervals [a, end); the last grid point after
+        X = np.array(X, dtype=float)
+        if end > a:
+            counts, limit = self.counts_l, guard.limit
+            base = guard.count - counts[a]
+            stop = end
+            if base + counts[end] > limit:  # the budget, checked before the steps
+                stop = next(g for g in range(a, end) if base + counts[g + 1] > limit)
+            N = self.N
+            inst = _NO_Y if Y_inst is None else np.ascontiguousarray(
+                Y_inst, dtype=float).reshape(-1, N)
+            states, signals, inputs = self.views
+            # the kernel raises no floating-point warnings (error_model "numpy"): no errstate
+            g = self.compiled(
+                tape.code, tape.consts, self.grid, self.output, self.nsub, self.first_l[a], a,
+                stop, self.rk4, X.reshape(-1, N), self.E, H, fz.P, inst,
+                Y_inst is not None, states, signals, inputs, self.has_e, guard.scale, self.R)
+            if g >= 0:
+                h = (self.grid_l[g + 1] - self.grid_l[g]) / int(self.nsub[g])
+                self.check(X, self.grid_l[g + 1], h)
+            guard.count = base + counts[stop + 1 if stop < end else end]
+            if stop < end:
+                guard.count_only(self.grid_l[stop], 0)
+        if b >= last:
+            self._final(X)
+        return X
+
     def __call__(self, a: int, b: int, X: np.ndarray, Y_inst: np.ndarray | None) -> np.ndarray:
         """Advance X from grid point ``a`` to ``b``, recording the outputs on [a, b)."""
-        eng, ufun, guard = self.eng, self.ufun, self.guard
+        if self.tape is not None:
+            H = _held(self.tape[1], X.shape[-1] if X.ndim == 2 else 1)
+            if H is not None:
+                return self._compiled(a, b, X, Y_inst, H)
+        ufun, guard = self.ufun, self.guard
         states_t, signals_t, E_t, has_e, single = (self.states_t, self.signals_t, self.E_t,
                                                    self.has_e, self.single)
         rhs, stage = self.rhs, self.stage
@@ -479,14 +571,7 @@ class _Fixed:
             tg = grid_l[g]
             i_out = output_l[g]
             if g == last:
-                if i_out >= 0:
-                    e = None if no_inputs else ufun(tg)
-                    Y, _ = eng.signals(tg, X, e)
-                    states_t[i_out] = X
-                    signals_t[i_out] = Y
-                    if has_e:
-                        E_t[i_out] = e.reshape(-1) if single else e
-                self.check(X, grid_l[-1], h_max)
+                self._final(X)
                 break
             span = grid_l[g + 1] - tg
             nsub = 1 if span <= h_max else max(1, math.ceil(span / h_max - 1e-9))
@@ -535,6 +620,38 @@ class _Fixed:
         if self.has_e:
             outputs += np.einsum("ij,j...->i...", eng._out_e, np.moveaxis(self.E_t, 0, -1))
         return states, outputs
+
+
+_NO_INPUTS = np.zeros((1, 0, 1))
+_NO_Y = np.zeros((0, 1))
+_NO_RECORD = np.zeros((1, 0, 1))
+
+
+def _tape_of(eng: StackedSystem, rhs: Callable, stage: Callable) -> tuple[Any, Any] | None:
+    """(tape, fused) when the full and the derivatives-only right-hand side of the bound
+    system are one tape (:mod:`._tape`), else None (the numpy plan)."""
+    fz = getattr(rhs, "fz", None)
+    if fz is None or getattr(stage, "fz", None) is not fz:
+        return None
+    if not fz.free and fz.P.shape[1] != eng.nsamples:
+        return None
+    return fz.tape, fz
+
+
+def _held(fz: Any, N: int) -> np.ndarray | None:
+    """The held outputs the tape reads, H (nheld, 1 or N), as the fused call builds them;
+    None where the fused call takes the numpy plan instead (held outputs of one column
+    beside outputs of N), so that the compiled drivers give its numbers."""
+    if not fz.nheld:
+        return _NO_Y
+    if len(fz.held) == 1:  # one discrete block: its held output, (size, 1 or N)
+        i = fz.held[0][0]
+        return np.ascontiguousarray(fz.held_values[i], dtype=float).reshape(fz.sizes[i], -1)
+    parts = [np.asarray(fz.held_values[i], dtype=float).reshape(fz.sizes[i], -1)
+             for i, _ in fz.held]
+    if len({p.shape[1] for p in parts}) > 1:  # one value for all samples beside one each
+        return None
+    return np.ascontiguousarray(np.concatenate(parts))
 
 
 class _Adaptive:
@@ -695,6 +812,7 @@ def _segment(
     if N == 1:
         rhs = eng.compiled_rhs(1, derivatives_only=True)
         count = guard.count_only
+        direct = _tape_fun(eng, rhs, count, watch) if COMPILED_DRIVERS else None
         if eng.ninputs:
             def fun(s: float, z: np.ndarray) -> np.ndarray:
                 count(s)
@@ -709,6 +827,7 @@ def _segment(
                 if first:
                     watch.initial(s, F)
                 return F
+        fun = direct or fun
     else:
         def fun(s: float, z: np.ndarray) -> np.ndarray:
             guard.count_only(s)
@@ -904,10 +1023,13 @@ def _sample_steps(
         return eng.state_jacobian(s, X, ufun(s), F)
 
     max_step = np.inf if solver.max_step is None else float(solver.max_step)
+    tape = _bdf_tape(eng, rhs, ufun, guard, record) if COMPILED_DRIVERS else None
     try:
         return _sample_bdf.solve(fun, jac, t, np.array(x0, dtype=float), rtol=solver.rtol,
                                  atol=solver.atol, max_step=max_step, blowup=guard.scale,
-                                 record=None if record is None else record.advance)
+                                 record=None if record is None else record.advance, tape=tape)
+    except _sample_bdf.Budget as err:
+        raise guard.exhausted(err.time) from None
     except _sample_bdf.Diverged as err:
         raise _diverged(solver.method, guard.scale, err.time, err.samples, err.finite) from None
     except _sample_bdf.NonFinite as err:
@@ -918,6 +1040,65 @@ def _sample_steps(
             f"solve_ivp ({solver.method}) failed near t = {err.time:.6g}: {err}; the step "
             f"collapsed in local sample(s) {err.samples}", err.samples, err.time, [],
         ) from None
+
+
+def _bdf_tape(eng: StackedSystem, rhs: Callable, ufun: Callable, guard: _Guard,
+              record: _Outputs | None) -> Any:
+    """The per-sample BDF's right-hand side as a tape (:class:`._compiled_bdf.TapeRHS`), or
+    None when it is the numpy plan (or the inputs are not the driver's interpolation)."""
+    fz = getattr(rhs, "fz", None)
+    N = eng.nsamples
+    if fz is None or (not fz.free and fz.P.shape[1] != N):
+        return None
+    tape = fz.tape
+    if eng.ninputs:
+        table = getattr(ufun, "table", None)
+        if table is None:
+            return None
+        times, inputs = table
+    else:
+        times, inputs = np.zeros(2), np.zeros((0, 2))
+    H = _held(fz, N)
+    if H is None:
+        return None
+    return _compiled_bdf.TapeRHS(
+        tape.code, tape.consts, H, fz.P, times, inputs, tape.scratch(N), np.empty((tape.ny, N)),
+        guard, 1 if record is None else record.m, _compiled_bdf.kernel())
+
+
+def _tape_fun(eng: StackedSystem, rhs: Callable, count: Callable[[float], None],
+              watch: _Watch) -> Callable | None:
+    """A single run's right-hand side ``fun(s, z)`` for scipy's solvers that calls the tape's
+    VM directly (what the fused wrapper does, without its checks of shapes and layouts on
+    every call), or None when ``rhs`` is not a tape or the loop has external inputs."""
+    fz = getattr(rhs, "fz", None)
+    if fz is None or eng.ninputs or fz.P.shape[1] != 1:
+        return None
+    _tape.load()
+    evaluate = _tape.evaluate
+    tape, n, H = fz.tape, eng.nstates, _held(fz, 1)
+    if H is None:
+        return None
+    code, consts, P = tape.code, tape.consts, fz.P
+    R, Y, E = tape.scratch(1), np.empty((tape.ny, 1)), _NO_Y
+    first = watch.first
+
+    def fun(s: float, z: np.ndarray) -> np.ndarray:
+        count(s)
+        if not (z.flags.c_contiguous and z.flags.writeable and z.dtype.char == "d"):
+            F = rhs(s, z, None, None)
+        else:
+            F = np.empty(n)
+            evaluate(code, consts, float(s), _NO_T, z.reshape(n, 1), E, H, P, F.reshape(n, 1),
+                     Y, R)
+        if first:
+            watch.initial(s, F)
+        return F
+
+    return fun
+
+
+_NO_T = np.zeros(0)
 
 
 def _steps(
