@@ -509,6 +509,8 @@ class _Layout:
     blocks: dict[str, str]
     seconds: float  # the trace and tape build
     verified: float | None = None  # the full verification's error, once made
+    checked: dict[str, float] = field(default_factory=dict)  # check()'s error by P's digest
+    source: str = ""  # the listing, once made
 
 
 class _Fused:
@@ -743,8 +745,10 @@ def _layout(eng: Any, kind: str) -> _Layout:
     shared = eng._shared
     key = ("fused", _signature(eng, kind))
     hit = shared.get(key)
-    if isinstance(hit, TraceError):
-        raise hit
+    if isinstance(hit, TraceError):  # a fresh error each time: a raised one keeps frames
+        err = TraceError(str(hit))
+        err.blocks = hit.blocks
+        raise err
     if hit is not None:
         return hit
     start = time.perf_counter()
@@ -753,7 +757,9 @@ def _layout(eng: Any, kind: str) -> _Layout:
         bd.build()
     except TraceError as err:
         err.blocks = dict(bd.blocks)
-        shared[key] = err
+        kept = TraceError(str(err))  # no traceback: its frames would hold the system
+        kept.blocks = err.blocks
+        shared[key] = kept
         raise
     tape = bd.tape()
     digest = hashlib.sha256(tape.code.tobytes() + tape.consts.tobytes()).hexdigest()[:20]
@@ -775,12 +781,19 @@ def _build(eng: Any, report: FusedReport, kind: str) -> _Fused | None:
         report.blocks = dict(getattr(err, "blocks", {}))
         raise
     report.blocks, report.digest = dict(layout.blocks), layout.digest
-    report.source = listing(layout.tape)
+    if not layout.source:
+        layout.source = listing(layout.tape)
+    report.source = layout.source
     report.compile_seconds = layout.seconds if fresh else 0.0
     fz = _Fused(layout, eng)
     if layout.verified is None:  # the full verification, once per layout
         layout.verified = verify(eng, fz, layout)
-    err = max(layout.verified, check(eng, fz, layout))  # and at this system's own values
+    key = hashlib.sha1(fz.P.tobytes() + repr(fz.P.shape).encode()).hexdigest()
+    if key not in layout.checked:  # and at this system's own values (once per values)
+        if len(layout.checked) > 64:
+            layout.checked.clear()
+        layout.checked[key] = check(eng, fz, layout)
+    err = max(layout.verified, layout.checked[key])
     report.max_error = err
     if not err <= 1.0:
         report.reason = (f"the tape disagrees with the numpy plan: error "

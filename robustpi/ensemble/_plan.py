@@ -319,7 +319,7 @@ def build(eng: Any, kind: str, single: bool) -> Plan:
 
 # -- emitting code ---------------------------------------------------------------------------
 
-_SOURCES: OrderedDict[str, None] = OrderedDict()
+_SOURCES: OrderedDict[str, Any] = OrderedDict()  # filename -> (source, its code object)
 _MAX_SOURCES = 512
 
 
@@ -333,7 +333,8 @@ def _register(source: str, kind: str, name: str) -> str:
     filename = f"<robustpi {kind} of {name} {digest}>"
     lines = source.splitlines(keepends=True)
     linecache.cache[filename] = (len(source), None, lines, filename)
-    _SOURCES[filename] = None
+    if filename not in _SOURCES or _SOURCES[filename][0] != source:
+        _SOURCES[filename] = (source, None)
     _SOURCES.move_to_end(filename)
     while len(_SOURCES) > _MAX_SOURCES:
         linecache.cache.pop(_SOURCES.popitem(last=False)[0], None)
@@ -509,7 +510,11 @@ def emit(plan: Plan, eng: Any) -> Any:
     """
     text, ns = source(plan, eng)
     filename = _register(text, plan.kind, plan.name)
-    exec(compile(text, filename, "exec"), ns)  # noqa: S102 - generated from the plan, no user text
+    code = _SOURCES[filename][1]
+    if code is None:  # compiled once per source text (the text holds no param values)
+        code = compile(text, filename, "exec")
+        _SOURCES[filename] = (text, code)
+    exec(code, ns)  # noqa: S102 - generated from the plan, no user text
     return ns.pop("_rhs")  # not kept in its own globals: no reference cycle
 
 

@@ -22,6 +22,7 @@ n-by-n block per sample.
 from __future__ import annotations
 
 import copy
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -32,7 +33,7 @@ import scipy.sparse as sp
 
 from .._params import BoundParams
 from ..blockinfo import info
-from . import _fused, _plan
+from . import _fingerprint, _fused, _plan
 from ._feedthrough import reads_input
 from ._flatten import flatten
 
@@ -256,6 +257,27 @@ def _order(leaves: list[_Leaf], connect_map: np.ndarray, instant: bool = False) 
     return first + ordered
 
 
+_SHARED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""By python-control system (weakly: it lives as long as the system): the fingerprint
+(:func:`._fingerprint.structure`) of its last StackedSystem and that system's ``_shared``
+dict (the verified tapes of :mod:`._fused`, which hold no reference to the system)."""
+
+
+def _shared_of(sys: Any, fingerprint: tuple) -> dict[Any, Any]:
+    """The ``_shared`` dict of a new StackedSystem of ``sys``: the previous one's when
+    ``sys`` is the same object with the same fingerprint (its tapes then bake in the same
+    functions, constants and structure: they are reused, verified), else a new one."""
+    try:
+        hit = _SHARED.get(sys)
+    except TypeError:  # a system that cannot be weakly referenced or hashed: no cache
+        return {}
+    if hit is not None and hit[0] == fingerprint:
+        return hit[1]
+    shared: dict[Any, Any] = {}
+    _SHARED[sys] = (fingerprint, shared)
+    return shared
+
+
 class StackedSystem:
     """A python-control system compiled for evaluation over N samples at once.
 
@@ -357,7 +379,7 @@ class StackedSystem:
         self._csc_index: tuple[np.ndarray, np.ndarray] | None = None
         self._held: dict[int, np.ndarray] = {}
         self._plan_cache: dict[Any, Any] = {}  # generated functions by (kind, single)
-        self._shared: dict[Any, Any] = {}  # shared by the bound copies (fused kernels' traces)
+        self._shared = _shared_of(sys, _fingerprint.structure(self))  # the verified tapes
         self._stateful = [b for b in leaves if b.nstates and not b.discrete]
         self.discrete_states = np.zeros(self.nstates, dtype=bool)
         for b in self.discrete_leaves:
