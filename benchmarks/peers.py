@@ -67,10 +67,22 @@ def samples(case: str, n: int) -> dict[str, np.ndarray]:
     return CASES[case]["loop"]().uncertainty.sample(n, rng=0)
 
 
+_LOOPS: dict[str, Any] = {}
+
+
+def loop_of(case: str) -> Any:
+    """The case's loop, built once: every run simulates the same object, as a user tuning
+    in a notebook does (the engine keeps its verified tape with the object)."""
+    if case not in _LOOPS:
+        _LOOPS[case] = CASES[case]["loop"]()
+    return _LOOPS[case]
+
+
 def run_robustpi(case: str, params: dict[str, np.ndarray]) -> np.ndarray:
-    """States (n_states, N, NT) by the toolbox's front door (per-sample BDF)."""
+    """States (n_states, N, NT) by the toolbox's front door (per-sample BDF) on the case's
+    loop (:func:`loop_of`)."""
     c = CASES[case]
-    resp = rp.simulate(c["loop"](), T, initial_state=c["x0"], samples=params, rtol=RTOL,
+    resp = rp.simulate(loop_of(case), T, initial_state=c["x0"], samples=params, rtol=RTOL,
                        atol=ATOL, progress=False)
     return np.asarray(resp.states)
 

@@ -17,6 +17,8 @@ callable objects, functions that hand ``u`` to a nested closure or call
 from __future__ import annotations
 
 import dis
+import functools
+import types
 from collections.abc import Callable
 from typing import Any
 
@@ -47,6 +49,12 @@ def reads_input(fn: Callable[..., Any] | None) -> bool:
     code = getattr(fn, "__code__", None)
     if code is None or code.co_argcount < 3:
         return True
+    return _reads(code)
+
+
+@functools.lru_cache(maxsize=1024)
+def _reads(code: types.CodeType) -> bool:
+    """:func:`reads_input` of a function's code (its only input: once per code object)."""
     name = code.co_varnames[2]
     if name in code.co_cellvars or {"locals", "vars", "eval", "exec"} & set(code.co_names):
         return True
