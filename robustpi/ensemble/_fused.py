@@ -21,12 +21,15 @@ the whole call into data, a *tape* that one compiled interpreter runs
    :data:`RTOL` makes the engine keep the numpy path.
 
 Nothing compiles per loop: a loop costs its trace and its tape build (milliseconds), and
-the interpreter comes from numba's disk cache. Whatever fails (a block that does not
-trace, numba missing, verification) leaves the numpy plan in place; :func:`prepare`
-records why (:class:`FusedReport`, shown by :meth:`StackedSystem.compiled_report`) and
-logs it at debug level. A loop runs on a tape as a whole, or, when its untraceable
-blocks are observers (outputs no state derivative reads), its "derivatives" calls alone
-(the pruned plan); any other mixed loop keeps the numpy path for all its blocks.
+the interpreter comes from numba's disk cache. The verified tapes are kept with the system
+object (``StackedSystem._shared``, reused by a new StackedSystem of the same object while
+:func:`._fingerprint.structure` is unchanged), so simulating a loop again costs neither.
+Whatever fails (a block that does not trace, numba missing, verification) leaves the
+numpy plan in place; :func:`prepare` records why (:class:`FusedReport`, shown by
+:meth:`StackedSystem.compiled_report`) and logs it at debug level. A loop runs on a tape
+as a whole, or, when its untraceable blocks are observers (outputs no state derivative
+reads), its "derivatives" calls alone (the pruned plan); any other mixed loop keeps the
+numpy path for all its blocks.
 Discrete blocks' sample functions stay numpy; their held outputs are inputs of the tape.
 
 From :data:`LARGE` samples on, the engine times one call of the tape and of the numpy
@@ -99,7 +102,8 @@ class FusedReport:
     of one call both ways (and whether the numpy plan is kept, being faster); ``blocks``:
     per block name "traced", "linear", "held", "state" or why it does not trace;
     ``compile_seconds``: the trace and tape build of this loop in this process (0 when
-    another bound copy of it had made them; nothing is compiled per loop);
+    another bound copy of it, or an earlier StackedSystem of the same unchanged system
+    object, had made them; nothing is compiled per loop);
     ``max_error``: the largest disagreement with the numpy plan found by the verification
     (in units of :data:`RTOL`); ``digest``: the digest of the tape; ``source``: its
     listing (:func:`listing`).
