@@ -28,6 +28,8 @@ import numpy as np
 
 from ..blockinfo import info
 
+__all__ = ["DEPTH", "function", "structure", "value"]
+
 DEPTH = 4
 """How many levels of closures, globals, containers and attributes are looked into."""
 
