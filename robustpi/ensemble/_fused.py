@@ -520,13 +520,13 @@ class _Fused:
     """
 
     def __init__(self, layout: _Layout, eng: Any) -> None:
-        self.tape = layout.tape
+        self.P = self.params(layout, eng)
+        self.tape = _tape.constant_rows(layout.tape, self.P)  # for this P: its one-value rows
         self.code, self.consts = self.tape.code, self.tape.consts
         self.width = max(self.tape.nreg, 1)
         self.held = list(layout.held)
         self.nheld = layout.nheld
         self.n, self.ny, self.ne = eng.nstates, eng._ny, eng.ninputs
-        self.P = self.params(layout, eng)
         self.free = self.P.shape[1] == 1  # every param one value: any number of columns
         self.held_values = eng._held  # the dict the sample function fills (not eng: no cycle)
         self.sizes = {i: eng.leaves[i].noutputs for i, _ in layout.held}

@@ -19,7 +19,8 @@ op                     effect (per column k)
 =====================  ======================================================================
 ``LDT``                ``R[d] = T[k]`` (T with N entries) or ``t0`` (T empty)
 ``LDX``                ``R[d] = X[a, k]``
-``LDE, LDH, LDP``      ``R[d] = E[a, ke]`` (``ke = k`` for N columns, 0 for one), H, P alike
+``LDE, LDH, LDP``      ``R[d] = E[a, ke]`` (``ke = k`` for N columns, 0 for one), H, P alike;
+                       an ``LDP`` with ``c = 1`` reads ``P[a, 0]`` (:func:`constant_rows`)
 ``LDC``                ``R[d] = consts[a]``
 ``STY, STDX``          ``Y[d, k] = R[a]``, ``dX[d, k] = R[a]``
 ``ZDX``                ``dX[d, k] = 0.0``
@@ -33,7 +34,17 @@ unary ufuncs           ``R[d] = f(R[a])`` (:data:`UNARY`)
 =====================  ======================================================================
 
 An instruction that writes a register may carry the mark :data:`UNIFORM` (a value that
-reads no state: computed once when its inputs are the same for every sample).
+reads no state). :func:`evaluate` does not need it: it knows, per pass, which registers
+hold one value in every column (a constant, a load of one column or of equal values, an
+instruction on such registers only) and computes an instruction on them once, then
+copies it across (``sin(t)`` of a reference is one sine, not N, and so is the arithmetic
+on params that are the same for every sample).
+
+A power whose exponent holds one value in every column of the pass is numpy's loop for a
+scalar exponent: ``x ** 0.5`` is ``sqrt(x)`` (so ``-0.0`` and ``-inf`` give ``-0.0`` and
+NaN, as ``base ** kappa`` does in numpy with a float kappa), ``x ** 2.0`` is ``x * x`` and
+``x ** -1.0`` is ``1 / x`` (the same values as the C library's pow); any other exponent
+is pow.
 
 The ufuncs have numpy's semantics on every value (NaN propagation of maximum and
 minimum, sign of NaN, 0/0, infinities, a negative base to a fractional power, signed
@@ -51,6 +62,7 @@ it from numba's disk cache). Compiled code that calls :func:`evaluate` refers to
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 from dataclasses import dataclass
@@ -60,9 +72,10 @@ import numpy as np
 
 from . import _numba
 
-__all__ = ["BINARY", "CHUNK", "OPS", "UNARY", "UNIFORM", "Tape", "evaluate", "load", "warm"]
+__all__ = ["BINARY", "CHUNK", "OPS", "UNARY", "UNIFORM", "Tape", "constant_rows", "evaluate",
+           "load", "warm"]
 
-CHUNK = 128
+CHUNK = 256
 """Columns per pass over the instructions: the registers of one pass (nreg rows of CHUNK
 columns) stay in the processor's cache however large N is."""
 
@@ -139,6 +152,45 @@ class Tape:
     def scratch(self, N: int) -> np.ndarray:
         """Scratch registers for N samples (allocate once, reuse for every call)."""
         return np.empty((max(self.nreg, 1), max(min(N, CHUNK), 1)))
+
+
+def constant_rows(tape: Tape, P: np.ndarray) -> Tape:
+    """The tape for the params P: its loads of the rows of P that are one value marked.
+
+    An ``LDP`` of a row whose N columns hold the same bits gets ``c = 1``: :func:`evaluate`
+    reads its column 0 (no pass over N values; the instructions on it run once per pass).
+    The result is only for this P (a row that varies must not be marked).
+
+    Parameters
+    ----------
+    tape : Tape
+        The tape (not modified).
+    P : ndarray of float64, shape (nparams, 1 or N)
+        The params :func:`evaluate` will read with it.
+
+    Returns
+    -------
+    Tape
+        ``tape`` itself when no load changes, else a copy with the marked loads.
+
+    Examples
+    --------
+    >>> P = np.array([[1.0, 2.0], [3.0, 3.0]])
+    >>> code = np.array([[LDP, 0, 0, 0, 0], [LDP, 1, 1, 0, 0], [STDX, 0, 1, 0, 0]])
+    >>> constant_rows(Tape(code, np.zeros(0), 2, n=1), P).code[:, 4].tolist()
+    [0, 1, 0]
+    """
+    code = tape.code
+    if P.ndim != 2 or P.shape[1] < 2:
+        return tape
+    bits = np.ascontiguousarray(P, dtype=np.float64).view(np.int64)
+    one = (bits == bits[:, :1]).all(axis=1)
+    loads = ((code[:, 0] & (UNIFORM - 1)) == LDP) & (code[:, 2] < len(one))
+    new = code.copy()
+    new[loads, 4] = one[code[loads, 2]]
+    if np.array_equal(new, code):
+        return tape
+    return dataclasses.replace(tape, code=new)
 
 
 # -- the scalar functions numpy defines differently from C or numba ---------------------------
@@ -307,6 +359,27 @@ def _unary(op: int, x: float) -> float:  # pragma: no cover - compiled
     raise ValueError("evaluate: an unknown opcode")
 
 
+def _signs(R: np.ndarray, d: int, m: int) -> bool:  # pragma: no cover - compiled
+    """Whether the zeros of R[d, :m] (all equal to R[d, 0] == 0) have one sign."""
+    s = math.copysign(1.0, R[d, 0])
+    for j in range(1, m):
+        if math.copysign(1.0, R[d, j]) != s:
+            return False
+    return True
+
+
+def _load(S: np.ndarray, a: int, c0: int, m: int, R: np.ndarray,
+          d: int) -> bool:  # pragma: no cover - compiled
+    """R[d, :m] = S[a, c0:c0 + m]; whether the m values are one (the same bits but NaN's)."""
+    v = S[a, c0]
+    same = True
+    for j in range(m):
+        x = S[a, c0 + j]
+        R[d, j] = x
+        same &= x == v
+    return same and (v != 0.0 or _signs(R, d, m))
+
+
 def evaluate(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np.ndarray,
              E: np.ndarray, H: np.ndarray, P: np.ndarray, dX: np.ndarray, Y: np.ndarray,
              R: np.ndarray) -> None:  # pragma: no cover - compiled
@@ -346,14 +419,15 @@ def evaluate(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: 
     ce = E.shape[1] > 1
     ch = H.shape[1] > 1
     cp = P.shape[1] > 1
+    U = np.zeros(R.shape[0], dtype=np.bool_)
     for c0 in range(0, N, CHUNK):
         m = min(CHUNK, N - c0)
-        _chunk(code, consts, t0, T, X, E, H, P, dX, Y, R, c0, m, nt, ce, ch, cp)
+        _chunk(code, consts, t0, T, X, E, H, P, dX, Y, R, U, c0, m, nt, ce, ch, cp)
 
 
 def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np.ndarray,
            E: np.ndarray, H: np.ndarray, P: np.ndarray, dX: np.ndarray, Y: np.ndarray,
-           R: np.ndarray, c0: int, m: int, nt: int, ce: bool, ch: bool,
+           R: np.ndarray, U: np.ndarray, c0: int, m: int, nt: int, ce: bool, ch: bool,
            cp: bool) -> None:  # pragma: no cover - compiled
     """The instructions on columns c0 .. c0 + m of the samples (columns 0 .. m of R).
 
@@ -361,17 +435,19 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
     go through :func:`_unary` and :func:`_binary` per element (a call beside a libm one).
     """
     for i in range(code.shape[0]):
-        op = code[i, 0]
-        mm = m
-        if op >= UNIFORM:  # the same in every column when its inputs are: column 0 only
-            u = (op >> 8) - 1
-            op = op & 255
-            if not ((u & 1 and nt > 0) or (u & 2 and ce) or (u & 4 and ch) or (u & 8 and cp)):
-                mm = 1
+        op = code[i, 0] & 255  # without the mark: uniformity is tracked per register below
         d = code[i, 1]
         a = code[i, 2]
         b = code[i, 3]
         c = code[i, 4]
+        mm = m
+        if op >= MOV:  # writes R[d] from registers: once when they are the same in every column
+            if U[a] and (op < ADD and op != AXPY and op != WHERE or op >= NEG or U[b]) and \
+                    (op != WHERE or U[c]):
+                mm = 1
+            U[d] = mm == 1
+        elif op <= LDC:  # a load: U[d] set where it reads
+            U[d] = False
         if op == MUL:
             for j in range(mm):
                 R[d, j] = R[a, j] * R[b, j]
@@ -385,17 +461,18 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
             for j in range(m):
                 R[d, j] = X[a, c0 + j]
         elif op == LDP:
-            if cp:
-                for j in range(m):
-                    R[d, j] = P[a, c0 + j]
+            if cp and c == 0:
+                U[d] = _load(P, a, c0, m, R, d)
             else:
                 v = P[a, 0]
                 for j in range(m):
                     R[d, j] = v
+                U[d] = True
         elif op == LDC:
             v = consts[a]
             for j in range(m):
                 R[d, j] = v
+            U[d] = True
         elif op == STY:
             for j in range(m):
                 Y[d, c0 + j] = R[a, j]
@@ -437,27 +514,33 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
                 R[d, j] = R[b, j] if R[a, j] != 0.0 else R[c, j]
         elif op == LDE:
             if ce:
-                for j in range(m):
-                    R[d, j] = E[a, c0 + j]
+                U[d] = _load(E, a, c0, m, R, d)
             else:
                 v = E[a, 0]
                 for j in range(m):
                     R[d, j] = v
+                U[d] = True
         elif op == LDH:
             if ch:
-                for j in range(m):
-                    R[d, j] = H[a, c0 + j]
+                U[d] = _load(H, a, c0, m, R, d)
             else:
                 v = H[a, 0]
                 for j in range(m):
                     R[d, j] = v
+                U[d] = True
         elif op == LDT:
             if nt > 0:
+                v = T[c0]
+                same = True
                 for j in range(m):
-                    R[d, j] = T[c0 + j]
+                    x = T[c0 + j]
+                    R[d, j] = x
+                    same &= x == v
+                U[d] = same and (v != 0.0 or _signs(R, d, m))
             else:
                 for j in range(m):
                     R[d, j] = t0
+                U[d] = True
         elif op == ZDX:
             for j in range(m):
                 dX[d, c0 + j] = 0.0
@@ -476,9 +559,20 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
         elif op == TANH:
             for j in range(mm):
                 R[d, j] = math.tanh(R[a, j])
-        elif op == POW:
-            for j in range(mm):
-                R[d, j] = R[a, j] ** R[b, j]
+        elif op == POW:  # an exponent of one value: numpy's loop for a scalar exponent
+            y = R[b, 0]
+            if U[b] and y == 0.5:
+                for j in range(mm):
+                    R[d, j] = math.sqrt(R[a, j])
+            elif U[b] and y == 2.0:
+                for j in range(mm):
+                    R[d, j] = R[a, j] * R[a, j]
+            elif U[b] and y == -1.0:
+                for j in range(mm):
+                    R[d, j] = 1.0 / R[a, j]
+            else:
+                for j in range(mm):
+                    R[d, j] = R[a, j] ** R[b, j]
         elif op == SQRT:
             for j in range(mm):
                 R[d, j] = math.sqrt(R[a, j])
@@ -496,7 +590,8 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
                 R[d, j] = v
 
 
-_KERNELS = ("_mx", "_mn", "_fmod", "_divmod", "_binary", "_unary", "_chunk", "evaluate")
+_KERNELS = ("_mx", "_mn", "_fmod", "_divmod", "_binary", "_unary", "_signs", "_load", "_chunk",
+            "evaluate")
 """The functions numba compiles (each calls the others as compiled code)."""
 
 _LOCK = threading.Lock()
