@@ -278,3 +278,95 @@ def test_importing_the_package_and_building_an_engine_does_not_import_numba():
     out = subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=600,
                          capture_output=True, text=True).stdout.split()
     assert out == ["False", "True"], out
+
+
+# -- one value in every column: computed once, the same bits -------------------------------
+
+def _params_tape(nrows: int) -> tp.Tape:
+    """Y[r] = 1 / (P[r] * |P[r]|) + X[0]: per row, arithmetic on a param, then a state."""
+    code = [[tp.LDX, 0, 0, 0, 0]]
+    for r in range(nrows):
+        code += [[tp.LDP, 1, r, 0, 0], [tp.ABS, 2, 1, 0, 0], [tp.MUL, 2, 1, 2, 0],
+                 [tp.RECIP, 2, 2, 0, 0], [tp.ADD, 2, 2, 0, 0], [tp.STY, r, 2, 0, 0]]
+    return tp.Tape(np.array(code), np.zeros(0), 3, n=1, ny=nrows, nparams=nrows)
+
+
+def _eval_params(tape: tp.Tape, P: np.ndarray, x: np.ndarray) -> np.ndarray:
+    N = P.shape[1]
+    Y = np.full((tape.ny, N), 42.0)
+    tp.evaluate(tape.code, tape.consts, 0.0, np.zeros(0), x[None, :].copy(), Z, Z,
+                np.ascontiguousarray(P), np.empty((1, N)), Y, tape.scratch(N))
+    return Y
+
+
+@settings(max_examples=40, deadline=None)
+@given(N=st.sampled_from([2, 5, tp.CHUNK, tp.CHUNK + 1, 2 * tp.CHUNK + 3]),
+       rows=st.lists(st.sampled_from(["one", "zeros", "signed zeros", "nan", "varies",
+                                      "one chunk"]), min_size=1, max_size=5),
+       seed=st.integers(0, 2**16))
+def test_rows_of_one_value_marked_or_not_give_numpys_bits(N, rows, seed):
+    """Params rows of one value (also +0.0, NaN), of zeros of both signs, varying, or of one
+    value in the first pass only: evaluate with and without constant_rows's marks gives
+    the bits numpy gives column by column, and only the rows of one bit pattern are
+    marked."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-2, 2, N)
+    P = np.empty((len(rows), N))
+    for r, kind in enumerate(rows):
+        v = float(rng.uniform(-3, 3))
+        P[r] = {"one": v, "zeros": 0.0, "nan": np.nan}.get(kind, v)
+        if kind == "signed zeros":
+            P[r] = np.where(rng.random(N) < 0.5, 0.0, -0.0)
+            P[r, 0], P[r, -1] = 0.0, -0.0
+        elif kind == "varies":
+            P[r] = rng.uniform(-3, 3, N)
+        elif kind == "one chunk":
+            P[r, min(tp.CHUNK, N - 1):] = v + 1.0
+    tape = _params_tape(len(rows))
+    marked = tp.constant_rows(tape, P)
+    with np.errstate(all="ignore"):
+        ref = 1.0 / (P * np.abs(P)) + x
+    for t in (tape, marked):
+        np.testing.assert_array_equal(_eval_params(t, P, x), ref)
+        np.testing.assert_array_equal(np.signbit(_eval_params(t, P, x)), np.signbit(ref))
+    loads = marked.code[marked.code[:, 0] == tp.LDP]
+    expect = [kind in ("one", "zeros", "nan") for kind in rows]
+    assert loads[:, 4].tolist() == [int(e) for e in expect]
+    assert tp.constant_rows(tape, P[:, :1]) is tape  # one column: nothing to mark
+
+
+def test_a_marked_tape_is_only_for_its_params():
+    """constant_rows of another P unmarks a row that now varies (the mark is a claim on P)."""
+    tape = _params_tape(2)
+    one = np.array([[1.5, 1.5, 1.5], [0.5, 0.7, 0.9]])
+    marked = tp.constant_rows(tape, one)
+    varies = one[::-1].copy()
+    again = tp.constant_rows(marked, varies)
+    assert again.code[again.code[:, 0] == tp.LDP][:, 4].tolist() == [0, 1]
+    x = np.array([0.1, 0.2, 0.3])
+    np.testing.assert_array_equal(_eval_params(again, varies, x),
+                                  1.0 / (varies * np.abs(varies)) + x)
+
+
+@pytest.mark.parametrize("y", [0.5, 2.0, -1.0, 1.0, 3.0, 0.3])
+@pytest.mark.parametrize("one", [True, False])
+def test_a_power_is_numpys_loop_for_a_scalar_or_an_array_exponent(y, one):
+    """x ** y with y one value in every column (LDC, one column of P) is numpy's ``x ** y``
+    for a float y (0.5 a square root: -0.0 and -inf give -0.0 and NaN); with y a row of
+    per-sample values (not all one), numpy's power of two arrays (pow)."""
+    a = np.tile(HOSTILE, 3)
+    N = a.size
+    yy = np.full(N, y) if one else np.where(np.arange(N) % 2 == 0, y, y + 0.25)
+    code = [[tp.LDX, 0, 0, 0, 0], [tp.LDP, 1, 0, 0, 0], [tp.POW, 2, 0, 1, 0],
+            [tp.STY, 0, 2, 0, 0]]
+    tape = tp.Tape(np.array(code), np.zeros(0), 3, n=1, ny=1, nparams=1)
+    Y = np.full((1, N), 42.0)
+    P = yy[None, :1].copy() if one else yy[None, :].copy()
+    tp.evaluate(tape.code, tape.consts, 0.0, np.zeros(0), a[None, :].copy(), Z, Z, P,
+                np.empty((1, N)), Y, tape.scratch(N))
+    with np.errstate(all="ignore"):
+        ref = a ** y if one else np.power(a, yy)
+    assert not _mismatch("power", Y[0], ref).any()
+    if one and y == 0.5:
+        assert np.signbit(Y[0][a == 0.0]).tolist() == np.signbit(a[a == 0.0]).tolist()
+        assert np.isnan(Y[0][a == -np.inf]).all()
