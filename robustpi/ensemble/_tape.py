@@ -41,10 +41,9 @@ copies it across (``sin(t)`` of a reference is one sine, not N, and so is the ar
 on params that are the same for every sample).
 
 A power whose exponent holds one value in every column of the pass is numpy's loop for a
-scalar exponent: ``x ** 0.5`` is ``sqrt(x)`` (so ``-0.0`` and ``-inf`` give ``-0.0`` and
-NaN, as ``base ** kappa`` does in numpy with a float kappa), ``x ** 2.0`` is ``x * x`` and
-``x ** -1.0`` is ``1 / x`` (the same values as the C library's pow); any other exponent
-is pow.
+scalar exponent where it differs from pow: ``x ** 0.5`` is ``sqrt(x)`` (so ``-0.0`` and
+``-inf`` give ``-0.0`` and NaN, as ``base ** kappa`` does in numpy with a float kappa, and
+ten times faster than pow); any other exponent is pow.
 
 The ufuncs have numpy's semantics on every value (NaN propagation of maximum and
 minimum, sign of NaN, 0/0, infinities, a negative base to a fractional power, signed
@@ -530,13 +529,7 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
                 U[d] = True
         elif op == LDT:
             if nt > 0:
-                v = T[c0]
-                same = True
-                for j in range(m):
-                    x = T[c0 + j]
-                    R[d, j] = x
-                    same &= x == v
-                U[d] = same and (v != 0.0 or _signs(R, d, m))
+                U[d] = _load(T.reshape(1, nt), 0, c0, m, R, d)
             else:
                 for j in range(m):
                     R[d, j] = t0
@@ -564,12 +557,6 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
             if U[b] and y == 0.5:
                 for j in range(mm):
                     R[d, j] = math.sqrt(R[a, j])
-            elif U[b] and y == 2.0:
-                for j in range(mm):
-                    R[d, j] = R[a, j] * R[a, j]
-            elif U[b] and y == -1.0:
-                for j in range(mm):
-                    R[d, j] = 1.0 / R[a, j]
             else:
                 for j in range(mm):
                     R[d, j] = R[a, j] ** R[b, j]
