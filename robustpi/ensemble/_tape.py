@@ -35,10 +35,11 @@ unary ufuncs           ``R[d] = f(R[a])`` (:data:`UNARY`)
 
 An instruction that writes a register may carry the mark :data:`UNIFORM` (a value that
 reads no state). :func:`evaluate` does not need it: it knows, per pass, which registers
-hold one value in every column (a constant, a load of one column or of equal values, an
-instruction on such registers only) and computes an instruction on them once, then
-copies it across (``sin(t)`` of a reference is one sine, not N, and so is the arithmetic
-on params that are the same for every sample).
+hold one value in every column (a constant, the time when T is empty, a load of E, H or P
+of one column, a load of a param row :func:`constant_rows` marked, an instruction on such
+registers only) and computes an instruction on them once, then copies it across
+(``sin(t)`` of a reference is one sine, not N, and so is the arithmetic on params that
+are the same for every sample).
 
 A power whose exponent holds one value in every column of the pass is numpy's loop for a
 scalar exponent where it differs from pow: ``x ** 0.5`` is ``sqrt(x)`` (so ``-0.0`` and
@@ -358,27 +359,6 @@ def _unary(op: int, x: float) -> float:  # pragma: no cover - compiled
     raise ValueError("evaluate: an unknown opcode")
 
 
-def _signs(R: np.ndarray, d: int, m: int) -> bool:  # pragma: no cover - compiled
-    """Whether the zeros of R[d, :m] (all equal to R[d, 0] == 0) have one sign."""
-    s = math.copysign(1.0, R[d, 0])
-    for j in range(1, m):
-        if math.copysign(1.0, R[d, j]) != s:
-            return False
-    return True
-
-
-def _load(S: np.ndarray, a: int, c0: int, m: int, R: np.ndarray,
-          d: int) -> bool:  # pragma: no cover - compiled
-    """R[d, :m] = S[a, c0:c0 + m]; whether the m values are one (the same bits but NaN's)."""
-    v = S[a, c0]
-    same = True
-    for j in range(m):
-        x = S[a, c0 + j]
-        R[d, j] = x
-        same &= x == v
-    return same and (v != 0.0 or _signs(R, d, m))
-
-
 def evaluate(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np.ndarray,
              E: np.ndarray, H: np.ndarray, P: np.ndarray, dX: np.ndarray, Y: np.ndarray,
              R: np.ndarray) -> None:  # pragma: no cover - compiled
@@ -461,7 +441,8 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
                 R[d, j] = X[a, c0 + j]
         elif op == LDP:
             if cp and c == 0:
-                U[d] = _load(P, a, c0, m, R, d)
+                for j in range(m):
+                    R[d, j] = P[a, c0 + j]
             else:
                 v = P[a, 0]
                 for j in range(m):
@@ -513,7 +494,8 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
                 R[d, j] = R[b, j] if R[a, j] != 0.0 else R[c, j]
         elif op == LDE:
             if ce:
-                U[d] = _load(E, a, c0, m, R, d)
+                for j in range(m):
+                    R[d, j] = E[a, c0 + j]
             else:
                 v = E[a, 0]
                 for j in range(m):
@@ -521,7 +503,8 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
                 U[d] = True
         elif op == LDH:
             if ch:
-                U[d] = _load(H, a, c0, m, R, d)
+                for j in range(m):
+                    R[d, j] = H[a, c0 + j]
             else:
                 v = H[a, 0]
                 for j in range(m):
@@ -529,7 +512,8 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
                 U[d] = True
         elif op == LDT:
             if nt > 0:
-                U[d] = _load(T.reshape(1, nt), 0, c0, m, R, d)
+                for j in range(m):
+                    R[d, j] = T[c0 + j]
             else:
                 for j in range(m):
                     R[d, j] = t0
@@ -577,8 +561,7 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
                 R[d, j] = v
 
 
-_KERNELS = ("_mx", "_mn", "_fmod", "_divmod", "_binary", "_unary", "_signs", "_load", "_chunk",
-            "evaluate")
+_KERNELS = ("_mx", "_mn", "_fmod", "_divmod", "_binary", "_unary", "_chunk", "evaluate")
 """The functions numba compiles (each calls the others as compiled code)."""
 
 _LOCK = threading.Lock()
