@@ -350,10 +350,23 @@ def test_a_marked_tape_is_only_for_its_params():
 
 @pytest.mark.parametrize("y", [0.5, 2.0, -1.0, 1.0, 3.0, 0.3])
 @pytest.mark.parametrize("one", [True, False])
-def test_a_power_is_numpys_loop_for_a_scalar_or_an_array_exponent(y, one):
+@pytest.mark.parametrize("single", [False, True])
+def test_a_power_is_numpys_loop_for_a_scalar_or_an_array_exponent(y, one, single):
     """x ** y with y one value in every column (LDC, one column of P) is numpy's ``x ** y``
-    for a float y (0.5 a square root: -0.0 and -inf give -0.0 and NaN); with y a row of
-    per-sample values (not all one), numpy's power of two arrays (pow)."""
+    for an array x and a float y (0.5 a square root: -0.0 and -inf give -0.0 and NaN); with
+    y a row of per-sample values (not all one), numpy's power of two arrays (pow); with one
+    sample, numpy's power of two scalars (pow)."""
+    if single:
+        for x in HOSTILE:
+            Y = np.full((1, 1), 42.0)
+            code = np.array([[tp.LDX, 0, 0, 0, 0], [tp.LDC, 1, 0, 0, 0], [tp.POW, 2, 0, 1, 0],
+                             [tp.STY, 0, 2, 0, 0]])
+            tp.evaluate(code, np.array([y]), 0.0, np.zeros(0), np.array([[x]]), Z, Z, Z,
+                        np.empty((1, 1)), Y, np.empty((3, 1)))
+            with np.errstate(all="ignore"):
+                ref = np.array([np.float64(x) ** y])
+            assert not _mismatch("power", Y[0], ref).any(), (x, y, Y[0], ref)
+        return
     a = np.tile(HOSTILE, 3)
     N = a.size
     yy = np.full(N, y) if one else np.where(np.arange(N) % 2 == 0, y, y + 0.25)
