@@ -12,6 +12,8 @@ Sec. 4 (per call only):
   per-sample BDF) with ``ROBUSTPI_FUSED`` 0 and 1 (from N = 200 on, the engine times one
   call both ways and keeps the faster), N = 10, 100, 1000: CPU seconds
   (``time.process_time``), medians of interleaved repeats, and the largest state difference;
+* **per op**: where one call of the tape goes at N = 10^4, by instruction kind (the
+  cumulative time of the tape's prefixes, best of interleaved runs, microseconds);
 * **build**: each case's trace, tape build and verification (what a loop costs; nothing is
   compiled per loop), in a fresh process with the interpreter warm;
 * **compile**: the interpreter itself, compiled cold (an empty numba cache folder) and
@@ -100,6 +102,34 @@ def per_call(peers: Any, case: str, n: int) -> dict[str, float]:
     return {k: 1e6 * statistics.median(v) for k, v in runs.items()}
 
 
+def per_op(peers: Any, case: str, n: int = 10_000) -> dict[str, float]:
+    """Microseconds of one tape call at N samples by instruction kind: the tape's prefixes
+    (the first k instructions) timed interleaved, best of 3 rounds of 9; the differences."""
+    from robustpi.ensemble import _fused, _tape
+
+    _tape.warm()
+    eng, X = _bound(peers, case, n)
+    fz = _fused.prepare(eng)
+    names = {v: k for d in (_tape.BINARY, _tape.UNARY, _tape.OPS) for k, v in d.items()}
+    X = np.ascontiguousarray(X)
+    dX, Y, R = np.empty_like(X), np.empty((fz.ny, n)), fz.tape.scratch(n)
+    E, H, T = np.zeros((fz.ne, 1)), np.zeros((0, 1)), np.zeros(0)
+    prefixes = [np.ascontiguousarray(fz.code[:k]) for k in range(len(fz.code) + 1)]
+    best = [np.inf] * len(prefixes)
+    for _ in range(3):
+        for k, code in enumerate(prefixes):
+            for _ in range(9):
+                t0 = time.perf_counter()
+                _tape.evaluate(code, fz.consts, 0.3, T, X, E, H, fz.P, dX, Y, R)
+                best[k] = min(best[k], time.perf_counter() - t0)
+    out: dict[str, float] = {"total": 1e6 * best[-1]}
+    for k in range(1, len(prefixes)):
+        op = int(fz.code[k - 1, 0]) & (_tape.UNIFORM - 1)
+        name = names.get(op, str(op))
+        out[name] = out.get(name, 0.0) + 1e6 * (best[k] - best[k - 1])
+    return out
+
+
 def ensemble(peers: Any, case: str, n: int, repeat: int) -> dict[str, Any]:
     """CPU seconds of rp.simulate with N samples, numpy and fused, and the state difference."""
     params = peers.samples(case, n)
@@ -185,6 +215,11 @@ def tables(results: dict[str, Any]) -> None:
             cells.append(f"{r['numpy']:.1f} / {r['fused']:.1f} ({r['numpy'] / r['fused']:.1f}x)")
         print(f"| {case} | " + " | ".join(cells) + " |")
     print()
+    for case, ops in results.get("per_op", {}).items():
+        parts = sorted(((v, k) for k, v in ops.items() if k != "total"), reverse=True)
+        print(f"{case}, one tape call at N = 10^4: {ops['total']:.0f} us; by kind: "
+              + ", ".join(f"{k} {v:.0f}" for v, k in parts if v >= 1.0))
+    print()
     print(f"rp.simulate with N samples (CPU seconds, medians of {results['repeat']} interleaved "
           "repeats), numpy plan and tape")
     print("| case | N | numpy | fused | numpy / fused | max state diff |")
@@ -215,10 +250,12 @@ def main() -> None:
     args = ap.parse_args()
     peers = _peers()
     results: dict[str, Any] = {"machine": platform.platform(), "repeat": args.repeat,
-                               "per_call": [], "ensemble": [], "build": {},
+                               "per_call": [], "per_op": {}, "ensemble": [], "build": {},
                                "compile": compile_times()}
     print("compile", results["compile"], flush=True)
     for case in [*peers.CASES, "cascade"]:
+        results["per_op"][case] = per_op(peers, case)
+        print(case, "per op", results["per_op"][case], flush=True)
         results["build"][case] = build_times(case)
         print(case, "build", results["build"][case], flush=True)
         for n in (int(v) for v in args.calls.split(",")):
