@@ -82,6 +82,9 @@ def marked_example1():
         return p["a"] * np.sin(t / 4) + np.sin(y)
 
     plant = rp.plants.first_order(rho, params={"a": rp.UncertainReal(0.5, range=(0.25, 0.75))})
+    # rho must run as Python inside each chunk (its marker is the test's evidence that a worker
+    # is mid-chunk): a traced rho runs on the tape, called once at the trace and never again
+    plant.traceable = False
     ctrl = rp.controllers.robust_pi(GAINS, reference=True)
     ref = rp.reference.sinusoid(1.0, 0.5)
     return ct.interconnect([plant, ctrl, ref], inplist=[],

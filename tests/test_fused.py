@@ -218,8 +218,10 @@ def test_params_overrides_reach_the_compiled_kernel(monkeypatch):
         monkeypatch.setenv("ROBUSTPI_FUSED", flag)
         runs[flag] = [rp.simulate(loop, t, initial_state=[0.5, 0.0], params=p).states
                       for p in ({}, {"ctrl.kp": 6.0, "plant.a": 0.9})]
-    np.testing.assert_allclose(runs["1"][1], runs["0"][1], rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(runs["1"][0], runs["0"][0], rtol=1e-9, atol=1e-12)
+    # LSODA at rtol 1e-8: the tape's base ** kappa is sqrt's last bit, the numpy plan's single
+    # run (numpy scalars) pow's, so the two runs agree to the solver's tolerance, not bit for bit
+    np.testing.assert_allclose(runs["1"][1], runs["0"][1], rtol=1e-7, atol=1e-10)
+    np.testing.assert_allclose(runs["1"][0], runs["0"][0], rtol=1e-7, atol=1e-10)
     assert np.max(np.abs(runs["1"][1] - runs["1"][0])) > 1e-3  # the override took effect
 
 

@@ -355,7 +355,8 @@ def test_a_power_is_numpys_loop_for_a_scalar_or_an_array_exponent(y, one, single
     """x ** y with y one value in every column (LDC, one column of P) is numpy's ``x ** y``
     for an array x and a float y (0.5 a square root: -0.0 and -inf give -0.0 and NaN); with
     y a row of per-sample values (not all one), numpy's power of two arrays (pow); with one
-    sample, numpy's power of two scalars (pow)."""
+    sample the same as with many (a (1, 1) array in numpy), so no sample's numbers depend on
+    its stack mates."""
     if single:
         for x in HOSTILE:
             Y = np.full((1, 1), 42.0)
@@ -364,8 +365,8 @@ def test_a_power_is_numpys_loop_for_a_scalar_or_an_array_exponent(y, one, single
             tp.evaluate(code, np.array([y]), 0.0, np.zeros(0), np.array([[x]]), Z, Z, Z,
                         np.empty((1, 1)), Y, np.empty((3, 1)))
             with np.errstate(all="ignore"):
-                ref = np.array([np.float64(x) ** y])
-            assert not _mismatch("power", Y[0], ref).any(), (x, y, Y[0], ref)
+                ref = np.array([[x]]) ** y
+            assert not _mismatch("power", Y[0], ref[0]).any(), (x, y, Y[0], ref)
         return
     a = np.tile(HOSTILE, 3)
     N = a.size

@@ -41,11 +41,13 @@ registers only) and computes an instruction on them once, then copies it across
 (``sin(t)`` of a reference is one sine, not N, and so is the arithmetic on params that
 are the same for every sample).
 
-A power of N > 1 samples whose exponent holds one value in every column of the pass is
-numpy's loop for an array and a scalar exponent where it differs from pow: ``x ** 0.5``
-is ``sqrt(x)`` (so ``-0.0`` and ``-inf`` give ``-0.0`` and NaN, and the last bit is
-sqrt's, as ``base ** kappa`` in numpy with a float kappa, and ten times faster than pow);
-one sample (numpy's scalar power) and any other exponent are pow.
+A power whose exponent holds one value in every column of the pass is numpy's loop for
+an array and a scalar exponent where it differs from pow: ``x ** 0.5`` is ``sqrt(x)`` (so
+``-0.0`` and ``-inf`` give ``-0.0`` and NaN, and the last bit is sqrt's, as ``base ** kappa``
+in numpy with a float kappa, and ten times faster than pow), at every N, one sample
+included, so a sample's numbers never depend on its stack mates or chunk size (a single run
+on the numpy plan, whose elements are numpy scalars, takes pow there: the last bit may
+differ); any other exponent is pow.
 
 The ufuncs have numpy's semantics on every value (NaN propagation of maximum and
 minimum, sign of NaN, 0/0, infinities, a negative base to a fractional power, signed
@@ -539,7 +541,7 @@ def _chunk(code: np.ndarray, consts: np.ndarray, t0: float, T: np.ndarray, X: np
                 R[d, j] = math.tanh(R[a, j])
         elif op == POW:  # an exponent of one value: numpy's loop for a scalar exponent
             y = R[b, 0]
-            if U[b] and y == 0.5 and X.shape[1] > 1:
+            if U[b] and y == 0.5:
                 for j in range(mm):
                     R[d, j] = math.sqrt(R[a, j])
             else:
