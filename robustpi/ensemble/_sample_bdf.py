@@ -760,11 +760,7 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
                 running, y, y_new, d, converged, n_iter, nxt, t_eval, out, tb, rtol, atol,
                 blowup, U, error_const, waiting, f0, f_base, accepted, J, maxiter, min_factor,
                 max_factor)
-            if code == 1:
-                col = y_new[:, bad]
-                raise Diverged([int(bad)], float(t_new[bad]), bool(np.isfinite(col).all()))
-            if code == 2:
-                raise NonFinite([int(bad)], float(t_new[bad]), float(t[bad]))
+            _raise_for(code, bad, t, t_new, y_new)
             if record is not None and passed > recorded:
                 record(out, passed)
                 recorded = passed
@@ -772,6 +768,17 @@ def solve(fun: Callable, jac: Callable, t_eval: np.ndarray, y0: np.ndarray, *, r
                 if steps is not None:
                     steps[:] = accepted
                 return out
+
+
+def _raise_for(status: int, bad: int, t: np.ndarray, t_new: np.ndarray,
+               y_new: np.ndarray) -> None:
+    """Raise the exception of a round's :data:`DIVERGED` or :data:`NONFINITE` status (the
+    codes :func:`_finish` returns) for local sample ``bad``; any other status returns."""
+    if status == DIVERGED:
+        col = y_new[:, bad]
+        raise Diverged([int(bad)], float(t_new[bad]), bool(np.isfinite(col).all()))
+    if status == NONFINITE:
+        raise NonFinite([int(bad)], float(t_new[bad]), float(t[bad]))
 
 
 def _compiled_rounds(tape: Any, record: Callable | None, steps: np.ndarray | None,
@@ -794,11 +801,7 @@ def _compiled_rounds(tape: Any, record: Callable | None, steps: np.ndarray | Non
                 *state, f0, f1)
             if status == STEP_FAILURE:
                 raise StepFailure([int(bad)], float(t[bad]))
-            if status == DIVERGED:
-                col = y_new[:, bad]
-                raise Diverged([int(bad)], float(t_new[bad]), bool(np.isfinite(col).all()))
-            if status == NONFINITE:
-                raise NonFinite([int(bad)], float(t_new[bad]), float(t[bad]))
+            _raise_for(status, bad, t, t_new, y_new)
             if status == BUDGET:
                 raise Budget(float(t_new.min()))
             if record is not None and passed > recorded:
